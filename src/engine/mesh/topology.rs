@@ -1,0 +1,522 @@
+//! Connectivity of a triangle mesh, built once and shared by every operator.
+//!
+//! Everything here is combinatorial: it depends on the faces only, never on positions, so it is
+//! built once per mesh and reused across the time steps of a flow.
+//!
+//! Layout (compact CSR arrays, no per-vertex allocation):
+//! - vertex -> corners: corner `c = 3 * face + k` is vertex `faces[face][k]`; each vertex's
+//!   corners are sorted by face, so every per-vertex sum runs in the same order from every side
+//!   (this is what makes the assembled Laplacian exactly symmetric);
+//! - vertex -> neighbours: the distinct vertices sharing an edge with it, sorted ascending;
+//! - per-vertex kind (interior, boundary, non-manifold, isolated) and orientation consistency;
+//! - counts: edges, boundary edges and loops, non-manifold edges, components.
+//!
+//! The edge analysis is vertex-local: the faces on edge `{i, j}` are exactly the corners of `i`
+//! whose face contains `j`, so each vertex classifies its own edges and fan from its corners,
+//! in parallel, with no global edge table.
+
+use rayon::prelude::*;
+
+use super::SurfaceMesh;
+use crate::engine::status::VertexStatus;
+
+/// What a vertex's 1-ring looks like.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum VertexKind {
+    /// One closed fan of faces, every edge with exactly two faces.
+    Interior,
+    /// One open fan: exactly two of its edges have one face.
+    Boundary,
+    /// An edge with more than two faces, or several fans meeting at the vertex (a pinch).
+    NonManifold,
+    /// No face uses the vertex.
+    Isolated,
+}
+
+/// Mesh connectivity; see the module docs for the layout.
+#[derive(Debug, Clone)]
+pub struct Topology {
+    vertex_corner_offsets: Vec<usize>,
+    vertex_corners: Vec<u32>,
+    neighbor_offsets: Vec<usize>,
+    neighbors: Vec<u32>,
+    vertex_kinds: Vec<VertexKind>,
+    vertex_status: Vec<VertexStatus>,
+    /// Face ids, in order.
+    face_count: usize,
+    pub counts: TopologyCounts,
+}
+
+/// Global counts of a mesh's combinatorics.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct TopologyCounts {
+    /// Vertices used by at least one face.
+    pub used_vertices: usize,
+    pub isolated_vertices: usize,
+    pub faces: usize,
+    /// Distinct undirected edges.
+    pub edges: usize,
+    /// Edges with exactly one face.
+    pub boundary_edges: usize,
+    /// Edges with more than two faces.
+    pub non_manifold_edges: usize,
+    /// Edges whose two faces traverse them in the same direction.
+    pub inconsistent_edges: usize,
+    pub non_manifold_vertices: usize,
+    pub boundary_vertices: usize,
+    /// Connected components of the boundary-edge graph (one per hole on a manifold mesh).
+    pub boundary_loops: usize,
+    /// Edge-connected components among the used vertices (isolated vertices not counted).
+    pub components: usize,
+}
+
+impl TopologyCounts {
+    /// `V - E + F` over the used vertices.
+    pub fn euler_characteristic(&self) -> i64 {
+        self.used_vertices as i64 - self.edges as i64 + self.faces as i64
+    }
+
+    /// True when every vertex is interior or boundary and the orientation is consistent.
+    pub fn is_oriented_manifold(&self) -> bool {
+        self.non_manifold_edges == 0
+            && self.non_manifold_vertices == 0
+            && self.inconsistent_edges == 0
+    }
+}
+
+/// Per-chunk output of the parallel vertex pass, concatenated in vertex order.
+#[derive(Default)]
+struct ChunkTopology {
+    neighbor_counts: Vec<usize>,
+    neighbors: Vec<u32>,
+    kinds: Vec<VertexKind>,
+    status: Vec<VertexStatus>,
+    boundary_edges: Vec<[u32; 2]>,
+    edges: usize,
+    non_manifold_edges: usize,
+    inconsistent_edges: usize,
+}
+
+/// One entry per (corner, adjacent edge) of a vertex: the other endpoint, the direction in which
+/// the face traverses the edge (+1 leaving the vertex) and the corner's local index.
+#[derive(Clone, Copy)]
+struct EdgeUse {
+    other: u32,
+    local_face: u32,
+    leaving: bool,
+}
+
+const VERTEX_CHUNK: usize = 8192;
+
+impl Topology {
+    /// Builds the connectivity of `mesh` (parallel over vertices).
+    pub fn new<const N: usize>(mesh: &SurfaceMesh<N>) -> Self {
+        let faces = mesh.faces();
+        let vertex_count = mesh.vertex_count();
+        let (vertex_corner_offsets, vertex_corners) = vertex_corners(faces, vertex_count);
+
+        let chunks: Vec<ChunkTopology> = (0..vertex_count.div_ceil(VERTEX_CHUNK))
+            .into_par_iter()
+            .map(|chunk| {
+                let start = chunk * VERTEX_CHUNK;
+                let end = (start + VERTEX_CHUNK).min(vertex_count);
+                let mut out = ChunkTopology::default();
+                let mut uses = Vec::new();
+                let mut fans = Vec::new();
+                for v in start..end {
+                    let corners =
+                        &vertex_corners[vertex_corner_offsets[v]..vertex_corner_offsets[v + 1]];
+                    classify_vertex(v as u32, corners, faces, &mut uses, &mut fans, &mut out);
+                }
+                out
+            })
+            .collect();
+
+        let mut neighbor_offsets = Vec::with_capacity(vertex_count + 1);
+        neighbor_offsets.push(0);
+        let total_neighbors: usize = chunks.iter().map(|c| c.neighbors.len()).sum();
+        let mut neighbors = Vec::with_capacity(total_neighbors);
+        let mut vertex_kinds = Vec::with_capacity(vertex_count);
+        let mut vertex_status = Vec::with_capacity(vertex_count);
+        let mut boundary_edges = Vec::new();
+        let mut counts = TopologyCounts {
+            faces: faces.len(),
+            ..Default::default()
+        };
+        for chunk in chunks {
+            let mut last = *neighbor_offsets.last().unwrap();
+            for n in chunk.neighbor_counts {
+                last += n;
+                neighbor_offsets.push(last);
+            }
+            neighbors.extend_from_slice(&chunk.neighbors);
+            vertex_kinds.extend_from_slice(&chunk.kinds);
+            vertex_status.extend_from_slice(&chunk.status);
+            boundary_edges.extend_from_slice(&chunk.boundary_edges);
+            counts.edges += chunk.edges;
+            counts.non_manifold_edges += chunk.non_manifold_edges;
+            counts.inconsistent_edges += chunk.inconsistent_edges;
+        }
+        counts.boundary_edges = boundary_edges.len();
+        for kind in &vertex_kinds {
+            match kind {
+                VertexKind::Isolated => counts.isolated_vertices += 1,
+                VertexKind::NonManifold => counts.non_manifold_vertices += 1,
+                VertexKind::Boundary => counts.boundary_vertices += 1,
+                VertexKind::Interior => {}
+            }
+        }
+        counts.used_vertices = vertex_count - counts.isolated_vertices;
+        counts.boundary_loops =
+            count_components(vertex_count, boundary_edges.iter().copied(), |_| true);
+        let edge_pairs = (0..vertex_count).flat_map(|i| {
+            neighbors[neighbor_offsets[i]..neighbor_offsets[i + 1]]
+                .iter()
+                .filter(move |&&j| j as usize > i)
+                .map(move |&j| [i as u32, j])
+        });
+        counts.components = count_components(vertex_count, edge_pairs, |v| {
+            vertex_kinds[v] != VertexKind::Isolated
+        });
+
+        Self {
+            vertex_corner_offsets,
+            vertex_corners,
+            neighbor_offsets,
+            neighbors,
+            vertex_kinds,
+            vertex_status,
+            face_count: faces.len(),
+            counts,
+        }
+    }
+
+    pub fn vertex_count(&self) -> usize {
+        self.vertex_kinds.len()
+    }
+
+    pub fn face_count(&self) -> usize {
+        self.face_count
+    }
+
+    /// Corners (`3 * face + k`) of vertex `v`, sorted by face.
+    #[inline]
+    pub fn corners(&self, v: usize) -> &[u32] {
+        &self.vertex_corners[self.vertex_corner_offsets[v]..self.vertex_corner_offsets[v + 1]]
+    }
+
+    /// Distinct neighbours of vertex `v`, sorted ascending.
+    #[inline]
+    pub fn neighbors(&self, v: usize) -> &[u32] {
+        &self.neighbors[self.neighbor_offsets[v]..self.neighbor_offsets[v + 1]]
+    }
+
+    /// Offset of vertex `v`'s first neighbour in the flat neighbour array; half-edge `(v, j)`
+    /// has index `neighbor_offset(v) + position of j in neighbors(v)`.
+    #[inline]
+    pub fn neighbor_offset(&self, v: usize) -> usize {
+        self.neighbor_offsets[v]
+    }
+
+    /// Total number of half-edges `(i, j)`, i.e. twice the number of edges.
+    pub fn half_edge_count(&self) -> usize {
+        self.neighbors.len()
+    }
+
+    pub fn vertex_kind(&self, v: usize) -> VertexKind {
+        self.vertex_kinds[v]
+    }
+
+    pub fn vertex_kinds(&self) -> &[VertexKind] {
+        &self.vertex_kinds
+    }
+
+    /// The topological part of each vertex's status (boundary, non-manifold, isolated,
+    /// inconsistent orientation).
+    pub fn vertex_status(&self) -> &[VertexStatus] {
+        &self.vertex_status
+    }
+}
+
+/// Counting sort of corners by vertex: `(offsets, corners)` with offsets of length `#V + 1`.
+/// Corners of each vertex come out sorted by face because faces are visited in order.
+fn vertex_corners(faces: &[[u32; 3]], vertex_count: usize) -> (Vec<usize>, Vec<u32>) {
+    let mut offsets = vec![0usize; vertex_count + 1];
+    for f in faces {
+        for &v in f {
+            offsets[v as usize + 1] += 1;
+        }
+    }
+    for v in 0..vertex_count {
+        offsets[v + 1] += offsets[v];
+    }
+    let mut cursor = offsets.clone();
+    let mut corners = vec![0u32; 3 * faces.len()];
+    for (face, f) in faces.iter().enumerate() {
+        for (k, &v) in f.iter().enumerate() {
+            let slot = &mut cursor[v as usize];
+            corners[*slot] = (3 * face + k) as u32;
+            *slot += 1;
+        }
+    }
+    (offsets, corners)
+}
+
+/// Classifies vertex `v` from its corners: distinct neighbours, edge face counts, orientation
+/// and the number of face fans. Appends to `out`.
+fn classify_vertex(
+    v: u32,
+    corners: &[u32],
+    faces: &[[u32; 3]],
+    uses: &mut Vec<EdgeUse>,
+    fans: &mut Vec<u32>,
+    out: &mut ChunkTopology,
+) {
+    let mut status = VertexStatus::OK;
+    if corners.is_empty() {
+        out.neighbor_counts.push(0);
+        out.kinds.push(VertexKind::Isolated);
+        out.status.push(VertexStatus::ISOLATED);
+        return;
+    }
+    uses.clear();
+    for (local_face, &c) in corners.iter().enumerate() {
+        let f = &faces[c as usize / 3];
+        let k = c as usize % 3;
+        let local_face = local_face as u32;
+        uses.push(EdgeUse {
+            other: f[(k + 1) % 3],
+            local_face,
+            leaving: true,
+        });
+        uses.push(EdgeUse {
+            other: f[(k + 2) % 3],
+            local_face,
+            leaving: false,
+        });
+    }
+    uses.sort_unstable_by_key(|u| (u.other, u.local_face, u.leaving));
+
+    // Union-find over the vertex's faces: two faces are in one fan when they share an edge.
+    fans.clear();
+    fans.extend(0..corners.len() as u32);
+    let mut boundary = 0usize;
+    let mut non_manifold = false;
+    let mut start = 0;
+    let mut distinct = 0;
+    while start < uses.len() {
+        let other = uses[start].other;
+        let mut end = start + 1;
+        while end < uses.len() && uses[end].other == other {
+            end += 1;
+        }
+        let group = &uses[start..end];
+        let owns_edge = other > v;
+        out.neighbors.push(other);
+        distinct += 1;
+        match group.len() {
+            1 => {
+                boundary += 1;
+                if owns_edge {
+                    out.boundary_edges.push([v, other]);
+                }
+            }
+            2 => {
+                if group[0].leaving == group[1].leaving {
+                    status.insert(VertexStatus::INCONSISTENT_ORIENTATION);
+                    if owns_edge {
+                        out.inconsistent_edges += 1;
+                    }
+                }
+                union(fans, group[0].local_face, group[1].local_face);
+            }
+            _ => {
+                non_manifold = true;
+                if owns_edge {
+                    out.non_manifold_edges += 1;
+                }
+            }
+        }
+        if owns_edge {
+            out.edges += 1;
+        }
+        start = end;
+    }
+    out.neighbor_counts.push(distinct);
+    let fan_count = (0..fans.len() as u32)
+        .filter(|&x| find(fans, x) == x)
+        .count();
+    let kind = if non_manifold || fan_count != 1 {
+        status.insert(VertexStatus::NON_MANIFOLD);
+        VertexKind::NonManifold
+    } else if boundary > 0 {
+        status.insert(VertexStatus::BOUNDARY);
+        VertexKind::Boundary
+    } else {
+        VertexKind::Interior
+    };
+    out.kinds.push(kind);
+    out.status.push(status);
+}
+
+fn find(parent: &mut [u32], mut x: u32) -> u32 {
+    while parent[x as usize] != x {
+        let grand = parent[parent[x as usize] as usize];
+        parent[x as usize] = grand;
+        x = grand;
+    }
+    x
+}
+
+fn union(parent: &mut [u32], a: u32, b: u32) {
+    let (ra, rb) = (find(parent, a), find(parent, b));
+    if ra != rb {
+        let (lo, hi) = if ra < rb { (ra, rb) } else { (rb, ra) };
+        parent[hi as usize] = lo;
+    }
+}
+
+/// Number of connected components of the graph with the given edges, among the vertices that
+/// touch at least one edge and for which `counted` holds.
+fn count_components(
+    vertex_count: usize,
+    edges: impl Iterator<Item = [u32; 2]>,
+    counted: impl Fn(usize) -> bool,
+) -> usize {
+    let mut parent: Vec<u32> = (0..vertex_count as u32).collect();
+    let mut touched = vec![false; vertex_count];
+    for [a, b] in edges {
+        touched[a as usize] = true;
+        touched[b as usize] = true;
+        union(&mut parent, a, b);
+    }
+    (0..vertex_count)
+        .filter(|&v| touched[v] && counted(v) && find(&mut parent, v as u32) == v as u32)
+        .count()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::engine::mesh::TriMesh;
+
+    fn tetrahedron() -> TriMesh {
+        TriMesh::new(
+            vec![
+                [0.0, 0.0, 0.0],
+                [1.0, 0.0, 0.0],
+                [0.0, 1.0, 0.0],
+                [0.0, 0.0, 1.0],
+            ],
+            vec![[0, 2, 1], [0, 1, 3], [1, 2, 3], [0, 3, 2]],
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn closed_tetrahedron() {
+        let t = Topology::new(&tetrahedron());
+        assert_eq!(t.counts.edges, 6);
+        assert_eq!(t.counts.euler_characteristic(), 2);
+        assert_eq!(t.counts.boundary_loops, 0);
+        assert_eq!(t.counts.components, 1);
+        assert!(t.counts.is_oriented_manifold());
+        assert!(t.vertex_kinds().iter().all(|k| *k == VertexKind::Interior));
+        assert_eq!(t.neighbors(0), &[1, 2, 3]);
+        assert_eq!(t.corners(0), &[0, 3, 9]);
+    }
+
+    #[test]
+    fn open_fan_and_isolated_vertex() {
+        // Two triangles sharing an edge plus one unused vertex.
+        let m = TriMesh::new(
+            vec![
+                [0.0; 3],
+                [1.0, 0.0, 0.0],
+                [1.0, 1.0, 0.0],
+                [0.0, 1.0, 0.0],
+                [5.0; 3],
+            ],
+            vec![[0, 1, 2], [0, 2, 3]],
+        )
+        .unwrap();
+        let t = Topology::new(&m);
+        assert_eq!(t.counts.edges, 5);
+        assert_eq!(t.counts.boundary_edges, 4);
+        assert_eq!(t.counts.boundary_loops, 1);
+        assert_eq!(t.counts.isolated_vertices, 1);
+        assert_eq!(t.counts.components, 1);
+        assert_eq!(t.counts.euler_characteristic(), 1);
+        assert_eq!(t.vertex_kind(0), VertexKind::Boundary);
+        assert_eq!(t.vertex_kind(4), VertexKind::Isolated);
+        assert!(t.vertex_status()[4].contains(VertexStatus::ISOLATED));
+    }
+
+    #[test]
+    fn non_manifold_edge_pinch_and_flipped_face() {
+        // Three triangles on edge (0, 1).
+        let m = TriMesh::new(
+            vec![
+                [0.0; 3],
+                [1.0, 0.0, 0.0],
+                [0.0, 1.0, 0.0],
+                [0.0, -1.0, 0.0],
+                [0.0, 0.0, 1.0],
+            ],
+            vec![[0, 1, 2], [1, 0, 3], [0, 1, 4]],
+        )
+        .unwrap();
+        let t = Topology::new(&m);
+        assert_eq!(t.counts.non_manifold_edges, 1);
+        assert_eq!(t.vertex_kind(0), VertexKind::NonManifold);
+        assert_eq!(t.vertex_kind(2), VertexKind::Boundary);
+
+        // Two triangles touching at one vertex only (a bow tie).
+        let m = TriMesh::new(
+            vec![
+                [0.0; 3],
+                [1.0, 0.0, 0.0],
+                [1.0, 1.0, 0.0],
+                [-1.0, 0.0, 0.0],
+                [-1.0, -1.0, 0.0],
+            ],
+            vec![[0, 1, 2], [0, 3, 4]],
+        )
+        .unwrap();
+        let t = Topology::new(&m);
+        assert_eq!(t.vertex_kind(0), VertexKind::NonManifold);
+        assert_eq!(t.counts.non_manifold_vertices, 1);
+        assert_eq!(t.counts.components, 1);
+
+        // A square with one triangle wound the other way.
+        let m = TriMesh::new(
+            vec![[0.0; 3], [1.0, 0.0, 0.0], [1.0, 1.0, 0.0], [0.0, 1.0, 0.0]],
+            vec![[0, 1, 2], [0, 3, 2]],
+        )
+        .unwrap();
+        let t = Topology::new(&m);
+        assert_eq!(t.counts.inconsistent_edges, 1);
+        assert!(t.vertex_status()[0].contains(VertexStatus::INCONSISTENT_ORIENTATION));
+        assert!(!t.vertex_status()[1].contains(VertexStatus::INCONSISTENT_ORIENTATION));
+    }
+
+    #[test]
+    fn two_components() {
+        let m = TriMesh::new(
+            vec![
+                [0.0; 3],
+                [1.0, 0.0, 0.0],
+                [0.0, 1.0, 0.0],
+                [5.0, 0.0, 0.0],
+                [6.0, 0.0, 0.0],
+                [5.0, 1.0, 0.0],
+            ],
+            vec![[0, 1, 2], [3, 4, 5]],
+        )
+        .unwrap();
+        let t = Topology::new(&m);
+        assert_eq!(t.counts.components, 2);
+        assert_eq!(t.counts.boundary_loops, 2);
+        assert_eq!(t.counts.euler_characteristic(), 2);
+    }
+}

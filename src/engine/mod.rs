@@ -1,0 +1,28 @@
+//! The geometry engine: pure computation on plain arrays. It knows nothing of HTTP, async
+//! runtimes, serialisation, files or sockets; the CLI and the service call it.
+//!
+//! - [`mesh`]: validated triangle meshes, their topology, welding;
+//! - [`geometry`]: canonical per-triangle quantities (cotangents, angles, area shares);
+//! - [`operators`]: the paper's per-vertex operators and the sparse `L` and `M`;
+//! - [`analysis`]: the whole curvature pipeline for one mesh;
+//! - [`shapes`]: analytic test surfaces;
+//! - [`io`]: bytes in, meshes out.
+
+pub mod analysis;
+pub mod error;
+pub mod geometry;
+pub mod io;
+pub mod mesh;
+pub mod operators;
+pub mod parallel;
+pub mod shapes;
+pub mod status;
+pub mod vector;
+
+pub use analysis::{AnalysisParams, CurvatureAnalysis, analyze_curvature};
+pub use error::MeshError;
+pub use mesh::{SurfaceMesh, TriMesh};
+pub use status::VertexStatus;
+
+#[cfg(test)]
+mod tests;

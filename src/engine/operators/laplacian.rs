@@ -1,0 +1,166 @@
+//! The cotangent stiffness matrix `L` and the lumped mass matrix `M = diag(A_i)`.
+//!
+//! Convention (positive semi-definite, as in ARCHITECTURE.md):
+//! `L_ij = -w_ij` for neighbours, `L_ii = sum_j w_ij`, `w_ij = (cot a_ij + cot b_ij) / 2`,
+//! so `x^T L x` is the Dirichlet energy, `L 1 = 0`, and the mean curvature normal of eq. (8) is
+//! `K = M^-1 L x`. Libigl's `cotmatrix` is `-L`.
+//!
+//! The sparsity pattern depends on the topology only (row `i` holds `i` and its neighbours, in
+//! ascending column order), so a flow can refill the values each step and reuse a symbolic
+//! factorisation.
+
+use rayon::prelude::*;
+
+use crate::engine::geometry::TriangleGeometry;
+use crate::engine::mesh::{SurfaceMesh, Topology};
+use crate::engine::operators::ring::{RingParams, ring_sums};
+use crate::engine::parallel::{VERTEX_CHUNK, split_rows_mut};
+
+/// A square sparse matrix in compressed sparse row form with sorted columns per row.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CsrMatrix {
+    /// `#V + 1` offsets into `columns` / `values`.
+    pub row_offsets: Vec<usize>,
+    pub columns: Vec<u32>,
+    pub values: Vec<f64>,
+}
+
+impl CsrMatrix {
+    pub fn dimension(&self) -> usize {
+        self.row_offsets.len() - 1
+    }
+
+    /// `(columns, values)` of row `r`.
+    pub fn row(&self, r: usize) -> (&[u32], &[f64]) {
+        let range = self.row_offsets[r]..self.row_offsets[r + 1];
+        (&self.columns[range.clone()], &self.values[range])
+    }
+
+    /// Entry `(r, c)`, 0 where not stored.
+    pub fn get(&self, r: usize, c: usize) -> f64 {
+        let (cols, vals) = self.row(r);
+        cols.binary_search(&(c as u32)).map_or(0.0, |p| vals[p])
+    }
+
+    /// `y = A x` for a field of `N`-vectors, in parallel over rows.
+    pub fn multiply<const N: usize>(&self, x: &[[f64; N]]) -> Vec<[f64; N]> {
+        (0..self.dimension())
+            .into_par_iter()
+            .map(|r| {
+                let (cols, vals) = self.row(r);
+                let mut acc = [0.0; N];
+                for (&c, &a) in cols.iter().zip(vals) {
+                    for k in 0..N {
+                        acc[k] += a * x[c as usize][k];
+                    }
+                }
+                acc
+            })
+            .collect()
+    }
+}
+
+/// The sparsity pattern of `L`: row `i` holds `i` and its neighbours, sorted. Values are zero.
+pub fn laplacian_pattern(topology: &Topology) -> CsrMatrix {
+    let n = topology.vertex_count();
+    let row_offsets: Vec<usize> = (0..=n).map(|i| topology.neighbor_offset(i) + i).collect();
+    let mut columns = vec![0u32; row_offsets[n]];
+    split_rows_mut(&mut columns, &row_offsets, VERTEX_CHUNK)
+        .into_par_iter()
+        .for_each(|(first, piece)| {
+            let mut at = 0;
+            for i in first..(first + VERTEX_CHUNK).min(n) {
+                let neighbors = topology.neighbors(i);
+                let split = neighbors.partition_point(|&j| (j as usize) < i);
+                piece[at..at + split].copy_from_slice(&neighbors[..split]);
+                piece[at + split] = i as u32;
+                piece[at + split + 1..at + neighbors.len() + 1]
+                    .copy_from_slice(&neighbors[split..]);
+                at += neighbors.len() + 1;
+            }
+        });
+    let values = vec![0.0; columns.len()];
+    CsrMatrix {
+        row_offsets,
+        columns,
+        values,
+    }
+}
+
+/// Fills `matrix` (with the pattern of [`laplacian_pattern`]) with the cotangent stiffness `L`
+/// of the current positions. Degenerate faces contribute nothing.
+pub fn fill_cotan_laplacian<const N: usize>(
+    matrix: &mut CsrMatrix,
+    mesh: &SurfaceMesh<N>,
+    topology: &Topology,
+    params: &RingParams,
+) {
+    let n = topology.vertex_count();
+    let CsrMatrix {
+        row_offsets,
+        columns,
+        values,
+    } = matrix;
+    let columns = &*columns;
+    split_rows_mut(values, row_offsets, VERTEX_CHUNK)
+        .into_par_iter()
+        .for_each(|(first, piece)| {
+            let mut at = 0;
+            for i in first..(first + VERTEX_CHUNK).min(n) {
+                let len = topology.neighbors(i).len() + 1;
+                let row_cols = &columns[row_offsets[i]..row_offsets[i] + len];
+                let row = &mut piece[at..at + len];
+                row.fill(0.0);
+                let faces = mesh.faces();
+                // Per corner, in face order: both vertices of an edge add the same canonical
+                // cotangents in the same order, so L is exactly symmetric.
+                for &corner in topology.corners(i) {
+                    let f = &faces[corner as usize / 3];
+                    let k = corner as usize % 3;
+                    let p = f.map(|v| &mesh.positions()[v as usize]);
+                    let tri = TriangleGeometry::new(p, params.degenerate_tolerance);
+                    if tri.degenerate {
+                        continue;
+                    }
+                    let (k1, k2) = ((k + 1) % 3, (k + 2) % 3);
+                    for (neighbor, opposite) in [(f[k1], k2), (f[k2], k1)] {
+                        let w = 0.5 * tri.cot(opposite);
+                        let slot = row_cols
+                            .binary_search(&neighbor)
+                            .expect("neighbour in pattern");
+                        row[slot] -= w;
+                    }
+                }
+                let diagonal = row_cols
+                    .binary_search(&(i as u32))
+                    .expect("diagonal in pattern");
+                row[diagonal] = 0.0;
+                row[diagonal] = -row.iter().sum::<f64>();
+                at += len;
+            }
+        });
+}
+
+/// The cotangent stiffness matrix `L` of `mesh` (pattern and values).
+pub fn cotan_laplacian<const N: usize>(
+    mesh: &SurfaceMesh<N>,
+    topology: &Topology,
+    params: &RingParams,
+) -> CsrMatrix {
+    let mut matrix = laplacian_pattern(topology);
+    fill_cotan_laplacian(&mut matrix, mesh, topology, params);
+    matrix
+}
+
+/// The diagonal of the mass matrix `M`: each vertex's area of the requested kind.
+pub fn vertex_areas<const N: usize>(
+    mesh: &SurfaceMesh<N>,
+    topology: &Topology,
+    params: &RingParams,
+) -> Vec<f64> {
+    (0..topology.vertex_count())
+        .into_par_iter()
+        .with_min_len(VERTEX_CHUNK)
+        .map(|v| ring_sums(v, mesh, topology, params, |_| {}).area)
+        .collect()
+}

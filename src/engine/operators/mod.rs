@@ -1,0 +1,16 @@
+//! The operators of Meyer, Desbrun, Schröder and Barr 2002, one topic per file.
+//!
+//! - [`ring`]: the per-vertex 1-ring sums every operator starts from (area, `L x`, angles);
+//! - [`laplacian`]: the cotangent stiffness matrix `L` and the mass matrix `M` as sparse arrays;
+//! - [`curvature`]: per-vertex normals, mean, Gaussian and principal curvatures and directions
+//!   on surfaces in R^3, in one parallel pass;
+//! - [`normals`]: the normal rule; [`directions`]: the least-squares tensor fit (section 5.3)
+//!   and the edge normal-curvature samples;
+//! - [`summary`]: per-mesh totals (area, Euler characteristic, Gauss-Bonnet residual).
+
+pub mod curvature;
+pub mod directions;
+pub mod laplacian;
+pub mod normals;
+pub mod ring;
+pub mod summary;

@@ -1,0 +1,77 @@
+//! Per-mesh totals: area, topology, total curvature and the Gauss-Bonnet check.
+
+use std::f64::consts::TAU;
+
+use rayon::prelude::*;
+
+use crate::engine::geometry::TriangleGeometry;
+use crate::engine::mesh::{Topology, TopologyCounts, TriMesh, VertexKind};
+use crate::engine::operators::curvature::VertexCurvatures;
+
+/// Totals over the analysed (welded) mesh.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MeshSummary {
+    pub topology: TopologyCounts,
+    /// `V - E + F` over the used vertices.
+    pub euler_characteristic: i64,
+    /// Sum of face areas, mesh units squared.
+    pub total_area: f64,
+    /// Faces left out of the operators by the degeneracy test.
+    pub degenerate_faces: usize,
+    /// Sum of the interior vertices' angle defects `2 pi - sum theta` (radians): the total
+    /// Gaussian curvature.
+    pub total_gaussian_curvature: f64,
+    /// Sum of the boundary vertices' turning angles `pi - sum theta` (radians): the total
+    /// geodesic curvature of the boundary.
+    pub total_boundary_turning: f64,
+    /// `total_gaussian_curvature + total_boundary_turning - 2 pi chi` (radians), which the
+    /// discrete Gauss-Bonnet theorem makes 0 up to rounding on a manifold mesh; `None` on a
+    /// non-manifold mesh, where the theorem does not apply.
+    pub gauss_bonnet_residual: Option<f64>,
+    /// Mean length of the face edges, mesh units.
+    pub mean_edge_length: f64,
+}
+
+/// Computes the totals from the mesh, its topology and the per-vertex results.
+pub fn mesh_summary(
+    mesh: &TriMesh,
+    topology: &Topology,
+    vertices: &VertexCurvatures,
+    degenerate_tolerance: f64,
+) -> MeshSummary {
+    let positions = mesh.positions();
+    let (total_area, degenerate_faces, edge_length_sum) = mesh
+        .faces()
+        .par_iter()
+        .with_min_len(4096)
+        .map(|f| {
+            let p = f.map(|i| &positions[i as usize]);
+            let tri = TriangleGeometry::new(p, degenerate_tolerance);
+            let lengths: f64 = tri.edge_len2.iter().map(|l| l.sqrt()).sum();
+            (tri.area(), tri.degenerate as usize, lengths)
+        })
+        .reduce(|| (0.0, 0, 0.0), |a, b| (a.0 + b.0, a.1 + b.1, a.2 + b.2));
+    let mut total_gaussian_curvature = 0.0;
+    let mut total_boundary_turning = 0.0;
+    for (v, kind) in topology.vertex_kinds().iter().enumerate() {
+        match kind {
+            VertexKind::Interior => total_gaussian_curvature += vertices.angle_defects[v],
+            VertexKind::Boundary => total_boundary_turning += vertices.angle_defects[v],
+            _ => {}
+        }
+    }
+    let counts = topology.counts;
+    let chi = counts.euler_characteristic();
+    let manifold = counts.non_manifold_edges == 0 && counts.non_manifold_vertices == 0;
+    MeshSummary {
+        topology: counts,
+        euler_characteristic: chi,
+        total_area,
+        degenerate_faces,
+        total_gaussian_curvature,
+        total_boundary_turning,
+        gauss_bonnet_residual: manifold
+            .then(|| total_gaussian_curvature + total_boundary_turning - TAU * chi as f64),
+        mean_edge_length: edge_length_sum / (3 * mesh.face_count()) as f64,
+    }
+}

@@ -1,0 +1,43 @@
+//! Helpers for the engine's one parallel pattern: vertices split into contiguous chunks, each
+//! chunk written by one rayon task into disjoint slices of the output arrays (no atomics, no
+//! locks, deterministic results whatever the thread count).
+
+/// Vertices per parallel task: large enough to amortise scheduling, small enough to balance
+/// two to many cores.
+pub const VERTEX_CHUNK: usize = 4096;
+
+/// Splits `data`, laid out as consecutive rows with `offsets[r]..offsets[r + 1]` the range of row
+/// `r`, into mutable pieces of `rows_per_piece` rows: `(first_row, piece)` pairs.
+pub fn split_rows_mut<'a, T>(
+    mut data: &'a mut [T],
+    offsets: &[usize],
+    rows_per_piece: usize,
+) -> Vec<(usize, &'a mut [T])> {
+    let rows = offsets.len() - 1;
+    let mut pieces = Vec::with_capacity(rows.div_ceil(rows_per_piece));
+    let mut row = 0;
+    while row < rows {
+        let end = (row + rows_per_piece).min(rows);
+        let (piece, rest) = data.split_at_mut(offsets[end] - offsets[row]);
+        pieces.push((row, piece));
+        data = rest;
+        row = end;
+    }
+    pieces
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn split_rows_covers_everything_once() {
+        let offsets = [0, 2, 2, 5, 6, 9];
+        let mut data: Vec<usize> = (0..9).collect();
+        let pieces = split_rows_mut(&mut data, &offsets, 2);
+        let firsts: Vec<usize> = pieces.iter().map(|(r, _)| *r).collect();
+        assert_eq!(firsts, [0, 2, 4]);
+        let lens: Vec<usize> = pieces.iter().map(|(_, p)| p.len()).collect();
+        assert_eq!(lens, [2, 4, 3]);
+    }
+}

@@ -1,0 +1,196 @@
+//! Meshes of analytic surfaces with known curvature, generated in code: for tests, benchmarks
+//! and demos. All are wound counter-clockwise seen from the side of the stated normal.
+
+use hashbrown::HashMap;
+
+use crate::engine::mesh::TriMesh;
+use crate::engine::vector::{add, normalized, scale};
+
+/// A small deterministic random generator (SplitMix64), so that jittered shapes are
+/// reproducible from a seed without a dependency.
+#[derive(Debug, Clone)]
+pub struct SplitMix64(u64);
+
+impl SplitMix64 {
+    pub fn new(seed: u64) -> Self {
+        Self(seed)
+    }
+
+    pub fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        z ^ (z >> 31)
+    }
+
+    /// Uniform in `[0, 1)`.
+    pub fn unit(&mut self) -> f64 {
+        (self.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
+    }
+
+    /// Uniform in `[-a, a)`.
+    pub fn symmetric(&mut self, a: f64) -> f64 {
+        a * (2.0 * self.unit() - 1.0)
+    }
+}
+
+/// The unit sphere made by quadrisecting a regular octahedron `levels` times, projecting every
+/// vertex to the sphere after each step (the paper's section 6.1 sequence: 4 levels give 1026
+/// vertices, 9 give 1,048,578). Outward normals; `#V = 4^levels * 4 + 2`.
+pub fn octahedron_sphere(levels: u32) -> TriMesh {
+    let mut positions: Vec<[f64; 3]> = vec![
+        [1.0, 0.0, 0.0],
+        [-1.0, 0.0, 0.0],
+        [0.0, 1.0, 0.0],
+        [0.0, -1.0, 0.0],
+        [0.0, 0.0, 1.0],
+        [0.0, 0.0, -1.0],
+    ];
+    let mut faces = Vec::with_capacity(8);
+    for (sx, x) in [(1.0, 0u32), (-1.0, 1)] {
+        for (sy, y) in [(1.0, 2u32), (-1.0, 3)] {
+            for (sz, z) in [(1.0, 4u32), (-1.0, 5)] {
+                let product: f64 = sx * sy * sz;
+                faces.push(if product > 0.0 { [x, y, z] } else { [x, z, y] });
+            }
+        }
+    }
+    for _ in 0..levels {
+        let mut midpoints: HashMap<(u32, u32), u32> = HashMap::with_capacity(faces.len() * 3 / 2);
+        let mut next = Vec::with_capacity(faces.len() * 4);
+        let mut midpoint = |a: u32, b: u32, positions: &mut Vec<[f64; 3]>| -> u32 {
+            let key = (a.min(b), a.max(b));
+            *midpoints.entry(key).or_insert_with(|| {
+                let m = scale(&add(&positions[a as usize], &positions[b as usize]), 0.5);
+                positions.push(normalized(&m).expect("midpoint of a sphere chord is not 0"));
+                (positions.len() - 1) as u32
+            })
+        };
+        for &[a, b, c] in &faces {
+            let ab = midpoint(a, b, &mut positions);
+            let bc = midpoint(b, c, &mut positions);
+            let ca = midpoint(c, a, &mut positions);
+            next.extend_from_slice(&[[a, ab, ca], [ab, b, bc], [ca, bc, c], [ab, bc, ca]]);
+        }
+        faces = next;
+    }
+    TriMesh::from_valid_parts(positions, faces)
+}
+
+/// A point of the torus with major radius `major` and minor radius `minor` at angles `(u, v)`:
+/// `((R + r cos v) cos u, (R + r cos v) sin u, r sin v)`.
+pub fn torus_point(major: f64, minor: f64, u: f64, v: f64) -> [f64; 3] {
+    let ring = major + minor * v.cos();
+    [ring * u.cos(), ring * u.sin(), minor * v.sin()]
+}
+
+/// A torus around the z axis triangulated on an `nu x nv` grid of angles, outward normals.
+/// With `jitter > 0` every vertex's angles move by a seeded uniform offset of up to `jitter`
+/// grid steps (use < 0.5), giving an irregular mesh whose vertices still lie on the torus.
+pub fn torus(major: f64, minor: f64, nu: usize, nv: usize, jitter: f64, seed: u64) -> TriMesh {
+    let mut rng = SplitMix64::new(seed);
+    let (du, dv) = (
+        std::f64::consts::TAU / nu as f64,
+        std::f64::consts::TAU / nv as f64,
+    );
+    let mut positions = Vec::with_capacity(nu * nv);
+    for i in 0..nu {
+        for j in 0..nv {
+            let u = (i as f64 + rng.symmetric(jitter)) * du;
+            let v = (j as f64 + rng.symmetric(jitter)) * dv;
+            positions.push(torus_point(major, minor, u, v));
+        }
+    }
+    let id = |i: usize, j: usize| ((i % nu) * nv + (j % nv)) as u32;
+    let mut faces = Vec::with_capacity(2 * nu * nv);
+    for i in 0..nu {
+        for j in 0..nv {
+            faces.push([id(i, j), id(i + 1, j), id(i + 1, j + 1)]);
+            faces.push([id(i, j), id(i + 1, j + 1), id(i, j + 1)]);
+        }
+    }
+    TriMesh::from_valid_parts(positions, faces)
+}
+
+/// The height field `z = f(x, y)` sampled on an `n x n` grid over `[-half, half]^2`, normals
+/// towards +z. With `jitter > 0`, interior vertices move in x and y by a seeded uniform offset
+/// of up to `jitter` grid steps (use < 0.5); `alternate` flips the diagonal of every other
+/// square (a "criss-cross" pattern instead of all diagonals parallel).
+pub fn height_field(
+    f: impl Fn(f64, f64) -> f64,
+    n: usize,
+    half: f64,
+    jitter: f64,
+    alternate: bool,
+    seed: u64,
+) -> TriMesh {
+    let mut rng = SplitMix64::new(seed);
+    let h = 2.0 * half / (n - 1) as f64;
+    let mut positions = Vec::with_capacity(n * n);
+    for j in 0..n {
+        for i in 0..n {
+            let interior = i > 0 && j > 0 && i + 1 < n && j + 1 < n;
+            let (mut x, mut y) = (-half + i as f64 * h, -half + j as f64 * h);
+            if interior && jitter > 0.0 {
+                x += rng.symmetric(jitter * h);
+                y += rng.symmetric(jitter * h);
+            }
+            positions.push([x, y, f(x, y)]);
+        }
+    }
+    let id = |i: usize, j: usize| (j * n + i) as u32;
+    let mut faces = Vec::with_capacity(2 * (n - 1) * (n - 1));
+    for j in 0..n - 1 {
+        for i in 0..n - 1 {
+            let (a, b, c, d) = (id(i, j), id(i + 1, j), id(i + 1, j + 1), id(i, j + 1));
+            if alternate && (i + j) % 2 == 1 {
+                faces.push([a, b, d]);
+                faces.push([b, c, d]);
+            } else {
+                faces.push([a, b, c]);
+                faces.push([a, c, d]);
+            }
+        }
+    }
+    TriMesh::from_valid_parts(positions, faces)
+}
+
+/// Curvature of a height field `z = f(x, y)` with upward normal, from its derivatives, in the
+/// engine's sign convention (`H > 0` where the surface bends away from the normal, as a sphere
+/// seen from outside): returns `(H, K)`.
+pub fn monge_curvatures(fx: f64, fy: f64, fxx: f64, fxy: f64, fyy: f64) -> (f64, f64) {
+    let w2 = 1.0 + fx * fx + fy * fy;
+    let k = (fxx * fyy - fxy * fxy) / (w2 * w2);
+    let h = -((1.0 + fx * fx) * fyy - 2.0 * fx * fy * fxy + (1.0 + fy * fy) * fxx)
+        / (2.0 * w2.powf(1.5));
+    (h, k)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::engine::mesh::Topology;
+
+    #[test]
+    fn octahedron_sphere_counts_match_the_paper() {
+        for (levels, v) in [(0, 6), (1, 18), (2, 66), (3, 258), (4, 1026)] {
+            let m = octahedron_sphere(levels);
+            assert_eq!(m.vertex_count(), v);
+            let t = Topology::new(&m);
+            assert_eq!(t.counts.euler_characteristic(), 2);
+            assert!(t.counts.is_oriented_manifold());
+        }
+    }
+
+    #[test]
+    fn torus_and_height_field_are_manifold() {
+        let t = Topology::new(&torus(2.0, 0.5, 24, 12, 0.3, 1));
+        assert_eq!(t.counts.euler_characteristic(), 0);
+        assert!(t.counts.is_oriented_manifold());
+        let t = Topology::new(&height_field(|x, y| x * y, 9, 1.0, 0.3, true, 2));
+        assert_eq!(t.counts.euler_characteristic(), 1);
+        assert_eq!(t.counts.boundary_loops, 1);
+        assert!(t.counts.is_oriented_manifold());
+    }
+}

@@ -1,0 +1,223 @@
+//! Accuracy on analytic surfaces with known curvature (section 6.1 of the paper). Each bound
+//! sits about 1.5x above the figure measured when it was written (README, "Accuracy"): headroom
+//! for rounding differences across platforms, not for regressions.
+
+use super::{analyze, mean_relative_error};
+use crate::engine::shapes::{height_field, monge_curvatures, octahedron_sphere, torus};
+use crate::engine::status::VertexStatus;
+use crate::engine::vector::{dot, norm};
+
+const UNDEFINED: VertexStatus = VertexStatus::LAPLACIAN_UNDEFINED;
+
+#[test]
+fn octahedron_spheres_beat_the_papers_bounds() {
+    // The paper's sequence: 258, 1026, 4098, 16386 vertices; its bounds: 0.07 % for H and
+    // 1.3 % for K (mean percent error). Per-level bounds in percent, measured x ~1.5.
+    let bounds: [(u32, f64, f64); 4] = [
+        (3, 0.025, 1.3),
+        (4, 0.0036, 0.46),
+        (5, 0.0005, 0.12),
+        (6, 0.00007, 0.03),
+    ];
+    for (levels, h_bound, k_bound) in bounds {
+        let mesh = octahedron_sphere(levels);
+        let a = analyze(&mesh);
+        let r = &a.vertices;
+        let (h_err, n) =
+            mean_relative_error(&a, |v| r.mean_curvatures[v], |_| 1.0, |_| 1.0, UNDEFINED);
+        let (k_err, _) = mean_relative_error(
+            &a,
+            |v| r.gaussian_curvatures[v],
+            |_| 1.0,
+            |_| 1.0,
+            UNDEFINED,
+        );
+        let normal_err = (0..n)
+            .map(|v| {
+                dot(&r.normals[v], &mesh.positions()[v])
+                    .clamp(-1.0, 1.0)
+                    .acos()
+            })
+            .fold(0.0f64, f64::max);
+        println!(
+            "sphere {:>6} vertices: mean |H - 1| = {:.2e} %, mean |K - 1| = {:.2e} %, max normal angle {:.2e} rad",
+            mesh.vertex_count(),
+            100.0 * h_err,
+            100.0 * k_err,
+            normal_err
+        );
+        assert_eq!(
+            n,
+            mesh.vertex_count(),
+            "every vertex of a sphere is interior"
+        );
+        assert!(
+            100.0 * h_err <= h_bound.min(0.07),
+            "{levels} levels: H error {h_err}"
+        );
+        assert!(
+            100.0 * k_err <= k_bound.min(1.3),
+            "{levels} levels: K error {k_err}"
+        );
+        assert!(normal_err < 0.05);
+        assert!(
+            r.mean_curvatures.iter().all(|h| *h > 0.0),
+            "outward winding gives H > 0"
+        );
+        let total_k: f64 = r.angle_defects.iter().sum();
+        assert!(
+            (total_k - 4.0 * std::f64::consts::PI).abs() < 1e-9,
+            "Gauss-Bonnet"
+        );
+    }
+}
+
+/// A height field test case: `f`, its derivatives `(fx, fy, fxx, fxy, fyy)`, name.
+struct HeightField {
+    name: &'static str,
+    f: fn(f64, f64) -> f64,
+    derivatives: fn(f64, f64) -> [f64; 5],
+    /// Bounds on the mean relative errors of (H, K), regular and jittered, in percent.
+    bounds: [(f64, f64); 2],
+}
+
+const R_CAP: f64 = 2.0;
+
+fn height_fields() -> [HeightField; 3] {
+    [
+        HeightField {
+            name: "sphere cap (R = 2)",
+            f: |x, y| (R_CAP * R_CAP - x * x - y * y).sqrt(),
+            derivatives: |x, y| {
+                let w = (R_CAP * R_CAP - x * x - y * y).sqrt();
+                let w3 = w * w * w;
+                [
+                    -x / w,
+                    -y / w,
+                    -(R_CAP * R_CAP - y * y) / w3,
+                    -x * y / w3,
+                    -(R_CAP * R_CAP - x * x) / w3,
+                ]
+            },
+            bounds: [(0.012, 0.012), (6.6, 6.6)],
+        },
+        HeightField {
+            name: "paraboloid z = (x^2 + y^2) / 2",
+            f: |x, y| 0.5 * (x * x + y * y),
+            derivatives: |x, y| [x, y, 1.0, 0.0, 1.0],
+            bounds: [(0.05, 0.04), (6.6, 6.8)],
+        },
+        HeightField {
+            name: "saddle z = (x^2 - y^2) / 2",
+            f: |x, y| 0.5 * (x * x - y * y),
+            derivatives: |x, y| [x, -y, 1.0, 0.0, -1.0],
+            bounds: [(0.014, 0.074), (3.0, 6.6)],
+        },
+    ]
+}
+
+#[test]
+fn height_fields_regular_and_jittered() {
+    for field in height_fields() {
+        for (jittered, (h_bound, k_bound)) in [(false, field.bounds[0]), (true, field.bounds[1])] {
+            let jitter = if jittered { 0.2 } else { 0.0 };
+            let mesh = height_field(field.f, 41, 0.8, jitter, false, 7);
+            let a = analyze(&mesh);
+            let r = &a.vertices;
+            let exact = |v: usize| {
+                let [x, y, _] = mesh.positions()[v];
+                let [fx, fy, fxx, fxy, fyy] = (field.derivatives)(x, y);
+                monge_curvatures(fx, fy, fxx, fxy, fyy)
+            };
+            // H errors relative to the RMS principal curvature (H vanishes on the saddle).
+            let rms = |v: usize| {
+                let (h, k) = exact(v);
+                (2.0 * h * h - k).sqrt()
+            };
+            let (h_err, n) =
+                mean_relative_error(&a, |v| r.mean_curvatures[v], |v| exact(v).0, rms, UNDEFINED);
+            let (k_err, _) = mean_relative_error(
+                &a,
+                |v| r.gaussian_curvatures[v],
+                |v| exact(v).1,
+                |v| exact(v).1.abs(),
+                UNDEFINED,
+            );
+            println!(
+                "{:<32} {:<9} {n:>5} interior vertices: H {:.3} %, K {:.3} %",
+                field.name,
+                if jittered { "jittered" } else { "regular" },
+                100.0 * h_err,
+                100.0 * k_err
+            );
+            assert_eq!(n, 39 * 39, "exactly the boundary vertices are excluded");
+            assert!(100.0 * h_err <= h_bound, "{}: H error {h_err}", field.name);
+            assert!(100.0 * k_err <= k_bound, "{}: K error {k_err}", field.name);
+        }
+    }
+}
+
+/// Torus with R = 1, r = 0.4: principal curvatures 1/r (meridian) and cos v / (R + r cos v).
+const MAJOR: f64 = 1.0;
+const MINOR: f64 = 0.4;
+
+fn torus_angles(p: &[f64; 3]) -> (f64, f64) {
+    let u = p[1].atan2(p[0]);
+    let v = p[2].atan2((p[0] * p[0] + p[1] * p[1]).sqrt() - MAJOR);
+    (u, v)
+}
+
+#[test]
+fn torus_regular_and_irregular_with_principal_directions() {
+    // (jitter, H bound %, K bound % of max |K|, mean direction error bound in degrees)
+    for (jitter, h_bound, k_bound, angle_bound) in
+        [(0.0, 0.083, 0.054, 2.3), (0.25, 14.0, 5.6, 17.0)]
+    {
+        let mesh = torus(MAJOR, MINOR, 120, 60, jitter, 3);
+        let a = analyze(&mesh);
+        let r = &a.vertices;
+        let exact = |v: usize| {
+            let (_, t) = torus_angles(&mesh.positions()[v]);
+            let ring = MAJOR + MINOR * t.cos();
+            let h = (MAJOR + 2.0 * MINOR * t.cos()) / (2.0 * MINOR * ring);
+            let k = t.cos() / (MINOR * ring);
+            (h, k)
+        };
+        let k_max = 1.0 / (MINOR * (MAJOR - MINOR));
+        let (h_err, n) = mean_relative_error(
+            &a,
+            |v| r.mean_curvatures[v],
+            |v| exact(v).0,
+            |v| exact(v).0.abs(),
+            UNDEFINED,
+        );
+        let (k_err, _) = mean_relative_error(
+            &a,
+            |v| r.gaussian_curvatures[v],
+            |v| exact(v).1,
+            |_| k_max,
+            UNDEFINED,
+        );
+        // e1 belongs to k1 = 1/r: the meridian direction d/dv.
+        let mut angle_sum = 0.0;
+        for v in 0..n {
+            let (u, t) = torus_angles(&mesh.positions()[v]);
+            let meridian = [-t.sin() * u.cos(), -t.sin() * u.sin(), t.cos()];
+            let e1 = r.principal_directions_1[v];
+            assert!((norm(&e1) - 1.0).abs() < 1e-12);
+            angle_sum += dot(&e1, &meridian).abs().min(1.0).acos().to_degrees();
+        }
+        let angle_err = angle_sum / n as f64;
+        println!(
+            "torus jitter {jitter}: {n} vertices, H {:.3} %, K {:.3} % of max |K|, e1 mean angle error {angle_err:.4} deg",
+            100.0 * h_err,
+            100.0 * k_err
+        );
+        assert_eq!(n, mesh.vertex_count());
+        assert!(100.0 * h_err <= h_bound, "H error {h_err}");
+        assert!(100.0 * k_err <= k_bound, "K error {k_err}");
+        assert!(angle_err <= angle_bound, "direction error {angle_err}");
+        let k1_ok = (0..n).all(|v| r.k1[v] >= r.k2[v]);
+        assert!(k1_ok);
+    }
+}

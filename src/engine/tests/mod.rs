@@ -1,0 +1,40 @@
+//! Engine-level tests that span several modules: accuracy on analytic surfaces, invariants as
+//! property tests, and robustness on messy meshes.
+
+mod accuracy;
+mod invariants;
+mod robustness;
+
+use crate::engine::status::VertexStatus;
+use crate::engine::{AnalysisParams, CurvatureAnalysis, TriMesh, analyze_curvature};
+
+/// Analyses with default parameters.
+pub(crate) fn analyze(mesh: &TriMesh) -> CurvatureAnalysis {
+    analyze_curvature(mesh.clone(), &AnalysisParams::default()).expect("valid mesh")
+}
+
+/// Mean of `|estimate - exact| / scale` over the vertices whose status has none of `excluded`.
+pub(crate) fn mean_relative_error(
+    a: &CurvatureAnalysis,
+    estimate: impl Fn(usize) -> f64,
+    exact: impl Fn(usize) -> f64,
+    scale: impl Fn(usize) -> f64,
+    excluded: VertexStatus,
+) -> (f64, usize) {
+    let mut sum = 0.0;
+    let mut count = 0;
+    for v in 0..a.vertices.len() {
+        if a.vertices.status[v].intersects(excluded) {
+            continue;
+        }
+        let e = estimate(v);
+        assert!(
+            e.is_finite(),
+            "vertex {v}: estimate {e} with status {:?}",
+            a.vertices.status[v]
+        );
+        sum += (e - exact(v)).abs() / scale(v);
+        count += 1;
+    }
+    (sum / count as f64, count)
+}

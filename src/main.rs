@@ -1,0 +1,5 @@
+//! The `beltrami` binary: see [`beltrami::cli`].
+
+fn main() -> std::process::ExitCode {
+    beltrami::cli::main()
+}
