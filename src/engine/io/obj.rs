@@ -10,7 +10,8 @@
 //!
 //! Accepted syntax:
 //! - Lines end with `\n` or `\r\n`; the last line may lack its newline. Line numbers in errors
-//!   are 1-based. Fields are separated by spaces or tabs; `#` starts a comment anywhere.
+//!   are 1-based. Fields are separated by spaces or tabs (a stray `\r` counts as a space);
+//!   `#` starts a comment anywhere.
 //!   Line continuations (`\` at the end of a line) are not supported.
 //! - `v x y z [w]`: at least three numbers; further numbers (`w`, vertex colours `r g b`) must be
 //!   numbers too but are ignored. NaN and infinite coordinates are rejected.
@@ -258,7 +259,9 @@ impl<'a> Scanner<'a> {
             i += 1;
         }
         let start = i;
-        let i = field_end(text, i);
+        while i < text.len() && CLASS[usize::from(text[i])] == FIELD {
+            i += 1;
+        }
         self.pos = i;
         (i > start).then(|| &text[start..i])
     }
@@ -273,40 +276,6 @@ impl<'a> Scanner<'a> {
             _ => memchr::memchr(b'\n', rest).map_or(rest.len(), |p| p + 1),
         };
     }
-}
-
-/// The end of the field starting at `i`: the first non-[`FIELD`] byte at or after `i`.
-///
-/// Field scanning is a large share of the parse time, so it looks at 8 bytes at a time
-/// ("SWAR"): a lane is a candidate if its byte is below `0x21` (which covers space, tab, `\r`,
-/// `\n`) or is `#`; the rare candidates that are field bytes after all (other control
-/// characters) are resolved with [`CLASS`].
-#[inline]
-fn field_end(text: &[u8], mut i: usize) -> usize {
-    const ONES: u64 = u64::from_le_bytes([0x01; 8]);
-    const HIGHS: u64 = u64::from_le_bytes([0x80; 8]);
-    while let Some(word) = text.get(i..i + 8) {
-        let w = u64::from_le_bytes(word.try_into().expect("8 bytes"));
-        // Classic zero-byte tests; borrows may flag lanes above a true hit, but the lowest
-        // flagged lane is exact, and only that one is used.
-        let below = w.wrapping_sub(ONES * 0x21) & !w & HIGHS;
-        let hash = w ^ (ONES * u64::from(b'#'));
-        let hash = hash.wrapping_sub(ONES) & !hash & HIGHS;
-        let candidates = below | hash;
-        if candidates == 0 {
-            i += 8;
-            continue;
-        }
-        let at = i + (candidates.trailing_zeros() / 8) as usize;
-        if CLASS[usize::from(text[at])] != FIELD {
-            return at;
-        }
-        i = at + 1;
-    }
-    while i < text.len() && CLASS[usize::from(text[i])] == FIELD {
-        i += 1;
-    }
-    i
 }
 
 /// Phase 1 result for one chunk. `triangles` assumes every `f` record is valid; if one is not,
@@ -420,6 +389,11 @@ fn parse_chunk(job: ChunkJob<'_>, context: &Context) -> Result<ChunkStats, ObjEr
         scanner.next_line();
         line += 1;
     }
+    // A chunk that parsed cleanly filled exactly the slices phase 1 sized for it.
+    debug_assert_eq!(
+        (vertices, triangles),
+        (job.positions.len(), job.triangles.len())
+    );
     Ok(stats)
 }
 
@@ -1057,6 +1031,30 @@ mod tests {
             for chunk_size in [1, 64, 300] {
                 let got = read_obj_with_chunk_size(corrupt.as_bytes(), &limits, chunk_size);
                 assert_eq!(got, single, "round {round}, chunk size {chunk_size}");
+            }
+        }
+    }
+
+    #[test]
+    fn mutated_bytes_never_panic_and_chunkings_agree() {
+        let mut rng = Rng(0x2545_f491_4f6c_dd1d);
+        let limits = ObjLimits {
+            max_vertices: 40,
+            max_triangles: 60,
+        };
+        let alphabet = b" \t\r\n#/-+.0123456789eEnafvlpx\xff\xc3";
+        for _ in 0..300 {
+            let mut bytes = random_obj(&mut rng, 6, 30).into_bytes();
+            for _ in 0..1 + rng.below(4) {
+                let at = rng.below(bytes.len() as u64) as usize;
+                bytes[at] = alphabet[rng.below(alphabet.len() as u64) as usize];
+            }
+            let single = read_obj_with_chunk_size(&bytes, &limits, usize::MAX);
+            for chunk_size in [1, 13, 64] {
+                assert_eq!(
+                    read_obj_with_chunk_size(&bytes, &limits, chunk_size),
+                    single
+                );
             }
         }
     }

@@ -6,6 +6,7 @@
 //! [`Welded::input_to_welded`].
 
 use hashbrown::HashMap;
+use rayon::prelude::*;
 
 use super::SurfaceMesh;
 use crate::engine::error::MeshError;
@@ -126,16 +127,70 @@ fn key_bits(c: f64) -> u64 {
     (c + 0.0).to_bits()
 }
 
-/// Input-to-welded map for exact welding, or `None` if all positions are distinct.
-fn exact_map<const N: usize>(positions: &[[f64; N]]) -> Option<(Vec<u32>, usize)> {
-    let mut first: HashMap<[u64; N], u32> = HashMap::with_capacity(positions.len());
-    let mut map = Vec::with_capacity(positions.len());
-    for p in positions {
-        let next = first.len() as u32;
-        map.push(*first.entry(p.map(key_bits)).or_insert(next));
+/// A 64-bit mix of a position's key bits (splitmix64 finaliser per component). Collisions are
+/// harmless: equal hashes are compared exactly.
+#[inline]
+fn position_hash<const N: usize>(key: &[u64; N]) -> u64 {
+    let mut h = 0x243f_6a88_85a3_08d3u64;
+    for &k in key {
+        let mut z = (h ^ k).wrapping_add(0x9e37_79b9_7f4a_7c15);
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        h = z ^ (z >> 31);
     }
-    let welded = first.len();
-    (welded < positions.len()).then_some((map, welded))
+    h
+}
+
+/// Input-to-welded map for exact welding, or `None` if all positions are distinct.
+///
+/// Sort-based and parallel: `(hash, index)` pairs are sorted, so copies of a position sit next
+/// to each other with the first appearance first; the common case of no duplicates is decided
+/// by one parallel scan without building any map.
+fn exact_map<const N: usize>(positions: &[[f64; N]]) -> Option<(Vec<u32>, usize)> {
+    let key = |v: u32| positions[v as usize].map(key_bits);
+    let mut order: Vec<(u64, u32)> = positions
+        .par_iter()
+        .enumerate()
+        .map(|(v, p)| (position_hash(&p.map(key_bits)), v as u32))
+        .collect();
+    order.par_sort_unstable();
+    if !order.par_windows(2).any(|w| w[0].0 == w[1].0) {
+        return None;
+    }
+    // representative[v]: the first input vertex with v's exact position.
+    let mut representative: Vec<u32> = (0..positions.len() as u32).collect();
+    let mut any_merged = false;
+    let mut start = 0;
+    while start < order.len() {
+        let mut end = start + 1;
+        while end < order.len() && order[end].0 == order[start].0 {
+            end += 1;
+        }
+        // Runs are short (copies of one position, rarely a true hash collision): quadratic is fine.
+        for i in start + 1..end {
+            let v = order[i].1;
+            if let Some(first) = order[start..i].iter().find(|(_, u)| key(*u) == key(v)) {
+                representative[v as usize] = representative[first.1 as usize];
+                any_merged = true;
+            }
+        }
+        start = end;
+    }
+    if !any_merged {
+        return None;
+    }
+    let mut map = vec![0u32; positions.len()];
+    let mut next = 0u32;
+    for v in 0..positions.len() {
+        let r = representative[v] as usize;
+        if r == v {
+            map[v] = next;
+            next += 1;
+        } else {
+            map[v] = map[r];
+        }
+    }
+    Some((map, next as usize))
 }
 
 /// Input-to-welded map for tolerance welding on a uniform grid of cell size `distance`, or
