@@ -23,7 +23,10 @@ fn levels() -> Vec<u32> {
 }
 
 fn stages(c: &mut Criterion) {
-    let serial = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
+    let serial = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap();
     let parallel = rayon::ThreadPoolBuilder::new().build().unwrap();
     for levels in levels() {
         let mesh = octahedron_sphere(levels);
@@ -38,7 +41,11 @@ fn stages(c: &mut Criterion) {
             .measurement_time(Duration::from_secs(if n > 500_000 { 8 } else { 3 }));
         for (mode, pool) in [("serial", &serial), ("parallel", &parallel)] {
             group.bench_function(BenchmarkId::new("full_analysis", mode), |b| {
-                b.iter(|| pool.install(|| analyze_curvature(mesh.clone(), &AnalysisParams::default()).unwrap()))
+                b.iter(|| {
+                    pool.install(|| {
+                        analyze_curvature(mesh.clone(), &AnalysisParams::default()).unwrap()
+                    })
+                })
             });
             group.bench_function(BenchmarkId::new("weld_exact", mode), |b| {
                 b.iter(|| pool.install(|| weld(mesh.clone(), WeldMode::Exact).unwrap()))

@@ -5,6 +5,11 @@
 //! HTTP); [`output`] writes engine results in client formats; [`cli`] is the command-line front
 //! end. The engine never imports the layers above it.
 
+// The engine writes `!(x > 0.0)` on purpose: NaN must take the failure branch.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+// Index loops over parallel per-vertex arrays read more clearly in tests than zipped iterators.
+#![cfg_attr(test, allow(clippy::needless_range_loop))]
+
 pub mod cli;
 pub mod engine;
 pub mod output;

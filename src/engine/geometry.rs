@@ -32,6 +32,9 @@ pub const DEFAULT_DEGENERATE_TOLERANCE: f64 = 1e-12;
 pub struct TriangleGeometry {
     /// `|(p1 - p0) ∧ (p2 - p0)|`, twice the area (eq. 13 for any dimension).
     pub double_area: f64,
+    /// `1 / double_area` (infinite on a face of zero area), so that cotangents cost a
+    /// multiplication.
+    pub inverse_double_area: f64,
     /// Squared length of the edge opposite each corner.
     pub edge_len2: [f64; 3],
     /// `(p_{k+1} - p_k) . (p_{k+2} - p_k)`: `|a||b| cos(angle at k)`.
@@ -55,6 +58,7 @@ impl TriangleGeometry {
         let degenerate = !(double_area > degenerate_tolerance * longest);
         Self {
             double_area,
+            inverse_double_area: 1.0 / double_area,
             edge_len2,
             corner_dots,
             degenerate,
@@ -71,7 +75,7 @@ impl TriangleGeometry {
     /// Only meaningful for non-degenerate faces.
     #[inline]
     pub fn cot(&self, k: usize) -> f64 {
-        self.corner_dots[k] / self.double_area
+        self.corner_dots[k] * self.inverse_double_area
     }
 
     /// Angle at corner `k` in radians, `atan2(|a ∧ b|, a . b)`: accurate for small and large
@@ -92,7 +96,8 @@ impl TriangleGeometry {
     #[inline]
     pub fn voronoi_area(&self, k: usize) -> f64 {
         let (k1, k2) = ((k + 1) % 3, (k + 2) % 3);
-        (self.edge_len2[k2] * self.cot(k2) + self.edge_len2[k1] * self.cot(k1)) / 8.0
+        (self.edge_len2[k2] * self.corner_dots[k2] + self.edge_len2[k1] * self.corner_dots[k1])
+            * (0.125 * self.inverse_double_area)
     }
 
     /// Share of corner `k` in the vertex area of the given kind; 0 on a degenerate face.

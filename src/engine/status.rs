@@ -29,16 +29,20 @@ impl VertexStatus {
     pub const INCONSISTENT_ORIENTATION: Self = Self(1 << 4);
     /// `H^2 - K < 0` (section 5.1): the discriminant was clamped to 0, so `k1 = k2 = H`.
     pub const CLAMPED: Self = Self(1 << 5);
+    /// The incident faces' normals cancel (a fold, or a pinch of opposite sheets): there is no
+    /// tangent plane, so the normal and every curvature but `K_G` are undefined.
+    pub const FOLDED: Self = Self(1 << 7);
     /// The fitted curvature tensor is (nearly) isotropic: principal directions are an arbitrary
     /// (deterministic) orthonormal tangent frame.
     pub const UMBILIC: Self = Self(1 << 6);
 
     /// Every flag with its wire name, most serious first: the first one present is the
     /// vertex's primary status.
-    pub const NAMES: [(Self, &'static str); 7] = [
+    pub const NAMES: [(Self, &'static str); 8] = [
         (Self::ISOLATED, "isolated"),
         (Self::NON_MANIFOLD, "non_manifold"),
         (Self::DEGENERATE, "degenerate"),
+        (Self::FOLDED, "folded"),
         (Self::BOUNDARY, "boundary"),
         (Self::INCONSISTENT_ORIENTATION, "inconsistent_orientation"),
         (Self::CLAMPED, "clamped"),
@@ -90,8 +94,13 @@ impl VertexStatus {
     }
 
     /// Flags that make the curvature quantities from the cotangent Laplacian undefined.
-    pub const LAPLACIAN_UNDEFINED: Self =
-        Self(Self::BOUNDARY.0 | Self::NON_MANIFOLD.0 | Self::ISOLATED.0 | Self::DEGENERATE.0);
+    pub const LAPLACIAN_UNDEFINED: Self = Self(
+        Self::BOUNDARY.0
+            | Self::NON_MANIFOLD.0
+            | Self::ISOLATED.0
+            | Self::DEGENERATE.0
+            | Self::FOLDED.0,
+    );
 }
 
 impl std::fmt::Debug for VertexStatus {

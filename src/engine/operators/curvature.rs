@@ -17,13 +17,14 @@ use std::f64::consts::{PI, TAU};
 
 use rayon::prelude::*;
 
+use crate::engine::geometry::TriangleGeometry;
 use crate::engine::mesh::{Topology, TriMesh, VertexKind};
 use crate::engine::operators::directions::TensorFitter;
 use crate::engine::operators::normals::{NormalParams, vertex_normal};
 use crate::engine::operators::ring::{RingParams, ring_sums};
 use crate::engine::parallel::VERTEX_CHUNK;
 use crate::engine::status::VertexStatus;
-use crate::engine::vector::{axpy, cross, dot, nan_vec, scale, sub};
+use crate::engine::vector::{add, axpy, cross, dot, nan_vec, scale, sub};
 
 /// Options of the curvature pass.
 #[derive(Debug, Clone, Copy)]
@@ -92,19 +93,20 @@ struct Chunk<'a> {
 }
 
 impl VertexCurvatures {
-    /// All-undefined arrays for `n` vertices.
-    fn undefined(n: usize) -> Self {
+    /// Zeroed arrays for `n` vertices (zeroed pages come lazily from the allocator; the
+    /// parallel pass then writes every entry, so nothing is filled twice).
+    fn zeroed(n: usize) -> Self {
         Self {
             areas: vec![0.0; n],
-            mean_curvature_normals: vec![nan_vec(); n],
-            normals: vec![nan_vec(); n],
-            mean_curvatures: vec![f64::NAN; n],
-            gaussian_curvatures: vec![f64::NAN; n],
-            angle_defects: vec![f64::NAN; n],
-            k1: vec![f64::NAN; n],
-            k2: vec![f64::NAN; n],
-            principal_directions_1: vec![nan_vec(); n],
-            principal_directions_2: vec![nan_vec(); n],
+            mean_curvature_normals: vec![[0.0; 3]; n],
+            normals: vec![[0.0; 3]; n],
+            mean_curvatures: vec![0.0; n],
+            gaussian_curvatures: vec![0.0; n],
+            angle_defects: vec![0.0; n],
+            k1: vec![0.0; n],
+            k2: vec![0.0; n],
+            principal_directions_1: vec![[0.0; 3]; n],
+            principal_directions_2: vec![[0.0; 3]; n],
             status: vec![VertexStatus::OK; n],
         }
     }
@@ -118,7 +120,7 @@ impl VertexCurvatures {
     }
 
     fn chunks(&mut self, size: usize) -> Vec<Chunk<'_>> {
-        let mut areas = self.areas.chunks_mut(size);
+        let areas = self.areas.chunks_mut(size);
         let mut kn = self.mean_curvature_normals.chunks_mut(size);
         let mut normals = self.normals.chunks_mut(size);
         let mut h = self.mean_curvatures.chunks_mut(size);
@@ -131,7 +133,7 @@ impl VertexCurvatures {
         let mut status = self.status.chunks_mut(size);
         let mut out = Vec::new();
         let mut first = 0;
-        while let Some(a) = areas.next() {
+        for a in areas {
             let len = a.len();
             out.push(Chunk {
                 first,
@@ -166,42 +168,80 @@ pub fn vertex_curvatures(
     topology: &Topology,
     params: &CurvatureParams,
 ) -> VertexCurvatures {
-    let mut out = VertexCurvatures::undefined(mesh.vertex_count());
+    let mut out = VertexCurvatures::zeroed(mesh.vertex_count());
     out.chunks(VERTEX_CHUNK).into_par_iter().for_each_init(
         Scratch::default,
         |scratch, mut chunk| {
             for local in 0..chunk.areas.len() {
-                vertex(
-                    chunk.first + local,
-                    local,
-                    &mut chunk,
-                    scratch,
-                    mesh,
-                    topology,
-                    params,
-                );
+                vertex(chunk.first + local, scratch, mesh, topology, params)
+                    .store(&mut chunk, local);
             }
         },
     );
     out
 }
 
-/// The per-vertex body of [`vertex_curvatures`], writing entry `local` of `chunk`.
+/// The values of one vertex, written to the output arrays at once.
+struct VertexRecord {
+    area: f64,
+    mean_curvature_normal: [f64; 3],
+    normal: [f64; 3],
+    mean_curvature: f64,
+    gaussian_curvature: f64,
+    angle_defect: f64,
+    k1: f64,
+    k2: f64,
+    e1: [f64; 3],
+    e2: [f64; 3],
+    status: VertexStatus,
+}
+
+impl VertexRecord {
+    fn undefined(status: VertexStatus) -> Self {
+        Self {
+            area: 0.0,
+            mean_curvature_normal: nan_vec(),
+            normal: nan_vec(),
+            mean_curvature: f64::NAN,
+            gaussian_curvature: f64::NAN,
+            angle_defect: f64::NAN,
+            k1: f64::NAN,
+            k2: f64::NAN,
+            e1: nan_vec(),
+            e2: nan_vec(),
+            status,
+        }
+    }
+
+    #[inline]
+    fn store(self, out: &mut Chunk<'_>, local: usize) {
+        out.areas[local] = self.area;
+        out.mean_curvature_normals[local] = self.mean_curvature_normal;
+        out.normals[local] = self.normal;
+        out.mean_curvatures[local] = self.mean_curvature;
+        out.gaussian_curvatures[local] = self.gaussian_curvature;
+        out.angle_defects[local] = self.angle_defect;
+        out.k1[local] = self.k1;
+        out.k2[local] = self.k2;
+        out.e1[local] = self.e1;
+        out.e2[local] = self.e2;
+        out.status[local] = self.status;
+    }
+}
+
+/// The per-vertex body of [`vertex_curvatures`].
 #[inline]
 fn vertex(
     v: usize,
-    local: usize,
-    out: &mut Chunk<'_>,
     scratch: &mut Scratch,
     mesh: &TriMesh,
     topology: &Topology,
     params: &CurvatureParams,
-) {
+) -> VertexRecord {
     let mut status = topology.vertex_status()[v];
     let kind = topology.vertex_kind(v);
     if kind == VertexKind::Isolated {
-        out.status[local] = status;
-        return;
+        return VertexRecord::undefined(status);
     }
     let positions = mesh.positions();
     let x = &positions[v];
@@ -212,20 +252,21 @@ fn vertex(
     let ring = ring_sums(v, mesh, topology, &params.ring, |c| {
         let tri = &c.triangle;
         let [p0, p1, p2] = c.positions;
-        let unit_normal = scale(&cross(&sub(p1, p0), &sub(p2, p0)), 1.0 / tri.double_area);
-        axpy(&mut face_normal_sum, c.angle, &unit_normal);
+        let face_normal = cross(&sub(p1, p0), &sub(p2, p0));
+        face_normal_sum = add(&face_normal_sum, &face_normal);
         let (k1, k2) = ((c.k + 1) % 3, (c.k + 2) % 3);
         // Edge (k, k1) is opposite corner k2; edge (k, k2) opposite corner k1.
         edge_len2_sum += tri.edge_len2[k2] + tri.edge_len2[k1];
         edge_uses += 2;
         scratch
             .parts
-            .push((c.face[k1], tri.cot(k2) * tri.edge_len2[k2] / 8.0));
+            .push((c.face[k1], tri.cot(k2) * tri.edge_len2[k2] * 0.125));
         scratch
             .parts
-            .push((c.face[k2], tri.cot(k1) * tri.edge_len2[k1] / 8.0));
+            .push((c.face[k2], tri.cot(k1) * tri.edge_len2[k1] * 0.125));
     });
-    out.areas[local] = ring.area;
+    let mut record = VertexRecord::undefined(status);
+    record.area = ring.area;
     if ring.touches_degenerate || !(ring.area > 0.0) {
         status.insert(VertexStatus::DEGENERATE);
     }
@@ -242,9 +283,13 @@ fn vertex(
         &face_normal_sum,
         length_scale,
         &params.normals,
+        || angle_weighted_normal_sum(v, mesh, topology, params.ring.degenerate_tolerance),
     );
-    if let Some(n) = normal {
-        out.normals[local] = n;
+    match normal {
+        Some(n) => record.normal = n,
+        // With no non-degenerate face at all, DEGENERATE already says why.
+        None if edge_uses > 0 => status.insert(VertexStatus::FOLDED),
+        None => {}
     }
 
     let defect = match kind {
@@ -252,18 +297,18 @@ fn vertex(
         VertexKind::Boundary => PI - ring.angle_sum,
         _ => f64::NAN,
     };
-    out.angle_defects[local] = defect;
+    record.angle_defect = defect;
     let gaussian = if kind == VertexKind::Interior && ring.area > 0.0 {
         defect / ring.area
     } else {
         f64::NAN
     };
-    out.gaussian_curvatures[local] = gaussian;
+    record.gaussian_curvature = gaussian;
 
     if let (Some(k), Some(n)) = (mean_curvature_normal, normal) {
-        out.mean_curvature_normals[local] = k;
+        record.mean_curvature_normal = k;
         let h = 0.5 * dot(&k, &n);
-        out.mean_curvatures[local] = h;
+        record.mean_curvature = h;
         // Eqs. (10)-(11), with the discriminant clamped at 0 (section 5.1).
         let mut discriminant = h * h - gaussian;
         if discriminant < 0.0 {
@@ -271,8 +316,8 @@ fn vertex(
             discriminant = 0.0;
         }
         let root = discriminant.sqrt();
-        out.k1[local] = h + root;
-        out.k2[local] = h - root;
+        record.k1 = h + root;
+        record.k2 = h - root;
 
         if params.principal_directions {
             let neighbors = topology.neighbors(v);
@@ -292,9 +337,34 @@ fn vertex(
             if fit.is_umbilic(params.umbilic_tolerance, length_scale) {
                 status.insert(VertexStatus::UMBILIC);
             }
-            out.e1[local] = fit.e1;
-            out.e2[local] = fit.e2;
+            record.e1 = fit.e1;
+            record.e2 = fit.e2;
         }
     }
-    out.status[local] = status;
+    record.status = status;
+    record
+}
+
+/// Sum over the non-degenerate faces of `v` of the angle at `v` times the unit face normal.
+fn angle_weighted_normal_sum(
+    v: usize,
+    mesh: &TriMesh,
+    topology: &Topology,
+    degenerate_tolerance: f64,
+) -> [f64; 3] {
+    let mut sum = [0.0; 3];
+    for &corner in topology.corners(v) {
+        let face = &mesh.faces()[corner as usize / 3];
+        let p = face.map(|i| &mesh.positions()[i as usize]);
+        let tri = TriangleGeometry::new(p, degenerate_tolerance);
+        if !tri.degenerate {
+            let normal = cross(&sub(p[1], p[0]), &sub(p[2], p[0]));
+            axpy(
+                &mut sum,
+                tri.angle(corner as usize % 3) * tri.inverse_double_area,
+                &normal,
+            );
+        }
+    }
+    sum
 }

@@ -16,7 +16,7 @@
 //! not reward a large residual. The eigenvector of `B` for its larger eigenvalue is `e1`, and
 //! `e2 = n x e1`, so `(e1, e2, n)` is right-handed.
 
-use crate::engine::vector::{cross, dot, norm2, normalized, scale, sub, tangent_basis};
+use crate::engine::vector::{cross, dot, norm2, tangent_basis};
 
 /// `kappa_ij = 2 (x_i - x_j) . n / |x_i - x_j|^2` for the edge vector `edge = x_j - x_i`
 /// (section 5.2): positive when the neighbour lies below the tangent plane, as on a sphere with
@@ -88,15 +88,16 @@ impl TensorFitter {
     #[inline]
     pub fn add_edge(&mut self, edge: &[f64; 3], weight: f64) -> f64 {
         let kappa = edge_normal_curvature(edge, &self.normal);
-        let tangent = sub(edge, &scale(&self.normal, dot(edge, &self.normal)));
         let w = weight.max(0.0);
-        if let Some(d) = normalized(&tangent)
-            && w > 0.0
-        {
-            let (u, v) = (dot(&d, &self.t1), dot(&d, &self.t2));
-            let p = u * u - v * v;
-            let q = 2.0 * u * v;
-            let s = kappa - 2.0 * self.mean_curvature * v * v;
+        // d_ij = (u, v) / |(u, v)| in the tangent basis; only u^2 - v^2 and 2 u v over
+        // u^2 + v^2 enter, so no square root is needed.
+        let (u, v) = (dot(edge, &self.t1), dot(edge, &self.t2));
+        let tangent_len2 = u * u + v * v;
+        if tangent_len2 > 1e-24 * norm2(edge) && w > 0.0 {
+            let inv = 1.0 / tangent_len2;
+            let p = (u * u - v * v) * inv;
+            let q = 2.0 * u * v * inv;
+            let s = kappa - 2.0 * self.mean_curvature * v * v * inv;
             self.saa += w * p * p;
             self.sab += w * p * q;
             self.sbb += w * q * q;
@@ -123,8 +124,17 @@ impl TensorFitter {
         let c = 2.0 * self.mean_curvature - a;
         let half_gap = (0.25 * (a - c) * (a - c) + b * b).sqrt();
         let mid = 0.5 * (a + c);
-        let phi = 0.5 * (2.0 * b).atan2(a - c);
-        let (s, co) = phi.sin_cos();
+        let l1 = mid + half_gap;
+        // An eigenvector of l1 without trigonometry: (l1 - c, b) or (b, l1 - a), whichever has
+        // the larger first/second component (both solve (B - l1) v = 0; this one is not
+        // cancelled). An isotropic tensor gives (0, 0): keep t1.
+        let (x, y) = if a >= c { (l1 - c, b) } else { (b, l1 - a) };
+        let length = (x * x + y * y).sqrt();
+        let (co, s) = if length > 0.0 {
+            (x / length, y / length)
+        } else {
+            (1.0, 0.0)
+        };
         let e1 = std::array::from_fn(|k| co * self.t1[k] + s * self.t2[k]);
         let e2 = cross(&self.normal, &e1);
         TensorFit {

@@ -37,9 +37,6 @@ pub struct RingCorner<'a, const N: usize> {
     pub positions: [&'a [f64; N]; 3],
     /// Canonical geometry of the face.
     pub triangle: TriangleGeometry,
-    /// The face's angle at the vertex (radians), from [`approximate_angle`]: within 2e-5 rad,
-    /// for weights only (the exact angle sum is [`RingSums::angle_sum`]).
-    pub angle: f64,
 }
 
 /// Options shared by every 1-ring computation.
@@ -84,7 +81,12 @@ pub fn ring_sums<const N: usize>(
         let k = corner as usize % 3;
         let p = face.map(|i| &positions[i as usize]);
         let tri = TriangleGeometry::new(p, params.degenerate_tolerance);
-        let angle = turn.add(tri.corner_dots[k], tri.double_area);
+        turn.add_corner(
+            tri.corner_dots[k],
+            tri.double_area,
+            tri.cot(k),
+            tri.degenerate,
+        );
         if tri.degenerate {
             sums.touches_degenerate = true;
             continue;
@@ -99,45 +101,29 @@ pub fn ring_sums<const N: usize>(
             face,
             positions: p,
             triangle: tri,
-            angle,
         });
     }
     sums.angle_sum = turn.total();
     sums
 }
 
-/// `atan2(s, c)` for `s >= 0` within 2e-5 rad (measured 1.2e-5), in a few multiplications (a minimax polynomial
-/// for `atan` on [0, 1]; Abramowitz and Stegun 4.4.49 form).
-#[inline(always)]
-pub fn approximate_angle(c: f64, s: f64) -> f64 {
-    use std::f64::consts::{FRAC_PI_2, PI};
-    let atan01 = |t: f64| {
-        let t2 = t * t;
-        t * (0.999_866_0 + t2 * (-0.330_299_5 + t2 * (0.180_141_0 + t2 * (-0.085_133_0 + t2 * 0.020_835_1))))
-    };
-    if s == 0.0 && c == 0.0 {
-        0.0
-    } else if c.abs() >= s {
-        let a = atan01(s / c.abs());
-        if c > 0.0 { a } else { PI - a }
-    } else {
-        FRAC_PI_2 - atan01(c.abs() / s).copysign(c)
-    }
-}
-
 /// The exact sum of a fan's angles with one `atan2` per vertex instead of one per corner.
 ///
-/// Each corner angle is `arg(c + i s)` with `c = a . b` and `s = |a ∧ b| >= 0`, so the sum is
-/// the argument of the product of these complex numbers, up to whole turns; the turns come from
-/// the sum of [`approximate_angle`]s, which is far closer than pi to the exact sum (for any
-/// valence below ~100,000). The product
-/// is rescaled each step so it never overflows, and the accuracy is that of `atan2` on the
-/// product (a few ulp per factor), as good as summing per-corner `atan2`s.
+/// Corner angle `k` is `arg(c_k + i s_k)` with `c_k = a . b` and `s_k = |a ∧ b| >= 0`, so the
+/// angle sum is the argument of the product of these complex numbers plus whole turns. Each
+/// factor turns the product by an angle in `[0, pi]`, so a whole turn is completed exactly when
+/// the product moves from the lower half-plane (or the negative real axis) to the upper one
+/// (or the positive real axis); counting those moves on the computed product and adding the
+/// final `atan2` gives the unwrapped sum, accurate to a few ulp per factor, as good as summing
+/// per-corner `atan2`s and several times cheaper.
+///
+/// Non-degenerate factors are taken as `(cot, 1)`, scaled by `1 / s` for free from the
+/// cotangent; degenerate ones (`s ~ 0`) as `(c, s) / max(|c|, s)`.
 #[derive(Debug, Clone, Copy)]
-struct AngleSum {
+pub(crate) struct AngleSum {
     re: f64,
     im: f64,
-    approximate: f64,
+    turns: u32,
 }
 
 impl Default for AngleSum {
@@ -145,56 +131,56 @@ impl Default for AngleSum {
         Self {
             re: 1.0,
             im: 0.0,
-            approximate: 0.0,
+            turns: 0,
         }
     }
 }
 
 impl AngleSum {
-    /// Adds the angle `atan2(s, c)`; returns its approximation.
+    /// Adds the angle `arg(re + i im)`, `im >= 0`.
     #[inline(always)]
-    fn add(&mut self, c: f64, s: f64) -> f64 {
-        if s == 0.0 && c == 0.0 {
-            // A corner between coincident points: atan2(0, 0) = 0, and a zero factor would
-            // erase the product.
-            return 0.0;
+    pub(crate) fn add_factor(&mut self, re: f64, im: f64) {
+        let below = self.im < 0.0 || (self.im == 0.0 && self.re < 0.0);
+        let (r, i) = (self.re * re - self.im * im, self.re * im + self.im * re);
+        let above = i > 0.0 || (i == 0.0 && r > 0.0);
+        self.turns += (below && above) as u32;
+        let size = r.abs() + i.abs();
+        if !(1e-100..=1e100).contains(&size) {
+            let inv = 1.0 / size;
+            (self.re, self.im) = (r * inv, i * inv);
+        } else {
+            (self.re, self.im) = (r, i);
         }
-        let approx = approximate_angle(c, s);
-        self.approximate += approx;
-        let re = self.re * c - self.im * s;
-        let im = self.re * s + self.im * c;
-        let scale = re.abs().max(im.abs());
-        if scale > 0.0 {
-            (self.re, self.im) = (re / scale, im / scale);
-        }
-        approx
     }
 
-    fn total(&self) -> f64 {
-        use std::f64::consts::TAU;
+    /// Adds the angle of a corner with dot product `c` and wedge norm `s`.
+    #[inline(always)]
+    pub(crate) fn add_corner(&mut self, c: f64, s: f64, cot: f64, degenerate: bool) {
+        if !degenerate {
+            self.add_factor(cot, 1.0);
+        } else if s != 0.0 || c != 0.0 {
+            let inv = 1.0 / c.abs().max(s);
+            self.add_factor(c * inv, s * inv);
+        }
+        // c = s = 0: a corner between coincident points, atan2(0, 0) = 0.
+    }
+
+    /// The unwrapped sum in radians.
+    pub(crate) fn total(&self) -> f64 {
         let arg = self.im.atan2(self.re);
-        let turns = ((self.approximate - arg) / TAU).round();
-        arg + turns * TAU
+        // atan2 lies in (-pi, pi]; the product's argument in [0, 2 pi).
+        let arg = if arg < 0.0 {
+            arg + std::f64::consts::TAU
+        } else {
+            arg
+        };
+        arg + self.turns as f64 * std::f64::consts::TAU
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn approximate_angle_is_within_2e5() {
-        let mut worst = 0.0f64;
-        for i in 0..=20000 {
-            let t = i as f64 / 20000.0 * std::f64::consts::PI;
-            let (s, c) = t.sin_cos();
-            for r in [1e-9, 1.0, 3e7] {
-                worst = worst.max((approximate_angle(r * c, (r * s).abs()) - t).abs());
-            }
-        }
-        assert!(worst < 2e-5, "worst {worst}");
-        assert_eq!(approximate_angle(0.0, 0.0), 0.0);
-    }
 
     #[test]
     fn angle_sum_matches_per_corner_atan2() {
@@ -208,11 +194,20 @@ mod tests {
                 let t = rng.unit() * std::f64::consts::PI;
                 let r = 10f64.powf(rng.symmetric(6.0));
                 let (s, c) = ((r * t.sin()).abs(), r * t.cos());
-                sum.add(c, s);
+                let degenerate = rng.unit() < 0.1;
+                sum.add_corner(c, s, c / s, degenerate);
                 exact += s.atan2(c);
             }
+            // Exact angles 0 and pi too.
+            sum.add_corner(-2.0, 0.0, f64::NEG_INFINITY, true);
+            sum.add_corner(3.0, 0.0, f64::INFINITY, true);
+            sum.add_corner(0.0, 0.0, f64::NAN, true);
+            exact += std::f64::consts::PI;
             let got = sum.total();
-            assert!((got - exact).abs() < 1e-13 * exact.max(1.0), "{got} vs {exact}");
+            assert!(
+                (got - exact).abs() < 1e-13 * exact.max(1.0),
+                "{got} vs {exact}"
+            );
         }
     }
 }

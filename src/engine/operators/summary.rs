@@ -71,7 +71,7 @@ pub fn mesh_summary(
         total_gaussian_curvature,
         total_boundary_turning,
         gauss_bonnet_residual: manifold
-            .then(|| total_gaussian_curvature + total_boundary_turning - TAU * chi as f64),
+            .then_some(total_gaussian_curvature + total_boundary_turning - TAU * chi as f64),
         mean_edge_length: edge_length_sum / (3 * mesh.face_count()) as f64,
     }
 }
