@@ -1,0 +1,140 @@
+//! `beltrami curvature` and `beltrami generate` as a pipeline would call them.
+
+use std::path::PathBuf;
+use std::process::Command;
+
+use serde_json::Value;
+
+fn beltrami() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_beltrami"))
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("beltrami-tests-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir.join(name)
+}
+
+fn run_json(args: &[&str]) -> Value {
+    let out = beltrami().args(args).output().unwrap();
+    assert!(
+        out.status.success(),
+        "stderr: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).expect("valid JSON")
+}
+
+#[test]
+fn sphere_round_trip_through_obj_and_json() {
+    let obj = scratch("sphere.obj");
+    let status = beltrami()
+        .args(["generate", "sphere", "--levels", "3", "-o"])
+        .arg(&obj)
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let json = run_json(&["curvature", obj.to_str().unwrap()]);
+    assert_eq!(json["vertex_count"], 258);
+    assert_eq!(json["face_count"], 512);
+    assert_eq!(json["dimension"], 3);
+    for field in [
+        "mean_curvature",
+        "gaussian_curvature",
+        "k1",
+        "k2",
+        "normals",
+        "principal_direction_1",
+        "principal_direction_2",
+        "mean_curvature_normal",
+        "mixed_area",
+        "vertex_status",
+    ] {
+        assert_eq!(json[field].as_array().unwrap().len(), 258, "{field}");
+    }
+    for h in json["mean_curvature"].as_array().unwrap() {
+        assert!((h.as_f64().unwrap() - 1.0).abs() < 0.01);
+    }
+    let n0 = json["normals"][0].as_array().unwrap();
+    assert_eq!(n0.len(), 3);
+    let summary = &json["summary"];
+    assert_eq!(summary["euler_characteristic"], 2);
+    assert!(summary["gauss_bonnet_residual"].as_f64().unwrap().abs() < 1e-9);
+    let area = summary["total_area"].as_f64().unwrap();
+    assert!(area < 4.0 * std::f64::consts::PI && area > 0.98 * 4.0 * std::f64::consts::PI);
+    let counts = summary["status_counts"].as_object().unwrap();
+    let total: u64 = counts.values().map(|v| v.as_u64().unwrap()).sum();
+    assert_eq!(total, 258);
+}
+
+#[test]
+fn open_mesh_gets_nulls_with_reasons_in_input_order() {
+    // A unit square of 4 triangles around a centre vertex, written with a quad and a
+    // duplicated position (vertex 6 repeats vertex 1): values come back for all 6 `v` lines.
+    let obj = scratch("square.obj");
+    std::fs::write(
+        &obj,
+        "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0.5 0.5 0.1\nv 1 0 0\n\
+         f 1 6 5\nf 2 3 5\nf 3 4 5\nf 4 1 5\n",
+    )
+    .unwrap();
+    let json = run_json(&[
+        "curvature",
+        obj.to_str().unwrap(),
+        "--quantities",
+        "mean_curvature,vertex_status,normals",
+    ]);
+    let status: Vec<&str> = json["vertex_status"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| s.as_str().unwrap())
+        .collect();
+    // The apex of a pyramid concentrates Gaussian curvature: H^2 < K there, clamped (eq. 10).
+    assert_eq!(
+        status,
+        [
+            "boundary", "boundary", "boundary", "boundary", "clamped", "boundary"
+        ]
+    );
+    let h = json["mean_curvature"].as_array().unwrap();
+    assert!(h[0].is_null() && h[5].is_null());
+    assert!(
+        h[4].as_f64().unwrap() > 0.0,
+        "a peak along the normal is sphere-like: H > 0"
+    );
+    assert_eq!(
+        json["normals"][1], json["normals"][5],
+        "welded copies share values"
+    );
+    assert!(json.get("k1").is_none(), "only the requested quantities");
+    assert_eq!(json["summary"]["merged_vertices"], 1);
+}
+
+#[test]
+fn bad_input_names_the_line_and_exits_2() {
+    let obj = scratch("bad.obj");
+    std::fs::write(&obj, "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\nf 1 2 9\n").unwrap();
+    let out = beltrami().arg("curvature").arg(&obj).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("line 5") && err.contains('9'), "{err}");
+
+    let out = beltrami()
+        .args(["curvature", "--quantities", "k3"])
+        .arg(&obj)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("unknown quantity 'k3'"));
+
+    let missing = scratch("missing.obj");
+    let out = beltrami().arg("curvature").arg(&missing).output().unwrap();
+    assert_eq!(out.status.code(), Some(1));
+
+    let stl = scratch("mesh.xyz");
+    std::fs::write(&stl, "solid").unwrap();
+    let out = beltrami().arg("curvature").arg(&stl).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("unsupported mesh format"));
+}

@@ -1,0 +1,4 @@
+//! The integration-test binary: drives the real `beltrami` executable (and, with the service,
+//! the real server) the way users do.
+
+mod cli;
