@@ -16,8 +16,8 @@ use crate::engine::geometry::AreaKind;
 use crate::engine::io::obj::{ObjLimits, read_obj};
 use crate::engine::mesh::WeldMode;
 use crate::engine::{AnalysisParams, TriMesh, analyze_curvature, shapes};
-use crate::output::Quantity;
-use crate::output::json::write_curvature_json;
+use crate::formats::Quantity;
+use crate::formats::json::write_curvature_json;
 
 #[derive(Parser, Debug)]
 #[command(
@@ -253,7 +253,7 @@ fn generate(args: &GenerateArgs) -> Result<(), CliError> {
         }
     };
     let write =
-        |w: &mut dyn Write| crate::output::obj::write_obj(&mut io::BufWriter::new(w), &mesh);
+        |w: &mut dyn Write| crate::formats::obj::write_obj(&mut io::BufWriter::new(w), &mesh);
     match &args.output {
         Some(path) => {
             let mut file = File::create(path).map_err(|e| CliError::io(path, e))?;

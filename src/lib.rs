@@ -2,7 +2,7 @@
 //! (2002) as a library, a command-line tool and (later) an HTTP service.
 //!
 //! Layout: [`engine`] is pure geometry on plain arrays (no I/O beyond bytes-to-mesh parsing, no
-//! HTTP); [`output`] writes engine results in client formats; [`cli`] is the command-line front
+//! HTTP); [`formats`] reads and writes client formats that need serialisation libraries (JSON, NumPy, glTF output); [`cli`] is the command-line front
 //! end. The engine never imports the layers above it.
 
 // The engine writes `!(x > 0.0)` on purpose: NaN must take the failure branch.
@@ -12,4 +12,4 @@
 
 pub mod cli;
 pub mod engine;
-pub mod output;
+pub mod formats;

@@ -3,5 +3,168 @@
 //! Callers (the CLI, the HTTP service, tests) obtain the bytes themselves and hand them over
 //! together with explicit size limits, so that a reader can reject oversized input before it
 //! allocates for it.
+//!
+//! Every reader returns positions in the file's own vertex order (OBJ `v` lines, PLY/OFF vertex
+//! records, JSON rows, STL facet corners) and triangles (polygons fan-triangulated), and fails
+//! with a [`ReadError`] that locates the problem as precisely as the format allows.
 
+pub mod gltf;
 pub mod obj;
+pub mod off;
+pub mod ply;
+pub mod sniff;
+pub mod stl;
+
+use std::fmt;
+
+/// The mesh formats the readers understand.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum MeshFormat {
+    Obj,
+    Ply,
+    Stl,
+    Off,
+    Json,
+    Glb,
+    Gltf,
+}
+
+impl MeshFormat {
+    /// The short name used in `?format=` and in messages.
+    pub fn name(self) -> &'static str {
+        match self {
+            MeshFormat::Obj => "obj",
+            MeshFormat::Ply => "ply",
+            MeshFormat::Stl => "stl",
+            MeshFormat::Off => "off",
+            MeshFormat::Json => "json",
+            MeshFormat::Glb => "glb",
+            MeshFormat::Gltf => "gltf",
+        }
+    }
+}
+
+/// Limits a reader enforces before allocating for untrusted input.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ReadLimits {
+    pub max_vertices: usize,
+    pub max_triangles: usize,
+}
+
+impl Default for ReadLimits {
+    fn default() -> Self {
+        Self {
+            max_vertices: 50_000_000,
+            max_triangles: 100_000_000,
+        }
+    }
+}
+
+/// A triangle mesh as read from a file, before validation by [`crate::engine::TriMesh::new`].
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct ReadMesh {
+    /// `#V x 3`, in the file's vertex order.
+    pub positions: Vec<[f64; 3]>,
+    /// `#F x 3`, 0-based indices into `positions`.
+    pub triangles: Vec<[u32; 3]>,
+}
+
+/// Where in the input a problem is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Location {
+    /// 1-based line of a text format.
+    Line(usize),
+    /// Byte offset into a binary format.
+    Offset(u64),
+    /// An element record: `("vertex", 12)`, `("face", 3)`, `("facet", 7)`, ... (0-based).
+    Element(&'static str, usize),
+}
+
+/// Why a file could not be read, with everything a problem report should say.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReadError {
+    pub format: MeshFormat,
+    pub kind: ReadErrorKind,
+    pub location: Option<Location>,
+    pub message: String,
+}
+
+/// The class of a read failure (maps to a problem `type`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ReadErrorKind {
+    /// Malformed bytes: bad number, truncated record, wrong header, garbage.
+    Syntax,
+    /// A face refers to a vertex that does not exist.
+    IndexOutOfRange,
+    /// A NaN or infinite coordinate.
+    NonFinite,
+    /// A face repeats a vertex.
+    RepeatedVertex,
+    /// A declared or actual count exceeds a [`ReadLimits`] entry (named in the message).
+    TooLarge { limit: usize },
+    /// Valid but empty: no vertices or no faces.
+    Empty,
+    /// A valid file using a feature the reader does not support (named in the message).
+    Unsupported,
+}
+
+impl fmt::Display for ReadError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self.location {
+            Some(Location::Line(line)) => write!(f, "{} line {line}: {}", self.format.name(), self.message),
+            Some(Location::Offset(offset)) => {
+                write!(f, "{} at byte {offset}: {}", self.format.name(), self.message)
+            }
+            Some(Location::Element(what, index)) => {
+                write!(f, "{} {what} {index}: {}", self.format.name(), self.message)
+            }
+            None => write!(f, "{}: {}", self.format.name(), self.message),
+        }
+    }
+}
+
+impl std::error::Error for ReadError {}
+
+impl From<obj::ObjError> for ReadError {
+    fn from(e: obj::ObjError) -> Self {
+        use obj::ObjError as E;
+        let message = e.to_string();
+        let (kind, line) = match e {
+            E::Syntax { line, .. } => (ReadErrorKind::Syntax, Some(line)),
+            E::IndexOutOfRange { line, .. } => (ReadErrorKind::IndexOutOfRange, Some(line)),
+            E::NonFiniteCoordinate { line, .. } => (ReadErrorKind::NonFinite, Some(line)),
+            E::RepeatedVertex { line, .. } => (ReadErrorKind::RepeatedVertex, Some(line)),
+            E::TooLarge { limit, .. } => (ReadErrorKind::TooLarge { limit }, None),
+            E::NoVertices | E::NoFaces => (ReadErrorKind::Empty, None),
+        };
+        // ObjError's own message already starts with "line N: "; keep only the rest.
+        let message = match line {
+            Some(l) => message
+                .strip_prefix(&format!("line {l}: "))
+                .unwrap_or(&message)
+                .to_string(),
+            None => message,
+        };
+        ReadError {
+            format: MeshFormat::Obj,
+            kind,
+            location: line.map(Location::Line),
+            message,
+        }
+    }
+}
+
+/// Reads an OBJ file into a [`ReadMesh`].
+pub fn read_obj_mesh(bytes: &[u8], limits: &ReadLimits) -> Result<ReadMesh, ReadError> {
+    let obj = obj::read_obj(
+        bytes,
+        &obj::ObjLimits {
+            max_vertices: limits.max_vertices,
+            max_triangles: limits.max_triangles,
+        },
+    )?;
+    Ok(ReadMesh {
+        positions: obj.positions,
+        triangles: obj.triangles,
+    })
+}

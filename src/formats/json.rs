@@ -12,7 +12,7 @@ use rayon::prelude::*;
 use crate::engine::CurvatureAnalysis;
 use crate::engine::geometry::AreaKind;
 use crate::engine::status::VertexStatus;
-use crate::output::quantities::{Quantity, Value};
+use crate::formats::quantities::{Quantity, Value};
 
 /// Input vertices formatted per parallel task.
 const FORMAT_CHUNK: usize = 16384;
