@@ -1,6 +1,8 @@
 //! Where the time goes: wall time of each stage of the curvature analysis on one octahedron
-//! sphere, serial and parallel, best of a few runs. `cargo run --release --example
-//! stage_timings -- 9` (levels; 9 gives 1,048,578 vertices). The criterion benchmark
+//! sphere, serial (one rayon thread) and parallel (all cores), best of a few runs.
+//!
+//! `cargo run --release --example stage_timings -- LEVELS [--json]` (9 levels: 1,048,578
+//! vertices). `benches/compare_libigl.py` runs it next to libigl; the criterion benchmark
 //! (`cargo bench --bench curvature`) gives the same stages with statistics.
 
 use std::time::Instant;
@@ -13,72 +15,100 @@ use beltrami::engine::operators::summary::mesh_summary;
 use beltrami::engine::shapes::octahedron_sphere;
 use beltrami::engine::{AnalysisParams, analyze_curvature};
 
-fn best<T>(runs: usize, mut f: impl FnMut() -> T) -> f64 {
+/// Best wall time of `runs` calls; `prepare` runs untimed before each call.
+fn best<I, T>(runs: usize, mut prepare: impl FnMut() -> I, mut f: impl FnMut(I) -> T) -> f64 {
     (0..runs)
         .map(|_| {
+            let input = prepare();
             let t = Instant::now();
-            std::hint::black_box(f());
-            t.elapsed().as_secs_f64()
+            let out = f(input);
+            let elapsed = t.elapsed().as_secs_f64();
+            drop(std::hint::black_box(out));
+            elapsed
         })
         .fold(f64::INFINITY, f64::min)
 }
 
 fn main() {
-    let levels: u32 = std::env::args()
-        .nth(1)
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(9);
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let levels: u32 = args.iter().find_map(|s| s.parse().ok()).unwrap_or(9);
+    let json = args.iter().any(|a| a == "--json");
     let runs = 5;
     let mesh = octahedron_sphere(levels);
     let n = mesh.vertex_count();
     let topology = Topology::new(&mesh);
     let params = CurvatureParams::default();
     let vertices = vertex_curvatures(&mesh, &topology, &params);
-    println!("{n} vertices, {} faces, best of {runs}", mesh.face_count());
+    let mut report = Vec::new();
     for threads in [1, 0] {
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads)
             .build()
             .unwrap();
-        let label = if threads == 1 {
-            "serial".to_string()
-        } else {
-            format!("parallel ({} threads)", pool.current_num_threads())
-        };
-        pool.install(|| {
-            let stages: [(&str, f64); 6] = [
+        let label = if threads == 1 { "serial" } else { "parallel" };
+        let stages = pool.install(|| {
+            let none = || ();
+            [
                 (
-                    "weld (exact)",
-                    best(runs, || weld(mesh.clone(), WeldMode::Exact).unwrap()),
+                    "weld",
+                    best(runs, || mesh.clone(), |m| weld(m, WeldMode::Exact).unwrap()),
                 ),
-                ("topology", best(runs, || Topology::new(&mesh))),
+                ("topology", best(runs, none, |_| Topology::new(&mesh))),
                 (
-                    "vertex curvatures",
-                    best(runs, || vertex_curvatures(&mesh, &topology, &params)),
+                    "vertex_curvatures",
+                    best(runs, none, |_| vertex_curvatures(&mesh, &topology, &params)),
                 ),
                 (
                     "summary",
-                    best(runs, || mesh_summary(&mesh, &topology, &vertices, 1e-12)),
-                ),
-                (
-                    "full analysis",
-                    best(runs, || {
-                        analyze_curvature(mesh.clone(), &AnalysisParams::default()).unwrap()
+                    best(runs, none, |_| {
+                        mesh_summary(&mesh, &topology, &vertices, 1e-12)
                     }),
                 ),
                 (
-                    "cotan L (CSR)",
-                    best(runs, || cotan_laplacian(&mesh, &topology, &params.ring)),
+                    "full_analysis",
+                    best(
+                        runs,
+                        || mesh.clone(),
+                        |m| analyze_curvature(m, &AnalysisParams::default()).unwrap(),
+                    ),
                 ),
-            ];
-            println!("{label}:");
-            for (name, t) in stages {
-                println!(
-                    "  {name:<20} {:>8.1} ms  {:>6.2} M vertices/s",
-                    1e3 * t,
-                    n as f64 / t / 1e6
-                );
-            }
+                (
+                    "cotan_laplacian_csr",
+                    best(runs, none, |_| {
+                        cotan_laplacian(&mesh, &topology, &params.ring)
+                    }),
+                ),
+            ]
         });
+        report.push((label, pool.current_num_threads(), stages));
+    }
+    if json {
+        let modes: Vec<String> = report
+            .iter()
+            .map(|(label, threads, stages)| {
+                let fields: Vec<String> = stages
+                    .iter()
+                    .map(|(k, t)| format!("\"{k}_s\":{t}"))
+                    .collect();
+                format!("\"{label}\":{{\"threads\":{threads},{}}}", fields.join(","))
+            })
+            .collect();
+        println!(
+            "{{\"vertices\":{n},\"faces\":{},{}}}",
+            mesh.face_count(),
+            modes.join(",")
+        );
+        return;
+    }
+    println!("{n} vertices, {} faces, best of {runs}", mesh.face_count());
+    for (label, threads, stages) in report {
+        println!("{label} ({threads} threads):");
+        for (name, t) in stages {
+            println!(
+                "  {name:<20} {:>8.1} ms  {:>6.2} M vertices/s",
+                1e3 * t,
+                n as f64 / t / 1e6
+            );
+        }
     }
 }

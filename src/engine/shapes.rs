@@ -113,6 +113,36 @@ pub fn torus(major: f64, minor: f64, nu: usize, nv: usize, jitter: f64, seed: u6
     TriMesh::from_valid_parts(positions, faces)
 }
 
+/// A torus whose sampling rate varies smoothly (grid angles `t + 0.5 sin t`, so edges are up to
+/// three times longer in some regions than in others) with the diagonals of neighbouring quads
+/// alternating: an irregular but well-shaped mesh, like the paper's "regions of different
+/// sampling rates".
+pub fn torus_graded(major: f64, minor: f64, nu: usize, nv: usize) -> TriMesh {
+    let warp = |i: usize, n: usize| {
+        let t = std::f64::consts::TAU * i as f64 / n as f64;
+        t + 0.5 * t.sin()
+    };
+    let mut positions = Vec::with_capacity(nu * nv);
+    for i in 0..nu {
+        for j in 0..nv {
+            positions.push(torus_point(major, minor, warp(i, nu), warp(j, nv)));
+        }
+    }
+    let id = |i: usize, j: usize| ((i % nu) * nv + (j % nv)) as u32;
+    let mut faces = Vec::with_capacity(2 * nu * nv);
+    for i in 0..nu {
+        for j in 0..nv {
+            let (a, b, c, d) = (id(i, j), id(i + 1, j), id(i + 1, j + 1), id(i, j + 1));
+            if (i + j) % 2 == 0 {
+                faces.extend_from_slice(&[[a, b, c], [a, c, d]]);
+            } else {
+                faces.extend_from_slice(&[[a, b, d], [b, c, d]]);
+            }
+        }
+    }
+    TriMesh::from_valid_parts(positions, faces)
+}
+
 /// The height field `z = f(x, y)` sampled on an `n x n` grid over `[-half, half]^2`, normals
 /// towards +z. With `jitter > 0`, interior vertices move in x and y by a seeded uniform offset
 /// of up to `jitter` grid steps (use < 0.5); `alternate` flips the diagonal of every other

@@ -111,9 +111,16 @@ pub enum ReadErrorKind {
 impl fmt::Display for ReadError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self.location {
-            Some(Location::Line(line)) => write!(f, "{} line {line}: {}", self.format.name(), self.message),
+            Some(Location::Line(line)) => {
+                write!(f, "{} line {line}: {}", self.format.name(), self.message)
+            }
             Some(Location::Offset(offset)) => {
-                write!(f, "{} at byte {offset}: {}", self.format.name(), self.message)
+                write!(
+                    f,
+                    "{} at byte {offset}: {}",
+                    self.format.name(),
+                    self.message
+                )
             }
             Some(Location::Element(what, index)) => {
                 write!(f, "{} {what} {index}: {}", self.format.name(), self.message)

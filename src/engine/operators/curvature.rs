@@ -19,7 +19,7 @@ use rayon::prelude::*;
 
 use crate::engine::geometry::TriangleGeometry;
 use crate::engine::mesh::{Topology, TriMesh, VertexKind};
-use crate::engine::operators::directions::TensorFitter;
+use crate::engine::operators::directions::{DirectionFit, TensorFitter};
 use crate::engine::operators::normals::{NormalParams, vertex_normal};
 use crate::engine::operators::ring::{RingParams, ring_sums};
 use crate::engine::parallel::VERTEX_CHUNK;
@@ -36,6 +36,8 @@ pub struct CurvatureParams {
     pub umbilic_tolerance: f64,
     /// Whether to fit principal directions (the only part that needs a second loop).
     pub principal_directions: bool,
+    /// The unknowns of the direction fit.
+    pub direction_fit: DirectionFit,
 }
 
 impl Default for CurvatureParams {
@@ -45,6 +47,7 @@ impl Default for CurvatureParams {
             normals: NormalParams::default(),
             umbilic_tolerance: 0.01,
             principal_directions: true,
+            direction_fit: DirectionFit::default(),
         }
     }
 }
@@ -331,9 +334,12 @@ fn vertex(
             }
             let mut fitter = TensorFitter::new(n, h);
             for (&j, &w) in neighbors.iter().zip(&scratch.weights) {
-                fitter.add_edge(&sub(&positions[j as usize], x), w);
+                fitter.add_edge(
+                    &sub(&positions[j as usize], x),
+                    params.direction_fit.weight(w),
+                );
             }
-            let fit = fitter.solve();
+            let fit = fitter.solve(params.direction_fit);
             if fit.is_umbilic(params.umbilic_tolerance, length_scale) {
                 status.insert(VertexStatus::UMBILIC);
             }

@@ -8,8 +8,10 @@
 //! give `d^T B d = kappa`. With the paper's linear constraint `a + c = 2H` the unknowns are
 //! `(a, b)` and the weighted residual is
 //!
-//! `r = a (u^2 - v^2) + 2 b u v + 2 H v^2 - kappa`,
+//! `r = a (u^2 - v^2) + 2 b u v + 2 H v^2 - kappa = alpha cos 2phi + b sin 2phi - (kappa - H)`
 //!
+//! with `a = H + alpha` and `phi` the sample's angle in the tangent plane (so `(alpha, b)` is
+//! the deviatoric part of `B`, a rotation-covariant unknown),
 //! minimised over `sum_j w_ij r^2` with `w_ij = (cot a_ij + cot b_ij) |x_i - x_j|^2 / 8` (the
 //! quadrature weights of eq. 12, area factor dropped since it does not change the minimiser).
 //! Negative weights (edges opposite obtuse angles) are clamped to 0: a least-squares weight must
@@ -35,7 +37,7 @@ pub struct TensorFit {
     pub e2: [f64; 3],
     /// Eigenvalues of the fitted `B`, larger first (1 / mesh length).
     pub eigenvalues: [f64; 2],
-    /// Whether the samples determined the tensor; if not, `e1, e2` is the fixed tangent basis.
+    /// Whether there were samples at all; if not, `e1, e2` is the fixed tangent basis.
     pub determined: bool,
 }
 
@@ -51,19 +53,54 @@ impl TensorFit {
     }
 }
 
-/// Accumulates the 2x2 normal equations of the constrained fit.
+/// Which least-squares fit gives the principal directions.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum DirectionFit {
+    /// Section 5.3 as written: weights `w_ij`, unknowns `(alpha, b)`. The default.
+    #[default]
+    Paper,
+    /// Equal weights and two more unknowns, the first-order tilt `tau` of the normal. An
+    /// error `tau` in the normal shifts every sample by `-2 (e . tau) / |e|^2`, odd in the
+    /// edge direction: on a symmetric 1-ring the shifts cancel, but on an irregular one the
+    /// paper's fit aliases them into the tensor, and the directions rotate by degrees. The
+    /// cotangent weights make that worse (they vanish or go negative on irregular rings and
+    /// leave too few effective samples to separate tilt from tensor), hence equal weights.
+    /// Falls back to the paper's unknowns (with equal weights) where the four-unknown system
+    /// is ill-conditioned. Measured on the accuracy tests' tori (README): as good on the
+    /// regular one (0.07 vs 0.06 degrees), 2x and 4x more accurate on the graded and jittered
+    /// ones (7.1 vs 14.1, 2.7 vs 11.4 degrees).
+    Robust,
+}
+
+impl DirectionFit {
+    /// The least-squares weight of an edge given its paper weight `w_ij`.
+    #[inline]
+    pub fn weight(self, paper_weight: f64) -> f64 {
+        match self {
+            DirectionFit::Paper => paper_weight,
+            DirectionFit::Robust => 1.0,
+        }
+    }
+}
+
+/// Accumulates the normal equations of the constrained fit, unknowns
+/// `x = (alpha, b, tau_1, tau_2)` with features `(cos 2phi, sin 2phi, -2 u / |e|^2,
+/// -2 v / |e|^2)` and target `kappa - H`.
 #[derive(Debug, Clone, Copy)]
 pub struct TensorFitter {
     normal: [f64; 3],
     t1: [f64; 3],
     t2: [f64; 3],
     mean_curvature: f64,
-    // Normal equations [[saa, sab], [sab, sbb]] [a, b] = [ra, rb].
-    saa: f64,
-    sab: f64,
-    sbb: f64,
-    ra: f64,
-    rb: f64,
+    /// Upper triangle of the 4x4 normal matrix, row-major: (0,0) (0,1) (0,2) (0,3) (1,1) ...
+    normal_matrix: [f64; 10],
+    rhs: [f64; 4],
+    samples: usize,
+}
+
+/// Index of entry `(r, c)`, `r <= c`, in the packed upper triangle of a 4x4 matrix.
+const fn packed(r: usize, c: usize) -> usize {
+    [[0, 1, 2, 3], [1, 4, 5, 6], [2, 5, 7, 8], [3, 6, 8, 9]][r][c]
 }
 
 impl TensorFitter {
@@ -75,11 +112,9 @@ impl TensorFitter {
             t1,
             t2,
             mean_curvature,
-            saa: 0.0,
-            sab: 0.0,
-            sbb: 0.0,
-            ra: 0.0,
-            rb: 0.0,
+            normal_matrix: [0.0; 10],
+            rhs: [0.0; 4],
+            samples: 0,
         }
     }
 
@@ -87,40 +122,50 @@ impl TensorFitter {
     /// at 0). Returns the edge's `kappa_ij`.
     #[inline]
     pub fn add_edge(&mut self, edge: &[f64; 3], weight: f64) -> f64 {
-        let kappa = edge_normal_curvature(edge, &self.normal);
+        let len2 = norm2(edge);
+        let kappa = -2.0 * dot(edge, &self.normal) / len2;
         let w = weight.max(0.0);
         // d_ij = (u, v) / |(u, v)| in the tangent basis; only u^2 - v^2 and 2 u v over
         // u^2 + v^2 enter, so no square root is needed.
         let (u, v) = (dot(edge, &self.t1), dot(edge, &self.t2));
         let tangent_len2 = u * u + v * v;
-        if tangent_len2 > 1e-24 * norm2(edge) && w > 0.0 {
+        if tangent_len2 > 1e-24 * len2 && w > 0.0 {
             let inv = 1.0 / tangent_len2;
-            let p = (u * u - v * v) * inv;
-            let q = 2.0 * u * v * inv;
-            let s = kappa - 2.0 * self.mean_curvature * v * v * inv;
-            self.saa += w * p * p;
-            self.sab += w * p * q;
-            self.sbb += w * q * q;
-            self.ra += w * p * s;
-            self.rb += w * q * s;
+            let tilt = -2.0 / len2;
+            let f = [(u * u - v * v) * inv, 2.0 * u * v * inv, tilt * u, tilt * v];
+            let target = kappa - self.mean_curvature;
+            for r in 0..4 {
+                for c in r..4 {
+                    self.normal_matrix[packed(r, c)] += w * f[r] * f[c];
+                }
+                self.rhs[r] += w * f[r] * target;
+            }
+            self.samples += 1;
         }
         kappa
     }
 
     /// Solves the fit and returns the principal frame.
-    pub fn solve(&self) -> TensorFit {
-        let det = self.saa * self.sbb - self.sab * self.sab;
-        let trace = self.saa + self.sbb;
-        if !(det > 1e-12 * trace * trace) {
+    pub fn solve(&self, mode: DirectionFit) -> TensorFit {
+        let solution = match mode {
+            DirectionFit::Paper => self.solve_tensor(),
+            // Four unknowns need more than four samples and a well-conditioned system;
+            // otherwise the paper's unknowns.
+            DirectionFit::Robust if self.samples > 4 => {
+                self.solve_tilt_corrected().or_else(|| self.solve_tensor())
+            }
+            DirectionFit::Robust => self.solve_tensor(),
+        };
+        let Some(x) = solution else {
             return TensorFit {
                 e1: self.t1,
                 e2: self.t2,
                 eigenvalues: [self.mean_curvature; 2],
                 determined: false,
             };
-        }
-        let a = (self.ra * self.sbb - self.rb * self.sab) / det;
-        let b = (self.saa * self.rb - self.sab * self.ra) / det;
+        };
+        let (alpha, b) = (x[0], x[1]);
+        let a = self.mean_curvature + alpha;
         let c = 2.0 * self.mean_curvature - a;
         let half_gap = (0.25 * (a - c) * (a - c) + b * b).sqrt();
         let mid = 0.5 * (a + c);
@@ -144,6 +189,83 @@ impl TensorFitter {
             determined: true,
         }
     }
+
+    /// The paper's fit: the `(alpha, b)` block of the normal equations with a tiny ridge
+    /// (1e-10 of its trace). When the samples leave a combination undetermined (edges along
+    /// only two orthogonal directions, as on a symmetric grid where the diagonals' cotangent
+    /// weights vanish, say nothing about `b`), the ridge picks the tensor closest to isotropic,
+    /// in any basis, instead of failing. `None` when there are no samples.
+    fn solve_tensor(&self) -> Option<[f64; 4]> {
+        let nm = &self.normal_matrix;
+        let trace = nm[packed(0, 0)] + nm[packed(1, 1)];
+        if !(trace > 0.0) {
+            return None;
+        }
+        let ridge = 1e-10 * trace;
+        let (saa, sab, sbb) = (
+            nm[packed(0, 0)] + ridge,
+            nm[packed(0, 1)],
+            nm[packed(1, 1)] + ridge,
+        );
+        let det = saa * sbb - sab * sab;
+        let alpha = (self.rhs[0] * sbb - self.rhs[1] * sab) / det;
+        let b = (saa * self.rhs[1] - sab * self.rhs[0]) / det;
+        [alpha, b]
+            .iter()
+            .all(|v| v.is_finite())
+            .then_some([alpha, b, 0.0, 0.0])
+    }
+
+    /// The robust fit: all four unknowns, by Gaussian elimination of the Jacobi-scaled
+    /// normal equations. `None` when the system is ill-conditioned (a scaled pivot below
+    /// 1e-6): with few or nearly opposite edges (a valence-4 vertex with two pairs of edges)
+    /// the tilt and the tensor cannot be told apart, and interpolating them amplifies noise.
+    fn solve_tilt_corrected(&self) -> Option<[f64; 4]> {
+        let nm = &self.normal_matrix;
+        let mut scale = [0.0; 4];
+        for (r, s) in scale.iter_mut().enumerate() {
+            let d = nm[packed(r, r)];
+            if !(d > 0.0) {
+                return None;
+            }
+            *s = 1.0 / d.sqrt();
+        }
+        let mut m = [[0.0; 5]; 4];
+        for r in 0..4 {
+            for c in 0..4 {
+                let (i, j) = if r <= c { (r, c) } else { (c, r) };
+                m[r][c] = nm[packed(i, j)] * scale[r] * scale[c];
+            }
+            m[r][4] = self.rhs[r] * scale[r];
+        }
+        // The scaled matrix is symmetric positive semi-definite with unit diagonal: without
+        // pivoting, each pivot is the fraction of its unknown not explained by the earlier ones.
+        for k in 0..4 {
+            let pivot = m[k][k];
+            if !(pivot > 1e-6) {
+                return None;
+            }
+            let pivot_row = m[k];
+            for row in m.iter_mut().skip(k + 1) {
+                let factor = row[k] / pivot;
+                for (entry, above) in row.iter_mut().zip(pivot_row).skip(k) {
+                    *entry -= factor * above;
+                }
+            }
+        }
+        let mut x = [0.0; 4];
+        for k in (0..4).rev() {
+            let mut acc = m[k][4];
+            for c in k + 1..4 {
+                acc -= m[k][c] * x[c];
+            }
+            x[k] = acc / m[k][k];
+        }
+        for (value, s) in x.iter_mut().zip(scale) {
+            *value *= s;
+        }
+        x.iter().all(|v| v.is_finite()).then_some(x)
+    }
 }
 
 #[cfg(test)]
@@ -166,7 +288,7 @@ mod tests {
             let expected = k1 * theta.cos().powi(2) + k2 * theta.sin().powi(2);
             assert!((kappa - expected).abs() < 1e-3, "{kappa} vs {expected}");
         }
-        let fit = fitter.solve();
+        let fit = fitter.solve(DirectionFit::Paper);
         assert!(fit.determined);
         assert!(fit.e1[0].abs() > 0.9999, "e1 = {:?}", fit.e1);
         assert!(fit.e2[1].abs() > 0.9999);
@@ -179,11 +301,31 @@ mod tests {
     }
 
     #[test]
-    fn too_few_samples_is_undetermined() {
+    fn no_samples_is_undetermined() {
         let mut fitter = TensorFitter::new([0.0, 0.0, 1.0], 0.0);
-        fitter.add_edge(&[1.0, 0.0, 0.0], 1.0);
-        let fit = fitter.solve();
+        fitter.add_edge(&[1.0, 0.0, 0.0], 0.0);
+        let fit = fitter.solve(DirectionFit::Paper);
         assert!(!fit.determined);
         assert!(fit.is_umbilic(0.01, 1.0));
+    }
+
+    #[test]
+    fn two_orthogonal_directions_give_the_axis_aligned_tensor() {
+        // Samples along x and y only (a symmetric grid): b is undetermined, the fit picks 0.
+        let normal = [0.0, 0.0, -1.0];
+        let mut fitter = TensorFitter::new(normal, 0.5 * (2.0 + 0.5));
+        for (x, y, k) in [
+            (0.01, 0.0, 2.0),
+            (-0.01, 0.0, 2.0),
+            (0.0, 0.01, 0.5),
+            (0.0, -0.01, 0.5),
+        ] {
+            let d2: f64 = x * x + y * y;
+            fitter.add_edge(&[x, y, 0.5 * k * d2], 1.0);
+        }
+        let fit = fitter.solve(DirectionFit::Paper);
+        assert!(fit.determined);
+        assert!(fit.e1[0].abs() > 0.9999, "e1 = {:?}", fit.e1);
+        assert!(!fit.is_umbilic(0.01, 0.01));
     }
 }

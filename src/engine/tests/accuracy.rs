@@ -3,7 +3,9 @@
 //! for rounding differences across platforms, not for regressions.
 
 use super::{analyze, mean_relative_error};
-use crate::engine::shapes::{height_field, monge_curvatures, octahedron_sphere, torus};
+use crate::engine::shapes::{
+    height_field, monge_curvatures, octahedron_sphere, torus, torus_graded,
+};
 use crate::engine::status::VertexStatus;
 use crate::engine::vector::{dot, norm};
 
@@ -169,11 +171,34 @@ fn torus_angles(p: &[f64; 3]) -> (f64, f64) {
 
 #[test]
 fn torus_regular_and_irregular_with_principal_directions() {
-    // (jitter, H bound %, K bound % of max |K|, mean direction error bound in degrees)
-    for (jitter, h_bound, k_bound, angle_bound) in
-        [(0.0, 0.083, 0.054, 2.3), (0.25, 14.0, 5.6, 17.0)]
-    {
-        let mesh = torus(MAJOR, MINOR, 120, 60, jitter, 3);
+    use crate::engine::operators::directions::DirectionFit;
+    use crate::engine::{AnalysisParams, analyze_curvature};
+    // (name, mesh, H bound %, K bound % of max |K|, mean e1 error bounds in degrees for the
+    // paper's fit and the robust fit)
+    let cases = [
+        (
+            "regular",
+            torus(MAJOR, MINOR, 120, 60, 0.0, 3),
+            0.083,
+            0.054,
+            [0.08, 0.11],
+        ),
+        (
+            "graded",
+            torus_graded(MAJOR, MINOR, 120, 60),
+            1.3,
+            0.5,
+            [21.0, 10.7],
+        ),
+        (
+            "jittered",
+            torus(MAJOR, MINOR, 120, 60, 0.25, 3),
+            14.0,
+            5.6,
+            [17.0, 4.0],
+        ),
+    ];
+    for (name, mesh, h_bound, k_bound, angle_bounds) in cases {
         let a = analyze(&mesh);
         let r = &a.vertices;
         let exact = |v: usize| {
@@ -198,26 +223,45 @@ fn torus_regular_and_irregular_with_principal_directions() {
             |_| k_max,
             UNDEFINED,
         );
-        // e1 belongs to k1 = 1/r: the meridian direction d/dv.
-        let mut angle_sum = 0.0;
-        for v in 0..n {
-            let (u, t) = torus_angles(&mesh.positions()[v]);
-            let meridian = [-t.sin() * u.cos(), -t.sin() * u.sin(), t.cos()];
-            let e1 = r.principal_directions_1[v];
-            assert!((norm(&e1) - 1.0).abs() < 1e-12);
-            angle_sum += dot(&e1, &meridian).abs().min(1.0).acos().to_degrees();
-        }
-        let angle_err = angle_sum / n as f64;
-        println!(
-            "torus jitter {jitter}: {n} vertices, H {:.3} %, K {:.3} % of max |K|, e1 mean angle error {angle_err:.4} deg",
-            100.0 * h_err,
-            100.0 * k_err
-        );
         assert_eq!(n, mesh.vertex_count());
-        assert!(100.0 * h_err <= h_bound, "H error {h_err}");
-        assert!(100.0 * k_err <= k_bound, "K error {k_err}");
-        assert!(angle_err <= angle_bound, "direction error {angle_err}");
-        let k1_ok = (0..n).all(|v| r.k1[v] >= r.k2[v]);
-        assert!(k1_ok);
+        assert!(100.0 * h_err <= h_bound, "{name}: H error {h_err}");
+        assert!(100.0 * k_err <= k_bound, "{name}: K error {k_err}");
+        assert!((0..n).all(|v| r.k1[v] >= r.k2[v]));
+        // e1 belongs to k1 = 1/r: the meridian direction d/dv.
+        let mut angle_errors = [0.0; 2];
+        for (fit, error) in [DirectionFit::Paper, DirectionFit::Robust]
+            .into_iter()
+            .zip(&mut angle_errors)
+        {
+            let mut params = AnalysisParams::default();
+            params.curvature.direction_fit = fit;
+            let b = analyze_curvature(mesh.clone(), &params).unwrap();
+            let mut sum = 0.0;
+            for v in 0..n {
+                let (u, t) = torus_angles(&mesh.positions()[v]);
+                let meridian = [-t.sin() * u.cos(), -t.sin() * u.sin(), t.cos()];
+                let e1 = b.vertices.principal_directions_1[v];
+                assert!((norm(&e1) - 1.0).abs() < 1e-12);
+                sum += dot(&e1, &meridian).abs().min(1.0).acos().to_degrees();
+            }
+            *error = sum / n as f64;
+        }
+        println!(
+            "torus {name}: {n} vertices, H {:.3} %, K {:.3} % of max |K|, e1 mean angle error {:.3} deg (paper fit), {:.3} deg (robust fit)",
+            100.0 * h_err,
+            100.0 * k_err,
+            angle_errors[0],
+            angle_errors[1]
+        );
+        assert!(
+            angle_errors[0] <= angle_bounds[0],
+            "{name}: paper fit {}",
+            angle_errors[0]
+        );
+        assert!(
+            angle_errors[1] <= angle_bounds[1],
+            "{name}: robust fit {}",
+            angle_errors[1]
+        );
     }
 }

@@ -1,0 +1,125 @@
+#!/usr/bin/env python3
+"""Side-by-side speed of the beltrami engine and libigl, same meshes, same run.
+
+For each octahedron sphere (levels 7, 8, 9: 65,538, 262,146 and 1,048,578 vertices) it runs
+
+* ``examples/stage_timings`` (Rust, in-process): weld, topology, the per-vertex pass (mixed
+  area, K, normals, H, K_G, k1, k2, e1, e2), summary and the full analysis, serial and parallel;
+* ``benches/libigl_baseline.py`` on the same mesh written as OBJ: libigl's cotmatrix +
+  massmatrix (Voronoi) + per_vertex_normals + gaussian_curvature (its "partial set");
+
+and on the largest sphere the whole processes a user waits for, under ``/usr/bin/time -v``:
+``beltrami curvature sphere.obj -o out.json`` against the Python script that reads the OBJ
+with libigl and computes its partial set (``--whole-process``).
+
+Usage: ``python3 benches/compare_libigl.py [--levels 7,8,9] [--out bench-out] [--principal]``
+(installs libigl with pip if it is missing). Prints a Markdown table; raw JSON goes to
+``OUT/compare.json``. Figures are ratios measured in the same run on the same machine.
+"""
+
+import argparse
+import json
+import os
+import re
+import subprocess
+import sys
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def run(cmd, **kw):
+    return subprocess.run(cmd, check=True, capture_output=True, text=True, cwd=ROOT, **kw)
+
+
+def ensure_libigl():
+    try:
+        import igl  # noqa: F401
+    except ImportError:
+        subprocess.run([sys.executable, "-m", "pip", "install", "-q", "libigl"], check=True)
+
+
+def time_v(cmd):
+    """Wall seconds and peak RSS (MiB) of a command under /usr/bin/time -v."""
+    p = subprocess.run(["/usr/bin/time", "-v"] + cmd, capture_output=True, text=True, cwd=ROOT)
+    if p.returncode != 0:
+        raise RuntimeError(f"{cmd} failed: {p.stderr[-2000:]}")
+    wall = re.search(r"Elapsed \(wall clock\) time \(h:mm:ss or m:ss\): (\S+)", p.stderr).group(1)
+    parts = [float(x) for x in wall.split(":")]
+    seconds = sum(x * 60 ** i for i, x in enumerate(reversed(parts)))
+    rss = int(re.search(r"Maximum resident set size \(kbytes\): (\d+)", p.stderr).group(1)) / 1024
+    return seconds, rss, p.stdout, p.stderr
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--levels", default="7,8,9")
+    ap.add_argument("--out", default="bench-out")
+    ap.add_argument("--principal", action="store_true", help="also time libigl principal_curvature")
+    args = ap.parse_args()
+    levels = [int(x) for x in args.levels.split(",")]
+    out = os.path.join(ROOT, args.out)
+    os.makedirs(out, exist_ok=True)
+    ensure_libigl()
+    run(["cargo", "build", "--release", "--bin", "beltrami", "--example", "stage_timings"])
+    exe = os.path.join(ROOT, "target", "release", "beltrami")
+    stages_exe = os.path.join(ROOT, "target", "release", "examples", "stage_timings")
+    results = []
+    for level in levels:
+        obj = os.path.join(out, f"sphere{level}.obj")
+        if not os.path.exists(obj):
+            run([exe, "generate", "sphere", "--levels", str(level), "-o", obj])
+        ours = json.loads(run([stages_exe, str(level), "--json"]).stdout)
+        cmd = [sys.executable, "benches/libigl_baseline.py", obj, "--json"]
+        if args.principal:
+            cmd.append("--principal")
+        igl = json.loads(run(cmd).stdout)
+        results.append({"level": level, "beltrami": ours, "libigl": igl})
+    level = levels[-1]
+    obj = os.path.join(out, f"sphere{level}.obj")
+    json_out = os.path.join(out, f"sphere{level}.json")
+    ours_wall, ours_rss, _, ours_err = time_v([exe, "curvature", obj, "-o", json_out, "--timings"])
+    npz_note = ""
+    igl_wall, igl_rss, _, _ = time_v([sys.executable, "benches/libigl_baseline.py", "--whole-process", obj])
+    whole = {
+        "level": level,
+        "beltrami_s": ours_wall,
+        "beltrami_peak_rss_mib": ours_rss,
+        "beltrami_stages": ours_err.strip().splitlines()[-1],
+        "libigl_python_s": igl_wall,
+        "libigl_python_peak_rss_mib": igl_rss,
+        "output_bytes": os.path.getsize(json_out),
+    }
+    with open(os.path.join(out, "compare.json"), "w") as f:
+        json.dump({"spheres": results, "whole_process": whole}, f, indent=2)
+
+    print("| vertices | libigl partial set (s) | beltrami full set, serial (s) | parallel (s) | "
+          "Mvertices/s serial | parallel | libigl / beltrami parallel |")
+    print("|---:|---:|---:|---:|---:|---:|---:|")
+    for r in results:
+        n = r["beltrami"]["vertices"]
+        s = r["beltrami"]["serial"]["full_analysis_s"]
+        p = r["beltrami"]["parallel"]["full_analysis_s"]
+        igl = r["libigl"]["partial_set_s"]
+        print(f"| {n:,} | {igl:.3f} | {s:.3f} | {p:.3f} | {n / s / 1e6:.2f} | {n / p / 1e6:.2f} | "
+              f"{igl / p:.1f}x |")
+    last = results[-1]
+    print()
+    print(f"Stages on {last['beltrami']['vertices']:,} vertices (ms, serial / parallel):")
+    for key in ["weld_s", "topology_s", "vertex_curvatures_s", "summary_s", "full_analysis_s",
+                "cotan_laplacian_csr_s"]:
+        print(f"- {key[:-2]}: {1e3 * last['beltrami']['serial'][key]:.1f} / "
+              f"{1e3 * last['beltrami']['parallel'][key]:.1f}")
+    igl = last["libigl"]
+    print(f"- libigl: cotmatrix {igl['cotmatrix_s']:.3f} s, massmatrix {igl['massmatrix_s']:.3f} s, "
+          f"normals {igl['normals_s']:.3f} s, gaussian {igl['gaussian_s']:.3f} s"
+          + (f", principal_curvature {igl['principal_s']:.1f} s" if "principal_s" in igl else ""))
+    print()
+    print(f"Whole process on sphere level {level} OBJ: beltrami {whole['beltrami_s']:.2f} s "
+          f"(peak {whole['beltrami_peak_rss_mib']:.0f} MiB; {whole['beltrami_stages']}; "
+          f"{whole['output_bytes'] / 1e6:.0f} MB JSON) vs libigl+Python {whole['libigl_python_s']:.2f} s "
+          f"(peak {whole['libigl_python_peak_rss_mib']:.0f} MiB): "
+          f"{whole['libigl_python_s'] / whole['beltrami_s']:.1f}x{npz_note}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,208 @@
+//! Small glTF documents built in code, for the reader's and the writer's tests.
+
+use base64::Engine as _;
+use serde_json::{Value, json};
+
+/// Builds a glTF document with one binary buffer; every mesh gets a node in scene 0, and
+/// there is one material (`"red"`) for preservation checks.
+pub(crate) struct DocBuilder {
+    pub bin: Vec<u8>,
+    pub doc: Value,
+}
+
+impl Default for DocBuilder {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+fn push(doc: &mut Value, key: &str, value: Value) -> usize {
+    let array = doc
+        .as_object_mut()
+        .unwrap()
+        .entry(key)
+        .or_insert_with(|| json!([]))
+        .as_array_mut()
+        .unwrap();
+    array.push(value);
+    array.len() - 1
+}
+
+impl DocBuilder {
+    pub fn new() -> Self {
+        Self {
+            bin: Vec::new(),
+            doc: json!({
+                "asset": {"version": "2.0", "generator": "beltrami tests"},
+                "scene": 0,
+                "scenes": [{"nodes": [], "name": "scene"}],
+                "materials": [{"name": "red", "pbrMetallicRoughness": {"baseColorFactor": [1.0, 0.0, 0.0, 1.0]}}],
+            }),
+        }
+    }
+
+    /// Appends `bytes` (4-byte aligned) as a new buffer view.
+    pub fn view(&mut self, bytes: &[u8], stride: Option<usize>) -> usize {
+        while !self.bin.len().is_multiple_of(4) {
+            self.bin.push(0);
+        }
+        let mut view =
+            json!({"buffer": 0, "byteOffset": self.bin.len(), "byteLength": bytes.len()});
+        if let Some(s) = stride {
+            view["byteStride"] = json!(s);
+        }
+        self.bin.extend_from_slice(bytes);
+        push(&mut self.doc, "bufferViews", view)
+    }
+
+    pub fn accessor(&mut self, accessor: Value) -> usize {
+        push(&mut self.doc, "accessors", accessor)
+    }
+
+    /// A FLOAT VEC3 accessor with min and max.
+    pub fn positions(&mut self, p: &[[f32; 3]]) -> usize {
+        let bytes: Vec<u8> = p.iter().flatten().flat_map(|c| c.to_le_bytes()).collect();
+        let view = self.view(&bytes, None);
+        let mut min = [f32::INFINITY; 3];
+        let mut max = [f32::NEG_INFINITY; 3];
+        for q in p {
+            for k in 0..3 {
+                min[k] = min[k].min(q[k]);
+                max[k] = max[k].max(q[k]);
+            }
+        }
+        self.accessor(json!({
+            "bufferView": view, "componentType": 5126, "count": p.len(), "type": "VEC3",
+            "min": min, "max": max,
+        }))
+    }
+
+    pub fn indices_u8(&mut self, i: &[u8]) -> usize {
+        let view = self.view(i, None);
+        self.accessor(
+            json!({"bufferView": view, "componentType": 5121, "count": i.len(), "type": "SCALAR"}),
+        )
+    }
+
+    pub fn indices_u16(&mut self, i: &[u16]) -> usize {
+        let bytes: Vec<u8> = i.iter().flat_map(|c| c.to_le_bytes()).collect();
+        let view = self.view(&bytes, None);
+        self.accessor(
+            json!({"bufferView": view, "componentType": 5123, "count": i.len(), "type": "SCALAR"}),
+        )
+    }
+
+    pub fn indices_u32(&mut self, i: &[u32]) -> usize {
+        let bytes: Vec<u8> = i.iter().flat_map(|c| c.to_le_bytes()).collect();
+        let view = self.view(&bytes, None);
+        self.accessor(
+            json!({"bufferView": view, "componentType": 5125, "count": i.len(), "type": "SCALAR"}),
+        )
+    }
+
+    /// Adds a mesh with these primitives, and a node for it in scene 0.
+    pub fn mesh(&mut self, name: &str, primitives: Vec<Value>) -> usize {
+        let m = push(
+            &mut self.doc,
+            "meshes",
+            json!({"name": name, "primitives": primitives}),
+        );
+        let n = push(
+            &mut self.doc,
+            "nodes",
+            json!({"mesh": m, "name": format!("node {m}")}),
+        );
+        self.doc["scenes"][0]["nodes"]
+            .as_array_mut()
+            .unwrap()
+            .push(json!(n));
+        m
+    }
+
+    fn with_buffer(&self, uri: Option<String>) -> Value {
+        let mut doc = self.doc.clone();
+        if !self.bin.is_empty() {
+            let mut buffer = json!({"byteLength": self.bin.len()});
+            if let Some(uri) = uri {
+                buffer["uri"] = json!(uri);
+            }
+            doc["buffers"] = json!([buffer]);
+        }
+        doc
+    }
+
+    /// The document as GLB.
+    pub fn glb(&self) -> Vec<u8> {
+        glb_bytes(
+            &serde_json::to_vec(&self.with_buffer(None)).unwrap(),
+            &self.bin,
+        )
+    }
+
+    /// The document as `.gltf` with the buffer in a base64 data URI.
+    pub fn gltf_data_uri(&self) -> Vec<u8> {
+        let uri = format!(
+            "data:application/octet-stream;base64,{}",
+            base64::engine::general_purpose::STANDARD.encode(&self.bin)
+        );
+        serde_json::to_vec_pretty(&self.with_buffer(Some(uri))).unwrap()
+    }
+
+    /// The document as `.gltf` referring to its buffer as `uri` (the bytes are `self.bin`).
+    pub fn gltf_external(&self, uri: &str) -> Vec<u8> {
+        serde_json::to_vec_pretty(&self.with_buffer(Some(uri.into()))).unwrap()
+    }
+}
+
+/// A GLB file from JSON and binary chunk contents (written independently of the crate's writer).
+pub(crate) fn glb_bytes(json: &[u8], bin: &[u8]) -> Vec<u8> {
+    let pad = |n: usize| n.div_ceil(4) * 4;
+    let mut out = Vec::new();
+    let total = 12
+        + 8
+        + pad(json.len())
+        + if bin.is_empty() {
+            0
+        } else {
+            8 + pad(bin.len())
+        };
+    out.extend_from_slice(b"glTF");
+    out.extend_from_slice(&2u32.to_le_bytes());
+    out.extend_from_slice(&(total as u32).to_le_bytes());
+    out.extend_from_slice(&(pad(json.len()) as u32).to_le_bytes());
+    out.extend_from_slice(b"JSON");
+    out.extend_from_slice(json);
+    out.resize(out.len() + pad(json.len()) - json.len(), b' ');
+    if !bin.is_empty() {
+        out.extend_from_slice(&(pad(bin.len()) as u32).to_le_bytes());
+        out.extend_from_slice(b"BIN\0");
+        out.extend_from_slice(bin);
+        out.resize(out.len() + pad(bin.len()) - bin.len(), 0);
+    }
+    out
+}
+
+/// Resources for documents without external files.
+pub(crate) fn no_resources(_: &str) -> Option<Vec<u8>> {
+    None
+}
+
+/// The unit square `(0,0,0) (1,0,0) (1,1,0) (0,1,0)`.
+pub(crate) const SQUARE: [[f32; 3]; 4] = [
+    [0.0, 0.0, 0.0],
+    [1.0, 0.0, 0.0],
+    [1.0, 1.0, 0.0],
+    [0.0, 1.0, 0.0],
+];
+
+/// The square as one indexed (u16) primitive of two triangles, in GLB and in the builder.
+pub(crate) fn square_doc() -> DocBuilder {
+    let mut b = DocBuilder::new();
+    let p = b.positions(&SQUARE);
+    let i = b.indices_u16(&[0, 1, 2, 0, 2, 3]);
+    b.mesh(
+        "square",
+        vec![json!({"attributes": {"POSITION": p}, "indices": i, "material": 0})],
+    );
+    b
+}
