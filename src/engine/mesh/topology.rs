@@ -40,6 +40,9 @@ pub struct Topology {
     vertex_corners: Vec<u32>,
     neighbor_offsets: Vec<usize>,
     neighbors: Vec<u32>,
+    /// Per entry of `vertex_corners`: positions of the corner's next and previous vertex in
+    /// the vertex's sorted neighbour list (so per-edge sums need no search), or [`NO_SLOT`].
+    corner_slots: Vec<[u16; 2]>,
     vertex_kinds: Vec<VertexKind>,
     vertex_status: Vec<VertexStatus>,
     /// Face ids, in order.
@@ -89,6 +92,7 @@ impl TopologyCounts {
 struct ChunkTopology {
     neighbor_counts: Vec<usize>,
     neighbors: Vec<u32>,
+    corner_slots: Vec<[u16; 2]>,
     kinds: Vec<VertexKind>,
     status: Vec<VertexStatus>,
     boundary_edges: Vec<[u32; 2]>,
@@ -97,14 +101,29 @@ struct ChunkTopology {
     inconsistent_edges: usize,
 }
 
-/// One entry per (corner, adjacent edge) of a vertex: the other endpoint, the direction in which
-/// the face traverses the edge (+1 leaving the vertex) and the corner's local index.
-#[derive(Clone, Copy)]
-struct EdgeUse {
-    other: u32,
-    local_face: u32,
-    leaving: bool,
+/// One entry per (corner, adjacent edge) of a vertex, packed so that sorting the plain integers
+/// groups the entries by edge: bits 32.. the other endpoint, 1..32 the corner's local index,
+/// bit 0 whether the face traverses the edge leaving the vertex.
+#[derive(Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+struct EdgeUse(u64);
+
+impl EdgeUse {
+    fn new(other: u32, local_face: u32, leaving: bool) -> Self {
+        Self((other as u64) << 32 | (local_face as u64) << 1 | leaving as u64)
+    }
+    fn other(self) -> u32 {
+        (self.0 >> 32) as u32
+    }
+    fn local_face(self) -> u32 {
+        (self.0 as u32) >> 1
+    }
+    fn leaving(self) -> bool {
+        self.0 & 1 == 1
+    }
 }
+
+/// Slot value for a neighbour position that does not fit in `u16` (valence >= 65535).
+pub const NO_SLOT: u16 = u16::MAX;
 
 const VERTEX_CHUNK: usize = 8192;
 
@@ -136,6 +155,7 @@ impl Topology {
         neighbor_offsets.push(0);
         let total_neighbors: usize = chunks.iter().map(|c| c.neighbors.len()).sum();
         let mut neighbors = Vec::with_capacity(total_neighbors);
+        let mut corner_slots = Vec::with_capacity(vertex_corners.len());
         let mut vertex_kinds = Vec::with_capacity(vertex_count);
         let mut vertex_status = Vec::with_capacity(vertex_count);
         let mut boundary_edges = Vec::new();
@@ -150,6 +170,7 @@ impl Topology {
                 neighbor_offsets.push(last);
             }
             neighbors.extend_from_slice(&chunk.neighbors);
+            corner_slots.extend_from_slice(&chunk.corner_slots);
             vertex_kinds.extend_from_slice(&chunk.kinds);
             vertex_status.extend_from_slice(&chunk.status);
             boundary_edges.extend_from_slice(&chunk.boundary_edges);
@@ -167,23 +188,15 @@ impl Topology {
             }
         }
         counts.used_vertices = vertex_count - counts.isolated_vertices;
-        counts.boundary_loops =
-            count_components(vertex_count, boundary_edges.iter().copied(), |_| true);
-        let edge_pairs = (0..vertex_count).flat_map(|i| {
-            neighbors[neighbor_offsets[i]..neighbor_offsets[i + 1]]
-                .iter()
-                .filter(move |&&j| j as usize > i)
-                .map(move |&j| [i as u32, j])
-        });
-        counts.components = count_components(vertex_count, edge_pairs, |v| {
-            vertex_kinds[v] != VertexKind::Isolated
-        });
+        counts.boundary_loops = count_components(vertex_count, boundary_edges.iter().copied());
+        counts.components = count_edge_components(&neighbor_offsets, &neighbors, &vertex_kinds);
 
         Self {
             vertex_corner_offsets,
             vertex_corners,
             neighbor_offsets,
             neighbors,
+            corner_slots,
             vertex_kinds,
             vertex_status,
             face_count: faces.len(),
@@ -203,6 +216,13 @@ impl Topology {
     #[inline]
     pub fn corners(&self, v: usize) -> &[u32] {
         &self.vertex_corners[self.vertex_corner_offsets[v]..self.vertex_corner_offsets[v + 1]]
+    }
+
+    /// For each corner of [`Topology::corners`]`(v)`, the positions of its next and previous
+    /// vertex in [`Topology::neighbors`]`(v)` ([`NO_SLOT`] past 65534 neighbours).
+    #[inline]
+    pub fn corner_slots(&self, v: usize) -> &[[u16; 2]] {
+        &self.corner_slots[self.vertex_corner_offsets[v]..self.vertex_corner_offsets[v + 1]]
     }
 
     /// Distinct neighbours of vertex `v`, sorted ascending.
@@ -284,18 +304,12 @@ fn classify_vertex(
         let f = &faces[c as usize / 3];
         let k = c as usize % 3;
         let local_face = local_face as u32;
-        uses.push(EdgeUse {
-            other: f[(k + 1) % 3],
-            local_face,
-            leaving: true,
-        });
-        uses.push(EdgeUse {
-            other: f[(k + 2) % 3],
-            local_face,
-            leaving: false,
-        });
+        uses.push(EdgeUse::new(f[(k + 1) % 3], local_face, true));
+        uses.push(EdgeUse::new(f[(k + 2) % 3], local_face, false));
     }
-    uses.sort_unstable_by_key(|u| (u.other, u.local_face, u.leaving));
+    uses.sort_unstable();
+    let first_slot = out.corner_slots.len();
+    out.corner_slots.resize(first_slot + corners.len(), [NO_SLOT; 2]);
 
     // Union-find over the vertex's faces: two faces are in one fan when they share an edge.
     fans.clear();
@@ -305,12 +319,16 @@ fn classify_vertex(
     let mut start = 0;
     let mut distinct = 0;
     while start < uses.len() {
-        let other = uses[start].other;
+        let other = uses[start].other();
         let mut end = start + 1;
-        while end < uses.len() && uses[end].other == other {
+        while end < uses.len() && uses[end].other() == other {
             end += 1;
         }
         let group = &uses[start..end];
+        let slot = u16::try_from(distinct).unwrap_or(NO_SLOT);
+        for u in group {
+            out.corner_slots[first_slot + u.local_face() as usize][!u.leaving() as usize] = slot;
+        }
         let owns_edge = other > v;
         out.neighbors.push(other);
         distinct += 1;
@@ -322,13 +340,13 @@ fn classify_vertex(
                 }
             }
             2 => {
-                if group[0].leaving == group[1].leaving {
+                if group[0].leaving() == group[1].leaving() {
                     status.insert(VertexStatus::INCONSISTENT_ORIENTATION);
                     if owns_edge {
                         out.inconsistent_edges += 1;
                     }
                 }
-                union(fans, group[0].local_face, group[1].local_face);
+                union(fans, group[0].local_face(), group[1].local_face());
             }
             _ => {
                 non_manifold = true;
@@ -377,12 +395,8 @@ fn union(parent: &mut [u32], a: u32, b: u32) {
 }
 
 /// Number of connected components of the graph with the given edges, among the vertices that
-/// touch at least one edge and for which `counted` holds.
-fn count_components(
-    vertex_count: usize,
-    edges: impl Iterator<Item = [u32; 2]>,
-    counted: impl Fn(usize) -> bool,
-) -> usize {
+/// touch at least one edge.
+fn count_components(vertex_count: usize, edges: impl Iterator<Item = [u32; 2]>) -> usize {
     let mut parent: Vec<u32> = (0..vertex_count as u32).collect();
     let mut touched = vec![false; vertex_count];
     for [a, b] in edges {
@@ -391,7 +405,53 @@ fn count_components(
         union(&mut parent, a, b);
     }
     (0..vertex_count)
-        .filter(|&v| touched[v] && counted(v) && find(&mut parent, v as u32) == v as u32)
+        .filter(|&v| touched[v] && find(&mut parent, v as u32) == v as u32)
+        .count()
+}
+
+/// Number of edge-connected components among the non-isolated vertices, by a lock-free
+/// parallel union-find (Anderson and Woll): roots only ever link to a smaller index with a
+/// compare-and-swap, so every thread order yields the same partition and the same count.
+fn count_edge_components(
+    neighbor_offsets: &[usize],
+    neighbors: &[u32],
+    kinds: &[VertexKind],
+) -> usize {
+    use std::sync::atomic::{AtomicU32, Ordering::Relaxed};
+    let n = kinds.len();
+    let parent: Vec<AtomicU32> = (0..n as u32).map(AtomicU32::new).collect();
+    let find = |mut x: u32| loop {
+        let p = parent[x as usize].load(Relaxed);
+        if p == x {
+            return x;
+        }
+        let grand = parent[p as usize].load(Relaxed);
+        // Path halving; a lost race only means less compression.
+        let _ = parent[x as usize].compare_exchange(p, grand, Relaxed, Relaxed);
+        x = grand;
+    };
+    (0..n).into_par_iter().with_min_len(VERTEX_CHUNK).for_each(|i| {
+        for &j in &neighbors[neighbor_offsets[i]..neighbor_offsets[i + 1]] {
+            if (j as usize) < i {
+                continue;
+            }
+            let (mut a, mut b) = (i as u32, j);
+            loop {
+                a = find(a);
+                b = find(b);
+                if a == b {
+                    break;
+                }
+                let (lo, hi) = if a < b { (a, b) } else { (b, a) };
+                if parent[hi as usize].compare_exchange(hi, lo, Relaxed, Relaxed).is_ok() {
+                    break;
+                }
+            }
+        }
+    });
+    (0..n)
+        .into_par_iter()
+        .filter(|&v| kinds[v] != VertexKind::Isolated && parent[v].load(Relaxed) == v as u32)
         .count()
 }
 

@@ -18,6 +18,7 @@ use std::f64::consts::{PI, TAU};
 use rayon::prelude::*;
 
 use crate::engine::geometry::TriangleGeometry;
+use crate::engine::mesh::topology::NO_SLOT;
 use crate::engine::mesh::{Topology, TriMesh, VertexKind};
 use crate::engine::operators::directions::{DirectionFit, TensorFitter};
 use crate::engine::operators::normals::{NormalParams, vertex_normal};
@@ -158,10 +159,9 @@ impl VertexCurvatures {
     }
 }
 
-/// Reused per-task buffers: half-edge weight parts and merged per-neighbour weights.
+/// Reused per-task buffer: the merged per-neighbour edge weights of the vertex at hand.
 #[derive(Default)]
 struct Scratch {
-    parts: Vec<(u32, f64)>,
     weights: Vec<f64>,
 }
 
@@ -251,7 +251,11 @@ fn vertex(
     let mut face_normal_sum = [0.0; 3];
     let mut edge_len2_sum = 0.0;
     let mut edge_uses = 0usize;
-    scratch.parts.clear();
+    let neighbors = topology.neighbors(v);
+    let slots = topology.corner_slots(v);
+    scratch.weights.clear();
+    scratch.weights.resize(neighbors.len(), 0.0);
+    let weights = &mut scratch.weights;
     let ring = ring_sums(v, mesh, topology, &params.ring, |c| {
         let tri = &c.triangle;
         let [p0, p1, p2] = c.positions;
@@ -261,12 +265,17 @@ fn vertex(
         // Edge (k, k1) is opposite corner k2; edge (k, k2) opposite corner k1.
         edge_len2_sum += tri.edge_len2[k2] + tri.edge_len2[k1];
         edge_uses += 2;
-        scratch
-            .parts
-            .push((c.face[k1], tri.cot(k2) * tri.edge_len2[k2] * 0.125));
-        scratch
-            .parts
-            .push((c.face[k2], tri.cot(k1) * tri.edge_len2[k1] * 0.125));
+        // Eq. (12)'s quadrature weights (cot a + cot b) |x_i - x_j|^2 / 8, summed per edge.
+        let [next_slot, prev_slot] = slots[c.position];
+        let slot = |s: u16, j: u32| {
+            if s == NO_SLOT {
+                neighbors.binary_search(&j).expect("corner neighbour is a neighbour")
+            } else {
+                s as usize
+            }
+        };
+        weights[slot(next_slot, c.face[k1])] += tri.cot(k2) * tri.edge_len2[k2] * 0.125;
+        weights[slot(prev_slot, c.face[k2])] += tri.cot(k1) * tri.edge_len2[k1] * 0.125;
     });
     let mut record = VertexRecord::undefined(status);
     record.area = ring.area;
@@ -323,16 +332,7 @@ fn vertex(
         record.k2 = h - root;
 
         if params.principal_directions {
-            let neighbors = topology.neighbors(v);
-            scratch.weights.clear();
-            scratch.weights.resize(neighbors.len(), 0.0);
-            for &(j, w) in &scratch.parts {
-                let slot = neighbors
-                    .binary_search(&j)
-                    .expect("corner neighbour is a neighbour");
-                scratch.weights[slot] += w;
-            }
-            let mut fitter = TensorFitter::new(n, h);
+            let mut fitter = TensorFitter::new(n, h, params.direction_fit);
             for (&j, &w) in neighbors.iter().zip(&scratch.weights) {
                 fitter.add_edge(
                     &sub(&positions[j as usize], x),

@@ -96,16 +96,22 @@ pub struct TensorFitter {
     normal_matrix: [f64; 10],
     rhs: [f64; 4],
     samples: usize,
+    /// Whether the tilt unknowns are accumulated (only the robust fit needs them).
+    with_tilt: bool,
 }
 
-/// Index of entry `(r, c)`, `r <= c`, in the packed upper triangle of a 4x4 matrix.
-const fn packed(r: usize, c: usize) -> usize {
-    [[0, 1, 2, 3], [1, 4, 5, 6], [2, 5, 7, 8], [3, 6, 8, 9]][r][c]
+/// Index of entry `(r, c)` in the packed upper triangle of a symmetric 4x4 matrix.
+const PACKED: [[usize; 4]; 4] = [[0, 1, 2, 3], [1, 4, 5, 6], [2, 5, 7, 8], [3, 6, 8, 9]];
+
+#[inline(always)]
+fn packed(r: usize, c: usize) -> usize {
+    PACKED[r][c]
 }
 
 impl TensorFitter {
-    /// Starts a fit at a vertex with unit normal `normal` and signed mean curvature `H`.
-    pub fn new(normal: [f64; 3], mean_curvature: f64) -> Self {
+    /// Starts a fit of the given kind at a vertex with unit normal `normal` and signed mean
+    /// curvature `H`.
+    pub fn new(normal: [f64; 3], mean_curvature: f64, fit: DirectionFit) -> Self {
         let (t1, t2) = tangent_basis(&normal);
         Self {
             normal,
@@ -115,6 +121,7 @@ impl TensorFitter {
             normal_matrix: [0.0; 10],
             rhs: [0.0; 4],
             samples: 0,
+            with_tilt: fit == DirectionFit::Robust,
         }
     }
 
@@ -134,11 +141,24 @@ impl TensorFitter {
             let tilt = -2.0 / len2;
             let f = [(u * u - v * v) * inv, 2.0 * u * v * inv, tilt * u, tilt * v];
             let target = kappa - self.mean_curvature;
-            for r in 0..4 {
-                for c in r..4 {
-                    self.normal_matrix[packed(r, c)] += w * f[r] * f[c];
-                }
-                self.rhs[r] += w * f[r] * target;
+            let m = &mut self.normal_matrix;
+            let (wp, wq) = (w * f[0], w * f[1]);
+            m[0] += wp * f[0];
+            m[1] += wp * f[1];
+            m[4] += wq * f[1];
+            self.rhs[0] += wp * target;
+            self.rhs[1] += wq * target;
+            if self.with_tilt {
+                let (wu, wv) = (w * f[2], w * f[3]);
+                m[2] += wp * f[2];
+                m[3] += wp * f[3];
+                m[5] += wq * f[2];
+                m[6] += wq * f[3];
+                m[7] += wu * f[2];
+                m[8] += wu * f[3];
+                m[9] += wv * f[3];
+                self.rhs[2] += wu * target;
+                self.rhs[3] += wv * target;
             }
             self.samples += 1;
         }
@@ -151,7 +171,7 @@ impl TensorFitter {
             DirectionFit::Paper => self.solve_tensor(),
             // Four unknowns need more than four samples and a well-conditioned system;
             // otherwise the paper's unknowns.
-            DirectionFit::Robust if self.samples > 4 => {
+            DirectionFit::Robust if self.with_tilt && self.samples > 4 => {
                 self.solve_tilt_corrected().or_else(|| self.solve_tensor())
             }
             DirectionFit::Robust => self.solve_tensor(),
@@ -279,7 +299,7 @@ mod tests {
     fn recovers_the_principal_frame_of_a_quadric() {
         let (k1, k2) = (2.0, 0.5);
         let normal = [0.0, 0.0, -1.0];
-        let mut fitter = TensorFitter::new(normal, 0.5 * (k1 + k2));
+        let mut fitter = TensorFitter::new(normal, 0.5 * (k1 + k2), DirectionFit::Paper);
         for i in 0..7 {
             let theta = 0.3 + i as f64 * std::f64::consts::TAU / 7.0;
             let (x, y) = (0.01 * theta.cos(), 0.01 * theta.sin());
@@ -302,7 +322,7 @@ mod tests {
 
     #[test]
     fn no_samples_is_undetermined() {
-        let mut fitter = TensorFitter::new([0.0, 0.0, 1.0], 0.0);
+        let mut fitter = TensorFitter::new([0.0, 0.0, 1.0], 0.0, DirectionFit::Paper);
         fitter.add_edge(&[1.0, 0.0, 0.0], 0.0);
         let fit = fitter.solve(DirectionFit::Paper);
         assert!(!fit.determined);
@@ -313,7 +333,7 @@ mod tests {
     fn two_orthogonal_directions_give_the_axis_aligned_tensor() {
         // Samples along x and y only (a symmetric grid): b is undetermined, the fit picks 0.
         let normal = [0.0, 0.0, -1.0];
-        let mut fitter = TensorFitter::new(normal, 0.5 * (2.0 + 0.5));
+        let mut fitter = TensorFitter::new(normal, 0.5 * (2.0 + 0.5), DirectionFit::Paper);
         for (x, y, k) in [
             (0.01, 0.0, 2.0),
             (-0.01, 0.0, 2.0),

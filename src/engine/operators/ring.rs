@@ -29,6 +29,8 @@ pub struct RingSums<const N: usize> {
 
 /// One non-degenerate face of a vertex's fan, as seen from the vertex.
 pub struct RingCorner<'a, const N: usize> {
+    /// Position of this corner in the vertex's corner list (`Topology::corners`).
+    pub position: usize,
     /// Local index of the vertex in the face.
     pub k: usize,
     /// The face's vertex indices.
@@ -76,7 +78,7 @@ pub fn ring_sums<const N: usize>(
         touches_degenerate: false,
     };
     let mut turn = AngleSum::default();
-    for &corner in topology.corners(v) {
+    for (position, &corner) in topology.corners(v).iter().enumerate() {
         let face = &faces[corner as usize / 3];
         let k = corner as usize % 3;
         let p = face.map(|i| &positions[i as usize]);
@@ -97,6 +99,7 @@ pub fn ring_sums<const N: usize>(
         axpy(&mut sums.laplacian, 0.5 * tri.cot(k2), &sub(p[k], p[k1]));
         axpy(&mut sums.laplacian, 0.5 * tri.cot(k1), &sub(p[k], p[k2]));
         visit(&RingCorner {
+            position,
             k,
             face,
             positions: p,
