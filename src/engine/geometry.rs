@@ -5,7 +5,7 @@
 //! vertex asks: two vertices sharing a face therefore see bit-identical cotangents, which keeps
 //! the assembled Laplacian exactly symmetric and the degeneracy decision consistent.
 
-use crate::engine::vector::{dot, sub, wedge_norm};
+use crate::engine::vector::{cross, dot, sub, wedge_norm};
 
 /// Which region each vertex's spatial average is taken over (section 3).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -22,14 +22,26 @@ pub enum AreaKind {
     Barycentric,
 }
 
+impl TriangleGeometry<3> {
+    /// `(p1 - p0) x (p2 - p0)`: the face normal with length `2 A`, oriented by the winding.
+    #[inline]
+    pub fn area_vector(&self) -> [f64; 3] {
+        cross(&self.edges[1], &self.edges[2])
+    }
+}
+
 /// Scale-invariant degeneracy threshold: a face is degenerate when twice its area is at most
 /// this times its longest squared edge (roughly: its smallest angle is below ~1e-12 rad).
 pub const DEFAULT_DEGENERATE_TOLERANCE: f64 = 1e-12;
 
-/// Canonical geometry of one triangle `(p0, p1, p2)`. Index `k` of each array refers to corner
-/// `k`; `edge_len2[k]` is the squared length of the edge *opposite* corner `k`.
+/// Canonical geometry of one triangle `(p0, p1, p2)` in R^N. Index `k` of each array refers to
+/// corner `k`; `edges[k] = p_{k+2} - p_{k+1}` is the edge *opposite* corner `k`, and
+/// `edge_len2[k]` its squared length.
 #[derive(Debug, Clone, Copy)]
-pub struct TriangleGeometry {
+pub struct TriangleGeometry<const N: usize> {
+    /// `edges[k] = p_{k+2} - p_{k+1}` (indices mod 3), so `p_k - p_{k+1} = -edges[k+2]` and
+    /// `p_k - p_{k+2} = edges[k+1]`.
+    pub edges: [[f64; N]; 3],
     /// `|(p1 - p0) ∧ (p2 - p0)|`, twice the area (eq. 13 for any dimension).
     pub double_area: f64,
     /// `1 / double_area` (infinite on a face of zero area), so that cotangents cost a
@@ -44,19 +56,21 @@ pub struct TriangleGeometry {
     pub degenerate: bool,
 }
 
-impl TriangleGeometry {
+impl<const N: usize> TriangleGeometry<N> {
     /// Geometry of the triangle with corners `p`, in that order.
     #[inline]
-    pub fn new<const N: usize>(p: [&[f64; N]; 3], degenerate_tolerance: f64) -> Self {
+    pub fn new(p: [&[f64; N]; 3], degenerate_tolerance: f64) -> Self {
         let e0 = sub(p[2], p[1]);
         let e1 = sub(p[0], p[2]);
         let e2 = sub(p[1], p[0]);
         let edge_len2 = [dot(&e0, &e0), dot(&e1, &e1), dot(&e2, &e2)];
         let corner_dots = [-dot(&e2, &e1), -dot(&e0, &e2), -dot(&e1, &e0)];
-        let double_area = wedge_norm(&e2, &sub(p[2], p[0]));
+        // (p1 - p0) ∧ (p2 - p0) = e2 ∧ (-e1) = e1 ∧ e2.
+        let double_area = wedge_norm(&e1, &e2);
         let longest = edge_len2[0].max(edge_len2[1]).max(edge_len2[2]);
         let degenerate = !(double_area > degenerate_tolerance * longest);
         Self {
+            edges: [e0, e1, e2],
             double_area,
             inverse_double_area: 1.0 / double_area,
             edge_len2,

@@ -258,6 +258,84 @@ impl Topology {
     }
 }
 
+/// Largest fan the fast path handles (on the stack); larger fans take the general path.
+const FAST_FAN: usize = 16;
+
+/// The fast path of [`classify_vertex`] for the common case, an interior vertex with one
+/// closed, consistently oriented fan: each corner's next vertex is exactly one other corner's
+/// previous vertex, and following that link from any corner visits all of them once. Writes the
+/// vertex to `out` and returns true in that case; returns false, writing nothing, otherwise.
+fn classify_closed_fan(
+    v: u32,
+    corners: &[u32],
+    faces: &[[u32; 3]],
+    out: &mut ChunkTopology,
+) -> bool {
+    let k = corners.len();
+    if k < 3 || k > FAST_FAN {
+        return false;
+    }
+    let mut next = [0u32; FAST_FAN];
+    let mut prev = [0u32; FAST_FAN];
+    for (i, &c) in corners.iter().enumerate() {
+        let f = &faces[c as usize / 3];
+        let local = c as usize % 3;
+        next[i] = f[(local + 1) % 3];
+        prev[i] = f[(local + 2) % 3];
+    }
+    // successor[i]: the corner across edge (v, next[i]), whose previous vertex is next[i].
+    let mut successor = [0u8; FAST_FAN];
+    let mut predecessor = [u8::MAX; FAST_FAN];
+    for i in 0..k {
+        let mut found = None;
+        for j in 0..k {
+            if prev[j] == next[i] {
+                if found.is_some() {
+                    return false;
+                }
+                found = Some(j);
+            }
+        }
+        let Some(j) = found else { return false };
+        if predecessor[j] != u8::MAX {
+            return false;
+        }
+        successor[i] = j as u8;
+        predecessor[j] = i as u8;
+    }
+    let mut at = 0usize;
+    for step in 1..=k {
+        at = successor[at] as usize;
+        if at == 0 && step != k {
+            return false;
+        }
+    }
+    if at != 0 {
+        return false;
+    }
+    // Distinct neighbours are the `next` values (each once); sort them, remembering ranks.
+    let mut order = [0u8; FAST_FAN];
+    for (i, slot) in order.iter_mut().enumerate().take(k) {
+        *slot = i as u8;
+    }
+    order[..k].sort_unstable_by_key(|&i| next[i as usize]);
+    let mut rank = [0u16; FAST_FAN];
+    for (r, &i) in order[..k].iter().enumerate() {
+        out.neighbors.push(next[i as usize]);
+        rank[i as usize] = r as u16;
+        out.edges += (next[i as usize] > v) as usize;
+    }
+    for i in 0..k {
+        // prev[i] == next[predecessor[i]].
+        out.corner_slots
+            .push([rank[i], rank[predecessor[i] as usize]]);
+    }
+    out.neighbor_counts.push(k);
+    out.kinds.push(VertexKind::Interior);
+    out.status.push(VertexStatus::OK);
+    true
+}
+
 /// Counting sort of corners by vertex: `(offsets, corners)` with offsets of length `#V + 1`.
 /// Corners of each vertex come out sorted by face because faces are visited in order.
 fn vertex_corners(faces: &[[u32; 3]], vertex_count: usize) -> (Vec<usize>, Vec<u32>) {
@@ -292,13 +370,28 @@ fn classify_vertex(
     fans: &mut Vec<u32>,
     out: &mut ChunkTopology,
 ) {
-    let mut status = VertexStatus::OK;
     if corners.is_empty() {
         out.neighbor_counts.push(0);
         out.kinds.push(VertexKind::Isolated);
         out.status.push(VertexStatus::ISOLATED);
         return;
     }
+    if !classify_closed_fan(v, corners, faces, out) {
+        classify_general(v, corners, faces, uses, fans, out);
+    }
+}
+
+/// The general path of [`classify_vertex`]: any fan, sorted edge uses and a union-find over
+/// the vertex's faces.
+fn classify_general(
+    v: u32,
+    corners: &[u32],
+    faces: &[[u32; 3]],
+    uses: &mut Vec<EdgeUse>,
+    fans: &mut Vec<u32>,
+    out: &mut ChunkTopology,
+) {
+    let mut status = VertexStatus::OK;
     uses.clear();
     for (local_face, &c) in corners.iter().enumerate() {
         let f = &faces[c as usize / 3];
@@ -309,7 +402,8 @@ fn classify_vertex(
     }
     uses.sort_unstable();
     let first_slot = out.corner_slots.len();
-    out.corner_slots.resize(first_slot + corners.len(), [NO_SLOT; 2]);
+    out.corner_slots
+        .resize(first_slot + corners.len(), [NO_SLOT; 2]);
 
     // Union-find over the vertex's faces: two faces are in one fan when they share an edge.
     fans.clear();
@@ -430,25 +524,31 @@ fn count_edge_components(
         let _ = parent[x as usize].compare_exchange(p, grand, Relaxed, Relaxed);
         x = grand;
     };
-    (0..n).into_par_iter().with_min_len(VERTEX_CHUNK).for_each(|i| {
-        for &j in &neighbors[neighbor_offsets[i]..neighbor_offsets[i + 1]] {
-            if (j as usize) < i {
-                continue;
-            }
-            let (mut a, mut b) = (i as u32, j);
-            loop {
-                a = find(a);
-                b = find(b);
-                if a == b {
-                    break;
+    (0..n)
+        .into_par_iter()
+        .with_min_len(VERTEX_CHUNK)
+        .for_each(|i| {
+            for &j in &neighbors[neighbor_offsets[i]..neighbor_offsets[i + 1]] {
+                if (j as usize) < i {
+                    continue;
                 }
-                let (lo, hi) = if a < b { (a, b) } else { (b, a) };
-                if parent[hi as usize].compare_exchange(hi, lo, Relaxed, Relaxed).is_ok() {
-                    break;
+                let (mut a, mut b) = (i as u32, j);
+                loop {
+                    a = find(a);
+                    b = find(b);
+                    if a == b {
+                        break;
+                    }
+                    let (lo, hi) = if a < b { (a, b) } else { (b, a) };
+                    if parent[hi as usize]
+                        .compare_exchange(hi, lo, Relaxed, Relaxed)
+                        .is_ok()
+                    {
+                        break;
+                    }
                 }
             }
-        }
-    });
+        });
     (0..n)
         .into_par_iter()
         .filter(|&v| kinds[v] != VertexKind::Isolated && parent[v].load(Relaxed) == v as u32)
@@ -558,6 +658,46 @@ mod tests {
         assert_eq!(t.counts.inconsistent_edges, 1);
         assert!(t.vertex_status()[0].contains(VertexStatus::INCONSISTENT_ORIENTATION));
         assert!(!t.vertex_status()[1].contains(VertexStatus::INCONSISTENT_ORIENTATION));
+    }
+
+    #[test]
+    fn closed_fan_fast_path_agrees_with_the_general_path() {
+        use crate::engine::shapes::{octahedron_sphere, torus};
+        for mesh in [
+            octahedron_sphere(3),
+            torus(2.0, 0.5, 12, 7, 0.3, 4),
+            tetrahedron(),
+        ] {
+            let t = Topology::new(&mesh);
+            let mut fast_hits = 0;
+            for v in 0..mesh.vertex_count() {
+                let mut general = ChunkTopology::default();
+                classify_general(
+                    v as u32,
+                    t.corners(v),
+                    mesh.faces(),
+                    &mut Vec::new(),
+                    &mut Vec::new(),
+                    &mut general,
+                );
+                let mut fast = ChunkTopology::default();
+                if classify_closed_fan(v as u32, t.corners(v), mesh.faces(), &mut fast) {
+                    fast_hits += 1;
+                    assert_eq!(fast.neighbors, general.neighbors);
+                    assert_eq!(fast.corner_slots, general.corner_slots);
+                    assert_eq!(fast.kinds, general.kinds);
+                    assert_eq!(fast.status, general.status);
+                    assert_eq!(fast.edges, general.edges);
+                }
+                assert_eq!(t.neighbors(v), &general.neighbors[..]);
+                assert_eq!(t.corner_slots(v), &general.corner_slots[..]);
+            }
+            assert_eq!(
+                fast_hits,
+                mesh.vertex_count(),
+                "every vertex of a closed mesh is a closed fan"
+            );
+        }
     }
 
     #[test]

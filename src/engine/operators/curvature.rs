@@ -25,7 +25,7 @@ use crate::engine::operators::normals::{NormalParams, vertex_normal};
 use crate::engine::operators::ring::{RingParams, ring_sums};
 use crate::engine::parallel::VERTEX_CHUNK;
 use crate::engine::status::VertexStatus;
-use crate::engine::vector::{add, axpy, cross, dot, nan_vec, scale, sub};
+use crate::engine::vector::{add, axpy, dot, nan_vec, scale, sub};
 
 /// Options of the curvature pass.
 #[derive(Debug, Clone, Copy)]
@@ -258,9 +258,7 @@ fn vertex(
     let weights = &mut scratch.weights;
     let ring = ring_sums(v, mesh, topology, &params.ring, |c| {
         let tri = &c.triangle;
-        let [p0, p1, p2] = c.positions;
-        let face_normal = cross(&sub(p1, p0), &sub(p2, p0));
-        face_normal_sum = add(&face_normal_sum, &face_normal);
+        face_normal_sum = add(&face_normal_sum, &tri.area_vector());
         let (k1, k2) = ((c.k + 1) % 3, (c.k + 2) % 3);
         // Edge (k, k1) is opposite corner k2; edge (k, k2) opposite corner k1.
         edge_len2_sum += tri.edge_len2[k2] + tri.edge_len2[k1];
@@ -269,7 +267,9 @@ fn vertex(
         let [next_slot, prev_slot] = slots[c.position];
         let slot = |s: u16, j: u32| {
             if s == NO_SLOT {
-                neighbors.binary_search(&j).expect("corner neighbour is a neighbour")
+                neighbors
+                    .binary_search(&j)
+                    .expect("corner neighbour is a neighbour")
             } else {
                 s as usize
             }
@@ -364,7 +364,7 @@ fn angle_weighted_normal_sum(
         let p = face.map(|i| &mesh.positions()[i as usize]);
         let tri = TriangleGeometry::new(p, degenerate_tolerance);
         if !tri.degenerate {
-            let normal = cross(&sub(p[1], p[0]), &sub(p[2], p[0]));
+            let normal = tri.area_vector();
             axpy(
                 &mut sum,
                 tri.angle(corner as usize % 3) * tri.inverse_double_area,

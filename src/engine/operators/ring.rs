@@ -11,7 +11,7 @@
 
 use crate::engine::geometry::{AreaKind, TriangleGeometry};
 use crate::engine::mesh::{SurfaceMesh, Topology};
-use crate::engine::vector::{axpy, sub};
+use crate::engine::vector::axpy;
 
 /// The 1-ring integrals of one vertex.
 #[derive(Debug, Clone, Copy)]
@@ -38,7 +38,7 @@ pub struct RingCorner<'a, const N: usize> {
     /// The face's corner positions, in face order.
     pub positions: [&'a [f64; N]; 3],
     /// Canonical geometry of the face.
-    pub triangle: TriangleGeometry,
+    pub triangle: TriangleGeometry<N>,
 }
 
 /// Options shared by every 1-ring computation.
@@ -96,8 +96,9 @@ pub fn ring_sums<const N: usize>(
         let (k1, k2) = ((k + 1) % 3, (k + 2) % 3);
         sums.area += tri.corner_area(k, params.area);
         // Edge (k, k1) is opposite corner k2, edge (k, k2) opposite corner k1.
-        axpy(&mut sums.laplacian, 0.5 * tri.cot(k2), &sub(p[k], p[k1]));
-        axpy(&mut sums.laplacian, 0.5 * tri.cot(k1), &sub(p[k], p[k2]));
+        // p_k - p_k1 = -edges[k2], p_k - p_k2 = edges[k1].
+        axpy(&mut sums.laplacian, -0.5 * tri.cot(k2), &tri.edges[k2]);
+        axpy(&mut sums.laplacian, 0.5 * tri.cot(k1), &tri.edges[k1]);
         visit(&RingCorner {
             position,
             k,
