@@ -265,3 +265,23 @@ fn torus_regular_and_irregular_with_principal_directions() {
         );
     }
 }
+
+#[test]
+fn half_edge_normal_curvatures_on_a_sphere_are_one() {
+    use crate::engine::operators::directions::half_edge_normal_curvatures;
+    let mesh = octahedron_sphere(4);
+    let a = analyze(&mesh);
+    let kappa = half_edge_normal_curvatures(&mesh, &a.topology, &a.vertices.normals);
+    assert_eq!(kappa.len(), a.topology.half_edge_count());
+    assert_eq!(kappa.len(), 2 * a.summary.topology.edges);
+    // With our normals (K/|K|, within 0.017 rad here) the samples scatter by 2 dn / |e|, but
+    // their mean is 1; with the exact normals every chord of the unit sphere gives exactly 1.
+    let mean: f64 = kappa.iter().sum::<f64>() / kappa.len() as f64;
+    assert!((mean - 1.0).abs() < 5e-3, "mean kappa {mean}");
+    let exact = half_edge_normal_curvatures(&mesh, &a.topology, mesh.positions());
+    let worst = exact.iter().map(|k| (k - 1.0).abs()).fold(0.0, f64::max);
+    assert!(
+        worst < 1e-12,
+        "worst |kappa - 1| with exact normals = {worst}"
+    );
+}
