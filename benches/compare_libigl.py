@@ -78,16 +78,22 @@ def main():
     obj = os.path.join(out, f"sphere{level}.obj")
     json_out = os.path.join(out, f"sphere{level}.json")
     ours_wall, ours_rss, _, ours_err = time_v([exe, "curvature", obj, "-o", json_out, "--timings"])
-    npz_note = ""
+    npz_out = os.path.join(out, f"sphere{level}.npz")
+    npz_wall, npz_rss, _, npz_err = (None, None, None, None)
+    if "npz" in run([exe, "curvature", "--help"]).stdout:
+        npz_wall, npz_rss, _, npz_err = time_v([exe, "curvature", obj, "-o", npz_out, "--timings"])
     igl_wall, igl_rss, _, _ = time_v([sys.executable, "benches/libigl_baseline.py", "--whole-process", obj])
     whole = {
         "level": level,
         "beltrami_s": ours_wall,
         "beltrami_peak_rss_mib": ours_rss,
-        "beltrami_stages": ours_err.strip().splitlines()[-1],
+        "beltrami_stages": next((l for l in ours_err.splitlines() if l.startswith("read ")), ""),
         "libigl_python_s": igl_wall,
         "libigl_python_peak_rss_mib": igl_rss,
         "output_bytes": os.path.getsize(json_out),
+        "beltrami_npz_s": npz_wall,
+        "beltrami_npz_peak_rss_mib": npz_rss,
+        "beltrami_npz_stages": next((l for l in (npz_err or "").splitlines() if l.startswith("read ")), ""),
     }
     with open(os.path.join(out, "compare.json"), "w") as f:
         json.dump({"spheres": results, "whole_process": whole}, f, indent=2)
@@ -118,7 +124,10 @@ def main():
           f"(peak {whole['beltrami_peak_rss_mib']:.0f} MiB; {whole['beltrami_stages']}; "
           f"{whole['output_bytes'] / 1e6:.0f} MB JSON) vs libigl+Python {whole['libigl_python_s']:.2f} s "
           f"(peak {whole['libigl_python_peak_rss_mib']:.0f} MiB): "
-          f"{whole['libigl_python_s'] / whole['beltrami_s']:.1f}x{npz_note}")
+          f"{whole['libigl_python_s'] / whole['beltrami_s']:.1f}x")
+    if npz_wall is not None:
+        print(f"Same with .npz output: beltrami {npz_wall:.2f} s (peak {npz_rss:.0f} MiB; "
+              f"{whole['beltrami_npz_stages']}): {whole['libigl_python_s'] / npz_wall:.1f}x")
 
 
 if __name__ == "__main__":

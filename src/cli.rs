@@ -1,4 +1,5 @@
-//! The command-line front end: `beltrami curvature MESH [-o FILE]` and `beltrami generate`.
+//! The command-line front end: `beltrami curvature MESH [-o FILE]`, `beltrami generate`, and
+//! `beltrami serve` / `beltrami health URL` for the HTTP service.
 //!
 //! Thin by design: it reads bytes, calls the engine and a writer, and reports errors with the
 //! culprit named (file line, face, vertex). Exit status 0 on success, 2 for bad input or usage,
@@ -36,6 +37,14 @@ pub enum Command {
     Curvature(CurvatureArgs),
     /// Writes a generated analytic mesh (for benchmarks and demos).
     Generate(GenerateArgs),
+    /// Runs the HTTP service (flags or `BELTRAMI_*` variables; see `beltrami serve --help`).
+    Serve(crate::service::ServiceConfig),
+    /// Exits 0 if `URL/healthz` answers 200 (plain HTTP; for container health checks).
+    Health {
+        /// Base URL of the service, e.g. `http://127.0.0.1:8080`.
+        #[arg(default_value = "http://127.0.0.1:8080")]
+        url: String,
+    },
 }
 
 #[derive(clap::Args, Debug)]
@@ -151,6 +160,18 @@ pub fn main() -> ExitCode {
     let result = match cli.command {
         Command::Curvature(args) => curvature(&args),
         Command::Generate(args) => generate(&args),
+        Command::Serve(config) => crate::service::serve_main(config).map_err(|e| CliError {
+            message: format!("serve: {e}"),
+            status: 1,
+        }),
+        Command::Health { url } => {
+            crate::service::health::check(&url, std::time::Duration::from_secs(5)).map_err(|e| {
+                CliError {
+                    message: format!("health: {e}"),
+                    status: 1,
+                }
+            })
+        }
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -2,3 +2,4 @@
 //! the real server) the way users do.
 
 mod cli;
+mod service;

@@ -272,7 +272,7 @@ fn classify_closed_fan(
     out: &mut ChunkTopology,
 ) -> bool {
     let k = corners.len();
-    if k < 3 || k > FAST_FAN {
+    if !(3..=FAST_FAN).contains(&k) {
         return false;
     }
     let mut next = [0u32; FAST_FAN];
@@ -288,8 +288,8 @@ fn classify_closed_fan(
     let mut predecessor = [u8::MAX; FAST_FAN];
     for i in 0..k {
         let mut found = None;
-        for j in 0..k {
-            if prev[j] == next[i] {
+        for (j, &p) in prev[..k].iter().enumerate() {
+            if p == next[i] {
                 if found.is_some() {
                     return false;
                 }

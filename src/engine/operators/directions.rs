@@ -288,6 +288,34 @@ impl TensorFitter {
     }
 }
 
+/// The normal-curvature sample `kappa_ij` of every half-edge `(i, j)` (section 5.2), laid out
+/// like the topology's neighbour lists: entry `topology.neighbor_offset(i) + p` belongs to
+/// `(i, topology.neighbors(i)[p])`. NaN where vertex `i` has no normal. Note `kappa_ij !=
+/// kappa_ji`: each uses its own vertex's normal. Units: 1 / mesh length.
+pub fn half_edge_normal_curvatures(
+    mesh: &crate::engine::TriMesh,
+    topology: &crate::engine::mesh::Topology,
+    normals: &[[f64; 3]],
+) -> Vec<f64> {
+    use rayon::prelude::*;
+    let positions = mesh.positions();
+    (0..topology.vertex_count())
+        .into_par_iter()
+        .with_min_len(crate::engine::parallel::VERTEX_CHUNK)
+        .flat_map_iter(|i| {
+            let n = normals[i];
+            topology.neighbors(i).iter().map(move |&j| {
+                let edge = crate::engine::vector::sub(&positions[j as usize], &positions[i]);
+                if n[0].is_finite() {
+                    edge_normal_curvature(&edge, &n)
+                } else {
+                    f64::NAN
+                }
+            })
+        })
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -348,32 +376,4 @@ mod tests {
         assert!(fit.e1[0].abs() > 0.9999, "e1 = {:?}", fit.e1);
         assert!(!fit.is_umbilic(0.01, 0.01));
     }
-}
-
-/// The normal-curvature sample `kappa_ij` of every half-edge `(i, j)` (section 5.2), laid out
-/// like the topology's neighbour lists: entry `topology.neighbor_offset(i) + p` belongs to
-/// `(i, topology.neighbors(i)[p])`. NaN where vertex `i` has no normal. Note `kappa_ij !=
-/// kappa_ji`: each uses its own vertex's normal. Units: 1 / mesh length.
-pub fn half_edge_normal_curvatures(
-    mesh: &crate::engine::TriMesh,
-    topology: &crate::engine::mesh::Topology,
-    normals: &[[f64; 3]],
-) -> Vec<f64> {
-    use rayon::prelude::*;
-    let positions = mesh.positions();
-    (0..topology.vertex_count())
-        .into_par_iter()
-        .with_min_len(crate::engine::parallel::VERTEX_CHUNK)
-        .flat_map_iter(|i| {
-            let n = normals[i];
-            topology.neighbors(i).iter().map(move |&j| {
-                let edge = crate::engine::vector::sub(&positions[j as usize], &positions[i]);
-                if n[0].is_finite() {
-                    edge_normal_curvature(&edge, &n)
-                } else {
-                    f64::NAN
-                }
-            })
-        })
-        .collect()
 }

@@ -1,0 +1,124 @@
+//! The service's configuration: command-line flags of `beltrami serve`, each also settable by a
+//! `BELTRAMI_*` environment variable (flags win). Units are in the names: `_s` seconds,
+//! `_bytes` bytes, `_ms` milliseconds.
+
+use std::net::SocketAddr;
+use std::time::Duration;
+
+/// Everything `service::run` needs to know. `Default` gives the documented defaults (the same as
+/// `beltrami serve` with no flags).
+#[derive(clap::Args, Debug, Clone)]
+pub struct ServiceConfig {
+    /// Address to listen on.
+    #[arg(long, env = "BELTRAMI_BIND", default_value = "127.0.0.1:8080")]
+    pub bind: SocketAddr,
+    /// Jobs computed at the same time (each uses the whole compute pool in parallel).
+    #[arg(long, env = "BELTRAMI_WORKERS", default_value_t = 2)]
+    pub workers: usize,
+    /// Threads of the rayon pool that runs all geometry; 0 = one per core.
+    #[arg(long, env = "BELTRAMI_COMPUTE_THREADS", default_value_t = 0)]
+    pub compute_threads: usize,
+    /// Jobs that may wait for a worker; a request beyond that is answered 503 with Retry-After.
+    #[arg(long, env = "BELTRAMI_QUEUE_CAPACITY", default_value_t = 64)]
+    pub queue_capacity: usize,
+    /// How long `POST /v1/curvature` waits for its result before answering 202 (seconds), when
+    /// the client sends no `Prefer: wait=N`.
+    #[arg(long, env = "BELTRAMI_DEFAULT_WAIT_S", default_value_t = 30)]
+    pub default_wait_s: u64,
+    /// Upper bound of `Prefer: wait=N` (seconds).
+    #[arg(long, env = "BELTRAMI_MAX_WAIT_S", default_value_t = 300)]
+    pub max_wait_s: u64,
+    /// Largest request body accepted (bytes); larger bodies get 413.
+    #[arg(long, env = "BELTRAMI_BODY_LIMIT_BYTES", default_value_t = 256 * 1024 * 1024)]
+    pub body_limit_bytes: usize,
+    /// Most vertices one upload may declare or contain (summed over a glTF's meshes).
+    #[arg(long, env = "BELTRAMI_MAX_VERTICES", default_value_t = 20_000_000)]
+    pub max_vertices: usize,
+    /// Most triangles one upload may declare or contain (polygons count once per triangle).
+    #[arg(long, env = "BELTRAMI_MAX_FACES", default_value_t = 40_000_000)]
+    pub max_faces: usize,
+    /// How long a finished job and its result are kept (seconds); then its id answers 410.
+    #[arg(long, env = "BELTRAMI_JOB_RETENTION_S", default_value_t = 3600)]
+    pub job_retention_s: u64,
+    /// Memory for finished results (bytes, estimated); beyond it the oldest results expire
+    /// early (their ids answer 410).
+    #[arg(long, env = "BELTRAMI_RESULT_MEMORY_BYTES", default_value_t = 4 * 1024 * 1024 * 1024)]
+    pub result_memory_bytes: usize,
+    /// On SIGTERM or Ctrl-C, how long running jobs may take to finish before they are cancelled
+    /// (seconds).
+    #[arg(long, env = "BELTRAMI_SHUTDOWN_GRACE_S", default_value_t = 30)]
+    pub shutdown_grace_s: u64,
+    /// Write logs as JSON lines instead of text (filter with `RUST_LOG`).
+    #[arg(long, env = "BELTRAMI_LOG_JSON", default_value_t = false)]
+    pub log_json: bool,
+    /// Testing aid: every job sleeps this long (milliseconds, cancellable) before computing.
+    #[arg(
+        long,
+        env = "BELTRAMI_DEBUG_JOB_DELAY_MS",
+        default_value_t = 0,
+        hide = true
+    )]
+    pub debug_job_delay_ms: u64,
+}
+
+impl Default for ServiceConfig {
+    fn default() -> Self {
+        Self {
+            bind: SocketAddr::from(([127, 0, 0, 1], 8080)),
+            workers: 2,
+            compute_threads: 0,
+            queue_capacity: 64,
+            default_wait_s: 30,
+            max_wait_s: 300,
+            body_limit_bytes: 256 * 1024 * 1024,
+            max_vertices: 20_000_000,
+            max_faces: 40_000_000,
+            job_retention_s: 3600,
+            result_memory_bytes: 4 * 1024 * 1024 * 1024,
+            shutdown_grace_s: 30,
+            log_json: false,
+            debug_job_delay_ms: 0,
+        }
+    }
+}
+
+impl ServiceConfig {
+    pub fn default_wait(&self) -> Duration {
+        Duration::from_secs(self.default_wait_s.min(self.max_wait_s))
+    }
+    pub fn max_wait(&self) -> Duration {
+        Duration::from_secs(self.max_wait_s)
+    }
+    pub fn retention(&self) -> Duration {
+        Duration::from_secs(self.job_retention_s)
+    }
+    pub fn shutdown_grace(&self) -> Duration {
+        Duration::from_secs(self.shutdown_grace_s)
+    }
+    pub fn read_limits(&self) -> crate::engine::io::ReadLimits {
+        crate::engine::io::ReadLimits {
+            max_vertices: self.max_vertices,
+            max_triangles: self.max_faces,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use clap::Parser;
+
+    use super::*;
+
+    #[derive(Parser)]
+    struct Wrapper {
+        #[command(flatten)]
+        config: ServiceConfig,
+    }
+
+    #[test]
+    fn clap_defaults_match_default() {
+        let parsed = Wrapper::try_parse_from(["x"]).unwrap().config;
+        let default = ServiceConfig::default();
+        assert_eq!(format!("{parsed:?}"), format!("{default:?}"));
+    }
+}

@@ -1,0 +1,160 @@
+//! The wire types of the service (the only `Serialize` types of the HTTP layer) and the
+//! schemas the OpenAPI document shows for them.
+
+use serde::{Deserialize, Serialize};
+use serde_json::Value;
+
+use crate::service::jobs::{JobSnapshot, JobStatus, rfc3339};
+
+/// A job (`GET /v1/jobs/{id}`).
+#[derive(Debug, Serialize, utoipa::ToSchema)]
+#[schema(as = Job)]
+pub struct JobView {
+    /// Opaque job id (32 lower-case hex digits).
+    pub id: String,
+    /// What the job computes: `curvature`.
+    pub kind: String,
+    pub status: JobStatus,
+    /// Fraction done, 0 to 1 (coarse: reading, then per mesh).
+    pub progress: f64,
+    /// RFC 3339 UTC timestamp.
+    pub created_at: String,
+    /// RFC 3339 UTC timestamp; null until the job starts.
+    pub started_at: Option<String>,
+    /// RFC 3339 UTC timestamp; null until the job finishes.
+    pub finished_at: Option<String>,
+    /// The problem that failed the job (same shape as any error response); null unless failed.
+    #[schema(value_type = Option<crate::service::problem::ProblemSchema>)]
+    pub error: Option<Value>,
+    /// `/v1/jobs/{id}/result` once the job succeeded, else null.
+    pub result: Option<String>,
+}
+
+impl JobView {
+    pub fn from_snapshot(s: &JobSnapshot) -> Self {
+        JobView {
+            id: s.id.clone(),
+            kind: s.kind.to_string(),
+            status: s.status,
+            progress: s.progress,
+            created_at: rfc3339(s.created_at),
+            started_at: s.started_at.map(rfc3339),
+            finished_at: s.finished_at.map(rfc3339),
+            error: s.error.as_ref().map(|p| p.body()),
+            result: (s.status == JobStatus::Succeeded).then(|| format!("/v1/jobs/{}/result", s.id)),
+        }
+    }
+}
+
+/// `GET /healthz` and `GET /readyz`.
+#[derive(Debug, Serialize, utoipa::ToSchema)]
+pub struct Health {
+    /// `ok`, or `draining` while the server shuts down.
+    pub status: String,
+}
+
+/// The JSON curvature result (`Accept: application/json`). Every per-vertex array has one entry
+/// per input vertex in the client's own vertex order; `null` where a value is undefined (the
+/// vertex's `vertex_status` says why). Only the requested `quantities` are present. Curvatures
+/// are in 1/length (Gaussian: 1/length^2) of the mesh's units, areas in length^2.
+#[derive(Debug, Serialize, Deserialize, utoipa::ToSchema)]
+pub struct CurvatureResult {
+    /// Input vertices (for glTF: all meshes' vertices, concatenated in document order).
+    pub vertex_count: u64,
+    /// Input triangles (polygons fan-triangulated).
+    pub face_count: u64,
+    /// Ambient dimension (3).
+    pub dimension: u64,
+    /// The quantities present, in output order.
+    pub quantities: Vec<String>,
+    /// Totals: `total_area`, `euler_characteristic`, `total_gaussian_curvature`,
+    /// `total_boundary_turning`, `gauss_bonnet_residual`, `mean_edge_length`, `area_kind`,
+    /// topology counts, `status_counts` (by primary status) and `flag_counts`.
+    #[schema(value_type = Object)]
+    pub summary: Value,
+    /// glTF input only: per mesh (document order) `mesh`, `name`, `first_vertex`,
+    /// `vertex_count`, `face_count`, `primitives` and its own `summary`.
+    #[schema(value_type = Option<Vec<Object>>)]
+    pub meshes: Option<Value>,
+    /// Signed mean curvature H = (k1 + k2) / 2 (positive on a CCW-wound sphere), 1/length.
+    pub mean_curvature: Option<Vec<Option<f64>>>,
+    /// Gaussian curvature K = (2 pi - sum of angles) / A_mixed (eq. 9), 1/length^2.
+    pub gaussian_curvature: Option<Vec<Option<f64>>>,
+    /// Larger principal curvature H + sqrt(max(0, H^2 - K)), 1/length.
+    pub k1: Option<Vec<Option<f64>>>,
+    /// Smaller principal curvature H - sqrt(max(0, H^2 - K)), 1/length.
+    pub k2: Option<Vec<Option<f64>>>,
+    /// Unit normals oriented with the faces' winding.
+    pub normals: Option<Vec<Option<[f64; 3]>>>,
+    /// Unit tangent of k1 (section 5.3).
+    pub principal_direction_1: Option<Vec<Option<[f64; 3]>>>,
+    /// Unit tangent of k2.
+    pub principal_direction_2: Option<Vec<Option<[f64; 3]>>>,
+    /// Mean curvature normal K(x_i) of eq. (8), length 2|H|, 1/length.
+    pub mean_curvature_normal: Option<Vec<Option<[f64; 3]>>>,
+    /// A_mixed (section 3.4), length^2 (or the `?area=` kind).
+    pub mixed_area: Option<Vec<Option<f64>>>,
+    /// `ok`, `boundary`, `degenerate`, `non_manifold`, `isolated`, `umbilic`, `clamped`, ...
+    pub vertex_status: Option<Vec<String>>,
+    /// Integrated Gaussian curvature (angle defect), radians.
+    pub angle_defect: Option<Vec<Option<f64>>>,
+    /// H * A, length.
+    pub integrated_mean_curvature: Option<Vec<Option<f64>>>,
+    /// K(x_i) * A = (L x)_i, length.
+    pub integrated_mean_curvature_normal: Option<Vec<Option<[f64; 3]>>>,
+    /// Every status flag of the vertex as a bit mask.
+    pub vertex_flags: Option<Vec<u16>>,
+}
+
+/// Input format names of `?format=`.
+#[derive(Debug, Clone, Copy, Deserialize, utoipa::ToSchema)]
+#[serde(rename_all = "lowercase")]
+pub enum FormatName {
+    Obj,
+    Glb,
+    Gltf,
+    Stl,
+    Ply,
+    Off,
+    Json,
+}
+
+/// Vertex area kinds of `?area=`.
+#[derive(Debug, Clone, Copy, Deserialize, utoipa::ToSchema)]
+#[serde(rename_all = "lowercase")]
+pub enum AreaName {
+    Mixed,
+    Voronoi,
+    Barycentric,
+}
+
+/// Query parameters of `POST /v1/curvature`.
+#[derive(Debug, Deserialize, utoipa::IntoParams)]
+#[into_params(parameter_in = Query)]
+#[allow(dead_code)]
+pub struct CurvatureQuery {
+    /// Input format. Default: from `Content-Type`; with none, or `application/octet-stream`,
+    /// the bytes are sniffed (an unrecognised body is 415 listing the formats tried).
+    pub format: Option<FormatName>,
+    /// Comma-separated quantities. Default: `mean_curvature, gaussian_curvature, k1, k2,
+    /// normals, principal_direction_1, principal_direction_2, mean_curvature_normal,
+    /// mixed_area, vertex_status`. Also available: `angle_defect`, `integrated_mean_curvature`,
+    /// `integrated_mean_curvature_normal`, `vertex_flags`.
+    #[param(example = "mean_curvature,k1,k2")]
+    pub quantities: Option<String>,
+    /// Scalar quantity shown by the false-colour `COLOR_0` of a GLB result.
+    #[param(default = "mean_curvature")]
+    pub color_by: Option<String>,
+    /// `lo,hi`: values mapped to the ends of the colormap (same units as `color_by`); a reversed
+    /// range reverses the map. Default: the 2nd to 98th percentile of the defined values.
+    #[param(example = "-1,1")]
+    pub color_range: Option<String>,
+    /// Welding of coincident vertices: `exact` (bit-identical positions), `none`, or a positive
+    /// distance in mesh units (e.g. `1e-6`). glTF meshes are welded within each mesh, across
+    /// its primitives.
+    #[param(default = "exact")]
+    pub weld: Option<String>,
+    /// Vertex area the curvature averages are taken over (Meyer et al. section 3.4).
+    #[param(default = "mixed", inline)]
+    pub area: Option<AreaName>,
+}

@@ -1,0 +1,373 @@
+//! Request parsing: query parameters, `Content-Type` to format, `Accept` to representation,
+//! `Prefer` (RFC 7240).
+
+use std::time::Duration;
+
+use axum::http::{HeaderMap, StatusCode, header};
+
+use crate::engine::geometry::AreaKind;
+use crate::engine::io::MeshFormat;
+use crate::engine::mesh::WeldMode;
+use crate::formats::Quantity;
+use crate::service::jobs::compute::{JobParams, Representation};
+use crate::service::problem::Problem;
+
+/// The media types of uploads and the format each means.
+pub const UPLOAD_TYPES: [(&str, MeshFormat); 11] = [
+    ("model/obj", MeshFormat::Obj),
+    ("model/gltf-binary", MeshFormat::Glb),
+    ("model/gltf+json", MeshFormat::Gltf),
+    ("model/stl", MeshFormat::Stl),
+    ("model/x.stl-ascii", MeshFormat::Stl),
+    ("model/x.stl-binary", MeshFormat::Stl),
+    ("application/sla", MeshFormat::Stl),
+    ("application/ply", MeshFormat::Ply),
+    ("model/x-ply", MeshFormat::Ply),
+    ("model/x-off", MeshFormat::Off),
+    ("application/json", MeshFormat::Json),
+];
+
+/// Media types that say nothing about the format: the bytes are sniffed
+/// (`application/x-www-form-urlencoded` is what `curl --data-binary` sends by default).
+const GENERIC_TYPES: [&str; 3] = [
+    "application/octet-stream",
+    "text/plain",
+    "application/x-www-form-urlencoded",
+];
+
+/// The formats `sniff` tries, in its order (for the 415 problem's `tried`).
+pub const SNIFF_ORDER: [&str; 7] = ["glb", "stl", "gltf", "json", "ply", "off", "obj"];
+
+pub fn format_from_name(name: &str) -> Option<MeshFormat> {
+    [
+        MeshFormat::Obj,
+        MeshFormat::Glb,
+        MeshFormat::Gltf,
+        MeshFormat::Stl,
+        MeshFormat::Ply,
+        MeshFormat::Off,
+        MeshFormat::Json,
+    ]
+    .into_iter()
+    .find(|f| f.name() == name.to_ascii_lowercase())
+}
+
+/// The media type of a header, lower-cased, without parameters.
+pub fn media_type(headers: &HeaderMap) -> Option<String> {
+    let value = headers.get(header::CONTENT_TYPE)?.to_str().ok()?;
+    let essence = value.split(';').next()?.trim().to_ascii_lowercase();
+    (!essence.is_empty()).then_some(essence)
+}
+
+/// How the upload's format is decided.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FormatChoice {
+    Known(MeshFormat),
+    Multipart,
+    Sniff,
+}
+
+/// `?format=` wins; then a specific `Content-Type`; generic or missing types are sniffed.
+pub fn choose_format(
+    query_format: Option<&str>,
+    headers: &HeaderMap,
+) -> Result<FormatChoice, Problem> {
+    let essence = media_type(headers);
+    if essence.as_deref() == Some("multipart/form-data") {
+        return Ok(FormatChoice::Multipart);
+    }
+    if let Some(name) = query_format {
+        return format_from_name(name)
+            .map(FormatChoice::Known)
+            .ok_or_else(|| {
+                Problem::invalid_parameter(
+                    "format",
+                    format!("unknown format '{name}'; valid: obj, glb, gltf, stl, ply, off, json"),
+                )
+            });
+    }
+    let Some(essence) = essence else {
+        return Ok(FormatChoice::Sniff);
+    };
+    if GENERIC_TYPES.contains(&essence.as_str()) {
+        return Ok(FormatChoice::Sniff);
+    }
+    UPLOAD_TYPES
+        .iter()
+        .find(|(t, _)| *t == essence)
+        .map(|(_, f)| FormatChoice::Known(*f))
+        .ok_or_else(|| {
+            Problem::new(
+                StatusCode::UNSUPPORTED_MEDIA_TYPE,
+                "unsupported-media-type",
+                "Unsupported media type",
+                format!(
+                    "Content-Type '{essence}' is not a mesh format this server reads; send one of \
+                     the supported types, application/octet-stream to have the bytes sniffed, or \
+                     name the format with ?format="
+                ),
+            )
+            .with(
+                "supported",
+                UPLOAD_TYPES
+                    .iter()
+                    .map(|(t, _)| *t)
+                    .chain(["multipart/form-data"])
+                    .collect::<Vec<_>>(),
+            )
+        })
+}
+
+/// The 415 answer when sniffing recognised nothing.
+pub fn unrecognised() -> Problem {
+    Problem::new(
+        StatusCode::UNSUPPORTED_MEDIA_TYPE,
+        "unsupported-media-type",
+        "Unsupported media type",
+        format!(
+            "the body is none of the formats tried ({}); send a Content-Type or ?format=",
+            SNIFF_ORDER.join(", ")
+        ),
+    )
+    .with("tried", SNIFF_ORDER)
+}
+
+/// Chooses the result representation from `Accept` (q-values honoured; `*/*`, `application/*`
+/// and a missing header mean JSON).
+pub fn choose_representation(headers: &HeaderMap) -> Result<Representation, Problem> {
+    let values: Vec<&str> = headers
+        .get_all(header::ACCEPT)
+        .iter()
+        .filter_map(|v| v.to_str().ok())
+        .collect();
+    if values.is_empty() {
+        return Ok(Representation::Json);
+    }
+    let mut best: Option<(f64, usize, Representation)> = None;
+    for (order, item) in values.iter().flat_map(|v| v.split(',')).enumerate() {
+        let mut parts = item.split(';');
+        let media = parts.next().unwrap_or("").trim().to_ascii_lowercase();
+        let mut q = 1.0;
+        for p in parts {
+            if let Some(v) = p.trim().strip_prefix("q=") {
+                q = v.trim().parse().unwrap_or(0.0);
+            }
+        }
+        let r = match media.as_str() {
+            "application/json" | "application/*" | "*/*" | "" => Representation::Json,
+            "application/x-npz" | "application/zip" => Representation::Npz,
+            "model/gltf-binary" | "model/*" => Representation::Glb,
+            _ => continue,
+        };
+        if media.is_empty() || q <= 0.0 {
+            continue;
+        }
+        // Higher q wins; among equal q, the more specific (non-wildcard) and then the first.
+        let specific = if media.contains('*') { 0 } else { 1 };
+        let key = q * 2.0 + specific as f64 * 0.5;
+        if best.is_none_or(|(k, o, _)| key > k || (key == k && order < o)) {
+            best = Some((key, order, r));
+        }
+    }
+    best.map(|(_, _, r)| r).ok_or_else(not_acceptable)
+}
+
+pub fn not_acceptable() -> Problem {
+    Problem::new(
+        StatusCode::NOT_ACCEPTABLE,
+        "not-acceptable",
+        "Not acceptable",
+        "results are available as application/json, application/x-npz and model/gltf-binary",
+    )
+    .with(
+        "supported",
+        ["application/json", "application/x-npz", "model/gltf-binary"],
+    )
+}
+
+/// What `Prefer` asks for.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Preferences {
+    pub respond_async: bool,
+    pub wait: Option<Duration>,
+}
+
+/// Parses every `Prefer` header (RFC 7240); unknown or malformed preferences are ignored, as the
+/// RFC says.
+pub fn preferences(headers: &HeaderMap) -> Preferences {
+    let mut out = Preferences::default();
+    for value in headers
+        .get_all("prefer")
+        .iter()
+        .filter_map(|v| v.to_str().ok())
+    {
+        for pref in value.split(',') {
+            let token = pref.split(';').next().unwrap_or("").trim();
+            let (name, value) = match token.split_once('=') {
+                Some((n, v)) => (n.trim(), Some(v.trim().trim_matches('"'))),
+                None => (token, None),
+            };
+            match (name.to_ascii_lowercase().as_str(), value) {
+                ("respond-async", _) => out.respond_async = true,
+                ("wait", Some(v)) => {
+                    if let Ok(s) = v.parse::<u64>() {
+                        out.wait = Some(Duration::from_secs(s));
+                    }
+                }
+                _ => {}
+            }
+        }
+    }
+    out
+}
+
+/// Parses the curvature query parameters (everything but `format`).
+pub fn job_params(query: &[(String, String)]) -> Result<JobParams, Problem> {
+    let mut params = JobParams {
+        quantities: Quantity::DEFAULT.to_vec(),
+        color_by: Quantity::MeanCurvature,
+        color_range: None,
+        weld: WeldMode::Exact,
+        area: AreaKind::Mixed,
+    };
+    for (key, value) in query {
+        match key.as_str() {
+            "format" => {}
+            "quantities" => {
+                params.quantities = Quantity::parse_list(value)
+                    .map_err(|e| Problem::invalid_parameter("quantities", e))?;
+            }
+            "color_by" => {
+                let q = Quantity::from_name(value.trim())
+                    .filter(|q| q.components() == 1 && *q != Quantity::VertexStatus)
+                    .ok_or_else(|| {
+                        Problem::invalid_parameter(
+                            "color_by",
+                            format!(
+                                    "'{value}' is not a scalar quantity; valid: {}",
+                                    Quantity::ALL
+                                        .iter()
+                                        .filter(|q| q.components() == 1
+                                            && **q != Quantity::VertexStatus)
+                                        .map(|q| q.name())
+                                        .collect::<Vec<_>>()
+                                        .join(", ")
+                                ),
+                        )
+                    })?;
+                params.color_by = q;
+            }
+            "color_range" => {
+                let parsed = value.split_once(',').and_then(|(lo, hi)| {
+                    Some((
+                        lo.trim().parse::<f64>().ok()?,
+                        hi.trim().parse::<f64>().ok()?,
+                    ))
+                });
+                match parsed {
+                    Some((lo, hi)) if lo.is_finite() && hi.is_finite() => {
+                        params.color_range = Some((lo, hi))
+                    }
+                    _ => {
+                        return Err(Problem::invalid_parameter(
+                            "color_range",
+                            format!("expected two finite numbers 'lo,hi', got '{value}'"),
+                        ));
+                    }
+                }
+            }
+            "weld" => {
+                params.weld = match value.as_str() {
+                    "exact" => WeldMode::Exact,
+                    "none" => WeldMode::None,
+                    other => match other.parse::<f64>() {
+                        Ok(d) if d > 0.0 && d.is_finite() => WeldMode::Tolerance(d),
+                        _ => {
+                            return Err(Problem::invalid_parameter(
+                                "weld",
+                                format!(
+                                    "expected exact, none or a positive distance, got '{value}'"
+                                ),
+                            ));
+                        }
+                    },
+                }
+            }
+            "area" => {
+                params.area = match value.as_str() {
+                    "mixed" => AreaKind::Mixed,
+                    "voronoi" => AreaKind::Voronoi,
+                    "barycentric" => AreaKind::Barycentric,
+                    _ => {
+                        return Err(Problem::invalid_parameter(
+                            "area",
+                            format!("expected mixed, voronoi or barycentric, got '{value}'"),
+                        ));
+                    }
+                }
+            }
+            other => {
+                return Err(Problem::invalid_parameter(
+                    other,
+                    format!(
+                        "unknown query parameter '{other}'; valid: format, quantities, color_by, \
+                         color_range, weld, area"
+                    ),
+                ));
+            }
+        }
+    }
+    Ok(params)
+}
+
+#[cfg(test)]
+mod tests {
+    use axum::http::HeaderValue;
+
+    use super::*;
+
+    fn headers(pairs: &[(&'static str, &'static str)]) -> HeaderMap {
+        let mut h = HeaderMap::new();
+        for (k, v) in pairs {
+            h.append(*k, HeaderValue::from_static(v));
+        }
+        h
+    }
+
+    #[test]
+    fn accept_and_prefer() {
+        let r = |v| choose_representation(&headers(&[("accept", v)])).ok();
+        assert_eq!(r("*/*"), Some(Representation::Json));
+        assert_eq!(r("application/x-npz"), Some(Representation::Npz));
+        assert_eq!(
+            r("application/json;q=0.5, model/gltf-binary"),
+            Some(Representation::Glb)
+        );
+        assert_eq!(
+            r("model/gltf-binary;q=0, */*;q=0.1"),
+            Some(Representation::Json)
+        );
+        assert_eq!(r("text/html"), None);
+        let p = preferences(&headers(&[("prefer", "respond-async, wait=7")]));
+        assert!(p.respond_async);
+        assert_eq!(p.wait, Some(Duration::from_secs(7)));
+    }
+
+    #[test]
+    fn content_types() {
+        let c = |v| choose_format(None, &headers(&[("content-type", v)]));
+        assert_eq!(
+            c("model/obj").unwrap(),
+            FormatChoice::Known(MeshFormat::Obj)
+        );
+        assert_eq!(c("application/octet-stream").unwrap(), FormatChoice::Sniff);
+        assert_eq!(
+            c("multipart/form-data; boundary=x").unwrap(),
+            FormatChoice::Multipart
+        );
+        assert_eq!(
+            c("image/png").unwrap_err().status,
+            StatusCode::UNSUPPORTED_MEDIA_TYPE
+        );
+    }
+}

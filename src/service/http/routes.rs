@@ -1,0 +1,543 @@
+//! The handlers.
+
+use std::collections::HashMap;
+use std::sync::Arc;
+
+use axum::Json;
+use axum::body::Bytes;
+use axum::extract::{FromRequest, Multipart, Path, Query, Request, State};
+use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
+use axum::response::{IntoResponse, Response};
+
+use super::AppState;
+use super::dto::{CurvatureQuery, CurvatureResult, Health, JobView};
+use super::negotiate::{
+    FormatChoice, choose_format, choose_representation, job_params, preferences, unrecognised,
+};
+use crate::engine::io::{MeshFormat, sniff::sniff};
+use crate::service::jobs::compute::{JobInput, Representation, Resources, render};
+use crate::service::jobs::{JobSnapshot, JobStatus, Lookup};
+use crate::service::problem::{Problem, ProblemSchema};
+
+fn job_location(id: &str) -> String {
+    format!("/v1/jobs/{id}")
+}
+
+fn header_value(s: &str) -> HeaderValue {
+    HeaderValue::from_str(s).unwrap_or_else(|_| HeaderValue::from_static("invalid"))
+}
+
+fn gone(id: &str) -> Problem {
+    Problem::new(
+        StatusCode::GONE,
+        "job-expired",
+        "Job expired",
+        format!("job {id} finished and its result was removed after the retention time"),
+    )
+}
+
+fn unknown(id: &str) -> Problem {
+    Problem::not_found(format!("there is no job {id}"))
+}
+
+/// Reads the body: the raw bytes, or for `multipart/form-data` the glTF document part and the
+/// other parts by file name.
+async fn read_upload(
+    request: Request,
+    choice: FormatChoice,
+    limit: usize,
+) -> Result<JobInput, Problem> {
+    if choice == FormatChoice::Multipart {
+        let mut multipart = Multipart::from_request(request, &()).await.map_err(|e| {
+            Problem::new(
+                StatusCode::BAD_REQUEST,
+                "invalid-mesh",
+                "Invalid mesh",
+                e.body_text(),
+            )
+        })?;
+        let mut document: Option<(MeshFormat, Bytes)> = None;
+        let mut resources = Resources::new();
+        let mut others: Vec<(Option<String>, Bytes)> = Vec::new();
+        loop {
+            let field = match multipart.next_field().await {
+                Ok(Some(f)) => f,
+                Ok(None) => break,
+                Err(e) => return Err(multipart_error(e.status(), e.body_text(), limit)),
+            };
+            let file_name = field.file_name().map(str::to_string);
+            let name = field.name().map(str::to_string);
+            let content_type = field.content_type().map(str::to_ascii_lowercase);
+            let bytes = field
+                .bytes()
+                .await
+                .map_err(|e| multipart_error(e.status(), e.body_text(), limit))?;
+            let lower = file_name.as_deref().unwrap_or("").to_ascii_lowercase();
+            let doc_format =
+                if content_type.as_deref() == Some("model/gltf+json") || lower.ends_with(".gltf") {
+                    Some(MeshFormat::Gltf)
+                } else if content_type.as_deref() == Some("model/gltf-binary")
+                    || lower.ends_with(".glb")
+                {
+                    Some(MeshFormat::Glb)
+                } else {
+                    None
+                };
+            match (doc_format, &document) {
+                (Some(f), None) => document = Some((f, bytes)),
+                _ => {
+                    if let Some(n) = &file_name {
+                        resources.insert(n.clone(), bytes.to_vec());
+                    }
+                    if let Some(n) = &name {
+                        resources.entry(n.clone()).or_insert_with(|| bytes.to_vec());
+                    }
+                    others.push((file_name, bytes));
+                }
+            }
+        }
+        let (format, body) = match document {
+            Some(d) => d,
+            None => {
+                // No part is marked as glTF: take the first part that sniffs as one.
+                let found = others.iter().find_map(|(_, b)| match sniff(b) {
+                    Some(f @ (MeshFormat::Gltf | MeshFormat::Glb)) => Some((f, b.clone())),
+                    _ => None,
+                });
+                found.ok_or_else(|| {
+                    Problem::new(
+                        StatusCode::UNPROCESSABLE_ENTITY,
+                        "invalid-mesh",
+                        "Invalid mesh",
+                        "a multipart upload needs a glTF part (a .gltf or .glb file name, or \
+                         Content-Type model/gltf+json); its other parts are the files it names by uri",
+                    )
+                })?
+            }
+        };
+        return Ok(JobInput {
+            body,
+            format,
+            resources: Arc::new(resources),
+        });
+    }
+    let body = Bytes::from_request(request, &()).await.map_err(|e| {
+        if e.status() == StatusCode::PAYLOAD_TOO_LARGE {
+            Problem::payload_too_large(limit)
+        } else {
+            Problem::new(
+                StatusCode::BAD_REQUEST,
+                "invalid-mesh",
+                "Invalid mesh",
+                e.body_text(),
+            )
+        }
+    })?;
+    let format = match choice {
+        FormatChoice::Known(f) => {
+            // A glTF JSON document sent as application/json is still glTF.
+            if f == MeshFormat::Json && sniff(&body) == Some(MeshFormat::Gltf) {
+                MeshFormat::Gltf
+            } else {
+                f
+            }
+        }
+        _ => sniff(&body).ok_or_else(unrecognised)?,
+    };
+    Ok(JobInput {
+        body,
+        format,
+        resources: Arc::new(HashMap::new()),
+    })
+}
+
+fn multipart_error(status: StatusCode, text: String, limit: usize) -> Problem {
+    if status == StatusCode::PAYLOAD_TOO_LARGE {
+        Problem::payload_too_large(limit)
+    } else {
+        Problem::new(
+            StatusCode::BAD_REQUEST,
+            "invalid-mesh",
+            "Invalid mesh",
+            format!("malformed multipart body: {text}"),
+        )
+    }
+}
+
+/// Renders a finished job's result, or the problem that explains why there is none.
+async fn result_response(
+    state: &AppState,
+    snapshot: JobSnapshot,
+    representation: Representation,
+) -> Response {
+    match snapshot.status {
+        JobStatus::Queued | JobStatus::Running => Problem::new(
+            StatusCode::CONFLICT,
+            "result-not-ready",
+            "Result not ready",
+            format!(
+                "job {} is {}; poll {} until it finishes",
+                snapshot.id,
+                status_name(snapshot.status),
+                job_location(&snapshot.id)
+            ),
+        )
+        .retry_after(1)
+        .into_response(),
+        JobStatus::Failed => snapshot
+            .error
+            .unwrap_or_else(|| Problem::internal("the job failed"))
+            .into_response(),
+        JobStatus::Cancelled => {
+            if state.jobs.is_draining() {
+                Problem::new(
+                    StatusCode::SERVICE_UNAVAILABLE,
+                    "shutting-down",
+                    "Shutting down",
+                    format!(
+                        "job {} was cancelled because the server is shutting down",
+                        snapshot.id
+                    ),
+                )
+                .retry_after(5)
+                .into_response()
+            } else {
+                Problem::new(
+                    StatusCode::CONFLICT,
+                    "job-cancelled",
+                    "Job cancelled",
+                    format!("job {} was cancelled; it has no result", snapshot.id),
+                )
+                .into_response()
+            }
+        }
+        JobStatus::Succeeded => {
+            let Some(output) = snapshot.output else {
+                return Problem::internal("the job has no stored result").into_response();
+            };
+            let params = snapshot.params;
+            let rendered = state
+                .jobs
+                .on_pool(move || render(&output, &params, representation))
+                .await;
+            match rendered.and_then(|r| r) {
+                Ok(bytes) => {
+                    let mut response = (StatusCode::OK, bytes).into_response();
+                    let h = response.headers_mut();
+                    h.insert(
+                        header::CONTENT_TYPE,
+                        HeaderValue::from_static(representation.media_type()),
+                    );
+                    h.insert(
+                        header::CONTENT_LOCATION,
+                        header_value(&format!("/v1/jobs/{}/result", snapshot.id)),
+                    );
+                    h.insert(header::VARY, HeaderValue::from_static("accept"));
+                    response
+                }
+                Err(p) => p.into_response(),
+            }
+        }
+    }
+}
+
+fn status_name(s: JobStatus) -> &'static str {
+    match s {
+        JobStatus::Queued => "queued",
+        JobStatus::Running => "running",
+        JobStatus::Succeeded => "succeeded",
+        JobStatus::Failed => "failed",
+        JobStatus::Cancelled => "cancelled",
+    }
+}
+
+fn accepted(snapshot: &JobSnapshot, preference_applied: bool) -> Response {
+    let mut response =
+        (StatusCode::ACCEPTED, Json(JobView::from_snapshot(snapshot))).into_response();
+    let h = response.headers_mut();
+    h.insert(header::LOCATION, header_value(&job_location(&snapshot.id)));
+    h.insert(header::RETRY_AFTER, HeaderValue::from_static("1"));
+    if preference_applied {
+        h.insert(
+            "preference-applied",
+            HeaderValue::from_static("respond-async"),
+        );
+    }
+    response
+}
+
+/// Curvature of a triangle mesh.
+///
+/// The body is the mesh (raw bytes; a glTF with external files as `multipart/form-data`). By
+/// default the request waits for the result up to the server's default wait (30 s unless
+/// configured) and answers 200; if the job is not done by then, or with
+/// `Prefer: respond-async`, it answers 202 with `Location: /v1/jobs/{id}`. `Prefer: wait=N`
+/// sets the wait in seconds (capped by the server's maximum). For glTF input, each glTF mesh is
+/// analysed separately (welded within the mesh, across its primitives); the JSON result
+/// concatenates all meshes' vertices in document order (accessor order, primitives in document
+/// order) and lists where each mesh starts in `meshes`; `model/gltf-binary` returns the input
+/// document with the values added as custom attributes (`_MEAN_CURVATURE`, ...) and a
+/// false-colour `COLOR_0`. Other inputs asking for GLB get a minimal GLB of the mesh.
+#[utoipa::path(
+    post,
+    path = "/v1/curvature",
+    tag = "curvature",
+    params(
+        CurvatureQuery,
+        ("Prefer" = Option<String>, Header, description = "RFC 7240: `respond-async` (answer 202 at once) and/or `wait=N` (seconds to wait for the result before answering 202)", example = "wait=10"),
+        ("Accept" = Option<String>, Header, description = "Result representation: `application/json` (default), `application/x-npz` (one float64 array per quantity, NaN where undefined) or `model/gltf-binary`"),
+    ),
+    request_body(
+        description = "The mesh. Format from `Content-Type`, `?format=`, or sniffed. A `.gltf` body may only use `data:` URIs; with external buffers or images send `multipart/form-data` with the `.gltf` part (file name `*.gltf` or Content-Type `model/gltf+json`) and each referenced file as a part whose file name is the URI.",
+        content(
+            ("model/obj"), ("application/ply"), ("model/stl"), ("model/x-off"),
+            ("model/gltf-binary"), ("model/gltf+json"),
+            (CurvatureMeshJson = "application/json"),
+            ("multipart/form-data"), ("application/octet-stream"),
+        )
+    ),
+    responses(
+        (status = 200, description = "The result, as chosen by `Accept`", headers(("Content-Location" = String, description = "`/v1/jobs/{id}/result`, where the same result can be fetched again until it expires")), content(
+            (CurvatureResult = "application/json"),
+            ("application/x-npz"),
+            ("model/gltf-binary"),
+        )),
+        (status = 202, description = "Accepted: poll the job", body = JobView, headers(
+            ("Location" = String, description = "`/v1/jobs/{id}`"),
+            ("Retry-After" = u64, description = "Seconds until the next poll is useful"),
+            ("Preference-Applied" = String, description = "`respond-async` when it was asked for"),
+        )),
+        (status = 400, description = "Malformed mesh (`invalid-mesh`, with `line`/`offset`/element) or bad parameter (`invalid-parameter`)", body = ProblemSchema, content_type = "application/problem+json"),
+        (status = 406, description = "No acceptable representation (`not-acceptable`)", body = ProblemSchema, content_type = "application/problem+json"),
+        (status = 413, description = "Body, vertex or face count over the configured limit (`limit-exceeded`, with `limit`)", body = ProblemSchema, content_type = "application/problem+json"),
+        (status = 415, description = "Unknown Content-Type or unrecognised bytes (`unsupported-media-type`, with `tried` or `supported`)", body = ProblemSchema, content_type = "application/problem+json"),
+        (status = 422, description = "Well-formed but unusable mesh: `index-out-of-range`, `non-finite-coordinate`, `repeated-vertex`, `empty-mesh`, `unsupported-feature`", body = ProblemSchema, content_type = "application/problem+json"),
+        (status = 503, description = "Queue full (`queue-full`) or shutting down (`shutting-down`); see `Retry-After`", body = ProblemSchema, content_type = "application/problem+json", headers(("Retry-After" = u64, description = "Seconds"))),
+    )
+)]
+pub async fn post_curvature(State(state): State<AppState>, request: Request) -> Response {
+    match post_curvature_inner(state, request).await {
+        Ok(r) => r,
+        Err(p) => p.into_response(),
+    }
+}
+
+async fn post_curvature_inner(state: AppState, request: Request) -> Result<Response, Problem> {
+    if state.jobs.is_draining() {
+        return Err(Problem::new(
+            StatusCode::SERVICE_UNAVAILABLE,
+            "shutting-down",
+            "Shutting down",
+            "the server is shutting down and takes no new jobs",
+        )
+        .retry_after(5));
+    }
+    let Query(query) = Query::<Vec<(String, String)>>::try_from_uri(request.uri())
+        .map_err(|e| Problem::invalid_parameter("query", e.body_text()))?;
+    let headers: HeaderMap = request.headers().clone();
+    let params = job_params(&query)?;
+    let representation = choose_representation(&headers)?;
+    let query_format = query
+        .iter()
+        .find(|(k, _)| k == "format")
+        .map(|(_, v)| v.as_str());
+    let choice = choose_format(query_format, &headers)?;
+    let prefs = preferences(&headers);
+    let input = read_upload(request, choice, state.config.body_limit_bytes).await?;
+    let id = state.jobs.submit("curvature", input, params)?;
+    if prefs.respond_async {
+        return match state.jobs.get(&id) {
+            Lookup::Found(s) => Ok(accepted(&s, true)),
+            Lookup::Expired => Err(gone(&id)),
+            Lookup::NotFound => Err(unknown(&id)),
+        };
+    }
+    let wait = prefs
+        .wait
+        .unwrap_or(state.config.default_wait())
+        .min(state.config.max_wait());
+    let snapshot = match state.jobs.wait(&id, wait).await {
+        Lookup::Found(s) => s,
+        Lookup::Expired => return Err(gone(&id)),
+        Lookup::NotFound => return Err(unknown(&id)),
+    };
+    if !snapshot.status.is_finished() {
+        return Ok(accepted(&snapshot, false));
+    }
+    Ok(result_response(&state, snapshot, representation).await)
+}
+
+/// A job's state.
+#[utoipa::path(
+    get,
+    path = "/v1/jobs/{id}",
+    tag = "jobs",
+    params(("id" = String, Path, description = "Job id from the `Location` of a 202")),
+    responses(
+        (status = 200, description = "The job", body = JobView),
+        (status = 404, description = "Unknown id (`not-found`)", body = ProblemSchema, content_type = "application/problem+json"),
+        (status = 410, description = "Expired (`job-expired`)", body = ProblemSchema, content_type = "application/problem+json"),
+    )
+)]
+pub async fn get_job(State(state): State<AppState>, Path(id): Path<String>) -> Response {
+    match state.jobs.get(&id) {
+        Lookup::Found(s) => Json(JobView::from_snapshot(&s)).into_response(),
+        Lookup::Expired => gone(&id).into_response(),
+        Lookup::NotFound => unknown(&id).into_response(),
+    }
+}
+
+/// A finished job's result: the same representation the synchronous call would have returned,
+/// chosen with `Accept`.
+#[utoipa::path(
+    get,
+    path = "/v1/jobs/{id}/result",
+    tag = "jobs",
+    params(
+        ("id" = String, Path, description = "Job id"),
+        ("Accept" = Option<String>, Header, description = "`application/json` (default), `application/x-npz` or `model/gltf-binary`"),
+    ),
+    responses(
+        (status = 200, description = "The result", content(
+            (CurvatureResult = "application/json"),
+            ("application/x-npz"),
+            ("model/gltf-binary"),
+        )),
+        (status = 404, description = "Unknown id (`not-found`)", body = ProblemSchema, content_type = "application/problem+json"),
+        (status = 406, description = "No acceptable representation (`not-acceptable`)", body = ProblemSchema, content_type = "application/problem+json"),
+        (status = 409, description = "Not finished (`result-not-ready`, with `Retry-After`) or cancelled (`job-cancelled`)", body = ProblemSchema, content_type = "application/problem+json"),
+        (status = 410, description = "Expired (`job-expired`)", body = ProblemSchema, content_type = "application/problem+json"),
+        (status = "4XX", description = "The job failed: its problem, with the status it would have had synchronously", body = ProblemSchema, content_type = "application/problem+json"),
+    )
+)]
+pub async fn get_result(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+    headers: HeaderMap,
+) -> Response {
+    let representation = match choose_representation(&headers) {
+        Ok(r) => r,
+        Err(p) => return p.into_response(),
+    };
+    match state.jobs.get(&id) {
+        Lookup::Found(s) => result_response(&state, s, representation).await,
+        Lookup::Expired => gone(&id).into_response(),
+        Lookup::NotFound => unknown(&id).into_response(),
+    }
+}
+
+/// Cancels a job: a queued job is cancelled at once; a running one stops at its next check and
+/// then reads `cancelled`. Cancelling a finished job changes nothing.
+#[utoipa::path(
+    delete,
+    path = "/v1/jobs/{id}",
+    tag = "jobs",
+    params(("id" = String, Path, description = "Job id")),
+    responses(
+        (status = 200, description = "The job after the request", body = JobView),
+        (status = 404, description = "Unknown id (`not-found`)", body = ProblemSchema, content_type = "application/problem+json"),
+        (status = 410, description = "Expired (`job-expired`)", body = ProblemSchema, content_type = "application/problem+json"),
+    )
+)]
+pub async fn delete_job(State(state): State<AppState>, Path(id): Path<String>) -> Response {
+    match state.jobs.cancel(&id) {
+        Lookup::Found(()) => get_job(State(state), Path(id)).await,
+        Lookup::Expired => gone(&id).into_response(),
+        Lookup::NotFound => unknown(&id).into_response(),
+    }
+}
+
+/// Liveness: 200 while the process serves requests.
+#[utoipa::path(get, path = "/healthz", tag = "service", responses((status = 200, description = "Alive", body = Health)))]
+pub async fn healthz() -> Json<Health> {
+    Json(Health {
+        status: "ok".into(),
+    })
+}
+
+/// Readiness: 200 when taking work, 503 while draining for shutdown.
+#[utoipa::path(get, path = "/readyz", tag = "service", responses(
+    (status = 200, description = "Ready", body = Health),
+    (status = 503, description = "Draining", body = Health),
+))]
+pub async fn readyz(State(state): State<AppState>) -> Response {
+    if state.jobs.is_draining() {
+        (
+            StatusCode::SERVICE_UNAVAILABLE,
+            Json(Health {
+                status: "draining".into(),
+            }),
+        )
+            .into_response()
+    } else {
+        Json(Health {
+            status: "ok".into(),
+        })
+        .into_response()
+    }
+}
+
+/// Prometheus metrics: `beltrami_http_requests_total{method,route,status}`,
+/// `beltrami_http_request_duration_seconds{method,route}`, `beltrami_job_duration_seconds{outcome}`,
+/// `beltrami_queue_depth`, `beltrami_vertices_processed_total`.
+#[utoipa::path(get, path = "/metrics", tag = "service", responses(
+    (status = 200, description = "Prometheus text exposition format 0.0.4", body = String, content_type = "text/plain; version=0.0.4"),
+))]
+pub async fn metrics_text(State(state): State<AppState>) -> Response {
+    metrics::gauge!("beltrami_queue_depth").set(state.jobs.queue_depth() as f64);
+    state.metrics.run_upkeep();
+    let mut response = state.metrics.render().into_response();
+    response.headers_mut().insert(
+        header::CONTENT_TYPE,
+        HeaderValue::from_static("text/plain; version=0.0.4; charset=utf-8"),
+    );
+    response
+}
+
+/// This document (OpenAPI 3.1), byte-identical to `openapi/openapi.json` in the repository.
+#[utoipa::path(get, path = "/openapi.json", tag = "service", responses(
+    (status = 200, description = "The OpenAPI document", content_type = "application/json"),
+))]
+pub async fn openapi_json() -> Response {
+    let mut response = super::openapi::document().into_response();
+    response.headers_mut().insert(
+        header::CONTENT_TYPE,
+        HeaderValue::from_static("application/json"),
+    );
+    response
+}
+
+/// The JSON mesh input: `{"vertices": [[x, y, z], ...], "faces": [[i, j, k], ...]}`, 0-based
+/// indices; polygon rows are fan-triangulated.
+#[derive(utoipa::ToSchema)]
+#[allow(dead_code)]
+pub struct CurvatureMeshJson {
+    /// Vertex rows `[x, y, z]` (their order is the order of every result array).
+    pub vertices: Vec<[f64; 3]>,
+    /// Faces: rows of at least 3 vertex indices.
+    pub faces: Vec<Vec<u32>>,
+}
+
+pub(super) async fn not_found_fallback(request: Request) -> Problem {
+    Problem::not_found(format!(
+        "no route for {} {}",
+        request.method(),
+        request.uri().path()
+    ))
+}
+
+pub(super) async fn method_not_allowed(request: Request) -> Problem {
+    Problem::new(
+        StatusCode::METHOD_NOT_ALLOWED,
+        "method-not-allowed",
+        "Method not allowed",
+        format!(
+            "{} is not allowed on {}",
+            request.method(),
+            request.uri().path()
+        ),
+    )
+}
+
+#[allow(dead_code)]
+fn _schema_use(_: CurvatureResult) {}

@@ -1,0 +1,463 @@
+//! What a job does on the compute pool: read the upload, analyse each mesh, and later render the
+//! stored result as the representation a client asks for. Everything here is synchronous and
+//! runs on rayon threads, never on tokio's.
+//!
+//! Decision: the job keeps the *engine result* (the analyses plus what the GLB output needs: the
+//! input mesh, or the glTF document and its uploaded parts) and renders JSON, `.npz` or GLB on
+//! each fetch, so one job serves every representation without storing three copies.
+
+use std::collections::HashMap;
+use std::io::Cursor;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::time::{Duration, Instant};
+
+use axum::body::Bytes;
+use serde_json::{Map, Value, json};
+
+use crate::engine::geometry::AreaKind;
+use crate::engine::io::gltf::{GltfMeshes, read_gltf};
+use crate::engine::io::{MeshFormat, ReadLimits, ReadMesh, sniff};
+use crate::engine::mesh::WeldMode;
+use crate::engine::{AnalysisParams, CurvatureAnalysis, TriMesh, analyze_curvature};
+use crate::formats::Quantity;
+use crate::formats::gltf::{augment_gltf, mesh_to_glb, quantity_attribute, quantity_color};
+use crate::formats::json::{push_number, summary_json, write_curvature_json};
+use crate::formats::json_mesh::read_json_mesh;
+use crate::formats::npz::write_curvature_npz;
+use crate::formats::quantities::Value as QuantityValue;
+use crate::service::problem::Problem;
+
+/// Uploaded files of a multipart glTF, by name (`uri` as the document writes it).
+pub type Resources = HashMap<String, Vec<u8>>;
+
+/// The upload of one job.
+#[derive(Debug, Clone)]
+pub struct JobInput {
+    pub body: Bytes,
+    pub format: MeshFormat,
+    pub resources: Arc<Resources>,
+}
+
+/// Options of one curvature job (validated by the HTTP layer).
+#[derive(Debug, Clone)]
+pub struct JobParams {
+    pub quantities: Vec<Quantity>,
+    pub color_by: Quantity,
+    pub color_range: Option<(f64, f64)>,
+    pub weld: WeldMode,
+    pub area: AreaKind,
+}
+
+/// The result representations.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Representation {
+    Json,
+    Npz,
+    Glb,
+}
+
+impl Representation {
+    pub fn media_type(self) -> &'static str {
+        match self {
+            Representation::Json => "application/json",
+            Representation::Npz => "application/x-npz",
+            Representation::Glb => "model/gltf-binary",
+        }
+    }
+}
+
+/// A finished job's engine result.
+#[derive(Debug)]
+pub enum JobOutput {
+    /// One mesh (OBJ, PLY, STL, OFF, JSON): the input as read, for GLB output.
+    Mesh {
+        input: ReadMesh,
+        analysis: Box<CurvatureAnalysis>,
+    },
+    /// A glTF document: one analysis per entry of `meshes.meshes`.
+    Gltf {
+        document: Bytes,
+        resources: Arc<Resources>,
+        meshes: GltfMeshes,
+        analyses: Vec<CurvatureAnalysis>,
+    },
+}
+
+impl JobOutput {
+    /// Rough memory held, for the result budget.
+    pub fn estimated_bytes(&self) -> usize {
+        const PER_VERTEX: usize = 400; // analysis arrays, welded copy, input positions
+        match self {
+            JobOutput::Mesh { input, .. } => {
+                input.positions.len() * PER_VERTEX + input.triangles.len() * 24
+            }
+            JobOutput::Gltf {
+                document,
+                resources,
+                meshes,
+                ..
+            } => {
+                document.len()
+                    + resources.values().map(Vec::len).sum::<usize>()
+                    + meshes
+                        .meshes
+                        .iter()
+                        .map(|m| m.mesh.positions.len() * PER_VERTEX + m.mesh.triangles.len() * 24)
+                        .sum::<usize>()
+            }
+        }
+    }
+
+    pub fn vertex_count(&self) -> usize {
+        match self {
+            JobOutput::Mesh { input, .. } => input.positions.len(),
+            JobOutput::Gltf { meshes, .. } => {
+                meshes.meshes.iter().map(|m| m.mesh.positions.len()).sum()
+            }
+        }
+    }
+}
+
+/// Why a job did not produce an output.
+#[derive(Debug)]
+pub enum Failure {
+    Cancelled,
+    Problem(Problem),
+}
+
+impl From<Problem> for Failure {
+    fn from(p: Problem) -> Self {
+        Failure::Problem(p)
+    }
+}
+
+/// The shared state of a running job that the computation updates.
+#[derive(Debug, Default)]
+pub struct JobControl {
+    pub cancel: AtomicBool,
+    /// `f64` bits of the progress in `0..=1`.
+    pub progress: AtomicU64,
+}
+
+impl JobControl {
+    pub fn set_progress(&self, p: f64) {
+        self.progress
+            .store(p.clamp(0.0, 1.0).to_bits(), Ordering::Relaxed);
+    }
+    pub fn progress(&self) -> f64 {
+        f64::from_bits(self.progress.load(Ordering::Relaxed))
+    }
+    pub fn cancelled(&self) -> bool {
+        self.cancel.load(Ordering::Relaxed)
+    }
+    fn check(&self) -> Result<(), Failure> {
+        if self.cancelled() {
+            Err(Failure::Cancelled)
+        } else {
+            Ok(())
+        }
+    }
+}
+
+fn analysis_params(params: &JobParams) -> AnalysisParams {
+    let mut p = AnalysisParams {
+        weld: params.weld,
+        ..Default::default()
+    };
+    p.curvature.ring.area = params.area;
+    p.curvature.principal_directions = params.quantities.iter().any(|q| q.needs_directions());
+    p
+}
+
+fn analyse(mesh: &ReadMesh, params: &AnalysisParams) -> Result<CurvatureAnalysis, Failure> {
+    let tri = TriMesh::new(mesh.positions.clone(), mesh.triangles.clone())
+        .map_err(|e| Problem::from_mesh_error(&e))?;
+    analyze_curvature(tri, params).map_err(|e| Failure::Problem(Problem::from_mesh_error(&e)))
+}
+
+/// Reads and analyses the upload. Checks `control` for cancellation between stages.
+pub fn compute(
+    input: &JobInput,
+    params: &JobParams,
+    limits: &ReadLimits,
+    control: &JobControl,
+    debug_delay: Duration,
+) -> Result<JobOutput, Failure> {
+    let until = Instant::now() + debug_delay;
+    while Instant::now() < until {
+        control.check()?;
+        std::thread::sleep(Duration::from_millis(5).min(until - Instant::now()));
+    }
+    control.check()?;
+    let analysis_params = analysis_params(params);
+    match input.format {
+        MeshFormat::Glb | MeshFormat::Gltf => {
+            let resources = input.resources.clone();
+            let lookup = |uri: &str| resources.get(uri).cloned();
+            let meshes = read_gltf(&input.body, &lookup, limits)
+                .map_err(|e| Problem::from_read_error(&e))?;
+            control.set_progress(0.2);
+            let total: usize = meshes.meshes.iter().map(|m| m.mesh.positions.len()).sum();
+            let mut done = 0;
+            let mut analyses = Vec::with_capacity(meshes.meshes.len());
+            for m in &meshes.meshes {
+                control.check()?;
+                analyses.push(analyse(&m.mesh, &analysis_params)?);
+                done += m.mesh.positions.len();
+                control.set_progress(0.2 + 0.8 * done as f64 / total.max(1) as f64);
+            }
+            Ok(JobOutput::Gltf {
+                document: input.body.clone(),
+                resources: input.resources.clone(),
+                meshes,
+                analyses,
+            })
+        }
+        format => {
+            let mesh = match format {
+                MeshFormat::Json => read_json_mesh(&input.body, limits),
+                _ => sniff::read_mesh(&input.body, format, limits),
+            }
+            .map_err(|e| Problem::from_read_error(&e))?;
+            control.set_progress(0.3);
+            control.check()?;
+            let analysis = analyse(&mesh, &analysis_params)?;
+            control.set_progress(1.0);
+            Ok(JobOutput::Mesh {
+                input: mesh,
+                analysis: Box::new(analysis),
+            })
+        }
+    }
+}
+
+/// Renders `output` as `representation`.
+pub fn render(
+    output: &JobOutput,
+    params: &JobParams,
+    representation: Representation,
+) -> Result<Vec<u8>, Problem> {
+    let io_error = |e: std::io::Error| Problem::internal(format!("writing the result: {e}"));
+    match (output, representation) {
+        (JobOutput::Mesh { analysis, .. }, Representation::Json) => {
+            let mut out = Vec::new();
+            write_curvature_json(&mut out, analysis, &params.quantities, params.area)
+                .map_err(io_error)?;
+            Ok(out)
+        }
+        (JobOutput::Mesh { analysis, .. }, Representation::Npz) => {
+            let mut out = Cursor::new(Vec::new());
+            write_curvature_npz(&mut out, analysis, &params.quantities).map_err(io_error)?;
+            Ok(out.into_inner())
+        }
+        (JobOutput::Mesh { input, analysis }, Representation::Glb) => {
+            let attributes: Vec<_> = params
+                .quantities
+                .iter()
+                .filter_map(|&q| quantity_attribute(analysis, q))
+                .collect();
+            let color = quantity_color(analysis, params.color_by, params.color_range);
+            let normals: Vec<[f32; 3]> = (0..analysis.input_vertex_count())
+                .map(|v| analysis.vertices.normals[analysis.welded_vertex(v)].map(|c| c as f32))
+                .collect();
+            Ok(mesh_to_glb(
+                &input.positions,
+                &input.triangles,
+                &attributes,
+                color.as_ref(),
+                Some(&normals),
+            ))
+        }
+        (JobOutput::Gltf { analyses, .. }, Representation::Json) => {
+            Ok(gltf_json(output, analyses, params))
+        }
+        (JobOutput::Gltf { analyses, .. }, Representation::Npz) => {
+            if let [analysis] = analyses.as_slice() {
+                let mut out = Cursor::new(Vec::new());
+                write_curvature_npz(&mut out, analysis, &params.quantities).map_err(io_error)?;
+                Ok(out.into_inner())
+            } else {
+                Err(Problem::new(
+                    axum::http::StatusCode::NOT_ACCEPTABLE,
+                    "not-acceptable",
+                    "Not acceptable",
+                    format!(
+                        "an .npz result is available for a glTF with one mesh; this one has {} \
+                         meshes: ask for application/json or model/gltf-binary",
+                        analyses.len()
+                    ),
+                ))
+            }
+        }
+        (
+            JobOutput::Gltf {
+                document,
+                resources,
+                meshes,
+                analyses,
+            },
+            Representation::Glb,
+        ) => {
+            let attributes: Vec<Vec<_>> = analyses
+                .iter()
+                .map(|a| {
+                    params
+                        .quantities
+                        .iter()
+                        .filter_map(|&q| quantity_attribute(a, q))
+                        .collect()
+                })
+                .collect();
+            let colors: Option<Vec<_>> = analyses
+                .iter()
+                .map(|a| quantity_color(a, params.color_by, params.color_range))
+                .collect();
+            let lookup = |uri: &str| resources.get(uri).cloned();
+            augment_gltf(document, &lookup, meshes, &attributes, colors.as_deref())
+                .map_err(|e| Problem::from_read_error(&e))
+        }
+    }
+}
+
+fn push_value(out: &mut Vec<u8>, value: QuantityValue) {
+    match value {
+        QuantityValue::Scalar(x) => push_number(out, x),
+        QuantityValue::Vector(v) => {
+            if v.iter().all(|c| c.is_finite()) {
+                out.push(b'[');
+                for (k, c) in v.iter().enumerate() {
+                    if k > 0 {
+                        out.push(b',');
+                    }
+                    push_number(out, *c);
+                }
+                out.push(b']');
+            } else {
+                out.extend_from_slice(b"null");
+            }
+        }
+        QuantityValue::Name(name) => {
+            out.push(b'"');
+            out.extend_from_slice(name.as_bytes());
+            out.push(b'"');
+        }
+        QuantityValue::Bits(bits) => out.extend_from_slice(bits.to_string().as_bytes()),
+    }
+}
+
+/// Sums two summaries: additive totals and counts add; `mean_edge_length` is averaged weighted
+/// by edge count; `gauss_bonnet_residual` adds (it is additive over disjoint surfaces) and is
+/// `null` if either is.
+fn merge_summaries(a: &mut Map<String, Value>, b: &Map<String, Value>) {
+    let edges = |m: &Map<String, Value>| m.get("edges").and_then(Value::as_f64).unwrap_or(0.0);
+    let (ea, eb) = (edges(a), edges(b));
+    for (k, vb) in b {
+        let merged = match (k.as_str(), a.get(k), vb) {
+            ("mean_edge_length", Some(x), y) => match (x.as_f64(), y.as_f64()) {
+                (Some(x), Some(y)) if ea + eb > 0.0 => json!((x * ea + y * eb) / (ea + eb)),
+                _ => Value::Null,
+            },
+            (_, Some(Value::Object(x)), Value::Object(y)) => {
+                let mut x = x.clone();
+                for (name, c) in y {
+                    let sum =
+                        x.get(name).and_then(Value::as_u64).unwrap_or(0) + c.as_u64().unwrap_or(0);
+                    x.insert(name.clone(), json!(sum));
+                }
+                Value::Object(x)
+            }
+            (_, Some(x), y) if x.is_i64() && y.is_i64() => {
+                json!(x.as_i64().unwrap_or(0) + y.as_i64().unwrap_or(0))
+            }
+            (_, Some(x), y) if x.is_number() && y.is_number() => {
+                json!(x.as_f64().unwrap_or(0.0) + y.as_f64().unwrap_or(0.0))
+            }
+            (_, Some(Value::Null), _) | (_, _, Value::Null) if k != "area_kind" => Value::Null,
+            (_, Some(x), _) => x.clone(),
+            (_, None, y) => y.clone(),
+        };
+        a.insert(k.clone(), merged);
+    }
+}
+
+/// The JSON result of a glTF upload: the fields of the single-mesh result over all meshes'
+/// vertices concatenated in document order (mesh order, within a mesh its primitives' accessor
+/// order), `summary` added up over the meshes, and a `meshes` array saying where each mesh's
+/// vertices start (`first_vertex`) with its own summary.
+fn gltf_json(output: &JobOutput, analyses: &[CurvatureAnalysis], params: &JobParams) -> Vec<u8> {
+    let JobOutput::Gltf { meshes, .. } = output else {
+        unreachable!("gltf_json takes a glTF output")
+    };
+    let summaries: Vec<Map<String, Value>> = analyses
+        .iter()
+        .map(|a| serde_json::from_slice(&summary_json(a, params.area)).unwrap_or_default())
+        .collect();
+    let mut total = Map::new();
+    for s in &summaries {
+        if total.is_empty() {
+            total = s.clone();
+        } else {
+            merge_summaries(&mut total, s);
+        }
+    }
+    let face_count =
+        |a: &CurvatureAnalysis| a.welded.mesh.face_count() + a.welded.collapsed_faces.len();
+    let n: usize = analyses
+        .iter()
+        .map(CurvatureAnalysis::input_vertex_count)
+        .sum();
+    let f: usize = analyses.iter().map(face_count).sum();
+    let mut first = 0;
+    let mesh_list: Vec<Value> = meshes
+        .meshes
+        .iter()
+        .zip(analyses)
+        .zip(&summaries)
+        .map(|((m, a), s)| {
+            let entry = json!({
+                "mesh": m.mesh_index,
+                "name": m.name,
+                "first_vertex": first,
+                "vertex_count": a.input_vertex_count(),
+                "face_count": face_count(a),
+                "primitives": m.primitives.iter().map(|p| json!({
+                    "primitive": p.primitive_index,
+                    "first_vertex": first + p.first_vertex,
+                    "vertex_count": p.vertex_count,
+                })).collect::<Vec<_>>(),
+                "summary": s,
+            });
+            first += a.input_vertex_count();
+            entry
+        })
+        .collect();
+    let names: Vec<&str> = params.quantities.iter().map(|q| q.name()).collect();
+    let mut out = Vec::with_capacity(n * 64 * params.quantities.len() + 4096);
+    out.extend_from_slice(
+        format!(
+            "{{\"vertex_count\":{n},\"face_count\":{f},\"dimension\":3,\"quantities\":{},\"summary\":{},\"meshes\":{},\"skipped\":{}",
+            json!(names),
+            Value::Object(total),
+            Value::Array(mesh_list),
+            json!(meshes.skipped),
+        )
+        .as_bytes(),
+    );
+    for &q in &params.quantities {
+        out.extend_from_slice(format!(",\"{}\":[", q.name()).as_bytes());
+        let mut first = true;
+        for a in analyses {
+            for v in 0..a.input_vertex_count() {
+                if !first {
+                    out.push(b',');
+                }
+                first = false;
+                push_value(&mut out, q.value(a, a.welded_vertex(v)));
+            }
+        }
+        out.push(b']');
+    }
+    out.extend_from_slice(b"}\n");
+    out
+}

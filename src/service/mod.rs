@@ -1,0 +1,124 @@
+//! The HTTP service: the async edge over the engine and formats (they never import it).
+//!
+//! - [`config`]: `ServiceConfig`, flags and `BELTRAMI_*` variables of `beltrami serve`;
+//! - [`problem`]: RFC 9457 problem details and the mapping from engine errors;
+//! - [`jobs`]: bounded queue, worker tasks, the rayon compute pool, job store, expiry;
+//! - [`http`]: the axum router, middleware, handlers, DTOs, OpenAPI document.
+//!
+//! [`run`] is a library function (mini-redis style): `beltrami serve` and the integration tests
+//! call it with their own listener and shutdown signal.
+
+pub mod config;
+pub mod health;
+pub mod http;
+pub mod jobs;
+pub mod problem;
+
+use std::future::Future;
+use std::io;
+use std::sync::Arc;
+use std::time::Duration;
+
+use tokio::net::TcpListener;
+
+pub use self::config::ServiceConfig;
+use self::http::{AppState, metrics_handle, router};
+use self::jobs::JobManager;
+
+/// Serves on `listener` until `shutdown` completes, then shuts down gracefully: stops
+/// accepting connections, answers `/readyz` and new jobs with 503, cancels queued jobs, lets
+/// running jobs finish for up to `config.shutdown_grace_s` (then cancels them), and returns once
+/// open requests are answered (at most a second or two after the grace period).
+pub async fn run(
+    listener: TcpListener,
+    config: ServiceConfig,
+    shutdown: impl Future<Output = ()> + Send + 'static,
+) -> io::Result<()> {
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(config.compute_threads)
+        .thread_name(|i| format!("beltrami-compute-{i}"))
+        .build()
+        .map_err(io::Error::other)?;
+    let jobs = JobManager::start(&config, Arc::new(pool));
+    let grace = config.shutdown_grace();
+    let state = AppState {
+        config: Arc::new(config),
+        jobs: jobs.clone(),
+        metrics: metrics_handle(),
+    };
+    let app = router(state);
+    let (stop_tx, mut stop_rx) = tokio::sync::watch::channel(false);
+    let serve = axum::serve(listener, app).with_graceful_shutdown(async move {
+        let _ = stop_rx.wait_for(|s| *s).await;
+    });
+    let mut serve = std::pin::pin!(serve.into_future());
+    tokio::select! {
+        result = &mut serve => return result,
+        () = shutdown => {}
+    }
+    tracing::info!("shutting down: draining jobs");
+    // Draining first makes /readyz and new POSTs answer 503 on connections still open.
+    let drain = jobs.drain(grace);
+    let _ = stop_tx.send(true);
+    let bounded = async {
+        drain.await;
+        let _ = (&mut serve).await;
+    };
+    if tokio::time::timeout(grace + Duration::from_secs(2), bounded)
+        .await
+        .is_err()
+    {
+        tracing::warn!("shutdown: open requests did not finish in time; closing them");
+    }
+    Ok(())
+}
+
+/// Logging: text or JSON lines, filtered by `RUST_LOG` (default `info`).
+pub fn init_tracing(json: bool) {
+    use tracing_subscriber::EnvFilter;
+    let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info"));
+    let builder = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr);
+    let _ = if json {
+        builder.json().try_init()
+    } else {
+        builder.try_init()
+    };
+}
+
+/// Resolves on Ctrl-C or SIGTERM.
+pub async fn shutdown_signal() {
+    let ctrl_c = async {
+        let _ = tokio::signal::ctrl_c().await;
+    };
+    #[cfg(unix)]
+    let terminate = async {
+        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+            Ok(mut s) => {
+                s.recv().await;
+            }
+            Err(_) => std::future::pending::<()>().await,
+        }
+    };
+    #[cfg(not(unix))]
+    let terminate = std::future::pending::<()>();
+    tokio::select! {
+        () = ctrl_c => {},
+        () = terminate => {},
+    }
+}
+
+/// `beltrami serve`: binds `config.bind` and runs until Ctrl-C or SIGTERM.
+pub fn serve_main(config: ServiceConfig) -> io::Result<()> {
+    init_tracing(config.log_json);
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .thread_name("beltrami-io")
+        .build()?;
+    runtime.block_on(async move {
+        let listener = TcpListener::bind(config.bind).await?;
+        tracing::info!(address = %listener.local_addr()?, "listening");
+        run(listener, config, shutdown_signal()).await
+    })
+}
