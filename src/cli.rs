@@ -1,24 +1,28 @@
 //! The command-line front end: `beltrami curvature MESH [-o FILE]`, `beltrami generate`, and
 //! `beltrami serve` / `beltrami health URL` for the HTTP service.
 //!
-//! Thin by design: it reads bytes, calls the engine and a writer, and reports errors with the
-//! culprit named (file line, face, vertex). Exit status 0 on success, 2 for bad input or usage,
+//! Thin by design: it reads bytes and runs the service's own read-analyse-render step
+//! (`service::jobs::compute`) without the server, so file results equal HTTP results, and
+//! reports errors with the culprit named (file line, face, vertex). Exit status 0 on success, 2 for bad input or usage,
 //! 1 for I/O failures.
 
 use std::fs::File;
 use std::io::{self, BufWriter, Write};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use clap::{Parser, Subcommand, ValueEnum};
 
 use crate::engine::geometry::AreaKind;
-use crate::engine::io::obj::{ObjLimits, read_obj};
+use crate::engine::io::{MeshFormat, ReadLimits, sniff};
 use crate::engine::mesh::WeldMode;
-use crate::engine::{AnalysisParams, TriMesh, analyze_curvature, shapes};
+use crate::engine::shapes;
 use crate::formats::Quantity;
 use crate::formats::json::write_curvature_json;
+use crate::service::jobs::compute::{
+    Failure, JobControl, JobInput, JobOutput, JobParams, Representation, Resources, compute, render,
+};
 
 #[derive(Parser, Debug)]
 #[command(
@@ -49,11 +53,19 @@ pub enum Command {
 
 #[derive(clap::Args, Debug)]
 pub struct CurvatureArgs {
-    /// Input mesh (.obj).
+    /// Input mesh: .obj, .ply, .stl, .off, .json, .glb or .gltf (other extensions are sniffed).
     pub mesh: PathBuf,
-    /// Output file (.json); standard output if omitted.
+    /// Output file; its extension picks the format: .json (the default, also for standard
+    /// output), .npz (NumPy arrays) or .glb (the mesh with the values as vertex attributes and
+    /// a false-colour COLOR_0).
     #[arg(short, long)]
     pub output: Option<PathBuf>,
+    /// Quantity shown by the GLB output's COLOR_0.
+    #[arg(long, default_value = "mean_curvature")]
+    pub color_by: String,
+    /// Value range of the colormap as `LO,HI` (default: the 2nd to 98th percentile).
+    #[arg(long, value_parser = parse_range)]
+    pub color_range: Option<(f64, f64)>,
     /// Vertex area the averages are taken over.
     #[arg(long, value_enum, default_value_t = AreaArg::Mixed)]
     pub area: AreaArg,
@@ -83,6 +95,17 @@ impl From<AreaArg> for AreaKind {
             AreaArg::Voronoi => AreaKind::Voronoi,
             AreaArg::Barycentric => AreaKind::Barycentric,
         }
+    }
+}
+
+fn parse_range(s: &str) -> Result<(f64, f64), String> {
+    let (lo, hi) = s.split_once(',').ok_or("expected LO,HI")?;
+    let parse = |x: &str| x.trim().parse::<f64>().map_err(|e| format!("'{x}': {e}"));
+    let (lo, hi) = (parse(lo)?, parse(hi)?);
+    if lo.is_finite() && hi.is_finite() && lo < hi {
+        Ok((lo, hi))
+    } else {
+        Err(format!("expected finite LO < HI, got {lo},{hi}"))
     }
 }
 
@@ -182,24 +205,79 @@ pub fn main() -> ExitCode {
     }
 }
 
-/// Reads a mesh file; the format comes from the extension.
-pub fn read_mesh(path: &Path) -> Result<TriMesh, CliError> {
+/// The mesh format of a file: from its extension, else sniffed from its bytes.
+fn mesh_format(path: &Path, bytes: &[u8]) -> Result<MeshFormat, CliError> {
     let ext = path
         .extension()
         .and_then(|e| e.to_str())
         .map(str::to_ascii_lowercase)
         .unwrap_or_default();
-    let bytes = std::fs::read(path).map_err(|e| CliError::io(path, e))?;
-    match ext.as_str() {
-        "obj" => {
-            let obj = read_obj(&bytes, &ObjLimits::default())
-                .map_err(|e| CliError::input(format!("{}: {e}", path.display())))?;
-            TriMesh::new(obj.positions, obj.triangles)
-                .map_err(|e| CliError::input(format!("{}: {e}", path.display())))
-        }
-        other => Err(CliError::input(format!(
-            "{}: unsupported mesh format '.{other}' (supported: .obj)",
+    let by_extension = match ext.as_str() {
+        "obj" => Some(MeshFormat::Obj),
+        "ply" => Some(MeshFormat::Ply),
+        "stl" => Some(MeshFormat::Stl),
+        "off" => Some(MeshFormat::Off),
+        "json" => Some(MeshFormat::Json),
+        "glb" => Some(MeshFormat::Glb),
+        "gltf" => Some(MeshFormat::Gltf),
+        _ => None,
+    };
+    by_extension.or_else(|| sniff::sniff(bytes)).ok_or_else(|| {
+        CliError::input(format!(
+            "{}: unsupported mesh format '.{ext}': the extension is not one of obj, ply, stl, \
+             off, json, glb, gltf and the content looks like none of them",
             path.display()
+        ))
+    })
+}
+
+/// The files a `.gltf` document refers to by relative URI, read from its directory. Absolute
+/// paths, `..` and URL schemes are refused: a document must not make the tool read elsewhere.
+fn gltf_resources(path: &Path, document: &[u8]) -> Result<Resources, CliError> {
+    let json: serde_json::Value = serde_json::from_slice(document).map_err(|e| {
+        CliError::input(format!("{}: not a glTF JSON document: {e}", path.display()))
+    })?;
+    let dir = path.parent().unwrap_or(Path::new("."));
+    let mut resources = Resources::new();
+    for list in ["buffers", "images"] {
+        for item in json[list].as_array().into_iter().flatten() {
+            let Some(uri) = item["uri"].as_str() else {
+                continue;
+            };
+            if uri.starts_with("data:") || resources.contains_key(uri) {
+                continue;
+            }
+            let relative = Path::new(uri);
+            let safe = !uri.contains(':')
+                && relative
+                    .components()
+                    .all(|c| matches!(c, std::path::Component::Normal(_)));
+            if !safe {
+                return Err(CliError::input(format!(
+                    "{}: {list} URI '{uri}' is not a plain relative path",
+                    path.display()
+                )));
+            }
+            let file = dir.join(relative);
+            let bytes = std::fs::read(&file).map_err(|e| CliError::io(&file, e))?;
+            resources.insert(uri.to_string(), bytes);
+        }
+    }
+    Ok(resources)
+}
+
+/// The result representation for an output path: from its extension (JSON by default).
+fn representation(path: Option<&Path>) -> Result<Representation, CliError> {
+    let ext = path
+        .and_then(|p| p.extension())
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase);
+    match ext.as_deref() {
+        None | Some("json") => Ok(Representation::Json),
+        Some("npz") => Ok(Representation::Npz),
+        Some("glb") => Ok(Representation::Glb),
+        Some(other) => Err(CliError::input(format!(
+            "unsupported output format '.{other}' (supported: .json, .npz, .glb)"
         ))),
     }
 }
@@ -209,43 +287,73 @@ fn curvature(args: &CurvatureArgs) -> Result<(), CliError> {
         Some(list) => Quantity::parse_list(list).map_err(CliError::input)?,
         None => Quantity::DEFAULT.to_vec(),
     };
+    let color_by = Quantity::from_name(&args.color_by).ok_or_else(|| {
+        CliError::input(format!("unknown --color-by quantity '{}'", args.color_by))
+    })?;
+    let representation = representation(args.output.as_deref())?;
     let t0 = Instant::now();
-    let mesh = read_mesh(&args.mesh)?;
-    let t1 = Instant::now();
-    let mut params = AnalysisParams {
-        weld: args.weld,
-        ..Default::default()
+    let bytes = std::fs::read(&args.mesh).map_err(|e| CliError::io(&args.mesh, e))?;
+    let format = mesh_format(&args.mesh, &bytes)?;
+    let resources = if format == MeshFormat::Gltf {
+        gltf_resources(&args.mesh, &bytes)?
+    } else {
+        Resources::new()
     };
-    params.curvature.ring.area = args.area.into();
-    params.curvature.principal_directions = quantities.iter().any(|q| q.needs_directions());
-    let analysis = analyze_curvature(mesh, &params)
-        .map_err(|e| CliError::input(format!("{}: {e}", args.mesh.display())))?;
-    let t2 = Instant::now();
-    let area = params.curvature.ring.area;
-    match &args.output {
-        Some(path) => {
-            let file = File::create(path).map_err(|e| CliError::io(path, e))?;
-            let mut w = BufWriter::with_capacity(1 << 20, file);
-            write_curvature_json(&mut w, &analysis, &quantities, area)
-                .map_err(|e| CliError::io(path, e))?;
+    // The service's own read-and-analyse step, so that the CLI gives the same results.
+    let input = JobInput {
+        body: bytes.into(),
+        format,
+        resources: resources.into(),
+    };
+    let params = JobParams {
+        quantities,
+        color_by,
+        color_range: args.color_range,
+        weld: args.weld,
+        area: args.area.into(),
+    };
+    let failed = |f: Failure| match f {
+        Failure::Problem(p) => CliError::input(format!("{}: {}", args.mesh.display(), p.detail)),
+        Failure::Cancelled => CliError::input("cancelled"),
+    };
+    let output = compute(
+        &input,
+        &params,
+        &ReadLimits::default(),
+        &JobControl::default(),
+        Duration::ZERO,
+    )
+    .map_err(failed)?;
+    let t1 = Instant::now();
+    let out_path = args.output.as_deref().unwrap_or(Path::new("<stdout>"));
+    let mut sink: Box<dyn Write> = match &args.output {
+        Some(path) => Box::new(BufWriter::with_capacity(
+            1 << 20,
+            File::create(path).map_err(|e| CliError::io(path, e))?,
+        )),
+        None => Box::new(BufWriter::with_capacity(1 << 20, io::stdout().lock())),
+    };
+    match (&output, representation) {
+        // Streamed: a million-vertex JSON result is never held in memory whole.
+        (JobOutput::Mesh { analysis, .. }, Representation::Json) => {
+            write_curvature_json(&mut sink, analysis, &params.quantities, params.area)
         }
-        None => {
-            let stdout = io::stdout();
-            let mut w = BufWriter::with_capacity(1 << 20, stdout.lock());
-            write_curvature_json(&mut w, &analysis, &quantities, area)
-                .map_err(|e| CliError::io(Path::new("<stdout>"), e))?;
+        _ => {
+            let rendered = render(&output, &params, representation)
+                .map_err(|p| CliError::input(format!("{}: {}", args.mesh.display(), p.detail)))?;
+            sink.write_all(&rendered)
         }
     }
-    let t3 = Instant::now();
+    .and_then(|()| sink.flush())
+    .map_err(|e| CliError::io(out_path, e))?;
+    let t2 = Instant::now();
     if args.timings {
         eprintln!(
-            "read {:.3} s, analyze {:.3} s, write {:.3} s, total {:.3} s ({} vertices, {} faces)",
+            "read + analyze {:.3} s, write {:.3} s, total {:.3} s ({} input vertices)",
             (t1 - t0).as_secs_f64(),
             (t2 - t1).as_secs_f64(),
-            (t3 - t2).as_secs_f64(),
-            (t3 - t0).as_secs_f64(),
-            analysis.input_vertex_count(),
-            analysis.welded.mesh.face_count(),
+            (t2 - t0).as_secs_f64(),
+            output.vertex_count(),
         );
     }
     Ok(())

@@ -138,3 +138,82 @@ fn bad_input_names_the_line_and_exits_2() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("unsupported mesh format"));
 }
+
+#[test]
+fn every_input_format_and_output_format_from_the_extension() {
+    // One tetrahedron in four formats; the PLY/OFF/JSON vertex order is the records' order,
+    // STL's is the facet corners' (3 per facet, welded for the geometry).
+    let positions = [
+        [0.0, 0.0, 0.0],
+        [1.0, 0.0, 0.0],
+        [0.0, 1.0, 0.0],
+        [0.0, 0.0, 1.0],
+    ];
+    let faces = [[0, 2, 1], [0, 1, 3], [1, 2, 3], [0, 3, 2]];
+    let v = |i: usize| {
+        format!(
+            "{} {} {}",
+            positions[i][0], positions[i][1], positions[i][2]
+        )
+    };
+    let mut ply = String::from(
+        "ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\nproperty float y\nproperty float z\nelement face 4\nproperty list uchar int vertex_indices\nend_header\n",
+    );
+    let mut off = String::from("OFF\n4 4 0\n");
+    for i in 0..4 {
+        ply += &format!("{}\n", v(i));
+        off += &format!("{}\n", v(i));
+    }
+    let mut stl = String::from("solid t\n");
+    for f in &faces {
+        ply += &format!("3 {} {} {}\n", f[0], f[1], f[2]);
+        off += &format!("3 {} {} {}\n", f[0], f[1], f[2]);
+        stl += "facet normal 0 0 0\nouter loop\n";
+        for &i in f {
+            stl += &format!("vertex {}\n", v(i));
+        }
+        stl += "endloop\nendfacet\n";
+    }
+    stl += "endsolid t\n";
+    let json = serde_json::json!({ "vertices": positions, "faces": faces }).to_string();
+    for (name, text, vertex_count) in [
+        ("t.ply", ply, 4),
+        ("t.off", off, 4),
+        ("t.stl", stl, 12),
+        ("t.json", json, 4),
+    ] {
+        let path = scratch(name);
+        std::fs::write(&path, text).unwrap();
+        let result = run_json(&["curvature", path.to_str().unwrap()]);
+        assert_eq!(result["vertex_count"], vertex_count, "{name}");
+        assert_eq!(result["summary"]["euler_characteristic"], 2, "{name}");
+        let h = result["mean_curvature"].as_array().unwrap();
+        assert!(
+            h.iter().all(|x| x.as_f64().unwrap() > 0.0),
+            "{name}: outward winding, H > 0"
+        );
+        for (ext, magic) in [("npz", &b"PK"[..]), ("glb", &b"glTF"[..])] {
+            let out = scratch(&format!("{name}.{ext}"));
+            let status = beltrami()
+                .arg("curvature")
+                .arg(&path)
+                .arg("-o")
+                .arg(&out)
+                .status()
+                .unwrap();
+            assert!(status.success(), "{name} -> {ext}");
+            assert!(
+                std::fs::read(&out).unwrap().starts_with(magic),
+                "{name} -> {ext}"
+            );
+        }
+    }
+    let out = beltrami()
+        .args(["curvature", "-o"])
+        .arg(scratch("x.vtk"))
+        .arg(scratch("t.ply"))
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("unsupported output format"));
+}
