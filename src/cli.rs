@@ -31,8 +31,17 @@ use crate::service::jobs::compute::{
     about = "Discrete differential-geometry operators (Meyer et al. 2002)"
 )]
 pub struct Cli {
+    /// Without a subcommand, `beltrami` runs the service (`serve` with its defaults and the
+    /// `BELTRAMI_*` environment), so that plain `cargo run --release` starts it.
     #[command(subcommand)]
-    pub command: Command,
+    pub command: Option<Command>,
+}
+
+/// `serve`'s configuration from the environment alone.
+#[derive(Parser, Debug)]
+struct ServeDefaults {
+    #[command(flatten)]
+    config: crate::service::ServiceConfig,
 }
 
 #[derive(Subcommand, Debug)]
@@ -180,7 +189,10 @@ impl CliError {
 /// Runs the command line; returns the process exit status.
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
-    let result = match cli.command {
+    let command = cli
+        .command
+        .unwrap_or_else(|| Command::Serve(ServeDefaults::parse_from(["beltrami"]).config));
+    let result = match command {
         Command::Curvature(args) => curvature(&args),
         Command::Generate(args) => generate(&args),
         Command::Serve(config) => crate::service::serve_main(config).map_err(|e| CliError {
