@@ -28,8 +28,10 @@ pub fn push_number(out: &mut Vec<u8>, x: f64) {
     }
 }
 
+/// Appends one vertex's value: a number, a 3-array, a quoted name or an integer; `null` for
+/// anything undefined.
 #[inline]
-fn push_value(out: &mut Vec<u8>, value: Value) {
+pub fn push_value(out: &mut Vec<u8>, value: Value) {
     match value {
         Value::Scalar(x) => push_number(out, x),
         Value::Vector(v) => {

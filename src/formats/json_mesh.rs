@@ -684,6 +684,7 @@ impl Visitor<'_> for Index {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::engine::shapes::SplitMix64;
 
     fn complex(text: &str) -> Result<JsonComplex, ReadError> {
         read_json_complex(text.as_bytes(), &ReadLimits::default())
@@ -987,25 +988,9 @@ mod tests {
         assert_eq!(e.kind, ReadErrorKind::TooLarge { limit: 1 });
     }
 
-    /// xorshift64*: a tiny deterministic generator, to avoid a dependency.
-    struct Rng(u64);
-
-    impl Rng {
-        fn next(&mut self) -> u64 {
-            self.0 ^= self.0 >> 12;
-            self.0 ^= self.0 << 25;
-            self.0 ^= self.0 >> 27;
-            self.0.wrapping_mul(0x2545_f491_4f6c_dd1d)
-        }
-
-        fn below(&mut self, n: u64) -> u64 {
-            self.next() % n
-        }
-    }
-
     #[test]
     fn mutated_bytes_never_panic() {
-        let mut rng = Rng(0x2545_f491_4f6c_dd1d);
+        let mut rng = SplitMix64::new(0x2545_f491_4f6c_dd1d);
         let limits = ReadLimits {
             max_vertices: 20,
             max_triangles: 20,

@@ -14,6 +14,8 @@ pub mod off;
 pub mod ply;
 pub mod sniff;
 pub mod stl;
+#[cfg(test)]
+pub(crate) mod test_support;
 
 use std::fmt;
 

@@ -563,6 +563,7 @@ fn first_repeat(polygon: &[u32]) -> Option<u32> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::engine::shapes::SplitMix64;
 
     /// Reads with one chunk and with tiny chunks, checks they agree, returns the result.
     fn read_all_ways(bytes: &[u8], limits: &ObjLimits) -> Result<ObjMesh, ObjError> {
@@ -936,29 +937,13 @@ mod tests {
         assert!(split_chunks(b"", 4).is_empty());
     }
 
-    /// xorshift64*: a tiny deterministic generator, to avoid a dependency.
-    struct Rng(u64);
-
-    impl Rng {
-        fn next(&mut self) -> u64 {
-            self.0 ^= self.0 >> 12;
-            self.0 ^= self.0 << 25;
-            self.0 ^= self.0 >> 27;
-            self.0.wrapping_mul(0x2545_f491_4f6c_dd1d)
-        }
-
-        fn below(&mut self, n: u64) -> u64 {
-            self.next() % n
-        }
-    }
-
     /// A random valid OBJ mixing every supported form; with `vertices` vertices up front
     /// plus more interleaved.
-    fn random_obj(rng: &mut Rng, vertices: usize, faces: usize) -> String {
+    fn random_obj(rng: &mut SplitMix64, vertices: usize, faces: usize) -> String {
         let mut out = String::new();
         let mut count = 0usize;
-        let vertex = |out: &mut String, rng: &mut Rng, count: &mut usize| {
-            let x = (rng.next() as f64 / u64::MAX as f64 - 0.5) * 1e3;
+        let vertex = |out: &mut String, rng: &mut SplitMix64, count: &mut usize| {
+            let x = (rng.next_u64() as f64 / u64::MAX as f64 - 0.5) * 1e3;
             let sep = if rng.below(4) == 0 { "\t" } else { " " };
             out.push_str(&format!("v {x}{sep}{} {:e}", rng.below(100), x / 7.0));
             if rng.below(5) == 0 {
@@ -978,7 +963,7 @@ mod tests {
                 3 => out.push_str("vt 0.5 0.5"),
                 4 => out.push_str("l 1 2"),
                 _ => {
-                    let n = 3 + rng.below(4) as usize;
+                    let n = (3 + rng.below(4) as usize).min(count);
                     let mut picked: Vec<usize> = Vec::new();
                     while picked.len() < n {
                         let v = rng.below(count as u64) as usize;
@@ -1011,7 +996,7 @@ mod tests {
 
     #[test]
     fn parity_between_chunkings() {
-        let mut rng = Rng(0x9e37_79b9_7f4a_7c15);
+        let mut rng = SplitMix64::new(0x9e37_79b9_7f4a_7c15);
         let limits = ObjLimits::default();
         for round in 0..20 {
             let text = random_obj(&mut rng, 5 + round * 3, 200);
@@ -1037,7 +1022,7 @@ mod tests {
 
     #[test]
     fn mutated_bytes_never_panic_and_chunkings_agree() {
-        let mut rng = Rng(0x2545_f491_4f6c_dd1d);
+        let mut rng = SplitMix64::new(0x2545_f491_4f6c_dd1d);
         let limits = ObjLimits {
             max_vertices: 40,
             max_triangles: 60,

@@ -342,6 +342,8 @@ fn read_numbers(tokens: &mut Tokens<'_>, what: &str, after: &str) -> Result<[f64
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::engine::io::test_support::mutate;
+    use crate::engine::shapes::SplitMix64;
 
     const LIMITS: ReadLimits = ReadLimits {
         max_vertices: 50_000_000,
@@ -571,25 +573,9 @@ mod tests {
         assert_eq!(e.location, Some(Location::Line(9)));
     }
 
-    /// xorshift64*: a tiny deterministic generator, to avoid a dependency.
-    struct Rng(u64);
-
-    impl Rng {
-        fn next(&mut self) -> u64 {
-            self.0 ^= self.0 >> 12;
-            self.0 ^= self.0 << 25;
-            self.0 ^= self.0 >> 27;
-            self.0.wrapping_mul(0x2545_f491_4f6c_dd1d)
-        }
-
-        fn below(&mut self, n: u64) -> u64 {
-            self.next() % n
-        }
-    }
-
     #[test]
     fn mutated_bytes_never_panic() {
-        let mut rng = Rng(0x2545_f491_4f6c_dd1d);
+        let mut rng = SplitMix64::new(0x2545_f491_4f6c_dd1d);
         let limits = ReadLimits {
             max_vertices: 30,
             max_triangles: 10,
@@ -602,20 +588,7 @@ mod tests {
         let alphabet = b" \n\r-.0123456789eanfxsolidvrtEX\x00\xff";
         for round in 0..2000 {
             let mut bytes = seeds[round % seeds.len()].clone();
-            for _ in 0..1 + rng.below(4) {
-                let at = rng.below(bytes.len() as u64) as usize;
-                match rng.below(4) {
-                    0 => bytes[at] = alphabet[rng.below(alphabet.len() as u64) as usize],
-                    1 => bytes[at] = rng.next() as u8,
-                    2 => bytes.truncate(at),
-                    _ => {
-                        bytes.remove(at);
-                    }
-                }
-                if bytes.is_empty() {
-                    break;
-                }
-            }
+            mutate(&mut bytes, &mut rng, alphabet);
             if let Ok(mesh) = read_stl(&bytes, &limits) {
                 assert_eq!(mesh.positions.len(), 3 * mesh.triangles.len());
             }

@@ -22,10 +22,9 @@ use crate::engine::mesh::WeldMode;
 use crate::engine::{AnalysisParams, CurvatureAnalysis, TriMesh, analyze_curvature};
 use crate::formats::Quantity;
 use crate::formats::gltf::{augment_gltf, mesh_to_glb, quantity_attribute, quantity_color};
-use crate::formats::json::{push_number, summary_json, write_curvature_json};
+use crate::formats::json::{push_value, summary_json, write_curvature_json};
 use crate::formats::json_mesh::read_json_mesh;
 use crate::formats::npz::write_curvature_npz;
-use crate::formats::quantities::Value as QuantityValue;
 use crate::service::problem::Problem;
 
 /// Uploaded files of a multipart glTF, by name (`uri` as the document writes it).
@@ -317,32 +316,6 @@ pub fn render(
             augment_gltf(document, &lookup, meshes, &attributes, colors.as_deref())
                 .map_err(|e| Problem::from_read_error(&e))
         }
-    }
-}
-
-fn push_value(out: &mut Vec<u8>, value: QuantityValue) {
-    match value {
-        QuantityValue::Scalar(x) => push_number(out, x),
-        QuantityValue::Vector(v) => {
-            if v.iter().all(|c| c.is_finite()) {
-                out.push(b'[');
-                for (k, c) in v.iter().enumerate() {
-                    if k > 0 {
-                        out.push(b',');
-                    }
-                    push_number(out, *c);
-                }
-                out.push(b']');
-            } else {
-                out.extend_from_slice(b"null");
-            }
-        }
-        QuantityValue::Name(name) => {
-            out.push(b'"');
-            out.extend_from_slice(name.as_bytes());
-            out.push(b'"');
-        }
-        QuantityValue::Bits(bits) => out.extend_from_slice(bits.to_string().as_bytes()),
     }
 }
 
