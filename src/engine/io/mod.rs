@@ -16,6 +16,7 @@ pub mod sniff;
 pub mod stl;
 #[cfg(test)]
 pub(crate) mod test_support;
+pub(crate) mod text;
 
 use std::fmt;
 

@@ -33,8 +33,7 @@
 //! arrays. Phase 2 then parses all chunks in parallel, straight into disjoint slices of the
 //! output arrays, which are allocated once, with exact sizes capped by the limits.
 
-use std::collections::HashSet;
-
+use crate::engine::io::text::{first_repeat, quote};
 use rayon::prelude::*;
 
 /// Limits checked while parsing, before allocation grows past them.
@@ -401,17 +400,6 @@ fn syntax(line: usize, message: String) -> ObjError {
     ObjError::Syntax { line, message }
 }
 
-/// Quotes a field in an error message, shortened so that hostile input cannot bloat it.
-fn quote(field: &[u8]) -> String {
-    const MAX: usize = 40;
-    let shown = String::from_utf8_lossy(&field[..field.len().min(MAX)]);
-    if field.len() > MAX {
-        format!("`{shown}...`")
-    } else {
-        format!("`{shown}`")
-    }
-}
-
 /// The fields after `v`: `x y z` and optional further numbers (validated, then ignored).
 /// `vertex` is the 0-based index of this vertex, for the error.
 fn parse_vertex<'a>(
@@ -545,19 +533,6 @@ fn parse_int_prefix(field: &[u8]) -> Option<(i64, &[u8])> {
         value = value.checked_mul(10)?.checked_add(i64::from(b - b'0'))?;
     }
     Some((if negative { -value } else { value }, &rest[digits..]))
-}
-
-/// The first vertex of `polygon` that repeats an earlier one.
-fn first_repeat(polygon: &[u32]) -> Option<u32> {
-    if polygon.len() <= 32 {
-        // Quadratic but allocation-free: polygons are almost always tiny.
-        (1..polygon.len())
-            .find(|&j| polygon[..j].contains(&polygon[j]))
-            .map(|j| polygon[j])
-    } else {
-        let mut seen = HashSet::with_capacity(polygon.len());
-        polygon.iter().copied().find(|&v| !seen.insert(v))
-    }
 }
 
 #[cfg(test)]

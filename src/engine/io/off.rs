@@ -21,19 +21,14 @@
 //! capacities are capped by what the remaining bytes can hold (a vertex line takes at least 6
 //! bytes, `0 0 0\n`; a triangle line 8, `3 0 1 2\n`).
 
-use std::collections::HashSet;
-
 use super::{Location, MeshFormat, ReadError, ReadErrorKind, ReadLimits, ReadMesh};
+use crate::engine::io::text::{Records, first_repeat, parse_f64, parse_int, quote, tokens};
 
 /// Reads an OFF file held in memory; see the module docs.
 pub fn read_off(bytes: &[u8], limits: &ReadLimits) -> Result<ReadMesh, ReadError> {
     let bytes = bytes.strip_prefix(b"\xef\xbb\xbf").unwrap_or(bytes);
-    let mut lines = Lines {
-        text: bytes,
-        pos: 0,
-        line: 0,
-    };
-    let Some((header, line)) = lines.next_line() else {
+    let mut lines = Records::new(bytes, 1, Some(b'#'));
+    let Some((header, line)) = lines.next_record() else {
         return Err(syntax(
             Location::Line(1),
             "the file is empty: an OFF file starts with `OFF`".into(),
@@ -67,9 +62,9 @@ pub fn read_off(bytes: &[u8], limits: &ReadLimits) -> Result<ReadMesh, ReadError
         ));
     }
     if counts.is_empty() {
-        let Some((text, line)) = lines.next_line() else {
+        let Some((text, line)) = lines.next_record() else {
             return Err(syntax(
-                Location::Line(lines.line.max(1)),
+                Location::Line(lines.line().max(1)),
                 "the file ends before the `V F E` counts line".into(),
             ));
         };
@@ -117,10 +112,10 @@ pub fn read_off(bytes: &[u8], limits: &ReadLimits) -> Result<ReadMesh, ReadError
         ));
     }
 
-    let remaining = bytes.len() - lines.pos;
+    let remaining = bytes.len() - lines.position();
     let mut positions = Vec::with_capacity(vertex_count.min(remaining / 6));
     for i in 0..vertex_count {
-        let Some((text, line)) = lines.next_line() else {
+        let Some((text, line)) = lines.next_record() else {
             return Err(ended(
                 &lines,
                 format!("after {i} of {vertex_count} vertices"),
@@ -129,11 +124,11 @@ pub fn read_off(bytes: &[u8], limits: &ReadLimits) -> Result<ReadMesh, ReadError
         positions.push(parse_vertex(text, line, i)?);
     }
 
-    let remaining = bytes.len() - lines.pos;
+    let remaining = bytes.len() - lines.position();
     let mut triangles = Vec::with_capacity(face_count.min(remaining / 8));
     let mut polygon: Vec<u32> = Vec::with_capacity(16);
     for i in 0..face_count {
-        let Some((text, line)) = lines.next_line() else {
+        let Some((text, line)) = lines.next_record() else {
             return Err(ended(&lines, format!("after {i} of {face_count} faces")));
         };
         parse_face(text, line, i, vertex_count, &mut polygon)?;
@@ -198,12 +193,8 @@ pub(crate) fn parse_keyword(token: &[u8]) -> Option<Keyword> {
 /// The first token of the first non-blank, non-comment line (after a byte-order mark).
 pub(crate) fn first_token(bytes: &[u8]) -> Option<&[u8]> {
     let bytes = bytes.strip_prefix(b"\xef\xbb\xbf").unwrap_or(bytes);
-    let mut lines = Lines {
-        text: bytes,
-        pos: 0,
-        line: 0,
-    };
-    let (text, _) = lines.next_line()?;
+    let mut lines = Records::new(bytes, 1, Some(b'#'));
+    let (text, _) = lines.next_record()?;
     tokens(text).next()
 }
 
@@ -221,60 +212,11 @@ fn syntax(location: Location, message: String) -> ReadError {
 }
 
 /// The file ended early: located at its last line.
-fn ended(lines: &Lines<'_>, what: String) -> ReadError {
+fn ended(lines: &Records<'_>, what: String) -> ReadError {
     syntax(
-        Location::Line(lines.line.max(1)),
+        Location::Line(lines.line().max(1)),
         format!("the file ends {what}"),
     )
-}
-
-/// Quotes a token in an error message, shortened so that hostile input cannot bloat it.
-fn quote(token: &[u8]) -> String {
-    const MAX: usize = 40;
-    let shown = String::from_utf8_lossy(&token[..token.len().min(MAX)]);
-    if token.len() > MAX {
-        format!("`{shown}...`")
-    } else {
-        format!("`{shown}`")
-    }
-}
-
-fn tokens(line: &[u8]) -> impl Iterator<Item = &[u8]> {
-    line.split(|b| b.is_ascii_whitespace())
-        .filter(|t| !t.is_empty())
-}
-
-fn parse_int(token: &[u8]) -> Option<i64> {
-    std::str::from_utf8(token).ok()?.parse().ok()
-}
-
-fn parse_f64(token: &[u8]) -> Option<f64> {
-    std::str::from_utf8(token).ok()?.parse().ok()
-}
-
-/// The data lines of the file, comments stripped, blank ones skipped.
-struct Lines<'a> {
-    text: &'a [u8],
-    pos: usize,
-    /// Number of the line last read (0 before the first).
-    line: usize,
-}
-
-impl<'a> Lines<'a> {
-    fn next_line(&mut self) -> Option<(&'a [u8], usize)> {
-        while self.pos < self.text.len() {
-            let rest = &self.text[self.pos..];
-            let len = memchr::memchr(b'\n', rest).unwrap_or(rest.len());
-            self.pos += (len + 1).min(rest.len());
-            self.line += 1;
-            let line = &rest[..len];
-            let data = &line[..memchr::memchr(b'#', line).unwrap_or(line.len())];
-            if data.iter().any(|b| !b.is_ascii_whitespace()) {
-                return Some((data, self.line));
-            }
-        }
-        None
-    }
 }
 
 fn parse_vertex(text: &[u8], line: usize, i: usize) -> Result<[f64; 3], ReadError> {
@@ -364,18 +306,6 @@ fn parse_face(
         ));
     }
     Ok(())
-}
-
-/// The first vertex of `polygon` that repeats an earlier one.
-fn first_repeat(polygon: &[u32]) -> Option<u32> {
-    if polygon.len() <= 32 {
-        (1..polygon.len())
-            .find(|&j| polygon[..j].contains(&polygon[j]))
-            .map(|j| polygon[j])
-    } else {
-        let mut seen = HashSet::with_capacity(polygon.len());
-        polygon.iter().copied().find(|&v| !seen.insert(v))
-    }
 }
 
 #[cfg(test)]

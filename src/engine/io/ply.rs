@@ -38,9 +38,8 @@
 //! are skipped); `nan` and `inf` are read and then rejected as non-finite coordinates. Bytes after
 //! the last declared element are ignored.
 
-use std::collections::HashSet;
-
 use super::{Location, MeshFormat, ReadError, ReadErrorKind, ReadLimits, ReadMesh};
+use crate::engine::io::text::{Records, first_repeat, parse_f64, parse_int, quote, tokens};
 
 /// Reads a PLY file held in memory; see the module docs.
 pub fn read_ply(bytes: &[u8], limits: &ReadLimits) -> Result<ReadMesh, ReadError> {
@@ -133,17 +132,6 @@ fn empty(message: &str) -> ReadError {
         kind: ReadErrorKind::Empty,
         location: None,
         message: message.into(),
-    }
-}
-
-/// Quotes a token in an error message, shortened so that hostile input cannot bloat it.
-fn quote(token: &[u8]) -> String {
-    const MAX: usize = 40;
-    let shown = String::from_utf8_lossy(&token[..token.len().min(MAX)]);
-    if token.len() > MAX {
-        format!("`{shown}...`")
-    } else {
-        format!("`{shown}`")
     }
 }
 
@@ -269,11 +257,6 @@ fn min_record_size(element: &Element, encoding: Encoding) -> usize {
             (PropertyType::List { count, .. }, _) => count.size(),
         })
         .sum()
-}
-
-fn tokens(line: &[u8]) -> impl Iterator<Item = &[u8]> {
-    line.split(|b| b.is_ascii_whitespace())
-        .filter(|t| !t.is_empty())
 }
 
 fn parse_header(bytes: &[u8]) -> Result<Header, ReadError> {
@@ -629,18 +612,6 @@ fn too_few_indices(n: usize, i: usize, at: Location) -> ReadError {
     )
 }
 
-/// The first vertex of `polygon` that repeats an earlier one.
-fn first_repeat(polygon: &[u32]) -> Option<u32> {
-    if polygon.len() <= 32 {
-        (1..polygon.len())
-            .find(|&j| polygon[..j].contains(&polygon[j]))
-            .map(|j| polygon[j])
-    } else {
-        let mut seen = HashSet::with_capacity(polygon.len());
-        polygon.iter().copied().find(|&v| !seen.insert(v))
-    }
-}
-
 /// A position in the whole file (offsets in errors are file offsets).
 struct Cursor<'a> {
     bytes: &'a [u8],
@@ -748,39 +719,6 @@ fn read_binary(
     Ok(())
 }
 
-/// The payload's lines, numbered from the line after `end_header`.
-struct Lines<'a> {
-    text: &'a [u8],
-    pos: usize,
-    /// Number of the line last returned (or of the header's last line at first).
-    line: usize,
-}
-
-impl<'a> Lines<'a> {
-    /// The next non-blank line and its number.
-    fn next_record(&mut self) -> Option<(&'a [u8], usize)> {
-        while self.pos < self.text.len() {
-            let rest = &self.text[self.pos..];
-            let len = memchr::memchr(b'\n', rest).unwrap_or(rest.len());
-            self.pos += (len + 1).min(rest.len());
-            self.line += 1;
-            let line = &rest[..len];
-            if line.iter().any(|b| !b.is_ascii_whitespace()) {
-                return Some((line, self.line));
-            }
-        }
-        None
-    }
-}
-
-fn parse_f64(token: &[u8]) -> Option<f64> {
-    std::str::from_utf8(token).ok()?.parse().ok()
-}
-
-fn parse_int(token: &[u8]) -> Option<i64> {
-    std::str::from_utf8(token).ok()?.parse().ok()
-}
-
 fn read_ascii(
     payload: &[u8],
     first_line: usize,
@@ -788,11 +726,7 @@ fn read_ascii(
     plan: &Plan,
     out: &mut Output,
 ) -> Result<(), ReadError> {
-    let mut lines = Lines {
-        text: payload,
-        pos: 0,
-        line: first_line - 1,
-    };
+    let mut lines = Records::new(payload, first_line, None);
     for (e, element) in header.elements.iter().enumerate() {
         let is_vertex = plan.vertex == Some(e);
         let is_face = plan.face == Some(e);
@@ -807,7 +741,7 @@ fn read_ascii(
         for i in 0..element.count {
             let Some((text, line)) = lines.next_record() else {
                 return Err(syntax(
-                    Location::Line(lines.line.max(1)),
+                    Location::Line(lines.line().max(1)),
                     format!(
                         "the file ends before {what} {i} (the header declares {} `{}` records)",
                         element.count, element.name

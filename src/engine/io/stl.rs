@@ -23,6 +23,7 @@
 //! line layout is free. Errors carry the 1-based line (`Location::Line`) and name the facet.
 
 use super::{Location, MeshFormat, ReadError, ReadErrorKind, ReadLimits, ReadMesh};
+use crate::engine::io::text::quote;
 
 /// Reads a binary or ASCII STL file held in memory; see the module docs.
 pub fn read_stl(bytes: &[u8], limits: &ReadLimits) -> Result<ReadMesh, ReadError> {
@@ -215,17 +216,6 @@ impl<'a> Tokens<'a> {
     fn skip_line(&mut self) {
         let rest = &self.text[self.pos..];
         self.pos += memchr::memchr(b'\n', rest).unwrap_or(rest.len());
-    }
-}
-
-/// Quotes a token in an error message, shortened so that hostile input cannot bloat it.
-fn quote(token: &[u8]) -> String {
-    const MAX: usize = 40;
-    let shown = String::from_utf8_lossy(&token[..token.len().min(MAX)]);
-    if token.len() > MAX {
-        format!("`{shown}...`")
-    } else {
-        format!("`{shown}`")
     }
 }
 
