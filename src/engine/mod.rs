@@ -12,6 +12,7 @@ pub mod analysis;
 pub mod error;
 pub mod geometry;
 pub mod io;
+pub mod linalg;
 pub mod mesh;
 pub mod operators;
 pub mod parallel;
