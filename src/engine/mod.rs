@@ -17,6 +17,7 @@ pub mod mesh;
 pub mod operators;
 pub mod parallel;
 pub mod shapes;
+pub mod smoothing;
 pub mod status;
 pub mod vector;
 

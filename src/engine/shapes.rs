@@ -202,6 +202,75 @@ pub fn monge_curvatures(fx: f64, fy: f64, fxx: f64, fxy: f64, fyy: f64) -> (f64,
     (h, k)
 }
 
+/// The axis-aligned cube `[-half, half]^3`, each face an `n x n` grid of squares split along one
+/// diagonal, welded along the edges (`6 n^2 + 2` vertices, `12 n^2` faces), wound
+/// counter-clockwise seen from outside.
+pub fn cube(n: usize, half: f64) -> TriMesh {
+    assert!(n >= 1, "at least one square per face side");
+    let mut index = std::collections::HashMap::new();
+    let mut positions = Vec::new();
+    let mut vertex = |p: [i64; 3]| -> u32 {
+        *index.entry(p).or_insert_with(|| {
+            positions.push(p.map(|c| c as f64 / n as f64 * 2.0 * half - half));
+            (positions.len() - 1) as u32
+        })
+    };
+    let n_i = n as i64;
+    let mut faces = Vec::with_capacity(12 * n * n);
+    // For each face: the fixed axis, its side, and two in-plane axes ordered so that
+    // (u, v, outward normal) is right-handed.
+    for (axis, side) in [(0, 0), (0, 1), (1, 0), (1, 1), (2, 0), (2, 1)] {
+        let (mut u, mut v) = ((axis + 1) % 3, (axis + 2) % 3);
+        if side == 0 {
+            std::mem::swap(&mut u, &mut v);
+        }
+        let at = |i: i64, j: i64| {
+            let mut p = [0i64; 3];
+            p[axis] = side * n_i;
+            p[u] = i;
+            p[v] = j;
+            p
+        };
+        for j in 0..n_i {
+            for i in 0..n_i {
+                let [a, b, c, d] =
+                    [at(i, j), at(i + 1, j), at(i + 1, j + 1), at(i, j + 1)].map(&mut vertex);
+                faces.push([a, b, c]);
+                faces.push([a, c, d]);
+            }
+        }
+    }
+    TriMesh::from_valid_parts(positions, faces)
+}
+
+/// Moves every vertex of `mesh` along its area-weighted normal by a seeded uniform offset in
+/// `[-amplitude, amplitude]` (mesh units): the noise model of the paper's Fig. 7.
+pub fn with_normal_noise(mesh: &TriMesh, amplitude: f64, seed: u64) -> TriMesh {
+    use crate::engine::vector::{axpy, cross, normalized, sub};
+    let p = mesh.positions();
+    let mut normals = vec![[0.0; 3]; p.len()];
+    for f in mesh.faces() {
+        let [a, b, c] = f.map(|i| &p[i as usize]);
+        let area_vector = cross(&sub(b, a), &sub(c, a));
+        for &v in f {
+            axpy(&mut normals[v as usize], 1.0, &area_vector);
+        }
+    }
+    let mut rng = SplitMix64::new(seed);
+    let positions = p
+        .iter()
+        .zip(&normals)
+        .map(|(x, n)| {
+            let mut x = *x;
+            if let Some(n) = normalized(n) {
+                axpy(&mut x, rng.symmetric(amplitude), &n);
+            }
+            x
+        })
+        .collect();
+    TriMesh::from_valid_parts(positions, mesh.faces().to_vec())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

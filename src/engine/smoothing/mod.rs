@@ -1,0 +1,406 @@
+//! Mesh smoothing by implicit curvature flows (Meyer et al. 2002, section 6.3; Desbrun et al.
+//! 1999 for implicit fairing).
+//!
+//! Both flows move vertices against the mean curvature normal `K = M^-1 L x` (eq. 8) and are
+//! integrated by backward Euler, one sparse solve per step:
+//!
+//! - [`SmoothMethod::Implicit`]: mean curvature flow `dx/dt = -K`, so
+//!   `(M + dt L) x' = M x` with `L` the cotangent stiffness and `M = diag(A_mixed)`; symmetric
+//!   positive definite, solved by sparse Cholesky.
+//! - [`SmoothMethod::Anisotropic`]: the weighted flow `dx_i/dt = -w_i K_i` with the weights of
+//!   section 6.3 ([`weights`]), so `(M + dt W L) x' = M x`; not symmetric, solved by sparse LU.
+//!
+//! Units: the time step is given as a multiple of the squared mean edge length of the input
+//! (`dt = time_step * h^2`), and the anisotropic threshold as a multiple of `1 / h`, so the same
+//! parameters act the same on a mesh in millimetres and in metres. The symbolic factorisation is
+//! computed once and reused by every step (the pattern depends on the topology only).
+//!
+//! Constraints: fixed vertices (the boundary, by default, and vertices without area) keep their
+//! positions exactly; they are eliminated symmetrically so the isotropic system stays symmetric.
+//! Closed components keep their enclosed volume when [`SmoothParams::preserve_volume`] is set, by
+//! rescaling each about its volume centroid after every step ([`volume`]).
+//!
+//! The engine smooths the welded mesh, so every copy of a welded vertex moves together and seams
+//! never open; callers map the result back to their input vertices.
+
+pub mod feature_curves;
+pub mod system;
+pub mod volume;
+pub mod weights;
+
+use thiserror::Error;
+
+use crate::engine::error::MeshError;
+use crate::engine::linalg::SolveError;
+use crate::engine::mesh::{Topology, TriMesh, VertexKind};
+use crate::engine::operators::curvature::{CurvatureParams, vertex_curvatures};
+use crate::engine::operators::laplacian::{
+    CsrMatrix, fill_cotan_laplacian, laplacian_pattern, vertex_areas,
+};
+use crate::engine::operators::ring::RingParams;
+
+use self::system::{FlowSolver, solve_step};
+use self::volume::VolumeKeeper;
+use self::weights::anisotropic_weights;
+pub use self::weights::{VertexClass, WeightParams};
+
+/// Which flow to integrate.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum SmoothMethod {
+    /// Implicit fairing: mean curvature flow, every vertex at full speed.
+    #[default]
+    Implicit,
+    /// The paper's curvature-weighted flow: flat noisy regions isotropically, edges along their
+    /// length only, corners not at all.
+    Anisotropic,
+}
+
+/// Options of [`smooth_surface`]. Every length is relative to the input's mean edge length `h`.
+#[derive(Debug, Clone, Copy)]
+pub struct SmoothParams {
+    pub method: SmoothMethod,
+    /// Number of backward-Euler steps.
+    pub steps: u32,
+    /// Time step per step, in units of `h^2` (dimensionless): `dt = time_step * h^2`.
+    pub time_step: f64,
+    /// Rebuild `L` and `M` from the current positions every step (the true non-linear flow);
+    /// `false` keeps the operators of the input (a linear, slightly faster filter).
+    pub rebuild_operator: bool,
+    /// Rescale each closed component to its initial enclosed volume after every step.
+    pub preserve_volume: bool,
+    /// Keep boundary vertices where they are.
+    pub fix_boundary: bool,
+    /// Anisotropic weights (section 6.3): threshold, clamp, pre-mollification.
+    pub weights: WeightParams,
+    /// After the flow, straighten feature curves (chains of edge vertices found by the
+    /// anisotropic classification) with a 1D implicit curvature flow.
+    pub straighten_features: bool,
+    pub ring: RingParams,
+}
+
+impl Default for SmoothParams {
+    fn default() -> Self {
+        Self {
+            method: SmoothMethod::Implicit,
+            steps: 5,
+            time_step: 1.0,
+            rebuild_operator: true,
+            preserve_volume: true,
+            fix_boundary: true,
+            weights: WeightParams::default(),
+            straighten_features: false,
+            ring: RingParams::default(),
+        }
+    }
+}
+
+/// Progress and cancellation between steps. Both methods are called from the computing thread.
+pub trait FlowControl: Sync {
+    /// Whether to stop at the next check (between steps).
+    fn cancelled(&self) -> bool {
+        false
+    }
+    /// Fraction of the work done, in `0..=1`.
+    fn progress(&self, _fraction: f64) {}
+}
+
+/// A control that never cancels and ignores progress.
+impl FlowControl for () {}
+
+/// Why a flow stopped without a result.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum SmoothError {
+    #[error("the smoothing was cancelled")]
+    Cancelled,
+    #[error("step {step} of {steps}: {source}")]
+    Solve {
+        step: u32,
+        steps: u32,
+        #[source]
+        source: SolveError,
+    },
+    #[error(transparent)]
+    Mesh(#[from] MeshError),
+    #[error("invalid smoothing parameter: {0}")]
+    Parameter(String),
+    #[error("the mesh has no length scale: every edge has zero length")]
+    NoScale,
+}
+
+/// What a flow did, for the client's report.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct SmoothReport {
+    pub steps: u32,
+    /// Mean edge length of the input `h`, mesh units.
+    pub mean_edge_length: f64,
+    /// The absolute time step `time_step * h^2`, mesh units squared.
+    pub time_step: f64,
+    /// Vertices held in place (boundary, no area).
+    pub fixed_vertices: usize,
+    /// Closed components whose volume was kept.
+    pub closed_components: usize,
+    /// Sum of the closed components' signed enclosed volumes before and after, mesh units
+    /// cubed (0 when there is no closed component).
+    pub volume_before: f64,
+    pub volume_after: f64,
+    /// Anisotropic classification of the last step's vertices: flat, edge, corner.
+    pub class_counts: Option<[usize; 3]>,
+    /// Extra sub-steps taken where a full step's solve broke down (0 on well-shaped meshes).
+    pub substeps: u32,
+    /// Vertices moved by the feature-curve pass.
+    pub feature_curve_vertices: usize,
+}
+
+/// The smoothed positions, in the order of the input mesh's vertices, and the report.
+#[derive(Debug, Clone)]
+pub struct Smoothed {
+    pub positions: Vec<[f64; 3]>,
+    pub report: SmoothReport,
+}
+
+fn validate(params: &SmoothParams) -> Result<(), SmoothError> {
+    let bad = |what: &str, v: f64| {
+        SmoothError::Parameter(format!("{what} must be a finite positive number, got {v}"))
+    };
+    if !(params.time_step.is_finite() && params.time_step > 0.0) {
+        return Err(bad("time_step", params.time_step));
+    }
+    let w = &params.weights;
+    if !(w.threshold.is_finite() && w.threshold > 0.0) {
+        return Err(bad("threshold", w.threshold));
+    }
+    if !(w.mollify.is_finite() && w.mollify >= 0.0) {
+        return Err(SmoothError::Parameter(format!(
+            "mollify must be a finite number >= 0, got {}",
+            w.mollify
+        )));
+    }
+    if !(w.min_weight.is_finite() && (-1.0..=1.0).contains(&w.min_weight)) {
+        return Err(SmoothError::Parameter(format!(
+            "min_weight must lie in [-1, 1], got {}",
+            w.min_weight
+        )));
+    }
+    Ok(())
+}
+
+/// Smooths `mesh` (a welded mesh; `topology` is its topology) by the flow `params` chooses.
+///
+/// Returns the new positions of every vertex of `mesh`, finite by construction: a solve that
+/// breaks down is a [`SmoothError::Solve`] naming the step.
+pub fn smooth_surface(
+    mesh: &TriMesh,
+    topology: &Topology,
+    params: &SmoothParams,
+    control: &dyn FlowControl,
+) -> Result<Smoothed, SmoothError> {
+    validate(params)?;
+    let h = mesh.mean_edge_length();
+    if !(h.is_finite() && h > 0.0) {
+        return Err(SmoothError::NoScale);
+    }
+    let dt = params.time_step * h * h;
+    let steps = params.steps;
+    let solve_error = |step: u32| {
+        move |source| SmoothError::Solve {
+            step,
+            steps,
+            source,
+        }
+    };
+
+    let mut laplacian = laplacian_pattern(topology);
+    let solver = FlowSolver::new(&laplacian, params.method).map_err(solve_error(0))?;
+    let mut current = mesh.clone();
+    let keeper = params
+        .preserve_volume
+        .then(|| VolumeKeeper::new(&current, topology));
+    let volume_before = keeper.as_ref().map_or(0.0, VolumeKeeper::initial_total);
+    let boundary_fixed = |v: usize| {
+        let kind = topology.vertex_kind(v);
+        kind == VertexKind::Isolated || (params.fix_boundary && kind == VertexKind::Boundary)
+    };
+    let mut report = SmoothReport {
+        mean_edge_length: h,
+        time_step: dt,
+        closed_components: keeper.as_ref().map_or(0, VolumeKeeper::closed_components),
+        ..Default::default()
+    };
+    let mut areas = Vec::new();
+    let mut fixed = Vec::new();
+    let mut classes: Vec<VertexClass> = Vec::new();
+    for step in 0..steps {
+        if control.cancelled() {
+            return Err(SmoothError::Cancelled);
+        }
+        if step == 0 || params.rebuild_operator {
+            fill_cotan_laplacian(&mut laplacian, &current, topology, &params.ring);
+            areas = vertex_areas(&current, topology, &params.ring);
+            // A vertex whose faces are all degenerate has no stiffness (its row of L is zero,
+            // degenerate faces contribute nothing), and a cluster of vertices that a long step
+            // has collapsed together has a vanishing area while degenerate faces cut it off
+            // from the rest: either makes M + dt L (numerically) singular, so such vertices
+            // stay where they are.
+            let min_area = MIN_RELATIVE_AREA * h * h;
+            fixed = (0..current.vertex_count())
+                .map(|v| boundary_fixed(v) || !(areas[v] > min_area && laplacian.get(v, v) > 0.0))
+                .collect();
+        }
+        let weights = match params.method {
+            SmoothMethod::Implicit => None,
+            SmoothMethod::Anisotropic => {
+                let curvature_params = CurvatureParams {
+                    ring: params.ring,
+                    principal_directions: false,
+                    ..Default::default()
+                };
+                let actual = vertex_curvatures(&current, topology, &curvature_params);
+                let mollified = if params.weights.mollify > 0.0 {
+                    let mut mollified = current.positions().to_vec();
+                    let dt_m = params.weights.mollify * h * h;
+                    solver
+                        .mollify(&laplacian, &areas, &fixed, dt_m, &mut mollified)
+                        .map_err(solve_error(step + 1))?;
+                    let mut probe = current.clone();
+                    probe.set_positions(mollified)?;
+                    Some(vertex_curvatures(&probe, topology, &curvature_params))
+                } else {
+                    None
+                };
+                let classifier = mollified.as_ref().unwrap_or(&actual);
+                let (mut w, c) = anisotropic_weights(classifier, &actual, &params.weights, h);
+                limit_inverse_diffusion(&mut w, &laplacian, &areas, dt);
+                classes = c;
+                Some(w)
+            }
+        };
+        let mut positions = current.positions().to_vec();
+        let system = StepSystem {
+            solver: &solver,
+            laplacian: &laplacian,
+            areas: &areas,
+            fixed: &fixed,
+            speeds: weights.as_deref(),
+        };
+        report.substeps += system
+            .advance(dt, &mut positions)
+            .map_err(solve_error(step + 1))?;
+        if let Some(keeper) = &keeper {
+            keeper.restore(&mut positions, mesh.faces());
+        }
+        current.set_positions(positions)?;
+        report.steps = step + 1;
+        control
+            .progress((step + 1) as f64 / (steps as f64 + params.straighten_features as u8 as f64));
+    }
+    report.fixed_vertices = fixed.iter().filter(|&&f| f).count();
+    if !classes.is_empty() {
+        let mut counts = [0; 3];
+        for c in &classes {
+            counts[*c as usize] += 1;
+        }
+        report.class_counts = Some(counts);
+    }
+    let mut positions = current.into_parts().0;
+    if params.straighten_features && !classes.is_empty() {
+        if control.cancelled() {
+            return Err(SmoothError::Cancelled);
+        }
+        report.feature_curve_vertices =
+            feature_curves::straighten(&mut positions, topology, &classes, &fixed, dt)
+                .map_err(solve_error(steps))?;
+        if let Some(keeper) = &keeper {
+            keeper.restore(&mut positions, mesh.faces());
+        }
+    }
+    report.volume_after = keeper
+        .as_ref()
+        .map_or(0.0, |k| k.total(&positions, mesh.faces()));
+    report.volume_before = volume_before;
+    control.progress(1.0);
+    Ok(Smoothed { positions, report })
+}
+
+/// One step's operators, frozen while the step (and its sub-steps) run.
+struct StepSystem<'a> {
+    solver: &'a FlowSolver,
+    laplacian: &'a CsrMatrix,
+    areas: &'a [f64],
+    fixed: &'a [bool],
+    speeds: Option<&'a [f64]>,
+}
+
+/// Vertex areas below this multiple of `h^2` count as vanished (the vertex is held).
+const MIN_RELATIVE_AREA: f64 = 1e-10;
+
+/// How many times a failed step is retried as two steps of half the length.
+const MAX_STEP_HALVINGS: u32 = 4;
+
+impl StepSystem<'_> {
+    /// Advances `positions` by `dt`. A mesh that a large step has made nearly degenerate gives
+    /// cotangents so large that the factorisation breaks down in rounding; the step is then
+    /// taken as two half steps with the same operators (a smaller `dt` makes the mass term
+    /// dominate), up to [`MAX_STEP_HALVINGS`] times. Returns the number of extra sub-steps.
+    fn advance(&self, dt: f64, positions: &mut [[f64; 3]]) -> Result<u32, SolveError> {
+        self.advance_within(dt, positions, MAX_STEP_HALVINGS)
+    }
+
+    fn advance_within(
+        &self,
+        dt: f64,
+        positions: &mut [[f64; 3]],
+        halvings: u32,
+    ) -> Result<u32, SolveError> {
+        let mut trial = positions.to_vec();
+        match solve_step(
+            self.solver,
+            self.laplacian,
+            self.areas,
+            self.fixed,
+            self.speeds,
+            dt,
+            &mut trial,
+        ) {
+            Ok(()) => {
+                positions.copy_from_slice(&trial);
+                Ok(0)
+            }
+            Err(e) if halvings == 0 => Err(e),
+            Err(_) => {
+                let first = self.advance_within(0.5 * dt, positions, halvings - 1)?;
+                let second = self.advance_within(0.5 * dt, positions, halvings - 1)?;
+                Ok(1 + first + second)
+            }
+        }
+    }
+}
+
+/// Backward Euler of inverse diffusion is stable only while the mass dominates the row:
+/// `M_ii + dt w_i L_ii > 0` with margin. Negative weights are raised to
+/// `-M_ii / (2 dt L_ii)` where the paper's clamp alone would let a row approach singularity
+/// (the clamp -0.1 is safe only for `dt < 5 M_ii / L_ii`).
+fn limit_inverse_diffusion(weights: &mut [f64], laplacian: &CsrMatrix, areas: &[f64], dt: f64) {
+    for (i, w) in weights.iter_mut().enumerate() {
+        if *w < 0.0 {
+            let l_ii = laplacian.get(i, i);
+            if l_ii > 0.0 {
+                *w = w.max(-0.5 * areas[i] / (dt * l_ii));
+            }
+        }
+    }
+}
+
+/// The Laplacian pattern and values of `mesh`, exposed for benchmarks that solve the same
+/// system elsewhere: returns `(L, areas)` of the current positions.
+pub fn implicit_system(
+    mesh: &TriMesh,
+    topology: &Topology,
+    ring: &RingParams,
+) -> (CsrMatrix, Vec<f64>) {
+    let mut laplacian = laplacian_pattern(topology);
+    fill_cotan_laplacian(&mut laplacian, mesh, topology, ring);
+    (laplacian, vertex_areas(mesh, topology, ring))
+}
+
+#[cfg(test)]
+mod tests;

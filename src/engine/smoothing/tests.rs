@@ -1,0 +1,344 @@
+//! Smoothing on analytic and synthetic shapes. The quality figures against other smoothers are
+//! in benches/smooth_quality.py; these tests check what must always hold.
+
+use super::*;
+use crate::engine::mesh::weld::{WeldMode, weld};
+use crate::engine::shapes::{cube, height_field, octahedron_sphere, with_normal_noise};
+use crate::engine::vector::{cross, dot, norm, normalized, sub};
+
+fn smooth(mesh: &TriMesh, params: &SmoothParams) -> Smoothed {
+    smooth_surface(mesh, &Topology::new(mesh), params, &()).expect("smoothing succeeds")
+}
+
+fn rms_radius_error(p: &[[f64; 3]]) -> f64 {
+    (p.iter().map(|x| (norm(x) - 1.0).powi(2)).sum::<f64>() / p.len() as f64).sqrt()
+}
+
+fn enclosed_volume(p: &[[f64; 3]], faces: &[[u32; 3]]) -> f64 {
+    faces
+        .iter()
+        .map(|f| {
+            let [a, b, c] = f.map(|i| &p[i as usize]);
+            dot(a, &cross(b, c)) / 6.0
+        })
+        .sum()
+}
+
+fn mean_normal_error_deg(p: &[[f64; 3]], q: &[[f64; 3]], faces: &[[u32; 3]]) -> f64 {
+    let normal = |p: &[[f64; 3]], f: &[u32; 3]| {
+        let [a, b, c] = f.map(|i| &p[i as usize]);
+        normalized(&cross(&sub(b, a), &sub(c, a))).unwrap()
+    };
+    faces
+        .iter()
+        .map(|f| {
+            dot(&normal(p, f), &normal(q, f))
+                .clamp(-1.0, 1.0)
+                .acos()
+                .to_degrees()
+        })
+        .sum::<f64>()
+        / faces.len() as f64
+}
+
+fn all_finite(p: &[[f64; 3]]) -> bool {
+    p.iter().flatten().all(|c| c.is_finite())
+}
+
+#[test]
+fn a_noisy_sphere_gets_closer_to_the_sphere() {
+    let clean = octahedron_sphere(4);
+    let h = clean.mean_edge_length();
+    let noisy = with_normal_noise(&clean, 0.3 * h, 11);
+    let before = rms_radius_error(noisy.positions());
+    for method in [SmoothMethod::Implicit, SmoothMethod::Anisotropic] {
+        let out = smooth(
+            &noisy,
+            &SmoothParams {
+                method,
+                ..Default::default()
+            },
+        );
+        let after = rms_radius_error(&out.positions);
+        assert!(after < 0.35 * before, "{method:?}: rms {before} -> {after}");
+    }
+}
+
+#[test]
+fn volume_is_preserved_within_a_thousandth() {
+    let noisy = with_normal_noise(&octahedron_sphere(3), 0.02, 5);
+    let v0 = enclosed_volume(noisy.positions(), noisy.faces());
+    for method in [SmoothMethod::Implicit, SmoothMethod::Anisotropic] {
+        let out = smooth(
+            &noisy,
+            &SmoothParams {
+                method,
+                steps: 10,
+                time_step: 5.0,
+                ..Default::default()
+            },
+        );
+        let v1 = enclosed_volume(&out.positions, noisy.faces());
+        assert!((v1 / v0 - 1.0).abs() < 1e-3, "{method:?}: {v0} -> {v1}");
+        assert!((out.report.volume_after / out.report.volume_before - 1.0).abs() < 1e-3);
+        assert_eq!(out.report.closed_components, 1);
+    }
+    // Without preservation the flow shrinks the sphere.
+    let out = smooth(
+        &noisy,
+        &SmoothParams {
+            steps: 10,
+            time_step: 5.0,
+            preserve_volume: false,
+            ..Default::default()
+        },
+    );
+    assert!(enclosed_volume(&out.positions, noisy.faces()) < 0.95 * v0);
+}
+
+#[test]
+fn a_flat_noisy_patch_becomes_flat_and_its_boundary_stays() {
+    let n = 30;
+    let clean = height_field(|_, _| 0.0, n, 1.0, 0.0, false, 1);
+    let h = clean.mean_edge_length();
+    let mut noisy_positions = clean.positions().to_vec();
+    let mut rng = crate::engine::shapes::SplitMix64::new(9);
+    let boundary = |i: usize| {
+        let (x, y) = (i % n, i / n);
+        x == 0 || y == 0 || x == n - 1 || y == n - 1
+    };
+    for (i, p) in noisy_positions.iter_mut().enumerate() {
+        if !boundary(i) {
+            p[2] = rng.symmetric(0.5 * h);
+        }
+    }
+    let noisy = TriMesh::new(noisy_positions, clean.faces().to_vec()).unwrap();
+    let max_height = |p: &[[f64; 3]]| p.iter().map(|x| x[2].abs()).fold(0.0, f64::max);
+    for method in [SmoothMethod::Implicit, SmoothMethod::Anisotropic] {
+        let out = smooth(
+            &noisy,
+            &SmoothParams {
+                method,
+                steps: 10,
+                ..Default::default()
+            },
+        );
+        let after = max_height(&out.positions);
+        assert!(
+            after < 0.1 * max_height(noisy.positions()),
+            "{method:?}: max |z| {} -> {after}",
+            max_height(noisy.positions())
+        );
+        for (i, (a, b)) in out.positions.iter().zip(noisy.positions()).enumerate() {
+            if boundary(i) {
+                assert_eq!(a, b, "boundary vertex {i} moved");
+            }
+        }
+        assert_eq!(out.report.fixed_vertices, 4 * (n - 1));
+    }
+}
+
+#[test]
+fn a_clean_mesh_barely_moves() {
+    // A clean sphere under volume-preserving fairing: only tangential drift, no shrinking.
+    let sphere = octahedron_sphere(4);
+    let h = sphere.mean_edge_length();
+    let out = smooth(&sphere, &SmoothParams::default());
+    let radial = out
+        .positions
+        .iter()
+        .map(|x| (norm(x) - 1.0).abs())
+        .fold(0.0, f64::max);
+    assert!(radial < 0.05 * h, "radial deviation {radial} vs h {h}");
+    // A clean cube under the anisotropic flow keeps its edges and corners.
+    let cube = cube(12, 0.5);
+    let out = smooth(
+        &cube,
+        &SmoothParams {
+            method: SmoothMethod::Anisotropic,
+            ..Default::default()
+        },
+    );
+    let error = mean_normal_error_deg(&out.positions, cube.positions(), cube.faces());
+    assert!(error < 1.0, "clean cube normal error {error} deg");
+}
+
+#[test]
+fn anisotropic_flow_keeps_a_noisy_cube_sharper_than_isotropic() {
+    let clean = cube(20, 0.5);
+    let noisy = with_normal_noise(&clean, 0.015, 3);
+    let error = |method| {
+        let out = smooth(
+            &noisy,
+            &SmoothParams {
+                method,
+                ..Default::default()
+            },
+        );
+        mean_normal_error_deg(&out.positions, clean.positions(), clean.faces())
+    };
+    let noisy_error = mean_normal_error_deg(noisy.positions(), clean.positions(), clean.faces());
+    let (iso, aniso) = (
+        error(SmoothMethod::Implicit),
+        error(SmoothMethod::Anisotropic),
+    );
+    assert!(
+        aniso < 0.6 * iso,
+        "noisy {noisy_error}, implicit {iso}, anisotropic {aniso}"
+    );
+    assert!(aniso < 0.25 * noisy_error);
+}
+
+#[test]
+fn results_are_deterministic() {
+    let noisy = with_normal_noise(&cube(10, 0.5), 0.02, 1);
+    for method in [SmoothMethod::Implicit, SmoothMethod::Anisotropic] {
+        let params = SmoothParams {
+            method,
+            straighten_features: true,
+            ..Default::default()
+        };
+        let a = smooth(&noisy, &params);
+        let b = smooth(&noisy, &params);
+        assert_eq!(a.positions, b.positions);
+        assert_eq!(a.report, b.report);
+    }
+}
+
+#[test]
+fn degenerate_and_non_manifold_input_gives_finite_positions() {
+    // A fan with a collapsed face, an edge shared by three faces, and an isolated vertex.
+    let positions = vec![
+        [0.0, 0.0, 0.0],
+        [1.0, 0.0, 0.0],
+        [0.0, 1.0, 0.1],
+        [1.0, 1.0, 0.0],
+        [0.5, 0.5, 1.0],
+        [0.5, 0.0, 0.0], // on the edge 0-1: the face (0, 1, 5) has no area
+        [9.0, 9.0, 9.0], // isolated
+    ];
+    let faces = vec![[0, 1, 2], [1, 3, 2], [0, 1, 4], [0, 1, 5], [2, 3, 4]];
+    let mesh = TriMesh::new(positions.clone(), faces).unwrap();
+    for method in [SmoothMethod::Implicit, SmoothMethod::Anisotropic] {
+        let out = smooth(
+            &mesh,
+            &SmoothParams {
+                method,
+                fix_boundary: false,
+                straighten_features: true,
+                ..Default::default()
+            },
+        );
+        assert!(
+            all_finite(&out.positions),
+            "{method:?}: {:?}",
+            out.positions
+        );
+        assert_eq!(out.positions[6], positions[6], "isolated vertex moved");
+    }
+}
+
+#[test]
+fn every_welded_copy_moves_together() {
+    // A cube given as a triangle soup: welding first makes one surface, then the result maps
+    // back to every copy.
+    let c = cube(4, 0.5);
+    let soup_positions: Vec<[f64; 3]> = c
+        .faces()
+        .iter()
+        .flat_map(|f| f.map(|v| c.positions()[v as usize]))
+        .collect();
+    let soup_faces: Vec<[u32; 3]> = (0..c.face_count() as u32)
+        .map(|f| [3 * f, 3 * f + 1, 3 * f + 2])
+        .collect();
+    let soup = TriMesh::new(soup_positions, soup_faces).unwrap();
+    let welded = weld(soup, WeldMode::Exact).unwrap();
+    let noisy = with_normal_noise(&welded.mesh, 0.03, 2);
+    let out = smooth(&noisy, &SmoothParams::default());
+    let expanded = welded.expand(&out.positions);
+    for (i, x) in expanded.iter().enumerate() {
+        assert_eq!(*x, out.positions[welded.welded_vertex(i)]);
+    }
+    assert!(all_finite(&expanded));
+}
+
+#[test]
+fn cancellation_stops_between_steps_and_progress_rises() {
+    use std::sync::Mutex;
+    struct Control(Mutex<Vec<f64>>);
+    impl FlowControl for Control {
+        fn cancelled(&self) -> bool {
+            self.0.lock().unwrap().len() >= 2
+        }
+        fn progress(&self, fraction: f64) {
+            self.0.lock().unwrap().push(fraction);
+        }
+    }
+    let mesh = octahedron_sphere(2);
+    let control = Control(Mutex::new(Vec::new()));
+    let result = smooth_surface(
+        &mesh,
+        &Topology::new(&mesh),
+        &SmoothParams::default(),
+        &control,
+    );
+    assert_eq!(result.unwrap_err(), SmoothError::Cancelled);
+    let seen = control.0.into_inner().unwrap();
+    assert_eq!(seen.len(), 2);
+    assert!(seen[0] > 0.0 && seen[1] > seen[0] && seen[1] < 1.0);
+}
+
+#[test]
+fn bad_parameters_are_reported() {
+    let mesh = octahedron_sphere(1);
+    let topology = Topology::new(&mesh);
+    for params in [
+        SmoothParams {
+            time_step: 0.0,
+            ..Default::default()
+        },
+        SmoothParams {
+            time_step: f64::NAN,
+            ..Default::default()
+        },
+        SmoothParams {
+            weights: WeightParams {
+                threshold: -1.0,
+                ..Default::default()
+            },
+            ..Default::default()
+        },
+    ] {
+        assert!(matches!(
+            smooth_surface(&mesh, &topology, &params, &()),
+            Err(SmoothError::Parameter(_))
+        ));
+    }
+}
+
+#[test]
+fn fixed_operator_is_a_linear_filter() {
+    // With L and M kept, smoothing x + y equals smoothing x plus smoothing y's displacement.
+    let mesh = with_normal_noise(&octahedron_sphere(2), 0.05, 4);
+    let params = SmoothParams {
+        rebuild_operator: false,
+        preserve_volume: false,
+        steps: 3,
+        ..Default::default()
+    };
+    let out = smooth(&mesh, &params);
+    // Linearity check on translations: a translated mesh smooths to the translated result.
+    let shift = [0.3, -0.2, 0.7];
+    let moved = TriMesh::new(
+        mesh.positions()
+            .iter()
+            .map(|x| crate::engine::vector::add(x, &shift))
+            .collect(),
+        mesh.faces().to_vec(),
+    )
+    .unwrap();
+    let out_moved = smooth(&moved, &params);
+    for (a, b) in out.positions.iter().zip(&out_moved.positions) {
+        assert!(norm(&sub(&crate::engine::vector::add(a, &shift), b)) < 1e-9);
+    }
+}
