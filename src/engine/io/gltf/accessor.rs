@@ -271,7 +271,12 @@ impl<'a> Source<'a> {
             return Err(self.syntax(format!(
                 "{} has type {type_:?}, expected {}",
                 what(),
-                if components == 1 { "SCALAR" } else { "VEC3" }
+                match components {
+                    1 => "SCALAR",
+                    2 => "VEC2",
+                    3 => "VEC3",
+                    _ => "VEC4",
+                }
             )));
         }
         let Checked::Valid(json::accessor::GenericComponentType(component)) = a.component_type
@@ -410,6 +415,26 @@ impl Layout<'_> {
                 component_f64(&b[2 * size..], c, n),
             ]
         })
+    }
+
+    /// The elements' `components` values (1 to 4) as f64, flat, element after element
+    /// (normalized integers dequantized).
+    pub fn flat_f64(&self) -> Result<Vec<f64>, u64> {
+        let (c, n, size, k) = (
+            self.component,
+            self.normalized,
+            self.component.size(),
+            self.components,
+        );
+        assert!((1..=4).contains(&k), "flat_f64 takes 1 to 4 components");
+        let rows = self.decode([0.0; 4], |b| {
+            let mut row = [0.0; 4];
+            for (j, r) in row.iter_mut().enumerate().take(k) {
+                *r = component_f64(&b[j * size..], c, n);
+            }
+            row
+        })?;
+        Ok(rows.iter().flat_map(|r| r[..k].iter().copied()).collect())
     }
 
     /// The elements as unsigned integers (for index accessors).

@@ -199,6 +199,63 @@ pub fn read_gltf(
     Ok(out)
 }
 
+/// Decodes vertex-attribute accessors (a NORMAL, a TANGENT, ...) of the document that
+/// [`read_gltf`] read: for each `(accessor, components)` request, the accessor's elements as
+/// `components` f64 values each, flat, in accessor order (sparse substitutions applied,
+/// normalized integers dequantized as for POSITION, zeros for an accessor without a buffer
+/// view). Component types FLOAT, BYTE, UNSIGNED_BYTE, SHORT and UNSIGNED_SHORT are accepted,
+/// `components` must be 1 to 4 and match the accessor's type. Buffers are loaded once for all
+/// requests. The glTF writers use this to read the attributes they rewrite.
+///
+/// # Errors
+/// The reader's: a missing accessor, buffer view or buffer, a range that does not fit, a
+/// component type or type other than asked, a sparse index out of range.
+pub fn read_vertex_attributes(
+    document_bytes: &[u8],
+    resources: &dyn Fn(&str) -> Option<Vec<u8>>,
+    requests: &[(usize, usize)],
+) -> Result<Vec<Vec<f64>>, ReadError> {
+    let container = split_container(document_bytes)?;
+    let root = parse_root(container.format, container.json)?;
+    let mut source = Source::new(&root, container, resources);
+    let mut out = Vec::with_capacity(requests.len());
+    for &(accessor, components) in requests {
+        let role = format!("vertex attribute accessor {accessor}");
+        if !(1..=4).contains(&components) {
+            return Err(error(
+                container.format,
+                ReadErrorKind::Syntax,
+                format!("{role}: {components} components asked (1 to 4)"),
+            ));
+        }
+        source.accessor(accessor, &role)?;
+        source.prepare(accessor, &role)?;
+        let layout = source.layout(
+            accessor,
+            &role,
+            components,
+            &[
+                ComponentType::F32,
+                ComponentType::I8,
+                ComponentType::U8,
+                ComponentType::I16,
+                ComponentType::U16,
+            ],
+        )?;
+        let values = layout.flat_f64().map_err(|k| {
+            error(
+                container.format,
+                ReadErrorKind::Syntax,
+                format!(
+                    "accessor {accessor} ({role}): sparse index {k} is not below the accessor count"
+                ),
+            )
+        })?;
+        out.push(values);
+    }
+    Ok(out)
+}
+
 struct Reader<'a> {
     source: Source<'a>,
     format: MeshFormat,

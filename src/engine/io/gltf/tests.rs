@@ -651,3 +651,44 @@ fn shared_samples_read_or_fail_cleanly() {
             .is_err_and(|e| e.message.contains("which was not uploaded"))
     });
 }
+
+#[test]
+fn vertex_attributes_decode_float_normalized_and_sparse() {
+    let mut b = square_doc();
+    let normals = b.view(&[0, 0, 127, 0, 0, 129, 127, 0], Some(4));
+    let n = b.accessor(json!({"bufferView": normals, "componentType": 5120, "normalized": true, "count": 2, "type": "VEC3"}));
+    let t: Vec<u8> = [1.0f32, 0.0, 0.0, -1.0]
+        .iter()
+        .flat_map(|c| c.to_le_bytes())
+        .collect();
+    let tv = b.view(&t, None);
+    let tangent =
+        b.accessor(json!({"bufferView": tv, "componentType": 5126, "count": 1, "type": "VEC4"}));
+    let si = b.view(&[1u8, 0, 0, 0], None);
+    let sv = b.view(&[0, 0, 255, 255], None);
+    let sparse = b.accessor(json!({
+        "componentType": 5123, "normalized": true, "count": 2, "type": "VEC2",
+        "sparse": {"count": 1, "indices": {"bufferView": si, "componentType": 5121}, "values": {"bufferView": sv}}
+    }));
+    for input in [b.glb(), b.gltf_data_uri()] {
+        let values = read_vertex_attributes(
+            &input,
+            &no_resources,
+            &[(n, 3), (tangent, 4), (sparse, 2), (0, 3)],
+        )
+        .unwrap();
+        assert_eq!(values[0], vec![0.0, 0.0, 1.0, 0.0, -1.0, 1.0]);
+        assert_eq!(values[1], vec![1.0, 0.0, 0.0, -1.0]);
+        assert_eq!(values[2], vec![0.0, 0.0, 0.0, 1.0]);
+        assert_eq!(values[3].len(), 12, "the POSITION accessor");
+        let e = read_vertex_attributes(&input, &no_resources, &[(tangent, 3)]).unwrap_err();
+        assert_eq!(
+            e.message,
+            format!(
+                "accessor {tangent} (vertex attribute accessor {tangent}) has type Vec4, expected VEC3"
+            )
+        );
+        let e = read_vertex_attributes(&input, &no_resources, &[(99, 3)]).unwrap_err();
+        assert!(e.message.contains("accessor 99"), "{}", e.message);
+    }
+}
