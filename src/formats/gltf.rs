@@ -79,10 +79,10 @@ pub struct ColorBy {
     pub range: Option<(f64, f64)>,
 }
 
-const FLOAT: u32 = 5126;
+pub(super) const FLOAT: u32 = 5126;
 const UNSIGNED_BYTE: u32 = 5121;
 const UNSIGNED_INT: u32 = 5125;
-const ARRAY_BUFFER: u32 = 34962;
+pub(super) const ARRAY_BUFFER: u32 = 34962;
 const ELEMENT_ARRAY_BUFFER: u32 = 34963;
 const MESHOPT_EXTENSIONS: [&str; 2] = ["EXT_meshopt_compression", "KHR_meshopt_compression"];
 
@@ -498,13 +498,13 @@ fn semantic(name: &str) -> String {
 type Semantics = Vec<(String, usize)>;
 
 /// The JSON document and binary buffer being built.
-struct Builder {
-    doc: Map<String, Value>,
-    bin: Vec<u8>,
+pub(super) struct Builder {
+    pub(super) doc: Map<String, Value>,
+    pub(super) bin: Vec<u8>,
 }
 
 impl Builder {
-    fn array(&mut self, key: &str) -> &mut Vec<Value> {
+    pub(super) fn array(&mut self, key: &str) -> &mut Vec<Value> {
         let entry = self.doc.entry(key).or_insert_with(|| json!([]));
         if !entry.is_array() {
             *entry = json!([]);
@@ -512,14 +512,14 @@ impl Builder {
         entry.as_array_mut().expect("an array")
     }
 
-    fn push(&mut self, key: &str, value: Value) -> usize {
+    pub(super) fn push(&mut self, key: &str, value: Value) -> usize {
         let array = self.array(key);
         array.push(value);
         array.len() - 1
     }
 
     /// Appends `bytes` to the binary buffer at a 4-byte aligned offset; returns the offset.
-    fn append(&mut self, bytes: &[u8]) -> usize {
+    pub(super) fn append(&mut self, bytes: &[u8]) -> usize {
         self.bin.resize(self.bin.len().next_multiple_of(4), 0);
         let offset = self.bin.len();
         self.bin.extend_from_slice(bytes);
@@ -527,7 +527,12 @@ impl Builder {
     }
 
     /// A new buffer view of buffer 0 holding `bytes`.
-    fn view(&mut self, bytes: &[u8], stride: Option<usize>, target: Option<u32>) -> usize {
+    pub(super) fn view(
+        &mut self,
+        bytes: &[u8],
+        stride: Option<usize>,
+        target: Option<u32>,
+    ) -> usize {
         let offset = self.append(bytes);
         let mut view = json!({"buffer": 0, "byteOffset": offset, "byteLength": bytes.len()});
         if let Some(s) = stride {
@@ -540,7 +545,7 @@ impl Builder {
     }
 
     /// A new accessor over a new view of `bytes`.
-    fn accessor(
+    pub(super) fn accessor(
         &mut self,
         bytes: &[u8],
         stride: Option<usize>,
@@ -620,7 +625,7 @@ impl Builder {
 
     /// The GLB file: JSON chunk (space padded) and BIN chunk (zero padded), or `None` if it
     /// would exceed the 4 GiB a GLB header can describe.
-    fn glb(self) -> Option<Vec<u8>> {
+    pub(super) fn glb(self) -> Option<Vec<u8>> {
         let json = serde_json::to_vec(&Value::Object(self.doc)).expect("JSON values serialise");
         let json_len = json.len().next_multiple_of(4);
         let bin_len = self.bin.len().next_multiple_of(4);
@@ -885,19 +890,7 @@ pub fn augment_gltf(
     color: Option<&[ColorBy]>,
 ) -> Result<Vec<u8>, ReadError> {
     check_inputs(meshes, attributes_per_mesh, color);
-    let container = split_container(document_bytes)?;
-    let format = container.format;
-    let doc = match serde_json::from_slice::<Value>(container.json) {
-        Ok(Value::Object(doc)) => doc,
-        Ok(_) => return Err(syntax(format, "the glTF JSON is not an object".into())),
-        Err(e) => return Err(syntax(format, format!("invalid glTF JSON: {e}"))),
-    };
-    let mut out = Builder {
-        doc,
-        bin: Vec::new(),
-    };
-    merge_buffers(&mut out, &container, resources)?;
-    embed_images(&mut out, format, resources)?;
+    let (mut out, format) = open_document(document_bytes, resources)?;
 
     let mut plot_material = None;
     for (k, gm) in meshes.meshes.iter().enumerate() {
@@ -964,6 +957,33 @@ pub fn augment_gltf(
         }
     }
 
+    finish_glb(out, format)
+}
+
+/// The input document as a [`Builder`] with every buffer merged into the binary buffer and
+/// every image embedded (see the module docs), and the input's format.
+pub(super) fn open_document(
+    document_bytes: &[u8],
+    resources: &dyn Fn(&str) -> Option<Vec<u8>>,
+) -> Result<(Builder, MeshFormat), ReadError> {
+    let container = split_container(document_bytes)?;
+    let format = container.format;
+    let doc = match serde_json::from_slice::<Value>(container.json) {
+        Ok(Value::Object(doc)) => doc,
+        Ok(_) => return Err(syntax(format, "the glTF JSON is not an object".into())),
+        Err(e) => return Err(syntax(format, format!("invalid glTF JSON: {e}"))),
+    };
+    let mut out = Builder {
+        doc,
+        bin: Vec::new(),
+    };
+    merge_buffers(&mut out, &container, resources)?;
+    embed_images(&mut out, format, resources)?;
+    Ok((out, format))
+}
+
+/// Puts the merged buffer first in `buffers` and writes the GLB file; `TooLarge` past 4 GiB.
+pub(super) fn finish_glb(mut out: Builder, format: MeshFormat) -> Result<Vec<u8>, ReadError> {
     if out.bin.is_empty() {
         out.bin.extend_from_slice(&[0; 4]); // a buffer needs byteLength >= 1
     }
