@@ -700,6 +700,19 @@ mod tests {
         "faces": [[0, 1, 2], [0, 2, 3]]}"#;
 
     #[test]
+    fn numbers_are_read_correctly_rounded() {
+        // serde_json's default float parser may be one ulp off on long inputs; the
+        // `float_roundtrip` feature makes it exact, so a written mesh reads back bit for bit.
+        let c = complex(
+            r#"{"vertices": [[123456789.12345679, 0.1, 5e-324], [1, 2, 3], [4, 5, 6]], "faces": [[0, 1, 2]]}"#,
+        )
+        .unwrap();
+        assert_eq!(c.coordinates[0].to_bits(), 123_456_789.123_456_79f64.to_bits());
+        assert_eq!(c.coordinates[1].to_bits(), 0.1f64.to_bits());
+        assert_eq!(c.coordinates[2].to_bits(), 5e-324f64.to_bits());
+    }
+
+    #[test]
     fn triangles_in_r3() {
         let mesh = read_json_mesh(SQUARE.as_bytes(), &ReadLimits::default()).unwrap();
         assert_eq!(mesh.positions[2], [1.0, 1.0, 0.0]);
