@@ -15,14 +15,21 @@
 //! vertex. Counts are checked against [`ReadLimits`] as rows are read (tetrahedra count against
 //! `max_triangles`); the arrays only grow as rows arrive, so memory is bounded by the input.
 //!
+//! Output: [`write_json_mesh`] writes `{"vertices": [...], "faces": [...]}` back (any
+//! dimension), numbers in shortest round-trip form, rows in the given order.
+//!
 //! How it is fast: a streaming serde visitor (no `serde_json::Value` tree) pushes every row
 //! straight into flat arrays, checking it as it goes.
 
 use std::fmt;
+use std::io::Write;
 
 use serde::de::{self, DeserializeSeed, Deserializer, IgnoredAny, MapAccess, SeqAccess, Visitor};
 
 use crate::engine::io::{Location, MeshFormat, ReadError, ReadErrorKind, ReadLimits, ReadMesh};
+use crate::formats::mesh_out::{
+    FLUSH_AT, MeshWriteError, Precision, check_mesh, push_f64, push_u64,
+};
 
 /// A simplicial complex read from a JSON mesh.
 #[derive(Debug, Clone, PartialEq)]
@@ -679,6 +686,54 @@ impl Visitor<'_> for Index {
             )))
         }
     }
+}
+
+/// Writes a JSON mesh, `{"vertices": [[x, y, z], ...], "faces": [[i, j, k], ...]}` (one row
+/// per line), that [`read_json_mesh`] (or [`read_json_complex`] for `N != 3`) reads back bit
+/// for bit: rows in the given order, numbers in shortest round-trip form. Nothing is written
+/// for a non-finite coordinate (JSON has none) or an index out of range.
+pub fn write_json_mesh<W: Write, const N: usize>(
+    w: &mut W,
+    positions: &[[f64; N]],
+    triangles: &[[u32; 3]],
+) -> Result<(), MeshWriteError> {
+    check_mesh(positions, triangles, Precision::F64, None)?;
+    let mut buffer = ryu::Buffer::new();
+    let mut out = Vec::with_capacity(FLUSH_AT + 256);
+    out.extend_from_slice(b"{\"vertices\": [");
+    for (i, p) in positions.iter().enumerate() {
+        out.extend_from_slice(if i == 0 { b"\n[" } else { b",\n[" });
+        for (k, &c) in p.iter().enumerate() {
+            if k > 0 {
+                out.push(b',');
+            }
+            push_f64(&mut out, &mut buffer, c);
+        }
+        out.push(b']');
+        if out.len() >= FLUSH_AT {
+            w.write_all(&out)?;
+            out.clear();
+        }
+    }
+    out.extend_from_slice(b"\n],\n\"faces\": [");
+    for (i, t) in triangles.iter().enumerate() {
+        out.extend_from_slice(if i == 0 { b"\n[" } else { b",\n[" });
+        for (k, &v) in t.iter().enumerate() {
+            if k > 0 {
+                out.push(b',');
+            }
+            push_u64(&mut out, v as u64);
+        }
+        out.push(b']');
+        if out.len() >= FLUSH_AT {
+            w.write_all(&out)?;
+            out.clear();
+        }
+    }
+    out.extend_from_slice(b"\n]}\n");
+    w.write_all(&out)?;
+    w.flush()?;
+    Ok(())
 }
 
 #[cfg(test)]

@@ -1,25 +1,62 @@
-//! Writes a triangle mesh as Wavefront OBJ (`v` and `f` records, 1-based indices, positions in
-//! shortest round-trip form so that reading back gives the same f64 values).
+//! Writes a triangle mesh as Wavefront OBJ: `v` records in vertex order, then `f` records in
+//! face order (1-based indices, each triangle's corners in order), positions in shortest
+//! round-trip form so that reading back gives the same f64 values. Polygons that the reader
+//! fan-triangulated come back as their triangles; texture coordinates, normals, groups and
+//! materials are not written (the reader keeps none of them).
 
-use std::io::{self, Write};
+use std::io::Write;
 
 use crate::engine::TriMesh;
+use crate::formats::mesh_out::{
+    FLUSH_AT, MeshWriteError, Precision, check_mesh, push_f64, push_u64,
+};
 
-pub fn write_obj<W: Write>(w: &mut W, mesh: &TriMesh) -> io::Result<()> {
+/// Writes a validated mesh (used by `beltrami generate`).
+pub fn write_obj<W: Write>(w: &mut W, mesh: &TriMesh) -> std::io::Result<()> {
+    match write_obj_mesh(w, mesh.positions(), mesh.faces()) {
+        Ok(()) => Ok(()),
+        Err(MeshWriteError::Io(e)) => Err(e),
+        // A TriMesh is finite with indices in range, so this does not happen.
+        Err(e) => Err(std::io::Error::other(e.to_string())),
+    }
+}
+
+/// Writes `positions` and `triangles` as OBJ; see the module docs and
+/// [`crate::formats::mesh_out`] for the shared rules (nothing is written for a non-finite
+/// coordinate or an index out of range).
+pub fn write_obj_mesh<W: Write>(
+    w: &mut W,
+    positions: &[[f64; 3]],
+    triangles: &[[u32; 3]],
+) -> Result<(), MeshWriteError> {
+    check_mesh(positions, triangles, Precision::F64, None)?;
     let mut buffer = ryu::Buffer::new();
-    let mut line = Vec::with_capacity(96);
-    for p in mesh.positions() {
-        line.clear();
-        line.push(b'v');
-        for c in p {
-            line.push(b' ');
-            line.extend_from_slice(buffer.format_finite(*c).as_bytes());
+    let mut out = Vec::with_capacity(FLUSH_AT + 256);
+    for p in positions {
+        out.push(b'v');
+        for &c in p {
+            out.push(b' ');
+            push_f64(&mut out, &mut buffer, c);
         }
-        line.push(b'\n');
-        w.write_all(&line)?;
+        out.push(b'\n');
+        if out.len() >= FLUSH_AT {
+            w.write_all(&out)?;
+            out.clear();
+        }
     }
-    for f in mesh.faces() {
-        writeln!(w, "f {} {} {}", f[0] + 1, f[1] + 1, f[2] + 1)?;
+    for t in triangles {
+        out.push(b'f');
+        for &v in t {
+            out.push(b' ');
+            push_u64(&mut out, v as u64 + 1);
+        }
+        out.push(b'\n');
+        if out.len() >= FLUSH_AT {
+            w.write_all(&out)?;
+            out.clear();
+        }
     }
-    w.flush()
+    w.write_all(&out)?;
+    w.flush()?;
+    Ok(())
 }

@@ -1,0 +1,141 @@
+//! Writes a triangle mesh as PLY: the `vertex` element (`double x, y, z`) in vertex order and
+//! the `face` element (`list uchar uint vertex_indices`) in face order, binary little endian
+//! or ASCII (shortest round-trip numbers). Both read back bit for bit with
+//! [`crate::engine::io::ply::read_ply`]. Other vertex properties of a PLY input (normals,
+//! colours) are not written: the reader keeps none of them.
+
+use std::io::Write;
+
+use crate::formats::mesh_out::{
+    FLUSH_AT, MeshWriteError, Precision, check_mesh, push_f64, push_u64,
+};
+
+/// The PLY payload encoding.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum PlyEncoding {
+    #[default]
+    BinaryLittleEndian,
+    Ascii,
+}
+
+/// Writes `positions` and `triangles` as PLY; see the module docs and
+/// [`crate::formats::mesh_out`] for the shared rules.
+pub fn write_ply<W: Write>(
+    w: &mut W,
+    positions: &[[f64; 3]],
+    triangles: &[[u32; 3]],
+    encoding: PlyEncoding,
+) -> Result<(), MeshWriteError> {
+    check_mesh(positions, triangles, Precision::F64, None)?;
+    let format = match encoding {
+        PlyEncoding::BinaryLittleEndian => "binary_little_endian",
+        PlyEncoding::Ascii => "ascii",
+    };
+    let header = format!(
+        "ply\nformat {format} 1.0\ncomment written by beltrami {}\nelement vertex {}\n\
+         property double x\nproperty double y\nproperty double z\nelement face {}\n\
+         property list uchar uint vertex_indices\nend_header\n",
+        env!("CARGO_PKG_VERSION"),
+        positions.len(),
+        triangles.len()
+    );
+    let mut out = Vec::with_capacity(FLUSH_AT + 256);
+    out.extend_from_slice(header.as_bytes());
+    let mut buffer = ryu::Buffer::new();
+    for p in positions {
+        match encoding {
+            PlyEncoding::BinaryLittleEndian => {
+                for c in p {
+                    out.extend_from_slice(&c.to_le_bytes());
+                }
+            }
+            PlyEncoding::Ascii => {
+                for (k, &c) in p.iter().enumerate() {
+                    if k > 0 {
+                        out.push(b' ');
+                    }
+                    push_f64(&mut out, &mut buffer, c);
+                }
+                out.push(b'\n');
+            }
+        }
+        if out.len() >= FLUSH_AT {
+            w.write_all(&out)?;
+            out.clear();
+        }
+    }
+    for t in triangles {
+        match encoding {
+            PlyEncoding::BinaryLittleEndian => {
+                out.push(3);
+                for v in t {
+                    out.extend_from_slice(&v.to_le_bytes());
+                }
+            }
+            PlyEncoding::Ascii => {
+                out.push(b'3');
+                for &v in t {
+                    out.push(b' ');
+                    push_u64(&mut out, v as u64);
+                }
+                out.push(b'\n');
+            }
+        }
+        if out.len() >= FLUSH_AT {
+            w.write_all(&out)?;
+            out.clear();
+        }
+    }
+    w.write_all(&out)?;
+    w.flush()?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::engine::io::ReadLimits;
+    use crate::engine::io::ply::read_ply;
+
+    #[test]
+    fn ascii_and_binary_read_back_bit_for_bit() {
+        let positions = vec![
+            [0.1, -0.0, 1e-300],
+            [1.0 / 3.0, 2.0, 5e-324],
+            [-7.25, 1e300, 0.0],
+            [9.0, 9.0, 9.0],
+        ];
+        let triangles = vec![[0, 1, 2], [2, 1, 3]];
+        for encoding in [PlyEncoding::Ascii, PlyEncoding::BinaryLittleEndian] {
+            let mut out = Vec::new();
+            write_ply(&mut out, &positions, &triangles, encoding).unwrap();
+            let back = read_ply(&out, &ReadLimits::default()).unwrap();
+            assert_eq!(back.triangles, triangles, "{encoding:?}");
+            for (a, b) in back.positions.iter().zip(&positions) {
+                assert_eq!(a.map(f64::to_bits), b.map(f64::to_bits), "{encoding:?}");
+            }
+        }
+        let mut ascii = Vec::new();
+        write_ply(&mut ascii, &positions, &triangles, PlyEncoding::Ascii).unwrap();
+        let text = String::from_utf8(ascii).unwrap();
+        assert!(text.contains("end_header\n0.1 -0.0 1e-300\n"), "{text}");
+        assert!(text.ends_with("3 0 1 2\n3 2 1 3\n"), "{text}");
+    }
+
+    #[test]
+    fn an_independent_reader_reads_it() {
+        // ply-rs-bw (test-only dependency) reads what this writer writes.
+        use ply_rs_bw::parser::Parser;
+        use ply_rs_bw::ply::DefaultElement;
+        let positions = vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.5]];
+        for encoding in [PlyEncoding::Ascii, PlyEncoding::BinaryLittleEndian] {
+            let mut out = Vec::new();
+            write_ply(&mut out, &positions, &[[0, 1, 2]], encoding).unwrap();
+            let ply = Parser::<DefaultElement>::new()
+                .read_ply(&mut std::io::Cursor::new(&out))
+                .unwrap();
+            assert_eq!(ply.payload["vertex"].len(), 3, "{encoding:?}");
+            assert_eq!(ply.payload["face"].len(), 1, "{encoding:?}");
+        }
+    }
+}
