@@ -18,11 +18,14 @@ use crate::engine::geometry::AreaKind;
 use crate::engine::io::{MeshFormat, ReadLimits, sniff};
 use crate::engine::mesh::WeldMode;
 use crate::engine::shapes;
+use crate::engine::smoothing::{SmoothMethod, SmoothParams, WeightParams};
 use crate::formats::Quantity;
 use crate::formats::json::write_curvature_json;
 use crate::service::jobs::compute::{
-    Failure, JobControl, JobInput, JobOutput, JobParams, Representation, Resources, compute, render,
+    CurvatureJobParams, Failure, JobControl, JobInput, JobOutput, JobParams, Representation,
+    Resources, compute, render,
 };
+use crate::service::jobs::smooth::SmoothJobParams;
 
 #[derive(Parser, Debug)]
 #[command(
@@ -48,6 +51,9 @@ struct ServeDefaults {
 pub enum Command {
     /// Per-vertex curvature of a triangle mesh, written as JSON (api.md field names).
     Curvature(CurvatureArgs),
+    /// Smooths a triangle mesh by implicit mean curvature flow or the paper's anisotropic,
+    /// feature-preserving flow (section 6.3), as `POST /v1/smooth` does.
+    Smooth(SmoothArgs),
     /// Writes a generated analytic mesh (for benchmarks and demos).
     Generate(GenerateArgs),
     /// Runs the HTTP service (flags or `BELTRAMI_*` variables; see `beltrami serve --help`).
@@ -88,6 +94,59 @@ pub struct CurvatureArgs {
     /// Print the time of each stage to standard error.
     #[arg(long)]
     pub timings: bool,
+}
+
+#[derive(clap::Args, Debug)]
+pub struct SmoothArgs {
+    /// Input mesh: .obj, .ply, .stl, .off, .json, .glb or .gltf (other extensions are sniffed).
+    pub mesh: PathBuf,
+    /// Output file; its extension picks the format: .glb, .obj, .ply, .stl, .off or .json.
+    /// Default: standard output in the input's format (GLB for glTF input).
+    #[arg(short, long)]
+    pub output: Option<PathBuf>,
+    /// `implicit` (mean curvature flow) or `anisotropic` (section 6.3, keeps edges and corners).
+    #[arg(long, value_enum, default_value_t = MethodArg::Implicit)]
+    pub method: MethodArg,
+    /// Number of backward-Euler steps.
+    #[arg(long, default_value_t = SmoothParams::default().steps)]
+    pub steps: u32,
+    /// Time step in units of the squared mean edge length.
+    #[arg(long, default_value_t = SmoothParams::default().time_step)]
+    pub time_step: f64,
+    /// Anisotropic feature threshold in units of 1 / mean edge length.
+    #[arg(long, default_value_t = WeightParams::default().threshold)]
+    pub threshold: f64,
+    /// Anisotropic weights' lower clamp (the paper's -0.1).
+    #[arg(long, default_value_t = WeightParams::default().min_weight, allow_negative_numbers = true)]
+    pub min_weight: f64,
+    /// Pre-mollification time step (units of the squared mean edge length) of the anisotropic
+    /// classification; 0 classifies the current surface.
+    #[arg(long, default_value_t = WeightParams::default().mollify)]
+    pub mollify: f64,
+    /// Keep the input's L and M instead of rebuilding them every step.
+    #[arg(long)]
+    pub fixed_operator: bool,
+    /// Let closed components shrink instead of rescaling them to their initial volume.
+    #[arg(long)]
+    pub no_volume_preservation: bool,
+    /// Let boundary vertices move.
+    #[arg(long)]
+    pub free_boundary: bool,
+    /// Straighten feature curves after the anisotropic flow.
+    #[arg(long)]
+    pub straighten_features: bool,
+    /// Welding before smoothing: `exact`, `none` or a distance in mesh units.
+    #[arg(long, default_value = "exact", value_parser = parse_weld)]
+    pub weld: WeldMode,
+    /// Print the flow's report and timings to standard error.
+    #[arg(long)]
+    pub report: bool,
+}
+
+#[derive(Copy, Clone, Debug, PartialEq, Eq, ValueEnum)]
+pub enum MethodArg {
+    Implicit,
+    Anisotropic,
 }
 
 #[derive(Copy, Clone, Debug, PartialEq, Eq, ValueEnum)]
@@ -194,6 +253,7 @@ pub fn main() -> ExitCode {
         .unwrap_or_else(|| Command::Serve(ServeDefaults::parse_from(["beltrami"]).config));
     let result = match command {
         Command::Curvature(args) => curvature(&args),
+        Command::Smooth(args) => smooth(&args),
         Command::Generate(args) => generate(&args),
         Command::Serve(config) => crate::service::serve_main(config).map_err(|e| CliError {
             message: format!("serve: {e}"),
@@ -317,13 +377,14 @@ fn curvature(args: &CurvatureArgs) -> Result<(), CliError> {
         format,
         resources: resources.into(),
     };
-    let params = JobParams {
+    let curvature_params = CurvatureJobParams {
         quantities,
         color_by,
         color_range: args.color_range,
         weld: args.weld,
         area: args.area.into(),
     };
+    let params = JobParams::Curvature(curvature_params.clone());
     let failed = |f: Failure| match f {
         Failure::Problem(p) => CliError::input(format!("{}: {}", args.mesh.display(), p.detail)),
         Failure::Cancelled => CliError::input("cancelled"),
@@ -347,9 +408,12 @@ fn curvature(args: &CurvatureArgs) -> Result<(), CliError> {
     };
     match (&output, representation) {
         // Streamed: a million-vertex JSON result is never held in memory whole.
-        (JobOutput::Mesh { analysis, .. }, Representation::Json) => {
-            write_curvature_json(&mut sink, analysis, &params.quantities, params.area)
-        }
+        (JobOutput::Mesh { analysis, .. }, Representation::Json) => write_curvature_json(
+            &mut sink,
+            analysis,
+            &curvature_params.quantities,
+            curvature_params.area,
+        ),
         _ => {
             let rendered = render(&output, &params, representation)
                 .map_err(|p| CliError::input(format!("{}: {}", args.mesh.display(), p.detail)))?;
@@ -366,6 +430,110 @@ fn curvature(args: &CurvatureArgs) -> Result<(), CliError> {
             (t2 - t1).as_secs_f64(),
             (t2 - t0).as_secs_f64(),
             output.vertex_count(),
+        );
+    }
+    Ok(())
+}
+
+/// Reads a mesh file (and, for a `.gltf`, the files it names) as a job input.
+fn read_input(path: &Path) -> Result<JobInput, CliError> {
+    let bytes = std::fs::read(path).map_err(|e| CliError::io(path, e))?;
+    let format = mesh_format(path, &bytes)?;
+    let resources = if format == MeshFormat::Gltf {
+        gltf_resources(path, &bytes)?
+    } else {
+        Resources::new()
+    };
+    Ok(JobInput {
+        body: bytes.into(),
+        format,
+        resources: resources.into(),
+    })
+}
+
+fn smooth(args: &SmoothArgs) -> Result<(), CliError> {
+    let t0 = Instant::now();
+    let input = read_input(&args.mesh)?;
+    let output_format = match &args.output {
+        None => match input.format {
+            MeshFormat::Gltf => MeshFormat::Glb,
+            f => f,
+        },
+        Some(path) => {
+            let ext = path
+                .extension()
+                .and_then(|e| e.to_str())
+                .map(str::to_ascii_lowercase);
+            match ext.as_deref() {
+                Some("glb") => MeshFormat::Glb,
+                Some("obj") => MeshFormat::Obj,
+                Some("ply") => MeshFormat::Ply,
+                Some("stl") => MeshFormat::Stl,
+                Some("off") => MeshFormat::Off,
+                Some("json") => MeshFormat::Json,
+                _ => {
+                    return Err(CliError::input(format!(
+                        "{}: the output extension must be .glb, .obj, .ply, .stl, .off or .json",
+                        path.display()
+                    )));
+                }
+            }
+        }
+    };
+    let params = JobParams::Smooth(SmoothJobParams {
+        smooth: SmoothParams {
+            method: match args.method {
+                MethodArg::Implicit => SmoothMethod::Implicit,
+                MethodArg::Anisotropic => SmoothMethod::Anisotropic,
+            },
+            steps: args.steps,
+            time_step: args.time_step,
+            rebuild_operator: !args.fixed_operator,
+            preserve_volume: !args.no_volume_preservation,
+            fix_boundary: !args.free_boundary,
+            weights: WeightParams {
+                threshold: args.threshold,
+                min_weight: args.min_weight,
+                mollify: args.mollify,
+            },
+            straighten_features: args.straighten_features,
+            ..Default::default()
+        },
+        weld: args.weld,
+        input_format: input.format,
+    });
+    let failed = |f: Failure| match f {
+        Failure::Problem(p) => CliError::input(format!("{}: {}", args.mesh.display(), p.detail)),
+        Failure::Cancelled => CliError::input("cancelled"),
+    };
+    let output = compute(
+        &input,
+        &params,
+        &ReadLimits::default(),
+        &JobControl::default(),
+        Duration::ZERO,
+    )
+    .map_err(failed)?;
+    let t1 = Instant::now();
+    let rendered = render(&output, &params, Representation::Mesh(output_format))
+        .map_err(|p| CliError::input(format!("{}: {}", args.mesh.display(), p.detail)))?;
+    match &args.output {
+        Some(path) => std::fs::write(path, &rendered).map_err(|e| CliError::io(path, e))?,
+        None => io::stdout()
+            .lock()
+            .write_all(&rendered)
+            .map_err(|e| CliError::io(Path::new("<stdout>"), e))?,
+    }
+    if args.report {
+        if let JobOutput::Smoothed(s) = &output {
+            for r in s.reports() {
+                eprintln!("{r:?}");
+            }
+        }
+        eprintln!(
+            "read + smooth {:.3} s, write {:.3} s",
+            (t1 - t0).as_secs_f64(),
+            t1.elapsed().as_secs_f64()
         );
     }
     Ok(())

@@ -217,3 +217,65 @@ fn every_input_format_and_output_format_from_the_extension() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("unsupported output format"));
 }
+
+#[test]
+fn smooth_writes_the_requested_format_and_matches_the_library() {
+    use beltrami::engine::io::{MeshFormat, ReadLimits, sniff};
+    use beltrami::engine::mesh::Topology;
+    use beltrami::engine::shapes::{cube, with_normal_noise};
+    use beltrami::engine::smoothing::{SmoothMethod, SmoothParams, smooth_surface};
+    let noisy = with_normal_noise(&cube(8, 0.5), 0.02, 3);
+    let input = scratch("noisy_cube.obj");
+    let mut bytes = Vec::new();
+    beltrami::formats::obj::write_obj(&mut bytes, &noisy).unwrap();
+    std::fs::write(&input, &bytes).unwrap();
+    let output = scratch("smoothed_cube.off");
+    let out = beltrami()
+        .args([
+            "smooth",
+            "--method",
+            "anisotropic",
+            "--steps",
+            "3",
+            "--min-weight",
+            "-0.05",
+        ])
+        .arg(&input)
+        .arg("-o")
+        .arg(&output)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let written = sniff::read_mesh(
+        &std::fs::read(&output).unwrap(),
+        MeshFormat::Off,
+        &ReadLimits::default(),
+    )
+    .unwrap();
+    // The same flow through the library, on the same (already welded) mesh.
+    let params = SmoothParams {
+        method: SmoothMethod::Anisotropic,
+        steps: 3,
+        weights: beltrami::engine::smoothing::WeightParams {
+            min_weight: -0.05,
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    let expected = smooth_surface(&noisy, &Topology::new(&noisy), &params, &()).unwrap();
+    assert_eq!(written.positions, expected.positions);
+    assert_eq!(written.triangles, noisy.faces());
+    // A bad output extension is a usage error (exit 2) naming the rule.
+    let out = beltrami()
+        .arg("smooth")
+        .arg(&input)
+        .args(["-o", "x.txt"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains(".obj"));
+}

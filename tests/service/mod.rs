@@ -9,6 +9,8 @@ use reqwest::header::{ACCEPT, CONTENT_TYPE};
 use serde_json::{Value, json};
 use tokio::sync::oneshot;
 
+mod smooth;
+
 /// A server on an ephemeral port; dropped, it shuts down.
 struct Server {
     base: String,

@@ -158,3 +158,52 @@ pub struct CurvatureQuery {
     #[param(default = "mixed", inline)]
     pub area: Option<AreaName>,
 }
+
+/// Query parameters of `POST /v1/smooth`. Lengths are relative to the input's mean edge length
+/// `h` (so the defaults work at any scale).
+#[derive(Debug, Deserialize, utoipa::IntoParams)]
+#[into_params(parameter_in = Query)]
+#[allow(dead_code)] // documents the query; the handler parses it itself to name bad values
+pub struct SmoothQuery {
+    /// Input format, as for /v1/curvature.
+    pub format: Option<FormatName>,
+    /// `implicit`: mean curvature flow (implicit fairing), every vertex at full speed.
+    /// `anisotropic`: the weighted flow of section 6.3 (flat regions isotropically, edges along
+    /// their length only, corners fixed).
+    #[param(default = "implicit")]
+    pub method: Option<String>,
+    /// Number of backward-Euler steps, 1 to 1000.
+    #[param(default = 5, minimum = 1, maximum = 1000)]
+    pub steps: Option<u32>,
+    /// Time step per step in units of `h^2` (dimensionless): `dt = time_step * h^2`.
+    #[param(default = 1.0, exclusive_minimum = 0)]
+    pub time_step: Option<f64>,
+    /// Anisotropic only: the feature threshold `T` in units of `1 / h`; a vertex is on an edge
+    /// or corner where a principal curvature of the pre-mollified surface exceeds
+    /// `threshold / h`.
+    #[param(default = 0.5, exclusive_minimum = 0)]
+    pub threshold: Option<f64>,
+    /// Anisotropic only: lower clamp of the weights (the paper's -0.1; negative weights sharpen
+    /// edges by inverse diffusion).
+    #[param(default = -0.1, minimum = -1, maximum = 1)]
+    pub min_weight: Option<f64>,
+    /// Anisotropic only: time step, in units of `h^2`, of the isotropic pre-mollification whose
+    /// curvatures classify the vertices; 0 classifies the current surface as the paper does.
+    #[param(default = 4.0, minimum = 0)]
+    pub mollify: Option<f64>,
+    /// Rebuild `L` and `M` from the current positions every step; `false` keeps the input's.
+    #[param(default = true)]
+    pub rebuild_operator: Option<bool>,
+    /// Rescale each closed component to its initial enclosed volume after every step.
+    #[param(default = true)]
+    pub preserve_volume: Option<bool>,
+    /// Keep boundary vertices in place.
+    #[param(default = true)]
+    pub fix_boundary: Option<bool>,
+    /// Anisotropic only: straighten feature curves afterwards with a 1D implicit curvature flow.
+    #[param(default = false)]
+    pub straighten_features: Option<bool>,
+    /// Welding before smoothing: `exact`, `none` or a distance in mesh units.
+    #[param(default = "exact")]
+    pub weld: Option<String>,
+}

@@ -125,6 +125,7 @@ pub fn router(state: AppState) -> Router {
     let body_limit = state.config.body_limit_bytes;
     Router::new()
         .route("/v1/curvature", post(routes::post_curvature))
+        .route("/v1/smooth", post(routes::post_smooth))
         .route("/v1/jobs/{id}", get(routes::get_job).delete(routes::delete_job))
         .route("/v1/jobs/{id}/result", get(routes::get_result))
         .route("/healthz", get(routes::healthz))

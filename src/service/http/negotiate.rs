@@ -8,8 +8,10 @@ use axum::http::{HeaderMap, StatusCode, header};
 use crate::engine::geometry::AreaKind;
 use crate::engine::io::MeshFormat;
 use crate::engine::mesh::WeldMode;
+use crate::engine::smoothing::{SmoothMethod, SmoothParams};
 use crate::formats::Quantity;
-use crate::service::jobs::compute::{JobParams, Representation};
+use crate::service::jobs::compute::{CurvatureJobParams, Representation};
+use crate::service::jobs::smooth::{SmoothJobParams, smooth_not_acceptable};
 use crate::service::problem::Problem;
 
 /// The media types of uploads and the format each means.
@@ -135,15 +137,40 @@ pub fn unrecognised() -> Problem {
 /// Chooses the result representation from `Accept` (q-values honoured; `*/*`, `application/*`
 /// and a missing header mean JSON).
 pub fn choose_representation(headers: &HeaderMap) -> Result<Representation, Problem> {
+    match best_accepted(headers, |media| match media {
+        "application/json" | "application/*" | "*/*" | "" => Some(Representation::Json),
+        "application/x-npz" | "application/zip" => Some(Representation::Npz),
+        "model/gltf-binary" | "model/*" => Some(Representation::Glb),
+        _ => None,
+    }) {
+        Accepted::Absent => Ok(Representation::Json),
+        Accepted::Best(r) => Ok(r),
+        Accepted::Nothing => Err(not_acceptable()),
+    }
+}
+
+/// What `Accept` asks for among the representations on offer.
+pub enum Accepted<R> {
+    /// No `Accept` header: the route's default.
+    Absent,
+    /// The best acceptable offer.
+    Best(R),
+    /// Nothing acceptable is on offer (406).
+    Nothing,
+}
+
+/// The best of the `Accept` header's media ranges that `offer` maps to a representation.
+/// Higher q wins; among equal q the more specific (non-wildcard) and then the first.
+pub fn best_accepted<R>(headers: &HeaderMap, offer: impl Fn(&str) -> Option<R>) -> Accepted<R> {
     let values: Vec<&str> = headers
         .get_all(header::ACCEPT)
         .iter()
         .filter_map(|v| v.to_str().ok())
         .collect();
     if values.is_empty() {
-        return Ok(Representation::Json);
+        return Accepted::Absent;
     }
-    let mut best: Option<(f64, usize, Representation)> = None;
+    let mut best: Option<(f64, usize, R)> = None;
     for (order, item) in values.iter().flat_map(|v| v.split(',')).enumerate() {
         let mut parts = item.split(';');
         let media = parts.next().unwrap_or("").trim().to_ascii_lowercase();
@@ -153,23 +180,23 @@ pub fn choose_representation(headers: &HeaderMap) -> Result<Representation, Prob
                 q = v.trim().parse().unwrap_or(0.0);
             }
         }
-        let r = match media.as_str() {
-            "application/json" | "application/*" | "*/*" | "" => Representation::Json,
-            "application/x-npz" | "application/zip" => Representation::Npz,
-            "model/gltf-binary" | "model/*" => Representation::Glb,
-            _ => continue,
-        };
         if media.is_empty() || q <= 0.0 {
             continue;
         }
-        // Higher q wins; among equal q, the more specific (non-wildcard) and then the first.
+        let Some(r) = offer(&media) else { continue };
         let specific = if media.contains('*') { 0 } else { 1 };
         let key = q * 2.0 + specific as f64 * 0.5;
-        if best.is_none_or(|(k, o, _)| key > k || (key == k && order < o)) {
+        if best
+            .as_ref()
+            .is_none_or(|(k, o, _)| key > *k || (key == *k && order < *o))
+        {
             best = Some((key, order, r));
         }
     }
-    best.map(|(_, _, r)| r).ok_or_else(not_acceptable)
+    match best {
+        Some((_, _, r)) => Accepted::Best(r),
+        None => Accepted::Nothing,
+    }
 }
 
 pub fn not_acceptable() -> Problem {
@@ -222,8 +249,8 @@ pub fn preferences(headers: &HeaderMap) -> Preferences {
 }
 
 /// Parses the curvature query parameters (everything but `format`).
-pub fn job_params(query: &[(String, String)]) -> Result<JobParams, Problem> {
-    let mut params = JobParams {
+pub fn job_params(query: &[(String, String)]) -> Result<CurvatureJobParams, Problem> {
+    let mut params = CurvatureJobParams {
         quantities: Quantity::DEFAULT.to_vec(),
         color_by: Quantity::MeanCurvature,
         color_range: None,
@@ -276,23 +303,7 @@ pub fn job_params(query: &[(String, String)]) -> Result<JobParams, Problem> {
                     }
                 }
             }
-            "weld" => {
-                params.weld = match value.as_str() {
-                    "exact" => WeldMode::Exact,
-                    "none" => WeldMode::None,
-                    other => match other.parse::<f64>() {
-                        Ok(d) if d > 0.0 && d.is_finite() => WeldMode::Tolerance(d),
-                        _ => {
-                            return Err(Problem::invalid_parameter(
-                                "weld",
-                                format!(
-                                    "expected exact, none or a positive distance, got '{value}'"
-                                ),
-                            ));
-                        }
-                    },
-                }
-            }
+            "weld" => params.weld = parse_weld(value)?,
             "area" => {
                 params.area = match value.as_str() {
                     "mixed" => AreaKind::Mixed,
@@ -318,6 +329,165 @@ pub fn job_params(query: &[(String, String)]) -> Result<JobParams, Problem> {
         }
     }
     Ok(params)
+}
+
+/// `exact`, `none` or a positive distance in mesh units.
+fn parse_weld(value: &str) -> Result<WeldMode, Problem> {
+    Ok(match value {
+        "exact" => WeldMode::Exact,
+        "none" => WeldMode::None,
+        other => match other.parse::<f64>() {
+            Ok(d) if d > 0.0 && d.is_finite() => WeldMode::Tolerance(d),
+            _ => {
+                return Err(Problem::invalid_parameter(
+                    "weld",
+                    format!("expected exact, none or a positive distance, got '{value}'"),
+                ));
+            }
+        },
+    })
+}
+
+fn parse_number(
+    key: &str,
+    value: &str,
+    valid: impl Fn(f64) -> bool,
+    expected: &str,
+) -> Result<f64, Problem> {
+    match value.trim().parse::<f64>() {
+        Ok(v) if v.is_finite() && valid(v) => Ok(v),
+        _ => Err(Problem::invalid_parameter(
+            key,
+            format!("expected {expected}, got '{value}'"),
+        )),
+    }
+}
+
+fn parse_bool(key: &str, value: &str) -> Result<bool, Problem> {
+    match value.trim() {
+        "true" | "1" | "yes" => Ok(true),
+        "false" | "0" | "no" => Ok(false),
+        _ => Err(Problem::invalid_parameter(
+            key,
+            format!("expected true or false, got '{value}'"),
+        )),
+    }
+}
+
+/// The most steps one smoothing job may take.
+pub const MAX_SMOOTH_STEPS: u32 = 1000;
+
+/// The options of a smoothing request (`/v1/smooth`), defaults from [`SmoothParams`].
+pub fn smooth_params(query: &[(String, String)]) -> Result<SmoothJobParams, Problem> {
+    let mut params = SmoothJobParams {
+        smooth: SmoothParams::default(),
+        weld: WeldMode::Exact,
+        input_format: MeshFormat::Glb,
+    };
+    let p = &mut params.smooth;
+    for (key, value) in query {
+        let positive = |v: f64| v > 0.0;
+        match key.as_str() {
+            "format" => {}
+            "method" => {
+                p.method = match value.as_str() {
+                    "implicit" => SmoothMethod::Implicit,
+                    "anisotropic" => SmoothMethod::Anisotropic,
+                    _ => {
+                        return Err(Problem::invalid_parameter(
+                            "method",
+                            format!("expected implicit or anisotropic, got '{value}'"),
+                        ));
+                    }
+                }
+            }
+            "steps" => {
+                p.steps = match value.trim().parse::<u32>() {
+                    Ok(n) if (1..=MAX_SMOOTH_STEPS).contains(&n) => n,
+                    _ => {
+                        return Err(Problem::invalid_parameter(
+                            "steps",
+                            format!(
+                                "expected an integer from 1 to {MAX_SMOOTH_STEPS}, got '{value}'"
+                            ),
+                        )
+                        .with("limit", MAX_SMOOTH_STEPS));
+                    }
+                }
+            }
+            "time_step" => {
+                p.time_step = parse_number(
+                    key,
+                    value,
+                    positive,
+                    "a positive number (units of the squared mean edge length)",
+                )?
+            }
+            "threshold" => {
+                p.weights.threshold = parse_number(
+                    key,
+                    value,
+                    positive,
+                    "a positive number (units of 1 / mean edge length)",
+                )?
+            }
+            "min_weight" => {
+                p.weights.min_weight = parse_number(
+                    key,
+                    value,
+                    |v| (-1.0..=1.0).contains(&v),
+                    "a number in [-1, 1]",
+                )?
+            }
+            "mollify" => {
+                p.weights.mollify = parse_number(
+                    key,
+                    value,
+                    |v| v >= 0.0,
+                    "a number >= 0 (units of the squared mean edge length)",
+                )?
+            }
+            "rebuild_operator" => p.rebuild_operator = parse_bool(key, value)?,
+            "preserve_volume" => p.preserve_volume = parse_bool(key, value)?,
+            "fix_boundary" => p.fix_boundary = parse_bool(key, value)?,
+            "straighten_features" => p.straighten_features = parse_bool(key, value)?,
+            "weld" => params.weld = parse_weld(value)?,
+            other => {
+                return Err(Problem::invalid_parameter(
+                    other,
+                    format!(
+                        "unknown query parameter '{other}'; valid: format, method, steps, \
+                         time_step, threshold, min_weight, mollify, rebuild_operator, \
+                         preserve_volume, fix_boundary, straighten_features, weld"
+                    ),
+                ));
+            }
+        }
+    }
+    Ok(params)
+}
+
+/// Chooses a smoothing result's representation from `Accept`: `model/gltf-binary` (the
+/// default, also for `*/*` and `model/*`), or a mesh format by its media type (those of
+/// [`UPLOAD_TYPES`]; `application/json` is the JSON mesh). A glTF input offers GLB only.
+pub fn choose_smooth_representation(
+    headers: &HeaderMap,
+    input_format: MeshFormat,
+) -> Result<Representation, Problem> {
+    let gltf_input = matches!(input_format, MeshFormat::Glb | MeshFormat::Gltf);
+    let choice = best_accepted(headers, |media| match media {
+        "*/*" | "model/*" | "" => Some(MeshFormat::Glb),
+        _ => UPLOAD_TYPES
+            .iter()
+            .find(|(m, _)| *m == media)
+            .map(|(_, f)| *f)
+            .filter(|f| *f != MeshFormat::Gltf && (!gltf_input || *f == MeshFormat::Glb)),
+    });
+    match choice {
+        Accepted::Best(format) => Ok(Representation::Mesh(format)),
+        Accepted::Absent => Ok(Representation::Mesh(MeshFormat::Glb)),
+        Accepted::Nothing => Err(smooth_not_acceptable(input_format)),
+    }
 }
 
 #[cfg(test)]

@@ -10,12 +10,13 @@ use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 
 use super::AppState;
-use super::dto::{CurvatureQuery, CurvatureResult, Health, JobView};
+use super::dto::{CurvatureQuery, CurvatureResult, Health, JobView, SmoothQuery};
 use super::negotiate::{
-    FormatChoice, choose_format, choose_representation, job_params, preferences, unrecognised,
+    FormatChoice, choose_format, choose_representation, choose_smooth_representation, job_params,
+    preferences, smooth_params, unrecognised,
 };
 use crate::engine::io::{MeshFormat, sniff::sniff};
-use crate::service::jobs::compute::{JobInput, Representation, Resources, render};
+use crate::service::jobs::compute::{JobInput, JobParams, Representation, Resources, render};
 use crate::service::jobs::{JobSnapshot, JobStatus, Lookup};
 use crate::service::problem::{Problem, ProblemSchema};
 
@@ -323,6 +324,26 @@ pub async fn post_curvature(State(state): State<AppState>, request: Request) -> 
 }
 
 async fn post_curvature_inner(state: AppState, request: Request) -> Result<Response, Problem> {
+    run_job(
+        state,
+        request,
+        "curvature",
+        |query| job_params(query).map(JobParams::Curvature),
+        |headers, _| choose_representation(headers),
+    )
+    .await
+}
+
+/// The shared body of the job routes: parse the parameters (`params`) and the wanted
+/// representation (`represent`, which may depend on the upload's format), read the upload,
+/// queue the job, then wait for it or answer 202.
+async fn run_job(
+    state: AppState,
+    request: Request,
+    kind: &'static str,
+    params: impl FnOnce(&[(String, String)]) -> Result<JobParams, Problem>,
+    represent: impl FnOnce(&HeaderMap, MeshFormat) -> Result<Representation, Problem>,
+) -> Result<Response, Problem> {
     if state.jobs.is_draining() {
         return Err(Problem::new(
             StatusCode::SERVICE_UNAVAILABLE,
@@ -335,16 +356,24 @@ async fn post_curvature_inner(state: AppState, request: Request) -> Result<Respo
     let Query(query) = Query::<Vec<(String, String)>>::try_from_uri(request.uri())
         .map_err(|e| Problem::invalid_parameter("query", e.body_text()))?;
     let headers: HeaderMap = request.headers().clone();
-    let params = job_params(&query)?;
-    let representation = choose_representation(&headers)?;
+    let mut params = params(&query)?;
     let query_format = query
         .iter()
         .find(|(k, _)| k == "format")
         .map(|(_, v)| v.as_str());
     let choice = choose_format(query_format, &headers)?;
+    // A declared format already decides the representations on offer: refuse an
+    // unacceptable Accept before reading the body.
+    if let FormatChoice::Known(f) = choice {
+        represent_check(&headers, f, &params)?;
+    }
     let prefs = preferences(&headers);
     let input = read_upload(request, choice, state.config.body_limit_bytes).await?;
-    let id = state.jobs.submit("curvature", input, params)?;
+    if let JobParams::Smooth(p) = &mut params {
+        p.input_format = input.format;
+    }
+    let representation = represent(&headers, input.format)?;
+    let id = state.jobs.submit(kind, input, params)?;
     if prefs.respond_async {
         return match state.jobs.get(&id) {
             Lookup::Found(s) => Ok(accepted(&s, true)),
@@ -365,6 +394,84 @@ async fn post_curvature_inner(state: AppState, request: Request) -> Result<Respo
         return Ok(accepted(&snapshot, false));
     }
     Ok(result_response(&state, snapshot, representation).await)
+}
+
+/// The representation a job's result is rendered as, from `Accept` and the job's kind.
+fn job_representation(headers: &HeaderMap, params: &JobParams) -> Result<Representation, Problem> {
+    match params {
+        JobParams::Curvature(_) => choose_representation(headers),
+        JobParams::Smooth(p) => choose_smooth_representation(headers, p.input_format),
+    }
+}
+
+fn represent_check(
+    headers: &HeaderMap,
+    format: MeshFormat,
+    params: &JobParams,
+) -> Result<(), Problem> {
+    match params {
+        JobParams::Curvature(_) => choose_representation(headers).map(|_| ()),
+        JobParams::Smooth(_) => choose_smooth_representation(headers, format).map(|_| ()),
+    }
+}
+
+/// Smoothing of a triangle mesh (Meyer et al. 2002, section 6.3).
+///
+/// `method=implicit` (default) integrates mean curvature flow by backward Euler
+/// (`(M + dt L) x' = M x`, implicit fairing); `method=anisotropic` the paper's
+/// curvature-weighted flow, which smooths flat noisy regions isotropically, edges only along
+/// their length and keeps corners. Each mesh is welded first (`weld`), so copies of a vertex
+/// move together and seams never open; results come back for every input vertex in input
+/// order. Lengths are relative to the input's mean edge length `h`: the time step is in units
+/// of `h^2`, the threshold in units of `1 / h`, so the same parameters act the same at any
+/// scale. Answers like `/v1/curvature`: it waits for the result, or answers 202 with a job.
+#[utoipa::path(
+    post,
+    path = "/v1/smooth",
+    tag = "smoothing",
+    params(
+        SmoothQuery,
+        ("Prefer" = Option<String>, Header, description = "RFC 7240: `respond-async` and/or `wait=N` (seconds), as for /v1/curvature", example = "wait=10"),
+        ("Accept" = Option<String>, Header, description = "Result format: `model/gltf-binary` (default; a glTF input keeps scenes, nodes, materials, textures, UVs, skins, morph targets, extensions and vertex order, with only POSITION, NORMAL and TANGENT rewritten), or for a non-glTF input any mesh format by its media type: `model/obj`, `application/ply` (binary little endian, double coordinates), `model/stl` (binary), `model/x-off`, `application/json` (the JSON mesh of api.md)"),
+    ),
+    request_body(
+        description = "The mesh, as for /v1/curvature.",
+        content(
+            ("model/obj"), ("application/ply"), ("model/stl"), ("model/x-off"),
+            ("model/gltf-binary"), ("model/gltf+json"),
+            (CurvatureMeshJson = "application/json"),
+            ("multipart/form-data"), ("application/octet-stream"),
+        )
+    ),
+    responses(
+        (status = 200, description = "The smoothed mesh, as chosen by `Accept`", headers(("Content-Location" = String, description = "`/v1/jobs/{id}/result`")), content(
+            ("model/gltf-binary"), ("model/obj"), ("application/ply"), ("model/stl"), ("model/x-off"), ("application/json"),
+        )),
+        (status = 202, description = "Accepted: poll the job", body = JobView, headers(
+            ("Location" = String, description = "`/v1/jobs/{id}`"),
+            ("Retry-After" = u64, description = "Seconds until the next poll is useful"),
+        )),
+        (status = 400, description = "Malformed mesh (`invalid-mesh`) or bad parameter (`invalid-parameter`, naming it)", body = ProblemSchema, content_type = "application/problem+json"),
+        (status = 406, description = "No acceptable representation (`not-acceptable`)", body = ProblemSchema, content_type = "application/problem+json"),
+        (status = 413, description = "Over a configured limit (`limit-exceeded`)", body = ProblemSchema, content_type = "application/problem+json"),
+        (status = 415, description = "Unknown Content-Type or unrecognised bytes (`unsupported-media-type`)", body = ProblemSchema, content_type = "application/problem+json"),
+        (status = 422, description = "Unusable mesh (`index-out-of-range`, `non-finite-coordinate`, `repeated-vertex`, `empty-mesh`, `degenerate-mesh`), a linear solve that broke down (`solver-failed`, with `step`), or a result a format cannot hold (`unwritable-result`)", body = ProblemSchema, content_type = "application/problem+json"),
+        (status = 503, description = "Queue full (`queue-full`) or shutting down (`shutting-down`); see `Retry-After`", body = ProblemSchema, content_type = "application/problem+json", headers(("Retry-After" = u64, description = "Seconds"))),
+    )
+)]
+pub async fn post_smooth(State(state): State<AppState>, request: Request) -> Response {
+    let result = run_job(
+        state,
+        request,
+        "smooth",
+        |query| smooth_params(query).map(JobParams::Smooth),
+        choose_smooth_representation,
+    )
+    .await;
+    match result {
+        Ok(r) => r,
+        Err(p) => p.into_response(),
+    }
 }
 
 /// A job's state.
@@ -415,12 +522,11 @@ pub async fn get_result(
     Path(id): Path<String>,
     headers: HeaderMap,
 ) -> Response {
-    let representation = match choose_representation(&headers) {
-        Ok(r) => r,
-        Err(p) => return p.into_response(),
-    };
     match state.jobs.get(&id) {
-        Lookup::Found(s) => result_response(&state, s, representation).await,
+        Lookup::Found(s) => match job_representation(&headers, &s.params) {
+            Ok(representation) => result_response(&state, s, representation).await,
+            Err(p) => p.into_response(),
+        },
         Lookup::Expired => gone(&id).into_response(),
         Lookup::NotFound => unknown(&id).into_response(),
     }

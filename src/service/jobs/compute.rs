@@ -25,6 +25,7 @@ use crate::formats::gltf::{augment_gltf, mesh_to_glb, quantity_attribute, quanti
 use crate::formats::json::{push_value, summary_json, write_curvature_json};
 use crate::formats::json_mesh::read_json_mesh;
 use crate::formats::npz::write_curvature_npz;
+use crate::service::jobs::smooth::{SmoothJobParams, SmoothOutput, compute_smooth, render_smooth};
 use crate::service::problem::Problem;
 
 /// Uploaded files of a multipart glTF, by name (`uri` as the document writes it).
@@ -38,9 +39,16 @@ pub struct JobInput {
     pub resources: Arc<Resources>,
 }
 
+/// What a job computes, with its validated options.
+#[derive(Debug, Clone)]
+pub enum JobParams {
+    Curvature(CurvatureJobParams),
+    Smooth(SmoothJobParams),
+}
+
 /// Options of one curvature job (validated by the HTTP layer).
 #[derive(Debug, Clone)]
-pub struct JobParams {
+pub struct CurvatureJobParams {
     pub quantities: Vec<Quantity>,
     pub color_by: Quantity,
     pub color_range: Option<(f64, f64)>,
@@ -51,9 +59,14 @@ pub struct JobParams {
 /// The result representations.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Representation {
+    /// Curvature: the JSON result.
     Json,
+    /// Curvature: one NumPy array per quantity.
     Npz,
+    /// Curvature: the input (or a minimal GLB of it) with the values as vertex attributes.
     Glb,
+    /// Smoothing: the smoothed mesh in this format (GLB: the input glTF rewritten).
+    Mesh(MeshFormat),
 }
 
 impl Representation {
@@ -62,7 +75,21 @@ impl Representation {
             Representation::Json => "application/json",
             Representation::Npz => "application/x-npz",
             Representation::Glb => "model/gltf-binary",
+            Representation::Mesh(format) => mesh_media_type(format),
         }
+    }
+}
+
+/// The media type a mesh format is returned as.
+pub fn mesh_media_type(format: MeshFormat) -> &'static str {
+    match format {
+        MeshFormat::Obj => "model/obj",
+        MeshFormat::Ply => "application/ply",
+        MeshFormat::Stl => "model/stl",
+        MeshFormat::Off => "model/x-off",
+        MeshFormat::Json => "application/json",
+        MeshFormat::Glb => "model/gltf-binary",
+        MeshFormat::Gltf => "model/gltf+json",
     }
 }
 
@@ -81,6 +108,8 @@ pub enum JobOutput {
         meshes: GltfMeshes,
         analyses: Vec<CurvatureAnalysis>,
     },
+    /// A smoothing job's meshes with their new positions.
+    Smoothed(Box<SmoothOutput>),
 }
 
 impl JobOutput {
@@ -88,6 +117,7 @@ impl JobOutput {
     pub fn estimated_bytes(&self) -> usize {
         const PER_VERTEX: usize = 400; // analysis arrays, welded copy, input positions
         match self {
+            JobOutput::Smoothed(s) => s.estimated_bytes(),
             JobOutput::Mesh { input, .. } => {
                 input.positions.len() * PER_VERTEX + input.triangles.len() * 24
             }
@@ -110,6 +140,7 @@ impl JobOutput {
 
     pub fn vertex_count(&self) -> usize {
         match self {
+            JobOutput::Smoothed(s) => s.vertex_count(),
             JobOutput::Mesh { input, .. } => input.positions.len(),
             JobOutput::Gltf { meshes, .. } => {
                 meshes.meshes.iter().map(|m| m.mesh.positions.len()).sum()
@@ -150,7 +181,7 @@ impl JobControl {
     pub fn cancelled(&self) -> bool {
         self.cancel.load(Ordering::Relaxed)
     }
-    fn check(&self) -> Result<(), Failure> {
+    pub(crate) fn check(&self) -> Result<(), Failure> {
         if self.cancelled() {
             Err(Failure::Cancelled)
         } else {
@@ -159,7 +190,7 @@ impl JobControl {
     }
 }
 
-fn analysis_params(params: &JobParams) -> AnalysisParams {
+fn analysis_params(params: &CurvatureJobParams) -> AnalysisParams {
     let mut p = AnalysisParams {
         weld: params.weld,
         ..Default::default()
@@ -175,7 +206,8 @@ fn analyse(mesh: &ReadMesh, params: &AnalysisParams) -> Result<CurvatureAnalysis
     analyze_curvature(tri, params).map_err(|e| Failure::Problem(Problem::from_mesh_error(&e)))
 }
 
-/// Reads and analyses the upload. Checks `control` for cancellation between stages.
+/// Runs the job: reads the upload and analyses or smooths each mesh. Checks `control` for
+/// cancellation between stages.
 pub fn compute(
     input: &JobInput,
     params: &JobParams,
@@ -189,6 +221,21 @@ pub fn compute(
         std::thread::sleep(Duration::from_millis(5).min(until - Instant::now()));
     }
     control.check()?;
+    match params {
+        JobParams::Curvature(p) => compute_curvature(input, p, limits, control),
+        JobParams::Smooth(p) => {
+            compute_smooth(input, p, limits, control).map(|s| JobOutput::Smoothed(Box::new(s)))
+        }
+    }
+}
+
+/// Reads the upload and analyses each mesh.
+fn compute_curvature(
+    input: &JobInput,
+    params: &CurvatureJobParams,
+    limits: &ReadLimits,
+    control: &JobControl,
+) -> Result<JobOutput, Failure> {
     let analysis_params = analysis_params(params);
     match input.format {
         MeshFormat::Glb | MeshFormat::Gltf => {
@@ -235,6 +282,18 @@ pub fn compute(
 pub fn render(
     output: &JobOutput,
     params: &JobParams,
+    representation: Representation,
+) -> Result<Vec<u8>, Problem> {
+    match (output, params) {
+        (JobOutput::Smoothed(s), _) => render_smooth(s, representation),
+        (_, JobParams::Curvature(p)) => render_curvature(output, p, representation),
+        (_, JobParams::Smooth(_)) => Err(Problem::internal("a smoothing job without its result")),
+    }
+}
+
+fn render_curvature(
+    output: &JobOutput,
+    params: &CurvatureJobParams,
     representation: Representation,
 ) -> Result<Vec<u8>, Problem> {
     let io_error = |e: std::io::Error| Problem::internal(format!("writing the result: {e}"));
@@ -316,7 +375,18 @@ pub fn render(
             augment_gltf(document, &lookup, meshes, &attributes, colors.as_deref())
                 .map_err(|e| Problem::from_read_error(&e))
         }
+        (_, Representation::Mesh(_)) | (JobOutput::Smoothed(_), _) => Err(not_acceptable()),
     }
+}
+
+fn not_acceptable() -> Problem {
+    Problem::new(
+        axum::http::StatusCode::NOT_ACCEPTABLE,
+        "not-acceptable",
+        "Not acceptable",
+        "curvature results are available as application/json, application/x-npz and \
+         model/gltf-binary",
+    )
 }
 
 /// Sums two summaries: additive totals and counts add; `mean_edge_length` is averaged weighted
@@ -358,7 +428,11 @@ fn merge_summaries(a: &mut Map<String, Value>, b: &Map<String, Value>) {
 /// vertices concatenated in document order (mesh order, within a mesh its primitives' accessor
 /// order), `summary` added up over the meshes, and a `meshes` array saying where each mesh's
 /// vertices start (`first_vertex`) with its own summary.
-fn gltf_json(output: &JobOutput, analyses: &[CurvatureAnalysis], params: &JobParams) -> Vec<u8> {
+fn gltf_json(
+    output: &JobOutput,
+    analyses: &[CurvatureAnalysis],
+    params: &CurvatureJobParams,
+) -> Vec<u8> {
     let JobOutput::Gltf { meshes, .. } = output else {
         unreachable!("gltf_json takes a glTF output")
     };

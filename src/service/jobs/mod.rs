@@ -12,6 +12,7 @@
 //!   results exceed the memory budget; an expired id is remembered (a tombstone) and answers 410.
 
 pub mod compute;
+pub mod smooth;
 
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};

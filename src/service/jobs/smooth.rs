@@ -1,0 +1,318 @@
+//! Smoothing jobs: read the upload, weld each mesh, run the engine's flow on the welded mesh and
+//! write the new positions back to every input vertex (copies of a welded vertex move together,
+//! so seams never open), then render the smoothed mesh as GLB or a mesh format.
+//!
+//! A glTF upload is smoothed per glTF mesh (welded across its primitives, in the mesh's own
+//! coordinates) and comes back as the same document with only POSITION, NORMAL and TANGENT
+//! rewritten.
+
+use std::io::Cursor;
+use std::sync::Arc;
+
+use axum::body::Bytes;
+use axum::http::StatusCode;
+
+use crate::engine::TriMesh;
+use crate::engine::io::gltf::{GltfMeshes, read_gltf};
+use crate::engine::io::{MeshFormat, ReadLimits, ReadMesh, sniff};
+use crate::engine::mesh::Topology;
+use crate::engine::mesh::weld::{WeldMode, weld};
+use crate::engine::smoothing::{
+    FlowControl, SmoothError, SmoothParams, SmoothReport, smooth_surface,
+};
+use crate::formats::gltf_positions::{GltfPositionsParams, rewrite_gltf_positions};
+use crate::formats::json_mesh::read_json_mesh;
+use crate::formats::mesh_out::{MeshWriteError, write_mesh};
+use crate::service::problem::Problem;
+
+use super::compute::{Failure, JobControl, JobInput, Representation, Resources, mesh_media_type};
+
+/// Options of one smoothing job (validated by the HTTP layer).
+#[derive(Debug, Clone)]
+pub struct SmoothJobParams {
+    pub smooth: SmoothParams,
+    pub weld: WeldMode,
+    /// The upload's format (set once it is known), which decides the representations offered.
+    pub input_format: MeshFormat,
+}
+
+/// A finished smoothing job: what rendering needs.
+#[derive(Debug)]
+pub enum SmoothOutput {
+    /// One mesh (OBJ, PLY, STL, OFF, JSON): its triangles and the new position of every input
+    /// vertex, in input order.
+    Mesh {
+        format: MeshFormat,
+        triangles: Vec<[u32; 3]>,
+        positions: Vec<[f64; 3]>,
+        report: SmoothReport,
+    },
+    /// A glTF document: new positions per entry of `meshes.meshes`.
+    Gltf {
+        document: Bytes,
+        resources: Arc<Resources>,
+        meshes: GltfMeshes,
+        positions: Vec<Vec<[f64; 3]>>,
+        reports: Vec<SmoothReport>,
+    },
+}
+
+impl SmoothOutput {
+    /// Rough memory held, for the result budget.
+    pub fn estimated_bytes(&self) -> usize {
+        match self {
+            SmoothOutput::Mesh {
+                triangles,
+                positions,
+                ..
+            } => positions.len() * 24 + triangles.len() * 12,
+            SmoothOutput::Gltf {
+                document,
+                resources,
+                meshes,
+                ..
+            } => {
+                document.len()
+                    + resources.values().map(Vec::len).sum::<usize>()
+                    + meshes
+                        .meshes
+                        .iter()
+                        .map(|m| m.mesh.positions.len() * 48 + m.mesh.triangles.len() * 12)
+                        .sum::<usize>()
+            }
+        }
+    }
+
+    pub fn vertex_count(&self) -> usize {
+        match self {
+            SmoothOutput::Mesh { positions, .. } => positions.len(),
+            SmoothOutput::Gltf { positions, .. } => positions.iter().map(Vec::len).sum(),
+        }
+    }
+
+    /// The input's own format.
+    pub fn input_format(&self) -> MeshFormat {
+        match self {
+            SmoothOutput::Mesh { format, .. } => *format,
+            SmoothOutput::Gltf { .. } => MeshFormat::Glb,
+        }
+    }
+
+    /// One report per smoothed mesh.
+    pub fn reports(&self) -> Vec<&SmoothReport> {
+        match self {
+            SmoothOutput::Mesh { report, .. } => vec![report],
+            SmoothOutput::Gltf { reports, .. } => reports.iter().collect(),
+        }
+    }
+}
+
+/// Progress of one mesh's flow mapped into the job's `[start, start + span]`.
+struct MeshProgress<'a> {
+    control: &'a JobControl,
+    start: f64,
+    span: f64,
+}
+
+impl FlowControl for MeshProgress<'_> {
+    fn cancelled(&self) -> bool {
+        self.control.cancelled()
+    }
+    fn progress(&self, fraction: f64) {
+        self.control.set_progress(self.start + self.span * fraction);
+    }
+}
+
+/// The problem for a flow that stopped.
+pub fn smooth_failure(e: SmoothError, mesh: Option<usize>) -> Failure {
+    let with_mesh = |p: Problem| match mesh {
+        Some(m) => p.with("mesh", m),
+        None => p,
+    };
+    match e {
+        SmoothError::Cancelled => Failure::Cancelled,
+        SmoothError::Mesh(e) => Failure::Problem(with_mesh(Problem::from_mesh_error(&e))),
+        SmoothError::Parameter(detail) => {
+            Failure::Problem(Problem::invalid_parameter("smoothing", detail))
+        }
+        SmoothError::NoScale => Failure::Problem(with_mesh(Problem::new(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "degenerate-mesh",
+            "Degenerate mesh",
+            "every edge of the mesh has zero length, so it has no scale to smooth at",
+        ))),
+        e @ SmoothError::Solve { step, .. } => Failure::Problem(with_mesh(
+            Problem::new(
+                StatusCode::UNPROCESSABLE_ENTITY,
+                "solver-failed",
+                "Solver failed",
+                format!(
+                    "{e}; the mesh is too degenerate for this time step: try a smaller \
+                     time_step or more steps"
+                ),
+            )
+            .with("step", step),
+        )),
+    }
+}
+
+/// Welds `mesh`, smooths the welded surface and returns the new position of every input vertex.
+fn smooth_one(
+    mesh: &ReadMesh,
+    params: &SmoothJobParams,
+    control: &dyn FlowControl,
+) -> Result<(Vec<[f64; 3]>, SmoothReport), SmoothError> {
+    let tri = TriMesh::new(mesh.positions.clone(), mesh.triangles.clone())?;
+    let welded = weld(tri, params.weld)?;
+    let topology = Topology::new(&welded.mesh);
+    let out = smooth_surface(&welded.mesh, &topology, &params.smooth, control)?;
+    Ok((welded.expand(&out.positions), out.report))
+}
+
+/// Reads and smooths the upload.
+pub fn compute_smooth(
+    input: &JobInput,
+    params: &SmoothJobParams,
+    limits: &ReadLimits,
+    control: &JobControl,
+) -> Result<SmoothOutput, Failure> {
+    match input.format {
+        MeshFormat::Glb | MeshFormat::Gltf => {
+            let resources = input.resources.clone();
+            let lookup = |uri: &str| resources.get(uri).cloned();
+            let meshes = read_gltf(&input.body, &lookup, limits)
+                .map_err(|e| Problem::from_read_error(&e))?;
+            control.set_progress(0.1);
+            let total: usize = meshes.meshes.iter().map(|m| m.mesh.positions.len()).sum();
+            let mut done = 0;
+            let mut positions = Vec::with_capacity(meshes.meshes.len());
+            let mut reports = Vec::with_capacity(meshes.meshes.len());
+            for m in &meshes.meshes {
+                control.check()?;
+                let share = m.mesh.positions.len() as f64 / total.max(1) as f64;
+                let progress = MeshProgress {
+                    control,
+                    start: 0.1 + 0.9 * done as f64 / total.max(1) as f64,
+                    span: 0.9 * share,
+                };
+                let (p, report) = smooth_one(&m.mesh, params, &progress)
+                    .map_err(|e| smooth_failure(e, Some(m.mesh_index)))?;
+                positions.push(p);
+                reports.push(report);
+                done += m.mesh.positions.len();
+            }
+            Ok(SmoothOutput::Gltf {
+                document: input.body.clone(),
+                resources: input.resources.clone(),
+                meshes,
+                positions,
+                reports,
+            })
+        }
+        format => {
+            let mesh = match format {
+                MeshFormat::Json => read_json_mesh(&input.body, limits),
+                _ => sniff::read_mesh(&input.body, format, limits),
+            }
+            .map_err(|e| Problem::from_read_error(&e))?;
+            control.set_progress(0.1);
+            control.check()?;
+            let progress = MeshProgress {
+                control,
+                start: 0.1,
+                span: 0.9,
+            };
+            let (positions, report) =
+                smooth_one(&mesh, params, &progress).map_err(|e| smooth_failure(e, None))?;
+            Ok(SmoothOutput::Mesh {
+                format,
+                triangles: mesh.triangles,
+                positions,
+                report,
+            })
+        }
+    }
+}
+
+fn write_problem(e: MeshWriteError) -> Problem {
+    match e {
+        MeshWriteError::Document(e) => Problem::from_read_error(&e),
+        e @ (MeshWriteError::BadCoordinate { .. }
+        | MeshWriteError::IndexOutOfRange { .. }
+        | MeshWriteError::TooLarge(_)) => Problem::new(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "unwritable-result",
+            "Result cannot be written",
+            format!("{e}"),
+        ),
+        e => Problem::internal(format!("writing the result: {e}")),
+    }
+}
+
+/// The representations a smoothing result can take: GLB always; for a mesh input also every
+/// mesh format (the input's own among them).
+pub fn smooth_not_acceptable(input_format: MeshFormat) -> Problem {
+    let offered = match input_format {
+        MeshFormat::Glb | MeshFormat::Gltf => "model/gltf-binary".to_string(),
+        _ => [
+            MeshFormat::Glb,
+            MeshFormat::Obj,
+            MeshFormat::Ply,
+            MeshFormat::Stl,
+            MeshFormat::Off,
+            MeshFormat::Json,
+        ]
+        .map(mesh_media_type)
+        .join(", "),
+    };
+    Problem::new(
+        StatusCode::NOT_ACCEPTABLE,
+        "not-acceptable",
+        "Not acceptable",
+        format!("this smoothing result is available as {offered}"),
+    )
+}
+
+/// Renders a smoothing result.
+pub fn render_smooth(
+    output: &SmoothOutput,
+    representation: Representation,
+) -> Result<Vec<u8>, Problem> {
+    let Representation::Mesh(format) = representation else {
+        return Err(smooth_not_acceptable(output.input_format()));
+    };
+    match output {
+        SmoothOutput::Gltf {
+            document,
+            resources,
+            meshes,
+            positions,
+            ..
+        } => {
+            if format != MeshFormat::Glb {
+                return Err(smooth_not_acceptable(MeshFormat::Glb));
+            }
+            let lookup = |uri: &str| resources.get(uri).cloned();
+            rewrite_gltf_positions(
+                document,
+                &lookup,
+                meshes,
+                positions,
+                &GltfPositionsParams::default(),
+            )
+            .map_err(write_problem)
+        }
+        SmoothOutput::Mesh {
+            triangles,
+            positions,
+            ..
+        } => {
+            if format == MeshFormat::Gltf {
+                return Err(smooth_not_acceptable(MeshFormat::Obj));
+            }
+            let mut out = Cursor::new(Vec::new());
+            write_mesh(&mut out, format, positions, triangles).map_err(write_problem)?;
+            Ok(out.into_inner())
+        }
+    }
+}

@@ -1,0 +1,186 @@
+//! `POST /v1/smooth` through the real server: every output format, glTF in and out, the job
+//! route, and the problems for bad parameters and unusable meshes.
+
+use super::*;
+use beltrami::engine::io::{MeshFormat, ReadLimits, sniff};
+use beltrami::engine::shapes::{octahedron_sphere, with_normal_noise};
+use beltrami::formats::obj::write_obj;
+
+/// A noisy unit sphere (1026 vertices) as OBJ.
+fn noisy_sphere_obj() -> Vec<u8> {
+    let clean = octahedron_sphere(4);
+    let noisy = with_normal_noise(&clean, 0.03, 42);
+    let mut out = Vec::new();
+    write_obj(&mut out, &noisy).unwrap();
+    out
+}
+
+fn rms_radius_error(p: &[[f64; 3]]) -> f64 {
+    let sum: f64 = p
+        .iter()
+        .map(|x| ((x[0] * x[0] + x[1] * x[1] + x[2] * x[2]).sqrt() - 1.0).powi(2))
+        .sum();
+    (sum / p.len() as f64).sqrt()
+}
+
+fn read_back(bytes: &[u8], format: MeshFormat) -> Vec<[f64; 3]> {
+    sniff::read_mesh(bytes, format, &ReadLimits::default())
+        .unwrap()
+        .positions
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn smoothing_returns_every_mesh_format_closer_to_the_sphere() {
+    let s = Server::default().await;
+    let body = noisy_sphere_obj();
+    let before = rms_radius_error(&read_back(&body, MeshFormat::Obj));
+    for (accept, format) in [
+        ("model/obj", MeshFormat::Obj),
+        ("application/ply", MeshFormat::Ply),
+        ("model/stl", MeshFormat::Stl),
+        ("model/x-off", MeshFormat::Off),
+        ("application/json", MeshFormat::Json),
+        ("model/gltf-binary", MeshFormat::Glb),
+    ] {
+        let r = s
+            .client
+            .post(s.url("/v1/smooth?method=anisotropic&steps=4"))
+            .header(CONTENT_TYPE, "model/obj")
+            .header(ACCEPT, accept)
+            .body(body.clone())
+            .send()
+            .await
+            .unwrap();
+        assert_eq!(r.status(), StatusCode::OK, "{accept}");
+        assert_eq!(r.headers()[CONTENT_TYPE], accept);
+        let bytes = r.bytes().await.unwrap();
+        let positions = match format {
+            MeshFormat::Json => {
+                beltrami::formats::json_mesh::read_json_mesh(&bytes, &ReadLimits::default())
+                    .unwrap()
+                    .positions
+            }
+            MeshFormat::Glb => {
+                let meshes = beltrami::engine::io::gltf::read_gltf(
+                    &bytes,
+                    &|_| None,
+                    &ReadLimits::default(),
+                )
+                .unwrap();
+                meshes.meshes[0].mesh.positions.clone()
+            }
+            f => read_back(&bytes, f),
+        };
+        // STL is a triangle soup: 3 vertices per face; every other format keeps the vertices.
+        let expected = if format == MeshFormat::Stl {
+            3 * 2048
+        } else {
+            1026
+        };
+        assert_eq!(positions.len(), expected, "{accept}");
+        let after = rms_radius_error(&positions);
+        assert!(after < 0.5 * before, "{accept}: rms {before} -> {after}");
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn gltf_in_gltf_out_and_the_job_route() {
+    let s = Server::default().await;
+    // Default Accept: GLB; the document keeps its mesh name and vertex count.
+    let r = s
+        .post("/v1/smooth", Some("model/gltf+json"), gltf_data_uri())
+        .await;
+    assert_eq!(r.status(), StatusCode::OK);
+    assert_eq!(r.headers()[CONTENT_TYPE], "model/gltf-binary");
+    let bytes = r.bytes().await.unwrap();
+    assert_eq!(&bytes[..4], b"glTF");
+    let meshes =
+        beltrami::engine::io::gltf::read_gltf(&bytes, &|_| None, &ReadLimits::default()).unwrap();
+    assert_eq!(meshes.meshes[0].name.as_deref(), Some("octa"));
+    assert_eq!(meshes.meshes[0].mesh.positions.len(), 6);
+    // A glTF result is only GLB.
+    let r = s
+        .client
+        .post(s.url("/v1/smooth"))
+        .header(CONTENT_TYPE, "model/gltf-binary")
+        .header(ACCEPT, "model/obj")
+        .body(glb())
+        .send()
+        .await
+        .unwrap();
+    problem(r, 406, "not-acceptable").await;
+    // Asynchronously, then the result in another format than the first fetch.
+    let r = s
+        .client
+        .post(s.url("/v1/smooth?method=implicit"))
+        .header("prefer", "respond-async")
+        .header(CONTENT_TYPE, "model/obj")
+        .body(noisy_sphere_obj())
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), StatusCode::ACCEPTED);
+    let location = r.headers()["location"].to_str().unwrap().to_string();
+    let job = poll_until_finished(&s, &location).await;
+    assert_eq!(job["status"], "succeeded", "{job}");
+    assert_eq!(job["kind"], "smooth");
+    for (accept, format) in [
+        ("model/x-off", MeshFormat::Off),
+        ("model/obj", MeshFormat::Obj),
+    ] {
+        let r = s
+            .client
+            .get(s.url(&format!("{location}/result")))
+            .header(ACCEPT, accept)
+            .send()
+            .await
+            .unwrap();
+        assert_eq!(r.status(), StatusCode::OK);
+        assert_eq!(read_back(&r.bytes().await.unwrap(), format).len(), 1026);
+    }
+    let r = s
+        .client
+        .get(s.url(&format!("{location}/result")))
+        .header(ACCEPT, "application/x-npz")
+        .send()
+        .await
+        .unwrap();
+    problem(r, 406, "not-acceptable").await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn bad_smoothing_requests_are_problems() {
+    let s = Server::default().await;
+    for (query, parameter) in [
+        ("method=fast", "method"),
+        ("steps=0", "steps"),
+        ("steps=100000", "steps"),
+        ("time_step=-1", "time_step"),
+        ("time_step=nan", "time_step"),
+        ("threshold=0", "threshold"),
+        ("min_weight=-2", "min_weight"),
+        ("preserve_volume=maybe", "preserve_volume"),
+        ("quantities=k1", "quantities"),
+    ] {
+        let r = s
+            .post(&format!("/v1/smooth?{query}"), Some("model/obj"), obj())
+            .await;
+        let body = problem(r, 400, "invalid-parameter").await;
+        assert_eq!(body["parameter"], parameter, "{query}: {body}");
+    }
+    // Every vertex at one point: no length scale to smooth at.
+    let collapsed = b"v 1 1 1\nv 1 1 1\nv 1 1 1\nf 1 2 3\n".to_vec();
+    let r = s
+        .post("/v1/smooth?weld=none", Some("model/obj"), collapsed)
+        .await;
+    problem(r, 422, "degenerate-mesh").await;
+    // Out-of-range index, as for curvature.
+    let r = s
+        .post(
+            "/v1/smooth",
+            Some("model/obj"),
+            b"v 0 0 0\nv 1 0 0\nf 1 2 9\n".to_vec(),
+        )
+        .await;
+    problem(r, 422, "index-out-of-range").await;
+}
