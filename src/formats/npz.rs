@@ -11,6 +11,9 @@
 //! - `vertex_flags`: little-endian uint16 bit masks (bit values of
 //!   [`crate::engine::VertexStatus`]).
 //!
+//! Several analyses (a glTF document with several meshes) go into one archive with a prefix per
+//! analysis ([`write_meshes_npz`]): `mesh0/mean_curvature.npy`, `mesh1/mean_curvature.npy`, ...
+//!
 //! Entries are STORED (not deflated): float arrays compress poorly and storing is several times
 //! faster. The `.npy` headers come from npyz; the data is encoded in parallel chunks and written
 //! in one pass; entries of 4 GiB or more use zip64.
@@ -44,54 +47,78 @@ pub fn write_curvature_npz<W: Write + Seek>(
     analysis: &CurvatureAnalysis,
     quantities: &[Quantity],
 ) -> io::Result<()> {
-    let n = analysis.input_vertex_count();
+    write_meshes_npz(w, &[("", analysis)], quantities)
+}
+
+/// Writes one `.npz` holding several analyses, each entry named `{prefix}{quantity}.npy`:
+/// `("mesh0/", a)` gives `mesh0/mean_curvature.npy`, which `numpy.load(f)` lists as
+/// `"mesh0/mean_curvature"`. Prefixes must differ (zip entry names must be unique).
+pub fn write_meshes_npz<W: Write + Seek>(
+    w: W,
+    analyses: &[(&str, &CurvatureAnalysis)],
+    quantities: &[Quantity],
+) -> io::Result<()> {
     let mut zip = ZipWriter::new(w);
-    for &q in quantities {
-        let (descr, item) = match q {
-            Quantity::VertexStatus => (format!("|S{}", status_width()), status_width()),
-            Quantity::VertexFlags => ("<u2".to_string(), 2),
-            _ => ("<f8".to_string(), 8 * q.components()),
-        };
-        let shape: Vec<u64> = if q.components() == 3 {
-            vec![n as u64, 3]
-        } else {
-            vec![n as u64]
-        };
-        let data_len = n as u64 * item as u64;
-        let options = SimpleFileOptions::default()
-            .compression_method(CompressionMethod::Stored)
-            .large_file(data_len + 4096 >= u64::from(u32::MAX));
-        zip.start_file(format!("{}.npy", q.name()), options)?;
-        let type_str: npyz::TypeStr = descr
-            .parse()
-            .map_err(|e| io::Error::new(io::ErrorKind::InvalidInput, format!("{e}")))?;
-        npyz::WriteOptions::<f64>::new()
-            .dtype(npyz::DType::Plain(type_str))
-            .shape(&shape)
-            .writer(&mut zip)
-            .write_header_only()?;
-        // Encode and write a bounded block at a time, each block in parallel chunks.
-        let block = ENCODE_CHUNK * rayon::current_num_threads().max(1) * 4;
-        let mut buffer = Vec::new();
-        for start in (0..n).step_by(block) {
-            let end = (start + block).min(n);
-            buffer.clear();
-            buffer.resize((end - start) * item, 0);
-            buffer
-                .par_chunks_mut(ENCODE_CHUNK * item)
-                .enumerate()
-                .for_each(|(c, out)| {
-                    let first = start + c * ENCODE_CHUNK;
-                    for (k, slot) in out.chunks_exact_mut(item).enumerate() {
-                        let v = analysis.welded_vertex(first + k);
-                        encode(q.value(analysis, v), slot);
-                    }
-                });
-            zip.write_all(&buffer)?;
+    for &(prefix, analysis) in analyses {
+        for &q in quantities {
+            write_entry(&mut zip, prefix, analysis, q)?;
         }
     }
     let mut w = zip.finish()?;
     w.flush()
+}
+
+/// One quantity of one analysis as the entry `{prefix}{name}.npy`.
+fn write_entry<W: Write + Seek>(
+    zip: &mut ZipWriter<W>,
+    prefix: &str,
+    analysis: &CurvatureAnalysis,
+    q: Quantity,
+) -> io::Result<()> {
+    let n = analysis.input_vertex_count();
+    let (descr, item) = match q {
+        Quantity::VertexStatus => (format!("|S{}", status_width()), status_width()),
+        Quantity::VertexFlags => ("<u2".to_string(), 2),
+        _ => ("<f8".to_string(), 8 * q.components()),
+    };
+    let shape: Vec<u64> = if q.components() == 3 {
+        vec![n as u64, 3]
+    } else {
+        vec![n as u64]
+    };
+    let data_len = n as u64 * item as u64;
+    let options = SimpleFileOptions::default()
+        .compression_method(CompressionMethod::Stored)
+        .large_file(data_len + 4096 >= u64::from(u32::MAX));
+    zip.start_file(format!("{prefix}{}.npy", q.name()), options)?;
+    let type_str: npyz::TypeStr = descr
+        .parse()
+        .map_err(|e| io::Error::new(io::ErrorKind::InvalidInput, format!("{e}")))?;
+    npyz::WriteOptions::<f64>::new()
+        .dtype(npyz::DType::Plain(type_str))
+        .shape(&shape)
+        .writer(&mut *zip)
+        .write_header_only()?;
+    // Encode and write a bounded block at a time, each block in parallel chunks.
+    let block = ENCODE_CHUNK * rayon::current_num_threads().max(1) * 4;
+    let mut buffer = Vec::new();
+    for start in (0..n).step_by(block) {
+        let end = (start + block).min(n);
+        buffer.clear();
+        buffer.resize((end - start) * item, 0);
+        buffer
+            .par_chunks_mut(ENCODE_CHUNK * item)
+            .enumerate()
+            .for_each(|(c, out)| {
+                let first = start + c * ENCODE_CHUNK;
+                for (k, slot) in out.chunks_exact_mut(item).enumerate() {
+                    let v = analysis.welded_vertex(first + k);
+                    encode(q.value(analysis, v), slot);
+                }
+            });
+        zip.write_all(&buffer)?;
+    }
+    Ok(())
 }
 
 /// Writes one value into its fixed-size slot (little-endian; names zero-padded).
@@ -268,6 +295,44 @@ mod tests {
             zip::ZipArchive::new(Cursor::new(&bytes[..])).unwrap().len(),
             0
         );
+    }
+
+    #[test]
+    fn several_analyses_under_prefixes() {
+        let small = analyze_curvature(shapes::octahedron_sphere(1), &Default::default()).unwrap();
+        let large = analyze_curvature(shapes::octahedron_sphere(2), &Default::default()).unwrap();
+        let mut out = Cursor::new(Vec::new());
+        write_meshes_npz(
+            &mut out,
+            &[("mesh0/", &small), ("mesh2/", &large)],
+            &[Quantity::MeanCurvature, Quantity::VertexStatus],
+        )
+        .unwrap();
+        let bytes = out.into_inner();
+        let mut archive = zip::ZipArchive::new(Cursor::new(&bytes[..])).unwrap();
+        let mut names: Vec<String> = archive
+            .file_names()
+            .map(|n| n.unwrap().into_owned())
+            .collect();
+        names.sort();
+        assert_eq!(
+            names,
+            [
+                "mesh0/mean_curvature.npy",
+                "mesh0/vertex_status.npy",
+                "mesh2/mean_curvature.npy",
+                "mesh2/vertex_status.npy"
+            ]
+        );
+        for (prefix, analysis) in [("mesh0/", &small), ("mesh2/", &large)] {
+            let data = entry(&mut archive, &format!("{prefix}mean_curvature.npy"));
+            let h: Vec<f64> = npyz::NpyFile::new(&data[..]).unwrap().into_vec().unwrap();
+            assert_eq!(h.len(), analysis.input_vertex_count());
+            for (v, x) in h.iter().enumerate() {
+                let want = analysis.vertices.mean_curvatures[analysis.welded_vertex(v)];
+                assert!(same(*x, want), "{prefix} vertex {v}");
+            }
+        }
     }
 
     #[test]

@@ -910,3 +910,133 @@ async fn health_command_and_openapi_document() {
     }
     s.shutdown().await.unwrap();
 }
+
+/// A `.gltf` (data URI) with two meshes: the octahedron, and the octahedron scaled by 2.
+fn two_mesh_gltf() -> Vec<u8> {
+    let mut bin = Vec::new();
+    for scale in [1.0f32, 2.0] {
+        for v in OCTA_V {
+            for c in v {
+                bin.extend_from_slice(&(c as f32 * scale).to_le_bytes());
+            }
+        }
+    }
+    for f in OCTA_F {
+        for i in f {
+            bin.extend_from_slice(&i.to_le_bytes());
+        }
+    }
+    let uri = format!(
+        "data:application/octet-stream;base64,{}",
+        base64::engine::general_purpose::STANDARD.encode(&bin)
+    );
+    let position = |view: usize, r: f64| {
+        json!({"bufferView": view, "componentType": 5126, "count": 6, "type": "VEC3",
+               "min": [-r, -r, -r], "max": [r, r, r]})
+    };
+    let doc = json!({
+        "asset": {"version": "2.0"},
+        "scene": 0, "scenes": [{"nodes": [0, 1]}], "nodes": [{"mesh": 0}, {"mesh": 1}],
+        "meshes": [
+            {"name": "small", "primitives": [{"attributes": {"POSITION": 0}, "indices": 2}]},
+            {"name": "large", "primitives": [{"attributes": {"POSITION": 1}, "indices": 2}]}
+        ],
+        "buffers": [{"byteLength": bin.len(), "uri": uri}],
+        "bufferViews": [
+            {"buffer": 0, "byteOffset": 0, "byteLength": 72},
+            {"buffer": 0, "byteOffset": 72, "byteLength": 72},
+            {"buffer": 0, "byteOffset": 144, "byteLength": 96}
+        ],
+        "accessors": [
+            position(0, 1.0),
+            position(1, 2.0),
+            {"bufferView": 2, "componentType": 5125, "count": 24, "type": "SCALAR"}
+        ]
+    });
+    serde_json::to_vec(&doc).unwrap()
+}
+
+fn npz_entries(bytes: &[u8]) -> std::collections::BTreeMap<String, Vec<u8>> {
+    use std::io::Read as _;
+    let mut archive = zip::ZipArchive::new(std::io::Cursor::new(bytes)).unwrap();
+    (0..archive.len())
+        .map(|i| {
+            let mut file = archive.by_index(i).unwrap();
+            let mut data = Vec::new();
+            file.read_to_end(&mut data).unwrap();
+            (file.name().unwrap().into_owned(), data)
+        })
+        .collect()
+}
+
+fn npy_f64(data: &[u8]) -> Vec<f64> {
+    npyz::NpyFile::new(data).unwrap().into_vec().unwrap()
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn npz_for_a_gltf_with_several_meshes() {
+    let s = Server::default().await;
+    let post = |accept: &'static str, body: Vec<u8>| {
+        let req = s
+            .client
+            .post(s.url("/v1/curvature?quantities=mean_curvature,normals,vertex_status"))
+            .header(ACCEPT, accept)
+            .header(CONTENT_TYPE, "model/gltf+json")
+            .body(body);
+        async move { req.send().await.unwrap() }
+    };
+    let r = post("application/x-npz", two_mesh_gltf()).await;
+    assert_eq!(r.status(), StatusCode::OK);
+    assert_eq!(r.headers()[CONTENT_TYPE], "application/x-npz");
+    let entries = npz_entries(&r.bytes().await.unwrap());
+    let names: Vec<&str> = entries.keys().map(String::as_str).collect();
+    assert_eq!(
+        names,
+        [
+            "mesh0/mean_curvature.npy",
+            "mesh0/normals.npy",
+            "mesh0/vertex_status.npy",
+            "mesh1/mean_curvature.npy",
+            "mesh1/normals.npy",
+            "mesh1/vertex_status.npy",
+        ]
+    );
+    // Each mesh's arrays are the slice of the JSON result that `meshes[k]` describes.
+    let json = json_of(post("application/json", two_mesh_gltf()).await).await;
+    let h_all: Vec<f64> = json["mean_curvature"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect();
+    for (k, mesh) in json["meshes"].as_array().unwrap().iter().enumerate() {
+        let m = mesh["mesh"].as_u64().unwrap();
+        assert_eq!(m, k as u64);
+        let first = mesh["first_vertex"].as_u64().unwrap() as usize;
+        let count = mesh["vertex_count"].as_u64().unwrap() as usize;
+        let h = npy_f64(&entries[&format!("mesh{m}/mean_curvature.npy")]);
+        assert_eq!(h.len(), count);
+        for (a, b) in h.iter().zip(&h_all[first..first + count]) {
+            // JSON numbers are shortest round-trip decimals; serde_json may read them 1 ulp off.
+            assert!((a - b).abs() <= 1e-15 * a.abs(), "mesh {m}: {a} vs {b}");
+        }
+        let normals = npyz::NpyFile::new(&entries[&format!("mesh{m}/normals.npy")][..]).unwrap();
+        assert_eq!(normals.shape(), &[count as u64, 3]);
+    }
+    // The larger octahedron has half the mean curvature.
+    let (small, large) = (
+        npy_f64(&entries["mesh0/mean_curvature.npy"]),
+        npy_f64(&entries["mesh1/mean_curvature.npy"]),
+    );
+    assert!(small[0] > 0.0 && (large[0] - small[0] / 2.0).abs() < 1e-6);
+    // A glTF with one mesh keeps the plain names of the other inputs.
+    let r = post("application/x-npz", gltf_data_uri()).await;
+    assert_eq!(r.status(), StatusCode::OK);
+    let entries = npz_entries(&r.bytes().await.unwrap());
+    let names: Vec<&str> = entries.keys().map(String::as_str).collect();
+    assert_eq!(
+        names,
+        ["mean_curvature.npy", "normals.npy", "vertex_status.npy"]
+    );
+    s.shutdown().await.unwrap();
+}

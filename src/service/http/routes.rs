@@ -278,6 +278,10 @@ fn accepted(snapshot: &JobSnapshot, preference_applied: bool) -> Response {
 /// order) and lists where each mesh starts in `meshes`; `model/gltf-binary` returns the input
 /// document with the values added as custom attributes (`_MEAN_CURVATURE`, ...) and a
 /// false-colour `COLOR_0`. Other inputs asking for GLB get a minimal GLB of the mesh.
+/// `application/x-npz` has one array per quantity named like the JSON field
+/// (`mean_curvature.npy`, ...); for a glTF with several meshes it has one set per mesh, named
+/// `mesh{i}/{quantity}.npy` with `i` the glTF mesh index (`numpy.load(f)["mesh0/k1"]`), each
+/// array in that mesh's vertex order (the slice the JSON result's `meshes[...]` describes).
 #[utoipa::path(
     post,
     path = "/v1/curvature",
@@ -285,7 +289,7 @@ fn accepted(snapshot: &JobSnapshot, preference_applied: bool) -> Response {
     params(
         CurvatureQuery,
         ("Prefer" = Option<String>, Header, description = "RFC 7240: `respond-async` (answer 202 at once) and/or `wait=N` (seconds to wait for the result before answering 202)", example = "wait=10"),
-        ("Accept" = Option<String>, Header, description = "Result representation: `application/json` (default), `application/x-npz` (one float64 array per quantity, NaN where undefined) or `model/gltf-binary`"),
+        ("Accept" = Option<String>, Header, description = "Result representation: `application/json` (default), `application/x-npz` (one array per quantity, float64 with NaN where undefined; `mesh{i}/{quantity}` per mesh for a glTF with several meshes) or `model/gltf-binary`"),
     ),
     request_body(
         description = "The mesh. Format from `Content-Type`, `?format=`, or sniffed. A `.gltf` body may only use `data:` URIs; with external buffers or images send `multipart/form-data` with the `.gltf` part (file name `*.gltf` or Content-Type `model/gltf+json`) and each referenced file as a part whose file name is the URI.",

@@ -24,7 +24,7 @@ use crate::formats::Quantity;
 use crate::formats::gltf::{augment_gltf, mesh_to_glb, quantity_attribute, quantity_color};
 use crate::formats::json::{push_value, summary_json, write_curvature_json};
 use crate::formats::json_mesh::read_json_mesh;
-use crate::formats::npz::write_curvature_npz;
+use crate::formats::npz::{write_curvature_npz, write_meshes_npz};
 use crate::service::problem::Problem;
 
 /// Uploaded files of a multipart glTF, by name (`uri` as the document writes it).
@@ -271,23 +271,26 @@ pub fn render(
         (JobOutput::Gltf { analyses, .. }, Representation::Json) => {
             Ok(gltf_json(output, analyses, params))
         }
-        (JobOutput::Gltf { analyses, .. }, Representation::Npz) => {
+        (
+            JobOutput::Gltf {
+                meshes, analyses, ..
+            },
+            Representation::Npz,
+        ) => {
+            let mut out = Cursor::new(Vec::new());
             if let [analysis] = analyses.as_slice() {
-                let mut out = Cursor::new(Vec::new());
                 write_curvature_npz(&mut out, analysis, &params.quantities).map_err(io_error)?;
-                Ok(out.into_inner())
             } else {
-                Err(Problem::new(
-                    axum::http::StatusCode::NOT_ACCEPTABLE,
-                    "not-acceptable",
-                    "Not acceptable",
-                    format!(
-                        "an .npz result is available for a glTF with one mesh; this one has {} \
-                         meshes: ask for application/json or model/gltf-binary",
-                        analyses.len()
-                    ),
-                ))
+                // Several meshes: `mesh{glTF mesh index}/{quantity}` per mesh (formats::npz).
+                let prefixes: Vec<String> = meshes
+                    .meshes
+                    .iter()
+                    .map(|m| format!("mesh{}/", m.mesh_index))
+                    .collect();
+                let entries: Vec<_> = prefixes.iter().map(String::as_str).zip(analyses).collect();
+                write_meshes_npz(&mut out, &entries, &params.quantities).map_err(io_error)?;
             }
+            Ok(out.into_inner())
         }
         (
             JobOutput::Gltf {
