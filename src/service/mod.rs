@@ -25,10 +25,14 @@ pub use self::config::ServiceConfig;
 use self::http::{AppState, metrics_handle, router};
 use self::jobs::JobManager;
 
-/// Serves on `listener` until `shutdown` completes, then shuts down gracefully: stops
-/// accepting connections, answers `/readyz` and new jobs with 503, cancels queued jobs, lets
-/// running jobs finish for up to `config.shutdown_grace_s` (then cancels them), and returns once
-/// open requests are answered (at most a second or two after the grace period).
+/// Serves on `listener` until `shutdown` completes, then shuts down gracefully in two steps:
+///
+/// 1. Draining: the listener stays open so that load balancers and probes can see the state:
+///    `/readyz` and new jobs answer 503 (`shutting-down`, with `Retry-After`), queued jobs are
+///    cancelled, and running jobs may finish for up to `config.shutdown_grace_s` (then they are
+///    cancelled and stop at their next check).
+/// 2. Closing: the listener stops accepting, idle connections are closed, and `run` returns
+///    once the open requests are answered (at most a second or two after the grace period).
 pub async fn run(
     listener: TcpListener,
     config: ServiceConfig,
@@ -57,20 +61,23 @@ pub async fn run(
         () = shutdown => {}
     }
     tracing::info!("shutting down: draining jobs");
-    // Draining first makes /readyz and new POSTs answer 503 on connections still open.
-    let drain = jobs.drain(grace);
-    let _ = stop_tx.send(true);
     let bounded = async {
-        drain.await;
-        let _ = (&mut serve).await;
+        // Still serving while the jobs drain (drain marks the server draining on its first poll).
+        tokio::select! {
+            result = &mut serve => return result,
+            () = jobs.drain(grace) => {}
+        }
+        tracing::info!("shutting down: jobs drained; closing connections");
+        let _ = stop_tx.send(true);
+        (&mut serve).await
     };
-    if tokio::time::timeout(grace + Duration::from_secs(2), bounded)
-        .await
-        .is_err()
-    {
-        tracing::warn!("shutdown: open requests did not finish in time; closing them");
+    match tokio::time::timeout(grace + Duration::from_secs(2), bounded).await {
+        Ok(result) => result,
+        Err(_) => {
+            tracing::warn!("shutdown: open requests did not finish in time; closing them");
+            Ok(())
+        }
     }
-    Ok(())
 }
 
 /// Logging: text or JSON lines, filtered by `RUST_LOG` (default `info`).

@@ -911,6 +911,78 @@ async fn health_command_and_openapi_document() {
     s.shutdown().await.unwrap();
 }
 
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn readyz_is_503_while_draining() {
+    let s = Server::start(ServiceConfig {
+        debug_job_delay_ms: 3000,
+        shutdown_grace_s: 30,
+        ..config()
+    })
+    .await;
+    let ready = s.client.get(s.url("/readyz")).send().await.unwrap();
+    assert_eq!(ready.status(), StatusCode::OK);
+    assert_eq!(json_of(ready).await["status"], "ok");
+    // A job that is running (it sleeps in the debug delay) when shutdown starts.
+    let r = s
+        .client
+        .post(s.url("/v1/curvature"))
+        .header("prefer", "respond-async")
+        .body(obj())
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), StatusCode::ACCEPTED);
+    let location = r.headers()["location"].to_str().unwrap().to_string();
+    let mut running = false;
+    for _ in 0..500 {
+        let job = json_of(s.client.get(s.url(&location)).send().await.unwrap()).await;
+        if job["status"] == "running" {
+            running = true;
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(5)).await;
+    }
+    assert!(running, "the job never started");
+    let (client, base) = (s.client.clone(), s.base.clone());
+    let stopped = tokio::spawn(s.shutdown());
+    // While the job drains the server still accepts connections, but is not ready.
+    let mut draining = None;
+    for _ in 0..500 {
+        let r = client.get(format!("{base}/readyz")).send().await.unwrap();
+        if r.status() == StatusCode::SERVICE_UNAVAILABLE {
+            draining = Some(json_of(r).await);
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(5)).await;
+    }
+    let body = draining.expect("/readyz never answered 503 while the job ran");
+    assert_eq!(body["status"], "draining");
+    // New work is refused; the running job is still there to poll.
+    let r = client
+        .post(format!("{base}/v1/curvature"))
+        .body(obj())
+        .send()
+        .await
+        .unwrap();
+    assert!(r.headers().contains_key("retry-after"));
+    problem(r, 503, "shutting-down").await;
+    let job = json_of(
+        client
+            .get(format!("{base}{location}"))
+            .send()
+            .await
+            .unwrap(),
+    )
+    .await;
+    assert!(
+        job["status"] == "running" || job["status"] == "succeeded",
+        "{job}"
+    );
+    // Once the job is done the server stops and the listener is closed.
+    stopped.await.unwrap().unwrap();
+    assert!(reqwest::get(format!("{base}/readyz")).await.is_err());
+}
+
 /// A `.gltf` (data URI) with two meshes: the octahedron, and the octahedron scaled by 2.
 fn two_mesh_gltf() -> Vec<u8> {
     let mut bin = Vec::new();
