@@ -244,7 +244,7 @@ pub struct ProblemSchema {
     /// `repeated-vertex`, `empty-mesh`, `unsupported-feature`, `limit-exceeded`,
     /// `unsupported-media-type`, `invalid-parameter`, `not-acceptable`, `not-found`,
     /// `result-not-ready`, `job-cancelled`, `job-expired`, `queue-full`, `shutting-down`,
-    /// `internal-error`.
+    /// `method-not-allowed`, `internal-error`.
     #[serde(rename = "type")]
     pub type_: String,
     pub title: String,

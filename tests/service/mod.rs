@@ -905,6 +905,7 @@ async fn health_command_and_openapi_document() {
         "/readyz",
         "/metrics",
         "/openapi.json",
+        "/docs",
     ] {
         assert!(doc["paths"].get(path).is_some(), "{path}");
     }
@@ -981,6 +982,38 @@ async fn readyz_is_503_while_draining() {
     // Once the job is done the server stops and the listener is closed.
     stopped.await.unwrap().unwrap();
     assert!(reqwest::get(format!("{base}/readyz")).await.is_err());
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn docs_page_is_self_contained() {
+    let s = Server::default().await;
+    let r = s.client.get(s.url("/docs")).send().await.unwrap();
+    assert_eq!(r.status(), StatusCode::OK);
+    assert_eq!(r.headers()[CONTENT_TYPE], "text/html; charset=utf-8");
+    let csp = r.headers()["content-security-policy"].to_str().unwrap();
+    assert!(csp.contains("default-src 'none'") && csp.contains("connect-src 'self'"));
+    let html = r.text().await.unwrap();
+    assert!(html.starts_with("<!doctype html>"));
+    assert!(
+        html.contains("fetch(\"/openapi.json\""),
+        "renders the served document"
+    );
+    let lower = html.to_ascii_lowercase();
+    for external in [
+        "http://",
+        "https://",
+        "//cdn",
+        "<link",
+        "<script src",
+        "<img",
+        "@import",
+    ] {
+        assert!(
+            !lower.contains(external),
+            "the page must load nothing: {external}"
+        );
+    }
+    s.shutdown().await.unwrap();
 }
 
 /// A `.gltf` (data URI) with two meshes: the octahedron, and the octahedron scaled by 2.

@@ -131,6 +131,7 @@ pub fn router(state: AppState) -> Router {
         .route("/readyz", get(routes::readyz))
         .route("/metrics", get(routes::metrics_text))
         .route("/openapi.json", get(routes::openapi_json))
+        .route("/docs", get(routes::docs_page))
         .fallback(routes::not_found_fallback)
         .method_not_allowed_fallback(routes::method_not_allowed)
         .layer(

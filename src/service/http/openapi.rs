@@ -25,6 +25,7 @@ use crate::service::problem::ProblemSchema;
         routes::readyz,
         routes::metrics_text,
         routes::openapi_json,
+        routes::docs_page,
     ),
     components(schemas(
         ProblemSchema, JobView, JobStatus, Health, CurvatureResult, FormatName, AreaName,
@@ -33,7 +34,7 @@ use crate::service::problem::ProblemSchema;
     tags(
         (name = "curvature", description = "Per-vertex curvature of triangle meshes"),
         (name = "jobs", description = "Asynchronous jobs: state, result, cancellation"),
-        (name = "service", description = "Health, readiness, metrics, this document"),
+        (name = "service", description = "Health, readiness, metrics, this document and its HTML rendering at /docs"),
     )
 )]
 pub struct ApiDoc;

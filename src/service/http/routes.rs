@@ -511,6 +511,43 @@ pub async fn openapi_json() -> Response {
     response
 }
 
+/// The page at `/docs`: this reference as self-contained HTML (see the file's header).
+const DOCS_HTML: &str = include_str!("docs.html");
+
+/// This reference as a web page.
+///
+/// Self-contained HTML whose inline script fetches
+/// `/openapi.json` and renders every route, parameter (type, default, example), request and
+/// response media type, header, schema and problem type. It loads nothing from any other host;
+/// its `Content-Security-Policy` allows only inline script and style and requests to this
+/// server.
+#[utoipa::path(get, path = "/docs", tag = "service", responses(
+    (status = 200, description = "The HTML page", body = String, content_type = "text/html; charset=utf-8", headers(
+        ("Content-Security-Policy" = String, description = "`default-src 'none'; script-src 'unsafe-inline'; style-src 'unsafe-inline'; connect-src 'self'; ...`"),
+    )),
+))]
+pub async fn docs_page() -> Response {
+    let mut response = DOCS_HTML.into_response();
+    let h = response.headers_mut();
+    h.insert(
+        header::CONTENT_TYPE,
+        HeaderValue::from_static("text/html; charset=utf-8"),
+    );
+    h.insert(
+        header::CONTENT_SECURITY_POLICY,
+        HeaderValue::from_static(
+            "default-src 'none'; script-src 'unsafe-inline'; style-src 'unsafe-inline'; \
+             connect-src 'self'; img-src 'self' data:; base-uri 'none'; form-action 'none'; \
+             frame-ancestors 'none'",
+        ),
+    );
+    h.insert(
+        header::X_CONTENT_TYPE_OPTIONS,
+        HeaderValue::from_static("nosniff"),
+    );
+    response
+}
+
 /// The JSON mesh input: `{"vertices": [[x, y, z], ...], "faces": [[i, j, k], ...]}`, 0-based
 /// indices; polygon rows are fan-triangulated.
 #[derive(utoipa::ToSchema)]
