@@ -1145,3 +1145,62 @@ async fn npz_for_a_gltf_with_several_meshes() {
     );
     s.shutdown().await.unwrap();
 }
+
+/// Submits the octahedron with `Prefer: respond-async`; returns the job's location.
+async fn submit_async(s: &Server) -> String {
+    let r = s
+        .client
+        .post(s.url("/v1/curvature"))
+        .header("prefer", "respond-async")
+        .body(obj())
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), StatusCode::ACCEPTED);
+    r.headers()["location"].to_str().unwrap().to_string()
+}
+
+/// Polls job `location` until it runs (a bounded number of times).
+async fn wait_running(s: &Server, location: &str) {
+    for _ in 0..2000 {
+        let job = json_of(s.client.get(s.url(location)).send().await.unwrap()).await;
+        if job["status"] == "running" {
+            return;
+        }
+        tokio::time::sleep(Duration::from_millis(5)).await;
+    }
+    panic!("job {location} never started");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_client_that_goes_away_cancels_its_waiting_job() {
+    // One worker; every job would sleep 30 s (cancellable) before computing.
+    let s = Server::start(ServiceConfig {
+        workers: 1,
+        queue_capacity: 4,
+        debug_job_delay_ms: 30_000,
+        ..config()
+    })
+    .await;
+    // A occupies the worker.
+    let a = submit_async(&s).await;
+    wait_running(&s, &a).await;
+    // B waits for its result behind A; its client gives up and disconnects.
+    let impatient = reqwest::Client::builder()
+        .timeout(Duration::from_millis(300))
+        .build()
+        .unwrap();
+    let gave_up = impatient
+        .post(s.url("/v1/curvature"))
+        .body(obj())
+        .send()
+        .await;
+    assert!(gave_up.unwrap_err().is_timeout());
+    // Once A is cancelled, the worker skips B (cancelled when its client left) and takes C at
+    // once; had B not been cancelled, C would wait behind B's 30 s.
+    s.client.delete(s.url(&a)).send().await.unwrap();
+    let c = submit_async(&s).await;
+    wait_running(&s, &c).await;
+    s.client.delete(s.url(&c)).send().await.unwrap();
+    s.shutdown().await.unwrap();
+}

@@ -16,7 +16,7 @@ use super::negotiate::{
 };
 use crate::engine::io::{MeshFormat, sniff::sniff};
 use crate::service::jobs::compute::{JobInput, Representation, Resources, render};
-use crate::service::jobs::{JobSnapshot, JobStatus, Lookup};
+use crate::service::jobs::{JobManager, JobSnapshot, JobStatus, Lookup};
 use crate::service::problem::{Problem, ProblemSchema};
 
 fn job_location(id: &str) -> String {
@@ -349,6 +349,12 @@ async fn post_curvature_inner(state: AppState, request: Request) -> Result<Respo
     let prefs = preferences(&headers);
     let input = read_upload(request, choice, state.config.body_limit_bytes).await?;
     let id = state.jobs.submit("curvature", input, params)?;
+    // Until the client has the job's id (a 202's Location, or the result), a client that goes
+    // away leaves a job nobody can fetch: cancel it rather than let it take a worker.
+    let abandoned = CancelOnDrop {
+        jobs: &state.jobs,
+        id: (!prefs.respond_async).then_some(id.as_str()),
+    };
     if prefs.respond_async {
         return match state.jobs.get(&id) {
             Lookup::Found(s) => Ok(accepted(&s, true)),
@@ -360,7 +366,9 @@ async fn post_curvature_inner(state: AppState, request: Request) -> Result<Respo
         .wait
         .unwrap_or(state.config.default_wait())
         .min(state.config.max_wait());
-    let snapshot = match state.jobs.wait(&id, wait).await {
+    let snapshot = state.jobs.wait(&id, wait).await;
+    abandoned.disarm();
+    let snapshot = match snapshot {
         Lookup::Found(s) => s,
         Lookup::Expired => return Err(gone(&id)),
         Lookup::NotFound => return Err(unknown(&id)),
@@ -369,6 +377,31 @@ async fn post_curvature_inner(state: AppState, request: Request) -> Result<Respo
         return Ok(accepted(&snapshot, false));
     }
     Ok(result_response(&state, snapshot, representation).await)
+}
+
+/// Cancels the job of a waiting `POST` whose handler is dropped before it answers (hyper drops
+/// it when the client disconnects).
+struct CancelOnDrop<'a> {
+    jobs: &'a JobManager,
+    id: Option<&'a str>,
+}
+
+impl CancelOnDrop<'_> {
+    fn disarm(mut self) {
+        self.id = None;
+    }
+}
+
+impl Drop for CancelOnDrop<'_> {
+    fn drop(&mut self) {
+        if let Some(id) = self.id {
+            tracing::info!(
+                job = id,
+                "client went away before the result; cancelling its job"
+            );
+            self.jobs.cancel(id);
+        }
+    }
 }
 
 /// A job's state.
