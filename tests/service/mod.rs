@@ -913,6 +913,45 @@ async fn health_command_and_openapi_document() {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn gzip_when_the_client_accepts_it() {
+    use std::io::Read as _;
+    let s = Server::default().await;
+    let post = |encoding: Option<&'static str>| {
+        let mut req = s
+            .client
+            .post(s.url("/v1/curvature"))
+            .header(CONTENT_TYPE, "model/obj")
+            .body(obj());
+        if let Some(e) = encoding {
+            req = req.header(reqwest::header::ACCEPT_ENCODING, e);
+        }
+        async move { req.send().await.unwrap() }
+    };
+    let plain = post(None).await;
+    assert_eq!(plain.status(), StatusCode::OK);
+    assert!(
+        !plain
+            .headers()
+            .contains_key(reqwest::header::CONTENT_ENCODING)
+    );
+    let plain: Value = serde_json::from_slice(&plain.bytes().await.unwrap()).unwrap();
+    let r = post(Some("gzip")).await;
+    assert_eq!(r.status(), StatusCode::OK);
+    assert_eq!(r.headers()[reqwest::header::CONTENT_ENCODING], "gzip");
+    assert_eq!(r.headers()[CONTENT_TYPE], "application/json");
+    let compressed = r.bytes().await.unwrap();
+    assert_eq!(&compressed[..2], [0x1f, 0x8b], "gzip magic");
+    let mut decoded = Vec::new();
+    flate2::read::GzDecoder::new(&compressed[..])
+        .read_to_end(&mut decoded)
+        .unwrap();
+    let decoded: Value = serde_json::from_slice(&decoded).unwrap();
+    assert_eq!(decoded, plain);
+    assert_octahedron(&decoded, 6);
+    s.shutdown().await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn readyz_is_503_while_draining() {
     let s = Server::start(ServiceConfig {
         debug_job_delay_ms: 3000,
