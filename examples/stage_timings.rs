@@ -2,11 +2,18 @@
 //! sphere, serial (one rayon thread) and parallel (all cores), best of a few runs.
 //!
 //! `cargo run --release --example stage_timings -- LEVELS [--json]` (9 levels: 1,048,578
-//! vertices). `benches/compare_libigl.py` runs it next to libigl; the criterion benchmark
-//! (`cargo bench --bench curvature`) gives the same stages with statistics.
+//! vertices), or `-- --mesh FILE [--json]` for the mesh of a file (OBJ, PLY, STL, OFF, or a GLB /
+//! glTF with one mesh; read before timing, so only the engine is timed).
+//! `benches/compare_libigl.py` runs it next to libigl, `benches/service_bench.py` next to the
+//! CLI and the HTTP service; the criterion benchmark (`cargo bench --bench curvature`) gives
+//! the same stages with statistics.
 
 use std::time::Instant;
 
+use beltrami::engine::TriMesh;
+use beltrami::engine::io::gltf::read_gltf;
+use beltrami::engine::io::sniff::{read_mesh, sniff};
+use beltrami::engine::io::{MeshFormat, ReadLimits};
 use beltrami::engine::mesh::weld::weld;
 use beltrami::engine::mesh::{Topology, WeldMode};
 use beltrami::engine::operators::curvature::{CurvatureParams, vertex_curvatures};
@@ -29,12 +36,37 @@ fn best<I, T>(runs: usize, mut prepare: impl FnMut() -> I, mut f: impl FnMut(I) 
         .fold(f64::INFINITY, f64::min)
 }
 
+/// The mesh of a file, read with the engine's readers (the first mesh of a glTF).
+fn read_file(path: &str) -> TriMesh {
+    let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{path}: {e}"));
+    let format = sniff(&bytes).unwrap_or_else(|| panic!("{path}: unrecognised format"));
+    let limits = ReadLimits::default();
+    let mesh = match format {
+        MeshFormat::Glb | MeshFormat::Gltf => {
+            let mut meshes = read_gltf(&bytes, &|_| None, &limits)
+                .unwrap_or_else(|e| panic!("{path}: {e}"))
+                .meshes;
+            assert!(!meshes.is_empty(), "{path}: no mesh");
+            meshes.swap_remove(0).mesh
+        }
+        _ => read_mesh(&bytes, format, &limits).unwrap_or_else(|e| panic!("{path}: {e}")),
+    };
+    TriMesh::new(mesh.positions, mesh.triangles).unwrap_or_else(|e| panic!("{path}: {e}"))
+}
+
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
+    let file = args
+        .iter()
+        .position(|a| a == "--mesh")
+        .map(|i| args.get(i + 1).expect("--mesh FILE").clone());
     let levels: u32 = args.iter().find_map(|s| s.parse().ok()).unwrap_or(9);
     let json = args.iter().any(|a| a == "--json");
     let runs = 5;
-    let mesh = octahedron_sphere(levels);
+    let mesh = match &file {
+        Some(path) => read_file(path),
+        None => octahedron_sphere(levels),
+    };
     let n = mesh.vertex_count();
     let topology = Topology::new(&mesh);
     let params = CurvatureParams::default();
