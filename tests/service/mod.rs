@@ -1243,3 +1243,32 @@ async fn a_client_that_goes_away_cancels_its_waiting_job() {
     s.client.delete(s.url(&c)).send().await.unwrap();
     s.shutdown().await.unwrap();
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn results_over_the_memory_budget_expire_oldest_first() {
+    // A budget smaller than one result: only the newest result is kept.
+    let s = Server::start(ServiceConfig {
+        result_memory_bytes: 1,
+        ..config()
+    })
+    .await;
+    let mut results = Vec::new();
+    for _ in 0..3 {
+        let r = s.post("/v1/curvature", Some("model/obj"), obj()).await;
+        assert_eq!(r.status(), StatusCode::OK);
+        results.push(
+            r.headers()["content-location"]
+                .to_str()
+                .unwrap()
+                .to_string(),
+        );
+    }
+    for old in &results[..2] {
+        let r = s.client.get(s.url(old)).send().await.unwrap();
+        problem(r, 410, "job-expired").await;
+    }
+    let r = s.client.get(s.url(&results[2])).send().await.unwrap();
+    assert_eq!(r.status(), StatusCode::OK);
+    assert_octahedron(&json_of(r).await, 6);
+    s.shutdown().await.unwrap();
+}

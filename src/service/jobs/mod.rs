@@ -13,7 +13,7 @@
 
 pub mod compute;
 
-use std::collections::HashMap;
+use std::collections::{HashMap, VecDeque};
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -117,6 +117,10 @@ struct Inner {
     running: AtomicUsize,
     draining: AtomicBool,
     result_bytes: AtomicUsize,
+    /// Ids of the jobs that finished with an output, oldest first (finish order), for expiring
+    /// the oldest results when over budget without scanning the store. Locked after `store`;
+    /// ids whose result already expired are dropped from the front as they are met.
+    with_output: Mutex<VecDeque<String>>,
     pool: Arc<rayon::ThreadPool>,
     limits: ReadLimits,
     retention: Duration,
@@ -143,6 +147,7 @@ impl JobManager {
             running: AtomicUsize::new(0),
             draining: AtomicBool::new(false),
             result_bytes: AtomicUsize::new(0),
+            with_output: Mutex::new(VecDeque::new()),
             pool,
             limits: config.read_limits(),
             retention: config.retention(),
@@ -313,6 +318,7 @@ impl JobManager {
                     .result_bytes
                     .fetch_add(j.output_bytes, Ordering::Relaxed);
                 j.output = Some(Arc::new(output));
+                self.finish_order().push_back(id.to_string());
             }
             Err(Failure::Cancelled) => j.status = JobStatus::Cancelled,
             Err(Failure::Problem(p)) => {
@@ -325,24 +331,29 @@ impl JobManager {
         self.enforce_budget();
     }
 
+    fn finish_order(&self) -> std::sync::MutexGuard<'_, VecDeque<String>> {
+        self.inner
+            .with_output
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+    }
+
     /// Expires the oldest finished results while the total exceeds the budget (the newest one
-    /// is kept even if it alone is over).
+    /// is kept even if it alone is over). O(1) per expired result: the results are kept in
+    /// finish order (this used to sort every stored result on every finish once over budget).
     fn enforce_budget(&self) {
-        while self.inner.result_bytes.load(Ordering::Relaxed) > self.inner.result_budget {
-            let mut store = self.lock();
-            let mut with_output: Vec<(Instant, String)> = store
-                .iter()
-                .filter_map(|(id, e)| match e {
-                    Entry::Live(j) if j.output.is_some() => Some((j.finished_instant?, id.clone())),
-                    _ => None,
-                })
-                .collect();
-            if with_output.len() <= 1 {
-                break;
+        if self.inner.result_bytes.load(Ordering::Relaxed) <= self.inner.result_budget {
+            return;
+        }
+        let mut store = self.lock();
+        let mut order = self.finish_order();
+        while self.inner.result_bytes.load(Ordering::Relaxed) > self.inner.result_budget
+            && order.len() > 1
+        {
+            let Some(id) = order.pop_front() else { break };
+            if has_output(&store, &id) {
+                self.expire_entry(&mut store, &id);
             }
-            with_output.sort();
-            let id = &with_output[0].1;
-            self.expire_entry(&mut store, id);
         }
     }
 
@@ -372,6 +383,12 @@ impl JobManager {
         for id in due {
             self.expire_entry(&mut store, &id);
         }
+        // Retention expires the oldest first: forget their ids at the front of the finish order.
+        let mut order = self.finish_order();
+        while order.front().is_some_and(|id| !has_output(&store, id)) {
+            order.pop_front();
+        }
+        drop(order);
         let forget = Duration::from_secs(86_400).max(retention);
         store.retain(|_, e| !matches!(e, Entry::Expired(t) if now.duration_since(*t) > forget));
     }
@@ -488,6 +505,11 @@ impl JobManager {
             )),
         }
     }
+}
+
+/// Whether `id` is a live job holding an output (not expired, not forgotten).
+fn has_output(store: &HashMap<String, Entry>, id: &str) -> bool {
+    matches!(store.get(id), Some(Entry::Live(j)) if j.output.is_some())
 }
 
 fn shutting_down() -> Problem {
