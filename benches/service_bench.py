@@ -8,7 +8,8 @@ A benchmark, not a test: it prints Markdown tables and writes the raw figures to
    1,048,578 vertices, written by ``beltrami generate sphere`` as OBJ, and converted by
    ``beltrami curvature sphere.obj -o sphere.glb`` to a GLB):
    ``examples/stage_timings --mesh FILE --json`` gives the engine's in-process time (weld,
-   topology, per-vertex pass, summary; best of 5, file read before timing), and
+   topology, per-vertex pass, summary; best of 5, file read before timing) and that of the
+   whole request without HTTP (read + analyse + ``.npz``), and
    ``target/release/beltrami curvature FILE -o OUT.npz`` the whole process under
    ``/usr/bin/time -v`` (wall time and peak RSS). The difference is parsing, writing the
    ``.npz`` and process start.
@@ -21,8 +22,9 @@ A benchmark, not a test: it prints Markdown tables and writes the raw figures to
 3. Throughput. ``wrk`` (``apt-get install wrk``) with many connections POSTing a small sphere
    (``--small-level``, default 4: 1,026 vertices, 2,048 faces) as OBJ, JSON result; load
    generator and server share the machine. Reports requests/s, latency percentiles, and every
-   error and non-200 response, against the engine's in-process rate on the same mesh
-   (``stage_timings``: cores / serial analysis time) and sequential CLI runs.
+   error and non-200 response (counted by the server) and the server's CPU time per request,
+   against what the cores could do in-process on the same mesh (``stage_timings``: cores /
+   serial time, of the analysis alone and of read + analyse + JSON) and sequential CLI runs.
 
 Usage: ``python3 benches/service_bench.py [--levels 9] [--reps 5] [--connections 16,64,256]
 [--duration 10] [--parts large,throughput] [--out bench-out] [--no-build]``.
@@ -324,6 +326,7 @@ def large_part(info, out, files, reps):
                 "faces": e["faces"],
                 "engine_parallel_s": e["parallel"]["full_analysis_s"],
                 "engine_serial_s": e["serial"]["full_analysis_s"],
+                "request_npz_parallel_s": e["parallel"]["request_npz_s"],
                 "cli_s": stats(cli),
                 "cli_peak_rss_mib": max(rss),
                 "http_s": stats(http),
@@ -350,13 +353,6 @@ def throughput_part(info, out, args, small):
     small_engine = json.loads(run([STAGES, "--mesh", small, "--json"]).stdout)
     small_out = os.path.join(out, "cli_small.json")
     cli_small = [timed([EXE, "curvature", small, "-o", small_out])[0] for _ in range(10)]
-    # The CLI's own timing of read + analyse + JSON (no process start), on one thread: what a
-    # request costs without HTTP; `cores` of them in parallel is the most a server could do.
-    pipeline = []
-    for _ in range(20):
-        p = run([EXE, "curvature", small, "-o", small_out, "--timings"],
-                env=dict(os.environ, RAYON_NUM_THREADS="1"))
-        pipeline.append(float(re.search(r"total ([0-9.]+) s", p.stderr).group(1)))
     load = {"file": os.path.relpath(small, ROOT), "file_bytes": os.path.getsize(small),
             "vertices": small_engine["vertices"], "faces": small_engine["faces"],
             "engine_serial_s": small_engine["serial"]["full_analysis_s"],
@@ -365,8 +361,10 @@ def throughput_part(info, out, args, small):
     cores = os.cpu_count() or 1
     load["engine_rate_per_s"] = cores / load["engine_serial_s"]
     load["cli_rate_per_s"] = 1 / load["cli_s"]["median"]
-    load["pipeline_serial_s"] = stats(pipeline)
-    load["pipeline_rate_per_s"] = cores / statistics.median(pipeline)
+    # What a request computes without HTTP (read + analyse + JSON), on one thread; `cores` of
+    # them at once is the most a server could answer.
+    load["request_serial_s"] = small_engine["serial"]["request_json_s"]
+    load["request_rate_per_s"] = cores / load["request_serial_s"]
     if ensure_wrk():
         script = os.path.join(out, "service_bench_post.lua")
         with open(script, "w") as f:
@@ -424,15 +422,15 @@ def report(info):
 
 
 def report_large(info):
-    print("| file | vertices | engine in-process (parallel) | CLI whole process | CLI / engine | "
-          "CLI peak RSS | HTTP round trip | HTTP / CLI | same bytes |")
-    print("|---|---:|---:|---:|---:|---:|---:|---:|---|")
+    print("| file | vertices | engine | read + engine + .npz in-process | CLI whole process | "
+          "CLI / engine | CLI peak RSS | HTTP round trip | HTTP / CLI | same bytes |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---|")
     for name, r in info["large"].items():
         cli, http = r["cli_s"]["median"], r["http_s"]["median"]
         print(f"| {name} {r['file_bytes'] / 1e6:.0f} MB | {r['vertices']:,} | "
-              f"{r['engine_parallel_s']:.3f} s | {cli:.3f} s | {cli / r['engine_parallel_s']:.2f}x | "
-              f"{r['cli_peak_rss_mib']:.0f} MiB | {http:.3f} s | {http / cli:.2f}x | "
-              f"{'yes' if r['same_output'] else 'NO'} |")
+              f"{r['engine_parallel_s']:.3f} s | {r['request_npz_parallel_s']:.3f} s | {cli:.3f} s | "
+              f"{cli / r['engine_parallel_s']:.2f}x | {r['cli_peak_rss_mib']:.0f} MiB | "
+              f"{http:.3f} s | {http / cli:.2f}x | {'yes' if r['same_output'] else 'NO'} |")
     print()
     print(f"Medians of {info['reps']} alternating runs (min: "
           + "; ".join(f"{n} CLI {r['cli_s']['min']:.3f} s, HTTP {r['http_s']['min']:.3f} s, "
@@ -454,8 +452,8 @@ def report_throughput(info):
     print(f"Throughput: {t['file']} ({t['vertices']:,} vertices, {t['faces']:,} faces, "
           f"{t['file_bytes'] / 1e3:.0f} kB OBJ), JSON result. Baselines (same run): engine "
           f"{t['engine_serial_s'] * 1e3:.2f} ms serial -> {t['engine_rate_per_s']:.0f} analyses/s "
-          f"on {info['machine']['cpus']} cores; in-process read + analyse + JSON "
-          f"{t['pipeline_serial_s']['median'] * 1e3:.2f} ms serial -> {t['pipeline_rate_per_s']:.0f}/s; "
+          f"on {info['machine']['cpus']} cores; in-process request (read + analyse + JSON) "
+          f"{t['request_serial_s'] * 1e3:.2f} ms serial -> {t['request_rate_per_s']:.0f}/s; "
           f"CLI {t['cli_s']['median'] * 1e3:.1f} ms per process -> {t['cli_rate_per_s']:.0f}/s "
           f"sequential.")
     print()
@@ -467,7 +465,7 @@ def report_throughput(info):
         errors = sum(r["errors"][k] for k in ("connect", "read", "write", "timeout"))
         cpu = r["server_cpu_ms_per_ok"]
         print(f"| {r['server']} | {r['connections']} | {r['ok_per_s']:.0f} | "
-              f"{r['ok_per_s'] / t['pipeline_rate_per_s']:.2f}x | "
+              f"{r['ok_per_s'] / t['request_rate_per_s']:.2f}x | "
               f"{r['ok_per_s'] / t['engine_rate_per_s']:.2f}x | "
               f"{r['ok_per_s'] / t['cli_rate_per_s']:.1f}x | {lat['p50'] / 1e3:.1f} ms | "
               f"{lat['p90'] / 1e3:.1f} ms | {lat['p99'] / 1e3:.1f} ms | {lat['max'] / 1e3:.1f} ms | "

@@ -3,12 +3,14 @@
 //!
 //! `cargo run --release --example stage_timings -- LEVELS [--json]` (9 levels: 1,048,578
 //! vertices), or `-- --mesh FILE [--json]` for the mesh of a file (OBJ, PLY, STL, OFF, or a GLB /
-//! glTF with one mesh; read before timing, so only the engine is timed).
+//! glTF with one mesh; read before timing, so only the engine is timed). With a file it also
+//! times what one service request computes without HTTP (`request_json`, `request_npz`: the
+//! job's read + analyse and the rendering, default quantities).
 //! `benches/compare_libigl.py` runs it next to libigl, `benches/service_bench.py` next to the
 //! CLI and the HTTP service; the criterion benchmark (`cargo bench --bench curvature`) gives
 //! the same stages with statistics.
 
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use beltrami::engine::TriMesh;
 use beltrami::engine::io::gltf::read_gltf;
@@ -21,6 +23,8 @@ use beltrami::engine::operators::laplacian::cotan_laplacian;
 use beltrami::engine::operators::summary::mesh_summary;
 use beltrami::engine::shapes::octahedron_sphere;
 use beltrami::engine::{AnalysisParams, analyze_curvature};
+use beltrami::service::http::negotiate::job_params;
+use beltrami::service::jobs::compute::{JobControl, JobInput, Representation, compute, render};
 
 /// Best wall time of `runs` calls; `prepare` runs untimed before each call.
 fn best<I, T>(runs: usize, mut prepare: impl FnMut() -> I, mut f: impl FnMut(I) -> T) -> f64 {
@@ -67,6 +71,15 @@ fn main() {
         Some(path) => read_file(path),
         None => octahedron_sphere(levels),
     };
+    // For a file, also the service's whole per-request computation on its bytes.
+    let request = file.as_ref().map(|path| {
+        let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{path}: {e}"));
+        JobInput {
+            format: sniff(&bytes).expect("sniffed above"),
+            body: bytes.into(),
+            resources: Default::default(),
+        }
+    });
     let n = mesh.vertex_count();
     let topology = Topology::new(&mesh);
     let params = CurvatureParams::default();
@@ -80,7 +93,7 @@ fn main() {
         let label = if threads == 1 { "serial" } else { "parallel" };
         let stages = pool.install(|| {
             let none = || ();
-            [
+            let mut stages = vec![
                 (
                     "weld",
                     best(runs, || mesh.clone(), |m| weld(m, WeldMode::Exact).unwrap()),
@@ -110,7 +123,32 @@ fn main() {
                         cotan_laplacian(&mesh, &topology, &params.ring)
                     }),
                 ),
-            ]
+            ];
+            if let Some(input) = &request {
+                // What one service request computes, without HTTP: the job's read + analyse
+                // and the JSON (or .npz) rendering, with the default quantities.
+                let job = job_params(&[]).expect("default parameters");
+                let run_job = |representation| {
+                    let output = compute(
+                        input,
+                        &job,
+                        &ReadLimits::default(),
+                        &JobControl::default(),
+                        Duration::ZERO,
+                    )
+                    .unwrap_or_else(|_| panic!("the file does not compute"));
+                    render(&output, &job, representation).expect("renders")
+                };
+                stages.push((
+                    "request_json",
+                    best(runs, none, |_| run_job(Representation::Json)),
+                ));
+                stages.push((
+                    "request_npz",
+                    best(runs, none, |_| run_job(Representation::Npz)),
+                ));
+            }
+            stages
         });
         report.push((label, pool.current_num_threads(), stages));
     }
