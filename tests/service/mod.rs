@@ -907,8 +907,370 @@ async fn health_command_and_openapi_document() {
         "/readyz",
         "/metrics",
         "/openapi.json",
+        "/docs",
     ] {
         assert!(doc["paths"].get(path).is_some(), "{path}");
     }
+    s.shutdown().await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn gzip_when_the_client_accepts_it() {
+    use std::io::Read as _;
+    let s = Server::default().await;
+    let post = |encoding: Option<&'static str>| {
+        let mut req = s
+            .client
+            .post(s.url("/v1/curvature"))
+            .header(CONTENT_TYPE, "model/obj")
+            .body(obj());
+        if let Some(e) = encoding {
+            req = req.header(reqwest::header::ACCEPT_ENCODING, e);
+        }
+        async move { req.send().await.unwrap() }
+    };
+    let plain = post(None).await;
+    assert_eq!(plain.status(), StatusCode::OK);
+    assert!(
+        !plain
+            .headers()
+            .contains_key(reqwest::header::CONTENT_ENCODING)
+    );
+    let plain: Value = serde_json::from_slice(&plain.bytes().await.unwrap()).unwrap();
+    let r = post(Some("gzip")).await;
+    assert_eq!(r.status(), StatusCode::OK);
+    assert_eq!(r.headers()[reqwest::header::CONTENT_ENCODING], "gzip");
+    assert_eq!(r.headers()[CONTENT_TYPE], "application/json");
+    let compressed = r.bytes().await.unwrap();
+    assert_eq!(&compressed[..2], [0x1f, 0x8b], "gzip magic");
+    let mut decoded = Vec::new();
+    flate2::read::GzDecoder::new(&compressed[..])
+        .read_to_end(&mut decoded)
+        .unwrap();
+    let decoded: Value = serde_json::from_slice(&decoded).unwrap();
+    assert_eq!(decoded, plain);
+    assert_octahedron(&decoded, 6);
+    s.shutdown().await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn readyz_is_503_while_draining() {
+    let s = Server::start(ServiceConfig {
+        debug_job_delay_ms: 3000,
+        shutdown_grace_s: 30,
+        ..config()
+    })
+    .await;
+    let ready = s.client.get(s.url("/readyz")).send().await.unwrap();
+    assert_eq!(ready.status(), StatusCode::OK);
+    assert_eq!(json_of(ready).await["status"], "ok");
+    // A job that is running (it sleeps in the debug delay) when shutdown starts.
+    let r = s
+        .client
+        .post(s.url("/v1/curvature"))
+        .header("prefer", "respond-async")
+        .body(obj())
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), StatusCode::ACCEPTED);
+    let location = r.headers()["location"].to_str().unwrap().to_string();
+    let mut running = false;
+    for _ in 0..500 {
+        let job = json_of(s.client.get(s.url(&location)).send().await.unwrap()).await;
+        if job["status"] == "running" {
+            running = true;
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(5)).await;
+    }
+    assert!(running, "the job never started");
+    let (client, base) = (s.client.clone(), s.base.clone());
+    let stopped = tokio::spawn(s.shutdown());
+    // While the job drains the server still accepts connections, but is not ready.
+    let mut draining = None;
+    for _ in 0..500 {
+        let r = client.get(format!("{base}/readyz")).send().await.unwrap();
+        if r.status() == StatusCode::SERVICE_UNAVAILABLE {
+            draining = Some(json_of(r).await);
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(5)).await;
+    }
+    let body = draining.expect("/readyz never answered 503 while the job ran");
+    assert_eq!(body["status"], "draining");
+    // New work is refused; the running job is still there to poll.
+    let r = client
+        .post(format!("{base}/v1/curvature"))
+        .body(obj())
+        .send()
+        .await
+        .unwrap();
+    assert!(r.headers().contains_key("retry-after"));
+    problem(r, 503, "shutting-down").await;
+    let job = json_of(
+        client
+            .get(format!("{base}{location}"))
+            .send()
+            .await
+            .unwrap(),
+    )
+    .await;
+    assert!(
+        job["status"] == "running" || job["status"] == "succeeded",
+        "{job}"
+    );
+    // Once the job is done the server stops and the listener is closed.
+    stopped.await.unwrap().unwrap();
+    assert!(reqwest::get(format!("{base}/readyz")).await.is_err());
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn docs_page_is_self_contained() {
+    let s = Server::default().await;
+    let r = s.client.get(s.url("/docs")).send().await.unwrap();
+    assert_eq!(r.status(), StatusCode::OK);
+    assert_eq!(r.headers()[CONTENT_TYPE], "text/html; charset=utf-8");
+    let csp = r.headers()["content-security-policy"].to_str().unwrap();
+    assert!(csp.contains("default-src 'none'") && csp.contains("connect-src 'self'"));
+    let html = r.text().await.unwrap();
+    assert!(html.starts_with("<!doctype html>"));
+    assert!(
+        html.contains("fetch(\"/openapi.json\""),
+        "renders the served document"
+    );
+    let lower = html.to_ascii_lowercase();
+    for external in [
+        "http://",
+        "https://",
+        "//cdn",
+        "<link",
+        "<script src",
+        "<img",
+        "@import",
+    ] {
+        assert!(
+            !lower.contains(external),
+            "the page must load nothing: {external}"
+        );
+    }
+    s.shutdown().await.unwrap();
+}
+
+/// A `.gltf` (data URI) with two meshes: the octahedron, and the octahedron scaled by 2.
+fn two_mesh_gltf() -> Vec<u8> {
+    let mut bin = Vec::new();
+    for scale in [1.0f32, 2.0] {
+        for v in OCTA_V {
+            for c in v {
+                bin.extend_from_slice(&(c as f32 * scale).to_le_bytes());
+            }
+        }
+    }
+    for f in OCTA_F {
+        for i in f {
+            bin.extend_from_slice(&i.to_le_bytes());
+        }
+    }
+    let uri = format!(
+        "data:application/octet-stream;base64,{}",
+        base64::engine::general_purpose::STANDARD.encode(&bin)
+    );
+    let position = |view: usize, r: f64| {
+        json!({"bufferView": view, "componentType": 5126, "count": 6, "type": "VEC3",
+               "min": [-r, -r, -r], "max": [r, r, r]})
+    };
+    let doc = json!({
+        "asset": {"version": "2.0"},
+        "scene": 0, "scenes": [{"nodes": [0, 1]}], "nodes": [{"mesh": 0}, {"mesh": 1}],
+        "meshes": [
+            {"name": "small", "primitives": [{"attributes": {"POSITION": 0}, "indices": 2}]},
+            {"name": "large", "primitives": [{"attributes": {"POSITION": 1}, "indices": 2}]}
+        ],
+        "buffers": [{"byteLength": bin.len(), "uri": uri}],
+        "bufferViews": [
+            {"buffer": 0, "byteOffset": 0, "byteLength": 72},
+            {"buffer": 0, "byteOffset": 72, "byteLength": 72},
+            {"buffer": 0, "byteOffset": 144, "byteLength": 96}
+        ],
+        "accessors": [
+            position(0, 1.0),
+            position(1, 2.0),
+            {"bufferView": 2, "componentType": 5125, "count": 24, "type": "SCALAR"}
+        ]
+    });
+    serde_json::to_vec(&doc).unwrap()
+}
+
+fn npz_entries(bytes: &[u8]) -> std::collections::BTreeMap<String, Vec<u8>> {
+    use std::io::Read as _;
+    let mut archive = zip::ZipArchive::new(std::io::Cursor::new(bytes)).unwrap();
+    (0..archive.len())
+        .map(|i| {
+            let mut file = archive.by_index(i).unwrap();
+            let mut data = Vec::new();
+            file.read_to_end(&mut data).unwrap();
+            (file.name().unwrap().into_owned(), data)
+        })
+        .collect()
+}
+
+fn npy_f64(data: &[u8]) -> Vec<f64> {
+    npyz::NpyFile::new(data).unwrap().into_vec().unwrap()
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn npz_for_a_gltf_with_several_meshes() {
+    let s = Server::default().await;
+    let post = |accept: &'static str, body: Vec<u8>| {
+        let req = s
+            .client
+            .post(s.url("/v1/curvature?quantities=mean_curvature,normals,vertex_status"))
+            .header(ACCEPT, accept)
+            .header(CONTENT_TYPE, "model/gltf+json")
+            .body(body);
+        async move { req.send().await.unwrap() }
+    };
+    let r = post("application/x-npz", two_mesh_gltf()).await;
+    assert_eq!(r.status(), StatusCode::OK);
+    assert_eq!(r.headers()[CONTENT_TYPE], "application/x-npz");
+    let entries = npz_entries(&r.bytes().await.unwrap());
+    let names: Vec<&str> = entries.keys().map(String::as_str).collect();
+    assert_eq!(
+        names,
+        [
+            "mesh0/mean_curvature.npy",
+            "mesh0/normals.npy",
+            "mesh0/vertex_status.npy",
+            "mesh1/mean_curvature.npy",
+            "mesh1/normals.npy",
+            "mesh1/vertex_status.npy",
+        ]
+    );
+    // Each mesh's arrays are the slice of the JSON result that `meshes[k]` describes.
+    let json = json_of(post("application/json", two_mesh_gltf()).await).await;
+    let h_all: Vec<f64> = json["mean_curvature"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect();
+    for (k, mesh) in json["meshes"].as_array().unwrap().iter().enumerate() {
+        let m = mesh["mesh"].as_u64().unwrap();
+        assert_eq!(m, k as u64);
+        let first = mesh["first_vertex"].as_u64().unwrap() as usize;
+        let count = mesh["vertex_count"].as_u64().unwrap() as usize;
+        let h = npy_f64(&entries[&format!("mesh{m}/mean_curvature.npy")]);
+        assert_eq!(h.len(), count);
+        for (a, b) in h.iter().zip(&h_all[first..first + count]) {
+            // JSON numbers are shortest round-trip decimals; serde_json may read them 1 ulp off.
+            assert!((a - b).abs() <= 1e-15 * a.abs(), "mesh {m}: {a} vs {b}");
+        }
+        let normals = npyz::NpyFile::new(&entries[&format!("mesh{m}/normals.npy")][..]).unwrap();
+        assert_eq!(normals.shape(), &[count as u64, 3]);
+    }
+    // The larger octahedron has half the mean curvature.
+    let (small, large) = (
+        npy_f64(&entries["mesh0/mean_curvature.npy"]),
+        npy_f64(&entries["mesh1/mean_curvature.npy"]),
+    );
+    assert!(small[0] > 0.0 && (large[0] - small[0] / 2.0).abs() < 1e-6);
+    // A glTF with one mesh keeps the plain names of the other inputs.
+    let r = post("application/x-npz", gltf_data_uri()).await;
+    assert_eq!(r.status(), StatusCode::OK);
+    let entries = npz_entries(&r.bytes().await.unwrap());
+    let names: Vec<&str> = entries.keys().map(String::as_str).collect();
+    assert_eq!(
+        names,
+        ["mean_curvature.npy", "normals.npy", "vertex_status.npy"]
+    );
+    s.shutdown().await.unwrap();
+}
+
+/// Submits the octahedron with `Prefer: respond-async`; returns the job's location.
+async fn submit_async(s: &Server) -> String {
+    let r = s
+        .client
+        .post(s.url("/v1/curvature"))
+        .header("prefer", "respond-async")
+        .body(obj())
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), StatusCode::ACCEPTED);
+    r.headers()["location"].to_str().unwrap().to_string()
+}
+
+/// Polls job `location` until it runs (a bounded number of times).
+async fn wait_running(s: &Server, location: &str) {
+    for _ in 0..2000 {
+        let job = json_of(s.client.get(s.url(location)).send().await.unwrap()).await;
+        if job["status"] == "running" {
+            return;
+        }
+        tokio::time::sleep(Duration::from_millis(5)).await;
+    }
+    panic!("job {location} never started");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_client_that_goes_away_cancels_its_waiting_job() {
+    // One worker; every job would sleep 30 s (cancellable) before computing.
+    let s = Server::start(ServiceConfig {
+        workers: 1,
+        queue_capacity: 4,
+        debug_job_delay_ms: 30_000,
+        ..config()
+    })
+    .await;
+    // A occupies the worker.
+    let a = submit_async(&s).await;
+    wait_running(&s, &a).await;
+    // B waits for its result behind A; its client gives up and disconnects.
+    let impatient = reqwest::Client::builder()
+        .timeout(Duration::from_millis(300))
+        .build()
+        .unwrap();
+    let gave_up = impatient
+        .post(s.url("/v1/curvature"))
+        .body(obj())
+        .send()
+        .await;
+    assert!(gave_up.unwrap_err().is_timeout());
+    // Once A is cancelled, the worker skips B (cancelled when its client left) and takes C at
+    // once; had B not been cancelled, C would wait behind B's 30 s.
+    s.client.delete(s.url(&a)).send().await.unwrap();
+    let c = submit_async(&s).await;
+    wait_running(&s, &c).await;
+    s.client.delete(s.url(&c)).send().await.unwrap();
+    s.shutdown().await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn results_over_the_memory_budget_expire_oldest_first() {
+    // A budget smaller than one result: only the newest result is kept.
+    let s = Server::start(ServiceConfig {
+        result_memory_bytes: 1,
+        ..config()
+    })
+    .await;
+    let mut results = Vec::new();
+    for _ in 0..3 {
+        let r = s.post("/v1/curvature", Some("model/obj"), obj()).await;
+        assert_eq!(r.status(), StatusCode::OK);
+        results.push(
+            r.headers()["content-location"]
+                .to_str()
+                .unwrap()
+                .to_string(),
+        );
+    }
+    for old in &results[..2] {
+        let r = s.client.get(s.url(old)).send().await.unwrap();
+        problem(r, 410, "job-expired").await;
+    }
+    let r = s.client.get(s.url(&results[2])).send().await.unwrap();
+    assert_eq!(r.status(), StatusCode::OK);
+    assert_octahedron(&json_of(r).await, 6);
     s.shutdown().await.unwrap();
 }

@@ -26,6 +26,7 @@ use crate::service::problem::ProblemSchema;
         routes::readyz,
         routes::metrics_text,
         routes::openapi_json,
+        routes::docs_page,
     ),
     components(schemas(
         ProblemSchema, JobView, JobStatus, Health, CurvatureResult, FormatName, AreaName,
@@ -35,7 +36,7 @@ use crate::service::problem::ProblemSchema;
         (name = "curvature", description = "Per-vertex curvature of triangle meshes"),
         (name = "smoothing", description = "Implicit mean curvature flow and the anisotropic, feature-preserving flow (section 6.3)"),
         (name = "jobs", description = "Asynchronous jobs: state, result, cancellation"),
-        (name = "service", description = "Health, readiness, metrics, this document"),
+        (name = "service", description = "Health, readiness, metrics, this document and its HTML rendering at /docs"),
     )
 )]
 pub struct ApiDoc;

@@ -17,7 +17,7 @@ use super::negotiate::{
 };
 use crate::engine::io::{MeshFormat, sniff::sniff};
 use crate::service::jobs::compute::{JobInput, JobParams, Representation, Resources, render};
-use crate::service::jobs::{JobSnapshot, JobStatus, Lookup};
+use crate::service::jobs::{JobManager, JobSnapshot, JobStatus, Lookup};
 use crate::service::problem::{Problem, ProblemSchema};
 
 fn job_location(id: &str) -> String {
@@ -279,6 +279,10 @@ fn accepted(snapshot: &JobSnapshot, preference_applied: bool) -> Response {
 /// order) and lists where each mesh starts in `meshes`; `model/gltf-binary` returns the input
 /// document with the values added as custom attributes (`_MEAN_CURVATURE`, ...) and a
 /// false-colour `COLOR_0`. Other inputs asking for GLB get a minimal GLB of the mesh.
+/// `application/x-npz` has one array per quantity named like the JSON field
+/// (`mean_curvature.npy`, ...); for a glTF with several meshes it has one set per mesh, named
+/// `mesh{i}/{quantity}.npy` with `i` the glTF mesh index (`numpy.load(f)["mesh0/k1"]`), each
+/// array in that mesh's vertex order (the slice the JSON result's `meshes[...]` describes).
 #[utoipa::path(
     post,
     path = "/v1/curvature",
@@ -286,7 +290,7 @@ fn accepted(snapshot: &JobSnapshot, preference_applied: bool) -> Response {
     params(
         CurvatureQuery,
         ("Prefer" = Option<String>, Header, description = "RFC 7240: `respond-async` (answer 202 at once) and/or `wait=N` (seconds to wait for the result before answering 202)", example = "wait=10"),
-        ("Accept" = Option<String>, Header, description = "Result representation: `application/json` (default), `application/x-npz` (one float64 array per quantity, NaN where undefined) or `model/gltf-binary`"),
+        ("Accept" = Option<String>, Header, description = "Result representation: `application/json` (default), `application/x-npz` (one array per quantity, float64 with NaN where undefined; `mesh{i}/{quantity}` per mesh for a glTF with several meshes) or `model/gltf-binary`"),
     ),
     request_body(
         description = "The mesh. Format from `Content-Type`, `?format=`, or sniffed. A `.gltf` body may only use `data:` URIs; with external buffers or images send `multipart/form-data` with the `.gltf` part (file name `*.gltf` or Content-Type `model/gltf+json`) and each referenced file as a part whose file name is the URI.",
@@ -374,6 +378,12 @@ async fn run_job(
     }
     let representation = represent(&headers, input.format)?;
     let id = state.jobs.submit(kind, input, params)?;
+    // Until the client has the job's id (a 202's Location, or the result), a client that goes
+    // away leaves a job nobody can fetch: cancel it rather than let it take a worker.
+    let abandoned = CancelOnDrop {
+        jobs: &state.jobs,
+        id: (!prefs.respond_async).then_some(id.as_str()),
+    };
     if prefs.respond_async {
         return match state.jobs.get(&id) {
             Lookup::Found(s) => Ok(accepted(&s, true)),
@@ -385,7 +395,9 @@ async fn run_job(
         .wait
         .unwrap_or(state.config.default_wait())
         .min(state.config.max_wait());
-    let snapshot = match state.jobs.wait(&id, wait).await {
+    let snapshot = state.jobs.wait(&id, wait).await;
+    abandoned.disarm();
+    let snapshot = match snapshot {
         Lookup::Found(s) => s,
         Lookup::Expired => return Err(gone(&id)),
         Lookup::NotFound => return Err(unknown(&id)),
@@ -471,6 +483,31 @@ pub async fn post_smooth(State(state): State<AppState>, request: Request) -> Res
     match result {
         Ok(r) => r,
         Err(p) => p.into_response(),
+    }
+}
+
+/// Cancels the job of a waiting `POST` whose handler is dropped before it answers (hyper drops
+/// it when the client disconnects).
+struct CancelOnDrop<'a> {
+    jobs: &'a JobManager,
+    id: Option<&'a str>,
+}
+
+impl CancelOnDrop<'_> {
+    fn disarm(mut self) {
+        self.id = None;
+    }
+}
+
+impl Drop for CancelOnDrop<'_> {
+    fn drop(&mut self) {
+        if let Some(id) = self.id {
+            tracing::info!(
+                job = id,
+                "client went away before the result; cancelling its job"
+            );
+            self.jobs.cancel(id);
+        }
     }
 }
 
@@ -609,6 +646,43 @@ pub async fn openapi_json() -> Response {
     response.headers_mut().insert(
         header::CONTENT_TYPE,
         HeaderValue::from_static("application/json"),
+    );
+    response
+}
+
+/// The page at `/docs`: this reference as self-contained HTML (see the file's header).
+const DOCS_HTML: &str = include_str!("docs.html");
+
+/// This reference as a web page.
+///
+/// Self-contained HTML whose inline script fetches
+/// `/openapi.json` and renders every route, parameter (type, default, example), request and
+/// response media type, header, schema and problem type. It loads nothing from any other host;
+/// its `Content-Security-Policy` allows only inline script and style and requests to this
+/// server.
+#[utoipa::path(get, path = "/docs", tag = "service", responses(
+    (status = 200, description = "The HTML page", body = String, content_type = "text/html; charset=utf-8", headers(
+        ("Content-Security-Policy" = String, description = "`default-src 'none'; script-src 'unsafe-inline'; style-src 'unsafe-inline'; connect-src 'self'; ...`"),
+    )),
+))]
+pub async fn docs_page() -> Response {
+    let mut response = DOCS_HTML.into_response();
+    let h = response.headers_mut();
+    h.insert(
+        header::CONTENT_TYPE,
+        HeaderValue::from_static("text/html; charset=utf-8"),
+    );
+    h.insert(
+        header::CONTENT_SECURITY_POLICY,
+        HeaderValue::from_static(
+            "default-src 'none'; script-src 'unsafe-inline'; style-src 'unsafe-inline'; \
+             connect-src 'self'; img-src 'self' data:; base-uri 'none'; form-action 'none'; \
+             frame-ancestors 'none'",
+        ),
+    );
+    h.insert(
+        header::X_CONTENT_TYPE_OPTIONS,
+        HeaderValue::from_static("nosniff"),
     );
     response
 }
