@@ -646,4 +646,4 @@ fn any_perpendicular(n: [f64; 3]) -> [f64; 3] {
 
 #[cfg(test)]
 #[path = "gltf_positions_tests.rs"]
-mod tests;
+pub(crate) mod tests;

@@ -313,8 +313,9 @@ fn hard_edges_of_the_input_stay_hard() {
     }
 }
 
-#[test]
-fn quantized_and_sparse_positions_get_float_accessors() {
+/// A normalized-SHORT POSITION with BYTE normals under `KHR_mesh_quantization` (node scale
+/// 10), and a second mesh with a sparse POSITION accessor without a buffer view.
+pub(crate) fn quantized_doc() -> DocBuilder {
     let mut b = DocBuilder::new();
     b.doc["extensionsUsed"] = json!(["KHR_mesh_quantization"]);
     b.doc["extensionsRequired"] = json!(["KHR_mesh_quantization"]);
@@ -347,7 +348,12 @@ fn quantized_and_sparse_positions_get_float_accessors() {
         "sparse": {"count": 1, "indices": {"bufferView": si, "componentType": 5125}, "values": {"bufferView": sv}}
     }));
     b.mesh("sparse", vec![json!({"attributes": {"POSITION": sparse}})]);
-    let input = b.glb();
+    b
+}
+
+#[test]
+fn quantized_and_sparse_positions_get_float_accessors() {
+    let input = quantized_doc().glb();
     let meshes = read(&input);
     assert_eq!(meshes.meshes[0].mesh.positions[1], [1.0, 0.0, 0.0]);
     let new = vec![
@@ -447,7 +453,7 @@ pub(crate) fn skinned_doc() -> DocBuilder {
     let weights = float_accessor(
         &mut b,
         &[
-            1.0, 0.0, 0.0, 0.0, 0.5, 0.5, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.25, 0.75, 0.0, 0.0,
+            0.75, 0.25, 0.0, 0.0, 0.5, 0.5, 0.0, 0.0, 0.25, 0.75, 0.0, 0.0, 0.5, 0.5, 0.0, 0.0,
         ],
         "VEC4",
     );
@@ -633,4 +639,97 @@ fn tangents_are_reorthogonalised() {
     let t = reorthogonalised([0.0, 0.0, 0.0, 1.0], [s, s, 0.0], None);
     assert!(dot([t[0], t[1], t[2]], [s, s, 0.0]).abs() < 1e-12);
     assert!((norm([t[0], t[1], t[2]]) - 1.0).abs() < 1e-12);
+}
+
+/// Every shared glTF sample that reads, rewritten with positions moved by a smooth function
+/// of the position (seams stay closed): `(name, path, input bytes, meshes, new positions,
+/// output)`. Samples under `invalid/` whose other files are missing are left out.
+pub(crate) type SampleOutput = (
+    String,
+    std::path::PathBuf,
+    GltfMeshes,
+    Vec<Vec<[f64; 3]>>,
+    Vec<u8>,
+);
+
+pub(crate) fn rewritten_samples() -> Option<Vec<SampleOutput>> {
+    use crate::engine::io::gltf::tests::{sample_dir, samples, sibling_resources};
+    let dir = sample_dir()?;
+    let mut out = Vec::new();
+    for path in samples(&dir) {
+        let bytes = std::fs::read(&path).unwrap();
+        let resources = sibling_resources(&path);
+        let name = path.strip_prefix(&dir).unwrap().display().to_string();
+        let Ok(meshes) = read_gltf(&bytes, &resources, &ReadLimits::default()) else {
+            continue;
+        };
+        let new: Vec<Vec<[f64; 3]>> = meshes
+            .meshes
+            .iter()
+            .map(|m| {
+                let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
+                for p in &m.mesh.positions {
+                    for k in 0..3 {
+                        lo[k] = lo[k].min(p[k]);
+                        hi[k] = hi[k].max(p[k]);
+                    }
+                }
+                let d = norm(sub(hi, lo)).max(1e-6);
+                m.mesh
+                    .positions
+                    .iter()
+                    .map(|p| [0, 1, 2].map(|k| p[k] + 0.02 * d * (7.0 * p[(k + 1) % 3] / d).sin()))
+                    .collect()
+            })
+            .collect();
+        let result = std::panic::catch_unwind(|| {
+            rewrite_gltf_positions(
+                &bytes,
+                &resources,
+                &meshes,
+                &new,
+                &GltfPositionsParams::default(),
+            )
+        })
+        .unwrap_or_else(|_| panic!("{name}: rewrite_gltf_positions panicked"));
+        match result {
+            Ok(glb) => out.push((name, path, meshes, new, glb)),
+            Err(e) if name.starts_with("invalid") => eprintln!("{name}: {e}"),
+            Err(e) => panic!("{name}: {e}"),
+        }
+    }
+    Some(out)
+}
+
+#[test]
+fn shared_samples_rewrite_and_read_back() {
+    let Some(outputs) = rewritten_samples() else {
+        eprintln!("no shared glTF samples; skipped");
+        return;
+    };
+    for (name, _, meshes, new, glb) in &outputs {
+        assert_reads_back(glb, meshes, new);
+        gltf::Gltf::from_slice_without_validation(glb).unwrap_or_else(|e| panic!("{name}: {e}"));
+        let doc = json_of(glb);
+        for (gm, positions) in meshes.meshes.iter().zip(new) {
+            for r in &gm.primitives {
+                let a = attribute(&doc, gm.mesh_index, r.primitive_index, "POSITION").unwrap();
+                assert_ne!(a as usize, r.position_accessor, "{name}: a new POSITION");
+                let range = r.first_vertex..r.first_vertex + r.vertex_count;
+                let mut max = [f32::NEG_INFINITY; 3];
+                for p in &positions[range] {
+                    for k in 0..3 {
+                        max[k] = max[k].max(p[k] as f32);
+                    }
+                }
+                assert_eq!(doc["accessors"][a as usize]["max"], json!(max), "{name}");
+                if let Some(n) = attribute(&doc, gm.mesh_index, r.primitive_index, "NORMAL") {
+                    let normals = floats::<3>(glb, n);
+                    assert_eq!(normals.len(), r.vertex_count, "{name}");
+                    normals.into_iter().for_each(assert_unit);
+                }
+            }
+        }
+    }
+    assert!(outputs.len() > 20, "{} samples rewritten", outputs.len());
 }

@@ -762,7 +762,10 @@ mod tests {
             r#"{"vertices": [[123456789.12345679, 0.1, 5e-324], [1, 2, 3], [4, 5, 6]], "faces": [[0, 1, 2]]}"#,
         )
         .unwrap();
-        assert_eq!(c.coordinates[0].to_bits(), 123_456_789.123_456_79f64.to_bits());
+        assert_eq!(
+            c.coordinates[0].to_bits(),
+            123_456_789.123_456_79f64.to_bits()
+        );
         assert_eq!(c.coordinates[1].to_bits(), 0.1f64.to_bits());
         assert_eq!(c.coordinates[2].to_bits(), 5e-324f64.to_bits());
     }

@@ -17,5 +17,7 @@ pub mod off;
 pub mod ply;
 pub mod quantities;
 pub mod stl;
+#[cfg(test)]
+mod validator_tests;
 
 pub use quantities::Quantity;

@@ -1,0 +1,353 @@
+//! The Khronos glTF validator on every GLB writer: [`rewrite_gltf_positions`] (smoothing),
+//! [`augment_gltf`] and [`mesh_to_glb`] (curvature plots) and [`mesh_glb`].
+//!
+//! The validator is the npm package `gltf-validator`, installed by `.ci/run` (`npm ci` in
+//! `tools/gltf-validator/`), which sets `BELTRAMI_GLTF_VALIDATOR` to its script
+//! `tools/gltf-validator/validate.mjs`; without that variable the test says it was skipped.
+//! By hand:
+//!
+//! ```sh
+//! (cd tools/gltf-validator && npm ci)
+//! BELTRAMI_GLTF_VALIDATOR=$PWD/tools/gltf-validator/validate.mjs \
+//!     cargo test --release --lib validator -- --nocapture
+//! ```
+//!
+//! Rules: outputs of the documents built in code must have zero errors (and their inputs
+//! too, so that the check means something). Outputs of the shared glTF samples
+//! (`../shared/data/gltf`, when present) may only have the errors their input already has
+//! (some samples are invalid on purpose, e.g. `invalid/`, or have unnormalized skin weights):
+//! for every error code, no more in the output than in the input.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use serde_json::{Value, json};
+
+use super::gltf::{ColorBy, VertexAttribute, augment_gltf, mesh_to_glb};
+use super::gltf_positions::tests::{
+    bend, box_doc, moved, quantized_doc, rewritten_samples, seam_doc, skinned_doc,
+};
+use super::gltf_positions::{GltfPositionsParams, rewrite_gltf_positions};
+use super::mesh_out::mesh_glb;
+use crate::engine::io::ReadLimits;
+use crate::engine::io::gltf::test_docs::{DocBuilder, SQUARE, no_resources, square_doc};
+use crate::engine::io::gltf::{GltfMeshes, read_gltf};
+
+/// One file to validate and what its errors are checked against.
+struct Case {
+    name: String,
+    file: PathBuf,
+    /// The input it came from: its errors are allowed (shared samples), or must be none too.
+    input: Option<PathBuf>,
+    input_may_have_errors: bool,
+}
+
+/// The validator's JSON line for one file.
+#[derive(Debug, Default)]
+struct Report {
+    errors: u64,
+    error_codes: BTreeMap<String, u64>,
+    first_errors: Vec<String>,
+    failure: Option<String>,
+}
+
+fn run_validator(script: &Path, files: &[&Path]) -> BTreeMap<PathBuf, Report> {
+    let mut reports = BTreeMap::new();
+    // A few hundred files per process keeps the command line short.
+    for chunk in files.chunks(200) {
+        let out = std::process::Command::new("node")
+            .arg(script)
+            .arg("--json")
+            .args(chunk)
+            .output()
+            .unwrap_or_else(|e| panic!("running node {}: {e}", script.display()));
+        assert!(
+            out.status.code().is_some_and(|c| c <= 1),
+            "the validator failed: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        for line in String::from_utf8(out.stdout).unwrap().lines() {
+            let v: Value = serde_json::from_str(line).unwrap_or_else(|e| panic!("{e}: {line}"));
+            let codes = v["error_codes"]
+                .as_object()
+                .map(|m| {
+                    m.iter()
+                        .map(|(k, c)| (k.clone(), c.as_u64().unwrap_or(0)))
+                        .collect()
+                })
+                .unwrap_or_default();
+            let report = Report {
+                errors: v["errors"].as_u64().unwrap_or(0),
+                error_codes: codes,
+                first_errors: v["first_errors"]
+                    .as_array()
+                    .map(|a| {
+                        a.iter()
+                            .filter_map(|s| s.as_str().map(String::from))
+                            .collect()
+                    })
+                    .unwrap_or_default(),
+                failure: v["failure"].as_str().map(String::from),
+            };
+            reports.insert(PathBuf::from(v["file"].as_str().unwrap()), report);
+        }
+    }
+    reports
+}
+
+/// A per-vertex scalar and a colour for every mesh, as a curvature plot would have.
+fn plot_inputs(meshes: &GltfMeshes) -> (Vec<Vec<VertexAttribute>>, Vec<ColorBy>) {
+    let attributes = meshes
+        .meshes
+        .iter()
+        .map(|m| {
+            let mut x: Vec<f32> = m.mesh.positions.iter().map(|p| p[0] as f32).collect();
+            x[0] = f32::NAN; // an undefined value: gets a _VALID companion
+            vec![VertexAttribute {
+                name: "_X".into(),
+                components: 1,
+                values: x,
+            }]
+        })
+        .collect();
+    let colors = meshes
+        .meshes
+        .iter()
+        .map(|m| ColorBy {
+            values: m.mesh.positions.iter().map(|p| p[1]).collect(),
+            range: None,
+        })
+        .collect();
+    (attributes, colors)
+}
+
+/// Strips, fans and an interleaved POSITION + NORMAL view.
+fn modes_doc() -> DocBuilder {
+    let mut b = DocBuilder::new();
+    let strip = b.positions(&[
+        [0.0, 0.0, 0.0],
+        [0.0, 1.0, 0.0],
+        [1.0, 0.0, 0.0],
+        [1.0, 1.0, 0.0],
+    ]);
+    b.mesh(
+        "strip",
+        vec![json!({"attributes": {"POSITION": strip}, "mode": 5})],
+    );
+    let fan = b.positions(&SQUARE);
+    let fi = b.indices_u16(&[0, 1, 2, 3]);
+    b.mesh(
+        "fan",
+        vec![json!({"attributes": {"POSITION": fan}, "indices": fi, "mode": 6})],
+    );
+    let mut interleaved = Vec::new();
+    for p in SQUARE {
+        for c in p.into_iter().chain([0.0, 0.0, 1.0]) {
+            interleaved.extend_from_slice(&c.to_le_bytes());
+        }
+    }
+    let v = b.view(&interleaved, Some(24));
+    b.doc["bufferViews"][v]["target"] = json!(34962);
+    let ip = b.accessor(json!({"bufferView": v, "componentType": 5126, "count": 4, "type": "VEC3", "min": [0, 0, 0], "max": [1, 1, 0]}));
+    let inn = b.accessor(json!({"bufferView": v, "byteOffset": 12, "componentType": 5126, "count": 4, "type": "VEC3"}));
+    let ii = b.indices_u32(&[0, 1, 2, 0, 2, 3]);
+    b.mesh(
+        "interleaved",
+        vec![json!({"attributes": {"POSITION": ip, "NORMAL": inn}, "indices": ii})],
+    );
+    b
+}
+
+#[test]
+fn glb_outputs_pass_the_khronos_validator() {
+    let Some(script) = std::env::var_os("BELTRAMI_GLTF_VALIDATOR") else {
+        eprintln!(
+            "BELTRAMI_GLTF_VALIDATOR is not set (see .ci/run: npm ci in tools/gltf-validator); \
+             the Khronos validator check was skipped"
+        );
+        return;
+    };
+    let script = PathBuf::from(script);
+    // `BELTRAMI_GLTF_OUT_DIR` keeps the files for a look (the validator's full report, a
+    // viewer); otherwise they go to a temporary folder that is removed after a success.
+    let keep = std::env::var_os("BELTRAMI_GLTF_OUT_DIR").map(PathBuf::from);
+    let dir = keep.clone().unwrap_or_else(|| {
+        std::env::temp_dir().join(format!("beltrami-validator-{}", std::process::id()))
+    });
+    std::fs::create_dir_all(&dir).unwrap();
+    let write = |name: &str, bytes: &[u8]| {
+        let path = dir.join(name);
+        std::fs::write(&path, bytes).unwrap();
+        path
+    };
+    let mut cases: Vec<Case> = Vec::new();
+
+    // Documents built in code: the input, its smoothing rewrite and its curvature plot.
+    let generated: Vec<(&str, Vec<u8>)> = vec![
+        ("square.glb", square_doc().glb()),
+        ("seam.glb", seam_doc().glb()),
+        ("seam-data-uri.gltf", seam_doc().gltf_data_uri()),
+        ("box-flat-shaded.glb", box_doc().glb()),
+        ("skin-morph-animation.gltf", skinned_doc().gltf_data_uri()),
+        ("quantized-and-sparse.glb", quantized_doc().glb()),
+        ("strip-fan-interleaved.glb", modes_doc().glb()),
+    ];
+    for (name, input) in &generated {
+        let input_path = write(name, input);
+        let meshes = read_gltf(input, &no_resources, &ReadLimits::default()).unwrap();
+        let new = moved(&meshes, bend);
+        for (params, what) in [
+            (GltfPositionsParams::default(), "smoothed"),
+            (
+                GltfPositionsParams {
+                    hard_edge_angle: std::f64::consts::PI,
+                },
+                "smoothed-welded-normals",
+            ),
+        ] {
+            let out = rewrite_gltf_positions(input, &no_resources, &meshes, &new, &params)
+                .unwrap_or_else(|e| panic!("{name}: {e}"));
+            cases.push(Case {
+                name: format!("{name} {what}"),
+                file: write(&format!("{name}.{what}.glb"), &out),
+                input: Some(input_path.clone()),
+                input_may_have_errors: false,
+            });
+        }
+        let (attributes, colors) = plot_inputs(&meshes);
+        let plot = augment_gltf(input, &no_resources, &meshes, &attributes, Some(&colors))
+            .unwrap_or_else(|e| panic!("{name}: {e}"));
+        cases.push(Case {
+            name: format!("{name} curvature plot"),
+            file: write(&format!("{name}.plot.glb"), &plot),
+            input: Some(input_path),
+            input_may_have_errors: false,
+        });
+    }
+
+    // Meshes that were not glTF: the curvature plot and the smoothing GLB.
+    {
+        use crate::engine::shapes::{height_field, octahedron_sphere};
+        use crate::engine::{AnalysisParams, analyze_curvature};
+        use crate::formats::Quantity;
+        use crate::formats::gltf::{quantity_attribute, quantity_color};
+        for (name, mesh) in [
+            ("sphere", octahedron_sphere(3)),
+            (
+                "height-field",
+                height_field(|x, y| 0.3 * x * y, 9, 1.0, 0.0, false, 1),
+            ),
+        ] {
+            let analysis = analyze_curvature(mesh.clone(), &AnalysisParams::default()).unwrap();
+            let attributes: Vec<VertexAttribute> = Quantity::ALL
+                .iter()
+                .filter_map(|&q| quantity_attribute(&analysis, q))
+                .collect();
+            let color = quantity_color(&analysis, Quantity::MeanCurvature, None);
+            let normals: Vec<[f32; 3]> = (0..analysis.input_vertex_count())
+                .map(|v| analysis.vertices.normals[analysis.welded_vertex(v)].map(|c| c as f32))
+                .collect();
+            let plot = mesh_to_glb(
+                mesh.positions(),
+                mesh.faces(),
+                &attributes,
+                color.as_ref(),
+                Some(&normals),
+            );
+            let glb = mesh_glb(mesh.positions(), mesh.faces()).unwrap();
+            for (what, bytes) in [("plot", plot), ("smoothed", glb)] {
+                cases.push(Case {
+                    name: format!("{name} {what}"),
+                    file: write(&format!("{name}.{what}.glb"), &bytes),
+                    input: None,
+                    input_may_have_errors: false,
+                });
+            }
+        }
+        let points = mesh_to_glb(&[[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]], &[], &[], None, None);
+        cases.push(Case {
+            name: "points plot".into(),
+            file: write("points.plot.glb", &points),
+            input: None,
+            input_may_have_errors: false,
+        });
+    }
+
+    // The shared samples: rewritten and plotted; their own errors are allowed.
+    let samples = rewritten_samples().unwrap_or_default();
+    for (name, path, meshes, _, glb) in &samples {
+        let file = name.replace(['/', '\\'], "__");
+        cases.push(Case {
+            name: format!("{name} smoothed"),
+            file: write(&format!("{file}.smoothed.glb"), glb),
+            input: Some(path.clone()),
+            input_may_have_errors: true,
+        });
+        let bytes = std::fs::read(path).unwrap();
+        let resources = crate::engine::io::gltf::tests::sibling_resources(path);
+        let (attributes, colors) = plot_inputs(meshes);
+        if let Ok(plot) = augment_gltf(&bytes, &resources, meshes, &attributes, Some(&colors)) {
+            cases.push(Case {
+                name: format!("{name} curvature plot"),
+                file: write(&format!("{file}.plot.glb"), &plot),
+                input: Some(path.clone()),
+                input_may_have_errors: true,
+            });
+        }
+    }
+    if samples.is_empty() {
+        eprintln!("no shared glTF samples: only the documents built in code were validated");
+    }
+
+    let mut files: Vec<&Path> = cases.iter().map(|c| c.file.as_path()).collect();
+    files.extend(cases.iter().filter_map(|c| c.input.as_deref()));
+    files.sort();
+    files.dedup();
+    let reports = run_validator(&script, &files);
+    let mut problems = Vec::new();
+    for case in &cases {
+        let out = &reports[&case.file];
+        if let Some(f) = &out.failure {
+            problems.push(format!("{}: not validated: {f}", case.name));
+            continue;
+        }
+        let input = case.input.as_ref().map(|p| &reports[p]);
+        let allowed = match input {
+            Some(r) if case.input_may_have_errors => r.error_codes.clone(),
+            Some(r) => {
+                if r.errors > 0 {
+                    problems.push(format!(
+                        "{}: the input built in code has errors: {:?}",
+                        case.name, r.first_errors
+                    ));
+                }
+                BTreeMap::new()
+            }
+            None => BTreeMap::new(),
+        };
+        let new: Vec<String> = out
+            .error_codes
+            .iter()
+            .filter(|(code, n)| **n > allowed.get(*code).copied().unwrap_or(0))
+            .map(|(code, n)| format!("{code} x{n}"))
+            .collect();
+        if !new.is_empty() {
+            problems.push(format!(
+                "{}: errors the input did not have: {new:?}; first errors: {:?}",
+                case.name, out.first_errors
+            ));
+        }
+    }
+    let total_errors: u64 = cases.iter().map(|c| reports[&c.file].errors).sum();
+    eprintln!(
+        "Khronos glTF validator: {} outputs checked ({} shared samples), {} errors in all, \
+         every one inherited from its input",
+        cases.len(),
+        samples.len(),
+        total_errors
+    );
+    assert!(problems.is_empty(), "{}", problems.join("\n"));
+    if keep.is_none() {
+        std::fs::remove_dir_all(&dir).ok();
+    }
+}
