@@ -55,6 +55,7 @@ use serde_json::{Value, json};
 use super::gltf::{ARRAY_BUFFER, Builder, FLOAT, finish_glb, open_document};
 use super::mesh_out::{MeshWriteError, Precision, check_mesh};
 use crate::engine::io::gltf::{GltfMeshes, read_vertex_attributes};
+use crate::engine::mesh::weld::exact_weld_map;
 
 /// The Draco extension, whose data a rewritten primitive no longer matches.
 const DRACO_EXTENSION: &str = "KHR_draco_mesh_compression";
@@ -489,19 +490,11 @@ fn unit(a: [f64; 3]) -> Option<[f64; 3]> {
     (len > 0.0 && len.is_finite()).then(|| a.map(|c| c / len))
 }
 
-/// Exact welding: the welded vertex of every vertex, numbered in order of first appearance;
-/// bit-identical coordinates (`-0.0` equal to `0.0`) are one vertex.
+/// Exact welding ([`exact_weld_map`], the engine's default weld): the welded vertex of every
+/// vertex, numbered in order of first appearance, and the welded count.
 fn weld_exact(positions: &[[f64; 3]]) -> (Vec<u32>, usize) {
-    let key = |p: &[f64; 3]| p.map(|c| if c == 0.0 { 0u64 } else { c.to_bits() });
-    let mut ids: HashMap<[u64; 3], u32> = HashMap::with_capacity(positions.len());
-    let welded: Vec<u32> = positions
-        .iter()
-        .map(|p| {
-            let next = ids.len() as u32;
-            *ids.entry(key(p)).or_insert(next)
-        })
-        .collect();
-    (welded, ids.len())
+    exact_weld_map(positions)
+        .unwrap_or_else(|| ((0..positions.len() as u32).collect(), positions.len()))
 }
 
 const NONE: u32 = u32::MAX;

@@ -733,3 +733,27 @@ fn shared_samples_rewrite_and_read_back() {
     }
     assert!(outputs.len() > 20, "{} samples rewritten", outputs.len());
 }
+
+#[test]
+fn a_vertex_no_face_uses_keeps_its_normal() {
+    let mut b = DocBuilder::new();
+    let mut positions = SQUARE.to_vec();
+    positions.push([5.0, 5.0, 5.0]);
+    let p = b.positions(&positions);
+    let mut normals = [0.0, 0.0, 1.0].repeat(4);
+    normals.extend([0.0, 1.0, 0.0]);
+    let n = float_accessor(&mut b, &normals, "VEC3");
+    let i = b.indices_u16(&[0, 1, 2, 0, 2, 3]);
+    b.mesh(
+        "square and a point",
+        vec![json!({"attributes": {"POSITION": p, "NORMAL": n}, "indices": i})],
+    );
+    let input = b.glb();
+    let meshes = read(&input);
+    let new = moved(&meshes, |q| [q[0], q[1], q[2] + 1.0]);
+    let out = rewrite(&input, &meshes, &new);
+    let doc = json_of(&out);
+    let normals = floats::<3>(&out, attribute(&doc, 0, 0, "NORMAL").unwrap());
+    assert_eq!(normals[4], [0.0, 1.0, 0.0]);
+    assert_eq!(normals[0], [0.0, 0.0, 1.0]);
+}

@@ -141,6 +141,14 @@ fn position_hash<const N: usize>(key: &[u64; N]) -> u64 {
     h
 }
 
+/// The map [`weld`] uses for [`WeldMode::Exact`], for positions alone (no mesh needed):
+/// `(input_to_welded, welded_count)` with welded vertices numbered in order of first
+/// appearance, or `None` if all positions are distinct. The glTF writer welds a smoothed mesh's
+/// new positions with it, so that its normals join the copies the engine joined.
+pub fn exact_weld_map<const N: usize>(positions: &[[f64; N]]) -> Option<(Vec<u32>, usize)> {
+    exact_map(positions)
+}
+
 /// Input-to-welded map for exact welding, or `None` if all positions are distinct.
 ///
 /// Sort-based and parallel: `(hash, index)` pairs are sorted, so copies of a position sit next
