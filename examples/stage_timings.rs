@@ -24,7 +24,9 @@ use beltrami::engine::operators::summary::mesh_summary;
 use beltrami::engine::shapes::octahedron_sphere;
 use beltrami::engine::{AnalysisParams, analyze_curvature};
 use beltrami::service::http::negotiate::job_params;
-use beltrami::service::jobs::compute::{JobControl, JobInput, Representation, compute, render};
+use beltrami::service::jobs::compute::{
+    JobControl, JobInput, JobParams, Representation, compute, render,
+};
 
 /// Best wall time of `runs` calls; `prepare` runs untimed before each call.
 fn best<I, T>(runs: usize, mut prepare: impl FnMut() -> I, mut f: impl FnMut(I) -> T) -> f64 {
@@ -127,7 +129,7 @@ fn main() {
             if let Some(input) = &request {
                 // What one service request computes, without HTTP: the job's read + analyse
                 // and the JSON (or .npz) rendering, with the default quantities.
-                let job = job_params(&[]).expect("default parameters");
+                let job = JobParams::Curvature(job_params(&[]).expect("default parameters"));
                 let run_job = |representation| {
                     let output = compute(
                         input,
