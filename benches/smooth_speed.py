@@ -1,0 +1,86 @@
+#!/usr/bin/env python3
+"""Time per implicit smoothing step against SciPy solving the same linear system.
+
+For each sphere level (8: 262,146 vertices; 9: 1,048,578) it runs
+`examples/smooth_step_timings` (best of 3: Beltrami's symbolic analysis, numeric Cholesky +
+solve, and one full step with the operators rebuilt), loads the system `A = M + dt L` and
+right-hand side it wrote, and times `scipy.sparse.linalg.factorized(A)` plus the solve of the
+three coordinate columns (best of 3) in the same run. Prints a table; writes
+bench-out/smooth_speed.json.
+
+    python3 benches/smooth_speed.py [--levels 8,9]
+"""
+
+import argparse
+import json
+import os
+import subprocess
+import time
+
+import numpy as np
+import scipy
+import scipy.sparse
+import scipy.sparse.linalg
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+OUT = os.path.join(ROOT, "bench-out")
+
+
+def scipy_solve(out_dir, n):
+    indptr = np.fromfile(os.path.join(out_dir, "system_indptr.u64"), dtype="<u8").astype(np.int64)
+    indices = np.fromfile(os.path.join(out_dir, "system_indices.u32"), dtype="<u4").astype(np.int32)
+    data = np.fromfile(os.path.join(out_dir, "system_data.f64"), dtype="<f8")
+    rhs = np.fromfile(os.path.join(out_dir, "system_rhs.f64"), dtype="<f8").reshape(n, 3)
+    a = scipy.sparse.csc_matrix((data, indices, indptr), shape=(n, n))  # symmetric: CSR = CSC
+    best = float("inf")
+    residual = None
+    for _ in range(3):
+        t = time.perf_counter()
+        solve = scipy.sparse.linalg.factorized(a)
+        x = np.column_stack([solve(rhs[:, k]) for k in range(3)])
+        best = min(best, time.perf_counter() - t)
+        residual = float(np.abs(a @ x - rhs).max())
+    return best, residual
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--levels", default="8,9")
+    args = ap.parse_args()
+    subprocess.run(
+        ["cargo", "build", "--release", "--example", "smooth_step_timings"], cwd=ROOT, check=True
+    )
+    exe = os.path.join(ROOT, "target", "release", "examples", "smooth_step_timings")
+    try:
+        import scikits.umfpack  # noqa: F401
+
+        backend = "UMFPACK"
+    except ImportError:
+        backend = "SuperLU"
+    rows = []
+    for level in [int(x) for x in args.levels.split(",")]:
+        out_dir = os.path.join(OUT, f"smooth_system_{level}")
+        os.makedirs(out_dir, exist_ok=True)
+        ours = json.loads(subprocess.run([exe, str(level), out_dir], check=True,
+                                         capture_output=True, text=True).stdout)
+        t_scipy, residual = scipy_solve(out_dir, ours["vertices"])
+        ours_linear = ours["symbolic_s"] + ours["factor_solve_s"]
+        rows.append({**ours, "scipy_s": t_scipy, "scipy_residual": residual,
+                     "scipy_backend": backend, "scipy_version": scipy.__version__,
+                     "ratio_linear_algebra": ours_linear / t_scipy,
+                     "ratio_full_step": ours["full_step_s"] / t_scipy})
+        print(json.dumps(rows[-1]), flush=True)
+    print(f"SciPy {scipy.__version__} factorized ({backend}); Beltrami on "
+          f"{rows[0]['threads']} threads; best of 3; the same A = M + dt L and b = M x")
+    print("| vertices | Beltrami symbolic + Cholesky + solve | Beltrami full step | SciPy factorized + solve | linear algebra ratio | full step ratio |")
+    print("|---:|---:|---:|---:|---:|---:|")
+    for r in rows:
+        print(f"| {r['vertices']:,} | {r['symbolic_s'] + r['factor_solve_s']:.3f} s "
+              f"({r['symbolic_s']:.3f} + {r['factor_solve_s']:.3f}) | {r['full_step_s']:.3f} s | "
+              f"{r['scipy_s']:.3f} s | {r['ratio_linear_algebra']:.2f}x | {r['ratio_full_step']:.2f}x |")
+    with open(os.path.join(OUT, "smooth_speed.json"), "w") as f:
+        json.dump(rows, f, indent=2)
+
+
+if __name__ == "__main__":
+    main()
