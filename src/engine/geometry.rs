@@ -22,6 +22,34 @@ pub enum AreaKind {
     Barycentric,
 }
 
+/// A triangle known by its metric alone (squared edge lengths, corner dot products, twice its
+/// area) without edge vectors: how the complexes in R^n of [`crate::engine::nd`], whose
+/// dimension is known only at run time, use the same cotangent, angle and area-share formulas.
+pub type TriangleMetric = TriangleGeometry<0>;
+
+impl TriangleMetric {
+    /// The triangle with squared edge lengths `edge_len2[k]` (edge opposite corner `k`), corner
+    /// dot products `corner_dots[k]` (as [`TriangleGeometry::corner_dots`]) and twice its area
+    /// `double_area`; degenerate by the same scale-invariant test as [`TriangleGeometry::new`].
+    #[inline]
+    pub fn from_metric(
+        edge_len2: [f64; 3],
+        corner_dots: [f64; 3],
+        double_area: f64,
+        degenerate_tolerance: f64,
+    ) -> Self {
+        let longest = edge_len2[0].max(edge_len2[1]).max(edge_len2[2]);
+        Self {
+            edges: [[]; 3],
+            double_area,
+            inverse_double_area: 1.0 / double_area,
+            edge_len2,
+            corner_dots,
+            degenerate: !(double_area > degenerate_tolerance * longest),
+        }
+    }
+}
+
 impl TriangleGeometry<3> {
     /// `(p1 - p0) x (p2 - p0)`: the face normal with length `2 A`, oriented by the winding.
     #[inline]
@@ -67,15 +95,15 @@ impl<const N: usize> TriangleGeometry<N> {
         let corner_dots = [-dot(&e2, &e1), -dot(&e0, &e2), -dot(&e1, &e0)];
         // (p1 - p0) ∧ (p2 - p0) = e2 ∧ (-e1) = e1 ∧ e2.
         let double_area = wedge_norm(&e1, &e2);
-        let longest = edge_len2[0].max(edge_len2[1]).max(edge_len2[2]);
-        let degenerate = !(double_area > degenerate_tolerance * longest);
+        let metric =
+            TriangleMetric::from_metric(edge_len2, corner_dots, double_area, degenerate_tolerance);
         Self {
             edges: [e0, e1, e2],
             double_area,
-            inverse_double_area: 1.0 / double_area,
+            inverse_double_area: metric.inverse_double_area,
             edge_len2,
             corner_dots,
-            degenerate,
+            degenerate: metric.degenerate,
         }
     }
 

@@ -130,8 +130,14 @@ const VERTEX_CHUNK: usize = 8192;
 impl Topology {
     /// Builds the connectivity of `mesh` (parallel over vertices).
     pub fn new<const N: usize>(mesh: &SurfaceMesh<N>) -> Self {
-        let faces = mesh.faces();
-        let vertex_count = mesh.vertex_count();
+        Self::from_faces(mesh.faces(), mesh.vertex_count())
+    }
+
+    /// Builds the connectivity of the triangles `faces` over `vertex_count` vertices (every
+    /// index must be below `vertex_count` and no face may repeat a vertex, as
+    /// [`SurfaceMesh::new`] checks): the form for complexes whose positions are not
+    /// `[f64; N]` rows, such as [`crate::engine::nd::TriangleComplex`].
+    pub fn from_faces(faces: &[[u32; 3]], vertex_count: usize) -> Self {
         let (vertex_corner_offsets, vertex_corners) = vertex_corners(faces, vertex_count);
 
         let chunks: Vec<ChunkTopology> = (0..vertex_count.div_ceil(VERTEX_CHUNK))
@@ -336,11 +342,15 @@ fn classify_closed_fan(
     true
 }
 
-/// Counting sort of corners by vertex: `(offsets, corners)` with offsets of length `#V + 1`.
-/// Corners of each vertex come out sorted by face because faces are visited in order.
-fn vertex_corners(faces: &[[u32; 3]], vertex_count: usize) -> (Vec<usize>, Vec<u32>) {
+/// Counting sort of corners by vertex: `(offsets, corners)` with offsets of length `#V + 1`,
+/// corner `K * cell + k` being vertex `cells[cell][k]`. Corners of each vertex come out sorted
+/// by cell because cells are visited in order. Shared with the tetrahedral complexes.
+pub(crate) fn vertex_corners<const K: usize>(
+    cells: &[[u32; K]],
+    vertex_count: usize,
+) -> (Vec<usize>, Vec<u32>) {
     let mut offsets = vec![0usize; vertex_count + 1];
-    for f in faces {
+    for f in cells {
         for &v in f {
             offsets[v as usize + 1] += 1;
         }
@@ -349,11 +359,11 @@ fn vertex_corners(faces: &[[u32; 3]], vertex_count: usize) -> (Vec<usize>, Vec<u
         offsets[v + 1] += offsets[v];
     }
     let mut cursor = offsets.clone();
-    let mut corners = vec![0u32; 3 * faces.len()];
-    for (face, f) in faces.iter().enumerate() {
+    let mut corners = vec![0u32; K * cells.len()];
+    for (cell, f) in cells.iter().enumerate() {
         for (k, &v) in f.iter().enumerate() {
             let slot = &mut cursor[v as usize];
-            corners[*slot] = (3 * face + k) as u32;
+            corners[*slot] = (K * cell + k) as u32;
             *slot += 1;
         }
     }

@@ -62,15 +62,25 @@ impl CsrMatrix {
 
 /// The sparsity pattern of `L`: row `i` holds `i` and its neighbours, sorted. Values are zero.
 pub fn laplacian_pattern(topology: &Topology) -> CsrMatrix {
-    let n = topology.vertex_count();
-    let row_offsets: Vec<usize> = (0..=n).map(|i| topology.neighbor_offset(i) + i).collect();
+    vertex_pattern(topology.vertex_count(), |i| topology.neighbors(i))
+}
+
+/// The pattern of an operator coupling each vertex to its neighbours: row `i` holds `i` and
+/// `neighbors(i)` (sorted ascending, without `i`), in ascending column order. Values are zero.
+/// Shared by triangle meshes and the complexes of [`crate::engine::nd`].
+pub fn vertex_pattern<'a>(n: usize, neighbors: impl Fn(usize) -> &'a [u32] + Sync) -> CsrMatrix {
+    let mut row_offsets = Vec::with_capacity(n + 1);
+    row_offsets.push(0);
+    for i in 0..n {
+        row_offsets.push(row_offsets[i] + neighbors(i).len() + 1);
+    }
     let mut columns = vec![0u32; row_offsets[n]];
     split_rows_mut(&mut columns, &row_offsets, VERTEX_CHUNK)
         .into_par_iter()
         .for_each(|(first, piece)| {
             let mut at = 0;
             for i in first..(first + VERTEX_CHUNK).min(n) {
-                let neighbors = topology.neighbors(i);
+                let neighbors = neighbors(i);
                 let split = neighbors.partition_point(|&j| (j as usize) < i);
                 piece[at..at + split].copy_from_slice(&neighbors[..split]);
                 piece[at + split] = i as u32;

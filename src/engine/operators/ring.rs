@@ -42,7 +42,7 @@ pub struct RingCorner<'a, const N: usize> {
 }
 
 /// Options shared by every 1-ring computation.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RingParams {
     pub area: AreaKind,
     /// See [`crate::engine::geometry::DEFAULT_DEGENERATE_TOLERANCE`].
