@@ -11,6 +11,8 @@
 //!   such as implicit fairing `(M + dt L) x' = M x`.
 //! - [`GeneralSolver`]: sparse LU with partial pivoting for non-symmetric systems such as the
 //!   anisotropic flow `(M + dt W L) x' = M x`.
+//! - [`cg::conjugate_gradient`]: Jacobi-preconditioned conjugate gradients for symmetric
+//!   positive definite systems whose factor would not fit in memory (tetrahedralised volumes).
 //!
 //! Right-hand sides are fields of `N`-vectors stored row-major (`[[f64; N]]`, one row per
 //! unknown), or flat row-major slices of a runtime width; every column is solved at once.
@@ -25,6 +27,8 @@ use faer::{MatMut, Side};
 use thiserror::Error;
 
 use crate::engine::operators::laplacian::CsrMatrix;
+
+pub mod cg;
 
 /// Why a sparse solve failed. The flows report it instead of returning a broken mesh.
 #[derive(Debug, Clone, PartialEq, Error)]
@@ -44,6 +48,14 @@ pub enum SolveError {
     /// The solution has a NaN or infinite entry (an ill-conditioned system).
     #[error("the solution of the linear system is not finite at unknown {row}")]
     NonFinite { row: usize },
+    /// An iterative solve ([`cg::conjugate_gradient`]) did not reach its tolerance.
+    #[error(
+        "conjugate gradients did not converge: relative residual {relative_residual:e} after {iterations} iterations"
+    )]
+    NotConverged {
+        iterations: usize,
+        relative_residual: f64,
+    },
     /// The matrix is larger than the solver's 32-bit indices allow.
     #[error("the system has {nonzeros} non-zeros, more than the solver's limit of {limit}")]
     TooLarge { nonzeros: usize, limit: usize },
