@@ -5,6 +5,7 @@
 //! - [`geometry`]: canonical per-triangle quantities (cotangents, angles, area shares);
 //! - [`operators`]: the paper's per-vertex operators and the sparse `L` and `M`;
 //! - [`analysis`]: the whole curvature pipeline for one mesh;
+//! - [`nd`]: section 7, complexes in R^n (2- and 3-manifolds), grids and field flows;
 //! - [`shapes`]: analytic test surfaces;
 //! - [`io`]: bytes in, meshes out.
 
@@ -14,6 +15,7 @@ pub mod geometry;
 pub mod io;
 pub mod linalg;
 pub mod mesh;
+pub mod nd;
 pub mod operators;
 pub mod parallel;
 pub mod shapes;

@@ -40,14 +40,9 @@ impl JsonComplex {
     }
 }
 
-/// The cells of a [`JsonComplex`]: 0-based vertex indices.
-#[derive(Debug, Clone, PartialEq)]
-pub enum Cells {
-    /// From `faces`, polygons fan-triangulated.
-    Triangles(Vec<[u32; 3]>),
-    /// From `tets`.
-    Tetrahedra(Vec<[u32; 4]>),
-}
+/// The cells of a [`JsonComplex`] (`faces`, polygons fan-triangulated, or `tets`): the
+/// engine's type, so that `engine::nd::AnyComplex::new` takes them as they are.
+pub use crate::engine::nd::Cells;
 
 /// Reads a JSON mesh into a [`JsonComplex`] (any dimension, triangles or tetrahedra).
 pub fn read_json_complex(bytes: &[u8], limits: &ReadLimits) -> Result<JsonComplex, ReadError> {
