@@ -210,6 +210,11 @@ impl<const K: usize> Complex<K> {
         &self.coordinates[v * self.dimension..(v + 1) * self.dimension]
     }
 
+    /// Mutable coordinates for the flows, which keep them finite (solutions are checked).
+    pub(crate) fn coordinates_mut(&mut self) -> &mut [f64] {
+        &mut self.coordinates
+    }
+
     /// `#C x K` vertex indices.
     pub fn cells(&self) -> &[[u32; K]] {
         &self.cells

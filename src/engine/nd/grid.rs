@@ -300,6 +300,19 @@ impl<const K: usize> GridComplex<K> {
             });
         out
     }
+
+    /// The same grid with the value coordinates of `complex`, which must have this grid's
+    /// cells, dimension and spatial coordinates (a flow's output).
+    pub(crate) fn with_complex(&self, complex: Complex<K>) -> Self {
+        debug_assert_eq!(complex.cells(), self.complex.cells());
+        Self {
+            complex,
+            shape: self.shape.clone(),
+            channels: self.channels,
+            spacing: self.spacing,
+            beta: self.beta,
+        }
+    }
 }
 
 /// `beta` from the parameters and the data.

@@ -11,14 +11,18 @@
 //! - [`surface`]: per-vertex `A_mixed`, mean curvature normal `K` in R^n, `|K|`, angle defect
 //!   and Gaussian curvature of 2-manifolds (section 7.1);
 //! - [`volume`]: barycentric volumes and the Beltrami operator of 3-manifolds (section 7.2);
-//! - [`grid`]: images `H x W x C` and volumes `D x H x W x C` as complexes in R^(2+C), R^(3+C).
+//! - [`grid`]: images `H x W x C` and volumes `D x H x W x C` as complexes in R^(2+C), R^(3+C);
+//! - [`flow`]: isotropic and edge-stopping Beltrami flows, implicit (section 7.3);
+//! - [`edge_stopping`]: the anisotropic flow's per-cell conductance.
 //!
 //! Why a run-time dimension instead of [`SurfaceMesh<N>`](crate::engine::mesh::SurfaceMesh):
 //! see ARCHITECTURE.md ("nD complexes").
 
 pub mod cell;
 pub mod complex;
+pub mod edge_stopping;
 pub mod error;
+pub mod flow;
 pub mod grid;
 pub mod operator;
 pub mod surface;
@@ -27,7 +31,12 @@ pub mod volume;
 
 pub use cell::{CellTerms, Simplicial};
 pub use complex::{AnyComplex, Cells, Complex, ComplexLimits, TetComplex, TriangleComplex};
+pub use edge_stopping::{EdgeIndicator, EdgeStopping, EdgeThreshold, StoppingFunction};
 pub use error::{ComplexError, FieldError, InvalidParameter};
+pub use flow::{
+    FlowControl, FlowMethod, FlowOutcome, FlowParams, FlowReport, LinearSolver, NoControl,
+    OperatorUpdate, SolverUsed, field_flow,
+};
 pub use grid::{GridComplex, GridParams, ImageComplex, ValueScale, VolumeComplex};
 pub use operator::{stiffness_and_masses, stiffness_pattern};
 pub use surface::{SurfaceCurvatures, surface_curvatures};

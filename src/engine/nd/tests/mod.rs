@@ -1,6 +1,8 @@
 //! Tests of the nD operators against the 3D path, independent finite-element formulas and
-//! analytic facts (flat complexes, linear fields, isometric embeddings), of the grids.
+//! analytic facts (flat complexes, linear fields, isometric embeddings), of the grids, and of
+//! the flows.
 
+mod flows;
 mod grids;
 mod surfaces;
 mod volumes;
