@@ -45,15 +45,17 @@ fn main() {
         steps: 1,
         ..Default::default()
     };
-    let (t_step, _) = best(3, || smooth_surface(&mesh, &topology, &params, &()).unwrap());
+    let (t_step, _) = best(3, || {
+        smooth_surface(&mesh, &topology, &params, &()).unwrap()
+    });
     // The same system as the step's: A = M + dt L, b = M x (a closed mesh: nothing fixed).
     let (mut a, areas) = implicit_system(&mesh, &topology, &params.ring);
     let dt = params.time_step * h * h;
-    for i in 0..a.dimension() {
+    for (i, &area) in areas.iter().enumerate() {
         for k in a.row_offsets[i]..a.row_offsets[i + 1] {
             a.values[k] *= dt;
             if a.columns[k] as usize == i {
-                a.values[k] += areas[i];
+                a.values[k] += area;
             }
         }
     }
