@@ -103,8 +103,8 @@ fn one_analysis_serves_many_value_sets() {
     }
 }
 
-#[test]
-fn implicit_fairing_system_of_a_sphere_is_positive_definite() {
+/// `M + dt L` of a 3-level octahedron sphere (the implicit-fairing system) and the sphere.
+fn fairing_system(dt: f64) -> (CsrMatrix, crate::engine::mesh::TriMesh) {
     let mesh = octahedron_sphere(3);
     let topology = Topology::new(&mesh);
     let params = RingParams::default();
@@ -113,10 +113,16 @@ fn implicit_fairing_system_of_a_sphere_is_positive_definite() {
     for (i, &area) in areas.iter().enumerate() {
         let d = a.row_offsets[i] + a.row(i).0.binary_search(&(i as u32)).unwrap();
         for v in &mut a.values[a.row_offsets[i]..a.row_offsets[i + 1]] {
-            *v *= 0.01;
+            *v *= dt;
         }
         a.values[d] += area;
     }
+    (a, mesh)
+}
+
+#[test]
+fn implicit_fairing_system_of_a_sphere_is_positive_definite() {
+    let (a, mesh) = fairing_system(0.01);
     let b = mesh.positions().to_vec();
     let mut x = b.clone();
     SymmetricSolver::new(&a)
@@ -165,4 +171,66 @@ fn singular_matrix_is_reported_not_solved() {
         ),
         "{result:?}"
     );
+}
+
+#[test]
+fn conjugate_gradients_agree_with_cholesky_and_report_failures() {
+    use super::cg::{CgParams, conjugate_gradient};
+    let (a, _) = fairing_system(0.05);
+    let mut rng = SplitMix64::new(3);
+    let b: Vec<[f64; 2]> = random_rhs(a.dimension(), &mut rng);
+    let b = b.as_flattened();
+    let mut direct = b.to_vec();
+    let solver = SymmetricSolver::new(&a).unwrap();
+    solver
+        .factor(&a.values)
+        .unwrap()
+        .solve_rows(&mut direct, 2)
+        .unwrap();
+    let mut x = vec![0.0; b.len()];
+    let report = conjugate_gradient(&a, b, &mut x, 2, &CgParams::default()).unwrap();
+    assert!(report.iterations > 0 && report.relative_residual <= 1e-8);
+    let error = x
+        .iter()
+        .zip(&direct)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max);
+    let size = direct.iter().map(|v| v.abs()).fold(0.0, f64::max);
+    assert!(error < 1e-6 * size, "{error} vs {size}");
+    // Wider right-hand sides take the general loop: the same solution column by column.
+    let wide: Vec<f64> = b
+        .chunks(2)
+        .flat_map(|r| [r[0], r[1], r[0], r[1], r[0]])
+        .collect();
+    let mut y = vec![0.0; wide.len()];
+    conjugate_gradient(&a, &wide, &mut y, 5, &CgParams::default()).unwrap();
+    for (row, five) in y.chunks(5).enumerate() {
+        assert!(
+            (five[0] - x[2 * row]).abs() < 1e-6 * size
+                && (five[3] - x[2 * row + 1]).abs() < 1e-6 * size
+        );
+    }
+    // A zero right-hand side converges at once to zero.
+    let mut zero = vec![0.0; b.len()];
+    let report = conjugate_gradient(&a, &vec![0.0; b.len()], &mut zero, 2, &CgParams::default());
+    assert_eq!(report.map(|r| r.iterations), Ok(0));
+    assert!(zero.iter().all(|&v| v == 0.0));
+    // Too few iterations: a typed error.
+    let tight = CgParams {
+        tolerance: 1e-14,
+        max_iterations: 2,
+    };
+    let mut y = vec![0.0; b.len()];
+    assert!(matches!(
+        conjugate_gradient(&a, b, &mut y, 2, &tight),
+        Err(SolveError::NotConverged { iterations: 2, .. })
+    ));
+    // An indefinite matrix is reported.
+    let mut negative = a.clone();
+    negative.values.iter_mut().for_each(|v| *v = -*v);
+    let mut w = vec![0.0; b.len()];
+    assert!(matches!(
+        conjugate_gradient(&negative, b, &mut w, 2, &CgParams::default()),
+        Err(SolveError::NotPositiveDefinite { .. })
+    ));
 }
