@@ -303,16 +303,7 @@ mod tests {
     #[test]
     fn interior_isolated_and_pinched_vertices() {
         // Centre 6 surrounded by the 8 faces of an octahedron 0..6: 6 is interior.
-        let faces = [
-            [0, 2, 4],
-            [2, 1, 4],
-            [1, 3, 4],
-            [3, 0, 4],
-            [2, 0, 5],
-            [1, 2, 5],
-            [3, 1, 5],
-            [0, 3, 5],
-        ];
+        let (_, faces) = crate::engine::shapes::octahedron_sphere(0).into_parts();
         let cells: Vec<[u32; 4]> = faces.iter().map(|f| [f[0], f[1], f[2], 6]).collect();
         let t = TetTopology::new(&cells, 8);
         assert_eq!(t.vertex_kind(6), VertexKind::Interior);
