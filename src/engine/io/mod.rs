@@ -9,9 +9,11 @@
 //! with a [`ReadError`] that locates the problem as precisely as the format allows.
 
 pub mod gltf;
+pub mod npy;
 pub mod obj;
 pub mod off;
 pub mod ply;
+pub mod png;
 pub mod sniff;
 pub mod stl;
 #[cfg(test)]
