@@ -207,3 +207,86 @@ pub struct SmoothQuery {
     #[param(default = "exact")]
     pub weld: Option<String>,
 }
+
+/// Query parameters shared by `POST /v1/fields/curvature` and `POST /v1/fields/smooth`: how an
+/// image or array becomes a complex. A grid sample at `(x, y)` (or `(x, y, z)`) with values
+/// `f_1..f_C` is the point `(x s, y s, beta f_1, ..., beta f_C)`, `s` the spacing, `beta` the
+/// value scale.
+#[derive(Debug, Deserialize, utoipa::IntoParams)]
+#[into_params(parameter_in = Query)]
+#[allow(dead_code)] // documents the query; the handler parses it itself to name bad values
+pub struct FieldCurvatureQuery {
+    /// Input format when the Content-Type does not say: `png`, `npy` or `json`.
+    pub format: Option<String>,
+    /// How a 3-D `.npy` is read: `auto` ((H, W, C) when the last axis has at most 4 entries,
+    /// else (D, H, W)), `hwc` or `dhw`. 2-D arrays are (H, W), 4-D ones (D, H, W, C).
+    #[param(default = "auto")]
+    pub layout: Option<String>,
+    /// Grid spacing `s` in coordinate units (lengths are then in pixels or voxels).
+    #[param(default = 1.0, exclusive_minimum = 0)]
+    pub spacing: Option<f64>,
+    /// `beta`, coordinate units per value unit (PNG: per 8- or 16-bit sample unit), or `auto`:
+    /// the data's full value range spans `value_range` grid spacings.
+    #[param(default = "auto")]
+    pub value_scale: Option<String>,
+    /// With `value_scale=auto`: how many grid spacings the value range spans.
+    #[param(default = 16.0, exclusive_minimum = 0)]
+    pub value_range: Option<f64>,
+    /// Vertex areas of triangle complexes (tetrahedra always take barycentric volumes).
+    #[param(default = "mixed")]
+    pub area: Option<String>,
+}
+
+/// Query parameters of `POST /v1/fields/smooth`: the input parameters of
+/// `/v1/fields/curvature` (except `area`) and the flow's. Times are dimensionless:
+/// `dt = time_step * h^2` with `h` the grid spacing (JSON complexes: `(measure / #V)^(1/d)`);
+/// one step of `time_step = t` blurs a flat region like a heat kernel of about `sqrt(2 t)`
+/// spacings.
+#[derive(Debug, Deserialize, utoipa::IntoParams)]
+#[into_params(parameter_in = Query)]
+#[allow(dead_code)] // documents the query; the handler parses it itself to name bad values
+pub struct FieldSmoothQuery {
+    /// Input format when the Content-Type does not say: `png`, `npy` or `json`.
+    pub format: Option<String>,
+    /// As for /v1/fields/curvature.
+    #[param(default = "auto")]
+    pub layout: Option<String>,
+    /// As for /v1/fields/curvature.
+    #[param(default = 1.0, exclusive_minimum = 0)]
+    pub spacing: Option<f64>,
+    /// As for /v1/fields/curvature.
+    #[param(default = "auto")]
+    pub value_scale: Option<String>,
+    /// As for /v1/fields/curvature.
+    #[param(default = 16.0, exclusive_minimum = 0)]
+    pub value_range: Option<f64>,
+    /// `isotropic`: Beltrami (mean curvature) flow, implicit. `anisotropic`: the same with
+    /// per-cell edge stopping, so that discontinuities do not diffuse.
+    #[param(default = "isotropic")]
+    pub method: Option<String>,
+    /// Number of implicit steps, 1 to 1000.
+    #[param(default = 5, minimum = 1, maximum = 1000)]
+    pub steps: Option<u32>,
+    /// Dimensionless step in units of `h^2`; default 1 (isotropic) or 2 (anisotropic).
+    #[param(exclusive_minimum = 0)]
+    pub time_step: Option<f64>,
+    /// Anisotropic: the edge threshold `lambda` as a multiple of the median cell's edge
+    /// indicator (dimensionless).
+    #[param(default = 2.5, exclusive_minimum = 0)]
+    pub edge_threshold: Option<f64>,
+    /// Anisotropic: `lambda` in the indicator's own units instead (overrides
+    /// `edge_threshold`).
+    #[param(minimum = 0)]
+    pub edge_threshold_absolute: Option<f64>,
+    /// Anisotropic: the conductance, `tukey` (0 beyond the threshold) or `perona_malik`
+    /// (`1 / (1 + t^2)`).
+    #[param(default = "tukey")]
+    pub edge_stopping: Option<String>,
+    /// Anisotropic: `auto` (`value_gradient` on grids, else `mean_curvature`),
+    /// `value_gradient` (`|J|_F` of the values over the grid) or `mean_curvature` (`|K|`).
+    #[param(default = "auto")]
+    pub edge_indicator: Option<String>,
+    /// Rebuild `L` and `M` every step (the nonlinear flow); `false` keeps the input's (linear).
+    #[param(default = true)]
+    pub rebuild_operator: Option<bool>,
+}

@@ -126,6 +126,8 @@ pub fn router(state: AppState) -> Router {
     Router::new()
         .route("/v1/curvature", post(routes::post_curvature))
         .route("/v1/smooth", post(routes::post_smooth))
+        .route("/v1/fields/curvature", post(routes::post_field_curvature))
+        .route("/v1/fields/smooth", post(routes::post_field_smooth))
         .route("/v1/jobs/{id}", get(routes::get_job).delete(routes::delete_job))
         .route("/v1/jobs/{id}/result", get(routes::get_result))
         .route("/healthz", get(routes::healthz))

@@ -7,10 +7,19 @@ use axum::http::{HeaderMap, StatusCode, header};
 
 use crate::engine::geometry::AreaKind;
 use crate::engine::io::MeshFormat;
+use crate::engine::io::npy::Layout;
 use crate::engine::mesh::WeldMode;
+use crate::engine::nd::{
+    EdgeIndicator, EdgeThreshold, FlowMethod, FlowParams, OperatorUpdate, StoppingFunction,
+    ValueScale,
+};
 use crate::engine::smoothing::{SmoothMethod, SmoothParams};
 use crate::formats::Quantity;
 use crate::service::jobs::compute::{CurvatureJobParams, Representation};
+use crate::service::jobs::fields::{
+    FieldCurvatureJobParams, FieldFormat, FieldInputParams, FieldSmoothJobParams,
+    field_not_acceptable, field_representations,
+};
 use crate::service::jobs::smooth::{SmoothJobParams, smooth_not_acceptable};
 use crate::service::problem::Problem;
 
@@ -487,6 +496,277 @@ pub fn choose_smooth_representation(
         Accepted::Best(format) => Ok(Representation::Mesh(format)),
         Accepted::Absent => Ok(Representation::Mesh(MeshFormat::Glb)),
         Accepted::Nothing => Err(smooth_not_acceptable(input_format)),
+    }
+}
+
+/// The field upload's format: `?format=png|npy|json` wins, then `Content-Type`
+/// (`image/png`, `application/x-npy`, `application/json`); generic or missing types are
+/// sniffed from the bytes.
+pub fn choose_field_format(
+    query: &[(String, String)],
+    headers: &HeaderMap,
+    body: &[u8],
+) -> Result<FieldFormat, Problem> {
+    if let Some((_, name)) = query.iter().find(|(k, _)| k == "format") {
+        return match name.as_str() {
+            "png" => Ok(FieldFormat::Png),
+            "npy" => Ok(FieldFormat::Npy),
+            "json" => Ok(FieldFormat::Json),
+            _ => Err(Problem::invalid_parameter(
+                "format",
+                format!("unknown field format '{name}'; valid: png, npy, json"),
+            )),
+        };
+    }
+    let essence = media_type(headers);
+    match essence.as_deref() {
+        None => {}
+        Some(m) if GENERIC_TYPES.contains(&m) => {}
+        Some(m) => {
+            return FieldFormat::from_media_type(m).ok_or_else(|| {
+                Problem::new(
+                    StatusCode::UNSUPPORTED_MEDIA_TYPE,
+                    "unsupported-media-type",
+                    "Unsupported media type",
+                    format!(
+                        "Content-Type '{m}' is not a field format this server reads; send \
+                         image/png, application/x-npy or application/json, or \
+                         application/octet-stream to have the bytes sniffed"
+                    ),
+                )
+                .with("supported", FIELD_TYPES)
+            });
+        }
+    }
+    FieldFormat::sniff(body).ok_or_else(|| {
+        Problem::new(
+            StatusCode::UNSUPPORTED_MEDIA_TYPE,
+            "unsupported-media-type",
+            "Unsupported media type",
+            "the body is none of the field formats tried (png, npy, json); send a Content-Type \
+             or ?format=",
+        )
+        .with("tried", ["png", "npy", "json"])
+    })
+}
+
+/// The media types of field uploads.
+pub const FIELD_TYPES: [&str; 3] = ["image/png", "application/x-npy", "application/json"];
+
+/// Parameters shared by both field routes; `Ok(false)` if `key` is not one of them.
+fn field_input_param(
+    key: &str,
+    value: &str,
+    input: &mut FieldInputParams,
+) -> Result<bool, Problem> {
+    let positive = |v: f64| v > 0.0;
+    match key {
+        "format" => {}
+        "layout" => {
+            input.layout = match value {
+                "auto" => Layout::Auto,
+                "hwc" => Layout::Hwc,
+                "dhw" => Layout::Dhw,
+                _ => {
+                    return Err(Problem::invalid_parameter(
+                        key,
+                        format!("expected auto, hwc or dhw, got '{value}'"),
+                    ));
+                }
+            }
+        }
+        "spacing" => {
+            input.grid.spacing = parse_number(key, value, positive, "a positive number")?;
+        }
+        "value_scale" => {
+            input.grid.value_scale = if value == "auto" {
+                ValueScale::default()
+            } else {
+                ValueScale::Fixed(parse_number(
+                    key,
+                    value,
+                    positive,
+                    "auto or a positive number (coordinate units per value unit)",
+                )?)
+            }
+        }
+        "value_range" => {
+            input.grid.value_scale = ValueScale::Range {
+                spacings: parse_number(key, value, positive, "a positive number of grid spacings")?,
+            }
+        }
+        _ => return Ok(false),
+    }
+    Ok(true)
+}
+
+const FIELD_INPUT_KEYS: &str = "format, layout, spacing, value_scale, value_range";
+
+/// The options of `POST /v1/fields/curvature`.
+pub fn field_curvature_params(
+    query: &[(String, String)],
+) -> Result<FieldCurvatureJobParams, Problem> {
+    let mut params = FieldCurvatureJobParams::default();
+    for (key, value) in query {
+        if field_input_param(key, value, &mut params.input)? {
+            continue;
+        }
+        match key.as_str() {
+            "area" => {
+                params.ring.area = match value.as_str() {
+                    "mixed" => AreaKind::Mixed,
+                    "voronoi" => AreaKind::Voronoi,
+                    "barycentric" => AreaKind::Barycentric,
+                    _ => {
+                        return Err(Problem::invalid_parameter(
+                            "area",
+                            format!("expected mixed, voronoi or barycentric, got '{value}'"),
+                        ));
+                    }
+                }
+            }
+            other => {
+                return Err(Problem::invalid_parameter(
+                    other,
+                    format!("unknown query parameter '{other}'; valid: {FIELD_INPUT_KEYS}, area"),
+                ));
+            }
+        }
+    }
+    Ok(params)
+}
+
+/// The options of `POST /v1/fields/smooth` (defaults from [`FlowParams::for_method`]).
+pub fn field_smooth_params(query: &[(String, String)]) -> Result<FieldSmoothJobParams, Problem> {
+    let method = match query
+        .iter()
+        .find(|(k, _)| k == "method")
+        .map(|(_, v)| v.as_str())
+    {
+        None | Some("isotropic") => FlowMethod::Isotropic,
+        Some("anisotropic") => FlowMethod::Anisotropic,
+        Some(other) => {
+            return Err(Problem::invalid_parameter(
+                "method",
+                format!("expected isotropic or anisotropic, got '{other}'"),
+            ));
+        }
+    };
+    let mut params = FieldSmoothJobParams {
+        input: FieldInputParams::default(),
+        flow: FlowParams::for_method(method),
+    };
+    let flow = &mut params.flow;
+    for (key, value) in query {
+        if field_input_param(key, value, &mut params.input)? {
+            continue;
+        }
+        let positive = |v: f64| v > 0.0;
+        match key.as_str() {
+            "method" => {}
+            "steps" => {
+                flow.steps = match value.trim().parse::<u32>() {
+                    Ok(n) if (1..=MAX_SMOOTH_STEPS).contains(&n) => n as usize,
+                    _ => {
+                        return Err(Problem::invalid_parameter(
+                            "steps",
+                            format!(
+                                "expected an integer from 1 to {MAX_SMOOTH_STEPS}, got '{value}'"
+                            ),
+                        )
+                        .with("limit", MAX_SMOOTH_STEPS));
+                    }
+                }
+            }
+            "time_step" => {
+                flow.time_step = parse_number(
+                    key,
+                    value,
+                    positive,
+                    "a positive number (units of the squared grid spacing or length scale)",
+                )?
+            }
+            "edge_threshold" => {
+                flow.edge_stopping.threshold = EdgeThreshold::Relative(parse_number(
+                    key,
+                    value,
+                    positive,
+                    "a positive number (multiples of the median cell's edge indicator)",
+                )?)
+            }
+            "edge_threshold_absolute" => {
+                flow.edge_stopping.threshold = EdgeThreshold::Absolute(parse_number(
+                    key,
+                    value,
+                    |v| v >= 0.0,
+                    "a number >= 0 (the edge indicator's units)",
+                )?)
+            }
+            "edge_stopping" => {
+                flow.edge_stopping.function = match value.as_str() {
+                    "tukey" => StoppingFunction::Tukey,
+                    "perona_malik" => StoppingFunction::PeronaMalik,
+                    _ => {
+                        return Err(Problem::invalid_parameter(
+                            key,
+                            format!("expected tukey or perona_malik, got '{value}'"),
+                        ));
+                    }
+                }
+            }
+            "edge_indicator" => {
+                flow.edge_stopping.indicator = match value.as_str() {
+                    "auto" => EdgeIndicator::Auto,
+                    "value_gradient" => EdgeIndicator::ValueGradient,
+                    "mean_curvature" => EdgeIndicator::MeanCurvature,
+                    _ => {
+                        return Err(Problem::invalid_parameter(
+                            key,
+                            format!(
+                                "expected auto, value_gradient or mean_curvature, got '{value}'"
+                            ),
+                        ));
+                    }
+                }
+            }
+            "rebuild_operator" => {
+                flow.operator = if parse_bool(key, value)? {
+                    OperatorUpdate::EveryStep
+                } else {
+                    OperatorUpdate::Fixed
+                }
+            }
+            other => {
+                return Err(Problem::invalid_parameter(
+                    other,
+                    format!(
+                        "unknown query parameter '{other}'; valid: {FIELD_INPUT_KEYS}, method, \
+                         steps, time_step, edge_threshold, edge_threshold_absolute, \
+                         edge_stopping, edge_indicator, rebuild_operator"
+                    ),
+                ));
+            }
+        }
+    }
+    Ok(params)
+}
+
+/// A field result's representation from `Accept`: smoothing offers the input's own format;
+/// curvature offers JSON and, for grids, `application/x-npz`.
+pub fn choose_field_representation(
+    headers: &HeaderMap,
+    smooth: bool,
+    format: FieldFormat,
+) -> Result<Representation, Problem> {
+    let offered = field_representations(smooth, format);
+    let choice = best_accepted(headers, |media| match media {
+        "*/*" | "" => offered.first().copied(),
+        _ => offered.iter().copied().find(|r| r.media_type() == media),
+    });
+    match choice {
+        Accepted::Best(r) => Ok(r),
+        Accepted::Absent => Ok(offered[0]),
+        Accepted::Nothing => Err(field_not_acceptable(smooth, format)),
     }
 }
 

@@ -10,10 +10,14 @@ use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 
 use super::AppState;
-use super::dto::{CurvatureQuery, CurvatureResult, Health, JobView, SmoothQuery};
+use super::dto::{
+    CurvatureQuery, CurvatureResult, FieldCurvatureQuery, FieldSmoothQuery, Health, JobView,
+    SmoothQuery,
+};
 use super::negotiate::{
-    FormatChoice, choose_format, choose_representation, choose_smooth_representation, job_params,
-    preferences, smooth_params, unrecognised,
+    FormatChoice, Preferences, choose_field_format, choose_field_representation, choose_format,
+    choose_representation, choose_smooth_representation, field_curvature_params,
+    field_smooth_params, job_params, preferences, smooth_params, unrecognised,
 };
 use crate::engine::io::{MeshFormat, sniff::sniff};
 use crate::service::jobs::compute::{JobInput, JobParams, Representation, Resources, render};
@@ -361,6 +365,28 @@ async fn run_job(
         .map_err(|e| Problem::invalid_parameter("query", e.body_text()))?;
     let headers: HeaderMap = request.headers().clone();
     let mut params = params(&query)?;
+    let field_smooth = match &params {
+        JobParams::FieldSmooth(_) => Some(true),
+        JobParams::FieldCurvature(_) => Some(false),
+        _ => None,
+    };
+    if let Some(smooth) = field_smooth {
+        let prefs = preferences(&headers);
+        let body = read_field_body(request, state.config.body_limit_bytes).await?;
+        let format = choose_field_format(&query, &headers, &body)?;
+        match &mut params {
+            JobParams::FieldSmooth(p) => p.input.format = format,
+            JobParams::FieldCurvature(p) => p.input.format = format,
+            _ => {}
+        }
+        let representation = choose_field_representation(&headers, smooth, format)?;
+        let input = JobInput {
+            body,
+            format: MeshFormat::Json,
+            resources: Arc::new(HashMap::new()),
+        };
+        return submit_and_answer(state, kind, input, params, prefs, representation).await;
+    }
     let query_format = query
         .iter()
         .find(|(k, _)| k == "format")
@@ -377,6 +403,34 @@ async fn run_job(
         p.input_format = input.format;
     }
     let representation = represent(&headers, input.format)?;
+    submit_and_answer(state, kind, input, params, prefs, representation).await
+}
+
+/// Reads a field upload's bytes.
+async fn read_field_body(request: Request, limit: usize) -> Result<Bytes, Problem> {
+    Bytes::from_request(request, &()).await.map_err(|e| {
+        if e.status() == StatusCode::PAYLOAD_TOO_LARGE {
+            Problem::payload_too_large(limit)
+        } else {
+            Problem::new(
+                StatusCode::BAD_REQUEST,
+                "invalid-field",
+                "Invalid field",
+                e.body_text(),
+            )
+        }
+    })
+}
+
+/// Queues the job, then waits for it or answers 202.
+async fn submit_and_answer(
+    state: AppState,
+    kind: &'static str,
+    input: JobInput,
+    params: JobParams,
+    prefs: Preferences,
+    representation: Representation,
+) -> Result<Response, Problem> {
     let id = state.jobs.submit(kind, input, params)?;
     // Until the client has the job's id (a 202's Location, or the result), a client that goes
     // away leaves a job nobody can fetch: cancel it rather than let it take a worker.
@@ -413,6 +467,8 @@ fn job_representation(headers: &HeaderMap, params: &JobParams) -> Result<Represe
     match params {
         JobParams::Curvature(_) => choose_representation(headers),
         JobParams::Smooth(p) => choose_smooth_representation(headers, p.input_format),
+        JobParams::FieldCurvature(p) => choose_field_representation(headers, false, p.input.format),
+        JobParams::FieldSmooth(p) => choose_field_representation(headers, true, p.input.format),
     }
 }
 
@@ -424,6 +480,7 @@ fn represent_check(
     match params {
         JobParams::Curvature(_) => choose_representation(headers).map(|_| ()),
         JobParams::Smooth(_) => choose_smooth_representation(headers, format).map(|_| ()),
+        JobParams::FieldCurvature(_) | JobParams::FieldSmooth(_) => Ok(()),
     }
 }
 
@@ -478,6 +535,114 @@ pub async fn post_smooth(State(state): State<AppState>, request: Request) -> Res
         "smooth",
         |query| smooth_params(query).map(JobParams::Smooth),
         choose_smooth_representation,
+    )
+    .await;
+    match result {
+        Ok(r) => r,
+        Err(p) => p.into_response(),
+    }
+}
+
+/// Curvature of a field (Meyer et al. 2002, section 7.1-7.2): a PNG image or `.npy` array as
+/// a grid complex (an image is a triangulated surface in R^(2+C), a volume a tetrahedralised
+/// 3-manifold in R^(3+C)), or a JSON complex in R^n.
+///
+/// Per vertex (pixel or voxel in C order for grids, the file's order for JSON): `|K|` and the
+/// mean curvature normal `K` in R^n, the Gaussian curvature and angle defect (surfaces), the
+/// vertex area or volume, and the status (`boundary`, ... where a value is `null`). Answers
+/// like `/v1/curvature`.
+#[utoipa::path(
+    post,
+    path = "/v1/fields/curvature",
+    tag = "fields",
+    params(
+        FieldCurvatureQuery,
+        ("Prefer" = Option<String>, Header, description = "RFC 7240: `respond-async` and/or `wait=N` (seconds), as for /v1/curvature", example = "wait=10"),
+        ("Accept" = Option<String>, Header, description = "`application/json` (default), or for a grid input `application/x-npz`: one float64 array per quantity in the grid's shape (`mean_curvature_normal` with a last axis of n), NaN where undefined, and `vertex_flags` (uint16 status bits)"),
+    ),
+    request_body(
+        description = "A PNG (grey, grey + alpha, RGB, RGBA; 8 or 16 bit; palette expanded), a `.npy` of shape (H, W), (H, W, C), (D, H, W) or (D, H, W, C) in C order (f4, f8, u1, i1, u2, i2, u4, i4, u8, i8, b1; either endianness), or a JSON complex `{\"vertices\": [[x1, ..., xn], ...], \"faces\": [...]}` or `\"tets\"`. PNG pixels and `.npy` elements count against `--max-vertices`, checked from the header before decoding.",
+        content(("image/png"), ("application/x-npy"), ("application/json"), ("application/octet-stream"))
+    ),
+    responses(
+        (status = 200, description = "The per-vertex values", headers(("Content-Location" = String, description = "`/v1/jobs/{id}/result`")), content(("application/json"), ("application/x-npz"))),
+        (status = 202, description = "Accepted: poll the job", body = JobView, headers(
+            ("Location" = String, description = "`/v1/jobs/{id}`"),
+            ("Retry-After" = u64, description = "Seconds until the next poll is useful"),
+        )),
+        (status = 400, description = "Malformed upload (`invalid-field`: not a PNG, truncated, bad `.npy` header; `invalid-mesh` for JSON) or bad parameter (`invalid-parameter`, naming it)", body = ProblemSchema, content_type = "application/problem+json"),
+        (status = 406, description = "No acceptable representation (`not-acceptable`)", body = ProblemSchema, content_type = "application/problem+json"),
+        (status = 413, description = "Over the sample or body limit (`limit-exceeded`, with `limit`)", body = ProblemSchema, content_type = "application/problem+json"),
+        (status = 415, description = "Unknown Content-Type or unrecognised bytes (`unsupported-media-type`)", body = ProblemSchema, content_type = "application/problem+json"),
+        (status = 422, description = "Unusable field: `non-finite-value` (with `index`, the flat C-order element), `unsupported-dtype` (with `dtype`), `unsupported-shape` (with `shape`), `unsupported-feature` (Fortran order), `index-out-of-range`, `repeated-vertex`, `non-finite-coordinate`, `empty-mesh`", body = ProblemSchema, content_type = "application/problem+json"),
+        (status = 503, description = "Queue full (`queue-full`) or shutting down (`shutting-down`); see `Retry-After`", body = ProblemSchema, content_type = "application/problem+json", headers(("Retry-After" = u64, description = "Seconds"))),
+    )
+)]
+pub async fn post_field_curvature(State(state): State<AppState>, request: Request) -> Response {
+    let result = run_job(
+        state,
+        request,
+        "field-curvature",
+        |query| field_curvature_params(query).map(JobParams::FieldCurvature),
+        |_, _| {
+            Err(Problem::internal(
+                "field jobs choose their representation themselves",
+            ))
+        },
+    )
+    .await;
+    match result {
+        Ok(r) => r,
+        Err(p) => p.into_response(),
+    }
+}
+
+/// Denoising of a field by Beltrami flow (section 7.3): implicit mean curvature flow of the
+/// field's complex with the grid coordinates fixed, so only the values move.
+///
+/// `method=isotropic` (default) is the area-minimising flow; `method=anisotropic` weights
+/// each cell by an edge-stopping conductance, so that discontinuities are kept while each side
+/// is smoothed. The result comes back in the input's format: PNG of the same size, channels
+/// and bit depth (rounded and clamped); `.npy` of the same shape, dtype and endianness; a JSON
+/// complex with the new coordinates. Answers like `/v1/curvature`.
+#[utoipa::path(
+    post,
+    path = "/v1/fields/smooth",
+    tag = "fields",
+    params(
+        FieldSmoothQuery,
+        ("Prefer" = Option<String>, Header, description = "RFC 7240: `respond-async` and/or `wait=N` (seconds), as for /v1/curvature", example = "wait=10"),
+        ("Accept" = Option<String>, Header, description = "The input's own media type (the default; the only one offered)"),
+    ),
+    request_body(
+        description = "As for /v1/fields/curvature.",
+        content(("image/png"), ("application/x-npy"), ("application/json"), ("application/octet-stream"))
+    ),
+    responses(
+        (status = 200, description = "The smoothed field in the input's format", headers(("Content-Location" = String, description = "`/v1/jobs/{id}/result`")), content(("image/png"), ("application/x-npy"), ("application/json"))),
+        (status = 202, description = "Accepted: poll the job", body = JobView, headers(
+            ("Location" = String, description = "`/v1/jobs/{id}`"),
+            ("Retry-After" = u64, description = "Seconds until the next poll is useful"),
+        )),
+        (status = 400, description = "Malformed upload (`invalid-field`, `invalid-mesh`) or bad parameter (`invalid-parameter`, naming it)", body = ProblemSchema, content_type = "application/problem+json"),
+        (status = 406, description = "No acceptable representation (`not-acceptable`)", body = ProblemSchema, content_type = "application/problem+json"),
+        (status = 413, description = "Over the sample or body limit (`limit-exceeded`, with `limit`)", body = ProblemSchema, content_type = "application/problem+json"),
+        (status = 415, description = "Unknown Content-Type or unrecognised bytes (`unsupported-media-type`)", body = ProblemSchema, content_type = "application/problem+json"),
+        (status = 422, description = "Unusable field (as for /v1/fields/curvature) or a linear solve that broke down (`solver-failed`, with `step`)", body = ProblemSchema, content_type = "application/problem+json"),
+        (status = 503, description = "Queue full (`queue-full`) or shutting down (`shutting-down`); see `Retry-After`", body = ProblemSchema, content_type = "application/problem+json", headers(("Retry-After" = u64, description = "Seconds"))),
+    )
+)]
+pub async fn post_field_smooth(State(state): State<AppState>, request: Request) -> Response {
+    let result = run_job(
+        state,
+        request,
+        "field-smooth",
+        |query| field_smooth_params(query).map(JobParams::FieldSmooth),
+        |_, _| {
+            Err(Problem::internal(
+                "field jobs choose their representation themselves",
+            ))
+        },
     )
     .await;
     match result {

@@ -25,6 +25,10 @@ use crate::formats::gltf::{augment_gltf, mesh_to_glb, quantity_attribute, quanti
 use crate::formats::json::{push_value, summary_json, write_curvature_json};
 use crate::formats::json_mesh::read_json_mesh;
 use crate::formats::npz::{write_curvature_npz, write_meshes_npz};
+use crate::service::jobs::fields::{
+    FieldCurvatureJobParams, FieldOutput, FieldSmoothJobParams, compute_field_curvature,
+    compute_field_smooth, render_field,
+};
 use crate::service::jobs::smooth::{SmoothJobParams, SmoothOutput, compute_smooth, render_smooth};
 use crate::service::problem::Problem;
 
@@ -44,6 +48,10 @@ pub struct JobInput {
 pub enum JobParams {
     Curvature(CurvatureJobParams),
     Smooth(SmoothJobParams),
+    /// Curvature of a field (PNG, `.npy`, JSON complex in R^n).
+    FieldCurvature(FieldCurvatureJobParams),
+    /// Smoothing of a field by a Beltrami flow.
+    FieldSmooth(FieldSmoothJobParams),
 }
 
 /// Options of one curvature job (validated by the HTTP layer).
@@ -67,6 +75,10 @@ pub enum Representation {
     Glb,
     /// Smoothing: the smoothed mesh in this format (GLB: the input glTF rewritten).
     Mesh(MeshFormat),
+    /// Fields: a PNG image (a smoothed PNG input).
+    Png,
+    /// Fields: a NumPy `.npy` array (a smoothed `.npy` input).
+    Npy,
 }
 
 impl Representation {
@@ -76,6 +88,8 @@ impl Representation {
             Representation::Npz => "application/x-npz",
             Representation::Glb => "model/gltf-binary",
             Representation::Mesh(format) => mesh_media_type(format),
+            Representation::Png => "image/png",
+            Representation::Npy => "application/x-npy",
         }
     }
 }
@@ -110,6 +124,8 @@ pub enum JobOutput {
     },
     /// A smoothing job's meshes with their new positions.
     Smoothed(Box<SmoothOutput>),
+    /// A field job's result.
+    Field(Box<FieldOutput>),
 }
 
 impl JobOutput {
@@ -118,6 +134,7 @@ impl JobOutput {
         const PER_VERTEX: usize = 400; // analysis arrays, welded copy, input positions
         match self {
             JobOutput::Smoothed(s) => s.estimated_bytes(),
+            JobOutput::Field(f) => f.estimated_bytes(),
             JobOutput::Mesh { input, .. } => {
                 input.positions.len() * PER_VERTEX + input.triangles.len() * 24
             }
@@ -141,6 +158,7 @@ impl JobOutput {
     pub fn vertex_count(&self) -> usize {
         match self {
             JobOutput::Smoothed(s) => s.vertex_count(),
+            JobOutput::Field(f) => f.vertex_count(),
             JobOutput::Mesh { input, .. } => input.positions.len(),
             JobOutput::Gltf { meshes, .. } => {
                 meshes.meshes.iter().map(|m| m.mesh.positions.len()).sum()
@@ -226,6 +244,11 @@ pub fn compute(
         JobParams::Smooth(p) => {
             compute_smooth(input, p, limits, control).map(|s| JobOutput::Smoothed(Box::new(s)))
         }
+        JobParams::FieldCurvature(p) => compute_field_curvature(input, p, limits, control)
+            .map(|f| JobOutput::Field(Box::new(f))),
+        JobParams::FieldSmooth(p) => {
+            compute_field_smooth(input, p, limits, control).map(|f| JobOutput::Field(Box::new(f)))
+        }
     }
 }
 
@@ -286,8 +309,9 @@ pub fn render(
 ) -> Result<Vec<u8>, Problem> {
     match (output, params) {
         (JobOutput::Smoothed(s), _) => render_smooth(s, representation),
+        (JobOutput::Field(f), _) => render_field(f, representation),
         (_, JobParams::Curvature(p)) => render_curvature(output, p, representation),
-        (_, JobParams::Smooth(_)) => Err(Problem::internal("a smoothing job without its result")),
+        (_, _) => Err(Problem::internal("a job without its kind's result")),
     }
 }
 
@@ -378,7 +402,8 @@ fn render_curvature(
             augment_gltf(document, &lookup, meshes, &attributes, colors.as_deref())
                 .map_err(|e| Problem::from_read_error(&e))
         }
-        (_, Representation::Mesh(_)) | (JobOutput::Smoothed(_), _) => Err(not_acceptable()),
+        (_, Representation::Mesh(_) | Representation::Png | Representation::Npy)
+        | (JobOutput::Smoothed(_) | JobOutput::Field(_), _) => Err(not_acceptable()),
     }
 }
 

@@ -12,6 +12,7 @@
 //!   results exceed the memory budget; an expired id is remembered (a tombstone) and answers 410.
 
 pub mod compute;
+pub mod fields;
 pub mod smooth;
 
 use std::collections::{HashMap, VecDeque};

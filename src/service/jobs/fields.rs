@@ -1,0 +1,837 @@
+//! Field jobs (section 7): read a PNG, a `.npy` array or a JSON complex in R^n, build the nD
+//! engine's complex (grids through [`crate::engine::nd::grid`]), then compute its curvature or
+//! run a field flow, and render the result.
+//!
+//! - Smoothing comes back in the input's format: PNG of the same size, channels and bit depth
+//!   (values rounded and clamped); `.npy` of the same shape and dtype; a JSON complex with the
+//!   new coordinates (the cells unchanged).
+//! - Curvature is a JSON document of per-vertex values (vertex = pixel or voxel for grids, in
+//!   C order), or for grids also `.npz` with every array in the grid's shape.
+//! - Progress and cancellation go through [`JobControl`] into the flow's control (asked before
+//!   every step).
+
+use std::io::{Cursor, Write};
+
+use axum::http::StatusCode;
+use serde_json::{Value, json};
+
+use crate::engine::io::ReadLimits;
+use crate::engine::io::npy::{Dtype, GridShape, Layout, NpyError, grid_shape, read_npy, write_npy};
+use crate::engine::io::png::{PngError, PngLayout, read_png, write_png};
+use crate::engine::nd::{
+    AnyComplex, Cells, ComplexError, ComplexLimits, FieldError, FlowControl, FlowParams,
+    FlowReport, GridParams, ImageComplex, Simplicial, SolverUsed, SurfaceCurvatures, VolumeComplex,
+    VolumeCurvatures, field_flow, surface_curvatures, volume_curvatures,
+};
+use crate::engine::operators::ring::RingParams;
+use crate::engine::status::VertexStatus;
+use crate::formats::json_mesh::read_json_complex;
+use crate::service::problem::Problem;
+
+use super::compute::{Failure, JobControl, JobInput, Representation};
+
+/// The field formats read and written.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FieldFormat {
+    Png,
+    Npy,
+    /// A JSON complex: `{"vertices": [[x1, ..., xn], ...], "faces" | "tets": [...]}`.
+    Json,
+}
+
+impl FieldFormat {
+    pub fn media_type(self) -> &'static str {
+        match self {
+            FieldFormat::Png => "image/png",
+            FieldFormat::Npy => "application/x-npy",
+            FieldFormat::Json => "application/json",
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            FieldFormat::Png => "png",
+            FieldFormat::Npy => "npy",
+            FieldFormat::Json => "json",
+        }
+    }
+
+    /// From a media type (lower case, no parameters).
+    pub fn from_media_type(media: &str) -> Option<Self> {
+        match media {
+            "image/png" => Some(FieldFormat::Png),
+            "application/x-npy" | "application/npy" => Some(FieldFormat::Npy),
+            "application/json" => Some(FieldFormat::Json),
+            _ => None,
+        }
+    }
+
+    /// From the first bytes.
+    pub fn sniff(bytes: &[u8]) -> Option<Self> {
+        if bytes.starts_with(b"\x89PNG") {
+            Some(FieldFormat::Png)
+        } else if bytes.starts_with(b"\x93NUMPY") {
+            Some(FieldFormat::Npy)
+        } else if bytes.iter().find(|b| !b.is_ascii_whitespace()) == Some(&b'{') {
+            Some(FieldFormat::Json)
+        } else {
+            None
+        }
+    }
+}
+
+/// How a field becomes a complex: shared by both field job kinds.
+#[derive(Debug, Clone)]
+pub struct FieldInputParams {
+    /// The upload's format (set once it is known).
+    pub format: FieldFormat,
+    /// How a 3-D `.npy` is read.
+    pub layout: Layout,
+    pub grid: GridParams,
+}
+
+impl Default for FieldInputParams {
+    fn default() -> Self {
+        Self {
+            format: FieldFormat::Json,
+            layout: Layout::Auto,
+            grid: GridParams::default(),
+        }
+    }
+}
+
+/// Options of a field curvature job.
+#[derive(Debug, Clone, Default)]
+pub struct FieldCurvatureJobParams {
+    pub input: FieldInputParams,
+    pub ring: RingParams,
+}
+
+/// Options of a field smoothing job.
+#[derive(Debug, Clone, Default)]
+pub struct FieldSmoothJobParams {
+    pub input: FieldInputParams,
+    pub flow: FlowParams,
+}
+
+/// Where the field came from: what it takes to write it back.
+#[derive(Debug, Clone)]
+pub enum FieldSource {
+    Png(PngLayout),
+    Npy {
+        shape: Vec<usize>,
+        dtype: Dtype,
+        big_endian: bool,
+    },
+    Json {
+        cells: Cells,
+    },
+}
+
+/// The per-vertex curvature of a field's complex.
+#[derive(Debug)]
+pub enum FieldCurvatures {
+    Surface(SurfaceCurvatures),
+    Volume(VolumeCurvatures),
+}
+
+/// A grid's description for the results.
+#[derive(Debug, Clone)]
+pub struct GridInfo {
+    pub shape: GridShape,
+    pub spacing: f64,
+    pub beta: f64,
+}
+
+/// A finished field job.
+#[derive(Debug)]
+pub enum FieldOutput {
+    /// Smoothed values (grids: `samples x channels` in the input's units; JSON: the new
+    /// coordinates, `#V x dimension`).
+    Smoothed {
+        source: FieldSource,
+        dimension: usize,
+        values: Vec<f64>,
+        report: FlowReport,
+        grid: Option<GridInfo>,
+    },
+    Curvature {
+        source: FieldSource,
+        grid: Option<GridInfo>,
+        cell_count: usize,
+        curvatures: FieldCurvatures,
+    },
+}
+
+impl FieldOutput {
+    pub fn estimated_bytes(&self) -> usize {
+        match self {
+            FieldOutput::Smoothed { values, source, .. } => {
+                values.len() * 8
+                    + match source {
+                        FieldSource::Json {
+                            cells: Cells::Triangles(t),
+                        } => t.len() * 12,
+                        FieldSource::Json {
+                            cells: Cells::Tetrahedra(t),
+                        } => t.len() * 16,
+                        _ => 0,
+                    }
+            }
+            FieldOutput::Curvature { curvatures, .. } => match curvatures {
+                FieldCurvatures::Surface(s) => {
+                    s.areas.len() * (8 * 5 + 2) + s.mean_curvature_normals.len() * 8
+                }
+                FieldCurvatures::Volume(v) => {
+                    v.volumes.len() * (8 * 2 + 2) + v.mean_curvature_normals.len() * 8
+                }
+            },
+        }
+    }
+
+    pub fn vertex_count(&self) -> usize {
+        match self {
+            FieldOutput::Smoothed {
+                values,
+                dimension,
+                grid,
+                ..
+            } => match grid {
+                Some(g) => values.len() / g.shape.channels.max(1),
+                None => values.len() / (*dimension).max(1),
+            },
+            FieldOutput::Curvature { curvatures, .. } => match curvatures {
+                FieldCurvatures::Surface(s) => s.areas.len(),
+                FieldCurvatures::Volume(v) => v.volumes.len(),
+            },
+        }
+    }
+
+    fn source(&self) -> &FieldSource {
+        match self {
+            FieldOutput::Smoothed { source, .. } | FieldOutput::Curvature { source, .. } => source,
+        }
+    }
+}
+
+fn png_problem(e: PngError) -> Problem {
+    let detail = e.to_string();
+    match e {
+        PngError::TooLarge {
+            limit,
+            width,
+            height,
+            ..
+        } => Problem::new(
+            StatusCode::PAYLOAD_TOO_LARGE,
+            "limit-exceeded",
+            "Limit exceeded",
+            detail,
+        )
+        .with("limit", limit)
+        .with("width", width)
+        .with("height", height),
+        PngError::Write(_) => Problem::internal(detail),
+        PngError::NotPng | PngError::Truncated(_) | PngError::Invalid(_) => Problem::new(
+            StatusCode::BAD_REQUEST,
+            "invalid-field",
+            "Invalid field",
+            detail,
+        ),
+    }
+    .with("format", "png")
+}
+
+fn npy_problem(e: NpyError) -> Problem {
+    let detail = e.to_string();
+    let unprocessable = StatusCode::UNPROCESSABLE_ENTITY;
+    match e {
+        NpyError::TooLarge { limit, count } => Problem::new(
+            StatusCode::PAYLOAD_TOO_LARGE,
+            "limit-exceeded",
+            "Limit exceeded",
+            detail,
+        )
+        .with("limit", limit)
+        .with("elements", count),
+        NpyError::NonFinite { index, .. } => Problem::new(
+            unprocessable,
+            "non-finite-value",
+            "Non-finite value",
+            detail,
+        )
+        .with("index", index),
+        NpyError::Dtype(dtype) => Problem::new(
+            unprocessable,
+            "unsupported-dtype",
+            "Unsupported dtype",
+            detail,
+        )
+        .with("dtype", dtype),
+        NpyError::Shape { shape, .. } => Problem::new(
+            unprocessable,
+            "unsupported-shape",
+            "Unsupported shape",
+            detail,
+        )
+        .with("shape", shape),
+        NpyError::FortranOrder => Problem::new(
+            unprocessable,
+            "unsupported-feature",
+            "Unsupported feature",
+            detail,
+        ),
+        NpyError::Header(_) | NpyError::Truncated { .. } => Problem::new(
+            StatusCode::BAD_REQUEST,
+            "invalid-field",
+            "Invalid field",
+            detail,
+        ),
+        NpyError::Write(_) => Problem::internal(detail),
+    }
+    .with("format", "npy")
+}
+
+fn complex_problem(e: ComplexError) -> Problem {
+    let detail = e.to_string();
+    let unprocessable = StatusCode::UNPROCESSABLE_ENTITY;
+    match e {
+        ComplexError::TooLarge { limit, .. } => Problem::new(
+            StatusCode::PAYLOAD_TOO_LARGE,
+            "limit-exceeded",
+            "Limit exceeded",
+            detail,
+        )
+        .with("limit", limit),
+        ComplexError::NonFiniteCoordinate { vertex, .. } => Problem::new(
+            unprocessable,
+            "non-finite-coordinate",
+            "Non-finite coordinate",
+            detail,
+        )
+        .with("vertex", vertex),
+        ComplexError::NonFiniteValue { index, .. } => Problem::new(
+            unprocessable,
+            "non-finite-value",
+            "Non-finite value",
+            detail,
+        )
+        .with("index", index),
+        ComplexError::IndexOutOfRange { cell, index, .. } => Problem::new(
+            unprocessable,
+            "index-out-of-range",
+            "Vertex index out of range",
+            detail,
+        )
+        .with("cell", cell)
+        .with("index", index),
+        ComplexError::RepeatedVertex { cell, vertex } => Problem::new(
+            unprocessable,
+            "repeated-vertex",
+            "Cell repeats a vertex",
+            detail,
+        )
+        .with("cell", cell)
+        .with("vertex", vertex),
+        ComplexError::Empty { .. } => {
+            Problem::new(unprocessable, "empty-mesh", "Empty mesh", detail)
+        }
+        ComplexError::Parameter(p) => Problem::invalid_parameter(p.name, detail),
+        ComplexError::Dimension { .. }
+        | ComplexError::CoordinateCount { .. }
+        | ComplexError::GridShape { .. }
+        | ComplexError::GridTooSmall { .. } => Problem::new(
+            unprocessable,
+            "unsupported-shape",
+            "Unsupported shape",
+            detail,
+        ),
+    }
+}
+
+fn field_failure(e: FieldError) -> Failure {
+    match e {
+        FieldError::Cancelled { .. } => Failure::Cancelled,
+        FieldError::Parameter(p) => {
+            Failure::Problem(Problem::invalid_parameter(p.name, p.to_string()))
+        }
+        e @ FieldError::Solve { step, .. } => Failure::Problem(
+            Problem::new(
+                StatusCode::UNPROCESSABLE_ENTITY,
+                "solver-failed",
+                "Solver failed",
+                format!("{e}; try a smaller time_step or more steps"),
+            )
+            .with("step", step),
+        ),
+    }
+}
+
+/// Flow progress mapped into the job's `[0.1, 1]`, and cancellation.
+struct Progress<'a>(&'a JobControl);
+
+impl FlowControl for Progress<'_> {
+    fn proceed(&self, done: usize, total: usize) -> bool {
+        self.0
+            .set_progress(0.1 + 0.9 * done as f64 / total.max(1) as f64);
+        !self.0.cancelled()
+    }
+}
+
+/// A decoded upload.
+enum Decoded {
+    Grid {
+        source: FieldSource,
+        shape: GridShape,
+        values: Vec<f64>,
+    },
+    Complex {
+        complex: AnyComplex,
+        cells: Cells,
+    },
+}
+
+fn decode(
+    input: &JobInput,
+    params: &FieldInputParams,
+    limits: &ReadLimits,
+) -> Result<Decoded, Problem> {
+    let max_samples = limits.max_vertices;
+    match params.format {
+        FieldFormat::Png => {
+            let field = read_png(&input.body, max_samples).map_err(png_problem)?;
+            let l = field.layout;
+            Ok(Decoded::Grid {
+                source: FieldSource::Png(l),
+                shape: GridShape {
+                    spatial: vec![l.height, l.width],
+                    channels: l.channels,
+                },
+                values: field.values,
+            })
+        }
+        FieldFormat::Npy => {
+            let field = read_npy(&input.body, max_samples).map_err(npy_problem)?;
+            let shape = grid_shape(&field.shape, params.layout).map_err(npy_problem)?;
+            Ok(Decoded::Grid {
+                source: FieldSource::Npy {
+                    shape: field.shape,
+                    dtype: field.dtype,
+                    big_endian: field.big_endian,
+                },
+                shape,
+                values: field.values,
+            })
+        }
+        FieldFormat::Json => {
+            let c =
+                read_json_complex(&input.body, limits).map_err(|e| Problem::from_read_error(&e))?;
+            let cells = c.cells.clone();
+            let complex_limits = ComplexLimits {
+                max_vertices: limits.max_vertices,
+                max_cells: limits.max_triangles,
+                ..ComplexLimits::default()
+            };
+            let complex = AnyComplex::new(c.dimension, c.coordinates, c.cells, &complex_limits)
+                .map_err(complex_problem)?;
+            Ok(Decoded::Complex { complex, cells })
+        }
+    }
+}
+
+/// A grid as a complex.
+enum Grid {
+    Image(ImageComplex),
+    Volume(VolumeComplex),
+}
+
+fn build_grid(shape: &GridShape, values: &[f64], params: &GridParams) -> Result<Grid, Problem> {
+    match shape.spatial.as_slice() {
+        [h, w] => ImageComplex::image(values, [*h, *w], shape.channels, params)
+            .map(Grid::Image)
+            .map_err(complex_problem),
+        [d, h, w] => VolumeComplex::volume(values, [*d, *h, *w], shape.channels, params)
+            .map(Grid::Volume)
+            .map_err(complex_problem),
+        _ => Err(Problem::internal("a grid of neither 2 nor 3 spatial axes")),
+    }
+}
+
+/// Reads and smooths a field.
+pub fn compute_field_smooth(
+    input: &JobInput,
+    params: &FieldSmoothJobParams,
+    limits: &ReadLimits,
+    control: &JobControl,
+) -> Result<FieldOutput, Failure> {
+    let decoded = decode(input, &params.input, limits)?;
+    control.set_progress(0.1);
+    control.check()?;
+    let progress = Progress(control);
+    match decoded {
+        Decoded::Grid {
+            source,
+            shape,
+            values,
+        } => {
+            let grid = build_grid(&shape, &values, &params.input.grid)?;
+            drop(values);
+            let (values, report, spacing, beta) = match grid {
+                Grid::Image(g) => {
+                    let (out, report) = g.smooth(&params.flow, &progress).map_err(field_failure)?;
+                    (out.values(), report, out.spacing(), out.beta())
+                }
+                Grid::Volume(g) => {
+                    let (out, report) = g.smooth(&params.flow, &progress).map_err(field_failure)?;
+                    (out.values(), report, out.spacing(), out.beta())
+                }
+            };
+            Ok(FieldOutput::Smoothed {
+                source,
+                dimension: shape.spatial.len() + shape.channels,
+                values,
+                report,
+                grid: Some(GridInfo {
+                    shape,
+                    spacing,
+                    beta,
+                }),
+            })
+        }
+        Decoded::Complex { complex, cells } => {
+            let (dimension, values, report) = match complex {
+                AnyComplex::Triangles(c) => {
+                    let out = field_flow(&c, &params.flow, &progress).map_err(field_failure)?;
+                    (c.dimension(), out.complex.into_parts().1, out.report)
+                }
+                AnyComplex::Tetrahedra(c) => {
+                    let out = field_flow(&c, &params.flow, &progress).map_err(field_failure)?;
+                    (c.dimension(), out.complex.into_parts().1, out.report)
+                }
+            };
+            Ok(FieldOutput::Smoothed {
+                source: FieldSource::Json { cells },
+                dimension,
+                values,
+                report,
+                grid: None,
+            })
+        }
+    }
+}
+
+/// Reads a field and computes its per-vertex curvature.
+pub fn compute_field_curvature(
+    input: &JobInput,
+    params: &FieldCurvatureJobParams,
+    limits: &ReadLimits,
+    control: &JobControl,
+) -> Result<FieldOutput, Failure> {
+    let decoded = decode(input, &params.input, limits)?;
+    control.set_progress(0.3);
+    control.check()?;
+    let (source, grid, complex) = match decoded {
+        Decoded::Grid {
+            source,
+            shape,
+            values,
+        } => {
+            let g = build_grid(&shape, &values, &params.input.grid)?;
+            let (spacing, beta, complex) = match g {
+                Grid::Image(g) => (
+                    g.spacing(),
+                    g.beta(),
+                    AnyComplex::Triangles(g.into_complex()),
+                ),
+                Grid::Volume(g) => (
+                    g.spacing(),
+                    g.beta(),
+                    AnyComplex::Tetrahedra(g.into_complex()),
+                ),
+            };
+            (
+                source,
+                Some(GridInfo {
+                    shape,
+                    spacing,
+                    beta,
+                }),
+                complex,
+            )
+        }
+        Decoded::Complex { complex, cells } => (FieldSource::Json { cells }, None, complex),
+    };
+    let (cell_count, curvatures) = match &complex {
+        AnyComplex::Triangles(c) => (
+            c.cell_count(),
+            FieldCurvatures::Surface(surface_curvatures(c, &c.topology(), &params.ring)),
+        ),
+        AnyComplex::Tetrahedra(c) => (
+            c.cell_count(),
+            FieldCurvatures::Volume(volume_curvatures(c, &c.topology(), &params.ring)),
+        ),
+    };
+    control.set_progress(1.0);
+    Ok(FieldOutput::Curvature {
+        source,
+        grid,
+        cell_count,
+        curvatures,
+    })
+}
+
+/// What a field result can be rendered as.
+pub fn field_representations(params_smooth: bool, format: FieldFormat) -> Vec<Representation> {
+    if params_smooth {
+        vec![match format {
+            FieldFormat::Png => Representation::Png,
+            FieldFormat::Npy => Representation::Npy,
+            FieldFormat::Json => Representation::Json,
+        }]
+    } else if format == FieldFormat::Json {
+        vec![Representation::Json]
+    } else {
+        vec![Representation::Json, Representation::Npz]
+    }
+}
+
+/// The 406 answer of a field job.
+pub fn field_not_acceptable(smooth: bool, format: FieldFormat) -> Problem {
+    let offered: Vec<&str> = field_representations(smooth, format)
+        .into_iter()
+        .map(Representation::media_type)
+        .collect();
+    Problem::new(
+        StatusCode::NOT_ACCEPTABLE,
+        "not-acceptable",
+        "Not acceptable",
+        format!("this field result is available as {}", offered.join(", ")),
+    )
+    .with("offered", offered)
+}
+
+fn number(v: f64) -> Value {
+    if v.is_finite() { json!(v) } else { Value::Null }
+}
+
+fn rows(values: &[f64], n: usize) -> Value {
+    Value::Array(
+        values
+            .chunks_exact(n.max(1))
+            .map(|r| {
+                if r.iter().all(|x| x.is_finite()) {
+                    Value::Array(r.iter().map(|&x| json!(x)).collect())
+                } else {
+                    Value::Null
+                }
+            })
+            .collect(),
+    )
+}
+
+fn statuses(status: &[VertexStatus]) -> Value {
+    Value::Array(
+        status
+            .iter()
+            .map(|s| Value::from(s.primary_name()))
+            .collect(),
+    )
+}
+
+fn report_json(r: &FlowReport) -> Value {
+    json!({
+        "steps": r.steps,
+        "length_scale": r.length_scale,
+        "time_step": r.time_step,
+        "edge_threshold": r.edge_threshold,
+        "solver": match r.solver {
+            SolverUsed::Cholesky => "cholesky",
+            SolverUsed::ConjugateGradient => "conjugate_gradient",
+        },
+        "iterations": r.iterations,
+    })
+}
+
+fn grid_json(g: &Option<GridInfo>) -> Value {
+    match g {
+        Some(g) => json!({
+            "shape": g.shape.spatial,
+            "channels": g.shape.channels,
+            "spacing": g.spacing,
+            "value_scale": g.beta,
+        }),
+        None => Value::Null,
+    }
+}
+
+fn count_status(status: &[VertexStatus]) -> Value {
+    let mut counts = serde_json::Map::new();
+    for s in status {
+        let name = s.primary_name();
+        let c = counts.get(name).and_then(Value::as_u64).unwrap_or(0);
+        counts.insert(name.to_string(), json!(c + 1));
+    }
+    Value::Object(counts)
+}
+
+fn curvature_json(
+    grid: &Option<GridInfo>,
+    cell_count: usize,
+    curvatures: &FieldCurvatures,
+) -> Value {
+    match curvatures {
+        FieldCurvatures::Surface(s) => json!({
+            "manifold_dimension": 2,
+            "dimension": s.dimension,
+            "vertex_count": s.areas.len(),
+            "cell_count": cell_count,
+            "grid": grid_json(grid),
+            "status_counts": count_status(&s.status),
+            "mean_curvature_norm": s.mean_curvature_norms.iter().map(|&v| number(v)).collect::<Vec<_>>(),
+            "mean_curvature_normal": rows(&s.mean_curvature_normals, s.dimension),
+            "gaussian_curvature": s.gaussian_curvatures.iter().map(|&v| number(v)).collect::<Vec<_>>(),
+            "angle_defect": s.angle_defects.iter().map(|&v| number(v)).collect::<Vec<_>>(),
+            "area": s.areas.iter().map(|&v| number(v)).collect::<Vec<_>>(),
+            "vertex_status": statuses(&s.status),
+        }),
+        FieldCurvatures::Volume(v) => json!({
+            "manifold_dimension": 3,
+            "dimension": v.dimension,
+            "vertex_count": v.volumes.len(),
+            "cell_count": cell_count,
+            "grid": grid_json(grid),
+            "status_counts": count_status(&v.status),
+            "mean_curvature_norm": v.mean_curvature_norms.iter().map(|&x| number(x)).collect::<Vec<_>>(),
+            "mean_curvature_normal": rows(&v.mean_curvature_normals, v.dimension),
+            "volume": v.volumes.iter().map(|&x| number(x)).collect::<Vec<_>>(),
+            "vertex_status": statuses(&v.status),
+        }),
+    }
+}
+
+fn curvature_npz(grid: &GridInfo, curvatures: &FieldCurvatures) -> Result<Vec<u8>, Problem> {
+    let spatial = &grid.shape.spatial;
+    let with = |extra: Option<usize>| {
+        let mut s = spatial.clone();
+        s.extend(extra);
+        s
+    };
+    let mut entries: Vec<(&str, Vec<usize>, &[f64])> = Vec::new();
+    let status = match curvatures {
+        FieldCurvatures::Surface(s) => {
+            entries.push(("mean_curvature_norm", with(None), &s.mean_curvature_norms));
+            entries.push((
+                "mean_curvature_normal",
+                with(Some(s.dimension)),
+                &s.mean_curvature_normals,
+            ));
+            entries.push(("gaussian_curvature", with(None), &s.gaussian_curvatures));
+            entries.push(("angle_defect", with(None), &s.angle_defects));
+            entries.push(("area", with(None), &s.areas));
+            &s.status
+        }
+        FieldCurvatures::Volume(v) => {
+            entries.push(("mean_curvature_norm", with(None), &v.mean_curvature_norms));
+            entries.push((
+                "mean_curvature_normal",
+                with(Some(v.dimension)),
+                &v.mean_curvature_normals,
+            ));
+            entries.push(("volume", with(None), &v.volumes));
+            &v.status
+        }
+    };
+    let status_bits: Vec<f64> = status.iter().map(|b| f64::from(b.bits())).collect();
+    let io = |e: &dyn std::fmt::Display| Problem::internal(format!("writing the result: {e}"));
+    let mut zip = zip::ZipWriter::new(Cursor::new(Vec::new()));
+    let options = zip::write::SimpleFileOptions::default()
+        .compression_method(zip::CompressionMethod::Stored)
+        .large_file(true);
+    let mut add = |name: &str, bytes: Vec<u8>| -> Result<(), Problem> {
+        zip.start_file(format!("{name}.npy"), options)
+            .map_err(|e| io(&e))?;
+        zip.write_all(&bytes).map_err(|e| io(&e))
+    };
+    for (name, shape, values) in entries {
+        add(
+            name,
+            write_npy(&shape, Dtype::F8, false, values).map_err(npy_problem)?,
+        )?;
+    }
+    add(
+        "vertex_flags",
+        write_npy(spatial, Dtype::U2, false, &status_bits).map_err(npy_problem)?,
+    )?;
+    Ok(zip.finish().map_err(|e| io(&e))?.into_inner())
+}
+
+fn complex_json(dimension: usize, coordinates: &[f64], cells: &Cells) -> Vec<u8> {
+    let vertices: Vec<&[f64]> = coordinates.chunks_exact(dimension.max(1)).collect();
+    let body = match cells {
+        Cells::Triangles(t) => json!({ "vertices": vertices, "faces": t }),
+        Cells::Tetrahedra(t) => json!({ "vertices": vertices, "tets": t }),
+    };
+    let mut out = serde_json::to_vec(&body).unwrap_or_default();
+    out.push(b'\n');
+    out
+}
+
+/// Renders a field result as `representation`.
+pub fn render_field(
+    output: &FieldOutput,
+    representation: Representation,
+) -> Result<Vec<u8>, Problem> {
+    let smooth = matches!(output, FieldOutput::Smoothed { .. });
+    let format = match output.source() {
+        FieldSource::Png(_) => FieldFormat::Png,
+        FieldSource::Npy { .. } => FieldFormat::Npy,
+        FieldSource::Json { .. } => FieldFormat::Json,
+    };
+    if !field_representations(smooth, format).contains(&representation) {
+        return Err(field_not_acceptable(smooth, format));
+    }
+    match output {
+        FieldOutput::Smoothed {
+            source,
+            dimension,
+            values,
+            ..
+        } => match source {
+            FieldSource::Png(layout) => write_png(layout, values).map_err(png_problem),
+            FieldSource::Npy {
+                shape,
+                dtype,
+                big_endian,
+            } => write_npy(shape, *dtype, *big_endian, values).map_err(npy_problem),
+            FieldSource::Json { cells } => Ok(complex_json(*dimension, values, cells)),
+        },
+        FieldOutput::Curvature {
+            grid,
+            cell_count,
+            curvatures,
+            ..
+        } => match (representation, grid) {
+            (Representation::Npz, Some(g)) => curvature_npz(g, curvatures),
+            _ => {
+                let mut out = serde_json::to_vec(&curvature_json(grid, *cell_count, curvatures))
+                    .unwrap_or_default();
+                out.push(b'\n');
+                Ok(out)
+            }
+        },
+    }
+}
+
+/// The smoothing report as JSON (for headers and logs).
+pub fn flow_report(output: &FieldOutput) -> Option<Value> {
+    match output {
+        FieldOutput::Smoothed { report, grid, .. } => {
+            let mut r = report_json(report);
+            if let Some(g) = grid {
+                r["grid"] = grid_json(&Some(g.clone()));
+            }
+            Some(r)
+        }
+        FieldOutput::Curvature { .. } => None,
+    }
+}
