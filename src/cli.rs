@@ -54,6 +54,9 @@ pub enum Command {
     /// Smooths a triangle mesh by implicit mean curvature flow or the paper's anisotropic,
     /// feature-preserving flow (section 6.3), as `POST /v1/smooth` does.
     Smooth(SmoothArgs),
+    /// Denoises a field (PNG image, `.npy` array or JSON complex in R^n) by Beltrami flow
+    /// (section 7.3), as `POST /v1/fields/smooth` does; the output has the input's format.
+    FieldSmooth(FieldSmoothArgs),
     /// Writes a generated analytic mesh (for benchmarks and demos).
     Generate(GenerateArgs),
     /// Runs the HTTP service (flags or `BELTRAMI_*` variables; see `beltrami serve --help`).
@@ -141,6 +144,45 @@ pub struct SmoothArgs {
     /// Print the flow's report and timings to standard error.
     #[arg(long)]
     pub report: bool,
+}
+
+#[derive(clap::Args, Debug)]
+pub struct FieldSmoothArgs {
+    /// Input field: .png, .npy or .json (a complex in R^n); other extensions are sniffed.
+    pub field: PathBuf,
+    /// Output file; its extension (.png, .npy or .json) must be the input's format, which the
+    /// result keeps (same size, channels and bit depth; same shape and dtype).
+    #[arg(short, long)]
+    pub output: PathBuf,
+    /// `isotropic` (Beltrami flow) or `anisotropic` (with edge stopping).
+    #[arg(long, value_enum, default_value_t = FieldMethodArg::Isotropic)]
+    pub method: FieldMethodArg,
+    /// Number of implicit steps.
+    #[arg(long, default_value_t = crate::engine::nd::flow::DEFAULT_STEPS)]
+    pub steps: usize,
+    /// Dimensionless time step in units of the squared grid spacing (default 1 isotropic,
+    /// 2 anisotropic).
+    #[arg(long)]
+    pub time_step: Option<f64>,
+    /// Anisotropic: edge threshold as a multiple of the median cell's edge indicator.
+    #[arg(long, default_value_t = crate::engine::nd::edge_stopping::DEFAULT_RELATIVE_THRESHOLD)]
+    pub edge_threshold: f64,
+    /// Keep the input's L and M instead of rebuilding them every step (a linear flow).
+    #[arg(long)]
+    pub fixed_operator: bool,
+    /// How a 3-D .npy is read: auto (last axis <= 4 is channels), hwc or dhw.
+    #[arg(long, default_value = "auto")]
+    pub layout: String,
+    /// Value scale beta (coordinate units per value unit); default: the value range spans 16
+    /// grid spacings.
+    #[arg(long)]
+    pub value_scale: Option<f64>,
+}
+
+#[derive(Copy, Clone, Debug, PartialEq, Eq, ValueEnum)]
+pub enum FieldMethodArg {
+    Isotropic,
+    Anisotropic,
 }
 
 #[derive(Copy, Clone, Debug, PartialEq, Eq, ValueEnum)]
@@ -254,6 +296,7 @@ pub fn main() -> ExitCode {
     let result = match command {
         Command::Curvature(args) => curvature(&args),
         Command::Smooth(args) => smooth(&args),
+        Command::FieldSmooth(args) => field_smooth(&args),
         Command::Generate(args) => generate(&args),
         Command::Serve(config) => crate::service::serve_main(config).map_err(|e| CliError {
             message: format!("serve: {e}"),
@@ -449,6 +492,94 @@ fn read_input(path: &Path) -> Result<JobInput, CliError> {
         format,
         resources: resources.into(),
     })
+}
+
+fn field_smooth(args: &FieldSmoothArgs) -> Result<(), CliError> {
+    use crate::service::http::negotiate::field_smooth_params;
+    use crate::service::jobs::fields::FieldFormat;
+    let bytes = std::fs::read(&args.field).map_err(|e| CliError::io(&args.field, e))?;
+    let ext = |p: &Path| {
+        p.extension()
+            .and_then(|e| e.to_str())
+            .map(str::to_ascii_lowercase)
+    };
+    let by_ext = |e: Option<String>| match e.as_deref() {
+        Some("png") => Some(FieldFormat::Png),
+        Some("npy") => Some(FieldFormat::Npy),
+        Some("json") => Some(FieldFormat::Json),
+        _ => None,
+    };
+    let format = by_ext(ext(&args.field))
+        .or_else(|| FieldFormat::sniff(&bytes))
+        .ok_or_else(|| {
+            CliError::input(format!(
+                "{}: not a .png, .npy or .json field",
+                args.field.display()
+            ))
+        })?;
+    let out_format = by_ext(ext(&args.output));
+    if out_format != Some(format) {
+        return Err(CliError::input(format!(
+            "{}: the output extension must be .{} (the result keeps the input's format)",
+            args.output.display(),
+            format.name()
+        )));
+    }
+    // The same parsing as the HTTP query, so the CLI and the service agree.
+    let mut query = vec![
+        (
+            "method".to_string(),
+            match args.method {
+                FieldMethodArg::Isotropic => "isotropic",
+                FieldMethodArg::Anisotropic => "anisotropic",
+            }
+            .to_string(),
+        ),
+        ("steps".to_string(), args.steps.to_string()),
+        (
+            "edge_threshold".to_string(),
+            args.edge_threshold.to_string(),
+        ),
+        ("layout".to_string(), args.layout.clone()),
+        ("format".to_string(), format.name().to_string()),
+    ];
+    if let Some(t) = args.time_step {
+        query.push(("time_step".to_string(), t.to_string()));
+    }
+    if let Some(b) = args.value_scale {
+        query.push(("value_scale".to_string(), b.to_string()));
+    }
+    if args.fixed_operator {
+        query.push(("rebuild_operator".to_string(), "false".to_string()));
+    }
+    let mut params = field_smooth_params(&query).map_err(|p| CliError::input(p.detail))?;
+    params.input.format = format;
+    let params = JobParams::FieldSmooth(params);
+    let input = JobInput {
+        body: bytes.into(),
+        format: MeshFormat::Json,
+        resources: Resources::new().into(),
+    };
+    let failed = |f: Failure| match f {
+        Failure::Problem(p) => CliError::input(format!("{}: {}", args.field.display(), p.detail)),
+        Failure::Cancelled => CliError::input("cancelled"),
+    };
+    let output = compute(
+        &input,
+        &params,
+        &ReadLimits::default(),
+        &JobControl::default(),
+        Duration::ZERO,
+    )
+    .map_err(failed)?;
+    let representation = match format {
+        FieldFormat::Png => Representation::Png,
+        FieldFormat::Npy => Representation::Npy,
+        FieldFormat::Json => Representation::Json,
+    };
+    let rendered = render(&output, &params, representation)
+        .map_err(|p| CliError::input(format!("{}: {}", args.field.display(), p.detail)))?;
+    std::fs::write(&args.output, &rendered).map_err(|e| CliError::io(&args.output, e))
 }
 
 fn smooth(args: &SmoothArgs) -> Result<(), CliError> {
