@@ -279,3 +279,42 @@ fn smooth_writes_the_requested_format_and_matches_the_library() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains(".obj"));
 }
+
+#[test]
+fn field_smooth_keeps_the_png_layout_and_refuses_another_extension() {
+    use beltrami::engine::io::png::{PngLayout, read_png, write_png};
+    let layout = PngLayout {
+        height: 12,
+        width: 16,
+        channels: 2,
+        bit_depth: 16,
+    };
+    let values: Vec<f64> = (0..layout.sample_count())
+        .map(|i| ((i * 7919) % 65536) as f64)
+        .collect();
+    let input = scratch("noisy_field.png");
+    std::fs::write(&input, write_png(&layout, &values).unwrap()).unwrap();
+    let output = scratch("smoothed_field.png");
+    let out = beltrami()
+        .args(["field-smooth", "--method", "anisotropic", "--steps", "2"])
+        .arg(&input)
+        .arg("-o")
+        .arg(&output)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let back = read_png(&std::fs::read(&output).unwrap(), 1 << 20).unwrap();
+    assert_eq!(back.layout, layout);
+    let out = beltrami()
+        .arg("field-smooth")
+        .arg(&input)
+        .args(["-o", "out.npy"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains(".png"));
+}

@@ -1,0 +1,348 @@
+//! `POST /v1/fields/smooth` and `POST /v1/fields/curvature` through the real server: PNG and
+//! `.npy` round trips (same size, channels, bit depth, shape, dtype), a JSON complex in R^5,
+//! and the problems for unusable uploads.
+
+use super::*;
+use beltrami::engine::io::npy::{Dtype, read_npy, write_npy};
+use beltrami::engine::io::png::{PngLayout, read_png, write_png};
+
+/// A deterministic pseudo-random number in [-1, 1).
+fn noise(i: usize, seed: u64) -> f64 {
+    let mut x = (i as u64)
+        .wrapping_mul(0x9E37_79B9_7F4A_7C15)
+        .wrapping_add(seed);
+    x ^= x >> 33;
+    x = x.wrapping_mul(0xFF51_AFD7_ED55_8CCD);
+    x ^= x >> 33;
+    (x >> 11) as f64 / (1u64 << 52) as f64 - 1.0
+}
+
+/// A smooth `h x w x c` field (range about `[0.2, 0.8] * max`) and a noisy copy.
+fn clean_and_noisy(h: usize, w: usize, c: usize, max: f64, sigma: f64) -> (Vec<f64>, Vec<f64>) {
+    let mut clean = Vec::with_capacity(h * w * c);
+    for y in 0..h {
+        for x in 0..w {
+            for k in 0..c {
+                let (u, v) = (x as f64 / w as f64, y as f64 / h as f64);
+                let s = 0.5 + 0.3 * (3.0 * u + k as f64).sin() * (2.0 * v).cos();
+                clean.push(s * max);
+            }
+        }
+    }
+    let noisy = clean
+        .iter()
+        .enumerate()
+        .map(|(i, &v)| (v + sigma * max * noise(i, 7)).clamp(0.0, max).round())
+        .collect();
+    (clean, noisy)
+}
+
+fn rms(a: &[f64], b: &[f64]) -> f64 {
+    assert_eq!(a.len(), b.len());
+    (a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum::<f64>() / a.len() as f64).sqrt()
+}
+
+async fn smooth(s: &Server, query: &str, content_type: &str, body: Vec<u8>) -> Vec<u8> {
+    let r = s
+        .post(
+            &format!("/v1/fields/smooth{query}"),
+            Some(content_type),
+            body,
+        )
+        .await;
+    assert_eq!(r.status(), StatusCode::OK, "{:?}", r.headers());
+    assert_eq!(r.headers()[CONTENT_TYPE], content_type);
+    r.bytes().await.unwrap().to_vec()
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn png_8_bit_rgb_and_16_bit_grey_keep_their_layout_and_lose_noise() {
+    let s = Server::default().await;
+    for (channels, depth, method) in [(3, 8u8, "isotropic"), (1, 16, "anisotropic")] {
+        let layout = PngLayout {
+            height: 24,
+            width: 32,
+            channels,
+            bit_depth: depth,
+        };
+        let max = layout.max_value();
+        let (clean, noisy) = clean_and_noisy(24, 32, channels, max, 0.08);
+        let png = write_png(&layout, &noisy).unwrap();
+        let out = smooth(&s, &format!("?method={method}"), "image/png", png).await;
+        let back = read_png(&out, 1 << 20).unwrap();
+        assert_eq!(back.layout, layout, "{method}");
+        let (before, after) = (rms(&noisy, &clean), rms(&back.values, &clean));
+        assert!(
+            after < 0.7 * before,
+            "{method}: rms error {before} -> {after}"
+        );
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn npy_images_and_volumes_keep_shape_and_dtype() {
+    let s = Server::default().await;
+    // (H, W, C) float32.
+    let (clean, noisy) = clean_and_noisy(16, 20, 2, 1.0, 0.1);
+    let npy = write_npy(&[16, 20, 2], Dtype::F4, false, &noisy).unwrap();
+    let out = smooth(&s, "?steps=3", "application/x-npy", npy).await;
+    let back = read_npy(&out, 1 << 20).unwrap();
+    assert_eq!(
+        (back.shape.as_slice(), back.dtype),
+        ([16, 20, 2].as_slice(), Dtype::F4)
+    );
+    assert!(rms(&back.values, &clean) < rms(&noisy, &clean));
+    // (D, H, W) float32: a last axis of 9 > 4 is spatial under the default layout rule.
+    let (clean, noisy) = clean_and_noisy(6 * 8, 9, 1, 1.0, 0.1);
+    let npy = write_npy(&[6, 8, 9], Dtype::F4, false, &noisy).unwrap();
+    let out = smooth(&s, "", "application/x-npy", npy).await;
+    let back = read_npy(&out, 1 << 20).unwrap();
+    assert_eq!(
+        (back.shape.as_slice(), back.dtype),
+        ([6, 8, 9].as_slice(), Dtype::F4)
+    );
+    assert!(rms(&back.values, &clean) < rms(&noisy, &clean));
+    // `layout=dhw` reads a short last axis as spatial too; big-endian int16 comes back so.
+    let values: Vec<f64> = (0..4 * 5 * 3)
+        .map(|i| (100.0 * noise(i, 3)).round())
+        .collect();
+    let npy = write_npy(&[4, 5, 3], Dtype::I2, true, &values).unwrap();
+    let out = smooth(&s, "?layout=dhw", "application/x-npy", npy).await;
+    let back = read_npy(&out, 1 << 20).unwrap();
+    assert_eq!(back.shape, [4, 5, 3]);
+    assert_eq!((back.dtype, back.big_endian), (Dtype::I2, true));
+}
+
+/// A closed complex in R^5: the octahedron's sphere with two extra coordinates.
+fn octahedron_r5() -> Vec<u8> {
+    let vertices: Vec<Vec<f64>> = OCTA_V
+        .iter()
+        .map(|p| vec![p[0], p[1], p[2], 0.5 * p[0], -0.25 * p[2]])
+        .collect();
+    serde_json::to_vec(&json!({ "vertices": vertices, "faces": OCTA_F })).unwrap()
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn json_complex_in_r5_curvature_and_smoothing() {
+    let s = Server::default().await;
+    let r = s
+        .post(
+            "/v1/fields/curvature",
+            Some("application/json"),
+            octahedron_r5(),
+        )
+        .await;
+    assert_eq!(r.status(), StatusCode::OK);
+    assert_eq!(r.headers()[CONTENT_TYPE], "application/json");
+    let body = json_of(r).await;
+    assert_eq!(body["dimension"], 5);
+    assert_eq!(body["manifold_dimension"], 2);
+    assert_eq!(body["vertex_count"], 6);
+    assert_eq!(body["cell_count"], 8);
+    let normals = body["mean_curvature_normal"].as_array().unwrap();
+    assert_eq!(normals.len(), 6);
+    assert_eq!(normals[0].as_array().unwrap().len(), 5);
+    // Gauss-Bonnet: the angle defects of a closed sphere sum to 4 pi.
+    let defects: f64 = body["angle_defect"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .sum();
+    assert!(
+        (defects - 4.0 * std::f64::consts::PI).abs() < 1e-9,
+        "{defects}"
+    );
+    for k in body["mean_curvature_norm"].as_array().unwrap() {
+        assert!(k.as_f64().unwrap() > 0.0);
+    }
+    assert_eq!(body["vertex_status"][0], "ok");
+    // Smoothing the same complex: JSON back with 5 coordinates per vertex, cells unchanged.
+    let out = smooth(&s, "?steps=1", "application/json", octahedron_r5()).await;
+    let back: Value = serde_json::from_slice(&out).unwrap();
+    assert_eq!(back["faces"], json!(OCTA_F));
+    let vertices = back["vertices"].as_array().unwrap();
+    assert_eq!(vertices.len(), 6);
+    assert_eq!(vertices[0].as_array().unwrap().len(), 5);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn grid_curvature_as_json_and_npz() {
+    let s = Server::default().await;
+    let (_, noisy) = clean_and_noisy(8, 10, 1, 255.0, 0.05);
+    let layout = PngLayout {
+        height: 8,
+        width: 10,
+        channels: 1,
+        bit_depth: 8,
+    };
+    let png = write_png(&layout, &noisy).unwrap();
+    let r = s
+        .post("/v1/fields/curvature", Some("image/png"), png.clone())
+        .await;
+    assert_eq!(r.status(), StatusCode::OK);
+    let body = json_of(r).await;
+    assert_eq!(body["dimension"], 3);
+    assert_eq!(body["vertex_count"], 80);
+    assert_eq!(body["grid"]["shape"], json!([8, 10]));
+    assert_eq!(body["vertex_status"][0], "boundary");
+    assert!(body["mean_curvature_norm"][0].is_null());
+    assert!(body["mean_curvature_norm"][11].is_number());
+    let r = s
+        .client
+        .post(s.url("/v1/fields/curvature"))
+        .header(CONTENT_TYPE, "image/png")
+        .header(ACCEPT, "application/x-npz")
+        .body(png)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), StatusCode::OK);
+    assert_eq!(r.headers()[CONTENT_TYPE], "application/x-npz");
+    let entries = npz_entries(&r.bytes().await.unwrap());
+    let k = npyz::NpyFile::new(&entries["mean_curvature_norm.npy"][..]).unwrap();
+    assert_eq!(k.shape(), &[8, 10]);
+    let normal = npyz::NpyFile::new(&entries["mean_curvature_normal.npy"][..]).unwrap();
+    assert_eq!(normal.shape(), &[8, 10, 3]);
+    assert!(entries.contains_key("vertex_flags.npy"));
+}
+
+fn npy_header(descr: &str, shape: &str) -> Vec<u8> {
+    let mut text =
+        format!("{{'descr': '{descr}', 'fortran_order': False, 'shape': {shape}, }}").into_bytes();
+    while (10 + text.len() + 1) % 64 != 0 {
+        text.push(b' ');
+    }
+    text.push(b'\n');
+    let mut out = b"\x93NUMPY\x01\x00".to_vec();
+    out.extend_from_slice(&(text.len() as u16).to_le_bytes());
+    out.extend_from_slice(&text);
+    out
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn unusable_fields_are_problems_naming_the_culprit() {
+    let s = Server::default().await;
+    let layout = PngLayout {
+        height: 8,
+        width: 8,
+        channels: 3,
+        bit_depth: 8,
+    };
+    let png = write_png(&layout, &vec![100.0; 192]).unwrap();
+    for path in ["/v1/fields/smooth", "/v1/fields/curvature"] {
+        // Truncated PNG.
+        let r = s
+            .post(path, Some("image/png"), png[..png.len() - 20].to_vec())
+            .await;
+        let p = problem(r, 400, "invalid-field").await;
+        assert_eq!(p["format"], "png");
+        assert!(p["detail"].as_str().unwrap().contains("truncated"), "{p}");
+        // A 45-byte PNG whose header claims 100000 x 100000 pixels: refused from the header.
+        let mut bomb = png[..45].to_vec();
+        bomb[16..20].copy_from_slice(&100_000u32.to_be_bytes());
+        bomb[20..24].copy_from_slice(&100_000u32.to_be_bytes());
+        let p = problem(
+            s.post(path, Some("image/png"), bomb).await,
+            413,
+            "limit-exceeded",
+        )
+        .await;
+        assert_eq!(p["limit"], ServiceConfig::default().max_vertices);
+        assert_eq!(p["width"], 100_000);
+        // Not a PNG at all.
+        let r = s.post(path, Some("image/png"), b"GIF89a".to_vec()).await;
+        problem(r, 400, "invalid-field").await;
+        // NaN in a .npy: the element's flat index.
+        let mut nan = npy_header("<f4", "(2, 3)");
+        for v in [0.0f32, 1.0, 2.0, 3.0, f32::NAN, 5.0] {
+            nan.extend_from_slice(&v.to_le_bytes());
+        }
+        let r = s.post(path, Some("application/x-npy"), nan).await;
+        let p = problem(r, 422, "non-finite-value").await;
+        assert_eq!(p["index"], 4);
+        // Bad dtype.
+        let mut complex = npy_header("<c8", "(2, 2)");
+        complex.extend_from_slice(&[0; 32]);
+        let r = s.post(path, Some("application/x-npy"), complex).await;
+        let p = problem(r, 422, "unsupported-dtype").await;
+        assert!(p["dtype"].as_str().unwrap().contains("c8"), "{p}");
+        // Bad rank.
+        let mut rank5 = npy_header("<f8", "(2, 2, 2, 2, 2)");
+        rank5.extend_from_slice(&[0; 256]);
+        let r = s.post(path, Some("application/x-npy"), rank5).await;
+        let p = problem(r, 422, "unsupported-shape").await;
+        assert_eq!(p["shape"], json!([2, 2, 2, 2, 2]));
+        // A huge claimed shape: refused before reading the (missing) data.
+        let huge = npy_header("<f8", "(100000, 100000)");
+        let r = s.post(path, Some("application/x-npy"), huge).await;
+        problem(r, 413, "limit-exceeded").await;
+        // Wrong content type.
+        let r = s.post(path, Some("model/obj"), png.clone()).await;
+        let p = problem(r, 415, "unsupported-media-type").await;
+        assert_eq!(
+            p["supported"],
+            json!(["image/png", "application/x-npy", "application/json"])
+        );
+        // Bad parameter.
+        let r = s
+            .post(
+                &format!("{path}?layout=xyz"),
+                Some("image/png"),
+                png.clone(),
+            )
+            .await;
+        let p = problem(r, 400, "invalid-parameter").await;
+        assert_eq!(p["parameter"], "layout");
+    }
+    let r = s
+        .post(
+            "/v1/fields/smooth?method=sideways",
+            Some("image/png"),
+            png.clone(),
+        )
+        .await;
+    let p = problem(r, 400, "invalid-parameter").await;
+    assert_eq!(p["parameter"], "method");
+    // Smoothing a PNG offers PNG only.
+    let r = s
+        .client
+        .post(s.url("/v1/fields/smooth"))
+        .header(CONTENT_TYPE, "image/png")
+        .header(ACCEPT, "application/json")
+        .body(png)
+        .send()
+        .await
+        .unwrap();
+    problem(r, 406, "not-acceptable").await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn field_jobs_answer_202_and_serve_the_result() {
+    let s = Server::default().await;
+    let (_, noisy) = clean_and_noisy(12, 12, 1, 1.0, 0.1);
+    let npy = write_npy(&[12, 12], Dtype::F8, false, &noisy).unwrap();
+    let r = s
+        .client
+        .post(s.url("/v1/fields/smooth"))
+        .header(CONTENT_TYPE, "application/x-npy")
+        .header("Prefer", "respond-async")
+        .body(npy)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), StatusCode::ACCEPTED);
+    let location = r.headers()["location"].to_str().unwrap().to_string();
+    let job = poll_until_finished(&s, &location).await;
+    assert_eq!(job["status"], "succeeded", "{job}");
+    let r = s
+        .client
+        .get(s.url(&format!("{location}/result")))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), StatusCode::OK);
+    assert_eq!(r.headers()[CONTENT_TYPE], "application/x-npy");
+    let back = read_npy(&r.bytes().await.unwrap(), 1 << 20).unwrap();
+    assert_eq!(back.shape, [12, 12]);
+}
