@@ -252,6 +252,28 @@ pub fn compute(
     }
 }
 
+/// The meshes of a glTF upload (GLB, or `.gltf` with its uploaded resources).
+pub(crate) fn read_gltf_upload(
+    input: &JobInput,
+    limits: &ReadLimits,
+) -> Result<GltfMeshes, Failure> {
+    let lookup = |uri: &str| input.resources.get(uri).cloned();
+    read_gltf(&input.body, &lookup, limits).map_err(|e| Problem::from_read_error(&e).into())
+}
+
+/// The one mesh of a non-glTF upload in `format`.
+pub(crate) fn read_mesh_upload(
+    input: &JobInput,
+    format: MeshFormat,
+    limits: &ReadLimits,
+) -> Result<ReadMesh, Failure> {
+    match format {
+        MeshFormat::Json => read_json_mesh(&input.body, limits),
+        _ => sniff::read_mesh(&input.body, format, limits),
+    }
+    .map_err(|e| Problem::from_read_error(&e).into())
+}
+
 /// Reads the upload and analyses each mesh.
 fn compute_curvature(
     input: &JobInput,
@@ -262,10 +284,7 @@ fn compute_curvature(
     let analysis_params = analysis_params(params);
     match input.format {
         MeshFormat::Glb | MeshFormat::Gltf => {
-            let resources = input.resources.clone();
-            let lookup = |uri: &str| resources.get(uri).cloned();
-            let meshes = read_gltf(&input.body, &lookup, limits)
-                .map_err(|e| Problem::from_read_error(&e))?;
+            let meshes = read_gltf_upload(input, limits)?;
             control.set_progress(0.2);
             let total: usize = meshes.meshes.iter().map(|m| m.mesh.positions.len()).sum();
             let mut done = 0;
@@ -284,11 +303,7 @@ fn compute_curvature(
             })
         }
         format => {
-            let mesh = match format {
-                MeshFormat::Json => read_json_mesh(&input.body, limits),
-                _ => sniff::read_mesh(&input.body, format, limits),
-            }
-            .map_err(|e| Problem::from_read_error(&e))?;
+            let mesh = read_mesh_upload(input, format, limits)?;
             control.set_progress(0.3);
             control.check()?;
             let analysis = analyse(&mesh, &analysis_params)?;

@@ -13,19 +13,21 @@ use axum::body::Bytes;
 use axum::http::StatusCode;
 
 use crate::engine::TriMesh;
-use crate::engine::io::gltf::{GltfMeshes, read_gltf};
-use crate::engine::io::{MeshFormat, ReadLimits, ReadMesh, sniff};
+use crate::engine::io::gltf::GltfMeshes;
+use crate::engine::io::{MeshFormat, ReadLimits, ReadMesh};
 use crate::engine::mesh::Topology;
 use crate::engine::mesh::weld::{WeldMode, weld};
 use crate::engine::smoothing::{
     FlowControl, SmoothError, SmoothParams, SmoothReport, smooth_surface,
 };
 use crate::formats::gltf_positions::{GltfPositionsParams, rewrite_gltf_positions};
-use crate::formats::json_mesh::read_json_mesh;
 use crate::formats::mesh_out::{MeshWriteError, write_mesh};
 use crate::service::problem::Problem;
 
-use super::compute::{Failure, JobControl, JobInput, Representation, Resources, mesh_media_type};
+use super::compute::{
+    Failure, JobControl, JobInput, Representation, Resources, mesh_media_type, read_gltf_upload,
+    read_mesh_upload,
+};
 
 /// Options of one smoothing job (validated by the HTTP layer).
 #[derive(Debug, Clone)]
@@ -178,10 +180,7 @@ pub fn compute_smooth(
 ) -> Result<SmoothOutput, Failure> {
     match input.format {
         MeshFormat::Glb | MeshFormat::Gltf => {
-            let resources = input.resources.clone();
-            let lookup = |uri: &str| resources.get(uri).cloned();
-            let meshes = read_gltf(&input.body, &lookup, limits)
-                .map_err(|e| Problem::from_read_error(&e))?;
+            let meshes = read_gltf_upload(input, limits)?;
             control.set_progress(0.1);
             let total: usize = meshes.meshes.iter().map(|m| m.mesh.positions.len()).sum();
             let mut done = 0;
@@ -210,11 +209,7 @@ pub fn compute_smooth(
             })
         }
         format => {
-            let mesh = match format {
-                MeshFormat::Json => read_json_mesh(&input.body, limits),
-                _ => sniff::read_mesh(&input.body, format, limits),
-            }
-            .map_err(|e| Problem::from_read_error(&e))?;
+            let mesh = read_mesh_upload(input, format, limits)?;
             control.set_progress(0.1);
             control.check()?;
             let progress = MeshProgress {
