@@ -18,7 +18,7 @@ use crate::engine::geometry::AreaKind;
 use crate::engine::io::{MeshFormat, ReadLimits, sniff};
 use crate::engine::mesh::WeldMode;
 use crate::engine::shapes;
-use crate::engine::smoothing::{SmoothMethod, SmoothParams, WeightParams};
+use crate::engine::smoothing::{Mollifier, SmoothMethod, SmoothParams, WeightParams};
 use crate::formats::Quantity;
 use crate::formats::json::write_curvature_json;
 use crate::service::jobs::compute::{
@@ -126,6 +126,11 @@ pub struct SmoothArgs {
     /// classification; 0 classifies the current surface.
     #[arg(long, default_value_t = WeightParams::default().mollify)]
     pub mollify: f64,
+    /// How the anisotropic classification's copy is mollified: `guided` (a bilateral filter of
+    /// the face normals guided by the isotropic step, keeps sharp features) or `linear` (the
+    /// isotropic step alone).
+    #[arg(long, value_enum, default_value_t = MollifierArg::Guided)]
+    pub mollifier: MollifierArg,
     /// Keep the input's L and M instead of rebuilding them every step.
     #[arg(long)]
     pub fixed_operator: bool,
@@ -189,6 +194,12 @@ pub enum FieldMethodArg {
 pub enum MethodArg {
     Implicit,
     Anisotropic,
+}
+
+#[derive(Copy, Clone, Debug, PartialEq, Eq, ValueEnum)]
+pub enum MollifierArg {
+    Guided,
+    Linear,
 }
 
 #[derive(Copy, Clone, Debug, PartialEq, Eq, ValueEnum)]
@@ -626,6 +637,11 @@ fn smooth(args: &SmoothArgs) -> Result<(), CliError> {
                 threshold: args.threshold,
                 min_weight: args.min_weight,
                 mollify: args.mollify,
+                mollifier: match args.mollifier {
+                    MollifierArg::Guided => Mollifier::GuidedNormals,
+                    MollifierArg::Linear => Mollifier::Linear,
+                },
+                ..Default::default()
             },
             straighten_features: args.straighten_features,
             ..Default::default()

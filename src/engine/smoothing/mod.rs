@@ -24,6 +24,7 @@
 //! never open; callers map the result back to their input vertices.
 
 pub mod feature_curves;
+pub mod normal_filter;
 pub mod system;
 pub mod volume;
 pub mod weights;
@@ -39,10 +40,12 @@ use crate::engine::operators::laplacian::{
 };
 use crate::engine::operators::ring::RingParams;
 
+use self::feature_curves::{CurveRow, curve_rows, thin_edges};
+use self::normal_filter::{FaceNeighbourhoods, filter_normals, fit_vertices};
 use self::system::{FlowSolver, solve_step};
 use self::volume::VolumeKeeper;
-use self::weights::anisotropic_weights;
-pub use self::weights::{VertexClass, WeightParams};
+pub use self::weights::{Mollifier, VertexClass, WeightParams};
+use self::weights::{class_weights, classify};
 
 /// Which flow to integrate.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -149,6 +152,9 @@ pub struct SmoothReport {
     pub substeps: u32,
     /// Vertices moved by the feature-curve pass.
     pub feature_curve_vertices: usize,
+    /// Chain vertices of the last anisotropic step, moved by the polyline flow along their
+    /// feature curve instead of the weighted mean curvature flow.
+    pub chain_vertices: usize,
 }
 
 /// The smoothed positions, in the order of the input mesh's vertices, and the report.
@@ -229,6 +235,7 @@ pub fn smooth_surface(
     let mut areas = Vec::new();
     let mut fixed = Vec::new();
     let mut classes: Vec<VertexClass> = Vec::new();
+    let mut hoods = None;
     for step in 0..steps {
         if control.cancelled() {
             return Err(SmoothError::Cancelled);
@@ -246,32 +253,33 @@ pub fn smooth_surface(
                 .map(|v| boundary_fixed(v) || !(areas[v] > min_area && laplacian.get(v, v) > 0.0))
                 .collect();
         }
-        let weights = match params.method {
-            SmoothMethod::Implicit => None,
+        let (weights, curves) = match params.method {
+            SmoothMethod::Implicit => (None, None),
             SmoothMethod::Anisotropic => {
-                let curvature_params = CurvatureParams {
-                    ring: params.ring,
-                    principal_directions: false,
-                    ..Default::default()
-                };
-                let actual = vertex_curvatures(&current, topology, &curvature_params);
-                let mollified = if params.weights.mollify > 0.0 {
-                    let mut mollified = current.positions().to_vec();
-                    let dt_m = params.weights.mollify * h * h;
-                    solver
-                        .mollify(&laplacian, &areas, &fixed, dt_m, &mut mollified)
-                        .map_err(solve_error(step + 1))?;
-                    let mut probe = current.clone();
-                    probe.set_positions(mollified)?;
-                    Some(vertex_curvatures(&probe, topology, &curvature_params))
-                } else {
-                    None
-                };
-                let classifier = mollified.as_ref().unwrap_or(&actual);
-                let (mut w, c) = anisotropic_weights(classifier, &actual, &params.weights, h);
+                let classified = classify_step(
+                    &current,
+                    topology,
+                    params,
+                    h,
+                    &Mollification {
+                        solver: &solver,
+                        laplacian: &laplacian,
+                        areas: &areas,
+                        fixed: &fixed,
+                    },
+                    &mut hoods,
+                )
+                .map_err(|e| match e {
+                    SmoothError::Solve { source, .. } => solve_error(step + 1)(source),
+                    other => other,
+                })?;
+                let mut w = classified.weights;
                 limit_inverse_diffusion(&mut w, &laplacian, &areas, dt);
-                classes = c;
-                Some(w)
+                let (rows, chain_count) =
+                    curve_rows(current.positions(), topology, &classified.classes, &fixed);
+                report.chain_vertices = chain_count;
+                classes = classified.classes;
+                (Some(w), Some(rows))
             }
         };
         let mut positions = current.positions().to_vec();
@@ -281,6 +289,7 @@ pub fn smooth_surface(
             areas: &areas,
             fixed: &fixed,
             speeds: weights.as_deref(),
+            curves: curves.as_deref(),
         };
         report.substeps += system
             .advance(dt, &mut positions)
@@ -328,6 +337,7 @@ struct StepSystem<'a> {
     areas: &'a [f64],
     fixed: &'a [bool],
     speeds: Option<&'a [f64]>,
+    curves: Option<&'a [Option<CurveRow>]>,
 }
 
 /// Vertex areas below this multiple of `h^2` count as vanished (the vertex is held).
@@ -358,6 +368,7 @@ impl StepSystem<'_> {
             self.areas,
             self.fixed,
             self.speeds,
+            self.curves,
             dt,
             &mut trial,
         ) {
@@ -373,6 +384,101 @@ impl StepSystem<'_> {
             }
         }
     }
+}
+
+/// What the classification's isotropic pre-mollification step needs.
+struct Mollification<'a> {
+    solver: &'a FlowSolver,
+    laplacian: &'a CsrMatrix,
+    areas: &'a [f64],
+    fixed: &'a [bool],
+}
+
+/// One anisotropic step's classes (after [`thin_edges`]) and weights.
+struct Classified {
+    classes: Vec<VertexClass>,
+    weights: Vec<f64>,
+}
+
+/// Classifies the vertices of `current` on its pre-mollified copy ([`WeightParams::mollifier`])
+/// and weighs them by the actual surface's curvatures. `hoods` caches the face
+/// neighbourhoods of the normal filter across steps.
+fn classify_step(
+    current: &TriMesh,
+    topology: &Topology,
+    params: &SmoothParams,
+    h: f64,
+    mollification: &Mollification<'_>,
+    hoods: &mut Option<FaceNeighbourhoods>,
+) -> Result<Classified, SmoothError> {
+    let weight_params = &params.weights;
+    let with_directions = CurvatureParams {
+        ring: params.ring,
+        principal_directions: true,
+        ..Default::default()
+    };
+    let mollified = if weight_params.mollify > 0.0 {
+        let mut guide = current.positions().to_vec();
+        mollification
+            .solver
+            .mollify(
+                mollification.laplacian,
+                mollification.areas,
+                mollification.fixed,
+                weight_params.mollify * h * h,
+                &mut guide,
+            )
+            .map_err(|source| SmoothError::Solve {
+                step: 0,
+                steps: 0,
+                source,
+            })?;
+        Some(match weight_params.mollifier {
+            Mollifier::Linear => guide,
+            Mollifier::GuidedNormals => {
+                let faces = current.faces();
+                let hoods = hoods.get_or_insert_with(|| FaceNeighbourhoods::new(faces, topology));
+                let filter = &weight_params.normal_filter;
+                let normals = filter_normals(current.positions(), &guide, faces, hoods, filter);
+                let mut fitted = current.positions().to_vec();
+                let fixed = mollification.fixed;
+                fit_vertices(
+                    &mut fitted,
+                    faces,
+                    &normals,
+                    topology,
+                    fixed,
+                    filter.vertex_iterations,
+                );
+                fitted
+            }
+        })
+    } else {
+        None
+    };
+    let (classifier, actual) = match &mollified {
+        Some(positions) => {
+            let mut probe = current.clone();
+            probe.set_positions(positions.clone())?;
+            let actual_params = CurvatureParams {
+                principal_directions: false,
+                ..with_directions
+            };
+            (
+                vertex_curvatures(&probe, topology, &with_directions),
+                vertex_curvatures(current, topology, &actual_params),
+            )
+        }
+        None => {
+            let both = vertex_curvatures(current, topology, &with_directions);
+            (both.clone(), both)
+        }
+    };
+    let classifier_positions = mollified.as_deref().unwrap_or(current.positions());
+    let mut classes = classify(&classifier, weight_params, h);
+    thin_edges(&mut classes, &classifier, classifier_positions, topology);
+    let weights = class_weights(&classes, &actual, weight_params.min_weight);
+    Ok(Classified { classes, weights })
 }
 
 /// Backward Euler of inverse diffusion is stable only while the mass dominates the row:

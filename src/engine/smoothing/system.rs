@@ -13,6 +13,7 @@ use crate::engine::operators::laplacian::CsrMatrix;
 use crate::engine::parallel::{VERTEX_CHUNK, split_rows_mut};
 
 use super::SmoothMethod;
+use super::feature_curves::CurveRow;
 
 /// The symbolic factorisations for one topology, made once and reused by every step.
 #[derive(Debug)]
@@ -44,18 +45,20 @@ impl FlowSolver {
         dt: f64,
         positions: &mut [[f64; 3]],
     ) -> Result<(), SolveError> {
-        solve_step(self, laplacian, areas, fixed, None, dt, positions)
+        solve_step(self, laplacian, areas, fixed, None, None, dt, positions)
     }
 }
 
 /// Solves one step in place: `positions` holds `x` on entry and `x'` on return. `speeds` are
-/// the per-vertex `s_i` (None: all 1, the symmetric system).
+/// the per-vertex `s_i` (None: all 1, the symmetric system); `curves` replace the rows of
+/// chain vertices by their polyline flow ([`CurveRow`]; not symmetric, like the speeds).
 pub fn solve_step(
     solver: &FlowSolver,
     laplacian: &CsrMatrix,
     areas: &[f64],
     fixed: &[bool],
     speeds: Option<&[f64]>,
+    curves: Option<&[Option<CurveRow>]>,
     dt: f64,
     positions: &mut [[f64; 3]],
 ) -> Result<(), SolveError> {
@@ -80,6 +83,10 @@ pub fn solve_step(
                     *rhs_i = x[i];
                     continue;
                 }
+                if let Some(curve) = curves.and_then(|c| c[i].as_ref()) {
+                    curve_row(i, curve, columns, row, rhs_i, x, fixed, dt);
+                    continue;
+                }
                 let s = speeds.map_or(1.0, |s| s[i]);
                 *rhs_i = x[i].map(|c| areas[i] * c);
                 for ((value, &j), &l_ij) in row.iter_mut().zip(columns).zip(l) {
@@ -98,11 +105,44 @@ pub fn solve_step(
                 }
             }
         });
-    match (speeds, &solver.general) {
-        (None, _) => solver.symmetric.factor(&values)?.solve(&mut rhs)?,
-        (Some(_), Some(general)) => general.factor(&values)?.solve(&mut rhs)?,
-        (Some(_), None) => unreachable!("the anisotropic method analyses the LU pattern"),
+    let symmetric = speeds.is_none() && curves.is_none();
+    match (symmetric, &solver.general) {
+        (true, _) => solver.symmetric.factor(&values)?.solve(&mut rhs)?,
+        (false, Some(general)) => general.factor(&values)?.solve(&mut rhs)?,
+        (false, None) => unreachable!("the anisotropic method analyses the LU pattern"),
     }
     positions.copy_from_slice(&rhs);
     Ok(())
+}
+
+/// Fills row `i` (its `columns` and `row` values, its right-hand side) with a chain vertex's
+/// polyline flow `(M_c + dt L_c) x_i' = M_c x_i`; fixed neighbours move to the right-hand side.
+#[allow(clippy::too_many_arguments)]
+fn curve_row(
+    i: usize,
+    curve: &CurveRow,
+    columns: &[u32],
+    row: &mut [f64],
+    rhs_i: &mut [f64; 3],
+    x: &[[f64; 3]],
+    fixed: &[bool],
+    dt: f64,
+) {
+    row.fill(0.0);
+    *rhs_i = x[i].map(|c| curve.mass * c);
+    let mut diagonal = curve.mass;
+    for &(j, w) in &curve.links {
+        let a = dt * w;
+        diagonal += a;
+        if fixed[j as usize] {
+            for k in 0..3 {
+                rhs_i[k] += a * x[j as usize][k];
+            }
+        } else if let Ok(at) = columns.binary_search(&j) {
+            row[at] = -a;
+        }
+    }
+    if let Ok(at) = columns.binary_search(&(i as u32)) {
+        row[at] = diagonal;
+    }
 }

@@ -189,6 +189,42 @@ fn anisotropic_flow_keeps_a_noisy_cube_sharper_than_isotropic() {
     assert!(aniso < 0.25 * noisy_error);
 }
 
+/// The paper's Fig. 7: a cube with uniform noise of ±3 % of its side along the normals (more
+/// than an edge length) comes out an almost perfect cube. The guided mollifier is what makes
+/// the classification find the edges under this much noise: the linear one does far worse.
+#[test]
+fn anisotropic_flow_restores_a_cube_from_noise_larger_than_an_edge() {
+    // 40 squares per side: the noise amplitude 0.03 exceeds the edge length 0.025.
+    let clean = cube(40, 0.5);
+    let noisy = with_normal_noise(&clean, 0.03, 5);
+    let error = |mollifier| {
+        let params = SmoothParams {
+            method: SmoothMethod::Anisotropic,
+            weights: WeightParams {
+                mollifier,
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        let out = smooth(&noisy, &params);
+        let report = out.report;
+        (
+            mean_normal_error_deg(&out.positions, clean.positions(), clean.faces()),
+            report,
+        )
+    };
+    let noisy_error = mean_normal_error_deg(noisy.positions(), clean.positions(), clean.faces());
+    let (guided, report) = error(Mollifier::GuidedNormals);
+    let (linear, _) = error(Mollifier::Linear);
+    eprintln!("noisy {noisy_error:.2}, guided {guided:.2}, linear {linear:.2} degrees");
+    assert!(
+        guided < 3.0 && guided < 0.5 * linear,
+        "noisy {noisy_error:.2}, guided {guided:.2}, linear {linear:.2} degrees"
+    );
+    // Most of the 12 x 39 vertices inside the cube's edges move along their chains.
+    assert!(report.chain_vertices > 12 * 39 * 3 / 4, "{report:?}");
+}
+
 #[test]
 fn results_are_deterministic() {
     let noisy = with_normal_noise(&cube(10, 0.5), 0.02, 1);

@@ -16,11 +16,26 @@
 //!
 //! Curvatures of single noisy vertices are large at every scale once the noise exceeds an edge
 //! length, so the classification reads the curvatures of a *pre-mollified* copy of the surface
-//! (one isotropic implicit step of `mollify * h^2`, the remedy the paper cites from [PR99]); the
+//! (the remedy the paper cites from [PR99]): by default the feature-preserving
+//! [`super::normal_filter`], guided by one isotropic implicit step of `mollify * h^2`
+//! ([`Mollifier::GuidedNormals`]), or that isotropic step alone ([`Mollifier::Linear`]). The
 //! flow itself moves the unmollified surface. Where a curvature is undefined (boundary,
 //! degenerate or folded vertices) the weight is 1.
 
 use crate::engine::operators::curvature::VertexCurvatures;
+
+use super::normal_filter::NormalFilterParams;
+
+/// How the classification's copy of the surface is mollified.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Mollifier {
+    /// One isotropic implicit step of `mollify * h^2` (blurs features with the noise).
+    Linear,
+    /// Face normals filtered by a joint bilateral filter guided by the linear step, then the
+    /// vertices fitted to them ([`super::normal_filter`]): keeps sharp features.
+    #[default]
+    GuidedNormals,
+}
 
 /// Options of the weights. Lengths are relative to the mesh's mean edge length `h`.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -30,9 +45,14 @@ pub struct WeightParams {
     pub threshold: f64,
     /// Lower clamp of the weights (the paper: -0.1).
     pub min_weight: f64,
-    /// Time step of the pre-mollification that the classification reads, in units of `h^2`;
-    /// 0 classifies the current surface as the paper does.
+    /// Time step of the isotropic pre-mollification that the classification reads (or that
+    /// guides the normal filter), in units of `h^2`; 0 classifies the current surface as the
+    /// paper does.
     pub mollify: f64,
+    /// Which mollifier the classification reads.
+    pub mollifier: Mollifier,
+    /// Options of [`Mollifier::GuidedNormals`].
+    pub normal_filter: NormalFilterParams,
 }
 
 impl Default for WeightParams {
@@ -40,7 +60,9 @@ impl Default for WeightParams {
         Self {
             threshold: 0.5,
             min_weight: -0.1,
-            mollify: 4.0,
+            mollify: 8.0,
+            mollifier: Mollifier::default(),
+            normal_filter: NormalFilterParams::default(),
         }
     }
 }
@@ -94,28 +116,48 @@ pub fn edge_weight(k1: f64, k2: f64) -> f64 {
     }
 }
 
+/// The class of every vertex by the paper's five cases, read from `classifier` (the
+/// pre-mollified surface's curvatures) with threshold `params.threshold / h`.
+pub fn classify(classifier: &VertexCurvatures, params: &WeightParams, h: f64) -> Vec<VertexClass> {
+    let t = params.threshold / h;
+    (0..classifier.len())
+        .map(|v| vertex_weight(classifier.k1[v], classifier.k2[v], t).1)
+        .collect()
+}
+
+/// The weights `w_i` of `classes`, clamped to `[min_weight, 1]`: 1 on flat vertices, 0 on
+/// corners, and on edges the speed `k / H` of [`edge_weight`] read from `actual`, the
+/// curvatures of the surface that moves (since `w_i` multiplies the actual `K_i`).
+pub fn class_weights(
+    classes: &[VertexClass],
+    actual: &VertexCurvatures,
+    min_weight: f64,
+) -> Vec<f64> {
+    classes
+        .iter()
+        .enumerate()
+        .map(|(v, class)| {
+            let w = match class {
+                VertexClass::Flat => 1.0,
+                VertexClass::Corner => 0.0,
+                VertexClass::Edge => edge_weight(actual.k1[v], actual.k2[v]),
+            };
+            w.clamp(min_weight, 1.0)
+        })
+        .collect()
+}
+
 /// The weights `w_i`, clamped to `[min_weight, 1]`, and classes of every vertex, for mean edge
-/// length `h`. `classifier` holds the curvatures that decide each vertex's case (the
-/// pre-mollified surface), `actual` those of the surface that moves: an edge vertex's speed
-/// `k / H` is read from `actual`, since `w_i` multiplies the actual `K_i` (with `classifier`
-/// and `actual` the same, this is exactly the paper's rule).
+/// length `h`: [`classify`] then [`class_weights`]. With `classifier` and `actual` the same,
+/// this is exactly the paper's rule.
 pub fn anisotropic_weights(
     classifier: &VertexCurvatures,
     actual: &VertexCurvatures,
     params: &WeightParams,
     h: f64,
 ) -> (Vec<f64>, Vec<VertexClass>) {
-    let t = params.threshold / h;
-    (0..classifier.len())
-        .map(|v| {
-            let (w, class) = vertex_weight(classifier.k1[v], classifier.k2[v], t);
-            let w = match class {
-                VertexClass::Edge => edge_weight(actual.k1[v], actual.k2[v]),
-                _ => w,
-            };
-            (w.clamp(params.min_weight, 1.0), class)
-        })
-        .unzip()
+    let classes = classify(classifier, params, h);
+    (class_weights(&classes, actual, params.min_weight), classes)
 }
 
 #[cfg(test)]

@@ -187,10 +187,18 @@ pub struct SmoothQuery {
     /// edges by inverse diffusion).
     #[param(default = -0.1, minimum = -1, maximum = 1)]
     pub min_weight: Option<f64>,
-    /// Anisotropic only: time step, in units of `h^2`, of the isotropic pre-mollification whose
-    /// curvatures classify the vertices; 0 classifies the current surface as the paper does.
-    #[param(default = 4.0, minimum = 0)]
+    /// Anisotropic only: time step, in units of `h^2`, of the isotropic pre-mollification that
+    /// classifies the vertices (`mollifier=linear`) or guides the normal filter
+    /// (`mollifier=guided`); 0 classifies the current surface as the paper does.
+    #[param(default = 8.0, minimum = 0)]
     pub mollify: Option<f64>,
+    /// Anisotropic only: how the classification's copy of the surface is mollified. `guided`:
+    /// face normals filtered by a bilateral filter guided by the isotropic step, then the
+    /// vertices fitted to them (keeps sharp features under noise larger than an edge);
+    /// `linear`: the isotropic step alone. Only the classification reads it; the flow moves
+    /// the actual surface.
+    #[param(default = "guided", pattern = "^(guided|linear)$")]
+    pub mollifier: Option<String>,
     /// Rebuild `L` and `M` from the current positions every step; `false` keeps the input's.
     #[param(default = true)]
     pub rebuild_operator: Option<bool>,

@@ -13,7 +13,7 @@ use crate::engine::nd::{
     EdgeIndicator, EdgeThreshold, FlowMethod, FlowParams, OperatorUpdate, StoppingFunction,
     ValueScale,
 };
-use crate::engine::smoothing::{SmoothMethod, SmoothParams};
+use crate::engine::smoothing::{Mollifier, SmoothMethod, SmoothParams};
 use crate::formats::Quantity;
 use crate::service::jobs::compute::{CurvatureJobParams, Representation};
 use crate::service::jobs::fields::{
@@ -456,6 +456,18 @@ pub fn smooth_params(query: &[(String, String)]) -> Result<SmoothJobParams, Prob
                     "a number >= 0 (units of the squared mean edge length)",
                 )?
             }
+            "mollifier" => {
+                p.weights.mollifier = match value.as_str() {
+                    "guided" => Mollifier::GuidedNormals,
+                    "linear" => Mollifier::Linear,
+                    _ => {
+                        return Err(Problem::invalid_parameter(
+                            "mollifier",
+                            format!("expected guided or linear, got '{value}'"),
+                        ));
+                    }
+                }
+            }
             "rebuild_operator" => p.rebuild_operator = parse_bool(key, value)?,
             "preserve_volume" => p.preserve_volume = parse_bool(key, value)?,
             "fix_boundary" => p.fix_boundary = parse_bool(key, value)?,
@@ -466,7 +478,7 @@ pub fn smooth_params(query: &[(String, String)]) -> Result<SmoothJobParams, Prob
                     other,
                     format!(
                         "unknown query parameter '{other}'; valid: format, method, steps, \
-                         time_step, threshold, min_weight, mollify, rebuild_operator, \
+                         time_step, threshold, min_weight, mollify, mollifier, rebuild_operator, \
                          preserve_volume, fix_boundary, straighten_features, weld"
                     ),
                 ));

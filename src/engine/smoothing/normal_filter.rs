@@ -1,0 +1,289 @@
+//! The feature-preserving pre-mollifier of the anisotropic flow's classification.
+//!
+//! Section 6.3 classifies each vertex by its principal curvatures and says that, the flow being
+//! ill-posed, "pre-mollification techniques [PR99] ... should be used". A linear mollifier (one
+//! isotropic implicit step) blurs a sharp edge as much as the noise around it: with noise larger
+//! than an edge length (the quality benchmark's ±3 %), the classification of the linearly
+//! mollified fandisk finds only about 65 % of the true feature vertices, and one vertex in two
+//! that it calls a feature is not one. This mollifier keeps the features:
+//!
+//! 1. the guidance: face normals of the linearly mollified surface (`(M + dt_m L) x' = M x`);
+//! 2. a joint bilateral filter of the face normals (guided mesh normal filtering, Zhang et al.
+//!    2015; bilateral normal filtering, Zheng et al. 2011): each face's normal becomes the
+//!    normalised sum over the faces sharing a vertex with it of
+//!    `A_j exp(-|c_i - c_j|^2 / 2 s^2) exp(-|g_i - g_j|^2 / 2 r^2) n_j`, with `A_j` the face
+//!    area, `c` centroids, `g` the guidance normals, `s` a multiple of the mean centroid
+//!    distance and `r` dimensionless (a difference of unit normals); the first pass averages
+//!    the actual normals, later passes the filtered ones (a rolling guidance);
+//! 3. the vertex update of Sun et al. 2007: a copy of the vertices moves to fit the filtered
+//!    normals, `x_i += 1/|F_i| sum_f n_f (n_f . (c_f - x_i))`, Jacobi iterations.
+//!
+//! Only the classification reads the result: the flow still moves the actual surface by the
+//! paper's weights.
+
+use rayon::prelude::*;
+
+use crate::engine::mesh::Topology;
+use crate::engine::vector::{add, cross, dot, norm, norm2, scale, sub};
+
+/// Options of the filter. Defaults were tuned on the noisy cube and fandisk of
+/// `benches/smooth_quality.py` (see the README).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NormalFilterParams {
+    /// Passes of the bilateral normal filter.
+    pub normal_iterations: u32,
+    /// Range width `r` (a distance between unit normals: 0.3 is about 17 degrees).
+    pub range_sigma: f64,
+    /// Spatial width `s` as a multiple of the mean distance between the centroids of faces
+    /// that share a vertex.
+    pub spatial_scale: f64,
+    /// Jacobi iterations of the vertex update.
+    pub vertex_iterations: u32,
+}
+
+impl Default for NormalFilterParams {
+    fn default() -> Self {
+        Self {
+            normal_iterations: 20,
+            range_sigma: 0.3,
+            spatial_scale: 2.0,
+            vertex_iterations: 20,
+        }
+    }
+}
+
+/// For every face, the faces that share at least one vertex with it (itself included), sorted:
+/// a CSR list built once per topology.
+#[derive(Debug, Clone)]
+pub struct FaceNeighbourhoods {
+    offsets: Vec<usize>,
+    faces: Vec<u32>,
+}
+
+impl FaceNeighbourhoods {
+    pub fn new(faces: &[[u32; 3]], topology: &Topology) -> Self {
+        let lists: Vec<Vec<u32>> = faces
+            .par_iter()
+            .map(|face| {
+                let mut list: Vec<u32> = face
+                    .iter()
+                    .flat_map(|&v| topology.corners(v as usize).iter().map(|c| c / 3))
+                    .collect();
+                list.sort_unstable();
+                list.dedup();
+                list
+            })
+            .collect();
+        let mut offsets = Vec::with_capacity(faces.len() + 1);
+        offsets.push(0);
+        for list in &lists {
+            offsets.push(offsets.last().unwrap() + list.len());
+        }
+        Self {
+            offsets,
+            faces: lists.concat(),
+        }
+    }
+
+    fn of(&self, f: usize) -> &[u32] {
+        &self.faces[self.offsets[f]..self.offsets[f + 1]]
+    }
+}
+
+/// Area vectors (`(b - a) x (c - a) / 2`, length = area), centroids of `faces`.
+fn face_geometry(positions: &[[f64; 3]], faces: &[[u32; 3]]) -> (Vec<[f64; 3]>, Vec<[f64; 3]>) {
+    faces
+        .par_iter()
+        .map(|f| {
+            let [a, b, c] = f.map(|i| &positions[i as usize]);
+            let area_vector = scale(&cross(&sub(b, a), &sub(c, a)), 0.5);
+            let centroid = scale(&add(&add(a, b), c), 1.0 / 3.0);
+            (area_vector, centroid)
+        })
+        .unzip()
+}
+
+/// Unit normal of an area vector; zero for a degenerate face (it then carries no weight).
+fn unit(area_vector: &[f64; 3]) -> [f64; 3] {
+    let length = norm(area_vector);
+    if length > 0.0 && length.is_finite() {
+        scale(area_vector, 1.0 / length)
+    } else {
+        [0.0; 3]
+    }
+}
+
+/// Filtered unit face normals of `positions`, guided by the face normals of `guide`
+/// (same faces). Shape: one normal per face; degenerate faces get the guidance normal.
+pub fn filter_normals(
+    positions: &[[f64; 3]],
+    guide: &[[f64; 3]],
+    faces: &[[u32; 3]],
+    hoods: &FaceNeighbourhoods,
+    params: &NormalFilterParams,
+) -> Vec<[f64; 3]> {
+    let (area_vectors, centroids) = face_geometry(positions, faces);
+    let areas: Vec<f64> = area_vectors.iter().map(norm).collect();
+    let raw: Vec<[f64; 3]> = area_vectors.iter().map(unit).collect();
+    let mut filtered: Vec<[f64; 3]> = face_geometry(guide, faces).0.iter().map(unit).collect();
+
+    let (distance_sum, pairs) = (0..faces.len())
+        .into_par_iter()
+        .map(|f| {
+            let others = hoods.of(f).iter().filter(|&&g| g as usize != f);
+            others.fold((0.0, 0usize), |(sum, count), &g| {
+                (
+                    sum + norm(&sub(&centroids[f], &centroids[g as usize])),
+                    count + 1,
+                )
+            })
+        })
+        .reduce(|| (0.0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
+    if pairs == 0 || !(distance_sum > 0.0) {
+        return raw;
+    }
+    let spatial = params.spatial_scale * distance_sum / pairs as f64;
+    let spatial_factor = -0.5 / (spatial * spatial);
+    let range_factor = -0.5 / (params.range_sigma * params.range_sigma);
+    // The spatial weights do not change between passes.
+    let spatial_weights: Vec<f64> = (0..faces.len())
+        .into_par_iter()
+        .flat_map_iter(|f| {
+            let centroids = &centroids;
+            let areas = &areas;
+            hoods.of(f).iter().map(move |&g| {
+                let g = g as usize;
+                areas[g] * (spatial_factor * norm2(&sub(&centroids[f], &centroids[g]))).exp()
+            })
+        })
+        .collect();
+
+    for pass in 0..params.normal_iterations {
+        let averaged = if pass == 0 { &raw } else { &filtered };
+        let next: Vec<[f64; 3]> = (0..faces.len())
+            .into_par_iter()
+            .map(|f| {
+                let guide_f = filtered[f];
+                let first = hoods.offsets[f];
+                let mut sum = [0.0; 3];
+                for (k, &g) in hoods.of(f).iter().enumerate() {
+                    let g = g as usize;
+                    let range = (range_factor * norm2(&sub(&guide_f, &filtered[g]))).exp();
+                    let weight = spatial_weights[first + k] * range;
+                    sum = add(&sum, &scale(&averaged[g], weight));
+                }
+                let length = norm(&sum);
+                if length > 0.0 && length.is_finite() {
+                    scale(&sum, 1.0 / length)
+                } else {
+                    guide_f
+                }
+            })
+            .collect();
+        filtered = next;
+    }
+    filtered
+}
+
+/// Moves `positions` (not the `fixed` ones) to fit the unit face `normals` (Sun et al. 2007),
+/// `iterations` Jacobi sweeps.
+pub fn fit_vertices(
+    positions: &mut [[f64; 3]],
+    faces: &[[u32; 3]],
+    normals: &[[f64; 3]],
+    topology: &Topology,
+    fixed: &[bool],
+    iterations: u32,
+) {
+    for _ in 0..iterations {
+        let centroids = face_geometry(positions, faces).1;
+        let current = &*positions;
+        let moved: Vec<[f64; 3]> = (0..current.len())
+            .into_par_iter()
+            .map(|v| {
+                let corners = topology.corners(v);
+                if fixed[v] || corners.is_empty() {
+                    return current[v];
+                }
+                let x = &current[v];
+                let mut shift = [0.0; 3];
+                for &c in corners {
+                    let f = (c / 3) as usize;
+                    let n = &normals[f];
+                    shift = add(&shift, &scale(n, dot(n, &sub(&centroids[f], x))));
+                }
+                add(x, &scale(&shift, 1.0 / corners.len() as f64))
+            })
+            .collect();
+        positions.copy_from_slice(&moved);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::engine::shapes::{cube, with_normal_noise};
+    use crate::engine::vector::normalized;
+
+    fn face_normals(positions: &[[f64; 3]], faces: &[[u32; 3]]) -> Vec<[f64; 3]> {
+        face_geometry(positions, faces).0.iter().map(unit).collect()
+    }
+
+    fn mean_angle_deg(a: &[[f64; 3]], b: &[[f64; 3]]) -> f64 {
+        let sum: f64 = a
+            .iter()
+            .zip(b)
+            .map(|(x, y)| dot(x, y).clamp(-1.0, 1.0).acos())
+            .sum();
+        (sum / a.len() as f64).to_degrees()
+    }
+
+    #[test]
+    fn a_clean_cube_passes_through_unchanged() {
+        let mesh = cube(8, 0.5);
+        let topology = Topology::new(&mesh);
+        let hoods = FaceNeighbourhoods::new(mesh.faces(), &topology);
+        let p = mesh.positions();
+        let normals = filter_normals(p, p, mesh.faces(), &hoods, &NormalFilterParams::default());
+        // Across an edge the range weight is exp(-2 / 0.18) ~ 1.5e-5: the faces stay flat.
+        assert!(mean_angle_deg(&normals, &face_normals(p, mesh.faces())) < 0.01);
+        let mut fitted = p.to_vec();
+        let fixed = vec![false; p.len()];
+        fit_vertices(&mut fitted, mesh.faces(), &normals, &topology, &fixed, 20);
+        let moved = fitted
+            .iter()
+            .zip(p)
+            .map(|(a, b)| norm(&sub(a, b)))
+            .fold(0.0, f64::max);
+        assert!(moved < 1e-3 / 8.0, "{moved}");
+    }
+
+    #[test]
+    fn noisy_faces_are_restored_and_edges_kept() {
+        let clean = cube(16, 0.5);
+        let noisy = with_normal_noise(&clean, 0.02, 9);
+        let topology = Topology::new(&noisy);
+        let hoods = FaceNeighbourhoods::new(noisy.faces(), &topology);
+        let truth = face_normals(clean.positions(), clean.faces());
+        let before = mean_angle_deg(&face_normals(noisy.positions(), noisy.faces()), &truth);
+        // Guidance: the clean normals would be cheating; a crude average of each face's
+        // neighbourhood stands in for the isotropic step.
+        let guide: Vec<[f64; 3]> = (0..noisy.vertex_count())
+            .map(|v| {
+                let ring = topology.neighbors(v);
+                let sum = ring.iter().fold(noisy.positions()[v], |acc, &j| {
+                    add(&acc, &noisy.positions()[j as usize])
+                });
+                scale(&sum, 1.0 / (ring.len() + 1) as f64)
+            })
+            .collect();
+        let params = NormalFilterParams::default();
+        let normals = filter_normals(noisy.positions(), &guide, noisy.faces(), &hoods, &params);
+        assert!(normals.iter().all(|n| normalized(n).is_some()));
+        let after = mean_angle_deg(&normals, &truth);
+        assert!(
+            after < 0.3 * before,
+            "before {before:.2}, after {after:.2} degrees"
+        );
+    }
+}
