@@ -8,7 +8,11 @@ right-hand side it wrote, and times `scipy.sparse.linalg.factorized(A)` plus the
 three coordinate columns (best of 3) in the same run. Prints a table; writes
 bench-out/smooth_speed.json.
 
-    python3 benches/smooth_speed.py [--levels 8,9]
+    python3 benches/smooth_speed.py [--levels 8,9] [--scipy-runs 3] [--scipy-timeout 1800]
+
+SciPy runs in a child process with a wall-clock limit per level: where it does not finish,
+the table reports the limit as a lower bound of its time (``> T s``) and the ratios as upper
+bounds (``< r``), which is what a user waiting that long would see.
 """
 
 import argparse
@@ -26,7 +30,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 OUT = os.path.join(ROOT, "bench-out")
 
 
-def scipy_solve(out_dir, n):
+def scipy_solve(out_dir, n, runs=3):
     indptr = np.fromfile(os.path.join(out_dir, "system_indptr.u64"), dtype="<u8").astype(np.int64)
     indices = np.fromfile(os.path.join(out_dir, "system_indices.u32"), dtype="<u4").astype(np.int32)
     data = np.fromfile(os.path.join(out_dir, "system_data.f64"), dtype="<f8")
@@ -34,7 +38,7 @@ def scipy_solve(out_dir, n):
     a = scipy.sparse.csc_matrix((data, indices, indptr), shape=(n, n))  # symmetric: CSR = CSC
     best = float("inf")
     residual = None
-    for _ in range(3):
+    for _ in range(runs):
         t = time.perf_counter()
         solve = scipy.sparse.linalg.factorized(a)
         x = np.column_stack([solve(rhs[:, k]) for k in range(3)])
@@ -43,9 +47,33 @@ def scipy_solve(out_dir, n):
     return best, residual
 
 
+def _scipy_child(queue, out_dir, n, runs):
+    queue.put(scipy_solve(out_dir, n, runs))
+
+
+def scipy_solve_within(out_dir, n, runs, timeout):
+    """(best seconds, residual, finished): SciPy in a child process stopped after `timeout`."""
+    import multiprocessing
+
+    queue = multiprocessing.Queue()
+    child = multiprocessing.Process(target=_scipy_child, args=(queue, out_dir, n, runs))
+    start = time.perf_counter()
+    child.start()
+    child.join(timeout)
+    if child.is_alive():
+        child.terminate()
+        child.join()
+        return time.perf_counter() - start, None, False
+    best, residual = queue.get()
+    return best, residual, True
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--levels", default="8,9")
+    ap.add_argument("--scipy-runs", type=int, default=3, help="best of N SciPy runs")
+    ap.add_argument("--scipy-timeout", type=float, default=1800.0,
+                    help="seconds per level before SciPy is stopped (reported as a bound)")
     args = ap.parse_args()
     subprocess.run(
         ["cargo", "build", "--release", "--example", "smooth_step_timings"], cwd=ROOT, check=True
@@ -63,9 +91,12 @@ def main():
         os.makedirs(out_dir, exist_ok=True)
         ours = json.loads(subprocess.run([exe, str(level), out_dir], check=True,
                                          capture_output=True, text=True).stdout)
-        t_scipy, residual = scipy_solve(out_dir, ours["vertices"])
+        t_scipy, residual, finished = scipy_solve_within(
+            out_dir, ours["vertices"], args.scipy_runs, args.scipy_timeout
+        )
         ours_linear = ours["symbolic_s"] + ours["factor_solve_s"]
-        rows.append({**ours, "scipy_s": t_scipy, "scipy_residual": residual,
+        rows.append({**ours, "scipy_s": t_scipy, "scipy_finished": finished,
+                     "scipy_runs": args.scipy_runs, "scipy_residual": residual,
                      "scipy_backend": backend, "scipy_version": scipy.__version__,
                      "ratio_linear_algebra": ours_linear / t_scipy,
                      "ratio_full_step": ours["full_step_s"] / t_scipy})
@@ -75,9 +106,11 @@ def main():
     print("| vertices | Beltrami symbolic + Cholesky + solve | Beltrami full step | SciPy factorized + solve | linear algebra ratio | full step ratio |")
     print("|---:|---:|---:|---:|---:|---:|")
     for r in rows:
+        bound, less = ("", "") if r["scipy_finished"] else ("> ", "< ")
         print(f"| {r['vertices']:,} | {r['symbolic_s'] + r['factor_solve_s']:.3f} s "
               f"({r['symbolic_s']:.3f} + {r['factor_solve_s']:.3f}) | {r['full_step_s']:.3f} s | "
-              f"{r['scipy_s']:.3f} s | {r['ratio_linear_algebra']:.2f}x | {r['ratio_full_step']:.2f}x |")
+              f"{bound}{r['scipy_s']:.3f} s | {less}{r['ratio_linear_algebra']:.3f}x | "
+              f"{less}{r['ratio_full_step']:.3f}x |")
     with open(os.path.join(OUT, "smooth_speed.json"), "w") as f:
         json.dump(rows, f, indent=2)
 

@@ -3,7 +3,7 @@
 
 use super::*;
 use beltrami::engine::io::{MeshFormat, ReadLimits, sniff};
-use beltrami::engine::shapes::{octahedron_sphere, with_normal_noise};
+use beltrami::engine::shapes::{cube, octahedron_sphere, with_normal_noise};
 use beltrami::formats::obj::write_obj;
 
 /// A noisy unit sphere (1026 vertices) as OBJ.
@@ -159,6 +159,7 @@ async fn bad_smoothing_requests_are_problems() {
         ("time_step=nan", "time_step"),
         ("threshold=0", "threshold"),
         ("min_weight=-2", "min_weight"),
+        ("mollifier=median", "mollifier"),
         ("preserve_volume=maybe", "preserve_volume"),
         ("quantities=k1", "quantities"),
     ] {
@@ -183,4 +184,53 @@ async fn bad_smoothing_requests_are_problems() {
         )
         .await;
     problem(r, 422, "index-out-of-range").await;
+}
+
+/// Mean angle, in degrees, between the faces' normals of `p` and of `clean` (same faces).
+fn mean_normal_error_deg(p: &[[f64; 3]], clean: &beltrami::engine::TriMesh) -> f64 {
+    use beltrami::engine::vector::{cross, dot, normalized, sub};
+    let normal = |q: &[[f64; 3]], f: &[u32; 3]| {
+        let [a, b, c] = f.map(|i| &q[i as usize]);
+        normalized(&cross(&sub(b, a), &sub(c, a))).unwrap_or([0.0; 3])
+    };
+    let sum: f64 = clean
+        .faces()
+        .iter()
+        .map(|f| {
+            let cos = dot(&normal(p, f), &normal(clean.positions(), f));
+            cos.clamp(-1.0, 1.0).acos().to_degrees()
+        })
+        .sum();
+    sum / clean.face_count() as f64
+}
+
+/// `mollifier` reaches the engine: on a cube with noise larger than an edge, the guided
+/// classification keeps the cube much flatter than the linear one.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_mollifier_parameter_changes_the_anisotropic_result() {
+    let s = Server::default().await;
+    let clean = cube(30, 0.5);
+    let mut body = Vec::new();
+    write_obj(&mut body, &with_normal_noise(&clean, 0.04, 11)).unwrap();
+    let mut errors = Vec::new();
+    for mollifier in ["guided", "linear"] {
+        let r = s
+            .client
+            .post(s.url(&format!(
+                "/v1/smooth?method=anisotropic&mollifier={mollifier}"
+            )))
+            .header(CONTENT_TYPE, "model/obj")
+            .header(ACCEPT, "model/obj")
+            .body(body.clone())
+            .send()
+            .await
+            .unwrap();
+        assert_eq!(r.status(), StatusCode::OK, "{mollifier}");
+        let positions = read_back(&r.bytes().await.unwrap(), MeshFormat::Obj);
+        errors.push(mean_normal_error_deg(&positions, &clean));
+    }
+    assert!(
+        errors[0] < 0.5 * errors[1],
+        "guided, linear: {errors:?} degrees"
+    );
 }
