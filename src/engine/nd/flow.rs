@@ -47,7 +47,7 @@ use super::edge_stopping::{
     EdgeIndicator, EdgeStopping, EdgeThreshold, cell_indicators, resolve, threshold,
 };
 use super::error::{FieldError, InvalidParameter};
-use super::grid::GridComplex;
+use super::grid::{GridComplex, GridConnectivity};
 use super::operator::{fill_stiffness, off_diagonal_difference, stiffness_pattern};
 use crate::engine::geometry::AreaKind;
 
@@ -219,6 +219,20 @@ pub fn field_flow<const K: usize>(
 where
     Complex<K>: Simplicial<K>,
 {
+    flow_with_topology(complex, None, params, control)
+}
+
+/// [`field_flow`] with the complex's connectivity given (grids know theirs) or, with `None`,
+/// built from the cells once the parameters are checked.
+fn flow_with_topology<const K: usize>(
+    complex: &Complex<K>,
+    topology: Option<<Complex<K> as Simplicial<K>>::Topology>,
+    params: &FlowParams,
+    control: &dyn FlowControl,
+) -> Result<FlowOutcome<K>, FieldError>
+where
+    Complex<K>: Simplicial<K>,
+{
     let n = complex.dimension();
     let fixed = params.fixed_coordinates;
     let d = K - 1;
@@ -273,7 +287,7 @@ where
         return Err(invalid("solver.tolerance", cg.tolerance, "finite and > 0"));
     }
 
-    let topology = complex.topology();
+    let topology = topology.unwrap_or_else(|| complex.topology());
     let vertices = complex.vertex_count();
     let length_scale = match params.length_scale {
         Some(h) => h,
@@ -449,6 +463,7 @@ fn to_system(system: &mut CsrMatrix, diagonal: &[usize], masses: &[f64], dt: f64
 impl<const K: usize> GridComplex<K>
 where
     Complex<K>: Simplicial<K>,
+    Self: GridConnectivity<K>,
 {
     /// Runs [`field_flow`] on the grid's complex with its spatial coordinates fixed
     /// (`params.fixed_coordinates` is replaced by the spatial dimension) and, unless given,
@@ -463,7 +478,7 @@ where
             length_scale: params.length_scale.or(Some(self.spacing())),
             ..*params
         };
-        let outcome = field_flow(self.complex(), &params, control)?;
+        let outcome = flow_with_topology(self.complex(), Some(self.topology()), &params, control)?;
         Ok((self.with_complex(outcome.complex), outcome.report))
     }
 }

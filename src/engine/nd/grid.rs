@@ -29,7 +29,9 @@
 
 use rayon::prelude::*;
 
+use super::cell::Simplicial;
 use super::complex::{Complex, MAX_VERTICES, max_cells};
+use super::topology::TetTopology;
 use super::error::{ComplexError, InvalidParameter};
 
 /// The default of [`ValueScale::Range`]: the full value range spans this many grid spacings
@@ -122,16 +124,6 @@ impl VolumeComplex {
         let [d, h, w] = shape;
         let cubes = d.saturating_sub(1) * h.saturating_sub(1) * w.saturating_sub(1);
         let stride = [1u32, w as u32, (h * w) as u32];
-        // Axis permutations with their parity; odd ones swap the last two vertices so that every
-        // tetrahedron has det[v1 - v0, v2 - v0, v3 - v0] > 0 in (x, y, z).
-        const PATHS: [([usize; 3], bool); 6] = [
-            ([0, 1, 2], false),
-            ([1, 2, 0], false),
-            ([2, 0, 1], false),
-            ([0, 2, 1], true),
-            ([1, 0, 2], true),
-            ([2, 1, 0], true),
-        ];
         GridComplex::build(values, &shape, channels, params, cubes * 6, |first, out| {
             for (i, six) in out.chunks_exact_mut(6).enumerate() {
                 let cube = first / 6 + i;
@@ -139,7 +131,7 @@ impl VolumeComplex {
                 let y = (cube / (w - 1)) % (h - 1);
                 let z = cube / ((w - 1) * (h - 1));
                 let v0 = ((z * h + y) * w + x) as u32;
-                for (tet, (path, odd)) in six.iter_mut().zip(PATHS) {
+                for (tet, &(path, odd)) in six.iter_mut().zip(&KUHN_PATHS) {
                     let v1 = v0 + stride[path[0]];
                     let v2 = v1 + stride[path[1]];
                     let v3 = v2 + stride[path[2]];
@@ -153,6 +145,19 @@ impl VolumeComplex {
         })
     }
 }
+
+/// The six tetrahedra of each cube of a volume, in cell order: the monotone paths from corner
+/// `(0, 0, 0)` to `(1, 1, 1)` as the axes (0 = x, 1 = y, 2 = z) they step along, with their
+/// parity; odd ones swap the last two vertices so that every tetrahedron has
+/// `det[v1 - v0, v2 - v0, v3 - v0] > 0` in `(x, y, z)`.
+pub(crate) const KUHN_PATHS: [([usize; 3], bool); 6] = [
+    ([0, 1, 2], false),
+    ([1, 2, 0], false),
+    ([2, 0, 1], false),
+    ([0, 2, 1], true),
+    ([1, 0, 2], true),
+    ([2, 1, 0], true),
+];
 
 /// Cells generated per parallel task.
 const CELL_CHUNK: usize = 6 * 4096;
@@ -312,6 +317,31 @@ impl<const K: usize> GridComplex<K> {
             spacing: self.spacing,
             beta: self.beta,
         }
+    }
+}
+
+/// The connectivity of a grid's complex, known from the grid.
+pub trait GridConnectivity<const K: usize>
+where
+    Complex<K>: Simplicial<K>,
+{
+    /// The same connectivity as `self.complex().topology()` (built from the cells), faster
+    /// where the grid gives it directly.
+    fn topology(&self) -> <Complex<K> as Simplicial<K>>::Topology;
+}
+
+impl GridConnectivity<3> for ImageComplex {
+    /// From the cells: the mesh [`Topology`](crate::engine::mesh::Topology), linear and
+    /// parallel, is already a small part of an image's setup.
+    fn topology(&self) -> crate::engine::mesh::Topology {
+        self.complex.topology()
+    }
+}
+
+impl GridConnectivity<4> for VolumeComplex {
+    /// [`TetTopology::kuhn_grid`], without grouping the faces of millions of tetrahedra.
+    fn topology(&self) -> TetTopology {
+        TetTopology::kuhn_grid([self.shape[0], self.shape[1], self.shape[2]])
     }
 }
 

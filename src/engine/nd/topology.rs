@@ -18,8 +18,11 @@
 use rayon::prelude::*;
 
 use crate::engine::mesh::topology::vertex_corners;
+use crate::engine::parallel::split_rows_mut;
 use crate::engine::mesh::{Topology, VertexKind};
 use crate::engine::status::VertexStatus;
+
+use super::grid::KUHN_PATHS;
 
 /// What the operators need of a complex's connectivity, for triangles ([`Topology`]) and
 /// tetrahedra ([`TetTopology`]) alike.
@@ -171,6 +174,168 @@ impl TetTopology {
     }
 }
 
+impl TetTopology {
+    /// The connectivity of [`super::VolumeComplex`]'s Kuhn triangulation of a `D x H x W` grid
+    /// (`shape = [D, H, W]`, every axis at least 2), straight from the grid: the same arrays as
+    /// [`TetTopology::new`] on the grid's cells, without sorting or grouping any faces.
+    ///
+    /// Vertex `v = (z H + y) W + x` is a corner of the six tetrahedra of each cube whose origin is
+    /// `v - o`, `o` in `{0, 1}^3`, that pass through `o` (the monotone paths of the cube, in the
+    /// grid's cell order); its neighbours are the grid vertices `v +- d` for the seven non-zero
+    /// `d` in `{0, 1}^3`; it is on the boundary exactly when it is on the box's boundary (the box
+    /// is a 3-ball), else interior.
+    pub fn kuhn_grid(shape: [usize; 3]) -> Self {
+        let [d, h, w] = shape;
+        assert!(d >= 2 && h >= 2 && w >= 2, "grid axes of at least 2 samples");
+        let vertex_count = d * h * w;
+        // For each offset o of v from a cube's origin, the (path, corner) pairs of that cube's
+        // tetrahedra through v, from the same paths as `VolumeComplex::volume`.
+        let tables: [Vec<(u32, u32)>; 8] = std::array::from_fn(|o| {
+            let offset = [o & 1, (o >> 1) & 1, (o >> 2) & 1];
+            let mut out = Vec::new();
+            for (path, (axes, odd)) in KUHN_PATHS.iter().enumerate() {
+                let mut corner = [0usize; 3];
+                let mut at = [[0usize; 3]; 4];
+                for (k, &axis) in axes.iter().enumerate() {
+                    corner[axis] = 1;
+                    at[k + 1] = corner;
+                }
+                if *odd {
+                    at.swap(2, 3);
+                }
+                if let Some(k) = at.iter().position(|&c| c == offset) {
+                    out.push((path as u32, k as u32));
+                }
+            }
+            out
+        });
+        let cube_index = |z: usize, y: usize, x: usize| (z * (h - 1) + y) * (w - 1) + x;
+        let inside = |c: usize, o: usize, size: usize| o <= c && c - o <= size - 2;
+        let coordinates = |v: usize| (v / (h * w), (v / w) % h, v % w);
+        // Corner counts first (offsets), then both arrays per chunk in parallel.
+        let corner_count = |v: usize| -> usize {
+            let (z, y, x) = coordinates(v);
+            (0..8)
+                .filter(|&o| {
+                    inside(x, o & 1, w) && inside(y, (o >> 1) & 1, h) && inside(z, o >> 2, d)
+                })
+                .map(|o| tables[o].len())
+                .sum()
+        };
+        let neighbor_offsets_of = |v: usize, out: &mut Vec<u32>| {
+            let (z, y, x) = coordinates(v);
+            let start = out.len();
+            for delta in 1..8usize {
+                let (dx, dy, dz) = (delta & 1, (delta >> 1) & 1, (delta >> 2) & 1);
+                if x >= dx && y >= dy && z >= dz {
+                    out.push((v - (dz * h + dy) * w - dx) as u32);
+                }
+                if x + dx < w && y + dy < h && z + dz < d {
+                    out.push((v + (dz * h + dy) * w + dx) as u32);
+                }
+            }
+            out[start..].sort_unstable();
+        };
+        let counts: Vec<(usize, usize)> = (0..vertex_count)
+            .into_par_iter()
+            .with_min_len(CHUNK)
+            .map(|v| {
+                let mut scratch = Vec::with_capacity(14);
+                neighbor_offsets_of(v, &mut scratch);
+                (corner_count(v), scratch.len())
+            })
+            .collect();
+        let mut corner_offsets = Vec::with_capacity(vertex_count + 1);
+        let mut neighbor_offsets = Vec::with_capacity(vertex_count + 1);
+        corner_offsets.push(0);
+        neighbor_offsets.push(0);
+        for &(c, n) in &counts {
+            corner_offsets.push(corner_offsets.last().unwrap() + c);
+            neighbor_offsets.push(neighbor_offsets.last().unwrap() + n);
+        }
+        drop(counts);
+        let mut corners = vec![0u32; *corner_offsets.last().unwrap()];
+        let mut neighbors = vec![0u32; *neighbor_offsets.last().unwrap()];
+        split_rows_mut(&mut corners, &corner_offsets, CHUNK)
+            .into_par_iter()
+            .zip(split_rows_mut(&mut neighbors, &neighbor_offsets, CHUNK))
+            .for_each(|((first, corner_piece), (_, neighbor_piece))| {
+                let (mut at, mut scratch) = (0, Vec::with_capacity(14));
+                let mut neighbor_at = 0;
+                for v in first..(first + CHUNK).min(vertex_count) {
+                    let (z, y, x) = coordinates(v);
+                    // Cube origins ascending: the largest offset first.
+                    for o in (0..8).rev() {
+                        let (ox, oy, oz) = (o & 1, (o >> 1) & 1, o >> 2);
+                        if !(inside(x, ox, w) && inside(y, oy, h) && inside(z, oz, d)) {
+                            continue;
+                        }
+                        let cube = cube_index(z - oz, y - oy, x - ox);
+                        for &(path, k) in &tables[o] {
+                            corner_piece[at] = 4 * (6 * cube as u32 + path) + k;
+                            at += 1;
+                        }
+                    }
+                    scratch.clear();
+                    neighbor_offsets_of(v, &mut scratch);
+                    neighbor_piece[neighbor_at..neighbor_at + scratch.len()]
+                        .copy_from_slice(&scratch);
+                    neighbor_at += scratch.len();
+                }
+            });
+        let kinds: Vec<VertexKind> = (0..vertex_count)
+            .into_par_iter()
+            .map(|v| {
+                let (z, y, x) = coordinates(v);
+                let on_box = x == 0 || y == 0 || z == 0 || x == w - 1 || y == h - 1 || z == d - 1;
+                if on_box {
+                    VertexKind::Boundary
+                } else {
+                    VertexKind::Interior
+                }
+            })
+            .collect();
+        let status = kinds
+            .par_iter()
+            .map(|&kind| {
+                if kind == VertexKind::Boundary {
+                    VertexStatus::BOUNDARY
+                } else {
+                    VertexStatus::OK
+                }
+            })
+            .collect();
+        let interior = (d - 2) * (h - 2) * (w - 2);
+        // Edges along each non-zero d in {0, 1}^3: one per vertex whose v + d is inside.
+        let edges = (1..8usize)
+            .map(|delta| {
+                let (dx, dy, dz) = (delta & 1, (delta >> 1) & 1, delta >> 2);
+                (w - dx) * (h - dy) * (d - dz)
+            })
+            .sum();
+        let counts = TetTopologyCounts {
+            cells: 6 * (d - 1) * (h - 1) * (w - 1),
+            used_vertices: vertex_count,
+            isolated_vertices: 0,
+            boundary_vertices: vertex_count - interior,
+            non_manifold_vertices: 0,
+            edges,
+            // Each boundary square of the box splits into two triangles.
+            boundary_faces: 4 * ((h - 1) * (w - 1) + (d - 1) * (w - 1) + (d - 1) * (h - 1)),
+            non_manifold_faces: 0,
+        };
+        Self {
+            corner_offsets,
+            corners,
+            neighbor_offsets,
+            neighbors,
+            kinds,
+            status,
+            counts,
+        }
+    }
+}
+
 impl VertexAdjacency for TetTopology {
     fn vertex_count(&self) -> usize {
         self.kinds.len()
@@ -285,6 +450,26 @@ fn classify(v: u32, corners: &[u32], cells: &[[u32; 4]], s: &mut Scratch, out: &
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The grid's own connectivity is exactly what the general builder finds from the cells.
+    #[test]
+    fn kuhn_grid_topology_equals_the_general_one() {
+        use crate::engine::nd::{GridParams, VolumeComplex};
+        for shape in [[2, 2, 2], [2, 3, 4], [4, 3, 2], [3, 3, 3], [5, 2, 6], [4, 5, 3]] {
+            let values = vec![0.0; shape.iter().product()];
+            let grid = VolumeComplex::volume(&values, shape, 1, &GridParams::default()).unwrap();
+            let cells = grid.complex().cells();
+            let general = TetTopology::new(cells, values.len());
+            let direct = TetTopology::kuhn_grid(shape);
+            assert_eq!(direct.corner_offsets, general.corner_offsets, "{shape:?}");
+            assert_eq!(direct.corners, general.corners, "{shape:?}");
+            assert_eq!(direct.neighbor_offsets, general.neighbor_offsets, "{shape:?}");
+            assert_eq!(direct.neighbors, general.neighbors, "{shape:?}");
+            assert_eq!(direct.kinds, general.kinds, "{shape:?}");
+            assert_eq!(direct.status, general.status, "{shape:?}");
+            assert_eq!(direct.counts, general.counts, "{shape:?}");
+        }
+    }
 
     /// Two tetrahedra sharing the face (0, 1, 2): every vertex is on the boundary.
     #[test]
