@@ -14,8 +14,8 @@ use std::time::Instant;
 
 use beltrami::engine::nd::operator::fill_stiffness;
 use beltrami::engine::nd::{
-    Complex, FlowMethod, FlowParams, GridComplex, GridConnectivity, GridParams, ImageComplex, NoControl, Simplicial,
-    VertexAdjacency, VolumeComplex, stiffness_pattern,
+    Complex, FlowMethod, FlowParams, GridComplex, GridConnectivity, GridParams, ImageComplex,
+    NoControl, Simplicial, VertexAdjacency, VolumeComplex, stiffness_pattern,
 };
 use beltrami::engine::operators::ring::RingParams;
 
@@ -75,16 +75,16 @@ where
 
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
-    let size: usize = args
-        .iter()
-        .find_map(|a| a.parse().ok())
-        .unwrap_or(128);
+    let size: usize = args.iter().find_map(|a| a.parse().ok()).unwrap_or(128);
     let method = if args.iter().any(|a| a == "--anisotropic") {
         FlowMethod::Anisotropic
     } else {
         FlowMethod::Isotropic
     };
-    println!("threads {}, size {size}, {method:?}", rayon::current_num_threads());
+    println!(
+        "threads {}, size {size}, {method:?}",
+        rayon::current_num_threads()
+    );
     if args.iter().any(|a| a == "--image") {
         let values = noisy(size * size, 3, |v| v % size > size / 2);
         stages(
@@ -94,9 +94,7 @@ fn main() {
     } else {
         let values = noisy(size * size * size, 1, |v| v % size > size / 2);
         stages(
-            || {
-                VolumeComplex::volume(&values, [size; 3], 1, &GridParams::default()).unwrap()
-            },
+            || VolumeComplex::volume(&values, [size; 3], 1, &GridParams::default()).unwrap(),
             method,
         );
     }

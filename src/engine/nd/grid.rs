@@ -31,8 +31,8 @@ use rayon::prelude::*;
 
 use super::cell::Simplicial;
 use super::complex::{Complex, MAX_VERTICES, max_cells};
-use super::topology::TetTopology;
 use super::error::{ComplexError, InvalidParameter};
+use super::topology::TetTopology;
 
 /// The default of [`ValueScale::Range`]: the full value range spans this many grid spacings
 /// (tuned on the denoising benchmark, README).

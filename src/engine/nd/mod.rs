@@ -37,7 +37,9 @@ pub use flow::{
     FlowControl, FlowMethod, FlowOutcome, FlowParams, FlowReport, LinearSolver, NoControl,
     OperatorUpdate, SolverUsed, field_flow,
 };
-pub use grid::{GridComplex, GridConnectivity, GridParams, ImageComplex, ValueScale, VolumeComplex};
+pub use grid::{
+    GridComplex, GridConnectivity, GridParams, ImageComplex, ValueScale, VolumeComplex,
+};
 pub use operator::{stiffness_and_masses, stiffness_pattern};
 pub use surface::{SurfaceCurvatures, surface_curvatures};
 pub use topology::{TetTopology, VertexAdjacency};

@@ -18,8 +18,8 @@
 use rayon::prelude::*;
 
 use crate::engine::mesh::topology::vertex_corners;
-use crate::engine::parallel::split_rows_mut;
 use crate::engine::mesh::{Topology, VertexKind};
+use crate::engine::parallel::split_rows_mut;
 use crate::engine::status::VertexStatus;
 
 use super::grid::KUHN_PATHS;
@@ -186,7 +186,10 @@ impl TetTopology {
     /// is a 3-ball), else interior.
     pub fn kuhn_grid(shape: [usize; 3]) -> Self {
         let [d, h, w] = shape;
-        assert!(d >= 2 && h >= 2 && w >= 2, "grid axes of at least 2 samples");
+        assert!(
+            d >= 2 && h >= 2 && w >= 2,
+            "grid axes of at least 2 samples"
+        );
         let vertex_count = d * h * w;
         // For each offset o of v from a cube's origin, the (path, corner) pairs of that cube's
         // tetrahedra through v, from the same paths as `VolumeComplex::volume`.
@@ -455,7 +458,14 @@ mod tests {
     #[test]
     fn kuhn_grid_topology_equals_the_general_one() {
         use crate::engine::nd::{GridParams, VolumeComplex};
-        for shape in [[2, 2, 2], [2, 3, 4], [4, 3, 2], [3, 3, 3], [5, 2, 6], [4, 5, 3]] {
+        for shape in [
+            [2, 2, 2],
+            [2, 3, 4],
+            [4, 3, 2],
+            [3, 3, 3],
+            [5, 2, 6],
+            [4, 5, 3],
+        ] {
             let values = vec![0.0; shape.iter().product()];
             let grid = VolumeComplex::volume(&values, shape, 1, &GridParams::default()).unwrap();
             let cells = grid.complex().cells();
@@ -463,7 +473,10 @@ mod tests {
             let direct = TetTopology::kuhn_grid(shape);
             assert_eq!(direct.corner_offsets, general.corner_offsets, "{shape:?}");
             assert_eq!(direct.corners, general.corners, "{shape:?}");
-            assert_eq!(direct.neighbor_offsets, general.neighbor_offsets, "{shape:?}");
+            assert_eq!(
+                direct.neighbor_offsets, general.neighbor_offsets,
+                "{shape:?}"
+            );
             assert_eq!(direct.neighbors, general.neighbors, "{shape:?}");
             assert_eq!(direct.kinds, general.kinds, "{shape:?}");
             assert_eq!(direct.status, general.status, "{shape:?}");
