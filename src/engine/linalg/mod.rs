@@ -2,17 +2,23 @@
 //! faer's API moves between minors).
 //!
 //! The flows solve one system per time step whose sparsity pattern depends on the topology only
-//! (the pattern of [`crate::engine::operators::laplacian::laplacian_pattern`], or of a
-//! tetrahedral complex). So the symbolic analysis (fill-reducing ordering, elimination tree,
-//! supernodes) is done once in [`SymmetricSolver::new`] / [`GeneralSolver::new`], and every step
-//! only refactors the values.
+//! (the pattern of [`crate::engine::operators::laplacian::laplacian_pattern`], or
+//! [`crate::engine::nd::stiffness_pattern`] of a complex in R^n). So the symbolic analysis
+//! (fill-reducing ordering, elimination tree, supernodes) is done once in
+//! [`SymmetricSolver::new`] / [`GeneralSolver::new`], and every step only refactors the values.
 //!
-//! - [`SymmetricSolver`]: sparse Cholesky `A = L L^T` for symmetric positive definite systems
-//!   such as implicit fairing `(M + dt L) x' = M x`.
-//! - [`GeneralSolver`]: sparse LU with partial pivoting for non-symmetric systems such as the
-//!   anisotropic flow `(M + dt W L) x' = M x`.
-//! - [`cg::conjugate_gradient`]: Jacobi-preconditioned conjugate gradients for symmetric
-//!   positive definite systems whose factor would not fit in memory (tetrahedralised volumes).
+//! - [`SymmetricSolver`]: sparse Cholesky `A = L L^T` for symmetric positive definite systems:
+//!   the mesh's implicit fairing `(M + dt L) x' = M x`, and both field flows
+//!   ([`crate::engine::nd::flow`]), isotropic `M + dt L` and anisotropic `M + dt L_g` (a
+//!   per-cell conductance keeps `L_g` PSD), up to
+//!   [`AUTO_CHOLESKY_MAX_VERTICES`](crate::engine::nd::flow::AUTO_CHOLESKY_MAX_VERTICES)
+//!   vertices under the default solver choice.
+//! - [`GeneralSolver`]: sparse LU with partial pivoting for non-symmetric systems: only the
+//!   mesh's anisotropic flow (section 6.3) `(M + dt W L) x' = M x`, whose per-vertex weights
+//!   `W` break the symmetry. No field flow uses it.
+//! - [`cg::conjugate_gradient`]: Jacobi-preconditioned conjugate gradients for the field
+//!   flows' SPD systems above that size, whose factor would not fit in memory (a 128^3
+//!   volume's would take tens of GB).
 //!
 //! Right-hand sides are fields of `N`-vectors stored row-major (`[[f64; N]]`, one row per
 //! unknown), or flat row-major slices of a runtime width; every column is solved at once.
