@@ -28,10 +28,14 @@
 //! a grid one step of `time_step = t` blurs like a heat kernel of standard deviation about
 //! `sqrt(2 t)` spacings.
 //!
-//! Solvers: sparse Cholesky ([`crate::engine::linalg::SymmetricSolver`], the symbolic analysis
-//! done once, each step refactoring the values) or Jacobi-preconditioned conjugate gradients
-//! ([`crate::engine::linalg::cg`]) where a factor would not fit (3D grids). A failed solve is
-//! a [`FieldError::Solve`], never a NaN field; the input is never modified.
+//! Solvers (both flows' systems are SPD; no LU): sparse Cholesky
+//! ([`crate::engine::linalg::SymmetricSolver`], the symbolic analysis done once per flow, each
+//! step refactoring the values) or Jacobi-preconditioned conjugate gradients
+//! ([`crate::engine::linalg::cg`]); [`LinearSolver::Auto`] takes Cholesky up to
+//! [`AUTO_CHOLESKY_MAX_VERTICES`] vertices and CG above (large images, and volumes, whose
+//! factor would not fit). A failed solve is a [`FieldError::Solve`], never a NaN field; the
+//! input is never modified. The connectivity and the matrix pattern are built once per flow
+//! (a grid's from the grid: [`super::grid::GridConnectivity`]).
 
 use rayon::prelude::*;
 
