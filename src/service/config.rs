@@ -37,6 +37,12 @@ pub struct ServiceConfig {
     /// Most triangles one upload may declare or contain (polygons count once per triangle).
     #[arg(long, env = "BELTRAMI_MAX_FACES", default_value_t = 40_000_000)]
     pub max_faces: usize,
+    /// Most samples (pixels or voxels) of one PNG or `.npy` field, read from its header.
+    #[arg(long, env = "BELTRAMI_MAX_FIELD_SAMPLES", default_value_t = crate::engine::io::DEFAULT_MAX_FIELD_SAMPLES)]
+    pub max_field_samples: usize,
+    /// Most values (samples times channels) of one PNG or `.npy` field, read from its header.
+    #[arg(long, env = "BELTRAMI_MAX_FIELD_VALUES", default_value_t = crate::engine::io::DEFAULT_MAX_FIELD_VALUES)]
+    pub max_field_values: usize,
     /// How long a finished job and its result are kept (seconds); then its id answers 410.
     #[arg(long, env = "BELTRAMI_JOB_RETENTION_S", default_value_t = 3600)]
     pub job_retention_s: u64,
@@ -73,6 +79,8 @@ impl Default for ServiceConfig {
             body_limit_bytes: 256 * 1024 * 1024,
             max_vertices: 20_000_000,
             max_faces: 40_000_000,
+            max_field_samples: crate::engine::io::DEFAULT_MAX_FIELD_SAMPLES,
+            max_field_values: crate::engine::io::DEFAULT_MAX_FIELD_VALUES,
             job_retention_s: 3600,
             result_memory_bytes: 4 * 1024 * 1024 * 1024,
             shutdown_grace_s: 30,
@@ -99,6 +107,16 @@ impl ServiceConfig {
         crate::engine::io::ReadLimits {
             max_vertices: self.max_vertices,
             max_triangles: self.max_faces,
+        }
+    }
+    /// The mesh and field limits of a job.
+    pub fn job_limits(&self) -> crate::service::jobs::compute::JobLimits {
+        crate::service::jobs::compute::JobLimits {
+            read: self.read_limits(),
+            field: crate::engine::io::FieldLimits {
+                max_samples: self.max_field_samples,
+                max_values: self.max_field_values,
+            },
         }
     }
 }

@@ -17,7 +17,7 @@
 //! | a face repeating a vertex | 422 | `repeated-vertex` |
 //! | no vertices or no faces | 422 | `empty-mesh` |
 //! | a valid file using an unsupported feature | 422 | `unsupported-feature` |
-//! | more vertices/faces than configured, body too large | 413 | `limit-exceeded` |
+//! | more vertices/faces, field samples/values than configured, body too large | 413 | `limit-exceeded` |
 //! | format not recognised, unknown Content-Type | 415 | `unsupported-media-type` |
 //! | bad query parameter or header | 400 | `invalid-parameter` |
 //! | no acceptable representation | 406 | `not-acceptable` |

@@ -3,7 +3,8 @@
 //! and the problems for unusable uploads.
 
 use super::*;
-use beltrami::engine::io::npy::{Dtype, read_npy, write_npy};
+use beltrami::engine::io::FieldLimits;
+use beltrami::engine::io::npy::{Dtype, Layout, read_npy, write_npy};
 use beltrami::engine::io::png::{PngLayout, read_png, write_png};
 
 /// A deterministic pseudo-random number in [-1, 1).
@@ -59,17 +60,12 @@ async fn smooth(s: &Server, query: &str, content_type: &str, body: Vec<u8>) -> V
 async fn png_8_bit_rgb_and_16_bit_grey_keep_their_layout_and_lose_noise() {
     let s = Server::default().await;
     for (channels, depth, method) in [(3, 8u8, "isotropic"), (1, 16, "anisotropic")] {
-        let layout = PngLayout {
-            height: 24,
-            width: 32,
-            channels,
-            bit_depth: depth,
-        };
+        let layout = PngLayout::new(24, 32, channels, depth);
         let max = layout.max_value();
         let (clean, noisy) = clean_and_noisy(24, 32, channels, max, 0.08);
         let png = write_png(&layout, &noisy).unwrap();
         let out = smooth(&s, &format!("?method={method}"), "image/png", png).await;
-        let back = read_png(&out, 1 << 20).unwrap();
+        let back = read_png(&out, &FieldLimits::default()).unwrap();
         assert_eq!(back.layout, layout, "{method}");
         let (before, after) = (rms(&noisy, &clean), rms(&back.values, &clean));
         assert!(
@@ -86,7 +82,7 @@ async fn npy_images_and_volumes_keep_shape_and_dtype() {
     let (clean, noisy) = clean_and_noisy(16, 20, 2, 1.0, 0.1);
     let npy = write_npy(&[16, 20, 2], Dtype::F4, false, &noisy).unwrap();
     let out = smooth(&s, "?steps=3", "application/x-npy", npy).await;
-    let back = read_npy(&out, 1 << 20).unwrap();
+    let back = read_npy(&out, Layout::Auto, &FieldLimits::default()).unwrap();
     assert_eq!(
         (back.shape.as_slice(), back.dtype),
         ([16, 20, 2].as_slice(), Dtype::F4)
@@ -96,7 +92,7 @@ async fn npy_images_and_volumes_keep_shape_and_dtype() {
     let (clean, noisy) = clean_and_noisy(6 * 8, 9, 1, 1.0, 0.1);
     let npy = write_npy(&[6, 8, 9], Dtype::F4, false, &noisy).unwrap();
     let out = smooth(&s, "", "application/x-npy", npy).await;
-    let back = read_npy(&out, 1 << 20).unwrap();
+    let back = read_npy(&out, Layout::Auto, &FieldLimits::default()).unwrap();
     assert_eq!(
         (back.shape.as_slice(), back.dtype),
         ([6, 8, 9].as_slice(), Dtype::F4)
@@ -108,7 +104,7 @@ async fn npy_images_and_volumes_keep_shape_and_dtype() {
         .collect();
     let npy = write_npy(&[4, 5, 3], Dtype::I2, true, &values).unwrap();
     let out = smooth(&s, "?layout=dhw", "application/x-npy", npy).await;
-    let back = read_npy(&out, 1 << 20).unwrap();
+    let back = read_npy(&out, Layout::Auto, &FieldLimits::default()).unwrap();
     assert_eq!(back.shape, [4, 5, 3]);
     assert_eq!((back.dtype, back.big_endian), (Dtype::I2, true));
 }
@@ -170,12 +166,7 @@ async fn json_complex_in_r5_curvature_and_smoothing() {
 async fn grid_curvature_as_json_and_npz() {
     let s = Server::default().await;
     let (_, noisy) = clean_and_noisy(8, 10, 1, 255.0, 0.05);
-    let layout = PngLayout {
-        height: 8,
-        width: 10,
-        channels: 1,
-        bit_depth: 8,
-    };
+    let layout = PngLayout::new(8, 10, 1, 8);
     let png = write_png(&layout, &noisy).unwrap();
     let r = s
         .post("/v1/fields/curvature", Some("image/png"), png.clone())
@@ -223,12 +214,7 @@ fn npy_header(descr: &str, shape: &str) -> Vec<u8> {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn unusable_fields_are_problems_naming_the_culprit() {
     let s = Server::default().await;
-    let layout = PngLayout {
-        height: 8,
-        width: 8,
-        channels: 3,
-        bit_depth: 8,
-    };
+    let layout = PngLayout::new(8, 8, 3, 8);
     let png = write_png(&layout, &vec![100.0; 192]).unwrap();
     for path in ["/v1/fields/smooth", "/v1/fields/curvature"] {
         // Truncated PNG.
@@ -248,8 +234,10 @@ async fn unusable_fields_are_problems_naming_the_culprit() {
             "limit-exceeded",
         )
         .await;
-        assert_eq!(p["limit"], ServiceConfig::default().max_vertices);
-        assert_eq!(p["width"], 100_000);
+        assert_eq!(p["limit"], ServiceConfig::default().max_field_samples);
+        assert_eq!(p["limit_name"], "max_field_samples");
+        assert_eq!(p["count"], 10_000_000_000u64);
+        assert_eq!(p["shape"], json!([100_000, 100_000]));
         // Not a PNG at all.
         let r = s.post(path, Some("image/png"), b"GIF89a".to_vec()).await;
         problem(r, 400, "invalid-field").await;
@@ -343,6 +331,254 @@ async fn field_jobs_answer_202_and_serve_the_result() {
         .unwrap();
     assert_eq!(r.status(), StatusCode::OK);
     assert_eq!(r.headers()[CONTENT_TYPE], "application/x-npy");
-    let back = read_npy(&r.bytes().await.unwrap(), 1 << 20).unwrap();
+    let back = read_npy(
+        &r.bytes().await.unwrap(),
+        Layout::Auto,
+        &FieldLimits::default(),
+    )
+    .unwrap();
     assert_eq!(back.shape, [12, 12]);
+}
+
+/// Fields have their own limits (`--max-field-samples`, `--max-field-values`), checked from the
+/// header and named in the problem; the mesh limits do not apply to them.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn field_limits_count_samples_and_values_and_name_the_limit() {
+    let s = Server::start(ServiceConfig {
+        max_vertices: 10,
+        max_faces: 10,
+        max_field_samples: 100,
+        max_field_values: 250,
+        ..config()
+    })
+    .await;
+    let png = |h, w, c| write_png(&PngLayout::new(h, w, c, 8), &vec![9.0; h * w * c]).unwrap();
+    let npy = |shape: &[usize]| {
+        let n = shape.iter().product();
+        write_npy(shape, Dtype::F4, false, &vec![0.5; n]).unwrap()
+    };
+    // Within both: 10 x 10 grey (100 samples), 8 x 8 RGB (192 values), far over max_vertices.
+    smooth(&s, "?steps=1", "image/png", png(10, 10, 1)).await;
+    smooth(&s, "?steps=1", "image/png", png(8, 8, 3)).await;
+    smooth(&s, "?steps=1", "application/x-npy", npy(&[4, 5, 5])).await;
+    let cases: [(Vec<u8>, &str, &str, u64, Value, u64); 4] = [
+        (
+            png(11, 10, 1),
+            "image/png",
+            "max_field_samples",
+            110,
+            json!([11, 10]),
+            1,
+        ),
+        (
+            png(10, 10, 3),
+            "image/png",
+            "max_field_values",
+            300,
+            json!([10, 10]),
+            3,
+        ),
+        (
+            npy(&[10, 10, 3]),
+            "application/x-npy",
+            "max_field_values",
+            300,
+            json!([10, 10]),
+            3,
+        ),
+        (
+            npy(&[5, 5, 5]),
+            "application/x-npy",
+            "max_field_samples",
+            125,
+            json!([5, 5, 5]),
+            1,
+        ),
+    ];
+    for (body, media, name, count, shape, channels) in cases {
+        for path in ["/v1/fields/smooth", "/v1/fields/curvature"] {
+            let p = problem(
+                s.post(path, Some(media), body.clone()).await,
+                413,
+                "limit-exceeded",
+            )
+            .await;
+            assert_eq!(p["limit_name"], name, "{p}");
+            assert_eq!(
+                p["limit"],
+                if name == "max_field_samples" {
+                    100
+                } else {
+                    250
+                }
+            );
+            assert_eq!(p["count"], count, "{p}");
+            assert_eq!(p["shape"], shape, "{p}");
+            assert_eq!(p["channels"], channels, "{p}");
+            let detail = p["detail"].as_str().unwrap();
+            assert!(
+                detail.contains(name) && detail.contains(&count.to_string()),
+                "{detail}"
+            );
+        }
+    }
+}
+
+/// Colour type, bit depth and `tRNS` bytes of a PNG, read by the `png` crate itself.
+fn png_header(bytes: &[u8]) -> (png::ColorType, png::BitDepth, Option<Vec<u8>>) {
+    let reader = png::Decoder::new(std::io::Cursor::new(bytes))
+        .read_info()
+        .unwrap();
+    let info = reader.info();
+    (
+        info.color_type,
+        info.bit_depth,
+        info.trns.as_ref().map(|t| t.to_vec()),
+    )
+}
+
+/// A `w x h` PNG straight from the `png` crate, with noisy raw samples.
+fn raw_png(
+    (w, h): (u32, u32),
+    color: png::ColorType,
+    depth: png::BitDepth,
+    palette: Option<Vec<u8>>,
+    trns: Option<Vec<u8>>,
+) -> Vec<u8> {
+    let samples = match color {
+        png::ColorType::Grayscale | png::ColorType::Indexed => 1,
+        png::ColorType::GrayscaleAlpha => 2,
+        png::ColorType::Rgb => 3,
+        png::ColorType::Rgba => 4,
+    };
+    let bits = depth as usize;
+    let row_bytes = (w as usize * samples * bits).div_ceil(8);
+    let entries = palette.as_ref().map_or(usize::MAX, |p| p.len() / 3);
+    let data: Vec<u8> = (0..h as usize * row_bytes)
+        .map(|i| {
+            let byte = (noise(i, 5) * 128.0 + 128.0) as u8;
+            if bits == 8 && entries != usize::MAX {
+                byte % entries as u8
+            } else {
+                byte
+            }
+        })
+        .collect();
+    let mut out = Vec::new();
+    let mut e = png::Encoder::new(&mut out, w, h);
+    e.set_color(color);
+    e.set_depth(depth);
+    if let Some(p) = palette {
+        e.set_palette(p);
+    }
+    if let Some(t) = trns {
+        e.set_trns(t);
+    }
+    let mut writer = e.write_header().unwrap();
+    writer.write_image_data(&data).unwrap();
+    writer.finish().unwrap();
+    out
+}
+
+/// PNG in, PNG out in the same colour type and bit depth, the `tRNS` chunk as it came; a
+/// palette comes back as RGB (RGBA with `tRNS`), as the README says.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn smoothed_pngs_keep_colour_type_bit_depth_and_trns() {
+    use png::{BitDepth as B, ColorType as C};
+    let s = Server::default().await;
+    // 16 colours: any 4-bit index is in the palette.
+    let palette: Vec<u8> = (0..16u8)
+        .flat_map(|i| [i * 16, 255 - i * 16, i * 7])
+        .collect();
+    let cases = [
+        (C::Grayscale, B::One, None, None, (C::Grayscale, B::One)),
+        (C::Grayscale, B::Two, None, None, (C::Grayscale, B::Two)),
+        (C::Grayscale, B::Four, None, None, (C::Grayscale, B::Four)),
+        (C::Grayscale, B::Eight, None, None, (C::Grayscale, B::Eight)),
+        (
+            C::Grayscale,
+            B::Sixteen,
+            None,
+            None,
+            (C::Grayscale, B::Sixteen),
+        ),
+        (
+            C::Grayscale,
+            B::Four,
+            None,
+            Some(vec![0, 3]),
+            (C::Grayscale, B::Four),
+        ),
+        (
+            C::GrayscaleAlpha,
+            B::Eight,
+            None,
+            None,
+            (C::GrayscaleAlpha, B::Eight),
+        ),
+        (
+            C::GrayscaleAlpha,
+            B::Sixteen,
+            None,
+            None,
+            (C::GrayscaleAlpha, B::Sixteen),
+        ),
+        (C::Rgb, B::Eight, None, None, (C::Rgb, B::Eight)),
+        (C::Rgb, B::Sixteen, None, None, (C::Rgb, B::Sixteen)),
+        (C::Rgba, B::Eight, None, None, (C::Rgba, B::Eight)),
+        (
+            C::Rgb,
+            B::Eight,
+            None,
+            Some(vec![0, 10, 0, 20, 0, 30]),
+            (C::Rgb, B::Eight),
+        ),
+        (
+            C::Rgb,
+            B::Sixteen,
+            None,
+            Some(vec![1, 0, 2, 0, 3, 0]),
+            (C::Rgb, B::Sixteen),
+        ),
+        (
+            C::Indexed,
+            B::Four,
+            Some(palette.clone()),
+            None,
+            (C::Rgb, B::Eight),
+        ),
+        (
+            C::Indexed,
+            B::Eight,
+            Some(palette.clone()),
+            Some(vec![0, 128, 255]),
+            (C::Rgba, B::Eight),
+        ),
+    ];
+    for (color, depth, palette, trns, expected) in cases {
+        let input = raw_png((13, 9), color, depth, palette, trns.clone());
+        for method in ["isotropic", "anisotropic"] {
+            let out = smooth(
+                &s,
+                &format!("?method={method}&steps=2"),
+                "image/png",
+                input.clone(),
+            )
+            .await;
+            let (c, d, t) = png_header(&out);
+            assert_eq!((c, d), expected, "{color:?} {depth:?} {method}");
+            if color == C::Indexed {
+                assert_eq!(t, None, "{color:?}: the palette's alphas are a channel");
+            } else {
+                assert_eq!(trns.is_some(), t.is_some(), "{color:?} {depth:?}");
+                assert_eq!(
+                    t,
+                    png_header(&input).2,
+                    "{color:?} {depth:?}: tRNS as it came"
+                );
+            }
+            let back = read_png(&out, &FieldLimits::default()).unwrap();
+            assert_eq!((back.layout.height, back.layout.width), (9, 13));
+        }
+    }
 }

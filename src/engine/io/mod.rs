@@ -65,6 +65,98 @@ impl Default for ReadLimits {
     }
 }
 
+/// Limits the field readers ([`png`], [`npy`]) check from a file's header, before anything is
+/// decoded or allocated. A field of `S` samples (pixels or voxels) and `C` channels becomes a
+/// complex of `S` vertices in R^(2+C) or R^(3+C): `S` sizes its cells, operator and solver, and
+/// `S x C` the values and coordinates.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct FieldLimits {
+    /// Most samples: pixels of an image, voxels of a volume (channels not counted).
+    pub max_samples: usize,
+    /// Most values: samples times channels.
+    pub max_values: usize,
+}
+
+/// [`FieldLimits::max_samples`]'s default: a 4096 x 4096 image or a 256^3 volume.
+pub const DEFAULT_MAX_FIELD_SAMPLES: usize = 1 << 24;
+/// [`FieldLimits::max_values`]'s default: four channels at the default sample limit.
+pub const DEFAULT_MAX_FIELD_VALUES: usize = 1 << 26;
+
+impl Default for FieldLimits {
+    fn default() -> Self {
+        Self {
+            max_samples: DEFAULT_MAX_FIELD_SAMPLES,
+            max_values: DEFAULT_MAX_FIELD_VALUES,
+        }
+    }
+}
+
+/// Which of the [`FieldLimits`] a field exceeds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FieldLimit {
+    Samples,
+    Values,
+}
+
+impl FieldLimit {
+    /// The setting's name: `max_field_samples` or `max_field_values` (the service's flags
+    /// `--max-field-samples`, `--max-field-values`).
+    pub fn name(self) -> &'static str {
+        match self {
+            FieldLimit::Samples => "max_field_samples",
+            FieldLimit::Values => "max_field_values",
+        }
+    }
+
+    fn counted(self) -> &'static str {
+        match self {
+            FieldLimit::Samples => "samples (pixels or voxels)",
+            FieldLimit::Values => "values (samples x channels)",
+        }
+    }
+}
+
+/// A field over one of the [`FieldLimits`], as its header declares it.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error(
+    "the field of shape {shape:?} with {channels} channel(s) has {count} {counted}, more than the limit {name} = {limit}",
+    counted = which.counted(),
+    name = which.name()
+)]
+pub struct FieldTooLarge {
+    pub which: FieldLimit,
+    /// The spatial shape (`[H, W]` or `[D, H, W]`).
+    pub shape: Vec<u64>,
+    pub channels: u64,
+    /// The samples or values the field has.
+    pub count: u64,
+    pub limit: usize,
+}
+
+impl FieldLimits {
+    /// Checks a field of spatial `shape` and `channels` channels (saturating products, so a
+    /// header's absurd sizes are refused, not wrapped).
+    pub fn check(&self, shape: &[u64], channels: u64) -> Result<(), FieldTooLarge> {
+        let samples = shape.iter().fold(1u64, |a, &s| a.saturating_mul(s));
+        let values = samples.saturating_mul(channels);
+        let over = |which, count: u64, limit: usize| {
+            (count > limit as u64).then(|| FieldTooLarge {
+                which,
+                shape: shape.to_vec(),
+                channels,
+                count,
+                limit,
+            })
+        };
+        match over(FieldLimit::Samples, samples, self.max_samples)
+            .or_else(|| over(FieldLimit::Values, values, self.max_values))
+        {
+            Some(e) => Err(e),
+            None => Ok(()),
+        }
+    }
+}
+
 /// A triangle mesh as read from a file, before validation by [`crate::engine::TriMesh::new`].
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct ReadMesh {

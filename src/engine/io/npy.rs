@@ -7,8 +7,9 @@
 //! - Dtypes: `f4`, `f8`, `u1`, `i1`, `u2`, `i2`, `u4`, `i4`, `u8`, `i8` and `b1`, little- or
 //!   big-endian. Other dtypes (complex, strings, objects, `f2`) are refused with their name.
 //! - Order: C order only; a Fortran-order array is refused (`np.ascontiguousarray` converts it).
-//! - The header's shape is checked against `max_voxels` (the number of elements, channels
-//!   included) and the data's length against the shape *before* anything is allocated.
+//! - The header's shape, read as a grid by the [`Layout`], is checked against the
+//!   [`FieldLimits`] (samples, and samples x channels) and the data's length against the shape
+//!   *before* anything is allocated.
 //! - NaN and infinite values are refused with the element's flat (C-order) index.
 //! - Writing ([`write_npy`]) gives the same shape, dtype and endianness; integer dtypes round
 //!   to the nearest value and clamp to the type's range.
@@ -16,6 +17,8 @@
 use std::io::Write;
 
 use thiserror::Error;
+
+use super::{FieldLimits, FieldTooLarge};
 
 /// Why a `.npy` was not read or written.
 #[derive(Debug, Clone, PartialEq, Eq, Error)]
@@ -45,9 +48,9 @@ pub enum NpyError {
         "the array is in Fortran order; only C order is read (np.ascontiguousarray converts it)"
     )]
     FortranOrder,
-    /// More elements than allowed.
-    #[error("the array has {count} elements, more than the limit of {limit}")]
-    TooLarge { count: u64, limit: usize },
+    /// More samples or values than the [`FieldLimits`] allow.
+    #[error(transparent)]
+    TooLarge(#[from] FieldTooLarge),
     /// NaN or infinity.
     #[error("element {index} (flat C-order index) is not finite ({value})")]
     NonFinite { index: usize, value: String },
@@ -147,10 +150,12 @@ impl Dtype {
     }
 }
 
-/// A decoded array: `values` in C order, `shape` as in the file.
+/// A decoded array: `values` in C order, `shape` as in the file, `grid` as the [`Layout`] reads
+/// it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct NpyField {
     pub shape: Vec<usize>,
+    pub grid: GridShape,
     pub dtype: Dtype,
     pub big_endian: bool,
     pub values: Vec<f64>,
@@ -240,8 +245,9 @@ fn decode(chunk: &[u8], dtype: Dtype, big: bool) -> f64 {
     }
 }
 
-/// Reads a `.npy` (module docs), refusing arrays over `max_voxels` elements before allocating.
-pub fn read_npy(bytes: &[u8], max_voxels: usize) -> Result<NpyField, NpyError> {
+/// Reads a `.npy` as a grid by `layout` (module docs), refusing arrays over `limits` before
+/// allocating.
+pub fn read_npy(bytes: &[u8], layout: Layout, limits: &FieldLimits) -> Result<NpyField, NpyError> {
     let mut rest = bytes;
     let header = npyz::NpyHeader::from_reader(&mut rest).map_err(|e| {
         if e.kind() == std::io::ErrorKind::UnexpectedEof {
@@ -264,16 +270,21 @@ pub fn read_npy(bytes: &[u8], max_voxels: usize) -> Result<NpyField, NpyError> {
                 .to_string(),
         });
     }
-    let count = shape64
+    // The shape as a grid (saturated: a header's sizes may not fit in usize) and its limits.
+    let saturated: Vec<usize> = shape64
         .iter()
-        .try_fold(1u64, |acc, &s| acc.checked_mul(s))
-        .unwrap_or(u64::MAX);
-    if count > max_voxels as u64 {
-        return Err(NpyError::TooLarge {
-            count,
-            limit: max_voxels,
-        });
-    }
+        .map(|&s| usize::try_from(s).unwrap_or(usize::MAX))
+        .collect();
+    let grid = grid_shape(&saturated, layout).map_err(|e| match e {
+        NpyError::Shape { reason, .. } => NpyError::Shape {
+            shape: shape64.clone(),
+            reason,
+        },
+        e => e,
+    })?;
+    let spatial: Vec<u64> = grid.spatial.iter().map(|&s| s as u64).collect();
+    limits.check(&spatial, grid.channels as u64)?;
+    let count = shape64.iter().product::<u64>();
     if npy.order() == npyz::Order::Fortran && shape64.iter().filter(|&&s| s > 1).count() > 1 {
         return Err(NpyError::FortranOrder);
     }
@@ -298,7 +309,8 @@ pub fn read_npy(bytes: &[u8], max_voxels: usize) -> Result<NpyField, NpyError> {
         values.push(v);
     }
     Ok(NpyField {
-        shape: shape64.iter().map(|&s| s as usize).collect(),
+        shape: saturated,
+        grid,
         dtype,
         big_endian,
         values,
@@ -384,6 +396,14 @@ pub fn write_npy(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::engine::io::FieldLimit;
+
+    fn limits(most: usize) -> FieldLimits {
+        FieldLimits {
+            max_samples: most,
+            max_values: most,
+        }
+    }
 
     fn header(descr: &str, shape: &str, fortran: bool) -> Vec<u8> {
         let dict = format!(
@@ -414,7 +434,7 @@ mod tests {
         ] {
             for big in [false, true] {
                 let bytes = write_npy(&[2, 3, 4], dtype, big, &values).unwrap();
-                let back = read_npy(&bytes, 100).unwrap();
+                let back = read_npy(&bytes, Layout::Auto, &limits(100)).unwrap();
                 assert_eq!(back.shape, [2, 3, 4]);
                 assert_eq!(back.dtype, dtype);
                 assert_eq!(back.big_endian, big && dtype.size() > 1);
@@ -423,7 +443,7 @@ mod tests {
         }
         let bytes = write_npy(&[2, 2], Dtype::U1, false, &[-5.0, 1.6, 255.4, 900.0]).unwrap();
         assert_eq!(
-            read_npy(&bytes, 10).unwrap().values,
+            read_npy(&bytes, Layout::Auto, &limits(10)).unwrap().values,
             [0.0, 2.0, 255.0, 255.0]
         );
     }
@@ -434,7 +454,7 @@ mod tests {
         for v in [1u16, 2, 300, 65535] {
             bytes.extend_from_slice(&v.to_be_bytes());
         }
-        let f = read_npy(&bytes, 10).unwrap();
+        let f = read_npy(&bytes, Layout::Auto, &limits(10)).unwrap();
         assert_eq!(f.values, [1.0, 2.0, 300.0, 65535.0]);
         assert_eq!(f.dtype, Dtype::U2);
     }
@@ -446,30 +466,92 @@ mod tests {
             nan.extend_from_slice(&f64::to_le_bytes(v));
         }
         assert!(matches!(
-            read_npy(&nan, 10),
+            read_npy(&nan, Layout::Auto, &limits(10)),
             Err(NpyError::NonFinite { index: 2, .. })
         ));
         let mut complex = header("<c16", "(2, 2)", false);
         complex.extend_from_slice(&[0; 64]);
-        assert!(matches!(read_npy(&complex, 10), Err(NpyError::Dtype(d)) if d.contains("c16")));
+        assert!(
+            matches!(read_npy(&complex, Layout::Auto, &limits(10)), Err(NpyError::Dtype(d)) if d.contains("c16"))
+        );
         let mut rank1 = header("<f8", "(4,)", false);
         rank1.extend_from_slice(&[0; 32]);
-        assert!(matches!(read_npy(&rank1, 10), Err(NpyError::Shape { .. })));
+        assert!(matches!(
+            read_npy(&rank1, Layout::Auto, &limits(10)),
+            Err(NpyError::Shape { .. })
+        ));
         // A huge claimed shape with no data: refused by the limit, nothing allocated.
         let huge = header("<f8", "(100000, 100000, 3)", false);
-        assert!(matches!(
-            read_npy(&huge, 1000),
-            Err(NpyError::TooLarge { .. })
-        ));
+        match read_npy(&huge, Layout::Auto, &limits(1000)) {
+            Err(NpyError::TooLarge(e)) => {
+                assert_eq!(e.which, FieldLimit::Samples);
+                assert_eq!((e.count, e.limit), (10_000_000_000, 1000));
+                assert_eq!(
+                    (e.shape.as_slice(), e.channels),
+                    ([100_000, 100_000].as_slice(), 3)
+                );
+            }
+            other => panic!("{other:?}"),
+        }
         let short = header("<f8", "(2, 2)", false);
         assert!(matches!(
-            read_npy(&short, 10),
+            read_npy(&short, Layout::Auto, &limits(10)),
             Err(NpyError::Truncated { .. })
         ));
         let mut fortran = header("<f8", "(2, 2)", true);
         fortran.extend_from_slice(&[0; 32]);
-        assert_eq!(read_npy(&fortran, 10), Err(NpyError::FortranOrder));
-        assert!(matches!(read_npy(b"\x93NUM", 10), Err(NpyError::Header(_))));
+        assert_eq!(
+            read_npy(&fortran, Layout::Auto, &limits(10)),
+            Err(NpyError::FortranOrder)
+        );
+        assert!(matches!(
+            read_npy(b"\x93NUM", Layout::Auto, &limits(10)),
+            Err(NpyError::Header(_))
+        ));
+    }
+
+    /// Samples are pixels or voxels; values count the channels too; both from the header alone.
+    #[test]
+    fn limits_count_samples_and_values_by_the_layout() {
+        let (samples, values) = (
+            FieldLimits {
+                max_samples: 99,
+                max_values: 1000,
+            },
+            FieldLimits {
+                max_samples: 100,
+                max_values: 399,
+            },
+        );
+        let image = header("<f8", "(10, 10, 4)", false);
+        let volume = header("<f8", "(4, 5, 5)", false);
+        let which = |bytes: &[u8], layout, l: &FieldLimits| match read_npy(bytes, layout, l) {
+            Err(NpyError::TooLarge(e)) => Some((e.which, e.count)),
+            Err(NpyError::Truncated { .. }) => None,
+            other => panic!("{other:?}"),
+        };
+        assert_eq!(
+            which(&image, Layout::Auto, &samples),
+            Some((FieldLimit::Samples, 100))
+        );
+        assert_eq!(
+            which(&image, Layout::Auto, &values),
+            Some((FieldLimit::Values, 400))
+        );
+        // The same 400 elements as a 10 x 10 x 4 volume of one channel: 400 samples.
+        assert_eq!(
+            which(&image, Layout::Dhw, &values),
+            Some((FieldLimit::Samples, 400))
+        );
+        // Within both limits the header passes and the missing data is what is wrong.
+        assert_eq!(which(&volume, Layout::Auto, &values), None);
+        let message = read_npy(&image, Layout::Auto, &values)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            message.contains("400") && message.contains("max_field_values = 399"),
+            "{message}"
+        );
     }
 
     #[test]

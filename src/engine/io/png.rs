@@ -1,18 +1,30 @@
-//! PNG images as fields: bytes in, a flat row-major `H x W x C` array of `f64` out, and back.
+//! PNG images as fields: bytes in, a flat row-major `H x W x C` array of `f64` out, and back
+//! in the input's colour type and bit depth.
 //!
-//! - Colour types: grey (C = 1), grey + alpha (2), RGB (3), RGBA (4); 8 and 16 bit. A palette
-//!   image is expanded to RGB (RGBA with a `tRNS` chunk), grey below 8 bits to 8 bits, and a
-//!   `tRNS` chunk on grey or RGB adds an alpha channel; the layout ([`PngLayout`]) records what
-//!   was decoded, so a written image has that size, channel count and bit depth.
-//! - Values are in the sample's own units: `0..=255` (8 bit) or `0..=65535` (16 bit). The writer
-//!   rounds to the nearest integer and clamps to that range.
-//! - The size is read from the `IHDR` header and checked against `max_pixels` *before* the
-//!   decoder allocates anything (a small file claiming a huge image, a decompression bomb, is
-//!   refused from its first 33 bytes).
+//! - Colour types and depths are kept: grey (C = 1) at 1, 2, 4, 8 or 16 bits, grey + alpha
+//!   (2), RGB (3) and RGBA (4) at 8 or 16 bits. Values are in the sample's own units,
+//!   `0..=2^depth - 1` (`0..=15` for 4-bit grey, `0..=65535` for 16 bits); the writer rounds to
+//!   the nearest integer and clamps to that range, so a 1-bit image comes back 1-bit, each
+//!   pixel 0 or 1 by whether its smoothed value is below one half.
+//! - A `tRNS` chunk on grey or RGB (a colour key: pixels of exactly that colour are
+//!   transparent) adds no channel: the colour channels are the field, and the chunk is written
+//!   back unchanged ([`PngLayout::transparent`]). Pixels that the smoothing moves onto or off
+//!   the key colour change transparency accordingly.
+//! - A palette image is expanded to RGB (RGBA when it has a `tRNS` chunk, whose per-entry
+//!   alphas are a real channel) and written back as 8-bit RGB(A), not re-quantised to a
+//!   palette ([`PngLayout::from_palette`]): smoothed colours are rarely in the palette.
+//! - Not kept: interlacing (written non-interlaced, same pixels) and ancillary chunks other
+//!   than `tRNS` (gamma, colour profile, physical size, text).
+//! - The size is read from the `IHDR` header and checked against the [`FieldLimits`] *before*
+//!   the decoder allocates anything (a small file claiming a huge image, a decompression bomb,
+//!   is refused from its first 33 bytes); a palette image whose `tRNS` makes it RGBA is checked
+//!   again with four channels before its pixels are decoded.
 
 use std::io::Cursor;
 
 use thiserror::Error;
+
+use super::{FieldLimits, FieldTooLarge};
 
 /// PNG's 8-byte signature.
 const SIGNATURE: [u8; 8] = [137, 80, 78, 71, 13, 10, 26, 10];
@@ -26,16 +38,9 @@ pub enum PngError {
     /// The data ends early.
     #[error("truncated PNG: {0}")]
     Truncated(String),
-    /// The header claims more pixels than allowed.
-    #[error(
-        "the PNG is {width} x {height} = {pixels} pixels, more than the limit of {limit} pixels"
-    )]
-    TooLarge {
-        width: u64,
-        height: u64,
-        pixels: u64,
-        limit: usize,
-    },
+    /// The header declares more pixels or values than the [`FieldLimits`] allow.
+    #[error(transparent)]
+    TooLarge(#[from] FieldTooLarge),
     /// The data is not a valid PNG (bad chunk, CRC, compressed stream, header field).
     #[error("invalid PNG: {0}")]
     Invalid(String),
@@ -49,16 +54,33 @@ pub enum PngError {
 pub struct PngLayout {
     pub height: usize,
     pub width: usize,
-    /// 1 grey, 2 grey + alpha, 3 RGB, 4 RGBA.
+    /// Channels of the values: 1 grey, 2 grey + alpha, 3 RGB, 4 RGBA.
     pub channels: usize,
-    /// 8 or 16.
+    /// Bits per sample: 1, 2 or 4 (grey only), 8 or 16.
     pub bit_depth: u8,
+    /// The `tRNS` colour key of a grey (first entry) or RGB image, in sample units, written
+    /// back as it came.
+    pub transparent: Option<[u16; 3]>,
+    /// The input was a palette image, expanded to 8-bit RGB(A) (module docs); informative.
+    pub from_palette: bool,
 }
 
 impl PngLayout {
-    /// The largest sample value: 255 or 65535.
+    /// A layout without `tRNS`, not from a palette.
+    pub fn new(height: usize, width: usize, channels: usize, bit_depth: u8) -> Self {
+        Self {
+            height,
+            width,
+            channels,
+            bit_depth,
+            transparent: None,
+            from_palette: false,
+        }
+    }
+
+    /// The largest sample value, `2^bit_depth - 1`: 1, 3, 15, 255 or 65535.
     pub fn max_value(&self) -> f64 {
-        if self.bit_depth == 16 { 65535.0 } else { 255.0 }
+        ((1u32 << self.bit_depth.min(16)) - 1) as f64
     }
 
     pub fn sample_count(&self) -> usize {
@@ -73,8 +95,31 @@ pub struct PngField {
     pub values: Vec<f64>,
 }
 
-/// The image size from the `IHDR` chunk, checking the signature and the length on the way.
-pub fn png_dimensions(bytes: &[u8]) -> Result<(u32, u32), PngError> {
+/// What the `IHDR` chunk says.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct PngHeader {
+    pub width: u32,
+    pub height: u32,
+    pub bit_depth: u8,
+    /// PNG's colour type code: 0 grey, 2 RGB, 3 palette, 4 grey + alpha, 6 RGBA.
+    pub color_type: u8,
+}
+
+impl PngHeader {
+    /// Channels of the decoded values; a palette counts 3 (4 once a `tRNS` chunk is seen).
+    pub fn channels(&self) -> Result<usize, PngError> {
+        match self.color_type {
+            0 => Ok(1),
+            2 | 3 => Ok(3),
+            4 => Ok(2),
+            6 => Ok(4),
+            c => Err(PngError::Invalid(format!("unknown colour type {c}"))),
+        }
+    }
+}
+
+/// The `IHDR` chunk, checking the signature and the length on the way.
+pub fn png_header(bytes: &[u8]) -> Result<PngHeader, PngError> {
     let head = bytes.len().min(8);
     if bytes[..head] != SIGNATURE[..head] {
         return Err(PngError::NotPng);
@@ -96,7 +141,12 @@ pub fn png_dimensions(bytes: &[u8]) -> Result<(u32, u32), PngError> {
             "the header gives a size of {width} x {height}"
         )));
     }
-    Ok((width, height))
+    Ok(PngHeader {
+        width,
+        height,
+        bit_depth: bytes[24],
+        color_type: bytes[25],
+    })
 }
 
 fn decoding_error(e: png::DecodingError) -> PngError {
@@ -118,63 +168,103 @@ fn decoding_error(e: png::DecodingError) -> PngError {
     }
 }
 
-/// Decodes a PNG (module docs), refusing images over `max_pixels` before decoding.
-pub fn read_png(bytes: &[u8], max_pixels: usize) -> Result<PngField, PngError> {
-    let (width, height) = png_dimensions(bytes)?;
-    let pixels = u64::from(width) * u64::from(height);
-    if pixels > max_pixels as u64 {
-        return Err(PngError::TooLarge {
-            width: width.into(),
-            height: height.into(),
-            pixels,
-            limit: max_pixels,
-        });
+/// Sample `i` of a row packed at `depth` bits (1, 2, 4, 8 or 16; big-endian, most significant
+/// bits first).
+#[inline]
+fn sample(row: &[u8], i: usize, depth: u8) -> u16 {
+    match depth {
+        16 => u16::from_be_bytes([row[2 * i], row[2 * i + 1]]),
+        8 => u16::from(row[i]),
+        d => {
+            let bit = i * usize::from(d);
+            let shift = 8 - usize::from(d) - bit % 8;
+            u16::from((row[bit / 8] >> shift) & ((1u8 << d) - 1))
+        }
     }
-    // The decoder's own allocation limit: the decoded image (at most 8 bytes a pixel) plus room
-    // for ancillary chunks.
-    let limits = png::Limits {
+}
+
+/// Decodes a PNG (module docs), refusing images over `limits` before decoding.
+pub fn read_png(bytes: &[u8], limits: &FieldLimits) -> Result<PngField, PngError> {
+    let header = png_header(bytes)?;
+    let shape = [u64::from(header.height), u64::from(header.width)];
+    limits.check(&shape, header.channels()? as u64)?;
+    let pixels = shape[0] * shape[1];
+    // The decoder's own allocation limit: the raw image (at most 8 bytes a pixel) plus room for
+    // ancillary chunks.
+    let decoder_limits = png::Limits {
         bytes: (pixels as usize).saturating_mul(8).saturating_add(16 << 20),
     };
-    let mut decoder = png::Decoder::new_with_limits(Cursor::new(bytes), limits);
-    decoder.set_transformations(png::Transformations::EXPAND);
+    let mut decoder = png::Decoder::new_with_limits(Cursor::new(bytes), decoder_limits);
+    decoder.set_transformations(png::Transformations::IDENTITY);
     let mut reader = decoder.read_info().map_err(decoding_error)?;
-    let (color, depth) = reader.output_color_type();
-    let channels = color.samples();
-    let bit_depth = match depth {
-        png::BitDepth::Sixteen => 16,
-        png::BitDepth::Eight => 8,
-        other => {
+    let info = reader.info();
+    let (color, depth) = (info.color_type, info.bit_depth as u8);
+    let trns = info.trns.as_ref().map(|t| t.to_vec());
+    let palette = info.palette.as_ref().map(|p| p.to_vec());
+    // The decoder keeps a colour key's low bytes only below 16 bits.
+    let key = |count: usize| -> Result<Option<[u16; 3]>, PngError> {
+        let Some(t) = &trns else { return Ok(None) };
+        let width = if depth == 16 { 2 } else { 1 };
+        if t.len() != width * count {
             return Err(PngError::Invalid(format!(
-                "unexpected decoded bit depth {other:?}"
+                "a tRNS chunk of {} bytes for {count} channel(s)",
+                t.len()
             )));
+        }
+        let mut k = [0u16; 3];
+        for (c, bytes) in t.chunks_exact(width).enumerate() {
+            k[c] = bytes.iter().fold(0, |v, &b| v << 8 | u16::from(b));
+        }
+        Ok(Some(k))
+    };
+    let (channels, transparent) = match color {
+        png::ColorType::Grayscale => (1, key(1)?),
+        png::ColorType::Rgb => (3, key(3)?),
+        png::ColorType::GrayscaleAlpha => (2, None),
+        png::ColorType::Rgba => (4, None),
+        png::ColorType::Indexed => {
+            let channels = if trns.is_some() { 4 } else { 3 };
+            limits.check(&shape, channels as u64)?;
+            (channels, None)
         }
     };
     let size = reader
         .output_buffer_size()
         .ok_or_else(|| PngError::Invalid("the image is too large to decode".to_string()))?;
     let mut buffer = vec![0u8; size];
-    let info = reader.next_frame(&mut buffer).map_err(decoding_error)?;
-    let layout = PngLayout {
-        height: info.height as usize,
-        width: info.width as usize,
-        channels,
-        bit_depth,
-    };
-    let line = info.line_size;
-    let row_samples = layout.width * channels;
-    let mut values = Vec::with_capacity(layout.sample_count());
-    for y in 0..layout.height {
-        let row = &buffer[y * line..y * line + line];
-        if bit_depth == 16 {
-            values.extend(
-                row.chunks_exact(2)
-                    .take(row_samples)
-                    .map(|b| f64::from(u16::from_be_bytes([b[0], b[1]]))),
-            );
+    let frame = reader.next_frame(&mut buffer).map_err(decoding_error)?;
+    let (height, width) = (frame.height as usize, frame.width as usize);
+    let line = frame.line_size;
+    let mut values = Vec::with_capacity(height * width * channels);
+    for y in 0..height {
+        let row = &buffer[y * line..(y + 1) * line];
+        if let Some(palette) = &palette {
+            let alphas = trns.as_deref().unwrap_or(&[]);
+            for x in 0..width {
+                let index = usize::from(sample(row, x, depth));
+                let rgb = palette.get(3 * index..3 * index + 3).ok_or_else(|| {
+                    PngError::Invalid(format!(
+                        "palette index {index} of a {}-entry palette",
+                        palette.len() / 3
+                    ))
+                })?;
+                values.extend(rgb.iter().map(|&c| f64::from(c)));
+                if channels == 4 {
+                    values.push(f64::from(alphas.get(index).copied().unwrap_or(255)));
+                }
+            }
         } else {
-            values.extend(row[..row_samples].iter().map(|&b| f64::from(b)));
+            values.extend((0..width * channels).map(|i| f64::from(sample(row, i, depth))));
         }
     }
+    let layout = PngLayout {
+        height,
+        width,
+        channels,
+        bit_depth: if palette.is_some() { 8 } else { depth },
+        transparent,
+        from_palette: palette.is_some(),
+    };
     Ok(PngField { layout, values })
 }
 
@@ -197,6 +287,27 @@ pub fn write_png(layout: &PngLayout, values: &[f64]) -> Result<Vec<u8>, PngError
         4 => png::ColorType::Rgba,
         c => return Err(PngError::Write(format!("{c} channels (1 to 4 allowed)"))),
     };
+    let depth = match (layout.bit_depth, layout.channels) {
+        (1, 1) => png::BitDepth::One,
+        (2, 1) => png::BitDepth::Two,
+        (4, 1) => png::BitDepth::Four,
+        (8, _) => png::BitDepth::Eight,
+        (16, _) => png::BitDepth::Sixteen,
+        (d, c) => {
+            return Err(PngError::Write(format!(
+                "bit depth {d} with {c} channels (1, 2 and 4 bits are grey only)"
+            )));
+        }
+    };
+    let trns: Option<Vec<u8>> = match (layout.transparent, layout.channels) {
+        (None, _) => None,
+        (Some(k), c @ (1 | 3)) => Some(k[..c].iter().flat_map(|v| v.to_be_bytes()).collect()),
+        (Some(_), c) => {
+            return Err(PngError::Write(format!(
+                "a tRNS colour key with {c} channels (grey or RGB only)"
+            )));
+        }
+    };
     let (width, height) = match (u32::try_from(layout.width), u32::try_from(layout.height)) {
         (Ok(w), Ok(h)) if w > 0 && h > 0 => (w, h),
         _ => {
@@ -209,27 +320,39 @@ pub fn write_png(layout: &PngLayout, values: &[f64]) -> Result<Vec<u8>, PngError
     let max = layout.max_value();
     let quantise = |v: f64| {
         if v.is_nan() {
-            0.0
+            0
         } else {
-            v.round().clamp(0.0, max)
+            v.round().clamp(0.0, max) as u16
         }
     };
-    let data: Vec<u8> = if layout.bit_depth == 16 {
-        values
+    let data: Vec<u8> = match layout.bit_depth {
+        16 => values
             .iter()
-            .flat_map(|&v| (quantise(v) as u16).to_be_bytes())
-            .collect()
-    } else {
-        values.iter().map(|&v| quantise(v) as u8).collect()
+            .flat_map(|&v| quantise(v).to_be_bytes())
+            .collect(),
+        8 => values.iter().map(|&v| quantise(v) as u8).collect(),
+        d => {
+            // Grey below 8 bits: each row packed most significant bits first, padded to a byte.
+            let per_byte = 8 / usize::from(d);
+            values
+                .chunks_exact(layout.width)
+                .flat_map(|row| {
+                    row.chunks(per_byte).map(|group| {
+                        group.iter().enumerate().fold(0u8, |byte, (k, &v)| {
+                            byte | ((quantise(v) as u8) << (8 - usize::from(d) * (k + 1)))
+                        })
+                    })
+                })
+                .collect()
+        }
     };
     let mut out = Vec::with_capacity(data.len() / 2 + 1024);
     let mut encoder = png::Encoder::new(&mut out, width, height);
     encoder.set_color(color);
-    encoder.set_depth(if layout.bit_depth == 16 {
-        png::BitDepth::Sixteen
-    } else {
-        png::BitDepth::Eight
-    });
+    encoder.set_depth(depth);
+    if let Some(trns) = trns {
+        encoder.set_trns(trns);
+    }
     let write_error = |e: png::EncodingError| PngError::Write(e.to_string());
     let mut writer = encoder.write_header().map_err(write_error)?;
     writer.write_image_data(&data).map_err(write_error)?;
@@ -240,29 +363,194 @@ pub fn write_png(layout: &PngLayout, values: &[f64]) -> Result<Vec<u8>, PngError
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::engine::io::FieldLimit;
 
     fn layout(h: usize, w: usize, c: usize, d: u8) -> PngLayout {
-        PngLayout {
-            height: h,
-            width: w,
-            channels: c,
-            bit_depth: d,
+        PngLayout::new(h, w, c, d)
+    }
+
+    fn limits(most: usize) -> FieldLimits {
+        FieldLimits {
+            max_samples: most,
+            max_values: most,
         }
     }
 
+    /// Colour type, bit depth and `tRNS` bytes of a PNG, as an independent decoder reads them.
+    fn raw_header(bytes: &[u8]) -> (png::ColorType, png::BitDepth, Option<Vec<u8>>) {
+        let reader = png::Decoder::new(Cursor::new(bytes)).read_info().unwrap();
+        let info = reader.info();
+        (
+            info.color_type,
+            info.bit_depth,
+            info.trns.as_ref().map(|t| t.to_vec()),
+        )
+    }
+
+    /// Encodes raw samples with the `png` crate itself (palette and `tRNS` as given).
+    fn encode(
+        (w, h): (u32, u32),
+        color: png::ColorType,
+        depth: png::BitDepth,
+        palette: Option<Vec<u8>>,
+        trns: Option<Vec<u8>>,
+        data: &[u8],
+    ) -> Vec<u8> {
+        let mut out = Vec::new();
+        let mut e = png::Encoder::new(&mut out, w, h);
+        e.set_color(color);
+        e.set_depth(depth);
+        if let Some(p) = palette {
+            e.set_palette(p);
+        }
+        if let Some(t) = trns {
+            e.set_trns(t);
+        }
+        let mut writer = e.write_header().unwrap();
+        writer.write_image_data(data).unwrap();
+        writer.finish().unwrap();
+        out
+    }
+
     #[test]
-    fn round_trips_every_channel_count_and_depth() {
+    fn round_trips_every_colour_type_and_depth() {
+        let mut layouts = vec![layout(3, 5, 1, 1), layout(3, 5, 1, 2), layout(3, 5, 1, 4)];
         for channels in 1..=4 {
             for depth in [8u8, 16] {
-                let l = layout(3, 5, channels, depth);
-                let values: Vec<f64> = (0..l.sample_count())
-                    .map(|i| (i * 37 % 256) as f64 * if depth == 16 { 200.0 } else { 1.0 })
-                    .collect();
-                let bytes = write_png(&l, &values).unwrap();
-                let back = read_png(&bytes, 100).unwrap();
-                assert_eq!(back.layout, l);
-                assert_eq!(back.values, values);
+                layouts.push(layout(3, 5, channels, depth));
             }
+        }
+        for (c, d, key) in [(1, 8, [7, 0, 0]), (1, 4, [3, 0, 0]), (3, 16, [1, 2, 600])] {
+            layouts.push(PngLayout {
+                transparent: Some(key),
+                ..layout(3, 5, c, d)
+            });
+        }
+        for l in layouts {
+            let max = l.max_value() as usize;
+            let values: Vec<f64> = (0..l.sample_count())
+                .map(|i| ((i * 37 + 11) % (max + 1)) as f64)
+                .collect();
+            let bytes = write_png(&l, &values).unwrap();
+            let back = read_png(&bytes, &limits(100)).unwrap();
+            assert_eq!(back.layout, l);
+            assert_eq!(back.values, values, "{l:?}");
+        }
+    }
+
+    /// Files from an independent encoder keep their colour type, bit depth and `tRNS` chunk
+    /// through a read and a write; a palette comes back as RGB(A).
+    #[test]
+    fn foreign_files_come_back_in_their_colour_type_and_depth() {
+        use png::{BitDepth as B, ColorType as C};
+        // 4-bit grey, 3 x 2: samples 0, 5, 15 / 9, 1, 14 (rows padded to a byte).
+        let grey4 = encode(
+            (3, 2),
+            C::Grayscale,
+            B::Four,
+            None,
+            None,
+            &[0x05, 0xF0, 0x91, 0xE0],
+        );
+        // 8-bit grey with the colour key 200.
+        let grey_key = encode(
+            (2, 2),
+            C::Grayscale,
+            B::Eight,
+            None,
+            Some(vec![0, 200]),
+            &[200, 10, 20, 200],
+        );
+        // 8-bit RGB with a colour key.
+        let rgb_key = encode(
+            (2, 1),
+            C::Rgb,
+            B::Eight,
+            None,
+            Some(vec![0, 1, 0, 2, 0, 3]),
+            &[1, 2, 3, 50, 60, 70],
+        );
+        // 2-bit palette of three colours, the second half transparent.
+        let palette = vec![255, 0, 0, 0, 255, 0, 0, 0, 255];
+        let indexed = |trns| {
+            encode(
+                (4, 1),
+                C::Indexed,
+                B::Two,
+                Some(palette.clone()),
+                trns,
+                &[0x24],
+            )
+        };
+        let cases = [
+            (
+                grey4,
+                1,
+                4,
+                None,
+                vec![0.0, 5.0, 15.0, 9.0, 1.0, 14.0],
+                C::Grayscale,
+                B::Four,
+            ),
+            (
+                grey_key,
+                1,
+                8,
+                Some([200, 0, 0]),
+                vec![200.0, 10.0, 20.0, 200.0],
+                C::Grayscale,
+                B::Eight,
+            ),
+            (
+                rgb_key,
+                3,
+                8,
+                Some([1, 2, 3]),
+                vec![1.0, 2.0, 3.0, 50.0, 60.0, 70.0],
+                C::Rgb,
+                B::Eight,
+            ),
+            (
+                indexed(None),
+                3,
+                8,
+                None,
+                // Indices 0, 2, 1, 0.
+                vec![
+                    255.0, 0.0, 0.0, 0.0, 0.0, 255.0, 0.0, 255.0, 0.0, 255.0, 0.0, 0.0,
+                ],
+                C::Rgb,
+                B::Eight,
+            ),
+            (
+                indexed(Some(vec![255, 128])),
+                4,
+                8,
+                None,
+                vec![
+                    255.0, 0.0, 0.0, 255.0, 0.0, 0.0, 255.0, 255.0, 0.0, 255.0, 0.0, 128.0, 255.0,
+                    0.0, 0.0, 255.0,
+                ],
+                C::Rgba,
+                B::Eight,
+            ),
+        ];
+        for (bytes, channels, depth, key, values, color, bit_depth) in cases {
+            let field = read_png(&bytes, &limits(100)).unwrap();
+            assert_eq!(field.layout.channels, channels, "{color:?}");
+            assert_eq!(field.layout.bit_depth, depth, "{color:?}");
+            assert_eq!(field.layout.transparent, key, "{color:?}");
+            assert_eq!(field.values, values, "{color:?}");
+            let out = write_png(&field.layout, &field.values).unwrap();
+            let (c, d, t) = raw_header(&out);
+            assert_eq!((c, d), (color, bit_depth));
+            let (_, _, t_in) = raw_header(&bytes);
+            if field.layout.from_palette {
+                assert_eq!(t, None);
+            } else {
+                assert_eq!(t, t_in, "the tRNS chunk as it came");
+            }
+            assert_eq!(read_png(&out, &limits(100)).unwrap().values, values);
         }
     }
 
@@ -270,7 +558,26 @@ mod tests {
     fn writer_rounds_and_clamps() {
         let l = layout(1, 4, 1, 8);
         let bytes = write_png(&l, &[-3.0, 1.4, 1.6, 300.0]).unwrap();
-        assert_eq!(read_png(&bytes, 10).unwrap().values, [0.0, 1.0, 2.0, 255.0]);
+        assert_eq!(
+            read_png(&bytes, &limits(10)).unwrap().values,
+            [0.0, 1.0, 2.0, 255.0]
+        );
+        let l = layout(1, 5, 1, 2);
+        let bytes = write_png(&l, &[-1.0, 0.4, 0.6, 2.5, 7.0]).unwrap();
+        assert_eq!(
+            read_png(&bytes, &limits(10)).unwrap().values,
+            [0.0, 0.0, 1.0, 3.0, 3.0]
+        );
+        let l = layout(1, 3, 1, 1);
+        let bytes = write_png(&l, &[0.49, 0.51, f64::NAN]).unwrap();
+        assert_eq!(
+            read_png(&bytes, &limits(10)).unwrap().values,
+            [0.0, 1.0, 0.0]
+        );
+        assert!(matches!(
+            write_png(&layout(1, 2, 3, 4), &[0.0; 6]),
+            Err(PngError::Write(_))
+        ));
     }
 
     #[test]
@@ -281,11 +588,40 @@ mod tests {
         bytes[16..20].copy_from_slice(&100_000u32.to_be_bytes());
         bytes[20..24].copy_from_slice(&100_000u32.to_be_bytes());
         bytes.truncate(40);
-        match read_png(&bytes, 1_000_000) {
-            Err(PngError::TooLarge { pixels, limit, .. }) => {
-                assert_eq!(pixels, 10_000_000_000);
-                assert_eq!(limit, 1_000_000);
+        match read_png(&bytes, &limits(1_000_000)) {
+            Err(PngError::TooLarge(e)) => {
+                assert_eq!(e.which, FieldLimit::Samples);
+                assert_eq!(e.count, 10_000_000_000);
+                assert_eq!(e.limit, 1_000_000);
+                assert_eq!(e.shape, [100_000, 100_000]);
             }
+            other => panic!("{other:?}"),
+        }
+        // Values count the channels: 4 x 4 RGB is 16 pixels but 48 values.
+        let rgb = write_png(&layout(4, 4, 3, 8), &[0.0; 48]).unwrap();
+        let tight = FieldLimits {
+            max_samples: 16,
+            max_values: 47,
+        };
+        match read_png(&rgb, &tight) {
+            Err(PngError::TooLarge(e)) => assert_eq!((e.which, e.count), (FieldLimit::Values, 48)),
+            other => panic!("{other:?}"),
+        }
+        // A palette with tRNS is RGBA: checked again with four channels.
+        let palette = encode(
+            (2, 2),
+            png::ColorType::Indexed,
+            png::BitDepth::Eight,
+            Some(vec![0, 0, 0]),
+            Some(vec![7]),
+            &[0; 4],
+        );
+        let three = FieldLimits {
+            max_samples: 4,
+            max_values: 12,
+        };
+        match read_png(&palette, &three) {
+            Err(PngError::TooLarge(e)) => assert_eq!((e.which, e.count), (FieldLimit::Values, 16)),
             other => panic!("{other:?}"),
         }
     }
@@ -296,16 +632,19 @@ mod tests {
         let values: Vec<f64> = (0..l.sample_count()).map(|i| (i % 251) as f64).collect();
         let bytes = write_png(&l, &values).unwrap();
         assert!(matches!(
-            read_png(&bytes[..bytes.len() / 2], 100),
+            read_png(&bytes[..bytes.len() / 2], &limits(1000)),
             Err(PngError::Truncated(_))
         ));
         assert!(matches!(
-            read_png(&bytes[..20], 100),
+            read_png(&bytes[..20], &limits(1000)),
             Err(PngError::Truncated(_))
         ));
-        assert_eq!(read_png(b"GIF89a....", 100), Err(PngError::NotPng));
+        assert_eq!(
+            read_png(b"GIF89a....", &limits(1000)),
+            Err(PngError::NotPng)
+        );
         assert!(matches!(
-            read_png(&bytes[..4], 100),
+            read_png(&bytes[..4], &limits(1000)),
             Err(PngError::Truncated(_))
         ));
     }

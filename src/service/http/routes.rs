@@ -561,7 +561,7 @@ pub async fn post_smooth(State(state): State<AppState>, request: Request) -> Res
         ("Accept" = Option<String>, Header, description = "`application/json` (default), or for a grid input `application/x-npz`: one float64 array per quantity in the grid's shape (`mean_curvature_normal` with a last axis of n), NaN where undefined, and `vertex_flags` (uint16 status bits)"),
     ),
     request_body(
-        description = "A PNG (grey, grey + alpha, RGB, RGBA; 8 or 16 bit; palette expanded), a `.npy` of shape (H, W), (H, W, C), (D, H, W) or (D, H, W, C) in C order (f4, f8, u1, i1, u2, i2, u4, i4, u8, i8, b1; either endianness), or a JSON complex `{\"vertices\": [[x1, ..., xn], ...], \"faces\": [...]}` or `\"tets\"`. PNG pixels and `.npy` elements count against `--max-vertices`, checked from the header before decoding.",
+        description = "A PNG (grey at 1, 2, 4, 8 or 16 bit; grey + alpha, RGB, RGBA at 8 or 16 bit; a `tRNS` colour key adds no channel; a palette is expanded to RGB, or RGBA with `tRNS`), a `.npy` of shape (H, W), (H, W, C), (D, H, W) or (D, H, W, C) in C order (f4, f8, u1, i1, u2, i2, u4, i4, u8, i8, b1; either endianness), or a JSON complex `{\"vertices\": [[x1, ..., xn], ...], \"faces\": [...]}` or `\"tets\"`. A PNG or `.npy` may have at most `--max-field-samples` samples (pixels or voxels) and `--max-field-values` values (samples x channels), checked from the header before decoding; a JSON complex counts against `--max-vertices` and `--max-faces`.",
         content(("image/png"), ("application/x-npy"), ("application/json"), ("application/octet-stream"))
     ),
     responses(
@@ -572,7 +572,7 @@ pub async fn post_smooth(State(state): State<AppState>, request: Request) -> Res
         )),
         (status = 400, description = "Malformed upload (`invalid-field`: not a PNG, truncated, bad `.npy` header; `invalid-mesh` for JSON) or bad parameter (`invalid-parameter`, naming it)", body = ProblemSchema, content_type = "application/problem+json"),
         (status = 406, description = "No acceptable representation (`not-acceptable`)", body = ProblemSchema, content_type = "application/problem+json"),
-        (status = 413, description = "Over the sample or body limit (`limit-exceeded`, with `limit`)", body = ProblemSchema, content_type = "application/problem+json"),
+        (status = 413, description = "Over a field limit (`limit-exceeded` with `limit_name` `max_field_samples` or `max_field_values`, its value `limit`, the field's `count`, `shape` and `channels`), the vertex or face limit (JSON) or the body limit (`limit-exceeded`, with `limit`)", body = ProblemSchema, content_type = "application/problem+json"),
         (status = 415, description = "Unknown Content-Type or unrecognised bytes (`unsupported-media-type`)", body = ProblemSchema, content_type = "application/problem+json"),
         (status = 422, description = "Unusable field: `non-finite-value` (with `index`, the flat C-order element), `unsupported-dtype` (with `dtype`), `unsupported-shape` (with `shape`), `unsupported-feature` (Fortran order), `index-out-of-range`, `repeated-vertex`, `non-finite-coordinate`, `empty-mesh`", body = ProblemSchema, content_type = "application/problem+json"),
         (status = 503, description = "Queue full (`queue-full`) or shutting down (`shutting-down`); see `Retry-After`", body = ProblemSchema, content_type = "application/problem+json", headers(("Retry-After" = u64, description = "Seconds"))),
@@ -602,9 +602,10 @@ pub async fn post_field_curvature(State(state): State<AppState>, request: Reques
 ///
 /// `method=isotropic` (default) is the area-minimising flow; `method=anisotropic` weights
 /// each cell by an edge-stopping conductance, so that discontinuities are kept while each side
-/// is smoothed. The result comes back in the input's format: PNG of the same size, channels
-/// and bit depth (rounded and clamped); `.npy` of the same shape, dtype and endianness; a JSON
-/// complex with the new coordinates. Answers like `/v1/curvature`.
+/// is smoothed. The result comes back in the input's format: PNG of the same size, colour
+/// type and bit depth (rounded and clamped; a `tRNS` chunk as it came; a palette image as RGB
+/// or RGBA); `.npy` of the same shape, dtype and endianness; a JSON complex with the new
+/// coordinates. Answers like `/v1/curvature`.
 #[utoipa::path(
     post,
     path = "/v1/fields/smooth",
@@ -626,7 +627,7 @@ pub async fn post_field_curvature(State(state): State<AppState>, request: Reques
         )),
         (status = 400, description = "Malformed upload (`invalid-field`, `invalid-mesh`) or bad parameter (`invalid-parameter`, naming it)", body = ProblemSchema, content_type = "application/problem+json"),
         (status = 406, description = "No acceptable representation (`not-acceptable`)", body = ProblemSchema, content_type = "application/problem+json"),
-        (status = 413, description = "Over the sample or body limit (`limit-exceeded`, with `limit`)", body = ProblemSchema, content_type = "application/problem+json"),
+        (status = 413, description = "Over a field limit (`limit-exceeded` with `limit_name` `max_field_samples` or `max_field_values`, its value `limit`, the field's `count`, `shape` and `channels`), the vertex or face limit (JSON) or the body limit (`limit-exceeded`, with `limit`)", body = ProblemSchema, content_type = "application/problem+json"),
         (status = 415, description = "Unknown Content-Type or unrecognised bytes (`unsupported-media-type`)", body = ProblemSchema, content_type = "application/problem+json"),
         (status = 422, description = "Unusable field (as for /v1/fields/curvature) or a linear solve that broke down (`solver-failed`, with `step`)", body = ProblemSchema, content_type = "application/problem+json"),
         (status = 503, description = "Queue full (`queue-full`) or shutting down (`shutting-down`); see `Retry-After`", body = ProblemSchema, content_type = "application/problem+json", headers(("Retry-After" = u64, description = "Seconds"))),

@@ -17,7 +17,7 @@ use serde_json::{Map, Value, json};
 
 use crate::engine::geometry::AreaKind;
 use crate::engine::io::gltf::{GltfMeshes, read_gltf};
-use crate::engine::io::{MeshFormat, ReadLimits, ReadMesh, sniff};
+use crate::engine::io::{FieldLimits, MeshFormat, ReadLimits, ReadMesh, sniff};
 use crate::engine::mesh::WeldMode;
 use crate::engine::{AnalysisParams, CurvatureAnalysis, TriMesh, analyze_curvature};
 use crate::formats::Quantity;
@@ -224,12 +224,36 @@ fn analyse(mesh: &ReadMesh, params: &AnalysisParams) -> Result<CurvatureAnalysis
     analyze_curvature(tri, params).map_err(|e| Failure::Problem(Problem::from_mesh_error(&e)))
 }
 
-/// Runs the job: reads the upload and analyses or smooths each mesh. Checks `control` for
-/// cancellation between stages.
+/// The limits a job's readers enforce before allocating: meshes' and fields'.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct JobLimits {
+    /// Meshes and JSON complexes.
+    pub read: ReadLimits,
+    /// PNG images and `.npy` arrays.
+    pub field: FieldLimits,
+}
+
+/// [`compute_with_limits`] with the default [`FieldLimits`] (meshes take `limits`).
 pub fn compute(
     input: &JobInput,
     params: &JobParams,
     limits: &ReadLimits,
+    control: &JobControl,
+    debug_delay: Duration,
+) -> Result<JobOutput, Failure> {
+    let limits = JobLimits {
+        read: *limits,
+        field: FieldLimits::default(),
+    };
+    compute_with_limits(input, params, &limits, control, debug_delay)
+}
+
+/// Runs the job: reads the upload and analyses or smooths each mesh or field. Checks `control`
+/// for cancellation between stages.
+pub fn compute_with_limits(
+    input: &JobInput,
+    params: &JobParams,
+    limits: &JobLimits,
     control: &JobControl,
     debug_delay: Duration,
 ) -> Result<JobOutput, Failure> {
@@ -240,10 +264,9 @@ pub fn compute(
     }
     control.check()?;
     match params {
-        JobParams::Curvature(p) => compute_curvature(input, p, limits, control),
-        JobParams::Smooth(p) => {
-            compute_smooth(input, p, limits, control).map(|s| JobOutput::Smoothed(Box::new(s)))
-        }
+        JobParams::Curvature(p) => compute_curvature(input, p, &limits.read, control),
+        JobParams::Smooth(p) => compute_smooth(input, p, &limits.read, control)
+            .map(|s| JobOutput::Smoothed(Box::new(s))),
         JobParams::FieldCurvature(p) => compute_field_curvature(input, p, limits, control)
             .map(|f| JobOutput::Field(Box::new(f))),
         JobParams::FieldSmooth(p) => {

@@ -2,9 +2,12 @@
 //! engine's complex (grids through [`crate::engine::nd::grid`]), then compute its curvature or
 //! run a field flow, and render the result.
 //!
-//! - Smoothing comes back in the input's format: PNG of the same size, channels and bit depth
-//!   (values rounded and clamped); `.npy` of the same shape and dtype; a JSON complex with the
+//! - Smoothing comes back in the input's format: PNG of the same size, colour type and bit
+//!   depth (values rounded and clamped, `tRNS` kept, a palette as RGB(A):
+//!   [`crate::engine::io::png`]); `.npy` of the same shape and dtype; a JSON complex with the
 //!   new coordinates (the cells unchanged).
+//! - PNG and `.npy` sizes are checked against [`JobLimits::field`] from the header, JSON
+//!   complexes against [`JobLimits::read`].
 //! - Curvature is a JSON document of per-vertex values (vertex = pixel or voxel for grids, in
 //!   C order), or for grids also `.npz` with every array in the grid's shape.
 //! - Progress and cancellation go through [`JobControl`] into the flow's control (asked before
@@ -15,20 +18,21 @@ use std::io::{Cursor, Write};
 use axum::http::StatusCode;
 use serde_json::{Value, json};
 
-use crate::engine::io::ReadLimits;
-use crate::engine::io::npy::{Dtype, GridShape, Layout, NpyError, grid_shape, read_npy, write_npy};
+use crate::engine::io::FieldTooLarge;
+use crate::engine::io::npy::{Dtype, GridShape, Layout, NpyError, read_npy, write_npy};
 use crate::engine::io::png::{PngError, PngLayout, read_png, write_png};
 use crate::engine::nd::{
     AnyComplex, Cells, ComplexError, ComplexLimits, FieldError, FlowControl, FlowParams,
-    FlowReport, GridParams, ImageComplex, Simplicial, SolverUsed, SurfaceCurvatures, VolumeComplex,
-    VolumeCurvatures, field_flow, surface_curvatures, volume_curvatures,
+    FlowReport, GridConnectivity, GridParams, ImageComplex, Simplicial, SolverUsed,
+    SurfaceCurvatures, VolumeComplex, VolumeCurvatures, field_flow, surface_curvatures,
+    volume_curvatures,
 };
 use crate::engine::operators::ring::RingParams;
 use crate::engine::status::VertexStatus;
 use crate::formats::json_mesh::read_json_complex;
 use crate::service::problem::Problem;
 
-use super::compute::{Failure, JobControl, JobInput, Representation};
+use super::compute::{Failure, JobControl, JobInput, JobLimits, Representation};
 
 /// The field formats read and written.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -214,23 +218,26 @@ impl FieldOutput {
     }
 }
 
+/// 413 `limit-exceeded` naming the limit (`limit_name`, its value `limit`) and the field's size
+/// (`count` samples or values, `shape`, `channels`).
+fn too_large_problem(e: &FieldTooLarge) -> Problem {
+    Problem::new(
+        StatusCode::PAYLOAD_TOO_LARGE,
+        "limit-exceeded",
+        "Limit exceeded",
+        e.to_string(),
+    )
+    .with("limit", e.limit)
+    .with("limit_name", e.which.name())
+    .with("count", e.count)
+    .with("shape", &e.shape)
+    .with("channels", e.channels)
+}
+
 fn png_problem(e: PngError) -> Problem {
     let detail = e.to_string();
     match e {
-        PngError::TooLarge {
-            limit,
-            width,
-            height,
-            ..
-        } => Problem::new(
-            StatusCode::PAYLOAD_TOO_LARGE,
-            "limit-exceeded",
-            "Limit exceeded",
-            detail,
-        )
-        .with("limit", limit)
-        .with("width", width)
-        .with("height", height),
+        PngError::TooLarge(e) => too_large_problem(&e),
         PngError::Write(_) => Problem::internal(detail),
         PngError::NotPng | PngError::Truncated(_) | PngError::Invalid(_) => Problem::new(
             StatusCode::BAD_REQUEST,
@@ -246,14 +253,7 @@ fn npy_problem(e: NpyError) -> Problem {
     let detail = e.to_string();
     let unprocessable = StatusCode::UNPROCESSABLE_ENTITY;
     match e {
-        NpyError::TooLarge { limit, count } => Problem::new(
-            StatusCode::PAYLOAD_TOO_LARGE,
-            "limit-exceeded",
-            "Limit exceeded",
-            detail,
-        )
-        .with("limit", limit)
-        .with("elements", count),
+        NpyError::TooLarge(e) => too_large_problem(&e),
         NpyError::NonFinite { index, .. } => Problem::new(
             unprocessable,
             "non-finite-value",
@@ -394,12 +394,11 @@ enum Decoded {
 fn decode(
     input: &JobInput,
     params: &FieldInputParams,
-    limits: &ReadLimits,
+    limits: &JobLimits,
 ) -> Result<Decoded, Problem> {
-    let max_samples = limits.max_vertices;
     match params.format {
         FieldFormat::Png => {
-            let field = read_png(&input.body, max_samples).map_err(png_problem)?;
+            let field = read_png(&input.body, &limits.field).map_err(png_problem)?;
             let l = field.layout;
             Ok(Decoded::Grid {
                 source: FieldSource::Png(l),
@@ -411,19 +410,19 @@ fn decode(
             })
         }
         FieldFormat::Npy => {
-            let field = read_npy(&input.body, max_samples).map_err(npy_problem)?;
-            let shape = grid_shape(&field.shape, params.layout).map_err(npy_problem)?;
+            let field = read_npy(&input.body, params.layout, &limits.field).map_err(npy_problem)?;
             Ok(Decoded::Grid {
                 source: FieldSource::Npy {
                     shape: field.shape,
                     dtype: field.dtype,
                     big_endian: field.big_endian,
                 },
-                shape,
+                shape: field.grid,
                 values: field.values,
             })
         }
         FieldFormat::Json => {
+            let limits = &limits.read;
             let c =
                 read_json_complex(&input.body, limits).map_err(|e| Problem::from_read_error(&e))?;
             let cells = c.cells.clone();
@@ -461,7 +460,7 @@ fn build_grid(shape: &GridShape, values: &[f64], params: &GridParams) -> Result<
 pub fn compute_field_smooth(
     input: &JobInput,
     params: &FieldSmoothJobParams,
-    limits: &ReadLimits,
+    limits: &JobLimits,
     control: &JobControl,
 ) -> Result<FieldOutput, Failure> {
     let decoded = decode(input, &params.input, limits)?;
@@ -524,12 +523,13 @@ pub fn compute_field_smooth(
 pub fn compute_field_curvature(
     input: &JobInput,
     params: &FieldCurvatureJobParams,
-    limits: &ReadLimits,
+    limits: &JobLimits,
     control: &JobControl,
 ) -> Result<FieldOutput, Failure> {
     let decoded = decode(input, &params.input, limits)?;
     control.set_progress(0.3);
     control.check()?;
+    let mut grid_topology = None;
     let (source, grid, complex) = match decoded {
         Decoded::Grid {
             source,
@@ -543,11 +543,14 @@ pub fn compute_field_curvature(
                     g.beta(),
                     AnyComplex::Triangles(g.into_complex()),
                 ),
-                Grid::Volume(g) => (
-                    g.spacing(),
-                    g.beta(),
-                    AnyComplex::Tetrahedra(g.into_complex()),
-                ),
+                Grid::Volume(g) => {
+                    grid_topology = Some(g.topology());
+                    (
+                        g.spacing(),
+                        g.beta(),
+                        AnyComplex::Tetrahedra(g.into_complex()),
+                    )
+                }
             };
             (
                 source,
@@ -568,7 +571,11 @@ pub fn compute_field_curvature(
         ),
         AnyComplex::Tetrahedra(c) => (
             c.cell_count(),
-            FieldCurvatures::Volume(volume_curvatures(c, &c.topology(), &params.ring)),
+            FieldCurvatures::Volume(volume_curvatures(
+                c,
+                &grid_topology.unwrap_or_else(|| c.topology()),
+                &params.ring,
+            )),
         ),
     };
     control.set_progress(1.0);
@@ -819,6 +826,80 @@ pub fn render_field(
                 Ok(out)
             }
         },
+    }
+}
+
+/// A smoothed grid written in the other grid format (`beltrami field-smooth -o` with another
+/// extension): a PNG's field as a float64 `.npy` of shape `(H, W)` or `(H, W, C)` (in the
+/// PNG's sample units, unrounded); a `.npy` image of `uint8`, `uint16` or `bool` with 1 to 4
+/// channels as an 8-bit, 16-bit or 1-bit PNG (grey, grey + alpha, RGB, RGBA). Anything else
+/// (a JSON complex, a volume, another dtype, more channels) is a clear `unsupported-conversion`
+/// problem; the same format is [`render_field`]'s.
+pub fn render_field_as(output: &FieldOutput, format: FieldFormat) -> Result<Vec<u8>, Problem> {
+    let refuse = |why: String| {
+        Problem::new(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "unsupported-conversion",
+            "Unsupported conversion",
+            why,
+        )
+        .with("format", format.name())
+    };
+    let FieldOutput::Smoothed {
+        source,
+        values,
+        grid: Some(grid),
+        ..
+    } = output
+    else {
+        return Err(refuse(format!(
+            "only a smoothed PNG or .npy grid converts; this result is written as .{}",
+            match output.source() {
+                FieldSource::Png(_) => "png",
+                FieldSource::Npy { .. } => "npy",
+                FieldSource::Json { .. } => "json",
+            }
+        )));
+    };
+    let channels = grid.shape.channels;
+    match (source, format) {
+        (FieldSource::Png(_), FieldFormat::Png)
+        | (FieldSource::Npy { .. }, FieldFormat::Npy)
+        | (FieldSource::Json { .. }, FieldFormat::Json) => {
+            render_field(output, field_representations(true, format)[0])
+        }
+        (FieldSource::Png(_), FieldFormat::Npy) => {
+            let mut shape = grid.shape.spatial.clone();
+            if channels > 1 {
+                shape.push(channels);
+            }
+            write_npy(&shape, Dtype::F8, false, values).map_err(npy_problem)
+        }
+        (FieldSource::Npy { dtype, .. }, FieldFormat::Png) => {
+            let depth = match dtype {
+                Dtype::U1 => 8,
+                Dtype::U2 => 16,
+                Dtype::Bool => 1,
+                other => {
+                    return Err(refuse(format!(
+                        "a .npy of {} has no PNG bit depth (uint8, uint16 or bool do); write .npy",
+                        other.name()
+                    )));
+                }
+            };
+            match grid.shape.spatial.as_slice() {
+                [h, w] if (1..=4).contains(&channels) => {
+                    write_png(&PngLayout::new(*h, *w, channels, depth), values).map_err(png_problem)
+                }
+                spatial => Err(refuse(format!(
+                    "a grid of shape {spatial:?} with {channels} channel(s) is no PNG (an image of 1 to 4 channels is); write .npy"
+                ))),
+            }
+        }
+        (_, to) => Err(refuse(format!(
+            "a grid is written as .png or .npy, not .{}",
+            to.name()
+        ))),
     }
 }
 

@@ -26,8 +26,9 @@ use time::OffsetDateTime;
 use time::format_description::well_known::Rfc3339;
 use tokio::sync::{mpsc, oneshot, watch};
 
-use self::compute::{Failure, JobControl, JobInput, JobOutput, JobParams, compute};
-use crate::engine::io::ReadLimits;
+use self::compute::{
+    Failure, JobControl, JobInput, JobLimits, JobOutput, JobParams, compute_with_limits,
+};
 use crate::service::config::ServiceConfig;
 use crate::service::problem::Problem;
 
@@ -124,7 +125,7 @@ struct Inner {
     /// ids whose result already expired are dropped from the front as they are met.
     with_output: Mutex<VecDeque<String>>,
     pool: Arc<rayon::ThreadPool>,
-    limits: ReadLimits,
+    limits: JobLimits,
     retention: Duration,
     result_budget: usize,
     debug_delay: Duration,
@@ -151,7 +152,7 @@ impl JobManager {
             result_bytes: AtomicUsize::new(0),
             with_output: Mutex::new(VecDeque::new()),
             pool,
-            limits: config.read_limits(),
+            limits: config.job_limits(),
             retention: config.retention(),
             result_budget: config.result_memory_bytes,
             debug_delay: Duration::from_millis(config.debug_job_delay_ms),
@@ -278,7 +279,7 @@ impl JobManager {
         let control = job.control.clone();
         self.inner.pool.spawn(move || {
             let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-                compute(&job.input, &job.params, &limits, &control, delay)
+                compute_with_limits(&job.input, &job.params, &limits, &control, delay)
             }));
             let _ = tx.send(result);
         });
