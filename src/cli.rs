@@ -150,8 +150,10 @@ pub struct SmoothArgs {
 pub struct FieldSmoothArgs {
     /// Input field: .png, .npy or .json (a complex in R^n); other extensions are sniffed.
     pub field: PathBuf,
-    /// Output file; its extension (.png, .npy or .json) must be the input's format, which the
-    /// result keeps (same size, channels and bit depth; same shape and dtype).
+    /// Output file: .png, .npy or .json. The input's own extension keeps its format (same
+    /// size, colour type and bit depth; same shape and dtype); a PNG input may write .npy
+    /// (float64, (H, W) or (H, W, C), unrounded) and a uint8, uint16 or bool .npy image of 1 to
+    /// 4 channels may write .png (8, 16 or 1 bit); other conversions are refused.
     #[arg(short, long)]
     pub output: PathBuf,
     /// `isotropic` (Beltrami flow) or `anisotropic` (with edge stopping).
@@ -517,12 +519,18 @@ fn field_smooth(args: &FieldSmoothArgs) -> Result<(), CliError> {
                 args.field.display()
             ))
         })?;
-    let out_format = by_ext(ext(&args.output));
-    if out_format != Some(format) {
-        return Err(CliError::input(format!(
-            "{}: the output extension must be .{} (the result keeps the input's format)",
+    let out_format = by_ext(ext(&args.output)).ok_or_else(|| {
+        CliError::input(format!(
+            "{}: the output extension must be .png, .npy or .json (.{} keeps the input's format)",
             args.output.display(),
             format.name()
+        ))
+    })?;
+    if format == FieldFormat::Json && out_format != FieldFormat::Json {
+        return Err(CliError::input(format!(
+            "{}: a JSON complex is written as .json, not .{}",
+            args.output.display(),
+            out_format.name()
         )));
     }
     // The same parsing as the HTTP query, so the CLI and the service agree.
@@ -572,13 +580,11 @@ fn field_smooth(args: &FieldSmoothArgs) -> Result<(), CliError> {
         Duration::ZERO,
     )
     .map_err(failed)?;
-    let representation = match format {
-        FieldFormat::Png => Representation::Png,
-        FieldFormat::Npy => Representation::Npy,
-        FieldFormat::Json => Representation::Json,
+    let JobOutput::Field(field) = &output else {
+        return Err(CliError::input("a field job gave no field"));
     };
-    let rendered = render(&output, &params, representation)
-        .map_err(|p| CliError::input(format!("{}: {}", args.field.display(), p.detail)))?;
+    let rendered = crate::service::jobs::fields::render_field_as(field, out_format)
+        .map_err(|p| CliError::input(format!("{}: {}", args.output.display(), p.detail)))?;
     std::fs::write(&args.output, &rendered).map_err(|e| CliError::io(&args.output, e))
 }
 

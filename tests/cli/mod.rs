@@ -281,14 +281,11 @@ fn smooth_writes_the_requested_format_and_matches_the_library() {
 }
 
 #[test]
-fn field_smooth_keeps_the_png_layout_and_refuses_another_extension() {
+fn field_smooth_keeps_the_png_layout_and_converts_or_refuses_another_extension() {
+    use beltrami::engine::io::FieldLimits;
+    use beltrami::engine::io::npy::{Dtype, Layout, read_npy, write_npy};
     use beltrami::engine::io::png::{PngLayout, read_png, write_png};
-    let layout = PngLayout {
-        height: 12,
-        width: 16,
-        channels: 2,
-        bit_depth: 16,
-    };
+    let layout = PngLayout::new(12, 16, 2, 16);
     let values: Vec<f64> = (0..layout.sample_count())
         .map(|i| ((i * 7919) % 65536) as f64)
         .collect();
@@ -307,14 +304,74 @@ fn field_smooth_keeps_the_png_layout_and_refuses_another_extension() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let back = read_png(&std::fs::read(&output).unwrap(), 1 << 20).unwrap();
+    let back = read_png(&std::fs::read(&output).unwrap(), &FieldLimits::default()).unwrap();
     assert_eq!(back.layout, layout);
+    // Another extension is a conversion where one exists: the PNG's smoothed field as float64
+    // .npy, unrounded (the PNG is the same values rounded).
+    let as_npy = scratch("smoothed_field.npy");
     let out = beltrami()
-        .arg("field-smooth")
+        .args(["field-smooth", "--method", "anisotropic", "--steps", "2"])
         .arg(&input)
-        .args(["-o", "out.npy"])
+        .arg("-o")
+        .arg(&as_npy)
         .output()
         .unwrap();
-    assert_eq!(out.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&out.stderr).contains(".png"));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let npy = read_npy(
+        &std::fs::read(&as_npy).unwrap(),
+        Layout::Auto,
+        &FieldLimits::default(),
+    )
+    .unwrap();
+    assert_eq!(
+        (npy.shape.as_slice(), npy.dtype),
+        ([12, 16, 2].as_slice(), Dtype::F8)
+    );
+    let rounded: Vec<f64> = npy
+        .values
+        .iter()
+        .map(|v| v.round().clamp(0.0, 65535.0))
+        .collect();
+    assert_eq!(rounded, back.values);
+    assert!(npy.values.iter().any(|v| v.fract() != 0.0), "unrounded");
+    // ... and that .npy (float64) has no PNG bit depth; a uint8 one does.
+    let refused = |args: &[&std::ffi::OsStr], needle: &str| {
+        let out = beltrami().arg("field-smooth").args(args).output().unwrap();
+        assert_eq!(out.status.code(), Some(2));
+        let stderr = String::from_utf8_lossy(&out.stderr).to_string();
+        assert!(stderr.contains(needle), "{stderr}");
+    };
+    let os = |s: &str| std::ffi::OsString::from(s);
+    refused(&[as_npy.as_os_str(), &os("-o"), &os("x.png")], "float64");
+    refused(&[input.as_os_str(), &os("-o"), &os("x.json")], "not .json");
+    refused(
+        &[input.as_os_str(), &os("-o"), &os("x.txt")],
+        ".png, .npy or .json",
+    );
+    let bytes_npy = scratch("bytes.npy");
+    let bytes: Vec<f64> = (0..8 * 9 * 3).map(|i| ((i * 37) % 256) as f64).collect();
+    std::fs::write(
+        &bytes_npy,
+        write_npy(&[8, 9, 3], Dtype::U1, false, &bytes).unwrap(),
+    )
+    .unwrap();
+    let as_png = scratch("bytes.png");
+    let out = beltrami()
+        .arg("field-smooth")
+        .arg(&bytes_npy)
+        .arg("-o")
+        .arg(&as_png)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let png = read_png(&std::fs::read(&as_png).unwrap(), &FieldLimits::default()).unwrap();
+    assert_eq!(png.layout, PngLayout::new(8, 9, 3, 8));
 }
