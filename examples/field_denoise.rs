@@ -17,8 +17,8 @@ use std::time::Instant;
 use beltrami::engine::linalg::cg::CgParams;
 use beltrami::engine::nd::{
     Complex, EdgeIndicator, EdgeThreshold, FlowMethod, FlowParams, FlowReport, GridComplex,
-    GridParams, ImageComplex, LinearSolver, NoControl, OperatorUpdate, Simplicial,
-    StoppingFunction, ValueScale, VolumeComplex,
+    GridConnectivity, GridParams, ImageComplex, LinearSolver, NoControl, OperatorUpdate,
+    Simplicial, StoppingFunction, ValueScale, VolumeComplex,
 };
 
 /// Runs the flow on `grid` (built since `start`): values, report, grid and flow seconds.
@@ -29,6 +29,7 @@ fn smooth<const K: usize>(
 ) -> (Vec<f64>, FlowReport, f64, f64)
 where
     Complex<K>: Simplicial<K>,
+    GridComplex<K>: GridConnectivity<K>,
 {
     let grid_seconds = start.elapsed().as_secs_f64();
     let t = Instant::now();

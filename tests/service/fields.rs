@@ -361,7 +361,9 @@ async fn field_limits_count_samples_and_values_and_name_the_limit() {
     smooth(&s, "?steps=1", "image/png", png(10, 10, 1)).await;
     smooth(&s, "?steps=1", "image/png", png(8, 8, 3)).await;
     smooth(&s, "?steps=1", "application/x-npy", npy(&[4, 5, 5])).await;
-    let cases: [(Vec<u8>, &str, &str, u64, Value, u64); 4] = [
+    // (body, media type, limit named, count, shape, channels)
+    type Case<'a> = (Vec<u8>, &'a str, &'a str, u64, Value, u64);
+    let cases: [Case; 4] = [
         (
             png(11, 10, 1),
             "image/png",
