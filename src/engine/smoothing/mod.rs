@@ -40,9 +40,9 @@ use crate::engine::operators::laplacian::{
 };
 use crate::engine::operators::ring::RingParams;
 
-use self::feature_curves::{CurveRow, curve_rows, thin_edges};
+use self::feature_curves::{curve_rows, thin_edges};
 use self::normal_filter::{FaceNeighbourhoods, filter_normals, fit_vertices};
-use self::system::{FlowSolver, solve_step};
+use self::system::{FlowSolver, StepSystem};
 use self::volume::VolumeKeeper;
 pub use self::weights::{Mollifier, VertexClass, WeightParams};
 use self::weights::{class_weights, classify};
@@ -330,16 +330,6 @@ pub fn smooth_surface(
     Ok(Smoothed { positions, report })
 }
 
-/// One step's operators, frozen while the step (and its sub-steps) run.
-struct StepSystem<'a> {
-    solver: &'a FlowSolver,
-    laplacian: &'a CsrMatrix,
-    areas: &'a [f64],
-    fixed: &'a [bool],
-    speeds: Option<&'a [f64]>,
-    curves: Option<&'a [Option<CurveRow>]>,
-}
-
 /// Vertex areas below this multiple of `h^2` count as vanished (the vertex is held).
 const MIN_RELATIVE_AREA: f64 = 1e-10;
 
@@ -362,16 +352,7 @@ impl StepSystem<'_> {
         halvings: u32,
     ) -> Result<u32, SolveError> {
         let mut trial = positions.to_vec();
-        match solve_step(
-            self.solver,
-            self.laplacian,
-            self.areas,
-            self.fixed,
-            self.speeds,
-            self.curves,
-            dt,
-            &mut trial,
-        ) {
+        match self.solve(dt, &mut trial) {
             Ok(()) => {
                 positions.copy_from_slice(&trial);
                 Ok(0)

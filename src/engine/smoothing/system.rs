@@ -45,74 +45,93 @@ impl FlowSolver {
         dt: f64,
         positions: &mut [[f64; 3]],
     ) -> Result<(), SolveError> {
-        solve_step(self, laplacian, areas, fixed, None, None, dt, positions)
+        StepSystem {
+            solver: self,
+            laplacian,
+            areas,
+            fixed,
+            speeds: None,
+            curves: None,
+        }
+        .solve(dt, positions)
     }
 }
 
-/// Solves one step in place: `positions` holds `x` on entry and `x'` on return. `speeds` are
-/// the per-vertex `s_i` (None: all 1, the symmetric system); `curves` replace the rows of
-/// chain vertices by their polyline flow ([`CurveRow`]; not symmetric, like the speeds).
-pub fn solve_step(
-    solver: &FlowSolver,
-    laplacian: &CsrMatrix,
-    areas: &[f64],
-    fixed: &[bool],
-    speeds: Option<&[f64]>,
-    curves: Option<&[Option<CurveRow>]>,
-    dt: f64,
-    positions: &mut [[f64; 3]],
-) -> Result<(), SolveError> {
-    let n = laplacian.dimension();
-    let mut values = vec![0.0; laplacian.values.len()];
-    let mut rhs = vec![[0.0; 3]; n];
-    let x = &*positions;
-    let rows = split_rows_mut(&mut values, &laplacian.row_offsets, VERTEX_CHUNK);
-    rows.into_par_iter()
-        .zip(rhs.par_chunks_mut(VERTEX_CHUNK))
-        .for_each(|((first, piece), rhs)| {
-            let mut at = 0;
-            for (local, rhs_i) in rhs.iter_mut().enumerate() {
-                let i = first + local;
-                let (columns, l) = laplacian.row(i);
-                let row = &mut piece[at..at + columns.len()];
-                at += columns.len();
-                if fixed[i] {
-                    for (value, &j) in row.iter_mut().zip(columns) {
-                        *value = if j as usize == i { 1.0 } else { 0.0 };
-                    }
-                    *rhs_i = x[i];
-                    continue;
-                }
-                if let Some(curve) = curves.and_then(|c| c[i].as_ref()) {
-                    curve_row(i, curve, columns, row, rhs_i, x, fixed, dt);
-                    continue;
-                }
-                let s = speeds.map_or(1.0, |s| s[i]);
-                *rhs_i = x[i].map(|c| areas[i] * c);
-                for ((value, &j), &l_ij) in row.iter_mut().zip(columns).zip(l) {
-                    let j = j as usize;
-                    let a = dt * s * l_ij;
-                    if j == i {
-                        *value = areas[i] + a;
-                    } else if fixed[j] {
-                        *value = 0.0;
-                        for k in 0..3 {
-                            rhs_i[k] -= a * x[j][k];
+/// One step's operators, frozen while the step (and its sub-steps) run: `speeds` are the
+/// per-vertex `s_i` (None: all 1, the symmetric system); `curves` replace the rows of chain
+/// vertices by their polyline flow ([`CurveRow`]; not symmetric, like the speeds).
+pub struct StepSystem<'a> {
+    pub solver: &'a FlowSolver,
+    pub laplacian: &'a CsrMatrix,
+    pub areas: &'a [f64],
+    pub fixed: &'a [bool],
+    pub speeds: Option<&'a [f64]>,
+    pub curves: Option<&'a [Option<CurveRow>]>,
+}
+
+impl StepSystem<'_> {
+    /// Solves one step of `dt` in place: `positions` holds `x` on entry and `x'` on return.
+    pub fn solve(&self, dt: f64, positions: &mut [[f64; 3]]) -> Result<(), SolveError> {
+        let StepSystem {
+            solver,
+            laplacian,
+            areas,
+            fixed,
+            speeds,
+            curves,
+        } = *self;
+        let n = laplacian.dimension();
+        let mut values = vec![0.0; laplacian.values.len()];
+        let mut rhs = vec![[0.0; 3]; n];
+        let x = &*positions;
+        let rows = split_rows_mut(&mut values, &laplacian.row_offsets, VERTEX_CHUNK);
+        rows.into_par_iter()
+            .zip(rhs.par_chunks_mut(VERTEX_CHUNK))
+            .for_each(|((first, piece), rhs)| {
+                let mut at = 0;
+                for (local, rhs_i) in rhs.iter_mut().enumerate() {
+                    let i = first + local;
+                    let (columns, l) = laplacian.row(i);
+                    let row = &mut piece[at..at + columns.len()];
+                    at += columns.len();
+                    if fixed[i] {
+                        for (value, &j) in row.iter_mut().zip(columns) {
+                            *value = if j as usize == i { 1.0 } else { 0.0 };
                         }
-                    } else {
-                        *value = a;
+                        *rhs_i = x[i];
+                        continue;
+                    }
+                    if let Some(curve) = curves.and_then(|c| c[i].as_ref()) {
+                        curve_row(i, curve, columns, row, rhs_i, x, fixed, dt);
+                        continue;
+                    }
+                    let s = speeds.map_or(1.0, |s| s[i]);
+                    *rhs_i = x[i].map(|c| areas[i] * c);
+                    for ((value, &j), &l_ij) in row.iter_mut().zip(columns).zip(l) {
+                        let j = j as usize;
+                        let a = dt * s * l_ij;
+                        if j == i {
+                            *value = areas[i] + a;
+                        } else if fixed[j] {
+                            *value = 0.0;
+                            for k in 0..3 {
+                                rhs_i[k] -= a * x[j][k];
+                            }
+                        } else {
+                            *value = a;
+                        }
                     }
                 }
-            }
-        });
-    let symmetric = speeds.is_none() && curves.is_none();
-    match (symmetric, &solver.general) {
-        (true, _) => solver.symmetric.factor(&values)?.solve(&mut rhs)?,
-        (false, Some(general)) => general.factor(&values)?.solve(&mut rhs)?,
-        (false, None) => unreachable!("the anisotropic method analyses the LU pattern"),
+            });
+        let symmetric = speeds.is_none() && curves.is_none();
+        match (symmetric, &solver.general) {
+            (true, _) => solver.symmetric.factor(&values)?.solve(&mut rhs)?,
+            (false, Some(general)) => general.factor(&values)?.solve(&mut rhs)?,
+            (false, None) => unreachable!("the anisotropic method analyses the LU pattern"),
+        }
+        positions.copy_from_slice(&rhs);
+        Ok(())
     }
-    positions.copy_from_slice(&rhs);
-    Ok(())
 }
 
 /// Fills row `i` (its `columns` and `row` values, its right-hand side) with a chain vertex's
