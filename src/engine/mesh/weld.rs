@@ -10,6 +10,7 @@ use rayon::prelude::*;
 
 use super::SurfaceMesh;
 use crate::engine::error::MeshError;
+use crate::engine::parallel::split_rows_mut;
 use crate::engine::vector::{norm2, sub};
 
 /// How coincident vertices are found.
@@ -151,20 +152,31 @@ pub fn exact_weld_map<const N: usize>(positions: &[[f64; N]]) -> Option<(Vec<u32
 
 /// Input-to-welded map for exact welding, or `None` if all positions are distinct.
 ///
-/// Sort-based and parallel: `(hash, index)` pairs are sorted, so copies of a position sit next
-/// to each other with the first appearance first; the common case of no duplicates is decided
-/// by one parallel scan without building any map.
+/// Sort-based and parallel: every vertex becomes one `u64`, its position's hash with the low
+/// `index_bits` replaced by its index, and these are sorted (a radix partition on the top bits,
+/// then small sorts), so copies of a position sit next to each other with the first appearance
+/// first. The common case of no duplicates is decided by one parallel scan without building any
+/// map. Hash prefixes shared by distinct positions (at least 33 hash bits remain) are harmless:
+/// equal prefixes are compared exactly.
 fn exact_map<const N: usize>(positions: &[[f64; N]]) -> Option<(Vec<u32>, usize)> {
     let key = |v: u32| positions[v as usize].map(key_bits);
-    let mut order: Vec<(u64, u32)> = positions
+    let index_bits = usize::BITS - positions.len().leading_zeros();
+    let index_mask = (1u64 << index_bits) - 1;
+    let keys: Vec<u64> = positions
         .par_iter()
         .enumerate()
-        .map(|(v, p)| (position_hash(&p.map(key_bits)), v as u32))
+        .with_min_len(WELD_CHUNK)
+        .map(|(v, p)| (position_hash(&p.map(key_bits)) & !index_mask) | v as u64)
         .collect();
-    order.par_sort_unstable();
-    if !order.par_windows(2).any(|w| w[0].0 == w[1].0) {
+    let order = radix_sort(keys);
+    let same_hash = |a: u64, b: u64| (a ^ b) <= index_mask;
+    if !order.par_windows(2).any(|w| same_hash(w[0], w[1])) {
         return None;
     }
+    let order: Vec<(u64, u32)> = order
+        .iter()
+        .map(|&k| (k >> index_bits, (k & index_mask) as u32))
+        .collect();
     // representative[v]: the first input vertex with v's exact position.
     let mut representative: Vec<u32> = (0..positions.len() as u32).collect();
     let mut any_merged = false;
@@ -199,6 +211,44 @@ fn exact_map<const N: usize>(positions: &[[f64; N]]) -> Option<(Vec<u32>, usize)
         }
     }
     Some((map, next as usize))
+}
+
+/// Vertices per parallel task of the weld's passes.
+const WELD_CHUNK: usize = 4096;
+
+/// Sorts `keys` ascending: a counting sort on the top bits into buckets of about 16 keys, then
+/// each bucket sorted in place (in parallel). Hash keys are uniform, so the buckets are even;
+/// about twice as fast as a comparison sort of the whole array.
+fn radix_sort(keys: Vec<u64>) -> Vec<u64> {
+    let bucket_bits = (usize::BITS - (keys.len() / 16).leading_zeros()).clamp(1, 16);
+    let shift = u64::BITS - bucket_bits;
+    let buckets = 1usize << bucket_bits;
+    let mut offsets = vec![0usize; buckets + 1];
+    for &k in &keys {
+        offsets[(k >> shift) as usize + 1] += 1;
+    }
+    for b in 0..buckets {
+        offsets[b + 1] += offsets[b];
+    }
+    let mut cursor = offsets.clone();
+    let mut sorted = vec![0u64; keys.len()];
+    for &k in &keys {
+        let slot = &mut cursor[(k >> shift) as usize];
+        sorted[*slot] = k;
+        *slot += 1;
+    }
+    let buckets_per_task = (WELD_CHUNK / 16).max(1);
+    split_rows_mut(&mut sorted, &offsets, buckets_per_task)
+        .into_par_iter()
+        .for_each(|(first, piece)| {
+            let mut at = 0;
+            for b in first..(first + buckets_per_task).min(buckets) {
+                let len = offsets[b + 1] - offsets[b];
+                piece[at..at + len].sort_unstable();
+                at += len;
+            }
+        });
+    sorted
 }
 
 /// Input-to-welded map for tolerance welding on a uniform grid of cell size `distance`, or
