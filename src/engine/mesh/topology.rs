@@ -18,6 +18,7 @@
 use rayon::prelude::*;
 
 use super::SurfaceMesh;
+use crate::engine::parallel::split_rows_mut;
 use crate::engine::status::VertexStatus;
 
 /// What a vertex's 1-ring looks like.
@@ -87,18 +88,23 @@ impl TopologyCounts {
     }
 }
 
-/// Per-chunk output of the parallel vertex pass, concatenated in vertex order.
+/// Per-chunk output of the parallel vertex pass that is not written in place: the
+/// neighbour lists (their lengths are known only afterwards), concatenated in vertex order.
 #[derive(Default)]
 struct ChunkTopology {
     neighbor_counts: Vec<usize>,
     neighbors: Vec<u32>,
-    corner_slots: Vec<[u16; 2]>,
-    kinds: Vec<VertexKind>,
-    status: Vec<VertexStatus>,
     boundary_edges: Vec<[u32; 2]>,
     edges: usize,
     non_manifold_edges: usize,
     inconsistent_edges: usize,
+}
+
+/// One vertex's share of the in-place outputs: its corners' slots, kind and status.
+struct VertexOut<'a> {
+    corner_slots: &'a mut [[u16; 2]],
+    kind: &'a mut VertexKind,
+    status: &'a mut VertexStatus,
 }
 
 /// One entry per (corner, adjacent edge) of a vertex, packed so that sorting the plain integers
@@ -122,6 +128,17 @@ impl EdgeUse {
     }
 }
 
+/// A corner's `[next, previous]` vertices in one `u64` (next in the low half).
+#[inline]
+fn pack_ring([next, prev]: [u32; 2]) -> u64 {
+    next as u64 | (prev as u64) << 32
+}
+
+#[inline]
+fn unpack_ring(packed: u64) -> [u32; 2] {
+    [packed as u32, (packed >> 32) as u32]
+}
+
 /// Slot value for a neighbour position that does not fit in `u16` (valence >= 65535).
 pub const NO_SLOT: u16 = u16::MAX;
 
@@ -138,53 +155,62 @@ impl Topology {
     /// [`SurfaceMesh::new`] checks): the form for complexes whose positions are not
     /// `[f64; N]` rows, such as [`crate::engine::nd::TriangleComplex`].
     pub fn from_faces(faces: &[[u32; 3]], vertex_count: usize) -> Self {
-        let (vertex_corner_offsets, vertex_corners) = vertex_corners(faces, vertex_count);
+        let (vertex_corner_offsets, vertex_corners, corner_ring) = corner_lists(
+            faces,
+            vertex_count,
+            Some(|f: &[u32; 3], k: usize| pack_ring([f[(k + 1) % 3], f[(k + 2) % 3]])),
+        );
 
-        let chunks: Vec<ChunkTopology> = (0..vertex_count.div_ceil(VERTEX_CHUNK))
-            .into_par_iter()
-            .map(|chunk| {
-                let start = chunk * VERTEX_CHUNK;
-                let end = (start + VERTEX_CHUNK).min(vertex_count);
-                let mut out = ChunkTopology::default();
-                let mut uses = Vec::new();
-                let mut fans = Vec::new();
-                for v in start..end {
-                    let corners =
-                        &vertex_corners[vertex_corner_offsets[v]..vertex_corner_offsets[v + 1]];
-                    classify_vertex(v as u32, corners, faces, &mut uses, &mut fans, &mut out);
-                }
-                out
-            })
-            .collect();
+        // Slots, kinds and status are written in place, chunk by chunk (zeroed slots come
+        // lazily from the allocator; every one is written).
+        let mut corner_slots = vec![[0u16; 2]; vertex_corners.len()];
+        let mut vertex_kinds = vec![VertexKind::Isolated; vertex_count];
+        let mut vertex_status = vec![VertexStatus::ISOLATED; vertex_count];
+        let chunks: Vec<ChunkTopology> =
+            split_rows_mut(&mut corner_slots, &vertex_corner_offsets, VERTEX_CHUNK)
+                .into_par_iter()
+                .zip(vertex_kinds.par_chunks_mut(VERTEX_CHUNK))
+                .zip(vertex_status.par_chunks_mut(VERTEX_CHUNK))
+                .map(|(((start, mut slots), kinds), status)| {
+                    let mut out = ChunkTopology::default();
+                    let mut uses = Vec::new();
+                    let mut fans = Vec::new();
+                    for (local, (kind, status)) in kinds.iter_mut().zip(status).enumerate() {
+                        let v = start + local;
+                        let range = vertex_corner_offsets[v]..vertex_corner_offsets[v + 1];
+                        let (own, rest) = slots.split_at_mut(range.len());
+                        slots = rest;
+                        let vertex_out = VertexOut {
+                            corner_slots: own,
+                            kind,
+                            status,
+                        };
+                        classify_vertex(
+                            v as u32,
+                            &vertex_corners[range.clone()],
+                            &corner_ring[range],
+                            &mut uses,
+                            &mut fans,
+                            vertex_out,
+                            &mut out,
+                        );
+                    }
+                    out
+                })
+                .collect();
+        drop(corner_ring);
 
-        let mut neighbor_offsets = Vec::with_capacity(vertex_count + 1);
-        neighbor_offsets.push(0);
-        let total_neighbors: usize = chunks.iter().map(|c| c.neighbors.len()).sum();
-        let mut neighbors = Vec::with_capacity(total_neighbors);
-        let mut corner_slots = Vec::with_capacity(vertex_corners.len());
-        let mut vertex_kinds = Vec::with_capacity(vertex_count);
-        let mut vertex_status = Vec::with_capacity(vertex_count);
-        let mut boundary_edges = Vec::new();
+        let (neighbor_offsets, neighbors) = concatenate_neighbors(&chunks, vertex_count);
         let mut counts = TopologyCounts {
             faces: faces.len(),
             ..Default::default()
         };
-        for chunk in chunks {
-            let mut last = *neighbor_offsets.last().unwrap();
-            for n in chunk.neighbor_counts {
-                last += n;
-                neighbor_offsets.push(last);
-            }
-            neighbors.extend_from_slice(&chunk.neighbors);
-            corner_slots.extend_from_slice(&chunk.corner_slots);
-            vertex_kinds.extend_from_slice(&chunk.kinds);
-            vertex_status.extend_from_slice(&chunk.status);
-            boundary_edges.extend_from_slice(&chunk.boundary_edges);
+        for chunk in &chunks {
             counts.edges += chunk.edges;
             counts.non_manifold_edges += chunk.non_manifold_edges;
             counts.inconsistent_edges += chunk.inconsistent_edges;
+            counts.boundary_edges += chunk.boundary_edges.len();
         }
-        counts.boundary_edges = boundary_edges.len();
         for kind in &vertex_kinds {
             match kind {
                 VertexKind::Isolated => counts.isolated_vertices += 1,
@@ -194,7 +220,11 @@ impl Topology {
             }
         }
         counts.used_vertices = vertex_count - counts.isolated_vertices;
-        counts.boundary_loops = count_components(vertex_count, boundary_edges.iter().copied());
+        if counts.boundary_edges > 0 {
+            let boundary_edges = chunks.iter().flat_map(|c| c.boundary_edges.iter().copied());
+            counts.boundary_loops = count_components(vertex_count, boundary_edges);
+        }
+        drop(chunks);
         counts.components = count_edge_components(&neighbor_offsets, &neighbors, &vertex_kinds);
 
         Self {
@@ -264,30 +294,62 @@ impl Topology {
     }
 }
 
+/// The chunks' neighbour lists as one CSR array `(offsets, neighbors)`, copied in parallel.
+fn concatenate_neighbors(chunks: &[ChunkTopology], vertex_count: usize) -> (Vec<usize>, Vec<u32>) {
+    let mut chunk_starts = Vec::with_capacity(chunks.len() + 1);
+    chunk_starts.push(0);
+    for c in chunks {
+        chunk_starts.push(chunk_starts.last().unwrap() + c.neighbors.len());
+    }
+    let mut offsets = vec![0usize; vertex_count + 1];
+    let mut neighbors = vec![0u32; *chunk_starts.last().unwrap()];
+    let mut pieces = Vec::with_capacity(chunks.len());
+    let mut rest = &mut neighbors[..];
+    for c in chunks {
+        let (piece, tail) = rest.split_at_mut(c.neighbors.len());
+        pieces.push(piece);
+        rest = tail;
+    }
+    offsets[1..]
+        .par_chunks_mut(VERTEX_CHUNK)
+        .zip(pieces)
+        .zip(chunks)
+        .zip(&chunk_starts)
+        .for_each(|(((offsets, piece), chunk), &start)| {
+            let mut last = start;
+            for (o, &n) in offsets.iter_mut().zip(&chunk.neighbor_counts) {
+                last += n;
+                *o = last;
+            }
+            piece.copy_from_slice(&chunk.neighbors);
+        });
+    (offsets, neighbors)
+}
+
 /// Largest fan the fast path handles (on the stack); larger fans take the general path.
 const FAST_FAN: usize = 16;
 
 /// The fast path of [`classify_vertex`] for the common case, an interior vertex with one
 /// closed, consistently oriented fan: each corner's next vertex is exactly one other corner's
 /// previous vertex, and following that link from any corner visits all of them once. Writes the
-/// vertex to `out` and returns true in that case; returns false, writing nothing, otherwise.
+/// vertex to `vertex_out` and `out` and returns true in that case; returns false, writing
+/// nothing, otherwise. `ring[i]` is corner `i`'s packed `[next, previous]` vertices.
 fn classify_closed_fan(
     v: u32,
-    corners: &[u32],
-    faces: &[[u32; 3]],
+    ring: &[u64],
+    vertex_out: &mut VertexOut<'_>,
     out: &mut ChunkTopology,
 ) -> bool {
-    let k = corners.len();
+    let k = ring.len();
     if !(3..=FAST_FAN).contains(&k) {
         return false;
     }
     let mut next = [0u32; FAST_FAN];
     let mut prev = [0u32; FAST_FAN];
-    for (i, &c) in corners.iter().enumerate() {
-        let f = &faces[c as usize / 3];
-        let local = c as usize % 3;
-        next[i] = f[(local + 1) % 3];
-        prev[i] = f[(local + 2) % 3];
+    for (i, &r) in ring.iter().enumerate() {
+        let [n, p] = unpack_ring(r);
+        next[i] = n;
+        prev[i] = p;
     }
     // successor[i]: the corner across edge (v, next[i]), whose previous vertex is next[i].
     let mut successor = [0u8; FAST_FAN];
@@ -331,14 +393,13 @@ fn classify_closed_fan(
         rank[i as usize] = r as u16;
         out.edges += (next[i as usize] > v) as usize;
     }
-    for i in 0..k {
+    for (i, slot) in vertex_out.corner_slots.iter_mut().enumerate() {
         // prev[i] == next[predecessor[i]].
-        out.corner_slots
-            .push([rank[i], rank[predecessor[i] as usize]]);
+        *slot = [rank[i], rank[predecessor[i] as usize]];
     }
     out.neighbor_counts.push(k);
-    out.kinds.push(VertexKind::Interior);
-    out.status.push(VertexStatus::OK);
+    *vertex_out.kind = VertexKind::Interior;
+    *vertex_out.status = VertexStatus::OK;
     true
 }
 
@@ -349,45 +410,118 @@ pub(crate) fn vertex_corners<const K: usize>(
     cells: &[[u32; K]],
     vertex_count: usize,
 ) -> (Vec<usize>, Vec<u32>) {
-    let mut offsets = vec![0usize; vertex_count + 1];
-    for f in cells {
-        for &v in f {
-            offsets[v as usize + 1] += 1;
-        }
-    }
-    for v in 0..vertex_count {
-        offsets[v + 1] += offsets[v];
-    }
-    let mut cursor = offsets.clone();
-    let mut corners = vec![0u32; K * cells.len()];
-    for (cell, f) in cells.iter().enumerate() {
-        for (k, &v) in f.iter().enumerate() {
-            let slot = &mut cursor[v as usize];
-            corners[*slot] = (K * cell + k) as u32;
-            *slot += 1;
-        }
-    }
+    let (offsets, corners, _) =
+        corner_lists(cells, vertex_count, None::<fn(&[u32; K], usize) -> u64>);
     (offsets, corners)
 }
 
-/// Classifies vertex `v` from its corners: distinct neighbours, edge face counts, orientation
-/// and the number of face fans. Appends to `out`.
+/// Cells below which [`corner_lists`] runs as one part.
+const PARALLEL_CELLS: usize = 1 << 16;
+
+/// [`vertex_corners`] with, optionally, a payload per corner, `payload(cell, k)`, laid out like
+/// the corners (for triangles the packed `[next, previous]` vertices, so that the vertex pass
+/// reads each fan sequentially instead of looking every face up); empty without one.
+///
+/// Parallel over parts of the cells: each part counts its corners per vertex, a prefix pass
+/// gives every part its own first slot per vertex (parts in cell order, so corners stay sorted
+/// by cell), and each part scatters into its disjoint slots. The slots are atomics only so that
+/// the parts can share the arrays without `unsafe`; relaxed stores are plain stores.
+fn corner_lists<const K: usize, P: Fn(&[u32; K], usize) -> u64 + Sync>(
+    cells: &[[u32; K]],
+    vertex_count: usize,
+    payload: Option<P>,
+) -> (Vec<usize>, Vec<u32>, Vec<u64>) {
+    use std::sync::atomic::{AtomicU32, AtomicU64, Ordering::Relaxed};
+    let total = K * cells.len();
+    assert!(
+        u32::try_from(total).is_ok(),
+        "corner ids are u32: {total} corners"
+    );
+    let parts = if cells.len() < PARALLEL_CELLS {
+        1
+    } else {
+        rayon::current_num_threads().clamp(1, 8)
+    };
+    let part_len = cells.len().div_ceil(parts).max(1);
+    let mut cursors: Vec<Vec<u32>> = cells
+        .par_chunks(part_len)
+        .map(|part| {
+            let mut counts = vec![0u32; vertex_count];
+            for f in part {
+                for &v in f {
+                    counts[v as usize] += 1;
+                }
+            }
+            counts
+        })
+        .collect();
+    let mut offsets = vec![0usize; vertex_count + 1];
+    let mut next = 0u32;
+    for (v, offset) in offsets[..vertex_count].iter_mut().enumerate() {
+        *offset = next as usize;
+        for cursor in cursors.iter_mut() {
+            let count = cursor[v];
+            cursor[v] = next;
+            next += count;
+        }
+    }
+    offsets[vertex_count] = total;
+    let corners: Vec<AtomicU32> = (0..total)
+        .into_par_iter()
+        .map(|_| AtomicU32::new(0))
+        .collect();
+    let payloads: Vec<AtomicU64> = match payload {
+        Some(_) => (0..total)
+            .into_par_iter()
+            .map(|_| AtomicU64::new(0))
+            .collect(),
+        None => Vec::new(),
+    };
+    cells
+        .par_chunks(part_len)
+        .zip(cursors.par_iter_mut())
+        .enumerate()
+        .for_each(|(p, (part, cursor))| {
+            for (i, f) in part.iter().enumerate() {
+                let cell = p * part_len + i;
+                for (k, &v) in f.iter().enumerate() {
+                    let slot = cursor[v as usize] as usize;
+                    cursor[v as usize] += 1;
+                    corners[slot].store((K * cell + k) as u32, Relaxed);
+                    if let Some(payload) = &payload {
+                        payloads[slot].store(payload(f, k), Relaxed);
+                    }
+                }
+            }
+        });
+    // Same size and alignment: these collects reuse the allocations.
+    (
+        offsets,
+        corners.into_iter().map(AtomicU32::into_inner).collect(),
+        payloads.into_iter().map(AtomicU64::into_inner).collect(),
+    )
+}
+
+/// Classifies vertex `v` from its corners and their `[next, previous]` vertices: distinct
+/// neighbours, edge face counts, orientation and the number of face fans. Writes the vertex's
+/// slots, kind and status to `vertex_out` and appends the rest to `out`.
 fn classify_vertex(
     v: u32,
     corners: &[u32],
-    faces: &[[u32; 3]],
+    ring: &[u64],
     uses: &mut Vec<EdgeUse>,
     fans: &mut Vec<u32>,
+    mut vertex_out: VertexOut<'_>,
     out: &mut ChunkTopology,
 ) {
     if corners.is_empty() {
         out.neighbor_counts.push(0);
-        out.kinds.push(VertexKind::Isolated);
-        out.status.push(VertexStatus::ISOLATED);
+        *vertex_out.kind = VertexKind::Isolated;
+        *vertex_out.status = VertexStatus::ISOLATED;
         return;
     }
-    if !classify_closed_fan(v, corners, faces, out) {
-        classify_general(v, corners, faces, uses, fans, out);
+    if !classify_closed_fan(v, ring, &mut vertex_out, out) {
+        classify_general(v, ring, uses, fans, &mut vertex_out, out);
     }
 }
 
@@ -395,29 +529,27 @@ fn classify_vertex(
 /// the vertex's faces.
 fn classify_general(
     v: u32,
-    corners: &[u32],
-    faces: &[[u32; 3]],
+    ring: &[u64],
     uses: &mut Vec<EdgeUse>,
     fans: &mut Vec<u32>,
+    vertex_out: &mut VertexOut<'_>,
     out: &mut ChunkTopology,
 ) {
     let mut status = VertexStatus::OK;
     uses.clear();
-    for (local_face, &c) in corners.iter().enumerate() {
-        let f = &faces[c as usize / 3];
-        let k = c as usize % 3;
+    for (local_face, &r) in ring.iter().enumerate() {
+        let [next, prev] = unpack_ring(r);
         let local_face = local_face as u32;
-        uses.push(EdgeUse::new(f[(k + 1) % 3], local_face, true));
-        uses.push(EdgeUse::new(f[(k + 2) % 3], local_face, false));
+        uses.push(EdgeUse::new(next, local_face, true));
+        uses.push(EdgeUse::new(prev, local_face, false));
     }
     uses.sort_unstable();
-    let first_slot = out.corner_slots.len();
-    out.corner_slots
-        .resize(first_slot + corners.len(), [NO_SLOT; 2]);
+    let slots = &mut *vertex_out.corner_slots;
+    slots.fill([NO_SLOT; 2]);
 
     // Union-find over the vertex's faces: two faces are in one fan when they share an edge.
     fans.clear();
-    fans.extend(0..corners.len() as u32);
+    fans.extend(0..ring.len() as u32);
     let mut boundary = 0usize;
     let mut non_manifold = false;
     let mut start = 0;
@@ -431,7 +563,7 @@ fn classify_general(
         let group = &uses[start..end];
         let slot = u16::try_from(distinct).unwrap_or(NO_SLOT);
         for u in group {
-            out.corner_slots[first_slot + u.local_face() as usize][!u.leaving() as usize] = slot;
+            slots[u.local_face() as usize][!u.leaving() as usize] = slot;
         }
         let owns_edge = other > v;
         out.neighbors.push(other);
@@ -477,8 +609,8 @@ fn classify_general(
     } else {
         VertexKind::Interior
     };
-    out.kinds.push(kind);
-    out.status.push(status);
+    *vertex_out.kind = kind;
+    *vertex_out.status = status;
 }
 
 fn find(parent: &mut [u32], mut x: u32) -> u32 {
@@ -530,8 +662,10 @@ fn count_edge_components(
             return x;
         }
         let grand = parent[p as usize].load(Relaxed);
-        // Path halving; a lost race only means less compression.
-        let _ = parent[x as usize].compare_exchange(p, grand, Relaxed, Relaxed);
+        // Path halving with a plain store: a non-root's parent is only ever replaced by one of
+        // its ancestors, so whatever another thread wrote meanwhile, `grand` is still an
+        // ancestor of x (a lost race only means less compression), and no lock is taken.
+        parent[x as usize].store(grand, Relaxed);
         x = grand;
     };
     (0..n)
@@ -681,26 +815,49 @@ mod tests {
             let t = Topology::new(&mesh);
             let mut fast_hits = 0;
             for v in 0..mesh.vertex_count() {
-                let mut general = ChunkTopology::default();
-                classify_general(
-                    v as u32,
-                    t.corners(v),
-                    mesh.faces(),
-                    &mut Vec::new(),
-                    &mut Vec::new(),
-                    &mut general,
-                );
-                let mut fast = ChunkTopology::default();
-                if classify_closed_fan(v as u32, t.corners(v), mesh.faces(), &mut fast) {
+                // [next, previous] of each corner, from the faces.
+                let ring: Vec<u64> = t
+                    .corners(v)
+                    .iter()
+                    .map(|&c| {
+                        let f = mesh.faces()[c as usize / 3];
+                        let k = c as usize % 3;
+                        pack_ring([f[(k + 1) % 3], f[(k + 2) % 3]])
+                    })
+                    .collect();
+                let run = |fast: bool| {
+                    let mut slots = vec![[0u16; 2]; ring.len()];
+                    let (mut kind, mut status) = (VertexKind::Isolated, VertexStatus::ISOLATED);
+                    let mut out = ChunkTopology::default();
+                    let mut vertex_out = VertexOut {
+                        corner_slots: &mut slots,
+                        kind: &mut kind,
+                        status: &mut status,
+                    };
+                    let hit = if fast {
+                        classify_closed_fan(v as u32, &ring, &mut vertex_out, &mut out)
+                    } else {
+                        let (mut uses, mut fans) = (Vec::new(), Vec::new());
+                        classify_general(
+                            v as u32,
+                            &ring,
+                            &mut uses,
+                            &mut fans,
+                            &mut vertex_out,
+                            &mut out,
+                        );
+                        true
+                    };
+                    (hit, out.neighbors, slots, kind, status, out.edges)
+                };
+                let general = run(false);
+                let fast = run(true);
+                if fast.0 {
                     fast_hits += 1;
-                    assert_eq!(fast.neighbors, general.neighbors);
-                    assert_eq!(fast.corner_slots, general.corner_slots);
-                    assert_eq!(fast.kinds, general.kinds);
-                    assert_eq!(fast.status, general.status);
-                    assert_eq!(fast.edges, general.edges);
+                    assert_eq!(fast, general);
                 }
-                assert_eq!(t.neighbors(v), &general.neighbors[..]);
-                assert_eq!(t.corner_slots(v), &general.corner_slots[..]);
+                assert_eq!(t.neighbors(v), &general.1[..]);
+                assert_eq!(t.corner_slots(v), &general.2[..]);
             }
             assert_eq!(
                 fast_hits,
