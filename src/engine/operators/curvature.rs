@@ -18,11 +18,10 @@ use std::f64::consts::{PI, TAU};
 use rayon::prelude::*;
 
 use crate::engine::geometry::TriangleGeometry;
-use crate::engine::mesh::topology::NO_SLOT;
 use crate::engine::mesh::{Topology, TriMesh, VertexKind};
 use crate::engine::operators::directions::{DirectionFit, TensorFitter};
 use crate::engine::operators::normals::{NormalParams, vertex_normal};
-use crate::engine::operators::ring::{RingParams, ring_sums};
+use crate::engine::operators::ring::{RingParams, RingScratch, ring_sums};
 use crate::engine::parallel::VERTEX_CHUNK;
 use crate::engine::status::VertexStatus;
 use crate::engine::vector::{add, axpy, dot, nan_vec, scale, sub};
@@ -159,9 +158,11 @@ impl VertexCurvatures {
     }
 }
 
-/// Reused per-task buffer: the merged per-neighbour edge weights of the vertex at hand.
+/// Reused per-task buffers: the gathered 1-ring and the merged per-neighbour edge weights of
+/// the vertex at hand.
 #[derive(Default)]
 struct Scratch {
+    ring: RingScratch<3>,
     weights: Vec<f64>,
 }
 
@@ -252,30 +253,20 @@ fn vertex(
     let mut edge_len2_sum = 0.0;
     let mut edge_uses = 0usize;
     let neighbors = topology.neighbors(v);
-    let slots = topology.corner_slots(v);
     scratch.weights.clear();
     scratch.weights.resize(neighbors.len(), 0.0);
     let weights = &mut scratch.weights;
-    let ring = ring_sums(v, mesh, topology, &params.ring, |c| {
-        let tri = &c.triangle;
+    let ring = ring_sums(v, mesh, topology, &params.ring, &mut scratch.ring, |c| {
+        let tri = c.triangle;
         face_normal_sum = add(&face_normal_sum, &tri.area_vector());
         let (k1, k2) = ((c.k + 1) % 3, (c.k + 2) % 3);
         // Edge (k, k1) is opposite corner k2; edge (k, k2) opposite corner k1.
         edge_len2_sum += tri.edge_len2[k2] + tri.edge_len2[k1];
         edge_uses += 2;
         // Eq. (12)'s quadrature weights (cot a + cot b) |x_i - x_j|^2 / 8, summed per edge.
-        let [next_slot, prev_slot] = slots[c.position];
-        let slot = |s: u16, j: u32| {
-            if s == NO_SLOT {
-                neighbors
-                    .binary_search(&j)
-                    .expect("corner neighbour is a neighbour")
-            } else {
-                s as usize
-            }
-        };
-        weights[slot(next_slot, c.face[k1])] += tri.cot(k2) * tri.edge_len2[k2] * 0.125;
-        weights[slot(prev_slot, c.face[k2])] += tri.cot(k1) * tri.edge_len2[k1] * 0.125;
+        let [next_slot, prev_slot] = c.neighbor_slots;
+        weights[next_slot] += tri.cot(k2) * tri.edge_len2[k2] * 0.125;
+        weights[prev_slot] += tri.cot(k1) * tri.edge_len2[k1] * 0.125;
     });
     let mut record = VertexRecord::undefined(status);
     record.area = ring.area;
@@ -333,11 +324,8 @@ fn vertex(
 
         if params.principal_directions {
             let mut fitter = TensorFitter::new(n, h, params.direction_fit);
-            for (&j, &w) in neighbors.iter().zip(&scratch.weights) {
-                fitter.add_edge(
-                    &sub(&positions[j as usize], x),
-                    params.direction_fit.weight(w),
-                );
+            for (xj, &w) in scratch.ring.neighbor_positions.iter().zip(&scratch.weights) {
+                fitter.add_edge(&sub(xj, x), params.direction_fit.weight(w));
             }
             let fit = fitter.solve(params.direction_fit);
             if fit.is_umbilic(params.umbilic_tolerance, length_scale) {

@@ -13,7 +13,7 @@ use rayon::prelude::*;
 
 use crate::engine::geometry::TriangleGeometry;
 use crate::engine::mesh::{SurfaceMesh, Topology};
-use crate::engine::operators::ring::{RingParams, ring_sums};
+use crate::engine::operators::ring::{RingParams, RingScratch, ring_sums};
 use crate::engine::parallel::{VERTEX_CHUNK, split_rows_mut};
 
 /// A square sparse matrix in compressed sparse row form with sorted columns per row.
@@ -171,6 +171,8 @@ pub fn vertex_areas<const N: usize>(
     (0..topology.vertex_count())
         .into_par_iter()
         .with_min_len(VERTEX_CHUNK)
-        .map(|v| ring_sums(v, mesh, topology, params, |_| {}).area)
+        .map_init(RingScratch::default, |scratch, v| {
+            ring_sums(v, mesh, topology, params, scratch, |_| {}).area
+        })
         .collect()
 }

@@ -10,6 +10,7 @@
 //! - the angle sum `sum_j theta_j` of eq. (9).
 
 use crate::engine::geometry::{AreaKind, TriangleGeometry};
+use crate::engine::mesh::topology::NO_SLOT;
 use crate::engine::mesh::{SurfaceMesh, Topology};
 use crate::engine::vector::axpy;
 
@@ -33,12 +34,30 @@ pub struct RingCorner<'a, const N: usize> {
     pub position: usize,
     /// Local index of the vertex in the face.
     pub k: usize,
-    /// The face's vertex indices.
-    pub face: &'a [u32; 3],
-    /// The face's corner positions, in face order.
-    pub positions: [&'a [f64; N]; 3],
+    /// Positions in `Topology::neighbors(v)` (and in [`RingScratch::neighbor_positions`]) of
+    /// the face's next and previous vertex, `face[k + 1]` and `face[k + 2]`.
+    pub neighbor_slots: [usize; 2],
     /// Canonical geometry of the face.
-    pub triangle: TriangleGeometry<N>,
+    pub triangle: &'a TriangleGeometry<N>,
+}
+
+/// Reused per-task buffer of [`ring_sums`]: the positions of the vertex's distinct neighbours,
+/// in `Topology::neighbors(v)` order.
+///
+/// Gathering them first, in one tight loop, lets the processor fetch the ring's scattered
+/// positions all at once instead of one face at a time (the pass is bound by those fetches);
+/// every face of the fan then reads its corners from this small buffer.
+#[derive(Debug, Clone)]
+pub struct RingScratch<const N: usize> {
+    pub neighbor_positions: Vec<[f64; N]>,
+}
+
+impl<const N: usize> Default for RingScratch<N> {
+    fn default() -> Self {
+        Self {
+            neighbor_positions: Vec::new(),
+        }
+    }
 }
 
 /// Options shared by every 1-ring computation.
@@ -60,17 +79,24 @@ impl Default for RingParams {
 
 /// The 1-ring sums of vertex `v`. `visit(corner)` is called for every non-degenerate incident
 /// face, so a caller can accumulate more per-face terms (face normals, edge weights) in the same
-/// loop without recomputing the face.
+/// loop without recomputing the face. On return `scratch.neighbor_positions` holds the
+/// positions of `topology.neighbors(v)`.
 #[inline]
 pub fn ring_sums<const N: usize>(
     v: usize,
     mesh: &SurfaceMesh<N>,
     topology: &Topology,
     params: &RingParams,
-    mut visit: impl FnMut(&RingCorner<'_, N>),
+    scratch: &mut RingScratch<N>,
+    mut visit: impl FnMut(RingCorner<'_, N>),
 ) -> RingSums<N> {
     let positions = mesh.positions();
-    let faces = mesh.faces();
+    let neighbors = topology.neighbors(v);
+    let gathered = &mut scratch.neighbor_positions;
+    gathered.clear();
+    gathered.extend(neighbors.iter().map(|&j| positions[j as usize]));
+    let gathered = &scratch.neighbor_positions[..];
+    let x = &positions[v];
     let mut sums = RingSums {
         area: 0.0,
         laplacian: [0.0; N],
@@ -78,10 +104,28 @@ pub fn ring_sums<const N: usize>(
         touches_degenerate: false,
     };
     let mut turn = AngleSum::default();
-    for (position, &corner) in topology.corners(v).iter().enumerate() {
-        let face = &faces[corner as usize / 3];
+    let slots = topology.corner_slots(v);
+    for (position, (&corner, &[next_slot, prev_slot])) in
+        topology.corners(v).iter().zip(slots).enumerate()
+    {
         let k = corner as usize % 3;
-        let p = face.map(|i| &positions[i as usize]);
+        let (k1, k2) = ((k + 1) % 3, (k + 2) % 3);
+        // Past 65534 neighbours the slot does not fit in u16: search (never on real meshes).
+        let slot = |s: u16, local: usize| {
+            if s == NO_SLOT {
+                let j = mesh.faces()[corner as usize / 3][local];
+                neighbors
+                    .binary_search(&j)
+                    .expect("corner neighbour is a neighbour")
+            } else {
+                s as usize
+            }
+        };
+        let neighbor_slots = [slot(next_slot, k1), slot(prev_slot, k2)];
+        // The face's corners in the face's own order: the canonical geometry.
+        let mut p = [x; 3];
+        p[k1] = &gathered[neighbor_slots[0]];
+        p[k2] = &gathered[neighbor_slots[1]];
         let tri = TriangleGeometry::new(p, params.degenerate_tolerance);
         turn.add_corner(
             tri.corner_dots[k],
@@ -93,18 +137,16 @@ pub fn ring_sums<const N: usize>(
             sums.touches_degenerate = true;
             continue;
         }
-        let (k1, k2) = ((k + 1) % 3, (k + 2) % 3);
         sums.area += tri.corner_area(k, params.area);
         // Edge (k, k1) is opposite corner k2, edge (k, k2) opposite corner k1.
         // p_k - p_k1 = -edges[k2], p_k - p_k2 = edges[k1].
         axpy(&mut sums.laplacian, -0.5 * tri.cot(k2), &tri.edges[k2]);
         axpy(&mut sums.laplacian, 0.5 * tri.cot(k1), &tri.edges[k1]);
-        visit(&RingCorner {
+        visit(RingCorner {
             position,
             k,
-            face,
-            positions: p,
-            triangle: tri,
+            neighbor_slots,
+            triangle: &tri,
         });
     }
     sums.angle_sum = turn.total();
