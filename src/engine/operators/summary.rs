@@ -32,6 +32,9 @@ pub struct MeshSummary {
     pub mean_edge_length: f64,
 }
 
+/// Faces per parallel task of the totals.
+const FACE_CHUNK: usize = 4096;
+
 /// Computes the totals from the mesh, its topology and the per-vertex results.
 pub fn mesh_summary(
     mesh: &TriMesh,
@@ -40,17 +43,27 @@ pub fn mesh_summary(
     degenerate_tolerance: f64,
 ) -> MeshSummary {
     let positions = mesh.positions();
-    let (total_area, degenerate_faces, edge_length_sum) = mesh
+    // Partial sums over fixed chunks of faces, added in order: the same bits whatever the
+    // thread count or scheduling (a plain parallel reduce splits adaptively).
+    let partials: Vec<(f64, usize, f64)> = mesh
         .faces()
-        .par_iter()
-        .with_min_len(4096)
-        .map(|f| {
-            let p = f.map(|i| &positions[i as usize]);
-            let tri = TriangleGeometry::new(p, degenerate_tolerance);
-            let lengths: f64 = tri.edge_len2.iter().map(|l| l.sqrt()).sum();
-            (tri.area(), tri.degenerate as usize, lengths)
+        .par_chunks(FACE_CHUNK)
+        .map(|chunk| {
+            let mut sums = (0.0, 0, 0.0);
+            for f in chunk {
+                let p = f.map(|i| &positions[i as usize]);
+                let tri = TriangleGeometry::new(p, degenerate_tolerance);
+                let lengths: f64 = tri.edge_len2.iter().map(|l| l.sqrt()).sum();
+                sums.0 += tri.area();
+                sums.1 += tri.degenerate as usize;
+                sums.2 += lengths;
+            }
+            sums
         })
-        .reduce(|| (0.0, 0, 0.0), |a, b| (a.0 + b.0, a.1 + b.1, a.2 + b.2));
+        .collect();
+    let (total_area, degenerate_faces, edge_length_sum) = partials
+        .iter()
+        .fold((0.0, 0, 0.0), |a, b| (a.0 + b.0, a.1 + b.1, a.2 + b.2));
     let mut total_gaussian_curvature = 0.0;
     let mut total_boundary_turning = 0.0;
     for (v, kind) in topology.vertex_kinds().iter().enumerate() {
