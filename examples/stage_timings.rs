@@ -1,8 +1,9 @@
 //! Where the time goes: wall time of each stage of the curvature analysis on one octahedron
 //! sphere, serial (one rayon thread) and parallel (all cores), best of a few runs.
 //!
-//! `cargo run --release --example stage_timings -- LEVELS [--json]` (9 levels: 1,048,578
-//! vertices), or `-- --mesh FILE [--json]` for the mesh of a file (OBJ, PLY, STL, OFF, or a GLB /
+//! `cargo run --release --example stage_timings -- LEVELS [--json] [--cpu]` (9 levels: 1,048,578
+//! vertices; `--cpu`: serial stages in on-CPU time of the thread, for a busy machine), or
+//! `-- --mesh FILE [--json]` for the mesh of a file (OBJ, PLY, STL, OFF, or a GLB /
 //! glTF with one mesh; read before timing, so only the engine is timed). With a file it also
 //! times what one service request computes without HTTP (`request_json`, `request_npz`: the
 //! job's read + analyse and the rendering, default quantities).
@@ -28,14 +29,31 @@ use beltrami::service::jobs::compute::{
     JobControl, JobInput, JobParams, Representation, compute, render,
 };
 
-/// Best wall time of `runs` calls; `prepare` runs untimed before each call.
+/// Seconds the calling thread has spent on a CPU (Linux `schedstat`), or `None` elsewhere.
+fn thread_cpu_seconds() -> Option<f64> {
+    let text = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
+    let ns: f64 = text.split_whitespace().next()?.parse().ok()?;
+    Some(ns * 1e-9)
+}
+
+/// With `--cpu`, serial stages report the worker thread's on-CPU time instead of wall time:
+/// a figure that other processes on a busy machine do not inflate.
+static CPU_CLOCK: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// Best wall time (or, see [`CPU_CLOCK`], on-CPU time) of `runs` calls; `prepare` runs
+/// untimed before each call.
 fn best<I, T>(runs: usize, mut prepare: impl FnMut() -> I, mut f: impl FnMut(I) -> T) -> f64 {
+    let cpu = CPU_CLOCK.load(std::sync::atomic::Ordering::Relaxed);
     (0..runs)
         .map(|_| {
             let input = prepare();
+            let c = if cpu { thread_cpu_seconds() } else { None };
             let t = Instant::now();
             let out = f(input);
-            let elapsed = t.elapsed().as_secs_f64();
+            let elapsed = match (c, thread_cpu_seconds().filter(|_| cpu)) {
+                (Some(a), Some(b)) => b - a,
+                _ => t.elapsed().as_secs_f64(),
+            };
             drop(std::hint::black_box(out));
             elapsed
         })
@@ -93,6 +111,10 @@ fn main() {
             .build()
             .unwrap();
         let label = if threads == 1 { "serial" } else { "parallel" };
+        CPU_CLOCK.store(
+            threads == 1 && args.iter().any(|a| a == "--cpu"),
+            std::sync::atomic::Ordering::Relaxed,
+        );
         let stages = pool.install(|| {
             let none = || ();
             let mut stages = vec![
