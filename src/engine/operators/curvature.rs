@@ -21,7 +21,7 @@ use crate::engine::geometry::TriangleGeometry;
 use crate::engine::mesh::{Topology, TriMesh, VertexKind};
 use crate::engine::operators::directions::{DirectionFit, TensorFitter};
 use crate::engine::operators::normals::{NormalParams, vertex_normal};
-use crate::engine::operators::ring::{RingParams, RingScratch, ring_sums};
+use crate::engine::operators::ring::{RingParams, RingScratch, prefetch_ring, ring_sums};
 use crate::engine::parallel::VERTEX_CHUNK;
 use crate::engine::status::VertexStatus;
 use crate::engine::vector::{add, axpy, dot, nan_vec, scale, sub};
@@ -166,6 +166,9 @@ struct Scratch {
     weights: Vec<f64>,
 }
 
+/// How many vertices ahead the pass prefetches a ring: about one memory latency of work.
+const PREFETCH_DISTANCE: usize = 2;
+
 /// Computes every per-vertex quantity of `mesh` (parallel over vertices).
 pub fn vertex_curvatures(
     mesh: &TriMesh,
@@ -176,9 +179,13 @@ pub fn vertex_curvatures(
     out.chunks(VERTEX_CHUNK).into_par_iter().for_each_init(
         Scratch::default,
         |scratch, mut chunk| {
+            let end = chunk.first + chunk.areas.len();
             for local in 0..chunk.areas.len() {
-                vertex(chunk.first + local, scratch, mesh, topology, params)
-                    .store(&mut chunk, local);
+                let v = chunk.first + local;
+                if v + PREFETCH_DISTANCE < end {
+                    prefetch_ring(mesh, topology, v + PREFETCH_DISTANCE);
+                }
+                vertex(v, scratch, mesh, topology, params).store(&mut chunk, local);
             }
         },
     );

@@ -153,6 +153,27 @@ pub fn ring_sums<const N: usize>(
     sums
 }
 
+/// Asks the processor to start fetching the positions of vertex `v`'s neighbours, so that a
+/// pass over vertices can have the ring it will need in a few vertices arrive while it computes
+/// the current one (the fetches of scattered positions were a fifth of the per-vertex pass). A
+/// hint only: no effect on any result, and nothing on other architectures.
+#[inline(always)]
+pub fn prefetch_ring<const N: usize>(mesh: &SurfaceMesh<N>, topology: &Topology, v: usize) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
+        let positions = mesh.positions();
+        for &j in topology.neighbors(v) {
+            let p: *const [f64; N] = &positions[j as usize];
+            // SAFETY: a prefetch never faults and changes nothing the program can observe (it
+            // reads no value); `p` points into `positions`; SSE is part of the x86_64 baseline.
+            unsafe { _mm_prefetch::<_MM_HINT_T0>(p.cast()) };
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = (mesh, topology, v);
+}
+
 /// The exact sum of a fan's angles with one `atan2` per vertex instead of one per corner.
 ///
 /// Corner angle `k` is `arg(c_k + i s_k)` with `c_k = a . b` and `s_k = |a ∧ b| >= 0`, so the
