@@ -37,7 +37,8 @@ fn thread_cpu_seconds() -> Option<f64> {
 }
 
 /// With `--cpu`, serial stages report the worker thread's on-CPU time instead of wall time:
-/// a figure that other processes on a busy machine do not inflate.
+/// a figure that other processes on a busy machine do not inflate (much: caches are shared).
+/// The kernel updates it at scheduler ticks, so it is good to a few ms: for large meshes.
 static CPU_CLOCK: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
 
 /// Best wall time (or, see [`CPU_CLOCK`], on-CPU time) of `runs` calls; `prepare` runs
