@@ -441,18 +441,7 @@ fn curvature(args: &CurvatureArgs) -> Result<(), CliError> {
         area: args.area.into(),
     };
     let params = JobParams::Curvature(curvature_params.clone());
-    let failed = |f: Failure| match f {
-        Failure::Problem(p) => CliError::input(format!("{}: {}", args.mesh.display(), p.detail)),
-        Failure::Cancelled => CliError::input("cancelled"),
-    };
-    let output = compute(
-        &input,
-        &params,
-        &ReadLimits::default(),
-        &JobControl::default(),
-        Duration::ZERO,
-    )
-    .map_err(failed)?;
+    let output = compute_once(&input, &params, &args.mesh)?;
     let t1 = Instant::now();
     let out_path = args.output.as_deref().unwrap_or(Path::new("<stdout>"));
     let mut sink: Box<dyn Write> = match &args.output {
@@ -579,24 +568,33 @@ fn field_smooth(args: &FieldSmoothArgs) -> Result<(), CliError> {
         format: MeshFormat::Json,
         resources: Resources::new().into(),
     };
-    let failed = |f: Failure| match f {
-        Failure::Problem(p) => CliError::input(format!("{}: {}", args.field.display(), p.detail)),
-        Failure::Cancelled => CliError::input("cancelled"),
-    };
-    let output = compute(
-        &input,
-        &params,
-        &ReadLimits::default(),
-        &JobControl::default(),
-        Duration::ZERO,
-    )
-    .map_err(failed)?;
+    let output = compute_once(&input, &params, &args.field)?;
     let JobOutput::Field(field) = &output else {
         return Err(CliError::input("a field job gave no field"));
     };
     let rendered = crate::service::jobs::fields::render_field_as(field, out_format)
         .map_err(|p| CliError::input(format!("{}: {}", args.output.display(), p.detail)))?;
     std::fs::write(&args.output, &rendered).map_err(|e| CliError::io(&args.output, e))
+}
+
+/// Runs one job in this process, as a worker would (default limits, no cancellation), with
+/// failures named after the `source` file.
+fn compute_once(
+    input: &JobInput,
+    params: &JobParams,
+    source: &Path,
+) -> Result<JobOutput, CliError> {
+    compute(
+        input,
+        params,
+        &ReadLimits::default(),
+        &JobControl::default(),
+        Duration::ZERO,
+    )
+    .map_err(|f| match f {
+        Failure::Problem(p) => CliError::input(format!("{}: {}", source.display(), p.detail)),
+        Failure::Cancelled => CliError::input("cancelled"),
+    })
 }
 
 fn smooth(args: &SmoothArgs) -> Result<(), CliError> {
@@ -655,18 +653,7 @@ fn smooth(args: &SmoothArgs) -> Result<(), CliError> {
         weld: args.weld,
         input_format: input.format,
     });
-    let failed = |f: Failure| match f {
-        Failure::Problem(p) => CliError::input(format!("{}: {}", args.mesh.display(), p.detail)),
-        Failure::Cancelled => CliError::input("cancelled"),
-    };
-    let output = compute(
-        &input,
-        &params,
-        &ReadLimits::default(),
-        &JobControl::default(),
-        Duration::ZERO,
-    )
-    .map_err(failed)?;
+    let output = compute_once(&input, &params, &args.mesh)?;
     let t1 = Instant::now();
     let rendered = render(&output, &params, Representation::Mesh(output_format))
         .map_err(|p| CliError::input(format!("{}: {}", args.mesh.display(), p.detail)))?;

@@ -324,14 +324,10 @@ fn accepted(snapshot: &JobSnapshot, preference_applied: bool) -> Response {
         (status = 503, description = "Queue full (`queue-full`) or shutting down (`shutting-down`); see `Retry-After`", body = ProblemSchema, content_type = "application/problem+json", headers(("Retry-After" = u64, description = "Seconds"))),
     )
 )]
-pub async fn post_curvature(State(state): State<AppState>, request: Request) -> Response {
-    match post_curvature_inner(state, request).await {
-        Ok(r) => r,
-        Err(p) => p.into_response(),
-    }
-}
-
-async fn post_curvature_inner(state: AppState, request: Request) -> Result<Response, Problem> {
+pub async fn post_curvature(
+    State(state): State<AppState>,
+    request: Request,
+) -> Result<Response, Problem> {
     run_job(
         state,
         request,
@@ -528,19 +524,18 @@ fn represent_check(
         (status = 503, description = "Queue full (`queue-full`) or shutting down (`shutting-down`); see `Retry-After`", body = ProblemSchema, content_type = "application/problem+json", headers(("Retry-After" = u64, description = "Seconds"))),
     )
 )]
-pub async fn post_smooth(State(state): State<AppState>, request: Request) -> Response {
-    let result = run_job(
+pub async fn post_smooth(
+    State(state): State<AppState>,
+    request: Request,
+) -> Result<Response, Problem> {
+    run_job(
         state,
         request,
         "smooth",
         |query| smooth_params(query).map(JobParams::Smooth),
         choose_smooth_representation,
     )
-    .await;
-    match result {
-        Ok(r) => r,
-        Err(p) => p.into_response(),
-    }
+    .await
 }
 
 /// Curvature of a field (Meyer et al. 2002, section 7.1-7.2): a PNG image or `.npy` array as
@@ -578,8 +573,11 @@ pub async fn post_smooth(State(state): State<AppState>, request: Request) -> Res
         (status = 503, description = "Queue full (`queue-full`) or shutting down (`shutting-down`); see `Retry-After`", body = ProblemSchema, content_type = "application/problem+json", headers(("Retry-After" = u64, description = "Seconds"))),
     )
 )]
-pub async fn post_field_curvature(State(state): State<AppState>, request: Request) -> Response {
-    let result = run_job(
+pub async fn post_field_curvature(
+    State(state): State<AppState>,
+    request: Request,
+) -> Result<Response, Problem> {
+    run_job(
         state,
         request,
         "field-curvature",
@@ -590,11 +588,7 @@ pub async fn post_field_curvature(State(state): State<AppState>, request: Reques
             ))
         },
     )
-    .await;
-    match result {
-        Ok(r) => r,
-        Err(p) => p.into_response(),
-    }
+    .await
 }
 
 /// Denoising of a field by Beltrami flow (section 7.3): implicit mean curvature flow of the
@@ -633,8 +627,11 @@ pub async fn post_field_curvature(State(state): State<AppState>, request: Reques
         (status = 503, description = "Queue full (`queue-full`) or shutting down (`shutting-down`); see `Retry-After`", body = ProblemSchema, content_type = "application/problem+json", headers(("Retry-After" = u64, description = "Seconds"))),
     )
 )]
-pub async fn post_field_smooth(State(state): State<AppState>, request: Request) -> Response {
-    let result = run_job(
+pub async fn post_field_smooth(
+    State(state): State<AppState>,
+    request: Request,
+) -> Result<Response, Problem> {
+    run_job(
         state,
         request,
         "field-smooth",
@@ -645,11 +642,7 @@ pub async fn post_field_smooth(State(state): State<AppState>, request: Request) 
             ))
         },
     )
-    .await;
-    match result {
-        Ok(r) => r,
-        Err(p) => p.into_response(),
-    }
+    .await
 }
 
 /// Cancels the job of a waiting `POST` whose handler is dropped before it answers (hyper drops
