@@ -144,7 +144,7 @@ pub fn filter_normals(
     }
     let spatial = params.spatial_scale * distance_sum / pairs as f64;
     let spatial_factor = -0.5 / (spatial * spatial);
-    let range_factor = -0.5 / (params.range_sigma * params.range_sigma);
+    let range = RangeKernel::new(params.range_sigma);
     // The spatial weights do not change between passes.
     let spatial_weights: Vec<f64> = (0..faces.len())
         .into_par_iter()
@@ -168,8 +168,8 @@ pub fn filter_normals(
                 let mut sum = [0.0; 3];
                 for (k, &g) in hoods.of(f).iter().enumerate() {
                     let g = g as usize;
-                    let range = (range_factor * norm2(&sub(&guide_f, &filtered[g]))).exp();
-                    let weight = spatial_weights[first + k] * range;
+                    let weight = spatial_weights[first + k]
+                        * range.weight(norm2(&sub(&guide_f, &filtered[g])));
                     sum = add(&sum, &scale(&averaged[g], weight));
                 }
                 let length = norm(&sum);
@@ -183,6 +183,39 @@ pub fn filter_normals(
         filtered = next;
     }
     filtered
+}
+
+/// The range weight `exp(-d2 / 2 r^2)` of a squared distance `d2` between unit normals
+/// (`0..=4`), tabulated: the filter evaluates it 20 times per face pair, and `exp` was two
+/// thirds of an anisotropic step's time. Linear interpolation over 4096 intervals keeps the
+/// relative error below 1e-5 for `r >= 0.25` (it grows as `1 / r^4`).
+struct RangeKernel {
+    table: Vec<f64>,
+    per_unit: f64,
+}
+
+impl RangeKernel {
+    const INTERVALS: usize = 4096;
+    const MAX_D2: f64 = 4.0;
+
+    fn new(sigma: f64) -> Self {
+        let factor = -0.5 / (sigma * sigma);
+        let step = Self::MAX_D2 / Self::INTERVALS as f64;
+        Self {
+            table: (0..=Self::INTERVALS)
+                .map(|i| (factor * i as f64 * step).exp())
+                .collect(),
+            per_unit: Self::INTERVALS as f64 / Self::MAX_D2,
+        }
+    }
+
+    #[inline]
+    fn weight(&self, d2: f64) -> f64 {
+        let x = (d2 * self.per_unit).clamp(0.0, Self::INTERVALS as f64);
+        let i = (x as usize).min(Self::INTERVALS - 1);
+        let t = x - i as f64;
+        self.table[i] + t * (self.table[i + 1] - self.table[i])
+    }
 }
 
 /// Moves `positions` (not the `fixed` ones) to fit the unit face `normals` (Sun et al. 2007),
@@ -236,6 +269,19 @@ mod tests {
             .map(|(x, y)| dot(x, y).clamp(-1.0, 1.0).acos())
             .sum();
         (sum / a.len() as f64).to_degrees()
+    }
+
+    #[test]
+    fn the_tabulated_range_weight_matches_exp() {
+        for sigma in [0.25, 0.3, 1.0] {
+            let kernel = RangeKernel::new(sigma);
+            for i in 0..=1000 {
+                let d2 = 4.0 * i as f64 / 1000.0;
+                let exact = (-0.5 * d2 / (sigma * sigma)).exp();
+                let relative = (kernel.weight(d2) - exact).abs() / exact;
+                assert!(relative < 1e-5, "sigma {sigma}, d2 {d2}: {relative:e}");
+            }
+        }
     }
 
     #[test]
