@@ -268,11 +268,8 @@ pub fn smooth_surface(
                         fixed: &fixed,
                     },
                     &mut hoods,
-                )
-                .map_err(|e| match e {
-                    SmoothError::Solve { source, .. } => solve_error(step + 1)(source),
-                    other => other,
-                })?;
+                    solve_error(step + 1),
+                )?;
                 let mut w = classified.weights;
                 limit_inverse_diffusion(&mut w, &laplacian, &areas, dt);
                 let (rows, chain_count) =
@@ -383,7 +380,8 @@ struct Classified {
 
 /// Classifies the vertices of `current` on its pre-mollified copy ([`WeightParams::mollifier`])
 /// and weighs them by the actual surface's curvatures. `hoods` caches the face
-/// neighbourhoods of the normal filter across steps.
+/// neighbourhoods of the normal filter across steps; `solve_error` names the step in a failed
+/// mollification.
 fn classify_step(
     current: &TriMesh,
     topology: &Topology,
@@ -391,6 +389,7 @@ fn classify_step(
     h: f64,
     mollification: &Mollification<'_>,
     hoods: &mut Option<FaceNeighbourhoods>,
+    solve_error: impl Fn(SolveError) -> SmoothError,
 ) -> Result<Classified, SmoothError> {
     let weight_params = &params.weights;
     let with_directions = CurvatureParams {
@@ -409,11 +408,7 @@ fn classify_step(
                 weight_params.mollify * h * h,
                 &mut guide,
             )
-            .map_err(|source| SmoothError::Solve {
-                step: 0,
-                steps: 0,
-                source,
-            })?;
+            .map_err(solve_error)?;
         Some(match weight_params.mollifier {
             Mollifier::Linear => guide,
             Mollifier::GuidedNormals => {
