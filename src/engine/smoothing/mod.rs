@@ -9,6 +9,9 @@
 //!   positive definite, solved by sparse Cholesky.
 //! - [`SmoothMethod::Anisotropic`]: the weighted flow `dx_i/dt = -w_i K_i` with the weights of
 //!   section 6.3 ([`weights`]), so `(M + dt W L) x' = M x`; not symmetric, solved by sparse LU.
+//!   The classification reads a feature-preserving mollified copy ([`normal_filter`]), its
+//!   edge band is thinned to the crest, and chain vertices move along their feature curve
+//!   ([`feature_curves`]) instead of by `w_i K_i`.
 //!
 //! Units: the time step is given as a multiple of the squared mean edge length of the input
 //! (`dt = time_step * h^2`), and the anisotropic threshold as a multiple of `1 / h`, so the same
