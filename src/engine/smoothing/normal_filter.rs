@@ -1,7 +1,7 @@
 //! The feature-preserving pre-mollifier of the anisotropic flow's classification.
 //!
 //! Section 6.3 classifies each vertex by its principal curvatures and says that, the flow being
-//! ill-posed, "pre-mollification techniques [PR99] ... should be used". A linear mollifier (one
+//! ill-posed, "pre-mollification techniques \[PR99\] ... should be used". A linear mollifier (one
 //! isotropic implicit step) blurs a sharp edge as much as the noise around it: with noise larger
 //! than an edge length (the quality benchmark's ±3 %), the classification of the linearly
 //! mollified fandisk finds only about 65 % of the true feature vertices, and one vertex in two

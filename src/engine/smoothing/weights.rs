@@ -16,7 +16,7 @@
 //!
 //! Curvatures of single noisy vertices are large at every scale once the noise exceeds an edge
 //! length, so the classification reads the curvatures of a *pre-mollified* copy of the surface
-//! (the remedy the paper cites from [PR99]): by default the feature-preserving
+//! (the remedy the paper cites from \[PR99\]): by default the feature-preserving
 //! [`super::normal_filter`], guided by one isotropic implicit step of `mollify * h^2`
 //! ([`Mollifier::GuidedNormals`]), or that isotropic step alone ([`Mollifier::Linear`]). The
 //! flow itself moves the unmollified surface. Where a curvature is undefined (boundary,
