@@ -410,20 +410,7 @@ pub fn smooth_params(query: &[(String, String)]) -> Result<SmoothJobParams, Prob
                     }
                 }
             }
-            "steps" => {
-                p.steps = match value.trim().parse::<u32>() {
-                    Ok(n) if (1..=MAX_SMOOTH_STEPS).contains(&n) => n,
-                    _ => {
-                        return Err(Problem::invalid_parameter(
-                            "steps",
-                            format!(
-                                "expected an integer from 1 to {MAX_SMOOTH_STEPS}, got '{value}'"
-                            ),
-                        )
-                        .with("limit", MAX_SMOOTH_STEPS));
-                    }
-                }
-            }
+            "steps" => p.steps = parse_steps(value)?,
             "time_step" => {
                 p.time_step = parse_number(
                     key,
@@ -486,6 +473,18 @@ pub fn smooth_params(query: &[(String, String)]) -> Result<SmoothJobParams, Prob
         }
     }
     Ok(params)
+}
+
+/// `steps` of a smoothing flow (mesh or field): an integer from 1 to [`MAX_SMOOTH_STEPS`].
+fn parse_steps(value: &str) -> Result<u32, Problem> {
+    match value.trim().parse::<u32>() {
+        Ok(n) if (1..=MAX_SMOOTH_STEPS).contains(&n) => Ok(n),
+        _ => Err(Problem::invalid_parameter(
+            "steps",
+            format!("expected an integer from 1 to {MAX_SMOOTH_STEPS}, got '{value}'"),
+        )
+        .with("limit", MAX_SMOOTH_STEPS)),
+    }
 }
 
 /// Chooses a smoothing result's representation from `Accept`: `model/gltf-binary` (the
@@ -676,20 +675,7 @@ pub fn field_smooth_params(query: &[(String, String)]) -> Result<FieldSmoothJobP
         let positive = |v: f64| v > 0.0;
         match key.as_str() {
             "method" => {}
-            "steps" => {
-                flow.steps = match value.trim().parse::<u32>() {
-                    Ok(n) if (1..=MAX_SMOOTH_STEPS).contains(&n) => n as usize,
-                    _ => {
-                        return Err(Problem::invalid_parameter(
-                            "steps",
-                            format!(
-                                "expected an integer from 1 to {MAX_SMOOTH_STEPS}, got '{value}'"
-                            ),
-                        )
-                        .with("limit", MAX_SMOOTH_STEPS));
-                    }
-                }
-            }
+            "steps" => flow.steps = parse_steps(value)? as usize,
             "time_step" => {
                 flow.time_step = parse_number(
                     key,
