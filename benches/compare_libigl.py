@@ -4,7 +4,9 @@
 For each octahedron sphere (levels 7, 8, 9: 65,538, 262,146 and 1,048,578 vertices) it runs
 
 * ``examples/stage_timings`` (Rust, in-process): weld, topology, the per-vertex pass (mixed
-  area, K, normals, H, K_G, k1, k2, e1, e2), summary and the full analysis, serial and parallel;
+  area, K, normals, H, K_G, k1, k2, e1, e2), summary, the full set of the speed target
+  (topology + the per-vertex pass with the stiffness matrix L) and the full analysis the CLI
+  runs (weld + topology + per-vertex pass + summary, no L), serial and parallel;
 * ``benches/libigl_baseline.py`` on the same mesh written as OBJ: libigl's cotmatrix +
   massmatrix (Voronoi) + per_vertex_normals + gaussian_curvature (its "partial set");
 
@@ -98,21 +100,28 @@ def main():
     with open(os.path.join(out, "compare.json"), "w") as f:
         json.dump({"spheres": results, "whole_process": whole}, f, indent=2)
 
+    print("Full set (topology, L, A_mixed, K, normals, H, K_G, k1, k2, e1, e2; the speed target):")
+    print()
     print("| vertices | libigl partial set (s) | beltrami full set, serial (s) | parallel (s) | "
-          "Mvertices/s serial | parallel | libigl / beltrami parallel |")
-    print("|---:|---:|---:|---:|---:|---:|---:|")
+          "Mvertices/s serial | parallel | libigl / beltrami parallel | full analysis, parallel (s) | "
+          "libigl / full analysis |")
+    print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for r in results:
         n = r["beltrami"]["vertices"]
-        s = r["beltrami"]["serial"]["full_analysis_s"]
-        p = r["beltrami"]["parallel"]["full_analysis_s"]
+        s = r["beltrami"]["serial"]["full_set_s"]
+        p = r["beltrami"]["parallel"]["full_set_s"]
+        a = r["beltrami"]["parallel"]["full_analysis_s"]
         igl = r["libigl"]["partial_set_s"]
         print(f"| {n:,} | {igl:.3f} | {s:.3f} | {p:.3f} | {n / s / 1e6:.2f} | {n / p / 1e6:.2f} | "
-              f"{igl / p:.1f}x |")
+              f"{igl / p:.1f}x | {a:.3f} | {igl / a:.1f}x |")
+    print()
+    print("(full analysis: what the CLI and the service run: weld, topology, the per-vertex "
+          "pass, summary; no L)")
     last = results[-1]
     print()
     print(f"Stages on {last['beltrami']['vertices']:,} vertices (ms, serial / parallel):")
-    for key in ["weld_s", "topology_s", "vertex_curvatures_s", "summary_s", "full_analysis_s",
-                "cotan_laplacian_csr_s"]:
+    for key in ["weld_s", "topology_s", "face_terms_s", "vertex_curvatures_s", "summary_s",
+                "full_set_s", "full_analysis_s", "cotan_laplacian_csr_s"]:
         print(f"- {key[:-2]}: {1e3 * last['beltrami']['serial'][key]:.1f} / "
               f"{1e3 * last['beltrami']['parallel'][key]:.1f}")
     igl = last["libigl"]

@@ -7,6 +7,11 @@
 //! glTF with one mesh; read before timing, so only the engine is timed). With a file it also
 //! times what one service request computes without HTTP (`request_json`, `request_npz`: the
 //! job's read + analyse and the rendering, default quantities).
+//! `full_set` is the set the speed target names (topology, `L`, areas, `K`, normals, `H`,
+//! `K_G`, `k1`, `k2`, `e1`, `e2`); `full_analysis` is what the CLI and the service run (weld,
+//! topology, the per-vertex pass and the summary, no `L`).
+//! `--only STAGE` times one stage alone (for `perf`), `--runs N` takes the best of N (5),
+//! `--threads N` runs with N threads only (0: all cores).
 //! `benches/compare_libigl.py` runs it next to libigl, `benches/service_bench.py` next to the
 //! CLI and the HTTP service; the criterion benchmark (`cargo bench --bench curvature`) gives
 //! the same stages with statistics.
@@ -19,7 +24,10 @@ use beltrami::engine::io::sniff::{read_mesh, sniff};
 use beltrami::engine::io::{MeshFormat, ReadLimits};
 use beltrami::engine::mesh::weld::weld;
 use beltrami::engine::mesh::{Topology, WeldMode};
-use beltrami::engine::operators::curvature::{CurvatureParams, vertex_curvatures};
+use beltrami::engine::operators::curvature::{
+    CurvatureParams, vertex_curvatures, vertex_curvatures_and_laplacian,
+};
+use beltrami::engine::operators::face_terms::face_terms;
 use beltrami::engine::operators::laplacian::cotan_laplacian;
 use beltrami::engine::operators::summary::mesh_summary;
 use beltrami::engine::shapes::octahedron_sphere;
@@ -85,9 +93,22 @@ fn main() {
         .iter()
         .position(|a| a == "--mesh")
         .map(|i| args.get(i + 1).expect("--mesh FILE").clone());
-    let levels: u32 = args.iter().find_map(|s| s.parse().ok()).unwrap_or(9);
+    let levels: u32 = args.first().and_then(|s| s.parse().ok()).unwrap_or(9);
     let json = args.iter().any(|a| a == "--json");
-    let runs = 5;
+    let flag = |name: &str| {
+        args.iter().position(|a| a == name).map(|i| {
+            args.get(i + 1)
+                .unwrap_or_else(|| panic!("{name} VALUE"))
+                .clone()
+        })
+    };
+    // `--only STAGE`: time that stage alone (for a profiler); `--runs N`: best of N.
+    let only = flag("--only");
+    let runs: usize = flag("--runs").map_or(5, |r| r.parse().expect("--runs N"));
+    let thread_counts: Vec<usize> = match flag("--threads") {
+        Some(t) => vec![t.parse().expect("--threads N (0: all cores)")],
+        None => vec![1, 0],
+    };
     let mesh = match &file {
         Some(path) => read_file(path),
         None => octahedron_sphere(levels),
@@ -106,7 +127,7 @@ fn main() {
     let params = CurvatureParams::default();
     let vertices = vertex_curvatures(&mesh, &topology, &params);
     let mut report = Vec::new();
-    for threads in [1, 0] {
+    for threads in thread_counts {
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads)
             .build()
@@ -118,37 +139,51 @@ fn main() {
         );
         let stages = pool.install(|| {
             let none = || ();
-            let mut stages = vec![
-                (
-                    "weld",
-                    best(runs, || mesh.clone(), |m| weld(m, WeldMode::Exact).unwrap()),
-                ),
-                ("topology", best(runs, none, |_| Topology::new(&mesh))),
-                (
-                    "vertex_curvatures",
-                    best(runs, none, |_| vertex_curvatures(&mesh, &topology, &params)),
-                ),
-                (
-                    "summary",
-                    best(runs, none, |_| {
-                        mesh_summary(&mesh, &topology, &vertices, 1e-12)
-                    }),
-                ),
-                (
-                    "full_analysis",
-                    best(
-                        runs,
-                        || mesh.clone(),
-                        |m| analyze_curvature(m, &AnalysisParams::default()).unwrap(),
-                    ),
-                ),
-                (
-                    "cotan_laplacian_csr",
-                    best(runs, none, |_| {
-                        cotan_laplacian(&mesh, &topology, &params.ring)
-                    }),
-                ),
-            ];
+            let mut stages = Vec::new();
+            let mut stage = |name: &'static str, time: &mut dyn FnMut() -> f64| {
+                if only.as_deref().is_none_or(|o| o == name) {
+                    stages.push((name, time()));
+                }
+            };
+            stage("weld", &mut || {
+                best(runs, || mesh.clone(), |m| weld(m, WeldMode::Exact).unwrap())
+            });
+            stage("topology", &mut || {
+                best(runs, none, |_| Topology::new(&mesh))
+            });
+            stage("face_terms", &mut || {
+                best(runs, none, |_| face_terms(&mesh, 1e-12))
+            });
+            stage("vertex_curvatures", &mut || {
+                best(runs, none, |_| vertex_curvatures(&mesh, &topology, &params))
+            });
+            stage("summary", &mut || {
+                best(runs, none, |_| {
+                    mesh_summary(&mesh, &topology, &vertices, 1e-12)
+                })
+            });
+            stage("full_analysis", &mut || {
+                best(
+                    runs,
+                    || mesh.clone(),
+                    |m| analyze_curvature(m, &AnalysisParams::default()).unwrap(),
+                )
+            });
+            // The full set: what libigl's partial set computes (L, areas, normals,
+            // Gaussian curvature) plus K, H, k1, k2, e1, e2, from the faces up (topology
+            // included; no weld, no summary).
+            stage("full_set", &mut || {
+                best(runs, none, |_| {
+                    let topology = Topology::new(&mesh);
+                    let out = vertex_curvatures_and_laplacian(&mesh, &topology, &params);
+                    (topology, out)
+                })
+            });
+            stage("cotan_laplacian_csr", &mut || {
+                best(runs, none, |_| {
+                    cotan_laplacian(&mesh, &topology, &params.ring)
+                })
+            });
             if let Some(input) = &request {
                 // What one service request computes, without HTTP: the job's read + analyse
                 // and the JSON (or .npz) rendering, with the default quantities.
@@ -164,14 +199,12 @@ fn main() {
                     .unwrap_or_else(|_| panic!("the file does not compute"));
                     render(&output, &job, representation).expect("renders")
                 };
-                stages.push((
-                    "request_json",
-                    best(runs, none, |_| run_job(Representation::Json)),
-                ));
-                stages.push((
-                    "request_npz",
-                    best(runs, none, |_| run_job(Representation::Npz)),
-                ));
+                stage("request_json", &mut || {
+                    best(runs, none, |_| run_job(Representation::Json))
+                });
+                stage("request_npz", &mut || {
+                    best(runs, none, |_| run_job(Representation::Npz))
+                });
             }
             stages
         });

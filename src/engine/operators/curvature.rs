@@ -20,11 +20,13 @@ use rayon::prelude::*;
 use crate::engine::geometry::TriangleGeometry;
 use crate::engine::mesh::{Topology, TriMesh, VertexKind};
 use crate::engine::operators::directions::{DirectionFit, TensorFitter};
+use crate::engine::operators::face_terms::{FaceTerms, face_terms};
+use crate::engine::operators::laplacian::{CsrMatrix, laplacian_pattern, write_laplacian_row};
 use crate::engine::operators::normals::{NormalParams, vertex_normal};
 use crate::engine::operators::ring::{RingParams, RingScratch, prefetch_ring, ring_sums};
-use crate::engine::parallel::VERTEX_CHUNK;
+use crate::engine::parallel::{VERTEX_CHUNK, split_rows_mut};
 use crate::engine::status::VertexStatus;
-use crate::engine::vector::{add, axpy, dot, nan_vec, scale, sub};
+use crate::engine::vector::{add, axpy, cross, dot, nan_vec, norm2, scale, sub};
 
 /// Options of the curvature pass.
 #[derive(Debug, Clone, Copy)]
@@ -158,8 +160,8 @@ impl VertexCurvatures {
     }
 }
 
-/// Reused per-task buffers: the gathered 1-ring and the merged per-neighbour edge weights of
-/// the vertex at hand.
+/// Reused per-task buffers: the gathered 1-ring and the merged per-neighbour edge weights
+/// `w_ij = (cot a_ij + cot b_ij) / 2` of the vertex at hand.
 #[derive(Default)]
 struct Scratch {
     ring: RingScratch<3>,
@@ -175,17 +177,58 @@ pub fn vertex_curvatures(
     topology: &Topology,
     params: &CurvatureParams,
 ) -> VertexCurvatures {
+    curvature_pass(mesh, topology, params, None)
+}
+
+/// [`vertex_curvatures`] and the cotangent stiffness matrix `L` of
+/// [`crate::engine::operators::laplacian`] (pattern of `laplacian_pattern`, values equal to
+/// `fill_cotan_laplacian`'s bit for bit), in the same pass: the edge weights of `L` are the
+/// ones the direction fit already sums, so the matrix costs little more than writing it.
+pub fn vertex_curvatures_and_laplacian(
+    mesh: &TriMesh,
+    topology: &Topology,
+    params: &CurvatureParams,
+) -> (VertexCurvatures, CsrMatrix) {
+    let mut laplacian = laplacian_pattern(topology);
+    let vertices = curvature_pass(mesh, topology, params, Some(&mut laplacian));
+    (vertices, laplacian)
+}
+
+/// The pass behind both entry points: per chunk of vertices, the curvatures and, with a
+/// matrix (holding `L`'s pattern), the chunk's rows of `L`.
+fn curvature_pass(
+    mesh: &TriMesh,
+    topology: &Topology,
+    params: &CurvatureParams,
+    laplacian: Option<&mut CsrMatrix>,
+) -> VertexCurvatures {
+    let faces = face_terms(mesh, params.ring.degenerate_tolerance);
     let mut out = VertexCurvatures::zeroed(mesh.vertex_count());
-    out.chunks(VERTEX_CHUNK).into_par_iter().for_each_init(
+    let chunks = out.chunks(VERTEX_CHUNK);
+    let rows: Vec<Option<&mut [f64]>> = match laplacian {
+        Some(l) => split_rows_mut(&mut l.values, &l.row_offsets, VERTEX_CHUNK)
+            .into_iter()
+            .map(|(_, rows)| Some(rows))
+            .collect(),
+        None => chunks.iter().map(|_| None).collect(),
+    };
+    chunks.into_par_iter().zip(rows).for_each_init(
         Scratch::default,
-        |scratch, mut chunk| {
+        |scratch, (mut chunk, mut rows)| {
             let end = chunk.first + chunk.areas.len();
+            let mut at = 0;
             for local in 0..chunk.areas.len() {
                 let v = chunk.first + local;
                 if v + PREFETCH_DISTANCE < end {
-                    prefetch_ring(mesh, topology, v + PREFETCH_DISTANCE);
+                    prefetch_ring(mesh, topology, &faces, v + PREFETCH_DISTANCE);
                 }
-                vertex(v, scratch, mesh, topology, params).store(&mut chunk, local);
+                vertex(v, scratch, mesh, topology, &faces, params).store(&mut chunk, local);
+                if let Some(rows) = rows.as_deref_mut() {
+                    let neighbors = topology.neighbors(v);
+                    let len = neighbors.len() + 1;
+                    write_laplacian_row(v, neighbors, &scratch.weights, &mut rows[at..at + len]);
+                    at += len;
+                }
             }
         },
     );
@@ -240,15 +283,20 @@ impl VertexRecord {
     }
 }
 
-/// The per-vertex body of [`vertex_curvatures`].
+/// The per-vertex body of [`vertex_curvatures`]. Leaves the vertex's edge weights `w_ij` in
+/// `scratch.weights` (in `topology.neighbors(v)` order).
 #[inline]
 fn vertex(
     v: usize,
     scratch: &mut Scratch,
     mesh: &TriMesh,
     topology: &Topology,
+    faces: &[FaceTerms],
     params: &CurvatureParams,
 ) -> VertexRecord {
+    let neighbors = topology.neighbors(v);
+    scratch.weights.clear();
+    scratch.weights.resize(neighbors.len(), 0.0);
     let mut status = topology.vertex_status()[v];
     let kind = topology.vertex_kind(v);
     if kind == VertexKind::Isolated {
@@ -259,22 +307,22 @@ fn vertex(
     let mut face_normal_sum = [0.0; 3];
     let mut edge_len2_sum = 0.0;
     let mut edge_uses = 0usize;
-    let neighbors = topology.neighbors(v);
-    scratch.weights.clear();
-    scratch.weights.resize(neighbors.len(), 0.0);
     let weights = &mut scratch.weights;
-    let ring = ring_sums(v, mesh, topology, &params.ring, &mut scratch.ring, |c| {
-        let tri = c.triangle;
-        face_normal_sum = add(&face_normal_sum, &tri.area_vector());
-        let (k1, k2) = ((c.k + 1) % 3, (c.k + 2) % 3);
-        // Edge (k, k1) is opposite corner k2; edge (k, k2) opposite corner k1.
-        edge_len2_sum += tri.edge_len2[k2] + tri.edge_len2[k1];
-        edge_uses += 2;
-        // Eq. (12)'s quadrature weights (cot a + cot b) |x_i - x_j|^2 / 8, summed per edge.
-        let [next_slot, prev_slot] = c.neighbor_slots;
-        weights[next_slot] += tri.cot(k2) * tri.edge_len2[k2] * 0.125;
-        weights[prev_slot] += tri.cot(k1) * tri.edge_len2[k1] * 0.125;
-    });
+    let ring = ring_sums(
+        v,
+        mesh,
+        topology,
+        faces,
+        &params.ring,
+        &mut scratch.ring,
+        |c| {
+            face_normal_sum = add(&face_normal_sum, &cross(&c.edges[0], &c.edges[1]));
+            edge_len2_sum += c.edge_len2[0] + c.edge_len2[1];
+            edge_uses += 2;
+            weights[c.neighbor_slots[0]] += 0.5 * c.opposite_cot[0];
+            weights[c.neighbor_slots[1]] += 0.5 * c.opposite_cot[1];
+        },
+    );
     let mut record = VertexRecord::undefined(status);
     record.area = ring.area;
     if ring.touches_degenerate || !(ring.area > 0.0) {
@@ -332,7 +380,10 @@ fn vertex(
         if params.principal_directions {
             let mut fitter = TensorFitter::new(n, h, params.direction_fit);
             for (xj, &w) in scratch.ring.neighbor_positions.iter().zip(&scratch.weights) {
-                fitter.add_edge(&sub(xj, x), params.direction_fit.weight(w));
+                // Eq. (12)'s quadrature weight (cot a + cot b) |x_i - x_j|^2 / 8.
+                let edge = sub(xj, x);
+                let weight = 0.25 * w * norm2(&edge);
+                fitter.add_edge(&edge, params.direction_fit.weight(weight));
             }
             let fit = fitter.solve(params.direction_fit);
             if fit.is_umbilic(params.umbilic_tolerance, length_scale) {

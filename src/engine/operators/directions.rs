@@ -130,7 +130,9 @@ impl TensorFitter {
     #[inline]
     pub fn add_edge(&mut self, edge: &[f64; 3], weight: f64) -> f64 {
         let len2 = norm2(edge);
-        let kappa = -2.0 * dot(edge, &self.normal) / len2;
+        // -2 / |e|^2: the sample's scale and the tilt feature's (one division for both).
+        let tilt = -2.0 / len2;
+        let kappa = dot(edge, &self.normal) * tilt;
         let w = weight.max(0.0);
         // d_ij = (u, v) / |(u, v)| in the tangent basis; only u^2 - v^2 and 2 u v over
         // u^2 + v^2 enter, so no square root is needed.
@@ -138,7 +140,6 @@ impl TensorFitter {
         let tangent_len2 = u * u + v * v;
         if tangent_len2 > 1e-24 * len2 && w > 0.0 {
             let inv = 1.0 / tangent_len2;
-            let tilt = -2.0 / len2;
             let f = [(u * u - v * v) * inv, 2.0 * u * v * inv, tilt * u, tilt * v];
             let target = kappa - self.mean_curvature;
             let m = &mut self.normal_matrix;

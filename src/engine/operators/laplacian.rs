@@ -11,8 +11,8 @@
 
 use rayon::prelude::*;
 
-use crate::engine::geometry::TriangleGeometry;
 use crate::engine::mesh::{SurfaceMesh, Topology};
+use crate::engine::operators::face_terms::face_terms;
 use crate::engine::operators::ring::{RingParams, RingScratch, ring_sums};
 use crate::engine::parallel::{VERTEX_CHUNK, split_rows_mut};
 
@@ -97,6 +97,20 @@ pub fn vertex_pattern<'a>(n: usize, neighbors: impl Fn(usize) -> &'a [u32] + Syn
     }
 }
 
+/// Writes row `i` of `L` into `row` (the pattern's columns: `i` and its sorted neighbours) from
+/// the edge weights `w_ij = (cot a_ij + cot b_ij) / 2`, in `neighbors` order: `-w_ij` off the
+/// diagonal and their sum on it, so `L 1 = 0` holds row by row.
+#[inline]
+pub(crate) fn write_laplacian_row(i: usize, neighbors: &[u32], weights: &[f64], row: &mut [f64]) {
+    let split = neighbors.partition_point(|&j| (j as usize) < i);
+    let mut diagonal = 0.0;
+    for (k, &w) in weights.iter().enumerate() {
+        diagonal += w;
+        row[k + (k >= split) as usize] = -w;
+    }
+    row[split] = diagonal;
+}
+
 /// Fills `matrix` (with the pattern of [`laplacian_pattern`]) with the cotangent stiffness `L`
 /// of the current positions. Degenerate faces contribute nothing.
 pub fn fill_cotan_laplacian<const N: usize>(
@@ -105,50 +119,50 @@ pub fn fill_cotan_laplacian<const N: usize>(
     topology: &Topology,
     params: &RingParams,
 ) {
-    let n = topology.vertex_count();
+    fill_stiffness_and_mass(matrix, mesh, topology, params);
+}
+
+/// [`fill_cotan_laplacian`] and [`vertex_areas`] in one pass (what every step of a flow needs):
+/// fills `matrix` and returns the areas.
+pub fn fill_stiffness_and_mass<const N: usize>(
+    matrix: &mut CsrMatrix,
+    mesh: &SurfaceMesh<N>,
+    topology: &Topology,
+    params: &RingParams,
+) -> Vec<f64> {
+    let faces = face_terms(mesh, params.degenerate_tolerance);
+    let mut areas = vec![0.0; topology.vertex_count()];
     let CsrMatrix {
         row_offsets,
-        columns,
         values,
+        ..
     } = matrix;
-    let columns = &*columns;
     split_rows_mut(values, row_offsets, VERTEX_CHUNK)
         .into_par_iter()
-        .for_each(|(first, piece)| {
-            let mut at = 0;
-            for i in first..(first + VERTEX_CHUNK).min(n) {
-                let len = topology.neighbors(i).len() + 1;
-                let row_cols = &columns[row_offsets[i]..row_offsets[i] + len];
-                let row = &mut piece[at..at + len];
-                row.fill(0.0);
-                let faces = mesh.faces();
-                // Per corner, in face order: both vertices of an edge add the same canonical
-                // cotangents in the same order, so L is exactly symmetric.
-                for &corner in topology.corners(i) {
-                    let f = &faces[corner as usize / 3];
-                    let k = corner as usize % 3;
-                    let p = f.map(|v| &mesh.positions()[v as usize]);
-                    let tri = TriangleGeometry::new(p, params.degenerate_tolerance);
-                    if tri.degenerate {
-                        continue;
-                    }
-                    let (k1, k2) = ((k + 1) % 3, (k + 2) % 3);
-                    for (neighbor, opposite) in [(f[k1], k2), (f[k2], k1)] {
-                        let w = 0.5 * tri.cot(opposite);
-                        let slot = row_cols
-                            .binary_search(&neighbor)
-                            .expect("neighbour in pattern");
-                        row[slot] -= w;
-                    }
+        .zip(areas.par_chunks_mut(VERTEX_CHUNK))
+        .for_each_init(
+            || (RingScratch::default(), Vec::new()),
+            |(scratch, weights), ((first, piece), areas)| {
+                let mut at = 0;
+                for (local, area) in areas.iter_mut().enumerate() {
+                    let i = first + local;
+                    let neighbors = topology.neighbors(i);
+                    weights.clear();
+                    weights.resize(neighbors.len(), 0.0);
+                    // Per corner, in face order: both vertices of an edge add the same
+                    // canonical cotangents in the same order, so L is exactly symmetric.
+                    let sums = ring_sums(i, mesh, topology, &faces, params, scratch, |c| {
+                        weights[c.neighbor_slots[0]] += 0.5 * c.opposite_cot[0];
+                        weights[c.neighbor_slots[1]] += 0.5 * c.opposite_cot[1];
+                    });
+                    *area = sums.area;
+                    let len = neighbors.len() + 1;
+                    write_laplacian_row(i, neighbors, weights, &mut piece[at..at + len]);
+                    at += len;
                 }
-                let diagonal = row_cols
-                    .binary_search(&(i as u32))
-                    .expect("diagonal in pattern");
-                row[diagonal] = 0.0;
-                row[diagonal] = -row.iter().sum::<f64>();
-                at += len;
-            }
-        });
+            },
+        );
+    areas
 }
 
 /// The cotangent stiffness matrix `L` of `mesh` (pattern and values).
@@ -168,11 +182,12 @@ pub fn vertex_areas<const N: usize>(
     topology: &Topology,
     params: &RingParams,
 ) -> Vec<f64> {
+    let faces = face_terms(mesh, params.degenerate_tolerance);
     (0..topology.vertex_count())
         .into_par_iter()
         .with_min_len(VERTEX_CHUNK)
         .map_init(RingScratch::default, |scratch, v| {
-            ring_sums(v, mesh, topology, params, scratch, |_| {}).area
+            ring_sums(v, mesh, topology, &faces, params, scratch, |_| {}).area
         })
         .collect()
 }

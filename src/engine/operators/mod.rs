@@ -1,5 +1,6 @@
 //! The operators of Meyer, Desbrun, Schröder and Barr 2002, one topic per file.
 //!
+//! - [`face_terms`]: each face's canonical cotangents and area, computed once per face;
 //! - [`ring`]: the per-vertex 1-ring sums every operator starts from (area, `L x`, angles);
 //! - [`laplacian`]: the cotangent stiffness matrix `L` and the mass matrix `M` as sparse arrays;
 //! - [`curvature`]: per-vertex normals, mean, Gaussian and principal curvatures and directions
@@ -10,6 +11,7 @@
 
 pub mod curvature;
 pub mod directions;
+pub mod face_terms;
 pub mod laplacian;
 pub mod normals;
 pub mod ring;

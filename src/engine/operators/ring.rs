@@ -1,8 +1,9 @@
 //! Per-vertex 1-ring sums, in any embedding dimension.
 //!
-//! For vertex `i` and each incident face, the canonical [`TriangleGeometry`] gives the angle at
-//! `i`, `i`'s area share and the two cotangents opposite `i`'s edges. Summing over the fan
-//! yields the three integrals all operators are built from:
+//! For vertex `i` and each incident face, the face's canonical cotangents ([`FaceTerms`],
+//! computed once per face) and the two edges from `i` give the angle at `i`, `i`'s area share
+//! and the cotangents opposite `i`'s edges. Summing over the fan yields the three integrals
+//! all operators are built from:
 //!
 //! - the vertex area `A_i` (mixed, Voronoi or barycentric);
 //! - `(L x)_i = 1/2 sum_j (cot a_ij + cot b_ij) (x_i - x_j)`, the integrated mean curvature
@@ -12,7 +13,8 @@
 use crate::engine::geometry::{AreaKind, TriangleGeometry};
 use crate::engine::mesh::topology::NO_SLOT;
 use crate::engine::mesh::{SurfaceMesh, Topology};
-use crate::engine::vector::axpy;
+use crate::engine::operators::face_terms::FaceTerms;
+use crate::engine::vector::{axpy, norm2, sub};
 
 /// The 1-ring integrals of one vertex.
 #[derive(Debug, Clone, Copy)]
@@ -28,17 +30,21 @@ pub struct RingSums<const N: usize> {
     pub touches_degenerate: bool,
 }
 
-/// One non-degenerate face of a vertex's fan, as seen from the vertex.
-pub struct RingCorner<'a, const N: usize> {
-    /// Position of this corner in the vertex's corner list (`Topology::corners`).
-    pub position: usize,
-    /// Local index of the vertex in the face.
-    pub k: usize,
+/// One non-degenerate face of a vertex's fan, as seen from the vertex: the two edges from the
+/// vertex, to the face's next vertex (`face[k + 1]`) and to its previous one (`face[k + 2]`),
+/// in that order in every array.
+pub struct RingCorner<const N: usize> {
     /// Positions in `Topology::neighbors(v)` (and in [`RingScratch::neighbor_positions`]) of
-    /// the face's next and previous vertex, `face[k + 1]` and `face[k + 2]`.
+    /// the face's next and previous vertex.
     pub neighbor_slots: [usize; 2],
-    /// Canonical geometry of the face.
-    pub triangle: &'a TriangleGeometry<N>,
+    /// `x_next - x_i` and `x_prev - x_i`, bit for bit the face's canonical edge vectors (up to
+    /// sign), so `edges[0] x edges[1]` is the face's area vector.
+    pub edges: [[f64; N]; 2],
+    /// Squared lengths of `edges`.
+    pub edge_len2: [f64; 2],
+    /// Cotangents of the face's angles opposite each edge (at the previous and at the next
+    /// vertex): the edge's weight in `L` is half of it.
+    pub opposite_cot: [f64; 2],
 }
 
 /// Reused per-task buffer of [`ring_sums`]: the positions of the vertex's distinct neighbours,
@@ -77,18 +83,20 @@ impl Default for RingParams {
     }
 }
 
-/// The 1-ring sums of vertex `v`. `visit(corner)` is called for every non-degenerate incident
-/// face, so a caller can accumulate more per-face terms (face normals, edge weights) in the same
-/// loop without recomputing the face. On return `scratch.neighbor_positions` holds the
-/// positions of `topology.neighbors(v)`.
+/// The 1-ring sums of vertex `v`, with `faces` the mesh's [`FaceTerms`]
+/// ([`super::face_terms::face_terms`] with `params.degenerate_tolerance`). `visit(corner)` is
+/// called for every non-degenerate incident face, in face order, so a caller can accumulate
+/// more per-face terms (face normals, edge weights) in the same loop. On return
+/// `scratch.neighbor_positions` holds the positions of `topology.neighbors(v)`.
 #[inline]
 pub fn ring_sums<const N: usize>(
     v: usize,
     mesh: &SurfaceMesh<N>,
     topology: &Topology,
+    faces: &[FaceTerms],
     params: &RingParams,
     scratch: &mut RingScratch<N>,
-    mut visit: impl FnMut(RingCorner<'_, N>),
+    mut visit: impl FnMut(RingCorner<N>),
 ) -> RingSums<N> {
     let positions = mesh.positions();
     let neighbors = topology.neighbors(v);
@@ -105,9 +113,7 @@ pub fn ring_sums<const N: usize>(
     };
     let mut turn = AngleSum::default();
     let slots = topology.corner_slots(v);
-    for (position, (&corner, &[next_slot, prev_slot])) in
-        topology.corners(v).iter().zip(slots).enumerate()
-    {
+    for (&corner, &[next_slot, prev_slot]) in topology.corners(v).iter().zip(slots) {
         let k = corner as usize % 3;
         let (k1, k2) = ((k + 1) % 3, (k + 2) % 3);
         // Past 65534 neighbours the slot does not fit in u16: search (never on real meshes).
@@ -122,43 +128,51 @@ pub fn ring_sums<const N: usize>(
             }
         };
         let neighbor_slots = [slot(next_slot, k1), slot(prev_slot, k2)];
-        // The face's corners in the face's own order: the canonical geometry.
-        let mut p = [x; 3];
-        p[k1] = &gathered[neighbor_slots[0]];
-        p[k2] = &gathered[neighbor_slots[1]];
-        let tri = TriangleGeometry::new(p, params.degenerate_tolerance);
-        turn.add_corner(
-            tri.corner_dots[k],
-            tri.double_area,
-            tri.cot(k),
-            tri.degenerate,
-        );
-        if tri.degenerate {
+        let next = &gathered[neighbor_slots[0]];
+        let prev = &gathered[neighbor_slots[1]];
+        let terms = &faces[corner as usize / 3];
+        if terms.is_degenerate() {
+            // The angle of a sliver still counts (from atan2 of its own dot and wedge).
+            let mut p = [x; 3];
+            p[k1] = next;
+            p[k2] = prev;
+            let tri = TriangleGeometry::new(p, params.degenerate_tolerance);
+            turn.add_corner(tri.corner_dots[k], tri.double_area, 0.0, true);
             sums.touches_degenerate = true;
             continue;
         }
-        sums.area += tri.corner_area(k, params.area);
-        // Edge (k, k1) is opposite corner k2, edge (k, k2) opposite corner k1.
-        // p_k - p_k1 = -edges[k2], p_k - p_k2 = edges[k1].
-        axpy(&mut sums.laplacian, -0.5 * tri.cot(k2), &tri.edges[k2]);
-        axpy(&mut sums.laplacian, 0.5 * tri.cot(k1), &tri.edges[k1]);
+        turn.add_factor(terms.cot[k], 1.0);
+        let edges = [sub(next, x), sub(prev, x)];
+        let edge_len2 = [norm2(&edges[0]), norm2(&edges[1])];
+        // The edge to the next vertex is opposite corner k + 2, the edge to the previous one
+        // opposite corner k + 1.
+        let opposite_cot = [terms.cot[k2], terms.cot[k1]];
+        sums.area += terms.corner_area(k, params.area, edge_len2[0], edge_len2[1]);
+        // 1/2 (cot a + cot b) (x_i - x_j), summed per face.
+        axpy(&mut sums.laplacian, -0.5 * opposite_cot[0], &edges[0]);
+        axpy(&mut sums.laplacian, -0.5 * opposite_cot[1], &edges[1]);
         visit(RingCorner {
-            position,
-            k,
             neighbor_slots,
-            triangle: &tri,
+            edges,
+            edge_len2,
+            opposite_cot,
         });
     }
     sums.angle_sum = turn.total();
     sums
 }
 
-/// Asks the processor to start fetching the positions of vertex `v`'s neighbours, so that a
-/// pass over vertices can have the ring it will need in a few vertices arrive while it computes
-/// the current one (the fetches of scattered positions were a fifth of the per-vertex pass). A
-/// hint only: no effect on any result, and nothing on other architectures.
+/// Asks the processor to start fetching the positions of vertex `v`'s neighbours and its faces'
+/// terms, so that a pass over vertices can have the ring it will need in a few vertices arrive
+/// while it computes the current one (the fetches of scattered positions were a fifth of the
+/// per-vertex pass). A hint only: no effect on any result, and nothing on other architectures.
 #[inline(always)]
-pub fn prefetch_ring<const N: usize>(mesh: &SurfaceMesh<N>, topology: &Topology, v: usize) {
+pub fn prefetch_ring<const N: usize>(
+    mesh: &SurfaceMesh<N>,
+    topology: &Topology,
+    faces: &[FaceTerms],
+    v: usize,
+) {
     #[cfg(target_arch = "x86_64")]
     {
         use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
@@ -169,9 +183,14 @@ pub fn prefetch_ring<const N: usize>(mesh: &SurfaceMesh<N>, topology: &Topology,
             // reads no value); `p` points into `positions`; SSE is part of the x86_64 baseline.
             unsafe { _mm_prefetch::<_MM_HINT_T0>(p.cast()) };
         }
+        for &c in topology.corners(v) {
+            let p: *const FaceTerms = &faces[c as usize / 3];
+            // SAFETY: as above; `p` points into `faces`.
+            unsafe { _mm_prefetch::<_MM_HINT_T0>(p.cast()) };
+        }
     }
     #[cfg(not(target_arch = "x86_64"))]
-    let _ = (mesh, topology, v);
+    let _ = (mesh, topology, faces, v);
 }
 
 /// The exact sum of a fan's angles with one `atan2` per vertex instead of one per corner.
@@ -204,15 +223,19 @@ impl Default for AngleSum {
 }
 
 impl AngleSum {
-    /// Adds the angle `arg(re + i im)`, `im >= 0`.
+    /// Adds the angle `arg(re + i im)`, `im >= 0`, of a factor with modulus at least 1.
     #[inline(always)]
     pub(crate) fn add_factor(&mut self, re: f64, im: f64) {
-        let below = self.im < 0.0 || (self.im == 0.0 && self.re < 0.0);
+        // Non-short-circuit `&` and `|`: flag arithmetic instead of branches, which the turn,
+        // completed at a different corner of every vertex, would mispredict.
+        let below = (self.im < 0.0) | ((self.im == 0.0) & (self.re < 0.0));
         let (r, i) = (self.re * re - self.im * im, self.re * im + self.im * re);
-        let above = i > 0.0 || (i == 0.0 && r > 0.0);
-        self.turns += (below && above) as u32;
+        let above = (i > 0.0) | ((i == 0.0) & (r > 0.0));
+        self.turns += (below & above) as u32;
+        // Every factor has modulus >= 1 (`(cot, 1)`, or `(c, s) / max(|c|, s)`), so the
+        // product only grows: rescale it long before it could overflow.
         let size = r.abs() + i.abs();
-        if !(1e-100..=1e100).contains(&size) {
+        if size > 1e100 {
             let inv = 1.0 / size;
             (self.re, self.im) = (r * inv, i * inv);
         } else {

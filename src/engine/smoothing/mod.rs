@@ -38,9 +38,7 @@ use crate::engine::error::MeshError;
 use crate::engine::linalg::SolveError;
 use crate::engine::mesh::{Topology, TriMesh, VertexKind};
 use crate::engine::operators::curvature::{CurvatureParams, vertex_curvatures};
-use crate::engine::operators::laplacian::{
-    CsrMatrix, fill_cotan_laplacian, laplacian_pattern, vertex_areas,
-};
+use crate::engine::operators::laplacian::{CsrMatrix, fill_stiffness_and_mass, laplacian_pattern};
 use crate::engine::operators::ring::RingParams;
 
 use self::feature_curves::{curve_rows, thin_edges};
@@ -244,8 +242,7 @@ pub fn smooth_surface(
             return Err(SmoothError::Cancelled);
         }
         if step == 0 || params.rebuild_operator {
-            fill_cotan_laplacian(&mut laplacian, &current, topology, &params.ring);
-            areas = vertex_areas(&current, topology, &params.ring);
+            areas = fill_stiffness_and_mass(&mut laplacian, &current, topology, &params.ring);
             // A vertex whose faces are all degenerate has no stiffness (its row of L is zero,
             // degenerate faces contribute nothing), and a cluster of vertices that a long step
             // has collapsed together has a vanishing area while degenerate faces cut it off
@@ -483,8 +480,8 @@ pub fn implicit_system(
     ring: &RingParams,
 ) -> (CsrMatrix, Vec<f64>) {
     let mut laplacian = laplacian_pattern(topology);
-    fill_cotan_laplacian(&mut laplacian, mesh, topology, ring);
-    (laplacian, vertex_areas(mesh, topology, ring))
+    let areas = fill_stiffness_and_mass(&mut laplacian, mesh, topology, ring);
+    (laplacian, areas)
 }
 
 #[cfg(test)]

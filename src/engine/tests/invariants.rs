@@ -9,6 +9,9 @@ use proptest::prelude::*;
 use super::analyze;
 use crate::engine::geometry::AreaKind;
 use crate::engine::mesh::{Topology, TriMesh};
+use crate::engine::operators::curvature::{
+    CurvatureParams, vertex_curvatures, vertex_curvatures_and_laplacian,
+};
 use crate::engine::operators::laplacian::{cotan_laplacian, vertex_areas};
 use crate::engine::operators::ring::RingParams;
 use crate::engine::shapes::{SplitMix64, height_field, octahedron_sphere, torus};
@@ -81,6 +84,25 @@ proptest! {
                 prop_assert_eq!(v.to_bits(), l.get(c as usize, r).to_bits());
             }
         }
+    }
+
+    #[test]
+    fn curvature_pass_assembles_the_same_laplacian(kind in 0u8..3, size in 0usize..6, seed in any::<u64>(), noise in 0.0f64..0.05) {
+        // The L written by the curvature pass is fill_cotan_laplacian's, bit for bit, and the
+        // per-vertex results are those of the pass without it.
+        let mesh = random_mesh(kind, size, seed, noise);
+        let topology = Topology::new(&mesh);
+        let params = CurvatureParams::default();
+        let (vertices, l) = vertex_curvatures_and_laplacian(&mesh, &topology, &params);
+        let reference = cotan_laplacian(&mesh, &topology, &params.ring);
+        prop_assert_eq!(&l.row_offsets, &reference.row_offsets);
+        prop_assert_eq!(&l.columns, &reference.columns);
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        prop_assert_eq!(bits(&l.values), bits(&reference.values));
+        let alone = vertex_curvatures(&mesh, &topology, &params);
+        prop_assert_eq!(bits(&vertices.mean_curvatures), bits(&alone.mean_curvatures));
+        prop_assert_eq!(bits(&vertices.k2), bits(&alone.k2));
+        prop_assert_eq!(vertices.status, alone.status);
     }
 
     #[test]
