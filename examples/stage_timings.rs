@@ -157,6 +157,11 @@ fn main() {
             stage("vertex_curvatures", &mut || {
                 best(runs, none, |_| vertex_curvatures(&mesh, &topology, &params))
             });
+            stage("vertex_curvatures_and_laplacian", &mut || {
+                best(runs, none, |_| {
+                    vertex_curvatures_and_laplacian(&mesh, &topology, &params)
+                })
+            });
             stage("summary", &mut || {
                 best(runs, none, |_| {
                     mesh_summary(&mesh, &topology, &vertices, 1e-12)
