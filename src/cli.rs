@@ -15,15 +15,15 @@ use std::time::{Duration, Instant};
 use clap::{Parser, Subcommand, ValueEnum};
 
 use crate::engine::geometry::AreaKind;
-use crate::engine::io::{MeshFormat, ReadLimits, sniff};
+use crate::engine::io::{FieldLimits, MeshFormat, ReadLimits, sniff};
 use crate::engine::mesh::WeldMode;
 use crate::engine::shapes;
 use crate::engine::smoothing::{Mollifier, SmoothMethod, SmoothParams, WeightParams};
 use crate::formats::Quantity;
 use crate::formats::json::write_curvature_json;
 use crate::service::jobs::compute::{
-    CurvatureJobParams, Failure, JobControl, JobInput, JobOutput, JobParams, Representation,
-    Resources, compute, render,
+    CurvatureJobParams, Failure, JobControl, JobInput, JobLimits, JobOutput, JobParams,
+    Representation, Resources, compute_with_limits, render,
 };
 use crate::service::jobs::smooth::SmoothJobParams;
 
@@ -69,6 +69,38 @@ pub enum Command {
     },
 }
 
+/// The size limits of a mesh input (the server's flags of the same names; the defaults are
+/// the engine's, larger than the server's, since a local file risks only its own process).
+#[derive(clap::Args, Debug, Clone, Copy)]
+pub struct MeshLimitArgs {
+    /// Most vertices the input may declare or contain (summed over a glTF's meshes).
+    #[arg(long, default_value_t = ReadLimits::default().max_vertices)]
+    pub max_vertices: usize,
+    /// Most triangles the input may declare or contain (polygons count once per triangle).
+    #[arg(long, default_value_t = ReadLimits::default().max_triangles)]
+    pub max_faces: usize,
+}
+
+impl MeshLimitArgs {
+    fn read_limits(&self) -> ReadLimits {
+        ReadLimits {
+            max_vertices: self.max_vertices,
+            max_triangles: self.max_faces,
+        }
+    }
+}
+
+/// The size limits of a field input, checked from the PNG or `.npy` header before decoding.
+#[derive(clap::Args, Debug, Clone, Copy)]
+pub struct FieldLimitArgs {
+    /// Most samples (pixels or voxels) of a PNG or `.npy` field.
+    #[arg(long, default_value_t = crate::engine::io::DEFAULT_MAX_FIELD_SAMPLES)]
+    pub max_field_samples: usize,
+    /// Most values (samples times channels) of a PNG or `.npy` field.
+    #[arg(long, default_value_t = crate::engine::io::DEFAULT_MAX_FIELD_VALUES)]
+    pub max_field_values: usize,
+}
+
 #[derive(clap::Args, Debug)]
 pub struct CurvatureArgs {
     /// Input mesh: .obj, .ply, .stl, .off, .json, .glb or .gltf (other extensions are sniffed).
@@ -97,6 +129,8 @@ pub struct CurvatureArgs {
     /// Print the time of each stage to standard error.
     #[arg(long)]
     pub timings: bool,
+    #[command(flatten)]
+    pub limits: MeshLimitArgs,
 }
 
 #[derive(clap::Args, Debug)]
@@ -149,6 +183,8 @@ pub struct SmoothArgs {
     /// Print the flow's report and timings to standard error.
     #[arg(long)]
     pub report: bool,
+    #[command(flatten)]
+    pub limits: MeshLimitArgs,
 }
 
 #[derive(clap::Args, Debug)]
@@ -184,6 +220,11 @@ pub struct FieldSmoothArgs {
     /// grid spacings.
     #[arg(long)]
     pub value_scale: Option<f64>,
+    /// Limits of a JSON complex.
+    #[command(flatten)]
+    pub mesh_limits: MeshLimitArgs,
+    #[command(flatten)]
+    pub field_limits: FieldLimitArgs,
 }
 
 #[derive(Copy, Clone, Debug, PartialEq, Eq, ValueEnum)]
@@ -441,7 +482,7 @@ fn curvature(args: &CurvatureArgs) -> Result<(), CliError> {
         area: args.area.into(),
     };
     let params = JobParams::Curvature(curvature_params.clone());
-    let output = compute_once(&input, &params, &args.mesh)?;
+    let output = compute_once(&input, &params, &mesh_job_limits(&args.limits), &args.mesh)?;
     let t1 = Instant::now();
     let out_path = args.output.as_deref().unwrap_or(Path::new("<stdout>"));
     let mut sink: Box<dyn Write> = match &args.output {
@@ -568,7 +609,14 @@ fn field_smooth(args: &FieldSmoothArgs) -> Result<(), CliError> {
         format: MeshFormat::Json,
         resources: Resources::new().into(),
     };
-    let output = compute_once(&input, &params, &args.field)?;
+    let limits = JobLimits {
+        read: args.mesh_limits.read_limits(),
+        field: FieldLimits {
+            max_samples: args.field_limits.max_field_samples,
+            max_values: args.field_limits.max_field_values,
+        },
+    };
+    let output = compute_once(&input, &params, &limits, &args.field)?;
     let JobOutput::Field(field) = &output else {
         return Err(CliError::input("a field job gave no field"));
     };
@@ -577,17 +625,18 @@ fn field_smooth(args: &FieldSmoothArgs) -> Result<(), CliError> {
     std::fs::write(&args.output, &rendered).map_err(|e| CliError::io(&args.output, e))
 }
 
-/// Runs one job in this process, as a worker would (default limits, no cancellation), with
+/// Runs one job in this process, as a worker would (no cancellation), within `limits`, with
 /// failures named after the `source` file.
 fn compute_once(
     input: &JobInput,
     params: &JobParams,
+    limits: &JobLimits,
     source: &Path,
 ) -> Result<JobOutput, CliError> {
-    compute(
+    compute_with_limits(
         input,
         params,
-        &ReadLimits::default(),
+        limits,
         &JobControl::default(),
         Duration::ZERO,
     )
@@ -595,6 +644,14 @@ fn compute_once(
         Failure::Problem(p) => CliError::input(format!("{}: {}", source.display(), p.detail)),
         Failure::Cancelled => CliError::input("cancelled"),
     })
+}
+
+/// The limits of a mesh job: `mesh` for the mesh, the default field limits (unused).
+fn mesh_job_limits(mesh: &MeshLimitArgs) -> JobLimits {
+    JobLimits {
+        read: mesh.read_limits(),
+        field: FieldLimits::default(),
+    }
 }
 
 fn smooth(args: &SmoothArgs) -> Result<(), CliError> {
@@ -653,7 +710,7 @@ fn smooth(args: &SmoothArgs) -> Result<(), CliError> {
         weld: args.weld,
         input_format: input.format,
     });
-    let output = compute_once(&input, &params, &args.mesh)?;
+    let output = compute_once(&input, &params, &mesh_job_limits(&args.limits), &args.mesh)?;
     let t1 = Instant::now();
     let rendered = render(&output, &params, Representation::Mesh(output_format))
         .map_err(|p| CliError::input(format!("{}: {}", args.mesh.display(), p.detail)))?;

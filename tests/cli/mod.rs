@@ -140,6 +140,74 @@ fn bad_input_names_the_line_and_exits_2() {
 }
 
 #[test]
+fn limit_flags_bound_the_input() {
+    // Mesh limits on curvature and smooth: over them, exit 2 naming the limit; at them, a
+    // result.
+    let obj = scratch("four.obj");
+    std::fs::write(
+        &obj,
+        "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 2 3\nf 1 2 4\n",
+    )
+    .unwrap();
+    for (command, flag, value, message) in [
+        ("curvature", "--max-vertices", "3", "more than 3 vertices"),
+        ("curvature", "--max-faces", "1", "more than 1 triangles"),
+        ("smooth", "--max-vertices", "3", "more than 3 vertices"),
+    ] {
+        let out = beltrami()
+            .args([command, flag, value])
+            .arg(&obj)
+            .output()
+            .unwrap();
+        assert_eq!(out.status.code(), Some(2), "{command} {flag}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(message), "{command} {flag}: {err}");
+    }
+    let json = run_json(&["curvature", "--max-vertices", "4", obj.to_str().unwrap()]);
+    assert_eq!(json["vertex_count"], 4);
+
+    // Field limits on field-smooth, from the PNG header: 12 x 16 grey is 192 samples.
+    use beltrami::engine::io::png::{PngLayout, write_png};
+    let layout = PngLayout::new(12, 16, 1, 8);
+    let values: Vec<f64> = (0..layout.sample_count())
+        .map(|i| (i % 256) as f64)
+        .collect();
+    let png = scratch("limited_field.png");
+    std::fs::write(&png, write_png(&layout, &values).unwrap()).unwrap();
+    let output = scratch("limited_field_out.png");
+    for (flag, value, message) in [
+        ("--max-field-samples", "191", "max_field_samples = 191"),
+        ("--max-field-values", "191", "max_field_values = 191"),
+    ] {
+        let out = beltrami()
+            .args(["field-smooth", flag, value])
+            .arg(&png)
+            .arg("-o")
+            .arg(&output)
+            .output()
+            .unwrap();
+        assert_eq!(out.status.code(), Some(2), "{flag}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            err.contains(message) && err.contains("192"),
+            "{flag}: {err}"
+        );
+    }
+    let out = beltrami()
+        .args(["field-smooth", "--max-field-samples", "192"])
+        .arg(&png)
+        .arg("-o")
+        .arg(&output)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+#[test]
 fn every_input_format_and_output_format_from_the_extension() {
     // One tetrahedron in four formats; the PLY/OFF/JSON vertex order is the records' order,
     // STL's is the facet corners' (3 per facet, welded for the geometry).
