@@ -3,13 +3,15 @@
 //!
 //! `cargo bench --bench curvature` (criterion). Set `BELTRAMI_BENCH_LEVELS=7,8` to choose the
 //! subdivision levels (7: 65,538 vertices, 8: 262,146, 9: 1,048,578; default 7,8,9).
-//! The side-by-side comparison with libigl is `benches/compare_libigl.sh`.
+//! The side-by-side comparison with libigl is `benches/compare_libigl.py`.
 
 use std::time::Duration;
 
 use beltrami::engine::mesh::weld::weld;
 use beltrami::engine::mesh::{Topology, WeldMode};
-use beltrami::engine::operators::curvature::{CurvatureParams, vertex_curvatures};
+use beltrami::engine::operators::curvature::{
+    CurvatureParams, vertex_curvatures, vertex_curvatures_and_laplacian,
+};
 use beltrami::engine::operators::laplacian::{cotan_laplacian, vertex_areas};
 use beltrami::engine::shapes::octahedron_sphere;
 use beltrami::engine::{AnalysisParams, analyze_curvature};
@@ -44,6 +46,16 @@ fn stages(c: &mut Criterion) {
                 b.iter(|| {
                     pool.install(|| {
                         analyze_curvature(mesh.clone(), &AnalysisParams::default()).unwrap()
+                    })
+                })
+            });
+            // The full set: topology, then the curvatures and L in one pass.
+            group.bench_function(BenchmarkId::new("full_set", mode), |b| {
+                b.iter(|| {
+                    pool.install(|| {
+                        let topology = Topology::new(&mesh);
+                        let out = vertex_curvatures_and_laplacian(&mesh, &topology, &params);
+                        (topology, out)
                     })
                 })
             });
