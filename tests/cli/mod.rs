@@ -1,7 +1,7 @@
 //! `beltrami curvature` and `beltrami generate` as a pipeline would call them.
 
-use std::path::PathBuf;
-use std::process::Command;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
 
 use serde_json::Value;
 
@@ -13,6 +13,26 @@ fn scratch(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("beltrami-tests-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     dir.join(name)
+}
+
+/// `beltrami ARGS INPUT -o OUTPUT`.
+fn run_to(args: &[&str], input: &Path, output: &Path) -> Output {
+    beltrami()
+        .args(args)
+        .arg(input)
+        .arg("-o")
+        .arg(output)
+        .output()
+        .unwrap()
+}
+
+/// Fails with the command's standard error unless it exited 0.
+fn assert_success(out: &Output) {
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
 }
 
 fn run_json(args: &[&str]) -> Value {
@@ -179,13 +199,7 @@ fn limit_flags_bound_the_input() {
         ("--max-field-samples", "191", "max_field_samples = 191"),
         ("--max-field-values", "191", "max_field_values = 191"),
     ] {
-        let out = beltrami()
-            .args(["field-smooth", flag, value])
-            .arg(&png)
-            .arg("-o")
-            .arg(&output)
-            .output()
-            .unwrap();
+        let out = run_to(&["field-smooth", flag, value], &png, &output);
         assert_eq!(out.status.code(), Some(2), "{flag}");
         let err = String::from_utf8_lossy(&out.stderr);
         assert!(
@@ -193,18 +207,12 @@ fn limit_flags_bound_the_input() {
             "{flag}: {err}"
         );
     }
-    let out = beltrami()
-        .args(["field-smooth", "--max-field-samples", "192"])
-        .arg(&png)
-        .arg("-o")
-        .arg(&output)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    let out = run_to(
+        &["field-smooth", "--max-field-samples", "192"],
+        &png,
+        &output,
     );
+    assert_success(&out);
 }
 
 #[test]
@@ -262,14 +270,8 @@ fn every_input_format_and_output_format_from_the_extension() {
         );
         for (ext, magic) in [("npz", &b"PK"[..]), ("glb", &b"glTF"[..])] {
             let out = scratch(&format!("{name}.{ext}"));
-            let status = beltrami()
-                .arg("curvature")
-                .arg(&path)
-                .arg("-o")
-                .arg(&out)
-                .status()
-                .unwrap();
-            assert!(status.success(), "{name} -> {ext}");
+            let run = run_to(&["curvature"], &path, &out);
+            assert!(run.status.success(), "{name} -> {ext}");
             assert!(
                 std::fs::read(&out).unwrap().starts_with(magic),
                 "{name} -> {ext}"
@@ -298,8 +300,8 @@ fn smooth_writes_the_requested_format_and_matches_the_library() {
     beltrami::formats::obj::write_obj(&mut bytes, &noisy).unwrap();
     std::fs::write(&input, &bytes).unwrap();
     let output = scratch("smoothed_cube.off");
-    let out = beltrami()
-        .args([
+    let out = run_to(
+        &[
             "smooth",
             "--method",
             "anisotropic",
@@ -307,17 +309,11 @@ fn smooth_writes_the_requested_format_and_matches_the_library() {
             "3",
             "--min-weight",
             "-0.05",
-        ])
-        .arg(&input)
-        .arg("-o")
-        .arg(&output)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+        ],
+        &input,
+        &output,
     );
+    assert_success(&out);
     let written = sniff::read_mesh(
         &std::fs::read(&output).unwrap(),
         MeshFormat::Off,
@@ -360,35 +356,23 @@ fn field_smooth_keeps_the_png_layout_and_converts_or_refuses_another_extension()
     let input = scratch("noisy_field.png");
     std::fs::write(&input, write_png(&layout, &values).unwrap()).unwrap();
     let output = scratch("smoothed_field.png");
-    let out = beltrami()
-        .args(["field-smooth", "--method", "anisotropic", "--steps", "2"])
-        .arg(&input)
-        .arg("-o")
-        .arg(&output)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    let out = run_to(
+        &["field-smooth", "--method", "anisotropic", "--steps", "2"],
+        &input,
+        &output,
     );
+    assert_success(&out);
     let back = read_png(&std::fs::read(&output).unwrap(), &FieldLimits::default()).unwrap();
     assert_eq!(back.layout, layout);
     // Another extension is a conversion where one exists: the PNG's smoothed field as float64
     // .npy, unrounded (the PNG is the same values rounded).
     let as_npy = scratch("smoothed_field.npy");
-    let out = beltrami()
-        .args(["field-smooth", "--method", "anisotropic", "--steps", "2"])
-        .arg(&input)
-        .arg("-o")
-        .arg(&as_npy)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    let out = run_to(
+        &["field-smooth", "--method", "anisotropic", "--steps", "2"],
+        &input,
+        &as_npy,
     );
+    assert_success(&out);
     let npy = read_npy(
         &std::fs::read(&as_npy).unwrap(),
         Layout::Auto,
@@ -428,18 +412,7 @@ fn field_smooth_keeps_the_png_layout_and_converts_or_refuses_another_extension()
     )
     .unwrap();
     let as_png = scratch("bytes.png");
-    let out = beltrami()
-        .arg("field-smooth")
-        .arg(&bytes_npy)
-        .arg("-o")
-        .arg(&as_png)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_success(&run_to(&["field-smooth"], &bytes_npy, &as_png));
     let png = read_png(&std::fs::read(&as_png).unwrap(), &FieldLimits::default()).unwrap();
     assert_eq!(png.layout, PngLayout::new(8, 9, 3, 8));
 }

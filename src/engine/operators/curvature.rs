@@ -319,8 +319,7 @@ fn vertex(
             face_normal_sum = add(&face_normal_sum, &cross(&c.edges[0], &c.edges[1]));
             edge_len2_sum += c.edge_len2[0] + c.edge_len2[1];
             edge_uses += 2;
-            weights[c.neighbor_slots[0]] += 0.5 * c.opposite_cot[0];
-            weights[c.neighbor_slots[1]] += 0.5 * c.opposite_cot[1];
+            c.add_edge_weights(weights);
         },
     );
     let mut record = VertexRecord::undefined(status);

@@ -152,8 +152,7 @@ pub fn fill_stiffness_and_mass<const N: usize>(
                     // Per corner, in face order: both vertices of an edge add the same
                     // canonical cotangents in the same order, so L is exactly symmetric.
                     let sums = ring_sums(i, mesh, topology, &faces, params, scratch, |c| {
-                        weights[c.neighbor_slots[0]] += 0.5 * c.opposite_cot[0];
-                        weights[c.neighbor_slots[1]] += 0.5 * c.opposite_cot[1];
+                        c.add_edge_weights(weights);
                     });
                     *area = sums.area;
                     let len = neighbors.len() + 1;

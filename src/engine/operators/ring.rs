@@ -47,6 +47,17 @@ pub struct RingCorner<const N: usize> {
     pub opposite_cot: [f64; 2],
 }
 
+impl<const N: usize> RingCorner<N> {
+    /// Adds the face's halves of `L`'s edge weights, `w_ij = (cot a_ij + cot b_ij) / 2`, to
+    /// `weights` (one per neighbour, in `Topology::neighbors(v)` order). Called in face order
+    /// from both ends of an edge, it gives both the same bits: `L = L^T` exactly.
+    #[inline]
+    pub fn add_edge_weights(&self, weights: &mut [f64]) {
+        weights[self.neighbor_slots[0]] += 0.5 * self.opposite_cot[0];
+        weights[self.neighbor_slots[1]] += 0.5 * self.opposite_cot[1];
+    }
+}
+
 /// Reused per-task buffer of [`ring_sums`]: the positions of the vertex's distinct neighbours,
 /// in `Topology::neighbors(v)` order.
 ///
