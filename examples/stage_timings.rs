@@ -152,7 +152,9 @@ fn main() {
                 best(runs, none, |_| Topology::new(&mesh))
             });
             stage("face_terms", &mut || {
-                best(runs, none, |_| face_terms(&mesh, 1e-12))
+                best(runs, none, |_| {
+                    face_terms(&mesh, params.ring.degenerate_tolerance)
+                })
             });
             stage("vertex_curvatures", &mut || {
                 best(runs, none, |_| vertex_curvatures(&mesh, &topology, &params))

@@ -101,6 +101,15 @@ pub struct FieldLimitArgs {
     pub max_field_values: usize,
 }
 
+impl FieldLimitArgs {
+    fn field_limits(&self) -> FieldLimits {
+        FieldLimits {
+            max_samples: self.max_field_samples,
+            max_values: self.max_field_values,
+        }
+    }
+}
+
 #[derive(clap::Args, Debug)]
 pub struct CurvatureArgs {
     /// Input mesh: .obj, .ply, .stl, .off, .json, .glb or .gltf (other extensions are sniffed).
@@ -611,10 +620,7 @@ fn field_smooth(args: &FieldSmoothArgs) -> Result<(), CliError> {
     };
     let limits = JobLimits {
         read: args.mesh_limits.read_limits(),
-        field: FieldLimits {
-            max_samples: args.field_limits.max_field_samples,
-            max_values: args.field_limits.max_field_values,
-        },
+        field: args.field_limits.field_limits(),
     };
     let output = compute_once(&input, &params, &limits, &args.field)?;
     let JobOutput::Field(field) = &output else {

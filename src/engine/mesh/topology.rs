@@ -344,8 +344,7 @@ fn classify_closed_fan(
     if !(3..=FAST_FAN).contains(&k) {
         return false;
     }
-    // `next` padding is larger than any vertex id (ranks below); `prev` padding is masked off.
-    let mut next = [u32::MAX; FAST_FAN];
+    let mut next = [0u32; FAST_FAN];
     let mut prev = [0u32; FAST_FAN];
     for (i, &r) in ring.iter().enumerate() {
         let [n, p] = unpack_ring(r);
@@ -353,25 +352,24 @@ fn classify_closed_fan(
         prev[i] = p;
     }
     // successor[i]: the corner across edge (v, next[i]), whose previous vertex is next[i].
-    // Fixed-length compare loops without early exits: the compiler turns them into vector
-    // compares and masks (this test runs at every vertex).
     let mut successor = [0u8; FAST_FAN];
-    let mut predecessor = [0u8; FAST_FAN];
-    let mut matched = 0u32;
-    let mut one_to_one = true;
+    let mut predecessor = [u8::MAX; FAST_FAN];
     for i in 0..k {
-        let mut mask = 0u32;
+        let mut found = None;
         for (j, &p) in prev[..k].iter().enumerate() {
-            mask |= ((p == next[i]) as u32) << j;
+            if p == next[i] {
+                if found.is_some() {
+                    return false;
+                }
+                found = Some(j);
+            }
         }
-        one_to_one &= mask.is_power_of_two() & (matched & mask == 0);
-        matched |= mask;
-        let j = (mask.trailing_zeros() as usize) & (FAST_FAN - 1);
+        let Some(j) = found else { return false };
+        if predecessor[j] != u8::MAX {
+            return false;
+        }
         successor[i] = j as u8;
         predecessor[j] = i as u8;
-    }
-    if !one_to_one {
-        return false;
     }
     let mut at = 0usize;
     for step in 1..=k {
@@ -383,21 +381,17 @@ fn classify_closed_fan(
     if at != 0 {
         return false;
     }
-    // Distinct neighbours are the `next` values (each once); each one's rank among them is
-    // the number of smaller ones (the padding is larger than all).
-    let mut rank = [0u16; FAST_FAN];
-    for i in 0..k {
-        let mut smaller = 0u16;
-        for &n in &next[..k] {
-            smaller += (n < next[i]) as u16;
-        }
-        rank[i] = smaller;
+    // Distinct neighbours are the `next` values (each once); sort them, remembering ranks.
+    let mut order = [0u8; FAST_FAN];
+    for (i, slot) in order.iter_mut().enumerate().take(k) {
+        *slot = i as u8;
     }
-    let first = out.neighbors.len();
-    out.neighbors.resize(first + k, 0);
-    for i in 0..k {
-        out.neighbors[first + rank[i] as usize] = next[i];
-        out.edges += (next[i] > v) as usize;
+    order[..k].sort_unstable_by_key(|&i| next[i as usize]);
+    let mut rank = [0u16; FAST_FAN];
+    for (r, &i) in order[..k].iter().enumerate() {
+        out.neighbors.push(next[i as usize]);
+        rank[i as usize] = r as u16;
+        out.edges += (next[i as usize] > v) as usize;
     }
     for (i, slot) in vertex_out.corner_slots.iter_mut().enumerate() {
         // prev[i] == next[predecessor[i]].
