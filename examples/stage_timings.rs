@@ -159,6 +159,14 @@ fn main() {
             stage("vertex_curvatures", &mut || {
                 best(runs, none, |_| vertex_curvatures(&mesh, &topology, &params))
             });
+            // The same pass without the direction fit: what the fit costs.
+            stage("vertex_curvatures_no_directions", &mut || {
+                let params = CurvatureParams {
+                    principal_directions: false,
+                    ..params
+                };
+                best(runs, none, |_| vertex_curvatures(&mesh, &topology, &params))
+            });
             stage("vertex_curvatures_and_laplacian", &mut || {
                 best(runs, none, |_| {
                     vertex_curvatures_and_laplacian(&mesh, &topology, &params)

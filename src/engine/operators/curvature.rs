@@ -26,7 +26,7 @@ use crate::engine::operators::normals::{NormalParams, vertex_normal};
 use crate::engine::operators::ring::{RingParams, RingScratch, prefetch_ring, ring_sums};
 use crate::engine::parallel::{VERTEX_CHUNK, split_rows_mut};
 use crate::engine::status::VertexStatus;
-use crate::engine::vector::{add, axpy, cross, dot, nan_vec, norm2, scale, sub};
+use crate::engine::vector::{add, axpy, cross, dot, nan_vec, scale};
 
 /// Options of the curvature pass.
 #[derive(Debug, Clone, Copy)]
@@ -160,14 +160,6 @@ impl VertexCurvatures {
     }
 }
 
-/// Reused per-task buffers: the gathered 1-ring and the merged per-neighbour edge weights
-/// `w_ij = (cot a_ij + cot b_ij) / 2` of the vertex at hand.
-#[derive(Default)]
-struct Scratch {
-    ring: RingScratch<3>,
-    weights: Vec<f64>,
-}
-
 /// How many vertices ahead the pass prefetches a ring: about one memory latency of work.
 const PREFETCH_DISTANCE: usize = 2;
 
@@ -213,7 +205,7 @@ fn curvature_pass(
         None => chunks.iter().map(|_| None).collect(),
     };
     chunks.into_par_iter().zip(rows).for_each_init(
-        Scratch::default,
+        RingScratch::default,
         |scratch, (mut chunk, mut rows)| {
             let end = chunk.first + chunk.areas.len();
             let mut at = 0;
@@ -284,44 +276,30 @@ impl VertexRecord {
 }
 
 /// The per-vertex body of [`vertex_curvatures`]. Leaves the vertex's edge weights `w_ij` in
-/// `scratch.weights` (in `topology.neighbors(v)` order).
+/// `scratch.weights` (in `topology.neighbors(v)` order; empty at an isolated vertex).
 #[inline]
 fn vertex(
     v: usize,
-    scratch: &mut Scratch,
+    scratch: &mut RingScratch<3>,
     mesh: &TriMesh,
     topology: &Topology,
     faces: &[FaceTerms],
     params: &CurvatureParams,
 ) -> VertexRecord {
-    let neighbors = topology.neighbors(v);
-    scratch.weights.clear();
-    scratch.weights.resize(neighbors.len(), 0.0);
     let mut status = topology.vertex_status()[v];
     let kind = topology.vertex_kind(v);
     if kind == VertexKind::Isolated {
+        scratch.weights.clear();
         return VertexRecord::undefined(status);
     }
-    let positions = mesh.positions();
-    let x = &positions[v];
     let mut face_normal_sum = [0.0; 3];
     let mut edge_len2_sum = 0.0;
     let mut edge_uses = 0usize;
-    let weights = &mut scratch.weights;
-    let ring = ring_sums(
-        v,
-        mesh,
-        topology,
-        faces,
-        &params.ring,
-        &mut scratch.ring,
-        |c| {
-            face_normal_sum = add(&face_normal_sum, &cross(&c.edges[0], &c.edges[1]));
-            edge_len2_sum += c.edge_len2[0] + c.edge_len2[1];
-            edge_uses += 2;
-            c.add_edge_weights(weights);
-        },
-    );
+    let ring = ring_sums(v, mesh, topology, faces, &params.ring, scratch, |c| {
+        face_normal_sum = add(&face_normal_sum, &cross(&c.edges[0], &c.edges[1]));
+        edge_len2_sum += c.edge_len2[0] + c.edge_len2[1];
+        edge_uses += 2;
+    });
     let mut record = VertexRecord::undefined(status);
     record.area = ring.area;
     if ring.touches_degenerate || !(ring.area > 0.0) {
@@ -378,11 +356,11 @@ fn vertex(
 
         if params.principal_directions {
             let mut fitter = TensorFitter::new(n, h, params.direction_fit);
-            for (xj, &w) in scratch.ring.neighbor_positions.iter().zip(&scratch.weights) {
+            let edges = scratch.edges.iter().zip(&scratch.edge_len2);
+            for ((edge, &len2), &w) in edges.zip(&scratch.weights) {
                 // Eq. (12)'s quadrature weight (cot a + cot b) |x_i - x_j|^2 / 8.
-                let edge = sub(xj, x);
-                let weight = 0.25 * w * norm2(&edge);
-                fitter.add_edge(&edge, params.direction_fit.weight(weight));
+                let weight = 0.25 * w * len2;
+                fitter.add_edge_with_len2(edge, len2, params.direction_fit.weight(weight));
             }
             let fit = fitter.solve(params.direction_fit);
             if fit.is_umbilic(params.umbilic_tolerance, length_scale) {

@@ -129,7 +129,12 @@ impl TensorFitter {
     /// at 0). Returns the edge's `kappa_ij`.
     #[inline]
     pub fn add_edge(&mut self, edge: &[f64; 3], weight: f64) -> f64 {
-        let len2 = norm2(edge);
+        self.add_edge_with_len2(edge, norm2(edge), weight)
+    }
+
+    /// [`TensorFitter::add_edge`] with the edge's squared length `len2 = |edge|^2` known.
+    #[inline]
+    pub fn add_edge_with_len2(&mut self, edge: &[f64; 3], len2: f64, weight: f64) -> f64 {
         // -2 / |e|^2: the sample's scale and the tilt feature's (one division for both).
         let tilt = -2.0 / len2;
         let kappa = dot(edge, &self.normal) * tilt;

@@ -140,27 +140,20 @@ pub fn fill_stiffness_and_mass<const N: usize>(
     split_rows_mut(values, row_offsets, VERTEX_CHUNK)
         .into_par_iter()
         .zip(areas.par_chunks_mut(VERTEX_CHUNK))
-        .for_each_init(
-            || (RingScratch::default(), Vec::new()),
-            |(scratch, weights), ((first, piece), areas)| {
-                let mut at = 0;
-                for (local, area) in areas.iter_mut().enumerate() {
-                    let i = first + local;
-                    let neighbors = topology.neighbors(i);
-                    weights.clear();
-                    weights.resize(neighbors.len(), 0.0);
-                    // Per corner, in face order: both vertices of an edge add the same
-                    // canonical cotangents in the same order, so L is exactly symmetric.
-                    let sums = ring_sums(i, mesh, topology, &faces, params, scratch, |c| {
-                        c.add_edge_weights(weights);
-                    });
-                    *area = sums.area;
-                    let len = neighbors.len() + 1;
-                    write_laplacian_row(i, neighbors, weights, &mut piece[at..at + len]);
-                    at += len;
-                }
-            },
-        );
+        .for_each_init(RingScratch::default, |scratch, ((first, piece), areas)| {
+            let mut at = 0;
+            for (local, area) in areas.iter_mut().enumerate() {
+                let i = first + local;
+                let neighbors = topology.neighbors(i);
+                // The weights are summed per corner, in face order: both vertices of an
+                // edge add the same canonical cotangents in the same order, so L is
+                // exactly symmetric.
+                *area = ring_sums(i, mesh, topology, &faces, params, scratch, |_| {}).area;
+                let len = neighbors.len() + 1;
+                write_laplacian_row(i, neighbors, &scratch.weights, &mut piece[at..at + len]);
+                at += len;
+            }
+        });
     areas
 }
 

@@ -34,45 +34,39 @@ pub struct RingSums<const N: usize> {
 /// vertex, to the face's next vertex (`face[k + 1]`) and to its previous one (`face[k + 2]`),
 /// in that order in every array.
 pub struct RingCorner<const N: usize> {
-    /// Positions in `Topology::neighbors(v)` (and in [`RingScratch::neighbor_positions`]) of
-    /// the face's next and previous vertex.
+    /// Positions in `Topology::neighbors(v)` (and in the [`RingScratch`] arrays) of the face's
+    /// next and previous vertex.
     pub neighbor_slots: [usize; 2],
     /// `x_next - x_i` and `x_prev - x_i`, bit for bit the face's canonical edge vectors (up to
     /// sign), so `edges[0] x edges[1]` is the face's area vector.
     pub edges: [[f64; N]; 2],
     /// Squared lengths of `edges`.
     pub edge_len2: [f64; 2],
-    /// Cotangents of the face's angles opposite each edge (at the previous and at the next
-    /// vertex): the edge's weight in `L` is half of it.
-    pub opposite_cot: [f64; 2],
 }
 
-impl<const N: usize> RingCorner<N> {
-    /// Adds the face's halves of `L`'s edge weights, `w_ij = (cot a_ij + cot b_ij) / 2`, to
-    /// `weights` (one per neighbour, in `Topology::neighbors(v)` order). Called in face order
-    /// from both ends of an edge, it gives both the same bits: `L = L^T` exactly.
-    #[inline]
-    pub fn add_edge_weights(&self, weights: &mut [f64]) {
-        weights[self.neighbor_slots[0]] += 0.5 * self.opposite_cot[0];
-        weights[self.neighbor_slots[1]] += 0.5 * self.opposite_cot[1];
-    }
-}
-
-/// Reused per-task buffer of [`ring_sums`]: the positions of the vertex's distinct neighbours,
-/// in `Topology::neighbors(v)` order.
+/// Reused per-task buffers of [`ring_sums`], one entry per distinct neighbour `j` of the vertex
+/// at hand, in `Topology::neighbors(v)` order. On return of [`ring_sums`] they hold:
 ///
-/// Gathering them first, in one tight loop, lets the processor fetch the ring's scattered
-/// positions all at once instead of one face at a time (the pass is bound by those fetches);
-/// every face of the fan then reads its corners from this small buffer.
+/// - `edges[j] = x_j - x_i` and `edge_len2[j] = |x_j - x_i|^2`: computed once per neighbour,
+///   in one tight loop that has the processor fetch the ring's scattered positions all at once
+///   (the pass is bound by those fetches), then read by every face of the fan and by callers
+///   (the direction fit) without recomputing them;
+/// - `weights[j] = w_ij = (cot a_ij + cot b_ij) / 2`, `L`'s edge weight: the faces' halves
+///   added in face order from both ends of the edge, so both ends get the same bits and the
+///   assembled `L` is exactly symmetric. Degenerate faces add nothing.
 #[derive(Debug, Clone)]
 pub struct RingScratch<const N: usize> {
-    pub neighbor_positions: Vec<[f64; N]>,
+    pub edges: Vec<[f64; N]>,
+    pub edge_len2: Vec<f64>,
+    pub weights: Vec<f64>,
 }
 
 impl<const N: usize> Default for RingScratch<N> {
     fn default() -> Self {
         Self {
-            neighbor_positions: Vec::new(),
+            edges: Vec::new(),
+            edge_len2: Vec::new(),
+            weights: Vec::new(),
         }
     }
 }
@@ -97,8 +91,11 @@ impl Default for RingParams {
 /// The 1-ring sums of vertex `v`, with `faces` the mesh's [`FaceTerms`]
 /// ([`super::face_terms::face_terms`] with `params.degenerate_tolerance`). `visit(corner)` is
 /// called for every non-degenerate incident face, in face order, so a caller can accumulate
-/// more per-face terms (face normals, edge weights) in the same loop. On return
-/// `scratch.neighbor_positions` holds the positions of `topology.neighbors(v)`.
+/// more per-face terms (face normals) in the same loop. On return `scratch` holds the
+/// per-neighbour edges, squared lengths and edge weights of `topology.neighbors(v)`.
+///
+/// `(L x)_i` is summed per neighbour, `sum_j w_ij (x_i - x_j)`, from the same weights as `L`'s
+/// row `i`: half the vector operations of a sum per face edge.
 #[inline]
 pub fn ring_sums<const N: usize>(
     v: usize,
@@ -111,11 +108,19 @@ pub fn ring_sums<const N: usize>(
 ) -> RingSums<N> {
     let positions = mesh.positions();
     let neighbors = topology.neighbors(v);
-    let gathered = &mut scratch.neighbor_positions;
-    gathered.clear();
-    gathered.extend(neighbors.iter().map(|&j| positions[j as usize]));
-    let gathered = &scratch.neighbor_positions[..];
     let x = &positions[v];
+    let RingScratch {
+        edges,
+        edge_len2,
+        weights,
+    } = scratch;
+    edges.clear();
+    edges.extend(neighbors.iter().map(|&j| sub(&positions[j as usize], x)));
+    edge_len2.clear();
+    edge_len2.extend(edges.iter().map(norm2));
+    weights.clear();
+    weights.resize(neighbors.len(), 0.0);
+    let (edges, edge_len2) = (&edges[..], &edge_len2[..]);
     let mut sums = RingSums {
         area: 0.0,
         laplacian: [0.0; N],
@@ -126,7 +131,7 @@ pub fn ring_sums<const N: usize>(
     let slots = topology.corner_slots(v);
     for (&corner, &[next_slot, prev_slot]) in topology.corners(v).iter().zip(slots) {
         let k = corner as usize % 3;
-        let (k1, k2) = ((k + 1) % 3, (k + 2) % 3);
+        let [k1, k2] = NEXT_CORNERS[k];
         // Past 65534 neighbours the slot does not fit in u16: search (never on real meshes).
         let slot = |s: u16, local: usize| {
             if s == NO_SLOT {
@@ -139,39 +144,40 @@ pub fn ring_sums<const N: usize>(
             }
         };
         let neighbor_slots = [slot(next_slot, k1), slot(prev_slot, k2)];
-        let next = &gathered[neighbor_slots[0]];
-        let prev = &gathered[neighbor_slots[1]];
         let terms = &faces[corner as usize / 3];
         if terms.is_degenerate() {
             // The angle of a sliver still counts (from atan2 of its own dot and wedge).
             let mut p = [x; 3];
-            p[k1] = next;
-            p[k2] = prev;
+            p[k1] = &positions[neighbors[neighbor_slots[0]] as usize];
+            p[k2] = &positions[neighbors[neighbor_slots[1]] as usize];
             let tri = TriangleGeometry::new(p, params.degenerate_tolerance);
             turn.add_corner(tri.corner_dots[k], tri.double_area, 0.0, true);
             sums.touches_degenerate = true;
             continue;
         }
         turn.add_factor(terms.cot[k], 1.0);
-        let edges = [sub(next, x), sub(prev, x)];
-        let edge_len2 = [norm2(&edges[0]), norm2(&edges[1])];
+        let corner_len2 = [edge_len2[neighbor_slots[0]], edge_len2[neighbor_slots[1]]];
+        sums.area += terms.corner_area(k, params.area, corner_len2[0], corner_len2[1]);
         // The edge to the next vertex is opposite corner k + 2, the edge to the previous one
         // opposite corner k + 1.
-        let opposite_cot = [terms.cot[k2], terms.cot[k1]];
-        sums.area += terms.corner_area(k, params.area, edge_len2[0], edge_len2[1]);
-        // 1/2 (cot a + cot b) (x_i - x_j), summed per face.
-        axpy(&mut sums.laplacian, -0.5 * opposite_cot[0], &edges[0]);
-        axpy(&mut sums.laplacian, -0.5 * opposite_cot[1], &edges[1]);
+        weights[neighbor_slots[0]] += 0.5 * terms.cot[k2];
+        weights[neighbor_slots[1]] += 0.5 * terms.cot[k1];
         visit(RingCorner {
             neighbor_slots,
-            edges,
-            edge_len2,
-            opposite_cot,
+            edges: [edges[neighbor_slots[0]], edges[neighbor_slots[1]]],
+            edge_len2: corner_len2,
         });
+    }
+    // (L x)_i = sum_j w_ij (x_i - x_j).
+    for (edge, &w) in edges.iter().zip(weights.iter()) {
+        axpy(&mut sums.laplacian, -w, edge);
     }
     sums.angle_sum = turn.total();
     sums
 }
+
+/// `[k + 1, k + 2] mod 3` for corner `k`, without the divisions.
+const NEXT_CORNERS: [[usize; 2]; 3] = [[1, 2], [2, 0], [0, 1]];
 
 /// Asks the processor to start fetching the positions of vertex `v`'s neighbours and its faces'
 /// terms, so that a pass over vertices can have the ring it will need in a few vertices arrive
