@@ -1,9 +1,10 @@
 //! Beltrami: the discrete differential-geometry operators of Meyer, Desbrun, Schröder and Barr
-//! (2002) as a library, a command-line tool and (later) an HTTP service.
+//! (2002) as a library, a command-line tool and an HTTP service.
 //!
 //! Layout: [`engine`] is pure geometry on plain arrays (no I/O beyond bytes-to-mesh parsing, no
-//! HTTP); [`formats`] reads and writes client formats that need serialisation libraries (JSON, NumPy, glTF output); [`cli`] is the command-line front
-//! end. The engine never imports the layers above it.
+//! HTTP); [`formats`] reads and writes client formats that need serialisation libraries (JSON,
+//! NumPy, glTF output); [`service`] is the HTTP service and its job pool; [`cli`] is the
+//! command-line front end. The engine never imports the layers above it.
 
 // The engine writes `!(x > 0.0)` on purpose: NaN must take the failure branch.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]

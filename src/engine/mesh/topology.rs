@@ -330,10 +330,15 @@ fn concatenate_neighbors(chunks: &[ChunkTopology], vertex_count: usize) -> (Vec<
 const FAST_FAN: usize = 16;
 
 /// The fast path of [`classify_vertex`] for the common case, an interior vertex with one
-/// closed, consistently oriented fan: each corner's next vertex is exactly one other corner's
-/// previous vertex, and following that link from any corner visits all of them once. Writes the
-/// vertex to `vertex_out` and `out` and returns true in that case; returns false, writing
-/// nothing, otherwise. `ring[i]` is corner `i`'s packed `[next, previous]` vertices.
+/// closed, consistently oriented fan: each neighbour is exactly one corner's next vertex and
+/// exactly one other corner's previous vertex, and following the corners from previous to next
+/// vertex visits all of them in one cycle. Writes the vertex to `vertex_out` and `out` and
+/// returns true in that case; returns false, writing nothing, otherwise. `ring[i]` is corner
+/// `i`'s packed `[next, previous]` vertices.
+///
+/// Branch-free where the general path branches: ranks by counting (`k^2` comparisons that
+/// compile to flag arithmetic) instead of matching and sorting, whose data-dependent branches
+/// the processor mispredicts at every vertex.
 fn classify_closed_fan(
     v: u32,
     ring: &[u64],
@@ -351,51 +356,57 @@ fn classify_closed_fan(
         next[i] = n;
         prev[i] = p;
     }
-    // successor[i]: the corner across edge (v, next[i]), whose previous vertex is next[i].
-    let mut successor = [0u8; FAST_FAN];
-    let mut predecessor = [u8::MAX; FAST_FAN];
+    let (next, prev) = (&next[..k], &prev[..k]);
+    // Rank of each corner's next and previous vertex among the next vertices, and how many
+    // next vertices equal each previous one.
+    let mut rank_next = [0u8; FAST_FAN];
+    let mut rank_prev = [0u8; FAST_FAN];
+    let (mut next_ranks_seen, mut prev_ranks_seen) = (0u32, 0u32);
+    let mut each_prev_once = true;
+    let mut owned_edges = 0;
     for i in 0..k {
-        let mut found = None;
-        for (j, &p) in prev[..k].iter().enumerate() {
-            if p == next[i] {
-                if found.is_some() {
-                    return false;
-                }
-                found = Some(j);
-            }
+        let (n, p) = (next[i], prev[i]);
+        let (mut below_n, mut below_p, mut equal_p) = (0u32, 0u32, 0u32);
+        for &m in next {
+            below_n += (m < n) as u32;
+            below_p += (m < p) as u32;
+            equal_p += (m == p) as u32;
         }
-        let Some(j) = found else { return false };
-        if predecessor[j] != u8::MAX {
-            return false;
-        }
-        successor[i] = j as u8;
-        predecessor[j] = i as u8;
+        rank_next[i] = below_n as u8;
+        rank_prev[i] = below_p as u8;
+        next_ranks_seen |= 1 << below_n;
+        prev_ranks_seen |= 1 << below_p;
+        each_prev_once &= equal_p == 1;
+        owned_edges += (n > v) as usize;
     }
-    let mut at = 0usize;
-    for step in 1..=k {
-        at = successor[at] as usize;
-        if at == 0 && step != k {
-            return false;
-        }
-    }
-    if at != 0 {
+    // Distinct next vertices (their ranks are a permutation), and the previous vertices the
+    // same set, each once: every edge of the vertex has two faces, traversed in opposite
+    // directions.
+    let all = (1u32 << k) - 1;
+    if next_ranks_seen != all || prev_ranks_seen != all || !each_prev_once {
         return false;
     }
-    // Distinct neighbours are the `next` values (each once); sort them, remembering ranks.
-    let mut order = [0u8; FAST_FAN];
-    for (i, slot) in order.iter_mut().enumerate().take(k) {
-        *slot = i as u8;
+    // One fan: the corners link neighbour rank_prev[i] to neighbour rank_next[i]; that
+    // permutation must be a single cycle (several are a pinch).
+    let mut link = [0u8; FAST_FAN];
+    for i in 0..k {
+        link[rank_prev[i] as usize] = rank_next[i];
     }
-    order[..k].sort_unstable_by_key(|&i| next[i as usize]);
-    let mut rank = [0u16; FAST_FAN];
-    for (r, &i) in order[..k].iter().enumerate() {
-        out.neighbors.push(next[i as usize]);
-        rank[i as usize] = r as u16;
-        out.edges += (next[i as usize] > v) as usize;
+    let mut at = 0u8;
+    for _ in 1..k {
+        at = link[at as usize];
+        if at == 0 {
+            return false;
+        }
     }
+    let mut sorted = [0u32; FAST_FAN];
+    for i in 0..k {
+        sorted[rank_next[i] as usize] = next[i];
+    }
+    out.neighbors.extend_from_slice(&sorted[..k]);
+    out.edges += owned_edges;
     for (i, slot) in vertex_out.corner_slots.iter_mut().enumerate() {
-        // prev[i] == next[predecessor[i]].
-        *slot = [rank[i], rank[predecessor[i] as usize]];
+        *slot = [rank_next[i] as u16, rank_prev[i] as u16];
     }
     out.neighbor_counts.push(k);
     *vertex_out.kind = VertexKind::Interior;
@@ -804,6 +815,37 @@ mod tests {
         assert!(!t.vertex_status()[1].contains(VertexStatus::INCONSISTENT_ORIENTATION));
     }
 
+    /// What a classification of vertex `v` with the given ring writes: whether the path
+    /// took the vertex, its neighbours, slots, kind, status and owned edges.
+    type Classified = (
+        bool,
+        Vec<u32>,
+        Vec<[u16; 2]>,
+        VertexKind,
+        VertexStatus,
+        usize,
+    );
+
+    /// Classifies one vertex by the fast path (`fast`) or the general one.
+    fn classify(v: u32, ring: &[u64], fast: bool) -> Classified {
+        let mut slots = vec![[0u16; 2]; ring.len()];
+        let (mut kind, mut status) = (VertexKind::Isolated, VertexStatus::ISOLATED);
+        let mut out = ChunkTopology::default();
+        let mut vertex_out = VertexOut {
+            corner_slots: &mut slots,
+            kind: &mut kind,
+            status: &mut status,
+        };
+        let hit = if fast {
+            classify_closed_fan(v, ring, &mut vertex_out, &mut out)
+        } else {
+            let (mut uses, mut fans) = (Vec::new(), Vec::new());
+            classify_general(v, ring, &mut uses, &mut fans, &mut vertex_out, &mut out);
+            true
+        };
+        (hit, out.neighbors, slots, kind, status, out.edges)
+    }
+
     #[test]
     fn closed_fan_fast_path_agrees_with_the_general_path() {
         use crate::engine::shapes::{octahedron_sphere, torus};
@@ -825,33 +867,8 @@ mod tests {
                         pack_ring([f[(k + 1) % 3], f[(k + 2) % 3]])
                     })
                     .collect();
-                let run = |fast: bool| {
-                    let mut slots = vec![[0u16; 2]; ring.len()];
-                    let (mut kind, mut status) = (VertexKind::Isolated, VertexStatus::ISOLATED);
-                    let mut out = ChunkTopology::default();
-                    let mut vertex_out = VertexOut {
-                        corner_slots: &mut slots,
-                        kind: &mut kind,
-                        status: &mut status,
-                    };
-                    let hit = if fast {
-                        classify_closed_fan(v as u32, &ring, &mut vertex_out, &mut out)
-                    } else {
-                        let (mut uses, mut fans) = (Vec::new(), Vec::new());
-                        classify_general(
-                            v as u32,
-                            &ring,
-                            &mut uses,
-                            &mut fans,
-                            &mut vertex_out,
-                            &mut out,
-                        );
-                        true
-                    };
-                    (hit, out.neighbors, slots, kind, status, out.edges)
-                };
-                let general = run(false);
-                let fast = run(true);
+                let general = classify(v as u32, &ring, false);
+                let fast = classify(v as u32, &ring, true);
                 if fast.0 {
                     fast_hits += 1;
                     assert_eq!(fast, general);
@@ -865,6 +882,76 @@ mod tests {
                 "every vertex of a closed mesh is a closed fan"
             );
         }
+    }
+
+    #[test]
+    fn closed_fan_fast_path_takes_exactly_the_closed_fans() {
+        // Random rings: closed fans in shuffled corner order (which the fast path must take),
+        // and fans broken in every way (open, pinched into two cycles, an edge with one or
+        // three faces, a flipped corner, repeated vertices), which it must leave to the general
+        // path, or agree with it.
+        let mut rng = crate::engine::shapes::SplitMix64::new(11);
+        let v = 1000u32;
+        let mut taken = 0;
+        for case in 0..20_000 {
+            let k = 3 + (rng.next_u64() % 16) as usize;
+            // Distinct neighbours, some above v and some below.
+            let mut ids: Vec<u32> = Vec::new();
+            while ids.len() < k {
+                let id = 990 + (rng.next_u64() % 24) as u32;
+                if id != v && !ids.contains(&id) {
+                    ids.push(id);
+                }
+            }
+            let cycle = |ids: &[u32]| -> Vec<[u32; 2]> {
+                (0..ids.len())
+                    .map(|i| [ids[(i + 1) % ids.len()], ids[i]])
+                    .collect()
+            };
+            let mut corners = match case % 6 {
+                0 | 1 => cycle(&ids),
+                // Two closed fans sharing the vertex (a pinch).
+                2 if k >= 6 => {
+                    let mut c = cycle(&ids[..3]);
+                    c.extend(cycle(&ids[3..]));
+                    c
+                }
+                // An open fan: one corner missing.
+                3 => cycle(&ids)[1..].to_vec(),
+                // A flipped corner.
+                4 => {
+                    let mut c = cycle(&ids);
+                    c[0].reverse();
+                    c
+                }
+                // Random corners.
+                _ => (0..k)
+                    .map(|_| {
+                        let a = ids[(rng.next_u64() % k as u64) as usize];
+                        let mut b = a;
+                        while b == a {
+                            b = ids[(rng.next_u64() % k as u64) as usize];
+                        }
+                        [a, b]
+                    })
+                    .collect(),
+            };
+            for i in (1..corners.len()).rev() {
+                corners.swap(i, (rng.next_u64() % (i as u64 + 1)) as usize);
+            }
+            let ring: Vec<u64> = corners.iter().map(|&c| pack_ring(c)).collect();
+            let general = classify(v, &ring, false);
+            let fast = classify(v, &ring, true);
+            let closed = general.3 == VertexKind::Interior
+                && general.4 == VertexStatus::OK
+                && ring.len() <= FAST_FAN;
+            assert_eq!(fast.0, closed, "case {case}: {corners:?}");
+            if fast.0 {
+                assert_eq!(fast, general, "case {case}");
+                taken += 1;
+            }
+        }
+        assert!(taken > 5000, "{taken} closed fans");
     }
 
     #[test]
