@@ -4,7 +4,12 @@
 //!
 //! Rows are assembled per vertex in parallel, each vertex visiting its cells in cell order and
 //! taking the cells' canonical terms ([`super::cell`]): entry `(i, j)` and `(j, i)` receive the
-//! same additions in the same order, so `L = L^T` bit for bit. Every cell is a sum of PSD
+//! same additions in the same order, so `L = L^T` bit for bit. That computes every cell's terms
+//! once per vertex (four times per tetrahedron); where the connectivity gives the cells in
+//! layers ([`CellLayers`]: grids), the assembly goes cell by cell instead, computing each
+//! cell's terms once and adding them to its vertices' rows, the layers of one parity in
+//! parallel (they share no vertex), then the others. There too both entries of an edge receive
+//! the same additions in the same order (same cells, same sequence), so `L = L^T` bit for bit. Every cell is a sum of PSD
 //! element matrices scaled by `g_c >= 0`, so `L` stays PSD whatever the weights (a per-edge
 //! weighting would not: cotangent weights can be negative).
 
@@ -16,7 +21,7 @@ use crate::engine::parallel::{VERTEX_CHUNK, split_rows_mut};
 
 use super::cell::Simplicial;
 use super::complex::Complex;
-use super::topology::VertexAdjacency;
+use super::topology::{CellLayers, VertexAdjacency};
 
 /// The pattern of `L` for `topology`: row `i` holds `i` and its neighbours, sorted. Depends on
 /// the cells only, so a flow reuses it (and a symbolic factorisation) across steps.
@@ -40,6 +45,9 @@ pub fn fill_stiffness<const K: usize>(
 {
     let n = topology.vertex_count();
     assert_eq!(masses.len(), n, "one mass per vertex");
+    if let Some(layers) = topology.cell_layers() {
+        return fill_stiffness_by_layers(matrix, masses, complex, layers, params, conductance);
+    }
     let CsrMatrix {
         row_offsets,
         columns,
@@ -80,6 +88,96 @@ pub fn fill_stiffness<const K: usize>(
                 row[diagonal] = -row.iter().sum::<f64>();
                 mass_piece[local] = mass;
                 at += len;
+            }
+        });
+}
+
+/// [`fill_stiffness`] cell by cell, for cells in `layers` (module docs).
+fn fill_stiffness_by_layers<const K: usize>(
+    matrix: &mut CsrMatrix,
+    masses: &mut [f64],
+    complex: &Complex<K>,
+    layers: CellLayers,
+    params: &RingParams,
+    conductance: Option<&[f64]>,
+) where
+    Complex<K>: Simplicial<K>,
+{
+    let n = masses.len();
+    let CsrMatrix {
+        row_offsets,
+        columns,
+        values,
+    } = matrix;
+    let (row_offsets, columns) = (&*row_offsets, &*columns);
+    let cells = complex.cells();
+    let layer_count = cells.len().div_ceil(layers.cells.max(1));
+    values.par_iter_mut().for_each(|v| *v = 0.0);
+    masses.par_iter_mut().for_each(|m| *m = 0.0);
+    for parity in 0..2 {
+        // Layer s owns the rows of its two planes, [s P, (s + 2) P): disjoint for one parity.
+        let mut pieces = Vec::new();
+        let (mut rest_values, mut rest_masses, mut consumed) =
+            (&mut values[..], &mut masses[..], 0);
+        for s in (parity..layer_count).step_by(2) {
+            let rows = (s * layers.vertices).min(n)..((s + 2) * layers.vertices).min(n);
+            let skip = row_offsets[rows.start] - row_offsets[consumed];
+            let take = row_offsets[rows.end] - row_offsets[rows.start];
+            let (_, tail) = std::mem::take(&mut rest_values).split_at_mut(skip);
+            let (piece, tail) = tail.split_at_mut(take);
+            rest_values = tail;
+            let (_, tail) = std::mem::take(&mut rest_masses).split_at_mut(rows.start - consumed);
+            let (mass_piece, tail) = tail.split_at_mut(rows.len());
+            rest_masses = tail;
+            consumed = rows.end;
+            pieces.push((s, rows, piece, mass_piece));
+        }
+        pieces
+            .into_par_iter()
+            .for_each(|(s, rows, piece, mass_piece)| {
+                let base = row_offsets[rows.start];
+                let layer = s * layers.cells..((s + 1) * layers.cells).min(cells.len());
+                for cell in layer {
+                    let terms = complex.cell_terms(cell, params);
+                    if terms.degenerate {
+                        continue;
+                    }
+                    let g = conductance.map_or(1.0, |g| g[cell]);
+                    let vertices = &cells[cell];
+                    for (a, &i) in vertices.iter().enumerate() {
+                        let i = i as usize;
+                        assert!(
+                            rows.contains(&i),
+                            "cell {cell} of layer {s} uses vertex {i}, outside its planes {rows:?}"
+                        );
+                        mass_piece[i - rows.start] += terms.masses[a];
+                        let range = row_offsets[i]..row_offsets[i + 1];
+                        let row_cols = &columns[range.clone()];
+                        let row = &mut piece[range.start - base..range.end - base];
+                        for (b, &j) in vertices.iter().enumerate() {
+                            if b != a {
+                                let slot =
+                                    row_cols.binary_search(&j).expect("neighbour in pattern");
+                                row[slot] -= g * terms.weights[a][b];
+                            }
+                        }
+                    }
+                }
+            });
+    }
+    split_rows_mut(values, row_offsets, VERTEX_CHUNK)
+        .into_par_iter()
+        .for_each(|(first, piece)| {
+            let mut at = 0;
+            for i in first..(first + VERTEX_CHUNK).min(n) {
+                let range = row_offsets[i]..row_offsets[i + 1];
+                let row = &mut piece[at..at + range.len()];
+                let diagonal = columns[range.clone()]
+                    .binary_search(&(i as u32))
+                    .expect("diagonal in pattern");
+                row[diagonal] = 0.0;
+                row[diagonal] = -row.iter().sum::<f64>();
+                at += range.len();
             }
         });
 }

@@ -35,6 +35,23 @@ pub trait VertexAdjacency: Sync {
     /// The topological part of each vertex's status (boundary, non-manifold, isolated, ...).
     fn vertex_status(&self) -> &[VertexStatus];
     fn vertex_kind(&self, v: usize) -> VertexKind;
+    /// The complex's cells in layers, where the connectivity knows them (grids).
+    fn cell_layers(&self) -> Option<CellLayers> {
+        None
+    }
+}
+
+/// Cells in consecutive layers, as the cubes of a grid come slice by slice: layer `s` is cells
+/// `[s * cells, (s + 1) * cells)`, and its cells use only vertices `[s * vertices, (s + 2) *
+/// vertices)` (the two planes of samples it lies between). Layers of one parity then touch
+/// disjoint vertices, which lets [`super::operator::fill_stiffness`] assemble cell by cell,
+/// computing each cell's terms once.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct CellLayers {
+    /// Cells per layer.
+    pub cells: usize,
+    /// Vertices per plane of samples.
+    pub vertices: usize,
 }
 
 impl VertexAdjacency for Topology {
@@ -81,6 +98,8 @@ pub struct TetTopology {
     neighbors: Vec<u32>,
     kinds: Vec<VertexKind>,
     status: Vec<VertexStatus>,
+    /// Set by [`TetTopology::kuhn_grid`]: the cubes' layers along the first axis.
+    layers: Option<CellLayers>,
     pub counts: TetTopologyCounts,
 }
 
@@ -169,6 +188,7 @@ impl TetTopology {
             neighbors,
             kinds,
             status,
+            layers: None,
             counts,
         }
     }
@@ -334,6 +354,10 @@ impl TetTopology {
             neighbors,
             kinds,
             status,
+            layers: Some(CellLayers {
+                cells: 6 * (h - 1) * (w - 1),
+                vertices: h * w,
+            }),
             counts,
         }
     }
@@ -356,6 +380,9 @@ impl VertexAdjacency for TetTopology {
     }
     fn vertex_kind(&self, v: usize) -> VertexKind {
         self.kinds[v]
+    }
+    fn cell_layers(&self) -> Option<CellLayers> {
+        self.layers
     }
 }
 

@@ -308,3 +308,55 @@ fn a_curved_3_manifold_has_nonzero_beltrami_operator() {
     // O(h^2) discretisation error.
     assert!((k[3] + 3.0).abs() < 1e-2, "{k:?}");
 }
+
+/// The grid's cell-by-cell assembly (its connectivity gives the cells in layers) against the
+/// per-vertex one on the same cells: the same `L` up to rounding, the same masses, and `L = L^T`
+/// bit for bit; with and without a conductance per cell.
+#[test]
+fn layered_assembly_equals_the_per_vertex_one() {
+    use crate::engine::nd::operator::fill_stiffness;
+    let mut rng = SplitMix64::new(77);
+    for (shape, channels) in [
+        ([4, 5, 6], 1),
+        ([3, 2, 7], 2),
+        ([2, 2, 2], 1),
+        ([6, 3, 3], 3),
+    ] {
+        let count: usize = shape.iter().product();
+        let values: Vec<f64> = (0..count * channels).map(|_| rng.symmetric(1.0)).collect();
+        let grid = VolumeComplex::volume(&values, shape, channels, &GridParams::default()).unwrap();
+        let complex = grid.complex();
+        let layered = grid.topology();
+        assert!(layered.cell_layers().is_some());
+        let by_vertex = complex.topology();
+        assert!(by_vertex.cell_layers().is_none());
+        let conductance: Vec<f64> = (0..complex.cells().len()).map(|_| rng.unit()).collect();
+        for weights in [None, Some(&conductance[..])] {
+            let assemble = |topology: &TetTopology| {
+                let mut l = stiffness_pattern(topology);
+                let mut masses = vec![f64::NAN; count];
+                l.values.fill(f64::NAN);
+                let params = RingParams::default();
+                fill_stiffness(&mut l, &mut masses, complex, topology, &params, weights);
+                (l, masses)
+            };
+            let (a, masses_a) = assemble(&layered);
+            let (b, masses_b) = assemble(&by_vertex);
+            assert_eq!(a.row_offsets, b.row_offsets);
+            assert_eq!(a.columns, b.columns);
+            for r in 0..a.dimension() {
+                let (cols, va) = a.row(r);
+                let (_, vb) = b.row(r);
+                let magnitude: f64 = vb.iter().map(|v| v.abs()).sum();
+                for ((&c, &x), &y) in cols.iter().zip(va).zip(vb) {
+                    assert!(
+                        (x - y).abs() <= 1e-14 * magnitude,
+                        "{shape:?} ({r}, {c}): {x} vs {y}"
+                    );
+                    assert_eq!(x.to_bits(), a.get(c as usize, r).to_bits(), "symmetry");
+                }
+                assert!((masses_a[r] - masses_b[r]).abs() <= 1e-14 * masses_b[r].abs());
+            }
+        }
+    }
+}
