@@ -45,15 +45,24 @@ pub fn fill_stiffness<const K: usize>(
 {
     let n = topology.vertex_count();
     assert_eq!(masses.len(), n, "one mass per vertex");
-    if let Some(layers) = topology.cell_layers() {
-        return fill_stiffness_by_layers(matrix, masses, complex, layers, params, conductance);
-    }
     let CsrMatrix {
         row_offsets,
         columns,
         values,
     } = matrix;
     let (row_offsets, columns) = (&*row_offsets, &*columns);
+    if let Some(layers) = topology.cell_layers() {
+        let pattern = (row_offsets.as_slice(), columns.as_slice());
+        return fill_by_layers(
+            pattern,
+            values,
+            masses,
+            complex,
+            layers,
+            params,
+            conductance,
+        );
+    }
     let cells = complex.cells();
     split_rows_mut(values, row_offsets, VERTEX_CHUNK)
         .into_par_iter()
@@ -81,20 +90,18 @@ pub fn fill_stiffness<const K: usize>(
                         row[slot] -= g * terms.weights[a][b];
                     }
                 }
-                let diagonal = row_cols
-                    .binary_search(&(i as u32))
-                    .expect("diagonal in pattern");
-                row[diagonal] = 0.0;
-                row[diagonal] = -row.iter().sum::<f64>();
+                set_diagonal(i, row_cols, row);
                 mass_piece[local] = mass;
                 at += len;
             }
         });
 }
 
-/// [`fill_stiffness`] cell by cell, for cells in `layers` (module docs).
-fn fill_stiffness_by_layers<const K: usize>(
-    matrix: &mut CsrMatrix,
+/// [`fill_stiffness`] cell by cell, for cells in `layers` (module docs): `pattern` is the
+/// matrix's `(row_offsets, columns)`, `values` its values.
+fn fill_by_layers<const K: usize>(
+    (row_offsets, columns): (&[usize], &[u32]),
+    values: &mut [f64],
     masses: &mut [f64],
     complex: &Complex<K>,
     layers: CellLayers,
@@ -104,12 +111,6 @@ fn fill_stiffness_by_layers<const K: usize>(
     Complex<K>: Simplicial<K>,
 {
     let n = masses.len();
-    let CsrMatrix {
-        row_offsets,
-        columns,
-        values,
-    } = matrix;
-    let (row_offsets, columns) = (&*row_offsets, &*columns);
     let cells = complex.cells();
     let layer_count = cells.len().div_ceil(layers.cells.max(1));
     values.par_iter_mut().for_each(|v| *v = 0.0);
@@ -171,15 +172,21 @@ fn fill_stiffness_by_layers<const K: usize>(
             let mut at = 0;
             for i in first..(first + VERTEX_CHUNK).min(n) {
                 let range = row_offsets[i]..row_offsets[i + 1];
-                let row = &mut piece[at..at + range.len()];
-                let diagonal = columns[range.clone()]
-                    .binary_search(&(i as u32))
-                    .expect("diagonal in pattern");
-                row[diagonal] = 0.0;
-                row[diagonal] = -row.iter().sum::<f64>();
+                set_diagonal(i, &columns[range.clone()], &mut piece[at..at + range.len()]);
                 at += range.len();
             }
         });
+}
+
+/// Sets row `i`'s diagonal (columns `row_cols`, values `row`) to minus the sum of the rest,
+/// so that `L 1 = 0` row by row.
+#[inline]
+fn set_diagonal(i: usize, row_cols: &[u32], row: &mut [f64]) {
+    let diagonal = row_cols
+        .binary_search(&(i as u32))
+        .expect("diagonal in pattern");
+    row[diagonal] = 0.0;
+    row[diagonal] = -row.iter().sum::<f64>();
 }
 
 /// `L` and the diagonal of `M` of `complex` (pattern, values, masses).
