@@ -34,9 +34,6 @@ pub struct RingSums<const N: usize> {
 /// vertex, to the face's next vertex (`face[k + 1]`) and to its previous one (`face[k + 2]`),
 /// in that order in every array.
 pub struct RingCorner<const N: usize> {
-    /// Positions in `Topology::neighbors(v)` (and in the [`RingScratch`] arrays) of the face's
-    /// next and previous vertex.
-    pub neighbor_slots: [usize; 2],
     /// `x_next - x_i` and `x_prev - x_i`, bit for bit the face's canonical edge vectors (up to
     /// sign), so `edges[0] x edges[1]` is the face's area vector.
     pub edges: [[f64; N]; 2],
@@ -49,8 +46,8 @@ pub struct RingCorner<const N: usize> {
 ///
 /// - `edges[j] = x_j - x_i` and `edge_len2[j] = |x_j - x_i|^2`: computed once per neighbour,
 ///   in one tight loop that has the processor fetch the ring's scattered positions all at once
-///   (the pass is bound by those fetches), then read by every face of the fan and by callers
-///   (the direction fit) without recomputing them;
+///   (fetched one face at a time they were a fifth of the pass), then read by every face of
+///   the fan and by callers (the direction fit) without recomputing them;
 /// - `weights[j] = w_ij = (cot a_ij + cot b_ij) / 2`, `L`'s edge weight: the faces' halves
 ///   added in face order from both ends of the edge, so both ends get the same bits and the
 ///   assembled `L` is exactly symmetric. Degenerate faces add nothing.
@@ -163,7 +160,6 @@ pub fn ring_sums<const N: usize>(
         weights[neighbor_slots[0]] += 0.5 * terms.cot[k2];
         weights[neighbor_slots[1]] += 0.5 * terms.cot[k1];
         visit(RingCorner {
-            neighbor_slots,
             edges: [edges[neighbor_slots[0]], edges[neighbor_slots[1]]],
             edge_len2: corner_len2,
         });
