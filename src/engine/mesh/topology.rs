@@ -371,14 +371,12 @@ fn classify_closed_fan(
         }
     }
     let next = &next[..k];
-    let mut rank_next = [0u8; FAST_FAN];
-    let mut rank_prev = [0u8; FAST_FAN];
+    // The ranks themselves: below_n for next, below_p for previous vertices.
+    let (rank_next, rank_prev) = (&below_n, &below_p);
     let (mut next_ranks_seen, mut prev_ranks_seen) = (0u32, 0u32);
     let mut each_prev_once = true;
     let mut owned_edges = 0;
     for i in 0..k {
-        rank_next[i] = below_n[i] as u8;
-        rank_prev[i] = below_p[i] as u8;
         next_ranks_seen |= 1 << below_n[i];
         prev_ranks_seen |= 1 << below_p[i];
         each_prev_once &= equal_p[i] == 1;
@@ -395,7 +393,7 @@ fn classify_closed_fan(
     // permutation must be a single cycle (several are a pinch).
     let mut link = [0u8; FAST_FAN];
     for i in 0..k {
-        link[rank_prev[i] as usize] = rank_next[i];
+        link[rank_prev[i] as usize] = rank_next[i] as u8;
     }
     let mut at = 0u8;
     for _ in 1..k {

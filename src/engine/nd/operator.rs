@@ -9,9 +9,9 @@
 //! layers ([`CellLayers`]: grids), the assembly goes cell by cell instead, computing each
 //! cell's terms once and adding them to its vertices' rows, the layers of one parity in
 //! parallel (they share no vertex), then the others. There too both entries of an edge receive
-//! the same additions in the same order (same cells, same sequence), so `L = L^T` bit for bit. Every cell is a sum of PSD
-//! element matrices scaled by `g_c >= 0`, so `L` stays PSD whatever the weights (a per-edge
-//! weighting would not: cotangent weights can be negative).
+//! the same additions in the same order (same cells, same sequence), so `L = L^T` bit for bit.
+//! Every cell is a sum of PSD element matrices scaled by `g_c >= 0`, so `L` stays PSD whatever
+//! the weights (a per-edge weighting would not: cotangent weights can be negative).
 
 use rayon::prelude::*;
 
