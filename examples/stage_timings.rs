@@ -26,6 +26,7 @@ use beltrami::engine::mesh::weld::weld;
 use beltrami::engine::mesh::{Topology, WeldMode};
 use beltrami::engine::operators::curvature::{
     CurvatureParams, vertex_curvatures, vertex_curvatures_and_laplacian,
+    vertex_curvatures_one_by_one,
 };
 use beltrami::engine::operators::face_terms::face_terms;
 use beltrami::engine::operators::laplacian::cotan_laplacian;
@@ -158,6 +159,12 @@ fn main() {
             });
             stage("vertex_curvatures", &mut || {
                 best(runs, none, |_| vertex_curvatures(&mesh, &topology, &params))
+            });
+            // The same pass without the lane kernel (one vertex at a time): what the lanes gain.
+            stage("vertex_curvatures_one_by_one", &mut || {
+                best(runs, none, |_| {
+                    vertex_curvatures_one_by_one(&mesh, &topology, &params)
+                })
             });
             // The same pass without the direction fit: what the fit costs.
             stage("vertex_curvatures_no_directions", &mut || {

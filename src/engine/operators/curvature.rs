@@ -21,6 +21,9 @@ use crate::engine::geometry::TriangleGeometry;
 use crate::engine::mesh::{Topology, TriMesh, VertexKind};
 use crate::engine::operators::directions::{DirectionFit, TensorFitter};
 use crate::engine::operators::face_terms::{FaceTerms, face_terms};
+use crate::engine::operators::lanes::{
+    self, GroupOutput, LanePlan, group_curvatures, lane_valence,
+};
 use crate::engine::operators::laplacian::{CsrMatrix, laplacian_pattern, write_laplacian_row};
 use crate::engine::operators::normals::{NormalParams, vertex_normal};
 use crate::engine::operators::ring::{RingParams, RingScratch, prefetch_ring, ring_sums};
@@ -172,6 +175,16 @@ pub fn vertex_curvatures(
     curvature_pass(mesh, topology, params, None)
 }
 
+/// [`vertex_curvatures`] computed one vertex at a time, without the lane kernel of
+/// [`super::lanes`]: the same bits, more slowly. The reference the benchmarks compare with.
+pub fn vertex_curvatures_one_by_one(
+    mesh: &TriMesh,
+    topology: &Topology,
+    params: &CurvatureParams,
+) -> VertexCurvatures {
+    curvature_pass_with(mesh, topology, params, None, false)
+}
+
 /// [`vertex_curvatures`] and the cotangent stiffness matrix `L` of
 /// [`crate::engine::operators::laplacian`] (pattern of `laplacian_pattern`, values equal to
 /// `fill_cotan_laplacian`'s bit for bit), in the same pass: the edge weights of `L` are the
@@ -187,63 +200,142 @@ pub fn vertex_curvatures_and_laplacian(
 }
 
 /// The pass behind both entry points: per chunk of vertices, the curvatures and, with a
-/// matrix (holding `L`'s pattern), the chunk's rows of `L`.
+/// matrix (holding `L`'s pattern), the chunk's rows of `L`. Vertices that the lane kernel takes
+/// ([`lanes`]) are computed four at a time, the others (and lanes it hands back) one by one; both
+/// give the same bits.
 fn curvature_pass(
     mesh: &TriMesh,
     topology: &Topology,
     params: &CurvatureParams,
     laplacian: Option<&mut CsrMatrix>,
 ) -> VertexCurvatures {
+    curvature_pass_with(
+        mesh,
+        topology,
+        params,
+        laplacian,
+        lanes::lanes_apply(params),
+    )
+}
+
+/// [`curvature_pass`], with the lane kernel or without it (`use_lanes`: the tests compare both).
+pub(super) fn curvature_pass_with(
+    mesh: &TriMesh,
+    topology: &Topology,
+    params: &CurvatureParams,
+    laplacian: Option<&mut CsrMatrix>,
+    use_lanes: bool,
+) -> VertexCurvatures {
     let faces = face_terms(mesh, params.ring.degenerate_tolerance);
     let mut out = VertexCurvatures::zeroed(mesh.vertex_count());
     let chunks = out.chunks(VERTEX_CHUNK);
-    let rows: Vec<Option<&mut [f64]>> = match laplacian {
-        Some(l) => split_rows_mut(&mut l.values, &l.row_offsets, VERTEX_CHUNK)
-            .into_iter()
-            .map(|(_, rows)| Some(rows))
-            .collect(),
-        None => chunks.iter().map(|_| None).collect(),
+    let (row_offsets, rows): (&[usize], Vec<Option<&mut [f64]>>) = match laplacian {
+        Some(CsrMatrix {
+            row_offsets,
+            values,
+            ..
+        }) => (
+            row_offsets,
+            split_rows_mut(values, row_offsets, VERTEX_CHUNK)
+                .into_iter()
+                .map(|(_, rows)| Some(rows))
+                .collect(),
+        ),
+        None => (&[], chunks.iter().map(|_| None).collect()),
     };
     chunks.into_par_iter().zip(rows).for_each_init(
-        RingScratch::default,
-        |scratch, (mut chunk, mut rows)| {
-            let end = chunk.first + chunk.areas.len();
-            let mut at = 0;
-            for local in 0..chunk.areas.len() {
-                let v = chunk.first + local;
+        || (RingScratch::default(), GroupOutput::default()),
+        |(scratch, group_out), (chunk, rows)| {
+            let (first, end) = (chunk.first, chunk.first + chunk.areas.len());
+            let mut writer = ChunkWriter {
+                chunk,
+                rows,
+                row_offsets,
+                topology,
+            };
+            let mut scalar = |v: usize, writer: &mut ChunkWriter<'_, '_>| {
+                let record = vertex(v, scratch, mesh, topology, &faces, params);
+                writer.write(v, record, &scratch.weights);
+            };
+            let mut plan = LanePlan::new();
+            for v in first..end {
                 if v + PREFETCH_DISTANCE < end {
                     prefetch_ring(mesh, topology, &faces, v + PREFETCH_DISTANCE);
                 }
-                vertex(v, scratch, mesh, topology, &faces, params).store(&mut chunk, local);
-                if let Some(rows) = rows.as_deref_mut() {
-                    let neighbors = topology.neighbors(v);
-                    let len = neighbors.len() + 1;
-                    write_laplacian_row(v, neighbors, &scratch.weights, &mut rows[at..at + len]);
-                    at += len;
+                let Some(valence) = use_lanes.then(|| lane_valence(topology, v)).flatten() else {
+                    scalar(v, &mut writer);
+                    continue;
+                };
+                let Some(group) = plan.push(v as u32, valence) else {
+                    continue;
+                };
+                group_curvatures(&group, valence, mesh, topology, &faces, params, group_out);
+                for (lane, &member) in group.iter().enumerate() {
+                    match group_out.records[lane].take() {
+                        Some(record) => {
+                            let weights = group_out.weights(lane, valence);
+                            writer.write(member as usize, record, &weights[..valence]);
+                        }
+                        None => scalar(member as usize, &mut writer),
+                    }
                 }
+            }
+            for v in plan.leftovers() {
+                scalar(v as usize, &mut writer);
             }
         },
     );
     out
 }
 
+/// Writes one chunk's vertices: their values and, with a matrix, their rows of `L`.
+struct ChunkWriter<'a, 'b> {
+    chunk: Chunk<'a>,
+    /// The chunk's rows of `L`'s values (the rows of `chunk.first..`), if `L` is wanted.
+    rows: Option<&'a mut [f64]>,
+    row_offsets: &'b [usize],
+    topology: &'b Topology,
+}
+
+impl ChunkWriter<'_, '_> {
+    /// Stores vertex `v`'s values and, with a matrix, its row of `L` from the edge weights
+    /// `weights` (in `Topology::neighbors(v)` order).
+    #[inline]
+    fn write(&mut self, v: usize, record: VertexRecord, weights: &[f64]) {
+        let first = self.chunk.first;
+        record.store(&mut self.chunk, v - first);
+        if let Some(rows) = self.rows.as_deref_mut() {
+            let start = self.row_offsets[v] - self.row_offsets[first];
+            let end = self.row_offsets[v + 1] - self.row_offsets[first];
+            write_laplacian_row(
+                v,
+                self.topology.neighbors(v),
+                weights,
+                &mut rows[start..end],
+            );
+        }
+    }
+}
+
 /// The values of one vertex, written to the output arrays at once.
-struct VertexRecord {
-    area: f64,
-    mean_curvature_normal: [f64; 3],
-    normal: [f64; 3],
-    mean_curvature: f64,
-    gaussian_curvature: f64,
-    angle_defect: f64,
-    k1: f64,
-    k2: f64,
-    e1: [f64; 3],
-    e2: [f64; 3],
-    status: VertexStatus,
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct VertexRecord {
+    pub area: f64,
+    pub mean_curvature_normal: [f64; 3],
+    pub normal: [f64; 3],
+    pub mean_curvature: f64,
+    pub gaussian_curvature: f64,
+    pub angle_defect: f64,
+    pub k1: f64,
+    pub k2: f64,
+    pub e1: [f64; 3],
+    pub e2: [f64; 3],
+    pub status: VertexStatus,
 }
 
 impl VertexRecord {
-    fn undefined(status: VertexStatus) -> Self {
+    /// Every value undefined (NaN, area 0), with the flags `status`.
+    pub(crate) fn undefined(status: VertexStatus) -> Self {
         Self {
             area: 0.0,
             mean_curvature_normal: nan_vec(),
@@ -278,7 +370,7 @@ impl VertexRecord {
 /// The per-vertex body of [`vertex_curvatures`]. Leaves the vertex's edge weights `w_ij` in
 /// `scratch.weights` (in `topology.neighbors(v)` order; empty at an isolated vertex).
 #[inline]
-fn vertex(
+pub(super) fn vertex(
     v: usize,
     scratch: &mut RingScratch<3>,
     mesh: &TriMesh,

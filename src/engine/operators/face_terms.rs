@@ -51,6 +51,12 @@ impl FaceTerms {
         self.double_area < 0.0
     }
 
+    /// Twice the face's area (mesh units squared); -1 on a degenerate face.
+    #[inline]
+    pub fn double_area(&self) -> f64 {
+        self.double_area
+    }
+
     /// Share of corner `k` in the vertex area of the given kind, as
     /// [`TriangleGeometry::corner_area`]: `len2_next` and `len2_prev` are the squared lengths
     /// of the corner's edges to the face's next and previous vertex (opposite corners `k + 2`

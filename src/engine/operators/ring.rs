@@ -173,7 +173,7 @@ pub fn ring_sums<const N: usize>(
 }
 
 /// `[k + 1, k + 2] mod 3` for corner `k`, without the divisions.
-const NEXT_CORNERS: [[usize; 2]; 3] = [[1, 2], [2, 0], [0, 1]];
+pub(crate) const NEXT_CORNERS: [[usize; 2]; 3] = [[1, 2], [2, 0], [0, 1]];
 
 /// Asks the processor to start fetching the positions of vertex `v`'s neighbours and its faces'
 /// terms, so that a pass over vertices can have the ring it will need in a few vertices arrive
@@ -236,6 +236,11 @@ impl Default for AngleSum {
 }
 
 impl AngleSum {
+    /// The sum with product `re + i im` and `turns` completed turns (the lane kernel's state).
+    pub(crate) fn from_parts(re: f64, im: f64, turns: u32) -> Self {
+        Self { re, im, turns }
+    }
+
     /// Adds the angle `arg(re + i im)`, `im >= 0`, of a factor with modulus at least 1.
     #[inline(always)]
     pub(crate) fn add_factor(&mut self, re: f64, im: f64) {

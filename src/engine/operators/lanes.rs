@@ -1,0 +1,627 @@
+//! The curvature pass for four vertices at once, one vertex per vector lane.
+//!
+//! Why: the scalar pass ([`super::curvature`]) spends about 1,700 instructions per vertex, nearly
+//! all scalar floating-point arithmetic, and is bound by each vertex's own chain of dependent
+//! operations (ring sums -> normal -> fit -> 2x2 solve), longer than the processor's look-ahead
+//! into the next vertex. Here every arithmetic operation acts on four vertices' values (lane `l`
+//! holds the `l`-th vertex of the group), so one instruction does four vertices' work and four
+//! chains run side by side. The compiler packs the `[f64; 4]` lanes into AVX registers (the
+//! group function is compiled a second time with AVX2 enabled and chosen at run time).
+//!
+//! **Bit for bit the scalar pass.** Every lane performs the scalar pass's operations on the same
+//! operands in the same order: the same corner order ([`Topology::corners`]), the same neighbour
+//! order, the same expressions, no fused multiply-add; branches become selects of values computed
+//! both ways. So a vertex gets the same bits whichever path computes it, on every processor (a
+//! test compares both paths on every vertex of several meshes). Two details make the selects
+//! exact: masked-off samples of the direction fit add `+0.0`, the identity on sums that start at
+//! `+0.0` (such a sum is never `-0.0`); the angle sum's `atan2` is the same scalar call per lane.
+//!
+//! **Scope.** A group is four vertices of one valence `3..=16` ([`MAX_LANE_VALENCE`]), each
+//! interior (one closed fan), with no topological flag, under the paper's direction fit
+//! ([`DirectionFit::Paper`]). A lane whose ring touches a degenerate face, has no positive area
+//! or needs the normal rule's fallback (flat points, disagreeing faces: the angle-weighted normal)
+//! is returned as `None` and the caller computes that vertex by the scalar path, which handles
+//! every case and sets the flags.
+
+use std::f64::consts::TAU;
+use std::ops::{Add, BitAnd, BitOr, Div, Mul, Not, Sub};
+
+use crate::engine::geometry::AreaKind;
+use crate::engine::mesh::{Topology, TriMesh, VertexKind};
+use crate::engine::operators::curvature::{CurvatureParams, VertexRecord};
+use crate::engine::operators::directions::DirectionFit;
+use crate::engine::operators::face_terms::FaceTerms;
+use crate::engine::operators::ring::{AngleSum, NEXT_CORNERS};
+use crate::engine::status::VertexStatus;
+
+/// Vertices per group: one AVX register of `f64`.
+pub(super) const LANES: usize = 4;
+
+/// The largest valence the lane kernel takes (its per-neighbour arrays live on the stack);
+/// larger rings go the scalar way.
+pub(super) const MAX_LANE_VALENCE: usize = 16;
+
+/// The smallest valence of a closed fan.
+const MIN_LANE_VALENCE: usize = 3;
+
+/// One `f64` per lane.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[repr(C, align(32))]
+struct Lanes([f64; LANES]);
+
+/// One `bool` per lane.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Mask([bool; LANES]);
+
+type Lanes3 = [Lanes; 3];
+
+impl Lanes {
+    const ZERO: Self = Self([0.0; LANES]);
+
+    #[inline(always)]
+    fn splat(x: f64) -> Self {
+        Self([x; LANES])
+    }
+
+    #[inline(always)]
+    fn from_fn(f: impl FnMut(usize) -> f64) -> Self {
+        Self(std::array::from_fn(f))
+    }
+
+    #[inline(always)]
+    fn map(self, f: impl Fn(f64) -> f64) -> Self {
+        Self::from_fn(|l| f(self.0[l]))
+    }
+
+    #[inline(always)]
+    fn compare(self, other: Self, f: impl Fn(f64, f64) -> bool) -> Mask {
+        Mask(std::array::from_fn(|l| f(self.0[l], other.0[l])))
+    }
+
+    #[inline(always)]
+    fn sqrt(self) -> Self {
+        self.map(f64::sqrt)
+    }
+
+    #[inline(always)]
+    fn abs(self) -> Self {
+        self.map(f64::abs)
+    }
+
+    #[inline(always)]
+    fn gt(self, other: Self) -> Mask {
+        self.compare(other, |a, b| a > b)
+    }
+
+    #[inline(always)]
+    fn ge(self, other: Self) -> Mask {
+        self.compare(other, |a, b| a >= b)
+    }
+
+    #[inline(always)]
+    fn lt(self, other: Self) -> Mask {
+        self.compare(other, |a, b| a < b)
+    }
+
+    #[inline(always)]
+    fn eq(self, other: Self) -> Mask {
+        self.compare(other, |a, b| a == b)
+    }
+
+    /// `f64::is_finite` per lane.
+    #[inline(always)]
+    fn is_finite(self) -> Mask {
+        self.abs().lt(Self::splat(f64::INFINITY))
+    }
+}
+
+/// `mask ? a : b` per lane.
+#[inline(always)]
+fn select(mask: Mask, a: Lanes, b: Lanes) -> Lanes {
+    Lanes::from_fn(|l| if mask.0[l] { a.0[l] } else { b.0[l] })
+}
+
+impl Mask {
+    #[inline(always)]
+    fn any(self) -> bool {
+        self.0.iter().any(|&m| m)
+    }
+}
+
+macro_rules! lanewise {
+    ($trait:ident, $method:ident, $ty:ident, $op:tt) => {
+        impl $trait for $ty {
+            type Output = Self;
+            #[inline(always)]
+            fn $method(self, other: Self) -> Self {
+                Self(std::array::from_fn(|l| self.0[l] $op other.0[l]))
+            }
+        }
+    };
+}
+lanewise!(Add, add, Lanes, +);
+lanewise!(Sub, sub, Lanes, -);
+lanewise!(Mul, mul, Lanes, *);
+lanewise!(Div, div, Lanes, /);
+lanewise!(BitAnd, bitand, Mask, &);
+lanewise!(BitOr, bitor, Mask, |);
+
+impl std::ops::Neg for Lanes {
+    type Output = Self;
+    #[inline(always)]
+    fn neg(self) -> Self {
+        self.map(|x| -x)
+    }
+}
+
+impl Not for Mask {
+    type Output = Self;
+    #[inline(always)]
+    fn not(self) -> Self {
+        Self(self.0.map(|m| !m))
+    }
+}
+
+/// `crate::engine::vector::dot`, same order: `((0 + a0 b0) + a1 b1) + a2 b2`.
+#[inline(always)]
+fn dot3(a: &Lanes3, b: &Lanes3) -> Lanes {
+    let mut s = Lanes::ZERO;
+    for k in 0..3 {
+        s = s + a[k] * b[k];
+    }
+    s
+}
+
+#[inline(always)]
+fn cross3(a: &Lanes3, b: &Lanes3) -> Lanes3 {
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
+}
+
+#[inline(always)]
+fn scale3(a: &Lanes3, s: Lanes) -> Lanes3 {
+    [a[0] * s, a[1] * s, a[2] * s]
+}
+
+/// The lane form of [`AngleSum`]: the product of the corners' complex factors and its
+/// completed turns, per lane.
+struct LaneAngleSum {
+    re: Lanes,
+    im: Lanes,
+    turns: [u32; LANES],
+}
+
+impl LaneAngleSum {
+    fn new() -> Self {
+        Self {
+            re: Lanes::splat(1.0),
+            im: Lanes::ZERO,
+            turns: [0; LANES],
+        }
+    }
+
+    /// [`AngleSum::add_factor`]`(cot, 1.0)` per lane.
+    #[inline(always)]
+    fn add_cotangent(&mut self, cot: Lanes) {
+        let (zero, one) = (Lanes::ZERO, Lanes::splat(1.0));
+        let below = self.im.lt(zero) | (self.im.eq(zero) & self.re.lt(zero));
+        let r = self.re * cot - self.im * one;
+        let i = self.re * one + self.im * cot;
+        let above = i.gt(zero) | (i.eq(zero) & r.gt(zero));
+        let turned = below & above;
+        for l in 0..LANES {
+            self.turns[l] += turned.0[l] as u32;
+        }
+        let size = r.abs() + i.abs();
+        let big = size.gt(Lanes::splat(1e100));
+        if big.any() {
+            let inv = one / size;
+            (self.re, self.im) = (select(big, r * inv, r), select(big, i * inv, i));
+        } else {
+            (self.re, self.im) = (r, i);
+        }
+    }
+
+    fn totals(&self) -> Lanes {
+        Lanes::from_fn(|l| AngleSum::from_parts(self.re.0[l], self.im.0[l], self.turns[l]).total())
+    }
+}
+
+/// [`FaceTerms::corner_area`] per lane, for non-degenerate faces: `cot` holds the cotangents at
+/// corners `k, k + 1, k + 2`.
+#[inline(always)]
+fn corner_areas(
+    kind: AreaKind,
+    cot: &[Lanes; 3],
+    double_area: Lanes,
+    len2_next: Lanes,
+    len2_prev: Lanes,
+) -> Lanes {
+    let voronoi = (len2_next * cot[2] + len2_prev * cot[1]) * Lanes::splat(0.125);
+    match kind {
+        AreaKind::Barycentric => Lanes::splat(0.5) * double_area / Lanes::splat(3.0),
+        AreaKind::Voronoi => voronoi,
+        AreaKind::Mixed => {
+            let zero = Lanes::ZERO;
+            let non_obtuse = cot[0].ge(zero) & cot[1].ge(zero) & cot[2].ge(zero);
+            let obtuse_here = cot[0].lt(zero);
+            let obtuse = select(
+                obtuse_here,
+                Lanes::splat(0.25) * double_area,
+                Lanes::splat(0.125) * double_area,
+            );
+            select(non_obtuse, voronoi, obtuse)
+        }
+    }
+}
+
+/// What [`group_curvatures`] leaves for its four vertices.
+pub(super) struct GroupOutput {
+    /// Each lane's values, or `None` where the vertex must go the scalar way.
+    pub records: [Option<VertexRecord>; LANES],
+    /// `weights[p][l]`: `L`'s edge weight `w_ij` of lane `l`'s `p`-th neighbour (in
+    /// `Topology::neighbors` order), as [`super::ring::RingScratch::weights`].
+    weights: [[f64; LANES]; MAX_LANE_VALENCE],
+}
+
+impl Default for GroupOutput {
+    fn default() -> Self {
+        Self {
+            records: [None; LANES],
+            weights: [[0.0; LANES]; MAX_LANE_VALENCE],
+        }
+    }
+}
+
+impl GroupOutput {
+    /// Lane `l`'s edge weights, for a ring of `valence` neighbours.
+    pub fn weights(&self, lane: usize, valence: usize) -> [f64; MAX_LANE_VALENCE] {
+        let mut out = [0.0; MAX_LANE_VALENCE];
+        for (o, w) in out.iter_mut().zip(&self.weights[..valence]) {
+            *o = w[lane];
+        }
+        out
+    }
+}
+
+/// Whether the lane kernel handles `params` at all (otherwise every vertex goes the scalar way).
+pub(super) fn lanes_apply(params: &CurvatureParams) -> bool {
+    params.direction_fit == DirectionFit::Paper
+}
+
+/// The valence of `v` if the lane kernel takes it: interior, no topological flag, a closed fan
+/// of `3..=16` faces.
+#[inline]
+pub(super) fn lane_valence(topology: &Topology, v: usize) -> Option<usize> {
+    let valence = topology.neighbors(v).len();
+    let eligible = topology.vertex_kind(v) == VertexKind::Interior
+        && topology.vertex_status()[v].is_ok()
+        && topology.corners(v).len() == valence
+        && (MIN_LANE_VALENCE..=MAX_LANE_VALENCE).contains(&valence);
+    eligible.then_some(valence)
+}
+
+/// Groups vertices by valence as they come: [`LanePlan::push`] files a vertex and returns a
+/// full group of four when it completes one; [`LanePlan::leftovers`] gives what no group took.
+pub(super) struct LanePlan {
+    pending: [([u32; LANES], usize); MAX_LANE_VALENCE + 1],
+}
+
+impl LanePlan {
+    pub fn new() -> Self {
+        Self {
+            pending: [([0; LANES], 0); MAX_LANE_VALENCE + 1],
+        }
+    }
+
+    /// Files vertex `v` of the given valence; returns the group it completes.
+    #[inline]
+    pub fn push(&mut self, v: u32, valence: usize) -> Option<[u32; LANES]> {
+        let (group, len) = &mut self.pending[valence];
+        group[*len] = v;
+        *len += 1;
+        if *len == LANES {
+            *len = 0;
+            Some(*group)
+        } else {
+            None
+        }
+    }
+
+    /// The vertices of incomplete groups; empties the plan.
+    pub fn leftovers(&mut self) -> impl Iterator<Item = u32> + '_ {
+        self.pending.iter_mut().flat_map(|(group, len)| {
+            let taken = std::mem::take(len);
+            group[..taken].iter().copied()
+        })
+    }
+}
+
+/// The curvature of the four vertices `group`, all of valence `valence` by [`lane_valence`],
+/// into `out` (see the module docs).
+pub(super) fn group_curvatures(
+    group: &[u32; LANES],
+    valence: usize,
+    mesh: &TriMesh,
+    topology: &Topology,
+    faces: &[FaceTerms],
+    params: &CurvatureParams,
+    out: &mut GroupOutput,
+) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the processor has AVX2, checked just above.
+        unsafe { group_curvatures_avx2(group, valence, mesh, topology, faces, params, out) };
+        return;
+    }
+    group_curvatures_portable(group, valence, mesh, topology, faces, params, out);
+}
+
+/// [`group_curvatures_portable`] compiled for AVX2 (no FMA: fused operations would change the
+/// bits).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn group_curvatures_avx2(
+    group: &[u32; LANES],
+    valence: usize,
+    mesh: &TriMesh,
+    topology: &Topology,
+    faces: &[FaceTerms],
+    params: &CurvatureParams,
+    out: &mut GroupOutput,
+) {
+    group_curvatures_portable(group, valence, mesh, topology, faces, params, out);
+}
+
+#[inline(always)]
+fn group_curvatures_portable(
+    group: &[u32; LANES],
+    valence: usize,
+    mesh: &TriMesh,
+    topology: &Topology,
+    faces: &[FaceTerms],
+    params: &CurvatureParams,
+    out: &mut GroupOutput,
+) {
+    let positions = mesh.positions();
+    let vertices = group.map(|v| v as usize);
+    let valence = valence.clamp(MIN_LANE_VALENCE, MAX_LANE_VALENCE);
+    let neighbors: [&[u32]; LANES] = vertices.map(|v| &topology.neighbors(v)[..valence]);
+    let corners: [&[u32]; LANES] = vertices.map(|v| &topology.corners(v)[..valence]);
+    let slots: [&[[u16; 2]]; LANES] = vertices.map(|v| &topology.corner_slots(v)[..valence]);
+    let x: Lanes3 = std::array::from_fn(|c| Lanes::from_fn(|l| positions[vertices[l]][c]));
+
+    // The ring: x_j - x_i and |x_j - x_i|^2 per neighbour (ring_sums' first loops).
+    let mut edges = [[Lanes::ZERO; 3]; MAX_LANE_VALENCE];
+    let mut edge_len2 = [Lanes::ZERO; MAX_LANE_VALENCE];
+    for p in 0..valence {
+        let neighbor: [&[f64; 3]; LANES] =
+            std::array::from_fn(|l| &positions[neighbors[l][p] as usize]);
+        let edge: Lanes3 = std::array::from_fn(|c| Lanes::from_fn(|l| neighbor[l][c]) - x[c]);
+        edge_len2[p] = dot3(&edge, &edge);
+        edges[p] = edge;
+    }
+
+    // The fan, corner by corner in each vertex's corner order (ring_sums' face loop and the
+    // visit of `curvature::vertex`).
+    let weights = &mut out.weights;
+    *weights = [[0.0; LANES]; MAX_LANE_VALENCE];
+    let mut area = Lanes::ZERO;
+    let mut turn = LaneAngleSum::new();
+    let mut face_normal_sum = [Lanes::ZERO; 3];
+    let mut edge_len2_sum = Lanes::ZERO;
+    let mut touches_degenerate = [false; LANES];
+    for t in 0..valence {
+        let mut cot = [Lanes::ZERO; 3];
+        let mut double_area = Lanes::ZERO;
+        let mut next = [Lanes::ZERO; 3];
+        let mut prev = [Lanes::ZERO; 3];
+        let (mut len2_next, mut len2_prev) = (Lanes::ZERO, Lanes::ZERO);
+        for l in 0..LANES {
+            let corner = corners[l][t] as usize;
+            let k = corner % 3;
+            let [k1, k2] = NEXT_CORNERS[k];
+            let terms = &faces[corner / 3];
+            touches_degenerate[l] |= terms.is_degenerate();
+            cot[0].0[l] = terms.cot[k];
+            cot[1].0[l] = terms.cot[k1];
+            cot[2].0[l] = terms.cot[k2];
+            double_area.0[l] = terms.double_area();
+            let [next_slot, prev_slot] = slots[l][t].map(usize::from);
+            for c in 0..3 {
+                next[c].0[l] = edges[next_slot][c].0[l];
+                prev[c].0[l] = edges[prev_slot][c].0[l];
+            }
+            len2_next.0[l] = edge_len2[next_slot].0[l];
+            len2_prev.0[l] = edge_len2[prev_slot].0[l];
+            // The edge to the next vertex is opposite corner k + 2, the one to the previous
+            // vertex opposite corner k + 1.
+            weights[next_slot][l] += 0.5 * terms.cot[k2];
+            weights[prev_slot][l] += 0.5 * terms.cot[k1];
+        }
+        turn.add_cotangent(cot[0]);
+        area = area + corner_areas(params.ring.area, &cot, double_area, len2_next, len2_prev);
+        let normal = cross3(&next, &prev);
+        face_normal_sum = std::array::from_fn(|c| face_normal_sum[c] + normal[c]);
+        edge_len2_sum = edge_len2_sum + (len2_next + len2_prev);
+    }
+
+    // (L x)_i = sum_j w_ij (x_i - x_j), per neighbour.
+    let mut laplacian = [Lanes::ZERO; 3];
+    for p in 0..valence {
+        let minus_w = -Lanes(weights[p]);
+        for c in 0..3 {
+            laplacian[c] = laplacian[c] + minus_w * edges[p][c];
+        }
+    }
+    let angle_sum = turn.totals();
+    let length_scale = (edge_len2_sum / Lanes::splat((2 * valence) as f64)).sqrt();
+    let zero = Lanes::ZERO;
+    let one = Lanes::splat(1.0);
+
+    // K = (L x) / A and the normal rule's first case (`normals::vertex_normal`).
+    let mean_curvature_normal = scale3(&laplacian, one / area);
+    let face_normal_norm = dot3(&face_normal_sum, &face_normal_sum).sqrt();
+    let faces_have_normal = face_normal_norm.gt(zero) & face_normal_norm.is_finite();
+    let face_normal = scale3(&face_normal_sum, one / face_normal_norm);
+    let magnitude = dot3(&mean_curvature_normal, &mean_curvature_normal).sqrt();
+    let significant =
+        (magnitude * length_scale).gt(Lanes::splat(params.normals.min_relative_magnitude));
+    let cos = dot3(&mean_curvature_normal, &face_normal) / magnitude;
+    let agrees = cos.abs().ge(Lanes::splat(params.normals.agreement));
+    let normal = scale3(&mean_curvature_normal, cos.map(f64::signum) / magnitude);
+    let lane_handles = Mask(touches_degenerate.map(|d| !d))
+        & area.gt(zero)
+        & faces_have_normal
+        & significant
+        & agrees;
+
+    // Eqs. (9)-(11).
+    let angle_defect = Lanes::splat(TAU) - angle_sum;
+    let gaussian = angle_defect / area;
+    let mean = Lanes::splat(0.5) * dot3(&mean_curvature_normal, &normal);
+    let discriminant = mean * mean - gaussian;
+    let clamped = discriminant.lt(zero);
+    let root = select(clamped, zero, discriminant).sqrt();
+    let (k1, k2) = (mean + root, mean - root);
+
+    // `if`, not `bool::then`: a closure may be compiled apart, without the caller's AVX2.
+    let directions = if params.principal_directions {
+        Some(principal_frame(
+            &edges, &edge_len2, weights, valence, &normal, mean,
+        ))
+    } else {
+        None
+    };
+    for l in 0..LANES {
+        out.records[l] = if !lane_handles.0[l] {
+            None
+        } else {
+            let mut status = VertexStatus::OK;
+            if clamped.0[l] {
+                status.insert(VertexStatus::CLAMPED);
+            }
+            let mut record = VertexRecord::undefined(status);
+            let lane3 = |v: &Lanes3| [v[0].0[l], v[1].0[l], v[2].0[l]];
+            record.area = area.0[l];
+            record.mean_curvature_normal = lane3(&mean_curvature_normal);
+            record.normal = lane3(&normal);
+            record.mean_curvature = mean.0[l];
+            record.gaussian_curvature = gaussian.0[l];
+            record.angle_defect = angle_defect.0[l];
+            record.k1 = k1.0[l];
+            record.k2 = k2.0[l];
+            if let Some(frame) = &directions {
+                record.e1 = lane3(&frame.e1);
+                record.e2 = lane3(&frame.e2);
+                let [l1, l2] = frame.eigenvalues.map(|e| e.0[l]);
+                if !frame.determined.0[l]
+                    || is_isotropic(l1, l2, params.umbilic_tolerance, length_scale.0[l])
+                {
+                    record.status.insert(VertexStatus::UMBILIC);
+                }
+            }
+            Some(record)
+        };
+    }
+}
+
+/// `TensorFit::is_umbilic` given a determined fit's eigenvalues.
+#[inline(always)]
+fn is_isotropic(l1: f64, l2: f64, relative_tolerance: f64, length_scale: f64) -> bool {
+    let spread = l1 - l2;
+    spread <= relative_tolerance * l1.abs().max(l2.abs()) || spread * length_scale <= 1e-10
+}
+
+/// The principal frame of each lane: `TensorFitter` with the paper's fit, lane by lane.
+struct LaneFrame {
+    e1: Lanes3,
+    e2: Lanes3,
+    eigenvalues: [Lanes; 2],
+    determined: Mask,
+}
+
+/// `TensorFitter::new`, `add_edge_with_len2` per neighbour and `solve` for
+/// [`DirectionFit::Paper`], with the quadrature weights `w_ij |x_i - x_j|^2 / 4` of
+/// `curvature::vertex`.
+#[inline(always)]
+fn principal_frame(
+    edges: &[Lanes3; MAX_LANE_VALENCE],
+    edge_len2: &[Lanes; MAX_LANE_VALENCE],
+    weights: &[[f64; LANES]; MAX_LANE_VALENCE],
+    valence: usize,
+    normal: &Lanes3,
+    mean: Lanes,
+) -> LaneFrame {
+    let zero = Lanes::ZERO;
+    // vector::tangent_basis.
+    let sign = normal[2].map(|z| 1.0f64.copysign(z));
+    let a = Lanes::splat(-1.0) / (sign + normal[2]);
+    let b = normal[0] * normal[1] * a;
+    let t1 = [
+        Lanes::splat(1.0) + sign * normal[0] * normal[0] * a,
+        sign * b,
+        -sign * normal[0],
+    ];
+    let t2 = [b, sign + normal[1] * normal[1] * a, -normal[1]];
+
+    let mut m = [zero; 3];
+    let mut rhs = [zero; 2];
+    for p in 0..valence {
+        let (edge, len2) = (&edges[p], edge_len2[p]);
+        let weight = Lanes::splat(0.25) * Lanes(weights[p]) * len2;
+        let tilt = Lanes::splat(-2.0) / len2;
+        let kappa = dot3(edge, normal) * tilt;
+        let w = weight.map(|w| w.max(0.0));
+        let (u, v) = (dot3(edge, &t1), dot3(edge, &t2));
+        let tangent_len2 = u * u + v * v;
+        let sampled = tangent_len2.gt(Lanes::splat(1e-24) * len2) & w.gt(zero);
+        let inv = Lanes::splat(1.0) / tangent_len2;
+        let f = [(u * u - v * v) * inv, Lanes::splat(2.0) * u * v * inv];
+        let target = kappa - mean;
+        let (wp, wq) = (w * f[0], w * f[1]);
+        m[0] = m[0] + select(sampled, wp * f[0], zero);
+        m[1] = m[1] + select(sampled, wp * f[1], zero);
+        m[2] = m[2] + select(sampled, wq * f[1], zero);
+        rhs[0] = rhs[0] + select(sampled, wp * target, zero);
+        rhs[1] = rhs[1] + select(sampled, wq * target, zero);
+    }
+
+    // solve_tensor: the ridged 2x2 normal equations.
+    let trace = m[0] + m[2];
+    let ridge = Lanes::splat(1e-10) * trace;
+    let (saa, sab, sbb) = (m[0] + ridge, m[1], m[2] + ridge);
+    let det = saa * sbb - sab * sab;
+    let alpha = (rhs[0] * sbb - rhs[1] * sab) / det;
+    let b = (saa * rhs[1] - sab * rhs[0]) / det;
+    let determined = trace.gt(zero) & alpha.is_finite() & b.is_finite();
+
+    // solve: the eigenvector of the larger eigenvalue.
+    let a = mean + alpha;
+    let c = Lanes::splat(2.0) * mean - a;
+    let half_gap = (Lanes::splat(0.25) * (a - c) * (a - c) + b * b).sqrt();
+    let mid = Lanes::splat(0.5) * (a + c);
+    let l1 = mid + half_gap;
+    let a_ge_c = a.ge(c);
+    let (x, y) = (select(a_ge_c, l1 - c, b), select(a_ge_c, b, l1 - a));
+    let length = (x * x + y * y).sqrt();
+    let has_length = length.gt(zero);
+    let (co, s) = (
+        select(has_length, x / length, Lanes::splat(1.0)),
+        select(has_length, y / length, zero),
+    );
+    let e1: Lanes3 = std::array::from_fn(|k| co * t1[k] + s * t2[k]);
+    let e2 = cross3(normal, &e1);
+    LaneFrame {
+        e1: std::array::from_fn(|k| select(determined, e1[k], t1[k])),
+        e2: std::array::from_fn(|k| select(determined, e2[k], t2[k])),
+        eigenvalues: [
+            select(determined, mid + half_gap, mean),
+            select(determined, mid - half_gap, mean),
+        ],
+        determined,
+    }
+}
