@@ -1,5 +1,6 @@
 //! Where the time goes before (and in) the first step of a field flow on a grid: the grid
-//! complex, its connectivity (from the cells and from the grid), the operator's pattern, one assembly of `L` and `M`, and whole
+//! complex, its connectivity (from the cells and from the grid), the operator's pattern, one
+//! assembly of `L` and `M` (cell by cell where the grid's layers allow, and per vertex), and whole
 //! flows of 0, 1 and 2 steps.
 //!
 //! ```sh
@@ -47,7 +48,7 @@ where
 {
     let grid = time("grid complex", &build);
     let complex = grid.complex();
-    drop(time("topology from the cells", || complex.topology()));
+    let from_cells = time("topology from the cells", || complex.topology());
     let topology = time("topology from the grid", || grid.topology());
     let mut pattern = time("stiffness pattern", || stiffness_pattern(&topology));
     let mut masses = vec![0.0; topology.vertex_count()];
@@ -61,7 +62,18 @@ where
             None,
         )
     });
-    drop((topology, pattern, masses));
+    // The same assembly through the cells' topology, which knows no layers: per vertex.
+    time("assemble L and M, per vertex", || {
+        fill_stiffness(
+            &mut pattern,
+            &mut masses,
+            complex,
+            &from_cells,
+            &RingParams::default(),
+            None,
+        )
+    });
+    drop((topology, from_cells, pattern, masses));
     for steps in [0, 1, 2] {
         let params = FlowParams {
             steps,

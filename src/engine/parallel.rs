@@ -6,6 +6,20 @@
 /// two to many cores.
 pub const VERTEX_CHUNK: usize = 4096;
 
+/// Cells in consecutive layers, as the squares of an image come row by row and the cubes of a
+/// volume slice by slice: layer `s` is cells `[s * cells, (s + 1) * cells)`, and its cells use
+/// only vertices `[s * vertices, (s + 2) * vertices)` (the two rows or planes of samples it lies
+/// between). Layers of one parity then touch disjoint vertices, which lets
+/// [`crate::engine::nd::operator::fill_stiffness`] assemble cell by cell, computing each cell's
+/// terms once, the layers of one parity in parallel.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct CellLayers {
+    /// Cells per layer.
+    pub cells: usize,
+    /// Vertices per row or plane of samples.
+    pub vertices: usize,
+}
+
 /// Splits `data`, laid out as consecutive rows with `offsets[r]..offsets[r + 1]` the range of row
 /// `r`, into mutable pieces of `rows_per_piece` rows: `(first_row, piece)` pairs.
 pub fn split_rows_mut<'a, T>(

@@ -18,7 +18,7 @@
 use rayon::prelude::*;
 
 use super::SurfaceMesh;
-use crate::engine::parallel::split_rows_mut;
+use crate::engine::parallel::{CellLayers, split_rows_mut};
 use crate::engine::status::VertexStatus;
 
 /// What a vertex's 1-ring looks like.
@@ -48,6 +48,8 @@ pub struct Topology {
     vertex_status: Vec<VertexStatus>,
     /// Face ids, in order.
     face_count: usize,
+    /// The faces' layers, where the caller knows them (images: rows of squares).
+    cell_layers: Option<CellLayers>,
     pub counts: TopologyCounts,
 }
 
@@ -236,6 +238,7 @@ impl Topology {
             vertex_kinds,
             vertex_status,
             face_count: faces.len(),
+            cell_layers: None,
             counts,
         }
     }
@@ -291,6 +294,19 @@ impl Topology {
     /// inconsistent orientation).
     pub fn vertex_status(&self) -> &[VertexStatus] {
         &self.vertex_status
+    }
+
+    /// The faces' layers set by [`Topology::with_cell_layers`], if any.
+    pub fn cell_layers(&self) -> Option<CellLayers> {
+        self.cell_layers
+    }
+
+    /// Records that the faces come in `layers` (an image's rows of squares), so the nD
+    /// operators assemble `L` face by face. The caller vouches for the layout; the layered
+    /// assembly checks each face against it and panics naming the face otherwise.
+    pub fn with_cell_layers(mut self, layers: CellLayers) -> Self {
+        self.cell_layers = Some(layers);
+        self
     }
 }
 

@@ -32,7 +32,7 @@ use rayon::prelude::*;
 use super::cell::Simplicial;
 use super::complex::{Complex, MAX_VERTICES, max_cells};
 use super::error::{ComplexError, InvalidParameter};
-use super::topology::TetTopology;
+use super::topology::{CellLayers, TetTopology};
 
 /// The default of [`ValueScale::Range`]: the full value range spans this many grid spacings
 /// (tuned on the denoising benchmark, README).
@@ -332,9 +332,18 @@ where
 
 impl GridConnectivity<3> for ImageComplex {
     /// From the cells: the mesh [`Topology`](crate::engine::mesh::Topology), linear and
-    /// parallel, is already a small part of an image's setup.
+    /// parallel, is already a small part of an image's setup. It records the cells' layers
+    /// (row `y` of squares, `2 (W - 1)` triangles, lies between sample rows `y` and `y + 1`),
+    /// so `L` is assembled cell by cell.
     fn topology(&self) -> crate::engine::mesh::Topology {
-        self.complex.topology()
+        let topology = self.complex.topology();
+        match self.shape[..] {
+            [h, w] if h >= 2 && w >= 2 => topology.with_cell_layers(CellLayers {
+                cells: 2 * (w - 1),
+                vertices: w,
+            }),
+            _ => topology,
+        }
     }
 }
 

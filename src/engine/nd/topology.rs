@@ -19,6 +19,7 @@ use rayon::prelude::*;
 
 use crate::engine::mesh::topology::vertex_corners;
 use crate::engine::mesh::{Topology, VertexKind};
+pub use crate::engine::parallel::CellLayers;
 use crate::engine::parallel::split_rows_mut;
 use crate::engine::status::VertexStatus;
 
@@ -41,19 +42,6 @@ pub trait VertexAdjacency: Sync {
     }
 }
 
-/// Cells in consecutive layers, as the cubes of a grid come slice by slice: layer `s` is cells
-/// `[s * cells, (s + 1) * cells)`, and its cells use only vertices `[s * vertices, (s + 2) *
-/// vertices)` (the two planes of samples it lies between). Layers of one parity then touch
-/// disjoint vertices, which lets [`super::operator::fill_stiffness`] assemble cell by cell,
-/// computing each cell's terms once.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct CellLayers {
-    /// Cells per layer.
-    pub cells: usize,
-    /// Vertices per plane of samples.
-    pub vertices: usize,
-}
-
 impl VertexAdjacency for Topology {
     fn vertex_count(&self) -> usize {
         Topology::vertex_count(self)
@@ -69,6 +57,9 @@ impl VertexAdjacency for Topology {
     }
     fn vertex_kind(&self, v: usize) -> VertexKind {
         Topology::vertex_kind(self, v)
+    }
+    fn cell_layers(&self) -> Option<CellLayers> {
+        Topology::cell_layers(self)
     }
 }
 

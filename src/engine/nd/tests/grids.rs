@@ -1,8 +1,10 @@
 //! Grids to complexes: counts, orientation, conformity, values and errors.
 
 use super::{dot3, sub3};
+use crate::engine::nd::operator::fill_stiffness;
 use crate::engine::nd::*;
 use crate::engine::operators::ring::RingParams;
+use crate::engine::shapes::SplitMix64;
 use crate::engine::vector::cross;
 
 #[test]
@@ -118,4 +120,75 @@ fn grid_errors_name_the_culprit() {
     ));
     let constant = ImageComplex::image(&[3.0; 4], [2, 2], 1, &p).unwrap();
     assert_eq!(constant.beta(), 1.0);
+}
+
+/// `L` and `M` assembled cell by cell through `layered` equal the per-vertex assembly through
+/// `by_vertex`: entries within 1e-14 of the row's magnitude, masses within 1e-14, `L = L^T` bit
+/// for bit; with and without a random conductance.
+fn assert_layered_assembly_matches<const K: usize, T: VertexAdjacency>(
+    complex: &Complex<K>,
+    layered: &T,
+    by_vertex: &T,
+    rng: &mut SplitMix64,
+    label: &str,
+) where
+    Complex<K>: Simplicial<K>,
+{
+    assert!(layered.cell_layers().is_some(), "{label}");
+    assert!(by_vertex.cell_layers().is_none(), "{label}");
+    let count = complex.vertex_count();
+    let conductance: Vec<f64> = (0..complex.cells().len()).map(|_| rng.unit()).collect();
+    for weights in [None, Some(&conductance[..])] {
+        let assemble = |topology: &T| {
+            let mut l = stiffness_pattern(topology);
+            let mut masses = vec![f64::NAN; count];
+            l.values.fill(f64::NAN);
+            let params = RingParams::default();
+            fill_stiffness(&mut l, &mut masses, complex, topology, &params, weights);
+            (l, masses)
+        };
+        let (a, masses_a) = assemble(layered);
+        let (b, masses_b) = assemble(by_vertex);
+        assert_eq!(a.row_offsets, b.row_offsets);
+        assert_eq!(a.columns, b.columns);
+        for r in 0..a.dimension() {
+            let (cols, va) = a.row(r);
+            let (_, vb) = b.row(r);
+            let magnitude: f64 = vb.iter().map(|v| v.abs()).sum();
+            for ((&c, &x), &y) in cols.iter().zip(va).zip(vb) {
+                assert!(
+                    (x - y).abs() <= 1e-14 * magnitude,
+                    "{label} ({r}, {c}): {x} vs {y}"
+                );
+                assert_eq!(x.to_bits(), a.get(c as usize, r).to_bits(), "symmetry");
+            }
+            assert!((masses_a[r] - masses_b[r]).abs() <= 1e-14 * masses_b[r].abs());
+        }
+    }
+}
+
+#[test]
+fn layered_assembly_equals_the_per_vertex_one() {
+    let mut rng = SplitMix64::new(77);
+    for (shape, channels) in [
+        ([4, 5, 6], 1),
+        ([3, 2, 7], 2),
+        ([2, 2, 2], 1),
+        ([6, 3, 3], 3),
+    ] {
+        let count: usize = shape.iter().product();
+        let values: Vec<f64> = (0..count * channels).map(|_| rng.symmetric(1.0)).collect();
+        let grid = VolumeComplex::volume(&values, shape, channels, &GridParams::default()).unwrap();
+        let (complex, layered) = (grid.complex(), grid.topology());
+        let label = format!("volume {shape:?}");
+        assert_layered_assembly_matches(complex, &layered, &complex.topology(), &mut rng, &label);
+    }
+    for (shape, channels) in [([5, 7], 1), ([2, 2], 3), ([9, 2], 3), ([3, 11], 2)] {
+        let count: usize = shape.iter().product();
+        let values: Vec<f64> = (0..count * channels).map(|_| rng.symmetric(1.0)).collect();
+        let grid = ImageComplex::image(&values, shape, channels, &GridParams::default()).unwrap();
+        let (complex, layered) = (grid.complex(), grid.topology());
+        let label = format!("image {shape:?}");
+        assert_layered_assembly_matches(complex, &layered, &complex.topology(), &mut rng, &label);
+    }
 }
