@@ -234,3 +234,32 @@ fn the_kernel_keeps_regular_rings_and_hands_back_the_rest() {
     let (kept, handed_back) = kernel_against_scalar(&with_collapsed_edges(sphere), &params);
     assert!(kept > 800 && handed_back > 50, "{kept} {handed_back}");
 }
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig { cases: 32, ..Default::default() })]
+
+    /// Random noisy spheres, tori and open height fields, renumbered at random: the lane
+    /// kernel's vertices get the scalar pass's bits.
+    #[test]
+    fn lanes_match_the_scalar_pass_on_random_meshes(
+        kind in 0u8..3,
+        size in 0usize..5,
+        seed in proptest::prelude::any::<u64>(),
+        noise in 0.0f64..0.04,
+    ) {
+        let base = match kind {
+            0 => octahedron_sphere(2 + (size % 3) as u32),
+            1 => torus(1.0, 0.35, 10 + 2 * size, 6 + size, 0.3, seed),
+            _ => height_field(|x, y| 0.4 * (2.0 * x).sin() * y, 6 + size, 1.0, 0.3, true, seed),
+        };
+        let mesh = shuffled(jittered(base, noise, seed), seed ^ 1);
+        let topology = Topology::new(&mesh);
+        let params = CurvatureParams::default();
+        let mut with_lanes: CsrMatrix = laplacian_pattern(&topology);
+        let mut scalar = with_lanes.clone();
+        let a = curvature_pass_with(&mesh, &topology, &params, Some(&mut with_lanes), true);
+        let b = curvature_pass_with(&mesh, &topology, &params, Some(&mut scalar), false);
+        assert_same("random mesh", &a, &b);
+        proptest::prop_assert_eq!(bits(&with_lanes.values), bits(&scalar.values));
+    }
+}
