@@ -22,7 +22,7 @@ use crate::engine::mesh::{Topology, TriMesh, VertexKind};
 use crate::engine::operators::directions::{DirectionFit, TensorFitter};
 use crate::engine::operators::face_terms::{FaceTerms, face_terms};
 use crate::engine::operators::lanes::{
-    self, GroupOutput, LanePlan, group_curvatures, lane_valence,
+    self, GroupOutput, LanePlan, PassInputs, group_curvatures, lane_valence,
 };
 use crate::engine::operators::laplacian::{CsrMatrix, laplacian_pattern, write_laplacian_row};
 use crate::engine::operators::normals::{NormalParams, vertex_normal};
@@ -243,6 +243,12 @@ pub(super) fn curvature_pass_with(
         ),
         None => (&[], chunks.iter().map(|_| None).collect()),
     };
+    let pass = PassInputs {
+        mesh,
+        topology,
+        faces: &faces,
+        params,
+    };
     chunks.into_par_iter().zip(rows).for_each_init(
         || (RingScratch::default(), GroupOutput::default()),
         |(scratch, group_out), (chunk, rows)| {
@@ -269,7 +275,7 @@ pub(super) fn curvature_pass_with(
                 let Some(group) = plan.push(v as u32, valence) else {
                     continue;
                 };
-                group_curvatures(&group, valence, mesh, topology, &faces, params, group_out);
+                group_curvatures(&group, valence, pass, group_out);
                 for (lane, &member) in group.iter().enumerate() {
                     match group_out.records[lane].take() {
                         Some(record) => {

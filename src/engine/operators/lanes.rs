@@ -340,24 +340,31 @@ impl LanePlan {
     }
 }
 
+/// What every group of one pass reads: the mesh, its topology, its faces' terms (computed with
+/// `params.ring.degenerate_tolerance`) and the pass's parameters.
+#[derive(Clone, Copy)]
+pub(super) struct PassInputs<'a> {
+    pub mesh: &'a TriMesh,
+    pub topology: &'a Topology,
+    pub faces: &'a [FaceTerms],
+    pub params: &'a CurvatureParams,
+}
+
 /// The curvature of the four vertices `group`, all of valence `valence` by [`lane_valence`],
 /// into `out` (see the module docs).
 pub(super) fn group_curvatures(
     group: &[u32; LANES],
     valence: usize,
-    mesh: &TriMesh,
-    topology: &Topology,
-    faces: &[FaceTerms],
-    params: &CurvatureParams,
+    pass: PassInputs<'_>,
     out: &mut GroupOutput,
 ) {
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: the processor has AVX2, checked just above.
-        unsafe { group_curvatures_avx2(group, valence, mesh, topology, faces, params, out) };
+        unsafe { group_curvatures_avx2(group, valence, pass, out) };
         return;
     }
-    group_curvatures_portable(group, valence, mesh, topology, faces, params, out);
+    group_curvatures_portable(group, valence, pass, out);
 }
 
 /// [`group_curvatures_portable`] compiled for AVX2 (no FMA: fused operations would change the
@@ -367,25 +374,25 @@ pub(super) fn group_curvatures(
 fn group_curvatures_avx2(
     group: &[u32; LANES],
     valence: usize,
-    mesh: &TriMesh,
-    topology: &Topology,
-    faces: &[FaceTerms],
-    params: &CurvatureParams,
+    pass: PassInputs<'_>,
     out: &mut GroupOutput,
 ) {
-    group_curvatures_portable(group, valence, mesh, topology, faces, params, out);
+    group_curvatures_portable(group, valence, pass, out);
 }
 
 #[inline(always)]
 fn group_curvatures_portable(
     group: &[u32; LANES],
     valence: usize,
-    mesh: &TriMesh,
-    topology: &Topology,
-    faces: &[FaceTerms],
-    params: &CurvatureParams,
+    pass: PassInputs<'_>,
     out: &mut GroupOutput,
 ) {
+    let PassInputs {
+        mesh,
+        topology,
+        faces,
+        params,
+    } = pass;
     let positions = mesh.positions();
     let vertices = group.map(|v| v as usize);
     let valence = valence.clamp(MIN_LANE_VALENCE, MAX_LANE_VALENCE);

@@ -7,7 +7,7 @@ use crate::engine::operators::curvature::{
 };
 use crate::engine::operators::face_terms::face_terms;
 use crate::engine::operators::lanes::{
-    GroupOutput, LANES, LanePlan, group_curvatures, lane_valence,
+    GroupOutput, LANES, LanePlan, PassInputs, group_curvatures, lane_valence,
 };
 use crate::engine::operators::laplacian::{CsrMatrix, laplacian_pattern};
 use crate::engine::operators::ring::RingScratch;
@@ -192,7 +192,13 @@ fn kernel_against_scalar(mesh: &TriMesh, params: &CurvatureParams) -> (usize, us
         let Some(group) = plan.push(v as u32, valence) else {
             continue;
         };
-        group_curvatures(&group, valence, mesh, &topology, &faces, params, &mut out);
+        let pass = PassInputs {
+            mesh,
+            topology: &topology,
+            faces: &faces,
+            params,
+        };
+        group_curvatures(&group, valence, pass, &mut out);
         for lane in 0..LANES {
             let member = group[lane] as usize;
             let Some(record) = out.records[lane].take() else {
