@@ -1,12 +1,13 @@
 //! The curvature pass for four vertices at once, one vertex per vector lane.
 //!
-//! Why: the scalar pass ([`super::curvature`]) spends about 1,700 instructions per vertex, nearly
-//! all scalar floating-point arithmetic, and is bound by each vertex's own chain of dependent
-//! operations (ring sums -> normal -> fit -> 2x2 solve), longer than the processor's look-ahead
-//! into the next vertex. Here every arithmetic operation acts on four vertices' values (lane `l`
-//! holds the `l`-th vertex of the group), so one instruction does four vertices' work and four
-//! chains run side by side. The compiler packs the `[f64; 4]` lanes into AVX registers (the
-//! group function is compiled a second time with AVX2 enabled and chosen at run time).
+//! Why: the scalar pass ([`super::curvature`]) runs about 3,300 instructions per vertex, nearly
+//! all scalar floating-point arithmetic. Here every arithmetic operation acts on four vertices'
+//! values (lane `l` holds the `l`-th vertex of the group), so one instruction does four
+//! vertices' work and four dependency chains run side by side. The compiler packs the
+//! `[f64; 4]` lanes into AVX registers (the group function is compiled a second time with AVX2
+//! enabled and chosen at run time). Measured (README, Speed): about 2,500 instructions per
+//! vertex for the pass, 10 to 15 % less time; each corner's operands are still gathered lane by
+//! lane from scalar loads.
 //!
 //! **Bit for bit the scalar pass.** Every lane performs the scalar pass's operations on the same
 //! operands in the same order: the same corner order ([`Topology::corners`]), the same neighbour

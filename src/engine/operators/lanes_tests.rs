@@ -121,40 +121,26 @@ fn bits3(values: &[[f64; 3]]) -> Vec<[u64; 3]> {
 }
 
 fn assert_same(name: &str, a: &VertexCurvatures, b: &VertexCurvatures) {
-    assert_eq!(bits(&a.areas), bits(&b.areas), "{name}: areas");
-    assert_eq!(
-        bits3(&a.mean_curvature_normals),
-        bits3(&b.mean_curvature_normals),
-        "{name}: K"
-    );
-    assert_eq!(bits3(&a.normals), bits3(&b.normals), "{name}: normals");
-    assert_eq!(
-        bits(&a.mean_curvatures),
-        bits(&b.mean_curvatures),
-        "{name}: H"
-    );
-    assert_eq!(
-        bits(&a.gaussian_curvatures),
-        bits(&b.gaussian_curvatures),
-        "{name}: K_G"
-    );
-    assert_eq!(
-        bits(&a.angle_defects),
-        bits(&b.angle_defects),
-        "{name}: defects"
-    );
-    assert_eq!(bits(&a.k1), bits(&b.k1), "{name}: k1");
-    assert_eq!(bits(&a.k2), bits(&b.k2), "{name}: k2");
-    assert_eq!(
-        bits3(&a.principal_directions_1),
-        bits3(&b.principal_directions_1),
-        "{name}: e1"
-    );
-    assert_eq!(
-        bits3(&a.principal_directions_2),
-        bits3(&b.principal_directions_2),
-        "{name}: e2"
-    );
+    let scalars = [
+        ("areas", &a.areas, &b.areas),
+        ("H", &a.mean_curvatures, &b.mean_curvatures),
+        ("K_G", &a.gaussian_curvatures, &b.gaussian_curvatures),
+        ("defects", &a.angle_defects, &b.angle_defects),
+        ("k1", &a.k1, &b.k1),
+        ("k2", &a.k2, &b.k2),
+    ];
+    for (what, x, y) in scalars {
+        assert_eq!(bits(x), bits(y), "{name}: {what}");
+    }
+    let vectors = [
+        ("K", &a.mean_curvature_normals, &b.mean_curvature_normals),
+        ("normals", &a.normals, &b.normals),
+        ("e1", &a.principal_directions_1, &b.principal_directions_1),
+        ("e2", &a.principal_directions_2, &b.principal_directions_2),
+    ];
+    for (what, x, y) in vectors {
+        assert_eq!(bits3(x), bits3(y), "{name}: {what}");
+    }
     assert_eq!(a.status, b.status, "{name}: status");
 }
 
