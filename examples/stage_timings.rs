@@ -29,7 +29,7 @@ use beltrami::engine::operators::curvature::{
     vertex_curvatures_one_by_one,
 };
 use beltrami::engine::operators::face_terms::face_terms;
-use beltrami::engine::operators::laplacian::cotan_laplacian;
+use beltrami::engine::operators::laplacian::{cotan_laplacian, laplacian_pattern};
 use beltrami::engine::operators::summary::mesh_summary;
 use beltrami::engine::shapes::octahedron_sphere;
 use beltrami::engine::{AnalysisParams, analyze_curvature};
@@ -178,6 +178,10 @@ fn main() {
                 best(runs, none, |_| {
                     vertex_curvatures_and_laplacian(&mesh, &topology, &params)
                 })
+            });
+            // The sparsity pattern of `L` alone (its share of the stage above).
+            stage("laplacian_pattern", &mut || {
+                best(runs, none, |_| laplacian_pattern(&topology))
             });
             stage("summary", &mut || {
                 best(runs, none, |_| {

@@ -992,4 +992,70 @@ mod tests {
         assert_eq!(t.counts.boundary_loops, 2);
         assert_eq!(t.counts.euler_characteristic(), 2);
     }
+
+    /// Components by a plain serial union-find over every face's edges: the oracle for
+    /// [`count_edge_components`], whose links race across threads.
+    fn components_of_every_edge(faces: &[[u32; 3]], vertex_count: usize) -> usize {
+        let edges = faces
+            .iter()
+            .flat_map(|f| [[f[0], f[1]], [f[1], f[2]], [f[2], f[0]]]);
+        count_components(vertex_count, edges)
+    }
+
+    /// Random triangle soups on clusters of vertices (each cluster's faces stay inside it, so
+    /// there are several components, some split further, and isolated vertices).
+    fn clustered_soup(clusters: u64, per_cluster: u64, faces: usize, seed: u64) -> Vec<[u32; 3]> {
+        let mut rng = crate::engine::shapes::SplitMix64::new(seed);
+        (0..faces)
+            .map(|_| {
+                let base = rng.below(clusters) * per_cluster;
+                let a = rng.below(per_cluster);
+                let b = (a + 1 + rng.below(per_cluster - 1)) % per_cluster;
+                let mut c = rng.below(per_cluster);
+                while c == a || c == b {
+                    c = (c + 1) % per_cluster;
+                }
+                [a, b, c].map(|x| (base + x) as u32)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn components_match_a_union_of_every_edge() {
+        for seed in 0..200 {
+            let clusters = 1 + seed % 5;
+            let per_cluster = 3 + seed % 23;
+            let faces = clustered_soup(clusters, per_cluster, 1 + (seed as usize * 7) % 60, seed);
+            let n = (clusters * per_cluster) as usize;
+            let t = Topology::from_faces(&faces, n);
+            assert_eq!(
+                t.counts.components,
+                components_of_every_edge(&faces, n),
+                "seed {seed}"
+            );
+        }
+    }
+
+    #[test]
+    fn components_of_large_shuffled_meshes_in_parallel() {
+        // Several spheres, vertices renumbered at random, plus random soups: large enough for
+        // parallel chunks, on two threads, so the lock-free links race.
+        let sphere = crate::engine::shapes::octahedron_sphere(5);
+        let (nv, copies) = (sphere.vertex_count(), 5);
+        let mut rng = crate::engine::shapes::SplitMix64::new(7);
+        let mut order: Vec<u32> = (0..(nv * copies) as u32).collect();
+        for i in (1..order.len()).rev() {
+            order.swap(i, rng.below(i as u64 + 1) as usize);
+        }
+        let faces: Vec<[u32; 3]> = (0..copies)
+            .flat_map(|c| sphere.faces().iter().map(move |f| f.map(|v| v + (c * nv) as u32)))
+            .map(|f| f.map(|v| order[v as usize]))
+            .collect();
+        let soup = clustered_soup(300, 60, 6000, 3);
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+        for (faces, n) in [(faces, nv * copies), (soup, 300 * 60)] {
+            let t = pool.install(|| Topology::from_faces(&faces, n));
+            assert_eq!(t.counts.components, components_of_every_edge(&faces, n));
+        }
+    }
 }
