@@ -25,18 +25,17 @@
 //! every case and sets the flags.
 
 use std::f64::consts::TAU;
-use std::ops::{Add, BitAnd, BitOr, Div, Mul, Not, Sub};
 
 use crate::engine::geometry::AreaKind;
 use crate::engine::mesh::{Topology, TriMesh, VertexKind};
 use crate::engine::operators::curvature::{CurvatureParams, VertexRecord};
 use crate::engine::operators::directions::DirectionFit;
 use crate::engine::operators::face_terms::FaceTerms;
+use crate::engine::operators::lane_math::{Lanes, Lanes3, Mask, cross3, dot3, scale3, select};
 use crate::engine::operators::ring::{AngleSum, NEXT_CORNERS};
 use crate::engine::status::VertexStatus;
 
-/// Vertices per group: one AVX register of `f64`.
-pub(super) const LANES: usize = 4;
+pub(super) use crate::engine::operators::lane_math::LANES;
 
 /// The largest valence the lane kernel takes (its per-neighbour arrays live on the stack);
 /// larger rings go the scalar way.
@@ -44,148 +43,6 @@ pub(super) const MAX_LANE_VALENCE: usize = 16;
 
 /// The smallest valence of a closed fan.
 const MIN_LANE_VALENCE: usize = 3;
-
-/// One `f64` per lane.
-#[derive(Debug, Clone, Copy, PartialEq)]
-#[repr(C, align(32))]
-struct Lanes([f64; LANES]);
-
-/// One `bool` per lane.
-#[derive(Debug, Clone, Copy, PartialEq)]
-struct Mask([bool; LANES]);
-
-type Lanes3 = [Lanes; 3];
-
-impl Lanes {
-    const ZERO: Self = Self([0.0; LANES]);
-
-    #[inline(always)]
-    fn splat(x: f64) -> Self {
-        Self([x; LANES])
-    }
-
-    #[inline(always)]
-    fn from_fn(f: impl FnMut(usize) -> f64) -> Self {
-        Self(std::array::from_fn(f))
-    }
-
-    #[inline(always)]
-    fn map(self, f: impl Fn(f64) -> f64) -> Self {
-        Self::from_fn(|l| f(self.0[l]))
-    }
-
-    #[inline(always)]
-    fn compare(self, other: Self, f: impl Fn(f64, f64) -> bool) -> Mask {
-        Mask(std::array::from_fn(|l| f(self.0[l], other.0[l])))
-    }
-
-    #[inline(always)]
-    fn sqrt(self) -> Self {
-        self.map(f64::sqrt)
-    }
-
-    #[inline(always)]
-    fn abs(self) -> Self {
-        self.map(f64::abs)
-    }
-
-    #[inline(always)]
-    fn gt(self, other: Self) -> Mask {
-        self.compare(other, |a, b| a > b)
-    }
-
-    #[inline(always)]
-    fn ge(self, other: Self) -> Mask {
-        self.compare(other, |a, b| a >= b)
-    }
-
-    #[inline(always)]
-    fn lt(self, other: Self) -> Mask {
-        self.compare(other, |a, b| a < b)
-    }
-
-    #[inline(always)]
-    fn eq(self, other: Self) -> Mask {
-        self.compare(other, |a, b| a == b)
-    }
-
-    /// `f64::is_finite` per lane.
-    #[inline(always)]
-    fn is_finite(self) -> Mask {
-        self.abs().lt(Self::splat(f64::INFINITY))
-    }
-}
-
-/// `mask ? a : b` per lane.
-#[inline(always)]
-fn select(mask: Mask, a: Lanes, b: Lanes) -> Lanes {
-    Lanes::from_fn(|l| if mask.0[l] { a.0[l] } else { b.0[l] })
-}
-
-impl Mask {
-    #[inline(always)]
-    fn any(self) -> bool {
-        self.0.iter().any(|&m| m)
-    }
-}
-
-macro_rules! lanewise {
-    ($trait:ident, $method:ident, $ty:ident, $op:tt) => {
-        impl $trait for $ty {
-            type Output = Self;
-            #[inline(always)]
-            fn $method(self, other: Self) -> Self {
-                Self(std::array::from_fn(|l| self.0[l] $op other.0[l]))
-            }
-        }
-    };
-}
-lanewise!(Add, add, Lanes, +);
-lanewise!(Sub, sub, Lanes, -);
-lanewise!(Mul, mul, Lanes, *);
-lanewise!(Div, div, Lanes, /);
-lanewise!(BitAnd, bitand, Mask, &);
-lanewise!(BitOr, bitor, Mask, |);
-
-impl std::ops::Neg for Lanes {
-    type Output = Self;
-    #[inline(always)]
-    fn neg(self) -> Self {
-        self.map(|x| -x)
-    }
-}
-
-impl Not for Mask {
-    type Output = Self;
-    #[inline(always)]
-    fn not(self) -> Self {
-        Self(self.0.map(|m| !m))
-    }
-}
-
-/// `crate::engine::vector::dot`, same order: `((0 + a0 b0) + a1 b1) + a2 b2`.
-#[inline(always)]
-fn dot3(a: &Lanes3, b: &Lanes3) -> Lanes {
-    let mut s = Lanes::ZERO;
-    for k in 0..3 {
-        s = s + a[k] * b[k];
-    }
-    s
-}
-
-#[inline(always)]
-fn cross3(a: &Lanes3, b: &Lanes3) -> Lanes3 {
-    [
-        a[1] * b[2] - a[2] * b[1],
-        a[2] * b[0] - a[0] * b[2],
-        a[0] * b[1] - a[1] * b[0],
-    ]
-}
-
-#[inline(always)]
-fn scale3(a: &Lanes3, s: Lanes) -> Lanes3 {
-    [a[0] * s, a[1] * s, a[2] * s]
-}
 
 /// The lane form of [`AngleSum`]: the product of the corners' complex factors and its
 /// completed turns, per lane.
