@@ -1048,11 +1048,19 @@ mod tests {
             order.swap(i, rng.below(i as u64 + 1) as usize);
         }
         let faces: Vec<[u32; 3]> = (0..copies)
-            .flat_map(|c| sphere.faces().iter().map(move |f| f.map(|v| v + (c * nv) as u32)))
+            .flat_map(|c| {
+                sphere
+                    .faces()
+                    .iter()
+                    .map(move |f| f.map(|v| v + (c * nv) as u32))
+            })
             .map(|f| f.map(|v| order[v as usize]))
             .collect();
         let soup = clustered_soup(300, 60, 6000, 3);
-        let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(2)
+            .build()
+            .unwrap();
         for (faces, n) in [(faces, nv * copies), (soup, 300 * 60)] {
             let t = pool.install(|| Topology::from_faces(&faces, n));
             assert_eq!(t.counts.components, components_of_every_edge(&faces, n));

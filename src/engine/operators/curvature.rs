@@ -24,7 +24,9 @@ use crate::engine::operators::face_terms::{FaceTerms, face_terms};
 use crate::engine::operators::lanes::{
     self, GroupOutput, LanePlan, PassInputs, group_curvatures, lane_valence,
 };
-use crate::engine::operators::laplacian::{CsrMatrix, laplacian_pattern, write_laplacian_row};
+use crate::engine::operators::laplacian::{
+    CsrMatrix, unfilled_pattern, write_laplacian_row, write_pattern_row,
+};
 use crate::engine::operators::normals::{NormalParams, vertex_normal};
 use crate::engine::operators::ring::{RingParams, RingScratch, prefetch_ring, ring_sums};
 use crate::engine::parallel::{VERTEX_CHUNK, split_rows_mut};
@@ -194,7 +196,8 @@ pub fn vertex_curvatures_and_laplacian(
     topology: &Topology,
     params: &CurvatureParams,
 ) -> (VertexCurvatures, CsrMatrix) {
-    let mut laplacian = laplacian_pattern(topology);
+    // The pattern's columns are written with the values, in the pass (one walk of the rows).
+    let mut laplacian = unfilled_pattern(topology.vertex_count(), |v| topology.neighbors(v).len());
     let vertices = curvature_pass(mesh, topology, params, Some(&mut laplacian));
     (vertices, laplacian)
 }
@@ -229,16 +232,18 @@ pub(super) fn curvature_pass_with(
     let faces = face_terms(mesh, params.ring.degenerate_tolerance);
     let mut out = VertexCurvatures::zeroed(mesh.vertex_count());
     let chunks = out.chunks(VERTEX_CHUNK);
-    let (row_offsets, rows): (&[usize], Vec<Option<&mut [f64]>>) = match laplacian {
+    type ChunkRows<'m> = Option<(&'m mut [f64], &'m mut [u32])>;
+    let (row_offsets, rows): (&[usize], Vec<ChunkRows<'_>>) = match laplacian {
         Some(CsrMatrix {
             row_offsets,
             values,
-            ..
+            columns,
         }) => (
             row_offsets,
             split_rows_mut(values, row_offsets, VERTEX_CHUNK)
                 .into_iter()
-                .map(|(_, rows)| Some(rows))
+                .zip(split_rows_mut(columns, row_offsets, VERTEX_CHUNK))
+                .map(|((_, values), (_, columns))| Some((values, columns)))
                 .collect(),
         ),
         None => (&[], chunks.iter().map(|_| None).collect()),
@@ -297,28 +302,26 @@ pub(super) fn curvature_pass_with(
 /// Writes one chunk's vertices: their values and, with a matrix, their rows of `L`.
 struct ChunkWriter<'a, 'b> {
     chunk: Chunk<'a>,
-    /// The chunk's rows of `L`'s values (the rows of `chunk.first..`), if `L` is wanted.
-    rows: Option<&'a mut [f64]>,
+    /// The chunk's rows of `L`'s values and columns (the rows of `chunk.first..`), if `L` is
+    /// wanted.
+    rows: Option<(&'a mut [f64], &'a mut [u32])>,
     row_offsets: &'b [usize],
     topology: &'b Topology,
 }
 
 impl ChunkWriter<'_, '_> {
-    /// Stores vertex `v`'s values and, with a matrix, its row of `L` from the edge weights
-    /// `weights` (in `Topology::neighbors(v)` order).
+    /// Stores vertex `v`'s values and, with a matrix, its row of `L` (columns, and values from
+    /// the edge weights `weights`, in `Topology::neighbors(v)` order).
     #[inline]
     fn write(&mut self, v: usize, record: VertexRecord, weights: &[f64]) {
         let first = self.chunk.first;
         record.store(&mut self.chunk, v - first);
-        if let Some(rows) = self.rows.as_deref_mut() {
+        if let Some((values, columns)) = &mut self.rows {
             let start = self.row_offsets[v] - self.row_offsets[first];
             let end = self.row_offsets[v + 1] - self.row_offsets[first];
-            write_laplacian_row(
-                v,
-                self.topology.neighbors(v),
-                weights,
-                &mut rows[start..end],
-            );
+            let neighbors = self.topology.neighbors(v);
+            write_pattern_row(v, neighbors, &mut columns[start..end]);
+            write_laplacian_row(v, neighbors, weights, &mut values[start..end]);
         }
     }
 }

@@ -69,32 +69,47 @@ pub fn laplacian_pattern(topology: &Topology) -> CsrMatrix {
 /// `neighbors(i)` (sorted ascending, without `i`), in ascending column order. Values are zero.
 /// Shared by triangle meshes and the complexes of [`crate::engine::nd`].
 pub fn vertex_pattern<'a>(n: usize, neighbors: impl Fn(usize) -> &'a [u32] + Sync) -> CsrMatrix {
-    let mut row_offsets = Vec::with_capacity(n + 1);
-    row_offsets.push(0);
-    for i in 0..n {
-        row_offsets.push(row_offsets[i] + neighbors(i).len() + 1);
-    }
-    let mut columns = vec![0u32; row_offsets[n]];
-    split_rows_mut(&mut columns, &row_offsets, VERTEX_CHUNK)
+    let mut matrix = unfilled_pattern(n, |i| neighbors(i).len());
+    split_rows_mut(&mut matrix.columns, &matrix.row_offsets, VERTEX_CHUNK)
         .into_par_iter()
         .for_each(|(first, piece)| {
             let mut at = 0;
             for i in first..(first + VERTEX_CHUNK).min(n) {
-                let neighbors = neighbors(i);
-                let split = neighbors.partition_point(|&j| (j as usize) < i);
-                piece[at..at + split].copy_from_slice(&neighbors[..split]);
-                piece[at + split] = i as u32;
-                piece[at + split + 1..at + neighbors.len() + 1]
-                    .copy_from_slice(&neighbors[split..]);
-                at += neighbors.len() + 1;
+                let len = neighbors(i).len() + 1;
+                write_pattern_row(i, neighbors(i), &mut piece[at..at + len]);
+                at += len;
             }
         });
+    matrix
+}
+
+/// The row offsets of [`vertex_pattern`] (row `i` has `neighbor_count(i) + 1` entries), with
+/// zeroed columns and values for the caller to fill ([`write_pattern_row`]).
+pub(crate) fn unfilled_pattern(n: usize, neighbor_count: impl Fn(usize) -> usize) -> CsrMatrix {
+    let mut row_offsets = Vec::with_capacity(n + 1);
+    row_offsets.push(0);
+    for i in 0..n {
+        row_offsets.push(row_offsets[i] + neighbor_count(i) + 1);
+    }
+    // Zeroed arrays come lazily from the allocator; their pages are first touched where the
+    // rows are written.
+    let columns = vec![0u32; row_offsets[n]];
     let values = vec![0.0; columns.len()];
     CsrMatrix {
         row_offsets,
         columns,
         values,
     }
+}
+
+/// Writes the columns of row `i` of [`vertex_pattern`] into `row` (`neighbors.len() + 1`
+/// entries): `i` among its sorted neighbours.
+#[inline]
+pub(crate) fn write_pattern_row(i: usize, neighbors: &[u32], row: &mut [u32]) {
+    let split = neighbors.partition_point(|&j| (j as usize) < i);
+    row[..split].copy_from_slice(&neighbors[..split]);
+    row[split] = i as u32;
+    row[split + 1..].copy_from_slice(&neighbors[split..]);
 }
 
 /// Writes row `i` of `L` into `row` (the pattern's columns: `i` and its sorted neighbours) from
