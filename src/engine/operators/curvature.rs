@@ -282,7 +282,7 @@ pub(super) fn curvature_pass_with(
                 };
                 group_curvatures(&group, valence, pass, group_out);
                 for (lane, &member) in group.iter().enumerate() {
-                    match group_out.records[lane].take() {
+                    match group_out.record(lane) {
                         Some(record) => {
                             let weights = group_out.weights(lane, valence);
                             writer.write(member as usize, record, &weights[..valence]);

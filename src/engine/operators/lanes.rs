@@ -116,10 +116,23 @@ fn corner_areas(
     }
 }
 
-/// What [`group_curvatures`] leaves for its four vertices.
+/// What [`group_curvatures`] leaves for its four vertices: each lane's values in lane form
+/// (read back one vertex at a time by [`GroupOutput::record`], so nothing is copied twice).
 pub(super) struct GroupOutput {
-    /// Each lane's values, or `None` where the vertex must go the scalar way.
-    pub records: [Option<VertexRecord>; LANES],
+    /// Whether lane `l`'s values are final; `false` where the vertex must go the scalar way.
+    kept: [bool; LANES],
+    area: Lanes,
+    mean_curvature_normal: Lanes3,
+    normal: Lanes3,
+    mean_curvature: Lanes,
+    gaussian_curvature: Lanes,
+    angle_defect: Lanes,
+    k1: Lanes,
+    k2: Lanes,
+    /// NaN when the pass computes no directions.
+    e1: Lanes3,
+    e2: Lanes3,
+    status: [VertexStatus; LANES],
     /// `weights[p][l]`: `L`'s edge weight `w_ij` of lane `l`'s `p`-th neighbour (in
     /// `Topology::neighbors` order), as [`super::ring::RingScratch::weights`].
     weights: [[f64; LANES]; MAX_LANE_VALENCE],
@@ -128,13 +141,43 @@ pub(super) struct GroupOutput {
 impl Default for GroupOutput {
     fn default() -> Self {
         Self {
-            records: [None; LANES],
+            kept: [false; LANES],
+            area: Lanes::ZERO,
+            mean_curvature_normal: [Lanes::ZERO; 3],
+            normal: [Lanes::ZERO; 3],
+            mean_curvature: Lanes::ZERO,
+            gaussian_curvature: Lanes::ZERO,
+            angle_defect: Lanes::ZERO,
+            k1: Lanes::ZERO,
+            k2: Lanes::ZERO,
+            e1: [Lanes::ZERO; 3],
+            e2: [Lanes::ZERO; 3],
+            status: [VertexStatus::OK; LANES],
             weights: [[0.0; LANES]; MAX_LANE_VALENCE],
         }
     }
 }
 
 impl GroupOutput {
+    /// Lane `l`'s values, or `None` where the vertex must go the scalar way.
+    #[inline(always)]
+    pub fn record(&self, lane: usize) -> Option<VertexRecord> {
+        let lane3 = |v: &Lanes3| [v[0].0[lane], v[1].0[lane], v[2].0[lane]];
+        self.kept[lane].then(|| VertexRecord {
+            area: self.area.0[lane],
+            mean_curvature_normal: lane3(&self.mean_curvature_normal),
+            normal: lane3(&self.normal),
+            mean_curvature: self.mean_curvature.0[lane],
+            gaussian_curvature: self.gaussian_curvature.0[lane],
+            angle_defect: self.angle_defect.0[lane],
+            k1: self.k1.0[lane],
+            k2: self.k2.0[lane],
+            e1: lane3(&self.e1),
+            e2: lane3(&self.e2),
+            status: self.status[lane],
+        })
+    }
+
     /// Lane `l`'s edge weights, for a ring of `valence` neighbours.
     pub fn weights(&self, lane: usize, valence: usize) -> [f64; MAX_LANE_VALENCE] {
         let mut out = [0.0; MAX_LANE_VALENCE];
@@ -361,36 +404,36 @@ fn group_curvatures_portable(
     } else {
         None
     };
+    out.kept = lane_handles.0;
+    out.area = area;
+    out.mean_curvature_normal = mean_curvature_normal;
+    out.normal = normal;
+    out.mean_curvature = mean;
+    out.gaussian_curvature = gaussian;
+    out.angle_defect = angle_defect;
+    out.k1 = k1;
+    out.k2 = k2;
     for l in 0..LANES {
-        out.records[l] = if !lane_handles.0[l] {
-            None
+        out.status[l] = if clamped.0[l] {
+            VertexStatus::CLAMPED
         } else {
-            let mut status = VertexStatus::OK;
-            if clamped.0[l] {
-                status.insert(VertexStatus::CLAMPED);
-            }
-            let mut record = VertexRecord::undefined(status);
-            let lane3 = |v: &Lanes3| [v[0].0[l], v[1].0[l], v[2].0[l]];
-            record.area = area.0[l];
-            record.mean_curvature_normal = lane3(&mean_curvature_normal);
-            record.normal = lane3(&normal);
-            record.mean_curvature = mean.0[l];
-            record.gaussian_curvature = gaussian.0[l];
-            record.angle_defect = angle_defect.0[l];
-            record.k1 = k1.0[l];
-            record.k2 = k2.0[l];
-            if let Some(frame) = &directions {
-                record.e1 = lane3(&frame.e1);
-                record.e2 = lane3(&frame.e2);
-                let [l1, l2] = frame.eigenvalues.map(|e| e.0[l]);
-                if !frame.determined.0[l]
-                    || is_isotropic(l1, l2, params.umbilic_tolerance, length_scale.0[l])
-                {
-                    record.status.insert(VertexStatus::UMBILIC);
-                }
-            }
-            Some(record)
+            VertexStatus::OK
         };
+    }
+    if let Some(frame) = &directions {
+        out.e1 = frame.e1;
+        out.e2 = frame.e2;
+        for l in 0..LANES {
+            let [l1, l2] = frame.eigenvalues.map(|e| e.0[l]);
+            if !frame.determined.0[l]
+                || is_isotropic(l1, l2, params.umbilic_tolerance, length_scale.0[l])
+            {
+                out.status[l].insert(VertexStatus::UMBILIC);
+            }
+        }
+    } else {
+        out.e1 = [Lanes::splat(f64::NAN); 3];
+        out.e2 = [Lanes::splat(f64::NAN); 3];
     }
 }
 

@@ -187,7 +187,7 @@ fn kernel_against_scalar(mesh: &TriMesh, params: &CurvatureParams) -> (usize, us
         group_curvatures(&group, valence, pass, &mut out);
         for lane in 0..LANES {
             let member = group[lane] as usize;
-            let Some(record) = out.records[lane].take() else {
+            let Some(record) = out.record(lane) else {
                 handed_back += 1;
                 continue;
             };
