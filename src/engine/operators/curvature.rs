@@ -25,7 +25,7 @@ use crate::engine::operators::lanes::{
     self, GroupOutput, LanePlan, PassInputs, group_curvatures, lane_valence,
 };
 use crate::engine::operators::laplacian::{
-    CsrMatrix, unfilled_pattern, write_laplacian_row, write_pattern_row,
+    CsrMatrix, unfilled_pattern, write_laplacian_row_and_columns,
 };
 use crate::engine::operators::normals::{NormalParams, vertex_normal};
 use crate::engine::operators::ring::{RingParams, RingScratch, prefetch_ring, ring_sums};
@@ -320,8 +320,13 @@ impl ChunkWriter<'_, '_> {
             let start = self.row_offsets[v] - self.row_offsets[first];
             let end = self.row_offsets[v + 1] - self.row_offsets[first];
             let neighbors = self.topology.neighbors(v);
-            write_pattern_row(v, neighbors, &mut columns[start..end]);
-            write_laplacian_row(v, neighbors, weights, &mut values[start..end]);
+            write_laplacian_row_and_columns(
+                v,
+                neighbors,
+                weights,
+                &mut values[start..end],
+                &mut columns[start..end],
+            );
         }
     }
 }

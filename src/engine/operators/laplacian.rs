@@ -107,9 +107,10 @@ pub(crate) fn unfilled_pattern(n: usize, neighbor_count: impl Fn(usize) -> usize
 #[inline]
 pub(crate) fn write_pattern_row(i: usize, neighbors: &[u32], row: &mut [u32]) {
     let split = neighbors.partition_point(|&j| (j as usize) < i);
-    row[..split].copy_from_slice(&neighbors[..split]);
+    for (k, &j) in neighbors.iter().enumerate() {
+        row[k + (k >= split) as usize] = j;
+    }
     row[split] = i as u32;
-    row[split + 1..].copy_from_slice(&neighbors[split..]);
 }
 
 /// Writes row `i` of `L` into `row` (the pattern's columns: `i` and its sorted neighbours) from
@@ -124,6 +125,28 @@ pub(crate) fn write_laplacian_row(i: usize, neighbors: &[u32], weights: &[f64], 
         row[k + (k >= split) as usize] = -w;
     }
     row[split] = diagonal;
+}
+
+/// [`write_pattern_row`] and [`write_laplacian_row`] in one loop (the curvature pass writes
+/// both): the columns into `columns`, the values into `values`.
+#[inline]
+pub(crate) fn write_laplacian_row_and_columns(
+    i: usize,
+    neighbors: &[u32],
+    weights: &[f64],
+    values: &mut [f64],
+    columns: &mut [u32],
+) {
+    let split = neighbors.partition_point(|&j| (j as usize) < i);
+    let mut diagonal = 0.0;
+    for (k, (&j, &w)) in neighbors.iter().zip(weights).enumerate() {
+        let at = k + (k >= split) as usize;
+        diagonal += w;
+        values[at] = -w;
+        columns[at] = j;
+    }
+    values[split] = diagonal;
+    columns[split] = i as u32;
 }
 
 /// Fills `matrix` (with the pattern of [`laplacian_pattern`]) with the cotangent stiffness `L`
