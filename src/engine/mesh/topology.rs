@@ -173,31 +173,14 @@ impl Topology {
                 .into_par_iter()
                 .zip(vertex_kinds.par_chunks_mut(VERTEX_CHUNK))
                 .zip(vertex_status.par_chunks_mut(VERTEX_CHUNK))
-                .map(|(((start, mut slots), kinds), status)| {
-                    let mut out = ChunkTopology::default();
-                    let mut uses = Vec::new();
-                    let mut fans = Vec::new();
-                    for (local, (kind, status)) in kinds.iter_mut().zip(status).enumerate() {
-                        let v = start + local;
-                        let range = vertex_corner_offsets[v]..vertex_corner_offsets[v + 1];
-                        let (own, rest) = slots.split_at_mut(range.len());
-                        slots = rest;
-                        let vertex_out = VertexOut {
-                            corner_slots: own,
-                            kind,
-                            status,
-                        };
-                        classify_vertex(
-                            v as u32,
-                            &vertex_corners[range.clone()],
-                            &corner_ring[range],
-                            &mut uses,
-                            &mut fans,
-                            vertex_out,
-                            &mut out,
-                        );
-                    }
-                    out
+                .map(|(((start, slots), kinds), status)| {
+                    let chunk = ChunkInputs {
+                        start,
+                        offsets: &vertex_corner_offsets,
+                        corners: &vertex_corners,
+                        ring: &corner_ring,
+                    };
+                    classify_chunk(chunk, slots, kinds, status)
                 })
                 .collect();
         drop(corner_ring);
@@ -355,6 +338,7 @@ const FAST_FAN: usize = 16;
 /// Branch-free where the general path branches: ranks by counting (`k^2` comparisons that
 /// compile to flag arithmetic) instead of matching and sorting, whose data-dependent branches
 /// the processor mispredicts at every vertex.
+#[inline(always)]
 fn classify_closed_fan(
     v: u32,
     ring: &[u64],
@@ -532,9 +516,82 @@ fn corner_lists<const K: usize, P: Fn(&[u32; K], usize) -> u64 + Sync>(
     )
 }
 
+/// What [`classify_chunk`] reads: the chunk's first vertex and the corner CSR with each
+/// corner's packed `[next, previous]` vertices.
+#[derive(Clone, Copy)]
+struct ChunkInputs<'a> {
+    start: usize,
+    offsets: &'a [usize],
+    corners: &'a [u32],
+    ring: &'a [u64],
+}
+
+/// Classifies the vertices `start..start + kinds.len()`, writing their slots (`slots`: the
+/// chunk's share of `corner_slots`), kinds and status in place.
+fn classify_chunk(
+    chunk: ChunkInputs<'_>,
+    slots: &mut [[u16; 2]],
+    kinds: &mut [VertexKind],
+    status: &mut [VertexStatus],
+) -> ChunkTopology {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the processor has AVX2, checked just above.
+        return unsafe { classify_chunk_avx2(chunk, slots, kinds, status) };
+    }
+    classify_chunk_portable(chunk, slots, kinds, status)
+}
+
+/// [`classify_chunk_portable`] compiled for AVX2: the closed-fan test's counting lanes are
+/// 8 `u32` wide instead of 4 (integer work: the same result either way).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn classify_chunk_avx2(
+    chunk: ChunkInputs<'_>,
+    slots: &mut [[u16; 2]],
+    kinds: &mut [VertexKind],
+    status: &mut [VertexStatus],
+) -> ChunkTopology {
+    classify_chunk_portable(chunk, slots, kinds, status)
+}
+
+#[inline(always)]
+fn classify_chunk_portable(
+    chunk: ChunkInputs<'_>,
+    mut slots: &mut [[u16; 2]],
+    kinds: &mut [VertexKind],
+    status: &mut [VertexStatus],
+) -> ChunkTopology {
+    let mut out = ChunkTopology::default();
+    let mut uses = Vec::new();
+    let mut fans = Vec::new();
+    for (local, (kind, status)) in kinds.iter_mut().zip(status).enumerate() {
+        let v = chunk.start + local;
+        let range = chunk.offsets[v]..chunk.offsets[v + 1];
+        let (own, rest) = std::mem::take(&mut slots).split_at_mut(range.len());
+        slots = rest;
+        let vertex_out = VertexOut {
+            corner_slots: own,
+            kind,
+            status,
+        };
+        classify_vertex(
+            v as u32,
+            &chunk.corners[range.clone()],
+            &chunk.ring[range],
+            &mut uses,
+            &mut fans,
+            vertex_out,
+            &mut out,
+        );
+    }
+    out
+}
+
 /// Classifies vertex `v` from its corners and their `[next, previous]` vertices: distinct
 /// neighbours, edge face counts, orientation and the number of face fans. Writes the vertex's
 /// slots, kind and status to `vertex_out` and appends the rest to `out`.
+#[inline(always)]
 fn classify_vertex(
     v: u32,
     corners: &[u32],
