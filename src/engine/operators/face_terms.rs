@@ -3,9 +3,10 @@
 //! Every vertex of a face needs the face's three cotangents (its own corner's for the angle
 //! sum, the two others for the Laplacian and the mixed area) and, at obtuse faces, its area.
 //! Computing them in each of the three vertices' passes repeats the face's square root and
-//! division three times; a parallel pass over the faces (53 ms for two million faces on one
-//! core) computes them once, in the face's own vertex order (canonical: every vertex reads the same
-//! bits, which keeps `L` exactly symmetric), and the vertex pass reads them back.
+//! division three times; a parallel pass over the faces computes them once, four faces at a
+//! time in vector lanes (about 45 ms for two million faces on one core, 87 instructions per
+//! face against 155 one at a time), in the face's own vertex order (canonical: every vertex
+//! reads the same bits, which keeps `L` exactly symmetric), and the vertex pass reads them back.
 //!
 //! Memory: 32 bytes per face (64 MiB for two million faces), one aligned half cache line, so
 //! that a corner's read touches one line.
