@@ -75,8 +75,9 @@ pub fn vertex_pattern<'a>(n: usize, neighbors: impl Fn(usize) -> &'a [u32] + Syn
         .for_each(|(first, piece)| {
             let mut at = 0;
             for i in first..(first + VERTEX_CHUNK).min(n) {
-                let len = neighbors(i).len() + 1;
-                write_pattern_row(i, neighbors(i), &mut piece[at..at + len]);
+                let ring = neighbors(i);
+                let len = ring.len() + 1;
+                write_pattern_row(i, ring, &mut piece[at..at + len]);
                 at += len;
             }
         });
@@ -84,7 +85,8 @@ pub fn vertex_pattern<'a>(n: usize, neighbors: impl Fn(usize) -> &'a [u32] + Syn
 }
 
 /// The row offsets of [`vertex_pattern`] (row `i` has `neighbor_count(i) + 1` entries), with
-/// zeroed columns and values for the caller to fill ([`write_pattern_row`]).
+/// zeroed columns and values for the caller to fill ([`write_pattern_row`], or
+/// [`write_laplacian_row_and_columns`] in the curvature pass).
 pub(crate) fn unfilled_pattern(n: usize, neighbor_count: impl Fn(usize) -> usize) -> CsrMatrix {
     let mut row_offsets = Vec::with_capacity(n + 1);
     row_offsets.push(0);
