@@ -17,7 +17,7 @@ use rayon::prelude::*;
 
 use crate::engine::geometry::{AreaKind, TriangleGeometry};
 use crate::engine::mesh::SurfaceMesh;
-use crate::engine::operators::lane_math::{LANES, Lanes, cross3, dot3, select};
+use crate::engine::operators::lane_math::{LANES, Lanes, cross3, dot, select};
 
 /// Faces per parallel task of [`face_terms`].
 const FACE_CHUNK: usize = 8192;
@@ -160,22 +160,12 @@ fn fill_terms_portable<const N: usize>(
     }
 }
 
-/// `crate::engine::vector::dot` per lane, same order: `((0 + a0 b0) + a1 b1) + ...`.
-#[inline(always)]
-fn dot_lanes<const N: usize>(a: &[Lanes; N], b: &[Lanes; N]) -> Lanes {
-    let mut s = Lanes::ZERO;
-    for k in 0..N {
-        s = s + a[k] * b[k];
-    }
-    s
-}
-
 /// `crate::engine::vector::wedge_norm` per lane, same operations.
 #[inline(always)]
 fn wedge_norm_lanes<const N: usize>(a: &[Lanes; N], b: &[Lanes; N]) -> Lanes {
     if N == 3 {
         let c = cross3(&[a[0], a[1], a[2]], &[b[0], b[1], b[2]]);
-        return dot3(&c, &c).sqrt();
+        return dot(&c, &c).sqrt();
     }
     let mut s = Lanes::ZERO;
     for p in 0..N {
@@ -214,16 +204,8 @@ fn group_terms<const N: usize>(
     let e0: [Lanes; N] = std::array::from_fn(|c| p2[c] - p1[c]);
     let e1: [Lanes; N] = std::array::from_fn(|c| p0[c] - p2[c]);
     let e2: [Lanes; N] = std::array::from_fn(|c| p1[c] - p0[c]);
-    let edge_len2 = [
-        dot_lanes(&e0, &e0),
-        dot_lanes(&e1, &e1),
-        dot_lanes(&e2, &e2),
-    ];
-    let corner_dots = [
-        -dot_lanes(&e2, &e1),
-        -dot_lanes(&e0, &e2),
-        -dot_lanes(&e1, &e0),
-    ];
+    let edge_len2 = [dot(&e0, &e0), dot(&e1, &e1), dot(&e2, &e2)];
+    let corner_dots = [-dot(&e2, &e1), -dot(&e0, &e2), -dot(&e1, &e0)];
     let double_area = wedge_norm_lanes(&e1, &e2);
     // TriangleMetric::from_metric.
     let longest = edge_len2[0].max(edge_len2[1]).max(edge_len2[2]);

@@ -136,11 +136,11 @@ impl Not for Mask {
     }
 }
 
-/// `crate::engine::vector::dot`, same order: `((0 + a0 b0) + a1 b1) + a2 b2`.
+/// `crate::engine::vector::dot` per lane, same order: `((0 + a0 b0) + a1 b1) + ...`.
 #[inline(always)]
-pub(crate) fn dot3(a: &Lanes3, b: &Lanes3) -> Lanes {
+pub(crate) fn dot<const N: usize>(a: &[Lanes; N], b: &[Lanes; N]) -> Lanes {
     let mut s = Lanes::ZERO;
-    for k in 0..3 {
+    for k in 0..N {
         s = s + a[k] * b[k];
     }
     s

@@ -31,7 +31,7 @@ use crate::engine::mesh::{Topology, TriMesh, VertexKind};
 use crate::engine::operators::curvature::{CurvatureParams, VertexRecord};
 use crate::engine::operators::directions::DirectionFit;
 use crate::engine::operators::face_terms::FaceTerms;
-use crate::engine::operators::lane_math::{Lanes, Lanes3, Mask, cross3, dot3, scale3, select};
+use crate::engine::operators::lane_math::{Lanes, Lanes3, Mask, cross3, dot, scale3, select};
 use crate::engine::operators::ring::{AngleSum, NEXT_CORNERS};
 use crate::engine::status::VertexStatus;
 
@@ -309,7 +309,7 @@ fn group_curvatures_portable(
         let neighbor: [&[f64; 3]; LANES] =
             std::array::from_fn(|l| &positions[neighbors[l][p] as usize]);
         let edge: Lanes3 = std::array::from_fn(|c| Lanes::from_fn(|l| neighbor[l][c]) - x[c]);
-        edge_len2[p] = dot3(&edge, &edge);
+        edge_len2[p] = dot(&edge, &edge);
         edges[p] = edge;
     }
 
@@ -372,13 +372,13 @@ fn group_curvatures_portable(
 
     // K = (L x) / A and the normal rule's first case (`normals::vertex_normal`).
     let mean_curvature_normal = scale3(&laplacian, one / area);
-    let face_normal_norm = dot3(&face_normal_sum, &face_normal_sum).sqrt();
+    let face_normal_norm = dot(&face_normal_sum, &face_normal_sum).sqrt();
     let faces_have_normal = face_normal_norm.gt(zero) & face_normal_norm.is_finite();
     let face_normal = scale3(&face_normal_sum, one / face_normal_norm);
-    let magnitude = dot3(&mean_curvature_normal, &mean_curvature_normal).sqrt();
+    let magnitude = dot(&mean_curvature_normal, &mean_curvature_normal).sqrt();
     let significant =
         (magnitude * length_scale).gt(Lanes::splat(params.normals.min_relative_magnitude));
-    let cos = dot3(&mean_curvature_normal, &face_normal) / magnitude;
+    let cos = dot(&mean_curvature_normal, &face_normal) / magnitude;
     let agrees = cos.abs().ge(Lanes::splat(params.normals.agreement));
     let normal = scale3(&mean_curvature_normal, cos.map(f64::signum) / magnitude);
     let lane_handles = Mask(touches_degenerate.map(|d| !d))
@@ -390,7 +390,7 @@ fn group_curvatures_portable(
     // Eqs. (9)-(11).
     let angle_defect = Lanes::splat(TAU) - angle_sum;
     let gaussian = angle_defect / area;
-    let mean = Lanes::splat(0.5) * dot3(&mean_curvature_normal, &normal);
+    let mean = Lanes::splat(0.5) * dot(&mean_curvature_normal, &normal);
     let discriminant = mean * mean - gaussian;
     let clamped = discriminant.lt(zero);
     let root = select(clamped, zero, discriminant).sqrt();
@@ -482,9 +482,9 @@ fn principal_frame(
         let (edge, len2) = (&edges[p], edge_len2[p]);
         let weight = Lanes::splat(0.25) * Lanes(weights[p]) * len2;
         let tilt = Lanes::splat(-2.0) / len2;
-        let kappa = dot3(edge, normal) * tilt;
+        let kappa = dot(edge, normal) * tilt;
         let w = weight.map(|w| w.max(0.0));
-        let (u, v) = (dot3(edge, &t1), dot3(edge, &t2));
+        let (u, v) = (dot(edge, &t1), dot(edge, &t2));
         let tangent_len2 = u * u + v * v;
         let sampled = tangent_len2.gt(Lanes::splat(1e-24) * len2) & w.gt(zero);
         let inv = Lanes::splat(1.0) / tangent_len2;
