@@ -38,6 +38,12 @@ use beltrami::service::jobs::compute::{
     JobControl, JobInput, JobParams, Representation, compute, render,
 };
 
+/// The binary's allocator (large arrays on huge pages), so that stages are timed as the CLI and
+/// the service run them; `BELTRAMI_LARGE_PAGES=0` times them on the system allocator.
+#[cfg(target_os = "linux")]
+#[global_allocator]
+static ALLOCATOR: beltrami::large_pages::LargePageAlloc = beltrami::large_pages::LargePageAlloc;
+
 /// Seconds the calling thread has spent on a CPU (Linux `schedstat`), or `None` elsewhere.
 fn thread_cpu_seconds() -> Option<f64> {
     let text = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;

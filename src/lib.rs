@@ -14,4 +14,6 @@
 pub mod cli;
 pub mod engine;
 pub mod formats;
+#[cfg(target_os = "linux")]
+pub mod large_pages;
 pub mod service;
