@@ -266,7 +266,7 @@ pub(super) fn curvature_pass_with(
             };
             let mut scalar = |v: usize, writer: &mut ChunkWriter<'_, '_>| {
                 let record = vertex(v, scratch, mesh, topology, &faces, params);
-                writer.write(v, record, &scratch.weights);
+                writer.write(v, record, scratch.weights.iter().copied());
             };
             let mut plan = LanePlan::new();
             for v in first..end {
@@ -284,8 +284,7 @@ pub(super) fn curvature_pass_with(
                 for (lane, &member) in group.iter().enumerate() {
                     match group_out.record(lane) {
                         Some(record) => {
-                            let weights = group_out.weights(lane, valence);
-                            writer.write(member as usize, record, &weights[..valence]);
+                            writer.write(member as usize, record, group_out.weights(lane, valence))
                         }
                         None => scalar(member as usize, &mut writer),
                     }
@@ -313,7 +312,7 @@ impl ChunkWriter<'_, '_> {
     /// Stores vertex `v`'s values and, with a matrix, its row of `L` (columns, and values from
     /// the edge weights `weights`, in `Topology::neighbors(v)` order).
     #[inline]
-    fn write(&mut self, v: usize, record: VertexRecord, weights: &[f64]) {
+    fn write(&mut self, v: usize, record: VertexRecord, weights: impl IntoIterator<Item = f64>) {
         let first = self.chunk.first;
         record.store(&mut self.chunk, v - first);
         if let Some((values, columns)) = &mut self.rows {

@@ -178,13 +178,11 @@ impl GroupOutput {
         })
     }
 
-    /// Lane `l`'s edge weights, for a ring of `valence` neighbours.
-    pub fn weights(&self, lane: usize, valence: usize) -> [f64; MAX_LANE_VALENCE] {
-        let mut out = [0.0; MAX_LANE_VALENCE];
-        for (o, w) in out.iter_mut().zip(&self.weights[..valence]) {
-            *o = w[lane];
-        }
-        out
+    /// Lane `l`'s edge weights, for a ring of `valence` neighbours, read lazily (nothing is
+    /// copied when the pass writes no `L`).
+    #[inline(always)]
+    pub fn weights(&self, lane: usize, valence: usize) -> impl Iterator<Item = f64> + '_ {
+        self.weights[..valence].iter().map(move |w| w[lane])
     }
 }
 

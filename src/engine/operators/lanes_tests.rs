@@ -199,7 +199,7 @@ fn kernel_against_scalar(mesh: &TriMesh, params: &CurvatureParams) -> (usize, us
                 "vertex {member}"
             );
             assert_eq!(
-                bits(&out.weights(lane, valence)[..valence]),
+                bits(&out.weights(lane, valence).collect::<Vec<_>>()),
                 bits(&scratch.weights),
                 "vertex {member}: weights"
             );

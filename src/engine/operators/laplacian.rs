@@ -135,13 +135,13 @@ pub(crate) fn write_laplacian_row(i: usize, neighbors: &[u32], weights: &[f64], 
 pub(crate) fn write_laplacian_row_and_columns(
     i: usize,
     neighbors: &[u32],
-    weights: &[f64],
+    weights: impl IntoIterator<Item = f64>,
     values: &mut [f64],
     columns: &mut [u32],
 ) {
     let split = neighbors.partition_point(|&j| (j as usize) < i);
     let mut diagonal = 0.0;
-    for (k, (&j, &w)) in neighbors.iter().zip(weights).enumerate() {
+    for (k, (&j, w)) in neighbors.iter().zip(weights).enumerate() {
         let at = k + (k >= split) as usize;
         diagonal += w;
         values[at] = -w;
