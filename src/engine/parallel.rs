@@ -20,6 +20,35 @@ pub struct CellLayers {
     pub vertices: usize,
 }
 
+/// Row offsets for `n` rows of `len(r)` entries each: `[0, len(0), len(0) + len(1), ..]`, `n + 1`
+/// values. Parallel in blocks (each block's sum, a scan of the sums, each block's own scan), so
+/// that a million rows do not wait on one core; `len` is called twice per row.
+pub fn row_offsets(n: usize, len: impl Fn(usize) -> usize + Sync) -> Vec<usize> {
+    use rayon::prelude::*;
+    const BLOCK: usize = 1 << 15;
+    let block_sums: Vec<usize> = (0..n.div_ceil(BLOCK))
+        .into_par_iter()
+        .map(|b| (b * BLOCK..((b + 1) * BLOCK).min(n)).map(&len).sum())
+        .collect();
+    let block_bases = block_sums.iter().scan(0, |base, &sum| {
+        let start = *base;
+        *base += sum;
+        Some(start)
+    });
+    let mut offsets = vec![0usize; n + 1];
+    offsets[1..]
+        .par_chunks_mut(BLOCK)
+        .zip(block_bases.collect::<Vec<_>>())
+        .enumerate()
+        .for_each(|(b, (out, mut at))| {
+            for (k, o) in out.iter_mut().enumerate() {
+                at += len(b * BLOCK + k);
+                *o = at;
+            }
+        });
+    offsets
+}
+
 /// Splits `data`, laid out as consecutive rows with `offsets[r]..offsets[r + 1]` the range of row
 /// `r`, into mutable pieces of `rows_per_piece` rows: `(first_row, piece)` pairs.
 pub fn split_rows_mut<'a, T>(
@@ -43,6 +72,26 @@ pub fn split_rows_mut<'a, T>(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn row_offsets_are_the_running_sums() {
+        for n in [
+            0,
+            1,
+            5,
+            (1 << 15) - 1,
+            1 << 15,
+            (1 << 15) + 1,
+            3 * (1 << 15) + 17,
+        ] {
+            let len = |r: usize| (r * 7 + 3) % 11;
+            let mut expected = vec![0];
+            for r in 0..n {
+                expected.push(expected[r] + len(r));
+            }
+            assert_eq!(row_offsets(n, len), expected, "n = {n}");
+        }
+    }
 
     #[test]
     fn split_rows_covers_everything_once() {

@@ -100,6 +100,10 @@ struct ChunkTopology {
     edges: usize,
     non_manifold_edges: usize,
     inconsistent_edges: usize,
+    /// The chunk's isolated, non-manifold and boundary vertices.
+    isolated_vertices: usize,
+    non_manifold_vertices: usize,
+    boundary_vertices: usize,
 }
 
 /// One vertex's share of the in-place outputs: its corners' slots, kind and status.
@@ -180,7 +184,17 @@ impl Topology {
                         corners: &vertex_corners,
                         ring: &corner_ring,
                     };
-                    classify_chunk(chunk, slots, kinds, status)
+                    let mut out = classify_chunk(chunk, slots, kinds, status);
+                    // Counted here, while the chunk's kinds are in cache.
+                    for kind in kinds.iter() {
+                        match kind {
+                            VertexKind::Isolated => out.isolated_vertices += 1,
+                            VertexKind::NonManifold => out.non_manifold_vertices += 1,
+                            VertexKind::Boundary => out.boundary_vertices += 1,
+                            VertexKind::Interior => {}
+                        }
+                    }
+                    out
                 })
                 .collect();
         drop(corner_ring);
@@ -195,14 +209,9 @@ impl Topology {
             counts.non_manifold_edges += chunk.non_manifold_edges;
             counts.inconsistent_edges += chunk.inconsistent_edges;
             counts.boundary_edges += chunk.boundary_edges.len();
-        }
-        for kind in &vertex_kinds {
-            match kind {
-                VertexKind::Isolated => counts.isolated_vertices += 1,
-                VertexKind::NonManifold => counts.non_manifold_vertices += 1,
-                VertexKind::Boundary => counts.boundary_vertices += 1,
-                VertexKind::Interior => {}
-            }
+            counts.isolated_vertices += chunk.isolated_vertices;
+            counts.non_manifold_vertices += chunk.non_manifold_vertices;
+            counts.boundary_vertices += chunk.boundary_vertices;
         }
         counts.used_vertices = vertex_count - counts.isolated_vertices;
         if counts.boundary_edges > 0 {

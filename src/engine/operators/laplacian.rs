@@ -14,7 +14,7 @@ use rayon::prelude::*;
 use crate::engine::mesh::{SurfaceMesh, Topology};
 use crate::engine::operators::face_terms::face_terms;
 use crate::engine::operators::ring::{RingParams, RingScratch, ring_sums};
-use crate::engine::parallel::{VERTEX_CHUNK, split_rows_mut};
+use crate::engine::parallel::{VERTEX_CHUNK, row_offsets, split_rows_mut};
 
 /// A square sparse matrix in compressed sparse row form with sorted columns per row.
 #[derive(Debug, Clone, PartialEq)]
@@ -87,12 +87,11 @@ pub fn vertex_pattern<'a>(n: usize, neighbors: impl Fn(usize) -> &'a [u32] + Syn
 /// The row offsets of [`vertex_pattern`] (row `i` has `neighbor_count(i) + 1` entries), with
 /// zeroed columns and values for the caller to fill ([`write_pattern_row`], or
 /// [`write_laplacian_row_and_columns`] in the curvature pass).
-pub(crate) fn unfilled_pattern(n: usize, neighbor_count: impl Fn(usize) -> usize) -> CsrMatrix {
-    let mut row_offsets = Vec::with_capacity(n + 1);
-    row_offsets.push(0);
-    for i in 0..n {
-        row_offsets.push(row_offsets[i] + neighbor_count(i) + 1);
-    }
+pub(crate) fn unfilled_pattern(
+    n: usize,
+    neighbor_count: impl Fn(usize) -> usize + Sync,
+) -> CsrMatrix {
+    let row_offsets = row_offsets(n, |i| neighbor_count(i) + 1);
     // Zeroed arrays come lazily from the allocator; their pages are first touched where the
     // rows are written.
     let columns = vec![0u32; row_offsets[n]];
