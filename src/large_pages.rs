@@ -1,14 +1,17 @@
 //! A global allocator that backs large blocks with transparent huge pages.
 //!
-//! Why: a curvature pass on a million vertices writes about 200 MB of fresh arrays (the
+//! Why: a curvature pass on a million vertices writes a few hundred MB of fresh arrays (the
 //! outputs, `L`, the face terms, the topology). Fresh memory from the system arrives one 4 KiB
-//! page per fault, and the kernel spends about a microsecond on each: 50,000 faults, some
-//! 60 ms of a 480 ms serial pass (measured: README, Speed). Blocks of at least
-//! [`LARGE_BLOCK`] are instead mapped directly, 2 MiB aligned, with `madvise(MADV_HUGEPAGE)`,
-//! so that where the system allows transparent huge pages (`enabled` set to `always` or
-//! `madvise`, as on most distributions) one fault brings in 2 MiB. Everything smaller goes to
-//! the system allocator unchanged. Where huge pages are off the advice is ignored and the
-//! blocks behave as plain anonymous mappings, as glibc's own large blocks do.
+//! page per fault: about 47,000 faults per full set at 1M, and the kernel's fault handling and
+//! page zeroing were a fifth of the CPU time of repeated full sets (`perf`, README, Speed).
+//! Blocks of at least [`LARGE_BLOCK`] are instead mapped directly, 2 MiB aligned, with
+//! `madvise(MADV_HUGEPAGE)`, so that where the system allows transparent huge pages (`enabled`
+//! set to `always` or `madvise`, as on most distributions) one fault brings in 2 MiB. Measured:
+//! the full set at 1M 7 % faster serial and 10 % in parallel, page faults down from about
+//! 600,000 to 80,000 per benchmark process (README). Everything smaller goes to the system
+//! allocator unchanged. Where huge pages are off the advice is ignored and the blocks behave
+//! as plain anonymous mappings, as glibc's own large blocks do. `BELTRAMI_LARGE_PAGES=0` (read
+//! once, at the first large allocation) sends every block to the system allocator.
 //!
 //! Memory: a large block occupies its size rounded up to whole 2 MiB pages (less than 2 MiB
 //! more, on blocks of at least 4 MiB), and goes back to the system when freed. Growing a large
@@ -42,7 +45,8 @@ fn is_large(layout: &Layout) -> bool {
     layout.size() >= LARGE_BLOCK && layout.align() <= HUGE_PAGE && enabled()
 }
 
-/// Off with `BELTRAMI_LARGE_PAGES=0` (read once), for measuring against the system allocator.
+/// Off with `BELTRAMI_LARGE_PAGES=0` (read once), for measuring against the system allocator
+/// or for hosts where huge pages are unwelcome.
 fn enabled() -> bool {
     use std::sync::atomic::{AtomicU8, Ordering};
     static STATE: AtomicU8 = AtomicU8::new(0);
