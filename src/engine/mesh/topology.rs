@@ -415,7 +415,11 @@ fn classify_closed_fan(
     for i in 0..k {
         sorted[rank_next[i] as usize] = next[i];
     }
-    out.neighbors.extend_from_slice(&sorted[..k]);
+    // All FAST_FAN entries, then the tail cut: a fixed-size copy compiles to two vector stores,
+    // where `extend_from_slice(&sorted[..k])` called `memcpy` (a tenth of the classification).
+    let len = out.neighbors.len();
+    out.neighbors.extend_from_slice(&sorted);
+    out.neighbors.truncate(len + k);
     out.edges += owned_edges;
     for (i, slot) in vertex_out.corner_slots.iter_mut().enumerate() {
         *slot = [rank_next[i] as u16, rank_prev[i] as u16];
