@@ -38,8 +38,8 @@ use beltrami::service::jobs::compute::{
     JobControl, JobInput, JobParams, Representation, compute, render,
 };
 
-/// The binary's allocator (large arrays on huge pages), so that stages are timed as the CLI and
-/// the service run them; `BELTRAMI_LARGE_PAGES=0` times them on the system allocator.
+/// The binary's allocator, so that stages are timed as the CLI and the service run them: the
+/// system allocator, or with `BELTRAMI_LARGE_PAGES=1` large arrays on huge pages.
 #[cfg(target_os = "linux")]
 #[global_allocator]
 static ALLOCATOR: beltrami::large_pages::LargePageAlloc = beltrami::large_pages::LargePageAlloc;

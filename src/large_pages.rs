@@ -1,17 +1,19 @@
-//! A global allocator that backs large blocks with transparent huge pages.
+//! A global allocator that can back large blocks with transparent huge pages; **off unless
+//! `BELTRAMI_LARGE_PAGES=1`** (read once, at the first large allocation).
 //!
-//! Why: a curvature pass on a million vertices writes a few hundred MB of fresh arrays (the
-//! outputs, `L`, the face terms, the topology). Fresh memory from the system arrives one 4 KiB
-//! page per fault: about 47,000 faults per full set at 1M, and the kernel's fault handling and
-//! page zeroing were a fifth of the CPU time of repeated full sets (`perf`, README, Speed).
-//! Blocks of at least [`LARGE_BLOCK`] are instead mapped directly, 2 MiB aligned, with
-//! `madvise(MADV_HUGEPAGE)`, so that where the system allows transparent huge pages (`enabled`
-//! set to `always` or `madvise`, as on most distributions) one fault brings in 2 MiB. Measured:
-//! the full set at 1M 7 % faster serial and 10 % in parallel, page faults down from about
-//! 600,000 to 80,000 per benchmark process (README). Everything smaller goes to the system
-//! allocator unchanged. Where huge pages are off the advice is ignored and the blocks behave
-//! as plain anonymous mappings, as glibc's own large blocks do. `BELTRAMI_LARGE_PAGES=0` (read
-//! once, at the first large allocation) sends every block to the system allocator.
+//! Why it exists: a curvature pass on a million vertices writes a few hundred MB of fresh
+//! arrays (the outputs, `L`, the face terms, the topology). Fresh memory from the system arrives
+//! one 4 KiB page per fault: about 47,000 faults per full set at 1M, and the kernel's fault
+//! handling and page zeroing were a fifth of the CPU time of repeated full sets (`perf`,
+//! README, Speed). When on, blocks of at least [`LARGE_BLOCK`] are mapped directly, 2 MiB
+//! aligned, with `madvise(MADV_HUGEPAGE)`, so that where the system allows transparent huge
+//! pages one fault brings in 2 MiB; everything smaller goes to the system allocator unchanged.
+//!
+//! Why it is off by default: measured on this project's 2-core VM (README, Speed), it makes
+//! back-to-back full sets 7 to 10 % faster, but the service 12 to 25 % slower on repeated
+//! requests (1M and 262k vertices), where glibc reuses the freed memory of earlier requests
+//! without any fault while every large block here is mapped, faulted and zeroed anew. Off, it
+//! is the system allocator exactly.
 //!
 //! Memory: a large block occupies its size rounded up to whole 2 MiB pages (less than 2 MiB
 //! more, on blocks of at least 4 MiB), and goes back to the system when freed. Growing a large
@@ -45,17 +47,18 @@ fn is_large(layout: &Layout) -> bool {
     layout.size() >= LARGE_BLOCK && layout.align() <= HUGE_PAGE && enabled()
 }
 
-/// Off with `BELTRAMI_LARGE_PAGES=0` (read once), for measuring against the system allocator
-/// or for hosts where huge pages are unwelcome.
+/// 0: not read yet, 1: on, 2: off.
+static STATE: std::sync::atomic::AtomicU8 = std::sync::atomic::AtomicU8::new(0);
+
+/// On with `BELTRAMI_LARGE_PAGES=1` (read once).
 fn enabled() -> bool {
-    use std::sync::atomic::{AtomicU8, Ordering};
-    static STATE: AtomicU8 = AtomicU8::new(0);
+    use std::sync::atomic::Ordering;
     match STATE.load(Ordering::Relaxed) {
         1 => true,
         2 => false,
         _ => {
             // `var_os` allocates only small strings, which take the system path.
-            let on = std::env::var_os("BELTRAMI_LARGE_PAGES").is_none_or(|v| v != "0");
+            let on = std::env::var_os("BELTRAMI_LARGE_PAGES").is_some_and(|v| v == "1");
             STATE.store(if on { 1 } else { 2 }, Ordering::Relaxed);
             on
         }
@@ -181,6 +184,12 @@ unsafe impl GlobalAlloc for LargePageAlloc {
 mod tests {
     use super::*;
 
+    /// The tests call the allocator directly (the lib test binary does not install it), with
+    /// the large path on whatever the environment says.
+    fn turn_on() {
+        STATE.store(1, std::sync::atomic::Ordering::Relaxed);
+    }
+
     /// Writes a pattern over `len` bytes at `ptr` and checks it reads back.
     unsafe fn fill_and_check(ptr: *mut u8, len: usize, seed: u8) {
         let bytes = unsafe { std::slice::from_raw_parts_mut(ptr, len) };
@@ -197,17 +206,14 @@ mod tests {
 
     #[test]
     fn large_blocks_are_aligned_zeroed_and_usable() {
+        turn_on();
         let a = LargePageAlloc;
         for size in [LARGE_BLOCK, LARGE_BLOCK + 1, 3 * HUGE_PAGE + 4096 + 7] {
             let layout = Layout::from_size_align(size, 64).unwrap();
             unsafe {
                 let p = a.alloc_zeroed(layout);
                 assert!(!p.is_null());
-                // (`BELTRAMI_LARGE_PAGES=0` sends every block to the system allocator.)
-                assert!(
-                    !enabled() || (p as usize).is_multiple_of(HUGE_PAGE),
-                    "size {size}"
-                );
+                assert!((p as usize).is_multiple_of(HUGE_PAGE), "size {size}");
                 let bytes = std::slice::from_raw_parts(p, size);
                 assert!(bytes.iter().all(|&b| b == 0), "size {size}");
                 fill_and_check(p, size, 3);
@@ -218,6 +224,7 @@ mod tests {
 
     #[test]
     fn realloc_keeps_the_prefix_across_the_threshold_both_ways() {
+        turn_on();
         let a = LargePageAlloc;
         let small = 1 << 16;
         // small -> large -> larger (remapped) -> same mapped length -> small
@@ -259,6 +266,7 @@ mod tests {
 
     #[test]
     fn small_blocks_and_large_alignments_take_the_system_path() {
+        turn_on();
         let a = LargePageAlloc;
         assert_eq!(
             is_large(&Layout::from_size_align(LARGE_BLOCK, 8).unwrap()),

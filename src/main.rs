@@ -1,6 +1,7 @@
 //! The `beltrami` binary: see [`beltrami::cli`].
 
-/// Large arrays on transparent huge pages: see [`beltrami::large_pages`].
+/// The system allocator, or with `BELTRAMI_LARGE_PAGES=1` large arrays on transparent huge
+/// pages: see [`beltrami::large_pages`].
 #[cfg(target_os = "linux")]
 #[global_allocator]
 static ALLOCATOR: beltrami::large_pages::LargePageAlloc = beltrami::large_pages::LargePageAlloc;

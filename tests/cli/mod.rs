@@ -419,7 +419,7 @@ fn field_smooth_keeps_the_png_layout_and_converts_or_refuses_another_extension()
 
 /// The large-page allocator (arrays of 4 MiB and more) changes no byte of a result: a sphere
 /// big enough for its face terms, outputs and `L` to take that path (262,146 vertices), with
-/// the allocator on (the default) and off.
+/// the allocator's large path on (`BELTRAMI_LARGE_PAGES=1`) and off (the default).
 #[test]
 fn large_page_allocator_changes_no_result() {
     let obj = scratch("sphere8.obj");
