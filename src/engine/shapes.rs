@@ -282,19 +282,19 @@ mod tests {
             let m = octahedron_sphere(levels);
             assert_eq!(m.vertex_count(), v);
             let t = Topology::new(&m);
-            assert_eq!(t.counts.euler_characteristic(), 2);
-            assert!(t.counts.is_oriented_manifold());
+            assert_eq!(t.counts().euler_characteristic(), 2);
+            assert!(t.counts().is_oriented_manifold());
         }
     }
 
     #[test]
     fn torus_and_height_field_are_manifold() {
         let t = Topology::new(&torus(2.0, 0.5, 24, 12, 0.3, 1));
-        assert_eq!(t.counts.euler_characteristic(), 0);
-        assert!(t.counts.is_oriented_manifold());
+        assert_eq!(t.counts().euler_characteristic(), 0);
+        assert!(t.counts().is_oriented_manifold());
         let t = Topology::new(&height_field(|x, y| x * y, 9, 1.0, 0.3, true, 2));
-        assert_eq!(t.counts.euler_characteristic(), 1);
-        assert_eq!(t.counts.boundary_loops, 1);
-        assert!(t.counts.is_oriented_manifold());
+        assert_eq!(t.counts().euler_characteristic(), 1);
+        assert_eq!(t.counts().boundary_loops, 1);
+        assert!(t.counts().is_oriented_manifold());
     }
 }

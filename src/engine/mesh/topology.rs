@@ -9,7 +9,8 @@
 //!   (this is what makes the assembled Laplacian exactly symmetric);
 //! - vertex -> neighbours: the distinct vertices sharing an edge with it, sorted ascending;
 //! - per-vertex kind (interior, boundary, non-manifold, isolated) and orientation consistency;
-//! - counts: edges, boundary edges and loops, non-manifold edges, components.
+//! - counts: edges, boundary edges and loops, non-manifold edges, and components (counted on
+//!   demand, by [`Topology::counts`]).
 //!
 //! The edge analysis is vertex-local: the faces on edge `{i, j}` are exactly the corners of `i`
 //! whose face contains `j`, so each vertex classifies its own edges and fan from its corners,
@@ -50,7 +51,12 @@ pub struct Topology {
     face_count: usize,
     /// The faces' layers, where the caller knows them (images: rows of squares).
     cell_layers: Option<CellLayers>,
-    pub counts: TopologyCounts,
+    /// Every count but `components` (see [`Topology::counts`]).
+    counts: TopologyCounts,
+    /// The number of edge-connected components, counted at the first [`Topology::counts`]
+    /// call: the per-vertex operators never need it, so building a topology does not pay for
+    /// it (a parallel union-find over every edge, about a tenth of the topology's time).
+    components: std::sync::OnceLock<usize>,
 }
 
 /// Global counts of a mesh's combinatorics.
@@ -72,7 +78,8 @@ pub struct TopologyCounts {
     pub boundary_vertices: usize,
     /// Connected components of the boundary-edge graph (one per hole on a manifold mesh).
     pub boundary_loops: usize,
-    /// Edge-connected components among the used vertices (isolated vertices not counted).
+    /// Edge-connected components among the used vertices (isolated vertices not counted);
+    /// counted on demand by [`Topology::counts`].
     pub components: usize,
 }
 
@@ -219,7 +226,6 @@ impl Topology {
             counts.boundary_loops = count_components(vertex_count, boundary_edges);
         }
         drop(chunks);
-        counts.components = count_edge_components(&neighbor_offsets, &neighbors, &vertex_kinds);
 
         Self {
             vertex_corner_offsets,
@@ -232,6 +238,19 @@ impl Topology {
             face_count: faces.len(),
             cell_layers: None,
             counts,
+            components: std::sync::OnceLock::new(),
+        }
+    }
+
+    /// The mesh's global counts. The first call counts the components (parallel over the
+    /// edges); later calls reuse the number.
+    pub fn counts(&self) -> TopologyCounts {
+        let components = *self.components.get_or_init(|| {
+            count_edge_components(&self.neighbor_offsets, &self.neighbors, &self.vertex_kinds)
+        });
+        TopologyCounts {
+            components,
+            ..self.counts
         }
     }
 
@@ -820,11 +839,11 @@ mod tests {
     #[test]
     fn closed_tetrahedron() {
         let t = Topology::new(&tetrahedron());
-        assert_eq!(t.counts.edges, 6);
-        assert_eq!(t.counts.euler_characteristic(), 2);
-        assert_eq!(t.counts.boundary_loops, 0);
-        assert_eq!(t.counts.components, 1);
-        assert!(t.counts.is_oriented_manifold());
+        assert_eq!(t.counts().edges, 6);
+        assert_eq!(t.counts().euler_characteristic(), 2);
+        assert_eq!(t.counts().boundary_loops, 0);
+        assert_eq!(t.counts().components, 1);
+        assert!(t.counts().is_oriented_manifold());
         assert!(t.vertex_kinds().iter().all(|k| *k == VertexKind::Interior));
         assert_eq!(t.neighbors(0), &[1, 2, 3]);
         assert_eq!(t.corners(0), &[0, 3, 9]);
@@ -845,12 +864,12 @@ mod tests {
         )
         .unwrap();
         let t = Topology::new(&m);
-        assert_eq!(t.counts.edges, 5);
-        assert_eq!(t.counts.boundary_edges, 4);
-        assert_eq!(t.counts.boundary_loops, 1);
-        assert_eq!(t.counts.isolated_vertices, 1);
-        assert_eq!(t.counts.components, 1);
-        assert_eq!(t.counts.euler_characteristic(), 1);
+        assert_eq!(t.counts().edges, 5);
+        assert_eq!(t.counts().boundary_edges, 4);
+        assert_eq!(t.counts().boundary_loops, 1);
+        assert_eq!(t.counts().isolated_vertices, 1);
+        assert_eq!(t.counts().components, 1);
+        assert_eq!(t.counts().euler_characteristic(), 1);
         assert_eq!(t.vertex_kind(0), VertexKind::Boundary);
         assert_eq!(t.vertex_kind(4), VertexKind::Isolated);
         assert!(t.vertex_status()[4].contains(VertexStatus::ISOLATED));
@@ -871,7 +890,7 @@ mod tests {
         )
         .unwrap();
         let t = Topology::new(&m);
-        assert_eq!(t.counts.non_manifold_edges, 1);
+        assert_eq!(t.counts().non_manifold_edges, 1);
         assert_eq!(t.vertex_kind(0), VertexKind::NonManifold);
         assert_eq!(t.vertex_kind(2), VertexKind::Boundary);
 
@@ -889,8 +908,8 @@ mod tests {
         .unwrap();
         let t = Topology::new(&m);
         assert_eq!(t.vertex_kind(0), VertexKind::NonManifold);
-        assert_eq!(t.counts.non_manifold_vertices, 1);
-        assert_eq!(t.counts.components, 1);
+        assert_eq!(t.counts().non_manifold_vertices, 1);
+        assert_eq!(t.counts().components, 1);
 
         // A square with one triangle wound the other way.
         let m = TriMesh::new(
@@ -899,7 +918,7 @@ mod tests {
         )
         .unwrap();
         let t = Topology::new(&m);
-        assert_eq!(t.counts.inconsistent_edges, 1);
+        assert_eq!(t.counts().inconsistent_edges, 1);
         assert!(t.vertex_status()[0].contains(VertexStatus::INCONSISTENT_ORIENTATION));
         assert!(!t.vertex_status()[1].contains(VertexStatus::INCONSISTENT_ORIENTATION));
     }
@@ -1058,9 +1077,9 @@ mod tests {
         )
         .unwrap();
         let t = Topology::new(&m);
-        assert_eq!(t.counts.components, 2);
-        assert_eq!(t.counts.boundary_loops, 2);
-        assert_eq!(t.counts.euler_characteristic(), 2);
+        assert_eq!(t.counts().components, 2);
+        assert_eq!(t.counts().boundary_loops, 2);
+        assert_eq!(t.counts().euler_characteristic(), 2);
     }
 
     /// Components by a plain serial union-find over every face's edges: the oracle for
@@ -1099,7 +1118,7 @@ mod tests {
             let n = (clusters * per_cluster) as usize;
             let t = Topology::from_faces(&faces, n);
             assert_eq!(
-                t.counts.components,
+                t.counts().components,
                 components_of_every_edge(&faces, n),
                 "seed {seed}"
             );
@@ -1133,7 +1152,7 @@ mod tests {
             .unwrap();
         for (faces, n) in [(faces, nv * copies), (soup, 300 * 60)] {
             let t = pool.install(|| Topology::from_faces(&faces, n));
-            assert_eq!(t.counts.components, components_of_every_edge(&faces, n));
+            assert_eq!(t.counts().components, components_of_every_edge(&faces, n));
         }
     }
 }

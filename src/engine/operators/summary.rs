@@ -73,7 +73,7 @@ pub fn mesh_summary(
             _ => {}
         }
     }
-    let counts = topology.counts;
+    let counts = topology.counts();
     let chi = counts.euler_characteristic();
     let manifold = counts.non_manifold_edges == 0 && counts.non_manifold_vertices == 0;
     MeshSummary {

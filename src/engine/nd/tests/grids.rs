@@ -73,7 +73,7 @@ fn grids_are_conforming_oriented_complexes() {
         assert!(det > 0.0, "counter-clockwise in (x, y)");
     }
     let topology = c.topology();
-    assert!(topology.counts.is_oriented_manifold() && topology.counts.boundary_loops == 1);
+    assert!(topology.counts().is_oriented_manifold() && topology.counts().boundary_loops == 1);
     // On a flat image the stiffness is the 5-point stencil.
     let flat = ImageComplex::image(&vec![0.0; h * w], [h, w], 1, &GridParams::default()).unwrap();
     let (l, _) = stiffness_and_masses(
