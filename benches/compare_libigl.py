@@ -14,8 +14,13 @@ and on the largest sphere the whole processes a user waits for, under ``/usr/bin
 ``beltrami curvature sphere.obj -o out.json`` against the Python script that reads the OBJ
 with libigl and computes its partial set (``--whole-process``).
 
-Usage: ``python3 benches/compare_libigl.py [--levels 7,8,9] [--out bench-out] [--principal]``
-(installs libigl with pip if it is missing). Prints a Markdown table; raw JSON goes to
+With ``--rounds N`` it then alternates the two on the largest sphere N more times (our full set
+alone, then libigl's partial set, each best of its repeats) and prints each round's ratio and
+their median: on a machine whose speed drifts, a ratio taken within one round is the honest one,
+and the spread of the rounds shows how far to trust it.
+
+Usage: ``python3 benches/compare_libigl.py [--levels 7,8,9] [--out bench-out] [--principal]
+[--rounds N]`` (installs libigl with pip if it is missing). Prints a Markdown table; raw JSON goes to
 ``OUT/compare.json``. Figures are ratios measured in the same run on the same machine.
 """
 
@@ -23,6 +28,7 @@ import argparse
 import json
 import os
 import re
+import statistics
 import subprocess
 import sys
 
@@ -57,6 +63,8 @@ def main():
     ap.add_argument("--levels", default="7,8,9")
     ap.add_argument("--out", default="bench-out")
     ap.add_argument("--principal", action="store_true", help="also time libigl principal_curvature")
+    ap.add_argument("--rounds", type=int, default=0,
+                    help="alternate the full set and libigl's partial set N more times on the largest sphere")
     args = ap.parse_args()
     levels = [int(x) for x in args.levels.split(",")]
     out = os.path.join(ROOT, args.out)
@@ -97,8 +105,17 @@ def main():
         "beltrami_npz_peak_rss_mib": npz_rss,
         "beltrami_npz_stages": next((l for l in (npz_err or "").splitlines() if l.startswith("read ")), ""),
     }
+    rounds = []
+    for _ in range(args.rounds):
+        ours = json.loads(run([stages_exe, str(level), "--only", "full_set", "--json"]).stdout)
+        igl = json.loads(run([sys.executable, "benches/libigl_baseline.py", obj, "--json"]).stdout)
+        rounds.append({
+            "libigl_partial_set_s": igl["partial_set_s"],
+            "full_set_serial_s": ours["serial"]["full_set_s"],
+            "full_set_parallel_s": ours["parallel"]["full_set_s"],
+        })
     with open(os.path.join(out, "compare.json"), "w") as f:
-        json.dump({"spheres": results, "whole_process": whole}, f, indent=2)
+        json.dump({"spheres": results, "whole_process": whole, "rounds": rounds}, f, indent=2)
 
     print("Full set (topology, L, A_mixed, K, normals, H, K_G, k1, k2, e1, e2; the speed target):")
     print()
@@ -137,6 +154,19 @@ def main():
     if npz_wall is not None:
         print(f"Same with .npz output: beltrami {npz_wall:.2f} s (peak {npz_rss:.0f} MiB; "
               f"{whole['beltrami_npz_stages']}): {whole['libigl_python_s'] / npz_wall:.1f}x")
+    if rounds:
+        print()
+        print(f"Alternated rounds on sphere level {level} (full set, then libigl's partial set):")
+        print()
+        print("| round | libigl partial set (s) | full set serial (s) | parallel (s) | ratio parallel | ratio serial |")
+        print("|---:|---:|---:|---:|---:|---:|")
+        for i, r in enumerate(rounds, 1):
+            igl, s, p = r["libigl_partial_set_s"], r["full_set_serial_s"], r["full_set_parallel_s"]
+            print(f"| {i} | {igl:.3f} | {s:.3f} | {p:.3f} | {igl / p:.1f}x | {igl / s:.1f}x |")
+        ratios = sorted(r["libigl_partial_set_s"] / r["full_set_parallel_s"] for r in rounds)
+        print()
+        print(f"Parallel ratio: median {statistics.median(ratios):.1f}x, "
+              f"range {ratios[0]:.1f}x to {ratios[-1]:.1f}x over {len(ratios)} rounds")
 
 
 if __name__ == "__main__":
