@@ -15,7 +15,7 @@
 //! both ways. So a vertex gets the same bits whichever path computes it, on every processor (a
 //! test compares both paths on every vertex of several meshes). Two details make the selects
 //! exact: masked-off samples of the direction fit add `+0.0`, the identity on sums that start at
-//! `+0.0` (such a sum is never `-0.0`); the angle sum's `atan2` is the same scalar call per lane.
+//! `+0.0` (such a sum is never `-0.0`); the angle sum's `atan2` is the lane `atan2` of [`super::lane_atan`] in both paths.
 //!
 //! **Scope.** A group is four vertices of one valence `3..=16` ([`MAX_LANE_VALENCE`]), each
 //! interior (one closed fan), with no topological flag, under the paper's direction fit
@@ -32,7 +32,7 @@ use crate::engine::operators::curvature::{CurvatureParams, VertexRecord};
 use crate::engine::operators::directions::DirectionFit;
 use crate::engine::operators::face_terms::FaceTerms;
 use crate::engine::operators::lane_math::{Lanes, Lanes3, Mask, cross3, dot, scale3, select};
-use crate::engine::operators::ring::{AngleSum, NEXT_CORNERS};
+use crate::engine::operators::ring::{NEXT_CORNERS, unwrap_turns};
 use crate::engine::status::VertexStatus;
 
 pub(super) use crate::engine::operators::lane_math::LANES;
@@ -44,7 +44,7 @@ pub(super) const MAX_LANE_VALENCE: usize = 16;
 /// The smallest valence of a closed fan.
 const MIN_LANE_VALENCE: usize = 3;
 
-/// The lane form of [`AngleSum`]: the product of the corners' complex factors and its
+/// The lane form of [`super::ring::AngleSum`]: the product of the corners' complex factors and its
 /// completed turns, per lane.
 struct LaneAngleSum {
     re: Lanes,
@@ -61,7 +61,7 @@ impl LaneAngleSum {
         }
     }
 
-    /// [`AngleSum::add_factor`]`(cot, 1.0)` per lane.
+    /// [`super::ring::AngleSum::add_factor`]`(cot, 1.0)` per lane.
     #[inline(always)]
     fn add_cotangent(&mut self, cot: Lanes) {
         let (zero, one) = (Lanes::ZERO, Lanes::splat(1.0));
@@ -84,7 +84,8 @@ impl LaneAngleSum {
     }
 
     fn totals(&self) -> Lanes {
-        Lanes::from_fn(|l| AngleSum::from_parts(self.re.0[l], self.im.0[l], self.turns[l]).total())
+        let turns = Lanes::from_fn(|l| self.turns[l] as f64);
+        unwrap_turns(self.im, self.re, turns)
     }
 }
 

@@ -13,6 +13,7 @@
 pub mod curvature;
 pub mod directions;
 pub mod face_terms;
+pub(crate) mod lane_atan;
 pub mod lane_math;
 pub mod lanes;
 pub mod laplacian;

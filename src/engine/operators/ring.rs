@@ -14,6 +14,8 @@ use crate::engine::geometry::{AreaKind, TriangleGeometry};
 use crate::engine::mesh::topology::NO_SLOT;
 use crate::engine::mesh::{SurfaceMesh, Topology};
 use crate::engine::operators::face_terms::FaceTerms;
+use crate::engine::operators::lane_atan::atan2;
+use crate::engine::operators::lane_math::{Lanes, select};
 use crate::engine::vector::{axpy, norm2, sub};
 
 /// The 1-ring integrals of one vertex.
@@ -236,11 +238,6 @@ impl Default for AngleSum {
 }
 
 impl AngleSum {
-    /// The sum with product `re + i im` and `turns` completed turns (the lane kernel's state).
-    pub(crate) fn from_parts(re: f64, im: f64, turns: u32) -> Self {
-        Self { re, im, turns }
-    }
-
     /// Adds the angle `arg(re + i im)`, `im >= 0`, of a factor with modulus at least 1.
     #[inline(always)]
     pub(crate) fn add_factor(&mut self, re: f64, im: f64) {
@@ -275,15 +272,21 @@ impl AngleSum {
 
     /// The unwrapped sum in radians.
     pub(crate) fn total(&self) -> f64 {
-        let arg = self.im.atan2(self.re);
-        // atan2 lies in (-pi, pi]; the product's argument in [0, 2 pi).
-        let arg = if arg < 0.0 {
-            arg + std::f64::consts::TAU
-        } else {
-            arg
-        };
-        arg + self.turns as f64 * std::f64::consts::TAU
+        let lane = |x: f64| Lanes::splat(x);
+        unwrap_turns(lane(self.im), lane(self.re), lane(self.turns as f64)).0[0]
     }
+}
+
+/// `arg(re + i im)` in `[0, 2 pi)` plus `turns` whole turns, per lane: [`AngleSum::total`] and
+/// the lane kernel's four sums at once (the same operations, so the same bits), with the lane
+/// `atan2` of [`super::lane_atan`].
+#[inline(always)]
+pub(crate) fn unwrap_turns(im: Lanes, re: Lanes, turns: Lanes) -> Lanes {
+    let tau = Lanes::splat(std::f64::consts::TAU);
+    let arg = atan2(im, re);
+    // atan2 lies in [-pi, pi]; the product's argument in [0, 2 pi).
+    let arg = select(arg.lt(Lanes::ZERO), arg + tau, arg);
+    arg + turns * tau
 }
 
 #[cfg(test)]
