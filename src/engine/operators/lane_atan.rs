@@ -23,8 +23,8 @@ const SPLIT: f64 = 0.66;
 /// sum stays within an ulp (Cephes' `MOREBITS`).
 const QUARTER_TURNS_HI: [f64; 5] = [
     0.0,
-    0.785_398_163_397_448_3,
-    1.570_796_326_794_896_6,
+    std::f64::consts::FRAC_PI_4,
+    std::f64::consts::FRAC_PI_2,
     2.356_194_490_192_345,
     std::f64::consts::PI,
 ];
