@@ -4,7 +4,8 @@
 //! 117 instructions per vertex of the curvature pass (callgrind, 65k sphere), a twentieth of
 //! it. This is Cephes' `atan` (S. L. Moshier: range reduction to `|u| <= 0.66`, a
 //! rational approximation of degree 4 over 5 on `|u| <= 0.66`, peak relative error 1.8e-16),
-//! extended to the four quadrants, in lane arithmetic: about ten instructions per lane.
+//! extended to the four quadrants, in lane arithmetic: about 30 instructions per lane (the pass
+//! fell by 87 per vertex of the 117 when it came in).
 //!
 //! The scalar pass calls the same function (on lane 0), so both paths keep giving the same bits.
 //! Accuracy against the C library, tested below on 200,000 pairs: at most `2^-52` times the
