@@ -15,7 +15,8 @@
 //! both ways. So a vertex gets the same bits whichever path computes it, on every processor (a
 //! test compares both paths on every vertex of several meshes). Two details make the selects
 //! exact: masked-off samples of the direction fit add `+0.0`, the identity on sums that start at
-//! `+0.0` (such a sum is never `-0.0`); the angle sum's `atan2` is the lane `atan2` of [`super::lane_atan`] in both paths.
+//! `+0.0` (such a sum is never `-0.0`); the angle sum's `atan2` is the lane `atan2` of
+//! [`super::lane_atan`] in both paths.
 //!
 //! **Scope.** A group is four vertices of one valence `3..=16` ([`MAX_LANE_VALENCE`]), each
 //! interior (one closed fan), with no topological flag, under the paper's direction fit
@@ -44,8 +45,8 @@ pub(super) const MAX_LANE_VALENCE: usize = 16;
 /// The smallest valence of a closed fan.
 const MIN_LANE_VALENCE: usize = 3;
 
-/// The lane form of [`super::ring::AngleSum`]: the product of the corners' complex factors and its
-/// completed turns, per lane.
+/// The lane form of [`super::ring::AngleSum`]: the product of the corners' complex factors and
+/// its completed turns, per lane.
 struct LaneAngleSum {
     re: Lanes,
     im: Lanes,
