@@ -4,9 +4,14 @@
 //! built once per mesh and reused across the time steps of a flow.
 //!
 //! Layout (compact CSR arrays, no per-vertex allocation):
-//! - vertex -> corners: corner `c = 3 * face + k` is vertex `faces[face][k]`; each vertex's
-//!   corners are sorted by face, so every per-vertex sum runs in the same order from every side
-//!   (this is what makes the assembled Laplacian exactly symmetric);
+//! - vertex -> corners: corner `c = 3 * face + k` is vertex `faces[face][k]`. A closed fan of
+//!   3 to 16 faces (nearly every vertex of a closed mesh) has its corners in fan order: corner
+//!   `t`'s previous vertex is corner `t - 1`'s next one, cyclically, starting at the corner
+//!   whose previous vertex is the smallest neighbour. Every other vertex has its corners sorted
+//!   by face. Either order is the same from every side of an edge that matters: an edge of a
+//!   closed fan has exactly two faces, whose two halves of `w_ij` add the same in any order,
+//!   and an edge with more faces joins two vertices that both keep face order (this is what
+//!   makes the assembled Laplacian exactly symmetric);
 //! - vertex -> neighbours: the distinct vertices sharing an edge with it, sorted ascending;
 //! - per-vertex kind (interior, boundary, non-manifold, isolated) and orientation consistency;
 //! - counts: edges, boundary edges and loops, non-manifold edges, and components (counted on
@@ -113,8 +118,10 @@ struct ChunkTopology {
     boundary_vertices: usize,
 }
 
-/// One vertex's share of the in-place outputs: its corners' slots, kind and status.
+/// One vertex's share of the in-place outputs: its corners (reordered along the fan by the
+/// closed-fan path), their slots, its kind and status.
 struct VertexOut<'a> {
+    corners: &'a mut [u32],
     corner_slots: &'a mut [[u16; 2]],
     kind: &'a mut VertexKind,
     status: &'a mut VertexStatus,
@@ -152,6 +159,25 @@ fn unpack_ring(packed: u64) -> [u32; 2] {
     [packed as u32, (packed >> 32) as u32]
 }
 
+/// See [`Topology::neighbor_sum_order`].
+pub enum NeighborSumOrder<'a> {
+    /// The next-vertex slots of the corners, in fan order.
+    Fan(std::slice::Iter<'a, [u16; 2]>),
+    Ascending(std::ops::Range<usize>),
+}
+
+impl Iterator for NeighborSumOrder<'_> {
+    type Item = usize;
+
+    #[inline]
+    fn next(&mut self) -> Option<usize> {
+        match self {
+            Self::Fan(slots) => slots.next().map(|&[next, _]| next as usize),
+            Self::Ascending(positions) => positions.next(),
+        }
+    }
+}
+
 /// Slot value for a neighbour position that does not fit in `u16` (valence >= 65535).
 pub const NO_SLOT: u16 = u16::MAX;
 
@@ -179,19 +205,24 @@ impl Topology {
         let mut corner_slots = vec![[0u16; 2]; vertex_corners.len()];
         let mut vertex_kinds = vec![VertexKind::Isolated; vertex_count];
         let mut vertex_status = vec![VertexStatus::ISOLATED; vertex_count];
+        let mut vertex_corners = vertex_corners;
         let chunks: Vec<ChunkTopology> =
             split_rows_mut(&mut corner_slots, &vertex_corner_offsets, VERTEX_CHUNK)
                 .into_par_iter()
+                .zip(split_rows_mut(
+                    &mut vertex_corners,
+                    &vertex_corner_offsets,
+                    VERTEX_CHUNK,
+                ))
                 .zip(vertex_kinds.par_chunks_mut(VERTEX_CHUNK))
                 .zip(vertex_status.par_chunks_mut(VERTEX_CHUNK))
-                .map(|(((start, slots), kinds), status)| {
+                .map(|((((start, slots), (_, corners)), kinds), status)| {
                     let chunk = ChunkInputs {
                         start,
                         offsets: &vertex_corner_offsets,
-                        corners: &vertex_corners,
                         ring: &corner_ring,
                     };
-                    let mut out = classify_chunk(chunk, slots, kinds, status);
+                    let mut out = classify_chunk(chunk, slots, corners, kinds, status);
                     // Counted here, while the chunk's kinds are in cache.
                     for kind in kinds.iter() {
                         match kind {
@@ -262,10 +293,34 @@ impl Topology {
         self.face_count
     }
 
-    /// Corners (`3 * face + k`) of vertex `v`, sorted by face.
+    /// Corners (`3 * face + k`) of vertex `v`: in fan order where [`Topology::is_fan_ordered`]
+    /// says so, sorted by face otherwise.
     #[inline]
     pub fn corners(&self, v: usize) -> &[u32] {
         &self.vertex_corners[self.vertex_corner_offsets[v]..self.vertex_corner_offsets[v + 1]]
+    }
+
+    /// Whether the corners of `v` are in fan order (see the module docs): `v` is interior with
+    /// no flag and 3 to 16 faces, the closed fans of the classification's fast path.
+    #[inline]
+    pub fn is_fan_ordered(&self, v: usize) -> bool {
+        let faces = self.vertex_corner_offsets[v + 1] - self.vertex_corner_offsets[v];
+        self.vertex_kinds[v] == VertexKind::Interior
+            && self.vertex_status[v].is_ok()
+            && (3..=FAST_FAN).contains(&faces)
+    }
+
+    /// The order in which per-neighbour sums of `v` run, as positions in
+    /// [`Topology::neighbors`]`(v)`: around the fan (each corner's next vertex, corners in
+    /// order) where the corners are in fan order, so that a pass can sum while it walks the
+    /// fan; ascending otherwise. Every neighbour comes exactly once either way.
+    #[inline]
+    pub fn neighbor_sum_order(&self, v: usize) -> NeighborSumOrder<'_> {
+        if self.is_fan_ordered(v) {
+            NeighborSumOrder::Fan(self.corner_slots(v).iter())
+        } else {
+            NeighborSumOrder::Ascending(0..self.neighbors(v).len())
+        }
     }
 
     /// For each corner of [`Topology::corners`]`(v)`, the positions of its next and previous
@@ -360,8 +415,14 @@ const FAST_FAN: usize = 16;
 /// closed, consistently oriented fan: each neighbour is exactly one corner's next vertex and
 /// exactly one other corner's previous vertex, and following the corners from previous to next
 /// vertex visits all of them in one cycle. Writes the vertex to `vertex_out` and `out` and
-/// returns true in that case; returns false, writing nothing, otherwise. `ring[i]` is corner
+/// returns true in that case; returns false otherwise, with the corners as they came and
+/// nothing written but (some) slots, which the general path rewrites. `ring[i]` is corner
 /// `i`'s packed `[next, previous]` vertices.
+///
+/// The vertex's corners (and slots) are rewritten in fan order: corner `t`'s previous vertex
+/// is corner `t - 1`'s next vertex (cyclically), starting at the corner whose previous vertex
+/// is the smallest neighbour, so the order depends on the faces' vertices, not on their order
+/// in the mesh. The per-vertex pass walks the fan in this order (see `operators::lanes`).
 ///
 /// Branch-free where the general path branches: ranks by counting (`k^2` comparisons that
 /// compile to flag arithmetic) instead of matching and sorting, whose data-dependent branches
@@ -379,10 +440,14 @@ fn classify_closed_fan(
     }
     let mut next = [0u32; FAST_FAN];
     let mut prev = [0u32; FAST_FAN];
-    for (i, &r) in ring.iter().enumerate() {
+    // The corners as they come (face order), copied here, in a loop that is not a bare copy
+    // (which would compile to a `memcpy` call), for the reordering at the end.
+    let mut face_order = [0u32; FAST_FAN];
+    for (i, (&r, &corner)) in ring.iter().zip(vertex_out.corners.iter()).enumerate() {
         let [n, p] = unpack_ring(r);
         next[i] = n;
         prev[i] = p;
+        face_order[i] = corner;
     }
     // Rank of each corner's next and previous vertex among the next vertices, and how many
     // next vertices equal each previous one: one pass over the next vertices updates every
@@ -417,22 +482,41 @@ fn classify_closed_fan(
     if next_ranks_seen != all || prev_ranks_seen != all || !each_prev_once {
         return false;
     }
-    // One fan: the corners link neighbour rank_prev[i] to neighbour rank_next[i]; that
-    // permutation must be a single cycle (several are a pinch).
+    // One fan: corner i links neighbour rank_prev[i] to neighbour rank_next[i]; that
+    // permutation must be a single cycle (several are a pinch). Walking it from the corner
+    // whose previous vertex is the smallest neighbour gives the fan order, in which the
+    // corners, their slots and the sorted neighbours are written as the walk goes.
+    // `link` gives the walk one load per step on its dependency chain; `corner_from` is read
+    // off the chain.
+    let mut corner_from = [0u8; FAST_FAN];
     let mut link = [0u8; FAST_FAN];
     for i in 0..k {
+        corner_from[rank_prev[i] as usize] = i as u8;
         link[rank_prev[i] as usize] = rank_next[i] as u8;
     }
-    let mut at = 0u8;
-    for _ in 1..k {
-        at = link[at as usize];
-        if at == 0 {
-            return false;
-        }
-    }
     let mut sorted = [0u32; FAST_FAN];
-    for i in 0..k {
-        sorted[rank_next[i] as usize] = next[i];
+    let mut at = 0u8;
+    let mut pinched = false;
+    let placed = vertex_out
+        .corners
+        .iter_mut()
+        .zip(vertex_out.corner_slots.iter_mut());
+    for (s, (corner, slot)) in placed.enumerate() {
+        if s > 0 && at == 0 {
+            pinched = true;
+            break;
+        }
+        let (from, to) = (at, link[at as usize]);
+        let i = corner_from[from as usize] as usize;
+        *corner = face_order[i];
+        *slot = [to as u16, from as u16];
+        sorted[to as usize] = next[i];
+        at = to;
+    }
+    if pinched {
+        // Back to face order for the general path (which rewrites every slot).
+        vertex_out.corners.copy_from_slice(&face_order[..k]);
+        return false;
     }
     // All FAST_FAN entries, then the tail cut: a fixed-size copy compiles to two vector stores,
     // where `extend_from_slice(&sorted[..k])` called `memcpy` (a tenth of the classification).
@@ -440,9 +524,6 @@ fn classify_closed_fan(
     out.neighbors.extend_from_slice(&sorted);
     out.neighbors.truncate(len + k);
     out.edges += owned_edges;
-    for (i, slot) in vertex_out.corner_slots.iter_mut().enumerate() {
-        *slot = [rank_next[i] as u16, rank_prev[i] as u16];
-    }
     out.neighbor_counts.push(k);
     *vertex_out.kind = VertexKind::Interior;
     *vertex_out.status = VertexStatus::OK;
@@ -548,30 +629,31 @@ fn corner_lists<const K: usize, P: Fn(&[u32; K], usize) -> u64 + Sync>(
     )
 }
 
-/// What [`classify_chunk`] reads: the chunk's first vertex and the corner CSR with each
-/// corner's packed `[next, previous]` vertices.
+/// What [`classify_chunk`] reads: the chunk's first vertex, the corner offsets and each
+/// corner's packed `[next, previous]` vertices (in the corners' original, face order).
 #[derive(Clone, Copy)]
 struct ChunkInputs<'a> {
     start: usize,
     offsets: &'a [usize],
-    corners: &'a [u32],
     ring: &'a [u64],
 }
 
-/// Classifies the vertices `start..start + kinds.len()`, writing their slots (`slots`: the
-/// chunk's share of `corner_slots`), kinds and status in place.
+/// Classifies the vertices `start..start + kinds.len()`, writing their corners and slots
+/// (`corners`, `slots`: the chunk's shares of `vertex_corners` and `corner_slots`), kinds and
+/// status in place.
 fn classify_chunk(
     chunk: ChunkInputs<'_>,
     slots: &mut [[u16; 2]],
+    corners: &mut [u32],
     kinds: &mut [VertexKind],
     status: &mut [VertexStatus],
 ) -> ChunkTopology {
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: the processor has AVX2, checked just above.
-        return unsafe { classify_chunk_avx2(chunk, slots, kinds, status) };
+        return unsafe { classify_chunk_avx2(chunk, slots, corners, kinds, status) };
     }
-    classify_chunk_portable(chunk, slots, kinds, status)
+    classify_chunk_portable(chunk, slots, corners, kinds, status)
 }
 
 /// [`classify_chunk_portable`] compiled for AVX2: the closed-fan test's counting lanes are
@@ -581,16 +663,18 @@ fn classify_chunk(
 fn classify_chunk_avx2(
     chunk: ChunkInputs<'_>,
     slots: &mut [[u16; 2]],
+    corners: &mut [u32],
     kinds: &mut [VertexKind],
     status: &mut [VertexStatus],
 ) -> ChunkTopology {
-    classify_chunk_portable(chunk, slots, kinds, status)
+    classify_chunk_portable(chunk, slots, corners, kinds, status)
 }
 
 #[inline(always)]
 fn classify_chunk_portable(
     chunk: ChunkInputs<'_>,
     mut slots: &mut [[u16; 2]],
+    mut corners: &mut [u32],
     kinds: &mut [VertexKind],
     status: &mut [VertexStatus],
 ) -> ChunkTopology {
@@ -600,16 +684,18 @@ fn classify_chunk_portable(
     for (local, (kind, status)) in kinds.iter_mut().zip(status).enumerate() {
         let v = chunk.start + local;
         let range = chunk.offsets[v]..chunk.offsets[v + 1];
-        let (own, rest) = std::mem::take(&mut slots).split_at_mut(range.len());
+        let (own_slots, rest) = std::mem::take(&mut slots).split_at_mut(range.len());
         slots = rest;
+        let (own_corners, rest) = std::mem::take(&mut corners).split_at_mut(range.len());
+        corners = rest;
         let vertex_out = VertexOut {
-            corner_slots: own,
+            corners: own_corners,
+            corner_slots: own_slots,
             kind,
             status,
         };
         classify_vertex(
             v as u32,
-            &chunk.corners[range.clone()],
             &chunk.ring[range],
             &mut uses,
             &mut fans,
@@ -626,14 +712,13 @@ fn classify_chunk_portable(
 #[inline(always)]
 fn classify_vertex(
     v: u32,
-    corners: &[u32],
     ring: &[u64],
     uses: &mut Vec<EdgeUse>,
     fans: &mut Vec<u32>,
     mut vertex_out: VertexOut<'_>,
     out: &mut ChunkTopology,
 ) {
-    if corners.is_empty() {
+    if ring.is_empty() {
         out.neighbor_counts.push(0);
         *vertex_out.kind = VertexKind::Isolated;
         *vertex_out.status = VertexStatus::ISOLATED;
@@ -846,7 +931,11 @@ mod tests {
         assert!(t.counts().is_oriented_manifold());
         assert!(t.vertex_kinds().iter().all(|k| *k == VertexKind::Interior));
         assert_eq!(t.neighbors(0), &[1, 2, 3]);
-        assert_eq!(t.corners(0), &[0, 3, 9]);
+        // Fan order from the corner after neighbour 1: face 0 (1 -> 2), face 3 (2 -> 3), face
+        // 1 (3 -> 1); slots are positions in the neighbour list.
+        assert_eq!(t.corners(0), &[0, 9, 3]);
+        assert_eq!(t.corner_slots(0), &[[1, 0], [2, 1], [0, 2]]);
+        assert!(t.is_fan_ordered(0));
     }
 
     #[test]
@@ -934,12 +1023,16 @@ mod tests {
         usize,
     );
 
-    /// Classifies one vertex by the fast path (`fast`) or the general one.
+    /// Classifies one vertex by the fast path (`fast`) or the general one. The slots come back
+    /// in the input's corner order (the fast path's fan order undone), after checking that the
+    /// fast path left the corners in fan order.
     fn classify(v: u32, ring: &[u64], fast: bool) -> Classified {
         let mut slots = vec![[0u16; 2]; ring.len()];
+        let mut corners: Vec<u32> = (0..ring.len() as u32).collect();
         let (mut kind, mut status) = (VertexKind::Isolated, VertexStatus::ISOLATED);
         let mut out = ChunkTopology::default();
         let mut vertex_out = VertexOut {
+            corners: &mut corners,
             corner_slots: &mut slots,
             kind: &mut kind,
             status: &mut status,
@@ -951,6 +1044,23 @@ mod tests {
             classify_general(v, ring, &mut uses, &mut fans, &mut vertex_out, &mut out);
             true
         };
+        if fast && hit {
+            let k = slots.len();
+            assert_eq!(
+                slots[0][1], 0,
+                "the fan starts after the smallest neighbour"
+            );
+            for t in 0..k {
+                assert_eq!(slots[t][1], slots[(t + k - 1) % k][0], "fan order at {t}");
+            }
+            let mut input_order = vec![[0u16; 2]; k];
+            for (&c, &slot) in corners.iter().zip(&slots) {
+                input_order[c as usize] = slot;
+            }
+            slots = input_order;
+        } else {
+            assert!(corners.iter().copied().eq(0..ring.len() as u32));
+        }
         (hit, out.neighbors, slots, kind, status, out.edges)
     }
 

@@ -22,7 +22,7 @@ use crate::engine::mesh::{Topology, TriMesh, VertexKind};
 use crate::engine::operators::directions::{DirectionFit, TensorFitter};
 use crate::engine::operators::face_terms::{FaceTerms, face_terms};
 use crate::engine::operators::lanes::{
-    self, GroupOutput, LanePlan, PassInputs, group_curvatures, lane_valence,
+    self, GroupOutput, LanePlan, MAX_LANE_VALENCE, PassInputs, group_curvatures, lane_valence,
 };
 use crate::engine::operators::laplacian::{
     CsrMatrix, unfilled_pattern, write_laplacian_row_and_columns,
@@ -284,7 +284,14 @@ pub(super) fn curvature_pass_with(
                 for (lane, &member) in group.iter().enumerate() {
                     match group_out.record(lane) {
                         Some(record) => {
-                            writer.write(member as usize, record, group_out.weights(lane, valence))
+                            let mut sorted = [0.0; MAX_LANE_VALENCE];
+                            let weights = if writer.rows.is_some() {
+                                let slots = topology.corner_slots(member as usize);
+                                group_out.sorted_weights(lane, slots, &mut sorted)
+                            } else {
+                                &[]
+                            };
+                            writer.write(member as usize, record, weights.iter().copied())
                         }
                         None => scalar(member as usize, &mut writer),
                     }
@@ -461,10 +468,11 @@ pub(super) fn vertex(
 
         if params.principal_directions {
             let mut fitter = TensorFitter::new(n, h, params.direction_fit);
-            let edges = scratch.edges.iter().zip(&scratch.edge_len2);
-            for ((edge, &len2), &w) in edges.zip(&scratch.weights) {
+            // In the topology's sum order, as the lane kernel sums.
+            for p in topology.neighbor_sum_order(v) {
+                let (edge, len2) = (&scratch.edges[p], scratch.edge_len2[p]);
                 // Eq. (12)'s quadrature weight (cot a + cot b) |x_i - x_j|^2 / 8.
-                let weight = 0.25 * w * len2;
+                let weight = 0.25 * scratch.weights[p] * len2;
                 fitter.add_edge_with_len2(edge, len2, params.direction_fit.weight(weight));
             }
             let fit = fitter.solve(params.direction_fit);

@@ -5,13 +5,19 @@
 //! values (lane `l` holds the `l`-th vertex of the group), so one instruction does four
 //! vertices' work and four dependency chains run side by side. The compiler packs the
 //! `[f64; 4]` lanes into AVX registers (the group function is compiled a second time with AVX2
-//! enabled and chosen at run time). Measured (README, Speed): about 2,500 instructions per
-//! vertex for the pass, 10 to 15 % less time; each corner's operands are still gathered lane by
-//! lane from scalar loads.
+//! enabled and chosen at run time). Measured (README, Speed): about 2,000 instructions per
+//! vertex for the pass, 10 to 15 % less time than one vertex at a time.
+//!
+//! **Fan order.** The topology stores a closed fan's corners in fan order (corner `t`'s
+//! previous vertex is corner `t - 1`'s next one), so the ring's edges are computed once per
+//! corner's next vertex, and a corner's two edges sit at ring positions `t` and `t - 1`, the
+//! same in all four lanes: the fan loop reads them as whole vectors. Only each face's terms are
+//! still gathered lane by lane from scalar loads.
 //!
 //! **Bit for bit the scalar pass.** Every lane performs the scalar pass's operations on the same
 //! operands in the same order: the same corner order ([`Topology::corners`]), the same neighbour
-//! order, the same expressions, no fused multiply-add; branches become selects of values computed
+//! order ([`Topology::neighbor_sum_order`]: around the fan), the same expressions, no fused
+//! multiply-add; branches become selects of values computed
 //! both ways. So a vertex gets the same bits whichever path computes it, on every processor (a
 //! test compares both paths on every vertex of several meshes). Two details make the selects
 //! exact: masked-off samples of the direction fit add `+0.0`, the identity on sums that start at
@@ -28,7 +34,7 @@
 use std::f64::consts::TAU;
 
 use crate::engine::geometry::AreaKind;
-use crate::engine::mesh::{Topology, TriMesh, VertexKind};
+use crate::engine::mesh::{Topology, TriMesh};
 use crate::engine::operators::curvature::{CurvatureParams, VertexRecord};
 use crate::engine::operators::directions::DirectionFit;
 use crate::engine::operators::face_terms::FaceTerms;
@@ -135,9 +141,10 @@ pub(super) struct GroupOutput {
     e1: Lanes3,
     e2: Lanes3,
     status: [VertexStatus; LANES],
-    /// `weights[p][l]`: `L`'s edge weight `w_ij` of lane `l`'s `p`-th neighbour (in
-    /// `Topology::neighbors` order), as [`super::ring::RingScratch::weights`].
-    weights: [[f64; LANES]; MAX_LANE_VALENCE],
+    /// `weights[t].0[l]`: `L`'s edge weight `w_ij` of lane `l`'s edge `t` in fan order (to
+    /// corner `t`'s next vertex), as [`super::ring::RingScratch::weights`] holds it for that
+    /// neighbour.
+    weights: [Lanes; MAX_LANE_VALENCE],
 }
 
 impl Default for GroupOutput {
@@ -155,7 +162,7 @@ impl Default for GroupOutput {
             e1: [Lanes::ZERO; 3],
             e2: [Lanes::ZERO; 3],
             status: [VertexStatus::OK; LANES],
-            weights: [[0.0; LANES]; MAX_LANE_VALENCE],
+            weights: [Lanes::ZERO; MAX_LANE_VALENCE],
         }
     }
 }
@@ -180,11 +187,19 @@ impl GroupOutput {
         })
     }
 
-    /// Lane `l`'s edge weights, for a ring of `valence` neighbours, read lazily (nothing is
-    /// copied when the pass writes no `L`).
+    /// Lane `l`'s edge weights in `Topology::neighbors` order, given the vertex's corner
+    /// slots (in fan order), written to `sorted`; returns the filled part.
     #[inline(always)]
-    pub fn weights(&self, lane: usize, valence: usize) -> impl Iterator<Item = f64> + '_ {
-        self.weights[..valence].iter().map(move |w| w[lane])
+    pub fn sorted_weights<'s>(
+        &self,
+        lane: usize,
+        slots: &[[u16; 2]],
+        sorted: &'s mut [f64; MAX_LANE_VALENCE],
+    ) -> &'s [f64] {
+        for (w, &[next, _]) in self.weights.iter().zip(slots) {
+            sorted[next as usize] = w.0[lane];
+        }
+        &sorted[..slots.len()]
     }
 }
 
@@ -198,8 +213,7 @@ pub(super) fn lanes_apply(params: &CurvatureParams) -> bool {
 #[inline]
 pub(super) fn lane_valence(topology: &Topology, v: usize) -> Option<usize> {
     let valence = topology.neighbors(v).len();
-    let eligible = topology.vertex_kind(v) == VertexKind::Interior
-        && topology.vertex_status()[v].is_ok()
+    let eligible = topology.is_fan_ordered(v)
         && topology.corners(v).len() == valence
         && (MIN_LANE_VALENCE..=MAX_LANE_VALENCE).contains(&valence);
     eligible.then_some(valence)
@@ -302,32 +316,40 @@ fn group_curvatures_portable(
     let slots: [&[[u16; 2]]; LANES] = vertices.map(|v| &topology.corner_slots(v)[..valence]);
     let x: Lanes3 = std::array::from_fn(|c| Lanes::from_fn(|l| positions[vertices[l]][c]));
 
-    // The ring: x_j - x_i and |x_j - x_i|^2 per neighbour (ring_sums' first loops).
+    // The ring in fan order: `edges[t] = x_j - x_i` and `edge_len2[t] = |x_j - x_i|^2` for
+    // corner t's next vertex j (ring_sums' first loops). Corner t's previous vertex is corner
+    // t - 1's next one (the corners are in fan order), so the fan loop below finds both of a
+    // corner's edges at fixed positions, the same for all four lanes.
     let mut edges = [[Lanes::ZERO; 3]; MAX_LANE_VALENCE];
     let mut edge_len2 = [Lanes::ZERO; MAX_LANE_VALENCE];
-    for p in 0..valence {
-        let neighbor: [&[f64; 3]; LANES] =
-            std::array::from_fn(|l| &positions[neighbors[l][p] as usize]);
+    for t in 0..valence {
+        let mut neighbor = [&positions[0]; LANES];
+        for l in 0..LANES {
+            let [next_slot, prev_slot] = slots[l][t];
+            debug_assert_eq!(prev_slot, slots[l][(t + valence - 1) % valence][0]);
+            neighbor[l] = &positions[neighbors[l][next_slot as usize] as usize];
+        }
         let edge: Lanes3 = std::array::from_fn(|c| Lanes::from_fn(|l| neighbor[l][c]) - x[c]);
-        edge_len2[p] = dot(&edge, &edge);
-        edges[p] = edge;
+        edge_len2[t] = dot(&edge, &edge);
+        edges[t] = edge;
     }
 
-    // The fan, corner by corner in each vertex's corner order (ring_sums' face loop and the
-    // visit of `curvature::vertex`).
+    // The fan, corner by corner (ring_sums' face loop and the visit of `curvature::vertex`).
+    // `weights[t]`: L's weight of edge t, its two faces' halves added as ring_sums adds them.
     let weights = &mut out.weights;
-    *weights = [[0.0; LANES]; MAX_LANE_VALENCE];
+    for w in &mut weights[..valence] {
+        *w = Lanes::ZERO;
+    }
+    let half = Lanes::splat(0.5);
     let mut area = Lanes::ZERO;
     let mut turn = LaneAngleSum::new();
     let mut face_normal_sum = [Lanes::ZERO; 3];
     let mut edge_len2_sum = Lanes::ZERO;
     let mut touches_degenerate = [false; LANES];
     for t in 0..valence {
+        let before = if t == 0 { valence - 1 } else { t - 1 };
         let mut cot = [Lanes::ZERO; 3];
         let mut double_area = Lanes::ZERO;
-        let mut next = [Lanes::ZERO; 3];
-        let mut prev = [Lanes::ZERO; 3];
-        let (mut len2_next, mut len2_prev) = (Lanes::ZERO, Lanes::ZERO);
         for l in 0..LANES {
             let corner = corners[l][t] as usize;
             let k = corner % 3;
@@ -338,31 +360,27 @@ fn group_curvatures_portable(
             cot[1].0[l] = terms.cot[k1];
             cot[2].0[l] = terms.cot[k2];
             double_area.0[l] = terms.double_area();
-            let [next_slot, prev_slot] = slots[l][t].map(usize::from);
-            for c in 0..3 {
-                next[c].0[l] = edges[next_slot][c].0[l];
-                prev[c].0[l] = edges[prev_slot][c].0[l];
-            }
-            len2_next.0[l] = edge_len2[next_slot].0[l];
-            len2_prev.0[l] = edge_len2[prev_slot].0[l];
-            // The edge to the next vertex is opposite corner k + 2, the one to the previous
-            // vertex opposite corner k + 1.
-            weights[next_slot][l] += 0.5 * terms.cot[k2];
-            weights[prev_slot][l] += 0.5 * terms.cot[k1];
         }
+        let (next, prev) = (&edges[t], &edges[before]);
+        let (len2_next, len2_prev) = (edge_len2[t], edge_len2[before]);
+        // The edge to the next vertex is opposite corner k + 2, the one to the previous vertex
+        // opposite corner k + 1.
+        weights[t] = weights[t] + half * cot[2];
+        weights[before] = weights[before] + half * cot[1];
         turn.add_cotangent(cot[0]);
         area = area + corner_areas(params.ring.area, &cot, double_area, len2_next, len2_prev);
-        let normal = cross3(&next, &prev);
+        let normal = cross3(next, prev);
         face_normal_sum = std::array::from_fn(|c| face_normal_sum[c] + normal[c]);
         edge_len2_sum = edge_len2_sum + (len2_next + len2_prev);
     }
 
-    // (L x)_i = sum_j w_ij (x_i - x_j), per neighbour.
+    // (L x)_i = sum_j w_ij (x_i - x_j), per neighbour, around the fan (the topology's sum
+    // order).
     let mut laplacian = [Lanes::ZERO; 3];
-    for p in 0..valence {
-        let minus_w = -Lanes(weights[p]);
+    for t in 0..valence {
+        let minus_w = -weights[t];
         for c in 0..3 {
-            laplacian[c] = laplacian[c] + minus_w * edges[p][c];
+            laplacian[c] = laplacian[c] + minus_w * edges[t][c];
         }
     }
     let angle_sum = turn.totals();
@@ -459,7 +477,7 @@ struct LaneFrame {
 fn principal_frame(
     edges: &[Lanes3; MAX_LANE_VALENCE],
     edge_len2: &[Lanes; MAX_LANE_VALENCE],
-    weights: &[[f64; LANES]; MAX_LANE_VALENCE],
+    weights: &[Lanes; MAX_LANE_VALENCE],
     valence: usize,
     normal: &Lanes3,
     mean: Lanes,
@@ -480,7 +498,7 @@ fn principal_frame(
     let mut rhs = [zero; 2];
     for p in 0..valence {
         let (edge, len2) = (&edges[p], edge_len2[p]);
-        let weight = Lanes::splat(0.25) * Lanes(weights[p]) * len2;
+        let weight = Lanes::splat(0.25) * weights[p] * len2;
         let tilt = Lanes::splat(-2.0) / len2;
         let kappa = dot(edge, normal) * tilt;
         let w = weight.map(|w| w.max(0.0));

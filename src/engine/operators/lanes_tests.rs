@@ -7,7 +7,7 @@ use crate::engine::operators::curvature::{
 };
 use crate::engine::operators::face_terms::face_terms;
 use crate::engine::operators::lanes::{
-    GroupOutput, LANES, LanePlan, PassInputs, group_curvatures, lane_valence,
+    GroupOutput, LANES, LanePlan, MAX_LANE_VALENCE, PassInputs, group_curvatures, lane_valence,
 };
 use crate::engine::operators::laplacian::{CsrMatrix, laplacian_pattern};
 use crate::engine::operators::ring::RingScratch;
@@ -199,7 +199,11 @@ fn kernel_against_scalar(mesh: &TriMesh, params: &CurvatureParams) -> (usize, us
                 "vertex {member}"
             );
             assert_eq!(
-                bits(&out.weights(lane, valence).collect::<Vec<_>>()),
+                bits(out.sorted_weights(
+                    lane,
+                    topology.corner_slots(member),
+                    &mut [0.0; MAX_LANE_VALENCE]
+                )),
                 bits(&scratch.weights),
                 "vertex {member}: weights"
             );

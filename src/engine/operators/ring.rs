@@ -166,9 +166,10 @@ pub fn ring_sums<const N: usize>(
             edge_len2: corner_len2,
         });
     }
-    // (L x)_i = sum_j w_ij (x_i - x_j).
-    for (edge, &w) in edges.iter().zip(weights.iter()) {
-        axpy(&mut sums.laplacian, -w, edge);
+    // (L x)_i = sum_j w_ij (x_i - x_j), in the topology's sum order (around the fan where the
+    // corners are in fan order, as the lane kernel sums).
+    for p in topology.neighbor_sum_order(v) {
+        axpy(&mut sums.laplacian, -weights[p], &edges[p]);
     }
     sums.angle_sum = turn.total();
     sums
