@@ -146,6 +146,13 @@ def main():
           f"normals {igl['normals_s']:.3f} s, gaussian {igl['gaussian_s']:.3f} s"
           + (f", principal_curvature {igl['principal_s']:.1f} s" if "principal_s" in igl else ""))
     print()
+    mesh_mib = last["beltrami"]["mesh_bytes"] / 2**20
+    print("Peak heap on the same mesh (the most bytes a stage had in use beyond those before it, "
+          f"its outputs included), against the mesh's positions and faces ({mesh_mib:.1f} MiB):")
+    for key in ["topology", "vertex_curvatures_and_laplacian", "full_set", "full_analysis"]:
+        peak = last["beltrami"]["parallel"][f"{key}_peak_heap_bytes"] / 2**20
+        print(f"- {key}: {peak:.1f} MiB, {peak / mesh_mib:.1f}x the mesh")
+    print()
     print(f"Whole process on sphere level {level} OBJ: beltrami {whole['beltrami_s']:.2f} s "
           f"(peak {whole['beltrami_peak_rss_mib']:.0f} MiB; {whole['beltrami_stages']}; "
           f"{whole['output_bytes'] / 1e6:.0f} MB JSON) vs libigl+Python {whole['libigl_python_s']:.2f} s "

@@ -12,10 +12,17 @@
 //! topology, the per-vertex pass and the summary, no `L`).
 //! `--only STAGE` times one stage alone (for `perf`), `--runs N` takes the best of N (5),
 //! `--threads N` runs with N threads only (0: all cores).
+//! Each stage also reports its **peak heap**: the most bytes it had in use beyond those in use
+//! before it (counted by this binary's allocator), its outputs included (for `weld` and
+//! `full_analysis` also the copy of the mesh they consume), against the mesh's own positions
+//! and faces.
 //! `benches/compare_libigl.py` runs it next to libigl, `benches/service_bench.py` next to the
 //! CLI and the HTTP service; the criterion benchmark (`cargo bench --bench curvature`) gives
 //! the same stages with statistics.
 
+use std::alloc::{GlobalAlloc, Layout};
+use std::sync::atomic::AtomicUsize;
+use std::sync::atomic::Ordering::Relaxed;
 use std::time::{Duration, Instant};
 
 use beltrami::engine::TriMesh;
@@ -39,10 +46,79 @@ use beltrami::service::jobs::compute::{
 };
 
 /// The binary's allocator, so that stages are timed as the CLI and the service run them: the
-/// system allocator, or with `BELTRAMI_LARGE_PAGES=1` large arrays on huge pages.
+/// system allocator, or with `BELTRAMI_LARGE_PAGES=1` large arrays on huge pages; wrapped to
+/// count the bytes in use (two relaxed atomic adds per allocation, next to nothing here: the
+/// stages allocate few, large blocks).
 #[cfg(target_os = "linux")]
 #[global_allocator]
-static ALLOCATOR: beltrami::large_pages::LargePageAlloc = beltrami::large_pages::LargePageAlloc;
+static ALLOCATOR: Counting<beltrami::large_pages::LargePageAlloc> =
+    Counting(beltrami::large_pages::LargePageAlloc);
+#[cfg(not(target_os = "linux"))]
+#[global_allocator]
+static ALLOCATOR: Counting<std::alloc::System> = Counting(std::alloc::System);
+
+/// Heap bytes in use, and their high-water mark since [`PeakHeap::start`].
+static HEAP_IN_USE: AtomicUsize = AtomicUsize::new(0);
+static HEAP_PEAK: AtomicUsize = AtomicUsize::new(0);
+
+/// A global allocator that counts the bytes `A` has handed out and not taken back.
+struct Counting<A>(A);
+
+impl<A> Counting<A> {
+    fn grew(&self, bytes: usize) {
+        let now = HEAP_IN_USE.fetch_add(bytes, Relaxed) + bytes;
+        HEAP_PEAK.fetch_max(now, Relaxed);
+    }
+}
+
+// SAFETY: every call is forwarded to `A` unchanged; the counters only observe sizes.
+unsafe impl<A: GlobalAlloc> GlobalAlloc for Counting<A> {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        // SAFETY: the caller's contract, passed on.
+        let p = unsafe { self.0.alloc(layout) };
+        if !p.is_null() {
+            self.grew(layout.size());
+        }
+        p
+    }
+    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
+        // SAFETY: as above.
+        let p = unsafe { self.0.alloc_zeroed(layout) };
+        if !p.is_null() {
+            self.grew(layout.size());
+        }
+        p
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        // SAFETY: as above.
+        unsafe { self.0.dealloc(ptr, layout) };
+        HEAP_IN_USE.fetch_sub(layout.size(), Relaxed);
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        // SAFETY: as above.
+        let p = unsafe { self.0.realloc(ptr, layout, new_size) };
+        if !p.is_null() {
+            HEAP_IN_USE.fetch_sub(layout.size(), Relaxed);
+            self.grew(new_size);
+        }
+        p
+    }
+}
+
+/// The largest number of heap bytes a stage had in use beyond those in use when it started
+/// (its outputs, while alive, included).
+struct PeakHeap(usize);
+
+impl PeakHeap {
+    fn start() -> Self {
+        let now = HEAP_IN_USE.load(Relaxed);
+        HEAP_PEAK.store(now, Relaxed);
+        Self(now)
+    }
+    fn extra_bytes(&self) -> usize {
+        HEAP_PEAK.load(Relaxed).saturating_sub(self.0)
+    }
+}
 
 /// Seconds the calling thread has spent on a CPU (Linux `schedstat`), or `None` elsewhere.
 fn thread_cpu_seconds() -> Option<f64> {
@@ -94,6 +170,8 @@ fn read_file(path: &str) -> TriMesh {
     TriMesh::new(mesh.positions, mesh.triangles).unwrap_or_else(|e| panic!("{path}: {e}"))
 }
 
+const MIB: f64 = (1u64 << 20) as f64;
+
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let file = args
@@ -130,6 +208,8 @@ fn main() {
         }
     });
     let n = mesh.vertex_count();
+    // What the mesh itself occupies: f64 positions and u32 triangles.
+    let mesh_bytes = std::mem::size_of_val(mesh.positions()) + std::mem::size_of_val(mesh.faces());
     let topology = Topology::new(&mesh);
     let params = CurvatureParams::default();
     let vertices = vertex_curvatures(&mesh, &topology, &params);
@@ -149,7 +229,9 @@ fn main() {
             let mut stages = Vec::new();
             let mut stage = |name: &'static str, time: &mut dyn FnMut() -> f64| {
                 if only.as_deref().is_none_or(|o| o == name) {
-                    stages.push((name, time()));
+                    let peak = PeakHeap::start();
+                    let seconds = time();
+                    stages.push((name, seconds, peak.extra_bytes()));
                 }
             };
             stage("weld", &mut || {
@@ -248,26 +330,33 @@ fn main() {
             .map(|(label, threads, stages)| {
                 let fields: Vec<String> = stages
                     .iter()
-                    .map(|(k, t)| format!("\"{k}_s\":{t}"))
+                    .map(|(k, t, peak)| format!("\"{k}_s\":{t},\"{k}_peak_heap_bytes\":{peak}"))
                     .collect();
                 format!("\"{label}\":{{\"threads\":{threads},{}}}", fields.join(","))
             })
             .collect();
         println!(
-            "{{\"vertices\":{n},\"faces\":{},{}}}",
+            "{{\"vertices\":{n},\"faces\":{},\"mesh_bytes\":{mesh_bytes},{}}}",
             mesh.face_count(),
             modes.join(",")
         );
         return;
     }
-    println!("{n} vertices, {} faces, best of {runs}", mesh.face_count());
+    println!(
+        "{n} vertices, {} faces, best of {runs}; peak heap: the most bytes a stage had in use \
+         beyond those before it, against the mesh's positions and faces ({:.1} MiB)",
+        mesh.face_count(),
+        mesh_bytes as f64 / MIB
+    );
     for (label, threads, stages) in report {
         println!("{label} ({threads} threads):");
-        for (name, t) in stages {
+        for (name, t, peak) in stages {
             println!(
-                "  {name:<20} {:>8.1} ms  {:>6.2} M vertices/s",
+                "  {name:<20} {:>8.1} ms  {:>6.2} M vertices/s  peak heap {:>7.1} MiB ({:.1}x the mesh)",
                 1e3 * t,
-                n as f64 / t / 1e6
+                n as f64 / t / 1e6,
+                peak as f64 / MIB,
+                peak as f64 / mesh_bytes as f64
             );
         }
     }
