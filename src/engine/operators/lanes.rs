@@ -208,14 +208,14 @@ pub(super) fn lanes_apply(params: &CurvatureParams) -> bool {
     params.direction_fit == DirectionFit::Paper
 }
 
-/// The valence of `v` if the lane kernel takes it: interior, no topological flag, a closed fan
-/// of `3..=16` faces.
+/// The valence of `v` if the lane kernel takes it: a closed fan whose corners are in fan order
+/// (interior, no topological flag, 3 to 16 faces, as many neighbours as corners), within the
+/// kernel's valence range (the same bounds today; checked so that they cannot drift apart).
 #[inline]
 pub(super) fn lane_valence(topology: &Topology, v: usize) -> Option<usize> {
     let valence = topology.neighbors(v).len();
-    let eligible = topology.is_fan_ordered(v)
-        && topology.corners(v).len() == valence
-        && (MIN_LANE_VALENCE..=MAX_LANE_VALENCE).contains(&valence);
+    let eligible =
+        topology.is_fan_ordered(v) && (MIN_LANE_VALENCE..=MAX_LANE_VALENCE).contains(&valence);
     eligible.then_some(valence)
 }
 
