@@ -1,14 +1,18 @@
 #!/usr/bin/env python3
-"""Time per implicit smoothing step against SciPy solving the same linear system.
+"""Time per smoothing step, direct against iterative solves, and against SciPy solving the
+same linear system.
 
 For each sphere level (8: 262,146 vertices; 9: 1,048,578) it runs
-`examples/smooth_step_timings` (best of 3: Beltrami's symbolic analysis, numeric Cholesky +
-solve, and one full step with the operators rebuilt), loads the system `A = M + dt L` and
-right-hand side it wrote, and times `scipy.sparse.linalg.factorized(A)` plus the solve of the
-three coordinate columns (best of 3) in the same run. Prints a table; writes
-bench-out/smooth_speed.json.
+`examples/smooth_step_timings` (best of --runs: Beltrami's symbolic analysis, numeric
+Cholesky + solve, conjugate gradients on the same system, one full implicit step with the
+default solver choice and with each solver forced, one anisotropic step with LU and with
+BiCGSTAB, and how far apart the direct and iterative results are), loads the system
+`A = M + dt L` and right-hand side it wrote, and times `scipy.sparse.linalg.factorized(A)`
+plus the solve of the three coordinate columns (best of --scipy-runs) in the same run.
+Prints two tables; writes bench-out/smooth_speed.json.
 
-    python3 benches/smooth_speed.py [--levels 8,9] [--scipy-runs 3] [--scipy-timeout 1800]
+    python3 benches/smooth_speed.py [--levels 8,9] [--runs 3] [--scipy-runs 3]
+                                    [--scipy-timeout 1800]
 
 SciPy runs in a child process with a wall-clock limit per level: where it does not finish,
 the table reports the limit as a lower bound of its time (``> T s``) and the ratios as upper
@@ -71,6 +75,7 @@ def scipy_solve_within(out_dir, n, runs, timeout):
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--levels", default="8,9")
+    ap.add_argument("--runs", type=int, default=3, help="best of N for Beltrami's timings")
     ap.add_argument("--scipy-runs", type=int, default=3, help="best of N SciPy runs")
     ap.add_argument("--scipy-timeout", type=float, default=1800.0,
                     help="seconds per level before SciPy is stopped (reported as a bound)")
@@ -89,8 +94,8 @@ def main():
     for level in [int(x) for x in args.levels.split(",")]:
         out_dir = os.path.join(OUT, f"smooth_system_{level}")
         os.makedirs(out_dir, exist_ok=True)
-        ours = json.loads(subprocess.run([exe, str(level), out_dir], check=True,
-                                         capture_output=True, text=True).stdout)
+        ours = json.loads(subprocess.run([exe, str(level), out_dir, "--runs", str(args.runs)],
+                                         check=True, capture_output=True, text=True).stdout)
         t_scipy, residual, finished = scipy_solve_within(
             out_dir, ours["vertices"], args.scipy_runs, args.scipy_timeout
         )
@@ -111,6 +116,20 @@ def main():
               f"({r['symbolic_s']:.3f} + {r['factor_solve_s']:.3f}) | {r['full_step_s']:.3f} s | "
               f"{bound}{r['scipy_s']:.3f} s | {less}{r['ratio_linear_algebra']:.3f}x | "
               f"{less}{r['ratio_full_step']:.3f}x |")
+    print()
+    print("One step, direct (Cholesky / LU) against iterative (CG / BiCGSTAB), best of "
+          f"{rows[0]['runs']}; apart: the largest distance between the two results")
+    print("| vertices | implicit direct | iterative [CG iterations] | speed-up | apart | "
+          "anisotropic direct | iterative [most iterations] | speed-up | apart |")
+    print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    for r in rows:
+        print(f"| {r['vertices']:,} | {r['full_step_direct_s']:.3f} s | "
+              f"{r['full_step_iterative_s']:.3f} s [{r['cg_iterations']}] | "
+              f"{r['full_step_direct_s'] / r['full_step_iterative_s']:.1f}x | "
+              f"{r['implicit_apart_h']:.1e} h | {r['anisotropic_step_direct_s']:.3f} s | "
+              f"{r['anisotropic_step_iterative_s']:.3f} s [{r['anisotropic_iterations']}] | "
+              f"{r['anisotropic_step_direct_s'] / r['anisotropic_step_iterative_s']:.1f}x | "
+              f"{r['anisotropic_apart_h']:.1e} h |")
     with open(os.path.join(OUT, "smooth_speed.json"), "w") as f:
         json.dump(rows, f, indent=2)
 

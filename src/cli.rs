@@ -16,9 +16,10 @@ use clap::{Parser, Subcommand, ValueEnum};
 
 use crate::engine::geometry::AreaKind;
 use crate::engine::io::{FieldLimits, MeshFormat, ReadLimits, sniff};
+use crate::engine::linalg::cg::CgParams;
 use crate::engine::mesh::WeldMode;
 use crate::engine::shapes;
-use crate::engine::smoothing::{Mollifier, SmoothMethod, SmoothParams, WeightParams};
+use crate::engine::smoothing::{MeshSolver, Mollifier, SmoothMethod, SmoothParams, WeightParams};
 use crate::formats::Quantity;
 use crate::formats::json::write_curvature_json;
 use crate::service::jobs::compute::{
@@ -189,6 +190,10 @@ pub struct SmoothArgs {
     /// Welding before smoothing: `exact`, `none` or a distance in mesh units.
     #[arg(long, default_value = "exact", value_parser = parse_weld)]
     pub weld: WeldMode,
+    /// Linear solves: `auto` (factored up to 10,000 welded vertices, iterative above),
+    /// `direct` (sparse Cholesky / LU) or `iterative` (conjugate gradients / BiCGSTAB).
+    #[arg(long, value_enum, default_value_t = SolverArg::Auto)]
+    pub solver: SolverArg,
     /// Print the flow's report and timings to standard error.
     #[arg(long)]
     pub report: bool,
@@ -252,6 +257,13 @@ pub enum MethodArg {
 pub enum MollifierArg {
     Guided,
     Linear,
+}
+
+#[derive(Copy, Clone, Debug, PartialEq, Eq, ValueEnum)]
+pub enum SolverArg {
+    Auto,
+    Direct,
+    Iterative,
 }
 
 #[derive(Copy, Clone, Debug, PartialEq, Eq, ValueEnum)]
@@ -711,6 +723,11 @@ fn smooth(args: &SmoothArgs) -> Result<(), CliError> {
                 ..Default::default()
             },
             straighten_features: args.straighten_features,
+            solver: match args.solver {
+                SolverArg::Auto => MeshSolver::Auto,
+                SolverArg::Direct => MeshSolver::Direct,
+                SolverArg::Iterative => MeshSolver::Iterative(CgParams::default()),
+            },
             ..Default::default()
         },
         weld: args.weld,

@@ -160,6 +160,7 @@ async fn bad_smoothing_requests_are_problems() {
         ("threshold=0", "threshold"),
         ("min_weight=-2", "min_weight"),
         ("mollifier=median", "mollifier"),
+        ("solver=cholesky", "solver"),
         ("preserve_volume=maybe", "preserve_volume"),
         ("quantities=k1", "quantities"),
     ] {
@@ -233,4 +234,44 @@ async fn the_mollifier_parameter_changes_the_anisotropic_result() {
         errors[0] < 0.5 * errors[1],
         "guided, linear: {errors:?} degrees"
     );
+}
+
+/// `solver` reaches the engine, and both kinds of solve give the same surface: a noisy cube
+/// under both flows, factored and iterated, within a millionth of an edge length.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn direct_and_iterative_solvers_give_the_same_surface() {
+    let s = Server::default().await;
+    let noisy = with_normal_noise(&cube(20, 0.5), 0.01, 12);
+    let h = noisy.mean_edge_length();
+    let mut body = Vec::new();
+    write_obj(&mut body, &noisy).unwrap();
+    for method in ["implicit", "anisotropic"] {
+        let mut results = Vec::new();
+        for solver in ["direct", "iterative"] {
+            let r = s
+                .client
+                .post(s.url(&format!("/v1/smooth?method={method}&solver={solver}")))
+                .header(CONTENT_TYPE, "model/obj")
+                .header(ACCEPT, "model/obj")
+                .body(body.clone())
+                .send()
+                .await
+                .unwrap();
+            assert_eq!(r.status(), StatusCode::OK, "{method} {solver}");
+            results.push(read_back(&r.bytes().await.unwrap(), MeshFormat::Obj));
+        }
+        let distance = |p: &[[f64; 3]], q: &[[f64; 3]]| {
+            p.iter()
+                .zip(q)
+                .map(|(a, b)| (0..3).map(|k| (a[k] - b[k]).powi(2)).sum::<f64>().sqrt())
+                .fold(0.0, f64::max)
+                / h
+        };
+        let apart = distance(&results[0], &results[1]);
+        let moved = distance(&results[0], noisy.positions());
+        assert!(
+            apart < 1e-6 && moved > 1e-2,
+            "{method}: apart {apart} h, moved {moved} h"
+        );
+    }
 }

@@ -41,7 +41,8 @@ pub struct CgReport {
     pub relative_residual: f64,
 }
 
-const ROWS: usize = 4096;
+/// Rows per parallel chunk of the vector passes (fixed: it fixes the order of the sums).
+pub(super) const ROWS: usize = 4096;
 
 /// Solves `A x = b` for the `width` columns of `b` (`dimension x width`, row-major); `x` holds
 /// the initial guess and receives the solution. `A` must be symmetric positive definite with a
@@ -56,16 +57,7 @@ pub fn conjugate_gradient(
     let n = a.dimension();
     assert_eq!(b.len(), n * width, "right-hand side shape");
     assert_eq!(x.len(), n * width, "solution shape");
-    let inverse_diagonal: Vec<f64> = (0..n).into_par_iter().map(|r| 1.0 / a.get(r, r)).collect();
-    if let Some(row) = inverse_diagonal
-        .iter()
-        .position(|d| !(*d > 0.0 && d.is_finite()))
-    {
-        return Err(SolveError::NotPositiveDefinite {
-            pivot: row,
-            dimension: n,
-        });
-    }
+    let inverse_diagonal = inverse_diagonal(a, true)?;
     let mut r = vec![0.0; n * width];
     multiply_dot(a, x, x, width, &mut r);
     r.par_iter_mut().zip(b).for_each(|(r, b)| *r = b - *r);
@@ -138,6 +130,27 @@ pub fn conjugate_gradient(
     }
 }
 
+/// The Jacobi preconditioner `1 / A_rr`. Every diagonal entry must be non-zero and, with
+/// `positive`, positive (a symmetric positive definite matrix has a positive diagonal).
+pub(super) fn inverse_diagonal(a: &CsrMatrix, positive: bool) -> Result<Vec<f64>, SolveError> {
+    let n = a.dimension();
+    let inverse: Vec<f64> = (0..n).into_par_iter().map(|r| 1.0 / a.get(r, r)).collect();
+    match inverse
+        .iter()
+        .position(|d| !(d.is_finite() && (*d > 0.0 || (!positive && *d != 0.0))))
+    {
+        Some(row) if positive => Err(SolveError::NotPositiveDefinite {
+            pivot: row,
+            dimension: n,
+        }),
+        Some(row) => Err(SolveError::Singular {
+            step: row,
+            dimension: n,
+        }),
+        None => Ok(inverse),
+    }
+}
+
 /// Sums per-chunk column sums in chunk order (deterministic whatever the thread count).
 fn total(partial: Vec<Vec<f64>>, width: usize) -> Vec<f64> {
     let mut total = vec![0.0; width];
@@ -151,7 +164,13 @@ fn total(partial: Vec<Vec<f64>>, width: usize) -> Vec<f64> {
 
 /// `out = A x` for `width` columns; returns the column dot products `y . (A x)`. The common
 /// widths (1 to 4: scalar fields, vector fields, colours) get a fixed-width loop.
-fn multiply_dot(a: &CsrMatrix, x: &[f64], y: &[f64], width: usize, out: &mut [f64]) -> Vec<f64> {
+pub(super) fn multiply_dot(
+    a: &CsrMatrix,
+    x: &[f64],
+    y: &[f64],
+    width: usize,
+    out: &mut [f64],
+) -> Vec<f64> {
     match width {
         1 => multiply_dot_fixed::<1>(a, x, y, out),
         2 => multiply_dot_fixed::<2>(a, x, y, out),
@@ -286,7 +305,7 @@ fn update(
 }
 
 /// Per-column dot products, summed over fixed row chunks in order (deterministic).
-fn column_dots(u: &[f64], v: &[f64], width: usize) -> Vec<f64> {
+pub(super) fn column_dots(u: &[f64], v: &[f64], width: usize) -> Vec<f64> {
     let partial: Vec<Vec<f64>> = u
         .par_chunks(ROWS * width)
         .zip(v.par_chunks(ROWS * width))

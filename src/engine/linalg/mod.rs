@@ -18,7 +18,9 @@
 //!   `W` break the symmetry. No field flow uses it.
 //! - [`cg::conjugate_gradient`]: Jacobi-preconditioned conjugate gradients for the field
 //!   flows' SPD systems above that size, whose factor would not fit in memory (a 128^3
-//!   volume's would take tens of GB).
+//!   volume's would take tens of GB), and for the mesh's implicit fairing on large meshes.
+//! - [`bicgstab::bicgstab`]: Jacobi-preconditioned BiCGSTAB for the anisotropic mesh flow's
+//!   non-symmetric systems on large meshes (`smoothing::MeshSolver`).
 //!
 //! Right-hand sides are fields of `N`-vectors stored row-major (`[[f64; N]]`, one row per
 //! unknown), or flat row-major slices of a runtime width; every column is solved at once.
@@ -34,6 +36,7 @@ use thiserror::Error;
 
 use crate::engine::operators::laplacian::CsrMatrix;
 
+pub mod bicgstab;
 pub mod cg;
 
 /// Why a sparse solve failed. The flows report it instead of returning a broken mesh.

@@ -234,3 +234,112 @@ fn conjugate_gradients_agree_with_cholesky_and_report_failures() {
         Err(SolveError::NotPositiveDefinite { .. })
     ));
 }
+
+#[test]
+fn bicgstab_agrees_with_lu_and_reports_failures() {
+    use super::bicgstab::bicgstab;
+    use super::cg::CgParams;
+    let mut rng = SplitMix64::new(11);
+    // A non-symmetric, diagonally dominant system (the kind the anisotropic flow solves) and
+    // three right-hand side columns, against sparse LU.
+    let a = banded(300, false, &mut rng);
+    let b: Vec<[f64; 3]> = random_rhs(a.dimension(), &mut rng);
+    let mut direct = b.clone();
+    GeneralSolver::new(&a)
+        .unwrap()
+        .factor(&a.values)
+        .unwrap()
+        .solve(&mut direct)
+        .unwrap();
+    let b = b.as_flattened();
+    let mut x = vec![0.0; b.len()];
+    let report = bicgstab(&a, b, &mut x, 3, &CgParams::default()).unwrap();
+    assert!(
+        report.iterations > 0 && report.relative_residual <= 1e-8,
+        "{report:?}"
+    );
+    let direct = direct.as_flattened();
+    let size = direct.iter().map(|v| v.abs()).fold(0.0, f64::max);
+    let error = x
+        .iter()
+        .zip(direct)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max);
+    assert!(error < 1e-6 * size, "{error} vs {size}");
+    // The anisotropic step's own matrix: M + dt W L on a sphere, weights in [-0.1, 1].
+    let mesh = octahedron_sphere(3);
+    let topology = Topology::new(&mesh);
+    let ring = RingParams::default();
+    let mut weighted = cotan_laplacian(&mesh, &topology, &ring);
+    let areas = crate::engine::operators::laplacian::vertex_areas(&mesh, &topology, &ring);
+    let dt = 0.05;
+    for i in 0..weighted.dimension() {
+        let w = if i % 5 == 0 {
+            -0.1
+        } else {
+            (i % 7) as f64 / 6.0
+        };
+        for k in weighted.row_offsets[i]..weighted.row_offsets[i + 1] {
+            weighted.values[k] *= dt * w;
+            if weighted.columns[k] as usize == i {
+                weighted.values[k] += areas[i];
+            }
+        }
+    }
+    let rhs: Vec<[f64; 3]> = random_rhs(weighted.dimension(), &mut rng);
+    let mut direct = rhs.clone();
+    GeneralSolver::new(&weighted)
+        .unwrap()
+        .factor(&weighted.values)
+        .unwrap()
+        .solve(&mut direct)
+        .unwrap();
+    let mut y = vec![0.0; rhs.len() * 3];
+    bicgstab(
+        &weighted,
+        rhs.as_flattened(),
+        &mut y,
+        3,
+        &CgParams::default(),
+    )
+    .unwrap();
+    let size = direct
+        .as_flattened()
+        .iter()
+        .map(|v| v.abs())
+        .fold(0.0, f64::max);
+    let error = y
+        .iter()
+        .zip(direct.as_flattened())
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max);
+    assert!(error < 1e-6 * size, "{error} vs {size}");
+    // A zero right-hand side converges at once to zero.
+    let mut zero = vec![0.0; b.len()];
+    let report = bicgstab(&a, &vec![0.0; b.len()], &mut zero, 3, &CgParams::default());
+    assert_eq!(report.map(|r| r.iterations), Ok(0));
+    assert!(zero.iter().all(|&v| v == 0.0));
+    // Too few iterations: a typed error.
+    let tight = CgParams {
+        tolerance: 1e-14,
+        max_iterations: 1,
+    };
+    let mut z = vec![0.0; b.len()];
+    assert!(matches!(
+        bicgstab(&a, b, &mut z, 3, &tight),
+        Err(SolveError::NotConverged { iterations: 1, .. })
+    ));
+    // A zero on the diagonal cannot be preconditioned: reported, not divided by.
+    let mut hollow = a.clone();
+    let at = hollow.row_offsets[4]
+        + hollow.columns[hollow.row_offsets[4]..hollow.row_offsets[5]]
+            .iter()
+            .position(|&c| c == 4)
+            .unwrap();
+    hollow.values[at] = 0.0;
+    let mut w = vec![0.0; b.len()];
+    assert!(matches!(
+        bicgstab(&hollow, b, &mut w, 3, &CgParams::default()),
+        Err(SolveError::Singular { step: 4, .. })
+    ));
+}

@@ -6,17 +6,19 @@
 //!
 //! - [`SmoothMethod::Implicit`]: mean curvature flow `dx/dt = -K`, so
 //!   `(M + dt L) x' = M x` with `L` the cotangent stiffness and `M = diag(A_mixed)`; symmetric
-//!   positive definite, solved by sparse Cholesky.
+//!   positive definite, solved by sparse Cholesky or, on large meshes, conjugate gradients.
 //! - [`SmoothMethod::Anisotropic`]: the weighted flow `dx_i/dt = -w_i K_i` with the weights of
-//!   section 6.3 ([`weights`]), so `(M + dt W L) x' = M x`; not symmetric, solved by sparse LU.
+//!   section 6.3 ([`weights`]), so `(M + dt W L) x' = M x`; not symmetric, solved by sparse LU
+//!   or, on large meshes, BiCGSTAB ([`MeshSolver`], [`system`]).
 //!   The classification reads a feature-preserving mollified copy ([`normal_filter`]), its
 //!   edge band is thinned to the crest, and chain vertices move along their feature curve
 //!   ([`feature_curves`]) instead of by `w_i K_i`.
 //!
 //! Units: the time step is given as a multiple of the squared mean edge length of the input
 //! (`dt = time_step * h^2`), and the anisotropic threshold as a multiple of `1 / h`, so the same
-//! parameters act the same on a mesh in millimetres and in metres. The symbolic factorisation is
-//! computed once and reused by every step (the pattern depends on the topology only).
+//! parameters act the same on a mesh in millimetres and in metres. Direct solves compute the
+//! symbolic factorisation once and reuse it in every step (the pattern depends on the topology
+//! only).
 //!
 //! Constraints: fixed vertices (the boundary, by default, and vertices without area) keep their
 //! positions exactly; they are eliminated symmetrically so the isotropic system stays symmetric.
@@ -43,6 +45,7 @@ use crate::engine::operators::ring::RingParams;
 
 use self::feature_curves::{curve_rows, thin_edges};
 use self::normal_filter::{FaceNeighbourhoods, filter_normals, fit_vertices};
+pub use self::system::{AUTO_DIRECT_MAX_VERTICES, MeshSolver, SolverStats};
 use self::system::{FlowSolver, StepSystem};
 use self::volume::VolumeKeeper;
 pub use self::weights::{Mollifier, VertexClass, WeightParams};
@@ -80,6 +83,8 @@ pub struct SmoothParams {
     /// anisotropic classification) with a 1D implicit curvature flow.
     pub straighten_features: bool,
     pub ring: RingParams,
+    /// Direct or iterative solves (default: by the mesh's size).
+    pub solver: MeshSolver,
 }
 
 impl Default for SmoothParams {
@@ -94,6 +99,7 @@ impl Default for SmoothParams {
             weights: WeightParams::default(),
             straighten_features: false,
             ring: RingParams::default(),
+            solver: MeshSolver::Auto,
         }
     }
 }
@@ -156,6 +162,8 @@ pub struct SmoothReport {
     /// Chain vertices of the last anisotropic step, moved by the polyline flow along their
     /// feature curve instead of the weighted mean curvature flow.
     pub chain_vertices: usize,
+    /// What the linear solves took (iterative solves, their most iterations, fallbacks).
+    pub solver: SolverStats,
 }
 
 /// The smoothed positions, in the order of the input mesh's vertices, and the report.
@@ -181,6 +189,11 @@ fn validate(params: &SmoothParams) -> Result<(), SmoothError> {
             "mollify must be a finite number >= 0, got {}",
             w.mollify
         )));
+    }
+    if let MeshSolver::Iterative(cg) = params.solver
+        && !(cg.tolerance.is_finite() && cg.tolerance > 0.0)
+    {
+        return Err(bad("solver tolerance", cg.tolerance));
     }
     if !(w.min_weight.is_finite() && (-1.0..=1.0).contains(&w.min_weight)) {
         return Err(SmoothError::Parameter(format!(
@@ -217,7 +230,8 @@ pub fn smooth_surface(
     };
 
     let mut laplacian = laplacian_pattern(topology);
-    let solver = FlowSolver::new(&laplacian, params.method).map_err(solve_error(0))?;
+    let solver =
+        FlowSolver::new(&laplacian, params.method, params.solver).map_err(solve_error(0))?;
     let mut current = mesh.clone();
     let keeper = params
         .preserve_volume
@@ -300,6 +314,7 @@ pub fn smooth_surface(
             .progress((step + 1) as f64 / (steps as f64 + params.straighten_features as u8 as f64));
     }
     report.fixed_vertices = fixed.iter().filter(|&&f| f).count();
+    report.solver = solver.stats();
     if !classes.is_empty() {
         let mut counts = [0; 3];
         for c in &classes {

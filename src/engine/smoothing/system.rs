@@ -4,10 +4,22 @@
 //! solves `(M + dt S L) x' = M x`. Fixed vertices `F` keep `x'_j = x_j`: their rows become
 //! identity rows and their columns move to the right-hand side,
 //! `rhs_i = M_ii x_i - dt s_i sum_{j in F} L_ij x_j`, which keeps the implicit system symmetric
-//! positive definite (Cholesky) and the anisotropic one square and well posed (LU).
+//! positive definite (Cholesky or conjugate gradients) and the anisotropic one square and well
+//! posed (LU or BiCGSTAB).
+//!
+//! The iterative solvers solve for the step's displacement `d = x' - x`, from `d = 0`:
+//! `A d = rhs - A x`. Their tolerance is then relative to the step's motion, not to the
+//! positions' distance from the origin, so a mesh far from the origin is solved as accurately
+//! as the same mesh at it, and a surface that does not move (a flat region, a clean cube under
+//! the anisotropic flow) gets exactly `d = 0`.
+
+use std::sync::OnceLock;
+use std::sync::atomic::{AtomicUsize, Ordering::Relaxed};
 
 use rayon::prelude::*;
 
+use crate::engine::linalg::bicgstab::bicgstab;
+use crate::engine::linalg::cg::{CgParams, conjugate_gradient};
 use crate::engine::linalg::{GeneralSolver, SolveError, SymmetricSolver};
 use crate::engine::operators::laplacian::CsrMatrix;
 use crate::engine::parallel::{VERTEX_CHUNK, split_rows_mut};
@@ -15,24 +27,157 @@ use crate::engine::parallel::{VERTEX_CHUNK, split_rows_mut};
 use super::SmoothMethod;
 use super::feature_curves::CurveRow;
 
-/// The symbolic factorisations for one topology, made once and reused by every step.
+/// How the flows solve their linear systems.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub enum MeshSolver {
+    /// Direct up to [`AUTO_DIRECT_MAX_VERTICES`] vertices, iterative above; an iterative solve
+    /// that fails (no convergence within its iterations, a breakdown) is done again directly.
+    #[default]
+    Auto,
+    /// Sparse Cholesky (the symmetric systems) and LU (the anisotropic ones): exact to
+    /// rounding, but their time and memory grow much faster than the mesh (a million-vertex
+    /// sphere's Cholesky takes about 30 s; README, Smoothing speed).
+    Direct,
+    /// Jacobi-preconditioned conjugate gradients (symmetric) and BiCGSTAB (non-symmetric) to a
+    /// relative residual of `tolerance` on the step's displacement; a failure is an error.
+    Iterative(CgParams),
+}
+
+/// Largest mesh (welded vertices) that [`MeshSolver::Auto`] solves directly. Above it the
+/// iterative solves are faster, by more the larger the mesh: on the noisy benchmark spheres
+/// one implicit step took 0.020 s against 0.072 s at 16,386 vertices and 0.061 against 0.356 s
+/// at 65,538, and about the same at 4,098 (README, Smoothing speed); below it both take
+/// milliseconds and the direct solve is exact to rounding.
+pub const AUTO_DIRECT_MAX_VERTICES: usize = 10_000;
+
+/// The iteration [`MeshSolver::Auto`] runs: the default tolerance, and fewer iterations than
+/// [`CgParams::default`] allows, since a failure is redone directly (the benchmark spheres'
+/// solves take 30 to 80).
+const AUTO_ITERATION: CgParams = CgParams {
+    tolerance: 1e-8,
+    max_iterations: 400,
+};
+
+/// The solvers' options for one topology: the symbolic factorisations (made once and reused
+/// by every step) where the solves are direct, or the iteration's options.
 #[derive(Debug)]
 pub struct FlowSolver {
-    symmetric: SymmetricSolver,
-    /// Only for the anisotropic method.
-    general: Option<GeneralSolver>,
+    /// `Some` for iterative solves; `fallback`: a failed iteration is redone directly.
+    iterative: Option<(CgParams, bool)>,
+    /// Analysed on first use where the solves are iterative (only a fallback needs it).
+    symmetric: OnceLock<Result<SymmetricSolver, SolveError>>,
+    general: OnceLock<Result<GeneralSolver, SolveError>>,
+    /// Iterative solves done, the most iterations one took, and those redone directly.
+    iterative_solves: AtomicUsize,
+    most_iterations: AtomicUsize,
+    fallbacks: AtomicUsize,
+}
+
+/// What a flow's solves took, for [`super::SmoothReport`].
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct SolverStats {
+    /// Systems solved by CG or BiCGSTAB.
+    pub iterative_solves: usize,
+    /// The most iterations one of them took.
+    pub most_iterations: usize,
+    /// Iterative solves that failed and were redone directly ([`MeshSolver::Auto`] only).
+    pub direct_fallbacks: usize,
 }
 
 impl FlowSolver {
-    /// Analyses the Laplacian pattern for `method`.
-    pub fn new(pattern: &CsrMatrix, method: SmoothMethod) -> Result<Self, SolveError> {
-        Ok(Self {
-            symmetric: SymmetricSolver::new(pattern)?,
-            general: match method {
-                SmoothMethod::Implicit => None,
-                SmoothMethod::Anisotropic => Some(GeneralSolver::new(pattern)?),
-            },
-        })
+    /// Chooses the solvers for `method` on a mesh with the Laplacian pattern `pattern`, and
+    /// analyses the pattern for the direct ones.
+    pub fn new(
+        pattern: &CsrMatrix,
+        method: SmoothMethod,
+        choice: MeshSolver,
+    ) -> Result<Self, SolveError> {
+        let iterative = match choice {
+            MeshSolver::Direct => None,
+            MeshSolver::Iterative(params) => Some((params, false)),
+            MeshSolver::Auto => {
+                (pattern.dimension() > AUTO_DIRECT_MAX_VERTICES).then_some((AUTO_ITERATION, true))
+            }
+        };
+        Self::with(pattern, method, iterative)
+    }
+
+    /// `iterative`: `None` for direct solves, else the iteration's options and whether a
+    /// failed iteration is redone directly.
+    pub(super) fn with(
+        pattern: &CsrMatrix,
+        method: SmoothMethod,
+        iterative: Option<(CgParams, bool)>,
+    ) -> Result<Self, SolveError> {
+        let solver = Self {
+            iterative,
+            symmetric: OnceLock::new(),
+            general: OnceLock::new(),
+            iterative_solves: AtomicUsize::new(0),
+            most_iterations: AtomicUsize::new(0),
+            fallbacks: AtomicUsize::new(0),
+        };
+        if solver.iterative.is_none() {
+            // Analysed now, so that an unusable pattern fails before the first step.
+            solver.symmetric(pattern)?;
+            if method == SmoothMethod::Anisotropic {
+                solver.general(pattern)?;
+            }
+        }
+        Ok(solver)
+    }
+
+    fn symmetric(&self, pattern: &CsrMatrix) -> Result<&SymmetricSolver, SolveError> {
+        self.symmetric
+            .get_or_init(|| SymmetricSolver::new(pattern))
+            .as_ref()
+            .map_err(Clone::clone)
+    }
+
+    fn general(&self, pattern: &CsrMatrix) -> Result<&GeneralSolver, SolveError> {
+        self.general
+            .get_or_init(|| GeneralSolver::new(pattern))
+            .as_ref()
+            .map_err(Clone::clone)
+    }
+
+    /// What the solves so far took.
+    pub fn stats(&self) -> SolverStats {
+        SolverStats {
+            iterative_solves: self.iterative_solves.load(Relaxed),
+            most_iterations: self.most_iterations.load(Relaxed),
+            direct_fallbacks: self.fallbacks.load(Relaxed),
+        }
+    }
+
+    /// Solves `system x = rhs` in place of `rhs`, with `x0` the current positions (the
+    /// iteration's starting point); `symmetric` picks Cholesky / CG over LU / BiCGSTAB.
+    fn solve(
+        &self,
+        system: &CsrMatrix,
+        symmetric: bool,
+        x0: &[[f64; 3]],
+        rhs: &mut [[f64; 3]],
+    ) -> Result<(), SolveError> {
+        if let Some((params, fallback)) = self.iterative {
+            match solve_displacement(system, symmetric, x0, rhs, &params) {
+                Ok((iterations, solution)) => {
+                    self.iterative_solves.fetch_add(1, Relaxed);
+                    self.most_iterations.fetch_max(iterations, Relaxed);
+                    rhs.copy_from_slice(&solution);
+                    return Ok(());
+                }
+                Err(e) if !fallback => return Err(e),
+                Err(_) => {
+                    self.fallbacks.fetch_add(1, Relaxed);
+                }
+            }
+        }
+        if symmetric {
+            self.symmetric(system)?.factor(&system.values)?.solve(rhs)
+        } else {
+            self.general(system)?.factor(&system.values)?.solve(rhs)
+        }
     }
 
     /// One isotropic step of length `dt` applied to `positions` in place, without changing the
@@ -55,6 +200,42 @@ impl FlowSolver {
         }
         .solve(dt, positions)
     }
+}
+
+/// `x0 + d` with `system d = rhs - system x0`, by CG (`symmetric`) or BiCGSTAB from `d = 0`,
+/// and the iterations taken; a non-finite result is an error.
+fn solve_displacement(
+    system: &CsrMatrix,
+    symmetric: bool,
+    x0: &[[f64; 3]],
+    rhs: &[[f64; 3]],
+    params: &CgParams,
+) -> Result<(usize, Vec<[f64; 3]>), SolveError> {
+    let mut residual = system.multiply(x0);
+    residual
+        .par_iter_mut()
+        .zip(rhs)
+        .for_each(|(r, b)| *r = std::array::from_fn(|k| b[k] - r[k]));
+    let mut displacement = vec![[0.0; 3]; x0.len()];
+    let solve = if symmetric {
+        conjugate_gradient
+    } else {
+        bicgstab
+    };
+    let report = solve(
+        system,
+        residual.as_flattened(),
+        displacement.as_flattened_mut(),
+        3,
+        params,
+    )?;
+    for (row, (d, x)) in displacement.iter_mut().zip(x0).enumerate() {
+        *d = std::array::from_fn(|k| x[k] + d[k]);
+        if !d.iter().all(|c| c.is_finite()) {
+            return Err(SolveError::NonFinite { row });
+        }
+    }
+    Ok((report.iterations, displacement))
 }
 
 /// One step's operators, frozen while the step (and its sub-steps) run: `speeds` are the
@@ -124,11 +305,12 @@ impl StepSystem<'_> {
                 }
             });
         let symmetric = speeds.is_none() && curves.is_none();
-        match (symmetric, &solver.general) {
-            (true, _) => solver.symmetric.factor(&values)?.solve(&mut rhs)?,
-            (false, Some(general)) => general.factor(&values)?.solve(&mut rhs)?,
-            (false, None) => unreachable!("the anisotropic method analyses the LU pattern"),
-        }
+        let system = CsrMatrix {
+            row_offsets: laplacian.row_offsets.clone(),
+            columns: laplacian.columns.clone(),
+            values,
+        };
+        solver.solve(&system, symmetric, positions, &mut rhs)?;
         positions.copy_from_slice(&rhs);
         Ok(())
     }

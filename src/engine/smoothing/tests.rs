@@ -344,6 +344,13 @@ fn bad_parameters_are_reported() {
             },
             ..Default::default()
         },
+        SmoothParams {
+            solver: MeshSolver::Iterative(crate::engine::linalg::cg::CgParams {
+                tolerance: 0.0,
+                max_iterations: 10,
+            }),
+            ..Default::default()
+        },
     ] {
         assert!(matches!(
             smooth_surface(&mesh, &topology, &params, &()),
@@ -377,4 +384,124 @@ fn fixed_operator_is_a_linear_filter() {
     for (a, b) in out.positions.iter().zip(&out_moved.positions) {
         assert!(norm(&sub(&crate::engine::vector::add(a, &shift), b)) < 1e-9);
     }
+}
+
+/// The largest distance between corresponding points, in units of `h`.
+fn max_distance(p: &[[f64; 3]], q: &[[f64; 3]], h: f64) -> f64 {
+    p.iter()
+        .zip(q)
+        .map(|(a, b)| norm(&sub(a, b)))
+        .fold(0.0, f64::max)
+        / h
+}
+
+#[test]
+fn iterative_solves_agree_with_direct_ones() {
+    // Both methods on a noisy sphere and a noisy cube (boundary-free, with chains of edge
+    // vertices: the anisotropic system's feature-curve rows), direct against iterative.
+    use crate::engine::linalg::cg::CgParams;
+    let sphere = with_normal_noise(&octahedron_sphere(4), 0.01, 2);
+    let cube = with_normal_noise(&cube(16, 0.5), 0.01, 3);
+    for mesh in [&sphere, &cube] {
+        let h = mesh.mean_edge_length();
+        for method in [SmoothMethod::Implicit, SmoothMethod::Anisotropic] {
+            let run = |solver| {
+                smooth(
+                    mesh,
+                    &SmoothParams {
+                        method,
+                        steps: 3,
+                        solver,
+                        ..Default::default()
+                    },
+                )
+            };
+            let direct = run(MeshSolver::Direct);
+            let iterative = run(MeshSolver::Iterative(CgParams::default()));
+            assert_eq!(direct.report.solver, SolverStats::default());
+            let stats = iterative.report.solver;
+            // 3 steps, plus the anisotropic method's 3 mollification steps.
+            let solves = if method == SmoothMethod::Implicit {
+                3
+            } else {
+                6
+            };
+            assert_eq!(stats.iterative_solves, solves, "{method:?}: {stats:?}");
+            assert!(stats.most_iterations > 0 && stats.direct_fallbacks == 0);
+            let apart = max_distance(&direct.positions, &iterative.positions, h);
+            assert!(apart < 1e-6, "{method:?}: {apart} h apart");
+            let moved = max_distance(&direct.positions, mesh.positions(), h);
+            assert!(moved > 1e-3, "{method:?}: moved {moved} h");
+        }
+    }
+}
+
+#[test]
+fn auto_solves_large_meshes_iteratively_and_a_failed_iteration_is_redone_or_reported() {
+    // Above the threshold, Auto iterates.
+    let mesh = with_normal_noise(&octahedron_sphere(7), 0.002, 4);
+    assert!(mesh.vertex_count() > AUTO_DIRECT_MAX_VERTICES);
+    let params = SmoothParams {
+        steps: 1,
+        ..Default::default()
+    };
+    let auto = smooth(&mesh, &params);
+    assert_eq!(auto.report.solver.iterative_solves, 1);
+    assert_eq!(auto.report.solver.direct_fallbacks, 0);
+    let direct = smooth(
+        &mesh,
+        &SmoothParams {
+            solver: MeshSolver::Direct,
+            ..params
+        },
+    );
+    let h = mesh.mean_edge_length();
+    let apart = max_distance(&auto.positions, &direct.positions, h);
+    assert!(apart < 1e-6, "{apart} h apart");
+    // An iteration that cannot converge in time is an error when asked for explicitly ...
+    let small = with_normal_noise(&octahedron_sphere(3), 0.01, 5);
+    let hopeless = crate::engine::linalg::cg::CgParams {
+        tolerance: 1e-30,
+        max_iterations: 2,
+    };
+    let strict = smooth_surface(
+        &small,
+        &Topology::new(&small),
+        &SmoothParams {
+            steps: 1,
+            solver: MeshSolver::Iterative(hopeless),
+            ..Default::default()
+        },
+        &(),
+    );
+    assert!(
+        matches!(
+            strict,
+            Err(SmoothError::Solve {
+                source: SolveError::NotConverged { .. },
+                ..
+            })
+        ),
+        "{strict:?}"
+    );
+    // ... and is redone directly where the choice was automatic.
+    let topology = Topology::new(&small);
+    let mut laplacian = laplacian_pattern(&topology);
+    let areas = fill_stiffness_and_mass(&mut laplacian, &small, &topology, &RingParams::default());
+    let fixed = vec![false; small.vertex_count()];
+    let dt = small.mean_edge_length().powi(2);
+    let mollified = |solver: &system::FlowSolver| {
+        let mut positions = small.positions().to_vec();
+        solver
+            .mollify(&laplacian, &areas, &fixed, dt, &mut positions)
+            .unwrap();
+        positions
+    };
+    let falling_back =
+        system::FlowSolver::with(&laplacian, SmoothMethod::Implicit, Some((hopeless, true)))
+            .unwrap();
+    let direct = system::FlowSolver::with(&laplacian, SmoothMethod::Implicit, None).unwrap();
+    assert_eq!(mollified(&falling_back), mollified(&direct));
+    let stats = falling_back.stats();
+    assert_eq!((stats.iterative_solves, stats.direct_fallbacks), (0, 1));
 }

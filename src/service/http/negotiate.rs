@@ -8,12 +8,13 @@ use axum::http::{HeaderMap, StatusCode, header};
 use crate::engine::geometry::AreaKind;
 use crate::engine::io::MeshFormat;
 use crate::engine::io::npy::Layout;
+use crate::engine::linalg::cg::CgParams;
 use crate::engine::mesh::WeldMode;
 use crate::engine::nd::{
     EdgeIndicator, EdgeThreshold, FlowMethod, FlowParams, OperatorUpdate, StoppingFunction,
     ValueScale,
 };
-use crate::engine::smoothing::{Mollifier, SmoothMethod, SmoothParams};
+use crate::engine::smoothing::{MeshSolver, Mollifier, SmoothMethod, SmoothParams};
 use crate::formats::Quantity;
 use crate::service::jobs::compute::{CurvatureJobParams, Representation};
 use crate::service::jobs::fields::{
@@ -459,6 +460,19 @@ pub fn smooth_params(query: &[(String, String)]) -> Result<SmoothJobParams, Prob
             "preserve_volume" => p.preserve_volume = parse_bool(key, value)?,
             "fix_boundary" => p.fix_boundary = parse_bool(key, value)?,
             "straighten_features" => p.straighten_features = parse_bool(key, value)?,
+            "solver" => {
+                p.solver = match value.as_str() {
+                    "auto" => MeshSolver::Auto,
+                    "direct" => MeshSolver::Direct,
+                    "iterative" => MeshSolver::Iterative(CgParams::default()),
+                    _ => {
+                        return Err(Problem::invalid_parameter(
+                            "solver",
+                            format!("expected auto, direct or iterative, got '{value}'"),
+                        ));
+                    }
+                }
+            }
             "weld" => params.weld = parse_weld(value)?,
             other => {
                 return Err(Problem::invalid_parameter(
@@ -466,7 +480,7 @@ pub fn smooth_params(query: &[(String, String)]) -> Result<SmoothJobParams, Prob
                     format!(
                         "unknown query parameter '{other}'; valid: format, method, steps, \
                          time_step, threshold, min_weight, mollify, mollifier, rebuild_operator, \
-                         preserve_volume, fix_boundary, straighten_features, weld"
+                         preserve_volume, fix_boundary, straighten_features, solver, weld"
                     ),
                 ));
             }
