@@ -190,8 +190,9 @@ pub struct SmoothArgs {
     /// Welding before smoothing: `exact`, `none` or a distance in mesh units.
     #[arg(long, default_value = "exact", value_parser = parse_weld)]
     pub weld: WeldMode,
-    /// Linear solves: `auto` (factored up to 10,000 welded vertices, iterative above),
-    /// `direct` (sparse Cholesky / LU) or `iterative` (conjugate gradients / BiCGSTAB).
+    /// Linear solves: `auto` (factored up to 200,000 welded vertices; above, iterative first,
+    /// direct for the rest of the flow once an iteration fails), `direct` (sparse Cholesky /
+    /// LU) or `iterative` (conjugate gradients / BiCGSTAB; slow on irregular meshes).
     #[arg(long, value_enum, default_value_t = SolverArg::Auto)]
     pub solver: SolverArg,
     /// Print the flow's report and timings to standard error.

@@ -14,7 +14,7 @@
 //! the anisotropic flow) gets exactly `d = 0`.
 
 use std::sync::OnceLock;
-use std::sync::atomic::{AtomicUsize, Ordering::Relaxed};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering::Relaxed};
 
 use rayon::prelude::*;
 
@@ -31,7 +31,8 @@ use super::feature_curves::CurveRow;
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub enum MeshSolver {
     /// Direct up to [`AUTO_DIRECT_MAX_VERTICES`] vertices, iterative above; an iterative solve
-    /// that fails (no convergence within its iterations, a breakdown) is done again directly.
+    /// that fails (no convergence within its capped iterations, a breakdown) is done again
+    /// directly, and so is every later solve of the flow.
     #[default]
     Auto,
     /// Sparse Cholesky (the symmetric systems) and LU (the anisotropic ones): exact to
@@ -43,19 +44,22 @@ pub enum MeshSolver {
     Iterative(CgParams),
 }
 
-/// Largest mesh (welded vertices) that [`MeshSolver::Auto`] solves directly. Above it the
-/// iterative solves are faster, by more the larger the mesh: on the noisy benchmark spheres
-/// one implicit step took 0.020 s against 0.072 s at 16,386 vertices and 0.061 against 0.356 s
-/// at 65,538, and about the same at 4,098 (README, Smoothing speed); below it both take
-/// milliseconds and the direct solve is exact to rounding.
-pub const AUTO_DIRECT_MAX_VERTICES: usize = 10_000;
+/// Largest mesh (welded vertices) that [`MeshSolver::Auto`] solves directly. The iterations'
+/// count depends on the mesh's shape, not its size: 29 to 77 on the regular benchmark spheres
+/// at every size, but 100 to 400 on real scans of 40,000 to 60,000 vertices, whose small
+/// triangles make `M + dt L` much worse conditioned (README, Smoothing speed). A direct solve
+/// costs about 35 iterations' time at 60,000 vertices, 160 at 262,000 and 180 at a million,
+/// so below this size the direct solve is the safe choice (real meshes there were up to 20x
+/// slower iterated), and above it the iteration wins unless the mesh needs more than
+/// [`AUTO_ITERATION`]'s cap.
+pub const AUTO_DIRECT_MAX_VERTICES: usize = 200_000;
 
-/// The iteration [`MeshSolver::Auto`] runs: the default tolerance, and fewer iterations than
-/// [`CgParams::default`] allows, since a failure is redone directly (the benchmark spheres'
-/// solves take 30 to 80).
+/// The iteration [`MeshSolver::Auto`] runs: the default tolerance, capped at about the cost of
+/// a direct solve at [`AUTO_DIRECT_MAX_VERTICES`]; the first failure makes every later solve
+/// of the flow direct, so an ill-conditioned mesh pays for one capped attempt only.
 const AUTO_ITERATION: CgParams = CgParams {
     tolerance: 1e-8,
-    max_iterations: 400,
+    max_iterations: 150,
 };
 
 /// The solvers' options for one topology: the symbolic factorisations (made once and reused
@@ -67,6 +71,8 @@ pub struct FlowSolver {
     /// Analysed on first use where the solves are iterative (only a fallback needs it).
     symmetric: OnceLock<Result<SymmetricSolver, SolveError>>,
     general: OnceLock<Result<GeneralSolver, SolveError>>,
+    /// Set by the first failed iteration under a fallback: later solves go direct.
+    iteration_failed: AtomicBool,
     /// Iterative solves done, the most iterations one took, and those redone directly.
     iterative_solves: AtomicUsize,
     most_iterations: AtomicUsize,
@@ -80,7 +86,8 @@ pub struct SolverStats {
     pub iterative_solves: usize,
     /// The most iterations one of them took.
     pub most_iterations: usize,
-    /// Iterative solves that failed and were redone directly ([`MeshSolver::Auto`] only).
+    /// Iterative solves that failed and were redone directly ([`MeshSolver::Auto`] only; after
+    /// the first, the flow's later solves are all direct).
     pub direct_fallbacks: usize,
 }
 
@@ -113,6 +120,7 @@ impl FlowSolver {
             iterative,
             symmetric: OnceLock::new(),
             general: OnceLock::new(),
+            iteration_failed: AtomicBool::new(false),
             iterative_solves: AtomicUsize::new(0),
             most_iterations: AtomicUsize::new(0),
             fallbacks: AtomicUsize::new(0),
@@ -159,7 +167,9 @@ impl FlowSolver {
         x0: &[[f64; 3]],
         rhs: &mut [[f64; 3]],
     ) -> Result<(), SolveError> {
-        if let Some((params, fallback)) = self.iterative {
+        if let Some((params, fallback)) = self.iterative
+            && !self.iteration_failed.load(Relaxed)
+        {
             match solve_displacement(system, symmetric, x0, rhs, &params) {
                 Ok((iterations, solution)) => {
                     self.iterative_solves.fetch_add(1, Relaxed);
@@ -170,6 +180,7 @@ impl FlowSolver {
                 Err(e) if !fallback => return Err(e),
                 Err(_) => {
                     self.fallbacks.fetch_add(1, Relaxed);
+                    self.iteration_failed.store(true, Relaxed);
                 }
             }
         }

@@ -439,7 +439,7 @@ fn iterative_solves_agree_with_direct_ones() {
 #[test]
 fn auto_solves_large_meshes_iteratively_and_a_failed_iteration_is_redone_or_reported() {
     // Above the threshold, Auto iterates.
-    let mesh = with_normal_noise(&octahedron_sphere(7), 0.002, 4);
+    let mesh = with_normal_noise(&octahedron_sphere(8), 0.001, 4);
     assert!(mesh.vertex_count() > AUTO_DIRECT_MAX_VERTICES);
     let params = SmoothParams {
         steps: 1,
@@ -501,6 +501,10 @@ fn auto_solves_large_meshes_iteratively_and_a_failed_iteration_is_redone_or_repo
         system::FlowSolver::with(&laplacian, SmoothMethod::Implicit, Some((hopeless, true)))
             .unwrap();
     let direct = system::FlowSolver::with(&laplacian, SmoothMethod::Implicit, None).unwrap();
+    assert_eq!(mollified(&falling_back), mollified(&direct));
+    let stats = falling_back.stats();
+    assert_eq!((stats.iterative_solves, stats.direct_fallbacks), (0, 1));
+    // After one failure the flow's later solves go direct without another attempt.
     assert_eq!(mollified(&falling_back), mollified(&direct));
     let stats = falling_back.stats();
     assert_eq!((stats.iterative_solves, stats.direct_fallbacks), (0, 1));

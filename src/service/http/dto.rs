@@ -211,11 +211,12 @@ pub struct SmoothQuery {
     /// Anisotropic only: straighten feature curves afterwards with a 1D implicit curvature flow.
     #[param(default = false)]
     pub straighten_features: Option<bool>,
-    /// Linear solves: `auto` factors the systems up to 10,000 welded vertices and solves them
-    /// iteratively above (several times faster on large meshes; the same result to about
-    /// 1e-7 of an edge length; a failed iteration is redone directly); `direct` always factors
-    /// (sparse Cholesky / LU); `iterative` always iterates (Jacobi-preconditioned conjugate
-    /// gradients / BiCGSTAB to a relative residual of 1e-8 on each step's displacement).
+    /// Linear solves: `auto` factors the systems up to 200,000 welded vertices and above tries
+    /// an iteration first (5 to 8x faster on regular meshes, the same result to about 1e-7 of
+    /// an edge length; after a failed iteration, at most 150, the flow solves directly);
+    /// `direct` always factors (sparse Cholesky / LU); `iterative` always iterates
+    /// (Jacobi-preconditioned conjugate gradients / BiCGSTAB to a relative residual of 1e-8 on
+    /// each step's displacement, up to 1000 iterations; slow on irregular meshes).
     #[param(default = "auto", pattern = "^(auto|direct|iterative)$")]
     pub solver: Option<String>,
     /// Welding before smoothing: `exact`, `none` or a distance in mesh units.
