@@ -18,7 +18,9 @@
 use rayon::prelude::*;
 
 use super::SolveError;
-use super::cg::{CgParams, CgReport, ROWS, column_dots, inverse_diagonal, multiply_dot};
+use super::cg::{
+    CgParams, CgReport, ROWS, column_dots, initial_residual, inverse_diagonal, multiply_dot,
+};
 use crate::engine::operators::laplacian::CsrMatrix;
 
 /// Solves `A x = b` for the `width` columns of `b` (`dimension x width`, row-major); `x` holds
@@ -33,13 +35,8 @@ pub fn bicgstab(
     params: &CgParams,
 ) -> Result<CgReport, SolveError> {
     let n = a.dimension();
-    assert_eq!(b.len(), n * width, "right-hand side shape");
-    assert_eq!(x.len(), n * width, "solution shape");
     let inverse_diagonal = inverse_diagonal(a, false)?;
-    let mut r = vec![0.0; n * width];
-    multiply_dot(a, x, x, width, &mut r);
-    r.par_iter_mut().zip(b).for_each(|(r, b)| *r = b - *r);
-    let b_norm: Vec<f64> = column_dots(b, b, width).iter().map(|s| s.sqrt()).collect();
+    let (mut r, b_norm) = initial_residual(a, b, x, width);
     // The shadow residual: the initial residual, as usual.
     let shadow = r.clone();
     let mut rho = vec![1.0; width];

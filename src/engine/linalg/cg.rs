@@ -55,13 +55,8 @@ pub fn conjugate_gradient(
     params: &CgParams,
 ) -> Result<CgReport, SolveError> {
     let n = a.dimension();
-    assert_eq!(b.len(), n * width, "right-hand side shape");
-    assert_eq!(x.len(), n * width, "solution shape");
     let inverse_diagonal = inverse_diagonal(a, true)?;
-    let mut r = vec![0.0; n * width];
-    multiply_dot(a, x, x, width, &mut r);
-    r.par_iter_mut().zip(b).for_each(|(r, b)| *r = b - *r);
-    let b_norm: Vec<f64> = column_dots(b, b, width).iter().map(|s| s.sqrt()).collect();
+    let (mut r, b_norm) = initial_residual(a, b, x, width);
     let mut z = vec![0.0; n * width];
     let (mut rz, mut rr) = update(
         &inverse_diagonal,
@@ -128,6 +123,24 @@ pub fn conjugate_gradient(
             });
         (rz, rr) = (rz_next, rr_next);
     }
+}
+
+/// The residual `b - A x` of the initial guess and the columns' norms `|b|`, after checking the
+/// shapes (`dimension x width`, row-major).
+pub(super) fn initial_residual(
+    a: &CsrMatrix,
+    b: &[f64],
+    x: &[f64],
+    width: usize,
+) -> (Vec<f64>, Vec<f64>) {
+    let n = a.dimension();
+    assert_eq!(b.len(), n * width, "right-hand side shape");
+    assert_eq!(x.len(), n * width, "solution shape");
+    let mut r = vec![0.0; n * width];
+    multiply_dot(a, x, x, width, &mut r);
+    r.par_iter_mut().zip(b).for_each(|(r, b)| *r = b - *r);
+    let b_norm = column_dots(b, b, width).iter().map(|s| s.sqrt()).collect();
+    (r, b_norm)
 }
 
 /// The Jacobi preconditioner `1 / A_rr`. Every diagonal entry must be non-zero and, with
