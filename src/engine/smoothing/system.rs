@@ -46,8 +46,9 @@ pub enum MeshSolver {
 
 /// Largest mesh (welded vertices) that [`MeshSolver::Auto`] solves directly. The iterations'
 /// count depends on the mesh's shape, not its size: 29 to 77 on the regular benchmark spheres
-/// at every size, but 100 to 400 on real scans of 40,000 to 60,000 vertices, whose small
-/// triangles make `M + dt L` much worse conditioned (README, Smoothing speed). A direct solve
+/// at every size, but up to 400 and more on real meshes of 10,000 to 62,000 vertices (scans,
+/// decimated models), whose small and sliver triangles make `M + dt L` much worse conditioned
+/// (README, Smoothing speed). A direct solve
 /// costs about 35 iterations' time at 60,000 vertices, 160 at 262,000 and 180 at a million,
 /// so below this size the direct solve is the safe choice (real meshes there were up to 20x
 /// slower iterated), and above it the iteration wins unless the mesh needs more than
