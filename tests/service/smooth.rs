@@ -29,6 +29,21 @@ fn read_back(bytes: &[u8], format: MeshFormat) -> Vec<[f64; 3]> {
         .positions
 }
 
+/// `POST /v1/smooth?{query}` with an OBJ body, OBJ back: the smoothed positions (asserting 200).
+async fn smooth_obj(s: &Server, query: &str, body: &[u8]) -> Vec<[f64; 3]> {
+    let r = s
+        .client
+        .post(s.url(&format!("/v1/smooth?{query}")))
+        .header(CONTENT_TYPE, "model/obj")
+        .header(ACCEPT, "model/obj")
+        .body(body.to_vec())
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), StatusCode::OK, "{query}");
+    read_back(&r.bytes().await.unwrap(), MeshFormat::Obj)
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn smoothing_returns_every_mesh_format_closer_to_the_sphere() {
     let s = Server::default().await;
@@ -215,19 +230,8 @@ async fn the_mollifier_parameter_changes_the_anisotropic_result() {
     write_obj(&mut body, &with_normal_noise(&clean, 0.04, 11)).unwrap();
     let mut errors = Vec::new();
     for mollifier in ["guided", "linear"] {
-        let r = s
-            .client
-            .post(s.url(&format!(
-                "/v1/smooth?method=anisotropic&mollifier={mollifier}"
-            )))
-            .header(CONTENT_TYPE, "model/obj")
-            .header(ACCEPT, "model/obj")
-            .body(body.clone())
-            .send()
-            .await
-            .unwrap();
-        assert_eq!(r.status(), StatusCode::OK, "{mollifier}");
-        let positions = read_back(&r.bytes().await.unwrap(), MeshFormat::Obj);
+        let query = format!("method=anisotropic&mollifier={mollifier}");
+        let positions = smooth_obj(&s, &query, &body).await;
         errors.push(mean_normal_error_deg(&positions, &clean));
     }
     assert!(
@@ -248,17 +252,8 @@ async fn direct_and_iterative_solvers_give_the_same_surface() {
     for method in ["implicit", "anisotropic"] {
         let mut results = Vec::new();
         for solver in ["direct", "iterative"] {
-            let r = s
-                .client
-                .post(s.url(&format!("/v1/smooth?method={method}&solver={solver}")))
-                .header(CONTENT_TYPE, "model/obj")
-                .header(ACCEPT, "model/obj")
-                .body(body.clone())
-                .send()
-                .await
-                .unwrap();
-            assert_eq!(r.status(), StatusCode::OK, "{method} {solver}");
-            results.push(read_back(&r.bytes().await.unwrap(), MeshFormat::Obj));
+            let query = format!("method={method}&solver={solver}");
+            results.push(smooth_obj(&s, &query, &body).await);
         }
         let distance = |p: &[[f64; 3]], q: &[[f64; 3]]| {
             p.iter()

@@ -14,7 +14,7 @@
 //! the anisotropic flow) gets exactly `d = 0`.
 
 use std::sync::OnceLock;
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering::Relaxed};
+use std::sync::atomic::{AtomicUsize, Ordering::Relaxed};
 
 use rayon::prelude::*;
 
@@ -36,8 +36,9 @@ pub enum MeshSolver {
     #[default]
     Auto,
     /// Sparse Cholesky (the symmetric systems) and LU (the anisotropic ones): exact to
-    /// rounding, but their time and memory grow much faster than the mesh (a million-vertex
-    /// sphere's Cholesky takes about 30 s; README, Smoothing speed).
+    /// rounding, but their time and memory grow much faster than the mesh (the million-vertex
+    /// sphere's Cholesky and solve take about 7 s, an implicit step 10 s; README, Smoothing
+    /// speed).
     Direct,
     /// Jacobi-preconditioned conjugate gradients (symmetric) and BiCGSTAB (non-symmetric) to a
     /// relative residual of `tolerance` on the step's displacement; a failure is an error.
@@ -48,10 +49,10 @@ pub enum MeshSolver {
 /// count depends on the mesh's shape, not its size: 29 to 77 on the regular benchmark spheres
 /// at every size, but up to 400 and more on real meshes of 10,000 to 62,000 vertices (scans,
 /// decimated models), whose small and sliver triangles make `M + dt L` much worse conditioned
-/// (README, Smoothing speed). A direct solve
-/// costs about 35 iterations' time at 60,000 vertices, 160 at 262,000 and 180 at a million,
-/// so below this size the direct solve is the safe choice (real meshes there were up to 20x
-/// slower iterated), and above it the iteration wins unless the mesh needs more than
+/// (README, Smoothing speed). A direct solve costs about 40 to 50 iterations' time on the
+/// 62,194-vertex ogre and 160 and 180 on the 262,146- and 1,048,578-vertex spheres, so below
+/// this size the direct solve is the safe choice (real meshes there were up to 20x slower
+/// iterated), and above it the iteration wins unless the mesh needs more than
 /// [`AUTO_ITERATION`]'s cap.
 pub const AUTO_DIRECT_MAX_VERTICES: usize = 200_000;
 
@@ -72,9 +73,8 @@ pub struct FlowSolver {
     /// Analysed on first use where the solves are iterative (only a fallback needs it).
     symmetric: OnceLock<Result<SymmetricSolver, SolveError>>,
     general: OnceLock<Result<GeneralSolver, SolveError>>,
-    /// Set by the first failed iteration under a fallback: later solves go direct.
-    iteration_failed: AtomicBool,
-    /// Iterative solves done, the most iterations one took, and those redone directly.
+    /// Iterative solves done, the most iterations one took, and those redone directly (after
+    /// the first of which every solve goes direct).
     iterative_solves: AtomicUsize,
     most_iterations: AtomicUsize,
     fallbacks: AtomicUsize,
@@ -121,7 +121,6 @@ impl FlowSolver {
             iterative,
             symmetric: OnceLock::new(),
             general: OnceLock::new(),
-            iteration_failed: AtomicBool::new(false),
             iterative_solves: AtomicUsize::new(0),
             most_iterations: AtomicUsize::new(0),
             fallbacks: AtomicUsize::new(0),
@@ -169,7 +168,7 @@ impl FlowSolver {
         rhs: &mut [[f64; 3]],
     ) -> Result<(), SolveError> {
         if let Some((params, fallback)) = self.iterative
-            && !self.iteration_failed.load(Relaxed)
+            && self.fallbacks.load(Relaxed) == 0
         {
             match solve_displacement(system, symmetric, x0, rhs, &params) {
                 Ok((iterations, solution)) => {
@@ -181,7 +180,6 @@ impl FlowSolver {
                 Err(e) if !fallback => return Err(e),
                 Err(_) => {
                     self.fallbacks.fetch_add(1, Relaxed);
-                    self.iteration_failed.store(true, Relaxed);
                 }
             }
         }
