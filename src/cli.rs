@@ -178,7 +178,8 @@ pub struct SmoothArgs {
     /// Keep the input's L and M instead of rebuilding them every step.
     #[arg(long)]
     pub fixed_operator: bool,
-    /// Let closed components shrink instead of rescaling them to their initial volume.
+    /// Let closed components shrink instead of giving them their initial volume back after
+    /// every step.
     #[arg(long)]
     pub no_volume_preservation: bool,
     /// Let boundary vertices move.

@@ -804,11 +804,14 @@ fn classify_general(
     let fan_count = (0..fans.len() as u32)
         .filter(|&x| find(fans, x) == x)
         .count();
+    if boundary > 0 {
+        // Also on a non-manifold vertex: it lies on the boundary too (smoothing holds it).
+        status.insert(VertexStatus::BOUNDARY);
+    }
     let kind = if non_manifold || fan_count != 1 {
         status.insert(VertexStatus::NON_MANIFOLD);
         VertexKind::NonManifold
     } else if boundary > 0 {
-        status.insert(VertexStatus::BOUNDARY);
         VertexKind::Boundary
     } else {
         VertexKind::Interior

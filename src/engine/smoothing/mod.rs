@@ -23,7 +23,8 @@
 //! Constraints: fixed vertices (the boundary, by default, and vertices without area) keep their
 //! positions exactly; they are eliminated symmetrically so the isotropic system stays symmetric.
 //! Closed components keep their enclosed volume when [`SmoothParams::preserve_volume`] is set, by
-//! rescaling each about its volume centroid after every step ([`volume`]).
+//! a uniform offset along their vertex normals after every step ([`volume`]); a component that
+//! a step has all but collapsed is put back where it was before the step instead.
 //!
 //! The engine smooths the welded mesh, so every copy of a welded vertex moves together and seams
 //! never open; callers map the result back to their input vertices.
@@ -42,6 +43,7 @@ use crate::engine::mesh::{Topology, TriMesh, VertexKind};
 use crate::engine::operators::curvature::{CurvatureParams, vertex_curvatures};
 use crate::engine::operators::laplacian::{CsrMatrix, fill_stiffness_and_mass, laplacian_pattern};
 use crate::engine::operators::ring::RingParams;
+use crate::engine::status::VertexStatus;
 
 use self::feature_curves::{curve_rows, thin_edges};
 use self::normal_filter::{FaceNeighbourhoods, filter_normals, fit_vertices};
@@ -73,7 +75,8 @@ pub struct SmoothParams {
     /// Rebuild `L` and `M` from the current positions every step (the true non-linear flow);
     /// `false` keeps the operators of the input (a linear, slightly faster filter).
     pub rebuild_operator: bool,
-    /// Rescale each closed component to its initial enclosed volume after every step.
+    /// Give each closed component its initial enclosed volume back after every step (an
+    /// offset along its normals, [`volume`]).
     pub preserve_volume: bool,
     /// Keep boundary vertices where they are.
     pub fix_boundary: bool,
@@ -149,6 +152,10 @@ pub struct SmoothReport {
     pub fixed_vertices: usize,
     /// Closed components whose volume was kept.
     pub closed_components: usize,
+    /// Times a closed component was put back to its positions before a step instead of being
+    /// given its volume back: the step shrank it below [`volume::MIN_VOLUME_RATIO`] of its
+    /// volume (a step much longer than the component's own size squared).
+    pub volume_holds: usize,
     /// Sum of the closed components' signed enclosed volumes before and after, mesh units
     /// cubed (0 when there is no closed component).
     pub volume_before: f64,
@@ -237,9 +244,11 @@ pub fn smooth_surface(
         .preserve_volume
         .then(|| VolumeKeeper::new(&current, topology));
     let volume_before = keeper.as_ref().map_or(0.0, VolumeKeeper::initial_total);
+    // A vertex on a boundary edge is held whatever else it is (non-manifold vertices can have
+    // boundary edges too).
     let boundary_fixed = |v: usize| {
-        let kind = topology.vertex_kind(v);
-        kind == VertexKind::Isolated || (params.fix_boundary && kind == VertexKind::Boundary)
+        topology.vertex_kind(v) == VertexKind::Isolated
+            || (params.fix_boundary && topology.vertex_status()[v].contains(VertexStatus::BOUNDARY))
     };
     let mut report = SmoothReport {
         mean_edge_length: h,
@@ -294,20 +303,37 @@ pub fn smooth_surface(
             }
         };
         let mut positions = current.positions().to_vec();
+        let speeds = weights.as_deref();
         let system = StepSystem {
             solver: &solver,
             laplacian: &laplacian,
             areas: &areas,
             fixed: &fixed,
-            speeds: weights.as_deref(),
+            speeds,
             curves: curves.as_deref(),
         };
-        report.substeps += system
-            .advance(dt, &mut positions)
+        // After every (sub-)step, the closed components get their volume back, or the step is
+        // split when it would take half the volume of components that make up a tenth of the
+        // mesh, or those components are held.
+        let settle = |before: &[[f64; 3]], after: &mut [[f64; 3]], halvings: u32| {
+            let Some(keeper) = &keeper else {
+                return Settled::Done { holds: 0 };
+            };
+            let plan = keeper.plan(after, mesh.faces(), &fixed, speeds);
+            if plan.held_vertices * SPLIT_HELD_SHARE >= after.len()
+                && halvings > 0
+                && plan.split_can_help(halvings)
+            {
+                return Settled::Split;
+            }
+            keeper.apply(&plan, before, after);
+            Settled::Done { holds: plan.held }
+        };
+        let advanced = system
+            .advance(dt, &mut positions, &settle)
             .map_err(solve_error(step + 1))?;
-        if let Some(keeper) = &keeper {
-            keeper.restore(&mut positions, mesh.faces());
-        }
+        report.substeps += advanced.substeps;
+        report.volume_holds += advanced.holds;
         current.set_positions(positions)?;
         report.steps = step + 1;
         control
@@ -327,11 +353,12 @@ pub fn smooth_surface(
         if control.cancelled() {
             return Err(SmoothError::Cancelled);
         }
+        let before = positions.clone();
         report.feature_curve_vertices =
             feature_curves::straighten(&mut positions, topology, &classes, &fixed, dt)
                 .map_err(solve_error(steps))?;
         if let Some(keeper) = &keeper {
-            keeper.restore(&mut positions, mesh.faces());
+            report.volume_holds += keeper.restore(&before, &mut positions, mesh.faces(), &fixed);
         }
     }
     report.volume_after = keeper
@@ -345,16 +372,45 @@ pub fn smooth_surface(
 /// Vertex areas below this multiple of `h^2` count as vanished (the vertex is held).
 const MIN_RELATIVE_AREA: f64 = 1e-10;
 
-/// How many times a failed step is retried as two steps of half the length.
+/// How many times a step is retried as two steps of half the length.
 const MAX_STEP_HALVINGS: u32 = 4;
 
+/// A step that would leave closed components with at least `1 / SPLIT_HELD_SHARE` of the
+/// vertices below half their volume is split; smaller such components are held instead (a
+/// split costs a factorisation of the whole mesh).
+const SPLIT_HELD_SHARE: usize = 10;
+
+/// What the check after a (sub-)step decided ([`StepSystem::advance`]).
+enum Settled {
+    /// The positions are final (the volume restored); `holds` components were held.
+    Done { holds: usize },
+    /// Retry as two half steps.
+    Split,
+}
+
+/// What [`StepSystem::advance`] took.
+#[derive(Debug, Clone, Copy, Default)]
+struct Advanced {
+    /// Extra sub-steps.
+    substeps: u32,
+    /// Components held, summed over the sub-steps.
+    holds: usize,
+}
+
 impl StepSystem<'_> {
-    /// Advances `positions` by `dt`. A mesh that a large step has made nearly degenerate gives
-    /// cotangents so large that the factorisation breaks down in rounding; the step is then
-    /// taken as two half steps with the same operators (a smaller `dt` makes the mass term
-    /// dominate), up to [`MAX_STEP_HALVINGS`] times. Returns the number of extra sub-steps.
-    fn advance(&self, dt: f64, positions: &mut [[f64; 3]]) -> Result<u32, SolveError> {
-        self.advance_within(dt, positions, MAX_STEP_HALVINGS)
+    /// Advances `positions` by `dt`; `settle(before, after, halvings_left)` checks each
+    /// (sub-)step's result and restores the volumes. A mesh that a large step has made nearly degenerate
+    /// gives cotangents so large that the factorisation breaks down in rounding, and a step
+    /// can take more volume than can be given back: the step is then taken as two half steps
+    /// with the same operators (a smaller `dt` makes the mass term dominate), up to
+    /// [`MAX_STEP_HALVINGS`] times.
+    fn advance(
+        &self,
+        dt: f64,
+        positions: &mut [[f64; 3]],
+        settle: &dyn Fn(&[[f64; 3]], &mut [[f64; 3]], u32) -> Settled,
+    ) -> Result<Advanced, SolveError> {
+        self.advance_within(dt, positions, MAX_STEP_HALVINGS, settle)
     }
 
     fn advance_within(
@@ -362,20 +418,26 @@ impl StepSystem<'_> {
         dt: f64,
         positions: &mut [[f64; 3]],
         halvings: u32,
-    ) -> Result<u32, SolveError> {
+        settle: &dyn Fn(&[[f64; 3]], &mut [[f64; 3]], u32) -> Settled,
+    ) -> Result<Advanced, SolveError> {
         let mut trial = positions.to_vec();
-        match self.solve(dt, &mut trial) {
+        let solved = self.solve(dt, &mut trial);
+        match solved {
+            Err(e) if halvings == 0 => return Err(e),
             Ok(()) => {
-                positions.copy_from_slice(&trial);
-                Ok(0)
+                if let Settled::Done { holds } = settle(positions, &mut trial, halvings) {
+                    positions.copy_from_slice(&trial);
+                    return Ok(Advanced { substeps: 0, holds });
+                }
             }
-            Err(e) if halvings == 0 => Err(e),
-            Err(_) => {
-                let first = self.advance_within(0.5 * dt, positions, halvings - 1)?;
-                let second = self.advance_within(0.5 * dt, positions, halvings - 1)?;
-                Ok(1 + first + second)
-            }
+            Err(_) => {}
         }
+        let first = self.advance_within(0.5 * dt, positions, halvings - 1, settle)?;
+        let second = self.advance_within(0.5 * dt, positions, halvings - 1, settle)?;
+        Ok(Advanced {
+            substeps: 1 + first.substeps + second.substeps,
+            holds: first.holds + second.holds,
+        })
     }
 }
 

@@ -509,3 +509,129 @@ fn auto_solves_large_meshes_iteratively_and_a_failed_iteration_is_redone_or_repo
     let stats = falling_back.stats();
     assert_eq!((stats.iterative_solves, stats.direct_fallbacks), (0, 1));
 }
+
+/// The largest distance between corresponding vertices over the bounding-box diagonal of `p`.
+fn max_move_over_diagonal(p: &[[f64; 3]], q: &[[f64; 3]]) -> f64 {
+    let (lo, hi) = p
+        .iter()
+        .fold(([f64::MAX; 3], [f64::MIN; 3]), |(lo, hi), x| {
+            (
+                std::array::from_fn(|k| lo[k].min(x[k])),
+                std::array::from_fn(|k| hi[k].max(x[k])),
+            )
+        });
+    let diagonal = norm(&sub(&hi, &lo));
+    p.iter()
+        .zip(q)
+        .map(|(a, b)| norm(&sub(a, b)))
+        .fold(0.0, f64::max)
+        / diagonal
+}
+
+#[test]
+fn coarse_closed_meshes_keep_their_volume_without_growing() {
+    // A 96-vertex torus, whose tube the flow thins much faster than its ring: rescaling the
+    // whole torus back to its volume after each step (the old rule) grew it without bound
+    // (a 32-vertex torus reached 380 times its size in five default steps). And an octahedron
+    // next to a fine sphere: a default step, scaled to the sphere's edges, all but collapses
+    // the coarse part.
+    let torus = crate::engine::shapes::torus(1.0, 0.4, 12, 8, 0.0, 1);
+    let mut both = octahedron_sphere(4).into_parts();
+    let base = both.0.len() as u32;
+    let small = octahedron_sphere(0).into_parts();
+    both.0.extend(
+        small
+            .0
+            .iter()
+            .map(|x| [3.0 + 0.1 * x[0], 0.1 * x[1], 0.1 * x[2]]),
+    );
+    both.1.extend(small.1.iter().map(|f| f.map(|v| v + base)));
+    let sphere_and_octahedron = TriMesh::new(both.0, both.1).unwrap();
+    for (name, mesh) in [
+        ("torus", &torus),
+        ("sphere + octahedron", &sphere_and_octahedron),
+    ] {
+        let v0 = enclosed_volume(mesh.positions(), mesh.faces());
+        for method in [SmoothMethod::Implicit, SmoothMethod::Anisotropic] {
+            let out = smooth(
+                mesh,
+                &SmoothParams {
+                    method,
+                    ..Default::default()
+                },
+            );
+            let v1 = enclosed_volume(&out.positions, mesh.faces());
+            assert!(
+                (v1 / v0 - 1.0).abs() < 1e-9,
+                "{name} {method:?}: {v0} -> {v1}"
+            );
+            let moved = max_move_over_diagonal(mesh.positions(), &out.positions);
+            assert!(moved < 0.35, "{name} {method:?}: moved {moved} diagonals");
+            assert!(all_finite(&out.positions));
+        }
+    }
+    // The octahedron, a step far longer than its size squared, is held in place.
+    let out = smooth(&sphere_and_octahedron, &SmoothParams::default());
+    assert!(out.report.volume_holds > 0, "{:?}", out.report);
+    let octahedron = base as usize..sphere_and_octahedron.vertex_count();
+    assert_eq!(
+        &out.positions[octahedron.clone()],
+        &sphere_and_octahedron.positions()[octahedron]
+    );
+}
+
+#[test]
+fn a_closed_surface_with_a_pinched_vertex_keeps_its_volume() {
+    // Two octahedra touching at one vertex: every edge has two faces, but the shared vertex
+    // has two fans (non-manifold), so only the edge test can tell the surface is closed.
+    let one = octahedron_sphere(2).into_parts();
+    let n = one.0.len() as u32;
+    let top = one
+        .0
+        .iter()
+        .position(|x| x[2] == 1.0)
+        .expect("the octahedron sphere has a vertex at +z") as u32;
+    let bottom = one.0.iter().position(|x| x[2] == -1.0).unwrap() as u32;
+    let mut positions = one.0.clone();
+    positions.extend(one.0.iter().map(|x| [x[0], x[1], x[2] + 2.0]));
+    let mut faces = one.1.clone();
+    // The second copy's bottom vertex is the first copy's top vertex.
+    let second = |v: u32| if v == bottom { top } else { v + n };
+    faces.extend(one.1.iter().map(|f| f.map(second)));
+    let mesh = TriMesh::new(positions, faces).unwrap();
+    let topology = Topology::new(&mesh);
+    assert_eq!(topology.vertex_kind(top as usize), VertexKind::NonManifold);
+    let v0 = enclosed_volume(mesh.positions(), mesh.faces());
+    let out = smooth(&mesh, &SmoothParams::default());
+    assert_eq!(out.report.closed_components, 1);
+    let v1 = enclosed_volume(&out.positions, mesh.faces());
+    assert!((v1 / v0 - 1.0).abs() < 1e-9, "{v0} -> {v1}");
+}
+
+#[test]
+fn non_manifold_vertices_on_the_boundary_are_held() {
+    // Three triangles on one edge {0, 1}: vertices 0 and 1 are non-manifold and on the
+    // boundary, 2, 3 and 4 on the boundary only; a fixed boundary holds all of them.
+    let mesh = TriMesh::new(
+        vec![
+            [0.0, 0.0, 0.0],
+            [1.0, 0.0, 0.0],
+            [0.5, 1.0, 0.0],
+            [0.5, -0.5, 0.8],
+            [0.5, -0.5, -0.8],
+        ],
+        vec![[0, 1, 2], [1, 0, 3], [0, 1, 4]],
+    )
+    .unwrap();
+    for method in [SmoothMethod::Implicit, SmoothMethod::Anisotropic] {
+        let out = smooth(
+            &mesh,
+            &SmoothParams {
+                method,
+                ..Default::default()
+            },
+        );
+        assert_eq!(out.positions, mesh.positions(), "{method:?}");
+        assert_eq!(out.report.fixed_vertices, 5);
+    }
+}

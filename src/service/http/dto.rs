@@ -202,7 +202,9 @@ pub struct SmoothQuery {
     /// Rebuild `L` and `M` from the current positions every step; `false` keeps the input's.
     #[param(default = true)]
     pub rebuild_operator: Option<bool>,
-    /// Rescale each closed component to its initial enclosed volume after every step.
+    /// Give each closed component its initial enclosed volume back after every step (a
+    /// uniform offset along its vertex normals; a step that would take half of it is split or,
+    /// for a small part, held).
     #[param(default = true)]
     pub preserve_volume: Option<bool>,
     /// Keep boundary vertices in place.
