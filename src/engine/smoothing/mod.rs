@@ -380,6 +380,9 @@ const MAX_STEP_HALVINGS: u32 = 4;
 /// split costs a factorisation of the whole mesh).
 const SPLIT_HELD_SHARE: usize = 10;
 
+/// The check after a (sub-)step: `(before, after, halvings_left)`.
+type Settle<'a> = dyn Fn(&[[f64; 3]], &mut [[f64; 3]], u32) -> Settled + 'a;
+
 /// What the check after a (sub-)step decided ([`StepSystem::advance`]).
 enum Settled {
     /// The positions are final (the volume restored); `holds` components were held.
@@ -408,7 +411,7 @@ impl StepSystem<'_> {
         &self,
         dt: f64,
         positions: &mut [[f64; 3]],
-        settle: &dyn Fn(&[[f64; 3]], &mut [[f64; 3]], u32) -> Settled,
+        settle: &Settle<'_>,
     ) -> Result<Advanced, SolveError> {
         self.advance_within(dt, positions, MAX_STEP_HALVINGS, settle)
     }
@@ -418,7 +421,7 @@ impl StepSystem<'_> {
         dt: f64,
         positions: &mut [[f64; 3]],
         halvings: u32,
-        settle: &dyn Fn(&[[f64; 3]], &mut [[f64; 3]], u32) -> Settled,
+        settle: &Settle<'_>,
     ) -> Result<Advanced, SolveError> {
         let mut trial = positions.to_vec();
         let solved = self.solve(dt, &mut trial);
