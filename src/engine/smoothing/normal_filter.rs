@@ -52,8 +52,16 @@ impl Default for NormalFilterParams {
     }
 }
 
+/// The most faces one face's neighbourhood holds. A regular mesh's neighbourhoods have about 13;
+/// around a vertex of valence `k` they have about `k`, and the filter's cost and memory grow with
+/// the sum of their sizes, `k^2` for one such vertex: an 8,000-face fan took 8 s and 1 GB per
+/// step before this bound.
+pub const MAX_NEIGHBOURHOOD: usize = 64;
+
 /// For every face, the faces that share at least one vertex with it (itself included), sorted:
-/// a CSR list built once per topology.
+/// a CSR list built once per topology. Where there are more than [`MAX_NEIGHBOURHOOD`], the
+/// face keeps itself, then the faces that share an edge with it, then the others, in face
+/// order, up to that many.
 #[derive(Debug, Clone)]
 pub struct FaceNeighbourhoods {
     offsets: Vec<usize>,
@@ -62,17 +70,9 @@ pub struct FaceNeighbourhoods {
 
 impl FaceNeighbourhoods {
     pub fn new(faces: &[[u32; 3]], topology: &Topology) -> Self {
-        let lists: Vec<Vec<u32>> = faces
-            .par_iter()
-            .map(|face| {
-                let mut list: Vec<u32> = face
-                    .iter()
-                    .flat_map(|&v| topology.corners(v as usize).iter().map(|c| c / 3))
-                    .collect();
-                list.sort_unstable();
-                list.dedup();
-                list
-            })
+        let lists: Vec<Vec<u32>> = (0..faces.len())
+            .into_par_iter()
+            .map(|f| neighbourhood(f, faces, topology))
             .collect();
         let mut offsets = Vec::with_capacity(faces.len() + 1);
         offsets.push(0);
@@ -88,6 +88,53 @@ impl FaceNeighbourhoods {
     fn of(&self, f: usize) -> &[u32] {
         &self.faces[self.offsets[f]..self.offsets[f + 1]]
     }
+}
+
+/// Face `f`'s neighbourhood ([`FaceNeighbourhoods`]).
+fn neighbourhood(f: usize, faces: &[[u32; 3]], topology: &Topology) -> Vec<u32> {
+    let face = faces[f];
+    let corners = |v: u32| topology.corners(v as usize).iter().map(|c| c / 3);
+    let total: usize = face
+        .iter()
+        .map(|&v| topology.corners(v as usize).len())
+        .sum();
+    if total <= 2 * MAX_NEIGHBOURHOOD {
+        let mut list: Vec<u32> = face.iter().flat_map(|&v| corners(v)).collect();
+        list.sort_unstable();
+        list.dedup();
+        if list.len() <= MAX_NEIGHBOURHOOD {
+            return list;
+        }
+    }
+    // A high-valence neighbourhood: itself, the faces across its edges, then the rest, each
+    // found by walking one vertex's corners, so the cost is linear in the valences.
+    let mut list = vec![f as u32];
+    let push = |list: &mut Vec<u32>, g: u32| {
+        if list.len() < MAX_NEIGHBOURHOOD && !list.contains(&g) {
+            list.push(g);
+        }
+    };
+    for k in 0..3 {
+        let (a, b) = (face[k], face[(k + 1) % 3]);
+        let (walk, other) =
+            if topology.corners(a as usize).len() <= topology.corners(b as usize).len() {
+                (a, b)
+            } else {
+                (b, a)
+            };
+        for g in corners(walk) {
+            if faces[g as usize].contains(&other) {
+                push(&mut list, g);
+            }
+        }
+    }
+    for &v in &face {
+        for g in corners(v) {
+            push(&mut list, g);
+        }
+    }
+    list.sort_unstable();
+    list
 }
 
 /// Area vectors (`(b - a) x (c - a) / 2`, length = area), centroids of `faces`.
@@ -255,8 +302,41 @@ pub fn fit_vertices(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::engine::mesh::TriMesh;
     use crate::engine::shapes::{cube, with_normal_noise};
     use crate::engine::vector::normalized;
+
+    #[test]
+    fn neighbourhoods_are_bounded_around_high_valence_vertices() {
+        // A fan of 3,000 faces around vertex 0, and a regular cube: the fan's neighbourhoods
+        // are cut to the bound but keep the faces across each edge; the cube's are exact.
+        let k = 3000u32;
+        let mut positions = vec![[0.0, 0.0, 0.0]];
+        positions.extend((0..k).map(|i| {
+            let t = std::f64::consts::TAU * f64::from(i) / f64::from(k);
+            [t.cos(), t.sin(), 0.0]
+        }));
+        let faces: Vec<[u32; 3]> = (0..k).map(|i| [0, i + 1, (i + 1) % k + 1]).collect();
+        let fan = TriMesh::new(positions, faces.clone()).unwrap();
+        let hoods = FaceNeighbourhoods::new(fan.faces(), &Topology::new(&fan));
+        for f in 0..faces.len() {
+            let hood = hoods.of(f);
+            assert!(hood.len() <= MAX_NEIGHBOURHOOD && hood.is_sorted());
+            let (before, after) = ((f + faces.len() - 1) % faces.len(), (f + 1) % faces.len());
+            for g in [f, before, after] {
+                assert!(hood.contains(&(g as u32)), "face {f} lacks {g}");
+            }
+        }
+        let cube = cube(4, 1.0);
+        let hoods = FaceNeighbourhoods::new(cube.faces(), &Topology::new(&cube));
+        for (f, face) in cube.faces().iter().enumerate() {
+            let mut all: Vec<u32> = (0..cube.faces().len() as u32)
+                .filter(|&g| cube.faces()[g as usize].iter().any(|v| face.contains(v)))
+                .collect();
+            all.sort_unstable();
+            assert_eq!(hoods.of(f), all.as_slice());
+        }
+    }
 
     fn face_normals(positions: &[[f64; 3]], faces: &[[u32; 3]]) -> Vec<[f64; 3]> {
         face_geometry(positions, faces).0.iter().map(unit).collect()
