@@ -77,10 +77,13 @@ pub struct FieldLimits {
     pub max_values: usize,
 }
 
-/// [`FieldLimits::max_samples`]'s default: a 4096 x 4096 image or a 256^3 volume.
-pub const DEFAULT_MAX_FIELD_SAMPLES: usize = 1 << 24;
+/// [`FieldLimits::max_samples`]'s default: a 2048 x 2048 image or a 161^3 volume. A field flow
+/// peaks at about 350 bytes per pixel of a grey image and 700 per voxel (measured: a 2048^2
+/// grey PNG 1.4 GB, a 4096^2 one 5.9 GB, a 128^3 volume 1.4 GiB), so this keeps one job
+/// within about 1.5 to 3 GB; the 4096^2 of the first limit let a 22 kB PNG take 6 GB.
+pub const DEFAULT_MAX_FIELD_SAMPLES: usize = 1 << 22;
 /// [`FieldLimits::max_values`]'s default: four channels at the default sample limit.
-pub const DEFAULT_MAX_FIELD_VALUES: usize = 1 << 26;
+pub const DEFAULT_MAX_FIELD_VALUES: usize = 1 << 24;
 
 impl Default for FieldLimits {
     fn default() -> Self {
