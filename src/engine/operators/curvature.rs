@@ -5,7 +5,8 @@
 //! - `A_i`: the vertex area (mixed by default, section 3.4);
 //! - `K_i = (L x)_i / A_i`, the mean curvature normal (eq. 8), length `2|H|`;
 //! - `n_i`: unit normal by the rule of [`super::normals`];
-//! - `H_i = K_i . n_i / 2`, signed: positive on a sphere wound counter-clockwise from outside;
+//! - `H_i = +-|K_i| / 2`, signed by `K_i . n_i`: positive on a sphere wound counter-clockwise
+//!   from outside;
 //! - `angle_defect_i = 2 pi - sum theta_j` and `K_G = angle_defect / A_i` (eq. 9);
 //! - `k1, k2 = H +- sqrt(max(0, H^2 - K_G))` (eqs. 10-11);
 //! - `e1, e2`: principal directions by the tensor fit of section 5.3.
@@ -31,7 +32,7 @@ use crate::engine::operators::normals::{NormalParams, vertex_normal};
 use crate::engine::operators::ring::{RingParams, RingScratch, prefetch_ring, ring_sums};
 use crate::engine::parallel::{VERTEX_CHUNK, split_rows_mut};
 use crate::engine::status::VertexStatus;
-use crate::engine::vector::{add, axpy, cross, dot, nan_vec, scale};
+use crate::engine::vector::{add, axpy, cross, dot, nan_vec, norm, scale};
 
 /// Options of the curvature pass.
 #[derive(Debug, Clone, Copy)]
@@ -454,7 +455,9 @@ pub(super) fn vertex(
 
     if let (Some(k), Some(n)) = (mean_curvature_normal, normal) {
         record.mean_curvature_normal = k;
-        let h = 0.5 * dot(&k, &n);
+        // The paper's H = |K| / 2 (section 3.5: K = 2 H n), on the normal's side: so |K| = 2|H|
+        // holds at every vertex, also where the normal comes from the faces.
+        let h = (0.5 * norm(&k)).copysign(dot(&k, &n));
         record.mean_curvature = h;
         // Eqs. (10)-(11), with the discriminant clamped at 0 (section 5.1).
         let mut discriminant = h * h - gaussian;

@@ -408,7 +408,8 @@ fn group_curvatures_portable(
     // Eqs. (9)-(11).
     let angle_defect = Lanes::splat(TAU) - angle_sum;
     let gaussian = angle_defect / area;
-    let mean = Lanes::splat(0.5) * dot(&mean_curvature_normal, &normal);
+    // The scalar pass's `(|K| / 2).copysign(K . n)`: `K . n` has the sign of `cos` here.
+    let mean = Lanes::splat(0.5) * magnitude * cos.map(f64::signum);
     let discriminant = mean * mean - gaussian;
     let clamped = discriminant.lt(zero);
     let root = select(clamped, zero, discriminant).sqrt();

@@ -46,6 +46,12 @@ fn assert_consistent(a: &CurvatureAnalysis) {
             );
         }
         if laplacian_defined {
+            // The contract's |K| = 2|H| (api.md), exactly: H is |K| / 2 with the normal's sign.
+            assert_eq!(
+                norm(&r.mean_curvature_normals[v]),
+                2.0 * r.mean_curvatures[v].abs(),
+                "vertex {v}"
+            );
             assert!(r.k1[v] >= r.k2[v]);
             assert!((norm(&r.principal_directions_1[v]) - 1.0).abs() < 1e-9);
         }
@@ -260,4 +266,26 @@ proptest! {
             }
         }
     }
+}
+
+#[test]
+fn mean_curvature_is_half_the_mean_curvature_normal_where_the_normal_comes_from_the_faces() {
+    // A noisy cube (noise 0.4 of an edge): at some vertices K leans more than 60 degrees away
+    // from the faces' normal, so the normal is the angle-weighted face normal, not K / |K|;
+    // H = K . n / 2 (the earlier rule) was then shorter than |K| / 2 at those vertices.
+    let noisy =
+        crate::engine::shapes::with_normal_noise(&crate::engine::shapes::cube(8, 1.0), 0.1, 3);
+    let (positions, faces) = noisy.into_parts();
+    let a = analyze(positions, faces);
+    assert_consistent(&a);
+    let r = &a.vertices;
+    let from_faces = (0..r.len())
+        .filter(|&v| {
+            let k = r.mean_curvature_normals[v];
+            let n = r.normals[v];
+            let along = crate::engine::vector::dot(&k, &n).abs();
+            along.is_finite() && along < 0.99 * norm(&k)
+        })
+        .count();
+    assert!(from_faces > 0, "no vertex took the faces' normal");
 }
