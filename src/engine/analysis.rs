@@ -2,6 +2,7 @@
 //! pass, total up. This is what the CLI and the service call.
 
 use crate::engine::error::MeshError;
+use crate::engine::mesh::scale::PowerOfTwo;
 use crate::engine::mesh::weld::weld;
 use crate::engine::mesh::{Topology, TriMesh, WeldMode, Welded};
 use crate::engine::operators::curvature::{CurvatureParams, VertexCurvatures, vertex_curvatures};
@@ -44,17 +45,56 @@ pub fn analyze_curvature(
 ) -> Result<CurvatureAnalysis, MeshError> {
     let welded = weld(mesh, params.weld)?;
     let topology = Topology::new(&welded.mesh);
-    let vertices = vertex_curvatures(&welded.mesh, &topology, &params.curvature);
-    let summary = mesh_summary(
-        &welded.mesh,
-        &topology,
-        &vertices,
-        params.curvature.ring.degenerate_tolerance,
-    );
+    let compute = |mesh: &TriMesh| {
+        let vertices = vertex_curvatures(mesh, &topology, &params.curvature);
+        let summary = mesh_summary(
+            mesh,
+            &topology,
+            &vertices,
+            params.curvature.ring.degenerate_tolerance,
+        );
+        (vertices, summary)
+    };
+    // A mesh of extreme extent is computed at a normal size and its results scaled back.
+    let (vertices, summary) = match PowerOfTwo::normalizing(welded.mesh.positions()) {
+        None => compute(&welded.mesh),
+        Some(scale) => {
+            let (mut vertices, mut summary) = compute(&scale.scaled(&welded.mesh));
+            unscale(&mut vertices, &mut summary, scale);
+            (vertices, summary)
+        }
+    };
     Ok(CurvatureAnalysis {
         welded,
         topology,
         vertices,
         summary,
     })
+}
+
+/// Results computed on a mesh scaled by `scale`, brought back to the mesh's own units: a
+/// quantity of dimension length^k is multiplied by `scale^-k`. Angles, unit vectors and the
+/// integrated Gaussian curvature are dimensionless.
+fn unscale(vertices: &mut VertexCurvatures, summary: &mut MeshSummary, scale: PowerOfTwo) {
+    let back = scale.inverse();
+    let per_length = |x: &mut f64| *x = back.apply_power(*x, -1);
+    for a in &mut vertices.areas {
+        *a = back.apply_power(*a, 2);
+    }
+    for k in vertices.mean_curvature_normals.iter_mut().flatten() {
+        per_length(k);
+    }
+    for x in vertices
+        .mean_curvatures
+        .iter_mut()
+        .chain(&mut vertices.k1)
+        .chain(&mut vertices.k2)
+    {
+        per_length(x);
+    }
+    for g in &mut vertices.gaussian_curvatures {
+        *g = back.apply_power(*g, -2);
+    }
+    summary.total_area = back.apply_power(summary.total_area, 2);
+    summary.mean_edge_length = back.apply_power(summary.mean_edge_length, 1);
 }

@@ -1,5 +1,6 @@
 //! Triangle meshes: validated vertex positions and faces, their topology and welding.
 
+pub mod scale;
 pub mod topology;
 pub mod weld;
 

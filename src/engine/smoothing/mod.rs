@@ -39,6 +39,7 @@ use thiserror::Error;
 
 use crate::engine::error::MeshError;
 use crate::engine::linalg::SolveError;
+use crate::engine::mesh::scale::PowerOfTwo;
 use crate::engine::mesh::{Topology, TriMesh, VertexKind};
 use crate::engine::operators::curvature::{CurvatureParams, vertex_curvatures};
 use crate::engine::operators::laplacian::{CsrMatrix, fill_stiffness_and_mass, laplacian_pattern};
@@ -222,6 +223,31 @@ pub fn smooth_surface(
     control: &dyn FlowControl,
 ) -> Result<Smoothed, SmoothError> {
     validate(params)?;
+    // A mesh of extreme extent (beyond 2^64 or below 2^-64) is smoothed at a normal size and
+    // scaled back exactly: the flow's products of lengths would over- or underflow.
+    let Some(scale) = PowerOfTwo::normalizing(mesh.positions()) else {
+        return smooth_normal_size(mesh, topology, params, control);
+    };
+    let mut out = smooth_normal_size(&scale.scaled(mesh), topology, params, control)?;
+    let back = scale.inverse();
+    for x in out.positions.iter_mut().flatten() {
+        *x = back.apply(*x);
+    }
+    let r = &mut out.report;
+    r.mean_edge_length = back.apply(r.mean_edge_length);
+    r.time_step = back.apply_power(r.time_step, 2);
+    r.volume_before = back.apply_power(r.volume_before, 3);
+    r.volume_after = back.apply_power(r.volume_after, 3);
+    Ok(out)
+}
+
+/// [`smooth_surface`] for a mesh of ordinary extent.
+fn smooth_normal_size(
+    mesh: &TriMesh,
+    topology: &Topology,
+    params: &SmoothParams,
+    control: &dyn FlowControl,
+) -> Result<Smoothed, SmoothError> {
     let h = mesh.mean_edge_length();
     if !(h.is_finite() && h > 0.0) {
         return Err(SmoothError::NoScale);

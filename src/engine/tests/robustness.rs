@@ -289,3 +289,46 @@ fn mean_curvature_is_half_the_mean_curvature_normal_where_the_normal_comes_from_
         .count();
     assert!(from_faces > 0, "no vertex took the faces' normal");
 }
+
+#[test]
+fn meshes_of_extreme_extent_get_the_scaled_results_of_a_normal_one() {
+    // Beyond about 1e70 (or below 1e-70) the products of four lengths over- or underflow; the
+    // analysis then works on the mesh scaled by a power of two. Before, a sphere scaled by
+    // 1e78 came back all "degenerate" with a total Gaussian curvature of -60 pi.
+    let unit = octahedron_sphere(2);
+    let reference = analyze(unit.positions().to_vec(), unit.faces().to_vec());
+    for scale in [1e-150, 1e-80, 1e78, 1e150] {
+        let positions: Vec<[f64; 3]> = unit
+            .positions()
+            .iter()
+            .map(|x| x.map(|c| c * scale))
+            .collect();
+        let a = analyze(positions, unit.faces().to_vec());
+        assert_consistent(&a);
+        let close = |x: f64, y: f64| (x - y).abs() <= 1e-12 * y.abs().max(1e-300);
+        for v in 0..a.vertices.len() {
+            let (r, s) = (&reference.vertices, &a.vertices);
+            assert_eq!(s.status[v], r.status[v], "scale {scale}, vertex {v}");
+            assert!(
+                close(s.mean_curvatures[v] * scale, r.mean_curvatures[v]),
+                "scale {scale}"
+            );
+            assert!(close(
+                s.gaussian_curvatures[v] * scale * scale,
+                r.gaussian_curvatures[v]
+            ));
+            assert!(
+                close(s.areas[v] / (scale * scale), r.areas[v]),
+                "scale {scale}"
+            );
+        }
+        assert!(close(
+            a.summary.total_gaussian_curvature,
+            reference.summary.total_gaussian_curvature
+        ));
+        assert!(close(
+            a.summary.total_area / (scale * scale),
+            reference.summary.total_area
+        ));
+    }
+}
