@@ -92,8 +92,8 @@ impl Quantity {
         Self::ALL.into_iter().find(|q| q.name() == name)
     }
 
-    /// Parses a comma-separated list (`"k1,k2,normals"`); the error names the unknown entry and
-    /// lists the valid ones.
+    /// Parses a comma-separated list (`"k1,k2,normals"`), `vertex_status` added when missing;
+    /// the error names the unknown entry and lists the valid ones.
     pub fn parse_list(list: &str) -> Result<Vec<Self>, String> {
         let mut out = Vec::new();
         for name in list.split(',').map(str::trim).filter(|s| !s.is_empty()) {
@@ -107,6 +107,11 @@ impl Quantity {
         }
         if out.is_empty() {
             return Err("the quantity list is empty".into());
+        }
+        // Every narrowed result still says why a value is null (api.md: the vertex's status
+        // says why).
+        if !out.contains(&Quantity::VertexStatus) {
+            out.push(Quantity::VertexStatus);
         }
         Ok(out)
     }
@@ -167,7 +172,7 @@ mod tests {
         }
         assert_eq!(
             Quantity::parse_list("k1, k2,k1").unwrap(),
-            vec![Quantity::K1, Quantity::K2]
+            vec![Quantity::K1, Quantity::K2, Quantity::VertexStatus]
         );
         let err = Quantity::parse_list("k3").unwrap_err();
         assert!(err.contains("'k3'") && err.contains("mean_curvature"));

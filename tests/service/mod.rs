@@ -309,7 +309,8 @@ async fn every_input_format() {
         )
         .await;
     let body = json_of(r).await;
-    assert_eq!(body["quantities"], json!(["k1", "k2"]));
+    assert_eq!(body["quantities"], json!(["k1", "k2", "vertex_status"]));
+    assert!(body["vertex_status"].is_array(), "nulls stay explained");
     assert!(body.get("mean_curvature").is_none());
     s.shutdown().await.unwrap();
 }

@@ -139,7 +139,8 @@ pub struct CurvatureQuery {
     /// Comma-separated quantities. Default: `mean_curvature, gaussian_curvature, k1, k2,
     /// normals, principal_direction_1, principal_direction_2, mean_curvature_normal,
     /// mixed_area, vertex_status`. Also available: `angle_defect`, `integrated_mean_curvature`,
-    /// `integrated_mean_curvature_normal`, `vertex_flags`.
+    /// `integrated_mean_curvature_normal`, `vertex_flags`. `vertex_status` is always added, so
+    /// that every `null` stays explained.
     #[param(example = "mean_curvature,k1,k2")]
     pub quantities: Option<String>,
     /// Scalar quantity shown by the false-colour `COLOR_0` of a GLB result.
