@@ -632,6 +632,25 @@ async fn bad_input_is_a_problem_never_a_500() {
     assert!(tried.as_array().unwrap().len() >= 5, "{tried}");
     let r = s.client.get(s.url("/nowhere")).send().await.unwrap();
     problem(r, 404, "not-found").await;
+    // A declared length above the limit is refused before the body is sent (no `100 Continue`).
+    {
+        use tokio::io::{AsyncReadExt, AsyncWriteExt};
+        let address = s.base.trim_start_matches("http://");
+        let mut stream = tokio::net::TcpStream::connect(address).await.unwrap();
+        let head = format!(
+            "POST /v1/curvature HTTP/1.1\r\nHost: {address}\r\nContent-Type: model/obj\r\n\
+             Content-Length: 99999999999\r\nExpect: 100-continue\r\n\r\n"
+        );
+        stream.write_all(head.as_bytes()).await.unwrap();
+        let mut answer = vec![0; 4096];
+        let n = tokio::time::timeout(Duration::from_secs(10), stream.read(&mut answer))
+            .await
+            .expect("answered without the body")
+            .unwrap();
+        let answer = String::from_utf8_lossy(&answer[..n]);
+        assert!(answer.starts_with("HTTP/1.1 413"), "{answer}");
+        assert!(answer.contains("application/problem+json"), "{answer}");
+    }
     s.shutdown().await.unwrap();
 }
 

@@ -88,6 +88,25 @@ impl MakeRequestId for CounterId {
     }
 }
 
+/// Refuses a body whose declared `Content-Length` is above the limit before any of it is read
+/// (and before `100 Continue` is sent); `DefaultBodyLimit` alone answers only once the limit's
+/// worth of bytes has arrived.
+async fn refuse_declared_oversize(
+    axum::extract::State(limit): axum::extract::State<usize>,
+    request: Request,
+    next: Next,
+) -> Response {
+    let declared = request
+        .headers()
+        .get(header::CONTENT_LENGTH)
+        .and_then(|v| v.to_str().ok())
+        .and_then(|v| v.trim().parse::<u64>().ok());
+    match declared {
+        Some(length) if length > limit as u64 => Problem::payload_too_large(limit).into_response(),
+        _ => next.run(request).await,
+    }
+}
+
 async fn record_metrics(request: Request, next: Next) -> Response {
     let route = request
         .extensions()
@@ -153,6 +172,7 @@ pub fn router(state: AppState) -> Router {
                 .layer(CompressionLayer::new())
                 .layer(middleware::from_fn(record_metrics))
                 .layer(CatchPanicLayer::custom(panic_response))
+                .layer(middleware::from_fn_with_state(body_limit, refuse_declared_oversize))
                 .layer(DefaultBodyLimit::max(body_limit)),
         )
         .with_state(state)
