@@ -448,3 +448,20 @@ fn large_page_allocator_changes_no_result() {
     assert!(outputs[0].len() > 4 << 20, "{} bytes", outputs[0].len());
     assert!(outputs[0] == outputs[1], "the outputs differ");
 }
+
+/// `field-smooth` on a palette PNG without PLTE is a bad-input exit (2) naming the palette,
+/// not a panic (101).
+#[test]
+fn field_smooth_refuses_a_palette_png_without_its_palette() {
+    let hex = "89504e470d0a1a0a0000000d49484452000000040000000408030000009e2f6e4c0000000b49444154789c6360c00400001400017dfe1eee0000000049454e44ae426082";
+    let bytes: Vec<u8> = (0..hex.len())
+        .step_by(2)
+        .map(|i| u8::from_str_radix(&hex[i..i + 2], 16).unwrap())
+        .collect();
+    let input = scratch("no_plte.png");
+    std::fs::write(&input, bytes).unwrap();
+    let out = run_to(&["field-smooth"], &input, &scratch("no_plte_out.png"));
+    assert_eq!(out.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("PLTE"), "{stderr}");
+}

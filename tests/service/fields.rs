@@ -584,3 +584,42 @@ async fn smoothed_pngs_keep_colour_type_bit_depth_and_trns() {
         }
     }
 }
+
+/// A palette PNG (colour type 3, 4 x 4) without its PLTE chunk.
+const PNG_WITHOUT_PLTE: &str = "89504e470d0a1a0a0000000d49484452000000040000000408030000009e2f6e4c0000000b49444154789c6360c00400001400017dfe1eee0000000049454e44ae426082";
+
+fn hex(text: &str) -> Vec<u8> {
+    (0..text.len())
+        .step_by(2)
+        .map(|i| u8::from_str_radix(&text[i..i + 2], 16).unwrap())
+        .collect()
+}
+
+/// A palette image without PLTE, or with indices past its palette, is a 400 naming the
+/// palette on both field routes (the first was an index out of bounds, a 500).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn palette_pngs_without_their_palette_are_problems() {
+    let s = Server::default().await;
+    // Two palette entries; the image uses indices 0, 1, 3, 1.
+    let mut beyond = Vec::new();
+    let mut e = png::Encoder::new(&mut beyond, 4, 1);
+    e.set_color(png::ColorType::Indexed);
+    e.set_depth(png::BitDepth::Eight);
+    e.set_palette(vec![1, 2, 3, 4, 5, 6]);
+    let mut writer = e.write_header().unwrap();
+    writer.write_image_data(&[0, 1, 3, 1]).unwrap();
+    writer.finish().unwrap();
+    for route in ["/v1/fields/curvature", "/v1/fields/smooth"] {
+        for (body, needle) in [
+            (hex(PNG_WITHOUT_PLTE), "PLTE"),
+            (beyond.clone(), "palette index 3 of a 2-entry palette"),
+        ] {
+            let r = s.post(route, Some("image/png"), body).await;
+            let body = problem(r, 400, "invalid-field").await;
+            assert_eq!(body["format"], "png");
+            let detail = body["detail"].as_str().unwrap();
+            assert!(detail.contains(needle), "{route}: {detail}");
+        }
+    }
+    s.shutdown().await.unwrap();
+}

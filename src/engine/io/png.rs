@@ -223,6 +223,15 @@ pub fn read_png(bytes: &[u8], limits: &FieldLimits) -> Result<PngField, PngError
         png::ColorType::GrayscaleAlpha => (2, None),
         png::ColorType::Rgba => (4, None),
         png::ColorType::Indexed => {
+            // The decoder accepts a palette image without PLTE; its rows hold indices, not
+            // RGB samples, so there is nothing to expand them with.
+            if palette.is_none() {
+                return Err(PngError::Invalid(
+                    "a palette image (colour type 3) without a PLTE chunk: \
+                     the palette is missing"
+                        .to_string(),
+                ));
+            }
             let channels = if trns.is_some() { 4 } else { 3 };
             limits.check(&shape, channels as u64)?;
             (channels, None)
@@ -622,6 +631,40 @@ mod tests {
         };
         match read_png(&palette, &three) {
             Err(PngError::TooLarge(e)) => assert_eq!((e.which, e.count), (FieldLimit::Values, 16)),
+            other => panic!("{other:?}"),
+        }
+    }
+
+    /// A palette image without PLTE (colour type 3, 4 x 4, 8 bits) is refused, not indexed
+    /// out of bounds; indices beyond the palette name the index.
+    #[test]
+    fn refuses_a_missing_palette_and_indices_beyond_it() {
+        let no_plte: Vec<u8> = [
+            "89504e470d0a1a0a0000000d49484452000000040000000408030000009e2f6e4c",
+            "0000000b49444154789c6360c00400001400017dfe1eee0000000049454e44ae426082",
+        ]
+        .concat()
+        .as_bytes()
+        .chunks(2)
+        .map(|h| u8::from_str_radix(std::str::from_utf8(h).unwrap(), 16).unwrap())
+        .collect();
+        match read_png(&no_plte, &limits(100)) {
+            Err(PngError::Invalid(m)) => assert!(m.contains("PLTE"), "{m}"),
+            other => panic!("{other:?}"),
+        }
+        // Two palette entries, indices 0, 1, 2, 255.
+        let beyond = encode(
+            (4, 1),
+            png::ColorType::Indexed,
+            png::BitDepth::Eight,
+            Some(vec![1, 2, 3, 4, 5, 6]),
+            None,
+            &[0, 1, 2, 255],
+        );
+        match read_png(&beyond, &limits(100)) {
+            Err(PngError::Invalid(m)) => {
+                assert!(m.contains("palette index 2 of a 2-entry palette"), "{m}")
+            }
             other => panic!("{other:?}"),
         }
     }
