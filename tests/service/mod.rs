@@ -10,6 +10,7 @@ use serde_json::{Value, json};
 use tokio::sync::oneshot;
 
 mod fields;
+mod requests;
 mod smooth;
 
 /// A server on an ephemeral port; dropped, it shuts down.

@@ -29,6 +29,14 @@
 //! ASCII grammar rejects numbers such as `.5`, `1.` or `nan` with a generic message. The format is
 //! small; decoding straight into the output arrays is simpler than adapting around those.
 //!
+//! The header is bounded too: at most [`MAX_HEADER_BYTES`] bytes (64 KiB) and
+//! [`MAX_HEADER_LINES`] lines (4096, `ply` and `end_header` included, so also at most that many
+//! elements and properties); a longer one is refused as [`ReadErrorKind::TooLarge`] at the first
+//! line past the limit, before the rest is scanned. Real headers take a few dozen lines; the
+//! bound keeps a crafted header of a hundred thousand empty elements from costing more than
+//! reading a mesh. Duplicate element and property names are found through hash sets, so header
+//! parsing is linear in its length.
+//!
 //! Accepted header syntax: `ply`, then lines `format <encoding> 1.x`, `comment ...`,
 //! `obj_info ...`, `element <name> <count>`, `property <type> <name>`,
 //! `property list <count type> <item type> <name>`, `end_header`. Type names are the classic
@@ -38,8 +46,15 @@
 //! are skipped); `nan` and `inf` are read and then rejected as non-finite coordinates. Bytes after
 //! the last declared element are ignored.
 
+use hashbrown::HashSet;
+
 use super::{Location, MeshFormat, ReadError, ReadErrorKind, ReadLimits, ReadMesh};
 use crate::engine::io::text::{Records, first_repeat, parse_f64, parse_int, quote, tokens};
+
+/// Most bytes of a header, from `ply` to the end of the `end_header` line (module docs).
+pub const MAX_HEADER_BYTES: usize = 64 * 1024;
+/// Most lines of a header, `ply` and `end_header` included (module docs).
+pub const MAX_HEADER_LINES: usize = 4096;
 
 /// Reads a PLY file held in memory; see the module docs.
 pub fn read_ply(bytes: &[u8], limits: &ReadLimits) -> Result<ReadMesh, ReadError> {
@@ -274,9 +289,37 @@ fn parse_header(bytes: &[u8]) -> Result<Header, ReadError> {
     let mut line = 1;
     let mut encoding = None;
     let mut elements: Vec<Element> = Vec::new();
+    // Names seen, so that a repeat is found in constant time (a linear scan made a header of
+    // many elements or properties quadratic).
+    let mut element_names: HashSet<String> = HashSet::new();
+    let mut property_names: HashSet<String> = HashSet::new();
+    let header_end = bytes.len().min(MAX_HEADER_BYTES);
     loop {
         line += 1;
-        let Some(len) = memchr::memchr(b'\n', &bytes[pos..]) else {
+        if line > MAX_HEADER_LINES {
+            return Err(error(
+                ReadErrorKind::TooLarge {
+                    limit: MAX_HEADER_LINES,
+                },
+                Location::Line(line),
+                format!(
+                    "the header has more than {MAX_HEADER_LINES} lines, the limit on a PLY header"
+                ),
+            ));
+        }
+        let Some(len) = memchr::memchr(b'\n', &bytes[pos..header_end]) else {
+            if bytes.len() > MAX_HEADER_BYTES {
+                return Err(error(
+                    ReadErrorKind::TooLarge {
+                        limit: MAX_HEADER_BYTES,
+                    },
+                    Location::Line(line),
+                    format!(
+                        "the header is longer than {MAX_HEADER_BYTES} bytes, the limit on a PLY \
+                         header"
+                    ),
+                ));
+            }
             return Err(syntax(
                 Location::Line(line),
                 "the header ends without an `end_header` line".into(),
@@ -317,9 +360,10 @@ fn parse_header(bytes: &[u8]) -> Result<Header, ReadError> {
             }
             (b"element", [name, count]) => {
                 let name = String::from_utf8_lossy(name).into_owned();
-                if elements.iter().any(|e| e.name == name) {
+                if !element_names.insert(name.clone()) {
                     return Err(syntax(at, format!("element `{name}` is declared twice")));
                 }
+                property_names.clear();
                 let count = std::str::from_utf8(count)
                     .ok()
                     .and_then(|c| c.parse::<usize>().ok())
@@ -369,7 +413,7 @@ fn parse_header(bytes: &[u8]) -> Result<Header, ReadError> {
                     }
                 };
                 let name = String::from_utf8_lossy(name).into_owned();
-                if element.properties.iter().any(|p| p.name == name) {
+                if !property_names.insert(name.clone()) {
                     return Err(syntax(
                         at,
                         format!(
@@ -1378,6 +1422,94 @@ mod tests {
         let text = text.replace("4294967295", "18446744073709551615");
         let e = read(text.as_bytes()).unwrap_err();
         assert_eq!(e.kind, ReadErrorKind::TooLarge { limit: 50_000_000 });
+    }
+
+    /// A valid 1-triangle ASCII PLY with `extra` inserted before `end_header`.
+    fn with_header_lines(extra: &str) -> Vec<u8> {
+        format!(
+            "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n\
+             property float z\n{extra}element face 1\nproperty list uchar int vertex_indices\n\
+             end_header\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n"
+        )
+        .into_bytes()
+    }
+
+    /// Headers of many elements or properties are refused at the limit, naming it and the
+    /// line (100,000 empty elements took 26 s when repeats were found by a scan); headers
+    /// just inside the limits are read.
+    #[test]
+    fn header_length_is_bounded() {
+        let elements: String = (0..100_000).map(|i| format!("element e{i} 0\n")).collect();
+        let e = read(&with_header_lines(&elements)).unwrap_err();
+        assert_eq!(
+            (e.kind, e.location),
+            (
+                ReadErrorKind::TooLarge {
+                    limit: MAX_HEADER_LINES
+                },
+                Some(Location::Line(MAX_HEADER_LINES + 1))
+            ),
+            "{e}"
+        );
+        assert!(e.message.contains("4096 lines"), "{e}");
+        // 50,000 properties of one element: at about 20 bytes a line, the byte limit comes
+        // first.
+        let properties: String = (0..50_000)
+            .map(|i| format!("property float p{i}\n"))
+            .collect();
+        let e = read(&with_header_lines(&format!(
+            "element extra 0\n{properties}"
+        )))
+        .unwrap_err();
+        assert_eq!(
+            e.kind,
+            ReadErrorKind::TooLarge {
+                limit: MAX_HEADER_BYTES
+            },
+            "{e}"
+        );
+        assert!(
+            matches!(e.location, Some(Location::Line(l)) if l > 3000),
+            "{e}"
+        );
+        // Few lines but long ones: the byte limit, at the line that crosses it.
+        let long = format!("comment {}\n", "x".repeat(MAX_HEADER_BYTES));
+        let e = read(&with_header_lines(&long)).unwrap_err();
+        assert_eq!(
+            (e.kind, e.location),
+            (
+                ReadErrorKind::TooLarge {
+                    limit: MAX_HEADER_BYTES
+                },
+                Some(Location::Line(7))
+            ),
+            "{e}"
+        );
+        // Just inside: 4080 elements (4090 lines, about 60 KB), or 2000 properties of one.
+        let inside: String = (0..4080).map(|i| format!("element e{i} 0\n")).collect();
+        assert_eq!(
+            read(&with_header_lines(&inside)).unwrap().triangles.len(),
+            1
+        );
+        let inside: String = (0..2000)
+            .map(|i| format!("property float p{i}\n"))
+            .collect();
+        let inside = format!("element extra 0\n{inside}");
+        assert_eq!(
+            read(&with_header_lines(&inside)).unwrap().triangles.len(),
+            1
+        );
+        // Repeats are still found, through the sets.
+        let e = read(&with_header_lines(
+            "element e 0\nproperty float a\nproperty float a\n",
+        ))
+        .unwrap_err();
+        assert_eq!(
+            (e.kind, e.location),
+            (ReadErrorKind::Syntax, Some(Location::Line(9)))
+        );
+        // The same property name in two elements is fine.
+        assert!(read(&with_header_lines("element e 0\nproperty float x\n")).is_ok());
     }
 
     #[test]
