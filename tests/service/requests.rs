@@ -2,6 +2,119 @@
 //! query string.
 
 use super::*;
+use beltrami::engine::io::npy::{Dtype, write_npy};
+
+/// A 6 x 7 float64 `.npy` image.
+fn npy_image() -> Vec<u8> {
+    let values: Vec<f64> = (0..42).map(|i| ((i * 7) % 11) as f64).collect();
+    write_npy(&[6, 7], Dtype::F8, false, &values).unwrap()
+}
+
+/// The octahedron as a JSON complex in R^4.
+fn json_complex() -> Vec<u8> {
+    let vertices: Vec<Vec<f64>> = OCTA_V
+        .iter()
+        .map(|p| vec![p[0], p[1], p[2], 0.5 * p[0]])
+        .collect();
+    serde_json::to_vec(&json!({ "vertices": vertices, "faces": OCTA_F })).unwrap()
+}
+
+/// A request to make: path with query, Content-Type, body.
+type Route = (&'static str, &'static str, Vec<u8>);
+
+/// The four POST routes, each with a small body it takes and a cheap query.
+fn routes() -> [Route; 4] {
+    [
+        ("/v1/curvature?area=mixed", "model/obj", obj()),
+        ("/v1/smooth?steps=1", "model/obj", obj()),
+        (
+            "/v1/fields/curvature?area=mixed",
+            "application/x-npy",
+            npy_image(),
+        ),
+        (
+            "/v1/fields/smooth?steps=1",
+            "application/json",
+            json_complex(),
+        ),
+    ]
+}
+
+async fn post_accept(
+    s: &Server,
+    path: &str,
+    content_type: &str,
+    accept: &str,
+    body: Vec<u8>,
+) -> reqwest::Response {
+    s.client
+        .post(s.url(path))
+        .header(CONTENT_TYPE, content_type)
+        .header(ACCEPT, accept)
+        .body(body)
+        .send()
+        .await
+        .unwrap()
+}
+
+/// Every route negotiates `type/*` and `*/*` with q-values the same way: the q of the most
+/// specific matching range, ties to the more specific range, then to the route's order.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn accept_wildcards_and_q_values_on_every_route() {
+    let s = Server::default().await;
+    let [curvature, smooth, field_curvature, field_smooth] = routes();
+    let cases: [(&Route, &str, Option<&str>); 19] = [
+        (&curvature, "application/*", Some("application/json")),
+        (&curvature, "*/*", Some("application/json")),
+        (&curvature, "model/*", Some("model/gltf-binary")),
+        (
+            &curvature,
+            "application/json;q=0, application/*",
+            Some("application/x-npz"),
+        ),
+        (&curvature, "image/*", None),
+        // PLY is the first `application/` mesh format on offer.
+        (&smooth, "application/*", Some("application/ply")),
+        (&smooth, "*/*", Some("model/gltf-binary")),
+        (&smooth, "model/*", Some("model/gltf-binary")),
+        (
+            &smooth,
+            "application/ply;q=0, application/*",
+            Some("application/json"),
+        ),
+        (&smooth, "*/*;q=0.2, model/obj;q=0.5", Some("model/obj")),
+        (
+            &smooth,
+            "application/*;q=0, */*;q=0.1",
+            Some("model/gltf-binary"),
+        ),
+        (&smooth, "text/*", None),
+        (&field_curvature, "application/*", Some("application/json")),
+        (
+            &field_curvature,
+            "application/*;q=0.5, application/x-npz",
+            Some("application/x-npz"),
+        ),
+        (&field_curvature, "*/*", Some("application/json")),
+        (&field_curvature, "image/*", None),
+        (&field_smooth, "application/*", Some("application/json")),
+        (&field_smooth, "*/*;q=0.3", Some("application/json")),
+        (&field_smooth, "image/*, application/json;q=0", None),
+    ];
+    for ((path, content_type, body), accept, expected) in cases {
+        let r = post_accept(&s, path, content_type, accept, body.clone()).await;
+        match expected {
+            Some(media) => {
+                assert_eq!(r.status(), StatusCode::OK, "{path} Accept: {accept}");
+                assert_eq!(r.headers()[CONTENT_TYPE], media, "{path} Accept: {accept}");
+            }
+            None => {
+                problem(r, 406, "not-acceptable").await;
+            }
+        }
+    }
+    s.shutdown().await.unwrap();
+}
 
 /// A PLY header of thousands of lines is refused at the limit (413, naming it and the line)
 /// at once, instead of being parsed in quadratic time.

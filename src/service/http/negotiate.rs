@@ -144,15 +144,19 @@ pub fn unrecognised() -> Problem {
     .with("tried", SNIFF_ORDER)
 }
 
-/// Chooses the result representation from `Accept` (q-values honoured; `*/*`, `application/*`
-/// and a missing header mean JSON).
+/// The curvature route's representations, the default first (`application/zip` is `.npz`'s
+/// other name).
+const CURVATURE_OFFERS: [(&str, Representation); 4] = [
+    ("application/json", Representation::Json),
+    ("application/x-npz", Representation::Npz),
+    ("application/zip", Representation::Npz),
+    ("model/gltf-binary", Representation::Glb),
+];
+
+/// Chooses the curvature result's representation from `Accept` ([`negotiate`]; a missing
+/// header means JSON).
 pub fn choose_representation(headers: &HeaderMap) -> Result<Representation, Problem> {
-    match best_accepted(headers, |media| match media {
-        "application/json" | "application/*" | "*/*" | "" => Some(Representation::Json),
-        "application/x-npz" | "application/zip" => Some(Representation::Npz),
-        "model/gltf-binary" | "model/*" => Some(Representation::Glb),
-        _ => None,
-    }) {
+    match negotiate(headers, &CURVATURE_OFFERS) {
         Accepted::Absent => Ok(Representation::Json),
         Accepted::Best(r) => Ok(r),
         Accepted::Nothing => Err(not_acceptable()),
@@ -160,6 +164,7 @@ pub fn choose_representation(headers: &HeaderMap) -> Result<Representation, Prob
 }
 
 /// What `Accept` asks for among the representations on offer.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Accepted<R> {
     /// No `Accept` header: the route's default.
     Absent,
@@ -169,42 +174,113 @@ pub enum Accepted<R> {
     Nothing,
 }
 
-/// The best of the `Accept` header's media ranges that `offer` maps to a representation.
-/// Higher q wins; among equal q the more specific (non-wildcard) and then the first.
-pub fn best_accepted<R>(headers: &HeaderMap, offer: impl Fn(&str) -> Option<R>) -> Accepted<R> {
+/// One media range of `Accept`: `type/subtype`, `type/*` or `*/*` (lower-cased), its q-value
+/// (0 to 1) and its position in the header.
+struct MediaRange {
+    main: String,
+    sub: String,
+    q: f64,
+    order: usize,
+}
+
+impl MediaRange {
+    /// How specifically the range names `media` (`type/subtype`, lower case): 2 exactly, 1 by
+    /// `type/*`, 0 by `*/*`; `None` if it does not match.
+    fn specificity(&self, media: &str) -> Option<u8> {
+        let (main, sub) = media.split_once('/')?;
+        match (self.main.as_str(), self.sub.as_str()) {
+            ("*", "*") => Some(0),
+            (m, "*") if m == main => Some(1),
+            (m, s) if m == main && s == sub => Some(2),
+            _ => None,
+        }
+    }
+}
+
+/// The media ranges of every `Accept` header, in order; `None` without a header. A range
+/// that is not `type/subtype` is skipped; a q-value that does not parse as a number in
+/// [0, 1] counts as 0 (not acceptable).
+fn media_ranges(headers: &HeaderMap) -> Option<Vec<MediaRange>> {
     let values: Vec<&str> = headers
         .get_all(header::ACCEPT)
         .iter()
         .filter_map(|v| v.to_str().ok())
         .collect();
     if values.is_empty() {
-        return Accepted::Absent;
+        return None;
     }
-    let mut best: Option<(f64, usize, R)> = None;
+    let mut ranges = Vec::new();
     for (order, item) in values.iter().flat_map(|v| v.split(',')).enumerate() {
         let mut parts = item.split(';');
         let media = parts.next().unwrap_or("").trim().to_ascii_lowercase();
-        let mut q = 1.0;
-        for p in parts {
-            if let Some(v) = p.trim().strip_prefix("q=") {
-                q = v.trim().parse().unwrap_or(0.0);
-            }
-        }
-        if media.is_empty() || q <= 0.0 {
+        let Some((main, sub)) = media.split_once('/') else {
+            continue;
+        };
+        if main.is_empty() || sub.is_empty() || (main == "*" && sub != "*") {
             continue;
         }
-        let Some(r) = offer(&media) else { continue };
-        let specific = if media.contains('*') { 0 } else { 1 };
-        let key = q * 2.0 + specific as f64 * 0.5;
-        if best
-            .as_ref()
-            .is_none_or(|(k, o, _)| key > *k || (key == *k && order < *o))
-        {
-            best = Some((key, order, r));
+        let mut q = 1.0;
+        for p in parts {
+            if let Some((name, value)) = p.split_once('=')
+                && name.trim().eq_ignore_ascii_case("q")
+            {
+                q = value
+                    .trim()
+                    .parse::<f64>()
+                    .ok()
+                    .filter(|q| (0.0..=1.0).contains(q))
+                    .unwrap_or(0.0);
+            }
+        }
+        ranges.push(MediaRange {
+            main: main.to_string(),
+            sub: sub.to_string(),
+            q,
+            order,
+        });
+    }
+    Some(ranges)
+}
+
+/// Content negotiation shared by every route (RFC 9110 section 12.5.1): the best of `offers`
+/// (media type in lower case, what it means; the route's default first) for the `Accept`
+/// header. Each offer takes the q-value of the most specific media range that matches it
+/// (`type/subtype` over `type/*` over `*/*`), so `application/*, application/json;q=0`
+/// refuses JSON but takes any other `application/` type; q = 0 refuses. The highest q wins;
+/// among equal q, the offer matched by the more specific range, then by the range earlier in
+/// the header, then the earlier offer.
+pub fn negotiate<R: Copy>(headers: &HeaderMap, offers: &[(&str, R)]) -> Accepted<R> {
+    let Some(ranges) = media_ranges(headers) else {
+        return Accepted::Absent;
+    };
+    // (q, specificity, range order, offer order, offer) of the best offer so far.
+    let mut best: Option<(f64, u8, usize, usize, R)> = None;
+    for (index, (media, r)) in offers.iter().enumerate() {
+        // The most specific matching range; the first of equally specific ones.
+        let mut matched: Option<(u8, &MediaRange)> = None;
+        for range in &ranges {
+            if let Some(s) = range.specificity(media)
+                && matched.is_none_or(|(m, _)| s > m)
+            {
+                matched = Some((s, range));
+            }
+        }
+        let Some((specificity, range)) = matched else {
+            continue;
+        };
+        if range.q <= 0.0 {
+            continue;
+        }
+        let better = best.as_ref().is_none_or(|&(q, s, o, i, _)| {
+            (range.q, specificity) > (q, s)
+                || ((range.q, specificity) == (q, s) && (range.order, index) < (o, i))
+        });
+        if better {
+            best = Some((range.q, specificity, range.order, index, *r));
         }
     }
     match best {
-        Some((_, _, r)) => Accepted::Best(r),
+        Some((.., r)) => Accepted::Best(r),
         None => Accepted::Nothing,
     }
 }
@@ -501,23 +577,37 @@ fn parse_steps(value: &str) -> Result<u32, Problem> {
     }
 }
 
-/// Chooses a smoothing result's representation from `Accept`: `model/gltf-binary` (the
-/// default, also for `*/*` and `model/*`), or a mesh format by its media type (those of
-/// [`UPLOAD_TYPES`]; `application/json` is the JSON mesh). A glTF input offers GLB only.
+/// The mesh formats a smoothing result is offered in, by media type, GLB (the default) first:
+/// each format's own type (what the response's `Content-Type` says), then the other upload
+/// types of [`UPLOAD_TYPES`] that name it. glTF JSON is not offered (GLB is).
+const SMOOTH_OFFERS: [(&str, MeshFormat); 10] = [
+    ("model/gltf-binary", MeshFormat::Glb),
+    ("model/obj", MeshFormat::Obj),
+    ("application/ply", MeshFormat::Ply),
+    ("model/stl", MeshFormat::Stl),
+    ("model/x-off", MeshFormat::Off),
+    ("application/json", MeshFormat::Json),
+    ("model/x.stl-ascii", MeshFormat::Stl),
+    ("model/x.stl-binary", MeshFormat::Stl),
+    ("application/sla", MeshFormat::Stl),
+    ("model/x-ply", MeshFormat::Ply),
+];
+
+/// Chooses a smoothing result's representation from `Accept` ([`negotiate`] over
+/// [`SMOOTH_OFFERS`]): `model/gltf-binary` by default (also for `*/*` and `model/*`), or a mesh
+/// format by its media type (`application/*` is PLY, the first `application/` offer). A glTF
+/// input offers GLB only.
 pub fn choose_smooth_representation(
     headers: &HeaderMap,
     input_format: MeshFormat,
 ) -> Result<Representation, Problem> {
     let gltf_input = matches!(input_format, MeshFormat::Glb | MeshFormat::Gltf);
-    let choice = best_accepted(headers, |media| match media {
-        "*/*" | "model/*" | "" => Some(MeshFormat::Glb),
-        _ => UPLOAD_TYPES
-            .iter()
-            .find(|(m, _)| *m == media)
-            .map(|(_, f)| *f)
-            .filter(|f| *f != MeshFormat::Gltf && (!gltf_input || *f == MeshFormat::Glb)),
-    });
-    match choice {
+    let offers = if gltf_input {
+        &SMOOTH_OFFERS[..1]
+    } else {
+        &SMOOTH_OFFERS[..]
+    };
+    match negotiate(headers, offers) {
         Accepted::Best(format) => Ok(Representation::Mesh(format)),
         Accepted::Absent => Ok(Representation::Mesh(MeshFormat::Glb)),
         Accepted::Nothing => Err(smooth_not_acceptable(input_format)),
@@ -763,19 +853,18 @@ pub fn field_smooth_params(query: &[(String, String)]) -> Result<FieldSmoothJobP
     Ok(params)
 }
 
-/// A field result's representation from `Accept`: smoothing offers the input's own format;
-/// curvature offers JSON and, for grids, `application/x-npz`.
+/// A field result's representation from `Accept` ([`negotiate`]): smoothing offers the
+/// input's own format; curvature offers JSON (the default) and, for grids,
+/// `application/x-npz`.
 pub fn choose_field_representation(
     headers: &HeaderMap,
     smooth: bool,
     format: FieldFormat,
 ) -> Result<Representation, Problem> {
     let offered = field_representations(smooth, format);
-    let choice = best_accepted(headers, |media| match media {
-        "*/*" | "" => offered.first().copied(),
-        _ => offered.iter().copied().find(|r| r.media_type() == media),
-    });
-    match choice {
+    let offers: Vec<(&str, Representation)> =
+        offered.iter().map(|&r| (r.media_type(), r)).collect();
+    match negotiate(headers, &offers) {
         Accepted::Best(r) => Ok(r),
         Accepted::Absent => Ok(offered[0]),
         Accepted::Nothing => Err(field_not_acceptable(smooth, format)),
@@ -813,6 +902,66 @@ mod tests {
         let p = preferences(&headers(&[("prefer", "respond-async, wait=7")]));
         assert!(p.respond_async);
         assert_eq!(p.wait, Some(Duration::from_secs(7)));
+    }
+
+    /// One negotiation for every route: `type/*`, `*/*`, q-values and the most specific
+    /// range's q, with the same ties.
+    #[test]
+    fn wildcards_and_q_values_on_every_route() {
+        let accept = |v: &'static str| headers(&[("accept", v)]);
+        let curvature = |v| choose_representation(&accept(v)).ok();
+        assert_eq!(curvature("application/*"), Some(Representation::Json));
+        assert_eq!(curvature("model/*"), Some(Representation::Glb));
+        assert_eq!(
+            curvature("application/*, application/json;q=0"),
+            Some(Representation::Npz)
+        );
+        assert_eq!(
+            curvature("*/*;q=0.5, model/gltf-binary;Q=0.6"),
+            Some(Representation::Glb)
+        );
+        assert_eq!(curvature("application/x-npz;q=2"), None, "q above 1");
+        assert_eq!(curvature("*/json, text/*"), None);
+        let mesh = |v, input| match choose_smooth_representation(&accept(v), input) {
+            Ok(Representation::Mesh(f)) => Some(f),
+            _ => None,
+        };
+        let obj = MeshFormat::Obj;
+        assert_eq!(mesh("application/*", obj), Some(MeshFormat::Ply));
+        assert_eq!(mesh("*/*", obj), Some(MeshFormat::Glb));
+        assert_eq!(mesh("model/*;q=0.9, model/obj", obj), Some(MeshFormat::Obj));
+        assert_eq!(mesh("model/x-ply", obj), Some(MeshFormat::Ply));
+        assert_eq!(mesh("application/*", MeshFormat::Glb), None);
+        assert_eq!(mesh("model/*", MeshFormat::Gltf), Some(MeshFormat::Glb));
+        assert_eq!(mesh("model/gltf+json", obj), None);
+        let field =
+            |v, smooth, format| choose_field_representation(&accept(v), smooth, format).ok();
+        assert_eq!(
+            field("application/*", false, FieldFormat::Npy),
+            Some(Representation::Json)
+        );
+        assert_eq!(
+            field(
+                "application/*;q=0.4, application/x-npz",
+                false,
+                FieldFormat::Png
+            ),
+            Some(Representation::Npz)
+        );
+        assert_eq!(
+            field("application/*", true, FieldFormat::Json),
+            Some(Representation::Json)
+        );
+        assert_eq!(
+            field("image/*", true, FieldFormat::Png),
+            Some(Representation::Png)
+        );
+        assert_eq!(field("image/*", true, FieldFormat::Npy), None);
+        // No header: each route's default.
+        assert_eq!(
+            negotiate(&HeaderMap::new(), &CURVATURE_OFFERS),
+            Accepted::Absent
+        );
     }
 
     #[test]
