@@ -116,6 +116,44 @@ async fn accept_wildcards_and_q_values_on_every_route() {
     s.shutdown().await.unwrap();
 }
 
+/// A parameter given twice is a 400 naming it on every route (it used to be last-wins).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn repeated_query_parameters_are_refused_on_every_route() {
+    let s = Server::default().await;
+    let cases = [
+        ("/v1/curvature?area=mixed&area=voronoi", "area", obj()),
+        ("/v1/smooth?steps=1&steps=7", "steps", obj()),
+        (
+            "/v1/smooth?method=implicit&steps=1&method=anisotropic",
+            "method",
+            obj(),
+        ),
+        (
+            "/v1/fields/curvature?spacing=1&spacing=1",
+            "spacing",
+            npy_image(),
+        ),
+        ("/v1/fields/smooth?steps=1&steps=7", "steps", json_complex()),
+        (
+            "/v1/fields/smooth?method=isotropic&method=anisotropic",
+            "method",
+            json_complex(),
+        ),
+        // Even where both values agree, or the parameter is the format.
+        ("/v1/curvature?format=obj&format=obj", "format", obj()),
+    ];
+    for (path, parameter, body) in cases {
+        let r = s.post(path, Some("application/octet-stream"), body).await;
+        let body = problem(r, 400, "invalid-parameter").await;
+        assert_eq!(body["parameter"], parameter, "{path}: {body}");
+        assert!(
+            body["detail"].as_str().unwrap().contains("2 times"),
+            "{path}: {body}"
+        );
+    }
+    s.shutdown().await.unwrap();
+}
+
 /// A PLY header of thousands of lines is refused at the limit (413, naming it and the line)
 /// at once, instead of being parsed in quadratic time.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

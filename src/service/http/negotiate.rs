@@ -1,9 +1,11 @@
 //! Request parsing: query parameters, `Content-Type` to format, `Accept` to representation,
 //! `Prefer` (RFC 7240).
 
+use std::collections::HashSet;
 use std::time::Duration;
 
-use axum::http::{HeaderMap, StatusCode, header};
+use axum::extract::Query;
+use axum::http::{HeaderMap, StatusCode, Uri, header};
 
 use crate::engine::geometry::AreaKind;
 use crate::engine::io::MeshFormat;
@@ -332,6 +334,23 @@ pub fn preferences(headers: &HeaderMap) -> Preferences {
         }
     }
     out
+}
+
+/// The query string's parameters in order, each at most once. A repeated parameter is a 400
+/// naming it: which of two values was meant cannot be known, and taking the last one hid the
+/// other.
+pub fn query_parameters(uri: &Uri) -> Result<Vec<(String, String)>, Problem> {
+    let Query(query) = Query::<Vec<(String, String)>>::try_from_uri(uri)
+        .map_err(|e| Problem::invalid_parameter("query", e.body_text()))?;
+    let mut seen = HashSet::with_capacity(query.len());
+    if let Some((key, _)) = query.iter().find(|(k, _)| !seen.insert(k.as_str())) {
+        let count = query.iter().filter(|(k, _)| k == key).count();
+        return Err(Problem::invalid_parameter(
+            key,
+            format!("query parameter '{key}' is given {count} times; give it once"),
+        ));
+    }
+    Ok(query)
 }
 
 /// Parses the curvature query parameters (everything but `format`).
@@ -962,6 +981,23 @@ mod tests {
             negotiate(&HeaderMap::new(), &CURVATURE_OFFERS),
             Accepted::Absent
         );
+    }
+
+    #[test]
+    fn repeated_query_parameters_are_named() {
+        let uri = |s: &str| s.parse::<Uri>().unwrap();
+        let p = query_parameters(&uri("/v1/smooth?steps=1&method=implicit&steps=7")).unwrap_err();
+        assert_eq!(p.status, StatusCode::BAD_REQUEST);
+        assert_eq!(p.body()["parameter"], "steps");
+        assert!(p.detail.contains("2 times"), "{}", p.detail);
+        assert_eq!(
+            query_parameters(&uri("/v1/smooth?steps=1&method=implicit")).unwrap(),
+            [
+                ("steps".to_string(), "1".to_string()),
+                ("method".to_string(), "implicit".to_string())
+            ]
+        );
+        assert!(query_parameters(&uri("/v1/smooth")).unwrap().is_empty());
     }
 
     #[test]

@@ -5,7 +5,7 @@ use std::sync::Arc;
 
 use axum::Json;
 use axum::body::Bytes;
-use axum::extract::{FromRequest, Multipart, Path, Query, Request, State};
+use axum::extract::{FromRequest, Multipart, Path, Request, State};
 use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 
@@ -17,7 +17,7 @@ use super::dto::{
 use super::negotiate::{
     FormatChoice, Preferences, choose_field_format, choose_field_representation, choose_format,
     choose_representation, choose_smooth_representation, field_curvature_params,
-    field_smooth_params, job_params, preferences, smooth_params, unrecognised,
+    field_smooth_params, job_params, preferences, query_parameters, smooth_params, unrecognised,
 };
 use crate::engine::io::{MeshFormat, sniff::sniff};
 use crate::service::jobs::compute::{JobInput, JobParams, Representation, Resources, render};
@@ -357,8 +357,7 @@ async fn run_job(
         )
         .retry_after(5));
     }
-    let Query(query) = Query::<Vec<(String, String)>>::try_from_uri(request.uri())
-        .map_err(|e| Problem::invalid_parameter("query", e.body_text()))?;
+    let query = query_parameters(request.uri())?;
     let headers: HeaderMap = request.headers().clone();
     let mut params = params(&query)?;
     let field_smooth = match &params {
