@@ -154,6 +154,60 @@ async fn repeated_query_parameters_are_refused_on_every_route() {
     s.shutdown().await.unwrap();
 }
 
+/// Booleans are `true`/`false` in any case or `1`/`0` on every route; anything else is a 400
+/// naming the parameter and the spellings.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn booleans_have_one_spelling_everywhere() {
+    let s = Server::default().await;
+    for query in [
+        "fix_boundary=FALSE",
+        "rebuild_operator=1",
+        "preserve_volume=True",
+        "straighten_features=0",
+    ] {
+        let r = s
+            .post(
+                &format!("/v1/smooth?steps=1&{query}"),
+                Some("model/obj"),
+                obj(),
+            )
+            .await;
+        assert_eq!(r.status(), StatusCode::OK, "{query}");
+    }
+    let r = s
+        .post(
+            "/v1/fields/smooth?steps=1&rebuild_operator=FALSE",
+            Some("application/json"),
+            json_complex(),
+        )
+        .await;
+    assert_eq!(r.status(), StatusCode::OK);
+    for (path, parameter, body) in [
+        ("/v1/smooth?preserve_volume=no", "preserve_volume", obj()),
+        ("/v1/smooth?fix_boundary=yes", "fix_boundary", obj()),
+        (
+            "/v1/smooth?rebuild_operator=%20true",
+            "rebuild_operator",
+            obj(),
+        ),
+        (
+            "/v1/fields/smooth?rebuild_operator=on",
+            "rebuild_operator",
+            json_complex(),
+        ),
+    ] {
+        let r = s.post(path, Some("application/octet-stream"), body).await;
+        let body = problem(r, 400, "invalid-parameter").await;
+        assert_eq!(body["parameter"], parameter, "{path}");
+        let detail = body["detail"].as_str().unwrap();
+        assert!(
+            detail.contains("true or false (any case), 1 or 0"),
+            "{path}: {detail}"
+        );
+    }
+    s.shutdown().await.unwrap();
+}
+
 /// A PLY header of thousands of lines is refused at the limit (413, naming it and the line)
 /// at once, instead of being parsed in quadratic time.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

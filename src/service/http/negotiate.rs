@@ -468,14 +468,21 @@ fn parse_number(
     }
 }
 
+/// How every boolean query parameter is spelt (one parser for all of them).
+pub const BOOLEAN_SPELLINGS: &str = "true or false (any case), 1 or 0";
+
+/// A boolean query parameter: exactly `true` / `false` (any case) or `1` / `0`
+/// ([`BOOLEAN_SPELLINGS`]); anything else is a 400 naming `key`.
 fn parse_bool(key: &str, value: &str) -> Result<bool, Problem> {
-    match value.trim() {
-        "true" | "1" | "yes" => Ok(true),
-        "false" | "0" | "no" => Ok(false),
-        _ => Err(Problem::invalid_parameter(
+    if value.eq_ignore_ascii_case("true") || value == "1" {
+        Ok(true)
+    } else if value.eq_ignore_ascii_case("false") || value == "0" {
+        Ok(false)
+    } else {
+        Err(Problem::invalid_parameter(
             key,
-            format!("expected true or false, got '{value}'"),
-        )),
+            format!("expected a boolean, {BOOLEAN_SPELLINGS}, got '{value}'"),
+        ))
     }
 }
 
@@ -981,6 +988,21 @@ mod tests {
             negotiate(&HeaderMap::new(), &CURVATURE_OFFERS),
             Accepted::Absent
         );
+    }
+
+    #[test]
+    fn booleans_have_one_spelling() {
+        for (v, b) in [("true", true), ("TRUE", true), ("True", true), ("1", true)] {
+            assert_eq!(parse_bool("p", v), Ok(b), "{v}");
+        }
+        for (v, b) in [("false", false), ("FALSE", false), ("0", false)] {
+            assert_eq!(parse_bool("p", v), Ok(b), "{v}");
+        }
+        for v in ["yes", "no", "on", "", " true", "01", "t"] {
+            let p = parse_bool("fix_boundary", v).unwrap_err();
+            assert_eq!(p.body()["parameter"], "fix_boundary", "{v}");
+            assert!(p.detail.contains(BOOLEAN_SPELLINGS), "{v}: {}", p.detail);
+        }
     }
 
     #[test]
