@@ -994,21 +994,25 @@ async fn readyz_is_503_while_draining() {
     for _ in 0..500 {
         let r = client.get(format!("{base}/readyz")).send().await.unwrap();
         if r.status() == StatusCode::SERVICE_UNAVAILABLE {
-            draining = Some(json_of(r).await);
+            let retry_after = r.headers().get("retry-after").cloned();
+            draining = Some((json_of(r).await, retry_after));
             break;
         }
         tokio::time::sleep(Duration::from_millis(5)).await;
     }
-    let body = draining.expect("/readyz never answered 503 while the job ran");
+    let (body, ready_retry) = draining.expect("/readyz never answered 503 while the job ran");
     assert_eq!(body["status"], "draining");
-    // New work is refused; the running job is still there to poll.
+    // New work is refused; the running job is still there to poll. Both 503s say when to
+    // come back, with the same value.
     let r = client
         .post(format!("{base}/v1/curvature"))
         .body(obj())
         .send()
         .await
         .unwrap();
-    assert!(r.headers().contains_key("retry-after"));
+    let post_retry = r.headers().get("retry-after").cloned();
+    assert!(post_retry.is_some());
+    assert_eq!(ready_retry, post_retry, "/readyz's Retry-After");
     problem(r, 503, "shutting-down").await;
     let job = json_of(
         client

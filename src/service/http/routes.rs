@@ -21,7 +21,9 @@ use super::negotiate::{
 };
 use crate::engine::io::{MeshFormat, sniff::sniff};
 use crate::service::jobs::compute::{JobInput, JobParams, Representation, Resources, render};
-use crate::service::jobs::{JobManager, JobSnapshot, JobStatus, Lookup};
+use crate::service::jobs::{
+    JobManager, JobSnapshot, JobStatus, Lookup, SHUTDOWN_RETRY_AFTER_S, shutting_down,
+};
 use crate::service::problem::{Problem, ProblemSchema};
 
 fn job_location(id: &str) -> String {
@@ -204,7 +206,7 @@ async fn result_response(
                         snapshot.id
                     ),
                 )
-                .retry_after(5)
+                .retry_after(SHUTDOWN_RETRY_AFTER_S)
                 .into_response()
             } else {
                 Problem::new(
@@ -349,13 +351,7 @@ async fn run_job(
     represent: impl FnOnce(&HeaderMap, MeshFormat) -> Result<Representation, Problem>,
 ) -> Result<Response, Problem> {
     if state.jobs.is_draining() {
-        return Err(Problem::new(
-            StatusCode::SERVICE_UNAVAILABLE,
-            "shutting-down",
-            "Shutting down",
-            "the server is shutting down and takes no new jobs",
-        )
-        .retry_after(5));
+        return Err(shutting_down());
     }
     let query = query_parameters(request.uri())?;
     let headers: HeaderMap = request.headers().clone();
@@ -765,6 +761,10 @@ pub async fn readyz(State(state): State<AppState>) -> Response {
     if state.jobs.is_draining() {
         (
             StatusCode::SERVICE_UNAVAILABLE,
+            [(
+                header::RETRY_AFTER,
+                HeaderValue::from(SHUTDOWN_RETRY_AFTER_S),
+            )],
             Json(Health {
                 status: "draining".into(),
             }),

@@ -515,12 +515,17 @@ fn has_output(store: &HashMap<String, Entry>, id: &str) -> bool {
     matches!(store.get(id), Some(Entry::Live(j)) if j.output.is_some())
 }
 
-fn shutting_down() -> Problem {
+/// Seconds a client is told to wait (`Retry-After`) while the server drains: on new jobs,
+/// on results of jobs the shutdown cancelled, and on `/readyz`.
+pub const SHUTDOWN_RETRY_AFTER_S: u64 = 5;
+
+/// The 503 `shutting-down` answer to new work while draining.
+pub fn shutting_down() -> Problem {
     Problem::new(
         StatusCode::SERVICE_UNAVAILABLE,
         "shutting-down",
         "Shutting down",
         "the server is shutting down and takes no new jobs",
     )
-    .retry_after(5)
+    .retry_after(SHUTDOWN_RETRY_AFTER_S)
 }
