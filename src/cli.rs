@@ -16,17 +16,16 @@ use clap::{Parser, Subcommand, ValueEnum};
 
 use crate::engine::geometry::AreaKind;
 use crate::engine::io::{FieldLimits, MeshFormat, ReadLimits, sniff};
-use crate::engine::linalg::cg::CgParams;
 use crate::engine::mesh::WeldMode;
 use crate::engine::shapes;
-use crate::engine::smoothing::{MeshSolver, Mollifier, SmoothMethod, SmoothParams, WeightParams};
+use crate::engine::smoothing::{SmoothParams, WeightParams};
 use crate::formats::Quantity;
 use crate::formats::json::write_curvature_json;
+use crate::service::http::negotiate::smooth_params;
 use crate::service::jobs::compute::{
     CurvatureJobParams, Failure, JobControl, JobInput, JobLimits, JobOutput, JobParams,
     Representation, Resources, compute_with_limits, render,
 };
-use crate::service::jobs::smooth::SmoothJobParams;
 
 #[derive(Parser, Debug)]
 #[command(
@@ -154,7 +153,7 @@ pub struct SmoothArgs {
     /// `implicit` (mean curvature flow) or `anisotropic` (section 6.3, keeps edges and corners).
     #[arg(long, value_enum, default_value_t = MethodArg::Implicit)]
     pub method: MethodArg,
-    /// Number of backward-Euler steps.
+    /// Number of backward-Euler steps, 1 to 1000 (the server's `MAX_SMOOTH_STEPS`).
     #[arg(long, default_value_t = SmoothParams::default().steps)]
     pub steps: u32,
     /// Time step in units of the squared mean edge length.
@@ -215,7 +214,7 @@ pub struct FieldSmoothArgs {
     /// `isotropic` (Beltrami flow) or `anisotropic` (with edge stopping).
     #[arg(long, value_enum, default_value_t = FieldMethodArg::Isotropic)]
     pub method: FieldMethodArg,
-    /// Number of implicit steps.
+    /// Number of implicit steps, 1 to 1000 (the server's `MAX_SMOOTH_STEPS`).
     #[arg(long, default_value_t = crate::engine::nd::flow::DEFAULT_STEPS)]
     pub steps: usize,
     /// Dimensionless time step in units of the squared grid spacing (default 1 isotropic,
@@ -623,7 +622,7 @@ fn field_smooth(args: &FieldSmoothArgs) -> Result<(), CliError> {
     if args.fixed_operator {
         query.push(("rebuild_operator".to_string(), "false".to_string()));
     }
-    let mut params = field_smooth_params(&query).map_err(|p| CliError::input(p.detail))?;
+    let mut params = field_smooth_params(&query).map_err(option_error)?;
     params.input.format = format;
     let params = JobParams::FieldSmooth(params);
     let input = JobInput {
@@ -642,6 +641,15 @@ fn field_smooth(args: &FieldSmoothArgs) -> Result<(), CliError> {
     let rendered = crate::service::jobs::fields::render_field_as(field, out_format)
         .map_err(|p| CliError::input(format!("{}: {}", args.output.display(), p.detail)))?;
     std::fs::write(&args.output, &rendered).map_err(|e| CliError::io(&args.output, e))
+}
+
+/// A bad option, as the server's query parser reports it (its parameters are the flags, `_`
+/// for `-`): exit 2 naming the flag.
+fn option_error(p: crate::service::problem::Problem) -> CliError {
+    match p.extensions.get("parameter").and_then(|v| v.as_str()) {
+        Some(name) => CliError::input(format!("--{}: {}", name.replace('_', "-"), p.detail)),
+        None => CliError::input(p.detail),
+    }
 }
 
 /// Runs one job in this process, as a worker would (no cancellation), within `limits`, with
@@ -702,38 +710,52 @@ fn smooth(args: &SmoothArgs) -> Result<(), CliError> {
             }
         }
     };
-    let params = JobParams::Smooth(SmoothJobParams {
-        smooth: SmoothParams {
-            method: match args.method {
-                MethodArg::Implicit => SmoothMethod::Implicit,
-                MethodArg::Anisotropic => SmoothMethod::Anisotropic,
-            },
-            steps: args.steps,
-            time_step: args.time_step,
-            rebuild_operator: !args.fixed_operator,
-            preserve_volume: !args.no_volume_preservation,
-            fix_boundary: !args.free_boundary,
-            weights: WeightParams {
-                threshold: args.threshold,
-                min_weight: args.min_weight,
-                mollify: args.mollify,
-                mollifier: match args.mollifier {
-                    MollifierArg::Guided => Mollifier::GuidedNormals,
-                    MollifierArg::Linear => Mollifier::Linear,
-                },
-                ..Default::default()
-            },
-            straighten_features: args.straighten_features,
-            solver: match args.solver {
-                SolverArg::Auto => MeshSolver::Auto,
-                SolverArg::Direct => MeshSolver::Direct,
-                SolverArg::Iterative => MeshSolver::Iterative(CgParams::default()),
-            },
-            ..Default::default()
-        },
-        weld: args.weld,
-        input_format: input.format,
-    });
+    // The HTTP query's parser, so that the CLI accepts exactly what the server does (steps 1
+    // to MAX_SMOOTH_STEPS, a positive time step, ...).
+    let bool_text = |b: bool| if b { "true" } else { "false" }.to_string();
+    let query: Vec<(String, String)> = [
+        (
+            "method",
+            match args.method {
+                MethodArg::Implicit => "implicit",
+                MethodArg::Anisotropic => "anisotropic",
+            }
+            .to_string(),
+        ),
+        ("steps", args.steps.to_string()),
+        ("time_step", args.time_step.to_string()),
+        ("threshold", args.threshold.to_string()),
+        ("min_weight", args.min_weight.to_string()),
+        ("mollify", args.mollify.to_string()),
+        (
+            "mollifier",
+            match args.mollifier {
+                MollifierArg::Guided => "guided",
+                MollifierArg::Linear => "linear",
+            }
+            .to_string(),
+        ),
+        ("rebuild_operator", bool_text(!args.fixed_operator)),
+        ("preserve_volume", bool_text(!args.no_volume_preservation)),
+        ("fix_boundary", bool_text(!args.free_boundary)),
+        ("straighten_features", bool_text(args.straighten_features)),
+        (
+            "solver",
+            match args.solver {
+                SolverArg::Auto => "auto",
+                SolverArg::Direct => "direct",
+                SolverArg::Iterative => "iterative",
+            }
+            .to_string(),
+        ),
+    ]
+    .into_iter()
+    .map(|(k, v)| (k.to_string(), v))
+    .collect();
+    let mut smooth = smooth_params(&query).map_err(option_error)?;
+    smooth.weld = args.weld;
+    smooth.input_format = input.format;
+    let params = JobParams::Smooth(smooth);
     let output = compute_once(&input, &params, &mesh_job_limits(&args.limits), &args.mesh)?;
     let t1 = Instant::now();
     let rendered = render(&output, &params, Representation::Mesh(output_format))
@@ -790,5 +812,29 @@ fn generate(args: &GenerateArgs) -> Result<(), CliError> {
             write(&mut file).map_err(|e| CliError::io(path, e))
         }
         None => write(&mut io::stdout().lock()).map_err(|e| CliError::io(Path::new("<stdout>"), e)),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use clap::CommandFactory;
+
+    use super::*;
+    use crate::service::http::negotiate::MAX_SMOOTH_STEPS;
+
+    /// The `--steps` help of both flows states the server's bound, which the CLI enforces
+    /// through the server's own parser.
+    #[test]
+    fn steps_help_states_the_servers_bound() {
+        let mut cli = Cli::command();
+        for name in ["smooth", "field-smooth"] {
+            let sub = cli.find_subcommand_mut(name).unwrap();
+            let steps = sub.get_arguments().find(|a| a.get_id() == "steps").unwrap();
+            let help = steps.get_help().unwrap().to_string();
+            assert!(
+                help.contains(&format!("1 to {MAX_SMOOTH_STEPS}")),
+                "{name}: {help}"
+            );
+        }
     }
 }

@@ -465,3 +465,36 @@ fn field_smooth_refuses_a_palette_png_without_its_palette() {
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(stderr.contains("PLTE"), "{stderr}");
 }
+
+/// `smooth --steps` is validated as the server validates `steps` (1 to 1000): 0 and values
+/// past the bound are usage errors naming the rule, not a no-op or a very long run.
+#[test]
+fn smooth_steps_are_bounded_as_on_the_server() {
+    let input = scratch("steps_octahedron.obj");
+    std::fs::write(
+        &input,
+        "v 1 0 0\nv -1 0 0\nv 0 1 0\nv 0 -1 0\nv 0 0 1\nv 0 0 -1\n\
+         f 1 3 5\nf 3 2 5\nf 2 4 5\nf 4 1 5\nf 3 1 6\nf 2 3 6\nf 4 2 6\nf 1 4 6\n",
+    )
+    .unwrap();
+    let output = scratch("steps_out.obj");
+    for steps in ["0", "1001", "4294967295"] {
+        let out = run_to(&["smooth", "--steps", steps], &input, &output);
+        assert_eq!(out.status.code(), Some(2), "--steps {steps}");
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            stderr.contains("--steps: expected an integer from 1 to 1000"),
+            "--steps {steps}: {stderr}"
+        );
+    }
+    for (flag, value) in [("--time-step", "0"), ("--min-weight", "-2")] {
+        let out = run_to(&["smooth", flag, value], &input, &output);
+        assert_eq!(out.status.code(), Some(2), "{flag} {value}");
+        assert!(String::from_utf8_lossy(&out.stderr).contains(flag));
+    }
+    assert_success(&run_to(
+        &["smooth", "--steps", "1000", "--time-step", "0.01"],
+        &input,
+        &output,
+    ));
+}
