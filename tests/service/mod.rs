@@ -913,7 +913,56 @@ async fn health_command_and_openapi_document() {
     ] {
         assert!(doc["paths"].get(path).is_some(), "{path}");
     }
+    assert_parameter_defaults_fit_their_schemas(&doc);
+    // Every kind a job reports (the POST routes' kinds) is listed.
+    let kind = &doc["components"]["schemas"]["Job"]["properties"]["kind"];
+    let kind = match kind.get("$ref").and_then(Value::as_str) {
+        Some(r) => &doc["components"]["schemas"][r.rsplit('/').next().unwrap()],
+        None => kind,
+    };
+    assert_eq!(
+        kind["enum"],
+        json!(["curvature", "smooth", "field-curvature", "field-smooth"]),
+        "{kind}"
+    );
     s.shutdown().await.unwrap();
+}
+
+/// Every parameter schema is one plain schema (no `allOf`: a derived enum with a default came
+/// out as `allOf: [enum, {type: object, default}]`, invalid OpenAPI), and a `default` has the
+/// schema's type and is among its `enum` values.
+fn assert_parameter_defaults_fit_their_schemas(doc: &Value) {
+    for (path, item) in doc["paths"].as_object().unwrap() {
+        for (method, operation) in item.as_object().unwrap() {
+            for parameter in operation["parameters"].as_array().into_iter().flatten() {
+                let name = format!("{method} {path} {}", parameter["name"]);
+                let schema = &parameter["schema"];
+                assert!(schema.get("allOf").is_none(), "{name}: {schema}");
+                let Some(default) = schema.get("default") else {
+                    continue;
+                };
+                let types: Vec<&str> = match &schema["type"] {
+                    Value::String(t) => vec![t.as_str()],
+                    Value::Array(ts) => ts.iter().filter_map(Value::as_str).collect(),
+                    other => panic!("{name}: a default without a type: {other}"),
+                };
+                let fits = types.iter().any(|t| match *t {
+                    "string" => default.is_string(),
+                    "boolean" => default.is_boolean(),
+                    "integer" => default.is_i64() || default.is_u64(),
+                    "number" => default.is_number(),
+                    _ => false,
+                });
+                assert!(fits, "{name}: default {default} is not a {types:?}");
+                if let Some(values) = schema["enum"].as_array() {
+                    assert!(
+                        values.contains(default),
+                        "{name}: {default} not in {values:?}"
+                    );
+                }
+            }
+        }
+    }
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

@@ -4,7 +4,7 @@
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 
-use crate::service::jobs::{JobSnapshot, JobStatus, rfc3339};
+use crate::service::jobs::{JobKind, JobSnapshot, JobStatus, rfc3339};
 
 /// A job (`GET /v1/jobs/{id}`).
 #[derive(Debug, Serialize, utoipa::ToSchema)]
@@ -12,8 +12,9 @@ use crate::service::jobs::{JobSnapshot, JobStatus, rfc3339};
 pub struct JobView {
     /// Opaque job id (32 lower-case hex digits).
     pub id: String,
-    /// What the job computes: `curvature`.
-    pub kind: String,
+    /// What the job computes: `curvature`, `smooth`, `field-curvature` or `field-smooth`
+    /// (the POST route that made it).
+    pub kind: JobKind,
     pub status: JobStatus,
     /// Fraction done, 0 to 1 (coarse: reading, then per mesh).
     pub progress: f64,
@@ -34,7 +35,7 @@ impl JobView {
     pub fn from_snapshot(s: &JobSnapshot) -> Self {
         JobView {
             id: s.id.clone(),
-            kind: s.kind.to_string(),
+            kind: s.kind,
             status: s.status,
             progress: s.progress,
             created_at: rfc3339(s.created_at),
@@ -119,9 +120,10 @@ pub enum FormatName {
     Json,
 }
 
-/// Vertex area kinds of `?area=`.
+/// Vertex area kinds of `?area=`, `mixed` by default.
 #[derive(Debug, Clone, Copy, Deserialize, utoipa::ToSchema)]
 #[serde(rename_all = "lowercase")]
+#[schema(default = "mixed")]
 pub enum AreaName {
     Mixed,
     Voronoi,
@@ -155,7 +157,9 @@ pub struct CurvatureQuery {
     #[param(default = "exact")]
     pub weld: Option<String>,
     /// Vertex area the curvature averages are taken over (Meyer et al. section 3.4).
-    #[param(default = "mixed", inline)]
+    // The default is the enum's own: a `default` here came out as `allOf` of the enum and
+    // `{type: object, default: "mixed"}`, which no string satisfies (invalid OpenAPI).
+    #[param(inline)]
     pub area: Option<AreaName>,
 }
 
@@ -249,7 +253,7 @@ pub struct FieldCurvatureQuery {
     #[param(default = 16.0, exclusive_minimum = 0)]
     pub value_range: Option<f64>,
     /// Vertex areas of triangle complexes (tetrahedra always take barycentric volumes).
-    #[param(default = "mixed")]
+    #[param(value_type = Option<AreaName>, inline)]
     pub area: Option<String>,
 }
 

@@ -6,7 +6,7 @@ use utoipa::OpenApi;
 
 use super::dto::{AreaName, CurvatureResult, FormatName, Health, JobView};
 use super::routes;
-use crate::service::jobs::JobStatus;
+use crate::service::jobs::{JobKind, JobStatus};
 use crate::service::problem::ProblemSchema;
 
 #[derive(OpenApi)]
@@ -31,7 +31,7 @@ use crate::service::problem::ProblemSchema;
         routes::docs_page,
     ),
     components(schemas(
-        ProblemSchema, JobView, JobStatus, Health, CurvatureResult, FormatName, AreaName,
+        ProblemSchema, JobView, JobStatus, JobKind, Health, CurvatureResult, FormatName, AreaName,
         routes::CurvatureMeshJson
     )),
     tags(

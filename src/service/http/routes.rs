@@ -22,7 +22,7 @@ use super::negotiate::{
 use crate::engine::io::{MeshFormat, sniff::sniff};
 use crate::service::jobs::compute::{JobInput, JobParams, Representation, Resources, render};
 use crate::service::jobs::{
-    JobManager, JobSnapshot, JobStatus, Lookup, SHUTDOWN_RETRY_AFTER_S, shutting_down,
+    JobKind, JobManager, JobSnapshot, JobStatus, Lookup, SHUTDOWN_RETRY_AFTER_S, shutting_down,
 };
 use crate::service::problem::{Problem, ProblemSchema};
 
@@ -333,7 +333,7 @@ pub async fn post_curvature(
     run_job(
         state,
         request,
-        "curvature",
+        JobKind::Curvature,
         |query| job_params(query).map(JobParams::Curvature),
         |headers, _| choose_representation(headers),
     )
@@ -346,7 +346,7 @@ pub async fn post_curvature(
 async fn run_job(
     state: AppState,
     request: Request,
-    kind: &'static str,
+    kind: JobKind,
     params: impl FnOnce(&[(String, String)]) -> Result<JobParams, Problem>,
     represent: impl FnOnce(&HeaderMap, MeshFormat) -> Result<Representation, Problem>,
 ) -> Result<Response, Problem> {
@@ -416,7 +416,7 @@ async fn read_field_body(request: Request, limit: usize) -> Result<Bytes, Proble
 /// Queues the job, then waits for it or answers 202.
 async fn submit_and_answer(
     state: AppState,
-    kind: &'static str,
+    kind: JobKind,
     input: JobInput,
     params: JobParams,
     prefs: Preferences,
@@ -526,7 +526,7 @@ pub async fn post_smooth(
     run_job(
         state,
         request,
-        "smooth",
+        JobKind::Smooth,
         |query| smooth_params(query).map(JobParams::Smooth),
         choose_smooth_representation,
     )
@@ -575,7 +575,7 @@ pub async fn post_field_curvature(
     run_job(
         state,
         request,
-        "field-curvature",
+        JobKind::FieldCurvature,
         |query| field_curvature_params(query).map(JobParams::FieldCurvature),
         |_, _| {
             Err(Problem::internal(
@@ -629,7 +629,7 @@ pub async fn post_field_smooth(
     run_job(
         state,
         request,
-        "field-smooth",
+        JobKind::FieldSmooth,
         |query| field_smooth_params(query).map(JobParams::FieldSmooth),
         |_, _| {
             Err(Problem::internal(

@@ -43,6 +43,32 @@ pub enum JobStatus {
     Cancelled,
 }
 
+/// What a job computes: the POST route that made it (`Job.kind`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, utoipa::ToSchema)]
+#[serde(rename_all = "kebab-case")]
+pub enum JobKind {
+    /// `POST /v1/curvature`.
+    Curvature,
+    /// `POST /v1/smooth`.
+    Smooth,
+    /// `POST /v1/fields/curvature`.
+    FieldCurvature,
+    /// `POST /v1/fields/smooth`.
+    FieldSmooth,
+}
+
+impl JobKind {
+    /// The name jobs report (`curvature`, `smooth`, `field-curvature`, `field-smooth`).
+    pub fn name(self) -> &'static str {
+        match self {
+            JobKind::Curvature => "curvature",
+            JobKind::Smooth => "smooth",
+            JobKind::FieldCurvature => "field-curvature",
+            JobKind::FieldSmooth => "field-smooth",
+        }
+    }
+}
+
 impl JobStatus {
     pub fn is_finished(self) -> bool {
         matches!(
@@ -56,7 +82,7 @@ impl JobStatus {
 #[derive(Debug)]
 pub struct Job {
     pub id: String,
-    pub kind: &'static str,
+    pub kind: JobKind,
     pub status: JobStatus,
     pub params: JobParams,
     pub control: Arc<JobControl>,
@@ -74,7 +100,7 @@ pub struct Job {
 #[derive(Debug, Clone)]
 pub struct JobSnapshot {
     pub id: String,
-    pub kind: &'static str,
+    pub kind: JobKind,
     pub status: JobStatus,
     pub progress: f64,
     pub created_at: OffsetDateTime,
@@ -193,7 +219,7 @@ impl JobManager {
     /// Queues a job; a full queue or a draining server is a 503 problem.
     pub fn submit(
         &self,
-        kind: &'static str,
+        kind: JobKind,
         input: JobInput,
         params: JobParams,
     ) -> Result<String, Problem> {
@@ -528,4 +554,25 @@ pub fn shutting_down() -> Problem {
         "the server is shutting down and takes no new jobs",
     )
     .retry_after(SHUTDOWN_RETRY_AFTER_S)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The names jobs report are the values the OpenAPI schema lists (serde's).
+    #[test]
+    fn job_kinds_serialise_as_their_names() {
+        for kind in [
+            JobKind::Curvature,
+            JobKind::Smooth,
+            JobKind::FieldCurvature,
+            JobKind::FieldSmooth,
+        ] {
+            assert_eq!(
+                serde_json::to_value(kind).unwrap(),
+                serde_json::json!(kind.name())
+            );
+        }
+    }
 }
