@@ -925,6 +925,16 @@ async fn health_command_and_openapi_document() {
         json!(["curvature", "smooth", "field-curvature", "field-smooth"]),
         "{kind}"
     );
+    // Every POST route that honours `Prefer` documents the `Preference-Applied` it sends.
+    for path in [
+        "/v1/curvature",
+        "/v1/smooth",
+        "/v1/fields/curvature",
+        "/v1/fields/smooth",
+    ] {
+        let headers = &doc["paths"][path]["post"]["responses"]["202"]["headers"];
+        assert!(headers.get("Preference-Applied").is_some(), "{path}");
+    }
     s.shutdown().await.unwrap();
 }
 

@@ -204,15 +204,19 @@ pub struct SmoothQuery {
     #[param(default = "guided", pattern = "^(guided|linear)$")]
     pub mollifier: Option<String>,
     /// Rebuild `L` and `M` from the current positions every step; `false` keeps the input's.
+    /// A boolean: `true` or `false` in any case, or `1` or `0`.
     #[param(default = true)]
     pub rebuild_operator: Option<bool>,
     /// Rescale each closed component to its initial enclosed volume after every step.
+    /// A boolean: `true` or `false` in any case, or `1` or `0`.
     #[param(default = true)]
     pub preserve_volume: Option<bool>,
     /// Keep boundary vertices in place.
+    /// A boolean: `true` or `false` in any case, or `1` or `0`.
     #[param(default = true)]
     pub fix_boundary: Option<bool>,
     /// Anisotropic only: straighten feature curves afterwards with a 1D implicit curvature flow.
+    /// A boolean: `true` or `false` in any case, or `1` or `0`.
     #[param(default = false)]
     pub straighten_features: Option<bool>,
     /// Linear solves: `auto` factors the systems up to 200,000 welded vertices and above tries
@@ -307,6 +311,7 @@ pub struct FieldSmoothQuery {
     #[param(default = "auto")]
     pub edge_indicator: Option<String>,
     /// Rebuild `L` and `M` every step (the nonlinear flow); `false` keeps the input's (linear).
+    /// A boolean: `true` or `false` in any case, or `1` or `0`.
     #[param(default = true)]
     pub rebuild_operator: Option<bool>,
 }

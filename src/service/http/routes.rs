@@ -284,7 +284,11 @@ fn accepted(snapshot: &JobSnapshot, preference_applied: bool) -> Response {
 /// concatenates all meshes' vertices in document order (accessor order, primitives in document
 /// order) and lists where each mesh starts in `meshes`; `model/gltf-binary` returns the input
 /// document with the values added as custom attributes (`_MEAN_CURVATURE`, ...) and a
-/// false-colour `COLOR_0`. Other inputs asking for GLB get a minimal GLB of the mesh.
+/// false-colour `COLOR_0`. Other inputs asking for GLB get a minimal GLB of the mesh. A GLB
+/// cannot carry NaN (glTF forbids NaN and infinity in accessors), so undefined values are
+/// written as 0 there, and an attribute with any undefined vertex in a mesh gets a companion
+/// `_<NAME>_VALID` attribute (UNSIGNED_BYTE scalar, 1 where defined, 0 where not; e.g.
+/// `_MEAN_CURVATURE_VALID`) on that mesh's primitives.
 /// `application/x-npz` has one array per quantity named like the JSON field
 /// (`mean_curvature.npy`, ...); for a glTF with several meshes it has one set per mesh, named
 /// `mesh{i}/{quantity}.npy` with `i` the glTF mesh index (`numpy.load(f)["mesh0/k1"]`), each
@@ -296,7 +300,7 @@ fn accepted(snapshot: &JobSnapshot, preference_applied: bool) -> Response {
     params(
         CurvatureQuery,
         ("Prefer" = Option<String>, Header, description = "RFC 7240: `respond-async` (answer 202 at once) and/or `wait=N` (seconds to wait for the result before answering 202)", example = "wait=10"),
-        ("Accept" = Option<String>, Header, description = "Result representation: `application/json` (default), `application/x-npz` (one array per quantity, float64 with NaN where undefined; `mesh{i}/{quantity}` per mesh for a glTF with several meshes) or `model/gltf-binary`"),
+        ("Accept" = Option<String>, Header, description = "Result representation: `application/json` (default), `application/x-npz` (one array per quantity, float64 with NaN where undefined; `mesh{i}/{quantity}` per mesh for a glTF with several meshes) or `model/gltf-binary` (undefined values written as 0, flagged by a uint8 `_<NAME>_VALID` attribute: glTF forbids NaN). Wildcards (`application/*`, `*/*`) and q-values are honoured"),
     ),
     request_body(
         description = "The mesh. Format from `Content-Type`, `?format=`, or sniffed. A `.gltf` body may only use `data:` URIs; with external buffers or images send `multipart/form-data` with the `.gltf` part (file name `*.gltf` or Content-Type `model/gltf+json`) and each referenced file as a part whose file name is the URI.",
@@ -492,7 +496,7 @@ fn represent_check(
     params(
         SmoothQuery,
         ("Prefer" = Option<String>, Header, description = "RFC 7240: `respond-async` and/or `wait=N` (seconds), as for /v1/curvature", example = "wait=10"),
-        ("Accept" = Option<String>, Header, description = "Result format: `model/gltf-binary` (default; a glTF input keeps scenes, nodes, materials, textures, UVs, skins, morph targets, extensions and vertex order, with only POSITION, NORMAL and TANGENT rewritten), or for a non-glTF input any mesh format by its media type: `model/obj`, `application/ply` (binary little endian, double coordinates), `model/stl` (binary), `model/x-off`, `application/json` (the JSON mesh of api.md)"),
+        ("Accept" = Option<String>, Header, description = "Result format: `model/gltf-binary` (default; a glTF input keeps scenes, nodes, materials, textures, UVs, skins, morph targets, extensions and vertex order, with only POSITION, NORMAL and TANGENT rewritten), or for a non-glTF input any mesh format by its media type: `model/obj`, `application/ply` (binary little endian, double coordinates), `model/stl` (binary), `model/x-off`, `application/json` (the JSON mesh of api.md). Wildcards and q-values are honoured: `*/*` and `model/*` give GLB, `application/*` PLY"),
     ),
     request_body(
         description = "The mesh, as for /v1/curvature.",
@@ -510,6 +514,7 @@ fn represent_check(
         (status = 202, description = "Accepted: poll the job", body = JobView, headers(
             ("Location" = String, description = "`/v1/jobs/{id}`"),
             ("Retry-After" = u64, description = "Seconds until the next poll is useful"),
+            ("Preference-Applied" = String, description = "`respond-async` when it was asked for"),
         )),
         (status = 400, description = "Malformed mesh (`invalid-mesh`) or bad parameter (`invalid-parameter`, naming it)", body = ProblemSchema, content_type = "application/problem+json"),
         (status = 406, description = "No acceptable representation (`not-acceptable`)", body = ProblemSchema, content_type = "application/problem+json"),
@@ -548,7 +553,7 @@ pub async fn post_smooth(
     params(
         FieldCurvatureQuery,
         ("Prefer" = Option<String>, Header, description = "RFC 7240: `respond-async` and/or `wait=N` (seconds), as for /v1/curvature", example = "wait=10"),
-        ("Accept" = Option<String>, Header, description = "`application/json` (default), or for a grid input `application/x-npz`: one float64 array per quantity in the grid's shape (`mean_curvature_normal` with a last axis of n), NaN where undefined, and `vertex_flags` (uint16 status bits)"),
+        ("Accept" = Option<String>, Header, description = "`application/json` (default), or for a grid input `application/x-npz`: one float64 array per quantity in the grid's shape (`mean_curvature_normal` with a last axis of n), NaN where undefined, and `vertex_flags` (uint16 status bits). Wildcards and q-values are honoured: `*/*` and `application/*` give JSON"),
     ),
     request_body(
         description = "A PNG (grey at 1, 2, 4, 8 or 16 bit; grey + alpha, RGB, RGBA at 8 or 16 bit; a `tRNS` colour key adds no channel; a palette is expanded to RGB, or RGBA with `tRNS`), a `.npy` of shape (H, W), (H, W, C), (D, H, W) or (D, H, W, C) in C order (f4, f8, u1, i1, u2, i2, u4, i4, u8, i8, b1; either endianness), or a JSON complex `{\"vertices\": [[x1, ..., xn], ...], \"faces\": [...]}` or `\"tets\"`. A PNG or `.npy` may have at most `--max-field-samples` samples (pixels or voxels) and `--max-field-values` values (samples x channels), checked from the header before decoding; a JSON complex counts against `--max-vertices` and `--max-faces`.",
@@ -559,6 +564,7 @@ pub async fn post_smooth(
         (status = 202, description = "Accepted: poll the job", body = JobView, headers(
             ("Location" = String, description = "`/v1/jobs/{id}`"),
             ("Retry-After" = u64, description = "Seconds until the next poll is useful"),
+            ("Preference-Applied" = String, description = "`respond-async` when it was asked for"),
         )),
         (status = 400, description = "Malformed upload (`invalid-field`: not a PNG, truncated, bad `.npy` header; `invalid-mesh` for JSON) or bad parameter (`invalid-parameter`, naming it)", body = ProblemSchema, content_type = "application/problem+json"),
         (status = 406, description = "No acceptable representation (`not-acceptable`)", body = ProblemSchema, content_type = "application/problem+json"),
@@ -602,7 +608,7 @@ pub async fn post_field_curvature(
     params(
         FieldSmoothQuery,
         ("Prefer" = Option<String>, Header, description = "RFC 7240: `respond-async` and/or `wait=N` (seconds), as for /v1/curvature", example = "wait=10"),
-        ("Accept" = Option<String>, Header, description = "The input's own media type (the default; the only one offered)"),
+        ("Accept" = Option<String>, Header, description = "The input's own media type (the default; the only one offered, also by a matching wildcard: `image/*` for a PNG, `application/*` for `.npy` or JSON, `*/*`)"),
     ),
     request_body(
         description = "As for /v1/fields/curvature.",
@@ -613,6 +619,7 @@ pub async fn post_field_curvature(
         (status = 202, description = "Accepted: poll the job", body = JobView, headers(
             ("Location" = String, description = "`/v1/jobs/{id}`"),
             ("Retry-After" = u64, description = "Seconds until the next poll is useful"),
+            ("Preference-Applied" = String, description = "`respond-async` when it was asked for"),
         )),
         (status = 400, description = "Malformed upload (`invalid-field`, `invalid-mesh`) or bad parameter (`invalid-parameter`, naming it)", body = ProblemSchema, content_type = "application/problem+json"),
         (status = 406, description = "No acceptable representation (`not-acceptable`)", body = ProblemSchema, content_type = "application/problem+json"),
@@ -752,10 +759,13 @@ pub async fn healthz() -> Json<Health> {
     })
 }
 
-/// Readiness: 200 when taking work, 503 while draining for shutdown.
+/// Readiness: 200 when taking work, 503 while draining for shutdown (with the `Retry-After`
+/// of the `shutting-down` problems).
 #[utoipa::path(get, path = "/readyz", tag = "service", responses(
     (status = 200, description = "Ready", body = Health),
-    (status = 503, description = "Draining", body = Health),
+    (status = 503, description = "Draining", body = Health, headers(
+        ("Retry-After" = u64, description = "Seconds, as on the `shutting-down` problems of the POST routes"),
+    )),
 ))]
 pub async fn readyz(State(state): State<AppState>) -> Response {
     if state.jobs.is_draining() {
