@@ -448,3 +448,53 @@ fn large_page_allocator_changes_no_result() {
     assert!(outputs[0].len() > 4 << 20, "{} bytes", outputs[0].len());
     assert!(outputs[0] == outputs[1], "the outputs differ");
 }
+
+/// `field-smooth` on a palette PNG without PLTE is a bad-input exit (2) naming the palette,
+/// not a panic (101).
+#[test]
+fn field_smooth_refuses_a_palette_png_without_its_palette() {
+    let hex = "89504e470d0a1a0a0000000d49484452000000040000000408030000009e2f6e4c0000000b49444154789c6360c00400001400017dfe1eee0000000049454e44ae426082";
+    let bytes: Vec<u8> = (0..hex.len())
+        .step_by(2)
+        .map(|i| u8::from_str_radix(&hex[i..i + 2], 16).unwrap())
+        .collect();
+    let input = scratch("no_plte.png");
+    std::fs::write(&input, bytes).unwrap();
+    let out = run_to(&["field-smooth"], &input, &scratch("no_plte_out.png"));
+    assert_eq!(out.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("PLTE"), "{stderr}");
+}
+
+/// `smooth --steps` is validated as the server validates `steps` (1 to 1000): 0 and values
+/// past the bound are usage errors naming the rule, not a no-op or a very long run.
+#[test]
+fn smooth_steps_are_bounded_as_on_the_server() {
+    let input = scratch("steps_octahedron.obj");
+    std::fs::write(
+        &input,
+        "v 1 0 0\nv -1 0 0\nv 0 1 0\nv 0 -1 0\nv 0 0 1\nv 0 0 -1\n\
+         f 1 3 5\nf 3 2 5\nf 2 4 5\nf 4 1 5\nf 3 1 6\nf 2 3 6\nf 4 2 6\nf 1 4 6\n",
+    )
+    .unwrap();
+    let output = scratch("steps_out.obj");
+    for steps in ["0", "1001", "4294967295"] {
+        let out = run_to(&["smooth", "--steps", steps], &input, &output);
+        assert_eq!(out.status.code(), Some(2), "--steps {steps}");
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            stderr.contains("--steps: expected an integer from 1 to 1000"),
+            "--steps {steps}: {stderr}"
+        );
+    }
+    for (flag, value) in [("--time-step", "0"), ("--min-weight", "-2")] {
+        let out = run_to(&["smooth", flag, value], &input, &output);
+        assert_eq!(out.status.code(), Some(2), "{flag} {value}");
+        assert!(String::from_utf8_lossy(&out.stderr).contains(flag));
+    }
+    assert_success(&run_to(
+        &["smooth", "--steps", "1000", "--time-step", "0.01"],
+        &input,
+        &output,
+    ));
+}

@@ -10,6 +10,7 @@ use serde_json::{Value, json};
 use tokio::sync::oneshot;
 
 mod fields;
+mod requests;
 mod smooth;
 
 /// A server on an ephemeral port; dropped, it shuts down.
@@ -932,7 +933,66 @@ async fn health_command_and_openapi_document() {
     ] {
         assert!(doc["paths"].get(path).is_some(), "{path}");
     }
+    assert_parameter_defaults_fit_their_schemas(&doc);
+    // Every kind a job reports (the POST routes' kinds) is listed.
+    let kind = &doc["components"]["schemas"]["Job"]["properties"]["kind"];
+    let kind = match kind.get("$ref").and_then(Value::as_str) {
+        Some(r) => &doc["components"]["schemas"][r.rsplit('/').next().unwrap()],
+        None => kind,
+    };
+    assert_eq!(
+        kind["enum"],
+        json!(["curvature", "smooth", "field-curvature", "field-smooth"]),
+        "{kind}"
+    );
+    // Every POST route that honours `Prefer` documents the `Preference-Applied` it sends.
+    for path in [
+        "/v1/curvature",
+        "/v1/smooth",
+        "/v1/fields/curvature",
+        "/v1/fields/smooth",
+    ] {
+        let headers = &doc["paths"][path]["post"]["responses"]["202"]["headers"];
+        assert!(headers.get("Preference-Applied").is_some(), "{path}");
+    }
     s.shutdown().await.unwrap();
+}
+
+/// Every parameter schema is one plain schema (no `allOf`: a derived enum with a default came
+/// out as `allOf: [enum, {type: object, default}]`, invalid OpenAPI), and a `default` has the
+/// schema's type and is among its `enum` values.
+fn assert_parameter_defaults_fit_their_schemas(doc: &Value) {
+    for (path, item) in doc["paths"].as_object().unwrap() {
+        for (method, operation) in item.as_object().unwrap() {
+            for parameter in operation["parameters"].as_array().into_iter().flatten() {
+                let name = format!("{method} {path} {}", parameter["name"]);
+                let schema = &parameter["schema"];
+                assert!(schema.get("allOf").is_none(), "{name}: {schema}");
+                let Some(default) = schema.get("default") else {
+                    continue;
+                };
+                let types: Vec<&str> = match &schema["type"] {
+                    Value::String(t) => vec![t.as_str()],
+                    Value::Array(ts) => ts.iter().filter_map(Value::as_str).collect(),
+                    other => panic!("{name}: a default without a type: {other}"),
+                };
+                let fits = types.iter().any(|t| match *t {
+                    "string" => default.is_string(),
+                    "boolean" => default.is_boolean(),
+                    "integer" => default.is_i64() || default.is_u64(),
+                    "number" => default.is_number(),
+                    _ => false,
+                });
+                assert!(fits, "{name}: default {default} is not a {types:?}");
+                if let Some(values) = schema["enum"].as_array() {
+                    assert!(
+                        values.contains(default),
+                        "{name}: {default} not in {values:?}"
+                    );
+                }
+            }
+        }
+    }
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -1013,21 +1073,25 @@ async fn readyz_is_503_while_draining() {
     for _ in 0..500 {
         let r = client.get(format!("{base}/readyz")).send().await.unwrap();
         if r.status() == StatusCode::SERVICE_UNAVAILABLE {
-            draining = Some(json_of(r).await);
+            let retry_after = r.headers().get("retry-after").cloned();
+            draining = Some((json_of(r).await, retry_after));
             break;
         }
         tokio::time::sleep(Duration::from_millis(5)).await;
     }
-    let body = draining.expect("/readyz never answered 503 while the job ran");
+    let (body, ready_retry) = draining.expect("/readyz never answered 503 while the job ran");
     assert_eq!(body["status"], "draining");
-    // New work is refused; the running job is still there to poll.
+    // New work is refused; the running job is still there to poll. Both 503s say when to
+    // come back, with the same value.
     let r = client
         .post(format!("{base}/v1/curvature"))
         .body(obj())
         .send()
         .await
         .unwrap();
-    assert!(r.headers().contains_key("retry-after"));
+    let post_retry = r.headers().get("retry-after").cloned();
+    assert!(post_retry.is_some());
+    assert_eq!(ready_retry, post_retry, "/readyz's Retry-After");
     problem(r, 503, "shutting-down").await;
     let job = json_of(
         client

@@ -5,7 +5,7 @@ use std::sync::Arc;
 
 use axum::Json;
 use axum::body::Bytes;
-use axum::extract::{FromRequest, Multipart, Path, Query, Request, State};
+use axum::extract::{FromRequest, Multipart, Path, Request, State};
 use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 
@@ -17,11 +17,13 @@ use super::dto::{
 use super::negotiate::{
     FormatChoice, Preferences, choose_field_format, choose_field_representation, choose_format,
     choose_representation, choose_smooth_representation, field_curvature_params,
-    field_smooth_params, job_params, preferences, smooth_params, unrecognised,
+    field_smooth_params, job_params, preferences, query_parameters, smooth_params, unrecognised,
 };
 use crate::engine::io::{MeshFormat, sniff::sniff};
 use crate::service::jobs::compute::{JobInput, JobParams, Representation, Resources, render};
-use crate::service::jobs::{JobManager, JobSnapshot, JobStatus, Lookup};
+use crate::service::jobs::{
+    JobKind, JobManager, JobSnapshot, JobStatus, Lookup, SHUTDOWN_RETRY_AFTER_S, shutting_down,
+};
 use crate::service::problem::{Problem, ProblemSchema};
 
 fn job_location(id: &str) -> String {
@@ -204,7 +206,7 @@ async fn result_response(
                         snapshot.id
                     ),
                 )
-                .retry_after(5)
+                .retry_after(SHUTDOWN_RETRY_AFTER_S)
                 .into_response()
             } else {
                 Problem::new(
@@ -282,7 +284,11 @@ fn accepted(snapshot: &JobSnapshot, preference_applied: bool) -> Response {
 /// concatenates all meshes' vertices in document order (accessor order, primitives in document
 /// order) and lists where each mesh starts in `meshes`; `model/gltf-binary` returns the input
 /// document with the values added as custom attributes (`_MEAN_CURVATURE`, ...) and a
-/// false-colour `COLOR_0`. Other inputs asking for GLB get a minimal GLB of the mesh.
+/// false-colour `COLOR_0`. Other inputs asking for GLB get a minimal GLB of the mesh. A GLB
+/// cannot carry NaN (glTF forbids NaN and infinity in accessors), so undefined values are
+/// written as 0 there, and an attribute with any undefined vertex in a mesh gets a companion
+/// `_<NAME>_VALID` attribute (UNSIGNED_BYTE scalar, 1 where defined, 0 where not; e.g.
+/// `_MEAN_CURVATURE_VALID`) on that mesh's primitives.
 /// `application/x-npz` has one array per quantity named like the JSON field
 /// (`mean_curvature.npy`, ...); for a glTF with several meshes it has one set per mesh, named
 /// `mesh{i}/{quantity}.npy` with `i` the glTF mesh index (`numpy.load(f)["mesh0/k1"]`), each
@@ -294,7 +300,7 @@ fn accepted(snapshot: &JobSnapshot, preference_applied: bool) -> Response {
     params(
         CurvatureQuery,
         ("Prefer" = Option<String>, Header, description = "RFC 7240: `respond-async` (answer 202 at once) and/or `wait=N` (seconds to wait for the result before answering 202)", example = "wait=10"),
-        ("Accept" = Option<String>, Header, description = "Result representation: `application/json` (default), `application/x-npz` (one array per quantity, float64 with NaN where undefined; `mesh{i}/{quantity}` per mesh for a glTF with several meshes) or `model/gltf-binary`"),
+        ("Accept" = Option<String>, Header, description = "Result representation: `application/json` (default), `application/x-npz` (one array per quantity, float64 with NaN where undefined; `mesh{i}/{quantity}` per mesh for a glTF with several meshes) or `model/gltf-binary` (undefined values written as 0, flagged by a uint8 `_<NAME>_VALID` attribute: glTF forbids NaN). Wildcards (`application/*`, `*/*`) and q-values are honoured"),
     ),
     request_body(
         description = "The mesh. Format from `Content-Type`, `?format=`, or sniffed. A `.gltf` body may only use `data:` URIs; with external buffers or images send `multipart/form-data` with the `.gltf` part (file name `*.gltf` or Content-Type `model/gltf+json`) and each referenced file as a part whose file name is the URI.",
@@ -331,7 +337,7 @@ pub async fn post_curvature(
     run_job(
         state,
         request,
-        "curvature",
+        JobKind::Curvature,
         |query| job_params(query).map(JobParams::Curvature),
         |headers, _| choose_representation(headers),
     )
@@ -344,21 +350,14 @@ pub async fn post_curvature(
 async fn run_job(
     state: AppState,
     request: Request,
-    kind: &'static str,
+    kind: JobKind,
     params: impl FnOnce(&[(String, String)]) -> Result<JobParams, Problem>,
     represent: impl FnOnce(&HeaderMap, MeshFormat) -> Result<Representation, Problem>,
 ) -> Result<Response, Problem> {
     if state.jobs.is_draining() {
-        return Err(Problem::new(
-            StatusCode::SERVICE_UNAVAILABLE,
-            "shutting-down",
-            "Shutting down",
-            "the server is shutting down and takes no new jobs",
-        )
-        .retry_after(5));
+        return Err(shutting_down());
     }
-    let Query(query) = Query::<Vec<(String, String)>>::try_from_uri(request.uri())
-        .map_err(|e| Problem::invalid_parameter("query", e.body_text()))?;
+    let query = query_parameters(request.uri())?;
     let headers: HeaderMap = request.headers().clone();
     let mut params = params(&query)?;
     let field_smooth = match &params {
@@ -421,7 +420,7 @@ async fn read_field_body(request: Request, limit: usize) -> Result<Bytes, Proble
 /// Queues the job, then waits for it or answers 202.
 async fn submit_and_answer(
     state: AppState,
-    kind: &'static str,
+    kind: JobKind,
     input: JobInput,
     params: JobParams,
     prefs: Preferences,
@@ -497,7 +496,7 @@ fn represent_check(
     params(
         SmoothQuery,
         ("Prefer" = Option<String>, Header, description = "RFC 7240: `respond-async` and/or `wait=N` (seconds), as for /v1/curvature", example = "wait=10"),
-        ("Accept" = Option<String>, Header, description = "Result format: `model/gltf-binary` (default; a glTF input keeps scenes, nodes, materials, textures, UVs, skins, morph targets, extensions and vertex order, with only POSITION, NORMAL and TANGENT rewritten), or for a non-glTF input any mesh format by its media type: `model/obj`, `application/ply` (binary little endian, double coordinates), `model/stl` (binary), `model/x-off`, `application/json` (the JSON mesh of api.md)"),
+        ("Accept" = Option<String>, Header, description = "Result format: `model/gltf-binary` (default; a glTF input keeps scenes, nodes, materials, textures, UVs, skins, morph targets, extensions and vertex order, with only POSITION, NORMAL and TANGENT rewritten), or for a non-glTF input any mesh format by its media type: `model/obj`, `application/ply` (binary little endian, double coordinates), `model/stl` (binary), `model/x-off`, `application/json` (the JSON mesh of api.md). Wildcards and q-values are honoured: `*/*` and `model/*` give GLB, `application/*` PLY"),
     ),
     request_body(
         description = "The mesh, as for /v1/curvature.",
@@ -515,6 +514,7 @@ fn represent_check(
         (status = 202, description = "Accepted: poll the job", body = JobView, headers(
             ("Location" = String, description = "`/v1/jobs/{id}`"),
             ("Retry-After" = u64, description = "Seconds until the next poll is useful"),
+            ("Preference-Applied" = String, description = "`respond-async` when it was asked for"),
         )),
         (status = 400, description = "Malformed mesh (`invalid-mesh`) or bad parameter (`invalid-parameter`, naming it)", body = ProblemSchema, content_type = "application/problem+json"),
         (status = 406, description = "No acceptable representation (`not-acceptable`)", body = ProblemSchema, content_type = "application/problem+json"),
@@ -531,7 +531,7 @@ pub async fn post_smooth(
     run_job(
         state,
         request,
-        "smooth",
+        JobKind::Smooth,
         |query| smooth_params(query).map(JobParams::Smooth),
         choose_smooth_representation,
     )
@@ -553,7 +553,7 @@ pub async fn post_smooth(
     params(
         FieldCurvatureQuery,
         ("Prefer" = Option<String>, Header, description = "RFC 7240: `respond-async` and/or `wait=N` (seconds), as for /v1/curvature", example = "wait=10"),
-        ("Accept" = Option<String>, Header, description = "`application/json` (default), or for a grid input `application/x-npz`: one float64 array per quantity in the grid's shape (`mean_curvature_normal` with a last axis of n), NaN where undefined, and `vertex_flags` (uint16 status bits)"),
+        ("Accept" = Option<String>, Header, description = "`application/json` (default), or for a grid input `application/x-npz`: one float64 array per quantity in the grid's shape (`mean_curvature_normal` with a last axis of n), NaN where undefined, and `vertex_flags` (uint16 status bits). Wildcards and q-values are honoured: `*/*` and `application/*` give JSON"),
     ),
     request_body(
         description = "A PNG (grey at 1, 2, 4, 8 or 16 bit; grey + alpha, RGB, RGBA at 8 or 16 bit; a `tRNS` colour key adds no channel; a palette is expanded to RGB, or RGBA with `tRNS`), a `.npy` of shape (H, W), (H, W, C), (D, H, W) or (D, H, W, C) in C order (f4, f8, u1, i1, u2, i2, u4, i4, u8, i8, b1; either endianness), or a JSON complex `{\"vertices\": [[x1, ..., xn], ...], \"faces\": [...]}` or `\"tets\"`. A PNG or `.npy` may have at most `--max-field-samples` samples (pixels or voxels) and `--max-field-values` values (samples x channels), checked from the header before decoding; a JSON complex counts against `--max-vertices` and `--max-faces`.",
@@ -564,6 +564,7 @@ pub async fn post_smooth(
         (status = 202, description = "Accepted: poll the job", body = JobView, headers(
             ("Location" = String, description = "`/v1/jobs/{id}`"),
             ("Retry-After" = u64, description = "Seconds until the next poll is useful"),
+            ("Preference-Applied" = String, description = "`respond-async` when it was asked for"),
         )),
         (status = 400, description = "Malformed upload (`invalid-field`: not a PNG, truncated, bad `.npy` header; `invalid-mesh` for JSON) or bad parameter (`invalid-parameter`, naming it)", body = ProblemSchema, content_type = "application/problem+json"),
         (status = 406, description = "No acceptable representation (`not-acceptable`)", body = ProblemSchema, content_type = "application/problem+json"),
@@ -580,7 +581,7 @@ pub async fn post_field_curvature(
     run_job(
         state,
         request,
-        "field-curvature",
+        JobKind::FieldCurvature,
         |query| field_curvature_params(query).map(JobParams::FieldCurvature),
         |_, _| {
             Err(Problem::internal(
@@ -607,7 +608,7 @@ pub async fn post_field_curvature(
     params(
         FieldSmoothQuery,
         ("Prefer" = Option<String>, Header, description = "RFC 7240: `respond-async` and/or `wait=N` (seconds), as for /v1/curvature", example = "wait=10"),
-        ("Accept" = Option<String>, Header, description = "The input's own media type (the default; the only one offered)"),
+        ("Accept" = Option<String>, Header, description = "The input's own media type (the default; the only one offered, also by a matching wildcard: `image/*` for a PNG, `application/*` for `.npy` or JSON, `*/*`)"),
     ),
     request_body(
         description = "As for /v1/fields/curvature.",
@@ -618,6 +619,7 @@ pub async fn post_field_curvature(
         (status = 202, description = "Accepted: poll the job", body = JobView, headers(
             ("Location" = String, description = "`/v1/jobs/{id}`"),
             ("Retry-After" = u64, description = "Seconds until the next poll is useful"),
+            ("Preference-Applied" = String, description = "`respond-async` when it was asked for"),
         )),
         (status = 400, description = "Malformed upload (`invalid-field`, `invalid-mesh`) or bad parameter (`invalid-parameter`, naming it)", body = ProblemSchema, content_type = "application/problem+json"),
         (status = 406, description = "No acceptable representation (`not-acceptable`)", body = ProblemSchema, content_type = "application/problem+json"),
@@ -634,7 +636,7 @@ pub async fn post_field_smooth(
     run_job(
         state,
         request,
-        "field-smooth",
+        JobKind::FieldSmooth,
         |query| field_smooth_params(query).map(JobParams::FieldSmooth),
         |_, _| {
             Err(Problem::internal(
@@ -757,15 +759,22 @@ pub async fn healthz() -> Json<Health> {
     })
 }
 
-/// Readiness: 200 when taking work, 503 while draining for shutdown.
+/// Readiness: 200 when taking work, 503 while draining for shutdown (with the `Retry-After`
+/// of the `shutting-down` problems).
 #[utoipa::path(get, path = "/readyz", tag = "service", responses(
     (status = 200, description = "Ready", body = Health),
-    (status = 503, description = "Draining", body = Health),
+    (status = 503, description = "Draining", body = Health, headers(
+        ("Retry-After" = u64, description = "Seconds, as on the `shutting-down` problems of the POST routes"),
+    )),
 ))]
 pub async fn readyz(State(state): State<AppState>) -> Response {
     if state.jobs.is_draining() {
         (
             StatusCode::SERVICE_UNAVAILABLE,
+            [(
+                header::RETRY_AFTER,
+                HeaderValue::from(SHUTDOWN_RETRY_AFTER_S),
+            )],
             Json(Health {
                 status: "draining".into(),
             }),
