@@ -520,12 +520,7 @@ fn max_move_over_diagonal(p: &[[f64; 3]], q: &[[f64; 3]]) -> f64 {
                 std::array::from_fn(|k| hi[k].max(x[k])),
             )
         });
-    let diagonal = norm(&sub(&hi, &lo));
-    p.iter()
-        .zip(q)
-        .map(|(a, b)| norm(&sub(a, b)))
-        .fold(0.0, f64::max)
-        / diagonal
+    max_distance(p, q, norm(&sub(&hi, &lo)))
 }
 
 #[test]
