@@ -342,6 +342,11 @@ fn smooth_normal_size(
         // split when it would take half the volume of components that make up a tenth of the
         // mesh, or those components are held.
         let settle = |before: &[[f64; 3]], after: &mut [[f64; 3]], halvings: u32| {
+            // A step that flings a vertex many edge lengths has left the stable range of the
+            // weighted flow's inverse diffusion (negative weights): take it in halves.
+            if halvings > 0 && max_move(before, after) > MAX_STEP_MOVE * h {
+                return Settled::Split;
+            }
             let Some(keeper) = &keeper else {
                 return Settled::Done { holds: 0 };
             };
@@ -408,6 +413,22 @@ const SPLIT_HELD_SHARE: usize = 10;
 
 /// The check after a (sub-)step: `(before, after, halvings_left)`.
 type Settle<'a> = dyn Fn(&[[f64; 3]], &mut [[f64; 3]], u32) -> Settled + 'a;
+
+/// A (sub-)step that moves a vertex farther than this many mean edge lengths is split. A
+/// regular step moves vertices by a fraction of an edge (noise) to a few edges (coarse shapes);
+/// the anisotropic flow's inverse diffusion, when it turns unstable, flings vertices tens of
+/// diagonals away (fandisk, 8 steps at threshold 0.7: 7.4 diagonals in the 8th step).
+const MAX_STEP_MOVE: f64 = 8.0;
+
+/// The largest distance between corresponding points.
+fn max_move(before: &[[f64; 3]], after: &[[f64; 3]]) -> f64 {
+    use rayon::prelude::*;
+    before
+        .par_iter()
+        .zip(after)
+        .map(|(a, b)| crate::engine::vector::norm(&crate::engine::vector::sub(a, b)))
+        .reduce(|| 0.0, f64::max)
+}
 
 /// What the check after a (sub-)step decided ([`StepSystem::advance`]).
 enum Settled {
