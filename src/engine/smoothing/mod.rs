@@ -35,6 +35,7 @@ pub mod system;
 pub mod volume;
 pub mod weights;
 
+use rayon::prelude::*;
 use thiserror::Error;
 
 use crate::engine::error::MeshError;
@@ -45,6 +46,7 @@ use crate::engine::operators::curvature::{CurvatureParams, vertex_curvatures};
 use crate::engine::operators::laplacian::{CsrMatrix, fill_stiffness_and_mass, laplacian_pattern};
 use crate::engine::operators::ring::RingParams;
 use crate::engine::status::VertexStatus;
+use crate::engine::vector::{norm, sub};
 
 use self::feature_curves::{curve_rows, thin_edges};
 use self::normal_filter::{FaceNeighbourhoods, filter_normals, fit_vertices};
@@ -422,11 +424,10 @@ const MAX_STEP_MOVE: f64 = 8.0;
 
 /// The largest distance between corresponding points.
 fn max_move(before: &[[f64; 3]], after: &[[f64; 3]]) -> f64 {
-    use rayon::prelude::*;
     before
         .par_iter()
         .zip(after)
-        .map(|(a, b)| crate::engine::vector::norm(&crate::engine::vector::sub(a, b)))
+        .map(|(a, b)| norm(&sub(a, b)))
         .reduce(|| 0.0, f64::max)
 }
 
