@@ -54,6 +54,14 @@ pub struct ServiceConfig {
     /// (seconds).
     #[arg(long, env = "BELTRAMI_SHUTDOWN_GRACE_S", default_value_t = 30)]
     pub shutdown_grace_s: u64,
+    /// How long a client may take to send a request's head (seconds), and how long a kept-alive
+    /// connection may sit idle before its next request; then the connection is closed.
+    #[arg(long, env = "BELTRAMI_HEADER_READ_TIMEOUT_S", default_value_t = 30, value_parser = clap::value_parser!(u64).range(1..))]
+    pub header_read_timeout_s: u64,
+    /// How long a client may take to send a request's body (seconds), from the end of its
+    /// head; a slower upload is answered 408 (`request-timeout`).
+    #[arg(long, env = "BELTRAMI_BODY_READ_TIMEOUT_S", default_value_t = 300, value_parser = clap::value_parser!(u64).range(1..))]
+    pub body_read_timeout_s: u64,
     /// Write logs as JSON lines instead of text (filter with `RUST_LOG`).
     #[arg(long, env = "BELTRAMI_LOG_JSON", default_value_t = false)]
     pub log_json: bool,
@@ -84,6 +92,8 @@ impl Default for ServiceConfig {
             job_retention_s: 3600,
             result_memory_bytes: 4 * 1024 * 1024 * 1024,
             shutdown_grace_s: 30,
+            header_read_timeout_s: 30,
+            body_read_timeout_s: 300,
             log_json: false,
             debug_job_delay_ms: 0,
         }
@@ -102,6 +112,12 @@ impl ServiceConfig {
     }
     pub fn shutdown_grace(&self) -> Duration {
         Duration::from_secs(self.shutdown_grace_s)
+    }
+    pub fn header_read_timeout(&self) -> Duration {
+        Duration::from_secs(self.header_read_timeout_s.max(1))
+    }
+    pub fn body_read_timeout(&self) -> Duration {
+        Duration::from_secs(self.body_read_timeout_s.max(1))
     }
     pub fn read_limits(&self) -> crate::engine::io::ReadLimits {
         crate::engine::io::ReadLimits {

@@ -3,11 +3,13 @@
 //! - [`config`]: `ServiceConfig`, flags and `BELTRAMI_*` variables of `beltrami serve`;
 //! - [`problem`]: RFC 9457 problem details and the mapping from engine errors;
 //! - [`jobs`]: bounded queue, worker tasks, the rayon compute pool, job store, expiry;
-//! - [`http`]: the axum router, middleware, handlers, DTOs, OpenAPI document.
+//! - [`http`]: the axum router, middleware, handlers, DTOs, OpenAPI document;
+//! - [`accept`]: the HTTP/1.1 accept loop (hyper connections with a header-read timeout).
 //!
 //! [`run`] is a library function (mini-redis style): `beltrami serve` and the integration tests
 //! call it with their own listener and shutdown signal.
 
+mod accept;
 pub mod config;
 pub mod health;
 pub mod http;
@@ -45,6 +47,7 @@ pub async fn run(
         .map_err(io::Error::other)?;
     let jobs = JobManager::start(&config, Arc::new(pool));
     let grace = config.shutdown_grace();
+    let header_read_timeout = config.header_read_timeout();
     let state = AppState {
         config: Arc::new(config),
         jobs: jobs.clone(),
@@ -52,10 +55,10 @@ pub async fn run(
     };
     let app = router(state);
     let (stop_tx, mut stop_rx) = tokio::sync::watch::channel(false);
-    let serve = axum::serve(listener, app).with_graceful_shutdown(async move {
+    let serve = accept::serve(listener, app, header_read_timeout, async move {
         let _ = stop_rx.wait_for(|s| *s).await;
     });
-    let mut serve = std::pin::pin!(serve.into_future());
+    let mut serve = std::pin::pin!(serve);
     tokio::select! {
         result = &mut serve => return result,
         () = shutdown => {}

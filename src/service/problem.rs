@@ -120,6 +120,17 @@ impl Problem {
         .with("limit", limit)
     }
 
+    /// 408: the body did not arrive within `limit_s` seconds.
+    pub fn body_timeout(limit_s: u64) -> Self {
+        Self::new(
+            StatusCode::REQUEST_TIMEOUT,
+            "request-timeout",
+            "Request timeout",
+            format!("the request body did not arrive within {limit_s} s"),
+        )
+        .with("limit_s", limit_s)
+    }
+
     pub fn internal(detail: impl Into<String>) -> Self {
         Self::new(
             StatusCode::INTERNAL_SERVER_ERROR,

@@ -367,7 +367,11 @@ async fn run_job(
     };
     if let Some(smooth) = field_smooth {
         let prefs = preferences(&headers);
-        let body = read_field_body(request, state.config.body_limit_bytes).await?;
+        let body = within_body_timeout(
+            &state,
+            read_field_body(request, state.config.body_limit_bytes),
+        )
+        .await?;
         let format = choose_field_format(&query, &headers, &body)?;
         match &mut params {
             JobParams::FieldSmooth(p) => p.input.format = format,
@@ -393,12 +397,28 @@ async fn run_job(
         represent_check(&headers, f, &params)?;
     }
     let prefs = preferences(&headers);
-    let input = read_upload(request, choice, state.config.body_limit_bytes).await?;
+    let input = within_body_timeout(
+        &state,
+        read_upload(request, choice, state.config.body_limit_bytes),
+    )
+    .await?;
     if let JobParams::Smooth(p) = &mut params {
         p.input_format = input.format;
     }
     let representation = represent(&headers, input.format)?;
     submit_and_answer(state, kind, input, params, prefs, representation).await
+}
+
+/// Bounds the time a client may take to send its body (slow uploads hold a connection and a
+/// growing buffer): past `body_read_timeout_s` the request is answered 408.
+async fn within_body_timeout<T>(
+    state: &AppState,
+    read: impl Future<Output = Result<T, Problem>>,
+) -> Result<T, Problem> {
+    let limit = state.config.body_read_timeout();
+    tokio::time::timeout(limit, read)
+        .await
+        .unwrap_or_else(|_| Err(Problem::body_timeout(limit.as_secs())))
 }
 
 /// Reads a field upload's bytes.
