@@ -31,6 +31,7 @@ fn address(server: &Server) -> String {
 async fn a_request_head_that_never_ends_is_cut_off() {
     let server = Server::start(beltrami::service::ServiceConfig {
         header_read_timeout_s: 1,
+        debug_job_delay_ms: 2500,
         ..config()
     })
     .await;
