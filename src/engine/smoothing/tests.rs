@@ -630,3 +630,32 @@ fn non_manifold_vertices_on_the_boundary_are_held() {
         assert_eq!(out.report.fixed_vertices, 5);
     }
 }
+
+/// Under noise of several edge lengths the anisotropic flow's inverse diffusion (its negative
+/// weights) can turn unstable and fling a vertex far in one step; such a step is taken in
+/// halves ([`MAX_STEP_MOVE`]). Measured on this cube (2026-12-17): with the split, one
+/// sub-step and at most 0.118 moved; without it, a vertex ends 0.545 from its input, more
+/// than five times the noise.
+#[test]
+fn an_anisotropic_step_that_flings_a_vertex_is_split() {
+    let noisy = with_normal_noise(&cube(60, 0.5), 0.09, 1);
+    let params = SmoothParams {
+        method: SmoothMethod::Anisotropic,
+        steps: 8,
+        weights: WeightParams {
+            threshold: 0.7,
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    let out = smooth(&noisy, &params);
+    assert!(all_finite(&out.positions));
+    let moved = noisy
+        .positions()
+        .iter()
+        .zip(&out.positions)
+        .map(|(a, b)| norm(&sub(a, b)))
+        .fold(0.0, f64::max);
+    assert!(out.report.substeps >= 1, "{:?}", out.report);
+    assert!(moved < 0.25, "a vertex moved {moved} (noise 0.09)");
+}
