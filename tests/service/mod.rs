@@ -378,6 +378,23 @@ async fn multipart_gltf_with_external_buffer() {
         .unwrap();
     let body = problem(r, 400, "invalid-mesh").await;
     assert!(body["detail"].as_str().unwrap().contains("octa"), "{body}");
+    // Parts but no glTF among them: the malformed upload's 400, as documented.
+    let form = reqwest::multipart::Form::new().part(
+        "data",
+        reqwest::multipart::Part::bytes(b"not a mesh".to_vec()).file_name("notes.txt"),
+    );
+    let r = s
+        .client
+        .post(s.url("/v1/curvature"))
+        .multipart(form)
+        .send()
+        .await
+        .unwrap();
+    let body = problem(r, 400, "invalid-mesh").await;
+    assert!(
+        body["detail"].as_str().unwrap().contains("glTF part"),
+        "{body}"
+    );
     // A .gltf body alone may not refer to external files.
     let r = s.post("/v1/curvature", Some("model/gltf+json"), doc).await;
     assert!(r.status().is_client_error());

@@ -113,7 +113,7 @@ async fn read_upload(
                 });
                 found.ok_or_else(|| {
                     Problem::new(
-                        StatusCode::UNPROCESSABLE_ENTITY,
+                        StatusCode::BAD_REQUEST,
                         "invalid-mesh",
                         "Invalid mesh",
                         "a multipart upload needs a glTF part (a .gltf or .glb file name, or \

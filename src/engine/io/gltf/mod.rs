@@ -162,6 +162,23 @@ pub fn read_gltf(
             ),
         ));
     }
+    if let Some(unknown) = root
+        .extensions_required
+        .iter()
+        .find(|name| !geometry_safe_extension(name))
+    {
+        return Err(error(
+            container.format,
+            ReadErrorKind::Unsupported,
+            format!(
+                "the document requires the extension {unknown}, which this reader does not \
+                 implement; it may change what the positions or indices mean (known: \
+                 KHR_mesh_quantization, KHR_draco_mesh_compression and EXT_meshopt_compression \
+                 with uncompressed fallbacks, and extensions of materials, textures, lights, \
+                 instancing, animation and metadata)"
+            ),
+        ));
+    }
     let mut reader = Reader {
         source: Source::new(&root, container, resources),
         format: container.format,
@@ -197,6 +214,31 @@ pub fn read_gltf(
         });
     }
     Ok(out)
+}
+
+/// Whether a required extension leaves the meshes' positions and indices readable as plain
+/// glTF: those the reader implements (quantization; Draco and meshopt, which are refused per
+/// primitive when they have no fallback) and those about materials, textures, lights,
+/// instancing, animation and metadata. The glTF specification asks a loader to refuse any other
+/// required extension, since it may change what the data means.
+fn geometry_safe_extension(name: &str) -> bool {
+    const PREFIXES: [&str; 4] = [
+        "KHR_materials_",
+        "KHR_texture_",
+        "EXT_texture_",
+        "KHR_lights_",
+    ];
+    const NAMES: [&str; 8] = [
+        "KHR_mesh_quantization",
+        "KHR_draco_mesh_compression",
+        "EXT_meshopt_compression",
+        "KHR_meshopt_compression",
+        "EXT_mesh_gpu_instancing",
+        "KHR_animation_pointer",
+        "KHR_xmp_json_ld",
+        "KHR_node_visibility",
+    ];
+    NAMES.contains(&name) || PREFIXES.iter().any(|p| name.starts_with(p))
 }
 
 /// Decodes vertex-attribute accessors (a NORMAL, a TANGENT, ...) of the document that

@@ -692,3 +692,21 @@ fn vertex_attributes_decode_float_normalized_and_sparse() {
         assert!(e.message.contains("accessor 99"), "{}", e.message);
     }
 }
+
+#[test]
+fn a_required_extension_the_reader_does_not_know_is_refused() {
+    let mut b = square_doc();
+    b.doc["extensionsUsed"] = json!(["VENDOR_displacement", "KHR_texture_transform"]);
+    b.doc["extensionsRequired"] = json!(["KHR_texture_transform"]);
+    assert!(
+        read(&b.glb()).is_ok(),
+        "texture extensions do not touch positions"
+    );
+    b.doc["extensionsRequired"] = json!(["KHR_texture_transform", "VENDOR_displacement"]);
+    let e = read(&b.glb()).unwrap_err();
+    assert_eq!(e.kind, ReadErrorKind::Unsupported);
+    assert!(e.message.contains("VENDOR_displacement"), "{}", e.message);
+    // Used but not required: a loader may ignore it.
+    b.doc["extensionsRequired"] = json!([]);
+    assert!(read(&b.glb()).is_ok());
+}
