@@ -29,18 +29,24 @@
 //!   on its surface.
 //! - **NORMAL** (only on primitives that had one: a primitive without NORMAL is rendered with
 //!   flat normals, which the new positions give by themselves, so none is added): a new FLOAT
-//!   VEC3 accessor of unit normals computed from the new positions: the angle-weighted
-//!   average of the incident faces' unit normals (Thürmer and Wüthrich 1998), on the *welded*
-//!   geometry of the whole mesh (all its triangle primitives; vertices with bit-identical new
-//!   positions are one vertex), so that copies of a vertex at a UV or material seam get the
-//!   same normal. One exception keeps the input's look: copies whose *input* normals differ by
-//!   more than [`GltfPositionsParams::hard_edge_angle`] were split on purpose (a hard edge, a
-//!   flat-shaded box) and keep separate normals, each from the faces around its own copies.
-//!   A vertex no face uses keeps its input normal.
-//! - **TANGENT** (where present): a new FLOAT VEC4 accessor, the input tangent made orthogonal
-//!   to the new normal (Gram-Schmidt; if the input tangent is parallel to the new normal, it is
-//!   turned by the rotation that takes the old normal to the new one) and normalised, `w` kept
-//!   (as `+1` or `-1`).
+//!   VEC3 accessor of unit normals. The input normals are *turned with the geometry*, not
+//!   replaced by it: each vertex's geometric normal (the angle-weighted average of the
+//!   incident faces' unit normals, Thürmer and Wüthrich 1998) is taken before and after, on the
+//!   *welded* geometry of the whole mesh (all its triangle primitives; vertices with
+//!   bit-identical new positions are one vertex), and the input normal is turned by the
+//!   smallest rotation that takes the old geometric normal to the new one. So authored normals
+//!   (smooth shading of a coarse mesh, normals baked from a finer one) keep what they add to
+//!   the geometry, a vertex whose neighbourhood does not move keeps its normal exactly, and
+//!   normals that were the geometry's become the new geometry's. Copies of a vertex at a UV or
+//!   material seam are one group and get one normal (their input normals averaged, then
+//!   turned); copies whose *input* normals differ by more than
+//!   [`GltfPositionsParams::hard_edge_angle`] were split on purpose (a hard edge, a
+//!   flat-shaded box) and form separate groups, each turned with the faces around its own
+//!   copies. A vertex no face uses keeps its input normal.
+//! - **TANGENT** (where present): a new FLOAT VEC4 accessor, the input tangent turned by the
+//!   same rotation as its vertex's normal, made orthogonal to the new normal (Gram-Schmidt; if
+//!   it is parallel to the new normal, any perpendicular) and normalised, `w` kept (as `+1` or
+//!   `-1`).
 //! - A primitive rewritten here loses its `KHR_draco_mesh_compression` extension (its
 //!   compressed data holds the old positions; the reader only accepts Draco primitives with an
 //!   uncompressed fallback), and the extension leaves `extensionsUsed` when no primitive uses
@@ -159,6 +165,7 @@ pub fn rewrite_gltf_positions(
             }
         }
         let normals = grouped_normals(
+            &gm.mesh.positions,
             positions,
             &gm.mesh.triangles,
             &input_normals,
@@ -204,8 +211,8 @@ pub fn rewrite_gltf_positions(
             let normal = users.iter().any(|u| u.normal.is_some()).then(|| {
                 let values: Vec<f32> = normals[slice.clone()]
                     .iter()
-                    .flatten()
-                    .map(|&c| c as f32)
+                    .flat_map(|n| n.normal)
+                    .map(|c| c as f32)
                     .collect();
                 write_floats(&mut out, &values, "VEC3", count)
             });
@@ -217,7 +224,7 @@ pub fn rewrite_gltf_positions(
                         .clone()
                         .map(|v| {
                             input_tangents[v]
-                                .map(|t| reorthogonalised(t, normals[v], input_normals[v]))
+                                .map(|t| turned_tangent(t, normals[v], input_normals[v]))
                         })
                         .collect::<Option<Vec<[f64; 4]>>>()
                         .map(|t| t.iter().flatten().map(|&c| c as f32).collect());
@@ -499,16 +506,30 @@ fn weld_exact(positions: &[[f64; 3]]) -> (Vec<u32>, usize) {
 
 const NONE: u32 = u32::MAX;
 
-/// Unit vertex normals from `positions` (see the module docs): angle-weighted face normals
-/// summed over the copies of each welded vertex whose `input_normals` agree within
-/// `hard_edge_angle` (a copy without an input normal joins the first group of its vertex).
-/// Falls back to the whole welded vertex's sum, then to the input normal, then to +Z.
+/// A vertex's new normal, and the rotation its group's geometric normal underwent.
+#[derive(Debug, Clone, Copy)]
+struct NewNormal {
+    normal: [f64; 3],
+    /// `(old, new)` unit geometric normals of the vertex's group, where both exist: the
+    /// rotation that carried the input normal, which the input tangent follows.
+    turn: Option<([f64; 3], [f64; 3])>,
+}
+
+/// Unit vertex normals for the new `positions` (see the module docs). Copies of a welded
+/// vertex whose `input_normals` agree within `hard_edge_angle` form a group (a copy without
+/// an input normal joins the first group of its vertex); each group's geometric normal is the
+/// angle-weighted sum of its copies' face normals, before (`old_positions`) and after. A group
+/// with input normals gets their mean turned by the smallest rotation from its old geometric
+/// normal to its new one, so authored normals keep what they add to the geometry (a vertex
+/// that does not move keeps its normal exactly); a group without gets its new geometric
+/// normal. Fallbacks: the whole welded vertex's sum, then the input normal, then +Z.
 fn grouped_normals(
+    old_positions: &[[f64; 3]],
     positions: &[[f64; 3]],
     triangles: &[[u32; 3]],
     input_normals: &[Option<[f64; 3]>],
     hard_edge_angle: f64,
-) -> Vec<[f64; 3]> {
+) -> Vec<NewNormal> {
     let (welded, welded_count) = weld_exact(positions);
     let cos_limit = hard_edge_angle.cos();
     // Groups of copies per welded vertex, as linked lists.
@@ -516,6 +537,7 @@ fn grouped_normals(
     let mut first_group = vec![NONE; welded_count];
     let mut next_group: Vec<u32> = Vec::new();
     let mut representative: Vec<Option<[f64; 3]>> = Vec::new();
+    let mut authored_sum: Vec<[f64; 3]> = Vec::new();
     for (v, n) in input_normals.iter().enumerate() {
         let n = n.and_then(unit);
         let w = welded[v] as usize;
@@ -534,6 +556,7 @@ fn grouped_normals(
         if g == NONE {
             g = representative.len() as u32;
             representative.push(n);
+            authored_sum.push([0.0; 3]);
             next_group.push(NONE);
             if last == NONE {
                 first_group[w] = g;
@@ -543,37 +566,68 @@ fn grouped_normals(
         } else if representative[g as usize].is_none() {
             representative[g as usize] = n;
         }
+        if let Some(n) = n {
+            let sum = &mut authored_sum[g as usize];
+            for c in 0..3 {
+                sum[c] += n[c];
+            }
+        }
         group[v] = g;
     }
 
-    let mut group_sum = vec![[0.0; 3]; representative.len()];
-    let mut welded_sum = vec![[0.0; 3]; welded_count];
-    for t in triangles {
-        let p = t.map(|v| positions[v as usize]);
-        let Some(face) = unit(cross(sub(p[1], p[0]), sub(p[2], p[0]))) else {
-            continue; // degenerate (also a face collapsed by the welding)
-        };
-        for k in 0..3 {
-            let a = sub(p[(k + 1) % 3], p[k]);
-            let b = sub(p[(k + 2) % 3], p[k]);
-            let angle = norm(cross(a, b)).atan2(dot(a, b));
-            let v = t[k] as usize;
-            for (sum, i) in [
-                (&mut group_sum, group[v] as usize),
-                (&mut welded_sum, welded[v] as usize),
-            ] {
-                for c in 0..3 {
-                    sum[i][c] += angle * face[c];
+    // Angle-weighted face normals per group and per welded vertex, of one set of positions.
+    let geometric = |positions: &[[f64; 3]]| {
+        let mut group_sum = vec![[0.0; 3]; representative.len()];
+        let mut welded_sum = vec![[0.0; 3]; welded_count];
+        for t in triangles {
+            let p = t.map(|v| positions[v as usize]);
+            let Some(face) = unit(cross(sub(p[1], p[0]), sub(p[2], p[0]))) else {
+                continue; // degenerate (also a face collapsed by the welding)
+            };
+            for k in 0..3 {
+                let a = sub(p[(k + 1) % 3], p[k]);
+                let b = sub(p[(k + 2) % 3], p[k]);
+                let angle = norm(cross(a, b)).atan2(dot(a, b));
+                let v = t[k] as usize;
+                for (sum, i) in [
+                    (&mut group_sum, group[v] as usize),
+                    (&mut welded_sum, welded[v] as usize),
+                ] {
+                    for c in 0..3 {
+                        sum[i][c] += angle * face[c];
+                    }
                 }
             }
         }
-    }
+        (0..positions.len())
+            .map(|v| {
+                unit(group_sum[group[v] as usize]).or_else(|| unit(welded_sum[welded[v] as usize]))
+            })
+            .collect::<Vec<_>>()
+    };
+    let after = geometric(positions);
+    let before = if input_normals.iter().any(Option::is_some) {
+        geometric(old_positions)
+    } else {
+        vec![None; positions.len()]
+    };
     (0..positions.len())
         .map(|v| {
-            unit(group_sum[group[v] as usize])
-                .or_else(|| unit(welded_sum[welded[v] as usize]))
-                .or_else(|| input_normals[v].and_then(unit))
-                .unwrap_or([0.0, 0.0, 1.0])
+            let authored = unit(authored_sum[group[v] as usize]);
+            match (authored, before[v], after[v]) {
+                (Some(a), Some(old), Some(new)) => NewNormal {
+                    normal: unit(rotate(a, old, new)).unwrap_or(new),
+                    turn: Some((old, new)),
+                },
+                (_, _, Some(new)) => NewNormal {
+                    normal: new,
+                    turn: None,
+                },
+                (_, _, None) => NewNormal {
+                    normal: input_normals[v].and_then(unit).unwrap_or([0.0, 0.0, 1.0]),
+                    turn: None,
+                },
+            }
         })
         .collect()
 }
@@ -585,10 +639,27 @@ fn grouped_normals(
 pub fn welded_vertex_normals(positions: &[[f64; 3]], triangles: &[[u32; 3]]) -> Vec<[f64; 3]> {
     grouped_normals(
         positions,
+        positions,
         triangles,
         &vec![None; positions.len()],
         std::f64::consts::PI,
     )
+    .into_iter()
+    .map(|n| n.normal)
+    .collect()
+}
+
+/// The input tangent `t` turned with its vertex's normal group, then made orthogonal to the
+/// new normal ([`reorthogonalised`]; the turn keeps an orthogonal input orthogonal, so this
+/// only removes rounding and what the input itself had off).
+fn turned_tangent(t: [f64; 4], n: NewNormal, input_normal: Option<[f64; 3]>) -> [f64; 4] {
+    match n.turn {
+        Some((old, new)) => {
+            let xyz = rotate([t[0], t[1], t[2]], old, new);
+            reorthogonalised([xyz[0], xyz[1], xyz[2], t[3]], n.normal, Some(n.normal))
+        }
+        None => reorthogonalised(t, n.normal, input_normal),
+    }
 }
 
 /// The tangent `t` (xyz, w) made orthogonal to the unit normal `n` and normalised, `w` as

@@ -627,6 +627,54 @@ fn welded_normals_of_a_soup() {
     );
 }
 
+/// Authored normals that are not the geometry's (here tilted 20 degrees off a flat square)
+/// are turned with the geometry, not replaced by it.
+#[test]
+fn authored_normals_turn_with_the_geometry() {
+    let (sin, cos) = 20f64.to_radians().sin_cos();
+    let mut b = DocBuilder::new();
+    let p = b.positions(&SQUARE);
+    let authored = [0.0, sin as f32, cos as f32];
+    let n = float_accessor(&mut b, &authored.repeat(4), "VEC3");
+    let t = float_accessor(&mut b, &[1.0, 0.0, 0.0, 1.0].repeat(4), "VEC4");
+    let i = b.indices_u16(&[0, 1, 2, 0, 2, 3]);
+    b.mesh(
+        "tilted",
+        vec![json!({"attributes": {"POSITION": p, "NORMAL": n, "TANGENT": t}, "indices": i})],
+    );
+    let input = b.glb();
+    let meshes = read(&input);
+    let normals_of = |out: &[u8]| {
+        let doc = json_of(out);
+        (
+            floats::<3>(out, attribute(&doc, 0, 0, "NORMAL").unwrap()),
+            floats::<4>(out, attribute(&doc, 0, 0, "TANGENT").unwrap()),
+        )
+    };
+
+    // Unmoved: the normals are the input's, bit for bit.
+    let same = moved(&meshes, |p| p);
+    let (normals, _) = normals_of(&rewrite(&input, &meshes, &same));
+    assert!(normals.iter().all(|n| *n == authored), "{normals:?}");
+
+    // Turned a quarter about x, (x, y, z) -> (x, -z, y): the normals turn the same way.
+    let turn = |p: [f64; 3]| [p[0], -p[2], p[1]];
+    let new = moved(&meshes, turn);
+    let (normals, tangents) = normals_of(&rewrite(&input, &meshes, &new));
+    let expected = turn([0.0, sin, cos]);
+    for (n, t) in normals.iter().zip(&tangents) {
+        for k in 0..3 {
+            assert!(
+                (f64::from(n[k]) - expected[k]).abs() < 1e-6,
+                "{n:?} against {expected:?}"
+            );
+        }
+        assert_unit([t[0], t[1], t[2]]);
+        let d: f32 = (0..3).map(|k| t[k] * n[k]).sum();
+        assert!(d.abs() < 1e-6 && t[0] > 0.9 && t[3] == 1.0, "{t:?} . {n:?}");
+    }
+}
+
 #[test]
 fn tangents_are_reorthogonalised() {
     // Gram-Schmidt, w kept as its sign.
