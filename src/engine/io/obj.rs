@@ -15,7 +15,8 @@
 //!   Line continuations (`\` at the end of a line) are not supported.
 //! - `v x y z [w]`: at least three numbers; further numbers (`w`, vertex colours `r g b`) must be
 //!   numbers too but are ignored. NaN and infinite coordinates are rejected.
-//! - `f` entries `i`, `i/t`, `i//n`, `i/t/n`: only the position index `i` is used. Positive
+//! - `f` entries `i`, `i/t`, `i//n`, `i/t/n`, with `t` or `n` possibly empty (`i//`, as some
+//!   exporters write): only the position index `i` is used. Positive
 //!   indices are 1-based and global over the whole file (objects and groups just concatenate;
 //!   a face may refer to a `v` line further down). Negative indices are relative: `-1` is the
 //!   last `v` line before the `f` line. Index 0 is an error.
@@ -458,14 +459,14 @@ fn parse_face_vertex(
         }
     };
     // The position index, then optionally `/t`, `//n` or `/t/n`: texture and normal indices
-    // are not used, but must be well-formed.
+    // are not used, but must be integers where present (some exporters leave them empty:
+    // `1//`, `1/`, `1/2/`).
     let (index, tail) = parse_int_prefix(field).ok_or_else(malformed)?;
     if let Some(tail) = tail.strip_prefix(b"/") {
+        let optional_int = |f: &[u8]| f.is_empty() || parse_int(f).is_some();
         let well_formed = match tail.iter().position(|&b| b == b'/') {
-            Some(p) => {
-                (p == 0 || parse_int(&tail[..p]).is_some()) && parse_int(&tail[p + 1..]).is_some()
-            }
-            None => parse_int(tail).is_some(),
+            Some(p) => optional_int(&tail[..p]) && optional_int(&tail[p + 1..]),
+            None => optional_int(tail),
         };
         if !well_formed {
             return Err(malformed());
@@ -584,13 +585,30 @@ mod tests {
     fn index_forms() {
         let text = format!(
             "{SQUARE}vt 0 0\nvt 1 0\nvt 1 1\nvn 0 0 1\n\
-             f 1/1 2/2 3/3\nf 1//1 3//1 4//1\nf 1/1/1 2/2/1 4/3/1\nf -4 -3 -1\nf -2/1/1 -1//1 -4/2\n"
+             f 1/1 2/2 3/3\nf 1//1 3//1 4//1\nf 1/1/1 2/2/1 4/3/1\nf -4 -3 -1\nf -2/1/1 -1//1 -4/2\n\
+             f 1// 2// 3//\nf 1/ 2/1/ 3/1\n"
         );
         let mesh = check(&text).unwrap();
         assert_eq!(
             mesh.triangles,
-            vec![[0, 1, 2], [0, 2, 3], [0, 1, 3], [0, 1, 3], [2, 3, 0]]
+            vec![
+                [0, 1, 2],
+                [0, 2, 3],
+                [0, 1, 3],
+                [0, 1, 3],
+                [2, 3, 0],
+                [0, 1, 2],
+                [0, 1, 2]
+            ]
         );
+        for bad in [
+            "f 1/x 2 3\n",
+            "f 1//x 2 3\n",
+            "f 1/// 2 3\n",
+            "f 1/1/1/1 2 3\n",
+        ] {
+            assert!(check(&format!("{SQUARE}{bad}")).is_err(), "{bad}");
+        }
     }
 
     #[test]
@@ -695,14 +713,14 @@ mod tests {
     #[test]
     fn syntax_errors_name_the_line() {
         let cases: [(&str, usize); 12] = [
-            ("v 0 0 0\nv 1 0\n", 2),                      // missing coordinate
-            ("v 0 0 0\nv\n", 2),                          // no coordinates
-            ("v 0 0 0\nv 1 0 zero\n", 2),                 // bad number
-            ("v 0 0 0\nv 1 0 0 w\n", 2),                  // bad extra number
-            ("v 0 0 0\nv 1 0 0\nf 1 2\n", 3),             // too few face vertices
-            ("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 0 1 2\n", 4),  // index 0
-            ("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3x\n", 4), // trailing junk
-            ("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2/ 3\n", 4), // empty texture index
+            ("v 0 0 0\nv 1 0\n", 2),                         // missing coordinate
+            ("v 0 0 0\nv\n", 2),                             // no coordinates
+            ("v 0 0 0\nv 1 0 zero\n", 2),                    // bad number
+            ("v 0 0 0\nv 1 0 0 w\n", 2),                     // bad extra number
+            ("v 0 0 0\nv 1 0 0\nf 1 2\n", 3),                // too few face vertices
+            ("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 0 1 2\n", 4),     // index 0
+            ("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3x\n", 4),    // trailing junk
+            ("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2//1/ 3\n", 4), // a fourth field
             ("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2/a 3\n", 4),
             ("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2/1/1/1 3\n", 4),
             ("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 99999999999999999999\n", 4),
