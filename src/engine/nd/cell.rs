@@ -251,6 +251,38 @@ where
             .collect();
         partial.iter().sum()
     }
+
+    /// Mean length over all cell edges (each cell's 3 or 6 edges, so an edge shared by several
+    /// cells counts once per cell), coordinate units: for triangles the 3D meshes' natural
+    /// length scale ([`crate::engine::mesh::SurfaceMesh::mean_edge_length`], the same sum);
+    /// 0 only if every cell is collapsed to a point.
+    pub fn mean_edge_length(&self) -> f64 {
+        use rayon::prelude::*;
+        const CHUNK: usize = 4096;
+        let cells = self.cells();
+        let partial: Vec<f64> = cells
+            .par_chunks(CHUNK)
+            .map(|chunk| {
+                let mut sum = 0.0;
+                for cell in chunk {
+                    for a in 0..K {
+                        for b in a + 1..K {
+                            let (p, q) =
+                                (self.point(cell[a] as usize), self.point(cell[b] as usize));
+                            sum += p
+                                .iter()
+                                .zip(q)
+                                .map(|(x, y)| (x - y) * (x - y))
+                                .sum::<f64>()
+                                .sqrt();
+                        }
+                    }
+                }
+                sum
+            })
+            .collect();
+        partial.iter().sum::<f64>() / (cells.len() * K * (K - 1) / 2) as f64
+    }
 }
 
 #[cfg(test)]

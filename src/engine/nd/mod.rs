@@ -11,6 +11,7 @@
 //! - [`surface`]: per-vertex `A_mixed`, mean curvature normal `K` in R^n, `|K|`, angle defect
 //!   and Gaussian curvature of 2-manifolds (section 7.1);
 //! - [`volume`]: barycentric volumes and the Beltrami operator of 3-manifolds (section 7.2);
+//! - [`summary`]: a complex's totals (measure, Euler characteristic, Gauss-Bonnet);
 //! - [`grid`]: images `H x W x C` and volumes `D x H x W x C` as complexes in R^(2+C), R^(3+C);
 //! - [`flow`]: isotropic and edge-stopping Beltrami flows, implicit (section 7.3);
 //! - [`edge_stopping`]: the anisotropic flow's per-cell conductance.
@@ -25,6 +26,7 @@ pub mod error;
 pub mod flow;
 pub mod grid;
 pub mod operator;
+pub mod summary;
 pub mod surface;
 pub mod topology;
 pub mod volume;
@@ -41,8 +43,9 @@ pub use grid::{
     GridComplex, GridConnectivity, GridParams, ImageComplex, ValueScale, VolumeComplex,
 };
 pub use operator::{stiffness_and_masses, stiffness_pattern};
+pub use summary::{ComplexSummary, surface_summary, volume_summary};
 pub use surface::{SurfaceCurvatures, surface_curvatures};
-pub use topology::{TetTopology, VertexAdjacency};
+pub use topology::{TetTopology, TetTopologyCounts, VertexAdjacency};
 pub use volume::{VolumeCurvatures, volume_curvatures};
 
 #[cfg(test)]

@@ -74,6 +74,8 @@ pub struct TetTopologyCounts {
     pub non_manifold_vertices: usize,
     /// Distinct edges.
     pub edges: usize,
+    /// Distinct triangle faces of the tetrahedra (a face shared by two tetrahedra counts once).
+    pub faces: usize,
     /// Triangle faces with exactly one tetrahedron.
     pub boundary_faces: usize,
     /// Triangle faces with more than two tetrahedra.
@@ -103,6 +105,8 @@ struct ChunkOut {
     neighbors: Vec<u32>,
     kinds: Vec<VertexKind>,
     edges: usize,
+    /// Faces through the chunk's vertices, each face once per vertex of it.
+    face_uses: usize,
     boundary_face_uses: usize,
     non_manifold_face_uses: usize,
 }
@@ -140,7 +144,7 @@ impl TetTopology {
             cells: cells.len(),
             ..Default::default()
         };
-        let (mut boundary_uses, mut non_manifold_uses) = (0, 0);
+        let (mut face_uses, mut boundary_uses, mut non_manifold_uses) = (0, 0, 0);
         for chunk in chunks {
             for n in chunk.neighbor_counts {
                 neighbor_offsets.push(neighbor_offsets.last().unwrap() + n);
@@ -148,10 +152,12 @@ impl TetTopology {
             neighbors.extend_from_slice(&chunk.neighbors);
             kinds.extend_from_slice(&chunk.kinds);
             counts.edges += chunk.edges;
+            face_uses += chunk.face_uses;
             boundary_uses += chunk.boundary_face_uses;
             non_manifold_uses += chunk.non_manifold_face_uses;
         }
         // Every face is seen from each of its three vertices.
+        counts.faces = face_uses / 3;
         counts.boundary_faces = boundary_uses / 3;
         counts.non_manifold_faces = non_manifold_uses / 3;
         let status: Vec<VertexStatus> = kinds
@@ -326,14 +332,17 @@ impl TetTopology {
                 let (dx, dy, dz) = (delta & 1, (delta >> 1) & 1, delta >> 2);
                 (w - dx) * (h - dy) * (d - dz)
             })
-            .sum();
+            .sum::<usize>();
+        let cells = 6 * (d - 1) * (h - 1) * (w - 1);
         let counts = TetTopologyCounts {
-            cells: 6 * (d - 1) * (h - 1) * (w - 1),
+            cells,
             used_vertices: vertex_count,
             isolated_vertices: 0,
             boundary_vertices: vertex_count - interior,
             non_manifold_vertices: 0,
             edges,
+            // The box is a 3-ball: V - E + F - T = 1.
+            faces: 1 + edges + cells - vertex_count,
             // Each boundary square of the box splits into two triangles.
             boundary_faces: 4 * ((h - 1) * (w - 1) + (d - 1) * (w - 1) + (d - 1) * (h - 1)),
             non_manifold_faces: 0,
@@ -448,6 +457,7 @@ fn classify(v: u32, corners: &[u32], cells: &[[u32; 4]], s: &mut Scratch, out: &
         }
         i = j;
     }
+    out.face_uses += link_edges;
     let components = (0..corners.len() as u32)
         .filter(|&a| find(&mut s.parent, a) == a)
         .count();
@@ -511,6 +521,7 @@ mod tests {
         assert_eq!(t.neighbors(3), &[0, 1, 2]);
         assert_eq!(t.corners(1), &[1, 6]);
         assert_eq!(t.counts.edges, 9);
+        assert_eq!(t.counts.faces, 7);
         assert_eq!(t.counts.boundary_faces, 6);
     }
 
