@@ -112,6 +112,41 @@ pub fn write_curvature_json<W: Write>(
     w.flush()
 }
 
+/// The summary's `status_counts` (vertices by primary status, every status named; they add up
+/// to the vertex count) and `flag_counts` (vertices carrying each flag) objects.
+pub fn status_counts_json(statuses: impl Iterator<Item = VertexStatus>) -> (Vec<u8>, Vec<u8>) {
+    let mut primary = vec![0usize; VertexStatus::NAMES.len() + 1];
+    let mut flags = vec![0usize; VertexStatus::NAMES.len()];
+    for status in statuses {
+        let first = VertexStatus::NAMES
+            .iter()
+            .position(|(f, _)| status.contains(*f))
+            .unwrap_or(VertexStatus::NAMES.len());
+        primary[first] += 1;
+        for (k, (f, _)) in VertexStatus::NAMES.iter().enumerate() {
+            flags[k] += status.contains(*f) as usize;
+        }
+    }
+    let names: Vec<&str> = VertexStatus::NAMES
+        .iter()
+        .map(|(_, n)| *n)
+        .chain(["ok"])
+        .collect();
+    let counts_object = |counts: &[usize]| {
+        let mut o = Vec::new();
+        o.push(b'{');
+        for (k, c) in counts.iter().enumerate() {
+            if k > 0 {
+                o.push(b',');
+            }
+            o.extend_from_slice(format!("\"{}\":{c}", names[k]).as_bytes());
+        }
+        o.push(b'}');
+        o
+    };
+    (counts_object(&primary), counts_object(&flags))
+}
+
 /// The `summary` object: totals, topology counts and vertex counts per status.
 pub fn summary_json(analysis: &CurvatureAnalysis, area_kind: AreaKind) -> Vec<u8> {
     let s = &analysis.summary;
@@ -173,38 +208,10 @@ pub fn summary_json(analysis: &CurvatureAnalysis, area_kind: AreaKind) -> Vec<u8
         field(&mut out, name, &int(value as i64));
     }
     // Counts over input vertices: by primary status (they sum to vertex_count) and by flag.
-    let mut primary = vec![0usize; VertexStatus::NAMES.len() + 1];
-    let mut flags = vec![0usize; VertexStatus::NAMES.len()];
-    for v in 0..analysis.input_vertex_count() {
-        let status = analysis.vertices.status[analysis.welded_vertex(v)];
-        let first = VertexStatus::NAMES
-            .iter()
-            .position(|(f, _)| status.contains(*f))
-            .unwrap_or(VertexStatus::NAMES.len());
-        primary[first] += 1;
-        for (k, (f, _)) in VertexStatus::NAMES.iter().enumerate() {
-            flags[k] += status.contains(*f) as usize;
-        }
-    }
-    let names: Vec<&str> = VertexStatus::NAMES
-        .iter()
-        .map(|(_, n)| *n)
-        .chain(["ok"])
-        .collect();
-    let counts_object = |counts: &[usize]| {
-        let mut o = Vec::new();
-        o.push(b'{');
-        for (k, c) in counts.iter().enumerate() {
-            if k > 0 {
-                o.push(b',');
-            }
-            o.extend_from_slice(format!("\"{}\":{c}", names[k]).as_bytes());
-        }
-        o.push(b'}');
-        o
-    };
-    let primary_json = counts_object(&primary);
-    let flags_json = counts_object(&flags);
+    let (primary_json, flags_json) = status_counts_json(
+        (0..analysis.input_vertex_count())
+            .map(|v| analysis.vertices.status[analysis.welded_vertex(v)]),
+    );
     field(&mut out, "status_counts", &|o: &mut Vec<u8>| {
         o.extend_from_slice(&primary_json)
     });

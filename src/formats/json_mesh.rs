@@ -64,41 +64,43 @@ pub fn read_json_complex(bytes: &[u8], limits: &ReadLimits) -> Result<JsonComple
 }
 
 /// Reads a JSON mesh of triangles in R^3 into a [`ReadMesh`]; other complexes are
-/// [`ReadErrorKind::Unsupported`] here (they belong to the nD field routes).
+/// [`ReadErrorKind::Unsupported`] here (callers that take them read [`read_json_complex`] and
+/// split with [`JsonComplex::into_surface_mesh`], as the service's mesh routes do).
 pub fn read_json_mesh(bytes: &[u8], limits: &ReadLimits) -> Result<ReadMesh, ReadError> {
-    let complex = read_json_complex(bytes, limits)?;
-    let unsupported = |message: String| ReadError {
-        format: MeshFormat::Json,
-        kind: ReadErrorKind::Unsupported,
-        location: None,
-        message,
-    };
-    let triangles = match complex.cells {
-        Cells::Triangles(t) => t,
-        Cells::Tetrahedra(_) => {
-            return Err(unsupported(
-                "a tetrahedral complex (`tets`) is not a surface mesh; send it to the nD field \
-                 routes (/v1/fields/curvature, /v1/fields/smooth)"
-                    .into(),
-            ));
+    read_json_complex(bytes, limits)?
+        .into_surface_mesh()
+        .map_err(|complex| ReadError {
+            format: MeshFormat::Json,
+            kind: ReadErrorKind::Unsupported,
+            location: None,
+            message: match complex.cells {
+                Cells::Tetrahedra(_) => {
+                    "a tetrahedral complex (`tets`) is not a surface mesh in R^3".into()
+                }
+                Cells::Triangles(_) => format!(
+                    "the vertices are points in R^{}; a surface mesh here is in R^3",
+                    complex.dimension
+                ),
+            },
+        })
+}
+
+impl JsonComplex {
+    /// The complex as a triangle mesh in R^3 (`ReadMesh`), or itself back when it is
+    /// something else: triangles in R^n with `n != 3`, or tetrahedra.
+    pub fn into_surface_mesh(self) -> Result<ReadMesh, JsonComplex> {
+        match self.cells {
+            Cells::Triangles(triangles) if self.dimension == 3 => Ok(ReadMesh {
+                positions: self
+                    .coordinates
+                    .chunks_exact(3)
+                    .map(|c| [c[0], c[1], c[2]])
+                    .collect(),
+                triangles,
+            }),
+            cells => Err(JsonComplex { cells, ..self }),
         }
-    };
-    if complex.dimension != 3 {
-        return Err(unsupported(format!(
-            "the vertices are points in R^{}; surface meshes here are in R^3, send complexes in \
-             R^n to the nD field routes (/v1/fields/curvature, /v1/fields/smooth)",
-            complex.dimension
-        )));
     }
-    let positions = complex
-        .coordinates
-        .chunks_exact(3)
-        .map(|c| [c[0], c[1], c[2]])
-        .collect();
-    Ok(ReadMesh {
-        positions,
-        triangles,
-    })
 }
 
 /// Everything the visitors share: the output so far, where the parser is, the first error.
@@ -805,13 +807,17 @@ mod tests {
         )
         .unwrap_err();
         assert_eq!(e.kind, ReadErrorKind::Unsupported);
-        assert!(e.message.contains("R^2") && e.message.contains("/v1/fields/"));
-        let e = read_json_mesh(
-            r#"{"vertices": [[0,0,0],[1,0,0],[0,1,0],[0,0,1]], "tets": [[0,1,2,3]]}"#.as_bytes(),
-            &ReadLimits::default(),
-        )
-        .unwrap_err();
+        assert!(e.message.contains("R^2"), "{}", e.message);
+        let tets = r#"{"vertices": [[0,0,0],[1,0,0],[0,1,0],[0,0,1]], "tets": [[0,1,2,3]]}"#;
+        let e = read_json_mesh(tets.as_bytes(), &ReadLimits::default()).unwrap_err();
         assert_eq!(e.kind, ReadErrorKind::Unsupported);
+        // The split the mesh routes make: R^3 triangles are a mesh, the rest stays a complex.
+        let tets = complex(tets).unwrap();
+        assert_eq!(tets.clone().into_surface_mesh(), Err(tets));
+        let square = complex(SQUARE).unwrap().into_surface_mesh().unwrap();
+        assert_eq!(square.positions.len(), 4);
+        let flat = complex(r#"{"vertices": [[0,0],[1,0],[0,1]], "faces": [[0,1,2]]}"#).unwrap();
+        assert_eq!(flat.clone().into_surface_mesh(), Err(flat));
     }
 
     #[test]

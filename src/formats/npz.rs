@@ -121,6 +121,80 @@ fn write_entry<W: Write + Seek>(
     Ok(())
 }
 
+/// One array of [`write_arrays_npz`], encoded like the arrays of a mesh result.
+#[derive(Debug, Clone, Copy)]
+pub enum NpzArray<'a> {
+    /// Little-endian float64 of this shape (the product of `shape` is `values.len()`).
+    F64 {
+        shape: &'a [usize],
+        values: &'a [f64],
+    },
+    /// `vertex_status`: each status's primary name as a `|S24` byte string.
+    Status(&'a [VertexStatus]),
+    /// `vertex_flags`: each status's bits as little-endian uint16.
+    Flags(&'a [VertexStatus]),
+}
+
+/// Writes named arrays of any shape as one `.npz` (entries `{name}.npy`, STORED), for results
+/// that are not a [`CurvatureAnalysis`] (complexes in R^n: vectors of n components).
+pub fn write_arrays_npz<W: Write + Seek>(w: W, arrays: &[(&str, NpzArray)]) -> io::Result<()> {
+    let mut zip = ZipWriter::new(w);
+    for &(name, array) in arrays {
+        let (descr, item, shape, count) = match array {
+            NpzArray::F64 { shape, values } => {
+                if shape.iter().product::<usize>() != values.len() {
+                    return Err(io::Error::new(
+                        io::ErrorKind::InvalidInput,
+                        format!(
+                            "{name}: shape {shape:?} does not hold {} values",
+                            values.len()
+                        ),
+                    ));
+                }
+                ("<f8".to_string(), 8, shape.to_vec(), values.len())
+            }
+            NpzArray::Status(s) => (
+                format!("|S{}", status_width()),
+                status_width(),
+                vec![s.len()],
+                s.len(),
+            ),
+            NpzArray::Flags(s) => ("<u2".to_string(), 2, vec![s.len()], s.len()),
+        };
+        let data_len = count as u64 * item as u64;
+        let options = SimpleFileOptions::default()
+            .compression_method(CompressionMethod::Stored)
+            .large_file(data_len + 4096 >= u64::from(u32::MAX));
+        zip.start_file(format!("{name}.npy"), options)?;
+        let type_str: npyz::TypeStr = descr
+            .parse()
+            .map_err(|e| io::Error::new(io::ErrorKind::InvalidInput, format!("{e}")))?;
+        let shape: Vec<u64> = shape.iter().map(|&d| d as u64).collect();
+        npyz::WriteOptions::<f64>::new()
+            .dtype(npyz::DType::Plain(type_str))
+            .shape(&shape)
+            .writer(&mut zip)
+            .write_header_only()?;
+        let mut buffer = Vec::with_capacity(ENCODE_CHUNK * item);
+        for start in (0..count).step_by(ENCODE_CHUNK) {
+            let end = (start + ENCODE_CHUNK).min(count);
+            buffer.clear();
+            buffer.resize((end - start) * item, 0);
+            for (k, slot) in buffer.chunks_exact_mut(item).enumerate() {
+                let value = match array {
+                    NpzArray::F64 { values, .. } => Value::Scalar(values[start + k]),
+                    NpzArray::Status(s) => Value::Name(s[start + k].primary_name()),
+                    NpzArray::Flags(s) => Value::Bits(s[start + k].bits()),
+                };
+                encode(value, slot);
+            }
+            zip.write_all(&buffer)?;
+        }
+    }
+    let mut w = zip.finish()?;
+    w.flush()
+}
+
 /// Writes one value into its fixed-size slot (little-endian; names zero-padded).
 #[inline]
 fn encode(value: Value, slot: &mut [u8]) {
@@ -342,6 +416,52 @@ mod tests {
         encode(Value::Name("ok"), &mut slot);
         assert_eq!(&slot[..3], b"ok\0");
         assert!(slot[2..].iter().all(|&b| b == 0));
+    }
+
+    /// Arrays of any shape: (V, n) float64, status names and flags, read back.
+    #[test]
+    fn arrays_of_any_shape_round_trip() {
+        let values: Vec<f64> = (0..10).map(|i| i as f64 * 0.5).collect();
+        let status = [VertexStatus::OK, VertexStatus::BOUNDARY];
+        let mut out = Cursor::new(Vec::new());
+        write_arrays_npz(
+            &mut out,
+            &[
+                (
+                    "mean_curvature_normal",
+                    NpzArray::F64 {
+                        shape: &[2, 5],
+                        values: &values,
+                    },
+                ),
+                ("vertex_status", NpzArray::Status(&status)),
+                ("vertex_flags", NpzArray::Flags(&status)),
+            ],
+        )
+        .unwrap();
+        let bytes = out.into_inner();
+        let mut archive = zip::ZipArchive::new(Cursor::new(&bytes[..])).unwrap();
+        let data = entry(&mut archive, "mean_curvature_normal.npy");
+        let npy = npyz::NpyFile::new(&data[..]).unwrap();
+        assert_eq!(npy.shape(), &[2, 5]);
+        assert_eq!(npy.into_vec::<f64>().unwrap(), values);
+        let data = entry(&mut archive, "vertex_status.npy");
+        let names: Vec<Vec<u8>> = npyz::NpyFile::new(&data[..]).unwrap().into_vec().unwrap();
+        assert_eq!(names, [b"ok".to_vec(), b"boundary".to_vec()]);
+        let data = entry(&mut archive, "vertex_flags.npy");
+        let bits: Vec<u16> = npyz::NpyFile::new(&data[..]).unwrap().into_vec().unwrap();
+        assert_eq!(bits, [0, VertexStatus::BOUNDARY.bits()]);
+        let bad = write_arrays_npz(
+            Cursor::new(Vec::new()),
+            &[(
+                "x",
+                NpzArray::F64 {
+                    shape: &[3],
+                    values: &values,
+                },
+            )],
+        );
+        assert!(bad.is_err());
     }
 
     /// Writes a sample to `$BELTRAMI_NPZ_SAMPLE` for checking with numpy by hand:
