@@ -498,6 +498,7 @@ fn curvature(args: &CurvatureArgs) -> Result<(), CliError> {
     };
     let curvature_params = CurvatureJobParams {
         quantities,
+        quantities_given: args.quantities.is_some(),
         color_by,
         color_range: args.color_range,
         weld: args.weld,

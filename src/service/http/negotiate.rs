@@ -18,6 +18,7 @@ use crate::engine::nd::{
 };
 use crate::engine::smoothing::{MeshSolver, Mollifier, SmoothMethod, SmoothParams};
 use crate::formats::Quantity;
+use crate::service::jobs::complexes::complex_not_acceptable;
 use crate::service::jobs::compute::{CurvatureJobParams, Representation};
 use crate::service::jobs::fields::{
     FieldCurvatureJobParams, FieldFormat, FieldInputParams, FieldSmoothJobParams,
@@ -162,6 +163,35 @@ pub fn choose_representation(headers: &HeaderMap) -> Result<Representation, Prob
         Accepted::Absent => Ok(Representation::Json),
         Accepted::Best(r) => Ok(r),
         Accepted::Nothing => Err(not_acceptable()),
+    }
+}
+
+/// What a JSON complex in R^n (or of tetrahedra) on the mesh routes is offered as: its
+/// curvature as JSON (the default) or `.npz`, its smoothed copy as JSON
+/// ([`crate::service::jobs::complexes`]). GLB and the mesh formats hold triangles in R^3 only.
+const COMPLEX_CURVATURE_OFFERS: [(&str, Representation); 3] = [
+    ("application/json", Representation::Json),
+    ("application/x-npz", Representation::Npz),
+    ("application/zip", Representation::Npz),
+];
+const COMPLEX_SMOOTH_OFFERS: [(&str, Representation); 1] =
+    [("application/json", Representation::Json)];
+
+/// Chooses a complex's result representation on a mesh route (`smooth`: `/v1/smooth`). The
+/// body is parsed after the route's own negotiation, so this runs once the job has its result.
+pub fn choose_complex_representation(
+    headers: &HeaderMap,
+    smooth: bool,
+) -> Result<Representation, Problem> {
+    let offers: &[(&str, Representation)] = if smooth {
+        &COMPLEX_SMOOTH_OFFERS
+    } else {
+        &COMPLEX_CURVATURE_OFFERS
+    };
+    match negotiate(headers, offers) {
+        Accepted::Absent => Ok(Representation::Json),
+        Accepted::Best(r) => Ok(r),
+        Accepted::Nothing => Err(complex_not_acceptable(smooth)),
     }
 }
 
@@ -357,6 +387,7 @@ pub fn query_parameters(uri: &Uri) -> Result<Vec<(String, String)>, Problem> {
 pub fn job_params(query: &[(String, String)]) -> Result<CurvatureJobParams, Problem> {
     let mut params = CurvatureJobParams {
         quantities: Quantity::DEFAULT.to_vec(),
+        quantities_given: false,
         color_by: Quantity::MeanCurvature,
         color_range: None,
         weld: WeldMode::Exact,
@@ -368,6 +399,7 @@ pub fn job_params(query: &[(String, String)]) -> Result<CurvatureJobParams, Prob
             "quantities" => {
                 params.quantities = Quantity::parse_list(value)
                     .map_err(|e| Problem::invalid_parameter("quantities", e))?;
+                params.quantities_given = true;
             }
             "color_by" => {
                 let q = Quantity::from_name(value.trim())

@@ -15,12 +15,15 @@ use super::dto::{
     SmoothQuery,
 };
 use super::negotiate::{
-    FormatChoice, Preferences, choose_field_format, choose_field_representation, choose_format,
-    choose_representation, choose_smooth_representation, field_curvature_params,
-    field_smooth_params, job_params, preferences, query_parameters, smooth_params, unrecognised,
+    FormatChoice, Preferences, choose_complex_representation, choose_field_format,
+    choose_field_representation, choose_format, choose_representation,
+    choose_smooth_representation, field_curvature_params, field_smooth_params, job_params,
+    preferences, query_parameters, smooth_params, unrecognised,
 };
 use crate::engine::io::{MeshFormat, sniff::sniff};
-use crate::service::jobs::compute::{JobInput, JobParams, Representation, Resources, render};
+use crate::service::jobs::compute::{
+    JobInput, JobOutput, JobParams, Representation, Resources, render,
+};
 use crate::service::jobs::{
     JobKind, JobManager, JobSnapshot, JobStatus, Lookup, SHUTDOWN_RETRY_AFTER_S, shutting_down,
 };
@@ -171,12 +174,10 @@ fn multipart_error(status: StatusCode, text: String, limit: usize) -> Problem {
     }
 }
 
-/// Renders a finished job's result, or the problem that explains why there is none.
-async fn result_response(
-    state: &AppState,
-    snapshot: JobSnapshot,
-    representation: Representation,
-) -> Response {
+/// Renders a finished job's result as `Accept` asks (negotiated again with the result known:
+/// a JSON body on a mesh route may turn out to be a complex in R^n), or the problem that
+/// explains why there is none.
+async fn result_response(state: &AppState, snapshot: JobSnapshot, headers: &HeaderMap) -> Response {
     match snapshot.status {
         JobStatus::Queued | JobStatus::Running => Problem::new(
             StatusCode::CONFLICT,
@@ -221,6 +222,11 @@ async fn result_response(
         JobStatus::Succeeded => {
             let Some(output) = snapshot.output else {
                 return Problem::internal("the job has no stored result").into_response();
+            };
+            let representation = match job_representation(headers, &snapshot.params, Some(&output))
+            {
+                Ok(r) => r,
+                Err(p) => return p.into_response(),
             };
             let params = snapshot.params;
             let rendered = state
@@ -374,13 +380,13 @@ async fn run_job(
             JobParams::FieldCurvature(p) => p.input.format = format,
             _ => {}
         }
-        let representation = choose_field_representation(&headers, smooth, format)?;
+        choose_field_representation(&headers, smooth, format)?;
         let input = JobInput {
             body,
             format: MeshFormat::Json,
             resources: Arc::new(HashMap::new()),
         };
-        return submit_and_answer(state, kind, input, params, prefs, representation).await;
+        return submit_and_answer(state, kind, input, params, prefs, &headers).await;
     }
     let query_format = query
         .iter()
@@ -397,8 +403,10 @@ async fn run_job(
     if let JobParams::Smooth(p) = &mut params {
         p.input_format = input.format;
     }
-    let representation = represent(&headers, input.format)?;
-    submit_and_answer(state, kind, input, params, prefs, representation).await
+    // Refuse an unacceptable Accept before computing; the result's own negotiation
+    // (`result_response`) may still refuse more once the body is parsed (a complex in R^n).
+    represent(&headers, input.format)?;
+    submit_and_answer(state, kind, input, params, prefs, &headers).await
 }
 
 /// Reads a field upload's bytes.
@@ -424,7 +432,7 @@ async fn submit_and_answer(
     input: JobInput,
     params: JobParams,
     prefs: Preferences,
-    representation: Representation,
+    headers: &HeaderMap,
 ) -> Result<Response, Problem> {
     let id = state.jobs.submit(kind, input, params)?;
     // Until the client has the job's id (a 202's Location, or the result), a client that goes
@@ -454,11 +462,25 @@ async fn submit_and_answer(
     if !snapshot.status.is_finished() {
         return Ok(accepted(&snapshot, false));
     }
-    Ok(result_response(&state, snapshot, representation).await)
+    Ok(result_response(&state, snapshot, headers).await)
 }
 
-/// The representation a job's result is rendered as, from `Accept` and the job's kind.
-fn job_representation(headers: &HeaderMap, params: &JobParams) -> Result<Representation, Problem> {
+/// The representation a job's result is rendered as, from `Accept`, the job's kind and, once
+/// it has one, its result (`None` before: the route's own offers).
+fn job_representation(
+    headers: &HeaderMap,
+    params: &JobParams,
+    output: Option<&JobOutput>,
+) -> Result<Representation, Problem> {
+    match (params, output) {
+        (JobParams::Curvature(_), Some(JobOutput::ComplexCurvature(_))) => {
+            return choose_complex_representation(headers, false);
+        }
+        (JobParams::Smooth(_), Some(JobOutput::Field(_))) => {
+            return choose_complex_representation(headers, true);
+        }
+        _ => {}
+    }
     match params {
         JobParams::Curvature(_) => choose_representation(headers),
         JobParams::Smooth(p) => choose_smooth_representation(headers, p.input_format),
@@ -721,8 +743,8 @@ pub async fn get_result(
     headers: HeaderMap,
 ) -> Response {
     match state.jobs.get(&id) {
-        Lookup::Found(s) => match job_representation(&headers, &s.params) {
-            Ok(representation) => result_response(&state, s, representation).await,
+        Lookup::Found(s) => match job_representation(&headers, &s.params, None) {
+            Ok(_) => result_response(&state, s, &headers).await,
             Err(p) => p.into_response(),
         },
         Lookup::Expired => gone(&id).into_response(),

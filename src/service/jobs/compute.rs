@@ -17,14 +17,17 @@ use serde_json::{Map, Value, json};
 
 use crate::engine::geometry::AreaKind;
 use crate::engine::io::gltf::{GltfMeshes, read_gltf};
-use crate::engine::io::{FieldLimits, MeshFormat, ReadLimits, ReadMesh, sniff};
+use crate::engine::io::{FieldLimits, MeshFormat, ReadError, ReadLimits, ReadMesh, sniff};
 use crate::engine::mesh::WeldMode;
 use crate::engine::{AnalysisParams, CurvatureAnalysis, TriMesh, analyze_curvature};
 use crate::formats::Quantity;
 use crate::formats::gltf::{augment_gltf, mesh_to_glb, quantity_attribute, quantity_color};
 use crate::formats::json::{push_value, summary_json, write_curvature_json};
-use crate::formats::json_mesh::read_json_mesh;
+use crate::formats::json_mesh::{JsonComplex, read_json_complex};
 use crate::formats::npz::{write_curvature_npz, write_meshes_npz};
+use crate::service::jobs::complexes::{
+    ComplexCurvature, compute_complex_curvature, render_complex_curvature, render_complex_smooth,
+};
 use crate::service::jobs::fields::{
     FieldCurvatureJobParams, FieldOutput, FieldSmoothJobParams, compute_field_curvature,
     compute_field_smooth, render_field,
@@ -58,6 +61,9 @@ pub enum JobParams {
 #[derive(Debug, Clone)]
 pub struct CurvatureJobParams {
     pub quantities: Vec<Quantity>,
+    /// The client named `quantities` (`?quantities=`): a complex in R^n must then have each of
+    /// them, and only they come back; otherwise the defaults it has are returned.
+    pub quantities_given: bool,
     pub color_by: Quantity,
     pub color_range: Option<(f64, f64)>,
     pub weld: WeldMode,
@@ -124,8 +130,10 @@ pub enum JobOutput {
     },
     /// A smoothing job's meshes with their new positions.
     Smoothed(Box<SmoothOutput>),
-    /// A field job's result.
+    /// A field job's result; also a JSON complex smoothed by `POST /v1/smooth`.
     Field(Box<FieldOutput>),
+    /// The curvature of a JSON complex in R^n (or of tetrahedra) on `POST /v1/curvature`.
+    ComplexCurvature(Box<ComplexCurvature>),
 }
 
 impl JobOutput {
@@ -135,6 +143,7 @@ impl JobOutput {
         match self {
             JobOutput::Smoothed(s) => s.estimated_bytes(),
             JobOutput::Field(f) => f.estimated_bytes(),
+            JobOutput::ComplexCurvature(c) => c.estimated_bytes(),
             JobOutput::Mesh { input, .. } => {
                 input.positions.len() * PER_VERTEX + input.triangles.len() * 24
             }
@@ -159,6 +168,7 @@ impl JobOutput {
         match self {
             JobOutput::Smoothed(s) => s.vertex_count(),
             JobOutput::Field(f) => f.vertex_count(),
+            JobOutput::ComplexCurvature(c) => c.vertex_count(),
             JobOutput::Mesh { input, .. } => input.positions.len(),
             JobOutput::Gltf { meshes, .. } => {
                 meshes.meshes.iter().map(|m| m.mesh.positions.len()).sum()
@@ -265,8 +275,7 @@ pub fn compute_with_limits(
     control.check()?;
     match params {
         JobParams::Curvature(p) => compute_curvature(input, p, &limits.read, control),
-        JobParams::Smooth(p) => compute_smooth(input, p, &limits.read, control)
-            .map(|s| JobOutput::Smoothed(Box::new(s))),
+        JobParams::Smooth(p) => compute_smooth(input, p, &limits.read, control),
         JobParams::FieldCurvature(p) => compute_field_curvature(input, p, limits, control)
             .map(|f| JobOutput::Field(Box::new(f))),
         JobParams::FieldSmooth(p) => {
@@ -284,17 +293,31 @@ pub(crate) fn read_gltf_upload(
     read_gltf(&input.body, &lookup, limits).map_err(|e| Problem::from_read_error(&e).into())
 }
 
-/// The one mesh of a non-glTF upload in `format`.
+/// What a non-glTF upload holds.
+pub(crate) enum MeshUpload {
+    /// A triangle mesh in R^3 (every mesh format; a JSON mesh with rows of 3).
+    Mesh(ReadMesh),
+    /// A JSON mesh in R^n, n != 3, or of tetrahedra: the nD engine's
+    /// ([`super::complexes`]).
+    Complex(JsonComplex),
+}
+
+/// The one mesh of a non-glTF upload in `format` (a JSON body parsed once, whatever it holds).
 pub(crate) fn read_mesh_upload(
     input: &JobInput,
     format: MeshFormat,
     limits: &ReadLimits,
-) -> Result<ReadMesh, Failure> {
+) -> Result<MeshUpload, Failure> {
+    let read_error = |e: ReadError| Failure::from(Problem::from_read_error(&e));
     match format {
-        MeshFormat::Json => read_json_mesh(&input.body, limits),
-        _ => sniff::read_mesh(&input.body, format, limits),
+        MeshFormat::Json => Ok(read_json_complex(&input.body, limits)
+            .map_err(read_error)?
+            .into_surface_mesh()
+            .map_or_else(MeshUpload::Complex, MeshUpload::Mesh)),
+        _ => sniff::read_mesh(&input.body, format, limits)
+            .map(MeshUpload::Mesh)
+            .map_err(read_error),
     }
-    .map_err(|e| Problem::from_read_error(&e).into())
 }
 
 /// Reads the upload and analyses each mesh.
@@ -326,7 +349,13 @@ fn compute_curvature(
             })
         }
         format => {
-            let mesh = read_mesh_upload(input, format, limits)?;
+            let mesh = match read_mesh_upload(input, format, limits)? {
+                MeshUpload::Mesh(mesh) => mesh,
+                MeshUpload::Complex(c) => {
+                    return compute_complex_curvature(c, params, limits, control)
+                        .map(|c| JobOutput::ComplexCurvature(Box::new(c)));
+                }
+            };
             control.set_progress(0.3);
             control.check()?;
             let analysis = analyse(&mesh, &analysis_params)?;
@@ -347,6 +376,8 @@ pub fn render(
 ) -> Result<Vec<u8>, Problem> {
     match (output, params) {
         (JobOutput::Smoothed(s), _) => render_smooth(s, representation),
+        (JobOutput::ComplexCurvature(c), _) => render_complex_curvature(c, representation),
+        (JobOutput::Field(f), JobParams::Smooth(_)) => render_complex_smooth(f, representation),
         (JobOutput::Field(f), _) => render_field(f, representation),
         (_, JobParams::Curvature(p)) => render_curvature(output, p, representation),
         (_, _) => Err(Problem::internal("a job without its kind's result")),
@@ -441,7 +472,9 @@ fn render_curvature(
                 .map_err(|e| Problem::from_read_error(&e))
         }
         (_, Representation::Mesh(_) | Representation::Png | Representation::Npy)
-        | (JobOutput::Smoothed(_) | JobOutput::Field(_), _) => Err(not_acceptable()),
+        | (JobOutput::Smoothed(_) | JobOutput::Field(_) | JobOutput::ComplexCurvature(_), _) => {
+            Err(not_acceptable())
+        }
     }
 }
 

@@ -9,7 +9,10 @@
 //! - PNG and `.npy` sizes are checked against [`JobLimits::field`] from the header, JSON
 //!   complexes against [`JobLimits::read`].
 //! - Curvature is a JSON document of per-vertex values (vertex = pixel or voxel for grids, in
-//!   C order), or for grids also `.npz` with every array in the grid's shape.
+//!   C order), or `.npz` with every array in the grid's shape (a JSON complex's: `(V,)`, or
+//!   `(V, n)` for `mean_curvature_normal`).
+//! - The mesh routes take JSON complexes too ([`super::complexes`]) and reuse
+//!   [`validate_complex`], [`complex_curvatures`] and [`smooth_complex`].
 //! - Progress and cancellation go through [`JobControl`] into the flow's control (asked before
 //!   every step).
 
@@ -18,18 +21,19 @@ use std::io::{Cursor, Write};
 use axum::http::StatusCode;
 use serde_json::{Value, json};
 
-use crate::engine::io::FieldTooLarge;
 use crate::engine::io::npy::{Dtype, GridShape, Layout, NpyError, read_npy, write_npy};
 use crate::engine::io::png::{PngError, PngLayout, read_png, write_png};
+use crate::engine::io::{FieldTooLarge, ReadLimits};
+use crate::engine::mesh::Topology;
 use crate::engine::nd::{
     AnyComplex, Cells, ComplexError, ComplexLimits, FieldError, FlowControl, FlowParams,
     FlowReport, GridConnectivity, GridParams, ImageComplex, Simplicial, SolverUsed,
-    SurfaceCurvatures, VolumeComplex, VolumeCurvatures, field_flow, surface_curvatures,
-    volume_curvatures,
+    SurfaceCurvatures, TetTopology, VolumeComplex, VolumeCurvatures, field_flow,
+    surface_curvatures, volume_curvatures,
 };
 use crate::engine::operators::ring::RingParams;
 use crate::engine::status::VertexStatus;
-use crate::formats::json_mesh::read_json_complex;
+use crate::formats::json_mesh::{JsonComplex, read_json_complex};
 use crate::service::problem::Problem;
 
 use super::compute::{Failure, JobControl, JobInput, JobLimits, Representation};
@@ -422,20 +426,32 @@ fn decode(
             })
         }
         FieldFormat::Json => {
-            let limits = &limits.read;
-            let c =
-                read_json_complex(&input.body, limits).map_err(|e| Problem::from_read_error(&e))?;
-            let cells = c.cells.clone();
-            let complex_limits = ComplexLimits {
-                max_vertices: limits.max_vertices,
-                max_cells: limits.max_triangles,
-                ..ComplexLimits::default()
-            };
-            let complex = AnyComplex::new(c.dimension, c.coordinates, c.cells, &complex_limits)
-                .map_err(complex_problem)?;
+            let c = read_json_complex(&input.body, &limits.read)
+                .map_err(|e| Problem::from_read_error(&e))?;
+            let (complex, cells) = validate_complex(c, &limits.read)?;
             Ok(Decoded::Complex { complex, cells })
         }
     }
+}
+
+/// Validates a JSON complex against `limits` (tetrahedra count against `max_triangles`) as the
+/// engine's complex, keeping a copy of its cells for writing a smoothed result back.
+pub(crate) fn validate_complex(
+    c: JsonComplex,
+    limits: &ReadLimits,
+) -> Result<(AnyComplex, Cells), Problem> {
+    let cells = c.cells.clone();
+    Ok((complex_of_json(c, limits)?, cells))
+}
+
+/// [`validate_complex`] without the copy of the cells.
+pub(crate) fn complex_of_json(c: JsonComplex, limits: &ReadLimits) -> Result<AnyComplex, Problem> {
+    let complex_limits = ComplexLimits {
+        max_vertices: limits.max_vertices,
+        max_cells: limits.max_triangles,
+        ..ComplexLimits::default()
+    };
+    AnyComplex::new(c.dimension, c.coordinates, c.cells, &complex_limits).map_err(complex_problem)
 }
 
 /// A grid as a complex.
@@ -498,25 +514,37 @@ pub fn compute_field_smooth(
             })
         }
         Decoded::Complex { complex, cells } => {
-            let (dimension, values, report) = match complex {
-                AnyComplex::Triangles(c) => {
-                    let out = field_flow(&c, &params.flow, &progress).map_err(field_failure)?;
-                    (c.dimension(), out.complex.into_parts().1, out.report)
-                }
-                AnyComplex::Tetrahedra(c) => {
-                    let out = field_flow(&c, &params.flow, &progress).map_err(field_failure)?;
-                    (c.dimension(), out.complex.into_parts().1, out.report)
-                }
-            };
-            Ok(FieldOutput::Smoothed {
-                source: FieldSource::Json { cells },
-                dimension,
-                values,
-                report,
-                grid: None,
-            })
+            smooth_complex(&complex, cells, &params.flow, control)
         }
     }
+}
+
+/// Runs the field flow `flow` on a complex (a JSON complex; `cells` are its cells as read, to
+/// write the result back), progress in the job's `[0.1, 1]`.
+pub(crate) fn smooth_complex(
+    complex: &AnyComplex,
+    cells: Cells,
+    flow: &FlowParams,
+    control: &JobControl,
+) -> Result<FieldOutput, Failure> {
+    let progress = Progress(control);
+    let (dimension, values, report) = match complex {
+        AnyComplex::Triangles(c) => {
+            let out = field_flow(c, flow, &progress).map_err(field_failure)?;
+            (c.dimension(), out.complex.into_parts().1, out.report)
+        }
+        AnyComplex::Tetrahedra(c) => {
+            let out = field_flow(c, flow, &progress).map_err(field_failure)?;
+            (c.dimension(), out.complex.into_parts().1, out.report)
+        }
+    };
+    Ok(FieldOutput::Smoothed {
+        source: FieldSource::Json { cells },
+        dimension,
+        values,
+        report,
+        grid: None,
+    })
 }
 
 /// Reads a field and computes its per-vertex curvature.
@@ -564,19 +592,10 @@ pub fn compute_field_curvature(
         }
         Decoded::Complex { complex, cells } => (FieldSource::Json { cells }, None, complex),
     };
-    let (cell_count, curvatures) = match &complex {
-        AnyComplex::Triangles(c) => (
-            c.cell_count(),
-            FieldCurvatures::Surface(surface_curvatures(c, &c.topology(), &params.ring)),
-        ),
-        AnyComplex::Tetrahedra(c) => (
-            c.cell_count(),
-            FieldCurvatures::Volume(volume_curvatures(
-                c,
-                &grid_topology.unwrap_or_else(|| c.topology()),
-                &params.ring,
-            )),
-        ),
+    let (curvatures, _) = complex_curvatures(&complex, grid_topology, &params.ring);
+    let cell_count = match &complex {
+        AnyComplex::Triangles(c) => c.cell_count(),
+        AnyComplex::Tetrahedra(c) => c.cell_count(),
     };
     control.set_progress(1.0);
     Ok(FieldOutput::Curvature {
@@ -587,6 +606,40 @@ pub fn compute_field_curvature(
     })
 }
 
+/// A complex's connectivity, kept by callers that also want its counts.
+pub(crate) enum Connectivity {
+    Triangles(Topology),
+    Tetrahedra(TetTopology),
+}
+
+/// The per-vertex curvature of `complex` (section 7.1 for triangles, 7.2 for tetrahedra) and
+/// the connectivity it was computed on (`tet_topology` where the caller has it: a volume
+/// grid's).
+pub(crate) fn complex_curvatures(
+    complex: &AnyComplex,
+    tet_topology: Option<TetTopology>,
+    ring: &RingParams,
+) -> (FieldCurvatures, Connectivity) {
+    match complex {
+        AnyComplex::Triangles(c) => {
+            let topology = c.topology();
+            let curvatures = surface_curvatures(c, &topology, ring);
+            (
+                FieldCurvatures::Surface(curvatures),
+                Connectivity::Triangles(topology),
+            )
+        }
+        AnyComplex::Tetrahedra(c) => {
+            let topology = tet_topology.unwrap_or_else(|| c.topology());
+            let curvatures = volume_curvatures(c, &topology, ring);
+            (
+                FieldCurvatures::Volume(curvatures),
+                Connectivity::Tetrahedra(topology),
+            )
+        }
+    }
+}
+
 /// What a field result can be rendered as.
 pub fn field_representations(params_smooth: bool, format: FieldFormat) -> Vec<Representation> {
     if params_smooth {
@@ -595,8 +648,6 @@ pub fn field_representations(params_smooth: bool, format: FieldFormat) -> Vec<Re
             FieldFormat::Npy => Representation::Npy,
             FieldFormat::Json => Representation::Json,
         }]
-    } else if format == FieldFormat::Json {
-        vec![Representation::Json]
     } else {
         vec![Representation::Json, Representation::Npz]
     }
@@ -681,7 +732,8 @@ fn count_status(status: &[VertexStatus]) -> Value {
     Value::Object(counts)
 }
 
-fn curvature_json(
+/// The JSON document of a field's curvature (`/v1/fields/curvature`).
+pub(crate) fn curvature_json(
     grid: &Option<GridInfo>,
     cell_count: usize,
     curvatures: &FieldCurvatures,
@@ -716,10 +768,12 @@ fn curvature_json(
     }
 }
 
-fn curvature_npz(grid: &GridInfo, curvatures: &FieldCurvatures) -> Result<Vec<u8>, Problem> {
-    let spatial = &grid.shape.spatial;
+/// The `.npz` of a field's curvature: one float64 array per quantity with a leading shape of
+/// `spatial` (a grid's shape, or `[V]` for a complex), `mean_curvature_normal` with a last
+/// axis of n, NaN where undefined, and `vertex_flags` (uint16 status bits).
+fn curvature_npz(spatial: &[usize], curvatures: &FieldCurvatures) -> Result<Vec<u8>, Problem> {
     let with = |extra: Option<usize>| {
-        let mut s = spatial.clone();
+        let mut s = spatial.to_vec();
         s.extend(extra);
         s
     };
@@ -818,7 +872,8 @@ pub fn render_field(
             curvatures,
             ..
         } => match (representation, grid) {
-            (Representation::Npz, Some(g)) => curvature_npz(g, curvatures),
+            (Representation::Npz, Some(g)) => curvature_npz(&g.shape.spatial, curvatures),
+            (Representation::Npz, None) => curvature_npz(&[output.vertex_count()], curvatures),
             _ => {
                 let mut out = serde_json::to_vec(&curvature_json(grid, *cell_count, curvatures))
                     .unwrap_or_default();

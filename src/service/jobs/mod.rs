@@ -11,6 +11,7 @@
 //! - Finished jobs expire after the retention time, or earlier, oldest first, when finished
 //!   results exceed the memory budget; an expired id is remembered (a tombstone) and answers 410.
 
+pub mod complexes;
 pub mod compute;
 pub mod fields;
 pub mod smooth;

@@ -24,10 +24,12 @@ use crate::formats::gltf_positions::{GltfPositionsParams, rewrite_gltf_positions
 use crate::formats::mesh_out::{MeshWriteError, write_mesh};
 use crate::service::problem::Problem;
 
+use super::complexes::compute_complex_smooth;
 use super::compute::{
-    Failure, JobControl, JobInput, Representation, Resources, mesh_media_type, read_gltf_upload,
-    read_mesh_upload,
+    Failure, JobControl, JobInput, JobOutput, MeshUpload, Representation, Resources,
+    mesh_media_type, read_gltf_upload, read_mesh_upload,
 };
+use super::fields::FieldOutput;
 
 /// Options of one smoothing job (validated by the HTTP layer).
 #[derive(Debug, Clone)]
@@ -171,13 +173,33 @@ fn smooth_one(
     Ok((welded.expand(&out.positions), out.report))
 }
 
-/// Reads and smooths the upload.
+/// Reads and smooths the upload: meshes by the engine's mesh flows ([`JobOutput::Smoothed`]),
+/// a JSON complex in R^n or of tetrahedra by the nD flow ([`JobOutput::Field`],
+/// [`super::complexes`]).
 pub fn compute_smooth(
     input: &JobInput,
     params: &SmoothJobParams,
     limits: &ReadLimits,
     control: &JobControl,
-) -> Result<SmoothOutput, Failure> {
+) -> Result<JobOutput, Failure> {
+    compute_mesh_smooth(input, params, limits, control).map(|out| match out {
+        Smoothing::Mesh(s) => JobOutput::Smoothed(Box::new(s)),
+        Smoothing::Complex(f) => JobOutput::Field(Box::new(f)),
+    })
+}
+
+/// What a smoothing job produced.
+enum Smoothing {
+    Mesh(SmoothOutput),
+    Complex(FieldOutput),
+}
+
+fn compute_mesh_smooth(
+    input: &JobInput,
+    params: &SmoothJobParams,
+    limits: &ReadLimits,
+    control: &JobControl,
+) -> Result<Smoothing, Failure> {
     match input.format {
         MeshFormat::Glb | MeshFormat::Gltf => {
             let meshes = read_gltf_upload(input, limits)?;
@@ -200,16 +222,22 @@ pub fn compute_smooth(
                 reports.push(report);
                 done += m.mesh.positions.len();
             }
-            Ok(SmoothOutput::Gltf {
+            Ok(Smoothing::Mesh(SmoothOutput::Gltf {
                 document: input.body.clone(),
                 resources: input.resources.clone(),
                 meshes,
                 positions,
                 reports,
-            })
+            }))
         }
         format => {
-            let mesh = read_mesh_upload(input, format, limits)?;
+            let mesh = match read_mesh_upload(input, format, limits)? {
+                MeshUpload::Mesh(mesh) => mesh,
+                MeshUpload::Complex(c) => {
+                    return compute_complex_smooth(c, params, limits, control)
+                        .map(Smoothing::Complex);
+                }
+            };
             control.set_progress(0.1);
             control.check()?;
             let progress = MeshProgress {
@@ -219,12 +247,12 @@ pub fn compute_smooth(
             };
             let (positions, report) =
                 smooth_one(&mesh, params, &progress).map_err(|e| smooth_failure(e, None))?;
-            Ok(SmoothOutput::Mesh {
+            Ok(Smoothing::Mesh(SmoothOutput::Mesh {
                 format,
                 triangles: mesh.triangles,
                 positions,
                 report,
-            })
+            }))
         }
     }
 }
