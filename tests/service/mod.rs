@@ -9,6 +9,7 @@ use reqwest::header::{ACCEPT, CONTENT_TYPE};
 use serde_json::{Value, json};
 use tokio::sync::oneshot;
 
+mod complexes;
 mod fields;
 mod requests;
 mod smooth;
