@@ -17,6 +17,8 @@
 //! | a face repeating a vertex | 422 | `repeated-vertex` |
 //! | no vertices or no faces | 422 | `empty-mesh` |
 //! | a valid file using an unsupported feature | 422 | `unsupported-feature` |
+//! | a quantity a JSON complex in R^n does not define (`k1` of a surface in R^4) | 422 | `undefined-quantity` |
+//! | a mesh route's parameter a JSON complex in R^n cannot honour (`method=anisotropic`) | 422 | `unsupported-parameter` |
 //! | more vertices/faces, field samples/values than configured, body too large | 413 | `limit-exceeded` |
 //! | format not recognised, unknown Content-Type | 415 | `unsupported-media-type` |
 //! | bad query parameter or header | 400 | `invalid-parameter` |

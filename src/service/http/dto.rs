@@ -58,26 +58,54 @@ pub struct Health {
 /// per input vertex in the client's own vertex order; `null` where a value is undefined (the
 /// vertex's `vertex_status` says why). Only the requested `quantities` are present. Curvatures
 /// are in 1/length (Gaussian: 1/length^2) of the mesh's units, areas in length^2.
+///
+/// A JSON complex in R^n (rows of length n != 3) or of tetrahedra (`tets`) gets the document
+/// `/v1/fields/curvature` gives for it (`manifold_dimension`, `cell_count`, `grid`,
+/// `status_counts`, `mean_curvature_norm`, `area` or `volume`, ...) plus the fields below that
+/// R^n defines: `mean_curvature` (unsigned), `gaussian_curvature`, `angle_defect` and
+/// `mixed_area` (triangles), `mean_curvature_normal` and `integrated_mean_curvature_normal`
+/// with rows of length n, `integrated_mean_curvature`, `vertex_status`, `vertex_flags`.
+/// `normals`, `k1`, `k2` and the principal directions are undefined in R^n and absent (a 422
+/// `undefined-quantity` when `quantities` names one).
 #[derive(Debug, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct CurvatureResult {
     /// Input vertices (for glTF: all meshes' vertices, concatenated in document order).
     pub vertex_count: u64,
-    /// Input triangles (polygons fan-triangulated).
+    /// Input triangles (polygons fan-triangulated); for a tetrahedral complex the distinct
+    /// triangles of its tetrahedra (a triangle shared by two counts once; the tetrahedra are
+    /// `cell_count`).
     pub face_count: u64,
-    /// Ambient dimension (3).
+    /// Ambient dimension: 3 for meshes, n for a JSON complex in R^n.
     pub dimension: u64,
-    /// The quantities present, in output order.
+    /// The per-vertex arrays present, in output order (for a complex without `?quantities=`
+    /// also the field route's `mean_curvature_norm`, `angle_defect` and `area` or `volume`).
     pub quantities: Vec<String>,
     /// Totals: `total_area`, `euler_characteristic`, `total_gaussian_curvature`,
     /// `total_boundary_turning`, `gauss_bonnet_residual`, `mean_edge_length`, `area_kind`,
-    /// topology counts, `status_counts` (by primary status) and `flag_counts`.
+    /// topology counts, `status_counts` (by primary status) and `flag_counts`. A complex in
+    /// R^n has the same names (not welded: `merged_vertices` 0); a tetrahedral one
+    /// `total_volume`, `euler_characteristic` (`V - E + F - T`), `mean_edge_length`,
+    /// `degenerate_cells`, `edges`, `faces`, `boundary_faces`, `non_manifold_faces`, the vertex
+    /// kinds' counts, `status_counts` and `flag_counts`.
     #[schema(value_type = Object)]
     pub summary: Value,
+    /// Complexes only: 2 (triangles) or 3 (tetrahedra).
+    pub manifold_dimension: Option<u64>,
+    /// Complexes only: triangles or tetrahedra.
+    pub cell_count: Option<u64>,
+    /// Complexes only: `|K|`, the length of the mean curvature normal (2 `mean_curvature` on
+    /// triangles, 3 on tetrahedra), 1/length.
+    pub mean_curvature_norm: Option<Vec<Option<f64>>>,
+    /// Complexes of tetrahedra only: barycentric vertex volumes, length^3.
+    pub volume: Option<Vec<Option<f64>>>,
     /// glTF input only: per mesh (document order) `mesh`, `name`, `first_vertex`,
     /// `vertex_count`, `face_count`, `primitives` and its own `summary`.
     #[schema(value_type = Option<Vec<Object>>)]
     pub meshes: Option<Value>,
-    /// Signed mean curvature H = (k1 + k2) / 2 (positive on a CCW-wound sphere), 1/length.
+    /// Signed mean curvature H = (k1 + k2) / 2 (positive on a CCW-wound sphere), 1/length. For
+    /// a complex in R^n the length of the mean curvature vector, `|K| / 2` (triangles) or
+    /// `|K| / 3` (tetrahedra): unsigned, since the normal space of a surface in R^n, n != 3,
+    /// has no orientation.
     pub mean_curvature: Option<Vec<Option<f64>>>,
     /// Gaussian curvature K = (2 pi - sum of angles) / A_mixed (eq. 9), 1/length^2.
     pub gaussian_curvature: Option<Vec<Option<f64>>>,
@@ -91,9 +119,10 @@ pub struct CurvatureResult {
     pub principal_direction_1: Option<Vec<Option<[f64; 3]>>>,
     /// Unit tangent of k2.
     pub principal_direction_2: Option<Vec<Option<[f64; 3]>>>,
-    /// Mean curvature normal K(x_i) of eq. (8), length 2|H|, 1/length.
-    pub mean_curvature_normal: Option<Vec<Option<[f64; 3]>>>,
-    /// A_mixed (section 3.4), length^2 (or the `?area=` kind).
+    /// Mean curvature normal K(x_i) of eq. (8), length 2|H|, 1/length; rows of n for a complex
+    /// in R^n (`K = M^-1 L x`, section 7).
+    pub mean_curvature_normal: Option<Vec<Option<Vec<f64>>>>,
+    /// A_mixed (section 3.4), length^2 (or the `?area=` kind); complexes of triangles too.
     pub mixed_area: Option<Vec<Option<f64>>>,
     /// `ok`, `boundary`, `degenerate`, `non_manifold`, `isolated`, `umbilic`, `clamped`, ...
     pub vertex_status: Option<Vec<String>>,
@@ -101,8 +130,9 @@ pub struct CurvatureResult {
     pub angle_defect: Option<Vec<Option<f64>>>,
     /// H * A, length.
     pub integrated_mean_curvature: Option<Vec<Option<f64>>>,
-    /// K(x_i) * A = (L x)_i, length.
-    pub integrated_mean_curvature_normal: Option<Vec<Option<[f64; 3]>>>,
+    /// K(x_i) * A = (L x)_i, length (rows of n for a complex in R^n; A the vertex volume on
+    /// tetrahedra).
+    pub integrated_mean_curvature_normal: Option<Vec<Option<Vec<f64>>>>,
     /// Every status flag of the vertex as a bit mask.
     pub vertex_flags: Option<Vec<u16>>,
 }
@@ -142,7 +172,10 @@ pub struct CurvatureQuery {
     /// normals, principal_direction_1, principal_direction_2, mean_curvature_normal,
     /// mixed_area, vertex_status`. Also available: `angle_defect`, `integrated_mean_curvature`,
     /// `integrated_mean_curvature_normal`, `vertex_flags`. `vertex_status` is always added, so
-    /// that every `null` stays explained.
+    /// that every `null` stays explained. A JSON complex in R^n (n != 3) or of tetrahedra has
+    /// no `normals`, `k1`, `k2` or principal directions (nor `gaussian_curvature`,
+    /// `angle_defect`, `mixed_area` on tetrahedra): its default leaves them out, and naming
+    /// one is a 422 `undefined-quantity` with `quantity` and `dimension`.
     #[param(example = "mean_curvature,k1,k2")]
     pub quantities: Option<String>,
     /// Scalar quantity shown by the false-colour `COLOR_0` of a GLB result.
@@ -154,10 +187,13 @@ pub struct CurvatureQuery {
     pub color_range: Option<String>,
     /// Welding of coincident vertices: `exact` (bit-identical positions), `none`, or a positive
     /// distance in mesh units (e.g. `1e-6`). glTF meshes are welded within each mesh, across
-    /// its primitives.
+    /// its primitives. A JSON complex in R^n or of tetrahedra is never welded (every row is its
+    /// own vertex, as on `/v1/fields/curvature`): `exact` and `none` change nothing there, a
+    /// distance is a 422 `unsupported-parameter`.
     #[param(default = "exact")]
     pub weld: Option<String>,
-    /// Vertex area the curvature averages are taken over (Meyer et al. section 3.4).
+    /// Vertex area the curvature averages are taken over (Meyer et al. section 3.4); for a
+    /// complex of tetrahedra ignored (barycentric vertex volumes).
     // The default is the enum's own: a `default` here came out as `allOf` of the enum and
     // `{type: object, default: "mixed"}`, which no string satisfies (invalid OpenAPI).
     #[param(inline)]
@@ -165,36 +201,45 @@ pub struct CurvatureQuery {
 }
 
 /// Query parameters of `POST /v1/smooth`. Lengths are relative to the input's mean edge length
-/// `h` (so the defaults work at any scale).
+/// `h` (so the defaults work at any scale). For a JSON complex in R^n (n != 3) or of
+/// tetrahedra, `method`, `steps`, `time_step`, `rebuild_operator` and `solver` apply (to the
+/// isotropic nD flow); the others are ignored at their defaults and a 422
+/// `unsupported-parameter` at a value the nD flow cannot honour (see each).
 #[derive(Debug, Deserialize, utoipa::IntoParams)]
 #[into_params(parameter_in = Query)]
 #[allow(dead_code)] // documents the query; the handler parses it itself to name bad values
 pub struct SmoothQuery {
     /// Input format, as for /v1/curvature.
     pub format: Option<FormatName>,
-    /// `implicit`: mean curvature flow (implicit fairing), every vertex at full speed.
+    /// `implicit`: mean curvature flow (implicit fairing), every vertex at full speed; for a
+    /// complex in R^n the same flow in R^n (the isotropic field flow of section 7).
     /// `anisotropic`: the weighted flow of section 6.3 (flat regions isotropically, edges along
-    /// their length only, corners fixed).
+    /// their length only, corners fixed); it needs k1, k2 of a surface in R^3, so a complex
+    /// in R^n gets a 422 pointing to `/v1/fields/smooth?method=anisotropic`.
     #[param(default = "implicit")]
     pub method: Option<String>,
     /// Number of backward-Euler steps, 1 to 1000.
     #[param(default = 5, minimum = 1, maximum = 1000)]
     pub steps: Option<u32>,
-    /// Time step per step in units of `h^2` (dimensionless): `dt = time_step * h^2`.
+    /// Time step per step in units of `h^2` (dimensionless): `dt = time_step * h^2`, `h` the
+    /// input's mean edge length (over the faces' edges, or a complex's cells' edges).
     #[param(default = 1.0, exclusive_minimum = 0)]
     pub time_step: Option<f64>,
     /// Anisotropic only: the feature threshold `T` in units of `1 / h`; a vertex is on an edge
     /// or corner where a principal curvature of the pre-mollified surface exceeds
     /// `threshold / h`.
+    /// A complex in R^n takes only the default (else a 422 `unsupported-parameter`).
     #[param(default = 0.5, exclusive_minimum = 0)]
     pub threshold: Option<f64>,
     /// Anisotropic only: lower clamp of the weights (the paper's -0.1; negative weights sharpen
     /// edges by inverse diffusion).
+    /// A complex in R^n takes only the default (else a 422 `unsupported-parameter`).
     #[param(default = -0.1, minimum = -1, maximum = 1)]
     pub min_weight: Option<f64>,
     /// Anisotropic only: time step, in units of `h^2`, of the isotropic pre-mollification that
     /// classifies the vertices (`mollifier=linear`) or guides the normal filter
     /// (`mollifier=guided`); 0 classifies the current surface as the paper does.
+    /// A complex in R^n takes only the default (else a 422 `unsupported-parameter`).
     #[param(default = 8.0, minimum = 0)]
     pub mollify: Option<f64>,
     /// Anisotropic only: how the classification's copy of the surface is mollified. `guided`:
@@ -202,6 +247,7 @@ pub struct SmoothQuery {
     /// vertices fitted to them (keeps sharp features under noise larger than an edge);
     /// `linear`: the isotropic step alone. Only the classification reads it; the flow moves
     /// the actual surface.
+    /// A complex in R^n takes only the default (else a 422 `unsupported-parameter`).
     #[param(default = "guided", pattern = "^(guided|linear)$")]
     pub mollifier: Option<String>,
     /// Rebuild `L` and `M` from the current positions every step; `false` keeps the input's.
@@ -210,16 +256,19 @@ pub struct SmoothQuery {
     pub rebuild_operator: Option<bool>,
     /// Give each closed component its initial enclosed volume back after every step (a
     /// uniform offset along its vertex normals; a step that would take half of it is split or,
-    /// for a small part, held).
+    /// for a small part, held). A complex in R^n encloses no volume: there the flow shrinks it
+    /// whatever this says.
     /// A boolean: `true` or `false` in any case, or `1` or `0`.
     #[param(default = true)]
     pub preserve_volume: Option<bool>,
-    /// Keep boundary vertices in place.
+    /// Keep boundary vertices in place. The nD flow of a complex in R^n moves every vertex,
+    /// boundary ones included, whatever this says (as `/v1/fields/smooth` does).
     /// A boolean: `true` or `false` in any case, or `1` or `0`.
     #[param(default = true)]
     pub fix_boundary: Option<bool>,
     /// Anisotropic only: straighten feature curves afterwards with a 1D implicit curvature flow.
     /// A boolean: `true` or `false` in any case, or `1` or `0`.
+    /// A complex in R^n takes only the default (else a 422 `unsupported-parameter`).
     #[param(default = false)]
     pub straighten_features: Option<bool>,
     /// Linear solves: `auto` factors the systems up to 200,000 welded vertices and above tries
@@ -227,10 +276,13 @@ pub struct SmoothQuery {
     /// an edge length; after a failed iteration, at most 150, the flow solves directly);
     /// `direct` always factors (sparse Cholesky / LU); `iterative` always iterates
     /// (Jacobi-preconditioned conjugate gradients / BiCGSTAB to a relative residual of 1e-8 on
-    /// each step's displacement, up to 1000 iterations; slow on irregular meshes).
+    /// each step's displacement, up to 1000 iterations; slow on irregular meshes). For a complex
+    /// in R^n: `auto` is Cholesky up to 20,000 vertices and conjugate gradients above, `direct`
+    /// Cholesky, `iterative` conjugate gradients, without fallback.
     #[param(default = "auto", pattern = "^(auto|direct|iterative)$")]
     pub solver: Option<String>,
-    /// Welding before smoothing: `exact`, `none` or a distance in mesh units.
+    /// Welding before smoothing: `exact`, `none` or a distance in mesh units. A complex in R^n
+    /// is never welded: `exact` and `none` change nothing, a distance is a 422.
     #[param(default = "exact")]
     pub weld: Option<String>,
 }

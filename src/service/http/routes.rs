@@ -299,6 +299,18 @@ fn accepted(snapshot: &JobSnapshot, preference_applied: bool) -> Response {
 /// (`mean_curvature.npy`, ...); for a glTF with several meshes it has one set per mesh, named
 /// `mesh{i}/{quantity}.npy` with `i` the glTF mesh index (`numpy.load(f)["mesh0/k1"]`), each
 /// array in that mesh's vertex order (the slice the JSON result's `meshes[...]` describes).
+///
+/// A JSON mesh whose rows have a length n != 3 (a 2-manifold in R^n) or with `tets` (a
+/// tetrahedral 3-manifold in R^n) is computed as `/v1/fields/curvature` computes it (section
+/// 7): the answer is that route's document for the complex plus the fields of this result that
+/// R^n defines (`face_count`, `mean_curvature` = the length of the mean curvature vector, |K|/2
+/// on triangles and |K|/3 on tetrahedra, unsigned since the normal space in R^n has no
+/// orientation; `mixed_area`, `quantities`, a `summary` with the same names); `normals`, `k1`,
+/// `k2` and the principal directions are absent (see `CurvatureResult`). It is never welded.
+/// JSON and `application/x-npz` (arrays of shape (V,) or (V, n)) are offered; GLB cannot hold
+/// points in R^n or tetrahedra, so `model/gltf-binary` is a 406 (also from
+/// `/v1/jobs/{id}/result`: the body is read after `Accept` is checked against this route's
+/// offers).
 #[utoipa::path(
     post,
     path = "/v1/curvature",
@@ -306,10 +318,10 @@ fn accepted(snapshot: &JobSnapshot, preference_applied: bool) -> Response {
     params(
         CurvatureQuery,
         ("Prefer" = Option<String>, Header, description = "RFC 7240: `respond-async` (answer 202 at once) and/or `wait=N` (seconds to wait for the result before answering 202)", example = "wait=10"),
-        ("Accept" = Option<String>, Header, description = "Result representation: `application/json` (default), `application/x-npz` (one array per quantity, float64 with NaN where undefined; `mesh{i}/{quantity}` per mesh for a glTF with several meshes) or `model/gltf-binary` (undefined values written as 0, flagged by a uint8 `_<NAME>_VALID` attribute: glTF forbids NaN). Wildcards (`application/*`, `*/*`) and q-values are honoured"),
+        ("Accept" = Option<String>, Header, description = "Result representation: `application/json` (default), `application/x-npz` (one array per quantity, float64 with NaN where undefined; `mesh{i}/{quantity}` per mesh for a glTF with several meshes) or `model/gltf-binary` (undefined values written as 0, flagged by a uint8 `_<NAME>_VALID` attribute: glTF forbids NaN). Wildcards (`application/*`, `*/*`) and q-values are honoured. A JSON complex in R^n or of tetrahedra is offered as `application/json` and `application/x-npz` only (`model/gltf-binary` alone is then a 406 with `supported`)"),
     ),
     request_body(
-        description = "The mesh. Format from `Content-Type`, `?format=`, or sniffed. A `.gltf` body may only use `data:` URIs; with external buffers or images send `multipart/form-data` with the `.gltf` part (file name `*.gltf` or Content-Type `model/gltf+json`) and each referenced file as a part whose file name is the URI.",
+        description = "The mesh. Format from `Content-Type`, `?format=`, or sniffed. A `.gltf` body may only use `data:` URIs; with external buffers or images send `multipart/form-data` with the `.gltf` part (file name `*.gltf` or Content-Type `model/gltf+json`) and each referenced file as a part whose file name is the URI. A JSON mesh may have rows of any length n >= 2 (a 2-manifold in R^n) and `tets` instead of `faces` (a 3-manifold in R^n, n >= 3): anything but triangles in R^3 is computed by the nD operators of section 7.",
         content(
             ("model/obj"), ("application/ply"), ("model/stl"), ("model/x-off"),
             ("model/gltf-binary"), ("model/gltf+json"),
@@ -329,10 +341,10 @@ fn accepted(snapshot: &JobSnapshot, preference_applied: bool) -> Response {
             ("Preference-Applied" = String, description = "`respond-async` when it was asked for"),
         )),
         (status = 400, description = "Malformed mesh (`invalid-mesh`, with `line`/`offset`/element) or bad parameter (`invalid-parameter`)", body = ProblemSchema, content_type = "application/problem+json"),
-        (status = 406, description = "No acceptable representation (`not-acceptable`)", body = ProblemSchema, content_type = "application/problem+json"),
+        (status = 406, description = "No acceptable representation (`not-acceptable`, with `supported`; a JSON complex in R^n or of tetrahedra asked for as `model/gltf-binary`)", body = ProblemSchema, content_type = "application/problem+json"),
         (status = 413, description = "Body, vertex or face count over the configured limit (`limit-exceeded`, with `limit`)", body = ProblemSchema, content_type = "application/problem+json"),
         (status = 415, description = "Unknown Content-Type or unrecognised bytes (`unsupported-media-type`, with `tried` or `supported`)", body = ProblemSchema, content_type = "application/problem+json"),
-        (status = 422, description = "Well-formed but unusable mesh: `index-out-of-range`, `non-finite-coordinate`, `repeated-vertex`, `empty-mesh`, `unsupported-feature`", body = ProblemSchema, content_type = "application/problem+json"),
+        (status = 422, description = "Well-formed but unusable mesh: `index-out-of-range`, `non-finite-coordinate`, `repeated-vertex`, `empty-mesh`, `unsupported-feature`, `unsupported-shape` (a JSON complex's dimension); for a JSON complex in R^n or of tetrahedra also `undefined-quantity` (a `quantities` entry R^n does not define, with `quantity`, `dimension`, `manifold_dimension`) and `unsupported-parameter` (`weld` as a distance, with `parameter`)", body = ProblemSchema, content_type = "application/problem+json"),
         (status = 503, description = "Queue full (`queue-full`) or shutting down (`shutting-down`); see `Retry-After`", body = ProblemSchema, content_type = "application/problem+json", headers(("Retry-After" = u64, description = "Seconds"))),
     )
 )]
@@ -511,6 +523,17 @@ fn represent_check(
 /// order. Lengths are relative to the input's mean edge length `h`: the time step is in units
 /// of `h^2`, the threshold in units of `1 / h`, so the same parameters act the same at any
 /// scale. Answers like `/v1/curvature`: it waits for the result, or answers 202 with a job.
+///
+/// A JSON mesh in R^n (rows of length n != 3) or with `tets` is smoothed by the isotropic nD
+/// flow of section 7 (`method=implicit`, the default: backward Euler of the mean curvature flow
+/// in R^n, `(M + dt L) x' = M x`, every coordinate moving), with `steps` and `time_step` as
+/// here (`h` its mean edge length), `rebuild_operator` and `solver`; it is not welded, keeps no
+/// volume and holds no boundary (`preserve_volume` and `fix_boundary` are ignored). The
+/// answer is the JSON complex with the new coordinates (rows of length n, the same `faces` or
+/// `tets`); any `Accept` but JSON is a 406. `method=anisotropic` (section 6.3 needs k1, k2 of
+/// a surface in R^3) is a 422 `unsupported-parameter` pointing to
+/// `/v1/fields/smooth?method=anisotropic` (the section 7 edge-stopping flow), and so is any
+/// anisotropic-only parameter off its default or `weld` as a distance.
 #[utoipa::path(
     post,
     path = "/v1/smooth",
@@ -518,10 +541,10 @@ fn represent_check(
     params(
         SmoothQuery,
         ("Prefer" = Option<String>, Header, description = "RFC 7240: `respond-async` and/or `wait=N` (seconds), as for /v1/curvature", example = "wait=10"),
-        ("Accept" = Option<String>, Header, description = "Result format: `model/gltf-binary` (default; a glTF input keeps scenes, nodes, materials, textures, UVs, skins, morph targets, extensions and vertex order, with only POSITION, NORMAL and TANGENT rewritten), or for a non-glTF input any mesh format by its media type: `model/obj`, `application/ply` (binary little endian, double coordinates), `model/stl` (binary), `model/x-off`, `application/json` (the JSON mesh of api.md). Wildcards and q-values are honoured: `*/*` and `model/*` give GLB, `application/*` PLY"),
+        ("Accept" = Option<String>, Header, description = "Result format: `model/gltf-binary` (default; a glTF input keeps scenes, nodes, materials, textures, UVs, skins, morph targets, extensions and vertex order, with only POSITION, NORMAL and TANGENT rewritten), or for a non-glTF input any mesh format by its media type: `model/obj`, `application/ply` (binary little endian, double coordinates), `model/stl` (binary), `model/x-off`, `application/json` (the JSON mesh of api.md). Wildcards and q-values are honoured: `*/*` and `model/*` give GLB, `application/*` PLY. A JSON complex in R^n or of tetrahedra comes back as `application/json` only (the default for it; anything else is a 406 with `supported`)"),
     ),
     request_body(
-        description = "The mesh, as for /v1/curvature.",
+        description = "The mesh, as for /v1/curvature (a JSON complex in R^n or of tetrahedra too).",
         content(
             ("model/obj"), ("application/ply"), ("model/stl"), ("model/x-off"),
             ("model/gltf-binary"), ("model/gltf+json"),
@@ -539,10 +562,10 @@ fn represent_check(
             ("Preference-Applied" = String, description = "`respond-async` when it was asked for"),
         )),
         (status = 400, description = "Malformed mesh (`invalid-mesh`) or bad parameter (`invalid-parameter`, naming it)", body = ProblemSchema, content_type = "application/problem+json"),
-        (status = 406, description = "No acceptable representation (`not-acceptable`)", body = ProblemSchema, content_type = "application/problem+json"),
+        (status = 406, description = "No acceptable representation (`not-acceptable`; for a JSON complex in R^n or of tetrahedra anything but `application/json`, with `supported`)", body = ProblemSchema, content_type = "application/problem+json"),
         (status = 413, description = "Over a configured limit (`limit-exceeded`)", body = ProblemSchema, content_type = "application/problem+json"),
         (status = 415, description = "Unknown Content-Type or unrecognised bytes (`unsupported-media-type`)", body = ProblemSchema, content_type = "application/problem+json"),
-        (status = 422, description = "Unusable mesh (`index-out-of-range`, `non-finite-coordinate`, `repeated-vertex`, `empty-mesh`, `degenerate-mesh`), a linear solve that broke down (`solver-failed`, with `step`), or a result a format cannot hold (`unwritable-result`)", body = ProblemSchema, content_type = "application/problem+json"),
+        (status = 422, description = "Unusable mesh (`index-out-of-range`, `non-finite-coordinate`, `repeated-vertex`, `empty-mesh`, `degenerate-mesh`, `unsupported-shape`), a linear solve that broke down (`solver-failed`, with `step`), a result a format cannot hold (`unwritable-result`), or for a JSON complex in R^n or of tetrahedra a parameter it cannot honour (`unsupported-parameter`, with `parameter` and `dimension`; `method=anisotropic` also with `alternative`: `/v1/fields/smooth?method=anisotropic`)", body = ProblemSchema, content_type = "application/problem+json"),
         (status = 503, description = "Queue full (`queue-full`) or shutting down (`shutting-down`); see `Retry-After`", body = ProblemSchema, content_type = "application/problem+json", headers(("Retry-After" = u64, description = "Seconds"))),
     )
 )]
@@ -575,7 +598,7 @@ pub async fn post_smooth(
     params(
         FieldCurvatureQuery,
         ("Prefer" = Option<String>, Header, description = "RFC 7240: `respond-async` and/or `wait=N` (seconds), as for /v1/curvature", example = "wait=10"),
-        ("Accept" = Option<String>, Header, description = "`application/json` (default), or for a grid input `application/x-npz`: one float64 array per quantity in the grid's shape (`mean_curvature_normal` with a last axis of n), NaN where undefined, and `vertex_flags` (uint16 status bits). Wildcards and q-values are honoured: `*/*` and `application/*` give JSON"),
+        ("Accept" = Option<String>, Header, description = "`application/json` (default), or `application/x-npz`: one float64 array per quantity in the grid's shape, (V,) for a JSON complex (`mean_curvature_normal` with a last axis of n), NaN where undefined, and `vertex_flags` (uint16 status bits). Wildcards and q-values are honoured: `*/*` and `application/*` give JSON"),
     ),
     request_body(
         description = "A PNG (grey at 1, 2, 4, 8 or 16 bit; grey + alpha, RGB, RGBA at 8 or 16 bit; a `tRNS` colour key adds no channel; a palette is expanded to RGB, or RGBA with `tRNS`), a `.npy` of shape (H, W), (H, W, C), (D, H, W) or (D, H, W, C) in C order (f4, f8, u1, i1, u2, i2, u4, i4, u8, i8, b1; either endianness), or a JSON complex `{\"vertices\": [[x1, ..., xn], ...], \"faces\": [...]}` or `\"tets\"`. A PNG or `.npy` may have at most `--max-field-samples` samples (pixels or voxels) and `--max-field-values` values (samples x channels), checked from the header before decoding; a JSON complex counts against `--max-vertices` and `--max-faces`.",
@@ -722,7 +745,7 @@ pub async fn get_job(State(state): State<AppState>, Path(id): Path<String>) -> R
     tag = "jobs",
     params(
         ("id" = String, Path, description = "Job id"),
-        ("Accept" = Option<String>, Header, description = "`application/json` (default), `application/x-npz` or `model/gltf-binary`"),
+        ("Accept" = Option<String>, Header, description = "As for the POST that made the job: `application/json` (default), `application/x-npz` or `model/gltf-binary` for curvature (a JSON complex in R^n: JSON or `.npz`), the mesh formats for smoothing (a JSON complex: JSON), the field formats for field jobs"),
     ),
     responses(
         (status = 200, description = "The result", content(
@@ -878,14 +901,19 @@ pub async fn docs_page() -> Response {
 }
 
 /// The JSON mesh input: `{"vertices": [[x, y, z], ...], "faces": [[i, j, k], ...]}`, 0-based
-/// indices; polygon rows are fan-triangulated.
+/// indices; polygon rows are fan-triangulated. Rows of `vertices` may have any length n >= 2
+/// (a 2-manifold in R^n), and `tets` instead of `faces` is a tetrahedral 3-manifold in R^n
+/// (n >= 3); anything but triangles in R^3 is computed by the nD operators (section 7).
 #[derive(utoipa::ToSchema)]
 #[allow(dead_code)]
 pub struct CurvatureMeshJson {
-    /// Vertex rows `[x, y, z]` (their order is the order of every result array).
-    pub vertices: Vec<[f64; 3]>,
-    /// Faces: rows of at least 3 vertex indices.
-    pub faces: Vec<Vec<u32>>,
+    /// Vertex rows `[x, y, z]`, or `[x1, ..., xn]` all of one length n >= 2 (their order is
+    /// the order of every result array).
+    pub vertices: Vec<Vec<f64>>,
+    /// Faces: rows of at least 3 vertex indices. Exactly one of `faces` and `tets`.
+    pub faces: Option<Vec<Vec<u32>>>,
+    /// Tetrahedra: rows of 4 vertex indices (instead of `faces`).
+    pub tets: Option<Vec<[u32; 4]>>,
 }
 
 pub(super) async fn not_found_fallback(request: Request) -> Problem {
