@@ -137,6 +137,42 @@ fn numbers(v: &Value) -> Vec<Option<f64>> {
 }
 
 /// The fields R^n does not define are absent.
+/// A JSON row of numbers.
+fn row(v: &Value) -> Vec<f64> {
+    v.as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect()
+}
+
+/// Each row of `in_r4` (length 4), turned back by `rotation`, is the same row of `in_r3` in
+/// the first three coordinates and 0 in the fourth, within `tolerance`.
+fn assert_rotated_rows(
+    in_r3: &[Value],
+    in_r4: &[Value],
+    rotation: &[[f64; 4]; 4],
+    tolerance: f64,
+    what: &str,
+) {
+    assert_eq!(in_r3.len(), in_r4.len());
+    for (v, (a, b)) in in_r3.iter().zip(in_r4).enumerate() {
+        let (a, b) = (row(a), row(b));
+        assert_eq!(b.len(), 4, "{what} at {v}");
+        let back = apply_transpose(rotation, [b[0], b[1], b[2], b[3]]);
+        for c in 0..3 {
+            assert!(
+                (back[c] - a[c]).abs() < tolerance,
+                "{what} at {v}: {back:?} vs {a:?}"
+            );
+        }
+        assert!(
+            back[3].abs() < tolerance,
+            "{what} at {v} leaves R^3: {back:?}"
+        );
+    }
+}
+
 fn assert_no_normal_fields(body: &Value) {
     for key in [
         "normals",
@@ -269,29 +305,7 @@ async fn rotated_sphere_in_r4_has_the_r3_spheres_curvature() {
         d3["mean_curvature_normal"].as_array().unwrap(),
         d4["mean_curvature_normal"].as_array().unwrap(),
     );
-    for (v, (a, b)) in k3.iter().zip(k4).enumerate() {
-        let a: Vec<f64> = a
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|x| x.as_f64().unwrap())
-            .collect();
-        let b: Vec<f64> = b
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|x| x.as_f64().unwrap())
-            .collect();
-        assert_eq!(b.len(), 4);
-        let back = apply_transpose(&rotation, [b[0], b[1], b[2], b[3]]);
-        for c in 0..3 {
-            assert!(
-                (back[c] - a[c]).abs() < 1e-12,
-                "K at {v}: {back:?} vs {a:?}"
-            );
-        }
-        assert!(back[3].abs() < 1e-12, "K at {v} leaves R^3: {back:?}");
-    }
+    assert_rotated_rows(k3, k4, &rotation, 1e-12, "K");
     let (s3, s4) = (&d3["summary"], &d4["summary"]);
     assert_eq!(s4["euler_characteristic"], 2);
     // (R^3 flags every vertex `clamped`, an informative flag of k1, k2, which R^4 lacks.)
@@ -595,30 +609,10 @@ async fn implicit_smoothing_of_the_sphere_in_r4_shrinks_it_like_in_r3() {
     assert_eq!(rows3.len(), rows4.len());
     let radius = |p: &[f64]| p.iter().map(|x| x * x).sum::<f64>().sqrt();
     let (mut mean3, mut mean4) = (0.0, 0.0);
-    for (v, (a, b)) in rows3.iter().zip(rows4).enumerate() {
-        let a: Vec<f64> = a
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|x| x.as_f64().unwrap())
-            .collect();
-        let b: Vec<f64> = b
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|x| x.as_f64().unwrap())
-            .collect();
-        assert_eq!(b.len(), 4, "vertex {v}");
-        let back = apply_transpose(&rotation, [b[0], b[1], b[2], b[3]]);
-        for c in 0..3 {
-            assert!(
-                (back[c] - a[c]).abs() < 1e-9,
-                "vertex {v}: {back:?} vs {a:?}"
-            );
-        }
-        assert!(back[3].abs() < 1e-9, "vertex {v} left R^3: {back:?}");
-        mean3 += radius(&a);
-        mean4 += radius(&b);
+    assert_rotated_rows(rows3, rows4, &rotation, 1e-9, "position");
+    for (a, b) in rows3.iter().zip(rows4) {
+        mean3 += radius(&row(a));
+        mean4 += radius(&row(b));
     }
     let count = rows3.len() as f64;
     let (mean3, mean4) = (mean3 / count, mean4 / count);
