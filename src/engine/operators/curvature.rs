@@ -16,6 +16,8 @@
 
 use std::f64::consts::{PI, TAU};
 
+use std::mem::MaybeUninit;
+
 use rayon::prelude::*;
 
 use crate::engine::geometry::TriangleGeometry;
@@ -87,47 +89,108 @@ pub struct VertexCurvatures {
     pub status: Vec<VertexStatus>,
 }
 
-/// Disjoint mutable views of one chunk of vertices.
+/// Disjoint mutable views of one chunk of vertices, unwritten until the pass stores them.
 struct Chunk<'a> {
     first: usize,
-    areas: &'a mut [f64],
-    mean_curvature_normals: &'a mut [[f64; 3]],
-    normals: &'a mut [[f64; 3]],
-    mean_curvatures: &'a mut [f64],
-    gaussian_curvatures: &'a mut [f64],
-    angle_defects: &'a mut [f64],
-    k1: &'a mut [f64],
-    k2: &'a mut [f64],
-    e1: &'a mut [[f64; 3]],
-    e2: &'a mut [[f64; 3]],
-    status: &'a mut [VertexStatus],
+    areas: &'a mut [MaybeUninit<f64>],
+    mean_curvature_normals: &'a mut [MaybeUninit<[f64; 3]>],
+    normals: &'a mut [MaybeUninit<[f64; 3]>],
+    mean_curvatures: &'a mut [MaybeUninit<f64>],
+    gaussian_curvatures: &'a mut [MaybeUninit<f64>],
+    angle_defects: &'a mut [MaybeUninit<f64>],
+    k1: &'a mut [MaybeUninit<f64>],
+    k2: &'a mut [MaybeUninit<f64>],
+    e1: &'a mut [MaybeUninit<[f64; 3]>],
+    e2: &'a mut [MaybeUninit<[f64; 3]>],
+    status: &'a mut [MaybeUninit<VertexStatus>],
 }
 
 impl VertexCurvatures {
-    /// Zeroed arrays for `n` vertices (zeroed pages come lazily from the allocator; the
-    /// parallel pass then writes every entry, so nothing is filled twice).
-    fn zeroed(n: usize) -> Self {
-        Self {
-            areas: vec![0.0; n],
-            mean_curvature_normals: vec![[0.0; 3]; n],
-            normals: vec![[0.0; 3]; n],
-            mean_curvatures: vec![0.0; n],
-            gaussian_curvatures: vec![0.0; n],
-            angle_defects: vec![0.0; n],
-            k1: vec![0.0; n],
-            k2: vec![0.0; n],
-            principal_directions_1: vec![[0.0; 3]; n],
-            principal_directions_2: vec![[0.0; 3]; n],
-            status: vec![VertexStatus::OK; n],
-        }
-    }
-
     pub fn len(&self) -> usize {
         self.areas.len()
     }
 
     pub fn is_empty(&self) -> bool {
         self.areas.is_empty()
+    }
+}
+
+/// The pass's output arrays before it has written them: allocated, not filled. Zero-filled
+/// arrays are free only when the allocator maps fresh pages; arrays it serves from memory an
+/// earlier analysis freed (the usual case in a long-running process) it must clear first, on
+/// the calling thread, before the parallel pass: about 5 % of the parallel full set at 1M
+/// vertices (`perf`, benches/SPEED_LOG.md). Every entry is written exactly once by the pass.
+struct Unfilled {
+    areas: Vec<MaybeUninit<f64>>,
+    mean_curvature_normals: Vec<MaybeUninit<[f64; 3]>>,
+    normals: Vec<MaybeUninit<[f64; 3]>>,
+    mean_curvatures: Vec<MaybeUninit<f64>>,
+    gaussian_curvatures: Vec<MaybeUninit<f64>>,
+    angle_defects: Vec<MaybeUninit<f64>>,
+    k1: Vec<MaybeUninit<f64>>,
+    k2: Vec<MaybeUninit<f64>>,
+    principal_directions_1: Vec<MaybeUninit<[f64; 3]>>,
+    principal_directions_2: Vec<MaybeUninit<[f64; 3]>>,
+    status: Vec<MaybeUninit<VertexStatus>>,
+}
+
+/// `n` unwritten entries.
+fn unfilled<T>(n: usize) -> Vec<MaybeUninit<T>> {
+    let mut v = Vec::with_capacity(n);
+    // SAFETY: `MaybeUninit<T>` needs no initialisation, and the capacity is `n`.
+    unsafe { v.set_len(n) };
+    v
+}
+
+/// The entries of `v`, all of which have been written.
+///
+/// # Safety
+/// Every entry of `v` must have been written.
+unsafe fn assume_filled<T>(v: Vec<MaybeUninit<T>>) -> Vec<T> {
+    let mut v = std::mem::ManuallyDrop::new(v);
+    // SAFETY: `MaybeUninit<T>` has the layout of `T`; the caller promises every entry is
+    // initialised; the allocation, length and capacity are `v`'s own.
+    unsafe { Vec::from_raw_parts(v.as_mut_ptr().cast::<T>(), v.len(), v.capacity()) }
+}
+
+impl Unfilled {
+    fn new(n: usize) -> Self {
+        Self {
+            areas: unfilled(n),
+            mean_curvature_normals: unfilled(n),
+            normals: unfilled(n),
+            mean_curvatures: unfilled(n),
+            gaussian_curvatures: unfilled(n),
+            angle_defects: unfilled(n),
+            k1: unfilled(n),
+            k2: unfilled(n),
+            principal_directions_1: unfilled(n),
+            principal_directions_2: unfilled(n),
+            status: unfilled(n),
+        }
+    }
+
+    /// The arrays as results.
+    ///
+    /// # Safety
+    /// Every entry of every array must have been written (by [`VertexRecord::store`]).
+    unsafe fn assume_filled(self) -> VertexCurvatures {
+        // SAFETY: forwarded to the caller.
+        unsafe {
+            VertexCurvatures {
+                areas: assume_filled(self.areas),
+                mean_curvature_normals: assume_filled(self.mean_curvature_normals),
+                normals: assume_filled(self.normals),
+                mean_curvatures: assume_filled(self.mean_curvatures),
+                gaussian_curvatures: assume_filled(self.gaussian_curvatures),
+                angle_defects: assume_filled(self.angle_defects),
+                k1: assume_filled(self.k1),
+                k2: assume_filled(self.k2),
+                principal_directions_1: assume_filled(self.principal_directions_1),
+                principal_directions_2: assume_filled(self.principal_directions_2),
+                status: assume_filled(self.status),
+            }
+        }
     }
 
     fn chunks(&mut self, size: usize) -> Vec<Chunk<'_>> {
@@ -231,7 +294,7 @@ pub(super) fn curvature_pass_with(
     use_lanes: bool,
 ) -> VertexCurvatures {
     let faces = face_terms(mesh, params.ring.degenerate_tolerance);
-    let mut out = VertexCurvatures::zeroed(mesh.vertex_count());
+    let mut out = Unfilled::new(mesh.vertex_count());
     let chunks = out.chunks(VERTEX_CHUNK);
     type ChunkRows<'m> = Option<(&'m mut [f64], &'m mut [u32])>;
     let (row_offsets, rows): (&[usize], Vec<ChunkRows<'_>>) = match laplacian {
@@ -264,6 +327,7 @@ pub(super) fn curvature_pass_with(
                 rows,
                 row_offsets,
                 topology,
+                written: 0,
             };
             let mut scalar = |v: usize, writer: &mut ChunkWriter<'_, '_>| {
                 let record = vertex(v, scratch, mesh, topology, &faces, params);
@@ -301,9 +365,18 @@ pub(super) fn curvature_pass_with(
             for v in plan.leftovers() {
                 scalar(v as usize, &mut writer);
             }
+            // Each vertex of the chunk is written once (in order, or in its lane group, or
+            // among the leftovers), so `end - first` writes cover the chunk.
+            assert_eq!(
+                writer.written,
+                end - first,
+                "the pass left vertices unwritten"
+            );
         },
     );
-    out
+    // SAFETY: every chunk asserted that each of its vertices was written, and the chunks
+    // cover the arrays.
+    unsafe { out.assume_filled() }
 }
 
 /// Writes one chunk's vertices: their values and, with a matrix, their rows of `L`.
@@ -314,6 +387,8 @@ struct ChunkWriter<'a, 'b> {
     rows: Option<(&'a mut [f64], &'a mut [u32])>,
     row_offsets: &'b [usize],
     topology: &'b Topology,
+    /// Vertices stored so far (each vertex is stored once).
+    written: usize,
 }
 
 impl ChunkWriter<'_, '_> {
@@ -323,6 +398,7 @@ impl ChunkWriter<'_, '_> {
     fn write(&mut self, v: usize, record: VertexRecord, weights: impl IntoIterator<Item = f64>) {
         let first = self.chunk.first;
         record.store(&mut self.chunk, v - first);
+        self.written += 1;
         if let Some((values, columns)) = &mut self.rows {
             let start = self.row_offsets[v] - self.row_offsets[first];
             let end = self.row_offsets[v + 1] - self.row_offsets[first];
@@ -374,17 +450,17 @@ impl VertexRecord {
 
     #[inline]
     fn store(self, out: &mut Chunk<'_>, local: usize) {
-        out.areas[local] = self.area;
-        out.mean_curvature_normals[local] = self.mean_curvature_normal;
-        out.normals[local] = self.normal;
-        out.mean_curvatures[local] = self.mean_curvature;
-        out.gaussian_curvatures[local] = self.gaussian_curvature;
-        out.angle_defects[local] = self.angle_defect;
-        out.k1[local] = self.k1;
-        out.k2[local] = self.k2;
-        out.e1[local] = self.e1;
-        out.e2[local] = self.e2;
-        out.status[local] = self.status;
+        out.areas[local] = MaybeUninit::new(self.area);
+        out.mean_curvature_normals[local] = MaybeUninit::new(self.mean_curvature_normal);
+        out.normals[local] = MaybeUninit::new(self.normal);
+        out.mean_curvatures[local] = MaybeUninit::new(self.mean_curvature);
+        out.gaussian_curvatures[local] = MaybeUninit::new(self.gaussian_curvature);
+        out.angle_defects[local] = MaybeUninit::new(self.angle_defect);
+        out.k1[local] = MaybeUninit::new(self.k1);
+        out.k2[local] = MaybeUninit::new(self.k2);
+        out.e1[local] = MaybeUninit::new(self.e1);
+        out.e2[local] = MaybeUninit::new(self.e2);
+        out.status[local] = MaybeUninit::new(self.status);
     }
 }
 
