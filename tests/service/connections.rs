@@ -109,3 +109,33 @@ async fn a_body_that_trickles_in_gets_a_408_problem() {
     assert_eq!(ok.status(), 200);
     server.shutdown().await.unwrap();
 }
+
+/// An error answered before the body was read closes the connection and says so, so that a
+/// client does not send its next request on a connection the server is about to close.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_error_before_the_body_is_read_says_connection_close() {
+    let server = Server::start(beltrami::service::ServiceConfig {
+        body_limit_bytes: 64 * 1024,
+        ..config()
+    })
+    .await;
+    for _ in 0..20 {
+        let r = server
+            .post("/v1/curvature", Some("model/obj"), vec![b'#'; 100 * 1024])
+            .await;
+        assert_eq!(r.status(), 413);
+        assert_eq!(r.headers()["connection"], "close");
+        let r = server
+            .post("/v1/curvature?steps=x", Some("image/png"), super::obj())
+            .await;
+        assert!(r.status().is_client_error());
+        assert_eq!(r.headers()["connection"], "close");
+        // A success keeps the connection.
+        let ok = server
+            .post("/v1/curvature", Some("model/obj"), super::obj())
+            .await;
+        assert_eq!(ok.status(), 200);
+        assert!(ok.headers().get("connection").is_none());
+    }
+    server.shutdown().await.unwrap();
+}

@@ -107,6 +107,27 @@ async fn refuse_declared_oversize(
     }
 }
 
+/// An error answer to a request with a body says `Connection: close`: the handler may have
+/// answered before reading the body (a 413 from the declared length, a bad parameter, an
+/// unsupported type, a 408), and hyper then closes the connection rather than read the rest.
+/// Without the header a client may already have sent its next request on the connection it
+/// believes kept alive, and sees it fail (reqwest: `IncompleteMessage`).
+async fn close_after_errors(request: Request, next: Next) -> Response {
+    let with_body = request
+        .headers()
+        .get(header::CONTENT_LENGTH)
+        .is_some_and(|v| v.as_bytes() != b"0")
+        || request.headers().contains_key(header::TRANSFER_ENCODING);
+    let mut response = next.run(request).await;
+    let status = response.status();
+    if with_body && (status.is_client_error() || status.is_server_error()) {
+        response
+            .headers_mut()
+            .insert(header::CONNECTION, HeaderValue::from_static("close"));
+    }
+    response
+}
+
 async fn record_metrics(request: Request, next: Next) -> Response {
     let route = request
         .extensions()
@@ -171,6 +192,7 @@ pub fn router(state: AppState) -> Router {
                 .layer(cors)
                 .layer(CompressionLayer::new())
                 .layer(middleware::from_fn(record_metrics))
+                .layer(middleware::from_fn(close_after_errors))
                 .layer(CatchPanicLayer::custom(panic_response))
                 .layer(middleware::from_fn_with_state(body_limit, refuse_declared_oversize))
                 .layer(DefaultBodyLimit::max(body_limit)),
