@@ -72,14 +72,13 @@ pub async fn serve(
                         }
                         break;
                     }
-                    changed = closing_rx.wait_for(|c| *c), if !shutting_down => {
-                        let _ = changed;
+                    _ = closing_rx.wait_for(|c| *c), if !shutting_down => {
                         shutting_down = true;
                         connection.as_mut().graceful_shutdown();
                     }
                 }
             }
-            drop(closing_rx);
+            // `closing_rx` drops here, which is what the loop's `closed()` waits for.
         });
     }
     drop(listener);
