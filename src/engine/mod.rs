@@ -14,6 +14,7 @@ pub mod error;
 pub mod geometry;
 pub mod io;
 pub mod linalg;
+pub mod memory;
 pub mod mesh;
 pub mod nd;
 pub mod operators;

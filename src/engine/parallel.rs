@@ -41,6 +41,7 @@ pub fn row_offsets(n: usize, len: impl Fn(usize) -> usize + Sync) -> Vec<usize> 
         .zip(block_bases.collect::<Vec<_>>())
         .enumerate()
         .for_each(|(b, (out, mut at))| {
+            crate::engine::memory::populate_for_write(out);
             for (k, o) in out.iter_mut().enumerate() {
                 at += len(b * BLOCK + k);
                 *o = at;

@@ -24,6 +24,7 @@
 use rayon::prelude::*;
 
 use super::SurfaceMesh;
+use crate::engine::memory::{collect_populated, populate_for_write};
 use crate::engine::parallel::{CellLayers, split_rows_mut};
 use crate::engine::status::VertexStatus;
 
@@ -200,9 +201,9 @@ impl Topology {
             Some(|f: &[u32; 3], k: usize| pack_ring([f[(k + 1) % 3], f[(k + 2) % 3]])),
         );
 
-        // Slots, kinds and status are written in place, chunk by chunk (zeroed slots come
-        // lazily from the allocator; every one is written).
-        let mut corner_slots = vec![[0u16; 2]; vertex_corners.len()];
+        // Slots, kinds and status are written in place, chunk by chunk (the slots zeroed
+        // first, in parallel: every one is written, but the paths that give up rewrite them).
+        let mut corner_slots = collect_populated(vertex_corners.len(), |_| [0u16; 2]);
         let mut vertex_kinds = vec![VertexKind::Isolated; vertex_count];
         let mut vertex_status = vec![VertexStatus::ISOLATED; vertex_count];
         let mut vertex_corners = vertex_corners;
@@ -217,6 +218,7 @@ impl Topology {
                 .zip(vertex_kinds.par_chunks_mut(VERTEX_CHUNK))
                 .zip(vertex_status.par_chunks_mut(VERTEX_CHUNK))
                 .map(|((((start, slots), (_, corners)), kinds), status)| {
+                    populate_for_write(slots);
                     let chunk = ChunkInputs {
                         start,
                         offsets: &vertex_corner_offsets,
@@ -398,6 +400,8 @@ fn concatenate_neighbors(chunks: &[ChunkTopology], vertex_count: usize) -> (Vec<
         .zip(chunks)
         .zip(&chunk_starts)
         .for_each(|(((offsets, piece), chunk), &start)| {
+            populate_for_write(offsets);
+            populate_for_write(piece);
             let mut last = start;
             for (o, &n) in offsets.iter_mut().zip(&chunk.neighbor_counts) {
                 last += n;
@@ -574,6 +578,8 @@ fn corner_lists<const K: usize, P: Fn(&[u32; K], usize) -> u64 + Sync>(
         .par_chunks(part_len)
         .map(|part| {
             let mut counts = vec![0u32; vertex_count];
+            // Counted at random: mapped first, not faulted in page by page.
+            populate_for_write(&mut counts);
             for f in part {
                 for &v in f {
                     counts[v as usize] += 1;
@@ -582,7 +588,7 @@ fn corner_lists<const K: usize, P: Fn(&[u32; K], usize) -> u64 + Sync>(
             counts
         })
         .collect();
-    let mut offsets = vec![0usize; vertex_count + 1];
+    let mut offsets = collect_populated(vertex_count + 1, |_| 0usize);
     let mut next = 0u32;
     for (v, offset) in offsets[..vertex_count].iter_mut().enumerate() {
         *offset = next as usize;
@@ -593,15 +599,11 @@ fn corner_lists<const K: usize, P: Fn(&[u32; K], usize) -> u64 + Sync>(
         }
     }
     offsets[vertex_count] = total;
-    let corners: Vec<AtomicU32> = (0..total)
-        .into_par_iter()
-        .map(|_| AtomicU32::new(0))
-        .collect();
+    // Written here in parallel, each piece mapped first (see `engine::memory`), rather than
+    // faulted in page by page at random by the scatter below.
+    let corners: Vec<AtomicU32> = collect_populated(total, |_| AtomicU32::new(0));
     let payloads: Vec<AtomicU64> = match payload {
-        Some(_) => (0..total)
-            .into_par_iter()
-            .map(|_| AtomicU64::new(0))
-            .collect(),
+        Some(_) => collect_populated(total, |_| AtomicU64::new(0)),
         None => Vec::new(),
     };
     cells
@@ -678,7 +680,17 @@ fn classify_chunk_portable(
     kinds: &mut [VertexKind],
     status: &mut [VertexStatus],
 ) -> ChunkTopology {
-    let mut out = ChunkTopology::default();
+    // Room for every neighbour list of a manifold chunk (a closed fan has as many neighbours
+    // as corners, an open one one more) and the closed-fan path's fixed-size append, so that
+    // the lists do not grow by copying.
+    let corner_count = chunk.offsets[chunk.start + kinds.len()] - chunk.offsets[chunk.start];
+    let mut out = ChunkTopology {
+        neighbor_counts: Vec::with_capacity(kinds.len()),
+        neighbors: Vec::with_capacity(corner_count + kinds.len() + FAST_FAN),
+        ..Default::default()
+    };
+    populate_for_write(out.neighbors.spare_capacity_mut());
+    populate_for_write(out.neighbor_counts.spare_capacity_mut());
     let mut uses = Vec::new();
     let mut fans = Vec::new();
     for (local, (kind, status)) in kinds.iter_mut().zip(status).enumerate() {

@@ -21,6 +21,7 @@ use std::mem::MaybeUninit;
 use rayon::prelude::*;
 
 use crate::engine::geometry::TriangleGeometry;
+use crate::engine::memory::{assume_filled, populate_for_write, unfilled};
 use crate::engine::mesh::{Topology, TriMesh, VertexKind};
 use crate::engine::operators::directions::{DirectionFit, TensorFitter};
 use crate::engine::operators::face_terms::{FaceTerms, face_terms};
@@ -28,7 +29,7 @@ use crate::engine::operators::lanes::{
     self, GroupOutput, LanePlan, MAX_LANE_VALENCE, PassInputs, group_curvatures, lane_valence,
 };
 use crate::engine::operators::laplacian::{
-    CsrMatrix, unfilled_pattern, write_laplacian_row_and_columns,
+    CsrMatrix, UnfilledCsr, write_laplacian_row_and_columns,
 };
 use crate::engine::operators::normals::{NormalParams, vertex_normal};
 use crate::engine::operators::ring::{RingParams, RingScratch, prefetch_ring, ring_sums};
@@ -105,6 +106,24 @@ struct Chunk<'a> {
     status: &'a mut [MaybeUninit<VertexStatus>],
 }
 
+impl Chunk<'_> {
+    /// Maps the chunk's pages of every output array before the pass writes them (see
+    /// [`crate::engine::memory`]).
+    fn populate(&mut self) {
+        populate_for_write(self.areas);
+        populate_for_write(self.mean_curvature_normals);
+        populate_for_write(self.normals);
+        populate_for_write(self.mean_curvatures);
+        populate_for_write(self.gaussian_curvatures);
+        populate_for_write(self.angle_defects);
+        populate_for_write(self.k1);
+        populate_for_write(self.k2);
+        populate_for_write(self.e1);
+        populate_for_write(self.e2);
+        populate_for_write(self.status);
+    }
+}
+
 impl VertexCurvatures {
     pub fn len(&self) -> usize {
         self.areas.len()
@@ -132,25 +151,6 @@ struct Unfilled {
     principal_directions_1: Vec<MaybeUninit<[f64; 3]>>,
     principal_directions_2: Vec<MaybeUninit<[f64; 3]>>,
     status: Vec<MaybeUninit<VertexStatus>>,
-}
-
-/// `n` unwritten entries.
-fn unfilled<T>(n: usize) -> Vec<MaybeUninit<T>> {
-    let mut v = Vec::with_capacity(n);
-    // SAFETY: `MaybeUninit<T>` needs no initialisation, and the capacity is `n`.
-    unsafe { v.set_len(n) };
-    v
-}
-
-/// The entries of `v`, all of which have been written.
-///
-/// # Safety
-/// Every entry of `v` must have been written.
-unsafe fn assume_filled<T>(v: Vec<MaybeUninit<T>>) -> Vec<T> {
-    let mut v = std::mem::ManuallyDrop::new(v);
-    // SAFETY: `MaybeUninit<T>` has the layout of `T`; the caller promises every entry is
-    // initialised; the allocation, length and capacity are `v`'s own.
-    unsafe { Vec::from_raw_parts(v.as_mut_ptr().cast::<T>(), v.len(), v.capacity()) }
 }
 
 impl Unfilled {
@@ -261,9 +261,11 @@ pub fn vertex_curvatures_and_laplacian(
     params: &CurvatureParams,
 ) -> (VertexCurvatures, CsrMatrix) {
     // The pattern's columns are written with the values, in the pass (one walk of the rows).
-    let mut laplacian = unfilled_pattern(topology.vertex_count(), |v| topology.neighbors(v).len());
+    let mut laplacian = UnfilledCsr::new(topology.vertex_count(), |v| topology.neighbors(v).len());
     let vertices = curvature_pass(mesh, topology, params, Some(&mut laplacian));
-    (vertices, laplacian)
+    // SAFETY: the pass wrote every vertex (each chunk asserts it), and each vertex's whole
+    // row (`write_laplacian_row_and_columns` asserts it); the rows cover the matrix.
+    (vertices, unsafe { laplacian.assume_filled() })
 }
 
 /// The pass behind both entry points: per chunk of vertices, the curvatures and, with a
@@ -274,7 +276,7 @@ fn curvature_pass(
     mesh: &TriMesh,
     topology: &Topology,
     params: &CurvatureParams,
-    laplacian: Option<&mut CsrMatrix>,
+    laplacian: Option<&mut UnfilledCsr>,
 ) -> VertexCurvatures {
     curvature_pass_with(
         mesh,
@@ -290,15 +292,14 @@ pub(super) fn curvature_pass_with(
     mesh: &TriMesh,
     topology: &Topology,
     params: &CurvatureParams,
-    laplacian: Option<&mut CsrMatrix>,
+    laplacian: Option<&mut UnfilledCsr>,
     use_lanes: bool,
 ) -> VertexCurvatures {
     let faces = face_terms(mesh, params.ring.degenerate_tolerance);
     let mut out = Unfilled::new(mesh.vertex_count());
     let chunks = out.chunks(VERTEX_CHUNK);
-    type ChunkRows<'m> = Option<(&'m mut [f64], &'m mut [u32])>;
-    let (row_offsets, rows): (&[usize], Vec<ChunkRows<'_>>) = match laplacian {
-        Some(CsrMatrix {
+    let (row_offsets, rows): (&[usize], Vec<Option<ChunkRows<'_>>>) = match laplacian {
+        Some(UnfilledCsr {
             row_offsets,
             values,
             columns,
@@ -320,8 +321,13 @@ pub(super) fn curvature_pass_with(
     };
     chunks.into_par_iter().zip(rows).for_each_init(
         || (RingScratch::default(), GroupOutput::default()),
-        |(scratch, group_out), (chunk, rows)| {
+        |(scratch, group_out), (mut chunk, mut rows)| {
             let (first, end) = (chunk.first, chunk.first + chunk.areas.len());
+            chunk.populate();
+            if let Some((values, columns)) = &mut rows {
+                populate_for_write(values);
+                populate_for_write(columns);
+            }
             let mut writer = ChunkWriter {
                 chunk,
                 rows,
@@ -379,12 +385,15 @@ pub(super) fn curvature_pass_with(
     unsafe { out.assume_filled() }
 }
 
+/// One chunk's rows of `L`, unwritten until the pass stores them: `(values, columns)`.
+type ChunkRows<'a> = (&'a mut [MaybeUninit<f64>], &'a mut [MaybeUninit<u32>]);
+
 /// Writes one chunk's vertices: their values and, with a matrix, their rows of `L`.
 struct ChunkWriter<'a, 'b> {
     chunk: Chunk<'a>,
     /// The chunk's rows of `L`'s values and columns (the rows of `chunk.first..`), if `L` is
     /// wanted.
-    rows: Option<(&'a mut [f64], &'a mut [u32])>,
+    rows: Option<ChunkRows<'a>>,
     row_offsets: &'b [usize],
     topology: &'b Topology,
     /// Vertices stored so far (each vertex is stored once).

@@ -16,6 +16,7 @@ use std::mem::MaybeUninit;
 use rayon::prelude::*;
 
 use crate::engine::geometry::{AreaKind, TriangleGeometry};
+use crate::engine::memory::populate_for_write;
 use crate::engine::mesh::SurfaceMesh;
 use crate::engine::operators::lane_math::{LANES, Lanes, cross3, dot, select};
 
@@ -101,7 +102,10 @@ pub fn face_terms<const N: usize>(
     terms.spare_capacity_mut()[..faces.len()]
         .par_chunks_mut(FACE_CHUNK)
         .zip(faces.par_chunks(FACE_CHUNK))
-        .for_each(|(out, faces)| fill_terms(faces, positions, degenerate_tolerance, out));
+        .for_each(|(out, faces)| {
+            populate_for_write(out);
+            fill_terms(faces, positions, degenerate_tolerance, out)
+        });
     // SAFETY: `fill_terms` wrote every one of the first `faces.len()` elements.
     unsafe { terms.set_len(faces.len()) };
     terms

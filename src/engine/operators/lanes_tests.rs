@@ -9,7 +9,7 @@ use crate::engine::operators::face_terms::face_terms;
 use crate::engine::operators::lanes::{
     GroupOutput, LANES, LanePlan, MAX_LANE_VALENCE, PassInputs, group_curvatures, lane_valence,
 };
-use crate::engine::operators::laplacian::{CsrMatrix, laplacian_pattern};
+use crate::engine::operators::laplacian::{CsrMatrix, UnfilledCsr, laplacian_pattern};
 use crate::engine::operators::ring::RingScratch;
 use crate::engine::shapes::{
     SplitMix64, cube, height_field, octahedron_sphere, torus, torus_graded, with_normal_noise,
@@ -144,18 +144,36 @@ fn assert_same(name: &str, a: &VertexCurvatures, b: &VertexCurvatures) {
     assert_eq!(a.status, b.status, "{name}: status");
 }
 
+/// The curvature pass with `L`, with the lane kernel or without it.
+fn pass_with_laplacian(
+    mesh: &TriMesh,
+    topology: &Topology,
+    params: &CurvatureParams,
+    use_lanes: bool,
+) -> (VertexCurvatures, CsrMatrix) {
+    let mut laplacian = UnfilledCsr::new(topology.vertex_count(), |v| topology.neighbors(v).len());
+    let vertices = curvature_pass_with(mesh, topology, params, Some(&mut laplacian), use_lanes);
+    // SAFETY: the pass writes every row (it asserts so).
+    (vertices, unsafe { laplacian.assume_filled() })
+}
+
 #[test]
 fn lane_and_scalar_passes_give_the_same_bits() {
     for (name, mesh) in meshes() {
         let topology = Topology::new(&mesh);
         for (variant, params) in params_variants().iter().enumerate() {
             let label = format!("{name}, parameters {variant}");
-            let mut with_lanes: CsrMatrix = laplacian_pattern(&topology);
-            let mut scalar = with_lanes.clone();
-            let a = curvature_pass_with(&mesh, &topology, params, Some(&mut with_lanes), true);
-            let b = curvature_pass_with(&mesh, &topology, params, Some(&mut scalar), false);
+            let (a, with_lanes) = pass_with_laplacian(&mesh, &topology, params, true);
+            let (b, scalar) = pass_with_laplacian(&mesh, &topology, params, false);
             assert_same(&label, &a, &b);
             assert_eq!(bits(&with_lanes.values), bits(&scalar.values), "{label}: L");
+            let pattern = laplacian_pattern(&topology);
+            assert_eq!(
+                with_lanes.row_offsets, pattern.row_offsets,
+                "{label}: L's rows"
+            );
+            assert_eq!(with_lanes.columns, pattern.columns, "{label}: L's columns");
+            assert_eq!(scalar.columns, pattern.columns, "{label}: L's columns");
             let c = curvature_pass_with(&mesh, &topology, params, None, true);
             assert_same(&label, &a, &c);
         }
@@ -251,10 +269,8 @@ proptest::proptest! {
         let mesh = shuffled(jittered(base, noise, seed), seed ^ 1);
         let topology = Topology::new(&mesh);
         let params = CurvatureParams::default();
-        let mut with_lanes: CsrMatrix = laplacian_pattern(&topology);
-        let mut scalar = with_lanes.clone();
-        let a = curvature_pass_with(&mesh, &topology, &params, Some(&mut with_lanes), true);
-        let b = curvature_pass_with(&mesh, &topology, &params, Some(&mut scalar), false);
+        let (a, with_lanes) = pass_with_laplacian(&mesh, &topology, &params, true);
+        let (b, scalar) = pass_with_laplacian(&mesh, &topology, &params, false);
         assert_same("random mesh", &a, &b);
         proptest::prop_assert_eq!(bits(&with_lanes.values), bits(&scalar.values));
     }

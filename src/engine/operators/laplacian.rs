@@ -9,8 +9,11 @@
 //! ascending column order), so a flow can refill the values each step and reuse a symbolic
 //! factorisation.
 
+use std::mem::MaybeUninit;
+
 use rayon::prelude::*;
 
+use crate::engine::memory::{assume_filled, populate_for_write, unfilled};
 use crate::engine::mesh::{SurfaceMesh, Topology};
 use crate::engine::operators::face_terms::face_terms;
 use crate::engine::operators::ring::{RingParams, RingScratch, ring_sums};
@@ -69,49 +72,84 @@ pub fn laplacian_pattern(topology: &Topology) -> CsrMatrix {
 /// `neighbors(i)` (sorted ascending, without `i`), in ascending column order. Values are zero.
 /// Shared by triangle meshes and the complexes of [`crate::engine::nd`].
 pub fn vertex_pattern<'a>(n: usize, neighbors: impl Fn(usize) -> &'a [u32] + Sync) -> CsrMatrix {
-    let mut matrix = unfilled_pattern(n, |i| neighbors(i).len());
-    split_rows_mut(&mut matrix.columns, &matrix.row_offsets, VERTEX_CHUNK)
+    let mut matrix = UnfilledCsr::new(n, |i| neighbors(i).len());
+    let UnfilledCsr {
+        row_offsets,
+        columns,
+        values,
+    } = &mut matrix;
+    split_rows_mut(columns, row_offsets, VERTEX_CHUNK)
         .into_par_iter()
-        .for_each(|(first, piece)| {
+        .zip(split_rows_mut(values, row_offsets, VERTEX_CHUNK))
+        .for_each(|((first, columns), (_, values))| {
+            populate_for_write(columns);
+            populate_for_write(values);
+            values.fill(MaybeUninit::new(0.0));
             let mut at = 0;
             for i in first..(first + VERTEX_CHUNK).min(n) {
                 let ring = neighbors(i);
                 let len = ring.len() + 1;
-                write_pattern_row(i, ring, &mut piece[at..at + len]);
+                write_pattern_row(i, ring, &mut columns[at..at + len]);
                 at += len;
             }
+            assert_eq!(at, columns.len(), "the rows cover the piece");
         });
-    matrix
+    // SAFETY: each piece's values were filled and its rows' columns written (the rows cover
+    // the piece, as asserted), and the pieces cover the matrix.
+    unsafe { matrix.assume_filled() }
 }
 
-/// The row offsets of [`vertex_pattern`] (row `i` has `neighbor_count(i) + 1` entries), with
-/// zeroed columns and values for the caller to fill ([`write_pattern_row`], or
-/// [`write_laplacian_row_and_columns`] in the curvature pass).
-pub(crate) fn unfilled_pattern(
-    n: usize,
-    neighbor_count: impl Fn(usize) -> usize + Sync,
-) -> CsrMatrix {
-    let row_offsets = row_offsets(n, |i| neighbor_count(i) + 1);
-    // Zeroed arrays come lazily from the allocator; their pages are first touched where the
-    // rows are written.
-    let columns = vec![0u32; row_offsets[n]];
-    let values = vec![0.0; columns.len()];
-    CsrMatrix {
-        row_offsets,
-        columns,
-        values,
+/// A CSR matrix with the row offsets of [`vertex_pattern`] (row `i` has `neighbor_count(i) + 1`
+/// entries) whose columns and values are allocated but not yet written: the pass that computes
+/// the rows writes each entry once ([`write_pattern_row`], or
+/// [`write_laplacian_row_and_columns`] in the curvature pass), with no zero-filling first.
+pub(crate) struct UnfilledCsr {
+    pub row_offsets: Vec<usize>,
+    pub columns: Vec<MaybeUninit<u32>>,
+    pub values: Vec<MaybeUninit<f64>>,
+}
+
+impl UnfilledCsr {
+    pub(crate) fn new(n: usize, neighbor_count: impl Fn(usize) -> usize + Sync) -> Self {
+        let row_offsets = row_offsets(n, |i| neighbor_count(i) + 1);
+        let entries = row_offsets[n];
+        Self {
+            row_offsets,
+            columns: unfilled(entries),
+            values: unfilled(entries),
+        }
+    }
+
+    /// The matrix.
+    ///
+    /// # Safety
+    /// Every column and value must have been written.
+    pub(crate) unsafe fn assume_filled(self) -> CsrMatrix {
+        // SAFETY: the caller promises both arrays are written.
+        unsafe {
+            CsrMatrix {
+                row_offsets: self.row_offsets,
+                columns: assume_filled(self.columns),
+                values: assume_filled(self.values),
+            }
+        }
     }
 }
 
-/// Writes the columns of row `i` of [`vertex_pattern`] into `row` (`neighbors.len() + 1`
-/// entries): `i` among its sorted neighbours.
+/// Writes the columns of row `i` of [`vertex_pattern`] into `row`: `i` among its sorted
+/// neighbours. Writes every entry of `row`, which must have `neighbors.len() + 1` of them.
 #[inline]
-pub(crate) fn write_pattern_row(i: usize, neighbors: &[u32], row: &mut [u32]) {
+pub(crate) fn write_pattern_row(i: usize, neighbors: &[u32], row: &mut [MaybeUninit<u32>]) {
+    assert_eq!(
+        row.len(),
+        neighbors.len() + 1,
+        "row {i}: one entry per neighbour and i"
+    );
     let split = neighbors.partition_point(|&j| (j as usize) < i);
     for (k, &j) in neighbors.iter().enumerate() {
-        row[k + (k >= split) as usize] = j;
+        row[k + (k >= split) as usize] = MaybeUninit::new(j);
     }
-    row[split] = i as u32;
+    row[split] = MaybeUninit::new(i as u32);
 }
 
 /// Writes row `i` of `L` into `row` (the pattern's columns: `i` and its sorted neighbours) from
@@ -129,25 +167,38 @@ pub(crate) fn write_laplacian_row(i: usize, neighbors: &[u32], weights: &[f64], 
 }
 
 /// [`write_pattern_row`] and [`write_laplacian_row`] in one loop (the curvature pass writes
-/// both): the columns into `columns`, the values into `values`.
+/// both): the columns into `columns`, the values into `values`. Writes every entry of both,
+/// which must have `neighbors.len() + 1` entries, and panics unless `weights` holds one weight
+/// per neighbour.
 #[inline]
 pub(crate) fn write_laplacian_row_and_columns(
     i: usize,
     neighbors: &[u32],
     weights: impl IntoIterator<Item = f64>,
-    values: &mut [f64],
-    columns: &mut [u32],
+    values: &mut [MaybeUninit<f64>],
+    columns: &mut [MaybeUninit<u32>],
 ) {
+    assert!(
+        values.len() == neighbors.len() + 1 && columns.len() == values.len(),
+        "row {i}: one entry per neighbour and i"
+    );
     let split = neighbors.partition_point(|&j| (j as usize) < i);
     let mut diagonal = 0.0;
+    let mut written = 0;
     for (k, (&j, w)) in neighbors.iter().zip(weights).enumerate() {
         let at = k + (k >= split) as usize;
         diagonal += w;
-        values[at] = -w;
-        columns[at] = j;
+        values[at] = MaybeUninit::new(-w);
+        columns[at] = MaybeUninit::new(j);
+        written += 1;
     }
-    values[split] = diagonal;
-    columns[split] = i as u32;
+    assert_eq!(
+        written,
+        neighbors.len(),
+        "row {i}: one weight per neighbour"
+    );
+    values[split] = MaybeUninit::new(diagonal);
+    columns[split] = MaybeUninit::new(i as u32);
 }
 
 /// Fills `matrix` (with the pattern of [`laplacian_pattern`]) with the cotangent stiffness `L`
