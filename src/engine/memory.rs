@@ -1,17 +1,23 @@
 //! Fresh memory, mapped ahead of the writes that fill it.
 //!
-//! A large new array (the curvature pass's outputs, `L`, the face terms: a few hundred MB for
-//! a million vertices) comes from the allocator as address space; the kernel maps each 4 KiB
-//! page at its first write, one page fault each. On this project's VMs a fault costs about
-//! 2.6 us (measured: 256 MiB written page by page in 170 ms, of which the writes themselves
-//! take 18 ms). Asking the kernel to map a range in one call (`MADV_POPULATE_WRITE`, Linux
-//! 5.14) does the same zeroing without the trap per page, in about 1.6 us per page; the
-//! parallel passes call it on each chunk just before they write it, so the zeroed pages are
-//! still in cache when the writes come.
+//! A large new array (the curvature pass's outputs, `L`, the face terms, the topology: about
+//! 470 MB for a million vertices) comes from the allocator as address space; the kernel maps
+//! each 4 KiB page at its first write, one page fault each. On this project's VMs a fault
+//! costs about 2.6 us (measured: 256 MiB written page by page in 170 ms, of which the writes
+//! themselves take 18 ms), and a full set at 1M took 78,500 of them. Two hints cut that cost:
 //!
-//! Only a hint: it changes no content, it is skipped on other systems, and it is nearly free
-//! where the pages are already mapped (memory the allocator reuses, as in a long-running
-//! service).
+//! - [`populate_for_write`]: the kernel maps a whole range in one call (`MADV_POPULATE_WRITE`,
+//!   Linux 5.14), the same zeroing without a trap per page (about 1.6 us per page). The
+//!   parallel passes call it on each chunk just before they write it, so the zeroed pages are
+//!   still in cache when the writes come. It is nearly free where the pages are already
+//!   mapped (memory the allocator reuses, as in a long-running service).
+//! - [`advise_huge_pages`]: arrays above 32 MiB, which glibc always maps afresh, ask for
+//!   transparent huge pages (one page table entry per 2 MiB). Smaller arrays are left alone:
+//!   asking for huge pages on the heap memory a service reuses made its 1M-vertex requests
+//!   about 10 % slower (benches/SPEED_LOG.md, 2026-12-18).
+//!
+//! Neither changes a byte; both are skipped on other systems, and a kernel that refuses them
+//! leaves the writes to fault as before.
 
 use std::mem::MaybeUninit;
 
@@ -52,6 +58,40 @@ pub fn populate_for_write<T>(data: &mut [T]) {
     let _ = data;
 }
 
+/// Asks the kernel to back the 2 MiB-aligned interior of `data` with transparent huge pages
+/// (`MADV_HUGEPAGE`), where the system allows them: one page then maps 2 MiB, so that filling a
+/// large fresh array costs 512 times fewer page-table operations (the zeroing is the same).
+/// For arrays of at least [`HUGE_ARRAY`] bytes; smaller ones and other systems are left alone.
+/// Like [`populate_for_write`], a hint that changes no byte.
+#[inline]
+pub fn advise_huge_pages<T>(data: &mut [T]) {
+    #[cfg(target_os = "linux")]
+    {
+        const HUGE_PAGE: usize = 2 << 20;
+        let bytes = std::mem::size_of_val(data);
+        if bytes < HUGE_ARRAY {
+            return;
+        }
+        let first = data.as_mut_ptr() as usize;
+        let start = first.next_multiple_of(HUGE_PAGE);
+        let end = (first + bytes) / HUGE_PAGE * HUGE_PAGE;
+        if end > start {
+            // SAFETY: madvise reads and writes no byte of the range, which lies inside `data`.
+            unsafe {
+                libc::madvise(start as *mut libc::c_void, end - start, libc::MADV_HUGEPAGE);
+            }
+        }
+    }
+    #[cfg(not(target_os = "linux"))]
+    let _ = data;
+}
+
+/// The size from which [`advise_huge_pages`] asks for huge pages: above 32 MiB, the largest
+/// block glibc's malloc ever serves from its heap (`DEFAULT_MMAP_THRESHOLD_MAX` on 64-bit
+/// systems), so that the advice only ever falls on a fresh mapping of the block's own, never
+/// on heap memory that earlier requests freed and that is already mapped.
+pub const HUGE_ARRAY: usize = (32 << 20) + 1;
+
 /// `(0..n).map(value).collect()`, in parallel, each piece's pages mapped just before it is
 /// written ([`populate_for_write`]).
 pub fn collect_populated<T: Send>(n: usize, value: impl Fn(usize) -> T + Sync) -> Vec<T> {
@@ -59,6 +99,7 @@ pub fn collect_populated<T: Send>(n: usize, value: impl Fn(usize) -> T + Sync) -
     /// Elements per parallel piece: 64 KiB of `u32`s.
     const PIECE: usize = 1 << 14;
     let mut out = Vec::with_capacity(n);
+    advise_huge_pages(out.spare_capacity_mut());
     out.spare_capacity_mut()[..n]
         .par_chunks_mut(PIECE)
         .enumerate()
@@ -79,6 +120,7 @@ pub fn unfilled<T>(n: usize) -> Vec<MaybeUninit<T>> {
     let mut v = Vec::with_capacity(n);
     // SAFETY: `MaybeUninit<T>` needs no initialisation, and the capacity is `n`.
     unsafe { v.set_len(n) };
+    advise_huge_pages(&mut v);
     v
 }
 
@@ -120,6 +162,11 @@ mod tests {
         populate_for_write(&mut fresh);
         assert!(fresh.iter().all(|&x| x == 0.0));
         populate_for_write::<u8>(&mut []);
+        // Above HUGE_ARRAY (and not 2 MiB aligned at either end): advised, then populated.
+        let mut large: Vec<u32> = (0..(HUGE_ARRAY / 4 + 300_001) as u32).collect();
+        advise_huge_pages(&mut large[1..]);
+        populate_for_write(&mut large[1..]);
+        assert!(large.iter().enumerate().all(|(i, &x)| x == i as u32));
     }
 
     #[test]

@@ -36,6 +36,7 @@ pub fn row_offsets(n: usize, len: impl Fn(usize) -> usize + Sync) -> Vec<usize> 
         Some(start)
     });
     let mut offsets = vec![0usize; n + 1];
+    crate::engine::memory::advise_huge_pages(&mut offsets);
     offsets[1..]
         .par_chunks_mut(BLOCK)
         .zip(block_bases.collect::<Vec<_>>())

@@ -24,7 +24,7 @@
 use rayon::prelude::*;
 
 use super::SurfaceMesh;
-use crate::engine::memory::{collect_populated, populate_for_write};
+use crate::engine::memory::{advise_huge_pages, collect_populated, populate_for_write};
 use crate::engine::parallel::{CellLayers, split_rows_mut};
 use crate::engine::status::VertexStatus;
 
@@ -387,6 +387,8 @@ fn concatenate_neighbors(chunks: &[ChunkTopology], vertex_count: usize) -> (Vec<
     }
     let mut offsets = vec![0usize; vertex_count + 1];
     let mut neighbors = vec![0u32; *chunk_starts.last().unwrap()];
+    advise_huge_pages(&mut offsets);
+    advise_huge_pages(&mut neighbors);
     let mut pieces = Vec::with_capacity(chunks.len());
     let mut rest = &mut neighbors[..];
     for c in chunks {
@@ -579,6 +581,7 @@ fn corner_lists<const K: usize, P: Fn(&[u32; K], usize) -> u64 + Sync>(
         .map(|part| {
             let mut counts = vec![0u32; vertex_count];
             // Counted at random: mapped first, not faulted in page by page.
+            advise_huge_pages(&mut counts);
             populate_for_write(&mut counts);
             for f in part {
                 for &v in f {

@@ -16,7 +16,7 @@ use std::mem::MaybeUninit;
 use rayon::prelude::*;
 
 use crate::engine::geometry::{AreaKind, TriangleGeometry};
-use crate::engine::memory::populate_for_write;
+use crate::engine::memory::{advise_huge_pages, populate_for_write};
 use crate::engine::mesh::SurfaceMesh;
 use crate::engine::operators::lane_math::{LANES, Lanes, cross3, dot, select};
 
@@ -99,6 +99,7 @@ pub fn face_terms<const N: usize>(
 ) -> Vec<FaceTerms> {
     let (positions, faces) = (mesh.positions(), mesh.faces());
     let mut terms = Vec::with_capacity(faces.len());
+    advise_huge_pages(terms.spare_capacity_mut());
     terms.spare_capacity_mut()[..faces.len()]
         .par_chunks_mut(FACE_CHUNK)
         .zip(faces.par_chunks(FACE_CHUNK))
