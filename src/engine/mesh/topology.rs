@@ -423,7 +423,8 @@ const FAST_FAN: usize = 16;
 /// vertex visits all of them in one cycle. Writes the vertex to `vertex_out` and `out` and
 /// returns true in that case; returns false otherwise, with the corners as they came and
 /// nothing written but (some) slots, which the general path rewrites. `ring[i]` is corner
-/// `i`'s packed `[next, previous]` vertices.
+/// `i`'s packed `[next, previous]` vertices; `padded`, where the array holds that many, is
+/// the FAST_FAN entries from the ring's first (the ring, then other vertices' entries).
 ///
 /// The vertex's corners (and slots) are rewritten in fan order: corner `t`'s previous vertex
 /// is corner `t - 1`'s next vertex (cyclically), starting at the corner whose previous vertex
@@ -437,6 +438,7 @@ const FAST_FAN: usize = 16;
 fn classify_closed_fan(
     v: u32,
     ring: &[u64],
+    padded: Option<&[u64; FAST_FAN]>,
     vertex_out: &mut VertexOut<'_>,
     out: &mut ChunkTopology,
 ) -> bool {
@@ -444,16 +446,28 @@ fn classify_closed_fan(
     if !(3..=FAST_FAN).contains(&k) {
         return false;
     }
-    let mut next = [0u32; FAST_FAN];
-    let mut prev = [0u32; FAST_FAN];
+    // Each corner's next and previous vertex in FAST_FAN lanes, split from FAST_FAN packed
+    // entries loaded at once: the ring and whatever follows it in the array (`padded`), whose
+    // lanes past `k` are computed on but never read. Storing the k entries one by one and
+    // loading the lanes back as vectors stalled on the loads (a vector load of narrower stores
+    // still in flight cannot be forwarded): a fifth of the classification's samples.
+    let packed: [u64; FAST_FAN] = match padded {
+        Some(window) => *window,
+        None => {
+            let mut window = [0u64; FAST_FAN];
+            for (w, &r) in window.iter_mut().zip(ring) {
+                *w = r;
+            }
+            window
+        }
+    };
+    let next: [u32; FAST_FAN] = std::array::from_fn(|i| unpack_ring(packed[i])[0]);
+    let prev: [u32; FAST_FAN] = std::array::from_fn(|i| unpack_ring(packed[i])[1]);
     // The corners as they come (face order), copied here, in a loop that is not a bare copy
     // (which would compile to a `memcpy` call), for the reordering at the end.
     let mut face_order = [0u32; FAST_FAN];
-    for (i, (&r, &corner)) in ring.iter().zip(vertex_out.corners.iter()).enumerate() {
-        let [n, p] = unpack_ring(r);
-        next[i] = n;
-        prev[i] = p;
-        face_order[i] = corner;
+    for (slot, &corner) in face_order.iter_mut().zip(vertex_out.corners.iter()) {
+        *slot = corner;
     }
     // Rank of each corner's next and previous vertex among the next vertices, and how many
     // next vertices equal each previous one: one pass over the next vertices updates every
@@ -500,7 +514,12 @@ fn classify_closed_fan(
         corner_from[rank_prev[i] as usize] = i as u8;
         link[rank_prev[i] as usize] = rank_next[i] as u8;
     }
-    let mut sorted = [0u32; FAST_FAN];
+    // The sorted neighbours are written straight into the chunk's list (FAST_FAN entries
+    // made room for, the tail cut after the walk), not into a local array copied there after:
+    // that copy's vector loads of the walk's scalar stores stalled like the ones above.
+    let len = out.neighbors.len();
+    out.neighbors.resize(len + FAST_FAN, 0);
+    let sorted = &mut out.neighbors[len..];
     let mut at = 0u8;
     let mut pinched = false;
     let placed = vertex_out
@@ -522,12 +541,9 @@ fn classify_closed_fan(
     if pinched {
         // Back to face order for the general path (which rewrites every slot).
         vertex_out.corners.copy_from_slice(&face_order[..k]);
+        out.neighbors.truncate(len);
         return false;
     }
-    // All FAST_FAN entries, then the tail cut: a fixed-size copy compiles to two vector stores,
-    // where `extend_from_slice(&sorted[..k])` called `memcpy` (a tenth of the classification).
-    let len = out.neighbors.len();
-    out.neighbors.extend_from_slice(&sorted);
     out.neighbors.truncate(len + k);
     out.edges += owned_edges;
     out.neighbor_counts.push(k);
@@ -709,9 +725,14 @@ fn classify_chunk_portable(
             kind,
             status,
         };
+        let padded = chunk
+            .ring
+            .get(range.start..range.start + FAST_FAN)
+            .map(|window| window.try_into().expect("FAST_FAN entries"));
         classify_vertex(
             v as u32,
             &chunk.ring[range],
+            padded,
             &mut uses,
             &mut fans,
             vertex_out,
@@ -728,6 +749,7 @@ fn classify_chunk_portable(
 fn classify_vertex(
     v: u32,
     ring: &[u64],
+    padded: Option<&[u64; FAST_FAN]>,
     uses: &mut Vec<EdgeUse>,
     fans: &mut Vec<u32>,
     mut vertex_out: VertexOut<'_>,
@@ -739,7 +761,7 @@ fn classify_vertex(
         *vertex_out.status = VertexStatus::ISOLATED;
         return;
     }
-    if !classify_closed_fan(v, ring, &mut vertex_out, out) {
+    if !classify_closed_fan(v, ring, padded, &mut vertex_out, out) {
         classify_general(v, ring, uses, fans, &mut vertex_out, out);
     }
 }
@@ -1045,6 +1067,28 @@ mod tests {
     /// in the input's corner order (the fast path's fan order undone), after checking that the
     /// fast path left the corners in fan order.
     fn classify(v: u32, ring: &[u64], fast: bool) -> Classified {
+        if !fast || ring.len() > FAST_FAN {
+            return classify_with(v, ring, None, fast);
+        }
+        // The fast path reads FAST_FAN entries where the array has them: the lanes past the
+        // ring (here other vertices' entries, made up) must not change the result.
+        let mut window = [pack_ring([u32::MAX - 3, v ^ 5]); FAST_FAN];
+        window[..ring.len()].copy_from_slice(ring);
+        let padded = classify_with(v, ring, Some(&window), fast);
+        assert_eq!(
+            padded,
+            classify_with(v, ring, None, fast),
+            "padded and exact rings"
+        );
+        padded
+    }
+
+    fn classify_with(
+        v: u32,
+        ring: &[u64],
+        padded: Option<&[u64; FAST_FAN]>,
+        fast: bool,
+    ) -> Classified {
         let mut slots = vec![[0u16; 2]; ring.len()];
         let mut corners: Vec<u32> = (0..ring.len() as u32).collect();
         let (mut kind, mut status) = (VertexKind::Isolated, VertexStatus::ISOLATED);
@@ -1056,7 +1100,7 @@ mod tests {
             status: &mut status,
         };
         let hit = if fast {
-            classify_closed_fan(v, ring, &mut vertex_out, &mut out)
+            classify_closed_fan(v, ring, padded, &mut vertex_out, &mut out)
         } else {
             let (mut uses, mut fans) = (Vec::new(), Vec::new());
             classify_general(v, ring, &mut uses, &mut fans, &mut vertex_out, &mut out);
