@@ -24,6 +24,7 @@ pub struct CellLayers {
 /// values. Parallel in blocks (each block's sum, a scan of the sums, each block's own scan), so
 /// that a million rows do not wait on one core; `len` is called twice per row.
 pub fn row_offsets(n: usize, len: impl Fn(usize) -> usize + Sync) -> Vec<usize> {
+    use crate::engine::memory;
     use rayon::prelude::*;
     const BLOCK: usize = 1 << 15;
     let block_sums: Vec<usize> = (0..n.div_ceil(BLOCK))
@@ -35,20 +36,27 @@ pub fn row_offsets(n: usize, len: impl Fn(usize) -> usize + Sync) -> Vec<usize> 
         *base += sum;
         Some(start)
     });
-    let mut offsets = vec![0usize; n + 1];
-    crate::engine::memory::advise_huge_pages(&mut offsets);
+    // Unfilled, not zeroed (glibc would clear reused heap memory with a serial `memset`):
+    // offsets[0] and each block's offsets are written below.
+    let mut offsets = memory::unfilled::<usize>(n + 1);
+    memory::advise_huge_pages(&mut offsets);
+    offsets[0].write(0);
+    let block_bases: Vec<usize> = block_bases.collect();
+    assert_eq!(block_bases.len(), n.div_ceil(BLOCK), "a base per block");
     offsets[1..]
         .par_chunks_mut(BLOCK)
-        .zip(block_bases.collect::<Vec<_>>())
+        .zip(block_bases)
         .enumerate()
         .for_each(|(b, (out, mut at))| {
-            crate::engine::memory::populate_for_write(out);
+            memory::populate_for_write(out);
             for (k, o) in out.iter_mut().enumerate() {
                 at += len(b * BLOCK + k);
-                *o = at;
+                o.write(at);
             }
         });
-    offsets
+    // SAFETY: offsets[0] and every block (one per base, asserted; the blocks cover
+    // offsets[1..]) were written.
+    unsafe { memory::assume_filled(offsets) }
 }
 
 /// Splits `data`, laid out as consecutive rows with `offsets[r]..offsets[r + 1]` the range of row

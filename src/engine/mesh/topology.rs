@@ -24,7 +24,9 @@
 use rayon::prelude::*;
 
 use super::SurfaceMesh;
-use crate::engine::memory::{advise_huge_pages, collect_populated, populate_for_write};
+use crate::engine::memory::{
+    advise_huge_pages, assume_filled, collect_populated, populate_for_write, unfilled,
+};
 use crate::engine::parallel::{CellLayers, split_rows_mut};
 use crate::engine::status::VertexStatus;
 
@@ -385,10 +387,13 @@ fn concatenate_neighbors(chunks: &[ChunkTopology], vertex_count: usize) -> (Vec<
     for c in chunks {
         chunk_starts.push(chunk_starts.last().unwrap() + c.neighbors.len());
     }
-    let mut offsets = vec![0usize; vertex_count + 1];
-    let mut neighbors = vec![0u32; *chunk_starts.last().unwrap()];
+    // Unfilled, not zeroed: glibc would clear reused heap memory with a serial `memset`, and
+    // the chunks below write every entry (the counts are asserted).
+    let mut offsets = unfilled::<usize>(vertex_count + 1);
+    let mut neighbors = unfilled::<u32>(*chunk_starts.last().unwrap());
     advise_huge_pages(&mut offsets);
     advise_huge_pages(&mut neighbors);
+    offsets[0].write(0);
     let mut pieces = Vec::with_capacity(chunks.len());
     let mut rest = &mut neighbors[..];
     for c in chunks {
@@ -396,22 +401,36 @@ fn concatenate_neighbors(chunks: &[ChunkTopology], vertex_count: usize) -> (Vec<
         pieces.push(piece);
         rest = tail;
     }
+    assert_eq!(
+        chunks.len(),
+        vertex_count.div_ceil(VERTEX_CHUNK),
+        "one chunk per VERTEX_CHUNK vertices"
+    );
     offsets[1..]
         .par_chunks_mut(VERTEX_CHUNK)
         .zip(pieces)
         .zip(chunks)
         .zip(&chunk_starts)
         .for_each(|(((offsets, piece), chunk), &start)| {
+            assert_eq!(
+                offsets.len(),
+                chunk.neighbor_counts.len(),
+                "a count per vertex"
+            );
             populate_for_write(offsets);
             populate_for_write(piece);
             let mut last = start;
             for (o, &n) in offsets.iter_mut().zip(&chunk.neighbor_counts) {
                 last += n;
-                *o = last;
+                o.write(last);
             }
-            piece.copy_from_slice(&chunk.neighbors);
+            for (to, &from) in piece.iter_mut().zip(&chunk.neighbors) {
+                to.write(from);
+            }
         });
-    (offsets, neighbors)
+    // SAFETY: offsets[0] and every chunk's offsets (one per vertex, asserted) and neighbours
+    // (each piece is its chunk's length) were written, and the chunks cover both arrays.
+    unsafe { (assume_filled(offsets), assume_filled(neighbors)) }
 }
 
 /// Largest fan the fast path handles (on the stack); larger fans take the general path.
