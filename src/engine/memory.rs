@@ -1,7 +1,7 @@
 //! Fresh memory, mapped ahead of the writes that fill it.
 //!
 //! A large new array (the curvature pass's outputs, `L`, the face terms, the topology: about
-//! 470 MB for a million vertices) comes from the allocator as address space; the kernel maps
+//! 470 MB for a million vertices, by the arrays' sizes) comes from the allocator as address space; the kernel maps
 //! each 4 KiB page at its first write, one page fault each. On this project's VMs a fault
 //! costs about 2.6 us (measured: 256 MiB written page by page in 170 ms, of which the writes
 //! themselves take 18 ms), and a full set at 1M took 78,500 of them. Two hints cut that cost:

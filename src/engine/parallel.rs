@@ -39,7 +39,6 @@ pub fn row_offsets(n: usize, len: impl Fn(usize) -> usize + Sync) -> Vec<usize> 
     // Unfilled, not zeroed (glibc would clear reused heap memory with a serial `memset`):
     // offsets[0] and each block's offsets are written below.
     let mut offsets = memory::unfilled::<usize>(n + 1);
-    memory::advise_huge_pages(&mut offsets);
     offsets[0].write(0);
     let block_bases: Vec<usize> = block_bases.collect();
     assert_eq!(block_bases.len(), n.div_ceil(BLOCK), "a base per block");

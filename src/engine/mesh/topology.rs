@@ -391,8 +391,6 @@ fn concatenate_neighbors(chunks: &[ChunkTopology], vertex_count: usize) -> (Vec<
     // the chunks below write every entry (the counts are asserted).
     let mut offsets = unfilled::<usize>(vertex_count + 1);
     let mut neighbors = unfilled::<u32>(*chunk_starts.last().unwrap());
-    advise_huge_pages(&mut offsets);
-    advise_huge_pages(&mut neighbors);
     offsets[0].write(0);
     let mut pieces = Vec::with_capacity(chunks.len());
     let mut rest = &mut neighbors[..];

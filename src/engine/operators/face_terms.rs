@@ -16,7 +16,7 @@ use std::mem::MaybeUninit;
 use rayon::prelude::*;
 
 use crate::engine::geometry::{AreaKind, TriangleGeometry};
-use crate::engine::memory::{advise_huge_pages, populate_for_write};
+use crate::engine::memory::{assume_filled, populate_for_write, unfilled};
 use crate::engine::mesh::SurfaceMesh;
 use crate::engine::operators::lane_math::{LANES, Lanes, cross3, dot, select};
 
@@ -98,18 +98,16 @@ pub fn face_terms<const N: usize>(
     degenerate_tolerance: f64,
 ) -> Vec<FaceTerms> {
     let (positions, faces) = (mesh.positions(), mesh.faces());
-    let mut terms = Vec::with_capacity(faces.len());
-    advise_huge_pages(terms.spare_capacity_mut());
-    terms.spare_capacity_mut()[..faces.len()]
+    let mut terms = unfilled(faces.len());
+    terms
         .par_chunks_mut(FACE_CHUNK)
         .zip(faces.par_chunks(FACE_CHUNK))
         .for_each(|(out, faces)| {
             populate_for_write(out);
             fill_terms(faces, positions, degenerate_tolerance, out)
         });
-    // SAFETY: `fill_terms` wrote every one of the first `faces.len()` elements.
-    unsafe { terms.set_len(faces.len()) };
-    terms
+    // SAFETY: `fill_terms` wrote every element of each chunk, and the chunks cover `terms`.
+    unsafe { assume_filled(terms) }
 }
 
 /// The terms of `faces` into `out` (same length), four faces at a time.
