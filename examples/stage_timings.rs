@@ -26,9 +26,6 @@ use std::sync::atomic::Ordering::Relaxed;
 use std::time::{Duration, Instant};
 
 use beltrami::engine::TriMesh;
-use beltrami::engine::io::gltf::read_gltf;
-use beltrami::engine::io::sniff::{read_mesh, sniff};
-use beltrami::engine::io::{MeshFormat, ReadLimits};
 use beltrami::engine::mesh::weld::weld;
 use beltrami::engine::mesh::{Topology, WeldMode};
 use beltrami::engine::operators::curvature::{
@@ -40,6 +37,10 @@ use beltrami::engine::operators::laplacian::{cotan_laplacian, laplacian_pattern}
 use beltrami::engine::operators::summary::mesh_summary;
 use beltrami::engine::shapes::octahedron_sphere;
 use beltrami::engine::{AnalysisParams, analyze_curvature};
+use beltrami::formats::gltf::read_gltf;
+use beltrami::formats::read_mesh;
+use beltrami::formats::sniff::sniff;
+use beltrami::formats::{MeshFormat, ReadLimits};
 use beltrami::service::http::negotiate::job_params;
 use beltrami::service::jobs::compute::{
     JobControl, JobInput, JobParams, Representation, compute, render,

@@ -15,12 +15,12 @@ use std::time::{Duration, Instant};
 use clap::{Parser, Subcommand, ValueEnum};
 
 use crate::engine::geometry::AreaKind;
-use crate::engine::io::{FieldLimits, MeshFormat, ReadLimits, sniff};
 use crate::engine::mesh::WeldMode;
 use crate::engine::shapes;
 use crate::engine::smoothing::{SmoothParams, WeightParams};
 use crate::formats::Quantity;
 use crate::formats::json::write_curvature_json;
+use crate::formats::{FieldLimits, MeshFormat, ReadLimits, sniff};
 use crate::service::http::negotiate::smooth_params;
 use crate::service::jobs::compute::{
     CurvatureJobParams, Failure, JobControl, JobInput, JobLimits, JobOutput, JobParams,
@@ -94,10 +94,10 @@ impl MeshLimitArgs {
 #[derive(clap::Args, Debug, Clone, Copy)]
 pub struct FieldLimitArgs {
     /// Most samples (pixels or voxels) of a PNG or `.npy` field.
-    #[arg(long, default_value_t = crate::engine::io::DEFAULT_MAX_FIELD_SAMPLES)]
+    #[arg(long, default_value_t = crate::formats::DEFAULT_MAX_FIELD_SAMPLES)]
     pub max_field_samples: usize,
     /// Most values (samples times channels) of a PNG or `.npy` field.
-    #[arg(long, default_value_t = crate::engine::io::DEFAULT_MAX_FIELD_VALUES)]
+    #[arg(long, default_value_t = crate::formats::DEFAULT_MAX_FIELD_VALUES)]
     pub max_field_values: usize,
 }
 

@@ -6,13 +6,13 @@
 //! - [`operators`]: the paper's per-vertex operators and the sparse `L` and `M`;
 //! - [`analysis`]: the whole curvature pipeline for one mesh;
 //! - [`nd`]: section 7, complexes in R^n (2- and 3-manifolds), grids and field flows;
-//! - [`shapes`]: analytic test surfaces;
-//! - [`io`]: bytes in, meshes out.
+//! - [`shapes`]: analytic test surfaces.
+//!
+//! Bytes in and out (every file format) are [`crate::formats`]'s.
 
 pub mod analysis;
 pub mod error;
 pub mod geometry;
-pub mod io;
 pub mod linalg;
 pub mod memory;
 pub mod mesh;

@@ -38,10 +38,10 @@ pub struct ServiceConfig {
     #[arg(long, env = "BELTRAMI_MAX_FACES", default_value_t = 40_000_000)]
     pub max_faces: usize,
     /// Most samples (pixels or voxels) of one PNG or `.npy` field, read from its header.
-    #[arg(long, env = "BELTRAMI_MAX_FIELD_SAMPLES", default_value_t = crate::engine::io::DEFAULT_MAX_FIELD_SAMPLES)]
+    #[arg(long, env = "BELTRAMI_MAX_FIELD_SAMPLES", default_value_t = crate::formats::DEFAULT_MAX_FIELD_SAMPLES)]
     pub max_field_samples: usize,
     /// Most values (samples times channels) of one PNG or `.npy` field, read from its header.
-    #[arg(long, env = "BELTRAMI_MAX_FIELD_VALUES", default_value_t = crate::engine::io::DEFAULT_MAX_FIELD_VALUES)]
+    #[arg(long, env = "BELTRAMI_MAX_FIELD_VALUES", default_value_t = crate::formats::DEFAULT_MAX_FIELD_VALUES)]
     pub max_field_values: usize,
     /// How long a finished job and its result are kept (seconds); then its id answers 410.
     #[arg(long, env = "BELTRAMI_JOB_RETENTION_S", default_value_t = 3600)]
@@ -87,8 +87,8 @@ impl Default for ServiceConfig {
             body_limit_bytes: 256 * 1024 * 1024,
             max_vertices: 20_000_000,
             max_faces: 40_000_000,
-            max_field_samples: crate::engine::io::DEFAULT_MAX_FIELD_SAMPLES,
-            max_field_values: crate::engine::io::DEFAULT_MAX_FIELD_VALUES,
+            max_field_samples: crate::formats::DEFAULT_MAX_FIELD_SAMPLES,
+            max_field_values: crate::formats::DEFAULT_MAX_FIELD_VALUES,
             job_retention_s: 3600,
             result_memory_bytes: 4 * 1024 * 1024 * 1024,
             shutdown_grace_s: 30,
@@ -119,8 +119,8 @@ impl ServiceConfig {
     pub fn body_read_timeout(&self) -> Duration {
         Duration::from_secs(self.body_read_timeout_s.max(1))
     }
-    pub fn read_limits(&self) -> crate::engine::io::ReadLimits {
-        crate::engine::io::ReadLimits {
+    pub fn read_limits(&self) -> crate::formats::ReadLimits {
+        crate::formats::ReadLimits {
             max_vertices: self.max_vertices,
             max_triangles: self.max_faces,
         }
@@ -129,7 +129,7 @@ impl ServiceConfig {
     pub fn job_limits(&self) -> crate::service::jobs::compute::JobLimits {
         crate::service::jobs::compute::JobLimits {
             read: self.read_limits(),
-            field: crate::engine::io::FieldLimits {
+            field: crate::formats::FieldLimits {
                 max_samples: self.max_field_samples,
                 max_values: self.max_field_values,
             },

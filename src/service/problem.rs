@@ -30,7 +30,7 @@ use serde::Serialize;
 use serde_json::{Map, Value, json};
 
 use crate::engine::MeshError;
-use crate::engine::io::{Location, ReadError, ReadErrorKind};
+use crate::formats::{Location, ReadError, ReadErrorKind};
 
 /// The media type of every error body.
 pub const PROBLEM_JSON: &str = "application/problem+json";
@@ -286,7 +286,7 @@ pub struct ProblemSchema {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::engine::io::MeshFormat;
+    use crate::formats::MeshFormat;
 
     #[test]
     fn read_errors_map_to_statuses_and_locations() {

@@ -187,7 +187,7 @@ fn limit_flags_bound_the_input() {
     assert_eq!(json["vertex_count"], 4);
 
     // Field limits on field-smooth, from the PNG header: 12 x 16 grey is 192 samples.
-    use beltrami::engine::io::png::{PngLayout, write_png};
+    use beltrami::formats::png::{PngLayout, write_png};
     let layout = PngLayout::new(12, 16, 1, 8);
     let values: Vec<f64> = (0..layout.sample_count())
         .map(|i| (i % 256) as f64)
@@ -290,10 +290,10 @@ fn every_input_format_and_output_format_from_the_extension() {
 
 #[test]
 fn smooth_writes_the_requested_format_and_matches_the_library() {
-    use beltrami::engine::io::{MeshFormat, ReadLimits, sniff};
     use beltrami::engine::mesh::Topology;
     use beltrami::engine::shapes::{cube, with_normal_noise};
     use beltrami::engine::smoothing::{SmoothMethod, SmoothParams, smooth_surface};
+    use beltrami::formats::{MeshFormat, ReadLimits};
     let noisy = with_normal_noise(&cube(8, 0.5), 0.02, 3);
     let input = scratch("noisy_cube.obj");
     let mut bytes = Vec::new();
@@ -314,7 +314,7 @@ fn smooth_writes_the_requested_format_and_matches_the_library() {
         &output,
     );
     assert_success(&out);
-    let written = sniff::read_mesh(
+    let written = beltrami::formats::read_mesh(
         &std::fs::read(&output).unwrap(),
         MeshFormat::Off,
         &ReadLimits::default(),
@@ -346,9 +346,9 @@ fn smooth_writes_the_requested_format_and_matches_the_library() {
 
 #[test]
 fn field_smooth_keeps_the_png_layout_and_converts_or_refuses_another_extension() {
-    use beltrami::engine::io::FieldLimits;
-    use beltrami::engine::io::npy::{Dtype, Layout, read_npy, write_npy};
-    use beltrami::engine::io::png::{PngLayout, read_png, write_png};
+    use beltrami::formats::FieldLimits;
+    use beltrami::formats::npy::{Dtype, Layout, read_npy, write_npy};
+    use beltrami::formats::png::{PngLayout, read_png, write_png};
     let layout = PngLayout::new(12, 16, 2, 16);
     let values: Vec<f64> = (0..layout.sample_count())
         .map(|i| ((i * 7919) % 65536) as f64)

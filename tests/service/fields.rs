@@ -3,9 +3,9 @@
 //! and the problems for unusable uploads.
 
 use super::*;
-use beltrami::engine::io::FieldLimits;
-use beltrami::engine::io::npy::{Dtype, Layout, read_npy, write_npy};
-use beltrami::engine::io::png::{PngLayout, read_png, write_png};
+use beltrami::formats::FieldLimits;
+use beltrami::formats::npy::{Dtype, Layout, read_npy, write_npy};
+use beltrami::formats::png::{PngLayout, read_png, write_png};
 
 /// A deterministic pseudo-random number in [-1, 1).
 fn noise(i: usize, seed: u64) -> f64 {

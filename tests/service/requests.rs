@@ -2,7 +2,7 @@
 //! query string.
 
 use super::*;
-use beltrami::engine::io::npy::{Dtype, write_npy};
+use beltrami::formats::npy::{Dtype, write_npy};
 
 /// A 6 x 7 float64 `.npy` image.
 fn npy_image() -> Vec<u8> {

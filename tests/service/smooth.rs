@@ -2,9 +2,9 @@
 //! route, and the problems for bad parameters and unusable meshes.
 
 use super::*;
-use beltrami::engine::io::{MeshFormat, ReadLimits, sniff};
 use beltrami::engine::shapes::{cube, octahedron_sphere, with_normal_noise};
 use beltrami::formats::obj::write_obj;
+use beltrami::formats::{MeshFormat, ReadLimits};
 
 /// A noisy unit sphere (1026 vertices) as OBJ.
 fn noisy_sphere_obj() -> Vec<u8> {
@@ -24,7 +24,7 @@ fn rms_radius_error(p: &[[f64; 3]]) -> f64 {
 }
 
 fn read_back(bytes: &[u8], format: MeshFormat) -> Vec<[f64; 3]> {
-    sniff::read_mesh(bytes, format, &ReadLimits::default())
+    beltrami::formats::read_mesh(bytes, format, &ReadLimits::default())
         .unwrap()
         .positions
 }
@@ -71,17 +71,14 @@ async fn smoothing_returns_every_mesh_format_closer_to_the_sphere() {
         let bytes = r.bytes().await.unwrap();
         let positions = match format {
             MeshFormat::Json => {
-                beltrami::formats::json_mesh::read_json_mesh(&bytes, &ReadLimits::default())
+                beltrami::formats::json::mesh::read_json_mesh(&bytes, &ReadLimits::default())
                     .unwrap()
                     .positions
             }
             MeshFormat::Glb => {
-                let meshes = beltrami::engine::io::gltf::read_gltf(
-                    &bytes,
-                    &|_| None,
-                    &ReadLimits::default(),
-                )
-                .unwrap();
+                let meshes =
+                    beltrami::formats::gltf::read_gltf(&bytes, &|_| None, &ReadLimits::default())
+                        .unwrap();
                 meshes.meshes[0].mesh.positions.clone()
             }
             f => read_back(&bytes, f),
@@ -110,7 +107,7 @@ async fn gltf_in_gltf_out_and_the_job_route() {
     let bytes = r.bytes().await.unwrap();
     assert_eq!(&bytes[..4], b"glTF");
     let meshes =
-        beltrami::engine::io::gltf::read_gltf(&bytes, &|_| None, &ReadLimits::default()).unwrap();
+        beltrami::formats::gltf::read_gltf(&bytes, &|_| None, &ReadLimits::default()).unwrap();
     assert_eq!(meshes.meshes[0].name.as_deref(), Some("octa"));
     assert_eq!(meshes.meshes[0].mesh.positions.len(), 6);
     // A glTF result is only GLB.

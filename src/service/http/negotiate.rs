@@ -8,8 +8,6 @@ use axum::extract::Query;
 use axum::http::{HeaderMap, StatusCode, Uri, header};
 
 use crate::engine::geometry::AreaKind;
-use crate::engine::io::MeshFormat;
-use crate::engine::io::npy::Layout;
 use crate::engine::linalg::cg::CgParams;
 use crate::engine::mesh::WeldMode;
 use crate::engine::nd::{
@@ -17,7 +15,9 @@ use crate::engine::nd::{
     ValueScale,
 };
 use crate::engine::smoothing::{MeshSolver, Mollifier, SmoothMethod, SmoothParams};
+use crate::formats::MeshFormat;
 use crate::formats::Quantity;
+use crate::formats::npy::Layout;
 use crate::service::jobs::complexes::complex_not_acceptable;
 use crate::service::jobs::compute::{CurvatureJobParams, Representation};
 use crate::service::jobs::fields::{

@@ -20,7 +20,7 @@ use super::negotiate::{
     choose_smooth_representation, field_curvature_params, field_smooth_params, job_params,
     preferences, query_parameters, smooth_params, unrecognised,
 };
-use crate::engine::io::{MeshFormat, sniff::sniff};
+use crate::formats::{MeshFormat, sniff::sniff};
 use crate::service::jobs::compute::{
     JobInput, JobOutput, JobParams, Representation, Resources, render,
 };

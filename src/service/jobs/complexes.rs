@@ -3,7 +3,7 @@
 //! that has `tets` instead of `faces` (a 3-manifold in R^n, n >= 3), is computed by the nD
 //! engine ([`crate::engine::nd`], section 7) through the field jobs' own code
 //! ([`super::fields`]), and answered in the mesh routes' terms. Triangles in R^3 keep the
-//! mesh path. The body is parsed once ([`crate::formats::json_mesh::read_json_complex`]).
+//! mesh path. The body is parsed once ([`crate::formats::json::mesh::read_json_complex`]).
 //!
 //! **Curvature** (JSON, or `.npz` with one array per field: `(V,)`, or `(V, n)` for vectors;
 //! GLB cannot hold points in R^n or tetrahedra, so it is a 406): the document
@@ -55,7 +55,6 @@ use axum::http::StatusCode;
 use serde_json::{Map, Value, json};
 
 use crate::engine::geometry::AreaKind;
-use crate::engine::io::ReadLimits;
 use crate::engine::mesh::{TopologyCounts, WeldMode};
 use crate::engine::nd::{
     AnyComplex, ComplexSummary, FlowMethod, FlowParams, LinearSolver, OperatorUpdate,
@@ -65,8 +64,9 @@ use crate::engine::operators::ring::RingParams;
 use crate::engine::smoothing::{MeshSolver, SmoothMethod, WeightParams};
 use crate::engine::status::VertexStatus;
 use crate::formats::Quantity;
+use crate::formats::ReadLimits;
+use crate::formats::json::mesh::{Cells, JsonComplex};
 use crate::formats::json::status_counts_json;
-use crate::formats::json_mesh::{Cells, JsonComplex};
 use crate::formats::npz::{NpzArray, write_arrays_npz};
 use crate::service::problem::Problem;
 
@@ -666,7 +666,7 @@ pub fn render_complex_smooth(
     representation: Representation,
 ) -> Result<Vec<u8>, Problem> {
     match representation {
-        Representation::Json | Representation::Mesh(crate::engine::io::MeshFormat::Json) => {
+        Representation::Json | Representation::Mesh(crate::formats::MeshFormat::Json) => {
             render_field(output, Representation::Json)
         }
         _ => Err(complex_not_acceptable(true)),

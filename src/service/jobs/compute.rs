@@ -16,15 +16,15 @@ use axum::body::Bytes;
 use serde_json::{Map, Value, json};
 
 use crate::engine::geometry::AreaKind;
-use crate::engine::io::gltf::{GltfMeshes, read_gltf};
-use crate::engine::io::{FieldLimits, MeshFormat, ReadError, ReadLimits, ReadMesh, sniff};
 use crate::engine::mesh::WeldMode;
 use crate::engine::{AnalysisParams, CurvatureAnalysis, TriMesh, analyze_curvature};
 use crate::formats::Quantity;
+use crate::formats::gltf::{GltfMeshes, read_gltf};
 use crate::formats::gltf::{augment_gltf, mesh_to_glb, quantity_attribute, quantity_color};
+use crate::formats::json::mesh::{JsonComplex, read_json_complex};
 use crate::formats::json::{push_value, summary_json, write_curvature_json};
-use crate::formats::json_mesh::{JsonComplex, read_json_complex};
 use crate::formats::npz::{write_curvature_npz, write_meshes_npz};
+use crate::formats::{FieldLimits, MeshFormat, ReadError, ReadLimits, ReadMesh};
 use crate::service::jobs::complexes::{
     ComplexCurvature, compute_complex_curvature, render_complex_curvature, render_complex_smooth,
 };
@@ -314,7 +314,7 @@ pub(crate) fn read_mesh_upload(
             .map_err(read_error)?
             .into_surface_mesh()
             .map_or_else(MeshUpload::Complex, MeshUpload::Mesh)),
-        _ => sniff::read_mesh(&input.body, format, limits)
+        _ => crate::formats::read_mesh(&input.body, format, limits)
             .map(MeshUpload::Mesh)
             .map_err(read_error),
     }

@@ -4,7 +4,7 @@
 //!
 //! - Smoothing comes back in the input's format: PNG of the same size, colour type and bit
 //!   depth (values rounded and clamped, `tRNS` kept, a palette as RGB(A):
-//!   [`crate::engine::io::png`]); `.npy` of the same shape and dtype; a JSON complex with the
+//!   [`crate::formats::png`]); `.npy` of the same shape and dtype; a JSON complex with the
 //!   new coordinates (the cells unchanged).
 //! - PNG and `.npy` sizes are checked against [`JobLimits::field`] from the header, JSON
 //!   complexes against [`JobLimits::read`].
@@ -21,9 +21,6 @@ use std::io::{Cursor, Write};
 use axum::http::StatusCode;
 use serde_json::{Value, json};
 
-use crate::engine::io::npy::{Dtype, GridShape, Layout, NpyError, read_npy, write_npy};
-use crate::engine::io::png::{PngError, PngLayout, read_png, write_png};
-use crate::engine::io::{FieldTooLarge, ReadLimits};
 use crate::engine::mesh::Topology;
 use crate::engine::nd::{
     AnyComplex, Cells, ComplexError, ComplexLimits, FieldError, FlowControl, FlowParams,
@@ -33,7 +30,10 @@ use crate::engine::nd::{
 };
 use crate::engine::operators::ring::RingParams;
 use crate::engine::status::VertexStatus;
-use crate::formats::json_mesh::{JsonComplex, read_json_complex};
+use crate::formats::json::mesh::{JsonComplex, read_json_complex};
+use crate::formats::npy::{Dtype, GridShape, Layout, NpyError, read_npy, write_npy};
+use crate::formats::png::{PngError, PngLayout, read_png, write_png};
+use crate::formats::{FieldTooLarge, ReadLimits};
 use crate::service::problem::Problem;
 
 use super::compute::{Failure, JobControl, JobInput, JobLimits, Representation};

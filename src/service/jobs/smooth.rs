@@ -13,15 +13,15 @@ use axum::body::Bytes;
 use axum::http::StatusCode;
 
 use crate::engine::TriMesh;
-use crate::engine::io::gltf::GltfMeshes;
-use crate::engine::io::{MeshFormat, ReadLimits, ReadMesh};
 use crate::engine::mesh::Topology;
 use crate::engine::mesh::weld::{WeldMode, weld};
 use crate::engine::smoothing::{
     FlowControl, SmoothError, SmoothParams, SmoothReport, smooth_surface,
 };
-use crate::formats::gltf_positions::{GltfPositionsParams, rewrite_gltf_positions};
-use crate::formats::mesh_out::{MeshWriteError, write_mesh};
+use crate::formats::gltf::GltfMeshes;
+use crate::formats::gltf::positions::{GltfPositionsParams, rewrite_gltf_positions};
+use crate::formats::{MeshFormat, ReadLimits, ReadMesh};
+use crate::formats::{MeshWriteError, write_mesh};
 use crate::service::problem::Problem;
 
 use super::complexes::compute_complex_smooth;

@@ -1,7 +1,7 @@
 use serde_json::json;
 
-use super::test_docs::{DocBuilder, SQUARE, no_resources, square_doc};
 use super::*;
+use crate::formats::gltf::test_docs::{DocBuilder, SQUARE, no_resources, square_doc};
 
 fn read(bytes: &[u8]) -> Result<GltfMeshes, ReadError> {
     read_gltf(bytes, &no_resources, &ReadLimits::default())
@@ -404,7 +404,11 @@ fn accessor_ranges_are_checked() {
     let glb_ok = b.glb();
     b.doc["buffers"] = json!([{"byteLength": 1000}]);
     let json_bytes = serde_json::to_vec(&b.doc).unwrap();
-    let e = read(&test_docs::glb_bytes(&json_bytes, &b.bin)).unwrap_err();
+    let e = read(&crate::formats::gltf::test_docs::glb_bytes(
+        &json_bytes,
+        &b.bin,
+    ))
+    .unwrap_err();
     assert!(e.message.contains("byteLength 1000"), "{}", e.message);
     assert!(read(&glb_ok).is_ok());
 }

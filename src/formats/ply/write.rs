@@ -1,14 +1,12 @@
 //! Writes a triangle mesh as PLY: the `vertex` element (`double x, y, z`) in vertex order and
 //! the `face` element (`list uchar uint vertex_indices`) in face order, binary little endian
 //! or ASCII (shortest round-trip numbers). Both read back bit for bit with
-//! [`crate::engine::io::ply::read_ply`]. Other vertex properties of a PLY input (normals,
+//! [`crate::formats::ply::read_ply`]. Other vertex properties of a PLY input (normals,
 //! colours) are not written: the reader keeps none of them.
 
 use std::io::Write;
 
-use crate::formats::mesh_out::{
-    FLUSH_AT, MeshWriteError, Precision, check_mesh, push_f64, push_u64,
-};
+use crate::formats::write::{FLUSH_AT, MeshWriteError, Precision, check_mesh, push_f64, push_u64};
 
 /// The PLY payload encoding.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -94,8 +92,8 @@ pub fn write_ply<W: Write>(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::engine::io::ReadLimits;
-    use crate::engine::io::ply::read_ply;
+    use crate::formats::ReadLimits;
+    use crate::formats::ply::read_ply;
 
     #[test]
     fn ascii_and_binary_read_back_bit_for_bit() {

@@ -22,8 +22,8 @@
 //! one another. Keywords are case-insensitive; tokens are separated by any whitespace, so the
 //! line layout is free. Errors carry the 1-based line (`Location::Line`) and name the facet.
 
-use super::{Location, MeshFormat, ReadError, ReadErrorKind, ReadLimits, ReadMesh};
-use crate::engine::io::text::quote;
+use crate::formats::read::{Location, MeshFormat, ReadError, ReadErrorKind, ReadLimits, ReadMesh};
+use crate::formats::text::quote;
 
 /// Reads a binary or ASCII STL file held in memory; see the module docs.
 pub fn read_stl(bytes: &[u8], limits: &ReadLimits) -> Result<ReadMesh, ReadError> {
@@ -332,8 +332,8 @@ fn read_numbers(tokens: &mut Tokens<'_>, what: &str, after: &str) -> Result<[f64
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::engine::io::test_support::mutate;
     use crate::engine::shapes::SplitMix64;
+    use crate::formats::test_support::mutate;
 
     const LIMITS: ReadLimits = ReadLimits {
         max_vertices: 50_000_000,

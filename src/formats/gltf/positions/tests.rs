@@ -1,10 +1,10 @@
 use serde_json::json;
 
 use super::*;
-use crate::engine::io::ReadLimits;
-use crate::engine::io::gltf::container::split_container;
-use crate::engine::io::gltf::read_gltf;
-use crate::engine::io::gltf::test_docs::{DocBuilder, SQUARE, no_resources, square_doc};
+use crate::formats::ReadLimits;
+use crate::formats::gltf::container::split_container;
+use crate::formats::gltf::read_gltf;
+use crate::formats::gltf::test_docs::{DocBuilder, SQUARE, no_resources, square_doc};
 
 pub(crate) fn read(bytes: &[u8]) -> GltfMeshes {
     read_gltf(bytes, &no_resources, &ReadLimits::default()).unwrap()
@@ -701,7 +701,7 @@ pub(crate) type SampleOutput = (
 );
 
 pub(crate) fn rewritten_samples() -> Option<Vec<SampleOutput>> {
-    use crate::engine::io::gltf::tests::{sample_dir, samples, sibling_resources};
+    use crate::formats::gltf::read::tests::{sample_dir, samples, sibling_resources};
     let dir = sample_dir()?;
     let mut out = Vec::new();
     for path in samples(&dir) {

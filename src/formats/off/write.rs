@@ -1,13 +1,11 @@
 //! Writes a triangle mesh as OFF: `OFF`, the counts `V F 0`, the vertex lines in vertex order
 //! (shortest round-trip numbers), then `3 i j k` face lines in face order (0-based). Reads back
-//! bit for bit with [`crate::engine::io::off::read_off`]. Polygons that the reader
+//! bit for bit with [`crate::formats::off::read_off`]. Polygons that the reader
 //! fan-triangulated come back as their triangles; colours of a `COFF` input are not written.
 
 use std::io::Write;
 
-use crate::formats::mesh_out::{
-    FLUSH_AT, MeshWriteError, Precision, check_mesh, push_f64, push_u64,
-};
+use crate::formats::write::{FLUSH_AT, MeshWriteError, Precision, check_mesh, push_f64, push_u64};
 
 /// Writes `positions` and `triangles` as OFF; see the module docs and
 /// [`crate::formats::mesh_out`] for the shared rules.

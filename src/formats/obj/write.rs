@@ -7,9 +7,7 @@
 use std::io::Write;
 
 use crate::engine::TriMesh;
-use crate::formats::mesh_out::{
-    FLUSH_AT, MeshWriteError, Precision, check_mesh, push_f64, push_u64,
-};
+use crate::formats::write::{FLUSH_AT, MeshWriteError, Precision, check_mesh, push_f64, push_u64};
 
 /// Writes a validated mesh (used by `beltrami generate`).
 pub fn write_obj<W: Write>(w: &mut W, mesh: &TriMesh) -> std::io::Result<()> {

@@ -1,7 +1,7 @@
 //! A strict, bounded PLY reader (ASCII, `binary_little_endian`, `binary_big_endian`): bytes in,
 //! triangle arrays out.
 //!
-//! Output conventions (as for every reader in [`crate::engine::io`]):
+//! Output conventions (as for every reader in [`crate::formats`]):
 //! - `positions` follows the records of the `vertex` element exactly, unreferenced ones
 //!   included; `x`, `y` and `z` may have any scalar type (`float`, `double`, `int`, `uchar`, ...)
 //!   and are widened to `f64`; every other vertex property (normals, colours, ...) is ignored.
@@ -48,8 +48,8 @@
 
 use hashbrown::HashSet;
 
-use super::{Location, MeshFormat, ReadError, ReadErrorKind, ReadLimits, ReadMesh};
-use crate::engine::io::text::{Records, first_repeat, parse_f64, parse_int, quote, tokens};
+use crate::formats::read::{Location, MeshFormat, ReadError, ReadErrorKind, ReadLimits, ReadMesh};
+use crate::formats::text::{Records, first_repeat, parse_f64, parse_int, quote, tokens};
 
 /// Most bytes of a header, from `ply` to the end of the `end_header` line (module docs).
 pub const MAX_HEADER_BYTES: usize = 64 * 1024;
@@ -881,8 +881,8 @@ fn read_ascii(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::engine::io::test_support::mutate;
     use crate::engine::shapes::SplitMix64;
+    use crate::formats::test_support::mutate;
 
     const LIMITS: ReadLimits = ReadLimits {
         max_vertices: 50_000_000,

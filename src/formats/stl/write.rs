@@ -6,7 +6,7 @@
 
 use std::io::Write;
 
-use crate::formats::mesh_out::{FLUSH_AT, MeshWriteError, Precision, check_mesh};
+use crate::formats::write::{FLUSH_AT, MeshWriteError, Precision, check_mesh};
 
 /// The header: not starting with `solid`, so that no reader takes the file for ASCII STL.
 const HEADER: &[u8; 80] =

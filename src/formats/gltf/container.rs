@@ -8,7 +8,7 @@ use std::borrow::Cow;
 
 use base64::Engine as _;
 
-use crate::engine::io::{Location, MeshFormat, ReadError, ReadErrorKind};
+use crate::formats::{Location, MeshFormat, ReadError, ReadErrorKind};
 
 /// The two parts of a glTF asset: the JSON document and, for GLB, the binary chunk.
 #[derive(Debug, Clone, Copy)]

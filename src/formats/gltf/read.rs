@@ -51,10 +51,6 @@
 //! them (`TooLarge`); every used index against the POSITION count (`IndexOutOfRange`, naming
 //! mesh, primitive and index); every position coordinate finite (`NonFinite`).
 
-mod accessor;
-pub mod container;
-#[cfg(test)]
-pub(crate) mod test_docs;
 #[cfg(test)]
 pub(crate) mod tests;
 
@@ -65,10 +61,10 @@ use gltf::json::validation::Checked;
 use hashbrown::HashMap;
 use rayon::prelude::*;
 
-use self::accessor::{Layout, Source};
-use self::container::{error, split_container};
-use crate::engine::io::{MeshFormat, ReadError, ReadErrorKind, ReadLimits, ReadMesh};
 use crate::engine::mesh::MAX_ELEMENTS;
+use crate::formats::gltf::accessor::{Layout, Source};
+use crate::formats::gltf::container::{error, split_container};
+use crate::formats::{MeshFormat, ReadError, ReadErrorKind, ReadLimits, ReadMesh};
 
 /// The extension names of Draco mesh compression.
 const DRACO_EXTENSION: &str = "KHR_draco_mesh_compression";

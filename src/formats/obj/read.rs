@@ -34,7 +34,7 @@
 //! arrays. Phase 2 then parses all chunks in parallel, straight into disjoint slices of the
 //! output arrays, which are allocated once, with exact sizes capped by the limits.
 
-use crate::engine::io::text::{first_repeat, quote};
+use crate::formats::text::{first_repeat, quote};
 use rayon::prelude::*;
 
 /// Limits checked while parsing, before allocation grows past them.

@@ -21,8 +21,8 @@
 //! capacities are capped by what the remaining bytes can hold (a vertex line takes at least 6
 //! bytes, `0 0 0\n`; a triangle line 8, `3 0 1 2\n`).
 
-use super::{Location, MeshFormat, ReadError, ReadErrorKind, ReadLimits, ReadMesh};
-use crate::engine::io::text::{Records, first_repeat, parse_f64, parse_int, quote, tokens};
+use crate::formats::read::{Location, MeshFormat, ReadError, ReadErrorKind, ReadLimits, ReadMesh};
+use crate::formats::text::{Records, first_repeat, parse_f64, parse_int, quote, tokens};
 
 /// Reads an OFF file held in memory; see the module docs.
 pub fn read_off(bytes: &[u8], limits: &ReadLimits) -> Result<ReadMesh, ReadError> {
@@ -311,8 +311,8 @@ fn parse_face(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::engine::io::test_support::mutate;
     use crate::engine::shapes::SplitMix64;
+    use crate::formats::test_support::mutate;
 
     fn read(text: &str) -> Result<ReadMesh, ReadError> {
         read_off(text.as_bytes(), &ReadLimits::default())

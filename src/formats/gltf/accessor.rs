@@ -13,7 +13,7 @@ use gltf::json::validation::Checked;
 use rayon::prelude::*;
 
 use super::container::{Container, error, load_buffer};
-use crate::engine::io::{ReadError, ReadErrorKind};
+use crate::formats::{ReadError, ReadErrorKind};
 
 /// The names `EXT_meshopt_compression` goes by (the KHR version is the ratified successor).
 pub(super) const MESHOPT_EXTENSIONS: [&str; 2] =

@@ -1,4 +1,4 @@
-//! Format detection from the bytes alone, and dispatch to the engine's readers.
+//! Format detection from the bytes alone.
 //!
 //! [`sniff`] looks only at signatures and leading tokens, never parses the whole file, and
 //! answers `None` rather than guess. In order:
@@ -16,9 +16,9 @@
 //! 7. OBJ: the first non-blank, non-comment line starts with one of the keywords `v`, `vn`,
 //!    `vt`, `f`, `o`, `g`, `mtllib`, `usemtl`, `s`.
 
-use super::{
-    MeshFormat, ReadError, ReadErrorKind, ReadLimits, ReadMesh, off, ply, read_obj_mesh, stl,
-};
+use crate::formats::off::read as off;
+use crate::formats::read::MeshFormat;
+use crate::formats::stl::read as stl;
 
 /// Guesses the format of `bytes`; see the module docs for the rules.
 pub fn sniff(bytes: &[u8]) -> Option<MeshFormat> {
@@ -84,58 +84,10 @@ fn looks_like_obj(text: &[u8]) -> bool {
     false
 }
 
-/// Reads `bytes` as `format` with the engine's own readers (OBJ, PLY, STL, OFF).
-///
-/// JSON meshes and glTF are not read here: the JSON mesh (possibly in R^n or tetrahedral) is
-/// parsed above the engine by `crate::formats::json_mesh`, and glTF needs its buffers resolved
-/// by the glTF reader; for those formats this returns [`ReadErrorKind::Unsupported`].
-pub fn read_mesh(
-    bytes: &[u8],
-    format: MeshFormat,
-    limits: &ReadLimits,
-) -> Result<ReadMesh, ReadError> {
-    match format {
-        MeshFormat::Obj => read_obj_mesh(bytes, limits),
-        MeshFormat::Ply => ply::read_ply(bytes, limits),
-        MeshFormat::Stl => stl::read_stl(bytes, limits),
-        MeshFormat::Off => off::read_off(bytes, limits),
-        MeshFormat::Json | MeshFormat::Glb | MeshFormat::Gltf => {
-            let message = match format {
-                MeshFormat::Json => {
-                    "the engine's readers take OBJ, PLY, STL and OFF; a JSON mesh must be read \
-                     with the JSON mesh reader (formats::json_mesh)"
-                }
-                _ => {
-                    "the engine's readers take OBJ, PLY, STL and OFF; glTF must be read with \
-                     the glTF reader, which resolves its buffers"
-                }
-            };
-            Err(ReadError {
-                format,
-                kind: ReadErrorKind::Unsupported,
-                location: None,
-                message: message.into(),
-            })
-        }
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    fn binary_stl(header: &[u8], facets: u32) -> Vec<u8> {
-        let mut out = vec![0u8; 80];
-        out[..header.len()].copy_from_slice(header);
-        out.extend_from_slice(&facets.to_le_bytes());
-        for f in 0..facets {
-            for k in 0..12u32 {
-                out.extend_from_slice(&((f + k % 3) as f32).to_le_bytes());
-            }
-            out.extend_from_slice(&[0, 0]);
-        }
-        out
-    }
+    use crate::formats::test_support::binary_stl;
 
     #[test]
     fn each_format() {
@@ -201,31 +153,5 @@ mod tests {
         let mut bytes = binary_stl(b"solid x", 2);
         bytes.push(0);
         assert_eq!(sniff(&bytes), None);
-    }
-
-    #[test]
-    fn read_mesh_dispatches() {
-        let limits = ReadLimits::default();
-        let obj = b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n";
-        let off = b"OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n";
-        let ply = b"ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n\
-            property float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n\
-            0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n";
-        let stl = b"solid t\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 1 0 0\n\
-            vertex 0 1 0\nendloop\nendfacet\nendsolid t\n";
-        let binary = binary_stl(b"solid", 1);
-        for bytes in [&obj[..], off, ply, stl, &binary] {
-            let format = sniff(bytes).unwrap();
-            let mesh = read_mesh(bytes, format, &limits).unwrap();
-            assert_eq!(mesh.triangles, vec![[0, 1, 2]], "{format:?}");
-            assert_eq!(mesh.positions.len(), 3, "{format:?}");
-        }
-        for format in [MeshFormat::Json, MeshFormat::Glb, MeshFormat::Gltf] {
-            let e = read_mesh(b"{}", format, &limits).unwrap_err();
-            assert_eq!((e.format, e.kind), (format, ReadErrorKind::Unsupported));
-        }
-        // Errors keep the reader's format.
-        let e = read_mesh(b"OFF\n", MeshFormat::Off, &limits).unwrap_err();
-        assert_eq!(e.format, MeshFormat::Off);
     }
 }

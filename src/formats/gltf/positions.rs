@@ -1,8 +1,8 @@
 //! glTF output of smoothing: the client's own glTF with new vertex positions
 //! ([`rewrite_gltf_positions`]).
 //!
-//! The input is what [`read_gltf`](crate::engine::io::gltf::read_gltf) read (one
-//! [`GltfMesh`](crate::engine::io::gltf::GltfMesh) per glTF mesh with triangles) and, per
+//! The input is what [`read_gltf`](crate::formats::gltf::read_gltf) read (one
+//! [`GltfMesh`](crate::formats::gltf::GltfMesh) per glTF mesh with triangles) and, per
 //! mesh, one new position for every vertex of its concatenated vertex order. The output is a
 //! GLB holding the input document unchanged — scenes, nodes, materials, textures, images,
 //! samplers, skins, animations, morph targets, cameras, extensions, extras, `extensionsUsed` /
@@ -58,10 +58,10 @@
 use hashbrown::HashMap;
 use serde_json::{Value, json};
 
-use super::gltf::{ARRAY_BUFFER, Builder, FLOAT, finish_glb, open_document};
-use super::mesh_out::{MeshWriteError, Precision, check_mesh};
-use crate::engine::io::gltf::{GltfMeshes, read_vertex_attributes};
 use crate::engine::mesh::weld::exact_weld_map;
+use crate::formats::gltf::augment::{ARRAY_BUFFER, Builder, FLOAT, finish_glb, open_document};
+use crate::formats::gltf::{GltfMeshes, read_vertex_attributes};
+use crate::formats::write::{MeshWriteError, Precision, check_mesh};
 
 /// The Draco extension, whose data a rewritten primitive no longer matches.
 const DRACO_EXTENSION: &str = "KHR_draco_mesh_compression";
@@ -321,7 +321,7 @@ struct NewAccessors {
 fn primitive_attributes(
     out: &Builder,
     mesh: usize,
-    range: &crate::engine::io::gltf::PrimitiveRange,
+    range: &crate::formats::gltf::PrimitiveRange,
 ) -> PrimitiveAttributes {
     let p = range.primitive_index;
     let attrs = out
@@ -709,5 +709,4 @@ fn any_perpendicular(n: [f64; 3]) -> [f64; 3] {
 }
 
 #[cfg(test)]
-#[path = "gltf_positions_tests.rs"]
 pub(crate) mod tests;

@@ -24,7 +24,7 @@ use std::io::Cursor;
 
 use thiserror::Error;
 
-use super::{FieldLimits, FieldTooLarge};
+use crate::formats::read::{FieldLimits, FieldTooLarge};
 
 /// PNG's 8-byte signature.
 const SIGNATURE: [u8; 8] = [137, 80, 78, 71, 13, 10, 26, 10];
@@ -372,7 +372,7 @@ pub fn write_png(layout: &PngLayout, values: &[f64]) -> Result<Vec<u8>, PngError
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::engine::io::FieldLimit;
+    use crate::formats::FieldLimit;
 
     fn layout(h: usize, w: usize, c: usize, d: u8) -> PngLayout {
         PngLayout::new(h, w, c, d)

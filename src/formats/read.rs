@@ -1,4 +1,6 @@
-//! Mesh readers: bytes in, meshes out; the engine never opens a file or URL.
+//! What every reader shares: the [`MeshFormat`]s, the limits checked before allocating
+//! ([`ReadLimits`], [`FieldLimits`]), the mesh as read ([`ReadMesh`]) and the located
+//! [`ReadError`]. Readers take bytes, never a path or URL.
 //!
 //! Callers (the CLI, the HTTP service, tests) obtain the bytes themselves and hand them over
 //! together with explicit size limits, so that a reader can reject oversized input before it
@@ -7,18 +9,6 @@
 //! Every reader returns positions in the file's own vertex order (OBJ `v` lines, PLY/OFF vertex
 //! records, JSON rows, STL facet corners) and triangles (polygons fan-triangulated), and fails
 //! with a [`ReadError`] that locates the problem as precisely as the format allows.
-
-pub mod gltf;
-pub mod npy;
-pub mod obj;
-pub mod off;
-pub mod ply;
-pub mod png;
-pub mod sniff;
-pub mod stl;
-#[cfg(test)]
-pub(crate) mod test_support;
-pub(crate) mod text;
 
 use std::fmt;
 
@@ -231,47 +221,3 @@ impl fmt::Display for ReadError {
 }
 
 impl std::error::Error for ReadError {}
-
-impl From<obj::ObjError> for ReadError {
-    fn from(e: obj::ObjError) -> Self {
-        use obj::ObjError as E;
-        let message = e.to_string();
-        let (kind, line) = match e {
-            E::Syntax { line, .. } => (ReadErrorKind::Syntax, Some(line)),
-            E::IndexOutOfRange { line, .. } => (ReadErrorKind::IndexOutOfRange, Some(line)),
-            E::NonFiniteCoordinate { line, .. } => (ReadErrorKind::NonFinite, Some(line)),
-            E::RepeatedVertex { line, .. } => (ReadErrorKind::RepeatedVertex, Some(line)),
-            E::TooLarge { limit, .. } => (ReadErrorKind::TooLarge { limit }, None),
-            E::NoVertices | E::NoFaces => (ReadErrorKind::Empty, None),
-        };
-        // ObjError's own message already starts with "line N: "; keep only the rest.
-        let message = match line {
-            Some(l) => message
-                .strip_prefix(&format!("line {l}: "))
-                .unwrap_or(&message)
-                .to_string(),
-            None => message,
-        };
-        ReadError {
-            format: MeshFormat::Obj,
-            kind,
-            location: line.map(Location::Line),
-            message,
-        }
-    }
-}
-
-/// Reads an OBJ file into a [`ReadMesh`].
-pub fn read_obj_mesh(bytes: &[u8], limits: &ReadLimits) -> Result<ReadMesh, ReadError> {
-    let obj = obj::read_obj(
-        bytes,
-        &obj::ObjLimits {
-            max_vertices: limits.max_vertices,
-            max_triangles: limits.max_triangles,
-        },
-    )?;
-    Ok(ReadMesh {
-        positions: obj.positions,
-        triangles: obj.triangles,
-    })
-}

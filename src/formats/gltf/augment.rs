@@ -14,7 +14,7 @@
 //!   keeps its `uri`). An image whose file was not uploaded becomes a 1 x 1 white PNG (so the
 //!   GLB is self-contained and valid, and the colours show unmodulated), its `uri` kept in
 //!   the image's `extras` as `beltrami_missing_uri`;
-//! - every triangle primitive read by [`read_gltf`](crate::engine::io::gltf::read_gltf) gets,
+//! - every triangle primitive read by [`read_gltf`](crate::formats::gltf::read_gltf) gets,
 //!   per [`VertexAttribute`], a FLOAT SCALAR or VEC3 accessor of that name (an `_` is put in
 //!   front of names that lack one: glTF application-specific semantics must start with `_`);
 //!   an attribute of the same name already there is replaced. Primitives sharing a POSITION
@@ -48,13 +48,14 @@ use rayon::prelude::*;
 use serde_json::{Map, Value, json};
 
 use crate::engine::CurvatureAnalysis;
-use crate::engine::io::gltf::GltfMeshes;
-use crate::engine::io::gltf::container::{
+use crate::formats::gltf::GltfMeshes;
+use crate::formats::gltf::container::{
     Container, decode_data_uri, load_buffer, lookup_resource, sniff_image_mime_type,
     split_container,
 };
-use crate::engine::io::{MeshFormat, ReadError, ReadErrorKind};
 use crate::formats::quantities::{Quantity, Value as QuantityValue};
+use crate::formats::write::{MeshWriteError, Precision, check_mesh};
+use crate::formats::{MeshFormat, ReadError, ReadErrorKind};
 
 /// One per-vertex output array.
 #[derive(Debug, Clone, PartialEq)]
@@ -64,7 +65,7 @@ pub struct VertexAttribute {
     /// 1 (SCALAR) or 3 (VEC3).
     pub components: usize,
     /// `components` values per vertex, in the vertex order of the mesh written (for
-    /// [`augment_gltf`], the [`GltfMesh`](crate::engine::io::gltf::GltfMesh)'s concatenated
+    /// [`augment_gltf`], the [`GltfMesh`](crate::formats::gltf::GltfMesh)'s concatenated
     /// order). NaN and infinities mean undefined.
     pub values: Vec<f32>,
 }
@@ -79,10 +80,10 @@ pub struct ColorBy {
     pub range: Option<(f64, f64)>,
 }
 
-pub(super) const FLOAT: u32 = 5126;
+pub(crate) const FLOAT: u32 = 5126;
 const UNSIGNED_BYTE: u32 = 5121;
 const UNSIGNED_INT: u32 = 5125;
-pub(super) const ARRAY_BUFFER: u32 = 34962;
+pub(crate) const ARRAY_BUFFER: u32 = 34962;
 const ELEMENT_ARRAY_BUFFER: u32 = 34963;
 const MESHOPT_EXTENSIONS: [&str; 2] = ["EXT_meshopt_compression", "KHR_meshopt_compression"];
 
@@ -498,13 +499,13 @@ fn semantic(name: &str) -> String {
 type Semantics = Vec<(String, usize)>;
 
 /// The JSON document and binary buffer being built.
-pub(super) struct Builder {
-    pub(super) doc: Map<String, Value>,
-    pub(super) bin: Vec<u8>,
+pub(crate) struct Builder {
+    pub(crate) doc: Map<String, Value>,
+    pub(crate) bin: Vec<u8>,
 }
 
 impl Builder {
-    pub(super) fn array(&mut self, key: &str) -> &mut Vec<Value> {
+    pub(crate) fn array(&mut self, key: &str) -> &mut Vec<Value> {
         let entry = self.doc.entry(key).or_insert_with(|| json!([]));
         if !entry.is_array() {
             *entry = json!([]);
@@ -512,14 +513,14 @@ impl Builder {
         entry.as_array_mut().expect("an array")
     }
 
-    pub(super) fn push(&mut self, key: &str, value: Value) -> usize {
+    pub(crate) fn push(&mut self, key: &str, value: Value) -> usize {
         let array = self.array(key);
         array.push(value);
         array.len() - 1
     }
 
     /// Appends `bytes` to the binary buffer at a 4-byte aligned offset; returns the offset.
-    pub(super) fn append(&mut self, bytes: &[u8]) -> usize {
+    pub(crate) fn append(&mut self, bytes: &[u8]) -> usize {
         self.bin.resize(self.bin.len().next_multiple_of(4), 0);
         let offset = self.bin.len();
         self.bin.extend_from_slice(bytes);
@@ -527,7 +528,7 @@ impl Builder {
     }
 
     /// A new buffer view of buffer 0 holding `bytes`.
-    pub(super) fn view(
+    pub(crate) fn view(
         &mut self,
         bytes: &[u8],
         stride: Option<usize>,
@@ -545,7 +546,7 @@ impl Builder {
     }
 
     /// A new accessor over a new view of `bytes`.
-    pub(super) fn accessor(
+    pub(crate) fn accessor(
         &mut self,
         bytes: &[u8],
         stride: Option<usize>,
@@ -625,7 +626,7 @@ impl Builder {
 
     /// The GLB file: JSON chunk (space padded) and BIN chunk (zero padded), or `None` if it
     /// would exceed the 4 GiB a GLB header can describe.
-    pub(super) fn glb(self) -> Option<Vec<u8>> {
+    pub(crate) fn glb(self) -> Option<Vec<u8>> {
         let json = serde_json::to_vec(&Value::Object(self.doc)).expect("JSON values serialise");
         let json_len = json.len().next_multiple_of(4);
         let bin_len = self.bin.len().next_multiple_of(4);
@@ -962,7 +963,7 @@ pub fn augment_gltf(
 
 /// The input document as a [`Builder`] with every buffer merged into the binary buffer and
 /// every image embedded (see the module docs), and the input's format.
-pub(super) fn open_document(
+pub(crate) fn open_document(
     document_bytes: &[u8],
     resources: &dyn Fn(&str) -> Option<Vec<u8>>,
 ) -> Result<(Builder, MeshFormat), ReadError> {
@@ -983,7 +984,7 @@ pub(super) fn open_document(
 }
 
 /// Puts the merged buffer first in `buffers` and writes the GLB file; `TooLarge` past 4 GiB.
-pub(super) fn finish_glb(mut out: Builder, format: MeshFormat) -> Result<Vec<u8>, ReadError> {
+pub(crate) fn finish_glb(mut out: Builder, format: MeshFormat) -> Result<Vec<u8>, ReadError> {
     if out.bin.is_empty() {
         out.bin.extend_from_slice(&[0; 4]); // a buffer needs byteLength >= 1
     }
@@ -1168,14 +1169,40 @@ pub fn mesh_to_glb(
     out.glb().expect("the mesh fits in a GLB file (4 GiB)")
 }
 
+/// A minimal GLB of a mesh that did not come as glTF ([`mesh_to_glb`]: one
+/// scene, node, mesh and triangle primitive, POSITION with min/max, u32 indices) with unit
+/// NORMALs computed on the welded geometry
+/// ([`crate::formats::gltf::welded_vertex_normals`]), so that copies of a vertex (an STL
+/// soup's corners, an OBJ's seams) shade as one smooth surface.
+///
+/// # Errors
+/// A coordinate that is not finite or outside the `f32` range, an index out of range, or a
+/// mesh beyond the 4 GiB of a GLB file.
+pub fn mesh_glb(positions: &[[f64; 3]], triangles: &[[u32; 3]]) -> Result<Vec<u8>, MeshWriteError> {
+    check_mesh(positions, triangles, Precision::F32, None)?;
+    // 12 bytes per position, 12 per normal, 12 per triangle, and the JSON.
+    let estimate = 24 * positions.len() as u64 + 12 * triangles.len() as u64 + 4096;
+    if estimate > u32::MAX as u64 {
+        return Err(MeshWriteError::TooLarge(
+            "a GLB file holds at most 4 GiB".into(),
+        ));
+    }
+    let normals: Vec<[f32; 3]> =
+        crate::formats::gltf::positions::welded_vertex_normals(positions, triangles)
+            .iter()
+            .map(|n| n.map(|c| c as f32))
+            .collect();
+    Ok(mesh_to_glb(positions, triangles, &[], None, Some(&normals)))
+}
+
 #[cfg(test)]
 mod tests {
     use serde_json::json;
 
     use super::*;
-    use crate::engine::io::ReadLimits;
-    use crate::engine::io::gltf::test_docs::{DocBuilder, SQUARE, no_resources, square_doc};
-    use crate::engine::io::gltf::{GltfMesh, read_gltf};
+    use crate::formats::ReadLimits;
+    use crate::formats::gltf::test_docs::{DocBuilder, SQUARE, no_resources, square_doc};
+    use crate::formats::gltf::{GltfMesh, read_gltf};
 
     fn read(bytes: &[u8], resources: &dyn Fn(&str) -> Option<Vec<u8>>) -> GltfMeshes {
         read_gltf(bytes, resources, &ReadLimits::default()).unwrap()
@@ -1714,7 +1741,7 @@ mod tests {
 
     #[test]
     fn shared_samples_augment_and_read_back() {
-        use crate::engine::io::gltf::tests::{sample_dir, samples, sibling_resources};
+        use crate::formats::gltf::read::tests::{sample_dir, samples, sibling_resources};
         let Some(dir) = sample_dir() else {
             eprintln!("no shared glTF samples; skipped");
             return;

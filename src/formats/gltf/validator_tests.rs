@@ -23,15 +23,14 @@ use std::path::{Path, PathBuf};
 
 use serde_json::{Value, json};
 
-use super::gltf::{ColorBy, VertexAttribute, augment_gltf, mesh_to_glb};
-use super::gltf_positions::tests::{
+use crate::formats::ReadLimits;
+use crate::formats::gltf::positions::tests::{
     bend, box_doc, moved, quantized_doc, rewritten_samples, seam_doc, skinned_doc,
 };
-use super::gltf_positions::{GltfPositionsParams, rewrite_gltf_positions};
-use super::mesh_out::mesh_glb;
-use crate::engine::io::ReadLimits;
-use crate::engine::io::gltf::test_docs::{DocBuilder, SQUARE, no_resources, square_doc};
-use crate::engine::io::gltf::{GltfMeshes, read_gltf};
+use crate::formats::gltf::positions::{GltfPositionsParams, rewrite_gltf_positions};
+use crate::formats::gltf::test_docs::{DocBuilder, SQUARE, no_resources, square_doc};
+use crate::formats::gltf::{ColorBy, VertexAttribute, augment_gltf, mesh_glb, mesh_to_glb};
+use crate::formats::gltf::{GltfMeshes, read_gltf};
 
 /// One file to validate and what its errors are checked against.
 struct Case {
@@ -284,7 +283,7 @@ fn glb_outputs_pass_the_khronos_validator() {
             input_may_have_errors: true,
         });
         let bytes = std::fs::read(path).unwrap();
-        let resources = crate::engine::io::gltf::tests::sibling_resources(path);
+        let resources = crate::formats::gltf::read::tests::sibling_resources(path);
         let (attributes, colors) = plot_inputs(meshes);
         if let Ok(plot) = augment_gltf(&bytes, &resources, meshes, &attributes, Some(&colors)) {
             cases.push(Case {

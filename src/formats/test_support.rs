@@ -20,3 +20,17 @@ pub(crate) fn mutate(bytes: &mut Vec<u8>, rng: &mut SplitMix64, alphabet: &[u8])
         }
     }
 }
+
+/// A binary STL of `facets` facets after an 80-byte header starting with `header`.
+pub(crate) fn binary_stl(header: &[u8], facets: u32) -> Vec<u8> {
+    let mut out = vec![0u8; 80];
+    out[..header.len()].copy_from_slice(header);
+    out.extend_from_slice(&facets.to_le_bytes());
+    for f in 0..facets {
+        for k in 0..12u32 {
+            out.extend_from_slice(&((f + k % 3) as f32).to_le_bytes());
+        }
+        out.extend_from_slice(&[0, 0]);
+    }
+    out
+}

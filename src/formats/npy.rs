@@ -18,7 +18,7 @@ use std::io::Write;
 
 use thiserror::Error;
 
-use super::{FieldLimits, FieldTooLarge};
+use crate::formats::read::{FieldLimits, FieldTooLarge};
 
 /// Why a `.npy` was not read or written.
 #[derive(Debug, Clone, PartialEq, Eq, Error)]
@@ -396,7 +396,7 @@ pub fn write_npy(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::engine::io::FieldLimit;
+    use crate::formats::FieldLimit;
 
     fn limits(most: usize) -> FieldLimits {
         FieldLimits {

@@ -26,10 +26,8 @@ use std::io::Write;
 
 use serde::de::{self, DeserializeSeed, Deserializer, IgnoredAny, MapAccess, SeqAccess, Visitor};
 
-use crate::engine::io::{Location, MeshFormat, ReadError, ReadErrorKind, ReadLimits, ReadMesh};
-use crate::formats::mesh_out::{
-    FLUSH_AT, MeshWriteError, Precision, check_mesh, push_f64, push_u64,
-};
+use crate::formats::write::{FLUSH_AT, MeshWriteError, Precision, check_mesh, push_f64, push_u64};
+use crate::formats::{Location, MeshFormat, ReadError, ReadErrorKind, ReadLimits, ReadMesh};
 
 /// A simplicial complex read from a JSON mesh.
 #[derive(Debug, Clone, PartialEq)]

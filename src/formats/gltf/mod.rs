@@ -1,0 +1,19 @@
+//! glTF 2.0: the bounded reader ([`read`]: GLB or `.gltf`, one triangle mesh per glTF mesh,
+//! with its [`container`] and [`accessor`] decoding), the curvature plot ([`augment`]: the
+//! input document with the values as vertex attributes and a false-colour `COLOR_0`, or a
+//! minimal GLB of a mesh from another format) and the smoothing output ([`positions`]: the
+//! input document with new positions and turned normals).
+
+pub mod accessor;
+pub mod augment;
+pub mod container;
+pub mod positions;
+pub mod read;
+#[cfg(test)]
+pub(crate) mod test_docs;
+#[cfg(test)]
+mod validator_tests;
+
+pub use augment::*;
+pub use positions::{GltfPositionsParams, rewrite_gltf_positions, welded_vertex_normals};
+pub use read::*;
