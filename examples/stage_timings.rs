@@ -41,10 +41,8 @@ use beltrami::formats::gltf::read_gltf;
 use beltrami::formats::read_mesh;
 use beltrami::formats::sniff::sniff;
 use beltrami::formats::{MeshFormat, ReadLimits};
+use beltrami::pipeline::{Control, Input, Limits, Representation, Task, render, run};
 use beltrami::service::http::negotiate::job_params;
-use beltrami::service::jobs::compute::{
-    JobControl, JobInput, JobParams, Representation, compute, render,
-};
 
 /// The binary's allocator, so that stages are timed as the CLI and the service run them: the
 /// system allocator, or with `BELTRAMI_LARGE_PAGES=1` large arrays on huge pages; wrapped to
@@ -202,7 +200,7 @@ fn main() {
     // For a file, also the service's whole per-request computation on its bytes.
     let request = file.as_ref().map(|path| {
         let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{path}: {e}"));
-        JobInput {
+        Input {
             format: sniff(&bytes).expect("sniffed above"),
             body: bytes.into(),
             resources: Default::default(),
@@ -302,13 +300,13 @@ fn main() {
             if let Some(input) = &request {
                 // What one service request computes, without HTTP: the job's read + analyse
                 // and the JSON (or .npz) rendering, with the default quantities.
-                let job = JobParams::Curvature(job_params(&[]).expect("default parameters"));
+                let job = Task::Curvature(job_params(&[]).expect("default parameters"));
                 let run_job = |representation| {
-                    let output = compute(
+                    let output = run(
                         input,
                         &job,
-                        &ReadLimits::default(),
-                        &JobControl::default(),
+                        &Limits::default(),
+                        &Control::default(),
                         Duration::ZERO,
                     )
                     .unwrap_or_else(|_| panic!("the file does not compute"));

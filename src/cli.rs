@@ -21,11 +21,11 @@ use crate::engine::smoothing::{SmoothParams, WeightParams};
 use crate::formats::Quantity;
 use crate::formats::json::write_curvature_json;
 use crate::formats::{FieldLimits, MeshFormat, ReadLimits, sniff};
-use crate::service::http::negotiate::smooth_params;
-use crate::service::jobs::compute::{
-    CurvatureJobParams, Failure, JobControl, JobInput, JobLimits, JobOutput, JobParams,
-    Representation, Resources, compute_with_limits, render,
+use crate::pipeline::{
+    Control, CurvatureJobParams, Error, Input, Limits, Output, Representation, Resources, Task,
+    render, run,
 };
+use crate::service::http::negotiate::smooth_params;
 
 #[derive(Parser, Debug)]
 #[command(
@@ -491,7 +491,7 @@ fn curvature(args: &CurvatureArgs) -> Result<(), CliError> {
         Resources::new()
     };
     // The service's own read-and-analyse step, so that the CLI gives the same results.
-    let input = JobInput {
+    let input = Input {
         body: bytes.into(),
         format,
         resources: resources.into(),
@@ -504,7 +504,7 @@ fn curvature(args: &CurvatureArgs) -> Result<(), CliError> {
         weld: args.weld,
         area: args.area.into(),
     };
-    let params = JobParams::Curvature(curvature_params.clone());
+    let params = Task::Curvature(curvature_params.clone());
     let output = compute_once(&input, &params, &mesh_job_limits(&args.limits), &args.mesh)?;
     let t1 = Instant::now();
     let out_path = args.output.as_deref().unwrap_or(Path::new("<stdout>"));
@@ -517,7 +517,7 @@ fn curvature(args: &CurvatureArgs) -> Result<(), CliError> {
     };
     match (&output, representation) {
         // Streamed: a million-vertex JSON result is never held in memory whole.
-        (JobOutput::Mesh { analysis, .. }, Representation::Json) => write_curvature_json(
+        (Output::Mesh { analysis, .. }, Representation::Json) => write_curvature_json(
             &mut sink,
             analysis,
             &curvature_params.quantities,
@@ -545,7 +545,7 @@ fn curvature(args: &CurvatureArgs) -> Result<(), CliError> {
 }
 
 /// Reads a mesh file (and, for a `.gltf`, the files it names) as a job input.
-fn read_input(path: &Path) -> Result<JobInput, CliError> {
+fn read_input(path: &Path) -> Result<Input, CliError> {
     let bytes = std::fs::read(path).map_err(|e| CliError::io(path, e))?;
     let format = mesh_format(path, &bytes)?;
     let resources = if format == MeshFormat::Gltf {
@@ -553,7 +553,7 @@ fn read_input(path: &Path) -> Result<JobInput, CliError> {
     } else {
         Resources::new()
     };
-    Ok(JobInput {
+    Ok(Input {
         body: bytes.into(),
         format,
         resources: resources.into(),
@@ -561,8 +561,8 @@ fn read_input(path: &Path) -> Result<JobInput, CliError> {
 }
 
 fn field_smooth(args: &FieldSmoothArgs) -> Result<(), CliError> {
+    use crate::pipeline::field::FieldFormat;
     use crate::service::http::negotiate::field_smooth_params;
-    use crate::service::jobs::fields::FieldFormat;
     let bytes = std::fs::read(&args.field).map_err(|e| CliError::io(&args.field, e))?;
     let ext = |p: &Path| {
         p.extension()
@@ -626,21 +626,21 @@ fn field_smooth(args: &FieldSmoothArgs) -> Result<(), CliError> {
     }
     let mut params = field_smooth_params(&query).map_err(option_error)?;
     params.input.format = format;
-    let params = JobParams::FieldSmooth(params);
-    let input = JobInput {
+    let params = Task::FieldSmooth(params);
+    let input = Input {
         body: bytes.into(),
         format: MeshFormat::Json,
         resources: Resources::new().into(),
     };
-    let limits = JobLimits {
+    let limits = Limits {
         read: args.mesh_limits.read_limits(),
         field: args.field_limits.field_limits(),
     };
     let output = compute_once(&input, &params, &limits, &args.field)?;
-    let JobOutput::Field(field) = &output else {
+    let Output::Field(field) = &output else {
         return Err(CliError::input("a field job gave no field"));
     };
-    let rendered = crate::service::jobs::fields::render_field_as(field, out_format)
+    let rendered = crate::pipeline::field::render_field_as(field, out_format)
         .map_err(|p| CliError::input(format!("{}: {}", args.output.display(), p.detail)))?;
     std::fs::write(&args.output, &rendered).map_err(|e| CliError::io(&args.output, e))
 }
@@ -657,27 +657,20 @@ fn option_error(p: crate::service::problem::Problem) -> CliError {
 /// Runs one job in this process, as a worker would (no cancellation), within `limits`, with
 /// failures named after the `source` file.
 fn compute_once(
-    input: &JobInput,
-    params: &JobParams,
-    limits: &JobLimits,
+    input: &Input,
+    params: &Task,
+    limits: &Limits,
     source: &Path,
-) -> Result<JobOutput, CliError> {
-    compute_with_limits(
-        input,
-        params,
-        limits,
-        &JobControl::default(),
-        Duration::ZERO,
-    )
-    .map_err(|f| match f {
-        Failure::Problem(p) => CliError::input(format!("{}: {}", source.display(), p.detail)),
-        Failure::Cancelled => CliError::input("cancelled"),
+) -> Result<Output, CliError> {
+    run(input, params, limits, &Control::default(), Duration::ZERO).map_err(|f| match f {
+        Error::Rejected(r) => CliError::input(format!("{}: {}", source.display(), r.detail)),
+        Error::Cancelled => CliError::input("cancelled"),
     })
 }
 
 /// The limits of a mesh job: `mesh` for the mesh, the default field limits (unused).
-fn mesh_job_limits(mesh: &MeshLimitArgs) -> JobLimits {
-    JobLimits {
+fn mesh_job_limits(mesh: &MeshLimitArgs) -> Limits {
+    Limits {
         read: mesh.read_limits(),
         field: FieldLimits::default(),
     }
@@ -757,7 +750,7 @@ fn smooth(args: &SmoothArgs) -> Result<(), CliError> {
     let mut smooth = smooth_params(&query).map_err(option_error)?;
     smooth.weld = args.weld;
     smooth.input_format = input.format;
-    let params = JobParams::Smooth(smooth);
+    let params = Task::Smooth(smooth);
     let output = compute_once(&input, &params, &mesh_job_limits(&args.limits), &args.mesh)?;
     let t1 = Instant::now();
     let rendered = render(&output, &params, Representation::Mesh(output_format))
@@ -770,7 +763,7 @@ fn smooth(args: &SmoothArgs) -> Result<(), CliError> {
             .map_err(|e| CliError::io(Path::new("<stdout>"), e))?,
     }
     if args.report {
-        if let JobOutput::Smoothed(s) = &output {
+        if let Output::Smoothed(s) = &output {
             for r in s.reports() {
                 eprintln!("{r:?}");
             }

@@ -16,4 +16,5 @@ pub mod engine;
 pub mod formats;
 #[cfg(target_os = "linux")]
 pub mod large_pages;
+pub mod pipeline;
 pub mod service;

@@ -126,8 +126,8 @@ impl ServiceConfig {
         }
     }
     /// The mesh and field limits of a job.
-    pub fn job_limits(&self) -> crate::service::jobs::compute::JobLimits {
-        crate::service::jobs::compute::JobLimits {
+    pub fn job_limits(&self) -> crate::pipeline::Limits {
+        crate::pipeline::Limits {
             read: self.read_limits(),
             field: crate::formats::FieldLimits {
                 max_samples: self.max_field_samples,

@@ -30,7 +30,8 @@ use serde::Serialize;
 use serde_json::{Map, Value, json};
 
 use crate::engine::MeshError;
-use crate::formats::{Location, ReadError, ReadErrorKind};
+use crate::formats::ReadError;
+use crate::pipeline::{Rejection, RejectionKind};
 
 /// The media type of every error body.
 pub const PROBLEM_JSON: &str = "application/problem+json";
@@ -99,13 +100,7 @@ impl Problem {
     }
 
     pub fn invalid_parameter(parameter: &str, detail: impl Into<String>) -> Self {
-        Self::new(
-            StatusCode::BAD_REQUEST,
-            "invalid-parameter",
-            "Invalid parameter",
-            detail,
-        )
-        .with("parameter", parameter)
+        Rejection::invalid_parameter(parameter, detail).into()
     }
 
     pub fn not_found(detail: impl Into<String>) -> Self {
@@ -134,104 +129,37 @@ impl Problem {
     }
 
     pub fn internal(detail: impl Into<String>) -> Self {
-        Self::new(
-            StatusCode::INTERNAL_SERVER_ERROR,
-            "internal-error",
-            "Internal server error",
-            detail,
-        )
+        Rejection::internal(detail).into()
     }
 
     /// A mesh reader's error, with its location as extensions.
     pub fn from_read_error(e: &ReadError) -> Self {
-        let (status, slug, title) = match e.kind {
-            ReadErrorKind::Syntax => (StatusCode::BAD_REQUEST, "invalid-mesh", "Invalid mesh"),
-            ReadErrorKind::IndexOutOfRange => (
-                StatusCode::UNPROCESSABLE_ENTITY,
-                "index-out-of-range",
-                "Vertex index out of range",
-            ),
-            ReadErrorKind::NonFinite => (
-                StatusCode::UNPROCESSABLE_ENTITY,
-                "non-finite-coordinate",
-                "Non-finite coordinate",
-            ),
-            ReadErrorKind::RepeatedVertex => (
-                StatusCode::UNPROCESSABLE_ENTITY,
-                "repeated-vertex",
-                "Face repeats a vertex",
-            ),
-            ReadErrorKind::TooLarge { .. } => (
-                StatusCode::PAYLOAD_TOO_LARGE,
-                "limit-exceeded",
-                "Limit exceeded",
-            ),
-            ReadErrorKind::Empty => (StatusCode::UNPROCESSABLE_ENTITY, "empty-mesh", "Empty mesh"),
-            ReadErrorKind::Unsupported => (
-                StatusCode::UNPROCESSABLE_ENTITY,
-                "unsupported-feature",
-                "Unsupported feature",
-            ),
-        };
-        let mut p = Self::new(status, slug, title, e.to_string()).with("format", e.format.name());
-        if let ReadErrorKind::TooLarge { limit } = e.kind {
-            p = p.with("limit", limit);
-        }
-        match e.location {
-            Some(Location::Line(line)) => p = p.with("line", line),
-            Some(Location::Offset(offset)) => p = p.with("offset", offset),
-            Some(Location::Element(what, index)) => p = p.with(what, index),
-            None => {}
-        }
-        p
+        Rejection::from_read_error(e).into()
     }
 
     /// A validation error of the engine's mesh constructor or welding.
     pub fn from_mesh_error(e: &MeshError) -> Self {
-        let detail = e.to_string();
-        let unprocessable = StatusCode::UNPROCESSABLE_ENTITY;
-        match e {
-            MeshError::Empty { vertices, faces } => {
-                Self::new(unprocessable, "empty-mesh", "Empty mesh", detail)
-                    .with("vertices", vertices)
-                    .with("faces", faces)
-            }
-            MeshError::IndexOutOfRange { face, index, .. } => Self::new(
-                unprocessable,
-                "index-out-of-range",
-                "Vertex index out of range",
-                detail,
-            )
-            .with("face", face)
-            .with("index", index),
-            MeshError::NonFiniteCoordinate { vertex, .. } => Self::new(
-                unprocessable,
-                "non-finite-coordinate",
-                "Non-finite coordinate",
-                detail,
-            )
-            .with("vertex", vertex),
-            MeshError::RepeatedVertex { face, vertex } => Self::new(
-                unprocessable,
-                "repeated-vertex",
-                "Face repeats a vertex",
-                detail,
-            )
-            .with("face", face)
-            .with("vertex", vertex),
-            MeshError::TooLarge { limit, .. } => Self::new(
-                StatusCode::PAYLOAD_TOO_LARGE,
-                "limit-exceeded",
-                "Limit exceeded",
-                detail,
-            )
-            .with("limit", limit),
-            MeshError::Dimension(_) => Self::new(
-                unprocessable,
-                "unsupported-feature",
-                "Unsupported feature",
-                detail,
-            ),
+        Rejection::from_mesh_error(e).into()
+    }
+}
+
+/// The one mapping from the pipeline's rejections to problems: the kind gives the status.
+impl From<Rejection> for Problem {
+    fn from(r: Rejection) -> Self {
+        let status = match r.kind {
+            RejectionKind::Invalid => StatusCode::BAD_REQUEST,
+            RejectionKind::TooLarge => StatusCode::PAYLOAD_TOO_LARGE,
+            RejectionKind::Unprocessable => StatusCode::UNPROCESSABLE_ENTITY,
+            RejectionKind::NotAcceptable => StatusCode::NOT_ACCEPTABLE,
+            RejectionKind::Internal => StatusCode::INTERNAL_SERVER_ERROR,
+        };
+        Problem {
+            status,
+            slug: r.slug,
+            title: r.title,
+            detail: r.detail,
+            extensions: r.members,
+            retry_after: None,
         }
     }
 }
@@ -287,6 +215,7 @@ pub struct ProblemSchema {
 mod tests {
     use super::*;
     use crate::formats::MeshFormat;
+    use crate::formats::{Location, ReadErrorKind};
 
     #[test]
     fn read_errors_map_to_statuses_and_locations() {

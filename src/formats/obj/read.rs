@@ -1038,7 +1038,7 @@ mod tests {
     }
 
     /// Timing on a generated 1M-vertex / 2M-face mesh, in the style of the benchmark file.
-    /// Run with `cargo test --release --lib engine::io::obj -- --ignored --nocapture`.
+    /// Run with `cargo test --release --lib formats::obj -- --ignored --nocapture`.
     #[test]
     #[ignore]
     fn time_large_mesh() {

@@ -1532,7 +1532,7 @@ mod tests {
     }
 
     /// Timing on a generated binary PLY of 1M vertices and 2M triangles.
-    /// Run with `cargo test --release --lib engine::io::ply -- --ignored --nocapture`.
+    /// Run with `cargo test --release --lib formats::ply -- --ignored --nocapture`.
     #[test]
     #[ignore]
     fn time_large_binary() {

@@ -18,13 +18,13 @@ use crate::engine::smoothing::{MeshSolver, Mollifier, SmoothMethod, SmoothParams
 use crate::formats::MeshFormat;
 use crate::formats::Quantity;
 use crate::formats::npy::Layout;
-use crate::service::jobs::complexes::complex_not_acceptable;
-use crate::service::jobs::compute::{CurvatureJobParams, Representation};
-use crate::service::jobs::fields::{
+use crate::pipeline::complex::complex_not_acceptable;
+use crate::pipeline::field::{
     FieldCurvatureJobParams, FieldFormat, FieldInputParams, FieldSmoothJobParams,
     field_not_acceptable, field_representations,
 };
-use crate::service::jobs::smooth::{SmoothJobParams, smooth_not_acceptable};
+use crate::pipeline::smooth::{SmoothJobParams, smooth_not_acceptable};
+use crate::pipeline::{CurvatureJobParams, Representation};
 use crate::service::problem::Problem;
 
 /// The media types of uploads and the format each means.
@@ -191,7 +191,7 @@ pub fn choose_complex_representation(
     match negotiate(headers, offers) {
         Accepted::Absent => Ok(Representation::Json),
         Accepted::Best(r) => Ok(r),
-        Accepted::Nothing => Err(complex_not_acceptable(smooth)),
+        Accepted::Nothing => Err(complex_not_acceptable(smooth).into()),
     }
 }
 
@@ -668,7 +668,7 @@ pub fn choose_smooth_representation(
     match negotiate(headers, offers) {
         Accepted::Best(format) => Ok(Representation::Mesh(format)),
         Accepted::Absent => Ok(Representation::Mesh(MeshFormat::Glb)),
-        Accepted::Nothing => Err(smooth_not_acceptable(input_format)),
+        Accepted::Nothing => Err(smooth_not_acceptable(input_format).into()),
     }
 }
 
@@ -925,7 +925,7 @@ pub fn choose_field_representation(
     match negotiate(headers, &offers) {
         Accepted::Best(r) => Ok(r),
         Accepted::Absent => Ok(offered[0]),
-        Accepted::Nothing => Err(field_not_acceptable(smooth, format)),
+        Accepted::Nothing => Err(field_not_acceptable(smooth, format).into()),
     }
 }
 

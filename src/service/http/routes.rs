@@ -21,9 +21,7 @@ use super::negotiate::{
     preferences, query_parameters, smooth_params, unrecognised,
 };
 use crate::formats::{MeshFormat, sniff::sniff};
-use crate::service::jobs::compute::{
-    JobInput, JobOutput, JobParams, Representation, Resources, render,
-};
+use crate::pipeline::{Input, Output, Representation, Resources, Task, render};
 use crate::service::jobs::{
     JobKind, JobManager, JobSnapshot, JobStatus, Lookup, SHUTDOWN_RETRY_AFTER_S, shutting_down,
 };
@@ -56,7 +54,7 @@ async fn read_upload(
     request: Request,
     choice: FormatChoice,
     limit: usize,
-) -> Result<JobInput, Problem> {
+) -> Result<Input, Problem> {
     if choice == FormatChoice::Multipart {
         let mut multipart = Multipart::from_request(request, &()).await.map_err(|e| {
             Problem::new(
@@ -125,7 +123,7 @@ async fn read_upload(
                 })?
             }
         };
-        return Ok(JobInput {
+        return Ok(Input {
             body,
             format,
             resources: Arc::new(resources),
@@ -154,7 +152,7 @@ async fn read_upload(
         }
         _ => sniff(&body).ok_or_else(unrecognised)?,
     };
-    Ok(JobInput {
+    Ok(Input {
         body,
         format,
         resources: Arc::new(HashMap::new()),
@@ -233,7 +231,7 @@ async fn result_response(state: &AppState, snapshot: JobSnapshot, headers: &Head
                 .jobs
                 .on_pool(move || render(&output, &params, representation))
                 .await;
-            match rendered.and_then(|r| r) {
+            match rendered.and_then(|r| r.map_err(Problem::from)) {
                 Ok(bytes) => {
                     let mut response = (StatusCode::OK, bytes).into_response();
                     let h = response.headers_mut();
@@ -357,7 +355,7 @@ pub async fn post_curvature(
         state,
         request,
         JobKind::Curvature,
-        |query| job_params(query).map(JobParams::Curvature),
+        |query| job_params(query).map(Task::Curvature),
         |headers, _| choose_representation(headers),
     )
     .await
@@ -370,7 +368,7 @@ async fn run_job(
     state: AppState,
     request: Request,
     kind: JobKind,
-    params: impl FnOnce(&[(String, String)]) -> Result<JobParams, Problem>,
+    params: impl FnOnce(&[(String, String)]) -> Result<Task, Problem>,
     represent: impl FnOnce(&HeaderMap, MeshFormat) -> Result<Representation, Problem>,
 ) -> Result<Response, Problem> {
     if state.jobs.is_draining() {
@@ -380,8 +378,8 @@ async fn run_job(
     let headers: HeaderMap = request.headers().clone();
     let mut params = params(&query)?;
     let field_smooth = match &params {
-        JobParams::FieldSmooth(_) => Some(true),
-        JobParams::FieldCurvature(_) => Some(false),
+        Task::FieldSmooth(_) => Some(true),
+        Task::FieldCurvature(_) => Some(false),
         _ => None,
     };
     if let Some(smooth) = field_smooth {
@@ -393,12 +391,12 @@ async fn run_job(
         .await?;
         let format = choose_field_format(&query, &headers, &body)?;
         match &mut params {
-            JobParams::FieldSmooth(p) => p.input.format = format,
-            JobParams::FieldCurvature(p) => p.input.format = format,
+            Task::FieldSmooth(p) => p.input.format = format,
+            Task::FieldCurvature(p) => p.input.format = format,
             _ => {}
         }
         choose_field_representation(&headers, smooth, format)?;
-        let input = JobInput {
+        let input = Input {
             body,
             format: MeshFormat::Json,
             resources: Arc::new(HashMap::new()),
@@ -421,7 +419,7 @@ async fn run_job(
         read_upload(request, choice, state.config.body_limit_bytes),
     )
     .await?;
-    if let JobParams::Smooth(p) = &mut params {
+    if let Task::Smooth(p) = &mut params {
         p.input_format = input.format;
     }
     // Refuse an unacceptable Accept before computing; the result's own negotiation
@@ -462,8 +460,8 @@ async fn read_field_body(request: Request, limit: usize) -> Result<Bytes, Proble
 async fn submit_and_answer(
     state: AppState,
     kind: JobKind,
-    input: JobInput,
-    params: JobParams,
+    input: Input,
+    params: Task,
     prefs: Preferences,
     headers: &HeaderMap,
 ) -> Result<Response, Problem> {
@@ -502,35 +500,31 @@ async fn submit_and_answer(
 /// it has one, its result (`None` before: the route's own offers).
 fn job_representation(
     headers: &HeaderMap,
-    params: &JobParams,
-    output: Option<&JobOutput>,
+    params: &Task,
+    output: Option<&Output>,
 ) -> Result<Representation, Problem> {
     match (params, output) {
-        (JobParams::Curvature(_), Some(JobOutput::ComplexCurvature(_))) => {
+        (Task::Curvature(_), Some(Output::ComplexCurvature(_))) => {
             return choose_complex_representation(headers, false);
         }
-        (JobParams::Smooth(_), Some(JobOutput::Field(_))) => {
+        (Task::Smooth(_), Some(Output::Field(_))) => {
             return choose_complex_representation(headers, true);
         }
         _ => {}
     }
     match params {
-        JobParams::Curvature(_) => choose_representation(headers),
-        JobParams::Smooth(p) => choose_smooth_representation(headers, p.input_format),
-        JobParams::FieldCurvature(p) => choose_field_representation(headers, false, p.input.format),
-        JobParams::FieldSmooth(p) => choose_field_representation(headers, true, p.input.format),
+        Task::Curvature(_) => choose_representation(headers),
+        Task::Smooth(p) => choose_smooth_representation(headers, p.input_format),
+        Task::FieldCurvature(p) => choose_field_representation(headers, false, p.input.format),
+        Task::FieldSmooth(p) => choose_field_representation(headers, true, p.input.format),
     }
 }
 
-fn represent_check(
-    headers: &HeaderMap,
-    format: MeshFormat,
-    params: &JobParams,
-) -> Result<(), Problem> {
+fn represent_check(headers: &HeaderMap, format: MeshFormat, params: &Task) -> Result<(), Problem> {
     match params {
-        JobParams::Curvature(_) => choose_representation(headers).map(|_| ()),
-        JobParams::Smooth(_) => choose_smooth_representation(headers, format).map(|_| ()),
-        JobParams::FieldCurvature(_) | JobParams::FieldSmooth(_) => Ok(()),
+        Task::Curvature(_) => choose_representation(headers).map(|_| ()),
+        Task::Smooth(_) => choose_smooth_representation(headers, format).map(|_| ()),
+        Task::FieldCurvature(_) | Task::FieldSmooth(_) => Ok(()),
     }
 }
 
@@ -599,7 +593,7 @@ pub async fn post_smooth(
         state,
         request,
         JobKind::Smooth,
-        |query| smooth_params(query).map(JobParams::Smooth),
+        |query| smooth_params(query).map(Task::Smooth),
         choose_smooth_representation,
     )
     .await
@@ -650,7 +644,7 @@ pub async fn post_field_curvature(
         state,
         request,
         JobKind::FieldCurvature,
-        |query| field_curvature_params(query).map(JobParams::FieldCurvature),
+        |query| field_curvature_params(query).map(Task::FieldCurvature),
         |_, _| {
             Err(Problem::internal(
                 "field jobs choose their representation themselves",
@@ -706,7 +700,7 @@ pub async fn post_field_smooth(
         state,
         request,
         JobKind::FieldSmooth,
-        |query| field_smooth_params(query).map(JobParams::FieldSmooth),
+        |query| field_smooth_params(query).map(Task::FieldSmooth),
         |_, _| {
             Err(Problem::internal(
                 "field jobs choose their representation themselves",

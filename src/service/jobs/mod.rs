@@ -11,11 +11,6 @@
 //! - Finished jobs expire after the retention time, or earlier, oldest first, when finished
 //!   results exceed the memory budget; an expired id is remembered (a tombstone) and answers 410.
 
-pub mod complexes;
-pub mod compute;
-pub mod fields;
-pub mod smooth;
-
 use std::collections::{HashMap, VecDeque};
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
@@ -27,9 +22,7 @@ use time::OffsetDateTime;
 use time::format_description::well_known::Rfc3339;
 use tokio::sync::{mpsc, oneshot, watch};
 
-use self::compute::{
-    Failure, JobControl, JobInput, JobLimits, JobOutput, JobParams, compute_with_limits,
-};
+use crate::pipeline::{Control, Error, Input, Limits, Output, Task, run};
 use crate::service::config::ServiceConfig;
 use crate::service::problem::Problem;
 
@@ -85,14 +78,14 @@ pub struct Job {
     pub id: String,
     pub kind: JobKind,
     pub status: JobStatus,
-    pub params: JobParams,
-    pub control: Arc<JobControl>,
+    pub params: Task,
+    pub control: Arc<Control>,
     pub created_at: OffsetDateTime,
     pub started_at: Option<OffsetDateTime>,
     pub finished_at: Option<OffsetDateTime>,
     finished_instant: Option<Instant>,
     pub error: Option<Problem>,
-    pub output: Option<Arc<JobOutput>>,
+    pub output: Option<Arc<Output>>,
     output_bytes: usize,
     done: watch::Sender<bool>,
 }
@@ -108,8 +101,8 @@ pub struct JobSnapshot {
     pub started_at: Option<OffsetDateTime>,
     pub finished_at: Option<OffsetDateTime>,
     pub error: Option<Problem>,
-    pub output: Option<Arc<JobOutput>>,
-    pub params: JobParams,
+    pub output: Option<Arc<Output>>,
+    pub params: Task,
 }
 
 /// RFC 3339 in UTC with millisecond precision.
@@ -135,9 +128,9 @@ pub enum Lookup<T> {
 
 struct Queued {
     id: String,
-    input: JobInput,
-    params: JobParams,
-    control: Arc<JobControl>,
+    input: Input,
+    params: Task,
+    control: Arc<Control>,
 }
 
 struct Inner {
@@ -152,7 +145,7 @@ struct Inner {
     /// ids whose result already expired are dropped from the front as they are met.
     with_output: Mutex<VecDeque<String>>,
     pool: Arc<rayon::ThreadPool>,
-    limits: JobLimits,
+    limits: Limits,
     retention: Duration,
     result_budget: usize,
     debug_delay: Duration,
@@ -218,17 +211,12 @@ impl JobManager {
     }
 
     /// Queues a job; a full queue or a draining server is a 503 problem.
-    pub fn submit(
-        &self,
-        kind: JobKind,
-        input: JobInput,
-        params: JobParams,
-    ) -> Result<String, Problem> {
+    pub fn submit(&self, kind: JobKind, input: Input, params: Task) -> Result<String, Problem> {
         if self.is_draining() {
             return Err(shutting_down());
         }
         let id = uuid::Uuid::new_v4().simple().to_string();
-        let control = Arc::new(JobControl::default());
+        let control = Arc::new(Control::default());
         let (done, _) = watch::channel(false);
         let job = Job {
             id: id.clone(),
@@ -306,20 +294,20 @@ impl JobManager {
         let control = job.control.clone();
         self.inner.pool.spawn(move || {
             let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-                compute_with_limits(&job.input, &job.params, &limits, &control, delay)
+                run(&job.input, &job.params, &limits, &control, delay)
             }));
             let _ = tx.send(result);
         });
         let result = match rx.await {
             Ok(Ok(result)) => result,
-            Ok(Err(_)) | Err(_) => Err(Failure::Problem(Problem::internal(
+            Ok(Err(_)) | Err(_) => Err(Error::Rejected(crate::pipeline::Rejection::internal(
                 "the computation failed unexpectedly",
             ))),
         };
         let outcome = match &result {
             Ok(_) => "succeeded",
-            Err(Failure::Cancelled) => "cancelled",
-            Err(Failure::Problem(_)) => "failed",
+            Err(Error::Cancelled) => "cancelled",
+            Err(Error::Rejected(_)) => "failed",
         };
         metrics::histogram!("beltrami_job_duration_seconds", "outcome" => outcome)
             .record(started.elapsed().as_secs_f64());
@@ -332,7 +320,7 @@ impl JobManager {
         self.inner.finished.notify_waiters();
     }
 
-    fn finish(&self, id: &str, result: Result<JobOutput, Failure>) {
+    fn finish(&self, id: &str, result: Result<Output, Error>) {
         let mut store = self.lock();
         let Some(Entry::Live(j)) = store.get_mut(id) else {
             return;
@@ -350,10 +338,10 @@ impl JobManager {
                 j.output = Some(Arc::new(output));
                 self.finish_order().push_back(id.to_string());
             }
-            Err(Failure::Cancelled) => j.status = JobStatus::Cancelled,
-            Err(Failure::Problem(p)) => {
+            Err(Error::Cancelled) => j.status = JobStatus::Cancelled,
+            Err(Error::Rejected(r)) => {
                 j.status = JobStatus::Failed;
-                j.error = Some(p);
+                j.error = Some(Problem::from(r));
             }
         }
         j.done.send_replace(true);

@@ -6,19 +6,18 @@
 //!   depth (values rounded and clamped, `tRNS` kept, a palette as RGB(A):
 //!   [`crate::formats::png`]); `.npy` of the same shape and dtype; a JSON complex with the
 //!   new coordinates (the cells unchanged).
-//! - PNG and `.npy` sizes are checked against [`JobLimits::field`] from the header, JSON
-//!   complexes against [`JobLimits::read`].
+//! - PNG and `.npy` sizes are checked against [`Limits::field`] from the header, JSON
+//!   complexes against [`Limits::read`].
 //! - Curvature is a JSON document of per-vertex values (vertex = pixel or voxel for grids, in
 //!   C order), or `.npz` with every array in the grid's shape (a JSON complex's: `(V,)`, or
 //!   `(V, n)` for `mean_curvature_normal`).
 //! - The mesh routes take JSON complexes too ([`super::complexes`]) and reuse
 //!   [`validate_complex`], [`complex_curvatures`] and [`smooth_complex`].
-//! - Progress and cancellation go through [`JobControl`] into the flow's control (asked before
+//! - Progress and cancellation go through [`Control`] into the flow's control (asked before
 //!   every step).
 
 use std::io::{Cursor, Write};
 
-use axum::http::StatusCode;
 use serde_json::{Value, json};
 
 use crate::engine::mesh::Topology;
@@ -34,9 +33,9 @@ use crate::formats::json::mesh::{JsonComplex, read_json_complex};
 use crate::formats::npy::{Dtype, GridShape, Layout, NpyError, read_npy, write_npy};
 use crate::formats::png::{PngError, PngLayout, read_png, write_png};
 use crate::formats::{FieldTooLarge, ReadLimits};
-use crate::service::problem::Problem;
+use crate::pipeline::{Error, Rejection, RejectionKind};
 
-use super::compute::{Failure, JobControl, JobInput, JobLimits, Representation};
+use crate::pipeline::{Control, Input, Limits, Representation};
 
 /// The field formats read and written.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -224,9 +223,9 @@ impl FieldOutput {
 
 /// 413 `limit-exceeded` naming the limit (`limit_name`, its value `limit`) and the field's size
 /// (`count` samples or values, `shape`, `channels`).
-fn too_large_problem(e: &FieldTooLarge) -> Problem {
-    Problem::new(
-        StatusCode::PAYLOAD_TOO_LARGE,
+fn too_large_problem(e: &FieldTooLarge) -> Rejection {
+    Rejection::new(
+        RejectionKind::TooLarge,
         "limit-exceeded",
         "Limit exceeded",
         e.to_string(),
@@ -238,13 +237,13 @@ fn too_large_problem(e: &FieldTooLarge) -> Problem {
     .with("channels", e.channels)
 }
 
-fn png_problem(e: PngError) -> Problem {
+fn png_problem(e: PngError) -> Rejection {
     let detail = e.to_string();
     match e {
         PngError::TooLarge(e) => too_large_problem(&e),
-        PngError::Write(_) => Problem::internal(detail),
-        PngError::NotPng | PngError::Truncated(_) | PngError::Invalid(_) => Problem::new(
-            StatusCode::BAD_REQUEST,
+        PngError::Write(_) => Rejection::internal(detail),
+        PngError::NotPng | PngError::Truncated(_) | PngError::Invalid(_) => Rejection::new(
+            RejectionKind::Invalid,
             "invalid-field",
             "Invalid field",
             detail,
@@ -253,75 +252,75 @@ fn png_problem(e: PngError) -> Problem {
     .with("format", "png")
 }
 
-fn npy_problem(e: NpyError) -> Problem {
+fn npy_problem(e: NpyError) -> Rejection {
     let detail = e.to_string();
-    let unprocessable = StatusCode::UNPROCESSABLE_ENTITY;
+    let unprocessable = RejectionKind::Unprocessable;
     match e {
         NpyError::TooLarge(e) => too_large_problem(&e),
-        NpyError::NonFinite { index, .. } => Problem::new(
+        NpyError::NonFinite { index, .. } => Rejection::new(
             unprocessable,
             "non-finite-value",
             "Non-finite value",
             detail,
         )
         .with("index", index),
-        NpyError::Dtype(dtype) => Problem::new(
+        NpyError::Dtype(dtype) => Rejection::new(
             unprocessable,
             "unsupported-dtype",
             "Unsupported dtype",
             detail,
         )
         .with("dtype", dtype),
-        NpyError::Shape { shape, .. } => Problem::new(
+        NpyError::Shape { shape, .. } => Rejection::new(
             unprocessable,
             "unsupported-shape",
             "Unsupported shape",
             detail,
         )
         .with("shape", shape),
-        NpyError::FortranOrder => Problem::new(
+        NpyError::FortranOrder => Rejection::new(
             unprocessable,
             "unsupported-feature",
             "Unsupported feature",
             detail,
         ),
-        NpyError::Header(_) | NpyError::Truncated { .. } => Problem::new(
-            StatusCode::BAD_REQUEST,
+        NpyError::Header(_) | NpyError::Truncated { .. } => Rejection::new(
+            RejectionKind::Invalid,
             "invalid-field",
             "Invalid field",
             detail,
         ),
-        NpyError::Write(_) => Problem::internal(detail),
+        NpyError::Write(_) => Rejection::internal(detail),
     }
     .with("format", "npy")
 }
 
-fn complex_problem(e: ComplexError) -> Problem {
+fn complex_problem(e: ComplexError) -> Rejection {
     let detail = e.to_string();
-    let unprocessable = StatusCode::UNPROCESSABLE_ENTITY;
+    let unprocessable = RejectionKind::Unprocessable;
     match e {
-        ComplexError::TooLarge { limit, .. } => Problem::new(
-            StatusCode::PAYLOAD_TOO_LARGE,
+        ComplexError::TooLarge { limit, .. } => Rejection::new(
+            RejectionKind::TooLarge,
             "limit-exceeded",
             "Limit exceeded",
             detail,
         )
         .with("limit", limit),
-        ComplexError::NonFiniteCoordinate { vertex, .. } => Problem::new(
+        ComplexError::NonFiniteCoordinate { vertex, .. } => Rejection::new(
             unprocessable,
             "non-finite-coordinate",
             "Non-finite coordinate",
             detail,
         )
         .with("vertex", vertex),
-        ComplexError::NonFiniteValue { index, .. } => Problem::new(
+        ComplexError::NonFiniteValue { index, .. } => Rejection::new(
             unprocessable,
             "non-finite-value",
             "Non-finite value",
             detail,
         )
         .with("index", index),
-        ComplexError::IndexOutOfRange { cell, index, .. } => Problem::new(
+        ComplexError::IndexOutOfRange { cell, index, .. } => Rejection::new(
             unprocessable,
             "index-out-of-range",
             "Vertex index out of range",
@@ -329,7 +328,7 @@ fn complex_problem(e: ComplexError) -> Problem {
         )
         .with("cell", cell)
         .with("index", index),
-        ComplexError::RepeatedVertex { cell, vertex } => Problem::new(
+        ComplexError::RepeatedVertex { cell, vertex } => Rejection::new(
             unprocessable,
             "repeated-vertex",
             "Cell repeats a vertex",
@@ -338,13 +337,13 @@ fn complex_problem(e: ComplexError) -> Problem {
         .with("cell", cell)
         .with("vertex", vertex),
         ComplexError::Empty { .. } => {
-            Problem::new(unprocessable, "empty-mesh", "Empty mesh", detail)
+            Rejection::new(unprocessable, "empty-mesh", "Empty mesh", detail)
         }
-        ComplexError::Parameter(p) => Problem::invalid_parameter(p.name, detail),
+        ComplexError::Parameter(p) => Rejection::invalid_parameter(p.name, detail),
         ComplexError::Dimension { .. }
         | ComplexError::CoordinateCount { .. }
         | ComplexError::GridShape { .. }
-        | ComplexError::GridTooSmall { .. } => Problem::new(
+        | ComplexError::GridTooSmall { .. } => Rejection::new(
             unprocessable,
             "unsupported-shape",
             "Unsupported shape",
@@ -353,15 +352,15 @@ fn complex_problem(e: ComplexError) -> Problem {
     }
 }
 
-fn field_failure(e: FieldError) -> Failure {
+fn field_failure(e: FieldError) -> Error {
     match e {
-        FieldError::Cancelled { .. } => Failure::Cancelled,
+        FieldError::Cancelled { .. } => Error::Cancelled,
         FieldError::Parameter(p) => {
-            Failure::Problem(Problem::invalid_parameter(p.name, p.to_string()))
+            Error::Rejected(Rejection::invalid_parameter(p.name, p.to_string()))
         }
-        e @ FieldError::Solve { step, .. } => Failure::Problem(
-            Problem::new(
-                StatusCode::UNPROCESSABLE_ENTITY,
+        e @ FieldError::Solve { step, .. } => Error::Rejected(
+            Rejection::new(
+                RejectionKind::Unprocessable,
                 "solver-failed",
                 "Solver failed",
                 format!("{e}; try a smaller time_step or more steps"),
@@ -372,7 +371,7 @@ fn field_failure(e: FieldError) -> Failure {
 }
 
 /// Flow progress mapped into the job's `[0.1, 1]`, and cancellation.
-struct Progress<'a>(&'a JobControl);
+struct Progress<'a>(&'a Control);
 
 impl FlowControl for Progress<'_> {
     fn proceed(&self, done: usize, total: usize) -> bool {
@@ -395,11 +394,7 @@ enum Decoded {
     },
 }
 
-fn decode(
-    input: &JobInput,
-    params: &FieldInputParams,
-    limits: &JobLimits,
-) -> Result<Decoded, Problem> {
+fn decode(input: &Input, params: &FieldInputParams, limits: &Limits) -> Result<Decoded, Rejection> {
     match params.format {
         FieldFormat::Png => {
             let field = read_png(&input.body, &limits.field).map_err(png_problem)?;
@@ -427,7 +422,7 @@ fn decode(
         }
         FieldFormat::Json => {
             let c = read_json_complex(&input.body, &limits.read)
-                .map_err(|e| Problem::from_read_error(&e))?;
+                .map_err(|e| Rejection::from_read_error(&e))?;
             let (complex, cells) = validate_complex(c, &limits.read)?;
             Ok(Decoded::Complex { complex, cells })
         }
@@ -439,13 +434,16 @@ fn decode(
 pub(crate) fn validate_complex(
     c: JsonComplex,
     limits: &ReadLimits,
-) -> Result<(AnyComplex, Cells), Problem> {
+) -> Result<(AnyComplex, Cells), Rejection> {
     let cells = c.cells.clone();
     Ok((complex_of_json(c, limits)?, cells))
 }
 
 /// [`validate_complex`] without the copy of the cells.
-pub(crate) fn complex_of_json(c: JsonComplex, limits: &ReadLimits) -> Result<AnyComplex, Problem> {
+pub(crate) fn complex_of_json(
+    c: JsonComplex,
+    limits: &ReadLimits,
+) -> Result<AnyComplex, Rejection> {
     let complex_limits = ComplexLimits {
         max_vertices: limits.max_vertices,
         max_cells: limits.max_triangles,
@@ -460,7 +458,7 @@ enum Grid {
     Volume(VolumeComplex),
 }
 
-fn build_grid(shape: &GridShape, values: &[f64], params: &GridParams) -> Result<Grid, Problem> {
+fn build_grid(shape: &GridShape, values: &[f64], params: &GridParams) -> Result<Grid, Rejection> {
     match shape.spatial.as_slice() {
         [h, w] => ImageComplex::image(values, [*h, *w], shape.channels, params)
             .map(Grid::Image)
@@ -468,17 +466,19 @@ fn build_grid(shape: &GridShape, values: &[f64], params: &GridParams) -> Result<
         [d, h, w] => VolumeComplex::volume(values, [*d, *h, *w], shape.channels, params)
             .map(Grid::Volume)
             .map_err(complex_problem),
-        _ => Err(Problem::internal("a grid of neither 2 nor 3 spatial axes")),
+        _ => Err(Rejection::internal(
+            "a grid of neither 2 nor 3 spatial axes",
+        )),
     }
 }
 
 /// Reads and smooths a field.
 pub fn compute_field_smooth(
-    input: &JobInput,
+    input: &Input,
     params: &FieldSmoothJobParams,
-    limits: &JobLimits,
-    control: &JobControl,
-) -> Result<FieldOutput, Failure> {
+    limits: &Limits,
+    control: &Control,
+) -> Result<FieldOutput, Error> {
     let decoded = decode(input, &params.input, limits)?;
     control.set_progress(0.1);
     control.check()?;
@@ -525,8 +525,8 @@ pub(crate) fn smooth_complex(
     complex: &AnyComplex,
     cells: Cells,
     flow: &FlowParams,
-    control: &JobControl,
-) -> Result<FieldOutput, Failure> {
+    control: &Control,
+) -> Result<FieldOutput, Error> {
     let progress = Progress(control);
     let (dimension, values, report) = match complex {
         AnyComplex::Triangles(c) => {
@@ -549,11 +549,11 @@ pub(crate) fn smooth_complex(
 
 /// Reads a field and computes its per-vertex curvature.
 pub fn compute_field_curvature(
-    input: &JobInput,
+    input: &Input,
     params: &FieldCurvatureJobParams,
-    limits: &JobLimits,
-    control: &JobControl,
-) -> Result<FieldOutput, Failure> {
+    limits: &Limits,
+    control: &Control,
+) -> Result<FieldOutput, Error> {
     let decoded = decode(input, &params.input, limits)?;
     control.set_progress(0.3);
     control.check()?;
@@ -654,13 +654,13 @@ pub fn field_representations(params_smooth: bool, format: FieldFormat) -> Vec<Re
 }
 
 /// The 406 answer of a field job.
-pub fn field_not_acceptable(smooth: bool, format: FieldFormat) -> Problem {
+pub fn field_not_acceptable(smooth: bool, format: FieldFormat) -> Rejection {
     let offered: Vec<&str> = field_representations(smooth, format)
         .into_iter()
         .map(Representation::media_type)
         .collect();
-    Problem::new(
-        StatusCode::NOT_ACCEPTABLE,
+    Rejection::new(
+        RejectionKind::NotAcceptable,
         "not-acceptable",
         "Not acceptable",
         format!("this field result is available as {}", offered.join(", ")),
@@ -771,7 +771,7 @@ pub(crate) fn curvature_json(
 /// The `.npz` of a field's curvature: one float64 array per quantity with a leading shape of
 /// `spatial` (a grid's shape, or `[V]` for a complex), `mean_curvature_normal` with a last
 /// axis of n, NaN where undefined, and `vertex_flags` (uint16 status bits).
-fn curvature_npz(spatial: &[usize], curvatures: &FieldCurvatures) -> Result<Vec<u8>, Problem> {
+fn curvature_npz(spatial: &[usize], curvatures: &FieldCurvatures) -> Result<Vec<u8>, Rejection> {
     let with = |extra: Option<usize>| {
         let mut s = spatial.to_vec();
         s.extend(extra);
@@ -803,12 +803,12 @@ fn curvature_npz(spatial: &[usize], curvatures: &FieldCurvatures) -> Result<Vec<
         }
     };
     let status_bits: Vec<f64> = status.iter().map(|b| f64::from(b.bits())).collect();
-    let io = |e: &dyn std::fmt::Display| Problem::internal(format!("writing the result: {e}"));
+    let io = |e: &dyn std::fmt::Display| Rejection::internal(format!("writing the result: {e}"));
     let mut zip = zip::ZipWriter::new(Cursor::new(Vec::new()));
     let options = zip::write::SimpleFileOptions::default()
         .compression_method(zip::CompressionMethod::Stored)
         .large_file(true);
-    let mut add = |name: &str, bytes: Vec<u8>| -> Result<(), Problem> {
+    let mut add = |name: &str, bytes: Vec<u8>| -> Result<(), Rejection> {
         zip.start_file(format!("{name}.npy"), options)
             .map_err(|e| io(&e))?;
         zip.write_all(&bytes).map_err(|e| io(&e))
@@ -841,7 +841,7 @@ fn complex_json(dimension: usize, coordinates: &[f64], cells: &Cells) -> Vec<u8>
 pub fn render_field(
     output: &FieldOutput,
     representation: Representation,
-) -> Result<Vec<u8>, Problem> {
+) -> Result<Vec<u8>, Rejection> {
     let smooth = matches!(output, FieldOutput::Smoothed { .. });
     let format = match output.source() {
         FieldSource::Png(_) => FieldFormat::Png,
@@ -890,10 +890,10 @@ pub fn render_field(
 /// channels as an 8-bit, 16-bit or 1-bit PNG (grey, grey + alpha, RGB, RGBA). Anything else
 /// (a JSON complex, a volume, another dtype, more channels) is a clear `unsupported-conversion`
 /// problem; the same format is [`render_field`]'s.
-pub fn render_field_as(output: &FieldOutput, format: FieldFormat) -> Result<Vec<u8>, Problem> {
+pub fn render_field_as(output: &FieldOutput, format: FieldFormat) -> Result<Vec<u8>, Rejection> {
     let refuse = |why: String| {
-        Problem::new(
-            StatusCode::UNPROCESSABLE_ENTITY,
+        Rejection::new(
+            RejectionKind::Unprocessable,
             "unsupported-conversion",
             "Unsupported conversion",
             why,

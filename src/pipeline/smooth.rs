@@ -9,8 +9,7 @@
 use std::io::Cursor;
 use std::sync::Arc;
 
-use axum::body::Bytes;
-use axum::http::StatusCode;
+use bytes::Bytes;
 
 use crate::engine::TriMesh;
 use crate::engine::mesh::Topology;
@@ -18,18 +17,18 @@ use crate::engine::mesh::weld::{WeldMode, weld};
 use crate::engine::smoothing::{
     FlowControl, SmoothError, SmoothParams, SmoothReport, smooth_surface,
 };
+use crate::formats::MeshDocument;
 use crate::formats::gltf::GltfMeshes;
 use crate::formats::gltf::positions::{GltfPositionsParams, rewrite_gltf_positions};
 use crate::formats::{MeshFormat, ReadLimits, ReadMesh};
 use crate::formats::{MeshWriteError, write_mesh};
-use crate::service::problem::Problem;
+use crate::pipeline::{Error, Rejection, RejectionKind};
 
-use super::complexes::compute_complex_smooth;
-use super::compute::{
-    Failure, JobControl, JobInput, JobOutput, MeshUpload, Representation, Resources,
-    mesh_media_type, read_gltf_upload, read_mesh_upload,
+use crate::pipeline::complex::compute_complex_smooth;
+use crate::pipeline::field::FieldOutput;
+use crate::pipeline::{
+    Control, Input, Output, Representation, Resources, mesh_media_type, read_upload,
 };
-use super::fields::FieldOutput;
 
 /// Options of one smoothing job (validated by the HTTP layer).
 #[derive(Debug, Clone)]
@@ -113,7 +112,7 @@ impl SmoothOutput {
 
 /// Progress of one mesh's flow mapped into the job's `[start, start + span]`.
 struct MeshProgress<'a> {
-    control: &'a JobControl,
+    control: &'a Control,
     start: f64,
     span: f64,
 }
@@ -128,26 +127,26 @@ impl FlowControl for MeshProgress<'_> {
 }
 
 /// The problem for a flow that stopped.
-pub fn smooth_failure(e: SmoothError, mesh: Option<usize>) -> Failure {
-    let with_mesh = |p: Problem| match mesh {
+pub fn smooth_failure(e: SmoothError, mesh: Option<usize>) -> Error {
+    let with_mesh = |p: Rejection| match mesh {
         Some(m) => p.with("mesh", m),
         None => p,
     };
     match e {
-        SmoothError::Cancelled => Failure::Cancelled,
-        SmoothError::Mesh(e) => Failure::Problem(with_mesh(Problem::from_mesh_error(&e))),
+        SmoothError::Cancelled => Error::Cancelled,
+        SmoothError::Mesh(e) => Error::Rejected(with_mesh(Rejection::from_mesh_error(&e))),
         SmoothError::Parameter(detail) => {
-            Failure::Problem(Problem::invalid_parameter("smoothing", detail))
+            Error::Rejected(Rejection::invalid_parameter("smoothing", detail))
         }
-        SmoothError::NoScale => Failure::Problem(with_mesh(Problem::new(
-            StatusCode::UNPROCESSABLE_ENTITY,
+        SmoothError::NoScale => Error::Rejected(with_mesh(Rejection::new(
+            RejectionKind::Unprocessable,
             "degenerate-mesh",
             "Degenerate mesh",
             "every edge of the mesh has zero length, so it has no scale to smooth at",
         ))),
-        e @ SmoothError::Solve { step, .. } => Failure::Problem(with_mesh(
-            Problem::new(
-                StatusCode::UNPROCESSABLE_ENTITY,
+        e @ SmoothError::Solve { step, .. } => Error::Rejected(with_mesh(
+            Rejection::new(
+                RejectionKind::Unprocessable,
                 "solver-failed",
                 "Solver failed",
                 format!(
@@ -173,18 +172,18 @@ fn smooth_one(
     Ok((welded.expand(&out.positions), out.report))
 }
 
-/// Reads and smooths the upload: meshes by the engine's mesh flows ([`JobOutput::Smoothed`]),
-/// a JSON complex in R^n or of tetrahedra by the nD flow ([`JobOutput::Field`],
+/// Reads and smooths the upload: meshes by the engine's mesh flows ([`Output::Smoothed`]),
+/// a JSON complex in R^n or of tetrahedra by the nD flow ([`Output::Field`],
 /// [`super::complexes`]).
 pub fn compute_smooth(
-    input: &JobInput,
+    input: &Input,
     params: &SmoothJobParams,
     limits: &ReadLimits,
-    control: &JobControl,
-) -> Result<JobOutput, Failure> {
+    control: &Control,
+) -> Result<Output, Error> {
     compute_mesh_smooth(input, params, limits, control).map(|out| match out {
-        Smoothing::Mesh(s) => JobOutput::Smoothed(Box::new(s)),
-        Smoothing::Complex(f) => JobOutput::Field(Box::new(f)),
+        Smoothing::Mesh(s) => Output::Smoothed(Box::new(s)),
+        Smoothing::Complex(f) => Output::Field(Box::new(f)),
     })
 }
 
@@ -195,14 +194,13 @@ enum Smoothing {
 }
 
 fn compute_mesh_smooth(
-    input: &JobInput,
+    input: &Input,
     params: &SmoothJobParams,
     limits: &ReadLimits,
-    control: &JobControl,
-) -> Result<Smoothing, Failure> {
-    match input.format {
-        MeshFormat::Glb | MeshFormat::Gltf => {
-            let meshes = read_gltf_upload(input, limits)?;
+    control: &Control,
+) -> Result<Smoothing, Error> {
+    match read_upload(input, limits)? {
+        MeshDocument::Gltf(meshes) => {
             control.set_progress(0.1);
             let total: usize = meshes.meshes.iter().map(|m| m.mesh.positions.len()).sum();
             let mut done = 0;
@@ -230,14 +228,11 @@ fn compute_mesh_smooth(
                 reports,
             }))
         }
-        format => {
-            let mesh = match read_mesh_upload(input, format, limits)? {
-                MeshUpload::Mesh(mesh) => mesh,
-                MeshUpload::Complex(c) => {
-                    return compute_complex_smooth(c, params, limits, control)
-                        .map(Smoothing::Complex);
-                }
-            };
+        MeshDocument::Complex(c) => {
+            compute_complex_smooth(c, params, limits, control).map(Smoothing::Complex)
+        }
+        MeshDocument::Mesh(mesh) => {
+            let format = input.format;
             control.set_progress(0.1);
             control.check()?;
             let progress = MeshProgress {
@@ -257,24 +252,24 @@ fn compute_mesh_smooth(
     }
 }
 
-fn write_problem(e: MeshWriteError) -> Problem {
+fn write_problem(e: MeshWriteError) -> Rejection {
     match e {
-        MeshWriteError::Document(e) => Problem::from_read_error(&e),
+        MeshWriteError::Document(e) => Rejection::from_read_error(&e),
         e @ (MeshWriteError::BadCoordinate { .. }
         | MeshWriteError::IndexOutOfRange { .. }
-        | MeshWriteError::TooLarge(_)) => Problem::new(
-            StatusCode::UNPROCESSABLE_ENTITY,
+        | MeshWriteError::TooLarge(_)) => Rejection::new(
+            RejectionKind::Unprocessable,
             "unwritable-result",
             "Result cannot be written",
             format!("{e}"),
         ),
-        e => Problem::internal(format!("writing the result: {e}")),
+        e => Rejection::internal(format!("writing the result: {e}")),
     }
 }
 
 /// The representations a smoothing result can take: GLB always; for a mesh input also every
 /// mesh format (the input's own among them).
-pub fn smooth_not_acceptable(input_format: MeshFormat) -> Problem {
+pub fn smooth_not_acceptable(input_format: MeshFormat) -> Rejection {
     let offered = match input_format {
         MeshFormat::Glb | MeshFormat::Gltf => "model/gltf-binary".to_string(),
         _ => [
@@ -288,8 +283,8 @@ pub fn smooth_not_acceptable(input_format: MeshFormat) -> Problem {
         .map(mesh_media_type)
         .join(", "),
     };
-    Problem::new(
-        StatusCode::NOT_ACCEPTABLE,
+    Rejection::new(
+        RejectionKind::NotAcceptable,
         "not-acceptable",
         "Not acceptable",
         format!("this smoothing result is available as {offered}"),
@@ -300,7 +295,7 @@ pub fn smooth_not_acceptable(input_format: MeshFormat) -> Problem {
 pub fn render_smooth(
     output: &SmoothOutput,
     representation: Representation,
-) -> Result<Vec<u8>, Problem> {
+) -> Result<Vec<u8>, Rejection> {
     let Representation::Mesh(format) = representation else {
         return Err(smooth_not_acceptable(output.input_format()));
     };

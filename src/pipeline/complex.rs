@@ -51,7 +51,6 @@
 use std::borrow::Cow;
 use std::io::Cursor;
 
-use axum::http::StatusCode;
 use serde_json::{Map, Value, json};
 
 use crate::engine::geometry::AreaKind;
@@ -68,14 +67,14 @@ use crate::formats::ReadLimits;
 use crate::formats::json::mesh::{Cells, JsonComplex};
 use crate::formats::json::status_counts_json;
 use crate::formats::npz::{NpzArray, write_arrays_npz};
-use crate::service::problem::Problem;
+use crate::pipeline::{Error, Rejection, RejectionKind};
 
-use super::compute::{CurvatureJobParams, Failure, JobControl, Representation};
-use super::fields::{
+use crate::pipeline::field::{
     Connectivity, FieldCurvatures, FieldOutput, complex_curvatures, complex_of_json,
     curvature_json, render_field, smooth_complex, validate_complex,
 };
-use super::smooth::SmoothJobParams;
+use crate::pipeline::smooth::SmoothJobParams;
+use crate::pipeline::{Control, CurvatureJobParams, Representation};
 
 /// Where the section 7 edge-stopping flow is, for the anisotropic method's 422.
 pub const ANISOTROPIC_ALTERNATIVE: &str = "/v1/fields/smooth?method=anisotropic";
@@ -178,7 +177,7 @@ fn resolve_quantities(
     params: &CurvatureJobParams,
     manifold: usize,
     dimension: usize,
-) -> Result<Vec<Quantity>, Problem> {
+) -> Result<Vec<Quantity>, Rejection> {
     if !params.quantities_given {
         return Ok(params
             .quantities
@@ -189,8 +188,8 @@ fn resolve_quantities(
     }
     for &q in &params.quantities {
         if let Some(why) = undefined_because(q, manifold) {
-            return Err(Problem::new(
-                StatusCode::UNPROCESSABLE_ENTITY,
+            return Err(Rejection::new(
+                RejectionKind::Unprocessable,
                 "undefined-quantity",
                 "Quantity undefined for this complex",
                 format!(
@@ -208,9 +207,9 @@ fn resolve_quantities(
 }
 
 /// 422 `unsupported-parameter`: `parameter` has no meaning for a complex in R^n.
-fn unsupported(parameter: &str, dimension: usize, detail: String) -> Problem {
-    Problem::new(
-        StatusCode::UNPROCESSABLE_ENTITY,
+fn unsupported(parameter: &str, dimension: usize, detail: String) -> Rejection {
+    Rejection::new(
+        RejectionKind::Unprocessable,
         "unsupported-parameter",
         "Parameter unsupported for this complex",
         detail,
@@ -219,7 +218,7 @@ fn unsupported(parameter: &str, dimension: usize, detail: String) -> Problem {
     .with("dimension", dimension)
 }
 
-fn check_weld(weld: WeldMode, dimension: usize, manifold: usize) -> Result<(), Problem> {
+fn check_weld(weld: WeldMode, dimension: usize, manifold: usize) -> Result<(), Rejection> {
     match weld {
         WeldMode::Exact | WeldMode::None => Ok(()),
         WeldMode::Tolerance(_) => Err(unsupported(
@@ -238,8 +237,8 @@ pub fn compute_complex_curvature(
     complex: JsonComplex,
     params: &CurvatureJobParams,
     limits: &ReadLimits,
-    control: &JobControl,
-) -> Result<ComplexCurvature, Failure> {
+    control: &Control,
+) -> Result<ComplexCurvature, Error> {
     let (dimension, manifold) = (complex.dimension, manifold_dimension_of(&complex.cells));
     check_weld(params.weld, dimension, manifold)?;
     let quantities = resolve_quantities(params, manifold, dimension)?;
@@ -262,7 +261,7 @@ pub fn compute_complex_curvature(
             volume_summary(c, t, &ring),
             ComplexCounts::Tetrahedra(t.counts),
         ),
-        _ => return Err(Problem::internal("a complex without its kind's curvature").into()),
+        _ => return Err(Rejection::internal("a complex without its kind's curvature").into()),
     };
     control.set_progress(1.0);
     Ok(ComplexCurvature {
@@ -282,7 +281,7 @@ fn flow_params(
     params: &SmoothJobParams,
     dimension: usize,
     manifold: usize,
-) -> Result<FlowParams, Problem> {
+) -> Result<FlowParams, Rejection> {
     let p = &params.smooth;
     let what = format!("a {manifold}-manifold in R^{dimension}");
     if p.method == SmoothMethod::Anisotropic {
@@ -339,8 +338,8 @@ pub fn compute_complex_smooth(
     complex: JsonComplex,
     params: &SmoothJobParams,
     limits: &ReadLimits,
-    control: &JobControl,
-) -> Result<FieldOutput, Failure> {
+    control: &Control,
+) -> Result<FieldOutput, Error> {
     let (dimension, manifold) = (complex.dimension, manifold_dimension_of(&complex.cells));
     let mut flow = flow_params(params, dimension, manifold)?;
     let (complex, cells) = validate_complex(complex, limits)?;
@@ -349,8 +348,8 @@ pub fn compute_complex_smooth(
         AnyComplex::Tetrahedra(c) => c.mean_edge_length(),
     };
     if !(h.is_finite() && h > 0.0) {
-        return Err(Problem::new(
-            StatusCode::UNPROCESSABLE_ENTITY,
+        return Err(Rejection::new(
+            RejectionKind::Unprocessable,
             "degenerate-mesh",
             "Degenerate mesh",
             "every edge of the complex has zero length, so it has no scale to smooth at",
@@ -366,14 +365,14 @@ pub fn compute_complex_smooth(
 }
 
 /// 406 for a complex's result: what it is offered as, in the mesh routes' `supported`.
-pub fn complex_not_acceptable(smooth: bool) -> Problem {
+pub fn complex_not_acceptable(smooth: bool) -> Rejection {
     let (what, offered): (&str, &[&str]) = if smooth {
         ("a smoothed complex", &SMOOTH_MEDIA_TYPES)
     } else {
         ("the curvature of a complex", &CURVATURE_MEDIA_TYPES)
     };
-    Problem::new(
-        StatusCode::NOT_ACCEPTABLE,
+    Rejection::new(
+        RejectionKind::NotAcceptable,
         "not-acceptable",
         "Not acceptable",
         format!(
@@ -614,7 +613,7 @@ fn curvature_result_json(c: &ComplexCurvature) -> Vec<u8> {
 }
 
 /// The `.npz` of a complex's curvature: the JSON result's per-vertex arrays, same names.
-fn curvature_result_npz(c: &ComplexCurvature) -> Result<Vec<u8>, Problem> {
+fn curvature_result_npz(c: &ComplexCurvature) -> Result<Vec<u8>, Rejection> {
     let (v, n) = (c.vertex_count(), c.dimension());
     let columns: Vec<(&str, Column)> = array_names(c)
         .into_iter()
@@ -644,7 +643,7 @@ fn curvature_result_npz(c: &ComplexCurvature) -> Result<Vec<u8>, Problem> {
         .collect();
     let mut out = Cursor::new(Vec::new());
     write_arrays_npz(&mut out, &arrays)
-        .map_err(|e| Problem::internal(format!("writing the result: {e}")))?;
+        .map_err(|e| Rejection::internal(format!("writing the result: {e}")))?;
     Ok(out.into_inner())
 }
 
@@ -652,7 +651,7 @@ fn curvature_result_npz(c: &ComplexCurvature) -> Result<Vec<u8>, Problem> {
 pub fn render_complex_curvature(
     c: &ComplexCurvature,
     representation: Representation,
-) -> Result<Vec<u8>, Problem> {
+) -> Result<Vec<u8>, Rejection> {
     match representation {
         Representation::Json => Ok(curvature_result_json(c)),
         Representation::Npz => curvature_result_npz(c),
@@ -664,7 +663,7 @@ pub fn render_complex_curvature(
 pub fn render_complex_smooth(
     output: &FieldOutput,
     representation: Representation,
-) -> Result<Vec<u8>, Problem> {
+) -> Result<Vec<u8>, Rejection> {
     match representation {
         Representation::Json | Representation::Mesh(crate::formats::MeshFormat::Json) => {
             render_field(output, Representation::Json)

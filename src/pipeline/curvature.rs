@@ -1,0 +1,312 @@
+//! Curvature of meshes in R^3: read the upload, analyse each mesh, render JSON, `.npz` or GLB.
+
+use std::io::Cursor;
+
+use serde_json::{Map, Value, json};
+
+use crate::engine::geometry::AreaKind;
+use crate::engine::mesh::WeldMode;
+use crate::engine::{AnalysisParams, CurvatureAnalysis, TriMesh, analyze_curvature};
+use crate::formats::gltf::{augment_gltf, mesh_to_glb, quantity_attribute, quantity_color};
+use crate::formats::json::{push_value, summary_json, write_curvature_json};
+use crate::formats::npz::{write_curvature_npz, write_meshes_npz};
+use crate::formats::{MeshDocument, Quantity, ReadLimits, ReadMesh};
+use crate::pipeline::complex::compute_complex_curvature;
+use crate::pipeline::{
+    Control, Error, Input, Output, Rejection, RejectionKind, Representation, read_upload,
+};
+
+/// Options of one curvature job (validated by the HTTP layer).
+#[derive(Debug, Clone)]
+pub struct CurvatureJobParams {
+    pub quantities: Vec<Quantity>,
+    /// The client named `quantities` (`?quantities=`): a complex in R^n must then have each of
+    /// them, and only they come back; otherwise the defaults it has are returned.
+    pub quantities_given: bool,
+    pub color_by: Quantity,
+    pub color_range: Option<(f64, f64)>,
+    pub weld: WeldMode,
+    pub area: AreaKind,
+}
+
+fn analysis_params(params: &CurvatureJobParams) -> AnalysisParams {
+    let mut p = AnalysisParams {
+        weld: params.weld,
+        ..Default::default()
+    };
+    p.curvature.ring.area = params.area;
+    p.curvature.principal_directions = params.quantities.iter().any(|q| q.needs_directions());
+    p
+}
+
+fn analyse(mesh: &ReadMesh, params: &AnalysisParams) -> Result<CurvatureAnalysis, Error> {
+    let tri = TriMesh::new(mesh.positions.clone(), mesh.triangles.clone())
+        .map_err(|e| Rejection::from_mesh_error(&e))?;
+    analyze_curvature(tri, params).map_err(|e| Error::Rejected(Rejection::from_mesh_error(&e)))
+}
+
+/// Reads the upload and analyses each mesh.
+pub(crate) fn compute_curvature(
+    input: &Input,
+    params: &CurvatureJobParams,
+    limits: &ReadLimits,
+    control: &Control,
+) -> Result<Output, Error> {
+    let analysis_params = analysis_params(params);
+    match read_upload(input, limits)? {
+        MeshDocument::Gltf(meshes) => {
+            control.set_progress(0.2);
+            let total: usize = meshes.meshes.iter().map(|m| m.mesh.positions.len()).sum();
+            let mut done = 0;
+            let mut analyses = Vec::with_capacity(meshes.meshes.len());
+            for m in &meshes.meshes {
+                control.check()?;
+                analyses.push(analyse(&m.mesh, &analysis_params)?);
+                done += m.mesh.positions.len();
+                control.set_progress(0.2 + 0.8 * done as f64 / total.max(1) as f64);
+            }
+            Ok(Output::Gltf {
+                document: input.body.clone(),
+                resources: input.resources.clone(),
+                meshes,
+                analyses,
+            })
+        }
+        MeshDocument::Complex(c) => compute_complex_curvature(c, params, limits, control)
+            .map(|c| Output::ComplexCurvature(Box::new(c))),
+        MeshDocument::Mesh(mesh) => {
+            control.set_progress(0.3);
+            control.check()?;
+            let analysis = analyse(&mesh, &analysis_params)?;
+            control.set_progress(1.0);
+            Ok(Output::Mesh {
+                input: mesh,
+                analysis: Box::new(analysis),
+            })
+        }
+    }
+}
+
+pub(crate) fn render_curvature(
+    output: &Output,
+    params: &CurvatureJobParams,
+    representation: Representation,
+) -> Result<Vec<u8>, Rejection> {
+    let io_error = |e: std::io::Error| Rejection::internal(format!("writing the result: {e}"));
+    match (output, representation) {
+        (Output::Mesh { analysis, .. }, Representation::Json) => {
+            let mut out = Vec::new();
+            write_curvature_json(&mut out, analysis, &params.quantities, params.area)
+                .map_err(io_error)?;
+            Ok(out)
+        }
+        (Output::Mesh { analysis, .. }, Representation::Npz) => {
+            let mut out = Cursor::new(Vec::new());
+            write_curvature_npz(&mut out, analysis, &params.quantities).map_err(io_error)?;
+            Ok(out.into_inner())
+        }
+        (Output::Mesh { input, analysis }, Representation::Glb) => {
+            let attributes: Vec<_> = params
+                .quantities
+                .iter()
+                .filter_map(|&q| quantity_attribute(analysis, q))
+                .collect();
+            let color = quantity_color(analysis, params.color_by, params.color_range);
+            let normals: Vec<[f32; 3]> = (0..analysis.input_vertex_count())
+                .map(|v| analysis.vertices.normals[analysis.welded_vertex(v)].map(|c| c as f32))
+                .collect();
+            Ok(mesh_to_glb(
+                &input.positions,
+                &input.triangles,
+                &attributes,
+                color.as_ref(),
+                Some(&normals),
+            ))
+        }
+        (Output::Gltf { analyses, .. }, Representation::Json) => {
+            Ok(gltf_json(output, analyses, params))
+        }
+        (
+            Output::Gltf {
+                meshes, analyses, ..
+            },
+            Representation::Npz,
+        ) => {
+            let mut out = Cursor::new(Vec::new());
+            if let [analysis] = analyses.as_slice() {
+                write_curvature_npz(&mut out, analysis, &params.quantities).map_err(io_error)?;
+            } else {
+                // Several meshes: `mesh{glTF mesh index}/{quantity}` per mesh (formats::npz).
+                let prefixes: Vec<String> = meshes
+                    .meshes
+                    .iter()
+                    .map(|m| format!("mesh{}/", m.mesh_index))
+                    .collect();
+                let entries: Vec<_> = prefixes.iter().map(String::as_str).zip(analyses).collect();
+                write_meshes_npz(&mut out, &entries, &params.quantities).map_err(io_error)?;
+            }
+            Ok(out.into_inner())
+        }
+        (
+            Output::Gltf {
+                document,
+                resources,
+                meshes,
+                analyses,
+            },
+            Representation::Glb,
+        ) => {
+            let attributes: Vec<Vec<_>> = analyses
+                .iter()
+                .map(|a| {
+                    params
+                        .quantities
+                        .iter()
+                        .filter_map(|&q| quantity_attribute(a, q))
+                        .collect()
+                })
+                .collect();
+            let colors: Option<Vec<_>> = analyses
+                .iter()
+                .map(|a| quantity_color(a, params.color_by, params.color_range))
+                .collect();
+            let lookup = |uri: &str| resources.get(uri).cloned();
+            augment_gltf(document, &lookup, meshes, &attributes, colors.as_deref())
+                .map_err(|e| Rejection::from_read_error(&e))
+        }
+        (_, Representation::Mesh(_) | Representation::Png | Representation::Npy)
+        | (Output::Smoothed(_) | Output::Field(_) | Output::ComplexCurvature(_), _) => {
+            Err(not_acceptable())
+        }
+    }
+}
+
+fn not_acceptable() -> Rejection {
+    Rejection::new(
+        RejectionKind::NotAcceptable,
+        "not-acceptable",
+        "Not acceptable",
+        "curvature results are available as application/json, application/x-npz and \
+         model/gltf-binary",
+    )
+}
+
+/// Sums two summaries: additive totals and counts add; `mean_edge_length` is averaged weighted
+/// by edge count; `gauss_bonnet_residual` adds (it is additive over disjoint surfaces) and is
+/// `null` if either is.
+fn merge_summaries(a: &mut Map<String, Value>, b: &Map<String, Value>) {
+    let edges = |m: &Map<String, Value>| m.get("edges").and_then(Value::as_f64).unwrap_or(0.0);
+    let (ea, eb) = (edges(a), edges(b));
+    for (k, vb) in b {
+        let merged = match (k.as_str(), a.get(k), vb) {
+            ("mean_edge_length", Some(x), y) => match (x.as_f64(), y.as_f64()) {
+                (Some(x), Some(y)) if ea + eb > 0.0 => json!((x * ea + y * eb) / (ea + eb)),
+                _ => Value::Null,
+            },
+            (_, Some(Value::Object(x)), Value::Object(y)) => {
+                let mut x = x.clone();
+                for (name, c) in y {
+                    let sum =
+                        x.get(name).and_then(Value::as_u64).unwrap_or(0) + c.as_u64().unwrap_or(0);
+                    x.insert(name.clone(), json!(sum));
+                }
+                Value::Object(x)
+            }
+            (_, Some(x), y) if x.is_i64() && y.is_i64() => {
+                json!(x.as_i64().unwrap_or(0) + y.as_i64().unwrap_or(0))
+            }
+            (_, Some(x), y) if x.is_number() && y.is_number() => {
+                json!(x.as_f64().unwrap_or(0.0) + y.as_f64().unwrap_or(0.0))
+            }
+            (_, Some(Value::Null), _) | (_, _, Value::Null) if k != "area_kind" => Value::Null,
+            (_, Some(x), _) => x.clone(),
+            (_, None, y) => y.clone(),
+        };
+        a.insert(k.clone(), merged);
+    }
+}
+
+/// The JSON result of a glTF upload: the fields of the single-mesh result over all meshes'
+/// vertices concatenated in document order (mesh order, within a mesh its primitives' accessor
+/// order), `summary` added up over the meshes, and a `meshes` array saying where each mesh's
+/// vertices start (`first_vertex`) with its own summary.
+fn gltf_json(
+    output: &Output,
+    analyses: &[CurvatureAnalysis],
+    params: &CurvatureJobParams,
+) -> Vec<u8> {
+    let Output::Gltf { meshes, .. } = output else {
+        unreachable!("gltf_json takes a glTF output")
+    };
+    let summaries: Vec<Map<String, Value>> = analyses
+        .iter()
+        .map(|a| serde_json::from_slice(&summary_json(a, params.area)).unwrap_or_default())
+        .collect();
+    let mut total = Map::new();
+    for s in &summaries {
+        if total.is_empty() {
+            total = s.clone();
+        } else {
+            merge_summaries(&mut total, s);
+        }
+    }
+    let face_count =
+        |a: &CurvatureAnalysis| a.welded.mesh.face_count() + a.welded.collapsed_faces.len();
+    let n: usize = analyses
+        .iter()
+        .map(CurvatureAnalysis::input_vertex_count)
+        .sum();
+    let f: usize = analyses.iter().map(face_count).sum();
+    let mut first = 0;
+    let mesh_list: Vec<Value> = meshes
+        .meshes
+        .iter()
+        .zip(analyses)
+        .zip(&summaries)
+        .map(|((m, a), s)| {
+            let entry = json!({
+                "mesh": m.mesh_index,
+                "name": m.name,
+                "first_vertex": first,
+                "vertex_count": a.input_vertex_count(),
+                "face_count": face_count(a),
+                "primitives": m.primitives.iter().map(|p| json!({
+                    "primitive": p.primitive_index,
+                    "first_vertex": first + p.first_vertex,
+                    "vertex_count": p.vertex_count,
+                })).collect::<Vec<_>>(),
+                "summary": s,
+            });
+            first += a.input_vertex_count();
+            entry
+        })
+        .collect();
+    let names: Vec<&str> = params.quantities.iter().map(|q| q.name()).collect();
+    let mut out = Vec::with_capacity(n * 64 * params.quantities.len() + 4096);
+    out.extend_from_slice(
+        format!(
+            "{{\"vertex_count\":{n},\"face_count\":{f},\"dimension\":3,\"quantities\":{},\"summary\":{},\"meshes\":{},\"skipped\":{}",
+            json!(names),
+            Value::Object(total),
+            Value::Array(mesh_list),
+            json!(meshes.skipped),
+        )
+        .as_bytes(),
+    );
+    for &q in &params.quantities {
+        out.extend_from_slice(format!(",\"{}\":[", q.name()).as_bytes());
+        let mut first = true;
+        for a in analyses {
+            for v in 0..a.input_vertex_count() {
+                if !first {
+                    out.push(b',');
+                }
+                first = false;
+                push_value(&mut out, q.value(a, a.welded_vertex(v)));
+            }
+        }
+        out.push(b']');
+    }
+    out.extend_from_slice(b"}\n");
+    out
+}
