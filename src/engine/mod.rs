@@ -18,6 +18,7 @@ pub mod memory;
 pub mod mesh;
 pub mod nd;
 pub mod operators;
+pub mod options;
 pub mod parallel;
 pub mod shapes;
 pub mod smoothing;

@@ -71,6 +71,19 @@ pub enum Layout {
     Dhw,
 }
 
+/// `auto`, `hwc` or `dhw` (the `layout` option of the field routes and `--layout`).
+impl std::str::FromStr for Layout {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "auto" => Ok(Layout::Auto),
+            "hwc" => Ok(Layout::Hwc),
+            "dhw" => Ok(Layout::Dhw),
+            _ => Err(format!("expected auto, hwc or dhw, got '{s}'")),
+        }
+    }
+}
+
 /// The largest last axis that [`Layout::Auto`] reads as channels.
 pub const MAX_AUTO_CHANNELS: u64 = 4;
 

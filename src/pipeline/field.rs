@@ -27,6 +27,7 @@ use crate::engine::nd::{
     SurfaceCurvatures, TetTopology, VolumeComplex, VolumeCurvatures, field_flow,
     surface_curvatures, volume_curvatures,
 };
+use crate::engine::nd::{EdgeThreshold, ValueScale};
 use crate::engine::operators::ring::RingParams;
 use crate::engine::status::VertexStatus;
 use crate::formats::json::mesh::{JsonComplex, read_json_complex};
@@ -119,6 +120,81 @@ pub struct FieldCurvatureJobParams {
 pub struct FieldSmoothJobParams {
     pub input: FieldInputParams,
     pub flow: FlowParams,
+}
+
+/// A number out of its range: the rejection names the option and says what it expects.
+fn out_of_range(key: &str, value: f64, expected: &str) -> Rejection {
+    Rejection::invalid_parameter(key, format!("expected {expected}, got '{value}'"))
+}
+
+/// `Ok` if `value` is finite and `ok`, else [`out_of_range`].
+fn check(key: &str, value: f64, ok: bool, expected: &str) -> Result<(), Rejection> {
+    if value.is_finite() && ok {
+        Ok(())
+    } else {
+        Err(out_of_range(key, value, expected))
+    }
+}
+
+impl FieldInputParams {
+    /// Checks the grid's ranges (the one place, for the query and the flags): `spacing` > 0,
+    /// a fixed `value_scale` > 0, a `value_range` > 0 grid spacings.
+    pub fn validate(&self) -> Result<(), Rejection> {
+        let spacing = self.grid.spacing;
+        check("spacing", spacing, spacing > 0.0, "a positive number")?;
+        match self.grid.value_scale {
+            ValueScale::Fixed(beta) => check(
+                "value_scale",
+                beta,
+                beta > 0.0,
+                "auto or a positive number (coordinate units per value unit)",
+            ),
+            ValueScale::Range { spacings } => check(
+                "value_range",
+                spacings,
+                spacings > 0.0,
+                "a positive number of grid spacings",
+            ),
+        }
+    }
+}
+
+impl FieldCurvatureJobParams {
+    /// Checks the ranges ([`FieldInputParams::validate`]).
+    pub fn validate(&self) -> Result<(), Rejection> {
+        self.input.validate()
+    }
+}
+
+impl FieldSmoothJobParams {
+    /// Checks the ranges (the one place, for the query and the flags): the input's, `steps`
+    /// from 1 to [`MAX_SMOOTH_STEPS`](crate::pipeline::smooth::MAX_SMOOTH_STEPS), `time_step`
+    /// > 0, a relative edge threshold > 0 or an absolute one >= 0.
+    pub fn validate(&self) -> Result<(), Rejection> {
+        self.input.validate()?;
+        crate::pipeline::smooth::check_steps(self.flow.steps)?;
+        let t = self.flow.time_step;
+        check(
+            "time_step",
+            t,
+            t > 0.0,
+            "a positive number (units of the squared grid spacing or length scale)",
+        )?;
+        match self.flow.edge_stopping.threshold {
+            EdgeThreshold::Relative(k) => check(
+                "edge_threshold",
+                k,
+                k > 0.0,
+                "a positive number (multiples of the median cell's edge indicator)",
+            ),
+            EdgeThreshold::Absolute(l) => check(
+                "edge_threshold_absolute",
+                l,
+                l >= 0.0,
+                "a number >= 0 (the edge indicator's units)",
+            ),
+        }
+    }
 }
 
 /// Where the field came from: what it takes to write it back.

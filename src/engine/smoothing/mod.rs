@@ -42,6 +42,7 @@ use crate::engine::error::MeshError;
 use crate::engine::linalg::SolveError;
 use crate::engine::mesh::scale::PowerOfTwo;
 use crate::engine::mesh::{Topology, TriMesh, VertexKind};
+use crate::engine::nd::InvalidParameter;
 use crate::engine::operators::curvature::{CurvatureParams, vertex_curvatures};
 use crate::engine::operators::laplacian::{CsrMatrix, fill_stiffness_and_mass, laplacian_pattern};
 use crate::engine::operators::ring::RingParams;
@@ -183,35 +184,56 @@ pub struct Smoothed {
     pub report: SmoothReport,
 }
 
-fn validate(params: &SmoothParams) -> Result<(), SmoothError> {
-    let bad = |what: &str, v: f64| {
-        SmoothError::Parameter(format!("{what} must be a finite positive number, got {v}"))
-    };
-    if !(params.time_step.is_finite() && params.time_step > 0.0) {
-        return Err(bad("time_step", params.time_step));
+impl SmoothParams {
+    /// Checks every range, the one place they are checked (the service's query parser and the
+    /// CLI call it before a job is queued; [`smooth_surface`] again, for direct callers):
+    /// `time_step` and `threshold` finite and > 0, `mollify` finite and >= 0, `min_weight` in
+    /// [-1, 1], an iterative solver's tolerance finite and > 0. `steps` is not bounded here
+    /// (a service's policy); 0 steps return the input.
+    ///
+    /// # Errors
+    /// The first parameter out of its range, named as its field.
+    pub fn validate(&self) -> Result<(), InvalidParameter> {
+        let check = |name, value: f64, ok: bool, expected| {
+            if value.is_finite() && ok {
+                Ok(())
+            } else {
+                Err(InvalidParameter {
+                    name,
+                    value,
+                    expected,
+                })
+            }
+        };
+        let w = &self.weights;
+        check(
+            "time_step",
+            self.time_step,
+            self.time_step > 0.0,
+            "finite and > 0",
+        )?;
+        check(
+            "threshold",
+            w.threshold,
+            w.threshold > 0.0,
+            "finite and > 0",
+        )?;
+        check("mollify", w.mollify, w.mollify >= 0.0, "finite and >= 0")?;
+        if let MeshSolver::Iterative(cg) = self.solver {
+            check(
+                "tolerance",
+                cg.tolerance,
+                cg.tolerance > 0.0,
+                "finite and > 0",
+            )?;
+        }
+        check(
+            "min_weight",
+            w.min_weight,
+            (-1.0..=1.0).contains(&w.min_weight),
+            "in [-1, 1]",
+        )
     }
-    let w = &params.weights;
-    if !(w.threshold.is_finite() && w.threshold > 0.0) {
-        return Err(bad("threshold", w.threshold));
-    }
-    if !(w.mollify.is_finite() && w.mollify >= 0.0) {
-        return Err(SmoothError::Parameter(format!(
-            "mollify must be a finite number >= 0, got {}",
-            w.mollify
-        )));
-    }
-    if let MeshSolver::Iterative(cg) = params.solver
-        && !(cg.tolerance.is_finite() && cg.tolerance > 0.0)
-    {
-        return Err(bad("solver tolerance", cg.tolerance));
-    }
-    if !(w.min_weight.is_finite() && (-1.0..=1.0).contains(&w.min_weight)) {
-        return Err(SmoothError::Parameter(format!(
-            "min_weight must lie in [-1, 1], got {}",
-            w.min_weight
-        )));
-    }
-    Ok(())
 }
 
 /// Smooths `mesh` (a welded mesh; `topology` is its topology) by the flow `params` chooses.
@@ -224,7 +246,9 @@ pub fn smooth_surface(
     params: &SmoothParams,
     control: &dyn FlowControl,
 ) -> Result<Smoothed, SmoothError> {
-    validate(params)?;
+    params
+        .validate()
+        .map_err(|e| SmoothError::Parameter(e.to_string()))?;
     // A mesh of extreme extent (beyond 2^64 or below 2^-64) is smoothed at a normal size and
     // scaled back exactly: the flow's products of lengths would over- or underflow.
     let Some(scale) = PowerOfTwo::normalizing(mesh.positions()) else {

@@ -2,28 +2,25 @@
 //! `Prefer` (RFC 7240).
 
 use std::collections::HashSet;
+use std::str::FromStr;
 use std::time::Duration;
 
 use axum::extract::Query;
 use axum::http::{HeaderMap, StatusCode, Uri, header};
 
 use crate::engine::geometry::AreaKind;
-use crate::engine::linalg::cg::CgParams;
 use crate::engine::mesh::WeldMode;
-use crate::engine::nd::{
-    EdgeIndicator, EdgeThreshold, FlowMethod, FlowParams, OperatorUpdate, StoppingFunction,
-    ValueScale,
-};
-use crate::engine::smoothing::{MeshSolver, Mollifier, SmoothMethod, SmoothParams};
+use crate::engine::nd::{EdgeThreshold, FlowMethod, FlowParams, OperatorUpdate, ValueScale};
 use crate::formats::MeshFormat;
 use crate::formats::Quantity;
-use crate::formats::npy::Layout;
 use crate::pipeline::complex::complex_not_acceptable;
 use crate::pipeline::field::{
     FieldCurvatureJobParams, FieldFormat, FieldInputParams, FieldSmoothJobParams,
     field_not_acceptable, field_representations,
 };
-use crate::pipeline::smooth::{SmoothJobParams, smooth_not_acceptable};
+use crate::pipeline::smooth::{
+    MAX_SMOOTH_STEPS, SmoothJobParams, smooth_not_acceptable, steps_rejection,
+};
 use crate::pipeline::{CurvatureJobParams, Representation};
 use crate::service::problem::Problem;
 
@@ -440,20 +437,8 @@ pub fn job_params(query: &[(String, String)]) -> Result<CurvatureJobParams, Prob
                     }
                 }
             }
-            "weld" => params.weld = parse_weld(value)?,
-            "area" => {
-                params.area = match value.as_str() {
-                    "mixed" => AreaKind::Mixed,
-                    "voronoi" => AreaKind::Voronoi,
-                    "barycentric" => AreaKind::Barycentric,
-                    _ => {
-                        return Err(Problem::invalid_parameter(
-                            "area",
-                            format!("expected mixed, voronoi or barycentric, got '{value}'"),
-                        ));
-                    }
-                }
-            }
+            "weld" => params.weld = parse_option(key, value)?,
+            "area" => params.area = parse_option(key, value)?,
             other => {
                 return Err(Problem::invalid_parameter(
                     other,
@@ -466,38 +451,6 @@ pub fn job_params(query: &[(String, String)]) -> Result<CurvatureJobParams, Prob
         }
     }
     Ok(params)
-}
-
-/// `exact`, `none` or a positive distance in mesh units.
-fn parse_weld(value: &str) -> Result<WeldMode, Problem> {
-    Ok(match value {
-        "exact" => WeldMode::Exact,
-        "none" => WeldMode::None,
-        other => match other.parse::<f64>() {
-            Ok(d) if d > 0.0 && d.is_finite() => WeldMode::Tolerance(d),
-            _ => {
-                return Err(Problem::invalid_parameter(
-                    "weld",
-                    format!("expected exact, none or a positive distance, got '{value}'"),
-                ));
-            }
-        },
-    })
-}
-
-fn parse_number(
-    key: &str,
-    value: &str,
-    valid: impl Fn(f64) -> bool,
-    expected: &str,
-) -> Result<f64, Problem> {
-    match value.trim().parse::<f64>() {
-        Ok(v) if v.is_finite() && valid(v) => Ok(v),
-        _ => Err(Problem::invalid_parameter(
-            key,
-            format!("expected {expected}, got '{value}'"),
-        )),
-    }
 }
 
 /// How every boolean query parameter is spelt (one parser for all of them).
@@ -518,96 +471,27 @@ fn parse_bool(key: &str, value: &str) -> Result<bool, Problem> {
     }
 }
 
-/// The most steps one smoothing job may take.
-pub const MAX_SMOOTH_STEPS: u32 = 1000;
-
-/// The options of a smoothing request (`/v1/smooth`), defaults from [`SmoothParams`].
+/// The options of a smoothing request (`/v1/smooth`): typed by the options' own `FromStr`,
+/// defaults from [`SmoothJobParams::default`], ranges checked by [`SmoothJobParams::validate`].
 pub fn smooth_params(query: &[(String, String)]) -> Result<SmoothJobParams, Problem> {
-    let mut params = SmoothJobParams {
-        smooth: SmoothParams::default(),
-        weld: WeldMode::Exact,
-        input_format: MeshFormat::Glb,
-    };
+    let mut params = SmoothJobParams::default();
     let p = &mut params.smooth;
     for (key, value) in query {
-        let positive = |v: f64| v > 0.0;
         match key.as_str() {
             "format" => {}
-            "method" => {
-                p.method = match value.as_str() {
-                    "implicit" => SmoothMethod::Implicit,
-                    "anisotropic" => SmoothMethod::Anisotropic,
-                    _ => {
-                        return Err(Problem::invalid_parameter(
-                            "method",
-                            format!("expected implicit or anisotropic, got '{value}'"),
-                        ));
-                    }
-                }
-            }
+            "method" => p.method = parse_option(key, value)?,
             "steps" => p.steps = parse_steps(value)?,
-            "time_step" => {
-                p.time_step = parse_number(
-                    key,
-                    value,
-                    positive,
-                    "a positive number (units of the squared mean edge length)",
-                )?
-            }
-            "threshold" => {
-                p.weights.threshold = parse_number(
-                    key,
-                    value,
-                    positive,
-                    "a positive number (units of 1 / mean edge length)",
-                )?
-            }
-            "min_weight" => {
-                p.weights.min_weight = parse_number(
-                    key,
-                    value,
-                    |v| (-1.0..=1.0).contains(&v),
-                    "a number in [-1, 1]",
-                )?
-            }
-            "mollify" => {
-                p.weights.mollify = parse_number(
-                    key,
-                    value,
-                    |v| v >= 0.0,
-                    "a number >= 0 (units of the squared mean edge length)",
-                )?
-            }
-            "mollifier" => {
-                p.weights.mollifier = match value.as_str() {
-                    "guided" => Mollifier::GuidedNormals,
-                    "linear" => Mollifier::Linear,
-                    _ => {
-                        return Err(Problem::invalid_parameter(
-                            "mollifier",
-                            format!("expected guided or linear, got '{value}'"),
-                        ));
-                    }
-                }
-            }
+            "time_step" => p.time_step = parse_f64(key, value)?,
+            "threshold" => p.weights.threshold = parse_f64(key, value)?,
+            "min_weight" => p.weights.min_weight = parse_f64(key, value)?,
+            "mollify" => p.weights.mollify = parse_f64(key, value)?,
+            "mollifier" => p.weights.mollifier = parse_option(key, value)?,
             "rebuild_operator" => p.rebuild_operator = parse_bool(key, value)?,
             "preserve_volume" => p.preserve_volume = parse_bool(key, value)?,
             "fix_boundary" => p.fix_boundary = parse_bool(key, value)?,
             "straighten_features" => p.straighten_features = parse_bool(key, value)?,
-            "solver" => {
-                p.solver = match value.as_str() {
-                    "auto" => MeshSolver::Auto,
-                    "direct" => MeshSolver::Direct,
-                    "iterative" => MeshSolver::Iterative(CgParams::default()),
-                    _ => {
-                        return Err(Problem::invalid_parameter(
-                            "solver",
-                            format!("expected auto, direct or iterative, got '{value}'"),
-                        ));
-                    }
-                }
-            }
-            "weld" => params.weld = parse_weld(value)?,
+            "solver" => p.solver = parse_option(key, value)?,
+            "weld" => params.weld = parse_option(key, value)?,
             other => {
                 return Err(Problem::invalid_parameter(
                     other,
@@ -620,18 +504,33 @@ pub fn smooth_params(query: &[(String, String)]) -> Result<SmoothJobParams, Prob
             }
         }
     }
+    params.validate()?;
     Ok(params)
+}
+
+/// An option by its type's own names (`FromStr`), a 400 naming `key` otherwise.
+fn parse_option<T: FromStr<Err = String>>(key: &str, value: &str) -> Result<T, Problem> {
+    value
+        .parse()
+        .map_err(|e: String| Problem::invalid_parameter(key, e))
+}
+
+/// A finite number; its range is the options' `validate`'s to check.
+fn parse_f64(key: &str, value: &str) -> Result<f64, Problem> {
+    match value.trim().parse::<f64>() {
+        Ok(v) if v.is_finite() => Ok(v),
+        _ => Err(Problem::invalid_parameter(
+            key,
+            format!("expected a finite number, got '{value}'"),
+        )),
+    }
 }
 
 /// `steps` of a smoothing flow (mesh or field): an integer from 1 to [`MAX_SMOOTH_STEPS`].
 fn parse_steps(value: &str) -> Result<u32, Problem> {
     match value.trim().parse::<u32>() {
         Ok(n) if (1..=MAX_SMOOTH_STEPS).contains(&n) => Ok(n),
-        _ => Err(Problem::invalid_parameter(
-            "steps",
-            format!("expected an integer from 1 to {MAX_SMOOTH_STEPS}, got '{value}'"),
-        )
-        .with("limit", MAX_SMOOTH_STEPS)),
+        _ => Err(steps_rejection(value).into()),
     }
 }
 
@@ -732,40 +631,22 @@ fn field_input_param(
     value: &str,
     input: &mut FieldInputParams,
 ) -> Result<bool, Problem> {
-    let positive = |v: f64| v > 0.0;
     match key {
         "format" => {}
-        "layout" => {
-            input.layout = match value {
-                "auto" => Layout::Auto,
-                "hwc" => Layout::Hwc,
-                "dhw" => Layout::Dhw,
-                _ => {
-                    return Err(Problem::invalid_parameter(
-                        key,
-                        format!("expected auto, hwc or dhw, got '{value}'"),
-                    ));
-                }
-            }
-        }
+        "layout" => input.layout = parse_option(key, value)?,
         "spacing" => {
-            input.grid.spacing = parse_number(key, value, positive, "a positive number")?;
+            input.grid.spacing = parse_f64(key, value)?;
         }
         "value_scale" => {
             input.grid.value_scale = if value == "auto" {
                 ValueScale::default()
             } else {
-                ValueScale::Fixed(parse_number(
-                    key,
-                    value,
-                    positive,
-                    "auto or a positive number (coordinate units per value unit)",
-                )?)
+                ValueScale::Fixed(parse_f64(key, value)?)
             }
         }
         "value_range" => {
             input.grid.value_scale = ValueScale::Range {
-                spacings: parse_number(key, value, positive, "a positive number of grid spacings")?,
+                spacings: parse_f64(key, value)?,
             }
         }
         _ => return Ok(false),
@@ -785,19 +666,7 @@ pub fn field_curvature_params(
             continue;
         }
         match key.as_str() {
-            "area" => {
-                params.ring.area = match value.as_str() {
-                    "mixed" => AreaKind::Mixed,
-                    "voronoi" => AreaKind::Voronoi,
-                    "barycentric" => AreaKind::Barycentric,
-                    _ => {
-                        return Err(Problem::invalid_parameter(
-                            "area",
-                            format!("expected mixed, voronoi or barycentric, got '{value}'"),
-                        ));
-                    }
-                }
-            }
+            "area" => params.ring.area = parse_option(key, value)?,
             other => {
                 return Err(Problem::invalid_parameter(
                     other,
@@ -806,6 +675,7 @@ pub fn field_curvature_params(
             }
         }
     }
+    params.validate()?;
     Ok(params)
 }
 
@@ -816,14 +686,8 @@ pub fn field_smooth_params(query: &[(String, String)]) -> Result<FieldSmoothJobP
         .find(|(k, _)| k == "method")
         .map(|(_, v)| v.as_str())
     {
-        None | Some("isotropic") => FlowMethod::Isotropic,
-        Some("anisotropic") => FlowMethod::Anisotropic,
-        Some(other) => {
-            return Err(Problem::invalid_parameter(
-                "method",
-                format!("expected isotropic or anisotropic, got '{other}'"),
-            ));
-        }
+        None => FlowMethod::default(),
+        Some(name) => parse_option("method", name)?,
     };
     let mut params = FieldSmoothJobParams {
         input: FieldInputParams::default(),
@@ -834,61 +698,18 @@ pub fn field_smooth_params(query: &[(String, String)]) -> Result<FieldSmoothJobP
         if field_input_param(key, value, &mut params.input)? {
             continue;
         }
-        let positive = |v: f64| v > 0.0;
         match key.as_str() {
             "method" => {}
             "steps" => flow.steps = parse_steps(value)? as usize,
-            "time_step" => {
-                flow.time_step = parse_number(
-                    key,
-                    value,
-                    positive,
-                    "a positive number (units of the squared grid spacing or length scale)",
-                )?
-            }
+            "time_step" => flow.time_step = parse_f64(key, value)?,
             "edge_threshold" => {
-                flow.edge_stopping.threshold = EdgeThreshold::Relative(parse_number(
-                    key,
-                    value,
-                    positive,
-                    "a positive number (multiples of the median cell's edge indicator)",
-                )?)
+                flow.edge_stopping.threshold = EdgeThreshold::Relative(parse_f64(key, value)?)
             }
             "edge_threshold_absolute" => {
-                flow.edge_stopping.threshold = EdgeThreshold::Absolute(parse_number(
-                    key,
-                    value,
-                    |v| v >= 0.0,
-                    "a number >= 0 (the edge indicator's units)",
-                )?)
+                flow.edge_stopping.threshold = EdgeThreshold::Absolute(parse_f64(key, value)?)
             }
-            "edge_stopping" => {
-                flow.edge_stopping.function = match value.as_str() {
-                    "tukey" => StoppingFunction::Tukey,
-                    "perona_malik" => StoppingFunction::PeronaMalik,
-                    _ => {
-                        return Err(Problem::invalid_parameter(
-                            key,
-                            format!("expected tukey or perona_malik, got '{value}'"),
-                        ));
-                    }
-                }
-            }
-            "edge_indicator" => {
-                flow.edge_stopping.indicator = match value.as_str() {
-                    "auto" => EdgeIndicator::Auto,
-                    "value_gradient" => EdgeIndicator::ValueGradient,
-                    "mean_curvature" => EdgeIndicator::MeanCurvature,
-                    _ => {
-                        return Err(Problem::invalid_parameter(
-                            key,
-                            format!(
-                                "expected auto, value_gradient or mean_curvature, got '{value}'"
-                            ),
-                        ));
-                    }
-                }
-            }
+            "edge_stopping" => flow.edge_stopping.function = parse_option(key, value)?,
+            "edge_indicator" => flow.edge_stopping.indicator = parse_option(key, value)?,
             "rebuild_operator" => {
                 flow.operator = if parse_bool(key, value)? {
                     OperatorUpdate::EveryStep
@@ -908,6 +729,7 @@ pub fn field_smooth_params(query: &[(String, String)]) -> Result<FieldSmoothJobP
             }
         }
     }
+    params.validate()?;
     Ok(params)
 }
 

@@ -1,0 +1,133 @@
+//! `beltrami curvature MESH [-o FILE]`: per-vertex curvature as JSON, `.npz` or a GLB plot.
+
+use std::fs::File;
+use std::io::{self, BufWriter, Write};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use super::{CliError, MeshLimitArgs, compute_once, mesh_job_limits, named, read_input};
+use crate::engine::geometry::AreaKind;
+use crate::engine::mesh::WeldMode;
+use crate::formats::Quantity;
+use crate::formats::json::write_curvature_json;
+use crate::pipeline::{CurvatureJobParams, Output, Representation, Task, render};
+
+#[derive(clap::Args, Debug)]
+pub struct CurvatureArgs {
+    /// Input mesh: .obj, .ply, .stl, .off, .json, .glb or .gltf (other extensions are sniffed).
+    pub mesh: PathBuf,
+    /// Output file; its extension picks the format: .json (the default, also for standard
+    /// output), .npz (NumPy arrays) or .glb (the mesh with the values as vertex attributes and
+    /// a false-colour COLOR_0).
+    #[arg(short, long)]
+    pub output: Option<PathBuf>,
+    /// Quantity shown by the GLB output's COLOR_0.
+    #[arg(long, default_value = "mean_curvature")]
+    pub color_by: String,
+    /// Value range of the colormap as `LO,HI` (default: the 2nd to 98th percentile).
+    #[arg(long, value_parser = parse_range)]
+    pub color_range: Option<(f64, f64)>,
+    /// Vertex area the averages are taken over.
+    #[arg(long, value_parser = named::<AreaKind>(AreaKind::NAMES), default_value_t = AreaKind::default())]
+    pub area: AreaKind,
+    /// Welding of coincident vertices: `exact` (bit-identical positions, the default), `none`,
+    /// or a distance in mesh units (e.g. `1e-6`).
+    #[arg(long, default_value_t = WeldMode::default())]
+    pub weld: WeldMode,
+    /// Comma-separated quantities (default: the documented set), e.g. `mean_curvature,k1,k2`.
+    #[arg(long)]
+    pub quantities: Option<String>,
+    /// Print the time of each stage to standard error.
+    #[arg(long)]
+    pub timings: bool,
+    #[command(flatten)]
+    pub limits: MeshLimitArgs,
+}
+
+fn parse_range(s: &str) -> Result<(f64, f64), String> {
+    let (lo, hi) = s.split_once(',').ok_or("expected LO,HI")?;
+    let parse = |x: &str| x.trim().parse::<f64>().map_err(|e| format!("'{x}': {e}"));
+    let (lo, hi) = (parse(lo)?, parse(hi)?);
+    if lo.is_finite() && hi.is_finite() && lo < hi {
+        Ok((lo, hi))
+    } else {
+        Err(format!("expected finite LO < HI, got {lo},{hi}"))
+    }
+}
+
+/// The result representation for an output path: from its extension (JSON by default).
+fn representation(path: Option<&Path>) -> Result<Representation, CliError> {
+    let ext = path
+        .and_then(|p| p.extension())
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase);
+    match ext.as_deref() {
+        None | Some("json") => Ok(Representation::Json),
+        Some("npz") => Ok(Representation::Npz),
+        Some("glb") => Ok(Representation::Glb),
+        Some(other) => Err(CliError::input(format!(
+            "unsupported output format '.{other}' (supported: .json, .npz, .glb)"
+        ))),
+    }
+}
+
+/// Runs `beltrami curvature`.
+pub fn run(args: &CurvatureArgs) -> Result<(), CliError> {
+    let quantities = match &args.quantities {
+        Some(list) => Quantity::parse_list(list).map_err(CliError::input)?,
+        None => Quantity::DEFAULT.to_vec(),
+    };
+    let color_by = Quantity::from_name(&args.color_by).ok_or_else(|| {
+        CliError::input(format!("unknown --color-by quantity '{}'", args.color_by))
+    })?;
+    let representation = representation(args.output.as_deref())?;
+    let t0 = Instant::now();
+    // The service's own read-and-analyse step, so that the CLI gives the same results.
+    let input = read_input(&args.mesh)?;
+    let curvature_params = CurvatureJobParams {
+        quantities,
+        quantities_given: args.quantities.is_some(),
+        color_by,
+        color_range: args.color_range,
+        weld: args.weld,
+        area: args.area.into(),
+    };
+    let params = Task::Curvature(curvature_params.clone());
+    let output = compute_once(&input, &params, &mesh_job_limits(&args.limits), &args.mesh)?;
+    let t1 = Instant::now();
+    let out_path = args.output.as_deref().unwrap_or(Path::new("<stdout>"));
+    let mut sink: Box<dyn Write> = match &args.output {
+        Some(path) => Box::new(BufWriter::with_capacity(
+            1 << 20,
+            File::create(path).map_err(|e| CliError::io(path, e))?,
+        )),
+        None => Box::new(BufWriter::with_capacity(1 << 20, io::stdout().lock())),
+    };
+    match (&output, representation) {
+        // Streamed: a million-vertex JSON result is never held in memory whole.
+        (Output::Mesh { analysis, .. }, Representation::Json) => write_curvature_json(
+            &mut sink,
+            analysis,
+            &curvature_params.quantities,
+            curvature_params.area,
+        ),
+        _ => {
+            let rendered = render(&output, &params, representation)
+                .map_err(|p| CliError::input(format!("{}: {}", args.mesh.display(), p.detail)))?;
+            sink.write_all(&rendered)
+        }
+    }
+    .and_then(|()| sink.flush())
+    .map_err(|e| CliError::io(out_path, e))?;
+    let t2 = Instant::now();
+    if args.timings {
+        eprintln!(
+            "read + analyze {:.3} s, write {:.3} s, total {:.3} s ({} input vertices)",
+            (t1 - t0).as_secs_f64(),
+            (t2 - t1).as_secs_f64(),
+            (t2 - t0).as_secs_f64(),
+            output.vertex_count(),
+        );
+    }
+    Ok(())
+}
