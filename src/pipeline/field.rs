@@ -16,7 +16,7 @@
 //! - Progress and cancellation go through [`Control`] into the flow's control (asked before
 //!   every step).
 
-use std::io::{Cursor, Write};
+use std::io::Cursor;
 
 use serde_json::{Value, json};
 
@@ -32,6 +32,7 @@ use crate::engine::operators::ring::RingParams;
 use crate::engine::status::VertexStatus;
 use crate::formats::json::mesh::{JsonComplex, read_json_complex};
 use crate::formats::npy::{Dtype, GridShape, Layout, NpyError, read_npy, write_npy};
+use crate::formats::npz::{NpzArray, write_arrays_npz};
 use crate::formats::png::{PngError, PngLayout, read_png, write_png};
 use crate::formats::{FieldTooLarge, ReadLimits};
 use crate::pipeline::{Error, Rejection, RejectionKind};
@@ -878,28 +879,16 @@ fn curvature_npz(spatial: &[usize], curvatures: &FieldCurvatures) -> Result<Vec<
             &v.status
         }
     };
-    let status_bits: Vec<f64> = status.iter().map(|b| f64::from(b.bits())).collect();
-    let io = |e: &dyn std::fmt::Display| Rejection::internal(format!("writing the result: {e}"));
-    let mut zip = zip::ZipWriter::new(Cursor::new(Vec::new()));
-    let options = zip::write::SimpleFileOptions::default()
-        .compression_method(zip::CompressionMethod::Stored)
-        .large_file(true);
-    let mut add = |name: &str, bytes: Vec<u8>| -> Result<(), Rejection> {
-        zip.start_file(format!("{name}.npy"), options)
-            .map_err(|e| io(&e))?;
-        zip.write_all(&bytes).map_err(|e| io(&e))
-    };
-    for (name, shape, values) in entries {
-        add(
-            name,
-            write_npy(&shape, Dtype::F8, false, values).map_err(npy_problem)?,
-        )?;
-    }
-    add(
-        "vertex_flags",
-        write_npy(spatial, Dtype::U2, false, &status_bits).map_err(npy_problem)?,
-    )?;
-    Ok(zip.finish().map_err(|e| io(&e))?.into_inner())
+    let shapes: Vec<(&str, Vec<usize>, &[f64])> = entries;
+    let mut arrays: Vec<(&str, NpzArray)> = shapes
+        .iter()
+        .map(|(name, shape, values)| (*name, NpzArray::F64 { shape, values }))
+        .collect();
+    arrays.push(("vertex_flags", NpzArray::Flags(status)));
+    let mut out = Cursor::new(Vec::new());
+    write_arrays_npz(&mut out, &arrays)
+        .map_err(|e| Rejection::internal(format!("writing the result: {e}")))?;
+    Ok(out.into_inner())
 }
 
 fn complex_json(dimension: usize, coordinates: &[f64], cells: &Cells) -> Vec<u8> {
