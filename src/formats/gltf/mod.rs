@@ -6,7 +6,10 @@
 
 pub mod accessor;
 pub mod augment;
+pub mod builder;
+pub mod colormap;
 pub mod container;
+pub mod minimal;
 pub mod positions;
 pub mod read;
 #[cfg(test)]
@@ -15,5 +18,7 @@ pub(crate) mod test_docs;
 mod validator_tests;
 
 pub use augment::*;
+pub use colormap::*;
+pub use minimal::*;
 pub use positions::{GltfPositionsParams, rewrite_gltf_positions, welded_vertex_normals};
 pub use read::*;

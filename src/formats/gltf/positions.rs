@@ -59,7 +59,8 @@ use hashbrown::HashMap;
 use serde_json::{Value, json};
 
 use crate::engine::mesh::weld::exact_weld_map;
-use crate::formats::gltf::augment::{ARRAY_BUFFER, Builder, FLOAT, finish_glb, open_document};
+use crate::formats::gltf::augment::{finish_glb, open_document};
+use crate::formats::gltf::builder::{ARRAY_BUFFER, Builder, FLOAT};
 use crate::formats::gltf::{GltfMeshes, read_vertex_attributes};
 use crate::formats::write::{MeshWriteError, Precision, check_mesh};
 
