@@ -2,13 +2,13 @@
 
 use std::io::Cursor;
 
-use serde_json::{Map, Value, json};
+use serde_json::{Value, json};
 
 use crate::engine::geometry::AreaKind;
 use crate::engine::mesh::WeldMode;
 use crate::engine::{AnalysisParams, CurvatureAnalysis, TriMesh, analyze_curvature};
 use crate::formats::gltf::{augment_gltf, mesh_to_glb, quantity_attribute, quantity_color};
-use crate::formats::json::{push_value, summary_json, write_curvature_json};
+use crate::formats::json::{ResultSummary, push_value, write_curvature_json};
 use crate::formats::npz::{write_curvature_npz, write_meshes_npz};
 use crate::formats::{MeshDocument, Quantity, ReadLimits, ReadMesh};
 use crate::pipeline::complex::compute_complex_curvature;
@@ -191,41 +191,6 @@ fn not_acceptable() -> Rejection {
     )
 }
 
-/// Sums two summaries: additive totals and counts add; `mean_edge_length` is averaged weighted
-/// by edge count; `gauss_bonnet_residual` adds (it is additive over disjoint surfaces) and is
-/// `null` if either is.
-fn merge_summaries(a: &mut Map<String, Value>, b: &Map<String, Value>) {
-    let edges = |m: &Map<String, Value>| m.get("edges").and_then(Value::as_f64).unwrap_or(0.0);
-    let (ea, eb) = (edges(a), edges(b));
-    for (k, vb) in b {
-        let merged = match (k.as_str(), a.get(k), vb) {
-            ("mean_edge_length", Some(x), y) => match (x.as_f64(), y.as_f64()) {
-                (Some(x), Some(y)) if ea + eb > 0.0 => json!((x * ea + y * eb) / (ea + eb)),
-                _ => Value::Null,
-            },
-            (_, Some(Value::Object(x)), Value::Object(y)) => {
-                let mut x = x.clone();
-                for (name, c) in y {
-                    let sum =
-                        x.get(name).and_then(Value::as_u64).unwrap_or(0) + c.as_u64().unwrap_or(0);
-                    x.insert(name.clone(), json!(sum));
-                }
-                Value::Object(x)
-            }
-            (_, Some(x), y) if x.is_i64() && y.is_i64() => {
-                json!(x.as_i64().unwrap_or(0) + y.as_i64().unwrap_or(0))
-            }
-            (_, Some(x), y) if x.is_number() && y.is_number() => {
-                json!(x.as_f64().unwrap_or(0.0) + y.as_f64().unwrap_or(0.0))
-            }
-            (_, Some(Value::Null), _) | (_, _, Value::Null) if k != "area_kind" => Value::Null,
-            (_, Some(x), _) => x.clone(),
-            (_, None, y) => y.clone(),
-        };
-        a.insert(k.clone(), merged);
-    }
-}
-
 /// The JSON result of a glTF upload: the fields of the single-mesh result over all meshes'
 /// vertices concatenated in document order (mesh order, within a mesh its primitives' accessor
 /// order), `summary` added up over the meshes, and a `meshes` array saying where each mesh's
@@ -238,17 +203,17 @@ fn gltf_json(
     let Output::Gltf { meshes, .. } = output else {
         unreachable!("gltf_json takes a glTF output")
     };
-    let summaries: Vec<Map<String, Value>> = analyses
+    let summaries: Vec<ResultSummary> = analyses
         .iter()
-        .map(|a| serde_json::from_slice(&summary_json(a, params.area)).unwrap_or_default())
+        .map(|a| ResultSummary::of(a, params.area))
         .collect();
-    let mut total = Map::new();
-    for s in &summaries {
-        if total.is_empty() {
-            total = s.clone();
-        } else {
-            merge_summaries(&mut total, s);
-        }
+    // The glTF reader refuses a document without triangles, so there is a first mesh.
+    let (first, rest) = summaries
+        .split_first()
+        .expect("a glTF result has at least one mesh");
+    let mut total = first.clone();
+    for s in rest {
+        total.merge(s);
     }
     let face_count =
         |a: &CurvatureAnalysis| a.welded.mesh.face_count() + a.welded.collapsed_faces.len();
@@ -275,7 +240,7 @@ fn gltf_json(
                     "first_vertex": first + p.first_vertex,
                     "vertex_count": p.vertex_count,
                 })).collect::<Vec<_>>(),
-                "summary": s,
+                "summary": s.to_value(),
             });
             first += a.input_vertex_count();
             entry
@@ -287,7 +252,7 @@ fn gltf_json(
         format!(
             "{{\"vertex_count\":{n},\"face_count\":{f},\"dimension\":3,\"quantities\":{},\"summary\":{},\"meshes\":{},\"skipped\":{}",
             json!(names),
-            Value::Object(total),
+            total.to_value(),
             Value::Array(mesh_list),
             json!(meshes.skipped),
         )

@@ -4,6 +4,9 @@
 
 pub mod curvature;
 pub mod mesh;
+pub mod summary;
+pub mod values;
 
 pub use curvature::*;
 pub use mesh::{JsonComplex, read_json_complex, read_json_mesh, write_json_mesh};
+pub use summary::ResultSummary;
