@@ -9,3 +9,4 @@ static ALLOCATOR: beltrami::large_pages::LargePageAlloc = beltrami::large_pages:
 
 mod cli;
 mod service;
+mod tidy;
