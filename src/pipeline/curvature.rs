@@ -4,30 +4,16 @@ use std::io::Cursor;
 
 use serde_json::{Value, json};
 
-use crate::engine::geometry::AreaKind;
-use crate::engine::mesh::WeldMode;
 use crate::engine::{AnalysisParams, CurvatureAnalysis, TriMesh, analyze_curvature};
 use crate::formats::gltf::{augment_gltf, mesh_to_glb, quantity_attribute, quantity_color};
 use crate::formats::json::{ResultSummary, push_value, write_curvature_json};
 use crate::formats::npz::{write_curvature_npz, write_meshes_npz};
-use crate::formats::{MeshDocument, Quantity, ReadLimits, ReadMesh};
+use crate::formats::{MeshDocument, ReadLimits, ReadMesh};
 use crate::pipeline::complex::compute_complex_curvature;
+pub use crate::pipeline::params::CurvatureJobParams;
 use crate::pipeline::{
     Control, Error, Input, Output, Rejection, RejectionKind, Representation, read_upload,
 };
-
-/// Options of one curvature job (validated by the HTTP layer).
-#[derive(Debug, Clone)]
-pub struct CurvatureJobParams {
-    pub quantities: Vec<Quantity>,
-    /// The client named `quantities` (`?quantities=`): a complex in R^n must then have each of
-    /// them, and only they come back; otherwise the defaults it has are returned.
-    pub quantities_given: bool,
-    pub color_by: Quantity,
-    pub color_range: Option<(f64, f64)>,
-    pub weld: WeldMode,
-    pub area: AreaKind,
-}
 
 fn analysis_params(params: &CurvatureJobParams) -> AnalysisParams {
     let mut p = AnalysisParams {

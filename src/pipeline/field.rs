@@ -169,11 +169,11 @@ impl FieldCurvatureJobParams {
 
 impl FieldSmoothJobParams {
     /// Checks the ranges (the one place, for the query and the flags): the input's, `steps`
-    /// from 1 to [`MAX_SMOOTH_STEPS`](crate::pipeline::smooth::MAX_SMOOTH_STEPS), `time_step`
+    /// from 1 to [`MAX_SMOOTH_STEPS`](crate::pipeline::params::MAX_SMOOTH_STEPS), `time_step`
     /// > 0, a relative edge threshold > 0 or an absolute one >= 0.
     pub fn validate(&self) -> Result<(), Rejection> {
         self.input.validate()?;
-        crate::pipeline::smooth::check_steps(self.flow.steps)?;
+        crate::pipeline::params::check_steps(self.flow.steps)?;
         let t = self.flow.time_step;
         check(
             "time_step",

@@ -17,6 +17,7 @@ pub mod complex;
 pub mod curvature;
 pub mod error;
 pub mod field;
+pub mod params;
 pub mod smooth;
 
 use std::collections::HashMap;
@@ -26,8 +27,8 @@ use std::time::{Duration, Instant};
 
 use bytes::Bytes;
 
-pub use self::curvature::CurvatureJobParams;
 pub use self::error::{Error, Rejection, RejectionKind};
+pub use self::params::{CurvatureJobParams, SmoothJobParams};
 use crate::engine::CurvatureAnalysis;
 use crate::formats::gltf::GltfMeshes;
 use crate::formats::{FieldLimits, MeshDocument, MeshFormat, ReadLimits, ReadMesh, read_document};
@@ -36,7 +37,7 @@ use crate::pipeline::field::{
     FieldCurvatureJobParams, FieldOutput, FieldSmoothJobParams, compute_field_curvature,
     compute_field_smooth, render_field,
 };
-use crate::pipeline::smooth::{SmoothJobParams, SmoothOutput, compute_smooth, render_smooth};
+use crate::pipeline::smooth::{SmoothOutput, compute_smooth, render_smooth};
 
 /// Uploaded files of a multipart glTF, by name (`uri` as the document writes it).
 pub type Resources = HashMap<String, Vec<u8>>;

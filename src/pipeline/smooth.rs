@@ -13,10 +13,8 @@ use bytes::Bytes;
 
 use crate::engine::TriMesh;
 use crate::engine::mesh::Topology;
-use crate::engine::mesh::weld::{WeldMode, weld};
-use crate::engine::smoothing::{
-    FlowControl, SmoothError, SmoothParams, SmoothReport, smooth_surface,
-};
+use crate::engine::mesh::weld::weld;
+use crate::engine::smoothing::{FlowControl, SmoothError, SmoothReport, smooth_surface};
 use crate::formats::MeshDocument;
 use crate::formats::gltf::GltfMeshes;
 use crate::formats::gltf::positions::{GltfPositionsParams, rewrite_gltf_positions};
@@ -26,62 +24,12 @@ use crate::pipeline::{Error, Rejection, RejectionKind};
 
 use crate::pipeline::complex::compute_complex_smooth;
 use crate::pipeline::field::FieldOutput;
+pub use crate::pipeline::params::{
+    MAX_SMOOTH_STEPS, SmoothJobParams, check_steps, steps_rejection,
+};
 use crate::pipeline::{
     Control, Input, Output, Representation, Resources, mesh_media_type, read_upload,
 };
-
-/// The most steps one smoothing job may take (mesh or field).
-pub const MAX_SMOOTH_STEPS: u32 = 1000;
-
-/// Options of one smoothing job: the engine's [`SmoothParams`] (their defaults are the
-/// documented ones) and the welding. Front ends fill them from a query or flags, then call
-/// [`SmoothJobParams::validate`].
-#[derive(Debug, Clone)]
-pub struct SmoothJobParams {
-    pub smooth: SmoothParams,
-    pub weld: WeldMode,
-    /// The upload's format (set once it is known), which decides the representations offered.
-    pub input_format: MeshFormat,
-}
-
-impl Default for SmoothJobParams {
-    fn default() -> Self {
-        Self {
-            smooth: SmoothParams::default(),
-            weld: WeldMode::Exact,
-            input_format: MeshFormat::Glb,
-        }
-    }
-}
-
-impl SmoothJobParams {
-    /// Checks the ranges: `steps` from 1 to [`MAX_SMOOTH_STEPS`], the rest by the engine's
-    /// [`SmoothParams::validate`]. The rejection names the parameter (`parameter` member).
-    pub fn validate(&self) -> Result<(), Rejection> {
-        check_steps(self.smooth.steps as usize)?;
-        self.smooth
-            .validate()
-            .map_err(|e| Rejection::invalid_parameter(e.name, e.to_string()))
-    }
-}
-
-/// `steps` of a smoothing flow, mesh or field: 1 to [`MAX_SMOOTH_STEPS`].
-pub fn check_steps(steps: usize) -> Result<(), Rejection> {
-    if (1..=MAX_SMOOTH_STEPS as usize).contains(&steps) {
-        Ok(())
-    } else {
-        Err(steps_rejection(&steps.to_string()))
-    }
-}
-
-/// The rejection of a `steps` value that is not an integer from 1 to [`MAX_SMOOTH_STEPS`].
-pub fn steps_rejection(value: &str) -> Rejection {
-    Rejection::invalid_parameter(
-        "steps",
-        format!("expected an integer from 1 to {MAX_SMOOTH_STEPS}, got '{value}'"),
-    )
-    .with("limit", MAX_SMOOTH_STEPS)
-}
 
 /// A finished smoothing job: what rendering needs.
 #[derive(Debug)]

@@ -8,8 +8,6 @@ use std::time::Duration;
 use axum::extract::Query;
 use axum::http::{HeaderMap, StatusCode, Uri, header};
 
-use crate::engine::geometry::AreaKind;
-use crate::engine::mesh::WeldMode;
 use crate::engine::nd::{EdgeThreshold, FlowMethod, FlowParams, OperatorUpdate, ValueScale};
 use crate::formats::MeshFormat;
 use crate::formats::Quantity;
@@ -382,14 +380,7 @@ pub fn query_parameters(uri: &Uri) -> Result<Vec<(String, String)>, Problem> {
 
 /// Parses the curvature query parameters (everything but `format`).
 pub fn job_params(query: &[(String, String)]) -> Result<CurvatureJobParams, Problem> {
-    let mut params = CurvatureJobParams {
-        quantities: Quantity::DEFAULT.to_vec(),
-        quantities_given: false,
-        color_by: Quantity::MeanCurvature,
-        color_range: None,
-        weld: WeldMode::Exact,
-        area: AreaKind::Mixed,
-    };
+    let mut params = CurvatureJobParams::default();
     for (key, value) in query {
         match key.as_str() {
             "format" => {}

@@ -1,0 +1,90 @@
+//! The typed options of the mesh tasks, shared by the front ends: each has one [`Default`] (the
+//! documented defaults) and one `validate` (the ranges), which the service's query parser and
+//! the CLI's flags both fill and call. The field tasks' options are in [`super::field`].
+
+use crate::engine::geometry::AreaKind;
+use crate::engine::mesh::WeldMode;
+use crate::engine::smoothing::SmoothParams;
+use crate::formats::{MeshFormat, Quantity};
+use crate::pipeline::Rejection;
+
+/// Options of one curvature job; [`Default`] gives the documented defaults (the default
+/// quantities, colour by mean curvature over the 2nd to 98th percentile, exact welding, mixed
+/// areas).
+#[derive(Debug, Clone)]
+pub struct CurvatureJobParams {
+    pub quantities: Vec<Quantity>,
+    /// The client named `quantities` (`?quantities=`): a complex in R^n must then have each of
+    /// them, and only they come back; otherwise the defaults it has are returned.
+    pub quantities_given: bool,
+    pub color_by: Quantity,
+    pub color_range: Option<(f64, f64)>,
+    pub weld: WeldMode,
+    pub area: AreaKind,
+}
+
+impl Default for CurvatureJobParams {
+    fn default() -> Self {
+        Self {
+            quantities: Quantity::DEFAULT.to_vec(),
+            quantities_given: false,
+            color_by: Quantity::MeanCurvature,
+            color_range: None,
+            weld: WeldMode::default(),
+            area: AreaKind::default(),
+        }
+    }
+}
+
+/// The most steps one smoothing job may take (mesh or field).
+pub const MAX_SMOOTH_STEPS: u32 = 1000;
+
+/// Options of one smoothing job: the engine's [`SmoothParams`] (their defaults are the
+/// documented ones) and the welding. Front ends fill them from a query or flags, then call
+/// [`SmoothJobParams::validate`].
+#[derive(Debug, Clone)]
+pub struct SmoothJobParams {
+    pub smooth: SmoothParams,
+    pub weld: WeldMode,
+    /// The upload's format (set once it is known), which decides the representations offered.
+    pub input_format: MeshFormat,
+}
+
+impl Default for SmoothJobParams {
+    fn default() -> Self {
+        Self {
+            smooth: SmoothParams::default(),
+            weld: WeldMode::Exact,
+            input_format: MeshFormat::Glb,
+        }
+    }
+}
+
+impl SmoothJobParams {
+    /// Checks the ranges: `steps` from 1 to [`MAX_SMOOTH_STEPS`], the rest by the engine's
+    /// [`SmoothParams::validate`]. The rejection names the parameter (`parameter` member).
+    pub fn validate(&self) -> Result<(), Rejection> {
+        check_steps(self.smooth.steps as usize)?;
+        self.smooth
+            .validate()
+            .map_err(|e| Rejection::invalid_parameter(e.name, e.to_string()))
+    }
+}
+
+/// `steps` of a smoothing flow, mesh or field: 1 to [`MAX_SMOOTH_STEPS`].
+pub fn check_steps(steps: usize) -> Result<(), Rejection> {
+    if (1..=MAX_SMOOTH_STEPS as usize).contains(&steps) {
+        Ok(())
+    } else {
+        Err(steps_rejection(&steps.to_string()))
+    }
+}
+
+/// The rejection of a `steps` value that is not an integer from 1 to [`MAX_SMOOTH_STEPS`].
+pub fn steps_rejection(value: &str) -> Rejection {
+    Rejection::invalid_parameter(
+        "steps",
+        format!("expected an integer from 1 to {MAX_SMOOTH_STEPS}, got '{value}'"),
+    )
+    .with("limit", MAX_SMOOTH_STEPS)
+}
