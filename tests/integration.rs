@@ -8,5 +8,6 @@
 static ALLOCATOR: beltrami::large_pages::LargePageAlloc = beltrami::large_pages::LargePageAlloc;
 
 mod cli;
+mod defaults;
 mod service;
 mod tidy;
