@@ -14,7 +14,7 @@
 //!   [`MeshWriteError`] names the first culprit. No writer ever emits NaN or infinity.
 
 use std::fmt;
-use std::io;
+use std::io::{self, Write};
 
 use crate::formats::{MeshFormat, ReadError};
 
@@ -175,3 +175,76 @@ pub(crate) fn push_u64(out: &mut Vec<u8>, mut v: u64) {
 
 /// Bytes gathered before each `write_all`.
 pub(crate) const FLUSH_AT: usize = 1 << 16;
+
+/// A mesh file written record by record: the records gather in a buffer that goes to the sink
+/// every [`FLUSH_AT`] bytes, so a writer never holds the whole file (the loop every writer
+/// shares).
+pub(crate) struct Records<'w, W: Write> {
+    sink: &'w mut W,
+    out: Vec<u8>,
+    /// Shortest round-trip formatting of the text formats' numbers.
+    pub(crate) numbers: ryu::Buffer,
+}
+
+impl<'w, W: Write> Records<'w, W> {
+    /// Starts the file with `header`.
+    pub(crate) fn new(sink: &'w mut W, header: &[u8]) -> Self {
+        let mut out = Vec::with_capacity(FLUSH_AT + 256);
+        out.extend_from_slice(header);
+        Self {
+            sink,
+            out,
+            numbers: ryu::Buffer::new(),
+        }
+    }
+
+    /// Appends one record per item (`record` writes item `i` into the buffer).
+    pub(crate) fn each<T>(
+        &mut self,
+        items: &[T],
+        mut record: impl FnMut(&mut Vec<u8>, &mut ryu::Buffer, usize, &T),
+    ) -> io::Result<()> {
+        for (i, item) in items.iter().enumerate() {
+            record(&mut self.out, &mut self.numbers, i, item);
+            if self.out.len() >= FLUSH_AT {
+                self.sink.write_all(&self.out)?;
+                self.out.clear();
+            }
+        }
+        Ok(())
+    }
+
+    /// Appends bytes between records.
+    pub(crate) fn raw(&mut self, bytes: &[u8]) {
+        self.out.extend_from_slice(bytes);
+    }
+
+    /// Writes what is left and flushes the sink.
+    pub(crate) fn finish(self) -> io::Result<()> {
+        self.sink.write_all(&self.out)?;
+        self.sink.flush()
+    }
+}
+
+/// Appends `values` in shortest round-trip form, separated by `separator`.
+pub(crate) fn push_f64s(
+    out: &mut Vec<u8>,
+    numbers: &mut ryu::Buffer,
+    values: &[f64],
+    separator: u8,
+) {
+    for (k, &c) in values.iter().enumerate() {
+        if k > 0 {
+            out.push(separator);
+        }
+        push_f64(out, numbers, c);
+    }
+}
+
+/// Appends `indices + base` in decimal, each after `separator`.
+pub(crate) fn push_indices(out: &mut Vec<u8>, indices: &[u32], base: u64, separator: u8) {
+    for &v in indices {
+        out.push(separator);
+        push_u64(out, v as u64 + base);
+    }
+}

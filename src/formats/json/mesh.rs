@@ -26,7 +26,9 @@ use std::io::Write;
 
 use serde::de::{self, DeserializeSeed, Deserializer, IgnoredAny, MapAccess, SeqAccess, Visitor};
 
-use crate::formats::write::{FLUSH_AT, MeshWriteError, Precision, check_mesh, push_f64, push_u64};
+use crate::formats::write::{
+    MeshWriteError, Precision, Records, check_mesh, push_f64s, push_indices, push_u64,
+};
 use crate::formats::{Location, MeshFormat, ReadError, ReadErrorKind, ReadLimits, ReadMesh};
 
 /// A simplicial complex read from a JSON mesh.
@@ -693,41 +695,23 @@ pub fn write_json_mesh<W: Write, const N: usize>(
     triangles: &[[u32; 3]],
 ) -> Result<(), MeshWriteError> {
     check_mesh(positions, triangles, Precision::F64, None)?;
-    let mut buffer = ryu::Buffer::new();
-    let mut out = Vec::with_capacity(FLUSH_AT + 256);
-    out.extend_from_slice(b"{\"vertices\": [");
-    for (i, p) in positions.iter().enumerate() {
-        out.extend_from_slice(if i == 0 { b"\n[" } else { b",\n[" });
-        for (k, &c) in p.iter().enumerate() {
-            if k > 0 {
-                out.push(b',');
-            }
-            push_f64(&mut out, &mut buffer, c);
-        }
+    let row =
+        |out: &mut Vec<u8>, i: usize| out.extend_from_slice(if i == 0 { b"\n[" } else { b",\n[" });
+    let mut file = Records::new(w, b"{\"vertices\": [");
+    file.each(positions, |out, numbers, i, p| {
+        row(out, i);
+        push_f64s(out, numbers, p, b',');
         out.push(b']');
-        if out.len() >= FLUSH_AT {
-            w.write_all(&out)?;
-            out.clear();
-        }
-    }
-    out.extend_from_slice(b"\n],\n\"faces\": [");
-    for (i, t) in triangles.iter().enumerate() {
-        out.extend_from_slice(if i == 0 { b"\n[" } else { b",\n[" });
-        for (k, &v) in t.iter().enumerate() {
-            if k > 0 {
-                out.push(b',');
-            }
-            push_u64(&mut out, v as u64);
-        }
+    })?;
+    file.raw(b"\n],\n\"faces\": [");
+    file.each(triangles, |out, _, i, t| {
+        row(out, i);
+        push_u64(out, t[0] as u64);
+        push_indices(out, &t[1..], 0, b',');
         out.push(b']');
-        if out.len() >= FLUSH_AT {
-            w.write_all(&out)?;
-            out.clear();
-        }
-    }
-    out.extend_from_slice(b"\n]}\n");
-    w.write_all(&out)?;
-    w.flush()?;
+    })?;
+    file.raw(b"\n]}\n");
+    file.finish()?;
     Ok(())
 }
 

@@ -7,7 +7,9 @@
 use std::io::Write;
 
 use crate::engine::TriMesh;
-use crate::formats::write::{FLUSH_AT, MeshWriteError, Precision, check_mesh, push_f64, push_u64};
+use crate::formats::write::{
+    MeshWriteError, Precision, Records, check_mesh, push_f64s, push_indices,
+};
 
 /// Writes a validated mesh (used by `beltrami generate`).
 pub fn write_obj<W: Write>(w: &mut W, mesh: &TriMesh) -> std::io::Result<()> {
@@ -20,7 +22,7 @@ pub fn write_obj<W: Write>(w: &mut W, mesh: &TriMesh) -> std::io::Result<()> {
 }
 
 /// Writes `positions` and `triangles` as OBJ; see the module docs and
-/// [`crate::formats::mesh_out`] for the shared rules (nothing is written for a non-finite
+/// [`crate::formats::write`] for the shared rules (nothing is written for a non-finite
 /// coordinate or an index out of range).
 pub fn write_obj_mesh<W: Write>(
     w: &mut W,
@@ -28,33 +30,17 @@ pub fn write_obj_mesh<W: Write>(
     triangles: &[[u32; 3]],
 ) -> Result<(), MeshWriteError> {
     check_mesh(positions, triangles, Precision::F64, None)?;
-    let mut buffer = ryu::Buffer::new();
-    let mut out = Vec::with_capacity(FLUSH_AT + 256);
-    for p in positions {
-        out.push(b'v');
-        for &c in p {
-            out.push(b' ');
-            push_f64(&mut out, &mut buffer, c);
-        }
+    let mut file = Records::new(w, b"");
+    file.each(positions, |out, numbers, _, p| {
+        out.extend_from_slice(b"v ");
+        push_f64s(out, numbers, p, b' ');
         out.push(b'\n');
-        if out.len() >= FLUSH_AT {
-            w.write_all(&out)?;
-            out.clear();
-        }
-    }
-    for t in triangles {
+    })?;
+    file.each(triangles, |out, _, _, t| {
         out.push(b'f');
-        for &v in t {
-            out.push(b' ');
-            push_u64(&mut out, v as u64 + 1);
-        }
+        push_indices(out, t, 1, b' ');
         out.push(b'\n');
-        if out.len() >= FLUSH_AT {
-            w.write_all(&out)?;
-            out.clear();
-        }
-    }
-    w.write_all(&out)?;
-    w.flush()?;
+    })?;
+    file.finish()?;
     Ok(())
 }

@@ -5,45 +5,29 @@
 
 use std::io::Write;
 
-use crate::formats::write::{FLUSH_AT, MeshWriteError, Precision, check_mesh, push_f64, push_u64};
+use crate::formats::write::{
+    MeshWriteError, Precision, Records, check_mesh, push_f64s, push_indices,
+};
 
 /// Writes `positions` and `triangles` as OFF; see the module docs and
-/// [`crate::formats::mesh_out`] for the shared rules.
+/// [`crate::formats::write`] for the shared rules.
 pub fn write_off<W: Write>(
     w: &mut W,
     positions: &[[f64; 3]],
     triangles: &[[u32; 3]],
 ) -> Result<(), MeshWriteError> {
     check_mesh(positions, triangles, Precision::F64, None)?;
-    let mut out = Vec::with_capacity(FLUSH_AT + 256);
-    out.extend_from_slice(format!("OFF\n{} {} 0\n", positions.len(), triangles.len()).as_bytes());
-    let mut buffer = ryu::Buffer::new();
-    for p in positions {
-        for (k, &c) in p.iter().enumerate() {
-            if k > 0 {
-                out.push(b' ');
-            }
-            push_f64(&mut out, &mut buffer, c);
-        }
+    let header = format!("OFF\n{} {} 0\n", positions.len(), triangles.len());
+    let mut file = Records::new(w, header.as_bytes());
+    file.each(positions, |out, numbers, _, p| {
+        push_f64s(out, numbers, p, b' ');
         out.push(b'\n');
-        if out.len() >= FLUSH_AT {
-            w.write_all(&out)?;
-            out.clear();
-        }
-    }
-    for t in triangles {
+    })?;
+    file.each(triangles, |out, _, _, t| {
         out.push(b'3');
-        for &v in t {
-            out.push(b' ');
-            push_u64(&mut out, v as u64);
-        }
+        push_indices(out, t, 0, b' ');
         out.push(b'\n');
-        if out.len() >= FLUSH_AT {
-            w.write_all(&out)?;
-            out.clear();
-        }
-    }
-    w.write_all(&out)?;
-    w.flush()?;
+    })?;
+    file.finish()?;
     Ok(())
 }

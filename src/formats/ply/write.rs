@@ -6,7 +6,9 @@
 
 use std::io::Write;
 
-use crate::formats::write::{FLUSH_AT, MeshWriteError, Precision, check_mesh, push_f64, push_u64};
+use crate::formats::write::{
+    MeshWriteError, Precision, Records, check_mesh, push_f64s, push_indices,
+};
 
 /// The PLY payload encoding.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -17,7 +19,7 @@ pub enum PlyEncoding {
 }
 
 /// Writes `positions` and `triangles` as PLY; see the module docs and
-/// [`crate::formats::mesh_out`] for the shared rules.
+/// [`crate::formats::write`] for the shared rules.
 pub fn write_ply<W: Write>(
     w: &mut W,
     positions: &[[f64; 3]],
@@ -37,55 +39,29 @@ pub fn write_ply<W: Write>(
         positions.len(),
         triangles.len()
     );
-    let mut out = Vec::with_capacity(FLUSH_AT + 256);
-    out.extend_from_slice(header.as_bytes());
-    let mut buffer = ryu::Buffer::new();
-    for p in positions {
-        match encoding {
-            PlyEncoding::BinaryLittleEndian => {
-                for c in p {
-                    out.extend_from_slice(&c.to_le_bytes());
-                }
-            }
-            PlyEncoding::Ascii => {
-                for (k, &c) in p.iter().enumerate() {
-                    if k > 0 {
-                        out.push(b' ');
-                    }
-                    push_f64(&mut out, &mut buffer, c);
-                }
-                out.push(b'\n');
-            }
+    let mut file = Records::new(w, header.as_bytes());
+    let binary = encoding == PlyEncoding::BinaryLittleEndian;
+    file.each(positions, |out, numbers, _, p| {
+        if binary {
+            p.iter()
+                .for_each(|c| out.extend_from_slice(&c.to_le_bytes()));
+        } else {
+            push_f64s(out, numbers, p, b' ');
+            out.push(b'\n');
         }
-        if out.len() >= FLUSH_AT {
-            w.write_all(&out)?;
-            out.clear();
+    })?;
+    file.each(triangles, |out, _, _, t| {
+        if binary {
+            out.push(3);
+            t.iter()
+                .for_each(|v| out.extend_from_slice(&v.to_le_bytes()));
+        } else {
+            out.push(b'3');
+            push_indices(out, t, 0, b' ');
+            out.push(b'\n');
         }
-    }
-    for t in triangles {
-        match encoding {
-            PlyEncoding::BinaryLittleEndian => {
-                out.push(3);
-                for v in t {
-                    out.extend_from_slice(&v.to_le_bytes());
-                }
-            }
-            PlyEncoding::Ascii => {
-                out.push(b'3');
-                for &v in t {
-                    out.push(b' ');
-                    push_u64(&mut out, v as u64);
-                }
-                out.push(b'\n');
-            }
-        }
-        if out.len() >= FLUSH_AT {
-            w.write_all(&out)?;
-            out.clear();
-        }
-    }
-    w.write_all(&out)?;
-    w.flush()?;
+    })?;
+    file.finish()?;
     Ok(())
 }
 

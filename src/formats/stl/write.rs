@@ -6,14 +6,14 @@
 
 use std::io::Write;
 
-use crate::formats::write::{FLUSH_AT, MeshWriteError, Precision, check_mesh};
+use crate::formats::write::{MeshWriteError, Precision, Records, check_mesh};
 
 /// The header: not starting with `solid`, so that no reader takes the file for ASCII STL.
 const HEADER: &[u8; 80] =
     b"binary STL written by beltrami                                                  ";
 
 /// Writes `triangles` over `positions` as binary STL; see the module docs and
-/// [`crate::formats::mesh_out`] for the shared rules (coordinates must fit in `f32`; more than
+/// [`crate::formats::write`] for the shared rules (coordinates must fit in `f32`; more than
 /// `u32::MAX` facets is [`MeshWriteError::TooLarge`]).
 pub fn write_stl<W: Write>(
     w: &mut W,
@@ -28,27 +28,18 @@ pub fn write_stl<W: Write>(
             u32::MAX
         ))
     })?;
-    let mut out = Vec::with_capacity(FLUSH_AT + 256);
-    out.extend_from_slice(HEADER);
-    out.extend_from_slice(&count.to_le_bytes());
-    for t in triangles {
+    let mut header = HEADER.to_vec();
+    header.extend_from_slice(&count.to_le_bytes());
+    let mut file = Records::new(w, &header);
+    file.each(triangles, |out, _, _, t| {
         let corners = t.map(|v| positions[v as usize].map(|c| c as f32));
-        for c in facet_normal(&corners) {
+        let normal = facet_normal(&corners);
+        for c in normal.iter().chain(corners.iter().flatten()) {
             out.extend_from_slice(&c.to_le_bytes());
         }
-        for p in &corners {
-            for c in p {
-                out.extend_from_slice(&c.to_le_bytes());
-            }
-        }
         out.extend_from_slice(&[0, 0]);
-        if out.len() >= FLUSH_AT {
-            w.write_all(&out)?;
-            out.clear();
-        }
-    }
-    w.write_all(&out)?;
-    w.flush()?;
+    })?;
+    file.finish()?;
     Ok(())
 }
 
