@@ -1,4 +1,4 @@
-//! The per-vertex quantities a client can ask for, with their wire names (../docs/api.md).
+//! The per-vertex quantities a client can ask for, with their wire names (docs/api.md).
 
 use crate::engine::CurvatureAnalysis;
 use crate::engine::vector::scale;
@@ -53,19 +53,17 @@ impl Quantity {
         Quantity::VertexFlags,
     ];
 
-    /// The quantities returned when the client names none: the fields api.md fixes.
-    pub const DEFAULT: [Quantity; 10] = [
-        Quantity::MeanCurvature,
-        Quantity::GaussianCurvature,
-        Quantity::K1,
-        Quantity::K2,
-        Quantity::Normals,
-        Quantity::PrincipalDirection1,
-        Quantity::PrincipalDirection2,
-        Quantity::MeanCurvatureNormal,
-        Quantity::MixedArea,
-        Quantity::VertexStatus,
-    ];
+    /// The quantities returned when the client names none (the documented result fields):
+    /// the first ten of [`Quantity::ALL`], `mean_curvature` to `vertex_status`.
+    pub const DEFAULT: [Quantity; 10] = {
+        let mut out = [Quantity::MeanCurvature; 10];
+        let mut i = 0;
+        while i < out.len() {
+            out[i] = Quantity::ALL[i];
+            i += 1;
+        }
+        out
+    };
 
     /// The field name on the wire.
     pub fn name(self) -> &'static str {
@@ -108,7 +106,7 @@ impl Quantity {
         if out.is_empty() {
             return Err("the quantity list is empty".into());
         }
-        // Every narrowed result still says why a value is null (api.md: the vertex's status
+        // Every narrowed result still says why a value is null (docs/api.md: the vertex's status
         // says why).
         if !out.contains(&Quantity::VertexStatus) {
             out.push(Quantity::VertexStatus);

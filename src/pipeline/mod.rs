@@ -143,15 +143,7 @@ impl Output {
                 resources,
                 meshes,
                 ..
-            } => {
-                document.len()
-                    + resources.values().map(Vec::len).sum::<usize>()
-                    + meshes
-                        .meshes
-                        .iter()
-                        .map(|m| m.mesh.positions.len() * PER_VERTEX + m.mesh.triangles.len() * 24)
-                        .sum::<usize>()
-            }
+            } => held_bytes(document, resources, meshes, PER_VERTEX, 24),
         }
     }
 
@@ -230,6 +222,24 @@ pub fn run(
             compute_field_smooth(input, p, limits, control).map(|f| Output::Field(Box::new(f)))
         }
     }
+}
+
+/// Rough memory a glTF result holds: the document, its resources, and per vertex and per
+/// triangle of its meshes what the result keeps.
+pub(crate) fn held_bytes(
+    document: &Bytes,
+    resources: &Resources,
+    meshes: &GltfMeshes,
+    per_vertex: usize,
+    per_triangle: usize,
+) -> usize {
+    document.len()
+        + resources.values().map(Vec::len).sum::<usize>()
+        + meshes
+            .meshes
+            .iter()
+            .map(|m| m.mesh.positions.len() * per_vertex + m.mesh.triangles.len() * per_triangle)
+            .sum::<usize>()
 }
 
 /// The upload read as its format holds it (a glTF's resources are the uploaded parts).

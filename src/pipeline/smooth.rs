@@ -66,15 +66,7 @@ impl SmoothOutput {
                 resources,
                 meshes,
                 ..
-            } => {
-                document.len()
-                    + resources.values().map(Vec::len).sum::<usize>()
-                    + meshes
-                        .meshes
-                        .iter()
-                        .map(|m| m.mesh.positions.len() * 48 + m.mesh.triangles.len() * 12)
-                        .sum::<usize>()
-            }
+            } => crate::pipeline::held_bytes(document, resources, meshes, 48, 12),
         }
     }
 

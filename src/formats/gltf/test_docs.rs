@@ -119,6 +119,63 @@ impl DocBuilder {
         m
     }
 
+    /// A triangle strip over the unit square (mode 5), as mesh `strip`.
+    pub fn strip_square(&mut self) -> usize {
+        let strip = self.positions(&[
+            [0.0, 0.0, 0.0],
+            [0.0, 1.0, 0.0],
+            [1.0, 0.0, 0.0],
+            [1.0, 1.0, 0.0],
+        ]);
+        self.mesh(
+            "strip",
+            vec![json!({"attributes": {"POSITION": strip}, "mode": 5})],
+        )
+    }
+
+    /// A triangle fan over [`SQUARE`] (mode 6) with the given indices accessor, as mesh `fan`.
+    pub fn fan_square(&mut self, indices: impl FnOnce(&mut Self) -> usize) -> usize {
+        let fan = self.positions(&SQUARE);
+        let fi = indices(self);
+        self.mesh(
+            "fan",
+            vec![json!({"attributes": {"POSITION": fan}, "indices": fi, "mode": 6})],
+        )
+    }
+
+    /// One view interleaving POSITION ([`SQUARE`]) and NORMAL (+Z), stride 24: the view and
+    /// the two accessors.
+    pub fn interleaved_square(&mut self) -> (usize, usize, usize) {
+        let mut interleaved = Vec::new();
+        for p in SQUARE {
+            for c in p.into_iter().chain([0.0, 0.0, 1.0]) {
+                interleaved.extend_from_slice(&c.to_le_bytes());
+            }
+        }
+        let v = self.view(&interleaved, Some(24));
+        let ip = self.accessor(json!({"bufferView": v, "componentType": 5126, "count": 4, "type": "VEC3", "min": [0, 0, 0], "max": [1, 1, 0]}));
+        let inn = self.accessor(json!({"bufferView": v, "byteOffset": 12, "componentType": 5126, "count": 4, "type": "VEC3"}));
+        (v, ip, inn)
+    }
+
+    /// A sparse VEC3 accessor of 3 zeros without a buffer view, element 2 replaced by
+    /// `value` (`min`/`max` given): mesh `sparse` over it.
+    pub fn sparse_mesh(&mut self, value: [f32; 3], min: Value, max: Value) -> usize {
+        let si = self.view(&2u32.to_le_bytes(), None);
+        let sv = self.view(
+            &value
+                .iter()
+                .flat_map(|c| c.to_le_bytes())
+                .collect::<Vec<_>>(),
+            None,
+        );
+        let sparse = self.accessor(json!({
+            "componentType": 5126, "count": 3, "type": "VEC3", "min": min, "max": max,
+            "sparse": {"count": 1, "indices": {"bufferView": si, "componentType": 5125}, "values": {"bufferView": sv}}
+        }));
+        self.mesh("sparse", vec![json!({"attributes": {"POSITION": sparse}})])
+    }
+
     fn with_buffer(&self, uri: Option<String>) -> Value {
         let mut doc = self.doc.clone();
         if !self.bin.is_empty() {

@@ -28,7 +28,7 @@ use crate::formats::gltf::positions::tests::{
     bend, box_doc, moved, quantized_doc, rewritten_samples, seam_doc, skinned_doc,
 };
 use crate::formats::gltf::positions::{GltfPositionsParams, rewrite_gltf_positions};
-use crate::formats::gltf::test_docs::{DocBuilder, SQUARE, no_resources, square_doc};
+use crate::formats::gltf::test_docs::{DocBuilder, no_resources, square_doc};
 use crate::formats::gltf::{ColorBy, VertexAttribute, augment_gltf, mesh_glb, mesh_to_glb};
 use crate::formats::gltf::{GltfMeshes, read_gltf};
 
@@ -123,32 +123,10 @@ fn plot_inputs(meshes: &GltfMeshes) -> (Vec<Vec<VertexAttribute>>, Vec<ColorBy>)
 /// Strips, fans and an interleaved POSITION + NORMAL view.
 fn modes_doc() -> DocBuilder {
     let mut b = DocBuilder::new();
-    let strip = b.positions(&[
-        [0.0, 0.0, 0.0],
-        [0.0, 1.0, 0.0],
-        [1.0, 0.0, 0.0],
-        [1.0, 1.0, 0.0],
-    ]);
-    b.mesh(
-        "strip",
-        vec![json!({"attributes": {"POSITION": strip}, "mode": 5})],
-    );
-    let fan = b.positions(&SQUARE);
-    let fi = b.indices_u16(&[0, 1, 2, 3]);
-    b.mesh(
-        "fan",
-        vec![json!({"attributes": {"POSITION": fan}, "indices": fi, "mode": 6})],
-    );
-    let mut interleaved = Vec::new();
-    for p in SQUARE {
-        for c in p.into_iter().chain([0.0, 0.0, 1.0]) {
-            interleaved.extend_from_slice(&c.to_le_bytes());
-        }
-    }
-    let v = b.view(&interleaved, Some(24));
+    b.strip_square();
+    b.fan_square(|b| b.indices_u16(&[0, 1, 2, 3]));
+    let (v, ip, inn) = b.interleaved_square();
     b.doc["bufferViews"][v]["target"] = json!(34962);
-    let ip = b.accessor(json!({"bufferView": v, "componentType": 5126, "count": 4, "type": "VEC3", "min": [0, 0, 0], "max": [1, 1, 0]}));
-    let inn = b.accessor(json!({"bufferView": v, "byteOffset": 12, "componentType": 5126, "count": 4, "type": "VEC3"}));
     let ii = b.indices_u32(&[0, 1, 2, 0, 2, 3]);
     b.mesh(
         "interleaved",

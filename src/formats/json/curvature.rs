@@ -1,4 +1,4 @@
-//! The JSON curvature result (api.md): one array per quantity, one entry per *input* vertex,
+//! The JSON curvature result (docs/api.md): one array per quantity, one entry per *input* vertex,
 //! `null` where a value is undefined (JSON has no NaN), plus counts and a summary.
 //!
 //! Written by hand rather than through a serialiser so that a million-vertex result streams out

@@ -1,4 +1,4 @@
-//! The JSON mesh input of api.md: `{"vertices": [[x, y, z], ...], "faces": [[i, j, k], ...]}`,
+//! The JSON mesh input (docs/api.md, "JSON mesh"): `{"vertices": [[x, y, z], ...], "faces": [[i, j, k], ...]}`,
 //! or `"tets": [[i, j, k, l], ...]` instead of `faces`, with 0-based indices.
 //!
 //! - `vertices` rows may have any length `n >= 2` (a complex in R^n), all the same length; their

@@ -400,49 +400,15 @@ fn buffers_are_merged_and_views_repointed() {
 #[test]
 fn strips_fans_sparse_interleaved_and_non_indexed_documents_augment() {
     let mut b = DocBuilder::new();
-    let strip = b.positions(&[
-        [0.0, 0.0, 0.0],
-        [0.0, 1.0, 0.0],
-        [1.0, 0.0, 0.0],
-        [1.0, 1.0, 0.0],
-    ]);
-    b.mesh(
-        "strip",
-        vec![json!({"attributes": {"POSITION": strip}, "mode": 5})],
-    );
-    let fan = b.positions(&SQUARE);
-    let fi = b.indices_u8(&[0, 1, 2, 3]);
-    b.mesh(
-        "fan",
-        vec![json!({"attributes": {"POSITION": fan}, "indices": fi, "mode": 6})],
-    );
-    let mut interleaved = Vec::new();
-    for p in SQUARE {
-        for c in p.into_iter().chain([0.0, 0.0, 1.0]) {
-            interleaved.extend_from_slice(&c.to_le_bytes());
-        }
-    }
-    let v = b.view(&interleaved, Some(24));
-    let ip = b.accessor(json!({"bufferView": v, "componentType": 5126, "count": 4, "type": "VEC3", "min": [0, 0, 0], "max": [1, 1, 0]}));
-    let inn = b.accessor(json!({"bufferView": v, "byteOffset": 12, "componentType": 5126, "count": 4, "type": "VEC3"}));
+    b.strip_square();
+    b.fan_square(|b| b.indices_u8(&[0, 1, 2, 3]));
+    let (_, ip, inn) = b.interleaved_square();
     let ii = b.indices_u16(&[0, 1, 2, 0, 2, 3]);
     b.mesh(
         "interleaved",
         vec![json!({"attributes": {"POSITION": ip, "NORMAL": inn}, "indices": ii})],
     );
-    let si = b.view(&2u32.to_le_bytes(), None);
-    let sv = b.view(
-        &[0.0f32, 0.0, 1.0]
-            .iter()
-            .flat_map(|c| c.to_le_bytes())
-            .collect::<Vec<_>>(),
-        None,
-    );
-    let sparse = b.accessor(json!({
-        "componentType": 5126, "count": 3, "type": "VEC3", "min": [0, 0, 0], "max": [0, 0, 1],
-        "sparse": {"count": 1, "indices": {"bufferView": si, "componentType": 5125}, "values": {"bufferView": sv}}
-    }));
-    b.mesh("sparse", vec![json!({"attributes": {"POSITION": sparse}})]);
+    b.sparse_mesh([0.0, 0.0, 1.0], json!([0, 0, 0]), json!([0, 0, 1]));
     for (name, input) in [("glb", b.glb()), ("data-uri", b.gltf_data_uri())] {
         let meshes = read(&input, &no_resources);
         assert_eq!(meshes.meshes.len(), 4);

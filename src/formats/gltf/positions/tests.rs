@@ -335,19 +335,7 @@ pub(crate) fn quantized_doc() -> DocBuilder {
     );
     b.doc["nodes"][0]["scale"] = json!([10.0, 10.0, 10.0]);
     // A sparse POSITION accessor without a buffer view.
-    let si = b.view(&2u32.to_le_bytes(), None);
-    let sv = b.view(
-        &[0.0f32, 1.0, 0.0]
-            .iter()
-            .flat_map(|c| c.to_le_bytes())
-            .collect::<Vec<_>>(),
-        None,
-    );
-    let sparse = b.accessor(json!({
-        "componentType": 5126, "count": 3, "type": "VEC3", "min": [0, 0, 0], "max": [0, 1, 0],
-        "sparse": {"count": 1, "indices": {"bufferView": si, "componentType": 5125}, "values": {"bufferView": sv}}
-    }));
-    b.mesh("sparse", vec![json!({"attributes": {"POSITION": sparse}})]);
+    b.sparse_mesh([0.0, 1.0, 0.0], json!([0, 0, 0]), json!([0, 1, 0]));
     b
 }
 
