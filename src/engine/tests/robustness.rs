@@ -46,7 +46,7 @@ fn assert_consistent(a: &CurvatureAnalysis) {
             );
         }
         if laplacian_defined {
-            // The contract's |K| = 2|H| (api.md), exactly: H is |K| / 2 with the normal's sign.
+            // The contract's |K| = 2|H| (docs/api.md), exactly: H is |K| / 2 with the normal's sign.
             assert_eq!(
                 norm(&r.mean_curvature_normals[v]),
                 2.0 * r.mean_curvatures[v].abs(),
