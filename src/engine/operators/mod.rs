@@ -8,6 +8,7 @@
 //!   once, one per vector lane, in the lane arithmetic of [`lane_math`];
 //! - [`normals`]: the normal rule; [`directions`]: the least-squares tensor fit (section 5.3)
 //!   and the edge normal-curvature samples;
+//! - [`normal_transport`]: normals (and tangents) that follow a moved surface;
 //! - [`summary`]: per-mesh totals (area, Euler characteristic, Gauss-Bonnet residual).
 
 pub mod curvature;
@@ -17,6 +18,7 @@ pub(crate) mod lane_atan;
 pub mod lane_math;
 pub mod lanes;
 pub mod laplacian;
+pub mod normal_transport;
 pub mod normals;
 pub mod ring;
 pub mod summary;

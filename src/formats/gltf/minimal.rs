@@ -3,6 +3,7 @@
 
 use serde_json::{Map, json};
 
+use crate::engine::operators::normal_transport::welded_vertex_normals;
 use crate::formats::gltf::builder::{
     ARRAY_BUFFER, Builder, ELEMENT_ARRAY_BUFFER, FLOAT, UNSIGNED_INT,
 };
@@ -188,7 +189,7 @@ pub fn mesh_to_glb(
 /// A minimal GLB of a mesh that did not come as glTF ([`mesh_to_glb`]: one
 /// scene, node, mesh and triangle primitive, POSITION with min/max, u32 indices) with unit
 /// NORMALs computed on the welded geometry
-/// ([`crate::formats::gltf::welded_vertex_normals`]), so that copies of a vertex (an STL
+/// ([`welded_vertex_normals`], the engine's), so that copies of a vertex (an STL
 /// soup's corners, an OBJ's seams) shade as one smooth surface.
 ///
 /// # Errors
@@ -203,10 +204,9 @@ pub fn mesh_glb(positions: &[[f64; 3]], triangles: &[[u32; 3]]) -> Result<Vec<u8
             "a GLB file holds at most 4 GiB".into(),
         ));
     }
-    let normals: Vec<[f32; 3]> =
-        crate::formats::gltf::positions::welded_vertex_normals(positions, triangles)
-            .iter()
-            .map(|n| n.map(|c| c as f32))
-            .collect();
+    let normals: Vec<[f32; 3]> = welded_vertex_normals(positions, triangles)
+        .iter()
+        .map(|n| n.map(|c| c as f32))
+        .collect();
     Ok(mesh_to_glb(positions, triangles, &[], None, Some(&normals)))
 }

@@ -17,8 +17,9 @@ pub(crate) mod test_docs;
 #[cfg(test)]
 mod validator_tests;
 
+pub use crate::engine::operators::normal_transport::welded_vertex_normals;
 pub use augment::*;
 pub use colormap::*;
 pub use minimal::*;
-pub use positions::{GltfPositionsParams, rewrite_gltf_positions, welded_vertex_normals};
+pub use positions::{GltfPositionsParams, rewrite_gltf_positions};
 pub use read::*;

@@ -1,6 +1,9 @@
 use serde_json::json;
 
 use super::*;
+use crate::engine::operators::normal_transport::{
+    cross, dot, norm, reorthogonalised, sub, unit, welded_vertex_normals,
+};
 use crate::formats::ReadLimits;
 use crate::formats::gltf::container::split_container;
 use crate::formats::gltf::read_gltf;
