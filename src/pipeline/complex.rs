@@ -65,13 +65,16 @@ use crate::engine::status::VertexStatus;
 use crate::formats::Quantity;
 use crate::formats::ReadLimits;
 use crate::formats::json::mesh::{Cells, JsonComplex};
-use crate::formats::json::status_counts_json;
+use crate::formats::json::{
+    Member, push_number, push_row, status_bits_column, status_counts_json, status_name_column,
+    write_result,
+};
 use crate::formats::npz::{NpzArray, write_arrays_npz};
 use crate::pipeline::{Error, Rejection, RejectionKind};
 
 use crate::pipeline::field::{
     Connectivity, FieldCurvatures, FieldOutput, complex_curvatures, complex_of_json,
-    curvature_json, render_field, smooth_complex, validate_complex,
+    curvature_members, render_field, smooth_complex, validate_complex,
 };
 use crate::pipeline::smooth::SmoothJobParams;
 use crate::pipeline::{Control, CurvatureJobParams, Representation};
@@ -476,24 +479,6 @@ fn number(x: f64) -> Value {
     if x.is_finite() { json!(x) } else { Value::Null }
 }
 
-fn column_json(column: Column, n: usize) -> Value {
-    Value::Array(match column {
-        Column::Scalars(v) => v.iter().map(|&x| number(x)).collect(),
-        Column::Rows(v) => v
-            .chunks_exact(n.max(1))
-            .map(|r| {
-                if r.iter().all(|x| x.is_finite()) {
-                    json!(r)
-                } else {
-                    Value::Null
-                }
-            })
-            .collect(),
-        Column::Status(s) => s.iter().map(|s| json!(s.primary_name())).collect(),
-        Column::Flags(s) => s.iter().map(|s| json!(s.bits())).collect(),
-    })
-}
-
 /// The `summary` of a complex's result, with the 3D summary's names
 /// ([`crate::formats::json::summary_json`]) where they apply: triangles `total_area`,
 /// `euler_characteristic`, `total_gaussian_curvature` (the angle defects of the interior
@@ -577,38 +562,56 @@ fn face_count(c: &ComplexCurvature) -> usize {
     }
 }
 
-/// The JSON result of a complex's curvature (module docs).
-fn curvature_result_json(c: &ComplexCurvature) -> Vec<u8> {
-    let Value::Object(mut doc) = curvature_json(&None, c.cell_count, &c.curvatures) else {
-        unreachable!("the field document is an object")
-    };
-    let names = array_names(c);
-    for key in [
-        "mean_curvature_norm",
-        "mean_curvature_normal",
-        "gaussian_curvature",
-        "angle_defect",
-        "area",
-        "volume",
-        "vertex_status",
-    ] {
-        if !names.contains(&key) {
-            doc.remove(key);
-        }
+/// The per-vertex arrays of the field result that a complex's result keeps only when named.
+const FIELD_COLUMNS: [&str; 7] = [
+    "mean_curvature_norm",
+    "mean_curvature_normal",
+    "gaussian_curvature",
+    "angle_defect",
+    "area",
+    "volume",
+    "vertex_status",
+];
+
+/// A column of the result as a JSON member.
+fn column_member(column: Column<'_>, n: usize) -> Member<'_> {
+    let width = n.max(1);
+    match column {
+        Column::Scalars(v) => Member::Column {
+            len: v.len(),
+            push: Box::new(move |out, i| push_number(out, v[i])),
+        },
+        Column::Rows(v) => Member::Column {
+            len: v.len() / width,
+            push: Box::new(move |out, i| push_row(out, &v[i * width..(i + 1) * width])),
+        },
+        Column::Status(s) => status_name_column(s),
+        Column::Flags(s) => status_bits_column(s),
     }
-    let n = c.dimension();
-    doc.insert("face_count".into(), json!(face_count(c)));
-    doc.insert("quantities".into(), json!(names));
-    doc.insert("summary".into(), complex_summary_json(c));
-    for name in names {
-        if !doc.contains_key(name)
+}
+
+/// The JSON result of a complex's curvature (module docs): the field result's members that
+/// apply, the mesh result's counts, quantities and summary, and every named array; keys
+/// sorted, as the result has always been written.
+fn curvature_result_json(c: &ComplexCurvature) -> Vec<u8> {
+    let names = array_names(c);
+    let mut members: Vec<(&str, Member)> = curvature_members(&None, c.cell_count, &c.curvatures)
+        .into_iter()
+        .filter(|(key, _)| !FIELD_COLUMNS.contains(key) || names.contains(key))
+        .collect();
+    members.push(("face_count", Member::Value(json!(face_count(c)))));
+    members.push(("quantities", Member::Value(json!(names))));
+    members.push(("summary", Member::Value(complex_summary_json(c))));
+    for name in &names {
+        if !members.iter().any(|(key, _)| key == name)
             && let Some(col) = column(name, c)
         {
-            doc.insert(name.into(), column_json(col, n));
+            members.push((name, column_member(col, c.dimension())));
         }
     }
-    let mut out = serde_json::to_vec(&Value::Object(doc)).unwrap_or_default();
-    out.push(b'\n');
+    members.sort_by_key(|(key, _)| *key);
+    let mut out = Vec::new();
+    write_result(&mut out, &members).expect("writing to memory does not fail");
     out
 }
 

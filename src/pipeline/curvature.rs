@@ -6,7 +6,7 @@ use serde_json::{Value, json};
 
 use crate::engine::{AnalysisParams, CurvatureAnalysis, TriMesh, analyze_curvature};
 use crate::formats::gltf::{augment_gltf, mesh_to_glb, quantity_attribute, quantity_color};
-use crate::formats::json::{ResultSummary, push_value, write_curvature_json};
+use crate::formats::json::{Member, ResultSummary, push_value, write_curvature_json, write_result};
 use crate::formats::npz::{write_curvature_npz, write_meshes_npz};
 use crate::formats::{MeshDocument, ReadLimits, ReadMesh};
 use crate::pipeline::complex::compute_complex_curvature;
@@ -233,31 +233,39 @@ fn gltf_json(
         })
         .collect();
     let names: Vec<&str> = params.quantities.iter().map(|q| q.name()).collect();
-    let mut out = Vec::with_capacity(n * 64 * params.quantities.len() + 4096);
-    out.extend_from_slice(
-        format!(
-            "{{\"vertex_count\":{n},\"face_count\":{f},\"dimension\":3,\"quantities\":{},\"summary\":{},\"meshes\":{},\"skipped\":{}",
-            json!(names),
-            total.to_value(),
-            Value::Array(mesh_list),
-            json!(meshes.skipped),
-        )
-        .as_bytes(),
-    );
+    // Where each mesh's vertices start in the concatenated columns.
+    let starts: Vec<usize> = analyses
+        .iter()
+        .scan(0, |start, a| {
+            let s = *start;
+            *start += a.input_vertex_count();
+            Some(s)
+        })
+        .collect();
+    let mut members = vec![
+        ("vertex_count", Member::Value(json!(n))),
+        ("face_count", Member::Value(json!(f))),
+        ("dimension", Member::Value(json!(3))),
+        ("quantities", Member::Value(json!(names))),
+        ("summary", Member::Value(total.to_value())),
+        ("meshes", Member::Value(Value::Array(mesh_list))),
+        ("skipped", Member::Value(json!(meshes.skipped))),
+    ];
     for &q in &params.quantities {
-        out.extend_from_slice(format!(",\"{}\":[", q.name()).as_bytes());
-        let mut first = true;
-        for a in analyses {
-            for v in 0..a.input_vertex_count() {
-                if !first {
-                    out.push(b',');
-                }
-                first = false;
-                push_value(&mut out, q.value(a, a.welded_vertex(v)));
-            }
-        }
-        out.push(b']');
+        let starts = &starts;
+        members.push((
+            q.name(),
+            Member::Column {
+                len: n,
+                push: Box::new(move |out, i| {
+                    let m = starts.partition_point(|&s| s <= i) - 1;
+                    let a = &analyses[m];
+                    push_value(out, q.value(a, a.welded_vertex(i - starts[m])));
+                }),
+            },
+        ));
     }
-    out.extend_from_slice(b"}\n");
+    let mut out = Vec::with_capacity(n * 64 * params.quantities.len() + 4096);
+    write_result(&mut out, &members).expect("writing to memory does not fail");
     out
 }

@@ -31,6 +31,7 @@ use crate::engine::nd::{EdgeThreshold, ValueScale};
 use crate::engine::operators::ring::RingParams;
 use crate::engine::status::VertexStatus;
 use crate::formats::json::mesh::{JsonComplex, read_json_complex};
+use crate::formats::json::{Member, row_column, scalar_column, status_name_column, write_result};
 use crate::formats::npy::{Dtype, GridShape, Layout, NpyError, read_npy, write_npy};
 use crate::formats::npz::{NpzArray, write_arrays_npz};
 use crate::formats::png::{PngError, PngLayout, read_png, write_png};
@@ -745,34 +746,6 @@ pub fn field_not_acceptable(smooth: bool, format: FieldFormat) -> Rejection {
     .with("offered", offered)
 }
 
-fn number(v: f64) -> Value {
-    if v.is_finite() { json!(v) } else { Value::Null }
-}
-
-fn rows(values: &[f64], n: usize) -> Value {
-    Value::Array(
-        values
-            .chunks_exact(n.max(1))
-            .map(|r| {
-                if r.iter().all(|x| x.is_finite()) {
-                    Value::Array(r.iter().map(|&x| json!(x)).collect())
-                } else {
-                    Value::Null
-                }
-            })
-            .collect(),
-    )
-}
-
-fn statuses(status: &[VertexStatus]) -> Value {
-    Value::Array(
-        status
-            .iter()
-            .map(|s| Value::from(s.primary_name()))
-            .collect(),
-    )
-}
-
 fn report_json(r: &FlowReport) -> Value {
     json!({
         "steps": r.steps,
@@ -809,40 +782,61 @@ fn count_status(status: &[VertexStatus]) -> Value {
     Value::Object(counts)
 }
 
-/// The JSON document of a field's curvature (`/v1/fields/curvature`).
-pub(crate) fn curvature_json(
+/// The JSON members of a field's curvature (`/v1/fields/curvature`), sorted by key (the
+/// result's order since it was first written through a sorted map).
+pub(crate) fn curvature_members<'a>(
     grid: &Option<GridInfo>,
     cell_count: usize,
-    curvatures: &FieldCurvatures,
-) -> Value {
-    match curvatures {
-        FieldCurvatures::Surface(s) => json!({
-            "manifold_dimension": 2,
-            "dimension": s.dimension,
-            "vertex_count": s.areas.len(),
-            "cell_count": cell_count,
-            "grid": grid_json(grid),
-            "status_counts": count_status(&s.status),
-            "mean_curvature_norm": s.mean_curvature_norms.iter().map(|&v| number(v)).collect::<Vec<_>>(),
-            "mean_curvature_normal": rows(&s.mean_curvature_normals, s.dimension),
-            "gaussian_curvature": s.gaussian_curvatures.iter().map(|&v| number(v)).collect::<Vec<_>>(),
-            "angle_defect": s.angle_defects.iter().map(|&v| number(v)).collect::<Vec<_>>(),
-            "area": s.areas.iter().map(|&v| number(v)).collect::<Vec<_>>(),
-            "vertex_status": statuses(&s.status),
-        }),
-        FieldCurvatures::Volume(v) => json!({
-            "manifold_dimension": 3,
-            "dimension": v.dimension,
-            "vertex_count": v.volumes.len(),
-            "cell_count": cell_count,
-            "grid": grid_json(grid),
-            "status_counts": count_status(&v.status),
-            "mean_curvature_norm": v.mean_curvature_norms.iter().map(|&x| number(x)).collect::<Vec<_>>(),
-            "mean_curvature_normal": rows(&v.mean_curvature_normals, v.dimension),
-            "volume": v.volumes.iter().map(|&x| number(x)).collect::<Vec<_>>(),
-            "vertex_status": statuses(&v.status),
-        }),
-    }
+    curvatures: &'a FieldCurvatures,
+) -> Vec<(&'static str, Member<'a>)> {
+    let common = |manifold: usize, dimension: usize, vertices: usize, status: &[VertexStatus]| {
+        vec![
+            ("manifold_dimension", Member::Value(json!(manifold))),
+            ("dimension", Member::Value(json!(dimension))),
+            ("vertex_count", Member::Value(json!(vertices))),
+            ("cell_count", Member::Value(json!(cell_count))),
+            ("grid", Member::Value(grid_json(grid))),
+            ("status_counts", Member::Value(count_status(status))),
+        ]
+    };
+    let mut members = match curvatures {
+        FieldCurvatures::Surface(s) => {
+            let mut m = common(2, s.dimension, s.areas.len(), &s.status);
+            m.extend([
+                (
+                    "mean_curvature_norm",
+                    scalar_column(&s.mean_curvature_norms),
+                ),
+                (
+                    "mean_curvature_normal",
+                    row_column(&s.mean_curvature_normals, s.dimension),
+                ),
+                ("gaussian_curvature", scalar_column(&s.gaussian_curvatures)),
+                ("angle_defect", scalar_column(&s.angle_defects)),
+                ("area", scalar_column(&s.areas)),
+                ("vertex_status", status_name_column(&s.status)),
+            ]);
+            m
+        }
+        FieldCurvatures::Volume(v) => {
+            let mut m = common(3, v.dimension, v.volumes.len(), &v.status);
+            m.extend([
+                (
+                    "mean_curvature_norm",
+                    scalar_column(&v.mean_curvature_norms),
+                ),
+                (
+                    "mean_curvature_normal",
+                    row_column(&v.mean_curvature_normals, v.dimension),
+                ),
+                ("volume", scalar_column(&v.volumes)),
+                ("vertex_status", status_name_column(&v.status)),
+            ]);
+            m
+        }
+    };
+    members.sort_by_key(|(key, _)| *key);
+    members
 }
 
 /// The `.npz` of a field's curvature: one float64 array per quantity with a leading shape of
@@ -940,9 +934,9 @@ pub fn render_field(
             (Representation::Npz, Some(g)) => curvature_npz(&g.shape.spatial, curvatures),
             (Representation::Npz, None) => curvature_npz(&[output.vertex_count()], curvatures),
             _ => {
-                let mut out = serde_json::to_vec(&curvature_json(grid, *cell_count, curvatures))
-                    .unwrap_or_default();
-                out.push(b'\n');
+                let mut out = Vec::new();
+                write_result(&mut out, &curvature_members(grid, *cell_count, curvatures))
+                    .map_err(|e| Rejection::internal(format!("writing the result: {e}")))?;
                 Ok(out)
             }
         },
