@@ -2,8 +2,12 @@
 //! and `POST /v1/smooth`, through the real server: computed by the nD engine as
 //! `/v1/fields/*` computes them, answered with the mesh routes' names (api.md, "JSON mesh").
 
-use super::*;
 use beltrami::engine::shapes::octahedron_sphere;
+use reqwest::StatusCode;
+use reqwest::header::CONTENT_TYPE;
+use serde_json::{Value, json};
+
+use super::support::*;
 
 /// An `n x n` grid of unit squares in R^2, each split along one diagonal.
 fn square_grid_r2(n: usize) -> Value {
@@ -109,34 +113,29 @@ fn kuhn_cubes_r4(n: usize) -> Value {
     json!({ "vertices": vertices, "tets": tets })
 }
 
+/// `POST path` with `body` as JSON, asking for `accept` where one is given.
 async fn post_json(
     s: &Server,
     path: &str,
     accept: Option<&str>,
     body: &Value,
 ) -> reqwest::Response {
-    let mut r = s
-        .client
-        .post(s.url(path))
-        .header(CONTENT_TYPE, "application/json")
-        .body(serde_json::to_vec(body).unwrap());
-    if let Some(a) = accept {
-        r = r.header(ACCEPT, a);
+    let body = serde_json::to_vec(body).unwrap();
+    match accept {
+        Some(a) => s.post_accept(path, "application/json", a, body).await,
+        None => s.post(path, Some("application/json"), body).await,
     }
-    r.send().await.unwrap()
 }
 
-async fn ok_json(r: reqwest::Response) -> Value {
-    assert_eq!(r.status(), StatusCode::OK, "{:?}", r.headers());
-    assert_eq!(r.headers()[CONTENT_TYPE], "application/json");
-    json_of(r).await
+/// `POST path` with `body` as JSON: the 200 JSON result.
+async fn json_result(s: &Server, path: &str, body: &Value) -> Value {
+    ok_json(post_json(s, path, None, body).await).await
 }
 
 fn numbers(v: &Value) -> Vec<Option<f64>> {
     v.as_array().unwrap().iter().map(Value::as_f64).collect()
 }
 
-/// The fields R^n does not define are absent.
 /// A JSON row of numbers.
 fn row(v: &Value) -> Vec<f64> {
     v.as_array()
@@ -173,6 +172,7 @@ fn assert_rotated_rows(
     }
 }
 
+/// The fields R^n does not define are absent.
 fn assert_no_normal_fields(body: &Value) {
     for key in [
         "normals",
@@ -192,7 +192,7 @@ async fn flat_square_grid_in_r2_has_no_curvature() {
     let s = Server::default().await;
     let n = 7;
     let grid = square_grid_r2(n);
-    let body = ok_json(post_json(&s, "/v1/curvature", None, &grid).await).await;
+    let body = json_result(&s, "/v1/curvature", &grid).await;
     assert_eq!(
         (
             &body["dimension"],
@@ -246,7 +246,7 @@ async fn flat_square_grid_in_r2_has_no_curvature() {
     assert!((turning - std::f64::consts::TAU).abs() < 1e-12, "{turning}");
     assert!(summary["gauss_bonnet_residual"].as_f64().unwrap().abs() < 1e-12);
     // The per-vertex arrays of the field route's document for the same complex are the same.
-    let field = ok_json(post_json(&s, "/v1/fields/curvature", None, &grid).await).await;
+    let field = json_result(&s, "/v1/fields/curvature", &grid).await;
     for key in [
         "mean_curvature_norm",
         "mean_curvature_normal",
@@ -269,8 +269,8 @@ async fn flat_square_grid_in_r2_has_no_curvature() {
 async fn rotated_sphere_in_r4_has_the_r3_spheres_curvature() {
     let s = Server::default().await;
     let (r3, r4) = spheres(4);
-    let d3 = ok_json(post_json(&s, "/v1/curvature", None, &r3).await).await;
-    let d4 = ok_json(post_json(&s, "/v1/curvature", None, &r4).await).await;
+    let d3 = json_result(&s, "/v1/curvature", &r3).await;
+    let d4 = json_result(&s, "/v1/curvature", &r4).await;
     assert_eq!(d4["dimension"], 4);
     assert_eq!(d4["vertex_count"], d3["vertex_count"]);
     assert_eq!(d4["face_count"], d3["face_count"]);
@@ -325,7 +325,7 @@ async fn tetrahedral_complex_in_r4() {
     let s = Server::default().await;
     let n = 3;
     let block = kuhn_cubes_r4(n);
-    let body = ok_json(post_json(&s, "/v1/curvature", None, &block).await).await;
+    let body = json_result(&s, "/v1/curvature", &block).await;
     let vertices = (n + 1).pow(3);
     let tets = 6 * n * n * n;
     assert_eq!(body["manifold_dimension"], 3);
@@ -370,7 +370,7 @@ async fn tetrahedral_complex_in_r4() {
         "normals",
     ] {
         let r = post_json(&s, &format!("/v1/curvature?quantities={q}"), None, &block).await;
-        let p = problem(r, 422, "undefined-quantity").await;
+        let p = expect_problem(r, 422, "undefined-quantity").await;
         assert_eq!(
             (&p["quantity"], &p["dimension"], &p["manifold_dimension"]),
             (&json!(q), &json!(4), &json!(3)),
@@ -387,7 +387,7 @@ async fn quantities_narrow_the_result_and_undefined_ones_are_422() {
     let s = Server::default().await;
     let (_, r4) = spheres(2);
     let path = "/v1/curvature?quantities=mean_curvature,integrated_mean_curvature_normal";
-    let body = ok_json(post_json(&s, path, None, &r4).await).await;
+    let body = json_result(&s, path, &r4).await;
     assert_eq!(
         body["quantities"],
         json!([
@@ -408,7 +408,7 @@ async fn quantities_narrow_the_result_and_undefined_ones_are_422() {
     }
     let vertices = body["vertex_count"].as_u64().unwrap() as usize;
     assert_eq!(body["vertex_status"].as_array().unwrap().len(), vertices);
-    let full = ok_json(post_json(&s, "/v1/curvature", None, &r4).await).await;
+    let full = json_result(&s, "/v1/curvature", &r4).await;
     assert_eq!(body["mean_curvature"], full["mean_curvature"]);
     // integrated_mean_curvature_normal = K A, rows of length 4.
     let (ka, k, a) = (
@@ -435,7 +435,7 @@ async fn quantities_narrow_the_result_and_undefined_ones_are_422() {
             &r4,
         )
         .await;
-        let p = problem(r, 422, "undefined-quantity").await;
+        let p = expect_problem(r, 422, "undefined-quantity").await;
         assert_eq!(
             (&p["quantity"], &p["dimension"]),
             (&json!(q), &json!(4)),
@@ -459,7 +459,7 @@ async fn quantities_narrow_the_result_and_undefined_ones_are_422() {
 async fn npz_round_trip_of_a_complex() {
     let s = Server::default().await;
     let (_, r4) = spheres(2);
-    let json = ok_json(post_json(&s, "/v1/curvature", None, &r4).await).await;
+    let json = json_result(&s, "/v1/curvature", &r4).await;
     let r = post_json(&s, "/v1/curvature", Some("application/x-npz"), &r4).await;
     assert_eq!(r.status(), StatusCode::OK);
     assert_eq!(r.headers()[CONTENT_TYPE], "application/x-npz");
@@ -524,7 +524,7 @@ async fn glb_of_a_complex_is_406() {
     let s = Server::default().await;
     let (_, r4) = spheres(1);
     let r = post_json(&s, "/v1/curvature", Some("model/gltf-binary"), &r4).await;
-    let p = problem(r, 406, "not-acceptable").await;
+    let p = expect_problem(r, 406, "not-acceptable").await;
     assert_eq!(
         p["supported"],
         json!(["application/json", "application/x-npz"])
@@ -541,7 +541,7 @@ async fn glb_of_a_complex_is_406() {
     assert_eq!(r.headers()[CONTENT_TYPE], "application/x-npz");
     let tets = kuhn_cubes_r4(1);
     let r = post_json(&s, "/v1/curvature", Some("model/gltf-binary"), &tets).await;
-    problem(r, 406, "not-acceptable").await;
+    expect_problem(r, 406, "not-acceptable").await;
     // Asynchronously: the job succeeds; its result is a 406 as GLB and JSON otherwise.
     for (route, supported) in [
         (
@@ -550,31 +550,14 @@ async fn glb_of_a_complex_is_406() {
         ),
         ("/v1/smooth?steps=1", json!(["application/json"])),
     ] {
-        let r = s
-            .client
-            .post(s.url(route))
-            .header(CONTENT_TYPE, "application/json")
-            .header("prefer", "respond-async")
-            .body(serde_json::to_vec(&r4).unwrap())
-            .send()
-            .await
-            .unwrap();
-        assert_eq!(r.status(), StatusCode::ACCEPTED);
-        let location = r.headers()["location"].to_str().unwrap().to_string();
-        let job = poll_until_finished(&s, &location).await;
+        let body = serde_json::to_vec(&r4).unwrap();
+        let location = s.submit_async(route, Some("application/json"), body).await;
+        let job = s.poll_until_finished(&location).await;
         assert_eq!(job["status"], "succeeded", "{job}");
-        let result = s.url(&format!("{location}/result"));
-        let r = s
-            .client
-            .get(&result)
-            .header(ACCEPT, "model/gltf-binary")
-            .send()
-            .await
-            .unwrap();
-        let p = problem(r, 406, "not-acceptable").await;
+        let r = s.result(&location, Some("model/gltf-binary")).await;
+        let p = expect_problem(r, 406, "not-acceptable").await;
         assert_eq!(p["supported"], supported, "{route}");
-        let r = s.client.get(&result).send().await.unwrap();
-        let body = ok_json(r).await;
+        let body = ok_json(s.result(&location, None).await).await;
         assert_eq!(body["vertices"].is_array(), route.starts_with("/v1/smooth"));
     }
     s.shutdown().await.unwrap();
@@ -588,7 +571,7 @@ async fn implicit_smoothing_of_the_sphere_in_r4_shrinks_it_like_in_r3() {
     let s = Server::default().await;
     let (r3, r4) = spheres(3);
     let query = "steps=2&time_step=1";
-    let smooth4 = ok_json(post_json(&s, &format!("/v1/smooth?{query}"), None, &r4).await).await;
+    let smooth4 = json_result(&s, &format!("/v1/smooth?{query}"), &r4).await;
     let smooth3 = ok_json(
         post_json(
             &s,
@@ -633,7 +616,7 @@ async fn implicit_smoothing_of_the_sphere_in_r4_shrinks_it_like_in_r3() {
     }
     for accept in ["model/gltf-binary", "model/obj", "model/*"] {
         let r = post_json(&s, "/v1/smooth?steps=1", Some(accept), &r4).await;
-        let p = problem(r, 406, "not-acceptable").await;
+        let p = expect_problem(r, 406, "not-acceptable").await;
         assert_eq!(p["supported"], json!(["application/json"]), "{accept}");
     }
     // A tetrahedral complex comes back with its tets.
@@ -657,7 +640,7 @@ async fn anisotropic_smoothing_of_a_complex_is_422() {
     let s = Server::default().await;
     let (_, r4) = spheres(1);
     let r = post_json(&s, "/v1/smooth?method=anisotropic", None, &r4).await;
-    let p = problem(r, 422, "unsupported-parameter").await;
+    let p = expect_problem(r, 422, "unsupported-parameter").await;
     assert_eq!(p["parameter"], "method");
     assert_eq!(p["alternative"], "/v1/fields/smooth?method=anisotropic");
     assert_eq!(p["dimension"], 4);
@@ -670,7 +653,7 @@ async fn anisotropic_smoothing_of_a_complex_is_422() {
     );
     let flat = square_grid_r2(4);
     let r = post_json(&s, "/v1/smooth?method=anisotropic&steps=2", None, &flat).await;
-    problem(r, 422, "unsupported-parameter").await;
+    expect_problem(r, 422, "unsupported-parameter").await;
     for (query, parameter) in [
         ("threshold=0.7", "threshold"),
         ("min_weight=0", "min_weight"),
@@ -680,7 +663,7 @@ async fn anisotropic_smoothing_of_a_complex_is_422() {
         ("weld=1e-6", "weld"),
     ] {
         let r = post_json(&s, &format!("/v1/smooth?{query}"), None, &r4).await;
-        let p = problem(r, 422, "unsupported-parameter").await;
+        let p = expect_problem(r, 422, "unsupported-parameter").await;
         assert_eq!(p["parameter"], parameter, "{query}");
     }
     // At their defaults they are ignored.

@@ -6,7 +6,7 @@ use std::time::{Duration, Instant};
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::TcpStream;
 
-use super::{Server, config};
+use super::support::{Server, config, obj};
 
 /// Reads until the peer closes (or `give_up` passes): the bytes and whether it closed.
 async fn read_until_closed(stream: &mut TcpStream, give_up: Duration) -> (Vec<u8>, bool) {
@@ -23,10 +23,6 @@ async fn read_until_closed(stream: &mut TcpStream, give_up: Duration) -> (Vec<u8
     }
 }
 
-fn address(server: &Server) -> String {
-    server.base.trim_start_matches("http://").to_string()
-}
-
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_request_head_that_never_ends_is_cut_off() {
     let server = Server::start(beltrami::service::ServiceConfig {
@@ -35,7 +31,7 @@ async fn a_request_head_that_never_ends_is_cut_off() {
         ..config()
     })
     .await;
-    let mut slow = TcpStream::connect(address(&server)).await.unwrap();
+    let mut slow = TcpStream::connect(server.address()).await.unwrap();
     slow.write_all(b"POST /v1/curvature HTTP/1.1\r\nHost: beltrami\r\n")
         .await
         .unwrap();
@@ -48,7 +44,7 @@ async fn a_request_head_that_never_ends_is_cut_off() {
     );
 
     // An idle kept-alive connection is closed the same way, and the server still serves.
-    let mut idle = TcpStream::connect(address(&server)).await.unwrap();
+    let mut idle = TcpStream::connect(server.address()).await.unwrap();
     idle.write_all(b"GET /healthz HTTP/1.1\r\nHost: beltrami\r\n\r\n")
         .await
         .unwrap();
@@ -59,13 +55,7 @@ async fn a_request_head_that_never_ends_is_cut_off() {
         "{}",
         String::from_utf8_lossy(&answer)
     );
-    let health = server
-        .client
-        .get(server.url("/healthz"))
-        .send()
-        .await
-        .unwrap();
-    assert_eq!(health.status(), 200);
+    assert_eq!(server.get("/healthz").await.status(), 200);
     server.shutdown().await.unwrap();
 }
 
@@ -81,7 +71,7 @@ async fn a_body_that_trickles_in_gets_a_408_problem() {
         ("/v1/smooth", "model/obj"),
         ("/v1/fields/curvature", "application/json"),
     ] {
-        let mut slow = TcpStream::connect(address(&server)).await.unwrap();
+        let mut slow = TcpStream::connect(server.address()).await.unwrap();
         let head = format!(
             "POST {path} HTTP/1.1\r\nHost: beltrami\r\nContent-Type: {content_type}\r\n\
              Content-Length: 100000\r\n\r\nv 0 0 0\n"
@@ -103,9 +93,7 @@ async fn a_body_that_trickles_in_gets_a_408_problem() {
         assert!(text.contains("\"limit_s\":1"), "{path}: {text}");
     }
     // A body sent at once is unaffected by the bound.
-    let ok = server
-        .post("/v1/curvature", Some("model/obj"), super::obj())
-        .await;
+    let ok = server.post("/v1/curvature", Some("model/obj"), obj()).await;
     assert_eq!(ok.status(), 200);
     server.shutdown().await.unwrap();
 }
@@ -126,14 +114,12 @@ async fn an_error_before_the_body_is_read_says_connection_close() {
         assert_eq!(r.status(), 413);
         assert_eq!(r.headers()["connection"], "close");
         let r = server
-            .post("/v1/curvature?steps=x", Some("image/png"), super::obj())
+            .post("/v1/curvature?steps=x", Some("image/png"), obj())
             .await;
         assert!(r.status().is_client_error());
         assert_eq!(r.headers()["connection"], "close");
         // A success keeps the connection.
-        let ok = server
-            .post("/v1/curvature", Some("model/obj"), super::obj())
-            .await;
+        let ok = server.post("/v1/curvature", Some("model/obj"), obj()).await;
         assert_eq!(ok.status(), 200);
         assert!(ok.headers().get("connection").is_none());
     }

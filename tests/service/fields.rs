@@ -2,10 +2,15 @@
 //! `.npy` round trips (same size, channels, bit depth, shape, dtype), a JSON complex in R^5,
 //! and the problems for unusable uploads.
 
-use super::*;
 use beltrami::engine::io::FieldLimits;
 use beltrami::engine::io::npy::{Dtype, Layout, read_npy, write_npy};
 use beltrami::engine::io::png::{PngLayout, read_png, write_png};
+use beltrami::service::ServiceConfig;
+use reqwest::StatusCode;
+use reqwest::header::CONTENT_TYPE;
+use serde_json::{Value, json};
+
+use super::support::*;
 
 /// A deterministic pseudo-random number in [-1, 1).
 fn noise(i: usize, seed: u64) -> f64 {
@@ -78,26 +83,22 @@ async fn png_8_bit_rgb_and_16_bit_grey_keep_their_layout_and_lose_noise() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn npy_images_and_volumes_keep_shape_and_dtype() {
     let s = Server::default().await;
-    // (H, W, C) float32.
-    let (clean, noisy) = clean_and_noisy(16, 20, 2, 1.0, 0.1);
-    let npy = write_npy(&[16, 20, 2], Dtype::F4, false, &noisy).unwrap();
-    let out = smooth(&s, "?steps=3", "application/x-npy", npy).await;
-    let back = read_npy(&out, Layout::Auto, &FieldLimits::default()).unwrap();
-    assert_eq!(
-        (back.shape.as_slice(), back.dtype),
-        ([16, 20, 2].as_slice(), Dtype::F4)
-    );
-    assert!(rms(&back.values, &clean) < rms(&noisy, &clean));
-    // (D, H, W) float32: a last axis of 9 > 4 is spatial under the default layout rule.
-    let (clean, noisy) = clean_and_noisy(6 * 8, 9, 1, 1.0, 0.1);
-    let npy = write_npy(&[6, 8, 9], Dtype::F4, false, &noisy).unwrap();
-    let out = smooth(&s, "", "application/x-npy", npy).await;
-    let back = read_npy(&out, Layout::Auto, &FieldLimits::default()).unwrap();
-    assert_eq!(
-        (back.shape.as_slice(), back.dtype),
-        ([6, 8, 9].as_slice(), Dtype::F4)
-    );
-    assert!(rms(&back.values, &clean) < rms(&noisy, &clean));
+    // (H, W, C) float32; (D, H, W) float32: a last axis of 9 > 4 is spatial under the default
+    // layout rule.
+    for (shape, (h, w, c), query) in [
+        ([16, 20, 2], (16, 20, 2), "?steps=3"),
+        ([6, 8, 9], (6 * 8, 9, 1), ""),
+    ] {
+        let (clean, noisy) = clean_and_noisy(h, w, c, 1.0, 0.1);
+        let npy = write_npy(&shape, Dtype::F4, false, &noisy).unwrap();
+        let out = smooth(&s, query, "application/x-npy", npy).await;
+        let back = read_npy(&out, Layout::Auto, &FieldLimits::default()).unwrap();
+        assert_eq!(
+            (back.shape.as_slice(), back.dtype),
+            (shape.as_slice(), Dtype::F4)
+        );
+        assert!(rms(&back.values, &clean) < rms(&noisy, &clean));
+    }
     // `layout=dhw` reads a short last axis as spatial too; big-endian int16 comes back so.
     let values: Vec<f64> = (0..4 * 5 * 3)
         .map(|i| (100.0 * noise(i, 3)).round())
@@ -111,11 +112,7 @@ async fn npy_images_and_volumes_keep_shape_and_dtype() {
 
 /// A closed complex in R^5: the octahedron's sphere with two extra coordinates.
 fn octahedron_r5() -> Vec<u8> {
-    let vertices: Vec<Vec<f64>> = OCTA_V
-        .iter()
-        .map(|p| vec![p[0], p[1], p[2], 0.5 * p[0], -0.25 * p[2]])
-        .collect();
-    serde_json::to_vec(&json!({ "vertices": vertices, "faces": OCTA_F })).unwrap()
+    octa_complex(|p| vec![p[0], p[1], p[2], 0.5 * p[0], -0.25 * p[2]])
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -128,9 +125,7 @@ async fn json_complex_in_r5_curvature_and_smoothing() {
             octahedron_r5(),
         )
         .await;
-    assert_eq!(r.status(), StatusCode::OK);
-    assert_eq!(r.headers()[CONTENT_TYPE], "application/json");
-    let body = json_of(r).await;
+    let body = ok_json(r).await;
     assert_eq!(body["dimension"], 5);
     assert_eq!(body["manifold_dimension"], 2);
     assert_eq!(body["vertex_count"], 6);
@@ -180,14 +175,13 @@ async fn grid_curvature_as_json_and_npz() {
     assert!(body["mean_curvature_norm"][0].is_null());
     assert!(body["mean_curvature_norm"][11].is_number());
     let r = s
-        .client
-        .post(s.url("/v1/fields/curvature"))
-        .header(CONTENT_TYPE, "image/png")
-        .header(ACCEPT, "application/x-npz")
-        .body(png)
-        .send()
-        .await
-        .unwrap();
+        .post_accept(
+            "/v1/fields/curvature",
+            "image/png",
+            "application/x-npz",
+            png,
+        )
+        .await;
     assert_eq!(r.status(), StatusCode::OK);
     assert_eq!(r.headers()[CONTENT_TYPE], "application/x-npz");
     let entries = npz_entries(&r.bytes().await.unwrap());
@@ -221,14 +215,14 @@ async fn unusable_fields_are_problems_naming_the_culprit() {
         let r = s
             .post(path, Some("image/png"), png[..png.len() - 20].to_vec())
             .await;
-        let p = problem(r, 400, "invalid-field").await;
+        let p = expect_problem(r, 400, "invalid-field").await;
         assert_eq!(p["format"], "png");
         assert!(p["detail"].as_str().unwrap().contains("truncated"), "{p}");
         // A 45-byte PNG whose header claims 100000 x 100000 pixels: refused from the header.
         let mut bomb = png[..45].to_vec();
         bomb[16..20].copy_from_slice(&100_000u32.to_be_bytes());
         bomb[20..24].copy_from_slice(&100_000u32.to_be_bytes());
-        let p = problem(
+        let p = expect_problem(
             s.post(path, Some("image/png"), bomb).await,
             413,
             "limit-exceeded",
@@ -240,69 +234,53 @@ async fn unusable_fields_are_problems_naming_the_culprit() {
         assert_eq!(p["shape"], json!([100_000, 100_000]));
         // Not a PNG at all.
         let r = s.post(path, Some("image/png"), b"GIF89a".to_vec()).await;
-        problem(r, 400, "invalid-field").await;
+        expect_problem(r, 400, "invalid-field").await;
         // NaN in a .npy: the element's flat index.
         let mut nan = npy_header("<f4", "(2, 3)");
         for v in [0.0f32, 1.0, 2.0, 3.0, f32::NAN, 5.0] {
             nan.extend_from_slice(&v.to_le_bytes());
         }
         let r = s.post(path, Some("application/x-npy"), nan).await;
-        let p = problem(r, 422, "non-finite-value").await;
+        let p = expect_problem(r, 422, "non-finite-value").await;
         assert_eq!(p["index"], 4);
         // Bad dtype.
         let mut complex = npy_header("<c8", "(2, 2)");
         complex.extend_from_slice(&[0; 32]);
         let r = s.post(path, Some("application/x-npy"), complex).await;
-        let p = problem(r, 422, "unsupported-dtype").await;
+        let p = expect_problem(r, 422, "unsupported-dtype").await;
         assert!(p["dtype"].as_str().unwrap().contains("c8"), "{p}");
         // Bad rank.
         let mut rank5 = npy_header("<f8", "(2, 2, 2, 2, 2)");
         rank5.extend_from_slice(&[0; 256]);
         let r = s.post(path, Some("application/x-npy"), rank5).await;
-        let p = problem(r, 422, "unsupported-shape").await;
+        let p = expect_problem(r, 422, "unsupported-shape").await;
         assert_eq!(p["shape"], json!([2, 2, 2, 2, 2]));
         // A huge claimed shape: refused before reading the (missing) data.
         let huge = npy_header("<f8", "(100000, 100000)");
         let r = s.post(path, Some("application/x-npy"), huge).await;
-        problem(r, 413, "limit-exceeded").await;
+        expect_problem(r, 413, "limit-exceeded").await;
         // Wrong content type.
         let r = s.post(path, Some("model/obj"), png.clone()).await;
-        let p = problem(r, 415, "unsupported-media-type").await;
+        let p = expect_problem(r, 415, "unsupported-media-type").await;
         assert_eq!(
             p["supported"],
             json!(["image/png", "application/x-npy", "application/json"])
         );
         // Bad parameter.
-        let r = s
-            .post(
-                &format!("{path}?layout=xyz"),
-                Some("image/png"),
-                png.clone(),
-            )
-            .await;
-        let p = problem(r, 400, "invalid-parameter").await;
+        let bad_layout = format!("{path}?layout=xyz");
+        let r = s.post(&bad_layout, Some("image/png"), png.clone()).await;
+        let p = expect_problem(r, 400, "invalid-parameter").await;
         assert_eq!(p["parameter"], "layout");
     }
-    let r = s
-        .post(
-            "/v1/fields/smooth?method=sideways",
-            Some("image/png"),
-            png.clone(),
-        )
-        .await;
-    let p = problem(r, 400, "invalid-parameter").await;
+    let bad_method = "/v1/fields/smooth?method=sideways";
+    let r = s.post(bad_method, Some("image/png"), png.clone()).await;
+    let p = expect_problem(r, 400, "invalid-parameter").await;
     assert_eq!(p["parameter"], "method");
     // Smoothing a PNG offers PNG only.
     let r = s
-        .client
-        .post(s.url("/v1/fields/smooth"))
-        .header(CONTENT_TYPE, "image/png")
-        .header(ACCEPT, "application/json")
-        .body(png)
-        .send()
-        .await
-        .unwrap();
-    problem(r, 406, "not-acceptable").await;
+        .post_accept("/v1/fields/smooth", "image/png", "application/json", png)
+        .await;
+    expect_problem(r, 406, "not-acceptable").await;
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -310,25 +288,12 @@ async fn field_jobs_answer_202_and_serve_the_result() {
     let s = Server::default().await;
     let (_, noisy) = clean_and_noisy(12, 12, 1, 1.0, 0.1);
     let npy = write_npy(&[12, 12], Dtype::F8, false, &noisy).unwrap();
-    let r = s
-        .client
-        .post(s.url("/v1/fields/smooth"))
-        .header(CONTENT_TYPE, "application/x-npy")
-        .header("Prefer", "respond-async")
-        .body(npy)
-        .send()
-        .await
-        .unwrap();
-    assert_eq!(r.status(), StatusCode::ACCEPTED);
-    let location = r.headers()["location"].to_str().unwrap().to_string();
-    let job = poll_until_finished(&s, &location).await;
+    let location = s
+        .submit_async("/v1/fields/smooth", Some("application/x-npy"), npy)
+        .await;
+    let job = s.poll_until_finished(&location).await;
     assert_eq!(job["status"], "succeeded", "{job}");
-    let r = s
-        .client
-        .get(s.url(&format!("{location}/result")))
-        .send()
-        .await
-        .unwrap();
+    let r = s.result(&location, None).await;
     assert_eq!(r.status(), StatusCode::OK);
     assert_eq!(r.headers()[CONTENT_TYPE], "application/x-npy");
     let back = read_npy(
@@ -399,7 +364,7 @@ async fn field_limits_count_samples_and_values_and_name_the_limit() {
     ];
     for (body, media, name, count, shape, channels) in cases {
         for path in ["/v1/fields/smooth", "/v1/fields/curvature"] {
-            let p = problem(
+            let p = expect_problem(
                 s.post(path, Some(media), body.clone()).await,
                 413,
                 "limit-exceeded",
@@ -615,7 +580,7 @@ async fn palette_pngs_without_their_palette_are_problems() {
             (beyond.clone(), "palette index 3 of a 2-entry palette"),
         ] {
             let r = s.post(route, Some("image/png"), body).await;
-            let body = problem(r, 400, "invalid-field").await;
+            let body = expect_problem(r, 400, "invalid-field").await;
             assert_eq!(body["format"], "png");
             let detail = body["detail"].as_str().unwrap();
             assert!(detail.contains(needle), "{route}: {detail}");

@@ -1,8 +1,14 @@
 //! Request parsing through the real server: how every POST route reads its body, headers and
 //! query string.
 
-use super::*;
+use std::time::{Duration, Instant};
+
 use beltrami::engine::io::npy::{Dtype, write_npy};
+use reqwest::StatusCode;
+use reqwest::header::CONTENT_TYPE;
+use serde_json::json;
+
+use super::support::*;
 
 /// A 6 x 7 float64 `.npy` image.
 fn npy_image() -> Vec<u8> {
@@ -12,11 +18,7 @@ fn npy_image() -> Vec<u8> {
 
 /// The octahedron as a JSON complex in R^4.
 fn json_complex() -> Vec<u8> {
-    let vertices: Vec<Vec<f64>> = OCTA_V
-        .iter()
-        .map(|p| vec![p[0], p[1], p[2], 0.5 * p[0]])
-        .collect();
-    serde_json::to_vec(&json!({ "vertices": vertices, "faces": OCTA_F })).unwrap()
+    octa_complex(|p| vec![p[0], p[1], p[2], 0.5 * p[0]])
 }
 
 /// A request to make: path with query, Content-Type, body.
@@ -38,23 +40,6 @@ fn routes() -> [Route; 4] {
             json_complex(),
         ),
     ]
-}
-
-async fn post_accept(
-    s: &Server,
-    path: &str,
-    content_type: &str,
-    accept: &str,
-    body: Vec<u8>,
-) -> reqwest::Response {
-    s.client
-        .post(s.url(path))
-        .header(CONTENT_TYPE, content_type)
-        .header(ACCEPT, accept)
-        .body(body)
-        .send()
-        .await
-        .unwrap()
 }
 
 /// Every route negotiates `type/*` and `*/*` with q-values the same way: the q of the most
@@ -102,14 +87,16 @@ async fn accept_wildcards_and_q_values_on_every_route() {
         (&field_smooth, "image/*, application/json;q=0", None),
     ];
     for ((path, content_type, body), accept, expected) in cases {
-        let r = post_accept(&s, path, content_type, accept, body.clone()).await;
+        let r = s
+            .post_accept(path, content_type, accept, body.clone())
+            .await;
         match expected {
             Some(media) => {
                 assert_eq!(r.status(), StatusCode::OK, "{path} Accept: {accept}");
                 assert_eq!(r.headers()[CONTENT_TYPE], media, "{path} Accept: {accept}");
             }
             None => {
-                problem(r, 406, "not-acceptable").await;
+                expect_problem(r, 406, "not-acceptable").await;
             }
         }
     }
@@ -144,7 +131,7 @@ async fn repeated_query_parameters_are_refused_on_every_route() {
     ];
     for (path, parameter, body) in cases {
         let r = s.post(path, Some("application/octet-stream"), body).await;
-        let body = problem(r, 400, "invalid-parameter").await;
+        let body = expect_problem(r, 400, "invalid-parameter").await;
         assert_eq!(body["parameter"], parameter, "{path}: {body}");
         assert!(
             body["detail"].as_str().unwrap().contains("2 times"),
@@ -197,7 +184,7 @@ async fn booleans_have_one_spelling_everywhere() {
         ),
     ] {
         let r = s.post(path, Some("application/octet-stream"), body).await;
-        let body = problem(r, 400, "invalid-parameter").await;
+        let body = expect_problem(r, 400, "invalid-parameter").await;
         assert_eq!(body["parameter"], parameter, "{path}");
         let detail = body["detail"].as_str().unwrap();
         assert!(
@@ -223,7 +210,7 @@ async fn ply_headers_are_bounded() {
     let r = s
         .post("/v1/curvature", Some("application/ply"), body.into_bytes())
         .await;
-    let body = problem(r, 413, "limit-exceeded").await;
+    let body = expect_problem(r, 413, "limit-exceeded").await;
     assert!(
         start.elapsed() < Duration::from_secs(5),
         "{:?}",

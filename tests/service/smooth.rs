@@ -1,10 +1,13 @@
 //! `POST /v1/smooth` through the real server: every output format, glTF in and out, the job
 //! route, and the problems for bad parameters and unusable meshes.
 
-use super::*;
 use beltrami::engine::io::{MeshFormat, ReadLimits, sniff};
 use beltrami::engine::shapes::{cube, octahedron_sphere, with_normal_noise};
 use beltrami::formats::obj::write_obj;
+use reqwest::StatusCode;
+use reqwest::header::CONTENT_TYPE;
+
+use super::support::*;
 
 /// A noisy unit sphere (1026 vertices) as OBJ.
 fn noisy_sphere_obj() -> Vec<u8> {
@@ -31,15 +34,10 @@ fn read_back(bytes: &[u8], format: MeshFormat) -> Vec<[f64; 3]> {
 
 /// `POST /v1/smooth?{query}` with an OBJ body, OBJ back: the smoothed positions (asserting 200).
 async fn smooth_obj(s: &Server, query: &str, body: &[u8]) -> Vec<[f64; 3]> {
+    let path = format!("/v1/smooth?{query}");
     let r = s
-        .client
-        .post(s.url(&format!("/v1/smooth?{query}")))
-        .header(CONTENT_TYPE, "model/obj")
-        .header(ACCEPT, "model/obj")
-        .body(body.to_vec())
-        .send()
-        .await
-        .unwrap();
+        .post_accept(&path, "model/obj", "model/obj", body.to_vec())
+        .await;
     assert_eq!(r.status(), StatusCode::OK, "{query}");
     read_back(&r.bytes().await.unwrap(), MeshFormat::Obj)
 }
@@ -57,15 +55,8 @@ async fn smoothing_returns_every_mesh_format_closer_to_the_sphere() {
         ("application/json", MeshFormat::Json),
         ("model/gltf-binary", MeshFormat::Glb),
     ] {
-        let r = s
-            .client
-            .post(s.url("/v1/smooth?method=anisotropic&steps=4"))
-            .header(CONTENT_TYPE, "model/obj")
-            .header(ACCEPT, accept)
-            .body(body.clone())
-            .send()
-            .await
-            .unwrap();
+        let path = "/v1/smooth?method=anisotropic&steps=4";
+        let r = s.post_accept(path, "model/obj", accept, body.clone()).await;
         assert_eq!(r.status(), StatusCode::OK, "{accept}");
         assert_eq!(r.headers()[CONTENT_TYPE], accept);
         let bytes = r.bytes().await.unwrap();
@@ -115,52 +106,30 @@ async fn gltf_in_gltf_out_and_the_job_route() {
     assert_eq!(meshes.meshes[0].mesh.positions.len(), 6);
     // A glTF result is only GLB.
     let r = s
-        .client
-        .post(s.url("/v1/smooth"))
-        .header(CONTENT_TYPE, "model/gltf-binary")
-        .header(ACCEPT, "model/obj")
-        .body(glb())
-        .send()
-        .await
-        .unwrap();
-    problem(r, 406, "not-acceptable").await;
+        .post_accept("/v1/smooth", "model/gltf-binary", "model/obj", glb())
+        .await;
+    expect_problem(r, 406, "not-acceptable").await;
     // Asynchronously, then the result in another format than the first fetch.
-    let r = s
-        .client
-        .post(s.url("/v1/smooth?method=implicit"))
-        .header("prefer", "respond-async")
-        .header(CONTENT_TYPE, "model/obj")
-        .body(noisy_sphere_obj())
-        .send()
-        .await
-        .unwrap();
-    assert_eq!(r.status(), StatusCode::ACCEPTED);
-    let location = r.headers()["location"].to_str().unwrap().to_string();
-    let job = poll_until_finished(&s, &location).await;
+    let location = s
+        .submit_async(
+            "/v1/smooth?method=implicit",
+            Some("model/obj"),
+            noisy_sphere_obj(),
+        )
+        .await;
+    let job = s.poll_until_finished(&location).await;
     assert_eq!(job["status"], "succeeded", "{job}");
     assert_eq!(job["kind"], "smooth");
     for (accept, format) in [
         ("model/x-off", MeshFormat::Off),
         ("model/obj", MeshFormat::Obj),
     ] {
-        let r = s
-            .client
-            .get(s.url(&format!("{location}/result")))
-            .header(ACCEPT, accept)
-            .send()
-            .await
-            .unwrap();
+        let r = s.result(&location, Some(accept)).await;
         assert_eq!(r.status(), StatusCode::OK);
         assert_eq!(read_back(&r.bytes().await.unwrap(), format).len(), 1026);
     }
-    let r = s
-        .client
-        .get(s.url(&format!("{location}/result")))
-        .header(ACCEPT, "application/x-npz")
-        .send()
-        .await
-        .unwrap();
-    problem(r, 406, "not-acceptable").await;
+    let r = s.result(&location, Some("application/x-npz")).await;
+    expect_problem(r, 406, "not-acceptable").await;
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -182,7 +151,7 @@ async fn bad_smoothing_requests_are_problems() {
         let r = s
             .post(&format!("/v1/smooth?{query}"), Some("model/obj"), obj())
             .await;
-        let body = problem(r, 400, "invalid-parameter").await;
+        let body = expect_problem(r, 400, "invalid-parameter").await;
         assert_eq!(body["parameter"], parameter, "{query}: {body}");
     }
     // Every vertex at one point: no length scale to smooth at.
@@ -190,16 +159,11 @@ async fn bad_smoothing_requests_are_problems() {
     let r = s
         .post("/v1/smooth?weld=none", Some("model/obj"), collapsed)
         .await;
-    problem(r, 422, "degenerate-mesh").await;
+    expect_problem(r, 422, "degenerate-mesh").await;
     // Out-of-range index, as for curvature.
-    let r = s
-        .post(
-            "/v1/smooth",
-            Some("model/obj"),
-            b"v 0 0 0\nv 1 0 0\nf 1 2 9\n".to_vec(),
-        )
-        .await;
-    problem(r, 422, "index-out-of-range").await;
+    let bad_index = b"v 0 0 0\nv 1 0 0\nf 1 2 9\n".to_vec();
+    let r = s.post("/v1/smooth", Some("model/obj"), bad_index).await;
+    expect_problem(r, 422, "index-out-of-range").await;
 }
 
 /// Mean angle, in degrees, between the faces' normals of `p` and of `clean` (same faces).

@@ -1,0 +1,167 @@
+//! The job routes through the real server: `Prefer: respond-async`, polling, results in any
+//! representation, cancellation, expiry, the queue bound and the result memory budget.
+
+use std::time::Duration;
+
+use beltrami::service::ServiceConfig;
+use reqwest::StatusCode;
+use reqwest::header::CONTENT_TYPE;
+
+use super::support::*;
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn job_lifecycle() {
+    let s = Server::start(ServiceConfig {
+        debug_job_delay_ms: 300,
+        job_retention_s: 1,
+        ..config()
+    })
+    .await;
+    // Prefer: respond-async -> 202 with Location; 409 until done; then the result.
+    let r = s
+        .post_with("/v1/curvature", &[("prefer", "respond-async")], obj())
+        .await;
+    assert_eq!(r.status(), StatusCode::ACCEPTED);
+    assert_eq!(r.headers()["preference-applied"], "respond-async");
+    let location = location_of(&r);
+    let job = json_of(r).await;
+    assert_eq!(
+        location,
+        format!("/v1/jobs/{}", job["id"].as_str().unwrap())
+    );
+    assert_eq!(job["kind"], "curvature");
+    assert!(job["created_at"].as_str().unwrap().ends_with('Z'));
+    let r = s.result(&location, None).await;
+    expect_problem(r, 409, "result-not-ready").await;
+    let job = s.poll_until_finished(&location).await;
+    assert_eq!(job["status"], "succeeded", "{job}");
+    assert_eq!(job["progress"], 1.0);
+    assert!(job["started_at"].is_string() && job["finished_at"].is_string());
+    assert_eq!(job["result"], format!("{location}/result"));
+    let r = s.result(&location, None).await;
+    assert_eq!(r.status(), StatusCode::OK);
+    assert_octahedron(&json_of(r).await, 6);
+    let r = s.result(&location, Some("application/x-npz")).await;
+    assert_eq!(r.headers()[CONTENT_TYPE], "application/x-npz");
+    // Retention of 1 s: then 410.
+    tokio::time::sleep(Duration::from_millis(1600)).await;
+    expect_problem(s.get(&location).await, 410, "job-expired").await;
+    let r = s.result(&location, None).await;
+    expect_problem(r, 410, "job-expired").await;
+
+    // Prefer: wait=0 -> 202 as well; then cancel.
+    let r = s
+        .post_with("/v1/curvature", &[("prefer", "wait=0")], obj())
+        .await;
+    assert_eq!(r.status(), StatusCode::ACCEPTED);
+    let location = location_of(&r);
+    assert_eq!(s.delete(&location).await.status(), StatusCode::OK);
+    let job = s.poll_until_finished(&location).await;
+    assert_eq!(job["status"], "cancelled");
+    let r = s.result(&location, None).await;
+    expect_problem(r, 409, "job-cancelled").await;
+
+    // A failing job reads failed with its problem; its result is that problem.
+    let failing = b"v 0 0 0\nf 1 2 3\n".to_vec();
+    let location = s
+        .submit_async("/v1/curvature", Some("model/obj"), failing)
+        .await;
+    let job = s.poll_until_finished(&location).await;
+    assert_eq!(job["status"], "failed");
+    assert_eq!(job["error"]["type"], "/problems/index-out-of-range");
+    let r = s.result(&location, None).await;
+    expect_problem(r, 422, "index-out-of-range").await;
+
+    // Unknown ids.
+    for path in ["/v1/jobs/nope", "/v1/jobs/nope/result"] {
+        expect_problem(s.get(path).await, 404, "not-found").await;
+    }
+    expect_problem(s.delete("/v1/jobs/nope").await, 404, "not-found").await;
+    s.shutdown().await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn full_queue_is_503_with_retry_after() {
+    let s = Server::start(ServiceConfig {
+        workers: 1,
+        queue_capacity: 1,
+        debug_job_delay_ms: 1500,
+        ..config()
+    })
+    .await;
+    let submit = || s.post_with("/v1/curvature", &[("prefer", "respond-async")], obj());
+    assert_eq!(submit().await.status(), StatusCode::ACCEPTED);
+    tokio::time::sleep(Duration::from_millis(200)).await; // the worker takes the first
+    assert_eq!(submit().await.status(), StatusCode::ACCEPTED);
+    let r = submit().await;
+    assert!(r.headers().contains_key("retry-after"));
+    expect_problem(r, 503, "queue-full").await;
+    let metrics = s.get("/metrics").await.text().await.unwrap();
+    assert!(
+        metrics.contains("beltrami_http_requests_total"),
+        "{metrics}"
+    );
+    assert!(metrics.contains("beltrami_queue_depth"), "{metrics}");
+    s.shutdown().await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_client_that_goes_away_cancels_its_waiting_job() {
+    // One worker; every job would sleep 30 s (cancellable) before computing.
+    let s = Server::start(ServiceConfig {
+        workers: 1,
+        queue_capacity: 4,
+        debug_job_delay_ms: 30_000,
+        ..config()
+    })
+    .await;
+    // A occupies the worker.
+    let a = s.submit_async("/v1/curvature", None, obj()).await;
+    s.wait_running(&a, 2000).await;
+    // B waits for its result behind A; its client gives up and disconnects.
+    let impatient = reqwest::Client::builder()
+        .timeout(Duration::from_millis(300))
+        .build()
+        .unwrap();
+    let gave_up = impatient
+        .post(s.url("/v1/curvature"))
+        .body(obj())
+        .send()
+        .await;
+    assert!(gave_up.unwrap_err().is_timeout());
+    // Once A is cancelled, the worker skips B (cancelled when its client left) and takes C at
+    // once; had B not been cancelled, C would wait behind B's 30 s.
+    s.delete(&a).await;
+    let c = s.submit_async("/v1/curvature", None, obj()).await;
+    s.wait_running(&c, 2000).await;
+    s.delete(&c).await;
+    s.shutdown().await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn results_over_the_memory_budget_expire_oldest_first() {
+    // A budget smaller than one result: only the newest result is kept.
+    let s = Server::start(ServiceConfig {
+        result_memory_bytes: 1,
+        ..config()
+    })
+    .await;
+    let mut results = Vec::new();
+    for _ in 0..3 {
+        let r = s.post("/v1/curvature", Some("model/obj"), obj()).await;
+        assert_eq!(r.status(), StatusCode::OK);
+        results.push(
+            r.headers()["content-location"]
+                .to_str()
+                .unwrap()
+                .to_string(),
+        );
+    }
+    for old in &results[..2] {
+        expect_problem(s.get(old).await, 410, "job-expired").await;
+    }
+    let r = s.get(&results[2]).await;
+    assert_eq!(r.status(), StatusCode::OK);
+    assert_octahedron(&json_of(r).await, 6);
+    s.shutdown().await.unwrap();
+}
