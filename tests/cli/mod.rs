@@ -45,15 +45,21 @@ fn run_json(args: &[&str]) -> Value {
     serde_json::from_slice(&out.stdout).expect("valid JSON")
 }
 
-#[test]
-fn sphere_round_trip_through_obj_and_json() {
-    let obj = scratch("sphere.obj");
+/// `beltrami generate sphere --levels LEVELS -o NAME` (in the scratch folder): its path.
+fn generate_sphere(levels: &str, name: &str) -> PathBuf {
+    let obj = scratch(name);
     let status = beltrami()
-        .args(["generate", "sphere", "--levels", "3", "-o"])
+        .args(["generate", "sphere", "--levels", levels, "-o"])
         .arg(&obj)
         .status()
         .unwrap();
     assert!(status.success());
+    obj
+}
+
+#[test]
+fn sphere_round_trip_through_obj_and_json() {
+    let obj = generate_sphere("3", "sphere.obj");
     let json = run_json(&["curvature", obj.to_str().unwrap()]);
     assert_eq!(json["vertex_count"], 258);
     assert_eq!(json["face_count"], 512);
@@ -422,13 +428,7 @@ fn field_smooth_keeps_the_png_layout_and_converts_or_refuses_another_extension()
 /// the allocator's large path on (`BELTRAMI_LARGE_PAGES=1`) and off (the default).
 #[test]
 fn large_page_allocator_changes_no_result() {
-    let obj = scratch("sphere8.obj");
-    let status = beltrami()
-        .args(["generate", "sphere", "--levels", "8", "-o"])
-        .arg(&obj)
-        .status()
-        .unwrap();
-    assert!(status.success());
+    let obj = generate_sphere("8", "sphere8.obj");
     let outputs: Vec<Vec<u8>> = ["1", "0"]
         .iter()
         .map(|setting| {
