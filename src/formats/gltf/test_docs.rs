@@ -263,3 +263,36 @@ pub(crate) fn square_doc() -> DocBuilder {
     );
     b
 }
+
+/// Asserts that the written document `doc` keeps the input's scene graph, materials, asset and
+/// extensions as they were; returns the input's JSON.
+pub(crate) fn assert_scene_kept(input: &[u8], doc: &Value) -> Value {
+    let container = crate::formats::gltf::container::split_container(input).unwrap();
+    let before: Value = serde_json::from_slice(container.json).unwrap();
+    for key in [
+        "nodes",
+        "scenes",
+        "scene",
+        "materials",
+        "asset",
+        "extensionsUsed",
+    ] {
+        assert_eq!(doc[key], before[key], "{key} unchanged");
+    }
+    before
+}
+
+/// A [`ColorBy`](crate::formats::gltf::ColorBy) per mesh: its positions' coordinate `axis`.
+pub(crate) fn color_by_axis(
+    meshes: &crate::formats::gltf::GltfMeshes,
+    axis: usize,
+) -> Vec<crate::formats::gltf::ColorBy> {
+    meshes
+        .meshes
+        .iter()
+        .map(|m| crate::formats::gltf::ColorBy {
+            values: m.mesh.positions.iter().map(|p| p[axis]).collect(),
+            range: None,
+        })
+        .collect()
+}

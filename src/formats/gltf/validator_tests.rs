@@ -28,7 +28,7 @@ use crate::formats::gltf::positions::tests::{
     bend, box_doc, moved, quantized_doc, rewritten_samples, seam_doc, skinned_doc,
 };
 use crate::formats::gltf::positions::{GltfPositionsParams, rewrite_gltf_positions};
-use crate::formats::gltf::test_docs::{DocBuilder, no_resources, square_doc};
+use crate::formats::gltf::test_docs::{DocBuilder, color_by_axis, no_resources, square_doc};
 use crate::formats::gltf::{ColorBy, VertexAttribute, augment_gltf, mesh_glb, mesh_to_glb};
 use crate::formats::gltf::{GltfMeshes, read_gltf};
 
@@ -109,14 +109,7 @@ fn plot_inputs(meshes: &GltfMeshes) -> (Vec<Vec<VertexAttribute>>, Vec<ColorBy>)
             }]
         })
         .collect();
-    let colors = meshes
-        .meshes
-        .iter()
-        .map(|m| ColorBy {
-            values: m.mesh.positions.iter().map(|p| p[1]).collect(),
-            range: None,
-        })
-        .collect();
+    let colors = color_by_axis(meshes, 1);
     (attributes, colors)
 }
 

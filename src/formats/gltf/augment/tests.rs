@@ -5,7 +5,9 @@ use crate::formats::ReadLimits;
 use crate::formats::gltf::builder::*;
 use crate::formats::gltf::colormap::*;
 use crate::formats::gltf::minimal::*;
-use crate::formats::gltf::test_docs::{DocBuilder, SQUARE, no_resources, square_doc};
+use crate::formats::gltf::test_docs::{
+    DocBuilder, SQUARE, assert_scene_kept, color_by_axis, no_resources, square_doc,
+};
 use crate::formats::gltf::{GltfMesh, read_gltf};
 use crate::formats::quantities::Quantity;
 
@@ -140,17 +142,7 @@ fn augmented_glb_keeps_the_document_and_adds_attributes() {
     // The gltf crate reads it with full validation.
     let g = gltf::Gltf::from_slice(&out).unwrap();
     let doc = json_of(&out);
-    let before: Value = serde_json::from_slice(split_container(&input).unwrap().json).unwrap();
-    for key in [
-        "nodes",
-        "scenes",
-        "scene",
-        "materials",
-        "asset",
-        "extensionsUsed",
-    ] {
-        assert_eq!(doc[key], before[key], "{key} unchanged");
-    }
+    let before = assert_scene_kept(&input, &doc);
     assert_eq!(
         doc["accessors"][0], before["accessors"][0],
         "POSITION accessor unchanged"
@@ -424,14 +416,7 @@ fn strips_fans_sparse_interleaved_and_non_indexed_documents_augment() {
                 )]
             })
             .collect();
-        let colors: Vec<ColorBy> = meshes
-            .meshes
-            .iter()
-            .map(|m| ColorBy {
-                values: m.mesh.positions.iter().map(|p| p[0]).collect(),
-                range: None,
-            })
-            .collect();
+        let colors = color_by_axis(&meshes, 0);
         let out = augment_gltf(&input, &no_resources, &meshes, &attrs, Some(&colors)).unwrap();
         save(&format!("unit-modes-{name}"), &out);
         let g = gltf::Gltf::from_slice(&out).unwrap();

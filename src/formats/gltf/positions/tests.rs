@@ -7,7 +7,9 @@ use crate::engine::operators::normal_transport::{
 use crate::formats::ReadLimits;
 use crate::formats::gltf::container::split_container;
 use crate::formats::gltf::read_gltf;
-use crate::formats::gltf::test_docs::{DocBuilder, SQUARE, no_resources, square_doc};
+use crate::formats::gltf::test_docs::{
+    DocBuilder, SQUARE, assert_scene_kept, no_resources, square_doc,
+};
 
 pub(crate) fn read(bytes: &[u8]) -> GltfMeshes {
     read_gltf(bytes, &no_resources, &ReadLimits::default()).unwrap()
@@ -108,17 +110,7 @@ fn the_square_moves_and_the_document_stays() {
     gltf::Gltf::from_slice(&out).unwrap();
     assert_reads_back(&out, &meshes, &new);
     let doc = json_of(&out);
-    let before: Value = serde_json::from_slice(split_container(&input).unwrap().json).unwrap();
-    for key in [
-        "nodes",
-        "scenes",
-        "scene",
-        "materials",
-        "asset",
-        "extensionsUsed",
-    ] {
-        assert_eq!(doc[key], before[key], "{key} unchanged");
-    }
+    let before = assert_scene_kept(&input, &doc);
     let p = attribute(&doc, 0, 0, "POSITION").unwrap();
     assert_ne!(p, 0, "a new accessor");
     assert_eq!(
@@ -540,28 +532,23 @@ fn a_bad_position_is_an_error_naming_it() {
     let input = b.glb();
     let meshes = read(&input);
     let mut new = moved(&meshes, bend);
+    let refused = |new: &[Vec<[f64; 3]>]| {
+        rewrite_gltf_positions(
+            &input,
+            &no_resources,
+            &meshes,
+            new,
+            &GltfPositionsParams::default(),
+        )
+        .unwrap_err()
+    };
     new[0][2][1] = f64::INFINITY;
-    let e = rewrite_gltf_positions(
-        &input,
-        &no_resources,
-        &meshes,
-        &new,
-        &GltfPositionsParams::default(),
-    )
-    .unwrap_err();
     assert_eq!(
-        e.to_string(),
+        refused(&new).to_string(),
         "mesh 0 vertex 2: coordinate inf cannot be written (not finite)"
     );
     new[0][2][1] = 1e40;
-    let e = rewrite_gltf_positions(
-        &input,
-        &no_resources,
-        &meshes,
-        &new,
-        &GltfPositionsParams::default(),
-    )
-    .unwrap_err();
+    let e = refused(&new);
     assert!(matches!(e, MeshWriteError::BadCoordinate { vertex: 2, .. }));
 }
 

@@ -74,41 +74,22 @@ impl Payload {
     fn big() -> Self {
         Self(Vec::new(), true)
     }
-    fn f32(mut self, x: f32) -> Self {
-        let b = if self.1 {
-            x.to_be_bytes()
-        } else {
-            x.to_le_bytes()
-        };
-        self.0.extend_from_slice(&b);
+    /// Appends `x` in the payload's byte order.
+    fn put(mut self, le: &[u8], be: &[u8]) -> Self {
+        self.0.extend_from_slice(if self.1 { be } else { le });
         self
     }
-    fn f64(mut self, x: f64) -> Self {
-        let b = if self.1 {
-            x.to_be_bytes()
-        } else {
-            x.to_le_bytes()
-        };
-        self.0.extend_from_slice(&b);
-        self
+    fn f32(self, x: f32) -> Self {
+        self.put(&x.to_le_bytes(), &x.to_be_bytes())
     }
-    fn i32(mut self, x: i32) -> Self {
-        let b = if self.1 {
-            x.to_be_bytes()
-        } else {
-            x.to_le_bytes()
-        };
-        self.0.extend_from_slice(&b);
-        self
+    fn f64(self, x: f64) -> Self {
+        self.put(&x.to_le_bytes(), &x.to_be_bytes())
     }
-    fn i16(mut self, x: i16) -> Self {
-        let b = if self.1 {
-            x.to_be_bytes()
-        } else {
-            x.to_le_bytes()
-        };
-        self.0.extend_from_slice(&b);
-        self
+    fn i32(self, x: i32) -> Self {
+        self.put(&x.to_le_bytes(), &x.to_be_bytes())
+    }
+    fn i16(self, x: i16) -> Self {
+        self.put(&x.to_le_bytes(), &x.to_be_bytes())
     }
     fn u8(mut self, x: u8) -> Self {
         self.0.push(x);
