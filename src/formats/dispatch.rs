@@ -321,8 +321,10 @@ mod tests {
         assert_eq!(mesh.triangles, vec![[0, 1, 2]]);
         for format in [MeshFormat::Json, MeshFormat::Glb, MeshFormat::Gltf] {
             let e = read_mesh(b"{}", format, &limits).unwrap_err();
-            assert_eq!(e.format, format);
             assert_ne!(e.kind, ReadErrorKind::Unsupported, "{format:?}");
+            // The glTF reader names the container it found (`{}` is a .gltf document).
+            let gltf = matches!(e.format, MeshFormat::Glb | MeshFormat::Gltf);
+            assert!(e.format == format || gltf && format != MeshFormat::Json, "{e}");
         }
         // Errors keep the reader's format.
         let e = read_mesh(b"OFF\n", MeshFormat::Off, &limits).unwrap_err();
