@@ -90,7 +90,7 @@ pub fn run(args: &CurvatureArgs) -> Result<(), CliError> {
         color_by,
         color_range: args.color_range,
         weld: args.weld,
-        area: args.area.into(),
+        area: args.area,
     };
     let params = Task::Curvature(curvature_params.clone());
     let output = compute_once(&input, &params, &mesh_job_limits(&args.limits), &args.mesh)?;

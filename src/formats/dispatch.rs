@@ -324,7 +324,10 @@ mod tests {
             assert_ne!(e.kind, ReadErrorKind::Unsupported, "{format:?}");
             // The glTF reader names the container it found (`{}` is a .gltf document).
             let gltf = matches!(e.format, MeshFormat::Glb | MeshFormat::Gltf);
-            assert!(e.format == format || gltf && format != MeshFormat::Json, "{e}");
+            assert!(
+                e.format == format || gltf && format != MeshFormat::Json,
+                "{e}"
+            );
         }
         // Errors keep the reader's format.
         let e = read_mesh(b"OFF\n", MeshFormat::Off, &limits).unwrap_err();

@@ -20,6 +20,9 @@ use crate::formats::quantities::{Quantity, Value};
 /// Input vertices formatted per parallel task.
 const FORMAT_CHUNK: usize = 16384;
 
+/// Appends entry `i` of a column (without separators).
+pub type PushEntry<'a> = Box<dyn Fn(&mut Vec<u8>, usize) + Sync + 'a>;
+
 /// One member of a JSON result: a value written as serde_json writes it, bytes already
 /// formatted, or a per-vertex column streamed in parallel chunks.
 pub enum Member<'a> {
@@ -28,7 +31,7 @@ pub enum Member<'a> {
     /// `len` entries; `push` appends entry `i` (without separators).
     Column {
         len: usize,
-        push: Box<dyn Fn(&mut Vec<u8>, usize) + Sync + 'a>,
+        push: PushEntry<'a>,
     },
 }
 
