@@ -370,3 +370,19 @@ pub struct FieldSmoothQuery {
     #[param(default = true)]
     pub rebuild_operator: Option<bool>,
 }
+
+/// The JSON mesh input: `{"vertices": [[x, y, z], ...], "faces": [[i, j, k], ...]}`, 0-based
+/// indices; polygon rows are fan-triangulated. Rows of `vertices` may have any length n >= 2
+/// (a 2-manifold in R^n), and `tets` instead of `faces` is a tetrahedral 3-manifold in R^n
+/// (n >= 3); anything but triangles in R^3 is computed by the nD operators (section 7).
+#[derive(utoipa::ToSchema)]
+#[allow(dead_code)]
+pub struct CurvatureMeshJson {
+    /// Vertex rows `[x, y, z]`, or `[x1, ..., xn]` all of one length n >= 2 (their order is
+    /// the order of every result array).
+    pub vertices: Vec<Vec<f64>>,
+    /// Faces: rows of at least 3 vertex indices. Exactly one of `faces` and `tets`.
+    pub faces: Option<Vec<Vec<u32>>>,
+    /// Tetrahedra: rows of 4 vertex indices (instead of `faces`).
+    pub tets: Option<Vec<[u32; 4]>>,
+}

@@ -1,11 +1,13 @@
-//! The OpenAPI 3.1 document, derived from the handlers' annotations. It is served at
-//! `/openapi.json` and committed as `openapi/openapi.json`; a test fails when they differ
+//! The OpenAPI 3.1 document, derived from the handlers' annotations, and its route: it is
+//! served at `/openapi.json` and committed as `openapi/openapi.json`; a test fails when they differ
 //! (regenerate with `BELTRAMI_UPDATE_OPENAPI=1 cargo test --release openapi`).
 
+use axum::http::{HeaderValue, header};
+use axum::response::{IntoResponse, Response};
 use utoipa::OpenApi;
 
-use super::dto::{AreaName, CurvatureResult, FormatName, Health, JobView};
-use super::routes;
+use super::dto::{AreaName, CurvatureMeshJson, CurvatureResult, FormatName, Health, JobView};
+use super::routes::{curvature, fields, jobs, meta, smooth};
 use crate::service::jobs::{JobKind, JobStatus};
 use crate::service::problem::ProblemSchema;
 
@@ -17,22 +19,22 @@ use crate::service::problem::ProblemSchema;
         license(name = "MIT OR Apache-2.0", identifier = "MIT OR Apache-2.0"),
     ),
     paths(
-        routes::post_curvature,
-        routes::post_smooth,
-        routes::post_field_curvature,
-        routes::post_field_smooth,
-        routes::get_job,
-        routes::delete_job,
-        routes::get_result,
-        routes::healthz,
-        routes::readyz,
-        routes::metrics_text,
-        routes::openapi_json,
-        routes::docs_page,
+        curvature::post_curvature,
+        smooth::post_smooth,
+        fields::post_field_curvature,
+        fields::post_field_smooth,
+        jobs::get_job,
+        jobs::delete_job,
+        jobs::get_result,
+        meta::healthz,
+        meta::readyz,
+        meta::metrics_text,
+        openapi_json,
+        meta::docs_page,
     ),
     components(schemas(
         ProblemSchema, JobView, JobStatus, JobKind, Health, CurvatureResult, FormatName, AreaName,
-        routes::CurvatureMeshJson
+        CurvatureMeshJson
     )),
     tags(
         (name = "curvature", description = "Per-vertex curvature of triangle meshes"),
@@ -51,4 +53,17 @@ pub fn document() -> String {
         .expect("the OpenAPI document serialises");
     s.push('\n');
     s
+}
+
+/// This document (OpenAPI 3.1), byte-identical to `openapi/openapi.json` in the repository.
+#[utoipa::path(get, path = "/openapi.json", tag = "service", responses(
+    (status = 200, description = "The OpenAPI document", content_type = "application/json"),
+))]
+pub async fn openapi_json() -> Response {
+    let mut response = document().into_response();
+    response.headers_mut().insert(
+        header::CONTENT_TYPE,
+        HeaderValue::from_static("application/json"),
+    );
+    response
 }

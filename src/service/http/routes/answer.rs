@@ -1,0 +1,170 @@
+//! Answering with a job: its 202 (`Location`, `Retry-After`), its result as `Accept` asks, or
+//! the problem that says why there is none.
+
+use axum::Json;
+use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
+use axum::response::{IntoResponse, Response};
+
+use crate::pipeline::{Output, Representation, Task, render};
+use crate::service::http::dto::JobView;
+use crate::service::http::negotiate::{
+    choose_complex_representation, choose_field_representation, choose_representation,
+    choose_smooth_representation,
+};
+use crate::service::http::state::AppState;
+use crate::service::jobs::{JobSnapshot, JobStatus, SHUTDOWN_RETRY_AFTER_S};
+use crate::service::problem::Problem;
+
+pub(super) fn job_location(id: &str) -> String {
+    format!("/v1/jobs/{id}")
+}
+
+fn header_value(s: &str) -> HeaderValue {
+    HeaderValue::from_str(s).unwrap_or_else(|_| HeaderValue::from_static("invalid"))
+}
+
+pub(super) fn gone(id: &str) -> Problem {
+    Problem::new(
+        StatusCode::GONE,
+        "job-expired",
+        "Job expired",
+        format!("job {id} finished and its result was removed after the retention time"),
+    )
+}
+
+pub(super) fn unknown(id: &str) -> Problem {
+    Problem::not_found(format!("there is no job {id}"))
+}
+
+/// Renders a finished job's result as `Accept` asks (negotiated again with the result known:
+/// a JSON body on a mesh route may turn out to be a complex in R^n), or the problem that
+/// explains why there is none.
+pub(super) async fn result_response(
+    state: &AppState,
+    snapshot: JobSnapshot,
+    headers: &HeaderMap,
+) -> Response {
+    match snapshot.status {
+        JobStatus::Queued | JobStatus::Running => Problem::new(
+            StatusCode::CONFLICT,
+            "result-not-ready",
+            "Result not ready",
+            format!(
+                "job {} is {}; poll {} until it finishes",
+                snapshot.id,
+                status_name(snapshot.status),
+                job_location(&snapshot.id)
+            ),
+        )
+        .retry_after(1)
+        .into_response(),
+        JobStatus::Failed => snapshot
+            .error
+            .unwrap_or_else(|| Problem::internal("the job failed"))
+            .into_response(),
+        JobStatus::Cancelled => {
+            if state.jobs.is_draining() {
+                Problem::new(
+                    StatusCode::SERVICE_UNAVAILABLE,
+                    "shutting-down",
+                    "Shutting down",
+                    format!(
+                        "job {} was cancelled because the server is shutting down",
+                        snapshot.id
+                    ),
+                )
+                .retry_after(SHUTDOWN_RETRY_AFTER_S)
+                .into_response()
+            } else {
+                Problem::new(
+                    StatusCode::CONFLICT,
+                    "job-cancelled",
+                    "Job cancelled",
+                    format!("job {} was cancelled; it has no result", snapshot.id),
+                )
+                .into_response()
+            }
+        }
+        JobStatus::Succeeded => {
+            let Some(output) = snapshot.output else {
+                return Problem::internal("the job has no stored result").into_response();
+            };
+            let representation = match job_representation(headers, &snapshot.params, Some(&output))
+            {
+                Ok(r) => r,
+                Err(p) => return p.into_response(),
+            };
+            let params = snapshot.params;
+            let rendered = state
+                .jobs
+                .on_pool(move || render(&output, &params, representation))
+                .await;
+            match rendered.and_then(|r| r.map_err(Problem::from)) {
+                Ok(bytes) => {
+                    let mut response = (StatusCode::OK, bytes).into_response();
+                    let h = response.headers_mut();
+                    h.insert(
+                        header::CONTENT_TYPE,
+                        HeaderValue::from_static(representation.media_type()),
+                    );
+                    h.insert(
+                        header::CONTENT_LOCATION,
+                        header_value(&format!("/v1/jobs/{}/result", snapshot.id)),
+                    );
+                    h.insert(header::VARY, HeaderValue::from_static("accept"));
+                    response
+                }
+                Err(p) => p.into_response(),
+            }
+        }
+    }
+}
+
+fn status_name(s: JobStatus) -> &'static str {
+    match s {
+        JobStatus::Queued => "queued",
+        JobStatus::Running => "running",
+        JobStatus::Succeeded => "succeeded",
+        JobStatus::Failed => "failed",
+        JobStatus::Cancelled => "cancelled",
+    }
+}
+
+pub(super) fn accepted(snapshot: &JobSnapshot, preference_applied: bool) -> Response {
+    let mut response =
+        (StatusCode::ACCEPTED, Json(JobView::from_snapshot(snapshot))).into_response();
+    let h = response.headers_mut();
+    h.insert(header::LOCATION, header_value(&job_location(&snapshot.id)));
+    h.insert(header::RETRY_AFTER, HeaderValue::from_static("1"));
+    if preference_applied {
+        h.insert(
+            "preference-applied",
+            HeaderValue::from_static("respond-async"),
+        );
+    }
+    response
+}
+
+/// The representation a job's result is rendered as, from `Accept`, the job's kind and, once
+/// it has one, its result (`None` before: the route's own offers).
+pub(super) fn job_representation(
+    headers: &HeaderMap,
+    params: &Task,
+    output: Option<&Output>,
+) -> Result<Representation, Problem> {
+    match (params, output) {
+        (Task::Curvature(_), Some(Output::ComplexCurvature(_))) => {
+            return choose_complex_representation(headers, false);
+        }
+        (Task::Smooth(_), Some(Output::Field(_))) => {
+            return choose_complex_representation(headers, true);
+        }
+        _ => {}
+    }
+    match params {
+        Task::Curvature(_) => choose_representation(headers),
+        Task::Smooth(p) => choose_smooth_representation(headers, p.input_format),
+        Task::FieldCurvature(p) => choose_field_representation(headers, false, p.input.format),
+        Task::FieldSmooth(p) => choose_field_representation(headers, true, p.input.format),
+    }
+}

@@ -1,0 +1,96 @@
+//! `POST /v1/curvature`.
+
+use axum::extract::{Request, State};
+use axum::response::Response;
+
+use super::submit::run_job;
+use crate::pipeline::Task;
+use crate::service::http::dto::{CurvatureMeshJson, CurvatureQuery, CurvatureResult, JobView};
+use crate::service::http::negotiate::{choose_representation, job_params};
+use crate::service::http::state::AppState;
+use crate::service::jobs::JobKind;
+use crate::service::problem::{Problem, ProblemSchema};
+
+/// Curvature of a triangle mesh.
+///
+/// The body is the mesh (raw bytes; a glTF with external files as `multipart/form-data`). By
+/// default the request waits for the result up to the server's default wait (30 s unless
+/// configured) and answers 200; if the job is not done by then, or with
+/// `Prefer: respond-async`, it answers 202 with `Location: /v1/jobs/{id}`. `Prefer: wait=N`
+/// sets the wait in seconds (capped by the server's maximum). For glTF input, each glTF mesh is
+/// analysed separately (welded within the mesh, across its primitives); the JSON result
+/// concatenates all meshes' vertices in document order (accessor order, primitives in document
+/// order) and lists where each mesh starts in `meshes`; `model/gltf-binary` returns the input
+/// document with the values added as custom attributes (`_MEAN_CURVATURE`, ...) and a
+/// false-colour `COLOR_0`. Other inputs asking for GLB get a minimal GLB of the mesh. A GLB
+/// cannot carry NaN (glTF forbids NaN and infinity in accessors), so undefined values are
+/// written as 0 there, and an attribute with any undefined vertex in a mesh gets a companion
+/// `_<NAME>_VALID` attribute (UNSIGNED_BYTE scalar, 1 where defined, 0 where not; e.g.
+/// `_MEAN_CURVATURE_VALID`) on that mesh's primitives.
+/// `application/x-npz` has one array per quantity named like the JSON field
+/// (`mean_curvature.npy`, ...); for a glTF with several meshes it has one set per mesh, named
+/// `mesh{i}/{quantity}.npy` with `i` the glTF mesh index (`numpy.load(f)["mesh0/k1"]`), each
+/// array in that mesh's vertex order (the slice the JSON result's `meshes[...]` describes).
+///
+/// A JSON mesh whose rows have a length n != 3 (a 2-manifold in R^n) or with `tets` (a
+/// tetrahedral 3-manifold in R^n) is computed as `/v1/fields/curvature` computes it (section
+/// 7): the answer is that route's document for the complex plus the fields of this result that
+/// R^n defines (`face_count`, `mean_curvature` = the length of the mean curvature vector, |K|/2
+/// on triangles and |K|/3 on tetrahedra, unsigned since the normal space in R^n has no
+/// orientation; `mixed_area`, `quantities`, a `summary` with the same names); `normals`, `k1`,
+/// `k2` and the principal directions are absent (see `CurvatureResult`). It is never welded.
+/// JSON and `application/x-npz` (arrays of shape (V,) or (V, n)) are offered; GLB cannot hold
+/// points in R^n or tetrahedra, so `model/gltf-binary` is a 406 (also from
+/// `/v1/jobs/{id}/result`: the body is read after `Accept` is checked against this route's
+/// offers).
+#[utoipa::path(
+    post,
+    path = "/v1/curvature",
+    tag = "curvature",
+    params(
+        CurvatureQuery,
+        ("Prefer" = Option<String>, Header, description = "RFC 7240: `respond-async` (answer 202 at once) and/or `wait=N` (seconds to wait for the result before answering 202)", example = "wait=10"),
+        ("Accept" = Option<String>, Header, description = "Result representation: `application/json` (default), `application/x-npz` (one array per quantity, float64 with NaN where undefined; `mesh{i}/{quantity}` per mesh for a glTF with several meshes) or `model/gltf-binary` (undefined values written as 0, flagged by a uint8 `_<NAME>_VALID` attribute: glTF forbids NaN). Wildcards (`application/*`, `*/*`) and q-values are honoured. A JSON complex in R^n or of tetrahedra is offered as `application/json` and `application/x-npz` only (`model/gltf-binary` alone is then a 406 with `supported`)"),
+    ),
+    request_body(
+        description = "The mesh. Format from `Content-Type`, `?format=`, or sniffed. A `.gltf` body may only use `data:` URIs; with external buffers or images send `multipart/form-data` with the `.gltf` part (file name `*.gltf` or Content-Type `model/gltf+json`) and each referenced file as a part whose file name is the URI. A JSON mesh may have rows of any length n >= 2 (a 2-manifold in R^n) and `tets` instead of `faces` (a 3-manifold in R^n, n >= 3): anything but triangles in R^3 is computed by the nD operators of section 7.",
+        content(
+            ("model/obj"), ("application/ply"), ("model/stl"), ("model/x-off"),
+            ("model/gltf-binary"), ("model/gltf+json"),
+            (CurvatureMeshJson = "application/json"),
+            ("multipart/form-data"), ("application/octet-stream"),
+        )
+    ),
+    responses(
+        (status = 200, description = "The result, as chosen by `Accept`", headers(("Content-Location" = String, description = "`/v1/jobs/{id}/result`, where the same result can be fetched again until it expires")), content(
+            (CurvatureResult = "application/json"),
+            ("application/x-npz"),
+            ("model/gltf-binary"),
+        )),
+        (status = 202, description = "Accepted: poll the job", body = JobView, headers(
+            ("Location" = String, description = "`/v1/jobs/{id}`"),
+            ("Retry-After" = u64, description = "Seconds until the next poll is useful"),
+            ("Preference-Applied" = String, description = "`respond-async` when it was asked for"),
+        )),
+        (status = 400, description = "Malformed mesh (`invalid-mesh`, with `line`/`offset`/element) or bad parameter (`invalid-parameter`)", body = ProblemSchema, content_type = "application/problem+json"),
+        (status = 406, description = "No acceptable representation (`not-acceptable`, with `supported`; a JSON complex in R^n or of tetrahedra asked for as `model/gltf-binary`)", body = ProblemSchema, content_type = "application/problem+json"),
+        (status = 408, description = "The body did not arrive within `body_read_timeout_s` (`request-timeout`, with `limit_s`)", body = ProblemSchema, content_type = "application/problem+json"),
+        (status = 413, description = "Body, vertex or face count over the configured limit (`limit-exceeded`, with `limit`)", body = ProblemSchema, content_type = "application/problem+json"),
+        (status = 415, description = "Unknown Content-Type or unrecognised bytes (`unsupported-media-type`, with `tried` or `supported`)", body = ProblemSchema, content_type = "application/problem+json"),
+        (status = 422, description = "Well-formed but unusable mesh: `index-out-of-range`, `non-finite-coordinate`, `repeated-vertex`, `empty-mesh`, `unsupported-feature`, `unsupported-shape` (a JSON complex's dimension); for a JSON complex in R^n or of tetrahedra also `undefined-quantity` (a `quantities` entry R^n does not define, with `quantity`, `dimension`, `manifold_dimension`) and `unsupported-parameter` (`weld` as a distance, with `parameter`)", body = ProblemSchema, content_type = "application/problem+json"),
+        (status = 503, description = "Queue full (`queue-full`) or shutting down (`shutting-down`); see `Retry-After`", body = ProblemSchema, content_type = "application/problem+json", headers(("Retry-After" = u64, description = "Seconds"))),
+    )
+)]
+pub async fn post_curvature(
+    State(state): State<AppState>,
+    request: Request,
+) -> Result<Response, Problem> {
+    run_job(
+        state,
+        request,
+        JobKind::Curvature,
+        |query| job_params(query).map(Task::Curvature),
+        |headers, _| choose_representation(headers),
+    )
+    .await
+}

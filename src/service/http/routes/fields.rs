@@ -1,0 +1,123 @@
+//! `POST /v1/fields/curvature` and `POST /v1/fields/smooth`.
+
+use axum::extract::{Request, State};
+use axum::response::Response;
+
+use super::submit::run_job;
+use crate::pipeline::Task;
+use crate::service::http::dto::{FieldCurvatureQuery, FieldSmoothQuery, JobView};
+use crate::service::http::negotiate::{field_curvature_params, field_smooth_params};
+use crate::service::http::state::AppState;
+use crate::service::jobs::JobKind;
+use crate::service::problem::{Problem, ProblemSchema};
+
+/// Curvature of a field (Meyer et al. 2002, section 7.1-7.2): a PNG image or `.npy` array as
+/// a grid complex (an image is a triangulated surface in R^(2+C), a volume a tetrahedralised
+/// 3-manifold in R^(3+C)), or a JSON complex in R^n.
+///
+/// Per vertex (pixel or voxel in C order for grids, the file's order for JSON): `|K|` and the
+/// mean curvature normal `K` in R^n, the Gaussian curvature and angle defect (surfaces), the
+/// vertex area or volume, and the status (`boundary`, ... where a value is `null`). Answers
+/// like `/v1/curvature`.
+#[utoipa::path(
+    post,
+    path = "/v1/fields/curvature",
+    tag = "fields",
+    params(
+        FieldCurvatureQuery,
+        ("Prefer" = Option<String>, Header, description = "RFC 7240: `respond-async` and/or `wait=N` (seconds), as for /v1/curvature", example = "wait=10"),
+        ("Accept" = Option<String>, Header, description = "`application/json` (default), or `application/x-npz`: one float64 array per quantity in the grid's shape, (V,) for a JSON complex (`mean_curvature_normal` with a last axis of n), NaN where undefined, and `vertex_flags` (uint16 status bits). Wildcards and q-values are honoured: `*/*` and `application/*` give JSON"),
+    ),
+    request_body(
+        description = "A PNG (grey at 1, 2, 4, 8 or 16 bit; grey + alpha, RGB, RGBA at 8 or 16 bit; a `tRNS` colour key adds no channel; a palette is expanded to RGB, or RGBA with `tRNS`), a `.npy` of shape (H, W), (H, W, C), (D, H, W) or (D, H, W, C) in C order (f4, f8, u1, i1, u2, i2, u4, i4, u8, i8, b1; either endianness), or a JSON complex `{\"vertices\": [[x1, ..., xn], ...], \"faces\": [...]}` or `\"tets\"`. A PNG or `.npy` may have at most `--max-field-samples` samples (pixels or voxels) and `--max-field-values` values (samples x channels), checked from the header before decoding; a JSON complex counts against `--max-vertices` and `--max-faces`.",
+        content(("image/png"), ("application/x-npy"), ("application/json"), ("application/octet-stream"))
+    ),
+    responses(
+        (status = 200, description = "The per-vertex values", headers(("Content-Location" = String, description = "`/v1/jobs/{id}/result`")), content(("application/json"), ("application/x-npz"))),
+        (status = 202, description = "Accepted: poll the job", body = JobView, headers(
+            ("Location" = String, description = "`/v1/jobs/{id}`"),
+            ("Retry-After" = u64, description = "Seconds until the next poll is useful"),
+            ("Preference-Applied" = String, description = "`respond-async` when it was asked for"),
+        )),
+        (status = 400, description = "Malformed upload (`invalid-field`: not a PNG, truncated, bad `.npy` header; `invalid-mesh` for JSON) or bad parameter (`invalid-parameter`, naming it)", body = ProblemSchema, content_type = "application/problem+json"),
+        (status = 406, description = "No acceptable representation (`not-acceptable`)", body = ProblemSchema, content_type = "application/problem+json"),
+        (status = 408, description = "The body did not arrive within `body_read_timeout_s` (`request-timeout`, with `limit_s`)", body = ProblemSchema, content_type = "application/problem+json"),
+        (status = 413, description = "Over a field limit (`limit-exceeded` with `limit_name` `max_field_samples` or `max_field_values`, its value `limit`, the field's `count`, `shape` and `channels`), the vertex or face limit (JSON) or the body limit (`limit-exceeded`, with `limit`)", body = ProblemSchema, content_type = "application/problem+json"),
+        (status = 415, description = "Unknown Content-Type or unrecognised bytes (`unsupported-media-type`)", body = ProblemSchema, content_type = "application/problem+json"),
+        (status = 422, description = "Unusable field: `non-finite-value` (with `index`, the flat C-order element), `unsupported-dtype` (with `dtype`), `unsupported-shape` (with `shape`), `unsupported-feature` (Fortran order), `index-out-of-range`, `repeated-vertex`, `non-finite-coordinate`, `empty-mesh`", body = ProblemSchema, content_type = "application/problem+json"),
+        (status = 503, description = "Queue full (`queue-full`) or shutting down (`shutting-down`); see `Retry-After`", body = ProblemSchema, content_type = "application/problem+json", headers(("Retry-After" = u64, description = "Seconds"))),
+    )
+)]
+pub async fn post_field_curvature(
+    State(state): State<AppState>,
+    request: Request,
+) -> Result<Response, Problem> {
+    run_job(
+        state,
+        request,
+        JobKind::FieldCurvature,
+        |query| field_curvature_params(query).map(Task::FieldCurvature),
+        |_, _| {
+            Err(Problem::internal(
+                "field jobs choose their representation themselves",
+            ))
+        },
+    )
+    .await
+}
+
+/// Denoising of a field by Beltrami flow (section 7.3): implicit mean curvature flow of the
+/// field's complex with the grid coordinates fixed, so only the values move.
+///
+/// `method=isotropic` (default) is the area-minimising flow; `method=anisotropic` weights
+/// each cell by an edge-stopping conductance, so that discontinuities are kept while each side
+/// is smoothed. The result comes back in the input's format: PNG of the same size, colour
+/// type and bit depth (rounded and clamped; a `tRNS` chunk as it came; a palette image as RGB
+/// or RGBA); `.npy` of the same shape, dtype and endianness; a JSON complex with the new
+/// coordinates. Answers like `/v1/curvature`.
+#[utoipa::path(
+    post,
+    path = "/v1/fields/smooth",
+    tag = "fields",
+    params(
+        FieldSmoothQuery,
+        ("Prefer" = Option<String>, Header, description = "RFC 7240: `respond-async` and/or `wait=N` (seconds), as for /v1/curvature", example = "wait=10"),
+        ("Accept" = Option<String>, Header, description = "The input's own media type (the default; the only one offered, also by a matching wildcard: `image/*` for a PNG, `application/*` for `.npy` or JSON, `*/*`)"),
+    ),
+    request_body(
+        description = "As for /v1/fields/curvature.",
+        content(("image/png"), ("application/x-npy"), ("application/json"), ("application/octet-stream"))
+    ),
+    responses(
+        (status = 200, description = "The smoothed field in the input's format", headers(("Content-Location" = String, description = "`/v1/jobs/{id}/result`")), content(("image/png"), ("application/x-npy"), ("application/json"))),
+        (status = 202, description = "Accepted: poll the job", body = JobView, headers(
+            ("Location" = String, description = "`/v1/jobs/{id}`"),
+            ("Retry-After" = u64, description = "Seconds until the next poll is useful"),
+            ("Preference-Applied" = String, description = "`respond-async` when it was asked for"),
+        )),
+        (status = 400, description = "Malformed upload (`invalid-field`, `invalid-mesh`) or bad parameter (`invalid-parameter`, naming it)", body = ProblemSchema, content_type = "application/problem+json"),
+        (status = 406, description = "No acceptable representation (`not-acceptable`)", body = ProblemSchema, content_type = "application/problem+json"),
+        (status = 408, description = "The body did not arrive within `body_read_timeout_s` (`request-timeout`, with `limit_s`)", body = ProblemSchema, content_type = "application/problem+json"),
+        (status = 413, description = "Over a field limit (`limit-exceeded` with `limit_name` `max_field_samples` or `max_field_values`, its value `limit`, the field's `count`, `shape` and `channels`), the vertex or face limit (JSON) or the body limit (`limit-exceeded`, with `limit`)", body = ProblemSchema, content_type = "application/problem+json"),
+        (status = 415, description = "Unknown Content-Type or unrecognised bytes (`unsupported-media-type`)", body = ProblemSchema, content_type = "application/problem+json"),
+        (status = 422, description = "Unusable field (as for /v1/fields/curvature) or a linear solve that broke down (`solver-failed`, with `step`)", body = ProblemSchema, content_type = "application/problem+json"),
+        (status = 503, description = "Queue full (`queue-full`) or shutting down (`shutting-down`); see `Retry-After`", body = ProblemSchema, content_type = "application/problem+json", headers(("Retry-After" = u64, description = "Seconds"))),
+    )
+)]
+pub async fn post_field_smooth(
+    State(state): State<AppState>,
+    request: Request,
+) -> Result<Response, Problem> {
+    run_job(
+        state,
+        request,
+        JobKind::FieldSmooth,
+        |query| field_smooth_params(query).map(Task::FieldSmooth),
+        |_, _| {
+            Err(Problem::internal(
+                "field jobs choose their representation themselves",
+            ))
+        },
+    )
+    .await
+}

@@ -1,0 +1,83 @@
+//! `POST /v1/smooth`.
+
+use axum::extract::{Request, State};
+use axum::response::Response;
+
+use super::submit::run_job;
+use crate::pipeline::Task;
+use crate::service::http::dto::{CurvatureMeshJson, JobView, SmoothQuery};
+use crate::service::http::negotiate::{choose_smooth_representation, smooth_params};
+use crate::service::http::state::AppState;
+use crate::service::jobs::JobKind;
+use crate::service::problem::{Problem, ProblemSchema};
+
+/// Smoothing of a triangle mesh (Meyer et al. 2002, section 6.3).
+///
+/// `method=implicit` (default) integrates mean curvature flow by backward Euler
+/// (`(M + dt L) x' = M x`, implicit fairing); `method=anisotropic` the paper's
+/// curvature-weighted flow, which smooths flat noisy regions isotropically, edges only along
+/// their length and keeps corners. Each mesh is welded first (`weld`), so copies of a vertex
+/// move together and seams never open; results come back for every input vertex in input
+/// order. Lengths are relative to the input's mean edge length `h`: the time step is in units
+/// of `h^2`, the threshold in units of `1 / h`, so the same parameters act the same at any
+/// scale. Answers like `/v1/curvature`: it waits for the result, or answers 202 with a job.
+///
+/// A JSON mesh in R^n (rows of length n != 3) or with `tets` is smoothed by the isotropic nD
+/// flow of section 7 (`method=implicit`, the default: backward Euler of the mean curvature flow
+/// in R^n, `(M + dt L) x' = M x`, every coordinate moving), with `steps` and `time_step` as
+/// here (`h` its mean edge length), `rebuild_operator` and `solver`; it is not welded, keeps no
+/// volume and holds no boundary (`preserve_volume` and `fix_boundary` are ignored). The
+/// answer is the JSON complex with the new coordinates (rows of length n, the same `faces` or
+/// `tets`); any `Accept` but JSON is a 406. `method=anisotropic` (section 6.3 needs k1, k2 of
+/// a surface in R^3) is a 422 `unsupported-parameter` pointing to
+/// `/v1/fields/smooth?method=anisotropic` (the section 7 edge-stopping flow), and so is any
+/// anisotropic-only parameter off its default or `weld` as a distance.
+#[utoipa::path(
+    post,
+    path = "/v1/smooth",
+    tag = "smoothing",
+    params(
+        SmoothQuery,
+        ("Prefer" = Option<String>, Header, description = "RFC 7240: `respond-async` and/or `wait=N` (seconds), as for /v1/curvature", example = "wait=10"),
+        ("Accept" = Option<String>, Header, description = "Result format: `model/gltf-binary` (default; a glTF input keeps scenes, nodes, materials, textures, UVs, skins, morph targets, extensions and vertex order, with only POSITION, NORMAL and TANGENT rewritten), or for a non-glTF input any mesh format by its media type: `model/obj`, `application/ply` (binary little endian, double coordinates), `model/stl` (binary), `model/x-off`, `application/json` (the JSON mesh of api.md). Wildcards and q-values are honoured: `*/*` and `model/*` give GLB, `application/*` PLY. A JSON complex in R^n or of tetrahedra comes back as `application/json` only (the default for it; anything else is a 406 with `supported`)"),
+    ),
+    request_body(
+        description = "The mesh, as for /v1/curvature (a JSON complex in R^n or of tetrahedra too).",
+        content(
+            ("model/obj"), ("application/ply"), ("model/stl"), ("model/x-off"),
+            ("model/gltf-binary"), ("model/gltf+json"),
+            (CurvatureMeshJson = "application/json"),
+            ("multipart/form-data"), ("application/octet-stream"),
+        )
+    ),
+    responses(
+        (status = 200, description = "The smoothed mesh, as chosen by `Accept`", headers(("Content-Location" = String, description = "`/v1/jobs/{id}/result`")), content(
+            ("model/gltf-binary"), ("model/obj"), ("application/ply"), ("model/stl"), ("model/x-off"), ("application/json"),
+        )),
+        (status = 202, description = "Accepted: poll the job", body = JobView, headers(
+            ("Location" = String, description = "`/v1/jobs/{id}`"),
+            ("Retry-After" = u64, description = "Seconds until the next poll is useful"),
+            ("Preference-Applied" = String, description = "`respond-async` when it was asked for"),
+        )),
+        (status = 400, description = "Malformed mesh (`invalid-mesh`) or bad parameter (`invalid-parameter`, naming it)", body = ProblemSchema, content_type = "application/problem+json"),
+        (status = 406, description = "No acceptable representation (`not-acceptable`; for a JSON complex in R^n or of tetrahedra anything but `application/json`, with `supported`)", body = ProblemSchema, content_type = "application/problem+json"),
+        (status = 408, description = "The body did not arrive within `body_read_timeout_s` (`request-timeout`, with `limit_s`)", body = ProblemSchema, content_type = "application/problem+json"),
+        (status = 413, description = "Over a configured limit (`limit-exceeded`)", body = ProblemSchema, content_type = "application/problem+json"),
+        (status = 415, description = "Unknown Content-Type or unrecognised bytes (`unsupported-media-type`)", body = ProblemSchema, content_type = "application/problem+json"),
+        (status = 422, description = "Unusable mesh (`index-out-of-range`, `non-finite-coordinate`, `repeated-vertex`, `empty-mesh`, `degenerate-mesh`, `unsupported-shape`), a linear solve that broke down (`solver-failed`, with `step`), a result a format cannot hold (`unwritable-result`), or for a JSON complex in R^n or of tetrahedra a parameter it cannot honour (`unsupported-parameter`, with `parameter` and `dimension`; `method=anisotropic` also with `alternative`: `/v1/fields/smooth?method=anisotropic`)", body = ProblemSchema, content_type = "application/problem+json"),
+        (status = 503, description = "Queue full (`queue-full`) or shutting down (`shutting-down`); see `Retry-After`", body = ProblemSchema, content_type = "application/problem+json", headers(("Retry-After" = u64, description = "Seconds"))),
+    )
+)]
+pub async fn post_smooth(
+    State(state): State<AppState>,
+    request: Request,
+) -> Result<Response, Problem> {
+    run_job(
+        state,
+        request,
+        JobKind::Smooth,
+        |query| smooth_params(query).map(Task::Smooth),
+        choose_smooth_representation,
+    )
+    .await
+}

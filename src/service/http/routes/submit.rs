@@ -1,0 +1,161 @@
+//! The one flow of the four job routes: parse the query, negotiate, read the upload, queue
+//! the job, then wait for its result or answer 202.
+
+use std::collections::HashMap;
+use std::sync::Arc;
+
+use axum::extract::Request;
+use axum::http::HeaderMap;
+use axum::response::Response;
+
+use super::answer::{accepted, gone, result_response, unknown};
+use super::upload::{read_field_body, read_upload, within_body_timeout};
+use crate::formats::MeshFormat;
+use crate::pipeline::{Input, Representation, Task};
+use crate::service::http::negotiate::{
+    FormatChoice, Preferences, choose_field_format, choose_field_representation, choose_format,
+    choose_representation, choose_smooth_representation, preferences, query_parameters,
+};
+use crate::service::http::state::AppState;
+use crate::service::jobs::{JobKind, JobManager, Lookup, shutting_down};
+use crate::service::problem::Problem;
+
+/// The shared body of the job routes: parse the parameters (`params`) and the wanted
+/// representation (`represent`, which may depend on the upload's format), read the upload,
+/// queue the job, then wait for it or answer 202.
+pub(super) async fn run_job(
+    state: AppState,
+    request: Request,
+    kind: JobKind,
+    params: impl FnOnce(&[(String, String)]) -> Result<Task, Problem>,
+    represent: impl FnOnce(&HeaderMap, MeshFormat) -> Result<Representation, Problem>,
+) -> Result<Response, Problem> {
+    if state.jobs.is_draining() {
+        return Err(shutting_down());
+    }
+    let query = query_parameters(request.uri())?;
+    let headers: HeaderMap = request.headers().clone();
+    let mut params = params(&query)?;
+    let field_smooth = match &params {
+        Task::FieldSmooth(_) => Some(true),
+        Task::FieldCurvature(_) => Some(false),
+        _ => None,
+    };
+    if let Some(smooth) = field_smooth {
+        let prefs = preferences(&headers);
+        let body = within_body_timeout(
+            &state,
+            read_field_body(request, state.config.body_limit_bytes),
+        )
+        .await?;
+        let format = choose_field_format(&query, &headers, &body)?;
+        match &mut params {
+            Task::FieldSmooth(p) => p.input.format = format,
+            Task::FieldCurvature(p) => p.input.format = format,
+            _ => {}
+        }
+        choose_field_representation(&headers, smooth, format)?;
+        let input = Input {
+            body,
+            format: MeshFormat::Json,
+            resources: Arc::new(HashMap::new()),
+        };
+        return submit_and_answer(state, kind, input, params, prefs, &headers).await;
+    }
+    let query_format = query
+        .iter()
+        .find(|(k, _)| k == "format")
+        .map(|(_, v)| v.as_str());
+    let choice = choose_format(query_format, &headers)?;
+    // A declared format already decides the representations on offer: refuse an
+    // unacceptable Accept before reading the body.
+    if let FormatChoice::Known(f) = choice {
+        represent_check(&headers, f, &params)?;
+    }
+    let prefs = preferences(&headers);
+    let input = within_body_timeout(
+        &state,
+        read_upload(request, choice, state.config.body_limit_bytes),
+    )
+    .await?;
+    if let Task::Smooth(p) = &mut params {
+        p.input_format = input.format;
+    }
+    // Refuse an unacceptable Accept before computing; the result's own negotiation
+    // (`result_response`) may still refuse more once the body is parsed (a complex in R^n).
+    represent(&headers, input.format)?;
+    submit_and_answer(state, kind, input, params, prefs, &headers).await
+}
+
+fn represent_check(headers: &HeaderMap, format: MeshFormat, params: &Task) -> Result<(), Problem> {
+    match params {
+        Task::Curvature(_) => choose_representation(headers).map(|_| ()),
+        Task::Smooth(_) => choose_smooth_representation(headers, format).map(|_| ()),
+        Task::FieldCurvature(_) | Task::FieldSmooth(_) => Ok(()),
+    }
+}
+
+/// Queues the job, then waits for it or answers 202.
+async fn submit_and_answer(
+    state: AppState,
+    kind: JobKind,
+    input: Input,
+    params: Task,
+    prefs: Preferences,
+    headers: &HeaderMap,
+) -> Result<Response, Problem> {
+    let id = state.jobs.submit(kind, input, params)?;
+    // Until the client has the job's id (a 202's Location, or the result), a client that goes
+    // away leaves a job nobody can fetch: cancel it rather than let it take a worker.
+    let abandoned = CancelOnDrop {
+        jobs: &state.jobs,
+        id: (!prefs.respond_async).then_some(id.as_str()),
+    };
+    if prefs.respond_async {
+        return match state.jobs.get(&id) {
+            Lookup::Found(s) => Ok(accepted(&s, true)),
+            Lookup::Expired => Err(gone(&id)),
+            Lookup::NotFound => Err(unknown(&id)),
+        };
+    }
+    let wait = prefs
+        .wait
+        .unwrap_or(state.config.default_wait())
+        .min(state.config.max_wait());
+    let snapshot = state.jobs.wait(&id, wait).await;
+    abandoned.disarm();
+    let snapshot = match snapshot {
+        Lookup::Found(s) => s,
+        Lookup::Expired => return Err(gone(&id)),
+        Lookup::NotFound => return Err(unknown(&id)),
+    };
+    if !snapshot.status.is_finished() {
+        return Ok(accepted(&snapshot, false));
+    }
+    Ok(result_response(&state, snapshot, headers).await)
+}
+
+/// Cancels the job of a waiting `POST` whose handler is dropped before it answers (hyper drops
+/// it when the client disconnects).
+struct CancelOnDrop<'a> {
+    jobs: &'a JobManager,
+    id: Option<&'a str>,
+}
+
+impl CancelOnDrop<'_> {
+    fn disarm(mut self) {
+        self.id = None;
+    }
+}
+
+impl Drop for CancelOnDrop<'_> {
+    fn drop(&mut self) {
+        if let Some(id) = self.id {
+            tracing::info!(
+                job = id,
+                "client went away before the result; cancelling its job"
+            );
+            self.jobs.cancel(id);
+        }
+    }
+}
