@@ -3,9 +3,9 @@
 use axum::extract::{Request, State};
 use axum::response::Response;
 
-use super::submit::run_job;
+use super::submit::{JobResponses, run_job};
 use crate::pipeline::Task;
-use crate::service::http::dto::{CurvatureMeshJson, CurvatureQuery, CurvatureResult, JobView};
+use crate::service::http::dto::{CurvatureMeshJson, CurvatureQuery, CurvatureResult};
 use crate::service::http::negotiate::{choose_representation, job_params};
 use crate::service::http::state::AppState;
 use crate::service::jobs::JobKind;
@@ -62,23 +62,17 @@ use crate::service::problem::{Problem, ProblemSchema};
         )
     ),
     responses(
+        JobResponses,
         (status = 200, description = "The result, as chosen by `Accept`", headers(("Content-Location" = String, description = "`/v1/jobs/{id}/result`, where the same result can be fetched again until it expires")), content(
             (CurvatureResult = "application/json"),
             ("application/x-npz"),
             ("model/gltf-binary"),
         )),
-        (status = 202, description = "Accepted: poll the job", body = JobView, headers(
-            ("Location" = String, description = "`/v1/jobs/{id}`"),
-            ("Retry-After" = u64, description = "Seconds until the next poll is useful"),
-            ("Preference-Applied" = String, description = "`respond-async` when it was asked for"),
-        )),
         (status = 400, description = "Malformed mesh (`invalid-mesh`, with `line`/`offset`/element) or bad parameter (`invalid-parameter`)", body = ProblemSchema, content_type = "application/problem+json"),
         (status = 406, description = "No acceptable representation (`not-acceptable`, with `supported`; a JSON complex in R^n or of tetrahedra asked for as `model/gltf-binary`)", body = ProblemSchema, content_type = "application/problem+json"),
-        (status = 408, description = "The body did not arrive within `body_read_timeout_s` (`request-timeout`, with `limit_s`)", body = ProblemSchema, content_type = "application/problem+json"),
         (status = 413, description = "Body, vertex or face count over the configured limit (`limit-exceeded`, with `limit`)", body = ProblemSchema, content_type = "application/problem+json"),
         (status = 415, description = "Unknown Content-Type or unrecognised bytes (`unsupported-media-type`, with `tried` or `supported`)", body = ProblemSchema, content_type = "application/problem+json"),
         (status = 422, description = "Well-formed but unusable mesh: `index-out-of-range`, `non-finite-coordinate`, `repeated-vertex`, `empty-mesh`, `unsupported-feature`, `unsupported-shape` (a JSON complex's dimension); for a JSON complex in R^n or of tetrahedra also `undefined-quantity` (a `quantities` entry R^n does not define, with `quantity`, `dimension`, `manifold_dimension`) and `unsupported-parameter` (`weld` as a distance, with `parameter`)", body = ProblemSchema, content_type = "application/problem+json"),
-        (status = 503, description = "Queue full (`queue-full`) or shutting down (`shutting-down`); see `Retry-After`", body = ProblemSchema, content_type = "application/problem+json", headers(("Retry-After" = u64, description = "Seconds"))),
     )
 )]
 pub async fn post_curvature(

@@ -3,9 +3,9 @@
 use axum::extract::{Request, State};
 use axum::response::Response;
 
-use super::submit::run_job;
+use super::submit::{JobResponses, run_job};
 use crate::pipeline::Task;
-use crate::service::http::dto::{FieldCurvatureQuery, FieldSmoothQuery, JobView};
+use crate::service::http::dto::{FieldCurvatureQuery, FieldSmoothQuery};
 use crate::service::http::negotiate::{field_curvature_params, field_smooth_params};
 use crate::service::http::state::AppState;
 use crate::service::jobs::JobKind;
@@ -33,19 +33,13 @@ use crate::service::problem::{Problem, ProblemSchema};
         content(("image/png"), ("application/x-npy"), ("application/json"), ("application/octet-stream"))
     ),
     responses(
+        JobResponses,
         (status = 200, description = "The per-vertex values", headers(("Content-Location" = String, description = "`/v1/jobs/{id}/result`")), content(("application/json"), ("application/x-npz"))),
-        (status = 202, description = "Accepted: poll the job", body = JobView, headers(
-            ("Location" = String, description = "`/v1/jobs/{id}`"),
-            ("Retry-After" = u64, description = "Seconds until the next poll is useful"),
-            ("Preference-Applied" = String, description = "`respond-async` when it was asked for"),
-        )),
         (status = 400, description = "Malformed upload (`invalid-field`: not a PNG, truncated, bad `.npy` header; `invalid-mesh` for JSON) or bad parameter (`invalid-parameter`, naming it)", body = ProblemSchema, content_type = "application/problem+json"),
         (status = 406, description = "No acceptable representation (`not-acceptable`)", body = ProblemSchema, content_type = "application/problem+json"),
-        (status = 408, description = "The body did not arrive within `body_read_timeout_s` (`request-timeout`, with `limit_s`)", body = ProblemSchema, content_type = "application/problem+json"),
         (status = 413, description = "Over a field limit (`limit-exceeded` with `limit_name` `max_field_samples` or `max_field_values`, its value `limit`, the field's `count`, `shape` and `channels`), the vertex or face limit (JSON) or the body limit (`limit-exceeded`, with `limit`)", body = ProblemSchema, content_type = "application/problem+json"),
         (status = 415, description = "Unknown Content-Type or unrecognised bytes (`unsupported-media-type`)", body = ProblemSchema, content_type = "application/problem+json"),
         (status = 422, description = "Unusable field: `non-finite-value` (with `index`, the flat C-order element), `unsupported-dtype` (with `dtype`), `unsupported-shape` (with `shape`), `unsupported-feature` (Fortran order), `index-out-of-range`, `repeated-vertex`, `non-finite-coordinate`, `empty-mesh`", body = ProblemSchema, content_type = "application/problem+json"),
-        (status = 503, description = "Queue full (`queue-full`) or shutting down (`shutting-down`); see `Retry-After`", body = ProblemSchema, content_type = "application/problem+json", headers(("Retry-After" = u64, description = "Seconds"))),
     )
 )]
 pub async fn post_field_curvature(
@@ -89,19 +83,13 @@ pub async fn post_field_curvature(
         content(("image/png"), ("application/x-npy"), ("application/json"), ("application/octet-stream"))
     ),
     responses(
+        JobResponses,
         (status = 200, description = "The smoothed field in the input's format", headers(("Content-Location" = String, description = "`/v1/jobs/{id}/result`")), content(("image/png"), ("application/x-npy"), ("application/json"))),
-        (status = 202, description = "Accepted: poll the job", body = JobView, headers(
-            ("Location" = String, description = "`/v1/jobs/{id}`"),
-            ("Retry-After" = u64, description = "Seconds until the next poll is useful"),
-            ("Preference-Applied" = String, description = "`respond-async` when it was asked for"),
-        )),
         (status = 400, description = "Malformed upload (`invalid-field`, `invalid-mesh`) or bad parameter (`invalid-parameter`, naming it)", body = ProblemSchema, content_type = "application/problem+json"),
         (status = 406, description = "No acceptable representation (`not-acceptable`)", body = ProblemSchema, content_type = "application/problem+json"),
-        (status = 408, description = "The body did not arrive within `body_read_timeout_s` (`request-timeout`, with `limit_s`)", body = ProblemSchema, content_type = "application/problem+json"),
         (status = 413, description = "Over a field limit (`limit-exceeded` with `limit_name` `max_field_samples` or `max_field_values`, its value `limit`, the field's `count`, `shape` and `channels`), the vertex or face limit (JSON) or the body limit (`limit-exceeded`, with `limit`)", body = ProblemSchema, content_type = "application/problem+json"),
         (status = 415, description = "Unknown Content-Type or unrecognised bytes (`unsupported-media-type`)", body = ProblemSchema, content_type = "application/problem+json"),
         (status = 422, description = "Unusable field (as for /v1/fields/curvature) or a linear solve that broke down (`solver-failed`, with `step`)", body = ProblemSchema, content_type = "application/problem+json"),
-        (status = 503, description = "Queue full (`queue-full`) or shutting down (`shutting-down`); see `Retry-After`", body = ProblemSchema, content_type = "application/problem+json", headers(("Retry-After" = u64, description = "Seconds"))),
     )
 )]
 pub async fn post_field_smooth(

@@ -3,9 +3,9 @@
 use axum::extract::{Request, State};
 use axum::response::Response;
 
-use super::submit::run_job;
+use super::submit::{JobResponses, run_job};
 use crate::pipeline::Task;
-use crate::service::http::dto::{CurvatureMeshJson, JobView, SmoothQuery};
+use crate::service::http::dto::{CurvatureMeshJson, SmoothQuery};
 use crate::service::http::negotiate::{choose_smooth_representation, smooth_params};
 use crate::service::http::state::AppState;
 use crate::service::jobs::JobKind;
@@ -51,21 +51,15 @@ use crate::service::problem::{Problem, ProblemSchema};
         )
     ),
     responses(
+        JobResponses,
         (status = 200, description = "The smoothed mesh, as chosen by `Accept`", headers(("Content-Location" = String, description = "`/v1/jobs/{id}/result`")), content(
             ("model/gltf-binary"), ("model/obj"), ("application/ply"), ("model/stl"), ("model/x-off"), ("application/json"),
         )),
-        (status = 202, description = "Accepted: poll the job", body = JobView, headers(
-            ("Location" = String, description = "`/v1/jobs/{id}`"),
-            ("Retry-After" = u64, description = "Seconds until the next poll is useful"),
-            ("Preference-Applied" = String, description = "`respond-async` when it was asked for"),
-        )),
         (status = 400, description = "Malformed mesh (`invalid-mesh`) or bad parameter (`invalid-parameter`, naming it)", body = ProblemSchema, content_type = "application/problem+json"),
         (status = 406, description = "No acceptable representation (`not-acceptable`; for a JSON complex in R^n or of tetrahedra anything but `application/json`, with `supported`)", body = ProblemSchema, content_type = "application/problem+json"),
-        (status = 408, description = "The body did not arrive within `body_read_timeout_s` (`request-timeout`, with `limit_s`)", body = ProblemSchema, content_type = "application/problem+json"),
         (status = 413, description = "Over a configured limit (`limit-exceeded`)", body = ProblemSchema, content_type = "application/problem+json"),
         (status = 415, description = "Unknown Content-Type or unrecognised bytes (`unsupported-media-type`)", body = ProblemSchema, content_type = "application/problem+json"),
         (status = 422, description = "Unusable mesh (`index-out-of-range`, `non-finite-coordinate`, `repeated-vertex`, `empty-mesh`, `degenerate-mesh`, `unsupported-shape`), a linear solve that broke down (`solver-failed`, with `step`), a result a format cannot hold (`unwritable-result`), or for a JSON complex in R^n or of tetrahedra a parameter it cannot honour (`unsupported-parameter`, with `parameter` and `dimension`; `method=anisotropic` also with `alternative`: `/v1/fields/smooth?method=anisotropic`)", body = ProblemSchema, content_type = "application/problem+json"),
-        (status = 503, description = "Queue full (`queue-full`) or shutting down (`shutting-down`); see `Retry-After`", body = ProblemSchema, content_type = "application/problem+json", headers(("Retry-After" = u64, description = "Seconds"))),
     )
 )]
 pub async fn post_smooth(

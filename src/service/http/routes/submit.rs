@@ -12,13 +12,47 @@ use super::answer::{accepted, gone, result_response, unknown};
 use super::upload::{read_field_body, read_upload, within_body_timeout};
 use crate::formats::MeshFormat;
 use crate::pipeline::{Input, Representation, Task};
+use crate::service::http::dto::JobView;
 use crate::service::http::negotiate::{
     FormatChoice, Preferences, choose_field_format, choose_field_representation, choose_format,
     choose_representation, choose_smooth_representation, preferences, query_parameters,
 };
 use crate::service::http::state::AppState;
 use crate::service::jobs::{JobKind, JobManager, Lookup, shutting_down};
-use crate::service::problem::Problem;
+use crate::service::problem::{PROBLEM_JSON, Problem, ProblemSchema};
+
+/// The answers every job route shares, for their `#[utoipa::path(responses(JobResponses, ...))]`
+/// (each route lists its own 200 and 4xx beside them): the 202 of [`run_job`], the 408 of a
+/// body too slow to arrive and the 503 of a full queue or a server shutting down.
+#[derive(utoipa::IntoResponses)]
+#[allow(dead_code)] // documents the answers; `accepted` and the problems write them
+pub enum JobResponses {
+    #[response(
+        status = 202,
+        description = "Accepted: poll the job",
+        headers(
+            ("Location" = String, description = "`/v1/jobs/{id}`"),
+            ("Retry-After" = u64, description = "Seconds until the next poll is useful"),
+            ("Preference-Applied" = String, description = "`respond-async` when it was asked for"),
+        )
+    )]
+    Accepted(JobView),
+    #[response(
+        status = 408,
+        description = "The body did not arrive within `body_read_timeout_s` (`request-timeout`, \
+                       with `limit_s`)",
+        content_type = PROBLEM_JSON
+    )]
+    BodyTimeout(ProblemSchema),
+    #[response(
+        status = 503,
+        description = "Queue full (`queue-full`) or shutting down (`shutting-down`); see \
+                       `Retry-After`",
+        content_type = PROBLEM_JSON,
+        headers(("Retry-After" = u64, description = "Seconds"))
+    )]
+    Unavailable(ProblemSchema),
+}
 
 /// The shared body of the job routes: parse the parameters (`params`) and the wanted
 /// representation (`represent`, which may depend on the upload's format), read the upload,
