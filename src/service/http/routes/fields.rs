@@ -6,7 +6,7 @@ use axum::response::Response;
 use super::submit::{JobResponses, run_job};
 use crate::pipeline::Task;
 use crate::service::http::dto::{FieldCurvatureQuery, FieldSmoothQuery};
-use crate::service::http::negotiate::{field_curvature_params, field_smooth_params};
+use crate::service::http::query::{field_curvature_params, field_smooth_params};
 use crate::service::http::state::AppState;
 use crate::service::jobs::JobKind;
 use crate::service::problem::{Problem, ProblemSchema};

@@ -12,11 +12,13 @@ use super::answer::{accepted, gone, result_response, unknown};
 use super::upload::{read_field_body, read_upload, within_body_timeout};
 use crate::formats::MeshFormat;
 use crate::pipeline::{Input, Representation, Task};
+use crate::service::http::content_type::{FormatChoice, choose_field_format, choose_format};
 use crate::service::http::dto::JobView;
 use crate::service::http::negotiate::{
-    FormatChoice, Preferences, choose_field_format, choose_field_representation, choose_format,
-    choose_representation, choose_smooth_representation, preferences, query_parameters,
+    Preferences, choose_field_representation, choose_representation, choose_smooth_representation,
+    preferences,
 };
+use crate::service::http::query::query_parameters;
 use crate::service::http::state::AppState;
 use crate::service::jobs::{JobKind, JobManager, Lookup, shutting_down};
 use crate::service::problem::{PROBLEM_JSON, Problem, ProblemSchema};

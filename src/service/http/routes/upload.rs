@@ -10,7 +10,7 @@ use axum::http::StatusCode;
 
 use crate::formats::{MeshFormat, sniff::sniff};
 use crate::pipeline::{Input, Resources};
-use crate::service::http::negotiate::{FormatChoice, unrecognised};
+use crate::service::http::content_type::{FormatChoice, unrecognised};
 use crate::service::http::state::AppState;
 use crate::service::problem::Problem;
 

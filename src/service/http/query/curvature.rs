@@ -1,0 +1,81 @@
+//! The query of `POST /v1/curvature`.
+
+use super::values::parse_option;
+use crate::engine::geometry::AreaKind;
+use crate::engine::mesh::WeldMode;
+use crate::formats::Quantity;
+use crate::pipeline::CurvatureJobParams;
+use crate::service::problem::Problem;
+
+/// Parses the curvature query parameters (everything but `format`).
+pub fn job_params(query: &[(String, String)]) -> Result<CurvatureJobParams, Problem> {
+    let mut params = CurvatureJobParams {
+        quantities: Quantity::DEFAULT.to_vec(),
+        quantities_given: false,
+        color_by: Quantity::MeanCurvature,
+        color_range: None,
+        weld: WeldMode::Exact,
+        area: AreaKind::Mixed,
+    };
+    for (key, value) in query {
+        match key.as_str() {
+            "format" => {}
+            "quantities" => {
+                params.quantities = Quantity::parse_list(value)
+                    .map_err(|e| Problem::invalid_parameter("quantities", e))?;
+                params.quantities_given = true;
+            }
+            "color_by" => {
+                let q = Quantity::from_name(value.trim())
+                    .filter(|q| q.components() == 1 && *q != Quantity::VertexStatus)
+                    .ok_or_else(|| {
+                        Problem::invalid_parameter(
+                            "color_by",
+                            format!(
+                                    "'{value}' is not a scalar quantity; valid: {}",
+                                    Quantity::ALL
+                                        .iter()
+                                        .filter(|q| q.components() == 1
+                                            && **q != Quantity::VertexStatus)
+                                        .map(|q| q.name())
+                                        .collect::<Vec<_>>()
+                                        .join(", ")
+                                ),
+                        )
+                    })?;
+                params.color_by = q;
+            }
+            "color_range" => {
+                let parsed = value.split_once(',').and_then(|(lo, hi)| {
+                    Some((
+                        lo.trim().parse::<f64>().ok()?,
+                        hi.trim().parse::<f64>().ok()?,
+                    ))
+                });
+                match parsed {
+                    Some((lo, hi)) if lo.is_finite() && hi.is_finite() => {
+                        params.color_range = Some((lo, hi))
+                    }
+                    _ => {
+                        return Err(Problem::invalid_parameter(
+                            "color_range",
+                            format!("expected two finite numbers 'lo,hi', got '{value}'"),
+                        ));
+                    }
+                }
+            }
+            "weld" => params.weld = parse_option(key, value)?,
+            "area" => params.area = parse_option(key, value)?,
+            other => {
+                return Err(Problem::invalid_parameter(
+                    other,
+                    format!(
+                        "unknown query parameter '{other}'; valid: format, quantities, color_by, \
+                         color_range, weld, area"
+                    ),
+                ));
+            }
+        }
+    }
+    Ok(params)
+}
