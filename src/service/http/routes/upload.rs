@@ -22,14 +22,9 @@ pub(super) async fn read_upload(
     limit: usize,
 ) -> Result<Input, Problem> {
     if choice == FormatChoice::Multipart {
-        let mut multipart = Multipart::from_request(request, &()).await.map_err(|e| {
-            Problem::new(
-                StatusCode::BAD_REQUEST,
-                "invalid-mesh",
-                "Invalid mesh",
-                e.body_text(),
-            )
-        })?;
+        let mut multipart = Multipart::from_request(request, &())
+            .await
+            .map_err(|e| invalid_mesh(e.body_text()))?;
         let mut document: Option<(MeshFormat, Bytes)> = None;
         let mut resources = Resources::new();
         let mut others: Vec<(Option<String>, Bytes)> = Vec::new();
@@ -79,10 +74,7 @@ pub(super) async fn read_upload(
                     _ => None,
                 });
                 found.ok_or_else(|| {
-                    Problem::new(
-                        StatusCode::BAD_REQUEST,
-                        "invalid-mesh",
-                        "Invalid mesh",
+                    invalid_mesh(
                         "a multipart upload needs a glTF part (a .gltf or .glb file name, or \
                          Content-Type model/gltf+json); its other parts are the files it names by uri",
                     )
@@ -95,18 +87,7 @@ pub(super) async fn read_upload(
             resources: Arc::new(resources),
         });
     }
-    let body = Bytes::from_request(request, &()).await.map_err(|e| {
-        if e.status() == StatusCode::PAYLOAD_TOO_LARGE {
-            Problem::payload_too_large(limit)
-        } else {
-            Problem::new(
-                StatusCode::BAD_REQUEST,
-                "invalid-mesh",
-                "Invalid mesh",
-                e.body_text(),
-            )
-        }
-    })?;
+    let body = read_bytes(request, limit, invalid_mesh).await?;
     let format = match choice {
         FormatChoice::Known(f) => {
             // A glTF JSON document sent as application/json is still glTF.
@@ -126,16 +107,40 @@ pub(super) async fn read_upload(
 }
 
 fn multipart_error(status: StatusCode, text: String, limit: usize) -> Problem {
+    too_large_or(
+        status,
+        limit,
+        invalid_mesh(format!("malformed multipart body: {text}")),
+    )
+}
+
+/// The body's bytes, up to `limit`; a body that cannot be read is `invalid`'s 400.
+async fn read_bytes(
+    request: Request,
+    limit: usize,
+    invalid: fn(String) -> Problem,
+) -> Result<Bytes, Problem> {
+    Bytes::from_request(request, &())
+        .await
+        .map_err(|e| too_large_or(e.status(), limit, invalid(e.body_text())))
+}
+
+/// The 413 of a body over `limit` when `status` says so, else `otherwise`.
+fn too_large_or(status: StatusCode, limit: usize, otherwise: Problem) -> Problem {
     if status == StatusCode::PAYLOAD_TOO_LARGE {
         Problem::payload_too_large(limit)
     } else {
-        Problem::new(
-            StatusCode::BAD_REQUEST,
-            "invalid-mesh",
-            "Invalid mesh",
-            format!("malformed multipart body: {text}"),
-        )
+        otherwise
     }
+}
+
+fn invalid_mesh(detail: impl Into<String>) -> Problem {
+    Problem::new(
+        StatusCode::BAD_REQUEST,
+        "invalid-mesh",
+        "Invalid mesh",
+        detail,
+    )
 }
 
 /// Bounds the time a client may take to send its body (slow uploads hold a connection and a
@@ -152,16 +157,13 @@ pub(super) async fn within_body_timeout<T>(
 
 /// Reads a field upload's bytes.
 pub(super) async fn read_field_body(request: Request, limit: usize) -> Result<Bytes, Problem> {
-    Bytes::from_request(request, &()).await.map_err(|e| {
-        if e.status() == StatusCode::PAYLOAD_TOO_LARGE {
-            Problem::payload_too_large(limit)
-        } else {
-            Problem::new(
-                StatusCode::BAD_REQUEST,
-                "invalid-field",
-                "Invalid field",
-                e.body_text(),
-            )
-        }
+    read_bytes(request, limit, |detail| {
+        Problem::new(
+            StatusCode::BAD_REQUEST,
+            "invalid-field",
+            "Invalid field",
+            detail,
+        )
     })
+    .await
 }
