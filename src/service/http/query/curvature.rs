@@ -1,11 +1,19 @@
 //! The query of `POST /v1/curvature`.
 
-use super::values::parse_option;
+use super::values::{parse_option, unknown_parameter};
 use crate::engine::geometry::AreaKind;
 use crate::engine::mesh::WeldMode;
 use crate::formats::Quantity;
 use crate::pipeline::CurvatureJobParams;
 use crate::service::problem::Problem;
+
+/// The parameters of the route, for the 400 of an unknown one.
+const KEYS: &str = "format, quantities, color_by, color_range, weld, area";
+
+/// Whether `?color_by=` may name `q`: a scalar quantity, not the status.
+fn colourable(q: Quantity) -> bool {
+    q.components() == 1 && q != Quantity::VertexStatus
+}
 
 /// Parses the curvature query parameters (everything but `format`).
 pub fn job_params(query: &[(String, String)]) -> Result<CurvatureJobParams, Problem> {
@@ -27,20 +35,19 @@ pub fn job_params(query: &[(String, String)]) -> Result<CurvatureJobParams, Prob
             }
             "color_by" => {
                 let q = Quantity::from_name(value.trim())
-                    .filter(|q| q.components() == 1 && *q != Quantity::VertexStatus)
+                    .filter(|&q| colourable(q))
                     .ok_or_else(|| {
+                        let valid: Vec<&str> = Quantity::ALL
+                            .iter()
+                            .filter(|&&q| colourable(q))
+                            .map(|q| q.name())
+                            .collect();
                         Problem::invalid_parameter(
                             "color_by",
                             format!(
-                                    "'{value}' is not a scalar quantity; valid: {}",
-                                    Quantity::ALL
-                                        .iter()
-                                        .filter(|q| q.components() == 1
-                                            && **q != Quantity::VertexStatus)
-                                        .map(|q| q.name())
-                                        .collect::<Vec<_>>()
-                                        .join(", ")
-                                ),
+                                "'{value}' is not a scalar quantity; valid: {}",
+                                valid.join(", ")
+                            ),
                         )
                     })?;
                 params.color_by = q;
@@ -66,15 +73,7 @@ pub fn job_params(query: &[(String, String)]) -> Result<CurvatureJobParams, Prob
             }
             "weld" => params.weld = parse_option(key, value)?,
             "area" => params.area = parse_option(key, value)?,
-            other => {
-                return Err(Problem::invalid_parameter(
-                    other,
-                    format!(
-                        "unknown query parameter '{other}'; valid: format, quantities, color_by, \
-                         color_range, weld, area"
-                    ),
-                ));
-            }
+            other => return Err(unknown_parameter(other, KEYS)),
         }
     }
     Ok(params)

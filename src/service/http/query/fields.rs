@@ -1,6 +1,6 @@
 //! The queries of `POST /v1/fields/curvature` and `POST /v1/fields/smooth`.
 
-use super::values::{parse_bool, parse_f64, parse_option, parse_steps};
+use super::values::{parse_bool, parse_f64, parse_option, parse_steps, unknown_parameter};
 use crate::engine::nd::{EdgeThreshold, FlowMethod, FlowParams, OperatorUpdate, ValueScale};
 use crate::pipeline::field::{FieldCurvatureJobParams, FieldInputParams, FieldSmoothJobParams};
 use crate::service::problem::Problem;
@@ -34,7 +34,11 @@ fn field_input_param(
     Ok(true)
 }
 
-const FIELD_INPUT_KEYS: &str = "format, layout, spacing, value_scale, value_range";
+/// The parameters of both routes ([`field_input_param`]), then of smoothing alone, for the 400
+/// of an unknown one.
+const INPUT_KEYS: &str = "format, layout, spacing, value_scale, value_range";
+const SMOOTH_KEYS: &str = "method, steps, time_step, edge_threshold, edge_threshold_absolute, \
+                           edge_stopping, edge_indicator, rebuild_operator";
 
 /// The options of `POST /v1/fields/curvature`.
 pub fn field_curvature_params(
@@ -48,10 +52,7 @@ pub fn field_curvature_params(
         match key.as_str() {
             "area" => params.ring.area = parse_option(key, value)?,
             other => {
-                return Err(Problem::invalid_parameter(
-                    other,
-                    format!("unknown query parameter '{other}'; valid: {FIELD_INPUT_KEYS}, area"),
-                ));
+                return Err(unknown_parameter(other, &format!("{INPUT_KEYS}, area")));
             }
         }
     }
@@ -98,13 +99,9 @@ pub fn field_smooth_params(query: &[(String, String)]) -> Result<FieldSmoothJobP
                 }
             }
             other => {
-                return Err(Problem::invalid_parameter(
+                return Err(unknown_parameter(
                     other,
-                    format!(
-                        "unknown query parameter '{other}'; valid: {FIELD_INPUT_KEYS}, method, \
-                         steps, time_step, edge_threshold, edge_threshold_absolute, \
-                         edge_stopping, edge_indicator, rebuild_operator"
-                    ),
+                    &format!("{INPUT_KEYS}, {SMOOTH_KEYS}"),
                 ));
             }
         }

@@ -1,8 +1,13 @@
 //! The query of `POST /v1/smooth`.
 
-use super::values::{parse_bool, parse_f64, parse_option, parse_steps};
+use super::values::{parse_bool, parse_f64, parse_option, parse_steps, unknown_parameter};
 use crate::pipeline::smooth::SmoothJobParams;
 use crate::service::problem::Problem;
+
+/// The parameters of the route, for the 400 of an unknown one.
+const KEYS: &str = "format, method, steps, time_step, threshold, min_weight, mollify, \
+                    mollifier, rebuild_operator, preserve_volume, fix_boundary, \
+                    straighten_features, solver, weld";
 
 /// The options of a smoothing request (`/v1/smooth`): typed by the options' own `FromStr`,
 /// defaults from [`SmoothJobParams::default`], ranges checked by [`SmoothJobParams::validate`].
@@ -25,16 +30,7 @@ pub fn smooth_params(query: &[(String, String)]) -> Result<SmoothJobParams, Prob
             "straighten_features" => p.straighten_features = parse_bool(key, value)?,
             "solver" => p.solver = parse_option(key, value)?,
             "weld" => params.weld = parse_option(key, value)?,
-            other => {
-                return Err(Problem::invalid_parameter(
-                    other,
-                    format!(
-                        "unknown query parameter '{other}'; valid: format, method, steps, \
-                         time_step, threshold, min_weight, mollify, mollifier, rebuild_operator, \
-                         preserve_volume, fix_boundary, straighten_features, solver, weld"
-                    ),
-                ));
-            }
+            other => return Err(unknown_parameter(other, KEYS)),
         }
     }
     params.validate()?;

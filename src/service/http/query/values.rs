@@ -45,6 +45,14 @@ pub(super) fn parse_bool(key: &str, value: &str) -> Result<bool, Problem> {
     }
 }
 
+/// The 400 of a parameter the route does not know, listing the ones it does (`valid`).
+pub(super) fn unknown_parameter(key: &str, valid: &str) -> Problem {
+    Problem::invalid_parameter(
+        key,
+        format!("unknown query parameter '{key}'; valid: {valid}"),
+    )
+}
+
 /// An option by its type's own names (`FromStr`), a 400 naming `key` otherwise.
 pub(super) fn parse_option<T: FromStr<Err = String>>(key: &str, value: &str) -> Result<T, Problem> {
     value
