@@ -470,17 +470,7 @@ impl JobManager {
     /// to finish; those still running then are cancelled (they stop at their next check).
     pub async fn drain(&self, grace: Duration) {
         self.inner.draining.store(true, Ordering::SeqCst);
-        let queued: Vec<String> = self
-            .lock()
-            .iter()
-            .filter_map(|(id, e)| match e {
-                Entry::Live(j) if j.status == JobStatus::Queued => Some(id.clone()),
-                _ => None,
-            })
-            .collect();
-        for id in queued {
-            self.cancel(&id);
-        }
+        self.cancel_all(JobStatus::Queued);
         let deadline = tokio::time::Instant::now() + grace;
         loop {
             let notified = self.inner.finished.notified();
@@ -493,15 +483,20 @@ impl JobManager {
                 break;
             }
         }
-        let running: Vec<String> = self
+        self.cancel_all(JobStatus::Running);
+    }
+
+    /// Cancels every live job in `status`.
+    fn cancel_all(&self, status: JobStatus) {
+        let ids: Vec<String> = self
             .lock()
             .iter()
             .filter_map(|(id, e)| match e {
-                Entry::Live(j) if j.status == JobStatus::Running => Some(id.clone()),
+                Entry::Live(j) if j.status == status => Some(id.clone()),
                 _ => None,
             })
             .collect();
-        for id in running {
+        for id in ids {
             self.cancel(&id);
         }
     }
