@@ -12,7 +12,7 @@ use crate::service::http::negotiate::{
     choose_smooth_representation,
 };
 use crate::service::http::state::AppState;
-use crate::service::jobs::{JobSnapshot, JobStatus, SHUTDOWN_RETRY_AFTER_S};
+use crate::service::jobs::{JobSnapshot, JobStatus, Lookup, SHUTDOWN_RETRY_AFTER_S};
 use crate::service::problem::Problem;
 
 pub(super) fn job_location(id: &str) -> String {
@@ -23,7 +23,16 @@ fn header_value(s: &str) -> HeaderValue {
     HeaderValue::from_str(s).unwrap_or_else(|_| HeaderValue::from_static("invalid"))
 }
 
-pub(super) fn gone(id: &str) -> Problem {
+/// A job by id, or the problem of one that expired (410) or never was (404).
+pub(super) fn found<T>(lookup: Lookup<T>, id: &str) -> Result<T, Problem> {
+    match lookup {
+        Lookup::Found(t) => Ok(t),
+        Lookup::Expired => Err(gone(id)),
+        Lookup::NotFound => Err(unknown(id)),
+    }
+}
+
+fn gone(id: &str) -> Problem {
     Problem::new(
         StatusCode::GONE,
         "job-expired",
@@ -32,7 +41,7 @@ pub(super) fn gone(id: &str) -> Problem {
     )
 }
 
-pub(super) fn unknown(id: &str) -> Problem {
+fn unknown(id: &str) -> Problem {
     Problem::not_found(format!("there is no job {id}"))
 }
 

@@ -3,7 +3,7 @@
 use axum::extract::{Request, State};
 use axum::response::Response;
 
-use super::submit::{JobResponses, run_job};
+use super::submit::{JobResponses, run_mesh_job};
 use crate::pipeline::Task;
 use crate::service::http::dto::{CurvatureMeshJson, CurvatureQuery, CurvatureResult};
 use crate::service::http::negotiate::choose_representation;
@@ -80,7 +80,7 @@ pub async fn post_curvature(
     State(state): State<AppState>,
     request: Request,
 ) -> Result<Response, Problem> {
-    run_job(
+    run_mesh_job(
         state,
         request,
         JobKind::Curvature,

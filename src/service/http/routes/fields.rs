@@ -3,13 +3,34 @@
 use axum::extract::{Request, State};
 use axum::response::Response;
 
-use super::submit::{JobResponses, run_job};
+use super::submit::{JobResponses, run_field_job};
 use crate::pipeline::Task;
 use crate::service::http::dto::{FieldCurvatureQuery, FieldSmoothQuery};
 use crate::service::http::query::{field_curvature_params, field_smooth_params};
 use crate::service::http::state::AppState;
 use crate::service::jobs::JobKind;
-use crate::service::problem::{Problem, ProblemSchema};
+use crate::service::problem::{PROBLEM_JSON, Problem, ProblemSchema};
+
+/// The answers both field routes share beside [`JobResponses`].
+#[derive(utoipa::IntoResponses)]
+#[allow(dead_code)] // documents the answers; the pipeline's rejections write them
+pub enum FieldResponses {
+    #[response(
+        status = 406,
+        description = "No acceptable representation (`not-acceptable`)",
+        content_type = PROBLEM_JSON
+    )]
+    NotAcceptable(ProblemSchema),
+    #[response(
+        status = 413,
+        description = "Over a field limit (`limit-exceeded` with `limit_name` \
+                       `max_field_samples` or `max_field_values`, its value `limit`, the field's \
+                       `count`, `shape` and `channels`), the vertex or face limit (JSON) or the \
+                       body limit (`limit-exceeded`, with `limit`)",
+        content_type = PROBLEM_JSON
+    )]
+    TooLarge(ProblemSchema),
+}
 
 /// Curvature of a field (Meyer et al. 2002, section 7.1-7.2): a PNG image or `.npy` array as
 /// a grid complex (an image is a triangulated surface in R^(2+C), a volume a tetrahedralised
@@ -34,10 +55,9 @@ use crate::service::problem::{Problem, ProblemSchema};
     ),
     responses(
         JobResponses,
+        FieldResponses,
         (status = 200, description = "The per-vertex values", headers(("Content-Location" = String, description = "`/v1/jobs/{id}/result`")), content(("application/json"), ("application/x-npz"))),
         (status = 400, description = "Malformed upload (`invalid-field`: not a PNG, truncated, bad `.npy` header; `invalid-mesh` for JSON) or bad parameter (`invalid-parameter`, naming it)", body = ProblemSchema, content_type = "application/problem+json"),
-        (status = 406, description = "No acceptable representation (`not-acceptable`)", body = ProblemSchema, content_type = "application/problem+json"),
-        (status = 413, description = "Over a field limit (`limit-exceeded` with `limit_name` `max_field_samples` or `max_field_values`, its value `limit`, the field's `count`, `shape` and `channels`), the vertex or face limit (JSON) or the body limit (`limit-exceeded`, with `limit`)", body = ProblemSchema, content_type = "application/problem+json"),
         (status = 415, description = "Unknown Content-Type or unrecognised bytes (`unsupported-media-type`)", body = ProblemSchema, content_type = "application/problem+json"),
         (status = 422, description = "Unusable field: `non-finite-value` (with `index`, the flat C-order element), `unsupported-dtype` (with `dtype`), `unsupported-shape` (with `shape`), `unsupported-feature` (Fortran order), `index-out-of-range`, `repeated-vertex`, `non-finite-coordinate`, `empty-mesh`", body = ProblemSchema, content_type = "application/problem+json"),
     )
@@ -46,17 +66,9 @@ pub async fn post_field_curvature(
     State(state): State<AppState>,
     request: Request,
 ) -> Result<Response, Problem> {
-    run_job(
-        state,
-        request,
-        JobKind::FieldCurvature,
-        |query| field_curvature_params(query).map(Task::FieldCurvature),
-        |_, _| {
-            Err(Problem::internal(
-                "field jobs choose their representation themselves",
-            ))
-        },
-    )
+    run_field_job(state, request, JobKind::FieldCurvature, |query| {
+        field_curvature_params(query).map(Task::FieldCurvature)
+    })
     .await
 }
 
@@ -84,10 +96,9 @@ pub async fn post_field_curvature(
     ),
     responses(
         JobResponses,
+        FieldResponses,
         (status = 200, description = "The smoothed field in the input's format", headers(("Content-Location" = String, description = "`/v1/jobs/{id}/result`")), content(("image/png"), ("application/x-npy"), ("application/json"))),
         (status = 400, description = "Malformed upload (`invalid-field`, `invalid-mesh`) or bad parameter (`invalid-parameter`, naming it)", body = ProblemSchema, content_type = "application/problem+json"),
-        (status = 406, description = "No acceptable representation (`not-acceptable`)", body = ProblemSchema, content_type = "application/problem+json"),
-        (status = 413, description = "Over a field limit (`limit-exceeded` with `limit_name` `max_field_samples` or `max_field_values`, its value `limit`, the field's `count`, `shape` and `channels`), the vertex or face limit (JSON) or the body limit (`limit-exceeded`, with `limit`)", body = ProblemSchema, content_type = "application/problem+json"),
         (status = 415, description = "Unknown Content-Type or unrecognised bytes (`unsupported-media-type`)", body = ProblemSchema, content_type = "application/problem+json"),
         (status = 422, description = "Unusable field (as for /v1/fields/curvature) or a linear solve that broke down (`solver-failed`, with `step`)", body = ProblemSchema, content_type = "application/problem+json"),
     )
@@ -96,16 +107,8 @@ pub async fn post_field_smooth(
     State(state): State<AppState>,
     request: Request,
 ) -> Result<Response, Problem> {
-    run_job(
-        state,
-        request,
-        JobKind::FieldSmooth,
-        |query| field_smooth_params(query).map(Task::FieldSmooth),
-        |_, _| {
-            Err(Problem::internal(
-                "field jobs choose their representation themselves",
-            ))
-        },
-    )
+    run_field_job(state, request, JobKind::FieldSmooth, |query| {
+        field_smooth_params(query).map(Task::FieldSmooth)
+    })
     .await
 }

@@ -8,23 +8,20 @@ use axum::extract::Request;
 use axum::http::HeaderMap;
 use axum::response::Response;
 
-use super::answer::{accepted, gone, result_response, unknown};
+use super::answer::{accepted, found, result_response};
 use super::upload::{read_field_body, read_upload, within_body_timeout};
 use crate::formats::MeshFormat;
 use crate::pipeline::{Input, Representation, Task};
 use crate::service::http::content_type::{FormatChoice, choose_field_format, choose_format};
 use crate::service::http::dto::JobView;
-use crate::service::http::negotiate::{
-    Preferences, choose_field_representation, choose_representation, choose_smooth_representation,
-    preferences,
-};
+use crate::service::http::negotiate::{Preferences, choose_field_representation, preferences};
 use crate::service::http::query::query_parameters;
 use crate::service::http::state::AppState;
-use crate::service::jobs::{JobKind, JobManager, Lookup, shutting_down};
+use crate::service::jobs::{JobKind, JobManager, shutting_down};
 use crate::service::problem::{PROBLEM_JSON, Problem, ProblemSchema};
 
 /// The answers every job route shares, for their `#[utoipa::path(responses(JobResponses, ...))]`
-/// (each route lists its own 200 and 4xx beside them): the 202 of [`run_job`], the 408 of a
+/// (each route lists its own 200 and 4xx beside them): the 202 of [`run_mesh_job`] and [`run_field_job`], the 408 of a
 /// body too slow to arrive and the 503 of a full queue or a server shutting down.
 #[derive(utoipa::IntoResponses)]
 #[allow(dead_code)] // documents the answers; `accepted` and the problems write them
@@ -56,48 +53,18 @@ pub enum JobResponses {
     Unavailable(ProblemSchema),
 }
 
-/// The shared body of the job routes: parse the parameters (`params`) and the wanted
-/// representation (`represent`, which may depend on the upload's format), read the upload,
-/// queue the job, then wait for it or answer 202.
-pub(super) async fn run_job(
+/// The flow of the mesh routes (`/v1/curvature`, `/v1/smooth`): parse the parameters
+/// (`params`), negotiate the representation (`represent`, which may depend on the upload's
+/// format: before the body is read when the format is declared, again once it is known), read
+/// the upload, queue the job, then wait for it or answer 202.
+pub(super) async fn run_mesh_job(
     state: AppState,
     request: Request,
     kind: JobKind,
     params: impl FnOnce(&[(String, String)]) -> Result<Task, Problem>,
-    represent: impl FnOnce(&HeaderMap, MeshFormat) -> Result<Representation, Problem>,
+    represent: impl Fn(&HeaderMap, MeshFormat) -> Result<Representation, Problem>,
 ) -> Result<Response, Problem> {
-    if state.jobs.is_draining() {
-        return Err(shutting_down());
-    }
-    let query = query_parameters(request.uri())?;
-    let headers: HeaderMap = request.headers().clone();
-    let mut params = params(&query)?;
-    let field_smooth = match &params {
-        Task::FieldSmooth(_) => Some(true),
-        Task::FieldCurvature(_) => Some(false),
-        _ => None,
-    };
-    if let Some(smooth) = field_smooth {
-        let prefs = preferences(&headers);
-        let body = within_body_timeout(
-            &state,
-            read_field_body(request, state.config.body_limit_bytes),
-        )
-        .await?;
-        let format = choose_field_format(&query, &headers, &body)?;
-        match &mut params {
-            Task::FieldSmooth(p) => p.input.format = format,
-            Task::FieldCurvature(p) => p.input.format = format,
-            _ => {}
-        }
-        choose_field_representation(&headers, smooth, format)?;
-        let input = Input {
-            body,
-            format: MeshFormat::Json,
-            resources: Arc::new(HashMap::new()),
-        };
-        return submit_and_answer(state, kind, input, params, prefs, &headers).await;
-    }
+    let (query, headers, mut params) = parse_request(&state, &request, params)?;
     let query_format = query
         .iter()
         .find(|(k, _)| k == "format")
@@ -106,7 +73,7 @@ pub(super) async fn run_job(
     // A declared format already decides the representations on offer: refuse an
     // unacceptable Accept before reading the body.
     if let FormatChoice::Known(f) = choice {
-        represent_check(&headers, f, &params)?;
+        represent(&headers, f)?;
     }
     let prefs = preferences(&headers);
     let input = within_body_timeout(
@@ -123,12 +90,57 @@ pub(super) async fn run_job(
     submit_and_answer(state, kind, input, params, prefs, &headers).await
 }
 
-fn represent_check(headers: &HeaderMap, format: MeshFormat, params: &Task) -> Result<(), Problem> {
-    match params {
-        Task::Curvature(_) => choose_representation(headers).map(|_| ()),
-        Task::Smooth(_) => choose_smooth_representation(headers, format).map(|_| ()),
-        Task::FieldCurvature(_) | Task::FieldSmooth(_) => Ok(()),
+/// The flow of the field routes (`/v1/fields/curvature`, `/v1/fields/smooth`): parse the
+/// parameters, read the field, decide its format from the query, `Content-Type` or bytes,
+/// check `Accept` against what that format offers, queue the job, then wait or answer 202.
+pub(super) async fn run_field_job(
+    state: AppState,
+    request: Request,
+    kind: JobKind,
+    params: impl FnOnce(&[(String, String)]) -> Result<Task, Problem>,
+) -> Result<Response, Problem> {
+    let (query, headers, mut params) = parse_request(&state, &request, params)?;
+    let prefs = preferences(&headers);
+    let body = within_body_timeout(
+        &state,
+        read_field_body(request, state.config.body_limit_bytes),
+    )
+    .await?;
+    let format = choose_field_format(&query, &headers, &body)?;
+    let smooth = match &mut params {
+        Task::FieldSmooth(p) => {
+            p.input.format = format;
+            true
+        }
+        Task::FieldCurvature(p) => {
+            p.input.format = format;
+            false
+        }
+        _ => return Err(Problem::internal("a field route made a mesh job")),
+    };
+    choose_field_representation(&headers, smooth, format)?;
+    let input = Input {
+        body,
+        format: MeshFormat::Json,
+        resources: Arc::new(HashMap::new()),
+    };
+    submit_and_answer(state, kind, input, params, prefs, &headers).await
+}
+
+/// What every job route does first: refuse work while draining, then read the query (each
+/// parameter once), the headers and the route's parameters.
+fn parse_request(
+    state: &AppState,
+    request: &Request,
+    params: impl FnOnce(&[(String, String)]) -> Result<Task, Problem>,
+) -> Result<(Vec<(String, String)>, HeaderMap, Task), Problem> {
+    if state.jobs.is_draining() {
+        return Err(shutting_down());
     }
+    let query = query_parameters(request.uri())?;
+    let headers = request.headers().clone();
+    let params = params(&query)?;
+    Ok((query, headers, params))
 }
 
 /// Queues the job, then waits for it or answers 202.
@@ -148,11 +160,7 @@ async fn submit_and_answer(
         id: (!prefs.respond_async).then_some(id.as_str()),
     };
     if prefs.respond_async {
-        return match state.jobs.get(&id) {
-            Lookup::Found(s) => Ok(accepted(&s, true)),
-            Lookup::Expired => Err(gone(&id)),
-            Lookup::NotFound => Err(unknown(&id)),
-        };
+        return Ok(accepted(&found(state.jobs.get(&id), &id)?, true));
     }
     let wait = prefs
         .wait
@@ -160,11 +168,7 @@ async fn submit_and_answer(
         .min(state.config.max_wait());
     let snapshot = state.jobs.wait(&id, wait).await;
     abandoned.disarm();
-    let snapshot = match snapshot {
-        Lookup::Found(s) => s,
-        Lookup::Expired => return Err(gone(&id)),
-        Lookup::NotFound => return Err(unknown(&id)),
-    };
+    let snapshot = found(snapshot, &id)?;
     if !snapshot.status.is_finished() {
         return Ok(accepted(&snapshot, false));
     }
