@@ -294,7 +294,7 @@ pub struct SmoothQuery {
 #[derive(Debug, Deserialize, utoipa::IntoParams)]
 #[into_params(parameter_in = Query)]
 #[allow(dead_code)] // documents the query; the handler parses it itself to name bad values
-pub struct FieldCurvatureQuery {
+pub struct FieldInputQuery {
     /// Input format when the Content-Type does not say: `png`, `npy` or `json`.
     pub format: Option<String>,
     /// How a 3-D `.npy` is read: `auto` ((H, W, C) when the last axis has at most 4 entries,
@@ -311,34 +311,26 @@ pub struct FieldCurvatureQuery {
     /// With `value_scale=auto`: how many grid spacings the value range spans.
     #[param(default = 16.0, exclusive_minimum = 0)]
     pub value_range: Option<f64>,
+}
+
+/// Query parameters of `POST /v1/fields/curvature` beside [`FieldInputQuery`].
+#[derive(Debug, Deserialize, utoipa::IntoParams)]
+#[into_params(parameter_in = Query)]
+#[allow(dead_code)] // documents the query; the handler parses it itself to name bad values
+pub struct FieldCurvatureQuery {
     /// Vertex areas of triangle complexes (tetrahedra always take barycentric volumes).
     #[param(value_type = Option<AreaName>, inline)]
     pub area: Option<String>,
 }
 
-/// Query parameters of `POST /v1/fields/smooth`: the input parameters of
-/// `/v1/fields/curvature` (except `area`) and the flow's. Times are dimensionless:
-/// `dt = time_step * h^2` with `h` the grid spacing (JSON complexes: `(measure / #V)^(1/d)`);
-/// one step of `time_step = t` blurs a flat region like a heat kernel of about `sqrt(2 t)`
-/// spacings.
+/// Query parameters of `POST /v1/fields/smooth` beside [`FieldInputQuery`]: the flow's. Times
+/// are dimensionless: `dt = time_step * h^2` with `h` the grid spacing (JSON complexes:
+/// `(measure / #V)^(1/d)`); one step of `time_step = t` blurs a flat region like a heat kernel
+/// of about `sqrt(2 t)` spacings.
 #[derive(Debug, Deserialize, utoipa::IntoParams)]
 #[into_params(parameter_in = Query)]
 #[allow(dead_code)] // documents the query; the handler parses it itself to name bad values
 pub struct FieldSmoothQuery {
-    /// Input format when the Content-Type does not say: `png`, `npy` or `json`.
-    pub format: Option<String>,
-    /// As for /v1/fields/curvature.
-    #[param(default = "auto")]
-    pub layout: Option<String>,
-    /// As for /v1/fields/curvature.
-    #[param(default = 1.0, exclusive_minimum = 0)]
-    pub spacing: Option<f64>,
-    /// As for /v1/fields/curvature.
-    #[param(default = "auto")]
-    pub value_scale: Option<String>,
-    /// As for /v1/fields/curvature.
-    #[param(default = 16.0, exclusive_minimum = 0)]
-    pub value_range: Option<f64>,
     /// `isotropic`: Beltrami (mean curvature) flow, implicit. `anisotropic`: the same with
     /// per-cell edge stopping, so that discontinuities do not diffuse.
     #[param(default = "isotropic")]

@@ -72,7 +72,6 @@ use crate::service::problem::{Problem, ProblemSchema};
         (status = 400, description = "Malformed mesh (`invalid-mesh`, with `line`/`offset`/element) or bad parameter (`invalid-parameter`)", body = ProblemSchema, content_type = "application/problem+json"),
         (status = 406, description = "No acceptable representation (`not-acceptable`, with `supported`; a JSON complex in R^n or of tetrahedra asked for as `model/gltf-binary`)", body = ProblemSchema, content_type = "application/problem+json"),
         (status = 413, description = "Body, vertex or face count over the configured limit (`limit-exceeded`, with `limit`)", body = ProblemSchema, content_type = "application/problem+json"),
-        (status = 415, description = "Unknown Content-Type or unrecognised bytes (`unsupported-media-type`, with `tried` or `supported`)", body = ProblemSchema, content_type = "application/problem+json"),
         (status = 422, description = "Well-formed but unusable mesh: `index-out-of-range`, `non-finite-coordinate`, `repeated-vertex`, `empty-mesh`, `unsupported-feature`, `unsupported-shape` (a JSON complex's dimension); for a JSON complex in R^n or of tetrahedra also `undefined-quantity` (a `quantities` entry R^n does not define, with `quantity`, `dimension`, `manifold_dimension`) and `unsupported-parameter` (`weld` as a distance, with `parameter`)", body = ProblemSchema, content_type = "application/problem+json"),
     )
 )]

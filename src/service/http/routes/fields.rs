@@ -5,7 +5,7 @@ use axum::response::Response;
 
 use super::submit::{JobResponses, run_field_job};
 use crate::pipeline::Task;
-use crate::service::http::dto::{FieldCurvatureQuery, FieldSmoothQuery};
+use crate::service::http::dto::{FieldCurvatureQuery, FieldInputQuery, FieldSmoothQuery};
 use crate::service::http::query::{field_curvature_params, field_smooth_params};
 use crate::service::http::state::AppState;
 use crate::service::jobs::JobKind;
@@ -45,6 +45,7 @@ pub enum FieldResponses {
     path = "/v1/fields/curvature",
     tag = "fields",
     params(
+        FieldInputQuery,
         FieldCurvatureQuery,
         ("Prefer" = Option<String>, Header, description = "RFC 7240: `respond-async` and/or `wait=N` (seconds), as for /v1/curvature", example = "wait=10"),
         ("Accept" = Option<String>, Header, description = "`application/json` (default), or `application/x-npz`: one float64 array per quantity in the grid's shape, (V,) for a JSON complex (`mean_curvature_normal` with a last axis of n), NaN where undefined, and `vertex_flags` (uint16 status bits). Wildcards and q-values are honoured: `*/*` and `application/*` give JSON"),
@@ -58,7 +59,6 @@ pub enum FieldResponses {
         FieldResponses,
         (status = 200, description = "The per-vertex values", headers(("Content-Location" = String, description = "`/v1/jobs/{id}/result`")), content(("application/json"), ("application/x-npz"))),
         (status = 400, description = "Malformed upload (`invalid-field`: not a PNG, truncated, bad `.npy` header; `invalid-mesh` for JSON) or bad parameter (`invalid-parameter`, naming it)", body = ProblemSchema, content_type = "application/problem+json"),
-        (status = 415, description = "Unknown Content-Type or unrecognised bytes (`unsupported-media-type`)", body = ProblemSchema, content_type = "application/problem+json"),
         (status = 422, description = "Unusable field: `non-finite-value` (with `index`, the flat C-order element), `unsupported-dtype` (with `dtype`), `unsupported-shape` (with `shape`), `unsupported-feature` (Fortran order), `index-out-of-range`, `repeated-vertex`, `non-finite-coordinate`, `empty-mesh`", body = ProblemSchema, content_type = "application/problem+json"),
     )
 )]
@@ -86,6 +86,7 @@ pub async fn post_field_curvature(
     path = "/v1/fields/smooth",
     tag = "fields",
     params(
+        FieldInputQuery,
         FieldSmoothQuery,
         ("Prefer" = Option<String>, Header, description = "RFC 7240: `respond-async` and/or `wait=N` (seconds), as for /v1/curvature", example = "wait=10"),
         ("Accept" = Option<String>, Header, description = "The input's own media type (the default; the only one offered, also by a matching wildcard: `image/*` for a PNG, `application/*` for `.npy` or JSON, `*/*`)"),
@@ -99,7 +100,6 @@ pub async fn post_field_curvature(
         FieldResponses,
         (status = 200, description = "The smoothed field in the input's format", headers(("Content-Location" = String, description = "`/v1/jobs/{id}/result`")), content(("image/png"), ("application/x-npy"), ("application/json"))),
         (status = 400, description = "Malformed upload (`invalid-field`, `invalid-mesh`) or bad parameter (`invalid-parameter`, naming it)", body = ProblemSchema, content_type = "application/problem+json"),
-        (status = 415, description = "Unknown Content-Type or unrecognised bytes (`unsupported-media-type`)", body = ProblemSchema, content_type = "application/problem+json"),
         (status = 422, description = "Unusable field (as for /v1/fields/curvature) or a linear solve that broke down (`solver-failed`, with `step`)", body = ProblemSchema, content_type = "application/problem+json"),
     )
 )]

@@ -59,7 +59,6 @@ use crate::service::problem::{Problem, ProblemSchema};
         (status = 400, description = "Malformed mesh (`invalid-mesh`) or bad parameter (`invalid-parameter`, naming it)", body = ProblemSchema, content_type = "application/problem+json"),
         (status = 406, description = "No acceptable representation (`not-acceptable`; for a JSON complex in R^n or of tetrahedra anything but `application/json`, with `supported`)", body = ProblemSchema, content_type = "application/problem+json"),
         (status = 413, description = "Over a configured limit (`limit-exceeded`)", body = ProblemSchema, content_type = "application/problem+json"),
-        (status = 415, description = "Unknown Content-Type or unrecognised bytes (`unsupported-media-type`)", body = ProblemSchema, content_type = "application/problem+json"),
         (status = 422, description = "Unusable mesh (`index-out-of-range`, `non-finite-coordinate`, `repeated-vertex`, `empty-mesh`, `degenerate-mesh`, `unsupported-shape`), a linear solve that broke down (`solver-failed`, with `step`), a result a format cannot hold (`unwritable-result`), or for a JSON complex in R^n or of tetrahedra a parameter it cannot honour (`unsupported-parameter`, with `parameter` and `dimension`; `method=anisotropic` also with `alternative`: `/v1/fields/smooth?method=anisotropic`)", body = ProblemSchema, content_type = "application/problem+json"),
     )
 )]

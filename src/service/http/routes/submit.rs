@@ -22,7 +22,8 @@ use crate::service::problem::{PROBLEM_JSON, Problem, ProblemSchema};
 
 /// The answers every job route shares, for their `#[utoipa::path(responses(JobResponses, ...))]`
 /// (each route lists its own 200 and 4xx beside them): the 202 of [`run_mesh_job`] and [`run_field_job`], the 408 of a
-/// body too slow to arrive and the 503 of a full queue or a server shutting down.
+/// body too slow to arrive, the 415 of an upload in no format the route reads and the 503 of a
+/// full queue or a server shutting down.
 #[derive(utoipa::IntoResponses)]
 #[allow(dead_code)] // documents the answers; `accepted` and the problems write them
 pub enum JobResponses {
@@ -43,6 +44,13 @@ pub enum JobResponses {
         content_type = PROBLEM_JSON
     )]
     BodyTimeout(ProblemSchema),
+    #[response(
+        status = 415,
+        description = "Unknown Content-Type or unrecognised bytes (`unsupported-media-type`, \
+                       with `tried` or `supported`)",
+        content_type = PROBLEM_JSON
+    )]
+    UnsupportedMediaType(ProblemSchema),
     #[response(
         status = 503,
         description = "Queue full (`queue-full`) or shutting down (`shutting-down`); see \
