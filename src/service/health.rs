@@ -34,7 +34,8 @@ pub fn check(url: &str, timeout: Duration) -> Result<(), String> {
         .set_write_timeout(Some(timeout))
         .map_err(|e| e.to_string())?;
     let request = format!(
-        "GET {prefix}/healthz HTTP/1.1\r\nHost: {authority}\r\nUser-Agent: beltrami-health\r\nConnection: close\r\n\r\n"
+        "GET {prefix}/healthz HTTP/1.1\r\nHost: {authority}\r\n\
+         User-Agent: beltrami-health\r\nConnection: close\r\n\r\n"
     );
     stream
         .write_all(request.as_bytes())

@@ -1,6 +1,6 @@
-//! The middleware of the router ([`super::routes::router`] stacks them): request ids, the
-//! declared-length body limit, `Connection: close` after errors, request metrics and the
-//! panic answer.
+//! The middleware of the router ([`super::routes::router`] stacks them): request ids and
+//! their trace spans, the declared-length body limit, `Connection: close` after errors,
+//! request metrics and the panic answer.
 
 use std::sync::OnceLock;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -13,6 +13,21 @@ use axum::response::{IntoResponse, Response};
 use tower_http::request_id::{MakeRequestId, RequestId};
 
 use crate::service::problem::Problem;
+
+/// The trace span of a request: its method, URI and request id.
+pub(super) fn request_span(request: &Request) -> tracing::Span {
+    let id = request
+        .headers()
+        .get("x-request-id")
+        .and_then(|v| v.to_str().ok())
+        .unwrap_or("");
+    tracing::info_span!(
+        "request",
+        method = %request.method(),
+        uri = %request.uri(),
+        request_id = %id
+    )
+}
 
 /// Request ids: a process-wide counter, `<process start in hex>-<n>`.
 #[derive(Clone, Default)]
@@ -86,9 +101,19 @@ pub(super) async fn record_metrics(request: Request, next: Next) -> Response {
     let start = Instant::now();
     let response = next.run(request).await;
     let status = response.status().as_u16().to_string();
-    metrics::counter!("beltrami_http_requests_total", "method" => method.clone(), "route" => route.clone(), "status" => status).increment(1);
-    metrics::histogram!("beltrami_http_request_duration_seconds", "method" => method, "route" => route)
-        .record(start.elapsed().as_secs_f64());
+    metrics::counter!(
+        "beltrami_http_requests_total",
+        "method" => method.clone(),
+        "route" => route.clone(),
+        "status" => status
+    )
+    .increment(1);
+    metrics::histogram!(
+        "beltrami_http_request_duration_seconds",
+        "method" => method,
+        "route" => route
+    )
+    .record(start.elapsed().as_secs_f64());
     response
 }
 

@@ -1,6 +1,6 @@
 //! The OpenAPI 3.1 document, derived from the handlers' annotations, and its route: it is
-//! served at `/openapi.json` and committed as `openapi/openapi.json`; a test fails when they differ
-//! (regenerate with `BELTRAMI_UPDATE_OPENAPI=1 cargo test --release openapi`).
+//! served at `/openapi.json` and committed as `openapi/openapi.json`; a test fails when they
+//! differ (regenerate with `BELTRAMI_UPDATE_OPENAPI=1 cargo test --release openapi`).
 
 use axum::http::{HeaderValue, header};
 use axum::response::{IntoResponse, Response};
@@ -15,7 +15,13 @@ use crate::service::problem::ProblemSchema;
 #[openapi(
     info(
         title = "Beltrami",
-        description = "Discrete differential-geometry operators of Meyer, Desbrun, Schröder and Barr (2002) as a service: per-vertex mean, Gaussian and principal curvatures, principal directions, normals, mean curvature normals and mixed areas of triangle meshes (OBJ, PLY, STL, OFF, JSON, glTF), their smoothing by implicit and anisotropic curvature flows, and the same operators on fields (PNG images, NumPy arrays, complexes in R^n) with Beltrami-flow denoising. Errors are RFC 9457 `application/problem+json`.",
+        description = "Discrete differential-geometry operators of Meyer, Desbrun, Schröder and \
+                       Barr (2002) as a service: per-vertex mean, Gaussian and principal \
+                       curvatures, principal directions, normals, mean curvature normals and \
+                       mixed areas of triangle meshes (OBJ, PLY, STL, OFF, JSON, glTF), their \
+                       smoothing by implicit and anisotropic curvature flows, and the same \
+                       operators on fields (PNG images, NumPy arrays, complexes in R^n) with \
+                       Beltrami-flow denoising. Errors are RFC 9457 `application/problem+json`.",
         license(name = "MIT OR Apache-2.0", identifier = "MIT OR Apache-2.0"),
     ),
     paths(
@@ -32,16 +38,30 @@ use crate::service::problem::ProblemSchema;
         openapi_json,
         meta::docs_page,
     ),
-    components(schemas(
-        ProblemSchema, JobView, JobStatus, JobKind, Health, CurvatureResult, FormatName, AreaName,
-        CurvatureMeshJson
-    )),
+    components(
+        schemas(
+            ProblemSchema, JobView, JobStatus, JobKind, Health, CurvatureResult, FormatName,
+            AreaName, CurvatureMeshJson
+        )
+    ),
     tags(
         (name = "curvature", description = "Per-vertex curvature of triangle meshes"),
-        (name = "smoothing", description = "Implicit mean curvature flow and the anisotropic, feature-preserving flow (section 6.3)"),
-        (name = "fields", description = "Fields as manifolds (section 7): curvature and Beltrami-flow denoising of images, volumes and complexes in R^n"),
+        (
+            name = "smoothing",
+            description = "Implicit mean curvature flow and the anisotropic, feature-preserving \
+                           flow (section 6.3)"
+        ),
+        (
+            name = "fields",
+            description = "Fields as manifolds (section 7): curvature and Beltrami-flow denoising \
+                           of images, volumes and complexes in R^n"
+        ),
         (name = "jobs", description = "Asynchronous jobs: state, result, cancellation"),
-        (name = "service", description = "Health, readiness, metrics, this document and its HTML rendering at /docs"),
+        (
+            name = "service",
+            description = "Health, readiness, metrics, this document and its HTML rendering at \
+                           /docs"
+        ),
     )
 )]
 pub struct ApiDoc;
@@ -56,9 +76,14 @@ pub fn document() -> String {
 }
 
 /// This document (OpenAPI 3.1), byte-identical to `openapi/openapi.json` in the repository.
-#[utoipa::path(get, path = "/openapi.json", tag = "service", responses(
-    (status = 200, description = "The OpenAPI document", content_type = "application/json"),
-))]
+#[utoipa::path(
+    get,
+    path = "/openapi.json",
+    tag = "service",
+    responses(
+        (status = 200, description = "The OpenAPI document", content_type = "application/json"),
+    )
+)]
 pub async fn openapi_json() -> Response {
     let mut response = document().into_response();
     response.headers_mut().insert(

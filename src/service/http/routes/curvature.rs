@@ -10,7 +10,7 @@ use crate::service::http::negotiate::choose_representation;
 use crate::service::http::query::job_params;
 use crate::service::http::state::AppState;
 use crate::service::jobs::JobKind;
-use crate::service::problem::{Problem, ProblemSchema};
+use crate::service::problem::{PROBLEM_JSON, Problem, ProblemSchema};
 
 /// Curvature of a triangle mesh.
 ///
@@ -50,29 +50,92 @@ use crate::service::problem::{Problem, ProblemSchema};
     tag = "curvature",
     params(
         CurvatureQuery,
-        ("Prefer" = Option<String>, Header, description = "RFC 7240: `respond-async` (answer 202 at once) and/or `wait=N` (seconds to wait for the result before answering 202)", example = "wait=10"),
-        ("Accept" = Option<String>, Header, description = "Result representation: `application/json` (default), `application/x-npz` (one array per quantity, float64 with NaN where undefined; `mesh{i}/{quantity}` per mesh for a glTF with several meshes) or `model/gltf-binary` (undefined values written as 0, flagged by a uint8 `_<NAME>_VALID` attribute: glTF forbids NaN). Wildcards (`application/*`, `*/*`) and q-values are honoured. A JSON complex in R^n or of tetrahedra is offered as `application/json` and `application/x-npz` only (`model/gltf-binary` alone is then a 406 with `supported`)"),
+        (
+            "Prefer" = Option<String>,
+            Header,
+            description = "RFC 7240: `respond-async` (answer 202 at once) and/or `wait=N` \
+                           (seconds to wait for the result before answering 202)",
+            example = "wait=10"
+        ),
+        (
+            "Accept" = Option<String>,
+            Header,
+            description = "Result representation: `application/json` (default), \
+                           `application/x-npz` (one array per quantity, float64 with NaN where \
+                           undefined; `mesh{i}/{quantity}` per mesh for a glTF with several \
+                           meshes) or `model/gltf-binary` (undefined values written as 0, flagged \
+                           by a uint8 `_<NAME>_VALID` attribute: glTF forbids NaN). Wildcards \
+                           (`application/*`, `*/*`) and q-values are honoured. A JSON complex in \
+                           R^n or of tetrahedra is offered as `application/json` and \
+                           `application/x-npz` only (`model/gltf-binary` alone is then a 406 with \
+                           `supported`)"
+        ),
     ),
     request_body(
-        description = "The mesh. Format from `Content-Type`, `?format=`, or sniffed. A `.gltf` body may only use `data:` URIs; with external buffers or images send `multipart/form-data` with the `.gltf` part (file name `*.gltf` or Content-Type `model/gltf+json`) and each referenced file as a part whose file name is the URI. A JSON mesh may have rows of any length n >= 2 (a 2-manifold in R^n) and `tets` instead of `faces` (a 3-manifold in R^n, n >= 3): anything but triangles in R^3 is computed by the nD operators of section 7.",
+        description = "The mesh. Format from `Content-Type`, `?format=`, or sniffed. A `.gltf` \
+                       body may only use `data:` URIs; with external buffers or images send \
+                       `multipart/form-data` with the `.gltf` part (file name `*.gltf` or \
+                       Content-Type `model/gltf+json`) and each referenced file as a part whose \
+                       file name is the URI. A JSON mesh may have rows of any length n >= 2 (a \
+                       2-manifold in R^n) and `tets` instead of `faces` (a 3-manifold in R^n, n \
+                       >= 3): anything but triangles in R^3 is computed by the nD operators of \
+                       section 7.",
         content(
             ("model/obj"), ("application/ply"), ("model/stl"), ("model/x-off"),
-            ("model/gltf-binary"), ("model/gltf+json"),
-            (CurvatureMeshJson = "application/json"),
+            ("model/gltf-binary"), ("model/gltf+json"), (CurvatureMeshJson = "application/json"),
             ("multipart/form-data"), ("application/octet-stream"),
         )
     ),
     responses(
         JobResponses,
-        (status = 200, description = "The result, as chosen by `Accept`", headers(("Content-Location" = String, description = "`/v1/jobs/{id}/result`, where the same result can be fetched again until it expires")), content(
-            (CurvatureResult = "application/json"),
-            ("application/x-npz"),
-            ("model/gltf-binary"),
-        )),
-        (status = 400, description = "Malformed mesh (`invalid-mesh`, with `line`/`offset`/element) or bad parameter (`invalid-parameter`)", body = ProblemSchema, content_type = "application/problem+json"),
-        (status = 406, description = "No acceptable representation (`not-acceptable`, with `supported`; a JSON complex in R^n or of tetrahedra asked for as `model/gltf-binary`)", body = ProblemSchema, content_type = "application/problem+json"),
-        (status = 413, description = "Body, vertex or face count over the configured limit (`limit-exceeded`, with `limit`)", body = ProblemSchema, content_type = "application/problem+json"),
-        (status = 422, description = "Well-formed but unusable mesh: `index-out-of-range`, `non-finite-coordinate`, `repeated-vertex`, `empty-mesh`, `unsupported-feature`, `unsupported-shape` (a JSON complex's dimension); for a JSON complex in R^n or of tetrahedra also `undefined-quantity` (a `quantities` entry R^n does not define, with `quantity`, `dimension`, `manifold_dimension`) and `unsupported-parameter` (`weld` as a distance, with `parameter`)", body = ProblemSchema, content_type = "application/problem+json"),
+        (
+            status = 200,
+            description = "The result, as chosen by `Accept`",
+            headers(
+                (
+                    "Content-Location" = String,
+                    description = "`/v1/jobs/{id}/result`, where the same result can be fetched \
+                                   again until it expires"
+                )
+            ),
+            content(
+                (CurvatureResult = "application/json"), ("application/x-npz"),
+                ("model/gltf-binary"),
+            )
+        ),
+        (
+            status = 400,
+            description = "Malformed mesh (`invalid-mesh`, with `line`/`offset`/element) or bad \
+                           parameter (`invalid-parameter`)",
+            body = ProblemSchema,
+            content_type = PROBLEM_JSON
+        ),
+        (
+            status = 406,
+            description = "No acceptable representation (`not-acceptable`, with `supported`; a \
+                           JSON complex in R^n or of tetrahedra asked for as `model/gltf-binary`)",
+            body = ProblemSchema,
+            content_type = PROBLEM_JSON
+        ),
+        (
+            status = 413,
+            description = "Body, vertex or face count over the configured limit \
+                           (`limit-exceeded`, with `limit`)",
+            body = ProblemSchema,
+            content_type = PROBLEM_JSON
+        ),
+        (
+            status = 422,
+            description = "Well-formed but unusable mesh: `index-out-of-range`, \
+                           `non-finite-coordinate`, `repeated-vertex`, `empty-mesh`, \
+                           `unsupported-feature`, `unsupported-shape` (a JSON complex's \
+                           dimension); for a JSON complex in R^n or of tetrahedra also \
+                           `undefined-quantity` (a `quantities` entry R^n does not define, with \
+                           `quantity`, `dimension`, `manifold_dimension`) and \
+                           `unsupported-parameter` (`weld` as a distance, with `parameter`)",
+            body = ProblemSchema,
+            content_type = PROBLEM_JSON
+        ),
     )
 )]
 pub async fn post_curvature(

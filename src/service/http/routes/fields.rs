@@ -47,19 +47,64 @@ pub enum FieldResponses {
     params(
         FieldInputQuery,
         FieldCurvatureQuery,
-        ("Prefer" = Option<String>, Header, description = "RFC 7240: `respond-async` and/or `wait=N` (seconds), as for /v1/curvature", example = "wait=10"),
-        ("Accept" = Option<String>, Header, description = "`application/json` (default), or `application/x-npz`: one float64 array per quantity in the grid's shape, (V,) for a JSON complex (`mean_curvature_normal` with a last axis of n), NaN where undefined, and `vertex_flags` (uint16 status bits). Wildcards and q-values are honoured: `*/*` and `application/*` give JSON"),
+        (
+            "Prefer" = Option<String>,
+            Header,
+            description = "RFC 7240: `respond-async` and/or `wait=N` (seconds), as for \
+                           /v1/curvature",
+            example = "wait=10"
+        ),
+        (
+            "Accept" = Option<String>,
+            Header,
+            description = "`application/json` (default), or `application/x-npz`: one float64 \
+                           array per quantity in the grid's shape, (V,) for a JSON complex \
+                           (`mean_curvature_normal` with a last axis of n), NaN where undefined, \
+                           and `vertex_flags` (uint16 status bits). Wildcards and q-values are \
+                           honoured: `*/*` and `application/*` give JSON"
+        ),
     ),
     request_body(
-        description = "A PNG (grey at 1, 2, 4, 8 or 16 bit; grey + alpha, RGB, RGBA at 8 or 16 bit; a `tRNS` colour key adds no channel; a palette is expanded to RGB, or RGBA with `tRNS`), a `.npy` of shape (H, W), (H, W, C), (D, H, W) or (D, H, W, C) in C order (f4, f8, u1, i1, u2, i2, u4, i4, u8, i8, b1; either endianness), or a JSON complex `{\"vertices\": [[x1, ..., xn], ...], \"faces\": [...]}` or `\"tets\"`. A PNG or `.npy` may have at most `--max-field-samples` samples (pixels or voxels) and `--max-field-values` values (samples x channels), checked from the header before decoding; a JSON complex counts against `--max-vertices` and `--max-faces`.",
-        content(("image/png"), ("application/x-npy"), ("application/json"), ("application/octet-stream"))
+        description = "A PNG (grey at 1, 2, 4, 8 or 16 bit; grey + alpha, RGB, RGBA at 8 or 16 \
+                       bit; a `tRNS` colour key adds no channel; a palette is expanded to RGB, or \
+                       RGBA with `tRNS`), a `.npy` of shape (H, W), (H, W, C), (D, H, W) or (D, \
+                       H, W, C) in C order (f4, f8, u1, i1, u2, i2, u4, i4, u8, i8, b1; either \
+                       endianness), or a JSON complex `{\"vertices\": [[x1, ..., xn], ...], \
+                       \"faces\": [...]}` or `\"tets\"`. A PNG or `.npy` may have at most \
+                       `--max-field-samples` samples (pixels or voxels) and `--max-field-values` \
+                       values (samples x channels), checked from the header before decoding; a \
+                       JSON complex counts against `--max-vertices` and `--max-faces`.",
+        content(
+            ("image/png"), ("application/x-npy"), ("application/json"), ("application/octet-stream")
+        )
     ),
     responses(
         JobResponses,
         FieldResponses,
-        (status = 200, description = "The per-vertex values", headers(("Content-Location" = String, description = "`/v1/jobs/{id}/result`")), content(("application/json"), ("application/x-npz"))),
-        (status = 400, description = "Malformed upload (`invalid-field`: not a PNG, truncated, bad `.npy` header; `invalid-mesh` for JSON) or bad parameter (`invalid-parameter`, naming it)", body = ProblemSchema, content_type = "application/problem+json"),
-        (status = 422, description = "Unusable field: `non-finite-value` (with `index`, the flat C-order element), `unsupported-dtype` (with `dtype`), `unsupported-shape` (with `shape`), `unsupported-feature` (Fortran order), `index-out-of-range`, `repeated-vertex`, `non-finite-coordinate`, `empty-mesh`", body = ProblemSchema, content_type = "application/problem+json"),
+        (
+            status = 200,
+            description = "The per-vertex values",
+            headers(("Content-Location" = String, description = "`/v1/jobs/{id}/result`")),
+            content(("application/json"), ("application/x-npz"))
+        ),
+        (
+            status = 400,
+            description = "Malformed upload (`invalid-field`: not a PNG, truncated, bad `.npy` \
+                           header; `invalid-mesh` for JSON) or bad parameter \
+                           (`invalid-parameter`, naming it)",
+            body = ProblemSchema,
+            content_type = PROBLEM_JSON
+        ),
+        (
+            status = 422,
+            description = "Unusable field: `non-finite-value` (with `index`, the flat C-order \
+                           element), `unsupported-dtype` (with `dtype`), `unsupported-shape` \
+                           (with `shape`), `unsupported-feature` (Fortran order), \
+                           `index-out-of-range`, `repeated-vertex`, `non-finite-coordinate`, \
+                           `empty-mesh`",
+            body = ProblemSchema,
+            content_type = PROBLEM_JSON
+        ),
     )
 )]
 pub async fn post_field_curvature(
@@ -88,19 +133,50 @@ pub async fn post_field_curvature(
     params(
         FieldInputQuery,
         FieldSmoothQuery,
-        ("Prefer" = Option<String>, Header, description = "RFC 7240: `respond-async` and/or `wait=N` (seconds), as for /v1/curvature", example = "wait=10"),
-        ("Accept" = Option<String>, Header, description = "The input's own media type (the default; the only one offered, also by a matching wildcard: `image/*` for a PNG, `application/*` for `.npy` or JSON, `*/*`)"),
+        (
+            "Prefer" = Option<String>,
+            Header,
+            description = "RFC 7240: `respond-async` and/or `wait=N` (seconds), as for \
+                           /v1/curvature",
+            example = "wait=10"
+        ),
+        (
+            "Accept" = Option<String>,
+            Header,
+            description = "The input's own media type (the default; the only one offered, also by \
+                           a matching wildcard: `image/*` for a PNG, `application/*` for `.npy` \
+                           or JSON, `*/*`)"
+        ),
     ),
     request_body(
         description = "As for /v1/fields/curvature.",
-        content(("image/png"), ("application/x-npy"), ("application/json"), ("application/octet-stream"))
+        content(
+            ("image/png"), ("application/x-npy"), ("application/json"), ("application/octet-stream")
+        )
     ),
     responses(
         JobResponses,
         FieldResponses,
-        (status = 200, description = "The smoothed field in the input's format", headers(("Content-Location" = String, description = "`/v1/jobs/{id}/result`")), content(("image/png"), ("application/x-npy"), ("application/json"))),
-        (status = 400, description = "Malformed upload (`invalid-field`, `invalid-mesh`) or bad parameter (`invalid-parameter`, naming it)", body = ProblemSchema, content_type = "application/problem+json"),
-        (status = 422, description = "Unusable field (as for /v1/fields/curvature) or a linear solve that broke down (`solver-failed`, with `step`)", body = ProblemSchema, content_type = "application/problem+json"),
+        (
+            status = 200,
+            description = "The smoothed field in the input's format",
+            headers(("Content-Location" = String, description = "`/v1/jobs/{id}/result`")),
+            content(("image/png"), ("application/x-npy"), ("application/json"))
+        ),
+        (
+            status = 400,
+            description = "Malformed upload (`invalid-field`, `invalid-mesh`) or bad parameter \
+                           (`invalid-parameter`, naming it)",
+            body = ProblemSchema,
+            content_type = PROBLEM_JSON
+        ),
+        (
+            status = 422,
+            description = "Unusable field (as for /v1/fields/curvature) or a linear solve that \
+                           broke down (`solver-failed`, with `step`)",
+            body = ProblemSchema,
+            content_type = PROBLEM_JSON
+        ),
     )
 )]
 pub async fn post_field_smooth(

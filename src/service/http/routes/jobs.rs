@@ -26,10 +26,7 @@ pub enum LookupResponses {
     path = "/v1/jobs/{id}",
     tag = "jobs",
     params(("id" = String, Path, description = "Job id from the `Location` of a 202")),
-    responses(
-        LookupResponses,
-        (status = 200, description = "The job", body = JobView),
-    )
+    responses(LookupResponses, (status = 200, description = "The job", body = JobView))
 )]
 pub async fn get_job(
     State(state): State<AppState>,
@@ -47,18 +44,45 @@ pub async fn get_job(
     tag = "jobs",
     params(
         ("id" = String, Path, description = "Job id"),
-        ("Accept" = Option<String>, Header, description = "As for the POST that made the job: `application/json` (default), `application/x-npz` or `model/gltf-binary` for curvature (a JSON complex in R^n: JSON or `.npz`), the mesh formats for smoothing (a JSON complex: JSON), the field formats for field jobs"),
+        (
+            "Accept" = Option<String>,
+            Header,
+            description = "As for the POST that made the job: `application/json` (default), \
+                           `application/x-npz` or `model/gltf-binary` for curvature (a JSON \
+                           complex in R^n: JSON or `.npz`), the mesh formats for smoothing (a \
+                           JSON complex: JSON), the field formats for field jobs"
+        ),
     ),
     responses(
         LookupResponses,
-        (status = 200, description = "The result", content(
-            (CurvatureResult = "application/json"),
-            ("application/x-npz"),
-            ("model/gltf-binary"),
-        )),
-        (status = 406, description = "No acceptable representation (`not-acceptable`)", body = ProblemSchema, content_type = "application/problem+json"),
-        (status = 409, description = "Not finished (`result-not-ready`, with `Retry-After`) or cancelled (`job-cancelled`)", body = ProblemSchema, content_type = "application/problem+json"),
-        (status = "4XX", description = "The job failed: its problem, with the status it would have had synchronously", body = ProblemSchema, content_type = "application/problem+json"),
+        (
+            status = 200,
+            description = "The result",
+            content(
+                (CurvatureResult = "application/json"), ("application/x-npz"),
+                ("model/gltf-binary"),
+            )
+        ),
+        (
+            status = 406,
+            description = "No acceptable representation (`not-acceptable`)",
+            body = ProblemSchema,
+            content_type = PROBLEM_JSON
+        ),
+        (
+            status = 409,
+            description = "Not finished (`result-not-ready`, with `Retry-After`) or cancelled \
+                           (`job-cancelled`)",
+            body = ProblemSchema,
+            content_type = PROBLEM_JSON
+        ),
+        (
+            status = "4XX",
+            description = "The job failed: its problem, with the status it would have had \
+                           synchronously",
+            body = ProblemSchema,
+            content_type = PROBLEM_JSON
+        ),
     )
 )]
 pub async fn get_result(

@@ -12,7 +12,12 @@ use crate::service::jobs::SHUTDOWN_RETRY_AFTER_S;
 use crate::service::problem::Problem;
 
 /// Liveness: 200 while the process serves requests.
-#[utoipa::path(get, path = "/healthz", tag = "service", responses((status = 200, description = "Alive", body = Health)))]
+#[utoipa::path(
+    get,
+    path = "/healthz",
+    tag = "service",
+    responses((status = 200, description = "Alive", body = Health))
+)]
 pub async fn healthz() -> Json<Health> {
     Json(Health {
         status: "ok".into(),
@@ -21,12 +26,25 @@ pub async fn healthz() -> Json<Health> {
 
 /// Readiness: 200 when taking work, 503 while draining for shutdown (with the `Retry-After`
 /// of the `shutting-down` problems).
-#[utoipa::path(get, path = "/readyz", tag = "service", responses(
-    (status = 200, description = "Ready", body = Health),
-    (status = 503, description = "Draining", body = Health, headers(
-        ("Retry-After" = u64, description = "Seconds, as on the `shutting-down` problems of the POST routes"),
-    )),
-))]
+#[utoipa::path(
+    get,
+    path = "/readyz",
+    tag = "service",
+    responses(
+        (status = 200, description = "Ready", body = Health),
+        (
+            status = 503,
+            description = "Draining",
+            body = Health,
+            headers(
+                (
+                    "Retry-After" = u64,
+                    description = "Seconds, as on the `shutting-down` problems of the POST routes"
+                ),
+            )
+        ),
+    )
+)]
 pub async fn readyz(State(state): State<AppState>) -> Response {
     if state.jobs.is_draining() {
         (
@@ -51,9 +69,19 @@ pub async fn readyz(State(state): State<AppState>) -> Response {
 /// Prometheus metrics: `beltrami_http_requests_total{method,route,status}`,
 /// `beltrami_http_request_duration_seconds{method,route}`, `beltrami_job_duration_seconds{outcome}`,
 /// `beltrami_queue_depth`, `beltrami_vertices_processed_total`.
-#[utoipa::path(get, path = "/metrics", tag = "service", responses(
-    (status = 200, description = "Prometheus text exposition format 0.0.4", body = String, content_type = "text/plain; version=0.0.4"),
-))]
+#[utoipa::path(
+    get,
+    path = "/metrics",
+    tag = "service",
+    responses(
+        (
+            status = 200,
+            description = "Prometheus text exposition format 0.0.4",
+            body = String,
+            content_type = "text/plain; version=0.0.4"
+        ),
+    )
+)]
 pub async fn metrics_text(State(state): State<AppState>) -> Response {
     metrics::gauge!("beltrami_queue_depth").set(state.jobs.queue_depth() as f64);
     state.metrics.run_upkeep();
@@ -75,11 +103,26 @@ const DOCS_HTML: &str = include_str!("../docs.html");
 /// response media type, header, schema and problem type. It loads nothing from any other host;
 /// its `Content-Security-Policy` allows only inline script and style and requests to this
 /// server.
-#[utoipa::path(get, path = "/docs", tag = "service", responses(
-    (status = 200, description = "The HTML page", body = String, content_type = "text/html; charset=utf-8", headers(
-        ("Content-Security-Policy" = String, description = "`default-src 'none'; script-src 'unsafe-inline'; style-src 'unsafe-inline'; connect-src 'self'; ...`"),
-    )),
-))]
+#[utoipa::path(
+    get,
+    path = "/docs",
+    tag = "service",
+    responses(
+        (
+            status = 200,
+            description = "The HTML page",
+            body = String,
+            content_type = "text/html; charset=utf-8",
+            headers(
+                (
+                    "Content-Security-Policy" = String,
+                    description = "`default-src 'none'; script-src 'unsafe-inline'; style-src \
+                                   'unsafe-inline'; connect-src 'self'; ...`"
+                ),
+            )
+        ),
+    )
+)]
 pub async fn docs_page() -> Response {
     let mut response = DOCS_HTML.into_response();
     let h = response.headers_mut();

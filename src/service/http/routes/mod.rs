@@ -39,6 +39,7 @@ use self::meta::{
 use self::smooth::post_smooth;
 use super::middleware::{
     CounterId, close_after_errors, panic_response, record_metrics, refuse_declared_oversize,
+    request_span,
 };
 use super::openapi;
 use super::state::AppState;
@@ -75,21 +76,17 @@ pub fn router(state: AppState) -> Router {
         .layer(
             ServiceBuilder::new()
                 .layer(SetRequestIdLayer::new(x_request_id.clone(), CounterId))
-                .layer(TraceLayer::new_for_http().make_span_with(|request: &axum::http::Request<_>| {
-                    let id = request
-                        .headers()
-                        .get("x-request-id")
-                        .and_then(|v| v.to_str().ok())
-                        .unwrap_or("");
-                    tracing::info_span!("request", method = %request.method(), uri = %request.uri(), request_id = %id)
-                }))
+                .layer(TraceLayer::new_for_http().make_span_with(request_span))
                 .layer(PropagateRequestIdLayer::new(x_request_id))
                 .layer(cors)
                 .layer(CompressionLayer::new())
                 .layer(axum::middleware::from_fn(record_metrics))
                 .layer(axum::middleware::from_fn(close_after_errors))
                 .layer(CatchPanicLayer::custom(panic_response))
-                .layer(axum::middleware::from_fn_with_state(body_limit, refuse_declared_oversize))
+                .layer(axum::middleware::from_fn_with_state(
+                    body_limit,
+                    refuse_declared_oversize,
+                ))
                 .layer(DefaultBodyLimit::max(body_limit)),
         )
         .with_state(state)

@@ -10,7 +10,7 @@ use crate::service::http::negotiate::choose_smooth_representation;
 use crate::service::http::query::smooth_params;
 use crate::service::http::state::AppState;
 use crate::service::jobs::JobKind;
-use crate::service::problem::{Problem, ProblemSchema};
+use crate::service::problem::{PROBLEM_JSON, Problem, ProblemSchema};
 
 /// Smoothing of a triangle mesh (Meyer et al. 2002, section 6.3).
 ///
@@ -39,27 +39,82 @@ use crate::service::problem::{Problem, ProblemSchema};
     tag = "smoothing",
     params(
         SmoothQuery,
-        ("Prefer" = Option<String>, Header, description = "RFC 7240: `respond-async` and/or `wait=N` (seconds), as for /v1/curvature", example = "wait=10"),
-        ("Accept" = Option<String>, Header, description = "Result format: `model/gltf-binary` (default; a glTF input keeps scenes, nodes, materials, textures, UVs, skins, morph targets, extensions and vertex order, with only POSITION, NORMAL and TANGENT rewritten), or for a non-glTF input any mesh format by its media type: `model/obj`, `application/ply` (binary little endian, double coordinates), `model/stl` (binary), `model/x-off`, `application/json` (the JSON mesh of api.md). Wildcards and q-values are honoured: `*/*` and `model/*` give GLB, `application/*` PLY. A JSON complex in R^n or of tetrahedra comes back as `application/json` only (the default for it; anything else is a 406 with `supported`)"),
+        (
+            "Prefer" = Option<String>,
+            Header,
+            description = "RFC 7240: `respond-async` and/or `wait=N` (seconds), as for \
+                           /v1/curvature",
+            example = "wait=10"
+        ),
+        (
+            "Accept" = Option<String>,
+            Header,
+            description = "Result format: `model/gltf-binary` (default; a glTF input keeps \
+                           scenes, nodes, materials, textures, UVs, skins, morph targets, \
+                           extensions and vertex order, with only POSITION, NORMAL and TANGENT \
+                           rewritten), or for a non-glTF input any mesh format by its media type: \
+                           `model/obj`, `application/ply` (binary little endian, double \
+                           coordinates), `model/stl` (binary), `model/x-off`, `application/json` \
+                           (the JSON mesh of api.md). Wildcards and q-values are honoured: `*/*` \
+                           and `model/*` give GLB, `application/*` PLY. A JSON complex in R^n or \
+                           of tetrahedra comes back as `application/json` only (the default for \
+                           it; anything else is a 406 with `supported`)"
+        ),
     ),
     request_body(
-        description = "The mesh, as for /v1/curvature (a JSON complex in R^n or of tetrahedra too).",
+        description = "The mesh, as for /v1/curvature (a JSON complex in R^n or of tetrahedra \
+                       too).",
         content(
             ("model/obj"), ("application/ply"), ("model/stl"), ("model/x-off"),
-            ("model/gltf-binary"), ("model/gltf+json"),
-            (CurvatureMeshJson = "application/json"),
+            ("model/gltf-binary"), ("model/gltf+json"), (CurvatureMeshJson = "application/json"),
             ("multipart/form-data"), ("application/octet-stream"),
         )
     ),
     responses(
         JobResponses,
-        (status = 200, description = "The smoothed mesh, as chosen by `Accept`", headers(("Content-Location" = String, description = "`/v1/jobs/{id}/result`")), content(
-            ("model/gltf-binary"), ("model/obj"), ("application/ply"), ("model/stl"), ("model/x-off"), ("application/json"),
-        )),
-        (status = 400, description = "Malformed mesh (`invalid-mesh`) or bad parameter (`invalid-parameter`, naming it)", body = ProblemSchema, content_type = "application/problem+json"),
-        (status = 406, description = "No acceptable representation (`not-acceptable`; for a JSON complex in R^n or of tetrahedra anything but `application/json`, with `supported`)", body = ProblemSchema, content_type = "application/problem+json"),
-        (status = 413, description = "Over a configured limit (`limit-exceeded`)", body = ProblemSchema, content_type = "application/problem+json"),
-        (status = 422, description = "Unusable mesh (`index-out-of-range`, `non-finite-coordinate`, `repeated-vertex`, `empty-mesh`, `degenerate-mesh`, `unsupported-shape`), a linear solve that broke down (`solver-failed`, with `step`), a result a format cannot hold (`unwritable-result`), or for a JSON complex in R^n or of tetrahedra a parameter it cannot honour (`unsupported-parameter`, with `parameter` and `dimension`; `method=anisotropic` also with `alternative`: `/v1/fields/smooth?method=anisotropic`)", body = ProblemSchema, content_type = "application/problem+json"),
+        (
+            status = 200,
+            description = "The smoothed mesh, as chosen by `Accept`",
+            headers(("Content-Location" = String, description = "`/v1/jobs/{id}/result`")),
+            content(
+                ("model/gltf-binary"), ("model/obj"), ("application/ply"), ("model/stl"),
+                ("model/x-off"), ("application/json"),
+            )
+        ),
+        (
+            status = 400,
+            description = "Malformed mesh (`invalid-mesh`) or bad parameter (`invalid-parameter`, \
+                           naming it)",
+            body = ProblemSchema,
+            content_type = PROBLEM_JSON
+        ),
+        (
+            status = 406,
+            description = "No acceptable representation (`not-acceptable`; for a JSON complex in \
+                           R^n or of tetrahedra anything but `application/json`, with \
+                           `supported`)",
+            body = ProblemSchema,
+            content_type = PROBLEM_JSON
+        ),
+        (
+            status = 413,
+            description = "Over a configured limit (`limit-exceeded`)",
+            body = ProblemSchema,
+            content_type = PROBLEM_JSON
+        ),
+        (
+            status = 422,
+            description = "Unusable mesh (`index-out-of-range`, `non-finite-coordinate`, \
+                           `repeated-vertex`, `empty-mesh`, `degenerate-mesh`, \
+                           `unsupported-shape`), a linear solve that broke down (`solver-failed`, \
+                           with `step`), a result a format cannot hold (`unwritable-result`), or \
+                           for a JSON complex in R^n or of tetrahedra a parameter it cannot \
+                           honour (`unsupported-parameter`, with `parameter` and `dimension`; \
+                           `method=anisotropic` also with `alternative`: \
+                           `/v1/fields/smooth?method=anisotropic`)",
+            body = ProblemSchema,
+            content_type = PROBLEM_JSON
+        ),
     )
 )]
 pub async fn post_smooth(

@@ -21,9 +21,9 @@ use crate::service::jobs::{JobKind, JobManager, shutting_down};
 use crate::service::problem::{PROBLEM_JSON, Problem, ProblemSchema};
 
 /// The answers every job route shares, for their `#[utoipa::path(responses(JobResponses, ...))]`
-/// (each route lists its own 200 and 4xx beside them): the 202 of [`run_mesh_job`] and [`run_field_job`], the 408 of a
-/// body too slow to arrive, the 415 of an upload in no format the route reads and the 503 of a
-/// full queue or a server shutting down.
+/// (each route lists its own 200 and 4xx beside them): the 202 of [`run_mesh_job`] and
+/// [`run_field_job`], the 408 of a body too slow to arrive, the 415 of an upload in no format
+/// the route reads and the 503 of a full queue or a server shutting down.
 #[derive(utoipa::IntoResponses)]
 #[allow(dead_code)] // documents the answers; `accepted` and the problems write them
 pub enum JobResponses {

@@ -76,7 +76,8 @@ pub(super) async fn read_upload(
                 found.ok_or_else(|| {
                     invalid_mesh(
                         "a multipart upload needs a glTF part (a .gltf or .glb file name, or \
-                         Content-Type model/gltf+json); its other parts are the files it names by uri",
+                         Content-Type model/gltf+json); its other parts are the files it names \
+                         by uri",
                     )
                 })?
             }
