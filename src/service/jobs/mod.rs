@@ -52,6 +52,16 @@ pub enum JobKind {
 }
 
 impl JobKind {
+    /// The kind of a job that runs `task`.
+    pub fn of(task: &Task) -> Self {
+        match task {
+            Task::Curvature(_) => JobKind::Curvature,
+            Task::Smooth(_) => JobKind::Smooth,
+            Task::FieldCurvature(_) => JobKind::FieldCurvature,
+            Task::FieldSmooth(_) => JobKind::FieldSmooth,
+        }
+    }
+
     /// The name jobs report (`curvature`, `smooth`, `field-curvature`, `field-smooth`).
     pub fn name(self) -> &'static str {
         match self {
@@ -211,7 +221,7 @@ impl JobManager {
     }
 
     /// Queues a job; a full queue or a draining server is a 503 problem.
-    pub fn submit(&self, kind: JobKind, input: Input, params: Task) -> Result<String, Problem> {
+    pub fn submit(&self, input: Input, params: Task) -> Result<String, Problem> {
         if self.is_draining() {
             return Err(shutting_down());
         }
@@ -220,7 +230,7 @@ impl JobManager {
         let (done, _) = watch::channel(false);
         let job = Job {
             id: id.clone(),
-            kind,
+            kind: JobKind::of(&params),
             status: JobStatus::Queued,
             params: params.clone(),
             control: control.clone(),

@@ -3,13 +3,12 @@
 use axum::extract::{Request, State};
 use axum::response::Response;
 
-use super::submit::{JobResponses, run_mesh_job};
+use super::submit::{JobResponses, PreferHeader, run_mesh_job};
 use crate::pipeline::Task;
 use crate::service::http::dto::{CurvatureMeshJson, CurvatureQuery, CurvatureResult};
 use crate::service::http::negotiate::choose_representation;
 use crate::service::http::query::job_params;
 use crate::service::http::state::AppState;
-use crate::service::jobs::JobKind;
 use crate::service::problem::{PROBLEM_JSON, Problem, ProblemSchema};
 
 /// Curvature of a triangle mesh.
@@ -50,13 +49,7 @@ use crate::service::problem::{PROBLEM_JSON, Problem, ProblemSchema};
     tag = "curvature",
     params(
         CurvatureQuery,
-        (
-            "Prefer" = Option<String>,
-            Header,
-            description = "RFC 7240: `respond-async` (answer 202 at once) and/or `wait=N` \
-                           (seconds to wait for the result before answering 202)",
-            example = "wait=10"
-        ),
+        PreferHeader,
         (
             "Accept" = Option<String>,
             Header,
@@ -145,7 +138,6 @@ pub async fn post_curvature(
     run_mesh_job(
         state,
         request,
-        JobKind::Curvature,
         |query| job_params(query).map(Task::Curvature),
         |headers, _| choose_representation(headers),
     )

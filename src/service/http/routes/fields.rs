@@ -3,12 +3,11 @@
 use axum::extract::{Request, State};
 use axum::response::Response;
 
-use super::submit::{JobResponses, run_field_job};
+use super::submit::{JobResponses, PreferHeader, run_field_job};
 use crate::pipeline::Task;
 use crate::service::http::dto::{FieldCurvatureQuery, FieldInputQuery, FieldSmoothQuery};
 use crate::service::http::query::{field_curvature_params, field_smooth_params};
 use crate::service::http::state::AppState;
-use crate::service::jobs::JobKind;
 use crate::service::problem::{PROBLEM_JSON, Problem, ProblemSchema};
 
 /// The answers both field routes share beside [`JobResponses`].
@@ -47,13 +46,7 @@ pub enum FieldResponses {
     params(
         FieldInputQuery,
         FieldCurvatureQuery,
-        (
-            "Prefer" = Option<String>,
-            Header,
-            description = "RFC 7240: `respond-async` and/or `wait=N` (seconds), as for \
-                           /v1/curvature",
-            example = "wait=10"
-        ),
+        PreferHeader,
         (
             "Accept" = Option<String>,
             Header,
@@ -111,7 +104,7 @@ pub async fn post_field_curvature(
     State(state): State<AppState>,
     request: Request,
 ) -> Result<Response, Problem> {
-    run_field_job(state, request, JobKind::FieldCurvature, |query| {
+    run_field_job(state, request, |query| {
         field_curvature_params(query).map(Task::FieldCurvature)
     })
     .await
@@ -133,13 +126,7 @@ pub async fn post_field_curvature(
     params(
         FieldInputQuery,
         FieldSmoothQuery,
-        (
-            "Prefer" = Option<String>,
-            Header,
-            description = "RFC 7240: `respond-async` and/or `wait=N` (seconds), as for \
-                           /v1/curvature",
-            example = "wait=10"
-        ),
+        PreferHeader,
         (
             "Accept" = Option<String>,
             Header,
@@ -183,7 +170,7 @@ pub async fn post_field_smooth(
     State(state): State<AppState>,
     request: Request,
 ) -> Result<Response, Problem> {
-    run_field_job(state, request, JobKind::FieldSmooth, |query| {
+    run_field_job(state, request, |query| {
         field_smooth_params(query).map(Task::FieldSmooth)
     })
     .await

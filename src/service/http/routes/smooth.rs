@@ -3,13 +3,12 @@
 use axum::extract::{Request, State};
 use axum::response::Response;
 
-use super::submit::{JobResponses, run_mesh_job};
+use super::submit::{JobResponses, PreferHeader, run_mesh_job};
 use crate::pipeline::Task;
 use crate::service::http::dto::{CurvatureMeshJson, SmoothQuery};
 use crate::service::http::negotiate::choose_smooth_representation;
 use crate::service::http::query::smooth_params;
 use crate::service::http::state::AppState;
-use crate::service::jobs::JobKind;
 use crate::service::problem::{PROBLEM_JSON, Problem, ProblemSchema};
 
 /// Smoothing of a triangle mesh (Meyer et al. 2002, section 6.3).
@@ -39,13 +38,7 @@ use crate::service::problem::{PROBLEM_JSON, Problem, ProblemSchema};
     tag = "smoothing",
     params(
         SmoothQuery,
-        (
-            "Prefer" = Option<String>,
-            Header,
-            description = "RFC 7240: `respond-async` and/or `wait=N` (seconds), as for \
-                           /v1/curvature",
-            example = "wait=10"
-        ),
+        PreferHeader,
         (
             "Accept" = Option<String>,
             Header,
@@ -124,7 +117,6 @@ pub async fn post_smooth(
     run_mesh_job(
         state,
         request,
-        JobKind::Smooth,
         |query| smooth_params(query).map(Task::Smooth),
         choose_smooth_representation,
     )

@@ -17,8 +17,20 @@ use crate::service::http::dto::JobView;
 use crate::service::http::negotiate::{Preferences, choose_field_representation, preferences};
 use crate::service::http::query::query_parameters;
 use crate::service::http::state::AppState;
-use crate::service::jobs::{JobKind, JobManager, shutting_down};
+use crate::service::jobs::{JobManager, shutting_down};
 use crate::service::problem::{PROBLEM_JSON, Problem, ProblemSchema};
+
+/// The `Prefer` header every job route honours, for their `params(..., PreferHeader, ...)`
+/// ([`crate::service::http::negotiate::preferences`] reads it).
+#[derive(utoipa::IntoParams)]
+#[into_params(parameter_in = Header)]
+#[allow(dead_code)] // documents the header
+pub struct PreferHeader {
+    /// RFC 7240: `respond-async` (answer 202 at once) and/or `wait=N` (seconds to wait for the
+    /// result before answering 202, at most the server's maximum)
+    #[param(rename = "Prefer", example = "wait=10")]
+    pub prefer: Option<String>,
+}
 
 /// The answers every job route shares, for their `#[utoipa::path(responses(JobResponses, ...))]`
 /// (each route lists its own 200 and 4xx beside them): the 202 of [`run_mesh_job`] and
@@ -68,7 +80,6 @@ pub enum JobResponses {
 pub(super) async fn run_mesh_job(
     state: AppState,
     request: Request,
-    kind: JobKind,
     params: impl FnOnce(&[(String, String)]) -> Result<Task, Problem>,
     represent: impl Fn(&HeaderMap, MeshFormat) -> Result<Representation, Problem>,
 ) -> Result<Response, Problem> {
@@ -95,7 +106,7 @@ pub(super) async fn run_mesh_job(
     // Refuse an unacceptable Accept before computing; the result's own negotiation
     // (`result_response`) may still refuse more once the body is parsed (a complex in R^n).
     represent(&headers, input.format)?;
-    submit_and_answer(state, kind, input, params, prefs, &headers).await
+    submit_and_answer(state, input, params, prefs, &headers).await
 }
 
 /// The flow of the field routes (`/v1/fields/curvature`, `/v1/fields/smooth`): parse the
@@ -104,7 +115,6 @@ pub(super) async fn run_mesh_job(
 pub(super) async fn run_field_job(
     state: AppState,
     request: Request,
-    kind: JobKind,
     params: impl FnOnce(&[(String, String)]) -> Result<Task, Problem>,
 ) -> Result<Response, Problem> {
     let (query, headers, mut params) = parse_request(&state, &request, params)?;
@@ -132,7 +142,7 @@ pub(super) async fn run_field_job(
         format: MeshFormat::Json,
         resources: Arc::new(HashMap::new()),
     };
-    submit_and_answer(state, kind, input, params, prefs, &headers).await
+    submit_and_answer(state, input, params, prefs, &headers).await
 }
 
 /// What every job route does first: refuse work while draining, then read the query (each
@@ -154,13 +164,12 @@ fn parse_request(
 /// Queues the job, then waits for it or answers 202.
 async fn submit_and_answer(
     state: AppState,
-    kind: JobKind,
     input: Input,
     params: Task,
     prefs: Preferences,
     headers: &HeaderMap,
 ) -> Result<Response, Problem> {
-    let id = state.jobs.submit(kind, input, params)?;
+    let id = state.jobs.submit(input, params)?;
     // Until the client has the job's id (a 202's Location, or the result), a client that goes
     // away leaves a job nobody can fetch: cancel it rather than let it take a worker.
     let abandoned = CancelOnDrop {
