@@ -38,18 +38,12 @@ pub struct ServiceConfig {
     #[arg(long, env = "BELTRAMI_MAX_FACES", default_value_t = 40_000_000)]
     pub max_faces: usize,
     /// Most samples (pixels or voxels) of one PNG or `.npy` field, read from its header.
-    #[arg(
-        long,
-        env = "BELTRAMI_MAX_FIELD_SAMPLES",
-        default_value_t = crate::formats::DEFAULT_MAX_FIELD_SAMPLES
-    )]
+    #[arg(long, env = "BELTRAMI_MAX_FIELD_SAMPLES")]
+    #[arg(default_value_t = crate::formats::DEFAULT_MAX_FIELD_SAMPLES)]
     pub max_field_samples: usize,
     /// Most values (samples times channels) of one PNG or `.npy` field, read from its header.
-    #[arg(
-        long,
-        env = "BELTRAMI_MAX_FIELD_VALUES",
-        default_value_t = crate::formats::DEFAULT_MAX_FIELD_VALUES
-    )]
+    #[arg(long, env = "BELTRAMI_MAX_FIELD_VALUES")]
+    #[arg(default_value_t = crate::formats::DEFAULT_MAX_FIELD_VALUES)]
     pub max_field_values: usize,
     /// How long a finished job and its result are kept (seconds); then its id answers 410.
     #[arg(long, env = "BELTRAMI_JOB_RETENTION_S", default_value_t = 3600)]
@@ -64,21 +58,13 @@ pub struct ServiceConfig {
     pub shutdown_grace_s: u64,
     /// How long a client may take to send a request's head (seconds), and how long a kept-alive
     /// connection may sit idle before its next request; then the connection is closed.
-    #[arg(
-        long,
-        env = "BELTRAMI_HEADER_READ_TIMEOUT_S",
-        default_value_t = 30,
-        value_parser = clap::value_parser!(u64).range(1..)
-    )]
+    #[arg(long, env = "BELTRAMI_HEADER_READ_TIMEOUT_S", default_value_t = 30)]
+    #[arg(value_parser = clap::value_parser!(u64).range(1..))]
     pub header_read_timeout_s: u64,
     /// How long a client may take to send a request's body (seconds), from the end of its
     /// head; a slower upload is answered 408 (`request-timeout`).
-    #[arg(
-        long,
-        env = "BELTRAMI_BODY_READ_TIMEOUT_S",
-        default_value_t = 300,
-        value_parser = clap::value_parser!(u64).range(1..)
-    )]
+    #[arg(long, env = "BELTRAMI_BODY_READ_TIMEOUT_S", default_value_t = 300)]
+    #[arg(value_parser = clap::value_parser!(u64).range(1..))]
     pub body_read_timeout_s: u64,
     /// Write logs as JSON lines instead of text (filter with `RUST_LOG`).
     #[arg(long, env = "BELTRAMI_LOG_JSON", default_value_t = false)]

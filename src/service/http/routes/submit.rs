@@ -83,7 +83,11 @@ pub(super) async fn run_mesh_job(
     params: impl FnOnce(&[(String, String)]) -> Result<Task, Problem>,
     represent: impl Fn(&HeaderMap, MeshFormat) -> Result<Representation, Problem>,
 ) -> Result<Response, Problem> {
-    let (query, headers, mut params) = parse_request(&state, &request, params)?;
+    let Parsed {
+        query,
+        headers,
+        mut params,
+    } = parse_request(&state, &request, params)?;
     let query_format = query
         .iter()
         .find(|(k, _)| k == "format")
@@ -117,7 +121,11 @@ pub(super) async fn run_field_job(
     request: Request,
     params: impl FnOnce(&[(String, String)]) -> Result<Task, Problem>,
 ) -> Result<Response, Problem> {
-    let (query, headers, mut params) = parse_request(&state, &request, params)?;
+    let Parsed {
+        query,
+        headers,
+        mut params,
+    } = parse_request(&state, &request, params)?;
     let prefs = preferences(&headers);
     let body = within_body_timeout(
         &state,
@@ -145,20 +153,31 @@ pub(super) async fn run_field_job(
     submit_and_answer(state, input, params, prefs, &headers).await
 }
 
+/// A job request before its body: the query's pairs, the headers and the route's parameters.
+struct Parsed {
+    query: Vec<(String, String)>,
+    headers: HeaderMap,
+    params: Task,
+}
+
 /// What every job route does first: refuse work while draining, then read the query (each
 /// parameter once), the headers and the route's parameters.
 fn parse_request(
     state: &AppState,
     request: &Request,
     params: impl FnOnce(&[(String, String)]) -> Result<Task, Problem>,
-) -> Result<(Vec<(String, String)>, HeaderMap, Task), Problem> {
+) -> Result<Parsed, Problem> {
     if state.jobs.is_draining() {
         return Err(shutting_down());
     }
     let query = query_parameters(request.uri())?;
     let headers = request.headers().clone();
     let params = params(&query)?;
-    Ok((query, headers, params))
+    Ok(Parsed {
+        query,
+        headers,
+        params,
+    })
 }
 
 /// Queues the job, then waits for it or answers 202.
