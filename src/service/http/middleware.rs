@@ -1,4 +1,4 @@
-//! The middleware of the router ([`super::routes::router`] stacks them): request ids and
+//! The middleware of the router (`http::router` stacks them): request ids and
 //! their trace spans, the declared-length body limit, `Connection: close` after errors,
 //! request metrics and the panic answer.
 

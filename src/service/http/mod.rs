@@ -1,4 +1,5 @@
-//! The HTTP edge: axum router, middleware, handlers, wire types and the OpenAPI document.
+//! The HTTP edge: the axum router ([`router`], here), middleware, handlers, wire types and the
+//! OpenAPI document.
 //!
 //! - [`state`]: [`AppState`], what every handler shares;
 //! - [`middleware`]: request ids, body limits, `Connection: close` after errors, metrics;
@@ -21,5 +22,74 @@ pub mod query;
 pub mod routes;
 mod state;
 
-pub use self::routes::router;
+use axum::Router;
+use axum::extract::DefaultBodyLimit;
+use axum::http::{HeaderName, header};
+use axum::routing::{get, post};
+use tower::ServiceBuilder;
+use tower_http::catch_panic::CatchPanicLayer;
+use tower_http::compression::CompressionLayer;
+use tower_http::cors::{Any, CorsLayer};
+use tower_http::request_id::{PropagateRequestIdLayer, SetRequestIdLayer};
+use tower_http::trace::TraceLayer;
+
+use self::middleware::{
+    CounterId, close_after_errors, panic_response, record_metrics, refuse_declared_oversize,
+    request_span,
+};
+use self::routes::curvature::post_curvature;
+use self::routes::fields::{post_field_curvature, post_field_smooth};
+use self::routes::jobs::{delete_job, get_job, get_result};
+use self::routes::meta::{
+    docs_page, healthz, method_not_allowed, metrics_text, not_found_fallback, readyz,
+};
+use self::routes::smooth::post_smooth;
 pub use self::state::{AppState, metrics_handle};
+
+/// The whole application.
+pub fn router(state: AppState) -> Router {
+    let x_request_id = HeaderName::from_static("x-request-id");
+    let cors = CorsLayer::new()
+        .allow_origin(Any)
+        .allow_methods(Any)
+        .allow_headers(Any)
+        .expose_headers([
+            header::LOCATION,
+            header::RETRY_AFTER,
+            header::CONTENT_LOCATION,
+            x_request_id.clone(),
+            HeaderName::from_static("preference-applied"),
+        ]);
+    let body_limit = state.config.body_limit_bytes;
+    Router::new()
+        .route("/v1/curvature", post(post_curvature))
+        .route("/v1/smooth", post(post_smooth))
+        .route("/v1/fields/curvature", post(post_field_curvature))
+        .route("/v1/fields/smooth", post(post_field_smooth))
+        .route("/v1/jobs/{id}", get(get_job).delete(delete_job))
+        .route("/v1/jobs/{id}/result", get(get_result))
+        .route("/healthz", get(healthz))
+        .route("/readyz", get(readyz))
+        .route("/metrics", get(metrics_text))
+        .route("/openapi.json", get(openapi::openapi_json))
+        .route("/docs", get(docs_page))
+        .fallback(not_found_fallback)
+        .method_not_allowed_fallback(method_not_allowed)
+        .layer(
+            ServiceBuilder::new()
+                .layer(SetRequestIdLayer::new(x_request_id.clone(), CounterId))
+                .layer(TraceLayer::new_for_http().make_span_with(request_span))
+                .layer(PropagateRequestIdLayer::new(x_request_id))
+                .layer(cors)
+                .layer(CompressionLayer::new())
+                .layer(axum::middleware::from_fn(record_metrics))
+                .layer(axum::middleware::from_fn(close_after_errors))
+                .layer(CatchPanicLayer::custom(panic_response))
+                .layer(axum::middleware::from_fn_with_state(
+                    body_limit,
+                    refuse_declared_oversize,
+                ))
+                .layer(DefaultBodyLimit::max(body_limit)),
+        )
+        .with_state(state)
+}

@@ -145,7 +145,7 @@ pub async fn docs_page() -> Response {
     response
 }
 
-pub(super) async fn not_found_fallback(request: Request) -> Problem {
+pub(crate) async fn not_found_fallback(request: Request) -> Problem {
     Problem::not_found(format!(
         "no route for {} {}",
         request.method(),
@@ -153,7 +153,7 @@ pub(super) async fn not_found_fallback(request: Request) -> Problem {
     ))
 }
 
-pub(super) async fn method_not_allowed(request: Request) -> Problem {
+pub(crate) async fn method_not_allowed(request: Request) -> Problem {
     Problem::new(
         StatusCode::METHOD_NOT_ALLOWED,
         "method-not-allowed",
