@@ -52,6 +52,16 @@ pub enum JobKind {
 }
 
 impl JobKind {
+    /// The kind of a job that runs `task`.
+    pub fn of(task: &Task) -> Self {
+        match task {
+            Task::Curvature(_) => JobKind::Curvature,
+            Task::Smooth(_) => JobKind::Smooth,
+            Task::FieldCurvature(_) => JobKind::FieldCurvature,
+            Task::FieldSmooth(_) => JobKind::FieldSmooth,
+        }
+    }
+
     /// The name jobs report (`curvature`, `smooth`, `field-curvature`, `field-smooth`).
     pub fn name(self) -> &'static str {
         match self {
@@ -211,7 +221,7 @@ impl JobManager {
     }
 
     /// Queues a job; a full queue or a draining server is a 503 problem.
-    pub fn submit(&self, kind: JobKind, input: Input, params: Task) -> Result<String, Problem> {
+    pub fn submit(&self, input: Input, params: Task) -> Result<String, Problem> {
         if self.is_draining() {
             return Err(shutting_down());
         }
@@ -220,7 +230,7 @@ impl JobManager {
         let (done, _) = watch::channel(false);
         let job = Job {
             id: id.clone(),
-            kind,
+            kind: JobKind::of(&params),
             status: JobStatus::Queued,
             params: params.clone(),
             control: control.clone(),
@@ -470,17 +480,7 @@ impl JobManager {
     /// to finish; those still running then are cancelled (they stop at their next check).
     pub async fn drain(&self, grace: Duration) {
         self.inner.draining.store(true, Ordering::SeqCst);
-        let queued: Vec<String> = self
-            .lock()
-            .iter()
-            .filter_map(|(id, e)| match e {
-                Entry::Live(j) if j.status == JobStatus::Queued => Some(id.clone()),
-                _ => None,
-            })
-            .collect();
-        for id in queued {
-            self.cancel(&id);
-        }
+        self.cancel_all(JobStatus::Queued);
         let deadline = tokio::time::Instant::now() + grace;
         loop {
             let notified = self.inner.finished.notified();
@@ -493,15 +493,20 @@ impl JobManager {
                 break;
             }
         }
-        let running: Vec<String> = self
+        self.cancel_all(JobStatus::Running);
+    }
+
+    /// Cancels every live job in `status`.
+    fn cancel_all(&self, status: JobStatus) {
+        let ids: Vec<String> = self
             .lock()
             .iter()
             .filter_map(|(id, e)| match e {
-                Entry::Live(j) if j.status == JobStatus::Running => Some(id.clone()),
+                Entry::Live(j) if j.status == status => Some(id.clone()),
                 _ => None,
             })
             .collect();
-        for id in running {
+        for id in ids {
             self.cancel(&id);
         }
     }

@@ -1,0 +1,71 @@
+//! The query of `POST /v1/curvature`.
+
+use super::values::{parse_option, unknown_parameter};
+use crate::formats::Quantity;
+use crate::pipeline::CurvatureJobParams;
+use crate::service::problem::Problem;
+
+/// The parameters of the route, for the 400 of an unknown one.
+const KEYS: &str = "format, quantities, color_by, color_range, weld, area";
+
+/// Whether `?color_by=` may name `q`: a scalar quantity, not the status.
+fn colourable(q: Quantity) -> bool {
+    q.components() == 1 && q != Quantity::VertexStatus
+}
+
+/// Parses the curvature query parameters (everything but `format`).
+pub fn job_params(query: &[(String, String)]) -> Result<CurvatureJobParams, Problem> {
+    let mut params = CurvatureJobParams::default();
+    for (key, value) in query {
+        match key.as_str() {
+            "format" => {}
+            "quantities" => {
+                params.quantities = Quantity::parse_list(value)
+                    .map_err(|e| Problem::invalid_parameter("quantities", e))?;
+                params.quantities_given = true;
+            }
+            "color_by" => {
+                let q = Quantity::from_name(value.trim())
+                    .filter(|&q| colourable(q))
+                    .ok_or_else(|| {
+                        let valid: Vec<&str> = Quantity::ALL
+                            .iter()
+                            .filter(|&&q| colourable(q))
+                            .map(|q| q.name())
+                            .collect();
+                        Problem::invalid_parameter(
+                            "color_by",
+                            format!(
+                                "'{value}' is not a scalar quantity; valid: {}",
+                                valid.join(", ")
+                            ),
+                        )
+                    })?;
+                params.color_by = q;
+            }
+            "color_range" => {
+                let parsed = value.split_once(',').and_then(|(lo, hi)| {
+                    Some((
+                        lo.trim().parse::<f64>().ok()?,
+                        hi.trim().parse::<f64>().ok()?,
+                    ))
+                });
+                match parsed {
+                    Some((lo, hi)) if lo.is_finite() && hi.is_finite() => {
+                        params.color_range = Some((lo, hi))
+                    }
+                    _ => {
+                        return Err(Problem::invalid_parameter(
+                            "color_range",
+                            format!("expected two finite numbers 'lo,hi', got '{value}'"),
+                        ));
+                    }
+                }
+            }
+            "weld" => params.weld = parse_option(key, value)?,
+            "area" => params.area = parse_option(key, value)?,
+            other => return Err(unknown_parameter(other, KEYS)),
+        }
+    }
+    Ok(params)
+}

@@ -1,0 +1,20 @@
+//! The handlers, one file per resource (`http::router` maps the paths to them).
+//!
+//! - [`curvature`], [`smooth`], [`fields`]: the four job routes (`POST`), each a thin call of
+//!   [`submit`]'s one flow with the route's query parser and representations;
+//! - [`jobs`]: a job's state, result and cancellation;
+//! - [`meta`]: health, readiness, metrics, the `/docs` page, unknown paths and methods (the
+//!   `/openapi.json` route is `http::openapi`'s);
+//! - [`upload`] reads bodies, [`answer`] writes a job's 202, result or problem.
+//!
+//! To add a route: its handler and `#[utoipa::path]` in the resource's file, a `.route` in
+//! `http::router`, and its path in `http::openapi::ApiDoc`.
+
+mod answer;
+pub mod curvature;
+pub mod fields;
+pub mod jobs;
+pub mod meta;
+pub mod smooth;
+mod submit;
+mod upload;
