@@ -18,7 +18,7 @@ use rayon::prelude::*;
 use crate::engine::geometry::{AreaKind, TriangleGeometry};
 use crate::engine::memory::{assume_filled, populate_for_write, unfilled};
 use crate::engine::mesh::SurfaceMesh;
-use crate::engine::operators::lane_math::{LANES, Lanes, cross3, dot, select};
+use crate::engine::operators::curvature::lane_math::{LANES, Lanes, cross3, dot, select};
 
 /// Faces per parallel task of [`face_terms`].
 const FACE_CHUNK: usize = 8192;

@@ -4,8 +4,8 @@
 //! - [`ring`]: the per-vertex 1-ring sums every operator starts from (area, `L x`, angles);
 //! - [`laplacian`]: the cotangent stiffness matrix `L` and the mass matrix `M` as sparse arrays;
 //! - [`curvature`]: per-vertex normals, mean, Gaussian and principal curvatures and directions
-//!   on surfaces in R^3, in one parallel pass; [`lanes`]: the same pass for four vertices at
-//!   once, one per vector lane, in the lane arithmetic of [`lane_math`];
+//!   on surfaces in R^3, in one parallel pass; its `lanes`: the same pass for four vertices at
+//!   once, one per vector lane, in the lane arithmetic of [`curvature::lane_math`];
 //! - [`normals`]: the normal rule; [`directions`]: the least-squares tensor fit (section 5.3)
 //!   and the edge normal-curvature samples;
 //! - [`summary`]: per-mesh totals (area, Euler characteristic, Gauss-Bonnet residual).
@@ -13,13 +13,7 @@
 pub mod curvature;
 pub mod directions;
 pub mod face_terms;
-pub(crate) mod lane_atan;
-pub mod lane_math;
-pub mod lanes;
 pub mod laplacian;
 pub mod normals;
 pub mod ring;
 pub mod summary;
-
-#[cfg(test)]
-mod lanes_tests;

@@ -13,9 +13,9 @@
 use crate::engine::geometry::{AreaKind, TriangleGeometry};
 use crate::engine::mesh::topology::NO_SLOT;
 use crate::engine::mesh::{SurfaceMesh, Topology};
+use crate::engine::operators::curvature::lane_atan::atan2;
+use crate::engine::operators::curvature::lane_math::{Lanes, select};
 use crate::engine::operators::face_terms::FaceTerms;
-use crate::engine::operators::lane_atan::atan2;
-use crate::engine::operators::lane_math::{Lanes, select};
 use crate::engine::vector::{axpy, norm2, sub};
 
 /// The 1-ring integrals of one vertex.
@@ -280,7 +280,7 @@ impl AngleSum {
 
 /// `arg(re + i im)` in `[0, 2 pi)` plus `turns` whole turns, per lane: [`AngleSum::total`] and
 /// the lane kernel's four sums at once (the same operations, so the same bits), with the lane
-/// `atan2` of [`super::lane_atan`].
+/// `atan2` of [`super::curvature::lane_atan`].
 #[inline(always)]
 pub(crate) fn unwrap_turns(im: Lanes, re: Lanes, turns: Lanes) -> Lanes {
     let tau = Lanes::splat(std::f64::consts::TAU);

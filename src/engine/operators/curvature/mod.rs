@@ -14,6 +14,14 @@
 //! Undefined values are NaN and the vertex's [`VertexStatus`] says why (policy per quantity in
 //! ARCHITECTURE.md).
 
+pub(crate) mod lane_atan;
+pub(crate) mod lane_math;
+mod lanes;
+mod types;
+
+#[cfg(test)]
+mod tests;
+
 use std::f64::consts::{PI, TAU};
 
 use std::mem::MaybeUninit;
@@ -23,45 +31,20 @@ use rayon::prelude::*;
 use crate::engine::geometry::TriangleGeometry;
 use crate::engine::memory::{assume_filled, populate_for_write, unfilled};
 use crate::engine::mesh::{Topology, TriMesh, VertexKind};
-use crate::engine::operators::directions::{DirectionFit, TensorFitter};
+use crate::engine::operators::directions::TensorFitter;
 use crate::engine::operators::face_terms::{FaceTerms, face_terms};
-use crate::engine::operators::lanes::{
-    self, GroupOutput, LanePlan, MAX_LANE_VALENCE, PassInputs, group_curvatures, lane_valence,
-};
 use crate::engine::operators::laplacian::{
     CsrMatrix, UnfilledCsr, write_laplacian_row_and_columns,
 };
-use crate::engine::operators::normals::{NormalParams, vertex_normal};
-use crate::engine::operators::ring::{RingParams, RingScratch, prefetch_ring, ring_sums};
+use crate::engine::operators::normals::vertex_normal;
+use crate::engine::operators::ring::{RingScratch, prefetch_ring, ring_sums};
 use crate::engine::parallel::{VERTEX_CHUNK, split_rows_mut};
 use crate::engine::status::VertexStatus;
-use crate::engine::vector::{add, axpy, cross, dot, nan_vec, norm, scale};
+use crate::engine::vector::{add, axpy, cross, dot, norm, scale};
+use lanes::{GroupOutput, LanePlan, MAX_LANE_VALENCE, PassInputs, group_curvatures, lane_valence};
+use types::VertexRecord;
 
-/// Options of the curvature pass.
-#[derive(Debug, Clone, Copy)]
-pub struct CurvatureParams {
-    pub ring: RingParams,
-    pub normals: NormalParams,
-    /// Relative spread `(l1 - l2) / max(|l1|, |l2|)` of the fitted tensor's eigenvalues below
-    /// which a vertex is flagged umbilic (dimensionless).
-    pub umbilic_tolerance: f64,
-    /// Whether to fit principal directions (the only part that needs a second loop).
-    pub principal_directions: bool,
-    /// The unknowns of the direction fit.
-    pub direction_fit: DirectionFit,
-}
-
-impl Default for CurvatureParams {
-    fn default() -> Self {
-        Self {
-            ring: RingParams::default(),
-            normals: NormalParams::default(),
-            umbilic_tolerance: 0.01,
-            principal_directions: true,
-            direction_fit: DirectionFit::default(),
-        }
-    }
-}
+pub use types::CurvatureParams;
 
 /// Per-vertex results, struct of arrays, one entry per vertex of the analysed mesh. NaN marks an
 /// undefined value; `status` always explains it.
@@ -122,6 +105,22 @@ impl Chunk<'_> {
         populate_for_write(self.e2);
         populate_for_write(self.status);
     }
+
+    /// Writes one vertex's values at `local` (its index in the chunk).
+    #[inline]
+    fn store(&mut self, local: usize, record: VertexRecord) {
+        self.areas[local] = MaybeUninit::new(record.area);
+        self.mean_curvature_normals[local] = MaybeUninit::new(record.mean_curvature_normal);
+        self.normals[local] = MaybeUninit::new(record.normal);
+        self.mean_curvatures[local] = MaybeUninit::new(record.mean_curvature);
+        self.gaussian_curvatures[local] = MaybeUninit::new(record.gaussian_curvature);
+        self.angle_defects[local] = MaybeUninit::new(record.angle_defect);
+        self.k1[local] = MaybeUninit::new(record.k1);
+        self.k2[local] = MaybeUninit::new(record.k2);
+        self.e1[local] = MaybeUninit::new(record.e1);
+        self.e2[local] = MaybeUninit::new(record.e2);
+        self.status[local] = MaybeUninit::new(record.status);
+    }
 }
 
 impl VertexCurvatures {
@@ -173,7 +172,7 @@ impl Unfilled {
     /// The arrays as results.
     ///
     /// # Safety
-    /// Every entry of every array must have been written (by [`VertexRecord::store`]).
+    /// Every entry of every array must have been written (by [`Chunk::store`]).
     unsafe fn assume_filled(self) -> VertexCurvatures {
         // SAFETY: forwarded to the caller.
         unsafe {
@@ -242,7 +241,7 @@ pub fn vertex_curvatures(
 }
 
 /// [`vertex_curvatures`] computed one vertex at a time, without the lane kernel of
-/// [`super::lanes`]: the same bits, more slowly. The reference the benchmarks compare with.
+/// [`lanes`]: the same bits, more slowly. The reference the benchmarks compare with.
 pub fn vertex_curvatures_one_by_one(
     mesh: &TriMesh,
     topology: &Topology,
@@ -288,7 +287,7 @@ fn curvature_pass(
 }
 
 /// [`curvature_pass`], with the lane kernel or without it (`use_lanes`: the tests compare both).
-pub(super) fn curvature_pass_with(
+fn curvature_pass_with(
     mesh: &TriMesh,
     topology: &Topology,
     params: &CurvatureParams,
@@ -406,7 +405,7 @@ impl ChunkWriter<'_, '_> {
     #[inline]
     fn write(&mut self, v: usize, record: VertexRecord, weights: impl IntoIterator<Item = f64>) {
         let first = self.chunk.first;
-        record.store(&mut self.chunk, v - first);
+        self.chunk.store(v - first, record);
         self.written += 1;
         if let Some((values, columns)) = &mut self.rows {
             let start = self.row_offsets[v] - self.row_offsets[first];
@@ -423,60 +422,10 @@ impl ChunkWriter<'_, '_> {
     }
 }
 
-/// The values of one vertex, written to the output arrays at once.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub(crate) struct VertexRecord {
-    pub area: f64,
-    pub mean_curvature_normal: [f64; 3],
-    pub normal: [f64; 3],
-    pub mean_curvature: f64,
-    pub gaussian_curvature: f64,
-    pub angle_defect: f64,
-    pub k1: f64,
-    pub k2: f64,
-    pub e1: [f64; 3],
-    pub e2: [f64; 3],
-    pub status: VertexStatus,
-}
-
-impl VertexRecord {
-    /// Every value undefined (NaN, area 0), with the flags `status`.
-    pub(crate) fn undefined(status: VertexStatus) -> Self {
-        Self {
-            area: 0.0,
-            mean_curvature_normal: nan_vec(),
-            normal: nan_vec(),
-            mean_curvature: f64::NAN,
-            gaussian_curvature: f64::NAN,
-            angle_defect: f64::NAN,
-            k1: f64::NAN,
-            k2: f64::NAN,
-            e1: nan_vec(),
-            e2: nan_vec(),
-            status,
-        }
-    }
-
-    #[inline]
-    fn store(self, out: &mut Chunk<'_>, local: usize) {
-        out.areas[local] = MaybeUninit::new(self.area);
-        out.mean_curvature_normals[local] = MaybeUninit::new(self.mean_curvature_normal);
-        out.normals[local] = MaybeUninit::new(self.normal);
-        out.mean_curvatures[local] = MaybeUninit::new(self.mean_curvature);
-        out.gaussian_curvatures[local] = MaybeUninit::new(self.gaussian_curvature);
-        out.angle_defects[local] = MaybeUninit::new(self.angle_defect);
-        out.k1[local] = MaybeUninit::new(self.k1);
-        out.k2[local] = MaybeUninit::new(self.k2);
-        out.e1[local] = MaybeUninit::new(self.e1);
-        out.e2[local] = MaybeUninit::new(self.e2);
-        out.status[local] = MaybeUninit::new(self.status);
-    }
-}
-
 /// The per-vertex body of [`vertex_curvatures`]. Leaves the vertex's edge weights `w_ij` in
 /// `scratch.weights` (in `topology.neighbors(v)` order; empty at an isolated vertex).
 #[inline]
-pub(super) fn vertex(
+fn vertex(
     v: usize,
     scratch: &mut RingScratch<3>,
     mesh: &TriMesh,

@@ -1,5 +1,5 @@
 //! Arithmetic on four `f64` lanes, the building block of the vector kernels ([`super::lanes`]
-//! for vertices, [`super::face_terms`] for faces).
+//! for vertices, [`crate::engine::operators::face_terms`] for faces).
 //!
 //! A [`Lanes`] value holds one `f64` per lane; every operation acts lane by lane with the same
 //! IEEE operation as the scalar code (no fused multiply-add, no reassociation), so a kernel

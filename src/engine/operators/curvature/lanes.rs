@@ -1,6 +1,6 @@
 //! The curvature pass for four vertices at once, one vertex per vector lane.
 //!
-//! Why: the scalar pass ([`super::curvature`]) runs about 3,300 instructions per vertex, nearly
+//! Why: the scalar pass ([`super`]) runs about 3,300 instructions per vertex, nearly
 //! all scalar floating-point arithmetic. Here every arithmetic operation acts on four vertices'
 //! values (lane `l` holds the `l`-th vertex of the group), so one instruction does four
 //! vertices' work and four dependency chains run side by side. The compiler packs the
@@ -35,14 +35,15 @@ use std::f64::consts::TAU;
 
 use crate::engine::geometry::AreaKind;
 use crate::engine::mesh::{Topology, TriMesh};
-use crate::engine::operators::curvature::{CurvatureParams, VertexRecord};
 use crate::engine::operators::directions::DirectionFit;
 use crate::engine::operators::face_terms::FaceTerms;
-use crate::engine::operators::lane_math::{Lanes, Lanes3, Mask, cross3, dot, scale3, select};
 use crate::engine::operators::ring::{NEXT_CORNERS, unwrap_turns};
 use crate::engine::status::VertexStatus;
 
-pub(super) use crate::engine::operators::lane_math::LANES;
+use super::lane_math::{Lanes, Lanes3, Mask, cross3, dot, scale3, select};
+use super::types::{CurvatureParams, VertexRecord};
+
+pub(super) use super::lane_math::LANES;
 
 /// The largest valence the lane kernel takes (its per-neighbour arrays live on the stack);
 /// larger rings go the scalar way.
@@ -51,7 +52,7 @@ pub(super) const MAX_LANE_VALENCE: usize = 16;
 /// The smallest valence of a closed fan.
 const MIN_LANE_VALENCE: usize = 3;
 
-/// The lane form of [`super::ring::AngleSum`]: the product of the corners' complex factors and
+/// The lane form of [`crate::engine::operators::ring::AngleSum`]: the product of the corners' complex factors and
 /// its completed turns, per lane.
 struct LaneAngleSum {
     re: Lanes,
@@ -68,7 +69,7 @@ impl LaneAngleSum {
         }
     }
 
-    /// [`super::ring::AngleSum::add_factor`]`(cot, 1.0)` per lane.
+    /// [`crate::engine::operators::ring::AngleSum::add_factor`]`(cot, 1.0)` per lane.
     #[inline(always)]
     fn add_cotangent(&mut self, cot: Lanes) {
         let (zero, one) = (Lanes::ZERO, Lanes::splat(1.0));
@@ -142,7 +143,7 @@ pub(super) struct GroupOutput {
     e2: Lanes3,
     status: [VertexStatus; LANES],
     /// `weights[t].0[l]`: `L`'s edge weight `w_ij` of lane `l`'s edge `t` in fan order (to
-    /// corner `t`'s next vertex), as [`super::ring::RingScratch::weights`] holds it for that
+    /// corner `t`'s next vertex), as [`crate::engine::operators::ring::RingScratch::weights`] holds it for that
     /// neighbour.
     weights: [Lanes; MAX_LANE_VALENCE],
 }

@@ -2,18 +2,17 @@
 
 use crate::engine::geometry::AreaKind;
 use crate::engine::mesh::{Topology, TriMesh};
-use crate::engine::operators::curvature::{
-    CurvatureParams, VertexCurvatures, curvature_pass_with, vertex,
-};
 use crate::engine::operators::face_terms::face_terms;
-use crate::engine::operators::lanes::{
-    GroupOutput, LANES, LanePlan, MAX_LANE_VALENCE, PassInputs, group_curvatures, lane_valence,
-};
 use crate::engine::operators::laplacian::{CsrMatrix, UnfilledCsr, laplacian_pattern};
 use crate::engine::operators::ring::RingScratch;
 use crate::engine::shapes::{
     SplitMix64, cube, height_field, octahedron_sphere, torus, torus_graded, with_normal_noise,
 };
+
+use super::lanes::{
+    GroupOutput, LANES, LanePlan, MAX_LANE_VALENCE, PassInputs, group_curvatures, lane_valence,
+};
+use super::{CurvatureParams, VertexCurvatures, curvature_pass_with, vertex};
 
 fn jittered(mesh: TriMesh, amplitude: f64, seed: u64) -> TriMesh {
     let mut rng = SplitMix64::new(seed);

@@ -1,4 +1,4 @@
-//! `atan2` in four lanes, for the angle sums of [`super::ring::AngleSum`] (one per vertex).
+//! `atan2` in four lanes, for the angle sums of [`crate::engine::operators::ring::AngleSum`] (one per vertex).
 //!
 //! Why not the C library's: `atan2` was the one scalar call left in the lane kernel, about
 //! 117 instructions per vertex of the curvature pass (callgrind, 65k sphere), a twentieth of
@@ -13,7 +13,7 @@
 //! exact where the result is 0 or a multiple of pi / 4 that the inputs make exact (the axes, the
 //! signs of zeros, `atan2(y, x) = +-pi / 4` for `|y| = |x|`).
 
-use crate::engine::operators::lane_math::{LANES, Lanes, Mask, select};
+use super::lane_math::{LANES, Lanes, Mask, select};
 
 /// Cephes' split: above it `atan(t) = pi / 4 + atan((t - 1) / (t + 1))`, so the rational
 /// approximation always sees `|u| <= 0.66`.
