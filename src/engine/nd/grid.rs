@@ -32,7 +32,7 @@ use rayon::prelude::*;
 use super::cell::Simplicial;
 use super::complex::{Complex, MAX_VERTICES, max_cells};
 use super::error::{ComplexError, InvalidParameter};
-use super::topology::{CellLayers, TetTopology};
+use super::topology::{CellLayers, KUHN_PATHS, TetTopology};
 
 /// The default of [`ValueScale::Range`]: the full value range spans this many grid spacings
 /// (tuned on the denoising benchmark, README).
@@ -145,19 +145,6 @@ impl VolumeComplex {
         })
     }
 }
-
-/// The six tetrahedra of each cube of a volume, in cell order: the monotone paths from corner
-/// `(0, 0, 0)` to `(1, 1, 1)` as the axes (0 = x, 1 = y, 2 = z) they step along, with their
-/// parity; odd ones swap the last two vertices so that every tetrahedron has
-/// `det[v1 - v0, v2 - v0, v3 - v0] > 0` in `(x, y, z)`.
-pub(crate) const KUHN_PATHS: [([usize; 3], bool); 6] = [
-    ([0, 1, 2], false),
-    ([1, 2, 0], false),
-    ([2, 0, 1], false),
-    ([0, 2, 1], true),
-    ([1, 0, 2], true),
-    ([2, 1, 0], true),
-];
 
 /// Cells generated per parallel task.
 const CELL_CHUNK: usize = 6 * 4096;

@@ -23,7 +23,18 @@ pub use crate::engine::parallel::CellLayers;
 use crate::engine::parallel::split_rows_mut;
 use crate::engine::status::VertexStatus;
 
-use super::grid::KUHN_PATHS;
+/// The six tetrahedra of each cube of a volume, in cell order: the monotone paths from corner
+/// `(0, 0, 0)` to `(1, 1, 1)` as the axes (0 = x, 1 = y, 2 = z) they step along, with their
+/// parity; odd ones swap the last two vertices so that every tetrahedron has
+/// `det[v1 - v0, v2 - v0, v3 - v0] > 0` in `(x, y, z)`.
+pub(crate) const KUHN_PATHS: [([usize; 3], bool); 6] = [
+    ([0, 1, 2], false),
+    ([1, 2, 0], false),
+    ([2, 0, 1], false),
+    ([0, 2, 1], true),
+    ([1, 0, 2], true),
+    ([2, 1, 0], true),
+];
 
 /// What the operators need of a complex's connectivity, for triangles ([`Topology`]) and
 /// tetrahedra ([`TetTopology`]) alike.
