@@ -17,11 +17,6 @@ use beltrami::engine::shapes::octahedron_sphere;
 use beltrami::engine::{AnalysisParams, analyze_curvature};
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
 
-/// The binary's allocator, so that the stages are measured as the CLI and the service run them.
-#[cfg(target_os = "linux")]
-#[global_allocator]
-static ALLOCATOR: beltrami::large_pages::LargePageAlloc = beltrami::large_pages::LargePageAlloc;
-
 fn levels() -> Vec<u32> {
     std::env::var("BELTRAMI_BENCH_LEVELS")
         .ok()

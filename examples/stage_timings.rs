@@ -45,15 +45,9 @@ use beltrami::service::jobs::compute::{
     JobControl, JobInput, JobParams, Representation, compute, render,
 };
 
-/// The binary's allocator, so that stages are timed as the CLI and the service run them: the
-/// system allocator, or with `BELTRAMI_LARGE_PAGES=1` large arrays on huge pages; wrapped to
-/// count the bytes in use (two relaxed atomic adds per allocation, next to nothing here: the
-/// stages allocate few, large blocks).
-#[cfg(target_os = "linux")]
-#[global_allocator]
-static ALLOCATOR: Counting<beltrami::large_pages::LargePageAlloc> =
-    Counting(beltrami::large_pages::LargePageAlloc);
-#[cfg(not(target_os = "linux"))]
+/// The binary's allocator, the system one as the CLI and the service run on, wrapped to count
+/// the bytes in use (two relaxed atomic adds per allocation, next to nothing here: the stages
+/// allocate few, large blocks).
 #[global_allocator]
 static ALLOCATOR: Counting<std::alloc::System> = Counting(std::alloc::System);
 

@@ -14,6 +14,4 @@
 pub mod cli;
 pub mod engine;
 pub mod formats;
-#[cfg(target_os = "linux")]
-pub mod large_pages;
 pub mod service;
