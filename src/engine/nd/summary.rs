@@ -6,12 +6,11 @@
 //! ([`crate::engine::mesh::TopologyCounts`] for triangles, [`super::TetTopologyCounts`] for
 //! tetrahedra); this module adds what needs the coordinates or the per-vertex results.
 
-use std::f64::consts::TAU;
-
 use rayon::prelude::*;
 
-use crate::engine::mesh::{Topology, VertexKind};
+use crate::engine::mesh::Topology;
 use crate::engine::operators::ring::RingParams;
+use crate::engine::operators::summary::GaussBonnet;
 
 use super::cell::Simplicial;
 use super::complex::{Complex, TetComplex, TriangleComplex};
@@ -78,25 +77,15 @@ pub fn surface_summary(
     params: &RingParams,
 ) -> ComplexSummary {
     let (total_measure, degenerate_cells) = measure_and_degenerate(complex, params);
-    let (mut gaussian, mut turning) = (0.0, 0.0);
-    for (v, kind) in topology.vertex_kinds().iter().enumerate() {
-        match kind {
-            VertexKind::Interior => gaussian += curvatures.angle_defects[v],
-            VertexKind::Boundary => turning += curvatures.angle_defects[v],
-            _ => {}
-        }
-    }
-    let counts = topology.counts();
-    let chi = counts.euler_characteristic();
-    let manifold = counts.non_manifold_edges == 0 && counts.non_manifold_vertices == 0;
+    let totals = GaussBonnet::new(topology, &curvatures.angle_defects);
     ComplexSummary {
         total_measure,
         degenerate_cells,
         mean_edge_length: complex.mean_edge_length(),
-        euler_characteristic: chi,
-        total_gaussian_curvature: Some(gaussian),
-        total_boundary_turning: Some(turning),
-        gauss_bonnet_residual: manifold.then_some(gaussian + turning - TAU * chi as f64),
+        euler_characteristic: totals.euler_characteristic,
+        total_gaussian_curvature: Some(totals.gaussian),
+        total_boundary_turning: Some(totals.turning),
+        gauss_bonnet_residual: totals.residual,
     }
 }
 
@@ -122,6 +111,8 @@ pub fn volume_summary(
 
 #[cfg(test)]
 mod tests {
+    use std::f64::consts::TAU;
+
     use super::*;
     use crate::engine::nd::{ComplexLimits, surface_curvatures};
     use crate::engine::shapes;

@@ -64,27 +64,54 @@ pub fn mesh_summary(
     let (total_area, degenerate_faces, edge_length_sum) = partials
         .iter()
         .fold((0.0, 0, 0.0), |a, b| (a.0 + b.0, a.1 + b.1, a.2 + b.2));
-    let mut total_gaussian_curvature = 0.0;
-    let mut total_boundary_turning = 0.0;
-    for (v, kind) in topology.vertex_kinds().iter().enumerate() {
-        match kind {
-            VertexKind::Interior => total_gaussian_curvature += vertices.angle_defects[v],
-            VertexKind::Boundary => total_boundary_turning += vertices.angle_defects[v],
-            _ => {}
-        }
-    }
-    let counts = topology.counts();
-    let chi = counts.euler_characteristic();
-    let manifold = counts.non_manifold_edges == 0 && counts.non_manifold_vertices == 0;
+    let totals = GaussBonnet::new(topology, &vertices.angle_defects);
     MeshSummary {
-        topology: counts,
-        euler_characteristic: chi,
+        topology: totals.counts,
+        euler_characteristic: totals.euler_characteristic,
         total_area,
         degenerate_faces,
-        total_gaussian_curvature,
-        total_boundary_turning,
-        gauss_bonnet_residual: manifold
-            .then_some(total_gaussian_curvature + total_boundary_turning - TAU * chi as f64),
+        total_gaussian_curvature: totals.gaussian,
+        total_boundary_turning: totals.turning,
+        gauss_bonnet_residual: totals.residual,
         mean_edge_length: edge_length_sum / (3 * mesh.face_count()) as f64,
+    }
+}
+
+/// The discrete Gauss-Bonnet totals of a triangulated surface (a mesh in R^3 or a triangle
+/// complex in R^n) from its per-vertex angle defects.
+pub(crate) struct GaussBonnet {
+    /// The topology's counts (components included).
+    pub counts: TopologyCounts,
+    /// `V - E + F` over the used vertices.
+    pub euler_characteristic: i64,
+    /// Sum of the interior vertices' angle defects (radians).
+    pub gaussian: f64,
+    /// Sum of the boundary vertices' turning angles (radians).
+    pub turning: f64,
+    /// `gaussian + turning - 2 pi chi` on a manifold, `None` otherwise.
+    pub residual: Option<f64>,
+}
+
+impl GaussBonnet {
+    /// Sums `angle_defects` by vertex kind, in vertex order.
+    pub(crate) fn new(topology: &Topology, angle_defects: &[f64]) -> Self {
+        let (mut gaussian, mut turning) = (0.0, 0.0);
+        for (v, kind) in topology.vertex_kinds().iter().enumerate() {
+            match kind {
+                VertexKind::Interior => gaussian += angle_defects[v],
+                VertexKind::Boundary => turning += angle_defects[v],
+                _ => {}
+            }
+        }
+        let counts = topology.counts();
+        let chi = counts.euler_characteristic();
+        let manifold = counts.non_manifold_edges == 0 && counts.non_manifold_vertices == 0;
+        Self {
+            counts,
+            euler_characteristic: chi,
+            gaussian,
+            turning,
+            residual: manifold.then_some(gaussian + turning - TAU * chi as f64),
+        }
     }
 }
