@@ -16,6 +16,21 @@ pub struct InvalidParameter {
     pub expected: &'static str,
 }
 
+impl InvalidParameter {
+    /// `value` if it is finite and > 0, else the error naming the parameter `name`.
+    pub(crate) fn positive(name: &'static str, value: f64) -> Result<f64, Self> {
+        if value > 0.0 && value.is_finite() {
+            Ok(value)
+        } else {
+            Err(Self {
+                name,
+                value,
+                expected: "finite and > 0",
+            })
+        }
+    }
+}
+
 /// Why a complex or a grid was rejected before any geometry was computed.
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum ComplexError {

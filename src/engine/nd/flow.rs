@@ -240,9 +240,7 @@ where
     let n = complex.dimension();
     let fixed = params.fixed_coordinates;
     let d = K - 1;
-    if !(params.time_step > 0.0 && params.time_step.is_finite()) {
-        return Err(invalid("time_step", params.time_step, "finite and > 0"));
-    }
+    InvalidParameter::positive("time_step", params.time_step)?;
     if fixed >= n {
         return Err(invalid(
             "fixed_coordinates",
@@ -253,10 +251,8 @@ where
     if params.ring.area == AreaKind::Voronoi {
         return Err(invalid("mass", f64::NAN, "mixed or barycentric"));
     }
-    if let Some(h) = params.length_scale
-        && !(h > 0.0 && h.is_finite())
-    {
-        return Err(invalid("length_scale", h, "finite and > 0"));
+    if let Some(h) = params.length_scale {
+        InvalidParameter::positive("length_scale", h)?;
     }
     let anisotropic = params.method == FlowMethod::Anisotropic;
     let indicator = resolve(params.edge_stopping.indicator, fixed, d);
@@ -269,8 +265,8 @@ where
             ));
         }
         match params.edge_stopping.threshold {
-            EdgeThreshold::Relative(k) if !(k > 0.0 && k.is_finite()) => {
-                return Err(invalid("edge_stopping.threshold", k, "finite and > 0"));
+            EdgeThreshold::Relative(k) => {
+                InvalidParameter::positive("edge_stopping.threshold", k)?;
             }
             EdgeThreshold::Absolute(l) if !(l >= 0.0 && l.is_finite()) => {
                 return Err(invalid("edge_stopping.threshold", l, "finite and >= 0"));
@@ -285,10 +281,8 @@ where
             (complex.vertex_count() > AUTO_CHOLESKY_MAX_VERTICES).then(CgParams::default)
         }
     };
-    if let Some(cg) = cg
-        && !(cg.tolerance > 0.0 && cg.tolerance.is_finite())
-    {
-        return Err(invalid("solver.tolerance", cg.tolerance, "finite and > 0"));
+    if let Some(cg) = cg {
+        InvalidParameter::positive("solver.tolerance", cg.tolerance)?;
     }
 
     let topology = topology.unwrap_or_else(|| complex.topology());

@@ -160,14 +160,7 @@ impl<const K: usize> GridComplex<K> {
         cell_count: usize,
         cells: impl Fn(usize, &mut [[u32; K]]) + Sync,
     ) -> Result<Self, ComplexError> {
-        if !(params.spacing > 0.0 && params.spacing.is_finite()) {
-            return Err(InvalidParameter {
-                name: "spacing",
-                value: params.spacing,
-                expected: "finite and > 0",
-            }
-            .into());
-        }
+        InvalidParameter::positive("spacing", params.spacing)?;
         if let Some(axis) = shape.iter().position(|&s| s < 2) {
             return Err(ComplexError::GridTooSmall {
                 axis,
@@ -344,26 +337,9 @@ impl GridConnectivity<4> for VolumeComplex {
 /// `beta` from the parameters and the data.
 fn value_scale(values: &[f64], params: &GridParams) -> Result<f64, ComplexError> {
     let beta = match params.value_scale {
-        ValueScale::Fixed(beta) => {
-            if !(beta > 0.0 && beta.is_finite()) {
-                return Err(InvalidParameter {
-                    name: "value_scale",
-                    value: beta,
-                    expected: "finite and > 0",
-                }
-                .into());
-            }
-            beta
-        }
+        ValueScale::Fixed(beta) => InvalidParameter::positive("value_scale", beta)?,
         ValueScale::Range { spacings } => {
-            if !(spacings > 0.0 && spacings.is_finite()) {
-                return Err(InvalidParameter {
-                    name: "value_scale.spacings",
-                    value: spacings,
-                    expected: "finite and > 0",
-                }
-                .into());
-            }
+            InvalidParameter::positive("value_scale.spacings", spacings)?;
             let (lo, hi) = values
                 .par_iter()
                 .fold(
