@@ -10,6 +10,17 @@ fn smooth(mesh: &TriMesh, params: &SmoothParams) -> Smoothed {
     smooth_surface(mesh, &Topology::new(mesh), params, &()).expect("smoothing succeeds")
 }
 
+/// [`smooth`] with the default parameters but `method`.
+fn smooth_by(mesh: &TriMesh, method: SmoothMethod) -> Smoothed {
+    smooth(
+        mesh,
+        &SmoothParams {
+            method,
+            ..Default::default()
+        },
+    )
+}
+
 fn rms_radius_error(p: &[[f64; 3]]) -> f64 {
     (p.iter().map(|x| (norm(x) - 1.0).powi(2)).sum::<f64>() / p.len() as f64).sqrt()
 }
@@ -52,13 +63,7 @@ fn a_noisy_sphere_gets_closer_to_the_sphere() {
     let noisy = with_normal_noise(&clean, 0.3 * h, 11);
     let before = rms_radius_error(noisy.positions());
     for method in [SmoothMethod::Implicit, SmoothMethod::Anisotropic] {
-        let out = smooth(
-            &noisy,
-            &SmoothParams {
-                method,
-                ..Default::default()
-            },
-        );
+        let out = smooth_by(&noisy, method);
         let after = rms_radius_error(&out.positions);
         assert!(after < 0.35 * before, "{method:?}: rms {before} -> {after}");
     }
@@ -152,13 +157,7 @@ fn a_clean_mesh_barely_moves() {
     assert!(radial < 0.05 * h, "radial deviation {radial} vs h {h}");
     // A clean cube under the anisotropic flow keeps its edges and corners.
     let cube = cube(12, 0.5);
-    let out = smooth(
-        &cube,
-        &SmoothParams {
-            method: SmoothMethod::Anisotropic,
-            ..Default::default()
-        },
-    );
+    let out = smooth_by(&cube, SmoothMethod::Anisotropic);
     let error = mean_normal_error_deg(&out.positions, cube.positions(), cube.faces());
     assert!(error < 1.0, "clean cube normal error {error} deg");
 }
@@ -168,13 +167,7 @@ fn anisotropic_flow_keeps_a_noisy_cube_sharper_than_isotropic() {
     let clean = cube(20, 0.5);
     let noisy = with_normal_noise(&clean, 0.015, 3);
     let error = |method| {
-        let out = smooth(
-            &noisy,
-            &SmoothParams {
-                method,
-                ..Default::default()
-            },
-        );
+        let out = smooth_by(&noisy, method);
         mean_normal_error_deg(&out.positions, clean.positions(), clean.faces())
     };
     let noisy_error = mean_normal_error_deg(noisy.positions(), clean.positions(), clean.faces());
@@ -548,13 +541,7 @@ fn coarse_closed_meshes_keep_their_volume_without_growing() {
     ] {
         let v0 = enclosed_volume(mesh.positions(), mesh.faces());
         for method in [SmoothMethod::Implicit, SmoothMethod::Anisotropic] {
-            let out = smooth(
-                mesh,
-                &SmoothParams {
-                    method,
-                    ..Default::default()
-                },
-            );
+            let out = smooth_by(mesh, method);
             let v1 = enclosed_volume(&out.positions, mesh.faces());
             assert!(
                 (v1 / v0 - 1.0).abs() < 1e-9,
@@ -619,13 +606,7 @@ fn non_manifold_vertices_on_the_boundary_are_held() {
     )
     .unwrap();
     for method in [SmoothMethod::Implicit, SmoothMethod::Anisotropic] {
-        let out = smooth(
-            &mesh,
-            &SmoothParams {
-                method,
-                ..Default::default()
-            },
-        );
+        let out = smooth_by(&mesh, method);
         assert_eq!(out.positions, mesh.positions(), "{method:?}");
         assert_eq!(out.report.fixed_vertices, 5);
     }

@@ -3,6 +3,7 @@
 //! for rounding differences across platforms, not for regressions.
 
 use super::{analyze, mean_relative_error};
+use crate::engine::CurvatureAnalysis;
 use crate::engine::shapes::{
     height_field, monge_curvatures, octahedron_sphere, torus, torus_graded,
 };
@@ -118,6 +119,32 @@ fn height_fields() -> [HeightField; 3] {
     ]
 }
 
+/// The mean relative errors of `H` and `K_G` against `exact(v) = (H, K_G)`, relative to
+/// `h_scale(v)` and `k_scale(v)`, over the vertices where both are defined, and their count.
+fn h_and_k_errors(
+    a: &CurvatureAnalysis,
+    exact: impl Fn(usize) -> (f64, f64),
+    h_scale: impl Fn(usize) -> f64,
+    k_scale: impl Fn(usize) -> f64,
+) -> (f64, f64, usize) {
+    let r = &a.vertices;
+    let (h_err, n) = mean_relative_error(
+        a,
+        |v| r.mean_curvatures[v],
+        |v| exact(v).0,
+        h_scale,
+        UNDEFINED,
+    );
+    let (k_err, _) = mean_relative_error(
+        a,
+        |v| r.gaussian_curvatures[v],
+        |v| exact(v).1,
+        k_scale,
+        UNDEFINED,
+    );
+    (h_err, k_err, n)
+}
+
 #[test]
 fn height_fields_regular_and_jittered() {
     for field in height_fields() {
@@ -125,7 +152,6 @@ fn height_fields_regular_and_jittered() {
             let jitter = if jittered { 0.2 } else { 0.0 };
             let mesh = height_field(field.f, 41, 0.8, jitter, false, 7);
             let a = analyze(&mesh);
-            let r = &a.vertices;
             let exact = |v: usize| {
                 let [x, y, _] = mesh.positions()[v];
                 let [fx, fy, fxx, fxy, fyy] = (field.derivatives)(x, y);
@@ -136,15 +162,7 @@ fn height_fields_regular_and_jittered() {
                 let (h, k) = exact(v);
                 (2.0 * h * h - k).sqrt()
             };
-            let (h_err, n) =
-                mean_relative_error(&a, |v| r.mean_curvatures[v], |v| exact(v).0, rms, UNDEFINED);
-            let (k_err, _) = mean_relative_error(
-                &a,
-                |v| r.gaussian_curvatures[v],
-                |v| exact(v).1,
-                |v| exact(v).1.abs(),
-                UNDEFINED,
-            );
+            let (h_err, k_err, n) = h_and_k_errors(&a, exact, rms, |v| exact(v).1.abs());
             println!(
                 "{:<32} {:<9} {n:>5} interior vertices: H {:.3} %, K {:.3} %",
                 field.name,
@@ -209,20 +227,7 @@ fn torus_regular_and_irregular_with_principal_directions() {
             (h, k)
         };
         let k_max = 1.0 / (MINOR * (MAJOR - MINOR));
-        let (h_err, n) = mean_relative_error(
-            &a,
-            |v| r.mean_curvatures[v],
-            |v| exact(v).0,
-            |v| exact(v).0.abs(),
-            UNDEFINED,
-        );
-        let (k_err, _) = mean_relative_error(
-            &a,
-            |v| r.gaussian_curvatures[v],
-            |v| exact(v).1,
-            |_| k_max,
-            UNDEFINED,
-        );
+        let (h_err, k_err, n) = h_and_k_errors(&a, exact, |v| exact(v).0.abs(), |_| k_max);
         assert_eq!(n, mesh.vertex_count());
         assert!(100.0 * h_err <= h_bound, "{name}: H error {h_err}");
         assert!(100.0 * k_err <= k_bound, "{name}: K error {k_err}");

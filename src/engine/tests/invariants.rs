@@ -6,7 +6,7 @@ use std::f64::consts::TAU;
 
 use proptest::prelude::*;
 
-use super::analyze;
+use super::{analyze, jittered};
 use crate::engine::geometry::AreaKind;
 use crate::engine::mesh::{Topology, TriMesh};
 use crate::engine::operators::curvature::{
@@ -19,7 +19,6 @@ use crate::engine::vector::{add, dot, norm, sub};
 
 /// A random mesh: a noisy sphere, a jittered torus or a jittered open height field.
 fn random_mesh(kind: u8, size: usize, seed: u64, noise: f64) -> TriMesh {
-    let mut rng = SplitMix64::new(seed);
     let base = match kind % 3 {
         0 => octahedron_sphere(1 + (size % 3) as u32),
         1 => torus(1.0, 0.35, 8 + size, 5 + size / 2, 0.3, seed),
@@ -32,12 +31,7 @@ fn random_mesh(kind: u8, size: usize, seed: u64, noise: f64) -> TriMesh {
             seed,
         ),
     };
-    let (positions, faces) = base.into_parts();
-    let positions = positions
-        .into_iter()
-        .map(|p| p.map(|c| c + rng.symmetric(noise)))
-        .collect();
-    TriMesh::new(positions, faces).unwrap()
+    jittered(base, noise, seed)
 }
 
 fn relative_difference(a: f64, b: f64, scale: f64) -> f64 {

@@ -5,8 +5,21 @@ mod accuracy;
 mod invariants;
 mod robustness;
 
+use crate::engine::shapes::SplitMix64;
 use crate::engine::status::VertexStatus;
 use crate::engine::{AnalysisParams, CurvatureAnalysis, TriMesh, analyze_curvature};
+
+/// `mesh` with every coordinate moved by a uniform random amount in `[-amplitude, amplitude]`
+/// (the stream of `SplitMix64::new(seed)`, coordinate by coordinate).
+pub(crate) fn jittered(mesh: TriMesh, amplitude: f64, seed: u64) -> TriMesh {
+    let mut rng = SplitMix64::new(seed);
+    let (positions, faces) = mesh.into_parts();
+    let positions = positions
+        .into_iter()
+        .map(|p| p.map(|c| c + rng.symmetric(amplitude)))
+        .collect();
+    TriMesh::new(positions, faces).unwrap()
+}
 
 /// Analyses with default parameters.
 pub(crate) fn analyze(mesh: &TriMesh) -> CurvatureAnalysis {

@@ -8,21 +8,12 @@ use crate::engine::operators::ring::RingScratch;
 use crate::engine::shapes::{
     SplitMix64, cube, height_field, octahedron_sphere, torus, torus_graded, with_normal_noise,
 };
+use crate::engine::tests::jittered;
 
 use super::lanes::{
     GroupOutput, LANES, LanePlan, MAX_LANE_VALENCE, PassInputs, group_curvatures, lane_valence,
 };
 use super::{CurvatureParams, VertexCurvatures, curvature_pass_with, vertex};
-
-fn jittered(mesh: TriMesh, amplitude: f64, seed: u64) -> TriMesh {
-    let mut rng = SplitMix64::new(seed);
-    let (positions, faces) = mesh.into_parts();
-    let positions = positions
-        .into_iter()
-        .map(|p| p.map(|c| c + rng.symmetric(amplitude)))
-        .collect();
-    TriMesh::new(positions, faces).unwrap()
-}
 
 /// The same surface with its vertices renumbered at random (groups of four are then far apart).
 fn shuffled(mesh: TriMesh, seed: u64) -> TriMesh {
