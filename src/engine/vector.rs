@@ -4,6 +4,21 @@
 //! R^3 and in R^n (section 7.1 of Meyer et al. 2002): everything intrinsic (lengths, angles,
 //! cotangents, areas) is written once over `[f64; N]`; only the 3D extras (cross products,
 //! oriented normals) are specialised.
+//!
+//! glam's [`DVec3`] does the 3D-only arithmetic where its operations are the engine's to the
+//! bit: [`cross`] here (every cross product of the engine, the curvature pass's included), and
+//! the face normals, centroids and normal sums of the smoothing (`smoothing::normal_filter`,
+//! `smoothing::volume`). Its component-wise `+`, `-`, `* s`, `cross`, `length` and
+//! `length_squared` are the same IEEE operations in the same order as the helpers below (no
+//! fused multiply-add). Not from glam: [`dot`], which sums from `+0.0` as the lane kernel does
+//! (glam's `dot` starts at the first product, and differs in the sign of an all-`-0.0` sum);
+//! [`normalized`], whose test (`|a|` finite and > 0, then `a * (1 / |a|)`) differs from glam's
+//! `try_normalize` on subnormal lengths; everything generic over `N` (R^n surfaces); and the
+//! rest of the per-vertex curvature pass, whose scalar path is the reference that the
+//! four-lane kernel (`[f64; 4]` lanes, `operators::curvature::lane_math`) matches bit for bit,
+//! both spelled out component by component.
+
+use glam::DVec3;
 
 /// `a - b`.
 #[inline(always)]
@@ -74,14 +89,14 @@ pub fn wedge_norm<const N: usize>(a: &[f64; N], b: &[f64; N]) -> f64 {
     s.sqrt()
 }
 
-/// Cross product in R^3.
+/// Cross product in R^3: `[a1 b2 - a2 b1, a2 b0 - a0 b2, a0 b1 - a1 b0]` (glam's, whose
+/// products are the same up to the order of their two factors, which IEEE multiplication
+/// ignores).
 #[inline(always)]
 pub fn cross(a: &[f64; 3], b: &[f64; 3]) -> [f64; 3] {
-    [
-        a[1] * b[2] - a[2] * b[1],
-        a[2] * b[0] - a[0] * b[2],
-        a[0] * b[1] - a[1] * b[0],
-    ]
+    DVec3::from_array(*a)
+        .cross(DVec3::from_array(*b))
+        .to_array()
 }
 
 /// `a / |a|`, or `None` when `|a|` is zero or not finite.
@@ -127,6 +142,46 @@ mod tests {
         assert!((wedge_norm(&a5, &b5) - c).abs() < 1e-14);
         let lagrange = (norm2(&a) * norm2(&b) - dot(&a, &b).powi(2)).sqrt();
         assert!((lagrange - c).abs() < 1e-12);
+    }
+
+    /// glam's cross product is the component formula to the bit, signed zeros and
+    /// non-finite components included.
+    #[test]
+    fn cross_is_the_component_formula_bit_for_bit() {
+        let formula = |a: &[f64; 3], b: &[f64; 3]| {
+            [
+                a[1] * b[2] - a[2] * b[1],
+                a[2] * b[0] - a[0] * b[2],
+                a[0] * b[1] - a[1] * b[0],
+            ]
+        };
+        let mut rng = crate::engine::shapes::SplitMix64::new(5);
+        let special = [
+            0.0,
+            -0.0,
+            1.0,
+            -1.0,
+            1e-310,
+            f64::INFINITY,
+            f64::NAN,
+            3.0e300,
+        ];
+        for i in 0..20_000 {
+            let mut pick = || {
+                if i % 3 == 0 {
+                    special[rng.below(special.len() as u64) as usize]
+                } else {
+                    rng.symmetric(1.0) * 10f64.powf(rng.symmetric(8.0))
+                }
+            };
+            let a = [pick(), pick(), pick()];
+            let b = [pick(), pick(), pick()];
+            assert_eq!(
+                cross(&a, &b).map(f64::to_bits),
+                formula(&a, &b).map(f64::to_bits),
+                "{a:?} x {b:?}"
+            );
+        }
     }
 
     #[test]

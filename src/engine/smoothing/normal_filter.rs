@@ -21,10 +21,11 @@
 //! Only the classification reads the result: the flow still moves the actual surface by the
 //! paper's weights.
 
+use glam::DVec3;
 use rayon::prelude::*;
 
 use crate::engine::mesh::Topology;
-use crate::engine::vector::{add, cross, dot, norm, norm2, scale, sub};
+use crate::engine::vector::{add, dot, norm, norm2, scale, sub};
 
 /// Options of the filter. Defaults were tuned on the noisy cube and fandisk of
 /// `benches/smooth_quality.py` (see the README).
@@ -142,19 +143,20 @@ fn face_geometry(positions: &[[f64; 3]], faces: &[[u32; 3]]) -> (Vec<[f64; 3]>, 
     faces
         .par_iter()
         .map(|f| {
-            let [a, b, c] = f.map(|i| &positions[i as usize]);
-            let area_vector = scale(&cross(&sub(b, a), &sub(c, a)), 0.5);
-            let centroid = scale(&add(&add(a, b), c), 1.0 / 3.0);
-            (area_vector, centroid)
+            let [a, b, c] = f.map(|i| DVec3::from_array(positions[i as usize]));
+            let area_vector = (b - a).cross(c - a) * 0.5;
+            let centroid = (a + b + c) * (1.0 / 3.0);
+            (area_vector.to_array(), centroid.to_array())
         })
         .unzip()
 }
 
 /// Unit normal of an area vector; zero for a degenerate face (it then carries no weight).
 fn unit(area_vector: &[f64; 3]) -> [f64; 3] {
-    let length = norm(area_vector);
+    let v = DVec3::from_array(*area_vector);
+    let length = v.length();
     if length > 0.0 && length.is_finite() {
-        scale(area_vector, 1.0 / length)
+        (v * (1.0 / length)).to_array()
     } else {
         [0.0; 3]
     }
@@ -212,16 +214,16 @@ pub fn filter_normals(
             .map(|f| {
                 let guide_f = filtered[f];
                 let first = hoods.offsets[f];
-                let mut sum = [0.0; 3];
+                let mut sum = DVec3::ZERO;
                 for (k, &g) in hoods.of(f).iter().enumerate() {
                     let g = g as usize;
                     let weight = spatial_weights[first + k]
                         * range.weight(norm2(&sub(&guide_f, &filtered[g])));
-                    sum = add(&sum, &scale(&averaged[g], weight));
+                    sum += DVec3::from_array(averaged[g]) * weight;
                 }
-                let length = norm(&sum);
+                let length = sum.length();
                 if length > 0.0 && length.is_finite() {
-                    scale(&sum, 1.0 / length)
+                    (sum * (1.0 / length)).to_array()
                 } else {
                     guide_f
                 }

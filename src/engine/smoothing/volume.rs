@@ -25,6 +25,7 @@
 //! part of a large mesh) is not restored but put back where it was before the step: its normals
 //! no longer describe the surface it came from.
 
+use glam::DVec3;
 use rayon::prelude::*;
 
 use crate::engine::mesh::{Topology, TriMesh, VertexKind};
@@ -312,22 +313,24 @@ fn offset_for_volume(k: &[f64; 4], target: f64) -> Option<f64> {
 /// Unit area-weighted vertex normals (the direction of each vertex's volume gradient), zero at
 /// fixed vertices and where the incident faces' area vectors cancel.
 fn offset_normals(positions: &[[f64; 3]], faces: &[[u32; 3]], fixed: &[bool]) -> Vec<[f64; 3]> {
-    let mut sums = vec![[0.0; 3]; positions.len()];
+    let mut sums = vec![DVec3::ZERO; positions.len()];
     for f in faces {
-        let [a, b, c] = f.map(|v| &positions[v as usize]);
-        let area_vector = cross(&sub(b, a), &sub(c, a));
+        let [a, b, c] = f.map(|v| DVec3::from_array(positions[v as usize]));
+        let area_vector = (b - a).cross(c - a);
         for &v in f {
-            sums[v as usize] = add(&sums[v as usize], &area_vector);
+            sums[v as usize] += area_vector;
         }
     }
-    sums.par_iter_mut().zip(fixed).for_each(|(s, &fixed)| {
-        *s = if fixed {
-            [0.0; 3]
-        } else {
-            normalized(s).unwrap_or([0.0; 3])
-        };
-    });
-    sums
+    sums.par_iter()
+        .zip(fixed)
+        .map(|(s, &fixed)| {
+            if fixed {
+                [0.0; 3]
+            } else {
+                normalized(&s.to_array()).unwrap_or([0.0; 3])
+            }
+        })
+        .collect()
 }
 
 /// Whether each component's faces form a closed oriented surface: every undirected edge is
