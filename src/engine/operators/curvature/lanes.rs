@@ -312,9 +312,17 @@ fn group_curvatures_portable(
     let positions = mesh.positions();
     let vertices = group.map(|v| v as usize);
     let valence = valence.clamp(MIN_LANE_VALENCE, MAX_LANE_VALENCE);
-    let neighbors: [&[u32]; LANES] = vertices.map(|v| &topology.neighbors(v)[..valence]);
-    let corners: [&[u32]; LANES] = vertices.map(|v| &topology.corners(v)[..valence]);
-    let slots: [&[[u16; 2]]; LANES] = vertices.map(|v| &topology.corner_slots(v)[..valence]);
+    // One loop rather than three `map`s: built from this module's new place, the maps'
+    // closures were left out of line (a call per lane and array, +3 % instructions for the
+    // full set, callgrind, 65k sphere).
+    let mut neighbors: [&[u32]; LANES] = [&[]; LANES];
+    let mut corners: [&[u32]; LANES] = [&[]; LANES];
+    let mut slots: [&[[u16; 2]]; LANES] = [&[]; LANES];
+    for (l, &v) in vertices.iter().enumerate() {
+        neighbors[l] = &topology.neighbors(v)[..valence];
+        corners[l] = &topology.corners(v)[..valence];
+        slots[l] = &topology.corner_slots(v)[..valence];
+    }
     let x: Lanes3 = std::array::from_fn(|c| Lanes::from_fn(|l| positions[vertices[l]][c]));
 
     // The ring in fan order: `edges[t] = x_j - x_i` and `edge_len2[t] = |x_j - x_i|^2` for
