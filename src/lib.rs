@@ -1,10 +1,11 @@
 //! Beltrami: the discrete differential-geometry operators of Meyer, Desbrun, Schröder and Barr
 //! (2002) as a library, a command-line tool and an HTTP service.
 //!
-//! Layout: [`engine`] is pure geometry on plain arrays (no I/O beyond bytes-to-mesh parsing, no
-//! HTTP); [`formats`] reads and writes client formats that need serialisation libraries (JSON,
-//! NumPy, glTF output); [`service`] is the HTTP service and its job pool; [`cli`] is the
-//! command-line front end. The engine never imports the layers above it.
+//! Layout: [`engine`] is pure geometry on plain arrays (no I/O, no serialisation, no HTTP);
+//! [`formats`] reads and writes every file format; [`pipeline`] is the read -> compute ->
+//! render step both front ends share; [`cli`] (the file subcommands) and [`service`] (the HTTP
+//! service and its job pool) are the front ends, which never import each other. The engine
+//! never imports the layers above it (ARCHITECTURE.md).
 
 // The engine writes `!(x > 0.0)` on purpose: NaN must take the failure branch.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
@@ -14,7 +15,5 @@
 pub mod cli;
 pub mod engine;
 pub mod formats;
-#[cfg(target_os = "linux")]
-pub mod large_pages;
 pub mod pipeline;
 pub mod service;

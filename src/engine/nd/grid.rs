@@ -32,7 +32,7 @@ use rayon::prelude::*;
 use super::cell::Simplicial;
 use super::complex::{Complex, MAX_VERTICES, max_cells};
 use super::error::{ComplexError, InvalidParameter};
-use super::topology::{CellLayers, TetTopology};
+use super::topology::{CellLayers, KUHN_PATHS, TetTopology};
 
 /// The default of [`ValueScale::Range`]: the full value range spans this many grid spacings
 /// (tuned on the denoising benchmark, README).
@@ -146,19 +146,6 @@ impl VolumeComplex {
     }
 }
 
-/// The six tetrahedra of each cube of a volume, in cell order: the monotone paths from corner
-/// `(0, 0, 0)` to `(1, 1, 1)` as the axes (0 = x, 1 = y, 2 = z) they step along, with their
-/// parity; odd ones swap the last two vertices so that every tetrahedron has
-/// `det[v1 - v0, v2 - v0, v3 - v0] > 0` in `(x, y, z)`.
-pub(crate) const KUHN_PATHS: [([usize; 3], bool); 6] = [
-    ([0, 1, 2], false),
-    ([1, 2, 0], false),
-    ([2, 0, 1], false),
-    ([0, 2, 1], true),
-    ([1, 0, 2], true),
-    ([2, 1, 0], true),
-];
-
 /// Cells generated per parallel task.
 const CELL_CHUNK: usize = 6 * 4096;
 
@@ -173,14 +160,7 @@ impl<const K: usize> GridComplex<K> {
         cell_count: usize,
         cells: impl Fn(usize, &mut [[u32; K]]) + Sync,
     ) -> Result<Self, ComplexError> {
-        if !(params.spacing > 0.0 && params.spacing.is_finite()) {
-            return Err(InvalidParameter {
-                name: "spacing",
-                value: params.spacing,
-                expected: "finite and > 0",
-            }
-            .into());
-        }
+        InvalidParameter::positive("spacing", params.spacing)?;
         if let Some(axis) = shape.iter().position(|&s| s < 2) {
             return Err(ComplexError::GridTooSmall {
                 axis,
@@ -357,26 +337,9 @@ impl GridConnectivity<4> for VolumeComplex {
 /// `beta` from the parameters and the data.
 fn value_scale(values: &[f64], params: &GridParams) -> Result<f64, ComplexError> {
     let beta = match params.value_scale {
-        ValueScale::Fixed(beta) => {
-            if !(beta > 0.0 && beta.is_finite()) {
-                return Err(InvalidParameter {
-                    name: "value_scale",
-                    value: beta,
-                    expected: "finite and > 0",
-                }
-                .into());
-            }
-            beta
-        }
+        ValueScale::Fixed(beta) => InvalidParameter::positive("value_scale", beta)?,
         ValueScale::Range { spacings } => {
-            if !(spacings > 0.0 && spacings.is_finite()) {
-                return Err(InvalidParameter {
-                    name: "value_scale.spacings",
-                    value: spacings,
-                    expected: "finite and > 0",
-                }
-                .into());
-            }
+            InvalidParameter::positive("value_scale.spacings", spacings)?;
             let (lo, hi) = values
                 .par_iter()
                 .fold(
