@@ -48,7 +48,7 @@ use crate::service::problem::{PROBLEM_JSON, Problem, ProblemSchema};
                            rewritten), or for a non-glTF input any mesh format by its media type: \
                            `model/obj`, `application/ply` (binary little endian, double \
                            coordinates), `model/stl` (binary), `model/x-off`, `application/json` \
-                           (the JSON mesh of api.md). Wildcards and q-values are honoured: `*/*` \
+                           (the JSON mesh of docs/api.md). Wildcards and q-values are honoured: `*/*` \
                            and `model/*` give GLB, `application/*` PLY. A JSON complex in R^n or \
                            of tetrahedra comes back as `application/json` only (the default for \
                            it; anything else is a 406 with `supported`)"
