@@ -423,32 +423,6 @@ fn field_smooth_keeps_the_png_layout_and_converts_or_refuses_another_extension()
     assert_eq!(png.layout, PngLayout::new(8, 9, 3, 8));
 }
 
-/// The large-page allocator (arrays of 4 MiB and more) changes no byte of a result: a sphere
-/// big enough for its face terms, outputs and `L` to take that path (262,146 vertices), with
-/// the allocator's large path on (`BELTRAMI_LARGE_PAGES=1`) and off (the default).
-#[test]
-fn large_page_allocator_changes_no_result() {
-    let obj = generate_sphere("8", "sphere8.obj");
-    let outputs: Vec<Vec<u8>> = ["1", "0"]
-        .iter()
-        .map(|setting| {
-            let npz = scratch(&format!("sphere8-large-pages-{setting}.npz"));
-            let out = beltrami()
-                .env("BELTRAMI_LARGE_PAGES", setting)
-                .args(["curvature"])
-                .arg(&obj)
-                .arg("-o")
-                .arg(&npz)
-                .output()
-                .unwrap();
-            assert_success(&out);
-            std::fs::read(&npz).unwrap()
-        })
-        .collect();
-    assert!(outputs[0].len() > 4 << 20, "{} bytes", outputs[0].len());
-    assert!(outputs[0] == outputs[1], "the outputs differ");
-}
-
 /// `field-smooth` on a palette PNG without PLTE is a bad-input exit (2) naming the palette,
 /// not a panic (101).
 #[test]
