@@ -158,7 +158,7 @@ fn smooth_one(
 
 /// Reads and smooths the upload: meshes by the engine's mesh flows ([`Output::Smoothed`]),
 /// a JSON complex in R^n or of tetrahedra by the nD flow ([`Output::Field`],
-/// [`super::complexes`]).
+/// [`super::complex`]).
 pub fn compute_smooth(
     input: &Input,
     params: &SmoothJobParams,

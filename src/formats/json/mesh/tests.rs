@@ -358,7 +358,7 @@ fn mutated_bytes_never_panic() {
 }
 
 /// Timing on a 100k-vertex, 200k-face JSON mesh.
-/// Run with `cargo test --release --lib formats::json_mesh -- --ignored --nocapture`.
+/// Run with `cargo test --release --lib formats::json::mesh -- --ignored --nocapture`.
 #[test]
 #[ignore]
 fn time_100k_vertices() {
