@@ -55,7 +55,7 @@ impl Default for ReadLimits {
     }
 }
 
-/// Limits the field readers ([`png`], [`npy`]) check from a file's header, before anything is
+/// Limits the field readers ([`png`](crate::formats::png), [`npy`](crate::formats::npy)) check from a file's header, before anything is
 /// decoded or allocated. A field of `S` samples (pixels or voxels) and `C` channels becomes a
 /// complex of `S` vertices in R^(2+C) or R^(3+C): `S` sizes its cells, operator and solver, and
 /// `S x C` the values and coordinates.

@@ -2,7 +2,7 @@
 //! `POST /v1/smooth` whose `vertices` rows have a length n != 3 (a 2-manifold in R^n), or
 //! that has `tets` instead of `faces` (a 3-manifold in R^n, n >= 3), is computed by the nD
 //! engine ([`crate::engine::nd`], section 7) through the field jobs' own code
-//! ([`super::fields`]), and answered in the mesh routes' terms. Triangles in R^3 keep the
+//! ([`super::field`]), and answered in the mesh routes' terms. Triangles in R^3 keep the
 //! mesh path. The body is parsed once ([`crate::formats::json::mesh::read_json_complex`]).
 //!
 //! **Curvature** (JSON, or `.npz` with one array per field: `(V,)`, or `(V, n)` for vectors;

@@ -40,7 +40,7 @@
 //! Colormap: matplotlib's viridis (256 entries, by van der Walt, Smith and Firing, CC0),
 //! interpolated linearly in sRGB and converted to linear RGB as glTF requires for `COLOR_0`.
 //! The value range is [`ColorBy::range`] when given (a reversed range reverses the map), else
-//! the 2nd to 98th percentile of the defined values ([`color_range`]), so that a few extreme
+//! the 2nd to 98th percentile of the defined values ([`color_range`](crate::formats::gltf::color_range)), so that a few extreme
 //! vertices (common for curvature at creases and boundaries) do not wash out the rest; values
 //! outside the range get the end colours; equal ends give every defined vertex the middle
 //! colour.

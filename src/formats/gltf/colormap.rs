@@ -16,7 +16,7 @@ pub struct VertexAttribute {
     /// 1 (SCALAR) or 3 (VEC3).
     pub components: usize,
     /// `components` values per vertex, in the vertex order of the mesh written (for
-    /// [`augment_gltf`], the [`GltfMesh`](crate::formats::gltf::GltfMesh)'s concatenated
+    /// [`augment_gltf`](crate::formats::gltf::augment_gltf), the [`GltfMesh`](crate::formats::gltf::GltfMesh)'s concatenated
     /// order). NaN and infinities mean undefined.
     pub values: Vec<f32>,
 }

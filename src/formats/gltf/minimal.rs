@@ -58,7 +58,7 @@ fn unit_normals(
 /// A minimal valid GLB for a mesh that was not glTF: one scene, one node, one mesh with one
 /// triangle primitive (POSITION with min/max, optional NORMAL, u32 indices, the attributes
 /// and, with `color`, `COLOR_0`) and the plot material. Attributes follow the same rules as in
-/// [`augment_gltf`] (NaN written as 0 plus `<NAME>_VALID`).
+/// [`augment_gltf`](crate::formats::gltf::augment_gltf) (NaN written as 0 plus `<NAME>_VALID`).
 ///
 /// Positions are written as f32; non-finite ones (which a validated mesh never has) as 0.
 /// Normals that are not finite or zero are replaced by the area-weighted triangle normal (glTF

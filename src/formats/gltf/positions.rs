@@ -7,7 +7,7 @@
 //! GLB holding the input document unchanged — scenes, nodes, materials, textures, images,
 //! samplers, skins, animations, morph targets, cameras, extensions, extras, `extensionsUsed` /
 //! `extensionsRequired`, and every attribute other than these three, in the same vertex order
-//! — with buffers merged and images embedded as [`augment_gltf`](super::gltf::augment_gltf)
+//! — with buffers merged and images embedded as [`augment_gltf`](crate::formats::gltf::augment_gltf)
 //! does, and these differences:
 //!
 //! - **POSITION**: every triangle primitive read points to a new FLOAT VEC3 accessor (tightly
