@@ -83,11 +83,7 @@ pub(super) async fn run_mesh_job(
     params: impl FnOnce(&[(String, String)]) -> Result<Task, Problem>,
     represent: impl Fn(&HeaderMap, MeshFormat) -> Result<Representation, Problem>,
 ) -> Result<Response, Problem> {
-    let Parsed {
-        query,
-        headers,
-        mut params,
-    } = parse_request(&state, &request, params)?;
+    let Parsed(query, headers, mut params) = parse_request(&state, &request, params)?;
     let query_format = query
         .iter()
         .find(|(k, _)| k == "format")
@@ -121,11 +117,7 @@ pub(super) async fn run_field_job(
     request: Request,
     params: impl FnOnce(&[(String, String)]) -> Result<Task, Problem>,
 ) -> Result<Response, Problem> {
-    let Parsed {
-        query,
-        headers,
-        mut params,
-    } = parse_request(&state, &request, params)?;
+    let Parsed(query, headers, mut params) = parse_request(&state, &request, params)?;
     let prefs = preferences(&headers);
     let body = within_body_timeout(
         &state,
@@ -154,11 +146,7 @@ pub(super) async fn run_field_job(
 }
 
 /// A job request before its body: the query's pairs, the headers and the route's parameters.
-struct Parsed {
-    query: Vec<(String, String)>,
-    headers: HeaderMap,
-    params: Task,
-}
+struct Parsed(Vec<(String, String)>, HeaderMap, Task);
 
 /// What every job route does first: refuse work while draining, then read the query (each
 /// parameter once), the headers and the route's parameters.
@@ -173,11 +161,7 @@ fn parse_request(
     let query = query_parameters(request.uri())?;
     let headers = request.headers().clone();
     let params = params(&query)?;
-    Ok(Parsed {
-        query,
-        headers,
-        params,
-    })
+    Ok(Parsed(query, headers, params))
 }
 
 /// Queues the job, then waits for it or answers 202.
