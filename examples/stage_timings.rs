@@ -41,8 +41,9 @@ use beltrami::formats::gltf::read_gltf;
 use beltrami::formats::read_mesh;
 use beltrami::formats::sniff::sniff;
 use beltrami::formats::{MeshFormat, ReadLimits};
-use beltrami::pipeline::{Control, Input, Limits, Representation, Task, render, run};
-use beltrami::service::http::negotiate::job_params;
+use beltrami::pipeline::{
+    Control, CurvatureJobParams, Input, Limits, Representation, Task, render, run,
+};
 
 /// The binary's allocator, the system one as the CLI and the service run on, wrapped to count
 /// the bytes in use (two relaxed atomic adds per allocation, next to nothing here: the stages
@@ -294,7 +295,7 @@ fn main() {
             if let Some(input) = &request {
                 // What one service request computes, without HTTP: the job's read + analyse
                 // and the JSON (or .npz) rendering, with the default quantities.
-                let job = Task::Curvature(job_params(&[]).expect("default parameters"));
+                let job = Task::Curvature(CurvatureJobParams::default());
                 let run_job = |representation| {
                     let output = run(
                         input,

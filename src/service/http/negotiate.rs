@@ -13,10 +13,6 @@ use crate::pipeline::field::{FieldFormat, field_not_acceptable, field_representa
 use crate::pipeline::smooth::smooth_not_acceptable;
 use crate::service::problem::Problem;
 
-/// The curvature query parser, still reachable here for `examples/stage_timings.rs`; its home
-/// is [`super::query`].
-pub use super::query::job_params;
-
 /// The curvature route's representations, the default first (`application/zip` is `.npz`'s
 /// other name).
 const CURVATURE_OFFERS: [(&str, Representation); 4] = [
