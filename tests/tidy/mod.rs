@@ -31,6 +31,10 @@ fn code_of(source: &str) -> String {
             rest = after.find('\n').map_or("", |i| &after[i..]);
         } else if let Some(after) = rest.strip_prefix("/*") {
             rest = after.find("*/").map_or("", |i| &after[i + 2..]);
+        } else if let Some(after) = rest.strip_prefix("'\"'") {
+            // The character literal of a quote (also in `b'"'`) starts no string.
+            out.push_str("'\"'");
+            rest = after;
         } else if rest.starts_with('"') {
             // A string literal, kept as an empty one: messages may name anything.
             let bytes = rest.as_bytes();
@@ -130,6 +134,8 @@ fn the_tidy_check_finds_a_planted_use() {
     assert!(code.contains("crate::service"));
     assert!(!code.contains("crate::pipeline"));
     assert!(!code.contains("tokio"));
+    // A quote character does not hide the code after it.
+    assert!(code_of("out.push(b'\"'); use tokio;").contains("tokio"));
     assert!(
         !uses("src/service", &["axum"]).is_empty(),
         "the service uses axum"
