@@ -70,6 +70,7 @@ use crate::formats::json::{
     write_result,
 };
 use crate::formats::npz::{NpzArray, write_arrays_npz};
+use crate::pipeline::error::ProblemType;
 use crate::pipeline::{Error, Rejection, RejectionKind};
 
 use crate::pipeline::field::{
@@ -351,10 +352,8 @@ pub fn compute_complex_smooth(
         AnyComplex::Tetrahedra(c) => c.mean_edge_length(),
     };
     if !(h.is_finite() && h > 0.0) {
-        return Err(Rejection::new(
-            RejectionKind::Unprocessable,
-            "degenerate-mesh",
-            "Degenerate mesh",
+        return Err(Rejection::of(
+            ProblemType::DEGENERATE_MESH,
             "every edge of the complex has zero length, so it has no scale to smooth at",
         )
         .into());
@@ -374,10 +373,8 @@ pub fn complex_not_acceptable(smooth: bool) -> Rejection {
     } else {
         ("the curvature of a complex", &CURVATURE_MEDIA_TYPES)
     };
-    Rejection::new(
-        RejectionKind::NotAcceptable,
-        "not-acceptable",
-        "Not acceptable",
+    Rejection::of(
+        ProblemType::NOT_ACCEPTABLE,
         format!(
             "{what} in R^n (or of tetrahedra) is available as {}; model/gltf-binary and the \
              mesh formats hold triangles in R^3 only",

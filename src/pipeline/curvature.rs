@@ -12,7 +12,8 @@ use crate::formats::{MeshDocument, ReadLimits, ReadMesh};
 use crate::pipeline::complex::compute_complex_curvature;
 pub use crate::pipeline::params::CurvatureJobParams;
 use crate::pipeline::{
-    Control, Error, Input, Output, Rejection, RejectionKind, Representation, read_upload,
+    Control, Error, Input, Output, Rejection, RejectionKind, Representation, map_gltf_meshes,
+    read_upload,
 };
 
 fn analysis_params(params: &CurvatureJobParams) -> AnalysisParams {
@@ -41,16 +42,11 @@ pub(crate) fn compute_curvature(
     let analysis_params = analysis_params(params);
     match read_upload(input, limits)? {
         MeshDocument::Gltf(meshes) => {
-            control.set_progress(0.2);
-            let total: usize = meshes.meshes.iter().map(|m| m.mesh.positions.len()).sum();
-            let mut done = 0;
-            let mut analyses = Vec::with_capacity(meshes.meshes.len());
-            for m in &meshes.meshes {
-                control.check()?;
-                analyses.push(analyse(&m.mesh, &analysis_params)?);
-                done += m.mesh.positions.len();
-                control.set_progress(0.2 + 0.8 * done as f64 / total.max(1) as f64);
-            }
+            let analyses = map_gltf_meshes(&meshes, (0.2, 0.8), control, |m, _, end| {
+                let analysis = analyse(&m.mesh, &analysis_params)?;
+                control.set_progress(end);
+                Ok(analysis)
+            })?;
             Ok(Output::Gltf {
                 document: input.body.clone(),
                 resources: input.resources.clone(),

@@ -54,7 +54,61 @@ pub struct Rejection {
     pub members: Map<String, Value>,
 }
 
+/// A problem type: the class, stable slug and title that every rejection of the type carries.
+/// The types that several errors map to are named once here, so that a reader's, the engine's
+/// and a task's error of one type report the same slug and title.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) struct ProblemType {
+    kind: RejectionKind,
+    slug: &'static str,
+    title: &'static str,
+}
+
+impl ProblemType {
+    const fn new(kind: RejectionKind, slug: &'static str, title: &'static str) -> Self {
+        Self { kind, slug, title }
+    }
+
+    const fn unprocessable(slug: &'static str, title: &'static str) -> Self {
+        Self::new(RejectionKind::Unprocessable, slug, title)
+    }
+
+    pub(crate) const INVALID_MESH: Self =
+        Self::new(RejectionKind::Invalid, "invalid-mesh", "Invalid mesh");
+    pub(crate) const INVALID_FIELD: Self =
+        Self::new(RejectionKind::Invalid, "invalid-field", "Invalid field");
+    pub(crate) const LIMIT_EXCEEDED: Self =
+        Self::new(RejectionKind::TooLarge, "limit-exceeded", "Limit exceeded");
+    pub(crate) const NOT_ACCEPTABLE: Self = Self::new(
+        RejectionKind::NotAcceptable,
+        "not-acceptable",
+        "Not acceptable",
+    );
+    pub(crate) const INDEX_OUT_OF_RANGE: Self =
+        Self::unprocessable("index-out-of-range", "Vertex index out of range");
+    pub(crate) const NON_FINITE_COORDINATE: Self =
+        Self::unprocessable("non-finite-coordinate", "Non-finite coordinate");
+    pub(crate) const NON_FINITE_VALUE: Self =
+        Self::unprocessable("non-finite-value", "Non-finite value");
+    /// A face (triangle) naming one vertex twice; a complex's cell has its own title.
+    pub(crate) const REPEATED_VERTEX: Self =
+        Self::unprocessable("repeated-vertex", "Face repeats a vertex");
+    pub(crate) const EMPTY_MESH: Self = Self::unprocessable("empty-mesh", "Empty mesh");
+    pub(crate) const DEGENERATE_MESH: Self =
+        Self::unprocessable("degenerate-mesh", "Degenerate mesh");
+    pub(crate) const UNSUPPORTED_FEATURE: Self =
+        Self::unprocessable("unsupported-feature", "Unsupported feature");
+    pub(crate) const UNSUPPORTED_SHAPE: Self =
+        Self::unprocessable("unsupported-shape", "Unsupported shape");
+    pub(crate) const SOLVER_FAILED: Self = Self::unprocessable("solver-failed", "Solver failed");
+}
+
 impl Rejection {
+    /// A rejection of a shared problem type.
+    pub(crate) fn of(problem: ProblemType, detail: impl Into<String>) -> Self {
+        Self::new(problem.kind, problem.slug, problem.title, detail)
+    }
+
     pub fn new(
         kind: RejectionKind,
         slug: &'static str,
@@ -102,29 +156,16 @@ impl Rejection {
 
     /// A mesh reader's error, with its location as members.
     pub fn from_read_error(e: &ReadError) -> Self {
-        use RejectionKind::{Invalid, TooLarge, Unprocessable};
-        let (kind, slug, title) = match e.kind {
-            ReadErrorKind::Syntax => (Invalid, "invalid-mesh", "Invalid mesh"),
-            ReadErrorKind::IndexOutOfRange => (
-                Unprocessable,
-                "index-out-of-range",
-                "Vertex index out of range",
-            ),
-            ReadErrorKind::NonFinite => (
-                Unprocessable,
-                "non-finite-coordinate",
-                "Non-finite coordinate",
-            ),
-            ReadErrorKind::RepeatedVertex => {
-                (Unprocessable, "repeated-vertex", "Face repeats a vertex")
-            }
-            ReadErrorKind::TooLarge { .. } => (TooLarge, "limit-exceeded", "Limit exceeded"),
-            ReadErrorKind::Empty => (Unprocessable, "empty-mesh", "Empty mesh"),
-            ReadErrorKind::Unsupported => {
-                (Unprocessable, "unsupported-feature", "Unsupported feature")
-            }
+        let problem = match e.kind {
+            ReadErrorKind::Syntax => ProblemType::INVALID_MESH,
+            ReadErrorKind::IndexOutOfRange => ProblemType::INDEX_OUT_OF_RANGE,
+            ReadErrorKind::NonFinite => ProblemType::NON_FINITE_COORDINATE,
+            ReadErrorKind::RepeatedVertex => ProblemType::REPEATED_VERTEX,
+            ReadErrorKind::TooLarge { .. } => ProblemType::LIMIT_EXCEEDED,
+            ReadErrorKind::Empty => ProblemType::EMPTY_MESH,
+            ReadErrorKind::Unsupported => ProblemType::UNSUPPORTED_FEATURE,
         };
-        let mut r = Self::new(kind, slug, title, e.to_string()).with("format", e.format.name());
+        let mut r = Self::of(problem, e.to_string()).with("format", e.format.name());
         if let ReadErrorKind::TooLarge { limit } = e.kind {
             r = r.with("limit", limit);
         }
@@ -140,49 +181,27 @@ impl Rejection {
     /// A validation error of the engine's mesh constructor or welding.
     pub fn from_mesh_error(e: &MeshError) -> Self {
         let detail = e.to_string();
-        let unprocessable = RejectionKind::Unprocessable;
         match e {
-            MeshError::Empty { vertices, faces } => {
-                Self::new(unprocessable, "empty-mesh", "Empty mesh", detail)
-                    .with("vertices", vertices)
-                    .with("faces", faces)
+            MeshError::Empty { vertices, faces } => Self::of(ProblemType::EMPTY_MESH, detail)
+                .with("vertices", vertices)
+                .with("faces", faces),
+            MeshError::IndexOutOfRange { face, index, .. } => {
+                Self::of(ProblemType::INDEX_OUT_OF_RANGE, detail)
+                    .with("face", face)
+                    .with("index", index)
             }
-            MeshError::IndexOutOfRange { face, index, .. } => Self::new(
-                unprocessable,
-                "index-out-of-range",
-                "Vertex index out of range",
-                detail,
-            )
-            .with("face", face)
-            .with("index", index),
-            MeshError::NonFiniteCoordinate { vertex, .. } => Self::new(
-                unprocessable,
-                "non-finite-coordinate",
-                "Non-finite coordinate",
-                detail,
-            )
-            .with("vertex", vertex),
-            MeshError::RepeatedVertex { face, vertex } => Self::new(
-                unprocessable,
-                "repeated-vertex",
-                "Face repeats a vertex",
-                detail,
-            )
-            .with("face", face)
-            .with("vertex", vertex),
-            MeshError::TooLarge { limit, .. } => Self::new(
-                RejectionKind::TooLarge,
-                "limit-exceeded",
-                "Limit exceeded",
-                detail,
-            )
-            .with("limit", limit),
-            MeshError::Dimension(_) => Self::new(
-                unprocessable,
-                "unsupported-feature",
-                "Unsupported feature",
-                detail,
-            ),
+            MeshError::NonFiniteCoordinate { vertex, .. } => {
+                Self::of(ProblemType::NON_FINITE_COORDINATE, detail).with("vertex", vertex)
+            }
+            MeshError::RepeatedVertex { face, vertex } => {
+                Self::of(ProblemType::REPEATED_VERTEX, detail)
+                    .with("face", face)
+                    .with("vertex", vertex)
+            }
+            MeshError::TooLarge { limit, .. } => {
+                Self::of(ProblemType::LIMIT_EXCEEDED, detail).with("limit", limit)
+            }
+            MeshError::Dimension(_) => Self::of(ProblemType::UNSUPPORTED_FEATURE, detail),
         }
     }
 }

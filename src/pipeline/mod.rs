@@ -30,7 +30,7 @@ use bytes::Bytes;
 pub use self::error::{Error, Rejection, RejectionKind};
 pub use self::params::{CurvatureJobParams, SmoothJobParams};
 use crate::engine::CurvatureAnalysis;
-use crate::formats::gltf::GltfMeshes;
+use crate::formats::gltf::{GltfMesh, GltfMeshes};
 use crate::formats::{FieldLimits, MeshDocument, MeshFormat, ReadLimits, ReadMesh, read_document};
 use crate::pipeline::complex::{ComplexCurvature, render_complex_curvature, render_complex_smooth};
 use crate::pipeline::field::{
@@ -186,6 +186,30 @@ impl Control {
             Ok(())
         }
     }
+}
+
+/// Runs `each` on every mesh of a glTF in document order, stopping before a mesh if the job was
+/// cancelled. The meshes share the job's progress from `from` to `from + width` in proportion
+/// to their vertex counts; `each` gets its mesh and the fractions where that share starts and
+/// ends.
+pub(crate) fn map_gltf_meshes<T>(
+    meshes: &GltfMeshes,
+    (from, width): (f64, f64),
+    control: &Control,
+    mut each: impl FnMut(&GltfMesh, f64, f64) -> Result<T, Error>,
+) -> Result<Vec<T>, Error> {
+    control.set_progress(from);
+    let total: usize = meshes.meshes.iter().map(|m| m.mesh.positions.len()).sum();
+    let fraction = |done: usize| from + width * done as f64 / total.max(1) as f64;
+    let mut done = 0;
+    let mut results = Vec::with_capacity(meshes.meshes.len());
+    for m in &meshes.meshes {
+        control.check()?;
+        let start = fraction(done);
+        done += m.mesh.positions.len();
+        results.push(each(m, start, fraction(done))?);
+    }
+    Ok(results)
 }
 
 /// The limits a job's readers enforce before allocating: meshes' and fields'.

@@ -20,6 +20,7 @@ use crate::formats::gltf::GltfMeshes;
 use crate::formats::gltf::positions::{GltfPositionsParams, rewrite_gltf_positions};
 use crate::formats::{MeshFormat, ReadLimits, ReadMesh};
 use crate::formats::{MeshWriteError, write_mesh};
+use crate::pipeline::error::ProblemType;
 use crate::pipeline::{Error, Rejection, RejectionKind};
 
 use crate::pipeline::complex::compute_complex_smooth;
@@ -28,7 +29,8 @@ pub use crate::pipeline::params::{
     MAX_SMOOTH_STEPS, SmoothJobParams, check_steps, steps_rejection,
 };
 use crate::pipeline::{
-    Control, Input, Output, Representation, Resources, mesh_media_type, read_upload,
+    Control, Input, Output, Representation, Resources, map_gltf_meshes, mesh_media_type,
+    read_upload,
 };
 
 /// A finished smoothing job: what rendering needs.
@@ -122,17 +124,13 @@ pub fn smooth_failure(e: SmoothError, mesh: Option<usize>) -> Error {
         SmoothError::Parameter(detail) => {
             Error::Rejected(Rejection::invalid_parameter("smoothing", detail))
         }
-        SmoothError::NoScale => Error::Rejected(with_mesh(Rejection::new(
-            RejectionKind::Unprocessable,
-            "degenerate-mesh",
-            "Degenerate mesh",
+        SmoothError::NoScale => Error::Rejected(with_mesh(Rejection::of(
+            ProblemType::DEGENERATE_MESH,
             "every edge of the mesh has zero length, so it has no scale to smooth at",
         ))),
         e @ SmoothError::Solve { step, .. } => Error::Rejected(with_mesh(
-            Rejection::new(
-                RejectionKind::Unprocessable,
-                "solver-failed",
-                "Solver failed",
+            Rejection::of(
+                ProblemType::SOLVER_FAILED,
                 format!(
                     "{e}; the mesh is too degenerate for this time step: try a smaller \
                      time_step or more steps"
@@ -185,25 +183,16 @@ fn compute_mesh_smooth(
 ) -> Result<Smoothing, Error> {
     match read_upload(input, limits)? {
         MeshDocument::Gltf(meshes) => {
-            control.set_progress(0.1);
-            let total: usize = meshes.meshes.iter().map(|m| m.mesh.positions.len()).sum();
-            let mut done = 0;
-            let mut positions = Vec::with_capacity(meshes.meshes.len());
-            let mut reports = Vec::with_capacity(meshes.meshes.len());
-            for m in &meshes.meshes {
-                control.check()?;
-                let share = m.mesh.positions.len() as f64 / total.max(1) as f64;
+            let smoothed = map_gltf_meshes(&meshes, (0.1, 0.9), control, |m, start, end| {
                 let progress = MeshProgress {
                     control,
-                    start: 0.1 + 0.9 * done as f64 / total.max(1) as f64,
-                    span: 0.9 * share,
+                    start,
+                    span: end - start,
                 };
-                let (p, report) = smooth_one(&m.mesh, params, &progress)
-                    .map_err(|e| smooth_failure(e, Some(m.mesh_index)))?;
-                positions.push(p);
-                reports.push(report);
-                done += m.mesh.positions.len();
-            }
+                smooth_one(&m.mesh, params, &progress)
+                    .map_err(|e| smooth_failure(e, Some(m.mesh_index)))
+            })?;
+            let (positions, reports) = smoothed.into_iter().unzip();
             Ok(Smoothing::Mesh(SmoothOutput::Gltf {
                 document: input.body.clone(),
                 resources: input.resources.clone(),
@@ -267,10 +256,8 @@ pub fn smooth_not_acceptable(input_format: MeshFormat) -> Rejection {
         .map(mesh_media_type)
         .join(", "),
     };
-    Rejection::new(
-        RejectionKind::NotAcceptable,
-        "not-acceptable",
-        "Not acceptable",
+    Rejection::of(
+        ProblemType::NOT_ACCEPTABLE,
         format!("this smoothing result is available as {offered}"),
     )
 }

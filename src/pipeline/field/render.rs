@@ -11,6 +11,7 @@ use crate::formats::json::{Member, row_column, scalar_column, status_name_column
 use crate::formats::npy::{Dtype, write_npy};
 use crate::formats::npz::{NpzArray, write_arrays_npz};
 use crate::formats::png::{PngLayout, write_png};
+use crate::pipeline::error::ProblemType;
 use crate::pipeline::{Rejection, RejectionKind};
 
 use crate::pipeline::Representation;
@@ -36,10 +37,8 @@ pub fn field_not_acceptable(smooth: bool, format: FieldFormat) -> Rejection {
         .into_iter()
         .map(Representation::media_type)
         .collect();
-    Rejection::new(
-        RejectionKind::NotAcceptable,
-        "not-acceptable",
-        "Not acceptable",
+    Rejection::of(
+        ProblemType::NOT_ACCEPTABLE,
         format!("this field result is available as {}", offered.join(", ")),
     )
     .with("offered", offered)
@@ -88,49 +87,49 @@ pub(crate) fn curvature_members<'a>(
     cell_count: usize,
     curvatures: &'a FieldCurvatures,
 ) -> Vec<(&'static str, Member<'a>)> {
-    let common = |manifold: usize, dimension: usize, vertices: usize, status: &[VertexStatus]| {
+    // The members both kinds of complex have; `normals` is `#V x dimension` row-major.
+    let common = |manifold: usize,
+                  dimension: usize,
+                  status: &'a [VertexStatus],
+                  norms: &'a [f64],
+                  normals: &'a [f64]| {
         vec![
             ("manifold_dimension", Member::Value(json!(manifold))),
             ("dimension", Member::Value(json!(dimension))),
-            ("vertex_count", Member::Value(json!(vertices))),
+            ("vertex_count", Member::Value(json!(status.len()))),
             ("cell_count", Member::Value(json!(cell_count))),
             ("grid", Member::Value(grid_json(grid))),
             ("status_counts", Member::Value(count_status(status))),
+            ("mean_curvature_norm", scalar_column(norms)),
+            ("mean_curvature_normal", row_column(normals, dimension)),
+            ("vertex_status", status_name_column(status)),
         ]
     };
     let mut members = match curvatures {
         FieldCurvatures::Surface(s) => {
-            let mut m = common(2, s.dimension, s.areas.len(), &s.status);
+            let mut m = common(
+                2,
+                s.dimension,
+                &s.status,
+                &s.mean_curvature_norms,
+                &s.mean_curvature_normals,
+            );
             m.extend([
-                (
-                    "mean_curvature_norm",
-                    scalar_column(&s.mean_curvature_norms),
-                ),
-                (
-                    "mean_curvature_normal",
-                    row_column(&s.mean_curvature_normals, s.dimension),
-                ),
                 ("gaussian_curvature", scalar_column(&s.gaussian_curvatures)),
                 ("angle_defect", scalar_column(&s.angle_defects)),
                 ("area", scalar_column(&s.areas)),
-                ("vertex_status", status_name_column(&s.status)),
             ]);
             m
         }
         FieldCurvatures::Volume(v) => {
-            let mut m = common(3, v.dimension, v.volumes.len(), &v.status);
-            m.extend([
-                (
-                    "mean_curvature_norm",
-                    scalar_column(&v.mean_curvature_norms),
-                ),
-                (
-                    "mean_curvature_normal",
-                    row_column(&v.mean_curvature_normals, v.dimension),
-                ),
-                ("volume", scalar_column(&v.volumes)),
-                ("vertex_status", status_name_column(&v.status)),
-            ]);
+            let mut m = common(
+                3,
+                v.dimension,
+                &v.status,
+                &v.mean_curvature_norms,
+                &v.mean_curvature_normals,
+            );
+            m.push(("volume", scalar_column(&v.volumes)));
             m
         }
     };
