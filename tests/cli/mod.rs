@@ -26,6 +26,13 @@ fn run_to(args: &[&str], input: &Path, output: &Path) -> Output {
         .unwrap()
 }
 
+/// Asserts that a run was refused as bad input (exit 2; `case` says which run in a failure) and
+/// returns what it wrote on stderr.
+fn refusal(out: &Output, case: &str) -> String {
+    assert_eq!(out.status.code(), Some(2), "{case}");
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
 /// Fails with the command's standard error unless it exited 0.
 fn assert_success(out: &Output) {
     assert!(
@@ -142,8 +149,7 @@ fn bad_input_names_the_line_and_exits_2() {
     let obj = scratch("bad.obj");
     std::fs::write(&obj, "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\nf 1 2 9\n").unwrap();
     let out = beltrami().arg("curvature").arg(&obj).output().unwrap();
-    assert_eq!(out.status.code(), Some(2));
-    let err = String::from_utf8_lossy(&out.stderr);
+    let err = refusal(&out, "bad.obj");
     assert!(err.contains("line 5") && err.contains('9'), "{err}");
 
     let out = beltrami()
@@ -151,8 +157,7 @@ fn bad_input_names_the_line_and_exits_2() {
         .arg(&obj)
         .output()
         .unwrap();
-    assert_eq!(out.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&out.stderr).contains("unknown quantity 'k3'"));
+    assert!(refusal(&out, "--quantities k3").contains("unknown quantity 'k3'"));
 
     let missing = scratch("missing.obj");
     let out = beltrami().arg("curvature").arg(&missing).output().unwrap();
@@ -161,8 +166,7 @@ fn bad_input_names_the_line_and_exits_2() {
     let stl = scratch("mesh.xyz");
     std::fs::write(&stl, "solid").unwrap();
     let out = beltrami().arg("curvature").arg(&stl).output().unwrap();
-    assert_eq!(out.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&out.stderr).contains("unsupported mesh format"));
+    assert!(refusal(&out, "mesh.xyz").contains("unsupported mesh format"));
 }
 
 #[test]
@@ -185,8 +189,7 @@ fn limit_flags_bound_the_input() {
             .arg(&obj)
             .output()
             .unwrap();
-        assert_eq!(out.status.code(), Some(2), "{command} {flag}");
-        let err = String::from_utf8_lossy(&out.stderr);
+        let err = refusal(&out, &format!("{command} {flag}"));
         assert!(err.contains(message), "{command} {flag}: {err}");
     }
     let json = run_json(&["curvature", "--max-vertices", "4", obj.to_str().unwrap()]);
@@ -206,8 +209,7 @@ fn limit_flags_bound_the_input() {
         ("--max-field-values", "191", "max_field_values = 191"),
     ] {
         let out = run_to(&["field-smooth", flag, value], &png, &output);
-        assert_eq!(out.status.code(), Some(2), "{flag}");
-        let err = String::from_utf8_lossy(&out.stderr);
+        let err = refusal(&out, flag);
         assert!(
             err.contains(message) && err.contains("192"),
             "{flag}: {err}"
@@ -290,8 +292,7 @@ fn every_input_format_and_output_format_from_the_extension() {
         .arg(scratch("t.ply"))
         .output()
         .unwrap();
-    assert_eq!(out.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&out.stderr).contains("unsupported output format"));
+    assert!(refusal(&out, "-o x.vtk").contains("unsupported output format"));
 }
 
 #[test]
@@ -346,8 +347,7 @@ fn smooth_writes_the_requested_format_and_matches_the_library() {
         .args(["-o", "x.txt"])
         .output()
         .unwrap();
-    assert_eq!(out.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&out.stderr).contains(".obj"));
+    assert!(refusal(&out, "-o x.txt").contains(".obj"));
 }
 
 #[test]
@@ -399,8 +399,7 @@ fn field_smooth_keeps_the_png_layout_and_converts_or_refuses_another_extension()
     // ... and that .npy (float64) has no PNG bit depth; a uint8 one does.
     let refused = |args: &[&std::ffi::OsStr], needle: &str| {
         let out = beltrami().arg("field-smooth").args(args).output().unwrap();
-        assert_eq!(out.status.code(), Some(2));
-        let stderr = String::from_utf8_lossy(&out.stderr).to_string();
+        let stderr = refusal(&out, needle);
         assert!(stderr.contains(needle), "{stderr}");
     };
     let os = |s: &str| std::ffi::OsString::from(s);
@@ -435,8 +434,7 @@ fn field_smooth_refuses_a_palette_png_without_its_palette() {
     let input = scratch("no_plte.png");
     std::fs::write(&input, bytes).unwrap();
     let out = run_to(&["field-smooth"], &input, &scratch("no_plte_out.png"));
-    assert_eq!(out.status.code(), Some(2));
-    let stderr = String::from_utf8_lossy(&out.stderr);
+    let stderr = refusal(&out, "no_plte.png");
     assert!(stderr.contains("PLTE"), "{stderr}");
 }
 
@@ -454,8 +452,7 @@ fn smooth_steps_are_bounded_as_on_the_server() {
     let output = scratch("steps_out.obj");
     for steps in ["0", "1001", "4294967295"] {
         let out = run_to(&["smooth", "--steps", steps], &input, &output);
-        assert_eq!(out.status.code(), Some(2), "--steps {steps}");
-        let stderr = String::from_utf8_lossy(&out.stderr);
+        let stderr = refusal(&out, &format!("--steps {steps}"));
         assert!(
             stderr.contains("--steps: expected an integer from 1 to 1000"),
             "--steps {steps}: {stderr}"
@@ -463,8 +460,7 @@ fn smooth_steps_are_bounded_as_on_the_server() {
     }
     for (flag, value) in [("--time-step", "0"), ("--min-weight", "-2")] {
         let out = run_to(&["smooth", flag, value], &input, &output);
-        assert_eq!(out.status.code(), Some(2), "{flag} {value}");
-        assert!(String::from_utf8_lossy(&out.stderr).contains(flag));
+        assert!(refusal(&out, &format!("{flag} {value}")).contains(flag));
     }
     assert_success(&run_to(
         &["smooth", "--steps", "1000", "--time-step", "0.01"],

@@ -245,20 +245,13 @@ async fn flat_square_grid_in_r2_has_no_curvature() {
     let turning = summary["total_boundary_turning"].as_f64().unwrap();
     assert!((turning - std::f64::consts::TAU).abs() < 1e-12, "{turning}");
     assert!(summary["gauss_bonnet_residual"].as_f64().unwrap().abs() < 1e-12);
-    // The per-vertex arrays of the field route's document for the same complex are the same.
+    // The field route's document for the same complex is in this one, member for member (the
+    // per-vertex arrays, `status_counts`, `cell_count`, `grid`, ...).
     let field = json_result(&s, "/v1/fields/curvature", &grid).await;
-    for key in [
-        "mean_curvature_norm",
-        "mean_curvature_normal",
-        "gaussian_curvature",
-        "angle_defect",
-        "area",
-        "vertex_status",
-        "status_counts",
-        "cell_count",
-        "grid",
-    ] {
-        assert_eq!(body[key], field[key], "{key}");
+    let field = field.as_object().unwrap();
+    assert!(field.contains_key("mean_curvature_normal") && field.contains_key("grid"));
+    for (key, value) in field {
+        assert_eq!(&body[key], value, "{key}");
     }
     s.shutdown().await.unwrap();
 }

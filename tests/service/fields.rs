@@ -192,16 +192,17 @@ async fn grid_curvature_as_json_and_npz() {
     assert!(entries.contains_key("vertex_flags.npy"));
 }
 
-fn npy_header(descr: &str, shape: &str) -> Vec<u8> {
-    let mut text =
-        format!("{{'descr': '{descr}', 'fortran_order': False, 'shape': {shape}, }}").into_bytes();
-    while (10 + text.len() + 1) % 64 != 0 {
-        text.push(b' ');
-    }
-    text.push(b'\n');
-    let mut out = b"\x93NUMPY\x01\x00".to_vec();
-    out.extend_from_slice(&(text.len() as u16).to_le_bytes());
-    out.extend_from_slice(&text);
+/// The header of a C-order `.npy` of `descr` (`"<f8"`) and `shape`, written by `npyz` itself;
+/// the caller appends the data (or not).
+fn npy_header(descr: &str, shape: &[u64]) -> Vec<u8> {
+    use npyz::WriterBuilder;
+    let mut out = Vec::new();
+    npyz::WriteOptions::new_header_only()
+        .dtype(npyz::DType::new_scalar(descr.parse().unwrap()))
+        .shape(shape)
+        .writer(&mut out)
+        .write_header_only()
+        .unwrap();
     out
 }
 
@@ -236,7 +237,7 @@ async fn unusable_fields_are_problems_naming_the_culprit() {
         let r = s.post(path, Some("image/png"), b"GIF89a".to_vec()).await;
         expect_problem(r, 400, "invalid-field").await;
         // NaN in a .npy: the element's flat index.
-        let mut nan = npy_header("<f4", "(2, 3)");
+        let mut nan = npy_header("<f4", &[2, 3]);
         for v in [0.0f32, 1.0, 2.0, 3.0, f32::NAN, 5.0] {
             nan.extend_from_slice(&v.to_le_bytes());
         }
@@ -244,19 +245,19 @@ async fn unusable_fields_are_problems_naming_the_culprit() {
         let p = expect_problem(r, 422, "non-finite-value").await;
         assert_eq!(p["index"], 4);
         // Bad dtype.
-        let mut complex = npy_header("<c8", "(2, 2)");
+        let mut complex = npy_header("<c8", &[2, 2]);
         complex.extend_from_slice(&[0; 32]);
         let r = s.post(path, Some("application/x-npy"), complex).await;
         let p = expect_problem(r, 422, "unsupported-dtype").await;
         assert!(p["dtype"].as_str().unwrap().contains("c8"), "{p}");
         // Bad rank.
-        let mut rank5 = npy_header("<f8", "(2, 2, 2, 2, 2)");
+        let mut rank5 = npy_header("<f8", &[2, 2, 2, 2, 2]);
         rank5.extend_from_slice(&[0; 256]);
         let r = s.post(path, Some("application/x-npy"), rank5).await;
         let p = expect_problem(r, 422, "unsupported-shape").await;
         assert_eq!(p["shape"], json!([2, 2, 2, 2, 2]));
         // A huge claimed shape: refused before reading the (missing) data.
-        let huge = npy_header("<f8", "(100000, 100000)");
+        let huge = npy_header("<f8", &[100000, 100000]);
         let r = s.post(path, Some("application/x-npy"), huge).await;
         expect_problem(r, 413, "limit-exceeded").await;
         // Wrong content type.
@@ -457,72 +458,36 @@ async fn smoothed_pngs_keep_colour_type_bit_depth_and_trns() {
     let palette: Vec<u8> = (0..16u8)
         .flat_map(|i| [i * 16, 255 - i * 16, i * 7])
         .collect();
+    // Colour type, bit depth, palette and `tRNS` in; out in the same colour type and bit depth,
+    // but for a palette image: 8-bit RGB, or RGBA with `tRNS`.
     let cases = [
-        (C::Grayscale, B::One, None, None, (C::Grayscale, B::One)),
-        (C::Grayscale, B::Two, None, None, (C::Grayscale, B::Two)),
-        (C::Grayscale, B::Four, None, None, (C::Grayscale, B::Four)),
-        (C::Grayscale, B::Eight, None, None, (C::Grayscale, B::Eight)),
-        (
-            C::Grayscale,
-            B::Sixteen,
-            None,
-            None,
-            (C::Grayscale, B::Sixteen),
-        ),
-        (
-            C::Grayscale,
-            B::Four,
-            None,
-            Some(vec![0, 3]),
-            (C::Grayscale, B::Four),
-        ),
-        (
-            C::GrayscaleAlpha,
-            B::Eight,
-            None,
-            None,
-            (C::GrayscaleAlpha, B::Eight),
-        ),
-        (
-            C::GrayscaleAlpha,
-            B::Sixteen,
-            None,
-            None,
-            (C::GrayscaleAlpha, B::Sixteen),
-        ),
-        (C::Rgb, B::Eight, None, None, (C::Rgb, B::Eight)),
-        (C::Rgb, B::Sixteen, None, None, (C::Rgb, B::Sixteen)),
-        (C::Rgba, B::Eight, None, None, (C::Rgba, B::Eight)),
-        (
-            C::Rgb,
-            B::Eight,
-            None,
-            Some(vec![0, 10, 0, 20, 0, 30]),
-            (C::Rgb, B::Eight),
-        ),
-        (
-            C::Rgb,
-            B::Sixteen,
-            None,
-            Some(vec![1, 0, 2, 0, 3, 0]),
-            (C::Rgb, B::Sixteen),
-        ),
-        (
-            C::Indexed,
-            B::Four,
-            Some(palette.clone()),
-            None,
-            (C::Rgb, B::Eight),
-        ),
+        (C::Grayscale, B::One, None, None),
+        (C::Grayscale, B::Two, None, None),
+        (C::Grayscale, B::Four, None, None),
+        (C::Grayscale, B::Eight, None, None),
+        (C::Grayscale, B::Sixteen, None, None),
+        (C::Grayscale, B::Four, None, Some(vec![0, 3])),
+        (C::GrayscaleAlpha, B::Eight, None, None),
+        (C::GrayscaleAlpha, B::Sixteen, None, None),
+        (C::Rgb, B::Eight, None, None),
+        (C::Rgb, B::Sixteen, None, None),
+        (C::Rgba, B::Eight, None, None),
+        (C::Rgb, B::Eight, None, Some(vec![0, 10, 0, 20, 0, 30])),
+        (C::Rgb, B::Sixteen, None, Some(vec![1, 0, 2, 0, 3, 0])),
+        (C::Indexed, B::Four, Some(palette.clone()), None),
         (
             C::Indexed,
             B::Eight,
             Some(palette.clone()),
             Some(vec![0, 128, 255]),
-            (C::Rgba, B::Eight),
         ),
     ];
-    for (color, depth, palette, trns, expected) in cases {
+    for (color, depth, palette, trns) in cases {
+        let expected = match (color, &trns) {
+            (C::Indexed, None) => (C::Rgb, B::Eight),
+            (C::Indexed, Some(_)) => (C::Rgba, B::Eight),
+            _ => (color, depth),
+        };
         let input = raw_png((13, 9), color, depth, palette, trns.clone());
         for method in ["isotropic", "anisotropic"] {
             let out = smooth(

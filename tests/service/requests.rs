@@ -24,22 +24,27 @@ fn json_complex() -> Vec<u8> {
 /// A request to make: path with query, Content-Type, body.
 type Route = (&'static str, &'static str, Vec<u8>);
 
+/// A small body the route of `path` takes: the octahedron as OBJ for the mesh routes, the
+/// `.npy` image for `/v1/fields/curvature`, the JSON complex for `/v1/fields/smooth`.
+fn body_for(path: &str) -> Vec<u8> {
+    if path.starts_with("/v1/fields/curvature") {
+        npy_image()
+    } else if path.starts_with("/v1/fields/smooth") {
+        json_complex()
+    } else {
+        obj()
+    }
+}
+
 /// The four POST routes, each with a small body it takes and a cheap query.
 fn routes() -> [Route; 4] {
     [
-        ("/v1/curvature?area=mixed", "model/obj", obj()),
-        ("/v1/smooth?steps=1", "model/obj", obj()),
-        (
-            "/v1/fields/curvature?area=mixed",
-            "application/x-npy",
-            npy_image(),
-        ),
-        (
-            "/v1/fields/smooth?steps=1",
-            "application/json",
-            json_complex(),
-        ),
+        ("/v1/curvature?area=mixed", "model/obj"),
+        ("/v1/smooth?steps=1", "model/obj"),
+        ("/v1/fields/curvature?area=mixed", "application/x-npy"),
+        ("/v1/fields/smooth?steps=1", "application/json"),
     ]
+    .map(|(path, content_type)| (path, content_type, body_for(path)))
 }
 
 /// Every route negotiates `type/*` and `*/*` with q-values the same way: the q of the most
@@ -108,29 +113,25 @@ async fn accept_wildcards_and_q_values_on_every_route() {
 async fn repeated_query_parameters_are_refused_on_every_route() {
     let s = Server::default().await;
     let cases = [
-        ("/v1/curvature?area=mixed&area=voronoi", "area", obj()),
-        ("/v1/smooth?steps=1&steps=7", "steps", obj()),
+        ("/v1/curvature?area=mixed&area=voronoi", "area"),
+        ("/v1/smooth?steps=1&steps=7", "steps"),
         (
             "/v1/smooth?method=implicit&steps=1&method=anisotropic",
             "method",
-            obj(),
         ),
-        (
-            "/v1/fields/curvature?spacing=1&spacing=1",
-            "spacing",
-            npy_image(),
-        ),
-        ("/v1/fields/smooth?steps=1&steps=7", "steps", json_complex()),
+        ("/v1/fields/curvature?spacing=1&spacing=1", "spacing"),
+        ("/v1/fields/smooth?steps=1&steps=7", "steps"),
         (
             "/v1/fields/smooth?method=isotropic&method=anisotropic",
             "method",
-            json_complex(),
         ),
         // Even where both values agree, or the parameter is the format.
-        ("/v1/curvature?format=obj&format=obj", "format", obj()),
+        ("/v1/curvature?format=obj&format=obj", "format"),
     ];
-    for (path, parameter, body) in cases {
-        let r = s.post(path, Some("application/octet-stream"), body).await;
+    for (path, parameter) in cases {
+        let r = s
+            .post(path, Some("application/octet-stream"), body_for(path))
+            .await;
         let body = expect_problem(r, 400, "invalid-parameter").await;
         assert_eq!(body["parameter"], parameter, "{path}: {body}");
         assert!(

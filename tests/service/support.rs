@@ -7,6 +7,7 @@ use std::ops::Deref;
 use std::time::{Duration, Instant};
 
 use base64::Engine as _;
+use beltrami::engine::shapes::octahedron_sphere;
 use beltrami::service::{self, ServiceConfig};
 use reqwest::header::CONTENT_TYPE;
 use reqwest::{Response, StatusCode};
@@ -282,14 +283,14 @@ pub fn npy_f64(data: &[u8]) -> Vec<f64> {
 
 // ---------------------------------------------------------------- fixtures (an octahedron)
 
-pub const OCTA_V: [[f64; 3]; 6] = [
-    [1.0, 0.0, 0.0],
-    [-1.0, 0.0, 0.0],
-    [0.0, 1.0, 0.0],
-    [0.0, -1.0, 0.0],
-    [0.0, 0.0, 1.0],
-    [0.0, 0.0, -1.0],
-];
+/// The octahedron's vertices, `+x, -x, +y, -y, +z, -z`: the library's own unit octahedron
+/// (`octahedron_sphere` before any subdivision), which [`OCTA_F`] indexes.
+pub fn octa_vertices() -> Vec<[f64; 3]> {
+    let octahedron = octahedron_sphere(0);
+    assert_eq!(octahedron.positions().len(), 6);
+    octahedron.positions().to_vec()
+}
+
 /// Counter-clockwise seen from outside.
 pub const OCTA_F: [[u32; 3]; 8] = [
     [0, 2, 4],
@@ -305,7 +306,7 @@ pub const OCTA_F: [[u32; 3]; 8] = [
 /// The octahedron's vertex and face lines (`v`/`f` prefixes, face indices from `base`).
 fn octa_text(v_prefix: &str, f_prefix: &str, base: u32) -> String {
     let mut s = String::new();
-    for v in OCTA_V {
+    for v in octa_vertices() {
         s += &format!("{v_prefix}{} {} {}\n", v[0], v[1], v[2]);
     }
     for f in OCTA_F {
@@ -340,7 +341,7 @@ pub fn ply_ascii() -> Vec<u8> {
 
 pub fn ply_binary() -> Vec<u8> {
     let mut out = ply_header("binary_little_endian", 6, 8).into_bytes();
-    for v in OCTA_V {
+    for v in octa_vertices() {
         for c in v {
             out.extend_from_slice(&(c as f32).to_le_bytes());
         }
@@ -355,11 +356,12 @@ pub fn ply_binary() -> Vec<u8> {
 }
 
 pub fn stl_ascii() -> Vec<u8> {
+    let vertices = octa_vertices();
     let mut s = String::from("solid octa\n");
     for f in OCTA_F {
         s += "facet normal 0 0 0\nouter loop\n";
         for i in f {
-            let v = OCTA_V[i as usize];
+            let v = vertices[i as usize];
             s += &format!("vertex {} {} {}\n", v[0], v[1], v[2]);
         }
         s += "endloop\nendfacet\n";
@@ -369,12 +371,13 @@ pub fn stl_ascii() -> Vec<u8> {
 }
 
 pub fn stl_binary() -> Vec<u8> {
+    let vertices = octa_vertices();
     let mut out = vec![0u8; 80];
     out.extend_from_slice(&(OCTA_F.len() as u32).to_le_bytes());
     for f in OCTA_F {
         out.extend_from_slice(&[0u8; 12]);
         for i in f {
-            for c in OCTA_V[i as usize] {
+            for c in vertices[i as usize] {
                 out.extend_from_slice(&(c as f32).to_le_bytes());
             }
         }
@@ -384,17 +387,17 @@ pub fn stl_binary() -> Vec<u8> {
 }
 
 pub fn json_mesh() -> Vec<u8> {
-    serde_json::to_vec(&json!({"vertices": OCTA_V, "faces": OCTA_F})).unwrap()
+    serde_json::to_vec(&json!({"vertices": octa_vertices(), "faces": OCTA_F})).unwrap()
 }
 
 /// The octahedron as a JSON complex: each vertex `p` mapped to `embed(p)` (R^n), same faces.
 pub fn octa_complex(embed: impl Fn(&[f64; 3]) -> Vec<f64>) -> Vec<u8> {
-    let vertices: Vec<Vec<f64>> = OCTA_V.iter().map(embed).collect();
+    let vertices: Vec<Vec<f64>> = octa_vertices().iter().map(embed).collect();
     serde_json::to_vec(&json!({ "vertices": vertices, "faces": OCTA_F })).unwrap()
 }
 
 pub fn glb() -> Vec<u8> {
-    beltrami::formats::gltf::mesh_to_glb(&OCTA_V, &OCTA_F, &[], None, None)
+    beltrami::formats::gltf::mesh_to_glb(&octa_vertices(), &OCTA_F, &[], None, None)
 }
 
 // ---------------------------------------------------------------- fixtures (glTF documents)
@@ -405,7 +408,7 @@ pub fn glb() -> Vec<u8> {
 pub fn octahedra_gltf(meshes: &[(&str, f32)], uri: Option<&str>) -> (Vec<u8>, Vec<u8>) {
     let mut bin = Vec::new();
     for (_, scale) in meshes {
-        for v in OCTA_V {
+        for v in octa_vertices() {
             for c in v {
                 bin.extend_from_slice(&(c as f32 * scale).to_le_bytes());
             }

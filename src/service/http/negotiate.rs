@@ -304,41 +304,36 @@ mod tests {
     }
     #[test]
     fn accept_and_prefer() {
-        let r = |v| choose_representation(&headers(&[("accept", v)])).ok();
-        assert_eq!(r("*/*"), Some(Representation::Json));
-        assert_eq!(r("application/x-npz"), Some(Representation::Npz));
-        assert_eq!(
-            r("application/json;q=0.5, model/gltf-binary"),
-            Some(Representation::Glb)
-        );
-        assert_eq!(
-            r("model/gltf-binary;q=0, */*;q=0.1"),
-            Some(Representation::Json)
-        );
-        assert_eq!(r("text/html"), None);
+        // `POST /v1/curvature`'s choice for each `Accept`, wildcards and q-values included
+        // (`None`: nothing acceptable).
+        use Representation::{Glb, Json, Npz};
+        for (accept, expected) in [
+            ("*/*", Some(Json)),
+            ("application/x-npz", Some(Npz)),
+            ("application/json;q=0.5, model/gltf-binary", Some(Glb)),
+            ("model/gltf-binary;q=0, */*;q=0.1", Some(Json)),
+            ("text/html", None),
+            ("application/*", Some(Json)),
+            ("model/*", Some(Glb)),
+            ("application/*, application/json;q=0", Some(Npz)),
+            ("*/*;q=0.5, model/gltf-binary;Q=0.6", Some(Glb)),
+            // q above 1.
+            ("application/x-npz;q=2", None),
+            ("*/json, text/*", None),
+        ] {
+            let chosen = choose_representation(&headers(&[("accept", accept)])).ok();
+            assert_eq!(chosen, expected, "{accept}");
+        }
         let p = preferences(&headers(&[("prefer", "respond-async, wait=7")]));
         assert!(p.respond_async);
         assert_eq!(p.wait, Some(Duration::from_secs(7)));
     }
 
     /// One negotiation for every route: `type/*`, `*/*`, q-values and the most specific
-    /// range's q, with the same ties.
+    /// range's q, with the same ties (the curvature route's cases are in `accept_and_prefer`).
     #[test]
     fn wildcards_and_q_values_on_every_route() {
         let accept = |v: &'static str| headers(&[("accept", v)]);
-        let curvature = |v| choose_representation(&accept(v)).ok();
-        assert_eq!(curvature("application/*"), Some(Representation::Json));
-        assert_eq!(curvature("model/*"), Some(Representation::Glb));
-        assert_eq!(
-            curvature("application/*, application/json;q=0"),
-            Some(Representation::Npz)
-        );
-        assert_eq!(
-            curvature("*/*;q=0.5, model/gltf-binary;Q=0.6"),
-            Some(Representation::Glb)
-        );
-        assert_eq!(curvature("application/x-npz;q=2"), None, "q above 1");
-        assert_eq!(curvature("*/json, text/*"), None);
         let mesh = |v, input| match choose_smooth_representation(&accept(v), input) {
             Ok(Representation::Mesh(f)) => Some(f),
             _ => None,
@@ -351,29 +346,32 @@ mod tests {
         assert_eq!(mesh("application/*", MeshFormat::Glb), None);
         assert_eq!(mesh("model/*", MeshFormat::Gltf), Some(MeshFormat::Glb));
         assert_eq!(mesh("model/gltf+json", obj), None);
-        let field =
-            |v, smooth, format| choose_field_representation(&accept(v), smooth, format).ok();
-        assert_eq!(
-            field("application/*", false, FieldFormat::Npy),
-            Some(Representation::Json)
-        );
-        assert_eq!(
-            field(
+        // The field routes: `Accept`, smoothing or not, and the input's format.
+        for (v, smooth, format, expected) in [
+            (
+                "application/*",
+                false,
+                FieldFormat::Npy,
+                Some(Representation::Json),
+            ),
+            (
                 "application/*;q=0.4, application/x-npz",
                 false,
-                FieldFormat::Png
+                FieldFormat::Png,
+                Some(Representation::Npz),
             ),
-            Some(Representation::Npz)
-        );
-        assert_eq!(
-            field("application/*", true, FieldFormat::Json),
-            Some(Representation::Json)
-        );
-        assert_eq!(
-            field("image/*", true, FieldFormat::Png),
-            Some(Representation::Png)
-        );
-        assert_eq!(field("image/*", true, FieldFormat::Npy), None);
+            (
+                "application/*",
+                true,
+                FieldFormat::Json,
+                Some(Representation::Json),
+            ),
+            ("image/*", true, FieldFormat::Png, Some(Representation::Png)),
+            ("image/*", true, FieldFormat::Npy, None),
+        ] {
+            let chosen = choose_field_representation(&accept(v), smooth, format).ok();
+            assert_eq!(chosen, expected, "{v} {smooth} {format:?}");
+        }
         // No header: each route's default.
         assert_eq!(
             negotiate(&HeaderMap::new(), &CURVATURE_OFFERS),
