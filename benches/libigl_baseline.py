@@ -206,6 +206,37 @@ def info_lines(sanity):
     ]
 
 
+def partial_set_record(V, F, read_s, seconds, partial_set_s):
+    """The JSON record's fields common to both modes, in their printed order: the mesh's size,
+    the read's seconds, each operation's (``seconds``: operation name -> seconds) and the
+    partial set's total."""
+    return {
+        "vertices": int(V.shape[0]),
+        "faces": int(F.shape[0]),
+        "read_s": read_s,
+        "cotmatrix_s": seconds["cotmatrix"],
+        "massmatrix_s": seconds["massmatrix"],
+        "normals_s": seconds["normals"],
+        "gaussian_s": seconds["gaussian"],
+        "partial_set_s": partial_set_s,
+    }
+
+
+def report(args, record, info, print_rest):
+    """With --json, the info lines on stderr and the record as one JSON line on stdout;
+    otherwise the mesh line and the info lines, then ``print_rest()``, the mode's own lines."""
+    if args.json:
+        for line in info:
+            print(line, file=sys.stderr)
+        print(json.dumps(record))
+        return
+    print(f"mesh: {args.mesh} ({record['vertices']} vertices, "
+          f"{record['faces']} faces)")
+    for line in info:
+        print(line)
+    print_rest()
+
+
 def run_benchmark(args):
     igl = import_igl()
     ops = partial_set_ops(igl)
@@ -224,16 +255,7 @@ def run_benchmark(args):
             total += dt
         best_total = min(best_total, total)
 
-    record = {
-        "vertices": int(V.shape[0]),
-        "faces": int(F.shape[0]),
-        "read_s": read_s,
-        "cotmatrix_s": best["cotmatrix"],
-        "massmatrix_s": best["massmatrix"],
-        "normals_s": best["normals"],
-        "gaussian_s": best["gaussian"],
-        "partial_set_s": best_total,
-    }
+    record = partial_set_record(V, F, read_s, best, best_total)
     principal_extra = None
     if args.principal:
         t0 = time.perf_counter()
@@ -247,17 +269,11 @@ def run_benchmark(args):
     info = info_lines(sanity_k_over_area(results))
     if principal_extra:
         info.append(principal_extra)
+    report(args, record, info, lambda: print_best_table(args, record))
 
-    if args.json:
-        for line in info:
-            print(line, file=sys.stderr)
-        print(json.dumps(record))
-        return
 
-    print(f"mesh: {args.mesh} ({record['vertices']} vertices, "
-          f"{record['faces']} faces)")
-    for line in info:
-        print(line)
+def print_best_table(args, record):
+    """The table of best times, one row per operation (the read and principal once)."""
     print(f"best of {args.repeat} repeat(s) (read and principal: once)")
     rows = [
         ("read_triangle_mesh", "read_s"),
@@ -291,31 +307,14 @@ def run_whole_process(args):
         times[name] = time.perf_counter() - t
     t_end = time.perf_counter()
     work_s = t_end - t0
-    record = {
-        "vertices": int(V.shape[0]),
-        "faces": int(F.shape[0]),
-        "read_s": read_s,
-        "cotmatrix_s": times["cotmatrix"],
-        "massmatrix_s": times["massmatrix"],
-        "normals_s": times["normals"],
-        "gaussian_s": times["gaussian"],
-        "partial_set_s": sum(times.values()),
-        "whole_process_s": work_s,
-        "import_s": t_imported - _T_START,
-    }
+    record = partial_set_record(V, F, read_s, times, sum(times.values()))
+    record["whole_process_s"] = work_s
+    record["import_s"] = t_imported - _T_START
     info = info_lines(sanity_k_over_area(results))
-    if args.json:
-        for line in info:
-            print(line, file=sys.stderr)
-        print(json.dumps(record))
-        return
-    print(f"mesh: {args.mesh} ({record['vertices']} vertices, "
-          f"{record['faces']} faces)")
-    for line in info:
-        print(line)
-    print(f"whole process (once): read {read_s:.4f} s + partial set "
-          f"{record['partial_set_s']:.4f} s = {work_s:.4f} s "
-          f"(python imports before it: {record['import_s']:.4f} s)")
+    report(args, record, info, lambda: print(
+        f"whole process (once): read {read_s:.4f} s + partial set "
+        f"{record['partial_set_s']:.4f} s = {work_s:.4f} s "
+        f"(python imports before it: {record['import_s']:.4f} s)"))
 
 
 # --------------------------------------------------------------------------

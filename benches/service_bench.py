@@ -139,25 +139,25 @@ class Server:
                 raise RuntimeError(f"server did not start; see {log_path}")
             time.sleep(0.05)
 
-    def metrics(self):
+    def metrics_text(self):
+        """The body of GET /metrics (the Prometheus text format)."""
         with urllib.request.urlopen(self.base + "/metrics", timeout=10) as r:
-            text = r.read().decode()
-        out = {}
-        for line in text.splitlines():
-            m = re.match(r'^(beltrami_\w+_seconds_(?:sum|count))\{([^}]*)\} (\S+)$', line)
-            if m:
-                out[(m.group(1), m.group(2))] = float(m.group(3))
-        return out
+            return r.read().decode()
+
+    def metric_matches(self, pattern):
+        """The `re.match` of `pattern` on each line of /metrics that it matches, in order."""
+        matches = (re.match(pattern, line) for line in self.metrics_text().splitlines())
+        return [m for m in matches if m]
+
+    def metrics(self):
+        """Every `*_seconds_sum` and `*_seconds_count`: (name, labels) -> value."""
+        pattern = r'^(beltrami_\w+_seconds_(?:sum|count))\{([^}]*)\} (\S+)$'
+        return {(m.group(1), m.group(2)): float(m.group(3)) for m in self.metric_matches(pattern)}
 
     def post_statuses(self):
         """Responses to POST /v1/curvature so far, by status (the server's own count)."""
-        with urllib.request.urlopen(self.base + "/metrics", timeout=10) as r:
-            text = r.read().decode()
         out = {}
-        for line in text.splitlines():
-            m = re.match(r'^beltrami_http_requests_total\{([^}]*)\} (\S+)$', line)
-            if not m:
-                continue
+        for m in self.metric_matches(r'^beltrami_http_requests_total\{([^}]*)\} (\S+)$'):
             labels = dict(re.findall(r'(\w+)="([^"]*)"', m.group(1)))
             if labels.get("method") == "POST" and labels.get("route") == "/v1/curvature":
                 out[labels["status"]] = out.get(labels["status"], 0) + int(float(m.group(2)))
@@ -167,8 +167,7 @@ class Server:
         """Waits until no job is queued (requests a finished load run left behind)."""
         deadline = time.time() + timeout
         while time.time() < deadline:
-            with urllib.request.urlopen(self.base + "/metrics", timeout=10) as r:
-                depth = re.search(r"^beltrami_queue_depth (\S+)$", r.read().decode(), re.M)
+            depth = re.search(r"^beltrami_queue_depth (\S+)$", self.metrics_text(), re.M)
             if depth is None or float(depth.group(1)) == 0:
                 time.sleep(0.5)  # and the last running jobs finish
                 return

@@ -58,6 +58,8 @@ import time
 
 import numpy as np
 
+from obj_read import read_obj  # benches/obj_read.py, beside this script
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 FANDISK = os.path.join(
     ROOT, "..", "shared", "data", "meshes", "common-3d-test-models", "fandisk.obj"
@@ -78,26 +80,6 @@ DEFAULT_BELTRAMI_SWEEP = {
 
 # ---------------------------------------------------------------------------------------------
 # Meshes
-
-
-def read_obj(path):
-    """Vertices (v lines, in order) and triangles (polygons fan-triangulated) of an OBJ."""
-    vertices, faces = [], []
-    with open(path) as f:
-        for line in f:
-            parts = line.split()
-            if not parts:
-                continue
-            if parts[0] == "v":
-                vertices.append([float(x) for x in parts[1:4]])
-            elif parts[0] == "f":
-                idx = []
-                for token in parts[1:]:
-                    i = int(token.split("/")[0])
-                    idx.append(i - 1 if i > 0 else len(vertices) + i)
-                for k in range(1, len(idx) - 1):
-                    faces.append([idx[0], idx[k], idx[k + 1]])
-    return np.array(vertices, dtype=np.float64), np.array(faces, dtype=np.int64)
 
 
 def write_obj(path, vertices, faces):

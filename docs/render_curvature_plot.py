@@ -7,11 +7,11 @@ MESH.obj is any OBJ file (the picture in the README is spot.obj, Keenan Crane's 
 common-3d-test-models collection); BELTRAMI is a `beltrami` binary
 (`cargo build --release` gives target/release/beltrami). The script runs
 `beltrami curvature MESH.obj -o TMP.npz --quantities mean_curvature`, reads the OBJ's
-positions and faces itself (a tiny reader: `v` and `f` lines, polygons fanned, `v/vt/vn`
-and negative indices), and draws the faces coloured by the mean of their vertices' H on a
-diverging colour map symmetric about 0, clipped at the 2nd and 98th percentiles of |H|'s
-defined values, with a little Lambert shading so that the shape reads. Needs numpy and
-matplotlib (`pip install numpy matplotlib`).
+positions and faces with benches/obj_read.py (a tiny reader: `v` and `f` lines, polygons
+fanned, `v/vt/vn` and negative indices), and draws the faces coloured by the mean of their
+vertices' H on a diverging colour map symmetric about 0, clipped at the 2nd and 98th
+percentiles of |H|'s defined values, with a little Lambert shading so that the shape reads.
+Needs numpy and matplotlib (`pip install numpy matplotlib`).
 """
 
 import argparse
@@ -29,25 +29,10 @@ import matplotlib.pyplot as plt  # noqa: E402
 from matplotlib import cm, colors  # noqa: E402
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection  # noqa: E402
 
-
-def read_obj(path):
-    """Positions (V x 3) in `v`-line order and triangles (F x 3), polygons fanned."""
-    vertices, faces = [], []
-    with open(path, encoding="utf-8", errors="replace") as f:
-        for line in f:
-            parts = line.split()
-            if not parts:
-                continue
-            if parts[0] == "v":
-                vertices.append([float(x) for x in parts[1:4]])
-            elif parts[0] == "f":
-                idx = []
-                for p in parts[1:]:
-                    i = int(p.split("/")[0])
-                    idx.append(i - 1 if i > 0 else len(vertices) + i)
-                for k in range(1, len(idx) - 1):
-                    faces.append([idx[0], idx[k], idx[k + 1]])
-    return np.array(vertices, dtype=float), np.array(faces, dtype=np.int64)
+# The OBJ reader is the benchmarks' own (benches/obj_read.py).
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, os.path.join(REPO, "benches"))
+from obj_read import read_obj  # noqa: E402
 
 
 def mean_curvature(mesh, binary):
