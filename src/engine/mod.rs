@@ -21,6 +21,7 @@ pub mod operators;
 pub mod options;
 pub mod parallel;
 pub mod shapes;
+mod simd;
 pub mod smoothing;
 pub mod status;
 pub mod vector;

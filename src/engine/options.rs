@@ -27,9 +27,10 @@ fn unknown(names: &[&str], got: &str) -> String {
     format!("expected {}, got '{got}'", alternatives(names))
 }
 
-/// Implements `NAMES`, `name()`, `FromStr` and `Display` for a field-less enum.
+/// Implements `NAMES`, `name()`, `FromStr` and `Display` for an enum of named choices. A
+/// variant with a field names the value it parses to, `Variant(value) => "name"`.
 macro_rules! named_options {
-    ($type:ty { $($variant:ident => $name:literal),+ $(,)? }) => {
+    ($type:ty { $($variant:ident $(($value:expr))? => $name:literal),+ $(,)? }) => {
         impl $type {
             /// Every accepted name, in the docs' order.
             pub const NAMES: &'static [&'static str] = &[$($name),+];
@@ -37,7 +38,7 @@ macro_rules! named_options {
             /// The name in queries, flags and results.
             pub fn name(self) -> &'static str {
                 match self {
-                    $(<$type>::$variant => $name),+
+                    $(Self::$variant { .. } => $name),+
                 }
             }
         }
@@ -46,7 +47,7 @@ macro_rules! named_options {
             type Err = String;
             fn from_str(s: &str) -> Result<Self, String> {
                 match s {
-                    $($name => Ok(<$type>::$variant),)+
+                    $($name => Ok(Self::$variant $(($value))?),)+
                     _ => Err(unknown(Self::NAMES, s)),
                 }
             }
@@ -71,38 +72,12 @@ named_options!(EdgeIndicator {
     MeanCurvature => "mean_curvature",
 });
 
-impl MeshSolver {
-    /// Every accepted name, in the docs' order.
-    pub const NAMES: &'static [&'static str] = &["auto", "direct", "iterative"];
-
-    /// The name in queries, flags and results.
-    pub fn name(self) -> &'static str {
-        match self {
-            MeshSolver::Auto => "auto",
-            MeshSolver::Direct => "direct",
-            MeshSolver::Iterative(_) => "iterative",
-        }
-    }
-}
-
-/// `iterative` takes the default [`CgParams`].
-impl FromStr for MeshSolver {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "auto" => Ok(MeshSolver::Auto),
-            "direct" => Ok(MeshSolver::Direct),
-            "iterative" => Ok(MeshSolver::Iterative(CgParams::default())),
-            _ => Err(unknown(Self::NAMES, s)),
-        }
-    }
-}
-
-impl fmt::Display for MeshSolver {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.name())
-    }
-}
+// `iterative` takes the default [`CgParams`].
+named_options!(MeshSolver {
+    Auto => "auto",
+    Direct => "direct",
+    Iterative(CgParams::default()) => "iterative",
+});
 
 /// `exact`, `none`, or a positive, finite distance in mesh units.
 impl FromStr for WeldMode {

@@ -176,7 +176,8 @@ fn total(partial: Vec<Vec<f64>>, width: usize) -> Vec<f64> {
 }
 
 /// `out = A x` for `width` columns; returns the column dot products `y . (A x)`. The common
-/// widths (1 to 4: scalar fields, vector fields, colours) get a fixed-width loop.
+/// widths (1 to 4: scalar fields, vector fields, colours) get a fixed-width loop; any other
+/// width the same sums over rows of `width` entries, below.
 pub(super) fn multiply_dot(
     a: &CsrMatrix,
     x: &[f64],
@@ -185,12 +186,36 @@ pub(super) fn multiply_dot(
     out: &mut [f64],
 ) -> Vec<f64> {
     match width {
-        1 => multiply_dot_fixed::<1>(a, x, y, out),
-        2 => multiply_dot_fixed::<2>(a, x, y, out),
-        3 => multiply_dot_fixed::<3>(a, x, y, out),
-        4 => multiply_dot_fixed::<4>(a, x, y, out),
-        _ => multiply_dot_rows(a, x, y, width, out),
+        1 => return multiply_dot_fixed::<1>(a, x, y, out),
+        2 => return multiply_dot_fixed::<2>(a, x, y, out),
+        3 => return multiply_dot_fixed::<3>(a, x, y, out),
+        4 => return multiply_dot_fixed::<4>(a, x, y, out),
+        _ => {}
     }
+    let partial = out
+        .par_chunks_mut(ROWS * width)
+        .enumerate()
+        .map(|(chunk, piece)| {
+            let mut dot = vec![0.0; width];
+            for (local, acc) in piece.chunks_exact_mut(width).enumerate() {
+                let row = chunk * ROWS + local;
+                let (cols, vals) = a.row(row);
+                acc.fill(0.0);
+                for (&c, &v) in cols.iter().zip(vals) {
+                    let xc = &x[c as usize * width..(c as usize + 1) * width];
+                    for k in 0..width {
+                        acc[k] += v * xc[k];
+                    }
+                }
+                let yr = &y[row * width..(row + 1) * width];
+                for k in 0..width {
+                    dot[k] += yr[k] * acc[k];
+                }
+            }
+            dot
+        })
+        .collect();
+    total(partial, width)
 }
 
 fn multiply_dot_fixed<const W: usize>(
@@ -226,39 +251,6 @@ fn multiply_dot_fixed<const W: usize>(
         })
         .collect();
     total(partial, W)
-}
-
-fn multiply_dot_rows(
-    a: &CsrMatrix,
-    x: &[f64],
-    y: &[f64],
-    width: usize,
-    out: &mut [f64],
-) -> Vec<f64> {
-    let partial = out
-        .par_chunks_mut(ROWS * width)
-        .enumerate()
-        .map(|(chunk, piece)| {
-            let mut dot = vec![0.0; width];
-            for (local, acc) in piece.chunks_exact_mut(width).enumerate() {
-                let row = chunk * ROWS + local;
-                let (cols, vals) = a.row(row);
-                acc.fill(0.0);
-                for (&c, &v) in cols.iter().zip(vals) {
-                    let xc = &x[c as usize * width..(c as usize + 1) * width];
-                    for k in 0..width {
-                        acc[k] += v * xc[k];
-                    }
-                }
-                let yr = &y[row * width..(row + 1) * width];
-                for k in 0..width {
-                    dot[k] += yr[k] * acc[k];
-                }
-            }
-            dot
-        })
-        .collect();
-    total(partial, width)
 }
 
 /// One pass: `x += alpha p` and `r -= alpha q` (skipped when `alpha` is empty), `z = D^-1 r`;

@@ -125,6 +125,34 @@ impl Pattern {
     }
 }
 
+/// A numeric factorisation `$factor`, ready to solve: faer's factor `$field` and the
+/// dimension, with the solve methods, which run `$field.$method(columns)` on a column-major
+/// block.
+macro_rules! numeric_factor {
+    ($(#[$doc:meta])* $factor:ident($field:ident: $type:ty), $method:ident) => {
+        $(#[$doc])*
+        #[derive(Debug, Clone)]
+        pub struct $factor {
+            $field: $type,
+            dimension: usize,
+        }
+
+        impl $factor {
+            /// Overwrites `rhs` (`dimension x N`, row-major) with `A^-1 rhs`.
+            pub fn solve<const N: usize>(&self, rhs: &mut [[f64; N]]) -> Result<(), SolveError> {
+                self.solve_rows(rhs.as_flattened_mut(), N)
+            }
+
+            /// Overwrites `rhs` (`dimension x width`, row-major) with `A^-1 rhs`.
+            pub fn solve_rows(&self, rhs: &mut [f64], width: usize) -> Result<(), SolveError> {
+                solve_columns(self.dimension, rhs, width, |columns| {
+                    self.$field.$method(columns)
+                })
+            }
+        }
+    };
+}
+
 /// Sparse Cholesky for symmetric positive definite matrices with one fixed pattern.
 #[derive(Debug, Clone)]
 pub struct SymmetricSolver {
@@ -161,26 +189,11 @@ impl SymmetricSolver {
     }
 }
 
-/// A numeric Cholesky factorisation, ready to solve.
-#[derive(Debug, Clone)]
-pub struct CholeskyFactor {
-    llt: Llt<u32, f64>,
-    dimension: usize,
-}
-
-impl CholeskyFactor {
-    /// Overwrites `rhs` (`dimension x N`, row-major) with `A^-1 rhs`.
-    pub fn solve<const N: usize>(&self, rhs: &mut [[f64; N]]) -> Result<(), SolveError> {
-        self.solve_rows(rhs.as_flattened_mut(), N)
-    }
-
-    /// Overwrites `rhs` (`dimension x width`, row-major) with `A^-1 rhs`.
-    pub fn solve_rows(&self, rhs: &mut [f64], width: usize) -> Result<(), SolveError> {
-        solve_columns(self.dimension, rhs, width, |columns| {
-            self.llt.solve_in_place(columns)
-        })
-    }
-}
+numeric_factor!(
+    /// A numeric Cholesky factorisation, ready to solve.
+    CholeskyFactor(llt: Llt<u32, f64>),
+    solve_in_place
+);
 
 /// Sparse LU with partial pivoting for square non-symmetric matrices with one fixed pattern.
 #[derive(Debug, Clone)]
@@ -214,26 +227,12 @@ impl GeneralSolver {
     }
 }
 
-/// A numeric LU factorisation of `A^T`, ready to solve with `A`.
-#[derive(Debug, Clone)]
-pub struct LuFactor {
-    lu: Lu<u32, f64>,
-    dimension: usize,
-}
-
-impl LuFactor {
-    /// Overwrites `rhs` (`dimension x N`, row-major) with `A^-1 rhs`.
-    pub fn solve<const N: usize>(&self, rhs: &mut [[f64; N]]) -> Result<(), SolveError> {
-        self.solve_rows(rhs.as_flattened_mut(), N)
-    }
-
-    /// Overwrites `rhs` (`dimension x width`, row-major) with `A^-1 rhs`.
-    pub fn solve_rows(&self, rhs: &mut [f64], width: usize) -> Result<(), SolveError> {
-        solve_columns(self.dimension, rhs, width, |columns| {
-            self.lu.solve_transpose_in_place(columns)
-        })
-    }
-}
+numeric_factor!(
+    /// A numeric LU factorisation of `A^T`, ready to solve with `A` (by solving with the
+    /// factor's transpose).
+    LuFactor(lu: Lu<u32, f64>),
+    solve_transpose_in_place
+);
 
 /// Copies a row-major `dimension x width` block to column-major (faer's solves stream down
 /// columns), runs `solve` on it, checks the result is finite and copies it back.

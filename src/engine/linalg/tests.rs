@@ -51,32 +51,94 @@ fn residual<const N: usize>(a: &CsrMatrix, x: &[[f64; N]], b: &[[f64; N]]) -> f6
         .fold(0.0, f64::max)
 }
 
+/// The largest `|v|` of `values`.
+fn max_abs(values: &[f64]) -> f64 {
+    values.iter().map(|v| v.abs()).fold(0.0, f64::max)
+}
+
+/// The largest `|x_i - y_i|`.
+fn max_abs_difference(x: &[f64], y: &[f64]) -> f64 {
+    x.iter()
+        .zip(y)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max)
+}
+
+/// [`super::cg::conjugate_gradient`] and [`super::bicgstab::bicgstab`].
+type IterativeSolve = fn(
+    &CsrMatrix,
+    &[f64],
+    &mut [f64],
+    usize,
+    &super::cg::CgParams,
+) -> Result<super::cg::CgReport, SolveError>;
+
+/// What every iterative solver reports on `a` with `b` (`width` columns): a zero right-hand
+/// side converges at once to zero, and a cap of `max_iterations`, too few for a tolerance of
+/// 1e-14, is a typed error after exactly that many.
+fn assert_zero_and_capped_solves(
+    solve: IterativeSolve,
+    a: &CsrMatrix,
+    b: &[f64],
+    width: usize,
+    max_iterations: usize,
+) {
+    use super::cg::CgParams;
+    let mut zero = vec![0.0; b.len()];
+    let report = solve(
+        a,
+        &vec![0.0; b.len()],
+        &mut zero,
+        width,
+        &CgParams::default(),
+    );
+    assert_eq!(report.map(|r| r.iterations), Ok(0));
+    assert!(zero.iter().all(|&v| v == 0.0));
+    let tight = CgParams {
+        tolerance: 1e-14,
+        max_iterations,
+    };
+    let mut y = vec![0.0; b.len()];
+    let capped = solve(a, b, &mut y, width, &tight);
+    assert!(
+        matches!(capped, Err(SolveError::NotConverged { iterations, .. }) if iterations == max_iterations),
+        "{capped:?}"
+    );
+}
+
 fn random_rhs<const N: usize>(n: usize, rng: &mut SplitMix64) -> Vec<[f64; N]> {
     (0..n)
         .map(|_| std::array::from_fn(|_| rng.symmetric(1.0)))
         .collect()
 }
 
-#[test]
-fn cholesky_solves_symmetric_positive_definite_systems() {
-    let mut rng = SplitMix64::new(3);
-    let a = banded(200, true, &mut rng);
-    let solver = SymmetricSolver::new(&a).unwrap();
-    let b = random_rhs::<3>(200, &mut rng);
+/// Solves `a x = b` in place with `solve` for a random `b` of `N` columns drawn from `rng`,
+/// and checks the residual; `label` names the case in a failure.
+fn assert_solves<const N: usize>(
+    label: &str,
+    a: &CsrMatrix,
+    rng: &mut SplitMix64,
+    solve: impl FnOnce(&mut [[f64; N]]) -> Result<(), SolveError>,
+) {
+    let b = random_rhs::<N>(a.dimension(), rng);
     let mut x = b.clone();
-    solver.factor(&a.values).unwrap().solve(&mut x).unwrap();
-    assert!(residual(&a, &x, &b) < 1e-12, "{}", residual(&a, &x, &b));
+    solve(&mut x).unwrap();
+    let residual = residual(a, &x, &b);
+    assert!(residual < 1e-12, "{label}: residual {residual}");
 }
 
 #[test]
-fn lu_solves_non_symmetric_systems_not_their_transposes() {
+fn cholesky_and_lu_solve_their_systems() {
+    // Cholesky: a symmetric positive definite system.
+    let mut rng = SplitMix64::new(3);
+    let a = banded(200, true, &mut rng);
+    let cholesky = SymmetricSolver::new(&a).unwrap().factor(&a.values).unwrap();
+    assert_solves::<3>("cholesky", &a, &mut rng, |x| cholesky.solve(x));
+    // LU: a non-symmetric system, solved with A and not with its transpose.
     let mut rng = SplitMix64::new(5);
     let a = banded(150, false, &mut rng);
-    let solver = GeneralSolver::new(&a).unwrap();
-    let b = random_rhs::<2>(150, &mut rng);
-    let mut x = b.clone();
-    solver.factor(&a.values).unwrap().solve(&mut x).unwrap();
-    assert!(residual(&a, &x, &b) < 1e-12, "{}", residual(&a, &x, &b));
+    let lu = GeneralSolver::new(&a).unwrap().factor(&a.values).unwrap();
+    assert_solves::<2>("lu", &a, &mut rng, |x| lu.solve(x));
 }
 
 #[test]
@@ -190,12 +252,8 @@ fn conjugate_gradients_agree_with_cholesky_and_report_failures() {
     let mut x = vec![0.0; b.len()];
     let report = conjugate_gradient(&a, b, &mut x, 2, &CgParams::default()).unwrap();
     assert!(report.iterations > 0 && report.relative_residual <= 1e-8);
-    let error = x
-        .iter()
-        .zip(&direct)
-        .map(|(a, b)| (a - b).abs())
-        .fold(0.0, f64::max);
-    let size = direct.iter().map(|v| v.abs()).fold(0.0, f64::max);
+    let error = max_abs_difference(&x, &direct);
+    let size = max_abs(&direct);
     assert!(error < 1e-6 * size, "{error} vs {size}");
     // Wider right-hand sides take the general loop: the same solution column by column.
     let wide: Vec<f64> = b
@@ -210,21 +268,8 @@ fn conjugate_gradients_agree_with_cholesky_and_report_failures() {
                 && (five[3] - x[2 * row + 1]).abs() < 1e-6 * size
         );
     }
-    // A zero right-hand side converges at once to zero.
-    let mut zero = vec![0.0; b.len()];
-    let report = conjugate_gradient(&a, &vec![0.0; b.len()], &mut zero, 2, &CgParams::default());
-    assert_eq!(report.map(|r| r.iterations), Ok(0));
-    assert!(zero.iter().all(|&v| v == 0.0));
-    // Too few iterations: a typed error.
-    let tight = CgParams {
-        tolerance: 1e-14,
-        max_iterations: 2,
-    };
-    let mut y = vec![0.0; b.len()];
-    assert!(matches!(
-        conjugate_gradient(&a, b, &mut y, 2, &tight),
-        Err(SolveError::NotConverged { iterations: 2, .. })
-    ));
+    // A zero right-hand side converges at once to zero; too few iterations: a typed error.
+    assert_zero_and_capped_solves(conjugate_gradient, &a, b, 2, 2);
     // An indefinite matrix is reported.
     let mut negative = a.clone();
     negative.values.iter_mut().for_each(|v| *v = -*v);
@@ -235,6 +280,29 @@ fn conjugate_gradients_agree_with_cholesky_and_report_failures() {
     ));
 }
 
+/// Solves `a x = b` for a random `b` of three columns drawn from `rng` by BiCGSTAB (from
+/// zero) and by sparse LU, and checks that they agree to 1e-6 of the solution's size; returns
+/// BiCGSTAB's report and `b` (row-major).
+fn bicgstab_against_lu(a: &CsrMatrix, rng: &mut SplitMix64) -> (super::cg::CgReport, Vec<f64>) {
+    use super::bicgstab::bicgstab;
+    let b: Vec<[f64; 3]> = random_rhs(a.dimension(), rng);
+    let mut direct = b.clone();
+    GeneralSolver::new(a)
+        .unwrap()
+        .factor(&a.values)
+        .unwrap()
+        .solve(&mut direct)
+        .unwrap();
+    let b = b.as_flattened();
+    let mut x = vec![0.0; b.len()];
+    let report = bicgstab(a, b, &mut x, 3, &super::cg::CgParams::default()).unwrap();
+    let direct = direct.as_flattened();
+    let size = max_abs(direct);
+    let error = max_abs_difference(&x, direct);
+    assert!(error < 1e-6 * size, "{error} vs {size}");
+    (report, b.to_vec())
+}
+
 #[test]
 fn bicgstab_agrees_with_lu_and_reports_failures() {
     use super::bicgstab::bicgstab;
@@ -243,29 +311,12 @@ fn bicgstab_agrees_with_lu_and_reports_failures() {
     // A non-symmetric, diagonally dominant system (the kind the anisotropic flow solves) and
     // three right-hand side columns, against sparse LU.
     let a = banded(300, false, &mut rng);
-    let b: Vec<[f64; 3]> = random_rhs(a.dimension(), &mut rng);
-    let mut direct = b.clone();
-    GeneralSolver::new(&a)
-        .unwrap()
-        .factor(&a.values)
-        .unwrap()
-        .solve(&mut direct)
-        .unwrap();
-    let b = b.as_flattened();
-    let mut x = vec![0.0; b.len()];
-    let report = bicgstab(&a, b, &mut x, 3, &CgParams::default()).unwrap();
+    let (report, b) = bicgstab_against_lu(&a, &mut rng);
+    let b = b.as_slice();
     assert!(
         report.iterations > 0 && report.relative_residual <= 1e-8,
         "{report:?}"
     );
-    let direct = direct.as_flattened();
-    let size = direct.iter().map(|v| v.abs()).fold(0.0, f64::max);
-    let error = x
-        .iter()
-        .zip(direct)
-        .map(|(a, b)| (a - b).abs())
-        .fold(0.0, f64::max);
-    assert!(error < 1e-6 * size, "{error} vs {size}");
     // The anisotropic step's own matrix: M + dt W L on a sphere, weights in [-0.1, 1].
     let mesh = octahedron_sphere(3);
     let topology = Topology::new(&mesh);
@@ -286,49 +337,9 @@ fn bicgstab_agrees_with_lu_and_reports_failures() {
             }
         }
     }
-    let rhs: Vec<[f64; 3]> = random_rhs(weighted.dimension(), &mut rng);
-    let mut direct = rhs.clone();
-    GeneralSolver::new(&weighted)
-        .unwrap()
-        .factor(&weighted.values)
-        .unwrap()
-        .solve(&mut direct)
-        .unwrap();
-    let mut y = vec![0.0; rhs.len() * 3];
-    bicgstab(
-        &weighted,
-        rhs.as_flattened(),
-        &mut y,
-        3,
-        &CgParams::default(),
-    )
-    .unwrap();
-    let size = direct
-        .as_flattened()
-        .iter()
-        .map(|v| v.abs())
-        .fold(0.0, f64::max);
-    let error = y
-        .iter()
-        .zip(direct.as_flattened())
-        .map(|(a, b)| (a - b).abs())
-        .fold(0.0, f64::max);
-    assert!(error < 1e-6 * size, "{error} vs {size}");
-    // A zero right-hand side converges at once to zero.
-    let mut zero = vec![0.0; b.len()];
-    let report = bicgstab(&a, &vec![0.0; b.len()], &mut zero, 3, &CgParams::default());
-    assert_eq!(report.map(|r| r.iterations), Ok(0));
-    assert!(zero.iter().all(|&v| v == 0.0));
-    // Too few iterations: a typed error.
-    let tight = CgParams {
-        tolerance: 1e-14,
-        max_iterations: 1,
-    };
-    let mut z = vec![0.0; b.len()];
-    assert!(matches!(
-        bicgstab(&a, b, &mut z, 3, &tight),
-        Err(SolveError::NotConverged { iterations: 1, .. })
-    ));
+    bicgstab_against_lu(&weighted, &mut rng);
+    // A zero right-hand side converges at once to zero; too few iterations: a typed error.
+    assert_zero_and_capped_solves(bicgstab, &a, b, 3, 1);
     // A zero on the diagonal cannot be preconditioned: reported, not divided by.
     let mut hollow = a.clone();
     let at = hollow.row_offsets[4]

@@ -19,6 +19,7 @@ use crate::engine::geometry::{AreaKind, TriangleGeometry};
 use crate::engine::memory::{assume_filled, populate_for_write, unfilled};
 use crate::engine::mesh::SurfaceMesh;
 use crate::engine::operators::curvature::lane_math::{LANES, Lanes, cross3, dot, select};
+use crate::engine::simd::avx2_or_portable;
 
 /// Faces per parallel task of [`face_terms`].
 const FACE_CHUNK: usize = 8192;
@@ -117,13 +118,10 @@ fn fill_terms<const N: usize>(
     degenerate_tolerance: f64,
     out: &mut [MaybeUninit<FaceTerms>],
 ) {
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: the processor has AVX2, checked just above.
-        unsafe { fill_terms_avx2(faces, positions, degenerate_tolerance, out) };
-        return;
-    }
-    fill_terms_portable(faces, positions, degenerate_tolerance, out);
+    avx2_or_portable!(
+        fill_terms_avx2,
+        fill_terms_portable(faces, positions, degenerate_tolerance, out)
+    )
 }
 
 /// [`fill_terms_portable`] compiled for AVX2 (no FMA: fused operations would change the bits).

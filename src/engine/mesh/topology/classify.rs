@@ -2,6 +2,7 @@
 //! fan from its corners alone (the fast path for closed fans, the general path for the rest).
 
 use crate::engine::memory::populate_for_write;
+use crate::engine::simd::avx2_or_portable;
 use crate::engine::status::VertexStatus;
 
 use super::union_find::{find, union};
@@ -228,46 +229,36 @@ pub(super) struct ChunkInputs<'a> {
     pub(super) ring: &'a [u64],
 }
 
-/// Classifies the vertices `start..start + kinds.len()`, writing their corners and slots
-/// (`corners`, `slots`: the chunk's shares of `vertex_corners` and `corner_slots`), kinds and
-/// status in place.
-pub(super) fn classify_chunk(
-    chunk: ChunkInputs<'_>,
-    slots: &mut [[u16; 2]],
-    corners: &mut [u32],
-    kinds: &mut [VertexKind],
-    status: &mut [VertexStatus],
-) -> ChunkTopology {
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: the processor has AVX2, checked just above.
-        return unsafe { classify_chunk_avx2(chunk, slots, corners, kinds, status) };
-    }
-    classify_chunk_portable(chunk, slots, corners, kinds, status)
+/// What [`classify_chunk`] writes in place for the chunk's vertices: their corners and slots
+/// (the chunk's shares of `vertex_corners` and `corner_slots`), kinds and status.
+pub(super) struct ChunkOutputs<'a> {
+    pub(super) slots: &'a mut [[u16; 2]],
+    pub(super) corners: &'a mut [u32],
+    pub(super) kinds: &'a mut [VertexKind],
+    pub(super) status: &'a mut [VertexStatus],
+}
+
+/// Classifies the vertices `start..start + kinds.len()` into `outputs`.
+pub(super) fn classify_chunk(chunk: ChunkInputs<'_>, outputs: ChunkOutputs<'_>) -> ChunkTopology {
+    avx2_or_portable!(classify_chunk_avx2, classify_chunk_portable(chunk, outputs))
 }
 
 /// [`classify_chunk_portable`] compiled for AVX2: the closed-fan test's counting lanes are
 /// 8 `u32` wide instead of 4 (integer work: the same result either way).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-fn classify_chunk_avx2(
-    chunk: ChunkInputs<'_>,
-    slots: &mut [[u16; 2]],
-    corners: &mut [u32],
-    kinds: &mut [VertexKind],
-    status: &mut [VertexStatus],
-) -> ChunkTopology {
-    classify_chunk_portable(chunk, slots, corners, kinds, status)
+fn classify_chunk_avx2(chunk: ChunkInputs<'_>, outputs: ChunkOutputs<'_>) -> ChunkTopology {
+    classify_chunk_portable(chunk, outputs)
 }
 
 #[inline(always)]
-fn classify_chunk_portable(
-    chunk: ChunkInputs<'_>,
-    mut slots: &mut [[u16; 2]],
-    mut corners: &mut [u32],
-    kinds: &mut [VertexKind],
-    status: &mut [VertexStatus],
-) -> ChunkTopology {
+fn classify_chunk_portable(chunk: ChunkInputs<'_>, outputs: ChunkOutputs<'_>) -> ChunkTopology {
+    let ChunkOutputs {
+        mut slots,
+        mut corners,
+        kinds,
+        status,
+    } = outputs;
     // Room for every neighbour list of a manifold chunk (a closed fan has as many neighbours
     // as corners, an open one one more) and the closed-fan path's fixed-size append, so that
     // the lists do not grow by copying.

@@ -36,7 +36,9 @@ use crate::engine::parallel::{CellLayers, split_rows_mut};
 use crate::engine::status::VertexStatus;
 
 use build::{concatenate_neighbors, corner_lists};
-use classify::{ChunkInputs, ChunkTopology, FAST_FAN, VERTEX_CHUNK, classify_chunk, pack_ring};
+use classify::{
+    ChunkInputs, ChunkOutputs, ChunkTopology, FAST_FAN, VERTEX_CHUNK, classify_chunk, pack_ring,
+};
 use union_find::count_components;
 
 pub(crate) use build::vertex_corners;
@@ -163,7 +165,13 @@ impl Topology {
                         offsets: &vertex_corner_offsets,
                         ring: &corner_ring,
                     };
-                    let mut out = classify_chunk(chunk, slots, corners, kinds, status);
+                    let outputs = ChunkOutputs {
+                        slots,
+                        corners,
+                        kinds,
+                        status,
+                    };
+                    let mut out = classify_chunk(chunk, outputs);
                     // Counted here, while the chunk's kinds are in cache.
                     for kind in kinds.iter() {
                         match kind {

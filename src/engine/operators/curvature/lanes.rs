@@ -38,6 +38,7 @@ use crate::engine::mesh::{Topology, TriMesh};
 use crate::engine::operators::directions::DirectionFit;
 use crate::engine::operators::face_terms::FaceTerms;
 use crate::engine::operators::ring::{NEXT_CORNERS, unwrap_turns};
+use crate::engine::simd::avx2_or_portable;
 use crate::engine::status::VertexStatus;
 
 use super::lane_math::{Lanes, Lanes3, Mask, cross3, dot, scale3, select};
@@ -274,13 +275,10 @@ pub(super) fn group_curvatures(
     pass: PassInputs<'_>,
     out: &mut GroupOutput,
 ) {
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: the processor has AVX2, checked just above.
-        unsafe { group_curvatures_avx2(group, valence, pass, out) };
-        return;
-    }
-    group_curvatures_portable(group, valence, pass, out);
+    avx2_or_portable!(
+        group_curvatures_avx2,
+        group_curvatures_portable(group, valence, pass, out)
+    )
 }
 
 /// [`group_curvatures_portable`] compiled for AVX2 (no FMA: fused operations would change the
