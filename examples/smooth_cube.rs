@@ -6,7 +6,7 @@
 //! change and the largest distance from the clean cube, for implicit and anisotropic flow.
 
 use beltrami::engine::mesh::Topology;
-use beltrami::engine::shapes::{cube, with_normal_noise};
+use beltrami::engine::shapes::{cube, enclosed_volume, with_normal_noise};
 use beltrami::engine::smoothing::{SmoothMethod, SmoothParams, smooth_surface};
 use beltrami::engine::vector::{cross, dot, normalized, sub};
 
@@ -28,16 +28,6 @@ fn mean_angle_deg(a: &[[f64; 3]], b: &[[f64; 3]]) -> f64 {
         / a.len() as f64
 }
 
-fn volume(p: &[[f64; 3]], faces: &[[u32; 3]]) -> f64 {
-    faces
-        .iter()
-        .map(|f| {
-            let [a, b, c] = f.map(|i| &p[i as usize]);
-            dot(a, &cross(b, c)) / 6.0
-        })
-        .sum()
-}
-
 /// Distance from a point to the surface of the cube [-0.5, 0.5]^3.
 fn cube_distance(x: &[f64; 3]) -> f64 {
     let q = x.map(|c| c.abs() - 0.5);
@@ -53,10 +43,10 @@ fn main() {
     let clean = cube(n, 0.5);
     let noisy = with_normal_noise(&clean, noise, 7);
     let clean_normals = face_normals(clean.positions(), clean.faces());
-    let v0 = volume(clean.positions(), clean.faces());
+    let v0 = enclosed_volume(clean.positions(), clean.faces());
     let report = |name: &str, p: &[[f64; 3]]| {
         let err = mean_angle_deg(&face_normals(p, clean.faces()), &clean_normals);
-        let dv = (volume(p, clean.faces()) / v0 - 1.0) * 100.0;
+        let dv = (enclosed_volume(p, clean.faces()) / v0 - 1.0) * 100.0;
         let dmax = p.iter().map(cube_distance).fold(0.0, f64::max);
         let dmean = p.iter().map(cube_distance).sum::<f64>() / p.len() as f64;
         // Split the error: faces within 2 edge lengths of a cube edge against the rest.

@@ -1,5 +1,6 @@
 //! Meshes of analytic surfaces with known curvature, generated in code: for tests, benchmarks
-//! and demos. All are wound counter-clockwise seen from the side of the stated normal.
+//! and demos. All are wound counter-clockwise seen from the side of the stated normal. Also
+//! the noise and the enclosed volume those tests and demos apply and measure.
 
 use hashbrown::HashMap;
 
@@ -269,6 +270,20 @@ pub fn with_normal_noise(mesh: &TriMesh, amplitude: f64, seed: u64) -> TriMesh {
         })
         .collect();
     TriMesh::from_valid_parts(positions, mesh.faces().to_vec())
+}
+
+/// The signed volume that the triangles `faces` of `positions` enclose (coordinate units
+/// cubed): the sum of the tetrahedra spanned with the origin, positive for a closed mesh
+/// wound outward. A measure for tests and demos (the flows' volume keeper has its own).
+pub fn enclosed_volume(positions: &[[f64; 3]], faces: &[[u32; 3]]) -> f64 {
+    use crate::engine::vector::{cross, dot};
+    faces
+        .iter()
+        .map(|f| {
+            let [a, b, c] = f.map(|i| &positions[i as usize]);
+            dot(a, &cross(b, c)) / 6.0
+        })
+        .sum()
 }
 
 #[cfg(test)]

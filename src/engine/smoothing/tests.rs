@@ -3,7 +3,9 @@
 
 use super::*;
 use crate::engine::mesh::weld::{WeldMode, weld};
-use crate::engine::shapes::{cube, height_field, octahedron_sphere, with_normal_noise};
+use crate::engine::shapes::{
+    cube, enclosed_volume, height_field, octahedron_sphere, with_normal_noise,
+};
 use crate::engine::vector::{cross, dot, norm, normalized, sub};
 
 fn smooth(mesh: &TriMesh, params: &SmoothParams) -> Smoothed {
@@ -12,27 +14,16 @@ fn smooth(mesh: &TriMesh, params: &SmoothParams) -> Smoothed {
 
 /// [`smooth`] with the default parameters but `method`.
 fn smooth_by(mesh: &TriMesh, method: SmoothMethod) -> Smoothed {
-    smooth(
-        mesh,
-        &SmoothParams {
-            method,
-            ..Default::default()
-        },
-    )
+    smooth_by_with(mesh, method, SmoothParams::default())
+}
+
+/// `mesh` smoothed by `method`, with `base`'s other parameters.
+fn smooth_by_with(mesh: &TriMesh, method: SmoothMethod, base: SmoothParams) -> Smoothed {
+    smooth(mesh, &SmoothParams { method, ..base })
 }
 
 fn rms_radius_error(p: &[[f64; 3]]) -> f64 {
     (p.iter().map(|x| (norm(x) - 1.0).powi(2)).sum::<f64>() / p.len() as f64).sqrt()
-}
-
-fn enclosed_volume(p: &[[f64; 3]], faces: &[[u32; 3]]) -> f64 {
-    faces
-        .iter()
-        .map(|f| {
-            let [a, b, c] = f.map(|i| &p[i as usize]);
-            dot(a, &cross(b, c)) / 6.0
-        })
-        .sum()
 }
 
 fn mean_normal_error_deg(p: &[[f64; 3]], q: &[[f64; 3]], faces: &[[u32; 3]]) -> f64 {
@@ -73,16 +64,13 @@ fn a_noisy_sphere_gets_closer_to_the_sphere() {
 fn volume_is_preserved_within_a_thousandth() {
     let noisy = with_normal_noise(&octahedron_sphere(3), 0.02, 5);
     let v0 = enclosed_volume(noisy.positions(), noisy.faces());
+    let ten_long_steps = SmoothParams {
+        steps: 10,
+        time_step: 5.0,
+        ..Default::default()
+    };
     for method in [SmoothMethod::Implicit, SmoothMethod::Anisotropic] {
-        let out = smooth(
-            &noisy,
-            &SmoothParams {
-                method,
-                steps: 10,
-                time_step: 5.0,
-                ..Default::default()
-            },
-        );
+        let out = smooth_by_with(&noisy, method, ten_long_steps);
         let v1 = enclosed_volume(&out.positions, noisy.faces());
         assert!((v1 / v0 - 1.0).abs() < 1e-3, "{method:?}: {v0} -> {v1}");
         assert!((out.report.volume_after / out.report.volume_before - 1.0).abs() < 1e-3);
@@ -92,10 +80,8 @@ fn volume_is_preserved_within_a_thousandth() {
     let out = smooth(
         &noisy,
         &SmoothParams {
-            steps: 10,
-            time_step: 5.0,
             preserve_volume: false,
-            ..Default::default()
+            ..ten_long_steps
         },
     );
     assert!(enclosed_volume(&out.positions, noisy.faces()) < 0.95 * v0);
@@ -119,15 +105,12 @@ fn a_flat_noisy_patch_becomes_flat_and_its_boundary_stays() {
     }
     let noisy = TriMesh::new(noisy_positions, clean.faces().to_vec()).unwrap();
     let max_height = |p: &[[f64; 3]]| p.iter().map(|x| x[2].abs()).fold(0.0, f64::max);
+    let ten_steps = SmoothParams {
+        steps: 10,
+        ..Default::default()
+    };
     for method in [SmoothMethod::Implicit, SmoothMethod::Anisotropic] {
-        let out = smooth(
-            &noisy,
-            &SmoothParams {
-                method,
-                steps: 10,
-                ..Default::default()
-            },
-        );
+        let out = smooth_by_with(&noisy, method, ten_steps);
         let after = max_height(&out.positions);
         assert!(
             after < 0.1 * max_height(noisy.positions()),
@@ -248,16 +231,13 @@ fn degenerate_and_non_manifold_input_gives_finite_positions() {
     ];
     let faces = vec![[0, 1, 2], [1, 3, 2], [0, 1, 4], [0, 1, 5], [2, 3, 4]];
     let mesh = TriMesh::new(positions.clone(), faces).unwrap();
+    let free_with_features = SmoothParams {
+        fix_boundary: false,
+        straighten_features: true,
+        ..Default::default()
+    };
     for method in [SmoothMethod::Implicit, SmoothMethod::Anisotropic] {
-        let out = smooth(
-            &mesh,
-            &SmoothParams {
-                method,
-                fix_boundary: false,
-                straighten_features: true,
-                ..Default::default()
-            },
-        );
+        let out = smooth_by_with(&mesh, method, free_with_features);
         assert!(
             all_finite(&out.positions),
             "{method:?}: {:?}",

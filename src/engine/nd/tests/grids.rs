@@ -1,6 +1,6 @@
 //! Grids to complexes: counts, orientation, conformity, values and errors.
 
-use super::{dot3, sub3};
+use super::{dot3, random_values, sub3};
 use crate::engine::nd::operator::fill_stiffness;
 use crate::engine::nd::*;
 use crate::engine::operators::ring::RingParams;
@@ -176,16 +176,14 @@ fn layered_assembly_equals_the_per_vertex_one() {
         ([2, 2, 2], 1),
         ([6, 3, 3], 3),
     ] {
-        let count: usize = shape.iter().product();
-        let values: Vec<f64> = (0..count * channels).map(|_| rng.symmetric(1.0)).collect();
+        let values = random_values(shape.iter().product::<usize>() * channels, &mut rng);
         let grid = VolumeComplex::volume(&values, shape, channels, &GridParams::default()).unwrap();
         let (complex, layered) = (grid.complex(), grid.topology());
         let label = format!("volume {shape:?}");
         assert_layered_assembly_matches(complex, &layered, &complex.topology(), &mut rng, &label);
     }
     for (shape, channels) in [([5, 7], 1), ([2, 2], 3), ([9, 2], 3), ([3, 11], 2)] {
-        let count: usize = shape.iter().product();
-        let values: Vec<f64> = (0..count * channels).map(|_| rng.symmetric(1.0)).collect();
+        let values = random_values(shape.iter().product::<usize>() * channels, &mut rng);
         let grid = ImageComplex::image(&values, shape, channels, &GridParams::default()).unwrap();
         let (complex, layered) = (grid.complex(), grid.topology());
         let label = format!("image {shape:?}");

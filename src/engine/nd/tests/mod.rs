@@ -9,17 +9,23 @@ mod volumes;
 
 use crate::engine::nd::*;
 use crate::engine::operators::laplacian::CsrMatrix;
+use crate::engine::operators::ring::RingParams;
 use crate::engine::shapes::SplitMix64;
 
 pub(super) fn limits() -> ComplexLimits {
     ComplexLimits::default()
 }
 
+/// `count` values drawn uniformly from `[-1, 1]` by `rng`.
+pub(super) fn random_values(count: usize, rng: &mut SplitMix64) -> Vec<f64> {
+    (0..count).map(|_| rng.symmetric(1.0)).collect()
+}
+
 /// An `n x k` matrix with orthonormal columns, from random vectors by Gram-Schmidt.
 pub(super) fn orthonormal_frame(n: usize, k: usize, rng: &mut SplitMix64) -> Vec<Vec<f64>> {
     let mut columns: Vec<Vec<f64>> = Vec::new();
     while columns.len() < k {
-        let mut v: Vec<f64> = (0..n).map(|_| rng.symmetric(1.0)).collect();
+        let mut v = random_values(n, rng);
         for _ in 0..2 {
             for q in &columns {
                 let d: f64 = v.iter().zip(q).map(|(a, b)| a * b).sum();
@@ -40,6 +46,20 @@ pub(super) fn orthonormal_frame(n: usize, k: usize, rng: &mut SplitMix64) -> Vec
 pub(super) fn apply(l: &CsrMatrix, f: &[f64]) -> Vec<f64> {
     let rows: Vec<[f64; 1]> = f.iter().map(|&v| [v]).collect();
     l.multiply(&rows).iter().map(|r| r[0]).collect()
+}
+
+/// `(L f)_i` for a scalar field `f` on `complex`, with `L` assembled through `topology` with
+/// the default ring parameters.
+pub(super) fn default_laplacian_of<const K: usize>(
+    complex: &Complex<K>,
+    topology: &impl VertexAdjacency,
+    f: &[f64],
+) -> Vec<f64>
+where
+    Complex<K>: Simplicial<K>,
+{
+    let (l, _) = stiffness_and_masses(complex, topology, &RingParams::default());
+    apply(&l, f)
 }
 
 /// A Kuhn grid of `size^3` points with interior points jittered by up to `jitter` spacings.

@@ -3,7 +3,7 @@
 
 use proptest::prelude::*;
 
-use super::{apply, limits, orthonormal_frame};
+use super::{default_laplacian_of, limits, orthonormal_frame};
 use crate::engine::mesh::{Topology, TriMesh, VertexKind};
 use crate::engine::nd::*;
 use crate::engine::operators::curvature::{CurvatureParams, vertex_curvatures};
@@ -165,12 +165,11 @@ fn linear_fields_have_zero_laplacian_on_triangles() {
         .collect();
     let complex = TriangleComplex::new(5, graph, faces, &limits()).unwrap();
     let topology = complex.topology();
-    let (l, _) = stiffness_and_masses(&complex, &topology, &RingParams::default());
     let f: Vec<f64> = points
         .iter()
         .map(|&[x, y]| 1.5 * x - 0.7 * y + 0.3)
         .collect();
-    let lf = apply(&l, &f);
+    let lf = default_laplacian_of(&complex, &topology, &f);
     let c = analyse_surface(&complex);
     for v in 0..complex.vertex_count() {
         if topology.vertex_kind(v) == VertexKind::Interior {

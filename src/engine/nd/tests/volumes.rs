@@ -5,7 +5,9 @@ use std::f64::consts::PI;
 
 use proptest::prelude::*;
 
-use super::{apply, dot3, limits, orthonormal_frame, sub3, tet_grid};
+use super::{
+    apply, default_laplacian_of, dot3, limits, orthonormal_frame, random_values, sub3, tet_grid,
+};
 use crate::engine::mesh::VertexKind;
 use crate::engine::nd::*;
 use crate::engine::operators::laplacian::CsrMatrix;
@@ -231,7 +233,7 @@ proptest! {
                 prop_assert_eq!(v.to_bits(), l.get(c as usize, r).to_bits());
             }
         }
-        let x: Vec<f64> = (0..l.dimension()).map(|_| rng.symmetric(1.0)).collect();
+        let x = random_values(l.dimension(), &mut rng);
         let lx = apply(&l, &x);
         let energy: f64 = x.iter().zip(&lx).map(|(a, b)| a * b).sum();
         prop_assert!(energy >= -1e-12);
@@ -255,12 +257,11 @@ fn linear_fields_have_zero_laplacian_on_tetrahedra() {
         .collect();
     let complex = TetComplex::new(5, graph, cells, &limits()).unwrap();
     let topology = complex.topology();
-    let (l, _) = stiffness_and_masses(&complex, &topology, &RingParams::default());
     let f: Vec<f64> = points
         .iter()
         .map(|&[x, y, z]| 0.4 * x + 1.1 * y - 0.8 * z + 2.0)
         .collect();
-    let lf = apply(&l, &f);
+    let lf = default_laplacian_of(&complex, &topology, &f);
     let c = volume_curvatures(&complex, &topology, &RingParams::default());
     let mut interior = 0;
     for v in 0..complex.vertex_count() {
