@@ -7,6 +7,17 @@ use hashbrown::HashMap;
 use crate::engine::mesh::TriMesh;
 use crate::engine::vector::{add, normalized, scale};
 
+/// The unit octahedron's vertices `+x, -x, +y, -y, +z, -z`, in that order: level 0 of
+/// [`octahedron_sphere`], for every test that needs the plain octahedron.
+pub const OCTAHEDRON_VERTICES: [[f64; 3]; 6] = [
+    [1.0, 0.0, 0.0],
+    [-1.0, 0.0, 0.0],
+    [0.0, 1.0, 0.0],
+    [0.0, -1.0, 0.0],
+    [0.0, 0.0, 1.0],
+    [0.0, 0.0, -1.0],
+];
+
 /// A small deterministic random generator (SplitMix64), so that jittered shapes are
 /// reproducible from a seed without a dependency.
 #[derive(Debug, Clone)]
@@ -45,14 +56,7 @@ impl SplitMix64 {
 /// vertex to the sphere after each step (the paper's section 6.1 sequence: 4 levels give 1026
 /// vertices, 9 give 1,048,578). Outward normals; `#V = 4^levels * 4 + 2`.
 pub fn octahedron_sphere(levels: u32) -> TriMesh {
-    let mut positions: Vec<[f64; 3]> = vec![
-        [1.0, 0.0, 0.0],
-        [-1.0, 0.0, 0.0],
-        [0.0, 1.0, 0.0],
-        [0.0, -1.0, 0.0],
-        [0.0, 0.0, 1.0],
-        [0.0, 0.0, -1.0],
-    ];
+    let mut positions: Vec<[f64; 3]> = OCTAHEDRON_VERTICES.to_vec();
     let mut faces = Vec::with_capacity(8);
     for (sx, x) in [(1.0, 0u32), (-1.0, 1)] {
         for (sy, y) in [(1.0, 2u32), (-1.0, 3)] {
