@@ -1,10 +1,22 @@
 //! Meshes of analytic surfaces with known curvature, generated in code: for tests, benchmarks
-//! and demos. All are wound counter-clockwise seen from the side of the stated normal.
+//! and demos. All are wound counter-clockwise seen from the side of the stated normal. Also
+//! the noise and the enclosed volume those tests and demos apply and measure.
 
 use hashbrown::HashMap;
 
 use crate::engine::mesh::TriMesh;
 use crate::engine::vector::{add, normalized, scale};
+
+/// The unit octahedron's vertices `+x, -x, +y, -y, +z, -z`, in that order: level 0 of
+/// [`octahedron_sphere`], for every test that needs the plain octahedron.
+pub const OCTAHEDRON_VERTICES: [[f64; 3]; 6] = [
+    [1.0, 0.0, 0.0],
+    [-1.0, 0.0, 0.0],
+    [0.0, 1.0, 0.0],
+    [0.0, -1.0, 0.0],
+    [0.0, 0.0, 1.0],
+    [0.0, 0.0, -1.0],
+];
 
 /// A small deterministic random generator (SplitMix64), so that jittered shapes are
 /// reproducible from a seed without a dependency.
@@ -44,14 +56,7 @@ impl SplitMix64 {
 /// vertex to the sphere after each step (the paper's section 6.1 sequence: 4 levels give 1026
 /// vertices, 9 give 1,048,578). Outward normals; `#V = 4^levels * 4 + 2`.
 pub fn octahedron_sphere(levels: u32) -> TriMesh {
-    let mut positions: Vec<[f64; 3]> = vec![
-        [1.0, 0.0, 0.0],
-        [-1.0, 0.0, 0.0],
-        [0.0, 1.0, 0.0],
-        [0.0, -1.0, 0.0],
-        [0.0, 0.0, 1.0],
-        [0.0, 0.0, -1.0],
-    ];
+    let mut positions: Vec<[f64; 3]> = OCTAHEDRON_VERTICES.to_vec();
     let mut faces = Vec::with_capacity(8);
     for (sx, x) in [(1.0, 0u32), (-1.0, 1)] {
         for (sy, y) in [(1.0, 2u32), (-1.0, 3)] {
@@ -269,6 +274,20 @@ pub fn with_normal_noise(mesh: &TriMesh, amplitude: f64, seed: u64) -> TriMesh {
         })
         .collect();
     TriMesh::from_valid_parts(positions, mesh.faces().to_vec())
+}
+
+/// The signed volume that the triangles `faces` of `positions` enclose (coordinate units
+/// cubed): the sum of the tetrahedra spanned with the origin, positive for a closed mesh
+/// wound outward. A measure for tests and demos (the flows' volume keeper has its own).
+pub fn enclosed_volume(positions: &[[f64; 3]], faces: &[[u32; 3]]) -> f64 {
+    use crate::engine::vector::{cross, dot};
+    faces
+        .iter()
+        .map(|f| {
+            let [a, b, c] = f.map(|i| &positions[i as usize]);
+            dot(a, &cross(b, c)) / 6.0
+        })
+        .sum()
 }
 
 #[cfg(test)]
