@@ -198,6 +198,23 @@ pub enum ReadErrorKind {
     Unsupported,
 }
 
+impl ReadError {
+    /// A failure of `kind` that the reader of `format` locates at `location`.
+    pub(crate) fn at(
+        format: MeshFormat,
+        kind: ReadErrorKind,
+        location: Location,
+        message: String,
+    ) -> Self {
+        Self {
+            format,
+            kind,
+            location: Some(location),
+            message,
+        }
+    }
+}
+
 impl fmt::Display for ReadError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self.location {

@@ -248,3 +248,46 @@ pub(crate) fn push_indices(out: &mut Vec<u8>, indices: &[u32], base: u64, separa
         push_u64(out, v as u64 + base);
     }
 }
+
+/// How a line-based text format (OBJ, OFF, ASCII PLY) writes its records: one line per vertex,
+/// `vertex_tag` then the coordinates separated by spaces; one line per triangle, `face_tag`
+/// then ` i j k` with indices counted from `index_base`.
+pub(crate) struct TextRecords {
+    pub(crate) vertex_tag: &'static [u8],
+    pub(crate) face_tag: &'static [u8],
+    pub(crate) index_base: u64,
+}
+
+/// The records of OFF and of ASCII PLY: `x y z` and `3 i j k` (0-based).
+pub(crate) const OFF_AND_PLY_RECORDS: TextRecords = TextRecords {
+    vertex_tag: b"",
+    face_tag: b"3",
+    index_base: 0,
+};
+
+impl TextRecords {
+    /// Checks the mesh (`f64` range), then writes `header`, the vertex lines and the face
+    /// lines; nothing is written if the check fails.
+    pub(crate) fn write<W: Write>(
+        &self,
+        w: &mut W,
+        header: &[u8],
+        positions: &[[f64; 3]],
+        triangles: &[[u32; 3]],
+    ) -> Result<(), MeshWriteError> {
+        check_mesh(positions, triangles, Precision::F64, None)?;
+        let mut file = Records::new(w, header);
+        file.each(positions, |out, numbers, _, p| {
+            out.extend_from_slice(self.vertex_tag);
+            push_f64s(out, numbers, p, b' ');
+            out.push(b'\n');
+        })?;
+        file.each(triangles, |out, _, _, t| {
+            out.extend_from_slice(self.face_tag);
+            push_indices(out, t, self.index_base, b' ');
+            out.push(b'\n');
+        })?;
+        file.finish()?;
+        Ok(())
+    }
+}

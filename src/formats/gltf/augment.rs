@@ -45,7 +45,7 @@
 //! outside the range get the end colours; equal ends give every defined vertex the middle
 //! colour.
 
-use serde_json::{Value, json};
+use serde_json::{Map, Value, json};
 
 use crate::formats::gltf::GltfMeshes;
 use crate::formats::gltf::builder::{Builder, Semantics};
@@ -205,13 +205,7 @@ fn embed_images(
                     // Not uploaded: a white placeholder keeps the GLB self-contained and valid
                     // (and shows the vertex colours unmodulated); the uri goes into extras.
                     let uri = uri.to_string();
-                    let view = out.view(&WHITE_PNG, None, None);
-                    let image = out.doc["images"][k]
-                        .as_object_mut()
-                        .expect("an image object");
-                    image.remove("uri");
-                    image.insert("bufferView".into(), json!(view));
-                    image.insert("mimeType".into(), json!("image/png"));
+                    let image = embed_image(out, k, &WHITE_PNG, "image/png");
                     let extras = image.entry("extras").or_insert_with(|| json!({}));
                     if let Some(extras) = extras.as_object_mut() {
                         extras.insert("beltrami_missing_uri".into(), json!(uri));
@@ -229,15 +223,27 @@ fn embed_images(
         let Some(mime) = mime else {
             continue; // unknown media type: an embedded image needs one, keep the uri
         };
-        let view = out.view(&data, None, None);
-        let image = out.doc["images"][k]
-            .as_object_mut()
-            .expect("an image object");
-        image.remove("uri");
-        image.insert("bufferView".into(), json!(view));
-        image.insert("mimeType".into(), json!(mime));
+        embed_image(out, k, &data, &mime);
     }
     Ok(())
+}
+
+/// Moves image `k`'s bytes into the binary buffer: `data` becomes a new buffer view that
+/// replaces the image's `uri`, with `mime` as its `mimeType`. Returns the image object.
+fn embed_image<'a>(
+    out: &'a mut Builder,
+    k: usize,
+    data: &[u8],
+    mime: &str,
+) -> &'a mut Map<String, Value> {
+    let view = out.view(data, None, None);
+    let image = out.doc["images"][k]
+        .as_object_mut()
+        .expect("an image object");
+    image.remove("uri");
+    image.insert("bufferView".into(), json!(view));
+    image.insert("mimeType".into(), json!(mime));
+    image
 }
 
 /// Checks the per-mesh inputs against `meshes`; panics on a mismatch (a caller bug).
@@ -261,18 +267,7 @@ fn check_inputs(
     for (k, (m, attributes)) in meshes.meshes.iter().zip(attributes_per_mesh).enumerate() {
         let n = m.mesh.positions.len();
         for a in attributes {
-            assert!(
-                a.components == 1 || a.components == 3,
-                "attribute {} of mesh {k}: components must be 1 or 3",
-                a.name
-            );
-            assert_eq!(
-                a.values.len(),
-                n * a.components,
-                "attribute {} of mesh {k}: {} values for {n} vertices",
-                a.name,
-                a.values.len()
-            );
+            a.assert_fits(n, &format!("attribute {} of mesh {k}", a.name));
         }
         if let Some(c) = color {
             assert_eq!(

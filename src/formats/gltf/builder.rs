@@ -120,18 +120,50 @@ impl Builder {
 
     /// `COLOR_0` as FLOAT VEC4.
     pub(crate) fn colors(&mut self, colors: &[[f32; 4]]) -> (String, usize) {
-        let bytes: Vec<u8> = colors
+        let a = self.floats(colors.as_flattened(), "VEC4", colors.len());
+        ("COLOR_0".to_string(), a)
+    }
+
+    /// A new FLOAT accessor of `type_` (`VEC3`, `VEC4`) with `count` elements over a new
+    /// tightly packed ARRAY_BUFFER view of `values` (`count` x components).
+    pub(crate) fn floats(&mut self, values: &[f32], type_: &str, count: usize) -> usize {
+        let bytes: Vec<u8> = values.iter().flat_map(|c| c.to_le_bytes()).collect();
+        self.accessor(
+            &bytes,
+            None,
+            Some(ARRAY_BUFFER),
+            json!({"componentType": FLOAT, "count": count, "type": type_}),
+        )
+    }
+
+    /// A new POSITION accessor over `positions`: FLOAT VEC3 with the `min` and `max` glTF
+    /// requires. It keeps the `name` and `extras` of the accessor it `replaces`, if any.
+    pub(crate) fn positions(&mut self, positions: &[[f32; 3]], replaces: Option<usize>) -> usize {
+        let mut min = [f32::INFINITY; 3];
+        let mut max = [f32::NEG_INFINITY; 3];
+        for p in positions {
+            for k in 0..3 {
+                min[k] = min[k].min(p[k]);
+                max[k] = max[k].max(p[k]);
+            }
+        }
+        let bytes: Vec<u8> = positions
             .iter()
             .flatten()
             .flat_map(|c| c.to_le_bytes())
             .collect();
-        let a = self.accessor(
-            &bytes,
-            None,
-            Some(ARRAY_BUFFER),
-            json!({"componentType": FLOAT, "count": colors.len(), "type": "VEC4"}),
-        );
-        ("COLOR_0".to_string(), a)
+        let mut accessor = json!({
+            "componentType": FLOAT, "count": positions.len(), "type": "VEC3", "min": min, "max": max,
+        });
+        let replaced = replaces.and_then(|old| self.doc.get("accessors")?.get(old));
+        if let Some(old) = replaced {
+            for key in ["name", "extras"] {
+                if let Some(v) = old.get(key) {
+                    accessor[key] = v.clone();
+                }
+            }
+        }
+        self.accessor(&bytes, None, Some(ARRAY_BUFFER), accessor)
     }
 
     /// A material that shows vertex colours as they are: white, non-metallic, double-sided.

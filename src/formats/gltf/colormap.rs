@@ -21,6 +21,24 @@ pub struct VertexAttribute {
     pub values: Vec<f32>,
 }
 
+impl VertexAttribute {
+    /// Panics unless the attribute has 1 or 3 components and `components` values for each of
+    /// `vertex_count` vertices (a caller bug); `whose` starts the message (`attribute _K`,
+    /// `attribute _K of mesh 2`).
+    pub(crate) fn assert_fits(&self, vertex_count: usize, whose: &str) {
+        assert!(
+            self.components == 1 || self.components == 3,
+            "{whose}: components must be 1 or 3"
+        );
+        assert_eq!(
+            self.values.len(),
+            vertex_count * self.components,
+            "{whose}: {} values for {vertex_count} vertices",
+            self.values.len()
+        );
+    }
+}
+
 /// The per-vertex scalar the false-colour `COLOR_0` shows.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ColorBy {

@@ -4,9 +4,7 @@
 use serde_json::{Map, json};
 
 use crate::engine::operators::normal_transport::welded_vertex_normals;
-use crate::formats::gltf::builder::{
-    ARRAY_BUFFER, Builder, ELEMENT_ARRAY_BUFFER, FLOAT, UNSIGNED_INT,
-};
+use crate::formats::gltf::builder::{Builder, ELEMENT_ARRAY_BUFFER, UNSIGNED_INT};
 use crate::formats::gltf::colormap::{ColorBy, VertexAttribute, vertex_colors};
 use crate::formats::write::{MeshWriteError, Precision, check_mesh};
 
@@ -77,17 +75,7 @@ pub fn mesh_to_glb(
 ) -> Vec<u8> {
     let n = positions.len();
     for a in attributes {
-        assert!(
-            a.components == 1 || a.components == 3,
-            "attribute {}: components must be 1 or 3",
-            a.name
-        );
-        assert_eq!(
-            a.values.len(),
-            n * a.components,
-            "attribute {}: one entry per vertex",
-            a.name
-        );
+        a.assert_fits(n, &format!("attribute {}", a.name));
     }
     assert!(
         color.is_none_or(|c| c.values.len() == n),
@@ -118,36 +106,12 @@ pub fn mesh_to_glb(
         .iter()
         .map(|p| p.map(|c| if c.is_finite() { c as f32 } else { 0.0 }))
         .collect();
-    let mut min = [f32::INFINITY; 3];
-    let mut max = [f32::NEG_INFINITY; 3];
-    for p in &p32 {
-        for k in 0..3 {
-            min[k] = min[k].min(p[k]);
-            max[k] = max[k].max(p[k]);
-        }
-    }
-    let bytes: Vec<u8> = p32.iter().flatten().flat_map(|c| c.to_le_bytes()).collect();
-    let position = out.accessor(
-        &bytes,
-        None,
-        Some(ARRAY_BUFFER),
-        json!({"componentType": FLOAT, "count": n, "type": "VEC3", "min": min, "max": max}),
-    );
+    let position = out.positions(&p32, None);
     let mut attrs = Map::new();
     attrs.insert("POSITION".into(), json!(position));
     if let Some(normals) = normals {
         let unit = unit_normals(&p32, triangles, normals);
-        let bytes: Vec<u8> = unit
-            .iter()
-            .flatten()
-            .flat_map(|c| c.to_le_bytes())
-            .collect();
-        let a = out.accessor(
-            &bytes,
-            None,
-            Some(ARRAY_BUFFER),
-            json!({"componentType": FLOAT, "count": n, "type": "VEC3"}),
-        );
+        let a = out.floats(unit.as_flattened(), "VEC3", n);
         attrs.insert("NORMAL".into(), json!(a));
     }
     for a in attributes {

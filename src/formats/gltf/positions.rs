@@ -60,7 +60,7 @@ use serde_json::{Value, json};
 
 use crate::engine::operators::normal_transport::{grouped_normals, turned_tangent};
 use crate::formats::gltf::augment::{finish_glb, open_document};
-use crate::formats::gltf::builder::{ARRAY_BUFFER, Builder, FLOAT};
+use crate::formats::gltf::builder::Builder;
 use crate::formats::gltf::{GltfMeshes, read_vertex_attributes};
 use crate::formats::write::{MeshWriteError, Precision, check_mesh};
 
@@ -201,7 +201,11 @@ pub fn rewrite_gltf_positions(
                 }) {
                 Some(&(_, _, accessor)) => accessor,
                 None => {
-                    let accessor = write_positions(&mut out, &positions[slice.clone()], a.position);
+                    let p32: Vec<[f32; 3]> = positions[slice.clone()]
+                        .iter()
+                        .map(|p| p.map(|c| c as f32))
+                        .collect();
+                    let accessor = out.positions(&p32, Some(a.position));
                     written_positions
                         .entry(r.position_accessor)
                         .or_default()
@@ -215,7 +219,7 @@ pub fn rewrite_gltf_positions(
                     .flat_map(|n| n.normal)
                     .map(|c| c as f32)
                     .collect();
-                write_floats(&mut out, &values, "VEC3", count)
+                out.floats(&values, "VEC3", count)
             });
             let tangent = users
                 .iter()
@@ -229,7 +233,7 @@ pub fn rewrite_gltf_positions(
                         })
                         .collect::<Option<Vec<[f64; 4]>>>()
                         .map(|t| t.iter().flatten().map(|&c| c as f32).collect());
-                    values.map(|values| write_floats(&mut out, &values, "VEC4", count))
+                    values.map(|values| out.floats(&values, "VEC4", count))
                 })
                 .flatten();
             ranges.push((
@@ -387,43 +391,6 @@ fn same_f32(a: &[[f64; 3]], b: &[[f64; 3]]) -> bool {
         && a.iter()
             .zip(b)
             .all(|(p, q)| p.map(|c| (c as f32).to_bits()) == q.map(|c| (c as f32).to_bits()))
-}
-
-/// A new POSITION accessor (FLOAT VEC3, min/max) for `positions`; `name` and `extras` of the
-/// old accessor are copied.
-fn write_positions(out: &mut Builder, positions: &[[f64; 3]], old: usize) -> usize {
-    let p32: Vec<[f32; 3]> = positions.iter().map(|p| p.map(|c| c as f32)).collect();
-    let mut min = [f32::INFINITY; 3];
-    let mut max = [f32::NEG_INFINITY; 3];
-    for p in &p32 {
-        for k in 0..3 {
-            min[k] = min[k].min(p[k]);
-            max[k] = max[k].max(p[k]);
-        }
-    }
-    let bytes: Vec<u8> = p32.iter().flatten().flat_map(|c| c.to_le_bytes()).collect();
-    let mut accessor = json!({
-        "componentType": FLOAT, "count": p32.len(), "type": "VEC3", "min": min, "max": max,
-    });
-    if let Some(old) = out.doc.get("accessors").and_then(|a| a.get(old)) {
-        for key in ["name", "extras"] {
-            if let Some(v) = old.get(key) {
-                accessor[key] = v.clone();
-            }
-        }
-    }
-    out.accessor(&bytes, None, Some(ARRAY_BUFFER), accessor)
-}
-
-/// A new FLOAT accessor of `type_` (`VEC3`, `VEC4`) with `count` elements.
-fn write_floats(out: &mut Builder, values: &[f32], type_: &str, count: usize) -> usize {
-    let bytes: Vec<u8> = values.iter().flat_map(|c| c.to_le_bytes()).collect();
-    out.accessor(
-        &bytes,
-        None,
-        Some(ARRAY_BUFFER),
-        json!({"componentType": FLOAT, "count": count, "type": type_}),
-    )
 }
 
 /// Removes `KHR_draco_mesh_compression` from a primitive (and an `extensions` object it

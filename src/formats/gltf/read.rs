@@ -69,6 +69,20 @@ use crate::formats::{MeshFormat, ReadError, ReadErrorKind, ReadLimits, ReadMesh}
 /// The extension names of Draco mesh compression.
 const DRACO_EXTENSION: &str = "KHR_draco_mesh_compression";
 
+/// The component types of a vertex attribute read here (POSITION and the attributes asked
+/// for): FLOAT, or the (normalized) integers `KHR_mesh_quantization` allows.
+const VERTEX_COMPONENT_TYPES: [ComponentType; 5] = [
+    ComponentType::F32,
+    ComponentType::I8,
+    ComponentType::U8,
+    ComponentType::I16,
+    ComponentType::U16,
+];
+
+/// The component types of a triangle index accessor.
+const INDEX_COMPONENT_TYPES: [ComponentType; 3] =
+    [ComponentType::U8, ComponentType::U16, ComponentType::U32];
+
 /// Every glTF mesh that has triangles, and what was skipped on the way.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct GltfMeshes {
@@ -268,18 +282,7 @@ pub fn read_vertex_attributes(
         }
         source.accessor(accessor, &role)?;
         source.prepare(accessor, &role)?;
-        let layout = source.layout(
-            accessor,
-            &role,
-            components,
-            &[
-                ComponentType::F32,
-                ComponentType::I8,
-                ComponentType::U8,
-                ComponentType::I16,
-                ComponentType::U16,
-            ],
-        )?;
+        let layout = source.layout(accessor, &role, components, &VERTEX_COMPONENT_TYPES)?;
         let values = layout.flat_f64().map_err(|k| {
             error(
                 container.format,
@@ -457,18 +460,9 @@ impl Reader<'_> {
             return Err(self.too_large("vertices", self.max_vertices));
         }
         self.source.prepare(position, role)?;
-        let layout = self.source.layout(
-            position,
-            role,
-            3,
-            &[
-                ComponentType::F32,
-                ComponentType::I8,
-                ComponentType::U8,
-                ComponentType::I16,
-                ComponentType::U16,
-            ],
-        )?;
+        let layout = self
+            .source
+            .layout(position, role, 3, &VERTEX_COMPONENT_TYPES)?;
         let values = layout
             .vec3()
             .map_err(|k| self.layout_err(role, position, k))?;
@@ -527,12 +521,7 @@ impl Reader<'_> {
             None => None,
             Some(i) => {
                 self.source.prepare(i, &role)?;
-                let layout: Layout = self.source.layout(
-                    i,
-                    &role,
-                    1,
-                    &[ComponentType::U8, ComponentType::U16, ComponentType::U32],
-                )?;
+                let layout: Layout = self.source.layout(i, &role, 1, &INDEX_COMPONENT_TYPES)?;
                 let indices = layout.indices().map_err(|k| self.layout_err(&role, i, k))?;
                 if let Some(k) = indices[..used]
                     .par_iter()

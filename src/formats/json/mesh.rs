@@ -200,12 +200,7 @@ impl<'l> State<'l> {
                 format!("{message} (column {})", e.column()),
             ),
         };
-        ReadError {
-            format: MeshFormat::Json,
-            kind,
-            location: Some(location),
-            message,
-        }
+        ReadError::at(MeshFormat::Json, kind, location, message)
     }
 
     /// Checks a finished cell row (`what` is "face" or "tet") and returns its indices.

@@ -7,8 +7,13 @@
 use std::io::Write;
 
 use crate::engine::TriMesh;
-use crate::formats::write::{
-    MeshWriteError, Precision, Records, check_mesh, push_f64s, push_indices,
+use crate::formats::write::{MeshWriteError, TextRecords};
+
+/// OBJ's records: `v x y z` and `f i j k` (1-based).
+const OBJ_RECORDS: TextRecords = TextRecords {
+    vertex_tag: b"v ",
+    face_tag: b"f",
+    index_base: 1,
 };
 
 /// Writes a validated mesh (used by `beltrami generate`).
@@ -29,18 +34,5 @@ pub fn write_obj_mesh<W: Write>(
     positions: &[[f64; 3]],
     triangles: &[[u32; 3]],
 ) -> Result<(), MeshWriteError> {
-    check_mesh(positions, triangles, Precision::F64, None)?;
-    let mut file = Records::new(w, b"");
-    file.each(positions, |out, numbers, _, p| {
-        out.extend_from_slice(b"v ");
-        push_f64s(out, numbers, p, b' ');
-        out.push(b'\n');
-    })?;
-    file.each(triangles, |out, _, _, t| {
-        out.push(b'f');
-        push_indices(out, t, 1, b' ');
-        out.push(b'\n');
-    })?;
-    file.finish()?;
-    Ok(())
+    OBJ_RECORDS.write(w, b"", positions, triangles)
 }

@@ -199,12 +199,7 @@ pub(crate) fn first_token(bytes: &[u8]) -> Option<&[u8]> {
 }
 
 fn error(kind: ReadErrorKind, location: Location, message: String) -> ReadError {
-    ReadError {
-        format: MeshFormat::Off,
-        kind,
-        location: Some(location),
-        message,
-    }
+    ReadError::at(MeshFormat::Off, kind, location, message)
 }
 
 fn syntax(location: Location, message: String) -> ReadError {

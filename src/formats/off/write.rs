@@ -5,9 +5,7 @@
 
 use std::io::Write;
 
-use crate::formats::write::{
-    MeshWriteError, Precision, Records, check_mesh, push_f64s, push_indices,
-};
+use crate::formats::write::{MeshWriteError, OFF_AND_PLY_RECORDS};
 
 /// Writes `positions` and `triangles` as OFF; see the module docs and
 /// [`crate::formats::write`] for the shared rules.
@@ -16,18 +14,6 @@ pub fn write_off<W: Write>(
     positions: &[[f64; 3]],
     triangles: &[[u32; 3]],
 ) -> Result<(), MeshWriteError> {
-    check_mesh(positions, triangles, Precision::F64, None)?;
     let header = format!("OFF\n{} {} 0\n", positions.len(), triangles.len());
-    let mut file = Records::new(w, header.as_bytes());
-    file.each(positions, |out, numbers, _, p| {
-        push_f64s(out, numbers, p, b' ');
-        out.push(b'\n');
-    })?;
-    file.each(triangles, |out, _, _, t| {
-        out.push(b'3');
-        push_indices(out, t, 0, b' ');
-        out.push(b'\n');
-    })?;
-    file.finish()?;
-    Ok(())
+    OFF_AND_PLY_RECORDS.write(w, header.as_bytes(), positions, triangles)
 }

@@ -129,12 +129,7 @@ pub fn read_ply(bytes: &[u8], limits: &ReadLimits) -> Result<ReadMesh, ReadError
 }
 
 fn error(kind: ReadErrorKind, location: Location, message: String) -> ReadError {
-    ReadError {
-        format: MeshFormat::Ply,
-        kind,
-        location: Some(location),
-        message,
-    }
+    ReadError::at(MeshFormat::Ply, kind, location, message)
 }
 
 fn syntax(location: Location, message: String) -> ReadError {

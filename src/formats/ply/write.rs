@@ -6,9 +6,7 @@
 
 use std::io::Write;
 
-use crate::formats::write::{
-    MeshWriteError, Precision, Records, check_mesh, push_f64s, push_indices,
-};
+use crate::formats::write::{MeshWriteError, OFF_AND_PLY_RECORDS, Precision, Records, check_mesh};
 
 /// The PLY payload encoding.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -26,7 +24,6 @@ pub fn write_ply<W: Write>(
     triangles: &[[u32; 3]],
     encoding: PlyEncoding,
 ) -> Result<(), MeshWriteError> {
-    check_mesh(positions, triangles, Precision::F64, None)?;
     let format = match encoding {
         PlyEncoding::BinaryLittleEndian => "binary_little_endian",
         PlyEncoding::Ascii => "ascii",
@@ -39,27 +36,19 @@ pub fn write_ply<W: Write>(
         positions.len(),
         triangles.len()
     );
+    if encoding == PlyEncoding::Ascii {
+        return OFF_AND_PLY_RECORDS.write(w, header.as_bytes(), positions, triangles);
+    }
+    check_mesh(positions, triangles, Precision::F64, None)?;
     let mut file = Records::new(w, header.as_bytes());
-    let binary = encoding == PlyEncoding::BinaryLittleEndian;
-    file.each(positions, |out, numbers, _, p| {
-        if binary {
-            p.iter()
-                .for_each(|c| out.extend_from_slice(&c.to_le_bytes()));
-        } else {
-            push_f64s(out, numbers, p, b' ');
-            out.push(b'\n');
-        }
+    file.each(positions, |out, _, _, p| {
+        p.iter()
+            .for_each(|c| out.extend_from_slice(&c.to_le_bytes()));
     })?;
     file.each(triangles, |out, _, _, t| {
-        if binary {
-            out.push(3);
-            t.iter()
-                .for_each(|v| out.extend_from_slice(&v.to_le_bytes()));
-        } else {
-            out.push(b'3');
-            push_indices(out, t, 0, b' ');
-            out.push(b'\n');
-        }
+        out.push(3);
+        t.iter()
+            .for_each(|v| out.extend_from_slice(&v.to_le_bytes()));
     })?;
     file.finish()?;
     Ok(())

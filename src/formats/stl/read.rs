@@ -91,12 +91,7 @@ pub(crate) fn starts_with_solid(bytes: &[u8]) -> bool {
 }
 
 fn error(kind: ReadErrorKind, location: Location, message: String) -> ReadError {
-    ReadError {
-        format: MeshFormat::Stl,
-        kind,
-        location: Some(location),
-        message,
-    }
+    ReadError::at(MeshFormat::Stl, kind, location, message)
 }
 
 fn syntax(location: Location, message: String) -> ReadError {

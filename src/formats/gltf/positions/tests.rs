@@ -5,6 +5,7 @@ use crate::engine::operators::normal_transport::{
     cross, dot, norm, reorthogonalised, sub, unit, welded_vertex_normals,
 };
 use crate::formats::ReadLimits;
+use crate::formats::gltf::builder::FLOAT;
 use crate::formats::gltf::container::split_container;
 use crate::formats::gltf::read_gltf;
 use crate::formats::gltf::test_docs::{
