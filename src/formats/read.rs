@@ -198,19 +198,52 @@ pub enum ReadErrorKind {
     Unsupported,
 }
 
-impl ReadError {
-    /// A failure of `kind` that the reader of `format` locates at `location`.
-    pub(crate) fn at(
-        format: MeshFormat,
-        kind: ReadErrorKind,
-        location: Location,
-        message: String,
-    ) -> Self {
-        Self {
-            format,
+/// Makes the [`ReadError`]s of one format's reader (each reader keeps one as a constant).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct FormatErrors(pub(crate) MeshFormat);
+
+impl FormatErrors {
+    /// A failure of `kind` at `location`.
+    pub(crate) fn at(self, kind: ReadErrorKind, location: Location, message: String) -> ReadError {
+        ReadError {
+            format: self.0,
             kind,
             location: Some(location),
             message,
+        }
+    }
+
+    /// Malformed bytes at `location`.
+    pub(crate) fn syntax(self, location: Location, message: String) -> ReadError {
+        self.at(ReadErrorKind::Syntax, location, message)
+    }
+
+    /// A count over `limit` (a [`ReadLimits`] entry or a bound of the format) at `location`.
+    pub(crate) fn too_large(self, limit: usize, location: Location, message: String) -> ReadError {
+        self.at(ReadErrorKind::TooLarge { limit }, location, message)
+    }
+
+    /// `TooLarge` at `location` when `count` exceeds `limit`; `message` says what is over.
+    pub(crate) fn check_limit(
+        self,
+        count: usize,
+        limit: usize,
+        location: Location,
+        message: impl FnOnce() -> String,
+    ) -> Result<(), ReadError> {
+        if count > limit {
+            return Err(self.too_large(limit, location, message()));
+        }
+        Ok(())
+    }
+
+    /// A valid file without vertices or without faces (the whole file is the culprit).
+    pub(crate) fn empty(self, message: &str) -> ReadError {
+        ReadError {
+            format: self.0,
+            kind: ReadErrorKind::Empty,
+            location: None,
+            message: message.into(),
         }
     }
 }

@@ -20,6 +20,20 @@ pub(crate) const UNSIGNED_BYTE: u32 = 5121;
 pub(crate) const UNSIGNED_INT: u32 = 5125;
 pub(crate) const ARRAY_BUFFER: u32 = 34962;
 pub(crate) const ELEMENT_ARRAY_BUFFER: u32 = 34963;
+/// The per-axis minimum and maximum of `points` (an accessor's `min` and `max`; infinities
+/// for no points).
+pub(crate) fn bounds(points: &[[f32; 3]]) -> ([f32; 3], [f32; 3]) {
+    let mut min = [f32::INFINITY; 3];
+    let mut max = [f32::NEG_INFINITY; 3];
+    for p in points {
+        for k in 0..3 {
+            min[k] = min[k].min(p[k]);
+            max[k] = max[k].max(p[k]);
+        }
+    }
+    (min, max)
+}
+
 /// The JSON document and binary buffer being built.
 pub(crate) struct Builder {
     pub(crate) doc: Map<String, Value>,
@@ -139,14 +153,7 @@ impl Builder {
     /// A new POSITION accessor over `positions`: FLOAT VEC3 with the `min` and `max` glTF
     /// requires. It keeps the `name` and `extras` of the accessor it `replaces`, if any.
     pub(crate) fn positions(&mut self, positions: &[[f32; 3]], replaces: Option<usize>) -> usize {
-        let mut min = [f32::INFINITY; 3];
-        let mut max = [f32::NEG_INFINITY; 3];
-        for p in positions {
-            for k in 0..3 {
-                min[k] = min[k].min(p[k]);
-                max[k] = max[k].max(p[k]);
-            }
-        }
+        let (min, max) = bounds(positions);
         let bytes: Vec<u8> = positions
             .iter()
             .flatten()

@@ -3,6 +3,8 @@
 use base64::Engine as _;
 use serde_json::{Value, json};
 
+use crate::formats::gltf::builder::bounds;
+
 /// Builds a glTF document with one binary buffer; every mesh gets a node in scene 0, and
 /// there is one material (`"red"`) for preservation checks.
 pub(crate) struct DocBuilder {
@@ -63,14 +65,7 @@ impl DocBuilder {
     pub fn positions(&mut self, p: &[[f32; 3]]) -> usize {
         let bytes: Vec<u8> = p.iter().flatten().flat_map(|c| c.to_le_bytes()).collect();
         let view = self.view(&bytes, None);
-        let mut min = [f32::INFINITY; 3];
-        let mut max = [f32::NEG_INFINITY; 3];
-        for q in p {
-            for k in 0..3 {
-                min[k] = min[k].min(q[k]);
-                max[k] = max[k].max(q[k]);
-            }
-        }
+        let (min, max) = bounds(p);
         self.accessor(json!({
             "bufferView": view, "componentType": 5126, "count": p.len(), "type": "VEC3",
             "min": min, "max": max,

@@ -29,7 +29,9 @@ use serde::de::{self, DeserializeSeed, Deserializer, IgnoredAny, MapAccess, SeqA
 use crate::formats::write::{
     MeshWriteError, Precision, Records, check_mesh, push_f64s, push_indices, push_u64,
 };
-use crate::formats::{Location, MeshFormat, ReadError, ReadErrorKind, ReadLimits, ReadMesh};
+use crate::formats::{
+    FormatErrors, Location, MeshFormat, ReadError, ReadErrorKind, ReadLimits, ReadMesh,
+};
 
 /// A simplicial complex read from a JSON mesh.
 #[derive(Debug, Clone, PartialEq)]
@@ -200,7 +202,7 @@ impl<'l> State<'l> {
                 format!("{message} (column {})", e.column()),
             ),
         };
-        ReadError::at(MeshFormat::Json, kind, location, message)
+        FormatErrors(MeshFormat::Json).at(kind, location, message)
     }
 
     /// Checks a finished cell row (`what` is "face" or "tet") and returns its indices.

@@ -21,15 +21,19 @@
 //! capacities are capped by what the remaining bytes can hold (a vertex line takes at least 6
 //! bytes, `0 0 0\n`; a triangle line 8, `3 0 1 2\n`).
 
-use crate::formats::read::{Location, MeshFormat, ReadError, ReadErrorKind, ReadLimits, ReadMesh};
+use crate::formats::read::{
+    FormatErrors, Location, MeshFormat, ReadError, ReadErrorKind, ReadLimits, ReadMesh,
+};
 use crate::formats::text::{Records, first_repeat, parse_f64, parse_int, quote, tokens};
+
+const OFF: FormatErrors = FormatErrors(MeshFormat::Off);
 
 /// Reads an OFF file held in memory; see the module docs.
 pub fn read_off(bytes: &[u8], limits: &ReadLimits) -> Result<ReadMesh, ReadError> {
     let bytes = bytes.strip_prefix(b"\xef\xbb\xbf").unwrap_or(bytes);
     let mut lines = Records::new(bytes, 1, Some(b'#'));
     let Some((header, line)) = lines.next_record() else {
-        return Err(syntax(
+        return Err(OFF.syntax(
             Location::Line(1),
             "the file is empty: an OFF file starts with `OFF`".into(),
         ));
@@ -39,14 +43,14 @@ pub fn read_off(bytes: &[u8], limits: &ReadLimits) -> Result<ReadMesh, ReadError
     match parse_keyword(keyword) {
         Some(Keyword::Accepted) => {}
         Some(Keyword::Unsupported(what)) => {
-            return Err(error(
+            return Err(OFF.at(
                 ReadErrorKind::Unsupported,
                 Location::Line(line),
                 format!("{} files ({what}) are not supported", quote(keyword)),
             ));
         }
         None => {
-            return Err(syntax(
+            return Err(OFF.syntax(
                 Location::Line(line),
                 format!("not an OFF file: expected `OFF`, found {}", quote(keyword)),
             ));
@@ -55,7 +59,7 @@ pub fn read_off(bytes: &[u8], limits: &ReadLimits) -> Result<ReadMesh, ReadError
     let mut counts: Vec<&[u8]> = fields.collect();
     let mut counts_line = line;
     if counts.first() == Some(&&b"BINARY"[..]) {
-        return Err(error(
+        return Err(OFF.at(
             ReadErrorKind::Unsupported,
             Location::Line(line),
             "binary OFF files are not supported".into(),
@@ -63,7 +67,7 @@ pub fn read_off(bytes: &[u8], limits: &ReadLimits) -> Result<ReadMesh, ReadError
     }
     if counts.is_empty() {
         let Some((text, line)) = lines.next_record() else {
-            return Err(syntax(
+            return Err(OFF.syntax(
                 Location::Line(lines.line().max(1)),
                 "the file ends before the `V F E` counts line".into(),
             ));
@@ -73,7 +77,7 @@ pub fn read_off(bytes: &[u8], limits: &ReadLimits) -> Result<ReadMesh, ReadError
     }
     let at = Location::Line(counts_line);
     if !(2..=3).contains(&counts.len()) {
-        return Err(syntax(
+        return Err(OFF.syntax(
             at,
             format!("expected the counts `V F E`, found {} values", counts.len()),
         ));
@@ -82,7 +86,7 @@ pub fn read_off(bytes: &[u8], limits: &ReadLimits) -> Result<ReadMesh, ReadError
         std::str::from_utf8(token)
             .ok()
             .and_then(|t| t.parse::<usize>().ok())
-            .ok_or_else(|| syntax(at, format!("{} is not a {what} count", quote(token))))
+            .ok_or_else(|| OFF.syntax(at, format!("{} is not a {what} count", quote(token))))
     };
     let vertex_count = count(counts[0], "vertex")?;
     let face_count = count(counts[1], "face")?;
@@ -90,27 +94,15 @@ pub fn read_off(bytes: &[u8], limits: &ReadLimits) -> Result<ReadMesh, ReadError
         count(edges, "edge")?;
     }
     let max_vertices = limits.max_vertices.min(u32::MAX as usize);
-    if vertex_count > max_vertices {
-        return Err(error(
-            ReadErrorKind::TooLarge {
-                limit: max_vertices,
-            },
-            at,
-            format!("the file declares {vertex_count} vertices; the limit is {max_vertices}"),
-        ));
-    }
-    if face_count > limits.max_triangles {
-        return Err(error(
-            ReadErrorKind::TooLarge {
-                limit: limits.max_triangles,
-            },
-            at,
-            format!(
-                "the file declares {face_count} faces; the limit is {} triangles",
-                limits.max_triangles
-            ),
-        ));
-    }
+    OFF.check_limit(vertex_count, max_vertices, at, || {
+        format!("the file declares {vertex_count} vertices; the limit is {max_vertices}")
+    })?;
+    OFF.check_limit(face_count, limits.max_triangles, at, || {
+        format!(
+            "the file declares {face_count} faces; the limit is {} triangles",
+            limits.max_triangles
+        )
+    })?;
 
     let remaining = bytes.len() - lines.position();
     let mut positions = Vec::with_capacity(vertex_count.min(remaining / 6));
@@ -134,10 +126,8 @@ pub fn read_off(bytes: &[u8], limits: &ReadLimits) -> Result<ReadMesh, ReadError
         parse_face(text, line, i, vertex_count, &mut polygon)?;
         let n = polygon.len() - 2;
         if triangles.len() + n > limits.max_triangles {
-            return Err(error(
-                ReadErrorKind::TooLarge {
-                    limit: limits.max_triangles,
-                },
+            return Err(OFF.too_large(
+                limits.max_triangles,
                 Location::Line(line),
                 format!(
                     "face {i} takes the mesh past the limit of {} triangles",
@@ -198,17 +188,9 @@ pub(crate) fn first_token(bytes: &[u8]) -> Option<&[u8]> {
     tokens(text).next()
 }
 
-fn error(kind: ReadErrorKind, location: Location, message: String) -> ReadError {
-    ReadError::at(MeshFormat::Off, kind, location, message)
-}
-
-fn syntax(location: Location, message: String) -> ReadError {
-    error(ReadErrorKind::Syntax, location, message)
-}
-
 /// The file ended early: located at its last line.
 fn ended(lines: &Records<'_>, what: String) -> ReadError {
-    syntax(
+    OFF.syntax(
         Location::Line(lines.line().max(1)),
         format!("the file ends {what}"),
     )
@@ -219,20 +201,20 @@ fn parse_vertex(text: &[u8], line: usize, i: usize) -> Result<[f64; 3], ReadErro
     let mut p = [0.0; 3];
     for (k, c) in p.iter_mut().enumerate() {
         let Some(token) = fields.next() else {
-            return Err(syntax(
+            return Err(OFF.syntax(
                 Location::Line(line),
                 format!("vertex {i} has {k} coordinates; at least 3 are needed"),
             ));
         };
         *c = parse_f64(token).ok_or_else(|| {
-            syntax(
+            OFF.syntax(
                 Location::Line(line),
                 format!("vertex {i}: {} is not a number", quote(token)),
             )
         })?;
     }
     if let Some(axis) = p.iter().position(|c| !c.is_finite()) {
-        return Err(error(
+        return Err(OFF.at(
             ReadErrorKind::NonFinite,
             Location::Line(line),
             format!(
@@ -257,13 +239,13 @@ fn parse_face(
     let mut fields = tokens(text);
     let first = fields.next().unwrap_or_default();
     let n = parse_int(first).filter(|&n| n >= 0).ok_or_else(|| {
-        syntax(
+        OFF.syntax(
             at,
             format!("face {i}: {} is not a vertex count", quote(first)),
         )
     })?;
     if n < 3 {
-        return Err(syntax(
+        return Err(OFF.syntax(
             at,
             format!("face {i} has {n} vertices; at least 3 are needed"),
         ));
@@ -271,19 +253,16 @@ fn parse_face(
     polygon.clear();
     for k in 0..n {
         let Some(token) = fields.next() else {
-            return Err(syntax(
-                at,
-                format!("face {i} declares {n} vertices but lists {k}"),
-            ));
+            return Err(OFF.syntax(at, format!("face {i} declares {n} vertices but lists {k}")));
         };
         let index = parse_int(token).ok_or_else(|| {
-            syntax(
+            OFF.syntax(
                 at,
                 format!("face {i}: {} is not a vertex index", quote(token)),
             )
         })?;
         if index < 0 || index as u64 >= vertex_count as u64 {
-            return Err(error(
+            return Err(OFF.at(
                 ReadErrorKind::IndexOutOfRange,
                 at,
                 format!(
@@ -294,7 +273,7 @@ fn parse_face(
         polygon.push(index as u32);
     }
     if let Some(v) = first_repeat(polygon) {
-        return Err(error(
+        return Err(OFF.at(
             ReadErrorKind::RepeatedVertex,
             at,
             format!("face {i} uses vertex {v} more than once"),
@@ -306,8 +285,9 @@ fn parse_face(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::engine::shapes::SplitMix64;
-    use crate::formats::test_support::mutate;
+    use crate::formats::test_support::{
+        Cap, assert_indices_in_range, assert_too_large, read_limits, read_mutations,
+    };
 
     fn read(text: &str) -> Result<ReadMesh, ReadError> {
         read_off(text.as_bytes(), &ReadLimits::default())
@@ -479,45 +459,15 @@ mod tests {
             read_off(text.as_bytes(), &exact).unwrap().triangles.len(),
             3
         );
-        let e = read_off(
-            text.as_bytes(),
-            &ReadLimits {
-                max_vertices: 3,
-                ..exact
-            },
-        )
-        .unwrap_err();
-        assert_eq!(
-            (e.kind, e.location),
-            (
-                ReadErrorKind::TooLarge { limit: 3 },
-                Some(Location::Line(3))
-            )
+        assert_too_large(
+            |limits| read_off(text.as_bytes(), limits),
+            exact,
+            &[
+                (Cap::Vertices(3), Location::Line(3)),
+                (Cap::Triangles(2), Location::Line(9)),
+                (Cap::Triangles(1), Location::Line(3)),
+            ],
         );
-        let e = read_off(
-            text.as_bytes(),
-            &ReadLimits {
-                max_triangles: 2,
-                ..exact
-            },
-        )
-        .unwrap_err();
-        assert_eq!(
-            (e.kind, e.location),
-            (
-                ReadErrorKind::TooLarge { limit: 2 },
-                Some(Location::Line(9))
-            )
-        );
-        let e = read_off(
-            text.as_bytes(),
-            &ReadLimits {
-                max_triangles: 1,
-                ..exact
-            },
-        )
-        .unwrap_err();
-        assert_eq!(e.location, Some(Location::Line(3)));
         // Huge declared counts with a tiny body allocate nothing and fail where the file ends.
         let unlimited = ReadLimits {
             max_vertices: usize::MAX,
@@ -554,20 +504,18 @@ mod tests {
 
     #[test]
     fn mutated_bytes_never_panic() {
-        let mut rng = SplitMix64::new(0x9e37_79b9_7f4a_7c15);
-        let limits = ReadLimits {
-            max_vertices: 20,
-            max_triangles: 20,
-        };
+        let limits = read_limits(20, 20);
         let seed = SQUARE.replace("3 0 2 3", "4 0 1 2 3 255 0 0");
         let alphabet = b" \n\r#-.0123456789eanfOFCN4\x00\xff";
-        for _ in 0..2000 {
-            let mut bytes = seed.as_bytes().to_vec();
-            mutate(&mut bytes, &mut rng, alphabet);
-            if let Ok(mesh) = read_off(&bytes, &limits) {
-                let n = mesh.positions.len() as u32;
-                assert!(mesh.triangles.iter().flatten().all(|&i| i < n));
-            }
-        }
+        read_mutations(
+            0x9e37_79b9_7f4a_7c15,
+            &[seed.into_bytes()],
+            alphabet,
+            |bytes| {
+                if let Ok(mesh) = read_off(bytes, &limits) {
+                    assert_indices_in_range(&mesh);
+                }
+            },
+        );
     }
 }

@@ -48,8 +48,12 @@
 
 use hashbrown::HashSet;
 
-use crate::formats::read::{Location, MeshFormat, ReadError, ReadErrorKind, ReadLimits, ReadMesh};
+use crate::formats::read::{
+    FormatErrors, Location, MeshFormat, ReadError, ReadErrorKind, ReadLimits, ReadMesh,
+};
 use crate::formats::text::{Records, first_repeat, parse_f64, parse_int, quote, tokens};
+
+const PLY: FormatErrors = FormatErrors(MeshFormat::Ply);
 
 /// Most bytes of a header, from `ply` to the end of the `end_header` line (module docs).
 pub const MAX_HEADER_BYTES: usize = 64 * 1024;
@@ -113,36 +117,19 @@ pub fn read_ply(bytes: &[u8], limits: &ReadLimits) -> Result<ReadMesh, ReadError
             None => "the file has no `vertex` element",
             Some(_) => "the `vertex` element has no records",
         };
-        return Err(empty(message));
+        return Err(PLY.empty(message));
     }
     if out.triangles.is_empty() {
         let message = match plan.face {
             None => "the file has no `face` element",
             Some(_) => "the `face` element has no records",
         };
-        return Err(empty(message));
+        return Err(PLY.empty(message));
     }
     Ok(ReadMesh {
         positions: out.positions,
         triangles: out.triangles,
     })
-}
-
-fn error(kind: ReadErrorKind, location: Location, message: String) -> ReadError {
-    ReadError::at(MeshFormat::Ply, kind, location, message)
-}
-
-fn syntax(location: Location, message: String) -> ReadError {
-    error(ReadErrorKind::Syntax, location, message)
-}
-
-fn empty(message: &str) -> ReadError {
-    ReadError {
-        format: MeshFormat::Ply,
-        kind: ReadErrorKind::Empty,
-        location: None,
-        message: message.into(),
-    }
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -275,7 +262,7 @@ fn parse_header(bytes: &[u8]) -> Result<Header, ReadError> {
     } else if bytes.starts_with(b"ply\r\n") {
         5
     } else {
-        return Err(syntax(
+        return Err(PLY.syntax(
             Location::Line(1),
             "not a PLY file: the first line must be `ply`".into(),
         ));
@@ -292,10 +279,8 @@ fn parse_header(bytes: &[u8]) -> Result<Header, ReadError> {
     loop {
         line += 1;
         if line > MAX_HEADER_LINES {
-            return Err(error(
-                ReadErrorKind::TooLarge {
-                    limit: MAX_HEADER_LINES,
-                },
+            return Err(PLY.too_large(
+                MAX_HEADER_LINES,
                 Location::Line(line),
                 format!(
                     "the header has more than {MAX_HEADER_LINES} lines, the limit on a PLY header"
@@ -304,10 +289,8 @@ fn parse_header(bytes: &[u8]) -> Result<Header, ReadError> {
         }
         let Some(len) = memchr::memchr(b'\n', &bytes[pos..header_end]) else {
             if bytes.len() > MAX_HEADER_BYTES {
-                return Err(error(
-                    ReadErrorKind::TooLarge {
-                        limit: MAX_HEADER_BYTES,
-                    },
+                return Err(PLY.too_large(
+                    MAX_HEADER_BYTES,
                     Location::Line(line),
                     format!(
                         "the header is longer than {MAX_HEADER_BYTES} bytes, the limit on a PLY \
@@ -315,7 +298,7 @@ fn parse_header(bytes: &[u8]) -> Result<Header, ReadError> {
                     ),
                 ));
             }
-            return Err(syntax(
+            return Err(PLY.syntax(
                 Location::Line(line),
                 "the header ends without an `end_header` line".into(),
             ));
@@ -335,18 +318,18 @@ fn parse_header(bytes: &[u8]) -> Result<Header, ReadError> {
         match (keyword, fields.as_slice()) {
             (b"format", [name, version]) => {
                 if encoding.is_some() {
-                    return Err(syntax(at, "a second `format` line".into()));
+                    return Err(PLY.syntax(at, "a second `format` line".into()));
                 }
                 encoding = Some(match *name {
                     b"ascii" => Encoding::Ascii,
                     b"binary_little_endian" => Encoding::BinaryLittleEndian,
                     b"binary_big_endian" => Encoding::BinaryBigEndian,
                     _ => {
-                        return Err(syntax(at, format!("unknown PLY encoding {}", quote(name))));
+                        return Err(PLY.syntax(at, format!("unknown PLY encoding {}", quote(name))));
                     }
                 });
                 if !(*version == b"1" || version.starts_with(b"1.")) {
-                    return Err(error(
+                    return Err(PLY.at(
                         ReadErrorKind::Unsupported,
                         at,
                         format!("PLY version {} (only 1.x is read)", quote(version)),
@@ -356,14 +339,14 @@ fn parse_header(bytes: &[u8]) -> Result<Header, ReadError> {
             (b"element", [name, count]) => {
                 let name = String::from_utf8_lossy(name).into_owned();
                 if !element_names.insert(name.clone()) {
-                    return Err(syntax(at, format!("element `{name}` is declared twice")));
+                    return Err(PLY.syntax(at, format!("element `{name}` is declared twice")));
                 }
                 property_names.clear();
                 let count = std::str::from_utf8(count)
                     .ok()
                     .and_then(|c| c.parse::<usize>().ok())
                     .ok_or_else(|| {
-                        syntax(at, format!("{} is not an element count", quote(count)))
+                        PLY.syntax(at, format!("{} is not an element count", quote(count)))
                     })?;
                 elements.push(Element {
                     name,
@@ -374,20 +357,20 @@ fn parse_header(bytes: &[u8]) -> Result<Header, ReadError> {
             }
             (b"property", rest) => {
                 let Some(element) = elements.last_mut() else {
-                    return Err(syntax(at, "a property before any `element` line".into()));
+                    return Err(PLY.syntax(at, "a property before any `element` line".into()));
                 };
                 let type_of = |name: &[u8]| {
-                    Scalar::from_name(name)
-                        .ok_or_else(|| syntax(at, format!("unknown property type {}", quote(name))))
+                    Scalar::from_name(name).ok_or_else(|| {
+                        PLY.syntax(at, format!("unknown property type {}", quote(name)))
+                    })
                 };
                 let (ty, name) = match rest {
                     [b"list", count, item, name] => {
                         let count = type_of(count)?;
                         if !count.is_integer() {
-                            return Err(syntax(
-                                at,
-                                "a list count must have an integer type".into(),
-                            ));
+                            return Err(
+                                PLY.syntax(at, "a list count must have an integer type".into())
+                            );
                         }
                         (
                             PropertyType::List {
@@ -399,7 +382,7 @@ fn parse_header(bytes: &[u8]) -> Result<Header, ReadError> {
                     }
                     [ty, name] if *ty != b"list" => (PropertyType::Scalar(type_of(ty)?), name),
                     _ => {
-                        return Err(syntax(
+                        return Err(PLY.syntax(
                             at,
                             "expected `property <type> <name>` or \
                              `property list <count type> <item type> <name>`"
@@ -409,7 +392,7 @@ fn parse_header(bytes: &[u8]) -> Result<Header, ReadError> {
                 };
                 let name = String::from_utf8_lossy(name).into_owned();
                 if !property_names.insert(name.clone()) {
-                    return Err(syntax(
+                    return Err(PLY.syntax(
                         at,
                         format!(
                             "property `{name}` of element `{}` is declared twice",
@@ -420,7 +403,7 @@ fn parse_header(bytes: &[u8]) -> Result<Header, ReadError> {
                 element.properties.push(Property { name, ty });
             }
             _ => {
-                return Err(syntax(
+                return Err(PLY.syntax(
                     at,
                     format!("unexpected header line starting with {}", quote(keyword)),
                 ));
@@ -428,7 +411,7 @@ fn parse_header(bytes: &[u8]) -> Result<Header, ReadError> {
         }
     }
     let Some(encoding) = encoding else {
-        return Err(syntax(
+        return Err(PLY.syntax(
             Location::Line(line),
             "the header has no `format` line".into(),
         ));
@@ -465,7 +448,7 @@ impl Plan {
             let at = Location::Line(element.line);
             for (axis, name) in axes.iter_mut().zip(["x", "y", "z"]) {
                 let Some(k) = element.properties.iter().position(|p| p.name == name) else {
-                    return Err(error(
+                    return Err(PLY.at(
                         ReadErrorKind::Unsupported,
                         at,
                         format!(
@@ -474,7 +457,7 @@ impl Plan {
                     ));
                 };
                 if let PropertyType::List { .. } = element.properties[k].ty {
-                    return Err(syntax(
+                    return Err(PLY.syntax(
                         at,
                         format!("vertex property `{name}` is a list, not a scalar"),
                     ));
@@ -482,16 +465,12 @@ impl Plan {
                 *axis = k;
             }
             let max = limits.max_vertices.min(u32::MAX as usize);
-            if element.count > max {
-                return Err(error(
-                    ReadErrorKind::TooLarge { limit: max },
-                    at,
-                    format!(
-                        "the header declares {} vertices; the limit is {max}",
-                        element.count
-                    ),
-                ));
-            }
+            PLY.check_limit(element.count, max, at, || {
+                format!(
+                    "the header declares {} vertices; the limit is {max}",
+                    element.count
+                )
+            })?;
             vertex_count = element.count;
         }
         let mut indices = 0;
@@ -504,7 +483,7 @@ impl Plan {
                 .iter()
                 .position(|p| p.name == "vertex_indices" || p.name == "vertex_index")
             else {
-                return Err(syntax(
+                return Err(PLY.syntax(
                     at,
                     "the face element has no `vertex_indices` (or `vertex_index`) property".into(),
                 ));
@@ -512,13 +491,12 @@ impl Plan {
             match element.properties[k].ty {
                 PropertyType::List { item, .. } if item.is_integer() => index_item = Some(item),
                 PropertyType::List { .. } => {
-                    return Err(syntax(
-                        at,
-                        "face vertex indices must have an integer type".into(),
-                    ));
+                    return Err(
+                        PLY.syntax(at, "face vertex indices must have an integer type".into())
+                    );
                 }
                 PropertyType::Scalar(_) => {
-                    return Err(syntax(
+                    return Err(PLY.syntax(
                         at,
                         format!(
                             "face property `{}` must be a list",
@@ -529,18 +507,12 @@ impl Plan {
             }
             indices = k;
             // Every face yields at least one triangle.
-            if element.count > limits.max_triangles {
-                return Err(error(
-                    ReadErrorKind::TooLarge {
-                        limit: limits.max_triangles,
-                    },
-                    at,
-                    format!(
-                        "the header declares {} faces; the limit is {} triangles",
-                        element.count, limits.max_triangles
-                    ),
-                ));
-            }
+            PLY.check_limit(element.count, limits.max_triangles, at, || {
+                format!(
+                    "the header declares {} faces; the limit is {} triangles",
+                    element.count, limits.max_triangles
+                )
+            })?;
         }
         Ok(Self {
             vertex,
@@ -579,7 +551,7 @@ impl Output {
         at: impl Fn() -> Location,
     ) -> Result<(), ReadError> {
         if let Some(axis) = p.iter().position(|c| !c.is_finite()) {
-            return Err(error(
+            return Err(PLY.at(
                 ReadErrorKind::NonFinite,
                 at(),
                 format!(
@@ -601,7 +573,7 @@ impl Output {
         at: impl Fn() -> Location,
     ) -> Result<(), ReadError> {
         if !(index >= 0.0 && index < self.vertex_count as f64) {
-            return Err(error(
+            return Err(PLY.at(
                 ReadErrorKind::IndexOutOfRange,
                 at(),
                 format!(
@@ -618,7 +590,7 @@ impl Output {
     fn finish_face(&mut self, i: usize, at: impl Fn() -> Location) -> Result<(), ReadError> {
         let polygon = &self.polygon;
         if let Some(v) = first_repeat(polygon) {
-            return Err(error(
+            return Err(PLY.at(
                 ReadErrorKind::RepeatedVertex,
                 at(),
                 format!("face {i} uses vertex {v} more than once"),
@@ -626,10 +598,8 @@ impl Output {
         }
         let n = polygon.len() - 2;
         if self.triangles.len() + n > self.max_triangles {
-            return Err(error(
-                ReadErrorKind::TooLarge {
-                    limit: self.max_triangles,
-                },
+            return Err(PLY.too_large(
+                self.max_triangles,
                 at(),
                 format!(
                     "face {i} takes the mesh past the limit of {} triangles",
@@ -645,7 +615,7 @@ impl Output {
 }
 
 fn too_few_indices(n: usize, i: usize, at: Location) -> ReadError {
-    syntax(
+    PLY.syntax(
         at,
         format!("face {i} has {n} vertices; at least 3 are needed"),
     )
@@ -683,7 +653,7 @@ fn read_binary(
     let file_len = cursor.bytes.len();
     for (e, element) in header.elements.iter().enumerate() {
         let truncated = |i: usize| {
-            syntax(
+            PLY.syntax(
                 Location::Offset(file_len as u64),
                 format!(
                     "the file ends inside {} record {i} (the header declares {})",
@@ -717,7 +687,7 @@ fn read_binary(
                             } else {
                                 Location::Offset(start as u64)
                             };
-                            return Err(syntax(
+                            return Err(PLY.syntax(
                                 at,
                                 format!(
                                     "list `{}` of {} record {i} has a negative length ({n})",
@@ -779,7 +749,7 @@ fn read_ascii(
         }
         for i in 0..element.count {
             let Some((text, line)) = lines.next_record() else {
-                return Err(syntax(
+                return Err(PLY.syntax(
                     Location::Line(lines.line().max(1)),
                     format!(
                         "the file ends before {what} {i} (the header declares {} `{}` records)",
@@ -794,14 +764,14 @@ fn read_ascii(
             let mut fields = tokens(text);
             let mut next = |name: &str| {
                 fields.next().ok_or_else(|| {
-                    syntax(at(), format!("{what} {i} ends before property `{name}`"))
+                    PLY.syntax(at(), format!("{what} {i} ends before property `{name}`"))
                 })
             };
             let mut p = [0.0; 3];
             for (k, property) in element.properties.iter().enumerate() {
                 let token = next(&property.name)?;
                 let not_a = |kind: &str| {
-                    syntax(
+                    PLY.syntax(
                         at(),
                         format!(
                             "{what} {i}: {} is not {kind} (property `{}`)",
@@ -832,7 +802,7 @@ fn read_ascii(
                             let token = next(&property.name)?;
                             if indices {
                                 let index = parse_int(token).ok_or_else(|| {
-                                    syntax(
+                                    PLY.syntax(
                                         at(),
                                         format!("face {i}: {} is not a vertex index", quote(token)),
                                     )
@@ -840,7 +810,7 @@ fn read_ascii(
                                 out.push_index(index as f64, i, at)?;
                             } else {
                                 parse_f64(token).ok_or_else(|| {
-                                    syntax(
+                                    PLY.syntax(
                                         at(),
                                         format!(
                                             "{what} {i}: {} is not a number (list `{}`)",
@@ -855,7 +825,7 @@ fn read_ascii(
                 }
             }
             if fields.next().is_some() {
-                return Err(syntax(
+                return Err(PLY.syntax(
                     at(),
                     format!(
                         "{what} {i} has more values than its {} properties declare",

@@ -22,8 +22,12 @@
 //! one another. Keywords are case-insensitive; tokens are separated by any whitespace, so the
 //! line layout is free. Errors carry the 1-based line (`Location::Line`) and name the facet.
 
-use crate::formats::read::{Location, MeshFormat, ReadError, ReadErrorKind, ReadLimits, ReadMesh};
+use crate::formats::read::{
+    FormatErrors, Location, MeshFormat, ReadError, ReadErrorKind, ReadLimits, ReadMesh,
+};
 use crate::formats::text::quote;
+
+const STL: FormatErrors = FormatErrors(MeshFormat::Stl);
 
 /// Reads a binary or ASCII STL file held in memory; see the module docs.
 pub fn read_stl(bytes: &[u8], limits: &ReadLimits) -> Result<ReadMesh, ReadError> {
@@ -34,7 +38,7 @@ pub fn read_stl(bytes: &[u8], limits: &ReadLimits) -> Result<ReadMesh, ReadError
         return read_ascii(bytes, limits);
     }
     if bytes.len() < HEADER {
-        return Err(syntax(
+        return Err(STL.syntax(
             Location::Offset(bytes.len() as u64),
             format!(
                 "the file has {} bytes: too short for a binary STL (at least {HEADER}) and it \
@@ -44,7 +48,7 @@ pub fn read_stl(bytes: &[u8], limits: &ReadLimits) -> Result<ReadMesh, ReadError
         ));
     }
     let declared = u64::from(declared_count(bytes));
-    Err(syntax(
+    Err(STL.syntax(
         Location::Offset(80),
         format!(
             "the binary STL header declares {declared} facets, which take 84 + 50 x {declared} = \
@@ -90,56 +94,26 @@ pub(crate) fn starts_with_solid(bytes: &[u8]) -> bool {
         && rest.get(5).is_none_or(|b| b.is_ascii_whitespace())
 }
 
-fn error(kind: ReadErrorKind, location: Location, message: String) -> ReadError {
-    ReadError::at(MeshFormat::Stl, kind, location, message)
-}
-
-fn syntax(location: Location, message: String) -> ReadError {
-    error(ReadErrorKind::Syntax, location, message)
-}
-
-fn empty() -> ReadError {
-    ReadError {
-        format: MeshFormat::Stl,
-        kind: ReadErrorKind::Empty,
-        location: None,
-        message: "the file has no facets".into(),
-    }
-}
-
 /// Checks that `facets` facets (3 corners each) fit the limits.
 fn check_limits(facets: usize, limits: &ReadLimits, at: Location) -> Result<(), ReadError> {
     let max_vertices = limits.max_vertices.min(u32::MAX as usize);
-    if facets > limits.max_triangles {
-        return Err(error(
-            ReadErrorKind::TooLarge {
-                limit: limits.max_triangles,
-            },
-            at,
-            format!(
-                "{facets} facets exceed the limit of {} triangles",
-                limits.max_triangles
-            ),
-        ));
-    }
-    if facets.saturating_mul(3) > max_vertices {
-        return Err(error(
-            ReadErrorKind::TooLarge {
-                limit: max_vertices,
-            },
-            at,
-            format!(
-                "{facets} facets have {} corners, more than the limit of {max_vertices} vertices",
-                facets.saturating_mul(3)
-            ),
-        ));
-    }
-    Ok(())
+    STL.check_limit(facets, limits.max_triangles, at, || {
+        format!(
+            "{facets} facets exceed the limit of {} triangles",
+            limits.max_triangles
+        )
+    })?;
+    let corners = facets.saturating_mul(3);
+    STL.check_limit(corners, max_vertices, at, || {
+        format!(
+            "{facets} facets have {corners} corners, more than the limit of {max_vertices} vertices"
+        )
+    })
 }
 
 fn non_finite(facet: usize, corner: usize, p: &[f64; 3], at: Location) -> Option<ReadError> {
     let axis = p.iter().position(|c| !c.is_finite())?;
-    Some(error(
+    Some(STL.at(
         ReadErrorKind::NonFinite,
         at,
         format!(
@@ -153,7 +127,7 @@ fn non_finite(facet: usize, corner: usize, p: &[f64; 3], at: Location) -> Option
 
 fn read_binary(bytes: &[u8], facets: usize, limits: &ReadLimits) -> Result<ReadMesh, ReadError> {
     if facets == 0 {
-        return Err(empty());
+        return Err(STL.empty("the file has no facets"));
     }
     check_limits(facets, limits, Location::Offset(80))?;
     // The length matched the count exactly, so the count is trusted for the capacity.
@@ -236,7 +210,7 @@ fn read_ascii(bytes: &[u8], limits: &ReadLimits) -> Result<ReadMesh, ReadError> 
                     quote(token)
                 )
             };
-            return Err(syntax(Location::Line(line), message));
+            return Err(STL.syntax(Location::Line(line), message));
         }
         tokens.skip_line();
         solids += 1;
@@ -244,7 +218,7 @@ fn read_ascii(bytes: &[u8], limits: &ReadLimits) -> Result<ReadMesh, ReadError> 
             let facet = positions.len() / 3;
             // `facet` or `endsolid`.
             let (token, line) = tokens.next().ok_or_else(|| {
-                syntax(
+                STL.syntax(
                     Location::Line(tokens.line),
                     format!("the file ends inside solid {solids} (missing `endsolid`)"),
                 )
@@ -255,7 +229,7 @@ fn read_ascii(bytes: &[u8], limits: &ReadLimits) -> Result<ReadMesh, ReadError> 
             }
             let what = format!("facet {facet}");
             if !token.eq_ignore_ascii_case(b"facet") {
-                return Err(syntax(
+                return Err(STL.syntax(
                     Location::Line(line),
                     format!("expected `facet` or `endsolid`, found {}", quote(token)),
                 ));
@@ -278,7 +252,7 @@ fn read_ascii(bytes: &[u8], limits: &ReadLimits) -> Result<ReadMesh, ReadError> 
         }
     }
     if positions.is_empty() {
-        return Err(empty());
+        return Err(STL.empty("the file has no facets"));
     }
     Ok(soup(positions))
 }
@@ -287,11 +261,11 @@ fn read_ascii(bytes: &[u8], limits: &ReadLimits) -> Result<ReadMesh, ReadError> 
 fn expect(tokens: &mut Tokens<'_>, keyword: &str, what: &str) -> Result<usize, ReadError> {
     match tokens.next() {
         Some((t, line)) if t.eq_ignore_ascii_case(keyword.as_bytes()) => Ok(line),
-        Some((t, line)) => Err(syntax(
+        Some((t, line)) => Err(STL.syntax(
             Location::Line(line),
             format!("{what}: expected `{keyword}`, found {}", quote(t)),
         )),
-        None => Err(syntax(
+        None => Err(STL.syntax(
             Location::Line(tokens.line),
             format!("the file ends inside {what} (expected `{keyword}`)"),
         )),
@@ -303,7 +277,7 @@ fn read_numbers(tokens: &mut Tokens<'_>, what: &str, after: &str) -> Result<[f64
     let mut p = [0.0; 3];
     for c in &mut p {
         let Some((token, line)) = tokens.next() else {
-            return Err(syntax(
+            return Err(STL.syntax(
                 Location::Line(tokens.line),
                 format!("the file ends inside {what} (expected a `{after}` coordinate)"),
             ));
@@ -312,7 +286,7 @@ fn read_numbers(tokens: &mut Tokens<'_>, what: &str, after: &str) -> Result<[f64
             .ok()
             .and_then(|t| t.parse().ok())
             .ok_or_else(|| {
-                syntax(
+                STL.syntax(
                     Location::Line(line),
                     format!(
                         "{what}: {} is not a number (`{after}` coordinate)",
@@ -327,8 +301,7 @@ fn read_numbers(tokens: &mut Tokens<'_>, what: &str, after: &str) -> Result<[f64
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::engine::shapes::SplitMix64;
-    use crate::formats::test_support::mutate;
+    use crate::formats::test_support::{Cap, assert_too_large, read_limits, read_mutations};
 
     const LIMITS: ReadLimits = ReadLimits {
         max_vertices: 50_000_000,
@@ -431,24 +404,14 @@ mod tests {
             max_triangles: 2,
         };
         assert!(read_stl(&binary(b"", &TWO), &limits).is_ok());
-        let e = read_stl(
-            &binary(b"", &TWO),
-            &ReadLimits {
-                max_vertices: 5,
-                ..limits
-            },
-        )
-        .unwrap_err();
-        assert_eq!(e.kind, ReadErrorKind::TooLarge { limit: 5 });
-        let e = read_stl(
-            &binary(b"", &TWO),
-            &ReadLimits {
-                max_triangles: 1,
-                ..limits
-            },
-        )
-        .unwrap_err();
-        assert_eq!(e.kind, ReadErrorKind::TooLarge { limit: 1 });
+        assert_too_large(
+            |limits| read_stl(&binary(b"", &TWO), limits),
+            limits,
+            &[
+                (Cap::Vertices(5), Location::Offset(80)),
+                (Cap::Triangles(1), Location::Offset(80)),
+            ],
+        );
     }
 
     const ASCII: &str = "solid square\n\
@@ -560,23 +523,17 @@ mod tests {
 
     #[test]
     fn mutated_bytes_never_panic() {
-        let mut rng = SplitMix64::new(0x2545_f491_4f6c_dd1d);
-        let limits = ReadLimits {
-            max_vertices: 30,
-            max_triangles: 10,
-        };
+        let limits = read_limits(30, 10);
         let seeds = [
             ASCII.as_bytes().to_vec(),
             binary(b"solid", &TWO),
             binary(b"", &TWO),
         ];
         let alphabet = b" \n\r-.0123456789eanfxsolidvrtEX\x00\xff";
-        for round in 0..2000 {
-            let mut bytes = seeds[round % seeds.len()].clone();
-            mutate(&mut bytes, &mut rng, alphabet);
-            if let Ok(mesh) = read_stl(&bytes, &limits) {
+        read_mutations(0x2545_f491_4f6c_dd1d, &seeds, alphabet, |bytes| {
+            if let Ok(mesh) = read_stl(bytes, &limits) {
                 assert_eq!(mesh.positions.len(), 3 * mesh.triangles.len());
             }
-        }
+        });
     }
 }

@@ -1,5 +1,6 @@
 use super::*;
 use crate::engine::shapes::SplitMix64;
+use crate::formats::test_support::{Cap, assert_too_large, read_edited, read_limits};
 
 fn complex(text: &str) -> Result<JsonComplex, ReadError> {
     read_json_complex(text.as_bytes(), &ReadLimits::default())
@@ -277,63 +278,34 @@ fn limits() {
         max_triangles: 3,
     };
     assert!(read_json_complex(text.as_bytes(), &exact).is_ok());
-    let e = read_json_complex(
-        text.as_bytes(),
-        &ReadLimits {
-            max_vertices: 3,
-            ..exact
-        },
-    )
-    .unwrap_err();
-    assert_eq!(
-        (e.kind, e.location),
-        (
-            ReadErrorKind::TooLarge { limit: 3 },
-            Some(Location::Element("vertex", 3))
-        )
-    );
-    let e = read_json_complex(
-        text.as_bytes(),
-        &ReadLimits {
-            max_triangles: 2,
-            ..exact
-        },
-    )
-    .unwrap_err();
-    assert_eq!(
-        (e.kind, e.location),
-        (
-            ReadErrorKind::TooLarge { limit: 2 },
-            Some(Location::Element("face", 1))
-        )
+    assert_too_large(
+        |limits| read_json_complex(text.as_bytes(), limits),
+        exact,
+        &[
+            (Cap::Vertices(3), Location::Element("vertex", 3)),
+            (Cap::Triangles(2), Location::Element("face", 1)),
+        ],
     );
     let tets = r#"{"vertices": [[0,0,0],[1,0,0],[0,1,0],[0,0,1]], "tets": [[0,1,2,3],[3,2,1,0]]}"#;
-    let e = read_json_complex(
-        tets.as_bytes(),
-        &ReadLimits {
-            max_triangles: 1,
-            ..exact
-        },
-    )
-    .unwrap_err();
-    assert_eq!(e.kind, ReadErrorKind::TooLarge { limit: 1 });
+    assert_too_large(
+        |limits| read_json_complex(tets.as_bytes(), limits),
+        exact,
+        &[(Cap::Triangles(1), Location::Element("tet", 1))],
+    );
 }
 
 #[test]
 fn mutated_bytes_never_panic() {
-    let mut rng = SplitMix64::new(0x2545_f491_4f6c_dd1d);
-    let limits = ReadLimits {
-        max_vertices: 20,
-        max_triangles: 20,
-    };
+    let limits = read_limits(20, 20);
     let seeds = [
         SQUARE.to_string(),
         r#"{"tets": [[0,1,2,3]], "vertices": [[0,0,0,1],[1,0,0,1],[0,1,0,1],[0,0,1,1]], "x": null}"#
             .to_string(),
-    ];
+    ]
+    .map(String::into_bytes);
     let alphabet = b" \n,:[]{}\"-.0123456789eEtnul\x00\xff";
-    for round in 0..2000 {
-        let mut bytes = seeds[round % 2].clone().into_bytes();
+    // One to four edits as in `mutate`, but without its random bytes.
+    let edit = |bytes: &mut Vec<u8>, rng: &mut SplitMix64| {
         for _ in 0..1 + rng.below(4) {
             let at = rng.below(bytes.len() as u64) as usize;
             match rng.below(3) {
@@ -347,14 +319,16 @@ fn mutated_bytes_never_panic() {
                 break;
             }
         }
-        if let Ok(c) = read_json_complex(&bytes, &limits) {
+    };
+    read_edited(0x2545_f491_4f6c_dd1d, &seeds, edit, |bytes| {
+        if let Ok(c) = read_json_complex(bytes, &limits) {
             let n = c.vertex_count() as u32;
             match c.cells {
                 Cells::Triangles(t) => assert!(t.iter().flatten().all(|&i| i < n)),
                 Cells::Tetrahedra(t) => assert!(t.iter().flatten().all(|&i| i < n)),
             }
         }
-    }
+    });
 }
 
 /// Timing on a 100k-vertex, 200k-face JSON mesh.

@@ -280,24 +280,20 @@ fn limits() {
         max_vertices: 3,
         ..exact
     };
-    assert_eq!(
-        read_all_ways(&text, &few_vertices),
-        Err(ObjError::TooLarge {
-            what: "vertices",
-            limit: 3
-        })
-    );
     let few_triangles = ObjLimits {
         max_triangles: 2,
         ..exact
     };
-    assert_eq!(
-        read_all_ways(&text, &few_triangles),
-        Err(ObjError::TooLarge {
-            what: "triangles",
-            limit: 2
-        })
-    );
+    for (limits, what, limit) in [
+        (few_vertices, "vertices", 3),
+        (few_triangles, "triangles", 2),
+    ] {
+        assert_eq!(
+            read_all_ways(&text, &limits),
+            Err(ObjError::TooLarge { what, limit }),
+            "{what}"
+        );
+    }
     // An error before the record crossing a limit wins, as in a line-by-line reader.
     let text = format!("{SQUARE}f 1 2 x\nf 1 2 3 4\nf 1 2 3\n").into_bytes();
     assert_eq!(syntax_line(read_all_ways(&text, &few_triangles)), 5);

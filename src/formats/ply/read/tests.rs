@@ -1,6 +1,7 @@
 use super::*;
-use crate::engine::shapes::SplitMix64;
-use crate::formats::test_support::mutate;
+use crate::formats::test_support::{
+    Cap, assert_indices_in_range, assert_too_large, read_limits, read_mutations,
+};
 
 const LIMITS: ReadLimits = ReadLimits {
     max_vertices: 50_000_000,
@@ -95,6 +96,20 @@ impl Payload {
         self.0.push(x);
         self
     }
+    /// The square's faces `[0, 1, 2]` and `[0, 2, 3]` as `list uchar int` records, each
+    /// followed by a `uchar` flag (7, then 0).
+    fn flagged_square_faces(self) -> Self {
+        self.u8(3)
+            .i32(0)
+            .i32(1)
+            .i32(2)
+            .u8(7)
+            .u8(3)
+            .i32(0)
+            .i32(2)
+            .i32(3)
+            .u8(0)
+    }
 }
 
 const FLOAT_HEADER: &str = "element vertex 4\nproperty float x\nproperty float y\n\
@@ -133,17 +148,7 @@ fn binary_big_endian_double_with_other_elements() {
     let header = "element face 2\nproperty list uchar int vertex_indices\nproperty uchar flags\n\
         element vertex 4\nproperty double x\nproperty double y\nproperty double z\n\
         property list uchar float weights\nelement misc 2\nproperty list int short data\n";
-    let mut p = Payload::big()
-        .u8(3)
-        .i32(0)
-        .i32(1)
-        .i32(2)
-        .u8(7)
-        .u8(3)
-        .i32(0)
-        .i32(2)
-        .i32(3)
-        .u8(0);
+    let mut p = Payload::big().flagged_square_faces();
     for (k, v) in SQUARE.iter().enumerate() {
         p = p.f64(v[0] + 0.25).f64(v[1]).f64(v[2] - 1e-300).u8(k as u8);
         for w in 0..k {
@@ -467,27 +472,15 @@ fn limits() {
         max_triangles: 3,
     };
     assert_eq!(read_ply(bytes, &exact).unwrap().triangles.len(), 3);
-    let few_vertices = ReadLimits {
-        max_vertices: 3,
-        ..exact
-    };
-    let e = read_ply(bytes, &few_vertices).unwrap_err();
-    assert_eq!(e.kind, ReadErrorKind::TooLarge { limit: 3 });
-    assert_eq!(e.location, Some(Location::Line(4)));
-    let few_triangles = ReadLimits {
-        max_triangles: 2,
-        ..exact
-    };
-    let e = read_ply(bytes, &few_triangles).unwrap_err();
-    assert_eq!(e.kind, ReadErrorKind::TooLarge { limit: 2 });
-    assert_eq!(e.location, Some(Location::Line(16)));
-    let one_face = ReadLimits {
-        max_triangles: 1,
-        ..exact
-    };
-    let e = read_ply(bytes, &one_face).unwrap_err();
-    assert_eq!(e.kind, ReadErrorKind::TooLarge { limit: 1 });
-    assert_eq!(e.location, Some(Location::Line(8)));
+    assert_too_large(
+        |limits| read_ply(bytes, limits),
+        exact,
+        &[
+            (Cap::Vertices(3), Location::Line(4)),
+            (Cap::Triangles(2), Location::Line(16)),
+            (Cap::Triangles(1), Location::Line(8)),
+        ],
+    );
 }
 
 #[test]
@@ -675,26 +668,11 @@ fn time_large_binary() {
 
 #[test]
 fn mutated_bytes_never_panic() {
-    let mut rng = SplitMix64::new(0x9e37_79b9_7f4a_7c15);
-    let limits = ReadLimits {
-        max_vertices: 1000,
-        max_triangles: 1000,
-    };
+    let limits = read_limits(1000, 1000);
     let header = "element face 2\nproperty list uchar int vertex_indices\nproperty uchar flags\n\
         element vertex 4\nproperty double x\nproperty double y\nproperty double z\n\
         property list uchar float weights\n";
-    let mut p = Payload::default();
-    p = p
-        .u8(3)
-        .i32(0)
-        .i32(1)
-        .i32(2)
-        .u8(7)
-        .u8(3)
-        .i32(0)
-        .i32(2)
-        .i32(3)
-        .u8(0);
+    let mut p = Payload::default().flagged_square_faces();
     for v in SQUARE {
         p = p.f64(v[0]).f64(v[1]).f64(v[2]).u8(1).f32(0.5);
     }
@@ -705,12 +683,9 @@ fn mutated_bytes_never_panic() {
         binary(false, header, &p.0),
     ];
     let alphabet = b" \n\r-.0123456789eanfxyz\x00\x01\x03\x04\x7f\x80\xff";
-    for round in 0..2000 {
-        let mut bytes = seeds[round % seeds.len()].clone();
-        mutate(&mut bytes, &mut rng, alphabet);
-        if let Ok(mesh) = read_ply(&bytes, &limits) {
-            let n = mesh.positions.len() as u32;
-            assert!(mesh.triangles.iter().flatten().all(|&i| i < n));
+    read_mutations(0x9e37_79b9_7f4a_7c15, &seeds, alphabet, |bytes| {
+        if let Ok(mesh) = read_ply(bytes, &limits) {
+            assert_indices_in_range(&mesh);
         }
-    }
+    });
 }
