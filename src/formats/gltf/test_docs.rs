@@ -95,6 +95,57 @@ impl DocBuilder {
         )
     }
 
+    /// A view of the `f32` `values`, tightly packed.
+    pub fn float_view(&mut self, values: &[f32]) -> usize {
+        let bytes: Vec<u8> = values.iter().flat_map(|c| c.to_le_bytes()).collect();
+        self.view(&bytes, None)
+    }
+
+    /// The document as `.gltf` JSON with its buffer in the external file `uri`, and the
+    /// resources that hold that file.
+    pub fn gltf_with_resources(
+        &self,
+        uri: &'static str,
+    ) -> (Vec<u8>, impl Fn(&str) -> Option<Vec<u8>> + use<>) {
+        let bin = self.bin.clone();
+        let resources = move |asked: &str| (asked == uri).then(|| bin.clone());
+        (self.gltf_external(uri), resources)
+    }
+
+    /// [`SQUARE`]'s positions and its two triangles `[0, 1, 2]`, `[0, 2, 3]` as separate
+    /// UNSIGNED_SHORT index accessors: `(position, [indices of each])`.
+    pub fn square_halves(&mut self) -> (usize, [usize; 2]) {
+        let p = self.positions(&SQUARE);
+        let i0 = self.indices_u16(&[0, 1, 2]);
+        let i1 = self.indices_u16(&[0, 2, 3]);
+        (p, [i0, i1])
+    }
+
+    /// Declares `KHR_mesh_quantization` used and required.
+    pub fn require_mesh_quantization(&mut self) {
+        self.doc["extensionsUsed"] = json!(["KHR_mesh_quantization"]);
+        self.doc["extensionsRequired"] = json!(["KHR_mesh_quantization"]);
+    }
+
+    /// A view of SHORT VEC3 elements padded to 8 bytes (the fourth value of each is the
+    /// padding), the layout of a quantized SHORT position.
+    pub fn short_vec3_view(&mut self, elements: &[[i16; 4]]) -> usize {
+        let bytes: Vec<u8> = elements
+            .iter()
+            .flatten()
+            .flat_map(|c| c.to_le_bytes())
+            .collect();
+        self.view(&bytes, Some(8))
+    }
+
+    /// Adds a mesh of one indexed triangle primitive (see [`Self::mesh`]).
+    pub fn indexed_mesh(&mut self, name: &str, position: usize, indices: usize) -> usize {
+        self.mesh(
+            name,
+            vec![json!({"attributes": {"POSITION": position}, "indices": indices})],
+        )
+    }
+
     /// Adds a mesh with these primitives, and a node for it in scene 0.
     pub fn mesh(&mut self, name: &str, primitives: Vec<Value>) -> usize {
         let m = push(
@@ -157,13 +208,7 @@ impl DocBuilder {
     /// `value` (`min`/`max` given): mesh `sparse` over it.
     pub fn sparse_mesh(&mut self, value: [f32; 3], min: Value, max: Value) -> usize {
         let si = self.view(&2u32.to_le_bytes(), None);
-        let sv = self.view(
-            &value
-                .iter()
-                .flat_map(|c| c.to_le_bytes())
-                .collect::<Vec<_>>(),
-            None,
-        );
+        let sv = self.float_view(&value);
         let sparse = self.accessor(json!({
             "componentType": 5126, "count": 3, "type": "VEC3", "min": min, "max": max,
             "sparse": {"count": 1, "indices": {"bufferView": si, "componentType": 5125}, "values": {"bufferView": sv}}
@@ -232,6 +277,17 @@ pub(crate) fn glb_bytes(json: &[u8], bin: &[u8]) -> Vec<u8> {
         out.resize(out.len() + pad(bin.len()) - bin.len(), 0);
     }
     out
+}
+
+/// [`square_doc`] with what a writer must keep besides the geometry: a node translation,
+/// node extras and the `KHR_materials_unlit` extension on its material.
+pub(crate) fn decorated_square_doc() -> DocBuilder {
+    let mut b = square_doc();
+    b.doc["nodes"][0]["translation"] = json!([1.0, 2.0, 3.0]);
+    b.doc["nodes"][0]["extras"] = json!({"keep": "me"});
+    b.doc["extensionsUsed"] = json!(["KHR_materials_unlit"]);
+    b.doc["materials"][0]["extensions"] = json!({"KHR_materials_unlit": {}});
+    b
 }
 
 /// Resources for documents without external files.

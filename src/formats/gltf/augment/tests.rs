@@ -6,7 +6,8 @@ use crate::formats::gltf::builder::*;
 use crate::formats::gltf::colormap::*;
 use crate::formats::gltf::minimal::*;
 use crate::formats::gltf::test_docs::{
-    DocBuilder, SQUARE, assert_scene_kept, color_by_axis, no_resources, square_doc,
+    DocBuilder, SQUARE, assert_scene_kept, color_by_axis, decorated_square_doc, no_resources,
+    square_doc,
 };
 use crate::formats::gltf::{GltfMesh, read_gltf};
 use crate::formats::quantities::Quantity;
@@ -117,11 +118,7 @@ fn color_range_is_the_2nd_to_98th_percentile() {
 
 #[test]
 fn augmented_glb_keeps_the_document_and_adds_attributes() {
-    let mut b = square_doc();
-    b.doc["nodes"][0]["translation"] = json!([1.0, 2.0, 3.0]);
-    b.doc["nodes"][0]["extras"] = json!({"keep": "me"});
-    b.doc["extensionsUsed"] = json!(["KHR_materials_unlit"]);
-    b.doc["materials"][0]["extensions"] = json!({"KHR_materials_unlit": {}});
+    let b = decorated_square_doc();
     let input = b.glb();
     let meshes = read(&input, &no_resources);
     let attrs = vec![vec![
@@ -238,9 +235,7 @@ fn external_buffers_and_images_are_embedded() {
 #[test]
 fn primitives_sharing_positions_share_attribute_accessors() {
     let mut b = DocBuilder::new();
-    let p = b.positions(&SQUARE);
-    let i0 = b.indices_u16(&[0, 1, 2]);
-    let i1 = b.indices_u16(&[0, 2, 3]);
+    let (p, [i0, i1]) = b.square_halves();
     let q = b.positions(&[[0.0, 0.0, 1.0], [1.0, 0.0, 1.0], [0.0, 1.0, 1.0]]);
     let l = b.indices_u16(&[0, 1]);
     b.mesh(
@@ -297,14 +292,8 @@ fn primitives_sharing_positions_share_attribute_accessors() {
 #[test]
 fn an_existing_color_0_is_replaced_and_quantization_stays_required() {
     let mut b = DocBuilder::new();
-    b.doc["extensionsUsed"] = json!(["KHR_mesh_quantization"]);
-    b.doc["extensionsRequired"] = json!(["KHR_mesh_quantization"]);
-    let raw: Vec<u8> = [[0i16, 0, 0, 0], [100, 0, 0, 0], [0, 100, 0, 0]]
-        .iter()
-        .flatten()
-        .flat_map(|c| c.to_le_bytes())
-        .collect();
-    let v = b.view(&raw, Some(8));
+    b.require_mesh_quantization();
+    let v = b.short_vec3_view(&[[0, 0, 0, 0], [100, 0, 0, 0], [0, 100, 0, 0]]);
     let p = b.accessor(json!({"bufferView": v, "componentType": 5122, "count": 3, "type": "VEC3", "min": [0,0,0], "max": [100,100,0]}));
     let cv = b.view(&[255u8; 12], None);
     let c = b.accessor(json!({"bufferView": cv, "componentType": 5121, "normalized": true, "count": 3, "type": "VEC4"}));
@@ -496,17 +485,14 @@ fn quantities_become_attributes() {
 
 #[test]
 fn shared_samples_augment_and_read_back() {
-    use crate::formats::gltf::read::tests::{sample_dir, samples, sibling_resources};
+    use crate::formats::gltf::read::tests::{sample_dir, sample_files};
     let Some(dir) = sample_dir() else {
         eprintln!("no shared glTF samples; skipped");
         return;
     };
     let save = std::env::var_os("BELTRAMI_GLTF_OUT_DIR").map(std::path::PathBuf::from);
     let mut augmented = 0;
-    for path in samples(&dir) {
-        let bytes = std::fs::read(&path).unwrap();
-        let resources = sibling_resources(&path);
-        let name = path.strip_prefix(&dir).unwrap().display().to_string();
+    for (_, name, bytes, resources) in sample_files(&dir) {
         let Ok(meshes) = read_gltf(&bytes, &resources, &ReadLimits::default()) else {
             continue;
         };

@@ -9,7 +9,7 @@ use crate::formats::gltf::builder::FLOAT;
 use crate::formats::gltf::container::split_container;
 use crate::formats::gltf::read_gltf;
 use crate::formats::gltf::test_docs::{
-    DocBuilder, SQUARE, assert_scene_kept, no_resources, square_doc,
+    DocBuilder, SQUARE, assert_scene_kept, decorated_square_doc, no_resources, square_doc,
 };
 
 pub(crate) fn read(bytes: &[u8]) -> GltfMeshes {
@@ -91,6 +91,29 @@ fn rewrite(input: &[u8], meshes: &GltfMeshes, new: &[Vec<[f64; 3]>]) -> Vec<u8> 
     .unwrap()
 }
 
+/// A rewrite of a test document: the input GLB, the meshes read from it, their new
+/// positions and the output GLB.
+struct Moved {
+    input: Vec<u8>,
+    meshes: GltfMeshes,
+    new: Vec<Vec<[f64; 3]>>,
+    out: Vec<u8>,
+}
+
+/// Rewrites `b`'s GLB with every vertex moved by `f` (see [`moved`]).
+fn rewrite_moved(b: &DocBuilder, f: impl Fn([f64; 3]) -> [f64; 3]) -> Moved {
+    let input = b.glb();
+    let meshes = read(&input);
+    let new = moved(&meshes, f);
+    let out = rewrite(&input, &meshes, &new);
+    Moved {
+        input,
+        meshes,
+        new,
+        out,
+    }
+}
+
 fn assert_unit(v: [f32; 3]) {
     let len = v.iter().map(|c| c * c).sum::<f32>().sqrt();
     assert!((len - 1.0).abs() < 1e-6, "{v:?} has length {len}");
@@ -98,16 +121,14 @@ fn assert_unit(v: [f32; 3]) {
 
 #[test]
 fn the_square_moves_and_the_document_stays() {
-    let mut b = square_doc();
-    b.doc["nodes"][0]["translation"] = json!([1.0, 2.0, 3.0]);
-    b.doc["nodes"][0]["extras"] = json!({"keep": "me"});
-    b.doc["extensionsUsed"] = json!(["KHR_materials_unlit"]);
-    b.doc["materials"][0]["extensions"] = json!({"KHR_materials_unlit": {}});
+    let mut b = decorated_square_doc();
     b.doc["accessors"][0]["name"] = json!("square positions");
-    let input = b.glb();
-    let meshes = read(&input);
-    let new = moved(&meshes, |p| [p[0] * 2.0 - 0.1, p[1], p[0] * p[1] * 0.5]);
-    let out = rewrite(&input, &meshes, &new);
+    let Moved {
+        input,
+        meshes,
+        new,
+        out,
+    } = rewrite_moved(&b, |p| [p[0] * 2.0 - 0.1, p[1], p[0] * p[1] * 0.5]);
     gltf::Gltf::from_slice(&out).unwrap();
     assert_reads_back(&out, &meshes, &new);
     let doc = json_of(&out);
@@ -180,11 +201,13 @@ pub(crate) fn bend(p: [f64; 3]) -> [f64; 3] {
 #[test]
 fn seams_share_normals_and_attributes_are_rewritten_once() {
     let b = seam_doc();
-    let input = b.glb();
-    let meshes = read(&input);
+    let Moved {
+        input,
+        meshes,
+        new,
+        out,
+    } = rewrite_moved(&b, bend);
     assert_eq!(meshes.meshes[0].mesh.positions.len(), 8);
-    let new = moved(&meshes, bend);
-    let out = rewrite(&input, &meshes, &new);
     gltf::Gltf::from_slice(&out).unwrap();
     assert_reads_back(&out, &meshes, &new);
     let doc = json_of(&out);
@@ -313,15 +336,9 @@ fn hard_edges_of_the_input_stay_hard() {
 /// 10), and a second mesh with a sparse POSITION accessor without a buffer view.
 pub(crate) fn quantized_doc() -> DocBuilder {
     let mut b = DocBuilder::new();
-    b.doc["extensionsUsed"] = json!(["KHR_mesh_quantization"]);
-    b.doc["extensionsRequired"] = json!(["KHR_mesh_quantization"]);
+    b.require_mesh_quantization();
     // Normalized SHORT positions (two bytes of padding per element) and BYTE normals.
-    let raw: Vec<u8> = [[0i16, 0, 0, 0], [32767, 0, 0, 0], [0, 32767, 0, 0]]
-        .iter()
-        .flatten()
-        .flat_map(|c| c.to_le_bytes())
-        .collect();
-    let v = b.view(&raw, Some(8));
+    let v = b.short_vec3_view(&[[0, 0, 0, 0], [32767, 0, 0, 0], [0, 32767, 0, 0]]);
     let p = b.accessor(json!({"bufferView": v, "componentType": 5122, "normalized": true, "count": 3, "type": "VEC3", "min": [0, 0, 0], "max": [32767, 32767, 0]}));
     let nv = b.view(&[0, 0, 127, 0, 0, 0, 127, 0, 0, 0, 127, 0], Some(4));
     let n = b.accessor(json!({"bufferView": nv, "componentType": 5120, "normalized": true, "count": 3, "type": "VEC3"}));
@@ -368,21 +385,15 @@ fn quantized_and_sparse_positions_get_float_accessors() {
 #[test]
 fn an_accessor_shared_by_meshes_is_split_only_where_they_differ() {
     let mut b = DocBuilder::new();
-    let p = b.positions(&SQUARE);
-    let i0 = b.indices_u16(&[0, 1, 2]);
-    let i1 = b.indices_u16(&[0, 2, 3]);
-    b.mesh(
-        "a",
-        vec![json!({"attributes": {"POSITION": p}, "indices": i0})],
-    );
-    b.mesh(
-        "b",
-        vec![json!({"attributes": {"POSITION": p}, "indices": i1})],
-    );
-    let input = b.glb();
-    let meshes = read(&input);
-    let same = moved(&meshes, bend);
-    let out = rewrite(&input, &meshes, &same);
+    let (p, [i0, i1]) = b.square_halves();
+    b.indexed_mesh("a", p, i0);
+    b.indexed_mesh("b", p, i1);
+    let Moved {
+        input,
+        meshes,
+        new: same,
+        out,
+    } = rewrite_moved(&b, bend);
     let doc = json_of(&out);
     assert_eq!(
         attribute(&doc, 0, 0, "POSITION"),
@@ -461,21 +472,9 @@ pub(crate) fn skinned_doc() -> DocBuilder {
     let ibm = b.accessor(
         json!({"bufferView": ibm_view, "componentType": 5126, "count": 2, "type": "MAT4"}),
     );
-    let times = b.view(
-        &[0.0f32, 1.0]
-            .iter()
-            .flat_map(|c| c.to_le_bytes())
-            .collect::<Vec<_>>(),
-        None,
-    );
+    let times = b.float_view(&[0.0, 1.0]);
     let input = b.accessor(json!({"bufferView": times, "componentType": 5126, "count": 2, "type": "SCALAR", "min": [0.0], "max": [1.0]}));
-    let values = b.view(
-        &[0.0f32, 1.0]
-            .iter()
-            .flat_map(|c| c.to_le_bytes())
-            .collect::<Vec<_>>(),
-        None,
-    );
+    let values = b.float_view(&[0.0, 1.0]);
     let output = b.accessor(
         json!({"bufferView": values, "componentType": 5126, "count": 2, "type": "SCALAR"}),
     );
@@ -514,10 +513,7 @@ fn draco_is_dropped_from_rewritten_primitives() {
     b.doc["meshes"][0]["primitives"][0]["extensions"] =
         json!({DRACO_EXTENSION: {"bufferView": view, "attributes": {"POSITION": 0}}});
     b.doc["extensionsUsed"] = json!([DRACO_EXTENSION, "KHR_materials_unlit"]);
-    let input = b.glb();
-    let meshes = read(&input);
-    let new = moved(&meshes, bend);
-    let out = rewrite(&input, &meshes, &new);
+    let Moved { out, .. } = rewrite_moved(&b, bend);
     let doc = json_of(&out);
     assert!(
         doc["meshes"][0]["primitives"][0]
@@ -556,9 +552,7 @@ fn a_bad_position_is_an_error_naming_it() {
 #[test]
 fn external_buffers_must_be_uploaded() {
     let b = square_doc();
-    let doc = b.gltf_external("square.bin");
-    let bin = b.bin.clone();
-    let resources = move |uri: &str| (uri == "square.bin").then(|| bin.clone());
+    let (doc, resources) = b.gltf_with_resources("square.bin");
     let meshes = read_gltf(&doc, &resources, &ReadLimits::default()).unwrap();
     let new = moved(&meshes, bend);
     let params = GltfPositionsParams::default();
@@ -680,13 +674,10 @@ pub(crate) type SampleOutput = (
 );
 
 pub(crate) fn rewritten_samples() -> Option<Vec<SampleOutput>> {
-    use crate::formats::gltf::read::tests::{sample_dir, samples, sibling_resources};
+    use crate::formats::gltf::read::tests::{sample_dir, sample_files};
     let dir = sample_dir()?;
     let mut out = Vec::new();
-    for path in samples(&dir) {
-        let bytes = std::fs::read(&path).unwrap();
-        let resources = sibling_resources(&path);
-        let name = path.strip_prefix(&dir).unwrap().display().to_string();
+    for (path, name, bytes, resources) in sample_files(&dir) {
         let Ok(meshes) = read_gltf(&bytes, &resources, &ReadLimits::default()) else {
             continue;
         };
@@ -775,10 +766,7 @@ fn a_vertex_no_face_uses_keeps_its_normal() {
         "square and a point",
         vec![json!({"attributes": {"POSITION": p, "NORMAL": n}, "indices": i})],
     );
-    let input = b.glb();
-    let meshes = read(&input);
-    let new = moved(&meshes, |q| [q[0], q[1], q[2] + 1.0]);
-    let out = rewrite(&input, &meshes, &new);
+    let Moved { out, .. } = rewrite_moved(&b, |q| [q[0], q[1], q[2] + 1.0]);
     let doc = json_of(&out);
     let normals = floats::<3>(&out, attribute(&doc, 0, 0, "NORMAL").unwrap());
     assert_eq!(normals[4], [0.0, 1.0, 0.0]);

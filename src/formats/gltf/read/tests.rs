@@ -19,9 +19,7 @@ fn only_mesh(meshes: &GltfMeshes) -> &GltfMesh {
 #[test]
 fn glb_data_uri_and_external_buffer_read_the_same() {
     let b = square_doc();
-    let external = b.gltf_external("square data.bin");
-    let bin = b.bin.clone();
-    let resources = move |uri: &str| (uri == "square data.bin").then(|| bin.clone());
+    let (external, resources) = b.gltf_with_resources("square data.bin");
     let results = [
         read(&b.glb()).unwrap(),
         read(&b.gltf_data_uri()).unwrap(),
@@ -219,14 +217,8 @@ fn sparse_positions_over_a_view_and_over_zeros() {
     let over_zeros =
         b.accessor(json!({"componentType": 5126, "count": 4, "type": "VEC3", "sparse": sparse}));
     let i = b.indices_u16(&[0, 1, 3]);
-    b.mesh(
-        "over view",
-        vec![json!({"attributes": {"POSITION": over_view}, "indices": i})],
-    );
-    b.mesh(
-        "over zeros",
-        vec![json!({"attributes": {"POSITION": over_zeros}, "indices": i})],
-    );
+    b.indexed_mesh("over view", over_view, i);
+    b.indexed_mesh("over zeros", over_zeros, i);
     let r = read(&b.glb()).unwrap();
     let nine = [9.0; 3];
     assert_eq!(
@@ -253,8 +245,7 @@ fn sparse_positions_over_a_view_and_over_zeros() {
 #[test]
 fn quantized_positions_are_dequantized() {
     let mut b = DocBuilder::new();
-    b.doc["extensionsUsed"] = json!(["KHR_mesh_quantization"]);
-    b.doc["extensionsRequired"] = json!(["KHR_mesh_quantization"]);
+    b.require_mesh_quantization();
     let mut prims = Vec::new();
     // (componentType, normalized, raw bytes of 3 vertices (4-byte aligned elements), expected)
     let i16n: Vec<u8> = [
@@ -349,10 +340,7 @@ fn indices_out_of_range_are_named() {
     let mut b = DocBuilder::new();
     let p = b.positions(&SQUARE);
     let i = b.indices_u16(&[0, 1, 2, 0, 2, 4]);
-    b.mesh(
-        "bad",
-        vec![json!({"attributes": {"POSITION": p}, "indices": i})],
-    );
+    b.indexed_mesh("bad", p, i);
     let e = read(&b.glb()).unwrap_err();
     assert_eq!(e.kind, ReadErrorKind::IndexOutOfRange);
     assert_eq!(
@@ -446,35 +434,29 @@ fn non_finite_positions_and_limits() {
 
 #[test]
 fn draco_and_meshopt_without_fallback_are_unsupported() {
-    let mut b = square_doc();
-    b.doc["extensionsUsed"] = json!(["KHR_draco_mesh_compression"]);
-    b.doc["meshes"][0]["primitives"][0]["extensions"] =
-        json!({"KHR_draco_mesh_compression": {"bufferView": 0, "attributes": {"POSITION": 0}}});
-    // Used, not required, with uncompressed accessors: the fallback is read.
-    assert!(read(&b.glb()).is_ok());
-    b.doc["extensionsRequired"] = json!(["KHR_draco_mesh_compression"]);
-    let e = read(&b.glb()).unwrap_err();
-    assert_eq!(e.kind, ReadErrorKind::Unsupported);
-    assert!(e.message.contains("mesh 0 primitive 0"), "{}", e.message);
-    assert!(
-        e.message.contains("KHR_draco_mesh_compression"),
-        "{}",
-        e.message
-    );
-
-    let mut b = square_doc();
-    b.doc["extensionsUsed"] = json!(["EXT_meshopt_compression"]);
-    b.doc["bufferViews"][0]["extensions"] = json!({"EXT_meshopt_compression": {"buffer": 0, "byteLength": 4, "byteStride": 12, "count": 4, "mode": "ATTRIBUTES"}});
-    assert!(read(&b.glb()).is_ok(), "fallback data present");
-    b.doc["extensionsRequired"] = json!(["EXT_meshopt_compression"]);
-    let e = read(&b.glb()).unwrap_err();
-    assert_eq!(e.kind, ReadErrorKind::Unsupported);
-    assert!(e.message.contains("mesh 0 primitive 0"), "{}", e.message);
-    assert!(
-        e.message.contains("EXT_meshopt_compression"),
-        "{}",
-        e.message
-    );
+    // Each extension on the square, with its uncompressed data left in place.
+    let draco = |b: &mut DocBuilder| {
+        b.doc["meshes"][0]["primitives"][0]["extensions"] =
+            json!({"KHR_draco_mesh_compression": {"bufferView": 0, "attributes": {"POSITION": 0}}});
+    };
+    let meshopt = |b: &mut DocBuilder| {
+        b.doc["bufferViews"][0]["extensions"] = json!({"EXT_meshopt_compression": {"buffer": 0, "byteLength": 4, "byteStride": 12, "count": 4, "mode": "ATTRIBUTES"}});
+    };
+    for (extension, compress) in [
+        ("KHR_draco_mesh_compression", draco as fn(&mut DocBuilder)),
+        ("EXT_meshopt_compression", meshopt),
+    ] {
+        let mut b = square_doc();
+        b.doc["extensionsUsed"] = json!([extension]);
+        compress(&mut b);
+        // Used, not required, with uncompressed data: the fallback is read.
+        assert!(read(&b.glb()).is_ok(), "{extension}: fallback data present");
+        b.doc["extensionsRequired"] = json!([extension]);
+        let e = read(&b.glb()).unwrap_err();
+        assert_eq!(e.kind, ReadErrorKind::Unsupported, "{extension}");
+        assert!(e.message.contains("mesh 0 primitive 0"), "{}", e.message);
+        assert!(e.message.contains(extension), "{}", e.message);
+    }
 }
 
 #[test]
@@ -504,10 +486,7 @@ fn trailing_indices_are_ignored_and_reported() {
     let mut b = DocBuilder::new();
     let p = b.positions(&SQUARE);
     let i = b.indices_u16(&[0, 1, 2, 3]);
-    b.mesh(
-        "4 indices",
-        vec![json!({"attributes": {"POSITION": p}, "indices": i})],
-    );
+    b.indexed_mesh("4 indices", p, i);
     let r = read(&b.glb()).unwrap();
     assert_eq!(only_mesh(&r).mesh.triangles, vec![[0, 1, 2]]);
     assert_eq!(
@@ -562,6 +541,26 @@ pub(crate) fn sibling_resources(
     }
 }
 
+/// Every sample file under `dir` (see [`samples`]): its path, its name relative to `dir`, its
+/// bytes and its [`sibling_resources`].
+pub(crate) fn sample_files(
+    dir: &std::path::Path,
+) -> impl Iterator<
+    Item = (
+        std::path::PathBuf,
+        String,
+        Vec<u8>,
+        impl Fn(&str) -> Option<Vec<u8>> + use<>,
+    ),
+> + use<'_> {
+    samples(dir).into_iter().map(move |path| {
+        let bytes = std::fs::read(&path).unwrap();
+        let name = path.strip_prefix(dir).unwrap().display().to_string();
+        let resources = sibling_resources(&path);
+        (path, name, bytes, resources)
+    })
+}
+
 #[test]
 fn shared_samples_read_or_fail_cleanly() {
     let Some(dir) = sample_dir() else {
@@ -569,10 +568,7 @@ fn shared_samples_read_or_fail_cleanly() {
         return;
     };
     let mut report = Vec::new();
-    for path in samples(&dir) {
-        let bytes = std::fs::read(&path).unwrap();
-        let resources = sibling_resources(&path);
-        let name = path.strip_prefix(&dir).unwrap().display().to_string();
+    for (_, name, bytes, resources) in sample_files(&dir) {
         let result =
             std::panic::catch_unwind(|| read_gltf(&bytes, &resources, &ReadLimits::default()));
         let result = result.unwrap_or_else(|_| panic!("{name}: the reader panicked"));

@@ -288,21 +288,27 @@ fn index_out_of_range() {
 
 #[test]
 fn repeated_vertex_and_short_faces() {
-    let text = ASCII_SQUARE.replace("3 0 2 3\n", "4 0 2 3 2\n");
-    let e = read(text.as_bytes()).unwrap_err();
-    assert_eq!(
-        (e.kind, e.location),
-        (ReadErrorKind::RepeatedVertex, Some(Location::Line(16)))
-    );
-    assert_eq!(e.message, "face 1 uses vertex 2 more than once");
-
-    let text = ASCII_SQUARE.replace("3 0 2 3\n", "2 0 2\n");
-    let e = read(text.as_bytes()).unwrap_err();
-    assert_eq!(
-        (e.kind, e.location),
-        (ReadErrorKind::Syntax, Some(Location::Line(16)))
-    );
-    assert_eq!(e.message, "face 1 has 2 vertices; at least 3 are needed");
+    for (face, kind, message) in [
+        (
+            "4 0 2 3 2\n",
+            ReadErrorKind::RepeatedVertex,
+            "face 1 uses vertex 2 more than once",
+        ),
+        (
+            "2 0 2\n",
+            ReadErrorKind::Syntax,
+            "face 1 has 2 vertices; at least 3 are needed",
+        ),
+    ] {
+        let text = ASCII_SQUARE.replace("3 0 2 3\n", face);
+        let e = read(text.as_bytes()).unwrap_err();
+        assert_eq!(
+            (e.kind, e.location),
+            (kind, Some(Location::Line(16))),
+            "{face:?}"
+        );
+        assert_eq!(e.message, message);
+    }
 
     let mut bytes = float_square(true);
     let n = bytes.len();
