@@ -487,11 +487,7 @@ fn number(x: f64) -> Value {
 /// `welded_vertex_count` is the vertex count and `merged_vertices` 0.
 pub fn complex_summary_json(c: &ComplexCurvature) -> Value {
     let s = &c.summary;
-    let status = match &c.curvatures {
-        FieldCurvatures::Surface(x) => &x.status,
-        FieldCurvatures::Volume(x) => &x.status,
-    };
-    let (primary, flags) = status_counts_json(status.iter().copied());
+    let (primary, flags) = status_counts_json(c.curvatures.columns().status.iter().copied());
     let parse = |bytes: Vec<u8>| serde_json::from_slice::<Value>(&bytes).unwrap_or(Value::Null);
     let optional = |x: Option<f64>| x.map_or(Value::Null, number);
     let mut out = Map::new();

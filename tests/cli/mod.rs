@@ -361,24 +361,22 @@ fn field_smooth_keeps_the_png_layout_and_converts_or_refuses_another_extension()
         .collect();
     let input = scratch("noisy_field.png");
     std::fs::write(&input, write_png(&layout, &values).unwrap()).unwrap();
+    let smooth_to = |output: &Path| {
+        let out = run_to(
+            &["field-smooth", "--method", "anisotropic", "--steps", "2"],
+            &input,
+            output,
+        );
+        assert_success(&out);
+    };
     let output = scratch("smoothed_field.png");
-    let out = run_to(
-        &["field-smooth", "--method", "anisotropic", "--steps", "2"],
-        &input,
-        &output,
-    );
-    assert_success(&out);
+    smooth_to(&output);
     let back = read_png(&std::fs::read(&output).unwrap(), &FieldLimits::default()).unwrap();
     assert_eq!(back.layout, layout);
     // Another extension is a conversion where one exists: the PNG's smoothed field as float64
     // .npy, unrounded (the PNG is the same values rounded).
     let as_npy = scratch("smoothed_field.npy");
-    let out = run_to(
-        &["field-smooth", "--method", "anisotropic", "--steps", "2"],
-        &input,
-        &as_npy,
-    );
-    assert_success(&out);
+    smooth_to(&as_npy);
     let npy = read_npy(
         &std::fs::read(&as_npy).unwrap(),
         Layout::Auto,

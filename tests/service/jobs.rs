@@ -80,15 +80,21 @@ async fn job_lifecycle() {
     s.shutdown().await.unwrap();
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn full_queue_is_503_with_retry_after() {
-    let s = Server::start(ServiceConfig {
+/// A server with one worker, `queue_capacity` queued jobs at most, and jobs that sleep
+/// `debug_job_delay_ms` (cancellable) before computing.
+async fn one_worker_server(queue_capacity: usize, debug_job_delay_ms: u64) -> Server {
+    Server::start(ServiceConfig {
         workers: 1,
-        queue_capacity: 1,
-        debug_job_delay_ms: 1500,
+        queue_capacity,
+        debug_job_delay_ms,
         ..config()
     })
-    .await;
+    .await
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn full_queue_is_503_with_retry_after() {
+    let s = one_worker_server(1, 1500).await;
     let submit = || s.post_with("/v1/curvature", &[("prefer", "respond-async")], obj());
     assert_eq!(submit().await.status(), StatusCode::ACCEPTED);
     tokio::time::sleep(Duration::from_millis(200)).await; // the worker takes the first
@@ -108,13 +114,7 @@ async fn full_queue_is_503_with_retry_after() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_client_that_goes_away_cancels_its_waiting_job() {
     // One worker; every job would sleep 30 s (cancellable) before computing.
-    let s = Server::start(ServiceConfig {
-        workers: 1,
-        queue_capacity: 4,
-        debug_job_delay_ms: 30_000,
-        ..config()
-    })
-    .await;
+    let s = one_worker_server(4, 30_000).await;
     // A occupies the worker.
     let a = s.submit_async("/v1/curvature", None, obj()).await;
     s.wait_running(&a, 2000).await;

@@ -8,14 +8,20 @@ use reqwest::StatusCode;
 
 use super::support::*;
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn shutdown_lets_running_jobs_finish() {
-    let s = Server::start(ServiceConfig {
-        debug_job_delay_ms: 700,
-        shutdown_grace_s: 10,
+/// A server whose jobs sleep `debug_job_delay_ms` (cancellable) before computing and whose
+/// shutdown waits up to `shutdown_grace_s` for them.
+async fn draining_server(debug_job_delay_ms: u64, shutdown_grace_s: u64) -> Server {
+    Server::start(ServiceConfig {
+        debug_job_delay_ms,
+        shutdown_grace_s,
         ..config()
     })
-    .await;
+    .await
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn shutdown_lets_running_jobs_finish() {
+    let s = draining_server(700, 10).await;
     assert_eq!(s.get("/readyz").await.status(), StatusCode::OK);
     let api = s.api();
     let waiting = tokio::spawn(async move { api.post("/v1/curvature", None, obj()).await });
@@ -34,12 +40,7 @@ async fn shutdown_lets_running_jobs_finish() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn readyz_is_503_while_draining() {
-    let s = Server::start(ServiceConfig {
-        debug_job_delay_ms: 3000,
-        shutdown_grace_s: 30,
-        ..config()
-    })
-    .await;
+    let s = draining_server(3000, 30).await;
     let ready = s.get("/readyz").await;
     assert_eq!(ready.status(), StatusCode::OK);
     assert_eq!(json_of(ready).await["status"], "ok");

@@ -342,17 +342,14 @@ where
         }
         let rebuild = step == 0 || params.operator == OperatorUpdate::EveryStep;
         if rebuild {
+            // L and M of the current positions, the cells weighted by `weights` where given.
+            let fill = |system: &mut CsrMatrix, masses: &mut [f64], weights: Option<&[f64]>| {
+                fill_stiffness(system, masses, &current, &topology, &params.ring, weights);
+            };
             if anisotropic {
                 // The indicators need the unweighted operator only for MeanCurvature.
                 if indicator == EdgeIndicator::MeanCurvature {
-                    fill_stiffness(
-                        &mut system,
-                        &mut masses,
-                        &current,
-                        &topology,
-                        &params.ring,
-                        None,
-                    );
+                    fill(&mut system, &mut masses, None);
                 }
                 cell_indicators(
                     &current,
@@ -376,14 +373,10 @@ where
                     .par_iter_mut()
                     .for_each(|s| *s = function.conductance(*s, lambda));
             }
-            let weights = anisotropic.then_some(conductance.as_slice());
-            fill_stiffness(
+            fill(
                 &mut system,
                 &mut masses,
-                &current,
-                &topology,
-                &params.ring,
-                weights,
+                anisotropic.then_some(conductance.as_slice()),
             );
             // A = M + dt L; a vertex without mass (no non-degenerate cell, hence an empty row of
             // L) gets the identity row and stays put.

@@ -24,6 +24,7 @@ use crate::engine::nd::{
 };
 use crate::engine::nd::{EdgeThreshold, ValueScale};
 use crate::engine::operators::ring::RingParams;
+use crate::engine::status::VertexStatus;
 use crate::formats::ReadLimits;
 use crate::formats::json::mesh::{JsonComplex, read_json_complex};
 use crate::formats::npy::{Dtype, GridShape, Layout, read_npy};
@@ -216,6 +217,51 @@ pub enum FieldSource {
 pub enum FieldCurvatures {
     Surface(SurfaceCurvatures),
     Volume(VolumeCurvatures),
+}
+
+/// A field curvature's per-vertex arrays, borrowed: the ones both kinds of complex have and
+/// the kind's own scalars.
+pub(crate) struct CurvatureColumns<'a> {
+    /// 2 for a surface, 3 for a 3-manifold of tetrahedra.
+    pub manifold_dimension: usize,
+    /// The ambient dimension `n`: the row length of `mean_curvature_normals`.
+    pub dimension: usize,
+    pub status: &'a [VertexStatus],
+    /// `|K_i|`, one per vertex.
+    pub mean_curvature_norms: &'a [f64],
+    /// `K_i`, `#V x n` row-major.
+    pub mean_curvature_normals: &'a [f64],
+    /// The kind's own per-vertex scalars by result name, in the results' order: a surface's
+    /// `gaussian_curvature`, `angle_defect` and `area`, a 3-manifold's `volume`.
+    pub own_scalars: Vec<(&'static str, &'a [f64])>,
+}
+
+impl FieldCurvatures {
+    /// The arrays, whichever the kind.
+    pub(crate) fn columns(&self) -> CurvatureColumns<'_> {
+        match self {
+            FieldCurvatures::Surface(s) => CurvatureColumns {
+                manifold_dimension: 2,
+                dimension: s.dimension,
+                status: &s.status,
+                mean_curvature_norms: &s.mean_curvature_norms,
+                mean_curvature_normals: &s.mean_curvature_normals,
+                own_scalars: vec![
+                    ("gaussian_curvature", &s.gaussian_curvatures),
+                    ("angle_defect", &s.angle_defects),
+                    ("area", &s.areas),
+                ],
+            },
+            FieldCurvatures::Volume(v) => CurvatureColumns {
+                manifold_dimension: 3,
+                dimension: v.dimension,
+                status: &v.status,
+                mean_curvature_norms: &v.mean_curvature_norms,
+                mean_curvature_normals: &v.mean_curvature_normals,
+                own_scalars: vec![("volume", &v.volumes)],
+            },
+        }
+    }
 }
 
 /// A grid's description for the results.

@@ -87,52 +87,29 @@ pub(crate) fn curvature_members<'a>(
     cell_count: usize,
     curvatures: &'a FieldCurvatures,
 ) -> Vec<(&'static str, Member<'a>)> {
-    // The members both kinds of complex have; `normals` is `#V x dimension` row-major.
-    let common = |manifold: usize,
-                  dimension: usize,
-                  status: &'a [VertexStatus],
-                  norms: &'a [f64],
-                  normals: &'a [f64]| {
-        vec![
-            ("manifold_dimension", Member::Value(json!(manifold))),
-            ("dimension", Member::Value(json!(dimension))),
-            ("vertex_count", Member::Value(json!(status.len()))),
-            ("cell_count", Member::Value(json!(cell_count))),
-            ("grid", Member::Value(grid_json(grid))),
-            ("status_counts", Member::Value(count_status(status))),
-            ("mean_curvature_norm", scalar_column(norms)),
-            ("mean_curvature_normal", row_column(normals, dimension)),
-            ("vertex_status", status_name_column(status)),
-        ]
-    };
-    let mut members = match curvatures {
-        FieldCurvatures::Surface(s) => {
-            let mut m = common(
-                2,
-                s.dimension,
-                &s.status,
-                &s.mean_curvature_norms,
-                &s.mean_curvature_normals,
-            );
-            m.extend([
-                ("gaussian_curvature", scalar_column(&s.gaussian_curvatures)),
-                ("angle_defect", scalar_column(&s.angle_defects)),
-                ("area", scalar_column(&s.areas)),
-            ]);
-            m
-        }
-        FieldCurvatures::Volume(v) => {
-            let mut m = common(
-                3,
-                v.dimension,
-                &v.status,
-                &v.mean_curvature_norms,
-                &v.mean_curvature_normals,
-            );
-            m.push(("volume", scalar_column(&v.volumes)));
-            m
-        }
-    };
+    let c = curvatures.columns();
+    let mut members = vec![
+        (
+            "manifold_dimension",
+            Member::Value(json!(c.manifold_dimension)),
+        ),
+        ("dimension", Member::Value(json!(c.dimension))),
+        ("vertex_count", Member::Value(json!(c.status.len()))),
+        ("cell_count", Member::Value(json!(cell_count))),
+        ("grid", Member::Value(grid_json(grid))),
+        ("status_counts", Member::Value(count_status(c.status))),
+        ("mean_curvature_norm", scalar_column(c.mean_curvature_norms)),
+        (
+            "mean_curvature_normal",
+            row_column(c.mean_curvature_normals, c.dimension),
+        ),
+        ("vertex_status", status_name_column(c.status)),
+    ];
+    members.extend(
+        c.own_scalars
+            .iter()
+            .map(|&(name, values)| (name, scalar_column(values))),
+    );
     members.sort_by_key(|(key, _)| *key);
     members
 }
@@ -146,37 +123,25 @@ fn curvature_npz(spatial: &[usize], curvatures: &FieldCurvatures) -> Result<Vec<
         s.extend(extra);
         s
     };
-    let mut entries: Vec<(&str, Vec<usize>, &[f64])> = Vec::new();
-    let status = match curvatures {
-        FieldCurvatures::Surface(s) => {
-            entries.push(("mean_curvature_norm", with(None), &s.mean_curvature_norms));
-            entries.push((
-                "mean_curvature_normal",
-                with(Some(s.dimension)),
-                &s.mean_curvature_normals,
-            ));
-            entries.push(("gaussian_curvature", with(None), &s.gaussian_curvatures));
-            entries.push(("angle_defect", with(None), &s.angle_defects));
-            entries.push(("area", with(None), &s.areas));
-            &s.status
-        }
-        FieldCurvatures::Volume(v) => {
-            entries.push(("mean_curvature_norm", with(None), &v.mean_curvature_norms));
-            entries.push((
-                "mean_curvature_normal",
-                with(Some(v.dimension)),
-                &v.mean_curvature_normals,
-            ));
-            entries.push(("volume", with(None), &v.volumes));
-            &v.status
-        }
-    };
-    let shapes: Vec<(&str, Vec<usize>, &[f64])> = entries;
+    let c = curvatures.columns();
+    let mut shapes: Vec<(&str, Vec<usize>, &[f64])> = vec![
+        ("mean_curvature_norm", with(None), c.mean_curvature_norms),
+        (
+            "mean_curvature_normal",
+            with(Some(c.dimension)),
+            c.mean_curvature_normals,
+        ),
+    ];
+    shapes.extend(
+        c.own_scalars
+            .iter()
+            .map(|&(name, values)| (name, with(None), values)),
+    );
     let mut arrays: Vec<(&str, NpzArray)> = shapes
         .iter()
         .map(|(name, shape, values)| (*name, NpzArray::F64 { shape, values }))
         .collect();
-    arrays.push(("vertex_flags", NpzArray::Flags(status)));
+    arrays.push(("vertex_flags", NpzArray::Flags(c.status)));
     let mut out = Cursor::new(Vec::new());
     write_arrays_npz(&mut out, &arrays)
         .map_err(|e| Rejection::internal(format!("writing the result: {e}")))?;

@@ -106,30 +106,29 @@ fn bits(values: &[f64]) -> Vec<u64> {
     values.iter().map(|x| x.to_bits()).collect()
 }
 
-fn bits3(values: &[[f64; 3]]) -> Vec<[u64; 3]> {
-    values.iter().map(|x| x.map(f64::to_bits)).collect()
+/// The bits of the vectors' components, row by row (`#V x 3` flattened).
+fn bits3(values: &[[f64; 3]]) -> Vec<u64> {
+    values.iter().flatten().map(|x| x.to_bits()).collect()
 }
 
+/// One quantity of a curvature pass as the bits of its values.
+type BitsOf = fn(&VertexCurvatures) -> Vec<u64>;
+
 fn assert_same(name: &str, a: &VertexCurvatures, b: &VertexCurvatures) {
-    let scalars = [
-        ("areas", &a.areas, &b.areas),
-        ("H", &a.mean_curvatures, &b.mean_curvatures),
-        ("K_G", &a.gaussian_curvatures, &b.gaussian_curvatures),
-        ("defects", &a.angle_defects, &b.angle_defects),
-        ("k1", &a.k1, &b.k1),
-        ("k2", &a.k2, &b.k2),
+    let quantities: [(&str, BitsOf); 10] = [
+        ("areas", |c| bits(&c.areas)),
+        ("H", |c| bits(&c.mean_curvatures)),
+        ("K_G", |c| bits(&c.gaussian_curvatures)),
+        ("defects", |c| bits(&c.angle_defects)),
+        ("k1", |c| bits(&c.k1)),
+        ("k2", |c| bits(&c.k2)),
+        ("K", |c| bits3(&c.mean_curvature_normals)),
+        ("normals", |c| bits3(&c.normals)),
+        ("e1", |c| bits3(&c.principal_directions_1)),
+        ("e2", |c| bits3(&c.principal_directions_2)),
     ];
-    for (what, x, y) in scalars {
-        assert_eq!(bits(x), bits(y), "{name}: {what}");
-    }
-    let vectors = [
-        ("K", &a.mean_curvature_normals, &b.mean_curvature_normals),
-        ("normals", &a.normals, &b.normals),
-        ("e1", &a.principal_directions_1, &b.principal_directions_1),
-        ("e2", &a.principal_directions_2, &b.principal_directions_2),
-    ];
-    for (what, x, y) in vectors {
-        assert_eq!(bits3(x), bits3(y), "{name}: {what}");
+    for (what, bits_of) in quantities {
+        assert_eq!(bits_of(a), bits_of(b), "{name}: {what}");
     }
     assert_eq!(a.status, b.status, "{name}: status");
 }
