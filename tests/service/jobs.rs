@@ -9,6 +9,18 @@ use reqwest::header::CONTENT_TYPE;
 
 use super::support::*;
 
+/// A server with one worker, `queue_capacity` queued jobs at most, and jobs that sleep
+/// `debug_job_delay_ms` (cancellable) before computing.
+async fn one_worker_server(queue_capacity: usize, debug_job_delay_ms: u64) -> Server {
+    Server::start(ServiceConfig {
+        workers: 1,
+        queue_capacity,
+        debug_job_delay_ms,
+        ..config()
+    })
+    .await
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn job_lifecycle() {
     let s = Server::start(ServiceConfig {
@@ -78,18 +90,6 @@ async fn job_lifecycle() {
     }
     expect_problem(s.delete("/v1/jobs/nope").await, 404, "not-found").await;
     s.shutdown().await.unwrap();
-}
-
-/// A server with one worker, `queue_capacity` queued jobs at most, and jobs that sleep
-/// `debug_job_delay_ms` (cancellable) before computing.
-async fn one_worker_server(queue_capacity: usize, debug_job_delay_ms: u64) -> Server {
-    Server::start(ServiceConfig {
-        workers: 1,
-        queue_capacity,
-        debug_job_delay_ms,
-        ..config()
-    })
-    .await
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
