@@ -9,7 +9,9 @@ use super::{CliError, MeshLimitArgs, compute_once, mesh_job_limits, named, read_
 use crate::engine::geometry::AreaKind;
 use crate::engine::mesh::WeldMode;
 use crate::formats::Quantity;
+use crate::formats::gltf::{Colormap, PlotMaterial};
 use crate::formats::json::write_curvature_json;
+use crate::pipeline::params::parse_color_range;
 use crate::pipeline::{CurvatureJobParams, Output, Representation, Task, render};
 
 #[derive(clap::Args, Debug)]
@@ -24,9 +26,20 @@ pub struct CurvatureArgs {
     /// Quantity shown by the GLB output's COLOR_0.
     #[arg(long, default_value = "mean_curvature")]
     pub color_by: String,
-    /// Value range of the colormap as `LO,HI` (default: the 2nd to 98th percentile).
-    #[arg(long, value_parser = parse_range)]
+    /// Values at the colormap's first and last colour as `LO,HI` (`HI,LO` reverses the map).
+    /// Default: the 2nd to 98th percentile of the defined values, symmetric about 0 for a
+    /// signed quantity.
+    #[arg(long, value_parser = parse_color_range, allow_hyphen_values = true)]
     pub color_range: Option<(f64, f64)>,
+    /// Colormap of the GLB plot. Default: cool_warm for a signed quantity (curvatures, angle
+    /// defects), viridis for an unsigned one (areas, flags).
+    #[arg(long, value_parser = named::<Colormap>(Colormap::NAMES))]
+    pub colormap: Option<Colormap>,
+    /// Material of the GLB plot's primitives: `variants` (the unlit plot material, the
+    /// original materials kept as a KHR_materials_variants variant), `replace` (the unlit plot
+    /// material only) or `keep` (the original materials, which tint the plot).
+    #[arg(long, value_parser = named::<PlotMaterial>(PlotMaterial::NAMES), default_value_t = PlotMaterial::default())]
+    pub plot_material: PlotMaterial,
     /// Vertex area the averages are taken over.
     #[arg(long, value_parser = named::<AreaKind>(AreaKind::NAMES), default_value_t = AreaKind::default())]
     pub area: AreaKind,
@@ -42,17 +55,6 @@ pub struct CurvatureArgs {
     pub timings: bool,
     #[command(flatten)]
     pub limits: MeshLimitArgs,
-}
-
-fn parse_range(s: &str) -> Result<(f64, f64), String> {
-    let (lo, hi) = s.split_once(',').ok_or("expected LO,HI")?;
-    let parse = |x: &str| x.trim().parse::<f64>().map_err(|e| format!("'{x}': {e}"));
-    let (lo, hi) = (parse(lo)?, parse(hi)?);
-    if lo.is_finite() && hi.is_finite() && lo < hi {
-        Ok((lo, hi))
-    } else {
-        Err(format!("expected finite LO < HI, got {lo},{hi}"))
-    }
 }
 
 /// The result representation for an output path: from its extension (JSON by default).
@@ -89,6 +91,8 @@ pub fn run(args: &CurvatureArgs) -> Result<(), CliError> {
         quantities_given: args.quantities.is_some(),
         color_by,
         color_range: args.color_range,
+        colormap: args.colormap,
+        plot_material: args.plot_material,
         weld: args.weld,
         area: args.area,
     };

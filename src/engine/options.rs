@@ -23,12 +23,13 @@ fn alternatives(names: &[&str]) -> String {
 }
 
 /// The error of a name that is none of `names`.
-fn unknown(names: &[&str], got: &str) -> String {
+pub(crate) fn unknown(names: &[&str], got: &str) -> String {
     format!("expected {}, got '{got}'", alternatives(names))
 }
 
 /// Implements `NAMES`, `name()`, `FromStr` and `Display` for an enum of named choices. A
-/// variant with a field names the value it parses to, `Variant(value) => "name"`.
+/// variant with a field names the value it parses to, `Variant(value) => "name"`. Also used by
+/// the formats' own option enums (the plot's colormap and material).
 macro_rules! named_options {
     ($type:ty { $($variant:ident $(($value:expr))? => $name:literal),+ $(,)? }) => {
         impl $type {
@@ -43,23 +44,24 @@ macro_rules! named_options {
             }
         }
 
-        impl FromStr for $type {
+        impl ::std::str::FromStr for $type {
             type Err = String;
             fn from_str(s: &str) -> Result<Self, String> {
                 match s {
                     $($name => Ok(Self::$variant $(($value))?),)+
-                    _ => Err(unknown(Self::NAMES, s)),
+                    _ => Err($crate::engine::options::unknown(Self::NAMES, s)),
                 }
             }
         }
 
-        impl fmt::Display for $type {
-            fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        impl ::std::fmt::Display for $type {
+            fn fmt(&self, f: &mut ::std::fmt::Formatter<'_>) -> ::std::fmt::Result {
                 f.write_str(self.name())
             }
         }
     };
 }
+pub(crate) use named_options;
 
 named_options!(SmoothMethod { Implicit => "implicit", Anisotropic => "anisotropic" });
 named_options!(Mollifier { GuidedNormals => "guided", Linear => "linear" });

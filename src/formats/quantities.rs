@@ -134,6 +134,38 @@ impl Quantity {
         }
     }
 
+    /// Whether the quantity takes both signs (curvatures, angle defects): its plot's default
+    /// range is symmetric about 0 with a diverging colormap; unsigned ones (areas, flags) get
+    /// a sequential map over their own range.
+    pub fn signed(self) -> bool {
+        !matches!(
+            self,
+            Quantity::MixedArea | Quantity::VertexStatus | Quantity::VertexFlags
+        )
+    }
+
+    /// The unit of the values, `length` standing for the mesh's coordinate unit: `1/length`
+    /// (H, k1, k2, the mean curvature normal), `1/length^2` (K), `length^2` (areas), `length`
+    /// (integrals of H), `rad` (angle defects), `1` (unit vectors), `bitmask` (flags) and
+    /// `name` (the status).
+    pub fn units(self) -> &'static str {
+        match self {
+            Quantity::MeanCurvature
+            | Quantity::K1
+            | Quantity::K2
+            | Quantity::MeanCurvatureNormal => "1/length",
+            Quantity::GaussianCurvature => "1/length^2",
+            Quantity::MixedArea => "length^2",
+            Quantity::IntegratedMeanCurvature | Quantity::IntegratedMeanCurvatureNormal => "length",
+            Quantity::AngleDefect => "rad",
+            Quantity::Normals | Quantity::PrincipalDirection1 | Quantity::PrincipalDirection2 => {
+                "1"
+            }
+            Quantity::VertexFlags => "bitmask",
+            Quantity::VertexStatus => "name",
+        }
+    }
+
     /// The value at *welded* vertex `w`. NaN components mean undefined.
     #[inline]
     pub fn value(self, analysis: &CurvatureAnalysis, w: usize) -> Value {

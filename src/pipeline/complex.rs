@@ -30,7 +30,7 @@
 //! own `mean_curvature_norm`, `area` and `volume` are then left out. `?area=` is the field
 //! route's area kind (tetrahedra always take barycentric volumes); complexes are not welded
 //! (every row is its own vertex), so `?weld=` may only be `exact` (the default) or `none`;
-//! `?color_by=` and `?color_range=` only concern GLB.
+//! `?color_by=`, `?color_range=`, `?colormap=` and `?plot_material=` only concern GLB.
 //!
 //! **Smoothing**: `method=implicit` (the default) is the isotropic nD flow
 //! ([`crate::engine::nd::field_flow`]: backward Euler of the mean curvature flow,

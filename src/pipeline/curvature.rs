@@ -5,7 +5,10 @@ use std::io::Cursor;
 use serde_json::{Value, json};
 
 use crate::engine::{AnalysisParams, CurvatureAnalysis, TriMesh, analyze_curvature};
-use crate::formats::gltf::{augment_gltf, mesh_to_glb, quantity_attribute, quantity_color};
+use crate::formats::gltf::{
+    ColorBy, Colormap, Legend, PlotStyle, augment_gltf, mesh_to_glb, plot_range,
+    quantity_attribute, quantity_color,
+};
 use crate::formats::json::{Member, ResultSummary, push_value, write_curvature_json, write_result};
 use crate::formats::npz::{write_curvature_npz, write_meshes_npz};
 use crate::formats::{MeshDocument, ReadLimits, ReadMesh};
@@ -69,6 +72,47 @@ pub(crate) fn compute_curvature(
     }
 }
 
+/// The false colours of a GLB result, one [`ColorBy`] per mesh, and the style they share: the
+/// range is `?color_range=` or [`plot_range`] over every mesh's values together (one legend for
+/// the document), the colormap `?colormap=` or the quantity's. `None` when `color_by` is not a
+/// scalar quantity (the CLI does not refuse one: the GLB then has no `COLOR_0`).
+fn plot(
+    analyses: &[&CurvatureAnalysis],
+    params: &CurvatureJobParams,
+) -> Option<(Vec<ColorBy>, PlotStyle)> {
+    let q = params.color_by;
+    let mut colors: Vec<ColorBy> = analyses
+        .iter()
+        .map(|a| quantity_color(a, q, None))
+        .collect::<Option<_>>()?;
+    let range = params.color_range.or_else(|| {
+        plot_range(
+            colors.iter().flat_map(|c| c.values.iter().copied()),
+            q.signed(),
+        )
+    });
+    for c in &mut colors {
+        c.range = range;
+    }
+    let style = PlotStyle {
+        colormap: params.colormap.unwrap_or(Colormap::for_quantity(q)),
+        material: params.plot_material,
+        legend: Some(Legend { quantity: q, range }),
+    };
+    Some((colors, style))
+}
+
+/// The style of a curvature output's GLB plot (its legend: the `Beltrami-Plot-*` headers);
+/// `None` for outputs that have no GLB plot (a complex in R^n) or no colours.
+pub fn plot_style(output: &Output, params: &CurvatureJobParams) -> Option<PlotStyle> {
+    let analyses: Vec<&CurvatureAnalysis> = match output {
+        Output::Mesh { analysis, .. } => vec![&**analysis],
+        Output::Gltf { analyses, .. } => analyses.iter().collect(),
+        _ => return None,
+    };
+    plot(&analyses, params).map(|(_, style)| style)
+}
+
 pub(crate) fn render_curvature(
     output: &Output,
     params: &CurvatureJobParams,
@@ -93,7 +137,8 @@ pub(crate) fn render_curvature(
                 .iter()
                 .filter_map(|&q| quantity_attribute(analysis, q))
                 .collect();
-            let color = quantity_color(analysis, params.color_by, params.color_range);
+            let (colors, style) = plot(&[&**analysis], params).unzip();
+            let style = style.unwrap_or_default();
             let normals: Vec<[f32; 3]> = (0..analysis.input_vertex_count())
                 .map(|v| analysis.vertices.normals[analysis.welded_vertex(v)].map(|c| c as f32))
                 .collect();
@@ -101,7 +146,8 @@ pub(crate) fn render_curvature(
                 &input.positions,
                 &input.triangles,
                 &attributes,
-                color.as_ref(),
+                colors.as_ref().map(|c| &c[0]),
+                &style,
                 Some(&normals),
             ))
         }
@@ -148,13 +194,18 @@ pub(crate) fn render_curvature(
                         .collect()
                 })
                 .collect();
-            let colors: Option<Vec<_>> = analyses
-                .iter()
-                .map(|a| quantity_color(a, params.color_by, params.color_range))
-                .collect();
+            let (colors, style) = plot(&analyses.iter().collect::<Vec<_>>(), params).unzip();
+            let style = style.unwrap_or_default();
             let lookup = |uri: &str| resources.get(uri).cloned();
-            augment_gltf(document, &lookup, meshes, &attributes, colors.as_deref())
-                .map_err(|e| Rejection::from_read_error(&e))
+            augment_gltf(
+                document,
+                &lookup,
+                meshes,
+                &attributes,
+                colors.as_deref(),
+                &style,
+            )
+            .map_err(|e| Rejection::from_read_error(&e))
         }
         (_, Representation::Mesh(_) | Representation::Png | Representation::Npy)
         | (Output::Smoothed(_) | Output::Field(_) | Output::ComplexCurvature(_), _) => {

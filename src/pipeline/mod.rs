@@ -27,6 +27,7 @@ use std::time::{Duration, Instant};
 
 use bytes::Bytes;
 
+pub use self::curvature::plot_style;
 pub use self::error::{Error, Rejection, RejectionKind};
 pub use self::params::{CurvatureJobParams, SmoothJobParams};
 use crate::engine::CurvatureAnalysis;

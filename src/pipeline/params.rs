@@ -5,12 +5,14 @@
 use crate::engine::geometry::AreaKind;
 use crate::engine::mesh::WeldMode;
 use crate::engine::smoothing::SmoothParams;
+use crate::formats::gltf::{Colormap, PlotMaterial};
 use crate::formats::{MeshFormat, Quantity};
 use crate::pipeline::Rejection;
 
 /// Options of one curvature job; [`Default`] gives the documented defaults (the default
-/// quantities, colour by mean curvature over the 2nd to 98th percentile, exact welding, mixed
-/// areas).
+/// quantities; the plot by mean curvature, over the 2nd to 98th percentile made symmetric
+/// about 0 for a signed quantity, in the quantity's map, on the unlit plot material with the
+/// original materials as a variant; exact welding; mixed areas).
 #[derive(Debug, Clone)]
 pub struct CurvatureJobParams {
     pub quantities: Vec<Quantity>,
@@ -18,7 +20,12 @@ pub struct CurvatureJobParams {
     /// them, and only they come back; otherwise the defaults it has are returned.
     pub quantities_given: bool,
     pub color_by: Quantity,
+    /// The values at the colormap's first and last colour, as given (`lo > hi` reverses the
+    /// map); `None`: [`crate::formats::gltf::plot_range`] of the plotted values.
     pub color_range: Option<(f64, f64)>,
+    /// `None`: by the quantity ([`Colormap::for_quantity`]).
+    pub colormap: Option<Colormap>,
+    pub plot_material: PlotMaterial,
     pub weld: WeldMode,
     pub area: AreaKind,
 }
@@ -30,9 +37,29 @@ impl Default for CurvatureJobParams {
             quantities_given: false,
             color_by: Quantity::MeanCurvature,
             color_range: None,
+            colormap: None,
+            plot_material: PlotMaterial::default(),
             weld: WeldMode::default(),
             area: AreaKind::default(),
         }
+    }
+}
+
+/// Parses a colour range, `lo,hi`: two finite numbers, in either order (`hi,lo` reverses the
+/// map) or equal (every defined vertex the middle colour); the one parser of `?color_range=`
+/// and `--color-range`.
+pub fn parse_color_range(value: &str) -> Result<(f64, f64), String> {
+    let parsed = value.split_once(',').and_then(|(lo, hi)| {
+        Some((
+            lo.trim().parse::<f64>().ok()?,
+            hi.trim().parse::<f64>().ok()?,
+        ))
+    });
+    match parsed {
+        Some((lo, hi)) if lo.is_finite() && hi.is_finite() => Ok((lo, hi)),
+        _ => Err(format!(
+            "expected two finite numbers 'lo,hi', got '{value}'"
+        )),
     }
 }
 

@@ -397,7 +397,14 @@ pub fn octa_complex(embed: impl Fn(&[f64; 3]) -> Vec<f64>) -> Vec<u8> {
 }
 
 pub fn glb() -> Vec<u8> {
-    beltrami::formats::gltf::mesh_to_glb(&octa_vertices(), &OCTA_F, &[], None, None)
+    beltrami::formats::gltf::mesh_to_glb(
+        &octa_vertices(),
+        &OCTA_F,
+        &[],
+        None,
+        &beltrami::formats::gltf::PlotStyle::default(),
+        None,
+    )
 }
 
 // ---------------------------------------------------------------- fixtures (glTF documents)

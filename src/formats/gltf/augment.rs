@@ -21,10 +21,15 @@
 //!   an attribute of the same name already there is replaced. Primitives sharing a POSITION
 //!   accessor share these accessors too;
 //! - with `color`, every such primitive gets `COLOR_0` (FLOAT VEC4, linear RGB, alpha 1) from
-//!   the viridis colormap, replacing any `COLOR_0` it had; triangle primitives without a
-//!   material get a plain one (white, non-metallic, double-sided) so that the colours show:
-//!   glTF's default material is fully metallic, which renders vertex colours nearly black.
-//!   Existing materials are kept, so a coloured or textured material tints the plot;
+//!   the [`PlotStyle`]'s colormap, replacing any `COLOR_0` it had, and a material by its
+//!   [`PlotMaterial`](crate::formats::gltf::PlotMaterial) rule: `variants` (the default) gives it
+//!   the unlit plot material (`KHR_materials_unlit`, white, untextured) and keeps a material it
+//!   had as the `original` variant of `KHR_materials_variants` (after any variants the input
+//!   has); `replace` gives it the unlit plot material alone; `keep` keeps its material (so a
+//!   coloured or textured material tints the plot) and gives a primitive without one a plain
+//!   lit material (white, non-metallic, double-sided), since glTF's default material is fully
+//!   metallic, which renders vertex colours nearly black. The style's legend (quantity, units,
+//!   colormap, range) goes into `asset.extras.beltrami_plot`;
 //! - the JSON is re-serialised: key order and number formatting may differ from the input
 //!   (serde_json), values do not (f64 parsing is best-effort: at most one ulp of an f64, far
 //!   below the f32 precision glTF uses).
@@ -37,13 +42,14 @@
 //! attribute elements must be 4-byte aligned. Attributes without undefined vertices get none.
 //! Undefined vertices are neutral grey in `COLOR_0`.
 //!
-//! Colormap: matplotlib's viridis (256 entries, by van der Walt, Smith and Firing, CC0),
-//! interpolated linearly in sRGB and converted to linear RGB as glTF requires for `COLOR_0`.
-//! The value range is [`ColorBy::range`] when given (a reversed range reverses the map), else
-//! the 2nd to 98th percentile of the defined values ([`color_range`](crate::formats::gltf::color_range)), so that a few extreme
-//! vertices (common for curvature at creases and boundaries) do not wash out the rest; values
-//! outside the range get the end colours; equal ends give every defined vertex the middle
-//! colour.
+//! Colormaps ([`Colormap`](crate::formats::gltf::Colormap)): viridis, cividis, cool to warm,
+//! MeshLab's rainbow, interpolated linearly in sRGB and converted to linear RGB as glTF
+//! requires for `COLOR_0`. The value range is [`ColorBy::range`] when given (a reversed range
+//! reverses the map), else the 2nd to 98th percentile of the defined values
+//! ([`color_range`](crate::formats::gltf::color_range)); a job gives every mesh the range of
+//! its legend ([`plot_range`](crate::formats::gltf::plot_range): symmetric about 0 for a
+//! signed quantity). Values outside the range get the end colours; equal ends give every
+//! defined vertex the middle colour.
 
 use serde_json::{Map, Value, json};
 
@@ -54,6 +60,7 @@ use crate::formats::gltf::container::{
     Container, decode_data_uri, load_buffer, lookup_resource, sniff_image_mime_type,
     split_container,
 };
+use crate::formats::gltf::plot::{PlotStyle, set_plot_material};
 use crate::formats::{MeshFormat, ReadError, ReadErrorKind};
 
 const MESHOPT_EXTENSIONS: [&str; 2] = ["EXT_meshopt_compression", "KHR_meshopt_compression"];
@@ -281,7 +288,8 @@ fn check_inputs(
 }
 
 /// The input document as GLB, with per-vertex attributes and optionally a false-colour
-/// `COLOR_0` added to every triangle primitive in `meshes` (see the module docs).
+/// `COLOR_0` drawn in `style` added to every triangle primitive in `meshes` (see the module
+/// docs; without `color`, `style` is not used).
 ///
 /// `document_bytes` and `resources` must be what `meshes` was read from; `attributes_per_mesh`
 /// and `color` have one entry per [`GltfMeshes::meshes`] entry, with values in that mesh's
@@ -301,18 +309,20 @@ pub fn augment_gltf(
     meshes: &GltfMeshes,
     attributes_per_mesh: &[Vec<VertexAttribute>],
     color: Option<&[ColorBy]>,
+    style: &PlotStyle,
 ) -> Result<Vec<u8>, ReadError> {
     check_inputs(meshes, attributes_per_mesh, color);
     let (mut out, format) = open_document(document_bytes, resources)?;
 
     let mut plot_material = None;
+    let mut variant_base = None;
     for (k, gm) in meshes.meshes.iter().enumerate() {
         let attributes = &attributes_per_mesh[k];
         let with_valid: Vec<bool> = attributes
             .iter()
             .map(|a| a.values.iter().any(|x| !x.is_finite()))
             .collect();
-        let colors = color.map(|c| vertex_colors(&c[k]));
+        let colors = color.map(|c| vertex_colors(&c[k], style.colormap));
         // (first_vertex, vertex_count) -> the accessors written for it.
         let mut written: Vec<((usize, usize), Semantics)> = Vec::new();
         for range in &gm.primitives {
@@ -353,13 +363,14 @@ pub fn augment_gltf(
                     s
                 }
             };
-            let needs_material = colors.is_some()
-                && out.doc["meshes"][m]["primitives"][p]
-                    .get("material")
-                    .is_none();
-            if needs_material {
-                let material = *plot_material.get_or_insert_with(|| out.plot_material());
-                out.doc["meshes"][m]["primitives"][p]["material"] = json!(material);
+            if colors.is_some() {
+                set_plot_material(
+                    &mut out,
+                    (m, p),
+                    style,
+                    &mut plot_material,
+                    &mut variant_base,
+                );
             }
             let primitive_attributes = out.doc["meshes"][m]["primitives"][p]["attributes"]
                 .as_object_mut()
@@ -369,7 +380,9 @@ pub fn augment_gltf(
             }
         }
     }
-
+    if color.is_some() {
+        style.write_legend(&mut out);
+    }
     finish_glb(out, format)
 }
 

@@ -6,6 +6,7 @@ use serde_json::{Map, json};
 use crate::engine::operators::normal_transport::welded_vertex_normals;
 use crate::formats::gltf::builder::{Builder, ELEMENT_ARRAY_BUFFER, UNSIGNED_INT};
 use crate::formats::gltf::colormap::{ColorBy, VertexAttribute, vertex_colors};
+use crate::formats::gltf::plot::{PlotStyle, new_plot_material};
 use crate::formats::write::{MeshWriteError, Precision, check_mesh};
 
 /// A unit normal for every vertex: `normals[v]` normalised where it is finite and not zero,
@@ -55,7 +56,9 @@ fn unit_normals(
 
 /// A minimal valid GLB for a mesh that was not glTF: one scene, one node, one mesh with one
 /// triangle primitive (POSITION with min/max, optional NORMAL, u32 indices, the attributes
-/// and, with `color`, `COLOR_0`) and the plot material. Attributes follow the same rules as in
+/// and, with `color`, `COLOR_0` in `style`'s colormap, its material by `style`'s rule: the unlit
+/// plot material but for `keep`, and its legend in the asset's `extras`; without `color`, the
+/// lit plot material). Attributes follow the same rules as in
 /// [`augment_gltf`](crate::formats::gltf::augment_gltf) (NaN written as 0 plus `<NAME>_VALID`).
 ///
 /// Positions are written as f32; non-finite ones (which a validated mesh never has) as 0.
@@ -71,6 +74,7 @@ pub fn mesh_to_glb(
     triangles: &[[u32; 3]],
     attributes: &[VertexAttribute],
     color: Option<&ColorBy>,
+    style: &PlotStyle,
     normals: Option<&[[f32; 3]]>,
 ) -> Vec<u8> {
     let n = positions.len();
@@ -121,10 +125,14 @@ pub fn mesh_to_glb(
         }
     }
     if let Some(c) = color {
-        let (name, accessor) = out.colors(&vertex_colors(c));
+        let (name, accessor) = out.colors(&vertex_colors(c, style.colormap));
         attrs.insert(name, json!(accessor));
+        style.write_legend(&mut out);
     }
-    let material = out.plot_material();
+    let material = match color {
+        Some(_) => new_plot_material(&mut out, style),
+        None => out.plot_material(),
+    };
     let mut primitive = json!({"attributes": attrs, "material": material});
     if triangles.is_empty() {
         primitive["mode"] = json!(0);
@@ -172,5 +180,13 @@ pub fn mesh_glb(positions: &[[f64; 3]], triangles: &[[u32; 3]]) -> Result<Vec<u8
         .iter()
         .map(|n| n.map(|c| c as f32))
         .collect();
-    Ok(mesh_to_glb(positions, triangles, &[], None, Some(&normals)))
+    let style = PlotStyle::default(); // not used: no colours
+    Ok(mesh_to_glb(
+        positions,
+        triangles,
+        &[],
+        None,
+        &style,
+        Some(&normals),
+    ))
 }

@@ -10,6 +10,7 @@ pub mod builder;
 pub mod colormap;
 pub mod container;
 pub mod minimal;
+pub mod plot;
 pub mod positions;
 pub mod read;
 #[cfg(test)]
@@ -21,5 +22,6 @@ pub use crate::engine::operators::normal_transport::welded_vertex_normals;
 pub use augment::*;
 pub use colormap::*;
 pub use minimal::*;
+pub use plot::{Legend, PlotMaterial, PlotStyle};
 pub use positions::{GltfPositionsParams, rewrite_gltf_positions};
 pub use read::*;

@@ -347,3 +347,13 @@ pub(crate) fn color_by_axis(
         })
         .collect()
 }
+
+/// Today's material rule, [`PlotMaterial::Keep`](crate::formats::gltf::PlotMaterial::Keep), in
+/// viridis without a legend: the style the writer tests of materials, buffers and attributes
+/// take.
+pub(crate) fn keep() -> crate::formats::gltf::PlotStyle {
+    crate::formats::gltf::PlotStyle {
+        material: crate::formats::gltf::PlotMaterial::Keep,
+        ..Default::default()
+    }
+}

@@ -12,6 +12,9 @@
 //!     cargo test --release --lib validator -- --nocapture
 //! ```
 //!
+//! Every plot is written with each [`PlotMaterial`] rule (`variants` adds
+//! `KHR_materials_variants`, `variants` and `replace` `KHR_materials_unlit`) and a legend.
+//!
 //! Rules: outputs of the documents built in code must have zero errors (and their inputs
 //! too, so that the check means something). Outputs of the shared glTF samples
 //! (`../shared/data/gltf`, when present) may only have the errors their input already has
@@ -29,7 +32,10 @@ use crate::formats::gltf::positions::tests::{
 };
 use crate::formats::gltf::positions::{GltfPositionsParams, rewrite_gltf_positions};
 use crate::formats::gltf::test_docs::{DocBuilder, color_by_axis, no_resources, square_doc};
-use crate::formats::gltf::{ColorBy, VertexAttribute, augment_gltf, mesh_glb, mesh_to_glb};
+use crate::formats::gltf::{
+    ColorBy, Colormap, Legend, PlotMaterial, PlotStyle, VertexAttribute, augment_gltf, mesh_glb,
+    mesh_to_glb,
+};
 use crate::formats::gltf::{GltfMeshes, read_gltf};
 
 /// One file to validate and what its errors are checked against.
@@ -113,6 +119,21 @@ fn plot_inputs(meshes: &GltfMeshes) -> (Vec<Vec<VertexAttribute>>, Vec<ColorBy>)
     (attributes, colors)
 }
 
+/// A plot style for every material rule, each with a legend (in `asset.extras`).
+fn plot_styles() -> Vec<PlotStyle> {
+    PlotMaterial::NAMES
+        .iter()
+        .map(|name| PlotStyle {
+            colormap: Colormap::CoolWarm,
+            material: name.parse().unwrap(),
+            legend: Some(Legend {
+                quantity: crate::formats::Quantity::MeanCurvature,
+                range: Some((-1.0, 1.0)),
+            }),
+        })
+        .collect()
+}
+
 /// Strips, fans and an interleaved POSITION + NORMAL view.
 fn modes_doc() -> DocBuilder {
     let mut b = DocBuilder::new();
@@ -185,14 +206,24 @@ fn glb_outputs_pass_the_khronos_validator() {
             });
         }
         let (attributes, colors) = plot_inputs(&meshes);
-        let plot = augment_gltf(input, &no_resources, &meshes, &attributes, Some(&colors))
-            .unwrap_or_else(|e| panic!("{name}: {e}"));
-        cases.push(Case {
-            name: format!("{name} curvature plot"),
-            file: write(&format!("{name}.plot.glb"), &plot),
-            input: Some(input_path),
-            input_may_have_errors: false,
-        });
+        for style in plot_styles() {
+            let material = style.material.name();
+            let plot = augment_gltf(
+                input,
+                &no_resources,
+                &meshes,
+                &attributes,
+                Some(&colors),
+                &style,
+            )
+            .unwrap_or_else(|e| panic!("{name} ({material}): {e}"));
+            cases.push(Case {
+                name: format!("{name} curvature plot ({material})"),
+                file: write(&format!("{name}.plot-{material}.glb"), &plot),
+                input: Some(input_path.clone()),
+                input_may_have_errors: false,
+            });
+        }
     }
 
     // Meshes that were not glTF: the curvature plot and the smoothing GLB.
@@ -217,15 +248,23 @@ fn glb_outputs_pass_the_khronos_validator() {
             let normals: Vec<[f32; 3]> = (0..analysis.input_vertex_count())
                 .map(|v| analysis.vertices.normals[analysis.welded_vertex(v)].map(|c| c as f32))
                 .collect();
-            let plot = mesh_to_glb(
-                mesh.positions(),
-                mesh.faces(),
-                &attributes,
-                color.as_ref(),
-                Some(&normals),
-            );
+            let mut outputs: Vec<(String, Vec<u8>)> = plot_styles()
+                .iter()
+                .map(|style| {
+                    let plot = mesh_to_glb(
+                        mesh.positions(),
+                        mesh.faces(),
+                        &attributes,
+                        color.as_ref(),
+                        style,
+                        Some(&normals),
+                    );
+                    (format!("plot-{}", style.material.name()), plot)
+                })
+                .collect();
             let glb = mesh_glb(mesh.positions(), mesh.faces()).unwrap();
-            for (what, bytes) in [("plot", plot), ("smoothed", glb)] {
+            outputs.push(("smoothed".into(), glb));
+            for (what, bytes) in outputs {
                 cases.push(Case {
                     name: format!("{name} {what}"),
                     file: write(&format!("{name}.{what}.glb"), &bytes),
@@ -234,7 +273,14 @@ fn glb_outputs_pass_the_khronos_validator() {
                 });
             }
         }
-        let points = mesh_to_glb(&[[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]], &[], &[], None, None);
+        let points = mesh_to_glb(
+            &[[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]],
+            &[],
+            &[],
+            None,
+            &PlotStyle::default(),
+            None,
+        );
         cases.push(Case {
             name: "points plot".into(),
             file: write("points.plot.glb", &points),
@@ -256,10 +302,21 @@ fn glb_outputs_pass_the_khronos_validator() {
         let bytes = std::fs::read(path).unwrap();
         let resources = crate::formats::gltf::read::tests::sibling_resources(path);
         let (attributes, colors) = plot_inputs(meshes);
-        if let Ok(plot) = augment_gltf(&bytes, &resources, meshes, &attributes, Some(&colors)) {
+        for style in plot_styles() {
+            let material = style.material.name();
+            let Ok(plot) = augment_gltf(
+                &bytes,
+                &resources,
+                meshes,
+                &attributes,
+                Some(&colors),
+                &style,
+            ) else {
+                continue;
+            };
             cases.push(Case {
-                name: format!("{name} curvature plot"),
-                file: write(&format!("{file}.plot.glb"), &plot),
+                name: format!("{name} curvature plot ({material})"),
+                file: write(&format!("{file}.plot-{material}.glb"), &plot),
                 input: Some(path.clone()),
                 input_may_have_errors: true,
             });

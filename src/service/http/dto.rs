@@ -160,6 +160,26 @@ pub enum AreaName {
     Barycentric,
 }
 
+/// Colormaps of `?colormap=` (the default is by quantity).
+#[derive(Debug, Clone, Copy, Deserialize, utoipa::ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum ColormapName {
+    Viridis,
+    Cividis,
+    CoolWarm,
+    Rainbow,
+}
+
+/// Plot materials of `?plot_material=`, `variants` by default.
+#[derive(Debug, Clone, Copy, Deserialize, utoipa::ToSchema)]
+#[serde(rename_all = "lowercase")]
+#[schema(default = "variants")]
+pub enum PlotMaterialName {
+    Variants,
+    Replace,
+    Keep,
+}
+
 /// Query parameters of `POST /v1/curvature`.
 #[derive(Debug, Deserialize, utoipa::IntoParams)]
 #[into_params(parameter_in = Query)]
@@ -181,10 +201,23 @@ pub struct CurvatureQuery {
     /// Scalar quantity shown by the false-colour `COLOR_0` of a GLB result.
     #[param(default = "mean_curvature")]
     pub color_by: Option<String>,
-    /// `lo,hi`: values mapped to the ends of the colormap (same units as `color_by`); a reversed
-    /// range reverses the map. Default: the 2nd to 98th percentile of the defined values.
+    /// `lo,hi`: the values at the colormap's first and last colour (units of `color_by`); a
+    /// reversed range (`hi,lo`) reverses the map, equal ends give every defined vertex the
+    /// middle colour. Default: the 2nd to 98th percentile of the defined values (over all of a
+    /// glTF's meshes), made symmetric about 0 (`-m,m`, `m` the larger magnitude) for a signed
+    /// quantity (every curvature, `angle_defect`, `integrated_mean_curvature`).
     #[param(example = "-1,1")]
     pub color_range: Option<String>,
+    /// Colormap of a GLB result's `COLOR_0`. Default: `cool_warm` (diverging) for a signed
+    /// quantity, `viridis` (sequential) for an unsigned one (`mixed_area`, `vertex_flags`).
+    #[param(inline)]
+    pub colormap: Option<ColormapName>,
+    /// Material of a GLB result's plotted primitives: `variants` (the unlit, white, untextured
+    /// plot material, `KHR_materials_unlit`, with each original material kept as the
+    /// `original` variant of `KHR_materials_variants`), `replace` (the plot material only) or
+    /// `keep` (the original materials, which tint or texture the plot).
+    #[param(inline)]
+    pub plot_material: Option<PlotMaterialName>,
     /// Welding of coincident vertices: `exact` (bit-identical positions), `none`, or a positive
     /// distance in mesh units (e.g. `1e-6`). glTF meshes are welded within each mesh, across
     /// its primitives. A JSON complex in R^n or of tetrahedra is never welded (every row is its

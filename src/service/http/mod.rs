@@ -9,7 +9,8 @@
 //! - [`dto`]: the wire types; [`openapi`]: the document derived from the handlers.
 //!
 //! Middleware, outermost first: request id (`X-Request-Id`, a client's own is kept and echoed),
-//! trace spans, CORS (exposing `Location`, `Retry-After`, `X-Request-Id`, `Content-Location`),
+//! trace spans, CORS (exposing `Location`, `Retry-After`, `X-Request-Id`, `Content-Location`,
+//! `Preference-Applied` and the plot's `Beltrami-Plot-*`),
 //! gzip compression, request metrics, panic -> problem 500, and `DefaultBodyLimit` set to the
 //! configured limit (axum's extractors otherwise stop at 2 MB).
 
@@ -53,13 +54,18 @@ pub fn router(state: AppState) -> Router {
         .allow_origin(Any)
         .allow_methods(Any)
         .allow_headers(Any)
-        .expose_headers([
-            header::LOCATION,
-            header::RETRY_AFTER,
-            header::CONTENT_LOCATION,
-            x_request_id.clone(),
-            HeaderName::from_static("preference-applied"),
-        ]);
+        .expose_headers(
+            [
+                header::LOCATION,
+                header::RETRY_AFTER,
+                header::CONTENT_LOCATION,
+                x_request_id.clone(),
+                HeaderName::from_static("preference-applied"),
+            ]
+            .into_iter()
+            .chain(routes::PLOT_HEADERS.map(HeaderName::from_static))
+            .collect::<Vec<_>>(),
+        );
     let body_limit = state.config.body_limit_bytes;
     Router::new()
         .route("/v1/curvature", post(post_curvature))

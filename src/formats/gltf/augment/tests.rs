@@ -6,7 +6,7 @@ use crate::formats::gltf::builder::*;
 use crate::formats::gltf::colormap::*;
 use crate::formats::gltf::minimal::*;
 use crate::formats::gltf::test_docs::{
-    DocBuilder, SQUARE, assert_scene_kept, color_by_axis, decorated_square_doc, no_resources,
+    DocBuilder, SQUARE, assert_scene_kept, color_by_axis, decorated_square_doc, keep, no_resources,
     square_doc,
 };
 use crate::formats::gltf::{GltfMesh, read_gltf};
@@ -92,27 +92,36 @@ fn color_range_is_the_2nd_to_98th_percentile() {
     assert_eq!(color_range(&[f64::NAN]), None);
     assert_eq!(color_range(&[5.0]), Some((5.0, 5.0)));
 
-    let c = vertex_colors(&ColorBy {
-        values: vec![0.0, 10.0, 5.0, f64::NAN, 99.0],
-        range: Some((0.0, 10.0)),
-    });
+    let c = vertex_colors(
+        &ColorBy {
+            values: vec![0.0, 10.0, 5.0, f64::NAN, 99.0],
+            range: Some((0.0, 10.0)),
+        },
+        Colormap::Viridis,
+    );
     let rgb = |t: f64| {
         let [r, g, b] = colormap_viridis(t);
         [r, g, b, 1.0]
     };
     let grey = [UNDEFINED_GREY[0], UNDEFINED_GREY[1], UNDEFINED_GREY[2], 1.0];
     assert_eq!(c, vec![rgb(0.0), rgb(1.0), rgb(0.5), grey, rgb(1.0)]);
-    let flat = vertex_colors(&ColorBy {
-        values: vec![3.0, 3.0, f64::NAN],
-        range: None,
-    });
+    let flat = vertex_colors(
+        &ColorBy {
+            values: vec![3.0, 3.0, f64::NAN],
+            range: None,
+        },
+        Colormap::Viridis,
+    );
     assert_eq!(flat[0], rgb(0.5));
     assert_eq!(flat[2][..3], UNDEFINED_GREY);
     // A reversed range reverses the map.
-    let reversed = vertex_colors(&ColorBy {
-        values: vec![0.0],
-        range: Some((10.0, 0.0)),
-    });
+    let reversed = vertex_colors(
+        &ColorBy {
+            values: vec![0.0],
+            range: Some((10.0, 0.0)),
+        },
+        Colormap::Viridis,
+    );
     assert_eq!(reversed[0], rgb(1.0));
 }
 
@@ -133,7 +142,15 @@ fn augmented_glb_keeps_the_document_and_adds_attributes() {
         values: vec![0.0, 1.0, f64::NAN, 2.0],
         range: Some((0.0, 2.0)),
     }];
-    let out = augment_gltf(&input, &no_resources, &meshes, &attrs, Some(&color)).unwrap();
+    let out = augment_gltf(
+        &input,
+        &no_resources,
+        &meshes,
+        &attrs,
+        Some(&color),
+        &keep(),
+    )
+    .unwrap();
     save("unit-square-augmented", &out);
 
     // The gltf crate reads it with full validation.
@@ -167,7 +184,7 @@ fn augmented_glb_keeps_the_document_and_adds_attributes() {
     assert!(attribute_of(&doc, 0, 0, "_DIRECTION_VALID").is_none());
     let c0 = attribute_of(&doc, 0, 0, "COLOR_0").unwrap();
     let colors = values::<[f32; 4]>(&g, c0);
-    assert_eq!(colors, vertex_colors(&color[0]));
+    assert_eq!(colors, vertex_colors(&color[0], Colormap::Viridis));
     assert_eq!(colors[2][..3], UNDEFINED_GREY);
 
     // Read back: POSITION and triangles as before.
@@ -197,7 +214,7 @@ fn external_buffers_and_images_are_embedded() {
     };
     let meshes = read(&gltf_bytes, &resources);
     let attrs = vec![vec![scalar("_K", &[1.0; 4])]];
-    let out = augment_gltf(&gltf_bytes, &resources, &meshes, &attrs, None).unwrap();
+    let out = augment_gltf(&gltf_bytes, &resources, &meshes, &attrs, None, &keep()).unwrap();
     save("unit-external-images", &out);
     let doc = json_of(&out);
     let g = gltf::Gltf::from_slice(&out).unwrap();
@@ -225,7 +242,7 @@ fn external_buffers_and_images_are_embedded() {
     assert_eq!(read(&out, &no_resources), meshes);
 
     // A buffer that was not uploaded is an error naming it.
-    let e = augment_gltf(&gltf_bytes, &no_resources, &meshes, &attrs, None).unwrap_err();
+    let e = augment_gltf(&gltf_bytes, &no_resources, &meshes, &attrs, None, &keep()).unwrap_err();
     assert_eq!(
         e.message,
         "buffer 0 refers to 'square.bin', which was not uploaded"
@@ -262,6 +279,7 @@ fn primitives_sharing_positions_share_attribute_accessors() {
         &meshes,
         &[vec![scalar("_V", &v)]],
         Some(&color),
+        &keep(),
     )
     .unwrap();
     save("unit-shared-positions-lines", &out);
@@ -308,7 +326,15 @@ fn an_existing_color_0_is_replaced_and_quantization_stays_required() {
         values: vec![1.0, 2.0, 3.0],
         range: None,
     }];
-    let out = augment_gltf(&input, &no_resources, &meshes, &[vec![]], Some(&color)).unwrap();
+    let out = augment_gltf(
+        &input,
+        &no_resources,
+        &meshes,
+        &[vec![]],
+        Some(&color),
+        &keep(),
+    )
+    .unwrap();
     save("unit-quantized-color-replaced", &out);
     let doc = json_of(&out);
     assert_eq!(doc["extensionsRequired"], json!(["KHR_mesh_quantization"]));
@@ -317,7 +343,10 @@ fn an_existing_color_0_is_replaced_and_quantization_stays_required() {
     assert_eq!(doc["accessors"][c0 as usize]["type"], json!("VEC4"));
     assert_eq!(doc["accessors"][c0 as usize]["componentType"], json!(FLOAT));
     let g = gltf::Gltf::from_slice_without_validation(&out).unwrap();
-    assert_eq!(values::<[f32; 4]>(&g, c0), vertex_colors(&color[0]));
+    assert_eq!(
+        values::<[f32; 4]>(&g, c0),
+        vertex_colors(&color[0], Colormap::Viridis)
+    );
     assert_eq!(read(&out, &no_resources), meshes);
 }
 
@@ -351,6 +380,7 @@ fn buffers_are_merged_and_views_repointed() {
         &meshes,
         &[vec![scalar("_A", &[1.0; 4])]],
         None,
+        &keep(),
     )
     .unwrap();
     save("unit-merged-buffers", &out);
@@ -406,7 +436,15 @@ fn strips_fans_sparse_interleaved_and_non_indexed_documents_augment() {
             })
             .collect();
         let colors = color_by_axis(&meshes, 0);
-        let out = augment_gltf(&input, &no_resources, &meshes, &attrs, Some(&colors)).unwrap();
+        let out = augment_gltf(
+            &input,
+            &no_resources,
+            &meshes,
+            &attrs,
+            Some(&colors),
+            &keep(),
+        )
+        .unwrap();
         save(&format!("unit-modes-{name}"), &out);
         let g = gltf::Gltf::from_slice(&out).unwrap();
         let doc = json_of(&out);
@@ -432,7 +470,14 @@ fn mesh_to_glb_is_valid_and_reads_back() {
         values: vec![1.0, 2.0, 3.0, 4.0],
         range: None,
     };
-    let out = mesh_to_glb(&positions, &triangles, &attrs, Some(&color), Some(&normals));
+    let out = mesh_to_glb(
+        &positions,
+        &triangles,
+        &attrs,
+        Some(&color),
+        &keep(),
+        Some(&normals),
+    );
     save("unit-mesh-to-glb", &out);
     let g = gltf::Gltf::from_slice(&out).unwrap();
     let doc = json_of(&out);
@@ -448,14 +493,14 @@ fn mesh_to_glb_is_valid_and_reads_back() {
     assert_eq!(r.meshes[0].mesh.positions, positions);
     assert_eq!(r.meshes[0].mesh.triangles, triangles.to_vec());
 
-    let points = mesh_to_glb(&positions, &[], &[], None, None);
+    let points = mesh_to_glb(&positions, &[], &[], None, &keep(), None);
     save("unit-mesh-to-glb-points", &points);
     assert_eq!(
         json_of(&points)["meshes"][0]["primitives"][0]["mode"],
         json!(0)
     );
     gltf::Gltf::from_slice(&points).unwrap();
-    let empty = mesh_to_glb(&[], &[], &[], None, None);
+    let empty = mesh_to_glb(&[], &[], &[], None, &keep(), None);
     save("unit-mesh-to-glb-empty", &empty);
     gltf::Gltf::from_slice(&empty).unwrap();
 }
@@ -479,7 +524,15 @@ fn quantities_become_attributes() {
     assert!(quantity_attribute(&analysis, Quantity::VertexStatus).is_none());
     assert!(quantity_color(&analysis, Quantity::Normals, None).is_none());
     let c = quantity_color(&analysis, Quantity::GaussianCurvature, None).unwrap();
-    let out = augment_gltf(&b.glb(), &no_resources, &meshes, &[vec![h, n]], Some(&[c])).unwrap();
+    let out = augment_gltf(
+        &b.glb(),
+        &no_resources,
+        &meshes,
+        &[vec![h, n]],
+        Some(&[c]),
+        &keep(),
+    )
+    .unwrap();
     gltf::Gltf::from_slice(&out).unwrap();
 }
 
@@ -528,7 +581,7 @@ fn shared_samples_augment_and_read_back() {
             })
             .collect();
         let out = std::panic::catch_unwind(|| {
-            augment_gltf(&bytes, &resources, &meshes, &attrs, Some(&colors))
+            augment_gltf(&bytes, &resources, &meshes, &attrs, Some(&colors), &keep())
         })
         .unwrap_or_else(|_| panic!("{name}: augment_gltf panicked"));
         let out = match out {

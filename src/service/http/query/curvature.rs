@@ -3,10 +3,11 @@
 use super::values::{parse_option, unknown_parameter};
 use crate::formats::Quantity;
 use crate::pipeline::CurvatureJobParams;
+use crate::pipeline::params::parse_color_range;
 use crate::service::problem::Problem;
 
 /// The parameters of the route, for the 400 of an unknown one.
-const KEYS: &str = "format, quantities, color_by, color_range, weld, area";
+const KEYS: &str = "format, quantities, color_by, color_range, colormap, plot_material, weld, area";
 
 /// Whether `?color_by=` may name `q`: a scalar quantity, not the status.
 fn colourable(q: Quantity) -> bool {
@@ -44,24 +45,11 @@ pub fn job_params(query: &[(String, String)]) -> Result<CurvatureJobParams, Prob
                 params.color_by = q;
             }
             "color_range" => {
-                let parsed = value.split_once(',').and_then(|(lo, hi)| {
-                    Some((
-                        lo.trim().parse::<f64>().ok()?,
-                        hi.trim().parse::<f64>().ok()?,
-                    ))
-                });
-                match parsed {
-                    Some((lo, hi)) if lo.is_finite() && hi.is_finite() => {
-                        params.color_range = Some((lo, hi))
-                    }
-                    _ => {
-                        return Err(Problem::invalid_parameter(
-                            "color_range",
-                            format!("expected two finite numbers 'lo,hi', got '{value}'"),
-                        ));
-                    }
-                }
+                params.color_range =
+                    Some(parse_color_range(value).map_err(|e| Problem::invalid_parameter(key, e))?)
             }
+            "colormap" => params.colormap = Some(parse_option(key, value)?),
+            "plot_material" => params.plot_material = parse_option(key, value)?,
             "weld" => params.weld = parse_option(key, value)?,
             "area" => params.area = parse_option(key, value)?,
             other => return Err(unknown_parameter(other, KEYS)),

@@ -5,7 +5,9 @@ use axum::Json;
 use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 
-use crate::pipeline::{Output, Representation, Task, render};
+use crate::formats::gltf::PlotStyle;
+use crate::formats::gltf::plot::range_text;
+use crate::pipeline::{Output, Representation, Task, plot_style, render};
 use crate::service::http::dto::JobView;
 use crate::service::http::negotiate::{
     choose_complex_representation, choose_field_representation, choose_representation,
@@ -17,6 +19,31 @@ use crate::service::problem::Problem;
 
 pub(super) fn job_location(id: &str) -> String {
     format!("/v1/jobs/{id}")
+}
+
+/// The legend of a curvature plot (a GLB result), as response headers: the colormap's name,
+/// the range `lo,hi` (absent when no vertex has a defined value), the quantity's wire name and
+/// its units (`length` is the mesh's coordinate unit). The same as the GLB's
+/// `asset.extras.beltrami_plot`.
+pub(crate) const PLOT_HEADERS: [&str; 4] = [
+    "beltrami-plot-colormap",
+    "beltrami-plot-range",
+    "beltrami-plot-quantity",
+    "beltrami-plot-units",
+];
+
+/// Adds the [`PLOT_HEADERS`] of `style`'s legend to `h`.
+fn insert_plot_headers(h: &mut HeaderMap, style: &PlotStyle) {
+    let Some(legend) = style.legend else {
+        return;
+    };
+    let [colormap, range, quantity, units] = PLOT_HEADERS;
+    h.insert(colormap, HeaderValue::from_static(style.colormap.name()));
+    if let Some(r) = legend.range {
+        h.insert(range, header_value(&range_text(r)));
+    }
+    h.insert(quantity, HeaderValue::from_static(legend.quantity.name()));
+    h.insert(units, HeaderValue::from_static(legend.quantity.units()));
 }
 
 fn header_value(s: &str) -> HeaderValue {
@@ -106,12 +133,21 @@ pub(super) async fn result_response(
             let params = snapshot.params;
             let rendered = state
                 .jobs
-                .on_pool(move || render(&output, &params, representation))
+                .on_pool(move || {
+                    let style = match (&params, representation) {
+                        (Task::Curvature(p), Representation::Glb) => plot_style(&output, p),
+                        _ => None,
+                    };
+                    render(&output, &params, representation).map(|bytes| (bytes, style))
+                })
                 .await;
             match rendered.and_then(|r| r.map_err(Problem::from)) {
-                Ok(bytes) => {
+                Ok((bytes, style)) => {
                     let mut response = (StatusCode::OK, bytes).into_response();
                     let h = response.headers_mut();
+                    if let Some(style) = &style {
+                        insert_plot_headers(h, style);
+                    }
                     h.insert(
                         header::CONTENT_TYPE,
                         HeaderValue::from_static(representation.media_type()),

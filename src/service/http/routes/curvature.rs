@@ -22,7 +22,9 @@ use crate::service::problem::{PROBLEM_JSON, Problem, ProblemSchema};
 /// concatenates all meshes' vertices in document order (accessor order, primitives in document
 /// order) and lists where each mesh starts in `meshes`; `model/gltf-binary` returns the input
 /// document with the values added as custom attributes (`_MEAN_CURVATURE`, ...) and a
-/// false-colour `COLOR_0`. Other inputs asking for GLB get a minimal GLB of the mesh. A GLB
+/// false-colour `COLOR_0` on an unlit plot material (`?plot_material=`), its legend in
+/// `asset.extras.beltrami_plot` and the `Beltrami-Plot-*` headers. Other inputs asking for GLB
+/// get a minimal GLB of the mesh. A GLB
 /// cannot carry NaN (glTF forbids NaN and infinity in accessors), so undefined values are
 /// written as 0 there, and an attribute with any undefined vertex in a mesh gets a companion
 /// `_<NAME>_VALID` attribute (UNSIGNED_BYTE scalar, 1 where defined, 0 where not; e.g.
@@ -89,7 +91,27 @@ use crate::service::problem::{PROBLEM_JSON, Problem, ProblemSchema};
                     "Content-Location" = String,
                     description = "`/v1/jobs/{id}/result`, where the same result can be fetched \
                                    again until it expires"
-                )
+                ),
+                (
+                    "Beltrami-Plot-Colormap" = String,
+                    description = "GLB only: the colormap of `COLOR_0` (`viridis`, `cividis`, \
+                                   `cool_warm`, `rainbow`)"
+                ),
+                (
+                    "Beltrami-Plot-Range" = String,
+                    description = "GLB only: `lo,hi`, the values at the colormap's first and \
+                                   last colour (absent when no vertex has a defined value)"
+                ),
+                (
+                    "Beltrami-Plot-Quantity" = String,
+                    description = "GLB only: the quantity `COLOR_0` shows (`color_by`)"
+                ),
+                (
+                    "Beltrami-Plot-Units" = String,
+                    description = "GLB only: its units, `length` being the mesh's coordinate \
+                                   unit (`1/length`, `1/length^2`, `length^2`, `length`, `rad`, \
+                                   `bitmask`)"
+                ),
             ),
             content(
                 (CurvatureResult = "application/json"), ("application/x-npz"),

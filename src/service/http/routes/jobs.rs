@@ -57,7 +57,8 @@ pub async fn get_job(
         LookupResponses,
         (
             status = 200,
-            description = "The result",
+            description = "The result (a curvature GLB with the `Beltrami-Plot-*` headers of \
+                           `POST /v1/curvature`)",
             content(
                 (CurvatureResult = "application/json"), ("application/x-npz"),
                 ("model/gltf-binary"),

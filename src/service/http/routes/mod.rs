@@ -18,3 +18,5 @@ pub mod meta;
 pub mod smooth;
 mod submit;
 mod upload;
+
+pub(crate) use answer::PLOT_HEADERS;
