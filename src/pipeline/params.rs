@@ -115,3 +115,26 @@ pub fn steps_rejection(value: &str) -> Rejection {
     )
     .with("limit", MAX_SMOOTH_STEPS)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn color_ranges_in_either_order_are_accepted() {
+        for (text, range) in [
+            ("-1,1", (-1.0, 1.0)),
+            (" 2 , -0.5 ", (2.0, -0.5)),
+            ("1e-3,1e-3", (1e-3, 1e-3)),
+        ] {
+            assert_eq!(parse_color_range(text), Ok(range), "{text}");
+        }
+        for text in ["1", "a,b", "inf,1", "1,NaN", "1,2,3", ""] {
+            assert_eq!(
+                parse_color_range(text),
+                Err(format!("expected two finite numbers 'lo,hi', got '{text}'")),
+                "{text}"
+            );
+        }
+    }
+}

@@ -468,3 +468,59 @@ fn smooth_steps_are_bounded_as_on_the_server() {
         &output,
     ));
 }
+
+#[test]
+fn curvature_plot_flags_match_the_query_and_a_reversed_range_is_accepted() {
+    let obj = generate_sphere("1", "plot-sphere.obj");
+    let glb_json = |args: &[&str], name: &str| -> Value {
+        let out = scratch(name);
+        let mut all = vec!["curvature"];
+        all.extend_from_slice(args);
+        assert_success(&run_to(&all, &obj, &out));
+        let glb = std::fs::read(&out).unwrap();
+        let len = u32::from_le_bytes(glb[12..16].try_into().unwrap()) as usize;
+        serde_json::from_slice(&glb[20..20 + len]).unwrap()
+    };
+    let default = glb_json(&[], "plot-default.glb");
+    let legend = &default["asset"]["extras"]["beltrami_plot"];
+    assert_eq!(legend["colormap"], "cool_warm");
+    let range = legend["range"].as_array().unwrap();
+    assert_eq!(range[0].as_f64().unwrap(), -range[1].as_f64().unwrap());
+    let doc = glb_json(
+        &[
+            "--color-range",
+            "2,-2",
+            "--colormap",
+            "rainbow",
+            "--plot-material",
+            "replace",
+        ],
+        "plot-reversed.glb",
+    );
+    let legend = &doc["asset"]["extras"]["beltrami_plot"];
+    assert_eq!(
+        legend["range"],
+        serde_json::json!([2.0, -2.0]),
+        "as the route takes it"
+    );
+    assert_eq!(legend["colormap"], "rainbow");
+    assert_eq!(
+        doc["extensionsUsed"],
+        serde_json::json!(["KHR_materials_unlit"])
+    );
+    for (flags, message) in [
+        (["--colormap", "jet"], "jet"),
+        (["--plot-material", "unlit"], "unlit"),
+        (
+            ["--color-range", "1,x"],
+            "expected two finite numbers 'lo,hi', got '1,x'",
+        ),
+    ] {
+        let out = run_to(
+            &[&["curvature"][..], &flags[..]].concat(),
+            &obj,
+            &scratch("bad.glb"),
+        );
+        assert!(refusal(&out, flags[1]).contains(message), "{flags:?}");
+    }
+}

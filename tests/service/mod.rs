@@ -10,6 +10,7 @@ mod docs_openapi;
 mod fields;
 mod gltf;
 mod jobs;
+mod plots;
 mod requests;
 mod shutdown;
 mod smooth;

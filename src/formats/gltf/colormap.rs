@@ -261,3 +261,6 @@ pub fn quantity_color(
     }
     Some(ColorBy { values, range })
 }
+
+#[cfg(test)]
+mod tests;

@@ -207,3 +207,6 @@ pub(crate) fn add_extension_used(doc: &mut serde_json::Map<String, Value>, name:
         used.push(json!(name));
     }
 }
+
+#[cfg(test)]
+mod tests;
