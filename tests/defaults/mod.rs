@@ -10,6 +10,7 @@ use beltrami::engine::nd::{
     ValueScale,
 };
 use beltrami::engine::smoothing::{MeshSolver, Mollifier, SmoothMethod};
+use beltrami::formats::gltf::PlotMaterial;
 use beltrami::formats::npy::Layout;
 use beltrami::pipeline::field::{FieldCurvatureJobParams, FieldSmoothJobParams};
 use beltrami::pipeline::{CurvatureJobParams, SmoothJobParams};
@@ -53,6 +54,13 @@ fn curvature_defaults_are_the_documented_ones() {
     let d = CurvatureJobParams::default();
     let route = "/v1/curvature";
     assert_eq!(documented(route, "color_by"), d.color_by.name());
+    assert_eq!(
+        named::<PlotMaterial>(route, "plot_material"),
+        d.plot_material
+    );
+    // The colormap's default is by quantity: none is stated, none is set.
+    assert_eq!(documented(route, "colormap"), Value::Null);
+    assert_eq!(d.colormap, None);
     assert_eq!(named::<WeldMode>(route, "weld"), d.weld);
     assert_eq!(named::<AreaKind>(route, "area"), d.area);
 }
