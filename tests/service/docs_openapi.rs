@@ -42,6 +42,8 @@ async fn health_command_and_openapi_document() {
         "/metrics",
         "/openapi.json",
         "/docs",
+        "/viewer",
+        "/",
     ] {
         assert!(doc["paths"].get(path).is_some(), "{path}");
     }

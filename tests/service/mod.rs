@@ -13,3 +13,4 @@ mod jobs;
 mod requests;
 mod shutdown;
 mod smooth;
+mod viewer;

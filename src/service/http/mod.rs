@@ -44,6 +44,7 @@ use self::routes::meta::{
     docs_page, healthz, method_not_allowed, metrics_text, not_found_fallback, readyz,
 };
 use self::routes::smooth::post_smooth;
+use self::routes::viewer::{root, viewer_file, viewer_page, viewer_slash};
 pub use self::state::{AppState, metrics_handle};
 
 /// The whole application.
@@ -73,6 +74,10 @@ pub fn router(state: AppState) -> Router {
         .route("/metrics", get(metrics_text))
         .route("/openapi.json", get(openapi::openapi_json))
         .route("/docs", get(docs_page))
+        .route("/", get(root))
+        .route("/viewer", get(viewer_page))
+        .route("/viewer/", get(viewer_slash))
+        .route("/viewer/{file}", get(viewer_file))
         .fallback(not_found_fallback)
         .method_not_allowed_fallback(method_not_allowed)
         .layer(

@@ -7,7 +7,7 @@ use axum::response::{IntoResponse, Response};
 use utoipa::OpenApi;
 
 use super::dto::{AreaName, CurvatureMeshJson, CurvatureResult, FormatName, Health, JobView};
-use super::routes::{curvature, fields, jobs, meta, smooth};
+use super::routes::{curvature, fields, jobs, meta, smooth, viewer};
 use crate::service::jobs::{JobKind, JobStatus};
 use crate::service::problem::ProblemSchema;
 
@@ -37,6 +37,9 @@ use crate::service::problem::ProblemSchema;
         meta::metrics_text,
         openapi_json,
         meta::docs_page,
+        viewer::root,
+        viewer::viewer_page,
+        viewer::viewer_file,
     ),
     components(
         schemas(
@@ -60,7 +63,7 @@ use crate::service::problem::ProblemSchema;
         (
             name = "service",
             description = "Health, readiness, metrics, this document and its HTML rendering at \
-                           /docs"
+                           /docs, the browser viewer at /viewer and the index at /"
         ),
     )
 )]

@@ -5,6 +5,7 @@
 //! - [`jobs`]: a job's state, result and cancellation;
 //! - [`meta`]: health, readiness, metrics, the `/docs` page, unknown paths and methods (the
 //!   `/openapi.json` route is `http::openapi`'s);
+//! - [`viewer`]: the browser viewer at `/viewer` (its embedded files) and the root `/`;
 //! - [`upload`] reads bodies, [`answer`] writes a job's 202, result or problem.
 //!
 //! To add a route: its handler and `#[utoipa::path]` in the resource's file, a `.route` in
@@ -18,3 +19,4 @@ pub mod meta;
 pub mod smooth;
 mod submit;
 mod upload;
+pub mod viewer;

@@ -1,0 +1,283 @@
+//! The browser viewer and the root: `GET /viewer` (the single-page app, its files embedded in
+//! the binary from `viewer/dist/`, built from `viewer/src/` and committed so that `cargo build`
+//! never needs Node), `GET /viewer/{file}` (its script and style sheet), and `GET /`: a
+//! redirect to the viewer for a browser (`Accept` naming `text/html`), else a JSON index of
+//! the routes taken from the OpenAPI document.
+//!
+//! The files are served with a weak `ETag` (the response may be gzipped by the router's
+//! compression layer, so the tag names the content, not the bytes on the wire),
+//! `Cache-Control: no-cache` (revalidate, then 304) and a `Content-Security-Policy` that lets
+//! the page load and connect to nothing but this server. WebGL needs no CSP source of its own;
+//! `blob:` images are the downloads and the field previews the page makes itself.
+
+use std::sync::LazyLock;
+
+use axum::Json;
+use axum::extract::Path;
+use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
+use axum::response::{IntoResponse, Redirect, Response};
+use serde_json::{Value, json};
+
+use crate::service::http::openapi;
+use crate::service::problem::Problem;
+
+/// The viewer's `Content-Security-Policy`: scripts, styles and requests from this origin
+/// only; images also from `blob:` (the denoised PNG shown before/after, screenshots) and
+/// `data:`; no frames, plugins, base or form targets elsewhere.
+pub const VIEWER_CSP: &str = "default-src 'self'; script-src 'self'; style-src 'self'; \
+                              img-src 'self' blob: data:; connect-src 'self'; worker-src 'self' \
+                              blob:; object-src 'none'; base-uri 'none'; form-action 'none'; \
+                              frame-ancestors 'none'";
+
+/// One embedded file of `viewer/dist/`: its bytes, media type and ETag.
+struct Asset {
+    bytes: &'static [u8],
+    media_type: &'static str,
+    etag: String,
+}
+
+impl Asset {
+    fn new(bytes: &'static [u8], media_type: &'static str) -> Self {
+        Asset {
+            bytes,
+            media_type,
+            etag: format!("W/\"{:016x}\"", fnv1a(bytes)),
+        }
+    }
+}
+
+/// FNV-1a, 64 bit: a tag that changes with the content (not a security property).
+fn fnv1a(bytes: &[u8]) -> u64 {
+    bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, &b| {
+        (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
+    })
+}
+
+macro_rules! dist {
+    ($file:literal) => {
+        include_bytes!(concat!(env!("CARGO_MANIFEST_DIR"), "/viewer/dist/", $file))
+    };
+}
+
+static INDEX: LazyLock<Asset> =
+    LazyLock::new(|| Asset::new(dist!("index.html"), "text/html; charset=utf-8"));
+static SCRIPT: LazyLock<Asset> =
+    LazyLock::new(|| Asset::new(dist!("viewer.js"), "text/javascript; charset=utf-8"));
+static STYLE: LazyLock<Asset> =
+    LazyLock::new(|| Asset::new(dist!("viewer.css"), "text/css; charset=utf-8"));
+
+/// 200 with the file, or 304 when `If-None-Match` names its tag.
+fn serve(asset: &Asset, request: &HeaderMap) -> Response {
+    let etag = HeaderValue::from_str(&asset.etag).expect("hex digits");
+    let fresh = request
+        .get(header::IF_NONE_MATCH)
+        .and_then(|v| v.to_str().ok())
+        .is_some_and(|tags| {
+            tags.split(',').any(|t| {
+                let t = t.trim();
+                t == "*" || t.trim_start_matches("W/") == asset.etag.trim_start_matches("W/")
+            })
+        });
+    let mut response = if fresh {
+        StatusCode::NOT_MODIFIED.into_response()
+    } else {
+        let mut r = asset.bytes.into_response();
+        r.headers_mut().insert(
+            header::CONTENT_TYPE,
+            HeaderValue::from_static(asset.media_type),
+        );
+        r
+    };
+    let h = response.headers_mut();
+    h.insert(header::ETAG, etag);
+    h.insert(header::CACHE_CONTROL, HeaderValue::from_static("no-cache"));
+    h.insert(
+        header::CONTENT_SECURITY_POLICY,
+        HeaderValue::from_static(VIEWER_CSP),
+    );
+    h.insert(
+        header::X_CONTENT_TYPE_OPTIONS,
+        HeaderValue::from_static("nosniff"),
+    );
+    response
+}
+
+/// The viewer: a page that opens a mesh, shows its curvature and smooths it.
+///
+/// A single-page app embedded in the binary (three.js, bundled): drop a mesh (or a `.gltf`
+/// with its files, or a PNG field) and it analyses it through the public v1 routes (async
+/// jobs with progress and cancel), colours it on the GPU by any scalar of the result, shows
+/// the summary and vertex values, smooths it and downloads the results. It loads nothing
+/// from any other host. `ETag` and `If-None-Match` (304) as for its files.
+#[utoipa::path(
+    get,
+    path = "/viewer",
+    tag = "service",
+    responses(
+        (
+            status = 200,
+            description = "The viewer's HTML page",
+            body = String,
+            content_type = "text/html; charset=utf-8",
+            headers(
+                ("ETag" = String, description = "Weak tag of the page's content"),
+                (
+                    "Content-Security-Policy" = String,
+                    description = "`default-src 'self'; script-src 'self'; ...; connect-src \
+                                   'self'; ...`: nothing from other hosts"
+                ),
+            )
+        ),
+        (status = 304, description = "Not modified (`If-None-Match` named the current tag)"),
+    )
+)]
+pub async fn viewer_page(request: HeaderMap) -> Response {
+    serve(&INDEX, &request)
+}
+
+/// One of the viewer's files: `viewer.js` (the bundled script) or `viewer.css`.
+#[utoipa::path(
+    get,
+    path = "/viewer/{file}",
+    tag = "service",
+    params(("file" = String, Path, description = "`viewer.js` or `viewer.css`")),
+    responses(
+        (
+            status = 200,
+            description = "The file (`text/javascript` or `text/css`), with `ETag`",
+            body = String,
+            content_type = "text/javascript; charset=utf-8"
+        ),
+        (status = 304, description = "Not modified (`If-None-Match` named the current tag)"),
+        (
+            status = 404,
+            description = "No such file",
+            body = crate::service::problem::ProblemSchema,
+            content_type = "application/problem+json"
+        ),
+    )
+)]
+pub async fn viewer_file(Path(file): Path<String>, request: HeaderMap) -> Response {
+    match file.as_str() {
+        "viewer.js" => serve(&SCRIPT, &request),
+        "viewer.css" => serve(&STYLE, &request),
+        "index.html" => Redirect::permanent("/viewer").into_response(),
+        _ => Problem::not_found(format!("the viewer has no file {file:?}")).into_response(),
+    }
+}
+
+/// `/viewer/` (with the slash) is the viewer too.
+pub(crate) async fn viewer_slash() -> Redirect {
+    Redirect::permanent("/viewer")
+}
+
+/// Whether `Accept` names `text/html` itself (browsers do; `*/*` alone, as curl sends, does
+/// not) with a non-zero q-value.
+fn wants_html(headers: &HeaderMap) -> bool {
+    headers
+        .get_all(header::ACCEPT)
+        .iter()
+        .filter_map(|v| v.to_str().ok())
+        .flat_map(|v| v.split(','))
+        .any(|range| {
+            let mut parts = range.split(';');
+            let media = parts.next().unwrap_or("").trim();
+            let refused = parts.any(|p| {
+                p.trim()
+                    .strip_prefix("q=")
+                    .and_then(|q| q.trim().parse::<f32>().ok())
+                    .is_some_and(|q| q <= 0.0)
+            });
+            media.eq_ignore_ascii_case("text/html") && !refused
+        })
+}
+
+/// The index an API client gets at `/`: the service's name and version, where its
+/// documentation and viewer are, and every route of the OpenAPI document with its summary.
+static ROOT_INDEX: LazyLock<Value> = LazyLock::new(|| {
+    let doc: Value = serde_json::from_str(&openapi::document()).expect("the document is JSON");
+    let mut routes = Vec::new();
+    for (path, item) in doc["paths"].as_object().into_iter().flatten() {
+        for (method, operation) in item.as_object().into_iter().flatten() {
+            let summary = operation["summary"].as_str().unwrap_or("");
+            routes.push(json!({
+                "method": method.to_ascii_uppercase(),
+                "path": path,
+                "summary": summary.split_whitespace().collect::<Vec<_>>().join(" "),
+            }));
+        }
+    }
+    json!({
+        "name": "beltrami",
+        "version": env!("CARGO_PKG_VERSION"),
+        "openapi": "/openapi.json",
+        "docs": "/docs",
+        "viewer": "/viewer",
+        "routes": routes,
+    })
+});
+
+/// The root: a browser is sent to the viewer, an API client gets an index of the routes.
+///
+/// With an `Accept` that names `text/html` (what browsers send): 303 to `/viewer`. Otherwise
+/// (`*/*`, `application/json`, none): `{"name", "version", "openapi", "docs", "viewer",
+/// "routes": [{"method", "path", "summary"}]}`, the routes of the OpenAPI document.
+#[utoipa::path(
+    get,
+    path = "/",
+    tag = "service",
+    responses(
+        (
+            status = 200,
+            description = "The index of the routes (API clients)",
+            content_type = "application/json"
+        ),
+        (
+            status = 303,
+            description = "A browser (`Accept: text/html`): to the viewer",
+            headers(("Location" = String, description = "`/viewer`"))
+        ),
+    )
+)]
+pub async fn root(headers: HeaderMap) -> Response {
+    if wants_html(&headers) {
+        let mut r = Redirect::to("/viewer").into_response();
+        r.headers_mut()
+            .insert(header::VARY, HeaderValue::from_static("accept"));
+        r
+    } else {
+        let mut r = Json(&*ROOT_INDEX).into_response();
+        r.headers_mut()
+            .insert(header::VARY, HeaderValue::from_static("accept"));
+        r
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn accept(value: &str) -> HeaderMap {
+        let mut h = HeaderMap::new();
+        h.insert(header::ACCEPT, HeaderValue::from_str(value).unwrap());
+        h
+    }
+
+    #[test]
+    fn browsers_want_html_and_api_clients_do_not() {
+        let browser = "text/html,application/xhtml+xml,application/xml;q=0.9,*/*;q=0.8";
+        assert!(wants_html(&accept(browser)));
+        assert!(wants_html(&accept("TEXT/HTML")));
+        for api_client in ["*/*", "application/json", "text/*", "text/html;q=0", ""] {
+            assert!(!wants_html(&accept(api_client)), "{api_client:?}");
+        }
+        assert!(!wants_html(&HeaderMap::new()));
+    }
+
+    #[test]
+    fn etags_follow_the_content() {
+        assert_eq!(fnv1a(b""), 0xcbf2_9ce4_8422_2325);
+        assert_ne!(fnv1a(b"a"), fnv1a(b"b"));
+        assert!(INDEX.etag.starts_with("W/\"") && INDEX.etag.len() == 20);
+    }
+}
