@@ -26,7 +26,7 @@ const $ = (id) => document.getElementById(id);
 const state = {
   files: null, // the files opened (the upload is rebuilt from them for smoothing)
   name: '',
-  /** `{model, valuesJob, status}` for the input and, after smoothing, the smoothed mesh. */
+  /** `{model, valuesJob, status, upload}` for the input and, after smoothing, the smoothed mesh. */
   before: null,
   after: null,
   smoothJob: null,
@@ -123,7 +123,7 @@ $('cancel').addEventListener('click', () => state.abort?.abort());
 
 /**
  * Analyses an upload: the values and status jobs side by side, with upload and job progress;
- * resolves to `{model, valuesJob, status}`.
+ * resolves to `{model, valuesJob, status, timing, upload}`.
  */
 async function analyse(upload, signal, label) {
   const fractions = [0, 0, 0, 0]; // uploads, then jobs
@@ -166,7 +166,7 @@ async function analyse(upload, signal, label) {
   const model = await loadModel(glb, status.meshes ?? null);
   // Milliseconds: upload and both jobs, fetching the results, reading the GLB.
   const timing = { jobsMs: t1 - t0, resultsMs: t2 - t1, loadMs: performance.now() - t2, glbBytes: glb.byteLength };
-  return { model, valuesJob, status, timing };
+  return { model, valuesJob, status, timing, upload };
 }
 
 /** Opens dropped or chosen files: a PNG is denoised, anything else analysed as a mesh. */
@@ -582,9 +582,31 @@ function save(blob, name) {
 
 const stem = () => state.name.replace(/\.[^.]*$/, '') + (state.shown === 'after' && state.after ? '-smoothed' : '');
 
+/**
+ * The curvature GLB of the shown model with `COLOR_0` baked for the quantity and range on
+ * screen (in the service's viridis): a new job with `color_by` and `color_range` on the same
+ * upload. Quantities the service does not compute (|H|, displacement) get the values job's
+ * own result (`COLOR_0` of H over its 2nd to 98th percentile).
+ */
+async function curvatureGlb() {
+  const shown = current();
+  const q = quantityInfo();
+  if (!q.attribute) return api.fetchResult(shown.valuesJob, 'model/gltf-binary');
+  const query = new URLSearchParams({
+    quantities: REQUESTED_QUANTITIES,
+    color_by: q.key,
+    color_range: state.range.join(','),
+  });
+  const job = await api.runJob(`/v1/curvature?${query}`, shown.upload, {
+    onProgress: (j) => setBusy(`curvature GLB: ${j.status}`, j.progress ?? 0, false),
+  });
+  setIdle('ready');
+  return api.fetchResult(job, 'model/gltf-binary');
+}
+
 $('download-glb').addEventListener('click', () =>
   reporting(async () => {
-    const bytes = await api.fetchResult(current().valuesJob, 'model/gltf-binary');
+    const bytes = await curvatureGlb();
     save(new Blob([bytes], { type: 'model/gltf-binary' }), `${stem()}-curvature.glb`);
   }),
 );

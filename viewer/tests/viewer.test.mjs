@@ -210,6 +210,13 @@ test('downloads are read by third-party readers', async (t) => {
     return file;
   };
   const glb = await download('#download-glb', 'curvature.glb');
+  // COLOR_0 baked for the quantity and range on screen: a job with color_by and color_range.
+  const range = await page.evaluate(() => window.beltramiViewer.state.range);
+  const baked = viewer.requests.findLast((r) => r.method === 'POST' && r.url.includes('color_by='));
+  assert.ok(baked, 'the GLB download asked for the colouring shown');
+  const query = new URL(baked.url).searchParams;
+  assert.equal(query.get('color_by'), 'mean_curvature');
+  assert.deepEqual(query.get('color_range').split(',').map(Number), range);
   const npz = await download('#download-npz', 'curvature.npz');
   const smoothed = await download('#download-smoothed', 'smoothed.obj');
   const png = await download('#download-png', 'screenshot.png');
