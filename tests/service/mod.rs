@@ -14,3 +14,4 @@ mod plots;
 mod requests;
 mod shutdown;
 mod smooth;
+mod viewer;
