@@ -2,6 +2,7 @@
 //! the real server) the way users do.
 
 mod cli;
+mod clients;
 mod defaults;
 mod service;
 mod tidy;

@@ -251,11 +251,12 @@ fn write_problem(e: MeshWriteError) -> Rejection {
     }
 }
 
-/// The representations a smoothing result can take: GLB always; for a mesh input also every
-/// mesh format (the input's own among them).
+/// The 406 of a smoothing result, naming the representations it can take in its detail and
+/// in `supported`: GLB always; for a mesh input also every mesh format (the input's own among
+/// them).
 pub fn smooth_not_acceptable(input_format: MeshFormat) -> Rejection {
-    let offered = match input_format {
-        MeshFormat::Glb | MeshFormat::Gltf => "model/gltf-binary".to_string(),
+    let offered: Vec<&str> = match input_format {
+        MeshFormat::Glb | MeshFormat::Gltf => vec!["model/gltf-binary"],
         _ => [
             MeshFormat::Glb,
             MeshFormat::Obj,
@@ -265,14 +266,18 @@ pub fn smooth_not_acceptable(input_format: MeshFormat) -> Rejection {
             MeshFormat::Json,
         ]
         .map(mesh_media_type)
-        .join(", "),
+        .to_vec(),
     };
     Rejection::new(
         RejectionKind::NotAcceptable,
         "not-acceptable",
         "Not acceptable",
-        format!("this smoothing result is available as {offered}"),
+        format!(
+            "this smoothing result is available as {}",
+            offered.join(", ")
+        ),
     )
+    .with("supported", offered)
 }
 
 /// Renders a smoothing result.

@@ -6,6 +6,7 @@ use beltrami::formats::obj::write_obj;
 use beltrami::formats::{MeshFormat, ReadLimits};
 use reqwest::StatusCode;
 use reqwest::header::CONTENT_TYPE;
+use serde_json::json;
 
 use super::support::*;
 
@@ -105,7 +106,8 @@ async fn gltf_in_gltf_out_and_the_job_route() {
     let r = s
         .post_accept("/v1/smooth", "model/gltf-binary", "model/obj", glb())
         .await;
-    expect_problem(r, 406, "not-acceptable").await;
+    let p = expect_problem(r, 406, "not-acceptable").await;
+    assert_eq!(p["supported"], json!(["model/gltf-binary"]), "{p}");
     // Asynchronously, then the result in another format than the first fetch.
     let location = s
         .submit_async(
@@ -126,7 +128,16 @@ async fn gltf_in_gltf_out_and_the_job_route() {
         assert_eq!(read_back(&r.bytes().await.unwrap(), format).len(), 1026);
     }
     let r = s.result(&location, Some("application/x-npz")).await;
-    expect_problem(r, 406, "not-acceptable").await;
+    let p = expect_problem(r, 406, "not-acceptable").await;
+    let supported = [
+        "model/gltf-binary",
+        "model/obj",
+        "application/ply",
+        "model/stl",
+        "model/x-off",
+        "application/json",
+    ];
+    assert_eq!(p["supported"], json!(supported), "{p}");
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
