@@ -83,9 +83,9 @@ use crate::service::problem::{PROBLEM_JSON, Problem, ProblemSchema};
         ),
         (
             status = 406,
-            description = "No acceptable representation (`not-acceptable`; for a JSON complex in \
-                           R^n or of tetrahedra anything but `application/json`, with \
-                           `supported`)",
+            description = "No acceptable representation (`not-acceptable`, with `supported`: the \
+                           media types offered; for a JSON complex in R^n or of tetrahedra only \
+                           `application/json`)",
             body = ProblemSchema,
             content_type = PROBLEM_JSON
         ),
