@@ -30,7 +30,7 @@
 //! own `mean_curvature_norm`, `area` and `volume` are then left out. `?area=` is the field
 //! route's area kind (tetrahedra always take barycentric volumes); complexes are not welded
 //! (every row is its own vertex), so `?weld=` may only be `exact` (the default) or `none`;
-//! `?color_by=` and `?color_range=` only concern GLB.
+//! `?color_by=`, `?color_range=`, `?colormap=` and `?plot_material=` only concern GLB.
 //!
 //! **Smoothing**: `method=implicit` (the default) is the isotropic nD flow
 //! ([`crate::engine::nd::field_flow`]: backward Euler of the mean curvature flow,
@@ -70,6 +70,7 @@ use crate::formats::json::{
     write_result,
 };
 use crate::formats::npz::{NpzArray, write_arrays_npz};
+use crate::pipeline::error::ProblemType;
 use crate::pipeline::{Error, Rejection, RejectionKind};
 
 use crate::pipeline::field::{
@@ -351,10 +352,8 @@ pub fn compute_complex_smooth(
         AnyComplex::Tetrahedra(c) => c.mean_edge_length(),
     };
     if !(h.is_finite() && h > 0.0) {
-        return Err(Rejection::new(
-            RejectionKind::Unprocessable,
-            "degenerate-mesh",
-            "Degenerate mesh",
+        return Err(Rejection::of(
+            ProblemType::DEGENERATE_MESH,
             "every edge of the complex has zero length, so it has no scale to smooth at",
         )
         .into());
@@ -374,10 +373,8 @@ pub fn complex_not_acceptable(smooth: bool) -> Rejection {
     } else {
         ("the curvature of a complex", &CURVATURE_MEDIA_TYPES)
     };
-    Rejection::new(
-        RejectionKind::NotAcceptable,
-        "not-acceptable",
-        "Not acceptable",
+    Rejection::of(
+        ProblemType::NOT_ACCEPTABLE,
         format!(
             "{what} in R^n (or of tetrahedra) is available as {}; model/gltf-binary and the \
              mesh formats hold triangles in R^3 only",

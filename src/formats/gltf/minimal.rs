@@ -4,10 +4,9 @@
 use serde_json::{Map, json};
 
 use crate::engine::operators::normal_transport::welded_vertex_normals;
-use crate::formats::gltf::builder::{
-    ARRAY_BUFFER, Builder, ELEMENT_ARRAY_BUFFER, FLOAT, UNSIGNED_INT,
-};
+use crate::formats::gltf::builder::{Builder, ELEMENT_ARRAY_BUFFER, UNSIGNED_INT};
 use crate::formats::gltf::colormap::{ColorBy, VertexAttribute, vertex_colors};
+use crate::formats::gltf::plot::{PlotStyle, new_plot_material};
 use crate::formats::write::{MeshWriteError, Precision, check_mesh};
 
 /// A unit normal for every vertex: `normals[v]` normalised where it is finite and not zero,
@@ -57,7 +56,9 @@ fn unit_normals(
 
 /// A minimal valid GLB for a mesh that was not glTF: one scene, one node, one mesh with one
 /// triangle primitive (POSITION with min/max, optional NORMAL, u32 indices, the attributes
-/// and, with `color`, `COLOR_0`) and the plot material. Attributes follow the same rules as in
+/// and, with `color`, `COLOR_0` in `style`'s colormap, its material by `style`'s rule: the unlit
+/// plot material but for `keep`, and its legend in the asset's `extras`; without `color`, the
+/// lit plot material). Attributes follow the same rules as in
 /// [`augment_gltf`](crate::formats::gltf::augment_gltf) (NaN written as 0 plus `<NAME>_VALID`).
 ///
 /// Positions are written as f32; non-finite ones (which a validated mesh never has) as 0.
@@ -73,21 +74,12 @@ pub fn mesh_to_glb(
     triangles: &[[u32; 3]],
     attributes: &[VertexAttribute],
     color: Option<&ColorBy>,
+    style: &PlotStyle,
     normals: Option<&[[f32; 3]]>,
 ) -> Vec<u8> {
     let n = positions.len();
     for a in attributes {
-        assert!(
-            a.components == 1 || a.components == 3,
-            "attribute {}: components must be 1 or 3",
-            a.name
-        );
-        assert_eq!(
-            a.values.len(),
-            n * a.components,
-            "attribute {}: one entry per vertex",
-            a.name
-        );
+        a.assert_fits(n, &format!("attribute {}", a.name));
     }
     assert!(
         color.is_none_or(|c| c.values.len() == n),
@@ -118,36 +110,12 @@ pub fn mesh_to_glb(
         .iter()
         .map(|p| p.map(|c| if c.is_finite() { c as f32 } else { 0.0 }))
         .collect();
-    let mut min = [f32::INFINITY; 3];
-    let mut max = [f32::NEG_INFINITY; 3];
-    for p in &p32 {
-        for k in 0..3 {
-            min[k] = min[k].min(p[k]);
-            max[k] = max[k].max(p[k]);
-        }
-    }
-    let bytes: Vec<u8> = p32.iter().flatten().flat_map(|c| c.to_le_bytes()).collect();
-    let position = out.accessor(
-        &bytes,
-        None,
-        Some(ARRAY_BUFFER),
-        json!({"componentType": FLOAT, "count": n, "type": "VEC3", "min": min, "max": max}),
-    );
+    let position = out.positions(&p32, None);
     let mut attrs = Map::new();
     attrs.insert("POSITION".into(), json!(position));
     if let Some(normals) = normals {
         let unit = unit_normals(&p32, triangles, normals);
-        let bytes: Vec<u8> = unit
-            .iter()
-            .flatten()
-            .flat_map(|c| c.to_le_bytes())
-            .collect();
-        let a = out.accessor(
-            &bytes,
-            None,
-            Some(ARRAY_BUFFER),
-            json!({"componentType": FLOAT, "count": n, "type": "VEC3"}),
-        );
+        let a = out.floats(unit.as_flattened(), "VEC3", n);
         attrs.insert("NORMAL".into(), json!(a));
     }
     for a in attributes {
@@ -157,10 +125,14 @@ pub fn mesh_to_glb(
         }
     }
     if let Some(c) = color {
-        let (name, accessor) = out.colors(&vertex_colors(c));
+        let (name, accessor) = out.colors(&vertex_colors(c, style.colormap));
         attrs.insert(name, json!(accessor));
+        style.write_legend(&mut out);
     }
-    let material = out.plot_material();
+    let material = match color {
+        Some(_) => new_plot_material(&mut out, style),
+        None => out.plot_material(),
+    };
     let mut primitive = json!({"attributes": attrs, "material": material});
     if triangles.is_empty() {
         primitive["mode"] = json!(0);
@@ -208,5 +180,13 @@ pub fn mesh_glb(positions: &[[f64; 3]], triangles: &[[u32; 3]]) -> Result<Vec<u8
         .iter()
         .map(|n| n.map(|c| c as f32))
         .collect();
-    Ok(mesh_to_glb(positions, triangles, &[], None, Some(&normals)))
+    let style = PlotStyle::default(); // not used: no colours
+    Ok(mesh_to_glb(
+        positions,
+        triangles,
+        &[],
+        None,
+        &style,
+        Some(&normals),
+    ))
 }

@@ -6,7 +6,8 @@ use crate::formats::gltf::builder::*;
 use crate::formats::gltf::colormap::*;
 use crate::formats::gltf::minimal::*;
 use crate::formats::gltf::test_docs::{
-    DocBuilder, SQUARE, assert_scene_kept, color_by_axis, no_resources, square_doc,
+    DocBuilder, SQUARE, assert_scene_kept, color_by_axis, decorated_square_doc, keep, no_resources,
+    square_doc,
 };
 use crate::formats::gltf::{GltfMesh, read_gltf};
 use crate::formats::quantities::Quantity;
@@ -91,37 +92,42 @@ fn color_range_is_the_2nd_to_98th_percentile() {
     assert_eq!(color_range(&[f64::NAN]), None);
     assert_eq!(color_range(&[5.0]), Some((5.0, 5.0)));
 
-    let c = vertex_colors(&ColorBy {
-        values: vec![0.0, 10.0, 5.0, f64::NAN, 99.0],
-        range: Some((0.0, 10.0)),
-    });
+    let c = vertex_colors(
+        &ColorBy {
+            values: vec![0.0, 10.0, 5.0, f64::NAN, 99.0],
+            range: Some((0.0, 10.0)),
+        },
+        Colormap::Viridis,
+    );
     let rgb = |t: f64| {
         let [r, g, b] = colormap_viridis(t);
         [r, g, b, 1.0]
     };
     let grey = [UNDEFINED_GREY[0], UNDEFINED_GREY[1], UNDEFINED_GREY[2], 1.0];
     assert_eq!(c, vec![rgb(0.0), rgb(1.0), rgb(0.5), grey, rgb(1.0)]);
-    let flat = vertex_colors(&ColorBy {
-        values: vec![3.0, 3.0, f64::NAN],
-        range: None,
-    });
+    let flat = vertex_colors(
+        &ColorBy {
+            values: vec![3.0, 3.0, f64::NAN],
+            range: None,
+        },
+        Colormap::Viridis,
+    );
     assert_eq!(flat[0], rgb(0.5));
     assert_eq!(flat[2][..3], UNDEFINED_GREY);
     // A reversed range reverses the map.
-    let reversed = vertex_colors(&ColorBy {
-        values: vec![0.0],
-        range: Some((10.0, 0.0)),
-    });
+    let reversed = vertex_colors(
+        &ColorBy {
+            values: vec![0.0],
+            range: Some((10.0, 0.0)),
+        },
+        Colormap::Viridis,
+    );
     assert_eq!(reversed[0], rgb(1.0));
 }
 
 #[test]
 fn augmented_glb_keeps_the_document_and_adds_attributes() {
-    let mut b = square_doc();
-    b.doc["nodes"][0]["translation"] = json!([1.0, 2.0, 3.0]);
-    b.doc["nodes"][0]["extras"] = json!({"keep": "me"});
-    b.doc["extensionsUsed"] = json!(["KHR_materials_unlit"]);
-    b.doc["materials"][0]["extensions"] = json!({"KHR_materials_unlit": {}});
+    let b = decorated_square_doc();
     let input = b.glb();
     let meshes = read(&input, &no_resources);
     let attrs = vec![vec![
@@ -136,7 +142,15 @@ fn augmented_glb_keeps_the_document_and_adds_attributes() {
         values: vec![0.0, 1.0, f64::NAN, 2.0],
         range: Some((0.0, 2.0)),
     }];
-    let out = augment_gltf(&input, &no_resources, &meshes, &attrs, Some(&color)).unwrap();
+    let out = augment_gltf(
+        &input,
+        &no_resources,
+        &meshes,
+        &attrs,
+        Some(&color),
+        &keep(),
+    )
+    .unwrap();
     save("unit-square-augmented", &out);
 
     // The gltf crate reads it with full validation.
@@ -170,7 +184,7 @@ fn augmented_glb_keeps_the_document_and_adds_attributes() {
     assert!(attribute_of(&doc, 0, 0, "_DIRECTION_VALID").is_none());
     let c0 = attribute_of(&doc, 0, 0, "COLOR_0").unwrap();
     let colors = values::<[f32; 4]>(&g, c0);
-    assert_eq!(colors, vertex_colors(&color[0]));
+    assert_eq!(colors, vertex_colors(&color[0], Colormap::Viridis));
     assert_eq!(colors[2][..3], UNDEFINED_GREY);
 
     // Read back: POSITION and triangles as before.
@@ -200,7 +214,7 @@ fn external_buffers_and_images_are_embedded() {
     };
     let meshes = read(&gltf_bytes, &resources);
     let attrs = vec![vec![scalar("_K", &[1.0; 4])]];
-    let out = augment_gltf(&gltf_bytes, &resources, &meshes, &attrs, None).unwrap();
+    let out = augment_gltf(&gltf_bytes, &resources, &meshes, &attrs, None, &keep()).unwrap();
     save("unit-external-images", &out);
     let doc = json_of(&out);
     let g = gltf::Gltf::from_slice(&out).unwrap();
@@ -228,7 +242,7 @@ fn external_buffers_and_images_are_embedded() {
     assert_eq!(read(&out, &no_resources), meshes);
 
     // A buffer that was not uploaded is an error naming it.
-    let e = augment_gltf(&gltf_bytes, &no_resources, &meshes, &attrs, None).unwrap_err();
+    let e = augment_gltf(&gltf_bytes, &no_resources, &meshes, &attrs, None, &keep()).unwrap_err();
     assert_eq!(
         e.message,
         "buffer 0 refers to 'square.bin', which was not uploaded"
@@ -238,9 +252,7 @@ fn external_buffers_and_images_are_embedded() {
 #[test]
 fn primitives_sharing_positions_share_attribute_accessors() {
     let mut b = DocBuilder::new();
-    let p = b.positions(&SQUARE);
-    let i0 = b.indices_u16(&[0, 1, 2]);
-    let i1 = b.indices_u16(&[0, 2, 3]);
+    let (p, [i0, i1]) = b.square_halves();
     let q = b.positions(&[[0.0, 0.0, 1.0], [1.0, 0.0, 1.0], [0.0, 1.0, 1.0]]);
     let l = b.indices_u16(&[0, 1]);
     b.mesh(
@@ -267,6 +279,7 @@ fn primitives_sharing_positions_share_attribute_accessors() {
         &meshes,
         &[vec![scalar("_V", &v)]],
         Some(&color),
+        &keep(),
     )
     .unwrap();
     save("unit-shared-positions-lines", &out);
@@ -297,14 +310,8 @@ fn primitives_sharing_positions_share_attribute_accessors() {
 #[test]
 fn an_existing_color_0_is_replaced_and_quantization_stays_required() {
     let mut b = DocBuilder::new();
-    b.doc["extensionsUsed"] = json!(["KHR_mesh_quantization"]);
-    b.doc["extensionsRequired"] = json!(["KHR_mesh_quantization"]);
-    let raw: Vec<u8> = [[0i16, 0, 0, 0], [100, 0, 0, 0], [0, 100, 0, 0]]
-        .iter()
-        .flatten()
-        .flat_map(|c| c.to_le_bytes())
-        .collect();
-    let v = b.view(&raw, Some(8));
+    b.require_mesh_quantization();
+    let v = b.short_vec3_view(&[[0, 0, 0, 0], [100, 0, 0, 0], [0, 100, 0, 0]]);
     let p = b.accessor(json!({"bufferView": v, "componentType": 5122, "count": 3, "type": "VEC3", "min": [0,0,0], "max": [100,100,0]}));
     let cv = b.view(&[255u8; 12], None);
     let c = b.accessor(json!({"bufferView": cv, "componentType": 5121, "normalized": true, "count": 3, "type": "VEC4"}));
@@ -319,7 +326,15 @@ fn an_existing_color_0_is_replaced_and_quantization_stays_required() {
         values: vec![1.0, 2.0, 3.0],
         range: None,
     }];
-    let out = augment_gltf(&input, &no_resources, &meshes, &[vec![]], Some(&color)).unwrap();
+    let out = augment_gltf(
+        &input,
+        &no_resources,
+        &meshes,
+        &[vec![]],
+        Some(&color),
+        &keep(),
+    )
+    .unwrap();
     save("unit-quantized-color-replaced", &out);
     let doc = json_of(&out);
     assert_eq!(doc["extensionsRequired"], json!(["KHR_mesh_quantization"]));
@@ -328,7 +343,10 @@ fn an_existing_color_0_is_replaced_and_quantization_stays_required() {
     assert_eq!(doc["accessors"][c0 as usize]["type"], json!("VEC4"));
     assert_eq!(doc["accessors"][c0 as usize]["componentType"], json!(FLOAT));
     let g = gltf::Gltf::from_slice_without_validation(&out).unwrap();
-    assert_eq!(values::<[f32; 4]>(&g, c0), vertex_colors(&color[0]));
+    assert_eq!(
+        values::<[f32; 4]>(&g, c0),
+        vertex_colors(&color[0], Colormap::Viridis)
+    );
     assert_eq!(read(&out, &no_resources), meshes);
 }
 
@@ -362,6 +380,7 @@ fn buffers_are_merged_and_views_repointed() {
         &meshes,
         &[vec![scalar("_A", &[1.0; 4])]],
         None,
+        &keep(),
     )
     .unwrap();
     save("unit-merged-buffers", &out);
@@ -417,7 +436,15 @@ fn strips_fans_sparse_interleaved_and_non_indexed_documents_augment() {
             })
             .collect();
         let colors = color_by_axis(&meshes, 0);
-        let out = augment_gltf(&input, &no_resources, &meshes, &attrs, Some(&colors)).unwrap();
+        let out = augment_gltf(
+            &input,
+            &no_resources,
+            &meshes,
+            &attrs,
+            Some(&colors),
+            &keep(),
+        )
+        .unwrap();
         save(&format!("unit-modes-{name}"), &out);
         let g = gltf::Gltf::from_slice(&out).unwrap();
         let doc = json_of(&out);
@@ -443,7 +470,14 @@ fn mesh_to_glb_is_valid_and_reads_back() {
         values: vec![1.0, 2.0, 3.0, 4.0],
         range: None,
     };
-    let out = mesh_to_glb(&positions, &triangles, &attrs, Some(&color), Some(&normals));
+    let out = mesh_to_glb(
+        &positions,
+        &triangles,
+        &attrs,
+        Some(&color),
+        &keep(),
+        Some(&normals),
+    );
     save("unit-mesh-to-glb", &out);
     let g = gltf::Gltf::from_slice(&out).unwrap();
     let doc = json_of(&out);
@@ -459,14 +493,14 @@ fn mesh_to_glb_is_valid_and_reads_back() {
     assert_eq!(r.meshes[0].mesh.positions, positions);
     assert_eq!(r.meshes[0].mesh.triangles, triangles.to_vec());
 
-    let points = mesh_to_glb(&positions, &[], &[], None, None);
+    let points = mesh_to_glb(&positions, &[], &[], None, &keep(), None);
     save("unit-mesh-to-glb-points", &points);
     assert_eq!(
         json_of(&points)["meshes"][0]["primitives"][0]["mode"],
         json!(0)
     );
     gltf::Gltf::from_slice(&points).unwrap();
-    let empty = mesh_to_glb(&[], &[], &[], None, None);
+    let empty = mesh_to_glb(&[], &[], &[], None, &keep(), None);
     save("unit-mesh-to-glb-empty", &empty);
     gltf::Gltf::from_slice(&empty).unwrap();
 }
@@ -490,23 +524,28 @@ fn quantities_become_attributes() {
     assert!(quantity_attribute(&analysis, Quantity::VertexStatus).is_none());
     assert!(quantity_color(&analysis, Quantity::Normals, None).is_none());
     let c = quantity_color(&analysis, Quantity::GaussianCurvature, None).unwrap();
-    let out = augment_gltf(&b.glb(), &no_resources, &meshes, &[vec![h, n]], Some(&[c])).unwrap();
+    let out = augment_gltf(
+        &b.glb(),
+        &no_resources,
+        &meshes,
+        &[vec![h, n]],
+        Some(&[c]),
+        &keep(),
+    )
+    .unwrap();
     gltf::Gltf::from_slice(&out).unwrap();
 }
 
 #[test]
 fn shared_samples_augment_and_read_back() {
-    use crate::formats::gltf::read::tests::{sample_dir, samples, sibling_resources};
+    use crate::formats::gltf::read::tests::{sample_dir, sample_files};
     let Some(dir) = sample_dir() else {
         eprintln!("no shared glTF samples; skipped");
         return;
     };
     let save = std::env::var_os("BELTRAMI_GLTF_OUT_DIR").map(std::path::PathBuf::from);
     let mut augmented = 0;
-    for path in samples(&dir) {
-        let bytes = std::fs::read(&path).unwrap();
-        let resources = sibling_resources(&path);
-        let name = path.strip_prefix(&dir).unwrap().display().to_string();
+    for (_, name, bytes, resources) in sample_files(&dir) {
         let Ok(meshes) = read_gltf(&bytes, &resources, &ReadLimits::default()) else {
             continue;
         };
@@ -542,7 +581,7 @@ fn shared_samples_augment_and_read_back() {
             })
             .collect();
         let out = std::panic::catch_unwind(|| {
-            augment_gltf(&bytes, &resources, &meshes, &attrs, Some(&colors))
+            augment_gltf(&bytes, &resources, &meshes, &attrs, Some(&colors), &keep())
         })
         .unwrap_or_else(|_| panic!("{name}: augment_gltf panicked"));
         let out = match out {
