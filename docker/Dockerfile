@@ -14,7 +14,8 @@ RUN mkdir -p src benches examples \
 COPY src ./src
 COPY benches ./benches
 COPY examples ./examples
-# The viewer's built bundle, embedded by src/service/http/routes/viewer.rs (no Node here).
+# The viewer's page and built bundle, embedded by src/service/http/routes/viewer.rs (no Node here).
+COPY viewer/index.html viewer/viewer.css ./viewer/
 COPY viewer/dist ./viewer/dist
 RUN touch src/main.rs src/lib.rs \
     && cargo build --release --locked --bin beltrami \

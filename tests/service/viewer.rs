@@ -41,9 +41,13 @@ async fn viewer_files_are_embedded_with_csp_etag_and_gzip() {
     let stale = s.get_with("/viewer", &[("if-none-match", "W/\"0\"")]).await;
     assert_eq!(stale.status(), StatusCode::OK);
 
-    for (file, media_type) in [
-        ("viewer.js", "text/javascript; charset=utf-8"),
-        ("viewer.css", "text/css; charset=utf-8"),
+    for (file, source, media_type) in [
+        (
+            "viewer.js",
+            "dist/viewer.js",
+            "text/javascript; charset=utf-8",
+        ),
+        ("viewer.css", "viewer.css", "text/css; charset=utf-8"),
     ] {
         let path = format!("/viewer/{file}");
         let plain = s.get(&path).await;
@@ -51,7 +55,7 @@ async fn viewer_files_are_embedded_with_csp_etag_and_gzip() {
         assert_eq!(plain.headers()[CONTENT_TYPE], media_type, "{file}");
         assert!(plain.headers().get(ETAG).is_some(), "{file}");
         let committed =
-            std::fs::read(format!("{}/viewer/dist/{file}", env!("CARGO_MANIFEST_DIR"))).unwrap();
+            std::fs::read(format!("{}/viewer/{source}", env!("CARGO_MANIFEST_DIR"))).unwrap();
         assert!(
             plain.bytes().await.unwrap() == committed,
             "{file}: the committed bundle"

@@ -1,6 +1,6 @@
 //! The browser viewer and the root: `GET /viewer` (the single-page app, its files embedded in
-//! the binary from `viewer/dist/`, built from `viewer/src/` and committed so that `cargo build`
-//! never needs Node), `GET /viewer/{file}` (its script and style sheet), and `GET /`: a
+//! the binary: `viewer/index.html` and `viewer/viewer.css` as written, and `viewer/dist/viewer.js`,
+//! bundled from `viewer/src/` and committed so that `cargo build` never needs Node), `GET /viewer/{file}` (its script and style sheet), and `GET /`: a
 //! redirect to the viewer for a browser (`Accept` naming `text/html`), else a JSON index of
 //! the routes taken from the OpenAPI document.
 //!
@@ -29,7 +29,7 @@ pub const VIEWER_CSP: &str = "default-src 'self'; script-src 'self'; style-src '
                               blob:; object-src 'none'; base-uri 'none'; form-action 'none'; \
                               frame-ancestors 'none'";
 
-/// One embedded file of `viewer/dist/`: its bytes, media type and ETag.
+/// One embedded file of `viewer/`: its bytes, media type and ETag.
 struct Asset {
     bytes: &'static [u8],
     media_type: &'static str,
@@ -53,18 +53,23 @@ fn fnv1a(bytes: &[u8]) -> u64 {
     })
 }
 
-macro_rules! dist {
-    ($file:literal) => {
-        include_bytes!(concat!(env!("CARGO_MANIFEST_DIR"), "/viewer/dist/", $file))
+/// The bytes of a file under `viewer/`, embedded at build time.
+macro_rules! viewer_file {
+    ($path:literal) => {
+        include_bytes!(concat!(env!("CARGO_MANIFEST_DIR"), "/viewer/", $path))
     };
 }
 
 static INDEX: LazyLock<Asset> =
-    LazyLock::new(|| Asset::new(dist!("index.html"), "text/html; charset=utf-8"));
-static SCRIPT: LazyLock<Asset> =
-    LazyLock::new(|| Asset::new(dist!("viewer.js"), "text/javascript; charset=utf-8"));
+    LazyLock::new(|| Asset::new(viewer_file!("index.html"), "text/html; charset=utf-8"));
+static SCRIPT: LazyLock<Asset> = LazyLock::new(|| {
+    Asset::new(
+        viewer_file!("dist/viewer.js"),
+        "text/javascript; charset=utf-8",
+    )
+});
 static STYLE: LazyLock<Asset> =
-    LazyLock::new(|| Asset::new(dist!("viewer.css"), "text/css; charset=utf-8"));
+    LazyLock::new(|| Asset::new(viewer_file!("viewer.css"), "text/css; charset=utf-8"));
 
 /// 200 with the file, or 304 when `If-None-Match` names its tag.
 fn serve(asset: &Asset, request: &HeaderMap) -> Response {
