@@ -1,7 +1,9 @@
 //! Format detection from the bytes alone.
 //!
 //! [`sniff`] looks only at signatures and leading tokens, never parses the whole file, and
-//! answers `None` rather than guess. In order:
+//! answers `None` rather than guess. Rules 1 to 4 are the formats' own signatures
+//! ([`sniff_signature`]: a magic number, an exact length or a JSON key, which text in another
+//! format never has); rules 5 to 7 read leading tokens. In order:
 //! 1. GLB: the magic `glTF`.
 //! 2. Binary STL: the length is exactly `84 + 50 n` for the `u32` count `n` at byte 80, whatever
 //!    the 80-byte header says (many binary exporters start it with `solid`). A text file cannot
@@ -22,6 +24,13 @@ use crate::formats::stl::read as stl;
 
 /// Guesses the format of `bytes`; see the module docs for the rules.
 pub fn sniff(bytes: &[u8]) -> Option<MeshFormat> {
+    sniff_signature(bytes).or_else(|| sniff_leading_tokens(bytes))
+}
+
+/// The format named by a signature of `bytes` (rules 1 to 4 of the module docs: GLB, binary
+/// STL, a glTF or JSON mesh object, PLY), or `None`. A body declared as one format whose
+/// signature names another is certainly not the declared one.
+pub fn sniff_signature(bytes: &[u8]) -> Option<MeshFormat> {
     if bytes.starts_with(b"glTF") {
         return Some(MeshFormat::Glb);
     }
@@ -45,6 +54,12 @@ pub fn sniff(bytes: &[u8]) -> Option<MeshFormat> {
     if bytes.starts_with(b"ply\n") || bytes.starts_with(b"ply\r\n") {
         return Some(MeshFormat::Ply);
     }
+    None
+}
+
+/// Rules 5 to 7 of the module docs: OFF, ASCII STL and OBJ by their leading tokens.
+fn sniff_leading_tokens(bytes: &[u8]) -> Option<MeshFormat> {
+    let text = bytes.strip_prefix(b"\xef\xbb\xbf").unwrap_or(bytes);
     if off::first_token(bytes).is_some_and(|t| off::parse_keyword(t).is_some()) {
         return Some(MeshFormat::Off);
     }
@@ -128,6 +143,17 @@ mod tests {
             );
         }
         assert_eq!(sniff(b"v\n"), None);
+        // Signatures only: text formats are left to the leading-token rules.
+        assert_eq!(sniff_signature(b"glTF\x02\x00"), Some(MeshFormat::Glb));
+        assert_eq!(sniff_signature(b"ply\n"), Some(MeshFormat::Ply));
+        assert_eq!(
+            sniff_signature(b"{\"vertices\": []}"),
+            Some(MeshFormat::Json)
+        );
+        assert_eq!(sniff_signature(&binary_stl(b"", 1)), Some(MeshFormat::Stl));
+        for text in [&b"v 0 0 0\n"[..], b"OFF\n", b"solid x\nfacet\n", b"{}"] {
+            assert_eq!(sniff_signature(text), None, "{text:?}");
+        }
         assert_eq!(sniff(b"\x00\x01\x02"), None);
     }
 

@@ -21,9 +21,12 @@ pub struct ServiceConfig {
     /// Jobs that may wait for a worker; a request beyond that is answered 503 with Retry-After.
     #[arg(long, env = "BELTRAMI_QUEUE_CAPACITY", default_value_t = 64)]
     pub queue_capacity: usize,
-    /// How long `POST /v1/curvature` waits for its result before answering 202 (seconds), when
-    /// the client sends no `Prefer: wait=N`.
-    #[arg(long, env = "BELTRAMI_DEFAULT_WAIT_S", default_value_t = 30)]
+    /// How long a job route (`POST /v1/curvature`, ...) waits for its result before answering
+    /// 202 (seconds), when the client sends no `Prefer: wait=N`. As long as `max_wait_s` by
+    /// default: a client that did not ask for a job (`curl ... -o out.glb`) should get its
+    /// result, not a job document written where it expects the result. Behind a proxy, keep
+    /// the proxy's read timeout above it.
+    #[arg(long, env = "BELTRAMI_DEFAULT_WAIT_S", default_value_t = 300)]
     pub default_wait_s: u64,
     /// Upper bound of `Prefer: wait=N` (seconds).
     #[arg(long, env = "BELTRAMI_MAX_WAIT_S", default_value_t = 300)]
@@ -86,7 +89,7 @@ impl Default for ServiceConfig {
             workers: 2,
             compute_threads: 0,
             queue_capacity: 64,
-            default_wait_s: 30,
+            default_wait_s: 300,
             max_wait_s: 300,
             body_limit_bytes: 256 * 1024 * 1024,
             max_vertices: 20_000_000,

@@ -83,12 +83,16 @@ pub async fn run(
     }
 }
 
-/// Logging: text or JSON lines, filtered by `RUST_LOG` (default `info`).
+/// Logging to stderr: text or JSON lines, filtered by `RUST_LOG` (default `info`, which
+/// includes the access log, target `beltrami::access`); text has ANSI colours only when stderr
+/// is a terminal.
 pub fn init_tracing(json: bool) {
+    use std::io::IsTerminal as _;
     use tracing_subscriber::EnvFilter;
     let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info"));
     let builder = tracing_subscriber::fmt()
         .with_env_filter(filter)
+        .with_ansi(std::io::stderr().is_terminal())
         .with_writer(std::io::stderr);
     let _ = if json {
         builder.json().try_init()

@@ -10,6 +10,8 @@ mod docs_openapi;
 mod fields;
 mod gltf;
 mod jobs;
+mod operating;
 mod requests;
 mod shutdown;
 mod smooth;
+mod uploads;

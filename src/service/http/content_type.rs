@@ -7,8 +7,11 @@ use crate::formats::MeshFormat;
 use crate::pipeline::field::FieldFormat;
 use crate::service::problem::Problem;
 
-/// The media types of uploads and the format each means.
-pub const UPLOAD_TYPES: [(&str, MeshFormat); 11] = [
+/// The media types of uploads and the format each means: each format's own type first (the
+/// first entry of a format is the one messages suggest), then the aliases operating systems and
+/// browsers give files of that format (`application/vnd.ms-pki.stl` is Windows' `.stl`,
+/// `application/x-tgif` the `.obj` of `mime.types`).
+pub const UPLOAD_TYPES: [(&str, MeshFormat); 18] = [
     ("model/obj", MeshFormat::Obj),
     ("model/gltf-binary", MeshFormat::Glb),
     ("model/gltf+json", MeshFormat::Gltf),
@@ -20,15 +23,45 @@ pub const UPLOAD_TYPES: [(&str, MeshFormat); 11] = [
     ("model/x-ply", MeshFormat::Ply),
     ("model/x-off", MeshFormat::Off),
     ("application/json", MeshFormat::Json),
+    ("application/vnd.ms-pki.stl", MeshFormat::Stl),
+    ("model/x-stl-ascii", MeshFormat::Stl),
+    ("model/x-stl-binary", MeshFormat::Stl),
+    ("application/x-ply", MeshFormat::Ply),
+    ("model/x-obj", MeshFormat::Obj),
+    ("text/x-obj", MeshFormat::Obj),
+    ("application/x-tgif", MeshFormat::Obj),
 ];
 
+/// What `curl -d` and `curl --data-binary` send when no `Content-Type` is given.
+const FORM_URLENCODED: &str = "application/x-www-form-urlencoded";
+
 /// Media types that say nothing about the format: the bytes are sniffed
-/// (`application/x-www-form-urlencoded` is what `curl --data-binary` sends by default).
-const GENERIC_TYPES: [&str; 3] = [
-    "application/octet-stream",
-    "text/plain",
-    "application/x-www-form-urlencoded",
-];
+/// (`application/x-www-form-urlencoded` is what `curl --data-binary` sends by default). So is
+/// any `model/*` type not in [`UPLOAD_TYPES`].
+const GENERIC_TYPES: [&str; 3] = ["application/octet-stream", "text/plain", FORM_URLENCODED];
+
+/// What a media type (lower-case, no parameters) says of a mesh upload's format: `Known` for a
+/// type of [`UPLOAD_TYPES`], `Sniff` for a generic one, `None` for any other type.
+pub fn format_of_media_type(essence: &str) -> Option<FormatChoice> {
+    if let Some((_, f)) = UPLOAD_TYPES.iter().find(|(t, _)| *t == essence) {
+        return Some(FormatChoice::Known(*f));
+    }
+    (GENERIC_TYPES.contains(&essence) || essence.starts_with("model/"))
+        .then_some(FormatChoice::Sniff)
+}
+
+/// The media type messages suggest for `format` (its first entry in [`UPLOAD_TYPES`]).
+pub fn media_type_of(format: MeshFormat) -> &'static str {
+    UPLOAD_TYPES
+        .iter()
+        .find(|(_, f)| *f == format)
+        .map_or("application/octet-stream", |(t, _)| t)
+}
+
+/// Whether `essence` is `application/x-www-form-urlencoded`.
+pub fn is_form_urlencoded(essence: Option<&str>) -> bool {
+    essence == Some(FORM_URLENCODED)
+}
 
 /// The formats `sniff` tries, in its order (for the 415 problem's `tried`).
 pub const SNIFF_ORDER: [&str; 7] = ["glb", "stl", "gltf", "json", "ply", "off", "obj"];
@@ -84,33 +117,26 @@ pub fn choose_format(
     let Some(essence) = essence else {
         return Ok(FormatChoice::Sniff);
     };
-    if GENERIC_TYPES.contains(&essence.as_str()) {
-        return Ok(FormatChoice::Sniff);
-    }
-    UPLOAD_TYPES
-        .iter()
-        .find(|(t, _)| *t == essence)
-        .map(|(_, f)| FormatChoice::Known(*f))
-        .ok_or_else(|| {
-            Problem::new(
-                StatusCode::UNSUPPORTED_MEDIA_TYPE,
-                "unsupported-media-type",
-                "Unsupported media type",
-                format!(
-                    "Content-Type '{essence}' is not a mesh format this server reads; send one of \
-                     the supported types, application/octet-stream to have the bytes sniffed, or \
-                     name the format with ?format="
-                ),
-            )
-            .with(
-                "supported",
-                UPLOAD_TYPES
-                    .iter()
-                    .map(|(t, _)| *t)
-                    .chain(["multipart/form-data"])
-                    .collect::<Vec<_>>(),
-            )
-        })
+    format_of_media_type(&essence).ok_or_else(|| {
+        Problem::new(
+            StatusCode::UNSUPPORTED_MEDIA_TYPE,
+            "unsupported-media-type",
+            "Unsupported media type",
+            format!(
+                "Content-Type '{essence}' is not a mesh format this server reads; send one of \
+                 the supported types, application/octet-stream to have the bytes sniffed, or \
+                 name the format with ?format="
+            ),
+        )
+        .with(
+            "supported",
+            UPLOAD_TYPES
+                .iter()
+                .map(|(t, _)| *t)
+                .chain(["multipart/form-data"])
+                .collect::<Vec<_>>(),
+        )
+    })
 }
 
 /// The 415 answer when sniffing recognised nothing.
@@ -207,5 +233,27 @@ mod tests {
             c("image/png").unwrap_err().status,
             StatusCode::UNSUPPORTED_MEDIA_TYPE
         );
+        // The operating systems' aliases, and unknown model/* types sniffed.
+        for (alias, format) in [
+            ("application/vnd.ms-pki.stl", MeshFormat::Stl),
+            ("application/sla", MeshFormat::Stl),
+            ("model/x-stl-binary", MeshFormat::Stl),
+            ("application/x-ply", MeshFormat::Ply),
+            ("model/x-ply", MeshFormat::Ply),
+            ("model/x-obj", MeshFormat::Obj),
+            ("text/x-obj", MeshFormat::Obj),
+            ("application/x-tgif", MeshFormat::Obj),
+            ("model/x-off", MeshFormat::Off),
+        ] {
+            assert_eq!(c(alias).unwrap(), FormatChoice::Known(format), "{alias}");
+        }
+        assert_eq!(c("model/3mf").unwrap(), FormatChoice::Sniff);
+        let supported = c("image/png").unwrap_err().extensions["supported"].clone();
+        assert!(
+            supported.to_string().contains("application/vnd.ms-pki.stl"),
+            "{supported}"
+        );
+        assert_eq!(media_type_of(MeshFormat::Stl), "model/stl");
+        assert_eq!(media_type_of(MeshFormat::Ply), "application/ply");
     }
 }

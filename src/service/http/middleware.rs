@@ -1,15 +1,19 @@
 //! The middleware of the router (`http::router` stacks them): request ids and
-//! their trace spans, the declared-length body limit, `Connection: close` after errors,
-//! request metrics and the panic answer.
+//! their trace spans, the access log, the declared-length body limit, `Connection: close`
+//! after errors, request metrics and the panic answer.
 
+use std::pin::Pin;
 use std::sync::OnceLock;
 use std::sync::atomic::{AtomicU64, Ordering};
+use std::task::{Context, Poll, ready};
 use std::time::Instant;
 
+use axum::body::{Body, Bytes, HttpBody};
 use axum::extract::{MatchedPath, Request, State};
-use axum::http::{HeaderValue, header};
+use axum::http::{HeaderValue, Method, StatusCode, header};
 use axum::middleware::Next;
 use axum::response::{IntoResponse, Response};
+use hyper::body::{Frame, SizeHint};
 use tower_http::request_id::{MakeRequestId, RequestId};
 
 use crate::service::problem::Problem;
@@ -91,12 +95,108 @@ pub(super) async fn close_after_errors(request: Request, next: Next) -> Response
     response
 }
 
-pub(super) async fn record_metrics(request: Request, next: Next) -> Response {
-    let route = request
+/// The route of a request for logs and metrics: the matched path pattern
+/// (`/v1/jobs/{id}`), or `unmatched`.
+fn route_of(request: &Request) -> String {
+    request
         .extensions()
         .get::<MatchedPath>()
         .map(|p| p.as_str().to_string())
-        .unwrap_or_else(|| "unmatched".into());
+        .unwrap_or_else(|| "unmatched".into())
+}
+
+/// The access log: one `info` event per request, target `beltrami::access`, written once its
+/// response body has been sent (or dropped, when the client goes away first) with the method,
+/// route, status, body bytes sent (after compression), duration from arrival in milliseconds and
+/// request id.
+pub(super) async fn access_log(request: Request, next: Next) -> Response {
+    let start = Instant::now();
+    let method = request.method().clone();
+    let route = route_of(&request);
+    let request_id = request
+        .headers()
+        .get("x-request-id")
+        .and_then(|v| v.to_str().ok())
+        .unwrap_or("")
+        .to_string();
+    let response = next.run(request).await;
+    let status = response.status();
+    response.map(|inner| {
+        Body::new(LoggedBody {
+            inner,
+            bytes: 0,
+            entry: AccessEntry {
+                start,
+                method,
+                route,
+                status,
+                request_id,
+            },
+        })
+    })
+}
+
+/// What the access log says of a request besides its bytes.
+struct AccessEntry {
+    start: Instant,
+    method: Method,
+    route: String,
+    status: StatusCode,
+    request_id: String,
+}
+
+/// A response body that counts the bytes it yields and writes the access log when dropped. It
+/// forwards `size_hint` and `is_end_stream`, so `Content-Length` is what it was.
+struct LoggedBody {
+    inner: Body,
+    bytes: u64,
+    entry: AccessEntry,
+}
+
+impl HttpBody for LoggedBody {
+    type Data = Bytes;
+    type Error = axum::Error;
+
+    fn poll_frame(
+        mut self: Pin<&mut Self>,
+        cx: &mut Context<'_>,
+    ) -> Poll<Option<Result<Frame<Bytes>, axum::Error>>> {
+        let frame = ready!(Pin::new(&mut self.inner).poll_frame(cx));
+        if let Some(Ok(f)) = &frame
+            && let Some(data) = f.data_ref()
+        {
+            self.bytes += data.len() as u64;
+        }
+        Poll::Ready(frame)
+    }
+
+    fn is_end_stream(&self) -> bool {
+        self.inner.is_end_stream()
+    }
+
+    fn size_hint(&self) -> SizeHint {
+        self.inner.size_hint()
+    }
+}
+
+impl Drop for LoggedBody {
+    fn drop(&mut self) {
+        let e = &self.entry;
+        tracing::info!(
+            target: "beltrami::access",
+            method = %e.method,
+            route = %e.route,
+            status = e.status.as_u16(),
+            bytes = self.bytes,
+            duration_ms = %format_args!("{:.3}", e.start.elapsed().as_secs_f64() * 1e3),
+            request_id = %e.request_id,
+            "request"
+        );
+    }
+}
+
+pub(super) async fn record_metrics(request: Request, next: Next) -> Response {
+    let route = route_of(&request);
     let method = request.method().as_str().to_string();
     let start = Instant::now();
     let response = next.run(request).await;

@@ -2,20 +2,23 @@
 //! OpenAPI document.
 //!
 //! - [`state`]: [`AppState`], what every handler shares;
-//! - [`middleware`]: request ids, body limits, `Connection: close` after errors, metrics;
+//! - [`middleware`]: request ids, the access log, body limits, `Connection: close` after
+//!   errors, metrics;
 //! - [`routes`]: the handlers;
 //! - [`negotiate`]: `Accept` and `Prefer`; [`content_type`]: the upload's format;
+//!   [`mistakes`]: the hints for the classic upload mistakes (empty, `curl -d`, mismatch);
 //! - [`query`]: the query parsers, one file per route;
 //! - [`dto`]: the wire types; [`openapi`]: the document derived from the handlers.
 //!
 //! Middleware, outermost first: request id (`X-Request-Id`, a client's own is kept and echoed),
-//! trace spans, CORS (exposing `Location`, `Retry-After`, `X-Request-Id`, `Content-Location`),
+//! trace spans, the access log (one `info` line per request, target `beltrami::access`), CORS (exposing `Location`, `Retry-After`, `X-Request-Id`, `Content-Location`),
 //! gzip compression, request metrics, panic -> problem 500, and `DefaultBodyLimit` set to the
 //! configured limit (axum's extractors otherwise stop at 2 MB).
 
 pub mod content_type;
 pub mod dto;
 mod middleware;
+pub mod mistakes;
 pub mod negotiate;
 pub mod openapi;
 pub mod query;
@@ -34,8 +37,8 @@ use tower_http::request_id::{PropagateRequestIdLayer, SetRequestIdLayer};
 use tower_http::trace::TraceLayer;
 
 use self::middleware::{
-    CounterId, close_after_errors, panic_response, record_metrics, refuse_declared_oversize,
-    request_span,
+    CounterId, access_log, close_after_errors, panic_response, record_metrics,
+    refuse_declared_oversize, request_span,
 };
 use self::routes::curvature::post_curvature;
 use self::routes::fields::{post_field_curvature, post_field_smooth};
@@ -80,6 +83,7 @@ pub fn router(state: AppState) -> Router {
                 .layer(SetRequestIdLayer::new(x_request_id.clone(), CounterId))
                 .layer(TraceLayer::new_for_http().make_span_with(request_span))
                 .layer(PropagateRequestIdLayer::new(x_request_id))
+                .layer(axum::middleware::from_fn(access_log))
                 .layer(cors)
                 .layer(CompressionLayer::new())
                 .layer(axum::middleware::from_fn(record_metrics))

@@ -34,7 +34,39 @@ pub fn metrics_handle() -> PrometheusHandle {
             let handle = recorder.handle();
             // Fails only if another recorder was installed first; the handle then stays empty.
             let _ = metrics::set_global_recorder(recorder);
+            describe_metrics();
             handle
         })
         .clone()
+}
+
+/// The `# HELP` text of every metric the service records (the exporter writes `# TYPE` itself).
+fn describe_metrics() {
+    metrics::describe_counter!(
+        "beltrami_http_requests_total",
+        "HTTP requests answered, by method, route (the matched path pattern, or `unmatched`) and \
+         status code"
+    );
+    metrics::describe_histogram!(
+        "beltrami_http_request_duration_seconds",
+        "Seconds from a request's arrival to its response head, by method and route"
+    );
+    metrics::describe_counter!(
+        "beltrami_jobs_submitted_total",
+        "Jobs accepted into the queue, by kind (curvature, smooth, field-curvature, field-smooth)"
+    );
+    metrics::describe_counter!(
+        "beltrami_jobs_finished_total",
+        "Jobs that reached a final status, by kind and status (succeeded, failed, cancelled)"
+    );
+    metrics::describe_histogram!(
+        "beltrami_job_duration_seconds",
+        "Seconds a job computed, from a worker taking it to its end, by outcome (succeeded, \
+         failed, cancelled)"
+    );
+    metrics::describe_gauge!("beltrami_queue_depth", "Jobs waiting for a worker");
+    metrics::describe_counter!(
+        "beltrami_vertices_processed_total",
+        "Vertices (or field samples) of the inputs of succeeded jobs"
+    );
 }

@@ -80,6 +80,27 @@ impl JobStatus {
             JobStatus::Succeeded | JobStatus::Failed | JobStatus::Cancelled
         )
     }
+
+    /// The status as the job document writes it (`succeeded`, ...).
+    pub fn name(self) -> &'static str {
+        match self {
+            JobStatus::Queued => "queued",
+            JobStatus::Running => "running",
+            JobStatus::Succeeded => "succeeded",
+            JobStatus::Failed => "failed",
+            JobStatus::Cancelled => "cancelled",
+        }
+    }
+}
+
+/// Counts a job that reached its final `status` in `beltrami_jobs_finished_total{kind,status}`.
+fn count_finished(kind: JobKind, status: JobStatus) {
+    metrics::counter!(
+        "beltrami_jobs_finished_total",
+        "kind" => kind.name(),
+        "status" => status.name()
+    )
+    .increment(1);
 }
 
 /// A job as the store keeps it.
@@ -228,9 +249,10 @@ impl JobManager {
         let id = uuid::Uuid::new_v4().simple().to_string();
         let control = Arc::new(Control::default());
         let (done, _) = watch::channel(false);
+        let kind = JobKind::of(&params);
         let job = Job {
             id: id.clone(),
-            kind: JobKind::of(&params),
+            kind,
             status: JobStatus::Queued,
             params: params.clone(),
             control: control.clone(),
@@ -255,6 +277,8 @@ impl JobManager {
         match self.inner.queue.try_send(queued) {
             Ok(()) => {
                 metrics::gauge!("beltrami_queue_depth").set(self.queue_depth() as f64);
+                metrics::counter!("beltrami_jobs_submitted_total", "kind" => kind.name())
+                    .increment(1);
                 Ok(id)
             }
             Err(e) => {
@@ -354,6 +378,7 @@ impl JobManager {
                 j.error = Some(Problem::from(r));
             }
         }
+        count_finished(j.kind, j.status);
         j.done.send_replace(true);
         drop(store);
         self.enforce_budget();
@@ -469,6 +494,7 @@ impl JobManager {
                     j.status = JobStatus::Cancelled;
                     j.finished_at = Some(OffsetDateTime::now_utc());
                     j.finished_instant = Some(Instant::now());
+                    count_finished(j.kind, j.status);
                     j.done.send_replace(true);
                 }
                 Lookup::Found(())
