@@ -65,7 +65,11 @@ use crate::service::problem::{PROBLEM_JSON, Problem, ProblemSchema};
         ),
     ),
     request_body(
-        description = "The mesh. Format from `Content-Type`, `?format=`, or sniffed. A `.gltf` \
+        description = "The mesh. Format from `Content-Type` (a format's own type or an OS \
+                       alias such as `application/vnd.ms-pki.stl`), `?format=`, or sniffed \
+                       (`application/octet-stream`, unknown `model/*`). As \
+                       `multipart/form-data` (an HTML form, `curl -F file=@bunny.obj`): one \
+                       mesh file, its format from the part's type, file name or bytes. A `.gltf` \
                        body may only use `data:` URIs; with external buffers or images send \
                        `multipart/form-data` with the `.gltf` part (file name `*.gltf` or \
                        Content-Type `model/gltf+json`) and each referenced file as a part whose \
@@ -98,8 +102,11 @@ use crate::service::problem::{PROBLEM_JSON, Problem, ProblemSchema};
         ),
         (
             status = 400,
-            description = "Malformed mesh (`invalid-mesh`, with `line`/`offset`/element) or bad \
-                           parameter (`invalid-parameter`)",
+            description = "Malformed mesh (`invalid-mesh`, with `line`/`offset`/element), bad \
+                           parameter (`invalid-parameter`), an empty body (`empty-body`), a \
+                           file sent with `curl -d` (`form-encoded-body`: use `--data-binary`) \
+                           or a form upload with several mesh files (`several-mesh-parts`, \
+                           with `parts`)",
             body = ProblemSchema,
             content_type = PROBLEM_JSON
         ),

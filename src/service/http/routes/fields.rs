@@ -83,8 +83,8 @@ pub enum FieldResponses {
         (
             status = 400,
             description = "Malformed upload (`invalid-field`: not a PNG, truncated, bad `.npy` \
-                           header; `invalid-mesh` for JSON) or bad parameter \
-                           (`invalid-parameter`, naming it)",
+                           header; `invalid-mesh` for JSON), bad parameter \
+                           (`invalid-parameter`, naming it) or an empty body (`empty-body`)",
             body = ProblemSchema,
             content_type = PROBLEM_JSON
         ),
@@ -152,8 +152,8 @@ pub async fn post_field_curvature(
         ),
         (
             status = 400,
-            description = "Malformed upload (`invalid-field`, `invalid-mesh`) or bad parameter \
-                           (`invalid-parameter`, naming it)",
+            description = "Malformed upload (`invalid-field`, `invalid-mesh`), bad parameter \
+                           (`invalid-parameter`, naming it) or an empty body (`empty-body`)",
             body = ProblemSchema,
             content_type = PROBLEM_JSON
         ),

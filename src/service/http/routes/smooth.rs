@@ -76,8 +76,10 @@ use crate::service::problem::{PROBLEM_JSON, Problem, ProblemSchema};
         ),
         (
             status = 400,
-            description = "Malformed mesh (`invalid-mesh`) or bad parameter (`invalid-parameter`, \
-                           naming it)",
+            description = "Malformed mesh (`invalid-mesh`), bad parameter (`invalid-parameter`, \
+                           naming it), an empty body (`empty-body`), a file sent with `curl -d` \
+                           (`form-encoded-body`: use `--data-binary`) or a form upload with \
+                           several mesh files (`several-mesh-parts`, with `parts`)",
             body = ProblemSchema,
             content_type = PROBLEM_JSON
         ),

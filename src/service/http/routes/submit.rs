@@ -59,7 +59,9 @@ pub enum JobResponses {
     #[response(
         status = 415,
         description = "Unknown Content-Type or unrecognised bytes (`unsupported-media-type`, \
-                       with `tried` or `supported`)",
+                       with `tried` or `supported`), or bytes whose signature names another \
+                       format than the declared one (`format-mismatch`, with `declared` and \
+                       `looks_like`: \"this looks like GLB\")",
         content_type = PROBLEM_JSON
     )]
     UnsupportedMediaType(ProblemSchema),
