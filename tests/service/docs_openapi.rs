@@ -3,7 +3,6 @@
 
 use std::time::Duration;
 
-use reqwest::StatusCode;
 use reqwest::header::CONTENT_TYPE;
 use serde_json::{Value, json};
 
@@ -112,19 +111,7 @@ fn assert_parameter_defaults_fit_their_schemas(doc: &Value) {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn docs_page_is_self_contained() {
     let s = Server::default().await;
-    let r = s.get("/docs").await;
-    assert_eq!(r.status(), StatusCode::OK);
-    assert_eq!(r.headers()[CONTENT_TYPE], "text/html; charset=utf-8");
-    let csp = r.headers()["content-security-policy"].to_str().unwrap();
-    assert!(csp.contains("default-src 'none'") && csp.contains("connect-src 'self'"));
-    let html = r.text().await.unwrap();
-    assert!(html.starts_with("<!doctype html>"));
-    assert!(
-        html.contains("fetch(\"/openapi.json\""),
-        "renders the served document"
-    );
-    let lower = html.to_ascii_lowercase();
-    for external in [
+    let external = [
         "http://",
         "https://",
         "//cdn",
@@ -132,11 +119,13 @@ async fn docs_page_is_self_contained() {
         "<script src",
         "<img",
         "@import",
-    ] {
-        assert!(
-            !lower.contains(external),
-            "the page must load nothing: {external}"
-        );
-    }
+    ];
+    let (headers, html) = s.self_contained_page("/docs", &external).await;
+    let csp = headers["content-security-policy"].to_str().unwrap();
+    assert!(csp.contains("default-src 'none'") && csp.contains("connect-src 'self'"));
+    assert!(
+        html.contains("fetch(\"/openapi.json\""),
+        "renders the served document"
+    );
     s.shutdown().await.unwrap();
 }

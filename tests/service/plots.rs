@@ -37,6 +37,17 @@ fn colors(glb: &[u8], mesh: usize) -> Vec<[f32; 4]> {
         .collect()
 }
 
+/// The legend's `Beltrami-Plot-Colormap`, `-Quantity` and `-Units` headers.
+fn assert_legend_headers(h: &HeaderMap, colormap: &str, quantity: &str, units: &str) {
+    for (name, expected) in [
+        ("beltrami-plot-colormap", colormap),
+        ("beltrami-plot-quantity", quantity),
+        ("beltrami-plot-units", units),
+    ] {
+        assert_eq!(header(h, name), Some(expected), "{name}");
+    }
+}
+
 fn header<'a>(h: &'a HeaderMap, name: &str) -> Option<&'a str> {
     h.get(name).map(|v| v.to_str().unwrap())
 }
@@ -78,15 +89,7 @@ async fn the_default_plot_is_symmetric_diverging_and_unlit_with_its_legend() {
         lo == -hi && (hi - h).abs() < 1e-12,
         "symmetric about 0 by H: {lo},{hi}"
     );
-    assert_eq!(
-        header(&headers, "beltrami-plot-colormap"),
-        Some("cool_warm")
-    );
-    assert_eq!(
-        header(&headers, "beltrami-plot-quantity"),
-        Some("mean_curvature")
-    );
-    assert_eq!(header(&headers, "beltrami-plot-units"), Some("1/length"));
+    assert_legend_headers(&headers, "cool_warm", "mean_curvature", "1/length");
     let doc = doc_of(&glb);
     assert_eq!(
         doc["asset"]["extras"]["beltrami_plot"],
@@ -135,13 +138,8 @@ async fn colormap_range_and_material_override_and_a_reversed_range_reverses() {
     let s = Server::default().await;
     let q = "colormap=rainbow&color_range=0,2&plot_material=keep&color_by=gaussian_curvature";
     let (headers, forward_glb) = plot(&s, q, glb(), GLB).await;
-    assert_eq!(header(&headers, "beltrami-plot-colormap"), Some("rainbow"));
+    assert_legend_headers(&headers, "rainbow", "gaussian_curvature", "1/length^2");
     assert_eq!(header(&headers, "beltrami-plot-range"), Some("0,2"));
-    assert_eq!(
-        header(&headers, "beltrami-plot-quantity"),
-        Some("gaussian_curvature")
-    );
-    assert_eq!(header(&headers, "beltrami-plot-units"), Some("1/length^2"));
     let doc = doc_of(&forward_glb);
     assert!(
         doc.get("extensionsUsed").is_none(),

@@ -148,6 +148,30 @@ impl Api {
         r.send().await.unwrap()
     }
 
+    /// `GET path` of an HTML page that loads nothing from elsewhere: asserts 200,
+    /// `text/html; charset=utf-8`, a doctype, and none of `external` in the page (compared in
+    /// lower case). Returns the headers and the page.
+    pub async fn self_contained_page(
+        &self,
+        path: &str,
+        external: &[&str],
+    ) -> (reqwest::header::HeaderMap, String) {
+        let r = self.get(path).await;
+        assert_eq!(r.status(), StatusCode::OK, "{path}");
+        assert_eq!(r.headers()[CONTENT_TYPE], "text/html; charset=utf-8");
+        let headers = r.headers().clone();
+        let html = r.text().await.unwrap();
+        assert!(html.starts_with("<!doctype html>"), "{path}");
+        let lower = html.to_ascii_lowercase();
+        for url in external {
+            assert!(
+                !lower.contains(url),
+                "{path} must load nothing from elsewhere: {url}"
+            );
+        }
+        (headers, html)
+    }
+
     pub async fn delete(&self, path: &str) -> Response {
         self.client.delete(self.url(path)).send().await.unwrap()
     }

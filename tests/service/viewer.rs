@@ -10,29 +10,20 @@ use super::support::*;
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn viewer_files_are_embedded_with_csp_etag_and_gzip() {
     let s = Server::default().await;
-    let page = s.get("/viewer").await;
-    assert_eq!(page.status(), StatusCode::OK);
-    assert_eq!(page.headers()[CONTENT_TYPE], "text/html; charset=utf-8");
-    let csp = page.headers()["content-security-policy"].to_str().unwrap();
+    let (headers, html) = s
+        .self_contained_page("/viewer", &["http://", "https://", "//cdn", "@import"])
+        .await;
+    let csp = headers["content-security-policy"].to_str().unwrap();
     assert!(csp.starts_with("default-src 'self'"), "{csp}");
     assert!(
         csp.contains("connect-src 'self'") && !csp.contains("unsafe"),
         "{csp}"
     );
-    assert_eq!(page.headers()["cache-control"], "no-cache");
-    let etag = page.headers()[ETAG].to_str().unwrap().to_owned();
-    let html = page.text().await.unwrap();
-    assert!(html.starts_with("<!doctype html>"));
+    assert_eq!(headers["cache-control"], "no-cache");
+    let etag = headers[ETAG].to_str().unwrap().to_owned();
     assert!(
         html.contains("src=\"/viewer/viewer.js\"") && html.contains("href=\"/viewer/viewer.css\"")
     );
-    let lower = html.to_ascii_lowercase();
-    for external in ["http://", "https://", "//cdn", "@import"] {
-        assert!(
-            !lower.contains(external),
-            "the page loads nothing from elsewhere: {external}"
-        );
-    }
     // Revalidation: the same tag is a 304 without a body.
     let again = s.get_with("/viewer", &[("if-none-match", &etag)]).await;
     assert_eq!(again.status(), StatusCode::NOT_MODIFIED);
