@@ -21,6 +21,7 @@
 //! | a mesh route's parameter a JSON complex in R^n cannot honour (`method=anisotropic`) | 422 | `unsupported-parameter` |
 //! | more vertices/faces, field samples/values than configured, body too large | 413 | `limit-exceeded` |
 //! | format not recognised, unknown Content-Type | 415 | `unsupported-media-type` |
+//! | a request `Content-Encoding` other than one gzip layer | 415 | `unsupported-content-encoding` |
 //! | an empty body, `curl -d`, bytes contradicting the declared format (`http::mistakes`) | 400, 400, 415 | `empty-body`, `form-encoded-body`, `format-mismatch` |
 //! | a multipart upload with several mesh parts | 400 | `several-mesh-parts` |
 //! | bad query parameter or header | 400 | `invalid-parameter` |

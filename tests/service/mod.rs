@@ -7,6 +7,7 @@ mod complexes;
 mod connections;
 mod curvature;
 mod docs_openapi;
+mod encoding;
 mod fields;
 mod gltf;
 mod jobs;

@@ -1,6 +1,7 @@
 //! The middleware of the router (`http::router` stacks them): request ids and
-//! their trace spans, the access log, the declared-length body limit, `Connection: close`
-//! after errors, request metrics and the panic answer.
+//! their trace spans, the access log, the declared-length body limit, the accepted
+//! `Content-Encoding`s of a request body, `Connection: close` after errors, request metrics and
+//! the panic answer.
 
 use std::pin::Pin;
 use std::sync::OnceLock;
@@ -72,6 +73,54 @@ pub(super) async fn refuse_declared_oversize(
         Some(length) if length > limit as u64 => Problem::payload_too_large(limit).into_response(),
         _ => next.run(request).await,
     }
+}
+
+/// The request `Content-Encoding`s the router decodes (tower-http's request decompression,
+/// under the same body limit as a plain body, counted in decoded bytes).
+pub const REQUEST_CONTENT_ENCODINGS: [&str; 2] = ["gzip", "identity"];
+
+/// A request body in another `Content-Encoding` than one gzip layer (or identity) is a 415
+/// `unsupported-content-encoding` naming the accepted ones: never parsed as if plain. The
+/// header is normalised for the decoder, which matches the exact value `gzip` only: names
+/// compared without case, `identity` entries dropped.
+pub(super) async fn refuse_unknown_content_encoding(mut request: Request, next: Next) -> Response {
+    if !request.headers().contains_key(header::CONTENT_ENCODING) {
+        return next.run(request).await;
+    }
+    let codings: Vec<String> = request
+        .headers()
+        .get_all(header::CONTENT_ENCODING)
+        .iter()
+        .flat_map(|v| v.to_str().unwrap_or("?").split(','))
+        .map(|coding| coding.trim().to_ascii_lowercase())
+        .filter(|coding| !coding.is_empty() && coding != "identity")
+        .collect();
+    match codings.as_slice() {
+        [] => {
+            request.headers_mut().remove(header::CONTENT_ENCODING);
+        }
+        [gzip] if gzip == "gzip" || gzip == "x-gzip" => {
+            request
+                .headers_mut()
+                .insert(header::CONTENT_ENCODING, HeaderValue::from_static("gzip"));
+        }
+        _ => {
+            let coding = codings.join(", ");
+            return Problem::new(
+                StatusCode::UNSUPPORTED_MEDIA_TYPE,
+                "unsupported-content-encoding",
+                "Unsupported content encoding",
+                format!(
+                    "the request body's Content-Encoding `{coding}` is not decoded here; send \
+                     it as one layer of gzip or uncompressed"
+                ),
+            )
+            .with("content_encoding", coding)
+            .with("supported", REQUEST_CONTENT_ENCODINGS)
+            .into_response();
+        }
+    }
+    next.run(request).await
 }
 
 /// An error answer to a request with a body says `Connection: close`: the handler may have

@@ -14,8 +14,10 @@
 //! trace spans, the access log (one `info` line per request, target `beltrami::access`), CORS
 //! (exposing `Location`, `Retry-After`, `X-Request-Id`, `Content-Location`,
 //! `Preference-Applied` and the plot's `Beltrami-Plot-*`),
-//! gzip compression, request metrics, panic -> problem 500, and `DefaultBodyLimit` set to the
-//! configured limit (axum's extractors otherwise stop at 2 MB).
+//! gzip compression, request metrics, panic -> problem 500, the declared-length 413, the
+//! request `Content-Encoding` check (gzip or identity, else 415), gzip request decoding, and
+//! `DefaultBodyLimit` set to the configured limit in decoded bytes (axum's extractors
+//! otherwise stop at 2 MB).
 
 pub mod content_type;
 pub mod dto;
@@ -35,12 +37,13 @@ use tower::ServiceBuilder;
 use tower_http::catch_panic::CatchPanicLayer;
 use tower_http::compression::CompressionLayer;
 use tower_http::cors::{Any, CorsLayer};
+use tower_http::decompression::RequestDecompressionLayer;
 use tower_http::request_id::{PropagateRequestIdLayer, SetRequestIdLayer};
 use tower_http::trace::TraceLayer;
 
 use self::middleware::{
     CounterId, access_log, close_after_errors, panic_response, record_metrics,
-    refuse_declared_oversize, request_span,
+    refuse_declared_oversize, refuse_unknown_content_encoding, request_span,
 };
 use self::routes::curvature::post_curvature;
 use self::routes::fields::{post_field_curvature, post_field_smooth};
@@ -105,6 +108,10 @@ pub fn router(state: AppState) -> Router {
                     body_limit,
                     refuse_declared_oversize,
                 ))
+                .layer(axum::middleware::from_fn(refuse_unknown_content_encoding))
+                // A gzip body is decoded as it is read; the body limit below counts the
+                // decoded bytes, so a compression bomb is a 413 like any large body.
+                .layer(RequestDecompressionLayer::new())
                 .layer(DefaultBodyLimit::max(body_limit)),
         )
         .with_state(state)
