@@ -57,7 +57,8 @@ async fn job_lifecycle() {
     assert_eq!(r.headers()[CONTENT_TYPE], "application/x-npz");
     // Retention of 1 s: then 410.
     tokio::time::sleep(Duration::from_millis(1600)).await;
-    expect_problem(s.get(&location).await, 410, "job-expired").await;
+    let p = expect_problem(s.get(&location).await, 410, "job-expired").await;
+    assert_eq!(p["reason"], "retention", "{p}");
     let r = s.result(&location, None).await;
     expect_problem(r, 410, "job-expired").await;
 
@@ -158,7 +159,11 @@ async fn results_over_the_memory_budget_expire_oldest_first() {
         );
     }
     for old in &results[..2] {
-        expect_problem(s.get(old).await, 410, "job-expired").await;
+        let p = expect_problem(s.get(old).await, 410, "job-expired").await;
+        // The 410 says the budget removed it, not the retention time (an hour by default).
+        assert_eq!(p["reason"], "memory-budget", "{p}");
+        let detail = p["detail"].as_str().unwrap();
+        assert!(detail.contains("--result-memory-bytes"), "{detail}");
     }
     let r = s.get(&results[2]).await;
     assert_eq!(r.status(), StatusCode::OK);

@@ -9,7 +9,8 @@
 //! - Cancellation sets a flag the computation checks between stages (before reading, after
 //!   reading, between glTF meshes, before returning); the job then reads `cancelled`.
 //! - Finished jobs expire after the retention time, or earlier, oldest first, when finished
-//!   results exceed the memory budget; an expired id is remembered (a tombstone) and answers 410.
+//!   results exceed the memory budget; an expired id is remembered (a tombstone, with the
+//!   [`ExpiryReason`]) and answers 410 saying which.
 
 use std::collections::{HashMap, VecDeque};
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
@@ -146,14 +147,23 @@ pub fn rfc3339(t: OffsetDateTime) -> String {
 
 enum Entry {
     Live(Box<Job>),
-    /// Expired at this instant.
-    Expired(Instant),
+    /// Expired at this instant, for this reason.
+    Expired(Instant, ExpiryReason),
+}
+
+/// Why a finished job's result is gone (the 410 says which).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ExpiryReason {
+    /// Its retention time (`--job-retention-s`) passed after it finished.
+    Retention,
+    /// Removed early, oldest first, to keep the stored results under `--result-memory-bytes`.
+    MemoryBudget,
 }
 
 /// Looking a job up.
 pub enum Lookup<T> {
     Found(T),
-    Expired,
+    Expired(ExpiryReason),
     NotFound,
 }
 
@@ -405,13 +415,14 @@ impl JobManager {
         {
             let Some(id) = order.pop_front() else { break };
             if has_output(&store, &id) {
-                self.expire_entry(&mut store, &id);
+                self.expire_entry(&mut store, &id, ExpiryReason::MemoryBudget);
             }
         }
     }
 
-    fn expire_entry(&self, store: &mut HashMap<String, Entry>, id: &str) {
-        if let Some(Entry::Live(j)) = store.insert(id.to_string(), Entry::Expired(Instant::now())) {
+    fn expire_entry(&self, store: &mut HashMap<String, Entry>, id: &str, reason: ExpiryReason) {
+        let tombstone = Entry::Expired(Instant::now(), reason);
+        if let Some(Entry::Live(j)) = store.insert(id.to_string(), tombstone) {
             self.inner
                 .result_bytes
                 .fetch_sub(j.output_bytes, Ordering::Relaxed);
@@ -430,11 +441,11 @@ impl JobManager {
                     .finished_instant
                     .filter(|t| now.duration_since(*t) >= retention)
                     .map(|_| id.clone()),
-                Entry::Expired(_) => None,
+                Entry::Expired(..) => None,
             })
             .collect();
         for id in due {
-            self.expire_entry(&mut store, &id);
+            self.expire_entry(&mut store, &id, ExpiryReason::Retention);
         }
         // Retention expires the oldest first: forget their ids at the front of the finish order.
         let mut order = self.finish_order();
@@ -443,14 +454,14 @@ impl JobManager {
         }
         drop(order);
         let forget = Duration::from_secs(86_400).max(retention);
-        store.retain(|_, e| !matches!(e, Entry::Expired(t) if now.duration_since(*t) > forget));
+        store.retain(|_, e| !matches!(e, Entry::Expired(t, _) if now.duration_since(*t) > forget));
     }
 
     /// A snapshot of job `id`.
     pub fn get(&self, id: &str) -> Lookup<JobSnapshot> {
         match self.lock().get(id) {
             None => Lookup::NotFound,
-            Some(Entry::Expired(_)) => Lookup::Expired,
+            Some(Entry::Expired(_, reason)) => Lookup::Expired(*reason),
             Some(Entry::Live(j)) => Lookup::Found(JobSnapshot {
                 id: j.id.clone(),
                 kind: j.kind,
@@ -474,7 +485,7 @@ impl JobManager {
     pub async fn wait(&self, id: &str, wait: Duration) -> Lookup<JobSnapshot> {
         let rx = match self.lock().get(id) {
             Some(Entry::Live(j)) => j.done.subscribe(),
-            Some(Entry::Expired(_)) => return Lookup::Expired,
+            Some(Entry::Expired(_, reason)) => return Lookup::Expired(*reason),
             None => return Lookup::NotFound,
         };
         let mut rx = rx;
@@ -487,7 +498,7 @@ impl JobManager {
         let mut store = self.lock();
         match store.get_mut(id) {
             None => Lookup::NotFound,
-            Some(Entry::Expired(_)) => Lookup::Expired,
+            Some(Entry::Expired(_, reason)) => Lookup::Expired(*reason),
             Some(Entry::Live(j)) => {
                 j.control.cancel.store(true, Ordering::Relaxed);
                 if j.status == JobStatus::Queued {

@@ -14,7 +14,7 @@ use crate::service::http::negotiate::{
     choose_smooth_representation,
 };
 use crate::service::http::state::AppState;
-use crate::service::jobs::{JobSnapshot, JobStatus, Lookup, SHUTDOWN_RETRY_AFTER_S};
+use crate::service::jobs::{ExpiryReason, JobSnapshot, JobStatus, Lookup, SHUTDOWN_RETRY_AFTER_S};
 use crate::service::problem::Problem;
 
 pub(super) fn job_location(id: &str) -> String {
@@ -54,18 +54,29 @@ fn header_value(s: &str) -> HeaderValue {
 pub(super) fn found<T>(lookup: Lookup<T>, id: &str) -> Result<T, Problem> {
     match lookup {
         Lookup::Found(t) => Ok(t),
-        Lookup::Expired => Err(gone(id)),
+        Lookup::Expired(reason) => Err(gone(id, reason)),
         Lookup::NotFound => Err(unknown(id)),
     }
 }
 
-fn gone(id: &str) -> Problem {
-    Problem::new(
-        StatusCode::GONE,
-        "job-expired",
-        "Job expired",
-        format!("job {id} finished and its result was removed after the retention time"),
-    )
+/// The 410 of an expired job, with `reason` (`retention` or `memory-budget`) and a detail
+/// that says which happened.
+fn gone(id: &str, reason: ExpiryReason) -> Problem {
+    let (slug, detail) = match reason {
+        ExpiryReason::Retention => (
+            "retention",
+            format!("job {id} finished and its result was removed after the retention time"),
+        ),
+        ExpiryReason::MemoryBudget => (
+            "memory-budget",
+            format!(
+                "job {id} finished and its result was removed before its retention time, \
+                 oldest first, to keep the stored results under the result memory budget \
+                 (--result-memory-bytes): fetch results sooner or raise the budget"
+            ),
+        ),
+    };
+    Problem::new(StatusCode::GONE, "job-expired", "Job expired", detail).with("reason", slug)
 }
 
 fn unknown(id: &str) -> Problem {
