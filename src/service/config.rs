@@ -55,6 +55,10 @@ pub struct ServiceConfig {
     /// early (their ids answer 410).
     #[arg(long, env = "BELTRAMI_RESULT_MEMORY_BYTES", default_value_t = 4 * 1024 * 1024 * 1024)]
     pub result_memory_bytes: usize,
+    /// The longest a job may compute (seconds); a longer one is stopped and fails with
+    /// `job-timeout` (`limit_s`). 0: no limit.
+    #[arg(long, env = "BELTRAMI_MAX_JOB_SECONDS", default_value_t = 900)]
+    pub max_job_seconds: u64,
     /// On SIGTERM or Ctrl-C, how long running jobs may take to finish before they are cancelled
     /// (seconds).
     #[arg(long, env = "BELTRAMI_SHUTDOWN_GRACE_S", default_value_t = 30)]
@@ -98,6 +102,7 @@ impl Default for ServiceConfig {
             max_field_values: crate::formats::DEFAULT_MAX_FIELD_VALUES,
             job_retention_s: 3600,
             result_memory_bytes: 4 * 1024 * 1024 * 1024,
+            max_job_seconds: 900,
             shutdown_grace_s: 30,
             header_read_timeout_s: 30,
             body_read_timeout_s: 300,

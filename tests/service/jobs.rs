@@ -170,3 +170,25 @@ async fn results_over_the_memory_budget_expire_oldest_first() {
     assert_octahedron(&json_of(r).await, 6);
     s.shutdown().await.unwrap();
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_job_over_the_time_limit_fails_with_job_timeout() {
+    // Jobs that sleep (cancellably) 5 s before computing, under a limit of 1 s.
+    let s = Server::start(ServiceConfig {
+        max_job_seconds: 1,
+        debug_job_delay_ms: 5000,
+        ..config()
+    })
+    .await;
+    let location = s
+        .submit_async("/v1/curvature", Some("model/obj"), obj())
+        .await;
+    let job = s.poll_until_finished(&location).await;
+    assert_eq!(job["status"], "failed", "{job}");
+    assert_eq!(job["error"]["type"], "/problems/job-timeout", "{job}");
+    assert_eq!(job["error"]["status"], 413, "{job}");
+    assert_eq!(job["error"]["limit_s"], 1, "{job}");
+    let r = s.result(&location, None).await;
+    expect_problem(r, 413, "job-timeout").await;
+    s.shutdown().await.unwrap();
+}

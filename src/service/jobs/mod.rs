@@ -8,6 +8,8 @@
 //!   with `Retry-After`.
 //! - Cancellation sets a flag the computation checks between stages (before reading, after
 //!   reading, between glTF meshes, before returning); the job then reads `cancelled`.
+//! - A job that computes for longer than `--max-job-seconds` is stopped the way a cancellation
+//!   stops it and fails with `job-timeout`.
 //! - Finished jobs expire after the retention time, or earlier, oldest first, when finished
 //!   results exceed the memory budget; an expired id is remembered (a tombstone, with the
 //!   [`ExpiryReason`]) and answers 410 saying which.
@@ -190,6 +192,8 @@ struct Inner {
     retention: Duration,
     result_budget: usize,
     debug_delay: Duration,
+    /// The longest a job may compute (`--max-job-seconds`); `None`: no limit.
+    max_job_time: Option<Duration>,
     /// Wakes the drain waiter when a job finishes.
     finished: tokio::sync::Notify,
 }
@@ -217,6 +221,8 @@ impl JobManager {
             retention: config.retention(),
             result_budget: config.result_memory_bytes,
             debug_delay: Duration::from_millis(config.debug_job_delay_ms),
+            max_job_time: (config.max_job_seconds > 0)
+                .then(|| Duration::from_secs(config.max_job_seconds)),
             finished: tokio::sync::Notify::new(),
         });
         let manager = JobManager { inner };
@@ -342,9 +348,27 @@ impl JobManager {
             }));
             let _ = tx.send(result);
         });
-        let result = match rx.await {
-            Ok(Ok(result)) => result,
-            Ok(Err(_)) | Err(_) => Err(Error::Rejected(crate::pipeline::Rejection::internal(
+        let (received, timed_out) = match self.inner.max_job_time {
+            Some(limit) => {
+                let mut rx = rx;
+                match tokio::time::timeout(limit, &mut rx).await {
+                    Ok(received) => (received, None),
+                    Err(_) => {
+                        // Over the time limit: the computation stops at its next check, as
+                        // for a cancellation, and the job fails with `job-timeout`.
+                        job.control.cancel.store(true, Ordering::Relaxed);
+                        (rx.await, Some(limit))
+                    }
+                }
+            }
+            None => (rx.await, None),
+        };
+        let result = match (received, timed_out) {
+            (Ok(Ok(Err(Error::Cancelled))), Some(limit)) => {
+                Err(Error::Rejected(job_timeout(limit)))
+            }
+            (Ok(Ok(result)), _) => result,
+            (Ok(Err(_)) | Err(_), _) => Err(Error::Rejected(crate::pipeline::Rejection::internal(
                 "the computation failed unexpectedly",
             ))),
         };
@@ -565,6 +589,22 @@ impl JobManager {
             )),
         }
     }
+}
+
+/// The failure of a job stopped after computing for `limit` (`--max-job-seconds`): a 413-class
+/// `job-timeout` with `limit_s`, like any other limit.
+fn job_timeout(limit: Duration) -> crate::pipeline::Rejection {
+    let limit_s = limit.as_secs();
+    crate::pipeline::Rejection::new(
+        crate::pipeline::RejectionKind::TooLarge,
+        "job-timeout",
+        "Job timeout",
+        format!(
+            "the job computed for longer than the limit of {limit_s} s (--max-job-seconds) and \
+             was stopped; send a smaller mesh or fewer steps, or ask the operator to raise it"
+        ),
+    )
+    .with("limit_s", limit_s)
 }
 
 /// Whether `id` is a live job holding an output (not expired, not forgotten).
