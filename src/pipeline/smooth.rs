@@ -4,7 +4,8 @@
 //!
 //! A glTF upload is smoothed per glTF mesh (welded across its primitives, in the mesh's own
 //! coordinates) and comes back as the same document with only POSITION, NORMAL and TANGENT
-//! rewritten.
+//! rewritten. Likewise an OBJ upload asked for as OBJ comes back as the same file with only the
+//! `v` coordinates and the `vn` normals rewritten ([`rewrite_obj_positions`]).
 
 use std::io::Cursor;
 use std::sync::Arc;
@@ -18,6 +19,7 @@ use crate::engine::smoothing::{FlowControl, SmoothError, SmoothReport, smooth_su
 use crate::formats::MeshDocument;
 use crate::formats::gltf::GltfMeshes;
 use crate::formats::gltf::positions::{GltfPositionsParams, rewrite_gltf_positions};
+use crate::formats::obj::rewrite_obj_positions;
 use crate::formats::{MeshFormat, ReadLimits, ReadMesh};
 use crate::formats::{MeshWriteError, write_mesh};
 use crate::pipeline::error::ProblemType;
@@ -37,9 +39,11 @@ use crate::pipeline::{
 #[derive(Debug)]
 pub enum SmoothOutput {
     /// One mesh (OBJ, PLY, STL, OFF, JSON): its triangles and the new position of every input
-    /// vertex, in input order.
+    /// vertex, in input order. `source` is the upload, which an OBJ result asked for as OBJ is
+    /// rewritten from ([`rewrite_obj_positions`]).
     Mesh {
         format: MeshFormat,
+        source: Bytes,
         triangles: Vec<[u32; 3]>,
         positions: Vec<[f64; 3]>,
         report: SmoothReport,
@@ -59,10 +63,11 @@ impl SmoothOutput {
     pub fn estimated_bytes(&self) -> usize {
         match self {
             SmoothOutput::Mesh {
+                source,
                 triangles,
                 positions,
                 ..
-            } => positions.len() * 24 + triangles.len() * 12,
+            } => source.len() + positions.len() * 24 + triangles.len() * 12,
             SmoothOutput::Gltf {
                 document,
                 resources,
@@ -217,6 +222,7 @@ fn compute_mesh_smooth(
                 smooth_one(&mesh, params, &progress).map_err(|e| smooth_failure(e, None))?;
             Ok(Smoothing::Mesh(SmoothOutput::Mesh {
                 format,
+                source: input.body.clone(),
                 triangles: mesh.triangles,
                 positions,
                 report,
@@ -297,12 +303,18 @@ pub fn render_smooth(
             .map_err(write_problem)
         }
         SmoothOutput::Mesh {
+            format: input_format,
+            source,
             triangles,
             positions,
             ..
         } => {
             if format == MeshFormat::Gltf {
                 return Err(smooth_not_acceptable(MeshFormat::Obj));
+            }
+            // The same format back is the user's file with new positions.
+            if format == MeshFormat::Obj && *input_format == MeshFormat::Obj {
+                return rewrite_obj_positions(source, positions).map_err(write_problem);
             }
             let mut out = Cursor::new(Vec::new());
             write_mesh(&mut out, format, positions, triangles).map_err(write_problem)?;

@@ -242,3 +242,90 @@ async fn direct_and_iterative_solvers_give_the_same_surface() {
         );
     }
 }
+
+/// The noisy sphere as a user's OBJ: a comment, `mtllib`, an object, a group, a material and a
+/// smoothing group, a colour on every `v`, and a `vt` and a `vn` per vertex named by every face
+/// corner (`v/vt/vn`).
+fn noisy_sphere_obj_with_records() -> String {
+    let plain = String::from_utf8(noisy_sphere_obj()).unwrap();
+    let mut out = String::from("# from a modeller\nmtllib sphere.mtl\no sphere\n");
+    let (mut positions, mut faces) = (Vec::new(), Vec::new());
+    for line in plain.lines() {
+        if let Some(xyz) = line.strip_prefix("v ") {
+            positions.push(xyz.to_string());
+        } else if let Some(corners) = line.strip_prefix("f ") {
+            let corners: Vec<String> = corners
+                .split_whitespace()
+                .map(|i| format!("{i}/{i}/{i}"))
+                .collect();
+            faces.push(format!("f {}", corners.join(" ")));
+        }
+    }
+    for (k, xyz) in positions.iter().enumerate() {
+        out += &format!("v {xyz} 0.5 0.25 {}\n", k % 2);
+    }
+    for k in 0..positions.len() {
+        out += &format!("vt {} 0.5\nvn 0 0 1\n", k as f64 / positions.len() as f64);
+    }
+    out += "g shell\nusemtl paper\ns 1\n";
+    for face in faces {
+        out += &face;
+        out += "\n";
+    }
+    out
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_smoothed_obj_keeps_every_record_but_the_coordinates() {
+    let s = Server::default().await;
+    let body = noisy_sphere_obj_with_records();
+    let r = s
+        .post_accept(
+            "/v1/smooth?method=anisotropic&steps=4",
+            "model/obj",
+            "model/obj",
+            body.clone().into_bytes(),
+        )
+        .await;
+    assert_eq!(r.status(), StatusCode::OK);
+    let out = String::from_utf8(r.bytes().await.unwrap().to_vec()).unwrap();
+    let (before, after): (Vec<&str>, Vec<&str>) = (body.lines().collect(), out.lines().collect());
+    assert_eq!(before.len(), after.len());
+    let mut new_positions = Vec::new();
+    for (k, (b, a)) in before.iter().zip(&after).enumerate() {
+        let (b_fields, a_fields): (Vec<&str>, Vec<&str>) =
+            (b.split(' ').collect(), a.split(' ').collect());
+        match b_fields[0] {
+            // The coordinates change, the colour after them stays.
+            "v" => {
+                assert_eq!(a_fields[0], "v", "line {k}");
+                assert_eq!(a_fields[4..], b_fields[4..], "line {k}");
+                new_positions.push([1, 2, 3].map(|i| a_fields[i].parse::<f64>().unwrap()));
+            }
+            // Normals follow the smoothed sphere: outwards, unit length.
+            "vn" => {
+                let n = [1, 2, 3].map(|i| a_fields[i].parse::<f64>().unwrap());
+                let length = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
+                assert!((length - 1.0).abs() < 1e-9, "line {k}: {a}");
+            }
+            _ => assert_eq!(a, b, "line {k}"),
+        }
+    }
+    assert_eq!(new_positions, read_back(out.as_bytes(), MeshFormat::Obj));
+    let noisy = rms_radius_error(&read_back(body.as_bytes(), MeshFormat::Obj));
+    assert!(rms_radius_error(&new_positions) < 0.5 * noisy);
+    // Each vertex's normal points away from the centre, as the sphere's does.
+    let normals: Vec<[f64; 3]> = after
+        .iter()
+        .filter_map(|l| l.strip_prefix("vn "))
+        .map(|l| {
+            let n: Vec<f64> = l.split(' ').map(|x| x.parse().unwrap()).collect();
+            [n[0], n[1], n[2]]
+        })
+        .collect();
+    for (p, n) in new_positions.iter().zip(&normals) {
+        let r = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
+        let cosine = (p[0] * n[0] + p[1] * n[1] + p[2] * n[2]) / r;
+        assert!(cosine > 0.95, "{p:?} {n:?}");
+    }
+}

@@ -1,10 +1,13 @@
 //! Wavefront OBJ: [`read`] (positions and faces; n-gons fan-triangulated, negative indices,
-//! position indices only) and [`write`] (a mesh, or an input OBJ with new positions).
+//! position indices only), [`write`] (a mesh) and [`rewrite`] (an input OBJ with new
+//! positions, every other record kept).
 
 pub mod read;
+pub mod rewrite;
 pub mod write;
 
 pub use read::{ObjError, ObjLimits, ObjMesh, read_obj};
+pub use rewrite::rewrite_obj_positions;
 pub use write::*;
 
 use crate::formats::read::{Location, MeshFormat, ReadError, ReadErrorKind, ReadLimits, ReadMesh};

@@ -2,7 +2,8 @@
 //! face order (1-based indices, each triangle's corners in order), positions in shortest
 //! round-trip form so that reading back gives the same f64 values. Polygons that the reader
 //! fan-triangulated come back as their triangles; texture coordinates, normals, groups and
-//! materials are not written (the reader keeps none of them).
+//! materials are not written (the reader keeps none of them). A smoothed OBJ upload is not
+//! written here but by [`super::rewrite`], which keeps all of them.
 
 use std::io::Write;
 
