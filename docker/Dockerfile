@@ -14,9 +14,11 @@ RUN mkdir -p src benches examples \
 COPY src ./src
 COPY benches ./benches
 COPY examples ./examples
-# The viewer's page and built bundle, embedded by src/service/http/routes/viewer.rs (no Node here).
+# The viewer's page, modules and three.js bundle, embedded by src/service/http/routes/viewer.rs
+# (no Node here).
 COPY viewer/index.html viewer/viewer.css ./viewer/
-COPY viewer/dist ./viewer/dist
+COPY viewer/src ./viewer/src
+COPY viewer/vendor ./viewer/vendor
 RUN touch src/main.rs src/lib.rs \
     && cargo build --release --locked --bin beltrami \
     && strip target/release/beltrami

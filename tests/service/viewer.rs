@@ -22,7 +22,8 @@ async fn viewer_files_are_embedded_with_csp_etag_and_gzip() {
     assert_eq!(headers["cache-control"], "no-cache");
     let etag = headers[ETAG].to_str().unwrap().to_owned();
     assert!(
-        html.contains("src=\"/viewer/viewer.js\"") && html.contains("href=\"/viewer/viewer.css\"")
+        html.contains("src=\"/viewer/src/main.js\"")
+            && html.contains("href=\"/viewer/viewer.css\"")
     );
     // Revalidation: the same tag is a 304 without a body.
     let again = s.get_with("/viewer", &[("if-none-match", &etag)]).await;
@@ -32,13 +33,14 @@ async fn viewer_files_are_embedded_with_csp_etag_and_gzip() {
     let stale = s.get_with("/viewer", &[("if-none-match", "W/\"0\"")]).await;
     assert_eq!(stale.status(), StatusCode::OK);
 
-    for (file, source, media_type) in [
-        (
-            "viewer.js",
-            "dist/viewer.js",
-            "text/javascript; charset=utf-8",
-        ),
-        ("viewer.css", "viewer.css", "text/css; charset=utf-8"),
+    // Every file is served as it is in viewer/ (the URL is its path there).
+    for (file, media_type) in [
+        ("src/main.js", "text/javascript; charset=utf-8"),
+        ("src/api.js", "text/javascript; charset=utf-8"),
+        ("src/scene.js", "text/javascript; charset=utf-8"),
+        ("src/colormaps.js", "text/javascript; charset=utf-8"),
+        ("vendor/three.js", "text/javascript; charset=utf-8"),
+        ("viewer.css", "text/css; charset=utf-8"),
     ] {
         let path = format!("/viewer/{file}");
         let plain = s.get(&path).await;
@@ -46,17 +48,79 @@ async fn viewer_files_are_embedded_with_csp_etag_and_gzip() {
         assert_eq!(plain.headers()[CONTENT_TYPE], media_type, "{file}");
         assert!(plain.headers().get(ETAG).is_some(), "{file}");
         let committed =
-            std::fs::read(format!("{}/viewer/{source}", env!("CARGO_MANIFEST_DIR"))).unwrap();
+            std::fs::read(format!("{}/viewer/{file}", env!("CARGO_MANIFEST_DIR"))).unwrap();
         assert!(
             plain.bytes().await.unwrap() == committed,
-            "{file}: the committed bundle"
+            "{file}: the committed file"
         );
         let gzipped = s.get_with(&path, &[("accept-encoding", "gzip")]).await;
         assert_eq!(gzipped.headers()["content-encoding"], "gzip", "{file}");
         let compressed = gzipped.bytes().await.unwrap();
         assert!(compressed.len() < committed.len() / 2, "{file}");
     }
+    // Every module the page imports is served: the relative imports of src/ resolve to files.
+    for module in ["main", "api", "scene", "colormaps"] {
+        let source = std::fs::read_to_string(format!(
+            "{}/viewer/src/{module}.js",
+            env!("CARGO_MANIFEST_DIR")
+        ))
+        .unwrap();
+        for import in source.lines().filter_map(|l| l.split("from '").nth(1)) {
+            let relative = import.split('\'').next().unwrap();
+            let url = match relative.strip_prefix("../") {
+                Some(up) => format!("/viewer/{up}"),
+                None => format!("/viewer/src/{}", relative.trim_start_matches("./")),
+            };
+            assert_eq!(
+                s.get(&url).await.status(),
+                StatusCode::OK,
+                "{module}.js imports {url}"
+            );
+        }
+    }
+    expect_problem(s.get("/viewer/viewer.js").await, 404, "not-found").await;
     expect_problem(s.get("/viewer/nope.js").await, 404, "not-found").await;
+    s.shutdown().await.unwrap();
+}
+
+/// The page's colour tables are the service's maps: each has 256 sRGB triples, and its ends and
+/// middle are the colours a GLB plot bakes (checked against the documented ends of viridis and
+/// cool-warm, and MeshLab's rainbow: red at the low end, blue at the high end).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_colour_tables_are_the_services_maps() {
+    let s = Server::default().await;
+    let r = s.get("/viewer/colormap_tables.js").await;
+    assert_eq!(r.status(), StatusCode::OK);
+    assert_eq!(r.headers()[CONTENT_TYPE], "text/javascript; charset=utf-8");
+    let js = r.text().await.unwrap();
+    assert!(js.contains("export const COLORMAP_TABLES = {"), "{js:.200}");
+    let table = |name: &str| -> Vec<f64> {
+        let line = js
+            .lines()
+            .find(|l| l.trim_start().starts_with(&format!("{name}: [")))
+            .unwrap_or_else(|| panic!("no table {name}"));
+        let inner = line.split('[').nth(1).unwrap().split(']').next().unwrap();
+        inner.split(',').map(|v| v.parse().unwrap()).collect()
+    };
+    for name in ["viridis", "cividis", "cool_warm", "rainbow"] {
+        assert_eq!(table(name).len(), 3 * 256, "{name}");
+        assert!(
+            table(name).iter().all(|c| (0.0..=1.0).contains(c)),
+            "{name}"
+        );
+    }
+    let close = |a: &[f64], b: [f64; 3]| a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-3);
+    let viridis = table("viridis");
+    assert!(close(&viridis[..3], [0.267004, 0.004874, 0.329415]));
+    assert!(close(&viridis[765..], [0.993248, 0.906157, 0.143936]));
+    let rainbow = table("rainbow");
+    assert!(close(&rainbow[..3], [1.0, 0.0, 0.0]) && close(&rainbow[765..], [0.0, 0.0, 1.0]));
+    let cool_warm = table("cool_warm");
+    assert!(
+        close(&cool_warm[..3], [0.2298, 0.2987, 0.7537]),
+        "{:?}",
+        &cool_warm[..3]
+    );
     s.shutdown().await.unwrap();
 }
 

@@ -2,17 +2,20 @@
 // and symmetric about 0 for signed quantities, sequential for unsigned ones), the units of each
 // quantity, and the default range (a percentile clip of the defined values).
 
-import { VIRIDIS, CIVIDIS, COOLWARM } from './colormap_tables.js';
+// The tables are not a file of this folder: the service writes `/viewer/colormap_tables.js` from
+// its own maps (src/service/http/routes/viewer.rs), so the page colours exactly as the GLB plots'
+// COLOR_0 do, from one source.
+import { COLORMAP_TABLES } from '../colormap_tables.js';
 
-/** MeshLab's quality ramp: red at the low end through yellow, green, cyan to blue. */
-const RAINBOW = [1, 0, 0, 1, 1, 0, 0, 1, 0, 0, 1, 1, 0, 0, 1];
-
-/** Every colour map: `table` is sRGB triples in [0, 1], evenly spaced from low to high. */
+/**
+ * Every colour map, keyed as the page names them; `table` is sRGB triples in [0, 1], evenly
+ * spaced from low to high, under the service's name of the map (`?colormap=`).
+ */
 export const COLORMAPS = {
-  coolwarm: { label: 'cool-warm (diverging)', table: COOLWARM, diverging: true },
-  viridis: { label: 'viridis', table: VIRIDIS, diverging: false },
-  cividis: { label: 'cividis', table: CIVIDIS, diverging: false },
-  rainbow: { label: 'rainbow (MeshLab)', table: RAINBOW, diverging: false },
+  coolwarm: { label: 'cool-warm (diverging)', table: COLORMAP_TABLES.cool_warm, diverging: true },
+  viridis: { label: 'viridis', table: COLORMAP_TABLES.viridis, diverging: false },
+  cividis: { label: 'cividis', table: COLORMAP_TABLES.cividis, diverging: false },
+  rainbow: { label: 'rainbow (MeshLab)', table: COLORMAP_TABLES.rainbow, diverging: false },
 };
 
 /** sRGB of undefined vertices (50 % grey), as the service's GLB plot writes them. */

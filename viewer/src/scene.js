@@ -10,9 +10,8 @@
 // attributes the shader maps through the colour map texture. Changing the quantity rebinds one
 // attribute; changing the map or the range changes a uniform or the texture: no request.
 
-import * as THREE from 'three';
-import { GLTFLoader } from 'three/examples/jsm/loaders/GLTFLoader.js';
-import { OrbitControls } from 'three/examples/jsm/controls/OrbitControls.js';
+import * as THREE from '../vendor/three.js';
+import { GLTFLoader, OrbitControls } from '../vendor/three.js';
 import { colormapTexels, UNDEFINED_SRGB } from './colormaps.js';
 
 const VERTEX_SHADER = /* glsl */ `

@@ -320,6 +320,8 @@ test('a dropped PNG is denoised and shown before and after', async () => {
 
 test('every request went to the service itself', () => {
   viewer.checkOrigins();
-  assert.ok(viewer.requests.some((r) => r.url.endsWith('/viewer/viewer.js')));
+  assert.ok(viewer.requests.some((r) => r.url.endsWith('/viewer/src/main.js')));
+  assert.ok(viewer.requests.some((r) => r.url.endsWith('/viewer/vendor/three.js')));
+  assert.ok(viewer.requests.some((r) => r.url.endsWith('/viewer/colormap_tables.js')));
   assert.deepEqual(viewer.errors, []);
 });

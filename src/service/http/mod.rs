@@ -90,7 +90,7 @@ pub fn router(state: AppState) -> Router {
         .route("/", get(root))
         .route("/viewer", get(viewer_page))
         .route("/viewer/", get(viewer_slash))
-        .route("/viewer/{file}", get(viewer_file))
+        .route("/viewer/{*file}", get(viewer_file))
         .fallback(not_found_fallback)
         .method_not_allowed_fallback(method_not_allowed)
         .layer(

@@ -1,8 +1,13 @@
 //! The browser viewer and the root: `GET /viewer` (the single-page app, its files embedded in
-//! the binary: `viewer/index.html` and `viewer/viewer.css` as written, and `viewer/dist/viewer.js`,
-//! bundled from `viewer/src/` and committed so that `cargo build` never needs Node), `GET /viewer/{file}` (its script and style sheet), and `GET /`: a
-//! redirect to the viewer for a browser (`Accept` naming `text/html`), else a JSON index of
-//! the routes taken from the OpenAPI document.
+//! the binary), `GET /viewer/{*file}` (its modules and style sheet), and `GET /`: a redirect to
+//! the viewer for a browser (`Accept` naming `text/html`), else a JSON index of the routes taken
+//! from the OpenAPI document.
+//!
+//! The URLs mirror `viewer/`: `/viewer` is `index.html`, `/viewer/viewer.css`, the page's own ES
+//! modules `/viewer/src/*.js` as written, and `/viewer/vendor/three.js`, the one built file (the
+//! parts of three.js the page uses, bundled by `viewer/build.mjs` and committed, so that
+//! `cargo build` never needs Node). `/viewer/colormap_tables.js` is written here, from the
+//! service's own colour maps, so that the page colours exactly as a GLB plot's `COLOR_0`.
 //!
 //! The files are served with a weak `ETag` (the response may be gzipped by the router's
 //! compression layer, so the tag names the content, not the bytes on the wire),
@@ -18,6 +23,7 @@ use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Redirect, Response};
 use serde_json::{Value, json};
 
+use crate::formats::gltf::colormap::Colormap;
 use crate::service::http::openapi;
 use crate::service::problem::Problem;
 
@@ -60,16 +66,66 @@ macro_rules! viewer_file {
     };
 }
 
+const JAVASCRIPT: &str = "text/javascript; charset=utf-8";
+
 static INDEX: LazyLock<Asset> =
     LazyLock::new(|| Asset::new(viewer_file!("index.html"), "text/html; charset=utf-8"));
-static SCRIPT: LazyLock<Asset> = LazyLock::new(|| {
-    Asset::new(
-        viewer_file!("dist/viewer.js"),
-        "text/javascript; charset=utf-8",
-    )
+
+/// Every file under `/viewer/` but the page, by its path there (which is its path in `viewer/`).
+static FILES: LazyLock<Vec<(&'static str, Asset)>> = LazyLock::new(|| {
+    let tables = colormap_tables_js().leak().as_bytes();
+    vec![
+        (
+            "viewer.css",
+            Asset::new(viewer_file!("viewer.css"), "text/css; charset=utf-8"),
+        ),
+        (
+            "src/main.js",
+            Asset::new(viewer_file!("src/main.js"), JAVASCRIPT),
+        ),
+        (
+            "src/api.js",
+            Asset::new(viewer_file!("src/api.js"), JAVASCRIPT),
+        ),
+        (
+            "src/scene.js",
+            Asset::new(viewer_file!("src/scene.js"), JAVASCRIPT),
+        ),
+        (
+            "src/colormaps.js",
+            Asset::new(viewer_file!("src/colormaps.js"), JAVASCRIPT),
+        ),
+        (
+            "vendor/three.js",
+            Asset::new(viewer_file!("vendor/three.js"), JAVASCRIPT),
+        ),
+        ("colormap_tables.js", Asset::new(tables, JAVASCRIPT)),
+    ]
 });
-static STYLE: LazyLock<Asset> =
-    LazyLock::new(|| Asset::new(viewer_file!("viewer.css"), "text/css; charset=utf-8"));
+
+/// How many evenly spaced entries each map gets in `colormap_tables.js` (as many as the
+/// service's own tables hold, so nothing is lost).
+const TABLE_ENTRIES: usize = 256;
+
+/// `colormap_tables.js`: `export const COLORMAP_TABLES = { viridis: [r, g, b, ...], ... }`, every
+/// [`Colormap`] by its `?colormap=` name, [`TABLE_ENTRIES`] sRGB triples in [0, 1] sampled evenly
+/// from [`Colormap::srgb`] (the colours the GLB plots bake, before their linear conversion).
+fn colormap_tables_js() -> String {
+    let mut js = String::from(
+        "// Written by the service (src/service/http/routes/viewer.rs) from its own colour maps.\n\
+         export const COLORMAP_TABLES = {\n",
+    );
+    for name in Colormap::NAMES {
+        let map: Colormap = name.parse().expect("a name of NAMES");
+        let entries: Vec<String> = (0..TABLE_ENTRIES)
+            .flat_map(|i| map.srgb(i as f64 / (TABLE_ENTRIES - 1) as f64))
+            .map(|c| format!("{c:.4}"))
+            .collect();
+        js.push_str(&format!("  {name}: [{}],\n", entries.join(",")));
+    }
+    js.push_str("};\n");
+    js
+}
 
 /// 200 with the file, or 304 when `If-None-Match` names its tag.
 fn serve(asset: &Asset, request: &HeaderMap) -> Response {
@@ -140,12 +196,17 @@ pub async fn viewer_page(request: HeaderMap) -> Response {
     serve(&INDEX, &request)
 }
 
-/// One of the viewer's files: `viewer.js` (the bundled script) or `viewer.css`.
+/// One of the viewer's files: its style sheet, ES modules and the three.js bundle.
 #[utoipa::path(
     get,
     path = "/viewer/{file}",
     tag = "service",
-    params(("file" = String, Path, description = "`viewer.js` or `viewer.css`")),
+    params((
+        "file" = String,
+        Path,
+        description = "`viewer.css`, `src/main.js` (and the other modules it imports), \
+                       `vendor/three.js` or `colormap_tables.js`"
+    )),
     responses(
         (
             status = 200,
@@ -163,11 +224,12 @@ pub async fn viewer_page(request: HeaderMap) -> Response {
     )
 )]
 pub async fn viewer_file(Path(file): Path<String>, request: HeaderMap) -> Response {
-    match file.as_str() {
-        "viewer.js" => serve(&SCRIPT, &request),
-        "viewer.css" => serve(&STYLE, &request),
-        "index.html" => Redirect::permanent("/viewer").into_response(),
-        _ => Problem::not_found(format!("the viewer has no file {file:?}")).into_response(),
+    if file == "index.html" {
+        return Redirect::permanent("/viewer").into_response();
+    }
+    match FILES.iter().find(|(path, _)| *path == file) {
+        Some((_, asset)) => serve(asset, &request),
+        None => Problem::not_found(format!("the viewer has no file {file:?}")).into_response(),
     }
 }
 
