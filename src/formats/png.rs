@@ -370,7 +370,11 @@ pub fn write_png(layout: &PngLayout, values: &[f64]) -> Result<Vec<u8>, PngError
 }
 
 #[cfg(test)]
+mod oracle;
+
+#[cfg(test)]
 mod tests {
+    use super::oracle;
     use super::*;
     use crate::formats::FieldLimit;
 
@@ -383,42 +387,6 @@ mod tests {
             max_samples: most,
             max_values: most,
         }
-    }
-
-    /// Colour type, bit depth and `tRNS` bytes of a PNG, as an independent decoder reads them.
-    fn raw_header(bytes: &[u8]) -> (png::ColorType, png::BitDepth, Option<Vec<u8>>) {
-        let reader = png::Decoder::new(Cursor::new(bytes)).read_info().unwrap();
-        let info = reader.info();
-        (
-            info.color_type,
-            info.bit_depth,
-            info.trns.as_ref().map(|t| t.to_vec()),
-        )
-    }
-
-    /// Encodes raw samples with the `png` crate itself (palette and `tRNS` as given).
-    fn encode(
-        (w, h): (u32, u32),
-        color: png::ColorType,
-        depth: png::BitDepth,
-        palette: Option<Vec<u8>>,
-        trns: Option<Vec<u8>>,
-        data: &[u8],
-    ) -> Vec<u8> {
-        let mut out = Vec::new();
-        let mut e = png::Encoder::new(&mut out, w, h);
-        e.set_color(color);
-        e.set_depth(depth);
-        if let Some(p) = palette {
-            e.set_palette(p);
-        }
-        if let Some(t) = trns {
-            e.set_trns(t);
-        }
-        let mut writer = e.write_header().unwrap();
-        writer.write_image_data(data).unwrap();
-        writer.finish().unwrap();
-        out
     }
 
     #[test]
@@ -453,7 +421,7 @@ mod tests {
     fn foreign_files_come_back_in_their_colour_type_and_depth() {
         use png::{BitDepth as B, ColorType as C};
         // 4-bit grey, 3 x 2: samples 0, 5, 15 / 9, 1, 14 (rows padded to a byte).
-        let grey4 = encode(
+        let grey4 = oracle::encode(
             (3, 2),
             C::Grayscale,
             B::Four,
@@ -462,7 +430,7 @@ mod tests {
             &[0x05, 0xF0, 0x91, 0xE0],
         );
         // 8-bit grey with the colour key 200.
-        let grey_key = encode(
+        let grey_key = oracle::encode(
             (2, 2),
             C::Grayscale,
             B::Eight,
@@ -471,7 +439,7 @@ mod tests {
             &[200, 10, 20, 200],
         );
         // 8-bit RGB with a colour key.
-        let rgb_key = encode(
+        let rgb_key = oracle::encode(
             (2, 1),
             C::Rgb,
             B::Eight,
@@ -482,7 +450,7 @@ mod tests {
         // 2-bit palette of three colours, the second half transparent.
         let palette = vec![255, 0, 0, 0, 255, 0, 0, 0, 255];
         let indexed = |trns| {
-            encode(
+            oracle::encode(
                 (4, 1),
                 C::Indexed,
                 B::Two,
@@ -551,9 +519,9 @@ mod tests {
             assert_eq!(field.layout.transparent, key, "{color:?}");
             assert_eq!(field.values, values, "{color:?}");
             let out = write_png(&field.layout, &field.values).unwrap();
-            let (c, d, t) = raw_header(&out);
+            let (c, d, t) = oracle::header(&out);
             assert_eq!((c, d), (color, bit_depth));
-            let (_, _, t_in) = raw_header(&bytes);
+            let (_, _, t_in) = oracle::header(&bytes);
             if field.layout.from_palette {
                 assert_eq!(t, None);
             } else {
@@ -617,7 +585,7 @@ mod tests {
             other => panic!("{other:?}"),
         }
         // A palette with tRNS is RGBA: checked again with four channels.
-        let palette = encode(
+        let palette = oracle::encode(
             (2, 2),
             png::ColorType::Indexed,
             png::BitDepth::Eight,
@@ -653,7 +621,7 @@ mod tests {
             other => panic!("{other:?}"),
         }
         // Two palette entries, indices 0, 1, 2, 255.
-        let beyond = encode(
+        let beyond = oracle::encode(
             (4, 1),
             png::ColorType::Indexed,
             png::BitDepth::Eight,

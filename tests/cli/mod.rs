@@ -117,18 +117,12 @@ fn open_mesh_gets_nulls_with_reasons_in_input_order() {
         "--quantities",
         "mean_curvature,vertex_status,normals",
     ]);
-    let status: Vec<&str> = json["vertex_status"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|s| s.as_str().unwrap())
-        .collect();
     // The apex of a pyramid concentrates Gaussian curvature: H^2 < K there, clamped (eq. 10).
     assert_eq!(
-        status,
-        [
+        json["vertex_status"],
+        serde_json::json!([
             "boundary", "boundary", "boundary", "boundary", "clamped", "boundary"
-        ]
+        ])
     );
     let h = json["mean_curvature"].as_array().unwrap();
     assert!(h[0].is_null() && h[5].is_null());

@@ -12,6 +12,10 @@ use serde_json::{Value, json};
 
 use super::support::*;
 
+// The `png` crate used directly, as the library's PNG unit tests use it.
+#[path = "../../src/formats/png/oracle.rs"]
+mod png_oracle;
+
 /// A deterministic pseudo-random number in [-1, 1).
 fn noise(i: usize, seed: u64) -> f64 {
     let mut x = (i as u64)
@@ -392,19 +396,6 @@ async fn field_limits_count_samples_and_values_and_name_the_limit() {
     }
 }
 
-/// Colour type, bit depth and `tRNS` bytes of a PNG, read by the `png` crate itself.
-fn png_header(bytes: &[u8]) -> (png::ColorType, png::BitDepth, Option<Vec<u8>>) {
-    let reader = png::Decoder::new(std::io::Cursor::new(bytes))
-        .read_info()
-        .unwrap();
-    let info = reader.info();
-    (
-        info.color_type,
-        info.bit_depth,
-        info.trns.as_ref().map(|t| t.to_vec()),
-    )
-}
-
 /// A `w x h` PNG straight from the `png` crate, with noisy raw samples.
 fn raw_png(
     (w, h): (u32, u32),
@@ -432,20 +423,7 @@ fn raw_png(
             }
         })
         .collect();
-    let mut out = Vec::new();
-    let mut e = png::Encoder::new(&mut out, w, h);
-    e.set_color(color);
-    e.set_depth(depth);
-    if let Some(p) = palette {
-        e.set_palette(p);
-    }
-    if let Some(t) = trns {
-        e.set_trns(t);
-    }
-    let mut writer = e.write_header().unwrap();
-    writer.write_image_data(&data).unwrap();
-    writer.finish().unwrap();
-    out
+    png_oracle::encode((w, h), color, depth, palette, trns, &data)
 }
 
 /// PNG in, PNG out in the same colour type and bit depth, the `tRNS` chunk as it came; a
@@ -497,7 +475,7 @@ async fn smoothed_pngs_keep_colour_type_bit_depth_and_trns() {
                 input.clone(),
             )
             .await;
-            let (c, d, t) = png_header(&out);
+            let (c, d, t) = png_oracle::header(&out);
             assert_eq!((c, d), expected, "{color:?} {depth:?} {method}");
             if color == C::Indexed {
                 assert_eq!(t, None, "{color:?}: the palette's alphas are a channel");
@@ -505,7 +483,7 @@ async fn smoothed_pngs_keep_colour_type_bit_depth_and_trns() {
                 assert_eq!(trns.is_some(), t.is_some(), "{color:?} {depth:?}");
                 assert_eq!(
                     t,
-                    png_header(&input).2,
+                    png_oracle::header(&input).2,
                     "{color:?} {depth:?}: tRNS as it came"
                 );
             }

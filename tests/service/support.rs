@@ -82,6 +82,14 @@ impl Deref for Server {
     }
 }
 
+/// Sends `request` with these headers (name, value) added.
+async fn send_with(mut request: reqwest::RequestBuilder, headers: &[(&str, &str)]) -> Response {
+    for (name, value) in headers {
+        request = request.header(*name, *value);
+    }
+    request.send().await.unwrap()
+}
+
 impl Api {
     pub fn url(&self, path: &str) -> String {
         format!("{}{path}", self.base)
@@ -114,11 +122,7 @@ impl Api {
 
     /// `POST path` with `body` and these headers (name, value).
     pub async fn post_with(&self, path: &str, headers: &[(&str, &str)], body: Vec<u8>) -> Response {
-        let mut r = self.client.post(self.url(path)).body(body);
-        for (name, value) in headers {
-            r = r.header(*name, *value);
-        }
-        r.send().await.unwrap()
+        send_with(self.client.post(self.url(path)).body(body), headers).await
     }
 
     /// `POST path` with a multipart form, asking for `accept` where one is given.
@@ -141,11 +145,7 @@ impl Api {
 
     /// `GET path` with these headers (name, value).
     pub async fn get_with(&self, path: &str, headers: &[(&str, &str)]) -> Response {
-        let mut r = self.client.get(self.url(path));
-        for (name, value) in headers {
-            r = r.header(*name, *value);
-        }
-        r.send().await.unwrap()
+        send_with(self.client.get(self.url(path)), headers).await
     }
 
     /// `GET path` of an HTML page that loads nothing from elsewhere: asserts 200,

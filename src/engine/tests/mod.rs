@@ -9,6 +9,15 @@ use crate::engine::shapes::SplitMix64;
 use crate::engine::status::VertexStatus;
 use crate::engine::{AnalysisParams, CurvatureAnalysis, TriMesh, analyze_curvature};
 
+/// The unit square's corners in the plane `z = 0`, counter-clockwise from the origin: the
+/// start of the small hand-made meshes.
+pub(crate) const UNIT_SQUARE: [[f64; 3]; 4] = [
+    [0.0, 0.0, 0.0],
+    [1.0, 0.0, 0.0],
+    [1.0, 1.0, 0.0],
+    [0.0, 1.0, 0.0],
+];
+
 /// `mesh` with every coordinate moved by a uniform random amount in `[-amplitude, amplitude]`
 /// (the stream of `SplitMix64::new(seed)`, coordinate by coordinate).
 pub(crate) fn jittered(mesh: TriMesh, amplitude: f64, seed: u64) -> TriMesh {

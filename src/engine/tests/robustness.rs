@@ -4,6 +4,7 @@
 
 use proptest::prelude::*;
 
+use super::UNIT_SQUARE;
 use crate::engine::mesh::weld::weld;
 use crate::engine::mesh::{Topology, TriMesh, VertexKind, WeldMode};
 use crate::engine::operators::curvature::{CurvatureParams, vertex_curvatures};
@@ -120,14 +121,9 @@ fn open_boundary_is_flagged_and_left_undefined() {
 
 #[test]
 fn degenerate_faces_contribute_nothing_and_are_flagged() {
-    // A square split into two triangles plus a zero-area sliver on a collinear midpoint.
-    let positions = vec![
-        [0.0, 0.0, 0.0],
-        [1.0, 0.0, 0.0],
-        [1.0, 1.0, 0.0],
-        [0.0, 1.0, 0.0],
-        [0.5, 0.0, 0.0],
-    ];
+    // A square split into two triangles plus a zero-area sliver on a collinear midpoint (4).
+    let mut positions = UNIT_SQUARE.to_vec();
+    positions.push([0.5, 0.0, 0.0]);
     let faces = vec![[0, 4, 2], [4, 1, 2], [0, 2, 3], [0, 1, 4]];
     let a = analyze(positions, faces);
     assert_eq!(a.summary.degenerate_faces, 1);

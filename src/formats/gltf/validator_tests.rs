@@ -42,9 +42,27 @@ use crate::formats::gltf::{GltfMeshes, read_gltf};
 struct Case {
     name: String,
     file: PathBuf,
-    /// The input it came from: its errors are allowed (shared samples), or must be none too.
-    input: Option<PathBuf>,
-    input_may_have_errors: bool,
+    input: Input,
+}
+
+/// The input a case's file came from, which says what errors the file may have.
+enum Input {
+    /// Not a glTF document: the file must have no errors.
+    NotGltf,
+    /// A document built in code: it must have no errors, and the file neither.
+    BuiltInCode(PathBuf),
+    /// A shared sample: the file may have the errors the sample has, no more of each code.
+    Sample(PathBuf),
+}
+
+impl Input {
+    /// The input file, to be validated too.
+    fn path(&self) -> Option<&Path> {
+        match self {
+            Input::NotGltf => None,
+            Input::BuiltInCode(path) | Input::Sample(path) => Some(path),
+        }
+    }
 }
 
 /// The validator's JSON line for one file.
@@ -201,8 +219,7 @@ fn glb_outputs_pass_the_khronos_validator() {
             cases.push(Case {
                 name: format!("{name} {what}"),
                 file: write(&format!("{name}.{what}.glb"), &out),
-                input: Some(input_path.clone()),
-                input_may_have_errors: false,
+                input: Input::BuiltInCode(input_path.clone()),
             });
         }
         let (attributes, colors) = plot_inputs(&meshes);
@@ -220,8 +237,7 @@ fn glb_outputs_pass_the_khronos_validator() {
             cases.push(Case {
                 name: format!("{name} curvature plot ({material})"),
                 file: write(&format!("{name}.plot-{material}.glb"), &plot),
-                input: Some(input_path.clone()),
-                input_may_have_errors: false,
+                input: Input::BuiltInCode(input_path.clone()),
             });
         }
     }
@@ -268,8 +284,7 @@ fn glb_outputs_pass_the_khronos_validator() {
                 cases.push(Case {
                     name: format!("{name} {what}"),
                     file: write(&format!("{name}.{what}.glb"), &bytes),
-                    input: None,
-                    input_may_have_errors: false,
+                    input: Input::NotGltf,
                 });
             }
         }
@@ -284,8 +299,7 @@ fn glb_outputs_pass_the_khronos_validator() {
         cases.push(Case {
             name: "points plot".into(),
             file: write("points.plot.glb", &points),
-            input: None,
-            input_may_have_errors: false,
+            input: Input::NotGltf,
         });
     }
 
@@ -296,8 +310,7 @@ fn glb_outputs_pass_the_khronos_validator() {
         cases.push(Case {
             name: format!("{name} smoothed"),
             file: write(&format!("{file}.smoothed.glb"), glb),
-            input: Some(path.clone()),
-            input_may_have_errors: true,
+            input: Input::Sample(path.clone()),
         });
         let bytes = std::fs::read(path).unwrap();
         let resources = crate::formats::gltf::read::tests::sibling_resources(path);
@@ -317,8 +330,7 @@ fn glb_outputs_pass_the_khronos_validator() {
             cases.push(Case {
                 name: format!("{name} curvature plot ({material})"),
                 file: write(&format!("{file}.plot-{material}.glb"), &plot),
-                input: Some(path.clone()),
-                input_may_have_errors: true,
+                input: Input::Sample(path.clone()),
             });
         }
     }
@@ -327,7 +339,7 @@ fn glb_outputs_pass_the_khronos_validator() {
     }
 
     let mut files: Vec<&Path> = cases.iter().map(|c| c.file.as_path()).collect();
-    files.extend(cases.iter().filter_map(|c| c.input.as_deref()));
+    files.extend(cases.iter().filter_map(|c| c.input.path()));
     files.sort();
     files.dedup();
     let reports = run_validator(&script, &files);
@@ -338,10 +350,10 @@ fn glb_outputs_pass_the_khronos_validator() {
             problems.push(format!("{}: not validated: {f}", case.name));
             continue;
         }
-        let input = case.input.as_ref().map(|p| &reports[p]);
-        let allowed = match input {
-            Some(r) if case.input_may_have_errors => r.error_codes.clone(),
-            Some(r) => {
+        let allowed = match &case.input {
+            Input::Sample(path) => reports[path].error_codes.clone(),
+            Input::BuiltInCode(path) => {
+                let r = &reports[path];
                 if r.errors > 0 {
                     problems.push(format!(
                         "{}: the input built in code has errors: {:?}",
@@ -350,7 +362,7 @@ fn glb_outputs_pass_the_khronos_validator() {
                 }
                 BTreeMap::new()
             }
-            None => BTreeMap::new(),
+            Input::NotGltf => BTreeMap::new(),
         };
         let new: Vec<String> = out
             .error_codes

@@ -7,6 +7,7 @@ use super::classify::{
 use super::union_find::count_components;
 use super::*;
 use crate::engine::mesh::TriMesh;
+use crate::engine::tests::UNIT_SQUARE;
 
 fn tetrahedron() -> TriMesh {
     TriMesh::new(
@@ -41,17 +42,9 @@ fn closed_tetrahedron() {
 #[test]
 fn open_fan_and_isolated_vertex() {
     // Two triangles sharing an edge plus one unused vertex.
-    let m = TriMesh::new(
-        vec![
-            [0.0; 3],
-            [1.0, 0.0, 0.0],
-            [1.0, 1.0, 0.0],
-            [0.0, 1.0, 0.0],
-            [5.0; 3],
-        ],
-        vec![[0, 1, 2], [0, 2, 3]],
-    )
-    .unwrap();
+    let mut positions = UNIT_SQUARE.to_vec();
+    positions.push([5.0; 3]);
+    let m = TriMesh::new(positions, vec![[0, 1, 2], [0, 2, 3]]).unwrap();
     let t = Topology::new(&m);
     assert_eq!(t.counts().edges, 5);
     assert_eq!(t.counts().boundary_edges, 4);
@@ -101,11 +94,7 @@ fn non_manifold_edge_pinch_and_flipped_face() {
     assert_eq!(t.counts().components, 1);
 
     // A square with one triangle wound the other way.
-    let m = TriMesh::new(
-        vec![[0.0; 3], [1.0, 0.0, 0.0], [1.0, 1.0, 0.0], [0.0, 1.0, 0.0]],
-        vec![[0, 1, 2], [0, 3, 2]],
-    )
-    .unwrap();
+    let m = TriMesh::new(UNIT_SQUARE.to_vec(), vec![[0, 1, 2], [0, 3, 2]]).unwrap();
     let t = Topology::new(&m);
     assert_eq!(t.counts().inconsistent_edges, 1);
     assert!(t.vertex_status()[0].contains(VertexStatus::INCONSISTENT_ORIENTATION));
