@@ -9,10 +9,16 @@
 // `mesh.userData.fields`, and only the shown quantity is bound, as the `value` and `valid`
 // attributes the shader maps through the colour map texture. Changing the quantity rebinds one
 // attribute; changing the map or the range changes a uniform or the texture: no request.
+//
+// Large meshes stay interactive by a level of detail (lod.js): while the camera moves (orbit,
+// pan, zoom), a mesh of more than LOD_MIN_VERTICES vertices is drawn with a coarser index buffer
+// over its own vertices (so every attribute and the colouring are the same arrays), made when the
+// page is idle after the first frame, and the full mesh again once the camera stops.
 
 import * as THREE from '../vendor/three.js';
 import { GLTFLoader, OrbitControls } from '../vendor/three.js';
 import { colormapTexels, UNDEFINED_SRGB } from './colormaps.js';
+import { clusterIndex, LOD_MIN_VERTICES, LOD_TARGET_VERTICES } from './lod.js';
 
 const VERTEX_SHADER = /* glsl */ `
 attribute float value;
@@ -141,7 +147,13 @@ export async function loadModel(glb, meshes = null) {
       }
       g.deleteAttribute('color');
       if (!g.attributes.normal) g.computeVertexNormals();
-      g.userData = { fields, valid, ones: new Uint8Array(g.attributes.position.count).fill(1) };
+      g.userData = {
+        fields,
+        valid,
+        ones: new Uint8Array(g.attributes.position.count).fill(1),
+        fullIndex: g.index,
+        coarseIndex: null, // made at the first camera move (see View.render)
+      };
     }
     o.userData = {
       ...g.userData,
@@ -170,6 +182,14 @@ export class View {
     this.controls = new OrbitControls(this.camera, canvas);
     this.controls.enableDamping = false;
     this.controls.addEventListener('change', () => this.requestRender());
+    // While the camera moves, large meshes are drawn coarse; the full mesh once it stops.
+    this.moving = false;
+    this.lod = { minVertices: LOD_MIN_VERTICES, targetVertices: LOD_TARGET_VERTICES };
+    this.controls.addEventListener('start', () => (this.moving = true));
+    this.controls.addEventListener('end', () => {
+      this.moving = false;
+      this.requestRender();
+    });
     this.colormapTexture = new THREE.DataTexture(colormapTexels('coolwarm'), 256, 1);
     this.colormapTexture.magFilter = THREE.LinearFilter;
     this.colormapTexture.minFilter = THREE.LinearFilter;
@@ -231,9 +251,36 @@ export class View {
   }
 
   render() {
+    this.useCoarse(this.moving);
     this.renderer.render(this.scene, this.camera);
     this.frameCount++;
     this.onFrame?.(this.frameCount);
+  }
+
+  /**
+   * Draws every large mesh of the model with its coarse index buffer (`coarse`) or its full one.
+   * The coarse buffer is made on first use; the full one is what picking and downloads see.
+   */
+  useCoarse(coarse) {
+    if (coarse) this.prepareCoarse();
+    for (const m of this.model?.meshes ?? []) {
+      const g = m.geometry;
+      const wanted = (coarse && g.userData.coarseIndex) || g.userData.fullIndex;
+      if (wanted && g.index !== wanted) g.setIndex(wanted);
+    }
+  }
+
+  /** Makes the coarse index buffer of every large mesh of the model that has none yet. */
+  prepareCoarse() {
+    for (const m of this.model?.meshes ?? []) {
+      const g = m.geometry;
+      const { fullIndex } = g.userData;
+      if (!fullIndex || g.userData.coarseIndex || g.attributes.position.count <= this.lod.minVertices) continue;
+      const started = performance.now();
+      const index = clusterIndex(g.attributes.position.array, fullIndex.array, this.lod.targetVertices);
+      g.userData.coarseIndex = new THREE.BufferAttribute(index, 1);
+      this.coarseMs = (this.coarseMs ?? 0) + (performance.now() - started);
+    }
   }
 
   /** Shows `model` (hiding the one shown before), with the material and overlays. */
@@ -248,6 +295,9 @@ export class View {
     this.scene.add(model.root);
     if (fit) this.resetView();
     this.requestRender();
+    // The coarse index buffers are made after the first frame, not at the first drag.
+    const idle = window.requestIdleCallback ?? ((f) => setTimeout(f, 0));
+    idle(() => this.model === model && this.prepareCoarse());
   }
 
   /** Camera back to the model's bounding sphere, looking along -z. */
@@ -329,6 +379,7 @@ export class View {
     if (!this.model) return null;
     const rect = this.canvas.getBoundingClientRect();
     const ndc = new THREE.Vector2(((x - rect.left) / rect.width) * 2 - 1, -((y - rect.top) / rect.height) * 2 + 1);
+    this.useCoarse(false);
     const raycaster = new THREE.Raycaster();
     raycaster.setFromCamera(ndc, this.camera);
     const hit = raycaster.intersectObjects(this.model.meshes, false)[0];
@@ -361,9 +412,11 @@ export class View {
 
   /**
    * Frame time: renders `frames` frames while orbiting, each waited for by a one-pixel read
-   * (which blocks until the GPU is done); the mean and the largest in milliseconds.
+   * (which blocks until the GPU is done); the mean and the largest in milliseconds. `moving`:
+   * as while the user drags (large meshes coarse), else as when the camera rests.
    */
-  measureFrames(frames = 60) {
+  measureFrames(frames = 60, { moving = false } = {}) {
+    this.useCoarse(moving);
     const gl = this.renderer.getContext();
     const pixel = new Uint8Array(4);
     const times = [];
@@ -375,6 +428,7 @@ export class View {
       gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, pixel);
       times.push(performance.now() - t0);
     }
+    this.useCoarse(this.moving);
     const mean = times.reduce((a, b) => a + b, 0) / times.length;
     return { frames, mean_ms: mean, max_ms: Math.max(...times), median_ms: times.sort((a, b) => a - b)[frames >> 1] };
   }

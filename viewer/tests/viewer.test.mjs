@@ -47,6 +47,37 @@ test('a sphere is coloured uniformly for H', async () => {
   assert.match(await page.innerText('#colorbar-title'), /H \(mean curvature\) \[1\/L\]/);
 });
 
+test('while the camera moves a large mesh is drawn coarse in the same colours, at rest whole', async () => {
+  // The sphere of the test before, taken as large: above 100 vertices, about 200 kept.
+  const full = await h.canvasPixels(page);
+  const indices = () =>
+    page.evaluate(() => {
+      const g = window.beltramiViewer.view.model.meshes[0].geometry;
+      return { drawn: g.index.count, full: g.userData.fullIndex.count, coarse: g.userData.coarseIndex?.count ?? 0 };
+    });
+  await page.evaluate(() => {
+    const v = window.beltramiViewer.view;
+    v.lod = { minVertices: 100, targetVertices: 200 };
+    v.controls.dispatchEvent({ type: 'start' });
+    v.render();
+  });
+  const moving = await indices();
+  assert.ok(moving.coarse > 0 && moving.coarse < moving.full / 4, JSON.stringify(moving));
+  assert.equal(moving.drawn, moving.coarse);
+  const coarse = await h.canvasPixels(page);
+  await h.screenshot(page, 'sphere-moving-coarse');
+  assert.ok(coarse.warm > 0.95 && coarse.spread < 0.08, `the same colours: ${JSON.stringify(coarse)}`);
+  assert.ok(Math.abs(coarse.count - full.count) < 0.05 * full.count, 'the same silhouette');
+  await page.evaluate(() => window.beltramiViewer.view.controls.dispatchEvent({ type: 'end' }));
+  await page.evaluate(() => new Promise((r) => requestAnimationFrame(() => requestAnimationFrame(r))));
+  const rest = await indices();
+  assert.equal(rest.drawn, rest.full, 'at rest the whole mesh');
+  assert.equal((await h.canvasPixels(page)).hash, full.hash, 'the frame at rest is the frame before');
+  await page.evaluate(() => {
+    window.beltramiViewer.view.lod = { minVertices: 200000, targetVertices: 50000 };
+  });
+});
+
 test('a saddle reaches both ends of the diverging map; changing the quantity needs no request', async () => {
   const saddle = h.inputFile('saddle.obj', h.saddleObj(40));
   await h.openFiles(page, [saddle]);

@@ -1,6 +1,7 @@
 // Measures the viewer on one mesh in headless Chromium (the browser tests' harness): the time
 // from opening the file to the first frame of the coloured mesh, the phases before it, the
-// time to change the quantity, and the frame time while orbiting.
+// time to change the quantity, and the frame time at rest and while the camera moves (a mesh
+// above LOD_MIN_VERTICES drawn with its coarse index buffer, src/lod.js).
 //
 //   node tools/measure.mjs MESH [--frames 30]      (from viewer/; BELTRAMI_BIN, CHROMIUM,
 //                                                   BELTRAMI_VIEWER_URL as for the tests)
@@ -39,6 +40,15 @@ try {
     return performance.now() - t;
   });
   const frameTimes = await page.evaluate((n) => window.beltramiViewer.view.measureFrames(n), frames);
+  const movingFrameTimes = await page.evaluate(
+    (n) => window.beltramiViewer.view.measureFrames(n, { moving: true }),
+    frames,
+  );
+  const coarse = await page.evaluate(() => {
+    const v = window.beltramiViewer.view;
+    const triangles = v.model.meshes.reduce((t, m) => t + (m.geometry.userData.coarseIndex?.count ?? 0) / 3, 0);
+    return { coarse_triangles: triangles, coarse_index_ms: Math.round(v.coarseMs ?? 0) };
+  });
   await h.screenshot(page, 'measure');
   console.log(
     JSON.stringify(
@@ -50,6 +60,8 @@ try {
         phases: stats.timing,
         quantity_change_ms: Math.round(quantity),
         frame_time: frameTimes,
+        frame_time_moving: movingFrameTimes,
+        ...coarse,
         canvas: await page.evaluate(() => [document.getElementById('canvas').width, document.getElementById('canvas').height]),
       },
       null,

@@ -71,34 +71,24 @@ const JAVASCRIPT: &str = "text/javascript; charset=utf-8";
 static INDEX: LazyLock<Asset> =
     LazyLock::new(|| Asset::new(viewer_file!("index.html"), "text/html; charset=utf-8"));
 
+/// A file of `viewer/` served at `/viewer/` + its path there.
+macro_rules! served {
+    ($path:literal, $media_type:expr) => {
+        ($path, Asset::new(viewer_file!($path), $media_type))
+    };
+}
+
 /// Every file under `/viewer/` but the page, by its path there (which is its path in `viewer/`).
 static FILES: LazyLock<Vec<(&'static str, Asset)>> = LazyLock::new(|| {
     let tables = colormap_tables_js().leak().as_bytes();
     vec![
-        (
-            "viewer.css",
-            Asset::new(viewer_file!("viewer.css"), "text/css; charset=utf-8"),
-        ),
-        (
-            "src/main.js",
-            Asset::new(viewer_file!("src/main.js"), JAVASCRIPT),
-        ),
-        (
-            "src/api.js",
-            Asset::new(viewer_file!("src/api.js"), JAVASCRIPT),
-        ),
-        (
-            "src/scene.js",
-            Asset::new(viewer_file!("src/scene.js"), JAVASCRIPT),
-        ),
-        (
-            "src/colormaps.js",
-            Asset::new(viewer_file!("src/colormaps.js"), JAVASCRIPT),
-        ),
-        (
-            "vendor/three.js",
-            Asset::new(viewer_file!("vendor/three.js"), JAVASCRIPT),
-        ),
+        served!("viewer.css", "text/css; charset=utf-8"),
+        served!("src/main.js", JAVASCRIPT),
+        served!("src/api.js", JAVASCRIPT),
+        served!("src/scene.js", JAVASCRIPT),
+        served!("src/colormaps.js", JAVASCRIPT),
+        served!("src/lod.js", JAVASCRIPT),
+        served!("vendor/three.js", JAVASCRIPT),
         ("colormap_tables.js", Asset::new(tables, JAVASCRIPT)),
     ]
 });
