@@ -1,5 +1,5 @@
 //! The command line's file subcommands, one file each: [`curvature`], [`smooth`],
-//! [`field_smooth`] and [`generate`]. They read files, run the [`crate::pipeline`] in this
+//! [`field_smooth`], [`operators`] and [`generate`]. They read files, run the [`crate::pipeline`] in this
 //! process (the same read -> compute -> render step the service's workers run, so file results
 //! equal HTTP results) and report errors with the culprit named (file line, face, vertex).
 //! Exit status 0 on success, 2 for bad input or usage, 1 for I/O failures.
@@ -10,6 +10,7 @@
 pub mod curvature;
 pub mod field_smooth;
 pub mod generate;
+pub mod operators;
 pub mod smooth;
 
 use std::io;
@@ -23,10 +24,13 @@ use clap::builder::{PossibleValuesParser, TypedValueParser};
 pub use self::curvature::CurvatureArgs;
 pub use self::field_smooth::FieldSmoothArgs;
 pub use self::generate::{GenerateArgs, Shape};
+pub use self::operators::OperatorsArgs;
 pub use self::smooth::SmoothArgs;
 use crate::formats::sniff;
 use crate::formats::{FieldLimits, MeshFormat, ReadLimits};
-use crate::pipeline::{Control, Error, Input, Limits, Output, Rejection, Resources, Task, run};
+use crate::pipeline::{
+    Control, Error, Input, Limits, Output, Rejection, Representation, Resources, Task, run,
+};
 
 /// The file subcommands.
 #[derive(Subcommand, Debug)]
@@ -40,6 +44,9 @@ pub enum Command {
     /// Denoises a field (PNG image, `.npy` array or JSON complex in R^n) by Beltrami flow
     /// (section 7.3), as `POST /v1/fields/smooth` does; the output has the input's format.
     FieldSmooth(FieldSmoothArgs),
+    /// The cotangent stiffness L or the mass matrix M of a mesh as data (MatrixMarket, scipy
+    /// `.npz` or JSON), as `POST /v1/operators` gives it.
+    Operators(OperatorsArgs),
     /// Writes a generated analytic mesh (for benchmarks and demos).
     Generate(GenerateArgs),
 }
@@ -51,6 +58,7 @@ impl Command {
             Command::Curvature(args) => curvature::run(args),
             Command::Smooth(args) => smooth::run(args),
             Command::FieldSmooth(args) => field_smooth::run(args),
+            Command::Operators(args) => operators::run(args),
             Command::Generate(args) => generate::run(args),
         }
     }
@@ -66,6 +74,32 @@ where
         s.parse::<T>()
             .expect("every possible value is one of the type's names")
     })
+}
+
+/// The representation an output path asks for by its extension (case-insensitive) among
+/// `formats` (extension, representation; the first is also the default without a path or an
+/// extension), or the error listing them.
+pub(crate) fn output_representation(
+    path: Option<&Path>,
+    formats: &[(&str, Representation)],
+) -> Result<Representation, CliError> {
+    let ext = path
+        .and_then(|p| p.extension())
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase);
+    let Some(ext) = ext else {
+        return Ok(formats[0].1);
+    };
+    match formats.iter().find(|(name, _)| *name == ext) {
+        Some(&(_, r)) => Ok(r),
+        None => {
+            let names: Vec<String> = formats.iter().map(|(n, _)| format!(".{n}")).collect();
+            Err(CliError::input(format!(
+                "unsupported output format '.{ext}' (supported: {})",
+                names.join(", ")
+            )))
+        }
+    }
 }
 
 /// The size limits of a mesh input (the server's flags of the same names; the defaults are

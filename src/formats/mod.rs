@@ -1,6 +1,7 @@
 //! Every client format, read and written, above the engine: one module per format with its
 //! reader and writer side by side ([`obj`], [`ply`], [`stl`], [`off`], [`json`], [`gltf`],
-//! [`npy`], [`png`]), the one `.npz` writer ([`npz`]), and what they share: [`read`] (formats,
+//! [`npy`], [`png`]), the one `.npz` writer ([`npz`]), the sparse operator matrices ([`sparse`]:
+//! scipy's CSR `.npz`, COO JSON, MatrixMarket), and what they share: [`read`] (formats,
 //! limits, the located [`ReadError`]), [`write`] (the writers' checks and [`MeshWriteError`]),
 //! [`sniff`] (the format from the bytes) and [`dispatch`] ([`read_mesh`], [`read_document`] and
 //! [`write_mesh`] for every format).
@@ -21,6 +22,7 @@ pub mod png;
 pub mod quantities;
 pub mod read;
 pub mod sniff;
+pub mod sparse;
 pub mod stl;
 #[cfg(test)]
 pub(crate) mod test_support;

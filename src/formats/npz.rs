@@ -133,6 +133,13 @@ pub enum NpzArray<'a> {
     Status(&'a [VertexStatus]),
     /// `vertex_flags`: each status's bits as little-endian uint16.
     Flags(&'a [VertexStatus]),
+    /// Little-endian int32, shape `(len,)` (a sparse matrix's indices).
+    I32(&'a [i32]),
+    /// Little-endian int64, shape `(len,)` (indices too large for int32, a matrix's shape).
+    I64(&'a [i64]),
+    /// One byte string as a 0-d `|S{len}` array, as numpy stores a Python `bytes` scalar
+    /// (`scipy.sparse.save_npz`'s `format`, `b"csr"`).
+    Bytes(&'a [u8]),
 }
 
 /// Writes named arrays of any shape as one `.npz` (entries `{name}.npy`, STORED), for results
@@ -160,6 +167,9 @@ pub fn write_arrays_npz<W: Write + Seek>(w: W, arrays: &[(&str, NpzArray)]) -> i
                 s.len(),
             ),
             NpzArray::Flags(s) => ("<u2".to_string(), 2, vec![s.len()], s.len()),
+            NpzArray::I32(v) => ("<i4".to_string(), 4, vec![v.len()], v.len()),
+            NpzArray::I64(v) => ("<i8".to_string(), 8, vec![v.len()], v.len()),
+            NpzArray::Bytes(b) => (format!("|S{}", b.len()), b.len(), vec![], 1),
         };
         let data_len = count as u64 * item as u64;
         let options = SimpleFileOptions::default()
@@ -185,6 +195,18 @@ pub fn write_arrays_npz<W: Write + Seek>(w: W, arrays: &[(&str, NpzArray)]) -> i
                     NpzArray::F64 { values, .. } => Value::Scalar(values[start + k]),
                     NpzArray::Status(s) => Value::Name(s[start + k].primary_name()),
                     NpzArray::Flags(s) => Value::Bits(s[start + k].bits()),
+                    NpzArray::I32(v) => {
+                        slot.copy_from_slice(&v[start + k].to_le_bytes());
+                        continue;
+                    }
+                    NpzArray::I64(v) => {
+                        slot.copy_from_slice(&v[start + k].to_le_bytes());
+                        continue;
+                    }
+                    NpzArray::Bytes(b) => {
+                        slot.copy_from_slice(b);
+                        continue;
+                    }
                 };
                 encode(value, slot);
             }

@@ -141,7 +141,7 @@ impl ComplexCurvature {
     }
 }
 
-fn manifold_dimension_of(cells: &Cells) -> usize {
+pub(crate) fn manifold_dimension_of(cells: &Cells) -> usize {
     match cells {
         Cells::Triangles(_) => 2,
         Cells::Tetrahedra(_) => 3,
@@ -222,7 +222,11 @@ fn unsupported(parameter: &str, dimension: usize, detail: String) -> Rejection {
     .with("dimension", dimension)
 }
 
-fn check_weld(weld: WeldMode, dimension: usize, manifold: usize) -> Result<(), Rejection> {
+pub(crate) fn check_weld(
+    weld: WeldMode,
+    dimension: usize,
+    manifold: usize,
+) -> Result<(), Rejection> {
     match weld {
         WeldMode::Exact | WeldMode::None => Ok(()),
         WeldMode::Tolerance(_) => Err(unsupported(

@@ -207,10 +207,20 @@ pub(crate) fn render_curvature(
             )
             .map_err(|e| Rejection::from_read_error(&e))
         }
-        (_, Representation::Mesh(_) | Representation::Png | Representation::Npy)
-        | (Output::Smoothed(_) | Output::Field(_) | Output::ComplexCurvature(_), _) => {
-            Err(not_acceptable())
-        }
+        (
+            _,
+            Representation::Mesh(_)
+            | Representation::Png
+            | Representation::Npy
+            | Representation::MatrixMarket,
+        )
+        | (
+            Output::Smoothed(_)
+            | Output::Field(_)
+            | Output::ComplexCurvature(_)
+            | Output::Operator(_),
+            _,
+        ) => Err(not_acceptable()),
     }
 }
 

@@ -3,7 +3,8 @@
 //! [`Input`] and gives an [`Output`] (the engine's result), which [`render`] writes as a
 //! [`Representation`]. [`run`] and [`render`] are the only dispatchers; each task has its file:
 //! [`curvature`], [`smooth`], [`field`] (PNG and `.npy` fields, JSON complexes on the field
-//! routes) and [`complex`] (JSON complexes in R^n or of tetrahedra on the mesh routes).
+//! routes), [`complex`] (JSON complexes in R^n or of tetrahedra on the mesh routes) and
+//! [`operators`] (the matrices `L` and `M` as data).
 //!
 //! Everything here is synchronous (callers run it on rayon threads, never on tokio's) and
 //! knows nothing of HTTP: failures are [`Error`]s, which the service maps to RFC 9457 problems
@@ -17,6 +18,7 @@ pub mod complex;
 pub mod curvature;
 pub mod error;
 pub mod field;
+pub mod operators;
 pub mod params;
 pub mod smooth;
 
@@ -37,6 +39,9 @@ use crate::pipeline::complex::{ComplexCurvature, render_complex_curvature, rende
 use crate::pipeline::field::{
     FieldCurvatureJobParams, FieldOutput, FieldSmoothJobParams, compute_field_curvature,
     compute_field_smooth, render_field,
+};
+use crate::pipeline::operators::{
+    OperatorOutput, OperatorsJobParams, compute_operators, render_operator,
 };
 use crate::pipeline::smooth::{SmoothOutput, compute_smooth, render_smooth};
 
@@ -60,6 +65,8 @@ pub enum Task {
     FieldCurvature(FieldCurvatureJobParams),
     /// Smoothing of a field by a Beltrami flow.
     FieldSmooth(FieldSmoothJobParams),
+    /// The stiffness or mass matrix of a mesh or complex.
+    Operators(OperatorsJobParams),
 }
 
 /// The result representations.
@@ -77,6 +84,8 @@ pub enum Representation {
     Png,
     /// Fields: a NumPy `.npy` array (a smoothed `.npy` input).
     Npy,
+    /// Operators: the MatrixMarket coordinate format.
+    MatrixMarket,
 }
 
 impl Representation {
@@ -88,6 +97,7 @@ impl Representation {
             Representation::Mesh(format) => mesh_media_type(format),
             Representation::Png => "image/png",
             Representation::Npy => "application/x-npy",
+            Representation::MatrixMarket => "text/x-matrix-market",
         }
     }
 }
@@ -126,6 +136,8 @@ pub enum Output {
     Field(Box<FieldOutput>),
     /// The curvature of a JSON complex in R^n (or of tetrahedra) on `POST /v1/curvature`.
     ComplexCurvature(Box<ComplexCurvature>),
+    /// An operator matrix (`POST /v1/operators`).
+    Operator(Box<OperatorOutput>),
 }
 
 impl Output {
@@ -136,6 +148,7 @@ impl Output {
             Output::Smoothed(s) => s.estimated_bytes(),
             Output::Field(f) => f.estimated_bytes(),
             Output::ComplexCurvature(c) => c.estimated_bytes(),
+            Output::Operator(o) => o.estimated_bytes(),
             Output::Mesh { input, .. } => {
                 input.positions.len() * PER_VERTEX + input.triangles.len() * 24
             }
@@ -153,6 +166,7 @@ impl Output {
             Output::Smoothed(s) => s.vertex_count(),
             Output::Field(f) => f.vertex_count(),
             Output::ComplexCurvature(c) => c.vertex_count(),
+            Output::Operator(o) => o.vertex_count(),
             Output::Mesh { input, .. } => input.positions.len(),
             Output::Gltf { meshes, .. } => {
                 meshes.meshes.iter().map(|m| m.mesh.positions.len()).sum()
@@ -246,6 +260,7 @@ pub fn run(
         Task::FieldSmooth(p) => {
             compute_field_smooth(input, p, limits, control).map(|f| Output::Field(Box::new(f)))
         }
+        Task::Operators(p) => compute_operators(input, p, &limits.read, control),
     }
 }
 
@@ -283,6 +298,7 @@ pub fn render(
     match (output, params) {
         (Output::Smoothed(s), _) => render_smooth(s, representation),
         (Output::ComplexCurvature(c), _) => render_complex_curvature(c, representation),
+        (Output::Operator(o), _) => render_operator(o, representation),
         (Output::Field(f), Task::Smooth(_)) => render_complex_smooth(f, representation),
         (Output::Field(f), _) => render_field(f, representation),
         (_, Task::Curvature(p)) => curvature::render_curvature(output, p, representation),

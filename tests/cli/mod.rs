@@ -522,3 +522,36 @@ fn curvature_plot_flags_match_the_query_and_a_reversed_range_is_accepted() {
         assert!(refusal(&out, flags[1]).contains(message), "{flags:?}");
     }
 }
+
+/// `beltrami operators`: the format by `-o`'s extension (`.mtx`, `.npz`, `.json`), `--matrix`
+/// and `--area` as the query, an unknown extension refused with exit 2.
+#[test]
+fn operators_write_the_format_of_the_extension() {
+    let mesh = scratch("operators_square.obj");
+    std::fs::write(
+        &mesh,
+        "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf 1 2 3\nf 1 3 4\n",
+    )
+    .unwrap();
+    let json = scratch("operators_l.json");
+    assert_success(&run_to(&["operators"], &mesh, &json));
+    let l: Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+    assert_eq!(l["matrix"], "laplacian");
+    assert_eq!(l["shape"], serde_json::json!([4, 4]));
+    assert_eq!(l["values"][0], 1.0);
+    let mtx = scratch("operators_m.mtx");
+    let args = ["operators", "--matrix", "mass", "--area", "barycentric"];
+    assert_success(&run_to(&args, &mesh, &mtx));
+    let text = std::fs::read_to_string(&mtx).unwrap();
+    assert!(text.starts_with("%%MatrixMarket matrix coordinate real symmetric\n"));
+    assert!(
+        text.contains("\n4 4 4\n") && text.contains("\n2 2 0.16666666666666666\n"),
+        "{text}"
+    );
+    let npz = scratch("operators_l.npz");
+    assert_success(&run_to(&["operators"], &mesh, &npz));
+    let bytes = std::fs::read(&npz).unwrap();
+    assert_eq!(&bytes[..2], b"PK", "a zip archive");
+    let out = run_to(&["operators"], &mesh, &scratch("operators.txt"));
+    assert!(refusal(&out, ".txt").contains("supported: .mtx, .npz, .json"));
+}

@@ -13,6 +13,7 @@ use beltrami::engine::smoothing::{MeshSolver, Mollifier, SmoothMethod};
 use beltrami::formats::gltf::PlotMaterial;
 use beltrami::formats::npy::Layout;
 use beltrami::pipeline::field::{FieldCurvatureJobParams, FieldSmoothJobParams};
+use beltrami::pipeline::operators::{OperatorMatrix, OperatorsJobParams};
 use beltrami::pipeline::{CurvatureJobParams, SmoothJobParams};
 use serde_json::Value;
 
@@ -63,6 +64,15 @@ fn curvature_defaults_are_the_documented_ones() {
     assert_eq!(d.colormap, None);
     assert_eq!(named::<WeldMode>(route, "weld"), d.weld);
     assert_eq!(named::<AreaKind>(route, "area"), d.area);
+}
+
+#[test]
+fn operator_defaults_are_the_documented_ones() {
+    let d = OperatorsJobParams::default();
+    let route = "/v1/operators";
+    assert_eq!(named::<OperatorMatrix>(route, "matrix"), d.matrix);
+    assert_eq!(named::<AreaKind>(route, "area"), d.area);
+    assert_eq!(named::<WeldMode>(route, "weld"), d.weld);
 }
 
 #[test]

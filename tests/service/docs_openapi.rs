@@ -55,7 +55,13 @@ async fn health_command_and_openapi_document() {
     };
     assert_eq!(
         kind["enum"],
-        json!(["curvature", "smooth", "field-curvature", "field-smooth"]),
+        json!([
+            "curvature",
+            "smooth",
+            "field-curvature",
+            "field-smooth",
+            "operators"
+        ]),
         "{kind}"
     );
     // Every POST route that honours `Prefer` documents the `Preference-Applied` it sends.
@@ -64,6 +70,7 @@ async fn health_command_and_openapi_document() {
         "/v1/smooth",
         "/v1/fields/curvature",
         "/v1/fields/smooth",
+        "/v1/operators",
     ] {
         let headers = &doc["paths"][path]["post"]["responses"]["202"]["headers"];
         assert!(headers.get("Preference-Applied").is_some(), "{path}");

@@ -12,6 +12,7 @@ mod fields;
 mod gltf;
 mod jobs;
 mod operating;
+mod operators;
 mod plots;
 mod requests;
 mod shutdown;

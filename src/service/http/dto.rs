@@ -12,8 +12,8 @@ use crate::service::jobs::{JobKind, JobSnapshot, JobStatus, rfc3339};
 pub struct JobView {
     /// Opaque job id (32 lower-case hex digits).
     pub id: String,
-    /// What the job computes: `curvature`, `smooth`, `field-curvature` or `field-smooth`
-    /// (the POST route that made it).
+    /// What the job computes: `curvature`, `smooth`, `field-curvature`, `field-smooth` or
+    /// `operators` (the POST route that made it).
     pub kind: JobKind,
     pub status: JobStatus,
     /// Fraction done, 0 to 1 (coarse: reading, then per mesh).
@@ -231,6 +231,65 @@ pub struct CurvatureQuery {
     // `{type: object, default: "mixed"}`, which no string satisfies (invalid OpenAPI).
     #[param(inline)]
     pub area: Option<AreaName>,
+}
+
+/// The matrices of `?matrix=`.
+#[derive(Debug, Clone, Copy, Deserialize, utoipa::ToSchema)]
+#[serde(rename_all = "lowercase")]
+#[schema(default = "laplacian")]
+pub enum OperatorMatrixName {
+    Laplacian,
+    Mass,
+}
+
+/// Query parameters of `POST /v1/operators`.
+#[derive(Debug, Deserialize, utoipa::IntoParams)]
+#[into_params(parameter_in = Query)]
+#[allow(dead_code)] // documents the query; the handler parses it itself to name bad values
+pub struct OperatorsQuery {
+    /// Input format, as for /v1/curvature.
+    pub format: Option<FormatName>,
+    /// `laplacian`: the cotangent stiffness `L` (positive semi-definite, `L_ij = -(cot a_ij +
+    /// cot b_ij) / 2`, `L_ii = -sum_j L_ij`, dimensionless; libigl's `cotmatrix` is `-L`).
+    /// `mass`: the diagonal mass `M = diag(A_i)` of `area`'s vertex areas, length^2 (tetrahedra:
+    /// barycentric volumes, length^3).
+    #[param(inline)]
+    pub matrix: Option<OperatorMatrixName>,
+    /// Vertex areas of the mass matrix (ignored by `laplacian`; tetrahedra always take
+    /// barycentric volumes).
+    #[param(inline)]
+    pub area: Option<AreaName>,
+    /// Welding of coincident vertices, as for /v1/curvature: the matrix is over the welded
+    /// vertices, `vertex_map` maps each input vertex to its row. A JSON complex in R^n or of
+    /// tetrahedra is never welded (a distance is a 422 `unsupported-parameter`).
+    #[param(default = "exact")]
+    pub weld: Option<String>,
+}
+
+/// An operator as COO triplets (`Accept: application/json`): entry `k` is
+/// `values[k]` at (`rows[k]`, `cols[k]`), 0-based, in CSR order (rows ascending, columns
+/// ascending within a row), every stored entry of the symmetric matrix (both triangles).
+#[derive(Debug, Serialize, Deserialize, utoipa::ToSchema)]
+pub struct OperatorResult {
+    /// `laplacian` or `mass`.
+    pub matrix: String,
+    /// The vertex areas of `mass` (`mixed`, `voronoi`, `barycentric`; `barycentric` volumes
+    /// for tetrahedra); null for `laplacian`.
+    pub area: Option<String>,
+    /// `mesh` (triangles in R^3, welded), `triangles` or `tetrahedra` (a JSON complex in R^n).
+    pub cells: String,
+    /// Ambient dimension n (3 for meshes).
+    pub dimension: u64,
+    /// Input vertices (the length of `vertex_map`; glTF: all meshes' vertices in document
+    /// order).
+    pub input_vertex_count: u64,
+    /// `[n, n]`, n the welded vertex count (a glTF's meshes block-diagonally, in order).
+    pub shape: Vec<u64>,
+    pub rows: Vec<u64>,
+    pub cols: Vec<u64>,
+    pub values: Vec<f64>,
+    /// `vertex_map[v]`: the row (welded vertex) of input vertex `v`.
+    pub vertex_map: Vec<u64>,
 }
 
 /// Query parameters of `POST /v1/smooth`. Lengths are relative to the input's mean edge length

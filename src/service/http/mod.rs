@@ -51,6 +51,7 @@ use self::routes::jobs::{delete_job, get_job, get_result};
 use self::routes::meta::{
     docs_page, healthz, method_not_allowed, metrics_text, not_found_fallback, readyz,
 };
+use self::routes::operators::post_operators;
 use self::routes::smooth::post_smooth;
 use self::routes::viewer::{root, viewer_file, viewer_page, viewer_slash};
 pub use self::state::{AppState, metrics_handle};
@@ -80,6 +81,7 @@ pub fn router(state: AppState) -> Router {
         .route("/v1/smooth", post(post_smooth))
         .route("/v1/fields/curvature", post(post_field_curvature))
         .route("/v1/fields/smooth", post(post_field_smooth))
+        .route("/v1/operators", post(post_operators))
         .route("/v1/jobs/{id}", get(get_job).delete(delete_job))
         .route("/v1/jobs/{id}/result", get(get_result))
         .route("/healthz", get(healthz))

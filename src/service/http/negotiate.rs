@@ -10,6 +10,7 @@ use crate::formats::MeshFormat;
 use crate::pipeline::Representation;
 use crate::pipeline::complex::complex_not_acceptable;
 use crate::pipeline::field::{FieldFormat, field_not_acceptable, field_representations};
+use crate::pipeline::operators::operator_not_acceptable;
 use crate::pipeline::smooth::smooth_not_acceptable;
 use crate::service::problem::Problem;
 
@@ -115,6 +116,27 @@ pub fn choose_field_representation(
         Accepted::Best(r) => Ok(r),
         Accepted::Absent => Ok(offered[0]),
         Accepted::Nothing => Err(field_not_acceptable(smooth, format).into()),
+    }
+}
+
+/// The operators route's representations, the default first: MatrixMarket (also for
+/// `text/plain`, and so for `*/*` and `text/*`), scipy's CSR `.npz` (`application/zip` is its
+/// other name; the first `application/` offer, so `application/*` gets it) and COO JSON.
+const OPERATOR_OFFERS: [(&str, Representation); 5] = [
+    ("text/x-matrix-market", Representation::MatrixMarket),
+    ("text/plain", Representation::MatrixMarket),
+    ("application/x-npz", Representation::Npz),
+    ("application/zip", Representation::Npz),
+    ("application/json", Representation::Json),
+];
+
+/// Chooses an operator's representation from `Accept` ([`negotiate`] over
+/// [`OPERATOR_OFFERS`]; a missing header means MatrixMarket).
+pub fn choose_operator_representation(headers: &HeaderMap) -> Result<Representation, Problem> {
+    match negotiate(headers, &OPERATOR_OFFERS) {
+        Accepted::Absent => Ok(Representation::MatrixMarket),
+        Accepted::Best(r) => Ok(r),
+        Accepted::Nothing => Err(operator_not_acceptable().into()),
     }
 }
 
@@ -371,6 +393,19 @@ mod tests {
         ] {
             let chosen = choose_field_representation(&accept(v), smooth, format).ok();
             assert_eq!(chosen, expected, "{v} {smooth} {format:?}");
+        }
+        // The operators route: MatrixMarket for everything textual or unspecified.
+        let operator = |v| choose_operator_representation(&accept(v)).ok();
+        for (v, expected) in [
+            ("*/*", Some(Representation::MatrixMarket)),
+            ("text/*", Some(Representation::MatrixMarket)),
+            ("text/plain", Some(Representation::MatrixMarket)),
+            ("application/*", Some(Representation::Npz)),
+            ("application/zip", Some(Representation::Npz)),
+            ("application/json", Some(Representation::Json)),
+            ("model/gltf-binary", None),
+        ] {
+            assert_eq!(operator(v), expected, "{v}");
         }
         // No header: each route's default.
         assert_eq!(

@@ -7,7 +7,7 @@ use axum::response::{IntoResponse, Response};
 use utoipa::OpenApi;
 
 use super::dto::{AreaName, CurvatureMeshJson, CurvatureResult, FormatName, Health, JobView};
-use super::routes::{curvature, fields, jobs, meta, smooth, viewer};
+use super::routes::{curvature, fields, jobs, meta, operators, smooth, viewer};
 use crate::service::jobs::{JobKind, JobStatus};
 use crate::service::problem::ProblemSchema;
 
@@ -29,6 +29,7 @@ use crate::service::problem::ProblemSchema;
         smooth::post_smooth,
         fields::post_field_curvature,
         fields::post_field_smooth,
+        operators::post_operators,
         jobs::get_job,
         jobs::delete_job,
         jobs::get_result,
@@ -58,6 +59,11 @@ use crate::service::problem::ProblemSchema;
             name = "fields",
             description = "Fields as manifolds (section 7): curvature and Beltrami-flow denoising \
                            of images, volumes and complexes in R^n"
+        ),
+        (
+            name = "operators",
+            description = "The cotangent stiffness and mass matrices as data (scipy .npz, \
+                           MatrixMarket, JSON)"
         ),
         (name = "jobs", description = "Asynchronous jobs: state, result, cancellation"),
         (

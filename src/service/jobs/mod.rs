@@ -52,6 +52,8 @@ pub enum JobKind {
     FieldCurvature,
     /// `POST /v1/fields/smooth`.
     FieldSmooth,
+    /// `POST /v1/operators`.
+    Operators,
 }
 
 impl JobKind {
@@ -62,16 +64,19 @@ impl JobKind {
             Task::Smooth(_) => JobKind::Smooth,
             Task::FieldCurvature(_) => JobKind::FieldCurvature,
             Task::FieldSmooth(_) => JobKind::FieldSmooth,
+            Task::Operators(_) => JobKind::Operators,
         }
     }
 
-    /// The name jobs report (`curvature`, `smooth`, `field-curvature`, `field-smooth`).
+    /// The name jobs report (`curvature`, `smooth`, `field-curvature`, `field-smooth`,
+    /// `operators`).
     pub fn name(self) -> &'static str {
         match self {
             JobKind::Curvature => "curvature",
             JobKind::Smooth => "smooth",
             JobKind::FieldCurvature => "field-curvature",
             JobKind::FieldSmooth => "field-smooth",
+            JobKind::Operators => "operators",
         }
     }
 }
@@ -639,6 +644,7 @@ mod tests {
             JobKind::Smooth,
             JobKind::FieldCurvature,
             JobKind::FieldSmooth,
+            JobKind::Operators,
         ] {
             assert_eq!(
                 serde_json::to_value(kind).unwrap(),

@@ -5,10 +5,12 @@
 
 mod curvature;
 mod fields;
+mod operators;
 mod smooth;
 mod values;
 
 pub use self::curvature::job_params;
 pub use self::fields::{field_curvature_params, field_smooth_params};
+pub use self::operators::operator_params;
 pub use self::smooth::smooth_params;
 pub use self::values::{BOOLEAN_SPELLINGS, query_parameters};

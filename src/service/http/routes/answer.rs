@@ -10,8 +10,8 @@ use crate::formats::gltf::plot::range_text;
 use crate::pipeline::{Output, Representation, Task, plot_style, render};
 use crate::service::http::dto::JobView;
 use crate::service::http::negotiate::{
-    choose_complex_representation, choose_field_representation, choose_representation,
-    choose_smooth_representation,
+    choose_complex_representation, choose_field_representation, choose_operator_representation,
+    choose_representation, choose_smooth_representation,
 };
 use crate::service::http::state::AppState;
 use crate::service::jobs::{ExpiryReason, JobSnapshot, JobStatus, Lookup, SHUTDOWN_RETRY_AFTER_S};
@@ -222,5 +222,6 @@ pub(super) fn job_representation(
         Task::Smooth(p) => choose_smooth_representation(headers, p.input_format),
         Task::FieldCurvature(p) => choose_field_representation(headers, false, p.input.format),
         Task::FieldSmooth(p) => choose_field_representation(headers, true, p.input.format),
+        Task::Operators(_) => choose_operator_representation(headers),
     }
 }

@@ -1,7 +1,7 @@
 //! The handlers, one file per resource (`http::router` maps the paths to them).
 //!
-//! - [`curvature`], [`smooth`], [`fields`]: the four job routes (`POST`), each a thin call of
-//!   [`submit`]'s one flow with the route's query parser and representations;
+//! - [`curvature`], [`smooth`], [`fields`], [`operators`]: the five job routes (`POST`), each a
+//!   thin call of [`submit`]'s one flow with the route's query parser and representations;
 //! - [`jobs`]: a job's state, result and cancellation;
 //! - [`meta`]: health, readiness, metrics, the `/docs` page, unknown paths and methods (the
 //!   `/openapi.json` route is `http::openapi`'s);
@@ -16,6 +16,7 @@ pub mod curvature;
 pub mod fields;
 pub mod jobs;
 pub mod meta;
+pub mod operators;
 pub mod smooth;
 mod submit;
 mod upload;
