@@ -3,6 +3,7 @@
 //! `_bytes` bytes, `_ms` milliseconds.
 
 use std::net::SocketAddr;
+use std::path::PathBuf;
 use std::time::Duration;
 
 /// Everything `service::run` needs to know. `Default` gives the documented defaults (the same as
@@ -73,6 +74,19 @@ pub struct ServiceConfig {
     #[arg(long, env = "BELTRAMI_BODY_READ_TIMEOUT_S", default_value_t = 300)]
     #[arg(value_parser = clap::value_parser!(u64).range(1..))]
     pub body_read_timeout_s: u64,
+    /// Keep jobs in a durable store in this directory (SQLite plus result files): a job
+    /// answered 202 survives a crash or a restart on the same directory. Without it, jobs live
+    /// in memory and end with the process.
+    #[arg(long, env = "BELTRAMI_DATA_DIR")]
+    pub data_dir: Option<PathBuf>,
+    /// With `--data-dir`: attempts of a job that each ended with the process dying, after
+    /// which the job fails (`crashed-repeatedly`) instead of running again.
+    #[arg(long, env = "BELTRAMI_MAX_ATTEMPTS", default_value_t = 3)]
+    #[arg(value_parser = clap::value_parser!(u32).range(1..))]
+    pub max_attempts: u32,
+    /// This process's name in job documents (`replica`); default: the host name.
+    #[arg(long, env = "BELTRAMI_REPLICA_NAME")]
+    pub replica_name: Option<String>,
     /// Write logs as JSON lines instead of text (filter with `RUST_LOG`).
     #[arg(long, env = "BELTRAMI_LOG_JSON", default_value_t = false)]
     pub log_json: bool,
@@ -106,6 +120,9 @@ impl Default for ServiceConfig {
             shutdown_grace_s: 30,
             header_read_timeout_s: 30,
             body_read_timeout_s: 300,
+            data_dir: None,
+            max_attempts: 3,
+            replica_name: None,
             log_json: false,
             debug_job_delay_ms: 0,
         }
@@ -136,6 +153,17 @@ impl ServiceConfig {
             max_vertices: self.max_vertices,
             max_triangles: self.max_faces,
         }
+    }
+    /// This process's name in job documents: `--replica-name`, else the host name.
+    pub fn replica(&self) -> String {
+        self.replica_name.clone().unwrap_or_else(|| {
+            std::fs::read_to_string("/proc/sys/kernel/hostname")
+                .ok()
+                .or_else(|| std::env::var("HOSTNAME").ok())
+                .map(|name| name.trim().to_string())
+                .filter(|name| !name.is_empty())
+                .unwrap_or_else(|| "beltrami".to_string())
+        })
     }
     /// The mesh and field limits of a job.
     pub fn job_limits(&self) -> crate::pipeline::Limits {

@@ -2,7 +2,8 @@
 //!
 //! - [`config`]: `ServiceConfig`, flags and `BELTRAMI_*` variables of `beltrami serve`;
 //! - [`problem`]: RFC 9457 problem details and the mapping from engine errors;
-//! - [`jobs`]: bounded queue, worker tasks, the rayon compute pool, job store, expiry;
+//! - [`jobs`]: bounded queue, worker tasks, the rayon compute pool, job registry and store
+//!   (in memory, or durable with `--data-dir`), expiry;
 //! - [`http`]: the axum router, middleware, handlers, DTOs, OpenAPI document;
 //! - [`accept`]: the HTTP/1.1 accept loop (hyper connections with a header-read timeout).
 //!
@@ -24,8 +25,9 @@ use std::time::Duration;
 use tokio::net::TcpListener;
 
 pub use self::config::ServiceConfig;
-use self::http::{AppState, metrics_handle, router};
+use self::http::{AppState, job_codec, metrics_handle, router};
 use self::jobs::JobManager;
+use self::jobs::store::{JobStore, MemoryStore, SqliteStore};
 
 /// Serves on `listener` until `shutdown` completes, then shuts down gracefully in two steps:
 ///
@@ -45,13 +47,21 @@ pub async fn run(
         .thread_name(|i| format!("beltrami-compute-{i}"))
         .build()
         .map_err(io::Error::other)?;
-    let jobs = JobManager::start(&config, Arc::new(pool));
+    // The recorder first: recovering a durable store counts its jobs.
+    let metrics = metrics_handle();
+    let store: Arc<dyn JobStore> = match &config.data_dir {
+        Some(dir) => Arc::new(SqliteStore::open(dir).map_err(io::Error::other)?),
+        None => Arc::new(MemoryStore::new()),
+    };
+    let jobs = JobManager::start(&config, Arc::new(pool), store, job_codec())
+        .await
+        .map_err(io::Error::other)?;
     let grace = config.shutdown_grace();
     let header_read_timeout = config.header_read_timeout();
     let state = AppState {
         config: Arc::new(config),
         jobs: jobs.clone(),
-        metrics: metrics_handle(),
+        metrics,
     };
     let app = router(state);
     let (stop_tx, mut stop_rx) = tokio::sync::watch::channel(false);

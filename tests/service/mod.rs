@@ -5,8 +5,10 @@ mod support;
 
 mod complexes;
 mod connections;
+mod crash;
 mod curvature;
 mod docs_openapi;
+mod durable;
 mod encoding;
 mod fields;
 mod gltf;

@@ -29,6 +29,12 @@ pub struct JobView {
     pub error: Option<Value>,
     /// `/v1/jobs/{id}/result` once the job succeeded, else null.
     pub result: Option<String>,
+    /// Attempts started: 0 while queued, 1 once running; more when a crash of the server
+    /// interrupted an attempt and a restart ran the job again (`--data-dir`).
+    pub attempt: u32,
+    /// The name of the server process (`--replica-name`, default the host name) that runs or
+    /// ran the job; null while queued.
+    pub replica: Option<String>,
 }
 
 impl JobView {
@@ -43,6 +49,8 @@ impl JobView {
             finished_at: s.finished_at.map(rfc3339),
             error: s.error.as_ref().map(|p| p.body()),
             result: (s.status == JobStatus::Succeeded).then(|| format!("/v1/jobs/{}/result", s.id)),
+            attempt: s.attempt,
+            replica: s.replica.clone(),
         }
     }
 }

@@ -47,6 +47,7 @@ use self::middleware::{
 };
 use self::routes::curvature::post_curvature;
 use self::routes::fields::{post_field_curvature, post_field_smooth};
+pub use self::routes::job_codec;
 use self::routes::jobs::{delete_job, get_job, get_result};
 use self::routes::meta::{
     docs_page, healthz, method_not_allowed, metrics_text, not_found_fallback, readyz,

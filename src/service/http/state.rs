@@ -65,6 +65,23 @@ fn describe_metrics() {
          failed, cancelled)"
     );
     metrics::describe_gauge!("beltrami_queue_depth", "Jobs waiting for a worker");
+    metrics::describe_gauge!(
+        "beltrami_jobs_running",
+        "Jobs computing now on this replica"
+    );
+    metrics::describe_counter!(
+        "beltrami_job_attempts_total",
+        "Attempts started, by kind (a job's first run and every run after a crash)"
+    );
+    metrics::describe_counter!(
+        "beltrami_job_retries_total",
+        "Attempts after the first, by kind: runs again of jobs a crash interrupted"
+    );
+    metrics::describe_counter!(
+        "beltrami_jobs_recovered_total",
+        "Jobs read back from the durable store at start, by state (queued, interrupted, \
+         succeeded, failed, cancelled, expired)"
+    );
     metrics::describe_counter!(
         "beltrami_vertices_processed_total",
         "Vertices (or field samples) of the inputs of succeeded jobs"

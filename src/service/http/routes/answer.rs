@@ -1,6 +1,8 @@
 //! Answering with a job: its 202 (`Location`, `Retry-After`), its result as `Accept` asks, or
 //! the problem that says why there is none.
 
+use std::sync::Arc;
+
 use axum::Json;
 use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
@@ -13,6 +15,7 @@ use crate::service::http::negotiate::{
     choose_complex_representation, choose_field_representation, choose_representation,
     choose_smooth_representation,
 };
+use crate::service::http::routes::stored::serve_stored;
 use crate::service::http::state::AppState;
 use crate::service::jobs::{ExpiryReason, JobSnapshot, JobStatus, Lookup, SHUTDOWN_RETRY_AFTER_S};
 use crate::service::problem::Problem;
@@ -46,7 +49,7 @@ fn insert_plot_headers(h: &mut HeaderMap, style: &PlotStyle) {
     h.insert(units, HeaderValue::from_static(legend.quantity.units()));
 }
 
-fn header_value(s: &str) -> HeaderValue {
+pub(super) fn header_value(s: &str) -> HeaderValue {
     HeaderValue::from_str(s).unwrap_or_else(|_| HeaderValue::from_static("invalid"))
 }
 
@@ -132,48 +135,75 @@ pub(super) async fn result_response(
                 .into_response()
             }
         }
-        JobStatus::Succeeded => {
-            let Some(output) = snapshot.output else {
-                return Problem::internal("the job has no stored result").into_response();
-            };
-            let representation = match job_representation(headers, &snapshot.params, Some(&output))
-            {
-                Ok(r) => r,
-                Err(p) => return p.into_response(),
-            };
-            let params = snapshot.params;
-            let rendered = state
-                .jobs
-                .on_pool(move || {
-                    let style = match (&params, representation) {
-                        (Task::Curvature(p), Representation::Glb) => plot_style(&output, p),
-                        _ => None,
-                    };
-                    render(&output, &params, representation).map(|bytes| (bytes, style))
-                })
-                .await;
-            match rendered.and_then(|r| r.map_err(Problem::from)) {
-                Ok((bytes, style)) => {
-                    let mut response = (StatusCode::OK, bytes).into_response();
-                    let h = response.headers_mut();
-                    if let Some(style) = &style {
-                        insert_plot_headers(h, style);
-                    }
-                    h.insert(
-                        header::CONTENT_TYPE,
-                        HeaderValue::from_static(representation.media_type()),
-                    );
-                    h.insert(
-                        header::CONTENT_LOCATION,
-                        header_value(&format!("/v1/jobs/{}/result", snapshot.id)),
-                    );
-                    h.insert(header::VARY, HeaderValue::from_static("accept"));
-                    response
-                }
-                Err(p) => p.into_response(),
-            }
-        }
+        JobStatus::Succeeded => match snapshot.output.clone() {
+            Some(output) => render_from_memory(state, snapshot, output, headers).await,
+            None => match snapshot.stored_result.clone() {
+                Some(stored) => serve_stored(state, &snapshot, stored, headers).await,
+                None => Problem::internal("the job has no stored result").into_response(),
+            },
+        },
     }
+}
+
+/// A succeeded job's result rendered from its engine result in memory, as `Accept` asks.
+async fn render_from_memory(
+    state: &AppState,
+    snapshot: JobSnapshot,
+    output: Arc<Output>,
+    headers: &HeaderMap,
+) -> Response {
+    let representation = match job_representation(headers, &snapshot.params, Some(&output)) {
+        Ok(r) => r,
+        Err(p) => return p.into_response(),
+    };
+    let params = snapshot.params;
+    let rendered = state
+        .jobs
+        .on_pool(move || render_result(&output, &params, representation))
+        .await;
+    match rendered.and_then(|r| r) {
+        Ok((bytes, result_headers)) => {
+            let mut response = (StatusCode::OK, bytes).into_response();
+            let h = response.headers_mut();
+            h.extend(result_headers);
+            insert_result_location(h, &snapshot.id);
+            response
+        }
+        Err(p) => p.into_response(),
+    }
+}
+
+/// `output` rendered as `representation`, with the headers that describe it: the media type
+/// and, for a curvature GLB, the plot's legend ([`PLOT_HEADERS`]).
+pub(super) fn render_result(
+    output: &Output,
+    params: &Task,
+    representation: Representation,
+) -> Result<(Vec<u8>, HeaderMap), Problem> {
+    let style = match (params, representation) {
+        (Task::Curvature(p), Representation::Glb) => plot_style(output, p),
+        _ => None,
+    };
+    let bytes = render(output, params, representation)?;
+    let mut h = HeaderMap::new();
+    if let Some(style) = &style {
+        insert_plot_headers(&mut h, style);
+    }
+    h.insert(
+        header::CONTENT_TYPE,
+        HeaderValue::from_static(representation.media_type()),
+    );
+    Ok((bytes, h))
+}
+
+/// The headers every result response has besides its own: where it lives, and that it
+/// depends on `Accept`.
+pub(super) fn insert_result_location(h: &mut HeaderMap, id: &str) {
+    h.insert(
+        header::CONTENT_LOCATION,
+        header_value(&format!("/v1/jobs/{id}/result")),
+    );
+    h.insert(header::VARY, HeaderValue::from_static("accept"));
 }
 
 fn status_name(s: JobStatus) -> &'static str {
@@ -208,13 +238,27 @@ pub(super) fn job_representation(
     params: &Task,
     output: Option<&Output>,
 ) -> Result<Representation, Problem> {
-    match (params, output) {
-        (Task::Curvature(_), Some(Output::ComplexCurvature(_))) => {
-            return choose_complex_representation(headers, false);
-        }
-        (Task::Smooth(_), Some(Output::Field(_))) => {
-            return choose_complex_representation(headers, true);
-        }
+    job_representation_of(headers, params, output.map(|o| is_complex(params, o)))
+}
+
+/// Whether `output` is a JSON complex's result on a mesh route (offered as a complex's).
+pub(super) fn is_complex(params: &Task, output: &Output) -> bool {
+    matches!(
+        (params, output),
+        (Task::Curvature(_), Output::ComplexCurvature(_)) | (Task::Smooth(_), Output::Field(_))
+    )
+}
+
+/// [`job_representation`] knowing only whether the result is a complex's (`None`: not yet
+/// known), as for a stored result.
+pub(super) fn job_representation_of(
+    headers: &HeaderMap,
+    params: &Task,
+    complex: Option<bool>,
+) -> Result<Representation, Problem> {
+    match (params, complex) {
+        (Task::Curvature(_), Some(true)) => return choose_complex_representation(headers, false),
+        (Task::Smooth(_), Some(true)) => return choose_complex_representation(headers, true),
         _ => {}
     }
     match params {

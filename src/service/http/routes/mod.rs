@@ -6,7 +6,8 @@
 //! - [`meta`]: health, readiness, metrics, the `/docs` page, unknown paths and methods (the
 //!   `/openapi.json` route is `http::openapi`'s);
 //! - [`viewer`]: the browser viewer at `/viewer` (its embedded files) and the root `/`;
-//! - [`upload`] reads bodies, [`answer`] writes a job's 202, result or problem.
+//! - [`upload`] reads bodies, [`answer`] writes a job's 202, result or problem; [`stored`]
+//!   is a durable store's side: the codec of recorded jobs and streaming stored results.
 //!
 //! To add a route: its handler and `#[utoipa::path]` in the resource's file, a `.route` in
 //! `http::router`, and its path in `http::openapi::ApiDoc`.
@@ -17,8 +18,10 @@ pub mod fields;
 pub mod jobs;
 pub mod meta;
 pub mod smooth;
+mod stored;
 mod submit;
 mod upload;
 pub mod viewer;
 
 pub(crate) use answer::PLOT_HEADERS;
+pub use stored::job_codec;

@@ -5,7 +5,7 @@ use std::collections::HashMap;
 use std::sync::Arc;
 
 use axum::extract::Request;
-use axum::http::HeaderMap;
+use axum::http::{HeaderMap, header};
 use axum::response::Response;
 
 use super::answer::{accepted, found, result_response};
@@ -17,7 +17,8 @@ use crate::service::http::dto::JobView;
 use crate::service::http::negotiate::{Preferences, choose_field_representation, preferences};
 use crate::service::http::query::query_parameters;
 use crate::service::http::state::AppState;
-use crate::service::jobs::{JobManager, shutting_down};
+use crate::service::jobs::store::StoredParams;
+use crate::service::jobs::{JobManager, Promised, shutting_down};
 use crate::service::problem::{PROBLEM_JSON, Problem, ProblemSchema};
 
 /// The `Prefer` header every job route honours, for their `params(..., PreferHeader, ...)`
@@ -108,7 +109,11 @@ pub(super) async fn run_mesh_job(
     // Refuse an unacceptable Accept before computing; the result's own negotiation
     // (`result_response`) may still refuse more once the body is parsed (a complex in R^n).
     represent(&headers, input.format)?;
-    submit_and_answer(state, input, params, prefs, &headers).await
+    let recorded = StoredParams {
+        query,
+        format: input.format.name().to_string(),
+    };
+    submit_and_answer(state, input, (params, recorded), prefs, &headers).await
 }
 
 /// The flow of the field routes (`/v1/fields/curvature`, `/v1/fields/smooth`): parse the
@@ -144,7 +149,11 @@ pub(super) async fn run_field_job(
         format: MeshFormat::Json,
         resources: Arc::new(HashMap::new()),
     };
-    submit_and_answer(state, input, params, prefs, &headers).await
+    let recorded = StoredParams {
+        query,
+        format: format.name().to_string(),
+    };
+    submit_and_answer(state, input, (params, recorded), prefs, &headers).await
 }
 
 /// A job request before its body: the query's pairs, the headers and the route's parameters.
@@ -166,15 +175,24 @@ fn parse_request(
     Ok(Parsed(query, headers, params))
 }
 
-/// Queues the job, then waits for it or answers 202.
+/// Queues the job (`params`: its task and what the task was parsed from, for the store), then
+/// waits for it or answers 202. A 202 is a promise: the job is recorded in the store before it
+/// leaves (at once for `respond-async`, else when the wait expires).
 async fn submit_and_answer(
     state: AppState,
     input: Input,
-    params: Task,
+    (task, params): (Task, StoredParams),
     prefs: Preferences,
     headers: &HeaderMap,
 ) -> Result<Response, Problem> {
-    let id = state.jobs.submit(input, params)?;
+    let accept = headers
+        .get(header::ACCEPT)
+        .and_then(|v| v.to_str().ok())
+        .map(str::to_string);
+    let id = state
+        .jobs
+        .submit(input, task, params, accept, prefs.respond_async)
+        .await?;
     // Until the client has the job's id (a 202's Location, or the result), a client that goes
     // away leaves a job nobody can fetch: cancel it rather than let it take a worker.
     let abandoned = CancelOnDrop {
@@ -189,10 +207,19 @@ async fn submit_and_answer(
         .unwrap_or(state.config.default_wait())
         .min(state.config.max_wait());
     let snapshot = state.jobs.wait(&id, wait).await;
-    abandoned.disarm();
-    let snapshot = found(snapshot, &id)?;
+    let mut snapshot = found(snapshot, &id)?;
     if !snapshot.status.is_finished() {
-        return Ok(accepted(&snapshot, false));
+        let promised = state.jobs.promise(&id).await;
+        abandoned.disarm();
+        match promised? {
+            Promised::Pending => return Ok(accepted(&snapshot, false)),
+            Promised::Finished => snapshot = found(state.jobs.get(&id), &id)?,
+            Promised::Gone(lookup) => {
+                found(lookup, &id)?;
+            }
+        }
+    } else {
+        abandoned.disarm();
     }
     Ok(result_response(&state, snapshot, headers).await)
 }

@@ -1,0 +1,445 @@
+//! Jobs that survive a crash: when a job is recorded in the store, how its later states follow
+//! it there, and how a restart recovers the store's jobs.
+//!
+//! - **A 202 is a promise.** A `respond-async` job is recorded before it is queued
+//!   ([`JobManager::submit`]); a job whose wait expires is recorded before its 202 leaves
+//!   ([`JobManager::promise`]). A request answered 200 within its wait never touches the store.
+//! - Once recorded, each attempt's start is committed before it computes, and a job's end
+//!   (with a succeeded job's result, rendered as its `POST`'s `Accept` asked, written and
+//!   fsynced first) before the registry marks it finished. A job's store writes are ordered by
+//!   its [`RecordGate`].
+//! - At start on a durable store, [`JobManager::recover`] reads every record: finished jobs
+//!   serve their stored results (retention and the budget count on), expired ids answer 410,
+//!   queued jobs run, interrupted ones run again (`attempt` + 1) unless `--max-attempts`
+//!   attempts already crashed the process: those fail with `crashed-repeatedly`.
+//! - A shutdown's cancellations are not recorded: the jobs run again after the restart.
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Instant;
+
+use time::OffsetDateTime;
+
+use super::crash::{CrashPoint, crash_point};
+use super::model::{count_finished, crashed_repeatedly};
+use super::store::{
+    Finished, JobRecord, JobStore, NewJob, RecordState, ResultBody, StoreError, StoredParams,
+    StoredResult,
+};
+use super::{Entry, Job, JobKind, JobManager, JobStatus, Lookup, Queued};
+use crate::pipeline::{Control, Error, Input, Output, Task};
+use crate::service::problem::Problem;
+
+/// Orders one job's store writes (record, attempt start, end) and says whether it is recorded.
+#[derive(Debug, Default)]
+pub(super) struct RecordGate {
+    /// Held across a store write for this job.
+    pub(super) lock: tokio::sync::Mutex<()>,
+    recorded: AtomicBool,
+}
+
+impl RecordGate {
+    pub(super) fn is_recorded(&self) -> bool {
+        self.recorded.load(Ordering::Acquire)
+    }
+
+    fn recorded() -> Self {
+        Self {
+            lock: tokio::sync::Mutex::new(()),
+            recorded: AtomicBool::new(true),
+        }
+    }
+}
+
+/// A stored result as [`JobCodec::render`] gives it: the bytes and their description.
+pub struct RenderedResult {
+    pub bytes: Vec<u8>,
+    pub description: StoredResult,
+}
+
+/// What only the HTTP layer knows and a durable store needs (the job system does not import
+/// it): parsing a recorded job's parameters with its route's parser, and rendering its result
+/// as the recorded `Accept` asks.
+#[derive(Clone, Copy)]
+pub struct JobCodec {
+    /// The task of a job of `kind` recorded with `params`.
+    pub parse: fn(JobKind, &StoredParams) -> Result<Task, Problem>,
+    /// The result of `task` rendered as `accept` asks.
+    pub render: fn(Option<&str>, &Task, &Output) -> Result<RenderedResult, Problem>,
+}
+
+/// What [`JobManager::promise`] found.
+pub enum Promised {
+    /// The job is recorded and not finished: answer 202.
+    Pending,
+    /// It finished meanwhile: answer with its result (nothing was recorded).
+    Finished,
+    /// Expired or unknown.
+    Gone(Lookup<()>),
+}
+
+/// Recovered jobs counted in `beltrami_jobs_recovered_total{state}`.
+fn count_recovered(state: &'static str) {
+    metrics::counter!("beltrami_jobs_recovered_total", "state" => state).increment(1);
+}
+
+impl JobManager {
+    /// Runs `f` on the store: on a blocking thread when it is durable (disk I/O), inline
+    /// otherwise.
+    pub(super) async fn on_store<T: Send + 'static>(
+        &self,
+        f: impl FnOnce(&dyn JobStore) -> Result<T, StoreError> + Send + 'static,
+    ) -> Result<T, StoreError> {
+        let store = self.inner.store.clone();
+        if !store.durable() {
+            return f(&*store);
+        }
+        tokio::task::spawn_blocking(move || f(&*store))
+            .await
+            .unwrap_or_else(|e| Err(StoreError::Task(e.to_string())))
+    }
+
+    /// Runs `f` on the store without waiting for it (expiry), logging a failure.
+    pub(super) fn in_background(
+        &self,
+        f: impl FnOnce(&dyn JobStore) -> Result<(), StoreError> + Send + 'static,
+    ) {
+        let store = self.inner.store.clone();
+        let run = move || {
+            if let Err(e) = f(&*store) {
+                tracing::error!(error = %e, "a job store update failed");
+            }
+        };
+        if self.inner.store.durable() {
+            tokio::task::spawn_blocking(run);
+        } else {
+            run();
+        }
+    }
+
+    /// Records job `id` in the store if it is not yet: what the registry knows of it (its
+    /// upload and parameters, its attempt if it runs).
+    pub(super) async fn record(&self, id: &str) -> Result<Promised, StoreError> {
+        let gate = match self.lock().get(id) {
+            Some(Entry::Live(j)) => j.gate.clone(),
+            Some(Entry::Expired(_, reason)) => return Ok(Promised::Gone(Lookup::Expired(*reason))),
+            None => return Ok(Promised::Gone(Lookup::NotFound)),
+        };
+        let _held = gate.lock.lock().await;
+        if gate.is_recorded() {
+            return Ok(Promised::Pending);
+        }
+        let job = {
+            let registry = self.lock();
+            let Some(Entry::Live(j)) = registry.get(id) else {
+                return Ok(Promised::Gone(Lookup::NotFound));
+            };
+            if j.status.is_finished() {
+                return Ok(Promised::Finished);
+            }
+            let Some((input, params)) = j.unrecorded.clone() else {
+                return Ok(Promised::Finished);
+            };
+            NewJob {
+                id: id.to_string(),
+                kind: j.kind,
+                params,
+                accept: j.accept.clone(),
+                created_at: j.created_at,
+                input,
+                running: (j.status == JobStatus::Running).then(|| {
+                    let started = j.started_at.unwrap_or(j.created_at);
+                    (j.attempt, started, self.inner.replica.clone())
+                }),
+            }
+        };
+        self.on_store(move |s| s.insert(&job)).await?;
+        gate.recorded.store(true, Ordering::Release);
+        if let Some(Entry::Live(j)) = self.lock().get_mut(id) {
+            j.unrecorded = None;
+        }
+        if self.is_durable() {
+            crash_point(CrashPoint::AfterCommit);
+        }
+        Ok(Promised::Pending)
+    }
+
+    /// Records job `id` before its 202 leaves (a waiting request's wait expired): a 202 is a
+    /// promise. A store failure is a 503 problem.
+    pub async fn promise(&self, id: &str) -> Result<Promised, Problem> {
+        self.record(id)
+            .await
+            .map_err(|e| super::model::store_unavailable(&e))
+    }
+
+    /// Removes the record of a job the queue refused.
+    pub(super) async fn forget_record(&self, id: &str) {
+        let id = id.to_string();
+        if let Err(e) = self.on_store(move |s| s.remove(&id)).await {
+            tracing::error!(error = %e, "removing a refused job's record failed");
+        }
+    }
+
+    /// Records a client's cancellation of recorded job `j` while it was queued.
+    pub(super) fn record_cancelled_in_queue(&self, j: &Job) {
+        if !j.gate.is_recorded() {
+            return;
+        }
+        let (gate, id) = (j.gate.clone(), j.id.clone());
+        let finished = Finished {
+            status: JobStatus::Cancelled,
+            at: OffsetDateTime::now_utc(),
+            error: None,
+            result: None,
+            output_bytes: 0,
+        };
+        let manager = self.clone();
+        tokio::spawn(async move {
+            let _held = gate.lock.lock().await;
+            let done = manager
+                .on_store(move |s| s.finish(&id, &finished, None))
+                .await;
+            if let Err(e) = done {
+                tracing::error!(error = %e, "recording a cancellation failed");
+            }
+        });
+    }
+
+    /// A recovered job's input, read from the store when it starts.
+    pub(super) async fn stored_input(&self, id: &str) -> Option<Input> {
+        let job = id.to_string();
+        match self.on_store(move |s| s.input(&job)).await {
+            Ok(input) => input,
+            Err(e) => {
+                tracing::error!(job = id, error = %e, "reading a recorded input failed");
+                None
+            }
+        }
+    }
+
+    /// Puts recorded job `id` back in the store's queue (a shutdown stopped it).
+    pub(super) async fn record_requeued(&self, id: &str) {
+        let job = id.to_string();
+        if let Err(e) = self.on_store(move |s| s.requeue(&job)).await {
+            tracing::error!(job = id, error = %e, "requeueing a stopped job failed");
+        }
+    }
+
+    /// Records the end of recorded job `id` (a succeeded one's result rendered first) and
+    /// returns the stored result's description.
+    pub(super) async fn record_finished(
+        &self,
+        id: &str,
+        output: &Result<Arc<Output>, Error>,
+    ) -> Option<StoredResult> {
+        let (params, accept) = match self.lock().get(id) {
+            Some(Entry::Live(j)) => (j.params.clone(), j.accept.clone()),
+            _ => return None,
+        };
+        let (status, error, rendered) = match output {
+            Ok(output) => {
+                let (render, output) = (self.inner.codec.render, output.clone());
+                let rendered = self
+                    .on_pool(move || render(accept.as_deref(), &params, &output))
+                    .await
+                    .and_then(|r| r);
+                // A result the recorded `Accept` cannot have (a complex asked for as GLB) is
+                // not stored: the fetch then answers the same problem the POST would have.
+                if let Err(problem) = &rendered {
+                    tracing::warn!(job = id, detail = problem.detail, "no stored result");
+                }
+                (JobStatus::Succeeded, None, rendered.ok())
+            }
+            Err(Error::Cancelled) => (JobStatus::Cancelled, None, None),
+            Err(Error::Rejected(r)) => (JobStatus::Failed, Some(Problem::from(r.clone())), None),
+        };
+        let output_bytes = output.as_ref().map_or(0, |o| o.estimated_bytes());
+        let (bytes, description) = match rendered {
+            Some(r) => (Some(r.bytes), Some(r.description)),
+            None => (None, None),
+        };
+        let finished = Finished {
+            status,
+            at: OffsetDateTime::now_utc(),
+            error,
+            result: description.clone(),
+            output_bytes,
+        };
+        if self.is_durable() {
+            crash_point(CrashPoint::BeforeResult);
+        }
+        let job = id.to_string();
+        let done = self
+            .on_store(move |s| s.finish(&job, &finished, bytes.as_deref()))
+            .await;
+        match done {
+            Ok(()) => description,
+            Err(e) => {
+                tracing::error!(job = id, error = %e, "recording a job's end failed");
+                None
+            }
+        }
+    }
+
+    /// The stored result of job `id`, to stream.
+    pub async fn stored_result(&self, id: &str) -> Result<Option<ResultBody>, Problem> {
+        let job = id.to_string();
+        self.on_store(move |s| s.result(&job))
+            .await
+            .map_err(|e| super::model::store_unavailable(&e))
+    }
+
+    /// Fills the registry from a durable store's records and returns the jobs to queue again,
+    /// oldest first. A memory store starts empty.
+    pub(super) async fn recover(&self) -> Result<Vec<Queued>, StoreError> {
+        if !self.is_durable() {
+            return Ok(Vec::new());
+        }
+        let records = self.on_store(|s| s.all()).await?;
+        let mut queue = Vec::new();
+        let mut finished: Vec<(OffsetDateTime, String)> = Vec::new();
+        for record in records {
+            let id = record.id.clone();
+            match self.recover_one(record).await {
+                Ok(Recovered::Queued(job)) => queue.push(*job),
+                Ok(Recovered::Finished(at)) => finished.push((at, id)),
+                Ok(Recovered::Other) => {}
+                Err(e) => tracing::error!(job = id, error = %e, "a job could not be recovered"),
+            }
+        }
+        finished.sort();
+        let mut order = self.finish_order();
+        order.extend(finished.into_iter().map(|(_, id)| id));
+        drop(order);
+        self.inner.queued.fetch_add(queue.len(), Ordering::Relaxed);
+        metrics::gauge!("beltrami_queue_depth").set(self.queue_depth() as f64);
+        self.enforce_budget();
+        tracing::info!(queued = queue.len(), "recovered the job store");
+        Ok(queue)
+    }
+
+    async fn recover_one(&self, record: JobRecord) -> Result<Recovered, StoreError> {
+        let id = record.id.clone();
+        if let RecordState::Expired { reason, at } = record.state {
+            count_recovered("expired");
+            let entry = Entry::Expired(instant_of(at), reason);
+            self.lock().insert(id, entry);
+            return Ok(Recovered::Other);
+        }
+        let params = (self.inner.codec.parse)(record.kind, &record.params);
+        let mut state = record.state.clone();
+        if record.state == RecordState::Running && record.attempt >= self.inner.max_attempts {
+            let problem = crashed_repeatedly(record.attempt);
+            state = self.finish_recovered(&id, record.kind, problem).await?;
+        } else if let (Err(problem), RecordState::Queued | RecordState::Running) = (&params, &state)
+        {
+            state = self
+                .finish_recovered(&id, record.kind, problem.clone())
+                .await?;
+        }
+        let Ok(params) = params else {
+            return Ok(Recovered::Other); // a finished job whose parameters no longer parse
+        };
+        let control = Arc::new(Control::default());
+        let (done, _) = tokio::sync::watch::channel(false);
+        let mut job = Job {
+            id: id.clone(),
+            kind: record.kind,
+            status: JobStatus::Queued,
+            params: params.clone(),
+            control: control.clone(),
+            created_at: record.created_at,
+            started_at: record.started_at,
+            finished_at: None,
+            finished_instant: None,
+            error: None,
+            output: None,
+            output_bytes: 0,
+            done,
+            attempt: record.attempt,
+            replica: record.replica.clone(),
+            accept: record.accept.clone(),
+            unrecorded: None,
+            gate: Arc::new(RecordGate::recorded()),
+            stored_result: None,
+            cancelled_by_client: false,
+        };
+        let recovered = match state {
+            RecordState::Finished(f) => {
+                count_recovered(f.status.name());
+                job.status = f.status;
+                job.finished_at = Some(f.at);
+                job.finished_instant = Some(instant_of(f.at));
+                job.error = f.error;
+                job.output_bytes = f.output_bytes;
+                job.control.set_progress(1.0);
+                job.done.send_replace(true);
+                let has_result = f.result.is_some();
+                job.stored_result = f.result;
+                if has_result {
+                    self.inner
+                        .result_bytes
+                        .fetch_add(f.output_bytes, Ordering::Relaxed);
+                    Recovered::Finished(f.at)
+                } else {
+                    Recovered::Other
+                }
+            }
+            RecordState::Queued | RecordState::Running => {
+                count_recovered(if record.state == RecordState::Running {
+                    "interrupted"
+                } else {
+                    "queued"
+                });
+                Recovered::Queued(Box::new(Queued {
+                    id: id.clone(),
+                    input: None,
+                    params,
+                    control,
+                }))
+            }
+            RecordState::Expired { .. } => Recovered::Other,
+        };
+        self.lock().insert(id, Entry::Live(Box::new(job)));
+        Ok(recovered)
+    }
+
+    /// Fails recovered job `id` with `problem` in the store; returns its new state.
+    async fn finish_recovered(
+        &self,
+        id: &str,
+        kind: JobKind,
+        problem: Problem,
+    ) -> Result<RecordState, StoreError> {
+        let finished = Finished {
+            status: JobStatus::Failed,
+            at: OffsetDateTime::now_utc(),
+            error: Some(problem),
+            result: None,
+            output_bytes: 0,
+        };
+        let (job, record) = (id.to_string(), finished.clone());
+        self.on_store(move |s| s.finish(&job, &record, None))
+            .await?;
+        count_finished(kind, JobStatus::Failed);
+        Ok(RecordState::Finished(finished))
+    }
+}
+
+/// What recovering one record gave.
+enum Recovered {
+    Queued(Box<Queued>),
+    /// Finished with a stored result, at this time (for the finish order).
+    Finished(OffsetDateTime),
+    Other,
+}
+
+/// The `Instant` that was `at` (wall clock): now minus the time since; now if `at` is ahead.
+fn instant_of(at: OffsetDateTime) -> Instant {
+    let ago = OffsetDateTime::now_utc() - at;
+    let now = Instant::now();
+    ago.try_into()
+        .ok()
+        .and_then(|ago: std::time::Duration| now.checked_sub(ago))
+        .unwrap_or(now)
+}

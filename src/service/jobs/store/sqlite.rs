@@ -1,0 +1,412 @@
+//! [`SqliteStore`]: the durable embedded store of `--data-dir DIR`.
+//!
+//! - `DIR/jobs.sqlite3`: one row per job (parameters, input, state, attempts, problem, the
+//!   stored result's description) and the parts of a multipart glTF upload in
+//!   `job_resources`; WAL mode with `synchronous=FULL`, so a commit is on disk when it returns.
+//! - `DIR/results/{id}`: a succeeded job's rendered result, written to `{id}.tmp`, fsynced,
+//!   renamed and the directory fsynced *before* the row that points at it is committed, so a
+//!   row never points at a partial file; results are streamed from the file, never held.
+//!
+//! One connection behind a mutex: writes are short (the result file is written outside it) and
+//! SQLite serialises writers anyway. Times are Unix nanoseconds.
+
+use std::fs;
+use std::io::Write as _;
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
+
+use bytes::Bytes;
+use rusqlite::{Connection, OptionalExtension, Row, params};
+use time::OffsetDateTime;
+
+use super::{
+    Finished, JobRecord, JobStore, NewJob, RecordState, ResultBody, StoreError, StoredParams,
+    StoredResult, problem_from_json, problem_to_json,
+};
+use crate::pipeline::{Input, Resources};
+use crate::service::http::content_type::format_from_name;
+use crate::service::jobs::model::{ExpiryReason, JobKind, JobStatus};
+
+/// The schema; `user_version` counts its versions (migrations go below it as they come).
+const SCHEMA: &str = "
+CREATE TABLE IF NOT EXISTS jobs (
+    id TEXT PRIMARY KEY,
+    kind TEXT NOT NULL,
+    params TEXT NOT NULL,
+    accept TEXT,
+    created_ns INTEGER NOT NULL,
+    started_ns INTEGER,
+    attempt INTEGER NOT NULL DEFAULT 0,
+    replica TEXT,
+    state TEXT NOT NULL,
+    finished_ns INTEGER,
+    error TEXT,
+    result TEXT,
+    output_bytes INTEGER NOT NULL DEFAULT 0,
+    expiry_reason TEXT,
+    input_format TEXT,
+    input BLOB
+);
+CREATE TABLE IF NOT EXISTS job_resources (
+    job_id TEXT NOT NULL,
+    name TEXT NOT NULL,
+    bytes BLOB NOT NULL,
+    PRIMARY KEY (job_id, name)
+);
+PRAGMA user_version = 1;
+";
+
+/// The columns [`record_from_row`] reads, in its order.
+const RECORD_COLUMNS: &str = "id, kind, params, accept, created_ns, started_ns, attempt, \
+     replica, state, finished_ns, error, result, output_bytes, expiry_reason";
+
+/// Job records in SQLite, results in files, under one directory.
+pub struct SqliteStore {
+    connection: Mutex<Connection>,
+    results: PathBuf,
+}
+
+impl SqliteStore {
+    /// Opens (or creates) the store in `dir`, and removes result files a crash left half
+    /// written.
+    pub fn open(dir: &Path) -> Result<Self, StoreError> {
+        let results = dir.join("results");
+        fs::create_dir_all(&results)?;
+        let connection = Connection::open(dir.join("jobs.sqlite3"))?;
+        let mode: String =
+            connection.pragma_update_and_check(None, "journal_mode", "WAL", |r| r.get(0))?;
+        if !mode.eq_ignore_ascii_case("wal") {
+            return Err(StoreError::Io(std::io::Error::other(format!(
+                "SQLite refused WAL mode (got {mode})"
+            ))));
+        }
+        connection.pragma_update(None, "synchronous", "FULL")?;
+        connection.busy_timeout(std::time::Duration::from_secs(10))?;
+        connection.execute_batch(SCHEMA)?;
+        for entry in fs::read_dir(&results)? {
+            let path = entry?.path();
+            if path.extension().is_some_and(|e| e == "tmp") {
+                fs::remove_file(path)?;
+            }
+        }
+        Ok(Self {
+            connection: Mutex::new(connection),
+            results,
+        })
+    }
+
+    fn connection(&self) -> std::sync::MutexGuard<'_, Connection> {
+        self.connection.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    fn result_path(&self, id: &str) -> PathBuf {
+        self.results.join(id)
+    }
+
+    /// Writes `bytes` as job `id`'s result file: a temporary file, fsynced, renamed, and the
+    /// directory fsynced, so that the file is complete once the name exists.
+    fn write_result(&self, id: &str, bytes: &[u8]) -> Result<(), StoreError> {
+        let path = self.result_path(id);
+        let temporary = path.with_extension("tmp");
+        let mut file = fs::File::create(&temporary)?;
+        file.write_all(bytes)?;
+        file.sync_all()?;
+        drop(file);
+        fs::rename(&temporary, &path)?;
+        fs::File::open(&self.results)?.sync_all()?;
+        Ok(())
+    }
+
+    fn remove_result(&self, id: &str) -> Result<(), StoreError> {
+        match fs::remove_file(self.result_path(id)) {
+            Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(e.into()),
+            _ => Ok(()),
+        }
+    }
+
+    /// Runs `statement` on job `id`; an id without a row is [`StoreError::Unknown`].
+    fn update(
+        &self,
+        id: &str,
+        statement: &str,
+        values: &[&dyn rusqlite::ToSql],
+    ) -> Result<(), StoreError> {
+        if self.connection().execute(statement, values)? == 0 {
+            return Err(StoreError::Unknown(id.to_string()));
+        }
+        Ok(())
+    }
+}
+
+fn nanos(t: OffsetDateTime) -> i64 {
+    t.unix_timestamp_nanos() as i64
+}
+
+fn from_nanos(id: &str, ns: i64) -> Result<OffsetDateTime, StoreError> {
+    OffsetDateTime::from_unix_timestamp_nanos(ns as i128).map_err(|e| damaged(id, e))
+}
+
+fn damaged(id: &str, what: impl std::fmt::Display) -> StoreError {
+    StoreError::Damaged {
+        id: id.to_string(),
+        what: what.to_string(),
+    }
+}
+
+/// A [`JobRecord`] from a row of [`RECORD_COLUMNS`].
+fn record_from_row(row: &Row<'_>) -> Result<JobRecord, StoreError> {
+    let id: String = row.get(0)?;
+    let kind: String = row.get(1)?;
+    let kind = JobKind::from_name(&kind).ok_or_else(|| damaged(&id, "kind"))?;
+    let params: String = row.get(2)?;
+    let params: StoredParams = serde_json::from_str(&params).map_err(|e| damaged(&id, e))?;
+    let started: Option<i64> = row.get(5)?;
+    let state: String = row.get(8)?;
+    let finished_ns: Option<i64> = row.get(9)?;
+    let state = match state.as_str() {
+        "queued" => RecordState::Queued,
+        "running" => RecordState::Running,
+        "expired" => {
+            let reason: Option<String> = row.get(13)?;
+            let reason = reason
+                .as_deref()
+                .and_then(ExpiryReason::from_name)
+                .ok_or_else(|| damaged(&id, "expiry reason"))?;
+            let at = from_nanos(&id, finished_ns.unwrap_or_default())?;
+            RecordState::Expired { reason, at }
+        }
+        finished => {
+            let status = JobStatus::from_name(finished)
+                .filter(|s| s.is_finished())
+                .ok_or_else(|| damaged(&id, "state"))?;
+            let error: Option<String> = row.get(10)?;
+            let error = match error {
+                Some(text) => Some(problem_from_json(&text).ok_or_else(|| damaged(&id, "error"))?),
+                None => None,
+            };
+            let result: Option<String> = row.get(11)?;
+            let result: Option<StoredResult> = match result {
+                Some(text) => Some(serde_json::from_str(&text).map_err(|e| damaged(&id, e))?),
+                None => None,
+            };
+            let output_bytes: i64 = row.get(12)?;
+            RecordState::Finished(Finished {
+                status,
+                at: from_nanos(&id, finished_ns.unwrap_or_default())?,
+                error,
+                result,
+                output_bytes: output_bytes as usize,
+            })
+        }
+    };
+    Ok(JobRecord {
+        kind,
+        params,
+        accept: row.get(3)?,
+        created_at: from_nanos(&id, row.get(4)?)?,
+        started_at: started.map(|ns| from_nanos(&id, ns)).transpose()?,
+        attempt: row.get(6)?,
+        replica: row.get(7)?,
+        state,
+        id,
+    })
+}
+
+impl JobStore for SqliteStore {
+    fn durable(&self) -> bool {
+        true
+    }
+
+    fn insert(&self, job: &NewJob) -> Result<(), StoreError> {
+        let params = serde_json::to_string(&job.params).map_err(|e| damaged(&job.id, e))?;
+        let (state, attempt, started, replica) = match &job.running {
+            Some((attempt, at, replica)) => ("running", *attempt, Some(nanos(*at)), Some(replica)),
+            None => ("queued", 0, None, None),
+        };
+        let mut connection = self.connection();
+        let transaction = connection.transaction()?;
+        transaction.execute(
+            "INSERT INTO jobs (id, kind, params, accept, created_ns, started_ns, attempt, \
+             replica, state, input_format, input) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, \
+             ?10, ?11)",
+            params![
+                job.id,
+                job.kind.name(),
+                params,
+                job.accept,
+                nanos(job.created_at),
+                started,
+                attempt,
+                replica,
+                state,
+                job.input.format.name(),
+                &job.input.body[..],
+            ],
+        )?;
+        for (name, bytes) in job.input.resources.iter() {
+            transaction.execute(
+                "INSERT INTO job_resources (job_id, name, bytes) VALUES (?1, ?2, ?3)",
+                params![job.id, name, bytes],
+            )?;
+        }
+        transaction.commit()?;
+        Ok(())
+    }
+
+    fn start_attempt(
+        &self,
+        id: &str,
+        replica: &str,
+        at: OffsetDateTime,
+    ) -> Result<u32, StoreError> {
+        let connection = self.connection();
+        connection
+            .query_row(
+                "UPDATE jobs SET state = 'running', attempt = attempt + 1, started_ns = ?2, \
+                 replica = ?3 WHERE id = ?1 RETURNING attempt",
+                params![id, nanos(at), replica],
+                |row| row.get(0),
+            )
+            .optional()?
+            .ok_or_else(|| StoreError::Unknown(id.to_string()))
+    }
+
+    fn requeue(&self, id: &str) -> Result<(), StoreError> {
+        self.update(
+            id,
+            "UPDATE jobs SET state = 'queued' WHERE id = ?1",
+            params![id],
+        )
+    }
+
+    fn finish(
+        &self,
+        id: &str,
+        finished: &Finished,
+        result: Option<&[u8]>,
+    ) -> Result<(), StoreError> {
+        // The file first, complete and fsynced: the row may point at it only once it is.
+        let stored = match (&finished.result, result) {
+            (Some(r), Some(bytes)) => {
+                self.write_result(id, bytes)?;
+                Some(serde_json::to_string(r).map_err(|e| damaged(id, e))?)
+            }
+            _ => None,
+        };
+        let error = finished.error.as_ref().map(problem_to_json);
+        let mut connection = self.connection();
+        let transaction = connection.transaction()?;
+        let updated = transaction.execute(
+            "UPDATE jobs SET state = ?2, finished_ns = ?3, error = ?4, result = ?5, \
+             output_bytes = ?6, input = NULL WHERE id = ?1",
+            params![
+                id,
+                finished.status.name(),
+                nanos(finished.at),
+                error,
+                stored,
+                finished.output_bytes as i64,
+            ],
+        )?;
+        if updated == 0 {
+            return Err(StoreError::Unknown(id.to_string()));
+        }
+        transaction.execute("DELETE FROM job_resources WHERE job_id = ?1", params![id])?;
+        transaction.commit()?;
+        Ok(())
+    }
+
+    fn expire(&self, id: &str, reason: ExpiryReason, at: OffsetDateTime) -> Result<(), StoreError> {
+        {
+            let mut connection = self.connection();
+            let transaction = connection.transaction()?;
+            transaction.execute(
+                "UPDATE jobs SET state = 'expired', expiry_reason = ?2, finished_ns = ?3, \
+                 error = NULL, result = NULL, input = NULL WHERE id = ?1",
+                params![id, reason.name(), nanos(at)],
+            )?;
+            transaction.execute("DELETE FROM job_resources WHERE job_id = ?1", params![id])?;
+            transaction.commit()?;
+        }
+        // After the commit: a crash in between leaves a file no row points at, removed at the
+        // next expiry of that id or left (never served).
+        self.remove_result(id)
+    }
+
+    fn remove(&self, id: &str) -> Result<(), StoreError> {
+        {
+            let mut connection = self.connection();
+            let transaction = connection.transaction()?;
+            transaction.execute("DELETE FROM jobs WHERE id = ?1", params![id])?;
+            transaction.execute("DELETE FROM job_resources WHERE job_id = ?1", params![id])?;
+            transaction.commit()?;
+        }
+        self.remove_result(id)
+    }
+
+    fn get(&self, id: &str) -> Result<Option<JobRecord>, StoreError> {
+        let connection = self.connection();
+        let mut statement = connection
+            .prepare_cached(&format!("SELECT {RECORD_COLUMNS} FROM jobs WHERE id = ?1"))?;
+        let mut rows = statement.query(params![id])?;
+        match rows.next()? {
+            Some(row) => Ok(Some(record_from_row(row)?)),
+            None => Ok(None),
+        }
+    }
+
+    fn all(&self) -> Result<Vec<JobRecord>, StoreError> {
+        let connection = self.connection();
+        let mut statement = connection.prepare(&format!(
+            "SELECT {RECORD_COLUMNS} FROM jobs ORDER BY created_ns, id"
+        ))?;
+        let mut rows = statement.query([])?;
+        let mut all = Vec::new();
+        while let Some(row) = rows.next()? {
+            all.push(record_from_row(row)?);
+        }
+        Ok(all)
+    }
+
+    fn input(&self, id: &str) -> Result<Option<Input>, StoreError> {
+        let connection = self.connection();
+        let found: Option<(Option<String>, Option<Vec<u8>>)> = connection
+            .query_row(
+                "SELECT input_format, input FROM jobs WHERE id = ?1",
+                params![id],
+                |row| Ok((row.get(0)?, row.get(1)?)),
+            )
+            .optional()?;
+        let Some((Some(format), Some(body))) = found else {
+            return Ok(None);
+        };
+        let format = format_from_name(&format).ok_or_else(|| damaged(id, "input format"))?;
+        let mut statement =
+            connection.prepare_cached("SELECT name, bytes FROM job_resources WHERE job_id = ?1")?;
+        let resources: Resources = statement
+            .query_map(params![id], |row| Ok((row.get(0)?, row.get(1)?)))?
+            .collect::<Result<_, _>>()?;
+        Ok(Some(Input {
+            body: Bytes::from(body),
+            format,
+            resources: Arc::new(resources),
+        }))
+    }
+
+    fn result(&self, id: &str) -> Result<Option<ResultBody>, StoreError> {
+        let has_result: Option<bool> = self
+            .connection()
+            .query_row(
+                "SELECT result IS NOT NULL FROM jobs WHERE id = ?1",
+                params![id],
+                |row| row.get(0),
+            )
+            .optional()?;
+        if has_result != Some(true) {
+            return Ok(None);
+        }
+        Ok(Some(ResultBody::File(fs::File::open(
+            self.result_path(id),
+        )?)))
+    }
+}

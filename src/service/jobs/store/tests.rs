@@ -1,0 +1,312 @@
+//! The conformance suite of [`JobStore`]: every case runs against the memory store and the
+//! SQLite store (in a fresh temporary directory), and a failing case names its store.
+
+use std::collections::HashMap;
+use std::io::Read as _;
+use std::path::PathBuf;
+use std::sync::Arc;
+
+use axum::http::StatusCode;
+use bytes::Bytes;
+use time::OffsetDateTime;
+
+use super::*;
+use crate::formats::MeshFormat;
+
+/// A temporary directory removed when dropped.
+struct TempDir(PathBuf);
+
+impl TempDir {
+    fn new() -> Self {
+        let dir =
+            std::env::temp_dir().join(format!("beltrami-store-{}", uuid::Uuid::new_v4().simple()));
+        std::fs::create_dir_all(&dir).unwrap();
+        TempDir(dir)
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+/// Runs `case` against each store; the SQLite store is also reopened (a restart) and handed
+/// to `after_reopen`, which sees what a new process would.
+fn each_store(case: impl Fn(&str, &dyn JobStore), after_reopen: impl Fn(&str, &dyn JobStore)) {
+    case("memory", &MemoryStore::new());
+    let dir = TempDir::new();
+    {
+        let store = SqliteStore::open(&dir.0).unwrap();
+        case("sqlite", &store);
+    }
+    let reopened = SqliteStore::open(&dir.0).unwrap();
+    after_reopen("sqlite reopened", &reopened);
+}
+
+fn time(seconds: i64) -> OffsetDateTime {
+    OffsetDateTime::from_unix_timestamp(1_800_000_000 + seconds).unwrap()
+}
+
+fn new_job(id: &str, created: i64) -> NewJob {
+    let mut resources = HashMap::new();
+    resources.insert("mesh.bin".to_string(), vec![1, 2, 3]);
+    NewJob {
+        id: id.to_string(),
+        kind: JobKind::Smooth,
+        params: StoredParams {
+            query: vec![
+                ("steps".into(), "3".into()),
+                ("method".into(), "implicit".into()),
+            ],
+            format: "gltf".into(),
+        },
+        accept: Some("model/gltf-binary".into()),
+        created_at: time(created),
+        input: Input {
+            body: Bytes::from_static(b"{\"asset\":{}}"),
+            format: MeshFormat::Gltf,
+            resources: Arc::new(resources),
+        },
+        running: None,
+    }
+}
+
+fn succeeded(at: i64, len: u64) -> Finished {
+    Finished {
+        status: JobStatus::Succeeded,
+        at: time(at),
+        error: None,
+        result: Some(StoredResult {
+            representation: "Glb".into(),
+            complex: false,
+            headers: vec![("content-type".into(), "model/gltf-binary".into())],
+            len,
+        }),
+        output_bytes: 4096,
+    }
+}
+
+fn read_all(body: ResultBody) -> Vec<u8> {
+    match body {
+        ResultBody::Bytes(b) => b.to_vec(),
+        ResultBody::File(mut f) => {
+            let mut v = Vec::new();
+            f.read_to_end(&mut v).unwrap();
+            v
+        }
+    }
+}
+
+#[test]
+fn a_new_job_is_queued_with_its_input_and_parameters() {
+    let check = |name: &str, store: &dyn JobStore| {
+        let record = store.get("a").unwrap().expect(name);
+        assert_eq!(record.state, RecordState::Queued, "{name}");
+        assert_eq!(record.attempt, 0, "{name}");
+        assert_eq!(record.kind, JobKind::Smooth, "{name}");
+        assert_eq!(record.params, new_job("a", 0).params, "{name}");
+        assert_eq!(
+            record.accept.as_deref(),
+            Some("model/gltf-binary"),
+            "{name}"
+        );
+        assert_eq!(record.created_at, time(0), "{name}");
+        let input = store.input("a").unwrap().expect(name);
+        assert_eq!(&input.body[..], b"{\"asset\":{}}", "{name}");
+        assert_eq!(input.format, MeshFormat::Gltf, "{name}");
+        assert_eq!(
+            input.resources.get("mesh.bin"),
+            Some(&vec![1, 2, 3]),
+            "{name}"
+        );
+        assert!(store.get("unknown").unwrap().is_none(), "{name}");
+        assert!(store.input("unknown").unwrap().is_none(), "{name}");
+    };
+    each_store(
+        |name, store| {
+            store.insert(&new_job("a", 0)).unwrap();
+            check(name, store);
+        },
+        check,
+    );
+}
+
+#[test]
+fn attempts_count_up_and_a_stopped_job_goes_back_to_the_queue() {
+    let check = |name: &str, store: &dyn JobStore| {
+        let record = store.get("a").unwrap().unwrap();
+        assert_eq!(record.state, RecordState::Running, "{name}");
+        assert_eq!(record.attempt, 2, "{name}");
+        assert_eq!(record.started_at, Some(time(20)), "{name}");
+        assert_eq!(record.replica.as_deref(), Some("two"), "{name}");
+        let b = store.get("b").unwrap().unwrap();
+        assert_eq!((b.state, b.attempt), (RecordState::Queued, 1), "{name}");
+    };
+    each_store(
+        |name, store| {
+            store.insert(&new_job("a", 0)).unwrap();
+            assert_eq!(
+                store.start_attempt("a", "one", time(10)).unwrap(),
+                1,
+                "{name}"
+            );
+            assert_eq!(
+                store.start_attempt("a", "two", time(20)).unwrap(),
+                2,
+                "{name}"
+            );
+            store.insert(&new_job("b", 1)).unwrap();
+            store.start_attempt("b", "one", time(30)).unwrap();
+            store.requeue("b").unwrap();
+            assert!(
+                matches!(
+                    store.start_attempt("x", "one", time(0)),
+                    Err(StoreError::Unknown(_))
+                ),
+                "{name}"
+            );
+            check(name, store);
+        },
+        check,
+    );
+}
+
+#[test]
+fn a_job_recorded_while_running_keeps_its_attempt() {
+    each_store(
+        |name, store| {
+            let mut job = new_job("a", 0);
+            job.running = Some((1, time(5), "one".into()));
+            store.insert(&job).unwrap();
+            let record = store.get("a").unwrap().unwrap();
+            assert_eq!(record.state, RecordState::Running, "{name}");
+            assert_eq!(record.attempt, 1, "{name}");
+            assert_eq!(record.started_at, Some(time(5)), "{name}");
+            assert_eq!(
+                store.start_attempt("a", "one", time(9)).unwrap(),
+                2,
+                "{name}"
+            );
+        },
+        |_, _| {},
+    );
+}
+
+#[test]
+fn a_finished_job_keeps_its_result_or_problem_and_drops_its_input() {
+    let problem = Problem::new(
+        StatusCode::UNPROCESSABLE_ENTITY,
+        "empty-mesh",
+        "Empty mesh",
+        "the mesh has no faces",
+    )
+    .with("line", 3)
+    .retry_after(7);
+    let result: Vec<u8> = (0..200_000u32).map(|i| (i % 251) as u8).collect();
+    let check = |name: &str, store: &dyn JobStore| {
+        let a = store.get("a").unwrap().unwrap();
+        assert_eq!(
+            a.state,
+            RecordState::Finished(succeeded(40, 200_000)),
+            "{name}"
+        );
+        assert!(store.input("a").unwrap().is_none(), "{name}");
+        let body = store.result("a").unwrap().expect(name);
+        assert!(read_all(body) == result, "{name}: the stored bytes");
+        let b = store.get("b").unwrap().unwrap();
+        let RecordState::Finished(f) = b.state else {
+            panic!("{name}: {b:?}")
+        };
+        assert_eq!(f.status, JobStatus::Failed, "{name}");
+        assert_eq!(f.error.as_ref(), Some(&problem), "{name}");
+        assert!(store.result("b").unwrap().is_none(), "{name}");
+        let c = store.get("c").unwrap().unwrap();
+        assert!(
+            matches!(
+                c.state,
+                RecordState::Finished(Finished {
+                    status: JobStatus::Cancelled,
+                    ..
+                })
+            ),
+            "{name}"
+        );
+    };
+    each_store(
+        |name, store| {
+            for (id, created) in [("a", 0), ("b", 1), ("c", 2)] {
+                store.insert(&new_job(id, created)).unwrap();
+            }
+            store.start_attempt("a", "one", time(10)).unwrap();
+            store
+                .finish("a", &succeeded(40, 200_000), Some(&result))
+                .unwrap();
+            let failed = Finished {
+                status: JobStatus::Failed,
+                at: time(41),
+                error: Some(problem.clone()),
+                result: None,
+                output_bytes: 0,
+            };
+            store.finish("b", &failed, None).unwrap();
+            let cancelled = Finished {
+                status: JobStatus::Cancelled,
+                error: None,
+                ..failed
+            };
+            store.finish("c", &cancelled, None).unwrap();
+            check(name, store);
+        },
+        check,
+    );
+}
+
+#[test]
+fn an_expired_job_keeps_only_its_reason_and_a_removed_one_is_gone() {
+    let check = |name: &str, store: &dyn JobStore| {
+        let a = store.get("a").unwrap().unwrap();
+        assert_eq!(
+            a.state,
+            RecordState::Expired {
+                reason: ExpiryReason::MemoryBudget,
+                at: time(50)
+            },
+            "{name}"
+        );
+        assert!(store.result("a").unwrap().is_none(), "{name}");
+        assert!(store.get("b").unwrap().is_none(), "{name}");
+        assert!(store.result("b").unwrap().is_none(), "{name}");
+        let ids: Vec<String> = store.all().unwrap().into_iter().map(|r| r.id).collect();
+        assert_eq!(ids, ["a", "c"], "{name}");
+    };
+    each_store(
+        |name, store| {
+            for (id, created) in [("c", 3), ("a", 0), ("b", 1)] {
+                store.insert(&new_job(id, created)).unwrap();
+            }
+            for id in ["a", "b"] {
+                store.finish(id, &succeeded(40, 3), Some(b"abc")).unwrap();
+            }
+            store
+                .expire("a", ExpiryReason::MemoryBudget, time(50))
+                .unwrap();
+            store.remove("b").unwrap();
+            check(name, store);
+        },
+        check,
+    );
+}
+
+#[test]
+fn problems_survive_their_json() {
+    let problem = Problem::new(
+        StatusCode::PAYLOAD_TOO_LARGE,
+        "job-timeout",
+        "Job timeout",
+        "x",
+    )
+    .with("limit_s", 900);
+    assert_eq!(problem_from_json(&problem_to_json(&problem)), Some(problem));
+    assert_eq!(problem_from_json("{}"), None);
+}

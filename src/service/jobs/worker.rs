@@ -1,0 +1,190 @@
+//! The worker tasks: each takes the next queued job, marks its attempt started (in the store
+//! too when the job is recorded), runs it on the rayon pool under the time limit, and records
+//! how it ended.
+
+use std::sync::Arc;
+use std::sync::atomic::Ordering;
+use std::time::Instant;
+
+use time::OffsetDateTime;
+use tokio::sync::{mpsc, oneshot};
+
+use super::crash::{CrashPoint, crash_point};
+use super::model::{count_finished, job_timeout};
+use super::{Entry, JobManager, JobStatus, Queued};
+use crate::pipeline::{Error, Output, Rejection, run};
+use crate::service::problem::Problem;
+
+impl JobManager {
+    pub(super) async fn worker(self, rx: Arc<tokio::sync::Mutex<mpsc::Receiver<Queued>>>) {
+        loop {
+            let next = rx.lock().await.recv().await;
+            let Some(job) = next else { break };
+            self.inner.queued.fetch_sub(1, Ordering::Relaxed);
+            metrics::gauge!("beltrami_queue_depth").set(self.queue_depth() as f64);
+            self.run_one(job).await;
+        }
+    }
+
+    async fn run_one(&self, job: Queued) {
+        let Some(recorded) = self.start_attempt(&job.id).await else {
+            return; // cancelled while queued
+        };
+        self.inner.running.fetch_add(1, Ordering::SeqCst);
+        metrics::gauge!("beltrami_jobs_running").set(self.running() as f64);
+        let started = Instant::now();
+        let input = match job.input {
+            Some(input) => Some(input),
+            None => self.stored_input(&job.id).await,
+        };
+        let (tx, rx) = oneshot::channel();
+        let limits = self.inner.limits;
+        let delay = self.inner.debug_delay;
+        let control = job.control.clone();
+        let params = job.params;
+        self.inner.pool.spawn(move || {
+            let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                if recorded {
+                    crash_point(CrashPoint::MidSolve);
+                }
+                match &input {
+                    Some(input) => run(input, &params, &limits, &control, delay),
+                    None => Err(Error::Rejected(Rejection::internal(
+                        "the job's recorded input could not be read",
+                    ))),
+                }
+            }));
+            let _ = tx.send(result);
+        });
+        let (received, timed_out) = match self.inner.max_job_time {
+            Some(limit) => {
+                let mut rx = rx;
+                match tokio::time::timeout(limit, &mut rx).await {
+                    Ok(received) => (received, None),
+                    Err(_) => {
+                        // Over the time limit: the computation stops at its next check, as
+                        // for a cancellation, and the job fails with `job-timeout`.
+                        job.control.cancel.store(true, Ordering::Relaxed);
+                        (rx.await, Some(limit))
+                    }
+                }
+            }
+            None => (rx.await, None),
+        };
+        let result = match (received, timed_out) {
+            (Ok(Ok(Err(Error::Cancelled))), Some(limit)) => {
+                Err(Error::Rejected(job_timeout(limit)))
+            }
+            (Ok(Ok(result)), _) => result,
+            (Ok(Err(_)) | Err(_), _) => Err(Error::Rejected(Rejection::internal(
+                "the computation failed unexpectedly",
+            ))),
+        };
+        let outcome = match &result {
+            Ok(_) => "succeeded",
+            Err(Error::Cancelled) => "cancelled",
+            Err(Error::Rejected(_)) => "failed",
+        };
+        metrics::histogram!("beltrami_job_duration_seconds", "outcome" => outcome)
+            .record(started.elapsed().as_secs_f64());
+        if let Ok(output) = &result {
+            metrics::counter!("beltrami_vertices_processed_total")
+                .increment(output.vertex_count() as u64);
+        }
+        self.finish(&job.id, result).await;
+        self.inner.running.fetch_sub(1, Ordering::SeqCst);
+        metrics::gauge!("beltrami_jobs_running").set(self.running() as f64);
+        self.inner.finished.notify_waiters();
+    }
+
+    /// Marks job `id` running in its next attempt; `None` if it is no longer queued, else
+    /// whether it is recorded (its start then committed in the store first).
+    async fn start_attempt(&self, id: &str) -> Option<bool> {
+        let gate = match self.lock().get(id) {
+            Some(Entry::Live(j)) if j.status == JobStatus::Queued => j.gate.clone(),
+            _ => return None,
+        };
+        let _held = gate.lock.lock().await;
+        let now = OffsetDateTime::now_utc();
+        let (kind, attempt) = {
+            let mut registry = self.lock();
+            let Some(Entry::Live(j)) = registry.get_mut(id) else {
+                return None;
+            };
+            if j.status != JobStatus::Queued {
+                return None; // cancelled while queued
+            }
+            j.status = JobStatus::Running;
+            j.started_at = Some(now);
+            j.attempt += 1;
+            j.replica = Some(self.inner.replica.clone());
+            (j.kind, j.attempt)
+        };
+        metrics::counter!("beltrami_job_attempts_total", "kind" => kind.name()).increment(1);
+        if attempt > 1 {
+            metrics::counter!("beltrami_job_retries_total", "kind" => kind.name()).increment(1);
+        }
+        let recorded = gate.is_recorded();
+        if recorded {
+            let (job, replica) = (id.to_string(), self.inner.replica.clone());
+            let started = self
+                .on_store(move |s| s.start_attempt(&job, &replica, now))
+                .await;
+            if let Err(e) = started {
+                tracing::error!(job = id, error = %e, "recording the attempt's start failed");
+            }
+        }
+        Some(recorded)
+    }
+
+    /// Records how job `id` ended: in the store first when it is recorded (a succeeded job's
+    /// result rendered as its `POST` asked), then in the registry, which wakes its waiters.
+    async fn finish(&self, id: &str, result: Result<Output, Error>) {
+        let (gate, by_client) = match self.lock().get(id) {
+            Some(Entry::Live(j)) => (j.gate.clone(), j.cancelled_by_client),
+            _ => return,
+        };
+        let _held = gate.lock.lock().await;
+        let output = result.map(Arc::new);
+        let mut stored_result = None;
+        if gate.is_recorded() {
+            let shutdown_stop = matches!(output, Err(Error::Cancelled)) && !by_client;
+            stored_result = if shutdown_stop {
+                self.record_requeued(id).await;
+                None
+            } else {
+                self.record_finished(id, &output).await
+            };
+            crash_point(CrashPoint::AfterResult);
+        }
+        let mut registry = self.lock();
+        let Some(Entry::Live(j)) = registry.get_mut(id) else {
+            return;
+        };
+        j.finished_at = Some(OffsetDateTime::now_utc());
+        j.finished_instant = Some(Instant::now());
+        j.unrecorded = None;
+        j.stored_result = stored_result;
+        match output {
+            Ok(output) => {
+                j.status = JobStatus::Succeeded;
+                j.control.set_progress(1.0);
+                j.output_bytes = output.estimated_bytes();
+                self.inner
+                    .result_bytes
+                    .fetch_add(j.output_bytes, Ordering::Relaxed);
+                j.output = Some(output);
+                self.finish_order().push_back(id.to_string());
+            }
+            Err(Error::Cancelled) => j.status = JobStatus::Cancelled,
+            Err(Error::Rejected(r)) => {
+                j.status = JobStatus::Failed;
+                j.error = Some(Problem::from(r));
+            }
+        }
+        count_finished(j.kind, j.status);
+        j.done.send_replace(true);
+        drop(registry);
+        self.enforce_budget();
+    }
+}
