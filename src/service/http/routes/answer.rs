@@ -1,8 +1,11 @@
 //! Answering with a job: its 202 (`Location`, `Retry-After`), its result as `Accept` asks, or
 //! the problem that says why there is none.
 
+use std::sync::Arc;
+
 use axum::Json;
-use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
+use axum::body::{Body, Bytes};
+use axum::http::{HeaderMap, HeaderName, HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 
 use crate::formats::gltf::PlotStyle;
@@ -14,6 +17,7 @@ use crate::service::http::negotiate::{
     choose_representation, choose_smooth_representation,
 };
 use crate::service::http::state::AppState;
+use crate::service::jobs::store::{ResultBody, StoredResult};
 use crate::service::jobs::{ExpiryReason, JobSnapshot, JobStatus, Lookup, SHUTDOWN_RETRY_AFTER_S};
 use crate::service::problem::Problem;
 
@@ -46,7 +50,7 @@ fn insert_plot_headers(h: &mut HeaderMap, style: &PlotStyle) {
     h.insert(units, HeaderValue::from_static(legend.quantity.units()));
 }
 
-fn header_value(s: &str) -> HeaderValue {
+pub(super) fn header_value(s: &str) -> HeaderValue {
     HeaderValue::from_str(s).unwrap_or_else(|_| HeaderValue::from_static("invalid"))
 }
 
@@ -132,48 +136,75 @@ pub(super) async fn result_response(
                 .into_response()
             }
         }
-        JobStatus::Succeeded => {
-            let Some(output) = snapshot.output else {
-                return Problem::internal("the job has no stored result").into_response();
-            };
-            let representation = match job_representation(headers, &snapshot.params, Some(&output))
-            {
-                Ok(r) => r,
-                Err(p) => return p.into_response(),
-            };
-            let params = snapshot.params;
-            let rendered = state
-                .jobs
-                .on_pool(move || {
-                    let style = match (&params, representation) {
-                        (Task::Curvature(p), Representation::Glb) => plot_style(&output, p),
-                        _ => None,
-                    };
-                    render(&output, &params, representation).map(|bytes| (bytes, style))
-                })
-                .await;
-            match rendered.and_then(|r| r.map_err(Problem::from)) {
-                Ok((bytes, style)) => {
-                    let mut response = (StatusCode::OK, bytes).into_response();
-                    let h = response.headers_mut();
-                    if let Some(style) = &style {
-                        insert_plot_headers(h, style);
-                    }
-                    h.insert(
-                        header::CONTENT_TYPE,
-                        HeaderValue::from_static(representation.media_type()),
-                    );
-                    h.insert(
-                        header::CONTENT_LOCATION,
-                        header_value(&format!("/v1/jobs/{}/result", snapshot.id)),
-                    );
-                    h.insert(header::VARY, HeaderValue::from_static("accept"));
-                    response
-                }
-                Err(p) => p.into_response(),
-            }
-        }
+        JobStatus::Succeeded => match snapshot.output.clone() {
+            Some(output) => render_from_memory(state, snapshot, output, headers).await,
+            None => match snapshot.stored_result.clone() {
+                Some(stored) => serve_stored(state, &snapshot, stored, headers).await,
+                None => Problem::internal("the job has no stored result").into_response(),
+            },
+        },
     }
+}
+
+/// A succeeded job's result rendered from its engine result in memory, as `Accept` asks.
+async fn render_from_memory(
+    state: &AppState,
+    snapshot: JobSnapshot,
+    output: Arc<Output>,
+    headers: &HeaderMap,
+) -> Response {
+    let representation = match job_representation(headers, &snapshot.params, Some(&output)) {
+        Ok(r) => r,
+        Err(p) => return p.into_response(),
+    };
+    let params = snapshot.params;
+    let rendered = state
+        .jobs
+        .on_pool(move || render_result(&output, &params, representation))
+        .await;
+    match rendered.and_then(|r| r) {
+        Ok((bytes, result_headers)) => {
+            let mut response = (StatusCode::OK, bytes).into_response();
+            let h = response.headers_mut();
+            h.extend(result_headers);
+            insert_result_location(h, &snapshot.id);
+            response
+        }
+        Err(p) => p.into_response(),
+    }
+}
+
+/// `output` rendered as `representation`, with the headers that describe it: the media type
+/// and, for a curvature GLB, the plot's legend ([`PLOT_HEADERS`]).
+pub(super) fn render_result(
+    output: &Output,
+    params: &Task,
+    representation: Representation,
+) -> Result<(Vec<u8>, HeaderMap), Problem> {
+    let style = match (params, representation) {
+        (Task::Curvature(p), Representation::Glb) => plot_style(output, p),
+        _ => None,
+    };
+    let bytes = render(output, params, representation)?;
+    let mut h = HeaderMap::new();
+    if let Some(style) = &style {
+        insert_plot_headers(&mut h, style);
+    }
+    h.insert(
+        header::CONTENT_TYPE,
+        HeaderValue::from_static(representation.media_type()),
+    );
+    Ok((bytes, h))
+}
+
+/// The headers every result response has besides its own: where it lives, and that it
+/// depends on `Accept`.
+pub(super) fn insert_result_location(h: &mut HeaderMap, id: &str) {
+    h.insert(
+        header::CONTENT_LOCATION,
+        header_value(&format!("/v1/jobs/{id}/result")),
+    );
+    h.insert(header::VARY, HeaderValue::from_static("accept"));
 }
 
 fn status_name(s: JobStatus) -> &'static str {
@@ -208,13 +239,27 @@ pub(super) fn job_representation(
     params: &Task,
     output: Option<&Output>,
 ) -> Result<Representation, Problem> {
-    match (params, output) {
-        (Task::Curvature(_), Some(Output::ComplexCurvature(_))) => {
-            return choose_complex_representation(headers, false);
-        }
-        (Task::Smooth(_), Some(Output::Field(_))) => {
-            return choose_complex_representation(headers, true);
-        }
+    job_representation_of(headers, params, output.map(|o| is_complex(params, o)))
+}
+
+/// Whether `output` is a JSON complex's result on a mesh route (offered as a complex's).
+pub(super) fn is_complex(params: &Task, output: &Output) -> bool {
+    matches!(
+        (params, output),
+        (Task::Curvature(_), Output::ComplexCurvature(_)) | (Task::Smooth(_), Output::Field(_))
+    )
+}
+
+/// [`job_representation`] knowing only whether the result is a complex's (`None`: not yet
+/// known), as for a stored result.
+pub(super) fn job_representation_of(
+    headers: &HeaderMap,
+    params: &Task,
+    complex: Option<bool>,
+) -> Result<Representation, Problem> {
+    match (params, complex) {
+        (Task::Curvature(_), Some(true)) => return choose_complex_representation(headers, false),
+        (Task::Smooth(_), Some(true)) => return choose_complex_representation(headers, true),
         _ => {}
     }
     match params {
@@ -223,5 +268,98 @@ pub(super) fn job_representation(
         Task::FieldCurvature(p) => choose_field_representation(headers, false, p.input.format),
         Task::FieldSmooth(p) => choose_field_representation(headers, true, p.input.format),
         Task::Operators(_) => choose_operator_representation(headers),
+    }
+}
+
+/// A stored result streamed from the store, when `Accept` asks for the representation it was
+/// stored in (a `POST`'s `Accept`); another representation needs the engine result, which a
+/// restart does not keep: 406 naming the stored one.
+async fn serve_stored(
+    state: &AppState,
+    snapshot: &JobSnapshot,
+    stored: StoredResult,
+    headers: &HeaderMap,
+) -> Response {
+    let asked = match job_representation_of(headers, &snapshot.params, Some(stored.complex)) {
+        Ok(r) => r,
+        Err(p) => return p.into_response(),
+    };
+    let media_type = stored
+        .headers
+        .iter()
+        .find(|(name, _)| name == header::CONTENT_TYPE.as_str())
+        .map_or("", |(_, value)| value.as_str());
+    if format!("{asked:?}") != stored.representation {
+        return Problem::new(
+            StatusCode::NOT_ACCEPTABLE,
+            "not-acceptable",
+            "Not acceptable",
+            format!(
+                "job {} was recovered after a restart and its result is kept as {media_type} \
+                 only; ask for it with Accept: {media_type}",
+                snapshot.id
+            ),
+        )
+        .with("supported", [media_type])
+        .into_response();
+    }
+    let body = match state.jobs.stored_result(&snapshot.id).await {
+        Ok(Some(ResultBody::Bytes(bytes))) => Body::from(bytes),
+        Ok(Some(ResultBody::File(file))) => Body::from_stream(file_chunks(file)),
+        Ok(None) => return Problem::internal("the job has no stored result").into_response(),
+        Err(p) => return p.into_response(),
+    };
+    let mut response = (StatusCode::OK, body).into_response();
+    let h = response.headers_mut();
+    for (name, value) in &stored.headers {
+        if let (Ok(name), Ok(value)) = (
+            HeaderName::try_from(name.as_str()),
+            HeaderValue::from_str(value),
+        ) {
+            h.insert(name, value);
+        }
+    }
+    h.insert(header::CONTENT_LENGTH, HeaderValue::from(stored.len));
+    insert_result_location(h, &snapshot.id);
+    response
+}
+
+/// The bytes of `file` as a stream of 64 KiB chunks, read on a blocking thread (a few chunks
+/// ahead of the client at most), so a result of any size streams in bounded memory.
+fn file_chunks(mut file: std::fs::File) -> Chunks {
+    let (tx, rx) = tokio::sync::mpsc::channel(4);
+    tokio::task::spawn_blocking(move || {
+        use std::io::Read as _;
+        loop {
+            let mut chunk = vec![0; 1 << 16];
+            let read = match file.read(&mut chunk) {
+                Ok(0) => return,
+                Ok(n) => n,
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+                Err(e) => {
+                    let _ = tx.blocking_send(Err(e));
+                    return;
+                }
+            };
+            chunk.truncate(read);
+            if tx.blocking_send(Ok(Bytes::from(chunk))).is_err() {
+                return; // the client went away
+            }
+        }
+    });
+    Chunks(rx)
+}
+
+/// A receiver of file chunks as a `Stream` (what `Body::from_stream` takes).
+struct Chunks(tokio::sync::mpsc::Receiver<std::io::Result<Bytes>>);
+
+impl futures_core::Stream for Chunks {
+    type Item = std::io::Result<Bytes>;
+
+    fn poll_next(
+        mut self: std::pin::Pin<&mut Self>,
+        cx: &mut std::task::Context<'_>,
+    ) -> std::task::Poll<Option<Self::Item>> {
+        self.0.poll_recv(cx)
     }
 }
