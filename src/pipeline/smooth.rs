@@ -5,7 +5,9 @@
 //! A glTF upload is smoothed per glTF mesh (welded across its primitives, in the mesh's own
 //! coordinates) and comes back as the same document with only POSITION, NORMAL and TANGENT
 //! rewritten. Likewise an OBJ upload asked for as OBJ comes back as the same file with only the
-//! `v` coordinates and the `vn` normals rewritten ([`rewrite_obj_positions`]).
+//! `v` coordinates and the `vn` normals rewritten ([`rewrite_obj_positions`]), and a PLY upload
+//! asked for as PLY as the same file, in its encoding, with only the vertices' `x y z` and
+//! `nx ny nz` rewritten ([`rewrite_ply_positions`]).
 
 use std::io::Cursor;
 use std::sync::Arc;
@@ -20,6 +22,7 @@ use crate::formats::MeshDocument;
 use crate::formats::gltf::GltfMeshes;
 use crate::formats::gltf::positions::{GltfPositionsParams, rewrite_gltf_positions};
 use crate::formats::obj::rewrite_obj_positions;
+use crate::formats::ply::rewrite_ply_positions;
 use crate::formats::{MeshFormat, ReadLimits, ReadMesh};
 use crate::formats::{MeshWriteError, write_mesh};
 use crate::pipeline::error::ProblemType;
@@ -39,8 +42,9 @@ use crate::pipeline::{
 #[derive(Debug)]
 pub enum SmoothOutput {
     /// One mesh (OBJ, PLY, STL, OFF, JSON): its triangles and the new position of every input
-    /// vertex, in input order. `source` is the upload, which an OBJ result asked for as OBJ is
-    /// rewritten from ([`rewrite_obj_positions`]).
+    /// vertex, in input order. `source` is the upload, which an OBJ result asked for as OBJ
+    /// ([`rewrite_obj_positions`]) and a PLY result asked for as PLY
+    /// ([`rewrite_ply_positions`]) are rewritten from.
     Mesh {
         format: MeshFormat,
         source: Bytes,
@@ -313,8 +317,17 @@ pub fn render_smooth(
                 return Err(smooth_not_acceptable(MeshFormat::Obj));
             }
             // The same format back is the user's file with new positions.
-            if format == MeshFormat::Obj && *input_format == MeshFormat::Obj {
-                return rewrite_obj_positions(source, positions).map_err(write_problem);
+            if format == *input_format {
+                match format {
+                    MeshFormat::Obj => {
+                        return rewrite_obj_positions(source, positions).map_err(write_problem);
+                    }
+                    MeshFormat::Ply => {
+                        return rewrite_ply_positions(source, positions, triangles)
+                            .map_err(write_problem);
+                    }
+                    _ => {}
+                }
             }
             let mut out = Cursor::new(Vec::new());
             write_mesh(&mut out, format, positions, triangles).map_err(write_problem)?;

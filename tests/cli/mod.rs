@@ -5,6 +5,8 @@ use std::process::{Command, Output};
 
 use serde_json::Value;
 
+mod smooth_ply;
+
 fn beltrami() -> Command {
     Command::new(env!("CARGO_BIN_EXE_beltrami"))
 }

@@ -329,3 +329,105 @@ async fn a_smoothed_obj_keeps_every_record_but_the_coordinates() {
         assert!(cosine > 0.95, "{p:?} {n:?}");
     }
 }
+
+/// The noisy sphere as a user's binary big-endian PLY: a comment, vertex normals and colours,
+/// a face flag and an `edge` element after the faces.
+fn noisy_sphere_ply() -> Vec<u8> {
+    let text = String::from_utf8(noisy_sphere_obj()).unwrap();
+    let positions = read_back(text.as_bytes(), MeshFormat::Obj);
+    let faces: Vec<Vec<i32>> = text
+        .lines()
+        .filter_map(|l| l.strip_prefix("f "))
+        .map(|f| {
+            f.split(' ')
+                .map(|i| i.parse::<i32>().unwrap() - 1)
+                .collect()
+        })
+        .collect();
+    let mut out = format!(
+        "ply\nformat binary_big_endian 1.0\ncomment from a scanner\nelement vertex {}\n\
+         property float x\nproperty float y\nproperty float z\nproperty float nx\n\
+         property float ny\nproperty float nz\nproperty uchar red\nproperty uchar green\n\
+         property uchar blue\nelement face {}\nproperty list uchar int vertex_indices\n\
+         property uchar flags\nelement edge 1\nproperty int vertex1\nproperty int vertex2\n\
+         end_header\n",
+        positions.len(),
+        faces.len()
+    )
+    .into_bytes();
+    for (k, p) in positions.iter().enumerate() {
+        for c in p {
+            out.extend_from_slice(&(*c as f32).to_be_bytes());
+        }
+        out.extend_from_slice(&[0u8; 12]); // normals 0: rewritten
+        out.extend_from_slice(&[k as u8, 128, 255]);
+    }
+    for (k, f) in faces.iter().enumerate() {
+        out.push(f.len() as u8);
+        for i in f {
+            out.extend_from_slice(&i.to_be_bytes());
+        }
+        out.push(k as u8);
+    }
+    out.extend_from_slice(&0i32.to_be_bytes());
+    out.extend_from_slice(&1i32.to_be_bytes());
+    out
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_smoothed_ply_keeps_its_encoding_and_every_property() {
+    let s = Server::default().await;
+    let body = noisy_sphere_ply();
+    let r = s
+        .post_accept(
+            "/v1/smooth?steps=4",
+            "application/ply",
+            "application/ply",
+            body.clone(),
+        )
+        .await;
+    assert_eq!(r.status(), StatusCode::OK);
+    let out = r.bytes().await.unwrap().to_vec();
+    // Same size, the header byte for byte, and every byte but x y z nx ny nz as it came.
+    assert_eq!(out.len(), body.len());
+    let header = body.windows(11).position(|w| w == b"end_header\n").unwrap() + 11;
+    assert_eq!(out[..header], body[..header]);
+    let positions = read_back(&out, MeshFormat::Ply);
+    let n = positions.len();
+    const RECORD: usize = 27;
+    for (v, position) in positions.iter().enumerate() {
+        let at = header + v * RECORD;
+        assert_eq!(
+            out[at + 24..at + 27],
+            body[at + 24..at + 27],
+            "vertex {v}'s colour"
+        );
+        let xyz: Vec<f64> = (0..3)
+            .map(|c| {
+                f64::from(f32::from_be_bytes(
+                    out[at + 4 * c..at + 4 * c + 4].try_into().unwrap(),
+                ))
+            })
+            .collect();
+        assert_eq!(&xyz, position, "vertex {v}");
+        let normal: Vec<f64> = (3..6)
+            .map(|c| {
+                f64::from(f32::from_be_bytes(
+                    out[at + 4 * c..at + 4 * c + 4].try_into().unwrap(),
+                ))
+            })
+            .collect();
+        let length = normal.iter().map(|x| x * x).sum::<f64>().sqrt();
+        let r = xyz.iter().map(|x| x * x).sum::<f64>().sqrt();
+        let cosine = (0..3).map(|c| xyz[c] * normal[c]).sum::<f64>() / r / length;
+        assert!(
+            (length - 1.0).abs() < 1e-6 && cosine > 0.9,
+            "vertex {v}: {normal:?}"
+        );
+    }
+    let rest = header + n * RECORD;
+    assert_eq!(out[rest..], body[rest..], "faces and edges");
+    let noisy = rms_radius_error(&read_back(&body, MeshFormat::Ply));
+    assert!(rms_radius_error(&positions) < 0.5 * noisy);
+    s.shutdown().await.unwrap();
+}

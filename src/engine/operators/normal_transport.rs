@@ -60,21 +60,26 @@ pub struct NewNormal {
     pub turn: Option<([f64; 3], [f64; 3])>,
 }
 
-/// Unit vertex normals for the new `positions` (see the module docs). Copies of a welded
-/// vertex whose `input_normals` agree within `hard_edge_angle` form a group (a copy without
-/// an input normal joins the first group of its vertex); each group's geometric normal is the
-/// angle-weighted sum of its copies' face normals, before (`old_positions`) and after. A group
-/// with input normals gets their mean turned by the smallest rotation from its old geometric
-/// normal to its new one, so authored normals keep what they add to the geometry (a vertex
-/// that does not move keeps its normal exactly); a group without gets its new geometric
-/// normal. Fallbacks: the whole welded vertex's sum, then the input normal, then +Z.
-pub fn grouped_normals(
-    old_positions: &[[f64; 3]],
+/// Copies of each welded vertex (bit-identical `positions`) split into groups whose
+/// `input_normals` agree within `hard_edge_angle` (a copy without an input normal joins the
+/// first group of its vertex).
+struct NormalGroups {
+    /// The welded vertex of every vertex, and how many there are.
+    welded: Vec<u32>,
+    welded_count: usize,
+    /// The group of every vertex.
+    group: Vec<u32>,
+    /// Per group: the first unit input normal of its copies, if any.
+    representative: Vec<Option<[f64; 3]>>,
+    /// Per group: the sum of its copies' unit input normals.
+    authored_sum: Vec<[f64; 3]>,
+}
+
+fn normal_groups(
     positions: &[[f64; 3]],
-    triangles: &[[u32; 3]],
     input_normals: &[Option<[f64; 3]>],
     hard_edge_angle: f64,
-) -> Vec<NewNormal> {
+) -> NormalGroups {
     let (welded, welded_count) = weld_exact(positions);
     let cos_limit = hard_edge_angle.cos();
     // Groups of copies per welded vertex, as linked lists.
@@ -119,6 +124,67 @@ pub fn grouped_normals(
         }
         group[v] = g;
     }
+    NormalGroups {
+        welded,
+        welded_count,
+        group,
+        representative,
+        authored_sum,
+    }
+}
+
+/// Unit area-weighted vertex normals of `positions`: per group of copies ([`NormalGroups`]:
+/// bit-identical positions whose `input_normals` agree within `hard_edge_angle`), the
+/// normalised sum of `(p1 - p0) x (p2 - p0)` (twice the area times the unit normal) of the
+/// triangles at its copies. `None` for a vertex whose group touches no triangle of area: the
+/// caller keeps what it had. Used for the normals of a smoothed PLY.
+pub fn area_weighted_normals(
+    positions: &[[f64; 3]],
+    triangles: &[[u32; 3]],
+    input_normals: &[Option<[f64; 3]>],
+    hard_edge_angle: f64,
+) -> Vec<Option<[f64; 3]>> {
+    let groups = normal_groups(positions, input_normals, hard_edge_angle);
+    let mut sums = vec![[0.0; 3]; groups.representative.len()];
+    for t in triangles {
+        let p = t.map(|v| positions[v as usize]);
+        let face = cross(sub(p[1], p[0]), sub(p[2], p[0]));
+        for &v in t {
+            let sum = &mut sums[groups.group[v as usize] as usize];
+            for c in 0..3 {
+                sum[c] += face[c];
+            }
+        }
+    }
+    groups
+        .group
+        .iter()
+        .map(|&g| unit(sums[g as usize]))
+        .collect()
+}
+
+/// Unit vertex normals for the new `positions` (see the module docs). Copies of a welded
+/// vertex whose `input_normals` agree within `hard_edge_angle` form a group (a copy without
+/// an input normal joins the first group of its vertex); each group's geometric normal is the
+/// angle-weighted sum of its copies' face normals, before (`old_positions`) and after. A group
+/// with input normals gets their mean turned by the smallest rotation from its old geometric
+/// normal to its new one, so authored normals keep what they add to the geometry (a vertex
+/// that does not move keeps its normal exactly); a group without gets its new geometric
+/// normal. Fallbacks: the whole welded vertex's sum, then the input normal, then +Z.
+pub fn grouped_normals(
+    old_positions: &[[f64; 3]],
+    positions: &[[f64; 3]],
+    triangles: &[[u32; 3]],
+    input_normals: &[Option<[f64; 3]>],
+    hard_edge_angle: f64,
+) -> Vec<NewNormal> {
+    let NormalGroups {
+        welded,
+        welded_count,
+        group,
+        representative,
+        authored_sum,
+    } = normal_groups(positions, input_normals, hard_edge_angle);
 
     // Angle-weighted face normals per group and per welded vertex, of one set of positions.
     let geometric = |positions: &[[f64; 3]]| {

@@ -137,7 +137,7 @@ pub fn read_ply(bytes: &[u8], limits: &ReadLimits) -> Result<ReadMesh, ReadError
 // ---------------------------------------------------------------------------------------------
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum Scalar {
+pub(super) enum Scalar {
     Char,
     UChar,
     Short,
@@ -163,7 +163,7 @@ impl Scalar {
         })
     }
 
-    fn size(self) -> usize {
+    pub(super) fn size(self) -> usize {
         match self {
             Self::Char | Self::UChar => 1,
             Self::Short | Self::UShort => 2,
@@ -172,14 +172,14 @@ impl Scalar {
         }
     }
 
-    fn is_integer(self) -> bool {
+    pub(super) fn is_integer(self) -> bool {
         !matches!(self, Self::Float | Self::Double)
     }
 
     /// Decodes one value from exactly `self.size()` bytes. Every PLY scalar, the 32-bit
     /// integers included, is exact in `f64`.
     #[inline]
-    fn decode(self, b: &[u8], big: bool) -> f64 {
+    pub(super) fn decode(self, b: &[u8], big: bool) -> f64 {
         macro_rules! get {
             ($t:ty, $n:literal) => {{
                 let mut a = [0u8; $n];
@@ -205,41 +205,43 @@ impl Scalar {
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum PropertyType {
+pub(super) enum PropertyType {
     Scalar(Scalar),
     List { count: Scalar, item: Scalar },
 }
 
 #[derive(Debug, Clone)]
-struct Property {
-    name: String,
-    ty: PropertyType,
+pub(super) struct Property {
+    pub(super) name: String,
+    pub(super) ty: PropertyType,
 }
 
 #[derive(Debug, Clone)]
-struct Element {
-    name: String,
-    count: usize,
-    properties: Vec<Property>,
+pub(super) struct Element {
+    pub(super) name: String,
+    pub(super) count: usize,
+    pub(super) properties: Vec<Property>,
     /// Header line of the `element` statement.
-    line: usize,
+    pub(super) line: usize,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum Encoding {
+pub(super) enum Encoding {
     Ascii,
     BinaryLittleEndian,
     BinaryBigEndian,
 }
 
+/// A parsed header: what [`read_ply`] and the smoothed rewrite ([`super::rewrite`]) walk the
+/// payload by.
 #[derive(Debug, Clone)]
-struct Header {
-    encoding: Encoding,
-    elements: Vec<Element>,
+pub(super) struct Header {
+    pub(super) encoding: Encoding,
+    pub(super) elements: Vec<Element>,
     /// Byte offset of the first payload byte (just after the `end_header` line).
-    payload_start: usize,
+    pub(super) payload_start: usize,
     /// Lines in the header, `end_header` included.
-    lines: usize,
+    pub(super) lines: usize,
 }
 
 /// Bytes (binary) or tokens (ASCII) of the smallest possible record: scalars and list counts,
@@ -256,7 +258,9 @@ fn min_record_size(element: &Element, encoding: Encoding) -> usize {
         .sum()
 }
 
-fn parse_header(bytes: &[u8]) -> Result<Header, ReadError> {
+/// Parses and checks the header (syntax, types, repeated names, the size bounds of the module
+/// docs); the payload is not looked at.
+pub(super) fn parse_header(bytes: &[u8]) -> Result<Header, ReadError> {
     let first_line_end = if bytes.starts_with(b"ply\n") {
         4
     } else if bytes.starts_with(b"ply\r\n") {
