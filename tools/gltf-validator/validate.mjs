@@ -6,8 +6,8 @@
 // Prints, per file, the counts of errors, warnings, infos and hints and every error and
 // warning (code, JSON pointer, message; --quiet: errors only). With --json it prints instead
 // one JSON object per line: {"file", "errors", "warnings", "infos", "hints", "error_codes":
-// {CODE: count}, "warning_codes": {...}, "first_errors": [...]} (for tests that compare an
-// output's issues with its input's). Exits 1 if any file has an error or cannot be read,
+// {CODE: count}, "warning_codes": {...}, "info_codes": {...}, "first_errors": [...]} (for
+// tests that compare an output's issues with its input's). Exits 1 if any file has an error or cannot be read,
 // 2 on bad usage, 0 otherwise. External resources of a .gltf are read from the files next to
 // it (Beltrami's outputs are self-contained GLB files, so its tests never need that).
 import { readFile } from 'node:fs/promises';
@@ -67,6 +67,7 @@ for (const file of files) {
         hints: numHints,
         error_codes: codes(0),
         warning_codes: codes(1),
+        info_codes: codes(2),
         first_errors: firstErrors,
       }),
     );

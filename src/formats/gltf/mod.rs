@@ -2,7 +2,7 @@
 //! with its [`container`] and [`accessor`] decoding), the curvature plot ([`augment`]: the
 //! input document with the values as vertex attributes and a false-colour `COLOR_0`, or a
 //! minimal GLB of a mesh from another format) and the smoothing output ([`positions`]: the
-//! input document with new positions and turned normals).
+//! input document with new positions and turned normals; [`prune`]: the old accessors dropped).
 
 pub mod accessor;
 pub mod augment;
@@ -12,6 +12,7 @@ pub mod container;
 pub mod minimal;
 pub mod plot;
 pub mod positions;
+pub mod prune;
 pub mod read;
 #[cfg(test)]
 pub(crate) mod test_docs;

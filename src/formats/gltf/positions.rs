@@ -21,8 +21,12 @@
 //!   the new one (written once). A POSITION accessor shared by several *meshes* is one set of
 //!   vertices drawn as separate surfaces, which the smoother moves separately: each mesh gets
 //!   its own new accessor, except that meshes whose new positions are bit-identical share one.
-//!   The old accessor is left in the document (unused, unless something else uses it:
-//!   another primitive or an extension keeps what it had).
+//! - **Old accessors** (POSITION, NORMAL, TANGENT) that nothing uses any more are dropped,
+//!   with the buffer views and bytes only they used, each new accessor taking its old one's
+//!   index ([`drop_replaced`]), unless the document uses an extension that may refer to
+//!   accessors in ways not known here (then they stay, unused: the validator's
+//!   `UNUSED_OBJECT` information). One that something else still uses (another primitive, a
+//!   morph target, an animation) stays.
 //! - Primitives of the same glTF mesh that were not read (POINTS, LINES) but use the same
 //!   POSITION accessor as a triangle primitive follow it: they point to the new POSITION (and
 //!   to the new NORMAL and TANGENT where they shared those too), so a wireframe overlay stays
@@ -61,6 +65,7 @@ use serde_json::{Value, json};
 use crate::engine::operators::normal_transport::{grouped_normals, turned_tangent};
 use crate::formats::gltf::augment::{finish_glb, open_document};
 use crate::formats::gltf::builder::Builder;
+use crate::formats::gltf::prune::drop_replaced;
 use crate::formats::gltf::{GltfMeshes, read_vertex_attributes};
 use crate::formats::write::{MeshWriteError, Precision, check_mesh};
 
@@ -143,6 +148,9 @@ pub fn rewrite_gltf_positions(
     // Old POSITION accessor -> (mesh entry, first vertex, new accessor), to share bit-identical
     // rewrites of one accessor between meshes.
     let mut written_positions: HashMap<usize, Vec<(usize, usize, usize)>> = HashMap::new();
+    // (old, new) for every accessor a primitive stopped using, to drop where nothing else
+    // uses it.
+    let mut replaced: Vec<(usize, usize)> = Vec::new();
     for (k, gm) in meshes.meshes.iter().enumerate() {
         let positions = &new_positions[k];
         let n = positions.len();
@@ -302,7 +310,9 @@ pub fn rewrite_gltf_positions(
             }
             drop_draco(primitive);
         }
+        replaced.extend_from_slice(&follow);
     }
+    drop_replaced(&mut out, &replaced);
     drop_unused_draco_declaration(&mut out);
     Ok(finish_glb(out, format)?)
 }

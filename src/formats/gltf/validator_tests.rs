@@ -31,6 +31,7 @@ use crate::formats::gltf::positions::tests::{
     bend, box_doc, moved, quantized_doc, rewritten_samples, seam_doc, skinned_doc,
 };
 use crate::formats::gltf::positions::{GltfPositionsParams, rewrite_gltf_positions};
+use crate::formats::gltf::prune;
 use crate::formats::gltf::test_docs::{DocBuilder, color_by_axis, no_resources, square_doc};
 use crate::formats::gltf::{
     ColorBy, Colormap, Legend, PlotMaterial, PlotStyle, VertexAttribute, augment_gltf, mesh_glb,
@@ -45,6 +46,10 @@ struct Case {
     /// The input it came from: its errors are allowed (shared samples), or must be none too.
     input: Option<PathBuf>,
     input_may_have_errors: bool,
+    /// A smoothing rewrite: no warning or information (`UNUSED_OBJECT` among them) more than
+    /// its input has, unless the document uses an extension the rewrite does not know (then
+    /// its old accessors stay).
+    rewrite: bool,
 }
 
 /// The validator's JSON line for one file.
@@ -52,6 +57,8 @@ struct Case {
 struct Report {
     errors: u64,
     error_codes: BTreeMap<String, u64>,
+    /// Warnings and informations (severities 1 and 2) by code.
+    other_codes: BTreeMap<String, u64>,
     first_errors: Vec<String>,
     failure: Option<String>,
 }
@@ -73,17 +80,22 @@ fn run_validator(script: &Path, files: &[&Path]) -> BTreeMap<PathBuf, Report> {
         );
         for line in String::from_utf8(out.stdout).unwrap().lines() {
             let v: Value = serde_json::from_str(line).unwrap_or_else(|e| panic!("{e}: {line}"));
-            let codes = v["error_codes"]
-                .as_object()
-                .map(|m| {
-                    m.iter()
-                        .map(|(k, c)| (k.clone(), c.as_u64().unwrap_or(0)))
-                        .collect()
-                })
-                .unwrap_or_default();
+            let codes = |key: &str| -> BTreeMap<String, u64> {
+                v[key]
+                    .as_object()
+                    .map(|m| {
+                        m.iter()
+                            .map(|(k, c)| (k.clone(), c.as_u64().unwrap_or(0)))
+                            .collect()
+                    })
+                    .unwrap_or_default()
+            };
+            let mut other_codes = codes("warning_codes");
+            other_codes.extend(codes("info_codes"));
             let report = Report {
                 errors: v["errors"].as_u64().unwrap_or(0),
-                error_codes: codes,
+                error_codes: codes("error_codes"),
+                other_codes,
                 first_errors: v["first_errors"]
                     .as_array()
                     .map(|a| {
@@ -98,6 +110,15 @@ fn run_validator(script: &Path, files: &[&Path]) -> BTreeMap<PathBuf, Report> {
         }
     }
     reports
+}
+
+/// Whether a GLB declares only extensions the smoothing rewrite knows (so that it drops its
+/// old accessors).
+fn only_known_extensions(glb: &[u8]) -> bool {
+    let json = crate::formats::gltf::container::split_container(glb)
+        .unwrap()
+        .json;
+    serde_json::from_slice(json).is_ok_and(|doc| prune::only_known_extensions(&doc))
 }
 
 /// A per-vertex scalar and a colour for every mesh, as a curvature plot would have.
@@ -203,6 +224,7 @@ fn glb_outputs_pass_the_khronos_validator() {
                 file: write(&format!("{name}.{what}.glb"), &out),
                 input: Some(input_path.clone()),
                 input_may_have_errors: false,
+                rewrite: true,
             });
         }
         let (attributes, colors) = plot_inputs(&meshes);
@@ -222,6 +244,7 @@ fn glb_outputs_pass_the_khronos_validator() {
                 file: write(&format!("{name}.plot-{material}.glb"), &plot),
                 input: Some(input_path.clone()),
                 input_may_have_errors: false,
+                rewrite: false,
             });
         }
     }
@@ -270,6 +293,7 @@ fn glb_outputs_pass_the_khronos_validator() {
                     file: write(&format!("{name}.{what}.glb"), &bytes),
                     input: None,
                     input_may_have_errors: false,
+                    rewrite: false,
                 });
             }
         }
@@ -286,6 +310,7 @@ fn glb_outputs_pass_the_khronos_validator() {
             file: write("points.plot.glb", &points),
             input: None,
             input_may_have_errors: false,
+            rewrite: false,
         });
     }
 
@@ -298,6 +323,7 @@ fn glb_outputs_pass_the_khronos_validator() {
             file: write(&format!("{file}.smoothed.glb"), glb),
             input: Some(path.clone()),
             input_may_have_errors: true,
+            rewrite: true,
         });
         let bytes = std::fs::read(path).unwrap();
         let resources = crate::formats::gltf::read::tests::sibling_resources(path);
@@ -319,6 +345,7 @@ fn glb_outputs_pass_the_khronos_validator() {
                 file: write(&format!("{file}.plot-{material}.glb"), &plot),
                 input: Some(path.clone()),
                 input_may_have_errors: true,
+                rewrite: false,
             });
         }
     }
@@ -364,7 +391,47 @@ fn glb_outputs_pass_the_khronos_validator() {
                 case.name, out.first_errors
             ));
         }
+        if case.rewrite
+            && let Some(input) = input
+        {
+            let known = only_known_extensions(&std::fs::read(&case.file).unwrap());
+            let more = |code: &str| {
+                out.other_codes.get(code).copied().unwrap_or(0)
+                    > input.other_codes.get(code).copied().unwrap_or(0)
+            };
+            // Documents built in code: no new warning or information at all. Shared samples:
+            // no new UNUSED_OBJECT (other issues of theirs are not this check's business).
+            let new: Vec<&String> = out
+                .other_codes
+                .keys()
+                .filter(|code| more(code))
+                .filter(|code| !case.input_may_have_errors || *code == "UNUSED_OBJECT")
+                .filter(|code| known || *code != "UNUSED_OBJECT")
+                .collect();
+            if !new.is_empty() {
+                problems.push(format!(
+                    "{}: warnings or informations the input did not have: {new:?}",
+                    case.name
+                ));
+            }
+        }
     }
+    let unused = |file: &Path| {
+        reports[file]
+            .other_codes
+            .get("UNUSED_OBJECT")
+            .copied()
+            .unwrap_or(0)
+    };
+    let (sample_rewrites, sample_inputs): (u64, u64) = cases
+        .iter()
+        .filter(|c| c.rewrite && c.input_may_have_errors)
+        .map(|c| (unused(&c.file), c.input.as_deref().map_or(0, unused)))
+        .fold((0, 0), |(a, b), (c, d)| (a + c, b + d));
+    eprintln!(
+        "UNUSED_OBJECT in the smoothed shared samples: {sample_rewrites} (their inputs: \
+         {sample_inputs})"
+    );
     let total_errors: u64 = cases.iter().map(|c| reports[&c.file].errors).sum();
     eprintln!(
         "Khronos glTF validator: {} outputs checked ({} shared samples), {} errors in all, \

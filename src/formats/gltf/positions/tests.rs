@@ -133,12 +133,11 @@ fn the_square_moves_and_the_document_stays() {
     assert_reads_back(&out, &meshes, &new);
     let doc = json_of(&out);
     let before = assert_scene_kept(&input, &doc);
+    // The new accessor takes the old one's place (issue 25: nothing left unused).
     let p = attribute(&doc, 0, 0, "POSITION").unwrap();
-    assert_ne!(p, 0, "a new accessor");
-    assert_eq!(
-        doc["accessors"][0], before["accessors"][0],
-        "the old one kept"
-    );
+    assert_eq!(p, 0, "the old accessor's index");
+    assert_ne!(doc["accessors"][0], before["accessors"][0], "new contents");
+    assert_eq!(doc["accessors"].as_array().unwrap().len(), 2);
     let a = &doc["accessors"][p as usize];
     assert_eq!(a["min"], json!([-0.1f32 as f64, 0.0, 0.0]));
     assert_eq!(a["max"], json!([1.9f32 as f64, 1.0, 0.5]));
@@ -725,14 +724,21 @@ fn shared_samples_rewrite_and_read_back() {
         eprintln!("no shared glTF samples; skipped");
         return;
     };
-    for (name, _, meshes, new, glb) in &outputs {
+    for (name, path, meshes, new, glb) in &outputs {
         assert_reads_back(glb, meshes, new);
         gltf::Gltf::from_slice_without_validation(glb).unwrap_or_else(|e| panic!("{name}: {e}"));
         let doc = json_of(glb);
+        let input = std::fs::read(path).unwrap();
+        let before: Value = serde_json::from_slice(split_container(&input).unwrap().json).unwrap();
         for (gm, positions) in meshes.meshes.iter().zip(new) {
             for r in &gm.primitives {
                 let a = attribute(&doc, gm.mesh_index, r.primitive_index, "POSITION").unwrap();
-                assert_ne!(a as usize, r.position_accessor, "{name}: a new POSITION");
+                // A new POSITION: a new index, or the old one's index with new contents (the
+                // old accessor dropped).
+                assert_ne!(
+                    doc["accessors"][a as usize], before["accessors"][r.position_accessor],
+                    "{name}: a new POSITION"
+                );
                 let range = r.first_vertex..r.first_vertex + r.vertex_count;
                 let mut max = [f32::NEG_INFINITY; 3];
                 for p in &positions[range] {
