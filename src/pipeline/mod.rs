@@ -129,6 +129,31 @@ pub enum Output {
 }
 
 impl Output {
+    /// The URIs of the images a glTF upload references but did not upload (each is a 1 x 1
+    /// white PNG in a GLB result: [`crate::formats::gltf::missing_image_uris`]); empty for
+    /// other outputs.
+    pub fn missing_images(&self) -> Vec<String> {
+        let (document, resources) = match self {
+            Output::Gltf {
+                document,
+                resources,
+                ..
+            } => (document, resources),
+            Output::Smoothed(s) => match &**s {
+                SmoothOutput::Gltf {
+                    document,
+                    resources,
+                    ..
+                } => (document, resources),
+                SmoothOutput::Mesh { .. } => return Vec::new(),
+            },
+            _ => return Vec::new(),
+        };
+        // Presence is all that matters: no image bytes are copied.
+        let present = |uri: &str| resources.contains_key(uri).then(Vec::new);
+        crate::formats::gltf::missing_image_uris(document, &present)
+    }
+
     /// Rough memory held, for the result budget.
     pub fn estimated_bytes(&self) -> usize {
         const PER_VERTEX: usize = 400; // analysis arrays, welded copy, input positions

@@ -120,3 +120,88 @@ async fn npz_for_a_gltf_with_several_meshes() {
     );
     s.shutdown().await.unwrap();
 }
+
+/// The JSON chunk of a GLB.
+fn glb_json(glb: &[u8]) -> serde_json::Value {
+    let container = beltrami::formats::gltf::container::split_container(glb).unwrap();
+    serde_json::from_slice(container.json).unwrap()
+}
+
+/// A 1 x 1 PNG, for an image part.
+const PNG: [u8; 69] = [
+    0x89, 0x50, 0x4e, 0x47, 0x0d, 0x0a, 0x1a, 0x0a, 0x00, 0x00, 0x00, 0x0d, 0x49, 0x48, 0x44, 0x52,
+    0x00, 0x00, 0x00, 0x01, 0x00, 0x00, 0x00, 0x01, 0x08, 0x02, 0x00, 0x00, 0x00, 0x90, 0x77, 0x53,
+    0xde, 0x00, 0x00, 0x00, 0x0c, 0x49, 0x44, 0x41, 0x54, 0x78, 0xda, 0x63, 0xf8, 0xff, 0xff, 0x3f,
+    0x00, 0x05, 0xfe, 0x02, 0xfe, 0x33, 0x12, 0x95, 0x14, 0x00, 0x00, 0x00, 0x00, 0x49, 0x45, 0x4e,
+    0x44, 0xae, 0x42, 0x60, 0x82,
+];
+
+/// A `.gltf` whose images were not all uploaded: its GLB results (the curvature plot and the
+/// smoothed mesh) say which, in `Beltrami-Missing-Images` and in
+/// `asset.extras.beltrami_missing_images`; other results and complete uploads say nothing.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn images_that_were_not_uploaded_are_named() {
+    let s = Server::default().await;
+    let (doc, bin) = gltf_parts("octa.bin");
+    let mut doc: serde_json::Value = serde_json::from_slice(&doc).unwrap();
+    doc["images"] = serde_json::json!([{"uri": "textures/duck%20skin.png"}, {"uri": "sky.png"}]);
+    let doc = serde_json::to_vec(&doc).unwrap();
+    let parts = [
+        ("gltf", &doc[..], "scene.gltf"),
+        ("bin", &bin[..], "octa.bin"),
+        ("sky", &PNG[..], "sky.png"),
+    ];
+    for (route, accept) in [
+        ("/v1/curvature", Some("model/gltf-binary")),
+        ("/v1/smooth", None),
+    ] {
+        for (uploaded, expected) in [
+            (2, Some(r#""textures/duck%20skin.png", "sky.png""#)),
+            (3, Some(r#""textures/duck%20skin.png""#)),
+        ] {
+            let r = s
+                .post_multipart(route, accept, form(&parts[..uploaded]))
+                .await;
+            assert_eq!(r.status(), StatusCode::OK, "{route}");
+            let header = r
+                .headers()
+                .get("beltrami-missing-images")
+                .map(|v| v.to_str().unwrap().to_string());
+            assert_eq!(header.as_deref(), expected, "{route} with {uploaded} parts");
+            let extras = glb_json(&r.bytes().await.unwrap())["asset"]["extras"].clone();
+            let listed: Vec<&str> = extras["beltrami_missing_images"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|u| u.as_str().unwrap())
+                .collect();
+            let expected_list: &[&str] = if uploaded == 2 {
+                &["textures/duck%20skin.png", "sky.png"]
+            } else {
+                &["textures/duck%20skin.png"]
+            };
+            assert_eq!(listed, expected_list, "{route}");
+        }
+    }
+    // JSON has no images to stand in for: no header.
+    let r = s
+        .post_multipart("/v1/curvature", None, form(&parts[..2]))
+        .await;
+    assert_eq!(r.status(), StatusCode::OK);
+    assert!(r.headers().get("beltrami-missing-images").is_none());
+    // Every image uploaded (none referenced): nothing said either.
+    let (doc, bin) = gltf_parts("octa.bin");
+    let complete = [
+        ("gltf", &doc[..], "scene.gltf"),
+        ("bin", &bin[..], "octa.bin"),
+    ];
+    let r = s.post_multipart("/v1/smooth", None, form(&complete)).await;
+    assert!(r.headers().get("beltrami-missing-images").is_none());
+    let json = glb_json(&r.bytes().await.unwrap());
+    assert!(
+        json["asset"]
+            .get("extras")
+            .is_none_or(|e| e.get("beltrami_missing_images").is_none())
+    );
+    s.shutdown().await.unwrap();
+}

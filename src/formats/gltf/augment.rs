@@ -14,7 +14,9 @@
 //!   `mimeType`, taken from the image, else sniffed from the bytes; an image of unknown type
 //!   keeps its `uri`). An image whose file was not uploaded becomes a 1 x 1 white PNG (so the
 //!   GLB is self-contained and valid, and the colours show unmodulated), its `uri` kept in
-//!   the image's `extras` as `beltrami_missing_uri`;
+//!   the image's `extras` as `beltrami_missing_uri`, and the list of such URIs in
+//!   `asset.extras.beltrami_missing_images` ([`missing_image_uris`]: what the service's
+//!   `Beltrami-Missing-Images` header lists);
 //! - every triangle primitive read by [`read_gltf`](crate::formats::gltf::read_gltf) gets,
 //!   per [`VertexAttribute`], a FLOAT SCALAR or VEC3 accessor of that name (an `_` is put in
 //!   front of names that lack one: glTF application-specific semantics must start with `_`);
@@ -198,6 +200,7 @@ fn embed_images(
         .get("images")
         .and_then(Value::as_array)
         .map_or(0, Vec::len);
+    let mut missing: Vec<String> = Vec::new();
     for k in 0..image_count {
         let image = &out.doc["images"][k];
         let Some(uri) = image.get("uri").and_then(Value::as_str) else {
@@ -217,6 +220,9 @@ fn embed_images(
                     if let Some(extras) = extras.as_object_mut() {
                         extras.insert("beltrami_missing_uri".into(), json!(uri));
                     }
+                    if !missing.contains(&uri) {
+                        missing.push(uri);
+                    }
                     continue;
                 }
             },
@@ -232,7 +238,47 @@ fn embed_images(
         };
         embed_image(out, k, &data, &mime);
     }
+    if !missing.is_empty() {
+        let asset = out.doc.entry("asset").or_insert_with(|| json!({}));
+        if let Some(asset) = asset.as_object_mut() {
+            let extras = asset.entry("extras").or_insert_with(|| json!({}));
+            if let Some(extras) = extras.as_object_mut() {
+                extras.insert(MISSING_IMAGES_EXTRAS_KEY.into(), json!(missing));
+            }
+        }
+    }
     Ok(())
+}
+
+/// The `asset.extras` member listing the URIs of images that were not uploaded.
+pub const MISSING_IMAGES_EXTRAS_KEY: &str = "beltrami_missing_images";
+
+/// The `uri`s of the document's images that are neither `data:` URIs nor in `resources`, in
+/// image order without repeats: the images a GLB result holds a 1 x 1 white PNG in place of.
+/// Empty for a document that cannot be parsed (its reading reports that).
+pub fn missing_image_uris(
+    document_bytes: &[u8],
+    resources: &dyn Fn(&str) -> Option<Vec<u8>>,
+) -> Vec<String> {
+    let Ok(container) = split_container(document_bytes) else {
+        return Vec::new();
+    };
+    let Ok(doc) = serde_json::from_slice::<Value>(container.json) else {
+        return Vec::new();
+    };
+    let mut missing: Vec<String> = Vec::new();
+    for image in doc["images"].as_array().into_iter().flatten() {
+        let Some(uri) = image.get("uri").and_then(Value::as_str) else {
+            continue;
+        };
+        if decode_data_uri(uri).is_none()
+            && lookup_resource(uri, resources).is_none()
+            && !missing.iter().any(|m| m == uri)
+        {
+            missing.push(uri.to_string());
+        }
+    }
+    missing
 }
 
 /// Moves image `k`'s bytes into the binary buffer: `data` becomes a new buffer view that

@@ -72,6 +72,7 @@ pub fn router(state: AppState) -> Router {
             ]
             .into_iter()
             .chain(routes::PLOT_HEADERS.map(HeaderName::from_static))
+            .chain([HeaderName::from_static(routes::MISSING_IMAGES_HEADER)])
             .collect::<Vec<_>>(),
         );
     let body_limit = state.config.body_limit_bytes;

@@ -5,6 +5,7 @@ use axum::Json;
 use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 
+use crate::formats::MeshFormat;
 use crate::formats::gltf::PlotStyle;
 use crate::formats::gltf::plot::range_text;
 use crate::pipeline::{Output, Representation, Task, plot_style, render};
@@ -31,6 +32,35 @@ pub(crate) const PLOT_HEADERS: [&str; 4] = [
     "beltrami-plot-quantity",
     "beltrami-plot-units",
 ];
+
+/// The images of a glTF upload that were not uploaded, on a GLB result (each is a 1 x 1 white
+/// PNG there; the GLB lists them in `asset.extras.beltrami_missing_images`).
+pub(crate) const MISSING_IMAGES_HEADER: &str = "beltrami-missing-images";
+
+/// `uris` as a structured-field list of strings (RFC 8941): each quoted, `"` and `\`
+/// escaped, bytes outside printable ASCII percent-encoded (URIs are ASCII as glTF requires
+/// them; this keeps any other header-safe).
+fn missing_images_value(uris: &[String]) -> HeaderValue {
+    let items: Vec<String> = uris
+        .iter()
+        .map(|uri| {
+            let mut item = String::from("\"");
+            for b in uri.bytes() {
+                match b {
+                    b'"' | b'\\' => {
+                        item.push('\\');
+                        item.push(b as char);
+                    }
+                    0x20..=0x7e => item.push(b as char),
+                    _ => item.push_str(&format!("%{b:02X}")),
+                }
+            }
+            item.push('"');
+            item
+        })
+        .collect();
+    header_value(&items.join(", "))
+}
 
 /// Adds the [`PLOT_HEADERS`] of `style`'s legend to `h`.
 fn insert_plot_headers(h: &mut HeaderMap, style: &PlotStyle) {
@@ -149,15 +179,27 @@ pub(super) async fn result_response(
                         (Task::Curvature(p), Representation::Glb) => plot_style(&output, p),
                         _ => None,
                     };
-                    render(&output, &params, representation).map(|bytes| (bytes, style))
+                    let glb = matches!(
+                        representation,
+                        Representation::Glb | Representation::Mesh(MeshFormat::Glb)
+                    );
+                    let missing = if glb {
+                        output.missing_images()
+                    } else {
+                        Vec::new()
+                    };
+                    render(&output, &params, representation).map(|bytes| (bytes, style, missing))
                 })
                 .await;
             match rendered.and_then(|r| r.map_err(Problem::from)) {
-                Ok((bytes, style)) => {
+                Ok((bytes, style, missing)) => {
                     let mut response = (StatusCode::OK, bytes).into_response();
                     let h = response.headers_mut();
                     if let Some(style) = &style {
                         insert_plot_headers(h, style);
+                    }
+                    if !missing.is_empty() {
+                        h.insert(MISSING_IMAGES_HEADER, missing_images_value(&missing));
                     }
                     h.insert(
                         header::CONTENT_TYPE,

@@ -116,6 +116,14 @@ use crate::service::problem::{PROBLEM_JSON, Problem, ProblemSchema};
                                    unit (`1/length`, `1/length^2`, `length^2`, `length`, `rad`, \
                                    `bitmask`)"
                 ),
+                (
+                    "Beltrami-Missing-Images" = String,
+                    description = "GLB of a glTF upload only, when images it references were \
+                                   not uploaded: their URIs as a structured-field list of \
+                                   strings (`\"textures/duck.png\", \"sky.png\"`). Each is a \
+                                   1 x 1 white PNG in the GLB, which lists them in \
+                                   `asset.extras.beltrami_missing_images`"
+                ),
             ),
             content(
                 (CurvatureResult = "application/json"), ("application/x-npz"),

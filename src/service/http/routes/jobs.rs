@@ -58,7 +58,8 @@ pub async fn get_job(
         (
             status = 200,
             description = "The result (a curvature GLB with the `Beltrami-Plot-*` headers of \
-                           `POST /v1/curvature`)",
+                           `POST /v1/curvature`; a GLB of a glTF upload with \
+                           `Beltrami-Missing-Images` where images were not uploaded)",
             content(
                 (CurvatureResult = "application/json"), ("application/x-npz"),
                 ("model/gltf-binary"),

@@ -21,4 +21,4 @@ mod submit;
 mod upload;
 pub mod viewer;
 
-pub(crate) use answer::PLOT_HEADERS;
+pub(crate) use answer::{MISSING_IMAGES_HEADER, PLOT_HEADERS};

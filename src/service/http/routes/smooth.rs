@@ -68,7 +68,17 @@ use crate::service::problem::{PROBLEM_JSON, Problem, ProblemSchema};
         (
             status = 200,
             description = "The smoothed mesh, as chosen by `Accept`",
-            headers(("Content-Location" = String, description = "`/v1/jobs/{id}/result`")),
+            headers(
+                ("Content-Location" = String, description = "`/v1/jobs/{id}/result`"),
+                (
+                    "Beltrami-Missing-Images" = String,
+                    description = "GLB of a glTF upload only, when images it references were \
+                                   not uploaded: their URIs as a structured-field list of \
+                                   strings (`\"textures/duck.png\", \"sky.png\"`). Each is a \
+                                   1 x 1 white PNG in the GLB, which lists them in \
+                                   `asset.extras.beltrami_missing_images`"
+                ),
+            ),
             content(
                 ("model/gltf-binary"), ("model/obj"), ("application/ply"), ("model/stl"),
                 ("model/x-off"), ("application/json"),
