@@ -54,6 +54,11 @@ pub const KNOWN_EXTENSIONS: &[&str] = &[
 
 const MESHOPT_EXTENSIONS: [&str; 2] = ["EXT_meshopt_compression", "KHR_meshopt_compression"];
 
+/// The length of array `key` (0 if absent).
+fn count(doc: &Map<String, Value>, key: &str) -> usize {
+    doc.get(key).and_then(Value::as_array).map_or(0, Vec::len)
+}
+
 /// The objects of array `key` (none if absent).
 fn objects<'a>(doc: &'a mut Map<String, Value>, key: &str) -> impl Iterator<Item = &'a mut Value> {
     doc.get_mut(key)
@@ -62,8 +67,31 @@ fn objects<'a>(doc: &'a mut Map<String, Value>, key: &str) -> impl Iterator<Item
         .flatten()
 }
 
+/// The items of an object's array member `key` (none if absent).
+fn items<'a>(object: &'a mut Value, key: &str) -> impl Iterator<Item = &'a mut Value> {
+    object
+        .get_mut(key)
+        .and_then(Value::as_array_mut)
+        .into_iter()
+        .flatten()
+}
+
+/// Every primitive of every mesh.
+fn primitives(doc: &mut Map<String, Value>) -> impl Iterator<Item = &mut Value> {
+    objects(doc, "meshes").flat_map(|mesh| items(mesh, "primitives"))
+}
+
 /// A visitor of references (JSON numbers naming an accessor or a buffer view).
 type Visit<'a> = &'a mut dyn FnMut(&mut Value);
+
+/// Calls `f` on the members of `object` at these JSON pointers that are present.
+fn visit(object: &mut Value, pointers: &[&str], f: Visit<'_>) {
+    for pointer in pointers {
+        if let Some(v) = object.pointer_mut(pointer) {
+            f(v);
+        }
+    }
+}
 
 /// Calls `f` on every value of an object (the attribute maps).
 fn each_value(object: Option<&mut Value>, f: Visit<'_>) {
@@ -74,44 +102,19 @@ fn each_value(object: Option<&mut Value>, f: Visit<'_>) {
 
 /// Calls `f` on every reference to an accessor known here.
 fn accessor_references(doc: &mut Map<String, Value>, f: Visit<'_>) {
-    for mesh in objects(doc, "meshes") {
-        for primitive in mesh
-            .get_mut("primitives")
-            .and_then(Value::as_array_mut)
-            .into_iter()
-            .flatten()
-        {
-            each_value(primitive.get_mut("attributes"), f);
-            if let Some(i) = primitive.get_mut("indices") {
-                f(i);
-            }
-            for target in primitive
-                .get_mut("targets")
-                .and_then(Value::as_array_mut)
-                .into_iter()
-                .flatten()
-            {
-                each_value(Some(target), f);
-            }
+    for primitive in primitives(doc) {
+        each_value(primitive.get_mut("attributes"), f);
+        visit(primitive, &["/indices"], f);
+        for target in items(primitive, "targets") {
+            each_value(Some(target), f);
         }
     }
     for skin in objects(doc, "skins") {
-        if let Some(i) = skin.get_mut("inverseBindMatrices") {
-            f(i);
-        }
+        visit(skin, &["/inverseBindMatrices"], f);
     }
     for animation in objects(doc, "animations") {
-        for sampler in animation
-            .get_mut("samplers")
-            .and_then(Value::as_array_mut)
-            .into_iter()
-            .flatten()
-        {
-            for key in ["input", "output"] {
-                if let Some(i) = sampler.get_mut(key) {
-                    f(i);
-                }
-            }
+        for sampler in items(animation, "samplers") {
+            visit(sampler, &["/input", "/output"], f);
         }
     }
     for node in objects(doc, "nodes") {
@@ -122,37 +125,27 @@ fn accessor_references(doc: &mut Map<String, Value>, f: Visit<'_>) {
     }
 }
 
+/// Where an accessor names its buffer views.
+const ACCESSOR_VIEWS: [&str; 3] = [
+    "/bufferView",
+    "/sparse/indices/bufferView",
+    "/sparse/values/bufferView",
+];
+
 /// Calls `f` on every reference to a buffer view known here.
 fn view_references(doc: &mut Map<String, Value>, f: Visit<'_>) {
     for accessor in objects(doc, "accessors") {
-        for pointer in [
-            "/bufferView",
-            "/sparse/indices/bufferView",
-            "/sparse/values/bufferView",
-        ] {
-            if let Some(v) = accessor.pointer_mut(pointer) {
-                f(v);
-            }
-        }
+        visit(accessor, &ACCESSOR_VIEWS, f);
     }
     for image in objects(doc, "images") {
-        if let Some(v) = image.get_mut("bufferView") {
-            f(v);
-        }
+        visit(image, &["/bufferView"], f);
     }
-    for mesh in objects(doc, "meshes") {
-        for primitive in mesh
-            .get_mut("primitives")
-            .and_then(Value::as_array_mut)
-            .into_iter()
-            .flatten()
-        {
-            if let Some(v) =
-                primitive.pointer_mut("/extensions/KHR_draco_mesh_compression/bufferView")
-            {
-                f(v);
-            }
-        }
+    for primitive in primitives(doc) {
+        visit(
+            primitive,
+            &["/extensions/KHR_draco_mesh_compression/bufferView"],
+            f,
+        );
     }
 }
 
@@ -248,15 +241,11 @@ fn meshopt_objects(doc: &mut Map<String, Value>) -> Vec<&mut Value> {
 
 /// The buffer views an accessor reads (its own and its sparse parts').
 fn views_of(accessor: &Value) -> Vec<usize> {
-    [
-        "/bufferView",
-        "/sparse/indices/bufferView",
-        "/sparse/values/bufferView",
-    ]
-    .iter()
-    .filter_map(|p| accessor.pointer(p).and_then(Value::as_u64))
-    .map(|v| v as usize)
-    .collect()
+    ACCESSOR_VIEWS
+        .iter()
+        .filter_map(|p| accessor.pointer(p).and_then(Value::as_u64))
+        .map(|v| v as usize)
+        .collect()
 }
 
 /// `(slot, from)` pairs: each `old` of `replacements` in `droppable` takes its first `new`
@@ -279,11 +268,7 @@ pub(crate) fn drop_replaced(out: &mut Builder, replacements: &[(usize, usize)]) 
     if !only_known_extensions(&out.doc) {
         return 0;
     }
-    let accessor_count = out
-        .doc
-        .get("accessors")
-        .and_then(Value::as_array)
-        .map_or(0, Vec::len);
+    let accessor_count = count(&out.doc, "accessors");
     let used = referenced(&mut out.doc, accessor_references);
     let mut droppable: Vec<usize> = replacements
         .iter()
@@ -322,11 +307,7 @@ pub(crate) fn drop_replaced(out: &mut Builder, replacements: &[(usize, usize)]) 
         accessor_references,
     );
 
-    let view_count = out
-        .doc
-        .get("bufferViews")
-        .and_then(Value::as_array)
-        .map_or(0, Vec::len);
+    let view_count = count(&out.doc, "bufferViews");
     let used = referenced(&mut out.doc, view_references);
     let mut views: Vec<usize> = old_views
         .into_iter()
