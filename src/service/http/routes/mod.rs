@@ -25,5 +25,5 @@ mod submit;
 mod upload;
 pub mod viewer;
 
-pub(crate) use answer::PLOT_HEADERS;
+pub(crate) use answer::{MISSING_IMAGES_HEADER, PLOT_HEADERS};
 pub use stored::job_codec;
