@@ -4,6 +4,7 @@
 mod support;
 
 mod complexes;
+mod compression;
 mod connections;
 mod curvature;
 mod docs_openapi;

@@ -348,6 +348,20 @@ pub fn obj() -> Vec<u8> {
     format!("# octahedron\n{}", octa_text("v ", "f ", 1)).into_bytes()
 }
 
+/// The unit octahedron sphere of `levels` subdivisions as OBJ (`4^levels * 4 + 2` vertices: a
+/// JSON result of about 350 bytes per vertex).
+pub fn sphere_obj(levels: u32) -> Vec<u8> {
+    let (positions, faces) = octahedron_sphere(levels).into_parts();
+    let mut s = String::new();
+    for p in positions {
+        s += &format!("v {} {} {}\n", p[0], p[1], p[2]);
+    }
+    for f in faces {
+        s += &format!("f {} {} {}\n", f[0] + 1, f[1] + 1, f[2] + 1);
+    }
+    s.into_bytes()
+}
+
 pub fn off() -> Vec<u8> {
     format!("OFF\n6 8 0\n{}", octa_text("", "3 ", 0)).into_bytes()
 }

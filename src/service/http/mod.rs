@@ -13,12 +13,14 @@
 //! Middleware, outermost first: request id (`X-Request-Id`, a client's own is kept and echoed),
 //! trace spans, the access log (one `info` line per request, target `beltrami::access`), CORS
 //! (exposing `Location`, `Retry-After`, `X-Request-Id`, `Content-Location`,
-//! `Preference-Applied` and the plot's `Beltrami-Plot-*`),
-//! gzip compression, request metrics, panic -> problem 500, the declared-length 413, the
-//! request `Content-Encoding` check (gzip or identity, else 415), gzip request decoding, and
+//! `Preference-Applied` and the plot's `Beltrami-Plot-*`), response compression (zstd or gzip
+//! on blocking threads, [`compression`]), request metrics, panic -> problem 500, the
+//! declared-length 413, the request `Content-Encoding` check (gzip or identity, else 415),
+//! gzip request decoding, and
 //! `DefaultBodyLimit` set to the configured limit in decoded bytes (axum's extractors
 //! otherwise stop at 2 MB).
 
+pub mod compression;
 pub mod content_type;
 pub mod dto;
 mod middleware;
@@ -35,7 +37,6 @@ use axum::http::{HeaderName, header};
 use axum::routing::{get, post};
 use tower::ServiceBuilder;
 use tower_http::catch_panic::CatchPanicLayer;
-use tower_http::compression::CompressionLayer;
 use tower_http::cors::{Any, CorsLayer};
 use tower_http::decompression::RequestDecompressionLayer;
 use tower_http::request_id::{PropagateRequestIdLayer, SetRequestIdLayer};
@@ -100,7 +101,7 @@ pub fn router(state: AppState) -> Router {
                 .layer(PropagateRequestIdLayer::new(x_request_id))
                 .layer(axum::middleware::from_fn(access_log))
                 .layer(cors)
-                .layer(CompressionLayer::new())
+                .layer(axum::middleware::from_fn(compression::compress_responses))
                 .layer(axum::middleware::from_fn(record_metrics))
                 .layer(axum::middleware::from_fn(close_after_errors))
                 .layer(CatchPanicLayer::custom(panic_response))
