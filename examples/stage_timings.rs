@@ -199,6 +199,7 @@ fn main() {
             format: sniff(&bytes).expect("sniffed above"),
             body: bytes.into(),
             resources: Default::default(),
+            hold: Default::default(),
         }
     });
     let n = mesh.vertex_count();

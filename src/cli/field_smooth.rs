@@ -111,6 +111,7 @@ pub fn run(args: &FieldSmoothArgs) -> Result<(), CliError> {
         body: bytes.into(),
         format: MeshFormat::Json,
         resources: Resources::new().into(),
+        hold: Default::default(),
     };
     let limits = Limits {
         read: args.mesh_limits.read_limits(),

@@ -204,6 +204,7 @@ pub(crate) fn read_input(path: &Path) -> Result<Input, CliError> {
         body: bytes.into(),
         format,
         resources: resources.into(),
+        hold: Default::default(),
     })
 }
 

@@ -49,6 +49,31 @@ pub struct Input {
     pub body: Bytes,
     pub format: MeshFormat,
     pub resources: Arc<Resources>,
+    /// Kept alive exactly as long as the input (the service's memory reservation and client
+    /// slot); empty for the CLI.
+    pub hold: Hold,
+}
+
+/// Something the pipeline keeps but never looks at, dropped with the last clone of the
+/// [`Input`] that carries it: the service puts its admission there, so that it is given back
+/// when the job has computed (or was never run), whoever drops the input.
+#[derive(Clone, Default)]
+pub struct Hold(Option<Arc<dyn std::any::Any + Send + Sync>>);
+
+impl Hold {
+    pub fn new(held: impl std::any::Any + Send + Sync) -> Self {
+        Self(Some(Arc::new(held)))
+    }
+}
+
+impl std::fmt::Debug for Hold {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(if self.0.is_some() {
+            "Hold(..)"
+        } else {
+            "Hold(none)"
+        })
+    }
 }
 
 /// What a job computes, with its validated options.

@@ -59,6 +59,21 @@ pub struct ServiceConfig {
     /// `job-timeout` (`limit_s`). 0: no limit.
     #[arg(long, env = "BELTRAMI_MAX_JOB_SECONDS", default_value_t = 900)]
     pub max_job_seconds: u64,
+    /// Memory admitted to jobs at once (bytes): a job request is admitted only when its body
+    /// and its job's estimated peak fit in what is left, else 503 `memory-busy` with
+    /// Retry-After (413 when larger than the whole limit). Default: half the memory the process
+    /// may use (its cgroup's limit, else the physical memory), logged at startup.
+    #[arg(long, env = "BELTRAMI_MAX_MEMORY_BYTES")]
+    pub max_memory_bytes: Option<u64>,
+    /// Most jobs one client may have queued or running (their uploads included); the next is
+    /// answered 429 `client-queue-full`. 0: no bound.
+    #[arg(long, env = "BELTRAMI_MAX_QUEUED_PER_CLIENT")]
+    #[arg(default_value_t = crate::service::admission::DEFAULT_MAX_QUEUED_PER_CLIENT)]
+    pub max_queued_per_client: usize,
+    /// A request header that names the client for `--max-queued-per-client` (set it only
+    /// behind a proxy that writes it); by default a client is its source IP address.
+    #[arg(long, env = "BELTRAMI_CLIENT_HEADER")]
+    pub client_header: Option<String>,
     /// On SIGTERM or Ctrl-C, how long running jobs may take to finish before they are cancelled
     /// (seconds).
     #[arg(long, env = "BELTRAMI_SHUTDOWN_GRACE_S", default_value_t = 30)]
@@ -103,6 +118,9 @@ impl Default for ServiceConfig {
             job_retention_s: 3600,
             result_memory_bytes: 4 * 1024 * 1024 * 1024,
             max_job_seconds: 900,
+            max_memory_bytes: None,
+            max_queued_per_client: crate::service::admission::DEFAULT_MAX_QUEUED_PER_CLIENT,
+            client_header: None,
             shutdown_grace_s: 30,
             header_read_timeout_s: 30,
             body_read_timeout_s: 300,
@@ -130,6 +148,15 @@ impl ServiceConfig {
     }
     pub fn body_read_timeout(&self) -> Duration {
         Duration::from_secs(self.body_read_timeout_s.max(1))
+    }
+    /// The memory admission limit in bytes and where it came from: the flag, else the
+    /// default share of the process's memory bound (`u64::MAX` where none can be read).
+    pub fn memory_limit(&self) -> (u64, &'static str) {
+        match self.max_memory_bytes {
+            Some(bytes) => (bytes, "--max-memory-bytes"),
+            None => crate::service::admission::limit::default_max_memory_bytes()
+                .unwrap_or((u64::MAX, "no memory bound found")),
+        }
     }
     pub fn read_limits(&self) -> crate::formats::ReadLimits {
         crate::formats::ReadLimits {

@@ -10,6 +10,7 @@
 //! call it with their own listener and shutdown signal.
 
 mod accept;
+pub mod admission;
 pub mod config;
 pub mod health;
 pub mod http;
@@ -23,6 +24,7 @@ use std::time::Duration;
 
 use tokio::net::TcpListener;
 
+use self::admission::Admission;
 pub use self::config::ServiceConfig;
 use self::http::{AppState, metrics_handle, router};
 use self::jobs::JobManager;
@@ -48,7 +50,16 @@ pub async fn run(
     let jobs = JobManager::start(&config, Arc::new(pool));
     let grace = config.shutdown_grace();
     let header_read_timeout = config.header_read_timeout();
+    let (memory_limit, from) = config.memory_limit();
+    tracing::info!(
+        max_memory_bytes = memory_limit,
+        from,
+        max_queued_per_client = config.max_queued_per_client,
+        "admission"
+    );
+    let admission = Admission::new(memory_limit, config.max_queued_per_client);
     let state = AppState {
+        admission,
         config: Arc::new(config),
         jobs: jobs.clone(),
         metrics: metrics_handle(),

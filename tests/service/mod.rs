@@ -3,6 +3,7 @@
 
 mod support;
 
+mod admission;
 mod complexes;
 mod compression;
 mod connections;

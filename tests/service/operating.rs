@@ -10,7 +10,7 @@ use std::time::Duration;
 use super::support::*;
 
 /// `beltrami serve` on an ephemeral port with stderr piped (not a terminal); killed on drop.
-struct ServeProcess {
+pub(super) struct ServeProcess {
     child: Child,
     lines: mpsc::Receiver<String>,
     /// Every stderr line read so far.
@@ -19,16 +19,14 @@ struct ServeProcess {
 
 impl ServeProcess {
     fn start() -> Self {
+        Self::start_with(&["--workers", "1"])
+    }
+
+    /// With these flags after `serve --bind 127.0.0.1:0 --compute-threads 1`.
+    pub(super) fn start_with(flags: &[&str]) -> Self {
         let mut child = Command::new(env!("CARGO_BIN_EXE_beltrami"))
-            .args([
-                "serve",
-                "--bind",
-                "127.0.0.1:0",
-                "--workers",
-                "1",
-                "--compute-threads",
-                "1",
-            ])
+            .args(["serve", "--bind", "127.0.0.1:0", "--compute-threads", "1"])
+            .args(flags)
             .env_remove("RUST_LOG")
             .env_remove("BELTRAMI_LOG_JSON")
             .stdout(Stdio::null())
@@ -51,8 +49,23 @@ impl ServeProcess {
         }
     }
 
+    /// The process id, for `/proc/PID/status`.
+    pub(super) fn pid(&self) -> u32 {
+        self.child.id()
+    }
+
+    /// The client of the server, once it says it is listening.
+    pub(super) fn api(&mut self) -> Api {
+        let listening = self.line_where(|l| l.contains("listening"));
+        let address = field(&listening, "address").expect(&listening).to_string();
+        Api {
+            base: format!("http://{address}"),
+            client: reqwest::Client::new(),
+        }
+    }
+
     /// The next stderr line that satisfies `wanted` (20 s at most).
-    fn line_where(&mut self, wanted: impl Fn(&str) -> bool) -> String {
+    pub(super) fn line_where(&mut self, wanted: impl Fn(&str) -> bool) -> String {
         loop {
             let line = self
                 .lines

@@ -4,12 +4,15 @@ use std::sync::{Arc, OnceLock};
 
 use metrics_exporter_prometheus::{Matcher, PrometheusBuilder, PrometheusHandle};
 
+use crate::service::admission::Admission;
 use crate::service::config::ServiceConfig;
 use crate::service::jobs::JobManager;
 
 /// Shared by every handler.
 #[derive(Clone)]
 pub struct AppState {
+    /// The memory budget and the per-client counts of job requests.
+    pub admission: Admission,
     pub config: Arc<ServiceConfig>,
     pub jobs: JobManager,
     pub metrics: PrometheusHandle,
@@ -61,10 +64,29 @@ fn describe_metrics() {
     );
     metrics::describe_histogram!(
         "beltrami_job_duration_seconds",
-        "Seconds a job computed, from a worker taking it to its end, by outcome (succeeded, \
-         failed, cancelled)"
+        "Seconds a job computed, from a worker taking it to its end, by kind and outcome \
+         (succeeded, failed, cancelled)"
     );
     metrics::describe_gauge!("beltrami_queue_depth", "Jobs waiting for a worker");
+    metrics::describe_gauge!(
+        "beltrami_memory_admitted_bytes",
+        "Bytes reserved now by admitted job requests (bodies and estimated job peaks) against \
+         --max-memory-bytes"
+    );
+    metrics::describe_gauge!(
+        "beltrami_memory_limit_bytes",
+        "The memory admission limit (--max-memory-bytes, or its default)"
+    );
+    metrics::describe_gauge!(
+        "beltrami_result_bytes",
+        "Estimated bytes of the finished results held by the job store (against \
+         --result-memory-bytes)"
+    );
+    metrics::describe_counter!(
+        "beltrami_refusals_total",
+        "Job requests refused before queueing, by reason: client-queue-full (429), memory-busy \
+         (503), memory-limit (413), queue-full (503), shutting-down (503)"
+    );
     metrics::describe_counter!(
         "beltrami_vertices_processed_total",
         "Vertices (or field samples) of the inputs of succeeded jobs"

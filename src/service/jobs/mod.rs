@@ -253,6 +253,11 @@ impl JobManager {
         self.inner.queued.load(Ordering::Relaxed)
     }
 
+    /// Estimated bytes of the stored results (for `/metrics`).
+    pub fn result_bytes(&self) -> usize {
+        self.inner.result_bytes.load(Ordering::Relaxed)
+    }
+
     pub fn is_draining(&self) -> bool {
         self.inner.draining.load(Ordering::Relaxed)
     }
@@ -342,6 +347,7 @@ impl JobManager {
         let limits = self.inner.limits;
         let delay = self.inner.debug_delay;
         let control = job.control.clone();
+        let kind = JobKind::of(&job.params).name();
         self.inner.pool.spawn(move || {
             let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
                 run(&job.input, &job.params, &limits, &control, delay)
@@ -377,7 +383,7 @@ impl JobManager {
             Err(Error::Cancelled) => "cancelled",
             Err(Error::Rejected(_)) => "failed",
         };
-        metrics::histogram!("beltrami_job_duration_seconds", "outcome" => outcome)
+        metrics::histogram!("beltrami_job_duration_seconds", "kind" => kind, "outcome" => outcome)
             .record(started.elapsed().as_secs_f64());
         if let Ok(output) = &result {
             metrics::counter!("beltrami_vertices_processed_total")

@@ -141,8 +141,9 @@ use crate::service::problem::{PROBLEM_JSON, Problem, ProblemSchema};
         ),
         (
             status = 413,
-            description = "Body, vertex or face count over the configured limit \
-                           (`limit-exceeded`, with `limit`)",
+            description = "Body, vertex or face count over the configured limit, or the job's \
+                           estimated memory over the whole memory limit (`limit-exceeded`, with \
+                           `limit`; memory: `limit_name` `max_memory_bytes`, `needed_bytes`)",
             body = ProblemSchema,
             content_type = PROBLEM_JSON
         ),

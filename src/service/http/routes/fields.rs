@@ -25,7 +25,8 @@ pub enum FieldResponses {
         description = "Over a field limit (`limit-exceeded` with `limit_name` \
                        `max_field_samples` or `max_field_values`, its value `limit`, the field's \
                        `count`, `shape` and `channels`), the vertex or face limit (JSON) or the \
-                       body limit (`limit-exceeded`, with `limit`)",
+                       body limit (`limit-exceeded`, with `limit`), or the job's estimated \
+                       memory over the whole memory limit (`limit_name` `max_memory_bytes`)",
         content_type = PROBLEM_JSON
     )]
     TooLarge(ProblemSchema),

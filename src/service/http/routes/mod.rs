@@ -6,11 +6,13 @@
 //! - [`meta`]: health, readiness, metrics, the `/docs` page, unknown paths and methods (the
 //!   `/openapi.json` route is `http::openapi`'s);
 //! - [`viewer`]: the browser viewer at `/viewer` (its embedded files) and the root `/`;
-//! - [`upload`] reads bodies, [`answer`] writes a job's 202, result or problem.
+//! - [`admit`] admits a job request (client bound, memory) before its body is read, [`upload`]
+//!   reads bodies, [`answer`] writes a job's 202, result or problem.
 //!
 //! To add a route: its handler and `#[utoipa::path]` in the resource's file, a `.route` in
 //! `http::router`, and its path in `http::openapi::ApiDoc`.
 
+mod admit;
 mod answer;
 pub mod curvature;
 pub mod fields;

@@ -93,7 +93,8 @@ use crate::service::problem::{PROBLEM_JSON, Problem, ProblemSchema};
         ),
         (
             status = 413,
-            description = "Over a configured limit (`limit-exceeded`)",
+            description = "Over a configured limit, the memory limit included \
+                           (`limit-exceeded`)",
             body = ProblemSchema,
             content_type = PROBLEM_JSON
         ),

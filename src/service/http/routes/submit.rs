@@ -8,10 +8,12 @@ use axum::extract::Request;
 use axum::http::HeaderMap;
 use axum::response::Response;
 
+use super::admit::{admit, refine_field, refine_mesh, refused_or};
 use super::answer::{accepted, found, result_response};
 use super::upload::{read_field_body, read_upload, within_body_timeout};
 use crate::formats::MeshFormat;
-use crate::pipeline::{Input, Representation, Task};
+use crate::pipeline::{Hold, Input, Representation, Task};
+use crate::service::admission::count_refusal;
 use crate::service::http::content_type::{FormatChoice, choose_field_format, choose_format};
 use crate::service::http::dto::JobView;
 use crate::service::http::negotiate::{Preferences, choose_field_representation, preferences};
@@ -35,7 +37,8 @@ pub struct PreferHeader {
 /// The answers every job route shares, for their `#[utoipa::path(responses(JobResponses, ...))]`
 /// (each route lists its own 200 and 4xx beside them): the 202 of [`run_mesh_job`] and
 /// [`run_field_job`], the 408 of a body too slow to arrive, the 415 of an upload in no format
-/// the route reads and the 503 of a full queue or a server shutting down.
+/// the route reads, the 429 of a client over its bound and the 503 of a full queue, of memory
+/// busy or of a server shutting down.
 #[derive(utoipa::IntoResponses)]
 #[allow(dead_code)] // documents the answers; `accepted` and the problems write them
 pub enum JobResponses {
@@ -66,9 +69,18 @@ pub enum JobResponses {
     )]
     UnsupportedMediaType(ProblemSchema),
     #[response(
+        status = 429,
+        description = "This client already has `max_queued_per_client` jobs queued or running \
+                       (`client-queue-full`, with `limit`); see `Retry-After`",
+        content_type = PROBLEM_JSON,
+        headers(("Retry-After" = u64, description = "Seconds"))
+    )]
+    TooManyJobs(ProblemSchema),
+    #[response(
         status = 503,
-        description = "Queue full (`queue-full`) or shutting down (`shutting-down`); see \
-                       `Retry-After`",
+        description = "Queue full (`queue-full`), not enough free memory for the job now \
+                       (`memory-busy`, with `needed_bytes` and `limit`) or shutting down \
+                       (`shutting-down`); see `Retry-After`",
         content_type = PROBLEM_JSON,
         headers(("Retry-After" = u64, description = "Seconds"))
     )]
@@ -97,11 +109,19 @@ pub(super) async fn run_mesh_job(
         represent(&headers, f)?;
     }
     let prefs = preferences(&headers);
-    let input = within_body_timeout(
+    let declared = match choice {
+        FormatChoice::Known(f) => Some(f),
+        _ => None,
+    };
+    let (request, hold) = admit(&state, request, &params, declared)?;
+    let mut input = within_body_timeout(
         &state,
         read_upload(request, choice, state.config.body_limit_bytes),
     )
-    .await?;
+    .await
+    .map_err(|p| refused_or(&hold, p))?;
+    refine_mesh(&hold, &params, input.format, input.body.len());
+    input.hold = Hold::new(hold);
     if let Task::Smooth(p) = &mut params {
         p.input_format = input.format;
     }
@@ -121,12 +141,15 @@ pub(super) async fn run_field_job(
 ) -> Result<Response, Problem> {
     let Parsed(query, headers, mut params) = parse_request(&state, &request, params)?;
     let prefs = preferences(&headers);
+    let (request, hold) = admit(&state, request, &params, None)?;
     let body = within_body_timeout(
         &state,
         read_field_body(request, state.config.body_limit_bytes),
     )
-    .await?;
+    .await
+    .map_err(|p| refused_or(&hold, p))?;
     let format = choose_field_format(&query, &headers, &body)?;
+    refine_field(&state, &hold, format, &body)?;
     let smooth = match &mut params {
         Task::FieldSmooth(p) => {
             p.input.format = format;
@@ -143,6 +166,7 @@ pub(super) async fn run_field_job(
         body,
         format: MeshFormat::Json,
         resources: Arc::new(HashMap::new()),
+        hold: Hold::new(hold),
     };
     submit_and_answer(state, input, params, prefs, &headers).await
 }
@@ -174,7 +198,11 @@ async fn submit_and_answer(
     prefs: Preferences,
     headers: &HeaderMap,
 ) -> Result<Response, Problem> {
-    let id = state.jobs.submit(input, params)?;
+    let id = state.jobs.submit(input, params).inspect_err(|p| {
+        if matches!(p.slug, "queue-full" | "shutting-down") {
+            count_refusal(p.slug);
+        }
+    })?;
     // Until the client has the job's id (a 202's Location, or the result), a client that goes
     // away leaves a job nobody can fetch: cancel it rather than let it take a worker.
     let abandoned = CancelOnDrop {

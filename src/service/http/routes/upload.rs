@@ -43,6 +43,7 @@ pub(super) async fn read_upload(
         body,
         format,
         resources: Arc::new(HashMap::new()),
+        hold: Default::default(),
     })
 }
 
@@ -153,6 +154,7 @@ async fn read_multipart(request: Request, limit: usize) -> Result<Input, Problem
         body,
         format,
         resources: Arc::new(resources),
+        hold: Default::default(),
     })
 }
 
