@@ -25,7 +25,8 @@ import statistics
 import threading
 import time
 
-from release_server import ROOT, generated_mesh, start
+from release_server import ROOT, generated_mesh
+from release_server import start as start_server
 
 
 def request(port, method, path, body=None, headers=None):
@@ -49,7 +50,7 @@ def main():
     os.makedirs(args.out, exist_ok=True)
     body = generated_mesh(args.out, f"sphere{args.levels}.obj",
                           ["sphere", "--levels", str(args.levels)])
-    server, port = start()
+    server, port = start_server()
     try:
         status, headers, _, _ = request(port, "POST", "/v1/curvature", body,
                                         {"Content-Type": "model/obj", "Prefer": "respond-async"})
