@@ -40,11 +40,10 @@ async fn every_offered_coding_decodes_to_the_identity_bytes() {
         let identity = s.get(&result).await;
         assert_eq!(identity.status(), StatusCode::OK, "{what}");
         assert!(!identity.headers().contains_key(CONTENT_ENCODING), "{what}");
+        let vary: Vec<_> = identity.headers().get_all(VARY).iter().collect();
         assert!(
-            identity.headers()[VARY]
-                .to_str()
-                .unwrap()
-                .contains("accept-encoding")
+            vary.iter().any(|v| *v == "accept-encoding"),
+            "{what}: {vary:?}"
         );
         let identity = identity.bytes().await.unwrap();
         for (accept, coding) in [
