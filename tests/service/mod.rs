@@ -3,7 +3,9 @@
 
 mod support;
 
+mod admission;
 mod complexes;
+mod compression;
 mod connections;
 mod crash;
 mod curvature;

@@ -203,6 +203,11 @@ impl JobManager {
         self.inner.running.load(Ordering::Relaxed)
     }
 
+    /// Estimated bytes of the stored results (for `/metrics`).
+    pub fn result_bytes(&self) -> usize {
+        self.inner.result_bytes.load(Ordering::Relaxed)
+    }
+
     pub fn is_draining(&self) -> bool {
         self.inner.draining.load(Ordering::Relaxed)
     }

@@ -11,7 +11,7 @@ use tokio::sync::{mpsc, oneshot};
 
 use super::crash::{CrashPoint, crash_point};
 use super::model::{count_finished, job_timeout};
-use super::{Entry, JobManager, JobStatus, Queued};
+use super::{Entry, JobKind, JobManager, JobStatus, Queued};
 use crate::pipeline::{Error, Output, Rejection, run};
 use crate::service::problem::Problem;
 
@@ -42,6 +42,7 @@ impl JobManager {
         let delay = self.inner.debug_delay;
         let control = job.control.clone();
         let params = job.params;
+        let kind = JobKind::of(&params).name();
         self.inner.pool.spawn(move || {
             let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
                 if recorded {
@@ -85,7 +86,7 @@ impl JobManager {
             Err(Error::Cancelled) => "cancelled",
             Err(Error::Rejected(_)) => "failed",
         };
-        metrics::histogram!("beltrami_job_duration_seconds", "outcome" => outcome)
+        metrics::histogram!("beltrami_job_duration_seconds", "kind" => kind, "outcome" => outcome)
             .record(started.elapsed().as_secs_f64());
         if let Ok(output) = &result {
             metrics::counter!("beltrami_vertices_processed_total")

@@ -390,6 +390,8 @@ impl JobStore for SqliteStore {
             body: Bytes::from(body),
             format,
             resources: Arc::new(resources),
+            // A recovered job was admitted by the process that accepted it, not this one.
+            hold: Default::default(),
         }))
     }
 

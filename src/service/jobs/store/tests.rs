@@ -67,6 +67,7 @@ fn new_job(id: &str, created: i64) -> NewJob {
             body: Bytes::from_static(b"{\"asset\":{}}"),
             format: MeshFormat::Gltf,
             resources: Arc::new(resources),
+            hold: Default::default(),
         },
         running: None,
     }
