@@ -5,7 +5,10 @@ use std::io::{self, BufWriter, Write};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use super::{CliError, MeshLimitArgs, compute_once, mesh_job_limits, named, read_input};
+use super::{
+    CliError, MeshLimitArgs, compute_once, mesh_job_limits, named, option_error, read_input,
+};
+use crate::engine::estimators::{Estimator, EstimatorParams};
 use crate::engine::geometry::AreaKind;
 use crate::engine::mesh::WeldMode;
 use crate::formats::Quantity;
@@ -47,6 +50,18 @@ pub struct CurvatureArgs {
     /// or a distance in mesh units (e.g. `1e-6`).
     #[arg(long, default_value_t = WeldMode::default())]
     pub weld: WeldMode,
+    /// Estimator of H, K, k1, k2 and the principal directions: `meyer` (the paper's one-ring
+    /// operators, the default), `rusinkiewicz`, `jet` or `icc`. The mean curvature normal,
+    /// the areas and the normals stay the paper's.
+    #[arg(long, value_parser = named::<Estimator>(Estimator::NAMES), default_value_t = Estimator::default())]
+    pub estimator: Estimator,
+    /// Neighbourhood radius of the estimator in units of the mean edge length (0: the
+    /// one-ring; up to 16). Default: rusinkiewicz 0, jet 2, icc 2.
+    #[arg(long, allow_hyphen_values = true)]
+    pub radius: Option<f64>,
+    /// Degree of the jet (`--estimator jet`): 2 (the default) to 4.
+    #[arg(long)]
+    pub jet_degree: Option<u8>,
     /// Comma-separated quantities (default: the documented set), e.g. `mean_curvature,k1,k2`.
     #[arg(long)]
     pub quantities: Option<String>,
@@ -95,7 +110,13 @@ pub fn run(args: &CurvatureArgs) -> Result<(), CliError> {
         plot_material: args.plot_material,
         weld: args.weld,
         area: args.area,
+        estimator: EstimatorParams {
+            estimator: args.estimator,
+            radius: args.radius,
+            jet_degree: args.jet_degree,
+        },
     };
+    curvature_params.validate().map_err(option_error)?;
     let params = Task::Curvature(curvature_params.clone());
     let output = compute_once(&input, &params, &mesh_job_limits(&args.limits), &args.mesh)?;
     let t1 = Instant::now();

@@ -2,6 +2,7 @@
 //! pass, total up. This is what the CLI and the service call.
 
 use crate::engine::error::MeshError;
+use crate::engine::estimators::{EstimatorParams, EstimatorSummary, apply_estimator};
 use crate::engine::mesh::scale::PowerOfTwo;
 use crate::engine::mesh::weld::weld;
 use crate::engine::mesh::{Topology, TriMesh, WeldMode, Welded};
@@ -13,6 +14,8 @@ use crate::engine::operators::summary::{MeshSummary, mesh_summary};
 pub struct AnalysisParams {
     pub weld: WeldMode,
     pub curvature: CurvatureParams,
+    /// The estimator of `H`, `K`, `k1`, `k2` and the directions (default: the paper's).
+    pub estimator: EstimatorParams,
 }
 
 /// Everything computed for one mesh. Per-vertex arrays are indexed by *welded* vertex; use
@@ -23,6 +26,8 @@ pub struct CurvatureAnalysis {
     pub topology: Topology,
     pub vertices: VertexCurvatures,
     pub summary: MeshSummary,
+    /// What the neighbourhood estimator did; `None` for the paper's operator.
+    pub estimator: Option<EstimatorSummary>,
 }
 
 impl CurvatureAnalysis {
@@ -46,22 +51,27 @@ pub fn analyze_curvature(
     let welded = weld(mesh, params.weld)?;
     let topology = Topology::new(&welded.mesh);
     let compute = |mesh: &TriMesh| {
-        let vertices = vertex_curvatures(mesh, &topology, &params.curvature);
+        let mut vertices = vertex_curvatures(mesh, &topology, &params.curvature);
         let summary = mesh_summary(
             mesh,
             &topology,
             &vertices,
             params.curvature.ring.degenerate_tolerance,
         );
-        (vertices, summary)
+        // After the summary: its totals are the paper's angle defects and areas.
+        let estimator = apply_estimator(mesh, &topology, &mut vertices, &params.estimator);
+        (vertices, summary, estimator)
     };
     // A mesh of extreme extent is computed at a normal size and its results scaled back.
-    let (vertices, summary) = match PowerOfTwo::normalizing(welded.mesh.positions()) {
+    let (vertices, summary, estimator) = match PowerOfTwo::normalizing(welded.mesh.positions()) {
         None => compute(&welded.mesh),
         Some(scale) => {
-            let (mut vertices, mut summary) = compute(&scale.scaled(&welded.mesh));
+            let (mut vertices, mut summary, mut estimator) = compute(&scale.scaled(&welded.mesh));
             unscale(&mut vertices, &mut summary, scale);
-            (vertices, summary)
+            if let Some(e) = &mut estimator {
+                e.mean_edge_length = scale.inverse().apply_power(e.mean_edge_length, 1);
+            }
+            (vertices, summary, estimator)
         }
     };
     Ok(CurvatureAnalysis {
@@ -69,6 +79,7 @@ pub fn analyze_curvature(
         topology,
         vertices,
         summary,
+        estimator,
     })
 }
 

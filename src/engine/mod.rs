@@ -4,6 +4,8 @@
 //! - [`mesh`]: validated triangle meshes, their topology, welding;
 //! - [`geometry`]: canonical per-triangle quantities (cotangents, angles, area shares);
 //! - [`operators`]: the paper's per-vertex operators and the sparse `L` and `M`;
+//! - [`estimators`]: neighbourhood curvature estimators beside the paper's operator
+//!   (Rusinkiewicz, jets, corrected curvature measures);
 //! - [`analysis`]: the whole curvature pipeline for one mesh;
 //! - [`nd`]: section 7, complexes in R^n (2- and 3-manifolds), grids and field flows;
 //! - [`shapes`]: analytic test surfaces.
@@ -12,6 +14,7 @@
 
 pub mod analysis;
 pub mod error;
+pub mod estimators;
 pub mod geometry;
 pub mod linalg;
 pub mod memory;

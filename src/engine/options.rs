@@ -7,6 +7,7 @@
 use std::fmt;
 use std::str::FromStr;
 
+use crate::engine::estimators::Estimator;
 use crate::engine::geometry::AreaKind;
 use crate::engine::linalg::cg::CgParams;
 use crate::engine::mesh::WeldMode;
@@ -63,6 +64,12 @@ macro_rules! named_options {
 }
 pub(crate) use named_options;
 
+named_options!(Estimator {
+    Meyer => "meyer",
+    Rusinkiewicz => "rusinkiewicz",
+    Jet => "jet",
+    Icc => "icc",
+});
 named_options!(SmoothMethod { Implicit => "implicit", Anisotropic => "anisotropic" });
 named_options!(Mollifier { GuidedNormals => "guided", Linear => "linear" });
 named_options!(AreaKind { Mixed => "mixed", Voronoi => "voronoi", Barycentric => "barycentric" });
@@ -134,6 +141,14 @@ mod tests {
         assert_eq!("1e-6".parse::<WeldMode>(), Ok(WeldMode::Tolerance(1e-6)));
         assert!("0".parse::<WeldMode>().is_err());
         assert!("-1".parse::<WeldMode>().is_err());
+        for &n in Estimator::NAMES {
+            assert_eq!(n.parse::<Estimator>().unwrap().name(), n);
+        }
+        assert_eq!(
+            "x".parse::<Estimator>().unwrap_err(),
+            "expected meyer, rusinkiewicz, jet or icc, got 'x'"
+        );
+        assert_eq!(Estimator::default().name(), "meyer");
         assert_eq!(SmoothMethod::default().name(), "implicit");
         assert_eq!(Mollifier::default().name(), "guided");
     }

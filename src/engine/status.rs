@@ -35,15 +35,21 @@ impl VertexStatus {
     /// The fitted curvature tensor is (nearly) isotropic: principal directions are an arbitrary
     /// (deterministic) orthonormal tangent frame.
     pub const UMBILIC: Self = Self(1 << 6);
+    /// A neighbourhood estimator (`?estimator=jet`, ...) found too few points for its fit,
+    /// even grown through the whole component: the values are the paper's one-ring ones.
+    /// Never set by the paper's pass, and listed in a summary's counts only when some vertex
+    /// has it (so that a default result is what it always was).
+    pub const SPARSE_NEIGHBOURHOOD: Self = Self(1 << 8);
 
     /// Every flag with its wire name, most serious first: the first one present is the
     /// vertex's primary status.
-    pub const NAMES: [(Self, &'static str); 8] = [
+    pub const NAMES: [(Self, &'static str); 9] = [
         (Self::ISOLATED, "isolated"),
         (Self::NON_MANIFOLD, "non_manifold"),
         (Self::DEGENERATE, "degenerate"),
         (Self::FOLDED, "folded"),
         (Self::BOUNDARY, "boundary"),
+        (Self::SPARSE_NEIGHBOURHOOD, "sparse_neighbourhood"),
         (Self::INCONSISTENT_ORIENTATION, "inconsistent_orientation"),
         (Self::CLAMPED, "clamped"),
         (Self::UMBILIC, "umbilic"),
@@ -68,6 +74,14 @@ impl VertexStatus {
     pub fn insert(&mut self, other: Self) {
         self.0 |= other.0;
     }
+
+    pub const fn intersection(self, other: Self) -> Self {
+        Self(self.0 & other.0)
+    }
+
+    /// Flags listed in a summary's `status_counts` and `flag_counts` only where some vertex
+    /// has them.
+    pub const LISTED_WHEN_PRESENT: Self = Self::SPARSE_NEIGHBOURHOOD;
 
     pub const fn union(self, other: Self) -> Self {
         Self(self.0 | other.0)

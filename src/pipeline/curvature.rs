@@ -4,6 +4,7 @@ use std::io::Cursor;
 
 use serde_json::{Value, json};
 
+use crate::engine::estimators::Estimator;
 use crate::engine::{AnalysisParams, CurvatureAnalysis, TriMesh, analyze_curvature};
 use crate::formats::gltf::{
     ColorBy, Colormap, Legend, PlotStyle, augment_gltf, mesh_to_glb, plot_range,
@@ -22,6 +23,7 @@ use crate::pipeline::{
 fn analysis_params(params: &CurvatureJobParams) -> AnalysisParams {
     let mut p = AnalysisParams {
         weld: params.weld,
+        estimator: params.estimator,
         ..Default::default()
     };
     p.curvature.ring.area = params.area;
@@ -56,6 +58,16 @@ pub(crate) fn compute_curvature(
                 meshes,
                 analyses,
             })
+        }
+        MeshDocument::Complex(_) if params.estimator.estimator != Estimator::Meyer => {
+            Err(Error::Rejected(Rejection::invalid_parameter(
+                "estimator",
+                format!(
+                    "a JSON complex is analysed by the paper's operators only; estimator {} \
+                     applies to triangle meshes in R^3",
+                    params.estimator.estimator
+                ),
+            )))
         }
         MeshDocument::Complex(c) => compute_complex_curvature(c, params, limits, control)
             .map(|c| Output::ComplexCurvature(Box::new(c))),

@@ -2,6 +2,7 @@
 //! documented defaults) and one `validate` (the ranges), which the service's query parser and
 //! the CLI's flags both fill and call. The field tasks' options are in [`super::field`].
 
+use crate::engine::estimators::{EstimatorParams, JET_DEGREES, MAX_RADIUS};
 use crate::engine::geometry::AreaKind;
 use crate::engine::mesh::WeldMode;
 use crate::engine::smoothing::SmoothParams;
@@ -28,6 +29,8 @@ pub struct CurvatureJobParams {
     pub plot_material: PlotMaterial,
     pub weld: WeldMode,
     pub area: AreaKind,
+    /// `?estimator=`, `?radius=`, `?jet_degree=` (default: the paper's operator).
+    pub estimator: EstimatorParams,
 }
 
 impl Default for CurvatureJobParams {
@@ -41,8 +44,83 @@ impl Default for CurvatureJobParams {
             plot_material: PlotMaterial::default(),
             weld: WeldMode::default(),
             area: AreaKind::default(),
+            estimator: EstimatorParams::default(),
         }
     }
+}
+
+impl CurvatureJobParams {
+    /// Checks the estimator's options: `radius` finite, from 0 to [`MAX_RADIUS`] (units of the
+    /// mean edge length), and only for an estimator that takes one (not `meyer`); `jet_degree`
+    /// from 2 to 4 and only with `jet`. The rejection names the parameter and the range.
+    pub fn validate(&self) -> Result<(), Rejection> {
+        let e = &self.estimator;
+        if let Some(radius) = e.radius {
+            if !e.estimator.takes_radius() {
+                return Err(Rejection::invalid_parameter(
+                    "radius",
+                    format!(
+                        "radius applies to the estimators rusinkiewicz, jet and icc; \
+                         {} is the one-ring operator",
+                        e.estimator
+                    ),
+                ));
+            }
+            if !(radius.is_finite() && (0.0..=MAX_RADIUS).contains(&radius)) {
+                return Err(radius_rejection(&radius.to_string()));
+            }
+        }
+        if let Some(degree) = e.jet_degree {
+            if e.estimator != crate::engine::estimators::Estimator::Jet {
+                return Err(Rejection::invalid_parameter(
+                    "jet_degree",
+                    format!(
+                        "jet_degree applies to the estimator jet, not {}",
+                        e.estimator
+                    ),
+                ));
+            }
+            if !JET_DEGREES.contains(&degree) {
+                return Err(jet_degree_rejection(&degree.to_string()));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The rejection of a `radius` outside 0 to [`MAX_RADIUS`].
+pub fn radius_rejection(value: &str) -> Rejection {
+    Rejection::invalid_parameter(
+        "radius",
+        format!(
+            "expected a number from 0 to {MAX_RADIUS} (units of the mean edge length), got '{value}'"
+        ),
+    )
+    .with("minimum", 0.0)
+    .with("maximum", MAX_RADIUS)
+}
+
+/// The rejection of a `jet_degree` that is not an integer from 2 to 4.
+pub fn jet_degree_rejection(value: &str) -> Rejection {
+    Rejection::invalid_parameter(
+        "jet_degree",
+        format!(
+            "expected an integer from {} to {}, got '{value}'",
+            JET_DEGREES.start(),
+            JET_DEGREES.end()
+        ),
+    )
+    .with("minimum", JET_DEGREES.start())
+    .with("maximum", JET_DEGREES.end())
+}
+
+/// Parses `jet_degree` (`?jet_degree=`, `--jet-degree`): an integer; its range is
+/// [`CurvatureJobParams::validate`]'s.
+pub fn parse_jet_degree(value: &str) -> Result<u8, Rejection> {
+    value
+        .trim()
+        .parse::<u8>()
+        .map_err(|_| jet_degree_rejection(value))
 }
 
 /// Parses a colour range, `lo,hi`: two finite numbers, in either order (`hi,lo` reverses the
@@ -119,6 +197,61 @@ pub fn steps_rejection(value: &str) -> Rejection {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::engine::estimators::Estimator;
+
+    #[test]
+    fn estimator_options_are_checked() {
+        let with = |estimator, radius, jet_degree| CurvatureJobParams {
+            estimator: EstimatorParams {
+                estimator,
+                radius,
+                jet_degree,
+            },
+            ..Default::default()
+        };
+        assert!(CurvatureJobParams::default().validate().is_ok());
+        for ok in [
+            with(Estimator::Icc, Some(0.0), None),
+            with(Estimator::Jet, Some(16.0), Some(4)),
+            with(Estimator::Rusinkiewicz, None, None),
+        ] {
+            assert!(ok.validate().is_ok(), "{:?}", ok.estimator);
+        }
+        for (bad, parameter, detail) in [
+            (
+                with(Estimator::Icc, Some(-1.0), None),
+                "radius",
+                "from 0 to 16",
+            ),
+            (
+                with(Estimator::Icc, Some(16.5), None),
+                "radius",
+                "got '16.5'",
+            ),
+            (
+                with(Estimator::Meyer, Some(1.0), None),
+                "radius",
+                "one-ring",
+            ),
+            (
+                with(Estimator::Jet, None, Some(5)),
+                "jet_degree",
+                "from 2 to 4, got '5'",
+            ),
+            (with(Estimator::Icc, None, Some(2)), "jet_degree", "not icc"),
+        ] {
+            let r = bad.validate().unwrap_err();
+            assert_eq!(r.members["parameter"], parameter, "{}", r.detail);
+            assert!(r.detail.contains(detail), "{}", r.detail);
+        }
+        assert_eq!(parse_jet_degree("3").unwrap(), 3);
+        assert!(
+            parse_jet_degree("2.5")
+                .unwrap_err()
+                .detail
+                .contains("got '2.5'")
+        );
+    }
 
     #[test]
     fn color_ranges_in_either_order_are_accepted() {

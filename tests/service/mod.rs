@@ -8,6 +8,7 @@ mod connections;
 mod curvature;
 mod docs_openapi;
 mod encoding;
+mod estimators;
 mod fields;
 mod gltf;
 mod jobs;

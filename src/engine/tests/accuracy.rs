@@ -75,18 +75,19 @@ fn octahedron_spheres_beat_the_papers_bounds() {
     }
 }
 
-/// A height field test case: `f`, its derivatives `(fx, fy, fxx, fxy, fyy)`, name.
-struct HeightField {
-    name: &'static str,
-    f: fn(f64, f64) -> f64,
-    derivatives: fn(f64, f64) -> [f64; 5],
+/// A height field test case: `f`, its derivatives `(fx, fy, fxx, fxy, fyy)`, name (also the
+/// estimators' accuracy table's, `engine::estimators::tests`).
+pub(crate) struct HeightField {
+    pub name: &'static str,
+    pub f: fn(f64, f64) -> f64,
+    pub derivatives: fn(f64, f64) -> [f64; 5],
     /// Bounds on the mean relative errors of (H, K), regular and jittered, in percent.
     bounds: [(f64, f64); 2],
 }
 
 const R_CAP: f64 = 2.0;
 
-fn height_fields() -> [HeightField; 3] {
+pub(crate) fn height_fields() -> [HeightField; 3] {
     [
         HeightField {
             name: "sphere cap (R = 2)",

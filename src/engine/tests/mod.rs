@@ -1,7 +1,7 @@
 //! Engine-level tests that span several modules: accuracy on analytic surfaces, invariants as
 //! property tests, and robustness on messy meshes.
 
-mod accuracy;
+pub(crate) mod accuracy;
 mod invariants;
 mod robustness;
 

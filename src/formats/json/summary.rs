@@ -6,6 +6,7 @@
 use serde_json::{Map, Value, json};
 
 use crate::engine::CurvatureAnalysis;
+use crate::engine::estimators::EstimatorSummary;
 use crate::engine::geometry::AreaKind;
 use crate::engine::status::VertexStatus;
 use crate::formats::json::values::push_number;
@@ -48,6 +49,9 @@ pub struct ResultSummary {
     pub status_counts: Vec<usize>,
     /// Input vertices carrying each flag (`VertexStatus::NAMES`).
     pub flag_counts: Vec<usize>,
+    /// The neighbourhood estimator's summary (`summary.estimator`); `None` for the paper's
+    /// operator (`?estimator=meyer`, the default), whose result is what it always was.
+    pub estimator: Option<EstimatorSummary>,
 }
 
 impl ResultSummary {
@@ -83,6 +87,7 @@ impl ResultSummary {
             ],
             status_counts,
             flag_counts,
+            estimator: analysis.estimator.clone(),
         }
     }
 
@@ -116,6 +121,9 @@ impl ResultSummary {
         }
         for (a, b) in self.flag_counts.iter_mut().zip(&other.flag_counts) {
             *a += b;
+        }
+        if let (Some(mine), Some(theirs)) = (&mut self.estimator, &other.estimator) {
+            mine.merge(theirs, (ea, eb));
         }
     }
 
@@ -162,6 +170,11 @@ impl ResultSummary {
         out.extend_from_slice(&primary);
         key(&mut out, "flag_counts");
         out.extend_from_slice(&flags);
+        if let Some(e) = &self.estimator {
+            key(&mut out, "estimator");
+            serde_json::to_writer(&mut out, &estimator_value(e))
+                .expect("writing to memory does not fail");
+        }
         out.push(b'}');
         out
     }
@@ -189,14 +202,40 @@ impl ResultSummary {
                 names
                     .iter()
                     .zip(counts)
-                    .map(|(n, c)| ((*n).to_string(), json!(c)))
+                    .enumerate()
+                    .filter(|&(k, _)| listed(k, counts))
+                    .map(|(_, (n, c))| ((*n).to_string(), json!(c)))
                     .collect(),
             )
         };
         m.insert("status_counts".into(), object(&self.status_counts));
         m.insert("flag_counts".into(), object(&self.flag_counts));
+        if let Some(e) = &self.estimator {
+            m.insert("estimator".into(), estimator_value(e));
+        }
         Value::Object(m)
     }
+}
+
+/// `summary.estimator`: the estimator's name, the radius in units of `h` (`radius_h`) and in
+/// mesh units (`radius`), `h` (the mean edge length) and the neighbourhood sizes over the
+/// vertices it computed (`neighbourhood`: `unit`, `min`, `median`, `max`; sizes `null` when
+/// it computed none).
+fn estimator_value(e: &EstimatorSummary) -> Value {
+    let number = |x: f64| if x.is_finite() { json!(x) } else { Value::Null };
+    let sizes = e.neighbourhood_sizes();
+    json!({
+        "name": e.estimator.name(),
+        "radius_h": number(e.radius_in_h),
+        "radius": number(e.radius()),
+        "h": number(e.mean_edge_length),
+        "neighbourhood": {
+            "unit": e.estimator.neighbourhood_unit(),
+            "min": sizes.map(|s| s.0),
+            "median": sizes.map(|s| s.1),
+            "max": sizes.map(|s| s.2),
+        },
+    })
 }
 
 /// The status names of the counts: every flag's, then `ok`.
@@ -206,6 +245,14 @@ fn status_names() -> Vec<&'static str> {
         .map(|(_, n)| *n)
         .chain(["ok"])
         .collect()
+}
+
+/// Whether entry `k` of a `status_counts` or `flag_counts` (indexed like [`status_names`]) is
+/// written: always, but for the flags of [`VertexStatus::LISTED_WHEN_PRESENT`] at count 0.
+fn listed(k: usize, counts: &[usize]) -> bool {
+    VertexStatus::NAMES
+        .get(k)
+        .is_none_or(|(flag, _)| !VertexStatus::LISTED_WHEN_PRESENT.contains(*flag) || counts[k] > 0)
 }
 
 /// Vertices by primary status (every status, then `ok`) and by flag.
@@ -238,7 +285,10 @@ pub fn counts_json(primary: &[usize], flags: &[usize]) -> (Vec<u8>, Vec<u8>) {
     let object = |counts: &[usize]| {
         let mut o = vec![b'{'];
         for (k, c) in counts.iter().enumerate() {
-            if k > 0 {
+            if !listed(k, counts) {
+                continue;
+            }
+            if o.len() > 1 {
                 o.push(b',');
             }
             o.extend_from_slice(format!("\"{}\":{c}", names[k]).as_bytes());

@@ -160,6 +160,17 @@ pub enum AreaName {
     Barycentric,
 }
 
+/// Curvature estimators of `?estimator=`, `meyer` by default.
+#[derive(Debug, Clone, Copy, Deserialize, utoipa::ToSchema)]
+#[serde(rename_all = "lowercase")]
+#[schema(default = "meyer")]
+pub enum EstimatorName {
+    Meyer,
+    Rusinkiewicz,
+    Jet,
+    Icc,
+}
+
 /// Colormaps of `?colormap=` (the default is by quantity).
 #[derive(Debug, Clone, Copy, Deserialize, utoipa::ToSchema)]
 #[serde(rename_all = "snake_case")]
@@ -231,6 +242,22 @@ pub struct CurvatureQuery {
     // `{type: object, default: "mixed"}`, which no string satisfies (invalid OpenAPI).
     #[param(inline)]
     pub area: Option<AreaName>,
+    /// What gives `mean_curvature`, `gaussian_curvature`, `k1`, `k2` and the principal
+    /// directions: `meyer` (the paper's one-ring operators), `rusinkiewicz` (per-face second
+    /// fundamental forms, Rusinkiewicz 2004), `jet` (osculating jets, Cazals and Pouget 2005) or
+    /// `icc` (interpolated corrected curvature measures, Lachaud et al. 2020). `mixed_area`,
+    /// `normals` and `mean_curvature_normal` stay the paper's. A result of another estimator
+    /// than `meyer` has `summary.estimator` (name, `radius_h`, `radius`, `h`, neighbourhood
+    /// sizes). Triangle meshes in R^3 only (a JSON complex is a 400).
+    #[param(inline)]
+    pub estimator: Option<EstimatorName>,
+    /// The estimator's neighbourhood radius in units of the mesh's mean edge length `h`, from 0
+    /// (the one-ring) to 16. Default: `rusinkiewicz` 0, `jet` 2, `icc` 2. Not with `meyer`.
+    #[param(minimum = 0, maximum = 16)]
+    pub radius: Option<f64>,
+    /// The degree of the fitted jet, 2 to 4 (`estimator=jet` only).
+    #[param(default = 2, minimum = 2, maximum = 4)]
+    pub jet_degree: Option<u8>,
 }
 
 /// Query parameters of `POST /v1/smooth`. Lengths are relative to the input's mean edge length

@@ -525,7 +525,7 @@ fn vertex(
 }
 
 /// Sum over the non-degenerate faces of `v` of the angle at `v` times the unit face normal.
-fn angle_weighted_normal_sum(
+pub(crate) fn angle_weighted_normal_sum(
     v: usize,
     mesh: &TriMesh,
     topology: &Topology,

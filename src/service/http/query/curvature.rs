@@ -3,18 +3,20 @@
 use super::values::{parse_option, unknown_parameter};
 use crate::formats::Quantity;
 use crate::pipeline::CurvatureJobParams;
-use crate::pipeline::params::parse_color_range;
+use crate::pipeline::params::{parse_color_range, parse_jet_degree, radius_rejection};
 use crate::service::problem::Problem;
 
 /// The parameters of the route, for the 400 of an unknown one.
-const KEYS: &str = "format, quantities, color_by, color_range, colormap, plot_material, weld, area";
+const KEYS: &str = "format, quantities, color_by, color_range, colormap, plot_material, weld, area, \
+                    estimator, radius, jet_degree";
 
 /// Whether `?color_by=` may name `q`: a scalar quantity, not the status.
 fn colourable(q: Quantity) -> bool {
     q.components() == 1 && q != Quantity::VertexStatus
 }
 
-/// Parses the curvature query parameters (everything but `format`).
+/// Parses the curvature query parameters (everything but `format`) and checks their ranges
+/// ([`CurvatureJobParams::validate`]).
 pub fn job_params(query: &[(String, String)]) -> Result<CurvatureJobParams, Problem> {
     let mut params = CurvatureJobParams::default();
     for (key, value) in query {
@@ -52,8 +54,19 @@ pub fn job_params(query: &[(String, String)]) -> Result<CurvatureJobParams, Prob
             "plot_material" => params.plot_material = parse_option(key, value)?,
             "weld" => params.weld = parse_option(key, value)?,
             "area" => params.area = parse_option(key, value)?,
+            "estimator" => params.estimator.estimator = parse_option(key, value)?,
+            "radius" => {
+                params.estimator.radius = Some(
+                    value
+                        .trim()
+                        .parse::<f64>()
+                        .map_err(|_| radius_rejection(value))?,
+                )
+            }
+            "jet_degree" => params.estimator.jet_degree = Some(parse_jet_degree(value)?),
             other => return Err(unknown_parameter(other, KEYS)),
         }
     }
+    params.validate()?;
     Ok(params)
 }

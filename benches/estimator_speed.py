@@ -1,0 +1,74 @@
+#!/usr/bin/env python3
+"""Speed of the curvature estimators (``beltrami curvature --estimator``) on one mesh, in one
+run, against the paper's operators and libigl's ``principal_curvature`` (quadric fit).
+
+    python3 benches/estimator_speed.py [--levels 9] [--rounds 1] [--igl-radius 2]
+
+Generates the unit sphere with ``beltrami generate sphere --levels LEVELS`` (9: 1,048,578
+vertices) unless it exists under ``target/bench/``, then times under ``/usr/bin/time -v`` the
+whole process ``beltrami curvature SPHERE -o OUT.npz --estimator E`` for ``meyer`` (the full
+default analysis), ``icc``, ``jet`` and ``rusinkiewicz`` at their default radii, ROUNDS times
+each in alternation (the best wall time is kept), and libigl's
+``igl.principal_curvature(V, F, radius=IGL_RADIUS)`` in-process (the call alone, not the read),
+best of ROUNDS. ``BELTRAMI_EXE`` names another binary than ``target/release/beltrami``. Prints
+a table with each estimator's ratio to ``meyer`` and ``jet``'s to
+libigl. A benchmark, not a test: the numbers depend on the machine and its load.
+"""
+
+import argparse
+import os
+import subprocess
+import sys
+import time
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from compare_libigl import ROOT, time_v  # noqa: E402
+
+EXE = os.environ.get("BELTRAMI_EXE", os.path.join(ROOT, "target", "release", "beltrami"))
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--levels", type=int, default=9)
+    ap.add_argument("--rounds", type=int, default=1)
+    ap.add_argument("--igl-radius", type=int, default=2, help="libigl's k-ring radius")
+    ap.add_argument("--no-igl", action="store_true")
+    args = ap.parse_args()
+    out_dir = os.path.join(ROOT, "target", "bench")
+    os.makedirs(out_dir, exist_ok=True)
+    sphere = os.path.join(out_dir, f"sphere{args.levels}.obj")
+    if not os.path.exists(sphere):
+        subprocess.run([EXE, "generate", "-o", sphere, "sphere", "--levels", str(args.levels)],
+                       check=True)
+    estimators = ["meyer", "icc", "jet", "rusinkiewicz"]
+    best = {e: (float("inf"), 0.0) for e in estimators}
+    out = os.path.join(out_dir, "estimator.npz")
+    for _ in range(args.rounds):
+        for e in estimators:
+            wall, rss, _, _ = time_v([EXE, "curvature", sphere, "-o", out, "--estimator", e])
+            if wall < best[e][0]:
+                best[e] = (wall, rss)
+    igl_s = None
+    if not args.no_igl:
+        import igl
+        import numpy as np  # noqa: F401  (igl's arrays)
+
+        v, f = igl.read_triangle_mesh(sphere)
+        igl_s = float("inf")
+        for _ in range(args.rounds):
+            t0 = time.perf_counter()
+            igl.principal_curvature(v, f, radius=args.igl_radius)
+            igl_s = min(igl_s, time.perf_counter() - t0)
+    print(f"sphere, {args.levels} levels; {os.cpu_count()} CPUs; best of {args.rounds}")
+    print("| estimator | wall s | peak RSS MiB | / meyer |")
+    print("|---|---:|---:|---:|")
+    for e in estimators:
+        wall, rss = best[e]
+        print(f"| {e} | {wall:.2f} | {rss:.0f} | {wall / best['meyer'][0]:.2f} |")
+    if igl_s is not None:
+        print(f"| igl.principal_curvature(radius={args.igl_radius}) | {igl_s:.2f} | | |")
+        print(f"jet / libigl principal_curvature: {best['jet'][0] / igl_s:.3f}")
+
+
+if __name__ == "__main__":
+    sys.exit(main())
