@@ -7,7 +7,7 @@ use crate::engine::shapes::{
     height_field, monge_curvatures, octahedron_sphere, torus, with_normal_noise,
 };
 use crate::engine::status::VertexStatus;
-use crate::engine::tests::accuracy::height_fields;
+use crate::engine::tests::accuracy::{MAJOR, MINOR, height_fields, torus_angles};
 use crate::engine::vector::{dot, norm};
 use crate::engine::{AnalysisParams, CurvatureAnalysis, TriMesh, analyze_curvature};
 
@@ -51,15 +51,6 @@ struct Case {
     k_scale: PointFn<f64>,
     /// The expected `e1` (up to sign) at a point, `None` where it is not determined.
     direction: Option<PointFn<Option<[f64; 3]>>>,
-}
-
-const MAJOR: f64 = 1.0;
-const MINOR: f64 = 0.4;
-
-fn torus_angles(p: &[f64; 3]) -> (f64, f64) {
-    let u = p[1].atan2(p[0]);
-    let v = p[2].atan2((p[0] * p[0] + p[1] * p[1]).sqrt() - MAJOR);
-    (u, v)
 }
 
 fn cases() -> Vec<Case> {

@@ -179,10 +179,11 @@ fn height_fields_regular_and_jittered() {
 }
 
 /// Torus with R = 1, r = 0.4: principal curvatures 1/r (meridian) and cos v / (R + r cos v).
-const MAJOR: f64 = 1.0;
-const MINOR: f64 = 0.4;
+pub(crate) const MAJOR: f64 = 1.0;
+pub(crate) const MINOR: f64 = 0.4;
 
-fn torus_angles(p: &[f64; 3]) -> (f64, f64) {
+/// The angles `(u, v)` of a point of that torus.
+pub(crate) fn torus_angles(p: &[f64; 3]) -> (f64, f64) {
     let u = p[1].atan2(p[0]);
     let v = p[2].atan2((p[0] * p[0] + p[1] * p[1]).sqrt() - MAJOR);
     (u, v)
