@@ -12,6 +12,7 @@ mod curvature;
 mod docs_openapi;
 mod durable;
 mod encoding;
+mod estimators;
 mod fields;
 mod gltf;
 mod jobs;

@@ -75,18 +75,19 @@ fn octahedron_spheres_beat_the_papers_bounds() {
     }
 }
 
-/// A height field test case: `f`, its derivatives `(fx, fy, fxx, fxy, fyy)`, name.
-struct HeightField {
-    name: &'static str,
-    f: fn(f64, f64) -> f64,
-    derivatives: fn(f64, f64) -> [f64; 5],
+/// A height field test case: `f`, its derivatives `(fx, fy, fxx, fxy, fyy)`, name (also the
+/// estimators' accuracy table's, `engine::estimators::tests`).
+pub(crate) struct HeightField {
+    pub name: &'static str,
+    pub f: fn(f64, f64) -> f64,
+    pub derivatives: fn(f64, f64) -> [f64; 5],
     /// Bounds on the mean relative errors of (H, K), regular and jittered, in percent.
     bounds: [(f64, f64); 2],
 }
 
 const R_CAP: f64 = 2.0;
 
-fn height_fields() -> [HeightField; 3] {
+pub(crate) fn height_fields() -> [HeightField; 3] {
     [
         HeightField {
             name: "sphere cap (R = 2)",
@@ -178,10 +179,11 @@ fn height_fields_regular_and_jittered() {
 }
 
 /// Torus with R = 1, r = 0.4: principal curvatures 1/r (meridian) and cos v / (R + r cos v).
-const MAJOR: f64 = 1.0;
-const MINOR: f64 = 0.4;
+pub(crate) const MAJOR: f64 = 1.0;
+pub(crate) const MINOR: f64 = 0.4;
 
-fn torus_angles(p: &[f64; 3]) -> (f64, f64) {
+/// The angles `(u, v)` of a point of that torus.
+pub(crate) fn torus_angles(p: &[f64; 3]) -> (f64, f64) {
     let u = p[1].atan2(p[0]);
     let v = p[2].atan2((p[0] * p[0] + p[1] * p[1]).sqrt() - MAJOR);
     (u, v)
