@@ -33,15 +33,23 @@ async fn viewer_files_are_embedded_with_csp_etag_and_gzip() {
     let stale = s.get_with("/viewer", &[("if-none-match", "W/\"0\"")]).await;
     assert_eq!(stale.status(), StatusCode::OK);
 
-    // Every file is served as it is in viewer/ (the URL is its path there).
-    for (file, media_type) in [
-        ("src/main.js", "text/javascript; charset=utf-8"),
-        ("src/api.js", "text/javascript; charset=utf-8"),
-        ("src/scene.js", "text/javascript; charset=utf-8"),
-        ("src/colormaps.js", "text/javascript; charset=utf-8"),
-        ("vendor/three.js", "text/javascript; charset=utf-8"),
-        ("viewer.css", "text/css; charset=utf-8"),
-    ] {
+    // Every file is served as it is in viewer/ (the URL is its path there): each module of
+    // src/, the three.js bundle and the style sheet.
+    let viewer_dir = format!("{}/viewer", env!("CARGO_MANIFEST_DIR"));
+    let mut modules: Vec<String> = std::fs::read_dir(format!("{viewer_dir}/src"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .filter(|name| name.ends_with(".js"))
+        .collect();
+    modules.sort();
+    assert!(modules.len() >= 5, "{modules:?}");
+    let mut files: Vec<(String, &str)> = modules
+        .iter()
+        .map(|m| (format!("src/{m}"), "text/javascript; charset=utf-8"))
+        .collect();
+    files.push(("vendor/three.js".into(), "text/javascript; charset=utf-8"));
+    files.push(("viewer.css".into(), "text/css; charset=utf-8"));
+    for (file, media_type) in files {
         let path = format!("/viewer/{file}");
         let plain = s.get(&path).await;
         assert_eq!(plain.status(), StatusCode::OK, "{file}");
@@ -59,12 +67,8 @@ async fn viewer_files_are_embedded_with_csp_etag_and_gzip() {
         assert!(compressed.len() < committed.len() / 2, "{file}");
     }
     // Every module the page imports is served: the relative imports of src/ resolve to files.
-    for module in ["main", "api", "scene", "colormaps"] {
-        let source = std::fs::read_to_string(format!(
-            "{}/viewer/src/{module}.js",
-            env!("CARGO_MANIFEST_DIR")
-        ))
-        .unwrap();
+    for module in &modules {
+        let source = std::fs::read_to_string(format!("{viewer_dir}/src/{module}")).unwrap();
         for import in source.lines().filter_map(|l| l.split("from '").nth(1)) {
             let relative = import.split('\'').next().unwrap();
             let url = match relative.strip_prefix("../") {
@@ -74,7 +78,7 @@ async fn viewer_files_are_embedded_with_csp_etag_and_gzip() {
             assert_eq!(
                 s.get(&url).await.status(),
                 StatusCode::OK,
-                "{module}.js imports {url}"
+                "{module} imports {url}"
             );
         }
     }
