@@ -12,6 +12,7 @@ mod durable;
 mod encoding;
 mod fields;
 mod gltf;
+mod idempotency;
 mod jobs;
 mod operating;
 mod plots;

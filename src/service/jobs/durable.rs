@@ -151,6 +151,7 @@ impl JobManager {
                     let started = j.started_at.unwrap_or(j.created_at);
                     (j.attempt, started, self.inner.replica.clone())
                 }),
+                idempotency: j.idempotency.clone(),
             }
         };
         self.on_store(move |s| s.insert(&job)).await?;
@@ -363,7 +364,11 @@ impl JobManager {
             gate: Arc::new(RecordGate::recorded()),
             stored_result: None,
             cancelled_by_client: false,
+            idempotency: record.idempotency.clone(),
         };
+        if let Some(key) = &record.idempotency {
+            self.restore_key(key, &id);
+        }
         let recovered = match state {
             RecordState::Finished(f) => {
                 count_recovered(f.status.name());

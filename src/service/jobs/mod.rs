@@ -18,6 +18,7 @@
 
 mod crash;
 pub mod durable;
+mod idempotency;
 mod model;
 mod retention;
 pub mod store;
@@ -32,12 +33,14 @@ use time::OffsetDateTime;
 use tokio::sync::{mpsc, oneshot, watch};
 
 pub use self::durable::{JobCodec, Promised, RenderedResult};
+use self::idempotency::KeyEntry;
+pub use self::idempotency::{KeyClaim, KeyGuard};
 pub use self::model::{
     ExpiryReason, JobKind, JobSnapshot, JobStatus, Lookup, SHUTDOWN_RETRY_AFTER_S, rfc3339,
     shutting_down,
 };
 use self::model::{count_finished, queue_full, store_unavailable};
-use self::store::{JobStore, StoredParams, StoredResult};
+use self::store::{IdempotencyKey, JobStore, StoredParams, StoredResult};
 use crate::pipeline::{Control, Input, Limits, Output, Task};
 use crate::service::config::ServiceConfig;
 use crate::service::problem::Problem;
@@ -72,6 +75,8 @@ pub struct Job {
     /// Cancelled by a client (`DELETE`, or a waiting client gone), not by a shutdown: only
     /// such a cancellation is final in the store.
     cancelled_by_client: bool,
+    /// The `Idempotency-Key` that names this job, released when the job expires.
+    idempotency: Option<IdempotencyKey>,
 }
 
 enum Entry {
@@ -91,6 +96,8 @@ struct Queued {
 
 struct Inner {
     registry: Mutex<HashMap<String, Entry>>,
+    /// `Idempotency-Key`s and what they name ([`idempotency`]); locked after `registry`.
+    keys: Mutex<HashMap<String, KeyEntry>>,
     store: Arc<dyn JobStore>,
     codec: JobCodec,
     queue: mpsc::Sender<Queued>,
@@ -136,6 +143,7 @@ impl JobManager {
         let (tx, rx) = mpsc::channel(config.queue_capacity.max(1));
         let inner = Arc::new(Inner {
             registry: Mutex::new(HashMap::new()),
+            keys: Mutex::new(HashMap::new()),
             store,
             codec,
             queue: tx,
@@ -216,6 +224,7 @@ impl JobManager {
     /// `task` was parsed from and `accept` the request's `Accept`, for the store. With
     /// `promise`, the job is recorded in the store before it is queued (a `respond-async`
     /// request: its 202 is a promise); otherwise only when its wait expires ([`Self::promise`]).
+    /// `key`: the request's claimed `Idempotency-Key`, which names the job once it is queued.
     pub async fn submit(
         &self,
         input: Input,
@@ -223,6 +232,7 @@ impl JobManager {
         params: StoredParams,
         accept: Option<String>,
         promise: bool,
+        key: Option<KeyGuard>,
     ) -> Result<String, Problem> {
         if self.is_draining() {
             return Err(shutting_down());
@@ -252,6 +262,7 @@ impl JobManager {
             gate: Arc::default(),
             stored_result: None,
             cancelled_by_client: false,
+            idempotency: key.as_ref().and_then(KeyGuard::key),
         };
         // Insert first so that a worker that picks the job up at once finds it.
         self.lock().insert(id.clone(), Entry::Live(Box::new(job)));
@@ -268,6 +279,9 @@ impl JobManager {
         };
         match self.inner.queue.try_send(queued) {
             Ok(()) => {
+                if let Some(key) = key {
+                    key.bind(&id);
+                }
                 metrics::gauge!("beltrami_queue_depth").set(self.queue_depth() as f64);
                 metrics::counter!("beltrami_jobs_submitted_total", "kind" => kind.name())
                     .increment(1);

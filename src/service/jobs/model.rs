@@ -221,6 +221,34 @@ pub(super) fn store_unavailable(error: &impl std::fmt::Display) -> Problem {
     .retry_after(2)
 }
 
+/// The 422 of an `Idempotency-Key` sent before with another request.
+pub(super) fn idempotency_key_reused(key: &str) -> Problem {
+    Problem::new(
+        StatusCode::UNPROCESSABLE_ENTITY,
+        "idempotency-key-reused",
+        "Idempotency key reused",
+        format!(
+            "the Idempotency-Key '{key}' was sent before with another body, route or \
+             parameters; send a new key for a new request"
+        ),
+    )
+    .with("parameter", "Idempotency-Key")
+}
+
+/// The 409 of an `Idempotency-Key` whose first request is still being accepted.
+pub(super) fn idempotency_key_in_use(key: &str) -> Problem {
+    Problem::new(
+        StatusCode::CONFLICT,
+        "idempotency-key-in-use",
+        "Idempotency key in use",
+        format!(
+            "a request with the Idempotency-Key '{key}' is still being accepted; retry once \
+             it is answered"
+        ),
+    )
+    .retry_after(1)
+}
+
 /// The failure of a job stopped after computing for `limit` (`--max-job-seconds`): a 413-class
 /// `job-timeout` with `limit_s`, like any other limit.
 pub(super) fn job_timeout(limit: Duration) -> Rejection {

@@ -45,6 +45,9 @@ impl JobManager {
             self.inner
                 .result_bytes
                 .fetch_sub(j.output_bytes, Ordering::Relaxed);
+            if let Some(key) = &j.idempotency {
+                self.release_key(key, id);
+            }
             if j.gate.is_recorded() {
                 let id = id.to_string();
                 let now = OffsetDateTime::now_utc();

@@ -3,7 +3,7 @@
 use axum::extract::{Request, State};
 use axum::response::Response;
 
-use super::submit::{JobResponses, PreferHeader, run_mesh_job};
+use super::submit::{JobHeaders, JobResponses, run_mesh_job};
 use crate::pipeline::Task;
 use crate::service::http::dto::{CurvatureMeshJson, CurvatureQuery, CurvatureResult};
 use crate::service::http::negotiate::choose_representation;
@@ -51,7 +51,7 @@ use crate::service::problem::{PROBLEM_JSON, Problem, ProblemSchema};
     tag = "curvature",
     params(
         CurvatureQuery,
-        PreferHeader,
+        JobHeaders,
         (
             "Accept" = Option<String>,
             Header,

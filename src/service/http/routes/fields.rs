@@ -3,7 +3,7 @@
 use axum::extract::{Request, State};
 use axum::response::Response;
 
-use super::submit::{JobResponses, PreferHeader, run_field_job};
+use super::submit::{JobHeaders, JobResponses, run_field_job};
 use crate::pipeline::Task;
 use crate::service::http::dto::{FieldCurvatureQuery, FieldInputQuery, FieldSmoothQuery};
 use crate::service::http::query::{field_curvature_params, field_smooth_params};
@@ -46,7 +46,7 @@ pub enum FieldResponses {
     params(
         FieldInputQuery,
         FieldCurvatureQuery,
-        PreferHeader,
+        JobHeaders,
         (
             "Accept" = Option<String>,
             Header,
@@ -126,7 +126,7 @@ pub async fn post_field_curvature(
     params(
         FieldInputQuery,
         FieldSmoothQuery,
-        PreferHeader,
+        JobHeaders,
         (
             "Accept" = Option<String>,
             Header,

@@ -7,7 +7,8 @@
 //!   `/openapi.json` route is `http::openapi`'s);
 //! - [`viewer`]: the browser viewer at `/viewer` (its embedded files) and the root `/`;
 //! - [`upload`] reads bodies, [`answer`] writes a job's 202, result or problem; [`stored`]
-//!   is a durable store's side: the codec of recorded jobs and streaming stored results.
+//!   is a durable store's side: the codec of recorded jobs and streaming stored results;
+//!   [`idempotency`] reads `Idempotency-Key` and fingerprints the request.
 //!
 //! To add a route: its handler and `#[utoipa::path]` in the resource's file, a `.route` in
 //! `http::router`, and its path in `http::openapi::ApiDoc`.
@@ -15,6 +16,7 @@
 mod answer;
 pub mod curvature;
 pub mod fields;
+mod idempotency;
 pub mod jobs;
 pub mod meta;
 pub mod smooth;

@@ -3,7 +3,7 @@
 use axum::extract::{Request, State};
 use axum::response::Response;
 
-use super::submit::{JobResponses, PreferHeader, run_mesh_job};
+use super::submit::{JobHeaders, JobResponses, run_mesh_job};
 use crate::pipeline::Task;
 use crate::service::http::dto::{CurvatureMeshJson, SmoothQuery};
 use crate::service::http::negotiate::choose_smooth_representation;
@@ -38,7 +38,7 @@ use crate::service::problem::{PROBLEM_JSON, Problem, ProblemSchema};
     tag = "smoothing",
     params(
         SmoothQuery,
-        PreferHeader,
+        JobHeaders,
         (
             "Accept" = Option<String>,
             Header,

@@ -9,6 +9,7 @@ use axum::http::{HeaderMap, header};
 use axum::response::Response;
 
 use super::answer::{accepted, found, result_response};
+use super::idempotency::{fingerprint, idempotency_key};
 use super::upload::{read_field_body, read_upload, within_body_timeout};
 use crate::formats::MeshFormat;
 use crate::pipeline::{Input, Representation, Task};
@@ -18,19 +19,30 @@ use crate::service::http::negotiate::{Preferences, choose_field_representation, 
 use crate::service::http::query::query_parameters;
 use crate::service::http::state::AppState;
 use crate::service::jobs::store::StoredParams;
-use crate::service::jobs::{JobManager, Promised, shutting_down};
+use crate::service::jobs::{JobManager, KeyClaim, Promised, shutting_down};
 use crate::service::problem::{PROBLEM_JSON, Problem, ProblemSchema};
 
-/// The `Prefer` header every job route honours, for their `params(..., PreferHeader, ...)`
-/// ([`crate::service::http::negotiate::preferences`] reads it).
+/// The headers every job route honours, for their `params(..., JobHeaders, ...)`: `Prefer`
+/// ([`crate::service::http::negotiate::preferences`] reads it) and `Idempotency-Key`
+/// ([`super::idempotency`]).
 #[derive(utoipa::IntoParams)]
 #[into_params(parameter_in = Header)]
-#[allow(dead_code)] // documents the header
-pub struct PreferHeader {
+#[allow(dead_code)] // documents the headers
+pub struct JobHeaders {
     /// RFC 7240: `respond-async` (answer 202 at once) and/or `wait=N` (seconds to wait for the
     /// result before answering 202, at most the server's maximum)
     #[param(rename = "Prefer", example = "wait=10")]
     pub prefer: Option<String>,
+    /// IETF httpapi draft: 1 to 255 visible ASCII characters naming this request, so that a
+    /// retry makes no second job. The same key with the same route, query and body gets the
+    /// same job (its result, or a 202 with its `Location`); with another body or parameters a
+    /// 422 `idempotency-key-reused`; while the first request is still being accepted a 409
+    /// `idempotency-key-in-use`. A key is forgotten when its job expires.
+    #[param(
+        rename = "Idempotency-Key",
+        example = "8e03978e-40d5-43e8-bc93-6894a57f9324"
+    )]
+    pub idempotency_key: Option<String>,
 }
 
 /// The answers every job route shares, for their `#[utoipa::path(responses(JobResponses, ...))]`
@@ -50,6 +62,13 @@ pub enum JobResponses {
         )
     )]
     Accepted(JobView),
+    #[response(
+        status = 409,
+        description = "A request with the same `Idempotency-Key` is still being accepted \
+                       (`idempotency-key-in-use`, with `Retry-After`)",
+        content_type = PROBLEM_JSON
+    )]
+    IdempotencyKeyInUse(ProblemSchema),
     #[response(
         status = 408,
         description = "The body did not arrive within `body_read_timeout_s` (`request-timeout`, \
@@ -86,7 +105,7 @@ pub(super) async fn run_mesh_job(
     params: impl FnOnce(&[(String, String)]) -> Result<Task, Problem>,
     represent: impl Fn(&HeaderMap, MeshFormat) -> Result<Representation, Problem>,
 ) -> Result<Response, Problem> {
-    let Parsed(query, headers, mut params) = parse_request(&state, &request, params)?;
+    let Parsed(query, headers, mut params, key) = parse_request(&state, &request, params)?;
     let query_format = query
         .iter()
         .find(|(k, _)| k == "format")
@@ -113,7 +132,13 @@ pub(super) async fn run_mesh_job(
         query,
         format: input.format.name().to_string(),
     };
-    submit_and_answer(state, input, (params, recorded), prefs, &headers).await
+    let request = Submission {
+        input,
+        task: params,
+        params: recorded,
+        key,
+    };
+    submit_and_answer(state, request, prefs, &headers).await
 }
 
 /// The flow of the field routes (`/v1/fields/curvature`, `/v1/fields/smooth`): parse the
@@ -124,7 +149,7 @@ pub(super) async fn run_field_job(
     request: Request,
     params: impl FnOnce(&[(String, String)]) -> Result<Task, Problem>,
 ) -> Result<Response, Problem> {
-    let Parsed(query, headers, mut params) = parse_request(&state, &request, params)?;
+    let Parsed(query, headers, mut params, key) = parse_request(&state, &request, params)?;
     let prefs = preferences(&headers);
     let body = within_body_timeout(
         &state,
@@ -153,11 +178,34 @@ pub(super) async fn run_field_job(
         query,
         format: format.name().to_string(),
     };
-    submit_and_answer(state, input, (params, recorded), prefs, &headers).await
+    let request = Submission {
+        input,
+        task: params,
+        params: recorded,
+        key,
+    };
+    submit_and_answer(state, request, prefs, &headers).await
 }
 
-/// A job request before its body: the query's pairs, the headers and the route's parameters.
-struct Parsed(Vec<(String, String)>, HeaderMap, Task);
+/// A job request before its body: the query's pairs, the headers, the route's parameters and
+/// its claimed `Idempotency-Key` (with the route's path, for the fingerprint).
+struct Parsed(Vec<(String, String)>, HeaderMap, Task, Option<ClaimedKey>);
+
+/// A request's `Idempotency-Key`, claimed when it arrived, and its route's path.
+struct ClaimedKey {
+    key: String,
+    claim: KeyClaim,
+    path: String,
+}
+
+/// A job request once its body is read.
+struct Submission {
+    input: Input,
+    task: Task,
+    /// What `task` was parsed from, for the store.
+    params: StoredParams,
+    key: Option<ClaimedKey>,
+}
 
 /// What every job route does first: refuse work while draining, then read the query (each
 /// parameter once), the headers and the route's parameters.
@@ -172,56 +220,117 @@ fn parse_request(
     let query = query_parameters(request.uri())?;
     let headers = request.headers().clone();
     let params = params(&query)?;
-    Ok(Parsed(query, headers, params))
+    // Claimed before the body is read: a retry arriving while this request's body still
+    // uploads is a 409, not a second job.
+    let key = match idempotency_key(&headers)? {
+        Some(key) => Some(ClaimedKey {
+            claim: state.jobs.claim_key(&key)?,
+            key,
+            path: request.uri().path().to_string(),
+        }),
+        None => None,
+    };
+    Ok(Parsed(query, headers, params, key))
 }
 
-/// Queues the job (`params`: its task and what the task was parsed from, for the store), then
-/// waits for it or answers 202. A 202 is a promise: the job is recorded in the store before it
-/// leaves (at once for `respond-async`, else when the wait expires).
+/// Queues the job, then waits for it or answers 202. A 202 is a promise: the job is recorded
+/// in the store before it leaves (at once for `respond-async`, else when the wait expires).
+/// A request whose `Idempotency-Key` names a job made by the same request gets that job,
+/// answered as this request's own `Prefer` asks.
 async fn submit_and_answer(
     state: AppState,
-    input: Input,
-    (task, params): (Task, StoredParams),
+    request: Submission,
     prefs: Preferences,
     headers: &HeaderMap,
 ) -> Result<Response, Problem> {
-    let accept = headers
-        .get(header::ACCEPT)
-        .and_then(|v| v.to_str().ok())
-        .map(str::to_string);
-    let id = state
-        .jobs
-        .submit(input, task, params, accept, prefs.respond_async)
-        .await?;
+    let Submission {
+        input,
+        task,
+        params,
+        key,
+    } = request;
+    let (guard, existing) = match key {
+        None => (None, None),
+        Some(ClaimedKey { key, claim, path }) => {
+            let fingerprint = fingerprint(&path, &params, &input);
+            match claim {
+                KeyClaim::New(mut guard) => {
+                    guard.set_fingerprint(fingerprint);
+                    (Some(guard), None)
+                }
+                KeyClaim::Existing {
+                    id,
+                    fingerprint: first,
+                } => {
+                    let id = JobManager::same_request(&key, (id, first), &fingerprint)?;
+                    (None, Some(id))
+                }
+            }
+        }
+    };
+    let (id, fresh) = match existing {
+        Some(id) => (id, false),
+        None => {
+            let accept = headers
+                .get(header::ACCEPT)
+                .and_then(|v| v.to_str().ok())
+                .map(str::to_string);
+            let jobs = &state.jobs;
+            let id = jobs
+                .submit(input, task, params, accept, prefs.respond_async, guard)
+                .await?;
+            (id, true)
+        }
+    };
     // Until the client has the job's id (a 202's Location, or the result), a client that goes
-    // away leaves a job nobody can fetch: cancel it rather than let it take a worker.
+    // away leaves a job nobody can fetch: cancel it rather than let it take a worker. (Not a
+    // job an earlier request with the same key made.)
     let abandoned = CancelOnDrop {
         jobs: &state.jobs,
-        id: (!prefs.respond_async).then_some(id.as_str()),
+        id: (fresh && !prefs.respond_async).then_some(id.as_str()),
     };
     if prefs.respond_async {
-        return Ok(accepted(&found(state.jobs.get(&id), &id)?, true));
+        if fresh {
+            return Ok(accepted(&found(state.jobs.get(&id), &id)?, true));
+        }
+        return promised(&state, &id, true, headers).await;
     }
     let wait = prefs
         .wait
         .unwrap_or(state.config.default_wait())
         .min(state.config.max_wait());
-    let snapshot = state.jobs.wait(&id, wait).await;
-    let mut snapshot = found(snapshot, &id)?;
+    let snapshot = found(state.jobs.wait(&id, wait).await, &id)?;
     if !snapshot.status.is_finished() {
-        let promised = state.jobs.promise(&id).await;
+        let answer = promised(&state, &id, false, headers).await;
         abandoned.disarm();
-        match promised? {
-            Promised::Pending => return Ok(accepted(&snapshot, false)),
-            Promised::Finished => snapshot = found(state.jobs.get(&id), &id)?,
-            Promised::Gone(lookup) => {
-                found(lookup, &id)?;
-            }
-        }
-    } else {
-        abandoned.disarm();
+        return answer;
     }
+    abandoned.disarm();
     Ok(result_response(&state, snapshot, headers).await)
+}
+
+/// Records job `id` and answers 202 (`Preference-Applied: respond-async` when
+/// `preference_applied`); a job that finished meanwhile is answered with its result.
+async fn promised(
+    state: &AppState,
+    id: &str,
+    preference_applied: bool,
+    headers: &HeaderMap,
+) -> Result<Response, Problem> {
+    match state.jobs.promise(id).await? {
+        Promised::Pending => Ok(accepted(
+            &found(state.jobs.get(id), id)?,
+            preference_applied,
+        )),
+        Promised::Finished => {
+            let snapshot = found(state.jobs.get(id), id)?;
+            Ok(result_response(state, snapshot, headers).await)
+        }
+        Promised::Gone(lookup) => {
+            found(lookup, id)?;
+            Err(Problem::not_found(format!("there is no job {id}")))
+        }
+    }
 }
 
 /// Cancels the job of a waiting `POST` whose handler is dropped before it answers (hyper drops
@@ -244,7 +353,7 @@ impl Drop for CancelOnDrop<'_> {
                 job = id,
                 "client went away before the result; cancelling its job"
             );
-            self.jobs.cancel(id);
+            self.jobs.abandon(id);
         }
     }
 }

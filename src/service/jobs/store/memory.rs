@@ -61,6 +61,7 @@ impl JobStore for MemoryStore {
             started_at,
             attempt,
             replica,
+            idempotency: job.idempotency.clone(),
             state,
         };
         let row = Row {

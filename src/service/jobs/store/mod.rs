@@ -38,6 +38,14 @@ pub struct StoredParams {
     pub format: String,
 }
 
+/// An `Idempotency-Key` and the fingerprint (SHA-256, hex) of the request that first sent
+/// it: a later request with the key and the same fingerprint is answered with the same job.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct IdempotencyKey {
+    pub key: String,
+    pub fingerprint: String,
+}
+
 /// A job as it is first recorded (a promise: a 202 leaves only after this is committed).
 #[derive(Debug, Clone)]
 pub struct NewJob {
@@ -51,6 +59,8 @@ pub struct NewJob {
     /// `Some` when the job already runs (its wait expired while computing): the attempt it is
     /// in, when that attempt started, and on which replica.
     pub running: Option<(u32, OffsetDateTime, String)>,
+    /// The request's `Idempotency-Key`, if it sent one.
+    pub idempotency: Option<IdempotencyKey>,
 }
 
 /// A finished job's record: its final status, its problem or its rendered result.
@@ -102,6 +112,7 @@ pub struct JobRecord {
     /// Attempts started.
     pub attempt: u32,
     pub replica: Option<String>,
+    pub idempotency: Option<IdempotencyKey>,
     pub state: RecordState,
 }
 

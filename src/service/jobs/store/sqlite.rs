@@ -20,8 +20,8 @@ use rusqlite::{Connection, OptionalExtension, Row, params};
 use time::OffsetDateTime;
 
 use super::{
-    Finished, JobRecord, JobStore, NewJob, RecordState, ResultBody, StoreError, StoredParams,
-    StoredResult, problem_from_json, problem_to_json,
+    Finished, IdempotencyKey, JobRecord, JobStore, NewJob, RecordState, ResultBody, StoreError,
+    StoredParams, StoredResult, problem_from_json, problem_to_json,
 };
 use crate::pipeline::{Input, Resources};
 use crate::service::http::content_type::format_from_name;
@@ -45,7 +45,9 @@ CREATE TABLE IF NOT EXISTS jobs (
     output_bytes INTEGER NOT NULL DEFAULT 0,
     expiry_reason TEXT,
     input_format TEXT,
-    input BLOB
+    input BLOB,
+    idempotency_key TEXT,
+    fingerprint TEXT
 );
 CREATE TABLE IF NOT EXISTS job_resources (
     job_id TEXT NOT NULL,
@@ -58,7 +60,8 @@ PRAGMA user_version = 1;
 
 /// The columns [`record_from_row`] reads, in its order.
 const RECORD_COLUMNS: &str = "id, kind, params, accept, created_ns, started_ns, attempt, \
-     replica, state, finished_ns, error, result, output_bytes, expiry_reason";
+     replica, state, finished_ns, error, result, output_bytes, expiry_reason, idempotency_key, \
+     fingerprint";
 
 /// Job records in SQLite, results in files, under one directory.
 pub struct SqliteStore {
@@ -199,7 +202,12 @@ fn record_from_row(row: &Row<'_>) -> Result<JobRecord, StoreError> {
             })
         }
     };
+    let key: Option<String> = row.get(14)?;
+    let fingerprint: Option<String> = row.get(15)?;
     Ok(JobRecord {
+        idempotency: key
+            .zip(fingerprint)
+            .map(|(key, fingerprint)| IdempotencyKey { key, fingerprint }),
         kind,
         params,
         accept: row.get(3)?,
@@ -227,8 +235,8 @@ impl JobStore for SqliteStore {
         let transaction = connection.transaction()?;
         transaction.execute(
             "INSERT INTO jobs (id, kind, params, accept, created_ns, started_ns, attempt, \
-             replica, state, input_format, input) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, \
-             ?10, ?11)",
+             replica, state, input_format, input, idempotency_key, fingerprint) VALUES (?1, ?2, \
+             ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13)",
             params![
                 job.id,
                 job.kind.name(),
@@ -241,6 +249,8 @@ impl JobStore for SqliteStore {
                 state,
                 job.input.format.name(),
                 &job.input.body[..],
+                job.idempotency.as_ref().map(|k| &k.key),
+                job.idempotency.as_ref().map(|k| &k.fingerprint),
             ],
         )?;
         for (name, bytes) in job.input.resources.iter() {

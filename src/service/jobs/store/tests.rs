@@ -69,6 +69,10 @@ fn new_job(id: &str, created: i64) -> NewJob {
             resources: Arc::new(resources),
         },
         running: None,
+        idempotency: Some(IdempotencyKey {
+            key: format!("key-{id}"),
+            fingerprint: "0f".repeat(32),
+        }),
     }
 }
 
@@ -112,6 +116,7 @@ fn a_new_job_is_queued_with_its_input_and_parameters() {
             "{name}"
         );
         assert_eq!(record.created_at, time(0), "{name}");
+        assert_eq!(record.idempotency, new_job("a", 0).idempotency, "{name}");
         let input = store.input("a").unwrap().expect(name);
         assert_eq!(&input.body[..], b"{\"asset\":{}}", "{name}");
         assert_eq!(input.format, MeshFormat::Gltf, "{name}");

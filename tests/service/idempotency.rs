@@ -1,0 +1,181 @@
+//! `Idempotency-Key` on the job routes, with the in-memory and the durable store: the same
+//! request gets the same job, another request with the key a 422, a duplicate while the first
+//! is being accepted a 409; keys expire with their job and survive a restart on `--data-dir`.
+
+use std::time::Duration;
+
+use beltrami::service::ServiceConfig;
+use reqwest::StatusCode;
+use tokio::io::AsyncWriteExt as _;
+
+use super::support::*;
+
+/// The stores the tests run against: a name, and the directory of a durable one.
+fn stores() -> Vec<(&'static str, Option<TempDir>)> {
+    vec![
+        ("memory", None),
+        ("sqlite", Some(TempDir::new("idempotency"))),
+    ]
+}
+
+fn store_config(dir: &Option<TempDir>) -> ServiceConfig {
+    ServiceConfig {
+        data_dir: dir.as_ref().map(|d| d.path().to_path_buf()),
+        ..config()
+    }
+}
+
+async fn post_keyed(
+    s: &Api,
+    path: &str,
+    key: &str,
+    prefer: Option<&str>,
+    body: Vec<u8>,
+) -> reqwest::Response {
+    let mut headers = vec![("idempotency-key", key), ("content-type", "model/obj")];
+    if let Some(p) = prefer {
+        headers.push(("prefer", p));
+    }
+    s.post_with(path, &headers, body).await
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_same_request_gets_the_same_job() {
+    for (name, dir) in stores() {
+        let s = Server::start(store_config(&dir)).await;
+        let first = post_keyed(&s, "/v1/curvature", "async-1", Some("respond-async"), obj()).await;
+        assert_eq!(first.status(), StatusCode::ACCEPTED, "{name}");
+        let again = post_keyed(&s, "/v1/curvature", "async-1", Some("respond-async"), obj()).await;
+        assert_eq!(again.status(), StatusCode::ACCEPTED, "{name}");
+        assert_eq!(location_of(&again), location_of(&first), "{name}");
+        assert_eq!(
+            again.headers()["preference-applied"],
+            "respond-async",
+            "{name}"
+        );
+        // A waiting duplicate of it gets the job's result.
+        let waited = post_keyed(&s, "/v1/curvature", "async-1", None, obj()).await;
+        assert_eq!(waited.status(), StatusCode::OK, "{name}");
+        assert_eq!(
+            waited.headers()["content-location"],
+            format!("{}/result", location_of(&first)),
+            "{name}"
+        );
+        // A synchronous request and its retry: the same answer.
+        let sync = post_keyed(&s, "/v1/curvature", "sync-1", None, obj()).await;
+        assert_eq!(sync.status(), StatusCode::OK, "{name}");
+        let content_location = sync.headers()["content-location"].clone();
+        let body = sync.bytes().await.unwrap();
+        let retry = post_keyed(&s, "/v1/curvature", "sync-1", None, obj()).await;
+        assert_eq!(retry.status(), StatusCode::OK, "{name}");
+        assert_eq!(
+            retry.headers()["content-location"],
+            content_location,
+            "{name}"
+        );
+        assert!(
+            retry.bytes().await.unwrap() == body,
+            "{name}: another answer"
+        );
+        s.shutdown().await.unwrap();
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_key_reused_for_another_request_is_422() {
+    for (name, dir) in stores() {
+        let s = Server::start(store_config(&dir)).await;
+        let r = post_keyed(&s, "/v1/curvature", "k", Some("respond-async"), obj()).await;
+        assert_eq!(r.status(), StatusCode::ACCEPTED, "{name}");
+        for (path, body) in [
+            ("/v1/curvature", off()),
+            ("/v1/curvature?quantities=mean_curvature", obj()),
+            ("/v1/smooth", obj()),
+        ] {
+            let r = post_keyed(&s, path, "k", Some("respond-async"), body).await;
+            let p = expect_problem(r, 422, "idempotency-key-reused").await;
+            assert_eq!(p["parameter"], "Idempotency-Key", "{name} {path}");
+        }
+        for bad in ["", &"x".repeat(256)] {
+            let r = post_keyed(&s, "/v1/curvature", bad, None, obj()).await;
+            let p = expect_problem(r, 400, "invalid-parameter").await;
+            assert_eq!(p["parameter"], "Idempotency-Key", "{name}");
+        }
+        s.shutdown().await.unwrap();
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_duplicate_while_the_first_is_accepted_is_409() {
+    for (name, dir) in stores() {
+        let s = Server::start(store_config(&dir)).await;
+        let body = obj();
+        // The first request's head and half its body, the rest held back.
+        let mut first = tokio::net::TcpStream::connect(s.address()).await.unwrap();
+        let head = format!(
+            "POST /v1/curvature HTTP/1.1\r\nhost: x\r\ncontent-type: model/obj\r\n\
+             idempotency-key: slow\r\nprefer: respond-async\r\ncontent-length: {}\r\n\
+             connection: close\r\n\r\n",
+            body.len()
+        );
+        first.write_all(head.as_bytes()).await.unwrap();
+        first.write_all(&body[..body.len() / 2]).await.unwrap();
+        first.flush().await.unwrap();
+        // The server reads the head and claims the key at once; give it a moment.
+        tokio::time::sleep(Duration::from_millis(300)).await;
+        let r = post_keyed(&s, "/v1/curvature", "slow", Some("respond-async"), obj()).await;
+        assert!(r.headers().contains_key("retry-after"), "{name}");
+        expect_problem(r, 409, "idempotency-key-in-use").await;
+        first.write_all(&body[body.len() / 2..]).await.unwrap();
+        let mut answer = String::new();
+        tokio::io::AsyncReadExt::read_to_string(&mut first, &mut answer)
+            .await
+            .unwrap();
+        assert!(answer.starts_with("HTTP/1.1 202"), "{name}: {answer}");
+        let location = answer
+            .lines()
+            .find_map(|l| l.strip_prefix("location: "))
+            .unwrap()
+            .to_string();
+        let r = post_keyed(&s, "/v1/curvature", "slow", Some("respond-async"), obj()).await;
+        assert_eq!(location_of(&r), location, "{name}");
+        s.shutdown().await.unwrap();
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn keys_expire_with_their_job() {
+    for (name, dir) in stores() {
+        let s = Server::start(ServiceConfig {
+            job_retention_s: 1,
+            ..store_config(&dir)
+        })
+        .await;
+        let r = post_keyed(&s, "/v1/curvature", "k", Some("respond-async"), obj()).await;
+        let first = location_of(&r);
+        s.poll_until_finished(&first).await;
+        tokio::time::sleep(Duration::from_millis(1600)).await;
+        expect_problem(s.get(&first).await, 410, "job-expired").await;
+        let r = post_keyed(&s, "/v1/curvature", "k", Some("respond-async"), off()).await;
+        assert_eq!(r.status(), StatusCode::ACCEPTED, "{name}");
+        assert_ne!(location_of(&r), first, "{name}");
+        s.shutdown().await.unwrap();
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn keys_survive_a_restart_on_the_data_dir() {
+    let dir = Some(TempDir::new("idempotency-restart"));
+    let s = Server::start(store_config(&dir)).await;
+    let r = post_keyed(&s, "/v1/curvature", "k", Some("respond-async"), obj()).await;
+    let location = location_of(&r);
+    s.poll_until_finished(&location).await;
+    s.shutdown().await.unwrap();
+    let s = Server::start(store_config(&dir)).await;
+    let r = post_keyed(&s, "/v1/curvature", "k", Some("respond-async"), obj()).await;
+    assert_eq!(r.status(), StatusCode::ACCEPTED);
+    assert_eq!(location_of(&r), location);
+    let r = post_keyed(&s, "/v1/curvature", "k", Some("respond-async"), off()).await;
+    expect_problem(r, 422, "idempotency-key-reused").await;
+    s.shutdown().await.unwrap();
+}
