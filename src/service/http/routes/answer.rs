@@ -4,7 +4,8 @@
 use std::sync::Arc;
 
 use axum::Json;
-use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
+use axum::body::{Body, Bytes};
+use axum::http::{HeaderMap, HeaderName, HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 
 use crate::formats::gltf::PlotStyle;
@@ -15,8 +16,8 @@ use crate::service::http::negotiate::{
     choose_complex_representation, choose_field_representation, choose_representation,
     choose_smooth_representation,
 };
-use crate::service::http::routes::stored::serve_stored;
 use crate::service::http::state::AppState;
+use crate::service::jobs::store::{ResultBody, StoredResult};
 use crate::service::jobs::{ExpiryReason, JobSnapshot, JobStatus, Lookup, SHUTDOWN_RETRY_AFTER_S};
 use crate::service::problem::Problem;
 
@@ -266,5 +267,98 @@ pub(super) fn job_representation_of(
         Task::Smooth(p) => choose_smooth_representation(headers, p.input_format),
         Task::FieldCurvature(p) => choose_field_representation(headers, false, p.input.format),
         Task::FieldSmooth(p) => choose_field_representation(headers, true, p.input.format),
+    }
+}
+
+/// A stored result streamed from the store, when `Accept` asks for the representation it was
+/// stored in (a `POST`'s `Accept`); another representation needs the engine result, which a
+/// restart does not keep: 406 naming the stored one.
+async fn serve_stored(
+    state: &AppState,
+    snapshot: &JobSnapshot,
+    stored: StoredResult,
+    headers: &HeaderMap,
+) -> Response {
+    let asked = match job_representation_of(headers, &snapshot.params, Some(stored.complex)) {
+        Ok(r) => r,
+        Err(p) => return p.into_response(),
+    };
+    let media_type = stored
+        .headers
+        .iter()
+        .find(|(name, _)| name == header::CONTENT_TYPE.as_str())
+        .map_or("", |(_, value)| value.as_str());
+    if format!("{asked:?}") != stored.representation {
+        return Problem::new(
+            StatusCode::NOT_ACCEPTABLE,
+            "not-acceptable",
+            "Not acceptable",
+            format!(
+                "job {} was recovered after a restart and its result is kept as {media_type} \
+                 only; ask for it with Accept: {media_type}",
+                snapshot.id
+            ),
+        )
+        .with("supported", [media_type])
+        .into_response();
+    }
+    let body = match state.jobs.stored_result(&snapshot.id).await {
+        Ok(Some(ResultBody::Bytes(bytes))) => Body::from(bytes),
+        Ok(Some(ResultBody::File(file))) => Body::from_stream(file_chunks(file)),
+        Ok(None) => return Problem::internal("the job has no stored result").into_response(),
+        Err(p) => return p.into_response(),
+    };
+    let mut response = (StatusCode::OK, body).into_response();
+    let h = response.headers_mut();
+    for (name, value) in &stored.headers {
+        if let (Ok(name), Ok(value)) = (
+            HeaderName::try_from(name.as_str()),
+            HeaderValue::from_str(value),
+        ) {
+            h.insert(name, value);
+        }
+    }
+    h.insert(header::CONTENT_LENGTH, HeaderValue::from(stored.len));
+    insert_result_location(h, &snapshot.id);
+    response
+}
+
+/// The bytes of `file` as a stream of 64 KiB chunks, read on a blocking thread (a few chunks
+/// ahead of the client at most), so a result of any size streams in bounded memory.
+fn file_chunks(mut file: std::fs::File) -> Chunks {
+    let (tx, rx) = tokio::sync::mpsc::channel(4);
+    tokio::task::spawn_blocking(move || {
+        use std::io::Read as _;
+        loop {
+            let mut chunk = vec![0; 1 << 16];
+            let read = match file.read(&mut chunk) {
+                Ok(0) => return,
+                Ok(n) => n,
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+                Err(e) => {
+                    let _ = tx.blocking_send(Err(e));
+                    return;
+                }
+            };
+            chunk.truncate(read);
+            if tx.blocking_send(Ok(Bytes::from(chunk))).is_err() {
+                return; // the client went away
+            }
+        }
+    });
+    Chunks(rx)
+}
+
+/// A receiver of file chunks as a `Stream` (what `Body::from_stream` takes).
+struct Chunks(tokio::sync::mpsc::Receiver<std::io::Result<Bytes>>);
+
+impl futures_core::Stream for Chunks {
+    type Item = std::io::Result<Bytes>;
+
+    fn poll_next(
+        mut self: std::pin::Pin<&mut Self>,
+        cx: &mut std::task::Context<'_>,
+    ) -> std::task::Poll<Option<Self::Item>> {
+        self.0.poll_recv(cx)
     }
 }

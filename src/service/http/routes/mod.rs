@@ -7,8 +7,9 @@
 //!   `/openapi.json` route is `http::openapi`'s);
 //! - [`viewer`]: the browser viewer at `/viewer` (its embedded files) and the root `/`;
 //! - [`upload`] reads bodies, [`answer`] writes a job's 202, result or problem; [`stored`]
-//!   is a durable store's side: the codec of recorded jobs and streaming stored results;
-//!   [`idempotency`] reads `Idempotency-Key` and fingerprints the request.
+//!   is a durable store's side: the codec that re-parses recorded jobs and renders their
+//!   stored results ([`answer`] streams them); [`idempotency`] reads `Idempotency-Key` and
+//!   fingerprints the request.
 //!
 //! To add a route: its handler and `#[utoipa::path]` in the resource's file, a `.route` in
 //! `http::router`, and its path in `http::openapi::ApiDoc`.
