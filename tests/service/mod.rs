@@ -15,6 +15,7 @@ mod encoding;
 mod estimators;
 mod fields;
 mod gltf;
+mod idempotency;
 mod jobs;
 mod operating;
 mod operators;

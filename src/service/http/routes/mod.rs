@@ -9,7 +9,8 @@
 //! - [`admit`] admits a job request (client bound, memory) before its body is read, [`upload`]
 //!   reads bodies, [`answer`] writes a job's 202, result or problem; [`stored`] is a durable
 //!   store's side: the codec that re-parses recorded jobs and renders their stored results
-//!   ([`answer`] streams them).
+//!   ([`answer`] streams them); [`idempotency`] reads `Idempotency-Key` and fingerprints the
+//!   request.
 //!
 //! To add a route: its handler and `#[utoipa::path]` in the resource's file, a `.route` in
 //! `http::router`, and its path in `http::openapi::ApiDoc`.
@@ -18,6 +19,7 @@ mod admit;
 mod answer;
 pub mod curvature;
 pub mod fields;
+mod idempotency;
 pub mod jobs;
 pub mod meta;
 pub mod operators;
