@@ -161,9 +161,37 @@ async fn assert_all_succeeded(
     attempts
 }
 
-/// The result files in the store: exactly one per succeeded job, none half written.
-fn result_files(dir: &Path) -> usize {
-    std::fs::read_dir(dir.join("results")).unwrap().count()
+/// The results in the store: how many jobs have one (in their row or in a file). Asserts that
+/// every file belongs to a row that points at it (none half written, none left by a second
+/// run), so the count is one per succeeded job.
+fn stored_results(dir: &Path) -> usize {
+    let db = rusqlite::Connection::open(dir.join("jobs.sqlite3")).unwrap();
+    let in_files: Vec<String> = db
+        .prepare("SELECT id FROM jobs WHERE result IS NOT NULL AND result_bytes IS NULL")
+        .unwrap()
+        .query_map([], |row| row.get(0))
+        .unwrap()
+        .collect::<Result<_, _>>()
+        .unwrap();
+    let with_result: i64 = db
+        .query_row(
+            "SELECT count(*) FROM jobs WHERE result IS NOT NULL",
+            [],
+            |r| r.get(0),
+        )
+        .unwrap();
+    let mut files: Vec<String> = std::fs::read_dir(dir.join("results"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    files.sort();
+    let mut expected = in_files;
+    expected.sort();
+    assert_eq!(
+        files, expected,
+        "the result files are those the rows point at"
+    );
+    with_result as usize
 }
 
 /// Jobs submitted to a server whose jobs sleep a minute, which is then killed: the first job
@@ -200,7 +228,7 @@ async fn crashes_at_each_named_point_lose_nothing_and_run_nothing_twice() {
         let p = Process::up(dir.path(), 0, None);
         let attempts = assert_all_succeeded(&p.api, &jobs, &reference).await;
         assert_eq!(attempts, [first_attempts, 1, 1], "{point}");
-        assert_eq!(result_files(dir.path()), jobs.len(), "{point}");
+        assert_eq!(stored_results(dir.path()), jobs.len(), "{point}");
         p.kill9();
     }
 }
@@ -230,7 +258,7 @@ async fn a_crash_after_the_commit_keeps_the_job() {
         );
         tokio::time::sleep(Duration::from_millis(20)).await;
     }
-    assert_eq!(result_files(dir.path()), 1);
+    assert_eq!(stored_results(dir.path()), 1);
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -261,7 +289,7 @@ async fn kills_at_random_moments_lose_nothing() {
     let p = Process::up(dir.path(), 0, None);
     let attempts = assert_all_succeeded(&p.api, &jobs, &reference).await;
     assert!(attempts.iter().all(|a| (1..=3).contains(a)), "{attempts:?}");
-    assert_eq!(result_files(dir.path()), jobs.len());
+    assert_eq!(stored_results(dir.path()), jobs.len());
     p.kill9();
 }
 

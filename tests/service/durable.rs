@@ -29,48 +29,65 @@ async fn durable_server(dir: &Path, workers: usize, delay_ms: u64) -> Server {
 async fn a_promised_job_and_its_result_survive_a_restart() {
     let dir = TempDir::new("durable-result");
     let s = durable_server(dir.path(), 2, 0).await;
-    let location = s
-        .submit_async("/v1/curvature", Some("model/obj"), obj())
-        .await;
-    let job = s.poll_until_finished(&location).await;
-    assert_eq!(job["status"], "succeeded", "{job}");
-    assert_eq!(
-        (job["attempt"].as_u64(), job["replica"].as_str()),
-        (Some(1), Some("replica-a"))
+    // A small result (kept in the job's row) and one above 1 MiB (kept in a file).
+    let mut jobs = Vec::new();
+    for (what, body) in [("small", obj()), ("large", sphere_obj(5))] {
+        let location = s
+            .submit_async("/v1/curvature", Some("model/obj"), body)
+            .await;
+        let job = s.poll_until_finished(&location).await;
+        assert_eq!(job["status"], "succeeded", "{what}: {job}");
+        assert_eq!(
+            (job["attempt"].as_u64(), job["replica"].as_str()),
+            (Some(1), Some("replica-a")),
+            "{what}"
+        );
+        let before = s.result(&location, None).await;
+        assert_eq!(before.status(), StatusCode::OK, "{what}");
+        jobs.push((what, location, before.bytes().await.unwrap()));
+    }
+    assert!(
+        jobs[1].2.len() > 1 << 20,
+        "the large result is {} B",
+        jobs[1].2.len()
     );
-    let before = s.result(&location, None).await;
-    assert_eq!(before.status(), StatusCode::OK);
-    let before = before.bytes().await.unwrap();
     s.shutdown().await.unwrap();
+    let files = std::fs::read_dir(dir.path().join("results"))
+        .unwrap()
+        .count();
+    assert_eq!(files, 1, "only the large result is a file");
 
     let s = durable_server(dir.path(), 2, 0).await;
-    let job = s.job(&location).await;
-    assert_eq!(job["status"], "succeeded", "{job}");
-    assert_eq!(job["attempt"], 1, "{job}");
-    assert_eq!(job["result"], format!("{location}/result"));
-    let after = s.result(&location, None).await;
-    assert_eq!(after.status(), StatusCode::OK);
-    assert_eq!(after.headers()[CONTENT_TYPE], "application/json");
-    assert_eq!(
-        after.headers()["content-location"],
-        format!("{location}/result")
-    );
-    assert!(
-        after.bytes().await.unwrap() == before,
-        "the stored result differs"
-    );
-    // Only the representation the POST asked for is kept across a restart.
-    let p = expect_problem(
-        s.result(&location, Some("application/x-npz")).await,
-        406,
-        "not-acceptable",
-    )
-    .await;
-    assert_eq!(
-        p["supported"],
-        serde_json::json!(["application/json"]),
-        "{p}"
-    );
+    for (what, location, before) in jobs {
+        let job = s.job(&location).await;
+        assert_eq!(job["status"], "succeeded", "{what}: {job}");
+        assert_eq!(job["attempt"], 1, "{what}: {job}");
+        assert_eq!(job["result"], format!("{location}/result"), "{what}");
+        let after = s.result(&location, None).await;
+        assert_eq!(after.status(), StatusCode::OK, "{what}");
+        assert_eq!(after.headers()[CONTENT_TYPE], "application/json", "{what}");
+        assert_eq!(
+            after.headers()["content-location"],
+            format!("{location}/result"),
+            "{what}"
+        );
+        assert!(
+            after.bytes().await.unwrap() == before,
+            "{what}: the stored result differs"
+        );
+        // Only the representation the POST asked for is kept across a restart.
+        let p = expect_problem(
+            s.result(&location, Some("application/x-npz")).await,
+            406,
+            "not-acceptable",
+        )
+        .await;
+        assert_eq!(
+            p["supported"],
+            serde_json::json!(["application/json"]),
+            "{what}: {p}"
+        );
+    }
     s.shutdown().await.unwrap();
 }
 

@@ -3,9 +3,15 @@
 //! - `DIR/jobs.sqlite3`: one row per job (parameters, input, state, attempts, problem, the
 //!   stored result's description) and the parts of a multipart glTF upload in
 //!   `job_resources`; WAL mode with `synchronous=FULL`, so a commit is on disk when it returns.
-//! - `DIR/results/{id}`: a succeeded job's rendered result, written to `{id}.tmp`, fsynced,
-//!   renamed and the directory fsynced *before* the row that points at it is committed, so a
-//!   row never points at a partial file; results are streamed from the file, never held.
+//! - a succeeded job's rendered result: up to [`INLINE_RESULT_BYTES`] in its row (committed
+//!   with the job's end, one fsync); a larger one in `DIR/results/{id}`, written to
+//!   `{id}.tmp`, fsynced, renamed and the directory fsynced *before* the row that points at it
+//!   is committed, so a row never points at a partial file, and streamed from the file, never
+//!   held.
+//! - An attempt's start is committed with `synchronous=NORMAL`: it survives the process (a
+//!   `kill -9`, a crash: the data is in the kernel), which is what `--max-attempts` counts; a
+//!   power loss may forget the last start, so the job runs again with its attempt one lower.
+//!   Every other commit waits for the disk.
 //!
 //! One connection behind a mutex: writes are short (the result file is written outside it) and
 //! SQLite serialises writers anyway. Times are Unix nanoseconds.
@@ -47,7 +53,8 @@ CREATE TABLE IF NOT EXISTS jobs (
     input_format TEXT,
     input BLOB,
     idempotency_key TEXT,
-    fingerprint TEXT
+    fingerprint TEXT,
+    result_bytes BLOB
 );
 CREATE TABLE IF NOT EXISTS job_resources (
     job_id TEXT NOT NULL,
@@ -55,8 +62,16 @@ CREATE TABLE IF NOT EXISTS job_resources (
     bytes BLOB NOT NULL,
     PRIMARY KEY (job_id, name)
 );
-PRAGMA user_version = 1;
+PRAGMA user_version = 2;
 ";
+
+/// The schema's version ([`SCHEMA`] sets it); version 1 kept every result in a file.
+const SCHEMA_VERSION: i64 = 2;
+
+/// Results up to this size are kept in their job's row rather than in a file: a promised
+/// small job then costs three commits (accepted, started, finished) and no file fsyncs.
+/// Larger ones go to files, streamed in chunks.
+pub const INLINE_RESULT_BYTES: usize = 1 << 20;
 
 /// The columns [`record_from_row`] reads, in its order.
 const RECORD_COLUMNS: &str = "id, kind, params, accept, created_ns, started_ns, attempt, \
@@ -75,7 +90,7 @@ impl SqliteStore {
     pub fn open(dir: &Path) -> Result<Self, StoreError> {
         let results = dir.join("results");
         fs::create_dir_all(&results)?;
-        let connection = Connection::open(dir.join("jobs.sqlite3"))?;
+        let mut connection = Connection::open(dir.join("jobs.sqlite3"))?;
         let mode: String =
             connection.pragma_update_and_check(None, "journal_mode", "WAL", |r| r.get(0))?;
         if !mode.eq_ignore_ascii_case("wal") {
@@ -85,7 +100,20 @@ impl SqliteStore {
         }
         connection.pragma_update(None, "synchronous", "FULL")?;
         connection.busy_timeout(std::time::Duration::from_secs(10))?;
-        connection.execute_batch(SCHEMA)?;
+        let version: i64 = connection.pragma_query_value(None, "user_version", |r| r.get(0))?;
+        if version > SCHEMA_VERSION {
+            return Err(StoreError::Io(std::io::Error::other(format!(
+                "the data directory's schema is version {version}, newer than this build's \
+                 {SCHEMA_VERSION}: run a newer beltrami"
+            ))));
+        }
+        let migrate = version == 1;
+        let transaction = connection.transaction()?;
+        transaction.execute_batch(SCHEMA)?;
+        if migrate {
+            transaction.execute_batch("ALTER TABLE jobs ADD COLUMN result_bytes BLOB")?;
+        }
+        transaction.commit()?;
         for entry in fs::read_dir(&results)? {
             let path = entry?.path();
             if path.extension().is_some_and(|e| e == "tmp") {
@@ -270,15 +298,18 @@ impl JobStore for SqliteStore {
         at: OffsetDateTime,
     ) -> Result<u32, StoreError> {
         let connection = self.connection();
-        connection
+        // Survives the process, not a power loss (the module's doc says why that is enough).
+        connection.pragma_update(None, "synchronous", "NORMAL")?;
+        let started = connection
             .query_row(
                 "UPDATE jobs SET state = 'running', attempt = attempt + 1, started_ns = ?2, \
                  replica = ?3 WHERE id = ?1 RETURNING attempt",
                 params![id, nanos(at), replica],
                 |row| row.get(0),
             )
-            .optional()?
-            .ok_or_else(|| StoreError::Unknown(id.to_string()))
+            .optional();
+        connection.pragma_update(None, "synchronous", "FULL")?;
+        started?.ok_or_else(|| StoreError::Unknown(id.to_string()))
     }
 
     fn requeue(&self, id: &str) -> Result<(), StoreError> {
@@ -295,20 +326,27 @@ impl JobStore for SqliteStore {
         finished: &Finished,
         result: Option<&[u8]>,
     ) -> Result<(), StoreError> {
-        // The file first, complete and fsynced: the row may point at it only once it is.
-        let stored = match (&finished.result, result) {
+        // A large result's file first, complete and fsynced: the row may point at it only
+        // once it is. A small one goes in the row, in the same commit.
+        let (stored, inline) = match (&finished.result, result) {
             (Some(r), Some(bytes)) => {
-                self.write_result(id, bytes)?;
-                Some(serde_json::to_string(r).map_err(|e| damaged(id, e))?)
+                let inline = if bytes.len() <= INLINE_RESULT_BYTES {
+                    Some(bytes)
+                } else {
+                    self.write_result(id, bytes)?;
+                    None
+                };
+                let description = serde_json::to_string(r).map_err(|e| damaged(id, e))?;
+                (Some(description), inline)
             }
-            _ => None,
+            _ => (None, None),
         };
         let error = finished.error.as_ref().map(problem_to_json);
         let mut connection = self.connection();
         let transaction = connection.transaction()?;
         let updated = transaction.execute(
             "UPDATE jobs SET state = ?2, finished_ns = ?3, error = ?4, result = ?5, \
-             output_bytes = ?6, input = NULL WHERE id = ?1",
+             output_bytes = ?6, result_bytes = ?7, input = NULL WHERE id = ?1",
             params![
                 id,
                 finished.status.name(),
@@ -316,6 +354,7 @@ impl JobStore for SqliteStore {
                 error,
                 stored,
                 finished.output_bytes as i64,
+                inline,
             ],
         )?;
         if updated == 0 {
@@ -332,7 +371,7 @@ impl JobStore for SqliteStore {
             let transaction = connection.transaction()?;
             transaction.execute(
                 "UPDATE jobs SET state = 'expired', expiry_reason = ?2, finished_ns = ?3, \
-                 error = NULL, result = NULL, input = NULL WHERE id = ?1",
+                 error = NULL, result = NULL, result_bytes = NULL, input = NULL WHERE id = ?1",
                 params![id, reason.name(), nanos(at)],
             )?;
             transaction.execute("DELETE FROM job_resources WHERE job_id = ?1", params![id])?;
@@ -406,19 +445,20 @@ impl JobStore for SqliteStore {
     }
 
     fn result(&self, id: &str) -> Result<Option<ResultBody>, StoreError> {
-        let has_result: Option<bool> = self
+        let found: Option<(bool, Option<Vec<u8>>)> = self
             .connection()
             .query_row(
-                "SELECT result IS NOT NULL FROM jobs WHERE id = ?1",
+                "SELECT result IS NOT NULL, result_bytes FROM jobs WHERE id = ?1",
                 params![id],
-                |row| row.get(0),
+                |row| Ok((row.get(0)?, row.get(1)?)),
             )
             .optional()?;
-        if has_result != Some(true) {
-            return Ok(None);
+        match found {
+            Some((true, Some(inline))) => Ok(Some(ResultBody::Bytes(Bytes::from(inline)))),
+            Some((true, None)) => Ok(Some(ResultBody::File(fs::File::open(
+                self.result_path(id),
+            )?))),
+            _ => Ok(None),
         }
-        Ok(Some(ResultBody::File(fs::File::open(
-            self.result_path(id),
-        )?)))
     }
 }

@@ -209,7 +209,10 @@ fn a_finished_job_keeps_its_result_or_problem_and_drops_its_input() {
     )
     .with("line", 3)
     .retry_after(7);
+    // A small result (SQLite keeps it in the row) and a large one (in a file).
     let result: Vec<u8> = (0..200_000u32).map(|i| (i % 251) as u8).collect();
+    let large_len = super::sqlite::INLINE_RESULT_BYTES + 1;
+    let large: Vec<u8> = (0..large_len).map(|i| (i % 253) as u8).collect();
     let check = |name: &str, store: &dyn JobStore| {
         let a = store.get("a").unwrap().unwrap();
         assert_eq!(
@@ -220,6 +223,11 @@ fn a_finished_job_keeps_its_result_or_problem_and_drops_its_input() {
         assert!(store.input("a").unwrap().is_none(), "{name}");
         let body = store.result("a").unwrap().expect(name);
         assert!(read_all(body) == result, "{name}: the stored bytes");
+        let d = store.get("d").unwrap().unwrap();
+        let finished = succeeded(42, large_len as u64);
+        assert_eq!(d.state, RecordState::Finished(finished), "{name}");
+        let body = store.result("d").unwrap().expect(name);
+        assert!(read_all(body) == large, "{name}: the large result's bytes");
         let b = store.get("b").unwrap().unwrap();
         let RecordState::Finished(f) = b.state else {
             panic!("{name}: {b:?}")
@@ -241,13 +249,15 @@ fn a_finished_job_keeps_its_result_or_problem_and_drops_its_input() {
     };
     each_store(
         |name, store| {
-            for (id, created) in [("a", 0), ("b", 1), ("c", 2)] {
+            for (id, created) in [("a", 0), ("b", 1), ("c", 2), ("d", 3)] {
                 store.insert(&new_job(id, created)).unwrap();
             }
             store.start_attempt("a", "one", time(10)).unwrap();
             store
                 .finish("a", &succeeded(40, 200_000), Some(&result))
                 .unwrap();
+            let finished = succeeded(42, large_len as u64);
+            store.finish("d", &finished, Some(&large)).unwrap();
             let failed = Finished {
                 status: JobStatus::Failed,
                 at: time(41),
@@ -315,4 +325,55 @@ fn problems_survive_their_json() {
     .with("limit_s", 900);
     assert_eq!(problem_from_json(&problem_to_json(&problem)), Some(problem));
     assert_eq!(problem_from_json("{}"), None);
+}
+
+/// A data directory written by schema version 1 (every result in a file, no `result_bytes`)
+/// opens with this build: it is migrated, and its results are still served.
+#[test]
+fn a_version_1_data_directory_is_migrated() {
+    let dir = TempDir::new();
+    let result = b"a result of the old schema".to_vec();
+    {
+        let store = SqliteStore::open(&dir.0).unwrap();
+        store.insert(&new_job("old", 0)).unwrap();
+        store.start_attempt("old", "one", time(1)).unwrap();
+        let len = result.len() as u64;
+        store
+            .finish("old", &succeeded(2, len), Some(&result))
+            .unwrap();
+    }
+    {
+        // What version 1 left: the result in a file, the row without the column.
+        let connection = rusqlite::Connection::open(dir.0.join("jobs.sqlite3")).unwrap();
+        std::fs::write(dir.0.join("results").join("old"), &result).unwrap();
+        connection
+            .execute_batch("ALTER TABLE jobs DROP COLUMN result_bytes; PRAGMA user_version = 1;")
+            .unwrap();
+    }
+    let store = SqliteStore::open(&dir.0).unwrap();
+    let body = store.result("old").unwrap().expect("the old result");
+    assert_eq!(read_all(body), result);
+    store.insert(&new_job("new", 3)).unwrap();
+    store.finish("new", &succeeded(4, 3), Some(b"new")).unwrap();
+    assert_eq!(read_all(store.result("new").unwrap().unwrap()), b"new");
+    let version: i64 = rusqlite::Connection::open(dir.0.join("jobs.sqlite3"))
+        .unwrap()
+        .pragma_query_value(None, "user_version", |r| r.get(0))
+        .unwrap();
+    assert_eq!(version, 2);
+}
+
+/// A data directory of a newer schema is refused with a message, not misread.
+#[test]
+fn a_newer_data_directory_is_refused() {
+    let dir = TempDir::new();
+    drop(SqliteStore::open(&dir.0).unwrap());
+    rusqlite::Connection::open(dir.0.join("jobs.sqlite3"))
+        .unwrap()
+        .execute_batch("PRAGMA user_version = 99;")
+        .unwrap();
+    let Err(error) = SqliteStore::open(&dir.0) else {
+        panic!("a schema from the future was opened");
+    };
+    assert!(error.to_string().contains("version 99"), "{error}");
 }
