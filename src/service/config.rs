@@ -52,10 +52,16 @@ pub struct ServiceConfig {
     /// How long a finished job and its result are kept (seconds); then its id answers 410.
     #[arg(long, env = "BELTRAMI_JOB_RETENTION_S", default_value_t = 3600)]
     pub job_retention_s: u64,
-    /// Memory for finished results (bytes, estimated); beyond it the oldest results expire
-    /// early (their ids answer 410).
+    /// Memory for finished results (bytes, estimated). Beyond it the oldest results of
+    /// requests answered 200 expire early (410 `memory-budget`); a result promised by a 202 is
+    /// never evicted: while those fill it, new `respond-async` work is refused (503
+    /// `result-budget-full`), unless `--data-dir` keeps them on disk.
     #[arg(long, env = "BELTRAMI_RESULT_MEMORY_BYTES", default_value_t = 4 * 1024 * 1024 * 1024)]
     pub result_memory_bytes: usize,
+    /// How long the result of a request answered 200 is kept for its `Content-Location`
+    /// (seconds, at most `--job-retention-s`); then its id answers 410 (`sync-retention`).
+    #[arg(long, env = "BELTRAMI_SYNC_RESULT_RETENTION_S", default_value_t = 60)]
+    pub sync_result_retention_s: u64,
     /// The longest a job may compute (seconds); a longer one is stopped and fails with
     /// `job-timeout` (`limit_s`). 0: no limit.
     #[arg(long, env = "BELTRAMI_MAX_JOB_SECONDS", default_value_t = 900)]
@@ -131,6 +137,7 @@ impl Default for ServiceConfig {
             max_field_values: crate::formats::DEFAULT_MAX_FIELD_VALUES,
             job_retention_s: 3600,
             result_memory_bytes: 4 * 1024 * 1024 * 1024,
+            sync_result_retention_s: 60,
             max_job_seconds: 900,
             max_memory_bytes: None,
             max_queued_per_client: crate::service::admission::DEFAULT_MAX_QUEUED_PER_CLIENT,
@@ -156,6 +163,11 @@ impl ServiceConfig {
     }
     pub fn retention(&self) -> Duration {
         Duration::from_secs(self.job_retention_s)
+    }
+    /// How long a result answered 200 is kept: `--sync-result-retention-s`, at most the
+    /// retention.
+    pub fn sync_retention(&self) -> Duration {
+        Duration::from_secs(self.sync_result_retention_s.min(self.job_retention_s))
     }
     pub fn shutdown_grace(&self) -> Duration {
         Duration::from_secs(self.shutdown_grace_s)

@@ -171,6 +171,91 @@ async fn results_over_the_memory_budget_expire_oldest_first() {
     s.shutdown().await.unwrap();
 }
 
+/// Ten async jobs submitted at once under a budget smaller than one result: every promised
+/// result stays fetchable. Without a durable store, the next `respond-async` request is then
+/// refused (`result-budget-full`) while a synchronous one is still answered; with `--data-dir`
+/// the results are on disk, their engine results may leave memory, and nothing is refused.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn promised_results_are_kept_under_a_small_budget() {
+    let stores = [("memory", None), ("sqlite", Some(TempDir::new("promised")))];
+    for (name, dir) in stores {
+        let s = Server::start(ServiceConfig {
+            result_memory_bytes: 1,
+            debug_job_delay_ms: 300,
+            data_dir: dir.as_ref().map(|d| d.path().to_path_buf()),
+            ..config()
+        })
+        .await;
+        // Submitted concurrently, so that all ten are accepted before any result exists.
+        let submits: Vec<_> = (0..10)
+            .map(|_| {
+                let api = s.api();
+                tokio::spawn(async move { api.submit_async("/v1/curvature", None, obj()).await })
+            })
+            .collect();
+        let mut locations = Vec::new();
+        for submit in submits {
+            locations.push(submit.await.unwrap());
+        }
+        for location in &locations {
+            let job = s.poll_until_finished(location).await;
+            assert_eq!(job["status"], "succeeded", "{name}: {job}");
+        }
+        for location in &locations {
+            let r = s.result(location, None).await;
+            assert_eq!(r.status(), StatusCode::OK, "{name}: {location}");
+            assert_octahedron(&json_of(r).await, 6);
+        }
+        let r = s
+            .post_with("/v1/curvature", &[("prefer", "respond-async")], obj())
+            .await;
+        if dir.is_some() {
+            assert_eq!(r.status(), StatusCode::ACCEPTED, "{name}");
+        } else {
+            assert!(r.headers().contains_key("retry-after"), "{name}");
+            let p = expect_problem(r, 503, "result-budget-full").await;
+            assert_eq!(p["limit"], 1, "{name}: {p}");
+            // Synchronous work has no promise to keep: still answered.
+            let r = s.post("/v1/curvature", Some("model/obj"), obj()).await;
+            assert_eq!(r.status(), StatusCode::OK, "{name}");
+            let metrics = s.get("/metrics").await.text().await.unwrap();
+            let refused = "beltrami_refusals_total{reason=\"result-budget-full\"} 1";
+            assert!(metrics.contains(refused), "{name}: {metrics}");
+            assert!(
+                metrics.contains("beltrami_promised_result_bytes "),
+                "{name}: {metrics}"
+            );
+        }
+        s.shutdown().await.unwrap();
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_synchronous_result_is_kept_for_its_short_retention() {
+    let s = Server::start(ServiceConfig {
+        sync_result_retention_s: 1,
+        ..config()
+    })
+    .await;
+    let r = s.post("/v1/curvature", Some("model/obj"), obj()).await;
+    assert_eq!(r.status(), StatusCode::OK);
+    let location = r.headers()["content-location"]
+        .to_str()
+        .unwrap()
+        .to_string();
+    assert_eq!(s.get(&location).await.status(), StatusCode::OK);
+    // An async job's result is kept for the retention time (an hour) meanwhile.
+    let promised = s.submit_async("/v1/curvature", None, obj()).await;
+    s.poll_until_finished(&promised).await;
+    tokio::time::sleep(Duration::from_millis(1600)).await;
+    let p = expect_problem(s.get(&location).await, 410, "job-expired").await;
+    assert_eq!(p["reason"], "sync-retention", "{p}");
+    let detail = p["detail"].as_str().unwrap();
+    assert!(detail.contains("--sync-result-retention-s"), "{detail}");
+    assert_eq!(s.result(&promised, None).await.status(), StatusCode::OK);
+    s.shutdown().await.unwrap();
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_job_over_the_time_limit_fails_with_job_timeout() {
     // Jobs that sleep (cancellably) 5 s before computing, under a limit of 1 s.

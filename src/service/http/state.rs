@@ -99,10 +99,16 @@ fn describe_metrics() {
         "Estimated bytes of the finished results held by the job store (against \
          --result-memory-bytes)"
     );
+    metrics::describe_gauge!(
+        "beltrami_promised_result_bytes",
+        "Of beltrami_result_bytes, the results promised by a 202 that only memory holds (never \
+         evicted early; at --result-memory-bytes new respond-async work is refused)"
+    );
     metrics::describe_counter!(
         "beltrami_refusals_total",
         "Job requests refused before queueing, by reason: client-queue-full (429), memory-busy \
-         (503), memory-limit (413), queue-full (503), shutting-down (503)"
+         (503), memory-limit (413), queue-full (503), result-budget-full (503), shutting-down \
+         (503)"
     );
     metrics::describe_counter!(
         "beltrami_vertices_processed_total",

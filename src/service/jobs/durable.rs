@@ -9,7 +9,8 @@
 //!   fsynced first) before the registry marks it finished. A job's store writes are ordered by
 //!   its [`RecordGate`].
 //! - At start on a durable store, [`JobManager::recover`] reads every record: finished jobs
-//!   serve their stored results (retention and the budget count on), expired ids answer 410,
+//!   serve their stored results (their retention counts on; on disk, they are outside the
+//!   result memory budget), expired ids answer 410,
 //!   queued jobs run, interrupted ones run again (`attempt` + 1) unless `--max-attempts`
 //!   attempts already crashed the process: those fail with `crashed-repeatedly`.
 //! - A shutdown's cancellations are not recorded: the jobs run again after the restart.
@@ -298,34 +299,28 @@ impl JobManager {
         }
         let records = self.on_store(|s| s.all()).await?;
         let mut queue = Vec::new();
-        let mut finished: Vec<(OffsetDateTime, String)> = Vec::new();
         for record in records {
             let id = record.id.clone();
             match self.recover_one(record).await {
-                Ok(Recovered::Queued(job)) => queue.push(*job),
-                Ok(Recovered::Finished(at)) => finished.push((at, id)),
-                Ok(Recovered::Other) => {}
+                Ok(Some(job)) => queue.push(*job),
+                Ok(None) => {}
                 Err(e) => tracing::error!(job = id, error = %e, "a job could not be recovered"),
             }
         }
-        finished.sort();
-        let mut order = self.finish_order();
-        order.extend(finished.into_iter().map(|(_, id)| id));
-        drop(order);
         self.inner.queued.fetch_add(queue.len(), Ordering::Relaxed);
         metrics::gauge!("beltrami_queue_depth").set(self.queue_depth() as f64);
-        self.enforce_budget();
         tracing::info!(queued = queue.len(), "recovered the job store");
         Ok(queue)
     }
 
-    async fn recover_one(&self, record: JobRecord) -> Result<Recovered, StoreError> {
+    /// Puts one record in the registry; `Some`: the job to queue again.
+    async fn recover_one(&self, record: JobRecord) -> Result<Option<Box<Queued>>, StoreError> {
         let id = record.id.clone();
         if let RecordState::Expired { reason, at } = record.state {
             count_recovered("expired");
             let entry = Entry::Expired(instant_of(at), reason);
             self.lock().insert(id, entry);
-            return Ok(Recovered::Other);
+            return Ok(None);
         }
         let params = (self.inner.codec.parse)(record.kind, &record.params);
         let mut state = record.state.clone();
@@ -339,7 +334,7 @@ impl JobManager {
                 .await?;
         }
         let Ok(params) = params else {
-            return Ok(Recovered::Other); // a finished job whose parameters no longer parse
+            return Ok(None); // a finished job whose parameters no longer parse
         };
         let control = Arc::new(Control::default());
         let (done, _) = tokio::sync::watch::channel(false);
@@ -356,6 +351,7 @@ impl JobManager {
             error: None,
             output: None,
             output_bytes: 0,
+            promised_bytes: 0,
             done,
             attempt: record.attempt,
             replica: record.replica.clone(),
@@ -376,19 +372,11 @@ impl JobManager {
                 job.finished_at = Some(f.at);
                 job.finished_instant = Some(instant_of(f.at));
                 job.error = f.error;
-                job.output_bytes = f.output_bytes;
                 job.control.set_progress(1.0);
                 job.done.send_replace(true);
-                let has_result = f.result.is_some();
+                // Served from its file: no engine result in memory, outside the budget.
                 job.stored_result = f.result;
-                if has_result {
-                    self.inner
-                        .result_bytes
-                        .fetch_add(f.output_bytes, Ordering::Relaxed);
-                    Recovered::Finished(f.at)
-                } else {
-                    Recovered::Other
-                }
+                None
             }
             RecordState::Queued | RecordState::Running => {
                 count_recovered(if record.state == RecordState::Running {
@@ -396,14 +384,14 @@ impl JobManager {
                 } else {
                     "queued"
                 });
-                Recovered::Queued(Box::new(Queued {
+                Some(Box::new(Queued {
                     id: id.clone(),
                     input: None,
                     params,
                     control,
                 }))
             }
-            RecordState::Expired { .. } => Recovered::Other,
+            RecordState::Expired { .. } => None,
         };
         self.lock().insert(id, Entry::Live(Box::new(job)));
         Ok(recovered)
@@ -429,14 +417,6 @@ impl JobManager {
         count_finished(kind, JobStatus::Failed);
         Ok(RecordState::Finished(finished))
     }
-}
-
-/// What recovering one record gave.
-enum Recovered {
-    Queued(Box<Queued>),
-    /// Finished with a stored result, at this time (for the finish order).
-    Finished(OffsetDateTime),
-    Other,
 }
 
 /// The `Instant` that was `at` (wall clock): now minus the time since; now if `at` is ahead.

@@ -10,9 +10,12 @@
 //!   reading, between glTF meshes, before returning); the job then reads `cancelled`.
 //! - A job that computes for longer than `--max-job-seconds` is stopped the way a cancellation
 //!   stops it and fails with `job-timeout` ([`worker`]).
-//! - Finished jobs expire after the retention time, or earlier, oldest first, when finished
-//!   results exceed the memory budget; an expired id is remembered (a tombstone, with the
-//!   [`ExpiryReason`]) and answers 410 saying which ([`retention`]: the eviction policy).
+//! - A result promised to a client (its job was answered 202) is kept for its retention time,
+//!   never evicted early; results of requests answered 200 are kept for the short
+//!   `--sync-result-retention-s` and are the first the memory budget evicts. An expired id is
+//!   remembered (a tombstone, with the [`ExpiryReason`]) and answers 410 saying which
+//!   ([`retention`]: the eviction policy). While promised results fill the budget, new
+//!   `respond-async` work is refused (`result-budget-full`) unless the store is durable.
 //! - A job promised to a client (a 202) is recorded in the [`store`] first; with a durable
 //!   store (`--data-dir`) it survives a crash and a restart recovers it ([`durable`]).
 
@@ -24,7 +27,7 @@ mod retention;
 pub mod store;
 mod worker;
 
-use std::collections::{HashMap, VecDeque};
+use std::collections::HashMap;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -59,7 +62,11 @@ pub struct Job {
     finished_instant: Option<Instant>,
     pub error: Option<Problem>,
     pub output: Option<Arc<Output>>,
+    /// `output`'s estimated size, counted in `Inner::result_bytes` while `output` is held.
     output_bytes: usize,
+    /// Of `output_bytes`, what counts in `Inner::promised_bytes` (a promised result held in
+    /// memory only: a memory store's); 0 otherwise.
+    promised_bytes: usize,
     done: watch::Sender<bool>,
     /// Attempts started (see [`JobSnapshot::attempt`]).
     attempt: u32,
@@ -104,14 +111,20 @@ struct Inner {
     queued: AtomicUsize,
     running: AtomicUsize,
     draining: AtomicBool,
+    /// Estimated bytes of the engine results held in memory (`--result-memory-bytes`).
     result_bytes: AtomicUsize,
-    /// Ids of the jobs that finished with an output, oldest first (finish order), for expiring
-    /// the oldest results when over budget without scanning the store. Locked after `store`;
-    /// ids whose result already expired are dropped from the front as they are met.
-    with_output: Mutex<VecDeque<String>>,
+    /// Of `result_bytes`, the promised results that only memory holds, which the budget never
+    /// evicts: when they reach it, new `respond-async` work is refused.
+    promised_bytes: AtomicUsize,
+    /// The results the budget may evict, in finish order ([`retention::Evictable`]). Locked
+    /// after `registry`.
+    evictable: Mutex<retention::Evictable>,
     pool: Arc<rayon::ThreadPool>,
     limits: Limits,
     retention: Duration,
+    /// How long a result answered 200 is kept (`--sync-result-retention-s`, at most
+    /// `retention`).
+    sync_retention: Duration,
     result_budget: usize,
     debug_delay: Duration,
     /// The longest a job may compute (`--max-job-seconds`); `None`: no limit.
@@ -151,10 +164,12 @@ impl JobManager {
             running: AtomicUsize::new(0),
             draining: AtomicBool::new(false),
             result_bytes: AtomicUsize::new(0),
-            with_output: Mutex::new(VecDeque::new()),
+            promised_bytes: AtomicUsize::new(0),
+            evictable: Mutex::default(),
             pool,
             limits: config.job_limits(),
             retention: config.retention(),
+            sync_retention: config.sync_retention(),
             result_budget: config.result_memory_bytes,
             debug_delay: Duration::from_millis(config.debug_job_delay_ms),
             max_job_time: (config.max_job_seconds > 0)
@@ -183,7 +198,7 @@ impl JobManager {
         }
         let weak = Arc::downgrade(&manager.inner);
         let period =
-            (config.retention() / 4).clamp(Duration::from_millis(20), Duration::from_secs(5));
+            (config.sync_retention() / 4).clamp(Duration::from_millis(20), Duration::from_secs(5));
         tokio::spawn(async move {
             let mut tick = tokio::time::interval(period);
             loop {
@@ -211,9 +226,15 @@ impl JobManager {
         self.inner.running.load(Ordering::Relaxed)
     }
 
-    /// Estimated bytes of the stored results (for `/metrics`).
+    /// Estimated bytes of the engine results held in memory (for `/metrics`).
     pub fn result_bytes(&self) -> usize {
         self.inner.result_bytes.load(Ordering::Relaxed)
+    }
+
+    /// Of [`Self::result_bytes`], the promised results the budget may not evict (for
+    /// `/metrics`).
+    pub fn promised_result_bytes(&self) -> usize {
+        self.inner.promised_bytes.load(Ordering::Relaxed)
     }
 
     pub fn is_draining(&self) -> bool {
@@ -242,6 +263,9 @@ impl JobManager {
         if self.is_draining() {
             return Err(shutting_down());
         }
+        if promise {
+            self.check_result_budget()?;
+        }
         let id = uuid::Uuid::new_v4().simple().to_string();
         let control = Arc::new(Control::default());
         let (done, _) = watch::channel(false);
@@ -259,6 +283,7 @@ impl JobManager {
             error: None,
             output: None,
             output_bytes: 0,
+            promised_bytes: 0,
             done,
             attempt: 0,
             replica: None,

@@ -160,8 +160,12 @@ pub fn rfc3339(t: OffsetDateTime) -> String {
 pub enum ExpiryReason {
     /// Its retention time (`--job-retention-s`) passed after it finished.
     Retention,
-    /// Removed early, oldest first, to keep the stored results under `--result-memory-bytes`.
+    /// Removed early, oldest first, to keep the stored results under `--result-memory-bytes`:
+    /// only results nobody was promised (their requests were answered 200) are.
     MemoryBudget,
+    /// Answered 200 (nobody was promised it), it was kept for `--sync-result-retention-s`
+    /// only, for the answer's `Content-Location`.
+    SyncRetention,
 }
 
 impl ExpiryReason {
@@ -170,14 +174,19 @@ impl ExpiryReason {
         match self {
             ExpiryReason::Retention => "retention",
             ExpiryReason::MemoryBudget => "memory-budget",
+            ExpiryReason::SyncRetention => "sync-retention",
         }
     }
 
     /// The reason named `name` ([`ExpiryReason::name`]).
     pub fn from_name(name: &str) -> Option<Self> {
-        [ExpiryReason::Retention, ExpiryReason::MemoryBudget]
-            .into_iter()
-            .find(|r| r.name() == name)
+        [
+            ExpiryReason::Retention,
+            ExpiryReason::MemoryBudget,
+            ExpiryReason::SyncRetention,
+        ]
+        .into_iter()
+        .find(|r| r.name() == name)
     }
 }
 
@@ -212,6 +221,22 @@ pub(super) fn queue_full() -> Problem {
         "the job queue is full; retry later",
     )
     .retry_after(2)
+}
+
+/// The 503 of new async work while the results promised to clients fill
+/// `--result-memory-bytes` (without `--data-dir`: they cannot go to disk, and a promised result
+/// is never evicted early): retry once some expire or are fetched and their retention ends.
+pub(super) fn result_budget_full(budget: usize, retry_after_s: u64) -> Problem {
+    Problem::new(
+        StatusCode::SERVICE_UNAVAILABLE,
+        "result-budget-full",
+        "Result budget full",
+        "the results promised to clients fill the result memory budget \
+         (--result-memory-bytes); retry later, wait for the result (Prefer: wait=N) or ask the \
+         operator for a larger budget or a --data-dir",
+    )
+    .with("limit", budget)
+    .retry_after(retry_after_s)
 }
 
 /// The 503 of a job the durable store could not record (disk full, I/O error): the job was

@@ -1,40 +1,113 @@
-//! The eviction policy of finished jobs, the same whichever store keeps them: a finished job
-//! expires after the retention time (`--job-retention-s`), or earlier, oldest first, while the
-//! finished results' estimated sizes exceed `--result-memory-bytes` (the newest is kept even if
-//! it alone is over). An expired id keeps a tombstone with its [`ExpiryReason`] for the 410,
-//! forgotten after a day; a recorded job's expiry is recorded in the store too.
+//! The eviction policy of finished jobs, the same whichever store keeps them.
+//!
+//! - A result promised to a client (its job was recorded: answered 202, or its wait expired)
+//!   expires after the retention time (`--job-retention-s`), never earlier: the memory budget
+//!   does not evict it. While such results held only in memory reach `--result-memory-bytes`,
+//!   new `respond-async` work is refused (`result-budget-full`, [`JobManager::check_result_budget`]).
+//!   With a durable store the result is on disk already: the budget may drop its engine result
+//!   from memory, and it is then served from the stored file.
+//! - A result answered 200 (nobody was promised it) is kept for `--sync-result-retention-s`
+//!   (at most the retention time), for its answer's `Content-Location`, and such results are
+//!   the first the budget evicts, oldest first (the newest is kept even if it alone is over).
+//! - An expired id keeps a tombstone with its [`ExpiryReason`] for the 410, forgotten after a
+//!   day; a recorded job's expiry is recorded in the store too.
 
 use std::collections::{HashMap, VecDeque};
+use std::sync::Arc;
 use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
 use time::OffsetDateTime;
 
-use super::{Entry, ExpiryReason, JobManager};
+use super::model::result_budget_full;
+use super::{Entry, ExpiryReason, Job, JobManager};
+use crate::pipeline::Output;
+use crate::service::problem::Problem;
+
+/// The results in memory the budget may evict or drop, each list in finish order (oldest
+/// first), so that enforcing the budget is O(1) per result. Ids whose result is already gone
+/// are skipped as they are met.
+#[derive(Debug, Default)]
+pub(super) struct Evictable {
+    /// Results answered 200: evicted (410 `memory-budget`).
+    unpromised: VecDeque<String>,
+    /// Promised results a durable store has on disk: their engine results are dropped.
+    on_disk: VecDeque<String>,
+}
 
 impl JobManager {
-    pub(super) fn finish_order(&self) -> std::sync::MutexGuard<'_, VecDeque<String>> {
+    fn evictable(&self) -> std::sync::MutexGuard<'_, Evictable> {
         self.inner
-            .with_output
+            .evictable
             .lock()
             .unwrap_or_else(|e| e.into_inner())
     }
 
-    /// Expires the oldest finished results while the total exceeds the budget (the newest one
-    /// is kept even if it alone is over). O(1) per expired result: the results are kept in
-    /// finish order (this used to sort every stored result on every finish once over budget).
+    /// Keeps `output`, the result of finished job `j`, in memory, counted against the budget
+    /// as its promise says (module docs). Called with the registry locked.
+    pub(super) fn hold_result(&self, j: &mut Job, output: Arc<Output>) {
+        let bytes = output.estimated_bytes();
+        j.output_bytes = bytes;
+        j.output = Some(output);
+        self.inner.result_bytes.fetch_add(bytes, Ordering::Relaxed);
+        let mut evictable = self.evictable();
+        if !j.gate.is_recorded() {
+            evictable.unpromised.push_back(j.id.clone());
+        } else if self.is_durable() && j.stored_result.is_some() {
+            evictable.on_disk.push_back(j.id.clone());
+        } else {
+            j.promised_bytes = bytes;
+            self.inner
+                .promised_bytes
+                .fetch_add(bytes, Ordering::Relaxed);
+        }
+    }
+
+    /// `Err(result-budget-full)` while the promised results that only memory holds fill the
+    /// budget: a new promise could not be kept. Never with a durable store.
+    pub(super) fn check_result_budget(&self) -> Result<(), Problem> {
+        let promised = self.inner.promised_bytes.load(Ordering::Relaxed);
+        if self.is_durable() || promised < self.inner.result_budget {
+            return Ok(());
+        }
+        // Promised results leave only when their retention ends: retry within a minute.
+        let retry_after_s = self.inner.retention.as_secs().clamp(1, 60);
+        Err(result_budget_full(self.inner.result_budget, retry_after_s))
+    }
+
+    fn over_budget(&self) -> bool {
+        self.inner.result_bytes.load(Ordering::Relaxed) > self.inner.result_budget
+    }
+
+    /// While the results in memory exceed the budget: expires the oldest results answered 200
+    /// (the newest is kept even if it alone is over), then drops the engine results of the
+    /// oldest promised ones a durable store has on disk. Promised results only memory holds
+    /// are never touched.
     pub(super) fn enforce_budget(&self) {
-        if self.inner.result_bytes.load(Ordering::Relaxed) <= self.inner.result_budget {
+        if !self.over_budget() {
             return;
         }
         let mut registry = self.lock();
-        let mut order = self.finish_order();
-        while self.inner.result_bytes.load(Ordering::Relaxed) > self.inner.result_budget
-            && order.len() > 1
-        {
-            let Some(id) = order.pop_front() else { break };
-            if has_result(&registry, &id) {
+        let mut evictable = self.evictable();
+        while self.over_budget() && evictable.unpromised.len() > 1 {
+            let Some(id) = evictable.unpromised.pop_front() else {
+                break;
+            };
+            if holds_output(&registry, &id) {
                 self.expire_entry(&mut registry, &id, ExpiryReason::MemoryBudget);
+            }
+        }
+        while self.over_budget() {
+            let Some(id) = evictable.on_disk.pop_front() else {
+                break;
+            };
+            if let Some(Entry::Live(j)) = registry.get_mut(&id)
+                && j.output.take().is_some()
+            {
+                self.inner
+                    .result_bytes
+                    .fetch_sub(j.output_bytes, Ordering::Relaxed);
+                j.output_bytes = 0;
             }
         }
     }
@@ -42,9 +115,14 @@ impl JobManager {
     fn expire_entry(&self, registry: &mut HashMap<String, Entry>, id: &str, reason: ExpiryReason) {
         let tombstone = Entry::Expired(Instant::now(), reason);
         if let Some(Entry::Live(j)) = registry.insert(id.to_string(), tombstone) {
+            if j.output.is_some() {
+                self.inner
+                    .result_bytes
+                    .fetch_sub(j.output_bytes, Ordering::Relaxed);
+            }
             self.inner
-                .result_bytes
-                .fetch_sub(j.output_bytes, Ordering::Relaxed);
+                .promised_bytes
+                .fetch_sub(j.promised_bytes, Ordering::Relaxed);
             if let Some(key) = &j.idempotency {
                 self.release_key(key, id);
             }
@@ -56,31 +134,48 @@ impl JobManager {
         }
     }
 
-    /// Expires finished jobs past retention; forgets tombstones after a day.
+    /// How long finished job `j` is kept, and the reason it then expires for.
+    fn kept_for(&self, j: &Job) -> (Duration, ExpiryReason) {
+        let (retention, sync) = (self.inner.retention, self.inner.sync_retention);
+        if j.gate.is_recorded() || sync >= retention {
+            (retention, ExpiryReason::Retention)
+        } else {
+            (sync, ExpiryReason::SyncRetention)
+        }
+    }
+
+    /// Expires finished jobs past their retention; forgets tombstones after a day.
     pub(super) fn expire(&self) {
         let now = Instant::now();
-        let retention = self.inner.retention;
         let mut registry = self.lock();
-        let due: Vec<String> = registry
+        let due: Vec<(String, ExpiryReason)> = registry
             .iter()
             .filter_map(|(id, e)| match e {
-                Entry::Live(j) => j
-                    .finished_instant
-                    .filter(|t| now.duration_since(*t) >= retention)
-                    .map(|_| id.clone()),
+                Entry::Live(j) => {
+                    let (kept, reason) = self.kept_for(j);
+                    j.finished_instant
+                        .filter(|t| now.duration_since(*t) >= kept)
+                        .map(|_| (id.clone(), reason))
+                }
                 Entry::Expired(..) => None,
             })
             .collect();
-        for id in due {
-            self.expire_entry(&mut registry, &id, ExpiryReason::Retention);
+        for (id, reason) in due {
+            self.expire_entry(&mut registry, &id, reason);
         }
-        // Retention expires the oldest first: forget their ids at the front of the finish order.
-        let mut order = self.finish_order();
-        while order.front().is_some_and(|id| !has_result(&registry, id)) {
-            order.pop_front();
+        // Retention expires the oldest first: forget their ids at the front of the lists.
+        let mut evictable = self.evictable();
+        let Evictable {
+            unpromised,
+            on_disk,
+        } = &mut *evictable;
+        for list in [unpromised, on_disk] {
+            while list.front().is_some_and(|id| !holds_output(&registry, id)) {
+                list.pop_front();
+            }
         }
-        drop(order);
-        let forget = Duration::from_secs(86_400).max(retention);
+        drop(evictable);
+        let forget = Duration::from_secs(86_400).max(self.inner.retention);
         let forgotten: Vec<String> = registry
             .iter()
             .filter(|(_, e)| matches!(e, Entry::Expired(t, _) if now.duration_since(*t) > forget))
@@ -95,8 +190,7 @@ impl JobManager {
     }
 }
 
-/// Whether `id` is a live job holding a result (in memory or in the store; not expired, not
-/// forgotten).
-fn has_result(registry: &HashMap<String, Entry>, id: &str) -> bool {
-    matches!(registry.get(id), Some(Entry::Live(j)) if j.output.is_some() || j.stored_result.is_some())
+/// Whether `id` is a live job holding its engine result in memory.
+fn holds_output(registry: &HashMap<String, Entry>, id: &str) -> bool {
+    matches!(registry.get(id), Some(Entry::Live(j)) if j.output.is_some())
 }

@@ -170,12 +170,7 @@ impl JobManager {
             Ok(output) => {
                 j.status = JobStatus::Succeeded;
                 j.control.set_progress(1.0);
-                j.output_bytes = output.estimated_bytes();
-                self.inner
-                    .result_bytes
-                    .fetch_add(j.output_bytes, Ordering::Relaxed);
-                j.output = Some(output);
-                self.finish_order().push_back(id.to_string());
+                self.hold_result(j, output);
             }
             Err(Error::Cancelled) => j.status = JobStatus::Cancelled,
             Err(Error::Rejected(r)) => {

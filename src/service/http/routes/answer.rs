@@ -93,8 +93,8 @@ pub(super) fn found<T>(lookup: Lookup<T>, id: &str) -> Result<T, Problem> {
     }
 }
 
-/// The 410 of an expired job, with `reason` (`retention` or `memory-budget`) and a detail
-/// that says which happened.
+/// The 410 of an expired job, with `reason` (`retention`, `sync-retention` or
+/// `memory-budget`) and a detail that says which happened.
 fn gone(id: &str, reason: ExpiryReason) -> Problem {
     let (slug, detail) = match reason {
         ExpiryReason::Retention => (
@@ -107,6 +107,14 @@ fn gone(id: &str, reason: ExpiryReason) -> Problem {
                 "job {id} finished and its result was removed before its retention time, \
                  oldest first, to keep the stored results under the result memory budget \
                  (--result-memory-bytes): fetch results sooner or raise the budget"
+            ),
+        ),
+        ExpiryReason::SyncRetention => (
+            "sync-retention",
+            format!(
+                "job {id} was answered with its result (200) and the result was kept for \
+                 --sync-result-retention-s only; ask for a job (Prefer: respond-async) to keep \
+                 a result for the retention time"
             ),
         ),
     };

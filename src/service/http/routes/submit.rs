@@ -99,8 +99,10 @@ pub enum JobResponses {
     #[response(
         status = 503,
         description = "Queue full (`queue-full`), not enough free memory for the job now \
-                       (`memory-busy`, with `needed_bytes` and `limit`) or shutting down \
-                       (`shutting-down`); see `Retry-After`",
+                       (`memory-busy`, with `needed_bytes` and `limit`), the results promised \
+                       by 202s fill the result memory budget (`result-budget-full`, with \
+                       `limit`; `respond-async` only, never with `--data-dir`) or shutting \
+                       down (`shutting-down`); see `Retry-After`",
         content_type = PROBLEM_JSON,
         headers(("Retry-After" = u64, description = "Seconds"))
     )]
@@ -304,7 +306,10 @@ async fn submit_and_answer(
                 .submit(input, task, params, accept, prefs.respond_async, guard)
                 .await
                 .inspect_err(|p| {
-                    if matches!(p.slug, "queue-full" | "shutting-down") {
+                    if matches!(
+                        p.slug,
+                        "queue-full" | "shutting-down" | "result-budget-full"
+                    ) {
                         count_refusal(p.slug);
                     }
                 })?;
