@@ -256,6 +256,41 @@ async fn a_synchronous_result_is_kept_for_its_short_retention() {
     s.shutdown().await.unwrap();
 }
 
+/// With two workers, one is reserved for the small lane: a 1k-vertex curvature request is
+/// answered (200, not 202 after its wait) while a long smoothing job computes and another
+/// waits in the large lane.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_small_job_is_answered_while_long_smoothing_jobs_run() {
+    let s = Server::start(ServiceConfig {
+        workers: 2,
+        ..config()
+    })
+    .await;
+    // 16,386 vertices smoothed for 1,000 steps: seconds at least, each step cancellable.
+    let long = sphere_obj(6);
+    let path = "/v1/smooth?steps=1000";
+    let first = s.submit_async(path, Some("model/obj"), long.clone()).await;
+    let second = s.submit_async(path, Some("model/obj"), long).await;
+    s.wait_running(&first, 2000).await;
+    let small = [("prefer", "wait=20"), ("content-type", "model/obj")];
+    let r = s.post_with("/v1/curvature", &small, sphere_obj(4)).await;
+    assert_eq!(r.status(), StatusCode::OK);
+    // Answered while the long jobs had not finished: its wait was not theirs.
+    assert_eq!(s.job(&first).await["status"], "running");
+    assert_eq!(s.job(&second).await["status"], "queued");
+    let metrics = s.get("/metrics").await.text().await.unwrap();
+    let waiting = "beltrami_lane_queue_depth{lane=\"large\"} 1";
+    assert!(metrics.contains(waiting), "{metrics}");
+    assert!(
+        metrics.contains("beltrami_job_duration_seconds"),
+        "{metrics}"
+    );
+    for location in [&first, &second] {
+        assert_eq!(s.delete(location).await.status(), StatusCode::OK);
+    }
+    s.shutdown().await.unwrap();
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_job_over_the_time_limit_fails_with_job_timeout() {
     // Jobs that sleep (cancellably) 5 s before computing, under a limit of 1 s.

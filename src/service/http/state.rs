@@ -100,6 +100,11 @@ fn describe_metrics() {
          --result-memory-bytes)"
     );
     metrics::describe_gauge!(
+        "beltrami_lane_queue_depth",
+        "Jobs waiting in each lane of the queue (small: estimated peak bytes x steps at most \
+         64 MiB, served first, with a reserved worker; large: the others)"
+    );
+    metrics::describe_gauge!(
         "beltrami_promised_result_bytes",
         "Of beltrami_result_bytes, the results promised by a 202 that only memory holds (never \
          evicted early; at --result-memory-bytes new respond-async work is refused)"

@@ -1,11 +1,12 @@
-//! Jobs: a bounded queue feeding a fixed set of worker tasks, each handing its job to the
-//! dedicated rayon pool (geometry never runs on a tokio thread) and awaiting it via a oneshot.
+//! Jobs: a bounded queue in two lanes ([`lanes`]: small jobs first, one worker reserved for
+//! them) feeding a fixed set of worker tasks, each handing its job to the dedicated rayon pool
+//! (geometry never runs on a tokio thread) and awaiting it via a oneshot.
 //!
 //! - The registry of live jobs is a `HashMap<id, Entry>` behind a `std::sync::Mutex` (held only
 //!   for short, non-async sections). A job is `queued` -> `running` -> `succeeded` | `failed` |
 //!   `cancelled`; a queued job that is cancelled never starts.
-//! - A full queue is refused at once (`try_send`), never waited on: the HTTP layer answers 503
-//!   with `Retry-After`.
+//! - A full queue is refused at once, never waited on: the HTTP layer answers 503 with
+//!   `Retry-After`.
 //! - Cancellation sets a flag the computation checks between stages (before reading, after
 //!   reading, between glTF meshes, before returning); the job then reads `cancelled`.
 //! - A job that computes for longer than `--max-job-seconds` is stopped the way a cancellation
@@ -22,6 +23,7 @@
 mod crash;
 pub mod durable;
 mod idempotency;
+mod lanes;
 mod model;
 mod retention;
 pub mod store;
@@ -33,11 +35,12 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use time::OffsetDateTime;
-use tokio::sync::{mpsc, oneshot, watch};
+use tokio::sync::{oneshot, watch};
 
 pub use self::durable::{JobCodec, Promised, RenderedResult};
 use self::idempotency::KeyEntry;
 pub use self::idempotency::{KeyClaim, KeyGuard};
+use self::lanes::{Lane, Lanes, job_cost, reserves_small_worker};
 pub use self::model::{
     ExpiryReason, JobKind, JobSnapshot, JobStatus, Lookup, SHUTDOWN_RETRY_AFTER_S, rfc3339,
     shutting_down,
@@ -94,6 +97,7 @@ enum Entry {
 
 /// A job on its way to a worker; `input` is `None` for a recovered job (read from the store
 /// when it starts, so that a restart does not hold every queued upload in memory).
+#[derive(Debug)]
 struct Queued {
     id: String,
     input: Option<Input>,
@@ -107,7 +111,8 @@ struct Inner {
     keys: Mutex<HashMap<String, KeyEntry>>,
     store: Arc<dyn JobStore>,
     codec: JobCodec,
-    queue: mpsc::Sender<Queued>,
+    /// The queued jobs, in their lanes.
+    lanes: Lanes,
     queued: AtomicUsize,
     running: AtomicUsize,
     draining: AtomicBool,
@@ -153,13 +158,12 @@ impl JobManager {
         store: Arc<dyn JobStore>,
         codec: JobCodec,
     ) -> Result<Self, store::StoreError> {
-        let (tx, rx) = mpsc::channel(config.queue_capacity.max(1));
         let inner = Arc::new(Inner {
             registry: Mutex::new(HashMap::new()),
             keys: Mutex::new(HashMap::new()),
             store,
             codec,
-            queue: tx,
+            lanes: Lanes::new(config.queue_capacity),
             queued: AtomicUsize::new(0),
             running: AtomicUsize::new(0),
             draining: AtomicBool::new(false),
@@ -180,19 +184,19 @@ impl JobManager {
         });
         let manager = JobManager { inner };
         let recovered = manager.recover().await?;
-        let rx = Arc::new(tokio::sync::Mutex::new(rx));
-        for _ in 0..config.workers.max(1) {
-            let (m, rx) = (manager.clone(), rx.clone());
-            tokio::spawn(async move { m.worker(rx).await });
+        let workers = config.workers.max(1);
+        for n in 0..workers {
+            let small_only = n == 0 && reserves_small_worker(workers);
+            let m = manager.clone();
+            tokio::spawn(async move { m.worker(small_only).await });
         }
         if !recovered.is_empty() {
-            // Recovered jobs may outnumber the queue's capacity: wait for room, in order.
-            let queue = manager.inner.queue.clone();
+            // Recovered jobs may outnumber the queue's capacity: wait for room, in order. Their
+            // inputs are read when they start, so their cost is not known: the large lane.
+            let m = manager.clone();
             tokio::spawn(async move {
                 for job in recovered {
-                    if queue.send(job).await.is_err() {
-                        break;
-                    }
+                    m.inner.lanes.push_waiting(job, Lane::Large).await;
                 }
             });
         }
@@ -266,6 +270,7 @@ impl JobManager {
         if promise {
             self.check_result_budget()?;
         }
+        let lane = Lane::of_cost(job_cost(&task, &input));
         let id = uuid::Uuid::new_v4().simple().to_string();
         let control = Arc::new(Control::default());
         let (done, _) = watch::channel(false);
@@ -307,7 +312,7 @@ impl JobManager {
             params: task,
             control,
         };
-        match self.inner.queue.try_send(queued) {
+        match self.inner.lanes.try_push(queued, lane) {
             Ok(()) => {
                 if let Some(key) = key {
                     key.bind(&id);
@@ -317,16 +322,13 @@ impl JobManager {
                     .increment(1);
                 Ok(id)
             }
-            Err(e) => {
+            Err(_) => {
                 self.inner.queued.fetch_sub(1, Ordering::Relaxed);
                 self.lock().remove(&id);
                 if promise {
                     self.forget_record(&id).await;
                 }
-                Err(match e {
-                    mpsc::error::TrySendError::Full(_) => queue_full(),
-                    mpsc::error::TrySendError::Closed(_) => shutting_down(),
-                })
+                Err(queue_full())
             }
         }
     }

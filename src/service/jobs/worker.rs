@@ -1,4 +1,4 @@
-//! The worker tasks: each takes the next queued job, marks its attempt started (in the store
+//! The worker tasks: each takes the next queued job ([`super::lanes`]), marks its attempt started (in the store
 //! too when the job is recorded), runs it on the rayon pool under the time limit, and records
 //! how it ended.
 
@@ -7,7 +7,7 @@ use std::sync::atomic::Ordering;
 use std::time::Instant;
 
 use time::OffsetDateTime;
-use tokio::sync::{mpsc, oneshot};
+use tokio::sync::oneshot;
 
 use super::crash::{CrashPoint, crash_point};
 use super::model::{count_finished, job_timeout};
@@ -16,10 +16,11 @@ use crate::pipeline::{Error, Output, Rejection, run};
 use crate::service::problem::Problem;
 
 impl JobManager {
-    pub(super) async fn worker(self, rx: Arc<tokio::sync::Mutex<mpsc::Receiver<Queued>>>) {
+    /// Runs queued jobs one after another; `small_only`: the worker reserved for the small
+    /// lane.
+    pub(super) async fn worker(self, small_only: bool) {
         loop {
-            let next = rx.lock().await.recv().await;
-            let Some(job) = next else { break };
+            let job = self.inner.lanes.next(small_only).await;
             self.inner.queued.fetch_sub(1, Ordering::Relaxed);
             metrics::gauge!("beltrami_queue_depth").set(self.queue_depth() as f64);
             self.run_one(job).await;
