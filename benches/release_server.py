@@ -8,7 +8,8 @@ import subprocess
 import time
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-EXE = os.path.join(ROOT, "target", "release", "beltrami")
+# ``BELTRAMI_EXE`` names another build to measure (a baseline copied aside, in the same run).
+EXE = os.environ.get("BELTRAMI_EXE") or os.path.join(ROOT, "target", "release", "beltrami")
 
 
 def free_port():

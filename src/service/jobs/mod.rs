@@ -23,6 +23,7 @@
 mod crash;
 pub mod durable;
 mod idempotency;
+mod idle;
 mod lanes;
 mod model;
 mod retention;
@@ -205,10 +206,14 @@ impl JobManager {
             (config.sync_retention() / 4).clamp(Duration::from_millis(20), Duration::from_secs(5));
         tokio::spawn(async move {
             let mut tick = tokio::time::interval(period);
+            let mut trim = idle::IdleTrim::default();
             loop {
                 tick.tick().await;
                 let Some(inner) = weak.upgrade() else { break };
-                JobManager { inner }.expire();
+                let manager = JobManager { inner };
+                manager.expire();
+                let idle = manager.running() == 0 && manager.queue_depth() == 0;
+                trim.after_tick(idle, manager.result_bytes());
             }
         });
         Ok(manager)
