@@ -1,40 +1,47 @@
-//! Jobs: a bounded queue feeding a fixed set of worker tasks, each handing its job to the
-//! dedicated rayon pool (geometry never runs on a tokio thread) and awaiting it via a oneshot.
+//! Jobs: a bounded queue in two lanes ([`lanes`]: small jobs first, one worker reserved for
+//! them) feeding a fixed set of worker tasks, each handing its job to the dedicated rayon pool
+//! (geometry never runs on a tokio thread) and awaiting it via a oneshot.
 //!
 //! - The registry of live jobs is a `HashMap<id, Entry>` behind a `std::sync::Mutex` (held only
 //!   for short, non-async sections). A job is `queued` -> `running` -> `succeeded` | `failed` |
 //!   `cancelled`; a queued job that is cancelled never starts.
-//! - A full queue is refused at once (`try_send`), never waited on: the HTTP layer answers 503
-//!   with `Retry-After`.
+//! - A full queue is refused at once, never waited on: the HTTP layer answers 503 with
+//!   `Retry-After`.
 //! - Cancellation sets a flag the computation checks between stages (before reading, after
 //!   reading, between glTF meshes, before returning); the job then reads `cancelled`.
 //! - A job that computes for longer than `--max-job-seconds` is stopped the way a cancellation
 //!   stops it and fails with `job-timeout` ([`worker`]).
-//! - Finished jobs expire after the retention time, or earlier, oldest first, when finished
-//!   results exceed the memory budget; an expired id is remembered (a tombstone, with the
-//!   [`ExpiryReason`]) and answers 410 saying which ([`retention`]: the eviction policy).
+//! - A result promised to a client (its job was answered 202) is kept for its retention time,
+//!   never evicted early; results of requests answered 200 are kept for the short
+//!   `--sync-result-retention-s` and are the first the memory budget evicts. An expired id is
+//!   remembered (a tombstone, with the [`ExpiryReason`]) and answers 410 saying which
+//!   ([`retention`]: the eviction policy). While promised results fill the budget, new
+//!   `respond-async` work is refused (`result-budget-full`) unless the store is durable.
 //! - A job promised to a client (a 202) is recorded in the [`store`] first; with a durable
 //!   store (`--data-dir`) it survives a crash and a restart recovers it ([`durable`]).
 
 mod crash;
 pub mod durable;
 mod idempotency;
+mod idle;
+mod lanes;
 mod model;
 mod retention;
 pub mod store;
 mod worker;
 
-use std::collections::{HashMap, VecDeque};
+use std::collections::HashMap;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use time::OffsetDateTime;
-use tokio::sync::{mpsc, oneshot, watch};
+use tokio::sync::{oneshot, watch};
 
 pub use self::durable::{JobCodec, Promised, RenderedResult};
 use self::idempotency::KeyEntry;
 pub use self::idempotency::{KeyClaim, KeyGuard};
+use self::lanes::{Lane, Lanes, job_cost, reserves_small_worker};
 pub use self::model::{
     ExpiryReason, JobKind, JobSnapshot, JobStatus, Lookup, SHUTDOWN_RETRY_AFTER_S, rfc3339,
     shutting_down,
@@ -59,7 +66,11 @@ pub struct Job {
     finished_instant: Option<Instant>,
     pub error: Option<Problem>,
     pub output: Option<Arc<Output>>,
+    /// `output`'s estimated size, counted in `Inner::result_bytes` while `output` is held.
     output_bytes: usize,
+    /// Of `output_bytes`, what counts in `Inner::promised_bytes` (a promised result held in
+    /// memory only: a memory store's); 0 otherwise.
+    promised_bytes: usize,
     done: watch::Sender<bool>,
     /// Attempts started (see [`JobSnapshot::attempt`]).
     attempt: u32,
@@ -87,6 +98,7 @@ enum Entry {
 
 /// A job on its way to a worker; `input` is `None` for a recovered job (read from the store
 /// when it starts, so that a restart does not hold every queued upload in memory).
+#[derive(Debug)]
 struct Queued {
     id: String,
     input: Option<Input>,
@@ -100,18 +112,25 @@ struct Inner {
     keys: Mutex<HashMap<String, KeyEntry>>,
     store: Arc<dyn JobStore>,
     codec: JobCodec,
-    queue: mpsc::Sender<Queued>,
+    /// The queued jobs, in their lanes.
+    lanes: Lanes,
     queued: AtomicUsize,
     running: AtomicUsize,
     draining: AtomicBool,
+    /// Estimated bytes of the engine results held in memory (`--result-memory-bytes`).
     result_bytes: AtomicUsize,
-    /// Ids of the jobs that finished with an output, oldest first (finish order), for expiring
-    /// the oldest results when over budget without scanning the store. Locked after `store`;
-    /// ids whose result already expired are dropped from the front as they are met.
-    with_output: Mutex<VecDeque<String>>,
+    /// Of `result_bytes`, the promised results that only memory holds, which the budget never
+    /// evicts: when they reach it, new `respond-async` work is refused.
+    promised_bytes: AtomicUsize,
+    /// The results the budget may evict, in finish order ([`retention::Evictable`]). Locked
+    /// after `registry`.
+    evictable: Mutex<retention::Evictable>,
     pool: Arc<rayon::ThreadPool>,
     limits: Limits,
     retention: Duration,
+    /// How long a result answered 200 is kept (`--sync-result-retention-s`, at most
+    /// `retention`).
+    sync_retention: Duration,
     result_budget: usize,
     debug_delay: Duration,
     /// The longest a job may compute (`--max-job-seconds`); `None`: no limit.
@@ -140,21 +159,22 @@ impl JobManager {
         store: Arc<dyn JobStore>,
         codec: JobCodec,
     ) -> Result<Self, store::StoreError> {
-        let (tx, rx) = mpsc::channel(config.queue_capacity.max(1));
         let inner = Arc::new(Inner {
             registry: Mutex::new(HashMap::new()),
             keys: Mutex::new(HashMap::new()),
             store,
             codec,
-            queue: tx,
+            lanes: Lanes::new(config.queue_capacity),
             queued: AtomicUsize::new(0),
             running: AtomicUsize::new(0),
             draining: AtomicBool::new(false),
             result_bytes: AtomicUsize::new(0),
-            with_output: Mutex::new(VecDeque::new()),
+            promised_bytes: AtomicUsize::new(0),
+            evictable: Mutex::default(),
             pool,
             limits: config.job_limits(),
             retention: config.retention(),
+            sync_retention: config.sync_retention(),
             result_budget: config.result_memory_bytes,
             debug_delay: Duration::from_millis(config.debug_job_delay_ms),
             max_job_time: (config.max_job_seconds > 0)
@@ -165,31 +185,35 @@ impl JobManager {
         });
         let manager = JobManager { inner };
         let recovered = manager.recover().await?;
-        let rx = Arc::new(tokio::sync::Mutex::new(rx));
-        for _ in 0..config.workers.max(1) {
-            let (m, rx) = (manager.clone(), rx.clone());
-            tokio::spawn(async move { m.worker(rx).await });
+        let workers = config.workers.max(1);
+        for n in 0..workers {
+            let small_only = n == 0 && reserves_small_worker(workers);
+            let m = manager.clone();
+            tokio::spawn(async move { m.worker(small_only).await });
         }
         if !recovered.is_empty() {
-            // Recovered jobs may outnumber the queue's capacity: wait for room, in order.
-            let queue = manager.inner.queue.clone();
+            // Recovered jobs may outnumber the queue's capacity: wait for room, in order. Their
+            // inputs are read when they start, so their cost is not known: the large lane.
+            let m = manager.clone();
             tokio::spawn(async move {
                 for job in recovered {
-                    if queue.send(job).await.is_err() {
-                        break;
-                    }
+                    m.inner.lanes.push_waiting(job, Lane::Large).await;
                 }
             });
         }
         let weak = Arc::downgrade(&manager.inner);
         let period =
-            (config.retention() / 4).clamp(Duration::from_millis(20), Duration::from_secs(5));
+            (config.sync_retention() / 4).clamp(Duration::from_millis(20), Duration::from_secs(5));
         tokio::spawn(async move {
             let mut tick = tokio::time::interval(period);
+            let mut trim = idle::IdleTrim::default();
             loop {
                 tick.tick().await;
                 let Some(inner) = weak.upgrade() else { break };
-                JobManager { inner }.expire();
+                let manager = JobManager { inner };
+                manager.expire();
+                let idle = manager.running() == 0 && manager.queue_depth() == 0;
+                trim.after_tick(idle, manager.result_bytes());
             }
         });
         Ok(manager)
@@ -211,9 +235,15 @@ impl JobManager {
         self.inner.running.load(Ordering::Relaxed)
     }
 
-    /// Estimated bytes of the stored results (for `/metrics`).
+    /// Estimated bytes of the engine results held in memory (for `/metrics`).
     pub fn result_bytes(&self) -> usize {
         self.inner.result_bytes.load(Ordering::Relaxed)
+    }
+
+    /// Of [`Self::result_bytes`], the promised results the budget may not evict (for
+    /// `/metrics`).
+    pub fn promised_result_bytes(&self) -> usize {
+        self.inner.promised_bytes.load(Ordering::Relaxed)
     }
 
     pub fn is_draining(&self) -> bool {
@@ -242,6 +272,10 @@ impl JobManager {
         if self.is_draining() {
             return Err(shutting_down());
         }
+        if promise {
+            self.check_result_budget()?;
+        }
+        let lane = Lane::of_cost(job_cost(&task, &input));
         let id = uuid::Uuid::new_v4().simple().to_string();
         let control = Arc::new(Control::default());
         let (done, _) = watch::channel(false);
@@ -259,6 +293,7 @@ impl JobManager {
             error: None,
             output: None,
             output_bytes: 0,
+            promised_bytes: 0,
             done,
             attempt: 0,
             replica: None,
@@ -282,7 +317,7 @@ impl JobManager {
             params: task,
             control,
         };
-        match self.inner.queue.try_send(queued) {
+        match self.inner.lanes.try_push(queued, lane) {
             Ok(()) => {
                 if let Some(key) = key {
                     key.bind(&id);
@@ -292,16 +327,13 @@ impl JobManager {
                     .increment(1);
                 Ok(id)
             }
-            Err(e) => {
+            Err(_) => {
                 self.inner.queued.fetch_sub(1, Ordering::Relaxed);
                 self.lock().remove(&id);
                 if promise {
                     self.forget_record(&id).await;
                 }
-                Err(match e {
-                    mpsc::error::TrySendError::Full(_) => queue_full(),
-                    mpsc::error::TrySendError::Closed(_) => shutting_down(),
-                })
+                Err(queue_full())
             }
         }
     }
