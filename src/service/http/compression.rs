@@ -33,7 +33,6 @@ use axum::extract::Request;
 use axum::http::{HeaderMap, HeaderValue, header};
 use axum::middleware::Next;
 use axum::response::Response;
-use hyper::body::{Frame, SizeHint};
 use tokio::sync::mpsc;
 
 /// The gzip level of responses (see the module's measurements): the fastest, so that a gzip
@@ -192,7 +191,7 @@ pub(super) async fn compress_responses(request: Request, next: Next) -> Response
     let body = if bytes.len() <= INLINE_MAX_BYTES {
         Body::from(compress_whole(coding, &bytes))
     } else {
-        Body::new(ChunkStream::spawn(coding, bytes))
+        Body::from_stream(ChunkStream::spawn(coding, bytes))
     };
     Response::from_parts(parts, body)
 }
@@ -322,21 +321,13 @@ async fn produce(coding: Coding, bytes: Bytes, sender: mpsc::Sender<Bytes>) {
     }
 }
 
-impl HttpBody for ChunkStream {
-    type Data = Bytes;
-    type Error = axum::Error;
+/// The chunks as a stream, for [`Body::from_stream`] (no size hint: the length is not known
+/// before the last chunk).
+impl futures_core::Stream for ChunkStream {
+    type Item = Result<Bytes, std::convert::Infallible>;
 
-    fn poll_frame(
-        mut self: Pin<&mut Self>,
-        cx: &mut Context<'_>,
-    ) -> Poll<Option<Result<Frame<Bytes>, axum::Error>>> {
-        self.receiver
-            .poll_recv(cx)
-            .map(|chunk| chunk.map(|c| Ok(Frame::data(c))))
-    }
-
-    fn size_hint(&self) -> SizeHint {
-        SizeHint::default()
+    fn poll_next(mut self: Pin<&mut Self>, cx: &mut Context<'_>) -> Poll<Option<Self::Item>> {
+        self.receiver.poll_recv(cx).map(|chunk| chunk.map(Ok))
     }
 }
 
@@ -407,7 +398,7 @@ mod tests {
             let body = sample(len);
             for coding in [Coding::Gzip, Coding::Zstd] {
                 let stream = ChunkStream::spawn(coding, Bytes::from(body.clone()));
-                let compressed = axum::body::to_bytes(Body::new(stream), usize::MAX)
+                let compressed = axum::body::to_bytes(Body::from_stream(stream), usize::MAX)
                     .await
                     .unwrap();
                 let decoded = match coding {

@@ -3,20 +3,18 @@
 //! `Content-Encoding`s of a request body, `Connection: close` after errors, request metrics and
 //! the panic answer.
 
-use std::pin::Pin;
 use std::sync::OnceLock;
 use std::sync::atomic::{AtomicU64, Ordering};
-use std::task::{Context, Poll, ready};
 use std::time::Instant;
 
-use axum::body::{Body, Bytes, HttpBody};
+use axum::body::Body;
 use axum::extract::{MatchedPath, Request, State};
 use axum::http::{HeaderValue, Method, StatusCode, header};
 use axum::middleware::Next;
 use axum::response::{IntoResponse, Response};
-use hyper::body::{Frame, SizeHint};
 use tower_http::request_id::{MakeRequestId, RequestId};
 
+use super::observed_body::{FrameObserver, ObservedBody};
 use crate::service::problem::Problem;
 
 /// The trace span of a request: its method, URI and request id.
@@ -171,74 +169,47 @@ pub(super) async fn access_log(request: Request, next: Next) -> Response {
     let response = next.run(request).await;
     let status = response.status();
     response.map(|inner| {
-        Body::new(LoggedBody {
-            inner,
+        let entry = AccessEntry {
+            start,
+            method,
+            route,
+            status,
+            request_id,
             bytes: 0,
-            entry: AccessEntry {
-                start,
-                method,
-                route,
-                status,
-                request_id,
-            },
-        })
+        };
+        Body::new(ObservedBody::new(inner, entry))
     })
 }
 
-/// What the access log says of a request besides its bytes.
+/// What the access log says of a request, written when the response body is dropped (sent,
+/// or abandoned by the client): the body's [`ObservedBody`] counts `bytes`.
 struct AccessEntry {
     start: Instant,
     method: Method,
     route: String,
     status: StatusCode,
     request_id: String,
-}
-
-/// A response body that counts the bytes it yields and writes the access log when dropped. It
-/// forwards `size_hint` and `is_end_stream`, so `Content-Length` is what it was.
-struct LoggedBody {
-    inner: Body,
+    /// Body bytes sent so far (after compression).
     bytes: u64,
-    entry: AccessEntry,
 }
 
-impl HttpBody for LoggedBody {
-    type Data = Bytes;
-    type Error = axum::Error;
-
-    fn poll_frame(
-        mut self: Pin<&mut Self>,
-        cx: &mut Context<'_>,
-    ) -> Poll<Option<Result<Frame<Bytes>, axum::Error>>> {
-        let frame = ready!(Pin::new(&mut self.inner).poll_frame(cx));
-        if let Some(Ok(f)) = &frame
-            && let Some(data) = f.data_ref()
-        {
-            self.bytes += data.len() as u64;
-        }
-        Poll::Ready(frame)
-    }
-
-    fn is_end_stream(&self) -> bool {
-        self.inner.is_end_stream()
-    }
-
-    fn size_hint(&self) -> SizeHint {
-        self.inner.size_hint()
+impl FrameObserver for AccessEntry {
+    fn data(&mut self, total_bytes: u64) -> Result<(), axum::Error> {
+        self.bytes = total_bytes;
+        Ok(())
     }
 }
 
-impl Drop for LoggedBody {
+impl Drop for AccessEntry {
     fn drop(&mut self) {
-        let e = &self.entry;
         tracing::info!(
             target: "beltrami::access",
-            method = %e.method,
-            route = %e.route,
-            status = e.status.as_u16(),
+            method = %self.method,
+            route = %self.route,
+            status = self.status.as_u16(),
             bytes = self.bytes,
-            duration_ms = %format_args!("{:.3}", e.start.elapsed().as_secs_f64() * 1e3),
-            request_id = %e.request_id,
+            duration_ms = %format_args!("{:.3}", self.start.elapsed().as_secs_f64() * 1e3),
+            request_id = %self.request_id,
             "request"
         );
     }

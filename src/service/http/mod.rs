@@ -3,7 +3,8 @@
 //!
 //! - [`state`]: [`AppState`], what every handler shares;
 //! - [`middleware`]: request ids, the access log, body limits, `Connection: close` after
-//!   errors, metrics;
+//!   errors, metrics; [`observed_body`]: the body wrapper the access log and the admission
+//!   meter observe frames through;
 //! - [`routes`]: the handlers;
 //! - [`negotiate`]: `Accept` and `Prefer`; [`content_type`]: the upload's format;
 //!   [`mistakes`]: the hints for the classic upload mistakes (empty, `curl -d`, mismatch);
@@ -26,6 +27,7 @@ pub mod dto;
 mod middleware;
 pub mod mistakes;
 pub mod negotiate;
+mod observed_body;
 pub mod openapi;
 pub mod query;
 pub mod routes;

@@ -3,18 +3,16 @@
 //! the estimate refined once the body is known.
 
 use std::net::SocketAddr;
-use std::pin::Pin;
-use std::task::{Context, Poll, ready};
 
-use axum::body::{Body, Bytes, HttpBody};
+use axum::body::Body;
 use axum::extract::{ConnectInfo, Request};
 use axum::http::header;
-use hyper::body::{Frame, SizeHint};
 
 use crate::formats::MeshFormat;
 use crate::pipeline::Task;
 use crate::service::admission::estimate::{field_peak_bytes, peak_bytes};
 use crate::service::admission::{JobHold, MemoryPermit, count_refusal};
+use crate::service::http::observed_body::{FrameObserver, ObservedBody};
 use crate::service::http::state::AppState;
 use crate::service::problem::Problem;
 
@@ -54,13 +52,11 @@ pub(super) fn admit(
             refusal.problem()
         })?;
     let (parts, body) = request.into_parts();
-    let metered = MeteredBody {
-        inner: body,
+    let meter = Meter {
         permit: memory.clone(),
         per_byte,
-        arrived: 0,
     };
-    let request = Request::from_parts(parts, Body::new(metered));
+    let request = Request::from_parts(parts, Body::new(ObservedBody::new(body, meter)));
     Ok((request, JobHold { memory, client }))
 }
 
@@ -114,61 +110,44 @@ fn client_of(state: &AppState, request: &Request) -> String {
         .map_or_else(|| "unknown".into(), |c| c.0.ip().to_string())
 }
 
-/// A request body that raises its permit as its bytes arrive, past what was reserved from the
-/// declared length; when the permit cannot grow, the read fails (the permit remembers why).
-struct MeteredBody {
-    inner: Body,
+/// What raises a request's permit as its body's bytes arrive (through an [`ObservedBody`]),
+/// past what was reserved from the declared length; when the permit cannot grow, the read
+/// fails (the permit remembers why).
+struct Meter {
     permit: MemoryPermit,
     /// Estimated peak bytes per body byte (the body included).
     per_byte: f64,
-    arrived: u64,
 }
 
-impl HttpBody for MeteredBody {
-    type Data = Bytes;
-    type Error = axum::Error;
-
-    fn poll_frame(
-        mut self: Pin<&mut Self>,
-        cx: &mut Context<'_>,
-    ) -> Poll<Option<Result<Frame<Bytes>, axum::Error>>> {
-        let frame = ready!(Pin::new(&mut self.inner).poll_frame(cx));
-        if let Some(Ok(f)) = &frame
-            && let Some(data) = f.data_ref()
-        {
-            self.arrived += data.len() as u64;
-            let needed = (self.arrived as f64 * self.per_byte).ceil() as u64;
-            if needed > self.permit.bytes() {
-                let step = (GROWTH_STEP_BYTES as f64 * self.per_byte) as u64;
-                let wanted = needed.max(self.permit.bytes() + step);
-                // Ask for a step ahead; when that does not fit, for exactly what is needed.
-                let grown = self
-                    .permit
-                    .grow_to(wanted)
-                    .or_else(|_| self.permit.grow_to(needed));
-                if let Err(refusal) = grown {
-                    self.permit.remember(refusal);
-                    return Poll::Ready(Some(Err(axum::Error::new(
-                        "the body no longer fits the server's memory budget",
-                    ))));
-                }
+impl FrameObserver for Meter {
+    fn data(&mut self, arrived: u64) -> Result<(), axum::Error> {
+        let needed = (arrived as f64 * self.per_byte).ceil() as u64;
+        if needed > self.permit.bytes() {
+            let step = (GROWTH_STEP_BYTES as f64 * self.per_byte) as u64;
+            let wanted = needed.max(self.permit.bytes() + step);
+            // Ask for a step ahead; when that does not fit, for exactly what is needed.
+            let grown = self
+                .permit
+                .grow_to(wanted)
+                .or_else(|_| self.permit.grow_to(needed));
+            if let Err(refusal) = grown {
+                self.permit.remember(refusal);
+                return Err(axum::Error::new(
+                    "the body no longer fits the server's memory budget",
+                ));
             }
         }
-        Poll::Ready(frame)
-    }
-
-    fn is_end_stream(&self) -> bool {
-        self.inner.is_end_stream()
-    }
-
-    fn size_hint(&self) -> SizeHint {
-        self.inner.size_hint()
+        Ok(())
     }
 }
 
 #[cfg(test)]
 mod tests {
     use std::collections::VecDeque;
+    use std::pin::Pin;
+    use std::task::{Context, Poll};
+
+    use axum::body::Bytes;
 
     use super::*;
     use crate::service::admission::{MemoryBudget, Refusal};
@@ -176,26 +155,29 @@ mod tests {
     /// A body of these frames.
     struct Frames(VecDeque<Bytes>);
 
-    impl HttpBody for Frames {
-        type Data = Bytes;
-        type Error = axum::Error;
+    impl futures_core::Stream for Frames {
+        type Item = Result<Bytes, std::convert::Infallible>;
 
-        fn poll_frame(
-            mut self: Pin<&mut Self>,
-            _: &mut Context<'_>,
-        ) -> Poll<Option<Result<Frame<Bytes>, axum::Error>>> {
-            Poll::Ready(self.0.pop_front().map(|b| Ok(Frame::data(b))))
+        fn poll_next(mut self: Pin<&mut Self>, _: &mut Context<'_>) -> Poll<Option<Self::Item>> {
+            Poll::Ready(self.0.pop_front().map(Ok))
         }
     }
 
     fn metered(permit: &MemoryPermit, frames: usize) -> Body {
         let frames = Frames((0..frames).map(|_| Bytes::from(vec![0; 1000])).collect());
-        Body::new(MeteredBody {
-            inner: Body::new(frames),
+        let meter = Meter {
             permit: permit.clone(),
             per_byte: 2.0,
-            arrived: 0,
-        })
+        };
+        Body::new(ObservedBody::new(Body::from_stream(frames), meter))
+    }
+
+    /// Reads a metered body of `frames` frames, which has to fail, and says why the permit
+    /// refused to grow.
+    async fn refusal_reading(permit: &MemoryPermit, frames: usize) -> Option<Refusal> {
+        let read = axum::body::to_bytes(metered(permit, frames), usize::MAX).await;
+        assert!(read.is_err(), "{frames} frames were read");
+        permit.refusal()
     }
 
     #[tokio::test]
@@ -209,26 +191,16 @@ mod tests {
         drop(permit);
         // 6,000 could never fit: 413.
         let permit = budget.reserve(0).unwrap();
-        assert!(
-            axum::body::to_bytes(metered(&permit, 6), usize::MAX)
-                .await
-                .is_err()
-        );
         assert!(matches!(
-            permit.refusal(),
+            refusal_reading(&permit, 6).await,
             Some(Refusal::NeverFits { needed: 12_000, .. })
         ));
         drop(permit);
         // With 5,000 held elsewhere, 3,000 do not fit now: 503.
         let other = budget.reserve(5000).unwrap();
         let permit = budget.reserve(0).unwrap();
-        assert!(
-            axum::body::to_bytes(metered(&permit, 3), usize::MAX)
-                .await
-                .is_err()
-        );
         assert!(matches!(
-            permit.refusal(),
+            refusal_reading(&permit, 3).await,
             Some(Refusal::Busy { needed: 6000, .. })
         ));
         drop((other, permit));
