@@ -26,11 +26,7 @@ const CURVATURE_OFFERS: [(&str, Representation); 4] = [
 /// Chooses the curvature result's representation from `Accept` ([`negotiate`]; a missing
 /// header means JSON).
 pub fn choose_representation(headers: &HeaderMap) -> Result<Representation, Problem> {
-    match negotiate(headers, &CURVATURE_OFFERS) {
-        Accepted::Absent => Ok(Representation::Json),
-        Accepted::Best(r) => Ok(r),
-        Accepted::Nothing => Err(not_acceptable()),
-    }
+    negotiate(headers, &CURVATURE_OFFERS).or_refuse(Representation::Json, not_acceptable)
 }
 
 /// What a JSON complex in R^n (or of tetrahedra) on the mesh routes is offered as: its
@@ -56,11 +52,9 @@ pub fn choose_complex_representation(
     } else {
         &COMPLEX_CURVATURE_OFFERS
     };
-    match negotiate(headers, offers) {
-        Accepted::Absent => Ok(Representation::Json),
-        Accepted::Best(r) => Ok(r),
-        Accepted::Nothing => Err(complex_not_acceptable(smooth).into()),
-    }
+    negotiate(headers, offers).or_refuse(Representation::Json, || {
+        complex_not_acceptable(smooth).into()
+    })
 }
 
 /// The mesh formats a smoothing result is offered in, by media type, GLB (the default) first:
@@ -94,11 +88,11 @@ pub fn choose_smooth_representation(
     } else {
         &SMOOTH_OFFERS[..]
     };
-    match negotiate(headers, offers) {
-        Accepted::Best(format) => Ok(Representation::Mesh(format)),
-        Accepted::Absent => Ok(Representation::Mesh(MeshFormat::Glb)),
-        Accepted::Nothing => Err(smooth_not_acceptable(input_format).into()),
-    }
+    negotiate(headers, offers)
+        .or_refuse(MeshFormat::Glb, || {
+            smooth_not_acceptable(input_format).into()
+        })
+        .map(Representation::Mesh)
 }
 
 /// A field result's representation from `Accept` ([`negotiate`]): smoothing offers the
@@ -112,11 +106,8 @@ pub fn choose_field_representation(
     let offered = field_representations(smooth, format);
     let offers: Vec<(&str, Representation)> =
         offered.iter().map(|&r| (r.media_type(), r)).collect();
-    match negotiate(headers, &offers) {
-        Accepted::Best(r) => Ok(r),
-        Accepted::Absent => Ok(offered[0]),
-        Accepted::Nothing => Err(field_not_acceptable(smooth, format).into()),
-    }
+    negotiate(headers, &offers)
+        .or_refuse(offered[0], || field_not_acceptable(smooth, format).into())
 }
 
 /// The operators route's representations, the default first: MatrixMarket (also for
@@ -133,11 +124,9 @@ const OPERATOR_OFFERS: [(&str, Representation); 5] = [
 /// Chooses an operator's representation from `Accept` ([`negotiate`] over
 /// [`OPERATOR_OFFERS`]; a missing header means MatrixMarket).
 pub fn choose_operator_representation(headers: &HeaderMap) -> Result<Representation, Problem> {
-    match negotiate(headers, &OPERATOR_OFFERS) {
-        Accepted::Absent => Ok(Representation::MatrixMarket),
-        Accepted::Best(r) => Ok(r),
-        Accepted::Nothing => Err(operator_not_acceptable().into()),
-    }
+    negotiate(headers, &OPERATOR_OFFERS).or_refuse(Representation::MatrixMarket, || {
+        operator_not_acceptable().into()
+    })
 }
 
 /// What `Accept` asks for among the representations on offer.
@@ -149,6 +138,18 @@ pub enum Accepted<R> {
     Best(R),
     /// Nothing acceptable is on offer (406).
     Nothing,
+}
+
+impl<R> Accepted<R> {
+    /// The best offer, or the route's `default` without an `Accept` header, or the route's
+    /// 406 (`refused`) when nothing on offer is acceptable.
+    pub fn or_refuse(self, default: R, refused: impl FnOnce() -> Problem) -> Result<R, Problem> {
+        match self {
+            Accepted::Absent => Ok(default),
+            Accepted::Best(r) => Ok(r),
+            Accepted::Nothing => Err(refused()),
+        }
+    }
 }
 
 /// One media range of `Accept`: `type/subtype`, `type/*` or `*/*` (lower-cased), its q-value

@@ -3,13 +3,36 @@
 use axum::extract::{Request, State};
 use axum::response::Response;
 
-use super::submit::{JobHeaders, JobResponses, run_mesh_job};
+use super::problems::problem_responses;
+use super::submit::{JobHeaders, JobResponses, run_job};
 use crate::pipeline::Task;
 use crate::service::http::dto::{CurvatureMeshJson, CurvatureQuery, CurvatureResult};
-use crate::service::http::negotiate::choose_representation;
 use crate::service::http::query::job_params;
 use crate::service::http::state::AppState;
-use crate::service::problem::{PROBLEM_JSON, Problem, ProblemSchema};
+use crate::service::problem::Problem;
+
+problem_responses! {
+    /// The problems `POST /v1/curvature` answers beside [`JobResponses`].
+    CurvatureProblems {
+        400 BadRequest: "Malformed mesh (`invalid-mesh`, with `line`/`offset`/element), bad \
+                         parameter (`invalid-parameter`), an empty body (`empty-body`), a \
+                         file sent with `curl -d` (`form-encoded-body`: use `--data-binary`) \
+                         or a form upload with several mesh files (`several-mesh-parts`, \
+                         with `parts`)",
+        406 NotAcceptable: "No acceptable representation (`not-acceptable`, with `supported`; a \
+                            JSON complex in R^n or of tetrahedra asked for as `model/gltf-binary`)",
+        413 TooLarge: "Body, vertex or face count over the configured limit, or the job's \
+                       estimated memory over the whole memory limit (`limit-exceeded`, with \
+                       `limit`; memory: `limit_name` `max_memory_bytes`, `needed_bytes`)",
+        422 Unprocessable: "Well-formed but unusable mesh: `index-out-of-range`, \
+                            `non-finite-coordinate`, `repeated-vertex`, `empty-mesh`, \
+                            `unsupported-feature`, `unsupported-shape` (a JSON complex's \
+                            dimension); for a JSON complex in R^n or of tetrahedra also \
+                            `undefined-quantity` (a `quantities` entry R^n does not define, with \
+                            `quantity`, `dimension`, `manifold_dimension`) and \
+                            `unsupported-parameter` (`weld` as a distance, with `parameter`)",
+    }
+}
 
 /// Curvature of a triangle mesh.
 ///
@@ -87,6 +110,7 @@ use crate::service::problem::{PROBLEM_JSON, Problem, ProblemSchema};
     ),
     responses(
         JobResponses,
+        CurvatureProblems,
         (
             status = 200,
             description = "The result, as chosen by `Accept`",
@@ -130,54 +154,11 @@ use crate::service::problem::{PROBLEM_JSON, Problem, ProblemSchema};
                 ("model/gltf-binary"),
             )
         ),
-        (
-            status = 400,
-            description = "Malformed mesh (`invalid-mesh`, with `line`/`offset`/element), bad \
-                           parameter (`invalid-parameter`), an empty body (`empty-body`), a \
-                           file sent with `curl -d` (`form-encoded-body`: use `--data-binary`) \
-                           or a form upload with several mesh files (`several-mesh-parts`, \
-                           with `parts`)",
-            body = ProblemSchema,
-            content_type = PROBLEM_JSON
-        ),
-        (
-            status = 406,
-            description = "No acceptable representation (`not-acceptable`, with `supported`; a \
-                           JSON complex in R^n or of tetrahedra asked for as `model/gltf-binary`)",
-            body = ProblemSchema,
-            content_type = PROBLEM_JSON
-        ),
-        (
-            status = 413,
-            description = "Body, vertex or face count over the configured limit, or the job's \
-                           estimated memory over the whole memory limit (`limit-exceeded`, with \
-                           `limit`; memory: `limit_name` `max_memory_bytes`, `needed_bytes`)",
-            body = ProblemSchema,
-            content_type = PROBLEM_JSON
-        ),
-        (
-            status = 422,
-            description = "Well-formed but unusable mesh: `index-out-of-range`, \
-                           `non-finite-coordinate`, `repeated-vertex`, `empty-mesh`, \
-                           `unsupported-feature`, `unsupported-shape` (a JSON complex's \
-                           dimension); for a JSON complex in R^n or of tetrahedra also \
-                           `undefined-quantity` (a `quantities` entry R^n does not define, with \
-                           `quantity`, `dimension`, `manifold_dimension`) and \
-                           `unsupported-parameter` (`weld` as a distance, with `parameter`)",
-            body = ProblemSchema,
-            content_type = PROBLEM_JSON
-        ),
     )
 )]
 pub async fn post_curvature(
     State(state): State<AppState>,
     request: Request,
 ) -> Result<Response, Problem> {
-    run_mesh_job(
-        state,
-        request,
-        |query| job_params(query).map(Task::Curvature),
-        |headers, _| choose_representation(headers),
-    )
-    .await
+    run_job(state, request, job_params, Task::Curvature).await
 }

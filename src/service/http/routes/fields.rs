@@ -3,33 +3,39 @@
 use axum::extract::{Request, State};
 use axum::response::Response;
 
-use super::submit::{JobHeaders, JobResponses, run_field_job};
+use super::problems::problem_responses;
+use super::submit::{JobHeaders, JobResponses, run_job};
 use crate::pipeline::Task;
 use crate::service::http::dto::{FieldCurvatureQuery, FieldInputQuery, FieldSmoothQuery};
 use crate::service::http::query::{field_curvature_params, field_smooth_params};
 use crate::service::http::state::AppState;
-use crate::service::problem::{PROBLEM_JSON, Problem, ProblemSchema};
+use crate::service::problem::Problem;
 
-/// The answers both field routes share beside [`JobResponses`].
-#[derive(utoipa::IntoResponses)]
-#[allow(dead_code)] // documents the answers; the pipeline's rejections write them
-pub enum FieldResponses {
-    #[response(
-        status = 406,
-        description = "No acceptable representation (`not-acceptable`)",
-        content_type = PROBLEM_JSON
-    )]
-    NotAcceptable(ProblemSchema),
-    #[response(
-        status = 413,
-        description = "Over a field limit (`limit-exceeded` with `limit_name` \
-                       `max_field_samples` or `max_field_values`, its value `limit`, the field's \
-                       `count`, `shape` and `channels`), the vertex or face limit (JSON) or the \
-                       body limit (`limit-exceeded`, with `limit`), or the job's estimated \
-                       memory over the whole memory limit (`limit_name` `max_memory_bytes`)",
-        content_type = PROBLEM_JSON
-    )]
-    TooLarge(ProblemSchema),
+problem_responses! {
+    /// The problems both field routes answer beside [`JobResponses`] and their own.
+    FieldResponses {
+        406 NotAcceptable: "No acceptable representation (`not-acceptable`)",
+        413 TooLarge: "Over a field limit (`limit-exceeded` with `limit_name` \
+                       `max_field_samples` or `max_field_values`, its value `limit`, the \
+                       field's `count`, `shape` and `channels`), the vertex or face limit \
+                       (JSON) or the body limit (`limit-exceeded`, with `limit`), or the job's \
+                       estimated memory over the whole memory limit (`limit_name` \
+                       `max_memory_bytes`)",
+    }
+}
+
+problem_responses! {
+    /// The problems `POST /v1/fields/curvature` answers beside [`JobResponses`].
+    FieldCurvatureProblems {
+        400 BadRequest: "Malformed upload (`invalid-field`: not a PNG, truncated, bad `.npy` \
+                         header; `invalid-mesh` for JSON), bad parameter \
+                         (`invalid-parameter`, naming it) or an empty body (`empty-body`)",
+        422 Unprocessable: "Unusable field: `non-finite-value` (with `index`, the flat C-order \
+                            element), `unsupported-dtype` (with `dtype`), `unsupported-shape` \
+                            (with `shape`), `unsupported-feature` (Fortran order), \
+                            `index-out-of-range`, `repeated-vertex`, `non-finite-coordinate`, \
+                            `empty-mesh`",
+    }
 }
 
 /// Curvature of a field (Meyer et al. 2002, section 7.1-7.2): a PNG image or `.npy` array as
@@ -75,29 +81,12 @@ pub enum FieldResponses {
     responses(
         JobResponses,
         FieldResponses,
+        FieldCurvatureProblems,
         (
             status = 200,
             description = "The per-vertex values",
             headers(("Content-Location" = String, description = "`/v1/jobs/{id}/result`")),
             content(("application/json"), ("application/x-npz"))
-        ),
-        (
-            status = 400,
-            description = "Malformed upload (`invalid-field`: not a PNG, truncated, bad `.npy` \
-                           header; `invalid-mesh` for JSON), bad parameter \
-                           (`invalid-parameter`, naming it) or an empty body (`empty-body`)",
-            body = ProblemSchema,
-            content_type = PROBLEM_JSON
-        ),
-        (
-            status = 422,
-            description = "Unusable field: `non-finite-value` (with `index`, the flat C-order \
-                           element), `unsupported-dtype` (with `dtype`), `unsupported-shape` \
-                           (with `shape`), `unsupported-feature` (Fortran order), \
-                           `index-out-of-range`, `repeated-vertex`, `non-finite-coordinate`, \
-                           `empty-mesh`",
-            body = ProblemSchema,
-            content_type = PROBLEM_JSON
         ),
     )
 )]
@@ -105,10 +94,17 @@ pub async fn post_field_curvature(
     State(state): State<AppState>,
     request: Request,
 ) -> Result<Response, Problem> {
-    run_field_job(state, request, |query| {
-        field_curvature_params(query).map(Task::FieldCurvature)
-    })
-    .await
+    run_job(state, request, field_curvature_params, Task::FieldCurvature).await
+}
+
+problem_responses! {
+    /// The problems `POST /v1/fields/smooth` answers beside [`JobResponses`].
+    FieldSmoothProblems {
+        400 BadRequest: "Malformed upload (`invalid-field`, `invalid-mesh`), bad parameter \
+                         (`invalid-parameter`, naming it) or an empty body (`empty-body`)",
+        422 Unprocessable: "Unusable field (as for /v1/fields/curvature) or a linear solve that \
+                            broke down (`solver-failed`, with `step`)",
+    }
 }
 
 /// Denoising of a field by Beltrami flow (section 7.3): implicit mean curvature flow of the
@@ -145,25 +141,12 @@ pub async fn post_field_curvature(
     responses(
         JobResponses,
         FieldResponses,
+        FieldSmoothProblems,
         (
             status = 200,
             description = "The smoothed field in the input's format",
             headers(("Content-Location" = String, description = "`/v1/jobs/{id}/result`")),
             content(("image/png"), ("application/x-npy"), ("application/json"))
-        ),
-        (
-            status = 400,
-            description = "Malformed upload (`invalid-field`, `invalid-mesh`), bad parameter \
-                           (`invalid-parameter`, naming it) or an empty body (`empty-body`)",
-            body = ProblemSchema,
-            content_type = PROBLEM_JSON
-        ),
-        (
-            status = 422,
-            description = "Unusable field (as for /v1/fields/curvature) or a linear solve that \
-                           broke down (`solver-failed`, with `step`)",
-            body = ProblemSchema,
-            content_type = PROBLEM_JSON
         ),
     )
 )]
@@ -171,8 +154,5 @@ pub async fn post_field_smooth(
     State(state): State<AppState>,
     request: Request,
 ) -> Result<Response, Problem> {
-    run_field_job(state, request, |query| {
-        field_smooth_params(query).map(Task::FieldSmooth)
-    })
-    .await
+    run_job(state, request, field_smooth_params, Task::FieldSmooth).await
 }

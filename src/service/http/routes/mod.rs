@@ -10,7 +10,7 @@
 //!   reads bodies, [`answer`] writes a job's 202, result or problem; [`stored`] is a durable
 //!   store's side: the codec that re-parses recorded jobs and renders their stored results
 //!   ([`answer`] streams them); [`idempotency`] reads `Idempotency-Key` and fingerprints the
-//!   request.
+//!   request; [`problems`] declares the problem answers each job route documents.
 //!
 //! To add a route: its handler and `#[utoipa::path]` in the resource's file, a `.route` in
 //! `http::router`, and its path in `http::openapi::ApiDoc`.
@@ -23,6 +23,7 @@ mod idempotency;
 pub mod jobs;
 pub mod meta;
 pub mod operators;
+mod problems;
 pub mod smooth;
 mod stored;
 mod submit;

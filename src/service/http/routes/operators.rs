@@ -3,13 +3,30 @@
 use axum::extract::{Request, State};
 use axum::response::Response;
 
-use super::submit::{JobHeaders, JobResponses, run_mesh_job};
+use super::problems::problem_responses;
+use super::submit::{JobHeaders, JobResponses, run_job};
 use crate::pipeline::Task;
 use crate::service::http::dto::{CurvatureMeshJson, OperatorResult, OperatorsQuery};
-use crate::service::http::negotiate::choose_operator_representation;
 use crate::service::http::query::operator_params;
 use crate::service::http::state::AppState;
-use crate::service::problem::{PROBLEM_JSON, Problem, ProblemSchema};
+use crate::service::problem::Problem;
+
+problem_responses! {
+    /// The problems `POST /v1/operators` answers beside [`JobResponses`].
+    OperatorProblems {
+        400 BadRequest: "Malformed mesh (`invalid-mesh`), bad parameter \
+                         (`invalid-parameter`), an empty body (`empty-body`), a file sent \
+                         with `curl -d` (`form-encoded-body`) or several mesh parts \
+                         (`several-mesh-parts`)",
+        406 NotAcceptable: "No acceptable representation (`not-acceptable`, with `supported`)",
+        413 TooLarge: "Body, vertex or face count over the configured limit \
+                       (`limit-exceeded`, with `limit`)",
+        422 Unprocessable: "Well-formed but unusable mesh (`index-out-of-range`, \
+                            `non-finite-coordinate`, `repeated-vertex`, `empty-mesh`, \
+                            `unsupported-feature`, `unsupported-shape`); `unsupported-parameter` \
+                            for `weld` as a distance on a JSON complex",
+    }
+}
 
 /// The stiffness or mass matrix of a mesh, as data.
 ///
@@ -61,6 +78,7 @@ use crate::service::problem::{PROBLEM_JSON, Problem, ProblemSchema};
     ),
     responses(
         JobResponses,
+        OperatorProblems,
         (
             status = 200,
             description = "The matrix, as chosen by `Accept`",
@@ -76,48 +94,11 @@ use crate::service::problem::{PROBLEM_JSON, Problem, ProblemSchema};
                 (OperatorResult = "application/json"),
             )
         ),
-        (
-            status = 400,
-            description = "Malformed mesh (`invalid-mesh`), bad parameter \
-                           (`invalid-parameter`), an empty body (`empty-body`), a file sent \
-                           with `curl -d` (`form-encoded-body`) or several mesh parts \
-                           (`several-mesh-parts`)",
-            body = ProblemSchema,
-            content_type = PROBLEM_JSON
-        ),
-        (
-            status = 406,
-            description = "No acceptable representation (`not-acceptable`, with `supported`)",
-            body = ProblemSchema,
-            content_type = PROBLEM_JSON
-        ),
-        (
-            status = 413,
-            description = "Body, vertex or face count over the configured limit \
-                           (`limit-exceeded`, with `limit`)",
-            body = ProblemSchema,
-            content_type = PROBLEM_JSON
-        ),
-        (
-            status = 422,
-            description = "Well-formed but unusable mesh (`index-out-of-range`, \
-                           `non-finite-coordinate`, `repeated-vertex`, `empty-mesh`, \
-                           `unsupported-feature`, `unsupported-shape`); `unsupported-parameter` \
-                           for `weld` as a distance on a JSON complex",
-            body = ProblemSchema,
-            content_type = PROBLEM_JSON
-        ),
     )
 )]
 pub async fn post_operators(
     State(state): State<AppState>,
     request: Request,
 ) -> Result<Response, Problem> {
-    run_mesh_job(
-        state,
-        request,
-        |query| operator_params(query).map(Task::Operators),
-        |headers, _| choose_operator_representation(headers),
-    )
-    .await
+    run_job(state, request, operator_params, Task::Operators).await
 }

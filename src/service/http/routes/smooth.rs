@@ -3,13 +3,36 @@
 use axum::extract::{Request, State};
 use axum::response::Response;
 
-use super::submit::{JobHeaders, JobResponses, run_mesh_job};
+use super::problems::problem_responses;
+use super::submit::{JobHeaders, JobResponses, run_job};
 use crate::pipeline::Task;
 use crate::service::http::dto::{CurvatureMeshJson, SmoothQuery};
-use crate::service::http::negotiate::choose_smooth_representation;
 use crate::service::http::query::smooth_params;
 use crate::service::http::state::AppState;
-use crate::service::problem::{PROBLEM_JSON, Problem, ProblemSchema};
+use crate::service::problem::Problem;
+
+problem_responses! {
+    /// The problems `POST /v1/smooth` answers beside [`JobResponses`].
+    SmoothProblems {
+        400 BadRequest: "Malformed mesh (`invalid-mesh`), bad parameter (`invalid-parameter`, \
+                         naming it), an empty body (`empty-body`), a file sent with `curl -d` \
+                         (`form-encoded-body`: use `--data-binary`) or a form upload with \
+                         several mesh files (`several-mesh-parts`, with `parts`)",
+        406 NotAcceptable: "No acceptable representation (`not-acceptable`, with `supported`: the \
+                            media types offered; for a JSON complex in R^n or of tetrahedra only \
+                            `application/json`)",
+        413 TooLarge: "Over a configured limit, the memory limit included \
+                       (`limit-exceeded`)",
+        422 Unprocessable: "Unusable mesh (`index-out-of-range`, `non-finite-coordinate`, \
+                            `repeated-vertex`, `empty-mesh`, `degenerate-mesh`, \
+                            `unsupported-shape`), a linear solve that broke down (`solver-failed`, \
+                            with `step`), a result a format cannot hold (`unwritable-result`), or \
+                            for a JSON complex in R^n or of tetrahedra a parameter it cannot \
+                            honour (`unsupported-parameter`, with `parameter` and `dimension`; \
+                            `method=anisotropic` also with `alternative`: \
+                            `/v1/fields/smooth?method=anisotropic`)",
+    }
+}
 
 /// Smoothing of a triangle mesh (Meyer et al. 2002, section 6.3).
 ///
@@ -65,6 +88,7 @@ use crate::service::problem::{PROBLEM_JSON, Problem, ProblemSchema};
     ),
     responses(
         JobResponses,
+        SmoothProblems,
         (
             status = 200,
             description = "The smoothed mesh, as chosen by `Accept`",
@@ -84,54 +108,11 @@ use crate::service::problem::{PROBLEM_JSON, Problem, ProblemSchema};
                 ("model/x-off"), ("application/json"),
             )
         ),
-        (
-            status = 400,
-            description = "Malformed mesh (`invalid-mesh`), bad parameter (`invalid-parameter`, \
-                           naming it), an empty body (`empty-body`), a file sent with `curl -d` \
-                           (`form-encoded-body`: use `--data-binary`) or a form upload with \
-                           several mesh files (`several-mesh-parts`, with `parts`)",
-            body = ProblemSchema,
-            content_type = PROBLEM_JSON
-        ),
-        (
-            status = 406,
-            description = "No acceptable representation (`not-acceptable`, with `supported`: the \
-                           media types offered; for a JSON complex in R^n or of tetrahedra only \
-                           `application/json`)",
-            body = ProblemSchema,
-            content_type = PROBLEM_JSON
-        ),
-        (
-            status = 413,
-            description = "Over a configured limit, the memory limit included \
-                           (`limit-exceeded`)",
-            body = ProblemSchema,
-            content_type = PROBLEM_JSON
-        ),
-        (
-            status = 422,
-            description = "Unusable mesh (`index-out-of-range`, `non-finite-coordinate`, \
-                           `repeated-vertex`, `empty-mesh`, `degenerate-mesh`, \
-                           `unsupported-shape`), a linear solve that broke down (`solver-failed`, \
-                           with `step`), a result a format cannot hold (`unwritable-result`), or \
-                           for a JSON complex in R^n or of tetrahedra a parameter it cannot \
-                           honour (`unsupported-parameter`, with `parameter` and `dimension`; \
-                           `method=anisotropic` also with `alternative`: \
-                           `/v1/fields/smooth?method=anisotropic`)",
-            body = ProblemSchema,
-            content_type = PROBLEM_JSON
-        ),
     )
 )]
 pub async fn post_smooth(
     State(state): State<AppState>,
     request: Request,
 ) -> Result<Response, Problem> {
-    run_mesh_job(
-        state,
-        request,
-        |query| smooth_params(query).map(Task::Smooth),
-        choose_smooth_representation,
-    )
-    .await
+    run_job(state, request, smooth_params, Task::Smooth).await
 }

@@ -1,4 +1,4 @@
-//! The one flow of the four job routes: parse the query, negotiate, read the upload, queue
+//! The one flow of the five job routes: parse the query, negotiate, read the upload, queue
 //! the job, then wait for its result or answer 202.
 
 use std::collections::HashMap;
@@ -9,15 +9,15 @@ use axum::http::{HeaderMap, header};
 use axum::response::Response;
 
 use super::admit::{admit, refine_field, refine_mesh, refused_or};
-use super::answer::{accepted, found, result_response};
+use super::answer::{accepted, found, job_representation_of, result_response};
 use super::idempotency::{fingerprint, idempotency_key};
 use super::upload::{read_field_body, read_upload, within_body_timeout};
 use crate::formats::MeshFormat;
-use crate::pipeline::{Hold, Input, Representation, Task};
+use crate::pipeline::{Hold, Input, Task};
 use crate::service::admission::count_refusal;
 use crate::service::http::content_type::{FormatChoice, choose_field_format, choose_format};
 use crate::service::http::dto::JobView;
-use crate::service::http::negotiate::{Preferences, choose_field_representation, preferences};
+use crate::service::http::negotiate::{Preferences, preferences};
 use crate::service::http::query::query_parameters;
 use crate::service::http::state::AppState;
 use crate::service::jobs::store::StoredParams;
@@ -48,10 +48,10 @@ pub struct JobHeaders {
 }
 
 /// The answers every job route shares, for their `#[utoipa::path(responses(JobResponses, ...))]`
-/// (each route lists its own 200 and 4xx beside them): the 202 of [`run_mesh_job`] and
-/// [`run_field_job`], the 408 of a body too slow to arrive, the 415 of an upload in no format
-/// the route reads, the 429 of a client over its bound and the 503 of a full queue, of memory
-/// busy or of a server shutting down.
+/// (each route lists its own 200 and 4xx beside them): the 202 of [`run_job`], the 408 of a
+/// body too slow to arrive, the 415 of an upload in no format the route reads, the 429 of a
+/// client over its bound and the 503 of a full queue, of memory busy or of a server shutting
+/// down.
 #[derive(utoipa::IntoResponses)]
 #[allow(dead_code)] // documents the answers; `accepted` and the problems write them
 pub enum JobResponses {
@@ -107,113 +107,132 @@ pub enum JobResponses {
     Unavailable(ProblemSchema),
 }
 
-/// The flow of the mesh routes (`/v1/curvature`, `/v1/smooth`): parse the parameters
-/// (`params`), negotiate the representation (`represent`, which may depend on the upload's
-/// format: before the body is read when the format is declared, again once it is known), read
-/// the upload, queue the job, then wait for it or answer 202.
-pub(super) async fn run_mesh_job(
+/// A route's query parser (`crate::service::http::query`): the query's pairs to its
+/// parameters, or the problem with them.
+type QueryParser<P> = fn(&[(String, String)]) -> Result<P, Problem>;
+
+/// The flow of every job route: parse the query into the route's parameters (`params`, made
+/// the route's `task`), read the upload ([`Parsed::read_mesh`] or [`Parsed::read_field`] by
+/// the task's kind), queue the job, then wait for it or answer 202.
+pub(super) async fn run_job<P>(
     state: AppState,
     request: Request,
-    params: impl FnOnce(&[(String, String)]) -> Result<Task, Problem>,
-    represent: impl Fn(&HeaderMap, MeshFormat) -> Result<Representation, Problem>,
+    params: QueryParser<P>,
+    task: fn(P) -> Task,
 ) -> Result<Response, Problem> {
-    let Parsed(query, headers, mut params, key) = parse_request(&state, &request, params)?;
-    let query_format = query
-        .iter()
-        .find(|(k, _)| k == "format")
-        .map(|(_, v)| v.as_str());
-    let choice = choose_format(query_format, &headers)?;
-    // A declared format already decides the representations on offer: refuse an
-    // unacceptable Accept before reading the body.
-    if let FormatChoice::Known(f) = choice {
-        represent(&headers, f)?;
-    }
-    let prefs = preferences(&headers);
-    let declared = match choice {
-        FormatChoice::Known(f) => Some(f),
-        _ => None,
+    let mut parsed = parse_request(&state, &request, |query| params(query).map(task))?;
+    let input = match parsed.task {
+        Task::FieldCurvature(_) | Task::FieldSmooth(_) => {
+            parsed.read_field(&state, request).await?
+        }
+        _ => parsed.read_mesh(&state, request).await?,
     };
-    let (request, hold) = admit(&state, request, &params, declared)?;
-    let mut input = within_body_timeout(
-        &state,
-        read_upload(request, choice, state.config.body_limit_bytes),
-    )
-    .await
-    .map_err(|p| refused_or(&hold, p))?;
-    refine_mesh(&hold, &params, input.format, input.body.len());
-    input.hold = Hold::new(hold);
-    if let Task::Smooth(p) = &mut params {
-        p.input_format = input.format;
-    }
-    // Refuse an unacceptable Accept before computing; the result's own negotiation
-    // (`result_response`) may still refuse more once the body is parsed (a complex in R^n).
-    represent(&headers, input.format)?;
-    let recorded = StoredParams {
+    let Parsed {
         query,
-        format: input.format.name().to_string(),
-    };
-    let request = Submission {
-        input,
-        task: params,
-        params: recorded,
+        headers,
+        task,
         key,
-    };
+    } = parsed;
+    let prefs = preferences(&headers);
+    let format = recorded_format(&task, &input);
+    let request = Submission::new(input, task, query, format, key);
     submit_and_answer(state, request, prefs, &headers).await
 }
 
-/// The flow of the field routes (`/v1/fields/curvature`, `/v1/fields/smooth`): parse the
-/// parameters, read the field, decide its format from the query, `Content-Type` or bytes,
-/// check `Accept` against what that format offers, queue the job, then wait or answer 202.
-pub(super) async fn run_field_job(
-    state: AppState,
-    request: Request,
-    params: impl FnOnce(&[(String, String)]) -> Result<Task, Problem>,
-) -> Result<Response, Problem> {
-    let Parsed(query, headers, mut params, key) = parse_request(&state, &request, params)?;
-    let prefs = preferences(&headers);
-    let (request, hold) = admit(&state, request, &params, None)?;
-    let body = within_body_timeout(
-        &state,
-        read_field_body(request, state.config.body_limit_bytes),
-    )
-    .await
-    .map_err(|p| refused_or(&hold, p))?;
-    let format = choose_field_format(&query, &headers, &body)?;
-    refine_field(&state, &hold, format, &body)?;
-    let smooth = match &mut params {
-        Task::FieldSmooth(p) => {
-            p.input.format = format;
-            true
-        }
-        Task::FieldCurvature(p) => {
-            p.input.format = format;
-            false
-        }
-        _ => return Err(Problem::internal("a field route made a mesh job")),
-    };
-    choose_field_representation(&headers, smooth, format)?;
-    let input = Input {
-        body,
-        format: MeshFormat::Json,
-        resources: Arc::new(HashMap::new()),
-        hold: Hold::new(hold),
-    };
-    let recorded = StoredParams {
-        query,
-        format: format.name().to_string(),
-    };
-    let request = Submission {
-        input,
-        task: params,
-        params: recorded,
-        key,
-    };
-    submit_and_answer(state, request, prefs, &headers).await
+/// The name of the upload's format as the store records it: a field's own format (its body
+/// travels as the pipeline's JSON input), else the mesh format.
+fn recorded_format(task: &Task, input: &Input) -> &'static str {
+    match task {
+        Task::FieldCurvature(p) => p.input.format.name(),
+        Task::FieldSmooth(p) => p.input.format.name(),
+        _ => input.format.name(),
+    }
 }
 
-/// A job request before its body: the query's pairs, the headers, the route's parameters and
-/// its claimed `Idempotency-Key` (with the route's path, for the fingerprint).
-struct Parsed(Vec<(String, String)>, HeaderMap, Task, Option<ClaimedKey>);
+/// Sets the upload's format on a smoothing task, whose representations depend on it (a mesh
+/// comes back in its own format); the other mesh tasks do not record it.
+fn set_input_format(task: &mut Task, format: MeshFormat) {
+    if let Task::Smooth(p) = task {
+        p.input_format = format;
+    }
+}
+
+/// A job request before its body.
+struct Parsed {
+    /// The query's pairs.
+    query: Vec<(String, String)>,
+    headers: HeaderMap,
+    /// The route's parameters.
+    task: Task,
+    /// Its claimed `Idempotency-Key` (with the route's path, for the fingerprint).
+    key: Option<ClaimedKey>,
+}
+
+impl Parsed {
+    /// The upload of a mesh route (`/v1/curvature`, `/v1/smooth`, `/v1/operators`): negotiate
+    /// the representation ([`job_representation_of`], which may depend on the upload's format:
+    /// before the body is read when the format is declared, again once it is known), then read
+    /// it.
+    async fn read_mesh(&mut self, state: &AppState, request: Request) -> Result<Input, Problem> {
+        let query_format = self
+            .query
+            .iter()
+            .find(|(k, _)| k == "format")
+            .map(|(_, v)| v.as_str());
+        let choice = choose_format(query_format, &self.headers)?;
+        // A declared format already decides the representations on offer: refuse an
+        // unacceptable Accept before reading the body.
+        if let FormatChoice::Known(f) = choice {
+            set_input_format(&mut self.task, f);
+            job_representation_of(&self.headers, &self.task, None)?;
+        }
+        let declared = match choice {
+            FormatChoice::Known(f) => Some(f),
+            _ => None,
+        };
+        let (request, hold) = admit(state, request, &self.task, declared)?;
+        let mut input = within_body_timeout(
+            state,
+            read_upload(request, choice, state.config.body_limit_bytes),
+        )
+        .await
+        .map_err(|p| refused_or(&hold, p))?;
+        refine_mesh(&hold, &self.task, input.format, input.body.len());
+        input.hold = Hold::new(hold);
+        set_input_format(&mut self.task, input.format);
+        // Refuse an unacceptable Accept before computing; the result's own negotiation
+        // (`result_response`) may still refuse more once the body is parsed (a complex in R^n).
+        job_representation_of(&self.headers, &self.task, None)?;
+        Ok(input)
+    }
+
+    /// The upload of a field route (`/v1/fields/curvature`, `/v1/fields/smooth`): read the
+    /// field, decide its format from the query, `Content-Type` or bytes, and check `Accept`
+    /// against what that format offers.
+    async fn read_field(&mut self, state: &AppState, request: Request) -> Result<Input, Problem> {
+        let (request, hold) = admit(state, request, &self.task, None)?;
+        let body = within_body_timeout(
+            state,
+            read_field_body(request, state.config.body_limit_bytes),
+        )
+        .await
+        .map_err(|p| refused_or(&hold, p))?;
+        let format = choose_field_format(&self.query, &self.headers, &body)?;
+        refine_field(state, &hold, format, &body)?;
+        match &mut self.task {
+            Task::FieldSmooth(p) => p.input.format = format,
+            Task::FieldCurvature(p) => p.input.format = format,
+            _ => return Err(Problem::internal("a field route made a mesh job")),
+        }
+        job_representation_of(&self.headers, &self.task, None)?;
+        Ok(Input {
+            body,
+            format: MeshFormat::Json,
+            resources: Arc::new(HashMap::new()),
+            hold: Hold::new(hold),
+        })
+    }
+}
 
 /// A request's `Idempotency-Key`, claimed when it arrived, and its route's path.
 struct ClaimedKey {
@@ -229,6 +248,29 @@ struct Submission {
     /// What `task` was parsed from, for the store.
     params: StoredParams,
     key: Option<ClaimedKey>,
+}
+
+impl Submission {
+    /// The submission of `task` on `input`, recording the query's pairs and the upload's
+    /// `format` (its name) as what the task was parsed from.
+    fn new(
+        input: Input,
+        task: Task,
+        query: Vec<(String, String)>,
+        format: &str,
+        key: Option<ClaimedKey>,
+    ) -> Self {
+        let params = StoredParams {
+            query,
+            format: format.to_string(),
+        };
+        Self {
+            input,
+            task,
+            params,
+            key,
+        }
+    }
 }
 
 /// What every job route does first: refuse work while draining, then read the query (each
@@ -254,7 +296,12 @@ fn parse_request(
         }),
         None => None,
     };
-    Ok(Parsed(query, headers, params, key))
+    Ok(Parsed {
+        query,
+        headers,
+        task: params,
+        key,
+    })
 }
 
 /// Queues the job, then waits for it or answers 202. A 202 is a promise: the job is recorded
