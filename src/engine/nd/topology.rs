@@ -171,15 +171,6 @@ impl TetTopology {
         counts.faces = face_uses / 3;
         counts.boundary_faces = boundary_uses / 3;
         counts.non_manifold_faces = non_manifold_uses / 3;
-        let status: Vec<VertexStatus> = kinds
-            .iter()
-            .map(|kind| match kind {
-                VertexKind::Interior => VertexStatus::OK,
-                VertexKind::Boundary => VertexStatus::BOUNDARY,
-                VertexKind::NonManifold => VertexStatus::NON_MANIFOLD,
-                VertexKind::Isolated => VertexStatus::ISOLATED,
-            })
-            .collect();
         for kind in &kinds {
             match kind {
                 VertexKind::Interior => {}
@@ -189,6 +180,33 @@ impl TetTopology {
             }
         }
         counts.used_vertices = vertex_count - counts.isolated_vertices;
+        Self::assemble(
+            (corner_offsets, corners),
+            (neighbor_offsets, neighbors),
+            kinds,
+            None,
+            counts,
+        )
+    }
+
+    /// The topology of the vertex CSRs `corners` and `neighbors` (each its offsets and its
+    /// entries) and `kinds`; each vertex's status is its kind's.
+    fn assemble(
+        (corner_offsets, corners): (Vec<usize>, Vec<u32>),
+        (neighbor_offsets, neighbors): (Vec<usize>, Vec<u32>),
+        kinds: Vec<VertexKind>,
+        layers: Option<CellLayers>,
+        counts: TetTopologyCounts,
+    ) -> Self {
+        let status = kinds
+            .par_iter()
+            .map(|kind| match kind {
+                VertexKind::Interior => VertexStatus::OK,
+                VertexKind::Boundary => VertexStatus::BOUNDARY,
+                VertexKind::NonManifold => VertexStatus::NON_MANIFOLD,
+                VertexKind::Isolated => VertexStatus::ISOLATED,
+            })
+            .collect();
         Self {
             corner_offsets,
             corners,
@@ -196,7 +214,7 @@ impl TetTopology {
             neighbors,
             kinds,
             status,
-            layers: None,
+            layers,
             counts,
         }
     }
@@ -326,16 +344,6 @@ impl TetTopology {
                 }
             })
             .collect();
-        let status = kinds
-            .par_iter()
-            .map(|&kind| {
-                if kind == VertexKind::Boundary {
-                    VertexStatus::BOUNDARY
-                } else {
-                    VertexStatus::OK
-                }
-            })
-            .collect();
         let interior = (d - 2) * (h - 2) * (w - 2);
         // Edges along each non-zero d in {0, 1}^3: one per vertex whose v + d is inside.
         let edges = (1..8usize)
@@ -358,19 +366,17 @@ impl TetTopology {
             boundary_faces: 4 * ((h - 1) * (w - 1) + (d - 1) * (w - 1) + (d - 1) * (h - 1)),
             non_manifold_faces: 0,
         };
-        Self {
-            corner_offsets,
-            corners,
-            neighbor_offsets,
-            neighbors,
+        let layers = CellLayers {
+            cells: 6 * (h - 1) * (w - 1),
+            vertices: h * w,
+        };
+        Self::assemble(
+            (corner_offsets, corners),
+            (neighbor_offsets, neighbors),
             kinds,
-            status,
-            layers: Some(CellLayers {
-                cells: 6 * (h - 1) * (w - 1),
-                vertices: h * w,
-            }),
+            Some(layers),
             counts,
-        }
+        )
     }
 }
 
