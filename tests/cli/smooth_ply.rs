@@ -9,6 +9,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use super::{assert_success, beltrami, scratch};
+use crate::service::support::obj_faces;
 
 /// The noisy sphere as a user's PLY in `encoding`: a comment, `obj_info`, a `material`
 /// element before the vertices, normals (`float`), colours, a `double` confidence, a face
@@ -27,15 +28,7 @@ fn user_ply(dir: &Path, encoding: &str) -> PathBuf {
         .filter_map(|l| l.strip_prefix("v "))
         .map(|l| l.split(' ').map(|x| x.parse().unwrap()).collect())
         .collect();
-    let faces: Vec<Vec<i32>> = text
-        .lines()
-        .filter_map(|l| l.strip_prefix("f "))
-        .map(|l| {
-            l.split(' ')
-                .map(|i| i.parse::<i32>().unwrap() - 1)
-                .collect()
-        })
-        .collect();
+    let faces = obj_faces(&text);
     let header = format!(
         "ply\nformat {encoding} 1.0\ncomment a user's scan\nobj_info scanner 7\n\
          element material 1\nproperty uchar red\nproperty list uchar float weights\n\

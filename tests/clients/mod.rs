@@ -8,10 +8,12 @@
 //! `.ci/run` provides all three. Missing, the tests fail and say what to install; they never
 //! skip.
 
-use std::net::{TcpListener, TcpStream};
+use std::net::TcpStream;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
+
+use crate::service::support::free_address;
 
 const REPO: &str = env!("CARGO_MANIFEST_DIR");
 
@@ -35,12 +37,7 @@ struct ServeProcess {
 impl ServeProcess {
     fn start() -> Self {
         // A port the system just handed out; the server binds it right after.
-        let port = TcpListener::bind("127.0.0.1:0")
-            .unwrap()
-            .local_addr()
-            .unwrap()
-            .port();
-        let address = format!("127.0.0.1:{port}");
+        let address = free_address();
         let child = Command::new(env!("CARGO_BIN_EXE_beltrami"))
             .args(["serve", "--bind", &address, "--workers", "2"])
             .args(["--compute-threads", "2"])

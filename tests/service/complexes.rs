@@ -136,15 +136,6 @@ fn numbers(v: &Value) -> Vec<Option<f64>> {
     v.as_array().unwrap().iter().map(Value::as_f64).collect()
 }
 
-/// A JSON row of numbers.
-fn row(v: &Value) -> Vec<f64> {
-    v.as_array()
-        .unwrap()
-        .iter()
-        .map(|x| x.as_f64().unwrap())
-        .collect()
-}
-
 /// Each row of `in_r4` (length 4), turned back by `rotation`, is the same row of `in_r3` in
 /// the first three coordinates and 0 in the fourth, within `tolerance`.
 fn assert_rotated_rows(
@@ -156,7 +147,7 @@ fn assert_rotated_rows(
 ) {
     assert_eq!(in_r3.len(), in_r4.len());
     for (v, (a, b)) in in_r3.iter().zip(in_r4).enumerate() {
-        let (a, b) = (row(a), row(b));
+        let (a, b) = (json_f64s(a), json_f64s(b));
         assert_eq!(b.len(), 4, "{what} at {v}");
         let back = apply_transpose(rotation, [b[0], b[1], b[2], b[3]]);
         for c in 0..3 {
@@ -587,8 +578,8 @@ async fn implicit_smoothing_of_the_sphere_in_r4_shrinks_it_like_in_r3() {
     let (mut mean3, mut mean4) = (0.0, 0.0);
     assert_rotated_rows(rows3, rows4, &rotation, 1e-9, "position");
     for (a, b) in rows3.iter().zip(rows4) {
-        mean3 += radius(&row(a));
-        mean4 += radius(&row(b));
+        mean3 += radius(&json_f64s(a));
+        mean4 += radius(&json_f64s(b));
     }
     let count = rows3.len() as f64;
     let (mean3, mean4) = (mean3 / count, mean4 / count);

@@ -138,12 +138,7 @@ async fn json_complex_in_r5_curvature_and_smoothing() {
     assert_eq!(normals.len(), 6);
     assert_eq!(normals[0].as_array().unwrap().len(), 5);
     // Gauss-Bonnet: the angle defects of a closed sphere sum to 4 pi.
-    let defects: f64 = body["angle_defect"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|v| v.as_f64().unwrap())
-        .sum();
+    let defects: f64 = json_f64s(&body["angle_defect"]).iter().sum();
     assert!(
         (defects - 4.0 * std::f64::consts::PI).abs() < 1e-9,
         "{defects}"

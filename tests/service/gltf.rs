@@ -83,12 +83,7 @@ async fn npz_for_a_gltf_with_several_meshes() {
     );
     // Each mesh's arrays are the slice of the JSON result that `meshes[k]` describes.
     let json = json_of(post("application/json", two_mesh_gltf()).await).await;
-    let h_all: Vec<f64> = json["mean_curvature"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|x| x.as_f64().unwrap())
-        .collect();
+    let h_all = json_f64s(&json["mean_curvature"]);
     for (k, mesh) in json["meshes"].as_array().unwrap().iter().enumerate() {
         let m = mesh["mesh"].as_u64().unwrap();
         assert_eq!(m, k as u64);
@@ -163,12 +158,7 @@ async fn images_that_were_not_uploaded_are_named() {
                 .map(|v| v.to_str().unwrap().to_string());
             assert_eq!(header.as_deref(), expected, "{route} with {uploaded} parts");
             let extras = glb_json(&r.bytes().await.unwrap())["asset"]["extras"].clone();
-            let listed: Vec<&str> = extras["beltrami_missing_images"]
-                .as_array()
-                .unwrap()
-                .iter()
-                .map(|u| u.as_str().unwrap())
-                .collect();
+            let listed = json_strs(&extras["beltrami_missing_images"]);
             let expected_list: &[&str] = if uploaded == 2 {
                 &["textures/duck%20skin.png", "sky.png"]
             } else {

@@ -1,7 +1,8 @@
 //! The real server, started in-process on 127.0.0.1:0 with `service::run`, driven with reqwest:
-//! the harness in `support`, the tests one file per topic.
+//! the harness in `support` (also what the CLI and client tests share with these), the tests
+//! one file per topic.
 
-mod support;
+pub(crate) mod support;
 
 mod admission;
 mod complexes;

@@ -166,12 +166,7 @@ async fn welded_soup_has_the_meshs_operator_and_a_vertex_map() {
             stl_ascii(),
         )
         .await;
-        let total: f64 = body["values"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|v| v.as_f64().unwrap())
-            .sum();
+        let total: f64 = json_f64s(&body["values"]).iter().sum();
         assert!((total - 4.0 * 3f64.sqrt()).abs() < 1e-13, "{area}: {total}");
     }
     s.shutdown().await.unwrap();

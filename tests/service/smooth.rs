@@ -335,15 +335,7 @@ async fn a_smoothed_obj_keeps_every_record_but_the_coordinates() {
 fn noisy_sphere_ply() -> Vec<u8> {
     let text = String::from_utf8(noisy_sphere_obj()).unwrap();
     let positions = read_back(text.as_bytes(), MeshFormat::Obj);
-    let faces: Vec<Vec<i32>> = text
-        .lines()
-        .filter_map(|l| l.strip_prefix("f "))
-        .map(|f| {
-            f.split(' ')
-                .map(|i| i.parse::<i32>().unwrap() - 1)
-                .collect()
-        })
-        .collect();
+    let faces = obj_faces(&text);
     let mut out = format!(
         "ply\nformat binary_big_endian 1.0\ncomment from a scanner\nelement vertex {}\n\
          property float x\nproperty float y\nproperty float z\nproperty float nx\n\

@@ -335,6 +335,44 @@ pub fn npz_entries(bytes: &[u8]) -> std::collections::BTreeMap<String, Vec<u8>> 
         .collect()
 }
 
+/// `127.0.0.1:PORT` with a port the system just handed out, for a server process to bind.
+pub fn free_address() -> String {
+    let listener = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    listener.local_addr().unwrap().to_string()
+}
+
+/// The faces of an OBJ text's `f` lines (plain vertex indices), 0-based.
+pub fn obj_faces(text: &str) -> Vec<Vec<i32>> {
+    text.lines()
+        .filter_map(|l| l.strip_prefix("f "))
+        .map(|f| {
+            f.split(' ')
+                .map(|i| i.parse::<i32>().unwrap() - 1)
+                .collect()
+        })
+        .collect()
+}
+
+/// The numbers of a JSON array (panics on anything else).
+pub fn json_f64s(array: &Value) -> Vec<f64> {
+    array
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect()
+}
+
+/// The strings of a JSON array (panics on anything else).
+pub fn json_strs(array: &Value) -> Vec<&str> {
+    array
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_str().unwrap())
+        .collect()
+}
+
 pub fn npy_f64(data: &[u8]) -> Vec<f64> {
     npyz::NpyFile::new(data).unwrap().into_vec().unwrap()
 }

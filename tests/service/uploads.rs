@@ -168,12 +168,7 @@ async fn the_operating_systems_media_types_are_accepted() {
     // An unknown type outside model/* is a 415 listing the accepted types.
     let r = s.post("/v1/curvature", Some("image/png"), obj()).await;
     let body = expect_problem(r, 415, "unsupported-media-type").await;
-    let supported: Vec<&str> = body["supported"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|t| t.as_str().unwrap())
-        .collect();
+    let supported = json_strs(&body["supported"]);
     for t in [
         "model/obj",
         "application/vnd.ms-pki.stl",
