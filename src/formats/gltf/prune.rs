@@ -167,14 +167,19 @@ fn referenced(doc: &mut Map<String, Value>, walk: Walk) -> Vec<usize> {
 
 /// Rebuilds array `key`: entry `from` moves into slot `slot` for every `(slot, from)` of
 /// `fills` (the slot's own entry, unreferenced, is discarded and `from`'s place emptied), the
-/// entries of `removed` go, and every reference `walk` finds is renumbered.
+/// other entries of `dropped` go, and every reference `walk` finds is renumbered.
 fn relocate(
     doc: &mut Map<String, Value>,
     key: &str,
     fills: &[(usize, usize)],
-    removed: &[usize],
+    dropped: &[usize],
     walk: Walk,
 ) {
+    let removed: Vec<usize> = dropped
+        .iter()
+        .copied()
+        .filter(|d| !fills.iter().any(|&(slot, _)| slot == *d))
+        .collect();
     let Some(Value::Array(list)) = doc.get_mut(key).map(std::mem::take) else {
         return;
     };
@@ -294,16 +299,11 @@ pub(crate) fn drop_replaced(out: &mut Builder, replacements: &[(usize, usize)]) 
         }
         old_views.extend(views);
     }
-    let removed: Vec<usize> = droppable
-        .iter()
-        .copied()
-        .filter(|a| !accessor_fills.iter().any(|&(slot, _)| slot == *a))
-        .collect();
     relocate(
         &mut out.doc,
         "accessors",
         &accessor_fills,
-        &removed,
+        &droppable,
         accessor_references,
     );
 
@@ -320,16 +320,11 @@ pub(crate) fn drop_replaced(out: &mut Builder, replacements: &[(usize, usize)]) 
         .filter_map(|&v| merged_range(&out.doc["bufferViews"][v]))
         .collect();
     let view_fills = fills(&view_replacements, &views);
-    let removed: Vec<usize> = views
-        .iter()
-        .copied()
-        .filter(|v| !view_fills.iter().any(|&(slot, _)| slot == *v))
-        .collect();
     relocate(
         &mut out.doc,
         "bufferViews",
         &view_fills,
-        &removed,
+        &views,
         view_references,
     );
     drop_bytes(out, &dropped_ranges);
