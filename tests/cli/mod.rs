@@ -17,6 +17,13 @@ fn scratch(name: &str) -> PathBuf {
     dir.join(name)
 }
 
+/// [`scratch`] path `name`, written with `contents`.
+fn scratch_with(name: &str, contents: impl AsRef<[u8]>) -> PathBuf {
+    let path = scratch(name);
+    std::fs::write(&path, contents).unwrap();
+    path
+}
+
 /// `beltrami ARGS INPUT -o OUTPUT`.
 fn run_to(args: &[&str], input: &Path, output: &Path) -> Output {
     beltrami()
@@ -106,13 +113,11 @@ fn sphere_round_trip_through_obj_and_json() {
 fn open_mesh_gets_nulls_with_reasons_in_input_order() {
     // A unit square of 4 triangles around a centre vertex, written with a quad and a
     // duplicated position (vertex 6 repeats vertex 1): values come back for all 6 `v` lines.
-    let obj = scratch("square.obj");
-    std::fs::write(
-        &obj,
+    let obj = scratch_with(
+        "square.obj",
         "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0.5 0.5 0.1\nv 1 0 0\n\
          f 1 6 5\nf 2 3 5\nf 3 4 5\nf 4 1 5\n",
-    )
-    .unwrap();
+    );
     let json = run_json(&[
         "curvature",
         obj.to_str().unwrap(),
@@ -142,8 +147,7 @@ fn open_mesh_gets_nulls_with_reasons_in_input_order() {
 
 #[test]
 fn bad_input_names_the_line_and_exits_2() {
-    let obj = scratch("bad.obj");
-    std::fs::write(&obj, "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\nf 1 2 9\n").unwrap();
+    let obj = scratch_with("bad.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\nf 1 2 9\n");
     let out = beltrami().arg("curvature").arg(&obj).output().unwrap();
     let err = refusal(&out, "bad.obj");
     assert!(err.contains("line 5") && err.contains('9'), "{err}");
@@ -159,8 +163,7 @@ fn bad_input_names_the_line_and_exits_2() {
     let out = beltrami().arg("curvature").arg(&missing).output().unwrap();
     assert_eq!(out.status.code(), Some(1));
 
-    let stl = scratch("mesh.xyz");
-    std::fs::write(&stl, "solid").unwrap();
+    let stl = scratch_with("mesh.xyz", "solid");
     let out = beltrami().arg("curvature").arg(&stl).output().unwrap();
     assert!(refusal(&out, "mesh.xyz").contains("unsupported mesh format"));
 }
@@ -169,12 +172,10 @@ fn bad_input_names_the_line_and_exits_2() {
 fn limit_flags_bound_the_input() {
     // Mesh limits on curvature and smooth: over them, exit 2 naming the limit; at them, a
     // result.
-    let obj = scratch("four.obj");
-    std::fs::write(
-        &obj,
+    let obj = scratch_with(
+        "four.obj",
         "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 2 3\nf 1 2 4\n",
-    )
-    .unwrap();
+    );
     for (command, flag, value, message) in [
         ("curvature", "--max-vertices", "3", "more than 3 vertices"),
         ("curvature", "--max-faces", "1", "more than 1 triangles"),
@@ -197,8 +198,7 @@ fn limit_flags_bound_the_input() {
     let values: Vec<f64> = (0..layout.sample_count())
         .map(|i| (i % 256) as f64)
         .collect();
-    let png = scratch("limited_field.png");
-    std::fs::write(&png, write_png(&layout, &values).unwrap()).unwrap();
+    let png = scratch_with("limited_field.png", write_png(&layout, &values).unwrap());
     let output = scratch("limited_field_out.png");
     for (flag, value, message) in [
         ("--max-field-samples", "191", "max_field_samples = 191"),
@@ -262,8 +262,7 @@ fn every_input_format_and_output_format_from_the_extension() {
         ("t.stl", stl, 12),
         ("t.json", json, 4),
     ] {
-        let path = scratch(name);
-        std::fs::write(&path, text).unwrap();
+        let path = scratch_with(name, text);
         let result = run_json(&["curvature", path.to_str().unwrap()]);
         assert_eq!(result["vertex_count"], vertex_count, "{name}");
         assert_eq!(result["summary"]["euler_characteristic"], 2, "{name}");
@@ -355,8 +354,7 @@ fn field_smooth_keeps_the_png_layout_and_converts_or_refuses_another_extension()
     let values: Vec<f64> = (0..layout.sample_count())
         .map(|i| ((i * 7919) % 65536) as f64)
         .collect();
-    let input = scratch("noisy_field.png");
-    std::fs::write(&input, write_png(&layout, &values).unwrap()).unwrap();
+    let input = scratch_with("noisy_field.png", write_png(&layout, &values).unwrap());
     let smooth_to = |output: &Path| {
         let out = run_to(
             &["field-smooth", "--method", "anisotropic", "--steps", "2"],
@@ -425,8 +423,7 @@ fn field_smooth_refuses_a_palette_png_without_its_palette() {
         .step_by(2)
         .map(|i| u8::from_str_radix(&hex[i..i + 2], 16).unwrap())
         .collect();
-    let input = scratch("no_plte.png");
-    std::fs::write(&input, bytes).unwrap();
+    let input = scratch_with("no_plte.png", bytes);
     let out = run_to(&["field-smooth"], &input, &scratch("no_plte_out.png"));
     let stderr = refusal(&out, "no_plte.png");
     assert!(stderr.contains("PLTE"), "{stderr}");
@@ -436,13 +433,11 @@ fn field_smooth_refuses_a_palette_png_without_its_palette() {
 /// past the bound are usage errors naming the rule, not a no-op or a very long run.
 #[test]
 fn smooth_steps_are_bounded_as_on_the_server() {
-    let input = scratch("steps_octahedron.obj");
-    std::fs::write(
-        &input,
+    let input = scratch_with(
+        "steps_octahedron.obj",
         "v 1 0 0\nv -1 0 0\nv 0 1 0\nv 0 -1 0\nv 0 0 1\nv 0 0 -1\n\
          f 1 3 5\nf 3 2 5\nf 2 4 5\nf 4 1 5\nf 3 1 6\nf 2 3 6\nf 4 2 6\nf 1 4 6\n",
-    )
-    .unwrap();
+    );
     let output = scratch("steps_out.obj");
     for steps in ["0", "1001", "4294967295"] {
         let out = run_to(&["smooth", "--steps", steps], &input, &output);
@@ -523,12 +518,10 @@ fn curvature_plot_flags_match_the_query_and_a_reversed_range_is_accepted() {
 /// and `--area` as the query, an unknown extension refused with exit 2.
 #[test]
 fn operators_write_the_format_of_the_extension() {
-    let mesh = scratch("operators_square.obj");
-    std::fs::write(
-        &mesh,
+    let mesh = scratch_with(
+        "operators_square.obj",
         "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf 1 2 3\nf 1 3 4\n",
-    )
-    .unwrap();
+    );
     let json = scratch("operators_l.json");
     assert_success(&run_to(&["operators"], &mesh, &json));
     let l: Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
