@@ -94,8 +94,14 @@ pub struct ServiceConfig {
     /// in memory and end with the process.
     #[arg(long, env = "BELTRAMI_DATA_DIR")]
     pub data_dir: Option<PathBuf>,
-    /// With `--data-dir`: attempts of a job that each ended with the process dying, after
-    /// which the job fails (`crashed-repeatedly`) instead of running again.
+    /// Keep jobs in this PostgreSQL database instead (`postgres://user:password@host:port/db`,
+    /// no TLS): a job answered 202 survives a crash or a restart, its schema is migrated at
+    /// start. One replica per database for now. Not with `--data-dir`.
+    #[arg(long, env = "BELTRAMI_DATABASE_URL", hide_env_values = true)]
+    pub database_url: Option<String>,
+    /// With a durable store (`--data-dir`, `--database-url`): attempts of a job that each
+    /// ended with the process dying, after which the job fails (`crashed-repeatedly`) instead
+    /// of running again.
     #[arg(long, env = "BELTRAMI_MAX_ATTEMPTS", default_value_t = 3)]
     #[arg(value_parser = clap::value_parser!(u32).range(1..))]
     pub max_attempts: u32,
@@ -139,6 +145,7 @@ impl Default for ServiceConfig {
             header_read_timeout_s: 30,
             body_read_timeout_s: 300,
             data_dir: None,
+            database_url: None,
             max_attempts: 3,
             replica_name: None,
             log_json: false,

@@ -3,7 +3,7 @@
 //! - [`config`]: `ServiceConfig`, flags and `BELTRAMI_*` variables of `beltrami serve`;
 //! - [`problem`]: RFC 9457 problem details and the mapping from engine errors;
 //! - [`jobs`]: bounded queue, worker tasks, the rayon compute pool, job registry and store
-//!   (in memory, or durable with `--data-dir`), expiry;
+//!   (in memory, or durable with `--data-dir` or `--database-url`), expiry;
 //! - [`http`]: the axum router, middleware, handlers, DTOs, OpenAPI document;
 //! - [`accept`]: the HTTP/1.1 accept loop (hyper connections with a header-read timeout).
 //!
@@ -29,7 +29,7 @@ use self::admission::Admission;
 pub use self::config::ServiceConfig;
 use self::http::{AppState, job_codec, metrics_handle, router};
 use self::jobs::JobManager;
-use self::jobs::store::{JobStore, MemoryStore, SqliteStore};
+use self::jobs::store::{JobStore, MemoryStore, PgStore, SqliteStore};
 
 /// Serves on `listener` until `shutdown` completes, then shuts down gracefully in two steps:
 ///
@@ -51,9 +51,22 @@ pub async fn run(
         .map_err(io::Error::other)?;
     // The recorder first: recovering a durable store counts its jobs.
     let metrics = metrics_handle();
-    let store: Arc<dyn JobStore> = match &config.data_dir {
-        Some(dir) => Arc::new(SqliteStore::open(dir).map_err(io::Error::other)?),
-        None => Arc::new(MemoryStore::new()),
+    let store: Arc<dyn JobStore> = match (&config.data_dir, &config.database_url) {
+        (Some(_), Some(_)) => {
+            return Err(io::Error::other(
+                "--data-dir and --database-url both name a job store: use one",
+            ));
+        }
+        (Some(dir), None) => Arc::new(SqliteStore::open(dir).map_err(io::Error::other)?),
+        (None, Some(url)) => {
+            // Connecting blocks (and the client must not block a runtime thread).
+            let url = url.clone();
+            let store = tokio::task::spawn_blocking(move || PgStore::connect(&url))
+                .await
+                .map_err(io::Error::other)?;
+            Arc::new(store.map_err(io::Error::other)?)
+        }
+        (None, None) => Arc::new(MemoryStore::new()),
     };
     let jobs = JobManager::start(&config, Arc::new(pool), store, job_codec())
         .await

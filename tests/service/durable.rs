@@ -1,9 +1,8 @@
-//! `--data-dir`: the durable job store through the real server (in-process, restarted on the
-//! same directory): promised jobs and their results survive a restart, a synchronous answer
-//! touches no disk, retention and 410 hold across restarts, a client's cancellation is final
-//! and a shutdown's is not.
-
-use std::path::Path;
+//! The durable job stores, `--data-dir` (SQLite) and `--database-url` (PostgreSQL), through
+//! the real server (in-process, restarted on the same store): promised jobs and their results
+//! survive a restart, a synchronous answer touches no disk, retention and 410 hold across
+//! restarts, a client's cancellation is final and a shutdown's is not. Every test runs on each
+//! store and prints the store's name first (a failure's captured output names it).
 
 use beltrami::service::ServiceConfig;
 use reqwest::StatusCode;
@@ -11,186 +10,194 @@ use reqwest::header::CONTENT_TYPE;
 
 use super::support::*;
 
-/// A server on the durable store in `dir`, with `workers` workers and jobs that sleep
-/// `delay_ms` before computing.
-async fn durable_server(dir: &Path, workers: usize, delay_ms: u64) -> Server {
-    Server::start(ServiceConfig {
+/// A server on the durable `store`, with `workers` workers and jobs that sleep `delay_ms`
+/// before computing.
+async fn durable_server(store: &Durable, workers: usize, delay_ms: u64) -> Server {
+    Server::start(store.config(ServiceConfig {
         workers,
         debug_job_delay_ms: delay_ms,
-        data_dir: Some(dir.to_path_buf()),
         shutdown_grace_s: 0,
         replica_name: Some("replica-a".into()),
         ..config()
-    })
+    }))
     .await
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_promised_job_and_its_result_survive_a_restart() {
-    let dir = TempDir::new("durable-result");
-    let s = durable_server(dir.path(), 2, 0).await;
-    let location = s
-        .submit_async("/v1/curvature", Some("model/obj"), obj())
-        .await;
-    let job = s.poll_until_finished(&location).await;
-    assert_eq!(job["status"], "succeeded", "{job}");
-    assert_eq!(
-        (job["attempt"].as_u64(), job["replica"].as_str()),
-        (Some(1), Some("replica-a"))
-    );
-    let before = s.result(&location, None).await;
-    assert_eq!(before.status(), StatusCode::OK);
-    let before = before.bytes().await.unwrap();
-    s.shutdown().await.unwrap();
+    for (name, store) in Durable::each("durable-result") {
+        println!("store: {name}");
+        let s = durable_server(&store, 2, 0).await;
+        let location = s
+            .submit_async("/v1/curvature", Some("model/obj"), obj())
+            .await;
+        let job = s.poll_until_finished(&location).await;
+        assert_eq!(job["status"], "succeeded", "{job}");
+        assert_eq!(
+            (job["attempt"].as_u64(), job["replica"].as_str()),
+            (Some(1), Some("replica-a"))
+        );
+        let before = s.result(&location, None).await;
+        assert_eq!(before.status(), StatusCode::OK);
+        let before = before.bytes().await.unwrap();
+        s.shutdown().await.unwrap();
 
-    let s = durable_server(dir.path(), 2, 0).await;
-    let job = s.job(&location).await;
-    assert_eq!(job["status"], "succeeded", "{job}");
-    assert_eq!(job["attempt"], 1, "{job}");
-    assert_eq!(job["result"], format!("{location}/result"));
-    let after = s.result(&location, None).await;
-    assert_eq!(after.status(), StatusCode::OK);
-    assert_eq!(after.headers()[CONTENT_TYPE], "application/json");
-    assert_eq!(
-        after.headers()["content-location"],
-        format!("{location}/result")
-    );
-    assert!(
-        after.bytes().await.unwrap() == before,
-        "the stored result differs"
-    );
-    // Only the representation the POST asked for is kept across a restart.
-    let p = expect_problem(
-        s.result(&location, Some("application/x-npz")).await,
-        406,
-        "not-acceptable",
-    )
-    .await;
-    assert_eq!(
-        p["supported"],
-        serde_json::json!(["application/json"]),
-        "{p}"
-    );
-    s.shutdown().await.unwrap();
+        let s = durable_server(&store, 2, 0).await;
+        let job = s.job(&location).await;
+        assert_eq!(job["status"], "succeeded", "{job}");
+        assert_eq!(job["attempt"], 1, "{job}");
+        assert_eq!(job["result"], format!("{location}/result"));
+        let after = s.result(&location, None).await;
+        assert_eq!(after.status(), StatusCode::OK);
+        assert_eq!(after.headers()[CONTENT_TYPE], "application/json");
+        assert_eq!(
+            after.headers()["content-location"],
+            format!("{location}/result")
+        );
+        assert!(
+            after.bytes().await.unwrap() == before,
+            "the stored result differs"
+        );
+        // Only the representation the POST asked for is kept across a restart.
+        let p = expect_problem(
+            s.result(&location, Some("application/x-npz")).await,
+            406,
+            "not-acceptable",
+        )
+        .await;
+        assert_eq!(
+            p["supported"],
+            serde_json::json!(["application/json"]),
+            "{p}"
+        );
+        s.shutdown().await.unwrap();
+    }
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_synchronous_answer_is_not_recorded() {
-    let dir = TempDir::new("durable-sync");
-    let s = durable_server(dir.path(), 2, 0).await;
-    let r = s.post("/v1/curvature", Some("model/obj"), obj()).await;
-    assert_eq!(r.status(), StatusCode::OK);
-    let content_location = r.headers()["content-location"]
-        .to_str()
-        .unwrap()
-        .to_string();
-    let location = content_location.trim_end_matches("/result").to_string();
-    assert_eq!(s.job(&location).await["status"], "succeeded");
-    s.shutdown().await.unwrap();
-    let s = durable_server(dir.path(), 2, 0).await;
-    expect_problem(s.get(&location).await, 404, "not-found").await;
-    s.shutdown().await.unwrap();
+    for (name, store) in Durable::each("durable-sync") {
+        println!("store: {name}");
+        let s = durable_server(&store, 2, 0).await;
+        let r = s.post("/v1/curvature", Some("model/obj"), obj()).await;
+        assert_eq!(r.status(), StatusCode::OK);
+        let content_location = r.headers()["content-location"]
+            .to_str()
+            .unwrap()
+            .to_string();
+        let location = content_location.trim_end_matches("/result").to_string();
+        assert_eq!(s.job(&location).await["status"], "succeeded");
+        s.shutdown().await.unwrap();
+        let s = durable_server(&store, 2, 0).await;
+        expect_problem(s.get(&location).await, 404, "not-found").await;
+        s.shutdown().await.unwrap();
+    }
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn jobs_a_shutdown_stopped_run_after_the_restart() {
-    let dir = TempDir::new("durable-requeue");
-    let s = durable_server(dir.path(), 1, 60_000).await;
-    let running = s
-        .submit_async("/v1/curvature", Some("model/obj"), obj())
-        .await;
-    s.wait_running(&running, 400).await;
-    let queued = s
-        .submit_async("/v1/curvature", Some("model/obj"), obj())
-        .await;
-    // A wait that expires (Prefer: wait=0) is a promise too: recorded before its 202.
-    let r = s
-        .post_with(
-            "/v1/curvature",
-            &[("prefer", "wait=0"), ("content-type", "model/obj")],
-            obj(),
-        )
-        .await;
-    assert_eq!(r.status(), StatusCode::ACCEPTED);
-    assert!(r.headers().get("preference-applied").is_none());
-    let waited = location_of(&r);
-    let api = s.api();
-    s.shutdown().await.unwrap();
-    drop(api);
+    for (name, store) in Durable::each("durable-requeue") {
+        println!("store: {name}");
+        let s = durable_server(&store, 1, 60_000).await;
+        let running = s
+            .submit_async("/v1/curvature", Some("model/obj"), obj())
+            .await;
+        s.wait_running(&running, 400).await;
+        let queued = s
+            .submit_async("/v1/curvature", Some("model/obj"), obj())
+            .await;
+        // A wait that expires (Prefer: wait=0) is a promise too: recorded before its 202.
+        let r = s
+            .post_with(
+                "/v1/curvature",
+                &[("prefer", "wait=0"), ("content-type", "model/obj")],
+                obj(),
+            )
+            .await;
+        assert_eq!(r.status(), StatusCode::ACCEPTED);
+        assert!(r.headers().get("preference-applied").is_none());
+        let waited = location_of(&r);
+        let api = s.api();
+        s.shutdown().await.unwrap();
+        drop(api);
 
-    // The shutdown put the running job back in the queue (attempt 1 done, 2 to come).
-    let s = durable_server(dir.path(), 1, 0).await;
-    for (location, attempts) in [(&running, 2), (&queued, 1), (&waited, 1)] {
-        let job = s.poll_until_finished(location).await;
-        assert_eq!(job["status"], "succeeded", "{location}: {job}");
-        assert_eq!(job["attempt"], attempts, "{location}: {job}");
-        let r = s.result(location, None).await;
-        assert_octahedron(&ok_json(r).await, 6);
+        // The shutdown put the running job back in the queue (attempt 1 done, 2 to come).
+        let s = durable_server(&store, 1, 0).await;
+        for (location, attempts) in [(&running, 2), (&queued, 1), (&waited, 1)] {
+            let job = s.poll_until_finished(location).await;
+            assert_eq!(job["status"], "succeeded", "{location}: {job}");
+            assert_eq!(job["attempt"], attempts, "{location}: {job}");
+            let r = s.result(location, None).await;
+            assert_octahedron(&ok_json(r).await, 6);
+        }
+        let metrics = s.get("/metrics").await.text().await.unwrap();
+        for line in [
+            "beltrami_jobs_recovered_total{state=\"queued\"}",
+            "beltrami_job_retries_total{kind=\"curvature\"}",
+            "beltrami_jobs_running",
+        ] {
+            assert!(metrics.contains(line), "/metrics lacks {line}");
+        }
+        s.shutdown().await.unwrap();
     }
-    let metrics = s.get("/metrics").await.text().await.unwrap();
-    for line in [
-        "beltrami_jobs_recovered_total{state=\"queued\"}",
-        "beltrami_job_retries_total{kind=\"curvature\"}",
-        "beltrami_jobs_running",
-    ] {
-        assert!(metrics.contains(line), "/metrics lacks {line}");
-    }
-    s.shutdown().await.unwrap();
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_clients_cancellation_is_final_across_a_restart() {
-    let dir = TempDir::new("durable-cancel");
-    let s = durable_server(dir.path(), 1, 60_000).await;
-    let running = s
-        .submit_async("/v1/curvature", Some("model/obj"), obj())
-        .await;
-    s.wait_running(&running, 400).await;
-    let queued = s
-        .submit_async("/v1/curvature", Some("model/obj"), obj())
-        .await;
-    for location in [&queued, &running] {
-        assert_eq!(s.delete(location).await.status(), StatusCode::OK);
-        assert_eq!(s.poll_until_finished(location).await["status"], "cancelled");
+    for (name, store) in Durable::each("durable-cancel") {
+        println!("store: {name}");
+        let s = durable_server(&store, 1, 60_000).await;
+        let running = s
+            .submit_async("/v1/curvature", Some("model/obj"), obj())
+            .await;
+        s.wait_running(&running, 400).await;
+        let queued = s
+            .submit_async("/v1/curvature", Some("model/obj"), obj())
+            .await;
+        for location in [&queued, &running] {
+            assert_eq!(s.delete(location).await.status(), StatusCode::OK);
+            assert_eq!(s.poll_until_finished(location).await["status"], "cancelled");
+        }
+        s.shutdown().await.unwrap();
+        let s = durable_server(&store, 1, 0).await;
+        for location in [&queued, &running] {
+            assert_eq!(s.job(location).await["status"], "cancelled", "{location}");
+            expect_problem(s.result(location, None).await, 409, "job-cancelled").await;
+        }
+        s.shutdown().await.unwrap();
     }
-    s.shutdown().await.unwrap();
-    let s = durable_server(dir.path(), 1, 0).await;
-    for location in [&queued, &running] {
-        assert_eq!(s.job(location).await["status"], "cancelled", "{location}");
-        expect_problem(s.result(location, None).await, 409, "job-cancelled").await;
-    }
-    s.shutdown().await.unwrap();
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn retention_and_410_hold_across_restarts() {
-    let dir = TempDir::new("durable-retention");
-    let start = |retention_s| {
-        Server::start(ServiceConfig {
-            data_dir: Some(dir.path().to_path_buf()),
-            job_retention_s: retention_s,
-            ..config()
-        })
-    };
-    let s = start(1).await;
-    let expired = s
-        .submit_async("/v1/curvature", Some("model/obj"), obj())
-        .await;
-    s.poll_until_finished(&expired).await;
-    tokio::time::sleep(std::time::Duration::from_millis(1600)).await;
-    expect_problem(s.get(&expired).await, 410, "job-expired").await;
-    let finished = s
-        .submit_async("/v1/curvature", Some("model/obj"), obj())
-        .await;
-    s.poll_until_finished(&finished).await;
-    s.shutdown().await.unwrap();
-    // Restarted with a longer retention: the tombstone still answers 410; the finished job is
-    // still served, until its retention (counted from when it finished) passes.
-    let s = start(2).await;
-    let p = expect_problem(s.get(&expired).await, 410, "job-expired").await;
-    assert_eq!(p["reason"], "retention", "{p}");
-    assert_eq!(s.job(&finished).await["status"], "succeeded");
-    tokio::time::sleep(std::time::Duration::from_millis(2600)).await;
-    expect_problem(s.result(&finished, None).await, 410, "job-expired").await;
-    s.shutdown().await.unwrap();
+    for (name, store) in Durable::each("durable-retention") {
+        println!("store: {name}");
+        let start = |retention_s| {
+            Server::start(store.config(ServiceConfig {
+                job_retention_s: retention_s,
+                ..config()
+            }))
+        };
+        let s = start(1).await;
+        let expired = s
+            .submit_async("/v1/curvature", Some("model/obj"), obj())
+            .await;
+        s.poll_until_finished(&expired).await;
+        tokio::time::sleep(std::time::Duration::from_millis(1600)).await;
+        expect_problem(s.get(&expired).await, 410, "job-expired").await;
+        let finished = s
+            .submit_async("/v1/curvature", Some("model/obj"), obj())
+            .await;
+        s.poll_until_finished(&finished).await;
+        s.shutdown().await.unwrap();
+        // Restarted with a longer retention: the tombstone still answers 410; the finished job is
+        // still served, until its retention (counted from when it finished) passes.
+        let s = start(2).await;
+        let p = expect_problem(s.get(&expired).await, 410, "job-expired").await;
+        assert_eq!(p["reason"], "retention", "{p}");
+        assert_eq!(s.job(&finished).await["status"], "succeeded");
+        tokio::time::sleep(std::time::Duration::from_millis(2600)).await;
+        expect_problem(s.result(&finished, None).await, 410, "job-expired").await;
+        s.shutdown().await.unwrap();
+    }
 }

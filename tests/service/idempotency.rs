@@ -1,6 +1,7 @@
 //! `Idempotency-Key` on the job routes, with the in-memory and the durable store: the same
 //! request gets the same job, another request with the key a 422, a duplicate while the first
-//! is being accepted a 409; keys expire with their job and survive a restart on `--data-dir`.
+//! is being accepted a 409; keys expire with their job and survive a restart on a durable
+//! store (`--data-dir`, `--database-url`).
 
 use std::time::Duration;
 
@@ -10,18 +11,18 @@ use tokio::io::AsyncWriteExt as _;
 
 use super::support::*;
 
-/// The stores the tests run against: a name, and the directory of a durable one.
-fn stores() -> Vec<(&'static str, Option<TempDir>)> {
-    vec![
-        ("memory", None),
-        ("sqlite", Some(TempDir::new("idempotency"))),
-    ]
+/// The stores the tests run against: a name, and where a durable one keeps its jobs.
+fn stores() -> Vec<(&'static str, Option<Durable>)> {
+    let durable = Durable::each("idempotency").into_iter();
+    std::iter::once(("memory", None))
+        .chain(durable.map(|(name, store)| (name, Some(store))))
+        .collect()
 }
 
-fn store_config(dir: &Option<TempDir>) -> ServiceConfig {
-    ServiceConfig {
-        data_dir: dir.as_ref().map(|d| d.path().to_path_buf()),
-        ..config()
+fn store_config(store: &Option<Durable>) -> ServiceConfig {
+    match store {
+        Some(store) => store.config(config()),
+        None => config(),
     }
 }
 
@@ -41,8 +42,8 @@ async fn post_keyed(
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_same_request_gets_the_same_job() {
-    for (name, dir) in stores() {
-        let s = Server::start(store_config(&dir)).await;
+    for (name, store) in stores() {
+        let s = Server::start(store_config(&store)).await;
         let first = post_keyed(&s, "/v1/curvature", "async-1", Some("respond-async"), obj()).await;
         assert_eq!(first.status(), StatusCode::ACCEPTED, "{name}");
         let again = post_keyed(&s, "/v1/curvature", "async-1", Some("respond-async"), obj()).await;
@@ -83,8 +84,8 @@ async fn the_same_request_gets_the_same_job() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_key_reused_for_another_request_is_422() {
-    for (name, dir) in stores() {
-        let s = Server::start(store_config(&dir)).await;
+    for (name, store) in stores() {
+        let s = Server::start(store_config(&store)).await;
         let r = post_keyed(&s, "/v1/curvature", "k", Some("respond-async"), obj()).await;
         assert_eq!(r.status(), StatusCode::ACCEPTED, "{name}");
         for (path, body) in [
@@ -107,8 +108,8 @@ async fn a_key_reused_for_another_request_is_422() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_duplicate_while_the_first_is_accepted_is_409() {
-    for (name, dir) in stores() {
-        let s = Server::start(store_config(&dir)).await;
+    for (name, store) in stores() {
+        let s = Server::start(store_config(&store)).await;
         let body = obj();
         // The first request's head and half its body, the rest held back.
         let mut first = tokio::net::TcpStream::connect(s.address()).await.unwrap();
@@ -145,10 +146,10 @@ async fn a_duplicate_while_the_first_is_accepted_is_409() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn keys_expire_with_their_job() {
-    for (name, dir) in stores() {
+    for (name, store) in stores() {
         let s = Server::start(ServiceConfig {
             job_retention_s: 1,
-            ..store_config(&dir)
+            ..store_config(&store)
         })
         .await;
         let r = post_keyed(&s, "/v1/curvature", "k", Some("respond-async"), obj()).await;
@@ -164,18 +165,20 @@ async fn keys_expire_with_their_job() {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn keys_survive_a_restart_on_the_data_dir() {
-    let dir = Some(TempDir::new("idempotency-restart"));
-    let s = Server::start(store_config(&dir)).await;
-    let r = post_keyed(&s, "/v1/curvature", "k", Some("respond-async"), obj()).await;
-    let location = location_of(&r);
-    s.poll_until_finished(&location).await;
-    s.shutdown().await.unwrap();
-    let s = Server::start(store_config(&dir)).await;
-    let r = post_keyed(&s, "/v1/curvature", "k", Some("respond-async"), obj()).await;
-    assert_eq!(r.status(), StatusCode::ACCEPTED);
-    assert_eq!(location_of(&r), location);
-    let r = post_keyed(&s, "/v1/curvature", "k", Some("respond-async"), off()).await;
-    expect_problem(r, 422, "idempotency-key-reused").await;
-    s.shutdown().await.unwrap();
+async fn keys_survive_a_restart_on_a_durable_store() {
+    for (name, store) in Durable::each("idempotency-restart") {
+        let store = Some(store);
+        let s = Server::start(store_config(&store)).await;
+        let r = post_keyed(&s, "/v1/curvature", "k", Some("respond-async"), obj()).await;
+        let location = location_of(&r);
+        s.poll_until_finished(&location).await;
+        s.shutdown().await.unwrap();
+        let s = Server::start(store_config(&store)).await;
+        let r = post_keyed(&s, "/v1/curvature", "k", Some("respond-async"), obj()).await;
+        assert_eq!(r.status(), StatusCode::ACCEPTED, "{name}");
+        assert_eq!(location_of(&r), location, "{name}");
+        let r = post_keyed(&s, "/v1/curvature", "k", Some("respond-async"), off()).await;
+        expect_problem(r, 422, "idempotency-key-reused").await;
+        s.shutdown().await.unwrap();
+    }
 }

@@ -235,6 +235,44 @@ impl Api {
     }
 }
 
+/// The PostgreSQL server of the tests (shared with the store's conformance suite).
+#[path = "../../src/service/jobs/store/test_postgres.rs"]
+mod test_postgres;
+
+/// Where a test server keeps its jobs durably: a `--data-dir` or a `--database-url`.
+pub enum Durable {
+    Dir(TempDir),
+    Database(String),
+}
+
+impl Durable {
+    /// Each durable store, named: SQLite in a fresh directory `name`, PostgreSQL in a fresh
+    /// database on the tests' server.
+    pub fn each(name: &str) -> Vec<(&'static str, Durable)> {
+        vec![
+            ("sqlite", Durable::Dir(TempDir::new(name))),
+            (
+                "postgres",
+                Durable::Database(test_postgres::fresh_database_url()),
+            ),
+        ]
+    }
+
+    /// `config` with its jobs kept here.
+    pub fn config(&self, config: ServiceConfig) -> ServiceConfig {
+        match self {
+            Durable::Dir(dir) => ServiceConfig {
+                data_dir: Some(dir.path().to_path_buf()),
+                ..config
+            },
+            Durable::Database(url) => ServiceConfig {
+                database_url: Some(url.clone()),
+                ..config
+            },
+        }
+    }
+}
+
 /// A fresh directory under the system's temporary one (for `--data-dir`), removed when
 /// dropped.
 pub struct TempDir(std::path::PathBuf);

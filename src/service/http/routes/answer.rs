@@ -347,7 +347,8 @@ async fn serve_stored(
     }
     let body = match state.jobs.stored_result(&snapshot.id).await {
         Ok(Some(ResultBody::Bytes(bytes))) => Body::from(bytes),
-        Ok(Some(ResultBody::File(file))) => Body::from_stream(file_chunks(file)),
+        Ok(Some(ResultBody::File(file))) => Body::from_stream(read_chunks(file)),
+        Ok(Some(ResultBody::Stream(reader))) => Body::from_stream(read_chunks(reader)),
         Ok(None) => return Problem::internal("the job has no stored result").into_response(),
         Err(p) => return p.into_response(),
     };
@@ -366,15 +367,15 @@ async fn serve_stored(
     response
 }
 
-/// The bytes of `file` as a stream of 64 KiB chunks, read on a blocking thread (a few chunks
-/// ahead of the client at most), so a result of any size streams in bounded memory.
-fn file_chunks(mut file: std::fs::File) -> Chunks {
+/// The bytes of `reader` (a result file, or a database's chunks) as a stream of 64 KiB chunks,
+/// read on a blocking thread (a few chunks ahead of the client at most), so a result of any
+/// size streams in bounded memory.
+fn read_chunks(mut reader: impl std::io::Read + Send + 'static) -> Chunks {
     let (tx, rx) = tokio::sync::mpsc::channel(4);
     tokio::task::spawn_blocking(move || {
-        use std::io::Read as _;
         loop {
             let mut chunk = vec![0; 1 << 16];
-            let read = match file.read(&mut chunk) {
+            let read = match reader.read(&mut chunk) {
                 Ok(0) => return,
                 Ok(n) => n,
                 Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,

@@ -1,18 +1,25 @@
 //! The job store: one interface ([`JobStore`]) over what a job's record holds (its parameters,
-//! input, state, attempts and result), with two implementations chosen at start:
+//! input, state, attempts and result), with three implementations chosen at start:
 //!
 //! - [`MemoryStore`] (no `--data-dir`): records in a map; nothing survives the process, and
 //!   the job manager keeps the engine result in memory instead of a rendered one, as before;
 //! - [`SqliteStore`] (`--data-dir DIR`): SQLite in WAL mode with `synchronous=FULL` in `DIR`,
-//!   results in files beside it, so accepted work survives a crash ([`super::durable`]).
+//!   results in files beside it, so accepted work survives a crash ([`super::durable`]);
+//! - [`PgStore`] (`--database-url postgres://…`): the same records in PostgreSQL, inputs and
+//!   results in 1 MiB chunk rows.
 //!
 //! The registry of live jobs (cancellation flags, progress, waiters, engine results) stays in
 //! the manager; a store keeps what a restart needs. Its calls block (disk I/O): the manager runs
 //! them on tokio's blocking threads when [`JobStore::durable`], never on a runtime thread.
-//! Both implementations pass one conformance suite (`tests.rs`).
+//! Every implementation passes one conformance suite (`tests.rs`; PostgreSQL on a server the
+//! tests start, `test_postgres.rs`). The two SQL stores decode rows alike (`columns.rs`).
 
+mod columns;
 mod memory;
+mod postgres;
 mod sqlite;
+#[cfg(test)]
+pub(crate) mod test_postgres;
 #[cfg(test)]
 mod tests;
 
@@ -24,6 +31,7 @@ use serde_json::Value;
 use time::OffsetDateTime;
 
 pub use self::memory::MemoryStore;
+pub use self::postgres::PgStore;
 pub use self::sqlite::SqliteStore;
 use crate::pipeline::Input;
 use crate::service::jobs::model::{ExpiryReason, JobKind, JobStatus};
@@ -120,13 +128,19 @@ pub struct JobRecord {
 pub enum ResultBody {
     Bytes(bytes::Bytes),
     File(std::fs::File),
+    /// Read on a blocking thread (it fetches from a database as it goes).
+    Stream(Box<dyn std::io::Read + Send>),
 }
 
-/// A store failure (disk full, I/O, a damaged database).
+/// A store failure (disk full, I/O, a damaged database, an unreachable server).
 #[derive(Debug, thiserror::Error)]
 pub enum StoreError {
     #[error("SQLite: {0}")]
     Sqlite(#[from] rusqlite::Error),
+    #[error("PostgreSQL: {0}")]
+    Postgres(#[from] ::postgres::Error),
+    #[error("PostgreSQL: no connection free within {0:?}")]
+    Busy(std::time::Duration),
     #[error("I/O: {0}")]
     Io(#[from] std::io::Error),
     #[error("damaged record of job {id}: {what}")]

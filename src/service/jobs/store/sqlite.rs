@@ -19,13 +19,11 @@ use bytes::Bytes;
 use rusqlite::{Connection, OptionalExtension, Row, params};
 use time::OffsetDateTime;
 
-use super::{
-    Finished, IdempotencyKey, JobRecord, JobStore, NewJob, RecordState, ResultBody, StoreError,
-    StoredParams, StoredResult, problem_from_json, problem_to_json,
-};
+use super::columns::{RECORD_COLUMNS, RecordColumns, damaged, nanos};
+use super::{Finished, JobRecord, JobStore, NewJob, ResultBody, StoreError, problem_to_json};
 use crate::pipeline::{Input, Resources};
 use crate::service::http::content_type::format_from_name;
-use crate::service::jobs::model::{ExpiryReason, JobKind, JobStatus};
+use crate::service::jobs::model::ExpiryReason;
 
 /// The schema; `user_version` counts its versions (migrations go below it as they come).
 const SCHEMA: &str = "
@@ -57,11 +55,6 @@ CREATE TABLE IF NOT EXISTS job_resources (
 );
 PRAGMA user_version = 1;
 ";
-
-/// The columns [`record_from_row`] reads, in its order.
-const RECORD_COLUMNS: &str = "id, kind, params, accept, created_ns, started_ns, attempt, \
-     replica, state, finished_ns, error, result, output_bytes, expiry_reason, idempotency_key, \
-     fingerprint";
 
 /// Job records in SQLite, results in files, under one directory.
 pub struct SqliteStore {
@@ -141,83 +134,27 @@ impl SqliteStore {
     }
 }
 
-fn nanos(t: OffsetDateTime) -> i64 {
-    t.unix_timestamp_nanos() as i64
-}
-
-fn from_nanos(id: &str, ns: i64) -> Result<OffsetDateTime, StoreError> {
-    OffsetDateTime::from_unix_timestamp_nanos(ns as i128).map_err(|e| damaged(id, e))
-}
-
-fn damaged(id: &str, what: impl std::fmt::Display) -> StoreError {
-    StoreError::Damaged {
-        id: id.to_string(),
-        what: what.to_string(),
-    }
-}
-
 /// A [`JobRecord`] from a row of [`RECORD_COLUMNS`].
 fn record_from_row(row: &Row<'_>) -> Result<JobRecord, StoreError> {
-    let id: String = row.get(0)?;
-    let kind: String = row.get(1)?;
-    let kind = JobKind::from_name(&kind).ok_or_else(|| damaged(&id, "kind"))?;
-    let params: String = row.get(2)?;
-    let params: StoredParams = serde_json::from_str(&params).map_err(|e| damaged(&id, e))?;
-    let started: Option<i64> = row.get(5)?;
-    let state: String = row.get(8)?;
-    let finished_ns: Option<i64> = row.get(9)?;
-    let state = match state.as_str() {
-        "queued" => RecordState::Queued,
-        "running" => RecordState::Running,
-        "expired" => {
-            let reason: Option<String> = row.get(13)?;
-            let reason = reason
-                .as_deref()
-                .and_then(ExpiryReason::from_name)
-                .ok_or_else(|| damaged(&id, "expiry reason"))?;
-            let at = from_nanos(&id, finished_ns.unwrap_or_default())?;
-            RecordState::Expired { reason, at }
-        }
-        finished => {
-            let status = JobStatus::from_name(finished)
-                .filter(|s| s.is_finished())
-                .ok_or_else(|| damaged(&id, "state"))?;
-            let error: Option<String> = row.get(10)?;
-            let error = match error {
-                Some(text) => Some(problem_from_json(&text).ok_or_else(|| damaged(&id, "error"))?),
-                None => None,
-            };
-            let result: Option<String> = row.get(11)?;
-            let result: Option<StoredResult> = match result {
-                Some(text) => Some(serde_json::from_str(&text).map_err(|e| damaged(&id, e))?),
-                None => None,
-            };
-            let output_bytes: i64 = row.get(12)?;
-            RecordState::Finished(Finished {
-                status,
-                at: from_nanos(&id, finished_ns.unwrap_or_default())?,
-                error,
-                result,
-                output_bytes: output_bytes as usize,
-            })
-        }
-    };
-    let key: Option<String> = row.get(14)?;
-    let fingerprint: Option<String> = row.get(15)?;
-    Ok(JobRecord {
-        idempotency: key
-            .zip(fingerprint)
-            .map(|(key, fingerprint)| IdempotencyKey { key, fingerprint }),
-        kind,
-        params,
+    RecordColumns {
+        id: row.get(0)?,
+        kind: row.get(1)?,
+        params: row.get(2)?,
         accept: row.get(3)?,
-        created_at: from_nanos(&id, row.get(4)?)?,
-        started_at: started.map(|ns| from_nanos(&id, ns)).transpose()?,
+        created_ns: row.get(4)?,
+        started_ns: row.get(5)?,
         attempt: row.get(6)?,
         replica: row.get(7)?,
-        state,
-        id,
-    })
+        state: row.get(8)?,
+        finished_ns: row.get(9)?,
+        error: row.get(10)?,
+        result: row.get(11)?,
+        output_bytes: row.get(12)?,
+        expiry_reason: row.get(13)?,
+        idempotency_key: row.get(14)?,
+        fingerprint: row.get(15)?,
+    }
+    .into_record()
 }
 
 impl JobStore for SqliteStore {

@@ -1,5 +1,6 @@
-//! The conformance suite of [`JobStore`]: every case runs against the memory store and the
-//! SQLite store (in a fresh temporary directory), and a failing case names its store.
+//! The conformance suite of [`JobStore`]: every case runs against the memory store, the
+//! SQLite store (in a fresh temporary directory) and the PostgreSQL store (in a fresh database
+//! on the server `test_postgres` starts), and a failing case names its store.
 
 use std::collections::HashMap;
 use std::io::Read as _;
@@ -31,8 +32,8 @@ impl Drop for TempDir {
     }
 }
 
-/// Runs `case` against each store; the SQLite store is also reopened (a restart) and handed
-/// to `after_reopen`, which sees what a new process would.
+/// Runs `case` against each store; the durable stores are also reopened (a restart) and
+/// handed to `after_reopen`, which sees what a new process would.
 fn each_store(case: impl Fn(&str, &dyn JobStore), after_reopen: impl Fn(&str, &dyn JobStore)) {
     case("memory", &MemoryStore::new());
     let dir = TempDir::new();
@@ -42,6 +43,13 @@ fn each_store(case: impl Fn(&str, &dyn JobStore), after_reopen: impl Fn(&str, &d
     }
     let reopened = SqliteStore::open(&dir.0).unwrap();
     after_reopen("sqlite reopened", &reopened);
+    let url = test_postgres::fresh_database_url();
+    {
+        let store = PgStore::connect(&url).unwrap();
+        case("postgres", &store);
+    }
+    let reopened = PgStore::connect(&url).unwrap();
+    after_reopen("postgres reopened", &reopened);
 }
 
 fn time(seconds: i64) -> OffsetDateTime {
@@ -98,6 +106,11 @@ fn read_all(body: ResultBody) -> Vec<u8> {
         ResultBody::File(mut f) => {
             let mut v = Vec::new();
             f.read_to_end(&mut v).unwrap();
+            v
+        }
+        ResultBody::Stream(mut reader) => {
+            let mut v = Vec::new();
+            reader.read_to_end(&mut v).unwrap();
             v
         }
     }
@@ -315,4 +328,57 @@ fn problems_survive_their_json() {
     .with("limit_s", 900);
     assert_eq!(problem_from_json(&problem_to_json(&problem)), Some(problem));
     assert_eq!(problem_from_json("{}"), None);
+}
+
+#[test]
+fn inputs_and_results_of_several_chunks_come_back_whole() {
+    // Over two PostgreSQL chunks (1 MiB each), the last one partial.
+    let len = (5 << 20) / 2 + 17;
+    let bytes: Vec<u8> = (0..len as u32).map(|i| (i % 253) as u8).collect();
+    let check = |name: &str, store: &dyn JobStore| {
+        let body = store.result("a").unwrap().expect(name);
+        assert!(read_all(body) == bytes, "{name}: the stored result");
+        let input = store.input("b").unwrap().expect(name);
+        assert!(input.body[..] == bytes[..], "{name}: the stored input");
+    };
+    each_store(
+        |name, store| {
+            let mut a = new_job("a", 0);
+            a.input.body = Bytes::from(bytes.clone());
+            store.insert(&a).unwrap();
+            let mut b = new_job("b", 1);
+            b.input.body = Bytes::from(bytes.clone());
+            store.insert(&b).unwrap();
+            store
+                .finish("a", &succeeded(40, len as u64), Some(&bytes))
+                .unwrap();
+            check(name, store);
+        },
+        check,
+    );
+}
+
+#[test]
+fn a_postgres_schema_is_migrated_once_and_a_newer_one_is_refused() {
+    let url = test_postgres::fresh_database_url();
+    drop(PgStore::connect(&url).unwrap());
+    // A second start finds the schema current and keeps the records.
+    let store = PgStore::connect(&url).unwrap();
+    store.insert(&new_job("a", 0)).unwrap();
+    drop(store);
+    let store = PgStore::connect(&url).unwrap();
+    assert!(store.get("a").unwrap().is_some());
+    drop(store);
+    let mut client = ::postgres::Client::connect(&url, ::postgres::NoTls).unwrap();
+    client
+        .execute("INSERT INTO schema_version (version) VALUES (1000)", &[])
+        .unwrap();
+    drop(client);
+    let refused = PgStore::connect(&url)
+        .err()
+        .expect("a newer schema is refused");
+    assert!(
+        refused.to_string().contains("newer than this binary"),
+        "{refused}"
+    );
 }

@@ -1,0 +1,276 @@
+//! [`PgStore`]: the job store of `--database-url postgres://…`, in a PostgreSQL database.
+//!
+//! - `jobs`: one row per job, the same columns as the SQLite store's
+//!   ([`super::columns`]); `job_resources`: the parts of a multipart glTF upload;
+//!   `job_chunks`: a job's input body and rendered result in 1 MiB rows ([`chunks`]), so
+//!   that no value is larger than a chunk and a result streams back one chunk at a time.
+//! - The schema is migrated at start ([`schema`]).
+//! - Every call takes a pooled synchronous connection ([`pool`]) and commits before it
+//!   returns; the manager runs the calls on tokio's blocking threads, as for SQLite. A
+//!   finished job's result chunks are written in the transaction that marks it finished, so
+//!   a row never points at a partial result.
+//!
+//! Why the synchronous `postgres` client: [`JobStore`] is synchronous and called on blocking
+//! threads, so a blocking client keeps each call a plain function (the conformance suite
+//! calls it without a runtime, like the other stores); it is `tokio-postgres` underneath.
+
+mod chunks;
+mod pool;
+mod schema;
+
+use std::sync::Arc;
+
+use bytes::Bytes;
+use postgres::Row;
+use time::OffsetDateTime;
+
+use self::chunks::{ChunkReader, Part};
+use self::pool::Pool;
+use super::columns::{RECORD_COLUMNS, RecordColumns, damaged, nanos};
+use super::{Finished, JobRecord, JobStore, NewJob, ResultBody, StoreError, problem_to_json};
+use crate::pipeline::{Input, Resources};
+use crate::service::http::content_type::format_from_name;
+use crate::service::jobs::model::ExpiryReason;
+
+/// The most connections one process opens (the blocking threads that use them at once are
+/// the workers, the requests recording jobs and the results streaming).
+const MAX_CONNECTIONS: usize = 16;
+
+/// Job records, inputs and results in one PostgreSQL database.
+pub struct PgStore {
+    pool: Arc<Pool>,
+}
+
+impl PgStore {
+    /// Connects to `url` and migrates its schema. Blocks: call it on a blocking thread.
+    pub fn connect(url: &str) -> Result<Self, StoreError> {
+        let pool = Pool::new(url, MAX_CONNECTIONS)?;
+        schema::migrate(&mut *pool.get()?)?;
+        Ok(Self {
+            pool: Arc::new(pool),
+        })
+    }
+
+    /// Runs `statement` on job `id`; an id without a row is [`StoreError::Unknown`].
+    fn update(
+        &self,
+        id: &str,
+        statement: &str,
+        values: &[&(dyn postgres::types::ToSql + Sync)],
+    ) -> Result<(), StoreError> {
+        if self.pool.get()?.execute(statement, values)? == 0 {
+            return Err(StoreError::Unknown(id.to_string()));
+        }
+        Ok(())
+    }
+}
+
+/// A [`JobRecord`] from a row of [`RECORD_COLUMNS`].
+fn record_from_row(row: &Row) -> Result<JobRecord, StoreError> {
+    let attempt: i32 = row.try_get(6)?;
+    RecordColumns {
+        id: row.try_get(0)?,
+        kind: row.try_get(1)?,
+        params: row.try_get(2)?,
+        accept: row.try_get(3)?,
+        created_ns: row.try_get(4)?,
+        started_ns: row.try_get(5)?,
+        attempt: attempt as u32,
+        replica: row.try_get(7)?,
+        state: row.try_get(8)?,
+        finished_ns: row.try_get(9)?,
+        error: row.try_get(10)?,
+        result: row.try_get(11)?,
+        output_bytes: row.try_get(12)?,
+        expiry_reason: row.try_get(13)?,
+        idempotency_key: row.try_get(14)?,
+        fingerprint: row.try_get(15)?,
+    }
+    .into_record()
+}
+
+impl JobStore for PgStore {
+    fn durable(&self) -> bool {
+        true
+    }
+
+    fn insert(&self, job: &NewJob) -> Result<(), StoreError> {
+        let params = serde_json::to_string(&job.params).map_err(|e| damaged(&job.id, e))?;
+        let (state, attempt, started, replica) = match &job.running {
+            Some((attempt, at, replica)) => ("running", *attempt, Some(nanos(*at)), Some(replica)),
+            None => ("queued", 0, None, None),
+        };
+        let mut client = self.pool.get()?;
+        let mut transaction = client.transaction()?;
+        transaction.execute(
+            "INSERT INTO jobs (id, kind, params, accept, created_ns, started_ns, attempt, \
+             replica, state, input_format, idempotency_key, fingerprint) VALUES ($1, $2, $3, \
+             $4, $5, $6, $7, $8, $9, $10, $11, $12)",
+            &[
+                &job.id,
+                &job.kind.name(),
+                &params,
+                &job.accept,
+                &nanos(job.created_at),
+                &started,
+                &(attempt as i32),
+                &replica,
+                &state,
+                &job.input.format.name(),
+                &job.idempotency.as_ref().map(|k| &k.key),
+                &job.idempotency.as_ref().map(|k| &k.fingerprint),
+            ],
+        )?;
+        chunks::write(&mut transaction, &job.id, Part::Input, &job.input.body)?;
+        for (name, bytes) in job.input.resources.iter() {
+            transaction.execute(
+                "INSERT INTO job_resources (job_id, name, bytes) VALUES ($1, $2, $3)",
+                &[&job.id, name, bytes],
+            )?;
+        }
+        transaction.commit()?;
+        Ok(())
+    }
+
+    fn start_attempt(
+        &self,
+        id: &str,
+        replica: &str,
+        at: OffsetDateTime,
+    ) -> Result<u32, StoreError> {
+        let row = self.pool.get()?.query_opt(
+            "UPDATE jobs SET state = 'running', attempt = attempt + 1, started_ns = $2, \
+             replica = $3 WHERE id = $1 RETURNING attempt",
+            &[&id, &nanos(at), &replica],
+        )?;
+        let row = row.ok_or_else(|| StoreError::Unknown(id.to_string()))?;
+        Ok(row.try_get::<_, i32>(0)? as u32)
+    }
+
+    fn requeue(&self, id: &str) -> Result<(), StoreError> {
+        self.update(id, "UPDATE jobs SET state = 'queued' WHERE id = $1", &[&id])
+    }
+
+    fn finish(
+        &self,
+        id: &str,
+        finished: &Finished,
+        result: Option<&[u8]>,
+    ) -> Result<(), StoreError> {
+        let (stored, bytes) = match (&finished.result, result) {
+            (Some(r), Some(bytes)) => (
+                Some(serde_json::to_string(r).map_err(|e| damaged(id, e))?),
+                Some(bytes),
+            ),
+            _ => (None, None),
+        };
+        let error = finished.error.as_ref().map(problem_to_json);
+        let mut client = self.pool.get()?;
+        let mut transaction = client.transaction()?;
+        let updated = transaction.execute(
+            "UPDATE jobs SET state = $2, finished_ns = $3, error = $4, result = $5, \
+             output_bytes = $6, input_format = NULL WHERE id = $1",
+            &[
+                &id,
+                &finished.status.name(),
+                &nanos(finished.at),
+                &error,
+                &stored,
+                &(finished.output_bytes as i64),
+            ],
+        )?;
+        if updated == 0 {
+            return Err(StoreError::Unknown(id.to_string()));
+        }
+        chunks::delete(&mut transaction, id, Part::Input)?;
+        match bytes {
+            Some(bytes) => chunks::write(&mut transaction, id, Part::Result, bytes)?,
+            None => chunks::delete(&mut transaction, id, Part::Result)?,
+        }
+        transaction.execute("DELETE FROM job_resources WHERE job_id = $1", &[&id])?;
+        transaction.commit()?;
+        Ok(())
+    }
+
+    fn expire(&self, id: &str, reason: ExpiryReason, at: OffsetDateTime) -> Result<(), StoreError> {
+        let mut client = self.pool.get()?;
+        let mut transaction = client.transaction()?;
+        transaction.execute(
+            "UPDATE jobs SET state = 'expired', expiry_reason = $2, finished_ns = $3, \
+             error = NULL, result = NULL, input_format = NULL WHERE id = $1",
+            &[&id, &reason.name(), &nanos(at)],
+        )?;
+        transaction.execute("DELETE FROM job_chunks WHERE job_id = $1", &[&id])?;
+        transaction.execute("DELETE FROM job_resources WHERE job_id = $1", &[&id])?;
+        transaction.commit()?;
+        Ok(())
+    }
+
+    fn remove(&self, id: &str) -> Result<(), StoreError> {
+        // Its chunks and resources go with it (ON DELETE CASCADE).
+        self.pool
+            .get()?
+            .execute("DELETE FROM jobs WHERE id = $1", &[&id])?;
+        Ok(())
+    }
+
+    fn get(&self, id: &str) -> Result<Option<JobRecord>, StoreError> {
+        let row = self.pool.get()?.query_opt(
+            &format!("SELECT {RECORD_COLUMNS} FROM jobs WHERE id = $1"),
+            &[&id],
+        )?;
+        row.as_ref().map(record_from_row).transpose()
+    }
+
+    fn all(&self) -> Result<Vec<JobRecord>, StoreError> {
+        let rows = self.pool.get()?.query(
+            &format!("SELECT {RECORD_COLUMNS} FROM jobs ORDER BY created_ns, id"),
+            &[],
+        )?;
+        rows.iter().map(record_from_row).collect()
+    }
+
+    fn input(&self, id: &str) -> Result<Option<Input>, StoreError> {
+        let mut client = self.pool.get()?;
+        let row = client.query_opt("SELECT input_format FROM jobs WHERE id = $1", &[&id])?;
+        let Some(Some(format)) = row
+            .map(|row| row.try_get::<_, Option<String>>(0))
+            .transpose()?
+        else {
+            return Ok(None);
+        };
+        let format = format_from_name(&format).ok_or_else(|| damaged(id, "input format"))?;
+        let body = chunks::read_all(&mut client, id, Part::Input)?;
+        let resources: Resources = client
+            .query(
+                "SELECT name, bytes FROM job_resources WHERE job_id = $1",
+                &[&id],
+            )?
+            .iter()
+            .map(|row| Ok((row.try_get(0)?, row.try_get(1)?)))
+            .collect::<Result<_, StoreError>>()?;
+        Ok(Some(Input {
+            body: Bytes::from(body),
+            format,
+            resources: Arc::new(resources),
+            // A recovered job was admitted by the process that accepted it, not this one.
+            hold: Default::default(),
+        }))
+    }
+
+    fn result(&self, id: &str) -> Result<Option<ResultBody>, StoreError> {
+        let row = self
+            .pool
+            .get()?
+            .query_opt("SELECT result IS NOT NULL FROM jobs WHERE id = $1", &[&id])?;
+        if row.map(|row| row.try_get::<_, bool>(0)).transpose()? != Some(true) {
+            return Ok(None);
+        }
+        Ok(Some(ResultBody::Stream(Box::new(ChunkReader {
+            pool: self.pool.clone(),
+            id: id.to_string(),
+            next_seq: 0,
+            chunk: Bytes::new(),
+        }))))
+    }
+}
