@@ -23,6 +23,20 @@ async fn durable_server(store: &Durable, workers: usize, delay_ms: u64) -> Serve
     .await
 }
 
+/// A one-worker server on `store` whose jobs sleep a minute, with one job running and one
+/// queued behind it: the server, the running job's location and the queued one's.
+async fn one_running_one_queued(store: &Durable) -> (Server, String, String) {
+    let s = durable_server(store, 1, 60_000).await;
+    let running = s
+        .submit_async("/v1/curvature", Some("model/obj"), obj())
+        .await;
+    s.wait_running(&running, 400).await;
+    let queued = s
+        .submit_async("/v1/curvature", Some("model/obj"), obj())
+        .await;
+    (s, running, queued)
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_promised_job_and_its_result_survive_a_restart() {
     for (name, store) in Durable::each("durable-result") {
@@ -98,14 +112,7 @@ async fn a_synchronous_answer_is_not_recorded() {
 async fn jobs_a_shutdown_stopped_run_after_the_restart() {
     for (name, store) in Durable::each("durable-requeue") {
         println!("store: {name}");
-        let s = durable_server(&store, 1, 60_000).await;
-        let running = s
-            .submit_async("/v1/curvature", Some("model/obj"), obj())
-            .await;
-        s.wait_running(&running, 400).await;
-        let queued = s
-            .submit_async("/v1/curvature", Some("model/obj"), obj())
-            .await;
+        let (s, running, queued) = one_running_one_queued(&store).await;
         // A wait that expires (Prefer: wait=0) is a promise too: recorded before its 202.
         let r = s
             .post_with(
@@ -146,14 +153,7 @@ async fn jobs_a_shutdown_stopped_run_after_the_restart() {
 async fn a_clients_cancellation_is_final_across_a_restart() {
     for (name, store) in Durable::each("durable-cancel") {
         println!("store: {name}");
-        let s = durable_server(&store, 1, 60_000).await;
-        let running = s
-            .submit_async("/v1/curvature", Some("model/obj"), obj())
-            .await;
-        s.wait_running(&running, 400).await;
-        let queued = s
-            .submit_async("/v1/curvature", Some("model/obj"), obj())
-            .await;
+        let (s, running, queued) = one_running_one_queued(&store).await;
         for location in [&queued, &running] {
             assert_eq!(s.delete(location).await.status(), StatusCode::OK);
             assert_eq!(s.poll_until_finished(location).await["status"], "cancelled");

@@ -5,8 +5,8 @@
 use time::OffsetDateTime;
 
 use super::{
-    Finished, IdempotencyKey, JobRecord, RecordState, StoreError, StoredParams, StoredResult,
-    problem_from_json,
+    Finished, IdempotencyKey, JobRecord, NewJob, RecordState, StoreError, StoredParams,
+    StoredResult, problem_from_json,
 };
 use crate::service::jobs::model::{ExpiryReason, JobKind, JobStatus};
 
@@ -23,7 +23,8 @@ pub(super) struct RecordColumns {
     pub accept: Option<String>,
     pub created_ns: i64,
     pub started_ns: Option<i64>,
-    pub attempt: u32,
+    /// Attempts started (`bigint` in PostgreSQL, which has no unsigned types).
+    pub attempt: i64,
     pub replica: Option<String>,
     pub state: String,
     pub finished_ns: Option<i64>,
@@ -33,6 +34,61 @@ pub(super) struct RecordColumns {
     pub expiry_reason: Option<String>,
     pub idempotency_key: Option<String>,
     pub fingerprint: Option<String>,
+}
+
+/// The [`RecordColumns`] of `$row`, a row of [`RECORD_COLUMNS`], each read with
+/// `$row.$get(index)?` (the SQLite and PostgreSQL clients name that call differently; each
+/// infers the column's type from the field).
+macro_rules! record_columns {
+    ($row:expr, $get:ident) => {
+        $crate::service::jobs::store::columns::RecordColumns {
+            id: $row.$get(0)?,
+            kind: $row.$get(1)?,
+            params: $row.$get(2)?,
+            accept: $row.$get(3)?,
+            created_ns: $row.$get(4)?,
+            started_ns: $row.$get(5)?,
+            attempt: $row.$get(6)?,
+            replica: $row.$get(7)?,
+            state: $row.$get(8)?,
+            finished_ns: $row.$get(9)?,
+            error: $row.$get(10)?,
+            result: $row.$get(11)?,
+            output_bytes: $row.$get(12)?,
+            expiry_reason: $row.$get(13)?,
+            idempotency_key: $row.$get(14)?,
+            fingerprint: $row.$get(15)?,
+        }
+    };
+}
+pub(super) use record_columns;
+
+/// The columns of a new job's row that are not its [`NewJob`] fields as they are: its
+/// parameters as JSON, and its state, attempt, start and replica (`running` when the job was
+/// recorded during an attempt, else `queued`).
+pub(super) struct NewRow<'a> {
+    pub params: String,
+    pub state: &'static str,
+    pub attempt: i64,
+    pub started_ns: Option<i64>,
+    pub replica: Option<&'a String>,
+}
+
+impl<'a> NewRow<'a> {
+    pub(super) fn of(job: &'a NewJob) -> Result<Self, StoreError> {
+        let params = serde_json::to_string(&job.params).map_err(|e| damaged(&job.id, e))?;
+        let (state, attempt, started_ns, replica) = match &job.running {
+            Some((attempt, at, replica)) => ("running", *attempt, Some(nanos(*at)), Some(replica)),
+            None => ("queued", 0, None, None),
+        };
+        Ok(Self {
+            params,
+            state,
+            attempt: i64::from(attempt),
+            started_ns,
+            replica,
+        })
+    }
 }
 
 /// `t` in Unix nanoseconds (as the stores keep times).
@@ -104,7 +160,7 @@ impl RecordColumns {
             accept: self.accept,
             created_at: from_nanos(&id, self.created_ns)?,
             started_at: self.started_ns.map(|ns| from_nanos(&id, ns)).transpose()?,
-            attempt: self.attempt,
+            attempt: u32::try_from(self.attempt).map_err(|e| damaged(&id, e))?,
             replica: self.replica,
             state,
             id,

@@ -137,7 +137,7 @@ pub enum ResultBody {
 pub enum StoreError {
     #[error("SQLite: {0}")]
     Sqlite(#[from] rusqlite::Error),
-    #[error("PostgreSQL: {0}")]
+    #[error("PostgreSQL: {}", with_causes(.0))]
     Postgres(#[from] ::postgres::Error),
     #[error("PostgreSQL: no connection free within {0:?}")]
     Busy(std::time::Duration),
@@ -149,6 +149,20 @@ pub enum StoreError {
     Unknown(String),
     #[error("a store task failed: {0}")]
     Task(String),
+}
+
+/// `error` followed by the errors under it: a `postgres::Error` names only its kind ("error
+/// connecting to server", "db error"), and what happened ("Connection refused", the server's
+/// message) is its source.
+fn with_causes(error: &dyn std::error::Error) -> String {
+    let mut text = error.to_string();
+    let mut cause = error.source();
+    while let Some(e) = cause {
+        text.push_str(": ");
+        text.push_str(&e.to_string());
+        cause = e.source();
+    }
+    text
 }
 
 /// The operations on job records. Every method commits before it returns (for the durable

@@ -19,7 +19,7 @@ use bytes::Bytes;
 use rusqlite::{Connection, OptionalExtension, Row, params};
 use time::OffsetDateTime;
 
-use super::columns::{RECORD_COLUMNS, RecordColumns, damaged, nanos};
+use super::columns::{NewRow, RECORD_COLUMNS, damaged, nanos, record_columns};
 use super::{Finished, JobRecord, JobStore, NewJob, ResultBody, StoreError, problem_to_json};
 use crate::pipeline::{Input, Resources};
 use crate::service::http::content_type::format_from_name;
@@ -136,25 +136,7 @@ impl SqliteStore {
 
 /// A [`JobRecord`] from a row of [`RECORD_COLUMNS`].
 fn record_from_row(row: &Row<'_>) -> Result<JobRecord, StoreError> {
-    RecordColumns {
-        id: row.get(0)?,
-        kind: row.get(1)?,
-        params: row.get(2)?,
-        accept: row.get(3)?,
-        created_ns: row.get(4)?,
-        started_ns: row.get(5)?,
-        attempt: row.get(6)?,
-        replica: row.get(7)?,
-        state: row.get(8)?,
-        finished_ns: row.get(9)?,
-        error: row.get(10)?,
-        result: row.get(11)?,
-        output_bytes: row.get(12)?,
-        expiry_reason: row.get(13)?,
-        idempotency_key: row.get(14)?,
-        fingerprint: row.get(15)?,
-    }
-    .into_record()
+    record_columns!(row, get).into_record()
 }
 
 impl JobStore for SqliteStore {
@@ -163,11 +145,7 @@ impl JobStore for SqliteStore {
     }
 
     fn insert(&self, job: &NewJob) -> Result<(), StoreError> {
-        let params = serde_json::to_string(&job.params).map_err(|e| damaged(&job.id, e))?;
-        let (state, attempt, started, replica) = match &job.running {
-            Some((attempt, at, replica)) => ("running", *attempt, Some(nanos(*at)), Some(replica)),
-            None => ("queued", 0, None, None),
-        };
+        let row = NewRow::of(job)?;
         let mut connection = self.connection();
         let transaction = connection.transaction()?;
         transaction.execute(
@@ -177,13 +155,13 @@ impl JobStore for SqliteStore {
             params![
                 job.id,
                 job.kind.name(),
-                params,
+                row.params,
                 job.accept,
                 nanos(job.created_at),
-                started,
-                attempt,
-                replica,
-                state,
+                row.started_ns,
+                row.attempt,
+                row.replica,
+                row.state,
                 job.input.format.name(),
                 &job.input.body[..],
                 job.idempotency.as_ref().map(|k| &k.key),

@@ -26,7 +26,7 @@ use time::OffsetDateTime;
 
 use self::chunks::{ChunkReader, Part};
 use self::pool::Pool;
-use super::columns::{RECORD_COLUMNS, RecordColumns, damaged, nanos};
+use super::columns::{NewRow, RECORD_COLUMNS, damaged, nanos, record_columns};
 use super::{Finished, JobRecord, JobStore, NewJob, ResultBody, StoreError, problem_to_json};
 use crate::pipeline::{Input, Resources};
 use crate::service::http::content_type::format_from_name;
@@ -67,26 +67,7 @@ impl PgStore {
 
 /// A [`JobRecord`] from a row of [`RECORD_COLUMNS`].
 fn record_from_row(row: &Row) -> Result<JobRecord, StoreError> {
-    let attempt: i32 = row.try_get(6)?;
-    RecordColumns {
-        id: row.try_get(0)?,
-        kind: row.try_get(1)?,
-        params: row.try_get(2)?,
-        accept: row.try_get(3)?,
-        created_ns: row.try_get(4)?,
-        started_ns: row.try_get(5)?,
-        attempt: attempt as u32,
-        replica: row.try_get(7)?,
-        state: row.try_get(8)?,
-        finished_ns: row.try_get(9)?,
-        error: row.try_get(10)?,
-        result: row.try_get(11)?,
-        output_bytes: row.try_get(12)?,
-        expiry_reason: row.try_get(13)?,
-        idempotency_key: row.try_get(14)?,
-        fingerprint: row.try_get(15)?,
-    }
-    .into_record()
+    record_columns!(row, try_get).into_record()
 }
 
 impl JobStore for PgStore {
@@ -95,11 +76,7 @@ impl JobStore for PgStore {
     }
 
     fn insert(&self, job: &NewJob) -> Result<(), StoreError> {
-        let params = serde_json::to_string(&job.params).map_err(|e| damaged(&job.id, e))?;
-        let (state, attempt, started, replica) = match &job.running {
-            Some((attempt, at, replica)) => ("running", *attempt, Some(nanos(*at)), Some(replica)),
-            None => ("queued", 0, None, None),
-        };
+        let row = NewRow::of(job)?;
         let mut client = self.pool.get()?;
         let mut transaction = client.transaction()?;
         transaction.execute(
@@ -109,13 +86,13 @@ impl JobStore for PgStore {
             &[
                 &job.id,
                 &job.kind.name(),
-                &params,
+                &row.params,
                 &job.accept,
                 &nanos(job.created_at),
-                &started,
-                &(attempt as i32),
-                &replica,
-                &state,
+                &row.started_ns,
+                &row.attempt,
+                &row.replica,
+                &row.state,
                 &job.input.format.name(),
                 &job.idempotency.as_ref().map(|k| &k.key),
                 &job.idempotency.as_ref().map(|k| &k.fingerprint),
@@ -144,7 +121,8 @@ impl JobStore for PgStore {
             &[&id, &nanos(at), &replica],
         )?;
         let row = row.ok_or_else(|| StoreError::Unknown(id.to_string()))?;
-        Ok(row.try_get::<_, i32>(0)? as u32)
+        let attempt: i64 = row.try_get(0)?;
+        u32::try_from(attempt).map_err(|e| damaged(id, e))
     }
 
     fn requeue(&self, id: &str) -> Result<(), StoreError> {

@@ -22,7 +22,7 @@ CREATE TABLE jobs (
     accept text,
     created_ns bigint NOT NULL,
     started_ns bigint,
-    attempt integer NOT NULL DEFAULT 0,
+    attempt bigint NOT NULL DEFAULT 0,
     replica text,
     state text NOT NULL,
     finished_ns bigint,
