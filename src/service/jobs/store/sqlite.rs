@@ -25,13 +25,11 @@ use bytes::Bytes;
 use rusqlite::{Connection, OptionalExtension, Row, params};
 use time::OffsetDateTime;
 
-use super::{
-    Finished, IdempotencyKey, JobRecord, JobStore, NewJob, RecordState, ResultBody, StoreError,
-    StoredParams, StoredResult, problem_from_json, problem_to_json,
-};
+use super::columns::{NewRow, RECORD_COLUMNS, damaged, nanos, record_columns};
+use super::{Finished, JobRecord, JobStore, NewJob, ResultBody, StoreError, problem_to_json};
 use crate::pipeline::{Input, Resources};
 use crate::service::http::content_type::format_from_name;
-use crate::service::jobs::model::{ExpiryReason, JobKind, JobStatus};
+use crate::service::jobs::model::ExpiryReason;
 
 /// The schema; `user_version` counts its versions (migrations go below it as they come).
 const SCHEMA: &str = "
@@ -72,11 +70,6 @@ const SCHEMA_VERSION: i64 = 2;
 /// small job then costs three commits (accepted, started, finished) and no file fsyncs.
 /// Larger ones go to files, streamed in chunks.
 pub const INLINE_RESULT_BYTES: usize = 1 << 20;
-
-/// The columns [`record_from_row`] reads, in its order.
-const RECORD_COLUMNS: &str = "id, kind, params, accept, created_ns, started_ns, attempt, \
-     replica, state, finished_ns, error, result, output_bytes, expiry_reason, idempotency_key, \
-     fingerprint";
 
 /// Job records in SQLite, results in files, under one directory.
 pub struct SqliteStore {
@@ -169,83 +162,9 @@ impl SqliteStore {
     }
 }
 
-fn nanos(t: OffsetDateTime) -> i64 {
-    t.unix_timestamp_nanos() as i64
-}
-
-fn from_nanos(id: &str, ns: i64) -> Result<OffsetDateTime, StoreError> {
-    OffsetDateTime::from_unix_timestamp_nanos(ns as i128).map_err(|e| damaged(id, e))
-}
-
-fn damaged(id: &str, what: impl std::fmt::Display) -> StoreError {
-    StoreError::Damaged {
-        id: id.to_string(),
-        what: what.to_string(),
-    }
-}
-
 /// A [`JobRecord`] from a row of [`RECORD_COLUMNS`].
 fn record_from_row(row: &Row<'_>) -> Result<JobRecord, StoreError> {
-    let id: String = row.get(0)?;
-    let kind: String = row.get(1)?;
-    let kind = JobKind::from_name(&kind).ok_or_else(|| damaged(&id, "kind"))?;
-    let params: String = row.get(2)?;
-    let params: StoredParams = serde_json::from_str(&params).map_err(|e| damaged(&id, e))?;
-    let started: Option<i64> = row.get(5)?;
-    let state: String = row.get(8)?;
-    let finished_ns: Option<i64> = row.get(9)?;
-    let state = match state.as_str() {
-        "queued" => RecordState::Queued,
-        "running" => RecordState::Running,
-        "expired" => {
-            let reason: Option<String> = row.get(13)?;
-            let reason = reason
-                .as_deref()
-                .and_then(ExpiryReason::from_name)
-                .ok_or_else(|| damaged(&id, "expiry reason"))?;
-            let at = from_nanos(&id, finished_ns.unwrap_or_default())?;
-            RecordState::Expired { reason, at }
-        }
-        finished => {
-            let status = JobStatus::from_name(finished)
-                .filter(|s| s.is_finished())
-                .ok_or_else(|| damaged(&id, "state"))?;
-            let error: Option<String> = row.get(10)?;
-            let error = match error {
-                Some(text) => Some(problem_from_json(&text).ok_or_else(|| damaged(&id, "error"))?),
-                None => None,
-            };
-            let result: Option<String> = row.get(11)?;
-            let result: Option<StoredResult> = match result {
-                Some(text) => Some(serde_json::from_str(&text).map_err(|e| damaged(&id, e))?),
-                None => None,
-            };
-            let output_bytes: i64 = row.get(12)?;
-            RecordState::Finished(Finished {
-                status,
-                at: from_nanos(&id, finished_ns.unwrap_or_default())?,
-                error,
-                result,
-                output_bytes: output_bytes as usize,
-            })
-        }
-    };
-    let key: Option<String> = row.get(14)?;
-    let fingerprint: Option<String> = row.get(15)?;
-    Ok(JobRecord {
-        idempotency: key
-            .zip(fingerprint)
-            .map(|(key, fingerprint)| IdempotencyKey { key, fingerprint }),
-        kind,
-        params,
-        accept: row.get(3)?,
-        created_at: from_nanos(&id, row.get(4)?)?,
-        started_at: started.map(|ns| from_nanos(&id, ns)).transpose()?,
-        attempt: row.get(6)?,
-        replica: row.get(7)?,
-        state,
-        id,
-    })
+    record_columns!(row, get).into_record()
 }
 
 impl JobStore for SqliteStore {
@@ -254,11 +173,7 @@ impl JobStore for SqliteStore {
     }
 
     fn insert(&self, job: &NewJob) -> Result<(), StoreError> {
-        let params = serde_json::to_string(&job.params).map_err(|e| damaged(&job.id, e))?;
-        let (state, attempt, started, replica) = match &job.running {
-            Some((attempt, at, replica)) => ("running", *attempt, Some(nanos(*at)), Some(replica)),
-            None => ("queued", 0, None, None),
-        };
+        let row = NewRow::of(job)?;
         let mut connection = self.connection();
         let transaction = connection.transaction()?;
         transaction.execute(
@@ -268,13 +183,13 @@ impl JobStore for SqliteStore {
             params![
                 job.id,
                 job.kind.name(),
-                params,
+                row.params,
                 job.accept,
                 nanos(job.created_at),
-                started,
-                attempt,
-                replica,
-                state,
+                row.started_ns,
+                row.attempt,
+                row.replica,
+                row.state,
                 job.input.format.name(),
                 &job.input.body[..],
                 job.idempotency.as_ref().map(|k| &k.key),
