@@ -120,7 +120,7 @@ pub(crate) fn estimate(
     per_vertex(
         mesh.vertex_count(),
         computed,
-        Neighbourhood::default,
+        || Neighbourhood::new(mesh.vertex_count()),
         |ball, v| {
             let mut sum = FaceMeasures::default();
             let mut face_count = 0;

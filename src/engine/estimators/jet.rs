@@ -33,13 +33,23 @@ pub fn coefficient_count(degree: u8) -> usize {
 }
 
 /// One rayon task's buffers.
-#[derive(Default)]
 struct Scratch {
     ball: Neighbourhood,
     /// The Vandermonde matrix, column-major.
     vandermonde: Vec<f64>,
     heights: Vec<f64>,
     local: Vec<[f64; 3]>,
+}
+
+impl Scratch {
+    fn new(vertex_count: usize) -> Self {
+        Self {
+            ball: Neighbourhood::new(vertex_count),
+            vandermonde: Vec::new(),
+            heights: Vec::new(),
+            local: Vec::new(),
+        }
+    }
 }
 
 /// The estimates of every vertex `computed` accepts: see the module docs. `radius` in mesh
@@ -58,7 +68,7 @@ pub(crate) fn estimate(
     per_vertex(
         mesh.vertex_count(),
         computed,
-        Scratch::default,
+        || Scratch::new(mesh.vertex_count()),
         |scratch, v| {
             scratch.ball.gather_ball(mesh, topology, v as u32, radius);
             if scratch.ball.vertices.len() < needed && !scratch.ball.grow_to(topology, needed) {
@@ -92,7 +102,7 @@ pub fn fitted_normals(mesh: &TriMesh, topology: &Topology, normals: &[[f64; 3]])
     per_vertex(
         mesh.vertex_count(),
         &computed,
-        Scratch::default,
+        || Scratch::new(mesh.vertex_count()),
         |scratch, v| {
             scratch.ball.gather_ball(mesh, topology, v as u32, 0.0);
             if scratch.ball.vertices.len() < needed && !scratch.ball.grow_to(topology, needed) {
@@ -174,10 +184,13 @@ fn fit(
     scratch.heights.clear();
     for (r, q) in scratch.local.iter().enumerate() {
         let (x, y) = (q[0] / s, q[1] / s);
+        // The powers once per point (the same `powi` values as per monomial, so the same bits).
+        let x_powers: [f64; 5] = std::array::from_fn(|k| x.powi(k as i32));
+        let y_powers: [f64; 5] = std::array::from_fn(|k| y.powi(k as i32));
         let mut c = 0;
-        for total in 0..=degree as i32 {
+        for total in 0..=degree as usize {
             for j in 0..=total {
-                scratch.vandermonde[c * count + r] = x.powi(total - j) * y.powi(j);
+                scratch.vandermonde[c * count + r] = x_powers[total - j] * y_powers[j];
                 c += 1;
             }
         }

@@ -36,10 +36,13 @@ pub mod rusinkiewicz;
 #[cfg(test)]
 mod tests;
 
+use std::sync::Mutex;
+
 use rayon::prelude::*;
 
 use crate::engine::mesh::{Topology, TriMesh};
 use crate::engine::operators::curvature::VertexCurvatures;
+use crate::engine::parallel::VERTEX_CHUNK;
 use crate::engine::status::VertexStatus;
 use crate::engine::vector::{cross, dot, normalized, tangent_basis};
 
@@ -368,19 +371,32 @@ fn tangent_frame(n: &[f64; 3], direction: &[f64; 3]) -> ([f64; 3], [f64; 3]) {
     (e1, cross(n, &e1))
 }
 
-/// Runs `per_vertex` on every vertex `computed` accepts, in parallel with one scratch per
-/// rayon task (`init`); the results come in vertex order, `None` for the others.
+/// Runs `per_vertex` on every vertex `computed` accepts, in parallel over chunks of
+/// [`VERTEX_CHUNK`] vertices; the results come in vertex order, `None` for the others. A
+/// chunk takes a scratch from a pool (made by `init` when the pool is empty) and gives it
+/// back, so there are about as many scratches as threads: each holds a bit per mesh vertex
+/// ([`neighbourhood::Neighbourhood`]), too much to build for every rayon split.
 pub(crate) fn per_vertex<S: Send>(
     vertex_count: usize,
     computed: &(dyn Fn(usize) -> bool + Sync),
     init: impl Fn() -> S + Sync + Send,
     per_vertex: impl Fn(&mut S, usize) -> VertexOutcome + Sync + Send,
 ) -> Vec<Option<VertexOutcome>> {
-    (0..vertex_count)
-        .into_par_iter()
-        .with_min_len(256)
-        .map_init(init, |scratch, v| {
-            computed(v).then(|| per_vertex(scratch, v))
-        })
-        .collect()
+    let pool = Mutex::new(Vec::new());
+    let mut outcomes = vec![None; vertex_count];
+    outcomes
+        .par_chunks_mut(VERTEX_CHUNK)
+        .enumerate()
+        .for_each(|(chunk, slots)| {
+            let taken = pool.lock().expect("no panic while held").pop();
+            let mut scratch = taken.unwrap_or_else(&init);
+            let first = chunk * VERTEX_CHUNK;
+            for (v, slot) in (first..).zip(slots) {
+                if computed(v) {
+                    *slot = Some(per_vertex(&mut scratch, v));
+                }
+            }
+            pool.lock().expect("no panic while held").push(scratch);
+        });
+    outcomes
 }

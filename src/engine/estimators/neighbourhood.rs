@@ -4,7 +4,6 @@
 //! passing near the ball but not connected to it inside the ball stays out), grown by whole
 //! rings when a fit needs more points.
 
-use hashbrown::HashSet;
 use rayon::prelude::*;
 
 use crate::engine::geometry::DEFAULT_DEGENERATE_TOLERANCE;
@@ -28,20 +27,32 @@ pub fn vertex_normals_by_angle(mesh: &TriMesh, topology: &Topology) -> Vec<[f64;
 }
 
 /// A vertex's neighbourhood, reused from vertex to vertex by one rayon task.
-#[derive(Default)]
 pub(crate) struct Neighbourhood {
     /// The vertices, the centre first, then in the order reached (breadth first).
     pub vertices: Vec<u32>,
-    members: HashSet<u32>,
+    /// One bit per mesh vertex, set for the members of `vertices`: membership in a few
+    /// instructions, and cleared through `vertices` rather than whole (a hash set per vertex
+    /// was a third of `icc`'s time on a million vertices).
+    members: Vec<u64>,
 }
 
 impl Neighbourhood {
+    /// An empty neighbourhood for the vertices `0..vertex_count` (`vertex_count / 8` bytes).
+    pub fn new(vertex_count: usize) -> Self {
+        Self {
+            vertices: Vec::new(),
+            members: vec![0; vertex_count.div_ceil(64)],
+        }
+    }
+
     /// Gathers the vertices of `mesh` within `radius` (mesh units) of `centre`, reached from
     /// it through edges between vertices in the ball. `radius` 0 gives the one-ring: the
     /// centre and its neighbours.
     pub fn gather_ball(&mut self, mesh: &TriMesh, topology: &Topology, centre: u32, radius: f64) {
+        for &v in &self.vertices {
+            self.members[v as usize / 64] &= !(1 << (v % 64));
+        }
         self.vertices.clear();
-        self.members.clear();
         self.push(centre);
         let c = &mesh.positions()[centre as usize];
         if radius == 0.0 {
@@ -89,12 +100,14 @@ impl Neighbourhood {
     /// Whether `v` is in the neighbourhood.
     #[inline]
     pub fn contains(&self, v: u32) -> bool {
-        self.members.contains(&v)
+        self.members[v as usize / 64] & (1 << (v % 64)) != 0
     }
 
     #[inline]
     fn push(&mut self, v: u32) {
-        if self.members.insert(v) {
+        let (word, bit) = (&mut self.members[v as usize / 64], 1 << (v % 64));
+        if *word & bit == 0 {
+            *word |= bit;
             self.vertices.push(v);
         }
     }

@@ -155,7 +155,7 @@ pub(crate) fn estimate(
     per_vertex(
         mesh.vertex_count(),
         computed,
-        Neighbourhood::default,
+        || Neighbourhood::new(mesh.vertex_count()),
         |ball, v| {
             let n = &normals[v];
             let tensor = if radius > 0.0 {
