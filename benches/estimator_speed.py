@@ -2,17 +2,20 @@
 """Speed of the curvature estimators (``beltrami curvature --estimator``) on one mesh, in one
 run, against the paper's operators and libigl's ``principal_curvature`` (quadric fit).
 
-    python3 benches/estimator_speed.py [--levels 9] [--rounds 1] [--igl-radius 2]
+    python3 benches/estimator_speed.py [--levels 9] [--rounds 1] [--igl-radius 2] [--before EXE]
 
 Generates the unit sphere with ``beltrami generate sphere --levels LEVELS`` (9: 1,048,578
 vertices) unless it exists under ``target/bench/``, then times under ``/usr/bin/time -v`` the
 whole process ``beltrami curvature SPHERE -o OUT.npz --estimator E`` for ``meyer`` (the full
-default analysis), ``icc``, ``jet`` and ``rusinkiewicz`` at their default radii, ROUNDS times
+default analysis), ``icc``, ``jet`` and ``rusinkiewicz`` at their default radii (and ``icc`` at
+radius 2), ROUNDS times
 each in alternation (the best wall time is kept), and libigl's
 ``igl.principal_curvature(V, F, radius=IGL_RADIUS)`` in-process (the call alone, not the read),
-best of ROUNDS. ``BELTRAMI_EXE`` names another binary than ``target/release/beltrami``. Prints
-a table with each estimator's ratio to ``meyer`` and ``jet``'s to
-libigl. A benchmark, not a test: the numbers depend on the machine and its load.
+best of ROUNDS. ``BELTRAMI_EXE`` names another binary than ``target/release/beltrami``;
+``--before EXE`` times a second binary (an earlier build) the same way, each estimator's runs
+alternating between the two, and adds its columns. Prints a table with each estimator's ratio to
+``meyer`` (of the same binary) and ``jet``'s to libigl. A benchmark, not a test: the numbers
+depend on the machine and its load.
 """
 
 import argparse
@@ -33,6 +36,7 @@ def main():
     ap.add_argument("--rounds", type=int, default=1)
     ap.add_argument("--igl-radius", type=int, default=2, help="libigl's k-ring radius")
     ap.add_argument("--no-igl", action="store_true")
+    ap.add_argument("--before", help="an earlier beltrami binary to time beside it")
     args = ap.parse_args()
     out_dir = os.path.join(ROOT, "target", "bench")
     os.makedirs(out_dir, exist_ok=True)
@@ -40,14 +44,22 @@ def main():
     if not os.path.exists(sphere):
         subprocess.run([EXE, "generate", "-o", sphere, "sphere", "--levels", str(args.levels)],
                        check=True)
-    estimators = ["meyer", "icc", "jet", "rusinkiewicz"]
-    best = {e: (float("inf"), 0.0) for e in estimators}
+    # (label, flags): every estimator at its default radius, and icc also at 2 h (its default
+    # before 2026-12-23), so that builds from either side of that change compare like for like.
+    runs = [(e, ["--estimator", e]) for e in ["meyer", "icc", "jet", "rusinkiewicz"]]
+    runs.insert(2, ("icc, radius 2", ["--estimator", "icc", "--radius", "2"]))
+    estimators = [label for label, _ in runs]
+    binaries = {"after": EXE}
+    if args.before:
+        binaries = {"before": args.before, "after": EXE}
+    best = {(b, e): (float("inf"), 0.0) for b in binaries for e in estimators}
     out = os.path.join(out_dir, "estimator.npz")
     for _ in range(args.rounds):
-        for e in estimators:
-            wall, rss, _, _ = time_v([EXE, "curvature", sphere, "-o", out, "--estimator", e])
-            if wall < best[e][0]:
-                best[e] = (wall, rss)
+        for e, flags in runs:
+            for b, exe in binaries.items():
+                wall, rss, _, _ = time_v([exe, "curvature", sphere, "-o", out] + flags)
+                if wall < best[(b, e)][0]:
+                    best[(b, e)] = (wall, rss)
     igl_s = None
     if not args.no_igl:
         import igl
@@ -59,15 +71,22 @@ def main():
             t0 = time.perf_counter()
             igl.principal_curvature(v, f, radius=args.igl_radius)
             igl_s = min(igl_s, time.perf_counter() - t0)
-    print(f"sphere, {args.levels} levels; {os.cpu_count()} CPUs; best of {args.rounds}")
-    print("| estimator | wall s | peak RSS MiB | / meyer |")
-    print("|---|---:|---:|---:|")
+    print(f"sphere, {args.levels} levels; {os.cpu_count()} CPUs; best of {args.rounds}; "
+          f"load average {os.getloadavg()[0]:.1f}")
+    head = "| estimator |" + "".join(f" {b}: wall s | {b}: peak RSS MiB | {b}: / meyer |"
+                                     for b in binaries)
+    print(head)
+    print("|---|" + "---:|---:|---:|" * len(binaries))
     for e in estimators:
-        wall, rss = best[e]
-        print(f"| {e} | {wall:.2f} | {rss:.0f} | {wall / best['meyer'][0]:.2f} |")
+        cells = ""
+        for b in binaries:
+            wall, rss = best[(b, e)]
+            cells += f" {wall:.2f} | {rss:.0f} | {wall / best[(b, 'meyer')][0]:.2f} |"
+        print(f"| {e} |{cells}")
     if igl_s is not None:
-        print(f"| igl.principal_curvature(radius={args.igl_radius}) | {igl_s:.2f} | | |")
-        print(f"jet / libigl principal_curvature: {best['jet'][0] / igl_s:.3f}")
+        print(f"| igl.principal_curvature(radius={args.igl_radius}) | {igl_s:.2f} |")
+        for b in binaries:
+            print(f"{b}: jet / libigl principal_curvature: {best[(b, 'jet')][0] / igl_s:.3f}")
 
 
 if __name__ == "__main__":

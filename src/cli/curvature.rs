@@ -56,7 +56,7 @@ pub struct CurvatureArgs {
     #[arg(long, value_parser = named::<Estimator>(Estimator::NAMES), default_value_t = Estimator::default())]
     pub estimator: Estimator,
     /// Neighbourhood radius of the estimator in units of the mean edge length (0: the
-    /// one-ring; up to 16). Default: rusinkiewicz 0, jet 2, icc 2.
+    /// one-ring; up to 16). Default: rusinkiewicz 0, jet 2, icc 1.
     #[arg(long, allow_hyphen_values = true)]
     pub radius: Option<f64>,
     /// Degree of the jet (`--estimator jet`): 2 (the default) to 4.

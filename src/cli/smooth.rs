@@ -7,6 +7,7 @@ use std::time::Instant;
 use super::{
     CliError, MeshLimitArgs, compute_once, mesh_job_limits, named, option_error, read_input,
 };
+use crate::engine::estimators::Estimator;
 use crate::engine::mesh::WeldMode;
 use crate::engine::smoothing::{MeshSolver, Mollifier, SmoothMethod, SmoothParams, WeightParams};
 use crate::formats::MeshFormat;
@@ -45,6 +46,11 @@ pub struct SmoothArgs {
     /// isotropic step alone).
     #[arg(long, value_parser = named::<Mollifier>(Mollifier::NAMES), default_value_t = WeightParams::default().mollifier)]
     pub mollifier: Mollifier,
+    /// Estimator of the principal curvatures the anisotropic classification reads (on the
+    /// mollified copy, at its default radius): `meyer` (the paper's one-ring operators),
+    /// `icc`, `jet` or `rusinkiewicz`, as `curvature --estimator`.
+    #[arg(long, value_parser = named::<Estimator>(Estimator::NAMES), default_value_t = WeightParams::default().estimator)]
+    pub estimator: Estimator,
     /// Keep the input's L and M instead of rebuilding them every step.
     #[arg(long)]
     pub fixed_operator: bool,
@@ -118,6 +124,7 @@ pub fn run(args: &SmoothArgs) -> Result<(), CliError> {
                 min_weight: args.min_weight,
                 mollify: args.mollify,
                 mollifier: args.mollifier,
+                estimator: args.estimator,
                 ..defaults.weights
             },
             straighten_features: args.straighten_features,

@@ -40,8 +40,8 @@
 //! (`auto`: Cholesky up to 20,000 vertices, conjugate gradients above; `direct`; `iterative`)
 //! map to the flow's options. The nD flow keeps no enclosed volume and holds no boundary, so
 //! `preserve_volume` and `fix_boundary` are ignored at their defaults (`true`) and accepted
-//! as `false`; the anisotropic flow's `threshold`, `min_weight`, `mollify`, `mollifier` and
-//! `straighten_features` are ignored at their defaults. Any of them set to a value the nD
+//! as `false`; the anisotropic flow's `threshold`, `min_weight`, `mollify`, `mollifier`,
+//! `estimator` and `straighten_features` are ignored at their defaults. Any of them set to a value the nD
 //! flow cannot honour, and `method=anisotropic` (the feature-preserving flow of section 6.3
 //! needs `k1`, `k2` of a surface in R^3), are a 422 `unsupported-parameter` naming the
 //! parameter; the anisotropic one points to `/v1/fields/smooth?method=anisotropic` (the
@@ -312,6 +312,7 @@ fn flow_params(
         ("min_weight", p.weights.min_weight != w.min_weight),
         ("mollify", p.weights.mollify != w.mollify),
         ("mollifier", p.weights.mollifier != w.mollifier),
+        ("estimator", p.weights.estimator != w.estimator),
         ("straighten_features", p.straighten_features),
     ];
     if let Some((name, _)) = anisotropic_only.iter().find(|(_, set)| *set) {

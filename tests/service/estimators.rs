@@ -55,7 +55,7 @@ async fn each_estimator_answers_every_representation() {
         ("estimator=rusinkiewicz", Some("rusinkiewicz"), 0.0),
         ("estimator=jet", Some("jet"), 2.0),
         ("estimator=jet&jet_degree=3&radius=1", Some("jet"), 1.0),
-        ("estimator=icc", Some("icc"), 2.0),
+        ("estimator=icc", Some("icc"), 1.0),
         ("estimator=icc&radius=0", Some("icc"), 0.0),
     ] {
         let path = format!("/v1/curvature?{query}&color_by=gaussian_curvature");

@@ -69,7 +69,7 @@ impl Estimator {
         match self {
             Estimator::Meyer | Estimator::Rusinkiewicz => 0.0,
             Estimator::Jet => 2.0,
-            Estimator::Icc => 2.0,
+            Estimator::Icc => 1.0,
         }
     }
 

@@ -67,7 +67,8 @@ impl Neighbourhood {
             let v = self.vertices[next] as usize;
             next += 1;
             for &j in topology.neighbors(v) {
-                if norm2(&sub(&mesh.positions()[j as usize], c)) <= r2 {
+                // Members first: most neighbours of a ball vertex are in the ball already.
+                if !self.contains(j) && norm2(&sub(&mesh.positions()[j as usize], c)) <= r2 {
                     self.push(j);
                 }
             }

@@ -39,6 +39,7 @@ use rayon::prelude::*;
 use thiserror::Error;
 
 use crate::engine::error::MeshError;
+use crate::engine::estimators::{Estimator, EstimatorParams, apply_estimator};
 use crate::engine::linalg::SolveError;
 use crate::engine::mesh::scale::PowerOfTwo;
 use crate::engine::mesh::{Topology, TriMesh, VertexKind};
@@ -584,16 +585,22 @@ fn classify_step(
     } else {
         None
     };
-    let (classifier, actual) = match &mollified {
+    let probe = match &mollified {
         Some(positions) => {
             let mut probe = current.clone();
             probe.set_positions(positions.clone())?;
+            Some(probe)
+        }
+        None => None,
+    };
+    let (mut classifier, actual) = match &probe {
+        Some(probe) => {
             let actual_params = CurvatureParams {
                 principal_directions: false,
                 ..with_directions
             };
             (
-                vertex_curvatures(&probe, topology, &with_directions),
+                vertex_curvatures(probe, topology, &with_directions),
                 vertex_curvatures(current, topology, &actual_params),
             )
         }
@@ -602,6 +609,14 @@ fn classify_step(
             (both.clone(), both)
         }
     };
+    if weight_params.estimator != Estimator::Meyer {
+        let estimator = EstimatorParams {
+            estimator: weight_params.estimator,
+            ..Default::default()
+        };
+        let classified_surface = probe.as_ref().unwrap_or(current);
+        apply_estimator(classified_surface, topology, &mut classifier, &estimator);
+    }
     let classifier_positions = mollified.as_deref().unwrap_or(current.positions());
     let mut classes = classify(&classifier, weight_params, h);
     thin_edges(&mut classes, &classifier, classifier_positions, topology);

@@ -17,6 +17,15 @@ fn smooth_by(mesh: &TriMesh, method: SmoothMethod) -> Smoothed {
     smooth_by_with(mesh, method, SmoothParams::default())
 }
 
+/// The anisotropic flow's parameters with `weights`, the others the defaults.
+fn anisotropic_with(weights: WeightParams) -> SmoothParams {
+    SmoothParams {
+        method: SmoothMethod::Anisotropic,
+        weights,
+        ..Default::default()
+    }
+}
+
 /// `mesh` smoothed by `method`, with `base`'s other parameters.
 fn smooth_by_with(mesh: &TriMesh, method: SmoothMethod, base: SmoothParams) -> Smoothed {
     smooth(mesh, &SmoothParams { method, ..base })
@@ -174,15 +183,13 @@ fn anisotropic_flow_restores_a_cube_from_noise_larger_than_an_edge() {
     let clean = cube(40, 0.5);
     let noisy = with_normal_noise(&clean, 0.03, 5);
     let error = |mollifier| {
-        let params = SmoothParams {
-            method: SmoothMethod::Anisotropic,
-            weights: WeightParams {
+        let out = smooth(
+            &noisy,
+            &anisotropic_with(WeightParams {
                 mollifier,
                 ..Default::default()
-            },
-            ..Default::default()
-        };
-        let out = smooth(&noisy, &params);
+            }),
+        );
         let report = out.report;
         (
             mean_normal_error_deg(&out.positions, clean.positions(), clean.faces()),
@@ -619,4 +626,34 @@ fn an_anisotropic_step_that_flings_a_vertex_is_split() {
         .fold(0.0, f64::max);
     assert!(out.report.substeps >= 1, "{:?}", out.report);
     assert!(moved < 0.25, "a vertex moved {moved} (noise 0.09)");
+}
+
+/// The classification read from each estimator's curvatures (`WeightParams::estimator`): the
+/// flow stays finite and still takes most of the noise off a cube.
+#[test]
+fn every_estimator_can_classify_a_noisy_cube() {
+    let clean = cube(20, 0.5);
+    let noisy = with_normal_noise(&clean, 0.015, 3);
+    let noisy_error = mean_normal_error_deg(noisy.positions(), clean.positions(), clean.faces());
+    for estimator in [
+        Estimator::Meyer,
+        Estimator::Rusinkiewicz,
+        Estimator::Jet,
+        Estimator::Icc,
+    ] {
+        let out = smooth(
+            &noisy,
+            &anisotropic_with(WeightParams {
+                estimator,
+                ..Default::default()
+            }),
+        );
+        assert!(all_finite(&out.positions), "{estimator}");
+        let error = mean_normal_error_deg(&out.positions, clean.positions(), clean.faces());
+        eprintln!("{estimator}: noisy {noisy_error:.2}, smoothed {error:.2} degrees");
+        assert!(
+            error < 0.5 * noisy_error,
+            "{estimator}: noisy {noisy_error:.2}, smoothed {error:.2} degrees"
+        );
+    }
 }

@@ -21,7 +21,13 @@
 //! ([`Mollifier::GuidedNormals`]), or that isotropic step alone ([`Mollifier::Linear`]). The
 //! flow itself moves the unmollified surface. Where a curvature is undefined (boundary,
 //! degenerate or folded vertices) the weight is 1.
+//!
+//! The classification's `k1`, `k2` (and the directions that thin the edge band) are the
+//! paper's one-ring operators by default, or those of a neighbourhood estimator
+//! ([`WeightParams::estimator`], at its default radius) on the same mollified copy; the edge
+//! speeds `k / H` stay the paper's on the actual surface.
 
+use crate::engine::estimators::Estimator;
 use crate::engine::operators::curvature::VertexCurvatures;
 
 use super::normal_filter::NormalFilterParams;
@@ -53,6 +59,9 @@ pub struct WeightParams {
     pub mollifier: Mollifier,
     /// Options of [`Mollifier::GuidedNormals`].
     pub normal_filter: NormalFilterParams,
+    /// The estimator of the classification's principal curvatures and directions, at its
+    /// default radius ([`crate::engine::estimators`]); [`Estimator::Meyer`]: the paper's.
+    pub estimator: Estimator,
 }
 
 impl Default for WeightParams {
@@ -63,6 +72,7 @@ impl Default for WeightParams {
             mollify: 8.0,
             mollifier: Mollifier::default(),
             normal_filter: NormalFilterParams::default(),
+            estimator: Estimator::Meyer,
         }
     }
 }

@@ -260,7 +260,7 @@ pub struct CurvatureQuery {
     #[param(inline)]
     pub estimator: Option<EstimatorName>,
     /// The estimator's neighbourhood radius in units of the mesh's mean edge length `h`, from 0
-    /// (the one-ring) to 16. Default: `rusinkiewicz` 0, `jet` 2, `icc` 2. Not with `meyer`.
+    /// (the one-ring) to 16. Default: `rusinkiewicz` 0, `jet` 2, `icc` 1. Not with `meyer`.
     #[param(minimum = 0, maximum = 16)]
     pub radius: Option<f64>,
     /// The degree of the fitted jet, 2 to 4 (`estimator=jet` only).
@@ -377,6 +377,13 @@ pub struct SmoothQuery {
     /// A complex in R^n takes only the default (else a 422 `unsupported-parameter`).
     #[param(default = "guided", pattern = "^(guided|linear)$")]
     pub mollifier: Option<String>,
+    /// Anisotropic only: the estimator of the principal curvatures and directions that
+    /// classify the vertices (read on the mollified copy, each at its default radius, as
+    /// `/v1/curvature?estimator=`): `meyer`, the paper's one-ring operators, or `icc`, `jet`,
+    /// `rusinkiewicz`. The edge speeds `k / H` stay the paper's on the actual surface.
+    /// A complex in R^n takes only the default (else a 422 `unsupported-parameter`).
+    #[param(default = "meyer", pattern = "^(meyer|rusinkiewicz|jet|icc)$")]
+    pub estimator: Option<String>,
     /// Rebuild `L` and `M` from the current positions every step; `false` keeps the input's.
     /// A boolean: `true` or `false` in any case, or `1` or `0`.
     #[param(default = true)]

@@ -6,7 +6,7 @@ use crate::service::problem::Problem;
 
 /// The parameters of the route, for the 400 of an unknown one.
 const KEYS: &str = "format, method, steps, time_step, threshold, min_weight, mollify, \
-                    mollifier, rebuild_operator, preserve_volume, fix_boundary, \
+                    mollifier, estimator, rebuild_operator, preserve_volume, fix_boundary, \
                     straighten_features, solver, weld";
 
 /// The options of a smoothing request (`/v1/smooth`): typed by the options' own `FromStr`,
@@ -24,6 +24,7 @@ pub fn smooth_params(query: &[(String, String)]) -> Result<SmoothJobParams, Prob
             "min_weight" => p.weights.min_weight = parse_f64(key, value)?,
             "mollify" => p.weights.mollify = parse_f64(key, value)?,
             "mollifier" => p.weights.mollifier = parse_option(key, value)?,
+            "estimator" => p.weights.estimator = parse_option(key, value)?,
             "rebuild_operator" => p.rebuild_operator = parse_bool(key, value)?,
             "preserve_volume" => p.preserve_volume = parse_bool(key, value)?,
             "fix_boundary" => p.fix_boundary = parse_bool(key, value)?,

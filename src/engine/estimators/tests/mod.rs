@@ -1,6 +1,9 @@
 //! The estimators on analytic surfaces (the accuracy tests' height fields and tori) and their
 //! invariants. `cargo test --release --lib estimators -- --nocapture` prints the table of
 //! docs/accuracy.md; each bound sits about 1.5x above the figure measured when it was set.
+//! `harness_cells` asserts cells of the accuracy harness's table on meshes of its kinds.
+
+mod harness_cells;
 
 use crate::engine::estimators::{Estimator, EstimatorParams};
 use crate::engine::shapes::{
