@@ -101,8 +101,10 @@ pub enum JobResponses {
         description = "Queue full (`queue-full`), not enough free memory for the job now \
                        (`memory-busy`, with `needed_bytes` and `limit`), the results promised \
                        by 202s fill the result memory budget (`result-budget-full`, with \
-                       `limit`; `respond-async` only, never with `--data-dir`) or shutting \
-                       down (`shutting-down`); see `Retry-After`",
+                       `limit`; `respond-async` only, never with a durable store), the job \
+                       could not be recorded in the durable store (`store-unavailable`: disk \
+                       full, I/O error, PostgreSQL unreachable) or shutting down \
+                       (`shutting-down`); see `Retry-After`",
         content_type = PROBLEM_JSON,
         headers(("Retry-After" = u64, description = "Seconds"))
     )]
