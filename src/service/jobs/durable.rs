@@ -28,7 +28,7 @@ use super::store::{
     StoredResult,
 };
 use super::{Entry, Job, JobKind, JobManager, JobStatus, Lookup, Queued};
-use crate::pipeline::{Control, Error, Input, Output, Task};
+use crate::pipeline::{Error, Input, Output, Task};
 use crate::service::problem::Problem;
 
 /// Orders one job's store writes (record, attempt start, end) and says whether it is recorded.
@@ -336,32 +336,17 @@ impl JobManager {
         let Ok(params) = params else {
             return Ok(None); // a finished job whose parameters no longer parse
         };
-        let control = Arc::new(Control::default());
-        let (done, _) = tokio::sync::watch::channel(false);
         let mut job = Job {
-            id: id.clone(),
             kind: record.kind,
-            status: JobStatus::Queued,
-            params: params.clone(),
-            control: control.clone(),
-            created_at: record.created_at,
             started_at: record.started_at,
-            finished_at: None,
-            finished_instant: None,
-            error: None,
-            output: None,
-            output_bytes: 0,
-            promised_bytes: 0,
-            done,
             attempt: record.attempt,
             replica: record.replica.clone(),
             accept: record.accept.clone(),
-            unrecorded: None,
             gate: Arc::new(RecordGate::recorded()),
-            stored_result: None,
-            cancelled_by_client: false,
             idempotency: record.idempotency.clone(),
+            ..Job::queued(id.clone(), params.clone(), record.created_at)
         };
+        let control = job.control.clone();
         if let Some(key) = &record.idempotency {
             self.restore_key(key, &id);
         }

@@ -90,6 +90,38 @@ pub struct Job {
     idempotency: Option<IdempotencyKey>,
 }
 
+impl Job {
+    /// A job of `params` as it is first queued, created at `created_at`: nothing run, no
+    /// result, not recorded, no key. Submission and recovery set what they know beyond it.
+    fn queued(id: String, params: Task, created_at: OffsetDateTime) -> Self {
+        let (done, _) = watch::channel(false);
+        Job {
+            id,
+            kind: JobKind::of(&params),
+            status: JobStatus::Queued,
+            params,
+            control: Arc::default(),
+            created_at,
+            started_at: None,
+            finished_at: None,
+            finished_instant: None,
+            error: None,
+            output: None,
+            output_bytes: 0,
+            promised_bytes: 0,
+            done,
+            attempt: 0,
+            replica: None,
+            accept: None,
+            unrecorded: None,
+            gate: Arc::default(),
+            stored_result: None,
+            cancelled_by_client: false,
+            idempotency: None,
+        }
+    }
+}
+
 enum Entry {
     Live(Box<Job>),
     /// Expired at this instant, for this reason.
@@ -277,33 +309,13 @@ impl JobManager {
         }
         let lane = Lane::of_cost(job_cost(&task, &input));
         let id = uuid::Uuid::new_v4().simple().to_string();
-        let control = Arc::new(Control::default());
-        let (done, _) = watch::channel(false);
-        let kind = JobKind::of(&task);
         let job = Job {
-            id: id.clone(),
-            kind,
-            status: JobStatus::Queued,
-            params: task.clone(),
-            control: control.clone(),
-            created_at: OffsetDateTime::now_utc(),
-            started_at: None,
-            finished_at: None,
-            finished_instant: None,
-            error: None,
-            output: None,
-            output_bytes: 0,
-            promised_bytes: 0,
-            done,
-            attempt: 0,
-            replica: None,
             accept,
             unrecorded: Some((input.clone(), params)),
-            gate: Arc::default(),
-            stored_result: None,
-            cancelled_by_client: false,
             idempotency: key.as_ref().and_then(KeyGuard::key),
+            ..Job::queued(id.clone(), task.clone(), OffsetDateTime::now_utc())
         };
+        let (control, kind) = (job.control.clone(), job.kind);
         // Insert first so that a worker that picks the job up at once finds it.
         self.lock().insert(id.clone(), Entry::Live(Box::new(job)));
         if promise && let Err(e) = self.record(&id).await {
