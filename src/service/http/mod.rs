@@ -48,6 +48,7 @@ use self::middleware::{
     CounterId, access_log, close_after_errors, panic_response, record_metrics,
     refuse_declared_oversize, refuse_unknown_content_encoding, request_span,
 };
+use self::openapi::root;
 use self::routes::curvature::post_curvature;
 use self::routes::fields::{post_field_curvature, post_field_smooth};
 pub use self::routes::job_codec;
@@ -57,7 +58,7 @@ use self::routes::meta::{
 };
 use self::routes::operators::post_operators;
 use self::routes::smooth::post_smooth;
-use self::routes::viewer::{root, viewer_file, viewer_page, viewer_slash};
+use self::routes::viewer::{viewer_file, viewer_page, viewer_slash};
 pub use self::state::{AppState, metrics_handle};
 
 /// The whole application.

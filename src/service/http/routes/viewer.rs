@@ -1,7 +1,6 @@
-//! The browser viewer and the root: `GET /viewer` (the single-page app, its files embedded in
-//! the binary), `GET /viewer/{*file}` (its modules and style sheet), and `GET /`: a redirect to
-//! the viewer for a browser (`Accept` naming `text/html`), else a JSON index of the routes taken
-//! from the OpenAPI document.
+//! The browser viewer: `GET /viewer` (the single-page app, its files embedded in the binary) and
+//! `GET /viewer/{*file}` (its modules and style sheet). `GET /` sends browsers here
+//! (`http::openapi::root`).
 //!
 //! The URLs mirror `viewer/`: `/viewer` is `index.html`, `/viewer/viewer.css`, the page's own ES
 //! modules `/viewer/src/*.js` as written, and `/viewer/vendor/three.js`, the one built file (the
@@ -17,14 +16,11 @@
 
 use std::sync::LazyLock;
 
-use axum::Json;
 use axum::extract::Path;
 use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Redirect, Response};
-use serde_json::{Value, json};
 
 use crate::formats::gltf::colormap::Colormap;
-use crate::service::http::openapi;
 use crate::service::problem::Problem;
 
 /// The viewer's `Content-Security-Policy`: scripts, styles and requests from this origin
@@ -228,108 +224,9 @@ pub(crate) async fn viewer_slash() -> Redirect {
     Redirect::permanent("/viewer")
 }
 
-/// Whether `Accept` names `text/html` itself (browsers do; `*/*` alone, as curl sends, does
-/// not) with a non-zero q-value.
-fn wants_html(headers: &HeaderMap) -> bool {
-    headers
-        .get_all(header::ACCEPT)
-        .iter()
-        .filter_map(|v| v.to_str().ok())
-        .flat_map(|v| v.split(','))
-        .any(|range| {
-            let mut parts = range.split(';');
-            let media = parts.next().unwrap_or("").trim();
-            let refused = parts.any(|p| {
-                p.trim()
-                    .strip_prefix("q=")
-                    .and_then(|q| q.trim().parse::<f32>().ok())
-                    .is_some_and(|q| q <= 0.0)
-            });
-            media.eq_ignore_ascii_case("text/html") && !refused
-        })
-}
-
-/// The index an API client gets at `/`: the service's name and version, where its
-/// documentation and viewer are, and every route of the OpenAPI document with its summary.
-static ROOT_INDEX: LazyLock<Value> = LazyLock::new(|| {
-    let doc: Value = serde_json::from_str(&openapi::document()).expect("the document is JSON");
-    let mut routes = Vec::new();
-    for (path, item) in doc["paths"].as_object().into_iter().flatten() {
-        for (method, operation) in item.as_object().into_iter().flatten() {
-            let summary = operation["summary"].as_str().unwrap_or("");
-            routes.push(json!({
-                "method": method.to_ascii_uppercase(),
-                "path": path,
-                "summary": summary.split_whitespace().collect::<Vec<_>>().join(" "),
-            }));
-        }
-    }
-    json!({
-        "name": "beltrami",
-        "version": env!("CARGO_PKG_VERSION"),
-        "openapi": "/openapi.json",
-        "docs": "/docs",
-        "viewer": "/viewer",
-        "routes": routes,
-    })
-});
-
-/// The root: a browser is sent to the viewer, an API client gets an index of the routes.
-///
-/// With an `Accept` that names `text/html` (what browsers send): 303 to `/viewer`. Otherwise
-/// (`*/*`, `application/json`, none): `{"name", "version", "openapi", "docs", "viewer",
-/// "routes": [{"method", "path", "summary"}]}`, the routes of the OpenAPI document.
-#[utoipa::path(
-    get,
-    path = "/",
-    tag = "service",
-    responses(
-        (
-            status = 200,
-            description = "The index of the routes (API clients)",
-            content_type = "application/json"
-        ),
-        (
-            status = 303,
-            description = "A browser (`Accept: text/html`): to the viewer",
-            headers(("Location" = String, description = "`/viewer`"))
-        ),
-    )
-)]
-pub async fn root(headers: HeaderMap) -> Response {
-    if wants_html(&headers) {
-        let mut r = Redirect::to("/viewer").into_response();
-        r.headers_mut()
-            .insert(header::VARY, HeaderValue::from_static("accept"));
-        r
-    } else {
-        let mut r = Json(&*ROOT_INDEX).into_response();
-        r.headers_mut()
-            .insert(header::VARY, HeaderValue::from_static("accept"));
-        r
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    fn accept(value: &str) -> HeaderMap {
-        let mut h = HeaderMap::new();
-        h.insert(header::ACCEPT, HeaderValue::from_str(value).unwrap());
-        h
-    }
-
-    #[test]
-    fn browsers_want_html_and_api_clients_do_not() {
-        let browser = "text/html,application/xhtml+xml,application/xml;q=0.9,*/*;q=0.8";
-        assert!(wants_html(&accept(browser)));
-        assert!(wants_html(&accept("TEXT/HTML")));
-        for api_client in ["*/*", "application/json", "text/*", "text/html;q=0", ""] {
-            assert!(!wants_html(&accept(api_client)), "{api_client:?}");
-        }
-        assert!(!wants_html(&HeaderMap::new()));
-    }
 
     #[test]
     fn etags_follow_the_content() {
