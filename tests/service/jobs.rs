@@ -3,9 +3,13 @@
 
 use std::time::Duration;
 
+use beltrami::formats::MeshFormat;
+use beltrami::pipeline::Task;
+use beltrami::pipeline::params::CurvatureJobParams;
 use beltrami::service::ServiceConfig;
-use reqwest::StatusCode;
+use beltrami::service::admission::estimate::peak_bytes;
 use reqwest::header::CONTENT_TYPE;
+use reqwest::{Response, StatusCode};
 
 use super::support::*;
 
@@ -171,31 +175,86 @@ async fn results_over_the_memory_budget_expire_oldest_first() {
     s.shutdown().await.unwrap();
 }
 
-/// Ten async jobs submitted at once under a budget smaller than one result: every promised
-/// result stays fetchable. Without a durable store, the next `respond-async` request is then
-/// refused (`result-budget-full`) while a synchronous one is still answered; with `--data-dir`
-/// the results are on disk, their engine results may leave memory, and nothing is refused.
+/// `n` `respond-async` curvature requests of the octahedron sent at once: their responses.
+async fn burst_of_async_requests(s: &Server, n: usize) -> Vec<Response> {
+    let posts: Vec<_> = (0..n)
+        .map(|_| {
+            let api = s.api();
+            tokio::spawn(async move {
+                let async_obj = [("prefer", "respond-async"), ("content-type", "model/obj")];
+                api.post_with("/v1/curvature", &async_obj, obj()).await
+            })
+        })
+        .collect();
+    let mut responses = Vec::new();
+    for post in posts {
+        responses.push(post.await.unwrap());
+    }
+    responses
+}
+
+/// The value of the series `series` (name and labels) in `/metrics`, 0 while absent. The
+/// recorder is the test process's, shared by its servers: compare counters before and after.
+async fn metric(s: &Server, series: &str) -> f64 {
+    let metrics = s.get("/metrics").await.text().await.unwrap();
+    metrics
+        .lines()
+        .find_map(|l| l.strip_prefix(series)?.strip_prefix(' '))
+        .map_or(0.0, |v| v.trim().parse().unwrap())
+}
+
+/// The budget counts promised jobs from their promise, before any result exists: of ten
+/// `respond-async` requests sent at once under a 1-byte budget, one is accepted and nine get
+/// `result-budget-full` (their jobs would have had no result yet: each waits 2 s first).
+/// Under a budget of ten reservations, ten are accepted and every promised result stays
+/// fetchable after they finish (over the budget: results are kept as promised); the next
+/// `respond-async` request is refused while a synchronous one is still answered. With
+/// `--data-dir` the results are on disk: ten under a 1-byte budget are accepted, fetchable,
+/// and nothing is refused.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn promised_results_are_kept_under_a_small_budget() {
-    let stores = [("memory", None), ("sqlite", Some(TempDir::new("promised")))];
-    for (name, dir) in stores {
+    let s = Server::start(ServiceConfig {
+        result_memory_bytes: 1,
+        debug_job_delay_ms: 2000,
+        ..config()
+    })
+    .await;
+    let responses = burst_of_async_requests(&s, 10).await;
+    let accepted: Vec<_> = responses
+        .iter()
+        .filter(|r| r.status() == StatusCode::ACCEPTED)
+        .map(|r| r.headers()["location"].to_str().unwrap().to_string())
+        .collect();
+    assert_eq!(accepted.len(), 1, "{responses:?}");
+    for r in responses {
+        if r.status() != StatusCode::ACCEPTED {
+            let p = expect_problem(r, 503, "result-budget-full").await;
+            assert_eq!(p["limit"], 1, "{p}");
+        }
+    }
+    assert_eq!(s.delete(&accepted[0]).await.status(), StatusCode::OK);
+    s.poll_until_finished(&accepted[0]).await;
+    s.shutdown().await.unwrap();
+
+    // Each job reserves its estimated peak: room for exactly ten.
+    let task = Task::Curvature(CurvatureJobParams::default());
+    let budget = 10 * peak_bytes(&task, Some(MeshFormat::Obj), obj().len() as u64) as usize;
+    let stores = [
+        ("memory", None, budget),
+        ("sqlite", Some(TempDir::new("promised")), 1),
+    ];
+    for (name, dir, result_memory_bytes) in stores {
         let s = Server::start(ServiceConfig {
-            result_memory_bytes: 1,
+            result_memory_bytes,
             debug_job_delay_ms: 300,
             data_dir: dir.as_ref().map(|d| d.path().to_path_buf()),
             ..config()
         })
         .await;
-        // Submitted concurrently, so that all ten are accepted before any result exists.
-        let submits: Vec<_> = (0..10)
-            .map(|_| {
-                let api = s.api();
-                tokio::spawn(async move { api.submit_async("/v1/curvature", None, obj()).await })
-            })
-            .collect();
         let mut locations = Vec::new();
-        for submit in submits {
-            locations.push(submit.await.unwrap());
+        for r in burst_of_async_requests(&s, 10).await {
+            assert_eq!(r.status(), StatusCode::ACCEPTED, "{name}");
+            locations.push(r.headers()["location"].to_str().unwrap().to_string());
         }
         for location in &locations {
             let job = s.poll_until_finished(location).await;
@@ -206,6 +265,8 @@ async fn promised_results_are_kept_under_a_small_budget() {
             assert_eq!(r.status(), StatusCode::OK, "{name}: {location}");
             assert_octahedron(&json_of(r).await, 6);
         }
+        let refusals = "beltrami_refusals_total{reason=\"result-budget-full\"}";
+        let refused_before = metric(&s, refusals).await;
         let r = s
             .post_with("/v1/curvature", &[("prefer", "respond-async")], obj())
             .await;
@@ -214,13 +275,12 @@ async fn promised_results_are_kept_under_a_small_budget() {
         } else {
             assert!(r.headers().contains_key("retry-after"), "{name}");
             let p = expect_problem(r, 503, "result-budget-full").await;
-            assert_eq!(p["limit"], 1, "{name}: {p}");
+            assert_eq!(p["limit"], budget, "{name}: {p}");
             // Synchronous work has no promise to keep: still answered.
             let r = s.post("/v1/curvature", Some("model/obj"), obj()).await;
             assert_eq!(r.status(), StatusCode::OK, "{name}");
+            assert_eq!(metric(&s, refusals).await, refused_before + 1.0, "{name}");
             let metrics = s.get("/metrics").await.text().await.unwrap();
-            let refused = "beltrami_refusals_total{reason=\"result-budget-full\"} 1";
-            assert!(metrics.contains(refused), "{name}: {metrics}");
             assert!(
                 metrics.contains("beltrami_promised_result_bytes "),
                 "{name}: {metrics}"

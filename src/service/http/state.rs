@@ -109,6 +109,11 @@ fn describe_metrics() {
         "Of beltrami_result_bytes, the results promised by a 202 that only memory holds (never \
          evicted early; at --result-memory-bytes new respond-async work is refused)"
     );
+    metrics::describe_gauge!(
+        "beltrami_reserved_result_bytes",
+        "Result budget reserved by promised jobs not yet finished (each its estimated peak \
+         bytes), counted with beltrami_promised_result_bytes before new respond-async work"
+    );
     metrics::describe_counter!(
         "beltrami_refusals_total",
         "Job requests refused before queueing, by reason: client-queue-full (429), memory-busy \

@@ -22,6 +22,7 @@ use std::time::Instant;
 use time::OffsetDateTime;
 
 use super::crash::{CrashPoint, crash_point};
+use super::lanes::result_reservation;
 use super::model::{count_finished, crashed_repeatedly};
 use super::store::{
     Finished, JobRecord, JobStore, NewJob, RecordState, ResultBody, StoreError, StoredParams,
@@ -130,6 +131,7 @@ impl JobManager {
         if gate.is_recorded() {
             return Ok(Promised::Pending);
         }
+        let reservation;
         let job = {
             let registry = self.lock();
             let Some(Entry::Live(j)) = registry.get(id) else {
@@ -141,6 +143,7 @@ impl JobManager {
             let Some((input, params)) = j.unrecorded.clone() else {
                 return Ok(Promised::Finished);
             };
+            reservation = result_reservation(&j.params, &input);
             NewJob {
                 id: id.to_string(),
                 kind: j.kind,
@@ -159,6 +162,7 @@ impl JobManager {
         gate.recorded.store(true, Ordering::Release);
         if let Some(Entry::Live(j)) = self.lock().get_mut(id) {
             j.unrecorded = None;
+            self.reserve_result(j, reservation);
         }
         if self.is_durable() {
             crash_point(CrashPoint::AfterCommit);

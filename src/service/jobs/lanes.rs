@@ -52,6 +52,18 @@ impl Lane {
 
 /// A job's cost: its estimated peak bytes times its smoothing steps (module docs).
 pub fn job_cost(task: &Task, input: &Input) -> u64 {
+    let (peak, steps) = peak_and_steps(task, input);
+    peak.saturating_mul(steps.max(1))
+}
+
+/// What a promised job reserves of the result budget until it finishes: its estimated peak
+/// bytes, of which its result is a part (for a mesh, a few hundred bytes per vertex).
+pub fn result_reservation(task: &Task, input: &Input) -> usize {
+    usize::try_from(peak_and_steps(task, input).0).unwrap_or(usize::MAX)
+}
+
+/// A job's estimated peak bytes and its steps (1 unless it smooths).
+fn peak_and_steps(task: &Task, input: &Input) -> (u64, u64) {
     let body = input.body.len() as u64;
     let (peak, steps) = match task {
         Task::FieldCurvature(p) => (field_peak_bytes(p.input.format, &input.body, u64::MAX), 1),
@@ -68,7 +80,7 @@ pub fn job_cost(task: &Task, input: &Input) -> u64 {
         }
     };
     // A field whose header cannot be read is refused by its reader at once: cheap.
-    peak.unwrap_or(body).saturating_mul(steps.max(1))
+    (peak.unwrap_or(body), steps)
 }
 
 /// Whether `workers` workers keep one for the small lane (at least two of them).

@@ -41,7 +41,7 @@ use tokio::sync::{oneshot, watch};
 pub use self::durable::{JobCodec, Promised, RenderedResult};
 use self::idempotency::KeyEntry;
 pub use self::idempotency::{KeyClaim, KeyGuard};
-use self::lanes::{Lane, Lanes, job_cost, reserves_small_worker};
+use self::lanes::{Lane, Lanes, job_cost, reserves_small_worker, result_reservation};
 pub use self::model::{
     ExpiryReason, JobKind, JobSnapshot, JobStatus, Lookup, SHUTDOWN_RETRY_AFTER_S, rfc3339,
     shutting_down,
@@ -71,6 +71,10 @@ pub struct Job {
     /// Of `output_bytes`, what counts in `Inner::promised_bytes` (a promised result held in
     /// memory only: a memory store's); 0 otherwise.
     promised_bytes: usize,
+    /// What this promised, unfinished job reserves of the result budget in
+    /// `Inner::reserved_bytes` until its result is held or it ends otherwise (memory store
+    /// only; [`JobManager::reserve_result_budget`]); 0 otherwise.
+    reserved_bytes: usize,
     done: watch::Sender<bool>,
     /// Attempts started (see [`JobSnapshot::attempt`]).
     attempt: u32,
@@ -109,6 +113,7 @@ impl Job {
             output: None,
             output_bytes: 0,
             promised_bytes: 0,
+            reserved_bytes: 0,
             done,
             attempt: 0,
             replica: None,
@@ -154,6 +159,8 @@ struct Inner {
     /// Of `result_bytes`, the promised results that only memory holds, which the budget never
     /// evicts: when they reach it, new `respond-async` work is refused.
     promised_bytes: AtomicUsize,
+    /// Sum of the live jobs' `reserved_bytes`: promised results not yet computed.
+    reserved_bytes: AtomicUsize,
     /// The results the budget may evict, in finish order ([`retention::Evictable`]). Locked
     /// after `registry`.
     evictable: Mutex<retention::Evictable>,
@@ -202,6 +209,7 @@ impl JobManager {
             draining: AtomicBool::new(false),
             result_bytes: AtomicUsize::new(0),
             promised_bytes: AtomicUsize::new(0),
+            reserved_bytes: AtomicUsize::new(0),
             evictable: Mutex::default(),
             pool,
             limits: config.job_limits(),
@@ -278,6 +286,11 @@ impl JobManager {
         self.inner.promised_bytes.load(Ordering::Relaxed)
     }
 
+    /// What promised jobs not yet finished reserve of the result budget (for `/metrics`).
+    pub fn reserved_result_bytes(&self) -> usize {
+        self.inner.reserved_bytes.load(Ordering::Relaxed)
+    }
+
     pub fn is_draining(&self) -> bool {
         self.inner.draining.load(Ordering::Relaxed)
     }
@@ -304,22 +317,25 @@ impl JobManager {
         if self.is_draining() {
             return Err(shutting_down());
         }
-        if promise {
-            self.check_result_budget()?;
-        }
+        let reserved_bytes = if promise {
+            self.reserve_result_budget(result_reservation(&task, &input))?
+        } else {
+            0
+        };
         let lane = Lane::of_cost(job_cost(&task, &input));
         let id = uuid::Uuid::new_v4().simple().to_string();
         let job = Job {
             accept,
             unrecorded: Some((input.clone(), params)),
             idempotency: key.as_ref().and_then(KeyGuard::key),
+            reserved_bytes,
             ..Job::queued(id.clone(), task.clone(), OffsetDateTime::now_utc())
         };
         let (control, kind) = (job.control.clone(), job.kind);
         // Insert first so that a worker that picks the job up at once finds it.
         self.lock().insert(id.clone(), Entry::Live(Box::new(job)));
         if promise && let Err(e) = self.record(&id).await {
-            self.lock().remove(&id);
+            self.unregister(&id);
             return Err(store_unavailable(&e));
         }
         self.inner.queued.fetch_add(1, Ordering::Relaxed);
@@ -341,12 +357,19 @@ impl JobManager {
             }
             Err(_) => {
                 self.inner.queued.fetch_sub(1, Ordering::Relaxed);
-                self.lock().remove(&id);
+                self.unregister(&id);
                 if promise {
                     self.forget_record(&id).await;
                 }
                 Err(queue_full())
             }
+        }
+    }
+
+    /// Removes job `id`, refused before it was queued, from the registry, with what it reserved.
+    fn unregister(&self, id: &str) {
+        if let Some(Entry::Live(mut j)) = self.lock().remove(id) {
+            self.release_reservation(&mut j);
         }
     }
 
@@ -406,6 +429,7 @@ impl JobManager {
                 j.control.cancel.store(true, Ordering::Relaxed);
                 j.cancelled_by_client |= by_client && !j.status.is_finished();
                 if j.status == JobStatus::Queued {
+                    self.release_reservation(j);
                     j.status = JobStatus::Cancelled;
                     j.finished_at = Some(OffsetDateTime::now_utc());
                     j.finished_instant = Some(Instant::now());

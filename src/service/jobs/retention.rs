@@ -3,7 +3,12 @@
 //! - A result promised to a client (its job was recorded: answered 202, or its wait expired)
 //!   expires after the retention time (`--job-retention-s`), never earlier: the memory budget
 //!   does not evict it. While such results held only in memory reach `--result-memory-bytes`,
-//!   new `respond-async` work is refused (`result-budget-full`, [`JobManager::check_result_budget`]).
+//!   new `respond-async` work is refused (`result-budget-full`, [`JobManager::reserve_result_budget`]).
+//!   A promised job not yet finished counts too, by a reservation of its estimated peak bytes
+//!   (its result is part of its peak) from its promise to its end, so that a burst of
+//!   `respond-async` requests cannot promise more than the budget holds. Only a job whose
+//!   wait expired is promised over the budget (its client is already waiting; refusing it
+//!   then would throw its work away).
 //!   With a durable store the result is on disk already: the budget may drop its engine result
 //!   from memory, and it is then served from the stored file.
 //! - A result answered 200 (nobody was promised it) is kept for `--sync-result-retention-s`
@@ -63,16 +68,51 @@ impl JobManager {
         }
     }
 
-    /// `Err(result-budget-full)` while the promised results that only memory holds fill the
-    /// budget: a new promise could not be kept. Never with a durable store.
-    pub(super) fn check_result_budget(&self) -> Result<(), Problem> {
-        let promised = self.inner.promised_bytes.load(Ordering::Relaxed);
-        if self.is_durable() || promised < self.inner.result_budget {
-            return Ok(());
+    /// Reserves `bytes` of the result budget for job `j`, promised when its wait expired, until
+    /// its result is held or it ends otherwise (memory store only: a durable store keeps its
+    /// results on disk). Over the budget too: the client is already waiting.
+    pub(super) fn reserve_result(&self, j: &mut Job, bytes: usize) {
+        if self.is_durable() || j.reserved_bytes != 0 {
+            return;
+        }
+        j.reserved_bytes = bytes;
+        self.inner
+            .reserved_bytes
+            .fetch_add(bytes, Ordering::Relaxed);
+    }
+
+    /// Gives back what job `j` reserved (its result is held now, or it will have none).
+    pub(super) fn release_reservation(&self, j: &mut Job) {
+        let bytes = std::mem::take(&mut j.reserved_bytes);
+        self.inner
+            .reserved_bytes
+            .fetch_sub(bytes, Ordering::Relaxed);
+    }
+
+    /// Reserves `bytes` of the result budget for a new `respond-async` job, to be stored in
+    /// its `reserved_bytes`: `Err(result-budget-full)` while the promised results that only
+    /// memory holds and the reservations of promised jobs not yet finished fill the budget (a
+    /// new promise could not be kept). Checked and reserved in one atomic step, so that
+    /// concurrent requests cannot all pass the check. `Ok(0)` with a durable store.
+    pub(super) fn reserve_result_budget(&self, bytes: usize) -> Result<usize, Problem> {
+        if self.is_durable() {
+            return Ok(0);
+        }
+        let budget = self.inner.result_budget;
+        let reserved = self.inner.reserved_bytes.fetch_update(
+            Ordering::AcqRel,
+            Ordering::Acquire,
+            |reserved| {
+                let promised = self.inner.promised_bytes.load(Ordering::Acquire);
+                (promised.saturating_add(reserved) < budget).then(|| reserved.saturating_add(bytes))
+            },
+        );
+        if reserved.is_ok() {
+            return Ok(bytes);
         }
         // Promised results leave only when their retention ends: retry within a minute.
         let retry_after_s = self.inner.retention.as_secs().clamp(1, 60);
-        Err(result_budget_full(self.inner.result_budget, retry_after_s))
+        Err(result_budget_full(budget, retry_after_s))
     }
 
     fn over_budget(&self) -> bool {
@@ -114,7 +154,8 @@ impl JobManager {
 
     fn expire_entry(&self, registry: &mut HashMap<String, Entry>, id: &str, reason: ExpiryReason) {
         let tombstone = Entry::Expired(Instant::now(), reason);
-        if let Some(Entry::Live(j)) = registry.insert(id.to_string(), tombstone) {
+        if let Some(Entry::Live(mut j)) = registry.insert(id.to_string(), tombstone) {
+            self.release_reservation(&mut j);
             if j.output.is_some() {
                 self.inner
                     .result_bytes

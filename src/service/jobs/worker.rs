@@ -167,6 +167,7 @@ impl JobManager {
         j.finished_instant = Some(Instant::now());
         j.unrecorded = None;
         j.stored_result = stored_result;
+        self.release_reservation(j);
         match output {
             Ok(output) => {
                 j.status = JobStatus::Succeeded;

@@ -87,6 +87,8 @@ pub async fn metrics_text(State(state): State<AppState>) -> Response {
     metrics::gauge!("beltrami_result_bytes").set(state.jobs.result_bytes() as f64);
     metrics::gauge!("beltrami_promised_result_bytes")
         .set(state.jobs.promised_result_bytes() as f64);
+    metrics::gauge!("beltrami_reserved_result_bytes")
+        .set(state.jobs.reserved_result_bytes() as f64);
     state.metrics.run_upkeep();
     let mut response = state.metrics.render().into_response();
     response.headers_mut().insert(
