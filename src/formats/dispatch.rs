@@ -238,14 +238,11 @@ mod tests {
     fn nothing_is_written_for_a_bad_coordinate_or_index() {
         let mut mesh = f32_mesh();
         mesh.positions[3][1] = f64::NAN;
-        for format in [
-            MeshFormat::Obj,
-            MeshFormat::Ply,
-            MeshFormat::Stl,
-            MeshFormat::Off,
-            MeshFormat::Json,
-            MeshFormat::Glb,
-        ] {
+        // Every format but glTF JSON, which is not written (its error is tested below).
+        for format in MeshFormat::ALL
+            .into_iter()
+            .filter(|f| *f != MeshFormat::Gltf)
+        {
             let mut out = Vec::new();
             let e = write_mesh(&mut out, format, &mesh.positions, &mesh.triangles).unwrap_err();
             assert!(

@@ -25,6 +25,17 @@ pub enum MeshFormat {
 }
 
 impl MeshFormat {
+    /// Every format, in declaration order.
+    pub const ALL: [MeshFormat; 7] = [
+        MeshFormat::Obj,
+        MeshFormat::Ply,
+        MeshFormat::Stl,
+        MeshFormat::Off,
+        MeshFormat::Json,
+        MeshFormat::Glb,
+        MeshFormat::Gltf,
+    ];
+
     /// The short name used in `?format=` and in messages.
     pub fn name(self) -> &'static str {
         match self {

@@ -445,9 +445,7 @@ async fn npz_round_trip_of_a_complex() {
     let (_, r4) = spheres(2);
     let json = json_result(&s, "/v1/curvature", &r4).await;
     let r = post_json(&s, "/v1/curvature", Some("application/x-npz"), &r4).await;
-    assert_eq!(r.status(), StatusCode::OK);
-    assert_eq!(r.headers()[CONTENT_TYPE], "application/x-npz");
-    let entries = npz_entries(&r.bytes().await.unwrap());
+    let entries = ok_npz(r, "/v1/curvature").await;
     let vertices = json["vertex_count"].as_u64().unwrap() as usize;
     let mut names: Vec<String> = json["quantities"]
         .as_array()
@@ -456,7 +454,7 @@ async fn npz_round_trip_of_a_complex() {
         .map(|q| format!("{}.npy", q.as_str().unwrap()))
         .collect();
     names.sort();
-    assert_eq!(entries.keys().cloned().collect::<Vec<_>>(), names);
+    assert_eq!(npz_names(&entries), names);
     for (name, data) in &entries {
         let field = name.trim_end_matches(".npy");
         let npy = npyz::NpyFile::new(&data[..]).unwrap();
@@ -491,8 +489,7 @@ async fn npz_round_trip_of_a_complex() {
     }
     // The field route: a JSON complex's curvature as .npz, arrays of (V,) and (V, n).
     let r = post_json(&s, "/v1/fields/curvature", Some("application/x-npz"), &r4).await;
-    assert_eq!(r.status(), StatusCode::OK);
-    let entries = npz_entries(&r.bytes().await.unwrap());
+    let entries = ok_npz(r, "/v1/fields/curvature").await;
     let normal = npyz::NpyFile::new(&entries["mean_curvature_normal.npy"][..]).unwrap();
     assert_eq!(normal.shape(), &[vertices as u64, 4]);
     let norms = npy_f64(&entries["mean_curvature_norm.npy"]);

@@ -181,9 +181,7 @@ async fn grid_curvature_as_json_and_npz() {
             png,
         )
         .await;
-    assert_eq!(r.status(), StatusCode::OK);
-    assert_eq!(r.headers()[CONTENT_TYPE], "application/x-npz");
-    let entries = npz_entries(&r.bytes().await.unwrap());
+    let entries = ok_npz(r, "png").await;
     let k = npyz::NpyFile::new(&entries["mean_curvature_norm.npy"][..]).unwrap();
     assert_eq!(k.shape(), &[8, 10]);
     let normal = npyz::NpyFile::new(&entries["mean_curvature_normal.npy"][..]).unwrap();

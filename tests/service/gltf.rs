@@ -65,13 +65,13 @@ async fn npz_for_a_gltf_with_several_meshes() {
         let path = "/v1/curvature?quantities=mean_curvature,normals,vertex_status";
         s.post_accept(path, "model/gltf+json", accept, body).await
     };
-    let r = post("application/x-npz", two_mesh_gltf()).await;
-    assert_eq!(r.status(), StatusCode::OK);
-    assert_eq!(r.headers()[CONTENT_TYPE], "application/x-npz");
-    let entries = npz_entries(&r.bytes().await.unwrap());
-    let names: Vec<&str> = entries.keys().map(String::as_str).collect();
+    let entries = ok_npz(
+        post("application/x-npz", two_mesh_gltf()).await,
+        "two meshes",
+    )
+    .await;
     assert_eq!(
-        names,
+        npz_names(&entries),
         [
             "mesh0/mean_curvature.npy",
             "mesh0/normals.npy",
@@ -105,12 +105,9 @@ async fn npz_for_a_gltf_with_several_meshes() {
     );
     assert!(small[0] > 0.0 && (large[0] - small[0] / 2.0).abs() < 1e-6);
     // A glTF with one mesh keeps the plain names of the other inputs.
-    let r = post("application/x-npz", gltf_data_uri()).await;
-    assert_eq!(r.status(), StatusCode::OK);
-    let entries = npz_entries(&r.bytes().await.unwrap());
-    let names: Vec<&str> = entries.keys().map(String::as_str).collect();
+    let entries = ok_npz(post("application/x-npz", gltf_data_uri()).await, "one mesh").await;
     assert_eq!(
-        names,
+        npz_names(&entries),
         ["mean_curvature.npy", "normals.npy", "vertex_status.npy"]
     );
     s.shutdown().await.unwrap();

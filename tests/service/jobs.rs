@@ -151,12 +151,7 @@ async fn results_over_the_memory_budget_expire_oldest_first() {
     for _ in 0..3 {
         let r = s.post("/v1/curvature", Some("model/obj"), obj()).await;
         assert_eq!(r.status(), StatusCode::OK);
-        results.push(
-            r.headers()["content-location"]
-                .to_str()
-                .unwrap()
-                .to_string(),
-        );
+        results.push(content_location_of(&r));
     }
     for old in &results[..2] {
         let p = expect_problem(s.get(old).await, 410, "job-expired").await;
@@ -239,10 +234,7 @@ async fn a_synchronous_result_is_kept_for_its_short_retention() {
     .await;
     let r = s.post("/v1/curvature", Some("model/obj"), obj()).await;
     assert_eq!(r.status(), StatusCode::OK);
-    let location = r.headers()["content-location"]
-        .to_str()
-        .unwrap()
-        .to_string();
+    let location = content_location_of(&r);
     assert_eq!(s.get(&location).await.status(), StatusCode::OK);
     // An async job's result is kept for the retention time (an hour) meanwhile.
     let promised = s.submit_async("/v1/curvature", None, obj()).await;

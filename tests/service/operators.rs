@@ -246,12 +246,9 @@ async fn representations_by_accept() {
         let r = s
             .post_accept("/v1/operators", "model/obj", accept, square_obj())
             .await;
-        assert_eq!(r.status(), StatusCode::OK, "{accept}");
-        assert_eq!(r.headers()[CONTENT_TYPE], "application/x-npz");
-        let entries = npz_entries(&r.bytes().await.unwrap());
-        let names: Vec<&str> = entries.keys().map(String::as_str).collect();
+        let entries = ok_npz(r, accept).await;
         assert_eq!(
-            names,
+            npz_names(&entries),
             [
                 "data.npy",
                 "format.npy",

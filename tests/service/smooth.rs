@@ -33,14 +33,19 @@ fn read_back(bytes: &[u8], format: MeshFormat) -> Vec<[f64; 3]> {
         .positions
 }
 
+/// `POST /v1/smooth?{query}` with a body of `media_type`, the same type back: the smoothed
+/// file (asserting 200).
+async fn smoothed(s: &Server, query: &str, media_type: &str, body: Vec<u8>) -> Vec<u8> {
+    let path = format!("/v1/smooth?{query}");
+    let r = s.post_accept(&path, media_type, media_type, body).await;
+    assert_eq!(r.status(), StatusCode::OK, "{query}");
+    r.bytes().await.unwrap().to_vec()
+}
+
 /// `POST /v1/smooth?{query}` with an OBJ body, OBJ back: the smoothed positions (asserting 200).
 async fn smooth_obj(s: &Server, query: &str, body: &[u8]) -> Vec<[f64; 3]> {
-    let path = format!("/v1/smooth?{query}");
-    let r = s
-        .post_accept(&path, "model/obj", "model/obj", body.to_vec())
-        .await;
-    assert_eq!(r.status(), StatusCode::OK, "{query}");
-    read_back(&r.bytes().await.unwrap(), MeshFormat::Obj)
+    let out = smoothed(s, query, "model/obj", body.to_vec()).await;
+    read_back(&out, MeshFormat::Obj)
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -279,16 +284,9 @@ fn noisy_sphere_obj_with_records() -> String {
 async fn a_smoothed_obj_keeps_every_record_but_the_coordinates() {
     let s = Server::default().await;
     let body = noisy_sphere_obj_with_records();
-    let r = s
-        .post_accept(
-            "/v1/smooth?method=anisotropic&steps=4",
-            "model/obj",
-            "model/obj",
-            body.clone().into_bytes(),
-        )
-        .await;
-    assert_eq!(r.status(), StatusCode::OK);
-    let out = String::from_utf8(r.bytes().await.unwrap().to_vec()).unwrap();
+    let query = "method=anisotropic&steps=4";
+    let out = smoothed(&s, query, "model/obj", body.clone().into_bytes()).await;
+    let out = String::from_utf8(out).unwrap();
     let (before, after): (Vec<&str>, Vec<&str>) = (body.lines().collect(), out.lines().collect());
     assert_eq!(before.len(), after.len());
     let mut new_positions = Vec::new();
@@ -370,16 +368,7 @@ fn noisy_sphere_ply() -> Vec<u8> {
 async fn a_smoothed_ply_keeps_its_encoding_and_every_property() {
     let s = Server::default().await;
     let body = noisy_sphere_ply();
-    let r = s
-        .post_accept(
-            "/v1/smooth?steps=4",
-            "application/ply",
-            "application/ply",
-            body.clone(),
-        )
-        .await;
-    assert_eq!(r.status(), StatusCode::OK);
-    let out = r.bytes().await.unwrap().to_vec();
+    let out = smoothed(&s, "steps=4", "application/ply", body.clone()).await;
     // Same size, the header byte for byte, and every byte but x y z nx ny nz as it came.
     assert_eq!(out.len(), body.len());
     let header = body.windows(11).position(|w| w == b"end_header\n").unwrap() + 11;

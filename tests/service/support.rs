@@ -2,6 +2,7 @@
 //! `service::run`, the reqwest calls the tests make of it, the problem and result checks they
 //! share, and the fixtures (one octahedron in every input format, one set of glTF documents).
 
+use std::collections::BTreeMap;
 use std::io::Read as _;
 use std::ops::Deref;
 use std::time::{Duration, Instant};
@@ -314,6 +315,14 @@ pub fn location_of(r: &Response) -> String {
     r.headers()["location"].to_str().unwrap().to_string()
 }
 
+/// The `Content-Location` header of a result (`/v1/jobs/{id}/result`).
+pub fn content_location_of(r: &Response) -> String {
+    r.headers()["content-location"]
+        .to_str()
+        .unwrap()
+        .to_string()
+}
+
 pub async fn json_of(r: Response) -> Value {
     r.json().await.unwrap()
 }
@@ -360,8 +369,21 @@ pub fn contains_bytes(haystack: &[u8], needle: &[u8]) -> bool {
     haystack.windows(needle.len()).any(|w| w == needle)
 }
 
+/// Asserts a 200 `application/x-npz` response (`case` names it in a failure) and returns the
+/// archive's entries by name.
+pub async fn ok_npz(r: Response, case: &str) -> BTreeMap<String, Vec<u8>> {
+    assert_eq!(r.status(), StatusCode::OK, "{case}");
+    assert_eq!(r.headers()[CONTENT_TYPE], "application/x-npz", "{case}");
+    npz_entries(&r.bytes().await.unwrap())
+}
+
+/// The names of an `.npz` archive's entries, in name order.
+pub fn npz_names(entries: &BTreeMap<String, Vec<u8>>) -> Vec<&str> {
+    entries.keys().map(String::as_str).collect()
+}
+
 /// The entries of an `.npz` archive by name.
-pub fn npz_entries(bytes: &[u8]) -> std::collections::BTreeMap<String, Vec<u8>> {
+pub fn npz_entries(bytes: &[u8]) -> BTreeMap<String, Vec<u8>> {
     let mut archive = zip::ZipArchive::new(std::io::Cursor::new(bytes)).unwrap();
     (0..archive.len())
         .map(|i| {

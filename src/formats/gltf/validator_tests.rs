@@ -224,6 +224,13 @@ fn glb_outputs_pass_the_khronos_validator() {
     ];
     for (name, input) in &generated {
         let input_path = write(name, input);
+        // A file made from this document: its errors are checked against the document's.
+        let case = |name: String, file: PathBuf, rewrite: bool| Case {
+            name,
+            file,
+            input: Input::BuiltInCode(input_path.clone()),
+            rewrite,
+        };
         let meshes = read_gltf(input, &no_resources, &ReadLimits::default()).unwrap();
         let new = moved(&meshes, bend);
         for (params, what) in [
@@ -237,12 +244,8 @@ fn glb_outputs_pass_the_khronos_validator() {
         ] {
             let out = rewrite_gltf_positions(input, &no_resources, &meshes, &new, &params)
                 .unwrap_or_else(|e| panic!("{name}: {e}"));
-            cases.push(Case {
-                name: format!("{name} {what}"),
-                file: write(&format!("{name}.{what}.glb"), &out),
-                input: Input::BuiltInCode(input_path.clone()),
-                rewrite: true,
-            });
+            let file = write(&format!("{name}.{what}.glb"), &out);
+            cases.push(case(format!("{name} {what}"), file, true));
         }
         let (attributes, colors) = plot_inputs(&meshes);
         for style in plot_styles() {
@@ -256,12 +259,12 @@ fn glb_outputs_pass_the_khronos_validator() {
                 &style,
             )
             .unwrap_or_else(|e| panic!("{name} ({material}): {e}"));
-            cases.push(Case {
-                name: format!("{name} curvature plot ({material})"),
-                file: write(&format!("{name}.plot-{material}.glb"), &plot),
-                input: Input::BuiltInCode(input_path.clone()),
-                rewrite: false,
-            });
+            let file = write(&format!("{name}.plot-{material}.glb"), &plot);
+            cases.push(case(
+                format!("{name} curvature plot ({material})"),
+                file,
+                false,
+            ));
         }
     }
 
@@ -331,13 +334,16 @@ fn glb_outputs_pass_the_khronos_validator() {
     // The shared samples: rewritten and plotted; their own errors are allowed.
     let samples = rewritten_samples().unwrap_or_default();
     for (name, path, meshes, _, glb) in &samples {
-        let file = name.replace(['/', '\\'], "__");
-        cases.push(Case {
-            name: format!("{name} smoothed"),
-            file: write(&format!("{file}.smoothed.glb"), glb),
+        let stem = name.replace(['/', '\\'], "__");
+        // A file made from this sample: it may have the sample's errors.
+        let case = |name: String, file: PathBuf, rewrite: bool| Case {
+            name,
+            file,
             input: Input::Sample(path.clone()),
-            rewrite: true,
-        });
+            rewrite,
+        };
+        let file = write(&format!("{stem}.smoothed.glb"), glb);
+        cases.push(case(format!("{name} smoothed"), file, true));
         let bytes = std::fs::read(path).unwrap();
         let resources = crate::formats::gltf::read::tests::sibling_resources(path);
         let (attributes, colors) = plot_inputs(meshes);
@@ -353,12 +359,12 @@ fn glb_outputs_pass_the_khronos_validator() {
             ) else {
                 continue;
             };
-            cases.push(Case {
-                name: format!("{name} curvature plot ({material})"),
-                file: write(&format!("{file}.plot-{material}.glb"), &plot),
-                input: Input::Sample(path.clone()),
-                rewrite: false,
-            });
+            let file = write(&format!("{stem}.plot-{material}.glb"), &plot);
+            cases.push(case(
+                format!("{name} curvature plot ({material})"),
+                file,
+                false,
+            ));
         }
     }
     if samples.is_empty() {

@@ -67,17 +67,9 @@ pub fn is_form_urlencoded(essence: Option<&str>) -> bool {
 pub const SNIFF_ORDER: [&str; 7] = ["glb", "stl", "gltf", "json", "ply", "off", "obj"];
 
 pub fn format_from_name(name: &str) -> Option<MeshFormat> {
-    [
-        MeshFormat::Obj,
-        MeshFormat::Glb,
-        MeshFormat::Gltf,
-        MeshFormat::Stl,
-        MeshFormat::Ply,
-        MeshFormat::Off,
-        MeshFormat::Json,
-    ]
-    .into_iter()
-    .find(|f| f.name() == name.to_ascii_lowercase())
+    MeshFormat::ALL
+        .into_iter()
+        .find(|f| f.name() == name.to_ascii_lowercase())
 }
 
 /// The media type of a header, lower-cased, without parameters.
