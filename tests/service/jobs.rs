@@ -218,7 +218,7 @@ async fn promised_results_are_kept_under_a_small_budget() {
     let accepted: Vec<_> = responses
         .iter()
         .filter(|r| r.status() == StatusCode::ACCEPTED)
-        .map(|r| r.headers()["location"].to_str().unwrap().to_string())
+        .map(location_of)
         .collect();
     assert_eq!(accepted.len(), 1, "{responses:?}");
     for r in responses {
@@ -249,7 +249,7 @@ async fn promised_results_are_kept_under_a_small_budget() {
         let mut locations = Vec::new();
         for r in burst_of_async_requests(&s, 10).await {
             assert_eq!(r.status(), StatusCode::ACCEPTED, "{name}");
-            locations.push(r.headers()["location"].to_str().unwrap().to_string());
+            locations.push(location_of(&r));
         }
         for location in &locations {
             let job = s.poll_until_finished(location).await;
