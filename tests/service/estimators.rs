@@ -1,6 +1,15 @@
 //! `POST /v1/curvature?estimator=`: the neighbourhood estimators through the real server, their
-//! parameters' problems, `summary.estimator`, and every representation.
+//! parameters' problems, `summary.estimator`, every representation, and the admission
+//! estimate that counts them.
 
+use std::path::Path;
+use std::process::{Command, Stdio};
+
+use beltrami::engine::estimators::{Estimator, EstimatorParams};
+use beltrami::formats::MeshFormat;
+use beltrami::pipeline::Task;
+use beltrami::pipeline::params::CurvatureJobParams;
+use beltrami::service::admission::estimate::peak_bytes;
 use reqwest::StatusCode;
 use reqwest::header::CONTENT_TYPE;
 use serde_json::Value;
@@ -126,4 +135,74 @@ async fn each_estimator_answers_every_representation() {
     let meshes: &Vec<Value> = body["meshes"].as_array().unwrap();
     assert_eq!(meshes[0]["summary"]["estimator"]["name"], "icc");
     s.shutdown().await.unwrap();
+}
+
+/// The peak resident set, in bytes, of `beltrami curvature INPUT -o OUTPUT ARGS` (the child's
+/// own `ru_maxrss`, from `wait4`), asserting that it succeeded.
+fn curvature_cli_peak_rss(input: &Path, output: &Path, args: &[&str]) -> u64 {
+    let child = Command::new(env!("CARGO_BIN_EXE_beltrami"))
+        .arg("curvature")
+        .arg(input)
+        .arg("-o")
+        .arg(output)
+        .args(args)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("the beltrami binary starts");
+    let pid = child.id() as libc::pid_t;
+    let mut status = 0;
+    // SAFETY: `rusage` is plain data, zero a valid value of it; wait4 reaps our own child,
+    // which std has not waited for (it waits only in `Child::wait`, never called here).
+    let mut usage: libc::rusage = unsafe { std::mem::zeroed() };
+    let reaped = unsafe { libc::wait4(pid, &mut status, 0, &mut usage) };
+    assert_eq!(reaped, pid, "wait4: {}", std::io::Error::last_os_error());
+    assert!(
+        libc::WIFEXITED(status) && libc::WEXITSTATUS(status) == 0,
+        "beltrami curvature {args:?}: wait status {status}"
+    );
+    drop(child);
+    usage.ru_maxrss as u64 * 1024
+}
+
+/// Admission counts the estimator: a curvature job's estimated peak with `rusinkiewicz`,
+/// `icc` or `jet` exceeds the paper operator's, and bounds the peak of the CLI computing the
+/// same job (the measure behind the estimate, `service::admission::estimate`) on the 65,538-
+/// vertex sphere.
+#[test]
+fn the_admission_estimate_counts_the_estimator_and_bounds_its_peak() {
+    let dir = TempDir::new("estimator-peak");
+    let input = dir.path().join("sphere7.obj");
+    std::fs::write(&input, sphere_obj(7)).unwrap();
+    let body = std::fs::metadata(&input).unwrap().len();
+    let estimate = |estimator| {
+        let params = CurvatureJobParams {
+            estimator: EstimatorParams {
+                estimator,
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        peak_bytes(&Task::Curvature(params), Some(MeshFormat::Obj), body)
+    };
+    let meyer = estimate(Estimator::Meyer);
+    for estimator in [
+        Estimator::Meyer,
+        Estimator::Rusinkiewicz,
+        Estimator::Icc,
+        Estimator::Jet,
+    ] {
+        let name = estimator.to_string();
+        let output = dir.path().join(format!("{name}.npz"));
+        let peak = curvature_cli_peak_rss(&input, &output, &["--estimator", &name]);
+        let estimated = estimate(estimator);
+        eprintln!("{name}: peak {peak} bytes, estimated {estimated} ({body} body bytes)");
+        if estimator != Estimator::Meyer {
+            assert!(estimated > meyer, "{name}: {estimated} <= meyer's {meyer}");
+        }
+        assert!(
+            peak <= estimated,
+            "{name}: peak {peak} above the estimate {estimated}"
+        );
+    }
 }

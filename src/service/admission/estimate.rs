@@ -13,6 +13,25 @@
 //! | smooth, implicit (direct solver, also forced at 262k) | 14.6 | 30.0 | 15.9 | 29.7 | 14.1 |
 //! | smooth, anisotropic (65k) | | 100.4 | | | |
 //!
+//! A curvature job with a neighbourhood estimator (`?estimator=`) holds the estimator's arrays
+//! beside the paper pass's results (per-face measures or tensors, per-vertex outcomes): by the
+//! same measure on the same files, 2026-12-24, the estimators at their default radii (the
+//! radius changes only per-thread scratch), the larger of the two sizes:
+//!
+//! | curvature, estimator | OBJ | PLY (binary) | STL (binary) | GLB | JSON mesh | peak bytes per vertex beyond `meyer` |
+//! |---|---:|---:|---:|---:|---:|---:|
+//! | meyer (remeasured) | 7.7 | 14.6 | 18.2 | 15.3 | 7.6 | |
+//! | jet | 7.9 | 15.0 | 18.3 | 15.6 | 7.7 | 9 to 64 |
+//! | icc | 9.2 | 17.5 | 18.3 | 18.2 | 8.9 | 12 to 150 |
+//! | rusinkiewicz | 9.3 | 17.6 | 19.4 | 18.5 | 9.1 | 1 to 250 |
+//!
+//! (the last column's largest figures include the 1,048,578-vertex sphere as OBJ, 112 MB:
+//! `meyer` 637 MiB, `jet` 646, `icc` 784, `rusinkiewicz` 886, that is 5.9, 6.0, 7.3 and 8.2
+//! per body byte). An STL's peak is its welding, before the estimator runs, so it grows least.
+//! The anisotropic smoother's classification with an estimator peaked within 1 % of its
+//! `meyer` classification's (65k PLY: 334 to 337 MB, 102 to 103 per body byte, under the 105
+//! below), so smoothing has no estimator term.
+//!
 //! The table's files hold 100 (OBJ, STL, JSON) or 48 to 50 (PLY, GLB) bytes per vertex; the
 //! constants below round each ratio up and multiply it by [`SAFETY`] for denser files (shorter
 //! coordinates). Anisotropic smoothing's other formats are scaled from PLY by their bytes per
@@ -20,6 +39,7 @@
 //! 2048) bytes per pixel; [`FIELD_BYTES_PER_VALUE`] per sample and channel, twice that per
 //! `.npy` value (a volume's voxels have more neighbours).
 
+use crate::engine::estimators::Estimator;
 use crate::engine::smoothing::SmoothMethod;
 use crate::formats::MeshFormat;
 use crate::pipeline::Task;
@@ -38,18 +58,38 @@ fn measured_ratio(task: &Task, format: MeshFormat) -> f64 {
     let anisotropic =
         matches!(task, Task::Smooth(p) if p.smooth.method == SmoothMethod::Anisotropic);
     let smooth = matches!(task, Task::Smooth(_));
+    if let Task::Curvature(p) = task {
+        return curvature_ratio(p.estimator.estimator, format);
+    }
     match (smooth, anisotropic, format) {
-        (false, _, Obj | Off) => 7.5,
-        (false, _, Json) => 7.5,
-        (false, _, Ply) => 14.0,
-        (false, _, Stl) => 18.0,
-        (false, _, Glb | Gltf) => 14.5,
+        (false, _, f) => curvature_ratio(Estimator::Meyer, f),
         (true, false, Obj | Off | Json) => 15.0,
         (true, false, Ply | Glb | Gltf) => 30.0,
         (true, false, Stl) => 16.0,
         // Anisotropic: 100.4 per PLY byte at 50 bytes per vertex, about 5 kB per vertex.
         (true, true, Obj | Off | Json | Stl) => 52.0,
         (true, true, Ply | Glb | Gltf) => 105.0,
+    }
+}
+
+/// Measured peak bytes per body byte of a curvature job by its estimator (the module's
+/// tables, rounded up), before [`SAFETY`]; `meyer`'s are the first table's.
+fn curvature_ratio(estimator: Estimator, format: MeshFormat) -> f64 {
+    use MeshFormat::*;
+    match (estimator, format) {
+        (Estimator::Meyer, Obj | Off | Json) => 7.5,
+        (Estimator::Meyer, Ply) => 14.0,
+        (Estimator::Meyer, Stl) => 18.0,
+        (Estimator::Meyer, Glb | Gltf) => 14.5,
+        (Estimator::Jet, Obj | Off | Json) => 8.0,
+        (Estimator::Jet, Ply) => 15.0,
+        (Estimator::Jet, Stl) => 18.5,
+        (Estimator::Jet, Glb | Gltf) => 16.0,
+        (Estimator::Icc | Estimator::Rusinkiewicz, Obj | Off | Json) => 9.5,
+        (Estimator::Icc | Estimator::Rusinkiewicz, Ply) => 18.0,
+        (Estimator::Icc, Stl) => 18.5,
+        (Estimator::Rusinkiewicz, Stl) => 19.5,
+        (Estimator::Icc | Estimator::Rusinkiewicz, Glb | Gltf) => 19.0,
     }
 }
 
@@ -159,6 +199,45 @@ mod tests {
         assert_eq!(npy_values(&npy), Some(64 * 32 * 3));
         assert_eq!(npy_values(b"\x93NUMPY"), None);
         assert_eq!(png_values(b"short"), None);
+    }
+
+    #[test]
+    fn a_neighbourhood_estimator_raises_a_curvature_jobs_estimate() {
+        use crate::engine::estimators::EstimatorParams;
+        use crate::pipeline::params::CurvatureJobParams;
+        let task = |estimator| {
+            Task::Curvature(CurvatureJobParams {
+                estimator: EstimatorParams {
+                    estimator,
+                    ..Default::default()
+                },
+                ..Default::default()
+            })
+        };
+        for f in MESH_FORMATS {
+            let meyer = peak_bytes(&task(Estimator::Meyer), Some(f), 1000);
+            let rusinkiewicz = peak_bytes(&task(Estimator::Rusinkiewicz), Some(f), 1000);
+            for estimator in [Estimator::Jet, Estimator::Icc] {
+                let estimated = peak_bytes(&task(estimator), Some(f), 1000);
+                assert!(
+                    meyer < estimated && estimated <= rusinkiewicz,
+                    "{f:?} {estimator}"
+                );
+            }
+        }
+        // The 1,048,578-vertex sphere's OBJ (112,144,111 bytes): rusinkiewicz peaked at 886 MiB.
+        let sphere = 112_144_111;
+        let rusinkiewicz = peak_bytes(
+            &task(Estimator::Rusinkiewicz),
+            Some(MeshFormat::Obj),
+            sphere,
+        );
+        assert!(rusinkiewicz > 886 << 20, "{rusinkiewicz}");
+        // The default is the paper's operator, estimated as before.
+        assert_eq!(
+            peak_bytes(&task(Estimator::Meyer), Some(MeshFormat::Obj), 1000),
+            (1000.0 * 7.5 * SAFETY).ceil() as u64
+        );
     }
 
     #[test]
