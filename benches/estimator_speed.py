@@ -14,12 +14,15 @@ each in alternation (the best wall time is kept), and libigl's
 best of ROUNDS. ``BELTRAMI_EXE`` names another binary than ``target/release/beltrami``;
 ``--before EXE`` times a second binary (an earlier build) the same way, each estimator's runs
 alternating between the two, and adds its columns. Prints a table with each estimator's ratio to
-``meyer`` (of the same binary) and ``jet``'s to libigl. A benchmark, not a test: the numbers
-depend on the machine and its load.
+``meyer`` (of the same binary) and ``jet``'s to libigl, by wall time and by CPU time (user +
+system; libigl's call by ``time.process_time``), which a busy machine inflates less: libigl's
+call is single-threaded, the CLI uses every core, so under load the wall ratio swings with
+who gets the cores. A benchmark, not a test: the numbers depend on the machine and its load.
 """
 
 import argparse
 import os
+import re
 import subprocess
 import sys
 import time
@@ -52,41 +55,55 @@ def main():
     binaries = {"after": EXE}
     if args.before:
         binaries = {"before": args.before, "after": EXE}
-    best = {(b, e): (float("inf"), 0.0) for b in binaries for e in estimators}
+    best = {(b, e): (float("inf"), 0.0, 0.0) for b in binaries for e in estimators}
     out = os.path.join(out_dir, "estimator.npz")
     for _ in range(args.rounds):
         for e, flags in runs:
             for b, exe in binaries.items():
-                wall, rss, _, _ = time_v([exe, "curvature", sphere, "-o", out] + flags)
+                wall, rss, _, stderr = time_v([exe, "curvature", sphere, "-o", out] + flags)
                 if wall < best[(b, e)][0]:
-                    best[(b, e)] = (wall, rss)
-    igl_s = None
+                    best[(b, e)] = (wall, rss, cpu_seconds(stderr))
+    igl_s = igl_cpu = None
     if not args.no_igl:
         import igl
         import numpy as np  # noqa: F401  (igl's arrays)
 
         v, f = igl.read_triangle_mesh(sphere)
-        igl_s = float("inf")
+        igl_s = igl_cpu = float("inf")
         for _ in range(args.rounds):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             igl.principal_curvature(v, f, radius=args.igl_radius)
             igl_s = min(igl_s, time.perf_counter() - t0)
+            igl_cpu = min(igl_cpu, time.process_time() - c0)
     print(f"sphere, {args.levels} levels; {os.cpu_count()} CPUs; best of {args.rounds}; "
           f"load average {os.getloadavg()[0]:.1f}")
-    head = "| estimator |" + "".join(f" {b}: wall s | {b}: peak RSS MiB | {b}: / meyer |"
-                                     for b in binaries)
+    head = "| estimator |" + "".join(
+        f" {b}: wall s | {b}: peak RSS MiB | {b}: / meyer | {b}: CPU s | {b}: CPU / meyer |"
+        for b in binaries)
     print(head)
-    print("|---|" + "---:|---:|---:|" * len(binaries))
+    print("|---|" + "---:|---:|---:|---:|---:|" * len(binaries))
     for e in estimators:
         cells = ""
         for b in binaries:
-            wall, rss = best[(b, e)]
-            cells += f" {wall:.2f} | {rss:.0f} | {wall / best[(b, 'meyer')][0]:.2f} |"
+            wall, rss, cpu = best[(b, e)]
+            meyer_wall, _, meyer_cpu = best[(b, "meyer")]
+            cells += (f" {wall:.2f} | {rss:.0f} | {wall / meyer_wall:.2f} | {cpu:.2f} "
+                      f"| {cpu / meyer_cpu:.2f} |")
         print(f"| {e} |{cells}")
     if igl_s is not None:
-        print(f"| igl.principal_curvature(radius={args.igl_radius}) | {igl_s:.2f} |")
+        print(f"| igl.principal_curvature(radius={args.igl_radius}) | {igl_s:.2f} | | | "
+              f"{igl_cpu:.2f} | |")
         for b in binaries:
-            print(f"{b}: jet / libigl principal_curvature: {best[(b, 'jet')][0] / igl_s:.3f}")
+            wall, _, cpu = best[(b, "jet")]
+            print(f"{b}: jet / libigl principal_curvature: {wall / igl_s:.3f} by wall, "
+                  f"{cpu / igl_cpu:.3f} by CPU time")
+
+
+def cpu_seconds(time_v_stderr):
+    """User + system seconds from ``/usr/bin/time -v``'s report."""
+    user = re.search(r"User time \(seconds\): (\S+)", time_v_stderr).group(1)
+    system = re.search(r"System time \(seconds\): (\S+)", time_v_stderr).group(1)
+    return float(user) + float(system)
 
 
 if __name__ == "__main__":
