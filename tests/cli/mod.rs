@@ -290,38 +290,53 @@ fn every_input_format_and_output_format_from_the_extension() {
     assert!(refusal(&out, "-o x.vtk").contains("unsupported output format"));
 }
 
-#[test]
-fn smooth_writes_the_requested_format_and_matches_the_library() {
-    use beltrami::engine::mesh::Topology;
+/// The smoothing tests' noisy cube (8 x 8 cells a side, normal noise 0.02) and its OBJ, written
+/// to `scratch(name)`.
+fn noisy_cube_obj(name: &str) -> (beltrami::engine::TriMesh, PathBuf) {
     use beltrami::engine::shapes::{cube, with_normal_noise};
-    use beltrami::engine::smoothing::{SmoothMethod, SmoothParams, smooth_surface};
-    use beltrami::formats::{MeshFormat, ReadLimits};
     let noisy = with_normal_noise(&cube(8, 0.5), 0.02, 3);
-    let input = scratch("noisy_cube.obj");
     let mut bytes = Vec::new();
     beltrami::formats::obj::write_obj(&mut bytes, &noisy).unwrap();
-    std::fs::write(&input, &bytes).unwrap();
+    (noisy, scratch_with(name, bytes))
+}
+
+/// `beltrami smooth ARGS` from `input` (the OBJ of `noisy`) to `output`, read back as `format`,
+/// and the same flow through the library (`params`, which must say what `args` say) on the
+/// same (already welded) mesh: `(written, the library's result)`.
+fn smooth_by_cli_and_library(
+    args: &[&str],
+    (noisy, input): (&beltrami::engine::TriMesh, &Path),
+    (output, format): (&Path, beltrami::formats::MeshFormat),
+    params: &beltrami::engine::smoothing::SmoothParams,
+) -> (
+    beltrami::formats::ReadMesh,
+    beltrami::engine::smoothing::Smoothed,
+) {
+    use beltrami::engine::mesh::Topology;
+    use beltrami::formats::ReadLimits;
+    assert_success(&run_to(args, input, output));
+    let bytes = std::fs::read(output).unwrap();
+    let written = beltrami::formats::read_mesh(&bytes, format, &ReadLimits::default()).unwrap();
+    let topology = Topology::new(noisy);
+    let expected = beltrami::engine::smoothing::smooth_surface(noisy, &topology, params, &());
+    (written, expected.unwrap())
+}
+
+#[test]
+fn smooth_writes_the_requested_format_and_matches_the_library() {
+    use beltrami::engine::smoothing::{SmoothMethod, SmoothParams};
+    use beltrami::formats::MeshFormat;
+    let (noisy, input) = noisy_cube_obj("noisy_cube.obj");
     let output = scratch("smoothed_cube.off");
-    let out = run_to(
-        &[
-            "smooth",
-            "--method",
-            "anisotropic",
-            "--steps",
-            "3",
-            "--min-weight",
-            "-0.05",
-        ],
-        &input,
-        &output,
-    );
-    assert_success(&out);
-    let written = beltrami::formats::read_mesh(
-        &std::fs::read(&output).unwrap(),
-        MeshFormat::Off,
-        &ReadLimits::default(),
-    )
-    .unwrap();
+    let args = [
+        "smooth",
+        "--method",
+        "anisotropic",
+        "--steps",
+        "3",
+        "--min-weight",
+        "-0.05",
+    ];
     // The same flow through the library, on the same (already welded) mesh.
     let params = SmoothParams {
         method: SmoothMethod::Anisotropic,
@@ -332,7 +347,8 @@ fn smooth_writes_the_requested_format_and_matches_the_library() {
         },
         ..Default::default()
     };
-    let expected = smooth_surface(&noisy, &Topology::new(&noisy), &params, &()).unwrap();
+    let (written, expected) =
+        smooth_by_cli_and_library(&args, (&noisy, &input), (&output, MeshFormat::Off), &params);
     assert_eq!(written.positions, expected.positions);
     assert_eq!(written.triangles, noisy.faces());
     // A bad output extension is a usage error (exit 2) naming the rule.
@@ -543,4 +559,55 @@ fn operators_write_the_format_of_the_extension() {
     assert_eq!(&bytes[..2], b"PK", "a zip archive");
     let out = run_to(&["operators"], &mesh, &scratch("operators.txt"));
     assert!(refusal(&out, ".txt").contains("supported: .mtx, .npz, .json"));
+}
+
+/// `smooth --estimator` classifies with the named estimator, as the library does with
+/// `WeightParams::estimator`; an unknown name is a usage error (exit 2) naming the flag.
+#[test]
+fn smooth_estimator_flag_matches_the_library() {
+    use beltrami::engine::estimators::Estimator;
+    use beltrami::engine::smoothing::{SmoothMethod, SmoothParams, WeightParams};
+    use beltrami::formats::MeshFormat;
+    let (noisy, input) = noisy_cube_obj("noisy_cube_for_estimators.obj");
+    for (name, estimator) in [
+        ("rusinkiewicz", Estimator::Rusinkiewicz),
+        ("jet", Estimator::Jet),
+        ("icc", Estimator::Icc),
+    ] {
+        let output = scratch(&format!("smoothed_cube_{name}.obj"));
+        let args = [
+            "smooth",
+            "--method",
+            "anisotropic",
+            "--steps",
+            "2",
+            "--estimator",
+            name,
+        ];
+        let params = SmoothParams {
+            method: SmoothMethod::Anisotropic,
+            steps: 2,
+            weights: WeightParams {
+                estimator,
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        let (written, expected) =
+            smooth_by_cli_and_library(&args, (&noisy, &input), (&output, MeshFormat::Obj), &params);
+        // OBJ writes the shortest text that reads back to the same f64.
+        assert_eq!(written.positions, expected.positions, "{name}");
+    }
+    let out = run_to(
+        &[
+            "smooth",
+            "--method",
+            "anisotropic",
+            "--estimator",
+            "quadric",
+        ],
+        &input,
+        &scratch("smoothed_cube_quadric.obj"),
+    );
+    assert!(refusal(&out, "--estimator quadric").contains("--estimator"));
 }

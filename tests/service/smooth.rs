@@ -423,3 +423,53 @@ async fn a_smoothed_ply_keeps_its_encoding_and_every_property() {
     assert!(rms_radius_error(&positions) < 0.5 * noisy);
     s.shutdown().await.unwrap();
 }
+
+/// `?estimator=` on the anisotropic smoother reaches the engine: each estimator's
+/// classification gives a smoothed mesh (every vertex back, closer to the sphere); on the raw
+/// noise (`mollify=0`) the paper's one-ring classification takes much of the noise for
+/// features, the neighbourhood estimators' do not (on the default mollified copy all four
+/// classify this sphere alike). An unknown name is the 400 naming the parameter and the
+/// accepted names.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_anisotropic_smoother_classifies_with_each_estimator() {
+    let s = Server::default().await;
+    let body = noisy_sphere_obj();
+    let before = rms_radius_error(&read_back(&body, MeshFormat::Obj));
+    let mut raw_errors = Vec::new();
+    for estimator in ["meyer", "rusinkiewicz", "jet", "icc"] {
+        for mollify in ["", "&mollify=0"] {
+            let query = format!("method=anisotropic&steps=4&estimator={estimator}{mollify}");
+            let positions = smooth_obj(&s, &query, &body).await;
+            assert_eq!(positions.len(), 1026, "{query}");
+            let after = rms_radius_error(&positions);
+            if mollify.is_empty() {
+                assert!(after < 0.5 * before, "{query}: rms {before} -> {after}");
+            } else {
+                assert!(after < before, "{query}: rms {before} -> {after}");
+                raw_errors.push((estimator, after));
+            }
+        }
+    }
+    let (_, meyer) = raw_errors[0];
+    for (estimator, after) in &raw_errors[1..] {
+        assert!(
+            *after < 0.5 * meyer,
+            "mollify=0: {estimator} rms {after}, meyer {meyer}"
+        );
+    }
+    let r = s
+        .post(
+            "/v1/smooth?method=anisotropic&estimator=quadric",
+            Some("model/obj"),
+            body,
+        )
+        .await;
+    let p = expect_problem(r, 400, "invalid-parameter").await;
+    assert_eq!(p["parameter"], "estimator", "{p}");
+    let detail = p["detail"].as_str().unwrap();
+    assert!(
+        detail.contains("expected meyer, rusinkiewicz, jet or icc"),
+        "{detail}"
+    );
+    s.shutdown().await.unwrap();
+}
