@@ -3,7 +3,7 @@
 //! estimate that counts them.
 
 use std::path::Path;
-use std::process::{Command, Stdio};
+use std::process::Command;
 
 use beltrami::engine::estimators::{Estimator, EstimatorParams};
 use beltrami::formats::MeshFormat;
@@ -137,32 +137,30 @@ async fn each_estimator_answers_every_representation() {
     s.shutdown().await.unwrap();
 }
 
-/// The peak resident set, in bytes, of `beltrami curvature INPUT -o OUTPUT ARGS` (the child's
-/// own `ru_maxrss`, from `wait4`), asserting that it succeeded.
+/// The peak resident set, in bytes, of `beltrami curvature INPUT -o OUTPUT ARGS`, as GNU
+/// time's `%M` reports it (the measure behind the estimate). Not the child's own `ru_maxrss`
+/// from `wait4`: Linux carries the high-water mark of the memory a process `exec`s from into
+/// it, and that would be this test process's.
 fn curvature_cli_peak_rss(input: &Path, output: &Path, args: &[&str]) -> u64 {
-    let child = Command::new(env!("CARGO_BIN_EXE_beltrami"))
-        .arg("curvature")
+    let out = Command::new("/usr/bin/time")
+        .args(["-f", "%M", env!("CARGO_BIN_EXE_beltrami"), "curvature"])
         .arg(input)
         .arg("-o")
         .arg(output)
         .args(args)
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .expect("the beltrami binary starts");
-    let pid = child.id() as libc::pid_t;
-    let mut status = 0;
-    // SAFETY: `rusage` is plain data, zero a valid value of it; wait4 reaps our own child,
-    // which std has not waited for (it waits only in `Child::wait`, never called here).
-    let mut usage: libc::rusage = unsafe { std::mem::zeroed() };
-    let reaped = unsafe { libc::wait4(pid, &mut status, 0, &mut usage) };
-    assert_eq!(reaped, pid, "wait4: {}", std::io::Error::last_os_error());
+        .output()
+        .expect("/usr/bin/time runs (GNU time: apt-get install time)");
+    let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(
-        libc::WIFEXITED(status) && libc::WEXITSTATUS(status) == 0,
-        "beltrami curvature {args:?}: wait status {status}"
+        out.status.success(),
+        "beltrami curvature {args:?}: {stderr}"
     );
-    drop(child);
-    usage.ru_maxrss as u64 * 1024
+    let kib: u64 = stderr
+        .lines()
+        .last()
+        .and_then(|line| line.trim().parse().ok())
+        .unwrap_or_else(|| panic!("GNU time's %M (KiB) last on stderr: {stderr}"));
+    kib * 1024
 }
 
 /// Admission counts the estimator: a curvature job's estimated peak with `rusinkiewicz`,
