@@ -1,6 +1,15 @@
 //! `POST /v1/curvature?estimator=`: the neighbourhood estimators through the real server, their
-//! parameters' problems, `summary.estimator`, and every representation.
+//! parameters' problems, `summary.estimator`, every representation, and the admission
+//! estimate that counts them.
 
+use std::path::Path;
+use std::process::Command;
+
+use beltrami::engine::estimators::{Estimator, EstimatorParams};
+use beltrami::formats::MeshFormat;
+use beltrami::pipeline::Task;
+use beltrami::pipeline::params::CurvatureJobParams;
+use beltrami::service::admission::estimate::peak_bytes;
 use reqwest::StatusCode;
 use reqwest::header::CONTENT_TYPE;
 use serde_json::Value;
@@ -126,4 +135,72 @@ async fn each_estimator_answers_every_representation() {
     let meshes: &Vec<Value> = body["meshes"].as_array().unwrap();
     assert_eq!(meshes[0]["summary"]["estimator"]["name"], "icc");
     s.shutdown().await.unwrap();
+}
+
+/// The peak resident set, in bytes, of `beltrami curvature INPUT -o OUTPUT ARGS`, as GNU
+/// time's `%M` reports it (the measure behind the estimate). Not the child's own `ru_maxrss`
+/// from `wait4`: Linux carries the high-water mark of the memory a process `exec`s from into
+/// it, and that would be this test process's.
+fn curvature_cli_peak_rss(input: &Path, output: &Path, args: &[&str]) -> u64 {
+    let out = Command::new("/usr/bin/time")
+        .args(["-f", "%M", env!("CARGO_BIN_EXE_beltrami"), "curvature"])
+        .arg(input)
+        .arg("-o")
+        .arg(output)
+        .args(args)
+        .output()
+        .expect("/usr/bin/time runs (GNU time: apt-get install time)");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        out.status.success(),
+        "beltrami curvature {args:?}: {stderr}"
+    );
+    let kib: u64 = stderr
+        .lines()
+        .last()
+        .and_then(|line| line.trim().parse().ok())
+        .unwrap_or_else(|| panic!("GNU time's %M (KiB) last on stderr: {stderr}"));
+    kib * 1024
+}
+
+/// Admission counts the estimator: a curvature job's estimated peak with `rusinkiewicz`,
+/// `icc` or `jet` exceeds the paper operator's, and bounds the peak of the CLI computing the
+/// same job (the measure behind the estimate, `service::admission::estimate`) on the 65,538-
+/// vertex sphere.
+#[test]
+fn the_admission_estimate_counts_the_estimator_and_bounds_its_peak() {
+    let dir = TempDir::new("estimator-peak");
+    let input = dir.path().join("sphere7.obj");
+    std::fs::write(&input, sphere_obj(7)).unwrap();
+    let body = std::fs::metadata(&input).unwrap().len();
+    let estimate = |estimator| {
+        let params = CurvatureJobParams {
+            estimator: EstimatorParams {
+                estimator,
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        peak_bytes(&Task::Curvature(params), Some(MeshFormat::Obj), body)
+    };
+    let meyer = estimate(Estimator::Meyer);
+    for estimator in [
+        Estimator::Meyer,
+        Estimator::Rusinkiewicz,
+        Estimator::Icc,
+        Estimator::Jet,
+    ] {
+        let name = estimator.to_string();
+        let output = dir.path().join(format!("{name}.npz"));
+        let peak = curvature_cli_peak_rss(&input, &output, &["--estimator", &name]);
+        let estimated = estimate(estimator);
+        eprintln!("{name}: peak {peak} bytes, estimated {estimated} ({body} body bytes)");
+        if estimator != Estimator::Meyer {
+            assert!(estimated > meyer, "{name}: {estimated} <= meyer's {meyer}");
+        }
+        assert!(
+            peak <= estimated,
+            "{name}: peak {peak} above the estimate {estimated}"
+        );
+    }
 }
