@@ -203,8 +203,31 @@ async fn killed_with_jobs(dir: &Path, count: usize) -> Vec<(usize, String)> {
         jobs.push((i, submit(&p.api, i).await.expect("a 202")));
     }
     p.api.wait_running(&jobs[0].1, 400).await;
+    wait_attempt_recorded(dir, &jobs[0].1);
     p.kill9();
     jobs
+}
+
+/// Waits (10 s at most) until the row of job `location` in `dir`'s store counts a started
+/// attempt. The registry says `running` just before the start is committed, and a kill in
+/// between would leave attempt 1 unrecorded: every later count would be one short.
+fn wait_attempt_recorded(dir: &Path, location: &str) {
+    let id = location.rsplit('/').next().unwrap();
+    let db = rusqlite::Connection::open(dir.join("jobs.sqlite3")).unwrap();
+    let deadline = Instant::now() + Duration::from_secs(10);
+    loop {
+        let attempt: i64 = db
+            .query_row("SELECT attempt FROM jobs WHERE id = ?1", [id], |r| r.get(0))
+            .unwrap();
+        if attempt >= 1 {
+            return;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "attempt 1 of {id} never recorded"
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    }
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

@@ -93,17 +93,6 @@ fn curvature_ratio(estimator: Estimator, format: MeshFormat) -> f64 {
     }
 }
 
-/// Every mesh format, for the bound of an upload whose format is not known before its body.
-const MESH_FORMATS: [MeshFormat; 7] = [
-    MeshFormat::Obj,
-    MeshFormat::Ply,
-    MeshFormat::Stl,
-    MeshFormat::Off,
-    MeshFormat::Json,
-    MeshFormat::Glb,
-    MeshFormat::Gltf,
-];
-
 /// The estimated peak bytes of a job on a body of `body_bytes` (the body included): a mesh
 /// job by its format (`None`: the largest of any format), a field job by its body alone
 /// (raised by [`field_peak_bytes`] once its header is read).
@@ -112,7 +101,7 @@ pub fn peak_bytes(task: &Task, format: Option<MeshFormat>, body_bytes: u64) -> u
         Task::FieldCurvature(_) | Task::FieldSmooth(_) => return body_bytes,
         _ => match format {
             Some(f) => measured_ratio(task, f),
-            None => MESH_FORMATS
+            None => MeshFormat::ALL
                 .iter()
                 .map(|&f| measured_ratio(task, f))
                 .fold(0.0, f64::max),
@@ -214,7 +203,7 @@ mod tests {
                 ..Default::default()
             })
         };
-        for f in MESH_FORMATS {
+        for f in MeshFormat::ALL {
             let meyer = peak_bytes(&task(Estimator::Meyer), Some(f), 1000);
             let rusinkiewicz = peak_bytes(&task(Estimator::Rusinkiewicz), Some(f), 1000);
             for estimator in [Estimator::Jet, Estimator::Icc] {
@@ -244,7 +233,7 @@ mod tests {
     fn an_unknown_format_is_estimated_as_the_heaviest() {
         let task = Task::Curvature(Default::default());
         let unknown = peak_bytes(&task, None, 1000);
-        for f in MESH_FORMATS {
+        for f in MeshFormat::ALL {
             assert!(peak_bytes(&task, Some(f), 1000) <= unknown, "{f:?}");
         }
         assert_eq!(unknown, (1000.0 * 18.0 * SAFETY) as u64);
