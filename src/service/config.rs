@@ -102,7 +102,8 @@ pub struct ServiceConfig {
     pub data_dir: Option<PathBuf>,
     /// Keep jobs in this PostgreSQL database instead (`postgres://user:password@host:port/db`,
     /// no TLS): a job answered 202 survives a crash or a restart, its schema is migrated at
-    /// start. One replica per database for now. Not with `--data-dir`.
+    /// start. Any number of replicas may share one database: they share its queue, and any
+    /// of them answers for any job. Not with `--data-dir`.
     #[arg(long, env = "BELTRAMI_DATABASE_URL", hide_env_values = true)]
     pub database_url: Option<String>,
     /// With a durable store (`--data-dir`, `--database-url`): attempts of a job that each
@@ -111,9 +112,18 @@ pub struct ServiceConfig {
     #[arg(long, env = "BELTRAMI_MAX_ATTEMPTS", default_value_t = 3)]
     #[arg(value_parser = clap::value_parser!(u32).range(1..))]
     pub max_attempts: u32,
-    /// This process's name in job documents (`replica`); default: the host name.
+    /// This process's name in job documents (`replica`) and in the shared queue's leases
+    /// (`--database-url`); default: the host name and the process id (`host-1234`). Give each
+    /// replica a name of its own: a replica restarted under the same name takes back at once
+    /// the jobs it was running.
     #[arg(long, env = "BELTRAMI_REPLICA_NAME")]
     pub replica_name: Option<String>,
+    /// With `--database-url`: seconds a replica's claim on a running job lasts without a
+    /// renewal (renewed every third of it); a job whose replica died is taken over by another
+    /// once its lease has expired.
+    #[arg(long, env = "BELTRAMI_LEASE_S", default_value_t = 30)]
+    #[arg(value_parser = clap::value_parser!(u64).range(1..=86_400))]
+    pub lease_s: u64,
     /// Write logs as JSON lines instead of text (filter with `RUST_LOG`).
     #[arg(long, env = "BELTRAMI_LOG_JSON", default_value_t = false)]
     pub log_json: bool,
@@ -155,6 +165,7 @@ impl Default for ServiceConfig {
             database_url: None,
             max_attempts: 3,
             replica_name: None,
+            lease_s: 30,
             log_json: false,
             debug_job_delay_ms: 0,
         }
@@ -200,16 +211,22 @@ impl ServiceConfig {
             max_triangles: self.max_faces,
         }
     }
-    /// This process's name in job documents: `--replica-name`, else the host name.
+    /// This process's name in job documents: `--replica-name`, else the host name and the
+    /// process id (`host-1234`: two processes on one host are two replicas).
     pub fn replica(&self) -> String {
         self.replica_name.clone().unwrap_or_else(|| {
-            std::fs::read_to_string("/proc/sys/kernel/hostname")
+            let host = std::fs::read_to_string("/proc/sys/kernel/hostname")
                 .ok()
                 .or_else(|| std::env::var("HOSTNAME").ok())
                 .map(|name| name.trim().to_string())
                 .filter(|name| !name.is_empty())
-                .unwrap_or_else(|| "beltrami".to_string())
+                .unwrap_or_else(|| "beltrami".to_string());
+            format!("{host}-{}", std::process::id())
         })
+    }
+    /// The shared queue's lease (`--lease-s`).
+    pub fn lease(&self) -> Duration {
+        Duration::from_secs(self.lease_s.max(1))
     }
     /// The mesh and field limits of a job.
     pub fn job_limits(&self) -> crate::pipeline::Limits {

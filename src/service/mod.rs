@@ -60,10 +60,12 @@ pub async fn run(
         (Some(dir), None) => Arc::new(SqliteStore::open(dir).map_err(io::Error::other)?),
         (None, Some(url)) => {
             // Connecting blocks (and the client must not block a runtime thread).
-            let url = url.clone();
-            let store = tokio::task::spawn_blocking(move || PgStore::connect(&url))
-                .await
-                .map_err(io::Error::other)?;
+            let (url, lease) = (url.clone(), config.lease());
+            let store = tokio::task::spawn_blocking(move || {
+                PgStore::connect(&url).map(|store| store.with_lease(lease))
+            })
+            .await
+            .map_err(io::Error::other)?;
             Arc::new(store.map_err(io::Error::other)?)
         }
         (None, None) => Arc::new(MemoryStore::new()),

@@ -21,6 +21,7 @@ mod jobs;
 mod operating;
 mod operators;
 mod plots;
+mod replicas;
 mod requests;
 mod shutdown;
 mod smooth;

@@ -239,6 +239,26 @@ impl Api {
 #[path = "../../src/service/jobs/store/test_postgres.rs"]
 mod test_postgres;
 
+/// The URL of a new, empty database on the tests' PostgreSQL server.
+pub fn fresh_database_url() -> String {
+    test_postgres::fresh_database_url()
+}
+
+/// Runs `statement` (no parameters) on the database at `url` and returns its rows, on a
+/// blocking thread (the synchronous client runs a runtime of its own).
+pub async fn sql(url: &str, statement: &str) -> Vec<postgres::Row> {
+    let (url, statement) = (url.to_string(), statement.to_string());
+    tokio::task::spawn_blocking(move || {
+        let mut client = postgres::Client::connect(&url, postgres::NoTls)
+            .unwrap_or_else(|e| panic!("connecting to {url}: {e}"));
+        client
+            .query(statement.as_str(), &[])
+            .unwrap_or_else(|e| panic!("{statement}: {e}"))
+    })
+    .await
+    .unwrap()
+}
+
 /// Where a test server keeps its jobs durably: a `--data-dir` or a `--database-url`.
 pub enum Durable {
     Dir(TempDir),

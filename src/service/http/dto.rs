@@ -58,7 +58,8 @@ impl JobView {
 /// `GET /healthz` and `GET /readyz`.
 #[derive(Debug, Serialize, utoipa::ToSchema)]
 pub struct Health {
-    /// `ok`, or `draining` while the server shuts down.
+    /// `ok`; `draining` while the server shuts down, `store-unavailable` while the job
+    /// store's database is unreachable (`/readyz` only).
     pub status: String,
 }
 

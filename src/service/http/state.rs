@@ -70,7 +70,16 @@ fn describe_metrics() {
     metrics::describe_gauge!("beltrami_queue_depth", "Jobs waiting for a worker");
     metrics::describe_gauge!(
         "beltrami_jobs_running",
-        "Jobs computing now on this replica"
+        "Jobs computing now on this replica, labelled with its name (--replica-name)"
+    );
+    metrics::describe_gauge!(
+        "beltrami_shared_queue_depth",
+        "Jobs queued in the shared PostgreSQL queue, waiting for any replica (--database-url)"
+    );
+    metrics::describe_counter!(
+        "beltrami_job_takeovers_total",
+        "Jobs this replica took over from a replica whose lease expired (--database-url), by \
+         kind"
     );
     metrics::describe_counter!(
         "beltrami_job_attempts_total",

@@ -44,7 +44,7 @@ impl RecordGate {
         self.recorded.load(Ordering::Acquire)
     }
 
-    fn recorded() -> Self {
+    pub(super) fn recorded() -> Self {
         Self {
             lock: tokio::sync::Mutex::new(()),
             recorded: AtomicBool::new(true),
@@ -153,6 +153,7 @@ impl JobManager {
                     (j.attempt, started, self.inner.replica.clone())
                 }),
                 idempotency: j.idempotency.clone(),
+                cost: j.cost,
             }
         };
         self.on_store(move |s| s.insert(&job)).await?;
@@ -198,9 +199,7 @@ impl JobManager {
         let manager = self.clone();
         tokio::spawn(async move {
             let _held = gate.lock.lock().await;
-            let done = manager
-                .on_store(move |s| s.finish(&id, &finished, None))
-                .await;
+            let done = manager.store_cancel_queued(&id, finished).await;
             if let Err(e) = done {
                 tracing::error!(error = %e, "recording a cancellation failed");
             }
@@ -221,18 +220,18 @@ impl JobManager {
 
     /// Puts recorded job `id` back in the store's queue (a shutdown stopped it).
     pub(super) async fn record_requeued(&self, id: &str) {
-        let job = id.to_string();
-        if let Err(e) = self.on_store(move |s| s.requeue(&job)).await {
+        if let Err(e) = self.store_requeue(id).await {
             tracing::error!(job = id, error = %e, "requeueing a stopped job failed");
         }
     }
 
-    /// Records the end of recorded job `id` (a succeeded one's result rendered first) and
-    /// returns the stored result's description.
+    /// Records the end of recorded job `id` at `at` (a succeeded one's result rendered first)
+    /// and returns the stored result's description.
     pub(super) async fn record_finished(
         &self,
         id: &str,
         output: &Result<Arc<Output>, Error>,
+        at: OffsetDateTime,
     ) -> Option<StoredResult> {
         let (params, accept) = match self.lock().get(id) {
             Some(Entry::Live(j)) => (j.params.clone(), j.accept.clone()),
@@ -262,7 +261,7 @@ impl JobManager {
         };
         let finished = Finished {
             status,
-            at: OffsetDateTime::now_utc(),
+            at,
             error,
             result: description.clone(),
             output_bytes,
@@ -270,11 +269,7 @@ impl JobManager {
         if self.is_durable() {
             crash_point(CrashPoint::BeforeResult);
         }
-        let job = id.to_string();
-        let done = self
-            .on_store(move |s| s.finish(&job, &finished, bytes.as_deref()))
-            .await;
-        match done {
+        match self.store_finish(id, finished, bytes).await {
             Ok(()) => description,
             Err(e) => {
                 tracing::error!(job = id, error = %e, "recording a job's end failed");
@@ -316,6 +311,15 @@ impl JobManager {
     /// Puts one record in the registry; `Some`: the job to queue again.
     async fn recover_one(&self, record: JobRecord) -> Result<Option<Box<Queued>>, StoreError> {
         let id = record.id.clone();
+        if self.is_shared() && matches!(record.state, RecordState::Queued | RecordState::Running) {
+            // Claimed from the shared queue, by whichever replica is free (shared.rs).
+            let interrupted = record.state == RecordState::Running;
+            count_recovered(if interrupted { "interrupted" } else { "queued" });
+            if let Some(key) = &record.idempotency {
+                self.restore_key(key, &id);
+            }
+            return Ok(None);
+        }
         if let RecordState::Expired { reason, at } = record.state {
             count_recovered("expired");
             let entry = Entry::Expired(instant_of(at), reason);

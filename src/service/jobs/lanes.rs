@@ -164,7 +164,8 @@ impl Lanes {
         }
     }
 
-    fn take(&self, small_only: bool) -> Option<Queued> {
+    /// The next job for a worker, as [`Lanes::next`] chooses it, if one is queued now.
+    pub(super) fn take(&self, small_only: bool) -> Option<Queued> {
         let mut queues = self.queues();
         let lane = if !queues.small.is_empty() {
             Lane::Small

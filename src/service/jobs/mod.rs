@@ -27,6 +27,7 @@ mod idle;
 mod lanes;
 mod model;
 mod retention;
+mod shared;
 pub mod store;
 mod worker;
 
@@ -43,8 +44,8 @@ use self::idempotency::KeyEntry;
 pub use self::idempotency::{KeyClaim, KeyGuard};
 use self::lanes::{Lane, Lanes, job_cost, reserves_small_worker};
 pub use self::model::{
-    ExpiryReason, JobKind, JobSnapshot, JobStatus, Lookup, SHUTDOWN_RETRY_AFTER_S, rfc3339,
-    shutting_down,
+    ExpiryReason, JobKind, JobSnapshot, JobStatus, Lookup, SHUTDOWN_RETRY_AFTER_S,
+    STORE_RETRY_AFTER_S, rfc3339, shutting_down,
 };
 use self::model::{count_finished, queue_full, store_unavailable};
 use self::store::{IdempotencyKey, JobStore, StoredParams, StoredResult};
@@ -88,6 +89,8 @@ pub struct Job {
     cancelled_by_client: bool,
     /// The `Idempotency-Key` that names this job, released when the job expires.
     idempotency: Option<IdempotencyKey>,
+    /// Its cost ([`lanes::job_cost`]) when it was submitted here, for the store.
+    cost: Option<u64>,
 }
 
 impl Job {
@@ -118,6 +121,7 @@ impl Job {
             stored_result: None,
             cancelled_by_client: false,
             idempotency: None,
+            cost: None,
         }
     }
 }
@@ -173,6 +177,8 @@ struct Inner {
     replica: String,
     /// Wakes the drain waiter when a job finishes.
     finished: tokio::sync::Notify,
+    /// Wakes the idle workers when a shared store announces new work ([`shared`]).
+    work_announced: Arc<tokio::sync::Notify>,
 }
 
 /// The job system: cheap to clone (an `Arc`).
@@ -214,9 +220,13 @@ impl JobManager {
             max_attempts: config.max_attempts.max(1),
             replica: config.replica(),
             finished: tokio::sync::Notify::new(),
+            work_announced: Arc::default(),
         });
         let manager = JobManager { inner };
         let recovered = manager.recover().await?;
+        if manager.is_shared() {
+            manager.start_sharing().await?;
+        }
         let workers = config.workers.max(1);
         for n in 0..workers {
             let small_only = n == 0 && reserves_small_worker(workers);
@@ -307,10 +317,12 @@ impl JobManager {
         if promise {
             self.check_result_budget()?;
         }
-        let lane = Lane::of_cost(job_cost(&task, &input));
+        let cost = job_cost(&task, &input);
+        let lane = Lane::of_cost(cost);
         let id = uuid::Uuid::new_v4().simple().to_string();
         let job = Job {
             accept,
+            cost: Some(cost),
             unrecorded: Some((input.clone(), params)),
             idempotency: key.as_ref().and_then(KeyGuard::key),
             ..Job::queued(id.clone(), task.clone(), OffsetDateTime::now_utc())

@@ -239,8 +239,12 @@ pub(super) fn result_budget_full(budget: usize, retry_after_s: u64) -> Problem {
     .retry_after(retry_after_s)
 }
 
-/// The 503 of a job the durable store could not record (disk full, I/O error): the job was
-/// not accepted, so the client may retry.
+/// Seconds a client is told to wait (`Retry-After`) while the job store is unavailable: on
+/// the `store-unavailable` problems and on `/readyz`.
+pub const STORE_RETRY_AFTER_S: u64 = 2;
+
+/// The 503 of a job the durable store could not record (disk full, I/O error, its database
+/// unreachable): the job was not accepted, so the client may retry.
 pub(super) fn store_unavailable(error: &impl std::fmt::Display) -> Problem {
     tracing::error!(%error, "the job store failed");
     Problem::new(
@@ -249,7 +253,7 @@ pub(super) fn store_unavailable(error: &impl std::fmt::Display) -> Problem {
         "Job store unavailable",
         "the job could not be recorded durably; retry later",
     )
-    .retry_after(2)
+    .retry_after(STORE_RETRY_AFTER_S)
 }
 
 /// The 422 of an `Idempotency-Key` sent before with another request.

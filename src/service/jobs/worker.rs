@@ -19,20 +19,32 @@ impl JobManager {
     /// Runs queued jobs one after another; `small_only`: the worker reserved for the small
     /// lane.
     pub(super) async fn worker(self, small_only: bool) {
+        if self.is_shared() {
+            return self.shared_worker(small_only).await; // replicas share the queue
+        }
         loop {
             let job = self.inner.lanes.next(small_only).await;
-            self.inner.queued.fetch_sub(1, Ordering::Relaxed);
-            metrics::gauge!("beltrami_queue_depth").set(self.queue_depth() as f64);
-            self.run_one(job).await;
+            self.run_queued(job).await;
         }
     }
 
-    async fn run_one(&self, job: Queued) {
+    /// Runs `job`, just taken from the lanes.
+    pub(super) async fn run_queued(&self, job: Queued) {
+        self.inner.queued.fetch_sub(1, Ordering::Relaxed);
+        metrics::gauge!("beltrami_queue_depth").set(self.queue_depth() as f64);
         let Some(recorded) = self.start_attempt(&job.id).await else {
-            return; // cancelled while queued
+            return; // cancelled while queued (or, shared, claimed by another replica)
         };
+        self.run_started(job, recorded).await;
+    }
+
+    /// Runs `job`, whose attempt has started (`recorded`: in the store too).
+    pub(super) async fn run_started(&self, job: Queued, recorded: bool) {
         self.inner.running.fetch_add(1, Ordering::SeqCst);
-        metrics::gauge!("beltrami_jobs_running").set(self.running() as f64);
+        self.count_running();
+        let lease = self
+            .is_shared()
+            .then(|| self.keep_lease(&job.id, job.control.clone()));
         let started = Instant::now();
         let input = match job.input {
             Some(input) => Some(input),
@@ -93,10 +105,19 @@ impl JobManager {
             metrics::counter!("beltrami_vertices_processed_total")
                 .increment(output.vertex_count() as u64);
         }
+        if let Some(lease) = lease {
+            lease.abort();
+        }
         self.finish(&job.id, result).await;
         self.inner.running.fetch_sub(1, Ordering::SeqCst);
-        metrics::gauge!("beltrami_jobs_running").set(self.running() as f64);
+        self.count_running();
         self.inner.finished.notify_waiters();
+    }
+
+    /// Sets `beltrami_jobs_running{replica}`.
+    fn count_running(&self) {
+        metrics::gauge!("beltrami_jobs_running", "replica" => self.inner.replica.clone())
+            .set(self.running() as f64);
     }
 
     /// Marks job `id` running in its next attempt; `None` if it is no longer queued, else
@@ -127,6 +148,9 @@ impl JobManager {
             metrics::counter!("beltrami_job_retries_total", "kind" => kind.name()).increment(1);
         }
         let recorded = gate.is_recorded();
+        if recorded && self.is_shared() {
+            return self.claim_recorded(id, now).await.then_some(true);
+        }
         if recorded {
             let (job, replica) = (id.to_string(), self.inner.replica.clone());
             let started = self
@@ -149,13 +173,15 @@ impl JobManager {
         let _held = gate.lock.lock().await;
         let output = result.map(Arc::new);
         let mut stored_result = None;
+        // One end time for the registry and the store (replicas answer from either).
+        let finished_at = OffsetDateTime::now_utc();
         if gate.is_recorded() {
             let shutdown_stop = matches!(output, Err(Error::Cancelled)) && !by_client;
             stored_result = if shutdown_stop {
                 self.record_requeued(id).await;
                 None
             } else {
-                self.record_finished(id, &output).await
+                self.record_finished(id, &output, finished_at).await
             };
             crash_point(CrashPoint::AfterResult);
         }
@@ -163,7 +189,7 @@ impl JobManager {
         let Some(Entry::Live(j)) = registry.get_mut(id) else {
             return;
         };
-        j.finished_at = Some(OffsetDateTime::now_utc());
+        j.finished_at = Some(finished_at);
         j.finished_instant = Some(Instant::now());
         j.unrecorded = None;
         j.stored_result = stored_result;

@@ -32,7 +32,7 @@ pub async fn get_job(
     State(state): State<AppState>,
     Path(id): Path<String>,
 ) -> Result<Json<JobView>, Problem> {
-    let snapshot = found(state.jobs.get(&id), &id)?;
+    let snapshot = found(state.jobs.lookup(&id).await?, &id)?;
     Ok(Json(JobView::from_snapshot(&snapshot)))
 }
 
@@ -92,7 +92,7 @@ pub async fn get_result(
     Path(id): Path<String>,
     headers: HeaderMap,
 ) -> Result<Response, Problem> {
-    let snapshot = found(state.jobs.get(&id), &id)?;
+    let snapshot = found(state.jobs.lookup(&id).await?, &id)?;
     job_representation(&headers, &snapshot.params, None)?;
     Ok(result_response(&state, snapshot, &headers).await)
 }
@@ -113,6 +113,6 @@ pub async fn delete_job(
     State(state): State<AppState>,
     Path(id): Path<String>,
 ) -> Result<Json<JobView>, Problem> {
-    found(state.jobs.cancel(&id), &id)?;
+    found(state.jobs.cancel_anywhere(&id).await?, &id)?;
     get_job(State(state), Path(id)).await
 }

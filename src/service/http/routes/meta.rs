@@ -8,7 +8,7 @@ use axum::response::{IntoResponse, Response};
 
 use crate::service::http::dto::Health;
 use crate::service::http::state::AppState;
-use crate::service::jobs::SHUTDOWN_RETRY_AFTER_S;
+use crate::service::jobs::{SHUTDOWN_RETRY_AFTER_S, STORE_RETRY_AFTER_S};
 use crate::service::problem::Problem;
 
 /// Liveness: 200 while the process serves requests.
@@ -25,7 +25,9 @@ pub async fn healthz() -> Json<Health> {
 }
 
 /// Readiness: 200 when taking work, 503 while draining for shutdown (with the `Retry-After`
-/// of the `shutting-down` problems).
+/// of the `shutting-down` problems) or while the job store's database is unreachable
+/// (`--database-url`; status `store-unavailable`, with the `Retry-After` of the
+/// `store-unavailable` problems).
 #[utoipa::path(
     get,
     path = "/readyz",
@@ -34,7 +36,8 @@ pub async fn healthz() -> Json<Health> {
         (status = 200, description = "Ready", body = Health),
         (
             status = 503,
-            description = "Draining",
+            description = "Draining (status `draining`), or the job store's database unreachable \
+                           (status `store-unavailable`)",
             body = Health,
             headers(
                 (
@@ -55,6 +58,15 @@ pub async fn readyz(State(state): State<AppState>) -> Response {
             )],
             Json(Health {
                 status: "draining".into(),
+            }),
+        )
+            .into_response()
+    } else if !state.jobs.store_reachable().await {
+        (
+            StatusCode::SERVICE_UNAVAILABLE,
+            [(header::RETRY_AFTER, HeaderValue::from(STORE_RETRY_AFTER_S))],
+            Json(Health {
+                status: "store-unavailable".into(),
             }),
         )
             .into_response()

@@ -374,7 +374,7 @@ async fn submit_and_answer(
     };
     if prefs.respond_async {
         if fresh {
-            return Ok(accepted(&found(state.jobs.get(&id), &id)?, true));
+            return Ok(accepted(&found(state.jobs.find(&id).await?, &id)?, true));
         }
         return promised(&state, &id, true, headers).await;
     }
@@ -402,11 +402,11 @@ async fn promised(
 ) -> Result<Response, Problem> {
     match state.jobs.promise(id).await? {
         Promised::Pending => Ok(accepted(
-            &found(state.jobs.get(id), id)?,
+            &found(state.jobs.find(id).await?, id)?,
             preference_applied,
         )),
         Promised::Finished => {
-            let snapshot = found(state.jobs.get(id), id)?;
+            let snapshot = found(state.jobs.find(id).await?, id)?;
             Ok(result_response(state, snapshot, headers).await)
         }
         Promised::Gone(lookup) => {

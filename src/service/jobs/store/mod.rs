@@ -17,6 +17,7 @@
 mod columns;
 mod memory;
 mod postgres;
+mod shared;
 mod sqlite;
 #[cfg(test)]
 pub(crate) mod test_postgres;
@@ -32,6 +33,7 @@ use time::OffsetDateTime;
 
 pub use self::memory::MemoryStore;
 pub use self::postgres::PgStore;
+pub use self::shared::{ClaimFilter, Claimed, Lease, SharedQueue};
 pub use self::sqlite::SqliteStore;
 use crate::pipeline::Input;
 use crate::service::jobs::model::{ExpiryReason, JobKind, JobStatus};
@@ -69,6 +71,9 @@ pub struct NewJob {
     pub running: Option<(u32, OffsetDateTime, String)>,
     /// The request's `Idempotency-Key`, if it sent one.
     pub idempotency: Option<IdempotencyKey>,
+    /// Its cost (estimated peak bytes x steps, [`crate::service::jobs`]'s lanes), for a
+    /// shared queue's claims to take small jobs first; `None` where it is not known.
+    pub cost: Option<u64>,
 }
 
 /// A finished job's record: its final status, its problem or its rendered result.
@@ -196,6 +201,15 @@ pub trait JobStore: Send + Sync {
     fn input(&self, id: &str) -> Result<Option<Input>, StoreError>;
     /// The stored result of a succeeded job.
     fn result(&self, id: &str) -> Result<Option<ResultBody>, StoreError>;
+    /// The queue this store shares with other replicas, if it has one (PostgreSQL's): jobs
+    /// are then claimed from it, not recovered at start ([`SharedQueue`]).
+    fn shared(&self) -> Option<&dyn SharedQueue> {
+        None
+    }
+    /// Whether the store answers now (for `/readyz`): a database server must be reachable.
+    fn check(&self) -> Result<(), StoreError> {
+        Ok(())
+    }
 }
 
 /// A problem as a store keeps it: its JSON body (type, title, status, detail, members).

@@ -52,11 +52,11 @@ fn each_store(case: impl Fn(&str, &dyn JobStore), after_reopen: impl Fn(&str, &d
     after_reopen("postgres reopened", &reopened);
 }
 
-fn time(seconds: i64) -> OffsetDateTime {
+pub(super) fn time(seconds: i64) -> OffsetDateTime {
     OffsetDateTime::from_unix_timestamp(1_800_000_000 + seconds).unwrap()
 }
 
-fn new_job(id: &str, created: i64) -> NewJob {
+pub(super) fn new_job(id: &str, created: i64) -> NewJob {
     let mut resources = HashMap::new();
     resources.insert("mesh.bin".to_string(), vec![1, 2, 3]);
     NewJob {
@@ -82,10 +82,11 @@ fn new_job(id: &str, created: i64) -> NewJob {
             key: format!("key-{id}"),
             fingerprint: "0f".repeat(32),
         }),
+        cost: Some(1000),
     }
 }
 
-fn succeeded(at: i64, len: u64) -> Finished {
+pub(super) fn succeeded(at: i64, len: u64) -> Finished {
     Finished {
         status: JobStatus::Succeeded,
         at: time(at),
@@ -100,7 +101,7 @@ fn succeeded(at: i64, len: u64) -> Finished {
     }
 }
 
-fn read_all(body: ResultBody) -> Vec<u8> {
+pub(super) fn read_all(body: ResultBody) -> Vec<u8> {
     match body {
         ResultBody::Bytes(b) => b.to_vec(),
         ResultBody::File(mut f) => {

@@ -5,6 +5,8 @@
 //!   `job_chunks`: a job's input body and rendered result in 1 MiB rows ([`chunks`]), so
 //!   that no value is larger than a chunk and a result streams back one chunk at a time.
 //! - The schema is migrated at start ([`schema`]).
+//! - The queue every replica on the database shares ([`super::SharedQueue`]: claims under a
+//!   lease, fenced by the attempt, `LISTEN/NOTIFY`) is [`queue`].
 //! - Every call takes a pooled synchronous connection ([`pool`]) and commits before it
 //!   returns; the manager runs the calls on tokio's blocking threads, as for SQLite. A
 //!   finished job's result chunks are written in the transaction that marks it finished, so
@@ -16,9 +18,13 @@
 
 mod chunks;
 mod pool;
+mod queue;
 mod schema;
+#[cfg(test)]
+mod tests;
 
 use std::sync::Arc;
+use std::time::Duration;
 
 use bytes::Bytes;
 use postgres::Row;
@@ -27,7 +33,9 @@ use time::OffsetDateTime;
 use self::chunks::{ChunkReader, Part};
 use self::pool::Pool;
 use super::columns::{NewRow, RECORD_COLUMNS, damaged, nanos, record_columns};
-use super::{Finished, JobRecord, JobStore, NewJob, ResultBody, StoreError, problem_to_json};
+use super::{
+    Finished, JobRecord, JobStore, NewJob, ResultBody, SharedQueue, StoreError, problem_to_json,
+};
 use crate::pipeline::{Input, Resources};
 use crate::service::http::content_type::format_from_name;
 use crate::service::jobs::model::ExpiryReason;
@@ -36,9 +44,15 @@ use crate::service::jobs::model::ExpiryReason;
 /// the workers, the requests recording jobs and the results streaming).
 const MAX_CONNECTIONS: usize = 16;
 
+/// The lease of a claimed job unless [`PgStore::with_lease`] says otherwise (`--lease-s`'s
+/// default).
+const DEFAULT_LEASE: Duration = Duration::from_secs(30);
+
 /// Job records, inputs and results in one PostgreSQL database.
 pub struct PgStore {
     pool: Arc<Pool>,
+    /// The lease a claimed job holds before another replica may take it over (queue.rs).
+    lease: Duration,
 }
 
 impl PgStore {
@@ -48,7 +62,13 @@ impl PgStore {
         schema::migrate(&mut *pool.get()?)?;
         Ok(Self {
             pool: Arc::new(pool),
+            lease: DEFAULT_LEASE,
         })
+    }
+
+    /// The store with claimed jobs leased for `lease` (`--lease-s`).
+    pub fn with_lease(self, lease: Duration) -> Self {
+        Self { lease, ..self }
     }
 
     /// Runs `statement` on job `id`; an id without a row is [`StoreError::Unknown`].
@@ -63,6 +83,54 @@ impl PgStore {
         }
         Ok(())
     }
+
+    /// Records the end of job `id` ([`JobStore::finish`]); with `attempt`, only while the
+    /// job is running in that attempt (the fencing of queue.rs). `false`: no row was changed.
+    fn finish_in(
+        &self,
+        id: &str,
+        finished: &Finished,
+        result: Option<&[u8]>,
+        attempt: Option<u32>,
+    ) -> Result<bool, StoreError> {
+        let (stored, bytes) = match (&finished.result, result) {
+            (Some(r), Some(bytes)) => (
+                Some(serde_json::to_string(r).map_err(|e| damaged(id, e))?),
+                Some(bytes),
+            ),
+            _ => (None, None),
+        };
+        let error = finished.error.as_ref().map(problem_to_json);
+        let mut client = self.pool.get()?;
+        let mut transaction = client.transaction()?;
+        // Fenced: only while the row is in `attempt` and running (queue.rs).
+        let fence = attempt.map(i64::from);
+        let updated = transaction.execute(
+            "UPDATE jobs SET state = $2, finished_ns = $3, error = $4, result = $5, \
+             output_bytes = $6, input_format = NULL, lease_until = NULL \
+             WHERE id = $1 AND ($7::bigint IS NULL OR (attempt = $7 AND state = 'running'))",
+            &[
+                &id,
+                &finished.status.name(),
+                &nanos(finished.at),
+                &error,
+                &stored,
+                &(finished.output_bytes as i64),
+                &fence,
+            ],
+        )?;
+        if updated == 0 {
+            return Ok(false);
+        }
+        chunks::delete(&mut transaction, id, Part::Input)?;
+        match bytes {
+            Some(bytes) => chunks::write(&mut transaction, id, Part::Result, bytes)?,
+            None => chunks::delete(&mut transaction, id, Part::Result)?,
+        }
+        transaction.execute("DELETE FROM job_resources WHERE job_id = $1", &[&id])?;
+        transaction.commit()?;
+        Ok(true)
+    }
 }
 
 /// A [`JobRecord`] from a row of [`RECORD_COLUMNS`].
@@ -75,14 +143,24 @@ impl JobStore for PgStore {
         true
     }
 
+    fn shared(&self) -> Option<&dyn SharedQueue> {
+        Some(self)
+    }
+
+    fn check(&self) -> Result<(), StoreError> {
+        self.pool.get()?.simple_query("SELECT 1")?;
+        Ok(())
+    }
+
     fn insert(&self, job: &NewJob) -> Result<(), StoreError> {
         let row = NewRow::of(job)?;
         let mut client = self.pool.get()?;
         let mut transaction = client.transaction()?;
         transaction.execute(
             "INSERT INTO jobs (id, kind, params, accept, created_ns, started_ns, attempt, \
-             replica, state, input_format, idempotency_key, fingerprint) VALUES ($1, $2, $3, \
-             $4, $5, $6, $7, $8, $9, $10, $11, $12)",
+             replica, state, input_format, idempotency_key, fingerprint, cost, lease_until) \
+             VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $13, \
+             CASE WHEN $9 = 'running' THEN now() + $14::float8 * interval '1 second' END)",
             &[
                 &job.id,
                 &job.kind.name(),
@@ -96,8 +174,14 @@ impl JobStore for PgStore {
                 &job.input.format.name(),
                 &job.idempotency.as_ref().map(|k| &k.key),
                 &job.idempotency.as_ref().map(|k| &k.fingerprint),
+                &job.cost.map(|c| c.min(i64::MAX as u64) as i64),
+                &self.lease.as_secs_f64(),
             ],
         )?;
+        if row.state == "queued" {
+            // Delivered when the transaction commits (the replicas' workers wake, queue.rs).
+            transaction.batch_execute(queue::NOTIFY)?;
+        }
         chunks::write(&mut transaction, &job.id, Part::Input, &job.input.body)?;
         for (name, bytes) in job.input.resources.iter() {
             transaction.execute(
@@ -117,8 +201,9 @@ impl JobStore for PgStore {
     ) -> Result<u32, StoreError> {
         let row = self.pool.get()?.query_opt(
             "UPDATE jobs SET state = 'running', attempt = attempt + 1, started_ns = $2, \
-             replica = $3 WHERE id = $1 RETURNING attempt",
-            &[&id, &nanos(at), &replica],
+             replica = $3, lease_until = now() + $4::float8 * interval '1 second' WHERE id = $1 \
+             RETURNING attempt",
+            &[&id, &nanos(at), &replica, &self.lease.as_secs_f64()],
         )?;
         let row = row.ok_or_else(|| StoreError::Unknown(id.to_string()))?;
         let attempt: i64 = row.try_get(0)?;
@@ -135,39 +220,11 @@ impl JobStore for PgStore {
         finished: &Finished,
         result: Option<&[u8]>,
     ) -> Result<(), StoreError> {
-        let (stored, bytes) = match (&finished.result, result) {
-            (Some(r), Some(bytes)) => (
-                Some(serde_json::to_string(r).map_err(|e| damaged(id, e))?),
-                Some(bytes),
-            ),
-            _ => (None, None),
-        };
-        let error = finished.error.as_ref().map(problem_to_json);
-        let mut client = self.pool.get()?;
-        let mut transaction = client.transaction()?;
-        let updated = transaction.execute(
-            "UPDATE jobs SET state = $2, finished_ns = $3, error = $4, result = $5, \
-             output_bytes = $6, input_format = NULL WHERE id = $1",
-            &[
-                &id,
-                &finished.status.name(),
-                &nanos(finished.at),
-                &error,
-                &stored,
-                &(finished.output_bytes as i64),
-            ],
-        )?;
-        if updated == 0 {
-            return Err(StoreError::Unknown(id.to_string()));
+        if self.finish_in(id, finished, result, None)? {
+            Ok(())
+        } else {
+            Err(StoreError::Unknown(id.to_string()))
         }
-        chunks::delete(&mut transaction, id, Part::Input)?;
-        match bytes {
-            Some(bytes) => chunks::write(&mut transaction, id, Part::Result, bytes)?,
-            None => chunks::delete(&mut transaction, id, Part::Result)?,
-        }
-        transaction.execute("DELETE FROM job_resources WHERE job_id = $1", &[&id])?;
-        transaction.commit()?;
-        Ok(())
     }
 
     fn expire(&self, id: &str, reason: ExpiryReason, at: OffsetDateTime) -> Result<(), StoreError> {

@@ -112,6 +112,11 @@ impl Pool {
         }
     }
 
+    /// A connection of its own, outside the pool (the one that listens for notifications).
+    pub(super) fn connect_dedicated(&self) -> Result<Client, StoreError> {
+        Ok(self.config.connect(NoTls)?)
+    }
+
     fn put_back(&self, client: Client) {
         let mut connections = self.lock();
         if client.is_closed() {

@@ -11,10 +11,12 @@ use super::super::StoreError;
 /// The advisory lock key of a migration (any constant: `beltrami` in ASCII).
 const MIGRATION_LOCK: i64 = 0x6265_6c74_7261_6d69;
 
-/// Migration `i` takes the schema from version `i` to `i + 1`. Times are Unix nanoseconds
+/// Migration `i` takes the schema from version `i` to `i + 1` (version 2: the shared
+/// queue's columns). Times are Unix nanoseconds
 /// (`bigint`), as in the SQLite store; inputs and results are split into `job_chunks` rows
 /// (`part` `input` or `result`, `seq` from 0), so no single value is larger than a chunk.
-const MIGRATIONS: &[&str] = &["
+const MIGRATIONS: &[&str] = &[
+    "
 CREATE TABLE jobs (
     id text PRIMARY KEY,
     kind text NOT NULL,
@@ -51,7 +53,17 @@ CREATE TABLE job_chunks (
 -- Meshes and results are mostly incompressible binary: store them uncompressed.
 ALTER TABLE job_chunks ALTER COLUMN bytes SET STORAGE EXTERNAL;
 ALTER TABLE job_resources ALTER COLUMN bytes SET STORAGE EXTERNAL;
-"];
+",
+    "
+-- The shared queue (../queue.rs): the running attempt's lease, a cancellation asked for on
+-- any replica, the job's cost (small jobs are claimed first) and its progress.
+ALTER TABLE jobs ADD COLUMN lease_until timestamptz;
+ALTER TABLE jobs ADD COLUMN cancel_requested boolean NOT NULL DEFAULT false;
+ALTER TABLE jobs ADD COLUMN cost bigint;
+ALTER TABLE jobs ADD COLUMN progress double precision NOT NULL DEFAULT 0;
+CREATE INDEX jobs_claimable ON jobs (created_ns, id) WHERE state IN ('queued', 'running');
+",
+];
 
 /// Applies the migrations `client`'s database lacks and returns the schema version.
 pub(super) fn migrate(client: &mut Client) -> Result<usize, StoreError> {

@@ -1,0 +1,243 @@
+//! The shared queue of [`PgStore`] ([`SharedQueue`]): claims (small jobs first, never one row
+//! twice), leases and their takeover, fencing by the attempt, cancellation requests, and the
+//! notification of new work. Each case on a fresh database of the tests' server.
+
+use std::sync::Arc;
+use std::time::Duration;
+
+use super::super::test_postgres::fresh_database_url;
+use super::super::tests::{new_job, read_all, succeeded, time};
+use super::*;
+use crate::service::jobs::model::JobStatus;
+use crate::service::jobs::store::{ClaimFilter, Lease, RecordState};
+
+/// Claims of every cost, for a worker that takes any job.
+const ANY: ClaimFilter = ClaimFilter {
+    small_cost: 1000,
+    small_only: false,
+};
+
+/// A store on a fresh database whose claims are leased for `lease`.
+fn store(lease: Duration) -> PgStore {
+    PgStore::connect(&fresh_database_url())
+        .unwrap()
+        .with_lease(lease)
+}
+
+/// Records job `id`, created at `created` (seconds), of cost `cost`.
+fn insert(store: &PgStore, id: &str, created: i64, cost: Option<u64>) {
+    let job = NewJob {
+        cost,
+        idempotency: None,
+        ..new_job(id, created)
+    };
+    store.insert(&job).unwrap();
+}
+
+/// The id and attempt of the next job `replica` claims, if any.
+fn claim_next(store: &PgStore, replica: &str, filter: ClaimFilter) -> Option<(String, u32)> {
+    let claimed = store.claim_next(replica, filter, time(100)).unwrap()?;
+    assert_eq!(claimed.record.state, RecordState::Running);
+    assert_eq!(claimed.record.replica.as_deref(), Some(replica));
+    Some((claimed.record.id, claimed.record.attempt))
+}
+
+#[test]
+fn claims_take_small_jobs_first_then_the_oldest_and_each_row_once() {
+    let store = store(Duration::from_secs(30));
+    insert(&store, "old-large", 0, Some(5000));
+    insert(&store, "unknown", 1, None);
+    insert(&store, "small", 2, Some(10));
+    insert(&store, "newer-large", 3, Some(5000));
+    let small_only = ClaimFilter {
+        small_only: true,
+        ..ANY
+    };
+    assert_eq!(
+        claim_next(&store, "a", small_only),
+        Some(("small".into(), 1))
+    );
+    assert_eq!(
+        claim_next(&store, "a", small_only),
+        None,
+        "no other small job"
+    );
+    // Of the large (and unknown-cost) jobs, the oldest first; a claimed job is not claimed again.
+    assert_eq!(claim_next(&store, "b", ANY), Some(("old-large".into(), 1)));
+    assert_eq!(claim_next(&store, "a", ANY), Some(("unknown".into(), 1)));
+    assert_eq!(
+        claim_next(&store, "b", ANY),
+        Some(("newer-large".into(), 1))
+    );
+    assert_eq!(claim_next(&store, "a", ANY), None);
+    assert_eq!(store.queue_depth().unwrap(), 0);
+    // A job claimed by id is claimed once too.
+    insert(&store, "by-id", 4, None);
+    assert_eq!(store.queue_depth().unwrap(), 1);
+    assert!(store.claim("by-id", "a", time(5)).unwrap().is_some());
+    assert!(store.claim("by-id", "b", time(5)).unwrap().is_none());
+}
+
+#[test]
+fn concurrent_claims_never_share_a_job() {
+    let store = Arc::new(store(Duration::from_secs(30)));
+    for i in 0..40 {
+        insert(&store, &format!("job-{i:02}"), i, Some(10));
+    }
+    let claimers: Vec<_> = (0..4)
+        .map(|n| {
+            let store = store.clone();
+            std::thread::spawn(move || {
+                let mut mine = Vec::new();
+                while let Some((id, _)) = claim_next(&store, &format!("r{n}"), ANY) {
+                    mine.push(id);
+                }
+                mine
+            })
+        })
+        .collect();
+    let mut all: Vec<String> = claimers
+        .into_iter()
+        .flat_map(|c| c.join().unwrap())
+        .collect();
+    all.sort();
+    let expected: Vec<String> = (0..40).map(|i| format!("job-{i:02}")).collect();
+    assert_eq!(all, expected, "every job claimed exactly once");
+}
+
+#[test]
+fn an_expired_lease_is_taken_over_and_the_stale_attempt_is_fenced_off() {
+    let store = store(Duration::from_secs(1));
+    insert(&store, "a", 0, None);
+    assert_eq!(claim_next(&store, "r1", ANY), Some(("a".into(), 1)));
+    assert_eq!(
+        store.renew("a", 1, 0.25).unwrap(),
+        Lease::Held {
+            cancel_requested: false
+        }
+    );
+    assert_eq!(
+        store.lookup("a").unwrap().unwrap().1,
+        0.25,
+        "progress stored"
+    );
+    assert_eq!(claim_next(&store, "r2", ANY), None, "the lease holds");
+    std::thread::sleep(Duration::from_millis(1500));
+    let claimed = store.claim_next("r2", ANY, time(1)).unwrap().unwrap();
+    assert!(claimed.takeover, "taken over from an expired lease");
+    assert_eq!(
+        (claimed.record.id.as_str(), claimed.record.attempt),
+        ("a", 2)
+    );
+    // The first attempt comes back: its renewal is refused, its result dropped.
+    assert_eq!(store.renew("a", 1, 0.5).unwrap(), Lease::Lost);
+    assert!(
+        !store
+            .finish_attempt("a", 1, &succeeded(2, 3), Some(b"old"))
+            .unwrap()
+    );
+    assert!(
+        store
+            .finish_attempt("a", 2, &succeeded(3, 3), Some(b"new"))
+            .unwrap()
+    );
+    assert!(
+        !store
+            .finish_attempt("a", 2, &succeeded(4, 3), Some(b"bad"))
+            .unwrap()
+    );
+    assert_eq!(read_all(store.result("a").unwrap().unwrap()), b"new");
+    let (record, _) = store.lookup("a").unwrap().unwrap();
+    assert_eq!((record.attempt, record.replica.as_deref()), (2, Some("r2")));
+    assert_eq!(record.state, RecordState::Finished(succeeded(3, 3)));
+    assert_eq!(store.renew("a", 2, 1.0).unwrap(), Lease::Lost, "finished");
+}
+
+#[test]
+fn a_restarted_replica_releases_its_jobs_and_a_stopped_one_is_requeued() {
+    let store = store(Duration::from_secs(30));
+    insert(&store, "a", 0, None);
+    insert(&store, "b", 1, None);
+    assert_eq!(claim_next(&store, "r1", ANY), Some(("a".into(), 1)));
+    assert_eq!(claim_next(&store, "r2", ANY), Some(("b".into(), 1)));
+    store.release_replica("r1").unwrap();
+    let claimed = store.claim_next("r1", ANY, time(2)).unwrap().unwrap();
+    assert!(claimed.takeover);
+    assert_eq!(
+        (claimed.record.id.as_str(), claimed.record.attempt),
+        ("a", 2)
+    );
+    // A requeue by a stale attempt changes nothing; by the current one, the job is queued.
+    store.requeue_attempt("b", 7).unwrap();
+    assert_eq!(claim_next(&store, "r3", ANY), None);
+    store.requeue_attempt("b", 1).unwrap();
+    let claimed = store.claim_next("r3", ANY, time(3)).unwrap().unwrap();
+    assert!(!claimed.takeover, "a requeued job is not a takeover");
+    assert_eq!(
+        (claimed.record.id.as_str(), claimed.record.attempt),
+        ("b", 2)
+    );
+}
+
+#[test]
+fn a_cancellation_ends_a_queued_job_and_flags_a_running_one() {
+    let store = store(Duration::from_secs(30));
+    insert(&store, "queued", 0, None);
+    insert(&store, "running", 1, None);
+    assert!(store.claim("running", "r1", time(2)).unwrap().is_some());
+    store.request_cancel("queued", time(3)).unwrap();
+    store.request_cancel("running", time(3)).unwrap();
+    let (record, _) = store.lookup("queued").unwrap().unwrap();
+    let RecordState::Finished(finished) = record.state else {
+        panic!("{:?}", record.state);
+    };
+    assert_eq!(
+        (finished.status, finished.at),
+        (JobStatus::Cancelled, time(3))
+    );
+    assert_eq!(
+        claim_next(&store, "r2", ANY),
+        None,
+        "a cancelled job is not claimed"
+    );
+    assert_eq!(
+        store.renew("running", 1, 0.5).unwrap(),
+        Lease::Held {
+            cancel_requested: true
+        }
+    );
+    // A finished job's cancellation changes nothing.
+    store.request_cancel("running", time(4)).unwrap();
+    assert!(
+        store
+            .finish_attempt("running", 1, &succeeded(5, 1), Some(b"x"))
+            .unwrap()
+    );
+    store.request_cancel("running", time(6)).unwrap();
+    let (record, _) = store.lookup("running").unwrap().unwrap();
+    assert_eq!(record.state, RecordState::Finished(succeeded(5, 1)));
+}
+
+#[test]
+fn new_work_is_announced_to_listeners() {
+    let store = store(Duration::from_secs(30));
+    let wake = Arc::new(tokio::sync::Notify::new());
+    store.listen(Arc::downgrade(&wake));
+    let runtime = tokio::runtime::Builder::new_current_thread()
+        .enable_time()
+        .build()
+        .unwrap();
+    // The listener connects on its own thread: insert until one notification arrives. The
+    // store's calls block, so they run outside the runtime, between its waits.
+    for i in 0..100 {
+        let notified = std::pin::pin!(wake.notified());
+        let mut notified = notified;
+        notified.as_mut().enable();
+        insert(&store, &format!("job-{i}"), i, None);
+        let arrived = runtime.block_on(tokio::time::timeout(Duration::from_millis(200), notified));
+        if arrived.is_ok() {
+            return;
+        }
+    }
+    panic!("no notification of new work arrived");
+}
