@@ -6,7 +6,6 @@
 //! wall-clock assertions: generous deadlines, and orders and outcomes asserted.
 
 use std::collections::BTreeMap;
-use std::net::{TcpListener, TcpStream};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -28,12 +27,7 @@ impl Replica {
     /// Starts replica `name` on `url` with two workers, a lease of 2 s, and jobs sleeping
     /// `delay_ms` before they compute; returns once it listens.
     fn start(url: &str, name: &str, delay_ms: u64) -> Self {
-        let port = TcpListener::bind("127.0.0.1:0")
-            .unwrap()
-            .local_addr()
-            .unwrap()
-            .port();
-        let address = format!("127.0.0.1:{port}");
+        let address = free_address();
         let mut child = Command::new(env!("CARGO_BIN_EXE_beltrami"))
             .args(["serve", "--bind", &address, "--workers", "2"])
             .args(["--compute-threads", "1", "--lease-s", "2"])
@@ -45,15 +39,7 @@ impl Replica {
             .stderr(Stdio::null())
             .spawn()
             .expect("beltrami serve starts");
-        let deadline = Instant::now() + Duration::from_secs(30);
-        while TcpStream::connect(&address).is_err() {
-            assert!(
-                child.try_wait().unwrap().is_none(),
-                "replica {name} exited before listening"
-            );
-            assert!(Instant::now() < deadline, "replica {name} never listened");
-            std::thread::sleep(Duration::from_millis(10));
-        }
+        wait_listening(&mut child, &address, &format!("replica {name}"));
         Replica {
             name: name.to_string(),
             child,

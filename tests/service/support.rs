@@ -399,6 +399,23 @@ pub fn free_address() -> String {
     listener.local_addr().unwrap().to_string()
 }
 
+/// Waits until `child`, a `beltrami serve` started on `address`, listens there (30 s at
+/// most); panics, naming `what`, if it exits first or never listens.
+pub fn wait_listening(child: &mut std::process::Child, address: &str, what: &str) {
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while std::net::TcpStream::connect(address).is_err() {
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "{what} exited before listening"
+        );
+        assert!(
+            Instant::now() < deadline,
+            "{what} never listened on {address}"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
 /// The faces of an OBJ text's `f` lines (plain vertex indices), 0-based.
 pub fn obj_faces(text: &str) -> Vec<Vec<i32>> {
     text.lines()

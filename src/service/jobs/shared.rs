@@ -2,7 +2,8 @@
 //! one (memory, `--data-dir`) nothing here runs.
 //!
 //! - **Claims.** Each worker takes a job from its own lanes first (jobs this replica accepted;
-//!   a recorded one starts only once its claim in the store succeeds, [`JobManager::claim_recorded`]),
+//!   a recorded one starts only once its claim in the store succeeds,
+//!   [`JobManager::start_claimed_attempt`]),
 //!   else claims one from the store (small jobs first; the worker reserved for small jobs
 //!   claims only those), else waits for a local job, a notification or the poll
 //!   ([`POLL`]). A replica never claims more jobs than it has free workers.
@@ -133,17 +134,14 @@ impl JobManager {
         Ok(true)
     }
 
-    /// Counts a claim's attempt (unless `counted`: the local start did), ends it at once when
-    /// it must not run (a cancellation asked for while queued, `--max-attempts` takeovers)
-    /// and returns whether it runs.
-    async fn admit_claim(&self, claimed: &Claimed, counted: bool) -> bool {
+    /// Counts a claim's attempt, ends it at once when it must not run (a cancellation asked
+    /// for while queued, `--max-attempts` takeovers) and returns whether it runs.
+    async fn admit_claim(&self, claimed: &Claimed) -> bool {
         let record = &claimed.record;
         let kind = record.kind.name();
-        if !counted {
-            metrics::counter!("beltrami_job_attempts_total", "kind" => kind).increment(1);
-            if record.attempt > 1 {
-                metrics::counter!("beltrami_job_retries_total", "kind" => kind).increment(1);
-            }
+        metrics::counter!("beltrami_job_attempts_total", "kind" => kind).increment(1);
+        if record.attempt > 1 {
+            metrics::counter!("beltrami_job_retries_total", "kind" => kind).increment(1);
         }
         if claimed.takeover {
             metrics::counter!("beltrami_job_takeovers_total", "kind" => kind).increment(1);
@@ -186,7 +184,7 @@ impl JobManager {
     /// Puts claimed job `claimed` in the registry, running here in its claimed attempt;
     /// `None` when it must not run (ended at once, or already running here).
     async fn adopt(&self, claimed: Claimed, started: OffsetDateTime) -> Option<Queued> {
-        if !self.admit_claim(&claimed, false).await {
+        if !self.admit_claim(&claimed).await {
             return None;
         }
         let record = claimed.record;
@@ -269,10 +267,16 @@ impl JobManager {
         }
     }
 
-    /// The start of an attempt of recorded job `id` taken from this replica's lanes: claims
-    /// it in the store. `false` when another replica has it (or it ended): it is then
-    /// forgotten here, so that lookups read the store.
-    pub(super) async fn claim_recorded(&self, id: &str, started: OffsetDateTime) -> bool {
+    /// The start of an attempt of recorded job `id`, queued here and taken from this
+    /// replica's lanes (its gate held): claims it in the store, then marks it running in the
+    /// claimed attempt. `false` when it does not run here now: it ended, another replica
+    /// claimed it (it is then forgotten here, so that lookups read the store), or another
+    /// worker of this replica did (which adopts this entry once the gate is free).
+    pub(super) async fn start_claimed_attempt(&self, id: &str, started: OffsetDateTime) -> bool {
+        match self.lock().get(id) {
+            Some(Entry::Live(j)) if j.status == JobStatus::Queued => {}
+            _ => return false, // cancelled while queued
+        }
         let (job, replica) = (id.to_string(), self.inner.replica.clone());
         let claimed = self
             .on_shared(move |q| q.claim(&job, &replica, started))
@@ -280,7 +284,14 @@ impl JobManager {
         let claimed = match claimed {
             Ok(Some(claimed)) => claimed,
             Ok(None) => {
-                self.forget_local(id);
+                let job = id.to_string();
+                let holder = self.on_shared(move |q| q.lookup(&job)).await;
+                let here = matches!(&holder, Ok(Some((record, _)))
+                    if record.state == RecordState::Running
+                        && record.replica.as_deref() == Some(self.inner.replica.as_str()));
+                if !here {
+                    self.forget_local(id);
+                }
                 return false;
             }
             Err(e) => {
@@ -290,12 +301,17 @@ impl JobManager {
                 return false;
             }
         };
-        if !self.admit_claim(&claimed, true).await {
+        if !self.admit_claim(&claimed).await {
             return false;
         }
-        if let Some(Entry::Live(j)) = self.lock().get_mut(id) {
-            j.attempt = claimed.record.attempt;
-        }
+        let mut registry = self.lock();
+        let Some(Entry::Live(j)) = registry.get_mut(id) else {
+            return false;
+        };
+        j.status = JobStatus::Running;
+        j.started_at = Some(started);
+        j.attempt = claimed.record.attempt;
+        j.replica = Some(self.inner.replica.clone());
         true
     }
 

@@ -129,6 +129,10 @@ impl JobManager {
         };
         let _held = gate.lock.lock().await;
         let now = OffsetDateTime::now_utc();
+        if gate.is_recorded() && self.is_shared() {
+            // Replicas share the queue: the attempt is the store's claim (shared.rs).
+            return self.start_claimed_attempt(id, now).await.then_some(true);
+        }
         let (kind, attempt) = {
             let mut registry = self.lock();
             let Some(Entry::Live(j)) = registry.get_mut(id) else {
@@ -148,9 +152,6 @@ impl JobManager {
             metrics::counter!("beltrami_job_retries_total", "kind" => kind.name()).increment(1);
         }
         let recorded = gate.is_recorded();
-        if recorded && self.is_shared() {
-            return self.claim_recorded(id, now).await.then_some(true);
-        }
         if recorded {
             let (job, replica) = (id.to_string(), self.inner.replica.clone());
             let started = self
