@@ -230,11 +230,11 @@ fn new_work_is_announced_to_listeners() {
     // The listener connects on its own thread: insert until one notification arrives. The
     // store's calls block, so they run outside the runtime, between its waits.
     for i in 0..100 {
-        let notified = std::pin::pin!(wake.notified());
-        let mut notified = notified;
+        let mut notified = std::pin::pin!(wake.notified());
         notified.as_mut().enable();
         insert(&store, &format!("job-{i}"), i, None);
-        let arrived = runtime.block_on(tokio::time::timeout(Duration::from_millis(200), notified));
+        let arrived = runtime
+            .block_on(async { tokio::time::timeout(Duration::from_millis(200), notified).await });
         if arrived.is_ok() {
             return;
         }
