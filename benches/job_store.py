@@ -14,11 +14,17 @@ A benchmark, not a test: prints Markdown tables and writes the raw figures to
 - **Recovery**: ``--jobs`` (1000) jobs submitted async to a server whose jobs sleep 60 s
   first (the hidden ``--debug-job-delay-ms``), the server ``kill -9``'d, a fresh one started
   on the same store: the seconds until it answers ``/healthz`` (the store read back) and until
-  every job reads ``succeeded``.
+  every job reads ``succeeded`` (the restarted server keeps the replica name, so it takes the
+  interrupted jobs back at once).
+- **Takeover** (PostgreSQL, two replicas): a job running on replica ``a`` (its jobs sleep 60 s),
+  ``a`` ``kill -9``'d, replica ``b`` (started after the job is running) on the same database:
+  the seconds from the kill until ``b`` reports the job running on ``b``, and until it
+  succeeded, with ``--lease-s`` ``--lease-s`` (5; goal: the lease + at most 2 s).
 
 PostgreSQL 15 from Debian is started in a temporary directory (as the ``postgres`` user when
 run as root), with ``fsync`` on, as a production server would run it. Usage:
-``python3 benches/job_store.py [--seconds 10] [--connections 4] [--jobs 1000] [--out bench-out]``
+``python3 benches/job_store.py [--seconds 10] [--connections 4] [--jobs 1000] [--lease-s 5]
+[--out bench-out]``
 (build first: ``cargo build --release``). Load generator, server and database share the
 machine.
 """
@@ -145,7 +151,7 @@ def wait_healthy(port, server, limit_s=600):
 def recovery(flags, body, jobs):
     """Seconds to answer /healthz and to finish every one of ``jobs`` recovered jobs."""
     base = ["--queue-capacity", str(jobs + 10), "--max-queued-per-client", "0",
-            "--max-memory-bytes", str(64 << 30), *flags]
+            "--max-memory-bytes", str(64 << 30), "--replica-name", "bench", *flags]
     server, port = start([*base, "--debug-job-delay-ms", "60000"])
     conn = http.client.HTTPConnection("127.0.0.1", port, timeout=60)
     locations = []
@@ -173,11 +179,46 @@ def recovery(flags, body, jobs):
     return serving, finished
 
 
+def job(port, location):
+    conn = http.client.HTTPConnection("127.0.0.1", port, timeout=60)
+    return json.loads(request(conn, "GET", location)[2])
+
+
+def takeover(url, body, lease_s):
+    """Seconds from ``kill -9`` of the replica running a job until another replica reports it
+    running there, and until it succeeded."""
+    flags = ["--database-url", url, "--lease-s", str(lease_s)]
+    a, port_a = start([*flags, "--replica-name", "a", "--debug-job-delay-ms", "60000"])
+    conn = http.client.HTTPConnection("127.0.0.1", port_a, timeout=60)
+    status, location, _ = request(conn, "POST", "/v1/curvature", body,
+                                  {**OBJ, "Prefer": "respond-async"})
+    assert status == 202, status
+    while job(port_a, location)["status"] != "running":
+        time.sleep(0.01)
+    b, port_b = start([*flags, "--replica-name", "b"])
+    try:
+        a.send_signal(signal.SIGKILL)
+        a.wait()
+        killed = time.perf_counter()
+        running = None
+        while True:
+            doc = job(port_b, location)
+            if running is None and doc["replica"] == "b":
+                running = time.perf_counter() - killed
+            if doc["status"] == "succeeded":
+                return running, time.perf_counter() - killed, doc["attempt"]
+            time.sleep(0.01)
+    finally:
+        b.terminate()
+        b.wait()
+
+
 def main():
     parser = argparse.ArgumentParser()
     parser.add_argument("--seconds", type=float, default=10)
     parser.add_argument("--connections", type=int, default=4)
     parser.add_argument("--jobs", type=int, default=1000)
+    parser.add_argument("--lease-s", type=int, default=5)
     parser.add_argument("--out", default=os.path.join(ROOT, "bench-out"))
     args = parser.parse_args()
     os.makedirs(args.out, exist_ok=True)
@@ -203,6 +244,9 @@ def main():
         for store in ("sqlite", "postgres"):
             serving, finished = recovery(stores[store]("t_recovery"), body, args.jobs)
             figures["recovery"][store] = {"serving_s": serving, "all_finished_s": finished}
+        running, finished, attempt = takeover(pg.url("t_takeover"), body, args.lease_s)
+        figures["takeover"] = {"lease_s": args.lease_s, "running_s": running,
+                               "finished_s": finished, "attempt": attempt}
     finally:
         pg.stop()
         shutil.rmtree(scratch, ignore_errors=True)
@@ -221,6 +265,11 @@ def main():
     print(f"\n| store | {args.jobs} queued jobs: serving after | all succeeded after |\n|---|---:|---:|")
     for store, f in figures["recovery"].items():
         print(f"| {store} | {f['serving_s']:.2f} s | {f['all_finished_s']:.2f} s |")
+    t = figures["takeover"]
+    print(f"\n| takeover, --lease-s {t['lease_s']} | running on the survivor after | succeeded after "
+          f"| attempt |\n|---|---:|---:|---:|")
+    print(f"| kill -9 of the replica running the job | {t['running_s']:.2f} s "
+          f"| {t['finished_s']:.2f} s | {t['attempt']} |")
 
 
 if __name__ == "__main__":
