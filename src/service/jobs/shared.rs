@@ -16,6 +16,8 @@
 //!   logged), and the job is forgotten here so that lookups read the store.
 //! - **Takeovers.** A job claimed from an expired lease counts as a crashed attempt:
 //!   `--max-attempts` of them end it `crashed-repeatedly`.
+//! - **Retention.** Every replica also expires the store's jobs past their retention, and
+//!   forgets day-old tombstones, whichever replica ran them ([`DEPTH_PERIOD`]).
 //! - **Any replica answers.** A job this replica does not run (or holds only queued, or
 //!   cancelled while queued) is looked up in the store ([`JobManager::lookup`]); a `DELETE` of it flags the row
 //!   ([`JobManager::cancel_anywhere`]).
@@ -43,7 +45,8 @@ pub(super) const POLL: Duration = Duration::from_secs(1);
 /// The longest `/readyz` waits for the store to answer.
 const CHECK_TIMEOUT: Duration = Duration::from_secs(2);
 
-/// How often the store's queue depth is read for `/metrics`.
+/// How often the store's queue depth is read for `/metrics`, and its jobs past their retention
+/// expired.
 const DEPTH_PERIOD: Duration = Duration::from_secs(5);
 
 impl JobManager {
@@ -82,9 +85,25 @@ impl JobManager {
                 if let Ok(depth) = manager.on_shared(|q| q.queue_depth()).await {
                     metrics::gauge!("beltrami_shared_queue_depth").set(depth as f64);
                 }
+                manager.sweep().await;
             }
         });
         Ok(())
+    }
+
+    /// Expires the store's jobs whose retention passed and forgets day-old tombstones, as
+    /// the expiry task does for the registry's ([`super::retention`]), for every replica's
+    /// jobs: one that ran them may be gone.
+    async fn sweep(&self) {
+        let now = OffsetDateTime::now_utc();
+        let forget = Duration::from_secs(86_400).max(self.inner.retention);
+        let (finished_before, forget_before) = (now - self.inner.retention, now - forget);
+        let swept = self
+            .on_shared(move |q| q.sweep(finished_before, forget_before, now))
+            .await;
+        if let Err(e) = swept {
+            tracing::warn!(error = %e, "expiring the shared store's old jobs failed");
+        }
     }
 
     /// A worker of a shared store (module docs); `small_only`: the one reserved for small

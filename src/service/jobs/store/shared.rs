@@ -90,6 +90,15 @@ pub trait SharedQueue: Send + Sync {
     /// Makes the jobs `replica` was running claimable at once: a replica restarted under the
     /// same name runs none of them any more.
     fn release_replica(&self, replica: &str) -> Result<(), StoreError>;
+    /// Expires, at `at`, the jobs that finished before `finished_before` (their retention
+    /// passed: whichever replica ran them, alive or not), and forgets the expired ones whose
+    /// tombstone dates from before `forget_before`; returns how many it expired.
+    fn sweep(
+        &self,
+        finished_before: OffsetDateTime,
+        forget_before: OffsetDateTime,
+        at: OffsetDateTime,
+    ) -> Result<u64, StoreError>;
     /// Jobs waiting in the shared queue (queued, not yet claimed).
     fn queue_depth(&self) -> Result<u64, StoreError>;
     /// Wakes `wake` (all its waiters) whenever a job is queued, from a thread of its own that

@@ -176,6 +176,42 @@ impl SharedQueue for PgStore {
         Ok(())
     }
 
+    fn sweep(
+        &self,
+        finished_before: OffsetDateTime,
+        forget_before: OffsetDateTime,
+        at: OffsetDateTime,
+    ) -> Result<u64, StoreError> {
+        let mut client = self.pool.get()?;
+        let mut transaction = client.transaction()?;
+        // As JobStore::expire does for one job (the reason of a recorded job's expiry is its
+        // retention); a replica expiring one of these itself changes nothing more.
+        let expired: Vec<String> = transaction
+            .query(
+                "UPDATE jobs SET state = 'expired', expiry_reason = 'retention', \
+                 finished_ns = $2, error = NULL, result = NULL, input_format = NULL \
+                 WHERE state IN ('succeeded', 'failed', 'cancelled') AND finished_ns < $1 \
+                 RETURNING id",
+                &[&nanos(finished_before), &nanos(at)],
+            )?
+            .iter()
+            .map(|row| row.try_get(0))
+            .collect::<Result<_, _>>()?;
+        if !expired.is_empty() {
+            transaction.execute("DELETE FROM job_chunks WHERE job_id = ANY($1)", &[&expired])?;
+            transaction.execute(
+                "DELETE FROM job_resources WHERE job_id = ANY($1)",
+                &[&expired],
+            )?;
+        }
+        transaction.execute(
+            "DELETE FROM jobs WHERE state = 'expired' AND finished_ns < $1",
+            &[&nanos(forget_before)],
+        )?;
+        transaction.commit()?;
+        Ok(expired.len() as u64)
+    }
+
     fn queue_depth(&self) -> Result<u64, StoreError> {
         let row = self
             .pool

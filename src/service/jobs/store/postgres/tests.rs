@@ -241,3 +241,41 @@ fn new_work_is_announced_to_listeners() {
     }
     panic!("no notification of new work arrived");
 }
+
+#[test]
+fn a_sweep_expires_old_finished_jobs_and_forgets_old_tombstones() {
+    let store = store(Duration::from_secs(30));
+    for (id, created) in [("old", 0), ("new", 1), ("queued", 2), ("tombstone", 3)] {
+        insert(&store, id, created, None);
+    }
+    store
+        .finish("old", &succeeded(10, 3), Some(b"old"))
+        .unwrap();
+    store
+        .finish("new", &succeeded(30, 3), Some(b"new"))
+        .unwrap();
+    store
+        .finish("tombstone", &succeeded(5, 1), Some(b"t"))
+        .unwrap();
+    store
+        .expire("tombstone", ExpiryReason::Retention, time(6))
+        .unwrap();
+    assert_eq!(store.sweep(time(20), time(8), time(40)).unwrap(), 1);
+    let (record, _) = store.lookup("old").unwrap().unwrap();
+    assert_eq!(
+        record.state,
+        RecordState::Expired {
+            reason: ExpiryReason::Retention,
+            at: time(40)
+        }
+    );
+    assert!(store.result("old").unwrap().is_none());
+    assert_eq!(read_all(store.result("new").unwrap().unwrap()), b"new");
+    assert_eq!(
+        store.lookup("queued").unwrap().unwrap().0.state,
+        RecordState::Queued
+    );
+    assert!(store.lookup("tombstone").unwrap().is_none(), "forgotten");
+    // Idempotent: a second sweep (another replica's) changes nothing.
+    assert_eq!(store.sweep(time(20), time(8), time(41)).unwrap(), 0);
+}
