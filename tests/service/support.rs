@@ -240,6 +240,26 @@ impl Api {
 #[path = "../../src/service/jobs/store/test_postgres.rs"]
 mod test_postgres;
 
+/// The URL of a new, empty database on the tests' PostgreSQL server.
+pub fn fresh_database_url() -> String {
+    test_postgres::fresh_database_url()
+}
+
+/// Runs `statement` (no parameters) on the database at `url` and returns its rows, on a
+/// blocking thread (the synchronous client runs a runtime of its own).
+pub async fn sql(url: &str, statement: &str) -> Vec<postgres::Row> {
+    let (url, statement) = (url.to_string(), statement.to_string());
+    tokio::task::spawn_blocking(move || {
+        let mut client = postgres::Client::connect(&url, postgres::NoTls)
+            .unwrap_or_else(|e| panic!("connecting to {url}: {e}"));
+        client
+            .query(statement.as_str(), &[])
+            .unwrap_or_else(|e| panic!("{statement}: {e}"))
+    })
+    .await
+    .unwrap()
+}
+
 /// Where a test server keeps its jobs durably: a `--data-dir` or a `--database-url`.
 pub enum Durable {
     Dir(TempDir),
@@ -399,6 +419,23 @@ pub fn npz_entries(bytes: &[u8]) -> BTreeMap<String, Vec<u8>> {
 pub fn free_address() -> String {
     let listener = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
     listener.local_addr().unwrap().to_string()
+}
+
+/// Waits until `child`, a `beltrami serve` started on `address`, listens there (30 s at
+/// most); panics, naming `what`, if it exits first or never listens.
+pub fn wait_listening(child: &mut std::process::Child, address: &str, what: &str) {
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while std::net::TcpStream::connect(address).is_err() {
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "{what} exited before listening"
+        );
+        assert!(
+            Instant::now() < deadline,
+            "{what} never listened on {address}"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
 }
 
 /// The faces of an OBJ text's `f` lines (plain vertex indices), 0-based.
