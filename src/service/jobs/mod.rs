@@ -129,6 +129,14 @@ impl Job {
             cost: None,
         }
     }
+
+    /// Marks the job running here, on `replica`, in `attempt` from `started`.
+    fn run_here(&mut self, started: OffsetDateTime, attempt: u32, replica: &str) {
+        self.status = JobStatus::Running;
+        self.started_at = Some(started);
+        self.attempt = attempt;
+        self.replica = Some(replica.to_string());
+    }
 }
 
 enum Entry {

@@ -124,6 +124,15 @@ pub(super) fn count_finished(kind: JobKind, status: JobStatus) {
     .increment(1);
 }
 
+/// Counts the start of a job's `attempt` in `beltrami_job_attempts_total{kind}`, and in
+/// `beltrami_job_retries_total{kind}` when it is not the first.
+pub(super) fn count_attempt(kind: JobKind, attempt: u32) {
+    metrics::counter!("beltrami_job_attempts_total", "kind" => kind.name()).increment(1);
+    if attempt > 1 {
+        metrics::counter!("beltrami_job_retries_total", "kind" => kind.name()).increment(1);
+    }
+}
+
 /// What a client sees of a job at one moment.
 #[derive(Debug, Clone)]
 pub struct JobSnapshot {

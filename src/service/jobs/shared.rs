@@ -31,7 +31,7 @@ use time::OffsetDateTime;
 
 use super::durable::RecordGate;
 use super::lanes::SMALL_JOB_COST;
-use super::model::{count_finished, crashed_repeatedly, store_unavailable};
+use super::model::{count_attempt, count_finished, crashed_repeatedly, store_unavailable};
 use super::store::{
     ClaimFilter, Claimed, Finished, JobRecord, Lease, RecordState, SharedQueue, StoreError,
 };
@@ -157,12 +157,9 @@ impl JobManager {
     /// for while queued, `--max-attempts` takeovers) and returns whether it runs.
     async fn admit_claim(&self, claimed: &Claimed) -> bool {
         let record = &claimed.record;
-        let kind = record.kind.name();
-        metrics::counter!("beltrami_job_attempts_total", "kind" => kind).increment(1);
-        if record.attempt > 1 {
-            metrics::counter!("beltrami_job_retries_total", "kind" => kind).increment(1);
-        }
+        count_attempt(record.kind, record.attempt);
         if claimed.takeover {
+            let kind = record.kind.name();
             metrics::counter!("beltrami_job_takeovers_total", "kind" => kind).increment(1);
             tracing::info!(job = record.id, attempt = record.attempt, "took a job over");
         }
@@ -261,24 +258,18 @@ impl JobManager {
             // Accepted here and still in this replica's lanes: it runs now, and its entry in
             // the lanes is skipped (no longer queued).
             Some(Entry::Live(j)) if j.status == JobStatus::Queued => {
-                j.status = JobStatus::Running;
-                j.started_at = Some(started);
-                j.attempt = attempt;
-                j.replica = Some(self.inner.replica.clone());
+                j.run_here(started, attempt, &self.inner.replica);
                 Some(j.control.clone())
             }
             Some(_) => None, // running here already: given back below
             None => {
-                let job = Job {
-                    status: JobStatus::Running,
-                    started_at: Some(started),
-                    attempt,
-                    replica: Some(self.inner.replica.clone()),
+                let mut job = Job {
                     accept: record.accept.clone(),
                     gate: Arc::new(RecordGate::recorded()),
                     idempotency: record.idempotency.clone(),
                     ..Job::queued(id.clone(), params.clone(), record.created_at)
                 };
+                job.run_here(started, attempt, &self.inner.replica);
                 let control = job.control.clone();
                 registry.insert(id.clone(), Entry::Live(Box::new(job)));
                 Some(control)
@@ -327,10 +318,7 @@ impl JobManager {
         let Some(Entry::Live(j)) = registry.get_mut(id) else {
             return false;
         };
-        j.status = JobStatus::Running;
-        j.started_at = Some(started);
-        j.attempt = claimed.record.attempt;
-        j.replica = Some(self.inner.replica.clone());
+        j.run_here(started, claimed.record.attempt, &self.inner.replica);
         true
     }
 

@@ -10,7 +10,7 @@ use time::OffsetDateTime;
 use tokio::sync::oneshot;
 
 use super::crash::{CrashPoint, crash_point};
-use super::model::{count_finished, job_timeout};
+use super::model::{count_attempt, count_finished, job_timeout};
 use super::{Entry, JobKind, JobManager, JobStatus, Queued};
 use crate::pipeline::{Error, Output, Rejection, run};
 use crate::service::problem::Problem;
@@ -141,16 +141,10 @@ impl JobManager {
             if j.status != JobStatus::Queued {
                 return None; // cancelled while queued
             }
-            j.status = JobStatus::Running;
-            j.started_at = Some(now);
-            j.attempt += 1;
-            j.replica = Some(self.inner.replica.clone());
+            j.run_here(now, j.attempt + 1, &self.inner.replica);
             (j.kind, j.attempt)
         };
-        metrics::counter!("beltrami_job_attempts_total", "kind" => kind.name()).increment(1);
-        if attempt > 1 {
-            metrics::counter!("beltrami_job_retries_total", "kind" => kind.name()).increment(1);
-        }
+        count_attempt(kind, attempt);
         let recorded = gate.is_recorded();
         if recorded {
             let (job, replica) = (id.to_string(), self.inner.replica.clone());
