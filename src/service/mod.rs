@@ -51,6 +51,11 @@ pub async fn run(
         .map_err(io::Error::other)?;
     // The recorder first: recovering a durable store counts its jobs.
     let metrics = metrics_handle();
+    let store_kind = match (&config.data_dir, &config.database_url) {
+        (Some(_), _) => "sqlite",
+        (None, Some(_)) => "postgres",
+        (None, None) => "memory",
+    };
     let store: Arc<dyn JobStore> = match (&config.data_dir, &config.database_url) {
         (Some(_), Some(_)) => {
             return Err(io::Error::other(
@@ -90,6 +95,7 @@ pub async fn run(
         metrics,
     };
     let app = router(state);
+    tracing::info!(address = %listener.local_addr()?, store = store_kind, "listening");
     let (stop_tx, mut stop_rx) = tokio::sync::watch::channel(false);
     let serve = accept::serve(listener, app, header_read_timeout, async move {
         let _ = stop_rx.wait_for(|s| *s).await;
@@ -167,8 +173,9 @@ pub fn serve_main(config: ServiceConfig) -> io::Result<()> {
         .thread_name("beltrami-io")
         .build()?;
     runtime.block_on(async move {
+        // Bound first (connections wait in the backlog while a durable store is read back);
+        // `run` says "listening" once it serves.
         let listener = TcpListener::bind(config.bind).await?;
-        tracing::info!(address = %listener.local_addr()?, "listening");
         run(listener, config, shutdown_signal()).await
     })
 }
