@@ -13,9 +13,8 @@ use crate::engine::geometry::AreaKind;
 use crate::engine::mesh::WeldMode;
 use crate::formats::Quantity;
 use crate::formats::gltf::{Colormap, PlotMaterial};
-use crate::formats::json::write_curvature_json;
 use crate::pipeline::params::parse_color_range;
-use crate::pipeline::{CurvatureJobParams, Output, Representation, Task, render};
+use crate::pipeline::{CurvatureJobParams, Representation, Task, render_into};
 
 #[derive(clap::Args, Debug)]
 pub struct CurvatureArgs {
@@ -128,22 +127,11 @@ pub fn run(args: &CurvatureArgs) -> Result<(), CliError> {
         )),
         None => Box::new(BufWriter::with_capacity(1 << 20, io::stdout().lock())),
     };
-    match (&output, representation) {
-        // Streamed: a million-vertex JSON result is never held in memory whole.
-        (Output::Mesh { analysis, .. }, Representation::Json) => write_curvature_json(
-            &mut sink,
-            analysis,
-            &curvature_params.quantities,
-            curvature_params.area,
-        ),
-        _ => {
-            let rendered = render(&output, &params, representation)
-                .map_err(|p| CliError::input(format!("{}: {}", args.mesh.display(), p.detail)))?;
-            sink.write_all(&rendered)
-        }
-    }
-    .and_then(|()| sink.flush())
-    .map_err(|e| CliError::io(out_path, e))?;
+    // Streamed where it can be: a million-vertex JSON result is never held in memory whole.
+    render_into(&output, &params, representation, &mut sink)
+        .map_err(|p| CliError::input(format!("{}: {}", args.mesh.display(), p.detail)))?
+        .and_then(|()| sink.flush())
+        .map_err(|e| CliError::io(out_path, e))?;
     let t2 = Instant::now();
     if args.timings {
         eprintln!(

@@ -23,6 +23,7 @@ pub mod params;
 pub mod smooth;
 
 use std::collections::HashMap;
+use std::io::{self, Write};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
@@ -34,6 +35,7 @@ pub use self::error::{Error, Rejection, RejectionKind};
 pub use self::params::{CurvatureJobParams, SmoothJobParams};
 use crate::engine::CurvatureAnalysis;
 use crate::formats::gltf::{GltfMesh, GltfMeshes};
+use crate::formats::json::write_curvature_json;
 use crate::formats::{FieldLimits, MeshDocument, MeshFormat, ReadLimits, ReadMesh, read_document};
 use crate::pipeline::complex::{ComplexCurvature, render_complex_curvature, render_complex_smooth};
 use crate::pipeline::field::{
@@ -337,6 +339,25 @@ pub(crate) fn read_upload(input: &Input, limits: &ReadLimits) -> Result<MeshDocu
     let lookup = |uri: &str| input.resources.get(uri).cloned();
     read_document(&input.body, input.format, &lookup, limits)
         .map_err(|e| Rejection::from_read_error(&e).into())
+}
+
+/// Renders `output` as `representation` into `out`, streaming where the writer allows it:
+/// a mesh's curvature JSON (the largest result, about 350 bytes a vertex) is written as it is
+/// formatted, never held whole; every other result is rendered ([`render`]) and then written.
+/// `Err`: the result cannot be rendered, and nothing was written; `Ok(Err)`: writing failed
+/// (a closed file or connection), `out` may hold part of the result.
+pub fn render_into<W: Write>(
+    output: &Output,
+    params: &Task,
+    representation: Representation,
+    out: &mut W,
+) -> Result<io::Result<()>, Rejection> {
+    match (output, params, representation) {
+        (Output::Mesh { analysis, .. }, Task::Curvature(p), Representation::Json) => {
+            Ok(write_curvature_json(out, analysis, &p.quantities, p.area))
+        }
+        _ => Ok(out.write_all(&render(output, params, representation)?)),
+    }
 }
 
 /// Renders `output` as `representation`.

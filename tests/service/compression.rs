@@ -6,8 +6,9 @@
 use std::io::Read as _;
 use std::time::{Duration, Instant};
 
+use beltrami::service::ServiceConfig;
 use reqwest::StatusCode;
-use reqwest::header::{CONTENT_ENCODING, VARY};
+use reqwest::header::{CONTENT_ENCODING, CONTENT_LENGTH, VARY};
 
 use super::support::*;
 
@@ -125,4 +126,73 @@ async fn healthz_answers_while_four_large_compressed_answers_stream() {
         "/healthz answered {answered} times while 4 gzip answers streamed; slowest {slowest:?}"
     );
     s.shutdown().await.unwrap();
+}
+
+/// A result larger than one chunk (4 MiB) streams from its render: answered without
+/// `Content-Length` (chunked), complete; a small one is answered whole with its length.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_large_result_streams_from_its_render_and_a_small_one_has_its_length() {
+    let s = Server::default().await;
+    for (what, mesh, vertices, streamed) in [
+        ("octahedron", obj(), 6, false),
+        ("sphere 6", sphere_obj(6), 16_386, true),
+    ] {
+        let r = s.post("/v1/curvature", Some("model/obj"), mesh).await;
+        assert_eq!(r.status(), StatusCode::OK, "{what}");
+        let length = r.headers().get(CONTENT_LENGTH).cloned();
+        let body = r.bytes().await.unwrap();
+        match length {
+            Some(length) => {
+                assert!(!streamed, "{what}: answered with Content-Length {length:?}");
+                assert_eq!(length.to_str().unwrap(), body.len().to_string(), "{what}");
+            }
+            None => assert!(streamed, "{what}: answered without Content-Length"),
+        }
+        assert_eq!(streamed, body.len() > 4 << 20, "{what}: {} B", body.len());
+        let json: serde_json::Value = serde_json::from_slice(&body).unwrap();
+        assert_eq!(json["vertex_count"], vertices, "{what}");
+        assert_eq!(
+            json["mean_curvature"].as_array().unwrap().len(),
+            vertices,
+            "{what}"
+        );
+    }
+    s.shutdown().await.unwrap();
+}
+
+/// After a restart a durable store serves its results from the store (a file or database
+/// rows, streamed: the body's size is unknown to the compression), compressed like any other.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_result_streamed_from_a_durable_store_is_compressed_too() {
+    for (name, store) in Durable::each("compressed-stored") {
+        let on_store = || {
+            store.config(ServiceConfig {
+                shutdown_grace_s: 0,
+                ..config()
+            })
+        };
+        let s = Server::start(on_store()).await;
+        let location = s
+            .submit_async("/v1/curvature", Some("model/obj"), sphere_obj(5))
+            .await;
+        assert_eq!(
+            s.poll_until_finished(&location).await["status"],
+            "succeeded"
+        );
+        s.shutdown().await.unwrap();
+
+        let s = Server::start(on_store()).await;
+        let result = format!("{location}/result");
+        let identity = s.get(&result).await.bytes().await.unwrap();
+        assert!(identity.len() > 1 << 20, "{name}: {} B", identity.len());
+        for (accept, coding) in [("gzip", "gzip"), ("zstd", "zstd")] {
+            let r = s.get_with(&result, &[("accept-encoding", accept)]).await;
+            assert_eq!(r.status(), StatusCode::OK, "{name} {accept}");
+            assert_eq!(r.headers()[CONTENT_ENCODING], coding, "{name} {accept}");
+            assert!(!r.headers().contains_key(CONTENT_LENGTH), "{name} {accept}");
+            let decoded = decode(coding, &r.bytes().await.unwrap());
+            assert!(decoded == identity, "{name} {accept}: decoded bytes differ");
+        }
+        s.shutdown().await.unwrap();
+    }
 }

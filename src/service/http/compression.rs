@@ -3,11 +3,12 @@
 //! chunks of [`CHUNK_BYTES`] of which at most [`window`] are compressed at once, and streamed
 //! in order as they are done. The request threads only move finished chunks, so `/healthz`
 //! answers while large results are compressed; a 369 MB JSON is sent as it is compressed
-//! rather than after.
+//! rather than after, and compressed while it is still being rendered
+//! ([`super::result_stream`]): the body is read as it comes, of known size or not.
 //!
 //! Each gzip chunk is raw deflate ended by a sync flush (byte-aligned, no final bit) from a
-//! fresh compressor, and the stream is one gzip member: a header, the chunks, the last one
-//! finished, then the CRC-32 of the whole body (combined from the chunks') and its length, as
+//! fresh compressor, and the stream is one gzip member: a header, the chunks, an empty final
+//! block, then the CRC-32 of the whole body (combined from the chunks') and its length, as
 //! pigz writes it. Each zstd chunk is one frame; a zstd stream is a sequence of frames (RFC
 //! 8878, section 3.1).
 //!
@@ -25,14 +26,17 @@
 //! benches/README.md for the service's figures.
 
 use std::collections::VecDeque;
+use std::io;
 use std::pin::Pin;
 use std::task::{Context, Poll};
 
-use axum::body::{Body, Bytes, HttpBody};
+use axum::body::{Body, BodyDataStream, Bytes, HttpBody};
 use axum::extract::Request;
 use axum::http::{HeaderMap, HeaderValue, header};
 use axum::middleware::Next;
 use axum::response::Response;
+use bytes::BytesMut;
+use futures_core::Stream as _;
 use tokio::sync::mpsc;
 
 /// The gzip level of responses (see the module's measurements): the fastest, so that a gzip
@@ -156,8 +160,8 @@ fn compressible(response: &Response) -> bool {
 }
 
 /// The middleware: negotiates the coding, then compresses the response's body inline (small)
-/// or on the blocking threads (large). Bodies of unknown size (none of the service's) pass
-/// uncompressed.
+/// or on the blocking threads as it streams (large, or of unknown size: a result streaming
+/// from its render or from a durable store).
 pub(super) async fn compress_responses(request: Request, next: Next) -> Response {
     let coding = negotiate(request.headers());
     let response = next.run(request).await;
@@ -175,23 +179,26 @@ pub(super) async fn compress_responses(request: Request, next: Next) -> Response
             .headers
             .append(header::VARY, HeaderValue::from_static("accept-encoding"));
     }
-    let (Some(coding), Some(size)) = (coding, body.size_hint().exact()) else {
+    let Some(coding) = coding else {
         return Response::from_parts(parts, body);
     };
-    let Ok(bytes) = axum::body::to_bytes(body, usize::MAX).await else {
-        return Response::from_parts(parts, Body::empty());
-    };
-    debug_assert_eq!(bytes.len() as u64, size);
     parts.headers.remove(header::CONTENT_LENGTH);
     parts.headers.remove(header::ACCEPT_RANGES);
     parts.headers.insert(
         header::CONTENT_ENCODING,
         HeaderValue::from_static(coding.name()),
     );
-    let body = if bytes.len() <= INLINE_MAX_BYTES {
+    let small = body
+        .size_hint()
+        .exact()
+        .is_some_and(|n| n <= INLINE_MAX_BYTES as u64);
+    let body = if small {
+        let Ok(bytes) = axum::body::to_bytes(body, usize::MAX).await else {
+            return Response::from_parts(parts, Body::empty());
+        };
         Body::from(compress_whole(coding, &bytes))
     } else {
-        Body::from_stream(ChunkStream::spawn(coding, bytes))
+        Body::from_stream(ChunkStream::spawn(coding, body))
     };
     Response::from_parts(parts, body)
 }
@@ -262,72 +269,166 @@ fn window() -> usize {
     std::thread::available_parallelism().map_or(2, |n| n.get().clamp(1, 4))
 }
 
+/// The end of a gzip stream whose chunks all ended with a sync flush: an empty final block
+/// (fixed Huffman codes: `BFINAL` 1, `BTYPE` 01, the end-of-block code), as zlib writes it
+/// when a stream is finished with no input left.
+const DEFLATE_EMPTY_FINAL_BLOCK: [u8; 2] = [0x03, 0x00];
+
 /// A compressed body arriving from a producer task, chunk by chunk in order.
 struct ChunkStream {
-    receiver: mpsc::Receiver<Bytes>,
+    receiver: mpsc::Receiver<io::Result<Bytes>>,
 }
 
 impl ChunkStream {
-    /// Starts the producer: up to [`window`] chunks compress on blocking threads at once; each
-    /// is sent when it and all before it are done. When the client goes away the receiver is
-    /// dropped and the producer stops after the chunks in flight.
-    fn spawn(coding: Coding, bytes: Bytes) -> Self {
+    /// Starts the producer: it reads `body` as it comes (a whole buffer, a result streaming
+    /// from its render, a stored result read from disk or the database), cuts it into
+    /// [`CHUNK_BYTES`] chunks, and compresses up to [`window`] of them on blocking threads at
+    /// once; each is sent when it and all before it are done. When the client goes away the
+    /// receiver is dropped and the producer stops after the chunks in flight; an error in
+    /// `body` ends the stream with that error.
+    fn spawn(coding: Coding, body: Body) -> Self {
         let (sender, receiver) = mpsc::channel(window());
-        tokio::spawn(produce(coding, bytes, sender));
+        tokio::spawn(produce(coding, body, sender));
         Self { receiver }
     }
 }
 
-async fn produce(coding: Coding, bytes: Bytes, sender: mpsc::Sender<Bytes>) {
-    let chunks = bytes.len().div_ceil(CHUNK_BYTES);
-    let mut in_flight = VecDeque::new();
-    let mut next = 0;
+/// A chunk compressed on a blocking thread: its bytes, and for gzip the chunk's CRC-32.
+type Compressed = tokio::task::JoinHandle<(Vec<u8>, Option<flate2::Crc>)>;
+
+async fn produce(coding: Coding, body: Body, sender: mpsc::Sender<io::Result<Bytes>>) {
+    let mut input = Rechunk::new(body);
+    let mut in_flight: VecDeque<Compressed> = VecDeque::new();
     let mut crc = flate2::Crc::new();
-    if coding == Coding::Gzip && sender.send(Bytes::from_static(&GZIP_HEADER)).await.is_err() {
+    if coding == Coding::Gzip
+        && sender
+            .send(Ok(Bytes::from_static(&GZIP_HEADER)))
+            .await
+            .is_err()
+    {
         return;
     }
     loop {
-        while in_flight.len() < window() && next < chunks {
-            let chunk =
-                bytes.slice(next * CHUNK_BYTES..((next + 1) * CHUNK_BYTES).min(bytes.len()));
-            let last = next + 1 == chunks;
-            in_flight.push_back(tokio::task::spawn_blocking(move || match coding {
-                Coding::Zstd => (zstd_chunk(&chunk), None),
-                Coding::Gzip => {
-                    let mut chunk_crc = flate2::Crc::new();
-                    chunk_crc.update(&chunk);
-                    (deflate_chunk(&chunk, last, GZIP_LEVEL), Some(chunk_crc))
+        // Take input while there is room in the window; send finished chunks as they come.
+        let room = in_flight.len() < window() && !input.done();
+        tokio::select! {
+            biased;
+            done = async { in_flight.front_mut().expect("checked").await },
+                if !in_flight.is_empty() =>
+            {
+                in_flight.pop_front();
+                let Ok((compressed, chunk_crc)) = done else {
+                    // A panic in a compressor: the body ends with an error.
+                    let failed = io::Error::other("compressing the body failed");
+                    let _ = sender.send(Err(failed)).await;
+                    return;
+                };
+                if let Some(c) = chunk_crc {
+                    crc.combine(&c);
                 }
-            }));
-            next += 1;
-        }
-        let Some(task) = in_flight.pop_front() else {
-            break;
-        };
-        let Ok((compressed, chunk_crc)) = task.await else {
-            return; // a panic in a compressor: the body ends short and the client sees an error
-        };
-        if let Some(c) = chunk_crc {
-            crc.combine(&c);
-        }
-        if sender.send(Bytes::from(compressed)).await.is_err() {
-            return;
+                if sender.send(Ok(Bytes::from(compressed))).await.is_err() {
+                    return;
+                }
+            }
+            chunk = input.next(), if room => match chunk {
+                Some(Ok(chunk)) => in_flight.push_back(tokio::task::spawn_blocking(move || {
+                    compress_chunk(coding, &chunk)
+                })),
+                Some(Err(e)) => {
+                    let _ = sender.send(Err(e)).await;
+                    return;
+                }
+                None => {}
+            },
+            else => break,
         }
     }
     if coding == Coding::Gzip {
-        let _ = sender
-            .send(Bytes::copy_from_slice(&gzip_trailer(&crc)))
-            .await;
+        let mut end = DEFLATE_EMPTY_FINAL_BLOCK.to_vec();
+        end.extend(gzip_trailer(&crc));
+        let _ = sender.send(Ok(Bytes::from(end))).await;
+    }
+}
+
+/// One chunk compressed: a zstd frame, or raw deflate ended by a sync flush with the chunk's
+/// CRC-32 (the stream's end, [`DEFLATE_EMPTY_FINAL_BLOCK`], follows the last chunk).
+fn compress_chunk(coding: Coding, chunk: &[u8]) -> (Vec<u8>, Option<flate2::Crc>) {
+    match coding {
+        Coding::Zstd => (zstd_chunk(chunk), None),
+        Coding::Gzip => {
+            let mut chunk_crc = flate2::Crc::new();
+            chunk_crc.update(chunk);
+            (deflate_chunk(chunk, false, GZIP_LEVEL), Some(chunk_crc))
+        }
+    }
+}
+
+/// A body's data frames cut or gathered into chunks of [`CHUNK_BYTES`] (the last one shorter).
+struct Rechunk {
+    frames: BodyDataStream,
+    gathered: BytesMut,
+    ready: VecDeque<Bytes>,
+    ended: bool,
+}
+
+impl Rechunk {
+    fn new(body: Body) -> Self {
+        Self {
+            frames: body.into_data_stream(),
+            gathered: BytesMut::new(),
+            ready: VecDeque::new(),
+            ended: false,
+        }
+    }
+
+    /// Whether every chunk has been taken.
+    fn done(&self) -> bool {
+        self.ended && self.ready.is_empty()
+    }
+
+    /// The next chunk, `None` once the body has ended and every chunk was taken.
+    async fn next(&mut self) -> Option<io::Result<Bytes>> {
+        while self.ready.is_empty() && !self.ended {
+            let frame = std::future::poll_fn(|cx| Pin::new(&mut self.frames).poll_next(cx)).await;
+            match frame {
+                Some(Ok(frame)) => self.push(frame),
+                Some(Err(e)) => {
+                    self.ended = true;
+                    return Some(Err(io::Error::other(e)));
+                }
+                None => {
+                    self.ended = true;
+                    if !self.gathered.is_empty() {
+                        self.ready.push_back(self.gathered.split().freeze());
+                    }
+                }
+            }
+        }
+        self.ready.pop_front().map(Ok)
+    }
+
+    fn push(&mut self, mut frame: Bytes) {
+        while !frame.is_empty() {
+            if self.gathered.is_empty() && frame.len() >= CHUNK_BYTES {
+                self.ready.push_back(frame.split_to(CHUNK_BYTES)); // no copy
+                continue;
+            }
+            let taken = frame.len().min(CHUNK_BYTES - self.gathered.len());
+            self.gathered.extend_from_slice(&frame.split_to(taken));
+            if self.gathered.len() == CHUNK_BYTES {
+                self.ready.push_back(self.gathered.split().freeze());
+            }
+        }
     }
 }
 
 /// The chunks as a stream, for [`Body::from_stream`] (no size hint: the length is not known
 /// before the last chunk).
 impl futures_core::Stream for ChunkStream {
-    type Item = Result<Bytes, std::convert::Infallible>;
+    type Item = io::Result<Bytes>;
 
     fn poll_next(mut self: Pin<&mut Self>, cx: &mut Context<'_>) -> Poll<Option<Self::Item>> {
-        self.receiver.poll_recv(cx).map(|chunk| chunk.map(Ok))
+        self.receiver.poll_recv(cx)
     }
 }
 
@@ -392,21 +493,76 @@ mod tests {
         }
     }
 
+    /// `body` as a stream of frames of `frame` bytes (a body of unknown size, as a result
+    /// streaming from its render or its store comes), or whole (`frame` 0).
+    fn framed(body: &[u8], frame: usize) -> Body {
+        if frame == 0 {
+            return Body::from(body.to_vec());
+        }
+        let frames: Vec<Result<Bytes, io::Error>> = body
+            .chunks(frame)
+            .map(|f| Ok(Bytes::copy_from_slice(f)))
+            .collect();
+        Body::from_stream(Frames(frames.into()))
+    }
+
+    struct Frames(VecDeque<Result<Bytes, io::Error>>);
+
+    impl futures_core::Stream for Frames {
+        type Item = Result<Bytes, io::Error>;
+
+        fn poll_next(mut self: Pin<&mut Self>, _: &mut Context<'_>) -> Poll<Option<Self::Item>> {
+            Poll::Ready(self.0.pop_front())
+        }
+    }
+
     #[tokio::test]
     async fn chunked_streams_are_one_gzip_member_and_a_sequence_of_zstd_frames() {
-        for len in [INLINE_MAX_BYTES + 1, CHUNK_BYTES, 2 * CHUNK_BYTES + 17] {
+        for len in [
+            0,
+            100,
+            INLINE_MAX_BYTES + 1,
+            CHUNK_BYTES,
+            2 * CHUNK_BYTES + 17,
+        ] {
             let body = sample(len);
-            for coding in [Coding::Gzip, Coding::Zstd] {
-                let stream = ChunkStream::spawn(coding, Bytes::from(body.clone()));
-                let compressed = axum::body::to_bytes(Body::from_stream(stream), usize::MAX)
-                    .await
-                    .unwrap();
-                let decoded = match coding {
-                    Coding::Gzip => gunzip(&compressed),
-                    Coding::Zstd => zstd::decode_all(&compressed[..]).unwrap(),
-                };
-                assert!(decoded == body, "{coding:?} {len}");
+            // Whole, in frames smaller than a chunk (a stored result's 64 KiB), and in frames
+            // that straddle chunks.
+            for frame in [0, 1 << 16, CHUNK_BYTES / 3 + 1] {
+                for coding in [Coding::Gzip, Coding::Zstd] {
+                    let stream = ChunkStream::spawn(coding, framed(&body, frame));
+                    let compressed = axum::body::to_bytes(Body::from_stream(stream), usize::MAX)
+                        .await
+                        .unwrap();
+                    let decoded = match coding {
+                        Coding::Gzip => gunzip(&compressed),
+                        Coding::Zstd => zstd::decode_all(&compressed[..]).unwrap(),
+                    };
+                    assert!(decoded == body, "{coding:?} {len} in frames of {frame}");
+                }
             }
+        }
+    }
+
+    #[tokio::test]
+    async fn an_error_in_the_body_ends_the_compressed_stream_with_an_error() {
+        let mut frames: VecDeque<Result<Bytes, io::Error>> =
+            vec![Ok(Bytes::from(sample(CHUNK_BYTES + 5)))].into();
+        frames.push_back(Err(io::Error::other("the store failed")));
+        for coding in [Coding::Gzip, Coding::Zstd] {
+            let frames = frames
+                .iter()
+                .map(|f| match f {
+                    Ok(b) => Ok(b.clone()),
+                    Err(e) => Err(io::Error::other(e.to_string())),
+                })
+                .collect();
+            let stream = ChunkStream::spawn(coding, Body::from_stream(Frames(frames)));
+            let read = axum::body::to_bytes(Body::from_stream(stream), usize::MAX).await;
+            assert!(
+                read.is_err(),
+                "{coding:?}: the stream must end with an error"
+            );
         }
     }
 }

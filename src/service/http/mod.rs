@@ -9,7 +9,8 @@
 //! - [`negotiate`]: `Accept` and `Prefer`; [`content_type`]: the upload's format;
 //!   [`mistakes`]: the hints for the classic upload mistakes (empty, `curl -d`, mismatch);
 //! - [`query`]: the query parsers, one file per route;
-//! - [`dto`]: the wire types; [`openapi`]: the document derived from the handlers.
+//! - [`dto`]: the wire types; [`openapi`]: the document derived from the handlers;
+//! - [`result_stream`]: a result rendered on the compute pool straight into its response.
 //!
 //! Middleware, outermost first: request id (`X-Request-Id`, a client's own is kept and echoed),
 //! trace spans, the access log (one `info` line per request, target `beltrami::access`), CORS
@@ -30,6 +31,7 @@ pub mod negotiate;
 mod observed_body;
 pub mod openapi;
 pub mod query;
+mod result_stream;
 pub mod routes;
 mod state;
 

@@ -11,12 +11,13 @@ use axum::response::{IntoResponse, Response};
 use crate::formats::MeshFormat;
 use crate::formats::gltf::PlotStyle;
 use crate::formats::gltf::plot::range_text;
-use crate::pipeline::{Output, Representation, Task, plot_style, render};
+use crate::pipeline::{Output, Representation, Task, plot_style, render, render_into};
 use crate::service::http::dto::JobView;
 use crate::service::http::negotiate::{
     choose_complex_representation, choose_field_representation, choose_operator_representation,
     choose_representation, choose_smooth_representation,
 };
+use crate::service::http::result_stream::{ResultWriter, Start};
 use crate::service::http::state::AppState;
 use crate::service::jobs::store::{ResultBody, StoredResult};
 use crate::service::jobs::{ExpiryReason, JobSnapshot, JobStatus, Lookup, SHUTDOWN_RETRY_AFTER_S};
@@ -196,29 +197,36 @@ async fn render_from_memory(
         Err(p) => return p.into_response(),
     };
     let params = snapshot.params;
-    let rendered = state
-        .jobs
-        .on_pool(move || render_result(&output, &params, representation))
-        .await;
-    match rendered.and_then(|r| r) {
-        Ok((bytes, result_headers)) => {
-            let mut response = (StatusCode::OK, bytes).into_response();
-            let h = response.headers_mut();
-            h.extend(result_headers);
-            insert_result_location(h, &snapshot.id);
-            response
+    let result_headers = result_headers(&output, &params, representation);
+    // The render runs to its end on the pool whatever this request does; a client that goes
+    // away stops it at its next chunk.
+    let (mut writer, started) = ResultWriter::new();
+    let jobs = state.jobs.clone();
+    tokio::spawn(async move {
+        jobs.on_pool(move || {
+            let outcome = render_into(&output, &params, representation, &mut writer);
+            writer.finish(outcome);
+        })
+        .await
+    });
+    let body = match started.await {
+        Ok(Start::Whole(bytes)) => Body::from(bytes),
+        Ok(Start::Streaming(body)) => body,
+        Ok(Start::Failed(rejection)) => return Problem::from(rejection).into_response(),
+        Err(_) => {
+            return Problem::internal("rendering the result failed unexpectedly").into_response();
         }
-        Err(p) => p.into_response(),
-    }
+    };
+    let mut response = (StatusCode::OK, body).into_response();
+    let h = response.headers_mut();
+    h.extend(result_headers);
+    insert_result_location(h, &snapshot.id);
+    response
 }
 
-/// `output` rendered as `representation`, with the headers that describe it: the media type
-/// and, for a curvature GLB, the plot's legend ([`PLOT_HEADERS`]).
-pub(super) fn render_result(
-    output: &Output,
-    params: &Task,
-    representation: Representation,
-) -> Result<(Vec<u8>, HeaderMap), Problem> {
+/// The headers that describe `output` rendered as `representation`: the media type and, for
+/// a curvature GLB, the plot's legend ([`PLOT_HEADERS`]) and the images it lacks.
+fn result_headers(output: &Output, params: &Task, representation: Representation) -> HeaderMap {
     let style = match (params, representation) {
         (Task::Curvature(p), Representation::Glb) => plot_style(output, p),
         _ => None,
@@ -232,7 +240,6 @@ pub(super) fn render_result(
     } else {
         Vec::new()
     };
-    let bytes = render(output, params, representation)?;
     let mut h = HeaderMap::new();
     if let Some(style) = &style {
         insert_plot_headers(&mut h, style);
@@ -244,7 +251,17 @@ pub(super) fn render_result(
         header::CONTENT_TYPE,
         HeaderValue::from_static(representation.media_type()),
     );
-    Ok((bytes, h))
+    h
+}
+
+/// `output` rendered as `representation`, whole, with the [`result_headers`] that describe it.
+pub(super) fn render_result(
+    output: &Output,
+    params: &Task,
+    representation: Representation,
+) -> Result<(Vec<u8>, HeaderMap), Problem> {
+    let bytes = render(output, params, representation)?;
+    Ok((bytes, result_headers(output, params, representation)))
 }
 
 /// The headers every result response has besides its own: where it lives, and that it
