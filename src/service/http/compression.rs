@@ -343,11 +343,17 @@ async fn produce(coding: Coding, body: Body, sender: mpsc::Sender<io::Result<Byt
             else => break,
         }
     }
-    if coding == Coding::Gzip {
-        let mut end = DEFLATE_EMPTY_FINAL_BLOCK.to_vec();
-        end.extend(gzip_trailer(&crc));
-        let _ = sender.send(Ok(Bytes::from(end))).await;
-    }
+    let end = match coding {
+        Coding::Gzip => {
+            let mut end = DEFLATE_EMPTY_FINAL_BLOCK.to_vec();
+            end.extend(gzip_trailer(&crc));
+            end
+        }
+        // A zstd stream must hold one frame at least: an empty body is one empty frame.
+        Coding::Zstd if !input.any() => zstd_chunk(&[]),
+        Coding::Zstd => return,
+    };
+    let _ = sender.send(Ok(Bytes::from(end))).await;
 }
 
 /// One chunk compressed: a zstd frame, or raw deflate ended by a sync flush with the chunk's
@@ -369,6 +375,8 @@ struct Rechunk {
     gathered: BytesMut,
     ready: VecDeque<Bytes>,
     ended: bool,
+    /// Whether a chunk was ever made (the body was not empty).
+    made: bool,
 }
 
 impl Rechunk {
@@ -378,7 +386,13 @@ impl Rechunk {
             gathered: BytesMut::new(),
             ready: VecDeque::new(),
             ended: false,
+            made: false,
         }
+    }
+
+    /// Whether the body had any bytes.
+    fn any(&self) -> bool {
+        self.made
     }
 
     /// Whether every chunk has been taken.
@@ -404,7 +418,9 @@ impl Rechunk {
                 }
             }
         }
-        self.ready.pop_front().map(Ok)
+        let chunk = self.ready.pop_front();
+        self.made |= chunk.is_some();
+        chunk.map(Ok)
     }
 
     fn push(&mut self, mut frame: Bytes) {
