@@ -3,7 +3,8 @@
 //!
 //! - [`MemoryStore`] (no `--data-dir`): records in a map; nothing survives the process, and
 //!   the job manager keeps the engine result in memory instead of a rendered one, as before;
-//! - [`SqliteStore`] (`--data-dir DIR`): SQLite in WAL mode with `synchronous=FULL` in `DIR`,
+//! - [`SqliteStore`] (`--data-dir DIR`): SQLite in WAL mode in `DIR`, each write on disk
+//!   before it returns (fsyncs shared by writes committed together, `group_commit.rs`),
 //!   results in files beside it, so accepted work survives a crash ([`super::durable`]);
 //! - [`PgStore`] (`--database-url postgres://…`): the same records in PostgreSQL, inputs and
 //!   results in 1 MiB chunk rows.
@@ -15,6 +16,7 @@
 //! tests start, `test_postgres.rs`). The two SQL stores decode rows alike (`columns.rs`).
 
 mod columns;
+mod group_commit;
 mod memory;
 mod postgres;
 mod shared;

@@ -2,16 +2,18 @@
 //!
 //! - `DIR/jobs.sqlite3`: one row per job (parameters, input, state, attempts, problem, the
 //!   stored result's description) and the parts of a multipart glTF upload in
-//!   `job_resources`; WAL mode with `synchronous=FULL`, so a commit is on disk when it returns.
+//!   `job_resources`; WAL mode, and every write but an attempt's start returns only once its
+//!   commit is on disk, as with `synchronous=FULL`: the WAL's fsync is shared by the writes
+//!   that commit together ([`super::group_commit`]).
 //! - a succeeded job's rendered result: up to [`INLINE_RESULT_BYTES`] in its row (committed
 //!   with the job's end, one fsync); a larger one in `DIR/results/{id}`, written to
 //!   `{id}.tmp`, fsynced, renamed and the directory fsynced *before* the row that points at it
 //!   is committed, so a row never points at a partial file, and streamed from the file, never
 //!   held.
-//! - An attempt's start is committed with `synchronous=NORMAL`: it survives the process (a
-//!   `kill -9`, a crash: the data is in the kernel), which is what `--max-attempts` counts; a
-//!   power loss may forget the last start, so the job runs again with its attempt one lower.
-//!   Every other commit waits for the disk.
+//! - An attempt's start does not wait for the fsync: it survives the process (a `kill -9`, a
+//!   crash: the data is in the kernel), which is what `--max-attempts` counts; a power loss
+//!   may forget the last start, so the job runs again with its attempt one lower. The next
+//!   write's fsync covers it (the WAL is written in order).
 //!
 //! One connection behind a mutex: writes are short (the result file is written outside it) and
 //! SQLite serialises writers anyway. Times are Unix nanoseconds.
@@ -26,6 +28,7 @@ use rusqlite::{Connection, OptionalExtension, Row, params};
 use time::OffsetDateTime;
 
 use super::columns::{NewRow, RECORD_COLUMNS, damaged, nanos, record_columns};
+use super::group_commit::GroupCommit;
 use super::{Finished, JobRecord, JobStore, NewJob, ResultBody, StoreError, problem_to_json};
 use crate::pipeline::{Input, Resources};
 use crate::service::http::content_type::format_from_name;
@@ -74,6 +77,8 @@ pub const INLINE_RESULT_BYTES: usize = 1 << 20;
 /// Job records in SQLite, results in files, under one directory.
 pub struct SqliteStore {
     connection: Mutex<Connection>,
+    /// The fsyncs of the WAL that the durable writes wait for.
+    group_commit: GroupCommit,
     results: PathBuf,
 }
 
@@ -83,7 +88,8 @@ impl SqliteStore {
     pub fn open(dir: &Path) -> Result<Self, StoreError> {
         let results = dir.join("results");
         fs::create_dir_all(&results)?;
-        let mut connection = Connection::open(dir.join("jobs.sqlite3"))?;
+        let database = dir.join("jobs.sqlite3");
+        let mut connection = Connection::open(&database)?;
         let mode: String =
             connection.pragma_update_and_check(None, "journal_mode", "WAL", |r| r.get(0))?;
         if !mode.eq_ignore_ascii_case("wal") {
@@ -91,7 +97,9 @@ impl SqliteStore {
                 "SQLite refused WAL mode (got {mode})"
             ))));
         }
-        connection.pragma_update(None, "synchronous", "FULL")?;
+        // Commits write the WAL without an fsync; the writes that must be on disk wait for
+        // one of the group commit's ([`SqliteStore::write_durably`]).
+        connection.pragma_update(None, "synchronous", "NORMAL")?;
         connection.busy_timeout(std::time::Duration::from_secs(10))?;
         let version: i64 = connection.pragma_query_value(None, "user_version", |r| r.get(0))?;
         if version > SCHEMA_VERSION {
@@ -113,8 +121,11 @@ impl SqliteStore {
                 fs::remove_file(path)?;
             }
         }
+        let mut wal = database.into_os_string();
+        wal.push("-wal");
         Ok(Self {
             connection: Mutex::new(connection),
+            group_commit: GroupCommit::new(wal.into()),
             results,
         })
     }
@@ -148,17 +159,37 @@ impl SqliteStore {
         }
     }
 
-    /// Runs `statement` on job `id`; an id without a row is [`StoreError::Unknown`].
+    /// Runs `write` in a transaction, commits it and returns once the commit is on disk
+    /// (an fsync of the WAL shared with the writes that committed meanwhile). An error from
+    /// `write` rolls its transaction back.
+    fn write_durably<T>(
+        &self,
+        write: impl FnOnce(&rusqlite::Transaction<'_>) -> Result<T, StoreError>,
+    ) -> Result<T, StoreError> {
+        let (value, ticket) = {
+            let mut connection = self.connection();
+            let transaction = connection.transaction()?;
+            let value = write(&transaction)?;
+            transaction.commit()?;
+            (value, self.group_commit.count_commit())
+        };
+        self.group_commit.wait_on_disk(ticket)?;
+        Ok(value)
+    }
+
+    /// Runs `statement` on job `id`, durably; an id without a row is [`StoreError::Unknown`].
     fn update(
         &self,
         id: &str,
         statement: &str,
         values: &[&dyn rusqlite::ToSql],
     ) -> Result<(), StoreError> {
-        if self.connection().execute(statement, values)? == 0 {
-            return Err(StoreError::Unknown(id.to_string()));
-        }
-        Ok(())
+        self.write_durably(|transaction| {
+            if transaction.execute(statement, values)? == 0 {
+                return Err(StoreError::Unknown(id.to_string()));
+            }
+            Ok(())
+        })
     }
 }
 
@@ -174,36 +205,35 @@ impl JobStore for SqliteStore {
 
     fn insert(&self, job: &NewJob) -> Result<(), StoreError> {
         let row = NewRow::of(job)?;
-        let mut connection = self.connection();
-        let transaction = connection.transaction()?;
-        transaction.execute(
-            "INSERT INTO jobs (id, kind, params, accept, created_ns, started_ns, attempt, \
+        self.write_durably(|transaction| {
+            transaction.execute(
+                "INSERT INTO jobs (id, kind, params, accept, created_ns, started_ns, attempt, \
              replica, state, input_format, input, idempotency_key, fingerprint) VALUES (?1, ?2, \
              ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13)",
-            params![
-                job.id,
-                job.kind.name(),
-                row.params,
-                job.accept,
-                nanos(job.created_at),
-                row.started_ns,
-                row.attempt,
-                row.replica,
-                row.state,
-                job.input.format.name(),
-                &job.input.body[..],
-                job.idempotency.as_ref().map(|k| &k.key),
-                job.idempotency.as_ref().map(|k| &k.fingerprint),
-            ],
-        )?;
-        for (name, bytes) in job.input.resources.iter() {
-            transaction.execute(
-                "INSERT INTO job_resources (job_id, name, bytes) VALUES (?1, ?2, ?3)",
-                params![job.id, name, bytes],
+                params![
+                    job.id,
+                    job.kind.name(),
+                    row.params,
+                    job.accept,
+                    nanos(job.created_at),
+                    row.started_ns,
+                    row.attempt,
+                    row.replica,
+                    row.state,
+                    job.input.format.name(),
+                    &job.input.body[..],
+                    job.idempotency.as_ref().map(|k| &k.key),
+                    job.idempotency.as_ref().map(|k| &k.fingerprint),
+                ],
             )?;
-        }
-        transaction.commit()?;
-        Ok(())
+            for (name, bytes) in job.input.resources.iter() {
+                transaction.execute(
+                    "INSERT INTO job_resources (job_id, name, bytes) VALUES (?1, ?2, ?3)",
+                    params![job.id, name, bytes],
+                )?;
+            }
+            Ok(())
+        })
     }
 
     fn start_attempt(
@@ -212,19 +242,17 @@ impl JobStore for SqliteStore {
         replica: &str,
         at: OffsetDateTime,
     ) -> Result<u32, StoreError> {
-        let connection = self.connection();
-        // Survives the process, not a power loss (the module's doc says why that is enough).
-        connection.pragma_update(None, "synchronous", "NORMAL")?;
-        let started = connection
+        // Not waiting for the disk: it survives the process, not a power loss (the module's
+        // doc says why that is enough).
+        self.connection()
             .query_row(
                 "UPDATE jobs SET state = 'running', attempt = attempt + 1, started_ns = ?2, \
                  replica = ?3 WHERE id = ?1 RETURNING attempt",
                 params![id, nanos(at), replica],
                 |row| row.get(0),
             )
-            .optional();
-        connection.pragma_update(None, "synchronous", "FULL")?;
-        started?.ok_or_else(|| StoreError::Unknown(id.to_string()))
+            .optional()?
+            .ok_or_else(|| StoreError::Unknown(id.to_string()))
     }
 
     fn requeue(&self, id: &str) -> Result<(), StoreError> {
@@ -257,54 +285,49 @@ impl JobStore for SqliteStore {
             _ => (None, None),
         };
         let error = finished.error.as_ref().map(problem_to_json);
-        let mut connection = self.connection();
-        let transaction = connection.transaction()?;
-        let updated = transaction.execute(
-            "UPDATE jobs SET state = ?2, finished_ns = ?3, error = ?4, result = ?5, \
+        self.write_durably(|transaction| {
+            let updated = transaction.execute(
+                "UPDATE jobs SET state = ?2, finished_ns = ?3, error = ?4, result = ?5, \
              output_bytes = ?6, result_bytes = ?7, input = NULL WHERE id = ?1",
-            params![
-                id,
-                finished.status.name(),
-                nanos(finished.at),
-                error,
-                stored,
-                finished.output_bytes as i64,
-                inline,
-            ],
-        )?;
-        if updated == 0 {
-            return Err(StoreError::Unknown(id.to_string()));
-        }
-        transaction.execute("DELETE FROM job_resources WHERE job_id = ?1", params![id])?;
-        transaction.commit()?;
-        Ok(())
+                params![
+                    id,
+                    finished.status.name(),
+                    nanos(finished.at),
+                    error,
+                    stored,
+                    finished.output_bytes as i64,
+                    inline,
+                ],
+            )?;
+            if updated == 0 {
+                return Err(StoreError::Unknown(id.to_string()));
+            }
+            transaction.execute("DELETE FROM job_resources WHERE job_id = ?1", params![id])?;
+            Ok(())
+        })
     }
 
     fn expire(&self, id: &str, reason: ExpiryReason, at: OffsetDateTime) -> Result<(), StoreError> {
-        {
-            let mut connection = self.connection();
-            let transaction = connection.transaction()?;
+        self.write_durably(|transaction| {
             transaction.execute(
                 "UPDATE jobs SET state = 'expired', expiry_reason = ?2, finished_ns = ?3, \
                  error = NULL, result = NULL, result_bytes = NULL, input = NULL WHERE id = ?1",
                 params![id, reason.name(), nanos(at)],
             )?;
             transaction.execute("DELETE FROM job_resources WHERE job_id = ?1", params![id])?;
-            transaction.commit()?;
-        }
+            Ok(())
+        })?;
         // After the commit: a crash in between leaves a file no row points at, removed at the
         // next expiry of that id or left (never served).
         self.remove_result(id)
     }
 
     fn remove(&self, id: &str) -> Result<(), StoreError> {
-        {
-            let mut connection = self.connection();
-            let transaction = connection.transaction()?;
+        self.write_durably(|transaction| {
             transaction.execute("DELETE FROM jobs WHERE id = ?1", params![id])?;
             transaction.execute("DELETE FROM job_resources WHERE job_id = ?1", params![id])?;
-            transaction.commit()?;
-        }
+            Ok(())
+        })?;
         self.remove_result(id)
     }
 

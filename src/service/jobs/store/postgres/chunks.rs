@@ -7,10 +7,9 @@ use std::io::Read;
 use std::sync::Arc;
 
 use bytes::Bytes;
-use postgres::Transaction;
 
 use super::super::StoreError;
-use super::pool::Pool;
+use super::pool::{Pool, Pooled, PooledTransaction};
 
 /// The bytes of one `job_chunks` row (1 MiB).
 pub(super) const CHUNK_BYTES: usize = 1 << 20;
@@ -31,38 +30,26 @@ impl Part {
     }
 }
 
-/// Writes `bytes` as job `id`'s `part`, replacing what it had, in `transaction`.
+/// Writes `bytes` as job `id`'s `part`, in `transaction`. The part has no chunks yet (a new
+/// job's input; a result once its job's end deleted the job's chunks, `PgStore::finish_in`).
 pub(super) fn write(
-    transaction: &mut Transaction<'_>,
+    transaction: &mut PooledTransaction<'_>,
     id: &str,
     part: Part,
     bytes: &[u8],
 ) -> Result<(), StoreError> {
-    delete(transaction, id, part)?;
-    let insert = transaction
-        .prepare("INSERT INTO job_chunks (job_id, part, seq, bytes) VALUES ($1, $2, $3, $4)")?;
     for (seq, chunk) in bytes.chunks(CHUNK_BYTES).enumerate() {
-        transaction.execute(&insert, &[&id, &part.name(), &(seq as i32), &chunk])?;
+        transaction.execute(
+            "INSERT INTO job_chunks (job_id, part, seq, bytes) VALUES ($1, $2, $3, $4)",
+            &[&id, &part.name(), &(seq as i32), &chunk],
+        )?;
     }
-    Ok(())
-}
-
-/// Deletes job `id`'s `part`, in `transaction`.
-pub(super) fn delete(
-    transaction: &mut Transaction<'_>,
-    id: &str,
-    part: Part,
-) -> Result<(), StoreError> {
-    transaction.execute(
-        "DELETE FROM job_chunks WHERE job_id = $1 AND part = $2",
-        &[&id, &part.name()],
-    )?;
     Ok(())
 }
 
 /// Reads all of job `id`'s `part` (an input, which the job needs whole anyway).
 pub(super) fn read_all(
-    client: &mut postgres::Client,
+    client: &mut Pooled<'_>,
     id: &str,
     part: Part,
 ) -> Result<Vec<u8>, StoreError> {

@@ -103,31 +103,37 @@ impl PgStore {
         let error = finished.error.as_ref().map(problem_to_json);
         let mut client = self.pool.get()?;
         let mut transaction = client.transaction()?;
-        // Fenced: only while the row is in `attempt` and running (queue.rs).
+        // Fenced: only while the row is in `attempt` and running (queue.rs). One statement
+        // ends the job and drops its input, any earlier result and its resources.
         let fence = attempt.map(i64::from);
-        let updated = transaction.execute(
-            "UPDATE jobs SET state = $2, finished_ns = $3, error = $4, result = $5, \
-             output_bytes = $6, input_format = NULL, lease_until = NULL \
-             WHERE id = $1 AND ($7::bigint IS NULL OR (attempt = $7 AND state = 'running'))",
-            &[
-                &id,
-                &finished.status.name(),
-                &nanos(finished.at),
-                &error,
-                &stored,
-                &(finished.output_bytes as i64),
-                &fence,
-            ],
-        )?;
+        let updated: i64 = transaction
+            .query_one(
+                "WITH finished AS (UPDATE jobs SET state = $2, finished_ns = $3, error = $4, \
+                 result = $5, output_bytes = $6, input_format = NULL, lease_until = NULL \
+                 WHERE id = $1 AND ($7::bigint IS NULL OR (attempt = $7 AND state = 'running')) \
+                 RETURNING id), \
+                 dropped_chunks AS (DELETE FROM job_chunks WHERE job_id IN \
+                 (SELECT id FROM finished)), \
+                 dropped_resources AS (DELETE FROM job_resources WHERE job_id IN \
+                 (SELECT id FROM finished)) \
+                 SELECT count(*) FROM finished",
+                &[
+                    &id,
+                    &finished.status.name(),
+                    &nanos(finished.at),
+                    &error,
+                    &stored,
+                    &(finished.output_bytes as i64),
+                    &fence,
+                ],
+            )?
+            .try_get(0)?;
         if updated == 0 {
             return Ok(false);
         }
-        chunks::delete(&mut transaction, id, Part::Input)?;
-        match bytes {
-            Some(bytes) => chunks::write(&mut transaction, id, Part::Result, bytes)?,
-            None => chunks::delete(&mut transaction, id, Part::Result)?,
+        if let Some(bytes) = bytes {
+            chunks::write(&mut transaction, id, Part::Result, bytes)?;
         }
-        transaction.execute("DELETE FROM job_resources WHERE job_id = $1", &[&id])?;
         transaction.commit()?;
         Ok(true)
     }
