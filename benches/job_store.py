@@ -25,8 +25,8 @@ PostgreSQL 15 from Debian is started in a temporary directory (as the ``postgres
 run as root), with ``fsync`` on, as a production server would run it. Usage:
 ``python3 benches/job_store.py [--seconds 10] [--connections 4] [--jobs 1000] [--lease-s 5]
 [--out bench-out]``
-(build first: ``cargo build --release``). Load generator, server and database share the
-machine.
+(build first: ``cargo build --release``; ``BELTRAMI_EXE`` names another build to measure, e.g.
+a baseline copied aside). Load generator, server and database share the machine.
 """
 
 import argparse
@@ -41,7 +41,7 @@ import tempfile
 import threading
 import time
 
-from release_server import ROOT, free_port, generated_mesh, start
+from release_server import EXE, ROOT, free_port, generated_mesh, start
 
 OBJ = {"Content-Type": "model/obj", "Accept": "application/json"}
 
@@ -164,7 +164,7 @@ def recovery(flags, body, jobs):
     server.wait()
     port = free_port()
     began = time.perf_counter()
-    server = subprocess.Popen([os.path.join(ROOT, "target", "release", "beltrami"), "serve",
+    server = subprocess.Popen([EXE, "serve",
                                "--bind", f"127.0.0.1:{port}", *base],
                               stderr=subprocess.DEVNULL)
     wait_healthy(port, server)

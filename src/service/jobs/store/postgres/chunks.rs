@@ -9,7 +9,7 @@ use std::sync::Arc;
 use bytes::Bytes;
 
 use super::super::StoreError;
-use super::pool::{Pool, Pooled, PooledTransaction};
+use super::pool::{Pool, Pooled, PooledTransaction, Prepared as _};
 
 /// The bytes of one `job_chunks` row (1 MiB).
 pub(super) const CHUNK_BYTES: usize = 1 << 20;

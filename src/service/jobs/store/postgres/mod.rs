@@ -31,7 +31,7 @@ use postgres::Row;
 use time::OffsetDateTime;
 
 use self::chunks::{ChunkReader, Part};
-use self::pool::Pool;
+use self::pool::{Pool, Prepared as _};
 use super::columns::{NewRow, RECORD_COLUMNS, damaged, nanos, record_columns};
 use super::{
     Finished, JobRecord, JobStore, NewJob, ResultBody, SharedQueue, StoreError, problem_to_json,
@@ -59,7 +59,7 @@ impl PgStore {
     /// Connects to `url` and migrates its schema. Blocks: call it on a blocking thread.
     pub fn connect(url: &str) -> Result<Self, StoreError> {
         let pool = Pool::new(url, MAX_CONNECTIONS)?;
-        schema::migrate(&mut *pool.get()?)?;
+        schema::migrate(pool.get()?.client())?;
         Ok(Self {
             pool: Arc::new(pool),
             lease: DEFAULT_LEASE,
@@ -154,7 +154,7 @@ impl JobStore for PgStore {
     }
 
     fn check(&self) -> Result<(), StoreError> {
-        self.pool.get()?.simple_query("SELECT 1")?;
+        self.pool.get()?.client().simple_query("SELECT 1")?;
         Ok(())
     }
 

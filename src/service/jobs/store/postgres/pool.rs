@@ -7,16 +7,15 @@
 //!
 //! Each connection keeps the statements prepared on it, by their SQL text: `postgres` prepares
 //! a statement given as text again at every call (a round trip of its own), so the lent
-//! connection's and its transaction's `execute` / `query*` take the text and prepare it only
-//! the first time this connection runs it ([`Statements`]).
+//! connection's and its transaction's `execute` / `query*` ([`Prepared`]) take the text and
+//! prepare it only the first time this connection runs it ([`Statements`]).
 
 use std::collections::HashMap;
-use std::ops::{Deref, DerefMut};
 use std::sync::{Condvar, Mutex};
 use std::time::Duration;
 
 use postgres::types::ToSql;
-use postgres::{Client, Config, NoTls, Row, Statement, Transaction};
+use postgres::{Client, Config, GenericClient, NoTls, Row, Statement, Transaction};
 
 use super::super::StoreError;
 
@@ -169,8 +168,47 @@ impl Pool {
     }
 }
 
-/// A connection lent by a [`Pool`], returned to it when dropped. Its `execute` and `query*`
-/// run statements prepared once on this connection; the rest is the [`Client`]'s.
+/// Runs statements prepared once per connection, by their SQL text: a lent connection
+/// ([`Pooled`]) or a transaction on one ([`PooledTransaction`]).
+pub(super) trait Prepared {
+    type Client: GenericClient;
+
+    /// The client to run statements on and the statements prepared on its connection.
+    fn parts(&mut self) -> (&mut Self::Client, &mut Statements);
+
+    /// `sql` prepared on this connection (once).
+    fn prepared(&mut self, sql: &str) -> Result<Statement, postgres::Error> {
+        let (client, statements) = self.parts();
+        statements.get(sql, |sql| client.prepare(sql))
+    }
+
+    /// [`GenericClient::execute`] of `sql`, prepared once on the connection.
+    fn execute(&mut self, sql: &str, params: &Params) -> Result<u64, postgres::Error> {
+        let statement = self.prepared(sql)?;
+        self.parts().0.execute(&statement, params)
+    }
+
+    /// [`GenericClient::query`] of `sql`, prepared once on the connection.
+    fn query(&mut self, sql: &str, params: &Params) -> Result<Vec<Row>, postgres::Error> {
+        let statement = self.prepared(sql)?;
+        self.parts().0.query(&statement, params)
+    }
+
+    /// [`GenericClient::query_opt`] of `sql`, prepared once on the connection.
+    fn query_opt(&mut self, sql: &str, params: &Params) -> Result<Option<Row>, postgres::Error> {
+        let statement = self.prepared(sql)?;
+        self.parts().0.query_opt(&statement, params)
+    }
+
+    /// [`GenericClient::query_one`] of `sql`, prepared once on the connection.
+    fn query_one(&mut self, sql: &str, params: &Params) -> Result<Row, postgres::Error> {
+        let statement = self.prepared(sql)?;
+        self.parts().0.query_one(&statement, params)
+    }
+}
+
+/// A connection lent by a [`Pool`], returned to it when dropped. Its statements run
+/// prepared once ([`Prepared`]); [`Self::client`] is the connection itself.
 pub(super) struct Pooled<'a> {
     pool: &'a Pool,
     connection: Option<Connection>,
@@ -181,42 +219,9 @@ impl Pooled<'_> {
         self.connection.as_mut().expect("a lent connection")
     }
 
-    /// `sql` prepared on this connection (once).
-    fn prepared(&mut self, sql: &str) -> Result<Statement, postgres::Error> {
-        let Connection { client, statements } = self.connection();
-        statements.get(sql, |sql| client.prepare(sql))
-    }
-
-    /// [`Client::execute`] of `sql`, prepared once on this connection.
-    pub(super) fn execute(&mut self, sql: &str, params: &Params) -> Result<u64, postgres::Error> {
-        let statement = self.prepared(sql)?;
-        self.connection().client.execute(&statement, params)
-    }
-
-    /// [`Client::query`] of `sql`, prepared once on this connection.
-    pub(super) fn query(
-        &mut self,
-        sql: &str,
-        params: &Params,
-    ) -> Result<Vec<Row>, postgres::Error> {
-        let statement = self.prepared(sql)?;
-        self.connection().client.query(&statement, params)
-    }
-
-    /// [`Client::query_opt`] of `sql`, prepared once on this connection.
-    pub(super) fn query_opt(
-        &mut self,
-        sql: &str,
-        params: &Params,
-    ) -> Result<Option<Row>, postgres::Error> {
-        let statement = self.prepared(sql)?;
-        self.connection().client.query_opt(&statement, params)
-    }
-
-    /// [`Client::query_one`] of `sql`, prepared once on this connection.
-    pub(super) fn query_one(&mut self, sql: &str, params: &Params) -> Result<Row, postgres::Error> {
-        let statement = self.prepared(sql)?;
-        self.connection().client.query_one(&statement, params)
+    /// The connection's client, for what runs unprepared (migrations, simple queries).
+    pub(super) fn client(&mut self) -> &mut Client {
+        &mut self.connection().client
     }
 
     /// A transaction on this connection whose statements are prepared once, as the
@@ -230,17 +235,12 @@ impl Pooled<'_> {
     }
 }
 
-impl Deref for Pooled<'_> {
-    type Target = Client;
+impl Prepared for Pooled<'_> {
+    type Client = Client;
 
-    fn deref(&self) -> &Client {
-        &self.connection.as_ref().expect("a lent connection").client
-    }
-}
-
-impl DerefMut for Pooled<'_> {
-    fn deref_mut(&mut self) -> &mut Client {
-        &mut self.connection().client
+    fn parts(&mut self) -> (&mut Client, &mut Statements) {
+        let Connection { client, statements } = self.connection();
+        (client, statements)
     }
 }
 
@@ -252,45 +252,14 @@ impl Drop for Pooled<'_> {
     }
 }
 
-/// A transaction on a lent connection: its `execute` and `query*` run statements prepared
-/// once on the connection; dropped without [`Self::commit`], it rolls back.
+/// A transaction on a lent connection, its statements prepared once on the connection
+/// ([`Prepared`]); dropped without [`Self::commit`], it rolls back.
 pub(super) struct PooledTransaction<'a> {
     transaction: Transaction<'a>,
     statements: &'a mut Statements,
 }
 
 impl PooledTransaction<'_> {
-    /// `sql` prepared on this transaction's connection (once).
-    fn prepared(&mut self, sql: &str) -> Result<Statement, postgres::Error> {
-        let Self {
-            transaction,
-            statements,
-        } = self;
-        statements.get(sql, |sql| transaction.prepare(sql))
-    }
-
-    /// [`Transaction::execute`] of `sql`, prepared once on the connection.
-    pub(super) fn execute(&mut self, sql: &str, params: &Params) -> Result<u64, postgres::Error> {
-        let statement = self.prepared(sql)?;
-        self.transaction.execute(&statement, params)
-    }
-
-    /// [`Transaction::query`] of `sql`, prepared once on the connection.
-    pub(super) fn query(
-        &mut self,
-        sql: &str,
-        params: &Params,
-    ) -> Result<Vec<Row>, postgres::Error> {
-        let statement = self.prepared(sql)?;
-        self.transaction.query(&statement, params)
-    }
-
-    /// [`Transaction::query_one`] of `sql`, prepared once on the connection.
-    pub(super) fn query_one(&mut self, sql: &str, params: &Params) -> Result<Row, postgres::Error> {
-        let statement = self.prepared(sql)?;
-        self.transaction.query_one(&statement, params)
-    }
-
     /// [`Transaction::batch_execute`]: statements as text, unprepared and without parameters.
     pub(super) fn batch_execute(&mut self, sql: &str) -> Result<(), postgres::Error> {
         self.transaction.batch_execute(sql)
@@ -301,13 +270,10 @@ impl PooledTransaction<'_> {
     }
 }
 
-impl Drop for Pool {
-    /// Closes the idle connections on a thread of their own: each owns a small tokio runtime,
-    /// which must not be dropped on a runtime thread (the last owner of the store may be one).
-    fn drop(&mut self) {
-        let idle = std::mem::take(&mut self.lock().idle);
-        if !idle.is_empty() {
-            std::thread::spawn(move || drop(idle));
-        }
+impl<'a> Prepared for PooledTransaction<'a> {
+    type Client = Transaction<'a>;
+
+    fn parts(&mut self) -> (&mut Transaction<'a>, &mut Statements) {
+        (&mut self.transaction, &mut *self.statements)
     }
 }

@@ -14,6 +14,7 @@ use time::OffsetDateTime;
 use super::super::columns::{RECORD_COLUMNS, nanos};
 use super::super::shared::{ClaimFilter, Claimed, Lease, SharedQueue};
 use super::super::{Finished, JobRecord, StoreError};
+use super::pool::Prepared as _;
 use super::{PgStore, record_from_row};
 
 /// The statement that announces new work (delivered when its transaction commits).
