@@ -1,9 +1,10 @@
 //! Replicas sharing one PostgreSQL database (`--database-url`): release binaries on loopback
 //! share its queue (a replica killed with `kill -9` has its jobs taken over once their leases
 //! expire, each job ends with exactly one result), any replica answers for any job, a
-//! cancellation sent to one replica stops the job on the replica running it, and while the
-//! database is unreachable `/readyz` and the job routes answer 503 until it is back. No
-//! wall-clock assertions: generous deadlines, and orders and outcomes asserted.
+//! cancellation sent to one replica stops the job on the replica running it, while the
+//! database is unreachable `/readyz` and the job routes answer 503 until it is back, and an
+//! `Idempotency-Key` names one job on every replica until that job expires. No wall-clock
+//! assertions: generous deadlines, and orders and outcomes asserted.
 
 use std::collections::BTreeMap;
 use std::process::{Child, Command, Stdio};
@@ -27,12 +28,18 @@ impl Replica {
     /// Starts replica `name` on `url` with two workers, a lease of 2 s, and jobs sleeping
     /// `delay_ms` before they compute; returns once it listens.
     fn start(url: &str, name: &str, delay_ms: u64) -> Self {
+        Self::start_with(url, name, delay_ms, &[])
+    }
+
+    /// [`Self::start`] with `flags` added to `beltrami serve`'s.
+    fn start_with(url: &str, name: &str, delay_ms: u64, flags: &[&str]) -> Self {
         let address = free_address();
         let mut child = Command::new(env!("CARGO_BIN_EXE_beltrami"))
             .args(["serve", "--bind", &address, "--workers", "2"])
             .args(["--compute-threads", "1", "--lease-s", "2"])
             .args(["--replica-name", name, "--database-url", url])
             .args(["--debug-job-delay-ms", &delay_ms.to_string()])
+            .args(flags)
             .env_remove("BELTRAMI_DATA_DIR")
             .env_remove("BELTRAMI_CRASH_AT")
             .stdout(Stdio::null())
@@ -308,4 +315,197 @@ async fn an_unreachable_database_is_a_503_until_it_is_back() {
     assert_eq!(s.poll_until_finished(&after).await["status"], "succeeded");
     expect_problem(s.get(&unknown).await, 404, "not-found").await;
     s.shutdown().await.unwrap();
+}
+
+/// `POST /v1/curvature` of `body` (OBJ) to `api` with `Idempotency-Key: key` and `prefer`.
+async fn post_keyed(
+    api: &Api,
+    key: &str,
+    prefer: Option<&str>,
+    body: Vec<u8>,
+) -> reqwest::Response {
+    let mut headers = vec![("idempotency-key", key), ("content-type", "model/obj")];
+    if let Some(prefer) = prefer {
+        headers.push(("prefer", prefer));
+    }
+    api.post_with("/v1/curvature", &headers, body).await
+}
+
+/// How many job rows not expired carry `Idempotency-Key` `key`.
+async fn jobs_with_key(url: &str, key: &str) -> i64 {
+    let rows = sql(
+        url,
+        &format!(
+            "SELECT count(*) FROM jobs WHERE idempotency_key = '{key}' AND state <> 'expired'"
+        ),
+    )
+    .await;
+    rows[0].get(0)
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_idempotency_key_names_the_same_job_on_every_replica() {
+    let url = fresh_database_url();
+    let replicas = [
+        Replica::start(&url, "replica-a", 500),
+        Replica::start(&url, "replica-b", 500),
+        Replica::start(&url, "replica-c", 500),
+    ];
+    let [a, b, c] = [&replicas[0].api, &replicas[1].api, &replicas[2].api];
+    let first = post_keyed(a, "shared-1", Some("respond-async"), obj()).await;
+    assert_eq!(first.status(), StatusCode::ACCEPTED);
+    let location = location_of(&first);
+    // The same request on another replica: the same job, answered as its own Prefer asks.
+    let again = post_keyed(b, "shared-1", Some("respond-async"), obj()).await;
+    assert_eq!(again.status(), StatusCode::ACCEPTED);
+    assert_eq!(location_of(&again), location);
+    assert_eq!(again.headers()["preference-applied"], "respond-async");
+    // Another request with the key, on a replica that never saw it: 422.
+    let other = post_keyed(c, "shared-1", Some("respond-async"), sphere_obj(1)).await;
+    let p = expect_problem(other, 422, "idempotency-key-reused").await;
+    assert_eq!(p["parameter"], "Idempotency-Key", "{p}");
+    // A waiting duplicate on a third replica gets the job's result once it finished.
+    let waited = post_keyed(c, "shared-1", Some("wait=60"), obj()).await;
+    assert_eq!(waited.status(), StatusCode::OK);
+    assert_eq!(
+        waited.headers()["content-location"],
+        format!("{location}/result")
+    );
+    let result = a.result(&location, None).await;
+    assert_eq!(result.status(), StatusCode::OK);
+    assert!(waited.bytes().await.unwrap() == result.bytes().await.unwrap());
+    assert_eq!(a.job(&location).await["status"], "succeeded");
+    // A finished job's key still names it: a 202 with its Location, as in one process.
+    let late = post_keyed(b, "shared-1", Some("respond-async"), obj()).await;
+    assert_eq!(late.status(), StatusCode::ACCEPTED);
+    assert_eq!(location_of(&late), location);
+    assert_eq!(jobs_with_key(&url, "shared-1").await, 1);
+    let all: i64 = sql(&url, "SELECT count(*) FROM jobs").await[0].get(0);
+    assert_eq!(all, 1, "one job in all");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn concurrent_submissions_of_a_new_key_to_replicas_make_one_job() {
+    let url = fresh_database_url();
+    let replicas: Vec<Replica> = (0..3)
+        .map(|i| Replica::start(&url, &format!("racer-{i}"), 200))
+        .collect();
+    for round in 0..8 {
+        let key = format!("race-{round}");
+        // Every replica gets the new key at once, twice.
+        let requests: Vec<_> = (0..6)
+            .map(|i| {
+                let (api, key) = (replicas[i % 3].api.clone(), key.clone());
+                tokio::spawn(
+                    async move { post_keyed(&api, &key, Some("respond-async"), obj()).await },
+                )
+            })
+            .collect();
+        let mut locations = Vec::new();
+        for (i, request) in requests.into_iter().enumerate() {
+            let answer = request.await.unwrap();
+            match answer.status() {
+                StatusCode::ACCEPTED => locations.push(location_of(&answer)),
+                StatusCode::CONFLICT => {
+                    expect_problem(answer, 409, "idempotency-key-in-use").await;
+                }
+                status => panic!(
+                    "{key}, request {i}: {status}: {}",
+                    answer.text().await.unwrap()
+                ),
+            }
+        }
+        assert!(!locations.is_empty(), "{key}: only 409s");
+        assert!(
+            locations.windows(2).all(|w| w[0] == w[1]),
+            "{key}: {locations:?}"
+        );
+        assert_eq!(jobs_with_key(&url, &key).await, 1, "{key}");
+    }
+    let all: i64 = sql(&url, "SELECT count(*) FROM jobs").await[0].get(0);
+    assert_eq!(all, 8, "one job per key");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_key_is_gone_on_every_replica_after_its_jobs_retention() {
+    let url = fresh_database_url();
+    let flags = ["--job-retention-s", "1"];
+    let replicas = [
+        Replica::start_with(&url, "keeper-a", 0, &flags),
+        Replica::start_with(&url, "keeper-b", 0, &flags),
+    ];
+    let [a, b] = [&replicas[0].api, &replicas[1].api];
+    let first = post_keyed(a, "expiring", Some("respond-async"), obj()).await;
+    assert_eq!(first.status(), StatusCode::ACCEPTED);
+    let location = location_of(&first);
+    eventually("the job's expiry", Duration::from_secs(60), || async {
+        (b.get(&location).await.status() == StatusCode::GONE).then_some(())
+    })
+    .await;
+    eventually(
+        "the expiry of the key's row",
+        Duration::from_secs(60),
+        || async { (jobs_with_key(&url, "expiring").await == 0).then_some(()) },
+    )
+    .await;
+    // Another body with the key is now a new job, on either replica: the same one.
+    let second = post_keyed(b, "expiring", Some("respond-async"), sphere_obj(1)).await;
+    assert_eq!(second.status(), StatusCode::ACCEPTED);
+    assert_ne!(location_of(&second), location);
+    let on_a = post_keyed(a, "expiring", Some("respond-async"), sphere_obj(1)).await;
+    assert_eq!(on_a.status(), StatusCode::ACCEPTED);
+    assert_eq!(location_of(&on_a), location_of(&second));
+    assert_eq!(jobs_with_key(&url, "expiring").await, 1);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_retry_to_the_accepting_replica_gets_the_job_another_replica_ran() {
+    let url = fresh_database_url();
+    let busy = Replica::start(&url, "busy", 60_000);
+    let free = Replica::start(&url, "free", 0);
+    // Both of busy's workers run a synchronous job (never recorded: no other replica can
+    // take them), so a job it accepts next stays in its lanes and free runs it.
+    let waiting: Vec<_> = (0..2)
+        .map(|_| {
+            let api = busy.api.clone();
+            tokio::spawn(async move {
+                let headers = [("content-type", "model/obj"), ("prefer", "wait=120")];
+                let _ = api.post_with("/v1/curvature", &headers, obj()).await;
+            })
+        })
+        .collect();
+    let running = "beltrami_jobs_running{replica=\"busy\"} 2";
+    eventually(
+        "two jobs running on busy",
+        Duration::from_secs(30),
+        || async {
+            let metrics = busy.api.get("/metrics").await.text().await.unwrap();
+            metrics.contains(running).then_some(())
+        },
+    )
+    .await;
+    let first = post_keyed(&busy.api, "ran-elsewhere", Some("respond-async"), obj()).await;
+    assert_eq!(first.status(), StatusCode::ACCEPTED);
+    let location = location_of(&first);
+    let job = eventually("the job's end", Duration::from_secs(30), || async {
+        let job = free.api.job(&location).await;
+        finished(&job).then_some(job)
+    })
+    .await;
+    assert_eq!(job["status"], "succeeded", "{job}");
+    assert_eq!(job["replica"], "free", "{job}");
+    // Retries on the replica that accepted it: the same job, its result once it finished.
+    let again = post_keyed(&busy.api, "ran-elsewhere", Some("respond-async"), obj()).await;
+    assert_eq!(again.status(), StatusCode::ACCEPTED);
+    assert_eq!(location_of(&again), location);
+    let waited = post_keyed(&busy.api, "ran-elsewhere", Some("wait=30"), obj()).await;
+    assert_eq!(waited.status(), StatusCode::OK);
+    assert_eq!(
+        waited.headers()["content-location"],
+        format!("{location}/result")
+    );
+    assert_eq!(jobs_with_key(&url, "ran-elsewhere").await, 1);
+    for request in waiting {
+        request.abort();
+    }
 }

@@ -76,6 +76,9 @@ pub enum Promised {
     Pending,
     /// It finished meanwhile: answer with its result (nothing was recorded).
     Finished,
+    /// Another replica recorded job `id` first with this request's `Idempotency-Key` (made by
+    /// the same request): answer with that one (202); this one is cancelled.
+    Elsewhere(String),
     /// Expired or unknown.
     Gone(Lookup<()>),
 }
@@ -172,11 +175,18 @@ impl JobManager {
     }
 
     /// Records job `id` before its 202 leaves (a waiting request's wait expired): a 202 is a
-    /// promise. A store failure is a 503 problem.
+    /// promise. A store failure is a 503 problem. On a shared store, a job this replica does
+    /// not hold is another replica's record, and one whose key another replica recorded first
+    /// gives way to that job ([`JobManager::yield_key`]).
     pub async fn promise(&self, id: &str) -> Result<Promised, Problem> {
-        self.record(id)
-            .await
-            .map_err(|e| super::model::store_unavailable(&e))
+        match self.record(id).await {
+            Ok(Promised::Gone(Lookup::NotFound)) if self.is_shared() => {
+                self.promised_in_store(id).await
+            }
+            Ok(promised) => Ok(promised),
+            Err(StoreError::KeyTaken) => self.yield_key(id).await.map(Promised::Elsewhere),
+            Err(e) => Err(super::model::store_unavailable(&e)),
+        }
     }
 
     /// Removes the record of a job the queue refused.

@@ -53,6 +53,16 @@ use crate::pipeline::{Control, Input, Limits, Output, Task};
 use crate::service::config::ServiceConfig;
 use crate::service::problem::Problem;
 
+/// The job [`JobManager::submit`] answers a request with.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Submitted {
+    /// The request made job `id`.
+    New(String),
+    /// Job `id`, which the same request (its `Idempotency-Key` and fingerprint) made first on
+    /// another replica sharing the store, recorded while this one was being accepted.
+    Existing(String),
+}
+
 /// A job as the registry keeps it.
 #[derive(Debug)]
 pub struct Job {
@@ -331,7 +341,7 @@ impl JobManager {
         accept: Option<String>,
         promise: bool,
         key: Option<KeyGuard>,
-    ) -> Result<String, Problem> {
+    ) -> Result<Submitted, Problem> {
         if self.is_draining() {
             return Err(shutting_down());
         }
@@ -356,7 +366,13 @@ impl JobManager {
         self.lock().insert(id.clone(), Entry::Live(Box::new(job)));
         if promise && let Err(e) = self.record(&id).await {
             self.unregister(&id);
-            return Err(store_unavailable(&e));
+            return match (e, key.as_ref().and_then(KeyGuard::key)) {
+                // Another replica recorded a job with this key first: that one answers.
+                (store::StoreError::KeyTaken, Some(key)) => {
+                    self.taken_key(&key).await.map(Submitted::Existing)
+                }
+                (e, _) => Err(store_unavailable(&e)),
+            };
         }
         self.inner.queued.fetch_add(1, Ordering::Relaxed);
         let queued = Queued {
@@ -373,7 +389,7 @@ impl JobManager {
                 metrics::gauge!("beltrami_queue_depth").set(self.queue_depth() as f64);
                 metrics::counter!("beltrami_jobs_submitted_total", "kind" => kind.name())
                     .increment(1);
-                Ok(id)
+                Ok(Submitted::New(id))
             }
             Err(_) => {
                 self.inner.queued.fetch_sub(1, Ordering::Relaxed);

@@ -29,7 +29,7 @@ use std::time::Duration;
 
 use time::OffsetDateTime;
 
-use super::durable::RecordGate;
+use super::durable::{Promised, RecordGate};
 use super::lanes::SMALL_JOB_COST;
 use super::model::{count_attempt, count_finished, crashed_repeatedly, store_unavailable};
 use super::store::{
@@ -41,6 +41,9 @@ use crate::service::problem::Problem;
 
 /// How often an idle worker claims from the store when no notification woke it.
 pub(super) const POLL: Duration = Duration::from_secs(1);
+
+/// How often a request waiting for a job another replica runs reads its record.
+const WAIT_POLL: Duration = Duration::from_millis(250);
 
 /// The longest `/readyz` waits for the store to answer.
 const CHECK_TIMEOUT: Duration = Duration::from_secs(2);
@@ -56,7 +59,7 @@ impl JobManager {
     }
 
     /// Runs `f` on the store's shared queue (on a blocking thread).
-    async fn on_shared<T: Send + 'static>(
+    pub(super) async fn on_shared<T: Send + 'static>(
         &self,
         f: impl FnOnce(&dyn SharedQueue) -> Result<T, StoreError> + Send + 'static,
     ) -> Result<T, StoreError> {
@@ -448,10 +451,18 @@ impl JobManager {
         if !self.is_shared() {
             return Ok(self.get(id));
         }
-        // The registry is the truth for a job it runs or ran (an attempt started here or, at
-        // start, recovered finished) and for an unrecorded one; a recorded job it holds queued
-        // (or cancelled while queued) may run on another replica.
-        let local = match self.lock().get(id) {
+        if self.answers_here(id) {
+            return Ok(self.get(id));
+        }
+        self.lookup_in_store(id).await
+    }
+
+    /// Whether this replica's registry is the truth for job `id` on a shared store: for a job
+    /// it runs or ran (an attempt started here or, at start, recovered finished) and for an
+    /// unrecorded one; a recorded job it holds queued (or cancelled while queued) may run on
+    /// another replica.
+    fn answers_here(&self, id: &str) -> bool {
+        match self.lock().get(id) {
             Some(Entry::Live(j)) => {
                 !j.gate.is_recorded()
                     || j.status == JobStatus::Running
@@ -459,11 +470,7 @@ impl JobManager {
             }
             Some(Entry::Expired(..)) => true,
             None => false,
-        };
-        if local {
-            return Ok(self.get(id));
         }
-        self.lookup_in_store(id).await
     }
 
     /// Job `id` from this replica's registry, else (shared store) from the store: for the
@@ -474,6 +481,51 @@ impl JobManager {
             Lookup::NotFound if self.is_shared() => self.lookup_in_store(id).await,
             here => Ok(here),
         }
+    }
+
+    /// Waits up to `wait` for job `id` to finish wherever it runs and returns its snapshot
+    /// either way: [`Self::wait`] for a job this replica's registry answers for, else (shared
+    /// store: another replica made it, or may run it) its store record, read every
+    /// [`WAIT_POLL`]; also for the rest of the wait when this replica forgets the job
+    /// meanwhile (another replica took it over).
+    pub async fn wait_anywhere(
+        &self,
+        id: &str,
+        wait: Duration,
+    ) -> Result<Lookup<JobSnapshot>, Problem> {
+        if !self.is_shared() {
+            return Ok(self.wait(id, wait).await);
+        }
+        let deadline = tokio::time::Instant::now() + wait;
+        if self.answers_here(id) {
+            let here = self.wait(id, wait).await;
+            if !matches!(here, Lookup::NotFound) {
+                return Ok(here);
+            }
+        }
+        loop {
+            let found = self.lookup_in_store(id).await?;
+            let finished = match &found {
+                Lookup::Found(snapshot) => snapshot.status.is_finished(),
+                Lookup::Expired(_) | Lookup::NotFound => true,
+            };
+            let now = tokio::time::Instant::now();
+            if finished || now >= deadline {
+                return Ok(found);
+            }
+            tokio::time::sleep_until(deadline.min(now + WAIT_POLL)).await;
+        }
+    }
+
+    /// [`Self::promise`] of job `id`, which this replica does not hold (another replica made
+    /// it, or claimed it and this one forgot it): recorded already, so pending whatever its
+    /// state, as a recorded job held here is, unless it expired.
+    pub(super) async fn promised_in_store(&self, id: &str) -> Result<Promised, Problem> {
+        Ok(match self.lookup_in_store(id).await? {
+            Lookup::Found(_) => Promised::Pending,
+            Lookup::Expired(reason) => Promised::Gone(Lookup::Expired(reason)),
+            Lookup::NotFound => Promised::Gone(Lookup::NotFound),
+        })
     }
 
     /// Job `id` as the shared store's record says (the registry's when it has none).

@@ -21,7 +21,7 @@ use crate::service::http::negotiate::{Preferences, preferences};
 use crate::service::http::query::query_parameters;
 use crate::service::http::state::AppState;
 use crate::service::jobs::store::StoredParams;
-use crate::service::jobs::{JobManager, KeyClaim, Promised, shutting_down};
+use crate::service::jobs::{JobManager, KeyClaim, Promised, Submitted, shutting_down};
 use crate::service::problem::{PROBLEM_JSON, Problem, ProblemSchema};
 
 /// The headers every job route honours, for their `params(..., JobHeaders, ...)`: `Prefer`
@@ -328,7 +328,8 @@ async fn submit_and_answer(
         None => (None, None),
         Some(ClaimedKey { key, claim, path }) => {
             let fingerprint = fingerprint(&path, &params, &input);
-            match claim {
+            // On replicas sharing a store, the key may name another replica's job.
+            match state.jobs.claim_across_replicas(&key, claim).await? {
                 KeyClaim::New(mut guard) => {
                     guard.set_fingerprint(fingerprint);
                     (Some(guard), None)
@@ -351,7 +352,7 @@ async fn submit_and_answer(
                 .and_then(|v| v.to_str().ok())
                 .map(str::to_string);
             let jobs = &state.jobs;
-            let id = jobs
+            let submitted = jobs
                 .submit(input, task, params, accept, prefs.respond_async, guard)
                 .await
                 .inspect_err(|p| {
@@ -362,7 +363,10 @@ async fn submit_and_answer(
                         count_refusal(p.slug);
                     }
                 })?;
-            (id, true)
+            match submitted {
+                Submitted::New(id) => (id, true),
+                Submitted::Existing(id) => (id, false),
+            }
         }
     };
     // Until the client has the job's id (a 202's Location, or the result), a client that goes
@@ -382,7 +386,7 @@ async fn submit_and_answer(
         .wait
         .unwrap_or(state.config.default_wait())
         .min(state.config.max_wait());
-    let snapshot = found(state.jobs.wait(&id, wait).await, &id)?;
+    let snapshot = found(state.jobs.wait_anywhere(&id, wait).await?, &id)?;
     if !snapshot.status.is_finished() {
         let answer = promised(&state, &id, false, headers).await;
         abandoned.disarm();
@@ -409,6 +413,10 @@ async fn promised(
             let snapshot = found(state.jobs.find(id).await?, id)?;
             Ok(result_response(state, snapshot, headers).await)
         }
+        Promised::Elsewhere(first) => Ok(accepted(
+            &found(state.jobs.find(&first).await?, &first)?,
+            preference_applied,
+        )),
         Promised::Gone(lookup) => {
             found(lookup, id)?;
             Err(Problem::not_found(format!("there is no job {id}")))

@@ -152,6 +152,10 @@ pub enum StoreError {
     Damaged { id: String, what: String },
     #[error("no job {0}")]
     Unknown(String),
+    /// A new job's `Idempotency-Key` already names another job not expired (a replica on
+    /// the same database recorded it first).
+    #[error("the Idempotency-Key already names another job")]
+    KeyTaken,
     #[error("a store task failed: {0}")]
     Task(String),
 }

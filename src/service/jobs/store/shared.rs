@@ -10,6 +10,8 @@
 //!   cancellation another replica requested (`DELETE` anywhere), or that the lease was lost.
 //! - New work is announced to every replica (PostgreSQL's `LISTEN/NOTIFY`); replicas also
 //!   poll, in case a notification is missed.
+//! - An `Idempotency-Key` names at most one job not expired: recording a second job with it
+//!   is [`StoreError::KeyTaken`], and any replica finds the first ([`SharedQueue::job_with_key`]).
 
 use std::sync::Weak;
 use std::time::Duration;
@@ -99,6 +101,9 @@ pub trait SharedQueue: Send + Sync {
         forget_before: OffsetDateTime,
         at: OffsetDateTime,
     ) -> Result<u64, StoreError>;
+    /// The job that `Idempotency-Key` `key` names (one not expired) and the fingerprint of
+    /// the request that made it; `None` when no replica recorded one.
+    fn job_with_key(&self, key: &str) -> Result<Option<(String, String)>, StoreError>;
     /// Jobs waiting in the shared queue (queued, not yet claimed).
     fn queue_depth(&self) -> Result<u64, StoreError>;
     /// Wakes `wake` (all its waiters) whenever a job is queued, from a thread of its own that

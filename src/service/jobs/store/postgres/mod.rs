@@ -6,7 +6,8 @@
 //!   that no value is larger than a chunk and a result streams back one chunk at a time.
 //! - The schema is migrated at start ([`schema`]).
 //! - The queue every replica on the database shares ([`super::SharedQueue`]: claims under a
-//!   lease, fenced by the attempt, `LISTEN/NOTIFY`) is [`queue`].
+//!   lease, fenced by the attempt, `LISTEN/NOTIFY`) is [`queue`]; the `Idempotency-Key`s
+//!   they share (one job per key, a unique index) are [`keys`].
 //! - Every call takes a pooled synchronous connection ([`pool`]) and commits before it
 //!   returns; the manager runs the calls on tokio's blocking threads, as for SQLite. A
 //!   finished job's result chunks are written in the transaction that marks it finished, so
@@ -17,6 +18,7 @@
 //! calls it without a runtime, like the other stores); it is `tokio-postgres` underneath.
 
 mod chunks;
+mod keys;
 mod pool;
 mod queue;
 mod schema;
@@ -156,28 +158,30 @@ impl JobStore for PgStore {
         let row = NewRow::of(job)?;
         let mut client = self.pool.get()?;
         let mut transaction = client.transaction()?;
-        transaction.execute(
-            "INSERT INTO jobs (id, kind, params, accept, created_ns, started_ns, attempt, \
+        transaction
+            .execute(
+                "INSERT INTO jobs (id, kind, params, accept, created_ns, started_ns, attempt, \
              replica, state, input_format, idempotency_key, fingerprint, cost, lease_until) \
              VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $13, \
              CASE WHEN $9 = 'running' THEN now() + $14::float8 * interval '1 second' END)",
-            &[
-                &job.id,
-                &job.kind.name(),
-                &row.params,
-                &job.accept,
-                &nanos(job.created_at),
-                &row.started_ns,
-                &row.attempt,
-                &row.replica,
-                &row.state,
-                &job.input.format.name(),
-                &job.idempotency.as_ref().map(|k| &k.key),
-                &job.idempotency.as_ref().map(|k| &k.fingerprint),
-                &job.cost.map(|c| c.min(i64::MAX as u64) as i64),
-                &self.lease.as_secs_f64(),
-            ],
-        )?;
+                &[
+                    &job.id,
+                    &job.kind.name(),
+                    &row.params,
+                    &job.accept,
+                    &nanos(job.created_at),
+                    &row.started_ns,
+                    &row.attempt,
+                    &row.replica,
+                    &row.state,
+                    &job.input.format.name(),
+                    &job.idempotency.as_ref().map(|k| &k.key),
+                    &job.idempotency.as_ref().map(|k| &k.fingerprint),
+                    &job.cost.map(|c| c.min(i64::MAX as u64) as i64),
+                    &self.lease.as_secs_f64(),
+                ],
+            )
+            .map_err(keys::insert_error)?;
         if row.state == "queued" {
             // Delivered when the transaction commits (the replicas' workers wake, queue.rs).
             transaction.batch_execute(queue::NOTIFY)?;

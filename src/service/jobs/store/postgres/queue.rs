@@ -212,6 +212,10 @@ impl SharedQueue for PgStore {
         Ok(expired.len() as u64)
     }
 
+    fn job_with_key(&self, key: &str) -> Result<Option<(String, String)>, StoreError> {
+        super::keys::job_with_key(self, key)
+    }
+
     fn queue_depth(&self) -> Result<u64, StoreError> {
         let row = self
             .pool

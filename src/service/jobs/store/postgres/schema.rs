@@ -12,7 +12,7 @@ use super::super::StoreError;
 const MIGRATION_LOCK: i64 = 0x6265_6c74_7261_6d69;
 
 /// Migration `i` takes the schema from version `i` to `i + 1` (version 2: the shared
-/// queue's columns). Times are Unix nanoseconds
+/// queue's columns; version 3: `Idempotency-Key`s unique across replicas). Times are Unix nanoseconds
 /// (`bigint`), as in the SQLite store; inputs and results are split into `job_chunks` rows
 /// (`part` `input` or `result`, `seq` from 0), so no single value is larger than a chunk.
 const MIGRATIONS: &[&str] = &[
@@ -62,6 +62,19 @@ ALTER TABLE jobs ADD COLUMN cancel_requested boolean NOT NULL DEFAULT false;
 ALTER TABLE jobs ADD COLUMN cost bigint;
 ALTER TABLE jobs ADD COLUMN progress double precision NOT NULL DEFAULT 0;
 CREATE INDEX jobs_claimable ON jobs (created_ns, id) WHERE state IN ('queued', 'running');
+",
+    "
+-- Idempotency-Keys shared by the replicas (../keys.rs): one job per key among the jobs not
+-- expired, so a key goes with its job's expiry. Keys that two replicas gave to two jobs
+-- before this index existed stay with the older job only.
+UPDATE jobs SET idempotency_key = NULL, fingerprint = NULL
+WHERE idempotency_key IS NOT NULL AND state <> 'expired' AND id NOT IN (
+    SELECT DISTINCT ON (idempotency_key) id FROM jobs
+    WHERE idempotency_key IS NOT NULL AND state <> 'expired'
+    ORDER BY idempotency_key, created_ns, id
+);
+CREATE UNIQUE INDEX jobs_by_idempotency_key ON jobs (idempotency_key)
+    WHERE idempotency_key IS NOT NULL AND state <> 'expired';
 ",
 ];
 

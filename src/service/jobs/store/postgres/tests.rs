@@ -9,7 +9,7 @@ use super::super::test_postgres::fresh_database_url;
 use super::super::tests::{new_job, read_all, succeeded, time};
 use super::*;
 use crate::service::jobs::model::JobStatus;
-use crate::service::jobs::store::{ClaimFilter, Lease, RecordState};
+use crate::service::jobs::store::{ClaimFilter, IdempotencyKey, Lease, RecordState};
 
 /// Claims of every cost, for a worker that takes any job.
 const ANY: ClaimFilter = ClaimFilter {
@@ -278,4 +278,81 @@ fn a_sweep_expires_old_finished_jobs_and_forgets_old_tombstones() {
     assert!(store.lookup("tombstone").unwrap().is_none(), "forgotten");
     // Idempotent: a second sweep (another replica's) changes nothing.
     assert_eq!(store.sweep(time(20), time(8), time(41)).unwrap(), 0);
+}
+
+#[test]
+fn a_key_names_one_job_until_it_expires_and_a_second_insert_is_key_taken() {
+    let store = store(Duration::from_secs(30));
+    let first = new_job("first", 0);
+    let key = first.idempotency.clone().unwrap();
+    assert_eq!(store.job_with_key(&key.key).unwrap(), None);
+    store.insert(&first).unwrap();
+    assert_eq!(
+        store.job_with_key(&key.key).unwrap(),
+        Some(("first".to_string(), key.fingerprint.clone()))
+    );
+    // Another request with the key (another replica's): refused as the key's, not kept.
+    let other_key = IdempotencyKey {
+        key: key.key.clone(),
+        fingerprint: "1e".repeat(32),
+    };
+    let second = NewJob {
+        idempotency: Some(other_key.clone()),
+        ..new_job("second", 1)
+    };
+    let refused = store.insert(&second);
+    assert!(matches!(refused, Err(StoreError::KeyTaken)), "{refused:?}");
+    assert!(store.get("second").unwrap().is_none(), "nothing of it kept");
+    // Other unique violations stay the database's errors (a second row with the same id).
+    let same_id = NewJob {
+        idempotency: None,
+        ..new_job("first", 2)
+    };
+    let refused = store.insert(&same_id);
+    assert!(
+        matches!(refused, Err(StoreError::Postgres(_))),
+        "{refused:?}"
+    );
+    // The key goes with its job's expiry (a sweep's or a replica's): then it is free again.
+    store
+        .finish("first", &succeeded(10, 1), Some(b"r"))
+        .unwrap();
+    assert_eq!(store.sweep(time(20), time(0), time(30)).unwrap(), 1);
+    assert_eq!(store.job_with_key(&key.key).unwrap(), None);
+    store.insert(&second).unwrap();
+    assert_eq!(
+        store.job_with_key(&key.key).unwrap(),
+        Some(("second".to_string(), other_key.fingerprint))
+    );
+}
+
+#[test]
+fn concurrent_inserts_of_one_new_key_record_one_job() {
+    let store = Arc::new(store(Duration::from_secs(30)));
+    let inserts: Vec<_> = (0..4)
+        .map(|i| {
+            let store = store.clone();
+            std::thread::spawn(move || {
+                let job = NewJob {
+                    idempotency: Some(IdempotencyKey {
+                        key: "shared-key".into(),
+                        fingerprint: format!("{i:064}"),
+                    }),
+                    ..new_job(&format!("job-{i}"), i)
+                };
+                store.insert(&job)
+            })
+        })
+        .collect();
+    let outcomes: Vec<_> = inserts.into_iter().map(|t| t.join().unwrap()).collect();
+    let recorded = outcomes.iter().filter(|o| o.is_ok()).count();
+    assert_eq!(recorded, 1, "{outcomes:?}");
+    for outcome in &outcomes {
+        assert!(
+            matches!(outcome, Ok(()) | Err(StoreError::KeyTaken)),
+            "{outcome:?}"
+        );
+    }
+    let (id, _) = store.job_with_key("shared-key").unwrap().unwrap();
+    assert!(outcomes[id["job-".len()..].parse::<usize>().unwrap()].is_ok());
 }
