@@ -22,6 +22,8 @@ x-replica-environment: &replica-environment
   BELTRAMI_LOG_JSON: "true"
   BELTRAMI_DATABASE_URL: "postgres://beltrami:beltrami@postgres:5432/beltrami"
   BELTRAMI_LEASE_S: "30"
+  # Every request comes from nginx: count clients by the address nginx saw (nginx.conf).
+  BELTRAMI_CLIENT_HEADER: "X-Real-IP"
 
 services:
   beltrami:
