@@ -26,20 +26,6 @@ fn store_config(store: &Option<Durable>) -> ServiceConfig {
     }
 }
 
-async fn post_keyed(
-    s: &Api,
-    path: &str,
-    key: &str,
-    prefer: Option<&str>,
-    body: Vec<u8>,
-) -> reqwest::Response {
-    let mut headers = vec![("idempotency-key", key), ("content-type", "model/obj")];
-    if let Some(p) = prefer {
-        headers.push(("prefer", p));
-    }
-    s.post_with(path, &headers, body).await
-}
-
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_same_request_gets_the_same_job() {
     for (name, store) in stores() {

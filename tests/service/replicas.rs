@@ -31,6 +31,14 @@ impl Replica {
         Self::start_with(url, name, delay_ms, &[])
     }
 
+    /// Replicas `names`, each as [`Self::start`] starts it.
+    fn start_all(url: &str, names: &[&str], delay_ms: u64) -> Vec<Self> {
+        names
+            .iter()
+            .map(|name| Self::start(url, name, delay_ms))
+            .collect()
+    }
+
     /// [`Self::start`] with `flags` added to `beltrami serve`'s.
     fn start_with(url: &str, name: &str, delay_ms: u64, flags: &[&str]) -> Self {
         let address = free_address();
@@ -208,10 +216,7 @@ async fn three_replicas_share_the_queue_and_survive_a_kill() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_cancellation_sent_to_one_replica_stops_the_job_on_another() {
     let url = fresh_database_url();
-    let replicas = [
-        Replica::start(&url, "replica-a", 60_000),
-        Replica::start(&url, "replica-b", 60_000),
-    ];
+    let replicas = Replica::start_all(&url, &["replica-a", "replica-b"], 60_000);
     let location = replicas[0]
         .api
         .submit_async("/v1/curvature", Some("model/obj"), obj())
@@ -317,18 +322,14 @@ async fn an_unreachable_database_is_a_503_until_it_is_back() {
     s.shutdown().await.unwrap();
 }
 
-/// `POST /v1/curvature` of `body` (OBJ) to `api` with `Idempotency-Key: key` and `prefer`.
-async fn post_keyed(
+/// [`post_keyed`] to `/v1/curvature`, the route these tests submit to.
+async fn post_curvature_keyed(
     api: &Api,
     key: &str,
     prefer: Option<&str>,
     body: Vec<u8>,
 ) -> reqwest::Response {
-    let mut headers = vec![("idempotency-key", key), ("content-type", "model/obj")];
-    if let Some(prefer) = prefer {
-        headers.push(("prefer", prefer));
-    }
-    api.post_with("/v1/curvature", &headers, body).await
+    post_keyed(api, "/v1/curvature", key, prefer, body).await
 }
 
 /// How many job rows not expired carry `Idempotency-Key` `key`.
@@ -346,26 +347,22 @@ async fn jobs_with_key(url: &str, key: &str) -> i64 {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn an_idempotency_key_names_the_same_job_on_every_replica() {
     let url = fresh_database_url();
-    let replicas = [
-        Replica::start(&url, "replica-a", 500),
-        Replica::start(&url, "replica-b", 500),
-        Replica::start(&url, "replica-c", 500),
-    ];
+    let replicas = Replica::start_all(&url, &["replica-a", "replica-b", "replica-c"], 500);
     let [a, b, c] = [&replicas[0].api, &replicas[1].api, &replicas[2].api];
-    let first = post_keyed(a, "shared-1", Some("respond-async"), obj()).await;
+    let first = post_curvature_keyed(a, "shared-1", Some("respond-async"), obj()).await;
     assert_eq!(first.status(), StatusCode::ACCEPTED);
     let location = location_of(&first);
     // The same request on another replica: the same job, answered as its own Prefer asks.
-    let again = post_keyed(b, "shared-1", Some("respond-async"), obj()).await;
+    let again = post_curvature_keyed(b, "shared-1", Some("respond-async"), obj()).await;
     assert_eq!(again.status(), StatusCode::ACCEPTED);
     assert_eq!(location_of(&again), location);
     assert_eq!(again.headers()["preference-applied"], "respond-async");
     // Another request with the key, on a replica that never saw it: 422.
-    let other = post_keyed(c, "shared-1", Some("respond-async"), sphere_obj(1)).await;
+    let other = post_curvature_keyed(c, "shared-1", Some("respond-async"), sphere_obj(1)).await;
     let p = expect_problem(other, 422, "idempotency-key-reused").await;
     assert_eq!(p["parameter"], "Idempotency-Key", "{p}");
     // A waiting duplicate on a third replica gets the job's result once it finished.
-    let waited = post_keyed(c, "shared-1", Some("wait=60"), obj()).await;
+    let waited = post_curvature_keyed(c, "shared-1", Some("wait=60"), obj()).await;
     assert_eq!(waited.status(), StatusCode::OK);
     assert_eq!(
         waited.headers()["content-location"],
@@ -376,7 +373,7 @@ async fn an_idempotency_key_names_the_same_job_on_every_replica() {
     assert!(waited.bytes().await.unwrap() == result.bytes().await.unwrap());
     assert_eq!(a.job(&location).await["status"], "succeeded");
     // A finished job's key still names it: a 202 with its Location, as in one process.
-    let late = post_keyed(b, "shared-1", Some("respond-async"), obj()).await;
+    let late = post_curvature_keyed(b, "shared-1", Some("respond-async"), obj()).await;
     assert_eq!(late.status(), StatusCode::ACCEPTED);
     assert_eq!(location_of(&late), location);
     assert_eq!(jobs_with_key(&url, "shared-1").await, 1);
@@ -396,9 +393,9 @@ async fn concurrent_submissions_of_a_new_key_to_replicas_make_one_job() {
         let requests: Vec<_> = (0..6)
             .map(|i| {
                 let (api, key) = (replicas[i % 3].api.clone(), key.clone());
-                tokio::spawn(
-                    async move { post_keyed(&api, &key, Some("respond-async"), obj()).await },
-                )
+                tokio::spawn(async move {
+                    post_curvature_keyed(&api, &key, Some("respond-async"), obj()).await
+                })
             })
             .collect();
         let mut locations = Vec::new();
@@ -435,7 +432,7 @@ async fn a_key_is_gone_on_every_replica_after_its_jobs_retention() {
         Replica::start_with(&url, "keeper-b", 0, &flags),
     ];
     let [a, b] = [&replicas[0].api, &replicas[1].api];
-    let first = post_keyed(a, "expiring", Some("respond-async"), obj()).await;
+    let first = post_curvature_keyed(a, "expiring", Some("respond-async"), obj()).await;
     assert_eq!(first.status(), StatusCode::ACCEPTED);
     let location = location_of(&first);
     eventually("the job's expiry", Duration::from_secs(60), || async {
@@ -449,10 +446,10 @@ async fn a_key_is_gone_on_every_replica_after_its_jobs_retention() {
     )
     .await;
     // Another body with the key is now a new job, on either replica: the same one.
-    let second = post_keyed(b, "expiring", Some("respond-async"), sphere_obj(1)).await;
+    let second = post_curvature_keyed(b, "expiring", Some("respond-async"), sphere_obj(1)).await;
     assert_eq!(second.status(), StatusCode::ACCEPTED);
     assert_ne!(location_of(&second), location);
-    let on_a = post_keyed(a, "expiring", Some("respond-async"), sphere_obj(1)).await;
+    let on_a = post_curvature_keyed(a, "expiring", Some("respond-async"), sphere_obj(1)).await;
     assert_eq!(on_a.status(), StatusCode::ACCEPTED);
     assert_eq!(location_of(&on_a), location_of(&second));
     assert_eq!(jobs_with_key(&url, "expiring").await, 1);
@@ -484,7 +481,8 @@ async fn a_retry_to_the_accepting_replica_gets_the_job_another_replica_ran() {
         },
     )
     .await;
-    let first = post_keyed(&busy.api, "ran-elsewhere", Some("respond-async"), obj()).await;
+    let first =
+        post_curvature_keyed(&busy.api, "ran-elsewhere", Some("respond-async"), obj()).await;
     assert_eq!(first.status(), StatusCode::ACCEPTED);
     let location = location_of(&first);
     let job = eventually("the job's end", Duration::from_secs(30), || async {
@@ -495,10 +493,11 @@ async fn a_retry_to_the_accepting_replica_gets_the_job_another_replica_ran() {
     assert_eq!(job["status"], "succeeded", "{job}");
     assert_eq!(job["replica"], "free", "{job}");
     // Retries on the replica that accepted it: the same job, its result once it finished.
-    let again = post_keyed(&busy.api, "ran-elsewhere", Some("respond-async"), obj()).await;
+    let again =
+        post_curvature_keyed(&busy.api, "ran-elsewhere", Some("respond-async"), obj()).await;
     assert_eq!(again.status(), StatusCode::ACCEPTED);
     assert_eq!(location_of(&again), location);
-    let waited = post_keyed(&busy.api, "ran-elsewhere", Some("wait=30"), obj()).await;
+    let waited = post_curvature_keyed(&busy.api, "ran-elsewhere", Some("wait=30"), obj()).await;
     assert_eq!(waited.status(), StatusCode::OK);
     assert_eq!(
         waited.headers()["content-location"],

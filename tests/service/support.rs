@@ -240,6 +240,21 @@ impl Api {
 #[path = "../../src/service/jobs/store/test_postgres.rs"]
 mod test_postgres;
 
+/// `POST path` of `body` (OBJ) to `api` with `Idempotency-Key: key` and, if given, `Prefer`.
+pub async fn post_keyed(
+    api: &Api,
+    path: &str,
+    key: &str,
+    prefer: Option<&str>,
+    body: Vec<u8>,
+) -> Response {
+    let mut headers = vec![("idempotency-key", key), ("content-type", "model/obj")];
+    if let Some(p) = prefer {
+        headers.push(("prefer", p));
+    }
+    api.post_with(path, &headers, body).await
+}
+
 /// The URL of a new, empty database on the tests' PostgreSQL server.
 pub fn fresh_database_url() -> String {
     test_postgres::fresh_database_url()
