@@ -158,30 +158,30 @@ impl JobStore for PgStore {
         let row = NewRow::of(job)?;
         let mut client = self.pool.get()?;
         let mut transaction = client.transaction()?;
-        transaction
-            .execute(
-                "INSERT INTO jobs (id, kind, params, accept, created_ns, started_ns, attempt, \
+        let inserted = transaction.execute(
+            "INSERT INTO jobs (id, kind, params, accept, created_ns, started_ns, attempt, \
              replica, state, input_format, idempotency_key, fingerprint, cost, lease_until) \
              VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $13, \
              CASE WHEN $9 = 'running' THEN now() + $14::float8 * interval '1 second' END)",
-                &[
-                    &job.id,
-                    &job.kind.name(),
-                    &row.params,
-                    &job.accept,
-                    &nanos(job.created_at),
-                    &row.started_ns,
-                    &row.attempt,
-                    &row.replica,
-                    &row.state,
-                    &job.input.format.name(),
-                    &job.idempotency.as_ref().map(|k| &k.key),
-                    &job.idempotency.as_ref().map(|k| &k.fingerprint),
-                    &job.cost.map(|c| c.min(i64::MAX as u64) as i64),
-                    &self.lease.as_secs_f64(),
-                ],
-            )
-            .map_err(keys::insert_error)?;
+            &[
+                &job.id,
+                &job.kind.name(),
+                &row.params,
+                &job.accept,
+                &nanos(job.created_at),
+                &row.started_ns,
+                &row.attempt,
+                &row.replica,
+                &row.state,
+                &job.input.format.name(),
+                &job.idempotency.as_ref().map(|k| &k.key),
+                &job.idempotency.as_ref().map(|k| &k.fingerprint),
+                &job.cost.map(|c| c.min(i64::MAX as u64) as i64),
+                &self.lease.as_secs_f64(),
+            ],
+        );
+        // A key another job has (another replica's) is KeyTaken (keys.rs).
+        inserted.map_err(keys::insert_error)?;
         if row.state == "queued" {
             // Delivered when the transaction commits (the replicas' workers wake, queue.rs).
             transaction.batch_execute(queue::NOTIFY)?;
