@@ -7,6 +7,7 @@ use postgres::error::SqlState;
 
 use super::super::StoreError;
 use super::PgStore;
+use super::pool::Prepared as _;
 
 /// The unique index on the keys of the jobs not expired (schema.rs).
 const KEY_INDEX: &str = "jobs_by_idempotency_key";
