@@ -1,10 +1,13 @@
 //! Small dense linear algebra for the estimators, on the stack: the eigen-decomposition of a
-//! symmetric 2x2 tensor in a tangent basis, of a symmetric 3x3 matrix (Jacobi rotations), and
-//! least squares by Householder QR with equilibrated columns (the jet's Vandermonde systems,
-//! at most [`MAX_UNKNOWNS`] unknowns). Small enough that faer's heap matrices would cost more
-//! than the arithmetic.
+//! symmetric 2x2 tensor in a tangent basis, the least eigenvector of a symmetric 3x3 matrix
+//! (closed form), and least squares with equilibrated columns (the jet's Vandermonde systems,
+//! at most [`MAX_UNKNOWNS`] unknowns): by the normal equations and Cholesky where they are
+//! well conditioned ([`NormalEquations`]), else by Householder QR ([`least_squares`]). Small
+//! enough that faer's heap matrices would cost more than the arithmetic.
 
-use crate::engine::vector::dot;
+use std::f64::consts::TAU;
+
+use crate::engine::vector::{cross, dot, norm2};
 
 /// The eigenvalues `l1 >= l2` of the symmetric tensor `[[a, b], [b, c]]` and the unit
 /// eigenvector `(x, y)` of `l1`, without trigonometry: `(l1 - c, b)` or `(b, l1 - a)`, whichever
@@ -40,51 +43,48 @@ pub(crate) fn tangent_eigen(
     (l1, l2, std::array::from_fn(|k| x * t1[k] + y * t2[k]))
 }
 
-/// Eigenvalues (ascending) and unit eigenvectors (`vectors[k]` of `values[k]`) of the
-/// symmetric 3x3 matrix `m`, by cyclic Jacobi rotations (converged to rounding in a few sweeps).
-pub(crate) fn symmetric_eigen_3x3(m: &[[f64; 3]; 3]) -> ([f64; 3], [[f64; 3]; 3]) {
-    let mut a = *m;
-    // Columns of `v` are the eigenvectors.
-    let mut v = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
-    for _sweep in 0..16 {
-        let off = a[0][1] * a[0][1] + a[0][2] * a[0][2] + a[1][2] * a[1][2];
-        let diag = a[0][0] * a[0][0] + a[1][1] * a[1][1] + a[2][2] * a[2][2];
-        if off <= 1e-30 * diag || off == 0.0 {
-            break;
-        }
-        for (p, q) in [(0, 1), (0, 2), (1, 2)] {
-            if a[p][q] == 0.0 {
-                continue;
-            }
-            let theta = (a[q][q] - a[p][p]) / (2.0 * a[p][q]);
-            let sign = if theta >= 0.0 { 1.0 } else { -1.0 };
-            // The smaller root of t^2 + 2 theta t - 1 = 0: the rotation of at most 45 degrees.
-            let t = sign / (theta.abs() + (theta * theta + 1.0).sqrt());
-            let c = 1.0 / (t * t + 1.0).sqrt();
-            let s = t * c;
-            // A <- J^T A J with J the rotation in the (p, q) plane.
-            for row in &mut a {
-                let (ap, aq) = (row[p], row[q]);
-                row[p] = c * ap - s * aq;
-                row[q] = s * ap + c * aq;
-            }
-            let (row_p, row_q) = (a[p], a[q]);
-            for k in 0..3 {
-                a[p][k] = c * row_p[k] - s * row_q[k];
-                a[q][k] = s * row_p[k] + c * row_q[k];
-            }
-            for row in &mut v {
-                let (vp, vq) = (row[p], row[q]);
-                row[p] = c * vp - s * vq;
-                row[q] = s * vp + c * vq;
-            }
-        }
+/// The unit eigenvector of the least eigenvalue of the symmetric 3x3 matrix `m` (either sign),
+/// in closed form: the eigenvalue from the trigonometric solution of the characteristic cubic
+/// (Smith 1961), accurate to rounding of the largest eigenvalue where it is the simple one, and
+/// the vector as the largest cross product of two rows of `m - l I` (which has rank 2 there).
+/// `None` where the least eigenvalue is not simple (an isotropic or rank-1 `m`: no such unique
+/// direction) or `m` is not finite. About ten times cheaper than Jacobi rotations to rounding.
+pub(crate) fn least_eigenvector_3x3(m: &[[f64; 3]; 3]) -> Option<[f64; 3]> {
+    let mean = (m[0][0] + m[1][1] + m[2][2]) / 3.0;
+    let shifted: [[f64; 3]; 3] =
+        std::array::from_fn(|r| std::array::from_fn(|c| m[r][c] - if r == c { mean } else { 0.0 }));
+    let off2 = m[0][1] * m[0][1] + m[0][2] * m[0][2] + m[1][2] * m[1][2];
+    let spread2 = shifted[0][0] * shifted[0][0]
+        + shifted[1][1] * shifted[1][1]
+        + shifted[2][2] * shifted[2][2]
+        + 2.0 * off2;
+    if !(spread2 > 0.0 && spread2.is_finite()) {
+        return None;
     }
-    let mut order = [0, 1, 2];
-    order.sort_by(|&i, &j| a[i][i].total_cmp(&a[j][j]));
-    let values = order.map(|i| a[i][i]);
-    let vectors = order.map(|i| [v[0][i], v[1][i], v[2][i]]);
-    (values, vectors)
+    // `m = mean I + p B` with the eigenvalues of `B` at `2 cos(phi + 2 pi k / 3)`.
+    let p = (spread2 / 6.0).sqrt();
+    let b = shifted.map(|row| row.map(|x| x / p));
+    let half_det = 0.5 * dot(&b[0], &cross(&b[1], &b[2]));
+    let phi = half_det.clamp(-1.0, 1.0).acos() / 3.0;
+    let least = mean + 2.0 * p * (phi + TAU / 3.0).cos();
+    let rows: [[f64; 3]; 3] = std::array::from_fn(|r| {
+        std::array::from_fn(|c| m[r][c] - if r == c { least } else { 0.0 })
+    });
+    let candidates = [
+        cross(&rows[0], &rows[1]),
+        cross(&rows[0], &rows[2]),
+        cross(&rows[1], &rows[2]),
+    ];
+    let lengths2 = candidates.map(|c| norm2(&c));
+    let best = (0..3)
+        .max_by(|&i, &j| lengths2[i].total_cmp(&lengths2[j]))
+        .expect("three candidates");
+    // A rank-1 `m - l I` (a double least eigenvalue) has every cross product at rounding level.
+    if !(lengths2[best] > 1e-24 * spread2 * spread2) {
+        return None;
+    }
+    let length = lengths2[best].sqrt();
+    Some(candidates[best].map(|x| x / length))
 }
 
 /// The most unknowns of [`least_squares`] (a degree-4 jet).
@@ -160,6 +160,150 @@ pub(crate) fn least_squares(
     x.iter().take(cols).all(|v| v.is_finite()).then_some(x)
 }
 
+/// Eigenvalues (ascending) and unit eigenvectors (`vectors[k]` of `values[k]`) of the
+/// symmetric 3x3 matrix `m`, by cyclic Jacobi rotations (converged to rounding in a few sweeps):
+/// the reference [`least_eigenvector_3x3`] is tested against (the jets' frames used it until
+/// 2026-12-24).
+#[cfg(test)]
+fn symmetric_eigen_3x3(m: &[[f64; 3]; 3]) -> ([f64; 3], [[f64; 3]; 3]) {
+    let mut a = *m;
+    // Columns of `v` are the eigenvectors.
+    let mut v = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+    for _sweep in 0..16 {
+        let off = a[0][1] * a[0][1] + a[0][2] * a[0][2] + a[1][2] * a[1][2];
+        let diag = a[0][0] * a[0][0] + a[1][1] * a[1][1] + a[2][2] * a[2][2];
+        if off <= 1e-30 * diag || off == 0.0 {
+            break;
+        }
+        for (p, q) in [(0, 1), (0, 2), (1, 2)] {
+            if a[p][q] == 0.0 {
+                continue;
+            }
+            let theta = (a[q][q] - a[p][p]) / (2.0 * a[p][q]);
+            let sign = if theta >= 0.0 { 1.0 } else { -1.0 };
+            // The smaller root of t^2 + 2 theta t - 1 = 0: the rotation of at most 45 degrees.
+            let t = sign / (theta.abs() + (theta * theta + 1.0).sqrt());
+            let c = 1.0 / (t * t + 1.0).sqrt();
+            let s = t * c;
+            // A <- J^T A J with J the rotation in the (p, q) plane.
+            for row in &mut a {
+                let (ap, aq) = (row[p], row[q]);
+                row[p] = c * ap - s * aq;
+                row[q] = s * ap + c * aq;
+            }
+            let (row_p, row_q) = (a[p], a[q]);
+            for k in 0..3 {
+                a[p][k] = c * row_p[k] - s * row_q[k];
+                a[q][k] = s * row_p[k] + c * row_q[k];
+            }
+            for row in &mut v {
+                let (vp, vq) = (row[p], row[q]);
+                row[p] = c * vp - s * vq;
+                row[q] = s * vp + c * vq;
+            }
+        }
+    }
+    let mut order = [0, 1, 2];
+    order.sort_by(|&i, &j| a[i][i].total_cmp(&a[j][j]));
+    let values = order.map(|i| a[i][i]);
+    let vectors = order.map(|i| [v[0][i], v[1][i], v[2][i]]);
+    (values, vectors)
+}
+
+/// Smallest pivot of the Cholesky factorisation of equilibrated normal equations that
+/// [`NormalEquations::solve`] accepts: the square of QR's diagonal `R_kk` on the same columns,
+/// so `1e-4` means `|R_kk| >= 1e-2`, far from [`least_squares`]' rank test (`1e-9`) and
+/// conditioned well enough that squaring the condition number costs no accuracy that matters
+/// (relative error about `1e-16 * cols / pivot`). Systems below it go to [`least_squares`].
+const MIN_NORMAL_PIVOT: f64 = 1e-4;
+
+/// The normal equations `A^T A x = A^T b` of a least-squares problem with `N` unknowns,
+/// accumulated row by row on the stack (no matrix of the rows is kept).
+pub(crate) struct NormalEquations<const N: usize> {
+    /// `A^T A`, both triangles accumulated (only the lower one is read).
+    gram: [[f64; N]; N],
+    /// `A^T b`.
+    rhs: [f64; N],
+}
+
+impl<const N: usize> NormalEquations<N> {
+    pub fn new() -> Self {
+        Self {
+            gram: [[0.0; N]; N],
+            rhs: [0.0; N],
+        }
+    }
+
+    /// Adds the row `a` of `A` with right-hand side `b`.
+    #[inline]
+    pub fn add_row(&mut self, a: &[f64; N], b: f64) {
+        for (gram_row, &ar) in self.gram.iter_mut().zip(a) {
+            for (g, &ac) in gram_row.iter_mut().zip(a) {
+                *g += ar * ac;
+            }
+        }
+        for (r, &ar) in self.rhs.iter_mut().zip(a) {
+            *r += ar * b;
+        }
+    }
+
+    /// The least-squares solution, from the Cholesky factorisation of the equations after
+    /// scaling each column of `A` to unit norm (as [`least_squares`] does); `None` where a
+    /// column is zero or not finite, or a pivot is below [`MIN_NORMAL_PIVOT`] (ill conditioned
+    /// or rank-deficient: solve those by QR).
+    pub fn solve(&self) -> Option<[f64; N]> {
+        let mut scale = [0.0; N];
+        for (k, s) in scale.iter_mut().enumerate() {
+            let d = self.gram[k][k];
+            if !(d > 0.0 && d.is_finite()) {
+                return None;
+            }
+            *s = 1.0 / d.sqrt();
+        }
+        // Lower triangle of the factor `L` of the equilibrated `D G D = L L^T`.
+        let mut factor = [[0.0; N]; N];
+        for j in 0..N {
+            let mut pivot = self.gram[j][j] * scale[j] * scale[j];
+            for f in &factor[j][..j] {
+                pivot -= f * f;
+            }
+            if !(pivot >= MIN_NORMAL_PIVOT) {
+                return None;
+            }
+            let diagonal = pivot.sqrt();
+            factor[j][j] = diagonal;
+            for i in j + 1..N {
+                let mut x = self.gram[i][j] * scale[i] * scale[j];
+                for (a, b) in factor[i][..j].iter().zip(&factor[j][..j]) {
+                    x -= a * b;
+                }
+                factor[i][j] = x / diagonal;
+            }
+        }
+        // L y = D b, then L^T z = y; x = D z.
+        let mut y = [0.0; N];
+        for i in 0..N {
+            let mut acc = self.rhs[i] * scale[i];
+            for k in 0..i {
+                acc -= factor[i][k] * y[k];
+            }
+            y[i] = acc / factor[i][i];
+        }
+        let mut x = [0.0; N];
+        for i in (0..N).rev() {
+            let mut acc = y[i];
+            for k in i + 1..N {
+                acc -= factor[k][i] * x[k];
+            }
+            x[i] = acc / factor[i][i];
+        }
+        for (value, s) in x.iter_mut().zip(scale) {
+            *value *= s;
+        }
+        x.iter().all(|v| v.is_finite()).then_some(x)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -179,6 +323,23 @@ mod tests {
             }
             assert!((dot(v, v) - 1.0).abs() < 1e-12);
         }
+        // The closed form gives Jacobi's least eigenvector (up to sign), also for a flat,
+        // isotropic point cloud's covariance (the jets' usual case: a double largest eigenvalue).
+        for m in [m, [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1e-6]]] {
+            let (_, vectors) = symmetric_eigen_3x3(&m);
+            let least = least_eigenvector_3x3(&m).unwrap();
+            assert!(
+                (dot(&least, &vectors[0]).abs() - 1.0).abs() < 1e-12,
+                "{least:?}"
+            );
+        }
+        // No unique least direction: isotropic, or a double least eigenvalue (rank 1).
+        assert!(
+            least_eigenvector_3x3(&[[2.0, 0.0, 0.0], [0.0, 2.0, 0.0], [0.0, 0.0, 2.0]]).is_none()
+        );
+        assert!(
+            least_eigenvector_3x3(&[[1.0, 1.0, 0.0], [1.0, 1.0, 0.0], [0.0, 0.0, 0.0]]).is_none()
+        );
     }
 
     #[test]
@@ -205,10 +366,21 @@ mod tests {
                 .map(|(m, c)| m * c)
                 .sum();
         }
-        let x = least_squares(&mut a, &mut b, rows, 6).unwrap();
-        for (got, want) in x.iter().zip(&coefficients) {
-            assert!((got - want).abs() < 1e-12, "{got} vs {want}");
+        let mut normal = NormalEquations::<6>::new();
+        for r in 0..rows {
+            normal.add_row(&std::array::from_fn(|c| a[c * rows + r]), b[r]);
         }
+        let by_cholesky = normal.solve().unwrap();
+        let x = least_squares(&mut a, &mut b, rows, 6).unwrap();
+        for ((got, want), cholesky) in x.iter().zip(&coefficients).zip(by_cholesky) {
+            assert!((got - want).abs() < 1e-12, "{got} vs {want}");
+            assert!((cholesky - want).abs() < 1e-12, "{cholesky} vs {want}");
+        }
+        // A repeated column: the normal equations decline (QR then says no solution).
+        let mut repeated = NormalEquations::<2>::new();
+        repeated.add_row(&[1.0, 1.0], 1.0);
+        repeated.add_row(&[2.0, 2.0], 1.0);
+        assert!(repeated.solve().is_none());
         // Too few rows, or a repeated column: no solution.
         assert!(least_squares(&mut [1.0; 6], &mut [1.0; 2], 2, 3).is_none());
         assert!(least_squares(&mut [1.0, 2.0, 1.0, 2.0], &mut [1.0; 2], 2, 2).is_none());

@@ -4,12 +4,17 @@
 //! At vertex `p` with neighbourhood points `q_k` (the ball of [`super::neighbourhood`], grown
 //! by rings to at least `N_d = (d + 1)(d + 2) / 2` points, the centre included):
 //!
-//! 1. a PCA frame `(x, y, z)` of the points: `z` the covariance's least eigenvector, turned to
-//!    the side of the mesh normal, `x` the largest, `y = z x x`;
+//! 1. a PCA frame `(x, y, z)` of the points: `z` the covariance's least eigenvector (closed
+//!    form, [`super::dense::least_eigenvector_3x3`]), turned to the side of the mesh normal,
+//!    `(x, y)` the tangent basis of `z` ([`crate::engine::vector::tangent_basis`]; CGAL takes
+//!    the largest eigenvector for `x`, which changes only rounding: the jets of degree `d`
+//!    are closed under rotations about `z`);
 //! 2. the jet `z = J(x, y) = sum_{i+j<=d} a_ij x^i y^j` fitted by least squares to the points'
 //!    coordinates `(q_k - p)` in that frame, divided by the largest distance `s` so that every
-//!    monomial is at most 1, with each Vandermonde column scaled to unit norm before a
-//!    Householder QR ([`super::dense::least_squares`]);
+//!    monomial is at most 1, with each Vandermonde column scaled to unit norm: by the normal
+//!    equations and Cholesky where their pivots are large
+//!    ([`super::dense::NormalEquations`]; about four times cheaper), else by Householder QR
+//!    ([`super::dense::least_squares`]), which decides rank deficiency;
 //! 3. the curvature of the graph of `J` above the origin, from its first and second
 //!    fundamental forms with `f_x = a_10`, `f_y = a_01`, `f_xx = 2 a_20`, `f_xy = a_11`,
 //!    `f_yy = 2 a_02`: `H = -(E N - 2 F M + G L) / (2 (E G - F^2))` (the minus: the engine's
@@ -20,11 +25,13 @@
 //! A vertex whose component has fewer than `N_d` vertices, or whose points make the system
 //! rank-deficient (all on a line), has no estimate.
 
-use crate::engine::estimators::dense::{MAX_UNKNOWNS, least_squares, symmetric_eigen_3x3};
+use crate::engine::estimators::dense::{
+    MAX_UNKNOWNS, NormalEquations, least_eigenvector_3x3, least_squares,
+};
 use crate::engine::estimators::neighbourhood::Neighbourhood;
 use crate::engine::estimators::{Estimate, VertexOutcome, per_vertex};
 use crate::engine::mesh::{Topology, TriMesh};
-use crate::engine::vector::{cross, dot, norm, normalized, sub};
+use crate::engine::vector::{dot, norm, normalized, sub, tangent_basis};
 
 /// The number of coefficients of a jet of degree `d`, `(d + 1)(d + 2) / 2`.
 pub fn coefficient_count(degree: u8) -> usize {
@@ -134,26 +141,34 @@ fn fit(
     let positions = mesh.positions();
     let p = &positions[v];
     let count = scratch.ball.vertices.len();
-    // PCA frame of the points about their centroid.
+    // The points' offsets from p, read once: the centroid, the covariance, the largest
+    // distance `s` and (below, in place) the local coordinates all come from them.
+    scratch.local.clear();
     let mut centroid = [0.0; 3];
+    let mut s: f64 = 0.0;
     for &j in &scratch.ball.vertices {
-        let q = &positions[j as usize];
+        let d = sub(&positions[j as usize], p);
+        s = s.max(norm(&d));
         for k in 0..3 {
-            centroid[k] += q[k];
+            centroid[k] += d[k];
         }
+        scratch.local.push(d);
+    }
+    if !(s > 0.0) {
+        return None;
     }
     centroid.iter_mut().for_each(|c| *c /= count as f64);
+    // PCA frame of the points about their centroid.
     let mut covariance = [[0.0; 3]; 3];
-    for &j in &scratch.ball.vertices {
-        let d = sub(&positions[j as usize], &centroid);
+    for q in &scratch.local {
+        let d = sub(q, &centroid);
         for r in 0..3 {
             for c in 0..3 {
                 covariance[r][c] += d[r] * d[c];
             }
         }
     }
-    let (_, vectors) = symmetric_eigen_3x3(&covariance);
-    let mut ez = vectors[0];
+    let mut ez = least_eigenvector_3x3(&covariance).unwrap_or(*mesh_normal);
     if dot(&ez, mesh_normal) < 0.0 {
         ez = ez.map(|c| -c);
     }
@@ -163,41 +178,18 @@ fn fit(
     if dot(&ez, mesh_normal) < 0.5 {
         ez = *mesh_normal;
     }
-    let ex = normalized(&sub(&vectors[2], &ez.map(|c| c * dot(&vectors[2], &ez))))?;
-    let ey = cross(&ez, &ex);
+    // Any tangent basis: the jet's space of polynomials is invariant under rotations about
+    // `ez`, so its curvatures and directions do not depend on `ex` (up to rounding).
+    let (ex, ey) = tangent_basis(&ez);
     // Local coordinates about p, scaled so that the farthest point is at distance 1.
-    scratch.local.clear();
-    let mut s: f64 = 0.0;
-    for &j in &scratch.ball.vertices {
-        let d = sub(&positions[j as usize], p);
-        s = s.max(norm(&d));
-        scratch
-            .local
-            .push([dot(&d, &ex), dot(&d, &ey), dot(&d, &ez)]);
+    for q in &mut scratch.local {
+        *q = [dot(q, &ex) / s, dot(q, &ey) / s, dot(q, &ez) / s];
     }
-    if !(s > 0.0) {
-        return None;
-    }
-    let cols = coefficient_count(degree);
-    scratch.vandermonde.clear();
-    scratch.vandermonde.resize(count * cols, 0.0);
-    scratch.heights.clear();
-    for (r, q) in scratch.local.iter().enumerate() {
-        let (x, y) = (q[0] / s, q[1] / s);
-        // The powers once per point (the same `powi` values as per monomial, so the same bits).
-        let x_powers: [f64; 5] = std::array::from_fn(|k| x.powi(k as i32));
-        let y_powers: [f64; 5] = std::array::from_fn(|k| y.powi(k as i32));
-        let mut c = 0;
-        for total in 0..=degree as usize {
-            for j in 0..=total {
-                scratch.vandermonde[c * count + r] = x_powers[total - j] * y_powers[j];
-                c += 1;
-            }
-        }
-        scratch.heights.push(q[2] / s);
-    }
-    let a: [f64; MAX_UNKNOWNS] =
-        least_squares(&mut scratch.vandermonde, &mut scratch.heights, count, cols)?;
+    let a = match degree {
+        2 => solve_jet::<6>(scratch, degree),
+        3 => solve_jet::<10>(scratch, degree),
+        _ => solve_jet::<15>(scratch, degree),
+    }?;
     // Unscaled: z = s J'(x / s, y / s), so a_ij = a'_ij s^(1 - i - j). Columns in degree order:
     // 1, x, y, x^2, xy, y^2, ...
     let (fx, fy) = (a[1], a[2]);
@@ -232,4 +224,48 @@ fn fit(
     let normal: [f64; 3] = std::array::from_fn(|k| (ez[k] - fx * ex[k] - fy * ey[k]) / w);
     Estimate::from_mean_and_gaussian(mean_curvature, gaussian_curvature, e1, length_scale)
         .map(|e| (e, normal))
+}
+
+/// The monomials `x^i y^j`, `i + j <= degree`, in degree order (`1, x, y, x^2, xy, y^2, ..`):
+/// the first `N` of them.
+#[inline]
+fn monomials<const N: usize>(x: f64, y: f64, degree: u8) -> [f64; N] {
+    let x_powers: [f64; 5] = std::array::from_fn(|k| x.powi(k as i32));
+    let y_powers: [f64; 5] = std::array::from_fn(|k| y.powi(k as i32));
+    let mut out = [0.0; N];
+    let mut c = 0;
+    for total in 0..=degree as usize {
+        for j in 0..=total {
+            out[c] = x_powers[total - j] * y_powers[j];
+            c += 1;
+        }
+    }
+    out
+}
+
+/// The jet's coefficients (degree order, `N = (d + 1)(d + 2) / 2` of them) fitted to the
+/// scaled local points `scratch.local`: by the normal equations where they are well
+/// conditioned (nearly always: one pass over the points, no matrix), else by QR on the
+/// Vandermonde matrix, which also decides rank deficiency (`None`).
+fn solve_jet<const N: usize>(scratch: &mut Scratch, degree: u8) -> Option<[f64; MAX_UNKNOWNS]> {
+    let mut equations = NormalEquations::<N>::new();
+    for q in &scratch.local {
+        equations.add_row(&monomials::<N>(q[0], q[1], degree), q[2]);
+    }
+    if let Some(solution) = equations.solve() {
+        let mut a = [0.0; MAX_UNKNOWNS];
+        a[..N].copy_from_slice(&solution);
+        return Some(a);
+    }
+    let count = scratch.local.len();
+    scratch.vandermonde.clear();
+    scratch.vandermonde.resize(count * N, 0.0);
+    scratch.heights.clear();
+    for (r, q) in scratch.local.iter().enumerate() {
+        for (c, m) in monomials::<N>(q[0], q[1], degree).into_iter().enumerate() {
+            scratch.vandermonde[c * count + r] = m;
+        }
+        scratch.heights.push(q[2]);
+    }
+    least_squares(&mut scratch.vandermonde, &mut scratch.heights, count, N)
 }
