@@ -47,8 +47,10 @@ pub(crate) fn tangent_eigen(
 /// in closed form: the eigenvalue from the trigonometric solution of the characteristic cubic
 /// (Smith 1961), accurate to rounding of the largest eigenvalue where it is the simple one, and
 /// the vector as the largest cross product of two rows of `m - l I` (which has rank 2 there).
-/// `None` where the least eigenvalue is not simple (an isotropic or rank-1 `m`: no such unique
-/// direction) or `m` is not finite. About ten times cheaper than Jacobi rotations to rounding.
+/// Where the least eigenvalue is double, some unit vector of its eigenspace, to about `1e-8`
+/// (the cubic's solution loses half the digits there; any vector of the plane is an
+/// eigenvector); `None` where `m` is isotropic (every direction is), `m - l I` is zero up to
+/// rounding, or `m` is not finite. Cheaper than Jacobi rotations run to rounding.
 pub(crate) fn least_eigenvector_3x3(m: &[[f64; 3]; 3]) -> Option<[f64; 3]> {
     let mean = (m[0][0] + m[1][1] + m[2][2]) / 3.0;
     let shifted: [[f64; 3]; 3] =
@@ -79,7 +81,8 @@ pub(crate) fn least_eigenvector_3x3(m: &[[f64; 3]; 3]) -> Option<[f64; 3]> {
     let best = (0..3)
         .max_by(|&i, &j| lengths2[i].total_cmp(&lengths2[j]))
         .expect("three candidates");
-    // A rank-1 `m - l I` (a double least eigenvalue) has every cross product at rounding level.
+    // `m - l I` of rank 1 or less, with `l` exact (an exact double eigenvalue): nothing to
+    // normalise.
     if !(lengths2[best] > 1e-24 * spread2 * spread2) {
         return None;
     }
@@ -220,7 +223,7 @@ const MIN_NORMAL_PIVOT: f64 = 1e-4;
 /// The normal equations `A^T A x = A^T b` of a least-squares problem with `N` unknowns,
 /// accumulated row by row on the stack (no matrix of the rows is kept).
 pub(crate) struct NormalEquations<const N: usize> {
-    /// `A^T A`, both triangles accumulated (only the lower one is read).
+    /// `A^T A`, its lower triangle (`gram[r][c]` for `c <= r`; the rest stays 0).
     gram: [[f64; N]; N],
     /// `A^T b`.
     rhs: [f64; N],
@@ -237,14 +240,24 @@ impl<const N: usize> NormalEquations<N> {
     /// Adds the row `a` of `A` with right-hand side `b`.
     #[inline]
     pub fn add_row(&mut self, a: &[f64; N], b: f64) {
-        for (gram_row, &ar) in self.gram.iter_mut().zip(a) {
-            for (g, &ac) in gram_row.iter_mut().zip(a) {
+        for (r, (gram_row, &ar)) in self.gram.iter_mut().zip(a).enumerate() {
+            for (g, &ac) in gram_row[..=r].iter_mut().zip(a) {
                 *g += ar * ac;
             }
         }
         for (r, &ar) in self.rhs.iter_mut().zip(a) {
             *r += ar * b;
         }
+    }
+
+    /// Whether a column of `A` is zero up to rounding: its norm below `1e-9` of the largest
+    /// column's (the rank threshold of [`least_squares`]). Equilibration would scale such a
+    /// column of rounding errors to unit norm and fit the heights to it: a point set
+    /// symmetric about the frame's axes (no `xy` in any point) got `K` off by a factor of
+    /// 1000 that way (a graded torus of the accuracy harness).
+    pub fn has_negligible_column(&self) -> bool {
+        let largest = (0..N).map(|k| self.gram[k][k]).fold(0.0, f64::max);
+        (0..N).any(|k| !(self.gram[k][k] > 1e-18 * largest))
     }
 
     /// The least-squares solution, from the Cholesky factorisation of the equations after
@@ -333,12 +346,17 @@ mod tests {
                 "{least:?}"
             );
         }
-        // No unique least direction: isotropic, or a double least eigenvalue (rank 1).
+        // Isotropic: no least direction. A double least eigenvalue (rank 1, collinear points):
+        // a vector of its eigenspace (the null space here), to the cubic's accuracy there.
         assert!(
             least_eigenvector_3x3(&[[2.0, 0.0, 0.0], [0.0, 2.0, 0.0], [0.0, 0.0, 2.0]]).is_none()
         );
+        let rank_one = [[1.0, 1.0, 0.0], [1.0, 1.0, 0.0], [0.0, 0.0, 0.0]];
+        let v = least_eigenvector_3x3(&rank_one).unwrap();
+        assert!((dot(&v, &v) - 1.0).abs() < 1e-12, "{v:?}");
         assert!(
-            least_eigenvector_3x3(&[[1.0, 1.0, 0.0], [1.0, 1.0, 0.0], [0.0, 0.0, 0.0]]).is_none()
+            rank_one.iter().all(|row| dot(row, &v).abs() < 1e-7),
+            "{v:?}"
         );
     }
 
@@ -381,6 +399,12 @@ mod tests {
         repeated.add_row(&[1.0, 1.0], 1.0);
         repeated.add_row(&[2.0, 2.0], 1.0);
         assert!(repeated.solve().is_none());
+        assert!(!repeated.has_negligible_column() && !normal.has_negligible_column());
+        // A column of rounding errors is negligible (equilibrated, it would be fitted).
+        let mut rounding = NormalEquations::<2>::new();
+        rounding.add_row(&[1.0, 1e-17], 1.0);
+        rounding.add_row(&[1.0, -2e-17], 2.0);
+        assert!(rounding.has_negligible_column());
         // Too few rows, or a repeated column: no solution.
         assert!(least_squares(&mut [1.0; 6], &mut [1.0; 2], 2, 3).is_none());
         assert!(least_squares(&mut [1.0, 2.0, 1.0, 2.0], &mut [1.0; 2], 2, 2).is_none());

@@ -246,11 +246,16 @@ fn monomials<const N: usize>(x: f64, y: f64, degree: u8) -> [f64; N] {
 /// The jet's coefficients (degree order, `N = (d + 1)(d + 2) / 2` of them) fitted to the
 /// scaled local points `scratch.local`: by the normal equations where they are well
 /// conditioned (nearly always: one pass over the points, no matrix), else by QR on the
-/// Vandermonde matrix, which also decides rank deficiency (`None`).
+/// Vandermonde matrix, which also decides rank deficiency (`None`). `None` too where a
+/// monomial is zero up to rounding at every point
+/// ([`NormalEquations::has_negligible_column`]): the caller then tries one more ring.
 fn solve_jet<const N: usize>(scratch: &mut Scratch, degree: u8) -> Option<[f64; MAX_UNKNOWNS]> {
     let mut equations = NormalEquations::<N>::new();
     for q in &scratch.local {
         equations.add_row(&monomials::<N>(q[0], q[1], degree), q[2]);
+    }
+    if equations.has_negligible_column() {
+        return None;
     }
     if let Some(solution) = equations.solve() {
         let mut a = [0.0; MAX_UNKNOWNS];
