@@ -91,7 +91,7 @@ async fn concurrent_uploads_over_the_memory_limit_are_refused_and_rss_stays_unde
     // Once the jobs are done their memory is given back: the next upload is admitted.
     let again = api.post("/v1/curvature", Some("model/obj"), mesh).await;
     assert_eq!(again.status(), StatusCode::OK);
-    serve.line_where(|l| l.contains("max_memory_bytes"));
+    serve.logged(|l| l.contains("max_memory_bytes"));
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

@@ -64,6 +64,15 @@ impl ServeProcess {
         }
     }
 
+    /// The first stderr line, read already or next (20 s at most), that satisfies `wanted`:
+    /// for the lines of the start, which come before "listening" or after it.
+    pub(super) fn logged(&mut self, wanted: impl Fn(&str) -> bool) -> String {
+        match self.seen.iter().find(|l| wanted(l)) {
+            Some(line) => line.clone(),
+            None => self.line_where(wanted),
+        }
+    }
+
     /// The next stderr line that satisfies `wanted` (20 s at most).
     pub(super) fn line_where(&mut self, wanted: impl Fn(&str) -> bool) -> String {
         loop {
