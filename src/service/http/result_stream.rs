@@ -31,10 +31,13 @@ pub enum Start<E> {
 /// render's outcome ends it.
 pub struct ResultWriter<E> {
     buffer: Vec<u8>,
-    start: Option<oneshot::Sender<Start<E>>>,
+    /// Until the render has begun (answered whole, streaming or failed): where to say how, and
+    /// the receiving end of [`Self::chunks`] that a streaming body takes.
+    start: Option<(oneshot::Sender<Start<E>>, ChunkReceiver)>,
     chunks: mpsc::UnboundedSender<io::Result<Bytes>>,
-    receiver: Option<mpsc::UnboundedReceiver<io::Result<Bytes>>>,
 }
+
+type ChunkReceiver = mpsc::UnboundedReceiver<io::Result<Bytes>>;
 
 impl<E> ResultWriter<E> {
     /// A writer, and the receiver of how its render begins.
@@ -43,9 +46,8 @@ impl<E> ResultWriter<E> {
         let (chunks, receiver) = mpsc::unbounded_channel();
         let writer = Self {
             buffer: Vec::new(),
-            start: Some(start),
+            start: Some((start, receiver)),
             chunks,
-            receiver: Some(receiver),
         };
         (writer, started)
     }
@@ -53,7 +55,7 @@ impl<E> ResultWriter<E> {
     /// Sends the buffer as the next chunk (answering the request with the stream first).
     fn send_chunk(&mut self) -> io::Result<()> {
         let chunk = Bytes::from(std::mem::take(&mut self.buffer));
-        if let (Some(start), Some(receiver)) = (self.start.take(), self.receiver.take()) {
+        if let Some((start, receiver)) = self.start.take() {
             let body = Body::from_stream(Chunks(receiver));
             if start.send(Start::Streaming(body)).is_err() {
                 return Err(client_gone());
@@ -67,7 +69,7 @@ impl<E> ResultWriter<E> {
     /// an error (the client sees the connection close before the end of the body).
     pub fn finish(mut self, outcome: Result<io::Result<()>, E>) {
         match (outcome, self.start.take()) {
-            (Ok(Ok(())), Some(start)) => {
+            (Ok(Ok(())), Some((start, _))) => {
                 let _ = start.send(Start::Whole(std::mem::take(&mut self.buffer)));
             }
             (Ok(Ok(())), None) => {
@@ -77,7 +79,7 @@ impl<E> ResultWriter<E> {
                         .send(Ok(Bytes::from(std::mem::take(&mut self.buffer))));
                 }
             }
-            (Err(e), Some(start)) => {
+            (Err(e), Some((start, _))) => {
                 let _ = start.send(Start::Failed(e));
             }
             // A write error before any chunk was sent (the buffer itself does not fail): the
@@ -119,7 +121,7 @@ fn client_gone() -> io::Error {
 }
 
 /// The chunks as a `Stream` (what `Body::from_stream` takes).
-struct Chunks(mpsc::UnboundedReceiver<io::Result<Bytes>>);
+struct Chunks(ChunkReceiver);
 
 impl futures_core::Stream for Chunks {
     type Item = io::Result<Bytes>;

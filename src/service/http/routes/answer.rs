@@ -197,18 +197,23 @@ async fn render_from_memory(
         Err(p) => return p.into_response(),
     };
     let params = snapshot.params;
-    let result_headers = result_headers(&output, &params, representation);
-    // The render runs to its end on the pool whatever this request does; a client that goes
-    // away stops it at its next chunk.
+    // The headers (a GLB's legend reads every vertex's value) and the render run on the pool,
+    // the render to its end whatever this request does; a client that goes away stops it at
+    // its next chunk.
     let (mut writer, started) = ResultWriter::new();
+    let (headers_tx, headers_rx) = tokio::sync::oneshot::channel();
     let jobs = state.jobs.clone();
     tokio::spawn(async move {
         jobs.on_pool(move || {
+            let _ = headers_tx.send(result_headers(&output, &params, representation));
             let outcome = render_into(&output, &params, representation, &mut writer);
             writer.finish(outcome);
         })
         .await
     });
+    let Ok(result_headers) = headers_rx.await else {
+        return Problem::internal("rendering the result failed unexpectedly").into_response();
+    };
     let body = match started.await {
         Ok(Start::Whole(bytes)) => Body::from(bytes),
         Ok(Start::Streaming(body)) => body,
