@@ -47,7 +47,7 @@ async fn a_promised_job_and_its_result_survive_a_restart() {
         let mut jobs = Vec::new();
         for (what, body) in [("small", obj()), ("large", sphere_obj(5))] {
             let location = s
-                .submit_async("/v1/curvature", Some("model/obj"), body)
+                .submit_async("/v1/curvature", Some("model/obj"), body.clone())
                 .await;
             let job = s.poll_until_finished(&location).await;
             assert_eq!(job["status"], "succeeded", "{what}: {job}");
@@ -58,7 +58,22 @@ async fn a_promised_job_and_its_result_survive_a_restart() {
             );
             let before = s.result(&location, None).await;
             assert_eq!(before.status(), StatusCode::OK, "{what}");
-            jobs.push((what, location, before.bytes().await.unwrap()));
+            let before = before.bytes().await.unwrap();
+            // Answered the bytes rendered for the store: what a render of the engine result
+            // gives (the synchronous answer to the same request); another representation is
+            // still rendered from the engine result while it is in memory.
+            let rendered = s.post("/v1/curvature", Some("model/obj"), body).await;
+            assert!(
+                rendered.bytes().await.unwrap() == before,
+                "{what}: the stored bytes differ from a render"
+            );
+            let npz = s.result(&location, Some("application/x-npz")).await;
+            assert_eq!(
+                npz.status(),
+                StatusCode::OK,
+                "{what}: another representation"
+            );
+            jobs.push((what, location, before));
         }
         assert!(
             jobs[1].2.len() > 1 << 20,

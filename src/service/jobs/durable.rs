@@ -19,6 +19,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
+use bytes::Bytes;
 use time::OffsetDateTime;
 
 use super::crash::{CrashPoint, crash_point};
@@ -55,7 +56,7 @@ impl RecordGate {
 
 /// A stored result as [`JobCodec::render`] gives it: the bytes and their description.
 pub struct RenderedResult {
-    pub bytes: Vec<u8>,
+    pub bytes: Bytes,
     pub description: StoredResult,
 }
 
@@ -240,13 +241,15 @@ impl JobManager {
     }
 
     /// Records the end of recorded job `id` at `at` (a succeeded one's result rendered first)
-    /// and returns the stored result's description.
+    /// and returns the stored result: its description and its bytes, which the registry
+    /// keeps with the engine result so that a fetch asking for the stored representation is
+    /// served them rather than a second render.
     pub(super) async fn record_finished(
         &self,
         id: &str,
         output: &Result<Arc<Output>, Error>,
         at: OffsetDateTime,
-    ) -> Option<StoredResult> {
+    ) -> Option<RenderedResult> {
         let (params, accept) = match self.lock().get(id) {
             Some(Entry::Live(j)) => (j.params.clone(), j.accept.clone()),
             _ => return None,
@@ -269,22 +272,19 @@ impl JobManager {
             Err(Error::Rejected(r)) => (JobStatus::Failed, Some(Problem::from(r.clone())), None),
         };
         let output_bytes = output.as_ref().map_or(0, |o| o.estimated_bytes());
-        let (bytes, description) = match rendered {
-            Some(r) => (Some(r.bytes), Some(r.description)),
-            None => (None, None),
-        };
         let finished = Finished {
             status,
             at,
             error,
-            result: description.clone(),
+            result: rendered.as_ref().map(|r| r.description.clone()),
             output_bytes,
         };
         if self.is_durable() {
             crash_point(CrashPoint::BeforeResult);
         }
+        let bytes = rendered.as_ref().map(|r| r.bytes.clone());
         match self.store_finish(id, finished, bytes).await {
-            Ok(()) => description,
+            Ok(()) => rendered,
             Err(e) => {
                 tracing::error!(job = id, error = %e, "recording a job's end failed");
                 None

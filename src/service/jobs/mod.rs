@@ -36,6 +36,7 @@ use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
+use bytes::Bytes;
 use time::OffsetDateTime;
 use tokio::sync::{oneshot, watch};
 
@@ -98,6 +99,10 @@ pub struct Job {
     /// Orders the store's writes for this job ([`durable::RecordGate`]).
     gate: Arc<durable::RecordGate>,
     stored_result: Option<StoredResult>,
+    /// The stored result's bytes, kept in memory with `output` (and counted with it in
+    /// `output_bytes`) and dropped with it: a fetch that asks for the stored representation
+    /// is answered them, not a second render.
+    stored_bytes: Option<Bytes>,
     /// Cancelled by a client (`DELETE`, or a waiting client gone), not by a shutdown: only
     /// such a cancellation is final in the store.
     cancelled_by_client: bool,
@@ -134,6 +139,7 @@ impl Job {
             unrecorded: None,
             gate: Arc::default(),
             stored_result: None,
+            stored_bytes: None,
             cancelled_by_client: false,
             idempotency: None,
             cost: None,
@@ -429,6 +435,7 @@ impl JobManager {
                 error: j.error.clone(),
                 output: j.output.clone(),
                 stored_result: j.stored_result.clone(),
+                stored_bytes: j.stored_bytes.clone(),
                 params: j.params.clone(),
                 attempt: j.attempt,
                 replica: j.replica.clone(),

@@ -6,6 +6,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use axum::http::StatusCode;
+use bytes::Bytes;
 use serde::Serialize;
 use time::OffsetDateTime;
 use time::format_description::well_known::Rfc3339;
@@ -149,6 +150,9 @@ pub struct JobSnapshot {
     /// The rendered result a durable store keeps (a promised job's, in the representation the
     /// `POST` asked for); served when `output` is gone (after a restart).
     pub stored_result: Option<StoredResult>,
+    /// The stored result's bytes while `output` is held too (a durable store's promised job
+    /// finished here): served to a fetch asking for the stored representation.
+    pub stored_bytes: Option<Bytes>,
     pub params: Task,
     /// Attempts started (0 while queued; more than 1 after a crash interrupted one).
     pub attempt: u32,

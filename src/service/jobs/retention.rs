@@ -10,7 +10,8 @@
 //!   wait expired is promised over the budget (its client is already waiting; refusing it
 //!   then would throw its work away).
 //!   With a durable store the result is on disk already: the budget may drop its engine result
-//!   from memory, and it is then served from the stored file.
+//!   (and the stored bytes kept with it, counted with it) from memory, and it is then served
+//!   from the store.
 //! - A result answered 200 (nobody was promised it) is kept for `--sync-result-retention-s`
 //!   (at most the retention time), for its answer's `Content-Location`, and such results are
 //!   the first the budget evicts, oldest first (the newest is kept even if it alone is over).
@@ -51,7 +52,8 @@ impl JobManager {
     /// Keeps `output`, the result of finished job `j`, in memory, counted against the budget
     /// as its promise says (module docs). Called with the registry locked.
     pub(super) fn hold_result(&self, j: &mut Job, output: Arc<Output>) {
-        let bytes = output.estimated_bytes();
+        let stored_bytes = j.stored_bytes.as_ref().map_or(0, |b| b.len());
+        let bytes = output.estimated_bytes() + stored_bytes;
         j.output_bytes = bytes;
         j.output = Some(output);
         self.inner.result_bytes.fetch_add(bytes, Ordering::Relaxed);
@@ -144,6 +146,7 @@ impl JobManager {
             if let Some(Entry::Live(j)) = registry.get_mut(&id)
                 && j.output.take().is_some()
             {
+                j.stored_bytes = None;
                 self.inner
                     .result_bytes
                     .fetch_sub(j.output_bytes, Ordering::Relaxed);

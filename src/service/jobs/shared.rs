@@ -27,6 +27,7 @@ use std::sync::Arc;
 use std::sync::atomic::Ordering;
 use std::time::Duration;
 
+use bytes::Bytes;
 use time::OffsetDateTime;
 
 use super::durable::{Promised, RecordGate};
@@ -389,7 +390,7 @@ impl JobManager {
         &self,
         id: &str,
         finished: Finished,
-        bytes: Option<Vec<u8>>,
+        bytes: Option<Bytes>,
     ) -> Result<(), StoreError> {
         let job = id.to_string();
         if !self.is_shared() {
@@ -550,6 +551,7 @@ impl JobManager {
             error: None,
             output: None,
             stored_result: None,
+            stored_bytes: None,
             params,
             attempt: record.attempt,
             replica: record.replica,

@@ -167,12 +167,12 @@ impl JobManager {
         };
         let _held = gate.lock.lock().await;
         let output = result.map(Arc::new);
-        let mut stored_result = None;
+        let mut stored = None;
         // One end time for the registry and the store (replicas answer from either).
         let finished_at = OffsetDateTime::now_utc();
         if gate.is_recorded() {
             let shutdown_stop = matches!(output, Err(Error::Cancelled)) && !by_client;
-            stored_result = if shutdown_stop {
+            stored = if shutdown_stop {
                 self.record_requeued(id).await;
                 None
             } else {
@@ -187,7 +187,10 @@ impl JobManager {
         j.finished_at = Some(finished_at);
         j.finished_instant = Some(Instant::now());
         j.unrecorded = None;
-        j.stored_result = stored_result;
+        if let Some(stored) = stored {
+            j.stored_result = Some(stored.description);
+            j.stored_bytes = Some(stored.bytes);
+        }
         self.release_reservation(j);
         match output {
             Ok(output) => {

@@ -175,12 +175,14 @@ pub(super) async fn result_response(
                 .into_response()
             }
         }
-        JobStatus::Succeeded => match snapshot.output.clone() {
-            Some(output) => render_from_memory(state, snapshot, output, headers).await,
-            None => match snapshot.stored_result.clone() {
-                Some(stored) => serve_stored(state, &snapshot, stored, headers).await,
-                None => Problem::internal("the job has no stored result").into_response(),
-            },
+        JobStatus::Succeeded => match (snapshot.output.clone(), snapshot.stored_result.clone()) {
+            // Rendered once already, for the store: the same bytes again.
+            (Some(_), Some(stored)) if asks_stored_bytes(&snapshot, &stored, headers) => {
+                serve_stored(state, &snapshot, stored, headers).await
+            }
+            (Some(output), _) => render_from_memory(state, snapshot, output, headers).await,
+            (None, Some(stored)) => serve_stored(state, &snapshot, stored, headers).await,
+            (None, None) => Problem::internal("the job has no stored result").into_response(),
         },
     }
 }
@@ -343,9 +345,18 @@ pub(super) fn job_representation_of(
     }
 }
 
-/// A stored result streamed from the store, when `Accept` asks for the representation it was
-/// stored in (a `POST`'s `Accept`); another representation needs the engine result, which a
-/// restart does not keep: 406 naming the stored one.
+/// Whether the stored result's bytes are in memory and `headers` ask for the representation
+/// they were rendered in.
+fn asks_stored_bytes(snapshot: &JobSnapshot, stored: &StoredResult, headers: &HeaderMap) -> bool {
+    snapshot.stored_bytes.is_some()
+        && job_representation_of(headers, &snapshot.params, Some(stored.complex))
+            .is_ok_and(|asked| format!("{asked:?}") == stored.representation)
+}
+
+/// A stored result (its bytes from memory while the registry keeps them, else streamed from
+/// the store), when `Accept` asks for the representation it was stored in (a `POST`'s
+/// `Accept`); another representation needs the engine result, which a restart does not keep:
+/// 406 naming the stored one.
 async fn serve_stored(
     state: &AppState,
     snapshot: &JobSnapshot,
@@ -375,7 +386,11 @@ async fn serve_stored(
         .with("supported", [media_type])
         .into_response();
     }
-    let body = match state.jobs.stored_result(&snapshot.id).await {
+    let from_store = match snapshot.stored_bytes.clone() {
+        Some(bytes) => Ok(Some(ResultBody::Bytes(bytes))),
+        None => state.jobs.stored_result(&snapshot.id).await,
+    };
+    let body = match from_store {
         Ok(Some(ResultBody::Bytes(bytes))) => Body::from(bytes),
         Ok(Some(ResultBody::File(file))) => Body::from_stream(read_chunks(file)),
         Ok(Some(ResultBody::Stream(reader))) => Body::from_stream(read_chunks(reader)),

@@ -81,6 +81,6 @@ fn render_recorded(
             headers,
             len: bytes.len() as u64,
         },
-        bytes,
+        bytes: bytes.into(),
     })
 }

@@ -69,6 +69,13 @@ PRAGMA user_version = 2;
 /// The schema's version ([`SCHEMA`] sets it); version 1 kept every result in a file.
 const SCHEMA_VERSION: i64 = 2;
 
+/// The page size of a new database. Its rows carry inputs and results of hundreds of kB: at
+/// SQLite's default 4 KiB a 354 kB result is 89 WAL frames (two `pwrite`s and a checksum
+/// each, then the checkpoint's copy); at 32 KiB, 12. Measured: the store's CPU per async
+/// job of the 1k-vertex sphere 2.5 ms at 4 KiB, 1.4-1.7 ms at 32 or 64 KiB
+/// (benches/README.md, job stores).
+const PAGE_BYTES: i64 = 32 * 1024;
+
 /// Results up to this size are kept in their job's row rather than in a file: a promised
 /// small job then costs three commits (accepted, started, finished) and no file fsyncs.
 /// Larger ones go to files, streamed in chunks.
@@ -90,6 +97,8 @@ impl SqliteStore {
         fs::create_dir_all(&results)?;
         let database = dir.join("jobs.sqlite3");
         let mut connection = Connection::open(&database)?;
+        // Set before the first table: a new database only (an existing one keeps its own).
+        connection.pragma_update(None, "page_size", PAGE_BYTES)?;
         let mode: String =
             connection.pragma_update_and_check(None, "journal_mode", "WAL", |r| r.get(0))?;
         if !mode.eq_ignore_ascii_case("wal") {

@@ -2,17 +2,46 @@
 //! transaction, read back one chunk per statement, so a result of any size (a 1M-vertex
 //! `.npz` is 168 MB) streams to a client with one chunk in memory and no connection held
 //! between chunks.
+//!
+//! A chunk is stored as a zstd frame (level [`ZSTD_LEVEL`], column `zstd` true) when that is
+//! smaller, else as it is. Writing the bytes is most of what PostgreSQL spends on a job (its
+//! TOAST rows and WAL: 5.5 of about 6 ms of statement time for the 1k-vertex sphere's 88 kB
+//! upload and 354 kB JSON result), and meshes and JSON results shrink 4 to 5 times
+//! (benches/README.md, job stores). Compressing costs this process about 1 ms for those
+//! 442 kB; reading decompresses one chunk at a time, into at most `CHUNK_BYTES`.
 
+use std::cell::RefCell;
 use std::io::Read;
 use std::sync::Arc;
 
 use bytes::Bytes;
 
 use super::super::StoreError;
+use super::super::columns::damaged;
 use super::pool::{Pool, Pooled, PooledTransaction, Prepared as _};
 
-/// The bytes of one `job_chunks` row (1 MiB).
+/// The bytes of one `job_chunks` row before compression (1 MiB).
 pub(super) const CHUNK_BYTES: usize = 1 << 20;
+
+/// zstd's fastest regular level: about 400 MB/s here, 4-5x on meshes and JSON results.
+const ZSTD_LEVEL: i32 = 1;
+
+thread_local! {
+    /// A compression context per store thread, reused: a fresh one per chunk allocates and
+    /// clears its tables again (a sixth of the compression's time for a 354 kB result).
+    static COMPRESSOR: RefCell<Option<zstd::bulk::Compressor<'static>>> = const { RefCell::new(None) };
+}
+
+/// `chunk` as a zstd frame at [`ZSTD_LEVEL`].
+fn compress(chunk: &[u8]) -> std::io::Result<Vec<u8>> {
+    COMPRESSOR.with_borrow_mut(|compressor| {
+        let compressor = match compressor {
+            Some(c) => c,
+            None => compressor.insert(zstd::bulk::Compressor::new(ZSTD_LEVEL)?),
+        };
+        compressor.compress(chunk)
+    })
+}
 
 /// A job's part: its upload's body, or its rendered result.
 #[derive(Debug, Clone, Copy)]
@@ -39,12 +68,28 @@ pub(super) fn write(
     bytes: &[u8],
 ) -> Result<(), StoreError> {
     for (seq, chunk) in bytes.chunks(CHUNK_BYTES).enumerate() {
+        let packed = compress(chunk)?;
+        let (stored, zstd) = if packed.len() < chunk.len() {
+            (&packed[..], true)
+        } else {
+            (chunk, false)
+        };
         transaction.execute(
-            "INSERT INTO job_chunks (job_id, part, seq, bytes) VALUES ($1, $2, $3, $4)",
-            &[&id, &part.name(), &(seq as i32), &chunk],
+            "INSERT INTO job_chunks (job_id, part, seq, bytes, zstd) VALUES ($1, $2, $3, $4, $5)",
+            &[&id, &part.name(), &(seq as i32), &stored, &zstd],
         )?;
     }
     Ok(())
+}
+
+/// A chunk's bytes as written: `stored` itself, or the zstd frame in it decompressed (at most
+/// [`CHUNK_BYTES`], else the row is damaged).
+fn unpack(id: &str, stored: &[u8], zstd: bool) -> Result<Vec<u8>, StoreError> {
+    if !zstd {
+        return Ok(stored.to_vec());
+    }
+    zstd::bulk::decompress(stored, CHUNK_BYTES)
+        .map_err(|e| damaged(id, format!("a stored chunk does not decompress: {e}")))
 }
 
 /// Reads all of job `id`'s `part` (an input, which the job needs whole anyway).
@@ -54,12 +99,12 @@ pub(super) fn read_all(
     part: Part,
 ) -> Result<Vec<u8>, StoreError> {
     let rows = client.query(
-        "SELECT bytes FROM job_chunks WHERE job_id = $1 AND part = $2 ORDER BY seq",
+        "SELECT bytes, zstd FROM job_chunks WHERE job_id = $1 AND part = $2 ORDER BY seq",
         &[&id, &part.name()],
     )?;
     let mut bytes = Vec::with_capacity(rows.len() * CHUNK_BYTES);
     for row in rows {
-        bytes.extend_from_slice(row.get::<_, &[u8]>(0));
+        bytes.extend_from_slice(&unpack(id, row.try_get(0)?, row.try_get(1)?)?);
     }
     Ok(bytes)
 }
@@ -79,11 +124,18 @@ impl ChunkReader {
     /// The next chunk, or `None` after the last.
     fn fetch(&mut self) -> Result<Option<Bytes>, StoreError> {
         let row = self.pool.get()?.query_opt(
-            "SELECT bytes FROM job_chunks WHERE job_id = $1 AND part = $2 AND seq = $3",
+            "SELECT bytes, zstd FROM job_chunks WHERE job_id = $1 AND part = $2 AND seq = $3",
             &[&self.id, &Part::Result.name(), &self.next_seq],
         )?;
         self.next_seq += 1;
-        Ok(row.map(|row| Bytes::from(row.get::<_, Vec<u8>>(0))))
+        row.map(|row| {
+            Ok(Bytes::from(unpack(
+                &self.id,
+                row.try_get(0)?,
+                row.try_get(1)?,
+            )?))
+        })
+        .transpose()
     }
 }
 
@@ -98,5 +150,76 @@ impl Read for ChunkReader {
         let n = buf.len().min(self.chunk.len());
         buf[..n].copy_from_slice(&self.chunk.split_to(n));
         Ok(n)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::super::JobStore as _;
+    use super::super::super::test_postgres::fresh_database_url;
+    use super::super::super::tests::{new_job, read_all, succeeded};
+    use super::super::PgStore;
+    use super::CHUNK_BYTES;
+    use bytes::Bytes;
+
+    /// Bytes zstd cannot shrink (xorshift64 noise).
+    fn noise(len: usize) -> Vec<u8> {
+        let mut state = 0x9e37_79b9_7f4a_7c15_u64;
+        (0..len)
+            .map(|_| {
+                state ^= state << 13;
+                state ^= state >> 7;
+                state ^= state << 17;
+                (state >> 32) as u8
+            })
+            .collect()
+    }
+
+    #[test]
+    fn chunks_are_zstd_frames_when_smaller_else_raw_and_both_read_back() {
+        let url = fresh_database_url();
+        let store = PgStore::connect(&url).unwrap();
+        // An upload of noise over two chunks (stored raw, as every row before version 4),
+        // and a result of number text under one chunk (stored compressed).
+        let input = noise(CHUNK_BYTES + 1000);
+        let text: Vec<u8> = (0..60_000u32)
+            .flat_map(|i| format!("{:.9} ", f64::from(i).sqrt()).into_bytes())
+            .collect();
+        let mut a = new_job("a", 0);
+        a.input.body = Bytes::from(input.clone());
+        store.insert(&a).unwrap();
+        store.insert(&new_job("b", 1)).unwrap();
+        store
+            .finish("b", &succeeded(40, text.len() as u64), Some(&text))
+            .unwrap();
+        assert!(store.input("a").unwrap().unwrap().body[..] == input[..]);
+        assert!(read_all(store.result("b").unwrap().unwrap()) == text);
+
+        let mut client = ::postgres::Client::connect(&url, ::postgres::NoTls).unwrap();
+        let rows: Vec<(String, String, i32, bool, i32)> = client
+            .query(
+                "SELECT job_id, part, seq, zstd, length(bytes) FROM job_chunks \
+                 ORDER BY job_id, part, seq",
+                &[],
+            )
+            .unwrap()
+            .iter()
+            .map(|r| (r.get(0), r.get(1), r.get(2), r.get(3), r.get(4)))
+            .collect();
+        let (len, rest) = (CHUNK_BYTES as i32, 1000);
+        let text_stored = rows[2].4;
+        assert_eq!(
+            rows,
+            [
+                ("a".into(), "input".into(), 0, false, len),
+                ("a".into(), "input".into(), 1, false, rest),
+                ("b".into(), "result".into(), 0, true, text_stored),
+            ]
+        );
+        assert!(
+            (text_stored as usize) < text.len() / 2,
+            "{text_stored} B stored for {} B of text",
+            text.len()
+        );
     }
 }

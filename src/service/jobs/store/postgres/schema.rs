@@ -12,7 +12,8 @@ use super::super::StoreError;
 const MIGRATION_LOCK: i64 = 0x6265_6c74_7261_6d69;
 
 /// Migration `i` takes the schema from version `i` to `i + 1` (version 2: the shared
-/// queue's columns; version 3: `Idempotency-Key`s unique across replicas). Times are Unix nanoseconds
+/// queue's columns; version 3: `Idempotency-Key`s unique across replicas; version 4: chunks
+/// compressed). Times are Unix nanoseconds
 /// (`bigint`), as in the SQLite store; inputs and results are split into `job_chunks` rows
 /// (`part` `input` or `result`, `seq` from 0), so no single value is larger than a chunk.
 const MIGRATIONS: &[&str] = &[
@@ -75,6 +76,10 @@ WHERE idempotency_key IS NOT NULL AND state <> 'expired' AND id NOT IN (
 );
 CREATE UNIQUE INDEX jobs_by_idempotency_key ON jobs (idempotency_key)
     WHERE idempotency_key IS NOT NULL AND state <> 'expired';
+",
+    "
+-- Chunks stored as zstd frames (./chunks.rs); the rows written before stay as they are.
+ALTER TABLE job_chunks ADD COLUMN zstd boolean NOT NULL DEFAULT false;
 ",
 ];
 
