@@ -502,14 +502,12 @@ pub fn complex_summary_json(c: &ComplexCurvature) -> Value {
     match c.counts {
         ComplexCounts::Triangles(t) => {
             put("total_area", number(s.total_measure));
-            put("euler_characteristic", json!(s.euler_characteristic));
             put(
                 "total_gaussian_curvature",
                 optional(s.total_gaussian_curvature),
             );
             put("total_boundary_turning", optional(s.total_boundary_turning));
             put("gauss_bonnet_residual", optional(s.gauss_bonnet_residual));
-            put("mean_edge_length", number(s.mean_edge_length));
             put(
                 "area_kind",
                 json!(match c.area {
@@ -518,35 +516,36 @@ pub fn complex_summary_json(c: &ComplexCurvature) -> Value {
                     AreaKind::Barycentric => "barycentric",
                 }),
             );
-            put("welded_vertex_count", json!(c.vertex_count()));
-            put("merged_vertices", json!(0));
             put("collapsed_faces", json!(0));
             put("degenerate_faces", json!(s.degenerate_cells));
-            put("edges", json!(t.edges));
             put("boundary_edges", json!(t.boundary_edges));
             put("boundary_loops", json!(t.boundary_loops));
             put("components", json!(t.components));
             put("non_manifold_edges", json!(t.non_manifold_edges));
-            put("non_manifold_vertices", json!(t.non_manifold_vertices));
             put("inconsistent_edges", json!(t.inconsistent_edges));
-            put("isolated_vertices", json!(t.isolated_vertices));
         }
         ComplexCounts::Tetrahedra(t) => {
             put("total_volume", number(s.total_measure));
-            put("euler_characteristic", json!(s.euler_characteristic));
-            put("mean_edge_length", number(s.mean_edge_length));
-            put("welded_vertex_count", json!(c.vertex_count()));
-            put("merged_vertices", json!(0));
             put("degenerate_cells", json!(s.degenerate_cells));
-            put("edges", json!(t.edges));
             put("faces", json!(t.faces));
             put("boundary_faces", json!(t.boundary_faces));
             put("non_manifold_faces", json!(t.non_manifold_faces));
             put("boundary_vertices", json!(t.boundary_vertices));
-            put("non_manifold_vertices", json!(t.non_manifold_vertices));
-            put("isolated_vertices", json!(t.isolated_vertices));
         }
     }
+    // The members both kinds of cell have. (`Map` keeps its keys sorted, so the order of the
+    // `put`s does not change the output.)
+    let (edges, non_manifold_vertices, isolated_vertices) = match c.counts {
+        ComplexCounts::Triangles(t) => (t.edges, t.non_manifold_vertices, t.isolated_vertices),
+        ComplexCounts::Tetrahedra(t) => (t.edges, t.non_manifold_vertices, t.isolated_vertices),
+    };
+    put("euler_characteristic", json!(s.euler_characteristic));
+    put("mean_edge_length", number(s.mean_edge_length));
+    put("welded_vertex_count", json!(c.vertex_count()));
+    put("merged_vertices", json!(0));
+    put("edges", json!(edges));
+    put("non_manifold_vertices", json!(non_manifold_vertices));
+    put("isolated_vertices", json!(isolated_vertices));
     put("status_counts", parse(primary));
     put("flag_counts", parse(flags));
     Value::Object(out)

@@ -116,19 +116,9 @@ async fn an_upload_that_could_never_fit_is_a_413_and_an_async_job_holds_its_memo
     assert!(p["needed_bytes"].as_u64().unwrap() > LIMIT_BYTES, "{p}");
     // Two async jobs (answered 202 at once) keep their reservations until they have computed:
     // a third upload is refused meanwhile, and admitted after.
-    let first = s
-        .submit_async("/v1/curvature", Some("model/obj"), sphere_obj(5))
-        .await;
-    let _second = s
-        .submit_async("/v1/curvature", Some("model/obj"), sphere_obj(5))
-        .await;
-    let r = s
-        .post_with(
-            "/v1/curvature",
-            &[("content-type", "model/obj"), ("prefer", "respond-async")],
-            sphere_obj(5),
-        )
-        .await;
+    let first = s.submit_obj(sphere_obj(5)).await;
+    let _second = s.submit_obj(sphere_obj(5)).await;
+    let r = s.post_obj_preferring("respond-async", sphere_obj(5)).await;
     assert!(r.headers().contains_key("retry-after"));
     expect_problem(r, 503, "memory-busy").await;
     s.poll_until_finished(&first).await;
@@ -151,18 +141,20 @@ async fn a_client_over_its_bound_of_queued_jobs_gets_429() {
     .await;
     // By source address: two jobs, then 429.
     for _ in 0..2 {
-        s.submit_async("/v1/curvature", Some("model/obj"), obj())
-            .await;
+        s.submit_obj(obj()).await;
     }
-    let async_obj = [("content-type", "model/obj"), ("prefer", "respond-async")];
-    let r = s.post_with("/v1/curvature", &async_obj, obj()).await;
+    let r = s.post_obj_preferring("respond-async", obj()).await;
     assert_eq!(r.headers()["retry-after"], "2");
     let p = expect_problem(r, 429, "client-queue-full").await;
     assert_eq!(p["limit"], 2, "{p}");
     assert_eq!(p["limit_name"], "max_queued_per_client", "{p}");
     // By the client header: each value has its own bound.
     for client in ["alice", "bob"] {
-        let headers = [async_obj[0], async_obj[1], ("x-client", client)];
+        let headers = [
+            ("content-type", "model/obj"),
+            ("prefer", "respond-async"),
+            ("x-client", client),
+        ];
         for _ in 0..2 {
             let r = s.post_with("/v1/curvature", &headers, obj()).await;
             assert_eq!(r.status(), StatusCode::ACCEPTED, "{client}");
@@ -181,11 +173,8 @@ async fn metrics_show_admitted_memory_refusals_result_bytes_and_job_time_by_kind
         ..config()
     })
     .await;
-    let first = s
-        .submit_async("/v1/curvature", Some("model/obj"), obj())
-        .await;
-    let async_obj = [("content-type", "model/obj"), ("prefer", "respond-async")];
-    let r = s.post_with("/v1/curvature", &async_obj, obj()).await;
+    let first = s.submit_obj(obj()).await;
+    let r = s.post_obj_preferring("respond-async", obj()).await;
     expect_problem(r, 429, "client-queue-full").await;
     s.poll_until_finished(&first).await;
     let text = s.get("/metrics").await.text().await.unwrap();

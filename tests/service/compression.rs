@@ -33,9 +33,7 @@ async fn every_offered_coding_decodes_to_the_identity_bytes() {
     let s = Server::default().await;
     // The octahedron's JSON is a few kB (inline); the level-6 sphere's about 6 MB, two chunks.
     for (what, mesh) in [("octahedron", obj()), ("sphere 6", sphere_obj(6))] {
-        let location = s
-            .submit_async("/v1/curvature", Some("model/obj"), mesh)
-            .await;
+        let location = s.submit_obj(mesh).await;
         s.poll_until_finished(&location).await;
         let result = format!("{location}/result");
         let identity = s.get(&result).await;
@@ -80,9 +78,7 @@ async fn healthz_answers_while_four_large_compressed_answers_stream() {
     let s = Server::default().await;
     let mut locations = Vec::new();
     for _ in 0..4 {
-        let location = s
-            .submit_async("/v1/curvature", Some("model/obj"), sphere_obj(7))
-            .await;
+        let location = s.submit_obj(sphere_obj(7)).await;
         locations.push(location);
     }
     for location in &locations {
@@ -172,9 +168,7 @@ async fn a_result_streamed_from_a_durable_store_is_compressed_too() {
             })
         };
         let s = Server::start(on_store()).await;
-        let location = s
-            .submit_async("/v1/curvature", Some("model/obj"), sphere_obj(5))
-            .await;
+        let location = s.submit_obj(sphere_obj(5)).await;
         assert_eq!(
             s.poll_until_finished(&location).await["status"],
             "succeeded"

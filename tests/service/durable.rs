@@ -23,32 +23,34 @@ async fn durable_server(store: &Durable, workers: usize, delay_ms: u64) -> Serve
     .await
 }
 
+/// Each durable store ([`Durable::each`], in a directory named `dir_name`), its name printed
+/// as the test comes to it, so that a failure's captured output names the store.
+fn each_store(dir_name: &str) -> impl Iterator<Item = Durable> {
+    Durable::each(dir_name).into_iter().map(|(name, store)| {
+        println!("store: {name}");
+        store
+    })
+}
+
 /// A one-worker server on `store` whose jobs sleep a minute, with one job running and one
 /// queued behind it: the server, the running job's location and the queued one's.
 async fn one_running_one_queued(store: &Durable) -> (Server, String, String) {
     let s = durable_server(store, 1, 60_000).await;
-    let running = s
-        .submit_async("/v1/curvature", Some("model/obj"), obj())
-        .await;
+    let running = s.submit_obj(obj()).await;
     s.wait_running(&running, 400).await;
-    let queued = s
-        .submit_async("/v1/curvature", Some("model/obj"), obj())
-        .await;
+    let queued = s.submit_obj(obj()).await;
     (s, running, queued)
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_promised_job_and_its_result_survive_a_restart() {
-    for (name, store) in Durable::each("durable-result") {
-        println!("store: {name}");
+    for store in each_store("durable-result") {
         let s = durable_server(&store, 2, 0).await;
         // A small result (SQLite keeps it in the job's row) and one above 1 MiB (SQLite: a
         // file; PostgreSQL: several chunks).
         let mut jobs = Vec::new();
         for (what, body) in [("small", obj()), ("large", sphere_obj(5))] {
-            let location = s
-                .submit_async("/v1/curvature", Some("model/obj"), body)
-                .await;
+            let location = s.submit_obj(body).await;
             let job = s.poll_until_finished(&location).await;
             assert_eq!(job["status"], "succeeded", "{what}: {job}");
             assert_eq!(
@@ -110,16 +112,13 @@ async fn a_promised_job_and_its_result_survive_a_restart() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_synchronous_answer_is_not_recorded() {
-    for (name, store) in Durable::each("durable-sync") {
-        println!("store: {name}");
+    for store in each_store("durable-sync") {
         let s = durable_server(&store, 2, 0).await;
         let r = s.post("/v1/curvature", Some("model/obj"), obj()).await;
         assert_eq!(r.status(), StatusCode::OK);
-        let content_location = r.headers()["content-location"]
-            .to_str()
-            .unwrap()
+        let location = content_location_of(&r)
+            .trim_end_matches("/result")
             .to_string();
-        let location = content_location.trim_end_matches("/result").to_string();
         assert_eq!(s.job(&location).await["status"], "succeeded");
         s.shutdown().await.unwrap();
         let s = durable_server(&store, 2, 0).await;
@@ -130,17 +129,10 @@ async fn a_synchronous_answer_is_not_recorded() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn jobs_a_shutdown_stopped_run_after_the_restart() {
-    for (name, store) in Durable::each("durable-requeue") {
-        println!("store: {name}");
+    for store in each_store("durable-requeue") {
         let (s, running, queued) = one_running_one_queued(&store).await;
         // A wait that expires (Prefer: wait=0) is a promise too: recorded before its 202.
-        let r = s
-            .post_with(
-                "/v1/curvature",
-                &[("prefer", "wait=0"), ("content-type", "model/obj")],
-                obj(),
-            )
-            .await;
+        let r = s.post_obj_preferring("wait=0", obj()).await;
         assert_eq!(r.status(), StatusCode::ACCEPTED);
         assert!(r.headers().get("preference-applied").is_none());
         let waited = location_of(&r);
@@ -171,8 +163,7 @@ async fn jobs_a_shutdown_stopped_run_after_the_restart() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_clients_cancellation_is_final_across_a_restart() {
-    for (name, store) in Durable::each("durable-cancel") {
-        println!("store: {name}");
+    for store in each_store("durable-cancel") {
         let (s, running, queued) = one_running_one_queued(&store).await;
         for location in [&queued, &running] {
             assert_eq!(s.delete(location).await.status(), StatusCode::OK);
@@ -190,8 +181,7 @@ async fn a_clients_cancellation_is_final_across_a_restart() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn retention_and_410_hold_across_restarts() {
-    for (name, store) in Durable::each("durable-retention") {
-        println!("store: {name}");
+    for store in each_store("durable-retention") {
         let start = |retention_s| {
             Server::start(store.config(ServiceConfig {
                 job_retention_s: retention_s,
@@ -199,15 +189,11 @@ async fn retention_and_410_hold_across_restarts() {
             }))
         };
         let s = start(1).await;
-        let expired = s
-            .submit_async("/v1/curvature", Some("model/obj"), obj())
-            .await;
+        let expired = s.submit_obj(obj()).await;
         s.poll_until_finished(&expired).await;
         tokio::time::sleep(std::time::Duration::from_millis(1600)).await;
         expect_problem(s.get(&expired).await, 410, "job-expired").await;
-        let finished = s
-            .submit_async("/v1/curvature", Some("model/obj"), obj())
-            .await;
+        let finished = s.submit_obj(obj()).await;
         s.poll_until_finished(&finished).await;
         s.shutdown().await.unwrap();
         // Restarted with a longer retention: the tombstone still answers 410; the finished job is

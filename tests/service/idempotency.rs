@@ -30,9 +30,9 @@ fn store_config(store: &Option<Durable>) -> ServiceConfig {
 async fn the_same_request_gets_the_same_job() {
     for (name, store) in stores() {
         let s = Server::start(store_config(&store)).await;
-        let first = post_keyed(&s, "/v1/curvature", "async-1", Some("respond-async"), obj()).await;
+        let first = post_curvature_keyed(&s, "async-1", Some("respond-async"), obj()).await;
         assert_eq!(first.status(), StatusCode::ACCEPTED, "{name}");
-        let again = post_keyed(&s, "/v1/curvature", "async-1", Some("respond-async"), obj()).await;
+        let again = post_curvature_keyed(&s, "async-1", Some("respond-async"), obj()).await;
         assert_eq!(again.status(), StatusCode::ACCEPTED, "{name}");
         assert_eq!(location_of(&again), location_of(&first), "{name}");
         assert_eq!(
@@ -41,7 +41,7 @@ async fn the_same_request_gets_the_same_job() {
             "{name}"
         );
         // A waiting duplicate of it gets the job's result.
-        let waited = post_keyed(&s, "/v1/curvature", "async-1", None, obj()).await;
+        let waited = post_curvature_keyed(&s, "async-1", None, obj()).await;
         assert_eq!(waited.status(), StatusCode::OK, "{name}");
         assert_eq!(
             waited.headers()["content-location"],
@@ -49,11 +49,11 @@ async fn the_same_request_gets_the_same_job() {
             "{name}"
         );
         // A synchronous request and its retry: the same answer.
-        let sync = post_keyed(&s, "/v1/curvature", "sync-1", None, obj()).await;
+        let sync = post_curvature_keyed(&s, "sync-1", None, obj()).await;
         assert_eq!(sync.status(), StatusCode::OK, "{name}");
         let content_location = sync.headers()["content-location"].clone();
         let body = sync.bytes().await.unwrap();
-        let retry = post_keyed(&s, "/v1/curvature", "sync-1", None, obj()).await;
+        let retry = post_curvature_keyed(&s, "sync-1", None, obj()).await;
         assert_eq!(retry.status(), StatusCode::OK, "{name}");
         assert_eq!(
             retry.headers()["content-location"],
@@ -72,7 +72,7 @@ async fn the_same_request_gets_the_same_job() {
 async fn a_key_reused_for_another_request_is_422() {
     for (name, store) in stores() {
         let s = Server::start(store_config(&store)).await;
-        let r = post_keyed(&s, "/v1/curvature", "k", Some("respond-async"), obj()).await;
+        let r = post_curvature_keyed(&s, "k", Some("respond-async"), obj()).await;
         assert_eq!(r.status(), StatusCode::ACCEPTED, "{name}");
         for (path, body) in [
             ("/v1/curvature", off()),
@@ -84,7 +84,7 @@ async fn a_key_reused_for_another_request_is_422() {
             assert_eq!(p["parameter"], "Idempotency-Key", "{name} {path}");
         }
         for bad in ["", &"x".repeat(256)] {
-            let r = post_keyed(&s, "/v1/curvature", bad, None, obj()).await;
+            let r = post_curvature_keyed(&s, bad, None, obj()).await;
             let p = expect_problem(r, 400, "invalid-parameter").await;
             assert_eq!(p["parameter"], "Idempotency-Key", "{name}");
         }
@@ -110,7 +110,7 @@ async fn a_duplicate_while_the_first_is_accepted_is_409() {
         first.flush().await.unwrap();
         // The server reads the head and claims the key at once; give it a moment.
         tokio::time::sleep(Duration::from_millis(300)).await;
-        let r = post_keyed(&s, "/v1/curvature", "slow", Some("respond-async"), obj()).await;
+        let r = post_curvature_keyed(&s, "slow", Some("respond-async"), obj()).await;
         assert!(r.headers().contains_key("retry-after"), "{name}");
         expect_problem(r, 409, "idempotency-key-in-use").await;
         first.write_all(&body[body.len() / 2..]).await.unwrap();
@@ -124,7 +124,7 @@ async fn a_duplicate_while_the_first_is_accepted_is_409() {
             .find_map(|l| l.strip_prefix("location: "))
             .unwrap()
             .to_string();
-        let r = post_keyed(&s, "/v1/curvature", "slow", Some("respond-async"), obj()).await;
+        let r = post_curvature_keyed(&s, "slow", Some("respond-async"), obj()).await;
         assert_eq!(location_of(&r), location, "{name}");
         s.shutdown().await.unwrap();
     }
@@ -138,12 +138,12 @@ async fn keys_expire_with_their_job() {
             ..store_config(&store)
         })
         .await;
-        let r = post_keyed(&s, "/v1/curvature", "k", Some("respond-async"), obj()).await;
+        let r = post_curvature_keyed(&s, "k", Some("respond-async"), obj()).await;
         let first = location_of(&r);
         s.poll_until_finished(&first).await;
         tokio::time::sleep(Duration::from_millis(1600)).await;
         expect_problem(s.get(&first).await, 410, "job-expired").await;
-        let r = post_keyed(&s, "/v1/curvature", "k", Some("respond-async"), off()).await;
+        let r = post_curvature_keyed(&s, "k", Some("respond-async"), off()).await;
         assert_eq!(r.status(), StatusCode::ACCEPTED, "{name}");
         assert_ne!(location_of(&r), first, "{name}");
         s.shutdown().await.unwrap();
@@ -155,15 +155,15 @@ async fn keys_survive_a_restart_on_a_durable_store() {
     for (name, store) in Durable::each("idempotency-restart") {
         let store = Some(store);
         let s = Server::start(store_config(&store)).await;
-        let r = post_keyed(&s, "/v1/curvature", "k", Some("respond-async"), obj()).await;
+        let r = post_curvature_keyed(&s, "k", Some("respond-async"), obj()).await;
         let location = location_of(&r);
         s.poll_until_finished(&location).await;
         s.shutdown().await.unwrap();
         let s = Server::start(store_config(&store)).await;
-        let r = post_keyed(&s, "/v1/curvature", "k", Some("respond-async"), obj()).await;
+        let r = post_curvature_keyed(&s, "k", Some("respond-async"), obj()).await;
         assert_eq!(r.status(), StatusCode::ACCEPTED, "{name}");
         assert_eq!(location_of(&r), location, "{name}");
-        let r = post_keyed(&s, "/v1/curvature", "k", Some("respond-async"), off()).await;
+        let r = post_curvature_keyed(&s, "k", Some("respond-async"), off()).await;
         expect_problem(r, 422, "idempotency-key-reused").await;
         s.shutdown().await.unwrap();
     }

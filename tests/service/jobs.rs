@@ -80,9 +80,7 @@ async fn job_lifecycle() {
 
     // A failing job reads failed with its problem; its result is that problem.
     let failing = b"v 0 0 0\nf 1 2 3\n".to_vec();
-    let location = s
-        .submit_async("/v1/curvature", Some("model/obj"), failing)
-        .await;
+    let location = s.submit_obj(failing).await;
     let job = s.poll_until_finished(&location).await;
     assert_eq!(job["status"], "failed");
     assert_eq!(job["error"]["type"], "/problems/index-out-of-range");
@@ -175,10 +173,7 @@ async fn burst_of_async_requests(s: &Server, n: usize) -> Vec<Response> {
     let posts: Vec<_> = (0..n)
         .map(|_| {
             let api = s.api();
-            tokio::spawn(async move {
-                let async_obj = [("prefer", "respond-async"), ("content-type", "model/obj")];
-                api.post_with("/v1/curvature", &async_obj, obj()).await
-            })
+            tokio::spawn(async move { api.post_obj_preferring("respond-async", obj()).await })
         })
         .collect();
     let mut responses = Vec::new();
@@ -324,8 +319,7 @@ async fn a_small_job_is_answered_while_long_smoothing_jobs_run() {
     let first = s.submit_async(path, Some("model/obj"), long.clone()).await;
     let second = s.submit_async(path, Some("model/obj"), long).await;
     s.wait_running(&first, 2000).await;
-    let small = [("prefer", "wait=20"), ("content-type", "model/obj")];
-    let r = s.post_with("/v1/curvature", &small, sphere_obj(4)).await;
+    let r = s.post_obj_preferring("wait=20", sphere_obj(4)).await;
     assert_eq!(r.status(), StatusCode::OK);
     // Answered while the long jobs had not finished: its wait was not theirs.
     assert_eq!(s.job(&first).await["status"], "running");
@@ -352,9 +346,7 @@ async fn a_job_over_the_time_limit_fails_with_job_timeout() {
         ..config()
     })
     .await;
-    let location = s
-        .submit_async("/v1/curvature", Some("model/obj"), obj())
-        .await;
+    let location = s.submit_obj(obj()).await;
     let job = s.poll_until_finished(&location).await;
     assert_eq!(job["status"], "failed", "{job}");
     assert_eq!(job["error"]["type"], "/problems/job-timeout", "{job}");

@@ -76,6 +76,16 @@ async fn operator_json(s: &Server, query: &str, content_type: &str, body: Vec<u8
     ok_json(r).await
 }
 
+/// The mass matrix `M` (`?matrix=mass`) of `body` as COO JSON, with `&area={area}` unless
+/// `area` is empty (the default, mixed).
+async fn mass_json(s: &Server, area: &str, content_type: &str, body: Vec<u8>) -> Value {
+    let query = match area {
+        "" => "?matrix=mass".to_string(),
+        area => format!("?matrix=mass&area={area}"),
+    };
+    operator_json(s, &query, content_type, body).await
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn laplacian_and_mass_of_a_square_are_exact() {
     let s = Server::default().await;
@@ -95,20 +105,11 @@ async fn laplacian_and_mass_of_a_square_are_exact() {
     // M: mixed (here the Voronoi shares of right triangles: 1/4 each) and barycentric.
     for (area, expected) in [
         ("", [0.25; 4]),
-        ("&area=mixed", [0.25; 4]),
-        ("&area=voronoi", [0.25; 4]),
-        (
-            "&area=barycentric",
-            [1.0 / 3.0, 1.0 / 6.0, 1.0 / 3.0, 1.0 / 6.0],
-        ),
+        ("mixed", [0.25; 4]),
+        ("voronoi", [0.25; 4]),
+        ("barycentric", [1.0 / 3.0, 1.0 / 6.0, 1.0 / 3.0, 1.0 / 6.0]),
     ] {
-        let body = operator_json(
-            &s,
-            &format!("?matrix=mass{area}"),
-            "model/obj",
-            square_obj(),
-        )
-        .await;
+        let body = mass_json(&s, area, "model/obj", square_obj()).await;
         let m = dense(&body);
         assert_eq!(body["rows"], json!([0, 1, 2, 3]), "{area}: diagonal");
         let diagonal: Vec<f64> = (0..4).map(|i| m[i][i]).collect();
@@ -116,7 +117,7 @@ async fn laplacian_and_mass_of_a_square_are_exact() {
             assert!((got - want).abs() < 1e-15, "{area}: {diagonal:?}");
         }
         assert!((diagonal.iter().sum::<f64>() - 1.0).abs() < 1e-15, "area 1");
-        let kind = if area.is_empty() { "mixed" } else { &area[6..] };
+        let kind = if area.is_empty() { "mixed" } else { area };
         assert_eq!(body["area"], kind);
     }
     s.shutdown().await.unwrap();
@@ -159,13 +160,7 @@ async fn welded_soup_has_the_meshs_operator_and_a_vertex_map() {
     assert_eq!(apart["shape"], json!([24, 24]));
     // M sums to the area, 8 equilateral triangles of side sqrt(2): 4 sqrt(3).
     for area in ["mixed", "barycentric", "voronoi"] {
-        let body = operator_json(
-            &s,
-            &format!("?matrix=mass&area={area}"),
-            "model/stl",
-            stl_ascii(),
-        )
-        .await;
+        let body = mass_json(&s, area, "model/stl", stl_ascii()).await;
         let total: f64 = json_f64s(&body["values"]).iter().sum();
         assert!((total - 4.0 * 3f64.sqrt()).abs() < 1e-13, "{area}: {total}");
     }
@@ -314,7 +309,7 @@ async fn complexes_jobs_and_problems() {
     let body = operator_json(&s, "", "application/json", tet.clone()).await;
     assert_eq!(body["cells"], "tetrahedra");
     assert_laplacian(&dense(&body), 1e-15);
-    let mass = operator_json(&s, "?matrix=mass&area=mixed", "application/json", tet).await;
+    let mass = mass_json(&s, "mixed", "application/json", tet).await;
     assert_eq!(mass["area"], "barycentric");
     for v in mass["values"].as_array().unwrap() {
         assert!((v.as_f64().unwrap() - 1.0 / 24.0).abs() < 1e-16, "{mass}");

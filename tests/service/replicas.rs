@@ -108,10 +108,7 @@ async fn three_replicas_share_the_queue_and_survive_a_kill() {
     let mut locations = Vec::new();
     for i in 0..30 {
         let api = &replicas[i % 3].api;
-        locations.push(
-            api.submit_async("/v1/curvature", Some("model/obj"), obj())
-                .await,
-        );
+        locations.push(api.submit_obj(obj()).await);
     }
     // Kill replica-0 while it runs a job (as replica-1 sees it, from the shared store); the
     // jobs it was running are those its lease still names right after the kill.
@@ -217,10 +214,7 @@ async fn three_replicas_share_the_queue_and_survive_a_kill() {
 async fn a_cancellation_sent_to_one_replica_stops_the_job_on_another() {
     let url = fresh_database_url();
     let replicas = Replica::start_all(&url, &["replica-a", "replica-b"], 60_000);
-    let location = replicas[0]
-        .api
-        .submit_async("/v1/curvature", Some("model/obj"), obj())
-        .await;
+    let location = replicas[0].api.submit_obj(obj()).await;
     let runner = eventually("the job's start", Duration::from_secs(30), || async {
         let job = replicas[1].api.job(&location).await;
         (job["status"] == "running").then(|| job["replica"].as_str().unwrap().to_string())
@@ -264,9 +258,7 @@ async fn an_unreachable_database_is_a_503_until_it_is_back() {
         ..config()
     })
     .await;
-    let before = s
-        .submit_async("/v1/curvature", Some("model/obj"), obj())
-        .await;
+    let before = s.submit_obj(obj()).await;
     assert_eq!(s.poll_until_finished(&before).await["status"], "succeeded");
     assert_eq!(s.get("/readyz").await.status(), StatusCode::OK);
 
@@ -287,13 +279,7 @@ async fn an_unreachable_database_is_a_503_until_it_is_back() {
     assert_eq!(r.status(), StatusCode::SERVICE_UNAVAILABLE);
     assert_eq!(r.headers()["retry-after"], "2");
     assert_eq!(json_of(r).await["status"], "store-unavailable");
-    let r = s
-        .post_with(
-            "/v1/curvature",
-            &[("prefer", "respond-async"), ("content-type", "model/obj")],
-            obj(),
-        )
-        .await;
+    let r = s.post_obj_preferring("respond-async", obj()).await;
     let p = expect_problem(r, 503, "store-unavailable").await;
     assert_eq!(p["status"], 503, "{p}");
     // A job this replica does not hold is looked up in the store: 503, never a hang or a 500.
@@ -314,22 +300,10 @@ async fn an_unreachable_database_is_a_503_until_it_is_back() {
         (s.get("/readyz").await.status() == StatusCode::OK).then_some(())
     })
     .await;
-    let after = s
-        .submit_async("/v1/curvature", Some("model/obj"), obj())
-        .await;
+    let after = s.submit_obj(obj()).await;
     assert_eq!(s.poll_until_finished(&after).await["status"], "succeeded");
     expect_problem(s.get(&unknown).await, 404, "not-found").await;
     s.shutdown().await.unwrap();
-}
-
-/// [`post_keyed`] to `/v1/curvature`, the route these tests submit to.
-async fn post_curvature_keyed(
-    api: &Api,
-    key: &str,
-    prefer: Option<&str>,
-    body: Vec<u8>,
-) -> reqwest::Response {
-    post_keyed(api, "/v1/curvature", key, prefer, body).await
 }
 
 /// How many job rows not expired carry `Idempotency-Key` `key`.
@@ -466,8 +440,7 @@ async fn a_retry_to_the_accepting_replica_gets_the_job_another_replica_ran() {
         .map(|_| {
             let api = busy.api.clone();
             tokio::spawn(async move {
-                let headers = [("content-type", "model/obj"), ("prefer", "wait=120")];
-                let _ = api.post_with("/v1/curvature", &headers, obj()).await;
+                let _ = api.post_obj_preferring("wait=120", obj()).await;
             })
         })
         .collect();

@@ -126,6 +126,13 @@ impl Api {
         send_with(self.client.post(self.url(path)).body(body), headers).await
     }
 
+    /// `POST /v1/curvature` of an OBJ `body` with `Prefer: prefer` (`respond-async`,
+    /// `wait=N`).
+    pub async fn post_obj_preferring(&self, prefer: &str, body: Vec<u8>) -> Response {
+        let headers = [("content-type", "model/obj"), ("prefer", prefer)];
+        self.post_with("/v1/curvature", &headers, body).await
+    }
+
     /// `POST path` with a multipart form, asking for `accept` where one is given.
     pub async fn post_multipart(
         &self,
@@ -211,6 +218,12 @@ impl Api {
         location_of(&r)
     }
 
+    /// [`Api::submit_async`] of an OBJ `body` to `/v1/curvature`; returns the job's location.
+    pub async fn submit_obj(&self, body: Vec<u8>) -> String {
+        self.submit_async("/v1/curvature", Some("model/obj"), body)
+            .await
+    }
+
     /// Polls job `location` until it has finished (20 s at most); returns the job.
     pub async fn poll_until_finished(&self, location: &str) -> Value {
         let deadline = Instant::now() + Duration::from_secs(20);
@@ -253,6 +266,16 @@ pub async fn post_keyed(
         headers.push(("prefer", p));
     }
     api.post_with(path, &headers, body).await
+}
+
+/// [`post_keyed`] to `/v1/curvature`, the route the idempotency tests submit to.
+pub async fn post_curvature_keyed(
+    api: &Api,
+    key: &str,
+    prefer: Option<&str>,
+    body: Vec<u8>,
+) -> Response {
+    post_keyed(api, "/v1/curvature", key, prefer, body).await
 }
 
 /// The URL of a new, empty database on the tests' PostgreSQL server.
