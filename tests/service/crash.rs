@@ -7,7 +7,7 @@
 
 use std::net::{TcpListener, TcpStream};
 use std::path::Path;
-use std::process::{Child, Command, Stdio};
+use std::process::{Child, Stdio};
 use std::time::{Duration, Instant};
 
 use reqwest::StatusCode;
@@ -31,16 +31,12 @@ impl Process {
             .unwrap()
             .port();
         let address = format!("127.0.0.1:{port}");
-        let mut command = Command::new(env!("CARGO_BIN_EXE_beltrami"));
+        let mut command = serve_command(&address);
         command
-            .args(["serve", "--bind", &address, "--workers", "1"])
-            .args(["--compute-threads", "1", "--max-attempts", "3"])
+            .args(["--workers", "1", "--max-attempts", "3"])
             .args(["--debug-job-delay-ms", &delay_ms.to_string()])
             .arg("--data-dir")
             .arg(dir)
-            .env_remove("BELTRAMI_CRASH_AT")
-            .env_remove("BELTRAMI_DATA_DIR")
-            .stdout(Stdio::null())
             .stderr(Stdio::null());
         if let Some(point) = crash_at {
             command.env("BELTRAMI_CRASH_AT", point);
@@ -68,6 +64,21 @@ impl Process {
             child,
             api: api.expect("the server exited before listening"),
         }
+    }
+
+    /// Starts the server with the crash hook at `point` and waits for it to die there; it may
+    /// die before it listens (a recovered job that reaches the hook at once).
+    fn start_until_crash(dir: &Path, delay_ms: u64, point: &str) {
+        let (child, api) = Self::start(dir, delay_ms, Some(point));
+        let no_api = || Api {
+            base: String::new(),
+            client: reqwest::Client::new(),
+        };
+        let crashing = Process {
+            child,
+            api: api.unwrap_or_else(no_api),
+        };
+        crashing.wait_for_crash();
     }
 
     fn kill9(mut self) {
@@ -239,15 +250,7 @@ async fn crashes_at_each_named_point_lose_nothing_and_run_nothing_twice() {
     for (point, first_attempts) in [("mid-solve", 3), ("before-result", 3), ("after-result", 2)] {
         let dir = TempDir::new("crash-point");
         let jobs = killed_with_jobs(dir.path(), 3).await;
-        let (child, api) = Process::start(dir.path(), 0, Some(point));
-        let crashing = Process {
-            child,
-            api: api.unwrap_or_else(|| Api {
-                base: String::new(),
-                client: reqwest::Client::new(),
-            }),
-        };
-        crashing.wait_for_crash();
+        Process::start_until_crash(dir.path(), 0, point);
         let p = Process::up(dir.path(), 0, None);
         let attempts = assert_all_succeeded(&p.api, &jobs, &reference).await;
         assert_eq!(attempts, [first_attempts, 1, 1], "{point}");
@@ -322,15 +325,7 @@ async fn a_job_that_crashes_every_attempt_fails_crashed_repeatedly() {
     let jobs = killed_with_jobs(dir.path(), 1).await;
     // Attempt 1 was killed; attempts 2 and 3 crash at the hook; then it is not run again.
     for _ in 2..=3 {
-        let (child, api) = Process::start(dir.path(), 0, Some("mid-solve"));
-        let p = Process {
-            child,
-            api: api.unwrap_or_else(|| Api {
-                base: String::new(),
-                client: reqwest::Client::new(),
-            }),
-        };
-        p.wait_for_crash();
+        Process::start_until_crash(dir.path(), 0, "mid-solve");
     }
     let p = Process::up(dir.path(), 0, Some("mid-solve"));
     let job = p.api.poll_until_finished(&jobs[0].1).await;

@@ -3,7 +3,7 @@
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::io::{BufRead, BufReader};
-use std::process::{Child, Command, Stdio};
+use std::process::{Child, Stdio};
 use std::sync::mpsc;
 use std::time::Duration;
 
@@ -24,12 +24,8 @@ impl ServeProcess {
 
     /// With these flags after `serve --bind 127.0.0.1:0 --compute-threads 1`.
     pub(super) fn start_with(flags: &[&str]) -> Self {
-        let mut child = Command::new(env!("CARGO_BIN_EXE_beltrami"))
-            .args(["serve", "--bind", "127.0.0.1:0", "--compute-threads", "1"])
+        let mut child = serve_command("127.0.0.1:0")
             .args(flags)
-            .env_remove("RUST_LOG")
-            .env_remove("BELTRAMI_LOG_JSON")
-            .stdout(Stdio::null())
             .stderr(Stdio::piped())
             .spawn()
             .unwrap();

@@ -7,7 +7,7 @@
 //! assertions: generous deadlines, and orders and outcomes asserted.
 
 use std::collections::BTreeMap;
-use std::process::{Child, Command, Stdio};
+use std::process::{Child, Stdio};
 use std::time::{Duration, Instant};
 
 use beltrami::service::ServiceConfig;
@@ -42,15 +42,11 @@ impl Replica {
     /// [`Self::start`] with `flags` added to `beltrami serve`'s.
     fn start_with(url: &str, name: &str, delay_ms: u64, flags: &[&str]) -> Self {
         let address = free_address();
-        let mut child = Command::new(env!("CARGO_BIN_EXE_beltrami"))
-            .args(["serve", "--bind", &address, "--workers", "2"])
-            .args(["--compute-threads", "1", "--lease-s", "2"])
+        let mut child = serve_command(&address)
+            .args(["--workers", "2", "--lease-s", "2"])
             .args(["--replica-name", name, "--database-url", url])
             .args(["--debug-job-delay-ms", &delay_ms.to_string()])
             .args(flags)
-            .env_remove("BELTRAMI_DATA_DIR")
-            .env_remove("BELTRAMI_CRASH_AT")
-            .stdout(Stdio::null())
             .stderr(Stdio::null())
             .spawn()
             .expect("beltrami serve starts");

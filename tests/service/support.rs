@@ -459,6 +459,22 @@ pub fn free_address() -> String {
     listener.local_addr().unwrap().to_string()
 }
 
+/// `beltrami serve --bind address --compute-threads 1` with its standard output discarded and
+/// none of the environment that would change what it does (`BELTRAMI_DATA_DIR`,
+/// `BELTRAMI_CRASH_AT`, `BELTRAMI_LOG_JSON`, `RUST_LOG`): a test adds its flags and its
+/// stderr.
+pub fn serve_command(address: &str) -> std::process::Command {
+    let mut command = std::process::Command::new(env!("CARGO_BIN_EXE_beltrami"));
+    command
+        .args(["serve", "--bind", address, "--compute-threads", "1"])
+        .env_remove("BELTRAMI_DATA_DIR")
+        .env_remove("BELTRAMI_CRASH_AT")
+        .env_remove("BELTRAMI_LOG_JSON")
+        .env_remove("RUST_LOG")
+        .stdout(std::process::Stdio::null());
+    command
+}
+
 /// Waits until `child`, a `beltrami serve` started on `address`, listens there (30 s at
 /// most); panics, naming `what`, if it exits first or never listens.
 pub fn wait_listening(child: &mut std::process::Child, address: &str, what: &str) {
