@@ -126,6 +126,13 @@ impl Api {
         send_with(self.client.post(self.url(path)).body(body), headers).await
     }
 
+    /// `POST /v1/curvature` of an OBJ `body` with `Prefer: prefer` (`respond-async`,
+    /// `wait=N`).
+    pub async fn post_obj_preferring(&self, prefer: &str, body: Vec<u8>) -> Response {
+        let headers = [("content-type", "model/obj"), ("prefer", prefer)];
+        self.post_with("/v1/curvature", &headers, body).await
+    }
+
     /// `POST path` with a multipart form, asking for `accept` where one is given.
     pub async fn post_multipart(
         &self,
@@ -211,6 +218,12 @@ impl Api {
         location_of(&r)
     }
 
+    /// [`Api::submit_async`] of an OBJ `body` to `/v1/curvature`; returns the job's location.
+    pub async fn submit_obj(&self, body: Vec<u8>) -> String {
+        self.submit_async("/v1/curvature", Some("model/obj"), body)
+            .await
+    }
+
     /// Polls job `location` until it has finished (20 s at most); returns the job.
     pub async fn poll_until_finished(&self, location: &str) -> Value {
         let deadline = Instant::now() + Duration::from_secs(20);
@@ -253,6 +266,16 @@ pub async fn post_keyed(
         headers.push(("prefer", p));
     }
     api.post_with(path, &headers, body).await
+}
+
+/// [`post_keyed`] to `/v1/curvature`, the route the idempotency tests submit to.
+pub async fn post_curvature_keyed(
+    api: &Api,
+    key: &str,
+    prefer: Option<&str>,
+    body: Vec<u8>,
+) -> Response {
+    post_keyed(api, "/v1/curvature", key, prefer, body).await
 }
 
 /// The URL of a new, empty database on the tests' PostgreSQL server.
@@ -434,6 +457,22 @@ pub fn npz_entries(bytes: &[u8]) -> BTreeMap<String, Vec<u8>> {
 pub fn free_address() -> String {
     let listener = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
     listener.local_addr().unwrap().to_string()
+}
+
+/// `beltrami serve --bind address --compute-threads 1` with its standard output discarded and
+/// none of the environment that would change what it does (`BELTRAMI_DATA_DIR`,
+/// `BELTRAMI_CRASH_AT`, `BELTRAMI_LOG_JSON`, `RUST_LOG`): a test adds its flags and its
+/// stderr.
+pub fn serve_command(address: &str) -> std::process::Command {
+    let mut command = std::process::Command::new(env!("CARGO_BIN_EXE_beltrami"));
+    command
+        .args(["serve", "--bind", address, "--compute-threads", "1"])
+        .env_remove("BELTRAMI_DATA_DIR")
+        .env_remove("BELTRAMI_CRASH_AT")
+        .env_remove("BELTRAMI_LOG_JSON")
+        .env_remove("RUST_LOG")
+        .stdout(std::process::Stdio::null());
+    command
 }
 
 /// Waits until `child`, a `beltrami serve` started on `address`, listens there (30 s at
