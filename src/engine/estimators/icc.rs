@@ -29,8 +29,7 @@
 
 use crate::engine::estimators::dense::tangent_eigen;
 use crate::engine::estimators::neighbourhood::Neighbourhood;
-use crate::engine::estimators::{Estimate, VertexOutcome, per_face, per_vertex};
-use crate::engine::mesh::{Topology, TriMesh};
+use crate::engine::estimators::{Estimate, EstimatorInput, VertexOutcome};
 use crate::engine::vector::{cross, dot, norm2, sub, tangent_basis};
 
 /// One face's measures: `[mu0, mu1, mu2]` and the symmetric part of `muXY` as
@@ -106,53 +105,42 @@ fn face_in_ball_ratio(x: [&[f64; 3]; 3], r: f64, c: &[f64; 3]) -> f64 {
 
 /// The estimates of every vertex `computed` accepts: see the module docs. `radius` in mesh
 /// units (0: the vertex's own faces).
-pub(crate) fn estimate(
-    mesh: &TriMesh,
-    topology: &Topology,
-    normals: &[[f64; 3]],
-    radius: f64,
-    computed: &(dyn Fn(usize) -> bool + Sync),
-) -> Vec<Option<VertexOutcome>> {
+pub(crate) fn estimate(input: &EstimatorInput) -> Vec<Option<VertexOutcome>> {
+    let (mesh, topology, radius) = (input.mesh, input.topology, input.radius);
     let positions = mesh.positions();
     let faces = mesh.faces();
-    let measures = per_face(mesh, normals, face_measures);
+    let measures = input.per_face(face_measures);
     let h = mesh.mean_edge_length();
-    per_vertex(
-        mesh.vertex_count(),
-        computed,
-        || Neighbourhood::new(mesh.vertex_count()),
-        |ball, v| {
-            let mut sum = FaceMeasures::default();
-            let mut face_count = 0;
-            if radius > 0.0 {
-                let c = &positions[v];
-                ball.gather_ball(mesh, topology, v as u32, radius);
-                for &w in &ball.vertices {
-                    for &corner in topology.corners(w as usize) {
-                        let face = corner as usize / 3;
-                        let f = &faces[face];
-                        // Each face once: from its least-indexed corner in the ball.
-                        let owner = f.iter().copied().filter(|&i| ball.contains(i)).min();
-                        if owner != Some(w) {
-                            continue;
-                        }
-                        let ratio =
-                            face_in_ball_ratio(f.map(|i| &positions[i as usize]), radius, c);
-                        if ratio > 0.0 {
-                            sum.add_scaled(ratio, &measures[face]);
-                            face_count += 1;
-                        }
+    input.per_vertex(Neighbourhood::new, |ball, v| {
+        let mut sum = FaceMeasures::default();
+        let mut face_count = 0;
+        if radius > 0.0 {
+            let c = &positions[v];
+            ball.gather_ball(mesh, topology, v as u32, radius);
+            for &w in &ball.vertices {
+                for &corner in topology.corners(w as usize) {
+                    let face = corner as usize / 3;
+                    let f = &faces[face];
+                    // Each face once: from its least-indexed corner in the ball.
+                    let owner = f.iter().copied().filter(|&i| ball.contains(i)).min();
+                    if owner != Some(w) {
+                        continue;
+                    }
+                    let ratio = face_in_ball_ratio(f.map(|i| &positions[i as usize]), radius, c);
+                    if ratio > 0.0 {
+                        sum.add_scaled(ratio, &measures[face]);
+                        face_count += 1;
                     }
                 }
-            } else {
-                for &corner in topology.corners(v) {
-                    sum.add_scaled(1.0, &measures[corner as usize / 3]);
-                    face_count += 1;
-                }
             }
-            (measures_to_estimate(&sum, &normals[v], h), face_count)
-        },
-    )
+        } else {
+            for &corner in topology.corners(v) {
+                sum.add_scaled(1.0, &measures[corner as usize / 3]);
+                face_count += 1;
+            }
+        }
+        (measures_to_estimate(&sum, &input.normals[v], h), face_count)
+    })
 }
 
 /// `H`, `K`, `k1`, `k2` and `e1` from a vertex's summed measures (module docs); `None` when

@@ -29,7 +29,7 @@ use crate::engine::estimators::dense::{
     MAX_UNKNOWNS, NormalEquations, least_eigenvector_3x3, least_squares,
 };
 use crate::engine::estimators::neighbourhood::Neighbourhood;
-use crate::engine::estimators::{Estimate, VertexOutcome, per_vertex};
+use crate::engine::estimators::{Estimate, EstimatorInput, VertexOutcome};
 use crate::engine::mesh::{Topology, TriMesh};
 use crate::engine::vector::{dot, norm, normalized, sub, tangent_basis};
 
@@ -59,41 +59,58 @@ impl Scratch {
     }
 }
 
-/// The estimates of every vertex `computed` accepts: see the module docs. `radius` in mesh
-/// units (0: the one-ring, grown as needed), `degree` from 2 to 4.
-pub(crate) fn estimate(
-    mesh: &TriMesh,
-    topology: &Topology,
-    normals: &[[f64; 3]],
-    radius: f64,
-    degree: u8,
-    computed: &(dyn Fn(usize) -> bool + Sync),
-) -> Vec<Option<VertexOutcome>> {
+/// The estimates of every vertex `input.computed` accepts: see the module docs. `radius` in
+/// mesh units (0: the one-ring, grown as needed), `degree` from 2 to 4; `input.normals` only
+/// orient the PCA frames.
+pub(crate) fn estimate(input: &EstimatorInput, degree: u8) -> Vec<Option<VertexOutcome>> {
     assert!((2..=4).contains(&degree));
-    let needed = coefficient_count(degree);
+    let EstimatorInput {
+        mesh,
+        topology,
+        normals,
+        ..
+    } = *input;
     let h = mesh.mean_edge_length();
-    per_vertex(
-        mesh.vertex_count(),
-        computed,
-        || Scratch::new(mesh.vertex_count()),
-        |scratch, v| {
-            scratch.ball.gather_ball(mesh, topology, v as u32, radius);
-            if scratch.ball.vertices.len() < needed && !scratch.ball.grow_to(topology, needed) {
-                return (None, scratch.ball.vertices.len());
-            }
-            let mut estimate = fit(mesh, &normals[v], v, degree, scratch, h);
-            // Points that do not determine the jet (a ring of collinear vertices): one more
-            // ring, once.
-            if estimate.is_none()
-                && scratch
-                    .ball
-                    .grow_to(topology, scratch.ball.vertices.len() + 1)
-            {
-                estimate = fit(mesh, &normals[v], v, degree, scratch, h);
-            }
-            (estimate.map(|(e, _)| e), scratch.ball.vertices.len())
-        },
-    )
+    input.per_vertex(Scratch::new, |scratch, v| {
+        let Some(mut estimate) = fit_over_ball(input, v, degree, scratch, h) else {
+            return (None, scratch.ball.vertices.len());
+        };
+        // Points that do not determine the jet (a ring of collinear vertices): one more
+        // ring, once.
+        if estimate.is_none()
+            && scratch
+                .ball
+                .grow_to(topology, scratch.ball.vertices.len() + 1)
+        {
+            estimate = fit(mesh, &normals[v], v, degree, scratch, h);
+        }
+        (estimate.map(|(e, _)| e), scratch.ball.vertices.len())
+    })
+}
+
+/// The jet of `degree` at `v` over the ball of `input.radius` around it, grown by rings to
+/// the jet's [`coefficient_count`]; `None` where the component has fewer vertices.
+fn fit_over_ball(
+    input: &EstimatorInput,
+    v: usize,
+    degree: u8,
+    scratch: &mut Scratch,
+    length_scale: f64,
+) -> Option<Option<(Estimate, [f64; 3])>> {
+    let needed = coefficient_count(degree);
+    let ball = &mut scratch.ball;
+    ball.gather_ball(input.mesh, input.topology, v as u32, input.radius);
+    if ball.vertices.len() < needed && !ball.grow_to(input.topology, needed) {
+        return None;
+    }
+    Some(fit(
+        input.mesh,
+        &input.normals[v],
+        v,
+        degree,
+        scratch,
+        length_scale,
+    ))
 }
 
 /// The unit normals of degree-2 jets fitted over each vertex's one-ring (grown by rings to
@@ -103,30 +120,28 @@ pub(crate) fn estimate(
 /// (its error, divided by an edge length, is an error in every curvature computed from
 /// normal differences): the normals the corrected measures and Rusinkiewicz's tensors use.
 pub fn fitted_normals(mesh: &TriMesh, topology: &Topology, normals: &[[f64; 3]]) -> Vec<[f64; 3]> {
-    let needed = coefficient_count(2);
     let h = mesh.mean_edge_length();
-    let computed = |v: usize| normals[v][0].is_finite();
-    per_vertex(
-        mesh.vertex_count(),
-        &computed,
-        || Scratch::new(mesh.vertex_count()),
-        |scratch, v| {
-            scratch.ball.gather_ball(mesh, topology, v as u32, 0.0);
-            if scratch.ball.vertices.len() < needed && !scratch.ball.grow_to(topology, needed) {
-                return (None, 0);
-            }
-            let normal = fit(mesh, &normals[v], v, 2, scratch, h).map(|(_, n)| n);
+    let input = EstimatorInput {
+        mesh,
+        topology,
+        normals,
+        radius: 0.0,
+        computed: &|v: usize| normals[v][0].is_finite(),
+    };
+    input
+        .per_vertex(Scratch::new, |scratch, v| {
+            let normal = fit_over_ball(&input, v, 2, scratch, h).flatten();
             // The normal travels in `e1`; the rest of the estimate is unused here.
-            (normal.map(|n| Estimate::from_principal(0.0, 0.0, n, h)), 0)
-        },
-    )
-    .into_iter()
-    .zip(normals)
-    .map(|(outcome, fallback)| match outcome {
-        Some((Some(e), _)) => e.e1,
-        _ => *fallback,
-    })
-    .collect()
+            let estimate = normal.map(|(_, n)| Estimate::from_principal(0.0, 0.0, n, h));
+            (estimate, 0)
+        })
+        .into_iter()
+        .zip(normals)
+        .map(|(outcome, fallback)| match outcome {
+            Some((Some(e), _)) => e.e1,
+            _ => *fallback,
+        })
+        .collect()
 }
 
 /// The jet fit at vertex `v` over `scratch.ball`'s points, and the jet's unit normal.

@@ -244,25 +244,6 @@ impl Estimate {
     }
 }
 
-/// `per_face(corners, corner_normals)` for every face of `mesh`, in parallel, in face order.
-pub(crate) fn per_face<T: Send>(
-    mesh: &TriMesh,
-    normals: &[[f64; 3]],
-    per_face: impl Fn([&[f64; 3]; 3], [&[f64; 3]; 3]) -> T + Sync + Send,
-) -> Vec<T> {
-    let positions = mesh.positions();
-    mesh.faces()
-        .par_iter()
-        .with_min_len(1024)
-        .map(|f| {
-            per_face(
-                f.map(|i| &positions[i as usize]),
-                f.map(|i| &normals[i as usize]),
-            )
-        })
-        .collect()
-}
-
 /// Whether `k1 - k2` is within [`UMBILIC_TOLERANCE`] of the larger magnitude, or flat at the
 /// scale `length_scale` (the paper pass's test).
 pub(crate) fn is_umbilic(k1: f64, k2: f64, length_scale: f64) -> bool {
@@ -306,21 +287,22 @@ pub fn apply_estimator(
     };
     // Rusinkiewicz's tensors and the corrected measures are built from normal differences
     // along edges: they need the second-order normals of one-ring jets, not the faces'.
-    let fitted = || jet::fitted_normals(mesh, topology, &normals);
+    let fitted = match params.estimator {
+        Estimator::Rusinkiewicz | Estimator::Icc => jet::fitted_normals(mesh, topology, &normals),
+        _ => Vec::new(),
+    };
+    let input = |normals| EstimatorInput {
+        mesh,
+        topology,
+        normals,
+        radius,
+        computed: &computed,
+    };
     let outcomes: Vec<Option<VertexOutcome>> = match params.estimator {
         Estimator::Meyer => unreachable!("handled above"),
-        Estimator::Rusinkiewicz => {
-            rusinkiewicz::estimate(mesh, topology, &fitted(), radius, &computed)
-        }
-        Estimator::Jet => jet::estimate(
-            mesh,
-            topology,
-            &normals,
-            radius,
-            params.jet_degree(),
-            &computed,
-        ),
-        Estimator::Icc => icc::estimate(mesh, topology, &fitted(), radius, &computed),
+        Estimator::Rusinkiewicz => rusinkiewicz::estimate(&input(&fitted)),
+        Estimator::Jet => jet::estimate(&input(&normals), params.jet_degree()),
+        Estimator::Icc => icc::estimate(&input(&fitted)),
     };
     let mut histogram = Vec::new();
     for (v, outcome) in outcomes.into_iter().enumerate() {
@@ -369,6 +351,57 @@ fn tangent_frame(n: &[f64; 3], direction: &[f64; 3]) -> ([f64; 3], [f64; 3]) {
     let projected = std::array::from_fn(|k| direction[k] - along * n[k]);
     let e1 = normalized(&projected).unwrap_or_else(|| tangent_basis(n).0);
     (e1, cross(n, &e1))
+}
+
+/// What an estimator reads.
+pub(crate) struct EstimatorInput<'a> {
+    pub mesh: &'a TriMesh,
+    pub topology: &'a Topology,
+    /// Unit vertex normals, one a vertex: the one-ring jets' ([`jet::fitted_normals`]) for
+    /// `icc` and `rusinkiewicz`, the angle-weighted ones for `jet` (its orientation only).
+    pub normals: &'a [[f64; 3]],
+    /// The neighbourhood radius in mesh units (0: the one-ring).
+    pub radius: f64,
+    /// Which vertices get an estimate.
+    pub computed: &'a (dyn Fn(usize) -> bool + Sync),
+}
+
+impl EstimatorInput<'_> {
+    /// `per_face(corners, corner_normals)` for every face of the mesh, in parallel, in face
+    /// order.
+    pub(crate) fn per_face<T: Send>(
+        &self,
+        per_face: impl Fn([&[f64; 3]; 3], [&[f64; 3]; 3]) -> T + Sync + Send,
+    ) -> Vec<T> {
+        let positions = self.mesh.positions();
+        self.mesh
+            .faces()
+            .par_iter()
+            .with_min_len(1024)
+            .map(|f| {
+                per_face(
+                    f.map(|i| &positions[i as usize]),
+                    f.map(|i| &self.normals[i as usize]),
+                )
+            })
+            .collect()
+    }
+
+    /// [`per_vertex`] over the mesh's vertices, each chunk's scratch made by
+    /// `init(vertex_count)` when the pool has none.
+    pub(crate) fn per_vertex<S: Send>(
+        &self,
+        init: impl Fn(usize) -> S + Sync + Send,
+        per_vertex_outcome: impl Fn(&mut S, usize) -> VertexOutcome + Sync + Send,
+    ) -> Vec<Option<VertexOutcome>> {
+        let vertex_count = self.mesh.vertex_count();
+        per_vertex(
+            vertex_count,
+            self.computed,
+            || init(vertex_count),
+            per_vertex_outcome,
+        )
+    }
 }
 
 /// Runs `per_vertex` on every vertex `computed` accepts, in parallel over chunks of

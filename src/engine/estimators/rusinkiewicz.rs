@@ -17,9 +17,8 @@
 
 use crate::engine::estimators::dense::tangent_eigen;
 use crate::engine::estimators::neighbourhood::Neighbourhood;
-use crate::engine::estimators::{Estimate, VertexOutcome, per_face, per_vertex};
+use crate::engine::estimators::{Estimate, EstimatorInput, VertexOutcome};
 use crate::engine::geometry::{AreaKind, DEFAULT_DEGENERATE_TOLERANCE, TriangleGeometry};
-use crate::engine::mesh::{Topology, TriMesh};
 use crate::engine::vector::{cross, dot, normalized, sub, tangent_basis};
 use rayon::prelude::*;
 
@@ -113,15 +112,10 @@ fn add_scaled(acc: &mut Tensor, s: f64, t: &Tensor) {
 
 /// The estimates of every vertex `computed` accepts: see the module docs. `radius` in mesh
 /// units (0: the vertex's own faces only).
-pub(crate) fn estimate(
-    mesh: &TriMesh,
-    topology: &Topology,
-    normals: &[[f64; 3]],
-    radius: f64,
-    computed: &(dyn Fn(usize) -> bool + Sync),
-) -> Vec<Option<VertexOutcome>> {
+pub(crate) fn estimate(input: &EstimatorInput) -> Vec<Option<VertexOutcome>> {
+    let (mesh, topology, normals) = (input.mesh, input.topology, input.normals);
     let positions = mesh.positions();
-    let face_tensors = per_face(mesh, normals, face_tensor);
+    let face_tensors = input.per_face(face_tensor);
     // Each vertex's tensor in its own tangent plane and the area it was averaged over.
     let vertex_tensors: Vec<Option<(Tensor, f64)>> = (0..mesh.vertex_count())
         .into_par_iter()
@@ -152,40 +146,35 @@ pub(crate) fn estimate(
         })
         .collect();
     let h = mesh.mean_edge_length();
-    per_vertex(
-        mesh.vertex_count(),
-        computed,
-        || Neighbourhood::new(mesh.vertex_count()),
-        |ball, v| {
-            let n = &normals[v];
-            let tensor = if radius > 0.0 {
-                ball.gather_ball(mesh, topology, v as u32, radius);
-                let mut sum = [[0.0; 3]; 3];
-                let mut area = 0.0;
-                for &j in &ball.vertices {
-                    if let Some((t, a)) = &vertex_tensors[j as usize] {
-                        add_scaled(&mut sum, *a, &rotate_tensor(t, &normals[j as usize], n));
-                        area += a;
-                    }
+    input.per_vertex(Neighbourhood::new, |ball, v| {
+        let n = &normals[v];
+        let tensor = if input.radius > 0.0 {
+            ball.gather_ball(mesh, topology, v as u32, input.radius);
+            let mut sum = [[0.0; 3]; 3];
+            let mut area = 0.0;
+            for &j in &ball.vertices {
+                if let Some((t, a)) = &vertex_tensors[j as usize] {
+                    add_scaled(&mut sum, *a, &rotate_tensor(t, &normals[j as usize], n));
+                    area += a;
                 }
-                (area > 0.0).then(|| {
-                    sum.iter_mut().flatten().for_each(|x| *x /= area);
-                    sum
-                })
-            } else {
-                vertex_tensors[v].map(|(t, _)| t)
-            };
-            let size = if radius > 0.0 {
-                ball.vertices.len()
-            } else {
-                1 + topology.neighbors(v).len()
-            };
-            let estimate = tensor.map(|t| {
-                let (t1, t2) = tangent_basis(n);
-                let (k1, k2, e1) = tangent_eigen(&t, &t1, &t2);
-                Estimate::from_principal(k1, k2, e1, h)
-            });
-            (estimate, size)
-        },
-    )
+            }
+            (area > 0.0).then(|| {
+                sum.iter_mut().flatten().for_each(|x| *x /= area);
+                sum
+            })
+        } else {
+            vertex_tensors[v].map(|(t, _)| t)
+        };
+        let size = if input.radius > 0.0 {
+            ball.vertices.len()
+        } else {
+            1 + topology.neighbors(v).len()
+        };
+        let estimate = tensor.map(|t| {
+            let (t1, t2) = tangent_basis(n);
+            let (k1, k2, e1) = tangent_eigen(&t, &t1, &t2);
+            Estimate::from_principal(k1, k2, e1, h)
+        });
+        (estimate, size)
+    })
 }
