@@ -243,7 +243,9 @@ impl JobManager {
     /// Records the end of recorded job `id` at `at` (a succeeded one's result rendered first)
     /// and returns the stored result: its description and its bytes, which the registry
     /// keeps with the engine result so that a fetch asking for the stored representation is
-    /// served them rather than a second render.
+    /// served them rather than a second render. The memory store is given no result: the
+    /// registry holds the engine result for as long as the store's record lives, and a
+    /// fetch renders it then.
     pub(super) async fn record_finished(
         &self,
         id: &str,
@@ -255,6 +257,7 @@ impl JobManager {
             _ => return None,
         };
         let (status, error, rendered) = match output {
+            Ok(_) if !self.is_durable() => (JobStatus::Succeeded, None, None),
             Ok(output) => {
                 let (render, output) = (self.inner.codec.render, output.clone());
                 let rendered = self

@@ -2,18 +2,41 @@
 //! in Unix nanoseconds, parameters, problems and stored-result descriptions as JSON text, the
 //! state as its name. [`RecordColumns::into_record`] decodes a row into a [`JobRecord`].
 
+use std::sync::Arc;
+
+use bytes::Bytes;
 use time::OffsetDateTime;
 
 use super::{
     Finished, IdempotencyKey, JobRecord, NewJob, RecordState, StoreError, StoredParams,
     StoredResult, problem_from_json,
 };
+use crate::pipeline::{Input, Resources};
+use crate::service::http::content_type::format_from_name;
 use crate::service::jobs::model::{ExpiryReason, JobKind, JobStatus};
 
 /// The columns of the `jobs` table both stores select, in this order.
 pub(super) const RECORD_COLUMNS: &str = "id, kind, params, accept, created_ns, started_ns, \
      attempt, replica, state, finished_ns, error, result, output_bytes, expiry_reason, \
      idempotency_key, fingerprint";
+
+/// Job `id`'s input as a store reads it back: the upload's `body` in the format named
+/// `format`, and its `resources`.
+pub(super) fn recovered_input(
+    id: &str,
+    format: &str,
+    body: Vec<u8>,
+    resources: Resources,
+) -> Result<Input, StoreError> {
+    let format = format_from_name(format).ok_or_else(|| damaged(id, "input format"))?;
+    Ok(Input {
+        body: Bytes::from(body),
+        format,
+        resources: Arc::new(resources),
+        // A recovered job was admitted by the process that accepted it, not this one.
+        hold: Default::default(),
+    })
+}
 
 /// The values of [`RECORD_COLUMNS`] of one row.
 pub(super) struct RecordColumns {

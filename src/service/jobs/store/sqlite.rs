@@ -21,17 +21,16 @@
 use std::fs;
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
-use std::sync::{Arc, Mutex};
+use std::sync::Mutex;
 
 use bytes::Bytes;
 use rusqlite::{Connection, OptionalExtension, Row, params};
 use time::OffsetDateTime;
 
-use super::columns::{NewRow, RECORD_COLUMNS, damaged, nanos, record_columns};
+use super::columns::{NewRow, RECORD_COLUMNS, damaged, nanos, record_columns, recovered_input};
 use super::group_commit::GroupCommit;
 use super::{Finished, JobRecord, JobStore, NewJob, ResultBody, StoreError, problem_to_json};
 use crate::pipeline::{Input, Resources};
-use crate::service::http::content_type::format_from_name;
 use crate::service::jobs::model::ExpiryReason;
 
 /// The schema; `user_version` counts its versions (migrations go below it as they come).
@@ -376,19 +375,12 @@ impl JobStore for SqliteStore {
         let Some((Some(format), Some(body))) = found else {
             return Ok(None);
         };
-        let format = format_from_name(&format).ok_or_else(|| damaged(id, "input format"))?;
         let mut statement =
             connection.prepare_cached("SELECT name, bytes FROM job_resources WHERE job_id = ?1")?;
         let resources: Resources = statement
             .query_map(params![id], |row| Ok((row.get(0)?, row.get(1)?)))?
             .collect::<Result<_, _>>()?;
-        Ok(Some(Input {
-            body: Bytes::from(body),
-            format,
-            resources: Arc::new(resources),
-            // A recovered job was admitted by the process that accepted it, not this one.
-            hold: Default::default(),
-        }))
+        recovered_input(id, &format, body, resources).map(Some)
     }
 
     fn result(&self, id: &str) -> Result<Option<ResultBody>, StoreError> {

@@ -34,12 +34,11 @@ use time::OffsetDateTime;
 
 use self::chunks::{ChunkReader, Part};
 use self::pool::{Pool, Prepared as _};
-use super::columns::{NewRow, RECORD_COLUMNS, damaged, nanos, record_columns};
+use super::columns::{NewRow, RECORD_COLUMNS, damaged, nanos, record_columns, recovered_input};
 use super::{
     Finished, JobRecord, JobStore, NewJob, ResultBody, SharedQueue, StoreError, problem_to_json,
 };
 use crate::pipeline::{Input, Resources};
-use crate::service::http::content_type::format_from_name;
 use crate::service::jobs::model::ExpiryReason;
 
 /// The most connections one process opens (the blocking threads that use them at once are
@@ -284,7 +283,6 @@ impl JobStore for PgStore {
         else {
             return Ok(None);
         };
-        let format = format_from_name(&format).ok_or_else(|| damaged(id, "input format"))?;
         let body = chunks::read_all(&mut client, id, Part::Input)?;
         let resources: Resources = client
             .query(
@@ -294,13 +292,7 @@ impl JobStore for PgStore {
             .iter()
             .map(|row| Ok((row.try_get(0)?, row.try_get(1)?)))
             .collect::<Result<_, StoreError>>()?;
-        Ok(Some(Input {
-            body: Bytes::from(body),
-            format,
-            resources: Arc::new(resources),
-            // A recovered job was admitted by the process that accepted it, not this one.
-            hold: Default::default(),
-        }))
+        recovered_input(id, &format, body, resources).map(Some)
     }
 
     fn result(&self, id: &str) -> Result<Option<ResultBody>, StoreError> {
