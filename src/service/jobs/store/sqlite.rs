@@ -75,6 +75,13 @@ const SCHEMA_VERSION: i64 = 2;
 /// (benches/README.md, job stores).
 const PAGE_BYTES: i64 = 32 * 1024;
 
+/// The WAL's size at which a commit checkpoints it (SQLite's default with 4 KiB pages: 1,000
+/// pages). In pages of 32 KiB the default would be 32 MiB, whose checkpoint holds the one
+/// connection for about 30 ms, every other store call waiting behind it; at 4 MiB the same
+/// copying comes in eight shorter pauses (the write pattern's p99 32-37 ms at 32 MiB, 7-8 ms
+/// at 4 MiB, the mean unchanged; benches/README.md, job stores).
+const CHECKPOINT_WAL_BYTES: i64 = 4 << 20;
+
 /// Results up to this size are kept in their job's row rather than in a file: a promised
 /// small job then costs three commits (accepted, started, finished) and no file fsyncs.
 /// Larger ones go to files, streamed in chunks.
@@ -108,6 +115,12 @@ impl SqliteStore {
         // Commits write the WAL without an fsync; the writes that must be on disk wait for
         // one of the group commit's ([`SqliteStore::write_durably`]).
         connection.pragma_update(None, "synchronous", "NORMAL")?;
+        let page_bytes: i64 = connection.pragma_query_value(None, "page_size", |r| r.get(0))?;
+        connection.pragma_update(
+            None,
+            "wal_autocheckpoint",
+            (CHECKPOINT_WAL_BYTES / page_bytes.max(1)).max(1),
+        )?;
         connection.busy_timeout(std::time::Duration::from_secs(10))?;
         let version: i64 = connection.pragma_query_value(None, "user_version", |r| r.get(0))?;
         if version > SCHEMA_VERSION {

@@ -377,6 +377,34 @@ fn a_version_1_data_directory_is_migrated() {
     assert_eq!(version, 2);
 }
 
+/// A new data directory's database has 32 KiB pages; one an older version made (4 KiB)
+/// keeps its own and still works.
+#[test]
+fn a_new_database_has_32_kib_pages_and_an_old_one_keeps_its_own() {
+    let page_size = |dir: &TempDir| -> i64 {
+        rusqlite::Connection::open(dir.0.join("jobs.sqlite3"))
+            .unwrap()
+            .pragma_query_value(None, "page_size", |r| r.get(0))
+            .unwrap()
+    };
+    let new = TempDir::new();
+    drop(SqliteStore::open(&new.0).unwrap());
+    assert_eq!(page_size(&new), 32 * 1024);
+    let old = TempDir::new();
+    {
+        let connection = rusqlite::Connection::open(old.0.join("jobs.sqlite3")).unwrap();
+        connection
+            .execute_batch("PRAGMA page_size = 4096; CREATE TABLE before (x);")
+            .unwrap();
+    }
+    let store = SqliteStore::open(&old.0).unwrap();
+    store.insert(&new_job("a", 0)).unwrap();
+    store.finish("a", &succeeded(1, 1), Some(b"r")).unwrap();
+    assert_eq!(read_all(store.result("a").unwrap().unwrap()), b"r");
+    drop(store);
+    assert_eq!(page_size(&old), 4096);
+}
+
 /// A data directory of a newer schema is refused with a message, not misread.
 #[test]
 fn a_newer_data_directory_is_refused() {
