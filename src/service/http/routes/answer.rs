@@ -345,12 +345,19 @@ pub(super) fn job_representation_of(
     }
 }
 
-/// Whether the stored result's bytes are in memory and `headers` ask for the representation
-/// they were rendered in.
+/// Whether `headers` ask for the representation `stored` was rendered in.
+fn asks_stored(
+    snapshot: &JobSnapshot,
+    stored: &StoredResult,
+    headers: &HeaderMap,
+) -> Result<bool, Problem> {
+    let asked = job_representation_of(headers, &snapshot.params, Some(stored.complex))?;
+    Ok(format!("{asked:?}") == stored.representation)
+}
+
+/// Whether the stored result's bytes are in memory and `headers` ask for their representation.
 fn asks_stored_bytes(snapshot: &JobSnapshot, stored: &StoredResult, headers: &HeaderMap) -> bool {
-    snapshot.stored_bytes.is_some()
-        && job_representation_of(headers, &snapshot.params, Some(stored.complex))
-            .is_ok_and(|asked| format!("{asked:?}") == stored.representation)
+    snapshot.stored_bytes.is_some() && asks_stored(snapshot, stored, headers).unwrap_or(false)
 }
 
 /// A stored result (its bytes from memory while the registry keeps them, else streamed from
@@ -363,8 +370,8 @@ async fn serve_stored(
     stored: StoredResult,
     headers: &HeaderMap,
 ) -> Response {
-    let asked = match job_representation_of(headers, &snapshot.params, Some(stored.complex)) {
-        Ok(r) => r,
+    let asked = match asks_stored(snapshot, &stored, headers) {
+        Ok(asked) => asked,
         Err(p) => return p.into_response(),
     };
     let media_type = stored
@@ -372,7 +379,7 @@ async fn serve_stored(
         .iter()
         .find(|(name, _)| name == header::CONTENT_TYPE.as_str())
         .map_or("", |(_, value)| value.as_str());
-    if format!("{asked:?}") != stored.representation {
+    if !asked {
         return Problem::new(
             StatusCode::NOT_ACCEPTABLE,
             "not-acceptable",

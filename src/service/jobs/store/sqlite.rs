@@ -70,16 +70,16 @@ const SCHEMA_VERSION: i64 = 2;
 
 /// The page size of a new database. Its rows carry inputs and results of hundreds of kB: at
 /// SQLite's default 4 KiB a 354 kB result is 89 WAL frames (two `pwrite`s and a checksum
-/// each, then the checkpoint's copy); at 32 KiB, 12. Measured: the store's CPU per async
-/// job of the 1k-vertex sphere 2.5 ms at 4 KiB, 1.4-1.7 ms at 32 or 64 KiB
-/// (benches/README.md, job stores).
+/// each, then the checkpoint's copy); at 32 KiB, 12. Measured in a model of a 1k-vertex
+/// job's writes (Python's `sqlite3`): 2.5-3.0 ms CPU a job at 4 KiB, 1.4-1.8 ms at 32 or
+/// 64 KiB (benches/README.md, job stores).
 const PAGE_BYTES: i64 = 32 * 1024;
 
 /// The WAL's size at which a commit checkpoints it (SQLite's default with 4 KiB pages: 1,000
-/// pages). In pages of 32 KiB the default would be 32 MiB, whose checkpoint holds the one
-/// connection for about 30 ms, every other store call waiting behind it; at 4 MiB the same
-/// copying comes in eight shorter pauses (the write pattern's p99 32-37 ms at 32 MiB, 7-8 ms
-/// at 4 MiB, the mean unchanged; benches/README.md, job stores).
+/// pages). In pages of 32 KiB the default would be 32 MiB, copied under the one connection
+/// while every other store call waits; at 4 MiB the same copying comes in eight shorter
+/// pauses (in the model above, p99 of a job's writes 32-37 ms at 32 MiB, 7-8 ms at 4 MiB,
+/// the mean unchanged; benches/README.md, job stores).
 const CHECKPOINT_WAL_BYTES: i64 = 4 << 20;
 
 /// Results up to this size are kept in their job's row rather than in a file: a promised

@@ -6,10 +6,11 @@
 //! A chunk is stored as a zstd frame (level [`ZSTD_LEVEL`], column `zstd` true) when that is
 //! smaller, else as it is. Writing the bytes is most of what PostgreSQL spends on a job (its
 //! TOAST rows and WAL: 5.5 of about 6 ms of statement time for the 1k-vertex sphere's 88 kB
-//! upload and 354 kB JSON result), and meshes and JSON results shrink 4 to 5 times
-//! (benches/README.md, job stores). Compressing costs this process about 1 ms for those
-//! 442 kB; reading decompresses one chunk at a time, into at most `CHUNK_BYTES`.
+//! upload and 354 kB JSON result), and those 442 kB shrink 6.3 times (`zstd -b1`)
+//! (benches/README.md, job stores). Compressing costs this process about 1.1 ms for them;
+//! reading decompresses one chunk at a time, into at most `CHUNK_BYTES`.
 
+use std::borrow::Cow;
 use std::cell::RefCell;
 use std::io::Read;
 use std::sync::Arc;
@@ -23,12 +24,14 @@ use super::pool::{Pool, Pooled, PooledTransaction, Prepared as _};
 /// The bytes of one `job_chunks` row before compression (1 MiB).
 pub(super) const CHUNK_BYTES: usize = 1 << 20;
 
-/// zstd's fastest regular level: about 400 MB/s here, 4-5x on meshes and JSON results.
+/// zstd's fastest regular level: about 400 MB/s here, 6.3x on the 1k-vertex sphere's OBJ
+/// and JSON result together (`zstd -b1`).
 const ZSTD_LEVEL: i32 = 1;
 
 thread_local! {
     /// A compression context per store thread, reused: a fresh one per chunk allocates and
-    /// clears its tables again (a sixth of the compression's time for a 354 kB result).
+    /// clears its tables again (measured once, on a loaded machine: 1.29 ms fresh against
+    /// 1.08 ms reused for a 1k-vertex job's 442 kB).
     static COMPRESSOR: RefCell<Option<zstd::bulk::Compressor<'static>>> = const { RefCell::new(None) };
 }
 
@@ -84,11 +87,12 @@ pub(super) fn write(
 
 /// A chunk's bytes as written: `stored` itself, or the zstd frame in it decompressed (at most
 /// [`CHUNK_BYTES`], else the row is damaged).
-fn unpack(id: &str, stored: &[u8], zstd: bool) -> Result<Vec<u8>, StoreError> {
+fn unpack<'a>(id: &str, stored: &'a [u8], zstd: bool) -> Result<Cow<'a, [u8]>, StoreError> {
     if !zstd {
-        return Ok(stored.to_vec());
+        return Ok(Cow::Borrowed(stored));
     }
     zstd::bulk::decompress(stored, CHUNK_BYTES)
+        .map(Cow::Owned)
         .map_err(|e| damaged(id, format!("a stored chunk does not decompress: {e}")))
 }
 
@@ -129,11 +133,8 @@ impl ChunkReader {
         )?;
         self.next_seq += 1;
         row.map(|row| {
-            Ok(Bytes::from(unpack(
-                &self.id,
-                row.try_get(0)?,
-                row.try_get(1)?,
-            )?))
+            let chunk = unpack(&self.id, row.try_get(0)?, row.try_get(1)?)?;
+            Ok(Bytes::from(chunk.into_owned()))
         })
         .transpose()
     }
