@@ -89,6 +89,18 @@ pub struct Finished {
     pub output_bytes: usize,
 }
 
+impl Finished {
+    /// Whether running the job again reproduces this end (it succeeded, with the same bytes, or
+    /// failed on its input or its time limit), so that its record need not wait for the disk
+    /// before the job reads as ended: a crash of the machine (not of the process: the kernel
+    /// keeps the write) in the few milliseconds before the fsync or WAL flush that follows at
+    /// once forgets the end, and the recovery runs the job again. A cancellation is a
+    /// client's choice that no run reproduces: it waits for the disk.
+    pub fn reproducible(&self) -> bool {
+        matches!(self.status, JobStatus::Succeeded | JobStatus::Failed)
+    }
+}
+
 /// A stored rendered result: its representation (as `Representation`'s debug name, compared
 /// with what a later `Accept` asks for), the response headers that go with it and its length.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]

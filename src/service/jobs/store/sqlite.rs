@@ -2,9 +2,9 @@
 //!
 //! - `DIR/jobs.sqlite3`: one row per job (parameters, input, state, attempts, problem, the
 //!   stored result's description) and the parts of a multipart glTF upload in
-//!   `job_resources`; WAL mode, and every write but an attempt's start returns only once its
-//!   commit is on disk, as with `synchronous=FULL`: the WAL's fsync is shared by the writes
-//!   that commit together ([`super::group_commit`]).
+//!   `job_resources`; WAL mode, and every write but an attempt's start and a job's
+//!   reproducible end returns only once its commit is on disk, as with `synchronous=FULL`: the
+//!   WAL's fsync is shared by the writes that commit together ([`super::group_commit`]).
 //! - a succeeded job's rendered result: up to [`INLINE_RESULT_BYTES`] in its row (committed
 //!   with the job's end, one fsync); a larger one in `DIR/results/{id}`, written to
 //!   `{id}.tmp`, fsynced, renamed and the directory fsynced *before* the row that points at it
@@ -14,6 +14,12 @@
 //!   crash: the data is in the kernel), which is what `--max-attempts` counts; a power loss
 //!   may forget the last start, so the job runs again with its attempt one lower. The next
 //!   write's fsync covers it (the WAL is written in order).
+//! - A job's end that a rerun reproduces ([`super::Finished::reproducible`]: succeeded or
+//!   failed, not cancelled) returns once committed, and an fsync covers it within 20 ms (the
+//!   next durable write's, else the store's flusher thread runs one): the job reads as ended
+//!   one fsync (2-4 ms on a VM's disk) sooner, and a job costs one device flush, not two. A
+//!   `kill -9` keeps it (the kernel has it); a power loss in that window may forget it, and the
+//!   restart then runs the job again to the same bytes.
 //!
 //! One connection behind a mutex: writes are short (the result file is written outside it) and
 //! SQLite serialises writers anyway. Times are Unix nanoseconds.
@@ -91,7 +97,7 @@ pub const INLINE_RESULT_BYTES: usize = 1 << 20;
 pub struct SqliteStore {
     connection: Mutex<Connection>,
     /// The fsyncs of the WAL that the durable writes wait for.
-    group_commit: GroupCommit,
+    pub(super) group_commit: GroupCommit,
     results: PathBuf,
 }
 
@@ -146,7 +152,7 @@ impl SqliteStore {
         wal.push("-wal");
         Ok(Self {
             connection: Mutex::new(connection),
-            group_commit: GroupCommit::new(wal.into()),
+            group_commit: GroupCommit::new(wal.into())?,
             results,
         })
     }
@@ -195,6 +201,24 @@ impl SqliteStore {
             (value, self.group_commit.count_commit())
         };
         self.group_commit.wait_on_disk(ticket)?;
+        Ok(value)
+    }
+
+    /// Runs `write` in a transaction and commits it as [`Self::write_durably`] does, but
+    /// returns without waiting for the disk: the store's flusher thread runs the fsync that
+    /// covers it at once ([`GroupCommit::flush_soon`]). For a job's reproducible end only.
+    fn write_flushed_soon<T>(
+        &self,
+        write: impl FnOnce(&rusqlite::Transaction<'_>) -> Result<T, StoreError>,
+    ) -> Result<T, StoreError> {
+        let (value, ticket) = {
+            let mut connection = self.connection();
+            let transaction = connection.transaction()?;
+            let value = write(&transaction)?;
+            transaction.commit()?;
+            (value, self.group_commit.count_commit())
+        };
+        self.group_commit.flush_soon(ticket);
         Ok(value)
     }
 
@@ -306,7 +330,7 @@ impl JobStore for SqliteStore {
             _ => (None, None),
         };
         let error = finished.error.as_ref().map(problem_to_json);
-        self.write_durably(|transaction| {
+        let write = |transaction: &rusqlite::Transaction<'_>| {
             let updated = transaction.execute(
                 "UPDATE jobs SET state = ?2, finished_ns = ?3, error = ?4, result = ?5, \
              output_bytes = ?6, result_bytes = ?7, input = NULL WHERE id = ?1",
@@ -325,7 +349,12 @@ impl JobStore for SqliteStore {
             }
             transaction.execute("DELETE FROM job_resources WHERE job_id = ?1", params![id])?;
             Ok(())
-        })
+        };
+        if finished.reproducible() {
+            self.write_flushed_soon(write)
+        } else {
+            self.write_durably(write)
+        }
     }
 
     fn expire(&self, id: &str, reason: ExpiryReason, at: OffsetDateTime) -> Result<(), StoreError> {

@@ -15,10 +15,10 @@ use super::*;
 use crate::formats::MeshFormat;
 
 /// A temporary directory removed when dropped.
-struct TempDir(PathBuf);
+pub(super) struct TempDir(pub(super) PathBuf);
 
 impl TempDir {
-    fn new() -> Self {
+    pub(super) fn new() -> Self {
         let dir =
             std::env::temp_dir().join(format!("beltrami-store-{}", uuid::Uuid::new_v4().simple()));
         std::fs::create_dir_all(&dir).unwrap();
@@ -471,4 +471,39 @@ fn a_postgres_schema_is_migrated_once_and_a_newer_one_is_refused() {
         refused.to_string().contains("newer than this binary"),
         "{refused}"
     );
+}
+
+/// A job's end that a rerun reproduces (succeeded, failed) is committed without waiting for
+/// the disk, a cancellation is not; either way the end is read back at once and the SQLite
+/// store's WAL is fsynced over it right after (the flusher thread), before the store closes.
+#[test]
+fn a_reproducible_end_is_flushed_after_its_commit_and_a_cancellation_before() {
+    let end = |status| Finished {
+        status,
+        ..succeeded(1, 1)
+    };
+    assert!(end(JobStatus::Succeeded).reproducible());
+    assert!(end(JobStatus::Failed).reproducible());
+    assert!(!end(JobStatus::Cancelled).reproducible());
+    let dir = TempDir::new();
+    let store = SqliteStore::open(&dir.0).unwrap();
+    store.insert(&new_job("a", 0)).unwrap();
+    store.insert(&new_job("b", 0)).unwrap();
+    let durable = store.group_commit.on_disk();
+    store.finish("b", &end(JobStatus::Cancelled), None).unwrap();
+    assert_eq!(
+        store.group_commit.on_disk(),
+        durable + 1,
+        "a cancellation returns once its commit is on disk"
+    );
+    store.finish("a", &succeeded(1, 1), Some(b"r")).unwrap();
+    assert_eq!(read_all(store.result("a").unwrap().unwrap()), b"r");
+    let asked_at = std::time::Instant::now();
+    while store.group_commit.on_disk() < durable + 2 {
+        assert!(
+            asked_at.elapsed() < std::time::Duration::from_secs(30),
+            "the succeeded job's end was never fsynced"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(1));
+    }
 }

@@ -104,6 +104,12 @@ impl PgStore {
         let error = finished.error.as_ref().map(problem_to_json);
         let mut client = self.pool.get()?;
         let mut transaction = client.transaction()?;
+        if finished.reproducible() {
+            // Visible to every replica at its commit, flushed by PostgreSQL's WAL writer
+            // right after (within `3 * wal_writer_delay`); a database crash before that
+            // forgets the end, and the job, running under an expired lease, runs again.
+            transaction.batch_execute("SET LOCAL synchronous_commit TO off")?;
+        }
         // Fenced: only while the row is in `attempt` and running (queue.rs). One statement
         // ends the job and drops its input, any earlier result and its resources.
         let fence = attempt.map(i64::from);

@@ -32,16 +32,45 @@ const LISTEN_CHECK: Duration = Duration::from_secs(2);
 /// How long the listener waits before connecting again after its connection failed.
 const LISTEN_RETRY: Duration = Duration::from_secs(1);
 
+/// A `WITH` term that turns `synchronous_commit` off for the statement's own transaction
+/// (`set_config(…, true)`), joined as `relaxed` with the condition [`RELAXED_JOINED`]: its
+/// commit returns without waiting for the WAL's flush. For the writes a lost commit cannot
+/// hurt, the same rule as the SQLite store's attempt start: a claim or a lease renewal that a
+/// crash of the database forgets leaves the job claimable again once its lease expires (the
+/// attempt fencing rejects the forgotten attempt's result), and the next durable commit
+/// flushes it anyway (the WAL is written in order). A visible commit is visible at once to
+/// every replica whatever this setting. Saves one WAL flush (2-4 ms on this machine's disk)
+/// a job.
+const RELAXED_COMMIT: &str =
+    "relaxed AS (SELECT set_config('synchronous_commit', 'off', true) AS off)";
+
+/// The condition that joins [`RELAXED_COMMIT`] into an `UPDATE … FROM relaxed`.
+const RELAXED_JOINED: &str = "relaxed.off = 'off'";
+
 /// The claim statement: `candidate` selects (and locks) the row, the update starts its attempt
-/// on replica `$1` with a lease of `$2` seconds from now, started at `$3` (Unix ns).
-fn claim_statement(candidate_filter: &str, order: &str) -> String {
+/// on replica `$1` with a lease of `$2` seconds from now, started at `$3` (Unix ns). Its commit
+/// does not wait for the disk ([`RELAXED_COMMIT`]).
+pub(super) fn claim_statement(candidate_filter: &str, order: &str) -> String {
     format!(
         "WITH candidate AS (SELECT id AS claimed_id, state AS was FROM jobs WHERE {CLAIMABLE} \
-         AND {candidate_filter} ORDER BY {order} LIMIT 1 FOR UPDATE SKIP LOCKED) \
+         AND {candidate_filter} ORDER BY {order} LIMIT 1 FOR UPDATE SKIP LOCKED), \
+         {RELAXED_COMMIT} \
          UPDATE jobs SET state = 'running', attempt = attempt + 1, replica = $1, \
          started_ns = $3, lease_until = now() + $2::float8 * interval '1 second' \
-         FROM candidate WHERE id = candidate.claimed_id \
+         FROM candidate, relaxed WHERE id = candidate.claimed_id AND {RELAXED_JOINED} \
          RETURNING {RECORD_COLUMNS}, candidate.was, cancel_requested"
+    )
+}
+
+/// The lease renewal: job `$1`'s lease extended by `$3` seconds from now and its progress set
+/// to `$4`, while it is running in attempt `$2`. Its commit does not wait for the disk
+/// ([`RELAXED_COMMIT`]).
+pub(super) fn renew_statement() -> String {
+    format!(
+        "WITH {RELAXED_COMMIT} \
+         UPDATE jobs SET lease_until = now() + $3::float8 * interval '1 second', \
+         progress = $4 FROM relaxed WHERE id = $1 AND attempt = $2 AND state = 'running' \
+         AND {RELAXED_JOINED} RETURNING cancel_requested"
     )
 }
 
@@ -102,9 +131,7 @@ impl SharedQueue for PgStore {
 
     fn renew(&self, id: &str, attempt: u32, progress: f64) -> Result<Lease, StoreError> {
         let row = self.pool.get()?.query_opt(
-            "UPDATE jobs SET lease_until = now() + $3::float8 * interval '1 second', \
-             progress = $4 WHERE id = $1 AND attempt = $2 AND state = 'running' \
-             RETURNING cancel_requested",
+            &renew_statement(),
             &[
                 &id,
                 &i64::from(attempt),

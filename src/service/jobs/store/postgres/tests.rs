@@ -153,6 +153,60 @@ fn an_expired_lease_is_taken_over_and_the_stale_attempt_is_fenced_off() {
     assert_eq!(store.renew("a", 2, 1.0).unwrap(), Lease::Lost, "finished");
 }
 
+/// `synchronous_commit` as the transaction in which `statement` (with `params`) ran sees it
+/// before its commit, and as the connection sees it after.
+fn synchronous_commit_around(
+    client: &mut postgres::Client,
+    statement: &str,
+    params: &[&(dyn postgres::types::ToSql + Sync)],
+) -> (String, String) {
+    let mut transaction = client.transaction().unwrap();
+    let changed = transaction.execute(statement, params).unwrap();
+    assert_eq!(changed, 1, "the statement changed its row: {statement}");
+    let during: String = transaction
+        .query_one("SHOW synchronous_commit", &[])
+        .unwrap()
+        .get(0);
+    transaction.commit().unwrap();
+    let after: String = client
+        .query_one("SHOW synchronous_commit", &[])
+        .unwrap()
+        .get(0);
+    (during, after)
+}
+
+#[test]
+fn claims_and_renewals_commit_without_waiting_for_the_wal_flush() {
+    let url = fresh_database_url();
+    let store = PgStore::connect(&url).unwrap();
+    insert(&store, "a", 0, None);
+    let mut client = postgres::Client::connect(&url, postgres::NoTls).unwrap();
+    // The server's own default, whatever the tests' server runs with.
+    client.batch_execute("SET synchronous_commit = on").unwrap();
+    let claim = queue::claim_statement("id = $4", "created_ns");
+    let at = nanos(time(100));
+    let lease_s = 30.0_f64;
+    assert_eq!(
+        synchronous_commit_around(&mut client, &claim, &[&"r1", &lease_s, &at, &"a"]),
+        ("off".to_string(), "on".to_string()),
+        "a claim's transaction commits asynchronously, and only that transaction"
+    );
+    let (attempt, progress) = (1_i64, 0.5_f64);
+    assert_eq!(
+        synchronous_commit_around(
+            &mut client,
+            &queue::renew_statement(),
+            &[&"a", &attempt, &lease_s, &progress]
+        ),
+        ("off".to_string(), "on".to_string()),
+        "so does a renewal's"
+    );
+    // The claim and the renewal above are the store's: the job runs in attempt 1.
+    let (record, stored_progress) = store.lookup("a").unwrap().unwrap();
+    assert_eq!((record.attempt, record.replica.as_deref()), (1, Some("r1")));
+    assert_eq!(stored_progress, 0.5);
+}
+
 #[test]
 fn a_restarted_replica_releases_its_jobs_and_a_stopped_one_is_requeued() {
     let store = store(Duration::from_secs(30));
