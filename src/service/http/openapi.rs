@@ -11,7 +11,9 @@ use axum::Json;
 use axum::http::{HeaderMap, HeaderValue, header};
 use axum::response::{IntoResponse, Redirect, Response};
 use serde_json::{Value, json};
-use utoipa::OpenApi;
+use utoipa::openapi::request_body::{RequestBody, RequestBodyBuilder};
+use utoipa::openapi::{Content, Header, HeaderBuilder, Ref, RefOr, Required};
+use utoipa::{Modify, OpenApi, PartialSchema, ToSchema};
 
 use super::dto::{AreaName, CurvatureMeshJson, CurvatureResult, FormatName, Health, JobView};
 use super::routes::{curvature, fields, jobs, meta, operators, smooth, viewer};
@@ -31,6 +33,7 @@ use crate::service::problem::ProblemSchema;
                        Beltrami-flow denoising. Errors are RFC 9457 `application/problem+json`.",
         license(name = "MIT OR Apache-2.0", identifier = "MIT OR Apache-2.0"),
     ),
+    modifiers(&SharedJobParts),
     paths(
         curvature::post_curvature,
         smooth::post_smooth,
@@ -81,6 +84,127 @@ use crate::service::problem::ProblemSchema;
     )
 )]
 pub struct ApiDoc;
+
+/// The parts of the job routes' documents that several routes share, written once here and
+/// added to the document after the annotations: each route's request body (a mesh or a field
+/// upload, with the route's own description) and the headers of its 200.
+struct SharedJobParts;
+
+/// What a job route's request body takes, with the route's description of it.
+enum Upload {
+    /// A mesh in any format: [`MESH_UPLOAD_TYPES`] or a [`CurvatureMeshJson`].
+    Mesh(&'static str),
+    /// A field: [`FIELD_UPLOAD_TYPES`].
+    Field(&'static str),
+}
+
+/// The job routes: path, request body, and whether its 200 may carry `Beltrami-Missing-Images`
+/// (a GLB of a glTF upload).
+const JOB_ROUTES: [(&str, Upload, bool); 5] = [
+    ("/v1/curvature", Upload::Mesh(curvature::UPLOAD), true),
+    ("/v1/smooth", Upload::Mesh(smooth::UPLOAD), true),
+    ("/v1/operators", Upload::Mesh(operators::UPLOAD), false),
+    (
+        "/v1/fields/curvature",
+        Upload::Field(fields::CURVATURE_UPLOAD),
+        false,
+    ),
+    (
+        "/v1/fields/smooth",
+        Upload::Field(fields::SMOOTH_UPLOAD),
+        false,
+    ),
+];
+
+/// The media types of a mesh upload besides `application/json`: each format's own, a form
+/// (`multipart/form-data`: one mesh file, or a `.gltf` with its external files) and bytes to
+/// sniff.
+const MESH_UPLOAD_TYPES: [&str; 8] = [
+    "model/obj",
+    "application/ply",
+    "model/stl",
+    "model/x-off",
+    "model/gltf-binary",
+    "model/gltf+json",
+    "multipart/form-data",
+    "application/octet-stream",
+];
+
+/// The media types of a field upload: a PNG, a `.npy`, a JSON complex, or bytes to sniff.
+const FIELD_UPLOAD_TYPES: [&str; 4] = [
+    "image/png",
+    "application/x-npy",
+    "application/json",
+    "application/octet-stream",
+];
+
+/// The `Content-Location` of every job route's 200 (`routes::answer` writes it).
+const CONTENT_LOCATION: &str =
+    "`/v1/jobs/{id}/result`, where the same result can be fetched again until it expires";
+
+/// `Beltrami-Missing-Images` (`routes::MISSING_IMAGES_HEADER`) of a GLB result.
+const MISSING_IMAGES: &str = "GLB of a glTF upload only, when images it references were not \
+                              uploaded: their URIs as a structured-field list of strings \
+                              (`\"textures/duck.png\", \"sky.png\"`). Each is a 1 x 1 white \
+                              PNG in the GLB, which lists them in \
+                              `asset.extras.beltrami_missing_images`";
+
+impl Upload {
+    /// The request body. A mesh upload is marked required, as utoipa marks a body with a typed
+    /// content (the JSON mesh's schema); a field upload, untyped, is not.
+    fn request_body(&self) -> RequestBody {
+        let untyped = |media_types: &[&str], description| {
+            media_types.iter().fold(
+                RequestBodyBuilder::new().description(Some(description)),
+                |body, media_type| body.content(*media_type, Content::default()),
+            )
+        };
+        match *self {
+            Upload::Mesh(description) => {
+                let json_mesh = Ref::from_schema_name(CurvatureMeshJson::name());
+                untyped(&MESH_UPLOAD_TYPES, description)
+                    .content("application/json", Content::new(Some(json_mesh)))
+                    .required(Some(Required::True))
+                    .build()
+            }
+            Upload::Field(description) => untyped(&FIELD_UPLOAD_TYPES, description).build(),
+        }
+    }
+}
+
+/// A string-valued response header.
+fn string_header(description: &str) -> RefOr<Header> {
+    let header = HeaderBuilder::new()
+        .schema(Some(String::schema()))
+        .description(Some(description))
+        .build();
+    RefOr::T(header)
+}
+
+impl Modify for SharedJobParts {
+    fn modify(&self, openapi: &mut utoipa::openapi::OpenApi) {
+        for (path, upload, missing_images) in &JOB_ROUTES {
+            let operation = openapi
+                .paths
+                .paths
+                .get_mut(*path)
+                .and_then(|item| item.post.as_mut())
+                .unwrap_or_else(|| panic!("{path} is a POST route of the document"));
+            operation.request_body = Some(RefOr::T(upload.request_body()));
+            let Some(RefOr::T(ok)) = operation.responses.responses.get_mut("200") else {
+                panic!("{path} documents its 200 inline");
+            };
+            ok.headers
+                .insert("Content-Location".into(), string_header(CONTENT_LOCATION));
+            if *missing_images {
+                ok.headers.insert(
+                    "Beltrami-Missing-Images".into(),
+                    string_header(MISSING_IMAGES),
+                );
+            }
+        }
+    }
+}
 
 /// The document as served: pretty JSON with a final newline.
 pub fn document() -> String {

@@ -6,7 +6,7 @@ use axum::response::Response;
 use super::problems::problem_responses;
 use super::submit::{JobHeaders, JobResponses, run_job};
 use crate::pipeline::Task;
-use crate::service::http::dto::{CurvatureMeshJson, CurvatureQuery, CurvatureResult};
+use crate::service::http::dto::{CurvatureQuery, CurvatureResult};
 use crate::service::http::query::job_params;
 use crate::service::http::state::AppState;
 use crate::service::problem::Problem;
@@ -33,6 +33,22 @@ problem_responses! {
                             `unsupported-parameter` (`weld` as a distance, with `parameter`)",
     }
 }
+
+/// The description of the mesh this route takes, for its request body in the OpenAPI document
+/// (`http::openapi` writes the body, whose media types the mesh routes share).
+pub(crate) const UPLOAD: &str = "The mesh. Format from `Content-Type` (a format's own type or an \
+                                 OS alias such as `application/vnd.ms-pki.stl`), `?format=`, or \
+                                 sniffed (`application/octet-stream`, unknown `model/*`). As \
+                                 `multipart/form-data` (an HTML form, `curl -F file=@bunny.obj`): \
+                                 one mesh file, its format from the part's type, file name or \
+                                 bytes. A `.gltf` body may only use `data:` URIs; with external \
+                                 buffers or images send `multipart/form-data` with the `.gltf` \
+                                 part (file name `*.gltf` or Content-Type `model/gltf+json`) and \
+                                 each referenced file as a part whose file name is the URI. A JSON \
+                                 mesh may have rows of any length n >= 2 (a 2-manifold in R^n) and \
+                                 `tets` instead of `faces` (a 3-manifold in R^n, n >= 3): anything \
+                                 but triangles in R^3 is computed by the nD operators of section \
+                                 7.";
 
 /// Curvature of a triangle mesh.
 ///
@@ -89,25 +105,6 @@ problem_responses! {
                            `supported`)"
         ),
     ),
-    request_body(
-        description = "The mesh. Format from `Content-Type` (a format's own type or an OS \
-                       alias such as `application/vnd.ms-pki.stl`), `?format=`, or sniffed \
-                       (`application/octet-stream`, unknown `model/*`). As \
-                       `multipart/form-data` (an HTML form, `curl -F file=@bunny.obj`): one \
-                       mesh file, its format from the part's type, file name or bytes. A `.gltf` \
-                       body may only use `data:` URIs; with external buffers or images send \
-                       `multipart/form-data` with the `.gltf` part (file name `*.gltf` or \
-                       Content-Type `model/gltf+json`) and each referenced file as a part whose \
-                       file name is the URI. A JSON mesh may have rows of any length n >= 2 (a \
-                       2-manifold in R^n) and `tets` instead of `faces` (a 3-manifold in R^n, n \
-                       >= 3): anything but triangles in R^3 is computed by the nD operators of \
-                       section 7.",
-        content(
-            ("model/obj"), ("application/ply"), ("model/stl"), ("model/x-off"),
-            ("model/gltf-binary"), ("model/gltf+json"), (CurvatureMeshJson = "application/json"),
-            ("multipart/form-data"), ("application/octet-stream"),
-        )
-    ),
     responses(
         JobResponses,
         CurvatureProblems,
@@ -115,11 +112,6 @@ problem_responses! {
             status = 200,
             description = "The result, as chosen by `Accept`",
             headers(
-                (
-                    "Content-Location" = String,
-                    description = "`/v1/jobs/{id}/result`, where the same result can be fetched \
-                                   again until it expires"
-                ),
                 (
                     "Beltrami-Plot-Colormap" = String,
                     description = "GLB only: the colormap of `COLOR_0` (`viridis`, `cividis`, \
@@ -139,14 +131,6 @@ problem_responses! {
                     description = "GLB only: its units, `length` being the mesh's coordinate \
                                    unit (`1/length`, `1/length^2`, `length^2`, `length`, `rad`, \
                                    `bitmask`)"
-                ),
-                (
-                    "Beltrami-Missing-Images" = String,
-                    description = "GLB of a glTF upload only, when images it references were \
-                                   not uploaded: their URIs as a structured-field list of \
-                                   strings (`\"textures/duck.png\", \"sky.png\"`). Each is a \
-                                   1 x 1 white PNG in the GLB, which lists them in \
-                                   `asset.extras.beltrami_missing_images`"
                 ),
             ),
             content(

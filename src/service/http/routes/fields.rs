@@ -38,6 +38,21 @@ problem_responses! {
     }
 }
 
+/// The description of the field `POST /v1/fields/curvature` takes, for its request body in the
+/// OpenAPI document (`http::openapi` writes the body, whose media types the field routes share).
+pub(crate) const CURVATURE_UPLOAD: &str = "A PNG (grey at 1, 2, 4, 8 or 16 bit; grey + alpha, RGB, \
+                                           RGBA at 8 or 16 bit; a `tRNS` colour key adds no \
+                                           channel; a palette is expanded to RGB, or RGBA with \
+                                           `tRNS`), a `.npy` of shape (H, W), (H, W, C), (D, H, W) \
+                                           or (D, H, W, C) in C order (f4, f8, u1, i1, u2, i2, u4, \
+                                           i4, u8, i8, b1; either endianness), or a JSON complex \
+                                           `{\"vertices\": [[x1, ..., xn], ...], \"faces\": \
+                                           [...]}` or `\"tets\"`. A PNG or `.npy` may have at most \
+                                           `--max-field-samples` samples (pixels or voxels) and \
+                                           `--max-field-values` values (samples x channels), \
+                                           checked from the header before decoding; a JSON complex \
+                                           counts against `--max-vertices` and `--max-faces`.";
+
 /// Curvature of a field (Meyer et al. 2002, section 7.1-7.2): a PNG image or `.npy` array as
 /// a grid complex (an image is a triangulated surface in R^(2+C), a volume a tetrahedralised
 /// 3-manifold in R^(3+C)), or a JSON complex in R^n.
@@ -64,20 +79,6 @@ problem_responses! {
                            honoured: `*/*` and `application/*` give JSON"
         ),
     ),
-    request_body(
-        description = "A PNG (grey at 1, 2, 4, 8 or 16 bit; grey + alpha, RGB, RGBA at 8 or 16 \
-                       bit; a `tRNS` colour key adds no channel; a palette is expanded to RGB, or \
-                       RGBA with `tRNS`), a `.npy` of shape (H, W), (H, W, C), (D, H, W) or (D, \
-                       H, W, C) in C order (f4, f8, u1, i1, u2, i2, u4, i4, u8, i8, b1; either \
-                       endianness), or a JSON complex `{\"vertices\": [[x1, ..., xn], ...], \
-                       \"faces\": [...]}` or `\"tets\"`. A PNG or `.npy` may have at most \
-                       `--max-field-samples` samples (pixels or voxels) and `--max-field-values` \
-                       values (samples x channels), checked from the header before decoding; a \
-                       JSON complex counts against `--max-vertices` and `--max-faces`.",
-        content(
-            ("image/png"), ("application/x-npy"), ("application/json"), ("application/octet-stream")
-        )
-    ),
     responses(
         JobResponses,
         FieldResponses,
@@ -85,7 +86,6 @@ problem_responses! {
         (
             status = 200,
             description = "The per-vertex values",
-            headers(("Content-Location" = String, description = "`/v1/jobs/{id}/result`")),
             content(("application/json"), ("application/x-npz"))
         ),
     )
@@ -106,6 +106,10 @@ problem_responses! {
                             broke down (`solver-failed`, with `step`)",
     }
 }
+
+/// The description of the field `POST /v1/fields/smooth` takes, for its request body in the
+/// OpenAPI document (`http::openapi` writes the body, whose media types the field routes share).
+pub(crate) const SMOOTH_UPLOAD: &str = "As for /v1/fields/curvature.";
 
 /// Denoising of a field by Beltrami flow (section 7.3): implicit mean curvature flow of the
 /// field's complex with the grid coordinates fixed, so only the values move.
@@ -132,12 +136,6 @@ problem_responses! {
                            or JSON, `*/*`)"
         ),
     ),
-    request_body(
-        description = "As for /v1/fields/curvature.",
-        content(
-            ("image/png"), ("application/x-npy"), ("application/json"), ("application/octet-stream")
-        )
-    ),
     responses(
         JobResponses,
         FieldResponses,
@@ -145,7 +143,6 @@ problem_responses! {
         (
             status = 200,
             description = "The smoothed field in the input's format",
-            headers(("Content-Location" = String, description = "`/v1/jobs/{id}/result`")),
             content(("image/png"), ("application/x-npy"), ("application/json"))
         ),
     )

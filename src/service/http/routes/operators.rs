@@ -6,7 +6,7 @@ use axum::response::Response;
 use super::problems::problem_responses;
 use super::submit::{JobHeaders, JobResponses, run_job};
 use crate::pipeline::Task;
-use crate::service::http::dto::{CurvatureMeshJson, OperatorResult, OperatorsQuery};
+use crate::service::http::dto::{OperatorResult, OperatorsQuery};
 use crate::service::http::query::operator_params;
 use crate::service::http::state::AppState;
 use crate::service::problem::Problem;
@@ -27,6 +27,12 @@ problem_responses! {
                             for `weld` as a distance on a JSON complex",
     }
 }
+
+/// The description of the mesh this route takes, for its request body in the OpenAPI document
+/// (`http::openapi` writes the body, whose media types the mesh routes share).
+pub(crate) const UPLOAD: &str = "The mesh, as for `/v1/curvature` (format from `Content-Type`, \
+                                 `?format=` or sniffed; multipart for a `.gltf` with external \
+                                 files; a JSON complex in R^n or of tetrahedra).";
 
 /// The stiffness or mass matrix of a mesh, as data.
 ///
@@ -66,29 +72,12 @@ problem_responses! {
                            with `supported`"
         ),
     ),
-    request_body(
-        description = "The mesh, as for `/v1/curvature` (format from `Content-Type`, \
-                       `?format=` or sniffed; multipart for a `.gltf` with external files; a \
-                       JSON complex in R^n or of tetrahedra).",
-        content(
-            ("model/obj"), ("application/ply"), ("model/stl"), ("model/x-off"),
-            ("model/gltf-binary"), ("model/gltf+json"), (CurvatureMeshJson = "application/json"),
-            ("multipart/form-data"), ("application/octet-stream"),
-        )
-    ),
     responses(
         JobResponses,
         OperatorProblems,
         (
             status = 200,
             description = "The matrix, as chosen by `Accept`",
-            headers(
-                (
-                    "Content-Location" = String,
-                    description = "`/v1/jobs/{id}/result`, where the same result can be fetched \
-                                   again until it expires"
-                ),
-            ),
             content(
                 ("text/x-matrix-market"), ("application/x-npz"),
                 (OperatorResult = "application/json"),

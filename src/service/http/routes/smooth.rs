@@ -6,7 +6,7 @@ use axum::response::Response;
 use super::problems::problem_responses;
 use super::submit::{JobHeaders, JobResponses, run_job};
 use crate::pipeline::Task;
-use crate::service::http::dto::{CurvatureMeshJson, SmoothQuery};
+use crate::service::http::dto::SmoothQuery;
 use crate::service::http::query::smooth_params;
 use crate::service::http::state::AppState;
 use crate::service::problem::Problem;
@@ -33,6 +33,11 @@ problem_responses! {
                             `/v1/fields/smooth?method=anisotropic`)",
     }
 }
+
+/// The description of the mesh this route takes, for its request body in the OpenAPI document
+/// (`http::openapi` writes the body, whose media types the mesh routes share).
+pub(crate) const UPLOAD: &str = "The mesh, as for /v1/curvature (a JSON complex in R^n or of \
+                                 tetrahedra too).";
 
 /// Smoothing of a triangle mesh (Meyer et al. 2002, section 6.3).
 ///
@@ -77,32 +82,12 @@ problem_responses! {
                            it; anything else is a 406 with `supported`)"
         ),
     ),
-    request_body(
-        description = "The mesh, as for /v1/curvature (a JSON complex in R^n or of tetrahedra \
-                       too).",
-        content(
-            ("model/obj"), ("application/ply"), ("model/stl"), ("model/x-off"),
-            ("model/gltf-binary"), ("model/gltf+json"), (CurvatureMeshJson = "application/json"),
-            ("multipart/form-data"), ("application/octet-stream"),
-        )
-    ),
     responses(
         JobResponses,
         SmoothProblems,
         (
             status = 200,
             description = "The smoothed mesh, as chosen by `Accept`",
-            headers(
-                ("Content-Location" = String, description = "`/v1/jobs/{id}/result`"),
-                (
-                    "Beltrami-Missing-Images" = String,
-                    description = "GLB of a glTF upload only, when images it references were \
-                                   not uploaded: their URIs as a structured-field list of \
-                                   strings (`\"textures/duck.png\", \"sky.png\"`). Each is a \
-                                   1 x 1 white PNG in the GLB, which lists them in \
-                                   `asset.extras.beltrami_missing_images`"
-                ),
-            ),
             content(
                 ("model/gltf-binary"), ("model/obj"), ("application/ply"), ("model/stl"),
                 ("model/x-off"), ("application/json"),
