@@ -325,6 +325,25 @@ mod tests {
         h
     }
 
+    /// A new job route (one answering 202) gets its upload body and `Content-Location` only
+    /// from a row of [`JOB_ROUTES`].
+    #[test]
+    fn every_job_route_has_its_row() {
+        let document = ApiDoc::openapi();
+        for (path, item) in &document.paths.paths {
+            let Some(operation) = &item.post else {
+                continue;
+            };
+            if operation.responses.responses.contains_key("202") {
+                let row = JOB_ROUTES.iter().find(|(route, ..)| route == path);
+                assert!(
+                    row.is_some(),
+                    "{path} answers 202 but has no row in JOB_ROUTES"
+                );
+            }
+        }
+    }
+
     #[test]
     fn browsers_want_html_and_api_clients_do_not() {
         let browser = "text/html,application/xhtml+xml,application/xml;q=0.9,*/*;q=0.8";

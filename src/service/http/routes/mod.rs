@@ -13,7 +13,9 @@
 //!   request; [`problems`] declares the problem answers each job route documents.
 //!
 //! To add a route: its handler and `#[utoipa::path]` in the resource's file, a `.route` in
-//! `http::router`, and its path in `http::openapi::ApiDoc`.
+//! `http::router`, and its path in `http::openapi::ApiDoc` (a job route also a row in
+//! `http::openapi::JOB_ROUTES`, which writes its request body from the route's `UPLOAD`
+//! description).
 
 mod admit;
 mod answer;
