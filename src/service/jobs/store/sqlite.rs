@@ -186,38 +186,38 @@ impl SqliteStore {
         }
     }
 
-    /// Runs `write` in a transaction, commits it and returns once the commit is on disk
-    /// (an fsync of the WAL shared with the writes that committed meanwhile). An error from
-    /// `write` rolls its transaction back.
+    /// Runs `write` in a transaction and commits it: its value and the commit's ticket for
+    /// the [`GroupCommit`] (the commit is in the WAL, not yet fsynced). An error from `write`
+    /// rolls its transaction back.
+    fn commit<T>(
+        &self,
+        write: impl FnOnce(&rusqlite::Transaction<'_>) -> Result<T, StoreError>,
+    ) -> Result<(T, u64), StoreError> {
+        let mut connection = self.connection();
+        let transaction = connection.transaction()?;
+        let value = write(&transaction)?;
+        transaction.commit()?;
+        Ok((value, self.group_commit.count_commit()))
+    }
+
+    /// [`Self::commit`]s `write` and returns once the commit is on disk (an fsync of the WAL
+    /// shared with the writes that committed meanwhile).
     fn write_durably<T>(
         &self,
         write: impl FnOnce(&rusqlite::Transaction<'_>) -> Result<T, StoreError>,
     ) -> Result<T, StoreError> {
-        let (value, ticket) = {
-            let mut connection = self.connection();
-            let transaction = connection.transaction()?;
-            let value = write(&transaction)?;
-            transaction.commit()?;
-            (value, self.group_commit.count_commit())
-        };
+        let (value, ticket) = self.commit(write)?;
         self.group_commit.wait_on_disk(ticket)?;
         Ok(value)
     }
 
-    /// Runs `write` in a transaction and commits it as [`Self::write_durably`] does, but
-    /// returns without waiting for the disk: the store's flusher thread runs the fsync that
-    /// covers it at once ([`GroupCommit::flush_soon`]). For a job's reproducible end only.
+    /// [`Self::commit`]s `write` and returns without waiting for the disk: an fsync covers it
+    /// within 20 ms ([`GroupCommit::flush_soon`]). For a job's reproducible end only.
     fn write_flushed_soon<T>(
         &self,
         write: impl FnOnce(&rusqlite::Transaction<'_>) -> Result<T, StoreError>,
     ) -> Result<T, StoreError> {
-        let (value, ticket) = {
-            let mut connection = self.connection();
-            let transaction = connection.transaction()?;
-            let value = write(&transaction)?;
-            transaction.commit()?;
-            (value, self.group_commit.count_commit())
-        };
+        let (value, ticket) = self.commit(write)?;
         self.group_commit.flush_soon(ticket);
         Ok(value)
     }
