@@ -230,6 +230,8 @@ pub(crate) struct NormalEquations<const N: usize> {
 }
 
 impl<const N: usize> NormalEquations<N> {
+    /// No rows yet (for [`Self::add_row`]).
+    #[cfg(test)]
     pub fn new() -> Self {
         Self {
             gram: [[0.0; N]; N],
@@ -237,8 +239,16 @@ impl<const N: usize> NormalEquations<N> {
         }
     }
 
-    /// Adds the row `a` of `A` with right-hand side `b`.
-    #[inline]
+    /// The equations of a Gram matrix `A^T A` (its lower triangle: `gram[r][c]` for `c <= r`;
+    /// the rest is not read) and `A^T b` accumulated by the caller (the jets sum the points'
+    /// power sums, each of which is many entries of the Gram matrix).
+    pub fn from_parts(gram: [[f64; N]; N], rhs: [f64; N]) -> Self {
+        Self { gram, rhs }
+    }
+
+    /// Adds the row `a` of `A` with right-hand side `b` (the plain accumulation, which the
+    /// jets' power sums replace: the reference the tests compare them with).
+    #[cfg(test)]
     pub fn add_row(&mut self, a: &[f64; N], b: f64) {
         for (r, (gram_row, &ar)) in self.gram.iter_mut().zip(a).enumerate() {
             for (g, &ac) in gram_row[..=r].iter_mut().zip(a) {
@@ -273,8 +283,11 @@ impl<const N: usize> NormalEquations<N> {
             }
             *s = 1.0 / d.sqrt();
         }
-        // Lower triangle of the factor `L` of the equilibrated `D G D = L L^T`.
+        // Lower triangle of the factor `L` of the equilibrated `D G D = L L^T`, and the
+        // reciprocals of its diagonal: one division a column, the rest multiplications (the
+        // divisions were the factorisation's critical path).
         let mut factor = [[0.0; N]; N];
+        let mut inverse_diagonal = [0.0; N];
         for j in 0..N {
             let mut pivot = self.gram[j][j] * scale[j] * scale[j];
             for f in &factor[j][..j] {
@@ -283,14 +296,14 @@ impl<const N: usize> NormalEquations<N> {
             if !(pivot >= MIN_NORMAL_PIVOT) {
                 return None;
             }
-            let diagonal = pivot.sqrt();
-            factor[j][j] = diagonal;
+            let inverse = 1.0 / pivot.sqrt();
+            inverse_diagonal[j] = inverse;
             for i in j + 1..N {
                 let mut x = self.gram[i][j] * scale[i] * scale[j];
                 for (a, b) in factor[i][..j].iter().zip(&factor[j][..j]) {
                     x -= a * b;
                 }
-                factor[i][j] = x / diagonal;
+                factor[i][j] = x * inverse;
             }
         }
         // L y = D b, then L^T z = y; x = D z.
@@ -300,7 +313,7 @@ impl<const N: usize> NormalEquations<N> {
             for k in 0..i {
                 acc -= factor[i][k] * y[k];
             }
-            y[i] = acc / factor[i][i];
+            y[i] = acc * inverse_diagonal[i];
         }
         let mut x = [0.0; N];
         for i in (0..N).rev() {
@@ -308,7 +321,7 @@ impl<const N: usize> NormalEquations<N> {
             for k in i + 1..N {
                 acc -= factor[k][i] * x[k];
             }
-            x[i] = acc / factor[i][i];
+            x[i] = acc * inverse_diagonal[i];
         }
         for (value, s) in x.iter_mut().zip(scale) {
             *value *= s;

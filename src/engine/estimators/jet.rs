@@ -13,8 +13,10 @@
 //!    coordinates `(q_k - p)` in that frame, divided by the largest distance `s` so that every
 //!    monomial is at most 1, with each Vandermonde column scaled to unit norm: by the normal
 //!    equations and Cholesky where their pivots are large
-//!    ([`super::dense::NormalEquations`]; about four times cheaper), else by Householder QR
-//!    ([`super::dense::least_squares`]), which decides rank deficiency;
+//!    ([`super::dense::NormalEquations`]; about four times cheaper; the Gram matrix from the
+//!    points' power sums `sum x^a y^b`, 45 a point for degree 4 where its entries are 120
+//!    products), else by Householder QR ([`super::dense::least_squares`]), which decides
+//!    rank deficiency;
 //! 3. the curvature of the graph of `J` above the origin, from its first and second
 //!    fundamental forms with `f_x = a_10`, `f_y = a_01`, `f_xx = 2 a_20`, `f_xy = a_11`,
 //!    `f_yy = 2 a_02`: `H = -(E N - 2 F M + G L) / (2 (E G - F^2))` (the minus: the engine's
@@ -31,7 +33,7 @@ use crate::engine::estimators::dense::{
 use crate::engine::estimators::neighbourhood::Neighbourhood;
 use crate::engine::estimators::{Estimate, EstimatorInput, VertexOutcome};
 use crate::engine::mesh::{Topology, TriMesh};
-use crate::engine::vector::{dot, norm, normalized, sub, tangent_basis};
+use crate::engine::vector::{dot, norm2, normalized, sub, tangent_basis};
 
 /// The number of coefficients of a jet of degree `d`, `(d + 1)(d + 2) / 2`.
 pub fn coefficient_count(degree: u8) -> usize {
@@ -128,9 +130,10 @@ pub fn fitted_normals(mesh: &TriMesh, topology: &Topology, normals: &[[f64; 3]])
         radius: 0.0,
         computed: &|v: usize| normals[v][0].is_finite(),
     };
+    let (degree, rings) = NORMAL_JET;
     input
         .per_vertex(Scratch::new, |scratch, v| {
-            let normal = fit_over_ball(&input, v, 2, scratch, h).flatten();
+            let normal = fit_over_rings(&input, v, degree, rings, scratch, h).flatten();
             // The normal travels in `e1`; the rest of the estimate is unused here.
             let estimate = normal.map(|(_, n)| Estimate::from_principal(0.0, 0.0, n, h));
             (estimate, 0)
@@ -142,6 +145,43 @@ pub fn fitted_normals(mesh: &TriMesh, topology: &Topology, normals: &[[f64; 3]])
             _ => *fallback,
         })
         .collect()
+}
+
+/// The degree of the jets [`fitted_normals`] fits, and the whole rings they are fitted over
+/// (grown further where the jet needs more points). Degree 4 over two rings is more accurate
+/// for `icc` but costs it about 3.5x `meyer`'s CPU time (docs/accuracy.md, "What sets
+/// `icc`'s regular floor").
+const NORMAL_JET: (u8, usize) = (2, 1);
+
+/// The jet of `degree` at `v` over its `rings` whole rings, grown by rings to the jet's
+/// [`coefficient_count`]; `None` where the component has fewer vertices.
+fn fit_over_rings(
+    input: &EstimatorInput,
+    v: usize,
+    degree: u8,
+    rings: usize,
+    scratch: &mut Scratch,
+    length_scale: f64,
+) -> Option<Option<(Estimate, [f64; 3])>> {
+    let needed = coefficient_count(degree);
+    let ball = &mut scratch.ball;
+    ball.gather_ball(input.mesh, input.topology, v as u32, 0.0);
+    for _ in 1..rings {
+        if !ball.grow_to(input.topology, ball.vertices.len() + 1) {
+            break;
+        }
+    }
+    if ball.vertices.len() < needed && !ball.grow_to(input.topology, needed) {
+        return None;
+    }
+    Some(fit(
+        input.mesh,
+        &input.normals[v],
+        v,
+        degree,
+        scratch,
+        length_scale,
+    ))
 }
 
 /// The jet fit at vertex `v` over `scratch.ball`'s points, and the jet's unit normal.
@@ -160,15 +200,17 @@ fn fit(
     // distance `s` and (below, in place) the local coordinates all come from them.
     scratch.local.clear();
     let mut centroid = [0.0; 3];
-    let mut s: f64 = 0.0;
+    let mut s2: f64 = 0.0;
     for &j in &scratch.ball.vertices {
         let d = sub(&positions[j as usize], p);
-        s = s.max(norm(&d));
+        s2 = s2.max(norm2(&d));
         for k in 0..3 {
             centroid[k] += d[k];
         }
         scratch.local.push(d);
     }
+    // One square root: it is monotone and correctly rounded, so this is the largest `norm`.
+    let s = s2.sqrt();
     if !(s > 0.0) {
         return None;
     }
@@ -178,11 +220,13 @@ fn fit(
     for q in &scratch.local {
         let d = sub(q, &centroid);
         for r in 0..3 {
-            for c in 0..3 {
+            for c in r..3 {
                 covariance[r][c] += d[r] * d[c];
             }
         }
     }
+    (covariance[1][0], covariance[2][0], covariance[2][1]) =
+        (covariance[0][1], covariance[0][2], covariance[1][2]);
     let mut ez = least_eigenvector_3x3(&covariance).unwrap_or(*mesh_normal);
     if dot(&ez, mesh_normal) < 0.0 {
         ez = ez.map(|c| -c);
@@ -201,9 +245,9 @@ fn fit(
         *q = [dot(q, &ex) / s, dot(q, &ey) / s, dot(q, &ez) / s];
     }
     let a = match degree {
-        2 => solve_jet::<6>(scratch, degree),
-        3 => solve_jet::<10>(scratch, degree),
-        _ => solve_jet::<15>(scratch, degree),
+        2 => solve_jet::<6, 2>(scratch),
+        3 => solve_jet::<10, 3>(scratch),
+        _ => solve_jet::<15, 4>(scratch),
     }?;
     // Unscaled: z = s J'(x / s, y / s), so a_ij = a'_ij s^(1 - i - j). Columns in degree order:
     // 1, x, y, x^2, xy, y^2, ...
@@ -241,34 +285,110 @@ fn fit(
         .map(|e| (e, normal))
 }
 
-/// The monomials `x^i y^j`, `i + j <= degree`, in degree order (`1, x, y, x^2, xy, y^2, ..`):
-/// the first `N` of them.
-#[inline]
-fn monomials<const N: usize>(x: f64, y: f64, degree: u8) -> [f64; N] {
-    let x_powers: [f64; 5] = std::array::from_fn(|k| x.powi(k as i32));
-    let y_powers: [f64; 5] = std::array::from_fn(|k| y.powi(k as i32));
-    let mut out = [0.0; N];
-    let mut c = 0;
-    for total in 0..=degree as usize {
-        for j in 0..=total {
-            out[c] = x_powers[total - j] * y_powers[j];
+/// The exponents `(i, j)` of the monomials `x^i y^j`, `i + j <= 8`, in degree order
+/// (`1, x, y, x^2, xy, y^2, ..`; `x^i y^j` at `t (t + 1) / 2 + j` with `t = i + j`): a jet of
+/// degree `d` has the first `(d + 1)(d + 2) / 2`, its Gram matrix the power sums of the
+/// first `(2d + 1)(2d + 2) / 2`.
+const EXPONENTS: [(usize, usize); POWER_SUMS] = {
+    let mut out = [(0, 0); POWER_SUMS];
+    let (mut total, mut c) = (0, 0);
+    while total <= 2 * MAX_DEGREE {
+        let mut j = 0;
+        while j <= total {
+            out[c] = (total - j, j);
             c += 1;
+            j += 1;
         }
+        total += 1;
     }
     out
+};
+
+/// The index of `x^a y^b` in [`EXPONENTS`].
+const fn degree_order_index(a: usize, b: usize) -> usize {
+    (a + b) * (a + b + 1) / 2 + b
 }
 
-/// The jet's coefficients (degree order, `N = (d + 1)(d + 2) / 2` of them) fitted to the
+/// `$sums[m] += $x[a] * $y[b]` for each `m = a b` of the list with `m < $count`: constant
+/// indices, and the tests on `$count` (a constant of the caller) fold away.
+macro_rules! accumulate_power_sums {
+    ($sums:ident, $count:expr, $x:ident, $y:ident: $($m:literal = $a:literal $b:literal),* $(,)?) => {
+        $(
+            if $m < $count {
+                $sums[$m] += $x[$a] * $y[$b];
+            }
+        )*
+    };
+}
+
+/// The largest jet degree.
+const MAX_DEGREE: usize = 4;
+/// The power sums of the largest jet's Gram matrix, `(2d + 1)(2d + 2) / 2` for `d = 4`.
+const POWER_SUMS: usize = (2 * MAX_DEGREE + 1) * (2 * MAX_DEGREE + 2) / 2;
+
+/// The monomials `x^i y^j`, `i + j <= degree`, in degree order: the first `N` of them.
+#[inline]
+fn monomials<const N: usize>(x: f64, y: f64) -> [f64; N] {
+    let x_powers: [f64; 5] = std::array::from_fn(|k| x.powi(k as i32));
+    let y_powers: [f64; 5] = std::array::from_fn(|k| y.powi(k as i32));
+    std::array::from_fn(|c| {
+        let (i, j) = EXPONENTS[c];
+        x_powers[i] * y_powers[j]
+    })
+}
+
+/// The normal equations of the jet of degree `D` (`N = (D + 1)(D + 2) / 2` unknowns) over the
+/// scaled local points: the Gram entry of monomials `x^i y^j` and `x^k y^l` is the power sum
+/// `sum x^(i+k) y^(j+l)`, so one pass accumulates the `(2D + 1)(2D + 2) / 2` power sums (45
+/// for degree 4, 15 for degree 2) instead of the `N (N + 1) / 2` products of a row (120, 21).
+/// The right side `sum z x^i y^j` is the plain accumulation's, bit for bit; a Gram entry
+/// differs from the row products' by their rounding (a product `x^a y^b` computed once rather
+/// than as `(x^i y^j)(x^k y^l)`).
+fn normal_equations<const N: usize, const D: usize>(local: &[[f64; 3]]) -> NormalEquations<N> {
+    let sum_count = (2 * D + 1) * (2 * D + 2) / 2;
+    // power_sums[t (t + 1) / 2 + b] = sum x^(t - b) y^b (the order of `EXPONENTS`), t <= 2 D.
+    let mut power_sums = [0.0; POWER_SUMS];
+    let mut rhs = [0.0; N];
+    for q in local {
+        let x_powers: [f64; 2 * MAX_DEGREE + 1] = std::array::from_fn(|k| q[0].powi(k as i32));
+        let y_powers: [f64; 2 * MAX_DEGREE + 1] = std::array::from_fn(|k| q[1].powi(k as i32));
+        // `m = a b`: power_sums[m] += x^a y^b, the order of `EXPONENTS`, written out so that
+        // every index is a constant (a loop over `EXPONENTS` was not unrolled and spent most
+        // of its time on the lookups).
+        accumulate_power_sums!(power_sums, sum_count, x_powers, y_powers:
+        0 = 0 0,
+        1 = 1 0, 2 = 0 1,
+        3 = 2 0, 4 = 1 1, 5 = 0 2,
+        6 = 3 0, 7 = 2 1, 8 = 1 2, 9 = 0 3,
+        10 = 4 0, 11 = 3 1, 12 = 2 2, 13 = 1 3, 14 = 0 4,
+        15 = 5 0, 16 = 4 1, 17 = 3 2, 18 = 2 3, 19 = 1 4, 20 = 0 5,
+        21 = 6 0, 22 = 5 1, 23 = 4 2, 24 = 3 3, 25 = 2 4, 26 = 1 5, 27 = 0 6,
+        28 = 7 0, 29 = 6 1, 30 = 5 2, 31 = 4 3, 32 = 3 4, 33 = 2 5, 34 = 1 6, 35 = 0 7,
+        36 = 8 0, 37 = 7 1, 38 = 6 2, 39 = 5 3, 40 = 4 4, 41 = 3 5, 42 = 2 6, 43 = 1 7, 44 = 0 8,
+        );
+        for (r, &(i, j)) in rhs.iter_mut().zip(&EXPONENTS) {
+            *r += x_powers[i] * y_powers[j] * q[2];
+        }
+    }
+    let mut gram = [[0.0; N]; N];
+    for (r, row) in gram.iter_mut().enumerate() {
+        let (i, j) = EXPONENTS[r];
+        for (c, g) in row[..=r].iter_mut().enumerate() {
+            let (k, l) = EXPONENTS[c];
+            *g = power_sums[degree_order_index(i + k, j + l)];
+        }
+    }
+    NormalEquations::from_parts(gram, rhs)
+}
+
+/// The jet's coefficients (degree order, `N = (D + 1)(D + 2) / 2` of them) fitted to the
 /// scaled local points `scratch.local`: by the normal equations where they are well
 /// conditioned (nearly always: one pass over the points, no matrix), else by QR on the
 /// Vandermonde matrix, which also decides rank deficiency (`None`). `None` too where a
 /// monomial is zero up to rounding at every point
 /// ([`NormalEquations::has_negligible_column`]): the caller then tries one more ring.
-fn solve_jet<const N: usize>(scratch: &mut Scratch, degree: u8) -> Option<[f64; MAX_UNKNOWNS]> {
-    let mut equations = NormalEquations::<N>::new();
-    for q in &scratch.local {
-        equations.add_row(&monomials::<N>(q[0], q[1], degree), q[2]);
-    }
+fn solve_jet<const N: usize, const D: usize>(scratch: &mut Scratch) -> Option<[f64; MAX_UNKNOWNS]> {
+    let equations = normal_equations::<N, D>(&scratch.local);
     if equations.has_negligible_column() {
         return None;
     }
@@ -282,10 +402,50 @@ fn solve_jet<const N: usize>(scratch: &mut Scratch, degree: u8) -> Option<[f64; 
     scratch.vandermonde.resize(count * N, 0.0);
     scratch.heights.clear();
     for (r, q) in scratch.local.iter().enumerate() {
-        for (c, m) in monomials::<N>(q[0], q[1], degree).into_iter().enumerate() {
+        for (c, m) in monomials::<N>(q[0], q[1]).into_iter().enumerate() {
             scratch.vandermonde[c * count + r] = m;
         }
         scratch.heights.push(q[2]);
     }
     least_squares(&mut scratch.vandermonde, &mut scratch.heights, count, N)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The power sums give the normal equations of the plain row-by-row accumulation, up to
+    /// the rounding of the products, at every degree.
+    #[test]
+    fn power_sums_match_the_row_accumulation() {
+        let local: Vec<[f64; 3]> = (0..19)
+            .map(|k| {
+                let t = k as f64 * 2.399;
+                let r = (k as f64 / 19.0).sqrt();
+                let (x, y) = (r * t.cos(), r * t.sin() * 0.9);
+                [
+                    x,
+                    y,
+                    0.3 * x * x - 0.2 * x * y + 0.1 * y * y * y + 0.05 * x.powi(4),
+                ]
+            })
+            .collect();
+        fn check<const N: usize, const D: usize>(local: &[[f64; 3]]) {
+            let mut plain = NormalEquations::<N>::new();
+            for q in local {
+                plain.add_row(&monomials::<N>(q[0], q[1]), q[2]);
+            }
+            let want = plain.solve().unwrap();
+            let got = normal_equations::<N, D>(local).solve().unwrap();
+            for (g, w) in got.iter().zip(&want) {
+                assert!(
+                    (g - w).abs() <= 1e-10 * (1.0 + w.abs()),
+                    "degree {D}: {g} vs {w}"
+                );
+            }
+        }
+        check::<6, 2>(&local);
+        check::<10, 3>(&local);
+        check::<15, 4>(&local);
+    }
 }
