@@ -74,7 +74,7 @@ pub(crate) fn estimate(input: &EstimatorInput, degree: u8) -> Vec<Option<VertexO
     } = *input;
     let h = mesh.mean_edge_length();
     input.per_vertex(Scratch::new, |scratch, v| {
-        let Some(mut estimate) = fit_over_ball(input, v, degree, scratch, h) else {
+        let Some(mut estimate) = fit_over_ball(input, v, degree, 0, scratch, h) else {
             return (None, scratch.ball.vertices.len());
         };
         // Points that do not determine the jet (a ring of collinear vertices): one more
@@ -90,18 +90,25 @@ pub(crate) fn estimate(input: &EstimatorInput, degree: u8) -> Vec<Option<VertexO
     })
 }
 
-/// The jet of `degree` at `v` over the ball of `input.radius` around it, grown by rings to
-/// the jet's [`coefficient_count`]; `None` where the component has fewer vertices.
+/// The jet of `degree` at `v` over the ball of `input.radius` around it and `extra_rings`
+/// whole rings beyond, grown by rings to the jet's [`coefficient_count`]; `None` where the
+/// component has fewer vertices.
 fn fit_over_ball(
     input: &EstimatorInput,
     v: usize,
     degree: u8,
+    extra_rings: usize,
     scratch: &mut Scratch,
     length_scale: f64,
 ) -> Option<Option<(Estimate, [f64; 3])>> {
     let needed = coefficient_count(degree);
     let ball = &mut scratch.ball;
     ball.gather_ball(input.mesh, input.topology, v as u32, input.radius);
+    for _ in 0..extra_rings {
+        if !ball.grow_to(input.topology, ball.vertices.len() + 1) {
+            break;
+        }
+    }
     if ball.vertices.len() < needed && !ball.grow_to(input.topology, needed) {
         return None;
     }
@@ -130,10 +137,10 @@ pub fn fitted_normals(mesh: &TriMesh, topology: &Topology, normals: &[[f64; 3]])
         radius: 0.0,
         computed: &|v: usize| normals[v][0].is_finite(),
     };
-    let (degree, rings) = NORMAL_JET;
+    let (degree, extra_rings) = NORMAL_JET;
     input
         .per_vertex(Scratch::new, |scratch, v| {
-            let normal = fit_over_rings(&input, v, degree, rings, scratch, h).flatten();
+            let normal = fit_over_ball(&input, v, degree, extra_rings, scratch, h).flatten();
             // The normal travels in `e1`; the rest of the estimate is unused here.
             let estimate = normal.map(|(_, n)| Estimate::from_principal(0.0, 0.0, n, h));
             (estimate, 0)
@@ -147,42 +154,12 @@ pub fn fitted_normals(mesh: &TriMesh, topology: &Topology, normals: &[[f64; 3]])
         .collect()
 }
 
-/// The degree of the jets [`fitted_normals`] fits, and the whole rings they are fitted over
-/// (grown further where the jet needs more points). Degree 4 over two rings is more accurate
-/// for `icc` but costs it about 3.5x `meyer`'s CPU time (docs/accuracy.md, "What sets
-/// `icc`'s regular floor").
-const NORMAL_JET: (u8, usize) = (2, 1);
-
-/// The jet of `degree` at `v` over its `rings` whole rings, grown by rings to the jet's
-/// [`coefficient_count`]; `None` where the component has fewer vertices.
-fn fit_over_rings(
-    input: &EstimatorInput,
-    v: usize,
-    degree: u8,
-    rings: usize,
-    scratch: &mut Scratch,
-    length_scale: f64,
-) -> Option<Option<(Estimate, [f64; 3])>> {
-    let needed = coefficient_count(degree);
-    let ball = &mut scratch.ball;
-    ball.gather_ball(input.mesh, input.topology, v as u32, 0.0);
-    for _ in 1..rings {
-        if !ball.grow_to(input.topology, ball.vertices.len() + 1) {
-            break;
-        }
-    }
-    if ball.vertices.len() < needed && !ball.grow_to(input.topology, needed) {
-        return None;
-    }
-    Some(fit(
-        input.mesh,
-        &input.normals[v],
-        v,
-        degree,
-        scratch,
-        length_scale,
-    ))
-}
+/// The degree of the jets [`fitted_normals`] fits, and the whole rings beyond the one-ring
+/// they are fitted over (grown further where the jet needs more points). Degree 4 with one
+/// ring more is more accurate for `icc` (10 harness cells failing instead of 15 at radius
+/// 0.95) but costs it about 3.1x `meyer`'s CPU time on the 1M sphere, over the speed goal's 3x
+/// (docs/accuracy.md, "What sets `icc`'s regular floor").
+const NORMAL_JET: (u8, usize) = (2, 0);
 
 /// The jet fit at vertex `v` over `scratch.ball`'s points, and the jet's unit normal.
 fn fit(
