@@ -25,7 +25,7 @@ import statistics
 import threading
 import time
 
-from release_server import ROOT, generated_mesh
+from release_server import ROOT, generated_mesh, timed_threads
 from release_server import start as start_server
 
 
@@ -83,12 +83,7 @@ def main():
                     for _ in range(4)]
         prober = threading.Thread(target=probe)
         prober.start()
-        start = time.perf_counter()
-        for t in fetchers:
-            t.start()
-        for t in fetchers:
-            t.join()
-        four = time.perf_counter() - start
+        four = timed_threads(fetchers)
         done.set()
         prober.join()
     finally:

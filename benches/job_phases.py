@@ -20,7 +20,7 @@ import threading
 import time
 
 from job_store import OBJ, Postgres, request
-from release_server import ROOT, generated_mesh, start
+from release_server import ROOT, generated_mesh, start, timed_threads
 
 
 def seconds(stamp):
@@ -76,12 +76,7 @@ def main():
             rows = []
             threads = [threading.Thread(target=run_jobs, args=(port, body, args.jobs, rows))
                        for _ in range(args.connections)]
-            began = time.perf_counter()
-            for t in threads:
-                t.start()
-            for t in threads:
-                t.join()
-            elapsed = time.perf_counter() - began
+            elapsed = timed_threads(threads)
             server.terminate()
             server.wait()
             mean = {k: statistics.mean(r[k] for r in rows) for k in rows[0]}

@@ -36,6 +36,16 @@ def start(flags=()):
     raise RuntimeError("the server did not answer /healthz within 10 s")
 
 
+def timed_threads(threads):
+    """Starts ``threads``, waits for them all and returns the seconds that took."""
+    began = time.perf_counter()
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    return time.perf_counter() - began
+
+
 def rss_bytes(pid, key="VmRSS"):
     """``key`` (``VmRSS``, ``VmHWM``) of ``/proc/PID/status``, in bytes."""
     with open(f"/proc/{pid}/status") as f:
