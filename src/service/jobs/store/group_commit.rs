@@ -28,7 +28,7 @@ use std::time::Duration;
 /// fsync to cover it before the flusher runs one itself: the longest a power loss can forget
 /// a committed job's end by, beyond the fsync's own time. A tenth of PostgreSQL's
 /// `wal_writer_delay` default, which bounds the same window there.
-const FLUSH_DELAY: Duration = Duration::from_millis(20);
+pub(super) const FLUSH_DELAY: Duration = Duration::from_millis(20);
 
 /// Counts a store's commits and fsyncs its WAL for the writers waiting on them.
 pub(super) struct GroupCommit {
@@ -51,7 +51,7 @@ struct CommitLog {
     asked: Mutex<FlushAsked>,
     /// Wakes the flusher when `asked` changes.
     wake: Condvar,
-    /// fsyncs run so far (by the writers and the flusher).
+    /// fsyncs run so far (by the writers and the flusher; read by the tests).
     fsyncs: AtomicU64,
 }
 
@@ -97,8 +97,8 @@ impl GroupCommit {
 
     /// Asks for commit `ticket` to be put on disk and returns at once: within [`FLUSH_DELAY`]
     /// the flusher thread runs [`Self::wait_on_disk`] for it (and for every commit counted by
-    /// then), which costs nothing when a durable write's fsync covered it meanwhile. An fsync that fails there is logged; the next
-    /// durable write's own fsync then fails and reports it.
+    /// then), which costs nothing when a durable write's fsync covered it meanwhile. An fsync
+    /// that fails there is logged; the next durable write's own fsync then fails and reports it.
     pub(super) fn flush_soon(&self, ticket: u64) {
         let mut asked = self.log.lock_asked();
         asked.up_to = asked.up_to.max(ticket);
@@ -209,19 +209,33 @@ mod tests {
         assert_eq!(commits.on_disk(), second);
         commits.wait_on_disk(second).unwrap();
         assert_eq!(commits.log.fsyncs.load(Ordering::Relaxed), 1);
-        // A flush asked for is covered by a durable write's fsync that comes before the delay
-        // is out: no fsync of its own.
+        // A flush asked for waits FLUSH_DELAY for a durable write's fsync, which covers it:
+        // no fsync of its own. (The flusher never runs before the delay is out, so the two
+        // counts below hold whenever the next commit came sooner; on a machine so loaded that
+        // it did not, only the end state is checked.)
         let third = commits.count_commit();
+        let asked_at = Instant::now();
         commits.flush_soon(third);
+        std::thread::sleep(FLUSH_DELAY / 4);
         let fourth = commits.count_commit();
+        let within_the_delay = asked_at.elapsed() < FLUSH_DELAY;
+        if within_the_delay {
+            assert_eq!(
+                commits.log.fsyncs.load(Ordering::Relaxed),
+                1,
+                "the flusher waits for the delay"
+            );
+        }
         commits.wait_on_disk(fourth).unwrap();
         std::thread::sleep(FLUSH_DELAY * 5);
         assert_eq!(commits.on_disk(), fourth);
-        assert_eq!(
-            commits.log.fsyncs.load(Ordering::Relaxed),
-            2,
-            "one fsync for both"
-        );
+        if within_the_delay {
+            assert_eq!(
+                commits.log.fsyncs.load(Ordering::Relaxed),
+                2,
+                "one fsync for both"
+            );
+        }
         // A flush asked for just before the store closes still runs.
         let fifth = commits.count_commit();
         commits.flush_soon(fifth);

@@ -17,7 +17,7 @@
 //! - A job's end that a rerun reproduces ([`super::Finished::reproducible`]: succeeded or
 //!   failed, not cancelled) returns once committed, and an fsync covers it within 20 ms (the
 //!   next durable write's, else the store's flusher thread runs one): the job reads as ended
-//!   one fsync (2-4 ms on a VM's disk) sooner, and a job costs one device flush, not two. A
+//!   one fsync (0.2 to 4 ms on this project's VM) sooner, and a job costs one device flush, not two. A
 //!   `kill -9` keeps it (the kernel has it); a power loss in that window may forget it, and the
 //!   restart then runs the job again to the same bytes.
 //!

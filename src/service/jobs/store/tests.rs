@@ -496,7 +496,15 @@ fn a_reproducible_end_is_flushed_after_its_commit_and_a_cancellation_before() {
         durable + 1,
         "a cancellation returns once its commit is on disk"
     );
+    let finishing = std::time::Instant::now();
     store.finish("a", &succeeded(1, 1), Some(b"r")).unwrap();
+    if finishing.elapsed() < super::group_commit::FLUSH_DELAY {
+        assert_eq!(
+            store.group_commit.on_disk(),
+            durable + 1,
+            "a succeeded end returns before its fsync"
+        );
+    }
     assert_eq!(read_all(store.result("a").unwrap().unwrap()), b"r");
     let asked_at = std::time::Instant::now();
     while store.group_commit.on_disk() < durable + 2 {

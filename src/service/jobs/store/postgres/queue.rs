@@ -39,8 +39,8 @@ const LISTEN_RETRY: Duration = Duration::from_secs(1);
 /// crash of the database forgets leaves the job claimable again once its lease expires (the
 /// attempt fencing rejects the forgotten attempt's result), and the next durable commit
 /// flushes it anyway (the WAL is written in order). A visible commit is visible at once to
-/// every replica whatever this setting. Saves one WAL flush (2-4 ms on this machine's disk)
-/// a job.
+/// every replica whatever this setting. Saves one WAL flush (0.2 to 4 ms on this project's
+/// VM) a job.
 const RELAXED_COMMIT: &str =
     "relaxed AS (SELECT set_config('synchronous_commit', 'off', true) AS off)";
 
