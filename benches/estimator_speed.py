@@ -8,19 +8,34 @@ Generates the unit sphere with ``beltrami generate sphere --levels LEVELS`` (9: 
 vertices) unless it exists under ``target/bench/``, then times under ``/usr/bin/time -v`` the
 whole process ``beltrami curvature SPHERE -o OUT.npz --estimator E`` for ``meyer`` (the full
 default analysis), ``icc``, ``jet`` and ``rusinkiewicz`` at their default radii (and ``icc`` at
-radius 2), ROUNDS times
-each in alternation (the best wall time is kept), and libigl's
-``igl.principal_curvature(V, F, radius=IGL_RADIUS)`` in-process (the call alone, not the read),
-best of ROUNDS. ``BELTRAMI_EXE`` names another binary than ``target/release/beltrami``;
-``--before EXE`` times a second binary (an earlier build) the same way, each estimator's runs
-alternating between the two, and adds its columns. Prints a table with each estimator's ratio to
-``meyer`` (of the same binary) and ``jet``'s to libigl, by wall time and by CPU time (user +
-system; libigl's call by ``time.process_time``), which a busy machine inflates less: libigl's
-call is single-threaded, the CLI uses every core, so under load the wall ratio swings with
-who gets the cores. A benchmark, not a test: the numbers depend on the machine and its load.
+radius 2), ROUNDS times each in alternation (the best wall time is kept). ``BELTRAMI_EXE``
+names another binary than ``target/release/beltrami``; ``--before EXE`` times a second binary
+(an earlier build) the same way, each estimator's runs alternating between the two, and adds
+its columns. Prints a table with each estimator's ratio to ``meyer`` (of the same binary), by
+wall time and by CPU time (user + system), which a busy machine inflates less: libigl is
+single-threaded, the CLI uses every core, so under load the wall ratio swings with who gets the
+cores.
+
+Then ``jet`` against libigl (``--no-igl`` skips it), three comparisons, best of ROUNDS each:
+
+- *process against process*: the CLI's ``jet`` run above against a Python process that reads
+  the same OBJ with ``igl.read_triangle_mesh``, calls ``igl.principal_curvature(V, F,
+  radius=IGL_RADIUS)`` and saves its four arrays with ``np.savez`` (the interpreter's start and
+  imports included), both under ``/usr/bin/time -v``;
+- *function against function*: ``cargo bench --bench jet_function`` (``benches/jet_function.rs``:
+  from the in-memory sphere, the topology and ``apply_estimator`` with the default jet, serial
+  and on every core) against the ``igl.principal_curvature`` call alone in this process on the
+  mesh read beforehand (``time.perf_counter``, ``time.process_time``);
+- *the CLI process against libigl's call alone* (the measure until 2026-12-24: the read,
+  weld, paper pass and ``.npz`` write on our side only).
+
+and the median neighbourhood sizes of both: the jet's summary's, libigl's the vertices within
+IGL_RADIUS rings (its ``getKRing``), counted from the adjacency matrix. A benchmark, not a
+test: the numbers depend on the machine and its load.
 """
 
 import argparse
+import json
 import os
 import re
 import subprocess
@@ -31,6 +46,16 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from compare_libigl import ROOT, time_v  # noqa: E402
 
 EXE = os.environ.get("BELTRAMI_EXE", os.path.join(ROOT, "target", "release", "beltrami"))
+
+# The libigl side of "process against process": read, call, save, as a user's script would.
+IGL_PROCESS = """
+import sys
+import igl
+import numpy as np
+v, f = igl.read_triangle_mesh(sys.argv[1])
+pd1, pd2, pv1, pv2 = igl.principal_curvature(v, f, radius=int(sys.argv[3]))[:4]
+np.savez(sys.argv[2], pd1=pd1, pd2=pd2, pv1=pv1, pv2=pv2)
+"""
 
 
 def main():
@@ -68,6 +93,13 @@ def main():
         import igl
         import numpy as np  # noqa: F401  (igl's arrays)
 
+        igl_out = os.path.join(out_dir, "igl_principal.npz")
+        igl_process = (float("inf"), 0.0, 0.0)
+        for _ in range(args.rounds):
+            wall, rss, _, stderr = time_v([sys.executable, "-c", IGL_PROCESS, sphere, igl_out,
+                                           str(args.igl_radius)])
+            if wall < igl_process[0]:
+                igl_process = (wall, rss, cpu_seconds(stderr))
         v, f = igl.read_triangle_mesh(sphere)
         igl_s = igl_cpu = float("inf")
         for _ in range(args.rounds):
@@ -75,8 +107,10 @@ def main():
             igl.principal_curvature(v, f, radius=args.igl_radius)
             igl_s = min(igl_s, time.perf_counter() - t0)
             igl_cpu = min(igl_cpu, time.process_time() - c0)
+        igl_rings = median_ring_size(f, v.shape[0], args.igl_radius)
+        function = jet_function(args.levels, args.rounds)
     print(f"sphere, {args.levels} levels; {os.cpu_count()} CPUs; best of {args.rounds}; "
-          f"load average {os.getloadavg()[0]:.1f}")
+          f"load average {', '.join(f'{x:.2f}' for x in os.getloadavg())} (1, 5, 15 min)")
     head = "| estimator |" + "".join(
         f" {b}: wall s | {b}: peak RSS MiB | {b}: / meyer | {b}: CPU s | {b}: CPU / meyer |"
         for b in binaries)
@@ -91,12 +125,63 @@ def main():
                       f"| {cpu / meyer_cpu:.2f} |")
         print(f"| {e} |{cells}")
     if igl_s is not None:
-        print(f"| igl.principal_curvature(radius={args.igl_radius}) | {igl_s:.2f} | | | "
+        wall, rss, cpu = igl_process
+        print(f"| libigl process (read, principal_curvature(radius={args.igl_radius}), np.savez) "
+              f"| {wall:.2f} | {rss:.0f} | | {cpu:.2f} | |")
+        print(f"| igl.principal_curvature(radius={args.igl_radius}) call alone | {igl_s:.2f} | | | "
               f"{igl_cpu:.2f} | |")
+        for mode, (f_wall, f_cpu, _) in function.items():
+            print(f"| jet_function, {mode} (topology + apply_estimator) | {f_wall:.2f} | | | "
+                  f"{f_cpu:.2f} | |")
+        median_jet = function["parallel"][2]
+        print(f"median neighbourhood: jet radius 2 h {median_jet} vertices; libigl "
+              f"{args.igl_radius} rings {igl_rings} vertices (the centre included in both)")
         for b in binaries:
             wall, _, cpu = best[(b, "jet")]
-            print(f"{b}: jet / libigl principal_curvature: {wall / igl_s:.3f} by wall, "
-                  f"{cpu / igl_cpu:.3f} by CPU time")
+            print(f"{b}: jet process / libigl process: {wall / igl_process[0]:.3f} by wall, "
+                  f"{cpu / igl_process[2]:.3f} by CPU time")
+            print(f"{b}: jet CLI process / libigl call alone (the old measure): "
+                  f"{wall / igl_s:.3f} by wall, {cpu / igl_cpu:.3f} by CPU time")
+        for mode, (f_wall, f_cpu, _) in function.items():
+            print(f"jet function ({mode}, this tree's build) / libigl call: "
+                  f"{f_wall / igl_s:.3f} by wall, {f_cpu / igl_cpu:.3f} by CPU time")
+
+
+def jet_function(levels, rounds):
+    """``{mode: (wall s, CPU s, median neighbourhood)}`` of ``benches/jet_function.rs``, serial
+    and parallel, built (release) and run here."""
+    build = subprocess.run(["cargo", "build", "--release", "--bench", "jet_function",
+                            "--message-format=json"], check=True, capture_output=True,
+                           text=True, cwd=ROOT)
+    exe = next(m["executable"] for m in map(json.loads, build.stdout.splitlines())
+               if m.get("reason") == "compiler-artifact" and m.get("executable")
+               and m["target"]["name"] == "jet_function")
+    run = subprocess.run([exe, str(levels), str(rounds)], check=True, capture_output=True,
+                         text=True, cwd=ROOT)
+    out = {}
+    for line in run.stdout.splitlines():
+        fields = line.split()
+        if fields[:1] == ["jet_function"]:
+            values = dict(x.split("=") for x in fields[2:])
+            out[fields[1]] = (float(values["wall_s"]), float(values["cpu_s"]),
+                              int(values["median_neighbourhood"]))
+    return out
+
+
+def median_ring_size(faces, vertex_count, rings):
+    """The median count of vertices within ``rings`` edges of a vertex (itself included)."""
+    import numpy as np
+    import scipy.sparse as sp
+
+    i = np.concatenate([faces[:, 0], faces[:, 1], faces[:, 2]])
+    j = np.concatenate([faces[:, 1], faces[:, 2], faces[:, 0]])
+    adjacency = sp.coo_matrix((np.ones(len(i), dtype=np.int8), (i, j)),
+                              shape=(vertex_count, vertex_count)).tocsr()
+    adjacency = ((adjacency + adjacency.T) > 0).astype(np.int32)
+    reach = sp.identity(vertex_count, dtype=np.int32, format="csr")
+    for _ in range(rings):
+        reach = ((reach + reach @ adjacency) > 0).astype(np.int32)
+    return int(np.median(np.diff(reach.indptr)))
 
 
 def cpu_seconds(time_v_stderr):

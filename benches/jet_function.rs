@@ -1,0 +1,84 @@
+//! The `jet` estimator as a function, for the side-by-side with libigl's
+//! `igl.principal_curvature(V, F, radius=2)` call (`benches/estimator_speed.py`, "function
+//! against function"): from an in-memory octahedron sphere to per-vertex `k1`, `k2` and the
+//! principal directions.
+//!
+//! `cargo bench --bench jet_function -- [LEVELS [ROUNDS]]` (default 9 levels, 1,048,578
+//! vertices, 3 rounds). Timed, each round: `Topology::new` (the adjacency, as libigl's call
+//! builds its own) and `apply_estimator` with the default jet (degree 2, radius 2 h): the
+//! angle-weighted normals, every vertex's ball, PCA frame and fit, and `H`, `K`, `k1`, `k2`,
+//! `e1`, `e2` written over the paper pass's arrays. Not timed: the mesh, the paper pass whose
+//! arrays the estimator overwrites (its statuses say which vertices to estimate, its normals
+//! are the plane the directions are projected on) and their copy for each round. Once with one
+//! rayon thread (libigl's call is single-threaded) and once with the default pool. Prints one
+//! line per mode, `jet_function MODE wall_s=W cpu_s=C median_neighbourhood=M vertices=N`,
+//! each the best of the rounds; CPU time is the process's (user + system, `getrusage`).
+
+use std::time::Instant;
+
+use beltrami::engine::estimators::{Estimator, EstimatorParams, apply_estimator};
+use beltrami::engine::mesh::Topology;
+use beltrami::engine::operators::curvature::{CurvatureParams, vertex_curvatures};
+use beltrami::engine::shapes::octahedron_sphere;
+
+/// User + system seconds of this process so far.
+#[cfg(target_os = "linux")]
+fn cpu_seconds() -> f64 {
+    // SAFETY: `getrusage` fills the zeroed struct it is given.
+    let usage = unsafe {
+        let mut usage: libc::rusage = std::mem::zeroed();
+        libc::getrusage(libc::RUSAGE_SELF, &mut usage);
+        usage
+    };
+    let seconds = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
+    seconds(usage.ru_utime) + seconds(usage.ru_stime)
+}
+
+#[cfg(not(target_os = "linux"))]
+fn cpu_seconds() -> f64 {
+    f64::NAN
+}
+
+fn main() {
+    // `cargo bench` passes `--bench`; the numbers are the positional arguments.
+    let numbers: Vec<u32> = std::env::args()
+        .skip(1)
+        .filter_map(|a| a.parse().ok())
+        .collect();
+    let levels = numbers.first().copied().unwrap_or(9);
+    let rounds = numbers.get(1).copied().unwrap_or(3).max(1);
+    let mesh = octahedron_sphere(levels);
+    let paper = vertex_curvatures(&mesh, &Topology::new(&mesh), &CurvatureParams::default());
+    let params = EstimatorParams {
+        estimator: Estimator::Jet,
+        ..EstimatorParams::default()
+    };
+    let serial = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap();
+    let parallel = rayon::ThreadPoolBuilder::new().build().unwrap();
+    for (mode, pool) in [("serial", &serial), ("parallel", &parallel)] {
+        let (mut best_wall, mut best_cpu, mut median) = (f64::INFINITY, f64::INFINITY, 0);
+        for _ in 0..rounds {
+            let mut vertices = paper.clone();
+            let (start, cpu_start) = (Instant::now(), cpu_seconds());
+            let summary = pool.install(|| {
+                let topology = Topology::new(&mesh);
+                apply_estimator(&mesh, &topology, &mut vertices, &params)
+            });
+            let (wall, cpu) = (start.elapsed().as_secs_f64(), cpu_seconds() - cpu_start);
+            best_wall = best_wall.min(wall);
+            best_cpu = best_cpu.min(cpu);
+            median = summary
+                .and_then(|s| s.neighbourhood_sizes())
+                .map_or(0, |(_, m, _)| m);
+            std::hint::black_box(&vertices);
+        }
+        println!(
+            "jet_function {mode} wall_s={best_wall:.3} cpu_s={best_cpu:.3} \
+             median_neighbourhood={median} vertices={}",
+            mesh.vertex_count()
+        );
+    }
+}
