@@ -110,7 +110,7 @@ pub(crate) fn estimate(input: &EstimatorInput) -> Vec<Option<VertexOutcome>> {
     let positions = mesh.positions();
     let faces = mesh.faces();
     let measures = input.per_face(face_measures);
-    let h = mesh.mean_edge_length();
+    let h = input.mean_edge_length;
     input.per_vertex(Neighbourhood::new, |ball, v| {
         let mut sum = FaceMeasures::default();
         let mut face_count = 0;

@@ -70,9 +70,9 @@ pub(crate) fn estimate(input: &EstimatorInput, degree: u8) -> Vec<Option<VertexO
         mesh,
         topology,
         normals,
+        mean_edge_length: h,
         ..
     } = *input;
-    let h = mesh.mean_edge_length();
     input.per_vertex(Scratch::new, |scratch, v| {
         let Some(mut estimate) = fit_over_ball(input, v, degree, 0, scratch, h) else {
             return (None, scratch.ball.vertices.len());
@@ -129,12 +129,22 @@ fn fit_over_ball(
 /// (its error, divided by an edge length, is an error in every curvature computed from
 /// normal differences): the normals the corrected measures and Rusinkiewicz's tensors use.
 pub fn fitted_normals(mesh: &TriMesh, topology: &Topology, normals: &[[f64; 3]]) -> Vec<[f64; 3]> {
-    let h = mesh.mean_edge_length();
+    fitted_normals_at_scale(mesh, topology, normals, mesh.mean_edge_length())
+}
+
+/// [`fitted_normals`] with the mesh's mean edge length `h` given (the estimator pass has it).
+pub(crate) fn fitted_normals_at_scale(
+    mesh: &TriMesh,
+    topology: &Topology,
+    normals: &[[f64; 3]],
+    h: f64,
+) -> Vec<[f64; 3]> {
     let input = EstimatorInput {
         mesh,
         topology,
         normals,
         radius: 0.0,
+        mean_edge_length: h,
         computed: &|v: usize| normals[v][0].is_finite(),
     };
     let (degree, extra_rings) = NORMAL_JET;

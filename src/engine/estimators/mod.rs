@@ -40,6 +40,7 @@ use std::sync::Mutex;
 
 use rayon::prelude::*;
 
+use crate::engine::memory::{assume_filled, populate_for_write, unfilled};
 use crate::engine::mesh::{Topology, TriMesh};
 use crate::engine::operators::curvature::VertexCurvatures;
 use crate::engine::parallel::VERTEX_CHUNK;
@@ -288,7 +289,9 @@ pub fn apply_estimator(
     // Rusinkiewicz's tensors and the corrected measures are built from normal differences
     // along edges: they need the second-order normals of one-ring jets, not the faces'.
     let fitted = match params.estimator {
-        Estimator::Rusinkiewicz | Estimator::Icc => jet::fitted_normals(mesh, topology, &normals),
+        Estimator::Rusinkiewicz | Estimator::Icc => {
+            jet::fitted_normals_at_scale(mesh, topology, &normals, h)
+        }
         _ => Vec::new(),
     };
     let input = |normals| EstimatorInput {
@@ -296,6 +299,7 @@ pub fn apply_estimator(
         topology,
         normals,
         radius,
+        mean_edge_length: h,
         computed: &computed,
     };
     let outcomes: Vec<Option<VertexOutcome>> = match params.estimator {
@@ -304,43 +308,69 @@ pub fn apply_estimator(
         Estimator::Jet => jet::estimate(&input(&normals), params.jet_degree()),
         Estimator::Icc => icc::estimate(&input(&fitted)),
     };
-    let mut histogram = Vec::new();
-    for (v, outcome) in outcomes.into_iter().enumerate() {
-        let Some((estimate, size)) = outcome else {
-            continue;
-        };
-        if histogram.len() <= size {
-            histogram.resize(size + 1, 0);
-        }
-        histogram[size] += 1;
-        let status = &mut vertices.status[v];
-        let Some(e) = estimate else {
-            status.insert(VertexStatus::SPARSE_NEIGHBOURHOOD);
-            continue;
-        };
-        let mut flags = status.intersection(KEPT_FLAGS);
-        if e.umbilic {
-            flags.insert(VertexStatus::UMBILIC);
-        }
-        if e.clamped {
-            flags.insert(VertexStatus::CLAMPED);
-        }
-        *status = flags;
-        vertices.mean_curvatures[v] = e.mean_curvature;
-        vertices.gaussian_curvatures[v] = e.gaussian_curvature;
-        vertices.k1[v] = e.k1;
-        vertices.k2[v] = e.k2;
-        let normal = vertices.normals[v];
-        let (e1, e2) = tangent_frame(&normal, &e.e1);
-        vertices.principal_directions_1[v] = e1;
-        vertices.principal_directions_2[v] = e2;
-    }
+    // Written back in parallel (each vertex's entries alone), the histogram summed by pieces.
+    let histogram = outcomes
+        .par_iter()
+        .with_min_len(VERTEX_CHUNK)
+        .fold(Vec::new, |mut histogram: Vec<u64>, outcome| {
+            if let Some((_, size)) = *outcome {
+                if histogram.len() <= size {
+                    histogram.resize(size + 1, 0);
+                }
+                histogram[size] += 1;
+            }
+            histogram
+        })
+        .reduce(Vec::new, add_histograms);
+    (
+        outcomes.into_par_iter(),
+        vertices.status.par_iter_mut(),
+        vertices.mean_curvatures.par_iter_mut(),
+        vertices.gaussian_curvatures.par_iter_mut(),
+        vertices.k1.par_iter_mut(),
+        vertices.k2.par_iter_mut(),
+        vertices.normals.par_iter(),
+        vertices.principal_directions_1.par_iter_mut(),
+        vertices.principal_directions_2.par_iter_mut(),
+    )
+        .into_par_iter()
+        .with_min_len(VERTEX_CHUNK)
+        .for_each(|(outcome, status, h, k, k1, k2, normal, e1, e2)| {
+            let Some((estimate, _)) = outcome else {
+                return;
+            };
+            let Some(e) = estimate else {
+                status.insert(VertexStatus::SPARSE_NEIGHBOURHOOD);
+                return;
+            };
+            let mut flags = status.intersection(KEPT_FLAGS);
+            if e.umbilic {
+                flags.insert(VertexStatus::UMBILIC);
+            }
+            if e.clamped {
+                flags.insert(VertexStatus::CLAMPED);
+            }
+            *status = flags;
+            (*h, *k, *k1, *k2) = (e.mean_curvature, e.gaussian_curvature, e.k1, e.k2);
+            (*e1, *e2) = tangent_frame(normal, &e.e1);
+        });
     Some(EstimatorSummary {
         estimator: params.estimator,
         radius_in_h,
         mean_edge_length: h,
         neighbourhood_histogram: histogram,
     })
+}
+
+/// The sum of two neighbourhood histograms (as long as the longer).
+fn add_histograms(mut a: Vec<u64>, b: Vec<u64>) -> Vec<u64> {
+    if a.len() < b.len() {
+        return add_histograms(b, a);
+    }
+    for (x, y) in a.iter_mut().zip(b) {
+        *x += y;
+    }
+    a
 }
 
 /// `(e1, n x e1)` with `e1` the unit projection of `direction` on the plane of the unit
@@ -362,6 +392,9 @@ pub(crate) struct EstimatorInput<'a> {
     pub normals: &'a [[f64; 3]],
     /// The neighbourhood radius in mesh units (0: the one-ring).
     pub radius: f64,
+    /// The mesh's mean edge length `h` (mesh units), the scale of the umbilic test: computed
+    /// once (a serial pass over the faces, about 25 ms for a million vertices).
+    pub mean_edge_length: f64,
     /// Which vertices get an estimate.
     pub computed: &'a (dyn Fn(usize) -> bool + Sync),
 }
@@ -408,7 +441,10 @@ impl EstimatorInput<'_> {
 /// [`VERTEX_CHUNK`] vertices; the results come in vertex order, `None` for the others. A
 /// chunk takes a scratch from a pool (made by `init` when the pool is empty) and gives it
 /// back, so there are about as many scratches as threads: each holds a bit per mesh vertex
-/// ([`neighbourhood::Neighbourhood`]), too much to build for every rayon split.
+/// ([`neighbourhood::Neighbourhood`]), too much to build for every rayon split. The outcomes
+/// (72 bytes a vertex) are written once, each chunk's pages mapped just before
+/// ([`populate_for_write`]): filling them with `None` first was a serial pass over 72 MB of
+/// fresh memory for a million vertices.
 pub(crate) fn per_vertex<S: Send>(
     vertex_count: usize,
     computed: &(dyn Fn(usize) -> bool + Sync),
@@ -416,20 +452,20 @@ pub(crate) fn per_vertex<S: Send>(
     per_vertex: impl Fn(&mut S, usize) -> VertexOutcome + Sync + Send,
 ) -> Vec<Option<VertexOutcome>> {
     let pool = Mutex::new(Vec::new());
-    let mut outcomes = vec![None; vertex_count];
+    let mut outcomes = unfilled(vertex_count);
     outcomes
         .par_chunks_mut(VERTEX_CHUNK)
         .enumerate()
         .for_each(|(chunk, slots)| {
+            populate_for_write(slots);
             let taken = pool.lock().expect("no panic while held").pop();
             let mut scratch = taken.unwrap_or_else(&init);
             let first = chunk * VERTEX_CHUNK;
             for (v, slot) in (first..).zip(slots) {
-                if computed(v) {
-                    *slot = Some(per_vertex(&mut scratch, v));
-                }
+                slot.write(computed(v).then(|| per_vertex(&mut scratch, v)));
             }
             pool.lock().expect("no panic while held").push(scratch);
         });
-    outcomes
+    // SAFETY: the chunks cover every entry, and each was written above.
+    unsafe { assume_filled(outcomes) }
 }

@@ -4,9 +4,8 @@
 //! passing near the ball but not connected to it inside the ball stays out), grown by whole
 //! rings when a fit needs more points.
 
-use rayon::prelude::*;
-
 use crate::engine::geometry::DEFAULT_DEGENERATE_TOLERANCE;
+use crate::engine::memory::collect_populated;
 use crate::engine::mesh::{Topology, TriMesh};
 use crate::engine::operators::curvature::angle_weighted_normal_sum;
 use crate::engine::vector::{nan_vec, norm2, normalized, sub};
@@ -16,14 +15,10 @@ use crate::engine::vector::{nan_vec, norm2, normalized, sub};
 /// folded). The estimators fit against these rather than the paper's `K / |K|`, which is
 /// noisy exactly where they are meant to help (irregular rings).
 pub fn vertex_normals_by_angle(mesh: &TriMesh, topology: &Topology) -> Vec<[f64; 3]> {
-    (0..mesh.vertex_count())
-        .into_par_iter()
-        .with_min_len(1024)
-        .map(|v| {
-            let sum = angle_weighted_normal_sum(v, mesh, topology, DEFAULT_DEGENERATE_TOLERANCE);
-            normalized(&sum).unwrap_or(nan_vec())
-        })
-        .collect()
+    collect_populated(mesh.vertex_count(), |v| {
+        let sum = angle_weighted_normal_sum(v, mesh, topology, DEFAULT_DEGENERATE_TOLERANCE);
+        normalized(&sum).unwrap_or(nan_vec())
+    })
 }
 
 /// A vertex's neighbourhood, reused from vertex to vertex by one rayon task.

@@ -145,7 +145,7 @@ pub(crate) fn estimate(input: &EstimatorInput) -> Vec<Option<VertexOutcome>> {
             })
         })
         .collect();
-    let h = mesh.mean_edge_length();
+    let h = input.mean_edge_length;
     input.per_vertex(Neighbourhood::new, |ball, v| {
         let n = &normals[v];
         let tensor = if input.radius > 0.0 {
