@@ -15,6 +15,7 @@
 //! Every implementation passes one conformance suite (`tests.rs`; PostgreSQL on a server the
 //! tests start, `test_postgres.rs`). The two SQL stores decode rows alike (`columns.rs`).
 
+mod checkpointer;
 mod columns;
 mod group_commit;
 mod memory;

@@ -21,18 +21,20 @@
 //!   `kill -9` keeps it (the kernel has it); a power loss in that window may forget it, and the
 //!   restart then runs the job again to the same bytes.
 //!
-//! One connection behind a mutex: writes are short (the result file is written outside it) and
+//! One connection behind a mutex: writes are short (the result file is written outside it, the
+//! WAL's fsync after it, the checkpoint on a thread of its own: [`super::checkpointer`]) and
 //! SQLite serialises writers anyway. Times are Unix nanoseconds.
 
 use std::fs;
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
-use std::sync::Mutex;
+use std::sync::{Arc, Mutex};
 
 use bytes::Bytes;
 use rusqlite::{Connection, OptionalExtension, Row, params};
 use time::OffsetDateTime;
 
+use super::checkpointer::{BACKSTOP_WAL_BYTES, Checkpointer, RESTART_WAL_BYTES};
 use super::columns::{NewRow, RECORD_COLUMNS, damaged, nanos, record_columns, recovered_input};
 use super::group_commit::GroupCommit;
 use super::{Finished, JobRecord, JobStore, NewJob, ResultBody, StoreError, problem_to_json};
@@ -81,13 +83,6 @@ const SCHEMA_VERSION: i64 = 2;
 /// 64 KiB (benches/README.md, job stores).
 const PAGE_BYTES: i64 = 32 * 1024;
 
-/// The WAL's size at which a commit checkpoints it (SQLite's default with 4 KiB pages: 1,000
-/// pages). In pages of 32 KiB the default would be 32 MiB, copied under the one connection
-/// while every other store call waits; at 4 MiB the same copying comes in eight shorter
-/// pauses (in the model above, p99 of a job's writes 32-37 ms at 32 MiB, 7-8 ms at 4 MiB,
-/// the mean unchanged; benches/README.md, job stores).
-const CHECKPOINT_WAL_BYTES: i64 = 4 << 20;
-
 /// Results up to this size are kept in their job's row rather than in a file: a promised
 /// small job then costs three commits (accepted, started, finished) and no file fsyncs.
 /// Larger ones go to files, streamed in chunks.
@@ -95,9 +90,12 @@ pub const INLINE_RESULT_BYTES: usize = 1 << 20;
 
 /// Job records in SQLite, results in files, under one directory.
 pub struct SqliteStore {
-    connection: Mutex<Connection>,
+    /// The store's one connection (the checkpointer locks it for its short second pass).
+    connection: Arc<Mutex<Connection>>,
     /// The fsyncs of the WAL that the durable writes wait for.
     pub(super) group_commit: GroupCommit,
+    /// Copies the WAL into the database off the connection's lock.
+    pub(super) checkpointer: Checkpointer,
     results: PathBuf,
 }
 
@@ -122,11 +120,10 @@ impl SqliteStore {
         // one of the group commit's ([`SqliteStore::write_durably`]).
         connection.pragma_update(None, "synchronous", "NORMAL")?;
         let page_bytes: i64 = connection.pragma_query_value(None, "page_size", |r| r.get(0))?;
-        connection.pragma_update(
-            None,
-            "wal_autocheckpoint",
-            (CHECKPOINT_WAL_BYTES / page_bytes.max(1)).max(1),
-        )?;
+        let frames = |bytes: i64| (bytes / page_bytes.max(1)).max(1);
+        // The checkpointer keeps the WAL near RESTART_WAL_BYTES; SQLite's own checkpoint in
+        // this connection's commits is the backstop should it fail.
+        connection.pragma_update(None, "wal_autocheckpoint", frames(BACKSTOP_WAL_BYTES))?;
         connection.busy_timeout(std::time::Duration::from_secs(10))?;
         let version: i64 = connection.pragma_query_value(None, "user_version", |r| r.get(0))?;
         if version > SCHEMA_VERSION {
@@ -148,11 +145,15 @@ impl SqliteStore {
                 fs::remove_file(path)?;
             }
         }
+        let connection = Arc::new(Mutex::new(connection));
+        let checkpointer =
+            Checkpointer::start(&database, connection.clone(), frames(RESTART_WAL_BYTES))?;
         let mut wal = database.into_os_string();
         wal.push("-wal");
         Ok(Self {
-            connection: Mutex::new(connection),
+            connection,
             group_commit: GroupCommit::new(wal.into())?,
+            checkpointer,
             results,
         })
     }
@@ -197,7 +198,9 @@ impl SqliteStore {
         let transaction = connection.transaction()?;
         let value = write(&transaction)?;
         transaction.commit()?;
-        Ok((value, self.group_commit.count_commit()))
+        let ticket = self.group_commit.count_commit();
+        self.checkpointer.committed();
+        Ok((value, ticket))
     }
 
     /// [`Self::commit`]s `write` and returns once the commit is on disk (an fsync of the WAL
@@ -289,7 +292,8 @@ impl JobStore for SqliteStore {
     ) -> Result<u32, StoreError> {
         // Not waiting for the disk: it survives the process, not a power loss (the module's
         // doc says why that is enough).
-        self.connection()
+        let attempt = self
+            .connection()
             .query_row(
                 "UPDATE jobs SET state = 'running', attempt = attempt + 1, started_ns = ?2, \
                  replica = ?3 WHERE id = ?1 RETURNING attempt",
@@ -297,7 +301,9 @@ impl JobStore for SqliteStore {
                 |row| row.get(0),
             )
             .optional()?
-            .ok_or_else(|| StoreError::Unknown(id.to_string()))
+            .ok_or_else(|| StoreError::Unknown(id.to_string()))?;
+        self.checkpointer.committed();
+        Ok(attempt)
     }
 
     fn requeue(&self, id: &str) -> Result<(), StoreError> {
