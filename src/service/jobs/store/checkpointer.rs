@@ -176,6 +176,7 @@ mod tests {
 
     use bytes::Bytes;
 
+    use super::super::packing::tests::noise;
     use super::super::tests::{TempDir, new_job};
     use super::super::{JobStore, SqliteStore};
     use super::*;
@@ -189,13 +190,15 @@ mod tests {
         let dir = TempDir::new();
         let store = SqliteStore::open(&dir.0).unwrap();
         const INPUT_BYTES: usize = 200_000;
+        // Incompressible: stored as they are (the store packs what zstd shrinks).
+        let input = Bytes::from(noise(INPUT_BYTES));
         // Each insert writes its input and two pages of 32 KiB: a round passes the threshold.
         let per_round = RESTART_WAL_BYTES as usize / INPUT_BYTES;
         let rounds = 5;
         for round in 0..rounds {
             for i in 0..per_round {
                 let mut job = new_job(&format!("j{round}-{i}"), 0);
-                job.input.body = Bytes::from(vec![(round * per_round + i) as u8; INPUT_BYTES]);
+                job.input.body = input.clone();
                 store.insert(&job).unwrap();
             }
             // The thread's pass may lag on a busy machine: wait for it, so that the bound
@@ -218,12 +221,8 @@ mod tests {
         );
         for round in 0..rounds {
             for i in 0..per_round {
-                let input = store
-                    .input(&format!("j{round}-{i}"))
-                    .unwrap()
-                    .expect("a job");
-                let byte = (round * per_round + i) as u8;
-                assert!(input.body.len() == INPUT_BYTES && input.body.iter().all(|&b| b == byte));
+                let stored = store.input(&format!("j{round}-{i}")).unwrap();
+                assert!(stored.expect("a job").body == input, "job j{round}-{i}");
             }
         }
     }

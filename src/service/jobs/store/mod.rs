@@ -19,6 +19,7 @@ mod checkpointer;
 mod columns;
 mod group_commit;
 mod memory;
+mod packing;
 mod postgres;
 mod shared;
 mod sqlite;

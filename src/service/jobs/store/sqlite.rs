@@ -37,6 +37,7 @@ use time::OffsetDateTime;
 use super::checkpointer::{BACKSTOP_WAL_BYTES, Checkpointer, RESTART_WAL_BYTES};
 use super::columns::{NewRow, RECORD_COLUMNS, damaged, nanos, record_columns, recovered_input};
 use super::group_commit::GroupCommit;
+use super::packing::{pack, unpack};
 use super::{Finished, JobRecord, JobStore, NewJob, ResultBody, StoreError, problem_to_json};
 use crate::pipeline::{Input, Resources};
 use crate::service::jobs::model::ExpiryReason;
@@ -62,7 +63,9 @@ CREATE TABLE IF NOT EXISTS jobs (
     input BLOB,
     idempotency_key TEXT,
     fingerprint TEXT,
-    result_bytes BLOB
+    result_bytes BLOB,
+    input_zstd INTEGER NOT NULL DEFAULT 0,
+    result_zstd INTEGER NOT NULL DEFAULT 0
 );
 CREATE TABLE IF NOT EXISTS job_resources (
     job_id TEXT NOT NULL,
@@ -70,11 +73,30 @@ CREATE TABLE IF NOT EXISTS job_resources (
     bytes BLOB NOT NULL,
     PRIMARY KEY (job_id, name)
 );
-PRAGMA user_version = 2;
+PRAGMA user_version = 3;
 ";
 
-/// The schema's version ([`SCHEMA`] sets it); version 1 kept every result in a file.
-const SCHEMA_VERSION: i64 = 2;
+/// The schema's version ([`SCHEMA`] sets it).
+const SCHEMA_VERSION: i64 = 3;
+
+/// What brings a database of version `n` (the index) to `n + 1`, for the versions before
+/// [`SCHEMA_VERSION`]: version 1 kept every result in a file; version 2 stored every blob
+/// as it came (its rows read as unpacked: the flags' default).
+const MIGRATIONS: [(i64, &str); 2] = [
+    (1, "ALTER TABLE jobs ADD COLUMN result_bytes BLOB;"),
+    (
+        2,
+        "ALTER TABLE jobs ADD COLUMN input_zstd INTEGER NOT NULL DEFAULT 0; \
+         ALTER TABLE jobs ADD COLUMN result_zstd INTEGER NOT NULL DEFAULT 0;",
+    ),
+];
+
+/// Inputs and inline results up to this size are stored packed ([`super::packing`]: a zstd
+/// frame when smaller, flags `input_zstd` and `result_zstd`): the WAL, its fsyncs and the
+/// checkpoint's copy then carry about a third of the bytes of a small job. Larger inputs are
+/// stored as they came (compressing them would delay their 202 by ~2.5 ms a MB), and
+/// unpacking never allocates more.
+const PACKED_BLOB_BYTES: usize = 16 << 20;
 
 /// The page size of a new database. Its rows carry inputs and results of hundreds of kB: at
 /// SQLite's default 4 KiB a 354 kB result is 89 WAL frames (two `pwrite`s and a checksum
@@ -132,11 +154,13 @@ impl SqliteStore {
                  {SCHEMA_VERSION}: run a newer beltrami"
             ))));
         }
-        let migrate = version == 1;
         let transaction = connection.transaction()?;
+        // A new database (version 0) gets the whole schema; an older one its migrations.
         transaction.execute_batch(SCHEMA)?;
-        if migrate {
-            transaction.execute_batch("ALTER TABLE jobs ADD COLUMN result_bytes BLOB")?;
+        for (from, migration) in MIGRATIONS {
+            if version != 0 && version <= from {
+                transaction.execute_batch(migration)?;
+            }
         }
         transaction.commit()?;
         for entry in fs::read_dir(&results)? {
@@ -241,6 +265,14 @@ impl SqliteStore {
     }
 }
 
+/// `bytes` as [`pack`] stores them, if at most [`PACKED_BLOB_BYTES`], else as they are.
+fn pack_small(bytes: &[u8]) -> std::io::Result<(std::borrow::Cow<'_, [u8]>, bool)> {
+    if bytes.len() > PACKED_BLOB_BYTES {
+        return Ok((std::borrow::Cow::Borrowed(bytes), false));
+    }
+    pack(bytes)
+}
+
 /// A [`JobRecord`] from a row of [`RECORD_COLUMNS`].
 fn record_from_row(row: &Row<'_>) -> Result<JobRecord, StoreError> {
     record_columns!(row, get).into_record()
@@ -253,11 +285,13 @@ impl JobStore for SqliteStore {
 
     fn insert(&self, job: &NewJob) -> Result<(), StoreError> {
         let row = NewRow::of(job)?;
+        // Before the connection's lock: compressing is most of an insert's own time.
+        let (input, input_zstd) = pack_small(&job.input.body)?;
         self.write_durably(|transaction| {
             transaction.execute(
                 "INSERT INTO jobs (id, kind, params, accept, created_ns, started_ns, attempt, \
-             replica, state, input_format, input, idempotency_key, fingerprint) VALUES (?1, ?2, \
-             ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13)",
+             replica, state, input_format, input, idempotency_key, fingerprint, input_zstd) \
+             VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14)",
                 params![
                     job.id,
                     job.kind.name(),
@@ -269,9 +303,10 @@ impl JobStore for SqliteStore {
                     row.replica,
                     row.state,
                     job.input.format.name(),
-                    &job.input.body[..],
+                    &input[..],
                     job.idempotency.as_ref().map(|k| &k.key),
                     job.idempotency.as_ref().map(|k| &k.fingerprint),
+                    input_zstd,
                 ],
             )?;
             for (name, bytes) in job.input.resources.iter() {
@@ -322,24 +357,25 @@ impl JobStore for SqliteStore {
     ) -> Result<(), StoreError> {
         // A large result's file first, complete and fsynced: the row may point at it only
         // once it is. A small one goes in the row, in the same commit.
-        let (stored, inline) = match (&finished.result, result) {
+        let (stored, inline, result_zstd) = match (&finished.result, result) {
             (Some(r), Some(bytes)) => {
-                let inline = if bytes.len() <= INLINE_RESULT_BYTES {
-                    Some(bytes)
+                let (inline, zstd) = if bytes.len() <= INLINE_RESULT_BYTES {
+                    let (packed, zstd) = pack_small(bytes)?;
+                    (Some(packed), zstd)
                 } else {
                     self.write_result(id, bytes)?;
-                    None
+                    (None, false)
                 };
                 let description = serde_json::to_string(r).map_err(|e| damaged(id, e))?;
-                (Some(description), inline)
+                (Some(description), inline, zstd)
             }
-            _ => (None, None),
+            _ => (None, None, false),
         };
         let error = finished.error.as_ref().map(problem_to_json);
         let write = |transaction: &rusqlite::Transaction<'_>| {
             let updated = transaction.execute(
                 "UPDATE jobs SET state = ?2, finished_ns = ?3, error = ?4, result = ?5, \
-             output_bytes = ?6, result_bytes = ?7, input = NULL WHERE id = ?1",
+             output_bytes = ?6, result_bytes = ?7, result_zstd = ?8, input = NULL WHERE id = ?1",
                 params![
                     id,
                     finished.status.name(),
@@ -347,7 +383,8 @@ impl JobStore for SqliteStore {
                     error,
                     stored,
                     finished.output_bytes as i64,
-                    inline,
+                    inline.as_deref(),
+                    result_zstd,
                 ],
             )?;
             if updated == 0 {
@@ -413,14 +450,14 @@ impl JobStore for SqliteStore {
 
     fn input(&self, id: &str) -> Result<Option<Input>, StoreError> {
         let connection = self.connection();
-        let found: Option<(Option<String>, Option<Vec<u8>>)> = connection
+        let found: Option<(Option<String>, Option<Vec<u8>>, bool)> = connection
             .query_row(
-                "SELECT input_format, input FROM jobs WHERE id = ?1",
+                "SELECT input_format, input, input_zstd FROM jobs WHERE id = ?1",
                 params![id],
-                |row| Ok((row.get(0)?, row.get(1)?)),
+                |row| Ok((row.get(0)?, row.get(1)?, row.get(2)?)),
             )
             .optional()?;
-        let Some((Some(format), Some(body))) = found else {
+        let Some((Some(format), Some(stored), zstd)) = found else {
             return Ok(None);
         };
         let mut statement =
@@ -428,21 +465,31 @@ impl JobStore for SqliteStore {
         let resources: Resources = statement
             .query_map(params![id], |row| Ok((row.get(0)?, row.get(1)?)))?
             .collect::<Result<_, _>>()?;
+        drop(statement);
+        drop(connection);
+        let body = match unpack(id, &stored, zstd, PACKED_BLOB_BYTES)? {
+            std::borrow::Cow::Owned(unpacked) => unpacked,
+            std::borrow::Cow::Borrowed(_) => stored,
+        };
         recovered_input(id, &format, body, resources).map(Some)
     }
 
     fn result(&self, id: &str) -> Result<Option<ResultBody>, StoreError> {
-        let found: Option<(bool, Option<Vec<u8>>)> = self
+        let found: Option<(bool, Option<Vec<u8>>, bool)> = self
             .connection()
             .query_row(
-                "SELECT result IS NOT NULL, result_bytes FROM jobs WHERE id = ?1",
+                "SELECT result IS NOT NULL, result_bytes, result_zstd FROM jobs WHERE id = ?1",
                 params![id],
-                |row| Ok((row.get(0)?, row.get(1)?)),
+                |row| Ok((row.get(0)?, row.get(1)?, row.get(2)?)),
             )
             .optional()?;
         match found {
-            Some((true, Some(inline))) => Ok(Some(ResultBody::Bytes(Bytes::from(inline)))),
-            Some((true, None)) => Ok(Some(ResultBody::File(fs::File::open(
+            Some((true, Some(inline), false)) => Ok(Some(ResultBody::Bytes(Bytes::from(inline)))),
+            // Unpacked after the lock is released.
+            Some((true, Some(packed), true)) => Ok(Some(ResultBody::Bytes(Bytes::from(
+                unpack(id, &packed, true, INLINE_RESULT_BYTES)?.into_owned(),
+            )))),
+            Some((true, None, _)) => Ok(Some(ResultBody::File(fs::File::open(
                 self.result_path(id),
             )?))),
             _ => Ok(None),

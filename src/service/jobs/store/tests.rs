@@ -341,40 +341,120 @@ fn problems_survive_their_json() {
     assert_eq!(problem_from_json("{}"), None);
 }
 
-/// A data directory written by schema version 1 (every result in a file, no `result_bytes`)
-/// opens with this build: it is migrated, and its results are still served.
+/// Data directories written by schema version 1 (every result in a file, no `result_bytes`)
+/// and version 2 (every blob as it came, no `zstd` flags) open with this build: they are
+/// migrated, and their inputs and results are still served.
 #[test]
-fn a_version_1_data_directory_is_migrated() {
-    let dir = TempDir::new();
-    let result = b"a result of the old schema".to_vec();
-    {
+fn older_data_directories_are_migrated() {
+    for old in [1, 2] {
+        let dir = TempDir::new();
+        let result = b"a result of the old schema".to_vec();
+        let input = b"v 0.5 0.25 1\n".repeat(1000);
+        {
+            let store = SqliteStore::open(&dir.0).unwrap();
+            store.insert(&new_job("old", 0)).unwrap();
+            store.start_attempt("old", "one", time(1)).unwrap();
+            let len = result.len() as u64;
+            store
+                .finish("old", &succeeded(2, len), Some(&result))
+                .unwrap();
+            store.insert(&new_job("queued", 1)).unwrap();
+        }
+        {
+            // What the old version left: blobs as they came, no flags; in version 1 the
+            // result in a file and no `result_bytes`.
+            let connection = rusqlite::Connection::open(dir.0.join("jobs.sqlite3")).unwrap();
+            connection
+                .execute("UPDATE jobs SET input = ?1 WHERE id = 'queued'", [&input])
+                .unwrap();
+            connection
+                .execute(
+                    "UPDATE jobs SET result_bytes = ?1 WHERE id = 'old'",
+                    [&result],
+                )
+                .unwrap();
+            connection
+                .execute_batch(
+                    "ALTER TABLE jobs DROP COLUMN input_zstd; \
+                     ALTER TABLE jobs DROP COLUMN result_zstd;",
+                )
+                .unwrap();
+            if old == 1 {
+                std::fs::write(dir.0.join("results").join("old"), &result).unwrap();
+                connection
+                    .execute_batch("ALTER TABLE jobs DROP COLUMN result_bytes;")
+                    .unwrap();
+            }
+            connection.pragma_update(None, "user_version", old).unwrap();
+        }
         let store = SqliteStore::open(&dir.0).unwrap();
-        store.insert(&new_job("old", 0)).unwrap();
-        store.start_attempt("old", "one", time(1)).unwrap();
-        let len = result.len() as u64;
-        store
-            .finish("old", &succeeded(2, len), Some(&result))
+        let body = store.result("old").unwrap().expect("the old result");
+        assert_eq!(read_all(body), result, "version {old}");
+        let queued = store.input("queued").unwrap().expect("the old input");
+        assert!(queued.body[..] == input[..], "version {old}: the input");
+        store.insert(&new_job("new", 3)).unwrap();
+        store.finish("new", &succeeded(4, 3), Some(b"new")).unwrap();
+        assert_eq!(read_all(store.result("new").unwrap().unwrap()), b"new");
+        let version: i64 = rusqlite::Connection::open(dir.0.join("jobs.sqlite3"))
+            .unwrap()
+            .pragma_query_value(None, "user_version", |r| r.get(0))
             .unwrap();
+        assert_eq!(version, 3, "version {old}");
     }
-    {
-        // What version 1 left: the result in a file, the row without the column.
-        let connection = rusqlite::Connection::open(dir.0.join("jobs.sqlite3")).unwrap();
-        std::fs::write(dir.0.join("results").join("old"), &result).unwrap();
-        connection
-            .execute_batch("ALTER TABLE jobs DROP COLUMN result_bytes; PRAGMA user_version = 1;")
-            .unwrap();
-    }
+}
+
+/// Inputs and inline results are stored packed (zstd) when that is smaller, and come back
+/// as they were given.
+#[test]
+fn sqlite_packs_compressible_inputs_and_results() {
+    let dir = TempDir::new();
     let store = SqliteStore::open(&dir.0).unwrap();
-    let body = store.result("old").unwrap().expect("the old result");
-    assert_eq!(read_all(body), result);
-    store.insert(&new_job("new", 3)).unwrap();
-    store.finish("new", &succeeded(4, 3), Some(b"new")).unwrap();
-    assert_eq!(read_all(store.result("new").unwrap().unwrap()), b"new");
-    let version: i64 = rusqlite::Connection::open(dir.0.join("jobs.sqlite3"))
-        .unwrap()
-        .pragma_query_value(None, "user_version", |r| r.get(0))
-        .unwrap();
-    assert_eq!(version, 2);
+    let text = b"v 0.5 0.25 1\n".repeat(10_000);
+    let noise = super::packing::tests::noise(50_000);
+    for (id, bytes) in [("text", &text), ("noise", &noise)] {
+        let mut job = new_job(id, 0);
+        job.input.body = Bytes::from(bytes.clone());
+        store.insert(&job).unwrap();
+        assert!(
+            store.input(id).unwrap().unwrap().body[..] == bytes[..],
+            "{id}: input"
+        );
+    }
+    for (id, bytes) in [("text", &text), ("noise", &noise)] {
+        let len = bytes.len() as u64;
+        store.finish(id, &succeeded(1, len), Some(bytes)).unwrap();
+        assert!(
+            read_all(store.result(id).unwrap().unwrap()) == bytes[..],
+            "{id}: result"
+        );
+    }
+    store.insert(&new_job("queued", 1)).unwrap();
+    let mut queued = new_job("queued-text", 1);
+    queued.input.body = Bytes::from(text.clone());
+    store.insert(&queued).unwrap();
+    let connection = rusqlite::Connection::open(dir.0.join("jobs.sqlite3")).unwrap();
+    let stored = |sql: &str| -> (i64, bool) {
+        connection
+            .query_row(sql, [], |r| Ok((r.get(0)?, r.get(1)?)))
+            .unwrap()
+    };
+    let (len, zstd) = stored("SELECT length(input), input_zstd FROM jobs WHERE id = 'queued-text'");
+    assert!(
+        zstd && (len as usize) * 10 < text.len(),
+        "packed input: {len} bytes"
+    );
+    let (len, zstd) =
+        stored("SELECT length(result_bytes), result_zstd FROM jobs WHERE id = 'text'");
+    assert!(
+        zstd && (len as usize) * 10 < text.len(),
+        "packed result: {len} bytes"
+    );
+    let (len, zstd) =
+        stored("SELECT length(result_bytes), result_zstd FROM jobs WHERE id = 'noise'");
+    assert!(
+        !zstd && len as usize == noise.len(),
+        "raw result: {len} bytes"
+    );
 }
 
 /// A new data directory's database has 32 KiB pages; one an older version made (4 KiB)

@@ -3,48 +3,20 @@
 //! `.npz` is 168 MB) streams to a client with one chunk in memory and no connection held
 //! between chunks.
 //!
-//! A chunk is stored as a zstd frame (level [`ZSTD_LEVEL`], column `zstd` true) when that is
-//! smaller, else as it is. Writing the bytes is most of what PostgreSQL spends on a job (its
-//! TOAST rows and WAL: 5.5 of about 6 ms of statement time for the 1k-vertex sphere's 88 kB
-//! upload and 354 kB JSON result), and those 442 kB shrink 6.3 times (`zstd -b1`)
-//! (benches/README.md, job stores). Compressing costs this process about 1.1 ms for them;
-//! reading decompresses one chunk at a time, into at most `CHUNK_BYTES`.
+//! A chunk is stored packed ([`super::super::packing`]: a zstd frame when that is smaller,
+//! column `zstd` true); reading unpacks one chunk at a time, into at most `CHUNK_BYTES`.
 
-use std::borrow::Cow;
-use std::cell::RefCell;
 use std::io::Read;
 use std::sync::Arc;
 
 use bytes::Bytes;
 
 use super::super::StoreError;
-use super::super::columns::damaged;
+use super::super::packing::{pack, unpack};
 use super::pool::{Pool, Pooled, PooledTransaction, Prepared as _};
 
 /// The bytes of one `job_chunks` row before compression (1 MiB).
 pub(super) const CHUNK_BYTES: usize = 1 << 20;
-
-/// zstd's fastest regular level: about 400 MB/s here, 6.3x on the 1k-vertex sphere's OBJ
-/// and JSON result together (`zstd -b1`).
-const ZSTD_LEVEL: i32 = 1;
-
-thread_local! {
-    /// A compression context per store thread, reused: a fresh one per chunk allocates and
-    /// clears its tables again (measured once, on a loaded machine: 1.29 ms fresh against
-    /// 1.08 ms reused for a 1k-vertex job's 442 kB).
-    static COMPRESSOR: RefCell<Option<zstd::bulk::Compressor<'static>>> = const { RefCell::new(None) };
-}
-
-/// `chunk` as a zstd frame at [`ZSTD_LEVEL`].
-fn compress(chunk: &[u8]) -> std::io::Result<Vec<u8>> {
-    COMPRESSOR.with_borrow_mut(|compressor| {
-        let compressor = match compressor {
-            Some(c) => c,
-            None => compressor.insert(zstd::bulk::Compressor::new(ZSTD_LEVEL)?),
-        };
-        compressor.compress(chunk)
-    })
-}
 
 /// A job's part: its upload's body, or its rendered result.
 #[derive(Debug, Clone, Copy)]
@@ -71,29 +43,13 @@ pub(super) fn write(
     bytes: &[u8],
 ) -> Result<(), StoreError> {
     for (seq, chunk) in bytes.chunks(CHUNK_BYTES).enumerate() {
-        let packed = compress(chunk)?;
-        let (stored, zstd) = if packed.len() < chunk.len() {
-            (&packed[..], true)
-        } else {
-            (chunk, false)
-        };
+        let (stored, zstd) = pack(chunk)?;
         transaction.execute(
             "INSERT INTO job_chunks (job_id, part, seq, bytes, zstd) VALUES ($1, $2, $3, $4, $5)",
-            &[&id, &part.name(), &(seq as i32), &stored, &zstd],
+            &[&id, &part.name(), &(seq as i32), &&stored[..], &zstd],
         )?;
     }
     Ok(())
-}
-
-/// A chunk's bytes as written: `stored` itself, or the zstd frame in it decompressed (at most
-/// [`CHUNK_BYTES`], else the row is damaged).
-fn unpack<'a>(id: &str, stored: &'a [u8], zstd: bool) -> Result<Cow<'a, [u8]>, StoreError> {
-    if !zstd {
-        return Ok(Cow::Borrowed(stored));
-    }
-    zstd::bulk::decompress(stored, CHUNK_BYTES)
-        .map(Cow::Owned)
-        .map_err(|e| damaged(id, format!("a stored chunk does not decompress: {e}")))
 }
 
 /// Reads all of job `id`'s `part` (an input, which the job needs whole anyway).
@@ -108,7 +64,7 @@ pub(super) fn read_all(
     )?;
     let mut bytes = Vec::with_capacity(rows.len() * CHUNK_BYTES);
     for row in rows {
-        bytes.extend_from_slice(&unpack(id, row.try_get(0)?, row.try_get(1)?)?);
+        bytes.extend_from_slice(&unpack(id, row.try_get(0)?, row.try_get(1)?, CHUNK_BYTES)?);
     }
     Ok(bytes)
 }
@@ -133,7 +89,7 @@ impl ChunkReader {
         )?;
         self.next_seq += 1;
         row.map(|row| {
-            let chunk = unpack(&self.id, row.try_get(0)?, row.try_get(1)?)?;
+            let chunk = unpack(&self.id, row.try_get(0)?, row.try_get(1)?, CHUNK_BYTES)?;
             Ok(Bytes::from(chunk.into_owned()))
         })
         .transpose()
@@ -157,24 +113,12 @@ impl Read for ChunkReader {
 #[cfg(test)]
 mod tests {
     use super::super::super::JobStore as _;
+    use super::super::super::packing::tests::noise;
     use super::super::super::test_postgres::fresh_database_url;
     use super::super::super::tests::{new_job, read_all, succeeded};
     use super::super::PgStore;
     use super::CHUNK_BYTES;
     use bytes::Bytes;
-
-    /// Bytes zstd cannot shrink (xorshift64 noise).
-    fn noise(len: usize) -> Vec<u8> {
-        let mut state = 0x9e37_79b9_7f4a_7c15_u64;
-        (0..len)
-            .map(|_| {
-                state ^= state << 13;
-                state ^= state >> 7;
-                state ^= state << 17;
-                (state >> 32) as u8
-            })
-            .collect()
-    }
 
     #[test]
     fn chunks_are_zstd_frames_when_smaller_else_raw_and_both_read_back() {
