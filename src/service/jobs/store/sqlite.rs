@@ -5,6 +5,9 @@
 //!   `job_resources`; WAL mode, and every write but an attempt's start and a job's
 //!   reproducible end returns only once its commit is on disk, as with `synchronous=FULL`: the
 //!   WAL's fsync is shared by the writes that commit together ([`super::group_commit`]).
+//! - an upload up to [`PACKED_BLOB_BYTES`] and a result in its row are stored packed
+//!   ([`super::packing`]: zstd frames where smaller), so that the WAL, its fsyncs and the
+//!   checkpoint's copy carry about a third of a small job's bytes;
 //! - a succeeded job's rendered result: up to [`INLINE_RESULT_BYTES`] in its row (committed
 //!   with the job's end, one fsync); a larger one in `DIR/results/{id}`, written to
 //!   `{id}.tmp`, fsynced, renamed and the directory fsynced *before* the row that points at it
