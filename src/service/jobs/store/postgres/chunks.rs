@@ -42,11 +42,31 @@ pub(super) fn write(
     part: Part,
     bytes: &[u8],
 ) -> Result<(), StoreError> {
-    for (seq, chunk) in bytes.chunks(CHUNK_BYTES).enumerate() {
+    write_from(transaction, id, part, 0, bytes)
+}
+
+/// `bytes` split where [`write`] splits them: the first chunk (none if empty) and the rest.
+pub(super) fn first_and_rest(bytes: &[u8]) -> (Option<&[u8]>, &[u8]) {
+    if bytes.is_empty() {
+        return (None, bytes);
+    }
+    let (first, rest) = bytes.split_at(bytes.len().min(CHUNK_BYTES));
+    (Some(first), rest)
+}
+
+/// [`write`] of the chunks from number `first_seq` on: `bytes` is the part from that chunk.
+pub(super) fn write_from(
+    transaction: &mut PooledTransaction<'_>,
+    id: &str,
+    part: Part,
+    first_seq: i32,
+    bytes: &[u8],
+) -> Result<(), StoreError> {
+    for (seq, chunk) in (first_seq..).zip(bytes.chunks(CHUNK_BYTES)) {
         let (stored, zstd) = pack(chunk)?;
         transaction.execute(
             "INSERT INTO job_chunks (job_id, part, seq, bytes, zstd) VALUES ($1, $2, $3, $4, $5)",
-            &[&id, &part.name(), &(seq as i32), &&stored[..], &zstd],
+            &[&id, &part.name(), &seq, &&stored[..], &zstd],
         )?;
     }
     Ok(())

@@ -35,6 +35,7 @@ use time::OffsetDateTime;
 use self::chunks::{ChunkReader, Part};
 use self::pool::{Pool, Prepared as _};
 use super::columns::{NewRow, RECORD_COLUMNS, damaged, nanos, record_columns, recovered_input};
+use super::packing;
 use super::{
     Finished, JobRecord, JobStore, NewJob, ResultBody, SharedQueue, StoreError, problem_to_json,
 };
@@ -104,20 +105,21 @@ impl PgStore {
         let error = finished.error.as_ref().map(problem_to_json);
         let mut client = self.pool.get()?;
         let mut transaction = client.transaction()?;
-        if finished.reproducible() {
-            // Visible to every replica at its commit, flushed by PostgreSQL's WAL writer
-            // right after (within `3 * wal_writer_delay`); a database crash before that
-            // forgets the end, and the job, running under an expired lease, runs again.
-            transaction.batch_execute("SET LOCAL synchronous_commit TO off")?;
-        }
         // Fenced: only while the row is in `attempt` and running (queue.rs). One statement
-        // ends the job and drops its input, any earlier result and its resources.
+        // ends the job and drops its input, any earlier result and its resources. A
+        // reproducible end (`$8`) commits with `synchronous_commit` off: visible to every
+        // replica at its commit, flushed by PostgreSQL's WAL writer right after (within
+        // `3 * wal_writer_delay`); a database crash before that forgets the end, and the job,
+        // running under an expired lease, runs again. Any other keeps the session's setting.
         let fence = attempt.map(i64::from);
         let updated: i64 = transaction
             .query_one(
-                "WITH finished AS (UPDATE jobs SET state = $2, finished_ns = $3, error = $4, \
+                "WITH commit_mode AS (SELECT set_config('synchronous_commit', CASE WHEN $8 \
+                 THEN 'off' ELSE current_setting('synchronous_commit') END, true) AS mode), \
+                 finished AS (UPDATE jobs SET state = $2, finished_ns = $3, error = $4, \
                  result = $5, output_bytes = $6, input_format = NULL, lease_until = NULL \
-                 WHERE id = $1 AND ($7::bigint IS NULL OR (attempt = $7 AND state = 'running')) \
+                 FROM commit_mode WHERE id = $1 AND commit_mode.mode IS NOT NULL AND \
+                 ($7::bigint IS NULL OR (attempt = $7 AND state = 'running')) \
                  RETURNING id), \
                  dropped_chunks AS (DELETE FROM job_chunks WHERE job_id IN \
                  (SELECT id FROM finished)), \
@@ -132,6 +134,7 @@ impl PgStore {
                     &stored,
                     &(finished.output_bytes as i64),
                     &fence,
+                    &finished.reproducible(),
                 ],
             )?
             .try_get(0)?;
@@ -145,6 +148,21 @@ impl PgStore {
         Ok(true)
     }
 }
+
+/// A new job's row (`$1` to `$14`: id, kind, params, accept, created (ns), started (ns),
+/// attempt, replica, state, input format, idempotency key and fingerprint, cost, lease in
+/// seconds for a job recorded running) with its upload's first chunk (`$15` packed, `$16`
+/// whether a zstd frame; none for an empty upload) and, for a queued job, the `NOTIFY` that
+/// wakes the replicas' workers when it commits (queue.rs): one statement, so a small job's
+/// record is one round trip to the database, not five (begin, row, chunk, notify, commit).
+const INSERT_JOB: &str = "WITH job AS (INSERT INTO jobs (id, kind, params, accept, created_ns, \
+     started_ns, attempt, replica, state, input_format, idempotency_key, fingerprint, cost, \
+     lease_until) VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $13, \
+     CASE WHEN $9 = 'running' THEN now() + $14::float8 * interval '1 second' END) \
+     RETURNING id, state), \
+     first_chunk AS (INSERT INTO job_chunks (job_id, part, seq, bytes, zstd) \
+     SELECT id, 'input', 0, $15, $16 FROM job WHERE $15::bytea IS NOT NULL) \
+     SELECT pg_notify('beltrami_jobs', '') FROM job WHERE state = 'queued'";
 
 /// A [`JobRecord`] from a row of [`RECORD_COLUMNS`].
 fn record_from_row(row: &Row) -> Result<JobRecord, StoreError> {
@@ -167,37 +185,46 @@ impl JobStore for PgStore {
 
     fn insert(&self, job: &NewJob) -> Result<(), StoreError> {
         let row = NewRow::of(job)?;
+        let (first_chunk, more_chunks) = chunks::first_and_rest(&job.input.body);
+        let (first_packed, first_zstd) = match first_chunk {
+            Some(chunk) => {
+                let (packed, zstd) = packing::pack(chunk)?;
+                (Some(packed), zstd)
+            }
+            None => (None, false),
+        };
+        let values: &[&(dyn postgres::types::ToSql + Sync)] = &[
+            &job.id,
+            &job.kind.name(),
+            &row.params,
+            &job.accept,
+            &nanos(job.created_at),
+            &row.started_ns,
+            &row.attempt,
+            &row.replica,
+            &row.state,
+            &job.input.format.name(),
+            &job.idempotency.as_ref().map(|k| &k.key),
+            &job.idempotency.as_ref().map(|k| &k.fingerprint),
+            &job.cost.map(|c| c.min(i64::MAX as u64) as i64),
+            &self.lease.as_secs_f64(),
+            &first_packed.as_deref(),
+            &first_zstd,
+        ];
         let mut client = self.pool.get()?;
-        let mut transaction = client.transaction()?;
-        let inserted = transaction.execute(
-            "INSERT INTO jobs (id, kind, params, accept, created_ns, started_ns, attempt, \
-             replica, state, input_format, idempotency_key, fingerprint, cost, lease_until) \
-             VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $13, \
-             CASE WHEN $9 = 'running' THEN now() + $14::float8 * interval '1 second' END)",
-            &[
-                &job.id,
-                &job.kind.name(),
-                &row.params,
-                &job.accept,
-                &nanos(job.created_at),
-                &row.started_ns,
-                &row.attempt,
-                &row.replica,
-                &row.state,
-                &job.input.format.name(),
-                &job.idempotency.as_ref().map(|k| &k.key),
-                &job.idempotency.as_ref().map(|k| &k.fingerprint),
-                &job.cost.map(|c| c.min(i64::MAX as u64) as i64),
-                &self.lease.as_secs_f64(),
-            ],
-        );
-        // A key another job has (another replica's) is KeyTaken (keys.rs).
-        inserted.map_err(keys::insert_error)?;
-        if row.state == "queued" {
-            // Delivered when the transaction commits (the replicas' workers wake, queue.rs).
-            transaction.batch_execute(queue::NOTIFY)?;
+        if more_chunks.is_empty() && job.input.resources.is_empty() {
+            // A small upload: one statement, its own transaction, one round trip.
+            client
+                .execute(INSERT_JOB, values)
+                .map_err(keys::insert_error)?;
+            return Ok(());
         }
-        chunks::write(&mut transaction, &job.id, Part::Input, &job.input.body)?;
+        let mut transaction = client.transaction()?;
+        // A key another job has (another replica's) is KeyTaken (keys.rs).
+        transaction
+            .execute(INSERT_JOB, values)
+            .map_err(keys::insert_error)?;
+        chunks::write_from(&mut transaction, &job.id, Part::Input, 1, more_chunks)?;
         for (name, bytes) in job.input.resources.iter() {
             transaction.execute(
                 "INSERT INTO job_resources (job_id, name, bytes) VALUES ($1, $2, $3)",
