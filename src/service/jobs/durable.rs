@@ -1,8 +1,9 @@
 //! Jobs that survive a crash: when a job is recorded in the store, how its later states follow
 //! it there, and how a restart recovers the store's jobs.
 //!
-//! - **A 202 is a promise.** A `respond-async` job is recorded before it is queued
-//!   ([`JobManager::submit`]); a job whose wait expires is recorded before its 202 leaves
+//! - **A 202 is a promise.** A `respond-async` job's record is committed before it is
+//!   queued and on disk before its 202 leaves: it computes while the record's fsync runs
+//!   ([`JobManager::submit`], [`JobStore::insert_committed`]); a job whose wait expires is recorded before its 202 leaves
 //!   ([`JobManager::promise`]). A request answered 200 within its wait never touches the store.
 //! - Once recorded, each attempt's start is committed before it computes, and a job's end
 //!   (with a succeeded job's result, rendered as its `POST`'s `Accept` asked, written and
@@ -26,8 +27,8 @@ use super::crash::{CrashPoint, crash_point};
 use super::lanes::result_reservation;
 use super::model::{count_finished, crashed_repeatedly};
 use super::store::{
-    Finished, JobRecord, JobStore, NewJob, RecordState, ResultBody, StoreError, StoredParams,
-    StoredResult,
+    Finished, JobRecord, JobStore, NewJob, RecordState, RecordTicket, ResultBody, StoreError,
+    StoredParams, StoredResult,
 };
 use super::{Entry, Job, JobKind, JobManager, JobStatus, Lookup, Queued};
 use crate::pipeline::{Error, Input, Output, Task};
@@ -124,28 +125,54 @@ impl JobManager {
     }
 
     /// Records job `id` in the store if it is not yet: what the registry knows of it (its
-    /// upload and parameters, its attempt if it runs).
+    /// upload and parameters, its attempt if it runs). Returns once the record is on disk.
     pub(super) async fn record(&self, id: &str) -> Result<Promised, StoreError> {
+        let (promised, ticket) = self.record_committed(id).await?;
+        self.wait_recorded(ticket).await?;
+        Ok(promised)
+    }
+
+    /// Returns once the record that `ticket` names is on disk (nothing to wait for: at once).
+    pub(super) async fn wait_recorded(
+        &self,
+        ticket: Option<RecordTicket>,
+    ) -> Result<(), StoreError> {
+        let Some(ticket) = ticket else {
+            return Ok(());
+        };
+        self.on_store(move |s| s.wait_recorded(ticket)).await?;
+        Ok(())
+    }
+
+    /// [`Self::record`] up to the record's commit: the job's later writes (its attempt's
+    /// start) may follow at once, ordered after it; the ticket, if it recorded the job, is
+    /// for [`Self::wait_recorded`], which a 202 waits for.
+    pub(super) async fn record_committed(
+        &self,
+        id: &str,
+    ) -> Result<(Promised, Option<RecordTicket>), StoreError> {
         let gate = match self.lock().get(id) {
             Some(Entry::Live(j)) => j.gate.clone(),
-            Some(Entry::Expired(_, reason)) => return Ok(Promised::Gone(Lookup::Expired(*reason))),
-            None => return Ok(Promised::Gone(Lookup::NotFound)),
+            Some(Entry::Expired(_, reason)) => {
+                return Ok((Promised::Gone(Lookup::Expired(*reason)), None));
+            }
+            None => return Ok((Promised::Gone(Lookup::NotFound), None)),
         };
         let _held = gate.lock.lock().await;
         if gate.is_recorded() {
-            return Ok(Promised::Pending);
+            return Ok((Promised::Pending, None));
         }
         let reservation;
         let job = {
             let registry = self.lock();
             let Some(Entry::Live(j)) = registry.get(id) else {
-                return Ok(Promised::Gone(Lookup::NotFound));
+                return Ok((Promised::Gone(Lookup::NotFound), None));
             };
             if j.status.is_finished() {
-                return Ok(Promised::Finished);
+                return Ok((Promised::Finished, None));
             }
             let Some((input, params)) = j.unrecorded.clone() else {
-                return Ok(Promised::Finished);
+                return Ok((Promised::Finished, None));
             };
             reservation = result_reservation(&j.params, &input);
             NewJob {
@@ -163,16 +190,17 @@ impl JobManager {
                 cost: j.cost,
             }
         };
-        self.on_store(move |s| s.insert(&job)).await?;
+        let ticket = self.on_store(move |s| s.insert_committed(&job)).await?;
+        if self.is_durable() {
+            // Committed, not queued yet: a `kill -9` here keeps it (the kernel has the WAL).
+            crash_point(CrashPoint::AfterCommit);
+        }
         gate.recorded.store(true, Ordering::Release);
         if let Some(Entry::Live(j)) = self.lock().get_mut(id) {
             j.unrecorded = None;
             self.reserve_result(j, reservation);
         }
-        if self.is_durable() {
-            crash_point(CrashPoint::AfterCommit);
-        }
-        Ok(Promised::Pending)
+        Ok((Promised::Pending, Some(ticket)))
     }
 
     /// Records job `id` before its 202 leaves (a waiting request's wait expired): a 202 is a

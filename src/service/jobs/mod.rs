@@ -336,7 +336,8 @@ impl JobManager {
 
     /// Queues a job; a full queue or a draining server is a 503 problem. `params` are what
     /// `task` was parsed from and `accept` the request's `Accept`, for the store. With
-    /// `promise`, the job is recorded in the store before it is queued (a `respond-async`
+    /// `promise`, the job's record is committed before it is queued and on disk before this
+    /// returns (a `respond-async`
     /// request: its 202 is a promise); otherwise only when its wait expires ([`Self::promise`]).
     /// `key`: the request's claimed `Idempotency-Key`, which names the job once it is queued.
     pub async fn submit(
@@ -370,15 +371,23 @@ impl JobManager {
         let (control, kind) = (job.control.clone(), job.kind);
         // Insert first so that a worker that picks the job up at once finds it.
         self.lock().insert(id.clone(), Entry::Live(Box::new(job)));
-        if promise && let Err(e) = self.record(&id).await {
-            self.unregister(&id);
-            return match (e, key.as_ref().and_then(KeyGuard::key)) {
-                // Another replica recorded a job with this key first: that one answers.
-                (store::StoreError::KeyTaken, Some(key)) => {
-                    self.taken_key(&key).await.map(Submitted::Existing)
+        // A promised job is queued once its record is committed, and runs while the record's
+        // fsync does; the 202 waits for the fsync below.
+        let mut record_ticket = None;
+        if promise {
+            match self.record_committed(&id).await {
+                Ok((_, ticket)) => record_ticket = ticket,
+                Err(e) => {
+                    self.unregister(&id);
+                    return match (e, key.as_ref().and_then(KeyGuard::key)) {
+                        // Another replica recorded a job with this key first: that one answers.
+                        (store::StoreError::KeyTaken, Some(key)) => {
+                            self.taken_key(&key).await.map(Submitted::Existing)
+                        }
+                        (e, _) => Err(store_unavailable(&e)),
+                    };
                 }
-                (e, _) => Err(store_unavailable(&e)),
-            };
+            }
         }
         self.inner.queued.fetch_add(1, Ordering::Relaxed);
         let queued = Queued {
@@ -389,6 +398,12 @@ impl JobManager {
         };
         match self.inner.lanes.try_push(queued, lane) {
             Ok(()) => {
+                // A record that did not reach the disk is no promise: 503. The job stays
+                // queued (committed, it may be on disk after all); its key is not bound here,
+                // and a retry with it finds the job by the store's key (`KeyTaken`).
+                self.wait_recorded(record_ticket)
+                    .await
+                    .map_err(|e| store_unavailable(&e))?;
                 if let Some(key) = key {
                     key.bind(&id);
                 }

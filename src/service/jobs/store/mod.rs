@@ -190,6 +190,11 @@ fn with_causes(error: &dyn std::error::Error) -> String {
     text
 }
 
+/// What [`JobStore::wait_recorded`] waits on: the SQLite store's commit number, or nothing
+/// when the record was on disk at its commit.
+#[derive(Debug, Clone, Copy)]
+pub struct RecordTicket(pub(super) Option<u64>);
+
 /// The operations on job records. Every method commits before it returns (for the durable
 /// store: on disk, fsynced).
 pub trait JobStore: Send + Sync {
@@ -197,6 +202,18 @@ pub trait JobStore: Send + Sync {
     fn durable(&self) -> bool;
     /// Records a new job with its input.
     fn insert(&self, job: &NewJob) -> Result<(), StoreError>;
+    /// [`Self::insert`] in two steps: commits the record (visible to this store's later
+    /// writes, ordered before them) and returns what [`Self::wait_recorded`] takes to return
+    /// once the record is on disk. Lets a job start computing while its record's fsync runs;
+    /// the 202 still waits for it. By default the whole insert, and nothing to wait for.
+    fn insert_committed(&self, job: &NewJob) -> Result<RecordTicket, StoreError> {
+        self.insert(job).map(|()| RecordTicket(None))
+    }
+    /// Returns once the record that `ticket` names is on disk (see [`Self::insert_committed`]).
+    fn wait_recorded(&self, ticket: RecordTicket) -> Result<(), StoreError> {
+        let _ = ticket;
+        Ok(())
+    }
     /// Marks the start of an attempt (state running, `attempt` + 1) and returns its number.
     fn start_attempt(&self, id: &str, replica: &str, at: OffsetDateTime)
     -> Result<u32, StoreError>;

@@ -41,7 +41,9 @@ use super::checkpointer::{BACKSTOP_WAL_BYTES, Checkpointer, RESTART_WAL_BYTES};
 use super::columns::{NewRow, RECORD_COLUMNS, damaged, nanos, record_columns, recovered_input};
 use super::group_commit::GroupCommit;
 use super::packing::{pack, unpack};
-use super::{Finished, JobRecord, JobStore, NewJob, ResultBody, StoreError, problem_to_json};
+use super::{
+    Finished, JobRecord, JobStore, NewJob, RecordTicket, ResultBody, StoreError, problem_to_json,
+};
 use crate::pipeline::{Input, Resources};
 use crate::service::jobs::model::ExpiryReason;
 
@@ -287,10 +289,22 @@ impl JobStore for SqliteStore {
     }
 
     fn insert(&self, job: &NewJob) -> Result<(), StoreError> {
+        let ticket = self.insert_committed(job)?;
+        self.wait_recorded(ticket)
+    }
+
+    fn wait_recorded(&self, ticket: RecordTicket) -> Result<(), StoreError> {
+        match ticket.0 {
+            Some(commit) => Ok(self.group_commit.wait_on_disk(commit)?),
+            None => Ok(()),
+        }
+    }
+
+    fn insert_committed(&self, job: &NewJob) -> Result<RecordTicket, StoreError> {
         let row = NewRow::of(job)?;
         // Before the connection's lock: compressing is most of an insert's own time.
         let (input, input_zstd) = pack_small(&job.input.body)?;
-        self.write_durably(|transaction| {
+        let ((), commit) = self.commit(|transaction| {
             transaction.execute(
                 "INSERT INTO jobs (id, kind, params, accept, created_ns, started_ns, attempt, \
              replica, state, input_format, input, idempotency_key, fingerprint, input_zstd) \
@@ -319,7 +333,8 @@ impl JobStore for SqliteStore {
                 )?;
             }
             Ok(())
-        })
+        })?;
+        Ok(RecordTicket(Some(commit)))
     }
 
     fn start_attempt(
