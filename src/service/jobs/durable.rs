@@ -3,8 +3,8 @@
 //!
 //! - **A 202 is a promise.** A `respond-async` job's record is committed before it is
 //!   queued and on disk before its 202 leaves: it computes while the record's fsync runs
-//!   ([`JobManager::submit`], [`JobStore::insert_committed`]); a job whose wait expires is recorded before its 202 leaves
-//!   ([`JobManager::promise`]). A request answered 200 within its wait never touches the store.
+//!   ([`JobManager::submit`], [`JobStore::insert_committed`]); a job whose wait expires is
+//!   recorded before its 202 leaves ([`JobManager::promise`]). A request answered 200 within its wait never touches the store.
 //! - Once recorded, each attempt's start is committed before it computes, and a job's end
 //!   (with a succeeded job's result, rendered as its `POST`'s `Accept` asked, written and
 //!   fsynced first) before the registry marks it finished. A job's store writes are ordered by
@@ -133,46 +133,45 @@ impl JobManager {
     }
 
     /// Returns once the record that `ticket` names is on disk (nothing to wait for: at once).
-    pub(super) async fn wait_recorded(
-        &self,
-        ticket: Option<RecordTicket>,
-    ) -> Result<(), StoreError> {
-        let Some(ticket) = ticket else {
+    pub(super) async fn wait_recorded(&self, ticket: RecordTicket) -> Result<(), StoreError> {
+        if !ticket.pending() {
             return Ok(());
-        };
-        self.on_store(move |s| s.wait_recorded(ticket)).await?;
-        Ok(())
+        }
+        self.on_store(move |s| s.wait_recorded(ticket)).await
     }
 
     /// [`Self::record`] up to the record's commit: the job's later writes (its attempt's
-    /// start) may follow at once, ordered after it; the ticket, if it recorded the job, is
-    /// for [`Self::wait_recorded`], which a 202 waits for.
+    /// start) may follow at once, ordered after it; the ticket (pending if this call recorded
+    /// the job) is for [`Self::wait_recorded`], which a 202 waits for.
     pub(super) async fn record_committed(
         &self,
         id: &str,
-    ) -> Result<(Promised, Option<RecordTicket>), StoreError> {
+    ) -> Result<(Promised, RecordTicket), StoreError> {
         let gate = match self.lock().get(id) {
             Some(Entry::Live(j)) => j.gate.clone(),
             Some(Entry::Expired(_, reason)) => {
-                return Ok((Promised::Gone(Lookup::Expired(*reason)), None));
+                return Ok((
+                    Promised::Gone(Lookup::Expired(*reason)),
+                    RecordTicket::default(),
+                ));
             }
-            None => return Ok((Promised::Gone(Lookup::NotFound), None)),
+            None => return Ok((Promised::Gone(Lookup::NotFound), RecordTicket::default())),
         };
         let _held = gate.lock.lock().await;
         if gate.is_recorded() {
-            return Ok((Promised::Pending, None));
+            return Ok((Promised::Pending, RecordTicket::default()));
         }
         let reservation;
         let job = {
             let registry = self.lock();
             let Some(Entry::Live(j)) = registry.get(id) else {
-                return Ok((Promised::Gone(Lookup::NotFound), None));
+                return Ok((Promised::Gone(Lookup::NotFound), RecordTicket::default()));
             };
             if j.status.is_finished() {
-                return Ok((Promised::Finished, None));
+                return Ok((Promised::Finished, RecordTicket::default()));
             }
             let Some((input, params)) = j.unrecorded.clone() else {
-                return Ok((Promised::Finished, None));
+                return Ok((Promised::Finished, RecordTicket::default()));
             };
             reservation = result_reservation(&j.params, &input);
             NewJob {
@@ -200,7 +199,7 @@ impl JobManager {
             j.unrecorded = None;
             self.reserve_result(j, reservation);
         }
-        Ok((Promised::Pending, Some(ticket)))
+        Ok((Promised::Pending, ticket))
     }
 
     /// Records job `id` before its 202 leaves (a waiting request's wait expired): a 202 is a

@@ -337,8 +337,8 @@ impl JobManager {
     /// Queues a job; a full queue or a draining server is a 503 problem. `params` are what
     /// `task` was parsed from and `accept` the request's `Accept`, for the store. With
     /// `promise`, the job's record is committed before it is queued and on disk before this
-    /// returns (a `respond-async`
-    /// request: its 202 is a promise); otherwise only when its wait expires ([`Self::promise`]).
+    /// returns (a `respond-async` request: its 202 is a promise); otherwise only when its wait
+    /// expires ([`Self::promise`]).
     /// `key`: the request's claimed `Idempotency-Key`, which names the job once it is queued.
     pub async fn submit(
         &self,
@@ -373,7 +373,7 @@ impl JobManager {
         self.lock().insert(id.clone(), Entry::Live(Box::new(job)));
         // A promised job is queued once its record is committed, and runs while the record's
         // fsync does; the 202 waits for the fsync below.
-        let mut record_ticket = None;
+        let mut record_ticket = store::RecordTicket::default();
         if promise {
             match self.record_committed(&id).await {
                 Ok((_, ticket)) => record_ticket = ticket,

@@ -191,9 +191,16 @@ fn with_causes(error: &dyn std::error::Error) -> String {
 }
 
 /// What [`JobStore::wait_recorded`] waits on: the SQLite store's commit number, or nothing
-/// when the record was on disk at its commit.
-#[derive(Debug, Clone, Copy)]
+/// (the default) when the record was on disk at its commit or nothing was recorded.
+#[derive(Debug, Clone, Copy, Default)]
 pub struct RecordTicket(pub(super) Option<u64>);
+
+impl RecordTicket {
+    /// Whether there is anything to wait for.
+    pub(super) fn pending(self) -> bool {
+        self.0.is_some()
+    }
+}
 
 /// The operations on job records. Every method commits before it returns (for the durable
 /// store: on disk, fsynced).
@@ -207,7 +214,7 @@ pub trait JobStore: Send + Sync {
     /// once the record is on disk. Lets a job start computing while its record's fsync runs;
     /// the 202 still waits for it. By default the whole insert, and nothing to wait for.
     fn insert_committed(&self, job: &NewJob) -> Result<RecordTicket, StoreError> {
-        self.insert(job).map(|()| RecordTicket(None))
+        self.insert(job).map(|()| RecordTicket::default())
     }
     /// Returns once the record that `ticket` names is on disk (see [`Self::insert_committed`]).
     fn wait_recorded(&self, ticket: RecordTicket) -> Result<(), StoreError> {

@@ -84,8 +84,8 @@ PRAGMA user_version = 3;
 /// The schema's version ([`SCHEMA`] sets it).
 const SCHEMA_VERSION: i64 = 3;
 
-/// What brings a database of version `n` (the index) to `n + 1`, for the versions before
-/// [`SCHEMA_VERSION`]: version 1 kept every result in a file; version 2 stored every blob
+/// `(n, statements)`: what brings a database of version `n` to `n + 1`, for the versions
+/// before [`SCHEMA_VERSION`]: version 1 kept every result in a file; version 2 stored every blob
 /// as it came (its rows read as unpacked: the flags' default).
 const MIGRATIONS: [(i64, &str); 2] = [
     (1, "ALTER TABLE jobs ADD COLUMN result_bytes BLOB;"),

@@ -152,8 +152,8 @@ impl PgStore {
 /// A new job's row (`$1` to `$14`: id, kind, params, accept, created (ns), started (ns),
 /// attempt, replica, state, input format, idempotency key and fingerprint, cost, lease in
 /// seconds for a job recorded running) with its upload's first chunk (`$15` packed, `$16`
-/// whether a zstd frame; none for an empty upload) and, for a queued job, the `NOTIFY` that
-/// wakes the replicas' workers when it commits (queue.rs): one statement, so a small job's
+/// whether a zstd frame; none for an empty upload) and, for a queued job, the notification on
+/// `$17` ([`queue::CHANNEL`]) that wakes the replicas' workers when it commits: one statement, so a small job's
 /// record is one round trip to the database, not five (begin, row, chunk, notify, commit).
 const INSERT_JOB: &str = "WITH job AS (INSERT INTO jobs (id, kind, params, accept, created_ns, \
      started_ns, attempt, replica, state, input_format, idempotency_key, fingerprint, cost, \
@@ -162,7 +162,7 @@ const INSERT_JOB: &str = "WITH job AS (INSERT INTO jobs (id, kind, params, accep
      RETURNING id, state), \
      first_chunk AS (INSERT INTO job_chunks (job_id, part, seq, bytes, zstd) \
      SELECT id, 'input', 0, $15, $16 FROM job WHERE $15::bytea IS NOT NULL) \
-     SELECT pg_notify('beltrami_jobs', '') FROM job WHERE state = 'queued'";
+     SELECT pg_notify($17, '') FROM job WHERE state = 'queued'";
 
 /// A [`JobRecord`] from a row of [`RECORD_COLUMNS`].
 fn record_from_row(row: &Row) -> Result<JobRecord, StoreError> {
@@ -210,6 +210,7 @@ impl JobStore for PgStore {
             &self.lease.as_secs_f64(),
             &first_packed.as_deref(),
             &first_zstd,
+            &queue::CHANNEL,
         ];
         let mut client = self.pool.get()?;
         if more_chunks.is_empty() && job.input.resources.is_empty() {

@@ -260,11 +260,6 @@ pub(super) struct PooledTransaction<'a> {
 }
 
 impl PooledTransaction<'_> {
-    /// [`Transaction::batch_execute`]: statements as text, unprepared and without parameters.
-    pub(super) fn batch_execute(&mut self, sql: &str) -> Result<(), postgres::Error> {
-        self.transaction.batch_execute(sql)
-    }
-
     pub(super) fn commit(self) -> Result<(), postgres::Error> {
         self.transaction.commit()
     }

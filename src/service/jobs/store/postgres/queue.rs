@@ -17,8 +17,12 @@ use super::super::{Finished, JobRecord, StoreError};
 use super::pool::Prepared as _;
 use super::{PgStore, record_from_row};
 
-/// The statement that announces new work (delivered when its transaction commits).
-pub(super) const NOTIFY: &str = "NOTIFY beltrami_jobs";
+/// The channel that announces new work (a notification is delivered when its transaction
+/// commits).
+pub(super) const CHANNEL: &str = "beltrami_jobs";
+
+/// The statement that announces new work on [`CHANNEL`] (`$1`).
+pub(super) const NOTIFY: &str = "SELECT pg_notify($1, '')";
 
 /// Which rows a claim may take: queued, or running under a lease that expired (a lease
 /// written before the lease column existed, NULL, counts as expired).
@@ -166,7 +170,7 @@ impl SharedQueue for PgStore {
             &[&id, &i64::from(attempt)],
         )?;
         if requeued > 0 {
-            transaction.batch_execute(NOTIFY)?;
+            transaction.execute(NOTIFY, &[&CHANNEL])?;
         }
         transaction.commit()?;
         Ok(())
@@ -270,7 +274,7 @@ fn listen_loop(pool: &super::pool::Pool, wake: &Weak<tokio::sync::Notify>) {
     let mut failing = false;
     while wake.strong_count() > 0 {
         let listening = pool.connect_dedicated().and_then(|mut client| {
-            client.batch_execute("LISTEN beltrami_jobs")?;
+            client.batch_execute(&format!("LISTEN {CHANNEL}"))?;
             Ok(client)
         });
         let mut client = match listening {
