@@ -266,8 +266,13 @@ impl<const N: usize> NormalEquations<N> {
     /// symmetric about the frame's axes (no `xy` in any point) got `K` off by a factor of
     /// 1000 that way (a graded torus of the accuracy harness).
     pub fn has_negligible_column(&self) -> bool {
+        self.negligible_column().is_some()
+    }
+
+    /// The first column of [`Self::has_negligible_column`]'s kind, if any.
+    pub fn negligible_column(&self) -> Option<usize> {
         let largest = (0..N).map(|k| self.gram[k][k]).fold(0.0, f64::max);
-        (0..N).any(|k| !(self.gram[k][k] > 1e-18 * largest))
+        (0..N).find(|&k| !(self.gram[k][k] > 1e-18 * largest))
     }
 
     /// The least-squares solution, from the Cholesky factorisation of the equations after
@@ -330,6 +335,112 @@ impl<const N: usize> NormalEquations<N> {
     }
 }
 
+impl<const N: usize> NormalEquations<N> {
+    /// The least-squares solutions of the model of all `N` columns and of its first `L`
+    /// ones, from one Cholesky factorisation of the equilibrated equations: the leading block
+    /// of the factor is the reduced model's factor, and with `y = L^-1 D b` the explained sums
+    /// of squares are `|y[..L]|^2` (reduced) and `|y|^2` (full), so
+    /// `RSS_reduced - RSS_full = |y[L..]|^2`. `use_full(extra, explained)` gets that
+    /// difference and `|y|^2` and says which model to solve (one back substitution, over `L`
+    /// or `N` columns). Where a pivot of the extra columns is below [`MIN_NORMAL_PIVOT`]
+    /// (their terms are ill-determined by the points) the reduced model is solved without
+    /// asking; `None` where one of the leading block's is (or a column is zero or not
+    /// finite): solve that one by QR. Returns the chosen model's coefficients (zero beyond
+    /// its columns) and its number of columns, `L` or `N`. The arithmetic is
+    /// [`Self::solve`]'s (unrolling its loops, so that each has constant bounds, gave the same
+    /// bits and no measurable gain).
+    pub fn solve_nested<const L: usize>(
+        &self,
+        use_full: impl FnOnce(f64, f64) -> bool,
+    ) -> Option<([f64; N], usize)> {
+        const { assert!(L <= N) };
+        let mut scale = [0.0; N];
+        for (k, s) in scale.iter_mut().enumerate() {
+            let d = self.gram[k][k];
+            if !(d > 0.0 && d.is_finite()) {
+                if k < L {
+                    return None;
+                }
+                break;
+            }
+            *s = 1.0 / d.sqrt();
+        }
+        // As in `solve`: the lower triangle of `L`, the reciprocals of its diagonal, and the
+        // forward substitution `y` (row `j` of `L` is final once column `j` is factored).
+        let mut factor = [[0.0; N]; N];
+        let mut inverse_diagonal = [0.0; N];
+        let mut y = [0.0; N];
+        let mut factored = N;
+        for j in 0..N {
+            if !self.factor_column(j, &scale, &mut factor, &mut inverse_diagonal, &mut y) {
+                if j < L {
+                    return None;
+                }
+                factored = j;
+                break;
+            }
+        }
+        let size = if factored == N {
+            let extra: f64 = y[L..].iter().map(|v| v * v).sum();
+            let reduced: f64 = y[..L].iter().map(|v| v * v).sum();
+            if use_full(extra, reduced + extra) {
+                N
+            } else {
+                L
+            }
+        } else {
+            L
+        };
+        // L^T z = y over the chosen columns.
+        let mut x = [0.0; N];
+        for i in (0..size).rev() {
+            let mut acc = y[i];
+            for k in i + 1..size {
+                acc -= factor[k][i] * x[k];
+            }
+            x[i] = acc * inverse_diagonal[i];
+        }
+        for (value, s) in x.iter_mut().zip(scale).take(size) {
+            *value *= s;
+        }
+        x.iter().all(|v| v.is_finite()).then_some((x, size))
+    }
+
+    /// Column `j` of the factor of [`Self::solve_nested`] (the pivot, the column below it)
+    /// and `y[j]`; `false` where the pivot is below [`MIN_NORMAL_PIVOT`].
+    fn factor_column(
+        &self,
+        j: usize,
+        scale: &[f64; N],
+        factor: &mut [[f64; N]; N],
+        inverse_diagonal: &mut [f64; N],
+        y: &mut [f64; N],
+    ) -> bool {
+        let mut pivot = self.gram[j][j] * scale[j] * scale[j];
+        for f in &factor[j][..j] {
+            pivot -= f * f;
+        }
+        if !(pivot >= MIN_NORMAL_PIVOT) {
+            return false;
+        }
+        let inverse = 1.0 / pivot.sqrt();
+        inverse_diagonal[j] = inverse;
+        for i in j + 1..N {
+            let mut x = self.gram[i][j] * scale[i] * scale[j];
+            for (a, b) in factor[i][..j].iter().zip(&factor[j][..j]) {
+                x -= a * b;
+            }
+            factor[i][j] = x * inverse;
+        }
+        let mut acc = self.rhs[j] * scale[j];
+        for k in 0..j {
+            acc -= factor[j][k] * y[k];
+        }
+        y[j] = acc * inverse_diagonal[j];
+        true
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -371,6 +482,69 @@ mod tests {
             rank_one.iter().all(|row| dot(row, &v).abs() < 1e-7),
             "{v:?}"
         );
+    }
+
+    /// One factorisation gives both nested models: each solution is the plain solve of its
+    /// columns, and the explained sums of squares give the residuals computed point by point.
+    #[test]
+    fn nested_solutions_match_separate_fits() {
+        let rows: Vec<([f64; 4], f64)> = (0..11)
+            .map(|i| {
+                let x = -1.0 + 0.2 * i as f64;
+                let m = [1.0, x, x * x, x * x * x];
+                (
+                    m,
+                    0.5 - x + 0.25 * x * x + 0.1 * x * x * x + 0.01 * (i as f64 * 1.7).sin(),
+                )
+            })
+            .collect();
+        let (mut full, mut reduced) = (NormalEquations::<4>::new(), NormalEquations::<2>::new());
+        for (m, b) in &rows {
+            full.add_row(m, *b);
+            reduced.add_row(&[m[0], m[1]], *b);
+        }
+        let rss = |x: &[f64]| -> f64 {
+            rows.iter()
+                .map(|(m, b)| {
+                    let fitted: f64 = m.iter().zip(x).map(|(a, c)| a * c).sum();
+                    (b - fitted) * (b - fitted)
+                })
+                .sum()
+        };
+        let bb: f64 = rows.iter().map(|(_, b)| b * b).sum();
+        let (want_full, want_reduced) = (full.solve().unwrap(), reduced.solve().unwrap());
+        let mut seen = None;
+        let got = full
+            .solve_nested::<2>(|extra, explained| {
+                seen = Some((extra, explained));
+                true
+            })
+            .unwrap();
+        assert_eq!(got.1, 4);
+        for (g, w) in got.0.iter().zip(&want_full) {
+            assert!((g - w).abs() < 1e-12, "{g} vs {w}");
+        }
+        let (extra, explained) = seen.unwrap();
+        let (rss_full, rss_reduced) = (rss(&want_full), rss(&want_reduced));
+        assert!((bb - explained - rss_full).abs() < 1e-12 * bb);
+        assert!((extra - (rss_reduced - rss_full)).abs() < 1e-12 * bb);
+        let got = full.solve_nested::<2>(|_, _| false).unwrap();
+        assert_eq!(got.1, 2);
+        for (g, w) in got.0.iter().zip(&want_reduced) {
+            assert!((g - w).abs() < 1e-12, "{g} vs {w}");
+        }
+        assert_eq!(got.0[2..], [0.0, 0.0]);
+        // An extra column repeating a leading one: the reduced model, unasked; a leading
+        // column repeated: no solution (QR's case).
+        let mut repeated = NormalEquations::<3>::new();
+        for (m, b) in &rows {
+            repeated.add_row(&[m[0], m[1], m[1]], *b);
+        }
+        let got = repeated
+            .solve_nested::<2>(|_, _| panic!("not asked"))
+            .unwrap();
+        assert_eq!(got.1, 2);
+        assert!(repeated.solve_nested::<3>(|_, _| true).is_none());
     }
 
     #[test]

@@ -31,7 +31,7 @@ use crate::engine::estimators::dense::{
     MAX_UNKNOWNS, NormalEquations, least_eigenvector_3x3, least_squares,
 };
 use crate::engine::estimators::neighbourhood::Neighbourhood;
-use crate::engine::estimators::{Estimate, EstimatorInput, VertexOutcome};
+use crate::engine::estimators::{Estimate, EstimatorInput, VertexOutcome, per_vertex_values};
 use crate::engine::mesh::{Topology, TriMesh};
 use crate::engine::vector::{dot, norm2, normalized, sub, tangent_basis};
 
@@ -74,7 +74,7 @@ pub(crate) fn estimate(input: &EstimatorInput, degree: u8) -> Vec<Option<VertexO
         ..
     } = *input;
     input.per_vertex(Scratch::new, |scratch, v| {
-        let Some(mut estimate) = fit_over_ball(input, v, degree, 0, scratch, h) else {
+        let Some(mut estimate) = fit_over_ball(input, v, degree, scratch, h) else {
             return (None, scratch.ball.vertices.len());
         };
         // Points that do not determine the jet (a ring of collinear vertices): one more
@@ -86,29 +86,22 @@ pub(crate) fn estimate(input: &EstimatorInput, degree: u8) -> Vec<Option<VertexO
         {
             estimate = fit(mesh, &normals[v], v, degree, scratch, h);
         }
-        (estimate.map(|(e, _)| e), scratch.ball.vertices.len())
+        (estimate, scratch.ball.vertices.len())
     })
 }
 
-/// The jet of `degree` at `v` over the ball of `input.radius` around it and `extra_rings`
-/// whole rings beyond, grown by rings to the jet's [`coefficient_count`]; `None` where the
-/// component has fewer vertices.
+/// The jet of `degree` at `v` over the ball of `input.radius` around it, grown by rings to
+/// the jet's [`coefficient_count`]; `None` where the component has fewer vertices.
 fn fit_over_ball(
     input: &EstimatorInput,
     v: usize,
     degree: u8,
-    extra_rings: usize,
     scratch: &mut Scratch,
     length_scale: f64,
-) -> Option<Option<(Estimate, [f64; 3])>> {
+) -> Option<Option<Estimate>> {
     let needed = coefficient_count(degree);
     let ball = &mut scratch.ball;
     ball.gather_ball(input.mesh, input.topology, v as u32, input.radius);
-    for _ in 0..extra_rings {
-        if !ball.grow_to(input.topology, ball.vertices.len() + 1) {
-            break;
-        }
-    }
     if ball.vertices.len() < needed && !ball.grow_to(input.topology, needed) {
         return None;
     }
@@ -128,6 +121,7 @@ fn fit_over_ball(
 /// on smooth surfaces, regular or not, where the angle-weighted normal is first-order only
 /// (its error, divided by an edge length, is an error in every curvature computed from
 /// normal differences): the normals the corrected measures and Rusinkiewicz's tensors use.
+/// [`nested_fitted_normals`] are more accurate, and slower (docs/accuracy.md).
 pub fn fitted_normals(mesh: &TriMesh, topology: &Topology, normals: &[[f64; 3]]) -> Vec<[f64; 3]> {
     fitted_normals_at_scale(mesh, topology, normals, mesh.mean_edge_length())
 }
@@ -139,47 +133,169 @@ pub(crate) fn fitted_normals_at_scale(
     normals: &[[f64; 3]],
     h: f64,
 ) -> Vec<[f64; 3]> {
+    normals_by(mesh, topology, normals, h, one_ring_normal)
+}
+
+/// The unit normals of jets fitted over each vertex's two rings (the one-ring and one more
+/// whole ring, grown further to 15 points where needed), of degree 4 or 3 as a nested-model
+/// F-test chooses at each vertex ([`nested_normal`]), on the side of `normals` (the
+/// angle-weighted ones), which stay where the fit fails. Measured as `icc`'s normals in
+/// docs/accuracy.md ("Normals by nested jets"): more accurate than [`fitted_normals`] with
+/// and without noise, but about 1.2x `icc`'s time, so not its default.
+pub fn nested_fitted_normals(
+    mesh: &TriMesh,
+    topology: &Topology,
+    normals: &[[f64; 3]],
+) -> Vec<[f64; 3]> {
+    normals_by(
+        mesh,
+        topology,
+        normals,
+        mesh.mean_edge_length(),
+        nested_normal,
+    )
+}
+
+/// `normal(input, v, scratch)` at every vertex whose `normals[v]` is defined, `normals[v]`
+/// where it is not or `normal` gives none: 24 bytes a vertex written once (through
+/// [`VertexOutcome`]s, 72 bytes, it cost the page faults of 48 MB more for a million
+/// vertices).
+fn normals_by(
+    mesh: &TriMesh,
+    topology: &Topology,
+    normals: &[[f64; 3]],
+    h: f64,
+    normal: impl Fn(&EstimatorInput, usize, &mut Scratch) -> Option<[f64; 3]> + Sync + Send,
+) -> Vec<[f64; 3]> {
     let input = EstimatorInput {
         mesh,
         topology,
         normals,
         radius: 0.0,
         mean_edge_length: h,
-        computed: &|v: usize| normals[v][0].is_finite(),
+        computed: &|_| true,
     };
-    let (degree, extra_rings) = NORMAL_JET;
-    input
-        .per_vertex(Scratch::new, |scratch, v| {
-            let normal = fit_over_ball(&input, v, degree, extra_rings, scratch, h).flatten();
-            // The normal travels in `e1`; the rest of the estimate is unused here.
-            let estimate = normal.map(|(_, n)| Estimate::from_principal(0.0, 0.0, n, h));
-            (estimate, 0)
-        })
-        .into_iter()
-        .zip(normals)
-        .map(|(outcome, fallback)| match outcome {
-            Some((Some(e), _)) => e.e1,
-            _ => *fallback,
-        })
-        .collect()
+    let vertex_count = mesh.vertex_count();
+    per_vertex_values(
+        vertex_count,
+        || Scratch::new(vertex_count),
+        |scratch, v| {
+            let fallback = normals[v];
+            if !fallback[0].is_finite() {
+                return fallback;
+            }
+            normal(&input, v, scratch).unwrap_or(fallback)
+        },
+    )
 }
 
-/// The degree of the jets [`fitted_normals`] fits, and the whole rings beyond the one-ring
-/// they are fitted over (grown further where the jet needs more points). Degree 4 with one
-/// ring more is more accurate for `icc` (10 harness cells failing instead of 15 at radius
-/// 0.95) but costs it about 3.1x `meyer`'s CPU time on the 1M sphere, over the speed goal's 3x
-/// (docs/accuracy.md, "What sets `icc`'s regular floor").
-const NORMAL_JET: (u8, usize) = (2, 0);
+/// The unit normal of the degree-2 jet over `v`'s one-ring, grown by rings to six points
+/// (see [`fitted_normals`]); `None` where the component has fewer or the fit fails.
+fn one_ring_normal(input: &EstimatorInput, v: usize, scratch: &mut Scratch) -> Option<[f64; 3]> {
+    let ball = &mut scratch.ball;
+    ball.gather_ball(input.mesh, input.topology, v as u32, 0.0);
+    let needed = coefficient_count(2);
+    if ball.vertices.len() < needed && !ball.grow_to(input.topology, needed) {
+        return None;
+    }
+    let frame = local_frame(input.mesh, &input.normals[v], v, scratch)?;
+    let a = solve_jet::<6, 2>(scratch)?;
+    jet_normal(&frame, &a)
+}
 
-/// The jet fit at vertex `v` over `scratch.ball`'s points, and the jet's unit normal.
-fn fit(
+/// The unit normal `(-f_x, -f_y, 1) / w` of the jet `a` (degree order) in `frame`.
+fn jet_normal(frame: &Frame, a: &[f64; MAX_UNKNOWNS]) -> Option<[f64; 3]> {
+    let Frame { ex, ey, ez, .. } = frame;
+    let (fx, fy) = (a[1], a[2]);
+    let w = (1.0 + fx * fx + fy * fy).sqrt();
+    let normal: [f64; 3] = std::array::from_fn(|k| (ez[k] - fx * ex[k] - fy * ey[k]) / w);
+    normal.iter().all(|c| c.is_finite()).then_some(normal)
+}
+
+/// The coefficients of the nested jets of [`nested_normal`]: degree 3 (10) inside degree 4.
+const NESTED_LEADING: usize = 10;
+const NESTED_FULL: usize = 15;
+
+/// `F(5, d)`'s 99 % quantiles for `d = 1..=64` residual degrees of freedom (scipy's
+/// `f.ppf(0.99, 5, d)`, 4 digits); beyond 64, the last (3.318, above the limit
+/// `chi2(5)`'s 99 % quantile / 5 = 3.017: a little stricter than the test's level).
+const F_QUANTILE_99: [f64; 64] = [
+    5764.0, 99.3, 28.24, 15.52, 10.97, 8.746, 7.46, 6.632, 6.057, 5.636, 5.316, 5.064, 4.862,
+    4.695, 4.556, 4.437, 4.336, 4.248, 4.171, 4.103, 4.042, 3.988, 3.939, 3.895, 3.855, 3.818,
+    3.785, 3.754, 3.725, 3.699, 3.675, 3.652, 3.63, 3.611, 3.592, 3.574, 3.558, 3.542, 3.528,
+    3.514, 3.501, 3.488, 3.476, 3.465, 3.454, 3.444, 3.434, 3.425, 3.416, 3.408, 3.4, 3.392, 3.384,
+    3.377, 3.37, 3.363, 3.357, 3.351, 3.345, 3.339, 3.333, 3.328, 3.323, 3.318,
+];
+
+/// The unit normal of the jet fitted at `v` over its two rings (see [`nested_fitted_normals`]):
+/// degree 4 and degree 3 from one factorisation of degree 4's normal equations
+/// ([`NormalEquations::solve_nested`]), degree 4's taken where its five extra terms are
+/// significant, `F = ((RSS_3 - RSS_4) / 5) / (RSS_4 / (n - 15))` above the 99 % quantile of
+/// `F(5, n - 15)` for `n` points (scale-free: both sums are in the same units), else degree
+/// 3's. With `n = 15` points (a component exhausted) degree 4 interpolates and the test has no
+/// residual to go by: degree 3 (the model that does not fit the points' noise exactly), as
+/// with 10 to 14 points; degree 2 with 6 to 9; none below. Degree 3 also where the extra
+/// terms are ill-determined (an extra pivot of the equilibrated Cholesky below its
+/// threshold, or an extra monomial zero up to rounding at every point), and by QR where the
+/// degree-3 block is ill conditioned ([`solve_jet`]).
+fn nested_normal(input: &EstimatorInput, v: usize, scratch: &mut Scratch) -> Option<[f64; 3]> {
+    let ball = &mut scratch.ball;
+    ball.gather_ball(input.mesh, input.topology, v as u32, 0.0);
+    ball.grow_to(input.topology, ball.vertices.len() + 1);
+    if ball.vertices.len() < NESTED_FULL {
+        ball.grow_to(input.topology, NESTED_FULL);
+    }
+    let n = ball.vertices.len();
+    if n < coefficient_count(2) {
+        return None;
+    }
+    let frame = local_frame(input.mesh, &input.normals[v], v, scratch)?;
+    let a = if n < coefficient_count(3) {
+        solve_jet::<6, 2>(scratch)?
+    } else if n <= NESTED_FULL {
+        solve_jet::<10, 3>(scratch)?
+    } else {
+        let equations = normal_equations::<NESTED_FULL, 4>(&scratch.local);
+        let nested = match equations.negligible_column() {
+            Some(k) if k < NESTED_LEADING => return None,
+            Some(_) => None,
+            None => {
+                let zz: f64 = scratch.local.iter().map(|q| q[2] * q[2]).sum();
+                let threshold = F_QUANTILE_99[(n - NESTED_FULL).min(64) - 1];
+                let extra_terms = (NESTED_FULL - NESTED_LEADING) as f64;
+                equations.solve_nested::<NESTED_LEADING>(|extra, explained| {
+                    // RSS_4 by cancellation: clamped at 0 (F infinite: degree 4).
+                    let rss_full = (zz - explained).max(0.0);
+                    extra * (n - NESTED_FULL) as f64 > threshold * extra_terms * rss_full
+                })
+            }
+        };
+        match nested {
+            Some((coefficients, _)) => coefficients,
+            None => solve_jet::<10, 3>(scratch)?,
+        }
+    };
+    jet_normal(&frame, &a)
+}
+
+/// A jet's frame at a vertex: the PCA normal `ez`, a tangent basis `(ex, ey)` and the scale
+/// `s`, the largest distance of a point from the vertex.
+struct Frame {
+    ex: [f64; 3],
+    ey: [f64; 3],
+    ez: [f64; 3],
+    s: f64,
+}
+
+/// The frame of `scratch.ball`'s points about vertex `v` (steps 1 and 2 of the module docs),
+/// with the points' coordinates in it, divided by `s`, left in `scratch.local`; `None` where
+/// every point is at the vertex.
+fn local_frame(
     mesh: &TriMesh,
     mesh_normal: &[f64; 3],
     v: usize,
-    degree: u8,
     scratch: &mut Scratch,
-    length_scale: f64,
-) -> Option<(Estimate, [f64; 3])> {
+) -> Option<Frame> {
     let positions = mesh.positions();
     let p = &positions[v];
     let count = scratch.ball.vertices.len();
@@ -231,6 +347,19 @@ fn fit(
     for q in &mut scratch.local {
         *q = [dot(q, &ex) / s, dot(q, &ey) / s, dot(q, &ez) / s];
     }
+    Some(Frame { ex, ey, ez, s })
+}
+
+/// The jet fit at vertex `v` over `scratch.ball`'s points.
+fn fit(
+    mesh: &TriMesh,
+    mesh_normal: &[f64; 3],
+    v: usize,
+    degree: u8,
+    scratch: &mut Scratch,
+    length_scale: f64,
+) -> Option<Estimate> {
+    let Frame { ex, ey, ez, s } = local_frame(mesh, mesh_normal, v, scratch)?;
     let a = match degree {
         2 => solve_jet::<6, 2>(scratch),
         3 => solve_jet::<10, 3>(scratch),
@@ -267,9 +396,7 @@ fn fit(
     let world: [f64; 3] =
         std::array::from_fn(|k| tangent[0] * ex[k] + tangent[1] * ey[k] + tangent[2] * ez[k]);
     let e1 = normalized(&world).unwrap_or(ex);
-    let normal: [f64; 3] = std::array::from_fn(|k| (ez[k] - fx * ex[k] - fy * ey[k]) / w);
     Estimate::from_mean_and_gaussian(mean_curvature, gaussian_curvature, e1, length_scale)
-        .map(|e| (e, normal))
 }
 
 /// The exponents `(i, j)` of the monomials `x^i y^j`, `i + j <= 8`, in degree order
@@ -307,6 +434,36 @@ macro_rules! accumulate_power_sums {
         )*
     };
 }
+
+/// `$rhs[m] += $x[a] * $y[b] * $z` for each `m = a b` of the list with `m < $count`, as
+/// [`accumulate_power_sums`].
+macro_rules! accumulate_rhs {
+    ($rhs:ident, $count:expr, $x:ident, $y:ident, $z:ident: $($m:literal = $a:literal $b:literal),* $(,)?) => {
+        $(
+            if $m < $count {
+                $rhs[$m] += $x[$a] * $y[$b] * $z;
+            }
+        )*
+    };
+}
+
+/// `GRAM_POWER_SUM[r][c]`: the index in [`EXPONENTS`] of the power sum that is the Gram
+/// entry of monomials `r` and `c` (`x^(i+k) y^(j+l)` for `x^i y^j` and `x^k y^l`), for
+/// `c <= r`; 0 (unused: the upper triangle is not read) above the diagonal.
+const GRAM_POWER_SUM: [[usize; MAX_UNKNOWNS]; MAX_UNKNOWNS] = {
+    let mut out = [[0; MAX_UNKNOWNS]; MAX_UNKNOWNS];
+    let mut r = 0;
+    while r < MAX_UNKNOWNS {
+        let mut c = 0;
+        while c <= r {
+            let ((i, j), (k, l)) = (EXPONENTS[r], EXPONENTS[c]);
+            out[r][c] = degree_order_index(i + k, j + l);
+            c += 1;
+        }
+        r += 1;
+    }
+    out
+};
 
 /// The largest jet degree.
 const MAX_DEGREE: usize = 4;
@@ -353,16 +510,22 @@ fn normal_equations<const N: usize, const D: usize>(local: &[[f64; 3]]) -> Norma
         28 = 7 0, 29 = 6 1, 30 = 5 2, 31 = 4 3, 32 = 3 4, 33 = 2 5, 34 = 1 6, 35 = 0 7,
         36 = 8 0, 37 = 7 1, 38 = 6 2, 39 = 5 3, 40 = 4 4, 41 = 3 5, 42 = 2 6, 43 = 1 7, 44 = 0 8,
         );
-        for (r, &(i, j)) in rhs.iter_mut().zip(&EXPONENTS) {
-            *r += x_powers[i] * y_powers[j] * q[2];
-        }
+        // rhs[m] += x^a y^b z, the same way (a loop over `EXPONENTS` was not unrolled).
+        let z = q[2];
+        accumulate_rhs!(rhs, N, x_powers, y_powers, z:
+        0 = 0 0,
+        1 = 1 0, 2 = 0 1,
+        3 = 2 0, 4 = 1 1, 5 = 0 2,
+        6 = 3 0, 7 = 2 1, 8 = 1 2, 9 = 0 3,
+        10 = 4 0, 11 = 3 1, 12 = 2 2, 13 = 1 3, 14 = 0 4,
+        );
     }
+    // The lower triangle from the constant table of power-sum indices (a lookup of the
+    // exponents for each entry was as slow as the sums of a few points).
     let mut gram = [[0.0; N]; N];
-    for (r, row) in gram.iter_mut().enumerate() {
-        let (i, j) = EXPONENTS[r];
-        for (c, g) in row[..=r].iter_mut().enumerate() {
-            let (k, l) = EXPONENTS[c];
-            *g = power_sums[degree_order_index(i + k, j + l)];
+    for (row, indices) in gram.iter_mut().zip(&GRAM_POWER_SUM) {
+        for (g, &m) in row.iter_mut().zip(indices) {
+            *g = power_sums[m];
         }
     }
     NormalEquations::from_parts(gram, rhs)

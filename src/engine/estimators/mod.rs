@@ -451,9 +451,21 @@ pub(crate) fn per_vertex<S: Send>(
     init: impl Fn() -> S + Sync + Send,
     per_vertex: impl Fn(&mut S, usize) -> VertexOutcome + Sync + Send,
 ) -> Vec<Option<VertexOutcome>> {
+    per_vertex_values(vertex_count, init, |scratch, v| {
+        computed(v).then(|| per_vertex(scratch, v))
+    })
+}
+
+/// [`per_vertex`]'s loop for any per-vertex value: `value(scratch, v)` for every vertex, in
+/// vertex order (the fitted normals, 24 bytes a vertex, use it directly).
+pub(crate) fn per_vertex_values<S: Send, T: Send>(
+    vertex_count: usize,
+    init: impl Fn() -> S + Sync + Send,
+    value: impl Fn(&mut S, usize) -> T + Sync + Send,
+) -> Vec<T> {
     let pool = Mutex::new(Vec::new());
-    let mut outcomes = unfilled(vertex_count);
-    outcomes
+    let mut values = unfilled(vertex_count);
+    values
         .par_chunks_mut(VERTEX_CHUNK)
         .enumerate()
         .for_each(|(chunk, slots)| {
@@ -462,10 +474,10 @@ pub(crate) fn per_vertex<S: Send>(
             let mut scratch = taken.unwrap_or_else(&init);
             let first = chunk * VERTEX_CHUNK;
             for (v, slot) in (first..).zip(slots) {
-                slot.write(computed(v).then(|| per_vertex(&mut scratch, v)));
+                slot.write(value(&mut scratch, v));
             }
             pool.lock().expect("no panic while held").push(scratch);
         });
     // SAFETY: the chunks cover every entry, and each was written above.
-    unsafe { assume_filled(outcomes) }
+    unsafe { assume_filled(values) }
 }

@@ -347,3 +347,68 @@ fn a_component_too_small_for_a_jet_is_flagged_with_the_papers_values() {
     }
     assert_eq!(a.vertices.status[0].primary_name(), "sparse_neighbourhood");
 }
+
+/// The nested jets' normals (degree 4 or 3 over two rings, by the F-test) against the one-ring
+/// degree-2 jets' on the unit sphere and a jittered torus: the mean angle to the exact normal,
+/// printed. Measured 2026-12-24 (degrees, one-ring / nested): sphere 0.00213 / 0.00037, torus
+/// 0.122 / 0.0132 (degree 4 is chosen on clean surfaces); with noise of 5 % h along the
+/// normals, sphere 1.357 / 1.529, torus 2.039 / 1.817 (degree 3: its cubic terms inflate the
+/// slope's variance about as much as its 19 points average the noise). The bounds: a quarter
+/// of the one-ring's without noise, 1.25x with it. `nested_fitted_normals` is not the
+/// estimators' default (docs/accuracy.md, "Normals by nested jets").
+#[test]
+fn nested_jet_normals_on_clean_and_noisy_surfaces() {
+    use crate::engine::estimators::jet::{fitted_normals, nested_fitted_normals};
+    use crate::engine::estimators::vertex_normals_by_angle;
+    use crate::engine::mesh::Topology;
+    let sphere = octahedron_sphere(4);
+    let torus_mesh = torus(MAJOR, MINOR, 90, 36, 0.25, 5);
+    let sphere_normal = |p: &[f64; 3]| p.map(|c| c / norm(p));
+    let torus_normal = |p: &[f64; 3]| {
+        let (u, t) = torus_angles(p);
+        [t.cos() * u.cos(), t.cos() * u.sin(), t.sin()]
+    };
+    type Normal<'a> = &'a dyn Fn(&[f64; 3]) -> [f64; 3];
+    let cases: [(&str, TriMesh, Normal, f64); 4] = [
+        ("sphere", sphere.clone(), &sphere_normal, 0.25),
+        (
+            "sphere, noise 5 % h",
+            with_normal_noise(&sphere, 0.05 * sphere.mean_edge_length(), 3),
+            &sphere_normal,
+            1.25,
+        ),
+        ("torus, jittered", torus_mesh.clone(), &torus_normal, 0.25),
+        (
+            "torus, jittered, noise 5 % h",
+            with_normal_noise(&torus_mesh, 0.05 * torus_mesh.mean_edge_length(), 7),
+            &torus_normal,
+            1.25,
+        ),
+    ];
+    let mut results = Vec::new();
+    for (name, mesh, exact, fraction) in cases {
+        let topology = Topology::new(&mesh);
+        let by_angle = vertex_normals_by_angle(&mesh, &topology);
+        let mean_angle = |normals: &[[f64; 3]]| {
+            let sum: f64 = mesh
+                .positions()
+                .iter()
+                .zip(normals)
+                .map(|(p, n)| dot(n, &exact(p)).clamp(-1.0, 1.0).acos().to_degrees())
+                .sum();
+            sum / mesh.vertex_count() as f64
+        };
+        let one_ring = mean_angle(&fitted_normals(&mesh, &topology, &by_angle));
+        let nested = mean_angle(&nested_fitted_normals(&mesh, &topology, &by_angle));
+        println!(
+            "{name}: mean normal angle, one-ring jets {one_ring:.5} degrees, nested {nested:.5}"
+        );
+        results.push((name, one_ring, nested, fraction));
+    }
+    for (name, one_ring, nested, fraction) in results {
+        assert!(
+            nested <= fraction * one_ring,
+            "{name}: {nested} against {one_ring}"
+        );
+    }
+}
