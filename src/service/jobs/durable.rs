@@ -2,9 +2,10 @@
 //! it there, and how a restart recovers the store's jobs.
 //!
 //! - **A 202 is a promise.** A `respond-async` job's record is committed before it is
-//!   queued and on disk before its 202 leaves: it computes while the record's fsync runs
-//!   ([`JobManager::submit`], [`JobStore::insert_committed`]); a job whose wait expires is
-//!   recorded before its 202 leaves ([`JobManager::promise`]). A request answered 200 within its wait never touches the store.
+//!   queued and on disk before its 202 leaves: it computes while the record's fsync (or
+//!   PostgreSQL's WAL flush) runs ([`JobManager::submit`], [`JobStore::insert_committed`]);
+//!   a job whose wait expires is recorded before its 202 leaves ([`JobManager::promise`]).
+//!   A request answered 200 within its wait never touches the store.
 //! - Once recorded, each attempt's start is committed before it computes, and a job's end
 //!   (with a succeeded job's result, rendered as its `POST`'s `Accept` asked, written and
 //!   fsynced first) before the registry marks it finished. A job's store writes are ordered by

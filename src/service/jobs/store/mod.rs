@@ -190,15 +190,23 @@ fn with_causes(error: &dyn std::error::Error) -> String {
     text
 }
 
-/// What [`JobStore::wait_recorded`] waits on: the SQLite store's commit number, or nothing
-/// (the default) when the record was on disk at its commit or nothing was recorded.
+/// What [`JobStore::wait_recorded`] waits on.
 #[derive(Debug, Clone, Copy, Default)]
-pub struct RecordTicket(pub(super) Option<u64>);
+pub enum RecordTicket {
+    /// Nothing (the default): the record was on disk at its commit, or nothing was recorded.
+    #[default]
+    OnDisk,
+    /// The SQLite store's commit number, which its group commit's fsync covers.
+    Commit(u64),
+    /// A PostgreSQL commit that did not wait for its WAL flush: any later flush covers it
+    /// (the WAL is written in order).
+    WalFlush,
+}
 
 impl RecordTicket {
     /// Whether there is anything to wait for.
     pub(super) fn pending(self) -> bool {
-        self.0.is_some()
+        !matches!(self, Self::OnDisk)
     }
 }
 

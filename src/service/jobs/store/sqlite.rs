@@ -294,9 +294,9 @@ impl JobStore for SqliteStore {
     }
 
     fn wait_recorded(&self, ticket: RecordTicket) -> Result<(), StoreError> {
-        match ticket.0 {
-            Some(commit) => Ok(self.group_commit.wait_on_disk(commit)?),
-            None => Ok(()),
+        match ticket {
+            RecordTicket::Commit(commit) => Ok(self.group_commit.wait_on_disk(commit)?),
+            RecordTicket::OnDisk | RecordTicket::WalFlush => Ok(()),
         }
     }
 
@@ -334,7 +334,7 @@ impl JobStore for SqliteStore {
             }
             Ok(())
         })?;
-        Ok(RecordTicket(Some(commit)))
+        Ok(RecordTicket::Commit(commit))
     }
 
     fn start_attempt(

@@ -37,7 +37,8 @@ use self::pool::{Pool, Prepared as _};
 use super::columns::{NewRow, RECORD_COLUMNS, damaged, nanos, record_columns, recovered_input};
 use super::packing;
 use super::{
-    Finished, JobRecord, JobStore, NewJob, ResultBody, SharedQueue, StoreError, problem_to_json,
+    Finished, JobRecord, JobStore, NewJob, RecordTicket, ResultBody, SharedQueue, StoreError,
+    problem_to_json,
 };
 use crate::pipeline::{Input, Resources};
 use crate::service::jobs::model::ExpiryReason;
@@ -55,6 +56,10 @@ pub struct PgStore {
     pool: Arc<Pool>,
     /// The lease a claimed job holds before another replica may take it over (queue.rs).
     lease: Duration,
+    /// Whether this role may write [`FLUSH_WAL`]'s message: then a small job's record commits
+    /// without waiting for the WAL's flush and [`JobStore::wait_recorded`] flushes it, so the
+    /// job computes while the disk writes ([`JobStore::insert_committed`]).
+    flush_by_message: bool,
 }
 
 impl PgStore {
@@ -62,15 +67,80 @@ impl PgStore {
     pub fn connect(url: &str) -> Result<Self, StoreError> {
         let pool = Pool::new(url, MAX_CONNECTIONS)?;
         schema::migrate(pool.get()?.client())?;
+        let flush_by_message = may_flush_by_message(pool.get()?.client());
         Ok(Self {
             pool: Arc::new(pool),
             lease: DEFAULT_LEASE,
+            flush_by_message,
         })
     }
 
     /// The store with claimed jobs leased for `lease` (`--lease-s`).
     pub fn with_lease(self, lease: Duration) -> Self {
         Self { lease, ..self }
+    }
+
+    /// [`JobStore::insert`]; with `relaxed`, a job recorded by the one statement commits
+    /// without waiting for the WAL's flush ([`RecordTicket::WalFlush`]).
+    fn insert_with(&self, job: &NewJob, relaxed: bool) -> Result<RecordTicket, StoreError> {
+        let row = NewRow::of(job)?;
+        let (first_chunk, more_chunks) = chunks::first_and_rest(&job.input.body);
+        let (first_packed, first_zstd) = match first_chunk {
+            Some(chunk) => {
+                let (packed, zstd) = packing::pack(chunk)?;
+                (Some(packed), zstd)
+            }
+            None => (None, false),
+        };
+        let one_statement = more_chunks.is_empty() && job.input.resources.is_empty();
+        // A transaction of several statements commits as the session does (`$18` null).
+        let relaxed = relaxed && one_statement;
+        let values: &[&(dyn postgres::types::ToSql + Sync)] = &[
+            &job.id,
+            &job.kind.name(),
+            &row.params,
+            &job.accept,
+            &nanos(job.created_at),
+            &row.started_ns,
+            &row.attempt,
+            &row.replica,
+            &row.state,
+            &job.input.format.name(),
+            &job.idempotency.as_ref().map(|k| &k.key),
+            &job.idempotency.as_ref().map(|k| &k.fingerprint),
+            &job.cost.map(|c| c.min(i64::MAX as u64) as i64),
+            &self.lease.as_secs_f64(),
+            &first_packed.as_deref(),
+            &first_zstd,
+            &queue::CHANNEL,
+            &relaxed.then_some("off"),
+        ];
+        let mut client = self.pool.get()?;
+        if one_statement {
+            // A small upload: one statement, its own transaction, one round trip.
+            client
+                .execute(INSERT_JOB, values)
+                .map_err(keys::insert_error)?;
+            return Ok(if relaxed {
+                RecordTicket::WalFlush
+            } else {
+                RecordTicket::OnDisk
+            });
+        }
+        let mut transaction = client.transaction()?;
+        // A key another job has (another replica's) is KeyTaken (keys.rs).
+        transaction
+            .execute(INSERT_JOB, values)
+            .map_err(keys::insert_error)?;
+        chunks::write_from(&mut transaction, &job.id, Part::Input, 1, more_chunks)?;
+        for (name, bytes) in job.input.resources.iter() {
+            transaction.execute(
+                "INSERT INTO job_resources (job_id, name, bytes) VALUES ($1, $2, $3)",
+                &[&job.id, name, bytes],
+            )?;
+        }
+        transaction.commit()?;
+        Ok(RecordTicket::OnDisk)
     }
 
     /// Runs `statement` on job `id`; an id without a row is [`StoreError::Unknown`].
@@ -153,8 +223,11 @@ impl PgStore {
 /// attempt, replica, state, input format, idempotency key and fingerprint, cost, lease in
 /// seconds for a job recorded running) with its upload's first chunk (`$15` packed, `$16`
 /// whether a zstd frame; none for an empty upload) and, for a queued job, the notification on
-/// `$17` ([`queue::CHANNEL`]) that wakes the replicas' workers when it commits: one statement, so a small job's
-/// record is one round trip to the database, not five (begin, row, chunk, notify, commit).
+/// `$17` ([`queue::CHANNEL`]) that wakes the replicas' workers when it commits: one
+/// statement, so a small job's record is one round trip to the database, not five (begin,
+/// row, chunk, notify, commit). `$18`: the `synchronous_commit` of the statement's own
+/// transaction (`'off'`: its commit does not wait for the WAL's flush, [`FLUSH_WAL`] does),
+/// null for the session's.
 const INSERT_JOB: &str = "WITH job AS (INSERT INTO jobs (id, kind, params, accept, created_ns, \
      started_ns, attempt, replica, state, input_format, idempotency_key, fingerprint, cost, \
      lease_until) VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $13, \
@@ -162,7 +235,31 @@ const INSERT_JOB: &str = "WITH job AS (INSERT INTO jobs (id, kind, params, accep
      RETURNING id, state), \
      first_chunk AS (INSERT INTO job_chunks (job_id, part, seq, bytes, zstd) \
      SELECT id, 'input', 0, $15, $16 FROM job WHERE $15::bytea IS NOT NULL) \
-     SELECT pg_notify($17, '') FROM job WHERE state = 'queued'";
+     SELECT set_config('synchronous_commit', coalesce($18::text, \
+     current_setting('synchronous_commit')), true), \
+     (SELECT pg_notify($17, '') FROM job WHERE state = 'queued')";
+
+/// Flushes the WAL through everything committed before it: a transactional logical
+/// decoding message (`pg_logical_emit_message`, any role at any `wal_level`; it decodes to
+/// nothing, as no slot reads the prefix) gives the statement's transaction a WAL record, so
+/// its commit waits for the flush up to itself (under the session's `synchronous_commit`),
+/// which covers the earlier commits. One round trip with no row written.
+const FLUSH_WAL: &str = "SELECT pg_logical_emit_message(true, 'beltrami.flush', '')";
+
+/// Whether this connection's role may run [`FLUSH_WAL`] (a rolled-back probe: nothing is
+/// written). A role without it records every job durably at its commit instead.
+fn may_flush_by_message(client: &mut postgres::Client) -> bool {
+    let probe = (|| {
+        let mut transaction = client.transaction()?;
+        transaction.execute(FLUSH_WAL, &[])?;
+        transaction.rollback()
+    })();
+    if let Err(e) = &probe {
+        tracing::warn!(error = %e, "pg_logical_emit_message is not allowed: every job's record \
+            waits for its WAL flush before the job is queued");
+    }
+    probe.is_ok()
+}
 
 /// A [`JobRecord`] from a row of [`RECORD_COLUMNS`].
 fn record_from_row(row: &Row) -> Result<JobRecord, StoreError> {
@@ -184,56 +281,23 @@ impl JobStore for PgStore {
     }
 
     fn insert(&self, job: &NewJob) -> Result<(), StoreError> {
-        let row = NewRow::of(job)?;
-        let (first_chunk, more_chunks) = chunks::first_and_rest(&job.input.body);
-        let (first_packed, first_zstd) = match first_chunk {
-            Some(chunk) => {
-                let (packed, zstd) = packing::pack(chunk)?;
-                (Some(packed), zstd)
+        self.insert_with(job, false).map(|_| ())
+    }
+
+    /// A small job's record commits without waiting for the WAL's flush where the role may
+    /// flush it by [`FLUSH_WAL`]; a larger one (its transaction) commits as `insert` does.
+    fn insert_committed(&self, job: &NewJob) -> Result<RecordTicket, StoreError> {
+        self.insert_with(job, self.flush_by_message)
+    }
+
+    fn wait_recorded(&self, ticket: RecordTicket) -> Result<(), StoreError> {
+        match ticket {
+            RecordTicket::WalFlush => {
+                self.pool.get()?.execute(FLUSH_WAL, &[])?;
+                Ok(())
             }
-            None => (None, false),
-        };
-        let values: &[&(dyn postgres::types::ToSql + Sync)] = &[
-            &job.id,
-            &job.kind.name(),
-            &row.params,
-            &job.accept,
-            &nanos(job.created_at),
-            &row.started_ns,
-            &row.attempt,
-            &row.replica,
-            &row.state,
-            &job.input.format.name(),
-            &job.idempotency.as_ref().map(|k| &k.key),
-            &job.idempotency.as_ref().map(|k| &k.fingerprint),
-            &job.cost.map(|c| c.min(i64::MAX as u64) as i64),
-            &self.lease.as_secs_f64(),
-            &first_packed.as_deref(),
-            &first_zstd,
-            &queue::CHANNEL,
-        ];
-        let mut client = self.pool.get()?;
-        if more_chunks.is_empty() && job.input.resources.is_empty() {
-            // A small upload: one statement, its own transaction, one round trip.
-            client
-                .execute(INSERT_JOB, values)
-                .map_err(keys::insert_error)?;
-            return Ok(());
+            RecordTicket::OnDisk | RecordTicket::Commit(_) => Ok(()),
         }
-        let mut transaction = client.transaction()?;
-        // A key another job has (another replica's) is KeyTaken (keys.rs).
-        transaction
-            .execute(INSERT_JOB, values)
-            .map_err(keys::insert_error)?;
-        chunks::write_from(&mut transaction, &job.id, Part::Input, 1, more_chunks)?;
-        for (name, bytes) in job.input.resources.iter() {
-            transaction.execute(
-                "INSERT INTO job_resources (job_id, name, bytes) VALUES ($1, $2, $3)",
-                &[&job.id, name, bytes],
-            )?;
-        }
-        transaction.commit()?;
-        Ok(())
     }
 
     fn start_attempt(

@@ -410,3 +410,79 @@ fn concurrent_inserts_of_one_new_key_record_one_job() {
     let (id, _) = store.job_with_key("shared-key").unwrap().unwrap();
     assert!(outcomes[id["job-".len()..].parse::<usize>().unwrap()].is_ok());
 }
+
+/// Job `id` as a small upload: no resources, one chunk, so one statement records it.
+fn small_job(id: &str) -> NewJob {
+    let mut job = new_job(id, 0);
+    job.input.resources = Arc::new(Default::default());
+    job
+}
+
+/// The WAL position a query on `client` reads: `pg_current_wal_insert_lsn()` or
+/// `pg_current_wal_flush_lsn()`, in bytes.
+fn wal_position(client: &mut postgres::Client, function: &str) -> i64 {
+    client
+        .query_one(&format!("SELECT ({function}() - '0/0')::int8"), &[])
+        .unwrap()
+        .get(0)
+}
+
+#[test]
+fn a_small_record_is_committed_before_its_flush_and_wait_recorded_flushes_it() {
+    let url = fresh_database_url();
+    let mut client = postgres::Client::connect(&url, postgres::NoTls).unwrap();
+    // The tests' server commits asynchronously (test_postgres.rs); the store's sessions on
+    // this database commit as a production server's do.
+    client
+        .batch_execute(
+            "DO $$ BEGIN EXECUTE format('ALTER DATABASE %I SET synchronous_commit = on', \
+             current_database()); END $$",
+        )
+        .unwrap();
+    let store = PgStore::connect(&url).unwrap();
+    assert!(
+        store.flush_by_message,
+        "the tests' role may emit the flush message"
+    );
+    let ticket = store.insert_committed(&small_job("a")).unwrap();
+    assert!(matches!(ticket, RecordTicket::WalFlush), "{ticket:?}");
+    // Committed: another connection sees it, before any flush was asked for.
+    let state: String = client
+        .query_one("SELECT state FROM jobs WHERE id = 'a'", &[])
+        .unwrap()
+        .get(0);
+    assert_eq!(state, "queued");
+    let committed_to = wal_position(&mut client, "pg_current_wal_insert_lsn");
+    store.wait_recorded(ticket).unwrap();
+    let flushed_to = wal_position(&mut client, "pg_current_wal_flush_lsn");
+    assert!(
+        flushed_to >= committed_to,
+        "the WAL is on disk through the record's commit: flushed to {flushed_to}, \
+         the record ends before {committed_to}"
+    );
+    // A job with resources takes a transaction, which commits durably as `insert` does.
+    let ticket = store.insert_committed(&new_job("b", 1)).unwrap();
+    assert!(matches!(ticket, RecordTicket::OnDisk), "{ticket:?}");
+    assert!(store.get("b").unwrap().is_some());
+}
+
+#[test]
+fn a_role_that_may_not_emit_the_flush_message_records_durably_at_commit() {
+    let url = fresh_database_url();
+    let mut admin = postgres::Client::connect(&url, postgres::NoTls).unwrap();
+    let role = format!("r_{}", uuid::Uuid::new_v4().simple());
+    // Functions belong to their database: this revocation changes only this test's.
+    admin
+        .batch_execute(&format!(
+            "CREATE ROLE {role} LOGIN; GRANT ALL ON SCHEMA public TO {role}; \
+             REVOKE EXECUTE ON FUNCTION pg_logical_emit_message(boolean, text, text) FROM PUBLIC"
+        ))
+        .unwrap();
+    let restricted = url.replacen("postgres://postgres@", &format!("postgres://{role}@"), 1);
+    let store = PgStore::connect(&restricted).unwrap();
+    assert!(!store.flush_by_message);
+    let ticket = store.insert_committed(&small_job("a")).unwrap();
+    assert!(matches!(ticket, RecordTicket::OnDisk), "{ticket:?}");
+    store.wait_recorded(ticket).unwrap();
+    assert_eq!(store.get("a").unwrap().unwrap().state, RecordState::Queued);
+}
