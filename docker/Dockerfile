@@ -3,12 +3,13 @@
 
 FROM rust:1.95-slim-bookworm AS build
 WORKDIR /src
-# Dependencies first, so that source edits do not rebuild them.
+# Dependencies first, so that source edits do not rebuild them. Cargo reads every target
+# Cargo.toml declares, so each [[bench]] gets a stub here (tests/tidy checks the list).
 COPY Cargo.toml Cargo.lock ./
 RUN mkdir -p src benches examples \
     && echo 'fn main() {}' > src/main.rs \
     && echo '' > src/lib.rs \
-    && echo 'fn main() {}' > benches/curvature.rs \
+    && for bench in curvature jet_function; do echo 'fn main() {}' > "benches/$bench.rs"; done \
     && cargo build --release --locked --bin beltrami \
     && rm -rf src benches examples
 COPY src ./src

@@ -141,3 +141,47 @@ fn the_tidy_check_finds_a_planted_use() {
         "the service uses axum"
     );
 }
+
+/// The `[[bench]]` names Cargo.toml declares (the crate's only explicitly declared targets
+/// besides the lib and the bin).
+fn declared_benches(manifest: &str) -> Vec<String> {
+    let mut names = Vec::new();
+    let mut in_bench = false;
+    for line in manifest.lines().map(str::trim) {
+        if line.starts_with('[') {
+            in_bench = line == "[[bench]]";
+        } else if in_bench && let Some(name) = line.strip_prefix("name = ") {
+            names.push(name.trim_matches('"').to_string());
+        }
+    }
+    names
+}
+
+#[test]
+fn the_dockerfile_stubs_every_declared_bench() {
+    // Its dependency stage builds from Cargo.toml alone: cargo refuses a manifest whose
+    // declared bench has no file, which broke the image once (a bench added, not stubbed).
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let manifest = std::fs::read_to_string(root.join("Cargo.toml")).unwrap();
+    let dockerfile = std::fs::read_to_string(root.join("docker/Dockerfile")).unwrap();
+    let benches = declared_benches(&manifest);
+    assert!(benches.contains(&"curvature".to_string()), "{benches:?}");
+    let stub_line = dockerfile
+        .lines()
+        .find(|l| l.contains("for bench in"))
+        .expect("docker/Dockerfile stubs the benches in one `for bench in ...` loop");
+    let stubbed: Vec<&str> = stub_line
+        .split("for bench in")
+        .nth(1)
+        .and_then(|rest| rest.split(';').next())
+        .unwrap_or("")
+        .split_whitespace()
+        .collect();
+    for bench in &benches {
+        assert!(
+            stubbed.contains(&bench.as_str()),
+            "Cargo.toml declares bench `{bench}`, which docker/Dockerfile does not stub \
+             (its stubs: {stubbed:?})"
+        );
+    }
+}
