@@ -280,58 +280,8 @@ impl<const N: usize> NormalEquations<N> {
     /// column is zero or not finite, or a pivot is below [`MIN_NORMAL_PIVOT`] (ill conditioned
     /// or rank-deficient: solve those by QR).
     pub fn solve(&self) -> Option<[f64; N]> {
-        let mut scale = [0.0; N];
-        for (k, s) in scale.iter_mut().enumerate() {
-            let d = self.gram[k][k];
-            if !(d > 0.0 && d.is_finite()) {
-                return None;
-            }
-            *s = 1.0 / d.sqrt();
-        }
-        // Lower triangle of the factor `L` of the equilibrated `D G D = L L^T`, and the
-        // reciprocals of its diagonal: one division a column, the rest multiplications (the
-        // divisions were the factorisation's critical path).
-        let mut factor = [[0.0; N]; N];
-        let mut inverse_diagonal = [0.0; N];
-        for j in 0..N {
-            let mut pivot = self.gram[j][j] * scale[j] * scale[j];
-            for f in &factor[j][..j] {
-                pivot -= f * f;
-            }
-            if !(pivot >= MIN_NORMAL_PIVOT) {
-                return None;
-            }
-            let inverse = 1.0 / pivot.sqrt();
-            inverse_diagonal[j] = inverse;
-            for i in j + 1..N {
-                let mut x = self.gram[i][j] * scale[i] * scale[j];
-                for (a, b) in factor[i][..j].iter().zip(&factor[j][..j]) {
-                    x -= a * b;
-                }
-                factor[i][j] = x * inverse;
-            }
-        }
-        // L y = D b, then L^T z = y; x = D z.
-        let mut y = [0.0; N];
-        for i in 0..N {
-            let mut acc = self.rhs[i] * scale[i];
-            for k in 0..i {
-                acc -= factor[i][k] * y[k];
-            }
-            y[i] = acc * inverse_diagonal[i];
-        }
-        let mut x = [0.0; N];
-        for i in (0..N).rev() {
-            let mut acc = y[i];
-            for k in i + 1..N {
-                acc -= factor[k][i] * x[k];
-            }
-            x[i] = acc * inverse_diagonal[i];
-        }
-        for (value, s) in x.iter_mut().zip(scale) {
-            *value *= s;
-        }
-        x.iter().all(|v| v.is_finite()).then_some(x)
+        // The nested solution whose reduced model is the whole one (the same arithmetic).
+        self.solve_nested::<N>(|_, _| true).map(|(x, _)| x)
     }
 }
 
@@ -346,9 +296,9 @@ impl<const N: usize> NormalEquations<N> {
     /// (their terms are ill-determined by the points) the reduced model is solved without
     /// asking; `None` where one of the leading block's is (or a column is zero or not
     /// finite): solve that one by QR. Returns the chosen model's coefficients (zero beyond
-    /// its columns) and its number of columns, `L` or `N`. The arithmetic is
-    /// [`Self::solve`]'s (unrolling its loops, so that each has constant bounds, gave the same
-    /// bits and no measurable gain).
+    /// its columns) and its number of columns, `L` or `N`. [`Self::solve`] is this with
+    /// `L = N` (unrolling the loops, so that each has constant bounds, gave the same bits and
+    /// no measurable gain).
     pub fn solve_nested<const L: usize>(
         &self,
         use_full: impl FnOnce(f64, f64) -> bool,
@@ -365,8 +315,10 @@ impl<const N: usize> NormalEquations<N> {
             }
             *s = 1.0 / d.sqrt();
         }
-        // As in `solve`: the lower triangle of `L`, the reciprocals of its diagonal, and the
-        // forward substitution `y` (row `j` of `L` is final once column `j` is factored).
+        // The lower triangle of the factor `L` of the equilibrated `D G D = L L^T`, the
+        // reciprocals of its diagonal (one division a column, the rest multiplications: the
+        // divisions were the factorisation's critical path), and the forward substitution
+        // `L y = D b` (row `j` of `L` is final once column `j` is factored).
         let mut factor = [[0.0; N]; N];
         let mut inverse_diagonal = [0.0; N];
         let mut y = [0.0; N];
