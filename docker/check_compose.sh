@@ -16,14 +16,14 @@
 #   docker/check_compose.sh
 # COMPOSE='docker-compose' names another compose command (default: `docker compose`);
 # KEEP=1 leaves the containers running (`docker compose -p beltrami-check down -v` removes
-# them). Needs curl and jq.
+# them). Needs curl, jq and bc.
 set -euo pipefail
 
 root=$(cd "$(dirname "$0")/.." && pwd)
 read -r -a compose <<<"${COMPOSE:-docker compose}"
 project=beltrami-check
 dc() { "${compose[@]}" -p "$project" -f "$root/docker/compose.yaml" --profile scale "$@"; }
-for tool in curl jq docker; do
+for tool in curl jq bc docker; do
     command -v "$tool" >/dev/null || { echo "check_compose: $tool is missing" >&2; exit 2; }
 done
 work=$(mktemp -d /tmp/beltrami-check-compose.XXXXXX)
@@ -91,41 +91,34 @@ for _ in $(seq 100); do
     sleep 0.1
 done
 [ -n "$victim" ] || { fail "no job was seen running"; exit 1; }
-victim_jobs=()
-for location in "${locations[@]}"; do
-    [ "$(job "$location" | jq -r '.status + " " + (.replica // "")')" = "running $victim" ] && victim_jobs+=("$location")
-done
 docker kill -s KILL "$(container "$victim")" >/dev/null
-killed=$(date +%s)
 killed_ns=$(date +%s%N)
-pass "docker kill -s KILL $victim, seen running ${#victim_jobs[@]} jobs"
+killed=$((killed_ns / 1000000000))
+pass "docker kill -s KILL $victim, seen running a job"
 # From here on, ask a survivor directly: through nginx, a request hashed to the dead replica
 # waits for its connection to fail first (about 3 s here), which would time the polling.
 survivor=replica-1
 [ "$victim" = replica-1 ] && survivor=replica-2
 job_base=${replica_url[$survivor]}
-# Seconds after the kill until every job in the arguments is in a state matching the jq
-# test $1 (for at most $limit s; a failed job ends the wait).
-all_reach() {
-    local test=$1 pending
-    shift
-    while [ "$(($(date +%s) - killed))" -le "$limit" ]; do
+# Seconds after the kill until every job succeeded (at most 300; a failed job ends the wait).
+all_succeed() {
+    local pending status
+    while [ "$(($(date +%s) - killed))" -le 300 ]; do
         pending=0
-        for location in "$@"; do
-            j=$(job "$location" 2>/dev/null) || j='{"status": "unreachable"}'
-            [ "$(jq -r .status <<<"$j")" = failed ] && { echo "failed: $j"; return 1; }
-            jq -e "$test" <<<"$j" >/dev/null || pending=$((pending + 1))
+        for location in "${locations[@]}"; do
+            status=$(job "$location" 2>/dev/null | jq -r .status) || status=unreachable
+            [ "$status" = failed ] && { echo "$location failed"; return 1; }
+            [ "$status" = succeeded ] || pending=$((pending + 1))
         done
         [ "$pending" = 0 ] && { echo "$(($(date +%s) - killed))"; return 0; }
         sleep 0.5
     done
     return 1
 }
-limit=300
-if taken=$(all_reach '.status == "succeeded"' "${locations[@]}"); then
+if taken=$(all_succeed); then
     pass "all 30 jobs succeeded, the last ${taken} s after the kill"
 else
-    fail "some of the 30 jobs did not succeed within $limit s of the kill: $taken"
+    fail "some of the 30 jobs did not succeed within 300 s of the kill: $taken"
 fi
 # Taken over: the jobs the kill interrupted are those in a later attempt; each ran again on
 # a survivor, its attempt started once the lease expired: within the lease (renewed every

@@ -140,8 +140,9 @@ pub(crate) fn fitted_normals_at_scale(
 /// whole ring, grown further to 15 points where needed), of degree 4 or 3 as a nested-model
 /// F-test chooses at each vertex ([`nested_normal`]), on the side of `normals` (the
 /// angle-weighted ones), which stay where the fit fails. Measured as `icc`'s normals in
-/// docs/accuracy.md ("Normals by nested jets"): more accurate than [`fitted_normals`] with
-/// and without noise, but about 1.2x `icc`'s time, so not its default.
+/// docs/accuracy.md ("Normals by nested jets"): several times more accurate than
+/// [`fitted_normals`] on clean surfaces, about as accurate under noise, but they make `icc`
+/// about 1.3x slower (over the speed goal), so not its default.
 pub fn nested_fitted_normals(
     mesh: &TriMesh,
     topology: &Topology,

@@ -371,8 +371,8 @@ impl JobManager {
         let (control, kind) = (job.control.clone(), job.kind);
         // Insert first so that a worker that picks the job up at once finds it.
         self.lock().insert(id.clone(), Entry::Live(Box::new(job)));
-        // A promised job is queued once its record is committed, and runs while the record's
-        // fsync does; the 202 waits for the fsync below.
+        // A promised job is queued once its record is committed, and runs while the record is
+        // flushed (SQLite's fsync, PostgreSQL's WAL flush); the 202 waits for that below.
         let mut record_ticket = store::RecordTicket::default();
         if promise {
             match self.record_committed(&id).await {

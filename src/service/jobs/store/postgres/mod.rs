@@ -240,8 +240,9 @@ const INSERT_JOB: &str = "WITH job AS (INSERT INTO jobs (id, kind, params, accep
      (SELECT pg_notify($17, '') FROM job WHERE state = 'queued')";
 
 /// Flushes the WAL through everything committed before it: a transactional logical
-/// decoding message (`pg_logical_emit_message`, any role at any `wal_level`; it decodes to
-/// nothing, as no slot reads the prefix) gives the statement's transaction a WAL record, so
+/// decoding message (`pg_logical_emit_message`, which PostgreSQL lets every role call by
+/// default; checked at `wal_level = replica`; a logical decoding plugin that reads messages
+/// sees it under the prefix `beltrami.flush`) gives the statement's transaction a WAL record, so
 /// its commit waits for the flush up to itself (under the session's `synchronous_commit`),
 /// which covers the earlier commits. One round trip with no row written.
 const FLUSH_WAL: &str = "SELECT pg_logical_emit_message(true, 'beltrami.flush', '')";
