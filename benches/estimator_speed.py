@@ -58,6 +58,13 @@ np.savez(sys.argv[2], pd1=pd1, pd2=pd2, pv1=pv1, pv2=pv2)
 """
 
 
+
+def remove_if_present(path):
+    """Deletes ``path`` if it exists (the output of the previous run)."""
+    if os.path.exists(path):
+        os.remove(path)
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--levels", type=int, default=9)
@@ -85,6 +92,10 @@ def main():
     for _ in range(args.rounds):
         for e, flags in runs:
             for b, exe in binaries.items():
+                # A fresh file each run: overwriting the last one's pages in the page cache cost
+                # `meyer` about 0.5 s more system time (2026-12-24), inflating every ratio's
+                # denominator.
+                remove_if_present(out)
                 wall, rss, _, stderr = time_v([exe, "curvature", sphere, "-o", out] + flags)
                 if wall < best[(b, e)][0]:
                     best[(b, e)] = (wall, rss, cpu_seconds(stderr))
@@ -96,6 +107,7 @@ def main():
         igl_out = os.path.join(out_dir, "igl_principal.npz")
         igl_process = (float("inf"), 0.0, 0.0)
         for _ in range(args.rounds):
+            remove_if_present(igl_out)
             wall, rss, _, stderr = time_v([sys.executable, "-c", IGL_PROCESS, sphere, igl_out,
                                            str(args.igl_radius)])
             if wall < igl_process[0]:

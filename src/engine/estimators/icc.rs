@@ -3,9 +3,10 @@
 //! `interpolated_corrected_curvatures` and DGtal compute them.
 //!
 //! The normal is interpolated linearly over each triangle from its corners' unit normals `u_k`
-//! (the one-ring jets' normals, [`super::jet::fitted_normals`]: the measures converge with the
-//! normals' accuracy, and the faces' angle-weighted normals cost 1.3 % in H on a regular sphere
-//! cap); with `x_01 = x_1 - x_0`, `x_02 = x_2 - x_0`,
+//! (the normals of jets fitted through each vertex over two rings,
+//! [`super::jet::nested_fitted_normals`]: the measures converge with the normals' accuracy;
+//! the faces' angle-weighted normals cost 1.3 % in H on a regular sphere cap, the one-ring
+//! jets' [`super::jet::fitted_normals`] made the regular meshes' error 2.5x `meyer`'s); with `x_01 = x_1 - x_0`, `x_02 = x_2 - x_0`,
 //! `u_01 = u_1 - u_0`, `u_02 = u_2 - u_0` and `u_m = (u_0 + u_1 + u_2) / 3`, the face's
 //! measures have closed forms:
 //!
@@ -21,7 +22,10 @@
 //! `(r - d_min) / (d_max - d_min)` with `d_min` the least distance from `p` of the face's
 //! corners and centroid and `d_max` the largest corner distance. The faces are those with a
 //! corner among the ball's vertices ([`super::neighbourhood`]); radius 0 takes the vertex's
-//! own faces whole. Then `H = mu1 / (2 mu0)`, `K = mu2 / mu0` (on a sphere wound outward both
+//! own faces whole. Unlike CGAL, the ball's weights are then centred on the vertex
+//! ([`Moments`]: each face's weight times `1 + a . d_f`, `d_f` its centroid's tangent offset,
+//! `a` chosen so that the weighted measures' centroid is the vertex), which removes the
+//! first-order error of a curvature varying across an irregular ball. Then `H = mu1 / (2 mu0)`, `K = mu2 / mu0` (on a sphere wound outward both
 //! are positive: the engine's sign), `k1, k2 = H +- sqrt(max(0, H^2 - K))` (flagged `clamped`
 //! where the difference is negative, as the paper's eqs. 10-11), and `e1` is the eigenvector of
 //! the larger eigenvalue of `-sym(muXY) / mu0` in the vertex's tangent plane (the direction of
@@ -116,23 +120,38 @@ pub(crate) fn estimate(input: &EstimatorInput) -> Vec<Option<VertexOutcome>> {
         let mut face_count = 0;
         if radius > 0.0 {
             let c = &positions[v];
+            let (t1, t2) = tangent_basis(&input.normals[v]);
+            let mut moments = Moments::default();
             ball.gather_ball(mesh, topology, v as u32, radius);
             for &w in &ball.vertices {
                 for &corner in topology.corners(w as usize) {
                     let face = corner as usize / 3;
                     let f = &faces[face];
+                    let inside = f.map(|i| ball.contains(i));
                     // Each face once: from its least-indexed corner in the ball.
-                    let owner = f.iter().copied().filter(|&i| ball.contains(i)).min();
+                    let owner = (0..3).filter(|&k| inside[k]).map(|k| f[k]).min();
                     if owner != Some(w) {
                         continue;
                     }
-                    let ratio = face_in_ball_ratio(f.map(|i| &positions[i as usize]), radius, c);
+                    let x = f.map(|i| &positions[i as usize]);
+                    // Every corner in the ball: the whole face (the ball's vertices are within
+                    // the radius).
+                    let ratio = if inside.iter().all(|&i| i) {
+                        1.0
+                    } else {
+                        face_in_ball_ratio(x, radius, c)
+                    };
                     if ratio > 0.0 {
                         sum.add_scaled(ratio, &measures[face]);
                         face_count += 1;
+                        let offset: [f64; 3] =
+                            std::array::from_fn(|k| (x[0][k] + x[1][k] + x[2][k]) / 3.0 - c[k]);
+                        let d = [dot(&offset, &t1), dot(&offset, &t2)];
+                        moments.add(ratio, d, &measures[face]);
                     }
                 }
             }
+            moments.correct(&mut sum);
         } else {
             for &corner in topology.corners(v) {
                 sum.add_scaled(1.0, &measures[corner as usize / 3]);
@@ -141,6 +160,75 @@ pub(crate) fn estimate(input: &EstimatorInput) -> Vec<Option<VertexOutcome>> {
         }
         (measures_to_estimate(&sum, &input.normals[v], h), face_count)
     })
+}
+
+/// The first moments, in the vertex's tangent plane, of the measures a ball sums: what
+/// centres the ball's weights on the vertex. A face's measures sit, to first order, at its
+/// centroid `c_f`; with `d_f` its offset from the vertex `p` in the tangent basis `(t1, t2)` of
+/// the vertex normal, the ball's sum of `w_f mu_f` estimates a measure about the point
+/// `sum w_f mu0_f d_f / sum w_f mu0_f`, off `p` where the faces are irregular or the ball cuts
+/// them unevenly (CGAL's fractions), so that a curvature varying across the ball is read
+/// there: a first-order error of `grad H . offset` (on a jittered paraboloid `icc`'s median H
+/// error was 1.3x libigl's quadric with it, 1.0x without). The weights `w_f (1 + a . d_f)`
+/// with `a` chosen so that `sum w_f (1 + a . d_f) mu0_f d_f = 0` (`a = -M2^-1 M1`, `M1` and
+/// `M2` the first and second moments of `w mu0`) put the estimate at `p`: exact for `H` and
+/// `K` varying linearly over the ball (a moving-least-squares linear correction of the
+/// kernel). On a symmetric ball (a regular mesh) `M1 = 0` and nothing changes. Where the
+/// ball is one-sided (at and near a boundary) the shift would extrapolate: `a` is shortened
+/// so that every weight stays within half of its own, `|a| max |d_f| <= 1/2`.
+#[derive(Default)]
+struct Moments {
+    /// `M1 = sum w mu0 d`.
+    first: [f64; 2],
+    /// `M2 = sum w mu0 d d^T`, as `(xx, xy, yy)`.
+    second: [f64; 3],
+    /// `sum w mu d` for each measure: `mu0, mu1, mu2`, then `muXY`'s six.
+    weighted: [[f64; 2]; 9],
+    /// `max |d|^2`.
+    reach2: f64,
+}
+
+impl Moments {
+    /// Adds face measures `m` at tangent offset `d` (mesh units) with weight `w`.
+    fn add(&mut self, w: f64, d: [f64; 2], m: &FaceMeasures) {
+        let mu0 = w * m.mu[0];
+        self.first[0] += mu0 * d[0];
+        self.first[1] += mu0 * d[1];
+        self.second[0] += mu0 * d[0] * d[0];
+        self.second[1] += mu0 * d[0] * d[1];
+        self.second[2] += mu0 * d[1] * d[1];
+        self.reach2 = self.reach2.max(d[0] * d[0] + d[1] * d[1]);
+        for (acc, value) in self.weighted.iter_mut().zip(m.mu.iter().chain(&m.mu_xy)) {
+            acc[0] += w * value * d[0];
+            acc[1] += w * value * d[1];
+        }
+    }
+
+    /// `sum` (the plain `sum w mu`) with the weights `w (1 + a . d)` instead (`a` shortened to
+    /// `|a| max |d| <= 1/2`); unchanged where `M2` is singular to rounding (the faces'
+    /// centroids on a line).
+    fn correct(&self, sum: &mut FaceMeasures) {
+        let [a, b, c] = self.second;
+        let det = a * c - b * b;
+        if !(det > 1e-12 * (a + c) * (a + c)) {
+            return;
+        }
+        let [m0, m1] = self.first;
+        let mut shift = [-(c * m0 - b * m1) / det, -(a * m1 - b * m0) / det];
+        let largest_change2 = (shift[0] * shift[0] + shift[1] * shift[1]) * self.reach2;
+        if largest_change2 > 0.25 {
+            let shorten = 0.5 / largest_change2.sqrt();
+            shift = shift.map(|x| x * shorten);
+        }
+        for (k, t) in self.weighted.iter().enumerate() {
+            let delta = shift[0] * t[0] + shift[1] * t[1];
+            if k < 3 {
+                sum.mu[k] += delta;
+            } else {
+                sum.mu_xy[k - 3] += delta;
+            }
+        }
+    }
 }
 
 /// `H`, `K`, `k1`, `k2` and `e1` from a vertex's summed measures (module docs); `None` when
@@ -157,4 +245,72 @@ fn measures_to_estimate(m: &FaceMeasures, n: &[f64; 3], length_scale: f64) -> Op
     let (t1, t2) = tangent_basis(n);
     let (_, _, e1) = tangent_eigen(&tensor, &t1, &t2);
     Estimate::from_mean_and_gaussian(mean_curvature, gaussian_curvature, e1, length_scale)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Faces whose measures are those of a curvature varying linearly in the tangent plane,
+    /// `mu1 = 2 H(d) mu0` and `mu2 = K(d) mu0`, at offsets that are not centred on the vertex:
+    /// the plain sum reads `H` and `K` at the offsets' mean, the corrected one at the vertex,
+    /// to rounding.
+    #[test]
+    fn the_first_moment_correction_is_exact_for_linear_curvature() {
+        let (h0, grad_h, k0, grad_k) = (0.7, [0.3, -0.2], 0.45, [-0.1, 0.25]);
+        let mut sum = FaceMeasures::default();
+        let mut moments = Moments::default();
+        // A ring of six faces of growing distance and area, and falling weight (a cut ball's).
+        for i in 0..6 {
+            let (angle, distance) = (1.05 * i as f64 + 0.2, 0.8 + 0.1 * i as f64);
+            let d = [distance * angle.cos(), distance * angle.sin()];
+            let (area, w) = (0.4 + 0.1 * i as f64, 1.0 - 0.12 * i as f64);
+            let h = h0 + grad_h[0] * d[0] + grad_h[1] * d[1];
+            let k = k0 + grad_k[0] * d[0] + grad_k[1] * d[1];
+            let face = FaceMeasures {
+                mu: [area, 2.0 * h * area, k * area],
+                mu_xy: [0.0; 6],
+            };
+            sum.add_scaled(w, &face);
+            moments.add(w, d, &face);
+        }
+        let plain_h = sum.mu[1] / (2.0 * sum.mu[0]);
+        assert!(
+            (plain_h - h0).abs() > 0.01,
+            "the offsets are not centred: {plain_h}"
+        );
+        moments.correct(&mut sum);
+        let (h, k) = (sum.mu[1] / (2.0 * sum.mu[0]), sum.mu[2] / sum.mu[0]);
+        assert!((h - h0).abs() < 1e-14 && (k - k0).abs() < 1e-14, "{h} {k}");
+        // A one-sided ball (a boundary's): the shift is shortened, each weight kept within
+        // half of its own, so the corrected area stays positive.
+        let mut one_sided = Moments::default();
+        let mut sum = FaceMeasures::default();
+        for d in [[1.0, 0.1], [1.2, -0.1], [0.9, 0.0], [2.0, 0.05]] {
+            let face = FaceMeasures {
+                mu: [1.0, 1.0, 1.0],
+                mu_xy: [0.0; 6],
+            };
+            sum.add_scaled(1.0, &face);
+            one_sided.add(1.0, d, &face);
+        }
+        one_sided.correct(&mut sum);
+        assert!(
+            sum.mu[0] >= 0.5 * 4.0 && sum.mu[0] <= 1.5 * 4.0,
+            "{:?}",
+            sum.mu
+        );
+        // Offsets on a line: the correction is undetermined, and the sums stay.
+        let mut collinear = Moments::default();
+        let face = FaceMeasures {
+            mu: [1.0, 2.0, 3.0],
+            mu_xy: [0.0; 6],
+        };
+        collinear.add(1.0, [1.0, 0.0], &face);
+        collinear.add(1.0, [2.0, 0.0], &face);
+        let mut unchanged = FaceMeasures::default();
+        unchanged.add_scaled(2.0, &face);
+        collinear.correct(&mut unchanged);
+        assert_eq!(unchanged.mu, [2.0, 4.0, 6.0]);
+    }
 }

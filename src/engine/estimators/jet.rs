@@ -136,25 +136,29 @@ pub(crate) fn fitted_normals_at_scale(
     normals_by(mesh, topology, normals, h, one_ring_normal)
 }
 
-/// The unit normals of jets fitted over each vertex's two rings (the one-ring and one more
-/// whole ring, grown further to 15 points where needed), of degree 4 or 3 as a nested-model
-/// F-test chooses at each vertex ([`nested_normal`]), on the side of `normals` (the
-/// angle-weighted ones), which stay where the fit fails. Measured as `icc`'s normals in
-/// docs/accuracy.md ("Normals by nested jets"): several times more accurate than
-/// [`fitted_normals`] on clean surfaces, about as accurate under noise, but they make `icc`
-/// about 1.3x slower (over the speed goal), so not its default.
+/// The unit normals of jets fitted through each vertex over its two rings (the one-ring and
+/// one more whole ring, grown further to 15 points where needed), of degree 4 or 3 as a
+/// nested-model F-test chooses at each vertex ([`nested_normal`]), on the side of `normals`
+/// (the angle-weighted ones), which stay where the fit fails: the normals `icc` interpolates.
+/// Several times more accurate than [`fitted_normals`] on clean surfaces, regular or not
+/// (degree 4 chosen), about as accurate under noise (degree 3); measured in
+/// docs/accuracy.md ("Normals by nested jets through the vertex").
 pub fn nested_fitted_normals(
     mesh: &TriMesh,
     topology: &Topology,
     normals: &[[f64; 3]],
 ) -> Vec<[f64; 3]> {
-    normals_by(
-        mesh,
-        topology,
-        normals,
-        mesh.mean_edge_length(),
-        nested_normal,
-    )
+    nested_fitted_normals_at_scale(mesh, topology, normals, mesh.mean_edge_length())
+}
+
+/// [`nested_fitted_normals`] with the mesh's mean edge length `h` given.
+pub(crate) fn nested_fitted_normals_at_scale(
+    mesh: &TriMesh,
+    topology: &Topology,
+    normals: &[[f64; 3]],
+    h: f64,
+) -> Vec<[f64; 3]> {
+    normals_by(mesh, topology, normals, h, nested_normal)
 }
 
 /// `normal(input, v, scratch)` at every vertex whose `normals[v]` is defined, `normals[v]`
@@ -200,7 +204,7 @@ fn one_ring_normal(input: &EstimatorInput, v: usize, scratch: &mut Scratch) -> O
         return None;
     }
     let frame = local_frame(input.mesh, &input.normals[v], v, scratch)?;
-    let a = solve_jet::<6, 2>(scratch)?;
+    let a = solve_jet::<6, 2, 0>(scratch)?;
     jet_normal(&frame, &a)
 }
 
@@ -213,9 +217,10 @@ fn jet_normal(frame: &Frame, a: &[f64; MAX_UNKNOWNS]) -> Option<[f64; 3]> {
     normal.iter().all(|c| c.is_finite()).then_some(normal)
 }
 
-/// The coefficients of the nested jets of [`nested_normal`]: degree 3 (10) inside degree 4.
-const NESTED_LEADING: usize = 10;
-const NESTED_FULL: usize = 15;
+/// The unknowns of the nested jets through the vertex of [`nested_normal`]: degree 3 (9)
+/// inside degree 4 (14); the constant term is 0.
+const NESTED_LEADING: usize = 9;
+const NESTED_FULL: usize = 14;
 
 /// `F(5, d)`'s 99 % quantiles for `d = 1..=64` residual degrees of freedom (scipy's
 /// `f.ppf(0.99, 5, d)`, 4 digits); beyond 64, the last (3.318, above the limit
@@ -228,55 +233,65 @@ const F_QUANTILE_99: [f64; 64] = [
     3.377, 3.37, 3.363, 3.357, 3.351, 3.345, 3.339, 3.333, 3.328, 3.323, 3.318,
 ];
 
-/// The unit normal of the jet fitted at `v` over its two rings (see [`nested_fitted_normals`]):
-/// degree 4 and degree 3 from one factorisation of degree 4's normal equations
-/// ([`NormalEquations::solve_nested`]), degree 4's taken where its five extra terms are
-/// significant, `F = ((RSS_3 - RSS_4) / 5) / (RSS_4 / (n - 15))` above the 99 % quantile of
-/// `F(5, n - 15)` for `n` points (scale-free: both sums are in the same units), else degree
-/// 3's. With `n = 15` points (a component exhausted) degree 4 interpolates and the test has no
-/// residual to go by: degree 3 (the model that does not fit the points' noise exactly), as
-/// with 10 to 14 points; degree 2 with 6 to 9; none below. Degree 3 also where the extra
-/// terms are ill-determined (an extra pivot of the equilibrated Cholesky below its
-/// threshold, or an extra monomial zero up to rounding at every point), and by QR where the
-/// degree-3 block is ill conditioned ([`solve_jet`]).
+/// The unit normal at `v` of the jet fitted through `v` over its two rings (see
+/// [`nested_fitted_normals`]): `z = J(x, y)` with no constant term, so the graph passes
+/// through the vertex, which lies on the surface (a free constant term absorbs part of the
+/// slope on an irregular neighbourhood). Degree 4 and degree 3 from one factorisation of
+/// degree 4's normal equations ([`NormalEquations::solve_nested`]), degree 4's taken where
+/// its five extra terms are significant, `F = ((RSS_3 - RSS_4) / 5) / (RSS_4 / (m - 14))`
+/// above the 99 % quantile of `F(5, m - 14)` for `m` points besides the vertex (its own row
+/// is zero: it constrains nothing), else degree 3's. With `m = 14` degree 4 interpolates and
+/// the test has no residual to go by: degree 3 (the model that does not fit the points' noise
+/// exactly), as with 9 to 13 points; degree 2 (5 unknowns) with 5 to 8; none below. Degree 3
+/// also where the extra terms are ill-determined (an extra pivot of the equilibrated Cholesky
+/// below its threshold, or an extra monomial zero up to rounding at every point), and by QR
+/// where the degree-3 block is ill conditioned ([`solve_jet`]).
 fn nested_normal(input: &EstimatorInput, v: usize, scratch: &mut Scratch) -> Option<[f64; 3]> {
     let ball = &mut scratch.ball;
     ball.gather_ball(input.mesh, input.topology, v as u32, 0.0);
     ball.grow_to(input.topology, ball.vertices.len() + 1);
-    if ball.vertices.len() < NESTED_FULL {
-        ball.grow_to(input.topology, NESTED_FULL);
+    if ball.vertices.len() <= NESTED_FULL {
+        ball.grow_to(input.topology, NESTED_FULL + 1);
     }
-    let n = ball.vertices.len();
-    if n < coefficient_count(2) {
+    let points = ball.vertices.len() - 1;
+    if points < 5 {
         return None;
     }
     let frame = local_frame(input.mesh, &input.normals[v], v, scratch)?;
-    let a = if n < coefficient_count(3) {
-        solve_jet::<6, 2>(scratch)?
-    } else if n <= NESTED_FULL {
-        solve_jet::<10, 3>(scratch)?
+    let a = if points < NESTED_LEADING {
+        solve_jet::<5, 2, 1>(scratch)?
+    } else if points <= NESTED_FULL {
+        solve_jet::<9, 3, 1>(scratch)?
     } else {
-        let equations = normal_equations::<NESTED_FULL, 4>(&scratch.local);
+        let equations = normal_equations::<NESTED_FULL, 4, 1>(&scratch.local);
         let nested = match equations.negligible_column() {
             Some(k) if k < NESTED_LEADING => return None,
             Some(_) => None,
             None => {
                 let zz: f64 = scratch.local.iter().map(|q| q[2] * q[2]).sum();
-                let threshold = F_QUANTILE_99[(n - NESTED_FULL).min(64) - 1];
+                let threshold = F_QUANTILE_99[(points - NESTED_FULL).min(64) - 1];
                 let extra_terms = (NESTED_FULL - NESTED_LEADING) as f64;
                 equations.solve_nested::<NESTED_LEADING>(|extra, explained| {
                     // RSS_4 by cancellation: clamped at 0 (F infinite: degree 4).
                     let rss_full = (zz - explained).max(0.0);
-                    extra * (n - NESTED_FULL) as f64 > threshold * extra_terms * rss_full
+                    extra * (points - NESTED_FULL) as f64 > threshold * extra_terms * rss_full
                 })
             }
         };
         match nested {
-            Some((coefficients, _)) => coefficients,
-            None => solve_jet::<10, 3>(scratch)?,
+            Some((coefficients, _)) => with_constant(&coefficients),
+            None => solve_jet::<9, 3, 1>(scratch)?,
         }
     };
     jet_normal(&frame, &a)
+}
+
+/// The coefficients `a` (degree order) of a jet through the vertex whose `M` unknowns are
+/// `c`, from `x` on: `a[0] = 0`.
+fn with_constant<const M: usize>(c: &[f64; M]) -> [f64; MAX_UNKNOWNS] {
+    let mut a = [0.0; MAX_UNKNOWNS];
+    a[1..=M].copy_from_slice(c);
+    a
 }
 
 /// A jet's frame at a vertex: the PCA normal `ez`, a tangent basis `(ex, ey)` and the scale
@@ -362,9 +377,9 @@ fn fit(
 ) -> Option<Estimate> {
     let Frame { ex, ey, ez, s } = local_frame(mesh, mesh_normal, v, scratch)?;
     let a = match degree {
-        2 => solve_jet::<6, 2>(scratch),
-        3 => solve_jet::<10, 3>(scratch),
-        _ => solve_jet::<15, 4>(scratch),
+        2 => solve_jet::<6, 2, 0>(scratch),
+        3 => solve_jet::<10, 3, 0>(scratch),
+        _ => solve_jet::<15, 4, 0>(scratch),
     }?;
     // Unscaled: z = s J'(x / s, y / s), so a_ij = a'_ij s^(1 - i - j). Columns in degree order:
     // 1, x, y, x^2, xy, y^2, ...
@@ -424,25 +439,26 @@ const fn degree_order_index(a: usize, b: usize) -> usize {
     (a + b) * (a + b + 1) / 2 + b
 }
 
-/// `$sums[m] += $x[a] * $y[b]` for each `m = a b` of the list with `m < $count`: constant
-/// indices, and the tests on `$count` (a constant of the caller) fold away.
+/// `$sums[m] += $x[a] * $y[b]` for each `m = a b` of the list with `$first <= m < $count`:
+/// constant indices, and the tests on `$first` and `$count` (constants of the caller) fold
+/// away.
 macro_rules! accumulate_power_sums {
-    ($sums:ident, $count:expr, $x:ident, $y:ident: $($m:literal = $a:literal $b:literal),* $(,)?) => {
+    ($sums:ident, $first:expr, $count:expr, $x:ident, $y:ident: $($m:literal = $a:literal $b:literal),* $(,)?) => {
         $(
-            if $m < $count {
+            if $first <= $m && $m < $count {
                 $sums[$m] += $x[$a] * $y[$b];
             }
         )*
     };
 }
 
-/// `$rhs[m] += $x[a] * $y[b] * $z` for each `m = a b` of the list with `m < $count`, as
-/// [`accumulate_power_sums`].
+/// `$rhs[m - $first] += $x[a] * $y[b] * $z` for each `m = a b` of the list with
+/// `$first <= m < $first + $count`, as [`accumulate_power_sums`].
 macro_rules! accumulate_rhs {
-    ($rhs:ident, $count:expr, $x:ident, $y:ident, $z:ident: $($m:literal = $a:literal $b:literal),* $(,)?) => {
+    ($rhs:ident, $first:expr, $count:expr, $x:ident, $y:ident, $z:ident: $($m:literal = $a:literal $b:literal),* $(,)?) => {
         $(
-            if $m < $count {
-                $rhs[$m] += $x[$a] * $y[$b] * $z;
+            if $first <= $m && $m < $first + $count {
+                $rhs[($m as usize).wrapping_sub($first)] += $x[$a] * $y[$b] * $z;
             }
         )*
     };
@@ -471,13 +487,14 @@ const MAX_DEGREE: usize = 4;
 /// The power sums of the largest jet's Gram matrix, `(2d + 1)(2d + 2) / 2` for `d = 4`.
 const POWER_SUMS: usize = (2 * MAX_DEGREE + 1) * (2 * MAX_DEGREE + 2) / 2;
 
-/// The monomials `x^i y^j`, `i + j <= degree`, in degree order: the first `N` of them.
+/// The monomials `x^i y^j`, `i + j <= degree`, in degree order: `N` of them from the `C`-th
+/// (`C = 1`: no constant).
 #[inline]
-fn monomials<const N: usize>(x: f64, y: f64) -> [f64; N] {
+fn monomials<const N: usize, const C: usize>(x: f64, y: f64) -> [f64; N] {
     let x_powers: [f64; 5] = std::array::from_fn(|k| x.powi(k as i32));
     let y_powers: [f64; 5] = std::array::from_fn(|k| y.powi(k as i32));
     std::array::from_fn(|c| {
-        let (i, j) = EXPONENTS[c];
+        let (i, j) = EXPONENTS[c + C];
         x_powers[i] * y_powers[j]
     })
 }
@@ -488,9 +505,15 @@ fn monomials<const N: usize>(x: f64, y: f64) -> [f64; N] {
 /// for degree 4, 15 for degree 2) instead of the `N (N + 1) / 2` products of a row (120, 21).
 /// The right side `sum z x^i y^j` is the plain accumulation's, bit for bit; a Gram entry
 /// differs from the row products' by their rounding (a product `x^a y^b` computed once rather
-/// than as `(x^i y^j)(x^k y^l)`).
-fn normal_equations<const N: usize, const D: usize>(local: &[[f64; 3]]) -> NormalEquations<N> {
+/// than as `(x^i y^j)(x^k y^l)`). `C = 1` leaves out the constant monomial (`N` unknowns from
+/// `x` on: a jet through the vertex, [`nested_normal`]), whose Gram entries are the only ones
+/// to need the power sums of degrees 0 and 1.
+fn normal_equations<const N: usize, const D: usize, const C: usize>(
+    local: &[[f64; 3]],
+) -> NormalEquations<N> {
+    const { assert!(C <= 1 && N + C == (D + 1) * (D + 2) / 2) };
     let sum_count = (2 * D + 1) * (2 * D + 2) / 2;
+    let first_sum = 3 * C;
     // power_sums[t (t + 1) / 2 + b] = sum x^(t - b) y^b (the order of `EXPONENTS`), t <= 2 D.
     let mut power_sums = [0.0; POWER_SUMS];
     let mut rhs = [0.0; N];
@@ -500,7 +523,7 @@ fn normal_equations<const N: usize, const D: usize>(local: &[[f64; 3]]) -> Norma
         // `m = a b`: power_sums[m] += x^a y^b, the order of `EXPONENTS`, written out so that
         // every index is a constant (a loop over `EXPONENTS` was not unrolled and spent most
         // of its time on the lookups).
-        accumulate_power_sums!(power_sums, sum_count, x_powers, y_powers:
+        accumulate_power_sums!(power_sums, first_sum, sum_count, x_powers, y_powers:
         0 = 0 0,
         1 = 1 0, 2 = 0 1,
         3 = 2 0, 4 = 1 1, 5 = 0 2,
@@ -513,7 +536,7 @@ fn normal_equations<const N: usize, const D: usize>(local: &[[f64; 3]]) -> Norma
         );
         // rhs[m] += x^a y^b z, the same way (a loop over `EXPONENTS` was not unrolled).
         let z = q[2];
-        accumulate_rhs!(rhs, N, x_powers, y_powers, z:
+        accumulate_rhs!(rhs, C, N, x_powers, y_powers, z:
         0 = 0 0,
         1 = 1 0, 2 = 0 1,
         3 = 2 0, 4 = 1 1, 5 = 0 2,
@@ -524,8 +547,8 @@ fn normal_equations<const N: usize, const D: usize>(local: &[[f64; 3]]) -> Norma
     // The lower triangle from the constant table of power-sum indices (a lookup of the
     // exponents for each entry was as slow as the sums of a few points).
     let mut gram = [[0.0; N]; N];
-    for (row, indices) in gram.iter_mut().zip(&GRAM_POWER_SUM) {
-        for (g, &m) in row.iter_mut().zip(indices) {
+    for (row, indices) in gram.iter_mut().zip(&GRAM_POWER_SUM[C..]) {
+        for (g, &m) in row.iter_mut().zip(&indices[C..]) {
             *g = power_sums[m];
         }
     }
@@ -538,14 +561,17 @@ fn normal_equations<const N: usize, const D: usize>(local: &[[f64; 3]]) -> Norma
 /// Vandermonde matrix, which also decides rank deficiency (`None`). `None` too where a
 /// monomial is zero up to rounding at every point
 /// ([`NormalEquations::has_negligible_column`]): the caller then tries one more ring.
-fn solve_jet<const N: usize, const D: usize>(scratch: &mut Scratch) -> Option<[f64; MAX_UNKNOWNS]> {
-    let equations = normal_equations::<N, D>(&scratch.local);
+/// `C = 1`: the jet through the vertex, `N` unknowns from `x` on and `a[0] = 0`.
+fn solve_jet<const N: usize, const D: usize, const C: usize>(
+    scratch: &mut Scratch,
+) -> Option<[f64; MAX_UNKNOWNS]> {
+    let equations = normal_equations::<N, D, C>(&scratch.local);
     if equations.has_negligible_column() {
         return None;
     }
+    let mut a = [0.0; MAX_UNKNOWNS];
     if let Some(solution) = equations.solve() {
-        let mut a = [0.0; MAX_UNKNOWNS];
-        a[..N].copy_from_slice(&solution);
+        a[C..C + N].copy_from_slice(&solution);
         return Some(a);
     }
     let count = scratch.local.len();
@@ -553,12 +579,14 @@ fn solve_jet<const N: usize, const D: usize>(scratch: &mut Scratch) -> Option<[f
     scratch.vandermonde.resize(count * N, 0.0);
     scratch.heights.clear();
     for (r, q) in scratch.local.iter().enumerate() {
-        for (c, m) in monomials::<N>(q[0], q[1]).into_iter().enumerate() {
+        for (c, m) in monomials::<N, C>(q[0], q[1]).into_iter().enumerate() {
             scratch.vandermonde[c * count + r] = m;
         }
         scratch.heights.push(q[2]);
     }
-    least_squares(&mut scratch.vandermonde, &mut scratch.heights, count, N)
+    let solution = least_squares(&mut scratch.vandermonde, &mut scratch.heights, count, N)?;
+    a[C..C + N].copy_from_slice(&solution[..N]);
+    Some(a)
 }
 
 #[cfg(test)]
@@ -584,10 +612,10 @@ mod tests {
         fn check<const N: usize, const D: usize>(local: &[[f64; 3]]) {
             let mut plain = NormalEquations::<N>::new();
             for q in local {
-                plain.add_row(&monomials::<N>(q[0], q[1]), q[2]);
+                plain.add_row(&monomials::<N, 0>(q[0], q[1]), q[2]);
             }
             let want = plain.solve().unwrap();
-            let got = normal_equations::<N, D>(local).solve().unwrap();
+            let got = normal_equations::<N, D, 0>(local).solve().unwrap();
             for (g, w) in got.iter().zip(&want) {
                 assert!(
                     (g - w).abs() <= 1e-10 * (1.0 + w.abs()),

@@ -287,11 +287,12 @@ pub fn apply_estimator(
         !vertices.status[v].intersects(NOT_ESTIMATED) && normals[v].iter().all(|c| c.is_finite())
     };
     // Rusinkiewicz's tensors and the corrected measures are built from normal differences
-    // along edges: they need the second-order normals of one-ring jets, not the faces'.
+    // along edges: they need fitted normals, not the faces'. Rusinkiewicz's the one-ring jets'
+    // (measured there), the corrected measures the more accurate and slower jets through the
+    // vertex over two rings (docs/accuracy.md, "Normals by nested jets through the vertex").
     let fitted = match params.estimator {
-        Estimator::Rusinkiewicz | Estimator::Icc => {
-            jet::fitted_normals_at_scale(mesh, topology, &normals, h)
-        }
+        Estimator::Rusinkiewicz => jet::fitted_normals_at_scale(mesh, topology, &normals, h),
+        Estimator::Icc => jet::nested_fitted_normals_at_scale(mesh, topology, &normals, h),
         _ => Vec::new(),
     };
     let input = |normals| EstimatorInput {
@@ -388,7 +389,9 @@ pub(crate) struct EstimatorInput<'a> {
     pub mesh: &'a TriMesh,
     pub topology: &'a Topology,
     /// Unit vertex normals, one a vertex: the one-ring jets' ([`jet::fitted_normals`]) for
-    /// `icc` and `rusinkiewicz`, the angle-weighted ones for `jet` (its orientation only).
+    /// `rusinkiewicz`, the jets' through the vertex over two rings
+    /// ([`jet::nested_fitted_normals`]) for `icc`, the angle-weighted ones for `jet` (its
+    /// orientation only).
     pub normals: &'a [[f64; 3]],
     /// The neighbourhood radius in mesh units (0: the one-ring).
     pub radius: f64,

@@ -193,11 +193,14 @@ struct Cell {
 /// the paper's operator's on the same mesh.
 const FRACTION_OF_MEYER: f64 = 0.5;
 
-/// Measured on 2026-12-23 (H / K medians, %): the regular sphere meyer 0.0002 / 0.27, icc
-/// 0.0064 / 0.013; jittered meyer 0.58 / 0.51, rusinkiewicz 0.021 / 0.041, icc 0.014 / 0.029;
-/// noise 1 % icc 1.8 / 3.7; noise 5 % icc 9.6 / 19 (meyer 68 / 146); the jittered torus jet
-/// 4.4 / 3.9, icc 0.88 / 1.4 (meyer 9.9 / 8.1); with noise 5 % jet 7.6 / 10.5, icc 6.9 / 10.8
-/// (meyer 69 / 78).
+/// Measured on 2026-12-23 (H / K medians, %): the regular sphere meyer 0.0002 / 0.27;
+/// jittered meyer 0.58 / 0.51, rusinkiewicz 0.021 / 0.041; the jittered torus jet 4.4 / 3.9
+/// (meyer 9.9 / 8.1); with noise 5 % jet 7.6 / 10.5 (meyer 69 / 78). `icc` on 2026-12-24, with
+/// the normals of jets through the vertex and the ball's weights centred (before: the one-ring
+/// jets' normals, CGAL's weights): the regular sphere 0.0017 / 0.0033 (0.0064 / 0.013),
+/// jittered 0.0016 / 0.0031 (0.014 / 0.029), noise 1 % 2.0 / 4.0 (1.8 / 3.7), noise 5 %
+/// 10.2 / 21 (9.6 / 19); the jittered torus 0.44 / 0.75 (0.88 / 1.4), with noise 5 % 5.8 / 8.3
+/// (6.9 / 10.8). The clean cells' ceilings are 1.5x today's figures, below the old ones.
 const CELLS: &[Cell] = &[
     Cell {
         surface: "sphere, regular",
@@ -208,8 +211,8 @@ const CELLS: &[Cell] = &[
     Cell {
         surface: "sphere, regular",
         estimator: Estimator::Icc,
-        h_ceiling: 0.0096,
-        k_ceiling: 0.019,
+        h_ceiling: 0.0026,
+        k_ceiling: 0.005,
     },
     Cell {
         surface: "sphere, jittered 0.2 h",
@@ -226,8 +229,8 @@ const CELLS: &[Cell] = &[
     Cell {
         surface: "sphere, jittered 0.2 h",
         estimator: Estimator::Icc,
-        h_ceiling: 0.022,
-        k_ceiling: 0.043,
+        h_ceiling: 0.0024,
+        k_ceiling: 0.0047,
     },
     Cell {
         surface: "sphere, jittered, noise 1 % h",
@@ -250,8 +253,8 @@ const CELLS: &[Cell] = &[
     Cell {
         surface: "torus, jittered 0.4",
         estimator: Estimator::Icc,
-        h_ceiling: 1.3,
-        k_ceiling: 2.1,
+        h_ceiling: 0.66,
+        k_ceiling: 1.13,
     },
     Cell {
         surface: "torus, jittered, noise 5 % h",

@@ -222,7 +222,9 @@ fn ceilings(estimator: Estimator) -> (f64, f64, f64) {
         Estimator::Meyer => unreachable!("the paper's bounds are in engine/tests/accuracy.rs"),
         Estimator::Rusinkiewicz => (1.2, 1.3, 1.6),
         Estimator::Jet => (3.1, 1.7, 1.5),
-        Estimator::Icc => (1.2, 1.4, 1.4),
+        // Since 2026-12-24 (normals through the vertex, centred weights): worst 0.27 % (H,
+        // the jittered torus), 0.21 % (K), 0.94 degrees; before, 1.2 / 1.4 / 1.4.
+        Estimator::Icc => (0.4, 0.31, 1.4),
     }
 }
 
@@ -348,14 +350,14 @@ fn a_component_too_small_for_a_jet_is_flagged_with_the_papers_values() {
     assert_eq!(a.vertices.status[0].primary_name(), "sparse_neighbourhood");
 }
 
-/// The nested jets' normals (degree 4 or 3 over two rings, by the F-test) against the one-ring
-/// degree-2 jets' on the unit sphere and a jittered torus: the mean angle to the exact normal,
-/// printed. Measured 2026-12-24 (degrees, one-ring / nested): sphere 0.00213 / 0.00037, torus
-/// 0.122 / 0.0132 (degree 4 is chosen on clean surfaces); with noise of 5 % h along the
-/// normals, sphere 1.357 / 1.529, torus 2.039 / 1.817 (degree 3: its cubic terms inflate the
-/// slope's variance about as much as its 19 points average the noise). The bounds: a quarter
-/// of the one-ring's without noise, 1.25x with it. `nested_fitted_normals` is not the
-/// estimators' default (docs/accuracy.md, "Normals by nested jets").
+/// The nested jets' normals (through the vertex, degree 4 or 3 over two rings, by the F-test)
+/// against the one-ring degree-2 jets' on the unit sphere and a jittered torus: the mean angle
+/// to the exact normal, printed. Measured 2026-12-24 (degrees, one-ring / nested): sphere
+/// 0.00213 / 0.00029, torus 0.122 / 0.0121 (degree 4 is chosen on clean surfaces); with noise
+/// of 5 % h along the normals, sphere 1.357 / 1.556, torus 2.039 / 1.868 (degree 3: its cubic
+/// terms inflate the slope's variance about as much as its 19 points average the noise). The
+/// bounds: a quarter of the one-ring's without noise, 1.25x with it. `nested_fitted_normals`
+/// are `icc`'s (docs/accuracy.md, "Normals by nested jets through the vertex").
 #[test]
 fn nested_jet_normals_on_clean_and_noisy_surfaces() {
     use crate::engine::estimators::jet::{fitted_normals, nested_fitted_normals};
