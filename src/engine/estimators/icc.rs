@@ -175,7 +175,8 @@ pub(crate) fn estimate(input: &EstimatorInput) -> Vec<Option<VertexOutcome>> {
 /// `K` varying linearly over the ball (a moving-least-squares linear correction of the
 /// kernel). On a symmetric ball (a regular mesh) `M1 = 0` and nothing changes. Where the
 /// ball is one-sided (at and near a boundary) the shift would extrapolate: `a` is shortened
-/// so that every weight stays within half of its own, `|a| max |d_f| <= 1/2`.
+/// so that no weight turns negative, `|a| max |d_f| <= 1` (a bound of 1/2 changed `icc`'s
+/// medians on the harness's irregular rows by 1 to 3 % and made one of its cells fail).
 #[derive(Default)]
 struct Moments {
     /// `M1 = sum w mu0 d`.
@@ -205,7 +206,7 @@ impl Moments {
     }
 
     /// `sum` (the plain `sum w mu`) with the weights `w (1 + a . d)` instead (`a` shortened to
-    /// `|a| max |d| <= 1/2`); unchanged where `M2` is singular to rounding (the faces'
+    /// `|a| max |d| <= 1`); unchanged where `M2` is singular to rounding (the faces'
     /// centroids on a line).
     fn correct(&self, sum: &mut FaceMeasures) {
         let [a, b, c] = self.second;
@@ -216,8 +217,8 @@ impl Moments {
         let [m0, m1] = self.first;
         let mut shift = [-(c * m0 - b * m1) / det, -(a * m1 - b * m0) / det];
         let largest_change2 = (shift[0] * shift[0] + shift[1] * shift[1]) * self.reach2;
-        if largest_change2 > 0.25 {
-            let shorten = 0.5 / largest_change2.sqrt();
+        if largest_change2 > 1.0 {
+            let shorten = 1.0 / largest_change2.sqrt();
             shift = shift.map(|x| x * shorten);
         }
         for (k, t) in self.weighted.iter().enumerate() {
@@ -282,8 +283,8 @@ mod tests {
         moments.correct(&mut sum);
         let (h, k) = (sum.mu[1] / (2.0 * sum.mu[0]), sum.mu[2] / sum.mu[0]);
         assert!((h - h0).abs() < 1e-14 && (k - k0).abs() < 1e-14, "{h} {k}");
-        // A one-sided ball (a boundary's): the shift is shortened, each weight kept within
-        // half of its own, so the corrected area stays positive.
+        // A one-sided ball (a boundary's): the shift is shortened, no weight negative and at
+        // most doubled, so the corrected area stays positive.
         let mut one_sided = Moments::default();
         let mut sum = FaceMeasures::default();
         for d in [[1.0, 0.1], [1.2, -0.1], [0.9, 0.0], [2.0, 0.05]] {
@@ -295,11 +296,7 @@ mod tests {
             one_sided.add(1.0, d, &face);
         }
         one_sided.correct(&mut sum);
-        assert!(
-            sum.mu[0] >= 0.5 * 4.0 && sum.mu[0] <= 1.5 * 4.0,
-            "{:?}",
-            sum.mu
-        );
+        assert!(sum.mu[0] > 0.0 && sum.mu[0] <= 2.0 * 4.0, "{:?}", sum.mu);
         // Offsets on a line: the correction is undetermined, and the sums stay.
         let mut collinear = Moments::default();
         let face = FaceMeasures {
