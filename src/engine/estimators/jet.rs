@@ -120,8 +120,8 @@ fn fit_over_ball(
 /// `normals` (the angle-weighted ones), which stay where the fit fails. Second-order accurate
 /// on smooth surfaces, regular or not, where the angle-weighted normal is first-order only
 /// (its error, divided by an edge length, is an error in every curvature computed from
-/// normal differences): the normals the corrected measures and Rusinkiewicz's tensors use.
-/// [`nested_fitted_normals`] are more accurate, and slower (docs/accuracy.md).
+/// normal differences): the normals Rusinkiewicz's tensors use. [`nested_fitted_normals`]
+/// are more accurate, and slower: the corrected measures' (docs/accuracy.md).
 pub fn fitted_normals(mesh: &TriMesh, topology: &Topology, normals: &[[f64; 3]]) -> Vec<[f64; 3]> {
     fitted_normals_at_scale(mesh, topology, normals, mesh.mean_edge_length())
 }
@@ -142,7 +142,7 @@ pub(crate) fn fitted_normals_at_scale(
 /// (the angle-weighted ones), which stay where the fit fails: the normals `icc` interpolates.
 /// Several times more accurate than [`fitted_normals`] on clean surfaces, regular or not
 /// (degree 4 chosen), about as accurate under noise (degree 3); measured in
-/// docs/accuracy.md ("Normals by nested jets through the vertex").
+/// docs/accuracy.md ("Jets through the vertex and centred weights").
 pub fn nested_fitted_normals(
     mesh: &TriMesh,
     topology: &Topology,
