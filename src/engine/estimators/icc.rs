@@ -87,9 +87,9 @@ pub(crate) fn face_measures(x: [&[f64; 3]; 3], u: [&[f64; 3]; 3]) -> FaceMeasure
 
 /// CGAL's fraction of the triangle `x` inside the ball of radius `r` around `c`: 1 when every
 /// corner is inside, 0 when the nearest of corners and centroid is outside, linear in between.
-fn face_in_ball_ratio(x: [&[f64; 3]; 3], r: f64, c: &[f64; 3]) -> f64 {
-    let centroid: [f64; 3] = std::array::from_fn(|k| (x[0][k] + x[1][k] + x[2][k]) / 3.0);
-    let mut d_min = norm2(&sub(&centroid, c));
+/// `centroid_offset` is the centroid minus `c` (the caller has it).
+fn face_in_ball_ratio(x: [&[f64; 3]; 3], r: f64, c: &[f64; 3], centroid_offset: &[f64; 3]) -> f64 {
+    let mut d_min = norm2(centroid_offset);
     let mut d_max = d_min;
     for p in x {
         let d = norm2(&sub(p, c));
@@ -134,18 +134,18 @@ pub(crate) fn estimate(input: &EstimatorInput) -> Vec<Option<VertexOutcome>> {
                         continue;
                     }
                     let x = f.map(|i| &positions[i as usize]);
+                    let offset: [f64; 3] =
+                        std::array::from_fn(|k| (x[0][k] + x[1][k] + x[2][k]) / 3.0 - c[k]);
                     // Every corner in the ball: the whole face (the ball's vertices are within
                     // the radius).
                     let ratio = if inside.iter().all(|&i| i) {
                         1.0
                     } else {
-                        face_in_ball_ratio(x, radius, c)
+                        face_in_ball_ratio(x, radius, c, &offset)
                     };
                     if ratio > 0.0 {
                         sum.add_scaled(ratio, &measures[face]);
                         face_count += 1;
-                        let offset: [f64; 3] =
-                            std::array::from_fn(|k| (x[0][k] + x[1][k] + x[2][k]) / 3.0 - c[k]);
                         let d = [dot(&offset, &t1), dot(&offset, &t2)];
                         moments.add(ratio, d, &measures[face]);
                     }
