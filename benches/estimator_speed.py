@@ -58,7 +58,6 @@ np.savez(sys.argv[2], pd1=pd1, pd2=pd2, pv1=pv1, pv2=pv2)
 """
 
 
-
 def remove_if_present(path):
     """Deletes ``path`` if it exists (the output of the previous run)."""
     if os.path.exists(path):

@@ -6,9 +6,9 @@
 //! (the normals of jets fitted through each vertex over two rings,
 //! [`super::jet::nested_fitted_normals`]: the measures converge with the normals' accuracy;
 //! the faces' angle-weighted normals cost 1.3 % in H on a regular sphere cap, the one-ring
-//! jets' [`super::jet::fitted_normals`] made the regular meshes' error 2.5x `meyer`'s); with `x_01 = x_1 - x_0`, `x_02 = x_2 - x_0`,
-//! `u_01 = u_1 - u_0`, `u_02 = u_2 - u_0` and `u_m = (u_0 + u_1 + u_2) / 3`, the face's
-//! measures have closed forms:
+//! jets' [`super::jet::fitted_normals`] made the regular meshes' error 2.5x `meyer`'s); with
+//! `x_01 = x_1 - x_0`, `x_02 = x_2 - x_0`, `u_01 = u_1 - u_0`, `u_02 = u_2 - u_0` and
+//! `u_m = (u_0 + u_1 + u_2) / 3`, the face's measures have closed forms:
 //!
 //! - `mu0 = 1/2 u_m . (x_01 x x_02)` (corrected area);
 //! - `mu1 = 1/2 u_m . ((u_0 - u_2) x x_01 + (u_1 - u_0) x x_02)` (corrected mean curvature,
@@ -25,8 +25,9 @@
 //! own faces whole. Unlike CGAL, the ball's weights are then centred on the vertex
 //! ([`Moments`]: each face's weight times `1 + a . d_f`, `d_f` its centroid's tangent offset,
 //! `a` chosen so that the weighted measures' centroid is the vertex), which removes the
-//! first-order error of a curvature varying across an irregular ball. Then `H = mu1 / (2 mu0)`, `K = mu2 / mu0` (on a sphere wound outward both
-//! are positive: the engine's sign), `k1, k2 = H +- sqrt(max(0, H^2 - K))` (flagged `clamped`
+//! first-order error of a curvature varying across an irregular ball. Then
+//! `H = mu1 / (2 mu0)`, `K = mu2 / mu0` (on a sphere wound outward both are positive: the
+//! engine's sign), `k1, k2 = H +- sqrt(max(0, H^2 - K))` (flagged `clamped`
 //! where the difference is negative, as the paper's eqs. 10-11), and `e1` is the eigenvector of
 //! the larger eigenvalue of `-sym(muXY) / mu0` in the vertex's tangent plane (the direction of
 //! largest normal curvature; CGAL's `max_direction`).
@@ -168,8 +169,9 @@ pub(crate) fn estimate(input: &EstimatorInput) -> Vec<Option<VertexOutcome>> {
 /// the vertex normal, the ball's sum of `w_f mu_f` estimates a measure about the point
 /// `sum w_f mu0_f d_f / sum w_f mu0_f`, off `p` where the faces are irregular or the ball cuts
 /// them unevenly (CGAL's fractions), so that a curvature varying across the ball is read
-/// there: a first-order error of `grad H . offset` (on a jittered paraboloid `icc`'s median H
-/// error was 1.3x libigl's quadric with it, 1.0x without). The weights `w_f (1 + a . d_f)`
+/// there: a first-order error of `grad H . offset` (on the accuracy harness's paraboloid
+/// jittered by 0.2 h, `icc`'s median H error was 1.27x libigl's quadric with CGAL's weights,
+/// 0.57x with these). The weights `w_f (1 + a . d_f)`
 /// with `a` chosen so that `sum w_f (1 + a . d_f) mu0_f d_f = 0` (`a = -M2^-1 M1`, `M1` and
 /// `M2` the first and second moments of `w mu0`) put the estimate at `p`: exact for `H` and
 /// `K` varying linearly over the ball (a moving-least-squares linear correction of the
@@ -209,13 +211,14 @@ impl Moments {
     /// `|a| max |d| <= 1`); unchanged where `M2` is singular to rounding (the faces'
     /// centroids on a line).
     fn correct(&self, sum: &mut FaceMeasures) {
-        let [a, b, c] = self.second;
-        let det = a * c - b * b;
-        if !(det > 1e-12 * (a + c) * (a + c)) {
+        // a = -M2^-1 M1 by Cramer's rule.
+        let [xx, xy, yy] = self.second;
+        let det = xx * yy - xy * xy;
+        if !(det > 1e-12 * (xx + yy) * (xx + yy)) {
             return;
         }
         let [m0, m1] = self.first;
-        let mut shift = [-(c * m0 - b * m1) / det, -(a * m1 - b * m0) / det];
+        let mut shift = [-(yy * m0 - xy * m1) / det, -(xx * m1 - xy * m0) / det];
         let largest_change2 = (shift[0] * shift[0] + shift[1] * shift[1]) * self.reach2;
         if largest_change2 > 1.0 {
             let shorten = 1.0 / largest_change2.sqrt();

@@ -254,7 +254,7 @@ fn nested_normal(input: &EstimatorInput, v: usize, scratch: &mut Scratch) -> Opt
         ball.grow_to(input.topology, NESTED_FULL + 1);
     }
     let points = ball.vertices.len() - 1;
-    if points < 5 {
+    if points < coefficient_count(2) - 1 {
         return None;
     }
     let frame = local_frame(input.mesh, &input.normals[v], v, scratch)?;
@@ -279,18 +279,18 @@ fn nested_normal(input: &EstimatorInput, v: usize, scratch: &mut Scratch) -> Opt
             }
         };
         match nested {
-            Some((coefficients, _)) => with_constant(&coefficients),
+            Some((coefficients, _)) => in_degree_order::<1>(&coefficients),
             None => solve_jet::<9, 3, 1>(scratch)?,
         }
     };
     jet_normal(&frame, &a)
 }
 
-/// The coefficients `a` (degree order) of a jet through the vertex whose `M` unknowns are
-/// `c`, from `x` on: `a[0] = 0`.
-fn with_constant<const M: usize>(c: &[f64; M]) -> [f64; MAX_UNKNOWNS] {
+/// A jet's coefficients `a` in degree order from the solution `c` of its unknowns, which
+/// start at monomial `C` (`C = 1`, a jet through the vertex: `a[0] = 0`); zero beyond them.
+fn in_degree_order<const C: usize>(c: &[f64]) -> [f64; MAX_UNKNOWNS] {
     let mut a = [0.0; MAX_UNKNOWNS];
-    a[1..=M].copy_from_slice(c);
+    a[C..C + c.len()].copy_from_slice(c);
     a
 }
 
@@ -458,7 +458,7 @@ macro_rules! accumulate_rhs {
     ($rhs:ident, $first:expr, $count:expr, $x:ident, $y:ident, $z:ident: $($m:literal = $a:literal $b:literal),* $(,)?) => {
         $(
             if $first <= $m && $m < $first + $count {
-                $rhs[($m as usize).wrapping_sub($first)] += $x[$a] * $y[$b] * $z;
+                $rhs[$m - $first] += $x[$a] * $y[$b] * $z;
             }
         )*
     };
@@ -569,10 +569,8 @@ fn solve_jet<const N: usize, const D: usize, const C: usize>(
     if equations.has_negligible_column() {
         return None;
     }
-    let mut a = [0.0; MAX_UNKNOWNS];
     if let Some(solution) = equations.solve() {
-        a[C..C + N].copy_from_slice(&solution);
-        return Some(a);
+        return Some(in_degree_order::<C>(&solution));
     }
     let count = scratch.local.len();
     scratch.vandermonde.clear();
@@ -585,8 +583,7 @@ fn solve_jet<const N: usize, const D: usize, const C: usize>(
         scratch.heights.push(q[2]);
     }
     let solution = least_squares(&mut scratch.vandermonde, &mut scratch.heights, count, N)?;
-    a[C..C + N].copy_from_slice(&solution[..N]);
-    Some(a)
+    Some(in_degree_order::<C>(&solution[..N]))
 }
 
 #[cfg(test)]
