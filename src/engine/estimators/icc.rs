@@ -108,6 +108,20 @@ fn face_in_ball_ratio(x: [&[f64; 3]; 3], r: f64, c: &[f64; 3], centroid_offset: 
     }
 }
 
+/// One rayon task's buffers: the ball, and the faces it sums with their weights.
+struct Scratch {
+    ball: Neighbourhood,
+    faces: Vec<BallFace>,
+}
+
+/// A face of a vertex's ball: its index, CGAL's fraction inside the ball, and its centroid's
+/// offset from the vertex in the vertex's tangent basis (mesh units).
+struct BallFace {
+    face: u32,
+    fraction: f64,
+    offset: [f64; 2],
+}
+
 /// The estimates of every vertex `computed` accepts: see the module docs. `radius` in mesh
 /// units (0: the vertex's own faces).
 pub(crate) fn estimate(input: &EstimatorInput) -> Vec<Option<VertexOutcome>> {
@@ -116,59 +130,94 @@ pub(crate) fn estimate(input: &EstimatorInput) -> Vec<Option<VertexOutcome>> {
     let faces = mesh.faces();
     let measures = input.per_face(face_measures);
     let h = input.mean_edge_length;
-    input.per_vertex(Neighbourhood::new, |ball, v| {
+    let new_scratch = |vertex_count| Scratch {
+        ball: Neighbourhood::new(vertex_count),
+        faces: Vec::new(),
+    };
+    input.per_vertex(new_scratch, |scratch, v| {
+        let (t1, t2) = tangent_basis(&input.normals[v]);
         let mut sum = FaceMeasures::default();
-        let mut face_count = 0;
+        let face_count;
         if radius > 0.0 {
+            let Scratch {
+                ball,
+                faces: ball_faces,
+            } = scratch;
             let c = &positions[v];
-            let (t1, t2) = tangent_basis(&input.normals[v]);
+            // First pass: the faces, their fractions and offsets, and the moments of the
+            // corrected area that give the centring's shift.
             let mut moments = Moments::default();
+            ball_faces.clear();
             ball.gather_ball(mesh, topology, v as u32, radius);
             for &w in &ball.vertices {
                 for &corner in topology.corners(w as usize) {
                     let face = corner as usize / 3;
                     let f = &faces[face];
-                    let inside = f.map(|i| ball.contains(i));
-                    // Each face once: from its least-indexed corner in the ball.
-                    let owner = (0..3).filter(|&k| inside[k]).map(|k| f[k]).min();
-                    if owner != Some(w) {
+                    // Each face once: from its least-indexed corner in the ball (`w` is one).
+                    let (mut every_corner_inside, mut owned) = (true, true);
+                    for &i in f {
+                        if i != w {
+                            let inside = ball.contains(i);
+                            every_corner_inside &= inside;
+                            owned &= !(inside && i < w);
+                        }
+                    }
+                    if !owned {
                         continue;
                     }
                     let x = f.map(|i| &positions[i as usize]);
+                    // The centroid's offset (times 1/3 rather than three divisions: this loop
+                    // is the estimator's hot path).
                     let offset: [f64; 3] =
-                        std::array::from_fn(|k| (x[0][k] + x[1][k] + x[2][k]) / 3.0 - c[k]);
+                        std::array::from_fn(|k| (x[0][k] + x[1][k] + x[2][k]) * (1.0 / 3.0) - c[k]);
                     // Every corner in the ball: the whole face (the ball's vertices are within
                     // the radius).
-                    let ratio = if inside.iter().all(|&i| i) {
+                    let fraction = if every_corner_inside {
                         1.0
                     } else {
                         face_in_ball_ratio(x, radius, c, &offset)
                     };
-                    if ratio > 0.0 {
-                        sum.add_scaled(ratio, &measures[face]);
-                        face_count += 1;
+                    if fraction > 0.0 {
                         let d = [dot(&offset, &t1), dot(&offset, &t2)];
-                        moments.add(ratio, d, &measures[face]);
+                        moments.add(fraction * measures[face].mu[0], d);
+                        ball_faces.push(BallFace {
+                            face: face as u32,
+                            fraction,
+                            offset: d,
+                        });
                     }
                 }
             }
-            moments.correct(&mut sum);
+            // Second pass: the measures with the centred weights.
+            sum = centred_sum(ball_faces, &measures, moments.shift());
+            face_count = ball_faces.len();
         } else {
             for &corner in topology.corners(v) {
                 sum.add_scaled(1.0, &measures[corner as usize / 3]);
-                face_count += 1;
             }
+            face_count = topology.corners(v).len();
         }
-        (measures_to_estimate(&sum, &input.normals[v], h), face_count)
+        (measures_to_estimate(&sum, (&t1, &t2), h), face_count)
     })
 }
 
-/// The first moments, in the vertex's tangent plane, of the measures a ball sums: what
-/// centres the ball's weights on the vertex. A face's measures sit, to first order, at its
-/// centroid `c_f`; with `d_f` its offset from the vertex `p` in the tangent basis `(t1, t2)` of
-/// the vertex normal, the ball's sum of `w_f mu_f` estimates a measure about the point
-/// `sum w_f mu0_f d_f / sum w_f mu0_f`, off `p` where the faces are irregular or the ball cuts
-/// them unevenly (CGAL's fractions), so that a curvature varying across the ball is read
+/// The sum of the measures of `ball_faces` with the weights `fraction (1 + a . offset)`
+/// (`a` from [`Moments::shift`]).
+fn centred_sum(ball_faces: &[BallFace], measures: &[FaceMeasures], a: [f64; 2]) -> FaceMeasures {
+    let mut sum = FaceMeasures::default();
+    for b in ball_faces {
+        let weight = b.fraction * (1.0 + a[0] * b.offset[0] + a[1] * b.offset[1]);
+        sum.add_scaled(weight, &measures[b.face as usize]);
+    }
+    sum
+}
+
+/// The first and second moments, in the vertex's tangent plane, of the corrected area a ball
+/// sums: what centres the ball's weights on the vertex. A face's measures sit, to first order,
+/// at its centroid `c_f`; with `d_f` its offset from the vertex `p` in the tangent basis
+/// `(t1, t2)` of the vertex normal, the ball's sum of `w_f mu_f` estimates a measure about the
+/// point `sum w_f mu0_f d_f / sum w_f mu0_f`, off `p` where the faces are irregular or the ball
+/// cuts them unevenly (CGAL's fractions), so that a curvature varying across the ball is read
 /// there: a first-order error of `grad H . offset` (on the accuracy harness's paraboloid
 /// jittered by 0.2 h, `icc`'s median H error was 1.27x libigl's quadric with CGAL's weights,
 /// 0.57x with these). The weights `w_f (1 + a . d_f)`
@@ -185,59 +234,49 @@ struct Moments {
     first: [f64; 2],
     /// `M2 = sum w mu0 d d^T`, as `(xx, xy, yy)`.
     second: [f64; 3],
-    /// `sum w mu d` for each measure: `mu0, mu1, mu2`, then `muXY`'s six.
-    weighted: [[f64; 2]; 9],
     /// `max |d|^2`.
     reach2: f64,
 }
 
 impl Moments {
-    /// Adds face measures `m` at tangent offset `d` (mesh units) with weight `w`.
-    fn add(&mut self, w: f64, d: [f64; 2], m: &FaceMeasures) {
-        let mu0 = w * m.mu[0];
-        self.first[0] += mu0 * d[0];
-        self.first[1] += mu0 * d[1];
-        self.second[0] += mu0 * d[0] * d[0];
-        self.second[1] += mu0 * d[0] * d[1];
-        self.second[2] += mu0 * d[1] * d[1];
+    /// Adds a face of weighted corrected area `w mu0` at tangent offset `d` (mesh units).
+    fn add(&mut self, weighted_area: f64, d: [f64; 2]) {
+        self.first[0] += weighted_area * d[0];
+        self.first[1] += weighted_area * d[1];
+        self.second[0] += weighted_area * d[0] * d[0];
+        self.second[1] += weighted_area * d[0] * d[1];
+        self.second[2] += weighted_area * d[1] * d[1];
         self.reach2 = self.reach2.max(d[0] * d[0] + d[1] * d[1]);
-        for (acc, value) in self.weighted.iter_mut().zip(m.mu.iter().chain(&m.mu_xy)) {
-            acc[0] += w * value * d[0];
-            acc[1] += w * value * d[1];
-        }
     }
 
-    /// `sum` (the plain `sum w mu`) with the weights `w (1 + a . d)` instead (`a` shortened to
-    /// `|a| max |d| <= 1`); unchanged where `M2` is singular to rounding (the faces'
-    /// centroids on a line).
-    fn correct(&self, sum: &mut FaceMeasures) {
-        // a = -M2^-1 M1 by Cramer's rule.
+    /// The shift `a = -M2^-1 M1` (1 / mesh units) of the weights `w (1 + a . d)`, shortened to
+    /// `|a| max |d| <= 1`; zero where `M2` is singular to rounding (the faces' centroids on a
+    /// line).
+    fn shift(&self) -> [f64; 2] {
+        // By Cramer's rule.
         let [xx, xy, yy] = self.second;
         let det = xx * yy - xy * xy;
         if !(det > 1e-12 * (xx + yy) * (xx + yy)) {
-            return;
+            return [0.0; 2];
         }
         let [m0, m1] = self.first;
-        let mut shift = [-(yy * m0 - xy * m1) / det, -(xx * m1 - xy * m0) / det];
+        let shift = [-(yy * m0 - xy * m1) / det, -(xx * m1 - xy * m0) / det];
         let largest_change2 = (shift[0] * shift[0] + shift[1] * shift[1]) * self.reach2;
         if largest_change2 > 1.0 {
             let shorten = 1.0 / largest_change2.sqrt();
-            shift = shift.map(|x| x * shorten);
+            return shift.map(|x| x * shorten);
         }
-        for (k, t) in self.weighted.iter().enumerate() {
-            let delta = shift[0] * t[0] + shift[1] * t[1];
-            if k < 3 {
-                sum.mu[k] += delta;
-            } else {
-                sum.mu_xy[k - 3] += delta;
-            }
-        }
+        shift
     }
 }
 
-/// `H`, `K`, `k1`, `k2` and `e1` from a vertex's summed measures (module docs); `None` when
-/// the corrected area is not positive.
-fn measures_to_estimate(m: &FaceMeasures, n: &[f64; 3], length_scale: f64) -> Option<Estimate> {
+/// `H`, `K`, `k1`, `k2` and `e1` from a vertex's summed measures (module docs), `(t1, t2)` the
+/// tangent basis of its normal; `None` when the corrected area is not positive.
+fn measures_to_estimate(
+    m: &FaceMeasures,
+    (t1, t2): (&[f64; 3], &[f64; 3]),
+    length_scale: f64,
+) -> Option<Estimate> {
     let [mu0, mu1, mu2] = m.mu;
     if !(mu0 > 0.0) {
         return None;
@@ -246,8 +285,7 @@ fn measures_to_estimate(m: &FaceMeasures, n: &[f64; 3], length_scale: f64) -> Op
     let gaussian_curvature = mu2 / mu0;
     let [xx, xy, xz, yy, yz, zz] = m.mu_xy.map(|s| -s / mu0);
     let tensor = [[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]];
-    let (t1, t2) = tangent_basis(n);
-    let (_, _, e1) = tangent_eigen(&tensor, &t1, &t2);
+    let (_, _, e1) = tangent_eigen(&tensor, t1, t2);
     Estimate::from_mean_and_gaussian(mean_curvature, gaussian_curvature, e1, length_scale)
 }
 
@@ -262,7 +300,7 @@ mod tests {
     #[test]
     fn the_first_moment_correction_is_exact_for_linear_curvature() {
         let (h0, grad_h, k0, grad_k) = (0.7, [0.3, -0.2], 0.45, [-0.1, 0.25]);
-        let mut sum = FaceMeasures::default();
+        let (mut measures, mut ball_faces) = (Vec::new(), Vec::new());
         let mut moments = Moments::default();
         // A ring of six faces of growing distance and area, and falling weight (a cut ball's).
         for i in 0..6 {
@@ -271,46 +309,53 @@ mod tests {
             let (area, w) = (0.4 + 0.1 * i as f64, 1.0 - 0.12 * i as f64);
             let h = h0 + grad_h[0] * d[0] + grad_h[1] * d[1];
             let k = k0 + grad_k[0] * d[0] + grad_k[1] * d[1];
-            let face = FaceMeasures {
+            measures.push(FaceMeasures {
                 mu: [area, 2.0 * h * area, k * area],
                 mu_xy: [0.0; 6],
-            };
-            sum.add_scaled(w, &face);
-            moments.add(w, d, &face);
+            });
+            moments.add(w * area, d);
+            ball_faces.push(BallFace {
+                face: i,
+                fraction: w,
+                offset: d,
+            });
         }
-        let plain_h = sum.mu[1] / (2.0 * sum.mu[0]);
+        let plain = centred_sum(&ball_faces, &measures, [0.0; 2]);
+        let plain_h = plain.mu[1] / (2.0 * plain.mu[0]);
         assert!(
             (plain_h - h0).abs() > 0.01,
             "the offsets are not centred: {plain_h}"
         );
-        moments.correct(&mut sum);
+        let sum = centred_sum(&ball_faces, &measures, moments.shift());
         let (h, k) = (sum.mu[1] / (2.0 * sum.mu[0]), sum.mu[2] / sum.mu[0]);
         assert!((h - h0).abs() < 1e-14 && (k - k0).abs() < 1e-14, "{h} {k}");
         // A one-sided ball (a boundary's): the shift is shortened, no weight negative and at
         // most doubled, so the corrected area stays positive.
         let mut one_sided = Moments::default();
-        let mut sum = FaceMeasures::default();
-        for d in [[1.0, 0.1], [1.2, -0.1], [0.9, 0.0], [2.0, 0.05]] {
-            let face = FaceMeasures {
-                mu: [1.0, 1.0, 1.0],
-                mu_xy: [0.0; 6],
-            };
-            sum.add_scaled(1.0, &face);
-            one_sided.add(1.0, d, &face);
-        }
-        one_sided.correct(&mut sum);
-        assert!(sum.mu[0] > 0.0 && sum.mu[0] <= 2.0 * 4.0, "{:?}", sum.mu);
-        // Offsets on a line: the correction is undetermined, and the sums stay.
-        let mut collinear = Moments::default();
-        let face = FaceMeasures {
-            mu: [1.0, 2.0, 3.0],
+        let unit = [FaceMeasures {
+            mu: [1.0, 1.0, 1.0],
             mu_xy: [0.0; 6],
-        };
-        collinear.add(1.0, [1.0, 0.0], &face);
-        collinear.add(1.0, [2.0, 0.0], &face);
-        let mut unchanged = FaceMeasures::default();
-        unchanged.add_scaled(2.0, &face);
-        collinear.correct(&mut unchanged);
-        assert_eq!(unchanged.mu, [2.0, 4.0, 6.0]);
+        }];
+        let mut ball_faces = Vec::new();
+        for d in [[1.0, 0.1], [1.2, -0.1], [0.9, 0.0], [2.0, 0.05]] {
+            one_sided.add(1.0, d);
+            ball_faces.push(BallFace {
+                face: 0,
+                fraction: 1.0,
+                offset: d,
+            });
+        }
+        let a = one_sided.shift();
+        for b in &ball_faces {
+            let change = a[0] * b.offset[0] + a[1] * b.offset[1];
+            assert!((-1.0..=1.0).contains(&change), "{a:?} {b:?}", b = b.offset);
+        }
+        let sum = centred_sum(&ball_faces, &unit, a);
+        assert!(sum.mu[0] > 0.0 && sum.mu[0] <= 2.0 * 4.0, "{:?}", sum.mu);
+        // Offsets on a line: the correction is undetermined, and there is none.
+        let mut collinear = Moments::default();
+        collinear.add(1.0, [1.0, 0.0]);
+        collinear.add(1.0, [2.0, 0.0]);
+        assert_eq!(collinear.shift(), [0.0; 2]);
     }
 }

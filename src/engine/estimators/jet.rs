@@ -4,8 +4,8 @@
 //! At vertex `p` with neighbourhood points `q_k` (the ball of [`super::neighbourhood`], grown
 //! by rings to at least `N_d = (d + 1)(d + 2) / 2` points, the centre included):
 //!
-//! 1. a PCA frame `(x, y, z)` of the points: `z` the covariance's least eigenvector (closed
-//!    form, [`super::dense::least_eigenvector_3x3`]), turned to the side of the mesh normal,
+//! 1. a PCA frame `(x, y, z)` of the points: `z` the covariance's least eigenvector
+//!    ([`super::dense::least_eigenvector_3x3`]), turned to the side of the mesh normal,
 //!    `(x, y)` the tangent basis of `z` ([`crate::engine::vector::tangent_basis`]; CGAL takes
 //!    the largest eigenvector for `x`, which changes only rounding: the jets of degree `d`
 //!    are closed under rotations about `z`);
@@ -359,9 +359,16 @@ fn local_frame(
     // Any tangent basis: the jet's space of polynomials is invariant under rotations about
     // `ez`, so its curvatures and directions do not depend on `ex` (up to rounding).
     let (ex, ey) = tangent_basis(&ez);
-    // Local coordinates about p, scaled so that the farthest point is at distance 1.
+    // Local coordinates about p, scaled so that the farthest point is at distance 1 (to
+    // rounding: the axes are multiplied by `1 / s` once, rather than three divisions a point).
+    let inverse_s = 1.0 / s;
+    let (ex_s, ey_s, ez_s) = (
+        ex.map(|c| c * inverse_s),
+        ey.map(|c| c * inverse_s),
+        ez.map(|c| c * inverse_s),
+    );
     for q in &mut scratch.local {
-        *q = [dot(q, &ex) / s, dot(q, &ey) / s, dot(q, &ez) / s];
+        *q = [dot(q, &ex_s), dot(q, &ey_s), dot(q, &ez_s)];
     }
     Some(Frame { ex, ey, ez, s })
 }
