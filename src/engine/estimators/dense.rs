@@ -1,9 +1,10 @@
 //! Small dense linear algebra for the estimators, on the stack: the eigen-decomposition of a
-//! symmetric 2x2 tensor in a tangent basis, the least eigenvector of a symmetric 3x3 matrix (Newton's
-//! method or the closed form), and least squares with equilibrated columns (the jet's Vandermonde systems, at most
-//! [`MAX_UNKNOWNS`] unknowns): by the normal equations and a root-free Cholesky (`L P L^T`) where
-//! they are well conditioned ([`NormalEquations`]), else by Householder QR ([`least_squares`]).
-//! Small enough that faer's heap matrices would cost more than the arithmetic.
+//! symmetric 2x2 tensor in a tangent basis, the least eigenvector of a symmetric 3x3 matrix
+//! (Newton's method or the closed form), and least squares with equilibrated columns (the jet's
+//! Vandermonde systems, at most [`MAX_UNKNOWNS`] unknowns): by the normal equations and a
+//! root-free Cholesky (`L P L^T`) where they are well conditioned ([`NormalEquations`]), else by
+//! Householder QR ([`least_squares`]). Small enough that faer's heap matrices would cost more
+//! than the arithmetic.
 
 use std::f64::consts::TAU;
 
@@ -426,7 +427,6 @@ impl<const N: usize> NormalEquations<N> {
         let inverse = 1.0 / pivot;
         pivots[j] = pivot;
         inverse_pivot[j] = inverse;
-        factor[j][j] = 1.0;
         for i in j + 1..N {
             let mut x = self.gram[i][j] * scale[i] * scale[j];
             for (a, b) in factor[i][..j].iter().zip(&row_times_pivot[..j]) {
@@ -447,29 +447,28 @@ impl<const N: usize> NormalEquations<N> {
 mod tests {
     use super::*;
 
-    /// Newton's least eigenvalue is the least of `R diag(l) R^T` to rounding, for eigenvalues
-    /// well apart, close, and a double least one (where it may give up); none for a matrix that
-    /// is not positive definite.
+    /// Newton's least eigenvalue is the least of `R diag(l) R^T` to rounding for eigenvalues
+    /// well apart and close, to half the digits for a double least one (where it may also give
+    /// up); none for a matrix that is not positive definite.
     #[test]
     fn newton_finds_the_least_eigenvalue_of_positive_definite_matrices() {
-        let (c, s) = (0.6f64, 0.8f64);
         // A rotation about (1, 1, 1) / sqrt(3) by 1 radian, by Rodrigues' formula.
         let (axis, angle) = ([1.0 / 3f64.sqrt(); 3], 1.0f64);
-        let k = [
+        let skew = [
             [0.0, -axis[2], axis[1]],
             [axis[2], 0.0, -axis[0]],
             [-axis[1], axis[0], 0.0],
         ];
         let rotation: [[f64; 3]; 3] = std::array::from_fn(|i| {
             std::array::from_fn(|j| {
-                let k2: f64 = (0..3).map(|m| k[i][m] * k[m][j]).sum();
-                (i == j) as u8 as f64 + angle.sin() * k[i][j] + (1.0 - angle.cos()) * k2
+                let skew2: f64 = (0..3).map(|m| skew[i][m] * skew[m][j]).sum();
+                (i == j) as u8 as f64 + angle.sin() * skew[i][j] + (1.0 - angle.cos()) * skew2
             })
         });
         for l in [
             [1e-6, 1.0, 2.0],
             [0.3, 0.31, 5.0],
-            [c, s, 1.0],
+            [0.6, 0.8, 1.0],
             [0.25, 0.25, 1.0],
         ] {
             let m: [[f64; 3]; 3] = std::array::from_fn(|i| {

@@ -136,9 +136,7 @@ pub(crate) fn estimate(input: &EstimatorInput) -> Vec<Option<VertexOutcome>> {
     };
     input.per_vertex(new_scratch, |scratch, v| {
         let (t1, t2) = tangent_basis(&input.normals[v]);
-        let mut sum = FaceMeasures::default();
-        let face_count;
-        if radius > 0.0 {
+        let (sum, face_count) = if radius > 0.0 {
             let Scratch {
                 ball,
                 faces: ball_faces,
@@ -189,14 +187,15 @@ pub(crate) fn estimate(input: &EstimatorInput) -> Vec<Option<VertexOutcome>> {
                 }
             }
             // Second pass: the measures with the centred weights.
-            sum = centred_sum(ball_faces, &measures, moments.shift());
-            face_count = ball_faces.len();
+            let sum = centred_sum(ball_faces, &measures, moments.shift());
+            (sum, ball_faces.len())
         } else {
+            let mut sum = FaceMeasures::default();
             for &corner in topology.corners(v) {
                 sum.add_scaled(1.0, &measures[corner as usize / 3]);
             }
-            face_count = topology.corners(v).len();
-        }
+            (sum, topology.corners(v).len())
+        };
         (measures_to_estimate(&sum, (&t1, &t2), h), face_count)
     })
 }
