@@ -31,7 +31,8 @@ use crate::engine::estimators::dense::{
     MAX_UNKNOWNS, NormalEquations, least_eigenvector_3x3, least_squares,
 };
 use crate::engine::estimators::neighbourhood::Neighbourhood;
-use crate::engine::estimators::{Estimate, EstimatorInput, VertexOutcome, per_vertex_values};
+use crate::engine::estimators::visit::{face_first_order, per_vertex_values};
+use crate::engine::estimators::{Estimate, EstimatorInput, VertexOutcome};
 use crate::engine::mesh::{Topology, TriMesh};
 use crate::engine::vector::{dot, norm2, normalized, sub, tangent_basis};
 
@@ -123,7 +124,8 @@ fn fit_over_ball(
 /// normal differences): the normals Rusinkiewicz's tensors use. [`nested_fitted_normals`]
 /// are more accurate, and slower: the corrected measures' (docs/accuracy.md).
 pub fn fitted_normals(mesh: &TriMesh, topology: &Topology, normals: &[[f64; 3]]) -> Vec<[f64; 3]> {
-    fitted_normals_at_scale(mesh, topology, normals, mesh.mean_edge_length())
+    let order = face_first_order(mesh);
+    fitted_normals_at_scale(mesh, topology, normals, mesh.mean_edge_length(), &order)
 }
 
 /// [`fitted_normals`] with the mesh's mean edge length `h` given (the estimator pass has it).
@@ -132,8 +134,9 @@ pub(crate) fn fitted_normals_at_scale(
     topology: &Topology,
     normals: &[[f64; 3]],
     h: f64,
+    order: &[u32],
 ) -> Vec<[f64; 3]> {
-    normals_by(mesh, topology, normals, h, one_ring_normal)
+    normals_by(mesh, topology, normals, h, order, one_ring_normal)
 }
 
 /// The unit normals of jets fitted through each vertex over its two rings (the one-ring and
@@ -148,7 +151,8 @@ pub fn nested_fitted_normals(
     topology: &Topology,
     normals: &[[f64; 3]],
 ) -> Vec<[f64; 3]> {
-    nested_fitted_normals_at_scale(mesh, topology, normals, mesh.mean_edge_length())
+    let order = face_first_order(mesh);
+    nested_fitted_normals_at_scale(mesh, topology, normals, mesh.mean_edge_length(), &order)
 }
 
 /// [`nested_fitted_normals`] with the mesh's mean edge length `h` given.
@@ -157,8 +161,9 @@ pub(crate) fn nested_fitted_normals_at_scale(
     topology: &Topology,
     normals: &[[f64; 3]],
     h: f64,
+    order: &[u32],
 ) -> Vec<[f64; 3]> {
-    normals_by(mesh, topology, normals, h, nested_normal)
+    normals_by(mesh, topology, normals, h, order, nested_normal)
 }
 
 /// `normal(input, v, scratch)` at every vertex whose `normals[v]` is defined, `normals[v]`
@@ -170,6 +175,7 @@ fn normals_by(
     topology: &Topology,
     normals: &[[f64; 3]],
     h: f64,
+    order: &[u32],
     normal: impl Fn(&EstimatorInput, usize, &mut Scratch) -> Option<[f64; 3]> + Sync + Send,
 ) -> Vec<[f64; 3]> {
     let input = EstimatorInput {
@@ -179,10 +185,11 @@ fn normals_by(
         radius: 0.0,
         mean_edge_length: h,
         computed: &|_| true,
+        order,
     };
     let vertex_count = mesh.vertex_count();
     per_vertex_values(
-        vertex_count,
+        order,
         || Scratch::new(vertex_count),
         |scratch, v| {
             let fallback = normals[v];

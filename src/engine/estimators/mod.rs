@@ -32,15 +32,13 @@ pub mod icc;
 pub mod jet;
 mod neighbourhood;
 pub mod rusinkiewicz;
+mod visit;
 
 #[cfg(test)]
 mod tests;
 
-use std::sync::Mutex;
-
 use rayon::prelude::*;
 
-use crate::engine::memory::{assume_filled, populate_for_write, unfilled};
 use crate::engine::mesh::{Topology, TriMesh};
 use crate::engine::operators::curvature::VertexCurvatures;
 use crate::engine::parallel::VERTEX_CHUNK;
@@ -282,7 +280,8 @@ pub fn apply_estimator(
     let h = mesh.mean_edge_length();
     let radius_in_h = params.radius_in_h();
     let radius = radius_in_h * h;
-    let normals = vertex_normals_by_angle(mesh, topology);
+    let order = visit::face_first_order(mesh);
+    let normals = neighbourhood::vertex_normals_by_angle_in(mesh, topology, &order);
     let computed = |v: usize| {
         !vertices.status[v].intersects(NOT_ESTIMATED) && normals[v].iter().all(|c| c.is_finite())
     };
@@ -291,8 +290,10 @@ pub fn apply_estimator(
     // (measured there), the corrected measures the more accurate and slower jets through the
     // vertex over two rings (docs/accuracy.md, "Jets through the vertex and centred weights").
     let fitted = match params.estimator {
-        Estimator::Rusinkiewicz => jet::fitted_normals_at_scale(mesh, topology, &normals, h),
-        Estimator::Icc => jet::nested_fitted_normals_at_scale(mesh, topology, &normals, h),
+        Estimator::Rusinkiewicz => {
+            jet::fitted_normals_at_scale(mesh, topology, &normals, h, &order)
+        }
+        Estimator::Icc => jet::nested_fitted_normals_at_scale(mesh, topology, &normals, h, &order),
         _ => Vec::new(),
     };
     let input = |normals| EstimatorInput {
@@ -302,6 +303,7 @@ pub fn apply_estimator(
         radius,
         mean_edge_length: h,
         computed: &computed,
+        order: &order,
     };
     let outcomes: Vec<Option<VertexOutcome>> = match params.estimator {
         Estimator::Meyer => unreachable!("handled above"),
@@ -400,6 +402,9 @@ pub(crate) struct EstimatorInput<'a> {
     pub mean_edge_length: f64,
     /// Which vertices get an estimate.
     pub computed: &'a (dyn Fn(usize) -> bool + Sync),
+    /// The order in which the per-vertex passes visit the vertices
+    /// ([`visit::face_first_order`]).
+    pub order: &'a [u32],
 }
 
 impl EstimatorInput<'_> {
@@ -423,64 +428,19 @@ impl EstimatorInput<'_> {
             .collect()
     }
 
-    /// [`per_vertex`] over the mesh's vertices, each chunk's scratch made by
-    /// `init(vertex_count)` when the pool has none.
+    /// [`visit::per_vertex`] over the mesh's vertices in [`Self::order`], each chunk's scratch
+    /// made by `init(vertex_count)` when the pool has none.
     pub(crate) fn per_vertex<S: Send>(
         &self,
         init: impl Fn(usize) -> S + Sync + Send,
         per_vertex_outcome: impl Fn(&mut S, usize) -> VertexOutcome + Sync + Send,
     ) -> Vec<Option<VertexOutcome>> {
         let vertex_count = self.mesh.vertex_count();
-        per_vertex(
-            vertex_count,
+        visit::per_vertex(
+            self.order,
             self.computed,
             || init(vertex_count),
             per_vertex_outcome,
         )
     }
-}
-
-/// Runs `per_vertex` on every vertex `computed` accepts, in parallel over chunks of
-/// [`VERTEX_CHUNK`] vertices; the results come in vertex order, `None` for the others. A
-/// chunk takes a scratch from a pool (made by `init` when the pool is empty) and gives it
-/// back, so there are about as many scratches as threads: each holds a bit per mesh vertex
-/// ([`neighbourhood::Neighbourhood`]), too much to build for every rayon split. The outcomes
-/// (72 bytes a vertex) are written once, each chunk's pages mapped just before
-/// ([`populate_for_write`]): filling them with `None` first was a serial pass over 72 MB of
-/// fresh memory for a million vertices.
-pub(crate) fn per_vertex<S: Send>(
-    vertex_count: usize,
-    computed: &(dyn Fn(usize) -> bool + Sync),
-    init: impl Fn() -> S + Sync + Send,
-    per_vertex: impl Fn(&mut S, usize) -> VertexOutcome + Sync + Send,
-) -> Vec<Option<VertexOutcome>> {
-    per_vertex_values(vertex_count, init, |scratch, v| {
-        computed(v).then(|| per_vertex(scratch, v))
-    })
-}
-
-/// [`per_vertex`]'s loop for any per-vertex value: `value(scratch, v)` for every vertex, in
-/// vertex order (the fitted normals, 24 bytes a vertex, use it directly).
-pub(crate) fn per_vertex_values<S: Send, T: Send>(
-    vertex_count: usize,
-    init: impl Fn() -> S + Sync + Send,
-    value: impl Fn(&mut S, usize) -> T + Sync + Send,
-) -> Vec<T> {
-    let pool = Mutex::new(Vec::new());
-    let mut values = unfilled(vertex_count);
-    values
-        .par_chunks_mut(VERTEX_CHUNK)
-        .enumerate()
-        .for_each(|(chunk, slots)| {
-            populate_for_write(slots);
-            let taken = pool.lock().expect("no panic while held").pop();
-            let mut scratch = taken.unwrap_or_else(&init);
-            let first = chunk * VERTEX_CHUNK;
-            for (v, slot) in (first..).zip(slots) {
-                slot.write(value(&mut scratch, v));
-            }
-            pool.lock().expect("no panic while held").push(scratch);
-        });
-    // SAFETY: the chunks cover every entry, and each was written above.
-    unsafe { assume_filled(values) }
 }

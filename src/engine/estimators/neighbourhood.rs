@@ -4,6 +4,7 @@
 //! passing near the ball but not connected to it inside the ball stays out), grown by whole
 //! rings when a fit needs more points.
 
+use crate::engine::estimators::visit::per_vertex_values;
 use crate::engine::geometry::DEFAULT_DEGENERATE_TOLERANCE;
 use crate::engine::memory::collect_populated;
 use crate::engine::mesh::{Topology, TriMesh};
@@ -16,9 +17,27 @@ use crate::engine::vector::{nan_vec, norm2, normalized, sub};
 /// noisy exactly where they are meant to help (irregular rings).
 pub fn vertex_normals_by_angle(mesh: &TriMesh, topology: &Topology) -> Vec<[f64; 3]> {
     collect_populated(mesh.vertex_count(), |v| {
-        let sum = angle_weighted_normal_sum(v, mesh, topology, DEFAULT_DEGENERATE_TOLERANCE);
-        normalized(&sum).unwrap_or(nan_vec())
+        vertex_normal_by_angle(mesh, topology, v)
     })
+}
+
+/// [`vertex_normals_by_angle`], the vertices visited in `order` ([`super::visit`]).
+pub(crate) fn vertex_normals_by_angle_in(
+    mesh: &TriMesh,
+    topology: &Topology,
+    order: &[u32],
+) -> Vec<[f64; 3]> {
+    per_vertex_values(
+        order,
+        || (),
+        |_, v| vertex_normal_by_angle(mesh, topology, v),
+    )
+}
+
+/// The unit angle-weighted normal of vertex `v` (see [`vertex_normals_by_angle`]).
+fn vertex_normal_by_angle(mesh: &TriMesh, topology: &Topology, v: usize) -> [f64; 3] {
+    let sum = angle_weighted_normal_sum(v, mesh, topology, DEFAULT_DEGENERATE_TOLERANCE);
+    normalized(&sum).unwrap_or(nan_vec())
 }
 
 /// A vertex's neighbourhood, reused from vertex to vertex by one rayon task.
