@@ -39,6 +39,7 @@ mod tests;
 
 use rayon::prelude::*;
 
+use crate::engine::memory::{assume_filled, populate_for_write, unfilled};
 use crate::engine::mesh::{Topology, TriMesh};
 use crate::engine::operators::curvature::VertexCurvatures;
 use crate::engine::parallel::VERTEX_CHUNK;
@@ -409,23 +410,33 @@ pub(crate) struct EstimatorInput<'a> {
 
 impl EstimatorInput<'_> {
     /// `per_face(corners, corner_normals)` for every face of the mesh, in parallel, in face
-    /// order.
+    /// order. The output is written once, in chunks whose pages are mapped just before
+    /// ([`populate_for_write`]; huge pages where the kernel allows, [`unfilled`]): collected by
+    /// rayon, the 144 MB of `icc`'s face measures for a million vertices took a page fault per
+    /// 4 KiB.
     pub(crate) fn per_face<T: Send>(
         &self,
         per_face: impl Fn([&[f64; 3]; 3], [&[f64; 3]; 3]) -> T + Sync + Send,
     ) -> Vec<T> {
+        /// Faces per parallel piece.
+        const FACE_CHUNK: usize = 8192;
         let positions = self.mesh.positions();
-        self.mesh
-            .faces()
-            .par_iter()
-            .with_min_len(1024)
-            .map(|f| {
-                per_face(
-                    f.map(|i| &positions[i as usize]),
-                    f.map(|i| &self.normals[i as usize]),
-                )
-            })
-            .collect()
+        let faces = self.mesh.faces();
+        let mut values = unfilled(faces.len());
+        values
+            .par_chunks_mut(FACE_CHUNK)
+            .zip(faces.par_chunks(FACE_CHUNK))
+            .for_each(|(slots, faces)| {
+                populate_for_write(slots);
+                for (slot, f) in slots.iter_mut().zip(faces) {
+                    slot.write(per_face(
+                        f.map(|i| &positions[i as usize]),
+                        f.map(|i| &self.normals[i as usize]),
+                    ));
+                }
+            });
+        // SAFETY: the chunks cover every entry, and each was written above.
+        unsafe { assume_filled(values) }
     }
 
     /// [`visit::per_vertex`] over the mesh's vertices in [`Self::order`], each chunk's scratch
