@@ -256,7 +256,7 @@ fn symmetric_eigen_3x3(m: &[[f64; 3]; 3]) -> ([f64; 3], [[f64; 3]; 3]) {
 /// so `1e-4` means `|R_kk| >= 1e-2`, far from [`least_squares`]' rank test (`1e-9`) and
 /// conditioned well enough that squaring the condition number costs no accuracy that matters
 /// (relative error about `1e-16 * cols / pivot`). Systems below it go to [`least_squares`].
-const MIN_NORMAL_PIVOT: f64 = 1e-4;
+pub(super) const MIN_NORMAL_PIVOT: f64 = 1e-4;
 
 /// The normal equations `A^T A x = A^T b` of a least-squares problem with `N` unknowns,
 /// accumulated row by row on the stack (no matrix of the rows is kept).

@@ -31,9 +31,11 @@ use crate::engine::estimators::dense::{
     MAX_UNKNOWNS, NormalEquations, least_eigenvector_3x3, least_squares,
 };
 use crate::engine::estimators::neighbourhood::Neighbourhood;
-use crate::engine::estimators::visit::{face_first_order, per_vertex_values};
+use crate::engine::estimators::nested_lanes::nested_coefficients;
+use crate::engine::estimators::visit::{face_first_order, per_vertex_groups, per_vertex_values};
 use crate::engine::estimators::{Estimate, EstimatorInput, VertexOutcome};
 use crate::engine::mesh::{Topology, TriMesh};
+use crate::engine::operators::curvature::lane_math::LANES;
 use crate::engine::vector::{dot, norm2, normalized, sub, tangent_basis};
 
 /// The number of coefficients of a jet of degree `d`, `(d + 1)(d + 2) / 2`.
@@ -49,6 +51,8 @@ struct Scratch {
     vandermonde: Vec<f64>,
     heights: Vec<f64>,
     local: Vec<[f64; 3]>,
+    /// The local coordinates of each lane's vertex, for [`nested_coefficients`].
+    lane_locals: [Vec<[f64; 3]>; LANES],
 }
 
 impl Scratch {
@@ -58,6 +62,7 @@ impl Scratch {
             vandermonde: Vec::new(),
             heights: Vec::new(),
             local: Vec::new(),
+            lane_locals: std::array::from_fn(|_| Vec::new()),
         }
     }
 }
@@ -163,7 +168,68 @@ pub(crate) fn nested_fitted_normals_at_scale(
     h: f64,
     order: &[u32],
 ) -> Vec<[f64; 3]> {
-    normals_by(mesh, topology, normals, h, order, nested_normal)
+    let input = EstimatorInput {
+        mesh,
+        topology,
+        normals,
+        radius: 0.0,
+        mean_edge_length: h,
+        computed: &|_| true,
+        order,
+    };
+    let vertex_count = mesh.vertex_count();
+    per_vertex_groups(
+        order,
+        || Scratch::new(vertex_count),
+        |scratch, group| nested_normals_of_group(&input, group, scratch),
+    )
+}
+
+/// [`nested_normal`] at each vertex of `group` (at most [`LANES`]) whose angle-weighted normal
+/// is defined, that normal elsewhere and where the fit gives none (as [`normals_by`]): the
+/// vertices with more than [`NESTED_FULL`] points fitted together, one a lane
+/// ([`nested_coefficients`], the same bits), the others and the lanes it declines one by one.
+fn nested_normals_of_group(
+    input: &EstimatorInput,
+    group: &[usize],
+    scratch: &mut Scratch,
+) -> [[f64; 3]; LANES] {
+    let mut out = [[0.0; 3]; LANES];
+    let mut frames: [Option<(Frame, usize)>; LANES] = std::array::from_fn(|_| None);
+    for (i, &v) in group.iter().enumerate() {
+        let fallback = input.normals[v];
+        out[i] = fallback;
+        scratch.lane_locals[i].clear();
+        if !fallback[0].is_finite() {
+            continue;
+        }
+        match two_ring_frame(input, v, scratch) {
+            Some((frame, points)) if points > NESTED_FULL => {
+                std::mem::swap(&mut scratch.local, &mut scratch.lane_locals[i]);
+                frames[i] = Some((frame, points));
+            }
+            Some((frame, points)) => {
+                out[i] = nested_normal_in_frame(&frame, points, scratch).unwrap_or(fallback);
+            }
+            None => {}
+        }
+    }
+    let coefficients =
+        nested_coefficients(std::array::from_fn(|i| scratch.lane_locals[i].as_slice()));
+    for (i, &v) in group.iter().enumerate() {
+        let Some((frame, points)) = &frames[i] else {
+            continue;
+        };
+        let normal = match coefficients[i] {
+            Some(c) => jet_normal(frame, &in_degree_order::<1>(&c)),
+            None => {
+                std::mem::swap(&mut scratch.local, &mut scratch.lane_locals[i]);
+                nested_normal_in_frame(frame, *points, scratch)
+            }
+        };
+        out[i] = normal.unwrap_or(input.normals[v]);
+    }
+    out
 }
 
 /// `normal(input, v, scratch)` at every vertex whose `normals[v]` is defined, `normals[v]`
@@ -226,13 +292,13 @@ fn jet_normal(frame: &Frame, a: &[f64; MAX_UNKNOWNS]) -> Option<[f64; 3]> {
 
 /// The unknowns of the nested jets through the vertex of [`nested_normal`]: degree 3 (9)
 /// inside degree 4 (14); the constant term is 0.
-const NESTED_LEADING: usize = 9;
-const NESTED_FULL: usize = 14;
+pub(super) const NESTED_LEADING: usize = 9;
+pub(super) const NESTED_FULL: usize = 14;
 
 /// `F(5, d)`'s 99 % quantiles for `d = 1..=64` residual degrees of freedom (scipy's
 /// `f.ppf(0.99, 5, d)`, 4 digits); beyond 64, the last (3.318, above the limit
 /// `chi2(5)`'s 99 % quantile / 5 = 3.017: a little stricter than the test's level).
-const F_QUANTILE_99: [f64; 64] = [
+pub(super) const F_QUANTILE_99: [f64; 64] = [
     5764.0, 99.3, 28.24, 15.52, 10.97, 8.746, 7.46, 6.632, 6.057, 5.636, 5.316, 5.064, 4.862,
     4.695, 4.556, 4.437, 4.336, 4.248, 4.171, 4.103, 4.042, 3.988, 3.939, 3.895, 3.855, 3.818,
     3.785, 3.754, 3.725, 3.699, 3.675, 3.652, 3.63, 3.611, 3.592, 3.574, 3.558, 3.542, 3.528,
@@ -252,8 +318,23 @@ const F_QUANTILE_99: [f64; 64] = [
 /// exactly), as with 9 to 13 points; degree 2 (5 unknowns) with 5 to 8; none below. Degree 3
 /// also where the extra terms are ill-determined (an extra pivot of the equilibrated Cholesky
 /// below its threshold, or an extra monomial zero up to rounding at every point), and by QR
-/// where the degree-3 block is ill conditioned ([`solve_jet`]).
+/// where the degree-3 block is ill conditioned ([`solve_jet`]). One vertex at a time: the
+/// scalar path, which [`nested_fitted_normals`] follows four vertices at a time where it can
+/// ([`nested_normals_of_group`]), and the reference the tests hold it to, bit for bit.
+#[cfg(test)]
 fn nested_normal(input: &EstimatorInput, v: usize, scratch: &mut Scratch) -> Option<[f64; 3]> {
+    let (frame, points) = two_ring_frame(input, v, scratch)?;
+    nested_normal_in_frame(&frame, points, scratch)
+}
+
+/// [`nested_normal`]'s neighbourhood and frame: `v`'s two rings (grown to 15 points where
+/// needed) in `scratch.ball`, their local coordinates in `scratch.local`, and the number of
+/// points besides the vertex; `None` with fewer than 5 or no frame.
+fn two_ring_frame(
+    input: &EstimatorInput,
+    v: usize,
+    scratch: &mut Scratch,
+) -> Option<(Frame, usize)> {
     let ball = &mut scratch.ball;
     ball.gather_ball(input.mesh, input.topology, v as u32, 0.0);
     ball.grow_to(input.topology, ball.vertices.len() + 1);
@@ -265,6 +346,11 @@ fn nested_normal(input: &EstimatorInput, v: usize, scratch: &mut Scratch) -> Opt
         return None;
     }
     let frame = local_frame(input.mesh, &input.normals[v], v, scratch)?;
+    Some((frame, points))
+}
+
+/// [`nested_normal`]'s fit of the `points` in `scratch.local`, in `frame` (the scalar path).
+fn nested_normal_in_frame(frame: &Frame, points: usize, scratch: &mut Scratch) -> Option<[f64; 3]> {
     let a = if points < NESTED_LEADING {
         solve_jet::<5, 2, 1>(scratch)?
     } else if points <= NESTED_FULL {
@@ -290,7 +376,7 @@ fn nested_normal(input: &EstimatorInput, v: usize, scratch: &mut Scratch) -> Opt
             None => solve_jet::<9, 3, 1>(scratch)?,
         }
     };
-    jet_normal(&frame, &a)
+    jet_normal(frame, &a)
 }
 
 /// A jet's coefficients `a` in degree order from the solution `c` of its unknowns, which
@@ -481,7 +567,7 @@ macro_rules! accumulate_rhs {
 /// `GRAM_POWER_SUM[r][c]`: the index in [`EXPONENTS`] of the power sum that is the Gram
 /// entry of monomials `r` and `c` (`x^(i+k) y^(j+l)` for `x^i y^j` and `x^k y^l`), for
 /// `c <= r`; 0 (unused: the upper triangle is not read) above the diagonal.
-const GRAM_POWER_SUM: [[usize; MAX_UNKNOWNS]; MAX_UNKNOWNS] = {
+pub(super) const GRAM_POWER_SUM: [[usize; MAX_UNKNOWNS]; MAX_UNKNOWNS] = {
     let mut out = [[0; MAX_UNKNOWNS]; MAX_UNKNOWNS];
     let mut r = 0;
     while r < MAX_UNKNOWNS {
@@ -606,6 +692,42 @@ mod tests {
 
     /// The power sums give the normal equations of the plain row-by-row accumulation, up to
     /// the rounding of the products, at every degree.
+    /// The normals of the nested jets four vertices at a time (lanes) are those of the scalar
+    /// path one vertex at a time, bit for bit: on clean and noisy closed surfaces (the lanes'
+    /// common case), a jittered open patch (boundary vertices with fewer points: the scalar
+    /// path) and a cube (flat faces: negligible columns, which the lanes decline).
+    #[test]
+    fn nested_normals_in_lanes_are_the_scalar_ones() {
+        use crate::engine::estimators::vertex_normals_by_angle;
+        use crate::engine::shapes::{
+            cube, height_field, octahedron_sphere, torus, with_normal_noise,
+        };
+        let sphere = octahedron_sphere(3);
+        let patch = height_field(|x, y| 0.3 * x * x - 0.2 * x * y, 12, 1.0, 0.3, true, 7);
+        let meshes = [
+            with_normal_noise(&sphere, 0.05 * sphere.mean_edge_length(), 3),
+            sphere,
+            torus(3.0, 1.0, 40, 16, 0.25, 5),
+            patch,
+            cube(4, 1.0),
+        ];
+        for (m, mesh) in meshes.iter().enumerate() {
+            let topology = Topology::new(mesh);
+            let by_angle = vertex_normals_by_angle(mesh, &topology);
+            let lanes = nested_fitted_normals(mesh, &topology, &by_angle);
+            let order = face_first_order(mesh);
+            let h = mesh.mean_edge_length();
+            let scalar = normals_by(mesh, &topology, &by_angle, h, &order, nested_normal);
+            for (v, (a, b)) in lanes.iter().zip(&scalar).enumerate() {
+                assert_eq!(
+                    a.map(f64::to_bits),
+                    b.map(f64::to_bits),
+                    "mesh {m}, vertex {v}"
+                );
+            }
+        }
+    }
+
     #[test]
     fn power_sums_match_the_row_accumulation() {
         let local: Vec<[f64; 3]> = (0..19)

@@ -31,6 +31,7 @@ mod dense;
 pub mod icc;
 pub mod jet;
 mod neighbourhood;
+mod nested_lanes;
 pub mod rusinkiewicz;
 mod visit;
 

@@ -70,27 +70,46 @@ pub(crate) fn per_vertex_values<S: Send, T: Send>(
     init: impl Fn() -> S + Sync + Send,
     value: impl Fn(&mut S, usize) -> T + Sync + Send,
 ) -> Vec<T> {
+    per_vertex_groups(order, init, |scratch, group: &[usize]| {
+        [value(scratch, group[0])]
+    })
+}
+
+/// [`per_vertex_values`] with the vertices handed to `values` in groups of up to `G` (a chunk's
+/// last group may be shorter), for a pass that computes `G` vertices at once in vector lanes:
+/// `values(scratch, group)` gives the group's values in its order (entries past the group's
+/// length are ignored).
+pub(crate) fn per_vertex_groups<S: Send, T: Send, const G: usize>(
+    order: &[u32],
+    init: impl Fn() -> S + Sync + Send,
+    values: impl Fn(&mut S, &[usize]) -> [T; G] + Sync + Send,
+) -> Vec<T> {
     let vertex_count = order.len();
     let pool = Mutex::new(Vec::new());
-    let mut values = unfilled(vertex_count);
-    values
-        .par_chunks_mut(VERTEX_CHUNK)
+    let mut out = unfilled(vertex_count);
+    out.par_chunks_mut(VERTEX_CHUNK)
         .for_each(populate_for_write);
-    let slots = Slots(values.as_mut_ptr());
+    let slots = Slots(out.as_mut_ptr());
     order.par_chunks(VERTEX_CHUNK).for_each(|chunk| {
         let taken = pool.lock().expect("no panic while held").pop();
         let mut scratch = taken.unwrap_or_else(&init);
-        for &v in chunk {
-            let v = v as usize;
-            assert!(v < vertex_count, "the order is a permutation");
-            // SAFETY: `v` is in bounds (checked), and each index occurs once in `order`, so no
-            // other task writes slot `v`.
-            unsafe { slots.write(v, value(&mut scratch, v)) };
+        for group in chunk.chunks(G) {
+            let mut vertices = [0; G];
+            for (slot, &v) in vertices.iter_mut().zip(group) {
+                assert!((v as usize) < vertex_count, "the order is a permutation");
+                *slot = v as usize;
+            }
+            let group = &vertices[..group.len()];
+            for (&v, value) in group.iter().zip(values(&mut scratch, group)) {
+                // SAFETY: `v` is in bounds (checked), and each index occurs once in `order`,
+                // so no other task writes slot `v`.
+                unsafe { slots.write(v, value) };
+            }
         }
         pool.lock().expect("no panic while held").push(scratch);
     });
     // SAFETY: `order` is a permutation of the indices, so every entry was written above.
-    unsafe { assume_filled(values) }
+    unsafe { assume_filled(out) }
 }
 
 /// The output array of [`per_vertex_values`], written by the tasks at the disjoint indices
