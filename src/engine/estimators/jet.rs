@@ -168,15 +168,7 @@ pub(crate) fn nested_fitted_normals_at_scale(
     h: f64,
     order: &[u32],
 ) -> Vec<[f64; 3]> {
-    let input = EstimatorInput {
-        mesh,
-        topology,
-        normals,
-        radius: 0.0,
-        mean_edge_length: h,
-        computed: &|_| true,
-        order,
-    };
+    let input = normals_input(mesh, topology, normals, h, order);
     let vertex_count = mesh.vertex_count();
     per_vertex_groups(
         order,
@@ -244,15 +236,7 @@ fn normals_by(
     order: &[u32],
     normal: impl Fn(&EstimatorInput, usize, &mut Scratch) -> Option<[f64; 3]> + Sync + Send,
 ) -> Vec<[f64; 3]> {
-    let input = EstimatorInput {
-        mesh,
-        topology,
-        normals,
-        radius: 0.0,
-        mean_edge_length: h,
-        computed: &|_| true,
-        order,
-    };
+    let input = normals_input(mesh, topology, normals, h, order);
     let vertex_count = mesh.vertex_count();
     per_vertex_values(
         order,
@@ -265,6 +249,29 @@ fn normals_by(
             normal(&input, v, scratch).unwrap_or(fallback)
         },
     )
+}
+
+/// What the fitted normals' passes read: every vertex, the one-ring as the starting
+/// neighbourhood, `normals` (the angle-weighted ones) to orient the frames and to fall back on.
+fn normals_input<'a>(
+    mesh: &'a TriMesh,
+    topology: &'a Topology,
+    normals: &'a [[f64; 3]],
+    h: f64,
+    order: &'a [u32],
+) -> EstimatorInput<'a> {
+    fn every_vertex(_: usize) -> bool {
+        true
+    }
+    EstimatorInput {
+        mesh,
+        topology,
+        normals,
+        radius: 0.0,
+        mean_edge_length: h,
+        computed: &every_vertex,
+        order,
+    }
 }
 
 /// The unit normal of the degree-2 jet over `v`'s one-ring, grown by rings to six points
@@ -539,6 +546,26 @@ const fn degree_order_index(a: usize, b: usize) -> usize {
     (a + b) * (a + b + 1) / 2 + b
 }
 
+/// `$callback!($args: m = a b, ...)` with every power sum `x^a y^b`, `a + b <= 8`, at its index
+/// `m` in degree order ([`EXPONENTS`] as literals, so that the callback's indices are
+/// constants): the one list the scalar and lane accumulations expand.
+macro_rules! with_power_sum_exponents {
+    ($callback:ident!($($args:tt)*)) => {
+        $callback!($($args)*:
+        0 = 0 0,
+        1 = 1 0, 2 = 0 1,
+        3 = 2 0, 4 = 1 1, 5 = 0 2,
+        6 = 3 0, 7 = 2 1, 8 = 1 2, 9 = 0 3,
+        10 = 4 0, 11 = 3 1, 12 = 2 2, 13 = 1 3, 14 = 0 4,
+        15 = 5 0, 16 = 4 1, 17 = 3 2, 18 = 2 3, 19 = 1 4, 20 = 0 5,
+        21 = 6 0, 22 = 5 1, 23 = 4 2, 24 = 3 3, 25 = 2 4, 26 = 1 5, 27 = 0 6,
+        28 = 7 0, 29 = 6 1, 30 = 5 2, 31 = 4 3, 32 = 3 4, 33 = 2 5, 34 = 1 6, 35 = 0 7,
+        36 = 8 0, 37 = 7 1, 38 = 6 2, 39 = 5 3, 40 = 4 4, 41 = 3 5, 42 = 2 6, 43 = 1 7, 44 = 0 8,
+        )
+    };
+}
+pub(super) use with_power_sum_exponents;
+
 /// `$sums[m] += $x[a] * $y[b]` for each `m = a b` of the list with `$first <= m < $count`:
 /// constant indices, and the tests on `$first` and `$count` (constants of the caller) fold
 /// away.
@@ -623,17 +650,9 @@ fn normal_equations<const N: usize, const D: usize, const C: usize>(
         // `m = a b`: power_sums[m] += x^a y^b, the order of `EXPONENTS`, written out so that
         // every index is a constant (a loop over `EXPONENTS` was not unrolled and spent most
         // of its time on the lookups).
-        accumulate_power_sums!(power_sums, first_sum, sum_count, x_powers, y_powers:
-        0 = 0 0,
-        1 = 1 0, 2 = 0 1,
-        3 = 2 0, 4 = 1 1, 5 = 0 2,
-        6 = 3 0, 7 = 2 1, 8 = 1 2, 9 = 0 3,
-        10 = 4 0, 11 = 3 1, 12 = 2 2, 13 = 1 3, 14 = 0 4,
-        15 = 5 0, 16 = 4 1, 17 = 3 2, 18 = 2 3, 19 = 1 4, 20 = 0 5,
-        21 = 6 0, 22 = 5 1, 23 = 4 2, 24 = 3 3, 25 = 2 4, 26 = 1 5, 27 = 0 6,
-        28 = 7 0, 29 = 6 1, 30 = 5 2, 31 = 4 3, 32 = 3 4, 33 = 2 5, 34 = 1 6, 35 = 0 7,
-        36 = 8 0, 37 = 7 1, 38 = 6 2, 39 = 5 3, 40 = 4 4, 41 = 3 5, 42 = 2 6, 43 = 1 7, 44 = 0 8,
-        );
+        with_power_sum_exponents!(accumulate_power_sums!(
+            power_sums, first_sum, sum_count, x_powers, y_powers
+        ));
         // rhs[m] += x^a y^b z, the same way (a loop over `EXPONENTS` was not unrolled).
         let z = q[2];
         accumulate_rhs!(rhs, C, N, x_powers, y_powers, z:

@@ -15,7 +15,9 @@
 //! happens there (degree 3 alone, QR, no normal).
 
 use crate::engine::estimators::dense::MIN_NORMAL_PIVOT;
-use crate::engine::estimators::jet::{F_QUANTILE_99, GRAM_POWER_SUM, NESTED_FULL, NESTED_LEADING};
+use crate::engine::estimators::jet::{
+    F_QUANTILE_99, GRAM_POWER_SUM, NESTED_FULL, NESTED_LEADING, with_power_sum_exponents,
+};
 use crate::engine::operators::curvature::lane_math::{LANES, Lanes};
 use crate::engine::simd::avx2_or_portable;
 
@@ -138,8 +140,9 @@ macro_rules! lane_power_sums {
             if $m >= 3 {
                 $sums[$m] = $sums[$m] + $x[$a] * $y[$b];
             }
-            if $m <= N {
-                $rhs[$m - 1] = $rhs[$m - 1] + $x[$a] * $y[$b] * $z;
+            if (1..=N).contains(&$m) {
+                let r = ($m as usize).saturating_sub(1);
+                $rhs[r] = $rhs[r] + $x[$a] * $y[$b] * $z;
             }
         )*
     };
@@ -162,16 +165,7 @@ fn power_sums(local: [&[[f64; 3]]; LANES]) -> ([Lanes; SUMS], [Lanes; N], Lanes)
         let y_powers: [Lanes; 9] = std::array::from_fn(|k| y.map(|c| c.powi(k as i32)));
         // `m = a b`: sums[m] += x^a y^b for m >= 3, rhs[m - 1] += x^a y^b z for 1 <= m <= 14,
         // written out so that every index is a constant (as the scalar path's).
-        lane_power_sums!(sums, rhs, x_powers, y_powers, z:
-        1 = 1 0, 2 = 0 1,
-        3 = 2 0, 4 = 1 1, 5 = 0 2,
-        6 = 3 0, 7 = 2 1, 8 = 1 2, 9 = 0 3,
-        10 = 4 0, 11 = 3 1, 12 = 2 2, 13 = 1 3, 14 = 0 4,
-        15 = 5 0, 16 = 4 1, 17 = 3 2, 18 = 2 3, 19 = 1 4, 20 = 0 5,
-        21 = 6 0, 22 = 5 1, 23 = 4 2, 24 = 3 3, 25 = 2 4, 26 = 1 5, 27 = 0 6,
-        28 = 7 0, 29 = 6 1, 30 = 5 2, 31 = 4 3, 32 = 3 4, 33 = 2 5, 34 = 1 6, 35 = 0 7,
-        36 = 8 0, 37 = 7 1, 38 = 6 2, 39 = 5 3, 40 = 4 4, 41 = 3 5, 42 = 2 6, 43 = 1 7, 44 = 0 8,
-        );
+        with_power_sum_exponents!(lane_power_sums!(sums, rhs, x_powers, y_powers, z));
         zz = zz + z * z;
     }
     (sums, rhs, zz)
