@@ -32,7 +32,7 @@ use crate::engine::estimators::dense::{
 };
 use crate::engine::estimators::neighbourhood::Neighbourhood;
 use crate::engine::estimators::nested_lanes::nested_coefficients;
-use crate::engine::estimators::visit::{face_first_order, per_vertex_groups, per_vertex_values};
+use crate::engine::estimators::visit::{VisitOrder, per_vertex_groups, per_vertex_values};
 use crate::engine::estimators::{Estimate, EstimatorInput, VertexOutcome};
 use crate::engine::mesh::{Topology, TriMesh};
 use crate::engine::operators::curvature::lane_math::LANES;
@@ -129,7 +129,7 @@ fn fit_over_ball(
 /// normal differences): the normals Rusinkiewicz's tensors use. [`nested_fitted_normals`]
 /// are more accurate, and slower: the corrected measures' (docs/accuracy.md).
 pub fn fitted_normals(mesh: &TriMesh, topology: &Topology, normals: &[[f64; 3]]) -> Vec<[f64; 3]> {
-    let order = face_first_order(mesh);
+    let order = VisitOrder::face_first(mesh);
     fitted_normals_at_scale(mesh, topology, normals, mesh.mean_edge_length(), &order)
 }
 
@@ -139,7 +139,7 @@ pub(crate) fn fitted_normals_at_scale(
     topology: &Topology,
     normals: &[[f64; 3]],
     h: f64,
-    order: &[u32],
+    order: &VisitOrder,
 ) -> Vec<[f64; 3]> {
     normals_by(mesh, topology, normals, h, order, one_ring_normal)
 }
@@ -156,7 +156,7 @@ pub fn nested_fitted_normals(
     topology: &Topology,
     normals: &[[f64; 3]],
 ) -> Vec<[f64; 3]> {
-    let order = face_first_order(mesh);
+    let order = VisitOrder::face_first(mesh);
     nested_fitted_normals_at_scale(mesh, topology, normals, mesh.mean_edge_length(), &order)
 }
 
@@ -166,7 +166,7 @@ pub(crate) fn nested_fitted_normals_at_scale(
     topology: &Topology,
     normals: &[[f64; 3]],
     h: f64,
-    order: &[u32],
+    order: &VisitOrder,
 ) -> Vec<[f64; 3]> {
     let input = normals_input(mesh, topology, normals, h, order);
     let vertex_count = mesh.vertex_count();
@@ -233,7 +233,7 @@ fn normals_by(
     topology: &Topology,
     normals: &[[f64; 3]],
     h: f64,
-    order: &[u32],
+    order: &VisitOrder,
     normal: impl Fn(&EstimatorInput, usize, &mut Scratch) -> Option<[f64; 3]> + Sync + Send,
 ) -> Vec<[f64; 3]> {
     let input = normals_input(mesh, topology, normals, h, order);
@@ -258,7 +258,7 @@ fn normals_input<'a>(
     topology: &'a Topology,
     normals: &'a [[f64; 3]],
     h: f64,
-    order: &'a [u32],
+    order: &'a VisitOrder,
 ) -> EstimatorInput<'a> {
     fn every_vertex(_: usize) -> bool {
         true
@@ -734,7 +734,7 @@ mod tests {
             let topology = Topology::new(mesh);
             let by_angle = vertex_normals_by_angle(mesh, &topology);
             let lanes = nested_fitted_normals(mesh, &topology, &by_angle);
-            let order = face_first_order(mesh);
+            let order = VisitOrder::face_first(mesh);
             let h = mesh.mean_edge_length();
             let scalar = normals_by(mesh, &topology, &by_angle, h, &order, nested_normal);
             for (v, (a, b)) in lanes.iter().zip(&scalar).enumerate() {

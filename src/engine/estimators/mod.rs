@@ -282,7 +282,7 @@ pub fn apply_estimator(
     let h = mesh.mean_edge_length();
     let radius_in_h = params.radius_in_h();
     let radius = radius_in_h * h;
-    let order = visit::face_first_order(mesh);
+    let order = visit::VisitOrder::face_first(mesh);
     let normals = neighbourhood::vertex_normals_by_angle_in(mesh, topology, &order);
     let computed = |v: usize| {
         !vertices.status[v].intersects(NOT_ESTIMATED) && normals[v].iter().all(|c| c.is_finite())
@@ -405,8 +405,8 @@ pub(crate) struct EstimatorInput<'a> {
     /// Which vertices get an estimate.
     pub computed: &'a (dyn Fn(usize) -> bool + Sync),
     /// The order in which the per-vertex passes visit the vertices
-    /// ([`visit::face_first_order`]).
-    pub order: &'a [u32],
+    /// ([`visit::VisitOrder::face_first`]).
+    pub order: &'a visit::VisitOrder,
 }
 
 impl EstimatorInput<'_> {

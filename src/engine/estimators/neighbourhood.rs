@@ -4,7 +4,7 @@
 //! passing near the ball but not connected to it inside the ball stays out), grown by whole
 //! rings when a fit needs more points.
 
-use crate::engine::estimators::visit::per_vertex_values;
+use crate::engine::estimators::visit::{VisitOrder, per_vertex_values};
 use crate::engine::geometry::DEFAULT_DEGENERATE_TOLERANCE;
 use crate::engine::memory::collect_populated;
 use crate::engine::mesh::{Topology, TriMesh};
@@ -25,7 +25,7 @@ pub fn vertex_normals_by_angle(mesh: &TriMesh, topology: &Topology) -> Vec<[f64;
 pub(crate) fn vertex_normals_by_angle_in(
     mesh: &TriMesh,
     topology: &Topology,
-    order: &[u32],
+    order: &VisitOrder,
 ) -> Vec<[f64; 3]> {
     per_vertex_values(
         order,

@@ -6,7 +6,7 @@
 //! vertex numbering does not follow its surface (a subdivided mesh, where each level's new
 //! vertices are numbered after all the older ones, or a decimated or merged one) touch memory far
 //! apart, and each ball's reads miss the caches. Visited in the order in which the faces first
-//! use the vertices ([`face_first_order`]), consecutive vertices share faces wherever the faces
+//! use the vertices ([`VisitOrder::face_first`]), consecutive vertices share faces wherever the faces
 //! are stored in an order that follows the surface (as meshers, scanners' reconstructions and
 //! subdivision write them), so their reads hit what the previous vertex loaded. Each vertex's
 //! value does not depend on the order (nothing is carried from one vertex to the next but
@@ -22,26 +22,43 @@ use crate::engine::memory::{assume_filled, populate_for_write, unfilled};
 use crate::engine::mesh::TriMesh;
 use crate::engine::parallel::VERTEX_CHUNK;
 
-/// The vertices `0..mesh.vertex_count()` in the order in which the faces, in order, first use
-/// them (each face's corners in order), then the vertices no face uses, ascending: a permutation.
-/// One serial pass over the faces with a bit per vertex (about 10 ms for a million vertices).
-pub(crate) fn face_first_order(mesh: &TriMesh) -> Vec<u32> {
-    let vertex_count = mesh.vertex_count();
-    let mut seen = vec![0u64; vertex_count.div_ceil(64)];
-    let mut order = Vec::with_capacity(vertex_count);
-    let mut visit = |v: u32| {
-        let (word, bit) = (&mut seen[v as usize / 64], 1u64 << (v % 64));
-        if *word & bit == 0 {
-            *word |= bit;
-            order.push(v);
+/// A permutation of a mesh's vertex indices: the order in which the per-vertex passes visit
+/// the vertices. A type of its own so that only [`VisitOrder::face_first`] (and, in tests, a
+/// checked permutation) makes one: the passes write each vertex's slot once without checking
+/// that every index occurs once, which the permutation guarantees.
+pub(crate) struct VisitOrder(Vec<u32>);
+
+impl VisitOrder {
+    /// The vertices `0..mesh.vertex_count()` in the order in which the faces, in order, first
+    /// use them (each face's corners in order), then the vertices no face uses, ascending. One
+    /// serial pass over the faces with a bit per vertex (about 10 ms for a million vertices).
+    pub(crate) fn face_first(mesh: &TriMesh) -> Self {
+        let vertex_count = mesh.vertex_count();
+        let mut seen = vec![0u64; vertex_count.div_ceil(64)];
+        let mut order = Vec::with_capacity(vertex_count);
+        let mut visit = |v: u32| {
+            let (word, bit) = (&mut seen[v as usize / 64], 1u64 << (v % 64));
+            if *word & bit == 0 {
+                *word |= bit;
+                order.push(v);
+            }
+        };
+        for face in mesh.faces() {
+            face.iter().for_each(|&v| visit(v));
         }
-    };
-    for face in mesh.faces() {
-        face.iter().for_each(|&v| visit(v));
+        // Vertices no face uses (isolated), ascending.
+        (0..vertex_count as u32).for_each(&mut visit);
+        Self(order)
     }
-    // Vertices no face uses (isolated), ascending.
-    (0..vertex_count as u32).for_each(&mut visit);
-    order
+
+    /// `order`, which must be a permutation of `0..order.len()` (checked).
+    #[cfg(test)]
+    fn from_permutation(order: Vec<u32>) -> Self {
+        let mut sorted = order.clone();
+        sorted.sort_unstable();
+        assert!(sorted.iter().enumerate().all(|(i, &v)| i == v as usize));
+        Self(order)
+    }
 }
 
 /// Runs `per_vertex` on every vertex `computed` accepts, in parallel over chunks of
@@ -50,7 +67,7 @@ pub(crate) fn face_first_order(mesh: &TriMesh) -> Vec<u32> {
 /// it back, so there are about as many scratches as threads: each holds a bit per mesh vertex
 /// ([`super::neighbourhood::Neighbourhood`]), too much to build for every rayon split.
 pub(crate) fn per_vertex<S: Send>(
-    order: &[u32],
+    order: &VisitOrder,
     computed: &(dyn Fn(usize) -> bool + Sync),
     init: impl Fn() -> S + Sync + Send,
     per_vertex: impl Fn(&mut S, usize) -> VertexOutcome + Sync + Send,
@@ -61,12 +78,11 @@ pub(crate) fn per_vertex<S: Send>(
 }
 
 /// [`per_vertex`]'s loop for any per-vertex value: `value(scratch, v)` for every vertex of
-/// `order` (a permutation of `0..order.len()`, [`face_first_order`]), visited in that order and
-/// stored at index `v`. The output's pages are mapped first, chunk by chunk in parallel
+/// `order`, visited in that order and stored at index `v`. The output's pages are mapped first, chunk by chunk in parallel
 /// ([`populate_for_write`]): the writes land all over the array, and filling it first would be
 /// a serial pass over fresh memory (72 bytes a vertex for the outcomes, 24 for normals).
 pub(crate) fn per_vertex_values<S: Send, T: Send>(
-    order: &[u32],
+    order: &VisitOrder,
     init: impl Fn() -> S + Sync + Send,
     value: impl Fn(&mut S, usize) -> T + Sync + Send,
 ) -> Vec<T> {
@@ -80,10 +96,11 @@ pub(crate) fn per_vertex_values<S: Send, T: Send>(
 /// `values(scratch, group)` gives the group's values in its order (entries past the group's
 /// length are ignored).
 pub(crate) fn per_vertex_groups<S: Send, T: Send, const G: usize>(
-    order: &[u32],
+    order: &VisitOrder,
     init: impl Fn() -> S + Sync + Send,
     values: impl Fn(&mut S, &[usize]) -> [T; G] + Sync + Send,
 ) -> Vec<T> {
+    let order = &order.0;
     let vertex_count = order.len();
     let pool = Mutex::new(Vec::new());
     let mut out = unfilled(vertex_count);
@@ -96,13 +113,12 @@ pub(crate) fn per_vertex_groups<S: Send, T: Send, const G: usize>(
         for group in chunk.chunks(G) {
             let mut vertices = [0; G];
             for (slot, &v) in vertices.iter_mut().zip(group) {
-                assert!((v as usize) < vertex_count, "the order is a permutation");
                 *slot = v as usize;
             }
             let group = &vertices[..group.len()];
             for (&v, value) in group.iter().zip(values(&mut scratch, group)) {
-                // SAFETY: `v` is in bounds (checked), and each index occurs once in `order`,
-                // so no other task writes slot `v`.
+                // SAFETY: `order` is a permutation of `0..vertex_count` (`VisitOrder`), so `v`
+                // is in bounds and no other task writes slot `v`.
                 unsafe { slots.write(v, value) };
             }
         }
@@ -148,7 +164,7 @@ mod tests {
 
     #[test]
     fn the_faces_first_use_then_the_unused_vertices() {
-        assert_eq!(face_first_order(&mesh()), [3, 2, 0, 4, 1]);
+        assert_eq!(VisitOrder::face_first(&mesh()).0, [3, 2, 0, 4, 1]);
     }
 
     /// Each value lands at its vertex's index whatever the order and the number of threads,
@@ -156,11 +172,12 @@ mod tests {
     #[test]
     fn values_are_stored_by_vertex_in_any_order() {
         let n = 3 * VERTEX_CHUNK + 17;
-        let mut order: Vec<u32> = (0..n as u32).collect();
         // A fixed shuffle: a permutation by a multiplier prime to n.
-        order
-            .iter_mut()
-            .for_each(|v| *v = ((*v as u64 * 7919) % n as u64) as u32);
+        let order = VisitOrder::from_permutation(
+            (0..n as u64)
+                .map(|v| ((v * 7919) % n as u64) as u32)
+                .collect(),
+        );
         let visits = std::sync::atomic::AtomicUsize::new(0);
         for threads in [1, 2] {
             let pool = rayon::ThreadPoolBuilder::new()
