@@ -30,8 +30,8 @@
 use crate::engine::estimators::dense::{
     MAX_UNKNOWNS, NormalEquations, least_eigenvector_3x3, least_squares,
 };
+use crate::engine::estimators::jet_lanes::{jet_coefficients_degree_2, nested_coefficients};
 use crate::engine::estimators::neighbourhood::Neighbourhood;
-use crate::engine::estimators::nested_lanes::nested_coefficients;
 use crate::engine::estimators::visit::{VisitOrder, per_vertex_groups, per_vertex_values};
 use crate::engine::estimators::{Estimate, EstimatorInput, VertexOutcome};
 use crate::engine::mesh::{Topology, TriMesh};
@@ -69,9 +69,30 @@ impl Scratch {
 
 /// The estimates of every vertex `input.computed` accepts: see the module docs. `radius` in
 /// mesh units (0: the one-ring, grown as needed), `degree` from 2 to 4; `input.normals` only
-/// orient the PCA frames.
+/// orient the PCA frames. Degree 2 (the default) fits four vertices at a time
+/// ([`degree_2_group`], the same bits as [`estimate_at`]).
 pub(crate) fn estimate(input: &EstimatorInput, degree: u8) -> Vec<Option<VertexOutcome>> {
     assert!((2..=4).contains(&degree));
+    if degree == 2 {
+        return input.per_vertex_groups(Scratch::new, |scratch, group| {
+            degree_2_group(input, group, scratch)
+        });
+    }
+    input.per_vertex(Scratch::new, |scratch, v| {
+        estimate_at(input, v, degree, scratch)
+    })
+}
+
+/// The estimate at `v` and its neighbourhood's size, one vertex at a time: the jet over the
+/// ball ([`fit_over_ball`]), and where it gives none (points that do not determine the jet,
+/// such as a ring of collinear vertices, or a curvature that is not finite) once more over
+/// one more ring.
+fn estimate_at(
+    input: &EstimatorInput,
+    v: usize,
+    degree: u8,
+    scratch: &mut Scratch,
+) -> VertexOutcome {
     let EstimatorInput {
         mesh,
         topology,
@@ -79,21 +100,68 @@ pub(crate) fn estimate(input: &EstimatorInput, degree: u8) -> Vec<Option<VertexO
         mean_edge_length: h,
         ..
     } = *input;
-    input.per_vertex(Scratch::new, |scratch, v| {
-        let Some(mut estimate) = fit_over_ball(input, v, degree, scratch, h) else {
-            return (None, scratch.ball.vertices.len());
-        };
-        // Points that do not determine the jet (a ring of collinear vertices): one more
-        // ring, once.
-        if estimate.is_none()
-            && scratch
-                .ball
-                .grow_to(topology, scratch.ball.vertices.len() + 1)
-        {
-            estimate = fit(mesh, &normals[v], v, degree, scratch, h);
+    let Some(mut estimate) = fit_over_ball(input, v, degree, scratch, h) else {
+        return (None, scratch.ball.vertices.len());
+    };
+    if estimate.is_none()
+        && scratch
+            .ball
+            .grow_to(topology, scratch.ball.vertices.len() + 1)
+    {
+        estimate = fit(mesh, &normals[v], v, degree, scratch, h);
+    }
+    (estimate, scratch.ball.vertices.len())
+}
+
+/// [`estimate_at`] with degree 2 at each vertex of `group` (at most [`LANES`]): the balls and
+/// frames one by one, the fits together, one a lane ([`jet_coefficients_degree_2`], the same
+/// bits), and [`estimate_at`] itself at every vertex off that path (no frame, a lane the fit
+/// declines, a curvature that is not finite), which recomputes the vertex from its ball.
+fn degree_2_group(
+    input: &EstimatorInput,
+    group: &[usize],
+    scratch: &mut Scratch,
+) -> [VertexOutcome; LANES] {
+    let mut out = [(None, 0); LANES];
+    let mut frames: [Option<(Frame, usize)>; LANES] = std::array::from_fn(|_| None);
+    for (i, &v) in group.iter().enumerate() {
+        scratch.lane_locals[i].clear();
+        if !gather_jet_ball(input, v, coefficient_count(2), scratch) {
+            out[i] = (None, scratch.ball.vertices.len());
+            continue;
         }
-        (estimate, scratch.ball.vertices.len())
-    })
+        let size = scratch.ball.vertices.len();
+        match local_frame(input.mesh, &input.normals[v], v, scratch) {
+            Some(frame) => {
+                std::mem::swap(&mut scratch.local, &mut scratch.lane_locals[i]);
+                frames[i] = Some((frame, size));
+            }
+            None => out[i] = estimate_at(input, v, 2, scratch),
+        }
+    }
+    let coefficients =
+        jet_coefficients_degree_2(std::array::from_fn(|i| scratch.lane_locals[i].as_slice()));
+    for (i, &v) in group.iter().enumerate() {
+        let Some((frame, size)) = &frames[i] else {
+            continue;
+        };
+        let estimate = coefficients[i].and_then(|c| {
+            curvature_of_jet(frame, &in_degree_order::<0>(&c), input.mean_edge_length)
+        });
+        out[i] = match estimate {
+            Some(estimate) => (Some(estimate), *size),
+            None => estimate_at(input, v, 2, scratch),
+        };
+    }
+    out
+}
+
+/// Gathers the ball of `input.radius` around `v` into `scratch.ball`, grown by rings to
+/// `needed` points; `false` where the component has fewer.
+fn gather_jet_ball(input: &EstimatorInput, v: usize, needed: usize, scratch: &mut Scratch) -> bool {
+    let ball = &mut scratch.ball;
+    ball.gather_ball(input.mesh, input.topology, v as u32, input.radius);
+    ball.vertices.len() >= needed || ball.grow_to(input.topology, needed)
 }
 
 /// The jet of `degree` at `v` over the ball of `input.radius` around it, grown by rings to
@@ -105,10 +173,7 @@ fn fit_over_ball(
     scratch: &mut Scratch,
     length_scale: f64,
 ) -> Option<Option<Estimate>> {
-    let needed = coefficient_count(degree);
-    let ball = &mut scratch.ball;
-    ball.gather_ball(input.mesh, input.topology, v as u32, input.radius);
-    if ball.vertices.len() < needed && !ball.grow_to(input.topology, needed) {
+    if !gather_jet_ball(input, v, coefficient_count(degree), scratch) {
         return None;
     }
     Some(fit(
@@ -396,6 +461,7 @@ fn in_degree_order<const C: usize>(c: &[f64]) -> [f64; MAX_UNKNOWNS] {
 
 /// A jet's frame at a vertex: the PCA normal `ez`, a tangent basis `(ex, ey)` and the scale
 /// `s`, the largest distance of a point from the vertex.
+#[derive(Clone, Copy)]
 struct Frame {
     ex: [f64; 3],
     ey: [f64; 3],
@@ -482,12 +548,19 @@ fn fit(
     scratch: &mut Scratch,
     length_scale: f64,
 ) -> Option<Estimate> {
-    let Frame { ex, ey, ez, s } = local_frame(mesh, mesh_normal, v, scratch)?;
+    let frame = local_frame(mesh, mesh_normal, v, scratch)?;
     let a = match degree {
         2 => solve_jet::<6, 2, 0>(scratch),
         3 => solve_jet::<10, 3, 0>(scratch),
         _ => solve_jet::<15, 4, 0>(scratch),
     }?;
+    curvature_of_jet(&frame, &a, length_scale)
+}
+
+/// The curvatures of the jet `a` (degree order, in `frame`'s scaled coordinates) above the
+/// origin (step 3 of the module docs); `None` where `H` or `K` is not finite.
+fn curvature_of_jet(frame: &Frame, a: &[f64; MAX_UNKNOWNS], length_scale: f64) -> Option<Estimate> {
+    let Frame { ex, ey, ez, s } = *frame;
     // Unscaled: z = s J'(x / s, y / s), so a_ij = a'_ij s^(1 - i - j). Columns in degree order:
     // 1, x, y, x^2, xy, y^2, ...
     let (fx, fy) = (a[1], a[2]);
@@ -743,6 +816,78 @@ mod tests {
                     b.map(f64::to_bits),
                     "mesh {m}, vertex {v}"
                 );
+            }
+        }
+    }
+
+    /// The degree-2 jets four vertices at a time (lanes) are those of the scalar path one
+    /// vertex at a time, bit for bit, with the one-ring and with the default radius: on clean
+    /// and noisy closed surfaces, a jittered torus, a jittered open patch (boundary vertices
+    /// with smaller balls beside larger ones in a group) and a cube (flat faces and edges).
+    #[test]
+    fn degree_2_jets_in_lanes_are_the_scalar_ones() {
+        use crate::engine::estimators::vertex_normals_by_angle;
+        use crate::engine::shapes::{
+            cube, height_field, octahedron_sphere, torus, with_normal_noise,
+        };
+        let sphere = octahedron_sphere(3);
+        let patch = height_field(|x, y| 0.3 * x * x - 0.2 * x * y, 12, 1.0, 0.3, true, 7);
+        let meshes = [
+            with_normal_noise(&sphere, 0.05 * sphere.mean_edge_length(), 3),
+            sphere,
+            torus(3.0, 1.0, 40, 16, 0.25, 5),
+            patch,
+            cube(4, 1.0),
+        ];
+        fn every_vertex(_: usize) -> bool {
+            true
+        }
+        for (m, mesh) in meshes.iter().enumerate() {
+            let topology = Topology::new(mesh);
+            let normals = vertex_normals_by_angle(mesh, &topology);
+            let order = VisitOrder::face_first(mesh);
+            let h = mesh.mean_edge_length();
+            for radius_in_h in [0.0, 2.0] {
+                let input = EstimatorInput {
+                    mesh,
+                    topology: &topology,
+                    normals: &normals,
+                    radius: radius_in_h * h,
+                    mean_edge_length: h,
+                    computed: &every_vertex,
+                    order: &order,
+                };
+                let lanes = estimate(&input, 2);
+                let scalar = input.per_vertex(Scratch::new, |scratch, v| {
+                    estimate_at(&input, v, 2, scratch)
+                });
+                let bits = |outcome: &Option<VertexOutcome>| {
+                    let (estimate, size) = outcome.expect("every vertex computed");
+                    let values = estimate.map(|e| {
+                        let Estimate {
+                            mean_curvature: h,
+                            gaussian_curvature: k,
+                            k1,
+                            k2,
+                            e1,
+                            umbilic,
+                            clamped,
+                        } = e;
+                        (
+                            [h, k, k1, k2, e1[0], e1[1], e1[2]].map(f64::to_bits),
+                            umbilic,
+                            clamped,
+                        )
+                    });
+                    (values, size)
+                };
+                for (v, (a, b)) in lanes.iter().zip(&scalar).enumerate() {
+                    assert_eq!(
+                        bits(a),
+                        bits(b),
+                        "mesh {m}, radius {radius_in_h} h, vertex {v}"
+                    );
+                }
             }
         }
     }

@@ -30,8 +30,8 @@
 mod dense;
 pub mod icc;
 pub mod jet;
+mod jet_lanes;
 mod neighbourhood;
-mod nested_lanes;
 pub mod rusinkiewicz;
 mod visit;
 
@@ -43,6 +43,7 @@ use rayon::prelude::*;
 use crate::engine::memory::{assume_filled, populate_for_write, unfilled};
 use crate::engine::mesh::{Topology, TriMesh};
 use crate::engine::operators::curvature::VertexCurvatures;
+use crate::engine::operators::curvature::lane_math::LANES;
 use crate::engine::parallel::VERTEX_CHUNK;
 use crate::engine::status::VertexStatus;
 use crate::engine::vector::{cross, dot, normalized, tangent_basis};
@@ -453,6 +454,43 @@ impl EstimatorInput<'_> {
             self.computed,
             || init(vertex_count),
             per_vertex_outcome,
+        )
+    }
+
+    /// [`Self::per_vertex`] with the vertices handed over in groups of up to [`LANES`] of the
+    /// order ([`visit::per_vertex_groups`]), the ones `computed` rejects left out:
+    /// `outcomes(scratch, group)` gives the group's outcomes in its order (entries past its
+    /// length are ignored).
+    pub(crate) fn per_vertex_groups<S: Send>(
+        &self,
+        init: impl Fn(usize) -> S + Sync + Send,
+        outcomes: impl Fn(&mut S, &[usize]) -> [VertexOutcome; LANES] + Sync + Send,
+    ) -> Vec<Option<VertexOutcome>> {
+        let vertex_count = self.mesh.vertex_count();
+        visit::per_vertex_groups(
+            self.order,
+            || init(vertex_count),
+            |scratch, group: &[usize]| {
+                // The computed vertices of the group, in its order.
+                let mut computed = [0; LANES];
+                let mut count = 0;
+                let accepted: [bool; LANES] = std::array::from_fn(|i| {
+                    let accept = group.get(i).is_some_and(|&v| (self.computed)(v));
+                    if accept {
+                        computed[count] = group[i];
+                        count += 1;
+                    }
+                    accept
+                });
+                let mut values = outcomes(scratch, &computed[..count]).into_iter();
+                let mut out = [None; LANES];
+                for (slot, accept) in out.iter_mut().zip(accepted) {
+                    if accept {
+                        *slot = values.next();
+                    }
+                }
+                out
+            },
         )
     }
 }
