@@ -32,7 +32,7 @@ use crate::engine::estimators::dense::{
 };
 use crate::engine::estimators::jet_lanes::{jet_coefficients_degree_2, nested_coefficients};
 use crate::engine::estimators::neighbourhood::Neighbourhood;
-use crate::engine::estimators::visit::{VisitOrder, per_vertex_groups, per_vertex_values};
+use crate::engine::estimators::visit::{VisitOrder, per_vertex_groups};
 use crate::engine::estimators::{Estimate, EstimatorInput, VertexOutcome};
 use crate::engine::mesh::{Topology, TriMesh};
 use crate::engine::operators::curvature::lane_math::LANES;
@@ -206,7 +206,54 @@ pub(crate) fn fitted_normals_at_scale(
     h: f64,
     order: &VisitOrder,
 ) -> Vec<[f64; 3]> {
-    normals_by(mesh, topology, normals, h, order, one_ring_normal)
+    let input = normals_input(mesh, topology, normals, h, order);
+    let vertex_count = mesh.vertex_count();
+    per_vertex_groups(
+        order,
+        || Scratch::new(vertex_count),
+        |scratch, group| one_ring_normals_of_group(&input, group, scratch),
+    )
+}
+
+/// [`one_ring_normal`] at each vertex of `group` (at most [`LANES`]) whose angle-weighted
+/// normal is defined, that normal elsewhere and where the fit gives none (as [`normals_by`]):
+/// the frames one by one, the fits together, one a lane ([`jet_coefficients_degree_2`], the
+/// same bits), and the lanes it declines one by one.
+fn one_ring_normals_of_group(
+    input: &EstimatorInput,
+    group: &[usize],
+    scratch: &mut Scratch,
+) -> [[f64; 3]; LANES] {
+    let mut out = [[0.0; 3]; LANES];
+    let mut frames: [Option<Frame>; LANES] = [None; LANES];
+    for (i, &v) in group.iter().enumerate() {
+        let fallback = input.normals[v];
+        out[i] = fallback;
+        scratch.lane_locals[i].clear();
+        if !fallback[0].is_finite() {
+            continue;
+        }
+        if let Some(frame) = one_ring_frame(input, v, scratch) {
+            std::mem::swap(&mut scratch.local, &mut scratch.lane_locals[i]);
+            frames[i] = Some(frame);
+        }
+    }
+    let coefficients =
+        jet_coefficients_degree_2(std::array::from_fn(|i| scratch.lane_locals[i].as_slice()));
+    for (i, &v) in group.iter().enumerate() {
+        let Some(frame) = &frames[i] else {
+            continue;
+        };
+        let normal = match coefficients[i] {
+            Some(c) => jet_normal(frame, &in_degree_order::<0>(&c)),
+            None => {
+                std::mem::swap(&mut scratch.local, &mut scratch.lane_locals[i]);
+                solve_jet::<6, 2, 0>(scratch).and_then(|a| jet_normal(frame, &a))
+            }
+        };
+        out[i] = normal.unwrap_or(input.normals[v]);
+    }
+    out
 }
 
 /// The unit normals of jets fitted through each vertex over its two rings (the one-ring and
@@ -290,9 +337,9 @@ fn nested_normals_of_group(
 }
 
 /// `normal(input, v, scratch)` at every vertex whose `normals[v]` is defined, `normals[v]`
-/// where it is not or `normal` gives none: 24 bytes a vertex written once (through
-/// [`VertexOutcome`]s, 72 bytes, it cost the page faults of 48 MB more for a million
-/// vertices).
+/// where it is not or `normal` gives none, one vertex at a time: the scalar reference of the
+/// fitted normals' tests.
+#[cfg(test)]
 fn normals_by(
     mesh: &TriMesh,
     topology: &Topology,
@@ -303,7 +350,7 @@ fn normals_by(
 ) -> Vec<[f64; 3]> {
     let input = normals_input(mesh, topology, normals, h, order);
     let vertex_count = mesh.vertex_count();
-    per_vertex_values(
+    crate::engine::estimators::visit::per_vertex_values(
         order,
         || Scratch::new(vertex_count),
         |scratch, v| {
@@ -340,17 +387,27 @@ fn normals_input<'a>(
 }
 
 /// The unit normal of the degree-2 jet over `v`'s one-ring, grown by rings to six points
-/// (see [`fitted_normals`]); `None` where the component has fewer or the fit fails.
+/// (see [`fitted_normals`]); `None` where the component has fewer or the fit fails. One vertex
+/// at a time: the scalar path, which [`fitted_normals`] follows four vertices at a time
+/// ([`one_ring_normals_of_group`]), and the reference the tests hold it to, bit for bit.
+#[cfg(test)]
 fn one_ring_normal(input: &EstimatorInput, v: usize, scratch: &mut Scratch) -> Option<[f64; 3]> {
+    let frame = one_ring_frame(input, v, scratch)?;
+    let a = solve_jet::<6, 2, 0>(scratch)?;
+    jet_normal(&frame, &a)
+}
+
+/// [`one_ring_normal`]'s neighbourhood and frame: `v`'s one-ring (grown by rings to six points)
+/// in `scratch.ball`, the local coordinates in `scratch.local`; `None` where the component has
+/// fewer points or there is no frame.
+fn one_ring_frame(input: &EstimatorInput, v: usize, scratch: &mut Scratch) -> Option<Frame> {
     let ball = &mut scratch.ball;
     ball.gather_ball(input.mesh, input.topology, v as u32, 0.0);
     let needed = coefficient_count(2);
     if ball.vertices.len() < needed && !ball.grow_to(input.topology, needed) {
         return None;
     }
-    let frame = local_frame(input.mesh, &input.normals[v], v, scratch)?;
-    let a = solve_jet::<6, 2, 0>(scratch)?;
-    jet_normal(&frame, &a)
+    local_frame(input.mesh, &input.normals[v], v, scratch)
 }
 
 /// The unit normal `(-f_x, -f_y, 1) / w` of the jet `a` (degree order) in `frame`.
@@ -810,6 +867,40 @@ mod tests {
             let order = VisitOrder::face_first(mesh);
             let h = mesh.mean_edge_length();
             let scalar = normals_by(mesh, &topology, &by_angle, h, &order, nested_normal);
+            for (v, (a, b)) in lanes.iter().zip(&scalar).enumerate() {
+                assert_eq!(
+                    a.map(f64::to_bits),
+                    b.map(f64::to_bits),
+                    "mesh {m}, vertex {v}"
+                );
+            }
+        }
+    }
+
+    /// The one-ring normals four vertices at a time (lanes, `rusinkiewicz`'s) are those of the
+    /// scalar path one vertex at a time, bit for bit, on the meshes of the nested normals' test.
+    #[test]
+    fn one_ring_normals_in_lanes_are_the_scalar_ones() {
+        use crate::engine::estimators::vertex_normals_by_angle;
+        use crate::engine::shapes::{
+            cube, height_field, octahedron_sphere, torus, with_normal_noise,
+        };
+        let sphere = octahedron_sphere(3);
+        let patch = height_field(|x, y| 0.3 * x * x - 0.2 * x * y, 12, 1.0, 0.3, true, 7);
+        let meshes = [
+            with_normal_noise(&sphere, 0.05 * sphere.mean_edge_length(), 3),
+            sphere,
+            torus(3.0, 1.0, 40, 16, 0.25, 5),
+            patch,
+            cube(4, 1.0),
+        ];
+        for (m, mesh) in meshes.iter().enumerate() {
+            let topology = Topology::new(mesh);
+            let by_angle = vertex_normals_by_angle(mesh, &topology);
+            let lanes = fitted_normals(mesh, &topology, &by_angle);
+            let order = VisitOrder::face_first(mesh);
+            let h = mesh.mean_edge_length();
+            let scalar = normals_by(mesh, &topology, &by_angle, h, &order, one_ring_normal);
             for (v, (a, b)) in lanes.iter().zip(&scalar).enumerate() {
                 assert_eq!(
                     a.map(f64::to_bits),
