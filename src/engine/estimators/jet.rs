@@ -206,12 +206,25 @@ pub(crate) fn fitted_normals_at_scale(
     h: f64,
     order: &VisitOrder,
 ) -> Vec<[f64; 3]> {
+    normals_in_groups(mesh, topology, normals, h, order, one_ring_normals_of_group)
+}
+
+/// `of_group(input, group, scratch)` over the vertices in groups of up to [`LANES`] of `order`
+/// ([`per_vertex_groups`]), with the fitted normals' input ([`normals_input`]).
+fn normals_in_groups(
+    mesh: &TriMesh,
+    topology: &Topology,
+    normals: &[[f64; 3]],
+    h: f64,
+    order: &VisitOrder,
+    of_group: impl Fn(&EstimatorInput, &[usize], &mut Scratch) -> [[f64; 3]; LANES] + Sync + Send,
+) -> Vec<[f64; 3]> {
     let input = normals_input(mesh, topology, normals, h, order);
     let vertex_count = mesh.vertex_count();
     per_vertex_groups(
         order,
         || Scratch::new(vertex_count),
-        |scratch, group| one_ring_normals_of_group(&input, group, scratch),
+        |scratch, group| of_group(&input, group, scratch),
     )
 }
 
@@ -280,13 +293,7 @@ pub(crate) fn nested_fitted_normals_at_scale(
     h: f64,
     order: &VisitOrder,
 ) -> Vec<[f64; 3]> {
-    let input = normals_input(mesh, topology, normals, h, order);
-    let vertex_count = mesh.vertex_count();
-    per_vertex_groups(
-        order,
-        || Scratch::new(vertex_count),
-        |scratch, group| nested_normals_of_group(&input, group, scratch),
-    )
+    normals_in_groups(mesh, topology, normals, h, order, nested_normals_of_group)
 }
 
 /// [`nested_normal`] at each vertex of `group` (at most [`LANES`]) whose angle-weighted normal
@@ -839,97 +846,70 @@ fn solve_jet<const N: usize, const D: usize, const C: usize>(
 mod tests {
     use super::*;
 
-    /// The power sums give the normal equations of the plain row-by-row accumulation, up to
-    /// the rounding of the products, at every degree.
-    /// The normals of the nested jets four vertices at a time (lanes) are those of the scalar
-    /// path one vertex at a time, bit for bit: on clean and noisy closed surfaces (the lanes'
-    /// common case), a jittered open patch (boundary vertices with fewer points: the scalar
-    /// path) and a cube (flat faces: negligible columns, which the lanes decline).
+    /// The meshes on which the tests hold the lanes to the scalar path: clean and noisy closed
+    /// surfaces (the lanes' common case), a jittered torus, a jittered open patch (boundary
+    /// vertices with fewer points, beside larger neighbourhoods in a group: the scalar path
+    /// or padded lanes) and a cube (flat faces: negligible columns, which the lanes decline).
+    fn lane_test_meshes() -> [TriMesh; 5] {
+        use crate::engine::shapes::{
+            cube, height_field, octahedron_sphere, torus, with_normal_noise,
+        };
+        let sphere = octahedron_sphere(3);
+        let patch = height_field(|x, y| 0.3 * x * x - 0.2 * x * y, 12, 1.0, 0.3, true, 7);
+        [
+            with_normal_noise(&sphere, 0.05 * sphere.mean_edge_length(), 3),
+            sphere,
+            torus(3.0, 1.0, 40, 16, 0.25, 5),
+            patch,
+            cube(4, 1.0),
+        ]
+    }
+
+    /// A pass of fitted normals over the whole mesh ([`fitted_normals`]).
+    type FittedNormals = fn(&TriMesh, &Topology, &[[f64; 3]]) -> Vec<[f64; 3]>;
+    /// One vertex's fitted normal ([`one_ring_normal`]).
+    type VertexNormal = fn(&EstimatorInput, usize, &mut Scratch) -> Option<[f64; 3]>;
+
+    /// The fitted normals of `lanes` (four vertices at a time) are those of `scalar` one
+    /// vertex at a time, bit for bit, on every mesh of [`lane_test_meshes`].
+    fn assert_lanes_give_the_scalar_normals(lanes: FittedNormals, scalar: VertexNormal) {
+        use crate::engine::estimators::vertex_normals_by_angle;
+        for (m, mesh) in lane_test_meshes().iter().enumerate() {
+            let topology = Topology::new(mesh);
+            let by_angle = vertex_normals_by_angle(mesh, &topology);
+            let in_lanes = lanes(mesh, &topology, &by_angle);
+            let order = VisitOrder::face_first(mesh);
+            let h = mesh.mean_edge_length();
+            let one_by_one = normals_by(mesh, &topology, &by_angle, h, &order, scalar);
+            for (v, (a, b)) in in_lanes.iter().zip(&one_by_one).enumerate() {
+                assert_eq!(
+                    a.map(f64::to_bits),
+                    b.map(f64::to_bits),
+                    "mesh {m}, vertex {v}"
+                );
+            }
+        }
+    }
+
+    /// The normals of the nested jets four vertices at a time (`icc`'s) are the scalar path's.
     #[test]
     fn nested_normals_in_lanes_are_the_scalar_ones() {
-        use crate::engine::estimators::vertex_normals_by_angle;
-        use crate::engine::shapes::{
-            cube, height_field, octahedron_sphere, torus, with_normal_noise,
-        };
-        let sphere = octahedron_sphere(3);
-        let patch = height_field(|x, y| 0.3 * x * x - 0.2 * x * y, 12, 1.0, 0.3, true, 7);
-        let meshes = [
-            with_normal_noise(&sphere, 0.05 * sphere.mean_edge_length(), 3),
-            sphere,
-            torus(3.0, 1.0, 40, 16, 0.25, 5),
-            patch,
-            cube(4, 1.0),
-        ];
-        for (m, mesh) in meshes.iter().enumerate() {
-            let topology = Topology::new(mesh);
-            let by_angle = vertex_normals_by_angle(mesh, &topology);
-            let lanes = nested_fitted_normals(mesh, &topology, &by_angle);
-            let order = VisitOrder::face_first(mesh);
-            let h = mesh.mean_edge_length();
-            let scalar = normals_by(mesh, &topology, &by_angle, h, &order, nested_normal);
-            for (v, (a, b)) in lanes.iter().zip(&scalar).enumerate() {
-                assert_eq!(
-                    a.map(f64::to_bits),
-                    b.map(f64::to_bits),
-                    "mesh {m}, vertex {v}"
-                );
-            }
-        }
+        assert_lanes_give_the_scalar_normals(nested_fitted_normals, nested_normal);
     }
 
-    /// The one-ring normals four vertices at a time (lanes, `rusinkiewicz`'s) are those of the
-    /// scalar path one vertex at a time, bit for bit, on the meshes of the nested normals' test.
+    /// The one-ring normals four vertices at a time (`rusinkiewicz`'s) are the scalar path's.
     #[test]
     fn one_ring_normals_in_lanes_are_the_scalar_ones() {
-        use crate::engine::estimators::vertex_normals_by_angle;
-        use crate::engine::shapes::{
-            cube, height_field, octahedron_sphere, torus, with_normal_noise,
-        };
-        let sphere = octahedron_sphere(3);
-        let patch = height_field(|x, y| 0.3 * x * x - 0.2 * x * y, 12, 1.0, 0.3, true, 7);
-        let meshes = [
-            with_normal_noise(&sphere, 0.05 * sphere.mean_edge_length(), 3),
-            sphere,
-            torus(3.0, 1.0, 40, 16, 0.25, 5),
-            patch,
-            cube(4, 1.0),
-        ];
-        for (m, mesh) in meshes.iter().enumerate() {
-            let topology = Topology::new(mesh);
-            let by_angle = vertex_normals_by_angle(mesh, &topology);
-            let lanes = fitted_normals(mesh, &topology, &by_angle);
-            let order = VisitOrder::face_first(mesh);
-            let h = mesh.mean_edge_length();
-            let scalar = normals_by(mesh, &topology, &by_angle, h, &order, one_ring_normal);
-            for (v, (a, b)) in lanes.iter().zip(&scalar).enumerate() {
-                assert_eq!(
-                    a.map(f64::to_bits),
-                    b.map(f64::to_bits),
-                    "mesh {m}, vertex {v}"
-                );
-            }
-        }
+        assert_lanes_give_the_scalar_normals(fitted_normals, one_ring_normal);
     }
 
-    /// The degree-2 jets four vertices at a time (lanes) are those of the scalar path one
-    /// vertex at a time, bit for bit, with the one-ring and with the default radius: on clean
-    /// and noisy closed surfaces, a jittered torus, a jittered open patch (boundary vertices
-    /// with smaller balls beside larger ones in a group) and a cube (flat faces and edges).
+    /// The degree-2 jets four vertices at a time (lanes, `jet`'s default) are those of the
+    /// scalar path one vertex at a time, bit for bit, with the one-ring and with the default
+    /// radius, on every mesh of [`lane_test_meshes`].
     #[test]
     fn degree_2_jets_in_lanes_are_the_scalar_ones() {
         use crate::engine::estimators::vertex_normals_by_angle;
-        use crate::engine::shapes::{
-            cube, height_field, octahedron_sphere, torus, with_normal_noise,
-        };
-        let sphere = octahedron_sphere(3);
-        let patch = height_field(|x, y| 0.3 * x * x - 0.2 * x * y, 12, 1.0, 0.3, true, 7);
-        let meshes = [
-            with_normal_noise(&sphere, 0.05 * sphere.mean_edge_length(), 3),
-            sphere,
-            torus(3.0, 1.0, 40, 16, 0.25, 5),
-            patch,
-            cube(4, 1.0),
-        ];
+        let meshes = lane_test_meshes();
         fn every_vertex(_: usize) -> bool {
             true
         }
@@ -983,6 +963,8 @@ mod tests {
         }
     }
 
+    /// The power sums give the normal equations of the plain row-by-row accumulation, up to
+    /// the rounding of the products, at every degree.
     #[test]
     fn power_sums_match_the_row_accumulation() {
         let local: Vec<[f64; 3]> = (0..19)

@@ -5,7 +5,7 @@
 //! so each lane gives the scalar bits. Two fits run here:
 //!
 //! - [`jet_coefficients_degree_2`]: the degree-2 jet with its constant term (`jet`'s default
-//!   fit; [`super::dense::NormalEquations::solve`]);
+//!   fit and `rusinkiewicz`'s one-ring normals; [`super::dense::NormalEquations::solve`]);
 //! - [`nested_coefficients`]: the nested jets through the vertex (`icc`'s normals), degree 4
 //!   or 3 as the F-test of [`super::jet`]'s `nested_normal` chooses.
 //!
