@@ -126,7 +126,7 @@ fn degree_2_group(
     let mut frames: [Option<(Frame, usize)>; LANES] = std::array::from_fn(|_| None);
     for (i, &v) in group.iter().enumerate() {
         scratch.lane_locals[i].clear();
-        if !gather_jet_ball(input, v, coefficient_count(2), scratch) {
+        if !gather_jet_ball(input, v, input.radius, coefficient_count(2), scratch) {
             out[i] = (None, scratch.ball.vertices.len());
             continue;
         }
@@ -156,11 +156,17 @@ fn degree_2_group(
     out
 }
 
-/// Gathers the ball of `input.radius` around `v` into `scratch.ball`, grown by rings to
-/// `needed` points; `false` where the component has fewer.
-fn gather_jet_ball(input: &EstimatorInput, v: usize, needed: usize, scratch: &mut Scratch) -> bool {
+/// Gathers the ball of `radius` (mesh units; 0: the one-ring) around `v` into `scratch.ball`,
+/// grown by rings to `needed` points; `false` where the component has fewer.
+fn gather_jet_ball(
+    input: &EstimatorInput,
+    v: usize,
+    radius: f64,
+    needed: usize,
+    scratch: &mut Scratch,
+) -> bool {
     let ball = &mut scratch.ball;
-    ball.gather_ball(input.mesh, input.topology, v as u32, input.radius);
+    ball.gather_ball(input.mesh, input.topology, v as u32, radius);
     ball.vertices.len() >= needed || ball.grow_to(input.topology, needed)
 }
 
@@ -173,7 +179,7 @@ fn fit_over_ball(
     scratch: &mut Scratch,
     length_scale: f64,
 ) -> Option<Option<Estimate>> {
-    if !gather_jet_ball(input, v, coefficient_count(degree), scratch) {
+    if !gather_jet_ball(input, v, input.radius, coefficient_count(degree), scratch) {
         return None;
     }
     Some(fit(
@@ -228,17 +234,42 @@ fn normals_in_groups(
     )
 }
 
-/// [`one_ring_normal`] at each vertex of `group` (at most [`LANES`]) whose angle-weighted
-/// normal is defined, that normal elsewhere and where the fit gives none (as [`normals_by`]):
-/// the frames one by one, the fits together, one a lane ([`jet_coefficients_degree_2`], the
-/// same bits), and the lanes it declines one by one.
+/// [`one_ring_normal`] at the vertices of `group` ([`fitted_normals_of_group`]), every one
+/// with its frame fitted in the lanes ([`jet_coefficients_degree_2`], the same bits).
 fn one_ring_normals_of_group(
     input: &EstimatorInput,
     group: &[usize],
     scratch: &mut Scratch,
 ) -> [[f64; 3]; LANES] {
+    fitted_normals_of_group(
+        input,
+        group,
+        scratch,
+        one_ring_frame,
+        |_| true,
+        |local| jet_coefficients_degree_2(local).map(|c| c.map(|c| in_degree_order::<0>(&c))),
+        |frame, _, scratch| solve_jet::<6, 2, 0>(scratch).and_then(|a| jet_normal(frame, &a)),
+    )
+}
+
+/// The fitted normals of the vertices of `group` (at most [`LANES`]): at each vertex whose
+/// angle-weighted normal (`input.normals`) is defined, the normal of the jet fitted in the
+/// vertex's frame (`frame_at`: the frame, its points besides the vertex, their coordinates left
+/// in `scratch.local`), and that angle-weighted normal elsewhere and where the fit gives none.
+/// The vertices with `in_lanes(points)` are fitted together, one a lane (`lanes`: each lane's
+/// coefficients in degree order, `None` where it declines), the others and the lanes declined
+/// one by one (`one_by_one`, the scalar path, whose bits the lanes give).
+fn fitted_normals_of_group(
+    input: &EstimatorInput,
+    group: &[usize],
+    scratch: &mut Scratch,
+    frame_at: impl Fn(&EstimatorInput, usize, &mut Scratch) -> Option<(Frame, usize)>,
+    in_lanes: impl Fn(usize) -> bool,
+    lanes: impl Fn([&[[f64; 3]]; LANES]) -> [Option<[f64; MAX_UNKNOWNS]>; LANES],
+    one_by_one: impl Fn(&Frame, usize, &mut Scratch) -> Option<[f64; 3]>,
+) -> [[f64; 3]; LANES] {
     let mut out = [[0.0; 3]; LANES];
-    let mut frames: [Option<Frame>; LANES] = [None; LANES];
+    let mut frames: [Option<(Frame, usize)>; LANES] = [None; LANES];
     for (i, &v) in group.iter().enumerate() {
         let fallback = input.normals[v];
         out[i] = fallback;
@@ -246,22 +277,27 @@ fn one_ring_normals_of_group(
         if !fallback[0].is_finite() {
             continue;
         }
-        if let Some(frame) = one_ring_frame(input, v, scratch) {
-            std::mem::swap(&mut scratch.local, &mut scratch.lane_locals[i]);
-            frames[i] = Some(frame);
+        match frame_at(input, v, scratch) {
+            Some((frame, points)) if in_lanes(points) => {
+                std::mem::swap(&mut scratch.local, &mut scratch.lane_locals[i]);
+                frames[i] = Some((frame, points));
+            }
+            Some((frame, points)) => {
+                out[i] = one_by_one(&frame, points, scratch).unwrap_or(fallback);
+            }
+            None => {}
         }
     }
-    let coefficients =
-        jet_coefficients_degree_2(std::array::from_fn(|i| scratch.lane_locals[i].as_slice()));
+    let coefficients = lanes(std::array::from_fn(|i| scratch.lane_locals[i].as_slice()));
     for (i, &v) in group.iter().enumerate() {
-        let Some(frame) = &frames[i] else {
+        let Some((frame, points)) = &frames[i] else {
             continue;
         };
         let normal = match coefficients[i] {
-            Some(c) => jet_normal(frame, &in_degree_order::<0>(&c)),
+            Some(a) => jet_normal(frame, &a),
             None => {
                 std::mem::swap(&mut scratch.local, &mut scratch.lane_locals[i]);
-                solve_jet::<6, 2, 0>(scratch).and_then(|a| jet_normal(frame, &a))
+                one_by_one(frame, *points, scratch)
             }
         };
         out[i] = normal.unwrap_or(input.normals[v]);
@@ -296,51 +332,22 @@ pub(crate) fn nested_fitted_normals_at_scale(
     normals_in_groups(mesh, topology, normals, h, order, nested_normals_of_group)
 }
 
-/// [`nested_normal`] at each vertex of `group` (at most [`LANES`]) whose angle-weighted normal
-/// is defined, that normal elsewhere and where the fit gives none (as [`normals_by`]): the
-/// vertices with more than [`NESTED_FULL`] points fitted together, one a lane
-/// ([`nested_coefficients`], the same bits), the others and the lanes it declines one by one.
+/// [`nested_normal`] at the vertices of `group` ([`fitted_normals_of_group`]): those with more
+/// than [`NESTED_FULL`] points fitted in the lanes ([`nested_coefficients`], the same bits).
 fn nested_normals_of_group(
     input: &EstimatorInput,
     group: &[usize],
     scratch: &mut Scratch,
 ) -> [[f64; 3]; LANES] {
-    let mut out = [[0.0; 3]; LANES];
-    let mut frames: [Option<(Frame, usize)>; LANES] = std::array::from_fn(|_| None);
-    for (i, &v) in group.iter().enumerate() {
-        let fallback = input.normals[v];
-        out[i] = fallback;
-        scratch.lane_locals[i].clear();
-        if !fallback[0].is_finite() {
-            continue;
-        }
-        match two_ring_frame(input, v, scratch) {
-            Some((frame, points)) if points > NESTED_FULL => {
-                std::mem::swap(&mut scratch.local, &mut scratch.lane_locals[i]);
-                frames[i] = Some((frame, points));
-            }
-            Some((frame, points)) => {
-                out[i] = nested_normal_in_frame(&frame, points, scratch).unwrap_or(fallback);
-            }
-            None => {}
-        }
-    }
-    let coefficients =
-        nested_coefficients(std::array::from_fn(|i| scratch.lane_locals[i].as_slice()));
-    for (i, &v) in group.iter().enumerate() {
-        let Some((frame, points)) = &frames[i] else {
-            continue;
-        };
-        let normal = match coefficients[i] {
-            Some(c) => jet_normal(frame, &in_degree_order::<1>(&c)),
-            None => {
-                std::mem::swap(&mut scratch.local, &mut scratch.lane_locals[i]);
-                nested_normal_in_frame(frame, *points, scratch)
-            }
-        };
-        out[i] = normal.unwrap_or(input.normals[v]);
-    }
-    out
+    fitted_normals_of_group(
+        input,
+        group,
+        scratch,
+        two_ring_frame,
+        |points| points > NESTED_FULL,
+        |local| nested_coefficients(local).map(|c| c.map(|c| in_degree_order::<1>(&c))),
+        nested_normal_in_frame,
+    )
 }
 
 /// `normal(input, v, scratch)` at every vertex whose `normals[v]` is defined, `normals[v]`
@@ -399,22 +406,27 @@ fn normals_input<'a>(
 /// ([`one_ring_normals_of_group`]), and the reference the tests hold it to, bit for bit.
 #[cfg(test)]
 fn one_ring_normal(input: &EstimatorInput, v: usize, scratch: &mut Scratch) -> Option<[f64; 3]> {
-    let frame = one_ring_frame(input, v, scratch)?;
+    let (frame, _) = one_ring_frame(input, v, scratch)?;
     let a = solve_jet::<6, 2, 0>(scratch)?;
     jet_normal(&frame, &a)
 }
 
 /// [`one_ring_normal`]'s neighbourhood and frame: `v`'s one-ring (grown by rings to six points)
-/// in `scratch.ball`, the local coordinates in `scratch.local`; `None` where the component has
-/// fewer points or there is no frame.
-fn one_ring_frame(input: &EstimatorInput, v: usize, scratch: &mut Scratch) -> Option<Frame> {
-    let ball = &mut scratch.ball;
-    ball.gather_ball(input.mesh, input.topology, v as u32, 0.0);
-    let needed = coefficient_count(2);
-    if ball.vertices.len() < needed && !ball.grow_to(input.topology, needed) {
+/// in `scratch.ball`, the local coordinates in `scratch.local`, and the number of points
+/// besides the vertex; `None` where the component has fewer points or there is no frame.
+fn one_ring_frame(
+    input: &EstimatorInput,
+    v: usize,
+    scratch: &mut Scratch,
+) -> Option<(Frame, usize)> {
+    if !gather_jet_ball(input, v, 0.0, coefficient_count(2), scratch) {
         return None;
     }
-    local_frame(input.mesh, &input.normals[v], v, scratch)
+    let points = scratch.ball.vertices.len() - 1;
+    Some((
+        local_frame(input.mesh, &input.normals[v], v, scratch)?,
+        points,
+    ))
 }
 
 /// The unit normal `(-f_x, -f_y, 1) / w` of the jet `a` (degree order) in `frame`.
