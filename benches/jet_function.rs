@@ -5,8 +5,9 @@
 //!
 //! `cargo bench --bench jet_function -- [LEVELS [ROUNDS]]` (default 9 levels, 1,048,578
 //! vertices, 3 rounds). Timed, each round: `Topology::new` (the adjacency, as libigl's call
-//! builds its own) and `apply_estimator` with the default jet (degree 2, radius 2 h): the
-//! angle-weighted normals, every vertex's ball, PCA frame and fit, and `H`, `K`, `k1`, `k2`,
+//! builds its own) and `apply_estimator` with the default jet (degree 2, radius 2 h): every
+//! vertex's ball, PCA frame (oriented by its faces, or by the angle-weighted normal where they
+//! do not decide) and fit, and `H`, `K`, `k1`, `k2`,
 //! `e1`, `e2` written over the paper pass's arrays. Not timed: the mesh, the paper pass whose
 //! arrays the estimator overwrites (its statuses say which vertices to estimate, its normals
 //! are the plane the directions are projected on) and their copy for each round. Once with one

@@ -196,7 +196,7 @@ pub(crate) fn estimate(input: &EstimatorInput) -> Vec<Option<VertexOutcome>> {
             }
             (sum, topology.corners(v).len())
         };
-        (measures_to_estimate(&sum, (&t1, &t2), h), face_count)
+        Some((measures_to_estimate(&sum, (&t1, &t2), h), face_count))
     })
 }
 

@@ -31,7 +31,9 @@ use crate::engine::estimators::dense::{
     MAX_UNKNOWNS, NormalEquations, least_eigenvector_3x3, least_squares,
 };
 use crate::engine::estimators::jet_lanes::{jet_coefficients_degree_2, nested_coefficients};
-use crate::engine::estimators::neighbourhood::Neighbourhood;
+use crate::engine::estimators::neighbourhood::{
+    Neighbourhood, side_by_every_face, vertex_normal_by_angle,
+};
 use crate::engine::estimators::visit::{VisitOrder, per_vertex_groups};
 use crate::engine::estimators::{Estimate, EstimatorInput, VertexOutcome};
 use crate::engine::mesh::{Topology, TriMesh};
@@ -67,9 +69,11 @@ impl Scratch {
     }
 }
 
-/// The estimates of every vertex `input.computed` accepts: see the module docs. `radius` in
-/// mesh units (0: the one-ring, grown as needed), `degree` from 2 to 4; `input.normals` only
-/// orient the PCA frames. Degree 2 (the default) fits four vertices at a time
+/// The estimates of every vertex `input.computed` accepts whose angle-weighted normal is
+/// defined: see the module docs. `radius` in mesh units (0: the one-ring, grown as needed),
+/// `degree` from 2 to 4. The angle-weighted normals only orient the PCA frames: read from
+/// `input.normals` where it has them, else computed only where the faces do not decide
+/// ([`MeshNormal`]), with the same bits. Degree 2 (the default) fits four vertices at a time
 /// ([`degree_2_group`], the same bits as [`estimate_at`]).
 pub(crate) fn estimate(input: &EstimatorInput, degree: u8) -> Vec<Option<VertexOutcome>> {
     assert!((2..=4).contains(&degree));
@@ -79,38 +83,121 @@ pub(crate) fn estimate(input: &EstimatorInput, degree: u8) -> Vec<Option<VertexO
         });
     }
     input.per_vertex(Scratch::new, |scratch, v| {
-        estimate_at(input, v, degree, scratch)
+        estimate_at(input, v, degree, scratch, &mut MeshNormal::new(input, v))
     })
+}
+
+/// The mesh normal a vertex's PCA frame is turned to (step 1 of the module docs): the
+/// vertex's angle-weighted normal ([`super::vertex_normals_by_angle`]), read from
+/// `input.normals` where the pass has them all (the fitted normals'), else computed the first
+/// time a frame needs it. `jet`'s pass has none and mostly needs none: where every face
+/// around the vertex is within 60 degrees of one side of the PCA normal
+/// ([`side_by_every_face`]), the faces decide the side and the rule below keeps the PCA
+/// normal, as the angle-weighted normal would (on a million-vertex sphere, that normal's pass
+/// was a fifth of `jet`'s time). The frames are the same to the bit either way.
+#[derive(Clone, Copy)]
+struct MeshNormal<'a> {
+    mesh: &'a TriMesh,
+    topology: &'a Topology,
+    v: usize,
+    /// The normal, once read or computed (NaN where undefined).
+    known: Option<[f64; 3]>,
+    /// Whether the faces decided a frame's side, which proves the normal defined.
+    decided_by_faces: bool,
+}
+
+impl<'a> MeshNormal<'a> {
+    /// Vertex `v`'s: `input.normals[v]` where given, else computed when needed.
+    fn new(input: &EstimatorInput<'a>, v: usize) -> Self {
+        Self {
+            mesh: input.mesh,
+            topology: input.topology,
+            v,
+            known: input.normals.get(v).copied(),
+            decided_by_faces: false,
+        }
+    }
+
+    /// The normal, computed here if not yet known.
+    fn value(&mut self) -> [f64; 3] {
+        let Self {
+            mesh, topology, v, ..
+        } = *self;
+        *self
+            .known
+            .get_or_insert_with(|| vertex_normal_by_angle(mesh, topology, v))
+    }
+
+    /// The PCA normal `ez` (the covariance's least eigenvector; `None` where it has none)
+    /// turned to the normal's side, or the normal itself where `ez` is none or more than 60
+    /// degrees from it: points spread in every direction (a tiny closed component, a sharp
+    /// tip) give a PCA normal unrelated to the surface's, over which the points are no height
+    /// field, and the mesh normal is the better frame there.
+    fn orient(&mut self, ez: Option<[f64; 3]>) -> [f64; 3] {
+        if self.known.is_none()
+            && let Some(ez) = ez
+            && let Some(side) = side_by_every_face(self.mesh, self.topology, self.v, &ez)
+        {
+            self.decided_by_faces = true;
+            return if side > 0.0 { ez } else { ez.map(|c| -c) };
+        }
+        let normal = self.value();
+        let mut ez = ez.unwrap_or(normal);
+        if dot(&ez, &normal) < 0.0 {
+            ez = ez.map(|c| -c);
+        }
+        if dot(&ez, &normal) < 0.5 {
+            ez = normal;
+        }
+        ez
+    }
+
+    /// Whether the normal is defined (computed here where nothing has shown it yet).
+    fn is_defined(&mut self) -> bool {
+        self.decided_by_faces || self.value().iter().all(|c| c.is_finite())
+    }
+
+    /// Whether the normal is known, and undefined.
+    fn is_known_undefined(&self) -> bool {
+        self.known.is_some_and(|n| !n.iter().all(|c| c.is_finite()))
+    }
 }
 
 /// The estimate at `v` and its neighbourhood's size, one vertex at a time: the jet over the
 /// ball ([`fit_over_ball`]), and where it gives none (points that do not determine the jet,
 /// such as a ring of collinear vertices, or a curvature that is not finite) once more over
-/// one more ring.
+/// one more ring. `None` where `v`'s mesh normal (`normal`) is undefined: no estimate is made.
 fn estimate_at(
     input: &EstimatorInput,
     v: usize,
     degree: u8,
     scratch: &mut Scratch,
-) -> VertexOutcome {
+    normal: &mut MeshNormal,
+) -> Option<VertexOutcome> {
     let EstimatorInput {
         mesh,
         topology,
-        normals,
         mean_edge_length: h,
         ..
     } = *input;
-    let Some(mut estimate) = fit_over_ball(input, v, degree, scratch, h) else {
-        return (None, scratch.ball.vertices.len());
+    if normal.is_known_undefined() {
+        return None;
+    }
+    let Some(mut estimate) = fit_over_ball(input, v, degree, scratch, h, normal) else {
+        return normal
+            .is_defined()
+            .then_some((None, scratch.ball.vertices.len()));
     };
     if estimate.is_none()
         && scratch
             .ball
             .grow_to(topology, scratch.ball.vertices.len() + 1)
     {
-        estimate = fit(mesh, &normals[v], v, degree, scratch, h);
+        estimate = fit(mesh, normal, v, degree, scratch, h);
     }
-    (estimate, scratch.ball.vertices.len())
+    normal
+        .is_defined()
+        .then_some((estimate, scratch.ball.vertices.len()))
 }
 
 /// [`estimate_at`] with degree 2 at each vertex of `group` (at most [`LANES`]): the balls and
@@ -121,36 +208,39 @@ fn degree_2_group(
     input: &EstimatorInput,
     group: &[usize],
     scratch: &mut Scratch,
-) -> [VertexOutcome; LANES] {
-    let mut out = [(None, 0); LANES];
-    let mut frames: [Option<(Frame, usize)>; LANES] = std::array::from_fn(|_| None);
+) -> [Option<VertexOutcome>; LANES] {
+    let mut out = [None; LANES];
+    let mut frames: [Option<(Frame, usize, MeshNormal)>; LANES] = [None; LANES];
     for (i, &v) in group.iter().enumerate() {
         scratch.lane_locals[i].clear();
+        let mut normal = MeshNormal::new(input, v);
         if !gather_jet_ball(input, v, input.radius, coefficient_count(2), scratch) {
-            out[i] = (None, scratch.ball.vertices.len());
+            out[i] = normal
+                .is_defined()
+                .then_some((None, scratch.ball.vertices.len()));
             continue;
         }
         let size = scratch.ball.vertices.len();
-        match local_frame(input.mesh, &input.normals[v], v, scratch) {
-            Some(frame) => {
+        match local_frame(input.mesh, &mut normal, v, scratch) {
+            Some(frame) if !normal.is_known_undefined() => {
                 std::mem::swap(&mut scratch.local, &mut scratch.lane_locals[i]);
-                frames[i] = Some((frame, size));
+                frames[i] = Some((frame, size, normal));
             }
-            None => out[i] = estimate_at(input, v, 2, scratch),
+            _ => out[i] = estimate_at(input, v, 2, scratch, &mut normal),
         }
     }
     let coefficients =
         jet_coefficients_degree_2(std::array::from_fn(|i| scratch.lane_locals[i].as_slice()));
     for (i, &v) in group.iter().enumerate() {
-        let Some((frame, size)) = &frames[i] else {
+        let Some((frame, size, mut normal)) = frames[i] else {
             continue;
         };
         let estimate = coefficients[i].and_then(|c| {
-            curvature_of_jet(frame, &in_degree_order::<0>(&c), input.mean_edge_length)
+            curvature_of_jet(&frame, &in_degree_order::<0>(&c), input.mean_edge_length)
         });
         out[i] = match estimate {
-            Some(estimate) => (Some(estimate), *size),
-            None => estimate_at(input, v, 2, scratch),
+            Some(estimate) => normal.is_defined().then_some((Some(estimate), size)),
+            None => estimate_at(input, v, 2, scratch, &mut normal),
         };
     }
     out
@@ -178,18 +268,12 @@ fn fit_over_ball(
     degree: u8,
     scratch: &mut Scratch,
     length_scale: f64,
+    normal: &mut MeshNormal,
 ) -> Option<Option<Estimate>> {
     if !gather_jet_ball(input, v, input.radius, coefficient_count(degree), scratch) {
         return None;
     }
-    Some(fit(
-        input.mesh,
-        &input.normals[v],
-        v,
-        degree,
-        scratch,
-        length_scale,
-    ))
+    Some(fit(input.mesh, normal, v, degree, scratch, length_scale))
 }
 
 /// The unit normals of degree-2 jets fitted over each vertex's one-ring (grown by rings to
@@ -424,7 +508,7 @@ fn one_ring_frame(
     }
     let points = scratch.ball.vertices.len() - 1;
     Some((
-        local_frame(input.mesh, &input.normals[v], v, scratch)?,
+        local_frame(input.mesh, &mut MeshNormal::new(input, v), v, scratch)?,
         points,
     ))
 }
@@ -493,7 +577,7 @@ fn two_ring_frame(
     if points < coefficient_count(2) - 1 {
         return None;
     }
-    let frame = local_frame(input.mesh, &input.normals[v], v, scratch)?;
+    let frame = local_frame(input.mesh, &mut MeshNormal::new(input, v), v, scratch)?;
     Some((frame, points))
 }
 
@@ -550,7 +634,7 @@ struct Frame {
 /// every point is at the vertex.
 fn local_frame(
     mesh: &TriMesh,
-    mesh_normal: &[f64; 3],
+    mesh_normal: &mut MeshNormal,
     v: usize,
     scratch: &mut Scratch,
 ) -> Option<Frame> {
@@ -588,16 +672,7 @@ fn local_frame(
     }
     (covariance[1][0], covariance[2][0], covariance[2][1]) =
         (covariance[0][1], covariance[0][2], covariance[1][2]);
-    let mut ez = least_eigenvector_3x3(&covariance).unwrap_or(*mesh_normal);
-    if dot(&ez, mesh_normal) < 0.0 {
-        ez = ez.map(|c| -c);
-    }
-    // Points spread in every direction (a tiny closed component, a sharp tip) give a PCA
-    // normal unrelated to the surface's, over which the points are no height field: the mesh
-    // normal is the better frame there.
-    if dot(&ez, mesh_normal) < 0.5 {
-        ez = *mesh_normal;
-    }
+    let ez = mesh_normal.orient(least_eigenvector_3x3(&covariance));
     // Any tangent basis: the jet's space of polynomials is invariant under rotations about
     // `ez`, so its curvatures and directions do not depend on `ex` (up to rounding).
     let (ex, ey) = tangent_basis(&ez);
@@ -618,7 +693,7 @@ fn local_frame(
 /// The jet fit at vertex `v` over `scratch.ball`'s points.
 fn fit(
     mesh: &TriMesh,
-    mesh_normal: &[f64; 3],
+    mesh_normal: &mut MeshNormal,
     v: usize,
     degree: u8,
     scratch: &mut Scratch,
@@ -942,33 +1017,152 @@ mod tests {
                 };
                 let lanes = estimate(&input, 2);
                 let scalar = input.per_vertex(Scratch::new, |scratch, v| {
-                    estimate_at(&input, v, 2, scratch)
+                    estimate_at(&input, v, 2, scratch, &mut MeshNormal::new(&input, v))
                 });
-                let bits = |outcome: &Option<VertexOutcome>| {
-                    let (estimate, size) = outcome.expect("every vertex computed");
-                    let values = estimate.map(|e| {
-                        let Estimate {
-                            mean_curvature: h,
-                            gaussian_curvature: k,
-                            k1,
-                            k2,
-                            e1,
-                            umbilic,
-                            clamped,
-                        } = e;
-                        (
-                            [h, k, k1, k2, e1[0], e1[1], e1[2]].map(f64::to_bits),
-                            umbilic,
-                            clamped,
-                        )
-                    });
-                    (values, size)
-                };
                 for (v, (a, b)) in lanes.iter().zip(&scalar).enumerate() {
+                    assert!(a.is_some(), "mesh {m}, vertex {v} computed");
                     assert_eq!(
-                        bits(a),
-                        bits(b),
+                        outcome_bits(a),
+                        outcome_bits(b),
                         "mesh {m}, radius {radius_in_h} h, vertex {v}"
+                    );
+                }
+            }
+        }
+    }
+
+    /// An outcome's bits: the estimate's values as bits, its flags, the neighbourhood's size.
+    type OutcomeBits = Option<(Option<([u64; 7], bool, bool)>, usize)>;
+
+    fn outcome_bits(outcome: &Option<VertexOutcome>) -> OutcomeBits {
+        outcome.map(|(estimate, size)| {
+            let values = estimate.map(|e| {
+                let Estimate {
+                    mean_curvature: h,
+                    gaussian_curvature: k,
+                    k1,
+                    k2,
+                    e1,
+                    umbilic,
+                    clamped,
+                } = e;
+                (
+                    [h, k, k1, k2, e1[0], e1[1], e1[2]].map(f64::to_bits),
+                    umbilic,
+                    clamped,
+                )
+            });
+            (values, size)
+        })
+    }
+
+    /// [`lane_test_meshes`] and a mesh with degenerate faces: a sphere with one vertex moved
+    /// onto the edge between two of its neighbours (its faces there degenerate or nearly), and
+    /// a separate component of one degenerate triangle (a sliver below the degenerate test, so
+    /// its vertices' angle-weighted normals are undefined, though its normal is not zero).
+    fn normal_test_meshes() -> Vec<TriMesh> {
+        let sphere = crate::engine::shapes::octahedron_sphere(3);
+        let topology = Topology::new(&sphere);
+        let mut positions = sphere.positions().to_vec();
+        let mut faces = sphere.faces().to_vec();
+        let v = 40;
+        let [a, b] = [0, 1].map(|k| topology.neighbors(v)[k] as usize);
+        positions[v] = std::array::from_fn(|k| 0.5 * (positions[a][k] + positions[b][k]));
+        let n = positions.len() as u32;
+        positions.extend([[3.0, 0.0, 0.0], [3.5, 1e-14, 0.0], [4.0, 0.0, 0.0]]);
+        faces.push([n, n + 1, n + 2]);
+        let mut meshes = lane_test_meshes().to_vec();
+        meshes.push(TriMesh::new(positions, faces).unwrap());
+        meshes
+    }
+
+    /// Wherever the faces decide a side ([`side_by_every_face`]), the angle-weighted normal is
+    /// defined and more than 60 degrees from the plane on that side, for the normal itself, its
+    /// opposite, directions near it and random ones, and the axes; and on a clean sphere the faces decide at
+    /// every vertex for the normal and its opposite (the test is not vacuous).
+    #[test]
+    fn the_faces_decide_the_side_of_the_angle_weighted_normal() {
+        use crate::engine::estimators::vertex_normals_by_angle;
+        use crate::engine::shapes::SplitMix64;
+        let mut rng = SplitMix64::new(11);
+        let mut decided = 0;
+        for (m, mesh) in normal_test_meshes().iter().enumerate() {
+            let topology = Topology::new(mesh);
+            let normals = vertex_normals_by_angle(mesh, &topology);
+            for (v, n) in normals.iter().enumerate() {
+                // The axes too: where the normal is undefined, the faces may have one.
+                let mut directions = vec![*n, n.map(|c| -c)];
+                for k in 0..6 {
+                    let mut axis = [0.0; 3];
+                    axis[k % 3] = if k < 3 { 1.0 } else { -1.0 };
+                    directions.push(axis);
+                }
+                for spread in [0.3, 1.0, 3.0] {
+                    for _ in 0..4 {
+                        let d: [f64; 3] = std::array::from_fn(|k| n[k] + rng.symmetric(spread));
+                        directions.extend(normalized(&d));
+                    }
+                }
+                for d in directions.iter().filter(|d| d[0].is_finite()) {
+                    if let Some(side) = side_by_every_face(mesh, &topology, v, d) {
+                        decided += 1;
+                        assert!(
+                            side * dot(d, n) > 0.5,
+                            "mesh {m}, vertex {v}: side {side}, normal {n:?}, direction {d:?}"
+                        );
+                    }
+                }
+            }
+        }
+        assert!(decided > 0);
+        let sphere = crate::engine::shapes::octahedron_sphere(3);
+        let topology = Topology::new(&sphere);
+        for (v, n) in vertex_normals_by_angle(&sphere, &topology)
+            .iter()
+            .enumerate()
+        {
+            assert_eq!(side_by_every_face(&sphere, &topology, v, n), Some(1.0));
+            let opposite = n.map(|c| -c);
+            assert_eq!(
+                side_by_every_face(&sphere, &topology, v, &opposite),
+                Some(-1.0)
+            );
+        }
+    }
+
+    /// `jet` computing the angle-weighted normals its frames need (the estimator pass gives it
+    /// none) gives the bits of `jet` reading every vertex's, with the vertices whose normal is
+    /// undefined left out either way: degrees 2 (the lanes) and 3 (one vertex at a time), the
+    /// one-ring and two edge lengths, on every mesh of [`normal_test_meshes`].
+    #[test]
+    fn jet_computing_its_normals_gives_the_bits_of_jet_reading_them() {
+        use crate::engine::estimators::vertex_normals_by_angle;
+        for (m, mesh) in normal_test_meshes().iter().enumerate() {
+            let topology = Topology::new(mesh);
+            let normals = vertex_normals_by_angle(mesh, &topology);
+            let defined = |v: usize| normals[v].iter().all(|c| c.is_finite());
+            assert_eq!(m < 5, (0..mesh.vertex_count()).all(defined), "mesh {m}");
+            let every_vertex = |_: usize| true;
+            let order = VisitOrder::face_first(mesh);
+            let h = mesh.mean_edge_length();
+            for (degree, radius_in_h) in [(2, 0.0), (2, 2.0), (3, 2.0)] {
+                let input = |normals, computed| EstimatorInput {
+                    mesh,
+                    topology: &topology,
+                    normals,
+                    radius: radius_in_h * h,
+                    mean_edge_length: h,
+                    computed,
+                    order: &order,
+                };
+                let computing = estimate(&input(&[], &every_vertex), degree);
+                let reading = estimate(&input(&normals, &defined), degree);
+                for (v, (a, b)) in computing.iter().zip(&reading).enumerate() {
+                    assert_eq!(a.is_some(), defined(v), "mesh {m}, vertex {v}");
+                    assert_eq!(
+                        outcome_bits(a),
+                        outcome_bits(b),
+                        "mesh {m}, degree {degree}, radius {radius_in_h} h, vertex {v}"
                     );
                 }
             }

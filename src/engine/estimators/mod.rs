@@ -284,10 +284,14 @@ pub fn apply_estimator(
     let radius_in_h = params.radius_in_h();
     let radius = radius_in_h * h;
     let order = visit::VisitOrder::face_first(mesh);
-    let normals = neighbourhood::vertex_normals_by_angle_in(mesh, topology, &order);
-    let computed = |v: usize| {
-        !vertices.status[v].intersects(NOT_ESTIMATED) && normals[v].iter().all(|c| c.is_finite())
+    // `jet` computes the few angle-weighted normals it needs (`jet::MeshNormal`) and leaves
+    // out the vertices where they are undefined; the others read every vertex's.
+    let normals = match params.estimator {
+        Estimator::Jet => Vec::new(),
+        _ => neighbourhood::vertex_normals_by_angle_in(mesh, topology, &order),
     };
+    let estimable = |v: usize| !vertices.status[v].intersects(NOT_ESTIMATED);
+    let computed = |v: usize| estimable(v) && normals[v].iter().all(|c| c.is_finite());
     // Rusinkiewicz's tensors and the corrected measures are built from normal differences
     // along edges: they need fitted normals, not the faces'. Rusinkiewicz's the one-ring jets'
     // (measured there), the corrected measures the more accurate and slower jets through the
@@ -299,20 +303,20 @@ pub fn apply_estimator(
         Estimator::Icc => jet::nested_fitted_normals_at_scale(mesh, topology, &normals, h, &order),
         _ => Vec::new(),
     };
-    let input = |normals| EstimatorInput {
+    let input = |normals, computed| EstimatorInput {
         mesh,
         topology,
         normals,
         radius,
         mean_edge_length: h,
-        computed: &computed,
+        computed,
         order: &order,
     };
     let outcomes: Vec<Option<VertexOutcome>> = match params.estimator {
         Estimator::Meyer => unreachable!("handled above"),
-        Estimator::Rusinkiewicz => rusinkiewicz::estimate(&input(&fitted)),
-        Estimator::Jet => jet::estimate(&input(&normals), params.jet_degree()),
-        Estimator::Icc => icc::estimate(&input(&fitted)),
+        Estimator::Rusinkiewicz => rusinkiewicz::estimate(&input(&fitted, &computed)),
+        Estimator::Jet => jet::estimate(&input(&[], &estimable), params.jet_degree()),
+        Estimator::Icc => icc::estimate(&input(&fitted, &computed)),
     };
     // Written back in parallel (each vertex's entries alone), the histogram summed by pieces.
     let histogram = outcomes
@@ -395,8 +399,9 @@ pub(crate) struct EstimatorInput<'a> {
     pub topology: &'a Topology,
     /// Unit vertex normals, one a vertex: the one-ring jets' ([`jet::fitted_normals`]) for
     /// `rusinkiewicz`, the jets' through the vertex over two rings
-    /// ([`jet::nested_fitted_normals`]) for `icc`, the angle-weighted ones for `jet` (its
-    /// orientation only).
+    /// ([`jet::nested_fitted_normals`]) for `icc`; empty for `jet`, which computes the
+    /// angle-weighted normals its frames need (their orientation only), or reads them here
+    /// where given.
     pub normals: &'a [[f64; 3]],
     /// The neighbourhood radius in mesh units (0: the one-ring).
     pub radius: f64,
@@ -446,7 +451,7 @@ impl EstimatorInput<'_> {
     pub(crate) fn per_vertex<S: Send>(
         &self,
         init: impl Fn(usize) -> S + Sync + Send,
-        per_vertex_outcome: impl Fn(&mut S, usize) -> VertexOutcome + Sync + Send,
+        per_vertex_outcome: impl Fn(&mut S, usize) -> Option<VertexOutcome> + Sync + Send,
     ) -> Vec<Option<VertexOutcome>> {
         let vertex_count = self.mesh.vertex_count();
         visit::per_vertex(
@@ -464,7 +469,7 @@ impl EstimatorInput<'_> {
     pub(crate) fn per_vertex_groups<S: Send>(
         &self,
         init: impl Fn(usize) -> S + Sync + Send,
-        outcomes: impl Fn(&mut S, &[usize]) -> [VertexOutcome; LANES] + Sync + Send,
+        outcomes: impl Fn(&mut S, &[usize]) -> [Option<VertexOutcome>; LANES] + Sync + Send,
     ) -> Vec<Option<VertexOutcome>> {
         let vertex_count = self.mesh.vertex_count();
         visit::per_vertex_groups(
@@ -486,7 +491,7 @@ impl EstimatorInput<'_> {
                 let mut out = [None; LANES];
                 for (slot, accept) in out.iter_mut().zip(accepted) {
                     if accept {
-                        *slot = values.next();
+                        *slot = values.next().flatten();
                     }
                 }
                 out

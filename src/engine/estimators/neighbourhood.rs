@@ -9,7 +9,7 @@ use crate::engine::geometry::DEFAULT_DEGENERATE_TOLERANCE;
 use crate::engine::memory::collect_populated;
 use crate::engine::mesh::{Topology, TriMesh};
 use crate::engine::operators::curvature::angle_weighted_normal_sum;
-use crate::engine::vector::{nan_vec, norm2, normalized, sub};
+use crate::engine::vector::{cross, dot, nan_vec, norm2, normalized, sub};
 
 /// Unit vertex normals, the angle-weighted sum of the incident faces' unit normals (Thürmer
 /// and Wüthrich), oriented by the faces' winding; NaN where the sum vanishes (isolated or
@@ -35,9 +35,62 @@ pub(crate) fn vertex_normals_by_angle_in(
 }
 
 /// The unit angle-weighted normal of vertex `v` (see [`vertex_normals_by_angle`]).
-fn vertex_normal_by_angle(mesh: &TriMesh, topology: &Topology, v: usize) -> [f64; 3] {
+pub(crate) fn vertex_normal_by_angle(mesh: &TriMesh, topology: &Topology, v: usize) -> [f64; 3] {
     let sum = angle_weighted_normal_sum(v, mesh, topology, DEFAULT_DEGENERATE_TOLERANCE);
     normalized(&sum).unwrap_or(nan_vec())
+}
+
+/// The squared cosine of the widest angle a face's normal may make with a direction for
+/// [`side_by_every_face`]: a little above `0.5^2`, a margin of 1e-6 over 60 degrees that covers
+/// the rounding (about 1e-15) of the face normals and of the angle-weighted sum.
+const WITHIN_60_DEGREES_COS2: f64 = 0.25 + 1e-6;
+
+/// Which side of the plane normal to the unit vector `direction` the angle-weighted normal `n`
+/// of vertex `v` ([`vertex_normals_by_angle`]) lies on, decided from the faces around `v`
+/// alone, without `n`'s angles: `Some(1.0)` where every face's normal is within 60 degrees
+/// (less the margin of [`WITHIN_60_DEGREES_COS2`]) of `direction`, `Some(-1.0)` where every
+/// one is within 60 degrees of `-direction`; `None` where neither holds, where `v` has no face
+/// and where its first face is not surely non-degenerate (twice over the test of
+/// [`crate::engine::geometry::TriangleGeometry::new`]). Where it is `Some(side)`, `n` is
+/// defined and `side * dot(direction, n)` is above 0.5, as computed: `n` is the normalised sum
+/// of the unit normals of `v`'s non-degenerate faces (the first one at least) weighted by
+/// their positive angles at `v`, so its dot with `side * direction` is at least their least
+/// cosine times the sum of the weights, while its length is at most that sum. About a third
+/// of `n`'s cost: no angles, no square roots.
+pub(crate) fn side_by_every_face(
+    mesh: &TriMesh,
+    topology: &Topology,
+    v: usize,
+    direction: &[f64; 3],
+) -> Option<f64> {
+    let (positions, faces) = (mesh.positions(), mesh.faces());
+    let corners = topology.corners(v);
+    let (mut above, mut below) = (true, true);
+    for &corner in corners {
+        let [p0, p1, p2] = faces[corner as usize / 3].map(|i| &positions[i as usize]);
+        // `TriangleGeometry`'s `area_vector`.
+        let normal = cross(&sub(p0, p2), &sub(p1, p0));
+        let (along, normal2) = (dot(direction, &normal), norm2(&normal));
+        let within = along * along >= WITHIN_60_DEGREES_COS2 * normal2;
+        above &= within & (along > 0.0);
+        below &= within & (along < 0.0);
+    }
+    let &first = corners.first()?;
+    let [p0, p1, p2] = faces[first as usize / 3].map(|i| &positions[i as usize]);
+    let (e0, e1, e2) = (sub(p2, p1), sub(p0, p2), sub(p1, p0));
+    let longest = norm2(&e0).max(norm2(&e1)).max(norm2(&e2));
+    // Twice the area, squared, against twice the degenerate bound, squared.
+    let bound = 2.0 * DEFAULT_DEGENERATE_TOLERANCE * longest;
+    if !(norm2(&cross(&e1, &e2)) > bound * bound) {
+        return None;
+    }
+    if above {
+        Some(1.0)
+    } else if below {
+        Some(-1.0)
+    } else {
+        None
+    }
 }
 
 /// A vertex's neighbourhood, reused from vertex to vertex by one rayon task.

@@ -175,6 +175,6 @@ pub(crate) fn estimate(input: &EstimatorInput) -> Vec<Option<VertexOutcome>> {
             let (k1, k2, e1) = tangent_eigen(&t, &t1, &t2);
             Estimate::from_principal(k1, k2, e1, h)
         });
-        (estimate, size)
+        Some((estimate, size))
     })
 }

@@ -63,17 +63,18 @@ impl VisitOrder {
 
 /// Runs `per_vertex` on every vertex `computed` accepts, in parallel over chunks of
 /// [`VERTEX_CHUNK`] vertices of `order`; the results come in vertex order, `None` for the
-/// others. A chunk takes a scratch from a pool (made by `init` when the pool is empty) and gives
-/// it back, so there are about as many scratches as threads: each holds a bit per mesh vertex
+/// others and where `per_vertex` gives none (the vertex is not estimated after all). A chunk
+/// takes a scratch from a pool (made by `init` when the pool is empty) and gives it back, so
+/// there are about as many scratches as threads: each holds a bit per mesh vertex
 /// ([`super::neighbourhood::Neighbourhood`]), too much to build for every rayon split.
 pub(crate) fn per_vertex<S: Send>(
     order: &VisitOrder,
     computed: &(dyn Fn(usize) -> bool + Sync),
     init: impl Fn() -> S + Sync + Send,
-    per_vertex: impl Fn(&mut S, usize) -> VertexOutcome + Sync + Send,
+    per_vertex: impl Fn(&mut S, usize) -> Option<VertexOutcome> + Sync + Send,
 ) -> Vec<Option<VertexOutcome>> {
     per_vertex_values(order, init, |scratch, v| {
-        computed(v).then(|| per_vertex(scratch, v))
+        computed(v).then(|| per_vertex(scratch, v)).flatten()
     })
 }
 
