@@ -89,12 +89,13 @@ pub(crate) fn estimate(input: &EstimatorInput, degree: u8) -> Vec<Option<VertexO
 
 /// The mesh normal a vertex's PCA frame is turned to (step 1 of the module docs): the
 /// vertex's angle-weighted normal ([`super::vertex_normals_by_angle`]), read from
-/// `input.normals` where the pass has them all (the fitted normals'), else computed the first
-/// time a frame needs it. `jet`'s pass has none and mostly needs none: where every face
-/// around the vertex is within 60 degrees of one side of the PCA normal
-/// ([`side_by_every_face`]), the faces decide the side and the rule below keeps the PCA
-/// normal, as the angle-weighted normal would (on a million-vertex sphere, that normal's pass
-/// was a fifth of `jet`'s time). The frames are the same to the bit either way.
+/// `input.normals` where given (the public [`fitted_normals`] and [`nested_fitted_normals`]
+/// take them), else computed the first time a frame or a fallback needs it. The estimator
+/// pass gives none and mostly needs none: where every face around the vertex is within 60
+/// degrees of one side of the PCA normal ([`side_by_every_face`]), the faces decide the side
+/// and the rule of [`MeshNormal::orient`] keeps the PCA normal, as the angle-weighted normal
+/// would (on a million-vertex sphere, the pass over every vertex's normal was a fifth of
+/// `jet`'s time). The frames are the same to the bit either way.
 #[derive(Clone, Copy)]
 struct MeshNormal<'a> {
     mesh: &'a TriMesh,
@@ -288,7 +289,9 @@ pub fn fitted_normals(mesh: &TriMesh, topology: &Topology, normals: &[[f64; 3]])
     fitted_normals_at_scale(mesh, topology, normals, mesh.mean_edge_length(), &order)
 }
 
-/// [`fitted_normals`] with the mesh's mean edge length `h` given (the estimator pass has it).
+/// [`fitted_normals`] with the mesh's mean edge length `h` given (the estimator pass has it),
+/// and `normals` empty where the angle-weighted normals are not at hand: each vertex's is then
+/// computed only where its frame or its fallback needs it ([`MeshNormal`]), with the same bits.
 pub(crate) fn fitted_normals_at_scale(
     mesh: &TriMesh,
     topology: &Topology,
@@ -347,44 +350,48 @@ fn fitted_normals_of_group(
     input: &EstimatorInput,
     group: &[usize],
     scratch: &mut Scratch,
-    frame_at: impl Fn(&EstimatorInput, usize, &mut Scratch) -> Option<(Frame, usize)>,
+    frame_at: impl Fn(&EstimatorInput, usize, &mut Scratch, &mut MeshNormal) -> Option<(Frame, usize)>,
     in_lanes: impl Fn(usize) -> bool,
     lanes: impl Fn([&[[f64; 3]]; LANES]) -> [Option<[f64; MAX_UNKNOWNS]>; LANES],
     one_by_one: impl Fn(&Frame, usize, &mut Scratch) -> Option<[f64; 3]>,
 ) -> [[f64; 3]; LANES] {
     let mut out = [[0.0; 3]; LANES];
-    let mut frames: [Option<(Frame, usize)>; LANES] = [None; LANES];
+    let mut frames: [Option<(Frame, usize, MeshNormal)>; LANES] = [None; LANES];
     for (i, &v) in group.iter().enumerate() {
-        let fallback = input.normals[v];
-        out[i] = fallback;
         scratch.lane_locals[i].clear();
-        if !fallback[0].is_finite() {
+        let mut normal = MeshNormal::new(input, v);
+        if normal.is_known_undefined() {
+            out[i] = normal.value();
             continue;
         }
-        match frame_at(input, v, scratch) {
+        let frame = frame_at(input, v, scratch, &mut normal);
+        // The angle-weighted normal undefined (found by the frame): no fit, as above.
+        out[i] = match frame {
+            _ if normal.is_known_undefined() => normal.value(),
             Some((frame, points)) if in_lanes(points) => {
                 std::mem::swap(&mut scratch.local, &mut scratch.lane_locals[i]);
-                frames[i] = Some((frame, points));
+                frames[i] = Some((frame, points, normal));
+                continue;
             }
             Some((frame, points)) => {
-                out[i] = one_by_one(&frame, points, scratch).unwrap_or(fallback);
+                one_by_one(&frame, points, scratch).unwrap_or_else(|| normal.value())
             }
-            None => {}
-        }
+            None => normal.value(),
+        };
     }
     let coefficients = lanes(std::array::from_fn(|i| scratch.lane_locals[i].as_slice()));
-    for (i, &v) in group.iter().enumerate() {
-        let Some((frame, points)) = &frames[i] else {
+    for i in 0..group.len() {
+        let Some((frame, points, mut normal)) = frames[i] else {
             continue;
         };
-        let normal = match coefficients[i] {
-            Some(a) => jet_normal(frame, &a),
+        let fitted = match coefficients[i] {
+            Some(a) => jet_normal(&frame, &a),
             None => {
                 std::mem::swap(&mut scratch.local, &mut scratch.lane_locals[i]);
-                one_by_one(frame, *points, scratch)
+                one_by_one(&frame, points, scratch)
             }
         };
-        out[i] = normal.unwrap_or(input.normals[v]);
+        out[i] = fitted.unwrap_or_else(|| normal.value());
     }
     out
 }
@@ -405,7 +412,8 @@ pub fn nested_fitted_normals(
     nested_fitted_normals_at_scale(mesh, topology, normals, mesh.mean_edge_length(), &order)
 }
 
-/// [`nested_fitted_normals`] with the mesh's mean edge length `h` given.
+/// [`nested_fitted_normals`] with the mesh's mean edge length `h` given, and `normals` empty
+/// where the angle-weighted normals are not at hand (as [`fitted_normals_at_scale`]).
 pub(crate) fn nested_fitted_normals_at_scale(
     mesh: &TriMesh,
     topology: &Topology,
@@ -490,7 +498,7 @@ fn normals_input<'a>(
 /// ([`one_ring_normals_of_group`]), and the reference the tests hold it to, bit for bit.
 #[cfg(test)]
 fn one_ring_normal(input: &EstimatorInput, v: usize, scratch: &mut Scratch) -> Option<[f64; 3]> {
-    let (frame, _) = one_ring_frame(input, v, scratch)?;
+    let (frame, _) = one_ring_frame(input, v, scratch, &mut MeshNormal::new(input, v))?;
     let a = solve_jet::<6, 2, 0>(scratch)?;
     jet_normal(&frame, &a)
 }
@@ -502,15 +510,13 @@ fn one_ring_frame(
     input: &EstimatorInput,
     v: usize,
     scratch: &mut Scratch,
+    normal: &mut MeshNormal,
 ) -> Option<(Frame, usize)> {
     if !gather_jet_ball(input, v, 0.0, coefficient_count(2), scratch) {
         return None;
     }
     let points = scratch.ball.vertices.len() - 1;
-    Some((
-        local_frame(input.mesh, &mut MeshNormal::new(input, v), v, scratch)?,
-        points,
-    ))
+    Some((local_frame(input.mesh, normal, v, scratch)?, points))
 }
 
 /// The unit normal `(-f_x, -f_y, 1) / w` of the jet `a` (degree order) in `frame`.
@@ -555,7 +561,7 @@ pub(super) const F_QUANTILE_99: [f64; 64] = [
 /// ([`nested_normals_of_group`]), and the reference the tests hold it to, bit for bit.
 #[cfg(test)]
 fn nested_normal(input: &EstimatorInput, v: usize, scratch: &mut Scratch) -> Option<[f64; 3]> {
-    let (frame, points) = two_ring_frame(input, v, scratch)?;
+    let (frame, points) = two_ring_frame(input, v, scratch, &mut MeshNormal::new(input, v))?;
     nested_normal_in_frame(&frame, points, scratch)
 }
 
@@ -566,6 +572,7 @@ fn two_ring_frame(
     input: &EstimatorInput,
     v: usize,
     scratch: &mut Scratch,
+    normal: &mut MeshNormal,
 ) -> Option<(Frame, usize)> {
     let ball = &mut scratch.ball;
     ball.gather_ball(input.mesh, input.topology, v as u32, 0.0);
@@ -577,7 +584,7 @@ fn two_ring_frame(
     if points < coefficient_count(2) - 1 {
         return None;
     }
-    let frame = local_frame(input.mesh, &mut MeshNormal::new(input, v), v, scratch)?;
+    let frame = local_frame(input.mesh, normal, v, scratch)?;
     Some((frame, points))
 }
 
@@ -1058,8 +1065,9 @@ mod tests {
 
     /// [`lane_test_meshes`] and a mesh with degenerate faces: a sphere with one vertex moved
     /// onto the edge between two of its neighbours (its faces there degenerate or nearly), and
-    /// a separate component of one degenerate triangle (a sliver below the degenerate test, so
-    /// its vertices' angle-weighted normals are undefined, though its normal is not zero).
+    /// two separate components whose angle-weighted normals are undefined: one degenerate
+    /// triangle (a sliver below the degenerate test, though its normal is not zero) and a fan
+    /// folded onto itself.
     fn normal_test_meshes() -> Vec<TriMesh> {
         let sphere = crate::engine::shapes::octahedron_sphere(3);
         let topology = Topology::new(&sphere);
@@ -1071,9 +1079,66 @@ mod tests {
         let n = positions.len() as u32;
         positions.extend([[3.0, 0.0, 0.0], [3.5, 1e-14, 0.0], [4.0, 0.0, 0.0]]);
         faces.push([n, n + 1, n + 2]);
+        // A folded fan: eight faces of 45 degrees about a centre, their windings alternating,
+        // so that every vertex's angle-weighted normals cancel exactly, with a frame at the
+        // centre (nine points).
+        let centre = positions.len() as u32;
+        positions.push([10.0, 0.0, 0.0]);
+        for k in 0..8 {
+            let angle = k as f64 * std::f64::consts::FRAC_PI_4;
+            let radius = if k % 2 == 0 {
+                1.0
+            } else {
+                std::f64::consts::SQRT_2
+            };
+            positions.push([
+                10.0 + (radius * angle.cos()).round(),
+                (radius * angle.sin()).round(),
+                0.0,
+            ]);
+        }
+        for k in 0..8u32 {
+            let (a, b) = (centre + 1 + k, centre + 1 + (k + 1) % 8);
+            faces.push(if k % 2 == 0 {
+                [centre, a, b]
+            } else {
+                [centre, b, a]
+            });
+        }
         let mut meshes = lane_test_meshes().to_vec();
         meshes.push(TriMesh::new(positions, faces).unwrap());
         meshes
+    }
+
+    /// The fitted normals computing the angle-weighted normals they need (as the estimator pass
+    /// has them do) are those reading every vertex's, bit for bit, NaN where the angle-weighted
+    /// normal is: the one-ring jets' and the nested jets', on every mesh of
+    /// [`normal_test_meshes`].
+    #[test]
+    fn fitted_normals_computing_the_normals_are_those_reading_them() {
+        use crate::engine::estimators::vertex_normals_by_angle;
+        for (m, mesh) in normal_test_meshes().iter().enumerate() {
+            let topology = Topology::new(mesh);
+            let by_angle = vertex_normals_by_angle(mesh, &topology);
+            let (order, h) = (VisitOrder::face_first(mesh), mesh.mean_edge_length());
+            type Pass = fn(&TriMesh, &Topology, &[[f64; 3]], f64, &VisitOrder) -> Vec<[f64; 3]>;
+            let passes: [(&str, Pass); 2] = [
+                ("one-ring", fitted_normals_at_scale),
+                ("nested", nested_fitted_normals_at_scale),
+            ];
+            for (name, pass) in passes {
+                let computing = pass(mesh, &topology, &[], h, &order);
+                let reading = pass(mesh, &topology, &by_angle, h, &order);
+                for (v, (a, b)) in computing.iter().zip(&reading).enumerate() {
+                    assert_eq!(
+                        a.map(f64::to_bits),
+                        b.map(f64::to_bits),
+                        "mesh {m}, {name}, vertex {v}"
+                    );
+                    assert_eq!(a[0].is_finite(), by_angle[v][0].is_finite());
+                }
+            }
+        }
     }
 
     /// Wherever the faces decide a side ([`side_by_every_face`]), the angle-weighted normal is

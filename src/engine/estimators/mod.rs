@@ -284,25 +284,21 @@ pub fn apply_estimator(
     let radius_in_h = params.radius_in_h();
     let radius = radius_in_h * h;
     let order = visit::VisitOrder::face_first(mesh);
-    // `jet` computes the few angle-weighted normals it needs (`jet::MeshNormal`) and leaves
-    // out the vertices where they are undefined; the others read every vertex's.
-    let normals = match params.estimator {
-        Estimator::Jet => Vec::new(),
-        _ => neighbourhood::vertex_normals_by_angle_in(mesh, topology, &order),
-    };
+    // The estimators orient their jets' frames by the angle-weighted normals, and leave out
+    // the vertices where those are undefined; but they compute them only where the faces do
+    // not orient a frame (`jet::MeshNormal`): no pass over every vertex's.
     let estimable = |v: usize| !vertices.status[v].intersects(NOT_ESTIMATED);
-    let computed = |v: usize| estimable(v) && normals[v].iter().all(|c| c.is_finite());
     // Rusinkiewicz's tensors and the corrected measures are built from normal differences
     // along edges: they need fitted normals, not the faces'. Rusinkiewicz's the one-ring jets'
     // (measured there), the corrected measures the more accurate and slower jets through the
     // vertex over two rings (docs/accuracy.md, "Jets through the vertex and centred weights").
+    // Either is undefined (NaN) exactly where the angle-weighted normal is.
     let fitted = match params.estimator {
-        Estimator::Rusinkiewicz => {
-            jet::fitted_normals_at_scale(mesh, topology, &normals, h, &order)
-        }
-        Estimator::Icc => jet::nested_fitted_normals_at_scale(mesh, topology, &normals, h, &order),
+        Estimator::Rusinkiewicz => jet::fitted_normals_at_scale(mesh, topology, &[], h, &order),
+        Estimator::Icc => jet::nested_fitted_normals_at_scale(mesh, topology, &[], h, &order),
         _ => Vec::new(),
     };
+    let computed = |v: usize| estimable(v) && fitted[v].iter().all(|c| c.is_finite());
     let input = |normals, computed| EstimatorInput {
         mesh,
         topology,
@@ -399,9 +395,9 @@ pub(crate) struct EstimatorInput<'a> {
     pub topology: &'a Topology,
     /// Unit vertex normals, one a vertex: the one-ring jets' ([`jet::fitted_normals`]) for
     /// `rusinkiewicz`, the jets' through the vertex over two rings
-    /// ([`jet::nested_fitted_normals`]) for `icc`; empty for `jet`, which computes the
-    /// angle-weighted normals its frames need (their orientation only), or reads them here
-    /// where given.
+    /// ([`jet::nested_fitted_normals`]) for `icc`; for `jet` the angle-weighted ones (its
+    /// frames' orientation only) or, as the estimator pass has it, none: `jet` then computes
+    /// the few it needs.
     pub normals: &'a [[f64; 3]],
     /// The neighbourhood radius in mesh units (0: the one-ring).
     pub radius: f64,

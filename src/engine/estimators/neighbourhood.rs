@@ -4,7 +4,6 @@
 //! passing near the ball but not connected to it inside the ball stays out), grown by whole
 //! rings when a fit needs more points.
 
-use crate::engine::estimators::visit::{VisitOrder, per_vertex_values};
 use crate::engine::geometry::DEFAULT_DEGENERATE_TOLERANCE;
 use crate::engine::memory::collect_populated;
 use crate::engine::mesh::{Topology, TriMesh};
@@ -19,19 +18,6 @@ pub fn vertex_normals_by_angle(mesh: &TriMesh, topology: &Topology) -> Vec<[f64;
     collect_populated(mesh.vertex_count(), |v| {
         vertex_normal_by_angle(mesh, topology, v)
     })
-}
-
-/// [`vertex_normals_by_angle`], the vertices visited in `order` ([`super::visit`]).
-pub(crate) fn vertex_normals_by_angle_in(
-    mesh: &TriMesh,
-    topology: &Topology,
-    order: &VisitOrder,
-) -> Vec<[f64; 3]> {
-    per_vertex_values(
-        order,
-        || (),
-        |_, v| vertex_normal_by_angle(mesh, topology, v),
-    )
 }
 
 /// The unit angle-weighted normal of vertex `v` (see [`vertex_normals_by_angle`]).
