@@ -740,17 +740,30 @@ fn curvature_of_jet(frame: &Frame, a: &[f64; MAX_UNKNOWNS], length_scale: f64) -
         [m - kappa * f, n - kappa * g],
     );
     let candidates = [[r0[1], -r0[0]], [r1[1], -r1[0]]];
-    let [v0, v1] =
-        if candidates[0][0].hypot(candidates[0][1]) >= candidates[1][0].hypot(candidates[1][1]) {
-            candidates[0]
-        } else {
-            candidates[1]
-        };
+    let [v0, v1] = if longer_or_as_long(&candidates[0], &candidates[1]) {
+        candidates[0]
+    } else {
+        candidates[1]
+    };
     let tangent = [v0, v1, v0 * fx + v1 * fy];
     let world: [f64; 3] =
         std::array::from_fn(|k| tangent[0] * ex[k] + tangent[1] * ey[k] + tangent[2] * ez[k]);
     let e1 = normalized(&world).unwrap_or(ex);
     Estimate::from_mean_and_gaussian(mean_curvature, gaussian_curvature, e1, length_scale)
+}
+
+/// `hypot(a) >= hypot(b)`, the same boolean with `hypot` called only where the squared lengths
+/// are within 1e-13 of each other (relative) or out of the range where they are accurate:
+/// elsewhere their order is the exact lengths' order, which `hypot` (within an ulp) keeps.
+/// `hypot` was 2 % of `jet`'s time on a million vertices.
+fn longer_or_as_long(a: &[f64; 2], b: &[f64; 2]) -> bool {
+    let (a2, b2) = (a[0] * a[0] + a[1] * a[1], b[0] * b[0] + b[1] * b[1]);
+    let in_range = |x: f64| (1e-290..=1e290).contains(&x);
+    if in_range(a2) && in_range(b2) && (a2 - b2).abs() > 1e-13 * a2.max(b2) {
+        a2 > b2
+    } else {
+        a[0].hypot(a[1]) >= b[0].hypot(b[1])
+    }
 }
 
 /// The exponents `(i, j)` of the monomials `x^i y^j`, `i + j <= 8`, in degree order
@@ -1231,6 +1244,37 @@ mod tests {
                     );
                 }
             }
+        }
+    }
+
+    /// [`longer_or_as_long`] is `hypot`'s comparison: on random pairs of every scale, pairs
+    /// whose lengths agree to the last bits, zeros, and lengths beyond the squares' range.
+    #[test]
+    fn longer_or_as_long_is_the_hypot_comparison() {
+        use crate::engine::shapes::SplitMix64;
+        let mut rng = SplitMix64::new(5);
+        let hypot = |a: &[f64; 2], b: &[f64; 2]| a[0].hypot(a[1]) >= b[0].hypot(b[1]);
+        let mut pairs = vec![
+            ([0.0, 0.0], [0.0, 0.0]),
+            ([1e-200, 0.0], [0.0, 1e-200]),
+            ([3e200, 4e200], [5e200, 0.0]),
+            ([3.0, 4.0], [5.0, 0.0]),
+            ([3.0, 4.0], [0.0, -5.0]),
+        ];
+        for _ in 0..20000 {
+            let scale = 10f64.powi(rng.below(40) as i32 - 20);
+            let a = [rng.symmetric(scale), rng.symmetric(scale)];
+            let b = match rng.below(3) {
+                0 => [rng.symmetric(scale), rng.symmetric(scale)],
+                // The same length, rotated: lengths equal up to rounding.
+                1 => [a[1], -a[0]],
+                _ => [a[0] * (1.0 + 1e-15), a[1]],
+            };
+            pairs.push((a, b));
+        }
+        for (a, b) in &pairs {
+            assert_eq!(longer_or_as_long(a, b), hypot(a, b), "{a:?} {b:?}");
+            assert_eq!(longer_or_as_long(b, a), hypot(b, a), "{b:?} {a:?}");
         }
     }
 
