@@ -41,8 +41,8 @@ const WITHIN_60_DEGREES_COS2: f64 = 0.25 + 1e-6;
 /// defined and `side * dot(direction, n)` is above 0.5, as computed: `n` is the normalised sum
 /// of the unit normals of `v`'s non-degenerate faces (the first one at least) weighted by
 /// their positive angles at `v`, so its dot with `side * direction` is at least their least
-/// cosine times the sum of the weights, while its length is at most that sum. About a third
-/// of `n`'s cost: no angles, no square roots.
+/// cosine times the sum of the weights, while its length is at most that sum. Cheaper than
+/// `n`: no angles, no square roots.
 pub(crate) fn side_by_every_face(
     mesh: &TriMesh,
     topology: &Topology,
