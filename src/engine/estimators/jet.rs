@@ -340,9 +340,10 @@ fn one_ring_normals_of_group(
 }
 
 /// The fitted normals of the vertices of `group` (at most [`LANES`]): at each vertex whose
-/// angle-weighted normal (`input.normals`) is defined, the normal of the jet fitted in the
-/// vertex's frame (`frame_at`: the frame, its points besides the vertex, their coordinates left
-/// in `scratch.local`), and that angle-weighted normal elsewhere and where the fit gives none.
+/// angle-weighted normal ([`MeshNormal`]: read or computed) is defined, the normal of the jet
+/// fitted in the vertex's frame (`frame_at`: the frame, its points besides the vertex, their
+/// coordinates left in `scratch.local`), and that angle-weighted normal elsewhere and where
+/// the fit gives none.
 /// The vertices with `in_lanes(points)` are fitted together, one a lane (`lanes`: each lane's
 /// coefficients in degree order, `None` where it declines), the others and the lanes declined
 /// one by one (`one_by_one`, the scalar path, whose bits the lanes give).
@@ -470,7 +471,8 @@ fn normals_by(
 }
 
 /// What the fitted normals' passes read: every vertex, the one-ring as the starting
-/// neighbourhood, `normals` (the angle-weighted ones) to orient the frames and to fall back on.
+/// neighbourhood, `normals` (the angle-weighted ones, or none: [`MeshNormal`] computes them
+/// where needed) to orient the frames and to fall back on.
 fn normals_input<'a>(
     mesh: &'a TriMesh,
     topology: &'a Topology,
