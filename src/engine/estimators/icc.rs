@@ -35,6 +35,8 @@
 use crate::engine::estimators::dense::tangent_eigen;
 use crate::engine::estimators::neighbourhood::Neighbourhood;
 use crate::engine::estimators::{Estimate, EstimatorInput, VertexOutcome};
+use crate::engine::operators::curvature::lane_math::{LANES, Lanes, select};
+use crate::engine::simd::avx2_or_portable;
 use crate::engine::vector::{cross, dot, norm2, sub, tangent_basis};
 
 /// One face's measures: `[mu0, mu1, mu2]` and the symmetric part of `muXY` as
@@ -86,10 +88,10 @@ pub(crate) fn face_measures(x: [&[f64; 3]; 3], u: [&[f64; 3]; 3]) -> FaceMeasure
     }
 }
 
-/// CGAL's fraction of the triangle `x` inside the ball of radius `r` around `c`: 1 when every
-/// corner is inside, 0 when the nearest of corners and centroid is outside, linear in between.
-/// `centroid_offset` is the centroid minus `c` (the caller has it).
-fn face_in_ball_ratio(x: [&[f64; 3]; 3], r: f64, c: &[f64; 3], centroid_offset: &[f64; 3]) -> f64 {
+/// The squared distances from `c` that CGAL's fraction of the triangle `x` inside a ball
+/// around `c` reads: `(d_min^2, d_max^2)`, the least and the largest of its corners' and its
+/// centroid's (`centroid_offset`, the centroid minus `c`, which the caller has).
+fn squared_extent(x: [&[f64; 3]; 3], c: &[f64; 3], centroid_offset: &[f64; 3]) -> (f64, f64) {
     let mut d_min = norm2(centroid_offset);
     let mut d_max = d_min;
     for p in x {
@@ -97,21 +99,117 @@ fn face_in_ball_ratio(x: [&[f64; 3]; 3], r: f64, c: &[f64; 3], centroid_offset: 
         d_min = d_min.min(d);
         d_max = d_max.max(d);
     }
+    (d_min, d_max)
+}
+
+/// CGAL's fraction of a triangle inside the ball of radius `r`, from its
+/// [`squared_extent`]: 1 when it is within the radius, 0 when the nearest of corners and
+/// centroid is outside, `(r - d_min) / (d_max - d_min)` in between. The scalar form of
+/// [`fractions_in_ball`].
+fn fraction_in_ball(nearest2: f64, farthest2: f64, r: f64) -> f64 {
     let r2 = r * r;
-    if d_max <= r2 {
+    if farthest2 <= r2 {
         1.0
-    } else if r2 <= d_min {
+    } else if r2 <= nearest2 {
         0.0
     } else {
-        let (d_min, d_max) = (d_min.sqrt(), d_max.sqrt());
+        let (d_min, d_max) = (nearest2.sqrt(), farthest2.sqrt());
         (r - d_min) / (d_max - d_min)
     }
 }
 
-/// One rayon task's buffers: the ball, and the faces it sums with their weights.
+/// [`fraction_in_ball`] of every face `reached`, four at a time (the same IEEE operations, so
+/// the same bits): the two square roots and the division of each cut face were, one face at
+/// a time, half of the ball's pass on a million vertices.
+fn fractions_in_ball(reached: &mut ReachedFaces, r: f64) {
+    avx2_or_portable!(
+        fractions_in_ball_avx2,
+        fractions_in_ball_portable(reached, r)
+    )
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn fractions_in_ball_avx2(reached: &mut ReachedFaces, r: f64) {
+    fractions_in_ball_portable(reached, r)
+}
+
+#[inline(always)]
+fn fractions_in_ball_portable(reached: &mut ReachedFaces, r: f64) {
+    let ReachedFaces {
+        nearest2,
+        farthest2,
+        fraction,
+        ..
+    } = reached;
+    let count = nearest2.len();
+    fraction.clear();
+    fraction.resize(count.next_multiple_of(LANES), 0.0);
+    let (r_lanes, r2) = (Lanes::splat(r), Lanes::splat(r * r));
+    let chunks = nearest2
+        .chunks_exact(LANES)
+        .zip(farthest2.chunks_exact(LANES));
+    for ((near2, far2), out) in chunks.zip(fraction.chunks_exact_mut(LANES)) {
+        let (near2, far2) = (Lanes::from_fn(|l| near2[l]), Lanes::from_fn(|l| far2[l]));
+        let (near, far) = (near2.sqrt(), far2.sqrt());
+        let cut = (r_lanes - near) / (far - near);
+        let inside = select(near2.ge(r2), Lanes::ZERO, cut);
+        out.copy_from_slice(&select(r2.ge(far2), Lanes::splat(1.0), inside).0);
+    }
+    let tail = count - count % LANES;
+    for k in tail..count {
+        fraction[k] = fraction_in_ball(nearest2[k], farthest2[k], r);
+    }
+    fraction.truncate(count);
+}
+
+/// Asks the processor to start fetching `value`'s cache line: a hint, with no effect on any
+/// result (the faces' measures, read a pass later, missed the cache a fifth of the time).
+#[inline(always)]
+fn prefetch<T>(value: &T) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
+        let p: *const T = value;
+        // SAFETY: a prefetch never faults and reads no value the program can observe; SSE is
+        // part of the x86_64 baseline.
+        unsafe { _mm_prefetch::<_MM_HINT_T0>(p.cast()) };
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = value;
+}
+
+/// One rayon task's buffers: the ball, the faces it reaches, and the faces it sums with their
+/// weights.
 struct Scratch {
     ball: Neighbourhood,
+    reached: ReachedFaces,
     faces: Vec<BallFace>,
+}
+
+/// The faces a ball reaches, each once, before their fractions are known: columns, so that
+/// [`fractions_in_ball`] reads them four at a time.
+#[derive(Default)]
+struct ReachedFaces {
+    face: Vec<u32>,
+    /// The centroid's offset from the vertex in the vertex's tangent basis (mesh units).
+    offset: Vec<[f64; 2]>,
+    /// [`squared_extent`]'s `d_min^2`, 0 for a face whose corners are all in the ball.
+    nearest2: Vec<f64>,
+    /// [`squared_extent`]'s `d_max^2`, 0 for a face whose corners are all in the ball (the
+    /// whole face: the ball's vertices are within the radius).
+    farthest2: Vec<f64>,
+    /// [`fraction_in_ball`] of each.
+    fraction: Vec<f64>,
+}
+
+impl ReachedFaces {
+    fn clear(&mut self) {
+        self.face.clear();
+        self.offset.clear();
+        self.nearest2.clear();
+        self.farthest2.clear();
+    }
 }
 
 /// A face of a vertex's ball: its index, CGAL's fraction inside the ball, and its centroid's
@@ -132,6 +230,7 @@ pub(crate) fn estimate(input: &EstimatorInput) -> Vec<Option<VertexOutcome>> {
     let h = input.mean_edge_length;
     let new_scratch = |vertex_count| Scratch {
         ball: Neighbourhood::new(vertex_count),
+        reached: ReachedFaces::default(),
         faces: Vec::new(),
     };
     input.per_vertex(new_scratch, |scratch, v| {
@@ -139,13 +238,12 @@ pub(crate) fn estimate(input: &EstimatorInput) -> Vec<Option<VertexOutcome>> {
         let (sum, face_count) = if radius > 0.0 {
             let Scratch {
                 ball,
+                reached,
                 faces: ball_faces,
             } = scratch;
             let c = &positions[v];
-            // First pass: the faces, their fractions and offsets, and the moments of the
-            // corrected area that give the centring's shift.
-            let mut moments = Moments::default();
-            ball_faces.clear();
+            // First pass: the faces the ball reaches, their offsets and extents.
+            reached.clear();
             ball.gather_ball(mesh, topology, v as u32, radius);
             for &w in &ball.vertices {
                 for &corner in topology.corners(w as usize) {
@@ -163,30 +261,44 @@ pub(crate) fn estimate(input: &EstimatorInput) -> Vec<Option<VertexOutcome>> {
                     if !owned {
                         continue;
                     }
+                    prefetch(&measures[face]);
                     let x = f.map(|i| &positions[i as usize]);
                     // The centroid's offset (times 1/3 rather than three divisions: this loop
                     // is the estimator's hot path).
                     let offset: [f64; 3] =
                         std::array::from_fn(|k| (x[0][k] + x[1][k] + x[2][k]) * (1.0 / 3.0) - c[k]);
-                    // Every corner in the ball: the whole face (the ball's vertices are within
-                    // the radius).
-                    let fraction = if every_corner_inside {
-                        1.0
+                    let (nearest2, farthest2) = if every_corner_inside {
+                        (0.0, 0.0)
                     } else {
-                        face_in_ball_ratio(x, radius, c, &offset)
+                        squared_extent(x, c, &offset)
                     };
-                    if fraction > 0.0 {
-                        let d = [dot(&offset, &t1), dot(&offset, &t2)];
-                        moments.add(fraction * measures[face].mu[0], d);
-                        ball_faces.push(BallFace {
-                            face: face as u32,
-                            fraction,
-                            offset: d,
-                        });
-                    }
+                    reached.face.push(face as u32);
+                    reached.offset.push([dot(&offset, &t1), dot(&offset, &t2)]);
+                    reached.nearest2.push(nearest2);
+                    reached.farthest2.push(farthest2);
                 }
             }
-            // Second pass: the measures with the centred weights.
+            fractions_in_ball(reached, radius);
+            // Second pass: the faces inside, and the moments of the corrected area that give
+            // the centring's shift.
+            let mut moments = Moments::default();
+            ball_faces.clear();
+            for ((&face, &d), &fraction) in reached
+                .face
+                .iter()
+                .zip(&reached.offset)
+                .zip(&reached.fraction)
+            {
+                if fraction > 0.0 {
+                    moments.add(fraction * measures[face as usize].mu[0], d);
+                    ball_faces.push(BallFace {
+                        face,
+                        fraction,
+                        offset: d,
+                    });
+                }
+            }
+            // Third pass: the measures with the centred weights.
             let sum = centred_sum(ball_faces, &measures, moments.shift());
             (sum, ball_faces.len())
         } else {
@@ -291,6 +403,56 @@ fn measures_to_estimate(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The fractions four at a time are the scalar ones, bit for bit, at every count (the
+    /// tail too): faces inside, outside, cut, on the radius, degenerate (`d_min = d_max`), the
+    /// whole faces' zeros, and NaN; and the scalar form is CGAL's fraction: 1 inside, 0
+    /// outside, `(r - d_min) / (d_max - d_min)` between.
+    #[test]
+    fn the_fractions_in_lanes_are_the_scalar_ones() {
+        use crate::engine::shapes::SplitMix64;
+        let r = 1.3;
+        assert_eq!(fraction_in_ball(0.0, 0.0, r), 1.0);
+        assert_eq!(fraction_in_ball(0.25, r * r, r), 1.0);
+        assert_eq!(fraction_in_ball(r * r, 4.0, r), 0.0);
+        assert_eq!(fraction_in_ball(2.0, 2.0, r), 0.0);
+        let cut = fraction_in_ball(1.0, 4.0, r);
+        assert!((cut - 0.3).abs() < 1e-15, "{cut}");
+        let mut rng = SplitMix64::new(11);
+        let pick = |rng: &mut SplitMix64| match rng.below(8) {
+            0 => 0.0,
+            1 => r * r,
+            2 => f64::NAN,
+            _ => rng.symmetric(1.0).abs() * 4.0 * r * r,
+        };
+        for count in 0..40 {
+            let mut reached = ReachedFaces::default();
+            for _ in 0..count {
+                let (a, b) = (pick(&mut rng), pick(&mut rng));
+                let (near, far) = if rng.below(6) == 0 {
+                    (a, a)
+                } else {
+                    (a.min(b), a.max(b))
+                };
+                reached.face.push(0);
+                reached.offset.push([0.0; 2]);
+                reached.nearest2.push(near);
+                reached.farthest2.push(far);
+            }
+            fractions_in_ball(&mut reached, r);
+            assert_eq!(reached.fraction.len(), count);
+            for k in 0..count {
+                let scalar = fraction_in_ball(reached.nearest2[k], reached.farthest2[k], r);
+                assert_eq!(
+                    reached.fraction[k].to_bits(),
+                    scalar.to_bits(),
+                    "face {k} of {count}: {} {}",
+                    reached.nearest2[k],
+                    reached.farthest2[k]
+                );
+            }
+        }
+    }
 
     /// Faces whose measures are those of a curvature varying linearly in the tangent plane,
     /// `mu1 = 2 H(d) mu0` and `mu2 = K(d) mu0`, at offsets that are not centred on the vertex:

@@ -102,27 +102,32 @@ impl Neighbourhood {
     /// it through edges between vertices in the ball. `radius` 0 gives the one-ring: the
     /// centre and its neighbours.
     pub fn gather_ball(&mut self, mesh: &TriMesh, topology: &Topology, centre: u32, radius: f64) {
-        for &v in &self.vertices {
-            self.members[v as usize / 64] &= !(1 << (v % 64));
+        // The fields apart, so that the loop keeps their pointers in registers (through
+        // `self`, each store to `vertices` made the compiler reload `members`).
+        let Self { vertices, members } = self;
+        for &v in vertices.iter() {
+            members[v as usize / 64] &= !(1 << (v % 64));
         }
-        self.vertices.clear();
-        self.push(centre);
-        let c = &mesh.positions()[centre as usize];
+        vertices.clear();
+        Self::insert(vertices, members, centre);
         if radius == 0.0 {
             for &j in topology.neighbors(centre as usize) {
-                self.push(j);
+                Self::insert(vertices, members, j);
             }
             return;
         }
+        let positions = mesh.positions();
+        let c = positions[centre as usize];
         let r2 = radius * radius;
         let mut next = 0;
-        while next < self.vertices.len() {
-            let v = self.vertices[next] as usize;
+        while let Some(&v) = vertices.get(next) {
             next += 1;
-            for &j in topology.neighbors(v) {
+            for &j in topology.neighbors(v as usize) {
+                let (word, bit) = (&mut members[j as usize / 64], 1 << (j % 64));
                 // Members first: most neighbours of a ball vertex are in the ball already.
-                if !self.contains(j) && norm2(&sub(&mesh.positions()[j as usize], c)) <= r2 {
-                    self.push(j);
+                if *word & bit == 0 && norm2(&sub(&positions[j as usize], &c)) <= r2 {
+                    *word |= bit;
+                    vertices.push(j);
                 }
             }
         }
@@ -159,10 +164,16 @@ impl Neighbourhood {
 
     #[inline]
     fn push(&mut self, v: u32) {
-        let (word, bit) = (&mut self.members[v as usize / 64], 1 << (v % 64));
+        Self::insert(&mut self.vertices, &mut self.members, v);
+    }
+
+    /// Adds `v` to `vertices` and its bit to `members` unless it is there already.
+    #[inline(always)]
+    fn insert(vertices: &mut Vec<u32>, members: &mut [u64], v: u32) {
+        let (word, bit) = (&mut members[v as usize / 64], 1 << (v % 64));
         if *word & bit == 0 {
             *word |= bit;
-            self.vertices.push(v);
+            vertices.push(v);
         }
     }
 }
