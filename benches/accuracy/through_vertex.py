@@ -2,7 +2,7 @@
 """The paraboloid's clean rows: a quadric fitted over two rings with a constant term (the jet's 6
 unknowns) against one through the vertex (libigl's 5), in the PCA frame and in the exact
 normal's, on meshes of the harness's generator (seed 2026): median H and K errors over the
-interior vertices outside the 2 h band. A scratch check for docs/accuracy.md ("Normals by nested
+interior vertices outside the 2 h band. A scratch check for docs/estimators-log.md ("Normals by nested
 jets"), not part of the harness.
 
     python3 benches/accuracy/through_vertex.py

@@ -403,7 +403,7 @@ fn fitted_normals_of_group(
 /// (the angle-weighted ones), which stay where the fit fails: the normals `icc` interpolates.
 /// Several times more accurate than [`fitted_normals`] on clean surfaces, regular or not
 /// (degree 4 chosen), about as accurate under noise (degree 3); measured in
-/// docs/accuracy.md ("Jets through the vertex and centred weights").
+/// docs/estimators-log.md ("Jets through the vertex and centred weights").
 pub fn nested_fitted_normals(
     mesh: &TriMesh,
     topology: &Topology,

@@ -357,7 +357,7 @@ fn a_component_too_small_for_a_jet_is_flagged_with_the_papers_values() {
 /// of 5 % h along the normals, sphere 1.357 / 1.556, torus 2.039 / 1.868 (degree 3: its cubic
 /// terms inflate the slope's variance about as much as its 19 points average the noise). The
 /// bounds: a quarter of the one-ring's without noise, 1.25x with it. `nested_fitted_normals`
-/// are `icc`'s (docs/accuracy.md, "Jets through the vertex and centred weights").
+/// are `icc`'s (docs/estimators-log.md, "Jets through the vertex and centred weights").
 #[test]
 fn nested_jet_normals_on_clean_and_noisy_surfaces() {
     use crate::engine::estimators::jet::{fitted_normals, nested_fitted_normals};
