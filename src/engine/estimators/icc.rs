@@ -36,7 +36,7 @@ use crate::engine::estimators::dense::tangent_eigen;
 use crate::engine::estimators::neighbourhood::Neighbourhood;
 use crate::engine::estimators::{Estimate, EstimatorInput, VertexOutcome};
 use crate::engine::operators::curvature::lane_math::{LANES, Lanes, select};
-use crate::engine::simd::avx2_or_portable;
+use crate::engine::simd::{avx2_or_portable, prefetch};
 use crate::engine::vector::{cross, dot, norm2, sub, tangent_basis};
 
 /// One face's measures: `[mu0, mu1, mu2]` and the symmetric part of `muXY` as
@@ -119,8 +119,8 @@ fn fraction_in_ball(nearest2: f64, farthest2: f64, r: f64) -> f64 {
 }
 
 /// [`fraction_in_ball`] of every face `reached`, four at a time (the same IEEE operations, so
-/// the same bits): the two square roots and the division of each cut face were, one face at
-/// a time, half of the ball's pass on a million vertices.
+/// the same bits): each cut face costs two square roots and a division (with them in lanes
+/// the CLI's `icc` on a million vertices took 7 % less wall time).
 fn fractions_in_ball(reached: &mut ReachedFaces, r: f64) {
     avx2_or_portable!(
         fractions_in_ball_avx2,
@@ -161,22 +161,6 @@ fn fractions_in_ball_portable(reached: &mut ReachedFaces, r: f64) {
         fraction[k] = fraction_in_ball(nearest2[k], farthest2[k], r);
     }
     fraction.truncate(count);
-}
-
-/// Asks the processor to start fetching `value`'s cache line: a hint, with no effect on any
-/// result (the faces' measures, read a pass later, missed the cache a fifth of the time).
-#[inline(always)]
-fn prefetch<T>(value: &T) {
-    #[cfg(target_arch = "x86_64")]
-    {
-        use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
-        let p: *const T = value;
-        // SAFETY: a prefetch never faults and reads no value the program can observe; SSE is
-        // part of the x86_64 baseline.
-        unsafe { _mm_prefetch::<_MM_HINT_T0>(p.cast()) };
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    let _ = value;
 }
 
 /// One rayon task's buffers: the ball, the faces it reaches, and the faces it sums with their
@@ -261,6 +245,7 @@ pub(crate) fn estimate(input: &EstimatorInput) -> Vec<Option<VertexOutcome>> {
                     if !owned {
                         continue;
                     }
+                    // Read a pass later, at faces scattered over the mesh.
                     prefetch(&measures[face]);
                     let x = f.map(|i| &positions[i as usize]);
                     // The centroid's offset (times 1/3 rather than three divisions: this loop

@@ -16,6 +16,7 @@ use crate::engine::mesh::{SurfaceMesh, Topology};
 use crate::engine::operators::curvature::lane_atan::atan2;
 use crate::engine::operators::curvature::lane_math::{Lanes, select};
 use crate::engine::operators::face_terms::FaceTerms;
+use crate::engine::simd::prefetch;
 use crate::engine::vector::{axpy, norm2, sub};
 
 /// The 1-ring integrals of one vertex.
@@ -189,24 +190,13 @@ pub fn prefetch_ring<const N: usize>(
     faces: &[FaceTerms],
     v: usize,
 ) {
-    #[cfg(target_arch = "x86_64")]
-    {
-        use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
-        let positions = mesh.positions();
-        for &j in topology.neighbors(v) {
-            let p: *const [f64; N] = &positions[j as usize];
-            // SAFETY: a prefetch never faults and changes nothing the program can observe (it
-            // reads no value); `p` points into `positions`; SSE is part of the x86_64 baseline.
-            unsafe { _mm_prefetch::<_MM_HINT_T0>(p.cast()) };
-        }
-        for &c in topology.corners(v) {
-            let p: *const FaceTerms = &faces[c as usize / 3];
-            // SAFETY: as above; `p` points into `faces`.
-            unsafe { _mm_prefetch::<_MM_HINT_T0>(p.cast()) };
-        }
+    let positions = mesh.positions();
+    for &j in topology.neighbors(v) {
+        prefetch(&positions[j as usize]);
     }
-    #[cfg(not(target_arch = "x86_64"))]
-    let _ = (mesh, topology, faces, v);
+    for &c in topology.corners(v) {
+        prefetch(&faces[c as usize / 3]);
+    }
 }
 
 /// The exact sum of a fan's angles with one `atan2` per vertex instead of one per corner.
