@@ -32,6 +32,12 @@ Then ``jet`` against libigl (``--no-igl`` skips it), three comparisons, best of 
 and the median neighbourhood sizes of both: the jet's summary's, libigl's the vertices within
 IGL_RADIUS rings (its ``getKRing``), counted from the adjacency matrix. A benchmark, not a
 test: the numbers depend on the machine and its load.
+
+``--pairs N`` times only the function against function, as N alternated pairs (the best of
+two ``igl.principal_curvature`` calls, then ``jet_function``'s best of two rounds), and prints
+each pair's ratios and their median and range: on a shared machine whose speed drifts over
+minutes, a ratio of two times taken seconds apart is steadier than one of two bests taken
+minutes apart.
 """
 
 import argparse
@@ -71,7 +77,11 @@ def main():
     ap.add_argument("--igl-radius", type=int, default=2, help="libigl's k-ring radius")
     ap.add_argument("--no-igl", action="store_true")
     ap.add_argument("--before", help="an earlier beltrami binary to time beside it")
+    ap.add_argument("--pairs", type=int, help="only the function against function, in N "
+                    "alternated pairs")
     args = ap.parse_args()
+    if args.pairs:
+        return function_pairs(args.levels, args.igl_radius, args.pairs)
     out_dir = os.path.join(ROOT, "target", "bench")
     os.makedirs(out_dir, exist_ok=True)
     sphere = os.path.join(out_dir, f"sphere{args.levels}.obj")
@@ -158,15 +168,62 @@ def main():
                   f"{f_wall / igl_s:.3f} by wall, {f_cpu / igl_cpu:.3f} by CPU time")
 
 
-def jet_function(levels, rounds):
-    """``{mode: (wall s, CPU s, median neighbourhood)}`` of ``benches/jet_function.rs``, serial
-    and parallel, built (release) and run here."""
+def function_pairs(levels, igl_radius, pairs):
+    """Prints ``pairs`` alternated timings of ``igl.principal_curvature`` (best of two calls)
+    and of ``jet_function`` (best of two rounds, serial and parallel) on the generated sphere,
+    each pair's ratios, and their median and range."""
+    import statistics
+
+    import igl
+
+    sphere = os.path.join(ROOT, "target", "bench", f"sphere{levels}.obj")
+    os.makedirs(os.path.dirname(sphere), exist_ok=True)
+    if not os.path.exists(sphere):
+        subprocess.run([EXE, "generate", "-o", sphere, "sphere", "--levels", str(levels)],
+                       check=True)
+    v, f = igl.read_triangle_mesh(sphere)
+    exe = jet_function_exe()
+    print(f"sphere, {levels} levels; {os.cpu_count()} CPUs; {pairs} alternated pairs; load "
+          f"average {', '.join(f'{x:.2f}' for x in os.getloadavg())} (1, 5, 15 min)")
+    print("| pair | libigl call: wall s | CPU s | jet serial: wall s | / libigl | "
+          "jet both cores: wall s | / libigl by wall | CPU s | / libigl by CPU |")
+    print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    ratios = {"serial": [], "parallel wall": [], "parallel CPU": []}
+    for pair in range(1, pairs + 1):
+        igl_wall = igl_cpu = float("inf")
+        for _ in range(2):
+            t0, c0 = time.perf_counter(), time.process_time()
+            igl.principal_curvature(v, f, radius=igl_radius)
+            igl_wall = min(igl_wall, time.perf_counter() - t0)
+            igl_cpu = min(igl_cpu, time.process_time() - c0)
+        jet = jet_function(levels, 2, exe)
+        (s_wall, _, _), (p_wall, p_cpu, _) = jet["serial"], jet["parallel"]
+        ratios["serial"].append(s_wall / igl_wall)
+        ratios["parallel wall"].append(p_wall / igl_wall)
+        ratios["parallel CPU"].append(p_cpu / igl_cpu)
+        print(f"| {pair} | {igl_wall:.2f} | {igl_cpu:.2f} | {s_wall:.3f} | "
+              f"{s_wall / igl_wall:.3f} | {p_wall:.3f} | {p_wall / igl_wall:.3f} | "
+              f"{p_cpu:.3f} | {p_cpu / igl_cpu:.3f} |", flush=True)
+    for name, values in ratios.items():
+        print(f"jet {name} / libigl: median {statistics.median(values):.3f}, range "
+              f"{min(values):.3f} to {max(values):.3f}, at most 0.1 in "
+              f"{sum(r <= 0.1 for r in values)} of {len(values)}")
+
+
+def jet_function_exe():
+    """The path of ``benches/jet_function.rs``'s executable, built (release) here."""
     build = subprocess.run(["cargo", "build", "--release", "--bench", "jet_function",
                             "--message-format=json"], check=True, capture_output=True,
                            text=True, cwd=ROOT)
-    exe = next(m["executable"] for m in map(json.loads, build.stdout.splitlines())
-               if m.get("reason") == "compiler-artifact" and m.get("executable")
-               and m["target"]["name"] == "jet_function")
+    return next(m["executable"] for m in map(json.loads, build.stdout.splitlines())
+                if m.get("reason") == "compiler-artifact" and m.get("executable")
+                and m["target"]["name"] == "jet_function")
+
+
+def jet_function(levels, rounds, exe=None):
+    """``{mode: (wall s, CPU s, median neighbourhood)}`` of ``benches/jet_function.rs``, serial
+    and parallel, built (release) and run here (``exe``: already built)."""
+    exe = exe or jet_function_exe()
     run = subprocess.run([exe, str(levels), str(rounds)], check=True, capture_output=True,
                          text=True, cwd=ROOT)
     out = {}
