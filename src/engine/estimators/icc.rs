@@ -119,8 +119,9 @@ fn fraction_in_ball(nearest2: f64, farthest2: f64, r: f64) -> f64 {
 }
 
 /// [`fraction_in_ball`] of every face `reached`, four at a time (the same IEEE operations, so
-/// the same bits): each cut face costs two square roots and a division (with them in lanes
-/// the CLI's `icc` on a million vertices took 7 % less wall time).
+/// the same bits): each cut face costs two square roots and a division (with them in lanes,
+/// and the faces' measures prefetched, the CLI's `icc` on a million vertices took 7 % less
+/// wall time).
 fn fractions_in_ball(reached: &mut ReachedFaces, r: f64) {
     avx2_or_portable!(
         fractions_in_ball_avx2,

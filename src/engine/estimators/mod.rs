@@ -291,7 +291,8 @@ pub fn apply_estimator(
     // Rusinkiewicz's tensors and the corrected measures are built from normal differences
     // along edges: they need fitted normals, not the faces'. Rusinkiewicz's the one-ring jets'
     // (measured there), the corrected measures the more accurate and slower jets through the
-    // vertex over two rings (docs/estimators-log.md, "Jets through the vertex and centred weights").
+    // vertex over two rings (docs/estimators-log.md, "Jets through the vertex and centred
+    // weights").
     // Either is undefined (NaN) exactly where the angle-weighted normal is.
     let fitted = match params.estimator {
         Estimator::Rusinkiewicz => jet::fitted_normals_at_scale(mesh, topology, &[], h, &order),
