@@ -222,6 +222,22 @@ impl<const N: usize> Factored<N> {
     }
 }
 
+/// Points per block of [`power_sums`]'s lane layout: 1 KiB on the stack, zeroed for each
+/// block (a block of 32 took more instructions to zero than the sums it fed).
+const BLOCK: usize = 8;
+
+/// `x^0` (given: `zeroth`) to `x^8` in each lane, by the products LLVM expands a constant
+/// `powi` into, repeated squaring (`x^3 = x x^2`, `x^4 = x^2 x^2`, `x^5 = x x^4`,
+/// `x^6 = x^2 x^4`, `x^7 = x^3 x^4`, `x^8 = x^4 x^4`): the scalar path's `powi` bits, four
+/// lanes to an instruction, where `powi` lane by lane is scalar. The tests that hold the
+/// lanes to the scalar path fail where a product differs (`x^4 = x^3 x` does).
+#[inline(always)]
+fn powers(x: Lanes, zeroth: Lanes) -> [Lanes; 9] {
+    let x2 = x * x;
+    let (x3, x4) = (x * x2, x2 * x2);
+    [zeroth, x, x2, x3, x4, x * x4, x2 * x4, x3 * x4, x4 * x4]
+}
+
 /// For each `m = a b` of the list: `$sums[m] += $x[a] * $y[b]` where `$first <= m < $count` and
 /// `$rhs[m - $c] += $x[a] * $y[b] * $z` where `$c <= m < $c + $n` (the scalar path's
 /// `accumulate_power_sums` and `accumulate_rhs`), the tests on the constant `m` folding away.
@@ -255,22 +271,29 @@ fn power_sums<const N: usize, const D: usize, const C: usize>(
     let mut rhs = [Lanes::ZERO; N];
     let mut zz = Lanes::ZERO;
     let count = local.iter().map(|l| l.len()).max().unwrap_or(0);
-    for p in 0..count {
-        let coordinate = |k: usize| Lanes::from_fn(|i| local[i].get(p).map_or(0.0, |q| q[k]));
-        let (x, y, z) = (coordinate(0), coordinate(1), coordinate(2));
-        // `x^0` is 1 at a point and 0 in a lane past its points (whose zeros would otherwise
-        // add 1 to the count `sum x^0 y^0`); the other powers of a zero are zeros.
-        let present = Lanes::from_fn(|i| if p < local[i].len() { 1.0 } else { 0.0 });
-        let x_powers: [Lanes; 9] = std::array::from_fn(|k| match k {
-            0 => present,
-            _ => x.map(|c| c.powi(k as i32)),
-        });
-        let y_powers: [Lanes; 9] = std::array::from_fn(|k| y.map(|c| c.powi(k as i32)));
-        // Every index a constant (as the scalar path's).
-        with_power_sum_exponents!(lane_power_sums!(
-            sums, first_sum, sum_count, rhs, C, N, x_powers, y_powers, z
-        ));
-        zz = zz + z * z;
+    // The points in lane layout, a block at a time: each lane's `x`, `y`, `z` and 1 where it
+    // has the point, zeros past its points (whose zeros would otherwise add 1 to the count
+    // `sum x^0 y^0`; the other powers of a zero are zeros). Plain copies, so that the sums
+    // read whole vectors: read lane by lane behind a test of each lane's length, with `powi`
+    // lane by lane, the fit took twice the instructions.
+    for start in (0..count).step_by(BLOCK) {
+        let mut block = [[Lanes::ZERO; 4]; BLOCK];
+        let rows = &mut block[..BLOCK.min(count - start)];
+        for (i, points) in local.iter().enumerate() {
+            for (row, q) in rows.iter_mut().zip(points.get(start..).unwrap_or_default()) {
+                (row[0].0[i], row[1].0[i], row[2].0[i]) = (q[0], q[1], q[2]);
+                row[3].0[i] = 1.0;
+            }
+        }
+        for &[x, y, z, present] in rows.iter() {
+            let x_powers = powers(x, present);
+            let y_powers = powers(y, Lanes::splat(1.0));
+            // Every index a constant (as the scalar path's).
+            with_power_sum_exponents!(lane_power_sums!(
+                sums, first_sum, sum_count, rhs, C, N, x_powers, y_powers, z
+            ));
+            zz = zz + z * z;
+        }
     }
     (sums, rhs, zz)
 }
