@@ -2,7 +2,8 @@
 """Speed of the curvature estimators (``beltrami curvature --estimator``) on one mesh, in one
 run, against the paper's operators and libigl's ``principal_curvature`` (quadric fit).
 
-    python3 benches/estimator_speed.py [--levels 9] [--rounds 1] [--igl-radius 2] [--before EXE]
+    python3 benches/estimator_speed.py [--levels 9] [--rounds 1] [--igl-radius 2]
+        [--jet-radius R] [--before EXE] [--pairs N]
 
 Generates the unit sphere with ``beltrami generate sphere --levels LEVELS`` (9: 1,048,578
 vertices) unless it exists under ``target/bench/``, then times under ``/usr/bin/time -v`` the
@@ -30,8 +31,11 @@ Then ``jet`` against libigl (``--no-igl`` skips it), three comparisons, best of 
   weld, paper pass and ``.npz`` write on our side only).
 
 and the median neighbourhood sizes of both: the jet's summary's, libigl's the vertices within
-IGL_RADIUS rings (its ``getKRing``), counted from the adjacency matrix. A benchmark, not a
-test: the numbers depend on the machine and its load.
+IGL_RADIUS rings (its ``getKRing``), counted from the adjacency matrix. ``--jet-radius R`` runs
+the jet (the CLI's and the function's) at R mean edge lengths instead of its default 2: on the
+octahedron sphere 2 h gathers a median of 17 vertices and 2.1 h 19, as many as libigl's 2-ring.
+A ratio whose denominator is below ``/usr/bin/time``'s resolution (10 ms, small meshes) is
+printed as ``n/a``. A benchmark, not a test: the numbers depend on the machine and its load.
 
 ``--pairs N`` times only the function against function, as N alternated pairs (the best of
 two ``igl.principal_curvature`` calls, then ``jet_function``'s best of two rounds), and prints
@@ -75,19 +79,24 @@ def main():
     ap.add_argument("--levels", type=int, default=9)
     ap.add_argument("--rounds", type=int, default=1)
     ap.add_argument("--igl-radius", type=int, default=2, help="libigl's k-ring radius")
+    ap.add_argument("--jet-radius", type=float,
+                    help="the jet's radius in mean edge lengths (default: its own, 2)")
     ap.add_argument("--no-igl", action="store_true")
     ap.add_argument("--before", help="an earlier beltrami binary to time beside it")
     ap.add_argument("--pairs", type=int, help="only the function against function, in N "
                     "alternated pairs")
     args = ap.parse_args()
     if args.pairs:
-        return function_pairs(args.levels, args.igl_radius, args.pairs)
+        return function_pairs(args.levels, args.igl_radius, args.jet_radius, args.pairs)
     sphere = generated_sphere(args.levels)
     out_dir = os.path.dirname(sphere)
     # (label, flags): every estimator at its default radius, and icc also at 2 h (its default
     # before 2026-12-23), so that builds from either side of that change compare like for like.
     runs = [(e, ["--estimator", e]) for e in ["meyer", "icc", "jet", "rusinkiewicz"]]
     runs.insert(2, ("icc, radius 2", ["--estimator", "icc", "--radius", "2"]))
+    if args.jet_radius is not None:
+        runs = [(e, f + ["--radius", str(args.jet_radius)] if e == "jet" else f)
+                for e, f in runs]
     estimators = [label for label, _ in runs]
     binaries = {"after": EXE}
     if args.before:
@@ -125,7 +134,7 @@ def main():
             igl_s = min(igl_s, time.perf_counter() - t0)
             igl_cpu = min(igl_cpu, time.process_time() - c0)
         igl_rings = median_ring_size(f, v.shape[0], args.igl_radius)
-        function = jet_function(args.levels, args.rounds)
+        function = jet_function(args.levels, args.rounds, args.jet_radius)
     print(f"sphere, {args.levels} levels; {os.cpu_count()} CPUs; best of {args.rounds}; "
           f"load average {', '.join(f'{x:.2f}' for x in os.getloadavg())} (1, 5, 15 min)")
     head = "| estimator |" + "".join(
@@ -138,8 +147,8 @@ def main():
         for b in binaries:
             wall, rss, cpu = best[(b, e)]
             meyer_wall, _, meyer_cpu = best[(b, "meyer")]
-            cells += (f" {wall:.2f} | {rss:.0f} | {wall / meyer_wall:.2f} | {cpu:.2f} "
-                      f"| {cpu / meyer_cpu:.2f} |")
+            cells += (f" {wall:.2f} | {rss:.0f} | {ratio(wall, meyer_wall, 2)} | {cpu:.2f} "
+                      f"| {ratio(cpu, meyer_cpu, 2)} |")
         print(f"| {e} |{cells}")
     if igl_s is not None:
         wall, rss, cpu = igl_process
@@ -147,21 +156,21 @@ def main():
               f"| {wall:.2f} | {rss:.0f} | | {cpu:.2f} | |")
         print(f"| igl.principal_curvature(radius={args.igl_radius}) call alone | {igl_s:.2f} | | | "
               f"{igl_cpu:.2f} | |")
-        for mode, (f_wall, f_cpu, _) in function.items():
+        for mode, (f_wall, f_cpu, _, _) in function.items():
             print(f"| jet_function, {mode} (topology + apply_estimator) | {f_wall:.2f} | | | "
                   f"{f_cpu:.2f} | |")
-        median_jet = function["parallel"][2]
-        print(f"median neighbourhood: jet radius 2 h {median_jet} vertices; libigl "
+        _, _, median_jet, jet_radius = function["parallel"]
+        print(f"median neighbourhood: jet radius {jet_radius} h {median_jet} vertices; libigl "
               f"{args.igl_radius} rings {igl_rings} vertices (the centre included in both)")
         for b in binaries:
             wall, _, cpu = best[(b, "jet")]
-            print(f"{b}: jet process / libigl process: {wall / igl_process[0]:.3f} by wall, "
-                  f"{cpu / igl_process[2]:.3f} by CPU time")
+            print(f"{b}: jet process / libigl process: {ratio(wall, igl_process[0])} by wall, "
+                  f"{ratio(cpu, igl_process[2])} by CPU time")
             print(f"{b}: jet CLI process / libigl call alone (the old measure): "
-                  f"{wall / igl_s:.3f} by wall, {cpu / igl_cpu:.3f} by CPU time")
-        for mode, (f_wall, f_cpu, _) in function.items():
+                  f"{ratio(wall, igl_s)} by wall, {ratio(cpu, igl_cpu)} by CPU time")
+        for mode, (f_wall, f_cpu, _, _) in function.items():
             print(f"jet function ({mode}, this tree's build) / libigl call: "
-                  f"{f_wall / igl_s:.3f} by wall, {f_cpu / igl_cpu:.3f} by CPU time")
+                  f"{ratio(f_wall, igl_s)} by wall, {ratio(f_cpu, igl_cpu)} by CPU time")
 
 
 def generated_sphere(levels):
@@ -175,10 +184,17 @@ def generated_sphere(levels):
     return sphere
 
 
-def function_pairs(levels, igl_radius, pairs):
+def ratio(numerator, denominator, digits=3):
+    """``numerator / denominator`` to ``digits`` places, ``n/a`` where the denominator is 0 (a
+    time below ``/usr/bin/time``'s 10 ms)."""
+    return f"{numerator / denominator:.{digits}f}" if denominator > 0 else "n/a"
+
+
+def function_pairs(levels, igl_radius, jet_radius, pairs):
     """Prints ``pairs`` alternated timings of ``igl.principal_curvature`` (best of two calls)
-    and of ``jet_function`` (best of two rounds, serial and parallel) on the generated sphere,
-    each pair's ratios, and their median and range."""
+    and of ``jet_function`` (best of two rounds, serial and parallel; ``jet_radius`` in ``h``,
+    ``None`` for the default) on the generated sphere, each pair's ratios, and their median and
+    range."""
     import statistics
 
     import igl
@@ -187,10 +203,14 @@ def function_pairs(levels, igl_radius, pairs):
     exe = jet_function_exe()
     print(f"sphere, {levels} levels; {os.cpu_count()} CPUs; {pairs} alternated pairs; load "
           f"average {', '.join(f'{x:.2f}' for x in os.getloadavg())} (1, 5, 15 min)")
-    print("| pair | libigl call: wall s | CPU s | jet serial: wall s | / libigl | "
-          "jet both cores: wall s | / libigl by wall | CPU s | / libigl by CPU |")
-    print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
-    ratios = {"serial": [], "parallel wall": [], "parallel CPU": []}
+    print(f"median neighbourhood: libigl {igl_radius} rings "
+          f"{median_ring_size(f, v.shape[0], igl_radius)} vertices (the centre included; the "
+          "jet's is in each pair's row)")
+    print("| pair | libigl call: wall s | CPU s | jet serial: wall s | / libigl | CPU s | "
+          "/ libigl by CPU | jet both cores: wall s | / libigl by wall | CPU s | "
+          "/ libigl by CPU | jet radius h, median neighbourhood |")
+    print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|")
+    ratios = {"serial": [], "serial CPU": [], "parallel wall": [], "parallel CPU": []}
     for pair in range(1, pairs + 1):
         igl_wall = igl_cpu = float("inf")
         for _ in range(2):
@@ -198,14 +218,16 @@ def function_pairs(levels, igl_radius, pairs):
             igl.principal_curvature(v, f, radius=igl_radius)
             igl_wall = min(igl_wall, time.perf_counter() - t0)
             igl_cpu = min(igl_cpu, time.process_time() - c0)
-        jet = jet_function(levels, 2, exe)
-        (s_wall, _, _), (p_wall, p_cpu, _) = jet["serial"], jet["parallel"]
+        jet = jet_function(levels, 2, jet_radius, exe)
+        (s_wall, s_cpu, _, _), (p_wall, p_cpu, median, radius) = jet["serial"], jet["parallel"]
         ratios["serial"].append(s_wall / igl_wall)
+        ratios["serial CPU"].append(s_cpu / igl_cpu)
         ratios["parallel wall"].append(p_wall / igl_wall)
         ratios["parallel CPU"].append(p_cpu / igl_cpu)
         print(f"| {pair} | {igl_wall:.2f} | {igl_cpu:.2f} | {s_wall:.3f} | "
-              f"{s_wall / igl_wall:.3f} | {p_wall:.3f} | {p_wall / igl_wall:.3f} | "
-              f"{p_cpu:.3f} | {p_cpu / igl_cpu:.3f} |", flush=True)
+              f"{s_wall / igl_wall:.3f} | {s_cpu:.3f} | {s_cpu / igl_cpu:.3f} | "
+              f"{p_wall:.3f} | {p_wall / igl_wall:.3f} | "
+              f"{p_cpu:.3f} | {p_cpu / igl_cpu:.3f} | {radius}, {median} |", flush=True)
     for name, values in ratios.items():
         print(f"jet {name} / libigl: median {statistics.median(values):.3f}, range "
               f"{min(values):.3f} to {max(values):.3f}, at most 0.1 in "
@@ -222,19 +244,21 @@ def jet_function_exe():
                 and m["target"]["name"] == "jet_function")
 
 
-def jet_function(levels, rounds, exe=None):
-    """``{mode: (wall s, CPU s, median neighbourhood)}`` of ``benches/jet_function.rs``, serial
-    and parallel, built (release) and run here (``exe``: already built)."""
+def jet_function(levels, rounds, radius=None, exe=None):
+    """``{mode: (wall s, CPU s, median neighbourhood, radius in h)}`` of
+    ``benches/jet_function.rs``, serial and parallel, at ``radius`` (in ``h``; ``None``: the
+    jet's default), built (release) and run here (``exe``: already built)."""
     exe = exe or jet_function_exe()
-    run = subprocess.run([exe, str(levels), str(rounds)], check=True, capture_output=True,
-                         text=True, cwd=ROOT)
+    radius_arg = [] if radius is None else [str(radius)]
+    run = subprocess.run([exe, str(levels), str(rounds)] + radius_arg, check=True,
+                         capture_output=True, text=True, cwd=ROOT)
     out = {}
     for line in run.stdout.splitlines():
         fields = line.split()
         if fields[:1] == ["jet_function"]:
             values = dict(x.split("=") for x in fields[2:])
             out[fields[1]] = (float(values["wall_s"]), float(values["cpu_s"]),
-                              int(values["median_neighbourhood"]))
+                              int(values["median_neighbourhood"]), values["radius_h"])
     return out
 
 

@@ -3,17 +3,19 @@
 //! against function"): from an in-memory octahedron sphere to per-vertex `k1`, `k2` and the
 //! principal directions.
 //!
-//! `cargo bench --bench jet_function -- [LEVELS [ROUNDS]]` (default 9 levels, 1,048,578
-//! vertices, 3 rounds). Timed, each round: `Topology::new` (the adjacency, as libigl's call
-//! builds its own) and `apply_estimator` with the default jet (degree 2, radius 2 h): every
-//! vertex's ball, PCA frame (oriented by its faces, or by the angle-weighted normal where they
-//! do not decide) and fit, and `H`, `K`, `k1`, `k2`,
-//! `e1`, `e2` written over the paper pass's arrays. Not timed: the mesh, the paper pass whose
-//! arrays the estimator overwrites (its statuses say which vertices to estimate, its normals
-//! are the plane the directions are projected on) and their copy for each round. Once with one
-//! rayon thread (libigl's call is single-threaded) and once with the default pool. Prints one
-//! line per mode, `jet_function MODE wall_s=W cpu_s=C median_neighbourhood=M vertices=N`,
-//! each the best of the rounds; CPU time is the process's (user + system, `getrusage`).
+//! `cargo bench --bench jet_function -- [LEVELS [ROUNDS [RADIUS]]]` (default 9 levels,
+//! 1,048,578 vertices, 3 rounds, the jet's default radius of 2 h; RADIUS is in units of the
+//! mean edge length `h`, and 2.1 takes a median of 19 vertices, as many as libigl's 2-ring).
+//! Timed, each round: `Topology::new` (the adjacency, as libigl's call builds its own) and
+//! `apply_estimator` with the jet of degree 2 at that radius: every vertex's ball, PCA frame
+//! (oriented by its faces, or by the angle-weighted normal where they do not decide) and fit,
+//! and `H`, `K`, `k1`, `k2`, `e1`, `e2` written over the paper pass's arrays. Not timed: the
+//! mesh, the paper pass whose arrays the estimator overwrites (its statuses say which vertices
+//! to estimate, its normals are the plane the directions are projected on) and their copy for
+//! each round. Once with one rayon thread (libigl's call is single-threaded) and once with the
+//! default pool. Prints one line per mode, `jet_function MODE wall_s=W cpu_s=C
+//! median_neighbourhood=M vertices=N radius_h=R`, each the best of the rounds; CPU time is the
+//! process's (user + system, `getrusage`).
 
 use std::time::Instant;
 
@@ -41,17 +43,26 @@ fn cpu_seconds() -> f64 {
 }
 
 fn main() {
-    // `cargo bench` passes `--bench`; the numbers are the positional arguments.
-    let numbers: Vec<u32> = std::env::args()
+    // `cargo bench` passes `--bench`; the positional arguments are the numbers.
+    let numbers: Vec<String> = std::env::args()
         .skip(1)
-        .filter_map(|a| a.parse().ok())
+        .filter(|a| !a.starts_with("--"))
         .collect();
-    let levels = numbers.first().copied().unwrap_or(9);
-    let rounds = numbers.get(1).copied().unwrap_or(3).max(1);
+    let number = |i: usize, name: &str| {
+        numbers.get(i).map(|a| {
+            a.parse::<f64>()
+                .unwrap_or_else(|_| panic!("{name} must be a number, not {a:?}"))
+        })
+    };
+    let levels = number(0, "LEVELS").map_or(9, |l| l as u32);
+    let rounds = number(1, "ROUNDS").map_or(3, |r| r as u32).max(1);
+    // `None`: the jet's default radius (2 h).
+    let radius = number(2, "RADIUS");
     let mesh = octahedron_sphere(levels);
     let paper = vertex_curvatures(&mesh, &Topology::new(&mesh), &CurvatureParams::default());
     let params = EstimatorParams {
         estimator: Estimator::Jet,
+        radius,
         ..EstimatorParams::default()
     };
     let serial = rayon::ThreadPoolBuilder::new()
@@ -78,8 +89,9 @@ fn main() {
         }
         println!(
             "jet_function {mode} wall_s={best_wall:.3} cpu_s={best_cpu:.3} \
-             median_neighbourhood={median} vertices={}",
-            mesh.vertex_count()
+             median_neighbourhood={median} vertices={} radius_h={}",
+            mesh.vertex_count(),
+            params.radius_in_h()
         );
     }
 }
