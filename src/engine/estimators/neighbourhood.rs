@@ -119,17 +119,30 @@ impl Neighbourhood {
         let positions = mesh.positions();
         let c = positions[centre as usize];
         let r2 = radius * radius;
-        let mut next = 0;
-        while let Some(&v) = vertices.get(next) {
+        // The bit set as a slice and the list's length in a local: through the `Vec`s, each
+        // push made the compiler reload both from memory (its store might have aliased them).
+        let members: &mut [u64] = members;
+        let (mut next, mut len) = (0, vertices.len());
+        while next < len {
+            let v = vertices[next];
             next += 1;
-            for &j in topology.neighbors(v as usize) {
+            let neighbours = topology.neighbors(v as usize);
+            // Room for every neighbour, so that the writes below need no capacity test.
+            vertices.reserve(neighbours.len());
+            let spare = vertices.spare_capacity_mut();
+            let mut taken = 0;
+            for &j in neighbours {
                 let (word, bit) = (&mut members[j as usize / 64], 1 << (j % 64));
                 // Members first: most neighbours of a ball vertex are in the ball already.
                 if *word & bit == 0 && norm2(&sub(&positions[j as usize], &c)) <= r2 {
                     *word |= bit;
-                    vertices.push(j);
+                    spare[taken].write(j);
+                    taken += 1;
                 }
             }
+            len += taken;
+            // SAFETY: the first `taken` spare slots were written just above.
+            unsafe { vertices.set_len(len) };
         }
     }
 
@@ -174,6 +187,65 @@ impl Neighbourhood {
         if *word & bit == 0 {
             *word |= bit;
             vertices.push(v);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::engine::shapes::{height_field, octahedron_sphere, torus};
+
+    /// The ball by its definition, without the bit set or the reserved writes: breadth first
+    /// from `centre`, a neighbour taken when it is within `radius` and not yet taken.
+    fn reference_ball(mesh: &TriMesh, topology: &Topology, centre: u32, radius: f64) -> Vec<u32> {
+        let positions = mesh.positions();
+        let c = positions[centre as usize];
+        let mut ball = vec![centre];
+        let mut next = 0;
+        while next < ball.len() {
+            let v = ball[next];
+            next += 1;
+            for &j in topology.neighbors(v as usize) {
+                let inside = radius == 0.0 && v == centre
+                    || norm2(&sub(&positions[j as usize], &c)) <= radius * radius;
+                if inside && !ball.contains(&j) {
+                    ball.push(j);
+                }
+            }
+            if radius == 0.0 {
+                break;
+            }
+        }
+        ball
+    }
+
+    /// One neighbourhood reused over every vertex of a closed, a jittered and an open mesh
+    /// (boundary vertices, a sheet's edge) at the one-ring and at radii from below an edge to
+    /// several rings: the vertices and their order are the reference's, and the bit set holds
+    /// exactly them.
+    #[test]
+    fn the_ball_is_the_breadth_first_ball_in_its_order() {
+        let meshes = [
+            octahedron_sphere(3),
+            torus(3.0, 1.0, 30, 12, 0.3, 11),
+            height_field(|x, y| 0.3 * x * x - 0.2 * x * y, 10, 1.0, 0.3, true, 5),
+        ];
+        for mesh in &meshes {
+            let topology = Topology::new(mesh);
+            let h = mesh.mean_edge_length();
+            let mut ball = Neighbourhood::new(mesh.vertex_count());
+            for radius in [0.0, 0.5 * h, 2.0 * h, 4.5 * h] {
+                for centre in 0..mesh.vertex_count() as u32 {
+                    ball.gather_ball(mesh, &topology, centre, radius);
+                    let expected = reference_ball(mesh, &topology, centre, radius);
+                    assert_eq!(ball.vertices, expected, "centre {centre}, radius {radius}");
+                    let members = (0..mesh.vertex_count() as u32)
+                        .filter(|&v| ball.contains(v))
+                        .count();
+                    assert_eq!(members, expected.len(), "centre {centre}, radius {radius}");
+                }
+            }
         }
     }
 }
