@@ -48,16 +48,16 @@ fn main() {
         .skip(1)
         .filter(|a| !a.starts_with("--"))
         .collect();
-    let number = |i: usize, name: &str| {
+    fn number<T: std::str::FromStr>(numbers: &[String], i: usize, name: &str) -> Option<T> {
         numbers.get(i).map(|a| {
-            a.parse::<f64>()
+            a.parse()
                 .unwrap_or_else(|_| panic!("{name} must be a number, not {a:?}"))
         })
-    };
-    let levels = number(0, "LEVELS").map_or(9, |l| l as u32);
-    let rounds = number(1, "ROUNDS").map_or(3, |r| r as u32).max(1);
+    }
+    let levels = number(&numbers, 0, "LEVELS").unwrap_or(9);
+    let rounds = number(&numbers, 1, "ROUNDS").unwrap_or(3).max(1);
     // `None`: the jet's default radius (2 h).
-    let radius = number(2, "RADIUS");
+    let radius: Option<f64> = number(&numbers, 2, "RADIUS");
     let mesh = octahedron_sphere(levels);
     let paper = vertex_curvatures(&mesh, &Topology::new(&mesh), &CurvatureParams::default());
     let params = EstimatorParams {
